@@ -6,7 +6,7 @@ Subcommands::
     omnihelm calib convert IN OUT.toml                   any supported format -> the product's TOML
     omnihelm calib lift FILE --pixel U V [...] [--json]  pixels -> unit bearings (null: no ray)
     omnihelm calib project FILE --point X Y Z [...]      points -> pixels (null: not seen)
-    omnihelm calib ring IMAGE [--json]                   mirror ring from the image alone
+    omnihelm calib ring IMAGE [--calib FILE] [--json]    mirror ring (and confidence) from the image
     omnihelm calib bench [--json]                        median timings of lift/project
 
 Every command that reads a calibration takes ``--size W H`` (for files without an image size),
@@ -141,6 +141,7 @@ def _cmd_project(args: argparse.Namespace) -> int:
 
 
 def _cmd_ring(args: argparse.Namespace) -> int:
+    from hal.calibration import load_calibration
     from hal.mirror_ring import estimate_mirror_ring, read_gray
 
     image = read_gray(args.image)
@@ -150,16 +151,28 @@ def _cmd_ring(args: argparse.Namespace) -> int:
         if min(x0, y0) < 0 or min(w, h) <= 0 or x0 + w > width or y0 + h > height:
             raise ValueError(f"{args.image}: --crop {args.crop} does not fit in {width}x{height}")
         image = np.ascontiguousarray(image[y0 : y0 + h, x0 : x0 + w])
+    prior = None
+    if args.calib:  # the calibration of the image as given (after --crop): its principal point
+        size = (image.shape[1], image.shape[0])
+        calib = load_calibration(args.calib, size=size)
+        if tuple(calib.size) != size:
+            raise ValueError(
+                f"{args.calib}: calibration is for {calib.size[0]}x{calib.size[1]}, "
+                f"the image is {size[0]}x{size[1]} (expected the same crop)"
+            )
+        prior = calib.center
     try:
-        ring = estimate_mirror_ring(image)
+        est = estimate_mirror_ring(image, prior=prior)
     except ValueError as exc:  # the estimator does not know the file: name it
         raise ValueError(f"{args.image}: {exc}") from None
-    doc = {"mirror": ring.to_dict()}
     if args.json:
-        print_json(doc)
+        print_json(est.to_dict())
         return 0
-    (cx, cy), (r0, r1) = ring.center, ring.radius
-    print(f"{args.image}: mirror centre ({cx:.1f}, {cy:.1f}) px, radius {r0:.1f} .. {r1:.1f} px")
+    (cx, cy), (r0, r1) = est.center, est.radius
+    print(
+        f"{args.image}: mirror centre ({cx:.1f}, {cy:.1f}) px, radius {r0:.1f} .. {r1:.1f} px, "
+        f"confidence {est.confidence:.2f} ({est.visible:.0%} of the circle in the image)"
+    )
     return 0
 
 
@@ -285,7 +298,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "ring",
         help="estimate the mirror ring from an image",
         description="Estimate the useful ring of a catadioptric image (centre, "
-        "r_min, r_max) from the image alone.",
+        "r_min, r_max) from the image alone, with a confidence; refuse an image "
+        "without a mirror (exit 2).",
     )
     p.add_argument("image", metavar="IMAGE", help="catadioptric image (any format OpenCV reads)")
     p.add_argument(
@@ -294,6 +308,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         metavar=("X0", "Y0", "W", "H"),
         help="use image[Y0:Y0+H, X0:X0+W] (the image the calibration is for)",
+    )
+    p.add_argument(
+        "--calib",
+        metavar="FILE",
+        help="calibration of that image: its principal point is the centre's prior",
     )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_ring)

@@ -177,7 +177,7 @@ def test_ring_without_a_mirror_names_the_image(capsys, tmp_path):
     status, out, err = run(capsys, "ring", str(image), "--json")
     assert status == 2 and out == ""
     assert err.strip().count("\n") == 0
-    assert err.startswith(f"omnihelm calib: error: {image}: ") and "mirror edge" in err
+    assert err.startswith(f"omnihelm calib: error: {image}: ") and "no mirror" in err
 
 
 def test_bench_rejects_zero_repeats(capsys):
