@@ -2,20 +2,40 @@
 
 URI format::
 
-    v4l2:///dev/videoN?width=640&height=480&fps=30&fourcc=MJPG&first_frame_timeout=5
+    v4l2:///dev/videoN?width=640&height=480&fps=30&fourcc=MJPG&buffers=2&first_frame_timeout=5
 
-- ``width``, ``height`` (px), ``fps`` (Hz), ``fourcc`` (4 characters, e.g. ``MJPG``, ``YUYV``,
-  ``GREY``): asked of the driver, then read back; a setting the driver refuses is a
+- ``width``, ``height`` (px), ``fps`` (Hz), ``fourcc`` (a V4L2 code, e.g. ``MJPG``, ``YUYV``,
+  ``GREY`` for 8-bit grey; ``Y10``, ``Y16`` are padded with spaces as V4L2 defines them):
+  asked of the driver, then read back; a setting the driver refuses is a
   :class:`DeviceInitError` that names what was asked and what the camera gave.
+- ``buffers`` (1-10, default 2): driver buffers (``CAP_PROP_BUFFERSIZE``, OpenCV's own default
+  is 4). With 1, the driver has no buffer to fill while OpenCV converts the one it handed out,
+  and on real UVC/CSI drivers the camera skips every other frame (half the rate); 2 keep the
+  full rate, and since the reader thread keeps only the newest frame, at most one frame waits.
 - ``first_frame_timeout`` (s, default 5): how long an opened camera may stay silent before its
   first frame. A node that opens but never delivers (wrong node, such as a metadata node, or a
   camera held by another program) is a disconnect, reported as :class:`DeviceIOError`.
+
+What OpenCV's V4L2 backend (``cap_v4l.cpp``) does with the settings
+-------------------------------------------------------------------
+- A frame size is applied only once *both* width and height were set (``icvSetFrameSize``); a
+  URI with only one of them is completed from the current mode, and the driver may adjust the
+  pair to its nearest mode (``VIDIOC_S_FMT``): what it runs is read back.
+- ``CAP_PROP_FPS`` is rounded to an integer (``cvRound``) and asked as 1/N s per frame
+  (``VIDIOC_S_PARM``); the driver picks its nearest frame interval, and the rate read back
+  (``VIDIOC_G_PARM``, denominator / numerator) can be fractional. A URI ``fps=7.5`` therefore
+  asks the driver for 8 (``cvRound`` rounds half to even) and is accepted when the camera then
+  runs at 7.5 (within ``FPS_TOLERANCE`` of the URI's value).
+- ``delivered_fps``: the rate the camera really delivers, measured from the frames' timestamps
+  over the first second of streaming (None before two frames); a rate under
+  ``DELIVERED_WARN`` of the mode's is logged as a warning (too few buffers, USB bandwidth, an
+  exposure longer than the frame period).
 
 Implementation notes
 --------------------
 ``cv2.VideoCapture.read`` blocks (up to OpenCV's V4L2 select timeout, 10 s), so one reader thread
 owns the capture object: it reads continuously and keeps only the newest frame in a one-slot
-buffer (``CAP_PROP_BUFFERSIZE`` is 1 as well), so ``read`` hands out the freshest frame with low
+buffer, so ``read`` hands out the freshest frame with low
 latency and respects its own timeout. A frame replaced before anyone read it is counted in
 ``dropped``. A failed read after frames is a disconnect (the kernel answers ENODEV once the
 camera is unplugged), raised from ``read`` as :class:`DeviceIOError` after the frames already
@@ -52,14 +72,30 @@ CAPTURE_FACTORY: Callable[[str, int], Any] = cv2.VideoCapture
 #: relative fps tolerance when verifying the rate the driver accepted (drivers report 29.97 for 30)
 FPS_TOLERANCE = 0.02
 
+#: delivered rate below this fraction of the mode's is logged as a warning
+DELIVERED_WARN = 0.8
+
+#: seconds of streaming over which ``delivered_fps`` is measured
+DELIVERED_WINDOW_S = 1.0
+
+#: default driver buffers (see the module doc: 1 halves the rate on real drivers)
+DEFAULT_BUFFERS = 2
+
+#: what users write for 8-bit grey that is not a V4L2 code
+_NOT_V4L2 = {"Y8": "GREY", "Y800": "GREY", "GRAY": "GREY", "Y8  ": "GREY"}
+
 #: seconds ``close`` waits for the reader thread before leaving it to release the capture itself
 CLOSE_JOIN_TIMEOUT = 2.0
 
 
 def parse_fourcc(text: str) -> str:
-    """A four-character code such as ``MJPG``; shorter codes are padded with spaces (``Y8``)."""
+    """A V4L2 four-character code such as ``MJPG``; shorter ones are padded with spaces, as
+    V4L2 defines ``Y10 `` or ``Y16 ``. 8-bit grey is ``GREY`` (``Y8``/``Y800`` are not V4L2
+    codes and are refused with that hint)."""
     if not 1 <= len(text) <= 4 or not text.isascii() or not text.isprintable():
         raise ValueError(f"expected 1 to 4 printable ASCII characters, got {text!r}")
+    if text.upper() in _NOT_V4L2:
+        raise ValueError(f"{text!r} is not a V4L2 pixel format (8-bit grey is GREY)")
     return text.ljust(4)
 
 
@@ -85,6 +121,11 @@ class V4L2Camera(Camera):
         Frames replaced in the one-slot buffer before ``read`` took them.
     fourcc
         The pixel format the driver runs (after ``open``).
+    fps
+        The frame rate of the mode the driver runs (``VIDIOC_G_PARM``, after ``open``).
+    delivered_fps
+        The rate frames really arrive at, from their timestamps over the first second (or
+        what of it has passed); None before two frames.
 
     Raises
     ------
@@ -97,6 +138,7 @@ class V4L2Camera(Camera):
         "height": int,
         "fps": float,
         "fourcc": parse_fourcc,
+        "buffers": int,
         "first_frame_timeout": float,
     }
 
@@ -119,6 +161,11 @@ class V4L2Camera(Camera):
         self.fps: float | None = opts.get("fps")
         self.fourcc: str | None = opts.get("fourcc")
         self.first_frame_timeout: float = opts.get("first_frame_timeout", 5.0)
+        self.buffers: int = opts.get("buffers", DEFAULT_BUFFERS)
+        if not 1 <= self.buffers <= 10:  # OpenCV's MAX_V4L_BUFFERS is 10
+            raise ValueError(f"device URI {uri.text!r}: buffers must be 1 to 10")
+        self._asked = (self.width, self.height, self.fps)
+        self._stamps: list[int] = []
         self._factory = capture_factory
         self.dropped = 0
         self._cond = threading.Condition()
@@ -151,6 +198,7 @@ class V4L2Camera(Camera):
             cap.release()
             raise
         self.dropped = 0
+        self._stamps = []
         self._slot = None
         self._error = None
         # a fresh event per reader: a reader left blocked in the driver by an earlier close()
@@ -163,17 +211,20 @@ class V4L2Camera(Camera):
 
     def _configure(self, cap: Any) -> None:
         """Ask for the URI's settings and check that the driver took them."""
-        # a one-buffer queue: the reader thread keeps up, so no stale frames wait in the driver
-        cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
+        # a reopen asks for what the URI asked, not for what the last session read back
+        self.width, self.height, self.fps = self._asked
+        cap.set(cv2.CAP_PROP_BUFFERSIZE, self.buffers)
         # V4L2 wants the pixel format first: changing it may reset the size and the rate
         if self.fourcc is not None:
             cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*self.fourcc))
-        if self.width is not None:
-            cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.width)
-        if self.height is not None:
-            cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.height)
+        if self.width is not None or self.height is not None:
+            # OpenCV applies a size only once both were set: complete it from the current mode
+            w = self.width or int(round(cap.get(cv2.CAP_PROP_FRAME_WIDTH)))
+            h = self.height or int(round(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+            cap.set(cv2.CAP_PROP_FRAME_WIDTH, w)
+            cap.set(cv2.CAP_PROP_FRAME_HEIGHT, h)
         if self.fps is not None:
-            cap.set(cv2.CAP_PROP_FPS, self.fps)
+            cap.set(cv2.CAP_PROP_FPS, self.fps)  # OpenCV rounds it: see the module doc
         got_w = int(round(cap.get(cv2.CAP_PROP_FRAME_WIDTH)))
         got_h = int(round(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         got_fps = float(cap.get(cv2.CAP_PROP_FPS))
@@ -197,7 +248,33 @@ class V4L2Camera(Camera):
             )
         self.width, self.height, self.fourcc = got_w, got_h, got_fourcc
         self.fps = got_fps if got_fps > 0 else self.fps
-        log.info("%s: %dx%d %s at %g fps", self.uri, got_w, got_h, got_fourcc, got_fps)
+        log.info(
+            "%s: %dx%d %s at %g fps, %d buffers",
+            self.uri, got_w, got_h, got_fourcc, got_fps, self.buffers,
+        )  # fmt: skip
+
+    @property
+    def delivered_fps(self) -> float | None:
+        """Frames per second delivered, from the timestamps of the first second (see class)."""
+        stamps = self._stamps
+        if len(stamps) < 2 or stamps[-1] <= stamps[0]:
+            return None
+        return (len(stamps) - 1) * 1e9 / (stamps[-1] - stamps[0])
+
+    def _note_stamp(self, t_ns: int) -> None:
+        """Keep the timestamps of the first second; at its end, say if the rate is low."""
+        stamps = self._stamps
+        if stamps and t_ns - stamps[0] > DELIVERED_WINDOW_S * 1e9:
+            return
+        stamps.append(t_ns)
+        if len(stamps) >= 3 and t_ns - stamps[0] >= 0.999 * DELIVERED_WINDOW_S * 1e9:
+            got = self.delivered_fps
+            if self.fps and got is not None and got < DELIVERED_WARN * self.fps:
+                log.warning(
+                    "%s: delivers %.1f fps of the mode's %g (buffers=%d; more buffers, a "
+                    "shorter exposure or less USB traffic may help)",
+                    self.uri, got, self.fps, self.buffers,
+                )  # fmt: skip
 
     def _close(self) -> None:
         self._stop.set()
@@ -238,6 +315,7 @@ class V4L2Camera(Camera):
                 t_device_ns = int(round(pos_ms * 1e6)) if pos_ms > 0 else None
                 frame = Frame(gray, seq, t_host_ns, t_device_ns)
                 seq += 1
+                self._note_stamp(t_device_ns if t_device_ns is not None else t_host_ns)
                 with self._cond:
                     if stop.is_set():  # closed meanwhile: the slot belongs to the next reader
                         break

@@ -25,8 +25,13 @@ class FakeCapture:
     frames
         BGR images delivered in order; after the last one ``read`` fails (a disconnect).
     modes
-        Accepted (width, height, fps, fourcc) tuples; a ``set`` outside them keeps the old value,
-        as V4L2 drivers do.
+        The driver's (width, height, fps, fourcc) modes. As OpenCV's ``cap_v4l.cpp`` and a V4L2
+        driver do: a size is applied only once both width and height were set, and then the
+        nearest size of the pixel format is taken (``VIDIOC_S_FMT`` adjusts); ``CAP_PROP_FPS`` is
+        rounded to an integer (``cvRound``) and the driver takes its nearest frame interval (which
+        ``get`` reads back, possibly fractional); a pixel format the driver lacks is refused.
+        Frames are stamped one period apart, two periods with ``CAP_PROP_BUFFERSIZE`` 1 (the
+        driver has no free buffer while OpenCV converts the only one, and skips a frame).
     silent_reads
         Number of failed reads before the first frame (a stream that starts late); -1 = forever.
     block_s
@@ -67,6 +72,8 @@ class FakeCapture:
         self.released = threading.Event()
         self.reads = 0
         self.api = None
+        self.pending = {}  # OpenCV's width_set / height_set
+        self.t_ms = 1000.0
 
     def isOpened(self):  # noqa: N802 (OpenCV's name)
         return self.opened
@@ -84,19 +91,45 @@ class FakeCapture:
         if prop == cv2.CAP_PROP_BUFFERSIZE:
             self.props[prop] = float(value)
             return True
-        trial = dict(self.props)
-        trial[prop] = float(value)
-        w, h, fps, cc = self._mode(trial)
+        w, h, fps, cc = self._mode()
+        if prop in (cv2.CAP_PROP_FRAME_WIDTH, cv2.CAP_PROP_FRAME_HEIGHT):
+            self.pending[prop] = int(round(value))
+            if len(self.pending) < 2:
+                return True  # OpenCV: "two subsequent calls setting WIDTH and HEIGHT"
+            want = (self.pending[cv2.CAP_PROP_FRAME_WIDTH], self.pending[cv2.CAP_PROP_FRAME_HEIGHT])
+            self.pending = {}
+            same = [m for m in self.modes if m[3] == cc]
+            best = min(same, key=lambda m: abs(m[0] - want[0]) + abs(m[1] - want[1]))
+            rates = [m[2] for m in same if m[:2] == best[:2]]
+            rate = fps if fps in rates else rates[0]
+            self._put(best[0], best[1], rate, cc)
+            return True
         if prop == cv2.CAP_PROP_FPS:
-            ok = any((m[0], m[1], m[3]) == (w, h, cc) and m[2] == fps for m in self.modes)
-        elif prop == cv2.CAP_PROP_FOURCC:
-            ok = any(m[3] == cc for m in self.modes)
-        else:  # a size: kept only if some mode of the current pixel format has it
-            axis = 0 if prop == cv2.CAP_PROP_FRAME_WIDTH else 1
-            ok = any(m[3] == cc and m[axis] == (w, h)[axis] for m in self.modes)
-        if ok:
-            self.props = trial
-        return ok
+            asked = round(value)  # cvRound: half to even, as Python's round
+            if asked <= 0:
+                return False
+            rates = [m[2] for m in self.modes if (m[0], m[1], m[3]) == (w, h, cc)]
+            self._put(w, h, min(rates, key=lambda r: abs(1.0 / r - 1.0 / asked)), cc)
+            return True
+        if prop == cv2.CAP_PROP_FOURCC:
+            code = decode_fourcc(value)
+            same = [m for m in self.modes if m[3] == code]
+            if not same:
+                return False
+            match = [m for m in same if m[:2] == (w, h)] or same
+            self._put(*match[0][:3], code)
+            return True
+        return False
+
+    def _put(self, w, h, fps, cc):
+        self.props[cv2.CAP_PROP_FRAME_WIDTH] = float(w)
+        self.props[cv2.CAP_PROP_FRAME_HEIGHT] = float(h)
+        self.props[cv2.CAP_PROP_FPS] = float(fps)
+        self.props[cv2.CAP_PROP_FOURCC] = float(cv2.VideoWriter_fourcc(*cc))
+
+    def period_ms(self):
+        skip = 2.0 if self.props[cv2.CAP_PROP_BUFFERSIZE] == 1 else 1.0
+        return skip * 1000.0 / self.props[cv2.CAP_PROP_FPS]
 
     def get(self, prop):
         return self.props.get(prop, 0.0)
@@ -113,7 +146,8 @@ class FakeCapture:
             return False, None
         if not self.frames:
             return False, None
-        self.props[cv2.CAP_PROP_POS_MSEC] = 1000.0 + 33.25 * (self.reads - 1)
+        self.props[cv2.CAP_PROP_POS_MSEC] = self.t_ms
+        self.t_ms += self.period_ms()
         return True, self.frames.pop(0)
 
     def release(self):
@@ -149,7 +183,7 @@ def test_frames_then_disconnect_is_a_device_io_error(node):
     fake = FakeCapture([_bgr(200), _bgr(100), _bgr(50)])
     with _camera(node, fake, "?width=640&height=480&fps=30&fourcc=YUYV") as cam:
         assert fake.api == cv2.CAP_V4L2
-        assert fake.props[cv2.CAP_PROP_BUFFERSIZE] == 1.0
+        assert fake.props[cv2.CAP_PROP_BUFFERSIZE] == 2.0
         frames = []
         with pytest.raises(DeviceIOError, match=r"read failed after 3 frames") as err:
             while True:
@@ -165,7 +199,7 @@ def test_frames_then_disconnect_is_a_device_io_error(node):
     assert int(last.image[5, 5]) == round(0.114 * 50)
     expected = cv2.cvtColor(_bgr(50), cv2.COLOR_BGR2GRAY)
     np.testing.assert_array_equal(last.image, expected)
-    assert last.seq == 2 and last.t_device_ns == int(round((1000.0 + 2 * 33.25) * 1e6))
+    assert last.seq == 2 and last.t_device_ns == int(round((1000.0 + 2 * 1000.0 / 30) * 1e6))
     assert fake.released.wait(2.0)
 
 
@@ -315,5 +349,60 @@ def test_bad_uris(uri, match):
 
 
 def test_fourcc_helpers():
-    assert parse_fourcc("Y8") == "Y8  "
+    assert parse_fourcc("Y10") == "Y10 "  # V4L2_PIX_FMT_Y10 is 'Y10 '
+    assert parse_fourcc("GREY") == "GREY"
+    for wrong in ("Y8", "Y800", "gray"):
+        with pytest.raises(ValueError, match="8-bit grey is GREY"):
+            parse_fourcc(wrong)
     assert decode_fourcc(cv2.VideoWriter_fourcc(*"MJPG")) == "MJPG"
+
+
+def test_grey_camera(node):
+    fake = FakeCapture([_bgr(1)], modes=[(640, 480, 30.0, "YUYV"), (640, 480, 30.0, "GREY")])
+    with _camera(node, fake, "?fourcc=GREY") as cam:
+        assert cam.fourcc == "GREY"
+    with pytest.raises(ValueError, match="GREY"):
+        open_camera(f"v4l2://{node}?fourcc=Y8")
+
+
+MODES = [(640, 480, 30.0, "YUYV"), (1280, 720, 30.0, "YUYV"), (1280, 720, 7.5, "YUYV"),
+         (1280, 720, 15.0, "YUYV")]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "query, modes",
+    [("?width=1280", MODES), ("?height=720", [(1280, 960, 30.0, "YUYV"), *MODES])],
+)
+def test_one_dimension_is_completed_so_opencv_applies_the_size(node, query, modes):
+    """OpenCV applies a size only once both were set: the other is taken from the current mode
+    and the driver adjusts the pair (640x480 -> 1280x480 -> its nearest mode, 1280x720)."""
+    fake = FakeCapture([_bgr(1, (720, 1280))], modes=modes)
+    with _camera(node, fake, query) as cam:
+        assert (cam.width, cam.height) == (1280, 720)
+
+
+def test_fractional_rate_reaches_the_driver_rounded_and_is_read_back(node):
+    """fps=7.5: OpenCV asks for 8 (cvRound), the driver takes its nearest interval, 7.5."""
+    fake = FakeCapture([_bgr(1, (720, 1280))], modes=MODES)
+    with _camera(node, fake, "?width=1280&height=720&fps=7.5") as cam:
+        assert cam.fps == 7.5
+
+
+def test_delivered_rate_is_measured_and_one_buffer_halves_it(node, caplog):
+    """With CAP_PROP_BUFFERSIZE 1 a real driver skips every other frame; the default (2) does
+    not. The delivered rate comes from the frames' own timestamps, not from the mode."""
+    for query, expected in (("", 30.0), ("?buffers=1", 15.0)):
+        gate = threading.Semaphore(0)
+        fake = FakeCapture([_bgr(i) for i in range(40)], gate=gate)
+        with _camera(node, fake, query) as cam:
+            for _ in range(40):
+                gate.release()
+                assert cam.read(timeout=2.0) is not None
+            assert cam.fps == 30.0
+            assert cam.delivered_fps == pytest.approx(expected, rel=1e-6)
+    assert "delivers 15.0 fps of the mode's 30" in caplog.text
+
+
+def test_buffers_option_is_checked(node):
+    with pytest.raises(ValueError, match="buffers must be 1 to 10"):
+        open_camera(f"v4l2://{node}?buffers=0")
