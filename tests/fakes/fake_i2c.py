@@ -8,11 +8,18 @@ smbus2 talks to ``/dev/i2c-N`` through ``os.open``/``os.close`` and ``fcntl.ioct
 the real smbus2 code run; only the kernel is replaced. Paths other than the fake bus and file
 descriptors other than the fake ones go to the real ``os`` functions.
 
-:class:`FakeMpu6050` emulates the register map (WHO_AM_I, PWR_MGMT_1 reset and sleep, the
-configuration registers, INT_STATUS.DATA_RDY, the 14 data registers) and serves samples given in
-SI units (rad/s, m/s^2, degC), converted to raw counts at the configured ranges. Faults:
-``nack(k)`` (the next k transfers fail with EREMOTEIO), ``stuck(errno)`` (every transfer fails),
-a wrong ``who_am_i``.
+:class:`FakeMpu6050` emulates the register map as the datasheets give it (WHO_AM_I; PWR_MGMT_1
+reset values per chip: 0x40, asleep, on the 6050, 0x01, awake, on the 6500 family; DEVICE_RESET
+busy for a while; the configuration registers, ACCEL_CONFIG2 on the 6500 family; the sample rate
+per chip: ``SMPLRT_DIV`` is ignored by the 6500 family when DLPF_CFG is 0 or 7, 8 kHz) and serves
+samples given in SI units (rad/s, m/s^2, degC), converted to raw counts at the configured ranges.
+Samples advance with the injected clock, one per sample period, never with reads: a host that
+polls too fast reads the same sample twice, one too slow skips some (``served`` records which
+sample each burst read returned). INT_STATUS.DATA_RDY sets once per sample period and clears
+when INT_STATUS is read. Faults: ``nack(k)`` (the next k transfers fail with EREMOTEIO),
+``stuck(errno)`` (every transfer fails), a wrong ``who_am_i``, ``frozen`` registers that ignore
+writes, ``claimed`` addresses that a kernel driver holds (``I2C_SLAVE`` fails with EBUSY, as
+i2c-dev does when a driver is bound).
 """
 
 from __future__ import annotations
@@ -61,38 +68,112 @@ def load_sensor_data_csv(path: str | os.PathLike, limit: int | None = None) -> l
     return out
 
 
+class FakeClock:
+    """A monotonic ns clock that only moves when ``sleep`` is called (or ``advance``).
+
+    Injected into the driver (``mpu6050.CLOCK`` / ``mpu6050.SLEEP``) and the fake chip, so paced
+    reads, reset waits and sample periods take no real time.
+    """
+
+    def __init__(self, start_ns: int = 1_000_000_000) -> None:
+        self.now_ns = start_ns
+        self.slept: list[float] = []
+
+    def __call__(self) -> int:
+        return self.now_ns
+
+    def sleep(self, seconds: float) -> None:
+        self.slept.append(seconds)
+        self.advance(seconds)
+
+    def advance(self, seconds: float) -> None:
+        self.now_ns += max(0, round(seconds * 1e9))
+
+
+#: PWR_MGMT_1 after power-on or DEVICE_RESET (6050 register map 4.2; 6500 register map 2.1)
+PWR_MGMT_1_RESET = {0x68: 0x40, 0x70: 0x01, 0x71: 0x01, 0x73: 0x01}
+
+
 class FakeMpu6050:
     """Register-level model of an MPU-6050 family chip.
 
     Parameters
     ----------
     samples
-        What the chip measures, in order: one per burst read of ACCEL_XOUT_H. The last sample is
-        repeated once they run out (``exhausted`` turns True).
+        What the chip measures, one per sample period; ``samples[0]`` is what the first burst
+        read of the data registers returns, later reads get the sample of the current period.
+        The last sample stays in the registers once they run out (``exhausted`` turns True and
+        DATA_RDY stays clear: the chip stopped converting).
     who_am_i
-        WHO_AM_I value: 0x68 (6050), 0x70 (6500), 0x71 (9250), or a wrong one.
+        WHO_AM_I value: 0x68 (6050), 0x70 (6500), 0x71 (9250), 0x73 (9255), or a wrong one.
     reset_reads
         Reads of PWR_MGMT_1 during which DEVICE_RESET still reads as 1 after a reset.
+    clock
+        Monotonic ns clock (a :class:`FakeClock`); the sample period runs on it.
+    drift
+        Relative error of the chip's own oscillator (0.02: its periods are 2 % long).
+    frozen
+        Registers whose writes do not take (a chip that ignores part of its configuration).
     """
 
     def __init__(
-        self, samples: Iterable[Sample] = (), who_am_i: int = 0x68, reset_reads: int = 2
+        self,
+        samples: Iterable[Sample] = (),
+        who_am_i: int = 0x68,
+        reset_reads: int = 2,
+        clock=None,
+        drift: float = 0.0,
+        frozen: Iterable[int] = (),
     ) -> None:
         self.samples = list(samples)
         self.who_am_i = who_am_i
         self.reset_reads = reset_reads
-        self.index = 0
+        self.clock = clock or FakeClock()
+        self.drift = drift
+        self.frozen = set(frozen)
         self.exhausted = False
         self.resets = 0
         self.writes: list[tuple[int, int]] = []
+        self.served: list[int] = []  #: sample index each burst read of the data returned
         self._resetting = 0
         self._power_on()
 
+    @property
+    def family_6500(self) -> bool:
+        return self.who_am_i != 0x68
+
     def _power_on(self) -> None:
         self.regs = bytearray(128)
-        self.regs[0x6B] = 0x40  # SLEEP after power-on / reset
+        self.regs[0x6B] = PWR_MGMT_1_RESET.get(self.who_am_i, 0x40)
         self.regs[0x75] = self.who_am_i
         self._pointer = 0
+        self._origin_ns: int | None = None  # start of the conversions (wake-up)
+        self._first_k: int | None = None  # conversion number of samples[0]
+        self._status_k = -1  # conversion number when INT_STATUS was last read
+        if not self.sleeping:
+            self._origin_ns = self.clock()
+
+    def sample_rate(self) -> float:
+        """Output data rate (Hz) from CONFIG and SMPLRT_DIV, per chip (register maps 4.2 / 2.1):
+        gyro output 8 kHz with DLPF_CFG 0 or 7, else 1 kHz, divided by 1 + SMPLRT_DIV; the 6500
+        family ignores the divider at 8 kHz."""
+        cfg = self.regs[0x1A] & 0x07
+        fast = cfg in (0, 7)
+        if self.family_6500 and (fast or self.regs[0x1B] & 0x03):
+            return 8000.0 if fast else 32000.0
+        return (8000.0 if fast else 1000.0) / (1 + self.regs[0x19])
+
+    def _conversion(self) -> int:
+        """Number of the conversion in the registers now (-1: none yet, or asleep)."""
+        if self.sleeping or self._origin_ns is None:
+            return -1
+        period = 1e9 * (1.0 + self.drift) / self.sample_rate()
+        return int((self.clock() - self._origin_ns) // period)
+
+    def _index(self, k: int) -> int:
+        if self._first_k is None:
+            self._first_k = k
+        return k - self._first_k
 
     @property
     def sleeping(self) -> bool:
@@ -126,23 +207,30 @@ class FakeMpu6050:
         )
 
     def _latch_sample(self) -> None:
-        """Copy the next sample into the data registers (a new conversion)."""
+        """Put the sample of the current conversion into the data registers."""
         if self.sleeping or not self.samples:
             return
-        if self.index >= len(self.samples):
+        index = self._index(self._conversion())
+        if index >= len(self.samples):
             self.exhausted = True
-            sample = self.samples[-1]
-        else:
-            sample = self.samples[self.index]
-            self.index += 1
-        for i, value in enumerate(self.raw_counts(sample)):
+            index = len(self.samples) - 1
+        self.served.append(index)
+        for i, value in enumerate(self.raw_counts(self.samples[index])):
             word = value & 0xFFFF
             self.regs[0x3B + 2 * i] = word >> 8
             self.regs[0x3C + 2 * i] = word & 0xFF
 
+    def _data_ready(self) -> bool:
+        """DATA_RDY: a conversion happened since INT_STATUS was last read, and data remain."""
+        k = self._conversion()
+        if k < 0 or k <= self._status_k:
+            return False
+        first = self._first_k if self._first_k is not None else k
+        return k - first < len(self.samples)
+
     # ------------------------------------------------------------------ bus side
     def read(self, register: int, length: int = 1) -> list[int]:
-        if register == 0x3B:
+        if register <= 0x3B < register + length:  # a read of the data registers
             self._latch_sample()
         out = []
         for k in range(length):
@@ -151,8 +239,9 @@ class FakeMpu6050:
                 self._resetting -= 1
                 out.append(self.regs[reg] | 0x80)
                 continue
-            if reg == 0x3A:  # INT_STATUS: DATA_RDY while awake and samples remain; cleared on read
-                out.append(1 if not self.sleeping and self.index < len(self.samples) else 0)
+            if reg == 0x3A:  # INT_STATUS: cleared by this read
+                out.append(1 if self._data_ready() else 0)
+                self._status_k = max(self._status_k, self._conversion())
                 continue
             out.append(self.regs[reg])
         self._pointer = (register + length) & 0x7F
@@ -169,7 +258,14 @@ class FakeMpu6050:
                 self._power_on()
                 self._resetting = self.reset_reads
                 continue
+            if reg in self.frozen:
+                continue
+            was_sleeping = self.sleeping
             self.regs[reg] = value & 0xFF
+            if reg == 0x6B and was_sleeping and not self.sleeping:
+                self._origin_ns = self.clock()  # conversions start at wake-up
+            elif reg == 0x6B and self.sleeping:
+                self._origin_ns, self._first_k = None, None
 
 
 class FakeI2CAdapter:
@@ -181,9 +277,15 @@ class FakeI2CAdapter:
         Number of I2C_SMBUS / I2C_RDWR ioctls seen (failed ones included).
     """
 
-    def __init__(self, path: str = "/dev/i2c-1", devices: dict[int, FakeMpu6050] | None = None):
+    def __init__(
+        self,
+        path: str = "/dev/i2c-1",
+        devices: dict[int, FakeMpu6050] | None = None,
+        claimed: Iterable[int] = (),
+    ):
         self.path = path
         self.devices = dict(devices or {})
+        self.claimed = set(claimed)  # addresses a kernel driver is bound to
         self.transfers = 0
         self.opens = 0
         self._fds: dict[int, int | None] = {}  # fake fd -> current slave address
@@ -250,6 +352,9 @@ class FakeI2CAdapter:
         if request in (_smbus2.I2C_SLAVE, _smbus2.I2C_SLAVE_FORCE):
             if not 0 <= int(arg) <= 0x7F:
                 raise OSError(_errno.EINVAL, os.strerror(_errno.EINVAL))
+            if request == _smbus2.I2C_SLAVE and int(arg) in self.claimed:
+                # i2c-dev: "Device or resource busy" while a kernel driver holds the address
+                raise OSError(_errno.EBUSY, os.strerror(_errno.EBUSY))
             self._fds[fd] = int(arg)
             return 0
         if request == _smbus2.I2C_PEC:

@@ -18,23 +18,33 @@ from tests.fakes.fake_i2c import (
     ACCEL_LSB,
     DEG,
     GYRO_LSB,
+    FakeClock,
     FakeI2CAdapter,
     FakeMpu6050,
     G,
     load_sensor_data_csv,
 )
 
-FAST = "rate=1000&dlpf=188"  # 1 kHz keeps the paced tests short
+FAST = "rate=1000&dlpf=188"
+
+
+def ramp(n):
+    """n distinct samples (a gyro ramp, 0.001 rad/s apart), so that repeats and gaps show."""
+    return [((0.001 * k, 0.0, 0.0), (0.0, 0.0, G), 25.0) for k in range(n)]
 
 
 @pytest.fixture(autouse=True)
-def _fast_timing(monkeypatch):
-    # the datasheet's settling waits are real on hardware; here they only slow the suite
-    monkeypatch.setattr(mpu, "WAKE_SETTLE_S", 0.0)
-    monkeypatch.setattr(mpu, "BACKOFF_S", 0.0005)
+def clock(monkeypatch):
+    """One fake clock for the driver (its waits and pacing) and the chip (its sample period):
+    the datasheets' waits are kept, and take no real time."""
+    fake = FakeClock()
+    monkeypatch.setattr(mpu, "CLOCK", fake)
+    monkeypatch.setattr(mpu, "SLEEP", fake.sleep)
+    return fake
 
 
 def make_adapter(monkeypatch, samples=(), **chip) -> tuple[FakeI2CAdapter, FakeMpu6050]:
+    chip.setdefault("clock", mpu.CLOCK)
     chip_model = FakeMpu6050(samples, **chip)
     adapter = FakeI2CAdapter("/dev/i2c-1", {0x68: chip_model}).install(monkeypatch)
     return adapter, chip_model
@@ -76,6 +86,7 @@ def test_reads_back_real_imu_samples_within_one_step(
         assert imu.chip == "MPU-6050"
         got = [imu.read(1.0) for _ in samples]
         assert not chip.sleeping and chip.resets == 1
+        assert sorted(set(chip.served)) == list(range(len(samples)))  # each one, none missed
     assert chip.gyro_range == gyro_range and chip.accel_range == accel_range
     g_step, a_step = step(gyro_range, DEG), step(accel_range, G)
     for (gyro, accel, temp), sample in zip(samples, got, strict=True):
@@ -118,11 +129,15 @@ def test_configuration_registers(monkeypatch):
 
 
 def test_paces_at_the_configured_rate(monkeypatch):
-    make_adapter(monkeypatch, [((0, 0, 0), (0, 0, G), 25.0)] * 30)
-    with open_imu("i2c:///dev/i2c-1?rate=500&dlpf=188") as imu:
-        stamps = [imu.read(1.0).t_host_ns for _ in range(21)]
-    period = np.diff(stamps).mean() / 1e9
-    assert period >= 0.0019  # never faster than 500 Hz (host clock pacing)
+    _, chip = make_adapter(monkeypatch, ramp(30))
+    with open_imu("i2c:///dev/i2c-1?rate=500&dlpf=188&gyro_range=250") as imu:
+        got = [imu.read(1.0) for _ in range(21)]
+        assert imu.skipped == 0
+    stamps = [s.t_host_ns for s in got]
+    assert np.mean(np.diff(stamps)) == pytest.approx(2e6, rel=0.03)  # 500 Hz: the chip's rate
+    # each returned sample is a new one: repeats (the host paces 3 % fast) were read again
+    returned = [round(s.gyro[0] / 0.001) for s in got]
+    assert returned == list(range(21))
 
 
 def test_data_ready_polling(monkeypatch):
@@ -215,7 +230,8 @@ def test_reset_that_never_clears_times_out(monkeypatch):
 
 
 def test_two_drivers_share_one_bus(monkeypatch):
-    a, b = FakeMpu6050([((0, 0, 0), (0, 0, G), 25.0)] * 3), FakeMpu6050(who_am_i=0x70)
+    a = FakeMpu6050([((0, 0, 0), (0, 0, G), 25.0)] * 3, clock=mpu.CLOCK)
+    b = FakeMpu6050(who_am_i=0x70, clock=mpu.CLOCK)
     b.samples = [((0, 0, 0), (0, 0, -G), 25.0)] * 3
     adapter = FakeI2CAdapter("/dev/i2c-1", {0x68: a, 0x69: b}).install(monkeypatch)
     with (
@@ -229,7 +245,8 @@ def test_two_drivers_share_one_bus(monkeypatch):
 
 
 def test_probe_mpu(monkeypatch):
-    FakeI2CAdapter("/dev/i2c-1", {0x68: FakeMpu6050(who_am_i=0x71)}).install(monkeypatch)
+    chip = FakeMpu6050(who_am_i=0x71, clock=mpu.CLOCK)
+    FakeI2CAdapter("/dev/i2c-1", {0x68: chip}).install(monkeypatch)
     shared = acquire_bus(1)
     try:
         assert mpu.probe_mpu(shared.bus, 0x68) == "MPU-9250"
@@ -256,3 +273,120 @@ def test_convert_sign_and_scale():
     assert sample.gyro[0] == pytest.approx(1.0 * DEG)  # 131 counts = 1 deg/s at 250 deg/s
     assert sample.gyro[1] == pytest.approx(-1.0 * DEG)
     assert sample.temperature == pytest.approx(36.53)
+
+
+# ------------------------------------------------------------------ issue 12: the real chips
+STILL = ((0.0, 0.0, 0.0), (0.0, 0.0, G), 25.0)
+
+
+@pytest.mark.parametrize("who", [0x70, 0x71, 0x73])
+def test_6500_family_gets_its_own_accel_filter(monkeypatch, who):
+    """ACCEL_CONFIG2 (0x1D) is the 6500 family's accelerometer filter: written with the gyro's
+    index (dlpf=20 -> A_DLPF_CFG 4, 21.2 Hz) and FCHOICE_B 0; never written on the 6050."""
+    _, chip = make_adapter(monkeypatch, [STILL], who_am_i=who)
+    with open_imu("i2c:///dev/i2c-1?rate=100&dlpf=20"):
+        assert chip.regs[mpu.ACCEL_CONFIG2] == 4
+        assert chip.regs[mpu.CONFIG] == 4
+    _, chip_6050 = make_adapter(monkeypatch, [STILL], who_am_i=0x68)
+    with open_imu("i2c:///dev/i2c-1?rate=100&dlpf=20"):
+        assert mpu.ACCEL_CONFIG2 not in {reg for reg, _ in chip_6050.writes}
+
+
+@pytest.mark.parametrize(("who", "rate"), [(0x68, 8000.0 / 40), (0x70, 8000.0), (0x71, 8000.0)])
+def test_sample_rate_per_chip_with_the_widest_filter(monkeypatch, who, rate):
+    """dlpf=256 (DLPF_CFG 0): the 6050 divides its 8 kHz by 1 + SMPLRT_DIV; the 6500 family
+    ignores the divider and runs at 8 kHz, so a 200 Hz reader skips 39 of every 40 samples."""
+    _, chip = make_adapter(monkeypatch, ramp(2000), who_am_i=who)
+    with open_imu("i2c:///dev/i2c-1?rate=200&dlpf=256") as imu:
+        assert imu.actual_rate == rate == chip.sample_rate()
+        got = [imu.read(1.0) for _ in range(5)]
+        assert all(s is not None for s in got)
+        assert imu.skipped == (0 if who == 0x68 else 4 * 39)
+    assert np.diff(sorted(set(chip.served))).tolist() == [1 if who == 0x68 else 40] * 4
+
+
+def test_reset_waits_the_start_up_time_on_the_injected_clock(monkeypatch, clock):
+    """DEVICE_RESET clears at once on this chip: the driver still waits the 100 ms that Linux's
+    inv_mpu6050 waits, and the gyro start-up after waking it; all on the injected clock."""
+    make_adapter(monkeypatch, [STILL], reset_reads=0)
+    t0 = clock()
+    with open_imu(f"i2c:///dev/i2c-1?{FAST}"):
+        assert mpu.RESET_WAIT_S in clock.slept and mpu.WAKE_SETTLE_S in clock.slept
+        assert clock() - t0 >= (mpu.RESET_WAIT_S + mpu.WAKE_SETTLE_S) * 1e9
+
+
+@pytest.mark.parametrize(
+    ("register", "name"),
+    [(0x1A, "CONFIG"), (0x19, "SMPLRT_DIV"), (0x1B, "GYRO_CONFIG"), (0x1D, "ACCEL_CONFIG2")],
+)
+def test_a_register_that_did_not_take_is_named(monkeypatch, register, name):
+    adapter, _ = make_adapter(monkeypatch, [STILL], who_am_i=0x71, frozen={register})
+    imu = open_imu("i2c:///dev/i2c-1?rate=200&gyro_range=1000&dlpf=42")
+    with pytest.raises(DeviceInitError, match=rf"register {name} \(0x{register:02x}\) reads"):
+        imu.open()
+    assert not imu.is_open and open_buses() == {} and adapter.open_fds == 0
+
+
+@pytest.mark.parametrize(("who", "power_on"), [(0x68, 0x40), (0x70, 0x01), (0x71, 0x01)])
+def test_fake_reset_values_per_chip(who, power_on):
+    chip = FakeMpu6050(who_am_i=who)
+    assert chip.regs[mpu.PWR_MGMT_1] == power_on
+    assert chip.sleeping == (who == 0x68)  # the 6050 wakes up asleep, the 6500 family awake
+
+
+def test_data_ready_sets_once_per_period_and_clears_on_read(monkeypatch, clock):
+    chip = FakeMpu6050(ramp(10), who_am_i=0x70, clock=clock)
+    chip.write(mpu.PWR_MGMT_1, [0x01])
+    chip.write(mpu.CONFIG, [1])
+    chip.write(mpu.SMPLRT_DIV, [9])  # 100 Hz
+    assert chip.read(mpu.INT_STATUS) == [1]
+    assert chip.read(mpu.INT_STATUS) == [0]  # cleared by the read
+    clock.advance(0.004)
+    assert chip.read(mpu.INT_STATUS) == [0]  # no new conversion yet
+    clock.advance(0.006)
+    assert chip.read(mpu.INT_STATUS) == [1]
+
+
+@pytest.mark.parametrize("drift", [0.02, 0.0, -0.02])
+def test_host_paced_polling_across_the_chip_clock_tolerance(monkeypatch, drift):
+    """The chip's oscillator 2 % slow or fast (the datasheets' tolerance over temperature):
+    the host, pacing 3 % fast on its own clock, sees repeats (DATA_RDY clear), counts them and
+    reads again; it returns every sample once, in order, none missed."""
+    _, chip = make_adapter(monkeypatch, ramp(300), drift=drift)
+    with open_imu("i2c:///dev/i2c-1?rate=100&dlpf=42&gyro_range=250") as imu:
+        got = [imu.read(1.0) for _ in range(200)]
+        steps = np.diff(chip.served)
+        assert imu.duplicates == int((steps == 0).sum()) > 0
+        assert imu.skipped == 0
+    assert [round(s.gyro[0] / 0.001) for s in got] == list(range(200))
+
+
+def test_a_stalled_reader_counts_what_it_missed(monkeypatch, clock):
+    _, chip = make_adapter(monkeypatch, ramp(300))
+    with open_imu("i2c:///dev/i2c-1?rate=100&dlpf=42&gyro_range=250") as imu:
+        for _ in range(10):
+            imu.read(1.0)
+        clock.advance(0.1)  # the host was busy for 100 ms: 10 conversions came and went
+        for _ in range(10):
+            imu.read(1.0)
+        gaps = int(np.maximum(np.diff(chip.served) - 1, 0).sum())
+        assert gaps >= 9 and imu.skipped == gaps and imu.overruns == 1
+
+
+def test_data_ready_mode_never_returns_a_repeat(monkeypatch):
+    _, chip = make_adapter(monkeypatch, ramp(300), drift=0.05)
+    with open_imu("i2c:///dev/i2c-1?rate=100&dlpf=42&data_ready=1") as imu:
+        for _ in range(100):
+            imu.read(1.0)
+        assert imu.duplicates == 0
+    assert (np.diff(chip.served) >= 1).all()
+
+
+def test_address_held_by_a_kernel_driver(monkeypatch):
+    chip = FakeMpu6050([STILL], clock=mpu.CLOCK)
+    FakeI2CAdapter("/dev/i2c-1", {0x68: chip}, claimed={0x68}).install(monkeypatch)
+    with pytest.raises(DeviceInitError) as info:
+        open_imu("i2c:///dev/i2c-1").open()
+    assert info.value.errno == errno.EBUSY
+    assert "0x68 on /dev/i2c-1" in str(info.value) and "kernel driver" in str(info.value)
+    assert open_buses() == {}
