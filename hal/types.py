@@ -25,7 +25,9 @@ class Frame:
     t_host_ns
         Host monotonic time of reception, ns.
     t_device_ns
-        Device time of exposure, ns, or None.
+        Device time of the frame, ns, or None: the middle of the exposure on DepthAI boards
+        (``CameraExposureOffset.MIDDLE``), the driver's buffer timestamp on V4L2 (start or end of
+        the frame, by driver), the recorded time for files and the simulator.
     """
 
     image: np.ndarray

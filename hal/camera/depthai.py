@@ -20,16 +20,24 @@ camera first (its pipeline then carries the IMU stream); ``depthai-imu:`` alone 
 pipeline, and a camera opened after it gets a clear :class:`DeviceInitError`.
 
 Errors: the SDK missing or older than v3 is :class:`DriverNotAvailableError` (raised by ``open``;
-``import hal`` never imports depthai); no board, or a refused output, is :class:`DeviceInitError`;
-an XLink error (``dai.XLinkError``, a ``RuntimeError``), a closed queue or a stopped pipeline while
-reading is :class:`DeviceIOError`. Automatic reconnection inside the SDK is switched off
-(``setMaxReconnectionAttempts(0)``): reconnecting is the supervisor's job, and a board lost in the
-middle of a frame must surface as an error, not as a silent pause.
+``import hal`` never imports depthai); no board, or a refused output, is :class:`DeviceInitError`
+(``dai.Device(info)`` for a board that went away meanwhile searches about 10 s, the SDK's
+DEFAULT_SEARCH_TIME, then raises ``RuntimeError``). While reading, a lost board shows as the SDK
+has it: its XLink thread fails, the pipeline stops (``isRunning()`` False) and the queues close,
+so ``get``/``tryGet``/``has`` raise ``MessageQueue.QueueException``, even with messages still
+buffered (an ``XLinkReadError`` never reaches the reader); that, a stopped pipeline or any
+``RuntimeError`` of the SDK is :class:`DeviceIOError`. Automatic reconnection inside the SDK is
+switched off (``setMaxReconnectionAttempts(0)``): reconnecting is the supervisor's job, and a
+board lost in the middle of a frame must surface as an error, not as a silent pause.
 
-Timestamps: ``t_device_ns`` is ``ImgFrame.getTimestampDevice()`` (the board's monotonic clock,
-microsecond resolution); ``t_host_ns`` is ``time.monotonic_ns()`` when the host took the frame.
-``seq`` is the board's sequence number relative to the first frame, so a gap shows a frame the
-non-blocking queue (``maxSize=4``) dropped; drops are counted in ``dropped``.
+Timestamps: ``t_device_ns`` is the *middle* of the exposure on the board's monotonic clock
+(``ImgFrame.getTimestampDevice(CameraExposureOffset.MIDDLE)``, microsecond resolution): the plain
+``getTimestampDevice()`` is the end of the exposure, an exposure (up to 33 ms indoors) later
+than the middle that motion estimation wants. ``t_host_ns`` is ``time.monotonic_ns()`` when the
+host took the frame. ``seq`` is the board's sequence number relative to the first frame, so a gap
+shows a frame the non-blocking queue (``maxSize=4``) dropped; drops are counted in ``dropped``.
+``delivered_fps`` is the rate frames really arrive at, from the board's timestamps over the
+first second.
 """
 
 from __future__ import annotations
@@ -51,6 +59,7 @@ from hal.camera._image import to_gray
 from hal.camera.base import Camera
 from hal.device import deadline, remaining
 from hal.errors import DeviceInitError, DeviceIOError, DriverNotAvailableError
+from hal.rate import RateMeter
 from hal.types import Frame
 from hal.uri import DeviceUri, parse_bool
 
@@ -345,7 +354,16 @@ class DepthAISession:
                 if left is not None and remaining(until) <= 0:
                     return None
         except errors as exc:
-            raise DeviceIOError(f"{uri}: DepthAI device {self.device_id}: {exc}") from exc
+            running = _safe_running(self.pipeline)
+            why = "" if running else " (pipeline stopped: device lost?)"
+            raise DeviceIOError(f"{uri}: DepthAI device {self.device_id}: {exc}{why}") from exc
+
+
+def _safe_running(pipeline: Any) -> bool:
+    try:
+        return bool(pipeline.isRunning())
+    except Exception:  # a pipeline that cannot even say is not running
+        return False
 
 
 # ---------------------------------------------------------------------------------- the camera
@@ -377,6 +395,8 @@ class DepthAICamera(Camera):
     dropped
         Frames the board sent that the host queue dropped before ``read`` took them (from
         sequence-number gaps).
+    delivered_fps
+        Frames per second really delivered (board timestamps, first second), None before two.
 
     Raises
     ------
@@ -419,6 +439,11 @@ class DepthAICamera(Camera):
         self._first_seq: int | None = None
         self._last_seq: int | None = None
         self.dropped = 0
+        self._meter = RateMeter(1.0)
+
+    @property
+    def delivered_fps(self) -> float | None:
+        return self._meter.rate
 
     def _streams(self, dai: ModuleType) -> Callable[[Any], list[StreamSpec]]:
         socket = board_socket(dai, self.socket_name, self.uri)
@@ -442,6 +467,7 @@ class DepthAICamera(Camera):
         )
         self._first_seq = self._last_seq = None
         self.dropped = 0
+        self._meter.reset()
 
     def _close(self) -> None:
         session, self._session, self._queue = self._session, None, None
@@ -461,7 +487,7 @@ class DepthAICamera(Camera):
             else:
                 image = msg.getCvFrame()
             gray = to_gray(image, self.uri)
-            t_device_ns = timedelta_ns(msg.getTimestampDevice())
+            t_device_ns = timedelta_ns(msg.getTimestampDevice(dai.CameraExposureOffset.MIDDLE))
             board_seq = int(msg.getSequenceNum())
         except sdk_errors(session.dai) as exc:
             raise DeviceIOError(f"{self.uri}: bad frame from {session.device_id}: {exc}") from exc
@@ -472,4 +498,5 @@ class DepthAICamera(Camera):
         elif board_seq > self._last_seq + 1:
             self.dropped += board_seq - self._last_seq - 1
         self._last_seq = board_seq
+        self._meter.add(t_device_ns)
         return Frame(gray, board_seq - self._first_seq, t_host_ns, t_device_ns)

@@ -61,6 +61,7 @@ from hal.camera._image import to_gray
 from hal.camera.base import Camera
 from hal.device import deadline, remaining
 from hal.errors import DeviceInitError, DeviceIOError
+from hal.rate import RateMeter
 from hal.types import Frame
 from hal.uri import DeviceUri
 
@@ -165,7 +166,8 @@ class V4L2Camera(Camera):
         if not 1 <= self.buffers <= 10:  # OpenCV's MAX_V4L_BUFFERS is 10
             raise ValueError(f"device URI {uri.text!r}: buffers must be 1 to 10")
         self._asked = (self.width, self.height, self.fps)
-        self._stamps: list[int] = []
+        self._meter = RateMeter(DELIVERED_WINDOW_S)
+        self._warned = False
         self._factory = capture_factory
         self.dropped = 0
         self._cond = threading.Condition()
@@ -198,7 +200,8 @@ class V4L2Camera(Camera):
             cap.release()
             raise
         self.dropped = 0
-        self._stamps = []
+        self._meter.reset()
+        self._warned = False
         self._slot = None
         self._error = None
         # a fresh event per reader: a reader left blocked in the driver by an earlier close()
@@ -256,19 +259,14 @@ class V4L2Camera(Camera):
     @property
     def delivered_fps(self) -> float | None:
         """Frames per second delivered, from the timestamps of the first second (see class)."""
-        stamps = self._stamps
-        if len(stamps) < 2 or stamps[-1] <= stamps[0]:
-            return None
-        return (len(stamps) - 1) * 1e9 / (stamps[-1] - stamps[0])
+        return self._meter.rate
 
     def _note_stamp(self, t_ns: int) -> None:
-        """Keep the timestamps of the first second; at its end, say if the rate is low."""
-        stamps = self._stamps
-        if stamps and t_ns - stamps[0] > DELIVERED_WINDOW_S * 1e9:
-            return
-        stamps.append(t_ns)
-        if len(stamps) >= 3 and t_ns - stamps[0] >= 0.999 * DELIVERED_WINDOW_S * 1e9:
-            got = self.delivered_fps
+        """Measure the delivered rate; at the end of the first second, say if it is low."""
+        self._meter.add(t_ns)
+        if self._meter.complete and not self._warned:
+            self._warned = True
+            got = self._meter.rate
             if self.fps and got is not None and got < DELIVERED_WARN * self.fps:
                 log.warning(
                     "%s: delivers %.1f fps of the mode's %g (buffers=%d; more buffers, a "

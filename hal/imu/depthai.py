@@ -5,8 +5,13 @@ URI format::
     depthai-imu:[//DEVICE_ID]?rate=200
 
 - ``DEVICE_ID``: the board's id as for ``depthai:`` (first available board without it).
-- ``rate``: report rate of the accelerometer and the gyroscope, Hz (default 200; the BMI270
-  accepts 25, 50, 100, 200, 400...; a rate the board refuses is a :class:`DeviceInitError`).
+- ``rate``: report rate asked of the accelerometer and the gyroscope, Hz (an integer, as
+  ``enableIMUSensor(sensors, reportRate: int)`` takes; default 200). The chip rounds it, never
+  refuses it (Luxonis IMU docs): the BMI270 rounds down to 25/50/100/200/250 Hz (above 250 it
+  runs at 250); the BNO08x rounds up, accelerometer to 15/31/62/125/250/500 Hz, gyroscope to
+  25/33/50/100/200/400 Hz, and its calibrated gyroscope is capped at 100 Hz. The SDK does not
+  say what it chose: ``rate_hz`` and ``accel_rate_hz`` are measured from the reports' device
+  timestamps over the first second (``omnihelm probe --json`` reports them).
 
 Units and frame: DepthAI already reports SI units, accelerometer in m/s^2 with gravity included
 and gyroscope in rad/s, so values pass through unscaled. The streams used are
@@ -15,10 +20,20 @@ board, with the board's stored calibration); an SDK without them falls back to t
 streams (the sensor chip's own axes). Samples are in that board IMU frame, not yet the helmet's
 FLU frame: the board-in-helmet rotation belongs to the calibration, like ``R_bc``.
 
+Pairing: each ``IMUPacket`` carries the newest report of each sensor, with its own sequence
+number and timestamp; at different rates (the BNO08x: 250 Hz accelerometer, 100 Hz calibrated
+gyroscope for ``rate=200``) a packet repeats the slower sensor's last report. Samples are
+therefore made by time, not by packet: one per new gyroscope report (sequence numbers drop the
+repeats), with the accelerometer linearly interpolated at its timestamp between the reports
+before and after it (a gyroscope report waits for the next accelerometer report, at most one
+accelerometer period). ``dropped`` counts gyroscope reports missing from the sequence numbers
+(a full host queue drops whole messages silently), ``accel_dropped`` the same for the
+accelerometer.
+
 Timestamps: ``t_device_ns`` is the gyroscope report's ``getTimestampDevice()`` (board clock, the
 same clock as ``depthai:`` frames). The board sends packets in batches; every packet of a batch
-reaches the host at once, so ``t_host_ns`` of each packet is the batch's reception time minus
-how much earlier (device clock) the packet was taken than the batch's last packet. This keeps
+reaches the host at once, so ``t_host_ns`` of each sample is the batch's reception time minus
+how much earlier (device clock) it was taken than the batch's last gyroscope report. This keeps
 host times ordered and spaced like the samples instead of bunched.
 
 The board is shared with a ``depthai:`` camera of the same process through
@@ -44,6 +59,7 @@ from hal.camera.depthai import (
 from hal.device import deadline, remaining
 from hal.errors import DeviceIOError, DriverNotAvailableError
 from hal.imu.base import Imu
+from hal.rate import RateMeter
 from hal.types import ImuSample
 from hal.uri import DeviceUri
 
@@ -83,7 +99,8 @@ def imu_stream(dai: ModuleType, rate: int) -> StreamSpec:
 
     def build(dai: ModuleType, pipeline: Any) -> Any:
         imu = pipeline.create(dai.node.IMU)
-        imu.enableIMUSensor([getattr(dai.IMUSensor, accel), getattr(dai.IMUSensor, gyro)], rate)
+        sensors = [getattr(dai.IMUSensor, accel), getattr(dai.IMUSensor, gyro)]
+        imu.enableIMUSensor(sensors, int(rate))  # reportRate: int (a float is a TypeError)
         imu.setBatchReportThreshold(1)
         imu.setMaxBatchReports(MAX_BATCH_REPORTS)
         return imu.out
@@ -100,6 +117,13 @@ class DepthAIImu(Imu):
         The parsed ``depthai-imu:`` URI.
     dai_module
         The depthai module to use (tests pass a fake); default: import ``depthai`` at ``open``.
+
+    Attributes
+    ----------
+    rate_hz, accel_rate_hz
+        Gyroscope / accelerometer reports per second, measured (None before two reports).
+    dropped, accel_dropped
+        Gyroscope / accelerometer reports missing from the sequence numbers.
 
     Raises
     ------
@@ -123,6 +147,23 @@ class DepthAIImu(Imu):
         self._session: DepthAISession | None = None
         self._queue: Any = None
         self._pending: deque[ImuSample] = deque()
+        self._reset_pairing()
+
+    def _reset_pairing(self) -> None:
+        self._gyro_meter, self._accel_meter = RateMeter(1.0), RateMeter(1.0)
+        self._last_seq: dict[str, int] = {}
+        self._accel: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=8)
+        self._gyro_wait: deque[tuple[int, tuple[float, float, float]]] = deque()
+        self.dropped = 0
+        self.accel_dropped = 0
+
+    @property
+    def rate_hz(self) -> float | None:
+        return self._gyro_meter.rate
+
+    @property
+    def accel_rate_hz(self) -> float | None:
+        return self._accel_meter.rate
 
     def _open(self) -> None:
         dai = import_depthai(self._dai_module)
@@ -135,6 +176,7 @@ class DepthAIImu(Imu):
             dai, self.device_id, "imu", streams, self.uri
         )
         self._pending.clear()
+        self._reset_pairing()
 
     def _close(self) -> None:
         session, self._session, self._queue = self._session, None, None
@@ -153,25 +195,60 @@ class DepthAIImu(Imu):
                 return None
         return self._pending.popleft()
 
+    def _new(self, kind: str, report: Any) -> bool:
+        """True for a report not seen before (its sequence number moved); counts gaps."""
+        seq = int(report.getSequenceNum())
+        last = self._last_seq.get(kind)
+        if last is not None and seq <= last:
+            return False  # the packet repeats this sensor's last report
+        if last is not None and seq > last + 1:
+            if kind == "gyro":
+                self.dropped += seq - last - 1
+            else:
+                self.accel_dropped += seq - last - 1
+        self._last_seq[kind] = seq
+        return True
+
+    def _accel_at(self, t: int) -> tuple[float, float, float] | None:
+        """The accelerometer linearly interpolated at ``t``; None until a report at/after it."""
+        later = [(ta, a) for ta, a in self._accel if ta >= t]
+        if not later:
+            return None
+        t1, a1 = later[0]
+        earlier = [(ta, a) for ta, a in self._accel if ta < t]
+        if not earlier or t1 == t:
+            return a1
+        t0, a0 = earlier[-1]
+        w = (t - t0) / (t1 - t0)
+        return tuple(x0 + w * (x1 - x0) for x0, x1 in zip(a0, a1, strict=True))
+
     def _samples(self, msg: Any, t_recv_ns: int) -> list[ImuSample]:
-        """All packets of one ``IMUData`` batch as samples, oldest first."""
+        """The samples one ``IMUData`` batch completes, oldest first (see the module doc)."""
+        paired: list[tuple[tuple, tuple, int]] = []
         try:
-            raw = []
             for packet in msg.packets:
                 a, g = packet.acceleroMeter, packet.gyroscope
-                raw.append(
-                    (
-                        (float(g.x), float(g.y), float(g.z)),
-                        (float(a.x), float(a.y), float(a.z)),
-                        timedelta_ns(g.getTimestampDevice()),
-                    )
-                )
+                if self._new("accel", a):
+                    t_a = timedelta_ns(a.getTimestampDevice())
+                    self._accel.append((t_a, (float(a.x), float(a.y), float(a.z))))
+                    self._accel_meter.add(t_a)
+                if self._new("gyro", g):
+                    t_g = timedelta_ns(g.getTimestampDevice())
+                    self._gyro_wait.append((t_g, (float(g.x), float(g.y), float(g.z))))
+                    self._gyro_meter.add(t_g)
+                while self._gyro_wait:  # pair what the accelerometer now brackets
+                    t_g, gyro = self._gyro_wait[0]
+                    accel = self._accel_at(t_g)
+                    if accel is None:
+                        break
+                    self._gyro_wait.popleft()
+                    paired.append((gyro, accel, t_g))
         except sdk_errors(self._session.dai) as exc:
             raise DeviceIOError(f"{self.uri}: bad IMU message: {exc}") from exc
-        if not raw:
+        if not paired:
             return []
-        t_last = max(t for _, _, t in raw)
+        t_last = max(t for _, _, t in paired)
         return [
             ImuSample(gyro, accel, t_recv_ns - (t_last - t_dev), t_dev)
-            for gyro, accel, t_dev in raw
+            for gyro, accel, t_dev in paired
         ]

@@ -14,10 +14,29 @@ getTimestampDevice/getTimestamp/getSequenceNum``, ``IMUData.packets`` of ``accel
 ``XLinkError`` / ``XLinkReadError`` (``RuntimeError`` subclasses) and
 ``MessageQueue.QueueException``.
 
+Behaviour as the SDK has it (depthai 3.12, checked against the installed package and its docs):
+
+- A link failure (the USB cable pulled) happens in the SDK's own XLink thread: the pipeline stops
+  (``isRunning()`` False) and its queues close; our ``get``/``tryGet``/``has`` then raise
+  ``MessageQueue.QueueException`` ("MessageQueue was closed"), even with messages still
+  buffered. An ``XLinkReadError`` never reaches the reader.
+- ``enableIMUSensor(sensors, reportRate: int)``: a float rate is a ``TypeError`` (pybind11). The
+  chip rounds the rate, never refuses it (Luxonis IMU docs): the BMI270 rounds down to
+  25/50/100/200/250 Hz (above 250 it gives 250); the BNO08x rounds up, accelerometer to
+  15/31/62/125/250/500 Hz, gyroscope to 25/33/50/100/200/400 Hz, and its calibrated gyroscope
+  is capped at 100 Hz. Each packet carries the newest report of every enabled sensor, each
+  report with its own sequence number and timestamp: at different rates, a packet repeats the
+  slower sensor's last report.
+- ``ImgFrame.getTimestampDevice()`` is the end of the exposure; ``getTimestampDevice(offset)``
+  with ``CameraExposureOffset.START/MIDDLE/END`` moves it by ``getExposureTime()``.
+- ``Device(info)`` for a board that is not there searches for ``search_time_s`` (about 10 s:
+  the SDK's DEFAULT_SEARCH_TIME) and raises ``RuntimeError``; the fake adds the time to
+  ``searched_s`` instead of sleeping.
+
 Each board is scripted by a :class:`Board`: its sensor, its IMU, how many messages it sends before
-its link fails (an XLink read error, as when the USB cable is pulled), or before its pipeline
-stops without an error. Messages become available at their real pace (1/fps, batches at
-1/rate * packets), so timeouts and drops behave as with a board.
+its link fails, or before its pipeline stops without an error. Messages become available at
+their real pace (1/fps, batches at 1/rate * packets), so timeouts and drops behave as with a
+board.
 """
 
 from __future__ import annotations
@@ -35,6 +54,9 @@ import numpy as np
 
 VERSION = "3.12.0"
 
+#: how long ``Device(info)`` searches for a board that is not there (the SDK: about 10 s)
+SEARCH_TIME_S = 10.0
+
 
 @dataclass
 class Board:
@@ -49,11 +71,11 @@ class Board:
     sensor_size, max_fps
         Largest output (width, height) px and rate the camera accepts.
     imu
-        ``getConnectedIMU()`` answer; "NONE" for a board without IMU.
-    imu_rates
-        Rates (Hz) the IMU accepts.
+        ``getConnectedIMU()`` answer: "BMI270", "BNO086" (a BNO08x), or "NONE" (no IMU).
+    exposure_s
+        Exposure time of every frame (``getExposureTime()``).
     frames_before_error, imu_batches_before_error
-        Messages sent before the link fails with ``XLinkReadError``; None = never.
+        Messages sent before the link fails (the queues close); None = never.
     frames_before_stop
         Frames sent before the pipeline stops without an exception; None = never.
     packets_per_batch
@@ -71,7 +93,7 @@ class Board:
     sensor_size: tuple[int, int] = (1920, 1080)
     max_fps: float = 60.0
     imu: str = "BMI270"
-    imu_rates: tuple[int, ...] = (25, 50, 100, 200, 400)
+    exposure_s: float = 0.008
     frames_before_error: int | None = None
     imu_batches_before_error: int | None = None
     frames_before_stop: int | None = None
@@ -79,12 +101,31 @@ class Board:
     empty_batches: int = 0
     clock0_s: float = 1234.5
     seq0: int = 1000
+    vanishes: bool = False  # listed as available, gone when booted (taken meanwhile)
     # what the backend did, for assertions
     booted: bool = False
     closed: int = 0
     max_reconnection_attempts: int | None = None
     requests: list = field(default_factory=list)
     imu_config: dict = field(default_factory=dict)
+
+
+#: rates (Hz) each IMU chip runs a sensor at, and how it rounds a request (Luxonis IMU docs)
+BMI270_RATES = (25, 50, 100, 200, 250)
+BNO_ACCEL_RATES = (15, 31, 62, 125, 250, 500)
+BNO_GYRO_RATES = (25, 33, 50, 100, 200, 400)
+BNO_CALIBRATED_GYRO_MAX = 100
+
+
+def chip_rate(imu: str, sensor: str, asked: int) -> int:
+    """The rate ``imu`` runs ``sensor`` (an IMUSensor name) at when ``asked`` Hz is requested."""
+    if imu.upper().startswith("BMI270"):
+        return max([r for r in BMI270_RATES if r <= asked] or [BMI270_RATES[0]])
+    rates = BNO_ACCEL_RATES if sensor.startswith("ACCELEROMETER") else BNO_GYRO_RATES
+    rate = min([r for r in rates if r >= asked] or [rates[-1]])
+    if sensor == "GYROSCOPE_CALIBRATED":
+        rate = min(rate, BNO_CALIBRATED_GYRO_MAX)
+    return rate
 
 
 def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.ModuleType:
@@ -119,14 +160,20 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
         names += ["ACCELEROMETER_CALIBRATED", "GYROSCOPE_CALIBRATED"]
     IMUSensor = enum.Enum("IMUSensor", names)
 
+    class CameraExposureOffset(enum.Enum):
+        START = 0
+        MIDDLE = 1
+        END = 2
+
     class ImgFrame:
         class Type(enum.Enum):
             GRAY8 = 1
             RAW8 = 2
             NV12 = 3
 
-        def __init__(self, y, img_type, seq, t_device_s):
+        def __init__(self, y, img_type, seq, t_device_s, exposure_s=0.0):
             self._y, self._type, self._seq, self._t = y, img_type, seq, t_device_s
+            self._exp = exposure_s
 
         def getType(self):  # noqa: N802 (the SDK's names)
             return self._type
@@ -149,30 +196,51 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
                 return cv2.cvtColor(self._nv12(), cv2.COLOR_YUV2BGR_NV12)
             return self._y.copy()
 
-        def getTimestampDevice(self):  # noqa: N802
-            return _dt.timedelta(seconds=self._t)
+        def _at(self, offset):
+            back = {
+                None: 0.0,
+                CameraExposureOffset.END: 0.0,
+                CameraExposureOffset.MIDDLE: self._exp / 2,
+                CameraExposureOffset.START: self._exp,
+            }
+            if offset not in back:
+                raise TypeError(
+                    f"getTimestampDevice(): incompatible function arguments: {offset!r}"
+                )
+            return back[offset]
 
-        def getTimestamp(self):  # noqa: N802
-            return _dt.timedelta(seconds=self._t + 10.0)
+        def getTimestampDevice(self, offset=None):  # noqa: N802
+            # the SDK: the end of the exposure, or the given offset of it
+            return _dt.timedelta(seconds=self._t - self._at(offset))
+
+        def getTimestamp(self, offset=None):  # noqa: N802
+            return _dt.timedelta(seconds=self._t + 10.0 - self._at(offset))
+
+        def getExposureTime(self):  # noqa: N802
+            return _dt.timedelta(seconds=self._exp)
 
         def getSequenceNum(self):  # noqa: N802
             return self._seq
 
     class IMUReport:
-        def __init__(self, xyz, t_device_s):
+        def __init__(self, xyz, t_device_s, seq=0):
             self.x, self.y, self.z = xyz
             self._t = t_device_s
+            self.sequence = seq
 
         def getTimestampDevice(self):  # noqa: N802
             return _dt.timedelta(seconds=self._t)
+
+        def getSequenceNum(self):  # noqa: N802
+            return self.sequence
 
     class IMUPacket:
         acceleroMeter = None  # noqa: N815 (the SDK's names, set per packet)
         gyroscope = None
 
-        def __init__(self, accel, gyro, t_device_s):
-            self.acceleroMeter = IMUReport(accel, t_device_s)  # noqa: N815 (the SDK's name)
-            self.gyroscope = IMUReport(gyro, t_device_s)
+        def __init__(self, accel, gyro):
+            self.acceleroMeter = accel  # noqa: N815 (the SDK's name)
+            self.gyroscope = gyro
 
     class IMUData:
         packets: list = []  # set per message
@@ -206,6 +274,7 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
                     return due
                 self._next = None
                 if isinstance(item, BaseException):
+                    # the SDK's XLink thread fails: the pipeline stops and closes its queues
                     self._error = item
                     self._pipeline._failed = True
                     return None
@@ -216,9 +285,8 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             return None
 
         def _raise_if_done(self):
-            if not self._buf and self._error is not None:
-                raise self._error
-            if not self._buf and self._pipeline._closed:
+            # closed (by stop() or by a link failure): raises even with messages buffered
+            if self._error is not None or self._pipeline._closed:
                 raise MessageQueue.QueueException("MessageQueue was closed")
 
         def tryGet(self):  # noqa: N802
@@ -228,6 +296,7 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
 
         def has(self):
             self._pull()
+            self._raise_if_done()
             return bool(self._buf)
 
         def get(self, timeout=None):
@@ -302,7 +371,8 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
                     )
                     return
                 image = np.ascontiguousarray(np.roll(base, i, axis=1))
-                yield due, ImgFrame(image, out.type, board.seq0 + i, board.clock0_s + i / fps)
+                t_end = board.clock0_s + i / fps  # the device stamps the end of the exposure
+                yield due, ImgFrame(image, out.type, board.seq0 + i, t_end, board.exposure_s)
                 i += 1
 
     class IMU:
@@ -315,10 +385,12 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             self.max_batch = None
 
         def enableIMUSensor(self, sensors, reportRate):  # noqa: N802
-            if not all(isinstance(s, IMUSensor) for s in sensors):
+            if not all(isinstance(s, IMUSensor) for s in sensors) or not isinstance(
+                reportRate, int
+            ):
                 raise TypeError("enableIMUSensor(): incompatible function arguments")
             self.sensors = list(sensors)
-            self.rate = int(reportRate)
+            self.rate = reportRate
 
         def setBatchReportThreshold(self, n):  # noqa: N802
             self.threshold = int(n)
@@ -327,25 +399,58 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             self.max_batch = int(n)
 
         def _start(self, board, t0):
+            names = [s.name for s in self.sensors]
             board.imu_config.update(
-                sensors=[s.name for s in self.sensors],
-                rate=self.rate,
-                threshold=self.threshold,
-                max_batch=self.max_batch,
+                sensors=names, rate=self.rate, threshold=self.threshold, max_batch=self.max_batch
             )
             if board.imu.upper() == "NONE":
                 raise RuntimeError("IMU node: the device has no IMU")
-            if self.rate not in board.imu_rates:
-                raise RuntimeError(f"IMU: unsupported report rate {self.rate} Hz")
+            # the chip rounds the rate (never refuses it), per sensor
+            board.imu_config["rates"] = {n: chip_rate(board.imu, n, self.rate) for n in names}
             if self.out.queue is not None:
                 self.out.queue._source = self._batches(board, t0)
 
         def _batches(self, board, t0):
-            dt = 1.0 / self.rate
+            rates = board.imu_config["rates"]
+            accel_rate = next(r for n, r in rates.items() if n.startswith("ACCEL"))
+            gyro_rate = next(r for n, r in rates.items() if n.startswith("GYRO"))
+
+            # every report of either sensor, in time order: (t, kind, k)
+            def reports():
+                ka = kg = 0
+                while True:
+                    ta, tg = ka / accel_rate, kg / gyro_rate
+                    if abs(ta - tg) < 1e-9:
+                        yield ta, "both", (ka, kg)
+                        ka, kg = ka + 1, kg + 1
+                    elif ta < tg:
+                        yield ta, "accel", (ka, None)
+                        ka += 1
+                    else:
+                        yield tg, "gyro", (None, kg)
+                        kg += 1
+
+            def accel_report(k):
+                return IMUReport((0.01 * k, -0.02, 9.81), board.clock0_s + k / accel_rate, k)
+
+            def gyro_report(k):
+                return IMUReport((0.001 * k, 0.002, -0.003), board.clock0_s + k / gyro_rate, k)
+
             n = board.packets_per_batch
+            stream = reports()
+            last_a = last_g = None
             k = 0
             while True:
-                due = t0 + (k + 1) * n * dt
+                packets, t_batch = [], k * n / max(accel_rate, gyro_rate)
+                for _ in range(n if k >= board.empty_batches else 0):
+                    t, _kind, (ka, kg) = next(stream)
+                    t_batch = t
+                    if ka is not None:
+                        last_a = accel_report(ka)
+                    if kg is not None:
+                        last_g = gyro_report(kg)
+                    packets.append(IMUPacket(last_a or accel_report(0), last_g or gyro_report(0)))
+                due = t0 + t_batch + 1.0 / max(accel_rate, gyro_rate)
                 if (
                     board.imu_batches_before_error is not None
                     and k >= board.imu_batches_before_error
@@ -357,12 +462,6 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
                         ),
                     )
                     return
-                packets = []
-                for j in range(n if k >= board.empty_batches else 0):
-                    i = k * n + j
-                    accel = (0.01 * i, -0.02, 9.81)
-                    gyro = (0.001 * i, 0.002, -0.003)
-                    packets.append(IMUPacket(accel, gyro, board.clock0_s + i * dt))
                 yield due, IMUData(packets)
                 k += 1
 
@@ -410,10 +509,12 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             if isinstance(info, str):
                 info = DeviceInfo(info)
             with Device._lock:
-                candidates = [b for b in boards if not b.booted]
+                candidates = [b for b in boards if not b.booted and not b.vanishes]
                 if info is not None and info.getDeviceId():
                     candidates = [b for b in candidates if b.device_id == info.getDeviceId()]
                 if not candidates:
+                    # the SDK searches for DEFAULT_SEARCH_TIME first; the fake only counts it
+                    dai.searched_s += SEARCH_TIME_S
                     raise RuntimeError("No available devices")
                 self._board = candidates[0]
                 self._board.booted = True
@@ -441,6 +542,9 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
         def isClosed(self):  # noqa: N802
             return self._closed
 
+    dai.searched_s = 0.0  # for the tests, not part of depthai
+    dai.CameraExposureOffset = CameraExposureOffset
+    dai.IMUReport = IMUReport
     dai.XLinkError = XLinkError
     dai.XLinkReadError = XLinkReadError
     dai.CameraBoardSocket = CameraBoardSocket

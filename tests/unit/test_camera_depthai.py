@@ -39,24 +39,29 @@ def _install(monkeypatch, *boards, **kw):
     return dai
 
 
-def test_frames_with_device_timestamps_then_xlink_error(monkeypatch, scene):
-    board = Board(MXID, scene=scene, frames_before_error=5)
+def test_frames_with_mid_exposure_timestamps_then_a_lost_board(monkeypatch, scene):
+    """The link fails in the SDK's thread: the reader sees a closed queue (QueueException) and
+    a stopped pipeline, never the XLink error; frames still buffered are lost, as with the SDK.
+    Timestamps are the middle of the exposure: the board's end-of-exposure stamp minus half of
+    the 8 ms exposure."""
+    board = Board(MXID, scene=scene, frames_before_error=5, exposure_s=0.008)
     _install(monkeypatch, board)
     cam = open_camera(f"depthai://{MXID}?width=320&height=180&fps=50")
     frames = []
     with cam:
         assert board.requests == [("CAM_A", (320, 180), "GRAY8", 50.0)]
         assert board.max_reconnection_attempts == 0  # reconnecting is the supervisor's job
-        with pytest.raises(DeviceIOError, match=r"X_LINK_ERROR"):
+        with pytest.raises(DeviceIOError, match=r"MessageQueue was closed.*device lost"):
             for _ in range(10):
                 frames.append(cam.read(timeout=1.0))
     assert board.closed == 1 and not board.booted
-    assert [f.seq for f in frames] == [0, 1, 2, 3, 4]
+    assert 1 <= len(frames) <= 5
     expected0 = cv2.resize(scene, (320, 180), interpolation=cv2.INTER_AREA)
-    for i, frame in enumerate(frames):
+    for frame in frames:
+        i = frame.seq
         assert frame.image.dtype == np.uint8 and frame.image.flags.c_contiguous
         np.testing.assert_array_equal(frame.image, np.roll(expected0, i, axis=1))
-        assert frame.t_device_ns == round((1234.5 + i / 50) * 1e6) * 1000
+        assert frame.t_device_ns == round((1234.5 + i / 50 - 0.004) * 1e6) * 1000
     host = [f.t_host_ns for f in frames]
     assert host == sorted(host) and host[-1] <= time.monotonic_ns()
 
@@ -163,7 +168,7 @@ def test_unknown_socket(monkeypatch):
 
 
 # ------------------------------------------------------------------------------------ the IMU
-def test_imu_samples_in_si_units_with_spread_host_times_then_xlink_error(monkeypatch):
+def test_imu_samples_in_si_units_with_spread_host_times_then_a_lost_board(monkeypatch):
     board = Board(MXID, imu_batches_before_error=2, packets_per_batch=4)
     _install(monkeypatch, board)
     samples = []
@@ -173,11 +178,12 @@ def test_imu_samples_in_si_units_with_spread_host_times_then_xlink_error(monkeyp
             "rate": 200,
             "threshold": 1,
             "max_batch": 10,
+            "rates": {"ACCELEROMETER_CALIBRATED": 200, "GYROSCOPE_CALIBRATED": 200},
         }
-        with pytest.raises(DeviceIOError, match=r"X_LINK_ERROR"):
+        with pytest.raises(DeviceIOError, match=r"MessageQueue was closed.*device lost"):
             for _ in range(20):
                 samples.append(imu.read(timeout=1.0))
-    assert len(samples) == 8 and board.closed == 1
+    assert len(samples) in (4, 8) and board.closed == 1
     for i, s in enumerate(samples):
         assert s.accel == pytest.approx((0.01 * i, -0.02, 9.81))  # m/s^2, gravity on +z
         assert s.gyro == pytest.approx((0.001 * i, 0.002, -0.003))  # rad/s
@@ -193,8 +199,9 @@ def test_imu_batch_without_packets_is_no_timeout(monkeypatch):
     with open_imu("depthai-imu:?rate=200") as imu:
         sample = imu.read(1.0)
         assert sample is not None
-        assert sample.t_device_ns == round((1234.5 + 8 / 200) * 1e6) * 1000  # the 3rd batch
+        assert sample.t_device_ns == round(1234.5 * 1e6) * 1000  # the first report, 3rd message
         assert imu.read(0) is not None  # the rest of that batch, at once
+        assert imu.dropped == 0  # empty messages skip no sequence number
 
 
 def test_imu_falls_back_to_raw_streams_on_an_older_sdk(monkeypatch):
@@ -205,12 +212,68 @@ def test_imu_falls_back_to_raw_streams_on_an_older_sdk(monkeypatch):
     assert board.imu_config["sensors"] == ["ACCELEROMETER_RAW", "GYROSCOPE_RAW"]
 
 
-def test_imu_rate_refused(monkeypatch):
-    board = Board(MXID)
+def _read_for(imu, seconds):
+    out, t_end = [], time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        s = imu.read(timeout=0.5)
+        if s is not None:
+            out.append(s)
+    return out
+
+
+def test_bmi270_rounds_the_rate_down_and_the_backend_reads_it_back(monkeypatch):
+    """rate=333 is not refused: the BMI270 runs at 250 Hz, and the timestamps say so."""
+    board = Board(MXID, imu="BMI270", packets_per_batch=5)
     _install(monkeypatch, board)
-    with pytest.raises(DeviceInitError, match=r"unsupported report rate 333"):
-        open_imu("depthai-imu:?rate=333").open()
-    assert not board.booted
+    with open_imu("depthai-imu:?rate=333") as imu:
+        samples = _read_for(imu, 0.3)
+        assert imu.rate_hz == pytest.approx(250.0, rel=1e-6)
+        assert imu.accel_rate_hz == pytest.approx(250.0, rel=1e-6)
+    steps = np.diff([s.t_device_ns for s in samples])
+    assert set(steps) == {4_000_000}
+
+
+def test_bno08x_rates_differ_and_samples_are_paired_by_time(monkeypatch):
+    """rate=200 on a BNO08x: accelerometer rounded up to 250 Hz, calibrated gyroscope capped at
+    100 Hz. One sample per new gyroscope report (no repeats from the packets), with the
+    accelerometer interpolated at its time."""
+    board = Board(MXID, imu="BNO086", packets_per_batch=5)
+    _install(monkeypatch, board)
+    with open_imu("depthai-imu:?rate=200") as imu:
+        samples = _read_for(imu, 0.4)
+        assert imu.rate_hz == pytest.approx(100.0, rel=1e-6)
+        assert imu.accel_rate_hz == pytest.approx(250.0, rel=1e-6)
+        assert imu.dropped == 0
+    assert board.imu_config["rates"] == {
+        "ACCELEROMETER_CALIBRATED": 250,
+        "GYROSCOPE_CALIBRATED": 100,
+    }
+    assert len(samples) >= 10
+    for s in samples:
+        k = round((s.t_device_ns / 1e9 - 1234.5) * 100)  # the gyroscope report number
+        assert s.gyro == pytest.approx((0.001 * k, 0.002, -0.003))
+        # the fake's accelerometer x is 0.01 per report at 250 Hz: linear in time
+        assert s.accel[0] == pytest.approx(0.01 * 250 * k / 100, abs=1e-9)
+    assert np.all(np.diff([s.t_device_ns for s in samples]) == 10_000_000)
+
+
+def test_imu_drops_are_counted_from_sequence_numbers(monkeypatch):
+    _install(monkeypatch, Board(MXID, packets_per_batch=4))
+    with open_imu("depthai-imu:?rate=200") as imu:
+        first = [imu.read(1.0) for _ in range(4)]
+        time.sleep(0.3)  # ~15 batches arrive; the 4-deep host queue keeps the newest 4
+        later = [imu.read(1.0) for _ in range(20)]
+        assert all(s is not None for s in first + later)
+        stamps = [s.t_device_ns for s in first + later]
+        missing = int(sum(round(d / 5_000_000) - 1 for d in np.diff(stamps)))
+        assert missing > 0 and imu.dropped == missing
+
+
+def test_board_gone_between_listing_and_booting(monkeypatch):
+    dai = _install(monkeypatch, Board(MXID, vanishes=True))
+    with pytest.raises(DeviceInitError, match=rf"cannot boot DepthAI device {MXID}"):
+        open_camera("depthai:").open()
+    assert dai.searched_s == pytest.approx(10.0)  # the SDK searches ~10 s before it gives up
 
 
 def test_camera_and_imu_share_one_board(monkeypatch, scene):
@@ -271,6 +334,10 @@ USED_API = [
     ("ImgFrame", "getCvFrame"),
     ("ImgFrame", "getTimestampDevice"),
     ("ImgFrame", "getSequenceNum"),
+    ("ImgFrame", "getExposureTime"),
+    ("CameraExposureOffset", "MIDDLE"),
+    ("MessageQueue", "has"),
+    ("IMUReport", "getSequenceNum"),
     ("ImgFrame.Type", "GRAY8"),
     ("ImgFrame.Type", "RAW8"),
     ("ImgFrame.Type", "NV12"),
@@ -336,3 +403,34 @@ def test_real_sdk_signatures_and_behaviour_the_backends_rely_on(real_dai):
     with pytest.raises(dai.MessageQueue.QueueException):
         queue.tryGet()
     assert dai.ImgFrame().getTimestampDevice() == datetime.timedelta(0)
+    # a closed queue raises even with messages buffered, and has() raises too
+    full = dai.MessageQueue("probe2", 4, False)
+    full.send(dai.ImgFrame())
+    assert full.has()
+    full.close()
+    for call in (full.has, full.tryGet, full.get):
+        with pytest.raises(dai.MessageQueue.QueueException):
+            call()
+    # the end of exposure by default; the offsets move it by the exposure time
+    doc = dai.ImgFrame.getTimestampDevice.__doc__
+    assert "offset: depthai.CameraExposureOffset" in doc
+    assert set(dai.CameraExposureOffset.__members__) == {"START", "MIDDLE", "END"}
+
+
+def test_the_fake_queue_behaves_like_the_sdk_when_closed(monkeypatch):
+    dai = _install(monkeypatch, Board(MXID))
+    queue = dai.MessageQueue(None, iter(()), 4, False)
+    queue._pipeline = type("P", (), {"_closed": False, "_failed": False})()
+    queue._buf.append("message")
+    assert queue.has()
+    queue._pipeline._closed = True
+    for call in (queue.has, queue.tryGet, queue.get):
+        with pytest.raises(dai.MessageQueue.QueueException):
+            call()
+
+
+def test_the_fake_takes_an_int_report_rate_only(monkeypatch):
+    dai = _install(monkeypatch, Board(MXID))
+    imu = dai.node.IMU(None)
+    with pytest.raises(TypeError):
+        imu.enableIMUSensor([dai.IMUSensor.GYROSCOPE_CALIBRATED], 200.0)
