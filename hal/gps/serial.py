@@ -16,6 +16,17 @@ other query option is handed to pyserial, which rejects the ones its handler doe
 A port that reports readiness but returns no data (a USB receiver unplugged), or whose read fails
 (EIO on a pty whose master closed), raises :class:`DeviceIOError`; reconnecting is the
 supervisor's job.
+
+Exclusive use: a device node is opened with pyserial's ``exclusive=True`` (an advisory
+``flock(LOCK_EX | LOCK_NB)``, which other pyserial users and ``flock``-aware tools respect) and
+then marked ``TIOCEXCL``, so that a later ``open`` by another program (gpsd, ModemManager
+probing a "modem") fails with EBUSY instead of stealing bytes unseen; a port another program
+already holds is a :class:`DeviceInitError` that says so. (``TIOCEXCL`` does not stop root.)
+
+Reads: on a device node ``in_waiting`` is the count of buffered bytes and the driver reads what
+is there. On ``socket://`` pyserial's ``in_waiting`` is only readiness (0 or 1, from
+``select``), so there the backend waits for the first byte (up to ``POLL_S``) and then drains the
+socket without waiting (``timeout`` 0) in blocks of ``BLOCK`` bytes, instead of a byte per read.
 """
 
 from __future__ import annotations
@@ -48,6 +59,8 @@ PYSERIAL_OPTIONS = {
 }
 #: how long one port read may block: short, so read(timeout) keeps its deadline
 POLL_S = 0.05
+#: most bytes taken in one read
+BLOCK = 4096
 
 
 def parse_rollover(text: str) -> _dt.date | None:
@@ -124,6 +137,8 @@ class SerialGps(Gps):
         self.baudrate = ours.get("baudrate", 9600)
         self.rollover = ours.get("rollover", DEFAULT_ROLLOVER_BEFORE)
         self._port = None
+        #: in_waiting is readiness only (socket://): read in blocks, see the module doc
+        self._block_reads = uri.scheme == "socket"
         self._decoder: NmeaDecoder | None = None
         self._pending: collections.deque[GpsFix] = collections.deque()
 
@@ -134,8 +149,11 @@ class SerialGps(Gps):
     def _open(self) -> None:
         import serial  # pyserial: only this backend needs it
 
+        node = "://" not in self.url  # a device node, not one of pyserial's URL handlers
         try:
-            self._port = serial.serial_for_url(self.url, baudrate=self.baudrate, timeout=POLL_S)
+            self._port = serial.serial_for_url(
+                self.url, baudrate=self.baudrate, timeout=POLL_S, exclusive=node or None
+            )
         except (ValueError, KeyError) as exc:
             # an option pyserial's handler does not know (protocol_loop's own message formatting
             # raises KeyError in pyserial 3.5, hence the generic text), or a value it refuses
@@ -146,7 +164,15 @@ class SerialGps(Gps):
             ) from None
         except (serial.SerialException, OSError) as exc:
             err = _errno_of(exc)
+            if "exclusively lock" in str(exc) or err == _errno.EBUSY:
+                raise DeviceInitError(
+                    f"opening GPS {self.url}: the port is in use by another program (gpsd? "
+                    f"ModemManager? see `fuser -v {self.url}`): {exc}",
+                    errno=_errno.EBUSY,
+                ) from exc
             raise DeviceInitError(f"opening GPS {self.url}: {exc}", errno=err) from exc
+        if node:
+            _mark_exclusive(self._port)
         self._decoder = NmeaDecoder(rollover_before=self.rollover)
         self._pending.clear()
         log.info("GPS %s open at %d baud", self.url, self.baudrate)
@@ -175,7 +201,10 @@ class SerialGps(Gps):
                 if expired and (polled or not waiting):
                     return None
                 polled = expired
-                data = self._port.read(max(1, min(waiting, 4096)))
+                if self._block_reads:
+                    data = self._read_block()
+                else:
+                    data = self._port.read(max(1, min(waiting, BLOCK)))
             except (serial.SerialException, OSError) as exc:
                 raise DeviceIOError(
                     f"reading GPS {self.url}: {exc}", errno=_errno_of(exc) or _errno.EIO
@@ -187,6 +216,28 @@ class SerialGps(Gps):
                     if isinstance(f, GpsFix)
                 )
         return self._pending.popleft()
+
+    def _read_block(self) -> bytes:
+        """socket://: the first byte (waiting up to POLL_S), then what is there, not waiting."""
+        first = self._port.read(1)
+        if not first:
+            return first
+        self._port.timeout = 0  # pyserial's socket read then takes what select says is there
+        try:
+            return first + self._port.read(BLOCK - 1)
+        finally:
+            self._port.timeout = POLL_S
+
+
+def _mark_exclusive(port) -> None:
+    """``TIOCEXCL`` on an open tty: further opens by other (non-root) programs fail with EBUSY."""
+    import fcntl
+    import termios
+
+    try:
+        fcntl.ioctl(port.fileno(), termios.TIOCEXCL)
+    except (OSError, AttributeError, ValueError) as exc:  # not a tty (a test double): no lock
+        log.debug("GPS %s: no TIOCEXCL (%s)", getattr(port, "port", port), exc)
 
 
 def _errno_of(exc: BaseException) -> int | None:

@@ -195,3 +195,71 @@ def test_missing_port_is_an_init_error():
     with pytest.raises(DeviceInitError) as info:
         gps.open()
     assert info.value.errno == errno.ENOENT and "/dev/ttyNOSUCHPORT0" in str(info.value)
+
+
+# ------------------------------------------------------------------ issue 12: exclusive, socket
+def test_a_port_held_by_another_program_is_a_clear_init_error(pty_pair):
+    """exclusive=True: a second opener (here a second SerialGps; gpsd or ModemManager on a
+    helmet) gets a one-line DeviceInitError naming the port, not a share of its bytes."""
+    from hal.errors import DeviceInitError
+
+    _, path = pty_pair
+    with open_gps(f"serial://{path}") as first:
+        assert first.is_open
+        second = open_gps(f"serial://{path}")
+        with pytest.raises(DeviceInitError, match=r"in use by another program") as info:
+            second.open()
+        assert path in str(info.value) and info.value.errno == errno.EBUSY
+        if os.geteuid() != 0:  # TIOCEXCL: a plain open by another program fails too (not root)
+            with pytest.raises(OSError) as busy:
+                os.open(path, os.O_RDWR | os.O_NOCTTY)
+            assert busy.value.errno == errno.EBUSY
+    with open_gps(f"serial://{path}") as again:  # released on close
+        assert again.is_open
+
+
+@pytest.mark.timeout(20)
+def test_socket_url_is_read_in_blocks():
+    """On socket:// pyserial's in_waiting is 0 or 1: read a byte at a time and a 10 Hz receiver
+    costs ~700 reads a second; the backend takes what the socket holds per read."""
+    import socket
+
+    log = b"".join(
+        line + b"\r\n"
+        for line in (
+            b"$GPRMC,175504.00,A,3825.60966,N,02708.53787,E,0.142,113.02,111206,,,A*6F",
+            b"$GPGGA,175504.00,3825.60966,N,02708.53787,E,1,07,1.24,58.1,M,37.7,M,,*61",
+            b"$GPRMC,175505.00,A,3825.60968,N,02708.53789,E,0.106,112.88,111206,,,A*6D",
+            b"$GPGGA,175505.00,3825.60968,N,02708.53789,E,1,07,1.24,58.1,M,37.7,M,,*60",
+            b"$GPRMC,175506.00,A,3825.60970,N,02708.53791,E,0.100,112.80,111206,,,A*60",
+        )
+    )
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+
+    def serve():
+        conn, _ = server.accept()
+        with conn:
+            # pyserial's socket open() ends with reset_input_buffer(), which discards what
+            # arrived meanwhile; a receiver streams on, so the test waits before it sends
+            time.sleep(0.3)
+            conn.sendall(log)
+            time.sleep(5.0)  # keep the connection open while the test reads
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        with open_gps(f"socket://127.0.0.1:{port}") as gps:
+            reads = []
+            real_read = gps._port.read
+
+            def counting_read(size=1):
+                data = real_read(size)
+                reads.append(len(data))
+                return data
+
+            gps._port.read = counting_read
+            fixes = [gps.read(2.0) for _ in range(2)]
+    finally:
+        server.close()
+    assert all(f is not None and f.sats == 7 for f in fixes), (fixes, reads)
+    assert sum(reads) >= len(log) // 2 and len(reads) <= 10, reads
