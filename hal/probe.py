@@ -17,6 +17,15 @@ the URI that opens it (``uri``), so ``omnihelm probe`` output can be pasted into
 
 Problems (permission denied, SDK missing) are collected in ``notes`` instead of raised: a probe
 reports what it can see.
+
+Rates (:func:`measure_rates`, ``omnihelm probe`` does it for ``--seconds``, default 1): the
+capture nodes and the DepthAI boards found are opened for about a second and what they really
+deliver is added under ``rates``: ``mode_fps`` (what the driver says it runs) and
+``delivered_fps`` (from the frames' own timestamps) for a camera, ``imu_rate_hz`` and
+``accel_rate_hz`` for a board's IMU (its chip rounds the asked rate). A device another program
+holds fails to open (V4L2 busy, DepthAI board not available) and gets ``rate_error`` instead;
+it is not disturbed. I2C IMUs are opened only when asked (``i2c=True``, ``--open-i2c``): opening
+one resets and reconfigures the chip, under a daemon that may be reading it.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ import logging
 import os
 import re
 import struct
+import time
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -285,3 +295,140 @@ def probe_all(
         result["serial"] = []
     result["notes"] = notes
     return result
+
+
+# ---------------------------------------------------------------------------------- rates
+def _stream_until(devices: list[tuple[Any, Callable[[Any], bool]]], seconds: float) -> None:
+    """Read every device until each says its rate is measured (its first second of timestamps
+    is covered), or ``seconds`` + 5 s pass (a camera's first frame may take seconds)."""
+    give_up = time.monotonic() + seconds + 5.0
+    while time.monotonic() < give_up:
+        pending = [dev for dev, done in devices if not done(dev)]
+        if not pending:
+            return
+        for dev in pending:
+            if dev.read(timeout=0.2) is not None:
+                for _ in range(1000):  # drain what is queued: an IMU batch, buffered frames
+                    if dev.read(timeout=0) is None:
+                        break
+
+
+def _rounded(value: float | None) -> float | None:
+    return None if value is None else round(value, 2)
+
+
+def measure_camera(uri: str, seconds: float, open_camera: Callable[[str], Any]) -> dict:
+    """``{"mode_fps", "delivered_fps", "size", "dropped"}`` of the camera at ``uri``."""
+    cam = open_camera(uri)
+    with cam:
+        _stream_until([(cam, lambda c: c.rate_measured)], seconds)
+        return {
+            "mode_fps": _rounded(getattr(cam, "fps", None)),
+            "delivered_fps": _rounded(cam.delivered_fps),
+            "size": list(getattr(cam, "size", None) or (cam.width, cam.height)),
+            "dropped": cam.dropped,
+        }
+
+
+def measure_board(board: dict, seconds: float, open_camera, open_imu) -> dict:
+    """Camera and IMU rates of a DepthAI board (one pipeline: the camera carries the IMU)."""
+    cam = open_camera(board["uri"])
+    with cam:
+        devices = [(cam, lambda c: c.rate_measured)]
+        imu = None
+        try:
+            imu = open_imu(board["imu_uri"])
+            imu.open()
+            devices.append((imu, lambda i: i.rate_measured))
+        except Exception as exc:  # a board without IMU: the camera's figures still count
+            log.info("probe: %s: no IMU stream (%s)", board["uri"], exc)
+            imu = None
+        try:
+            _stream_until(devices, seconds)
+            out = {
+                "mode_fps": _rounded(cam.fps),
+                "delivered_fps": _rounded(cam.delivered_fps),
+                "dropped": cam.dropped,
+                "imu_rate_hz": _rounded(imu.rate_hz) if imu else None,
+                "accel_rate_hz": _rounded(imu.accel_rate_hz) if imu else None,
+                "imu_dropped": imu.dropped if imu else None,
+            }
+        finally:
+            if imu is not None:
+                imu.close()
+    return out
+
+
+def measure_i2c_imu(uri: str, seconds: float, open_imu: Callable[[str], Any]) -> dict:
+    """``{"chip_rate_hz", "read_rate_hz", "duplicates", "skipped"}`` of an MPU-6050 family IMU."""
+    from hal.rate import RateMeter
+
+    meter = RateMeter(min(seconds, 1.0))
+    imu = open_imu(uri)
+    with imu:
+        give_up = time.monotonic() + seconds + 5.0
+        while not meter.complete and time.monotonic() < give_up:
+            sample = imu.read(timeout=0.5)
+            if sample is not None:
+                meter.add(sample.t_host_ns)
+        return {
+            "chip": imu.chip,
+            "chip_rate_hz": _rounded(imu.actual_rate),
+            "read_rate_hz": _rounded(meter.rate),
+            "duplicates": imu.duplicates,
+            "skipped": imu.skipped,
+        }
+
+
+def measure_rates(
+    found: dict[str, Any],
+    seconds: float = 1.0,
+    *,
+    i2c: bool = False,
+    open_camera: Callable[[str], Any] | None = None,
+    open_imu: Callable[[str], Any] | None = None,
+) -> dict[str, Any]:
+    """Add ``rates`` (or ``rate_error``) to the devices of a :func:`probe_all` result.
+
+    Parameters
+    ----------
+    found
+        What :func:`probe_all` returned; changed in place and returned.
+    seconds
+        Longest wait, with 5 s more for a slow first frame; each rate is over the first second
+        of the device's own timestamps, so streaming ends when that is covered.
+    i2c
+        Also open the I2C IMUs (this resets them: see the module doc).
+    open_camera, open_imu
+        Device factories (default ``hal.camera.open_camera``, ``hal.imu.open_imu``).
+    """
+    from hal.errors import HalError
+
+    if open_camera is None:
+        from hal.camera import open_camera
+    if open_imu is None:
+        from hal.imu import open_imu
+    notes = found.setdefault("notes", [])
+
+    def attempt(entry: dict, what: str, fn: Callable[[], dict]) -> None:
+        try:
+            entry["rates"] = fn()
+        except (HalError, OSError, ValueError, RuntimeError) as exc:
+            entry["rates"] = None
+            entry["rate_error"] = str(exc)
+            notes.append(f"{what}: rates not measured: {exc}")
+
+    for node in found.get("v4l2", []):
+        if node.get("capture"):
+            attempt(
+                node, node["uri"], lambda n=node: measure_camera(n["uri"], seconds, open_camera)
+            )
+    for board in found.get("depthai", []):
+        attempt(
+            board, board["uri"], lambda b=board: measure_board(b, seconds, open_camera, open_imu)
+        )
+    if i2c:
+        for bus in found.get("i2c", []):
+            for imu in bus.get("imus", []):
+                attempt(imu, imu["uri"], lambda i=imu: measure_i2c_imu(i["uri"], seconds, open_imu))
+    return found

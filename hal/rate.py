@@ -27,20 +27,33 @@ class RateMeter:
         self._first: int | None = None
         self._last: int | None = None
         self._count = 0
+        self._seq0: int | None = None
+        self._past = False  # a sample after the window came: the window is covered
 
-    def add(self, t_ns: int) -> None:
-        """Note one sample taken at ``t_ns`` (any monotonic ns clock, one per stream)."""
+    def add(self, t_ns: int, seq: int | None = None) -> None:
+        """Note one sample taken at ``t_ns`` (any monotonic ns clock, one per stream).
+
+        ``seq``: the source's sequence number, when it has one; the rate is then the source's
+        own (samples the host lost between two received ones still count), not the host's.
+        """
         if self._first is None:
             self._first = self._last = t_ns
             self._count = 1
-        elif t_ns - self._first <= self.window_ns and t_ns > self._last:
+            self._seq0 = seq
+        elif t_ns - self._first > self.window_ns:
+            self._past = True
+        elif t_ns > self._last:
             self._last = t_ns
-            self._count += 1
+            self._count = (
+                self._count + 1 if seq is None or self._seq0 is None else seq - self._seq0 + 1
+            )
 
     @property
     def complete(self) -> bool:
-        """True once the window is (within 0.1 %) covered."""
-        return self._first is not None and self._last - self._first >= 0.999 * self.window_ns
+        """True once a sample past the window came (or the window is exactly covered)."""
+        return self._first is not None and (
+            self._past or self._last - self._first >= self.window_ns
+        )
 
     @property
     def rate(self) -> float | None:

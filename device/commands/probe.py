@@ -16,8 +16,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "List the devices the helmet can use, each with the URI that opens it: V4L2 video "
             "nodes, DepthAI boards, MPU-6050 family IMUs answering on I2C buses (0x68/0x69), "
-            "serial ports. Read-only: nothing is configured. Exit status 0 even when nothing "
-            "is found."
+            "serial ports. Capture nodes and DepthAI boards are then streamed for --seconds to "
+            "report the frame and IMU rates they really deliver (a device in use is not "
+            "disturbed: it fails to open and says so); I2C IMUs only with --open-i2c (opening "
+            "resets the chip). Exit status 0 even when nothing is found."
         ),
     )
     parser.add_argument("--json", action="store_true", help="print one JSON document")
@@ -30,14 +32,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="sysfs class folder of V4L2 nodes (default /sys/class/video4linux)",
     )
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="measure each camera's/board's rates over its first second, waiting at most "
+        "S + 5 s (default 1; 0: list only)",
+    )
+    parser.add_argument(
+        "--open-i2c",
+        action="store_true",
+        help="also open the I2C IMUs to measure their rate (resets them)",
+    )
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Probe and print; returns the exit status."""
-    from hal.probe import probe_all
+    from hal.probe import measure_rates, probe_all
 
+    if args.seconds < 0:
+        raise ValueError(f"--seconds must be >= 0, got {args.seconds:g}")
     found = probe_all(args.dev_root, args.sys_root)
+    if args.seconds > 0:
+        measure_rates(found, args.seconds, i2c=args.open_i2c)
     if args.json:
         print_json(found)
     else:
@@ -52,12 +71,14 @@ def format_text(found: dict[str, Any]) -> str:
         kind = {True: "capture", False: "no capture (metadata?)", None: "not queried"}[
             node["capture"]
         ]
-        lines.append(f"  {node['path']}  {node['name'] or '?'}  [{kind}]  {node['uri']}")
+        lines.append(
+            f"  {node['path']}  {node['name'] or '?'}  [{kind}]  {node['uri']}{_rates(node)}"
+        )
     lines.append("DepthAI boards:")
     for board in found["depthai"]:
         lines.append(
             f"  {board['device_id']}  {board.get('state') or ''}  {board['uri']}  "
-            f"{board['imu_uri']}"
+            f"{board['imu_uri']}{_rates(board)}"
         )
     lines.append("I2C buses:")
     for bus in found["i2c"]:
@@ -66,7 +87,9 @@ def format_text(found: dict[str, Any]) -> str:
         elif not bus["imus"]:
             lines.append(f"  {bus['path']}: no MPU-6050 family IMU at 0x68/0x69")
         for imu in bus["imus"]:
-            lines.append(f"  {bus['path']}: {imu['chip']} at {imu['address']}  {imu['uri']}")
+            lines.append(
+                f"  {bus['path']}: {imu['chip']} at {imu['address']}  {imu['uri']}{_rates(imu)}"
+            )
     lines.append("Serial ports:")
     for port in found["serial"]:
         usb = f"  USB {port['vid']:04x}:{port['pid']:04x}" if port.get("vid") is not None else ""
@@ -84,3 +107,18 @@ def format_text(found: dict[str, Any]) -> str:
         lines.append("Notes:")
         lines.extend(f"  {note}" for note in found["notes"])
     return "\n".join(lines) + "\n"
+
+
+def _rates(entry: dict[str, Any]) -> str:
+    """``  [29.9 fps delivered of 30, IMU 100 Hz]`` for a measured device, else ""."""
+    rates = entry.get("rates")
+    if not rates:
+        return "  [rates: " + entry["rate_error"] + "]" if entry.get("rate_error") else ""
+    parts = []
+    if rates.get("delivered_fps") is not None:
+        parts.append(f"{rates['delivered_fps']:g} fps delivered of {rates.get('mode_fps')}")
+    if rates.get("imu_rate_hz") is not None:
+        parts.append(f"IMU gyro {rates['imu_rate_hz']:g} Hz, accel {rates['accel_rate_hz']:g} Hz")
+    if rates.get("read_rate_hz") is not None:
+        parts.append(f"{rates['read_rate_hz']:g} Hz read, chip {rates['chip_rate_hz']:g} Hz")
+    return "  [" + ", ".join(parts) + "]" if parts else ""

@@ -445,6 +445,11 @@ class DepthAICamera(Camera):
     def delivered_fps(self) -> float | None:
         return self._meter.rate
 
+    @property
+    def rate_measured(self) -> bool:
+        """True once ``delivered_fps`` covers its whole first second."""
+        return self._meter.complete
+
     def _streams(self, dai: ModuleType) -> Callable[[Any], list[StreamSpec]]:
         socket = board_socket(dai, self.socket_name, self.uri)
 
@@ -498,5 +503,5 @@ class DepthAICamera(Camera):
         elif board_seq > self._last_seq + 1:
             self.dropped += board_seq - self._last_seq - 1
         self._last_seq = board_seq
-        self._meter.add(t_device_ns)
+        self._meter.add(t_device_ns, board_seq)  # the board's rate, host-queue drops included
         return Frame(gray, board_seq - self._first_seq, t_host_ns, t_device_ns)

@@ -261,6 +261,11 @@ class V4L2Camera(Camera):
         """Frames per second delivered, from the timestamps of the first second (see class)."""
         return self._meter.rate
 
+    @property
+    def rate_measured(self) -> bool:
+        """True once ``delivered_fps`` covers its whole first second."""
+        return self._meter.complete
+
     def _note_stamp(self, t_ns: int) -> None:
         """Measure the delivered rate; at the end of the first second, say if it is low."""
         self._meter.add(t_ns)

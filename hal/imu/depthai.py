@@ -165,6 +165,11 @@ class DepthAIImu(Imu):
     def accel_rate_hz(self) -> float | None:
         return self._accel_meter.rate
 
+    @property
+    def rate_measured(self) -> bool:
+        """True once both rates cover their whole first second."""
+        return self._gyro_meter.complete and self._accel_meter.complete
+
     def _open(self) -> None:
         dai = import_depthai(self._dai_module)
         rate = self.rate
@@ -231,11 +236,11 @@ class DepthAIImu(Imu):
                 if self._new("accel", a):
                     t_a = timedelta_ns(a.getTimestampDevice())
                     self._accel.append((t_a, (float(a.x), float(a.y), float(a.z))))
-                    self._accel_meter.add(t_a)
+                    self._accel_meter.add(t_a, int(a.getSequenceNum()))
                 if self._new("gyro", g):
                     t_g = timedelta_ns(g.getTimestampDevice())
                     self._gyro_wait.append((t_g, (float(g.x), float(g.y), float(g.z))))
-                    self._gyro_meter.add(t_g)
+                    self._gyro_meter.add(t_g, int(g.getSequenceNum()))
                 while self._gyro_wait:  # pair what the accelerometer now brackets
                     t_g, gyro = self._gyro_wait[0]
                     accel = self._accel_at(t_g)

@@ -190,3 +190,66 @@ def test_query_capture_on_non_devices(tmp_path):
     plain.write_bytes(b"")
     assert query_capture(str(plain)) is None  # ENOTTY
     assert query_capture(str(tmp_path / "absent")) is None
+
+
+# ------------------------------------------------------------------ issue 12: delivered rates
+def test_measure_rates_of_a_camera_a_board_and_an_i2c_imu(fake_tree, monkeypatch):
+    """probe streams what it found: the V4L2 camera's one-buffer mode delivers half its 30 fps,
+    the BNO08x board's IMU runs its accelerometer at 250 Hz and its calibrated gyroscope at
+    100 Hz for the default 200, the MPU-6500 converts at 200 Hz."""
+    import hal.camera.v4l2 as v4l2
+    from hal.camera.depthai import DepthAISession
+    from hal.imu import mpu6050 as mpu
+    from hal.probe import measure_rates
+    from tests.fakes.fake_i2c import FakeClock, FakeI2CAdapter, FakeMpu6050
+    from tests.unit.test_camera_v4l2 import FakeCapture, _bgr
+
+    dev, sysfs = fake_tree
+    fake = FakeCapture([_bgr(i) for i in range(40)])
+    monkeypatch.setattr(v4l2, "CAPTURE_FACTORY", lambda path, api: fake)
+    dai = fake_depthai.make([fake_depthai.Board(MXID, imu="BNO086")])
+    monkeypatch.setitem(sys.modules, "depthai", dai)
+    clock = FakeClock()
+    monkeypatch.setattr(mpu, "CLOCK", clock)
+    monkeypatch.setattr(mpu, "SLEEP", clock.sleep)
+    chip = FakeMpu6050([((0, 0, 0), (0, 0, 9.8), 25.0)] * 400, who_am_i=0x70, clock=clock)
+    FakeI2CAdapter(str(dev / "i2c-1"), {0x68: chip}).install(monkeypatch)
+    imu_uri = f"i2c://{dev}/i2c-1?address=0x68"
+    found = {
+        "v4l2": [
+            {"uri": f"v4l2://{dev}/video0?buffers=1", "capture": True},
+            {"uri": f"v4l2://{dev}/video1", "capture": False},
+        ],  # fmt: skip
+        "depthai": [{"uri": f"depthai://{MXID}", "imu_uri": f"depthai-imu://{MXID}"}],
+        "i2c": [{"path": str(dev / "i2c-1"), "imus": [{"uri": imu_uri}]}],
+        "notes": [],
+    }
+    measure_rates(found, 1.0, i2c=True)
+    json.dumps(found, allow_nan=False)
+    cam = found["v4l2"][0]["rates"]
+    assert cam["mode_fps"] == 30.0 and cam["delivered_fps"] == pytest.approx(15.0, rel=1e-3)
+    assert "rates" not in found["v4l2"][1]  # not a capture node: not opened
+    board = found["depthai"][0]["rates"]
+    assert board["delivered_fps"] == pytest.approx(30.0, rel=1e-3)
+    assert board["imu_rate_hz"] == pytest.approx(100.0, rel=1e-3)
+    assert board["accel_rate_hz"] == pytest.approx(250.0, rel=1e-3)
+    imu = found["i2c"][0]["imus"][0]["rates"]
+    assert imu["chip"] == "MPU-6500" and imu["chip_rate_hz"] == 200.0
+    assert imu["read_rate_hz"] == pytest.approx(200.0, rel=0.02) and imu["skipped"] == 0
+    assert found["notes"] == [] and DepthAISession._registry == {}
+
+
+def test_a_device_that_cannot_open_gets_a_rate_error(fake_tree):
+    from hal.probe import measure_rates
+
+    dev, _ = fake_tree
+    found = {"v4l2": [{"uri": f"v4l2://{dev}/video7", "capture": True}], "notes": []}
+    measure_rates(found, 0.5)
+    assert found["v4l2"][0]["rates"] is None
+    assert "no such device" in found["v4l2"][0]["rate_error"]
+    assert found["notes"] and "rates not measured" in found["notes"][0]
+
+
+def test_cli_rejects_negative_seconds(capsys):
+    assert main(["probe", "--seconds", "-1"]) == 2
+    assert "--seconds must be >= 0" in capsys.readouterr().err
