@@ -59,9 +59,35 @@ def test_v4l2_camera_streams_at_the_asked_rate():
         t0 = time.monotonic()
         frames = [cam.read(timeout=5.0) for _ in range(30)]
         elapsed = time.monotonic() - t0
+        delivered = cam.delivered_fps
     assert all(f is not None for f in frames)
     _check_stream(frames, (cam.width, cam.height))
     assert cam.fps is None or 30 / elapsed > 0.5 * cam.fps
+    # the default two driver buffers keep the mode's rate (one buffer halves it on many drivers)
+    assert delivered is not None and cam.fps and delivered > 0.8 * cam.fps, (delivered, cam.fps)
+
+
+def test_v4l2_one_buffer_shows_in_the_delivered_rate():
+    """Informative on a new camera: whether its driver needs a free buffer (buffers=1 halves
+    the rate) is what ``buffers=2`` guards against; the figure is printed, not asserted."""
+    base = _v4l2_uri().split("?", 1)[0]
+    rates = {}
+    for buffers in (1, 2):
+        with open_camera(f"{base}?buffers={buffers}") as cam:
+            for _ in range(45):
+                cam.read(timeout=5.0)
+            rates[buffers] = (cam.delivered_fps, cam.fps)
+    print(f"delivered fps with 1 / 2 buffers: {rates[1]} / {rates[2]}")
+    assert rates[2][0] >= rates[1][0] * 0.95
+
+
+def test_v4l2_width_alone_is_applied():
+    """OpenCV applies a size only with both axes set: the backend completes the other one."""
+    base = _v4l2_uri().split("?", 1)[0]
+    with open_camera(base) as cam:
+        width = cam.width
+    with open_camera(f"{base}?width={width}") as cam:
+        assert cam.width == width
 
 
 def test_v4l2_refused_mode_is_an_init_error():
@@ -79,11 +105,24 @@ def test_depthai_camera_and_imu_on_one_board():
     with cam, imu:
         frames = [cam.read(timeout=5.0) for _ in range(30)]
         samples = [imu.read(timeout=2.0) for _ in range(200)]
+        gyro_hz, accel_hz, dropped = imu.rate_hz, imu.accel_rate_hz, imu.dropped
+        delivered = cam.delivered_fps
     assert all(f is not None for f in frames) and all(s is not None for s in samples)
     _check_stream(frames, (640, 400))
     # at rest on a table the accelerometer measures gravity, the gyroscope almost nothing
     norms = [math.dist((0, 0, 0), s.accel) for s in samples]
     assert 9.0 < float(np.median(norms)) < 10.6
     assert float(np.median([math.dist((0, 0, 0), s.gyro) for s in samples])) < 0.2
+    # the chip rounds 200 Hz: BMI270 (down) 200 Hz; BNO08x (up) accel 250 Hz, calibrated gyro
+    # capped at 100 Hz; samples come one per gyroscope report
+    assert gyro_hz is not None and accel_hz is not None
     t_dev = np.diff([s.t_device_ns for s in samples])
-    assert float(np.median(t_dev)) == pytest.approx(5e6, rel=0.2)  # 200 Hz
+    assert float(np.median(t_dev)) == pytest.approx(1e9 / gyro_hz, rel=0.05)
+    assert gyro_hz in (pytest.approx(200, rel=0.05), pytest.approx(100, rel=0.05)), gyro_hz
+    # reports the host queue dropped while the frames were read show as counted gaps
+    gaps = int(sum(max(0, round(d * gyro_hz / 1e9) - 1) for d in t_dev))
+    assert dropped >= gaps
+    assert delivered == pytest.approx(30.0, rel=0.05)
+    # frame timestamps are mid-exposure: 1/fps apart, on the IMU's clock
+    t_frames = np.diff([f.t_device_ns for f in frames])
+    assert float(np.median(t_frames)) == pytest.approx(1e9 / 30, rel=0.05)
