@@ -200,7 +200,7 @@ def list_i2c(
         answers), plus ``"error"`` for a bus that could not be opened.
     """
     try:
-        from hal.imu.mpu6050 import probe_mpu
+        from hal.imu.mpu6050 import probe_mpu_detail as probe_mpu
     except ImportError as exc:  # the I2C driver's own dependency (smbus2) is missing
         probe_mpu = None
         if notes is not None:
@@ -223,7 +223,22 @@ def list_i2c(
             continue
         try:
             for address in IMU_ADDRESSES:
-                chip = probe_mpu(bus, address)
+                chip, err = probe_mpu(bus, address)
+                if err == errno.EBUSY:  # i2c-dev: a kernel driver (inv_mpu6050) is bound to it
+                    entry["imus"].append(
+                        {
+                            "address": f"0x{address:02x}",
+                            "chip": None,
+                            "busy": True,
+                            "uri": f"i2c://{node}?address=0x{address:02x}",
+                        }
+                    )
+                    if notes is not None:
+                        notes.append(
+                            f"i2c: 0x{address:02x} on {node} is held by a kernel driver "
+                            "(inv_mpu6050, dtoverlay=mpu6050?): omnihelm cannot use it"
+                        )
+                    continue
                 if chip is not None:
                     entry["imus"].append(
                         {
@@ -429,6 +444,6 @@ def measure_rates(
         )
     if i2c:
         for bus in found.get("i2c", []):
-            for imu in bus.get("imus", []):
+            for imu in (i for i in bus.get("imus", []) if not i.get("busy")):
                 attempt(imu, imu["uri"], lambda i=imu: measure_i2c_imu(i["uri"], seconds, open_imu))
     return found

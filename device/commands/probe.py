@@ -87,9 +87,8 @@ def format_text(found: dict[str, Any]) -> str:
         elif not bus["imus"]:
             lines.append(f"  {bus['path']}: no MPU-6050 family IMU at 0x68/0x69")
         for imu in bus["imus"]:
-            lines.append(
-                f"  {bus['path']}: {imu['chip']} at {imu['address']}  {imu['uri']}{_rates(imu)}"
-            )
+            chip = imu["chip"] or "held by a kernel driver"
+            lines.append(f"  {bus['path']}: {chip} at {imu['address']}  {imu['uri']}{_rates(imu)}")
     lines.append("Serial ports:")
     for port in found["serial"]:
         usb = f"  USB {port['vid']:04x}:{port['pid']:04x}" if port.get("vid") is not None else ""

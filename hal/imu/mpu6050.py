@@ -219,12 +219,17 @@ def probe_mpu(bus: I2CBus, address: int) -> str | None:
     One WHO_AM_I read, no retry and no configuration change: safe for ``omnihelm probe`` to call
     on every bus. Any bus error (nothing at that address: EREMOTEIO) gives None.
     """
+    return probe_mpu_detail(bus, address)[0]
+
+
+def probe_mpu_detail(bus: I2CBus, address: int) -> tuple[str | None, int | None]:
+    """:func:`probe_mpu` and the errno of a failed read (EBUSY: a kernel driver holds it)."""
     try:
         who = bus.read_byte_data(address, WHO_AM_I)
-    except OSError:
-        return None
+    except OSError as exc:
+        return None, exc.errno
     chip = CHIPS.get(who)
-    return chip[0] if chip else None
+    return (chip[0] if chip else None), None
 
 
 def _int16(hi: int, lo: int) -> int:

@@ -53,6 +53,8 @@ class FakeBus:
 
     def read_byte_data(self, address, register, force=None):
         self.reads.append((address, register))
+        if self.chips.get(address) == "busy":
+            raise OSError(errno.EBUSY, "Device or resource busy")
         if address not in self.chips:
             raise OSError(errno.EREMOTEIO, "Remote I/O error")
         return self.chips[address][register]
@@ -253,3 +255,13 @@ def test_a_device_that_cannot_open_gets_a_rate_error(fake_tree):
 def test_cli_rejects_negative_seconds(capsys):
     assert main(["probe", "--seconds", "-1"]) == 2
     assert "--seconds must be >= 0" in capsys.readouterr().err
+
+
+def test_an_imu_held_by_a_kernel_driver_is_listed_as_busy(fake_tree):
+    dev, _ = fake_tree
+    notes = []
+    found = list_i2c(dev, lambda path: FakeBus({0x68: "busy"}), notes)
+    assert found[0]["imus"] == [
+        {"address": "0x68", "chip": None, "busy": True, "uri": f"i2c://{dev}/i2c-1?address=0x68"}
+    ]
+    assert any("kernel driver" in n for n in notes)
