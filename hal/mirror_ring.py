@@ -9,12 +9,15 @@ bright housings (the outdoor one). The estimator therefore relies on edges whose
 along the radius, never on a dark border:
 
 1. **Centre by gradient voting** (the first stage of the gradient Hough transform, on a copy of
-   ~360 px): every strong edge pixel votes along its gradient line, both ways; all circles about
-   the axis vote for one point, straight edges smear theirs along lines. The peak of the smoothed
+   ~360 px): every strong edge pixel votes along its gradient line, both ways, with its gradient
+   magnitude as weight (a rim's step outweighs texture and sensor noise); all circles about the
+   axis vote for one point, straight edges smear theirs along lines. The peak of the smoothed
    accumulator is the first centre; its height over the accumulator's mean (``peak_ratio``) says
    whether the image has concentric circles at all. With a calibration's principal point as
    prior (``prior=``) the accumulator is weighted by a Gaussian about it.
-2. **Radius by angular coverage**: about that centre, the edge pixels whose gradient points inward
+2. **Radius by angular coverage**: about that centre, the edge pixels (gradients of a copy
+   smoothed twice as much as the fit's, so that a noisy housing does not outnumber the rim) whose
+   gradient points inward
    (bright inside, dark outside) and within ``radial_cos`` of the radius are binned by radius and
    angle; a radius's *coverage* is the share of the angles where that circle is inside the image
    that have such an edge. A housing's rims are circles outside the mirror, so ``r_max`` is the
@@ -317,14 +320,19 @@ def _vote_centre(img: np.ndarray, prior, cfg: RingSettings) -> tuple[tuple[float
     if len(xs) > cfg.vote_edges:
         pick = np.random.default_rng(cfg.seed).choice(len(xs), cfg.vote_edges, replace=False)
         xs, ys = xs[pick], ys[pick]
-    ux, uy = gx[ys, xs] / mag[ys, xs], gy[ys, xs] / mag[ys, xs]
+    ux = (gx[ys, xs] / mag[ys, xs]).astype(np.float32)[:, None]
+    uy = (gy[ys, xs] / mag[ys, xs]).astype(np.float32)[:, None]
+    wts = mag[ys, xs].astype(np.float64)  # a strong step votes more than texture or noise
+    xf, yf = xs.astype(np.float32)[:, None], ys.astype(np.float32)[:, None]
     rs = np.arange(int(0.15 * min(sh, sw)), int(0.9 * math.hypot(sh, sw)), dtype=np.float32)
     acc = np.zeros(sh * sw, np.float64)
     for sign in (1.0, -1.0):  # the centre is on the bright or on the dark side
-        cx = np.rint(xs[:, None] + sign * ux[:, None] * rs[None, :]).astype(np.int64)
-        cy = np.rint(ys[:, None] + sign * uy[:, None] * rs[None, :]).astype(np.int64)
+        srs = (sign * rs)[None, :]
+        cx = np.rint(xf + ux * srs).astype(np.int32)
+        cy = np.rint(yf + uy * srs).astype(np.int32)
         ok = (cx >= 0) & (cx < sw) & (cy >= 0) & (cy < sh)
-        acc += np.bincount((cy * sw + cx)[ok], minlength=sh * sw)
+        rows = np.nonzero(ok)[0]  # the edge pixel of each vote: its weight
+        acc += np.bincount((cy * sw + cx)[ok], weights=wts[rows], minlength=sh * sw)
     acc = cv2.GaussianBlur(acc.reshape(sh, sw).astype(np.float32), (0, 0), 2.0)
     ratio = float(acc.max() / max(float(acc.mean()), 1e-12))
     if prior is not None:
@@ -423,7 +431,7 @@ def estimate_mirror_ring(
         )
     sigma = max(1.0, min(h, w) / 500.0)
     g = cv2.GaussianBlur(img, (0, 0), sigma)
-    grads = _gradients(img, sigma)
+    grads = _gradients(img, 2.0 * sigma)  # smoother: a noisy housing must not outnumber the rim
     r_max = _outer_radius(grads, (h, w), center, cfg)
     confidence = visible = 0.0
     for _ in range(cfg.max_refinements):

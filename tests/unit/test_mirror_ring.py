@@ -190,3 +190,20 @@ def test_cli_ring_with_the_calibration_as_prior(shared_data, capsys):
     assert code == 0, err
     doc = json.loads(out)
     assert np.hypot(doc["mirror"]["center"][0] - 674.3, doc["mirror"]["center"][1] - 545.9) < 12
+
+
+def test_soft_rim_over_a_noisy_housing():
+    """What the simulator's frames are becoming and real rims are: the scene fades into the
+    housing over 6 px, and the housing is grey with sensor noise (sigma 15), not exact black."""
+    c, r_min, r_max = (400.3, 350.7), 100.0, 300.0
+    img = sim_like_frame(c, r_min, r_max + 10, size=(800, 700)).astype(np.float32)
+    yy, xx = np.mgrid[0:700, 0:800]
+    r = np.hypot(xx - c[0], yy - c[1])
+    housing = 45.0 + np.random.default_rng(1).normal(0.0, 15.0, img.shape)
+    blend = np.clip((r - (r_max - 3.0)) / 6.0, 0.0, 1.0)  # the rim: 297..303 px
+    img = np.clip(img * (1.0 - blend) + housing * blend, 0, 255).astype(np.uint8)
+    est = estimate_mirror_ring(img)
+    assert est.center == pytest.approx(c, abs=0.5)
+    assert est.radius[1] == pytest.approx(r_max, abs=1.5)
+    assert est.radius[0] == pytest.approx(r_min, abs=2.0)
+    assert est.confidence > 0.9
