@@ -34,7 +34,7 @@ along the radius, never on a dark border:
 ``confidence`` is the share of the rays on which the circle is inside the image that agree with the
 fitted edge (inliers of step 3). An image is refused (``ValueError``, "no mirror") when its
 votes have no peak (a perspective photograph: ratio <= 3 on the RGB-D frames of ``shared/data``,
->= 7.5 on the catadioptric ones and their crops), when no radius has enough coverage, when the
+>= 7 on the catadioptric ones and their crops), when no radius has enough coverage, when the
 confidence is below ``min_confidence``, or when no camera reflection is found inside.
 
 The centre is the mirror's; the reflection of a slightly tilted camera is not exactly concentric,
