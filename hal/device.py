@@ -27,8 +27,30 @@ class Device(abc.ABC, Generic[T]):
     #: replayed as fast as possible, ``rate=0``), so a consumer may block it and lose nothing.
     realtime: bool = True
 
+    #: True: ``t_host_ns`` is a host clock (this host's monotonic clock for live drivers and the
+    #: simulator; the recording host's for sessions). False: the source has no host clock (a
+    #: folder of frames, a video, an IMU table, an NMEA log) and stamps its samples on its own
+    #: time axis until :meth:`anchor` puts it on a host timeline (``hal.stream`` does).
+    clocked: bool = True
+
     def __init__(self) -> None:
         self._is_open = False
+        #: host ns of the source's first sample once anchored (unclocked sources), else None
+        self._anchor_ns: int | None = None
+
+    def anchor(self, origin_ns: int) -> None:
+        """Put an unclocked source on a host timeline: from now on each sample's ``t_host_ns``
+        is ``origin_ns`` plus the sample's time on the source's own schedule (ns after the
+        source's first sample, the pace of a replay at ``rate=1``).
+
+        Raises
+        ------
+        ValueError
+            The source has a clock of its own (:attr:`clocked`): its stamps are kept.
+        """
+        if self.clocked:
+            raise ValueError(f"{self!r}: has a host clock, it cannot be anchored")
+        self._anchor_ns = int(origin_ns)
 
     @property
     def is_open(self) -> bool:

@@ -1,16 +1,19 @@
 """``omnihelm record``: record camera, IMU and GPS into one session file (MCAP).
 
-One reader thread per device puts samples in that device's bounded buffer; the main thread
-merges the buffers in host-time order into the :class:`hal.recording.SessionWriter` (which is not
-thread-safe, so only this thread calls it). What a full buffer does depends on the device
-(:attr:`hal.device.Device.realtime`):
+The devices are read through :class:`hal.stream.SensorStream` (one reader thread per device, a
+bounded buffer each); this thread writes its samples, oldest first, into the
+:class:`hal.recording.SessionWriter` (which is not thread-safe, so only this thread calls it).
+What a full buffer does depends on the device (:attr:`hal.device.Device.realtime`):
 
 - a realtime device (a live sensor: it does not wait) drops its oldest sample, counted;
 - an unpaced device (a file or the simulator at ``rate=0``) waits for room, and the merge waits
   for a sample (or the end) of every unpaced device still running before it writes the oldest
   one, a k-way merge: the file is in host-time order and nothing is dropped. In a mixed set, a
-  live device whose buffer is full is written without that wait (a live clock and a replayed one
-  are not one timeline anyway), so the live sensor loses nothing to the replay's pace.
+  live device whose buffer is full is written without that wait, so the live sensor loses
+  nothing to the replay's pace.
+
+Files without a host clock (a folder of frames, an IMU CSV, an NMEA log) are anchored to the
+recording's start by the stream, so they overlap in time (see :mod:`hal.stream`).
 
 Faults:
 
@@ -39,8 +42,9 @@ from typing import Any
 
 from device.commands._common import print_json
 from hal.device import Device
-from hal.errors import HalError, RecordingError
+from hal.errors import RecordingError
 from hal.recording import SessionWriter
+from hal.stream import SensorStream, StreamConfig, kind_of
 
 log = logging.getLogger(__name__)
 
@@ -91,128 +95,6 @@ class RecordSummary:
         return asdict(self)
 
 
-class _Buffers:
-    """Per-device bounded buffers behind one lock; the writer takes the oldest sample.
-
-    Parameters
-    ----------
-    sizes
-        Device kind -> buffer size (samples, at least 1).
-    realtime
-        Device kind -> :attr:`hal.device.Device.realtime` (missing kinds: True).
-    stop
-        Set when the recording stops: an unpaced device then stops waiting for room.
-    poll
-        Seconds of each wait of an unpaced device for room (between two looks at ``stop``).
-    """
-
-    def __init__(
-        self,
-        sizes: Mapping[str, int],
-        realtime: Mapping[str, bool] | None = None,
-        stop: threading.Event | None = None,
-        poll: float = 0.1,
-    ) -> None:
-        lock = threading.Lock()
-        self._readable = threading.Condition(lock)  # the writer waits here for samples
-        self._room = threading.Condition(lock)  # unpaced devices wait here for room
-        self._sizes = {kind: max(1, n) for kind, n in sizes.items()}
-        self._queues: dict[str, collections.deque] = {kind: collections.deque() for kind in sizes}
-        realtime = realtime or {}
-        self._unpaced = frozenset(kind for kind in sizes if not realtime.get(kind, True))
-        self._ended: set[str] = set()
-        self._stop = stop or threading.Event()
-        self._poll = poll
-        self.dropped: collections.Counter[str] = collections.Counter()
-
-    def put(self, kind: str, sample: Any) -> None:
-        """Buffer ``sample``: full, a realtime device drops its oldest, an unpaced one waits."""
-        with self._readable:
-            queue, size = self._queues[kind], self._sizes[kind]
-            if kind in self._unpaced:
-                while len(queue) >= size and not self._stop.is_set():
-                    self._room.wait(self._poll)
-                # at a stop it goes in even when full (one past the bound): it was read, so the
-                # final drain writes it
-            elif len(queue) >= size:
-                queue.popleft()
-                self.dropped[kind] += 1
-                if self.dropped[kind] in (1, 10, 100) or self.dropped[kind] % 1000 == 0:
-                    log.warning(
-                        "%s: writer is behind, %d samples dropped", kind, self.dropped[kind]
-                    )
-            queue.append(sample)
-            self._readable.notify()
-
-    def end(self, kind: str) -> None:
-        """``kind`` gives no more samples (ended, faulted, or no longer waited for)."""
-        with self._readable:
-            self._ended.add(kind)
-            self._readable.notify()
-
-    def take(self, timeout: float) -> tuple[str, Any] | None:
-        """The buffered sample with the smallest ``t_host_ns``, or None after ``timeout``.
-
-        Before it takes one, it waits (up to ``timeout``) until every unpaced device that has not
-        ended has a sample buffered: one of them might otherwise still give an older one.
-        """
-        until = time.monotonic() + timeout
-        with self._readable:
-            while True:
-                heads = [(q[0].t_host_ns, kind) for kind, q in self._queues.items() if q]
-                if heads and self._merge_ready():
-                    break
-                left = until - time.monotonic()
-                if left <= 0.0:
-                    return None
-                self._readable.wait(left)
-            kind = min(heads)[1]
-            sample = self._queues[kind].popleft()
-            if kind in self._unpaced:
-                self._room.notify()
-            return kind, sample
-
-    def _merge_ready(self) -> bool:
-        """True when the oldest head may be written now (lock held)."""
-        if all(self._queues[k] or k in self._ended for k in self._unpaced):
-            return True
-        # a live device about to drop is not held back by a replay's pace
-        return any(
-            len(q) >= self._sizes[k] for k, q in self._queues.items() if k not in self._unpaced
-        )
-
-
-def _device_loop(
-    kind: str,
-    device: Device,
-    buffers: _Buffers,
-    stop: threading.Event,
-    counts: collections.Counter[str],
-    faults: dict[str, str],
-    timeout: float,
-) -> None:
-    if not device.realtime:
-        log.info("%s: not paced by the world: read without loss (it waits for the writer)", kind)
-    try:
-        while not stop.is_set():
-            try:
-                sample = device.read(timeout)
-            except EOFError:
-                log.info("%s: source ended", kind)
-                return
-            if sample is not None:
-                counts[kind] += 1
-                buffers.put(kind, sample)
-    except HalError as exc:
-        faults[kind] = str(exc)
-        log.error("%s: device fault, it stops recording (the others go on): %s", kind, exc)
-    except Exception as exc:  # a backend bug: same outcome, but keep the traceback in the log
-        faults[kind] = f"{type(exc).__name__}: {exc}"
-        log.exception("%s: backend failed, it stops recording (the others go on)", kind)
-    finally:
-        buffers.end(kind)
-
-
 def record_session(
     devices: Mapping[str, Device],
     writer: SessionWriter,
@@ -246,42 +128,31 @@ def record_session(
     unknown = sorted(set(devices) - set(KINDS))
     if unknown:
         raise ValueError(f"record: unknown device kind(s) {unknown}; expected {KINDS}")
-    buffers = _Buffers(
-        {kind: config.buffer[kind] for kind in devices},
-        realtime={kind: dev.realtime for kind, dev in devices.items()},
-        stop=stop,
-        poll=config.read_timeout,
+    stream_config = StreamConfig(
+        queue_size={kind: config.buffer[kind] for kind in devices},
+        read_timeout=config.read_timeout,
+        join_timeout=config.join_timeout,
     )
-    counts: collections.Counter[str] = collections.Counter()
-    faults: dict[str, str] = {}
+    # reader threads even for unpaced sources: decoding overlaps the writer's compression
+    stream = SensorStream(**devices, live=True, config=stream_config)
     unrecorded: collections.Counter[str] = collections.Counter()
-    threads = [
-        threading.Thread(
-            target=_device_loop,
-            args=(kind, dev, buffers, stop, counts, faults, config.read_timeout),
-            name=f"record-{kind}",
-            daemon=True,
-        )
-        for kind, dev in devices.items()
-    ]
     start = time.monotonic()
     end = None if duration is None else start + duration
     error: RecordingError | None = None
-    for thread in threads:
-        thread.start()
-    try:
+    with stream:
         while True:
-            if end is not None and time.monotonic() >= end:
+            if stop.is_set() or (end is not None and time.monotonic() >= end):
                 stop.set()
-            alive = any(t.is_alive() for t in threads)
-            item = buffers.take(0.1)
-            if item is None:
-                if stop.is_set() or not alive:
-                    break
+                stream.stop()  # what was read is still handed out, then EOFError
+            try:
+                sample = stream.read(0.1)
+            except EOFError:
+                break
+            if sample is None:
                 if error is None:
                     error = _flush_if_due(writer)
                 continue
-            kind, sample = item
+            kind = kind_of(sample)
             if error is not None:
                 unrecorded[kind] += 1
                 continue
@@ -291,31 +162,15 @@ def record_session(
                 error = exc
                 unrecorded[kind] += 1
                 log.error("%s; the devices keep running, nothing more is recorded", exc)
-    finally:
-        stop.set()
-        for thread in threads:
-            thread.join(config.join_timeout)
-    for kind in devices:  # a device whose thread did not end in time is no longer waited for
-        buffers.end(kind)
-    # samples that arrived while stopping are written too (the loop above leaves at "empty")
-    while (item := buffers.take(0.0)) is not None:
-        kind, sample = item
-        if error is None:
-            try:
-                _WRITE[kind](writer, sample)
-                continue
-            except RecordingError as exc:
-                error = exc
-        unrecorded[kind] += 1
     return RecordSummary(
         out=str(writer.path),
         duration_s=round(time.monotonic() - start, 3),
-        read=dict(counts),
-        dropped=dict(buffers.dropped),
+        read=dict(stream.counts),
+        dropped=stream.drops,
         unrecorded=dict(unrecorded),
         messages=dict(writer.counts),
         bytes=writer.bytes_written,
-        faults=dict(faults),
+        faults=dict(stream.faults),
         error=None if error is None else str(error),
     )
 

@@ -26,7 +26,10 @@ RGB-D ``rgb.txt`` lists; timestamps must not decrease. Every image must have the
 first one.
 
 Timestamps: ``t_host_ns`` is ``time.monotonic_ns()`` when the frame is handed out (these sources
-have no host clock of their own; sessions are the exception and keep their recorded host times);
+have no host clock of their own: ``clocked`` is False; sessions are the exception and keep their
+recorded host times); once anchored (:meth:`hal.device.Device.anchor`, as :mod:`hal.stream`
+does) it is the anchor plus the frame's offset from the first frame (list time, PTS or
+``seq / fps``), whatever ``rate``;
 ``t_device_ns`` is the list's timestamp, or the video's presentation time (PTS), in ns, or None
 for a folder without list. With ``loop=1`` each pass adds the source's duration (plus one
 frame period) to ``t_device_ns``, so device times keep increasing.
@@ -314,6 +317,7 @@ class FileCamera(Camera):
         self.loop = opts.get("loop", False)
         self.skip_bad = opts.get("skip_bad", False)
         self.kind = self._kind()
+        self.clocked = self.kind == "session"  # the others have no host clock (hal.stream)
         allowed = {
             "session": {"rate", "strict"},
             "video": {"rate", "loop", "fps"},
@@ -423,6 +427,10 @@ class FileCamera(Camera):
         if self.rate > 0 and not wait_until(self._t0 + offset / self.rate, timeout):
             return None
         self._pending = None
-        frame = Frame(image, self._seq, time.monotonic_ns(), t_dev)
+        if self._anchor_ns is None:
+            t_host = time.monotonic_ns()
+        else:  # on a stream's timeline: the frame's place on the source's own schedule
+            t_host = self._anchor_ns + int(round(offset * 1e9))
+        frame = Frame(image, self._seq, t_host, t_dev)
         self._seq += 1
         return frame

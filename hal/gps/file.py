@@ -11,6 +11,10 @@ the previous one after ``DEFAULT_GAP_S``), 2.0 twice as fast, 0 as fast as possi
 starting with ``#`` (the header of gpsd's regression logs) are skipped. ``rollover`` is the NMEA
 decoder's week-rollover reference (see :mod:`hal.gps.nmea`). The end of the file ends the device
 (``EOFError`` from ``_read``; iteration stops).
+
+A log has no host clock (``clocked`` False): ``t_host_ns`` is the host time the epoch was decoded,
+until :meth:`hal.device.Device.anchor` (as :mod:`hal.stream` does) makes it the anchor plus the
+epoch's place on the log's schedule (the ``rate=1`` pace above: UTC gaps capped at ``MAX_GAP_S``).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import collections
 import logging
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from hal.device import wait_until
@@ -72,6 +77,8 @@ class FileGps(Gps):
         self._last_due = 0.0
         self._last_utc = None
         self._started = False
+        self._schedule_s = 0.0
+        self.clocked = False  # fixes are stamped when decoded; hal.stream anchors the log
 
     @property
     def bad_sentences(self) -> int:  # type: ignore[override]
@@ -95,6 +102,7 @@ class FileGps(Gps):
         self._last_due = time.monotonic()
         self._last_utc = None
         self._started = False
+        self._schedule_s = 0.0
 
     def _close(self) -> None:
         if self._session is not None:
@@ -126,23 +134,27 @@ class FileGps(Gps):
     def _read(self, timeout: float | None) -> GpsFix | None:
         if self._session is not None:
             return self._session.read(timeout)
-        if not self._pending or self.rate > 0.0:
-            fix = self._pending[0] if self._pending else None
-            if fix is None:
-                fix = self._next_fix()
-                self._pending.appendleft(fix)
-            if self.rate > 0.0:
-                due = self._last_due + self._gap(fix) / self.rate
-                if not wait_until(due, timeout):
-                    return None
-                self._last_due = due
-                self._last_utc = fix.utc if fix.utc is not None else self._last_utc
-        return self._pending.popleft()
+        if not self._pending:
+            self._pending.appendleft(self._next_fix())
+        fix = self._pending[0]
+        gap = self._gap(fix)
+        if self.rate > 0.0:
+            due = self._last_due + gap / self.rate
+            if not wait_until(due, timeout):
+                return None
+            self._last_due = due
+        # the fix is handed out: its place on the log's schedule is settled
+        self._pending.popleft()
+        self._started = True
+        self._last_utc = fix.utc if fix.utc is not None else self._last_utc
+        self._schedule_s += gap
+        if self._anchor_ns is not None:
+            fix = replace(fix, t_host_ns=self._anchor_ns + int(round(self._schedule_s * 1e9)))
+        return fix
 
     def _gap(self, fix: GpsFix) -> float:
         """Seconds between the previous epoch and ``fix`` at recorded pace."""
         if not self._started:
-            self._started = True
             return 0.0
         if fix.utc is None or self._last_utc is None:
             return DEFAULT_GAP_S

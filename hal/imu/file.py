@@ -7,7 +7,9 @@ URI format::
 
 ``rate`` is the replay speed: 1.0 at the recorded pace, 2.0 twice as fast, 0 as fast as possible.
 Samples keep their recorded times (``t_host_ns`` = ``t_device_ns`` = the file's time), so a
-replay gives the same samples as the recording. The layout is told from the header:
+replay gives the same samples as the recording. A CSV has no host clock (``clocked`` False): once
+anchored (:meth:`hal.device.Device.anchor`, as :mod:`hal.stream` does) ``t_host_ns`` is the
+anchor plus the time since the table's first row. The layout is told from the header:
 
 - ours (``imu.csv`` of the simulator's data set): ``t_ns,gyro_x,gyro_y,gyro_z,accel_x,accel_y,
   accel_z[,temperature]`` in ns, rad/s, m/s^2, degC (``gx``/``ax`` style names are accepted too);
@@ -171,6 +173,7 @@ class FileImu(Imu):
             self._session = SessionImu(uri)
             self.realtime = self._session.realtime
             return
+        self.clocked = False  # a table's own time axis (hal.stream anchors it)
         self.rate = uri.take_options({"rate": parse_rate}).get("rate", 1.0)
         self.realtime = self.rate > 0.0  # rate 0: samples come as fast as they are read
         self._data = None
@@ -206,10 +209,11 @@ class FileImu(Imu):
                 return None
         self._index = k + 1
         t = int(t_ns[k])
+        host = t if self._anchor_ns is None else self._anchor_ns + t - int(t_ns[0])
         return ImuSample(
             gyro=(float(gyro[k, 0]), float(gyro[k, 1]), float(gyro[k, 2])),
             accel=(float(accel[k, 0]), float(accel[k, 1]), float(accel[k, 2])),
-            t_host_ns=t,
+            t_host_ns=host,
             t_device_ns=t,
             temperature=None if temperature is None else float(temperature[k]),
         )

@@ -14,13 +14,14 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from device.commands.record import RecordConfig, _Buffers, record_session
+from device.commands.record import RecordConfig, record_session
 from hal.camera import open_camera
 from hal.device import Device
 from hal.gps import open_gps
 from hal.imu import open_imu
 from hal.recording import SessionImu, SessionWriter
 from hal.recording import schemas as sch
+from hal.stream import _Queues as _Buffers
 from hal.types import Frame, GpsFix, ImuSample
 
 T0 = 1_000_000_000  # synthetic host ns of the first sample (a replay's recorded clock)
