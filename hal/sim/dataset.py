@@ -33,7 +33,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from hal.device import Device
 from hal.sim.session import SimSession, SimView
+from hal.stream import SensorStream
+from hal.types import Frame, GpsFix, ImuSample
 
 log = logging.getLogger(__name__)
 
@@ -142,6 +145,80 @@ def tum_line(truth: dict) -> str:
     return f"{truth['t_ns'] / 1e9:.9f} {tx:.9f} {ty:.9f} {tz:.9f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}"
 
 
+class _WalkDevice(Device):
+    """Base of the writers' sources: one session's samples on the walk's clock (t = walk ns),
+    unpaced (the writers read as fast as they write), ending with the walk."""
+
+    realtime = False
+
+    def __init__(self, session: SimSession) -> None:
+        super().__init__()
+        self.session = session
+        self.uri = f"sim-writer:{type(self).__name__}"
+        self._next = 0
+
+    def _open(self) -> None:
+        self._next = 0
+
+    def _close(self) -> None:
+        pass
+
+
+class _WalkCamera(_WalkDevice):
+    """The frames of ``view``, rendered with their ground truth; :meth:`result` gives it."""
+
+    def __init__(self, session: SimSession, view: SimView, noise: float) -> None:
+        super().__init__(session)
+        self.view, self.noise = view, noise
+        self._results: dict[int, Any] = {}
+
+    def _read(self, timeout: float | None) -> Frame:
+        k = self._next
+        if k >= self.session.walk.n_frames:
+            raise EOFError("end of the simulated walk")
+        res = self.view.render(k, self.noise)
+        self._results[k] = res
+        self._next += 1
+        t = int(self.session.walk.frame_t_ns[k])
+        return Frame(np.ascontiguousarray(res.image), k, t, t)
+
+    def result(self, seq: int):
+        """The :class:`hal.sim.render.RenderResult` of frame ``seq`` (once: it is let go)."""
+        return self._results.pop(seq)
+
+
+class _WalkImu(_WalkDevice):
+    def _read(self, timeout: float | None) -> ImuSample:
+        imu, i = self.session.imu, self._next
+        if i >= len(imu):
+            raise EOFError("end of the simulated walk")
+        self._next += 1
+        t = int(imu.t_ns[i])
+        return ImuSample(tuple(imu.gyro[i].tolist()), tuple(imu.accel[i].tolist()), t, t)
+
+
+class _WalkGps(_WalkDevice):
+    def _read(self, timeout: float | None) -> GpsFix:
+        from hal.gps.sim import epoch_fix
+
+        gps, j = self.session.gps, self._next
+        if j >= len(gps):
+            raise EOFError("end of the simulated walk")
+        self._next += 1
+        return epoch_fix(gps[j], gps[j].t_ns)
+
+
+def walk_stream(session: SimSession, view: SimView, noise: float) -> tuple[SensorStream, Any]:
+    """The session's frames (rendered with truth), IMU and GPS as one lossless
+    :class:`hal.stream.SensorStream` on the walk's clock, and its camera (for
+    ``camera.result(seq)``)."""
+    camera = _WalkCamera(session, view, noise)
+    devices = {"camera": camera, "imu": _WalkImu(session), "gps": _WalkGps(session)}
+    for device in devices.values():
+        device.open()
+    return SensorStream(**devices, live=False), camera
+
+
 def _prepare_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise ValueError(f"sim --out {out}: exists and is not a directory")
@@ -151,13 +228,21 @@ def _prepare_out(out: Path) -> None:
     (out / "range").mkdir(exist_ok=True)
 
 
+IMU_CSV_HEADER = "t_ns,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n"
+
+
+def imu_csv_row(t_ns: int, g, a) -> str:
+    """One ``imu.csv`` row: t_ns, then gyro (rad/s) and accel (m/s^2) x y z."""
+    return f"{t_ns},{g[0]:.9g},{g[1]:.9g},{g[2]:.9g},{a[0]:.9g},{a[1]:.9g},{a[2]:.9g}\n"
+
+
 def write_imu_csv(session: SimSession, path: Path) -> None:
     """``imu.csv``: header, then t_ns and the six measured values per 200 Hz sample."""
     imu = session.imu
     with open(path, "w", newline="\n") as f:
-        f.write("t_ns,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z\n")
+        f.write(IMU_CSV_HEADER)
         for t, g, a in zip(imu.t_ns.tolist(), imu.gyro.tolist(), imu.accel.tolist(), strict=True):
-            f.write(f"{t},{g[0]:.9g},{g[1]:.9g},{g[2]:.9g},{a[0]:.9g},{a[1]:.9g},{a[2]:.9g}\n")
+            f.write(imu_csv_row(t, g, a))
 
 
 def write_dataset(
@@ -208,18 +293,30 @@ def write_dataset(
     (out / "meta.json").write_text(json.dumps(_jsonable(meta), indent=2, sort_keys=True) + "\n")
     (out / "README").write_text(README_TEXT)
     places: Counter[str] = Counter()
+    stream, camera = walk_stream(session, view, noise)
     with (
+        stream,
         open(out / "truth.jsonl", "w") as f_truth,
         open(out / "trajectory.tum", "w") as f_tum,
         open(out / "lines.jsonl", "w") as f_lines,
         open(out / "layout.jsonl", "w") as f_layout,
+        open(out / "imu.csv", "w", newline="\n") as f_imu,
+        open(out / "gps.nmea", "w", newline="") as f_gps,
     ):
         f_tum.write("# timestamp tx ty tz qx qy qz qw (camera to world; seconds, metres)\n")
-        for k in range(session.walk.n_frames):
+        f_imu.write(IMU_CSV_HEADER)
+        for sample in stream:
+            if isinstance(sample, ImuSample):
+                f_imu.write(imu_csv_row(sample.t_device_ns, sample.gyro, sample.accel))
+                continue
+            if isinstance(sample, GpsFix):
+                f_gps.write("".join(line + "\r\n" for line in sample.sentences))
+                continue
+            k = sample.seq
             truth = view.truth(k)
-            res = view.render(k, noise)
+            res = camera.result(k)
             name = f"{k:06d}"
-            if not cv2.imwrite(str(out / "frames" / f"{name}.png"), res.image):
+            if not cv2.imwrite(str(out / "frames" / f"{name}.png"), sample.image):
                 raise OSError(f"cannot write {out / 'frames' / (name + '.png')}")
             np.save(out / "range" / f"{name}.npy", np.ascontiguousarray(res.range, np.float32))
             f_truth.write(json.dumps(truth) + "\n")
@@ -230,10 +327,6 @@ def write_dataset(
             places[truth["place"]] += 1
             if progress is not None:
                 progress(k + 1)
-    write_imu_csv(session, out / "imu.csv")
-    with open(out / "gps.nmea", "w", newline="") as f:
-        for ep in session.gps:
-            f.write("".join(s + "\r\n" for s in ep.sentences))
     names = ("frames", "range", "calibration.toml", "truth.jsonl", "trajectory.tum", "lines.jsonl")
     names += ("layout.jsonl", "imu.csv", "gps.nmea", "meta.json", "README")
     return {
@@ -276,9 +369,7 @@ def write_mcap(
         ``path`` exists (a recorded session is never overwritten, as ``omnihelm record`` does
         without ``--force``; the data set folder must not exist or be empty either).
     """
-    from hal.gps.sim import epoch_fix
     from hal.recording.writer import SessionWriter
-    from hal.types import Frame, ImuSample
 
     if Path(path).exists():
         raise ValueError(f"sim --out {path}: exists (choose a new name)")
@@ -290,25 +381,20 @@ def write_mcap(
     meta["source"] = "omnihelm sim"
     imu, gps = session.imu, session.gps
     places: Counter[str] = Counter()
-    # merge the three streams in time order (frames first on ties, then IMU, then GPS)
-    events = [(int(t), 0, k) for k, t in enumerate(session.walk.frame_t_ns)]
-    events += [(int(t), 1, i) for i, t in enumerate(imu.t_ns)]
-    events += [(ep.t_ns, 2, j) for j, ep in enumerate(gps)]
-    events.sort()
-    with SessionWriter(path, calibration=view.calibration, device=_jsonable(meta)) as w:
+    stream, camera = walk_stream(session, view, noise)
+    with stream, SessionWriter(path, calibration=view.calibration, device=_jsonable(meta)) as w:
         done = 0
-        for t_ns, kind, i in events:
-            if kind == 1:
-                w.write_imu(
-                    ImuSample(tuple(imu.gyro[i].tolist()), tuple(imu.accel[i].tolist()), t_ns, t_ns)
-                )
+        for sample in stream:  # in time order; on a tie the IMU, the GPS, then the frame
+            if isinstance(sample, ImuSample):
+                w.write_imu(sample)
                 continue
-            if kind == 2:
-                w.write_gps(epoch_fix(gps[i], t_ns))
+            if isinstance(sample, GpsFix):
+                w.write_gps(sample)
                 continue
+            i, t_ns = sample.seq, sample.t_host_ns
             truth = view.truth(i)
-            res = view.render(i, noise)
-            w.write_frame(Frame(np.ascontiguousarray(res.image), i, t_ns, t_ns))
+            res = camera.result(i)
+            w.write_frame(sample)
             w.write_json("/truth/pose", t_ns, truth)
             w.write_json("/truth/place", t_ns, {"frame": i, "place": truth["place"]})
             lines = [line_record(li) for li in res.lines]
