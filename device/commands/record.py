@@ -49,11 +49,8 @@ from hal.stream import SensorStream, StreamConfig, kind_of
 log = logging.getLogger(__name__)
 
 KINDS = ("camera", "imu", "gps")
-_WRITE = {
-    "camera": SessionWriter.write_frame,
-    "imu": SessionWriter.write_imu,
-    "gps": SessionWriter.write_gps,
-}
+#: the SessionWriter method that writes each kind of sample
+_WRITE = {"camera": "write_frame", "imu": "write_imu", "gps": "write_gps"}
 
 
 @dataclass(frozen=True)
@@ -157,7 +154,7 @@ def record_session(
                 unrecorded[kind] += 1
                 continue
             try:
-                _WRITE[kind](writer, sample)
+                getattr(writer, _WRITE[kind])(sample)
             except RecordingError as exc:
                 error = exc
                 unrecorded[kind] += 1
