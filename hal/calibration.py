@@ -14,6 +14,10 @@ The product's format (``calibration.toml``; keys exactly as below)::
     [mirror]                       # optional: the useful ring of a catadioptric image
     center = [644.5, 520.3]
     radius = [80.0, 500.0]         # r_min, r_max in pixels
+    [imu]                          # optional: camera-IMU extrinsics, v_cam = R v_imu + t
+    rotation = [[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]   # R, 3x3 row-major
+    translation = [0.0, 0.0, 0.0]  # t, m: the IMU's origin in the camera frame
+    # quaternion_wxyz = [w, x, y, z] is accepted instead of rotation (rotation is written)
 
 Readers (:func:`load_calibration` picks one from the file's content and extension):
 
@@ -23,7 +27,8 @@ Readers (:func:`load_calibration` picks one from the file's content and extensio
   and the size in ``image_width``/``image_height`` if present;
 - plain YAML with ``K``, ``D``, ``Xi`` (flat lists, like ``outdoor_mei.yaml``);
 - Kalibr camchain YAML (``camera_model: omni`` or ``pinhole``, ``distortion_model: radtan`` or
-  ``none``, ``intrinsics: [xi, fu, fv, pu, pv]``, ``resolution: [w, h]``);
+  ``none``, ``intrinsics: [xi, fu, fv, pu, pv]``, ``resolution: [w, h]``; ``T_cam_imu`` of a
+  camchain-imucam file becomes :attr:`Calibration.imu`);
 - OCamCalib ``calib_results.txt`` (and the same fields as YAML: ``ss``, ``invpol``, ``xy``,
   ``cde``, ``shape``). OCamCalib's centre is ``(row, column)``: it is swapped into ``(cx, cy)``.
 
@@ -57,6 +62,144 @@ log = logging.getLogger(__name__)
 
 MODELS = ("omni", "pinhole", "ocam")
 _MISSING = object()
+#: largest |R R^T - I| entry (and |det R - 1|) accepted for an IMU rotation: 3-decimal entries
+#: (0.707) pass, a scaled or sheared matrix does not
+ROTATION_TOLERANCE = 1e-3
+#: largest IMU-to-camera distance accepted, m (a helmet is smaller; catches mm or cm units)
+MAX_IMU_OFFSET_M = 2.0
+
+
+@dataclass(frozen=True, eq=False)
+class ImuExtrinsics:
+    """Where the IMU sits on the camera: ``v_cam = rotation @ v_imu + translation``.
+
+    Attributes
+    ----------
+    rotation : numpy.ndarray
+        (3, 3) float64, read-only: maps vectors of the IMU's frame into the camera's frame (its
+        columns are the IMU's axes in camera coordinates). Gyro rates and specific forces turn
+        with it alone: ``omega_cam = rotation @ omega_imu``.
+    translation : numpy.ndarray
+        (3,) float64, read-only, metres: the IMU's origin in the camera frame.
+
+    Raises
+    ------
+    CalibrationError
+        ``rotation`` is not a rotation (orthonormal with det +1 within
+        :data:`ROTATION_TOLERANCE`), or ``translation`` is not 3 finite metres within
+        :data:`MAX_IMU_OFFSET_M`.
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    def __post_init__(self) -> None:
+        try:
+            R = np.array(self.rotation, dtype=np.float64)
+            t = np.array(self.translation, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise CalibrationError("calibration: key 'imu': expected numbers") from None
+        _check(R.shape == (3, 3) and np.all(np.isfinite(R)), "imu.rotation", "a 3x3 finite matrix")
+        err = float(np.max(np.abs(R @ R.T - np.eye(3))))
+        det = float(np.linalg.det(R))
+        _check(
+            err <= ROTATION_TOLERANCE and abs(det - 1.0) <= ROTATION_TOLERANCE,
+            "imu.rotation",
+            f"a rotation (orthonormal, det +1), got |R R^T - I| {err:.2g}, det {det:.4g}",
+        )
+        _check(t.shape == (3,) and np.all(np.isfinite(t)), "imu.translation", "3 finite numbers")
+        dist = float(np.linalg.norm(t))
+        _check(
+            dist <= MAX_IMU_OFFSET_M,
+            "imu.translation",
+            f"metres, at most {MAX_IMU_OFFSET_M} m from the camera, got {dist:.3g} m",
+        )
+        R.setflags(write=False)
+        t.setflags(write=False)
+        object.__setattr__(self, "rotation", R)
+        object.__setattr__(self, "translation", t)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ImuExtrinsics):
+            return NotImplemented
+        return bool(
+            np.array_equal(self.rotation, other.rotation)
+            and np.array_equal(self.translation, other.translation)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.rotation.tobytes(), self.translation.tobytes()))
+
+    @classmethod
+    def from_matrix(cls, T: Any) -> ImuExtrinsics:
+        """From a 4x4 ``T_cam_imu`` (``p_cam = T @ [p_imu, 1]``; Kalibr's convention), metres."""
+        M = np.array(T, dtype=np.float64)
+        _check(M.shape == (4, 4), "imu", "a 4x4 matrix T_cam_imu")
+        _check(np.allclose(M[3], (0, 0, 0, 1)), "imu", "a 4x4 matrix with last row 0 0 0 1")
+        return cls(M[:3, :3], M[:3, 3])
+
+    @classmethod
+    def from_quaternion(cls, wxyz: Any, translation: Any) -> ImuExtrinsics:
+        """From a unit quaternion ``[w, x, y, z]`` of the rotation (Hamilton, active)."""
+        q = np.array(wxyz, dtype=np.float64).reshape(-1)
+        _check(q.shape == (4,) and np.all(np.isfinite(q)), "imu.quaternion_wxyz", "4 numbers")
+        n = float(np.linalg.norm(q))
+        _check(abs(n - 1.0) <= ROTATION_TOLERANCE, "imu.quaternion_wxyz", f"unit norm, got {n:.4g}")
+        w, x, y, z = q / n
+        R = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        return cls(R, translation)
+
+    def matrix(self) -> np.ndarray:
+        """The 4x4 float64 ``T_cam_imu``."""
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.translation
+        return T
+
+    def inverse(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_imu_cam (3, 3), camera origin in the IMU frame (3,) m)``."""
+        return self.rotation.T.copy(), -self.rotation.T @ self.translation
+
+    def to_dict(self) -> dict[str, list]:
+        """``{"rotation": 3x3 row-major nested list, "translation": [x, y, z] m}``."""
+        return {"rotation": self.rotation.tolist(), "translation": self.translation.tolist()}
+
+
+def imu_extrinsics_from_depthai(calibration: Any, socket: Any) -> ImuExtrinsics:
+    """The IMU extrinsics of a DepthAI board's camera ``socket`` from its ``CalibrationHandler``
+    (``device.readCalibration()``).
+
+    DepthAI's ``getImuToCameraExtrinsics(socket)`` is the 4x4 transform of IMU coordinates into
+    the camera's (the layout of ``getCameraExtrinsics(src, dst)``), translation in CENTIMETRES;
+    an SDK without it has ``getCameraToImuExtrinsics(socket)``, the inverse.
+
+    Raises
+    ------
+    CalibrationError
+        The board has no IMU-camera link in its calibration (the SDK's RuntimeError), or the
+        stored matrix is not a rigid transform.
+    """
+    try:
+        if hasattr(calibration, "getImuToCameraExtrinsics"):
+            M = np.array(calibration.getImuToCameraExtrinsics(socket, False), dtype=np.float64)
+        else:
+            M = np.linalg.inv(np.array(calibration.getCameraToImuExtrinsics(socket, False), float))
+    except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+        raise CalibrationError(f"DepthAI calibration: no IMU-to-camera extrinsics: {exc}") from None
+    if M.shape != (4, 4):
+        raise CalibrationError(f"DepthAI calibration: IMU extrinsics of shape {M.shape}, not 4x4")
+    M[:3, 3] *= 0.01  # cm -> m
+    try:
+        return ImuExtrinsics.from_matrix(M)
+    except CalibrationError as exc:
+        text = str(exc).replace("calibration:", "DepthAI calibration:", 1)
+        raise CalibrationError(text) from None
 
 
 @dataclass(frozen=True)
@@ -112,6 +255,8 @@ class Calibration:
         OCamCalib ``(c, d, e)`` (ocam).
     mirror : MirrorRing or None
         The useful ring, if known.
+    imu : ImuExtrinsics or None
+        Where the IMU sits on this camera (``v_cam = R v_imu + t``), if known.
     """
 
     model: str
@@ -125,8 +270,10 @@ class Calibration:
     inverse_polynomial: tuple[float, ...] | None = None
     affine: tuple[float, float, float] | None = None
     mirror: MirrorRing | None = field(default=None)
+    imu: ImuExtrinsics | None = None
 
     def __post_init__(self) -> None:
+        _check(self.imu is None or isinstance(self.imu, ImuExtrinsics), "imu", "ImuExtrinsics")
         _check(self.model in MODELS, "model", f"one of {MODELS}, got {self.model!r}")
         _check(
             len(self.size) == 2 and all(isinstance(s, int) and s > 0 for s in self.size),
@@ -242,13 +389,18 @@ class Calibration:
         """This calibration with another mirror ring."""
         return replace(self, mirror=mirror)
 
+    def with_imu(self, imu: ImuExtrinsics | None) -> Calibration:
+        """This calibration with other IMU extrinsics."""
+        return replace(self, imu=imu)
+
     # ------------------------------------------------------------------ output
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict with the TOML's keys.
 
         Always has ``model``, ``size``, ``xi``, ``focal``, ``center``, ``distortion`` and
         ``mirror`` (null where the model has no such parameter; ``xi`` is 0 for pinhole);
-        ``skew`` for omni/pinhole; ``polynomial``, ``inverse_polynomial``, ``affine`` for ocam.
+        ``skew`` for omni/pinhole; ``polynomial``, ``inverse_polynomial``, ``affine`` for ocam;
+        ``imu`` (``{"rotation", "translation"}`` or null).
         """
         ocam = self.model == "ocam"
         out: dict[str, Any] = {
@@ -266,10 +418,12 @@ class Calibration:
         else:
             out["skew"] = self.skew
         out["mirror"] = None if self.mirror is None else self.mirror.to_dict()
+        out["imu"] = None if self.imu is None else self.imu.to_dict()
         return out
 
     def to_toml_dict(self) -> dict[str, Any]:
-        """The ``{"camera": {...}, "mirror": {...}}`` document :func:`save_calibration` writes."""
+        """The ``{"camera": {...}, "mirror": {...}, "imu": {...}}`` document
+        :func:`save_calibration` writes."""
         flat = self.to_dict()
         keys = ["model", "size"]
         if self.model == "ocam":
@@ -280,6 +434,8 @@ class Calibration:
         doc: dict[str, Any] = {"camera": {k: flat[k] for k in keys}}
         if self.mirror is not None:
             doc["mirror"] = self.mirror.to_dict()
+        if self.imu is not None:
+            doc["imu"] = self.imu.to_dict()
         return doc
 
 
@@ -446,9 +602,9 @@ def _read_toml(path: Path, text: str) -> Calibration:
     except tomllib.TOMLDecodeError as exc:
         raise CalibrationError(f"{path}: not valid TOML: {exc}") from None
     top = _Fields(str(path), doc)
-    unknown = set(doc) - {"camera", "mirror"}
+    unknown = set(doc) - {"camera", "mirror", "imu"}
     if unknown:
-        raise top.fail(sorted(unknown)[0], "only the tables [camera] and [mirror]", "unknown")
+        raise top.fail(sorted(unknown)[0], "only the tables [camera], [mirror], [imu]", "unknown")
     camera = top.raw("camera", "the [camera] table")
     if not isinstance(camera, dict):
         raise top.fail("camera", "a table [camera]", camera)
@@ -469,13 +625,14 @@ def _read_toml(path: Path, text: str) -> Calibration:
         if extra:
             raise mf.fail(sorted(extra)[0], "only the keys center, radius", "unknown")
         mirror = _mirror(mf)
+    imu = _imu_table(top, doc["imu"]) if "imu" in doc else None
     size = f.size("size")
     center = f.numbers("center", 2, "2 numbers [cx, cy] in pixels")
     if model == "ocam":
         pol = f.numbers("polynomial", None, "a list of numbers (OCamCalib pol)")
         inv = f.numbers("inverse_polynomial", None, "a list of numbers (OCamCalib invpol)")
         affine = f.numbers("affine", 3, "3 numbers [c, d, e]")
-        return _ocam(f, size, pol, inv, center, affine, mirror)
+        return _ocam(f, size, pol, inv, center, affine, mirror).with_imu(imu)
     focal = _positive_focal(f, "focal", f.numbers("focal", 2, "2 numbers [fx, fy] in pixels"))
     distortion = f.numbers("distortion", 4, "4 numbers [k1, k2, p1, p2]", None)
     skew = f.number("skew", "a number (pixels)", 0.0)
@@ -492,7 +649,53 @@ def _read_toml(path: Path, text: str) -> Calibration:
         distortion=distortion,
         skew=skew,
         mirror=mirror,
+        imu=imu,
     )
+
+
+_IMU_KEYS = {"rotation", "quaternion_wxyz", "translation"}
+
+
+def _imu_table(top: _Fields, table: Any) -> ImuExtrinsics:
+    """The ``[imu]`` table: ``rotation`` (3x3 rows) or ``quaternion_wxyz``, and ``translation``."""
+    if not isinstance(table, dict):
+        raise top.fail("imu", "a table [imu]", table)
+    f = _Fields(top.source, table, "imu.")
+    extra = set(table) - _IMU_KEYS
+    if extra:
+        raise f.fail(sorted(extra)[0], "only the keys rotation (or quaternion_wxyz), translation")
+    if ("rotation" in table) == ("quaternion_wxyz" in table):
+        raise f.fail("rotation", "either rotation (3x3 rows) or quaternion_wxyz [w, x, y, z]")
+    translation = f.numbers("translation", 3, "3 numbers [x, y, z] in metres")
+    try:
+        if "quaternion_wxyz" in table:
+            q = f.numbers("quaternion_wxyz", 4, "4 numbers [w, x, y, z]")
+            return ImuExtrinsics.from_quaternion(q, translation)
+        rows = table["rotation"]
+        if not (
+            isinstance(rows, list)
+            and len(rows) == 3
+            and all(_as_number_list(r) is not None and len(r) == 3 for r in rows)
+        ):
+            raise f.fail("rotation", "3 rows of 3 numbers [[r00, r01, r02], ...]", rows)
+        return ImuExtrinsics(np.array(rows, dtype=np.float64), translation)
+    except CalibrationError as exc:
+        raise CalibrationError(str(exc).replace("calibration:", f"{top.source}:", 1)) from None
+
+
+def _kalibr_imu(f: _Fields) -> ImuExtrinsics | None:
+    """Kalibr's ``T_cam_imu`` (camchain-imucam.yaml): IMU -> this camera, metres."""
+    if not f.has("T_cam_imu"):
+        return None
+    value = f.raw("T_cam_imu", "a 4x4 matrix")
+    seq = _as_number_list(value, flat=True)
+    if seq is None or len(seq) != 16:
+        raise f.fail("T_cam_imu", "a 4x4 matrix (4 rows of 4 numbers)", value)
+    try:
+        return ImuExtrinsics.from_matrix(np.array(seq).reshape(4, 4))
+    except CalibrationError as exc:
+        detail = str(exc).split(": ", 1)[-1]
+        raise CalibrationError(f"{f.source}: key '{f.prefix}T_cam_imu': {detail}") from None
 
 
 def _ocam(
@@ -637,6 +840,7 @@ def _read_kalibr(path: Path, doc: dict, cams: list[str], camera: str | None) -> 
         focal=focal,
         xi=xi,
         distortion=distortion,
+        imu=_kalibr_imu(f),
     )
 
 
@@ -849,4 +1053,12 @@ def save_calibration(calib: Calibration, path: str | os.PathLike[str]) -> None:
         raise
 
 
-__all__ = ["MODELS", "Calibration", "MirrorRing", "load_calibration", "save_calibration"]
+__all__ = [
+    "MODELS",
+    "Calibration",
+    "ImuExtrinsics",
+    "MirrorRing",
+    "imu_extrinsics_from_depthai",
+    "load_calibration",
+    "save_calibration",
+]

@@ -82,7 +82,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
         return 0
     print(f"{args.file}: {doc['model']} camera, {doc['size'][0]}x{doc['size'][1]} px")
     for key, value in doc.items():
-        if key in ("model", "size", "mirror") or value is None:
+        if key in ("model", "size", "mirror", "imu") or value is None:
             continue
         print(f"  {key:<19} {_fmt(value)}")
     mirror = doc["mirror"]
@@ -91,6 +91,12 @@ def _cmd_show(args: argparse.Namespace) -> int:
     else:
         print(f"  mirror center       {_fmt(mirror['center'])}")
         print(f"  mirror radius       {_fmt(mirror['radius'])}")
+    imu = doc["imu"]
+    if imu is None:
+        print("  imu                 none (no camera-IMU extrinsics)")
+    else:
+        print(f"  imu rotation        {_fmt(imu['rotation'])}  (v_cam = R v_imu + t)")
+        print(f"  imu translation     {_fmt(imu['translation'])} m")
     return 0
 
 

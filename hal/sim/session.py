@@ -78,7 +78,8 @@ def default_calibration(camera: str = "omni", size: tuple[int, int] = DEFAULT_SI
     -------
     hal.calibration.Calibration
         ``omni``: xi = 1, no distortion, centred, with its mirror ring; ``pinhole``: 60 degrees
-        horizontal field of view, square pixels, centred.
+        horizontal field of view, square pixels, centred. Both with the helmet's IMU extrinsics
+        (:func:`imu_extrinsics`).
 
     Raises
     ------
@@ -92,10 +93,13 @@ def default_calibration(camera: str = "omni", size: tuple[int, int] = DEFAULT_SI
         raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {camera!r}")
     if w < 16 or h < 16:
         raise ValueError(f"image size must be at least 16x16, got {w}x{h}")
+    imu = imu_extrinsics(camera)
     if camera == "pinhole":
         center = ((w - 1) / 2.0, (h - 1) / 2.0)
         f = (w / 2.0) / math.tan(math.radians(PINHOLE_HFOV / 2.0))
-        return Calibration("pinhole", (w, h), center, focal=(f, f), xi=0.0, distortion=(0, 0, 0, 0))
+        return Calibration(
+            "pinhole", (w, h), center, focal=(f, f), xi=0.0, distortion=(0, 0, 0, 0), imu=imu
+        )
     # a real mirror is never centred on the sensor (the shared real images: ~10 px off)
     center = ((w - 1) / 2.0 + 0.004 * w, (h - 1) / 2.0 - 0.005 * h)
     r_max = OMNI_RIM * min(w, h)
@@ -104,8 +108,29 @@ def default_calibration(camera: str = "omni", size: tuple[int, int] = DEFAULT_SI
     r_min = f * math.tan(math.radians(OMNI_THETA_MIN) / 2.0)
     mirror = MirrorRing(center=center, radius=(round(r_min, 3), round(r_max, 3)))
     return Calibration(
-        "omni", (w, h), center, focal=(f, f), xi=1.0, distortion=(0, 0, 0, 0), mirror=mirror
+        "omni",
+        (w, h),
+        center,
+        focal=(f, f),
+        xi=1.0,
+        distortion=(0, 0, 0, 0),
+        mirror=mirror,
+        imu=imu,
     )
+
+
+def imu_extrinsics(camera: str = "omni"):
+    """The helmet's camera-IMU extrinsics for ``camera`` (:class:`hal.calibration.ImuExtrinsics`).
+
+    The simulated IMU measures in the helmet frame b (x forward, y left, z up) and the camera
+    sits in it by ``R_wc = R_wb @ R_bc`` and ``p_wc = p_wb + R_wb @ T_BC`` (:mod:`hal.sim.walk`):
+    ``v_b = R_bc @ v_c``. So ``v_cam = R_bc.T @ v_imu`` and the IMU's origin in the camera frame
+    is ``-R_bc.T @ T_BC``.
+    """
+    from hal.calibration import ImuExtrinsics
+
+    R_bc = R_BC[camera]
+    return ImuExtrinsics(R_bc.T, -R_bc.T @ T_BC)
 
 
 def parse_size(text: str) -> tuple[int, int]:

@@ -114,6 +114,7 @@ def test_product_toml_example_of_the_issue():
         "distortion": [0.0731, 0.0754, 0.0006, -0.0010],
         "skew": 0.0,
         "mirror": {"center": [644.5, 520.3], "radius": [80.0, 500.0]},
+        "imu": None,
     }
     pinhole = load_calibration(FIXTURES / "omnihelm_pinhole.toml")
     assert pinhole.to_dict()["xi"] == 0.0 and pinhole.to_dict()["distortion"] == [0.0] * 4
