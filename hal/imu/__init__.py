@@ -6,6 +6,14 @@ URI format::
     depthai-imu:[//MXID]?rate=200
     file:///path/to/session.mcap | file:///path/to/imu.csv
     sim:?building=SEED&walk=route
+
+Axis frames (each backend's samples are in its sensor's own frame; the calibration's ``[imu]``
+table, :attr:`hal.calibration.Calibration.imu`, turns them into the camera's):
+
+- ``i2c:`` MPU-6050 family: the chip's axes (x, y as marked on the package, z out of its top);
+- ``depthai-imu:``: DepthAI's IMU frame of the board (the chip's axes with the raw streams);
+- ``file:`` CSV: the table's, as recorded; sessions: as recorded;
+- ``sim:``: the simulated helmet, x forward, y left, z up.
 """
 
 from __future__ import annotations

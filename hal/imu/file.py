@@ -16,6 +16,8 @@ anchor plus the time since the table's first row. The layout is told from the he
 - x-io Technologies' (``shared/data/imu/sensor_data.csv``): ``Time (s),Gyroscope X (deg/s),...,
   Accelerometer X (g),...[,Magnetometer ...]``, converted to ns, rad/s and m/s^2 (g = 9.80665).
 
+Axis frame: the table's own, as recorded (nothing is rotated); a session's, as recorded.
+
 The whole table is read and checked at ``open``: a malformed file is refused with one line that
 names the file, the line and what was expected; nothing is half-loaded.
 """
