@@ -109,6 +109,10 @@ class NmeaError(ValueError):
         self.raw = raw
 
 
+#: a time of day after the first and then before the second is a pass through midnight
+_MIDNIGHT_WRAP = (_dt.time(23, 0), _dt.time(1, 0))
+
+
 def _same_time(a: _dt.time, b: _dt.time) -> bool:
     """Same epoch: equal to the 10 ms that NMEA's hhmmss.ss carries (a Magellan prints GLL's
     time to the ms, 120827.523, and GGA's of the same epoch as 120827.52)."""
@@ -500,8 +504,20 @@ class NmeaDecoder:
     def _epoch_date(self, ep: _Epoch) -> _dt.date | None:
         """The date of ``ep``: its own, or the last one seen, advanced past midnight."""
         if ep.date is not None:
-            self._date, self._date_tod = ep.date, ep.tod
-            return ep.date
+            date = ep.date
+            if (
+                date == self._date
+                and ep.tod is not None
+                and self._date_tod is not None
+                and ep.tod.replace(tzinfo=None) < _MIDNIGHT_WRAP[1]
+                and self._date_tod.replace(tzinfo=None) >= _MIDNIGHT_WRAP[0]
+            ):
+                # the time of day passed midnight but the sentence's date did not (a receiver's
+                # date lags by an epoch; seen with ZDA-only logs): without this UTC steps back
+                # a day
+                date += _dt.timedelta(days=1)
+            self._date, self._date_tod = date, ep.tod
+            return date
         if self._date is None:
             return None
         if ep.tod is not None and self._date_tod is not None and ep.tod < self._date_tod:

@@ -425,3 +425,33 @@ def test_an_unreadable_log_is_a_device_io_error_with_errno(tmp_path, monkeypatch
         with pytest.raises(DeviceIOError, match=r"reading NMEA log .*log\.nmea") as exc:
             gps.read(1.0)
         assert exc.value.errno == errno.EIO
+
+
+def _zda(body: str) -> bytes:
+    checksum = 0
+    for ch in body:
+        checksum ^= ord(ch)
+    return f"${body}*{checksum:02X}\r\n".encode()
+
+
+def test_zda_only_log_never_steps_back_at_midnight(tmp_path, capsys):
+    # a receiver whose ZDA date lags the time of day by one epoch at midnight: 00:00:00 still
+    # dated the 31st would be a day before 23:59:59; UTC keeps going forward instead
+    lines = [
+        "GPZDA,235958.00,31,12,2019,00,00",
+        "GPZDA,235959.00,31,12,2019,00,00",
+        "GPZDA,000000.00,31,12,2019,00,00",
+        "GPZDA,000001.00,01,01,2020,00,00",
+        "GPZDA,000002.00,01,01,2020,00,00",
+    ]
+    log = tmp_path / "zda.nmea"
+    log.write_bytes(b"".join(_zda(x) for x in lines))
+    assert main(["gps", "--source", f"file://{log}?rate=0", "--json"]) == 0
+    utc = [json.loads(x)["utc"] for x in capsys.readouterr().out.splitlines()]
+    assert utc == [
+        "2019-12-31T23:59:58.000Z",
+        "2019-12-31T23:59:59.000Z",
+        "2020-01-01T00:00:00.000Z",
+        "2020-01-01T00:00:01.000Z",
+        "2020-01-01T00:00:02.000Z",
+    ]
