@@ -4,7 +4,8 @@ Each subcommand lives in its own module under ``device/commands/`` and exposes
 ``register(subparsers) -> None``, which adds its parser and sets ``func(args) -> int`` as default.
 Modules are found by name, so adding a command never touches this file.
 
-Exit status: 0 success, 1 runtime failure, 2 bad input (usage, unreadable or invalid file).
+Exit status: 0 success, 1 runtime failure (a device fault, a full disk), 2 bad input (usage, a
+missing, unreadable or invalid file).
 """
 
 from __future__ import annotations
@@ -22,8 +23,21 @@ from hal.errors import CalibrationError, DriverNotAvailableError, HalError, Reco
 
 log = logging.getLogger("omnihelm")
 
-#: errors that mean "the input is wrong", reported in one line with exit status 2
-BAD_INPUT = (CalibrationError, RecordingError, DriverNotAvailableError, ValueError, OSError)
+#: errors that mean "the input is wrong", reported in one line with exit status 2: a path that
+#: does not exist, is a directory, or may not be opened is the user's input (SourceError and
+#: CalibrationError are ValueErrors); any other OSError (a device failing mid-read, a full disk)
+#: is a runtime fault, exit status 1
+BAD_INPUT = (
+    CalibrationError,
+    RecordingError,
+    DriverNotAvailableError,
+    ValueError,
+    FileNotFoundError,
+    IsADirectoryError,
+    NotADirectoryError,
+    FileExistsError,
+    PermissionError,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BAD_INPUT as exc:
         print(f"omnihelm {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except HalError as exc:
+    except (HalError, OSError) as exc:
         print(f"omnihelm {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -5,6 +5,7 @@ Every fault a backend meets becomes one of these, with the OS ``errno`` kept whe
     HalError
     +-- DriverNotAvailableError   (also NotImplementedError): SDK missing, backend unknown
     +-- DeviceInitError           device absent, wrong chip, refused configuration
+    |   +-- SourceError           (also ValueError): a file source missing or not what it names
     +-- DeviceIOError             a read or write failed after the device was opened
     +-- DeviceTimeoutError        a deadline passed inside a driver operation
     +-- CalibrationError          a calibration file is missing, malformed or out of range
@@ -45,6 +46,11 @@ class DriverNotAvailableError(HalError, NotImplementedError):
 
 class DeviceInitError(HalError):
     """The device could not be opened or configured."""
+
+
+class SourceError(DeviceInitError, ValueError):
+    """A file source is missing, a directory, unreadable or not what its URI names: bad input
+    (exit status 2), unlike a device that fails to open (1)."""
 
 
 class DeviceIOError(HalError):

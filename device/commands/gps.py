@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 
 from device.commands._common import check_limits, print_json, read_samples
 
@@ -56,12 +57,25 @@ def run(args: argparse.Namespace) -> int:
     from hal.gps.nmea import fix_to_json
 
     check_limits(args.count, args.duration)  # before the device is opened
+    shown = 0
     with open_gps(args.source) as gps:
         for fix in read_samples(gps, args.source, count=args.count, duration=args.duration):
+            shown += 1
             if args.json:
                 print_json(fix_to_json(fix))
             else:
                 print(format_text(fix), flush=True)
-        if gps.bad_sentences:
-            log.info("%s: %d bad sentences skipped", args.source, gps.bad_sentences)
+        bad, good = gps.bad_sentences, gps.sentences
+    if bad and not shown:
+        raise ValueError(
+            f"{args.source}: no valid NMEA epoch ({bad} bad sentences skipped); expected NMEA "
+            "0183 (for a serial port: check the baud rate)"
+        )
+    if bad:
+        print(
+            f"omnihelm gps: warning: {args.source}: {bad} bad NMEA sentences skipped",
+            file=sys.stderr,
+        )
+    elif not shown and good == 0:
+        print(f"omnihelm gps: warning: {args.source}: no NMEA sentence", file=sys.stderr)
     return 0

@@ -52,7 +52,7 @@ import numpy as np
 from hal.camera._image import to_gray
 from hal.camera.base import Camera
 from hal.device import wait_until
-from hal.errors import DeviceInitError, DeviceIOError
+from hal.errors import DeviceIOError, SourceError
 from hal.types import Frame
 from hal.uri import DeviceUri, parse_bool, parse_rate
 
@@ -150,6 +150,27 @@ def list_folder(folder: Path) -> list[ListedImage]:
     return [ListedImage(folder / name, None) for name in names]
 
 
+#: the bytes a whole file of the format ends with (a cut file lacks them; libjpeg would decode
+#: its first part and fill the rest with gray, with only a warning on stderr)
+_END_MARKERS = {".jpg": b"\xff\xd9", ".jpeg": b"\xff\xd9", ".png": b"IEND\xaeB`\x82"}
+
+
+def _decode(path: Path) -> tuple[np.ndarray | None, str | None]:
+    """(image, None), or (None, what is wrong with the file)."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, f"does not decode as an image: cannot be read ({exc.strerror or exc})"
+    marker = _END_MARKERS.get(path.suffix.lower())
+    if marker is not None and not data.rstrip(b"\x00").endswith(marker):
+        kind = path.suffix.lstrip(".").upper()
+        return None, f"does not decode as an image: truncated (no {kind} end marker)"
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        return None, "does not decode as an image"
+    return image, None
+
+
 # ---------------------------------------------------------------------------------- the sources
 class _ImageSource:
     """Frames of a folder or list, decoded one at a time when read."""
@@ -181,11 +202,8 @@ class _ImageSource:
             i = self._index
             self._index += 1
             item = self.images[i]
-            image = cv2.imread(str(item.path), cv2.IMREAD_UNCHANGED)
-            problem = None
-            if image is None:
-                problem = "does not decode as an image"
-            else:
+            image, problem = _decode(item.path)
+            if problem is None:
                 try:
                     image = to_gray(image, str(item.path))
                 except ValueError as exc:
@@ -231,7 +249,7 @@ class _VideoSource:
         cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
         if not cap.isOpened():
             cap.release()
-            raise DeviceInitError(f"{self.uri}: {self.path} does not open as a video")
+            raise SourceError(f"{self.uri}: {self.path} does not open as a video")
         self._cap = cap
 
     def restart(self) -> None:
@@ -365,7 +383,7 @@ class FileCamera(Camera):
 
     def _open(self) -> None:
         if not self.path.exists():
-            raise DeviceInitError(f"{self.uri}: no such file or folder {self.path}", errno.ENOENT)
+            raise SourceError(f"{self.uri}: no such file or folder {self.path}", errno.ENOENT)
         if self._session is not None:
             self._session.open()
             return
@@ -381,11 +399,11 @@ class FileCamera(Camera):
             else:
                 self._source = _VideoSource(self.path, self.fps, self.uri)
         except OSError as exc:
-            raise DeviceInitError(
+            raise SourceError(
                 f"{self.uri}: cannot read {self.path}: {exc.strerror}", exc.errno
             ) from exc
-        except ValueError as exc:
-            raise DeviceInitError(str(exc)) from exc
+        except ValueError as exc:  # no image, a malformed list: the source given is wrong
+            raise SourceError(str(exc)) from exc
         self._seq = 0
         self._pass = 0
         self._pending = None

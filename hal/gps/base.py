@@ -16,3 +16,11 @@ class Gps(Device[GpsFix]):
     """
 
     bad_sentences: int = 0
+
+    @property
+    def sentences(self) -> int | None:
+        """Well-formed sentences read so far, or None when the backend does not decode NMEA
+        itself (sessions, the simulator). Backends that decode keep their
+        :class:`hal.gps.nmea.NmeaDecoder` in ``_decoder``."""
+        decoder = getattr(self, "_decoder", None)
+        return None if decoder is None else decoder.sentences

@@ -26,7 +26,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from hal.device import wait_until
-from hal.errors import DeviceInitError, wrap_os_error
+from hal.errors import SourceError, wrap_os_error
 from hal.gps.base import Gps
 from hal.gps.nmea import DEFAULT_ROLLOVER_BEFORE, NmeaDecoder
 from hal.gps.serial import parse_rollover
@@ -92,10 +92,12 @@ class FileGps(Gps):
             return
         try:
             self._file = open(self.path, "rb")  # noqa: SIM115 - closed in _close
-        except OSError as exc:
-            raise DeviceInitError(
-                f"GPS log {self.path}: {exc.strerror or exc}", errno=exc.errno
-            ) from exc
+        except OSError as exc:  # missing, a directory, not readable: the path given is wrong
+            raise SourceError(
+                f"GPS log {self.path}: {exc.strerror or exc}; expected an NMEA log or a session "
+                ".mcap",
+                errno=exc.errno,
+            ) from None
         self._decoder = NmeaDecoder(rollover_before=self.rollover)
         self._pending.clear()
         self._eof = False

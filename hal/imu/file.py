@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from hal.device import wait_until
-from hal.errors import DeviceInitError
+from hal.errors import SourceError
 from hal.imu.base import Imu
 from hal.types import ImuSample
 from hal.uri import DeviceUri, parse_rate
@@ -106,6 +106,18 @@ def load_imu_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         Unknown header, a row that does not convert, or times that go backwards.
     """
     path = Path(path)
+    try:
+        return _load_imu_csv(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"IMU file {path}: not a text CSV (byte {exc.start} is not UTF-8); expected an IMU "
+            "table (or a session .mcap)"
+        ) from None
+    except OSError as exc:
+        raise SourceError(f"IMU file {path}: {exc.strerror or exc}", errno=exc.errno) from None
+
+
+def _load_imu_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     with open(path, newline="", encoding="utf-8") as f:
         reader = csv.reader(f)
         try:
@@ -186,8 +198,13 @@ class FileImu(Imu):
         if self._session is not None:
             self._session.open()
             return
+        if self.path.is_dir():
+            raise SourceError(
+                f"IMU file {self.path}: is a directory; expected an IMU CSV or a session .mcap",
+                errno=21,
+            )
         if not self.path.is_file():
-            raise DeviceInitError(f"IMU file {self.path}: no such file", errno=2)
+            raise SourceError(f"IMU file {self.path}: no such file", errno=2)
         self._data = load_imu_csv(self.path)
         self._index = 0
         self._t0_wall = time.monotonic()

@@ -104,7 +104,7 @@ def test_bad_csv_is_one_clear_line(tmp_path, capsys, text, message):
 
 
 def test_missing_file_and_unknown_option(tmp_path, capsys):
-    assert main(["imu", "--source", f"file://{tmp_path}/none.csv"]) == 1
+    assert main(["imu", "--source", f"file://{tmp_path}/none.csv"]) == 2  # bad input
     assert "no such file" in capsys.readouterr().err
     with pytest.raises(ValueError, match="unknown option"):
         open_imu(f"file://{tmp_path}/x.csv?speed=2")

@@ -24,10 +24,11 @@ import hal.camera
 import hal.gps
 import hal.imu
 from device.cli import main
-from device.commands.record import RecordConfig, _Buffers, record_session
+from device.commands.record import RecordConfig, record_session
 from hal.errors import DeviceIOError, RecordingError
 from hal.recording import SessionCamera, SessionGps, SessionImu, SessionReader, SessionWriter
 from hal.recording import schemas as sch
+from hal.stream import _Queues as _Buffers
 from hal.types import Frame, GpsFix, ImuSample
 
 T0 = 1_000_000_000_000  # host monotonic ns of the first sample
