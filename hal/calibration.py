@@ -62,6 +62,12 @@ log = logging.getLogger(__name__)
 
 MODELS = ("omni", "pinhole", "ocam")
 _MISSING = object()
+#: largest image side accepted, pixels (a 100 MP sensor is 11648 x 8736; larger is a typo)
+MAX_IMAGE_SIDE = 32768
+#: a distortion must leave at least this share of the pixels that lift without it liftable
+#: (sampled on a DISTORTION_GRID x DISTORTION_GRID grid over the image or its mirror ring)
+MIN_LIFTED_SHARE = 0.5
+DISTORTION_GRID = 24
 #: largest |R R^T - I| entry (and |det R - 1|) accepted for an IMU rotation: 3-decimal entries
 #: (0.707) pass, a scaled or sheared matrix does not
 ROTATION_TOLERANCE = 1e-3
@@ -280,6 +286,11 @@ class Calibration:
             "size",
             f"2 positive integers [width, height], got {self.size!r}",
         )
+        _check(
+            max(self.size) <= MAX_IMAGE_SIDE,
+            "size",
+            f"at most {MAX_IMAGE_SIDE} pixels per side, got {list(self.size)}",
+        )
         _check(len(self.center) == 2 and _all_finite(self.center), "center", "2 finite numbers")
         if self.model == "ocam":
             for name in ("polynomial", "inverse_polynomial", "affine"):
@@ -307,6 +318,50 @@ class Calibration:
         put(self, "xi", 0.0 if self.model == "pinhole" else float(self.xi))
         put(self, "skew", float(self.skew))
         _check(math.isfinite(self.skew), "skew", "a finite number")
+
+    def check_usable(self) -> None:
+        """Refuse a distortion that leaves most of the image without rays (a fold close to the
+        centre: ``[1e300, 1e300, 0, 0]``, or coefficients in the wrong units): with it, fewer
+        than :data:`MIN_LIFTED_SHARE` of the pixels that lift without distortion (sampled over
+        the image, or its mirror ring) have a ray. :func:`load_calibration` calls it (it builds
+        the camera model: tens of ms, so not on every construction).
+
+        Raises
+        ------
+        CalibrationError
+            The distortion makes the model unusable.
+        """
+        if self.model == "ocam" or not any(self.distortion):
+            return
+        w, h = self.size
+        u, v = np.meshgrid(
+            np.linspace(0, w - 1, DISTORTION_GRID), np.linspace(0, h - 1, DISTORTION_GRID)
+        )
+        px = np.stack([u.ravel(), v.ravel()], axis=1)
+        if self.mirror is not None:
+            r = np.hypot(px[:, 0] - self.mirror.center[0], px[:, 1] - self.mirror.center[1])
+            inside = (r >= self.mirror.radius[0]) & (r <= self.mirror.radius[1])
+            px = px[inside] if inside.any() else px
+        try:
+            with np.errstate(all="ignore"):
+                lifted = self.camera_model().lift(px, backend="numpy")
+                plain = (
+                    replace(self, distortion=(0.0,) * 4).camera_model().lift(px, backend="numpy")
+                )
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise CalibrationError(
+                f"calibration: key 'distortion': expected coefficients that keep the model "
+                f"usable over the image; {list(self.distortion)} breaks it ({exc})"
+            ) from None
+        n_plain = int(np.count_nonzero(~np.isnan(plain[:, 0])))
+        n = int(np.count_nonzero(~np.isnan(lifted[:, 0])))
+        _check(
+            n_plain == 0 or n >= MIN_LIFTED_SHARE * n_plain,
+            "distortion",
+            f"coefficients that keep the model usable over the image; with "
+            f"{list(self.distortion)} only {100 * n / n_plain:.0f}% of the pixels sampled have a "
+            "ray",
+        )
 
     # ------------------------------------------------------------------ model
     def camera_model(self) -> CameraModel:
@@ -968,6 +1023,10 @@ def load_calibration(
     """
     p = Path(path)
     calib = _load_any(p, size, camera)
+    try:
+        calib.check_usable()
+    except CalibrationError as exc:
+        raise CalibrationError(str(exc).replace("calibration:", f"{p}:", 1)) from None
     if size is not None and calib.size != tuple(size):  # formats that store their own size
         raise CalibrationError(
             f"{p}: key 'size': expected the given size {list(size)}, got {list(calib.size)}"

@@ -5,6 +5,7 @@ issue 7 item 5 (the mirror ring's are with ``calib ring``)."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -167,3 +168,43 @@ def test_source_error_is_a_value_error_and_a_device_init_error():
     from hal.errors import DeviceInitError
 
     assert issubclass(SourceError, ValueError) and issubclass(SourceError, DeviceInitError)
+
+
+CAMERA_TOML = """[camera]
+model = "omni"
+size = {size}
+xi = 1.3217
+focal = [346.85, 346.78]
+center = [644.54, 520.33]
+distortion = {distortion}
+"""
+
+
+@pytest.mark.parametrize(
+    "size, distortion, match",
+    [
+        ("[99999999, 99999999]", "[0.0731, 0.0754, 0.0006, -0.001]",
+         r"key 'size': expected at most 32768 pixels per side, got \[99999999, 99999999\]"),
+        ("[1280, 1024]", "[1e300, 1e300, 0, 0]",
+         r"key 'distortion': expected coefficients that keep the model usable over the image"),
+        ("[1280, 1024]", "[-5.0, 0, 0, 0]",
+         r"key 'distortion': expected coefficients that keep the model usable .* only \d+% of"),
+        ("[1280, 1024]", "[nan, 0, 0, 0]", r"key 'camera.distortion': expected .*finite"),
+    ],
+)  # fmt: skip
+def test_calib_show_refuses_an_absurd_size_or_distortion(tmp_path, capsys, size, distortion, match):
+    path = tmp_path / "calibration.toml"
+    path.write_text(CAMERA_TOML.format(size=size, distortion=distortion))
+    assert main(["calib", "show", str(path)]) == 2
+    line = one_line(capsys)
+    assert str(path) in line
+    assert re.search(match, line), line
+    assert main(["calib", "bench", str(path)]) == 2  # never a 142 PiB allocation
+    assert str(path) in one_line(capsys)
+
+
+def test_calib_show_keeps_a_strong_but_usable_distortion(tmp_path, capsys):
+    path = tmp_path / "calibration.toml"
+    path.write_text(CAMERA_TOML.format(size="[1280, 1024]", distortion="[-0.3, 0.1, 0, 0]"))
+    assert main(["calib", "show", str(path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["distortion"] == [-0.3, 0.1, 0.0, 0.0]
