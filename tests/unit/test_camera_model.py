@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from hal.camera_model import (
     radial_fold_r2,
 )
 
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "calib"
 HUGE = (100_000, 100_000)  # an image large enough that only the field of view limits validity
 MEI_CROP = (1230, 1000)  # outdoor_mei.yaml applies to img[80:, 310:1540]
 
@@ -223,18 +225,12 @@ def test_distortion_fold_is_outside_the_field_of_view():
     np.testing.assert_allclose(fold_radius((k1, k2, 0.0, 0.0), np.linspace(0, 6, 50)), r, rtol=1e-9)
 
 
-def test_numba_kernels_give_the_numpy_results(shared_data):
+def _assert_numba_equals_numpy(models) -> None:
     rng = np.random.default_rng(7)
     pts = rng.normal(size=(5000, 3))
     pts[:5] = [[0, 0, 0], [np.nan, 1, 1], [0, 0, -1], [0, 0, 1], [np.inf, 0, 1]]
     px = rng.uniform(-200, 1500, size=(5000, 2))
     px[:2] = [[np.nan, 3.0], [616.83, 518.76]]
-    cat = shared_data / "catadioptric"
-    models = [
-        load_calibration(cat / "outdoor_mei.yaml", size=MEI_CROP).camera_model(),
-        OmniModel((640, 480), 0.0, (500.0, 501.0), (320.0, 240.0), (-0.28, 0.07, 1e-3, -2e-3)),
-        load_calibration(cat / "indoor_lab_calib_results_ocamcalib.txt").camera_model(),
-    ]
     for model in models:
         p_np, ok_np = model.project(pts, backend="numpy")
         p_nb, ok_nb = model.project(pts, backend="numba")
@@ -243,6 +239,30 @@ def test_numba_kernels_give_the_numpy_results(shared_data):
         np.testing.assert_allclose(
             model.lift(px, backend="numba"), model.lift(px, backend="numpy"), rtol=0, atol=1e-12
         )
+
+
+def test_numba_kernels_give_the_numpy_results():
+    # synthetic models only (no ../shared): a Mei omni camera with distortion (the repo's Kalibr
+    # fixture), a distorted pinhole, a distortion with a fold inside the image, and an OCam one
+    # (the repo's TOML fixture)
+    _assert_numba_equals_numpy(
+        [
+            load_calibration(FIXTURES / "kalibr_camchain_omni.yaml").camera_model(),
+            OmniModel((640, 480), 0.0, (500.0, 501.0), (320.0, 240.0), (-0.28, 0.07, 1e-3, -2e-3)),
+            OmniModel((1280, 1024), 1.2, (340.0, 338.0), (640.0, 510.0), (-0.4, 0.05, 2e-3, 0.0)),
+            load_calibration(FIXTURES / "omnihelm_ocam.toml").camera_model(),
+        ]
+    )
+
+
+def test_numba_kernels_give_the_numpy_results_on_the_real_calibrations(shared_data):
+    cat = shared_data / "catadioptric"
+    _assert_numba_equals_numpy(
+        [
+            load_calibration(cat / "outdoor_mei.yaml", size=MEI_CROP).camera_model(),
+            load_calibration(cat / "indoor_lab_calib_results_ocamcalib.txt").camera_model(),
+        ]
+    )
 
 
 def test_numpy_and_numba_paths_share_their_constants():
