@@ -26,7 +26,10 @@ RGB-D ``rgb.txt`` lists; timestamps must not decrease. Every image must have the
 first one.
 
 Timestamps: ``t_host_ns`` is ``time.monotonic_ns()`` when the frame is handed out (these sources
-have no host clock of their own; sessions are the exception and keep their recorded host times);
+have no host clock of their own: ``clocked`` is False; sessions are the exception and keep their
+recorded host times); once anchored (:meth:`hal.device.Device.anchor`, as :mod:`hal.stream`
+does) it is the anchor plus the frame's offset from the first frame (list time, PTS or
+``seq / fps``), whatever ``rate``;
 ``t_device_ns`` is the list's timestamp, or the video's presentation time (PTS), in ns, or None
 for a folder without list. With ``loop=1`` each pass adds the source's duration (plus one
 frame period) to ``t_device_ns``, so device times keep increasing.
@@ -49,7 +52,7 @@ import numpy as np
 from hal.camera._image import to_gray
 from hal.camera.base import Camera
 from hal.device import wait_until
-from hal.errors import DeviceInitError, DeviceIOError
+from hal.errors import DeviceIOError, SourceError
 from hal.types import Frame
 from hal.uri import DeviceUri, parse_bool, parse_rate
 
@@ -147,6 +150,27 @@ def list_folder(folder: Path) -> list[ListedImage]:
     return [ListedImage(folder / name, None) for name in names]
 
 
+#: the bytes a whole file of the format ends with (a cut file lacks them; libjpeg would decode
+#: its first part and fill the rest with gray, with only a warning on stderr)
+_END_MARKERS = {".jpg": b"\xff\xd9", ".jpeg": b"\xff\xd9", ".png": b"IEND\xaeB`\x82"}
+
+
+def _decode(path: Path) -> tuple[np.ndarray | None, str | None]:
+    """(image, None), or (None, what is wrong with the file)."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        return None, f"does not decode as an image: cannot be read ({exc.strerror or exc})"
+    marker = _END_MARKERS.get(path.suffix.lower())
+    if marker is not None and not data.rstrip(b"\x00").endswith(marker):
+        kind = path.suffix.lstrip(".").upper()
+        return None, f"does not decode as an image: truncated (no {kind} end marker)"
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        return None, "does not decode as an image"
+    return image, None
+
+
 # ---------------------------------------------------------------------------------- the sources
 class _ImageSource:
     """Frames of a folder or list, decoded one at a time when read."""
@@ -178,11 +202,8 @@ class _ImageSource:
             i = self._index
             self._index += 1
             item = self.images[i]
-            image = cv2.imread(str(item.path), cv2.IMREAD_UNCHANGED)
-            problem = None
-            if image is None:
-                problem = "does not decode as an image"
-            else:
+            image, problem = _decode(item.path)
+            if problem is None:
                 try:
                     image = to_gray(image, str(item.path))
                 except ValueError as exc:
@@ -228,7 +249,7 @@ class _VideoSource:
         cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
         if not cap.isOpened():
             cap.release()
-            raise DeviceInitError(f"{self.uri}: {self.path} does not open as a video")
+            raise SourceError(f"{self.uri}: {self.path} does not open as a video")
         self._cap = cap
 
     def restart(self) -> None:
@@ -314,6 +335,7 @@ class FileCamera(Camera):
         self.loop = opts.get("loop", False)
         self.skip_bad = opts.get("skip_bad", False)
         self.kind = self._kind()
+        self.clocked = self.kind == "session"  # the others have no host clock (hal.stream)
         allowed = {
             "session": {"rate", "strict"},
             "video": {"rate", "loop", "fps"},
@@ -361,7 +383,7 @@ class FileCamera(Camera):
 
     def _open(self) -> None:
         if not self.path.exists():
-            raise DeviceInitError(f"{self.uri}: no such file or folder {self.path}", errno.ENOENT)
+            raise SourceError(f"{self.uri}: no such file or folder {self.path}", errno.ENOENT)
         if self._session is not None:
             self._session.open()
             return
@@ -377,11 +399,11 @@ class FileCamera(Camera):
             else:
                 self._source = _VideoSource(self.path, self.fps, self.uri)
         except OSError as exc:
-            raise DeviceInitError(
+            raise SourceError(
                 f"{self.uri}: cannot read {self.path}: {exc.strerror}", exc.errno
             ) from exc
-        except ValueError as exc:
-            raise DeviceInitError(str(exc)) from exc
+        except ValueError as exc:  # no image, a malformed list: the source given is wrong
+            raise SourceError(str(exc)) from exc
         self._seq = 0
         self._pass = 0
         self._pending = None
@@ -423,6 +445,10 @@ class FileCamera(Camera):
         if self.rate > 0 and not wait_until(self._t0 + offset / self.rate, timeout):
             return None
         self._pending = None
-        frame = Frame(image, self._seq, time.monotonic_ns(), t_dev)
+        if self._anchor_ns is None:
+            t_host = time.monotonic_ns()
+        else:  # on a stream's timeline: the frame's place on the source's own schedule
+            t_host = self._anchor_ns + int(round(offset * 1e9))
+        frame = Frame(image, self._seq, t_host, t_dev)
         self._seq += 1
         return frame
