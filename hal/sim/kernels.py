@@ -50,6 +50,90 @@ import math
 import numpy as np
 from numba import njit
 
+from hal.sim.constants import (  # noqa: F401 - the S_*/G_* names stay importable from here
+    CEIL_TILES,
+    FLOOR_ASPHALT,
+    FLOOR_CARPET,
+    FLOOR_CONCRETE,
+    FLOOR_TILES,
+    FLOOR_WOOD,
+    G_BRICK_ALB,
+    G_CONCRETE_ALB,
+    G_GAIN,
+    G_GAMMA,
+    G_PIX,
+    G_SEED,
+    G_SKY,
+    G_STEEL_ALB,
+    G_SUN_I,
+    G_SUN_X,
+    G_SUN_Y,
+    G_SUN_Z,
+    HIT_CEIL,
+    HIT_FACE,
+    HIT_FLOOR,
+    HIT_OBJ,
+    HIT_SKY,
+    KIND_ELEV_DOOR,
+    KIND_NORMAL,
+    KIND_SHAFT,
+    MAT_BRICK,
+    MAT_CONCRETE,
+    MAT_FRAME,
+    MAT_STEEL,
+    MAT_WINDOW,
+    S_AMBIENT,
+    S_BOARD,
+    S_BX0,
+    S_BX1,
+    S_BY0,
+    S_BY1,
+    S_CARPET_TILE,
+    S_CEIL_ALB,
+    S_CEIL_H,
+    S_CEIL_TYPE,
+    S_DAYLIGHT,
+    S_FLOOR_ALB,
+    S_FLOOR_CONTRAST,
+    S_FLOOR_TYPE,
+    S_FRAME_ALB,
+    S_GRIME,
+    S_LAMP_I,
+    S_LAMP_NX,
+    S_LAMP_NY,
+    S_LAMP_SP,
+    S_LAMP_X0,
+    S_LAMP_Y0,
+    S_LAMP_Z,
+    S_LOCKER,
+    S_LOW,
+    S_OUTDOOR,
+    S_POSTER,
+    S_SEED,
+    S_SHELF,
+    S_SKIRT_ALB,
+    S_STOREY_Z,
+    S_TILE,
+    S_TRAY,
+    S_WALL_ALB,
+    S_WALL_NOISE,
+    S_WALL_TYPE,
+    S_WIN_X,
+    S_WIN_Y,
+    SHAPE_BOX,
+    STOREY_H,
+    TEX_CAR,
+    TEX_CARDBOARD,
+    TEX_CLOTH,
+    TEX_FOLIAGE,
+    TEX_METAL,
+    TEX_SKIN,
+    TEX_WOOD,
+    WALL_BRICK,
+    WALL_CONCRETE,
+    WALL_STEEL,
+)
+
 #: fastmath flags of the render kernels (one named setting; the marcher never relies on NaN/inf
 #: arithmetic, it tests them explicitly)
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -77,74 +161,27 @@ _NO_NRT = _probe_no_nrt()
 #: decorator of the per-ray helpers (no allocation inside)
 hot = njit(cache=True, nogil=True, fastmath=FASTMATH, **_NO_NRT)
 
-# hit types
-HIT_SKY = 0
-HIT_FLOOR = 1
-HIT_CEIL = 2
-HIT_FACE = 3
-HIT_OBJ = 4
-
-# smat columns (kept in sync with hal.sim.textures.SM)
-S_WALL_ALB = 0
-S_WALL_NOISE = 1
-S_FLOOR_TYPE = 2
-S_FLOOR_ALB = 3
-S_FLOOR_CONTRAST = 4
-S_TILE = 5
-S_CEIL_ALB = 6
-S_CEIL_TYPE = 7
-S_LAMP_SP = 8
-S_LAMP_I = 9
-S_LAMP_X0 = 10
-S_LAMP_Y0 = 11
-S_LAMP_NX = 12
-S_LAMP_NY = 13
-S_LAMP_Z = 14
-S_POSTER = 15
-S_SEED = 16
-S_SKIRT_ALB = 17
-S_WALL_TYPE = 18
-S_FRAME_ALB = 19
-S_AMBIENT = 20
-S_OUTDOOR = 21
-S_BX0 = 22
-S_BY0 = 23
-S_BX1 = 24
-S_BY1 = 25
-S_STOREY_Z = 26
-S_WIN_X = 27  # unit xy direction towards the room's windows (0, 0: none)
-S_WIN_Y = 28
-S_DAYLIGHT = 29  # strength of the daylight coming through them
-S_CEIL_H = 30  # ceiling height above the storey's floor, m
-S_SHELF = 31  # share of wall panels carrying shelving (books, binders)
-S_BOARD = 32  # share of wall panels carrying a whiteboard
-S_TRAY = 33  # 1: a cable trunking runs along the walls under the ceiling
-S_CARPET_TILE = 34  # carpet tile size, m
-S_GRIME = 35  # strength of the low-frequency dirt and wear on floors
-S_LOW = 36  # share of wall panels with a low cabinet or chest of drawers in front
-S_LOCKER = 37  # share of wall panels with a row of steel lockers
-
-# gp entries
-G_SUN_X = 0
-G_SUN_Y = 1
-G_SUN_Z = 2
-G_SUN_I = 3
-G_SKY = 4
-G_GAMMA = 5
-G_GAIN = 6
-G_STEEL_ALB = 7
-G_BRICK_ALB = 8
-G_CONCRETE_ALB = 9
-G_SEED = 10
-G_PIX = 11  # angular size of a pixel, rad (footprint of a ray, for texture filtering)
-
-
 # ---------------------------------------------------------------------------------------- noise
+#: low-bit masks of the integer hashes (see :func:`_hash3`)
+_M53 = (1 << 53) - 1
+_M40 = (1 << 40) - 1
+_M62 = (1 << 62) - 1
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _hash3(i, j, k):
-    """Integer hash of three ints to a float in [0, 1)."""
-    h = (i * 73856093) ^ (j * 19349663) ^ (k * 83492791)
-    h = (h ^ (h >> 13)) * 1274126177
+    """Integer hash of three ints to a float in [0, 1).
+
+    The result is the low 24 bits of ``h2 ^ (h2 >> 16)``; they depend only on the low 40 bits of
+    ``h2`` and those only on the low 53 bits of ``h1``. Each stage is masked to the bits the next
+    one uses, so the products' overflow is harmless and explicit: compiled, int64 wraps around
+    modulo 2**64; under ``NUMBA_DISABLE_JIT`` Python's ints do not overflow at all; both keep the
+    same low bits, so both give the same hash (and the same as before the masks). ``int()``
+    turns numpy scalars (int32 grid indices) into int64 / Python ints first: a numpy int32
+    product would wrap at 32 bits, or raise.
+    """
+    h = ((int(i) * 73856093) ^ (int(j) * 19349663) ^ (int(k) * 83492791)) & _M53
+    h = ((h ^ (h >> 13)) * 1274126177) & _M40
     h = h ^ (h >> 16)
     return (h & 0xFFFFFF) / 16777216.0
 
@@ -217,7 +254,7 @@ def _hit_obj(objs, i, ox, oy, oz, dx, dy, dz):
     z1 = objs[i, 8]
     px = ox - cx
     py = oy - cy
-    if objs[i, 0] == 0.0:
+    if objs[i, 0] == SHAPE_BOX:
         c = objs[i, 5]
         s = objs[i, 6]
         hx = objs[i, 3]
@@ -292,7 +329,10 @@ def _object_keys(obj_start, obj_list, nb, ny, nx):
     for i in range(nb * ny * nx):
         h = 0
         for j in range(obj_start[i], obj_start[i + 1]):
-            h = (h * 1000003 + obj_list[j] + 1) & 0x3FFFFFFFFFFFFFFF
+            # the low 62 bits of the polynomial: int64 wraparound (compiled) and Python's exact
+            # ints (NUMBA_DISABLE_JIT) agree on them; int() keeps the int32 entry from
+            # overflowing at 32 bits
+            h = (h * 1000003 + int(obj_list[j]) + 1) & _M62
         key[i] = h
     return key.reshape(nb, ny, nx)
 
@@ -366,11 +406,19 @@ def _decompose(floor, ceil, kind, objkey):
 def _rect_fc(rect_fc, rect_kind, cab, q, b):
     """Floor and ceiling of rectangle ``q`` (band ``b``), with the elevator cabin and doors."""
     k = rect_kind[q]
-    if k == 1:
+    if k == KIND_SHAFT:
         return cab[0], cab[1]
-    if k == 2 and b != int(cab[2]):
+    if k == KIND_ELEV_DOOR and b != int(cab[2]):
         return BIG, -BIG
     return rect_fc[q, 0], rect_fc[q, 1]
+
+
+# events of the marcher inside one rectangle (whichever comes first)
+EV_NONE = 0
+EV_FLOOR = 1
+EV_CEIL = 2
+EV_BAND_DOWN = 3
+EV_BAND_UP = 4
 
 
 @hot
@@ -459,44 +507,44 @@ def _trace(
         t_exit = min(tx, ty)
         # floor, ceiling or the band border, whichever comes first
         t_ev = INF
-        ev = 0  # 1 floor, 2 ceiling, 3 band down, 4 band up
+        ev = EV_NONE  # which of the events below comes first
         if dz < 0.0:
             t_ev = tb
-            ev = 3
+            ev = EV_BAND_DOWN
             if f > -BIG * 0.5:
                 tf = (f - oz) * idz
                 if tf < tb:
                     t_ev = tf
-                    ev = 1
+                    ev = EV_FLOOR
         elif dz > 0.0:
             t_ev = tb
-            ev = 4
+            ev = EV_BAND_UP
             if cl < BIG * 0.5:
                 tc = (cl - oz) * idz
                 if tc < tb:
                     t_ev = tc
-                    ev = 2
+                    ev = EV_CEIL
         if best_o >= 0 and best_t <= min(t_ev, t_exit):
             return best_t, HIT_OBJ, b, r, c, 0, r, c, best_o
         if t_ev <= t_exit:
-            if ev == 1:
+            if ev == EV_FLOOR:
                 return t_ev, HIT_FLOOR, b, r, c, 0, r, c, -1
-            if ev == 2:
+            if ev == EV_CEIL:
                 return t_ev, HIT_CEIL, b, r, c, 0, r, c, -1
-            nbnd = b - 1 if ev == 3 else b + 1
+            nbnd = b - 1 if ev == EV_BAND_DOWN else b + 1
             if nbnd < 0 or nbnd >= nb:
                 break
             # the cell where the ray crosses the border (it may have moved inside the rectangle)
             c = min(max(int(math.floor(ux + t_ev * ddx)), c0), c1)
             r = min(max(int(math.floor(uy + t_ev * ddy)), r0), r1)
-            zb = band_z[b] if ev == 3 else band_z[b + 1]
+            zb = band_z[b] if ev == EV_BAND_DOWN else band_z[b + 1]
             b = nbnd
-            tb = (band_z[b] - oz) * idz if ev == 3 else (band_z[b + 1] - oz) * idz
+            tb = (band_z[b] - oz) * idz if ev == EV_BAND_DOWN else (band_z[b + 1] - oz) * idz
             q2 = rect_id[b, r, c]
             f2, c2 = _rect_fc(rect_fc, rect_kind, cab, q2, b)
             if not (f2 < zb < c2):
                 # the slab of the next band starts right at the border
-                return t_ev, HIT_FLOOR if ev == 3 else HIT_CEIL, b, r, c, 0, r, c, -1
+                return t_ev, HIT_FLOOR if ev == EV_BAND_DOWN else HIT_CEIL, b, r, c, 0, r, c, -1
             continue
         # leave the rectangle: the next cell on the far side
         t = t_exit
@@ -592,7 +640,7 @@ def _floor_albedo(sm, x, y, seed, fp):
     con = sm[S_FLOOR_CONTRAST]
     # wear and dirt: low-frequency blotches, several octaves
     grime = 1.0 + sm[S_GRIME] * (_octaves(x * 0.6, y * 0.6, seed + 40, 4, fp * 0.6) - 0.5)
-    if ftype == 0:  # tiles with grout, mottled (terrazzo-like) surface
+    if ftype == FLOOR_TILES:  # tiles with grout, mottled (terrazzo-like) surface
         size = sm[S_TILE]
         u = x / size
         v = y / size
@@ -604,7 +652,7 @@ def _floor_albedo(sm, x, y, seed, fp):
         h = _hash3(int(math.floor(u)), int(math.floor(v)), seed)
         mott = 0.8 + 0.4 * _octaves(x * 4.0, y * 4.0, seed + 3, 3, fp * 4.0)
         return alb * (1.0 + con * (h - 0.5)) * mott * (1.0 + 0.3 * _speckle(x, y, 90.0, seed, fp))
-    if ftype == 1:  # wooden planks along x, grain and knots
+    if ftype == FLOOR_WOOD:  # wooden planks along x, grain and knots
         row = int(math.floor(y / 0.14))
         off = _hash3(row, 7, seed) * 1.3
         col = int(math.floor((x + off) / 1.3))
@@ -615,7 +663,9 @@ def _floor_albedo(sm, x, y, seed, fp):
         h = _hash3(row, col, seed)
         grain = math.sin(60.0 * y + 6.0 * _octaves(x * 1.5, y * 12.0, seed + row, 3, fp * 12.0))
         return alb * (1.0 + 1.5 * con * (h - 0.5)) * (0.88 + 0.12 * grain) * grime
-    if ftype == 2:  # carpet tiles (pile direction turned a quarter per tile), loop grid, speckle
+    if (
+        ftype == FLOOR_CARPET
+    ):  # carpet tiles (pile direction turned a quarter per tile), loop grid, speckle
         ts = sm[S_CARPET_TILE]
         iu = int(math.floor(x / ts))
         iv = int(math.floor(y / ts))
@@ -625,10 +675,10 @@ def _floor_albedo(sm, x, y, seed, fp):
         loops = 1.0 + 0.45 * _speckle(x, y, 40.0, seed + 1, fp)
         fine = 1.0 + 0.35 * _speckle(x + 0.37, y, 130.0, seed, fp)
         return alb * turn * loops * fine * grime
-    if ftype == 3:  # concrete / stone
+    if ftype == FLOOR_CONCRETE:  # concrete / stone
         sp = 1.0 + 0.3 * _speckle(x, y, 60.0, seed, fp)
         return alb * (0.7 + 0.55 * _octaves(x * 2.0, y * 2.0, seed + 9, 4, fp * 2.0)) * sp
-    if ftype == 4:  # asphalt with a dashed centre line
+    if ftype == FLOOR_ASPHALT:  # asphalt with a dashed centre line
         xc = 0.5 * (sm[S_BX0] + sm[S_BX1])
         if abs(x - xc) < 0.07 and _frac(y / 4.0) < 0.5:
             return 0.75
@@ -803,16 +853,16 @@ def _wall_albedo(sm, gp, u, z, plane, floor_z, mat_to, kind_to, seed, fp):
     pixel footprint there, m. Above 1.5: a window (emissive daylight)."""
     wtype = int(sm[S_WALL_TYPE])
     zr = z - sm[S_STOREY_Z]
-    if kind_to == 2 or mat_to == 3 or wtype == 2:  # brushed steel (elevator)
+    if kind_to == KIND_ELEV_DOOR or mat_to == MAT_STEEL or wtype == WALL_STEEL:  # elevator
         alb = gp[G_STEEL_ALB]
-        if kind_to == 2 and abs(_frac(u / 0.5 + 0.5) - 0.5) < 0.01:
+        if kind_to == KIND_ELEV_DOOR and abs(_frac(u / 0.5 + 0.5) - 0.5) < 0.01:
             return alb * 0.3  # the seam of the sliding doors
         return (
             alb
             * (1.0 + 0.35 * _speckle(u, z * 0.01, 400.0, seed, fp))
             * (0.85 + 0.3 * _vnoise(u * 2.0, z * 1.5, seed + 3))
         )
-    if mat_to == 2 or wtype == 1 or sm[S_OUTDOOR] > 0.5:
+    if mat_to == MAT_BRICK or wtype == WALL_BRICK or sm[S_OUTDOOR] > 0.5:
         # facades: a row of windows on every storey (dark glass mirroring the sky, light frames)
         zs = z - STOREY * math.floor(z / STOREY)
         fu = _frac(u / 3.0 + 0.5 * _hash3(plane, 9, seed))
@@ -821,15 +871,15 @@ def _wall_albedo(sm, gp, u, z, plane, floor_z, mat_to, kind_to, seed, fp):
                 return 0.65
             return 0.05 + 0.12 * (zs - 0.85) / 1.5 + 0.04 * _vnoise(u * 3.0, zs * 3.0, plane)
         return _brick(u, z, gp[G_BRICK_ALB], seed + plane)
-    if mat_to == 4 or wtype == 3:
+    if mat_to == MAT_CONCRETE or wtype == WALL_CONCRETE:
         return _concrete(u, z, gp[G_CONCRETE_ALB], seed + plane, fp)
-    if mat_to == 5 and 0.15 < zr < 0.7:
+    if mat_to == MAT_WINDOW and 0.15 < zr < 0.7:
         fu = _frac(u / 1.5)
         if 0.15 < fu < 0.85:  # a radiator under each window
             if zr < 0.18 or zr > 0.67:
                 return 0.45
             return 0.75 if _frac(u / 0.05) < 0.55 else 0.35
-    if mat_to == 5 and 0.9 < zr < 2.3:
+    if mat_to == MAT_WINDOW and 0.9 < zr < 2.3:
         # windows: 1.5 m wide panes with frames, the daylight outside is bright
         fu = _frac(u / 1.5)
         if fu < 0.06 or fu > 0.94 or zr < 0.96 or zr > 2.24 or abs(zr - 1.9) < 0.03:
@@ -844,7 +894,7 @@ def _wall_albedo(sm, gp, u, z, plane, floor_z, mat_to, kind_to, seed, fp):
         if zr < 1.35 and _vnoise(u * 1.3, 3.0, seed) < 0.45:
             return 2.0 + 1.5 * _vnoise(u * 4.0, zr * 4.0, seed + 1)  # trees, facades outside
         return 4.0 + 2.0 * _vnoise(u * 0.7, zr * 2.0, seed)
-    if mat_to == 1 and zr < DOOR_FRAME_TOP:
+    if mat_to == MAT_FRAME and zr < DOOR_FRAME_TOP:
         return sm[S_FRAME_ALB] * (0.9 + 0.2 * _vnoise(u * 8.0, z * 8.0, seed))
     hz = z - floor_z
     if hz < 0.1:  # skirting board, its top edge catching the light
@@ -935,8 +985,8 @@ def _wall_albedo(sm, gp, u, z, plane, floor_z, mat_to, kind_to, seed, fp):
 
 
 DOOR_FRAME_TOP = 2.2
-#: storey height of the building (kept equal to hal.sim.world.STOREY_H, checked in render.py)
-STOREY = 3.0
+#: storey height of the building (the one of hal.sim.constants; this name is kept for importers)
+STOREY = STOREY_H
 
 
 @hot
@@ -972,7 +1022,7 @@ def _ceil_albedo(sm, x, y, seed, fp):
             if _frac(a / 0.3) < 0.08:
                 return 0.35  # rungs
             return 0.12 + 0.5 * _hash3(int(math.floor(w / 0.012)), 3, seed) ** 3  # cables
-    if int(sm[S_CEIL_TYPE]) == 1:  # suspended ceiling tiles on a T-bar grid
+    if int(sm[S_CEIL_TYPE]) == CEIL_TILES:  # suspended ceiling tiles on a T-bar grid
         fx = _frac(x / 0.6)
         fy = _frac(y / 0.6)
         if fx < 0.025 or fy < 0.025:
@@ -1000,7 +1050,7 @@ def _obj_albedo(cm, objs, oi, lu, lv, z, top, seed, fp):
     hit is on an upward face (a table top carries papers, a keyboard, a mug)."""
     alb = cm[0] * (1.0 + cm[2] * (_hash3(oi, 3, seed) - 0.5))
     typ = int(cm[1])
-    if typ == 0:  # wood grain
+    if typ == TEX_WOOD:  # wood grain
         if top:
             ci = int(math.floor(lu / 0.3))
             cj = int(math.floor(lv / 0.3))
@@ -1016,15 +1066,15 @@ def _obj_albedo(cm, objs, oi, lu, lv, z, top, seed, fp):
                 return 0.08  # a mug
         g = math.sin(30.0 * lu + 5.0 * _octaves(lu * 3.0, lv * 3.0, seed + oi, 3, fp * 3.0))
         return alb * (0.8 + 0.2 * g)
-    if typ == 1:  # cardboard with a tape stripe
+    if typ == TEX_CARDBOARD:  # cardboard with a tape stripe
         if abs(lu) < 0.03:
             return alb * 1.3
         return alb * (0.85 + 0.3 * _vnoise(lu * 10.0, z * 10.0, seed))
-    if typ == 2:  # metal
+    if typ == TEX_METAL:  # metal
         return alb * (1.0 + 0.4 * _speckle(z, oi * 0.1, 200.0, seed, fp))
-    if typ == 3:  # foliage: dark gaps between lit leaves
+    if typ == TEX_FOLIAGE:  # foliage: dark gaps between lit leaves
         return alb * (0.3 + 1.6 * _hash3(int(math.floor(lu * 25.0)), int(math.floor(z * 25.0)), oi))
-    if typ == 5:  # car: dark windows on the upper part
+    if typ == TEX_CAR:  # car: dark windows on the upper part
         if z > 0.95:
             return 0.08
         return alb * (0.9 + 0.1 * _vnoise(lu * 2.0, z * 4.0, seed))
@@ -1039,11 +1089,11 @@ def _floor_glint(sm, px, py, pz, dx, dy, dz):
     nearest lamp there, and grows at grazing angles (Fresnel). No occlusion test.
     """
     ftype = int(sm[S_FLOOR_TYPE])
-    if ftype == 0:
+    if ftype == FLOOR_TILES:
         gloss = 0.22
-    elif ftype == 1:
+    elif ftype == FLOOR_WOOD:
         gloss = 0.12
-    elif ftype == 3:
+    elif ftype == FLOOR_CONCRETE:
         gloss = 0.05
     else:
         return 0.0
@@ -1224,7 +1274,7 @@ def _shade(
         nz_ = 0.0
         f_to = float(floor[b, r, c])
         f_from = float(floor[b, fr, fc])
-        if f_to < BIG * 0.5 and pz < f_to and kind[b, r, c] != 2:
+        if f_to < BIG * 0.5 and pz < f_to and kind[b, r, c] != KIND_ELEV_DOOR:
             # riser of a step, threshold or parapet side: the material of the floor above it
             sid2 = int(space[b, r, c])
             alb = 0.8 * _floor_albedo(
@@ -1234,7 +1284,9 @@ def _shade(
                 seed + sid2 * 7,
                 fp,
             )
-            if int(mat[b, r, c]) == 4 or kind[b, r, c] == 0 and smat[sid2, S_WALL_TYPE] == 3:
+            if int(mat[b, r, c]) == MAT_CONCRETE or (
+                kind[b, r, c] == KIND_NORMAL and smat[sid2, S_WALL_TYPE] == WALL_CONCRETE
+            ):
                 alb = _concrete(u, pz, gp[G_CONCRETE_ALB], seed + plane, fp)
         else:
             alb = _wall_albedo(
@@ -1262,7 +1314,7 @@ def _shade(
         z0 = objs[oi, 7]
         z1 = objs[oi, 8]
         cm = cmat[int(objs[oi, 9])]
-        if objs[oi, 0] == 0.0:
+        if objs[oi, 0] == SHAPE_BOX:
             cs = objs[oi, 5]
             sn = objs[oi, 6]
             lx = cs * qx + sn * qy

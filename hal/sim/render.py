@@ -40,11 +40,10 @@ import numpy as np
 
 from hal.sim import kernels as kern
 from hal.sim import textures
+from hal.sim.constants import SHAPE_BOX, SHAPE_CYLINDER
 from hal.sim.world import CABIN_H, CELL, STOREY_H, Building
 
 log = logging.getLogger(__name__)
-
-assert kern.STOREY == STOREY_H, "hal.sim.kernels.STOREY must equal hal.sim.world.STOREY_H"
 
 #: antialiasing blur (Gaussian sigma, px) applied to every frame
 AA_SIGMA = 0.5
@@ -157,7 +156,7 @@ def _clutter_array(building: Building) -> np.ndarray:
     for c in building.clutter:
         rows.append(
             [
-                0.0 if c.shape == "box" else 1.0,
+                float(SHAPE_BOX if c.shape == "box" else SHAPE_CYLINDER),
                 c.center[0],
                 c.center[1],
                 c.half[0],

@@ -22,23 +22,40 @@ import math
 import numpy as np
 
 from hal.sim import kernels as kern
-from hal.sim.world import (
+from hal.sim.constants import (
     CL_CAR,
     CL_CARDBOARD,
+    CL_CLOTH,
     CL_DOOR,
     CL_FABRIC,
     CL_METAL,
     CL_PLANT,
+    CL_SKIN,
     CL_WOOD,
+    FLOOR_ASPHALT,
+    FLOOR_CARPET,
+    FLOOR_CONCRETE,
+    FLOOR_PAVEMENT,
+    FLOOR_TILES,
+    FLOOR_WOOD,
+    N_CLUTTER_MATERIALS,
+    NG,
+    NP,
     STOREY_H,
-    Building,
+    TEX_CAR,
+    TEX_CARDBOARD,
+    TEX_CLOTH,
+    TEX_FABRIC,
+    TEX_FOLIAGE,
+    TEX_METAL,
+    TEX_SKIN,
+    TEX_WOOD,
+    WALL_BRICK,
+    WALL_CONCRETE,
+    WALL_PAINT,
+    WALL_STEEL,
 )
-
-#: number of columns of the per-space material table (see the ``S_*`` names in kernels)
-NP = 38
-
-# floor types of the kernels
-FLOOR_TILES, FLOOR_WOOD, FLOOR_CARPET, FLOOR_CONCRETE, FLOOR_ASPHALT, FLOOR_PAVEMENT = range(6)
+from hal.sim.world import Building
 
 
 def _lamp_grid(x0: float, y0: float, x1: float, y1: float, spacing: float) -> tuple:
@@ -132,9 +149,12 @@ def space_materials(building: Building, visit: int) -> np.ndarray:
         row[kern.S_LOCKER] = locker_of.get(name, 0.0)
         row[kern.S_SKIRT_ALB] = 0.12 if frame_dark else 0.55
         row[kern.S_FRAME_ALB] = rv.uniform(0.08, 0.2) if frame_dark else rv.uniform(0.6, 0.85)
-        row[kern.S_WALL_TYPE] = {"stairwell": 3, "entrance": 1, "street": 1, "cabin": 2}.get(
-            name, 0
-        )
+        row[kern.S_WALL_TYPE] = {
+            "stairwell": WALL_CONCRETE,
+            "entrance": WALL_BRICK,
+            "street": WALL_BRICK,
+            "cabin": WALL_STEEL,
+        }.get(name, WALL_PAINT)
         row[kern.S_BX0], row[kern.S_BY0], row[kern.S_BX1], row[kern.S_BY1] = x0, y0, x1, y1
         row[kern.S_STOREY_Z] = storey_z
         if s.category == "room":
@@ -183,15 +203,18 @@ def space_materials(building: Building, visit: int) -> np.ndarray:
 def clutter_materials(building: Building, visit: int) -> np.ndarray:
     """(n_materials, 4) float64 rows ``[albedo, texture type, variation, 0]`` for clutter."""
     rv = np.random.default_rng([building.seed, int(visit), 4103])
-    m = np.zeros((7, 4), dtype=np.float64)
+    m = np.zeros((N_CLUTTER_MATERIALS, 4), dtype=np.float64)
     # real furniture spans black chairs and steel to light table tops
-    m[CL_WOOD] = (rv.uniform(0.3, 0.6), 0, 0.4, 0)
-    m[CL_CARDBOARD] = (rv.uniform(0.35, 0.5), 1, 0.4, 0)
-    m[CL_METAL] = (rv.uniform(0.06, 0.3), 2, 0.5, 0)
-    m[CL_PLANT] = (rv.uniform(0.1, 0.18), 3, 0.3, 0)
-    m[CL_FABRIC] = (rv.uniform(0.05, 0.35), 4, 0.8, 0)
-    m[CL_DOOR] = (rv.uniform(0.35, 0.75), 0, 0.2, 0)
-    m[CL_CAR] = (rv.uniform(0.2, 0.7), 5, 0.8, 0)
+    m[CL_WOOD] = (rv.uniform(0.3, 0.6), TEX_WOOD, 0.4, 0)
+    m[CL_CARDBOARD] = (rv.uniform(0.35, 0.5), TEX_CARDBOARD, 0.4, 0)
+    m[CL_METAL] = (rv.uniform(0.06, 0.3), TEX_METAL, 0.5, 0)
+    m[CL_PLANT] = (rv.uniform(0.1, 0.18), TEX_FOLIAGE, 0.3, 0)
+    m[CL_FABRIC] = (rv.uniform(0.05, 0.35), TEX_FABRIC, 0.8, 0)
+    m[CL_DOOR] = (rv.uniform(0.35, 0.75), TEX_WOOD, 0.2, 0)
+    m[CL_CAR] = (rv.uniform(0.2, 0.7), TEX_CAR, 0.8, 0)
+    # people (drawn after the rows above, so the furniture's random draws are unchanged)
+    m[CL_SKIN] = (rv.uniform(0.2, 0.45), TEX_SKIN, 0.6, 0)
+    m[CL_CLOTH] = (rv.uniform(0.06, 0.3), TEX_CLOTH, 1.2, 0)
     return m
 
 
@@ -200,7 +223,7 @@ def global_params(building: Building, visit: int, exposure: float) -> np.ndarray
     rv = np.random.default_rng([building.seed, int(visit), 4104])
     az = rv.uniform(0.0, 2.0 * math.pi)
     el = rv.uniform(math.radians(25.0), math.radians(60.0))
-    g = np.zeros(16, dtype=np.float64)
+    g = np.zeros(NG, dtype=np.float64)
     g[kern.G_SUN_X] = math.cos(el) * math.cos(az)
     g[kern.G_SUN_Y] = math.cos(el) * math.sin(az)
     g[kern.G_SUN_Z] = math.sin(el)

@@ -45,6 +45,25 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hal.sim import kernels as kern
+from hal.sim.constants import (  # noqa: F401 - these names stay importable from hal.sim.world
+    CL_CAR,
+    CL_CARDBOARD,
+    CL_DOOR,
+    CL_FABRIC,
+    CL_METAL,
+    CL_PLANT,
+    CL_WOOD,
+    KIND_ELEV_DOOR,
+    KIND_NORMAL,
+    KIND_SHAFT,
+    MAT_BRICK,
+    MAT_CONCRETE,
+    MAT_FRAME,
+    MAT_PAINT,
+    MAT_STEEL,
+    MAT_WINDOW,
+    STOREY_H,
+)
 
 log = logging.getLogger(__name__)
 
@@ -52,8 +71,6 @@ PLACES = ("corridor", "room", "door", "stairs", "elevator", "outdoor")
 
 #: grid cell size, m (every wall coordinate is a multiple of it)
 CELL = 0.05
-#: storey height (floor to floor), m
-STOREY_H = 3.0
 #: thickness of a floor slab, m
 SLAB = 0.2
 #: marker for "solid" (floor) / "open" (floor below the band): larger than any coordinate
@@ -78,19 +95,6 @@ LANDING = 1.5
 #: elevator cabin inner size (square) and its ceiling height, m
 CABIN = 1.8
 CABIN_H = 2.3
-
-# cell kinds (``Grid.kind``)
-KIND_NORMAL = 0
-KIND_SHAFT = 1  # elevator shaft: floor and ceiling come from the cabin position
-KIND_ELEV_DOOR = 2  # sliding-door opening: open only at the storey where the cabin stands
-
-# materials of solid cells (``Grid.mat``); 0 = the paint of the space the face looks into
-MAT_PAINT = 0
-MAT_FRAME = 1
-MAT_BRICK = 2
-MAT_STEEL = 3
-MAT_CONCRETE = 4
-MAT_WINDOW = 5  # exterior wall with a row of windows (bright panes)
 
 
 def _snap(v: float) -> float:
@@ -206,16 +210,6 @@ class Clutter:
         local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
         rot = np.array([[c, -s], [s, c]])
         return local @ rot.T + self.center
-
-
-# clutter materials (indices into the texture table of hal.sim.textures)
-CL_WOOD = 0
-CL_CARDBOARD = 1
-CL_METAL = 2
-CL_PLANT = 3
-CL_FABRIC = 4
-CL_DOOR = 5
-CL_CAR = 6
 
 
 @dataclass
