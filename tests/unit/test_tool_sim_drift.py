@@ -1,7 +1,7 @@
 from __future__ import annotations
 
-from hal.sim.drift import end_rotation_error_deg
 from hal.sim.session import SimOptions, SimSession
+from tools.sim_drift import end_rotation_error_deg
 
 
 def test_gyro_drift_grows_with_the_error_model():

@@ -1,4 +1,4 @@
-"""Gyro drift of the simulated IMU over a walk: ``python -m hal.sim.drift [--building SEED]``.
+"""Gyro drift of the simulated IMU over a walk: ``python -m tools.sim_drift [--building SEED]``.
 
 Integrates the simulated gyroscope over the whole walk (:func:`hal.sim.imu.integrate_gyro`) for
 each IMU error model and prints, as JSON, the angle (degrees) between the integrated rotation and
@@ -27,7 +27,7 @@ def end_rotation_error_deg(session: SimSession) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hal.sim.drift", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m tools.sim_drift", description=__doc__)
     ap.add_argument("--building", type=int, default=3)
     ap.add_argument("--frames", type=int, default=300)
     a = ap.parse_args(argv)
