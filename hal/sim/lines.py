@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hal.sim.world import BIG, CELL, Building
+from hal.sim.geometry import BIG, CELL, Building
 
 CLASSES = ("vertical", "horizontal1", "horizontal2", "other")
 #: visibility tolerance on the range: relative part and absolute part, m

@@ -40,8 +40,9 @@ import numpy as np
 
 from hal.sim import kernels as kern
 from hal.sim import textures
+from hal.sim.accel import march_grid
 from hal.sim.constants import SHAPE_BOX, SHAPE_CYLINDER
-from hal.sim.world import CABIN_H, CELL, STOREY_H, Building
+from hal.sim.geometry import CABIN_H, CELL, STOREY_H, Building
 
 log = logging.getLogger(__name__)
 
@@ -275,6 +276,7 @@ class Renderer:
             gray = self._reflection_disc(uu, vv)
             self._disc_img = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32)
         g = building.grid
+        mg = march_grid(building)
         self._grid = tuple(
             np.ascontiguousarray(a)
             for a in (
@@ -282,16 +284,16 @@ class Renderer:
                 g.space,
                 g.kind,
                 g.mat,
-                g.rect_id,
-                g.rects,
-                g.rect_fc,
-                g.rect_kind,
-                g.rect_obj,
+                mg.rect_id,
+                mg.rects,
+                mg.rect_fc,
+                mg.rect_kind,
+                mg.rect_obj,
             )
         )
         self._band_z = np.ascontiguousarray(g.band_z, dtype=np.float64)
         self._gorg = np.ascontiguousarray(g.origin, dtype=np.float64)
-        self._obj_list = np.ascontiguousarray(g.obj_list, dtype=np.int32)
+        self._obj_list = np.ascontiguousarray(mg.obj_list, dtype=np.int32)
         self._objs = _clutter_array(building)
         self._smat = np.ascontiguousarray(textures.space_materials(building, visit))
         self._cmat = np.ascontiguousarray(textures.clutter_materials(building, visit))

@@ -55,7 +55,7 @@ from hal.sim.constants import (
     WALL_PAINT,
     WALL_STEEL,
 )
-from hal.sim.world import Building
+from hal.sim.geometry import Building
 
 
 def _lamp_grid(x0: float, y0: float, x1: float, y1: float, spacing: float) -> tuple:

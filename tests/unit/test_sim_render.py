@@ -258,9 +258,9 @@ def test_materials_follow_building_and_visit(building):
     assert len({tuple(sorted(p.items())) for p in pal}) > 1  # buildings differ in coverings
 
 
-#: bands (sim / real) of the look statistics of :func:`hal.sim.bench.realism_stats`, median over
+#: bands (sim / real) of the look statistics of :func:`tools.sim_bench.realism_stats`, median over
 #: frames of three buildings against the real indoor catadioptric image at the same pixels per
-#: degree. Measured (``python -m hal.sim.bench --realism``): the flat renderer of before gave
+#: degree. Measured (``python -m tools.sim_bench --realism``): the flat renderer of before gave
 #: spread 0.54, gradient median 0.39 and 90th percentile 0.28, local std 0.19, flat share 2.8;
 #: the current one about 0.8-1.0 for all but the local std (0.6-0.9: the real lab is more
 #: cluttered than the generated rooms).
@@ -275,7 +275,7 @@ REALISM_BANDS = {
 
 def realism_ratios(renderer_of, seeds=(1, 2, 3), frames=6, *, real_dir):
     """(sim / real ratios with the sensor noise, gradient median without it / real)."""
-    from hal.sim.bench import REALISM_KEYS, real_indoor_reference, realism_stats, route_poses
+    from tools.sim_bench import REALISM_KEYS, parse_crop, real_reference, realism_stats, route_poses
 
     calib = default_calibration("omni")
     ring = calib.mirror
@@ -287,8 +287,11 @@ def realism_ratios(renderer_of, seeds=(1, 2, 3), frames=6, *, real_dir):
             noisy.append(realism_stats(r.render(R, t, lines=False).image, ring.center, ring.radius))
             q = r.render(R, t, lines=False, sensor_noise=False).image
             quiet.append(realism_stats(q, ring.center, ring.radius))
-    real_img, rc, rr = real_indoor_reference(
-        ring.radius[1], str(real_dir / "indoor_lab_catadioptric_1920x1080.jpg")
+    real_img, rc, rr = real_reference(
+        str(real_dir / "indoor_lab_catadioptric_1920x1080.jpg"),
+        str(real_dir / "indoor_lab_calib_results_ocamcalib.txt"),
+        ring.radius[1],
+        crop=parse_crop(":,300:1600"),  # the crop its calibration applies to
     )
     real = realism_stats(real_img, rc, rr)
     ratios = {k: float(np.median([s[k] for s in noisy])) / real[k] for k in REALISM_KEYS}

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from hal.sim.accel import march_grid
 from hal.sim.world import (
     CORRIDOR_DEPTH_MAX,
     EYE_HEIGHT,
@@ -41,8 +42,9 @@ def _interior_points(space, rng, n: int, margin: float = 0.15) -> np.ndarray:
 
 def test_same_seed_gives_identical_building():
     a, b = generate_building(7), generate_building(7)
-    for name in ("floor", "ceil", "space", "kind", "mat", "rect_id"):
+    for name in ("floor", "ceil", "space", "kind", "mat"):
         np.testing.assert_array_equal(getattr(a.grid, name), getattr(b.grid, name))
+    np.testing.assert_array_equal(march_grid(a).rect_id, march_grid(b).rect_id)
     assert [s.category for s in a.spaces] == [s.category for s in b.spaces]
     for sa, sb in zip(a.spaces, b.spaces, strict=True):
         np.testing.assert_array_equal(sa.polygon, sb.polygon)
