@@ -1048,8 +1048,19 @@ def _ceil_albedo(sm, x, y, seed, fp):
 def _obj_albedo(cm, objs, oi, lu, lv, z, top, seed, fp):
     """Albedo of clutter by material (cm row: [albedo, type, variation, unused]); ``top``: the
     hit is on an upward face (a table top carries papers, a keyboard, a mug)."""
-    alb = cm[0] * (1.0 + cm[2] * (_hash3(oi, 3, seed) - 0.5))
     typ = int(cm[1])
+    if typ == TEX_CLOTH or typ == TEX_SKIN:
+        # people: the shade is the person's (fractional part of the material column), not the
+        # primitive's index (which changes with the people in view)
+        shade = objs[oi, 9] - math.floor(objs[oi, 9])
+        if typ == TEX_CLOTH:  # dark to light clothes, with folds
+            base = 0.03 + 0.55 * shade**1.5
+            return base * (0.75 + 0.5 * _vnoise(lu * 9.0, z * 7.0, seed + 11))
+        # skin, hair on the upper part of the head
+        if z > objs[oi, 8] - 0.07 or (z > objs[oi, 8] - 0.16 and lu < -0.05):
+            return 0.03 + 0.25 * _hash3(int(shade * 1000.0), 5, seed) ** 2
+        return cm[0] * (0.55 + 0.9 * shade) * (0.9 + 0.2 * _vnoise(lu * 20.0, z * 20.0, seed))
+    alb = cm[0] * (1.0 + cm[2] * (_hash3(oi, 3, seed) - 0.5))
     if typ == TEX_WOOD:  # wood grain
         if top:
             ci = int(math.floor(lu / 0.3))
@@ -1358,6 +1369,57 @@ def _shade(
 
 
 @hot
+def _hit_dynamic(
+    dyn, objs, ox, oy, oz, dx, dy, dz, t, hit, b, r, c, oi, band_z, gx0, gy0, cell, ny, nx
+):
+    """The ray's nearest hit among the moving objects, if nearer than the march's ``t``.
+
+    Returns ``(t, hit, band, row, col, obj)``: the march's result, or a ``HIT_OBJ`` with the
+    band and cell of the hit point (their space lights it).
+    """
+    best_t = t
+    best_o = -1
+    a = dx * dx + dy * dy
+    for p in range(dyn.shape[0]):
+        # the bounding cylinder in xy: closest approach of the ray to its axis
+        px = ox - dyn[p, 0]
+        py = oy - dyn[p, 1]
+        rad = dyn[p, 2]
+        if a > 1e-18:
+            bq = px * dx + py * dy
+            disc = bq * bq - a * (px * px + py * py - rad * rad)
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t0 = (-bq - sq) / a
+            t1 = (-bq + sq) / a
+            if t1 <= 0.0 or t0 >= best_t:
+                continue
+            # and its height range over that stretch of the ray
+            za = oz + max(t0, 0.0) * dz
+            zb = oz + min(t1, best_t) * dz
+            if max(za, zb) < dyn[p, 3] or min(za, zb) > dyn[p, 4]:
+                continue
+        elif px * px + py * py > rad * rad:
+            continue
+        for i in range(int(dyn[p, 5]), int(dyn[p, 6])):
+            to = _hit_obj(objs, i, ox, oy, oz, dx, dy, dz)
+            if to > 0.0 and to < best_t:
+                best_t = to
+                best_o = i
+    if best_o < 0:
+        return t, hit, b, r, c, oi
+    pz = oz + best_t * dz
+    nb = band_z.shape[0] - 1
+    b2 = 0
+    while b2 < nb - 1 and pz >= band_z[b2 + 1]:
+        b2 += 1
+    c2 = min(max(int(math.floor((ox + best_t * dx - gx0) / cell)), 0), nx - 1)
+    r2 = min(max(int(math.floor((oy + best_t * dy - gy0) / cell)), 0), ny - 1)
+    return best_t, HIT_OBJ, b2, r2, c2, best_o
+
+
+@hot
 def _render(
     bear,
     pix,
@@ -1382,10 +1444,16 @@ def _render(
     smat,
     cmat,
     gp,
+    dyn,
     out_range,
     out_img,
 ):
     """Trace and shade every ray ``bear[n]`` (camera frame) and write pixel ``pix[n]``.
+
+    ``dyn`` float64 (P, 7) are the moving objects of the frame (people): rows
+    ``[cx, cy, radius, z0, z1, first, end]``, a bounding vertical cylinder tested first and the
+    range ``[first, end)`` of their primitives in ``objs`` (after the static clutter, which the
+    grid's cell lists index). Every ray is tested against them after the march.
 
     ``out_range`` gets the distance along the bearing (inf: sky), ``out_img`` the linear
     exposure of the pixel (scene radiance times the gain ``gp[G_GAIN]``; 1 is about where the
@@ -1425,6 +1493,29 @@ def _render(
             objs,
             cab,
         )
+        if dyn.shape[0] > 0:
+            t, hit, b, r, c, oi = _hit_dynamic(
+                dyn,
+                objs,
+                ox,
+                oy,
+                oz,
+                dx,
+                dy,
+                dz,
+                t,
+                hit,
+                b,
+                r,
+                c,
+                oi,
+                band_z,
+                gx0,
+                gy0,
+                cell,
+                floor.shape[1],
+                floor.shape[2],
+            )
         val = _shade(
             hit,
             t,

@@ -43,6 +43,7 @@ from hal.sim import textures
 from hal.sim.accel import march_grid
 from hal.sim.constants import SHAPE_BOX, SHAPE_CYLINDER
 from hal.sim.geometry import CABIN_H, CELL, STOREY_H, Building
+from hal.sim.people import People
 
 log = logging.getLogger(__name__)
 
@@ -152,6 +153,10 @@ class RenderResult:
     space_id: int = -1
 
 
+#: no moving objects in a frame
+_NO_DYN = np.zeros((0, 7), dtype=np.float64)
+
+
 def _clutter_array(building: Building) -> np.ndarray:
     rows = []
     for c in building.clutter:
@@ -217,15 +222,23 @@ class Renderer:
         The camera model gives no pixel with a ray.
     """
 
-    def __init__(self, building: Building, calibration, *, visit: int = 0) -> None:
+    def __init__(
+        self, building: Building, calibration, *, visit: int = 0, people: bool = True
+    ) -> None:
         model = calibration.camera_model() if hasattr(calibration, "camera_model") else calibration
         self.model = model
         bearings = model.lift_grid()
-        self._setup(building, bearings, _ring_of(calibration, model.size), visit)
+        self._setup(building, bearings, _ring_of(calibration, model.size), visit, people)
 
     @classmethod
     def from_bearings(
-        cls, building: Building, bearings: np.ndarray, *, ring=None, visit: int = 0
+        cls,
+        building: Building,
+        bearings: np.ndarray,
+        *,
+        ring=None,
+        visit: int = 0,
+        people: bool = True,
     ) -> Renderer:
         """A renderer for a per-pixel bearing array (H, W, 3) (NaN rows: no ray); no GT lines.
 
@@ -233,15 +246,19 @@ class Renderer:
         """
         self = cls.__new__(cls)
         self.model = None
-        self._setup(building, np.asarray(bearings, dtype=np.float64), ring, visit)
+        self._setup(building, np.asarray(bearings, dtype=np.float64), ring, visit, people)
         return self
 
-    def _setup(self, building: Building, bearings: np.ndarray, ring, visit: int) -> None:
+    def _setup(
+        self, building: Building, bearings: np.ndarray, ring, visit: int, people: bool = True
+    ) -> None:
         if bearings.ndim != 3 or bearings.shape[2] != 3:
             raise ValueError(f"bearings must be (H, W, 3), got {bearings.shape}")
         h, w = bearings.shape[:2]
         self.building = building
         self.visit = int(visit)
+        #: the people of this visit (None: an empty building)
+        self.people = People(building, visit) if people else None
         self.size = (w, h)
         self.ring = ring
         finite = np.all(np.isfinite(bearings), axis=2)
@@ -316,6 +333,19 @@ class Renderer:
         img += 18.0 * np.clip((rr - 0.9) / 0.1, 0.0, 1.0)  # the rim of the lens housing
         return img.astype(np.float32)
 
+    def _frame_objects(self, t_wc: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Static clutter followed by the people of the frame; their bounds (rows offset)."""
+        if self.people is None:
+            return self._objs, _NO_DYN
+        rows, dyn = self.people.objects(
+            time_s, camera=t_wc, storey=self.building.band_of_z(float(t_wc[2]))
+        )
+        if rows.shape[0] == 0:
+            return self._objs, _NO_DYN
+        dyn[:, 5:7] += self._objs.shape[0]
+        objs = np.ascontiguousarray(np.concatenate([self._objs, rows]))
+        return objs, np.ascontiguousarray(dyn)
+
     def _pose_rng(self, R: np.ndarray, t: np.ndarray) -> np.random.Generator:
         """Noise generator of a frame rendered without one: seeded by building, visit, pose."""
         key = zlib.crc32(np.concatenate([R.reshape(-1), t]).tobytes())
@@ -343,6 +373,7 @@ class Renderer:
         rng: np.random.Generator | None = None,
         lines: bool = True,
         sensor_noise: bool = True,
+        time_s: float | None = None,
     ) -> RenderResult:
         """Render one frame.
 
@@ -366,6 +397,9 @@ class Renderer:
         sensor_noise
             Add the sensor's shot and read noise (a camera always has it; off for noise-free
             analysis). ``noise_sigma`` is added on top either way.
+        time_s
+            Time of the frame, s: where the walking people are (None: 0, every walker at the
+            start of its stretch). Standing people are there at any time.
 
         Returns
         -------
@@ -391,6 +425,9 @@ class Renderer:
         cab = self.cabin_state(t)
         gp = textures.global_params(b, self.visit, float(exposure))
         gp[kern.G_PIX] = self._pix_ang
+        if time_s is not None and not math.isfinite(float(time_s)):
+            raise ValueError(f"time_s must be finite, got {time_s}")
+        objs, dyn = self._frame_objects(t, 0.0 if time_s is None else float(time_s))
         rng_flat = np.full(w * h, np.nan, dtype=np.float32)
         img_flat = np.zeros(w * h, dtype=np.float32)
         kern._render(
@@ -404,11 +441,12 @@ class Renderer:
             self._gorg,
             CELL,
             self._obj_list,
-            self._objs,
+            objs,
             cab,
             self._smat,
             self._cmat,
             gp,
+            dyn,
             rng_flat,
             img_flat,
         )

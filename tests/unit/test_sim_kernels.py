@@ -18,7 +18,8 @@ import pytest
 
 from hal.sim import kernels as kern
 from hal.sim.constants import KIND_ELEV_DOOR, KIND_SHAFT, SHAPE_BOX, SHAPE_CYLINDER
-from hal.sim.render import Renderer, _clutter_array
+from hal.sim.people import PARTS
+from hal.sim.render import Renderer
 from hal.sim.world import CELL, EYE_HEIGHT, generate_building
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -261,10 +262,11 @@ def _obj_hit_ref(objs: np.ndarray, o: np.ndarray, d: np.ndarray) -> float:
     return float(best.min()) if best.size else np.inf
 
 
-def _kernel_rays(r: Renderer, d: np.ndarray, o: np.ndarray, R: np.ndarray, gp=None):
+def _kernel_rays(r: Renderer, d: np.ndarray, o: np.ndarray, R: np.ndarray, gp=None, time_s=0.0):
     """(range, linear exposure) of rays ``d`` (N, 3) (camera frame) from ``o``, straight from
-    the render kernel (no optics, no camera response)."""
+    the render kernel (no optics, no camera response), with the people at ``time_s``."""
     n = d.shape[0]
+    objs, dyn = r._frame_objects(o, time_s)
     rng_out = np.full(n, np.nan, np.float32)
     img = np.zeros(n, np.float32)
     if gp is None:
@@ -283,11 +285,12 @@ def _kernel_rays(r: Renderer, d: np.ndarray, o: np.ndarray, R: np.ndarray, gp=No
         r._gorg,
         CELL,
         r._obj_list,
-        r._objs,
+        objs,
         r.cabin_state(o),
         r._smat,
         r._cmat,
         gp,
+        dyn,
         rng_out,
         img,
     )
@@ -303,10 +306,9 @@ def test_ray_caster_against_the_cell_walk_reference(building):
     from hal.sim.session import default_calibration
 
     r = Renderer(building, default_calibration("omni", (40, 30)))
-    objs = _clutter_array(building)
     rng = np.random.default_rng(6)
     spaces = [s for s in building.spaces if s.category in ("corridor", "room", "stairs")]
-    n_rays = 0
+    n_rays = n_people = 0
     max_err = 0.0
     for k in range(12):
         sp = spaces[int(rng.integers(len(spaces)))]
@@ -316,12 +318,15 @@ def test_ray_caster_against_the_cell_walk_reference(building):
         if not np.isfinite(fz):
             continue
         o[2] = fz + EYE_HEIGHT
-        if any(_inside(row, o[None])[0] for row in objs):
+        if any(_inside(row, o[None])[0] for row in r._objs):
             continue
         cab = r.cabin_state(o)
         d = rng.normal(size=(30, 3))
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        rng_out, _ = _kernel_rays(r, d, o, np.eye(3))
+        rng_out, _ = _kernel_rays(r, d, o, np.eye(3), time_s=1.7 * k)
+        # every object of the frame, the people included (brute force: no cell lists, no bounds)
+        objs = r._frame_objects(o, 1.7 * k)[0]
+        n_people += (objs.shape[0] - r._objs.shape[0]) // PARTS
         for n in range(d.shape[0]):
             t_ref = min(_grid_hit_ref(building.grid, cab, o, d[n]), _obj_hit_ref(objs, o, d[n]))
             t = float(rng_out[n])
@@ -332,10 +337,44 @@ def test_ray_caster_against_the_cell_walk_reference(building):
                 max_err = max(max_err, err)
                 assert err < 1e-4 + 1e-5 * t_ref, (k, n, t, t_ref)
             n_rays += 1
-    assert n_rays >= 200
+    assert n_rays >= 200 and n_people > 0
     assert max_err < 1e-4
 
 
 if __name__ == "__main__":
     # run by the test above under NUMBA_DISABLE_JIT=1: write the tiny frame to argv[1]
     _tiny_frame(sys.argv[1])
+
+
+def test_people_hits_against_the_brute_force_reference(building):
+    from hal.sim.session import default_calibration
+
+    r = Renderer(building, default_calibration("omni", (40, 30)))
+    rng = np.random.default_rng(8)
+    hits = n_rays = 0
+    for k, p in enumerate(r.people.persons[:12]):
+        x, y, _, _ = r.people.pose(p, 0.9 * k)
+        az = rng.uniform(-np.pi, np.pi)
+        o = np.array([x + 1.6 * np.cos(az), y + 1.6 * np.sin(az), p.z + EYE_HEIGHT])
+        fz = building.floor_z_at(o)
+        if not np.isfinite(fz) or abs(fz - p.z) > 0.05:
+            continue
+        if any(_inside(row, o[None])[0] for row in r._objs):
+            continue
+        aim = np.array([x, y, p.z + 1.0]) + rng.normal(0.0, [0.25, 0.25, 0.5], size=(25, 3))
+        d = aim - o
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        rng_out, _ = _kernel_rays(r, d, o, np.eye(3), time_s=0.9 * k)
+        objs = r._frame_objects(o, 0.9 * k)[0]
+        people_rows = objs[r._objs.shape[0] :]
+        cab = r.cabin_state(o)
+        for n in range(d.shape[0]):
+            t_static = min(
+                _grid_hit_ref(building.grid, cab, o, d[n]), _obj_hit_ref(r._objs, o, d[n])
+            )
+            t_people = _obj_hit_ref(people_rows, o, d[n]) if len(people_rows) else np.inf
+            t_ref = min(t_static, t_people)
+            hits += t_people < t_static
+            assert abs(float(rng_out[n]) - t_ref) < 1e-4 + 1e-5 * t_ref, (k, n)
+            n_rays += 1
+    assert n_rays >= 100 and hits >= 50

@@ -189,7 +189,16 @@ def test_render_is_deterministic_and_visits_differ(building, omni, corridor_pose
     np.testing.assert_array_equal(a.image, b.image)
     np.testing.assert_array_equal(a.range, b.range)
     other = Renderer(building, default_calibration("omni"), visit=1).render(R, t, lines=False)
-    np.testing.assert_array_equal(a.range, other.range)  # same layout
+    # the same layout: without the people (others on another visit) the same range map
+    empty = [
+        Renderer(building, default_calibration("omni"), visit=v, people=False).render(
+            R, t, lines=False
+        )
+        for v in (0, 1)
+    ]
+    np.testing.assert_array_equal(empty[0].range, empty[1].range)
+    for res in (a, other):  # people only ever bring the range nearer
+        assert not np.any(np.nan_to_num(res.range - empty[0].range) > 1e-4)
     assert np.mean(np.abs(a.image.astype(int) - other.image.astype(int))) > 3.0
     b2 = generate_building(2)
     r2 = Renderer(b2, default_calibration("omni"))
