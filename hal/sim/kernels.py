@@ -1608,3 +1608,62 @@ def _finish(y, y_blur, amount, sd, idx, z, extra_sigma, out):
         elif v > 255.0:
             v = 255.0
         out[p] = np.uint8(v + 0.5)
+
+
+# ------------------------------------------------------------------------------ antialiasing
+@njit(cache=True, nogil=True)
+def _edge_mask(rng, img, traced, w, h, jump, contrast, out):
+    """Mark ``out[p] = True`` for traced pixels on an edge: the range differs from the right or
+    lower neighbour's by more than ``jump`` (relative to the nearer; sky counts as 1e4 m) or
+    the log exposure by more than ``contrast``. Both pixels of a pair are marked.
+
+    ``rng``, ``img`` float32 (h * w,); ``traced``, ``out`` bool (h * w,).
+    """
+    for v in range(h):
+        for u in range(w):
+            p = v * w + u
+            if not traced[p]:
+                continue
+            ra = rng[p]
+            if math.isinf(ra):
+                ra = 1.0e4
+            la = math.log(img[p] + 0.02)
+            for k in range(2):
+                if k == 0:
+                    if u + 1 >= w:
+                        continue
+                    q = p + 1
+                else:
+                    if v + 1 >= h:
+                        continue
+                    q = p + w
+                if not traced[q]:
+                    continue
+                rb = rng[q]
+                if math.isinf(rb):
+                    rb = 1.0e4
+                if (
+                    abs(ra - rb) > jump * min(ra, rb)
+                    or abs(la - math.log(img[q] + 0.02)) > contrast
+                ):
+                    out[p] = True
+                    out[q] = True
+
+
+@njit(cache=True, nogil=True)
+def _subpixel_rays(bear, ju, jv, k, offs, out):
+    """Unit bearings of the sub-pixel rays: ``out[j * len(k) + i] = normalize(bear[k[i]] +
+    offs[j, 0] ju[k[i]] + offs[j, 1] jv[k[i]])`` (first-order change of the bearing per px)."""
+    m = k.shape[0]
+    for j in range(offs.shape[0]):
+        du = offs[j, 0]
+        dv = offs[j, 1]
+        for i in range(m):
+            n = k[i]
+            x = bear[n, 0] + du * ju[n, 0] + dv * jv[n, 0]
+            y = bear[n, 1] + du * ju[n, 1] + dv * jv[n, 1]
+            z = bear[n, 2] + du * ju[n, 2] + dv * jv[n, 2]
+            s = 1.0 / math.sqrt(x * x + y * y + z * z)
+            out[j * m + i, 0] = x * s
+            out[j * m + i, 1] = y * s
+            out[j * m + i, 2] = z * s

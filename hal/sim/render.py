@@ -69,6 +69,70 @@ TONE_MAX = 16.0
 TONE_NODES = 4096
 
 
+@dataclass(frozen=True)
+class LookConfig:
+    """What a real catadioptric frame has besides the scene (all on by default).
+
+    Sizes are fractions of the mirror ring's outer radius ``r_max`` unless said otherwise.
+
+    Attributes
+    ----------
+    aa_samples : int
+        Rays per pixel at edges (0 or 1: one ray per pixel everywhere; 4: a 2 x 2 grid at
+        +-1/4 px). Edge pixels are those whose range differs from a neighbour's by more than
+        ``aa_range_jump`` (relative) or whose linear exposure does by more than
+        ``aa_contrast`` (natural log): silhouettes, wall corners, lamp and window borders,
+        high-contrast texture edges.
+    aa_range_jump, aa_contrast : float
+    housing_gray : float
+        Gray level of the camera housing around the mirror (the real indoor image: ~36, 29-53).
+    housing_var : float
+        Its low-frequency variation, gray levels.
+    bezel_gray : float
+        Peak gray level of the mirror's bevelled rim, lit from one side (kept below the
+        scene's usual levels, so the scene's edge stays at ``r_max``, as on the shared real
+        image where the rim is a thin, uneven bright line).
+    bezel_width : float
+        Width of the bevel outside ``r_max``.
+    rod_azimuth : float
+        Image angle of the mirror's support rod, rad (``atan2(v - cy, u - cx)``; None: no rod).
+    rod_width : float
+        Width of the rod's image at the inner ring (it narrows by a third to the rim).
+    rod_range : float
+        Distance of the rod from the camera centre, m (its range in the range map).
+    helmet_width, helmet_extra : float
+        The helmet seen just outside the camera's own reflection: width of an annulus all
+        round, and the extra at ``helmet_front`` (the visor's bulge, a cos^4 lobe), fractions
+        of the ring's width ``r_max - r_min``. By default only the visor shows: an annulus all
+        round would move the dark disc's visible edge off the calibration's ``r_min``.
+    helmet_front : float
+        Image angle of the visor, rad.
+    helmet_range : float
+        Distance of the helmet's rim, m.
+    glare : float
+        Share of the light above exposure 1 (lamps, windows, sky) scattered as veiling glare
+        over ``glare_sigma`` (a lens's halo round saturated highlights).
+    glare_sigma : float
+    """
+
+    aa_samples: int = 4
+    aa_range_jump: float = 0.05
+    aa_contrast: float = 1.0
+    housing_gray: float = 36.0
+    housing_var: float = 9.0
+    bezel_gray: float = 60.0
+    bezel_width: float = 0.012
+    rod_azimuth: float | None = 2.3
+    rod_width: float = 0.028
+    rod_range: float = 0.05
+    helmet_width: float = 0.0
+    helmet_extra: float = 0.12
+    helmet_front: float = math.pi / 2
+    helmet_range: float = 0.12
+    glare: float = 0.04
+    glare_sigma: float = 0.05
+
+
 def tone_curve(s: np.ndarray) -> np.ndarray:
     """Gray level (float, 0..255) of a linear exposure ``s`` (>= 0): the camera's response.
 
@@ -153,6 +217,8 @@ class RenderResult:
     space_id: int = -1
 
 
+#: sub-pixel offsets of the edge rays (a 2 x 2 grid), px
+_AA_OFFSETS = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
 #: no moving objects in a frame
 _NO_DYN = np.zeros((0, 7), dtype=np.float64)
 
@@ -223,12 +289,18 @@ class Renderer:
     """
 
     def __init__(
-        self, building: Building, calibration, *, visit: int = 0, people: bool = True
+        self,
+        building: Building,
+        calibration,
+        *,
+        visit: int = 0,
+        people: bool = True,
+        look: LookConfig | None = None,
     ) -> None:
         model = calibration.camera_model() if hasattr(calibration, "camera_model") else calibration
         self.model = model
         bearings = model.lift_grid()
-        self._setup(building, bearings, _ring_of(calibration, model.size), visit, people)
+        self._setup(building, bearings, _ring_of(calibration, model.size), visit, people, look)
 
     @classmethod
     def from_bearings(
@@ -239,6 +311,7 @@ class Renderer:
         ring=None,
         visit: int = 0,
         people: bool = True,
+        look: LookConfig | None = None,
     ) -> Renderer:
         """A renderer for a per-pixel bearing array (H, W, 3) (NaN rows: no ray); no GT lines.
 
@@ -246,11 +319,17 @@ class Renderer:
         """
         self = cls.__new__(cls)
         self.model = None
-        self._setup(building, np.asarray(bearings, dtype=np.float64), ring, visit, people)
+        self._setup(building, np.asarray(bearings, dtype=np.float64), ring, visit, people, look)
         return self
 
     def _setup(
-        self, building: Building, bearings: np.ndarray, ring, visit: int, people: bool = True
+        self,
+        building: Building,
+        bearings: np.ndarray,
+        ring,
+        visit: int,
+        people: bool = True,
+        look: LookConfig | None = None,
     ) -> None:
         if bearings.ndim != 3 or bearings.shape[2] != 3:
             raise ValueError(f"bearings must be (H, W, 3), got {bearings.shape}")
@@ -259,6 +338,7 @@ class Renderer:
         self.visit = int(visit)
         #: the people of this visit (None: an empty building)
         self.people = People(building, visit) if people else None
+        self.look = look if look is not None else LookConfig()
         self.size = (w, h)
         self.ring = ring
         finite = np.all(np.isfinite(bearings), axis=2)
@@ -281,17 +361,23 @@ class Renderer:
         if not traced.any():
             raise ValueError("camera model gives no pixel with a ray inside the mirror ring")
         self._traced = traced
-        self._dev = np.ascontiguousarray(np.flatnonzero(~self._outside), dtype=np.int64)
+        # every pixel goes through the sensor: the housing outside the ring is noisy too
+        self._dev = np.ascontiguousarray(np.arange(h * w), dtype=np.int64)
         self._pix_ang = _pixel_angle(bearings)
         self._pix = np.ascontiguousarray(np.flatnonzero(traced), dtype=np.int64)
         self._bear = np.ascontiguousarray(bearings.reshape(-1, 3)[self._pix])
         self._bearings = bearings
         self._vignette = np.ascontiguousarray(vig.reshape(-1), dtype=np.float32)
         self._disc_img = None
+        self._housing_img = None
         if ring is not None:
             # the disc is drawn in gray levels; the pipeline works on linear exposure
             gray = self._reflection_disc(uu, vv)
             self._disc_img = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32)
+            gray = self._housing(uu, vv)
+            self._housing_img = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32)
+        self._rig = self._rig_parts(uu, vv, vig) if ring is not None else None
+        self._aa_setup(bearings, traced)
         g = building.grid
         mg = march_grid(building)
         self._grid = tuple(
@@ -316,6 +402,106 @@ class Renderer:
         self._cmat = np.ascontiguousarray(textures.clutter_materials(building, visit))
         self._edges = None
 
+    def _housing(self, uu: np.ndarray, vv: np.ndarray) -> np.ndarray:
+        """Gray levels around the mirror: the camera housing (dark, smoothly uneven) and the
+        mirror's bevelled rim just outside ``r_max`` (a bright arc lit from one side)."""
+        cx, cy, _, rmax = self.ring
+        lk = self.look
+        h, w = uu.shape
+        rr = np.hypot(uu - cx, vv - cy)
+        ang = np.arctan2(vv - cy, uu - cx)
+        field = np.random.default_rng(4107).standard_normal((max(h // 96, 3), max(w // 96, 3)))
+        field = cv2.resize(field.astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
+        field /= max(float(field.std()), 1e-6)
+        gray = lk.housing_gray + lk.housing_var * np.clip(field, -2.0, 2.5)
+        bw = max(lk.bezel_width * rmax, 1.0)
+        x = (rr - rmax) / bw
+        bevel = np.exp(-((x - 0.6) ** 2) / 0.25) * (0.35 + 0.65 * np.cos(0.5 * (ang + 2.0)) ** 2)
+        gray = gray + (lk.bezel_gray - lk.housing_gray) * bevel
+        return np.clip(gray, 0.0, 255.0).astype(np.float32)
+
+    def _rig_parts(self, uu: np.ndarray, vv: np.ndarray, vig: np.ndarray) -> dict | None:
+        """Coverage (0..1, analytic antialiasing), linear exposure and range of the rig's own
+        parts in view: the mirror's support rod (a radial band) and the helmet's rim (an
+        annulus round the camera's reflection, wider at the visor). None if there are none."""
+        cx, cy, rmin, rmax = self.ring
+        lk = self.look
+        rr = np.hypot(uu - cx, vv - cy)
+        ang = np.arctan2(vv - cy, uu - cx)
+        cover = np.zeros(uu.shape, np.float32)
+        gray = np.zeros(uu.shape, np.float32)
+        rng_m = np.full(uu.shape, np.nan, np.float32)
+        width = rmax - rmin
+        if lk.helmet_width > 0.0 or lk.helmet_extra > 0.0:
+            wh = width * (
+                lk.helmet_width
+                + lk.helmet_extra * np.maximum(np.cos(ang - lk.helmet_front), 0.0) ** 4
+            )
+            edge = rmin + wh
+            cov_h = np.clip(edge - rr + 0.5, 0.0, 1.0) * (rr >= rmin - 1.0)
+            # matte plastic, its outer edge catching the light
+            g_h = 55.0 + 25.0 * np.exp(-(((edge - rr) / 2.0) ** 2)) + 8.0 * np.cos(3.0 * ang)
+            gray = np.where(cov_h > 0, g_h, gray)
+            cover = np.maximum(cover, cov_h)
+            rng_m = np.where(cov_h > 0.5, lk.helmet_range, rng_m)
+        if lk.rod_azimuth is not None and lk.rod_width > 0.0:
+            ca, sa = math.cos(lk.rod_azimuth), math.sin(lk.rod_azimuth)
+            along = (uu - cx) * ca + (vv - cy) * sa
+            across = -(uu - cx) * sa + (vv - cy) * ca
+            frac = np.clip((along - rmin) / max(width, 1e-9), 0.0, 1.0)
+            wr = lk.rod_width * rmax * (1.0 - frac / 3.0)
+            cov_r = np.clip(wr / 2.0 - np.abs(across) + 0.5, 0.0, 1.0) * (along > rmin)
+            cov_r *= along < rmax * (1.0 + 2.0 * lk.bezel_width)
+            # brushed metal: dark with a specular line along its axis
+            g_r = 30.0 + 110.0 * np.exp(-((across / np.maximum(0.18 * wr, 0.5)) ** 2))
+            gray = np.where(cov_r > 0, np.maximum(g_r, gray * (cov_r < 1)), gray)
+            cover = np.maximum(cover, cov_r)
+            rng_m = np.where(cov_r > 0.5, lk.rod_range, rng_m)
+        if not np.any(cover > 0):
+            return None
+        idx = np.flatnonzero(cover.reshape(-1) > 0)
+        lin = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32).reshape(-1)
+        return {
+            "idx": idx,
+            "cover": cover.reshape(-1)[idx],
+            "lin": lin[idx],
+            # the range map keeps NaN where no ray is traced (outside the ring, the disc)
+            "range_idx": np.flatnonzero(np.isfinite(rng_m.reshape(-1)) & self._traced.reshape(-1)),
+            "range": rng_m.reshape(-1)[np.isfinite(rng_m.reshape(-1)) & self._traced.reshape(-1)],
+        }
+
+    def _aa_setup(self, bearings: np.ndarray, traced: np.ndarray) -> None:
+        """Per traced pixel the change of its bearing per pixel in u and v (central
+        differences; 0 where a neighbour has no ray): the sub-pixel rays of the edges."""
+        b = bearings
+        ju = np.zeros_like(b)
+        jv = np.zeros_like(b)
+        ju[:, 1:-1] = 0.5 * (b[:, 2:] - b[:, :-2])
+        jv[1:-1] = 0.5 * (b[2:] - b[:-2])
+        ju[~np.isfinite(ju)] = 0.0
+        jv[~np.isfinite(jv)] = 0.0
+        self._ju = np.ascontiguousarray(ju.reshape(-1, 3)[self._pix])
+        self._jv = np.ascontiguousarray(jv.reshape(-1, 3)[self._pix])
+        self._traced_1d = np.ascontiguousarray(traced.reshape(-1))
+        self._traced_flat = np.zeros(traced.size, np.int64) - 1
+        self._traced_flat[self._pix] = np.arange(self._pix.size)
+
+    def _edge_pixels(self, rng_flat: np.ndarray, img_flat: np.ndarray) -> np.ndarray:
+        """Flat indices of traced pixels on an edge (see :class:`LookConfig`)."""
+        w, h = self.size
+        edge = np.zeros(w * h, bool)
+        kern._edge_mask(
+            rng_flat,
+            img_flat,
+            self._traced_1d,
+            w,
+            h,
+            float(self.look.aa_range_jump),
+            float(self.look.aa_contrast),
+            edge,
+        )
+        return np.flatnonzero(edge)
+
     def _reflection_disc(self, uu: np.ndarray, vv: np.ndarray) -> np.ndarray:
         """Gray levels of the camera's own reflection (lens barrel and aperture), float32."""
         cx, cy, rmin, _ = self.ring
@@ -332,6 +518,55 @@ class Renderer:
         )  # a highlight
         img += 18.0 * np.clip((rr - 0.9) / 0.1, 0.0, 1.0)  # the rim of the lens housing
         return img.astype(np.float32)
+
+    def _antialias(self, rng_flat, img_flat, R, t, b, cab, objs, gp, dyn) -> None:
+        """Replace the exposure of the edge pixels by the mean of ``aa_samples`` sub-pixel
+        rays (a 2 x 2 grid at +-1/4 px; the range keeps the pixel centre's ray)."""
+        edge = self._edge_pixels(rng_flat, img_flat)
+        if edge.size == 0:
+            return
+        k = np.ascontiguousarray(self._traced_flat[edge])
+        offs = _AA_OFFSETS[: min(int(self.look.aa_samples), len(_AA_OFFSETS))]
+        n_s = offs.shape[0]
+        m = n_s * k.size
+        sub = np.empty((m, 3), np.float64)
+        kern._subpixel_rays(self._bear, self._ju, self._jv, k, offs, sub)
+        sub_r = np.empty(m, np.float32)
+        sub_i = np.empty(m, np.float32)
+        kern._render(
+            sub,
+            np.arange(m, dtype=np.int64),
+            R,
+            t,
+            self.building.band_of_z(float(t[2])),
+            *self._grid,
+            self._band_z,
+            self._gorg,
+            CELL,
+            self._obj_list,
+            objs,
+            cab,
+            self._smat,
+            self._cmat,
+            gp,
+            dyn,
+            sub_r,
+            sub_i,
+        )
+        img_flat[edge] = sub_i.reshape(n_s, -1).mean(axis=0)
+
+    def _glare(self, img: np.ndarray) -> np.ndarray:
+        """Veiling glare of the highlights: the exposure above 1 blurred wide (on a quarter
+        resolution image, cheap) times ``glare``."""
+        lk = self.look
+        hi = np.maximum(img - 1.0, 0.0)
+        if not hi.any():
+            return np.zeros_like(img)
+        h, w = img.shape
+        small = cv2.resize(hi, (max(w // 4, 1), max(h // 4, 1)), interpolation=cv2.INTER_AREA)
+        ref = self.ring[3] if self.ring is not None else 0.5 * min(w, h)
+        small = cv2.GaussianBlur(small, (0, 0), max(lk.glare_sigma * ref / 4.0, 0.5))
+        return lk.glare * cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
 
     def _frame_objects(self, t_wc: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Static clutter followed by the people of the frame; their bounds (rows offset)."""
@@ -450,9 +685,18 @@ class Renderer:
             rng_flat,
             img_flat,
         )
+        if self.look.aa_samples > 1:
+            self._antialias(rng_flat, img_flat, R, t, b, cab, objs, gp, dyn)
         img = img_flat.reshape(h, w)
         if self._disc_img is not None:
             img[self._disc] = self._disc_img[self._disc]
+            img[self._outside] = self._housing_img[self._outside]
+        if self._rig is not None:
+            rig = self._rig
+            img_flat[rig["idx"]] += rig["cover"] * (rig["lin"] - img_flat[rig["idx"]])
+            rng_flat[rig["range_idx"]] = rig["range"]
+        if self.look.glare > 0.0:
+            img += self._glare(img)
         sigma = math.hypot(AA_SIGMA, float(blur))
         sharp = cv2.GaussianBlur(img, (0, 0), sigma)
         if self._rim_weight is not None:

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from hal.sim.render import Renderer
+from hal.sim.render import LookConfig, Renderer
 from hal.sim.session import default_calibration
 from hal.sim.world import EYE_HEIGHT, WALL, generate_building
 
@@ -25,9 +25,18 @@ def building():
     return generate_building(1)
 
 
+#: the scene alone: no rig parts in view (the geometry tests compare pixels with the building)
+SCENE_ONLY = LookConfig(rod_azimuth=None, helmet_width=0.0, helmet_extra=0.0)
+
+
 @pytest.fixture(scope="module")
 def omni(building):
     return Renderer(building, default_calibration("omni"))
+
+
+@pytest.fixture(scope="module")
+def scene_only(building):
+    return Renderer(building, default_calibration("omni"), people=False, look=SCENE_ONLY)
 
 
 @pytest.fixture(scope="module")
@@ -58,10 +67,10 @@ def _hidden_by_clutter(clutter, t: np.ndarray, p: np.ndarray) -> bool:
     return False
 
 
-def test_projected_points_land_on_pixels_with_their_range(building, omni, corridor_pose):
+def test_projected_points_land_on_pixels_with_their_range(building, scene_only, corridor_pose):
     R, t, seg = corridor_pose
-    res = omni.render(R, t, lines=False)
-    model = omni.model
+    res = scene_only.render(R, t, lines=False)
+    model = scene_only.model
     x0, y0, x1, y1 = seg.bbox
     rng = np.random.default_rng(1)
     # points on the corridor floor and on its south wall (where the wall is solid)
@@ -159,7 +168,10 @@ def test_mirror_ring_and_reflection_disc(omni, corridor_pose):
     vv, uu = np.mgrid[0:h, 0:w]
     rr = np.hypot(uu - cx, vv - cy)
     outside = rr > rmax
-    assert outside.any() and np.all(res.image[outside] == 0)
+    # the camera housing: dark and noisy like a real sensor's, no ray
+    housing = rr > rmax * 1.05
+    assert outside.any() and res.image[housing].mean() < 70
+    assert np.abs(np.diff(res.image.astype(float), axis=1)[housing[:, 1:]]).mean() > 2.0
     assert np.all(np.isnan(res.range[outside]))
     disc = rr < rmin - 2
     assert np.all(np.isnan(res.range[disc]))
@@ -238,11 +250,11 @@ def test_from_bearings_without_a_model(building, omni, corridor_pose):
         omni.render(np.eye(2), t)
 
 
-def test_camera_inside_a_wall_or_outside_sees_nothing_negative(omni):
-    inside = omni.render(R_DOWN, np.array([-0.1, 3.0, EYE_HEIGHT]), lines=False)
-    ring = omni._traced
+def test_camera_inside_a_wall_or_outside_sees_nothing_negative(scene_only):
+    inside = scene_only.render(R_DOWN, np.array([-0.1, 3.0, EYE_HEIGHT]), lines=False)
+    ring = scene_only._traced
     assert np.all(inside.range[ring] == 0.0)
-    away = omni.render(R_DOWN, np.array([-500.0, 0.0, EYE_HEIGHT]), lines=False)
+    away = scene_only.render(R_DOWN, np.array([-500.0, 0.0, EYE_HEIGHT]), lines=False)
     assert np.all(np.isinf(away.range[ring]))  # outside the building's grid: sky only
     assert away.floor_polygon.shape == (0, 2)
 
@@ -346,3 +358,58 @@ def test_tone_curve_is_monotonic_saturating_and_invertible():
     assert y[-1] > 254.0 and tone_curve(np.array([0.3]))[0] < 160.0  # mid-tones stay mid
     g = np.array([5.0, 40.0, 128.0, 200.0, 250.0])
     np.testing.assert_allclose(tone_curve(inverse_tone(g)), g, atol=0.2)
+
+
+def test_rig_parts_are_in_the_image_and_the_range_map(omni, scene_only, corridor_pose):
+    """The mirror's support rod and the helmet's visor occlude the scene at fixed pixels, with
+    their own (short) range; the rest of the frame is the scene's."""
+    R, t, _ = corridor_pose
+    a = omni.render(R, t, lines=False, sensor_noise=False)
+    b = scene_only.render(R, t, lines=False, sensor_noise=False)
+    look = omni.look
+    rod = np.isclose(a.range, look.rod_range)
+    visor = np.isclose(a.range, look.helmet_range)
+    cx, cy, rmin, rmax = omni.ring
+    assert rod.sum() > 0.02 * rmax * (rmax - rmin) * 0.8 and visor.sum() > 100
+    vv, uu = np.nonzero(rod)
+    ang = np.arctan2(vv - cy, uu - cx)
+    assert np.all(np.abs(np.angle(np.exp(1j * (ang - look.rod_azimuth)))) < 0.1)
+    # elsewhere people only: nothing is farther than the scene, the rig pixels are nearer
+    assert not np.any(np.nan_to_num(a.range - b.range) > 1e-4)
+    assert np.all(a.range[rod | visor] < b.range[rod | visor])
+    # the same for any pose: the rig moves with the camera
+    c = omni.render(_yaw(R, 1.0), t, lines=False, sensor_noise=False)
+    np.testing.assert_array_equal(np.isclose(c.range, look.rod_range), rod)
+
+
+def test_edges_are_antialiased(building, corridor_pose):
+    """Edge pixels get the mean of four sub-pixel rays: intermediate gray levels on
+    silhouettes, the rest of the frame unchanged."""
+    R, t, _ = corridor_pose
+    cal = default_calibration("omni")
+    plain = {"rod_azimuth": None, "helmet_extra": 0.0, "glare": 0.0}
+    aa = Renderer(building, cal, people=False, look=LookConfig(**plain))
+    one = Renderer(building, cal, people=False, look=LookConfig(aa_samples=1, **plain))
+    a = aa.render(R, t, lines=False, sensor_noise=False)
+    b = one.render(R, t, lines=False, sensor_noise=False)
+    np.testing.assert_array_equal(a.range, b.range)  # the range keeps the centre ray
+    changed = a.image != b.image
+    ring = aa._traced
+    assert 0.005 < changed[ring].mean() < 0.3
+    # a staircase edge has only the two sides' levels; antialiased, the total variation along
+    # rows and columns drops (steps are split into smaller ones)
+    tv = lambda im: np.abs(np.diff(im.astype(float), axis=1)).sum()  # noqa: E731
+    assert tv(a.image) < tv(b.image)
+
+
+def test_saturated_highlights_glare(building, corridor_pose):
+    R, t, _ = corridor_pose
+    cal = default_calibration("omni")
+    glare = Renderer(building, cal, people=False)
+    clear = Renderer(building, cal, people=False, look=LookConfig(glare=0.0))
+    a = glare.render(R, t, lines=False, sensor_noise=False).image.astype(int)
+    b = clear.render(R, t, lines=False, sensor_noise=False).image.astype(int)
+    assert (b == 255).sum() > 50  # lamps and windows saturate
+    # the halo brightens the surroundings of the highlights (the camera's sharpening may take
+    # a level or two off right beside a brighter halo)
+    assert (a > b).mean() > 0.01 and (a < b - 2).mean() < 0.001 and a.mean() > b.mean()
