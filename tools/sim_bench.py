@@ -284,6 +284,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--building", type=int, default=1)
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--lines", action="store_true")
+    ap.add_argument("--no-people", action="store_true", help="render the building empty")
+    ap.add_argument("--aa-samples", type=int, default=None, help="rays per edge pixel (1: off)")
     ap.add_argument("--realism", action="store_true", help="compare the look with a real image")
     ap.add_argument("--real", metavar="IMG", help="real catadioptric image of --realism")
     ap.add_argument("--real-calib", metavar="FILE", help="its calibration (gives the ring)")
@@ -331,14 +333,20 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     building = generate_building(a.building)
     t_gen = time.perf_counter() - t0
-    renderer = Renderer(building, default_calibration(a.camera, (w, h)))
+    from hal.sim.render import LookConfig
+
+    look = LookConfig() if a.aa_samples is None else LookConfig(aa_samples=a.aa_samples)
+    renderer = Renderer(
+        building, default_calibration(a.camera, (w, h)), people=not a.no_people, look=look
+    )
     poses = route_poses(building, a.frames, a.camera)
     rng = np.random.default_rng(0)
     renderer.render(*poses[0], lines=a.lines)  # compile / load the kernels
     times = []
-    for R, t in poses:
+    for k, (R, t) in enumerate(poses):
         t0 = time.perf_counter()
-        renderer.render(R, t, noise_sigma=a.noise, rng=rng, lines=a.lines)
+        # 0.5 s between frames: the walkers move
+        renderer.render(R, t, noise_sigma=a.noise, rng=rng, lines=a.lines, time_s=0.5 * k)
         times.append(time.perf_counter() - t0)
     ms = np.array(times) * 1e3
     print(
@@ -350,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
                 "building": a.building,
                 "noise": a.noise,
                 "lines": a.lines,
+                "people": not a.no_people,
+                "aa_samples": look.aa_samples,
                 "traced_pixels": int(renderer._pix.size),
                 "median_ms": round(float(np.median(ms)), 2),
                 "p90_ms": round(float(np.percentile(ms, 90)), 2),

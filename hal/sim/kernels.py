@@ -27,6 +27,15 @@ The result is a *linear* exposure (lamps and windows far above a lit wall); the 
 response (``_tone``, ``_finish``: tone curve, sharpening, sensor noise) is applied by
 :mod:`hal.sim.render` after the optics' blur.
 
+Moving objects (people, :mod:`hal.sim.people`) are not in the cell lists: every ray tests
+their bounding cylinders after the march (``_hit_dynamic``). Edge pixels get extra sub-pixel
+rays (``_edge_mask``, ``_subpixel_rays``; :mod:`hal.sim.render` averages them).
+
+Every integer code (hit types, cell kinds, materials, floor and wall types, the ``S_*`` /
+``G_*`` table columns) is defined once in :mod:`hal.sim.constants` and imported here; the
+integer hashes mask their products explicitly, so the kernels give the same results compiled
+and under ``NUMBA_DISABLE_JIT=1`` (tests/unit/test_sim_kernels.py).
+
 Array conventions (all C-contiguous):
 
 - grid: ``floor`` float32 (nb, ny, nx), ``space`` int16, ``kind``/``mat`` uint8,
@@ -35,7 +44,9 @@ Array conventions (all C-contiguous):
   ``rect_fc`` float64 (n, 2) floor and ceiling, ``rect_kind`` uint8 (n,), ``rect_obj`` int32
   (n, 2) ``[start, end)`` into ``obj_list``.
 - clutter: ``objs`` float64 (M, 10) rows ``[shape, cx, cy, hx, hy, cos, sin, z0, z1, material]``
-  (shape 0 box, 1 cylinder), ``obj_list`` int32 object indices.
+  (``SHAPE_BOX``, ``SHAPE_CYLINDER``; for people the material's fractional part is the
+  person's shade), ``obj_list`` int32 object indices (static clutter only); ``dyn`` float64
+  (P, 7) ``[cx, cy, radius, z0, z1, first, end]`` the moving objects' bounds and rows.
 - ``cab`` float64 (4,) ``[cabin floor z, cabin ceiling z, storey whose elevator door is open (-1:
   none), unused]``.
 - ``smat`` float64 (n_spaces, NP) material of every space, ``cmat`` float64 (n_materials, 4)
@@ -1619,35 +1630,30 @@ def _edge_mask(rng, img, traced, w, h, jump, contrast, out):
 
     ``rng``, ``img`` float32 (h * w,); ``traced``, ``out`` bool (h * w,).
     """
+    n = h * w
+    lg = np.empty(n, np.float32)
+    rr = np.empty(n, np.float32)
+    for p in range(n):
+        if traced[p]:
+            lg[p] = math.log(img[p] + 0.02)
+            rr[p] = 1.0e4 if math.isinf(rng[p]) else rng[p]
     for v in range(h):
         for u in range(w):
             p = v * w + u
             if not traced[p]:
                 continue
-            ra = rng[p]
-            if math.isinf(ra):
-                ra = 1.0e4
-            la = math.log(img[p] + 0.02)
-            for k in range(2):
-                if k == 0:
-                    if u + 1 >= w:
-                        continue
-                    q = p + 1
-                else:
-                    if v + 1 >= h:
-                        continue
-                    q = p + w
-                if not traced[q]:
-                    continue
-                rb = rng[q]
-                if math.isinf(rb):
-                    rb = 1.0e4
-                if (
-                    abs(ra - rb) > jump * min(ra, rb)
-                    or abs(la - math.log(img[q] + 0.02)) > contrast
-                ):
+            ra = rr[p]
+            la = lg[p]
+            if u + 1 < w and traced[p + 1]:
+                rb = rr[p + 1]
+                if abs(ra - rb) > jump * min(ra, rb) or abs(la - lg[p + 1]) > contrast:
                     out[p] = True
-                    out[q] = True
+                    out[p + 1] = True
+            if v + 1 < h and traced[p + w]:
+                rb = rr[p + w]
+                if abs(ra - rb) > jump * min(ra, rb) or abs(la - lg[p + w]) > contrast:
+                    out[p] = True
+                    out[p + w] = True
 
 
 @njit(cache=True, nogil=True)

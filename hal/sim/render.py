@@ -7,25 +7,35 @@ Every pixel's bearing is lifted once through the calibration's camera model
 radiance times the visit's gain: lamps and windows are several times brighter than a lit wall).
 Then, as in a camera, in this order:
 
-1. the camera's own reflection inside ``r_min``: a dark textured disc (lens barrel rings and a
-   hexagonal aperture), not a flat black;
-2. the optics, on the linear image: antialiasing, a Gaussian blur of sigma ``AA_SIGMA`` px (plus
-   the caller's ``blur``), so edges are not stair-stepped and not perfectly sharp; on an omni
-   frame the blur grows to ``RIM_SIGMA`` at the rim, where a real mirror image is softest (bright
-   lamps and windows bleed into their surroundings, as through a real lens); the mirror's
-   vignetting (radial darkening towards the rim);
-3. the sensor and the camera's processing (:func:`hal.sim.kernels._tone` and ``_finish``): the
+1. antialiasing where it matters: pixels on an edge (a range jump or a strong contrast with a
+   neighbour, :class:`LookConfig`) get the mean of a 2 x 2 grid of sub-pixel rays;
+2. what is not the scene (:class:`LookConfig`): the camera's own reflection inside ``r_min``
+   (a dark textured disc: lens barrel rings and a hexagonal aperture); the camera housing
+   outside ``r_max`` (dark, uneven, noisy like the rest of the sensor) with the mirror's
+   bevelled rim; the rig's own parts in view, the mirror's support rod (a radial band) and the
+   helmet's visor (a bulge beside the reflection), with their analytic antialiasing and their
+   own range;
+3. the optics, on the linear image: veiling glare (the light of saturated lamps, windows and
+   sky scattered wide), a Gaussian blur of sigma ``AA_SIGMA`` px (plus the caller's ``blur``),
+   so edges are not perfectly sharp; on an omni frame the blur grows to ``RIM_SIGMA`` at the
+   rim, where a real mirror image is softest (so the rim is soft, not a 1-px step); the
+   mirror's vignetting (radial darkening towards the rim);
+4. the sensor and the camera's processing (:func:`hal.sim.kernels._tone` and ``_finish``): the
    tone curve :func:`tone_curve` (a filmic S-curve that saturates the lamps and windows, then
    the sRGB gamma); a mild unsharp mask (``SHARPEN`` at ``SHARPEN_SIGMA`` px, as a camera's
    processing does: edges get its slight halo, not a perfect step); shot noise (``E_PER_UNIT``
    electrons at exposure 1) and read noise (``READ_NOISE_E`` electrons) carried through the
    tone curve, plus Gaussian noise of ``noise_sigma`` gray levels (the papers' setting);
-   rounding to ``uint8``; ``sensor_noise=False`` leaves out the shot and read noise;
-4. black outside ``r_max`` (the mirror ring of the calibration).
+   rounding to ``uint8``; ``sensor_noise=False`` leaves out the shot and read noise.
+
+People (:mod:`hal.sim.people`) are traced with the furniture; ``render(time_s=)`` says where
+the walkers are.
 
 The range map holds the distance in metres along each pixel's bearing from the camera centre;
 ``inf`` where the ray leaves the building into the sky, ``nan`` where the pixel has no ray
-(outside the mirror ring, inside the reflection disc, or no bearing). Range is not blurred.
+(outside the mirror ring, inside the reflection disc, or no bearing); on the rig's parts the
+distance of the part (``LookConfig.rod_range``, ``helmet_range``), on people the person's.
+Range is not blurred (every pixel keeps its centre ray's).
 """
 
 from __future__ import annotations
@@ -78,8 +88,10 @@ class LookConfig:
     Attributes
     ----------
     aa_samples : int
-        Rays per pixel at edges (0 or 1: one ray per pixel everywhere; 4: a 2 x 2 grid at
-        +-1/4 px). Edge pixels are those whose range differs from a neighbour's by more than
+        Rays per pixel at edges, the centre ray included (1: one ray per pixel everywhere; 3,
+        the default: the centre and two at (+1/4, -1/4) and (-1/4, +1/4) px, spread along
+        both axes at half the cost of a 2 x 2 grid's four extra rays; 5: the centre and the
+        2 x 2 grid). Edge pixels are those whose range differs from a neighbour's by more than
         ``aa_range_jump`` (relative) or whose linear exposure does by more than
         ``aa_contrast`` (natural log): silhouettes, wall corners, lamp and window borders,
         high-contrast texture edges.
@@ -115,7 +127,7 @@ class LookConfig:
     glare_sigma : float
     """
 
-    aa_samples: int = 4
+    aa_samples: int = 3
     aa_range_jump: float = 0.05
     aa_contrast: float = 1.0
     housing_gray: float = 36.0
@@ -217,8 +229,9 @@ class RenderResult:
     space_id: int = -1
 
 
-#: sub-pixel offsets of the edge rays (a 2 x 2 grid), px
-_AA_OFFSETS = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
+#: sub-pixel offsets of the extra rays of an edge pixel, px, in the order they are used: with
+#: the centre ray, 3 rays spread along both axes; 5: the centre and a 2 x 2 grid
+_AA_OFFSETS = np.array([[0.25, -0.25], [-0.25, 0.25], [-0.25, -0.25], [0.25, 0.25]])
 #: no moving objects in a frame
 _NO_DYN = np.zeros((0, 7), dtype=np.float64)
 
@@ -520,17 +533,17 @@ class Renderer:
         return img.astype(np.float32)
 
     def _antialias(self, rng_flat, img_flat, R, t, b, cab, objs, gp, dyn) -> None:
-        """Replace the exposure of the edge pixels by the mean of ``aa_samples`` sub-pixel
-        rays (a 2 x 2 grid at +-1/4 px; the range keeps the pixel centre's ray)."""
+        """Replace the exposure of the edge pixels by the mean of ``aa_samples`` rays: the
+        centre ray and sub-pixel ones (``_AA_OFFSETS``); the range keeps the centre ray's."""
         edge = self._edge_pixels(rng_flat, img_flat)
         if edge.size == 0:
             return
         k = np.ascontiguousarray(self._traced_flat[edge])
-        offs = _AA_OFFSETS[: min(int(self.look.aa_samples), len(_AA_OFFSETS))]
+        offs = _AA_OFFSETS[: min(int(self.look.aa_samples) - 1, len(_AA_OFFSETS))]
         n_s = offs.shape[0]
         m = n_s * k.size
         sub = np.empty((m, 3), np.float64)
-        kern._subpixel_rays(self._bear, self._ju, self._jv, k, offs, sub)
+        kern._subpixel_rays(self._bear, self._ju, self._jv, k, np.ascontiguousarray(offs), sub)
         sub_r = np.empty(m, np.float32)
         sub_i = np.empty(m, np.float32)
         kern._render(
@@ -553,7 +566,7 @@ class Renderer:
             sub_r,
             sub_i,
         )
-        img_flat[edge] = sub_i.reshape(n_s, -1).mean(axis=0)
+        img_flat[edge] = (img_flat[edge] + sub_i.reshape(n_s, -1).sum(axis=0)) / (n_s + 1)
 
     def _glare(self, img: np.ndarray) -> np.ndarray:
         """Veiling glare of the highlights: the exposure above 1 blurred wide (on a quarter

@@ -383,7 +383,7 @@ def test_rig_parts_are_in_the_image_and_the_range_map(omni, scene_only, corridor
 
 
 def test_edges_are_antialiased(building, corridor_pose):
-    """Edge pixels get the mean of four sub-pixel rays: intermediate gray levels on
+    """Edge pixels get the mean of several sub-pixel rays: intermediate gray levels on
     silhouettes, the rest of the frame unchanged."""
     R, t, _ = corridor_pose
     cal = default_calibration("omni")
