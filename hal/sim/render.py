@@ -229,6 +229,9 @@ class RenderResult:
     space_id: int = -1
 
 
+#: width of the housing band outside the ring that goes through the sensor model (blur, glare
+#: bleed, noise), px
+HOUSING_BAND = 6.0
 #: sub-pixel offsets of the extra rays of an edge pixel, px, in the order they are used: with
 #: the centre ray, 3 rays spread along both axes; 5: the centre and a 2 x 2 grid
 _AA_OFFSETS = np.array([[0.25, -0.25], [-0.25, 0.25], [-0.25, -0.25], [0.25, 0.25]])
@@ -374,8 +377,15 @@ class Renderer:
         if not traced.any():
             raise ValueError("camera model gives no pixel with a ray inside the mirror ring")
         self._traced = traced
-        # every pixel goes through the sensor: the housing outside the ring is noisy too
-        self._dev = np.ascontiguousarray(np.arange(h * w), dtype=np.int64)
+        # the pixels that go through the sensor model: the ring, the disc and a band of the
+        # housing as wide as the blurs reach; beyond it the housing is a fixed picture (a dark,
+        # smooth surface: the shared real image has a local std of 0.2 levels there)
+        if ring is not None:
+            self._dev = np.ascontiguousarray(
+                np.flatnonzero(rr.reshape(-1) <= ring[3] + HOUSING_BAND), dtype=np.int64
+            )
+        else:
+            self._dev = np.ascontiguousarray(np.arange(h * w), dtype=np.int64)
         self._pix_ang = _pixel_angle(bearings)
         self._pix = np.ascontiguousarray(np.flatnonzero(traced), dtype=np.int64)
         self._bear = np.ascontiguousarray(bearings.reshape(-1, 3)[self._pix])
@@ -383,12 +393,14 @@ class Renderer:
         self._vignette = np.ascontiguousarray(vig.reshape(-1), dtype=np.float32)
         self._disc_img = None
         self._housing_img = None
+        self._housing_u8 = None
         if ring is not None:
             # the disc is drawn in gray levels; the pipeline works on linear exposure
             gray = self._reflection_disc(uu, vv)
             self._disc_img = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32)
             gray = self._housing(uu, vv)
             self._housing_img = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32)
+            self._housing_u8 = np.rint(gray).astype(np.uint8).reshape(-1)
         self._rig = self._rig_parts(uu, vv, vig) if ring is not None else None
         self._aa_setup(bearings, traced)
         g = building.grid
@@ -741,7 +753,11 @@ class Renderer:
         if not sensor_noise:
             sd[:] = 0.0
         y_blur = cv2.GaussianBlur(y.reshape(h, w), (0, 0), SHARPEN_SIGMA).reshape(-1)
-        out = np.zeros(w * h, dtype=np.uint8)
+        out = (
+            self._housing_u8.copy()
+            if self._housing_u8 is not None
+            else np.zeros(w * h, dtype=np.uint8)
+        )
         kern._finish(y, y_blur, SHARPEN, sd, self._dev, z, noise_sigma, out)
         image = out.reshape(h, w)
         rmap = rng_flat.reshape(h, w)

@@ -168,10 +168,16 @@ def test_mirror_ring_and_reflection_disc(omni, corridor_pose):
     vv, uu = np.mgrid[0:h, 0:w]
     rr = np.hypot(uu - cx, vv - cy)
     outside = rr > rmax
-    # the camera housing: dark and noisy like a real sensor's, no ray
+    # the camera housing: dark, uneven (not a flat black), no ray; the rim is soft: a few
+    # pixels of transition, not a 1-px step
     housing = rr > rmax * 1.05
-    assert outside.any() and res.image[housing].mean() < 70
-    assert np.abs(np.diff(res.image.astype(float), axis=1)[housing[:, 1:]]).mean() > 2.0
+    assert outside.any() and 15 < res.image[housing].mean() < 70
+    assert res.image[housing].std() > 3.0
+    clean_img = omni.render(*corridor_pose[:2], lines=False, sensor_noise=False).image
+    prof = [
+        clean_img[(rr > rmax + d - 0.5) & (rr <= rmax + d + 0.5)].mean() for d in (-1, 0, 1, 2, 3)
+    ]
+    assert np.all(np.abs(np.diff(prof)) < 0.8 * abs(prof[0] - prof[-1]) + 1.0), prof
     assert np.all(np.isnan(res.range[outside]))
     disc = rr < rmin - 2
     assert np.all(np.isnan(res.range[disc]))
