@@ -7,25 +7,35 @@ Every pixel's bearing is lifted once through the calibration's camera model
 radiance times the visit's gain: lamps and windows are several times brighter than a lit wall).
 Then, as in a camera, in this order:
 
-1. the camera's own reflection inside ``r_min``: a dark textured disc (lens barrel rings and a
-   hexagonal aperture), not a flat black;
-2. the optics, on the linear image: antialiasing, a Gaussian blur of sigma ``AA_SIGMA`` px (plus
-   the caller's ``blur``), so edges are not stair-stepped and not perfectly sharp; on an omni
-   frame the blur grows to ``RIM_SIGMA`` at the rim, where a real mirror image is softest (bright
-   lamps and windows bleed into their surroundings, as through a real lens); the mirror's
-   vignetting (radial darkening towards the rim);
-3. the sensor and the camera's processing (:func:`hal.sim.kernels._tone` and ``_finish``): the
+1. antialiasing where it matters: pixels on an edge (a range jump or a strong contrast with a
+   neighbour, :class:`LookConfig`) get the mean of a 2 x 2 grid of sub-pixel rays;
+2. what is not the scene (:class:`LookConfig`): the camera's own reflection inside ``r_min``
+   (a dark textured disc: lens barrel rings and a hexagonal aperture); the camera housing
+   outside ``r_max`` (dark, uneven, noisy like the rest of the sensor) with the mirror's
+   bevelled rim; the rig's own parts in view, the mirror's support rod (a radial band) and the
+   helmet's visor (a bulge beside the reflection), with their analytic antialiasing and their
+   own range;
+3. the optics, on the linear image: veiling glare (the light of saturated lamps, windows and
+   sky scattered wide), a Gaussian blur of sigma ``AA_SIGMA`` px (plus the caller's ``blur``),
+   so edges are not perfectly sharp; on an omni frame the blur grows to ``RIM_SIGMA`` at the
+   rim, where a real mirror image is softest (so the rim is soft, not a 1-px step); the
+   mirror's vignetting (radial darkening towards the rim);
+4. the sensor and the camera's processing (:func:`hal.sim.kernels._tone` and ``_finish``): the
    tone curve :func:`tone_curve` (a filmic S-curve that saturates the lamps and windows, then
    the sRGB gamma); a mild unsharp mask (``SHARPEN`` at ``SHARPEN_SIGMA`` px, as a camera's
    processing does: edges get its slight halo, not a perfect step); shot noise (``E_PER_UNIT``
    electrons at exposure 1) and read noise (``READ_NOISE_E`` electrons) carried through the
    tone curve, plus Gaussian noise of ``noise_sigma`` gray levels (the papers' setting);
-   rounding to ``uint8``; ``sensor_noise=False`` leaves out the shot and read noise;
-4. black outside ``r_max`` (the mirror ring of the calibration).
+   rounding to ``uint8``; ``sensor_noise=False`` leaves out the shot and read noise.
+
+People (:mod:`hal.sim.people`) are traced with the furniture; ``render(time_s=)`` says where
+the walkers are.
 
 The range map holds the distance in metres along each pixel's bearing from the camera centre;
 ``inf`` where the ray leaves the building into the sky, ``nan`` where the pixel has no ray
-(outside the mirror ring, inside the reflection disc, or no bearing). Range is not blurred.
+(outside the mirror ring, inside the reflection disc, or no bearing); on the rig's parts the
+distance of the part (``LookConfig.rod_range``, ``helmet_range``), on people the person's.
+Range is not blurred (every pixel keeps its centre ray's).
 """
 
 from __future__ import annotations
@@ -40,11 +50,12 @@ import numpy as np
 
 from hal.sim import kernels as kern
 from hal.sim import textures
-from hal.sim.world import CABIN_H, CELL, STOREY_H, Building
+from hal.sim.accel import march_grid
+from hal.sim.constants import SHAPE_BOX, SHAPE_CYLINDER
+from hal.sim.geometry import CABIN_H, CELL, STOREY_H, Building
+from hal.sim.people import People
 
 log = logging.getLogger(__name__)
-
-assert kern.STOREY == STOREY_H, "hal.sim.kernels.STOREY must equal hal.sim.world.STOREY_H"
 
 #: antialiasing blur (Gaussian sigma, px) applied to every frame
 AA_SIGMA = 0.5
@@ -66,6 +77,72 @@ TONE_SCALE = 0.6
 #: dark tones get fine steps
 TONE_MAX = 16.0
 TONE_NODES = 4096
+
+
+@dataclass(frozen=True)
+class LookConfig:
+    """What a real catadioptric frame has besides the scene (all on by default).
+
+    Sizes are fractions of the mirror ring's outer radius ``r_max`` unless said otherwise.
+
+    Attributes
+    ----------
+    aa_samples : int
+        Rays per pixel at edges, the centre ray included (1: one ray per pixel everywhere; 3,
+        the default: the centre and two at (+1/4, -1/4) and (-1/4, +1/4) px, spread along
+        both axes at half the cost of a 2 x 2 grid's four extra rays; 5: the centre and the
+        2 x 2 grid). Edge pixels are those whose range differs from a neighbour's by more than
+        ``aa_range_jump`` (relative) or whose linear exposure does by more than
+        ``aa_contrast`` (natural log): silhouettes, wall corners, lamp and window borders,
+        high-contrast texture edges.
+    aa_range_jump, aa_contrast : float
+    housing_gray : float
+        Gray level of the camera housing around the mirror (the real indoor image: ~36, 29-53).
+    housing_var : float
+        Its low-frequency variation, gray levels.
+    bezel_gray : float
+        Peak gray level of the mirror's bevelled rim, lit from one side (kept below the
+        scene's usual levels, so the scene's edge stays at ``r_max``, as on the shared real
+        image where the rim is a thin, uneven bright line).
+    bezel_width : float
+        Width of the bevel outside ``r_max``.
+    rod_azimuth : float
+        Image angle of the mirror's support rod, rad (``atan2(v - cy, u - cx)``; None: no rod).
+    rod_width : float
+        Width of the rod's image at the inner ring (it narrows by a third to the rim).
+    rod_range : float
+        Distance of the rod from the camera centre, m (its range in the range map).
+    helmet_width, helmet_extra : float
+        The helmet seen just outside the camera's own reflection: width of an annulus all
+        round, and the extra at ``helmet_front`` (the visor's bulge, a cos^4 lobe), fractions
+        of the ring's width ``r_max - r_min``. By default only the visor shows: an annulus all
+        round would move the dark disc's visible edge off the calibration's ``r_min``.
+    helmet_front : float
+        Image angle of the visor, rad.
+    helmet_range : float
+        Distance of the helmet's rim, m.
+    glare : float
+        Share of the light above exposure 1 (lamps, windows, sky) scattered as veiling glare
+        over ``glare_sigma`` (a lens's halo round saturated highlights).
+    glare_sigma : float
+    """
+
+    aa_samples: int = 3
+    aa_range_jump: float = 0.05
+    aa_contrast: float = 1.0
+    housing_gray: float = 36.0
+    housing_var: float = 9.0
+    bezel_gray: float = 60.0
+    bezel_width: float = 0.012
+    rod_azimuth: float | None = 2.3
+    rod_width: float = 0.028
+    rod_range: float = 0.05
+    helmet_width: float = 0.0
+    helmet_extra: float = 0.12
+    helmet_front: float = math.pi / 2
+    helmet_range: float = 0.12
+    glare: float = 0.04
+    glare_sigma: float = 0.05
 
 
 def tone_curve(s: np.ndarray) -> np.ndarray:
@@ -152,12 +229,22 @@ class RenderResult:
     space_id: int = -1
 
 
+#: width of the housing band outside the ring that goes through the sensor model (blur, glare
+#: bleed, noise), px
+HOUSING_BAND = 6.0
+#: sub-pixel offsets of the extra rays of an edge pixel, px, in the order they are used: with
+#: the centre ray, 3 rays spread along both axes; 5: the centre and a 2 x 2 grid
+_AA_OFFSETS = np.array([[0.25, -0.25], [-0.25, 0.25], [-0.25, -0.25], [0.25, 0.25]])
+#: no moving objects in a frame
+_NO_DYN = np.zeros((0, 7), dtype=np.float64)
+
+
 def _clutter_array(building: Building) -> np.ndarray:
     rows = []
     for c in building.clutter:
         rows.append(
             [
-                0.0 if c.shape == "box" else 1.0,
+                float(SHAPE_BOX if c.shape == "box" else SHAPE_CYLINDER),
                 c.center[0],
                 c.center[1],
                 c.half[0],
@@ -217,15 +304,30 @@ class Renderer:
         The camera model gives no pixel with a ray.
     """
 
-    def __init__(self, building: Building, calibration, *, visit: int = 0) -> None:
+    def __init__(
+        self,
+        building: Building,
+        calibration,
+        *,
+        visit: int = 0,
+        people: bool = True,
+        look: LookConfig | None = None,
+    ) -> None:
         model = calibration.camera_model() if hasattr(calibration, "camera_model") else calibration
         self.model = model
         bearings = model.lift_grid()
-        self._setup(building, bearings, _ring_of(calibration, model.size), visit)
+        self._setup(building, bearings, _ring_of(calibration, model.size), visit, people, look)
 
     @classmethod
     def from_bearings(
-        cls, building: Building, bearings: np.ndarray, *, ring=None, visit: int = 0
+        cls,
+        building: Building,
+        bearings: np.ndarray,
+        *,
+        ring=None,
+        visit: int = 0,
+        people: bool = True,
+        look: LookConfig | None = None,
     ) -> Renderer:
         """A renderer for a per-pixel bearing array (H, W, 3) (NaN rows: no ray); no GT lines.
 
@@ -233,15 +335,26 @@ class Renderer:
         """
         self = cls.__new__(cls)
         self.model = None
-        self._setup(building, np.asarray(bearings, dtype=np.float64), ring, visit)
+        self._setup(building, np.asarray(bearings, dtype=np.float64), ring, visit, people, look)
         return self
 
-    def _setup(self, building: Building, bearings: np.ndarray, ring, visit: int) -> None:
+    def _setup(
+        self,
+        building: Building,
+        bearings: np.ndarray,
+        ring,
+        visit: int,
+        people: bool = True,
+        look: LookConfig | None = None,
+    ) -> None:
         if bearings.ndim != 3 or bearings.shape[2] != 3:
             raise ValueError(f"bearings must be (H, W, 3), got {bearings.shape}")
         h, w = bearings.shape[:2]
         self.building = building
         self.visit = int(visit)
+        #: the people of this visit (None: an empty building)
+        self.people = People(building, visit) if people else None
+        self.look = look if look is not None else LookConfig()
         self.size = (w, h)
         self.ring = ring
         finite = np.all(np.isfinite(bearings), axis=2)
@@ -264,18 +377,34 @@ class Renderer:
         if not traced.any():
             raise ValueError("camera model gives no pixel with a ray inside the mirror ring")
         self._traced = traced
-        self._dev = np.ascontiguousarray(np.flatnonzero(~self._outside), dtype=np.int64)
+        # the pixels that go through the sensor model: the ring, the disc and a band of the
+        # housing as wide as the blurs reach; beyond it the housing is a fixed picture (a dark,
+        # smooth surface: the shared real image has a local std of 0.2 levels there)
+        if ring is not None:
+            self._dev = np.ascontiguousarray(
+                np.flatnonzero(rr.reshape(-1) <= ring[3] + HOUSING_BAND), dtype=np.int64
+            )
+        else:
+            self._dev = np.ascontiguousarray(np.arange(h * w), dtype=np.int64)
         self._pix_ang = _pixel_angle(bearings)
         self._pix = np.ascontiguousarray(np.flatnonzero(traced), dtype=np.int64)
         self._bear = np.ascontiguousarray(bearings.reshape(-1, 3)[self._pix])
         self._bearings = bearings
         self._vignette = np.ascontiguousarray(vig.reshape(-1), dtype=np.float32)
         self._disc_img = None
+        self._housing_img = None
+        self._housing_u8 = None
         if ring is not None:
             # the disc is drawn in gray levels; the pipeline works on linear exposure
             gray = self._reflection_disc(uu, vv)
             self._disc_img = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32)
+            gray = self._housing(uu, vv)
+            self._housing_img = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32)
+            self._housing_u8 = np.rint(gray).astype(np.uint8).reshape(-1)
+        self._rig = self._rig_parts(uu, vv, vig) if ring is not None else None
+        self._aa_setup(bearings, traced)
         g = building.grid
+        mg = march_grid(building)
         self._grid = tuple(
             np.ascontiguousarray(a)
             for a in (
@@ -283,20 +412,120 @@ class Renderer:
                 g.space,
                 g.kind,
                 g.mat,
-                g.rect_id,
-                g.rects,
-                g.rect_fc,
-                g.rect_kind,
-                g.rect_obj,
+                mg.rect_id,
+                mg.rects,
+                mg.rect_fc,
+                mg.rect_kind,
+                mg.rect_obj,
             )
         )
         self._band_z = np.ascontiguousarray(g.band_z, dtype=np.float64)
         self._gorg = np.ascontiguousarray(g.origin, dtype=np.float64)
-        self._obj_list = np.ascontiguousarray(g.obj_list, dtype=np.int32)
+        self._obj_list = np.ascontiguousarray(mg.obj_list, dtype=np.int32)
         self._objs = _clutter_array(building)
         self._smat = np.ascontiguousarray(textures.space_materials(building, visit))
         self._cmat = np.ascontiguousarray(textures.clutter_materials(building, visit))
         self._edges = None
+
+    def _housing(self, uu: np.ndarray, vv: np.ndarray) -> np.ndarray:
+        """Gray levels around the mirror: the camera housing (dark, smoothly uneven) and the
+        mirror's bevelled rim just outside ``r_max`` (a bright arc lit from one side)."""
+        cx, cy, _, rmax = self.ring
+        lk = self.look
+        h, w = uu.shape
+        rr = np.hypot(uu - cx, vv - cy)
+        ang = np.arctan2(vv - cy, uu - cx)
+        field = np.random.default_rng(4107).standard_normal((max(h // 96, 3), max(w // 96, 3)))
+        field = cv2.resize(field.astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC)
+        field /= max(float(field.std()), 1e-6)
+        gray = lk.housing_gray + lk.housing_var * np.clip(field, -2.0, 2.5)
+        bw = max(lk.bezel_width * rmax, 1.0)
+        x = (rr - rmax) / bw
+        bevel = np.exp(-((x - 0.6) ** 2) / 0.25) * (0.35 + 0.65 * np.cos(0.5 * (ang + 2.0)) ** 2)
+        gray = gray + (lk.bezel_gray - lk.housing_gray) * bevel
+        return np.clip(gray, 0.0, 255.0).astype(np.float32)
+
+    def _rig_parts(self, uu: np.ndarray, vv: np.ndarray, vig: np.ndarray) -> dict | None:
+        """Coverage (0..1, analytic antialiasing), linear exposure and range of the rig's own
+        parts in view: the mirror's support rod (a radial band) and the helmet's rim (an
+        annulus round the camera's reflection, wider at the visor). None if there are none."""
+        cx, cy, rmin, rmax = self.ring
+        lk = self.look
+        rr = np.hypot(uu - cx, vv - cy)
+        ang = np.arctan2(vv - cy, uu - cx)
+        cover = np.zeros(uu.shape, np.float32)
+        gray = np.zeros(uu.shape, np.float32)
+        rng_m = np.full(uu.shape, np.nan, np.float32)
+        width = rmax - rmin
+        if lk.helmet_width > 0.0 or lk.helmet_extra > 0.0:
+            wh = width * (
+                lk.helmet_width
+                + lk.helmet_extra * np.maximum(np.cos(ang - lk.helmet_front), 0.0) ** 4
+            )
+            edge = rmin + wh
+            cov_h = np.clip(edge - rr + 0.5, 0.0, 1.0) * (rr >= rmin - 1.0)
+            # matte plastic, its outer edge catching the light
+            g_h = 55.0 + 25.0 * np.exp(-(((edge - rr) / 2.0) ** 2)) + 8.0 * np.cos(3.0 * ang)
+            gray = np.where(cov_h > 0, g_h, gray)
+            cover = np.maximum(cover, cov_h)
+            rng_m = np.where(cov_h > 0.5, lk.helmet_range, rng_m)
+        if lk.rod_azimuth is not None and lk.rod_width > 0.0:
+            ca, sa = math.cos(lk.rod_azimuth), math.sin(lk.rod_azimuth)
+            along = (uu - cx) * ca + (vv - cy) * sa
+            across = -(uu - cx) * sa + (vv - cy) * ca
+            frac = np.clip((along - rmin) / max(width, 1e-9), 0.0, 1.0)
+            wr = lk.rod_width * rmax * (1.0 - frac / 3.0)
+            cov_r = np.clip(wr / 2.0 - np.abs(across) + 0.5, 0.0, 1.0) * (along > rmin)
+            cov_r *= along < rmax * (1.0 + 2.0 * lk.bezel_width)
+            # brushed metal: dark with a specular line along its axis
+            g_r = 30.0 + 110.0 * np.exp(-((across / np.maximum(0.18 * wr, 0.5)) ** 2))
+            gray = np.where(cov_r > 0, np.maximum(g_r, gray * (cov_r < 1)), gray)
+            cover = np.maximum(cover, cov_r)
+            rng_m = np.where(cov_r > 0.5, lk.rod_range, rng_m)
+        if not np.any(cover > 0):
+            return None
+        idx = np.flatnonzero(cover.reshape(-1) > 0)
+        lin = (inverse_tone(gray) / np.maximum(vig, 1e-6)).astype(np.float32).reshape(-1)
+        return {
+            "idx": idx,
+            "cover": cover.reshape(-1)[idx],
+            "lin": lin[idx],
+            # the range map keeps NaN where no ray is traced (outside the ring, the disc)
+            "range_idx": np.flatnonzero(np.isfinite(rng_m.reshape(-1)) & self._traced.reshape(-1)),
+            "range": rng_m.reshape(-1)[np.isfinite(rng_m.reshape(-1)) & self._traced.reshape(-1)],
+        }
+
+    def _aa_setup(self, bearings: np.ndarray, traced: np.ndarray) -> None:
+        """Per traced pixel the change of its bearing per pixel in u and v (central
+        differences; 0 where a neighbour has no ray): the sub-pixel rays of the edges."""
+        b = bearings
+        ju = np.zeros_like(b)
+        jv = np.zeros_like(b)
+        ju[:, 1:-1] = 0.5 * (b[:, 2:] - b[:, :-2])
+        jv[1:-1] = 0.5 * (b[2:] - b[:-2])
+        ju[~np.isfinite(ju)] = 0.0
+        jv[~np.isfinite(jv)] = 0.0
+        self._ju = np.ascontiguousarray(ju.reshape(-1, 3)[self._pix])
+        self._jv = np.ascontiguousarray(jv.reshape(-1, 3)[self._pix])
+        self._traced_1d = np.ascontiguousarray(traced.reshape(-1))
+        self._traced_flat = np.zeros(traced.size, np.int64) - 1
+        self._traced_flat[self._pix] = np.arange(self._pix.size)
+
+    def _edge_pixels(self, rng_flat: np.ndarray, img_flat: np.ndarray) -> np.ndarray:
+        """Flat indices of traced pixels on an edge (see :class:`LookConfig`)."""
+        w, h = self.size
+        edge = np.zeros(w * h, bool)
+        kern._edge_mask(
+            rng_flat,
+            img_flat,
+            self._traced_1d,
+            w,
+            h,
+            float(self.look.aa_range_jump),
+            float(self.look.aa_contrast),
+            edge,
+        )
+        return np.flatnonzero(edge)
 
     def _reflection_disc(self, uu: np.ndarray, vv: np.ndarray) -> np.ndarray:
         """Gray levels of the camera's own reflection (lens barrel and aperture), float32."""
@@ -314,6 +543,68 @@ class Renderer:
         )  # a highlight
         img += 18.0 * np.clip((rr - 0.9) / 0.1, 0.0, 1.0)  # the rim of the lens housing
         return img.astype(np.float32)
+
+    def _antialias(self, rng_flat, img_flat, R, t, b, cab, objs, gp, dyn) -> None:
+        """Replace the exposure of the edge pixels by the mean of ``aa_samples`` rays: the
+        centre ray and sub-pixel ones (``_AA_OFFSETS``); the range keeps the centre ray's."""
+        edge = self._edge_pixels(rng_flat, img_flat)
+        if edge.size == 0:
+            return
+        k = np.ascontiguousarray(self._traced_flat[edge])
+        offs = _AA_OFFSETS[: min(int(self.look.aa_samples) - 1, len(_AA_OFFSETS))]
+        n_s = offs.shape[0]
+        m = n_s * k.size
+        sub = np.empty((m, 3), np.float64)
+        kern._subpixel_rays(self._bear, self._ju, self._jv, k, np.ascontiguousarray(offs), sub)
+        sub_r = np.empty(m, np.float32)
+        sub_i = np.empty(m, np.float32)
+        kern._render(
+            sub,
+            np.arange(m, dtype=np.int64),
+            R,
+            t,
+            self.building.band_of_z(float(t[2])),
+            *self._grid,
+            self._band_z,
+            self._gorg,
+            CELL,
+            self._obj_list,
+            objs,
+            cab,
+            self._smat,
+            self._cmat,
+            gp,
+            dyn,
+            sub_r,
+            sub_i,
+        )
+        img_flat[edge] = (img_flat[edge] + sub_i.reshape(n_s, -1).sum(axis=0)) / (n_s + 1)
+
+    def _glare(self, img: np.ndarray) -> np.ndarray:
+        """Veiling glare of the highlights: the exposure above 1 blurred wide (on a quarter
+        resolution image, cheap) times ``glare``."""
+        lk = self.look
+        hi = np.maximum(img - 1.0, 0.0)
+        if not hi.any():
+            return np.zeros_like(img)
+        h, w = img.shape
+        small = cv2.resize(hi, (max(w // 4, 1), max(h // 4, 1)), interpolation=cv2.INTER_AREA)
+        ref = self.ring[3] if self.ring is not None else 0.5 * min(w, h)
+        small = cv2.GaussianBlur(small, (0, 0), max(lk.glare_sigma * ref / 4.0, 0.5))
+        return lk.glare * cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+
+    def _frame_objects(self, t_wc: np.ndarray, time_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Static clutter followed by the people of the frame; their bounds (rows offset)."""
+        if self.people is None:
+            return self._objs, _NO_DYN
+        rows, dyn = self.people.objects(
+            time_s, camera=t_wc, storey=self.building.band_of_z(float(t_wc[2]))
+        )
+        if rows.shape[0] == 0:
+            return self._objs, _NO_DYN
+        dyn[:, 5:7] += self._objs.shape[0]
+        objs = np.ascontiguousarray(np.concatenate([self._objs, rows]))
+        return objs, np.ascontiguousarray(dyn)
 
     def _pose_rng(self, R: np.ndarray, t: np.ndarray) -> np.random.Generator:
         """Noise generator of a frame rendered without one: seeded by building, visit, pose."""
@@ -342,6 +633,7 @@ class Renderer:
         rng: np.random.Generator | None = None,
         lines: bool = True,
         sensor_noise: bool = True,
+        time_s: float | None = None,
     ) -> RenderResult:
         """Render one frame.
 
@@ -365,6 +657,9 @@ class Renderer:
         sensor_noise
             Add the sensor's shot and read noise (a camera always has it; off for noise-free
             analysis). ``noise_sigma`` is added on top either way.
+        time_s
+            Time of the frame, s: where the walking people are (None: 0, every walker at the
+            start of its stretch). Standing people are there at any time.
 
         Returns
         -------
@@ -390,6 +685,9 @@ class Renderer:
         cab = self.cabin_state(t)
         gp = textures.global_params(b, self.visit, float(exposure))
         gp[kern.G_PIX] = self._pix_ang
+        if time_s is not None and not math.isfinite(float(time_s)):
+            raise ValueError(f"time_s must be finite, got {time_s}")
+        objs, dyn = self._frame_objects(t, 0.0 if time_s is None else float(time_s))
         rng_flat = np.full(w * h, np.nan, dtype=np.float32)
         img_flat = np.zeros(w * h, dtype=np.float32)
         kern._render(
@@ -403,17 +701,27 @@ class Renderer:
             self._gorg,
             CELL,
             self._obj_list,
-            self._objs,
+            objs,
             cab,
             self._smat,
             self._cmat,
             gp,
+            dyn,
             rng_flat,
             img_flat,
         )
+        if self.look.aa_samples > 1:
+            self._antialias(rng_flat, img_flat, R, t, b, cab, objs, gp, dyn)
         img = img_flat.reshape(h, w)
         if self._disc_img is not None:
             img[self._disc] = self._disc_img[self._disc]
+            img[self._outside] = self._housing_img[self._outside]
+        if self._rig is not None:
+            rig = self._rig
+            img_flat[rig["idx"]] += rig["cover"] * (rig["lin"] - img_flat[rig["idx"]])
+            rng_flat[rig["range_idx"]] = rig["range"]
+        if self.look.glare > 0.0:
+            img += self._glare(img)
         sigma = math.hypot(AA_SIGMA, float(blur))
         sharp = cv2.GaussianBlur(img, (0, 0), sigma)
         if self._rim_weight is not None:
@@ -445,7 +753,11 @@ class Renderer:
         if not sensor_noise:
             sd[:] = 0.0
         y_blur = cv2.GaussianBlur(y.reshape(h, w), (0, 0), SHARPEN_SIGMA).reshape(-1)
-        out = np.zeros(w * h, dtype=np.uint8)
+        out = (
+            self._housing_u8.copy()
+            if self._housing_u8 is not None
+            else np.zeros(w * h, dtype=np.uint8)
+        )
         kern._finish(y, y_blur, SHARPEN, sd, self._dev, z, noise_sigma, out)
         image = out.reshape(h, w)
         rmap = rng_flat.reshape(h, w)
