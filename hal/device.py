@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import time
+from collections.abc import Callable
 from typing import Generic, TypeVar
 
 from hal.errors import HalError
@@ -109,14 +110,19 @@ class Device(abc.ABC, Generic[T]):
         """Return a sample, None on timeout; raise ``EOFError`` when a finite source has ended."""
 
 
+#: the monotonic clock (s) of :func:`deadline` and :func:`remaining`; a test whose fake device
+#: runs on a virtual clock (``tests/fakes/fake_depthai.py``) sets the same clock here
+MONOTONIC: Callable[[], float] = time.monotonic
+
+
 def deadline(timeout: float | None) -> float | None:
     """Monotonic time (s) at which ``timeout`` runs out, or None for no deadline."""
-    return None if timeout is None else time.monotonic() + max(0.0, timeout)
+    return None if timeout is None else MONOTONIC() + max(0.0, timeout)
 
 
 def remaining(until: float | None) -> float | None:
     """Seconds left before ``until`` (never negative), or None for no deadline."""
-    return None if until is None else max(0.0, until - time.monotonic())
+    return None if until is None else max(0.0, until - MONOTONIC())
 
 
 def wait_until(due: float, timeout: float | None) -> bool:

@@ -8,7 +8,8 @@ URI format::
 - ``rate``: report rate asked of the accelerometer and the gyroscope, Hz (an integer, as
   ``enableIMUSensor(sensors, reportRate: int)`` takes; default 200). The chip rounds it, never
   refuses it (Luxonis IMU docs): the BMI270 rounds down to 25/50/100/200/250 Hz (above 250 it
-  runs at 250); the BNO08x rounds up, accelerometer to 15/31/62/125/250/500 Hz, gyroscope to
+  runs at about 250; below 25 is not documented, and the BMI270's gyroscope has no slower output
+  rate than 25 Hz); the BNO08x rounds up, accelerometer to 15/31/62/125/250/500 Hz, gyroscope to
   25/33/50/100/200/400 Hz, and its calibrated gyroscope is capped at 100 Hz. The SDK does not
   say what it chose: ``rate_hz`` and ``accel_rate_hz`` are measured from the reports' device
   timestamps over the first second (``omnihelm probe --json`` reports them).
@@ -20,15 +21,18 @@ board, with the board's stored calibration); an SDK without them falls back to t
 streams (the sensor chip's own axes). Samples are in that board IMU frame, not yet the helmet's
 FLU frame: the board-in-helmet rotation belongs to the calibration, like ``R_bc``.
 
-Pairing: each ``IMUPacket`` carries the newest report of each sensor, with its own sequence
-number and timestamp; at different rates (the BNO08x: 250 Hz accelerometer, 100 Hz calibrated
-gyroscope for ``rate=200``) a packet repeats the slower sensor's last report. Samples are
-therefore made by time, not by packet: one per new gyroscope report (sequence numbers drop the
-repeats), with the accelerometer linearly interpolated at its timestamp between the reports
-before and after it (a gyroscope report waits for the next accelerometer report, at most one
-accelerometer period). ``dropped`` counts gyroscope reports missing from the sequence numbers
-(a full host queue drops whole messages silently), ``accel_dropped`` the same for the
-accelerometer.
+Pairing: each ``IMUPacket`` carries one report of each sensor, each with its own sequence number
+and timestamp. When the two rates differ (the BNO08x: 250 Hz accelerometer, 100 Hz calibrated
+gyroscope for ``rate=200``) the board sends one packet per report of the slower sensor with the
+newest report of the faster one, whose other reports are lost on the board (depthai-core issue
+#585); a packet may also repeat a report. Samples are therefore made by time, not by packet: one
+per new gyroscope report (sequence numbers drop repeats), with the accelerometer linearly
+interpolated at its timestamp between the reports before and after it (a gyroscope report
+waits for the next accelerometer report, at most one packet). ``dropped`` counts gyroscope
+reports missing from the sequence numbers (a full host queue drops whole messages silently),
+``accel_dropped`` the same for the accelerometer, including the reports the board itself left
+out at a faster accelerometer rate. ``rate_hz`` and ``accel_rate_hz`` are each sensor's own
+rate (sequence numbers over device time), not how many of its reports reach the host.
 
 Timestamps: ``t_device_ns`` is the gyroscope report's ``getTimestampDevice()`` (board clock, the
 same clock as ``depthai:`` frames). The board sends packets in batches; every packet of a batch

@@ -22,11 +22,15 @@ Behaviour as the SDK has it (depthai 3.12, checked against the installed package
   buffered. An ``XLinkReadError`` never reaches the reader.
 - ``enableIMUSensor(sensors, reportRate: int)``: a float rate is a ``TypeError`` (pybind11). The
   chip rounds the rate, never refuses it (Luxonis IMU docs): the BMI270 rounds down to
-  25/50/100/200/250 Hz (above 250 it gives 250); the BNO08x rounds up, accelerometer to
+  25/50/100/200/250 Hz (above 250 it gives 250; below 25, 25: the gyroscope's lowest output
+  rate, not documented by Luxonis); the BNO08x rounds up, accelerometer to
   15/31/62/125/250/500 Hz, gyroscope to 25/33/50/100/200/400 Hz, and its calibrated gyroscope
-  is capped at 100 Hz. Each packet carries the newest report of every enabled sensor, each
-  report with its own sequence number and timestamp: at different rates, a packet repeats the
-  slower sensor's last report.
+  is capped at 100 Hz. Every packet carries one report of each enabled sensor, each with its
+  own sequence number and timestamp. At different rates the board sends one packet per report
+  of the slower sensor, with the newest report of the faster one: the faster sensor's other
+  reports never reach the host, and its sequence numbers jump (depthai-core issue #585:
+  accelerometer 125 Hz, gyroscope 100 Hz gives accelerometer sequence numbers 79, 80, 82 beside
+  gyroscope 43, 44, 45).
 - ``ImgFrame.getTimestampDevice()`` is the end of the exposure; ``getTimestampDevice(offset)``
   with ``CameraExposureOffset.START/MIDDLE/END`` moves it by ``getExposureTime()``.
 - ``Device(info)`` for a board that is not there searches for ``search_time_s`` (about 10 s:
@@ -35,8 +39,10 @@ Behaviour as the SDK has it (depthai 3.12, checked against the installed package
 
 Each board is scripted by a :class:`Board`: its sensor, its IMU, how many messages it sends before
 its link fails, or before its pipeline stops without an error. Messages become available at
-their real pace (1/fps, batches at 1/rate * packets), so timeouts and drops behave as with a
-board.
+their pace (1/fps, batches at 1/rate * packets) on the module's :class:`VirtualClock`
+(``dai.clock``), never on the machine's: ``MessageQueue.get(timeout)`` moves that clock to the
+next message or to the timeout instead of sleeping, and a test points ``hal.device.MONOTONIC``
+(the backends' deadlines) at the same clock, so timeouts and drops are exact on a busy machine.
 """
 
 from __future__ import annotations
@@ -44,7 +50,6 @@ from __future__ import annotations
 import datetime as _dt
 import enum
 import threading
-import time
 import types
 from collections import deque
 from dataclasses import dataclass, field
@@ -110,6 +115,22 @@ class Board:
     imu_config: dict = field(default_factory=dict)
 
 
+class VirtualClock:
+    """Seconds that pass only when a fake queue waits (``get``) or a test calls ``advance``."""
+
+    def __init__(self, start_s: float = 100.0) -> None:
+        self.now_s = start_s
+
+    def __call__(self) -> float:
+        return self.now_s
+
+    def advance(self, seconds: float) -> None:
+        self.now_s += max(0.0, seconds)
+
+    def advance_to(self, t_s: float) -> None:
+        self.now_s = max(self.now_s, t_s)
+
+
 #: rates (Hz) each IMU chip runs a sensor at, and how it rounds a request (Luxonis IMU docs)
 BMI270_RATES = (25, 50, 100, 200, 250)
 BNO_ACCEL_RATES = (15, 31, 62, 125, 250, 500)
@@ -140,6 +161,7 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
     """
     dai = types.ModuleType("depthai")
     dai.__version__ = VERSION
+    clock = VirtualClock()
     by_id = {b.device_id: b for b in boards}
 
     class XLinkError(RuntimeError):
@@ -263,7 +285,7 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             self.dropped = 0
 
         def _pull(self):
-            now = time.monotonic()
+            now = clock()
             while self._error is None:
                 if self._next is None:
                     self._next = next(self._source, None)
@@ -300,17 +322,19 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             return bool(self._buf)
 
         def get(self, timeout=None):
-            until = None if timeout is None else time.monotonic() + timeout.total_seconds()
+            # waits on the virtual clock: to the next message, or to the timeout
+            until = None if timeout is None else clock() + timeout.total_seconds()
             while True:
                 due = self._pull()
                 self._raise_if_done()
                 if self._buf:
                     return self._buf.popleft()
-                now = time.monotonic()
-                if until is not None and now >= until:
+                if until is None and due is None:
+                    raise RuntimeError("fake depthai: get() without timeout would never return")
+                if until is not None and (due is None or due > until):
+                    clock.advance_to(until)
                     return None
-                wake = min(t for t in (due, until, now + 0.05) if t is not None)
-                time.sleep(max(0.0, wake - now))
+                clock.advance_to(due)
 
     class Output:
         def __init__(self, node):
@@ -415,42 +439,32 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             accel_rate = next(r for n, r in rates.items() if n.startswith("ACCEL"))
             gyro_rate = next(r for n, r in rates.items() if n.startswith("GYRO"))
 
-            # every report of either sensor, in time order: (t, kind, k)
-            def reports():
-                ka = kg = 0
-                while True:
-                    ta, tg = ka / accel_rate, kg / gyro_rate
-                    if abs(ta - tg) < 1e-9:
-                        yield ta, "both", (ka, kg)
-                        ka, kg = ka + 1, kg + 1
-                    elif ta < tg:
-                        yield ta, "accel", (ka, None)
-                        ka += 1
-                    else:
-                        yield tg, "gyro", (None, kg)
-                        kg += 1
-
             def accel_report(k):
                 return IMUReport((0.01 * k, -0.02, 9.81), board.clock0_s + k / accel_rate, k)
 
             def gyro_report(k):
                 return IMUReport((0.001 * k, 0.002, -0.003), board.clock0_s + k / gyro_rate, k)
 
+            # one packet per report of the slower sensor, with the newest of the faster one
+            slow = min(accel_rate, gyro_rate)
+
+            def newest(k, rate):  # the last report of a sensor at ``rate`` by packet k's time
+                return (k * rate) // slow
+
             n = board.packets_per_batch
-            stream = reports()
-            last_a = last_g = None
+            p = 0  # packets sent
             k = 0
             while True:
-                packets, t_batch = [], k * n / max(accel_rate, gyro_rate)
+                packets = []
                 for _ in range(n if k >= board.empty_batches else 0):
-                    t, _kind, (ka, kg) = next(stream)
-                    t_batch = t
-                    if ka is not None:
-                        last_a = accel_report(ka)
-                    if kg is not None:
-                        last_g = gyro_report(kg)
-                    packets.append(IMUPacket(last_a or accel_report(0), last_g or gyro_report(0)))
-                due = t0 + t_batch + 1.0 / max(accel_rate, gyro_rate)
+                    packets.append(
+                        IMUPacket(
+                            accel_report(newest(p, accel_rate)), gyro_report(newest(p, gyro_rate))
+                        )
+                    )
+                    p += 1
+                t_batch = (max(p, 1) - 1) / slow if packets else k * n / slow
+                due = t0 + t_batch + 1.0 / slow
                 if (
                     board.imu_batches_before_error is not None
                     and k >= board.imu_batches_before_error
@@ -483,7 +497,7 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
         def start(self):
             if self._running:
                 raise RuntimeError("Pipeline is already running")
-            t0 = time.monotonic()
+            t0 = clock()
             for node in self._nodes:
                 node._start(self._device._board, t0)
             self._running = True
@@ -543,6 +557,7 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             return self._closed
 
     dai.searched_s = 0.0  # for the tests, not part of depthai
+    dai.clock = clock  # for the tests, not part of depthai
     dai.CameraExposureOffset = CameraExposureOffset
     dai.IMUReport = IMUReport
     dai.XLinkError = XLinkError

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+import hal.device as hal_device
 from hal.camera import open_camera
 from hal.camera.depthai import DepthAISession
 from hal.errors import DeviceInitError, DeviceIOError, DriverNotAvailableError
@@ -34,8 +35,10 @@ def no_session_left():
 
 
 def _install(monkeypatch, *boards, **kw):
+    """The fake SDK, and its virtual clock as the backends' deadline clock."""
     dai = fake_depthai.make(list(boards), **kw)
     monkeypatch.setitem(sys.modules, "depthai", dai)
+    monkeypatch.setattr(hal_device, "MONOTONIC", dai.clock)
     return dai
 
 
@@ -55,10 +58,9 @@ def test_frames_with_mid_exposure_timestamps_then_a_lost_board(monkeypatch, scen
             for _ in range(10):
                 frames.append(cam.read(timeout=1.0))
     assert board.closed == 1 and not board.booted
-    assert 1 <= len(frames) <= 5
+    assert [f.seq for f in frames] == [0, 1, 2, 3, 4]
     expected0 = cv2.resize(scene, (320, 180), interpolation=cv2.INTER_AREA)
-    for frame in frames:
-        i = frame.seq
+    for i, frame in enumerate(frames):
         assert frame.image.dtype == np.uint8 and frame.image.flags.c_contiguous
         np.testing.assert_array_equal(frame.image, np.roll(expected0, i, axis=1))
         assert frame.t_device_ns == round((1234.5 + i / 50 - 0.004) * 1e6) * 1000
@@ -79,25 +81,26 @@ def test_nv12_output_is_converted_to_gray_on_the_host(monkeypatch, scene):
 
 
 def test_read_timeout_returns_none_on_time(monkeypatch, scene):
-    _install(monkeypatch, Board(MXID, scene=scene))
-    # 0.2 fps: the second frame is due 5 s after the first, far beyond what a loaded machine
-    # can delay this test, so both reads below must time out
+    dai = _install(monkeypatch, Board(MXID, scene=scene))
+    # 0.2 fps: the second frame is due 5 s after the first, so both reads below time out
     with open_camera("depthai:?width=64&height=40&fps=0.2&imu=0") as cam:
         assert cam.read(2.0).seq == 0  # the first frame is due at once
-        t0 = time.monotonic()
+        t0 = dai.clock()
         assert cam.read(timeout=0.1) is None
-        assert 0.09 <= time.monotonic() - t0 < 2.0  # on its timeout, not at the next frame (5 s)
+        assert dai.clock() - t0 == pytest.approx(0.1)  # on its timeout, not at the next frame
         assert cam.read(timeout=0) is None
+        assert cam.read(timeout=5.0).seq == 1  # the next frame, when it is due
+        assert dai.clock() - t0 == pytest.approx(5.0)
 
 
 def test_slow_reader_sees_drops_as_sequence_gaps(monkeypatch, scene):
-    _install(monkeypatch, Board(MXID, scene=scene))
+    dai = _install(monkeypatch, Board(MXID, scene=scene))
     with open_camera("depthai:?width=64&height=40&fps=60&imu=0") as cam:
         first = cam.read(1.0)
-        time.sleep(0.2)  # about 12 frames arrive; the 4-deep queue keeps the newest 4
+        dai.clock.advance(0.21)  # frames 1-12 arrive; the 4-deep queue keeps the newest 4
         second = cam.read(1.0)
-    assert first.seq == 0 and second.seq >= 6
-    assert cam.dropped == second.seq - 1
+    assert first.seq == 0 and second.seq == 9
+    assert cam.dropped == 8
 
 
 def test_pipeline_that_stops_silently_is_an_io_error(monkeypatch, scene):
@@ -183,7 +186,7 @@ def test_imu_samples_in_si_units_with_spread_host_times_then_a_lost_board(monkey
         with pytest.raises(DeviceIOError, match=r"MessageQueue was closed.*device lost"):
             for _ in range(20):
                 samples.append(imu.read(timeout=1.0))
-    assert len(samples) in (4, 8) and board.closed == 1
+    assert len(samples) == 8 and board.closed == 1
     for i, s in enumerate(samples):
         assert s.accel == pytest.approx((0.01 * i, -0.02, 9.81))  # m/s^2, gravity on +z
         assert s.gyro == pytest.approx((0.001 * i, 0.002, -0.003))  # rad/s
@@ -212,21 +215,22 @@ def test_imu_falls_back_to_raw_streams_on_an_older_sdk(monkeypatch):
     assert board.imu_config["sensors"] == ["ACCELEROMETER_RAW", "GYROSCOPE_RAW"]
 
 
-def _read_for(imu, seconds):
-    out, t_end = [], time.monotonic() + seconds
-    while time.monotonic() < t_end:
-        s = imu.read(timeout=0.5)
-        if s is not None:
-            out.append(s)
+def _read_for(dai, imu, seconds):
+    """Every sample of the next ``seconds`` of the fake board's (virtual) time."""
+    out, t_end = [], dai.clock() + seconds
+    while dai.clock() < t_end:
+        out.append(imu.read(timeout=0.5))
+    assert None not in out
     return out
 
 
 def test_bmi270_rounds_the_rate_down_and_the_backend_reads_it_back(monkeypatch):
     """rate=333 is not refused: the BMI270 runs at 250 Hz, and the timestamps say so."""
     board = Board(MXID, imu="BMI270", packets_per_batch=5)
-    _install(monkeypatch, board)
+    dai = _install(monkeypatch, board)
     with open_imu("depthai-imu:?rate=333") as imu:
-        samples = _read_for(imu, 0.3)
+        samples = _read_for(dai, imu, 1.2)
+        assert imu.rate_measured
         assert imu.rate_hz == pytest.approx(250.0, rel=1e-6)
         assert imu.accel_rate_hz == pytest.approx(250.0, rel=1e-6)
     steps = np.diff([s.t_device_ns for s in samples])
@@ -238,17 +242,21 @@ def test_bno08x_rates_differ_and_samples_are_paired_by_time(monkeypatch):
     100 Hz. One sample per new gyroscope report (no repeats from the packets), with the
     accelerometer interpolated at its time."""
     board = Board(MXID, imu="BNO086", packets_per_batch=5)
-    _install(monkeypatch, board)
+    dai = _install(monkeypatch, board)
     with open_imu("depthai-imu:?rate=200") as imu:
-        samples = _read_for(imu, 0.4)
+        samples = _read_for(dai, imu, 1.2)
         assert imu.rate_hz == pytest.approx(100.0, rel=1e-6)
+        # the accelerometer's own rate, from its sequence numbers, though the board sends only
+        # its newest report per gyroscope packet: 1.5 of every 2.5 reports never arrive
         assert imu.accel_rate_hz == pytest.approx(250.0, rel=1e-6)
         assert imu.dropped == 0
+        accel_seen = round((samples[-1].t_device_ns / 1e9 - 1234.5) * 250) + 1
+        assert imu.accel_dropped >= accel_seen - len(samples) - 2 > 0
     assert board.imu_config["rates"] == {
         "ACCELEROMETER_CALIBRATED": 250,
         "GYROSCOPE_CALIBRATED": 100,
     }
-    assert len(samples) >= 10
+    assert len(samples) >= 110
     for s in samples:
         k = round((s.t_device_ns / 1e9 - 1234.5) * 100)  # the gyroscope report number
         assert s.gyro == pytest.approx((0.001 * k, 0.002, -0.003))
@@ -258,15 +266,15 @@ def test_bno08x_rates_differ_and_samples_are_paired_by_time(monkeypatch):
 
 
 def test_imu_drops_are_counted_from_sequence_numbers(monkeypatch):
-    _install(monkeypatch, Board(MXID, packets_per_batch=4))
+    dai = _install(monkeypatch, Board(MXID, packets_per_batch=4))
     with open_imu("depthai-imu:?rate=200") as imu:
         first = [imu.read(1.0) for _ in range(4)]
-        time.sleep(0.3)  # ~15 batches arrive; the 4-deep host queue keeps the newest 4
+        dai.clock.advance(0.3)  # 15 batches arrive; the 4-deep host queue keeps the newest 4
         later = [imu.read(1.0) for _ in range(20)]
         assert all(s is not None for s in first + later)
         stamps = [s.t_device_ns for s in first + later]
         missing = int(sum(round(d / 5_000_000) - 1 for d in np.diff(stamps)))
-        assert missing > 0 and imu.dropped == missing
+        assert missing == 11 * 4 and imu.dropped == missing
 
 
 def test_board_gone_between_listing_and_booting(monkeypatch):
