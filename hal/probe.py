@@ -18,13 +18,15 @@ the URI that opens it (``uri``), so ``omnihelm probe`` output can be pasted into
 Problems (permission denied, SDK missing) are collected in ``notes`` instead of raised: a probe
 reports what it can see.
 
-Rates (:func:`measure_rates`, ``omnihelm probe`` does it for ``--seconds``, default 1): the
-capture nodes and the DepthAI boards found are opened for about a second and what they really
-deliver is added under ``rates``: ``mode_fps`` (what the driver says it runs) and
-``delivered_fps`` (from the frames' own timestamps) for a camera, ``imu_rate_hz`` and
-``accel_rate_hz`` for a board's IMU (its chip rounds the asked rate). A device another program
-holds fails to open (V4L2 busy, DepthAI board not available) and gets ``rate_error`` instead;
-it is not disturbed. I2C IMUs are opened only when asked (``i2c=True``, ``--open-i2c``): opening
+Rates (:func:`measure_rates`, ``omnihelm probe --measure``; a plain probe streams and configures
+nothing, as an installer expects of a listing, and takes well under a second): the capture nodes
+and the DepthAI boards found are opened for about a second each and what they really deliver is
+added under ``rates``: ``mode_fps`` (what the driver says it runs) and ``delivered_fps`` (from
+the frames' own timestamps) for a camera, ``imu_rate_hz`` and ``accel_rate_hz`` for a board's
+IMU (its chip rounds the asked rate). A device another program holds fails to open (V4L2 busy,
+DepthAI board not available) and gets ``rate_error`` instead; it is not disturbed (a board the
+SDK lists as ``X_LINK_BOOTED`` is not even tried: booting it would search for 10 s and fail).
+I2C IMUs are opened only when asked (``i2c=True``, ``--open-i2c``): opening
 one resets and reconfigures the chip, under a daemon that may be reading it.
 """
 
@@ -439,6 +441,11 @@ def measure_rates(
                 node, node["uri"], lambda n=node: measure_camera(n["uri"], seconds, open_camera)
             )
     for board in found.get("depthai", []):
+        if board.get("state") == "X_LINK_BOOTED":  # running another program's pipeline
+            board["rates"] = None
+            board["rate_error"] = "in use by another program (X_LINK_BOOTED): not opened"
+            notes.append(f"{board['uri']}: rates not measured: {board['rate_error']}")
+            continue
         attempt(
             board, board["uri"], lambda b=board: measure_board(b, seconds, open_camera, open_imu)
         )

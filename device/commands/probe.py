@@ -16,10 +16,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "List the devices the helmet can use, each with the URI that opens it: V4L2 video "
             "nodes, DepthAI boards, MPU-6050 family IMUs answering on I2C buses (0x68/0x69), "
-            "serial ports. Capture nodes and DepthAI boards are then streamed for --seconds to "
-            "report the frame and IMU rates they really deliver (a device in use is not "
-            "disturbed: it fails to open and says so); I2C IMUs only with --open-i2c (opening "
-            "resets the chip). Exit status 0 even when nothing is found."
+            "serial ports. Read-only by default: nothing is opened or configured. --measure "
+            "then streams each capture node and DepthAI board for its first second (a few "
+            "seconds each) to report the frame and IMU rates it really delivers; a device in "
+            "use is not disturbed (it fails to open and says so). Exit status 0 even when "
+            "nothing is found."
         ),
     )
     parser.add_argument("--json", action="store_true", help="print one JSON document")
@@ -33,17 +34,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="sysfs class folder of V4L2 nodes (default /sys/class/video4linux)",
     )
     parser.add_argument(
-        "--seconds",
-        type=float,
-        default=1.0,
-        metavar="S",
-        help="measure each camera's/board's rates over its first second, waiting at most "
-        "S + 5 s (default 1; 0: list only)",
+        "--measure",
+        action="store_true",
+        help="open each capture node and DepthAI board for about a second and report the rates "
+        "it delivers (delivered_fps, imu_rate_hz, accel_rate_hz)",
     )
     parser.add_argument(
         "--open-i2c",
         action="store_true",
-        help="also open the I2C IMUs to measure their rate (resets them)",
+        help="with --measure, also open the I2C IMUs to measure their rate (resets them)",
     )
     parser.set_defaults(func=run)
 
@@ -52,11 +51,11 @@ def run(args: argparse.Namespace) -> int:
     """Probe and print; returns the exit status."""
     from hal.probe import measure_rates, probe_all
 
-    if args.seconds < 0:
-        raise ValueError(f"--seconds must be >= 0, got {args.seconds:g}")
+    if args.open_i2c and not args.measure:
+        raise ValueError("--open-i2c: expected together with --measure")
     found = probe_all(args.dev_root, args.sys_root)
-    if args.seconds > 0:
-        measure_rates(found, args.seconds, i2c=args.open_i2c)
+    if args.measure:
+        measure_rates(found, i2c=args.open_i2c)
     if args.json:
         print_json(found)
     else:

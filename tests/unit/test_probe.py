@@ -252,9 +252,49 @@ def test_a_device_that_cannot_open_gets_a_rate_error(fake_tree):
     assert found["notes"] and "rates not measured" in found["notes"][0]
 
 
-def test_cli_rejects_negative_seconds(capsys):
-    assert main(["probe", "--seconds", "-1"]) == 2
-    assert "--seconds must be >= 0" in capsys.readouterr().err
+def test_cli_open_i2c_needs_measure(capsys):
+    assert main(["probe", "--open-i2c"]) == 2
+    assert "--open-i2c: expected together with --measure" in capsys.readouterr().err
+
+
+def test_cli_streams_a_camera_only_with_measure(fake_tree, monkeypatch, capsys):
+    """A plain probe lists; --measure opens the capture node and prints its delivered rate."""
+    import hal.camera.v4l2 as v4l2
+    import hal.probe as probe
+    from tests.unit.test_camera_v4l2 import FakeCapture, _bgr
+
+    dev, sysfs = fake_tree
+    opened = []
+
+    def factory(path, api):
+        opened.append(path)
+        return FakeCapture([_bgr(i) for i in range(40)])
+
+    monkeypatch.setattr(v4l2, "CAPTURE_FACTORY", factory)
+    real = probe.probe_all
+    is_capture = {"querycap": lambda path: path.endswith("video0")}  # the node is a file here
+    monkeypatch.setattr(probe, "probe_all", lambda *a, **kw: real(*a, **is_capture, **kw))
+    roots = ["--dev-root", str(dev), "--sys-root", str(sysfs)]
+    assert main(["probe", "--json", *roots]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert opened == [] and "rates" not in plain["v4l2"][0]
+    assert main(["probe", "--json", "--measure", *roots]) == 0
+    measured = json.loads(capsys.readouterr().out)
+    assert opened == [f"{dev}/video0"]
+    rates = measured["v4l2"][0]["rates"]
+    assert rates["mode_fps"] == 30.0 and rates["delivered_fps"] == pytest.approx(30.0, rel=1e-3)
+
+
+def test_a_booted_board_is_not_opened():
+    from hal.probe import measure_rates
+
+    def no_open(uri):
+        raise AssertionError(f"{uri} opened")
+
+    found = {"depthai": [{"uri": f"depthai://{MXID}", "state": "X_LINK_BOOTED"}], "notes": []}
+    measure_rates(found, open_camera=no_open, open_imu=no_open)
+    assert found["depthai"][0]["rates"] is None
+    assert "in use by another program" in found["depthai"][0]["rate_error"]
 
 
 def test_an_imu_held_by_a_kernel_driver_is_listed_as_busy(fake_tree):
