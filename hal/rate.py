@@ -63,4 +63,20 @@ class RateMeter:
         return (self._count - 1) * 1e9 / (self._last - self._first)
 
 
-__all__ = ["RateMeter"]
+class DeliveredRate:
+    """Mixin for a camera that feeds its frames' timestamps to ``self._meter``."""
+
+    _meter: RateMeter
+
+    @property
+    def delivered_fps(self) -> float | None:
+        """Frames per second delivered, from the first second of timestamps (None before two)."""
+        return self._meter.rate
+
+    @property
+    def rate_measured(self) -> bool:
+        """True once ``delivered_fps`` covers its whole first second."""
+        return self._meter.complete
+
+
+__all__ = ["DeliveredRate", "RateMeter"]

@@ -59,7 +59,7 @@ from hal.camera._image import to_gray
 from hal.camera.base import Camera
 from hal.device import deadline, remaining
 from hal.errors import DeviceInitError, DeviceIOError, DriverNotAvailableError
-from hal.rate import RateMeter
+from hal.rate import DeliveredRate, RateMeter
 from hal.types import Frame
 from hal.uri import DeviceUri, parse_bool
 
@@ -380,7 +380,7 @@ def camera_stream(
     return StreamSpec("camera", (str(socket), size, fps, frame_type), build)
 
 
-class DepthAICamera(Camera):
+class DepthAICamera(DeliveredRate, Camera):
     """One camera of an OAK board, grayscale, with the board's timestamps.
 
     Parameters
@@ -440,15 +440,6 @@ class DepthAICamera(Camera):
         self._last_seq: int | None = None
         self.dropped = 0
         self._meter = RateMeter(1.0)
-
-    @property
-    def delivered_fps(self) -> float | None:
-        return self._meter.rate
-
-    @property
-    def rate_measured(self) -> bool:
-        """True once ``delivered_fps`` covers its whole first second."""
-        return self._meter.complete
 
     def _streams(self, dai: ModuleType) -> Callable[[Any], list[StreamSpec]]:
         socket = board_socket(dai, self.socket_name, self.uri)

@@ -61,7 +61,7 @@ from hal.camera._image import to_gray
 from hal.camera.base import Camera
 from hal.device import deadline, remaining
 from hal.errors import DeviceInitError, DeviceIOError
-from hal.rate import RateMeter
+from hal.rate import DeliveredRate, RateMeter
 from hal.types import Frame
 from hal.uri import DeviceUri
 
@@ -106,7 +106,7 @@ def decode_fourcc(value: float) -> str:
     return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4))
 
 
-class V4L2Camera(Camera):
+class V4L2Camera(DeliveredRate, Camera):
     """A V4L2 video node read through OpenCV.
 
     Parameters
@@ -255,16 +255,6 @@ class V4L2Camera(Camera):
             "%s: %dx%d %s at %g fps, %d buffers",
             self.uri, got_w, got_h, got_fourcc, got_fps, self.buffers,
         )  # fmt: skip
-
-    @property
-    def delivered_fps(self) -> float | None:
-        """Frames per second delivered, from the timestamps of the first second (see class)."""
-        return self._meter.rate
-
-    @property
-    def rate_measured(self) -> bool:
-        """True once ``delivered_fps`` covers its whole first second."""
-        return self._meter.complete
 
     def _note_stamp(self, t_ns: int) -> None:
         """Measure the delivered rate; at the end of the first second, say if it is low."""

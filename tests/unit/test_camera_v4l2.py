@@ -400,6 +400,7 @@ def test_delivered_rate_is_measured_and_one_buffer_halves_it(node, caplog):
                 assert cam.read(timeout=2.0) is not None
             assert cam.fps == 30.0
             assert cam.delivered_fps == pytest.approx(expected, rel=1e-6)
+            gate.release()  # the reader's next read ends the stream: close need not wait for it
     assert "delivers 15.0 fps of the mode's 30" in caplog.text
 
 
