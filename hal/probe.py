@@ -320,13 +320,13 @@ def _stream_until(devices: list[tuple[Any, Callable[[Any], bool]]], seconds: flo
     is covered), or ``seconds`` + 5 s pass (a camera's first frame may take seconds)."""
     give_up = time.monotonic() + seconds + 5.0
     while time.monotonic() < give_up:
-        pending = [dev for dev, done in devices if not done(dev)]
+        pending = [(dev, done) for dev, done in devices if not done(dev)]
         if not pending:
             return
-        for dev in pending:
+        for dev, done in pending:
             if dev.read(timeout=0.2) is not None:
-                for _ in range(1000):  # drain what is queued: an IMU batch, buffered frames
-                    if dev.read(timeout=0) is None:
+                for _ in range(1000):  # drain what is queued (an IMU batch), until measured
+                    if done(dev) or dev.read(timeout=0) is None:
                         break
 
 
