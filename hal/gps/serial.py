@@ -20,8 +20,10 @@ supervisor's job.
 Exclusive use: a device node is opened with pyserial's ``exclusive=True`` (an advisory
 ``flock(LOCK_EX | LOCK_NB)``, which other pyserial users and ``flock``-aware tools respect) and
 then marked ``TIOCEXCL``, so that a later ``open`` by another program (gpsd, ModemManager
-probing a "modem") fails with EBUSY instead of stealing bytes unseen; a port another program
-already holds is a :class:`DeviceInitError` that says so. (``TIOCEXCL`` does not stop root.)
+probing a "modem") fails with EBUSY instead of stealing bytes unseen. A port another program
+already holds exclusively (gpsd marks its ports ``TIOCEXCL`` itself; pyserial users lock them) is
+a :class:`DeviceInitError` that says so; one held without either cannot be told from a free port
+(``fuser`` can). ``TIOCEXCL`` does not stop root.
 
 Reads: on a device node ``in_waiting`` is the count of buffered bytes and the driver reads what
 is there. On ``socket://`` pyserial's ``in_waiting`` is only readiness (0 or 1, from

@@ -22,6 +22,14 @@ from hal.gps.nmea import fix_to_json
 from tests.unit.test_nmea import differences, gpsd_tpv
 
 SPEEDUP = 20.0
+#: two and a half epochs of a u-blox receiver (RMC + GGA, 7 satellites)
+EPOCHS = (
+    b"$GPRMC,175504.00,A,3825.60966,N,02708.53787,E,0.142,113.02,111206,,,A*6F",
+    b"$GPGGA,175504.00,3825.60966,N,02708.53787,E,1,07,1.24,58.1,M,37.7,M,,*61",
+    b"$GPRMC,175505.00,A,3825.60968,N,02708.53789,E,0.106,112.88,111206,,,A*6D",
+    b"$GPGGA,175505.00,3825.60968,N,02708.53789,E,1,07,1.24,58.1,M,37.7,M,,*60",
+    b"$GPRMC,175506.00,A,3825.60970,N,02708.53791,E,0.100,112.80,111206,,,A*60",
+)
 TIMED = (b"GGA", b"RMC", b"GLL", b"ZDA", b"GNS")
 
 
@@ -127,14 +135,7 @@ def test_pty_closed_mid_stream_is_a_device_io_error(pty_pair, shared_data):
 
 def test_serial_gps_over_pyserial_loop_url():
     """``loop://`` (pyserial's loopback) through the same backend: what is written comes back."""
-    log = b"".join(
-        line + b"\r\n"
-        for line in (
-            b"$GPRMC,175504.00,A,3825.60966,N,02708.53787,E,0.142,113.02,111206,,,A*6F",
-            b"$GPGGA,175504.00,3825.60966,N,02708.53787,E,1,07,1.24,58.1,M,37.7,M,,*61",
-            b"$GPRMC,175505.00,A,3825.60968,N,02708.53789,E,0.106,112.88,111206,,,A*6D",
-        )
-    )
+    log = b"".join(line + b"\r\n" for line in EPOCHS[:3])
     with open_gps("loop://?baudrate=4800") as gps:
         assert gps.read(0) is None  # a poll of an empty line: nothing yet
         gps._port.write(log)
@@ -224,27 +225,19 @@ def test_socket_url_is_read_in_blocks():
     costs ~700 reads a second; the backend takes what the socket holds per read."""
     import socket
 
-    log = b"".join(
-        line + b"\r\n"
-        for line in (
-            b"$GPRMC,175504.00,A,3825.60966,N,02708.53787,E,0.142,113.02,111206,,,A*6F",
-            b"$GPGGA,175504.00,3825.60966,N,02708.53787,E,1,07,1.24,58.1,M,37.7,M,,*61",
-            b"$GPRMC,175505.00,A,3825.60968,N,02708.53789,E,0.106,112.88,111206,,,A*6D",
-            b"$GPGGA,175505.00,3825.60968,N,02708.53789,E,1,07,1.24,58.1,M,37.7,M,,*60",
-            b"$GPRMC,175506.00,A,3825.60970,N,02708.53791,E,0.100,112.80,111206,,,A*60",
-        )
-    )
+    log = b"".join(line + b"\r\n" for line in EPOCHS)
     server = socket.create_server(("127.0.0.1", 0))
     port = server.getsockname()[1]
+    opened, done = threading.Event(), threading.Event()
 
     def serve():
         conn, _ = server.accept()
         with conn:
             # pyserial's socket open() ends with reset_input_buffer(), which discards what
-            # arrived meanwhile; a receiver streams on, so the test waits before it sends
-            time.sleep(0.3)
+            # arrived meanwhile; a receiver streams on, so the server sends once the test is in
+            opened.wait(10.0)
             conn.sendall(log)
-            time.sleep(5.0)  # keep the connection open while the test reads
+            done.wait(10.0)  # keep the connection open while the test reads
 
     threading.Thread(target=serve, daemon=True).start()
     try:
@@ -258,8 +251,13 @@ def test_socket_url_is_read_in_blocks():
                 return data
 
             gps._port.read = counting_read
-            fixes = [gps.read(2.0) for _ in range(2)]
+            opened.set()
+            fixes = [gps.read(5.0) for _ in range(2)]
     finally:
+        done.set()
         server.close()
     assert all(f is not None and f.sats == 7 for f in fixes), (fixes, reads)
-    assert sum(reads) >= len(log) // 2 and len(reads) <= 10, reads
+    # reads that brought data (a poll before the bytes arrive brings none, and a busy machine
+    # may poll a few times): a byte per read would be ~370 of them
+    data_reads = [n for n in reads if n]
+    assert sum(reads) >= len(log) // 2 and len(data_reads) <= 10, reads
