@@ -201,22 +201,6 @@ def _circle_from_3(p: np.ndarray) -> tuple[float, float, float] | None:
     return ux, uy, math.hypot(x1 - ux, y1 - uy)
 
 
-def _fit_circle_lsq(pts: np.ndarray, start: tuple[float, float, float]) -> tuple[float, ...]:
-    """Geometric least-squares circle (Gauss-Newton on ``|p - c| - r``) from ``start``."""
-    cx, cy, r = start
-    for _ in range(20):
-        dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
-        dist = np.hypot(dx, dy)
-        dist[dist == 0] = 1e-12
-        res = dist - r
-        J = np.stack([-dx / dist, -dy / dist, -np.ones_like(dist)], axis=1)
-        delta, *_ = np.linalg.lstsq(J, -res, rcond=None)
-        cx, cy, r = cx + delta[0], cy + delta[1], r + delta[2]
-        if np.abs(delta).max() < 1e-6:
-            break
-    return cx, cy, r
-
-
 def _edge_points(polar, center, r_guess, band, cfg) -> np.ndarray:
     """Per ray, the sharpest bright-to-dark point within ``r_guess +- band`` (sub-pixel)."""
     lo, hi = max(2, int(r_guess - band)), min(polar.shape[1] - 2, int(r_guess + band))
