@@ -27,17 +27,30 @@ ROOT = Path(__file__).resolve().parents[2]
 TINY = (48, 36)
 
 
-def _tiny_frame(out: str | None = None) -> dict[str, np.ndarray]:
-    """A 48x36 omni frame of building 1's corridor: image, range and the linear exposure."""
+def _tiny_pose(b):
+    """A camera in building 1's corridor 1.5 m behind a walker (time 0), axis world-down."""
+    from hal.sim.people import WALK_LANE, People
+
+    people = People(b)
+    p = next(q for q in people.persons if q.walking)
+    x, y, _, _ = people.pose(p, 0.0)
+    cor = next(s for s in b.spaces if s.category == "corridor" and s.storey == p.storey)
+    yc = 0.5 * (cor.bbox[1] + cor.bbox[3])
+    assert abs(abs(y - yc) - WALK_LANE) < 1e-9
+    t = np.array([x - 1.5, yc, p.z + EYE_HEIGHT])  # on the centre line, as the wearer walks
+    R = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    return R, t
+
+
+def _tiny_frame(out: str | None = None, **renderer_args) -> dict[str, np.ndarray]:
+    """A 48x36 omni frame of building 1's corridor with a walker in view: image, range and the
+    linear exposure straight from the kernel."""
     from hal.sim.session import default_calibration
 
     b = generate_building(1)
-    r = Renderer(b, default_calibration("omni", TINY))
-    seg = next(s for s in b.spaces if s.category == "corridor" and s.storey == 0)
-    x0, y0, x1, y1 = seg.bbox
-    t = np.array([x0 + 0.6 * (x1 - x0), 0.5 * (y0 + y1), EYE_HEIGHT])
-    R = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
-    res = r.render(R, t, lines=False)
+    r = Renderer(b, default_calibration("omni", TINY), **renderer_args)
+    R, t = _tiny_pose(b)
+    res = r.render(R, t, lines=False, time_s=0.0)
     _, lin = _kernel_rays(r, r._bear, t, R)
     frame = {"image": res.image, "range": res.range, "linear": lin}
     if out is not None:
@@ -59,6 +72,9 @@ def test_tiny_frame_is_the_same_compiled_and_interpreted(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     slow = dict(np.load(out))
     fast = _tiny_frame()
+    # the frame exercises the people's kernel too: a walker covers part of it
+    empty = _tiny_frame(people=False)
+    assert np.sum(np.nan_to_num(empty["range"] - fast["range"]) > 0.05) > 5
     # the geometry is exact in both: the same rays hit the same surfaces at the same distance
     np.testing.assert_array_equal(np.isnan(fast["range"]), np.isnan(slow["range"]))
     ok = np.isfinite(fast["range"])
