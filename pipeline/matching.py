@@ -1,0 +1,375 @@
+"""Proximity-weighted MI/CC matching of interest points between two close frames (seed 000).
+
+The method (``docs/algorithms.md`` section 1), with the choices the paper leaves open:
+
+- **Windows**: ``window`` x ``window`` (9x9 = 81 samples) gray levels around each whole-pixel point.
+- **MI**: each window is quantised on its own range, ``(g - min) * bins // (max - min + 1)``,
+  into ``bins`` labels (default 8: with 81 samples a 16 x 16 joint histogram is mostly empty and
+  MI's small-sample bias swamps it; min-max per window keeps low-contrast walls informative and
+  MI is invariant to the remap anyway). ``MI = H(X) + H(Y) - H(X, Y)`` in nats from the counts.
+- **CC**: Pearson's correlation of the 81 gray levels; a flat window has CC 0 with anything.
+- **Proximity**: ``criterion = similarity / sqrt(max(d, d_min))`` with ``d`` the pixel distance
+  from P (or from where the gyro predicts P: ``predicted``) to Q. ``d_min = 1`` px is the guard for
+  d = 0: whole-pixel points cannot tell 0 from 1 px, so both get weight 1.
+- **Threshold**: on the *similarity* of the best candidate (MI nats or CC), not on the criterion,
+  so that it means "these windows look alike" with and without proximity. The defaults were set
+  on simulated pairs (``omnihelm eval matching``) and hold for both image types (see
+  :data:`DEFAULT_THRESHOLD`).
+- **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
+- **Second chance**: only when the reverse check fails (not when the best is below threshold).
+  The confidence of P is ``(c1 - c2) / c1`` with c1, c2 P's best and runner-up criterion values.
+  A *low* confidence (a tie or near-tie, below ``confidence_gate``) means the runner-up R is as
+  plausible as Q: then R gets its reverse check (and the threshold) and P-R is kept if R's best is
+  P. A confident P whose reverse check failed has no correspondent.
+- **Radius gate** (optional, off by default): pairs farther than ``radius`` px from P (or its
+  prediction) are never candidates; a hard gate, unlike the paper's soft proximity, and cheaper.
+
+Rotation-compensated proximity (ours): :func:`predict_points` lifts P with the camera model,
+rotates it by the gyro's rotation between the frames and projects it; d is then measured from
+there, so a quick head turn does not push the true correspondent far from "the same pixel".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.kernels import matching as _k
+
+MEASURES = ("mi", "cc")
+#: default similarity thresholds (MI nats with 8 bins, CC), set with ``omnihelm eval matching``
+DEFAULT_THRESHOLD = {"mi": 0.9, "cc": 0.8}
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    """Every tunable of the matcher.
+
+    Attributes
+    ----------
+    measure
+        ``"mi"`` (mutual information) or ``"cc"`` (correlation coefficient).
+    proximity
+        Divide the similarity by ``sqrt(d)`` (MID / CCD); False: the plain similarity.
+    threshold
+        Minimum similarity of a candidate (MI nats / CC); None: :data:`DEFAULT_THRESHOLD`.
+    bins
+        Gray-level labels per window for MI (2..16).
+    second_chance
+        Try the runner-up when the reverse check fails and the confidence is low.
+    confidence_gate
+        The runner-up is tried only when ``(c1 - c2) / c1 < confidence_gate``.
+    radius
+        Hard search radius, px (None: no gate).
+    d_min
+        Guard of the proximity distance, px (d below it counts as d_min).
+    window
+        Side of the square window, px (odd).
+    """
+
+    measure: str = "mi"
+    proximity: bool = True
+    threshold: float | None = None
+    bins: int = 8
+    second_chance: bool = True
+    confidence_gate: float = 0.1
+    radius: float | None = None
+    d_min: float = 1.0
+    window: int = 9
+
+    def __post_init__(self) -> None:
+        if self.measure not in MEASURES:
+            raise ValueError(f"measure must be one of {', '.join(MEASURES)}, got {self.measure!r}")
+        if not 2 <= self.bins <= 16:
+            raise ValueError(f"bins must be in 2..16, got {self.bins}")
+        if not 0.0 <= self.confidence_gate <= 1.0:
+            raise ValueError(f"confidence_gate must be in [0, 1], got {self.confidence_gate}")
+        if self.radius is not None and not self.radius > 0:
+            raise ValueError(f"radius must be > 0 px or None, got {self.radius}")
+        if not self.d_min > 0:
+            raise ValueError(f"d_min must be > 0 px, got {self.d_min}")
+        if self.window < 1 or self.window % 2 == 0:
+            raise ValueError(f"window must be odd and >= 1, got {self.window}")
+        if self.threshold is not None and not math.isfinite(self.threshold):
+            raise ValueError(f"threshold must be finite or None, got {self.threshold}")
+
+    @property
+    def similarity_threshold(self) -> float:
+        """The threshold in use (``threshold`` or the measure's default)."""
+        return DEFAULT_THRESHOLD[self.measure] if self.threshold is None else float(self.threshold)
+
+
+@dataclass(frozen=True)
+class Windows:
+    """What the matcher needs of one frame's points, computed once per frame.
+
+    Attributes
+    ----------
+    points : (N, 2) float64
+        ``[u, v]`` whole pixels.
+    labels : (N, window^2) uint8 or None
+        Quantised windows (MI).
+    entropy : (N,) float64 or None
+        Marginal entropy of each window, nats (MI).
+    normalized : (N, window^2) float64 or None
+        Zero-mean unit-norm windows (CC).
+    """
+
+    points: np.ndarray
+    labels: np.ndarray | None = None
+    entropy: np.ndarray | None = None
+    normalized: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    """Correspondences between the points of two frames.
+
+    Attributes
+    ----------
+    pairs : (M, 2) int64
+        ``[i, j]``: point i of frame 1 corresponds to point j of frame 2; each i and each j at
+        most once.
+    scores : (M,) float64
+        Similarity of each pair (MI nats or CC).
+    criterion : (M,) float64
+        The criterion that chose it (the score, divided by sqrt(d) with proximity).
+    second_chance : (M,) bool
+        True where the pair came from the second chance.
+    n1, n2 : int
+        Number of points in frame 1 and frame 2.
+    """
+
+    pairs: np.ndarray
+    scores: np.ndarray
+    criterion: np.ndarray
+    second_chance: np.ndarray
+    n1: int = 0
+    n2: int = 0
+
+    def assignment(self) -> np.ndarray:
+        """(n1,) int64: the j of each point of frame 1, -1 where it has none."""
+        out = np.full(self.n1, -1, dtype=np.int64)
+        out[self.pairs[:, 0]] = self.pairs[:, 1]
+        return out
+
+
+def _check_image(image: np.ndarray, name: str) -> np.ndarray:
+    if not isinstance(image, np.ndarray) or image.ndim != 2 or image.dtype != np.uint8:
+        raise ValueError(f"{name} must be a 2-D uint8 array (a gray image)")
+    return np.ascontiguousarray(image)
+
+
+def _check_points(points: np.ndarray, shape: tuple[int, int], half: int, name: str) -> np.ndarray:
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"{name} must have shape (N, 2), got {pts.shape}")
+    if not np.isfinite(pts).all():
+        raise ValueError(f"{name} must be finite pixel positions")
+    pts = np.round(pts)
+    h, w = shape
+    u, v = pts[:, 0], pts[:, 1]
+    inside = (u >= half) & (u <= w - 1 - half) & (v >= half) & (v <= h - 1 - half)
+    if not inside.all():
+        bad = int(np.flatnonzero(~inside)[0])
+        raise ValueError(
+            f"{name}[{bad}] = {pts[bad].tolist()}: its {2 * half + 1}x{2 * half + 1} window "
+            f"must lie inside the {w}x{h} image"
+        )
+    return np.ascontiguousarray(pts)
+
+
+class Matcher:
+    """The matcher of :mod:`pipeline.matching`: stateless apart from its configuration.
+
+    Parameters
+    ----------
+    config
+        Tunables (:class:`MatchConfig`).
+    """
+
+    def __init__(self, config: MatchConfig = MatchConfig()) -> None:
+        self.config = config
+
+    def __repr__(self) -> str:
+        return f"Matcher({self.config!r})"
+
+    def describe(self, image: np.ndarray, points: np.ndarray) -> Windows:
+        """The per-point part of the work for one frame (reusable when this frame is matched
+        again, e.g. as frame 1 of the next pair).
+
+        Parameters
+        ----------
+        image : (H, W) uint8
+        points : (N, 2) float64
+            ``[u, v]``, rounded to whole pixels; every window must lie inside the image.
+
+        Raises
+        ------
+        ValueError
+            Not a gray uint8 image, points not (N, 2) or a window out of the image.
+        """
+        cfg = self.config
+        half = cfg.window // 2
+        img = _check_image(image, "image")
+        pts = _check_points(points, img.shape, half, "points")
+        ipts = pts.astype(np.int64)
+        m = cfg.window * cfg.window
+        if cfg.measure == "mi":
+            labels = np.empty((len(pts), m), dtype=np.uint8)
+            entropy = np.empty(len(pts), dtype=np.float64)
+            _k._quantize_windows(img, ipts, half, cfg.bins, labels, entropy)
+            return Windows(pts, labels=labels, entropy=entropy)
+        normalized = np.empty((len(pts), m), dtype=np.float64)
+        _k._normalize_windows(img, ipts, half, normalized)
+        return Windows(pts, normalized=normalized)
+
+    def similarity(self, w1: Windows, w2: Windows, reference: np.ndarray | None = None):
+        """The similarity matrix (N1, N2) float64 of two frames' windows; pairs outside the
+        radius gate (measured from ``reference``, default the points of frame 1) are -inf."""
+        cfg = self.config
+        ref = w1.points if reference is None else reference
+        r2 = math.inf if cfg.radius is None else float(cfg.radius) ** 2
+        sim = np.empty((len(w1), len(w2)), dtype=np.float64)
+        if len(w1) == 0 or len(w2) == 0:
+            return sim
+        if cfg.measure == "mi":
+            if w1.labels is None or w2.labels is None:
+                raise ValueError("windows were described for CC, the matcher measures MI")
+            _k._mi_scores(
+                w1.labels, w1.entropy, w2.labels, w2.entropy, cfg.bins, ref, w2.points, r2, sim
+            )
+        else:
+            if w1.normalized is None or w2.normalized is None:
+                raise ValueError("windows were described for MI, the matcher measures CC")
+            _k._cc_scores(w1.normalized, w2.normalized, ref, w2.points, r2, sim)
+        return sim
+
+    def match_windows(
+        self, w1: Windows, w2: Windows, predicted: np.ndarray | None = None
+    ) -> MatchResult:
+        """Match two frames' described points; ``predicted`` as in :meth:`match`."""
+        cfg = self.config
+        ref = w1.points
+        if predicted is not None:
+            pred = np.asarray(predicted, dtype=np.float64)
+            if pred.shape != w1.points.shape:
+                raise ValueError(f"predicted must have shape {w1.points.shape}, got {pred.shape}")
+            ok = np.isfinite(pred).all(axis=1)
+            ref = np.where(ok[:, None], pred, w1.points)
+        ref = np.ascontiguousarray(ref)
+        sim = self.similarity(w1, w2, ref)
+        n1, n2 = sim.shape
+        crit = np.empty_like(sim)
+        pairs = np.empty((n1, 2), dtype=np.int64)
+        scores = np.empty(n1, dtype=np.float64)
+        crits = np.empty(n1, dtype=np.float64)
+        second = np.empty(n1, dtype=np.bool_)
+        m = 0
+        if n1 and n2:
+            _k._criterion(sim, ref, w2.points, cfg.proximity, float(cfg.d_min), crit)
+            m = _k._match(
+                sim,
+                crit,
+                cfg.similarity_threshold,
+                cfg.second_chance,
+                float(cfg.confidence_gate),
+                pairs,
+                scores,
+                crits,
+                second,
+            )
+        return MatchResult(
+            pairs[:m].copy(), scores[:m].copy(), crits[:m].copy(), second[:m].copy(), n1, n2
+        )
+
+    def match(
+        self,
+        image1: np.ndarray,
+        points1: np.ndarray,
+        image2: np.ndarray,
+        points2: np.ndarray,
+        predicted: np.ndarray | None = None,
+    ) -> MatchResult:
+        """Match the points of frame 1 to those of frame 2.
+
+        Parameters
+        ----------
+        image1, image2 : (H, W) uint8
+            The two gray frames (same size).
+        points1, points2 : (N1, 2), (N2, 2) float64
+            ``[u, v]`` interest points (whole pixels; :func:`pipeline.features.detect`).
+        predicted : (N1, 2) float64 or None
+            Where each point of frame 1 is predicted in frame 2 (:func:`predict_points`); the
+            proximity distance (and the radius gate) is measured from there. NaN rows: no
+            prediction, the same pixel is used.
+
+        Returns
+        -------
+        MatchResult
+
+        Raises
+        ------
+        ValueError
+            Bad images (not gray uint8, two sizes) or points (shape, window out of the image).
+        """
+        img1 = _check_image(image1, "image1")
+        img2 = _check_image(image2, "image2")
+        if img1.shape != img2.shape:
+            raise ValueError(
+                f"image1 is {img1.shape[1]}x{img1.shape[0]} and image2 {img2.shape[1]}x"
+                f"{img2.shape[0]}: the two frames must have the same size"
+            )
+        return self.match_windows(
+            self.describe(img1, points1), self.describe(img2, points2), predicted
+        )
+
+
+def predict_points(points: np.ndarray, R_21: np.ndarray, model) -> np.ndarray:
+    """Where points of frame 1 land in frame 2 after a pure rotation of the camera.
+
+    Parameters
+    ----------
+    points : (N, 2) float64
+        ``[u, v]`` in frame 1, px.
+    R_21 : (3, 3) float64
+        Rotation from camera frame 1 to camera frame 2 (``x_2 = R_21 x_1``), e.g. the gyro's
+        integrated rotation expressed in the camera frame.
+    model : hal.camera_model.CameraModel
+        The camera (the same for both frames).
+
+    Returns
+    -------
+    (N, 2) float64
+        Predicted ``[u, v]`` in frame 2; NaN rows where a point has no ray or its rotated ray
+        falls outside the field of view or the image.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    R = np.asarray(R_21, dtype=np.float64)
+    if R.shape != (3, 3):
+        raise ValueError(f"R_21 must be a 3x3 rotation, got shape {R.shape}")
+    if len(pts) == 0:
+        return np.zeros((0, 2), dtype=np.float64)
+    bearings = model.lift(pts)
+    ok = np.isfinite(bearings).all(axis=1)
+    out = np.full_like(pts, np.nan)
+    if ok.any():
+        pixels, valid = model.project(bearings[ok] @ R.T)
+        sub = np.full((int(ok.sum()), 2), np.nan)
+        sub[valid] = pixels[valid]
+        out[ok] = sub
+    return out
+
+
+def warm_up(config: MatchConfig = MatchConfig()) -> None:
+    """Compile (or load from numba's cache) the kernels of ``config`` on a tiny problem, so that
+    the first real frame does not pay for it."""
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (24, 24), dtype=np.uint8)
+    pts = np.array([[8.0, 8.0], [12.0, 14.0], [15.0, 9.0]])
+    Matcher(config).match(img, pts, img, pts, predicted=np.full_like(pts, np.nan))
