@@ -12,9 +12,11 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
   from P (or from where the gyro predicts P: ``predicted``) to Q. ``d_min = 1`` px is the guard for
   d = 0: whole-pixel points cannot tell 0 from 1 px, so both get weight 1.
 - **Threshold**: on the *similarity* of the best candidate (MI nats or CC), not on the criterion,
-  so that it means "these windows look alike" with and without proximity. The defaults were set
-  on simulated pairs (``omnihelm eval matching``) and hold for both image types (see
-  :data:`DEFAULT_THRESHOLD`).
+  so that it means "these windows look alike" with and without proximity. The defaults (MI 0.6
+  nats, CC 0.6) were chosen on 6 simulated pairs per image type (0.3-1.2 nats, 0.4-0.9 tried):
+  the same value was best or within 0.02 of best for perspective and catadioptric images, with
+  and without noise, so one threshold per measure serves both image types
+  (:data:`DEFAULT_THRESHOLD`).
 - **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
 - **Second chance**: only when the reverse check fails (not when the best is below threshold).
   The confidence of P is ``(c1 - c2) / c1`` with c1, c2 P's best and runner-up criterion values.
@@ -40,7 +42,7 @@ from pipeline.kernels import matching as _k
 
 MEASURES = ("mi", "cc")
 #: default similarity thresholds (MI nats with 8 bins, CC), set with ``omnihelm eval matching``
-DEFAULT_THRESHOLD = {"mi": 0.9, "cc": 0.8}
+DEFAULT_THRESHOLD = {"mi": 0.6, "cc": 0.6}
 
 
 @dataclass(frozen=True)

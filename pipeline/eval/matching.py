@@ -382,3 +382,146 @@ def evaluate(pairs: list[Pair], methods: dict[str, Method], harris: HarrisConfig
             landing, scored = pair.landing(p1)
             scores[name].add(assign, landing, scored, p2, secs)
     return {name: s.summary() for name, s in scores.items()}
+
+
+# ------------------------------------------------------------------------------ the experiment
+CAMERAS = ("pinhole", "omni")
+DEFAULT_HARRIS = HarrisConfig()
+NOISES = (0.0, 25.0)
+
+
+def peers() -> dict[str, Method]:
+    """The peers of issue 8, fresh detectors each call."""
+    return {
+        "ORB+cross-check": orb(None),
+        "ORB+ratio": orb(0.8),
+        "SIFT+ratio": sift(0.75),
+        "KLT": klt(),
+    }
+
+
+def paper_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, building: int = 0):
+    """Tables 1-4 of the paper on simulated pairs, with the peers on the same pairs.
+
+    Returns
+    -------
+    list of dict
+        One row per (camera, noise, method): camera, noise, method, and :meth:`Score.summary`.
+    """
+    rows = []
+    for camera in CAMERAS:
+        for noise in NOISES:
+            pairs = list(sim_pairs(camera, noise, n_pairs, building=building))
+            methods: dict[str, Method] = {}
+            for measure in ("mi", "cc"):
+                for prox in (False, True):
+                    name = f"{measure.upper()}{'D' if prox else ''}"
+                    methods[name] = ours(MatchConfig(measure=measure, proximity=prox))
+            methods.update(peers())
+            for name, summary in evaluate(pairs, methods, harris).items():
+                rows.append({"camera": camera, "noise": noise, "method": name, **summary})
+    return rows
+
+
+def headturn_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, building: int = 0):
+    """Fast head turns (60-120 deg/s): proximity from the same pixel vs from the gyro's
+    prediction (rotation-compensated), with the peers; rows as :func:`paper_experiment`."""
+    rows = []
+    for camera in CAMERAS:
+        pairs = list(sim_pairs(camera, 0.0, n_pairs, building=building, headturn=True))
+        methods: dict[str, Method] = {}
+        for measure in ("mi", "cc"):
+            cfg = MatchConfig(measure=measure)
+            methods[f"{measure.upper()}D"] = ours(cfg)
+            methods[f"{measure.upper()}D+gyro"] = ours(cfg, rotation=True)
+        methods.update(peers())
+        for name, summary in evaluate(pairs, methods, harris).items():
+            rows.append({"camera": camera, "noise": 0.0, "method": name, **summary})
+    return rows
+
+
+def rgbd_experiment(root: Path, harris: HarrisConfig = DEFAULT_HARRIS):
+    """The real RGB-D frames (depth + pose = ground truth); rows as :func:`paper_experiment`."""
+    pairs = list(rgbd_pairs(root))
+    methods: dict[str, Method] = {}
+    for measure in ("mi", "cc"):
+        for prox in (False, True):
+            methods[f"{measure.upper()}{'D' if prox else ''}"] = ours(
+                MatchConfig(measure=measure, proximity=prox)
+            )
+        methods[f"{measure.upper()}D+gyro"] = ours(
+            MatchConfig(measure=measure), rotation=True, gyro_error_dps=0.0
+        )
+    methods.update(peers())
+    return [
+        {"camera": "rgbd", "noise": 0.0, "method": name, **summary}
+        for name, summary in evaluate(pairs, methods, harris).items()
+    ]
+
+
+# ------------------------------------------------------------------------------------- bench
+def bench(repeats: int = 30, points: int = 400, radius: float = 16.0) -> dict:
+    """Median times of the MI matcher on one simulated catadioptric pair (``points`` x
+    ``points``, both directions and the second chance, windows described in the timing), with
+    the radius gate, and ORB + cross-check on the same pair for scale; then a warm start (numba
+    cache present) and a cold compile (empty cache) in fresh processes."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    pair = next(sim_pairs("omni", 0.0, 1))
+    harris = HarrisConfig(max_points=points, min_distance=3.0)
+    p1 = detect(pair.image1, pair.mask, harris)
+    p2 = detect(pair.image2, pair.mask, harris)
+    out: dict = {"points": [len(p1), len(p2)], "repeats": repeats}
+
+    def median_ms(fn) -> float:
+        fn()
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        return 1e3 * float(np.median(ts))
+
+    for name, cfg in (
+        ("mi_ms", MatchConfig(measure="mi")),
+        ("mi_radius_ms", MatchConfig(measure="mi", radius=radius)),
+        ("cc_ms", MatchConfig(measure="cc")),
+        ("cc_radius_ms", MatchConfig(measure="cc", radius=radius)),
+    ):
+        m = Matcher(cfg)
+        out[name] = median_ms(lambda m=m: m.match(pair.image1, p1, pair.image2, p2))
+    out["radius_px"] = radius
+    det = cv2.ORB_create(nfeatures=1000)
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+
+    def orb_pair():
+        _, d1 = det.detectAndCompute(pair.image1, None)
+        _, d2 = det.detectAndCompute(pair.image2, None)
+        bf.match(d1, d2)
+
+    out["orb_crosscheck_ms"] = median_ms(orb_pair)
+    out["harris_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, harris))
+    script = (
+        "import time; t0 = time.perf_counter()\n"
+        "import numpy as np\n"
+        "from pipeline.matching import Matcher\n"
+        "rng = np.random.default_rng(0)\n"
+        "img = rng.integers(0, 256, (64, 64), dtype=np.uint8)\n"
+        "pts = np.array([[10.0, 10.0], [30.0, 20.0], [50.0, 40.0]])\n"
+        "Matcher().match(img, pts, img, pts)\n"
+        "print(time.perf_counter() - t0)\n"
+    )
+    root = str(Path(__file__).resolve().parents[2])
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    warm = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+    out["warm_start_s"] = float(warm.stdout.split()[-1]) if warm.returncode == 0 else math.nan
+    with tempfile.TemporaryDirectory() as cache:
+        cold_env = dict(env, NUMBA_CACHE_DIR=cache)
+        cold = subprocess.run(
+            [sys.executable, "-c", script], env=cold_env, capture_output=True, text=True
+        )
+    out["cold_start_s"] = float(cold.stdout.split()[-1]) if cold.returncode == 0 else math.nan
+    return out
