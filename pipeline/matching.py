@@ -67,6 +67,10 @@ class MatchConfig:
         Hard search radius, px (None: no gate).
     d_min
         Guard of the proximity distance, px (d below it counts as d_min).
+    parallel
+        Spread the pair loop of an ungated search over the cores (numba threads). A search with
+        the radius gate always runs on one thread: its work is too small to pay the hand-off,
+        and on a busy machine a parallel kernel waits for its slowest thread.
     window
         Side of the square window, px (odd).
     """
@@ -80,6 +84,7 @@ class MatchConfig:
     radius: float | None = None
     d_min: float = 1.0
     window: int = 9
+    parallel: bool = True
 
     def __post_init__(self) -> None:
         if self.measure not in MEASURES:
@@ -113,6 +118,10 @@ class Windows:
         ``[u, v]`` whole pixels.
     labels : (N, window^2) uint8 or None
         Quantised windows (MI).
+    masks : (N, bins, words) uint64 or None
+        Bit mask of the samples of each label (MI; :func:`pipeline.kernels.matching._label_masks`).
+    used, n_used : (N, bins) int64, (N,) int64 or None
+        The labels present in each window (MI).
     entropy : (N,) float64 or None
         Marginal entropy of each window, nats (MI).
     normalized : (N, window^2) float64 or None
@@ -121,6 +130,9 @@ class Windows:
 
     points: np.ndarray
     labels: np.ndarray | None = None
+    masks: np.ndarray | None = None
+    used: np.ndarray | None = None
+    n_used: np.ndarray | None = None
     entropy: np.ndarray | None = None
     normalized: np.ndarray | None = None
 
@@ -226,7 +238,11 @@ class Matcher:
             labels = np.empty((len(pts), m), dtype=np.uint8)
             entropy = np.empty(len(pts), dtype=np.float64)
             _k._quantize_windows(img, ipts, half, cfg.bins, labels, entropy)
-            return Windows(pts, labels=labels, entropy=entropy)
+            masks = np.empty((len(pts), cfg.bins, (m + 63) // 64), dtype=np.uint64)
+            used = np.empty((len(pts), cfg.bins), dtype=np.int64)
+            n_used = np.empty(len(pts), dtype=np.int64)
+            _k._label_masks(labels, cfg.bins, masks, used, n_used)
+            return Windows(pts, labels, masks, used, n_used, entropy)
         normalized = np.empty((len(pts), m), dtype=np.float64)
         _k._normalize_windows(img, ipts, half, normalized)
         return Windows(pts, normalized=normalized)
@@ -240,16 +256,20 @@ class Matcher:
         sim = np.empty((len(w1), len(w2)), dtype=np.float64)
         if len(w1) == 0 or len(w2) == 0:
             return sim
+        parallel = cfg.parallel and cfg.radius is None
         if cfg.measure == "mi":
             if w1.labels is None or w2.labels is None:
                 raise ValueError("windows were described for CC, the matcher measures MI")
-            _k._mi_scores(
-                w1.labels, w1.entropy, w2.labels, w2.entropy, cfg.bins, ref, w2.points, r2, sim
-            )
+            m = cfg.window * cfg.window
+            kernel = _k._mi_scores if parallel else _k._mi_scores_serial
+            a = (w1.masks, w1.used, w1.n_used, w1.entropy)
+            b = (w2.masks, w2.used, w2.n_used, w2.entropy)
+            kernel(*a, *b, m, ref, w2.points, r2, sim)
         else:
             if w1.normalized is None or w2.normalized is None:
                 raise ValueError("windows were described for MI, the matcher measures CC")
-            _k._cc_scores(w1.normalized, w2.normalized, ref, w2.points, r2, sim)
+            kernel = _k._cc_scores if parallel else _k._cc_scores_serial
+            kernel(w1.normalized, w2.normalized, ref, w2.points, r2, sim)
         return sim
 
     def match_windows(

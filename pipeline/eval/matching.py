@@ -485,8 +485,10 @@ def bench(repeats: int = 30, points: int = 400, radius: float = 16.0) -> dict:
             ts.append(time.perf_counter() - t0)
         return 1e3 * float(np.median(ts))
 
+    out["load_average"] = os.getloadavg()[0]
     for name, cfg in (
         ("mi_ms", MatchConfig(measure="mi")),
+        ("mi_one_thread_ms", MatchConfig(measure="mi", parallel=False)),
         ("mi_radius_ms", MatchConfig(measure="mi", radius=radius)),
         ("cc_ms", MatchConfig(measure="cc")),
         ("cc_radius_ms", MatchConfig(measure="cc", radius=radius)),

@@ -11,11 +11,16 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import intrinsic
 
 #: marks a pair outside the radius gate (never a candidate)
 EXCLUDED = -np.inf
+#: fastmath flags of the CC dot product: reassociation lets LLVM vectorise the sum (results
+#: differ from the sequential sum by rounding only, ~1e-16)
+DOT_FASTMATH = {"reassoc", "contract"}
 
 
 @njit(cache=True, nogil=True)
@@ -99,63 +104,140 @@ def _normalize_windows(image, pts, half, w_out):
                 w_out[i, k] = 0.0
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def _mi_scores(q1, h1, q2, h2, bins, ref1, p2, radius2, sim):
-    """Mutual information of every pair of windows, nats.
+def _popcount_py(x):
+    """Set bits of a uint64 (the plain-Python twin of the LLVM intrinsic, for NUMBA_DISABLE_JIT)."""
+    return int(x).bit_count()
 
-    q1 (N1, M) / q2 (N2, M) uint8 labels, h1 / h2 their marginal entropies; ref1 (N1, 2) and
-    p2 (N2, 2) float64 positions, a pair farther apart than sqrt(radius2) gets EXCLUDED
-    (radius2 = inf: no gate); sim (N1, N2) float64 out.
-    ``MI = H1 + H2 - H12`` with ``H12 = log M - sum(c log c) / M`` over the joint counts, the
-    sum built as the counts grow (so only the M touched cells are visited, never bins^2).
+
+if numba.config.DISABLE_JIT:
+    _popcount = _popcount_py
+else:
+
+    @intrinsic
+    def _popcount(typingctx, x):
+        """Set bits of a uint64: LLVM ``ctpop`` (one POPCNT on x86-64, CNT + ADDV on aarch64)."""
+        if not isinstance(x, types.Integer):
+            return None
+        sig = types.uint64(types.uint64)
+
+        def codegen(context, builder, signature, args):
+            return builder.ctpop(args[0])
+
+        return sig, codegen
+
+
+@njit(cache=True, nogil=True)
+def _label_masks(labels, bins, masks, used, n_used):
+    """Bit masks of each label's samples: masks (N, bins, words) uint64, bit k of word k // 64 set
+    where sample k has that label; used (N, bins) int64 lists the labels present (n_used (N,))."""
+    n, m = labels.shape
+    masks[:] = 0
+    for i in range(n):
+        for k in range(m):
+            masks[i, labels[i, k], k // 64] |= np.uint64(1) << np.uint64(k % 64)
+        c = 0
+        for b in range(bins):
+            present = False
+            for w in range(masks.shape[2]):
+                if masks[i, b, w] != 0:
+                    present = True
+            if present:
+                used[i, c] = b
+                c += 1
+        n_used[i] = c
+
+
+@njit(cache=True, nogil=True)
+def _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim):
+    """Row i of :func:`_mi_scores` (table: :func:`_xlogx_table` of the samples per window)."""
+    n2 = m2.shape[0]
+    words = m1.shape[2]
+    n_samples = table.shape[0] - 1
+    log_m = math.log(n_samples)
+    ui = ref1[i, 0]
+    vi = ref1[i, 1]
+    for j in range(n2):
+        du = p2[j, 0] - ui
+        dv = p2[j, 1] - vi
+        if du * du + dv * dv > radius2:
+            sim[i, j] = EXCLUDED
+            continue
+        s = 0.0
+        if words == 2:  # windows of 65..128 samples (9x9, 11x11): the common case, unrolled
+            for ia in range(n1u[i]):
+                a = u1[i, ia]
+                a0 = m1[i, a, 0]
+                a1 = m1[i, a, 1]
+                for jb in range(n2u[j]):
+                    b = u2[j, jb]
+                    s += table[_popcount(a0 & m2[j, b, 0]) + _popcount(a1 & m2[j, b, 1])]
+        else:
+            for ia in range(n1u[i]):
+                a = u1[i, ia]
+                for jb in range(n2u[j]):
+                    b = u2[j, jb]
+                    c = 0
+                    for w in range(words):
+                        c += _popcount(m1[i, a, w] & m2[j, b, w])
+                    s += table[c]
+        sim[i, j] = h1[i] + h2[j] - (log_m - s / n_samples)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _mi_scores(m1, u1, n1u, h1, m2, u2, n2u, h2, n_samples, ref1, p2, radius2, sim):
+    """Mutual information of every pair of windows, nats (rows in parallel).
+
+    m1 / m2, u1 / u2, n1u / n2u: :func:`_label_masks` of the two frames; h1 / h2 the marginal
+    entropies; n_samples the samples per window (81); ref1 (N1, 2) and p2 (N2, 2) float64
+    positions, a pair farther apart than sqrt(radius2) gets EXCLUDED (radius2 = inf: no gate);
+    sim (N1, N2) float64 out. ``MI = H1 + H2 - H12`` with ``H12 = log M - sum(c log c) / M``;
+    each joint count is ``popcount(mask1[a] & mask2[b])`` over the labels a, b present in the two
+    windows, so a pair costs (labels1 x labels2 x words) AND + POPCNT and no memory traffic.
     """
-    n1 = q1.shape[0]
-    n2 = q2.shape[0]
-    m = q1.shape[1]
-    table = _xlogx_table(m)
-    log_m = math.log(m)
-    for i in prange(n1):
-        hist = np.zeros(bins * bins, dtype=np.int32)
-        ui = ref1[i, 0]
-        vi = ref1[i, 1]
-        for j in range(n2):
-            du = p2[j, 0] - ui
-            dv = p2[j, 1] - vi
-            if du * du + dv * dv > radius2:
-                sim[i, j] = EXCLUDED
-                continue
-            s = 0.0
-            for k in range(m):
-                idx = np.int64(q1[i, k]) * bins + np.int64(q2[j, k])
-                c = hist[idx]
-                s += table[c + 1] - table[c]
-                hist[idx] = c + 1
-            for k in range(m):
-                hist[np.int64(q1[i, k]) * bins + np.int64(q2[j, k])] = 0
-            sim[i, j] = h1[i] + h2[j] - (log_m - s / m)
+    table = _xlogx_table(n_samples)
+    for i in prange(m1.shape[0]):
+        _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim)
+
+
+@njit(cache=True, nogil=True)
+def _mi_scores_serial(m1, u1, n1u, h1, m2, u2, n2u, h2, n_samples, ref1, p2, radius2, sim):
+    """:func:`_mi_scores` on one thread (small or gated problems: no thread hand-off)."""
+    table = _xlogx_table(n_samples)
+    for i in range(m1.shape[0]):
+        _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim)
+
+
+@njit(cache=True, nogil=True, fastmath=DOT_FASTMATH)
+def _cc_row(i, w1, w2, ref1, p2, radius2, sim):
+    """Row i of :func:`_cc_scores`."""
+    m = w1.shape[1]
+    ui = ref1[i, 0]
+    vi = ref1[i, 1]
+    for j in range(w2.shape[0]):
+        du = p2[j, 0] - ui
+        dv = p2[j, 1] - vi
+        if du * du + dv * dv > radius2:
+            sim[i, j] = EXCLUDED
+            continue
+        s = 0.0
+        for k in range(m):
+            s += w1[i, k] * w2[j, k]
+        sim[i, j] = s
 
 
 @njit(cache=True, nogil=True, parallel=True)
 def _cc_scores(w1, w2, ref1, p2, radius2, sim):
-    """Correlation coefficient of every pair of zero-mean unit-norm windows (a dot product);
-    the radius gate as :func:`_mi_scores`."""
-    n1 = w1.shape[0]
-    n2 = w2.shape[0]
-    m = w1.shape[1]
-    for i in prange(n1):
-        ui = ref1[i, 0]
-        vi = ref1[i, 1]
-        for j in range(n2):
-            du = p2[j, 0] - ui
-            dv = p2[j, 1] - vi
-            if du * du + dv * dv > radius2:
-                sim[i, j] = EXCLUDED
-                continue
-            s = 0.0
-            for k in range(m):
-                s += w1[i, k] * w2[j, k]
-            sim[i, j] = s
-    return sim
+    """Correlation coefficient of every pair of zero-mean unit-norm windows (a dot product),
+    rows in parallel; the radius gate as :func:`_mi_scores`."""
+    for i in prange(w1.shape[0]):
+        _cc_row(i, w1, w2, ref1, p2, radius2, sim)
+
+
+@njit(cache=True, nogil=True)
+def _cc_scores_serial(w1, w2, ref1, p2, radius2, sim):
+    """:func:`_cc_scores` on one thread."""
+    for i in range(w1.shape[0]):
+        _cc_row(i, w1, w2, ref1, p2, radius2, sim)
 
 
 @njit(cache=True, nogil=True)

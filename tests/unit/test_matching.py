@@ -243,3 +243,13 @@ def test_kernels_run_without_jit():
         cwd=ROOT,
     )
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+
+
+@pytest.mark.parametrize("measure", ["mi", "cc"])
+def test_serial_and_parallel_kernels_agree(frames, measure):
+    img1, img2, p1, p2 = frames
+    a = Matcher(MatchConfig(measure=measure, parallel=True))
+    b = Matcher(MatchConfig(measure=measure, parallel=False))
+    sa = a.similarity(a.describe(img1, p1), a.describe(img2, p2))
+    sb = b.similarity(b.describe(img1, p1), b.describe(img2, p2))
+    np.testing.assert_allclose(sa, sb, rtol=0, atol=1e-12)

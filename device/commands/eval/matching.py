@@ -114,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"MI/CC matcher on one simulated catadioptric pair, {n1} x {n2} points,")
             print(f"both directions + second chance, median of {out['repeats']} runs:")
             print(f"  MI                 {out['mi_ms']:7.2f} ms   (target <= 20 ms)")
+            print(f"  MI, one thread     {out['mi_one_thread_ms']:7.2f} ms")
             r = out["radius_px"]
             print(f"  MI, radius {r:g} px  {out['mi_radius_ms']:7.2f} ms   (target <= 3 ms)")
             print(f"  CC                 {out['cc_ms']:7.2f} ms")
@@ -122,6 +123,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms")
             print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s")
             print(f"  cold start (empty numba cache)       {out['cold_start_s']:.2f} s")
+            print(
+                f"  (load average {out['load_average']:.1f} at the start, {os.cpu_count()} cores)"
+            )
         return 0
     paper_rows = ev.paper_experiment(args.pairs, building=args.building)
     head_rows = ev.headturn_experiment(args.pairs, building=args.building)
