@@ -1,0 +1,42 @@
+"""The good-correspondence score and the ground-truth landing of the matching experiment."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hal.calibration import Calibration
+from pipeline.eval import matching as ev
+
+
+def test_score_counts_good_none_and_wrong():
+    landing = np.array([[10, 10], [50, 50], [np.nan, np.nan], [80, 80], [30, 30]], dtype=float)
+    scored = np.array([True, True, True, True, False])
+    points2 = np.array([[11.0, 10.0], [50.0, 53.0], [81.0, 81.0], [30.0, 30.0]])
+    # 0 -> right; 1 no match, none within 2 px -> right; 2 matched though it has no 3D landing
+    # -> wrong; 3 no match but 2 is within 2 px -> wrong; 4 not scored
+    assign = np.array([0, -1, 1, -1, 3])
+    s = ev.Score()
+    s.add(assign, landing, scored, points2, 0.01)
+    out = s.summary()
+    assert out["points"] == 4 and s.good == 2
+    assert out["good_rate"] == 0.5
+    assert out["precision"] == 0.5 and out["matches_per_pair"] == 2.0
+    assert out["ms_per_pair"] == 10.0
+
+
+def test_range_landing_on_a_plane_with_an_occluder():
+    calib = Calibration("pinhole", (64, 48), (31.5, 23.5), focal=(50.0, 50.0), xi=0.0)
+    model = calib.camera_model()
+    grid = model.lift_grid()
+    depth_z = 2.0
+    range1 = (depth_z / grid[..., 2]).astype(np.float32)  # a fronto-parallel wall 2 m away
+    t_21 = np.array([-0.1, 0.0, 0.0])  # camera 2 is 0.1 m to the right: points move left
+    range2 = range1.copy()
+    range2[:, :12] = 1.0  # something close covers the left of frame 2
+    landing = ev._range_landing(range1, range2, model, np.eye(3), t_21, depth_is_z=False)
+    pts = np.array([[40.0, 20.0], [12.0, 20.0], [1.0, 20.0]])
+    land, scored = landing(pts)
+    np.testing.assert_allclose(land[0], [40.0 - 50.0 * 0.1 / 2.0, 20.0], atol=1e-6)
+    assert np.isnan(land[1]).all()  # lands at u = 9.5: behind the occluder
+    assert np.isnan(land[2]).all()  # leaves the image
+    assert scored.all()
