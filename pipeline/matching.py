@@ -11,12 +11,15 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
 - **Proximity**: ``criterion = similarity / sqrt(max(d, d_min))`` with ``d`` the pixel distance
   from P (or from where the gyro predicts P: ``predicted``) to Q. ``d_min = 1`` px is the guard for
   d = 0: whole-pixel points cannot tell 0 from 1 px, so both get weight 1.
-- **Threshold**: on the *similarity* of the best candidate (MI nats or CC), not on the criterion,
-  so that it means "these windows look alike" with and without proximity. The defaults (MI 0.6
-  nats, CC 0.6) were chosen on 6 simulated pairs per image type (0.3-1.2 nats, 0.4-0.9 tried):
-  the same value was best or within 0.02 of best for perspective and catadioptric images, with
-  and without noise, so one threshold per measure serves both image types
-  (:data:`DEFAULT_THRESHOLD`).
+- **Threshold**: on the *similarity* of the best candidate, not on the criterion, so that it
+  means "these windows look alike" with and without proximity. For MI it is on the normalised
+  MI, ``MI / sqrt(H(X) H(Y))`` in [0, 1]: an absolute MI threshold can never be met by a
+  low-entropy window (a two-level edge corner has MI <= log 2 even with a perfect copy), so it
+  would reject the corners richest in geometry. Defaults (NMI 0.3, CC 0.6) were chosen on 6
+  simulated pairs per cell of buildings 1 and 3 (NMI 0.15-0.5 and absolute MI 0.3-1.2 nats, CC
+  0.4-0.9 tried): the same value was best or within 0.03 of best for perspective and
+  catadioptric images, with and without noise, so one threshold per measure serves both image
+  types (:data:`DEFAULT_THRESHOLD`). ``scores`` stay the plain MI (nats) / CC.
 - **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
 - **Second chance**: only when the reverse check fails (not when the best is below threshold).
   The confidence of P is ``(c1 - c2) / c1`` with c1, c2 P's best and runner-up criterion values.
@@ -41,8 +44,8 @@ import numpy as np
 from pipeline.kernels import matching as _k
 
 MEASURES = ("mi", "cc")
-#: default similarity thresholds (MI nats with 8 bins, CC), set with ``omnihelm eval matching``
-DEFAULT_THRESHOLD = {"mi": 0.6, "cc": 0.6}
+#: default thresholds (normalised MI, CC), set with ``omnihelm eval matching``
+DEFAULT_THRESHOLD = {"mi": 0.3, "cc": 0.6}
 
 
 @dataclass(frozen=True)
@@ -56,7 +59,7 @@ class MatchConfig:
     proximity
         Divide the similarity by ``sqrt(d)`` (MID / CCD); False: the plain similarity.
     threshold
-        Minimum similarity of a candidate (MI nats / CC); None: :data:`DEFAULT_THRESHOLD`.
+        Minimum similarity of a candidate (normalised MI / CC); None: :data:`DEFAULT_THRESHOLD`.
     bins
         Gray-level labels per window for MI (2..16).
     second_chance
@@ -295,9 +298,15 @@ class Matcher:
         m = 0
         if n1 and n2:
             _k._criterion(sim, ref, w2.points, cfg.proximity, float(cfg.d_min), crit)
+            mi = cfg.measure == "mi"
+            h1 = w1.entropy if mi else np.zeros(n1)
+            h2 = w2.entropy if mi else np.zeros(n2)
             m = _k._match(
                 sim,
                 crit,
+                h1,
+                h2,
+                mi,
                 cfg.similarity_threshold,
                 cfg.second_chance,
                 float(cfg.confidence_gate),

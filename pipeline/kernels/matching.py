@@ -260,14 +260,28 @@ def _criterion(sim, ref1, p2, proximity, d_min, crit):
 
 
 @njit(cache=True, nogil=True)
-def _match(sim, crit, threshold, second_chance, confidence_gate, pairs, scores, crits, second):
+def _gate_value(sim, h1, h2, normalize, i, j):
+    """What the threshold is compared with: sim[i, j], or with normalize the normalised MI
+    ``sim / sqrt(h1[i] h2[j])`` in [0, 1] (0 when a window is flat)."""
+    if not normalize:
+        return sim[i, j]
+    den = math.sqrt(h1[i] * h2[j])
+    return sim[i, j] / den if den > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _match(
+    sim, crit, h1, h2, normalize, threshold, second_chance, confidence_gate, pairs, scores,
+    crits, second,
+):  # fmt: skip
     """Mutual-best matching with the second chance; returns the number of pairs M written.
 
     For each i: j = argmax_j crit[i, j] (first of ties), r the runner-up. Nothing if
-    sim[i, j] < threshold. If argmax_i' crit[i', j] == i: pair (i, j). Otherwise (the reverse
+    :func:`_gate_value` (sim[i, j], normalised by the entropies h1 / h2 with normalize) is below
+    threshold. If argmax_i' crit[i', j] == i: pair (i, j). Otherwise (the reverse
     check failed), with second_chance, if the
     confidence ``(crit[i, j] - crit[i, r]) / crit[i, j]`` (0 when crit[i, j] <= 0) is below
-    confidence_gate, sim[i, r] >= threshold and argmax_i' crit[i', r] == i: pair (i, r),
+    confidence_gate, r passes the threshold and argmax_i' crit[i', r] == i: pair (i, r),
     second[m] = True. pairs (N1, 2) int64, scores / crits (N1,) float64, second (N1,) bool out.
     """
     n1, n2 = crit.shape
@@ -297,7 +311,7 @@ def _match(sim, crit, threshold, second_chance, confidence_gate, pairs, scores, 
                 rv = c
         if best < 0:
             continue
-        if sim[i, best] < threshold:
+        if _gate_value(sim, h1, h2, normalize, i, best) < threshold:
             continue  # no candidate at all: the second chance is for a failed reverse check
         if col_best[best] == i:
             pairs[m, 0] = i
@@ -310,7 +324,10 @@ def _match(sim, crit, threshold, second_chance, confidence_gate, pairs, scores, 
         if not second_chance or runner < 0:
             continue
         confidence = (bv - rv) / bv if bv > 0.0 else 0.0
-        if confidence < confidence_gate and sim[i, runner] >= threshold:
+        if (
+            confidence < confidence_gate
+            and _gate_value(sim, h1, h2, normalize, i, runner) >= threshold
+        ):
             if col_best[runner] == i:
                 pairs[m, 0] = i
                 pairs[m, 1] = runner

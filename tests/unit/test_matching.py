@@ -110,13 +110,15 @@ def test_criterion_divides_by_sqrt_distance_with_guard():
     np.testing.assert_allclose(crit[0], [2.0, 2.0, 2.0])
 
 
-def _run_match(crit, sim=None, threshold=0.0, second=True, gate=0.1):
+def _run_match(crit, sim=None, threshold=0.0, second=True, gate=0.1, h=None):
     crit = np.asarray(crit, dtype=np.float64)
     sim = crit.copy() if sim is None else np.asarray(sim, dtype=np.float64)
-    n1 = crit.shape[0]
+    n1, n2 = crit.shape
+    h1, h2 = (np.zeros(n1), np.zeros(n2)) if h is None else h
     pairs = np.empty((n1, 2), np.int64)
     scores, crits, flags = np.empty(n1), np.empty(n1), np.empty(n1, np.bool_)
-    m = kern._match(sim, crit, threshold, second, gate, pairs, scores, crits, flags)
+    args = (h1, h2, h is not None, threshold, second, gate, pairs, scores, crits, flags)
+    m = kern._match(sim, crit, *args)
     return pairs[:m].tolist(), flags[:m].tolist()
 
 
@@ -150,6 +152,17 @@ def test_threshold_on_similarity_not_on_criterion():
     crit = [[0.5]]
     assert _run_match(crit, sim=[[0.8]], threshold=0.7)[0] == [[0, 0]]
     assert _run_match(crit, sim=[[0.6]], threshold=0.7)[0] == []
+
+
+def test_mi_threshold_is_on_the_normalised_mi():
+    # MI 0.5 nats between two low-entropy windows (H = 0.69): NMI 0.72 passes 0.5
+    low = (np.array([0.69]), np.array([0.69]))
+    assert _run_match([[0.5]], threshold=0.5, h=low)[0] == [[0, 0]]
+    # the same MI between rich windows (H = 2.0): NMI 0.25 fails
+    rich = (np.array([2.0]), np.array([2.0]))
+    assert _run_match([[0.5]], threshold=0.5, h=rich)[0] == []
+    # a flat window (H = 0) never passes
+    assert _run_match([[0.5]], threshold=0.1, h=(np.array([0.0]), np.array([2.0])))[0] == []
 
 
 def test_exact_copy_matches_every_point_with_and_without_proximity():
@@ -232,6 +245,7 @@ def test_kernels_run_without_jit():
             "test_entropy_and_labels_match_naive",
             "test_second_chance_takes_runner_up_on_a_near_tie",
             "test_reverse_check_keeps_mutual_best_only",
+            "test_mi_threshold_is_on_the_normalised_mi",
             "test_radius_gate_excludes_far_pairs",
         )
     ]
