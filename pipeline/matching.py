@@ -25,7 +25,10 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
   The confidence of P is ``(c1 - c2) / c1`` with c1, c2 P's best and runner-up criterion values.
   A *low* confidence (a tie or near-tie, below ``confidence_gate``) means the runner-up R is as
   plausible as Q: then R gets its reverse check (and the threshold) and P-R is kept if R's best is
-  P. A confident P whose reverse check failed has no correspondent.
+  P. A confident P whose reverse check failed has no correspondent. Gate 0.05: on simulated
+  pairs the second chance changed the good correspondence rate by +0.1 to -0.7 points (gates
+  0.05-0.4 tried, 0.05 the least harmful); it is kept on as the paper's method, and
+  ``omnihelm eval matching`` reports the rate without it beside.
 - **Radius gate** (optional, off by default): pairs farther than ``radius`` px from P (or its
   prediction) are never candidates; a hard gate, unlike the paper's soft proximity, and cheaper.
 
@@ -83,7 +86,7 @@ class MatchConfig:
     threshold: float | None = None
     bins: int = 8
     second_chance: bool = True
-    confidence_gate: float = 0.1
+    confidence_gate: float = 0.05
     radius: float | None = None
     d_min: float = 1.0
     window: int = 9

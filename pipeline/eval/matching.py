@@ -40,6 +40,8 @@ VISIBLE_TOLERANCE = (0.03, 0.02)
 #: residual gyro error of the rotation prediction, deg/s (after the odometry's bias estimate;
 #: the MPU-6050's white noise, 0.005 deg/s/sqrt(Hz), is negligible over one frame)
 GYRO_ERROR_DPS = 1.0
+#: the optional hard search radius reported beside the paper's soft criterion, px
+RADIUS_GATE = 16.0
 #: head-turn rates of the fast pairs, deg/s
 HEADTURN_RATES = (60.0, 120.0)
 #: the paper's good correspondence rates (Tables 1-2) and improvements with noise (Tables 3-4)
@@ -417,6 +419,14 @@ def paper_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, buildi
                 for prox in (False, True):
                     name = f"{measure.upper()}{'D' if prox else ''}"
                     methods[name] = ours(MatchConfig(measure=measure, proximity=prox))
+            for measure in ("mi", "cc"):
+                name = measure.upper() + "D"
+                methods[f"{name} no 2nd ch."] = ours(
+                    MatchConfig(measure=measure, second_chance=False)
+                )
+                methods[f"{name} r{RADIUS_GATE:g}"] = ours(
+                    MatchConfig(measure=measure, radius=RADIUS_GATE)
+                )
             methods.update(peers())
             for name, summary in evaluate(pairs, methods, harris).items():
                 rows.append({"camera": camera, "noise": noise, "method": name, **summary})
@@ -460,7 +470,7 @@ def rgbd_experiment(root: Path, harris: HarrisConfig = DEFAULT_HARRIS):
 
 
 # ------------------------------------------------------------------------------------- bench
-def bench(repeats: int = 30, points: int = 400, radius: float = 16.0) -> dict:
+def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> dict:
     """Median times of the MI matcher on one simulated catadioptric pair (``points`` x
     ``points``, both directions and the second chance, windows described in the timing), with
     the radius gate, and ORB + cross-check on the same pair for scale; then a warm start (numba
