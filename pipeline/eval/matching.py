@@ -469,6 +469,35 @@ def rgbd_experiment(root: Path, harris: HarrisConfig = DEFAULT_HARRIS):
     ]
 
 
+def rgbd_truth_check(root: Path) -> list[dict]:
+    """How exact the RGB-D ground truth is: per pair, the rotation between the frames and the
+    median distance from the landing to the match of ORB + cross-check matches that are inliers
+    of a RANSAC essential matrix (1 px); a truth good to 2 px gives medians well below 2 px."""
+    orb_det = cv2.ORB_create(nfeatures=1000)
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+    fx, fy, cx, cy = RGBD_INTRINSICS
+    out = []
+    for pair in rgbd_pairs(root):
+        k1, d1 = orb_det.detectAndCompute(pair.image1, None)
+        k2, d2 = orb_det.detectAndCompute(pair.image2, None)
+        ms = bf.match(d1, d2)
+        a = np.array([k1[m.queryIdx].pt for m in ms], dtype=np.float64)
+        b = np.array([k2[m.trainIdx].pt for m in ms], dtype=np.float64)
+        _, inl = cv2.findEssentialMat(a, b, focal=fx, pp=(cx, cy), threshold=1.0)
+        inl = inl.ravel().astype(bool)
+        land, _ = pair.landing(a[inl])
+        err = np.linalg.norm(land - b[inl], axis=1)
+        err = err[np.isfinite(err)]
+        angle = math.degrees(math.acos(np.clip((np.trace(pair.R_21) - 1) / 2, -1, 1)))
+        out.append({
+            "rotation_deg": angle,
+            "inliers": int(inl.sum()),
+            "with_truth": int(len(err)),
+            "median_truth_error_px": float(np.median(err)) if len(err) else math.nan,
+        })  # fmt: skip
+    return out
+
+
 # ------------------------------------------------------------------------------------- bench
 def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> dict:
     """Median times of the MI matcher on one simulated catadioptric pair (``points`` x

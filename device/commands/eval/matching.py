@@ -131,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
     head_rows = ev.headturn_experiment(args.pairs, building=args.building)
     rgbd = _shared_rgbd()
     rgbd_rows = ev.rgbd_experiment(rgbd) if rgbd else []
+    rgbd_check = ev.rgbd_truth_check(rgbd) if rgbd else []
     table = _paper_table(paper_rows)
     if args.json:
         print_json(
@@ -141,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
                     "simulated": paper_rows,
                     "headturn": head_rows,
                     "rgbd": rgbd_rows,
+                    "rgbd_truth_check": rgbd_check,
                 }
             )
         )
@@ -156,6 +158,12 @@ def run(args: argparse.Namespace) -> int:
         _print_rows(
             "Real RGB-D frames (shared/data/rgbd, 4 pairs; +gyro: true rotation)", rgbd_rows
         )
+        print("  truth check per pair (median |landing - match| of ORB RANSAC inliers):")
+        for k, c in enumerate(rgbd_check, 1):
+            print(
+                f"    {k}-{k + 1}: rotation {c['rotation_deg']:.1f} deg, "
+                f"{c['with_truth']} inliers with truth, {c['median_truth_error_px']:.2f} px"
+            )
     else:
         print("\nReal RGB-D frames: shared/data/rgbd not found (set OMNIHELM_SHARED)")
     return 0
