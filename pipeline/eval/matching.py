@@ -388,7 +388,16 @@ def evaluate(pairs: list[Pair], methods: dict[str, Method], harris: HarrisConfig
 
 # ------------------------------------------------------------------------------ the experiment
 CAMERAS = ("pinhole", "omni")
-DEFAULT_HARRIS = HarrisConfig()
+#: interest points per image in the paper's experiment (113 perspective, 196 omnidirectional);
+#: the experiment uses the same counts (at 300 the rates are 2-6 points lower, see the README)
+PAPER_POINTS = {"pinhole": 113, "omni": 196, "rgbd": 113}
+
+
+def paper_harris(camera: str) -> HarrisConfig:
+    """:class:`HarrisConfig` with the paper's point count for ``camera``."""
+    return HarrisConfig(max_points=PAPER_POINTS[camera])
+
+
 NOISES = (0.0, 25.0)
 
 
@@ -402,8 +411,9 @@ def peers() -> dict[str, Method]:
     }
 
 
-def paper_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, building: int = 0):
-    """Tables 1-4 of the paper on simulated pairs, with the peers on the same pairs.
+def paper_experiment(n_pairs: int, harris: HarrisConfig | None = None, building: int = 0):
+    """Tables 1-4 of the paper on simulated pairs, with the peers on the same pairs; ``harris``
+    None: the paper's point counts (:data:`PAPER_POINTS`).
 
     Returns
     -------
@@ -428,12 +438,13 @@ def paper_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, buildi
                     MatchConfig(measure=measure, radius=RADIUS_GATE)
                 )
             methods.update(peers())
-            for name, summary in evaluate(pairs, methods, harris).items():
+            h = harris or paper_harris(camera)
+            for name, summary in evaluate(pairs, methods, h).items():
                 rows.append({"camera": camera, "noise": noise, "method": name, **summary})
     return rows
 
 
-def headturn_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, building: int = 0):
+def headturn_experiment(n_pairs: int, harris: HarrisConfig | None = None, building: int = 0):
     """Fast head turns (60-120 deg/s): proximity from the same pixel vs from the gyro's
     prediction (rotation-compensated), with the peers; rows as :func:`paper_experiment`."""
     rows = []
@@ -445,12 +456,13 @@ def headturn_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, bui
             methods[f"{measure.upper()}D"] = ours(cfg)
             methods[f"{measure.upper()}D+gyro"] = ours(cfg, rotation=True)
         methods.update(peers())
-        for name, summary in evaluate(pairs, methods, harris).items():
+        h = harris or paper_harris(camera)
+        for name, summary in evaluate(pairs, methods, h).items():
             rows.append({"camera": camera, "noise": 0.0, "method": name, **summary})
     return rows
 
 
-def rgbd_experiment(root: Path, harris: HarrisConfig = DEFAULT_HARRIS):
+def rgbd_experiment(root: Path, harris: HarrisConfig | None = None):
     """The real RGB-D frames (depth + pose = ground truth); rows as :func:`paper_experiment`."""
     pairs = list(rgbd_pairs(root))
     methods: dict[str, Method] = {}
@@ -465,7 +477,7 @@ def rgbd_experiment(root: Path, harris: HarrisConfig = DEFAULT_HARRIS):
     methods.update(peers())
     return [
         {"camera": "rgbd", "noise": 0.0, "method": name, **summary}
-        for name, summary in evaluate(pairs, methods, harris).items()
+        for name, summary in evaluate(pairs, methods, harris or paper_harris("rgbd")).items()
     ]
 
 

@@ -28,6 +28,12 @@ def register(subparsers) -> None:
         "--pairs", type=int, default=8, metavar="N", help="simulated pairs per cell (default 8)"
     )
     p.add_argument("--building", type=int, default=0, metavar="SEED", help="simulated building")
+    p.add_argument(
+        "--points",
+        type=int,
+        metavar="N",
+        help="interest points per image (default: the paper's, 113 perspective, 196 omni)",
+    )
     p.add_argument("--bench", action="store_true", help="time the matcher instead")
     p.add_argument("--repeats", type=int, default=30, metavar="N", help="bench repetitions")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -103,8 +109,11 @@ def _print_paper(table: list[dict]) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.eval import matching as ev
 
-    if args.pairs < 1 or args.repeats < 1:
-        raise ValueError("--pairs and --repeats: expected positive numbers")
+    if args.pairs < 1 or args.repeats < 1 or (args.points is not None and args.points < 1):
+        raise ValueError("--pairs, --repeats and --points: expected positive numbers")
+    from pipeline.features import HarrisConfig
+
+    harris = None if args.points is None else HarrisConfig(max_points=args.points)
     if args.bench:
         out = ev.bench(repeats=args.repeats)
         if args.json:
@@ -127,10 +136,10 @@ def run(args: argparse.Namespace) -> int:
                 f"  (load average {out['load_average']:.1f} at the start, {os.cpu_count()} cores)"
             )
         return 0
-    paper_rows = ev.paper_experiment(args.pairs, building=args.building)
-    head_rows = ev.headturn_experiment(args.pairs, building=args.building)
+    paper_rows = ev.paper_experiment(args.pairs, harris, building=args.building)
+    head_rows = ev.headturn_experiment(args.pairs, harris, building=args.building)
     rgbd = _shared_rgbd()
-    rgbd_rows = ev.rgbd_experiment(rgbd) if rgbd else []
+    rgbd_rows = ev.rgbd_experiment(rgbd, harris) if rgbd else []
     rgbd_check = ev.rgbd_truth_check(rgbd) if rgbd else []
     table = _paper_table(paper_rows)
     if args.json:
@@ -147,6 +156,8 @@ def run(args: argparse.Namespace) -> int:
             )
         )
         return 0
+    pts = "113 / 196 (the paper's)" if args.points is None else str(args.points)
+    print(f"Interest points per image: {pts}; building {args.building}")
     _print_paper(table)
     _print_rows(f"All methods on the same simulated pairs ({args.pairs} per cell)", paper_rows)
     _print_rows(
