@@ -527,13 +527,13 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
     p2 = detect(pair.image2, pair.mask, harris)
     out: dict = {"points": [len(p1), len(p2)], "repeats": repeats}
 
-    def median_ms(fn) -> float:
+    def median_ms(fn, clock=time.perf_counter) -> float:
         fn()
         ts = []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0 = clock()
             fn()
-            ts.append(time.perf_counter() - t0)
+            ts.append(clock() - t0)
         return 1e3 * float(np.median(ts))
 
     out["load_average"] = os.getloadavg()[0]
@@ -547,6 +547,11 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
         m = Matcher(cfg)
         out[name] = median_ms(lambda m=m: m.match(pair.image1, p1, pair.image2, p2))
     out["radius_px"] = radius
+    # CPU time of this thread: what the one-thread matcher costs whatever the machine's load
+    serial = Matcher(MatchConfig(measure="mi", parallel=False))
+    out["mi_one_thread_cpu_ms"] = median_ms(
+        lambda: serial.match(pair.image1, p1, pair.image2, p2), clock=time.thread_time
+    )
     det = cv2.ORB_create(nfeatures=1000)
     bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
 

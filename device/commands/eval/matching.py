@@ -124,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"both directions + second chance, median of {out['repeats']} runs:")
             print(f"  MI                 {out['mi_ms']:7.2f} ms   (target <= 20 ms)")
             print(f"  MI, one thread     {out['mi_one_thread_ms']:7.2f} ms")
+            print(f"  MI, one thread CPU {out['mi_one_thread_cpu_ms']:7.2f} ms (thread CPU time)")
             r = out["radius_px"]
             print(f"  MI, radius {r:g} px  {out['mi_radius_ms']:7.2f} ms   (target <= 3 ms)")
             print(f"  CC                 {out['cc_ms']:7.2f} ms")
