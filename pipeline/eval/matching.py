@@ -16,7 +16,10 @@ Scores, per method and pair set (summed over the pairs):
 - **good correspondence rate** (the paper's): the share of scored points of frame 1 whose match is
   a true correspondent, or that got no match and have no true correspondent;
 - **precision**: the share of the matches of scored points that are true correspondents;
-- matches per pair and ms per pair (interest points of both frames + matching, on this machine).
+- matches per pair and ms per pair (interest points of both frames + matching, on this machine);
+- where the errors are, as shares of the scored points: ``no_truth`` (no true correspondent was
+  detected), ``false_match`` (of those, matched anyway), ``refused`` (a true correspondent, but
+  no match).
 """
 
 from __future__ import annotations
@@ -228,6 +231,9 @@ class Score:
 
     scored: int = 0
     good: int = 0
+    no_truth: int = 0
+    false_match: int = 0
+    refused: int = 0
     matches: int = 0
     correct: int = 0
     pairs: int = 0
@@ -255,6 +261,9 @@ class Score:
         self.good += int((s & matched & is_true).sum() + (s & ~matched & ~has_true).sum())
         self.matches += int((s & matched).sum())
         self.correct += int((s & matched & is_true).sum())
+        self.no_truth += int((s & ~has_true).sum())
+        self.false_match += int((s & ~has_true & matched).sum())
+        self.refused += int((s & has_true & ~matched).sum())
 
     def summary(self) -> dict:
         ms = 1e3 * float(np.median(self.seconds)) if self.seconds else math.nan
@@ -265,6 +274,11 @@ class Score:
             "precision": self.correct / self.matches if self.matches else math.nan,
             "matches_per_pair": self.matches / self.pairs if self.pairs else math.nan,
             "ms_per_pair": ms,
+            # shares of the scored points: no true correspondent; of those, matched anyway;
+            # a true correspondent but no match
+            "no_truth": self.no_truth / self.scored if self.scored else math.nan,
+            "false_match": self.false_match / self.scored if self.scored else math.nan,
+            "refused": self.refused / self.scored if self.scored else math.nan,
         }
 
 

@@ -22,6 +22,8 @@ def test_score_counts_good_none_and_wrong():
     assert out["good_rate"] == 0.5
     assert out["precision"] == 0.5 and out["matches_per_pair"] == 2.0
     assert out["ms_per_pair"] == 10.0
+    # no truth: points 1 and 2; of those matched: 2; refused: 3 (a truth within 2 px, no match)
+    assert (s.no_truth, s.false_match, s.refused) == (2, 1, 1)
 
 
 def test_range_landing_on_a_plane_with_an_occluder():

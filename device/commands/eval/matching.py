@@ -55,12 +55,13 @@ def _print_rows(title: str, rows: list[dict]) -> None:
     print(f"\n{title}")
     print(
         f"  {'camera':8} {'noise':>5}  {'method':19} {'good rate':>9} {'precision':>9} "
-        f"{'matches':>8} {'ms/pair':>8}"
+        f"{'matches':>8} {'ms/pair':>8}  {'no truth':>8} {'false m.':>8} {'refused':>8}"
     )
     for r in rows:
         print(
             f"  {r['camera']:8} {r['noise']:5.0f}  {r['method']:19} {_pct(r['good_rate']):>9} "
-            f"{_pct(r['precision']):>9} {r['matches_per_pair']:8.1f} {r['ms_per_pair']:8.1f}"
+            f"{_pct(r['precision']):>9} {r['matches_per_pair']:8.1f} {r['ms_per_pair']:8.1f}  "
+            f"{_pct(r['no_truth']):>8} {_pct(r['false_match']):>8} {_pct(r['refused']):>8}"
         )
 
 
