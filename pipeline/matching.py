@@ -4,9 +4,10 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
 
 - **Windows**: ``window`` x ``window`` (9x9 = 81 samples) gray levels around each whole-pixel point.
 - **MI**: each window is quantised on its own range, ``(g - min) * bins // (max - min + 1)``,
-  into ``bins`` labels (default 8: with 81 samples a 16 x 16 joint histogram is mostly empty and
-  MI's small-sample bias swamps it; min-max per window keeps low-contrast walls informative and
-  MI is invariant to the remap anyway). ``MI = H(X) + H(Y) - H(X, Y)`` in nats from the counts.
+  into ``bins`` labels (default 8: 4 and 6 were no better on simulated pairs; 16 would give 256
+  joint cells for 81 samples, mostly empty, and 4x the pair cost; min-max per window keeps
+  low-contrast walls informative and MI is invariant to the remap anyway).
+  ``MI = H(X) + H(Y) - H(X, Y)`` in nats from the counts.
 - **CC**: Pearson's correlation of the 81 gray levels; a flat window has CC 0 with anything.
 - **Proximity**: ``criterion = similarity / sqrt(max(d, d_min))`` with ``d`` the pixel distance
   from P (or from where the gyro predicts P: ``predicted``) to Q. ``d_min = 1`` px is the guard for
@@ -15,11 +16,12 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
   means "these windows look alike" with and without proximity. For MI it is on the normalised
   MI, ``MI / sqrt(H(X) H(Y))`` in [0, 1]: an absolute MI threshold can never be met by a
   low-entropy window (a two-level edge corner has MI <= log 2 even with a perfect copy), so it
-  would reject the corners richest in geometry. Defaults (NMI 0.3, CC 0.6) were chosen on 6
-  simulated pairs per cell of buildings 1 and 3 (NMI 0.15-0.5 and absolute MI 0.3-1.2 nats, CC
-  0.4-0.9 tried): the same value was best or within 0.03 of best for perspective and
-  catadioptric images, with and without noise, so one threshold per measure serves both image
-  types (:data:`DEFAULT_THRESHOLD`). ``scores`` stay the plain MI (nats) / CC.
+  would reject the corners richest in geometry. Defaults: NMI 0.3 (chosen on 6 simulated pairs
+  per cell of buildings 1 and 3, NMI 0.15-0.5 tried, after absolute MI 0.3-1.2 nats on building
+  0), CC 0.6 (0.4-0.9 tried on building 0, 0.5-0.7 confirmed on building 1). The same value was
+  best or within 0.03 of best for perspective and catadioptric images, with and without noise,
+  so one threshold per measure serves both image types (:data:`DEFAULT_THRESHOLD`).
+  ``scores`` stay the plain MI (nats) / CC.
 - **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
 - **Second chance**: only when the reverse check fails (not when the best is below threshold).
   The confidence of P is ``(c1 - c2) / c1`` with c1, c2 P's best and runner-up criterion values.
