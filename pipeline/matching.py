@@ -127,9 +127,10 @@ class Windows:
     labels : (N, window^2) uint8 or None
         Quantised windows (MI).
     masks : (N, bins, words) uint64 or None
-        Bit mask of the samples of each label (MI; :func:`pipeline.kernels.matching._label_masks`).
-    used, n_used : (N, bins) int64, (N,) int64 or None
-        The labels present in each window (MI).
+        Bit masks of the samples of each present label, packed first (MI;
+        :func:`pipeline.kernels.matching._label_masks`).
+    n_used : (N,) int64 or None
+        Number of labels present in each window (MI).
     entropy : (N,) float64 or None
         Marginal entropy of each window, nats (MI).
     normalized : (N, window^2) float64 or None
@@ -139,7 +140,6 @@ class Windows:
     points: np.ndarray
     labels: np.ndarray | None = None
     masks: np.ndarray | None = None
-    used: np.ndarray | None = None
     n_used: np.ndarray | None = None
     entropy: np.ndarray | None = None
     normalized: np.ndarray | None = None
@@ -247,10 +247,9 @@ class Matcher:
             entropy = np.empty(len(pts), dtype=np.float64)
             _k._quantize_windows(img, ipts, half, cfg.bins, labels, entropy)
             masks = np.empty((len(pts), cfg.bins, (m + 63) // 64), dtype=np.uint64)
-            used = np.empty((len(pts), cfg.bins), dtype=np.int64)
             n_used = np.empty(len(pts), dtype=np.int64)
-            _k._label_masks(labels, cfg.bins, masks, used, n_used)
-            return Windows(pts, labels, masks, used, n_used, entropy)
+            _k._label_masks(labels, cfg.bins, masks, n_used)
+            return Windows(pts, labels, masks, n_used, entropy)
         normalized = np.empty((len(pts), m), dtype=np.float64)
         _k._normalize_windows(img, ipts, half, normalized)
         return Windows(pts, normalized=normalized)
@@ -270,8 +269,8 @@ class Matcher:
                 raise ValueError("windows were described for CC, the matcher measures MI")
             m = cfg.window * cfg.window
             kernel = _k._mi_scores if parallel else _k._mi_scores_serial
-            a = (w1.masks, w1.used, w1.n_used, w1.entropy)
-            b = (w2.masks, w2.used, w2.n_used, w2.entropy)
+            a = (w1.masks, w1.n_used, w1.entropy)
+            b = (w2.masks, w2.n_used, w2.entropy)
             kernel(*a, *b, m, ref, w2.points, r2, sim)
         else:
             if w1.normalized is None or w2.normalized is None:

@@ -127,28 +127,37 @@ else:
 
 
 @njit(cache=True, nogil=True)
-def _label_masks(labels, bins, masks, used, n_used):
-    """Bit masks of each label's samples: masks (N, bins, words) uint64, bit k of word k // 64 set
-    where sample k has that label; used (N, bins) int64 lists the labels present (n_used (N,))."""
+def _label_masks(labels, bins, masks, n_used):
+    """Bit masks of the labels present in each window, packed first.
+
+    labels (N, M) uint8 < bins; masks (N, bins, words) uint64 out: rows 0 .. n_used[i] - 1 of
+    window i are the masks of its present labels in label order (bit k of word k // 64 set where
+    sample k has that label), the other rows 0; n_used (N,) int64 out. The joint counts of MI need
+    only these masks, not which label each is.
+    """
     n, m = labels.shape
-    masks[:] = 0
+    words = masks.shape[2]
+    scratch = np.zeros((bins, words), dtype=np.uint64)
     for i in range(n):
+        scratch[:] = 0
         for k in range(m):
-            masks[i, labels[i, k], k // 64] |= np.uint64(1) << np.uint64(k % 64)
+            scratch[labels[i, k], k // 64] |= np.uint64(1) << np.uint64(k % 64)
+        masks[i] = 0
         c = 0
         for b in range(bins):
             present = False
-            for w in range(masks.shape[2]):
-                if masks[i, b, w] != 0:
+            for w in range(words):
+                if scratch[b, w] != 0:
                     present = True
             if present:
-                used[i, c] = b
+                for w in range(words):
+                    masks[i, c, w] = scratch[b, w]
                 c += 1
         n_used[i] = c
 
 
 @njit(cache=True, nogil=True)
-def _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim):
+def _mi_row(i, m1, n1u, h1, m2, n2u, h2, table, ref1, p2, radius2, sim):
     """Row i of :func:`_mi_scores` (table: :func:`_xlogx_table` of the samples per window)."""
     n2 = m2.shape[0]
     words = m1.shape[2]
@@ -164,18 +173,14 @@ def _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim):
             continue
         s = 0.0
         if words == 2:  # windows of 65..128 samples (9x9, 11x11): the common case, unrolled
-            for ia in range(n1u[i]):
-                a = u1[i, ia]
+            for a in range(n1u[i]):
                 a0 = m1[i, a, 0]
                 a1 = m1[i, a, 1]
-                for jb in range(n2u[j]):
-                    b = u2[j, jb]
+                for b in range(n2u[j]):
                     s += table[_popcount(a0 & m2[j, b, 0]) + _popcount(a1 & m2[j, b, 1])]
         else:
-            for ia in range(n1u[i]):
-                a = u1[i, ia]
-                for jb in range(n2u[j]):
-                    b = u2[j, jb]
+            for a in range(n1u[i]):
+                for b in range(n2u[j]):
                     c = 0
                     for w in range(words):
                         c += _popcount(m1[i, a, w] & m2[j, b, w])
@@ -184,27 +189,27 @@ def _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim):
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _mi_scores(m1, u1, n1u, h1, m2, u2, n2u, h2, n_samples, ref1, p2, radius2, sim):
+def _mi_scores(m1, n1u, h1, m2, n2u, h2, n_samples, ref1, p2, radius2, sim):
     """Mutual information of every pair of windows, nats (rows in parallel).
 
-    m1 / m2, u1 / u2, n1u / n2u: :func:`_label_masks` of the two frames; h1 / h2 the marginal
+    m1 / m2, n1u / n2u: :func:`_label_masks` of the two frames; h1 / h2 the marginal
     entropies; n_samples the samples per window (81); ref1 (N1, 2) and p2 (N2, 2) float64
     positions, a pair farther apart than sqrt(radius2) gets EXCLUDED (radius2 = inf: no gate);
     sim (N1, N2) float64 out. ``MI = H1 + H2 - H12`` with ``H12 = log M - sum(c log c) / M``;
-    each joint count is ``popcount(mask1[a] & mask2[b])`` over the labels a, b present in the two
+    each joint count is ``popcount(mask1[a] & mask2[b])`` over the present labels of the two
     windows, so a pair costs (labels1 x labels2 x words) AND + POPCNT and no memory traffic.
     """
     table = _xlogx_table(n_samples)
     for i in prange(m1.shape[0]):
-        _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim)
+        _mi_row(i, m1, n1u, h1, m2, n2u, h2, table, ref1, p2, radius2, sim)
 
 
 @njit(cache=True, nogil=True)
-def _mi_scores_serial(m1, u1, n1u, h1, m2, u2, n2u, h2, n_samples, ref1, p2, radius2, sim):
+def _mi_scores_serial(m1, n1u, h1, m2, n2u, h2, n_samples, ref1, p2, radius2, sim):
     """:func:`_mi_scores` on one thread (small or gated problems: no thread hand-off)."""
     table = _xlogx_table(n_samples)
     for i in range(m1.shape[0]):
-        _mi_row(i, m1, u1, n1u, h1, m2, u2, n2u, h2, table, ref1, p2, radius2, sim)
+        _mi_row(i, m1, n1u, h1, m2, n2u, h2, table, ref1, p2, radius2, sim)
 
 
 @njit(cache=True, nogil=True, fastmath=DOT_FASTMATH)
