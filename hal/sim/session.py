@@ -256,7 +256,14 @@ class SimView:
         skips the GT lines (more than half the time of a frame), for sources of images only."""
         R_wc, t_wc = self.camera_pose(k)
         rng = np.random.default_rng([self.session.options.walk_seed, self.visit, int(k)])
-        return self.renderer.render(R_wc, t_wc, noise_sigma=float(noise), rng=rng, lines=lines)
+        return self.renderer.render(
+            R_wc,
+            t_wc,
+            noise_sigma=float(noise),
+            rng=rng,
+            lines=lines,
+            time_s=float(self.session.walk.frame_t[k]),
+        )
 
     def truth(self, k: int) -> dict[str, Any]:
         """Ground truth of frame ``k``: t_ns, position, orientation (q_wc, w x y z), place,

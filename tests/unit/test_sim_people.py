@@ -86,3 +86,15 @@ def test_a_person_in_view_occludes_image_range_and_lines(building):
     # and the walker has moved a second later
     c = with_people.render(R_DOWN, t, time_s=3.0, sensor_noise=False)
     assert np.mean(np.isclose(a.range, c.range, equal_nan=True)) < 0.999
+
+
+def test_session_frames_place_the_walkers_at_the_frame_time(monkeypatch):
+    from hal.sim.session import SimOptions, get_session
+
+    view = get_session(SimOptions(building=1, walk="route", frames=5, size=(64, 48))).view()
+    seen = []
+    monkeypatch.setattr(view.renderer, "render", lambda *a, **kw: seen.append(kw["time_s"]))
+    for k in (0, 3):
+        view.render(k, lines=False)
+    assert seen == [float(view.session.walk.frame_t[0]), float(view.session.walk.frame_t[3])]
+    assert seen[1] > seen[0]
