@@ -1,0 +1,124 @@
+"""Whole-frame descriptors by name, for ``omnihelm describe`` / ``train`` / ``classify`` and the
+experiments: ``make_describer(name, table, n)``.
+
+:data:`DESCRIPTORS` maps a name to ``(module, factory)``, imported only when chosen. A factory is
+called as ``factory(table: BearingTable, n: int)`` and returns a *describer*, an object with
+
+- ``name`` (str), ``n`` (int, what the model file records; descriptors without an n ignore it),
+  ``size`` (int, the descriptor's length), ``metric`` (a key of :data:`pipeline.place.METRICS`:
+  ``"l1"`` or ``"l2"``);
+- ``describe(image (H, W) uint8, gravity_cam=None)`` returning an object with ``values``
+  ((size,) float64) and ``orientation_deg`` (float, or None if the descriptor has no reference).
+
+Adding a descriptor is one line here (e.g. ``"gist": ("pipeline.gist", "GistDescriber")``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.lines import BearingTable, LineConfig, LineSet, extract_lines
+from pipeline.lis import LisConfig, LisDescriptor, describe
+from pipeline.vanishing import VanishingConfig, VanishingPoints, classify_lines
+
+#: descriptor name -> (module, factory)
+DESCRIPTORS: dict[str, tuple[str, str]] = {
+    "lis": ("pipeline.descriptors", "LisDescriber"),
+}
+
+
+def make_describer(name: str, table: BearingTable, n: int = 8):
+    """The describer ``name`` for the table's camera.
+
+    Raises
+    ------
+    ValueError
+        Unknown name (the message lists the known ones).
+    """
+    if name not in DESCRIPTORS:
+        raise ValueError(f"descriptor {name!r}: expected one of {', '.join(sorted(DESCRIPTORS))}")
+    module, factory = DESCRIPTORS[name]
+    return getattr(importlib.import_module(module), factory)(table, n)
+
+
+@dataclass(frozen=True)
+class LisFrame:
+    """Every intermediate of one frame's LIS (what layout recovery reuses).
+
+    Attributes
+    ----------
+    lines, labels, vps, descriptor
+        :func:`~pipeline.lines.extract_lines`, :func:`~pipeline.vanishing.classify_lines`,
+        :func:`~pipeline.lis.describe`.
+    timings : dict of str to float
+        ``lines_ms``, ``vanishing_ms``, ``describe_ms``.
+    """
+
+    lines: LineSet
+    labels: np.ndarray
+    vps: VanishingPoints
+    descriptor: LisDescriptor
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+class LisDescriber:
+    """Image -> LIS: lines, vanishing points, descriptor, with one table's grid.
+
+    Parameters
+    ----------
+    table
+        The calibration's :class:`~pipeline.lines.BearingTable`.
+    n
+        LIS rings (sectors ``4n``).
+    lines, vanishing
+        Tunables of the two first stages.
+    clock
+        Seconds counter for the timings (injectable for tests).
+    """
+
+    name = "lis"
+    metric = "l1"
+
+    def __init__(
+        self,
+        table: BearingTable,
+        n: int = 8,
+        *,
+        lines: LineConfig | None = None,
+        vanishing: VanishingConfig | None = None,
+        clock=time.perf_counter,
+    ) -> None:
+        self.table = table
+        self.config = LisConfig.for_table(table, n)
+        self.n = self.config.n
+        self.size = self.config.size
+        self.line_config = lines or LineConfig()
+        self.vanishing_config = vanishing or VanishingConfig()
+        self.clock = clock
+
+    def frame(self, image: np.ndarray, gravity_cam=None) -> LisFrame:
+        """All the stages of one frame (see :class:`LisFrame`)."""
+        t0 = self.clock()
+        lines = extract_lines(image, self.table, self.line_config)
+        t1 = self.clock()
+        vps, labels = classify_lines(lines, gravity_cam, self.vanishing_config)
+        t2 = self.clock()
+        desc = describe(lines, labels, self.config)
+        t3 = self.clock()
+        timings = {
+            "lines_ms": 1e3 * (t1 - t0),
+            "vanishing_ms": 1e3 * (t2 - t1),
+            "describe_ms": 1e3 * (t3 - t2),
+        }
+        return LisFrame(lines, labels, vps, desc, timings)
+
+    def describe(self, image: np.ndarray, gravity_cam=None) -> LisDescriptor:
+        """The frame's LIS."""
+        return self.frame(image, gravity_cam).descriptor
+
+
+__all__ = ["DESCRIPTORS", "LisDescriber", "LisFrame", "make_describer"]

@@ -1,0 +1,263 @@
+"""numba kernels of the line extraction (:mod:`pipeline.lines`): great-circle RANSAC on bearings.
+
+Randomness is a seeded state array (MINSTD, ``x <- 48271 x mod 2^31 - 1``): the same seed gives
+the same lines with and without the JIT (``NUMBA_DISABLE_JIT=1``), and products stay below 2^47
+so nothing overflows in int64.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_MINSTD_A = 48271
+_MINSTD_M = 2147483647
+
+
+@njit(cache=True, nogil=True)
+def _rand_below(state, k):
+    """A pseudo-random integer in ``[0, k)``; advances ``state[0]`` (int64, in 1..2^31-2)."""
+    state[0] = (state[0] * _MINSTD_A) % _MINSTD_M
+    return state[0] % k
+
+
+@njit(cache=True, nogil=True)
+def _sym3_smallest(M, out):
+    """Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 ``M`` (cyclic Jacobi;
+    numba's ``eigh`` would need scipy's LAPACK). ``M`` is overwritten."""
+    V = np.eye(3)
+    for _ in range(12):
+        off = abs(M[0, 1]) + abs(M[0, 2]) + abs(M[1, 2])
+        if off < 1e-300:
+            break
+        for p in range(2):
+            for q in range(p + 1, 3):
+                if M[p, q] == 0.0:
+                    continue
+                theta = (M[q, q] - M[p, p]) / (2.0 * M[p, q])
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(3):  # M <- M J (columns p, q)
+                    mkp, mkq = M[k, p], M[k, q]
+                    M[k, p] = c * mkp - s * mkq
+                    M[k, q] = s * mkp + c * mkq
+                for k in range(3):  # M <- J^T M (rows p, q)
+                    mpk, mqk = M[p, k], M[q, k]
+                    M[p, k] = c * mpk - s * mqk
+                    M[q, k] = s * mpk + c * mqk
+                for k in range(3):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    k = 0
+    for j in range(1, 3):
+        if M[j, j] < M[k, k]:
+            k = j
+    ln = math.sqrt(V[0, k] ** 2 + V[1, k] ** 2 + V[2, k] ** 2)
+    for a in range(3):
+        out[a] = V[a, k] / ln
+
+
+@njit(cache=True, nogil=True)
+def _smallest_eigvec(bear, idx, m, out):
+    """Unit vector minimising sum (n . s)^2 over ``bear[idx[:m]]`` (total least squares normal)."""
+    M = np.zeros((3, 3))
+    for q in range(m):
+        s = bear[idx[q]]
+        for a in range(3):
+            for b in range(3):
+                M[a, b] += s[a] * s[b]
+    _sym3_smallest(M, out)
+
+
+@njit(cache=True, nogil=True)
+def _count_inliers(bear, eps, act, n_act, n0, n1, n2, inl):
+    """Write the active points with ``|n . s| < eps`` into ``inl``; returns their count."""
+    c = 0
+    for q in range(n_act):
+        i = act[q]
+        d = n0 * bear[i, 0] + n1 * bear[i, 1] + n2 * bear[i, 2]
+        if abs(d) < eps[i]:
+            inl[c] = i
+            c += 1
+    return c
+
+
+@njit(cache=True, nogil=True)
+def _largest_run(bear, pix_ang, inl, m, normal, gap_px, run, t_out):
+    """The largest run of ``inl[:m]`` along the great circle of ``normal``.
+
+    Points are ordered by their angle ``t`` about ``normal``; a run ends where two neighbours are
+    more than ``gap_px`` pixel angles apart (the circle wraps around). The run's point indices go
+    to ``run`` (in order of ``t``) and their angles to ``t_out``; returns the run's length.
+    """
+    # an orthonormal basis (e1, e2) of the circle's plane
+    n0, n1, n2 = normal[0], normal[1], normal[2]
+    if abs(n0) < 0.9:
+        a0, a1, a2 = 1.0, 0.0, 0.0
+    else:
+        a0, a1, a2 = 0.0, 1.0, 0.0
+    d = a0 * n0 + a1 * n1 + a2 * n2
+    e10, e11, e12 = a0 - d * n0, a1 - d * n1, a2 - d * n2
+    ln = math.sqrt(e10 * e10 + e11 * e11 + e12 * e12)
+    e10, e11, e12 = e10 / ln, e11 / ln, e12 / ln
+    e20 = n1 * e12 - n2 * e11
+    e21 = n2 * e10 - n0 * e12
+    e22 = n0 * e11 - n1 * e10
+    t = np.empty(m)
+    for q in range(m):
+        s = bear[inl[q]]
+        t[q] = math.atan2(
+            s[0] * e20 + s[1] * e21 + s[2] * e22, s[0] * e10 + s[1] * e11 + s[2] * e12
+        )
+    order = np.argsort(t)
+    # start after the largest gap so that a run never straddles the start
+    big, start = -1.0, 0
+    for q in range(m):
+        a = order[q]
+        b = order[(q + 1) % m]
+        g = t[b] - t[a]
+        if q == m - 1:
+            g += 2.0 * math.pi
+        if g > big:
+            big, start = g, (q + 1) % m
+    best_len, best_start = 0, 0
+    cur_start, cur_len = 0, 0
+    for r in range(m):
+        q = (start + r) % m
+        if cur_len == 0:
+            cur_start, cur_len = r, 1
+        else:
+            prev = order[(start + r - 1) % m]
+            g = t[order[q]] - t[prev]
+            if g < 0.0:
+                g += 2.0 * math.pi
+            lim = gap_px * max(pix_ang[inl[prev]], pix_ang[inl[order[q]]])
+            if g > lim:
+                if cur_len > best_len:
+                    best_len, best_start = cur_len, cur_start
+                cur_start, cur_len = r, 1
+            else:
+                cur_len += 1
+    if cur_len > best_len:
+        best_len, best_start = cur_len, cur_start
+    for r in range(best_len):
+        q = order[(start + best_start + r) % m]
+        run[r] = inl[q]
+        t_out[r] = t[q]
+    return best_len
+
+
+@njit(cache=True, nogil=True)
+def _extract_lines(
+    bear,
+    pix_ang,
+    comp_off,
+    inlier_px,
+    min_sample_px,
+    gap_px,
+    iterations,
+    min_pixels,
+    max_failures,
+    seed,
+    normals_out,
+    line_of,
+    t_along,
+):
+    """Great-circle RANSAC on every boundary; returns the number of lines (-1: out full).
+
+    Parameters
+    ----------
+    bear : (P, 3) float64
+        Unit bearings of the edge pixels, grouped by boundary.
+    pix_ang : (P,) float64
+        Angular size of each pixel, rad.
+    comp_off : (C + 1,) int64
+        Boundary ``c`` holds points ``comp_off[c]:comp_off[c + 1]``.
+    inlier_px, min_sample_px, gap_px : float
+        Inlier distance, minimum distance of the two sample points, largest gap within a line,
+        all in pixels (converted to angles per point with ``pix_ang``).
+    iterations, min_pixels, max_failures, seed : int
+        Samples per fit; smallest line; failed fits before a boundary is given up; RNG seed.
+    normals_out : (L_max, 3) float64
+        Receives the unit normals.
+    line_of : (P,) int64
+        Receives each point's line (-1: none).
+    t_along : (P,) float64
+        Receives each line point's angle along its circle, rad.
+    """
+    P = bear.shape[0]
+    eps = np.empty(P)
+    for i in range(P):
+        eps[i] = inlier_px * pix_ang[i]
+        line_of[i] = -1
+    state = np.empty(1, np.int64)
+    state[0] = 1 + (seed % (_MINSTD_M - 1))
+    n_lines = 0
+    max_comp = 0
+    for c in range(comp_off.shape[0] - 1):
+        max_comp = max(max_comp, comp_off[c + 1] - comp_off[c])
+    act = np.empty(max_comp, np.int64)
+    inl = np.empty(max_comp, np.int64)
+    best_inl = np.empty(max_comp, np.int64)
+    run = np.empty(max_comp, np.int64)
+    t_run = np.empty(max_comp)
+    nrm = np.empty(3)
+    for c in range(comp_off.shape[0] - 1):
+        a0, a1 = comp_off[c], comp_off[c + 1]
+        n_act = 0
+        for i in range(a0, a1):
+            act[n_act] = i
+            n_act += 1
+        failures = 0
+        while n_act >= min_pixels and failures < max_failures:
+            best = 0
+            for _ in range(iterations):
+                i = act[_rand_below(state, n_act)]
+                j = act[_rand_below(state, n_act)]
+                si, sj = bear[i], bear[j]
+                n0 = si[1] * sj[2] - si[2] * sj[1]
+                n1 = si[2] * sj[0] - si[0] * sj[2]
+                n2 = si[0] * sj[1] - si[1] * sj[0]
+                ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+                if ln < min_sample_px * max(pix_ang[i], pix_ang[j]):
+                    continue
+                n0, n1, n2 = n0 / ln, n1 / ln, n2 / ln
+                cnt = _count_inliers(bear, eps, act, n_act, n0, n1, n2, inl)
+                if cnt > best:
+                    best = cnt
+                    best_inl[:cnt] = inl[:cnt]
+            if best < min_pixels:
+                failures += 1
+                continue
+            # refine on the inliers, take the inliers again, keep one unbroken run of them
+            _smallest_eigvec(bear, best_inl, best, nrm)
+            m = _count_inliers(bear, eps, act, n_act, nrm[0], nrm[1], nrm[2], inl)
+            if m < min_pixels:
+                failures += 1
+                continue
+            m = _largest_run(bear, pix_ang, inl, m, nrm, gap_px, run, t_run)
+            if m < min_pixels:
+                failures += 1
+                continue
+            _smallest_eigvec(bear, run, m, nrm)
+            if n_lines >= normals_out.shape[0]:
+                return -1
+            normals_out[n_lines, 0] = nrm[0]
+            normals_out[n_lines, 1] = nrm[1]
+            normals_out[n_lines, 2] = nrm[2]
+            for q in range(m):
+                line_of[run[q]] = n_lines
+                t_along[run[q]] = t_run[q]
+            n_lines += 1
+            # drop the line's points from the active set
+            k = 0
+            for q in range(n_act):
+                if line_of[act[q]] < 0:
+                    act[k] = act[q]
+                    k += 1
+            n_act = k
+    return n_lines

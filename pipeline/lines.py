@@ -1,0 +1,354 @@
+"""Scene lines in a calibrated image: Canny edges, boundaries, great-circle RANSAC on the sphere.
+
+A 3D line and the camera's viewpoint span a plane with unit normal ``n``; the line's image is the
+set of pixels whose bearing ``s`` satisfies ``n . s = 0`` (a great circle on the sphere, a conic
+in a catadioptric image, a straight line in a pinhole one). Following Bermudez et al. (the
+seed's line extraction; ``algorithms-detail.md`` section 4.1):
+
+1. Gaussian blur (``canny_sigma``), then Canny (``canny_low``/``canny_high`` on the 3x3 Sobel).
+   Edges outside the table's valid area (no ray, outside the mirror ring shrunk by its margin:
+   the rim and the camera's own reflection are circles, not lines) are dropped.
+2. Boundaries: 8-connected edge pixels (``cv2.connectedComponentsWithStats``); boundaries with
+   fewer than ``min_pixels`` pixels are dropped.
+3. On each boundary, a two-point RANSAC of great circles on the lifted bearings: ``n = s1 x s2``
+   (samples at least ``min_sample_px`` apart), inliers ``|n . s| < inlier_px * a(s)`` where
+   ``a`` is the angular size of the pixel (the table's ``pixel_angle``: the pixel threshold of
+   Bermudez et al. turned into an angle per pixel, isotropically). The best hypothesis is refined
+   by total least squares on its inliers; of those, the largest run along the circle without a
+   gap of more than ``gap_px`` pixels is the line (a great circle can pass through two unrelated
+   pieces of a boundary); its points leave the boundary and the fit repeats until fewer than
+   ``min_pixels`` points are left or ``max_failures`` fits in a row find no line.
+
+Lifting costs nothing per frame: :class:`BearingTable` holds every pixel's bearing and angular
+size for one calibration (built once, from any :class:`hal.camera_model.CameraModel`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pipeline.kernels.lines import _extract_lines
+
+#: the camera's vertical when the wearer is upright, by calibration model: the catadioptric
+#: camera's optical axis is the mirror axis (vertical on an upright helmet); a pinhole camera
+#: looks forward with image rows along the vertical (camera y = down).
+UPRIGHT = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
+
+
+@dataclass(frozen=True)
+class LineConfig:
+    """Tunables of :func:`extract_lines` (pixels are image pixels).
+
+    Defaults: the Canny thresholds suit 8-bit images of indoor scenes after a sigma-1 blur
+    (lower thresholds pick up the sensor noise of the simulated and of the real images);
+    ``inlier_px`` = 1.5 is Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter for
+    640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame.
+    """
+
+    canny_low: float = 40.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
+    canny_high: float = 100.0  #: Canny high threshold
+    canny_sigma: float = 1.0  #: Gaussian blur before Canny, pixels (0: none)
+    min_pixels: int = 20  #: smallest line (and boundary), pixels
+    inlier_px: float = 1.5  #: a pixel is on a line within this distance, pixels
+    min_sample_px: float = 8.0  #: the two RANSAC samples are at least this far apart, pixels
+    gap_px: float = 3.0  #: a line has no gap longer than this, pixels
+    iterations: int = 48  #: RANSAC samples per fit
+    max_failures: int = 2  #: failed fits in a row before a boundary is given up
+    max_lines: int = 4096  #: lines per frame at most
+    seed: int = 1  #: RANSAC seed (the same image gives the same lines)
+
+    def __post_init__(self) -> None:
+        if not (0 <= self.canny_low <= self.canny_high):
+            raise ValueError(f"canny thresholds: expected 0 <= low <= high, got {self}")
+        if self.min_pixels < 3 or self.iterations < 1 or self.max_failures < 1:
+            raise ValueError("min_pixels >= 3, iterations >= 1 and max_failures >= 1 expected")
+        if not (self.inlier_px > 0 and self.gap_px >= 1 and self.min_sample_px >= 0):
+            raise ValueError("inlier_px > 0, gap_px >= 1, min_sample_px >= 0 expected")
+
+
+def calibration_fingerprint(calibration) -> str:
+    """A short stable hash of a :class:`hal.calibration.Calibration` (all its parameters)."""
+    text = json.dumps(calibration.to_dict(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class BearingTable:
+    """Per-calibration lookup tables: every pixel's bearing, angular size and validity.
+
+    Attributes
+    ----------
+    size : (int, int)
+        ``(width, height)`` of the images it is for.
+    bearings : (H, W, 3) float64
+        Unit bearing of each pixel centre, camera frame (x right, y down, z optical axis); NaN
+        where the pixel has no ray.
+    pixel_angle : (H, W) float64
+        Angular size of each pixel, rad: the mean angle to its right and lower neighbours.
+    valid : (H, W) bool
+        Pixels that may carry lines: a ray, and inside the mirror ring shrunk by
+        ``ring_margin_px`` (when the calibration has a ring).
+    ring : (cx, cy, r_min, r_max) or None
+        The mirror ring, pixels (None: no ring, e.g. a pinhole camera).
+    upright : (3,) float64
+        The camera's vertical on an upright wearer (:data:`UPRIGHT`), the vertical prior when no
+        gravity is known.
+    model : str
+        The calibration's model name.
+    fingerprint : str
+        :func:`calibration_fingerprint` of the calibration (``""`` if built from a bare model).
+    """
+
+    def __init__(
+        self,
+        model,
+        *,
+        ring: tuple[float, float, float, float] | None = None,
+        ring_margin_px: float = 3.0,
+        model_name: str = "omni",
+        fingerprint: str = "",
+    ) -> None:
+        w, h = model.size
+        self.size = (int(w), int(h))
+        self.bearings = np.ascontiguousarray(model.lift_grid(), dtype=np.float64)
+        ok = np.isfinite(self.bearings[..., 0])
+        b = np.where(ok[..., None], self.bearings, 0.0)
+        right = np.full((h, w), np.nan)
+        down = np.full((h, w), np.nan)
+        right[:, :-1] = np.arccos(np.clip(np.einsum("ijk,ijk->ij", b[:, :-1], b[:, 1:]), -1, 1))
+        down[:-1, :] = np.arccos(np.clip(np.einsum("ijk,ijk->ij", b[:-1], b[1:]), -1, 1))
+        right[:, -1] = right[:, -2]
+        down[-1, :] = down[-2, :]
+        both = np.stack([right, down])
+        both[:, ~ok] = np.nan
+        with np.errstate(invalid="ignore"):
+            ang = np.nanmean(np.where(np.isfinite(both) & (both > 0), both, np.nan), axis=0)
+        fallback = float(np.nanmedian(ang)) if np.isfinite(ang).any() else 1e-3
+        self.pixel_angle = np.ascontiguousarray(np.where(np.isfinite(ang), ang, fallback))
+        valid = ok.copy()
+        self.ring = None
+        if ring is not None:
+            cx, cy, r0, r1 = (float(x) for x in ring)
+            self.ring = (cx, cy, r0, r1)
+            v, u = np.mgrid[0:h, 0:w]
+            r = np.hypot(u - cx, v - cy)
+            valid &= (r > r0 + ring_margin_px) & (r < r1 - ring_margin_px)
+        self.valid = valid
+        self._valid_u8 = valid.astype(np.uint8)
+        self.model = model_name
+        self.upright = np.asarray(UPRIGHT.get(model_name, (0.0, 0.0, 1.0)), dtype=np.float64)
+        self.fingerprint = fingerprint
+
+    @classmethod
+    def from_calibration(cls, calibration, *, ring_margin_px: float = 3.0) -> BearingTable:
+        """The table of a :class:`hal.calibration.Calibration` (its mirror ring, if any)."""
+        ring = None
+        if calibration.mirror is not None:
+            (cx, cy), (r0, r1) = calibration.mirror.center, calibration.mirror.radius
+            ring = (cx, cy, r0, r1)
+        return cls(
+            calibration.camera_model(),
+            ring=ring,
+            ring_margin_px=ring_margin_px,
+            model_name=calibration.model,
+            fingerprint=calibration_fingerprint(calibration),
+        )
+
+    def check_image(self, image: np.ndarray, what: str = "image") -> np.ndarray:
+        """``image`` as a C-contiguous (H, W) uint8 array of this table's size.
+
+        Raises
+        ------
+        ValueError
+            Not 2-D uint8 (colour images must be converted first) or not the calibration's size.
+        """
+        if not isinstance(image, np.ndarray) or image.ndim != 2 or image.dtype != np.uint8:
+            desc = getattr(image, "shape", type(image).__name__)
+            raise ValueError(f"{what}: expected a gray (H, W) uint8 image, got {desc}")
+        h, w = image.shape
+        if (w, h) != self.size:
+            raise ValueError(
+                f"{what}: image is {w}x{h}, the calibration is for {self.size[0]}x{self.size[1]}"
+            )
+        return np.ascontiguousarray(image)
+
+    def __repr__(self) -> str:
+        return f"BearingTable(model={self.model!r}, size={self.size}, ring={self.ring})"
+
+
+@dataclass(frozen=True)
+class LineSet:
+    """The lines of one frame, struct-of-arrays.
+
+    Line ``i`` owns points ``offsets[i]:offsets[i + 1]`` of ``pixels`` and ``bearings``, ordered
+    along its great circle (so the first and last are its end points).
+
+    Attributes
+    ----------
+    normals : (L, 3) float64
+        Unit normal of each line's plane (with the viewpoint), camera frame; ``n . s = 0`` on it.
+    offsets : (L + 1,) int64
+    pixels : (P, 2) float64
+        ``[u, v]`` of each edge pixel of a line.
+    bearings : (P, 3) float64
+        Their unit bearings.
+    lengths : (L,) int64
+        Edge pixels of each line (the paper's "edges"; the LIS histograms count them).
+    arcs : (L,) float64
+        Angle each line spans on its great circle, rad.
+    image_size : (int, int)
+        ``(width, height)`` of the frame.
+    upright : (3,) float64
+        The table's :attr:`BearingTable.upright` (the vertical prior without gravity).
+    """
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    pixels: np.ndarray
+    bearings: np.ndarray
+    lengths: np.ndarray
+    arcs: np.ndarray
+    image_size: tuple[int, int]
+    upright: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.normals.shape[0])
+
+    def line_pixels(self, i: int) -> np.ndarray:
+        """``(K, 2)`` pixels of line ``i``."""
+        return self.pixels[self.offsets[i] : self.offsets[i + 1]]
+
+    def line_bearings(self, i: int) -> np.ndarray:
+        """``(K, 3)`` bearings of line ``i``."""
+        return self.bearings[self.offsets[i] : self.offsets[i + 1]]
+
+    def point_line(self) -> np.ndarray:
+        """``(P,)`` int64: the line of each point."""
+        return np.repeat(np.arange(len(self), dtype=np.int64), np.diff(self.offsets))
+
+
+def detect_edges(image: np.ndarray, table: BearingTable, config: LineConfig) -> np.ndarray:
+    """Canny edges of ``image`` inside the table's valid area, (H, W) uint8 (255 = edge)."""
+    img = image
+    if config.canny_sigma > 0:
+        img = cv2.GaussianBlur(image, (0, 0), config.canny_sigma)
+    edges = cv2.Canny(img, config.canny_low, config.canny_high, apertureSize=3)
+    return cv2.bitwise_and(edges, edges, mask=table._valid_u8)
+
+
+def extract_lines(
+    image: np.ndarray, table: BearingTable, config: LineConfig = LineConfig()
+) -> LineSet:
+    """The scene lines of one gray frame (see the module docstring for the method).
+
+    Parameters
+    ----------
+    image : (H, W) uint8
+        The frame, of the table's size.
+    table
+        The :class:`BearingTable` of its calibration.
+    config
+        Tunables.
+
+    Returns
+    -------
+    LineSet
+
+    Raises
+    ------
+    ValueError
+        ``image`` is not (H, W) uint8 of the calibration's size.
+    """
+    image = table.check_image(image)
+    edges = detect_edges(image, table, config)
+    n_comp, labels, stats, _ = cv2.connectedComponentsWithStats(edges, connectivity=8)
+    big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= config.min_pixels)
+    big = big[big > 0]  # label 0 is the background
+    h, w = image.shape
+    if big.size == 0:
+        return _empty(table)
+    keep = np.zeros(n_comp, bool)
+    keep[big] = True
+    lab = labels.ravel()
+    flat = np.flatnonzero(edges.ravel())
+    flat = flat[keep[lab[flat]]]
+    order = np.argsort(lab[flat], kind="stable")
+    flat = flat[order]
+    counts = np.bincount(lab[flat], minlength=n_comp)[big]
+    comp_off = np.zeros(big.size + 1, np.int64)
+    np.cumsum(counts, out=comp_off[1:])
+    bear = np.ascontiguousarray(table.bearings.reshape(-1, 3)[flat])
+    pix_ang = np.ascontiguousarray(table.pixel_angle.ravel()[flat])
+    normals = np.empty((config.max_lines, 3))
+    line_of = np.empty(flat.size, np.int64)
+    t_along = np.zeros(flat.size)
+    n_lines = _extract_lines(
+        bear,
+        pix_ang,
+        comp_off,
+        float(config.inlier_px),
+        float(config.min_sample_px),
+        float(config.gap_px),
+        int(config.iterations),
+        int(config.min_pixels),
+        int(config.max_failures),
+        int(config.seed),
+        normals,
+        line_of,
+        t_along,
+    )
+    if n_lines < 0:  # more lines than max_lines: keep what was found (the kernel stopped there)
+        n_lines = config.max_lines
+        line_of[line_of >= n_lines] = -1
+    on = np.flatnonzero(line_of >= 0)
+    sel = on[np.lexsort((t_along[on], line_of[on]))]
+    per_line = np.bincount(line_of[sel], minlength=n_lines).astype(np.int64)
+    offsets = np.zeros(n_lines + 1, np.int64)
+    np.cumsum(per_line, out=offsets[1:])
+    fl = flat[sel]
+    pixels = np.stack([fl % w, fl // w], axis=1).astype(np.float64)
+    tt = t_along[sel]
+    arcs = np.zeros(n_lines)
+    if n_lines:
+        first, last = offsets[:-1], offsets[1:] - 1
+        arcs = tt[last] - tt[first]
+        arcs = np.where(arcs < 0, arcs + 2 * math.pi, arcs)
+    return LineSet(
+        normals=np.ascontiguousarray(normals[:n_lines]),
+        offsets=offsets,
+        pixels=pixels,
+        bearings=bear[sel],
+        lengths=per_line,
+        arcs=arcs,
+        image_size=table.size,
+        upright=table.upright.copy(),
+    )
+
+
+def _empty(table: BearingTable) -> LineSet:
+    return LineSet(
+        normals=np.zeros((0, 3)),
+        offsets=np.zeros(1, np.int64),
+        pixels=np.zeros((0, 2)),
+        bearings=np.zeros((0, 3)),
+        lengths=np.zeros(0, np.int64),
+        arcs=np.zeros(0),
+        image_size=table.size,
+        upright=table.upright.copy(),
+    )
+
+
+__all__ = [
+    "UPRIGHT",
+    "BearingTable",
+    "LineConfig",
+    "LineSet",
+    "calibration_fingerprint",
+    "detect_edges",
+    "extract_lines",
+]

@@ -1,0 +1,171 @@
+"""LIS, the Line Image Signature (Rituerto, Murillo, Guerrero, SenseCam 2013; the seed paper).
+
+The image between radii ``r_min`` and ``r_max`` about ``center`` is cut into ``4n`` angular sectors
+x ``n`` rings (ring ``k`` spans ``r_min + k (r_max - r_min) / n`` up to the next, equal widths as
+the paper's Fig. 6). Three histograms of ``4n * n`` bins count the edge pixels of the lines of each
+kind in each bin: ``h_VVP`` (vertical-VP lines), ``h_HVP`` (both horizontal VPs, so the two cannot
+be swapped) and ``h_nal`` (non-aligned), each bin as 100 x its edges / all edges of all lines
+(equation (5); edges outside the grid count in the total, with the mirror-ring mask of
+:class:`pipeline.lines.BearingTable` there are none).
+
+Layout of ``values`` (``3 * 4n * n`` float64): ``[h_VVP, h_HVP, h_nal]``, each sector-major
+(``bin = sector * n + ring``, ring 0 the innermost). Sectors run in increasing image angle
+``atan2(v - cy, u - cx)`` from 0. Rotation reference: the three histograms are rolled together so
+that the sector with the most vertical edges comes first (ties: the lowest sector; no vertical
+edge: no roll); ``orientation_deg`` is that sector's start angle, degrees in [0, 360).
+Distance: :func:`l1` (equation (7)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.lines import BearingTable, LineSet
+
+#: the n of the paper's experiments
+PAPER_N = (2, 4, 8, 16)
+
+
+@dataclass(frozen=True)
+class LisConfig:
+    """The polar grid of the descriptor.
+
+    Attributes
+    ----------
+    n
+        Rings; sectors are ``4 n`` (the paper: 2, 4, 8, 16; best 8).
+    center : (cx, cy) or None
+        Grid centre, pixels; None: the image centre.
+    r_min, r_max : float or None
+        Grid radii, pixels; None: 0 and half the shorter image side. :meth:`for_table` takes
+        them from the calibration's mirror ring.
+    """
+
+    n: int = 8
+    center: tuple[float, float] | None = None
+    r_min: float | None = None
+    r_max: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.n, int | np.integer) and 1 <= self.n <= 64):
+            raise ValueError(f"LIS n must be an integer in 1..64, got {self.n!r}")
+        r0, r1 = self.r_min, self.r_max
+        if r0 is not None and r1 is not None and not 0 <= r0 < r1:
+            raise ValueError(f"LIS radii: expected 0 <= r_min < r_max, got {r0}, {r1}")
+
+    @classmethod
+    def for_table(cls, table: BearingTable, n: int = 8) -> LisConfig:
+        """The grid on the table's mirror ring (none: the whole image about its centre)."""
+        if table.ring is None:
+            return cls(n=n)
+        cx, cy, r0, r1 = table.ring
+        return cls(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+
+    @property
+    def size(self) -> int:
+        """Length of the descriptor, ``3 * 4n * n``."""
+        return descriptor_size(self.n)
+
+
+def descriptor_size(n: int) -> int:
+    """``3 * 4n * n`` (n=2: 48, 4: 192, 8: 768, 16: 3072)."""
+    return 12 * n * n
+
+
+@dataclass(frozen=True)
+class LisDescriptor:
+    """One frame's LIS.
+
+    Attributes
+    ----------
+    values : (3 * 4n * n,) float64
+        ``[h_VVP, h_HVP, h_nal]`` after the rotation reference (layout: module docstring).
+    orientation_deg : float
+        Start angle of the reference sector, degrees in [0, 360).
+    n : int
+    """
+
+    values: np.ndarray
+    orientation_deg: float
+    n: int
+
+
+def _grid(lines: LineSet, config: LisConfig) -> tuple[float, float, float, float]:
+    w, h = lines.image_size
+    cx, cy = config.center if config.center is not None else ((w - 1) / 2.0, (h - 1) / 2.0)
+    r0 = 0.0 if config.r_min is None else float(config.r_min)
+    r1 = min(w, h) / 2.0 if config.r_max is None else float(config.r_max)
+    return float(cx), float(cy), r0, r1
+
+
+def describe(lines: LineSet, labels: np.ndarray, config: LisConfig = LisConfig()) -> LisDescriptor:
+    """The LIS of one frame's classified lines.
+
+    Parameters
+    ----------
+    lines
+        The frame's lines.
+    labels : (L,) int8
+        Their classes from :func:`pipeline.vanishing.classify_lines` (0 none, 1 vertical, 2 and 3
+        horizontal).
+    config
+        The grid.
+
+    Returns
+    -------
+    LisDescriptor
+        All zeros (orientation 0) for a frame without lines.
+
+    Raises
+    ------
+    ValueError
+        ``labels`` does not have one entry per line.
+    """
+    n = int(config.n)
+    labels = np.asarray(labels)
+    if labels.shape != (len(lines),):
+        raise ValueError(f"labels: expected shape ({len(lines)},), got {labels.shape}")
+    S = 4 * n
+    bins = S * n
+    total = int(lines.offsets[-1])
+    if total == 0:
+        return LisDescriptor(np.zeros(3 * bins), 0.0, n)
+    cx, cy, r0, r1 = _grid(lines, config)
+    du = lines.pixels[:, 0] - cx
+    dv = lines.pixels[:, 1] - cy
+    r = np.hypot(du, dv)
+    ang = np.arctan2(dv, du)  # (-pi, pi]
+    sector = np.floor(ang * (S / (2.0 * math.pi))).astype(np.int64) % S
+    ring = np.floor((r - r0) * (n / (r1 - r0))).astype(np.int64)
+    # kind per point: 0 vertical, 1 horizontal (either), 2 non-aligned
+    kind_of_label = np.array([2, 0, 1, 1], np.int64)
+    kind = np.repeat(kind_of_label[labels.astype(np.int64)], np.diff(lines.offsets))
+    inside = (ring >= 0) & (ring < n)
+    idx = kind[inside] * bins + sector[inside] * n + ring[inside]
+    hist = np.bincount(idx, minlength=3 * bins).astype(np.float64).reshape(3, S, n)
+    vertical_per_sector = hist[0].sum(axis=1)
+    ref = int(np.argmax(vertical_per_sector)) if vertical_per_sector.any() else 0
+    hist = np.roll(hist, -ref, axis=1)
+    values = hist.reshape(-1) * (100.0 / total)
+    return LisDescriptor(values, ref * 360.0 / S, n)
+
+
+def l1(a: np.ndarray, b: np.ndarray) -> float:
+    """L1 distance of two descriptors (equation (7) of the paper).
+
+    Raises
+    ------
+    ValueError
+        Different lengths.
+    """
+    a = np.asarray(getattr(a, "values", a), dtype=np.float64)
+    b = np.asarray(getattr(b, "values", b), dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"descriptors of different sizes: {a.shape} and {b.shape}")
+    return float(np.abs(a - b).sum())
+
+
+__all__ = ["PAPER_N", "LisConfig", "LisDescriptor", "describe", "descriptor_size", "l1"]

@@ -1,0 +1,245 @@
+"""Vanishing points of a Manhattan scene from line normals, and the lines' classes.
+
+The seed's RANSAC classification (``algorithms.md`` section 2.2), on the sphere: lines parallel to
+a direction ``v`` have plane normals perpendicular to ``v``, so two such lines give ``v = n1 x n2``.
+
+1. **Vertical** (VP1): hypotheses ``v = n_i x n_j`` from random pairs of lines (drawn with
+   probability proportional to their pixel counts: long lines have the best normals), kept only if
+   ``v`` lies within ``prior_deg`` of the vertical prior; a line votes for ``v`` with its pixel
+   count if ``|v . n| < sin(inlier_deg)``. The most voted hypothesis is refined (the unit vector
+   minimising ``sum w (v . n)^2`` over its voters) and its voters are re-collected. The prior is
+   gravity in the camera frame when the helmet's IMU gives it (``gravity_cam``, within
+   ``gravity_prior_deg``: the head tilts, the accelerometer knows by how much), else the camera's
+   upright vertical (:attr:`pipeline.lines.LineSet.upright`, within ``upright_prior_deg``: wide
+   enough for the head's usual pitch and roll).
+2. **First horizontal** (VP2): the same on the remaining lines, hypotheses within
+   ``horizon_deg`` of the plane perpendicular to the vertical.
+3. **Second horizontal** (VP3): the same again, hypotheses also within ``orthogonal_deg`` of
+   perpendicular to VP2 (a Manhattan world's third direction).
+4. The rest are non-aligned.
+
+Thresholds (``VanishingConfig``): ``inlier_deg`` = 2 degrees, between the Zaragoza code's
+0.08 (4.6 deg, for classification of long panorama lines) and Bazin's 0.05 rad (2.9 deg), tighter
+because 20-pixel lines of a 640x480 frame are also kept and a loose threshold lets clutter vote.
+A VP needs ``min_votes`` pixels of support, else it is missing (NaN); a missing vertical falls back
+to the prior itself (``VanishingPoints.vertical_from_prior``), so the LIS histograms can still
+separate vertical lines. Signs: the vertical points along the prior; a horizontal VP has its
+largest-magnitude component positive.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.lines import LineSet
+
+
+@dataclass(frozen=True)
+class VanishingConfig:
+    """Tunables of :func:`classify_lines` (angles in degrees)."""
+
+    inlier_deg: float = 2.0  #: a line votes for v if |v . n| < sin(inlier_deg)
+    gravity_prior_deg: float = 10.0  #: vertical hypotheses within this of the IMU's gravity
+    upright_prior_deg: float = 25.0  #: ... or of the upright camera vertical (no IMU)
+    horizon_deg: float = 10.0  #: horizontal hypotheses within this of perpendicular to vertical
+    orthogonal_deg: float = 10.0  #: VP3 hypotheses within this of perpendicular to VP2
+    iterations: int = 256  #: RANSAC pairs per vanishing point
+    min_votes: int = 40  #: pixels of support a vanishing point needs
+    min_pair_deg: float = 2.0  #: two normals closer than this make no hypothesis
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("inlier_deg", "gravity_prior_deg", "upright_prior_deg", "horizon_deg"):
+            if not 0.0 < getattr(self, name) < 90.0:
+                raise ValueError(f"{name} must be in (0, 90) degrees, got {getattr(self, name)}")
+        if self.iterations < 1:
+            raise ValueError(f"iterations must be >= 1, got {self.iterations}")
+
+
+@dataclass(frozen=True)
+class VanishingPoints:
+    """The three Manhattan directions of a frame, camera frame, unit vectors.
+
+    Attributes
+    ----------
+    vertical : (3,) float64
+        VP1 (the prior itself when no pair of lines supports a vertical: see
+        ``vertical_from_prior``).
+    horizontal : (2, 3) float64
+        VP2, VP3; NaN rows where missing.
+    vertical_from_prior : bool
+        True when ``vertical`` is the prior, not an estimate from lines.
+    """
+
+    vertical: np.ndarray
+    horizontal: np.ndarray
+    vertical_from_prior: bool = False
+
+    def to_dict(self) -> dict:
+        """``{"vertical": [x, y, z], "horizontal": [[x, y, z] | null, ...]}``."""
+
+        def vec(v):
+            return None if not np.all(np.isfinite(v)) else [float(x) for x in v]
+
+        return {"vertical": vec(self.vertical), "horizontal": [vec(h) for h in self.horizontal]}
+
+
+#: line labels of :func:`classify_lines`
+NONE, VERTICAL, HORIZONTAL_1, HORIZONTAL_2 = 0, 1, 2, 3
+LABEL_NAMES = ("none", "vertical", "horizontal", "horizontal")
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _refine(normals: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Unit v minimising sum w (v . n)^2."""
+    M = (normals * w[:, None]).T @ normals
+    vals, vecs = np.linalg.eigh(M)
+    return vecs[:, 0]
+
+
+def _ransac_vp(
+    normals: np.ndarray,
+    weights: np.ndarray,
+    pool: np.ndarray,
+    accept,
+    cfg: VanishingConfig,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """Best direction from pairs of lines in ``pool``; returns (v or None, voters mask (L,))."""
+    L = normals.shape[0]
+    none = np.zeros(L, bool)
+    if pool.size < 2:
+        return None, none
+    p = weights[pool] / weights[pool].sum()
+    pairs = rng.choice(pool, size=(cfg.iterations, 2), p=p)
+    H = np.cross(normals[pairs[:, 0]], normals[pairs[:, 1]])
+    ln = np.linalg.norm(H, axis=1)
+    ok = ln > math.sin(math.radians(cfg.min_pair_deg))
+    H = H[ok] / ln[ok, None]
+    if H.shape[0] == 0:
+        return None, none
+    H = H[accept(H)]
+    if H.shape[0] == 0:
+        return None, none
+    sin_in = math.sin(math.radians(cfg.inlier_deg))
+    in_pool = np.zeros(L, bool)
+    in_pool[pool] = True
+    votes = (np.abs(H @ normals.T) < sin_in) & in_pool[None, :]
+    score = votes.astype(np.float64) @ weights
+    best = int(np.argmax(score))
+    if score[best] < cfg.min_votes:
+        return None, none
+    v = H[best]
+    for _ in range(2):  # refine, re-collect the voters
+        voters = votes[best] if _ == 0 else (np.abs(normals @ v) < sin_in) & in_pool
+        if voters.sum() < 2:
+            break
+        v_new = _refine(normals[voters], weights[voters])
+        if not accept(v_new[None, :])[0]:
+            break
+        v = v_new
+    voters = (np.abs(normals @ v) < sin_in) & in_pool
+    if weights[voters].sum() < cfg.min_votes:
+        return None, none
+    return v, voters
+
+
+def _sign_largest_positive(v: np.ndarray) -> np.ndarray:
+    return v if v[np.argmax(np.abs(v))] >= 0 else -v
+
+
+def classify_lines(
+    lines: LineSet, gravity_cam=None, config: VanishingConfig = VanishingConfig()
+) -> tuple[VanishingPoints, np.ndarray]:
+    """Vanishing points and a class for every line (see the module docstring).
+
+    Parameters
+    ----------
+    lines
+        From :func:`pipeline.lines.extract_lines`.
+    gravity_cam : (3,) float, optional
+        The vertical in the camera frame (e.g. the IMU's gravity turned by the extrinsics); either
+        sign. None: the camera's upright vertical ``lines.upright``.
+    config
+        Thresholds.
+
+    Returns
+    -------
+    vps : VanishingPoints
+    labels : (L,) int8
+        0 none, 1 vertical, 2 first horizontal, 3 second horizontal.
+
+    Raises
+    ------
+    ValueError
+        ``gravity_cam`` is not a finite non-zero 3-vector.
+    """
+    if gravity_cam is None:
+        prior = _unit(np.asarray(lines.upright, dtype=np.float64))
+        prior_deg = config.upright_prior_deg
+    else:
+        g = np.asarray(gravity_cam, dtype=np.float64).reshape(-1)
+        if g.shape != (3,) or not np.all(np.isfinite(g)) or np.linalg.norm(g) < 1e-9:
+            raise ValueError(f"gravity_cam: expected a finite non-zero (3,) vector, got {g}")
+        prior = _unit(g)
+        prior_deg = config.gravity_prior_deg
+    L = len(lines)
+    labels = np.zeros(L, np.int8)
+    nan3 = np.full(3, np.nan)
+    if L == 0:
+        return VanishingPoints(prior.copy(), np.full((2, 3), np.nan), True), labels
+    rng = np.random.default_rng(config.seed)
+    N = lines.normals
+    w = lines.lengths.astype(np.float64)
+    cos_prior = math.cos(math.radians(prior_deg))
+    all_lines = np.arange(L)
+
+    v1, vert = _ransac_vp(N, w, all_lines, lambda H: np.abs(H @ prior) > cos_prior, config, rng)
+    from_prior = v1 is None
+    if from_prior:
+        v1 = prior.copy()
+        vert = np.abs(N @ v1) < math.sin(math.radians(config.inlier_deg))
+    if v1 @ prior < 0:
+        v1 = -v1
+    labels[vert] = VERTICAL
+
+    sin_h = math.sin(math.radians(config.horizon_deg))
+    rest = np.flatnonzero(labels == NONE)
+    v2, h1 = _ransac_vp(N, w, rest, lambda H: np.abs(H @ v1) < sin_h, config, rng)
+    v3 = None
+    if v2 is not None:
+        v2 = _sign_largest_positive(v2)
+        labels[h1] = HORIZONTAL_1
+        sin_o = math.sin(math.radians(config.orthogonal_deg))
+        rest = np.flatnonzero(labels == NONE)
+        v3, h2 = _ransac_vp(
+            N,
+            w,
+            rest,
+            lambda H: (np.abs(H @ v1) < sin_h) & (np.abs(H @ v2) < sin_o),
+            config,
+            rng,
+        )
+        if v3 is not None:
+            v3 = _sign_largest_positive(v3)
+            labels[h2] = HORIZONTAL_2
+    horizontal = np.stack([v2 if v2 is not None else nan3, v3 if v3 is not None else nan3])
+    return VanishingPoints(v1, horizontal, from_prior), labels
+
+
+__all__ = [
+    "HORIZONTAL_1",
+    "HORIZONTAL_2",
+    "LABEL_NAMES",
+    "NONE",
+    "VERTICAL",
+    "VanishingConfig",
+    "VanishingPoints",
+    "classify_lines",
+]
