@@ -339,3 +339,53 @@ def distances(query: np.ndarray, train: np.ndarray) -> np.ndarray:
 def distance(a: np.ndarray, b: np.ndarray) -> float:
     """Euclidean distance between two Gist descriptors."""
     return float(distances(a, np.asarray(b)[None])[0])
+
+
+@dataclass(frozen=True)
+class GlobalDescriptor:
+    """A whole-frame descriptor without a rotation reference (the describer contract of
+    :mod:`pipeline.descriptors`)."""
+
+    values: np.ndarray
+    orientation_deg: float | None = None
+
+
+def ring_of_table(table):
+    """The :class:`hal.calibration.MirrorRing` of a :class:`pipeline.lines.BearingTable`
+    (``table.ring = (cx, cy, r_min, r_max)``), or None when it has none."""
+    from hal.calibration import MirrorRing
+
+    ring = getattr(table, "ring", None)
+    if ring is None:
+        return None
+    cx, cy, r0, r1 = (float(v) for v in ring)
+    return MirrorRing(center=(cx, cy), radius=(r0, r1))
+
+
+class GistDescriber:
+    """Gist as a describer of :data:`pipeline.descriptors.DESCRIPTORS`
+    (``"gist": ("pipeline.baselines.gist", "GistDescriber")``).
+
+    Parameters
+    ----------
+    table
+        The calibration's bearing table: its mirror ring (if any) sets the square Gist sees.
+    n
+        Recorded for the model file only (Gist has no n).
+    config
+        Gist tunables.
+    """
+
+    name = "gist"
+    metric = "l2"
+
+    def __init__(self, table, n: int = 8, config: GistConfig | None = None) -> None:
+        self.config = config or GistConfig()
+        self.ring = ring_of_table(table)
+        self.n = int(n)
+        self.size = self.config.size
+
+    def describe(self, image: np.ndarray, gravity_cam=None) -> GlobalDescriptor:
+        """The frame's Gist (``gravity_cam`` is ignored: Gist has no vertical prior)."""
+        values = describe(image, self.config, self.ring).astype(np.float64)
+        return GlobalDescriptor(values)

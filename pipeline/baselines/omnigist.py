@@ -214,3 +214,52 @@ def distances(
 def distance(a: np.ndarray, b: np.ndarray, sectors: int = 4) -> float:
     """Sector-rotation distance between two OmniGist descriptors."""
     return float(distances(a, np.asarray(b)[None], sectors)[0])
+
+
+def nearest(train: np.ndarray, query: np.ndarray, sectors: int = 4) -> tuple[int, float]:
+    """Index and distance of the training descriptor nearest to ``query`` (first on ties): the
+    signature of :data:`pipeline.place.METRICS`' kernels, for ``METRICS["sector-l2"]``.
+
+    Parameters
+    ----------
+    train : (N, D) float32
+    query : (D,) float32
+    """
+    d = distances(query, train, sectors)
+    i = int(np.argmin(d))
+    return i, float(d[i])
+
+
+class OmniGistDescriber:
+    """OmniGist as a describer of :data:`pipeline.descriptors.DESCRIPTORS`
+    (``"omnigist": ("pipeline.baselines.omnigist", "OmniGistDescriber")``); its metric
+    ``"sector-l2"`` is :func:`nearest`.
+
+    Parameters
+    ----------
+    table
+        The calibration's bearing table; it must have a mirror ring.
+    n
+        Recorded for the model file only (OmniGist has no n).
+    config
+        OmniGist tunables.
+
+    Raises
+    ------
+    ValueError
+        The table has no mirror ring.
+    """
+
+    name = "omnigist"
+    metric = "sector-l2"
+
+    def __init__(self, table, n: int = 8, config: OmniGistConfig | None = None) -> None:
+        self.config = config or OmniGistConfig()
+        self.ring = _ring_of(gist_mod.ring_of_table(table))
+        self.n = int(n)
+        self.size = self.config.size
+
+    def describe(self, image: np.ndarray, gravity_cam=None) -> gist_mod.GlobalDescriptor:
+        """The frame's OmniGist (``gravity_cam`` is ignored)."""
+        values = describe(image, self.ring, self.config).astype(np.float64)
+        return gist_mod.GlobalDescriptor(values)

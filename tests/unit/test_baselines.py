@@ -282,3 +282,37 @@ def test_bad_configs(kwargs):
         GistConfig(**kwargs)
     with pytest.raises(ValueError, match="sectors"):
         OmniGistConfig(sectors=0)
+
+
+# ---------------------------------------------------------------- describers for the registry
+def test_describers_follow_the_registry_contract():
+    from hal.sim.session import default_calibration
+    from pipeline.lines import BearingTable
+
+    calib = default_calibration("omni", (160, 120))
+    table = BearingTable.from_calibration(calib)
+    img = np.random.default_rng(9).integers(0, 256, (120, 160), dtype=np.uint8)
+    for cls, name, metric, size in (
+        (gist.GistDescriber, "gist", "l2", 512),
+        (omnigist.OmniGistDescriber, "omnigist", "sector-l2", 2048),
+    ):
+        d = cls(table, 8)
+        assert (d.name, d.metric, d.size, d.n) == (name, metric, size, 8)
+        out = d.describe(img, gravity_cam=np.array([0.0, 0.0, -1.0]))
+        assert out.values.shape == (size,) and out.values.dtype == np.float64
+        assert out.orientation_deg is None
+    np.testing.assert_allclose(
+        gist.GistDescriber(table).describe(img).values, gist.describe(img, None, calib.mirror)
+    )
+    pinhole = BearingTable.from_calibration(default_calibration("pinhole", (160, 120)))
+    with pytest.raises(ValueError, match="mirror ring"):
+        omnigist.OmniGistDescriber(pinhole)
+    assert gist.GistDescriber(pinhole).describe(img).values.shape == (512,)
+
+
+def test_omnigist_nearest_has_the_kernel_signature():
+    rng = np.random.default_rng(10)
+    train = rng.random((6, 8)).astype(np.float32)
+    q = train[3][[2, 3, 4, 5, 6, 7, 0, 1]]  # train row 3 turned by one sector
+    i, d = omnigist.nearest(train, q)
+    assert i == 3 and d == pytest.approx(0.0, abs=1e-6)

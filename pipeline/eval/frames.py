@@ -1,0 +1,160 @@
+"""Simulated walks for the evaluations, rendered once and cached on disk.
+
+A :class:`WalkFrames` is the frames of one simulated walk (``hal.sim``) with what the evaluations
+need from its truth: the place label of every frame, the camera attitude, and the IMU's gravity
+direction in the camera frame (what the helmet's vertical-VP prior uses). Rendering is most of the
+cost of an evaluation (about 0.1 s a frame), so the frames are kept as PNG (lossless) under a
+cache folder keyed by everything that defines them; a second run reads them back.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from hal.sim.session import SimOptions, SimSession
+from hal.sim.walk import WalkConfig
+
+log = logging.getLogger(__name__)
+
+#: half-width of the window the accelerometer is averaged over for the gravity direction, s: long
+#: enough to average out the head bob (1.9 Hz steps), short against head tilts (0.1-0.6 Hz)
+GRAVITY_WINDOW_S = 0.25
+#: bump to invalidate every cached frame when the renderer changes
+CACHE_VERSION = 1
+
+
+def default_cache_dir() -> Path:
+    """``$OMNIHELM_CACHE`` or ``$XDG_CACHE_HOME/omnihelm`` (``~/.cache/omnihelm``), else the
+    system temporary folder, plus ``/sim-frames``."""
+    root = os.environ.get("OMNIHELM_CACHE") or os.environ.get("XDG_CACHE_HOME")
+    if root:
+        base = Path(root) / ("" if os.environ.get("OMNIHELM_CACHE") else "omnihelm")
+    elif Path.home().is_dir():
+        base = Path.home() / ".cache" / "omnihelm"
+    else:
+        base = Path(tempfile.gettempdir()) / "omnihelm"
+    return base / "sim-frames"
+
+
+@dataclass
+class WalkFrames:
+    """The rendered frames of one walk and their truth.
+
+    Attributes
+    ----------
+    name
+        What the walk is in the evaluation (``train``, ``test``, ``rotation``, ``tilt``).
+    images
+        (N, H, W) uint8 frames.
+    places
+        (N,) place labels (``corridor``, ``room``, ``door``, ``stairs``, ``elevator``).
+    R_wc
+        (N, 3, 3) float64 camera-to-world rotations (truth).
+    gravity_cam
+        (N, 3) float64 unit "up" direction in the camera frame from the simulated IMU's
+        accelerometer (averaged over +-``GRAVITY_WINDOW_S``), as the helmet would measure it.
+    t_s
+        (N,) float64 frame times, s.
+    calibration
+        The camera's :class:`hal.calibration.Calibration` (with its mirror ring).
+    """
+
+    name: str
+    images: np.ndarray
+    places: np.ndarray
+    R_wc: np.ndarray
+    gravity_cam: np.ndarray
+    t_s: np.ndarray
+    calibration: object
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    @property
+    def up_cam_truth(self) -> np.ndarray:
+        """(N, 3) exact world-up direction in the camera frame."""
+        return self.R_wc[:, 2, :].copy()  # R_cw @ z = row 2 of R_wc
+
+
+def _cache_key(options: SimOptions, walk_config: WalkConfig) -> str:
+    doc = {"v": CACHE_VERSION, "options": asdict(options), "walk": asdict(walk_config)}
+    return hashlib.sha1(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _gravity_cam(session: SimSession, t_s: np.ndarray, R_bc: np.ndarray) -> np.ndarray:
+    imu = session.imu
+    t_imu = imu.t_ns * 1e-9
+    up = np.empty((len(t_s), 3))
+    for i, t in enumerate(t_s):
+        lo, hi = np.searchsorted(t_imu, [t - GRAVITY_WINDOW_S, t + GRAVITY_WINDOW_S])
+        a = imu.accel[lo : max(hi, lo + 1)].mean(axis=0)  # specific force: up when still
+        up[i] = R_bc.T @ (a / np.linalg.norm(a))
+    return up
+
+
+def render_walk(
+    name: str,
+    options: SimOptions,
+    walk_config: WalkConfig | None = None,
+    *,
+    cache_dir: Path | None = None,
+) -> WalkFrames:
+    """Render (or read back from the cache) every frame of a simulated walk.
+
+    Parameters
+    ----------
+    name
+        The walk's role, kept in the result.
+    options
+        The simulated session (building, walk, frames, seed, visit, size, noise).
+    walk_config
+        Walk tunables (e.g. larger head pitch / roll amplitudes for the head-tilt walk).
+    cache_dir
+        Folder of the frame cache; None renders without caching.
+    """
+    cfg = walk_config or WalkConfig()
+    session = SimSession(options, walk_config=cfg)
+    view = session.view()
+    n = session.walk.n_frames
+    folder = None
+    if cache_dir is not None:
+        folder = Path(cache_dir) / _cache_key(options, cfg)
+        folder.mkdir(parents=True, exist_ok=True)
+    images = np.empty((n, options.size[1], options.size[0]), dtype=np.uint8)
+    R_wc = np.empty((n, 3, 3))
+    hits = 0
+    for k in range(n):
+        path = None if folder is None else folder / f"{k:06d}.png"
+        img = None
+        if path is not None and path.is_file():
+            img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            hits += img is not None and img.shape == images.shape[1:]
+        if img is None or img.shape != images.shape[1:]:
+            img = view.render(k, options.noise, lines=False).image
+            if path is not None:
+                tmp = path.with_suffix(".tmp.png")
+                cv2.imwrite(str(tmp), img)
+                os.replace(tmp, path)
+        images[k] = img
+        R_wc[k] = view.camera_pose(k)[0]
+    log.info("%s walk: %d frames (%d from the cache)", name, n, hits)
+    t_s = session.walk.frame_t_ns * 1e-9
+    places = np.array(session.places())
+    return WalkFrames(
+        name=name,
+        images=images,
+        places=places,
+        R_wc=R_wc,
+        gravity_cam=_gravity_cam(session, t_s, view.R_bc),
+        t_s=t_s,
+        calibration=view.calibration,
+    )
