@@ -79,6 +79,18 @@ class WalkFrames:
     def __len__(self) -> int:
         return len(self.images)
 
+    def subset(self, step: int) -> WalkFrames:
+        """Every ``step``-th frame (views, no copies)."""
+        return WalkFrames(
+            self.name,
+            self.images[::step],
+            self.places[::step],
+            self.R_wc[::step],
+            self.gravity_cam[::step],
+            self.t_s[::step],
+            self.calibration,
+        )
+
     @property
     def up_cam_truth(self) -> np.ndarray:
         """(N, 3) exact world-up direction in the camera frame."""

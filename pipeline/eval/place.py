@@ -23,7 +23,10 @@ vision system" (SenseCam 2013), section Experiments, redone on the simulated bui
   test frames of different places), so the three descriptors share one scale:
   ``normalised = d / mean_between``, ``z = (d - mean_between) / std_between``. Target: LIS's mean
   normalised distance <= half of Gist's and of OmniGist's.
-- **Temporal filter**: the LIS classifier's filter over the 1-NN stream of the test walk.
+- **Temporal filter**: the LIS classifier's filter (:class:`pipeline.place.TemporalFilter`) over
+  the 1-NN labels of the test walk as a stream (5 frames/s; its switch probability scaled to
+  that rate, see :func:`temporal_filter_labels`); the comparison table also shows it on the
+  sparser comparison frames.
 - **Head tilt and gravity**: a test walk with larger head pitch and roll; LIS with the upright
   vertical-VP prior against the IMU's gravity prior (both walks described the same way).
 
@@ -70,9 +73,17 @@ class PlaceEvalConfig:
     ----------
     building
         Building seed (3: two storeys, every place category on the route).
-    train_frames, test_frames, tilt_frames
-        Frames of the training, test and head-tilt walks, spread evenly over each route (about
+    train_frames, tilt_frames
+        Frames of the training and head-tilt walks, spread evenly over each route (about
         2 frames/s for 480 frames of a 4-minute route).
+    test_frames, test_fps
+        The test walk: a stream at ``test_fps`` frames/s from the route's start, at most
+        ``test_frames`` frames (the whole 4-minute route at 5 fps: about 1100); ``test_fps``
+        None spreads ``test_frames`` over the route. The temporal filter runs on this stream
+        (it is made for a continuous stream; a sparse one hides short places such as doors).
+    compare_every
+        The descriptors are compared on every ``compare_every``-th stream frame (Gist and
+        OmniGist are only computed there: OmniGist is the slowest part of the run).
     train_seed, test_seed
         Walk seeds: different rooms and ways between the storeys.
     train_visit, test_visit
@@ -86,7 +97,7 @@ class PlaceEvalConfig:
         the paper's best).
     tilt_pitch_deg, tilt_roll_deg
         Head pitch and roll amplitudes of the head-tilt walk, degrees (the normal walk: 2.5, 1.5;
-        a wearer looking down at steps or turning the head: about 10).
+        a wearer looking down at the floor or at steps: 20 and more).
     between_pairs
         Number of random test-frame pairs of different places for the between-place population.
     seed
@@ -97,7 +108,9 @@ class PlaceEvalConfig:
 
     building: int = 3
     train_frames: int = 480
-    test_frames: int = 480
+    test_frames: int = 1200
+    test_fps: float | None = 5.0
+    compare_every: int = 2
     tilt_frames: int = 160
     train_seed: int = 1
     test_seed: int = 2
@@ -106,8 +119,8 @@ class PlaceEvalConfig:
     size: tuple[int, int] = (640, 480)
     ns: tuple[int, ...] = (2, 4, 8, 16)
     lis_n: int = 8
-    tilt_pitch_deg: float = 10.0
-    tilt_roll_deg: float = 8.0
+    tilt_pitch_deg: float = 20.0
+    tilt_roll_deg: float = 12.0
     between_pairs: int = 3000
     seed: int = 0
     cache_dir: Path | None = field(default_factory=default_cache_dir)
@@ -116,6 +129,12 @@ class PlaceEvalConfig:
         for name in ("train_frames", "test_frames", "tilt_frames"):
             if getattr(self, name) < 10:
                 raise ValueError(f"{name} must be >= 10, got {getattr(self, name)}")
+        if self.test_fps is not None and not self.test_fps > 0:
+            raise ValueError(f"test_fps must be > 0 (or None), got {self.test_fps}")
+        if self.compare_every < 1 or self.test_frames // self.compare_every < 10:
+            raise ValueError(
+                f"compare_every must be >= 1 and leave >= 10 test frames, got {self.compare_every}"
+            )
         if not self.ns or min(self.ns) < 1:
             raise ValueError(f"ns must be positive LIS resolutions, got {self.ns}")
         if self.lis_n not in self.ns:
@@ -127,6 +146,8 @@ class PlaceEvalConfig:
         base = {
             "train_frames": 40,
             "test_frames": 32,
+            "test_fps": None,
+            "compare_every": 1,
             "tilt_frames": 16,
             "size": (320, 240),
             "between_pairs": 300,
@@ -160,6 +181,10 @@ class Described:
     @property
     def size(self) -> int:
         return int(self.values.shape[1])
+
+    def subset(self, step: int) -> Described:
+        """Every ``step``-th frame."""
+        return Described(self.name, self.values[::step], self.ms[::step], self.distances)
 
 
 def _l1(query: np.ndarray, train: np.ndarray) -> np.ndarray:
@@ -311,11 +336,18 @@ def temporal_filter_labels(labels: np.ndarray, t_s: np.ndarray, classes=CLASSES)
     """
     from pipeline.place import FilterConfig, TemporalFilter
 
-    fps = (len(t_s) - 1) / max(1e-9, float(t_s[-1] - t_s[0])) if len(t_s) > 1 else FILTER_FPS
+    fps = _fps(t_s)
     default = FilterConfig()
     p_switch = 1.0 - (1.0 - default.p_switch) ** (FILTER_FPS / fps)
     filt = TemporalFilter(list(classes), FilterConfig(p_switch=min(0.5, p_switch)))
     return np.array([filt.update(str(lab))[0] for lab in labels])
+
+
+def _fps(t_s: np.ndarray) -> float:
+    """Mean frame rate of frames at times ``t_s`` (FILTER_FPS for a single frame)."""
+    if len(t_s) < 2 or not t_s[-1] > t_s[0]:
+        return FILTER_FPS
+    return float((len(t_s) - 1) / (t_s[-1] - t_s[0]))
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -342,7 +374,15 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
     t_start = time.perf_counter()
     say("rendering the walks (cached after the first run)")
     train = _walk(cfg, "train", frames=cfg.train_frames, seed=cfg.train_seed, visit=cfg.train_visit)
-    test = _walk(cfg, "test", frames=cfg.test_frames, seed=cfg.test_seed, visit=cfg.test_visit)
+    stream = _walk(
+        cfg,
+        "test",
+        frames=cfg.test_frames,
+        fps=cfg.test_fps,
+        seed=cfg.test_seed,
+        visit=cfg.test_visit,
+    )
+    test = stream.subset(cfg.compare_every)
     rot = _walk(cfg, "rotation", walk="rotation", seed=cfg.test_seed, visit=cfg.test_visit)
     tilt_walk = WalkConfig(pitch_amplitude=cfg.tilt_pitch_deg, roll_amplitude=cfg.tilt_roll_deg)
     tilt = _walk(
@@ -356,8 +396,11 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
     t_render = time.perf_counter() - t_start
 
     say("describing the frames: LIS, Gist, OmniGist")
-    d_train = describe_lis(train, cfg.ns)[0] + describe_baselines(train)
-    d_test = describe_lis(test, cfg.ns)[0] + describe_baselines(test)
+    lis_train = describe_lis(train, cfg.ns)[0]
+    base_train = describe_baselines(train)
+    d_train = lis_train + base_train
+    lis_stream = describe_lis(stream, cfg.ns)[0]
+    d_test = [d.subset(cfg.compare_every) for d in lis_stream] + describe_baselines(test)
     d_rot = describe_lis(rot, cfg.ns)[0] + describe_baselines(rot)
 
     say("1-NN classification and the temporal filter")
@@ -368,6 +411,12 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
         row = _method_row(te.name, te.size, ms, scores(test.places, pred))
         row["filtered"] = scores(test.places, temporal_filter_labels(pred, test.t_s))
         methods.append(row)
+    stream_rows = []
+    for tr, te in zip(lis_train, lis_stream, strict=True):
+        pred, _ = nearest_labels(te, tr, train.places)
+        row = _method_row(te.name, te.size, te.ms, scores(stream.places, pred))
+        row["filtered"] = scores(stream.places, temporal_filter_labels(pred, stream.t_s))
+        stream_rows.append(row)
 
     say("rotation sweep")
     rotation = {"angles_deg": [10.0 * k for k in range(len(rot))], "place": str(rot.places[0])}
@@ -392,10 +441,10 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
     say("head tilt: upright prior against the IMU's gravity")
     tilt_rows = []
     truth_up = tilt.up_cam_truth
-    lis_train = {"upright": next(d for d in d_train if d.name == lis_key)}
-    lis_train["gravity"] = describe_lis(train, (cfg.lis_n,), gravity=True)[0][0]
+    lis_tilt_train = {"upright": next(d for d in lis_train if d.name == lis_key)}
+    lis_tilt_train["gravity"] = describe_lis(train, (cfg.lis_n,), gravity=True)[0][0]
     for prior in ("upright", "gravity"):
-        tr = lis_train[prior]
+        tr = lis_tilt_train[prior]
         (te,), vertical = describe_lis(tilt, (cfg.lis_n,), gravity=prior == "gravity")
         pred, _ = nearest_labels(te, tr, train.places)
         err = _angle_deg(vertical, truth_up)
@@ -403,9 +452,12 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
         row = _method_row(f"{lis_key}-{prior}", te.size, te.ms, scores(tilt.places, pred))
         row["filtered"] = scores(tilt.places, temporal_filter_labels(pred, tilt.t_s))
         row["vertical_vp_error_deg_median"] = float(np.median(err[found])) if found.any() else None
+        row["vertical_vp_error_deg_p90"] = (
+            float(np.percentile(err[found], 90)) if found.any() else None
+        )
         row["vertical_vp_found"] = float(np.mean(found))
         tilt_rows.append(row)
-    for tr, te in zip(describe_baselines(train), describe_baselines(tilt), strict=True):
+    for tr, te in zip(base_train, describe_baselines(tilt), strict=True):
         pred, _ = nearest_labels(te, tr, train.places)
         row = _method_row(te.name, te.size, te.ms, scores(tilt.places, pred))
         row["filtered"] = scores(tilt.places, temporal_filter_labels(pred, tilt.t_s))
@@ -415,11 +467,16 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
     )
 
     by_name = {m["name"]: m for m in methods}
+    stream_by_name = {m["name"]: m for m in stream_rows}
+    stream_fps = _fps(stream.t_s)
     lis_row = by_name[lis_key]
     targets = [
         _target(f"precision {lis_key}, raw 1-NN", lis_row["precision"], ">=", 0.85),
         _target(
-            f"precision {lis_key}, temporal filter", lis_row["filtered"]["precision"], ">=", 0.95
+            f"precision {lis_key}, temporal filter ({stream_fps:.1f} fps stream)",
+            stream_by_name[lis_key]["filtered"]["precision"],
+            ">=",
+            0.95,
         ),
         _target(
             "rotation: LIS mean / Gist mean",
@@ -443,9 +500,16 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
             "test": shares(test.places),
             "paper_train": PAPER_SHARES["train"],
             "paper_test": PAPER_SHARES["test"],
-            "frames": {"train": len(train), "test": len(test), "tilt": len(tilt)},
+            "frames": {
+                "train": len(train),
+                "test": len(test),
+                "stream": len(stream),
+                "tilt": len(tilt),
+            },
         },
         "methods": methods,
+        "compare_fps": _fps(test.t_s),
+        "stream": {"fps": stream_fps, "frames": len(stream), "methods": stream_rows},
         "rotation": rotation,
         "tilt": {
             "head_tilt_deg_median": float(np.median(tilt_tilt)),

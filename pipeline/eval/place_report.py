@@ -47,7 +47,10 @@ def format_tables(report: dict) -> str:
     ]
     out.append(_table(["walk", *classes], rows))
 
-    out.append("Place recognition, 1-NN on the test walk (%; filtered = with the temporal filter)")
+    out.append(
+        f"Place recognition, 1-NN on {sh['frames']['test']} test frames at "
+        f"{report.get('compare_fps', 0):.1f} fps (%; filt = with the temporal filter)"
+    )
     rows = []
     for m in report["methods"]:
         rows.append(
@@ -77,6 +80,31 @@ def format_tables(report: dict) -> str:
             rows,
         )
     )
+
+    st = report.get("stream")
+    if st:
+        out.append(
+            f"Temporal filter on the whole test stream ({st['frames']} frames at {st['fps']:.1f} "
+            "fps), LIS (%)"
+        )
+        rows = [
+            [
+                label(m["name"]),
+                _pct(m["precision"]),
+                _pct(m["average_class_precision"]),
+                _pct(m["filtered"]["precision"]),
+                _pct(m["filtered"]["average_class_precision"]),
+                *[_pct(m["filtered"]["class_precision"].get(c)) for c in classes],
+            ]
+            for m in st["methods"]
+        ]
+        out.append(
+            _table(
+                ["descriptor", "raw prec", "raw cls", "filt prec", "filt cls"]
+                + [f"filt {SHORT.get(c, c)}" for c in classes],
+                rows,
+            )
+        )
 
     out.append("Confusion matrices (rows truth, columns prediction; frames)")
     for m in report["methods"]:

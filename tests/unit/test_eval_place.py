@@ -148,3 +148,30 @@ def test_plots_are_written(tmp_path):
     assert sorted(p.name for p in paths) == ["confusion.png", "precision_size.png", "rotation.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
+
+
+def test_temporal_filter_on_a_stream_drops_one_odd_frame_and_keeps_a_real_change():
+    labels = np.array(["corridor"] * 20 + ["room"] + ["corridor"] * 20 + ["door"] * 10)
+    t = np.arange(len(labels)) / 10.0  # 10 fps, the filter's own rate
+    out = place.temporal_filter_labels(labels, t)
+    assert set(out[:41]) == {"corridor"}
+    assert out[-1] == "door" and (out[41:] == "door").sum() >= 6
+
+
+def test_temporal_filter_scales_to_the_frame_rate():
+    """The same 1.5-s door visit survives the filter at 2 fps (3 frames) and at 10 fps (15)."""
+    for fps in (2.0, 10.0):
+        n = int(1.5 * fps)
+        labels = np.array(["corridor"] * int(10 * fps) + ["door"] * n + ["corridor"] * int(5 * fps))
+        out = place.temporal_filter_labels(labels, np.arange(len(labels)) / fps)
+        assert "door" in set(out), fps
+
+
+def test_subsets_keep_frames_and_truth_together(tmp_path):
+    opts = SimOptions(building=1, walk="rotation", frames=4, size=(32, 24))
+    w = render_walk("rotation", opts, cache_dir=None)
+    s = w.subset(2)
+    assert len(s) == 2 and np.array_equal(s.images, w.images[::2])
+    np.testing.assert_array_equal(s.t_s, w.t_s[::2])
+    d = _described(np.arange(8.0).reshape(4, 2)).subset(3)
+    assert d.values.tolist() == [[0.0, 1.0], [6.0, 7.0]]

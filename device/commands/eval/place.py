@@ -30,7 +30,10 @@ def register(subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="a small run (tests, smoke checks)")
     p.add_argument("--building", type=int, help="building seed (default 3)")
     p.add_argument(
-        "--frames", type=int, metavar="N", help="frames of the training and test walks each"
+        "--frames",
+        type=int,
+        metavar="N",
+        help="frames of the training walk, and at most of the test stream",
     )
     cache = p.add_mutually_exclusive_group()
     cache.add_argument("--cache", metavar="DIR", type=Path, help="frame cache folder")
