@@ -91,8 +91,9 @@ class BearingTable:
     pixel_angle : (H, W) float64
         Angular size of each pixel, rad: the mean angle to its right and lower neighbours.
     valid : (H, W) bool
-        Pixels that may carry lines: a ray, and inside the mirror ring shrunk by
-        ``ring_margin_px`` (when the calibration has a ring).
+        Pixels that may carry lines: a ray, and inside the mirror ring shrunk on both sides by
+        ``max(3 px, ring_margin * r_max)`` (when the calibration has a ring): the rim and the
+        reflection's edge are blurred circles that would otherwise give arcs of lines.
     ring : (cx, cy, r_min, r_max) or None
         The mirror ring, pixels (None: no ring, e.g. a pinhole camera).
     upright : (3,) float64
@@ -109,7 +110,7 @@ class BearingTable:
         model,
         *,
         ring: tuple[float, float, float, float] | None = None,
-        ring_margin_px: float = 3.0,
+        ring_margin: float = 0.02,
         model_name: str = "omni",
         fingerprint: str = "",
     ) -> None:
@@ -126,8 +127,11 @@ class BearingTable:
         down[-1, :] = down[-2, :]
         both = np.stack([right, down])
         both[:, ~ok] = np.nan
-        with np.errstate(invalid="ignore"):
-            ang = np.nanmean(np.where(np.isfinite(both) & (both > 0), both, np.nan), axis=0)
+        good = np.isfinite(both) & (both > 0)
+        n_good = good.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ang = np.where(good, both, 0.0).sum(axis=0) / n_good
+        ang[n_good == 0] = np.nan
         fallback = float(np.nanmedian(ang)) if np.isfinite(ang).any() else 1e-3
         self.pixel_angle = np.ascontiguousarray(np.where(np.isfinite(ang), ang, fallback))
         valid = ok.copy()
@@ -137,7 +141,8 @@ class BearingTable:
             self.ring = (cx, cy, r0, r1)
             v, u = np.mgrid[0:h, 0:w]
             r = np.hypot(u - cx, v - cy)
-            valid &= (r > r0 + ring_margin_px) & (r < r1 - ring_margin_px)
+            margin = max(3.0, ring_margin * r1)
+            valid &= (r > r0 + margin) & (r < r1 - margin)
         self.valid = valid
         self._valid_u8 = valid.astype(np.uint8)
         self.model = model_name
@@ -145,7 +150,7 @@ class BearingTable:
         self.fingerprint = fingerprint
 
     @classmethod
-    def from_calibration(cls, calibration, *, ring_margin_px: float = 3.0) -> BearingTable:
+    def from_calibration(cls, calibration, *, ring_margin: float = 0.02) -> BearingTable:
         """The table of a :class:`hal.calibration.Calibration` (its mirror ring, if any)."""
         ring = None
         if calibration.mirror is not None:
@@ -154,7 +159,7 @@ class BearingTable:
         return cls(
             calibration.camera_model(),
             ring=ring,
-            ring_margin_px=ring_margin_px,
+            ring_margin=ring_margin,
             model_name=calibration.model,
             fingerprint=calibration_fingerprint(calibration),
         )

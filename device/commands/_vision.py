@@ -1,0 +1,117 @@
+"""Helpers of the vision commands (``lines``, ``describe``, ``train``, ``classify``): calibrations,
+bearing tables and images, with one-line errors."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+def add_calib_argument(p: argparse.ArgumentParser, *, required: bool = True) -> None:
+    p.add_argument(
+        "--calib",
+        metavar="FILE",
+        required=required,
+        help="calibration of the images (any format `omnihelm calib` reads; an omni or ocam "
+        "calibration needs its [mirror] ring: `omnihelm calib convert --mirror`)",
+    )
+
+
+def add_descriptor_arguments(p: argparse.ArgumentParser) -> None:
+    from pipeline.descriptors import DESCRIPTORS
+
+    p.add_argument("--n", type=int, default=8, help="LIS rings n (sectors 4n; default 8)")
+    p.add_argument(
+        "--descriptor",
+        default="lis",
+        choices=sorted(DESCRIPTORS),
+        help="whole-image descriptor (default lis)",
+    )
+
+
+def load_calib(path: str):
+    """The calibration in ``path``; an omni/ocam one must have its mirror ring.
+
+    Raises
+    ------
+    CalibrationError, ValueError
+        Unreadable, or a catadioptric calibration without ``[mirror]``.
+    """
+    from hal.calibration import load_calibration
+
+    calib = load_calibration(path)
+    if calib.model != "pinhole" and calib.mirror is None:
+        raise ValueError(
+            f"{path}: a {calib.model} calibration needs its [mirror] ring (find it with "
+            "`omnihelm calib ring IMAGE`, add it with `omnihelm calib convert --mirror`)"
+        )
+    return calib
+
+
+def calibration_from_dict(doc: dict):
+    """The :class:`hal.calibration.Calibration` of a ``to_dict()`` document (a model's)."""
+    from hal.calibration import Calibration, MirrorRing
+
+    def tup(key):
+        v = doc.get(key)
+        return None if v is None else tuple(v)
+
+    mirror = doc.get("mirror")
+    kwargs = {
+        "model": doc["model"],
+        "size": tuple(int(x) for x in doc["size"]),
+        "center": tuple(doc["center"]),
+        "mirror": None
+        if mirror is None
+        else MirrorRing(tuple(mirror["center"]), tuple(mirror["radius"])),
+    }
+    if doc["model"] == "ocam":
+        kwargs |= {
+            "polynomial": tup("polynomial"),
+            "inverse_polynomial": tup("inverse_polynomial"),
+            "affine": tup("affine"),
+        }
+    else:
+        kwargs |= {
+            "focal": tup("focal"),
+            "xi": doc.get("xi"),
+            "distortion": tup("distortion"),
+            "skew": float(doc.get("skew", 0.0)),
+        }
+    return Calibration(**kwargs)
+
+
+def table_for(calib):
+    from pipeline.lines import BearingTable
+
+    return BearingTable.from_calibration(calib)
+
+
+def read_image(path: str | Path, table=None) -> np.ndarray:
+    """A gray uint8 image; checked against the table's size when one is given.
+
+    Raises
+    ------
+    ValueError
+        Unreadable, or not the calibration's size (the message names the file).
+    """
+    from hal.mirror_ring import read_gray
+
+    image = read_gray(path)
+    if table is not None:
+        table.check_image(image, what=str(path))
+    return image
+
+
+def parse_gravity(values) -> np.ndarray | None:
+    if values is None:
+        return None
+    g = np.asarray(values, dtype=np.float64)
+    if not np.all(np.isfinite(g)) or np.linalg.norm(g) < 1e-9:
+        raise ValueError(f"--gravity {values}: expected a finite non-zero vector X Y Z")
+    return g

@@ -1,0 +1,190 @@
+"""``omnihelm train``: build a place model (training descriptors + labels) for ``classify``.
+
+    omnihelm train --calib FILE --labels LABELS.csv --out MODEL [--n 8] [--descriptor lis]
+    omnihelm train --session DIR|FILE.mcap [--every K] --out MODEL [--n 8] [--descriptor lis]
+
+``LABELS.csv`` has a header with the columns ``image,label`` (others are ignored); image paths are
+relative to the CSV's folder or absolute. ``--session`` takes a simulated data set folder
+(``frames/``, ``truth.jsonl``, ``calibration.toml``) or a session file with its truth
+(``/truth/place``), every K-th frame; its calibration comes with it unless ``--calib`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import tempfile
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from device.commands._common import print_json
+from device.commands._vision import add_descriptor_arguments, load_calib, read_image, table_for
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="build a place model from labelled images or a simulated session",
+        description="Describe labelled images and save them as a 1-NN place model (.npz).",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--labels", metavar="LABELS.csv", help="CSV with columns image,label")
+    src.add_argument("--session", metavar="DIR|FILE.mcap", help="simulated data set or session")
+    p.add_argument("--calib", metavar="FILE", help="calibration (required with --labels)")
+    p.add_argument("--every", type=int, default=1, metavar="K", help="--session: every K-th frame")
+    p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
+    add_descriptor_arguments(p)
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(func=run)
+
+
+def csv_samples(path: Path) -> list[tuple[Path, str]]:
+    """``(image path, label)`` rows of a labels CSV.
+
+    Raises
+    ------
+    ValueError
+        Unreadable, no ``image``/``label`` columns, an empty cell or no rows (names the line).
+    """
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    reader = csv.DictReader(text.splitlines())
+    cols = [c.strip() for c in (reader.fieldnames or [])]
+    if "image" not in cols or "label" not in cols:
+        raise ValueError(f"{path}: expected a header with the columns image,label, got {cols}")
+    reader.fieldnames = cols
+    rows = []
+    for line_no, row in enumerate(reader, start=2):
+        image, label = (row.get("image") or "").strip(), (row.get("label") or "").strip()
+        if not image or not label:
+            raise ValueError(f"{path}: line {line_no}: expected an image path and a label")
+        p = Path(image)
+        rows.append((p if p.is_absolute() else path.parent / p, label))
+    if not rows:
+        raise ValueError(f"{path}: no labelled images")
+    return rows
+
+
+def _session_calibration_from_mcap(path: Path):
+    from hal.calibration import load_calibration
+    from hal.recording.reader import SessionReader
+
+    text = SessionReader(path).calibration_toml
+    if text is None:
+        raise ValueError(f"{path}: the session has no calibration.toml attachment: give --calib")
+    with tempfile.TemporaryDirectory() as tmp:
+        f = Path(tmp) / "calibration.toml"
+        f.write_text(text, encoding="utf-8")
+        return load_calibration(f)
+
+
+def session_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray | Path, str]]:
+    """``(name, image or image path, place)`` of every ``every``-th frame of a session."""
+    if path.is_dir():
+        truth_file = path / "truth.jsonl"
+        if not truth_file.is_file():
+            raise ValueError(f"{path}: not a simulated data set (no truth.jsonl)")
+        with open(truth_file, encoding="utf-8") as fh:
+            for line_no, line in enumerate(fh, start=1):
+                if not line.strip():
+                    continue
+                try:
+                    t = json.loads(line)
+                    k, place = int(t["frame"]), str(t["place"])
+                except (ValueError, KeyError, TypeError):
+                    raise ValueError(
+                        f"{truth_file}: line {line_no}: expected frame and place"
+                    ) from None
+                if k % every == 0:
+                    yield f"frames/{k:06d}.png", path / "frames" / f"{k:06d}.png", place
+        return
+    from hal.recording.reader import SessionReader
+    from hal.recording.replay import frame_from_message
+
+    reader = SessionReader(path)
+    places: dict[int, str] = {}
+    pending: dict[int, np.ndarray] = {}
+    for msg in reader.messages(topics=["/camera/image/compressed", "/truth/place"]):
+        if msg.topic == "/truth/place":
+            places[int(msg.message["frame"])] = str(msg.message["place"])
+        elif msg.sequence % every == 0:
+            pending[msg.sequence] = frame_from_message(msg, path).image
+        for k in [k for k in pending if k in places]:
+            yield f"frame {k}", pending.pop(k), places[k]
+    if pending:
+        log.warning("%s: %d frames without a /truth/place were left out", path, len(pending))
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.descriptors import make_describer
+    from pipeline.lines import calibration_fingerprint
+    from pipeline.place import PlaceModel
+
+    if args.every < 1:
+        raise ValueError(f"--every {args.every}: expected a positive number of frames")
+    if args.labels:
+        if not args.calib:
+            raise ValueError("--labels needs --calib FILE (the calibration of the images)")
+        samples = csv_samples(Path(args.labels))
+        calib = load_calib(args.calib)
+        items = ((str(p), p, label) for p, label in samples)
+    else:
+        session = Path(args.session)
+        if not session.exists():
+            raise ValueError(f"--session {session}: no such folder or file")
+        if args.calib:
+            calib = load_calib(args.calib)
+        elif session.is_dir():
+            calib = load_calib(str(session / "calibration.toml"))
+        else:
+            calib = _session_calibration_from_mcap(session)
+        items = session_frames(session, args.every)
+    table = table_for(calib)
+    describer = make_describer(args.descriptor, table, args.n)
+    values, names = [], []
+    for name, image, label in items:
+        img = read_image(image, table) if isinstance(image, Path) else image
+        if not isinstance(image, Path):
+            table.check_image(img, what=name)
+        values.append(np.asarray(describer.describe(img).values, dtype=np.float32))
+        names.append(label)
+        if len(values) % 100 == 0:
+            log.info("%d images described", len(values))
+    if not values:
+        raise ValueError("no training images")
+    classes = sorted(set(names))
+    index = {c: i for i, c in enumerate(classes)}
+    model = PlaceModel(
+        descriptors=np.stack(values),
+        labels=np.array([index[c] for c in names], np.int16),
+        classes=tuple(classes),
+        descriptor=args.descriptor,
+        n=int(describer.n),
+        metric=describer.metric,
+        calibration=calib.to_dict(),
+        fingerprint=calibration_fingerprint(calib),
+    )
+    model.save(args.out)
+    summary = {
+        "model": args.out,
+        "descriptor": args.descriptor,
+        "n": model.n,
+        "size": model.size,
+        "images": len(model),
+        "classes": dict(sorted(Counter(names).items())),
+    }
+    if args.json:
+        print_json(summary)
+    else:
+        counts = ", ".join(f"{k} {v}" for k, v in summary["classes"].items())
+        print(f"{args.out}: {len(model)} {args.descriptor} descriptors of {model.size} ({counts})")
+    return 0
