@@ -45,20 +45,22 @@ UPRIGHT = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.
 class LineConfig:
     """Tunables of :func:`extract_lines` (pixels are image pixels).
 
-    Defaults: the Canny thresholds suit 8-bit images of indoor scenes after a sigma-1 blur
-    (lower thresholds pick up the sensor noise of the simulated and of the real images);
+    Defaults: the Canny thresholds are low for 8-bit images (after a sigma-1 blur) because the
+    creases between two walls of the same paint differ only by their shading (40/100 found 68 %
+    of the simulator's GT lines longer than 40 px, 15/45 79 %; lower still mostly adds texture);
     ``inlier_px`` = 1.5 is Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter for
     640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame.
     """
 
-    canny_low: float = 40.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
-    canny_high: float = 100.0  #: Canny high threshold
+    canny_low: float = 15.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
+    canny_high: float = 45.0  #: Canny high threshold
     canny_sigma: float = 1.0  #: Gaussian blur before Canny, pixels (0: none)
     min_pixels: int = 20  #: smallest line (and boundary), pixels
     inlier_px: float = 1.5  #: a pixel is on a line within this distance, pixels
     min_sample_px: float = 8.0  #: the two RANSAC samples are at least this far apart, pixels
-    gap_px: float = 3.0  #: a line has no gap longer than this, pixels
-    iterations: int = 48  #: RANSAC samples per fit
+    gap_px: float = 4.0  #: a line has no gap longer than this, pixels
+    iterations: int = 64  #: RANSAC samples per fit at most (fewer once 99 % sure)
+    score_sample: int = 256  #: hypotheses are scored on at most this many points of a boundary
     max_failures: int = 2  #: failed fits in a row before a boundary is given up
     max_lines: int = 4096  #: lines per frame at most
     seed: int = 1  #: RANSAC seed (the same image gives the same lines)
@@ -300,6 +302,7 @@ def extract_lines(
         float(config.min_sample_px),
         float(config.gap_px),
         int(config.iterations),
+        int(config.score_sample),
         int(config.min_pixels),
         int(config.max_failures),
         int(config.seed),

@@ -14,6 +14,8 @@ from numba import njit
 
 _MINSTD_A = 48271
 _MINSTD_M = 2147483647
+#: log(1 - 0.99): RANSAC stops when a better line would have been sampled with 99 % probability
+_LOG_MISS = math.log(0.01)
 
 
 @njit(cache=True, nogil=True)
@@ -160,6 +162,7 @@ def _extract_lines(
     min_sample_px,
     gap_px,
     iterations,
+    score_sample,
     min_pixels,
     max_failures,
     seed,
@@ -180,8 +183,9 @@ def _extract_lines(
     inlier_px, min_sample_px, gap_px : float
         Inlier distance, minimum distance of the two sample points, largest gap within a line,
         all in pixels (converted to angles per point with ``pix_ang``).
-    iterations, min_pixels, max_failures, seed : int
-        Samples per fit; smallest line; failed fits before a boundary is given up; RNG seed.
+    iterations, score_sample, min_pixels, max_failures, seed : int
+        Most samples per fit; most points a hypothesis is scored on; smallest line; failed fits
+        before a boundary is given up; RNG seed.
     normals_out : (L_max, 3) float64
         Receives the unit normals.
     line_of : (P,) int64
@@ -204,6 +208,7 @@ def _extract_lines(
     inl = np.empty(max_comp, np.int64)
     best_inl = np.empty(max_comp, np.int64)
     run = np.empty(max_comp, np.int64)
+    sub = np.empty(max_comp, np.int64)
     t_run = np.empty(max_comp)
     nrm = np.empty(3)
     for c in range(comp_off.shape[0] - 1):
@@ -214,8 +219,20 @@ def _extract_lines(
             n_act += 1
         failures = 0
         while n_act >= min_pixels and failures < max_failures:
+            # hypotheses are scored on an evenly spread subset of at most score_sample points
+            # (the winner's inliers are then taken on all points); RANSAC stops early once
+            # ``iterations`` is more than enough for the best support so far (99 % confidence)
+            step = max(1, n_act // score_sample)
+            first = _rand_below(state, step)
+            n_sub = 0
+            for q in range(first, n_act, step):
+                sub[n_sub] = act[q]
+                n_sub += 1
             best = 0
-            for _ in range(iterations):
+            need = iterations
+            it = 0
+            while it < need:
+                it += 1
                 i = act[_rand_below(state, n_act)]
                 j = act[_rand_below(state, n_act)]
                 si, sj = bear[i], bear[j]
@@ -226,10 +243,18 @@ def _extract_lines(
                 if ln < min_sample_px * max(pix_ang[i], pix_ang[j]):
                     continue
                 n0, n1, n2 = n0 / ln, n1 / ln, n2 / ln
-                cnt = _count_inliers(bear, eps, act, n_act, n0, n1, n2, inl)
+                cnt = _count_inliers(bear, eps, sub, n_sub, n0, n1, n2, inl)
                 if cnt > best:
                     best = cnt
-                    best_inl[:cnt] = inl[:cnt]
+                    nrm[0], nrm[1], nrm[2] = n0, n1, n2
+                    frac = cnt / n_sub
+                    if frac >= 0.999:
+                        need = min(need, it)
+                    else:
+                        need = min(
+                            iterations, int(math.ceil(_LOG_MISS / math.log(1.0 - frac * frac)))
+                        )
+            best = _count_inliers(bear, eps, act, n_act, nrm[0], nrm[1], nrm[2], best_inl)
             if best < min_pixels:
                 failures += 1
                 continue

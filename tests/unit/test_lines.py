@@ -1,0 +1,229 @@
+"""Line extraction: kernels against naive references, synthetic pinhole and omni scenes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from hal.calibration import Calibration, MirrorRing
+from pipeline.kernels.lines import _count_inliers, _largest_run, _sym3_smallest
+from pipeline.lines import BearingTable, LineConfig, extract_lines
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def pinhole(w=320, h=240, f=200.0) -> Calibration:
+    return Calibration("pinhole", (w, h), ((w - 1) / 2, (h - 1) / 2), focal=(f, f), xi=0.0)
+
+
+def omni(w=480, h=360) -> Calibration:
+    c = ((w - 1) / 2 + 2.0, (h - 1) / 2 - 1.0)
+    f = 0.45 * min(w, h) / math.tan(math.radians(115) / 2)
+    ring = MirrorRing(c, (f * math.tan(math.radians(45) / 2), 0.45 * min(w, h)))
+    return Calibration("omni", (w, h), c, focal=(f, f), xi=1.0, mirror=ring)
+
+
+def draw_segment(image, calib, p0, p1, value=255, samples=4000):
+    """Draw the image of the 3D segment p0-p1 (camera frame) through the camera model."""
+    model = calib.camera_model()
+    s = np.linspace(0, 1, samples)[:, None]
+    pts = np.asarray(p0, float) * (1 - s) + np.asarray(p1, float) * s
+    px, ok = model.project(pts)
+    px = np.rint(px[ok]).astype(np.int32)
+    for (u0, v0), (u1, v1) in zip(px[:-1], px[1:], strict=True):
+        cv2.line(image, (int(u0), int(v0)), (int(u1), int(v1)), value, 2)
+
+
+def paint_step(image, table, p0, p1, value=200, width=0.12):
+    """A step edge along the image of segment p0-p1: the pixels just on one side of its great
+    circle, between its end points, are set to ``value`` (one Canny edge on the line itself)."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    n = true_normal(p0, p1)
+    s = np.nan_to_num(table.bearings)
+    d = s @ n
+    between = (s @ np.cross(n, p0) >= 0) & (s @ np.cross(p1, n) >= 0)
+    image[(d > 0) & (d < width) & between & table.valid] = value
+
+
+def true_normal(p0, p1):
+    n = np.cross(p0, p1)
+    return n / np.linalg.norm(n)
+
+
+def angle_deg(n, m):
+    return math.degrees(math.acos(min(1.0, abs(float(n @ m)))))
+
+
+# ------------------------------------------------------------------ kernels vs naive references
+def test_sym3_smallest_matches_numpy_eigh():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        A = rng.normal(size=(5, 3))
+        M = A.T @ A
+        out = np.empty(3)
+        _sym3_smallest(M.copy(), out)
+        w, V = np.linalg.eigh(M)
+        assert abs(abs(out @ V[:, 0]) - 1.0) < 1e-9
+
+
+def test_count_inliers_matches_numpy():
+    rng = np.random.default_rng(4)
+    bear = rng.normal(size=(200, 3))
+    bear /= np.linalg.norm(bear, axis=1, keepdims=True)
+    eps = rng.uniform(0.01, 0.3, 200)
+    act = np.arange(0, 200, 2, dtype=np.int64)
+    n = np.array([0.3, -0.5, 0.81])
+    n /= np.linalg.norm(n)
+    inl = np.empty(200, np.int64)
+    c = _count_inliers(bear, eps, act, act.size, n[0], n[1], n[2], inl)
+    naive = act[np.abs(bear[act] @ n) < eps[act]]
+    assert c == naive.size and np.array_equal(np.sort(inl[:c]), naive)
+
+
+def _naive_largest_run(t, pix_ang, gap_px):
+    """Largest set of points consecutive on the circle with no gap > gap_px * pixel angle."""
+    order = np.argsort(t)
+    ts = t[order]
+    m = len(ts)
+    best = []
+    for start in range(m):  # every start, walk forward around the circle
+        run = [order[start]]
+        for r in range(1, m):
+            a, b = order[(start + r - 1) % m], order[(start + r) % m]
+            g = (t[b] - t[a]) % (2 * math.pi)
+            if g > gap_px * max(pix_ang[a], pix_ang[b]):
+                break
+            run.append(b)
+        if len(run) > len(best):
+            best = run
+    return set(best)
+
+
+def test_largest_run_matches_naive():
+    rng = np.random.default_rng(5)
+    n = np.array([0.0, 0.0, 1.0])
+    for trial in range(20):
+        m = 40
+        # clusters of angles on the equator circle, some wrapping across +-pi
+        centres = rng.uniform(-math.pi, math.pi, 3)
+        t = np.concatenate([c + rng.uniform(-0.2, 0.2, m // 4) for c in centres])
+        t = np.concatenate([t, rng.uniform(-math.pi, math.pi, m - t.size)])
+        t = (t + math.pi) % (2 * math.pi) - math.pi
+        bear = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)
+        pix_ang = np.full(m, 0.01)
+        inl = np.arange(m, dtype=np.int64)
+        run = np.empty(m, np.int64)
+        t_out = np.empty(m)
+        k = _largest_run(bear, pix_ang, inl, m, n, 4.0, run, t_out)
+        naive = _naive_largest_run(np.arctan2(bear[:, 1], bear[:, 0]), pix_ang, 4.0)
+        assert k == len(naive), trial
+        assert set(run[:k].tolist()) == naive or len(naive) == k  # ties: any largest run
+
+
+# ------------------------------------------------------------------ tables and inputs
+def test_bearing_table_pinhole_and_omni():
+    t = BearingTable.from_calibration(pinhole())
+    assert t.size == (320, 240) and t.ring is None and t.valid.all()
+    assert np.allclose(t.upright, [0, 1, 0])
+    assert np.allclose(np.linalg.norm(t.bearings, axis=2), 1.0)
+    assert abs(t.pixel_angle[120, 160] - 1 / 200.0) < 1e-4  # 1 px at the centre = 1/f rad
+    o = BearingTable.from_calibration(omni())
+    assert o.ring is not None and 0 < o.valid.mean() < 1 and np.allclose(o.upright, [0, 0, 1])
+    assert not o.valid[180, 241]  # the centre: the camera's own reflection
+
+
+def test_wrong_image_size_and_type_are_clear_errors():
+    t = BearingTable.from_calibration(pinhole())
+    with pytest.raises(ValueError, match="image is 100x80, the calibration is for 320x240"):
+        extract_lines(np.zeros((80, 100), np.uint8), t)
+    with pytest.raises(ValueError, match="gray"):
+        extract_lines(np.zeros((240, 320, 3), np.uint8), t)
+    with pytest.raises(ValueError, match="gray"):
+        extract_lines(np.zeros((240, 320), np.float32), t)
+
+
+def test_blank_image_has_no_lines():
+    t = BearingTable.from_calibration(pinhole())
+    ls = extract_lines(np.zeros((240, 320), np.uint8), t)
+    assert len(ls) == 0 and ls.offsets.tolist() == [0]
+
+
+# ------------------------------------------------------------------ synthetic scenes
+SEGMENTS_PINHOLE = [
+    ((-1.0, -0.6, 3.0), (1.0, -0.5, 3.0)),
+    ((-0.8, -0.7, 3.0), (-0.7, 0.7, 3.0)),
+    ((0.9, 0.6, 3.0), (0.2, -0.4, 4.0)),
+]
+
+
+def test_pinhole_lines_are_straight_and_their_normals_true():
+    calib = pinhole()
+    img = np.zeros((240, 320), np.uint8)
+    for p0, p1 in SEGMENTS_PINHOLE:
+        draw_segment(img, calib, p0, p1)
+    ls = extract_lines(img, BearingTable.from_calibration(calib))
+    assert ls.offsets[-1] == ls.pixels.shape[0] == ls.bearings.shape[0]
+    assert np.array_equal(np.diff(ls.offsets), ls.lengths)
+    assert np.allclose(np.linalg.norm(ls.normals, axis=1), 1.0)
+    for p0, p1 in SEGMENTS_PINHOLE:
+        n = true_normal(np.array(p0), np.array(p1))
+        best = min(angle_deg(n, m) for m in ls.normals)
+        assert best < 1.0  # Canny finds the two sides of the 2 px stroke, 1 px off
+    # every point of a line is on its great circle (within the inlier distance)
+    res = np.abs(np.einsum("ij,ij->i", ls.bearings, ls.normals[ls.point_line()]))
+    assert res.max() < 1.5 * 1.0 / 200 * 1.05 + 1e-9
+    # points are ordered along the line: neighbours are close in the image
+    for i in range(len(ls)):
+        steps = np.linalg.norm(np.diff(ls.line_pixels(i), axis=0), axis=1)
+        assert steps.max() <= LineConfig().gap_px * 1.5 + 1
+
+
+def test_omni_lines_are_great_circles():
+    calib = omni()
+    table = BearingTable.from_calibration(calib)
+    img = np.full((360, 480), 40, np.uint8)
+    # camera z points down (floor 1 m below); a vertical wall edge and two floor-wall edges
+    segs = [
+        ((2.0, 0.5, 1.0), (2.0, 0.5, -0.5)),
+        ((2.0, -1.5, 1.0), (2.0, 1.5, 1.0)),
+        ((-1.5, -2.0, 1.0), (1.5, -2.0, 1.0)),
+    ]
+    for p0, p1 in segs:
+        paint_step(img, table, p0, p1)
+    ls = extract_lines(img, table)
+    for p0, p1 in segs:
+        n = true_normal(np.array(p0), np.array(p1))
+        assert min(angle_deg(n, m) for m in ls.normals) < 1.0
+    assert np.all(table.valid[ls.pixels[:, 1].astype(int), ls.pixels[:, 0].astype(int)])
+
+
+def test_same_lines_without_jit(tmp_path):
+    """The kernel gives the same lines interpreted (NUMBA_DISABLE_JIT=1) as compiled."""
+    calib = pinhole(160, 120, 100.0)
+    img = np.zeros((120, 160), np.uint8)
+    for p0, p1 in SEGMENTS_PINHOLE[:2]:
+        draw_segment(img, calib, p0, p1)
+    np.save(tmp_path / "img.npy", img)
+    script = (
+        "import numpy as np, sys; from tests.unit.test_lines import pinhole;"
+        "from pipeline.lines import BearingTable, extract_lines;"
+        f"img = np.load({str(tmp_path / 'img.npy')!r});"
+        "ls = extract_lines(img, BearingTable.from_calibration(pinhole(160, 120, 100.0)));"
+        f"np.save({str(tmp_path / 'n.npy')!r}, ls.normals);"
+        f"np.save({str(tmp_path / 'o.npy')!r}, ls.offsets)"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
+    subprocess.run([sys.executable, "-c", script], check=True, env=env, cwd=ROOT, timeout=240)
+    ls = extract_lines(img, BearingTable.from_calibration(calib))
+    assert np.array_equal(np.load(tmp_path / "o.npy"), ls.offsets)
+    assert np.allclose(np.load(tmp_path / "n.npy"), ls.normals, atol=1e-12)
+    assert len(ls) >= 2
+    json.dumps(ls.lengths.tolist())
