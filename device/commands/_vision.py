@@ -93,7 +93,7 @@ def table_for(calib):
 
 
 def read_image(path: str | Path, table=None) -> np.ndarray:
-    """A gray uint8 image; checked against the table's size when one is given.
+    """A gray uint8 image; checked against the table's (or calibration's) size when given.
 
     Raises
     ------
@@ -104,7 +104,11 @@ def read_image(path: str | Path, table=None) -> np.ndarray:
 
     image = read_gray(path)
     if table is not None:
-        table.check_image(image, what=str(path))
+        h, w = image.shape
+        if (w, h) != tuple(table.size):
+            raise ValueError(
+                f"{path}: image is {w}x{h}, the calibration is for {table.size[0]}x{table.size[1]}"
+            )
     return image
 
 

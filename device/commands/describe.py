@@ -39,9 +39,9 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.descriptors import make_describer
 
     calib = load_calib(args.calib)
+    image = read_image(args.image, calib)  # its size is checked before the table is built
     table = table_for(calib)
     describer = make_describer(args.descriptor, table, args.n)
-    image = read_image(args.image, table)
     d = describer.describe(image, parse_gravity(args.gravity))
     theta = None if d.orientation_deg is None else float(d.orientation_deg)
     values = [float(x) for x in d.values]

@@ -65,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.vanishing import LABEL_NAMES, classify_lines
 
     calib = load_calib(args.calib)
+    image = read_image(args.image, calib)  # its size is checked before the table is built
     table = table_for(calib)
-    image = read_image(args.image, table)
     lines = extract_lines(image, table)
     vps, labels = classify_lines(lines, parse_gravity(args.gravity))
     if args.overlay:

@@ -1,0 +1,219 @@
+"""Place model file, 1-NN kernels against brute force, the temporal filter, the frame stage."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hal.calibration import Calibration
+from pipeline.kernels.place import _nearest_l1, _nearest_l2
+from pipeline.lines import BearingTable, calibration_fingerprint
+from pipeline.lis import descriptor_size
+from pipeline.place import (
+    FilterConfig,
+    ModelError,
+    PlaceModel,
+    PlaceRecognizer,
+    TemporalFilter,
+    nearest,
+    nearest_index,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+CLASSES = ("corridor", "door", "elevator", "room", "stairs")
+
+
+def calib(w=160, h=120) -> Calibration:
+    return Calibration("pinhole", (w, h), ((w - 1) / 2, (h - 1) / 2), focal=(100.0, 100.0), xi=0.0)
+
+
+def model(N=50, n=2, seed=0, c=None) -> PlaceModel:
+    rng = np.random.default_rng(seed)
+    c = c or calib()
+    return PlaceModel(
+        descriptors=rng.uniform(0, 3, (N, descriptor_size(n))),
+        labels=rng.integers(0, len(CLASSES), N),
+        classes=CLASSES,
+        descriptor="lis",
+        n=n,
+        metric="l1",
+        calibration=c.to_dict(),
+        fingerprint=calibration_fingerprint(c),
+    )
+
+
+# ------------------------------------------------------------------ 1-NN kernels
+@pytest.mark.parametrize("D", [1, 48, 64, 65, 768])
+def test_nearest_kernels_match_brute_force(D):
+    rng = np.random.default_rng(D)
+    train = rng.uniform(0, 5, (300, D)).astype(np.float32)
+    for _ in range(10):
+        q = rng.uniform(0, 5, D).astype(np.float32)
+        d1 = np.abs(train.astype(np.float64) - q).sum(axis=1)
+        i, d = _nearest_l1(train, q)
+        assert d == pytest.approx(d1.min(), rel=1e-5) and d1[i] == pytest.approx(d1.min(), 1e-5)
+        d2 = np.sqrt(((train.astype(np.float64) - q) ** 2).sum(axis=1))
+        i, d = _nearest_l2(train, q)
+        assert d == pytest.approx(d2.min(), rel=1e-5) and d2[i] == pytest.approx(d2.min(), 1e-5)
+    # an exact copy is found at distance 0; ties go to the first
+    train[7] = train[3]
+    assert _nearest_l1(train, train[3].copy()) == (3, 0.0)
+
+
+def test_nearest_kernels_without_jit():
+    script = (
+        "import numpy as np; from pipeline.kernels.place import _nearest_l1, _nearest_l2;"
+        "r = np.random.default_rng(1); t = r.uniform(0, 5, (40, 70)).astype(np.float32);"
+        "q = t[11] + np.float32(0.01); print(_nearest_l1(t, q)[0], _nearest_l2(t, q)[0])"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
+    out = subprocess.run(
+        [sys.executable, "-c", script],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    )
+    assert out.stdout.split() == ["11", "11"]
+
+
+def test_nearest_label_and_size_check():
+    m = model()
+    label, d = nearest(m, m.descriptors[17])
+    assert label == CLASSES[m.labels[17]] and d == 0.0
+    assert nearest_index(m, m.descriptors[17] + 0.001)[0] == 17
+    with pytest.raises(ValueError, match="48"):
+        nearest(m, np.zeros(192))
+
+
+# ------------------------------------------------------------------ model file
+def test_model_round_trip(tmp_path):
+    m = model()
+    m.save(tmp_path / "m.npz")
+    back = PlaceModel.load(tmp_path / "m.npz")
+    assert np.array_equal(back.descriptors, m.descriptors)
+    assert np.array_equal(back.labels, m.labels)
+    assert back.classes == CLASSES and back.n == 2 and back.metric == "l1"
+    assert back.calibration == m.calibration and back.fingerprint == m.fingerprint
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as z:  # no pickled object inside
+        assert {z[k].dtype.kind for k in z.files} <= {"f", "i", "U"}
+
+
+def test_bad_model_files_are_clear_errors(tmp_path):
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip at all")
+    with pytest.raises(ModelError, match="not a readable place model"):
+        PlaceModel.load(junk)
+    with pytest.raises(ModelError, match="not a readable"):
+        PlaceModel.load(tmp_path / "missing.npz")
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(ModelError, match="missing"):
+        PlaceModel.load(tmp_path / "other.npz")
+    m = model()
+    m.save(tmp_path / "m.npz")
+    # a pickled object array where the classes should be
+    with np.load(tmp_path / "m.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["classes"] = np.array([object(), "x"], dtype=object)
+    np.savez(tmp_path / "pickled.npz", **arrays)
+    with pytest.raises(ModelError, match="pickled.npz"):
+        PlaceModel.load(tmp_path / "pickled.npz")
+    # descriptors of the wrong length for the n
+    with np.load(tmp_path / "m.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["n"] = np.array(4)
+    np.savez(tmp_path / "wrong_n.npz", **arrays)
+    with pytest.raises(ModelError, match="n=4 has 192 values, got 48"):
+        PlaceModel.load(tmp_path / "wrong_n.npz")
+    # a truncated file
+    data = (tmp_path / "m.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ModelError):
+        PlaceModel.load(tmp_path / "cut.npz")
+    assert zipfile.is_zipfile(tmp_path / "m.npz")
+
+
+def test_model_for_another_calibration_is_refused():
+    m = model()
+    other = BearingTable.from_calibration(calib(200, 150))
+    with pytest.raises(ModelError, match="another calibration"):
+        PlaceRecognizer(m, other)
+    with pytest.raises(ModelError, match="descriptor 'lis' n=2, not 'lis' n=8"):
+        m.check_compatible(descriptor="lis", n=8, fingerprint=m.fingerprint)
+
+
+# ------------------------------------------------------------------ temporal filter
+def run_filter(labels, **cfg):
+    f = TemporalFilter(CLASSES, FilterConfig(**cfg))
+    return [f.update(x) for x in labels]
+
+
+def test_filter_ignores_one_or_two_odd_frames():
+    seq = ["corridor"] * 20 + ["room"] + ["corridor"] * 5 + ["door"] * 2 + ["corridor"] * 5
+    out = run_filter(seq)
+    assert [o[0] for o in out] == ["corridor"] * len(seq)
+    assert [o[1] for o in out] == [True] + [False] * (len(seq) - 1)
+
+
+def test_filter_follows_a_real_change_after_three_frames():
+    out = run_filter(["corridor"] * 30 + ["room"] * 6)
+    labels = [o[0] for o in out]
+    first_room = labels.index("room")
+    assert first_room == 30 + 2  # the third room frame
+    assert [i for i, o in enumerate(out) if o[1]] == [0, first_room]
+
+
+def test_filter_errors_and_single_class():
+    with pytest.raises(ValueError, match="not one of"):
+        TemporalFilter(CLASSES).update("kitchen")
+    with pytest.raises(ValueError, match="p_switch"):
+        FilterConfig(p_switch=0.0)
+    f = TemporalFilter(["only"])
+    assert f.update("only") == ("only", True) and f.update("only") == ("only", False)
+    f.reset()
+    assert f.update("only") == ("only", True)
+
+
+# ------------------------------------------------------------------ the frame stage
+def test_recognizer_on_images():
+    c = calib()
+    table = BearingTable.from_calibration(c)
+    from pipeline.descriptors import LisDescriber
+
+    rng = np.random.default_rng(0)
+    imgs = []
+    for k in range(3):
+        img = np.full((120, 160), 30, np.uint8)
+        for _ in range(6):
+            x0, y0 = rng.integers(0, 140), rng.integers(0, 100)
+            img[y0 : y0 + rng.integers(10, 40), x0 : x0 + rng.integers(10, 40)] = 200 - 40 * k
+        imgs.append(img)
+    d = LisDescriber(table, 2)
+    m = PlaceModel(
+        descriptors=np.stack([d.describe(i).values for i in imgs]),
+        labels=np.array([0, 1, 2]),
+        classes=("a", "b", "c"),
+        descriptor="lis",
+        n=2,
+        metric="l1",
+        calibration=c.to_dict(),
+        fingerprint=calibration_fingerprint(c),
+    )
+    ticks = iter(np.arange(0, 100, 0.001))
+    rec = PlaceRecognizer(m, table, clock=lambda: float(next(ticks)))
+    r = rec.update(imgs[1])
+    assert (r.label, r.distance, r.filtered_label, r.changed) == ("b", 0.0, "b", True)
+    assert len(r.lines) > 0 and r.labels.shape == (len(r.lines),)
+    assert set(r.timings) >= {"lines_ms", "vanishing_ms", "describe_ms", "nearest_ms", "total_ms"}
+    assert r.timings["lines_ms"] == pytest.approx(1.0)
+    assert rec.update(imgs[1]).changed is False
+    with pytest.raises(ValueError, match="image is 80x60"):
+        rec.update(np.zeros((60, 80), np.uint8))

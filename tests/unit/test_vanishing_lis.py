@@ -1,0 +1,184 @@
+"""Vanishing points and the LIS descriptor on constructed line sets."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.lines import LineSet
+from pipeline.lis import LisConfig, describe, descriptor_size, l1
+from pipeline.vanishing import VanishingConfig, classify_lines
+
+
+def rot(axis, deg):
+    a = np.asarray(axis, float)
+    a /= np.linalg.norm(a)
+    t = math.radians(deg)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
+
+
+def line_set(normals, lengths, pixels=None, size=(640, 480), upright=(0, 0, 1)):
+    normals = np.asarray(normals, float)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    lengths = np.asarray(lengths, np.int64)
+    offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    P = int(offsets[-1])
+    if pixels is None:
+        pixels = np.zeros((P, 2))
+    return LineSet(
+        normals=normals,
+        offsets=offsets,
+        pixels=np.asarray(pixels, float),
+        bearings=np.zeros((P, 3)),
+        lengths=lengths,
+        arcs=np.zeros(len(lengths)),
+        image_size=size,
+        upright=np.asarray(upright, float),
+    )
+
+
+def manhattan_normals(R, rng, counts=(12, 10, 8), clutter=6):
+    """Normals of lines along the columns of R (camera frame), plus random clutter."""
+    normals, truth = [], []
+    for k, c in enumerate(counts):
+        d = R[:, k]
+        for _ in range(c):
+            p = rng.normal(size=3)  # a point the line passes through
+            normals.append(np.cross(p, d))
+            truth.append(k + 1)
+    while len(truth) < sum(counts) + clutter:  # clutter: more than 5 degrees off every VP
+        m = rng.normal(size=3)
+        if np.min(np.abs(R.T @ (m / np.linalg.norm(m)))) > math.sin(math.radians(5)):
+            normals.append(m)
+            truth.append(0)
+    return np.array(normals), np.array(truth)
+
+
+def angle(u, v):
+    return math.degrees(math.acos(min(1.0, abs(float(u @ v)))))
+
+
+@pytest.mark.parametrize("tilt", [0.0, 8.0, 18.0])
+def test_vps_and_labels_of_a_manhattan_scene(tilt):
+    rng = np.random.default_rng(1)
+    # camera z along the vertical when upright, tilted by the head
+    R = rot([1, 0.3, 0], tilt) @ np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, 1]]).T
+    R = R[:, [2, 0, 1]]  # columns: vertical, horizontal 1, horizontal 2
+    normals, truth = manhattan_normals(R, rng)
+    ls = line_set(normals, rng.integers(30, 120, len(normals)))
+    vps, labels = classify_lines(ls)
+    assert angle(vps.vertical, R[:, 0]) < 1e-6 and vps.vertical @ ls.upright > 0
+    assert not vps.vertical_from_prior
+    found = {round(angle(h, R[:, 1])) for h in vps.horizontal} | {
+        round(angle(h, R[:, 2])) for h in vps.horizontal
+    }
+    assert 0 in found and all(np.isfinite(vps.horizontal).ravel())
+    assert np.array_equal(labels == 1, truth == 1)
+    assert np.array_equal(labels >= 2, truth >= 2)
+    # the two horizontal groups are the two directions
+    for k in (2, 3):
+        assert len(set(truth[labels == k])) == 1
+
+
+def test_gravity_prior_finds_a_strongly_tilted_vertical():
+    rng = np.random.default_rng(2)
+    R = rot([1, 0, 0], 40.0)  # beyond the upright prior's 25 degrees
+    normals, truth = manhattan_normals(R[:, [2, 0, 1]], rng, counts=(14, 6, 4))
+    ls = line_set(normals, np.full(len(normals), 60))
+    vps_up, _ = classify_lines(ls)
+    assert angle(vps_up.vertical, R[:, 2]) > 20  # the upright prior cannot reach it
+    vps_g, labels = classify_lines(ls, gravity_cam=-R[:, 2] + 0.05)  # either sign, a bit off
+    assert angle(vps_g.vertical, R[:, 2]) < 1e-6
+    assert np.array_equal(labels == 1, truth == 1)
+
+
+def test_no_lines_and_bad_gravity():
+    ls = line_set(np.zeros((0, 3)).reshape(0, 3) + 1, [])
+    vps, labels = classify_lines(ls)
+    assert vps.vertical_from_prior and labels.shape == (0,)
+    assert np.isnan(vps.horizontal).all()
+    assert vps.to_dict()["horizontal"] == [None, None]
+    with pytest.raises(ValueError, match="gravity_cam"):
+        classify_lines(ls, gravity_cam=[0, 0, 0])
+    with pytest.raises(ValueError, match="inlier_deg"):
+        VanishingConfig(inlier_deg=0)
+
+
+# ------------------------------------------------------------------ LIS
+def naive_lis(pixels, kinds, n, cx, cy, r0, r1):
+    """Bin by bin with plain loops: (3, 4n, n) counts, before the rotation reference."""
+    S = 4 * n
+    h = np.zeros((3, S, n))
+    for (u, v), k in zip(pixels, kinds, strict=True):
+        r = math.hypot(u - cx, v - cy)
+        a = math.atan2(v - cy, u - cx) % (2 * math.pi)
+        ring = int((r - r0) // ((r1 - r0) / n))
+        sector = int(a // (2 * math.pi / S)) % S
+        if 0 <= ring < n:
+            h[k, sector, ring] += 1
+    return h
+
+
+@pytest.mark.parametrize("n", [2, 4, 8, 16])
+def test_lis_matches_the_naive_histogram(n):
+    rng = np.random.default_rng(n)
+    cx, cy, r0, r1 = 320.3, 240.7, 50.0, 220.0
+    lengths = rng.integers(5, 40, 30)
+    P = int(lengths.sum())
+    r = rng.uniform(r0 - 10, r1 + 5, P)
+    a = rng.uniform(0, 2 * math.pi, P)
+    pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
+    labels = rng.integers(0, 4, 30).astype(np.int8)
+    ls = line_set(rng.normal(size=(30, 3)), lengths, pixels)
+    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+    d = describe(ls, labels, cfg)
+    assert d.values.shape == (descriptor_size(n),) == (3 * 4 * n * n,)
+    kinds = np.repeat(np.array([2, 0, 1, 1])[labels], lengths)
+    h = naive_lis(pixels, kinds, n, cx, cy, r0, r1)
+    ref = int(np.argmax(h[0].sum(axis=1)))
+    expect = np.roll(h, -ref, axis=1).reshape(-1) * 100.0 / P
+    assert np.allclose(d.values, expect)
+    assert d.orientation_deg == pytest.approx(ref * 360.0 / (4 * n))
+    assert d.values.sum() <= 100.0 + 1e-9
+
+
+def test_lis_rotation_reference_undoes_a_sector_rotation():
+    rng = np.random.default_rng(7)
+    n = 4
+    cx, cy, r0, r1 = 300.0, 200.0, 40.0, 180.0
+    lengths = np.full(20, 25)
+    P = int(lengths.sum())
+    r = rng.uniform(r0, r1, P)
+    a = rng.uniform(0, 2 * math.pi, P)
+    labels = rng.integers(0, 4, 20).astype(np.int8)
+    labels[0] = 1
+    a[:25] = 0.3  # one strong vertical line: a clear reference sector
+    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+
+    def lis(shift):
+        b = a + shift
+        px = np.stack([cx + r * np.cos(b), cy + r * np.sin(b)], axis=1)
+        return describe(line_set(np.ones((20, 3)), lengths, px), labels, cfg)
+
+    d0 = lis(0.0)
+    sector = 2 * math.pi / (4 * n)
+    d3 = lis(3 * sector)
+    assert l1(d0, d3) == pytest.approx(0.0, abs=1e-9)
+    assert (d3.orientation_deg - d0.orientation_deg) % 360 == pytest.approx(3 * 360 / (4 * n))
+    assert l1(d0, lis(0.5 * sector)) > 0  # a half-sector turn is not exactly undone
+
+
+def test_lis_config_and_l1_errors():
+    with pytest.raises(ValueError, match="n must be"):
+        LisConfig(n=0)
+    with pytest.raises(ValueError, match="radii"):
+        LisConfig(r_min=10, r_max=5)
+    with pytest.raises(ValueError, match="different sizes"):
+        l1(np.zeros(48), np.zeros(192))
+    assert l1(np.ones(4), np.zeros(4)) == 4.0
+    empty = line_set(np.zeros((0, 3)) + 1, [])
+    d = describe(empty, np.zeros(0, np.int8), LisConfig(n=2))
+    assert d.values.shape == (48,) and not d.values.any()
