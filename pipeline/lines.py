@@ -45,20 +45,22 @@ UPRIGHT = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.
 class LineConfig:
     """Tunables of :func:`extract_lines` (pixels are image pixels).
 
-    Defaults: the Canny thresholds suit 8-bit images of indoor scenes after a sigma-1 blur
-    (lower thresholds pick up the sensor noise of the simulated and of the real images);
+    Defaults: the Canny thresholds are low for 8-bit images (after a sigma-1 blur) because the
+    creases between two walls of the same paint differ only by their shading (40/100 found 68 %
+    of the simulator's GT lines longer than 40 px, 15/45 79 %; lower still mostly adds texture);
     ``inlier_px`` = 1.5 is Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter for
     640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame.
     """
 
-    canny_low: float = 40.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
-    canny_high: float = 100.0  #: Canny high threshold
+    canny_low: float = 15.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
+    canny_high: float = 45.0  #: Canny high threshold
     canny_sigma: float = 1.0  #: Gaussian blur before Canny, pixels (0: none)
     min_pixels: int = 20  #: smallest line (and boundary), pixels
     inlier_px: float = 1.5  #: a pixel is on a line within this distance, pixels
     min_sample_px: float = 8.0  #: the two RANSAC samples are at least this far apart, pixels
-    gap_px: float = 3.0  #: a line has no gap longer than this, pixels
-    iterations: int = 48  #: RANSAC samples per fit
+    gap_px: float = 4.0  #: a line has no gap longer than this, pixels
+    iterations: int = 64  #: RANSAC samples per fit at most (fewer once 99 % sure)
+    score_sample: int = 256  #: hypotheses are scored on at most this many points of a boundary
     max_failures: int = 2  #: failed fits in a row before a boundary is given up
     max_lines: int = 4096  #: lines per frame at most
     seed: int = 1  #: RANSAC seed (the same image gives the same lines)
@@ -91,8 +93,9 @@ class BearingTable:
     pixel_angle : (H, W) float64
         Angular size of each pixel, rad: the mean angle to its right and lower neighbours.
     valid : (H, W) bool
-        Pixels that may carry lines: a ray, and inside the mirror ring shrunk by
-        ``ring_margin_px`` (when the calibration has a ring).
+        Pixels that may carry lines: a ray, and inside the mirror ring shrunk on both sides by
+        ``max(3 px, ring_margin * r_max)`` (when the calibration has a ring): the rim and the
+        reflection's edge are blurred circles that would otherwise give arcs of lines.
     ring : (cx, cy, r_min, r_max) or None
         The mirror ring, pixels (None: no ring, e.g. a pinhole camera).
     upright : (3,) float64
@@ -109,7 +112,7 @@ class BearingTable:
         model,
         *,
         ring: tuple[float, float, float, float] | None = None,
-        ring_margin_px: float = 3.0,
+        ring_margin: float = 0.02,
         model_name: str = "omni",
         fingerprint: str = "",
     ) -> None:
@@ -126,8 +129,11 @@ class BearingTable:
         down[-1, :] = down[-2, :]
         both = np.stack([right, down])
         both[:, ~ok] = np.nan
-        with np.errstate(invalid="ignore"):
-            ang = np.nanmean(np.where(np.isfinite(both) & (both > 0), both, np.nan), axis=0)
+        good = np.isfinite(both) & (both > 0)
+        n_good = good.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ang = np.where(good, both, 0.0).sum(axis=0) / n_good
+        ang[n_good == 0] = np.nan
         fallback = float(np.nanmedian(ang)) if np.isfinite(ang).any() else 1e-3
         self.pixel_angle = np.ascontiguousarray(np.where(np.isfinite(ang), ang, fallback))
         valid = ok.copy()
@@ -137,7 +143,8 @@ class BearingTable:
             self.ring = (cx, cy, r0, r1)
             v, u = np.mgrid[0:h, 0:w]
             r = np.hypot(u - cx, v - cy)
-            valid &= (r > r0 + ring_margin_px) & (r < r1 - ring_margin_px)
+            margin = max(3.0, ring_margin * r1)
+            valid &= (r > r0 + margin) & (r < r1 - margin)
         self.valid = valid
         self._valid_u8 = valid.astype(np.uint8)
         self.model = model_name
@@ -145,7 +152,7 @@ class BearingTable:
         self.fingerprint = fingerprint
 
     @classmethod
-    def from_calibration(cls, calibration, *, ring_margin_px: float = 3.0) -> BearingTable:
+    def from_calibration(cls, calibration, *, ring_margin: float = 0.02) -> BearingTable:
         """The table of a :class:`hal.calibration.Calibration` (its mirror ring, if any)."""
         ring = None
         if calibration.mirror is not None:
@@ -154,7 +161,7 @@ class BearingTable:
         return cls(
             calibration.camera_model(),
             ring=ring,
-            ring_margin_px=ring_margin_px,
+            ring_margin=ring_margin,
             model_name=calibration.model,
             fingerprint=calibration_fingerprint(calibration),
         )
@@ -295,6 +302,7 @@ def extract_lines(
         float(config.min_sample_px),
         float(config.gap_px),
         int(config.iterations),
+        int(config.score_sample),
         int(config.min_pixels),
         int(config.max_failures),
         int(config.seed),
