@@ -98,7 +98,10 @@ class WalkFrames:
 
 
 def _cache_key(options: SimOptions, walk_config: WalkConfig) -> str:
-    doc = {"v": CACHE_VERSION, "options": asdict(options), "walk": asdict(walk_config)}
+    opts = asdict(options)
+    if options.fps is not None and options.walk == "route":
+        opts["frames"] = None  # frame k is at k / fps whatever the frame cap
+    doc = {"v": CACHE_VERSION, "options": opts, "walk": asdict(walk_config)}
     return hashlib.sha1(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -27,8 +27,10 @@ vision system" (SenseCam 2013), section Experiments, redone on the simulated bui
   the 1-NN labels of the test walk as a stream (5 frames/s; its switch probability scaled to
   that rate, see :func:`temporal_filter_labels`); the comparison table also shows it on the
   sparser comparison frames.
-- **Head tilt and gravity**: a test walk with larger head pitch and roll; LIS with the upright
-  vertical-VP prior against the IMU's gravity prior (both walks described the same way).
+- **Head tilt and gravity**: a test walk with larger head pitch and roll; LIS of its frames with
+  the upright vertical-VP prior against the IMU's gravity prior (accelerometer averaged over
+  +-0.25 s), 1-NN against the training walk's model (made once, upright prior); the vertical
+  VP's error against the true vertical.
 
 Everything a run depends on is in :class:`PlaceEvalConfig`; :func:`run` returns a JSON-ready dict
 that :mod:`pipeline.eval.place_report` prints as tables and draws.
@@ -78,7 +80,7 @@ class PlaceEvalConfig:
         2 frames/s for 480 frames of a 4-minute route).
     test_frames, test_fps
         The test walk: a stream at ``test_fps`` frames/s from the route's start, at most
-        ``test_frames`` frames (the whole 4-minute route at 5 fps: about 1100); ``test_fps``
+        ``test_frames`` frames (the whole 4.2-minute test route at 5 fps: 1267); ``test_fps``
         None spreads ``test_frames`` over the route. The temporal filter runs on this stream
         (it is made for a continuous stream; a sparse one hides short places such as doors).
     compare_every
@@ -108,7 +110,7 @@ class PlaceEvalConfig:
 
     building: int = 3
     train_frames: int = 480
-    test_frames: int = 1200
+    test_frames: int = 1400
     test_fps: float | None = 5.0
     compare_every: int = 2
     tilt_frames: int = 160
@@ -441,10 +443,10 @@ def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | No
     say("head tilt: upright prior against the IMU's gravity")
     tilt_rows = []
     truth_up = tilt.up_cam_truth
-    lis_tilt_train = {"upright": next(d for d in lis_train if d.name == lis_key)}
-    lis_tilt_train["gravity"] = describe_lis(train, (cfg.lis_n,), gravity=True)[0][0]
+    # one model, trained on the (nearly upright) training walk with the upright prior, as the
+    # helmet's model file is made once; the prior under test is the one of the tilted frames
+    tr = next(d for d in lis_train if d.name == lis_key)
     for prior in ("upright", "gravity"):
-        tr = lis_tilt_train[prior]
         (te,), vertical = describe_lis(tilt, (cfg.lis_n,), gravity=prior == "gravity")
         pred, _ = nearest_labels(te, tr, train.places)
         err = _angle_deg(vertical, truth_up)

@@ -254,19 +254,26 @@ def write_plots(report: dict, out_dir: Path) -> list[Path]:
     fig.tight_layout()
     written.append(_save(fig, out_dir / "precision_size.png", plt))
 
-    # Fig. 12: rotation sweep in between-place standard scores
+    # Fig. 12: rotation sweep, in between-place units and standard scores
     rot = report["rotation"]
-    fig, ax = plt.subplots(figsize=(4.6, 3.2))
+    fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.2))
+    shown = ("lis-n2", f"lis-n{report['config']['lis_n']}", "gist", "omnigist")
     for name, c in rot["methods"].items():
-        if name.startswith("lis") and name not in ("lis-n2", f"lis-n{report['config']['lis_n']}"):
+        if name not in shown:
             continue
-        ax.plot(rot["angles_deg"], c["zscore"], marker=".", label=label(name))
-    ax.set_xlabel("rotation from the first frame (deg)")
-    ax.set_ylabel("standard score (between-place mean, std)", fontsize=8)
-    ax.set_title("distance to the first frame", fontsize=9)
-    ax.set_xticks(range(0, 361, 45))
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+        axes[0].plot(rot["angles_deg"], c["normalised"], marker=".", label=label(name))
+        axes[1].plot(rot["angles_deg"], c["zscore"], marker=".", label=label(name))
+    axes[0].set_ylabel("d / mean between-place distance", fontsize=8)
+    axes[1].set_ylabel("(d - mean) / std, between-place", fontsize=8)
+    for ax in axes:
+        ax.set_xlabel("rotation from the first frame (deg)", fontsize=8)
+        ax.set_xticks(range(0, 361, 45))
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(
+        f"distance to the first frame, 36 frames 10 deg apart ({rot['place']})", fontsize=9
+    )
     fig.tight_layout()
     written.append(_save(fig, out_dir / "rotation.png", plt))
     return written
