@@ -175,3 +175,11 @@ def test_subsets_keep_frames_and_truth_together(tmp_path):
     np.testing.assert_array_equal(s.t_s, w.t_s[::2])
     d = _described(np.arange(8.0).reshape(4, 2)).subset(3)
     assert d.values.tolist() == [[0.0, 1.0], [6.0, 7.0]]
+
+
+def test_plots_without_matplotlib_is_a_clear_error(monkeypatch, tmp_path):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
+    with pytest.raises(ValueError, match=r"omnihelm\[plots\]"):
+        place_report.write_plots(_fake_report(), tmp_path)
