@@ -8,8 +8,8 @@ seed's line extraction; ``algorithms-detail.md`` section 4.1):
 1. Gaussian blur (``canny_sigma``), then Canny (``canny_low``/``canny_high`` on the 3x3 Sobel).
    Edges outside the table's valid area (no ray, outside the mirror ring shrunk by its margin:
    the rim and the camera's own reflection are circles, not lines) are dropped.
-2. Boundaries: 8-connected edge pixels (``cv2.connectedComponentsWithStats``); boundaries with
-   fewer than ``min_pixels`` pixels are dropped.
+2. Boundaries: 8-connected edge pixels, traced depth-first so that consecutive points mostly
+   follow the edge; boundaries with fewer than ``min_pixels`` pixels are dropped.
 3. On each boundary, a two-point RANSAC of great circles on the lifted bearings: ``n = s1 x s2``
    (samples at least ``min_sample_px`` apart), inliers ``|n . s| < inlier_px * a(s)`` where
    ``a`` is the angular size of the pixel (the table's ``pixel_angle``: the pixel threshold of
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipeline.kernels.lines import _extract_lines
+from pipeline.kernels.lines import _extract_lines, _lines_order, _trace_boundaries
 
 #: the camera's vertical when the wearer is upright, by calibration model: the catadioptric
 #: camera's optical axis is the mirror axis (vertical on an upright helmet); a pinhole camera
@@ -60,7 +60,8 @@ class LineConfig:
     min_sample_px: float = 8.0  #: the two RANSAC samples are at least this far apart, pixels
     gap_px: float = 4.0  #: a line has no gap longer than this, pixels
     iterations: int = 64  #: RANSAC samples per fit at most (fewer once 99 % sure)
-    score_sample: int = 256  #: hypotheses are scored on at most this many points of a boundary
+    score_sample: int = 128  #: hypotheses are scored on at most this many points of a boundary
+    pair_window: int = 16  #: the 2nd sample is within this many points of the 1st (trace order)
     max_failures: int = 2  #: failed fits in a row before a boundary is given up
     max_lines: int = 4096  #: lines per frame at most
     seed: int = 1  #: RANSAC seed (the same image gives the same lines)
@@ -273,22 +274,15 @@ def extract_lines(
     """
     image = table.check_image(image)
     edges = detect_edges(image, table, config)
-    n_comp, labels, stats, _ = cv2.connectedComponentsWithStats(edges, connectivity=8)
-    big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= config.min_pixels)
-    big = big[big > 0]  # label 0 is the background
     h, w = image.shape
-    if big.size == 0:
+    n_edges = int(np.count_nonzero(edges))
+    flat = np.empty(n_edges, np.int64)
+    comp_off = np.empty(n_edges // max(int(config.min_pixels), 1) + 2, np.int64)
+    n_pts, n_b = _trace_boundaries(edges, int(config.min_pixels), flat, comp_off)
+    if n_b == 0:
         return _empty(table)
-    keep = np.zeros(n_comp, bool)
-    keep[big] = True
-    lab = labels.ravel()
-    flat = np.flatnonzero(edges.ravel())
-    flat = flat[keep[lab[flat]]]
-    order = np.argsort(lab[flat], kind="stable")
-    flat = flat[order]
-    counts = np.bincount(lab[flat], minlength=n_comp)[big]
-    comp_off = np.zeros(big.size + 1, np.int64)
-    np.cumsum(counts, out=comp_off[1:])
+    flat = flat[:n_pts]
+    comp_off = comp_off[: n_b + 1]
     bear = np.ascontiguousarray(table.bearings.reshape(-1, 3)[flat])
     pix_ang = np.ascontiguousarray(table.pixel_angle.ravel()[flat])
     normals = np.empty((config.max_lines, 3))
@@ -303,6 +297,7 @@ def extract_lines(
         float(config.gap_px),
         int(config.iterations),
         int(config.score_sample),
+        int(config.pair_window),
         int(config.min_pixels),
         int(config.max_failures),
         int(config.seed),
@@ -313,13 +308,15 @@ def extract_lines(
     if n_lines < 0:  # more lines than max_lines: keep what was found (the kernel stopped there)
         n_lines = config.max_lines
         line_of[line_of >= n_lines] = -1
-    on = np.flatnonzero(line_of >= 0)
-    sel = on[np.lexsort((t_along[on], line_of[on]))]
-    per_line = np.bincount(line_of[sel], minlength=n_lines).astype(np.int64)
-    offsets = np.zeros(n_lines + 1, np.int64)
-    np.cumsum(per_line, out=offsets[1:])
+    sel = np.empty(flat.size, np.int64)
+    offsets = np.empty(n_lines + 1, np.int64)
+    _lines_order(line_of, t_along, n_lines, sel, offsets)
+    sel = sel[: offsets[-1]]
+    per_line = np.diff(offsets)
     fl = flat[sel]
-    pixels = np.stack([fl % w, fl // w], axis=1).astype(np.float64)
+    pixels = np.empty((sel.size, 2))
+    pixels[:, 0] = fl % w
+    pixels[:, 1] = fl // w
     tt = t_along[sel]
     arcs = np.zeros(n_lines)
     if n_lines:

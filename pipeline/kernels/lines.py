@@ -163,6 +163,7 @@ def _extract_lines(
     gap_px,
     iterations,
     score_sample,
+    pair_window,
     min_pixels,
     max_failures,
     seed,
@@ -183,9 +184,10 @@ def _extract_lines(
     inlier_px, min_sample_px, gap_px : float
         Inlier distance, minimum distance of the two sample points, largest gap within a line,
         all in pixels (converted to angles per point with ``pix_ang``).
-    iterations, score_sample, min_pixels, max_failures, seed : int
-        Most samples per fit; most points a hypothesis is scored on; smallest line; failed fits
-        before a boundary is given up; RNG seed.
+    iterations, score_sample, pair_window, min_pixels, max_failures, seed : int
+        Most samples per fit; most points a hypothesis is scored on; the second sample point is
+        at most this many places from the first in the boundary's trace order; smallest line;
+        failed fits before a boundary is given up; RNG seed.
     normals_out : (L_max, 3) float64
         Receives the unit normals.
     line_of : (P,) int64
@@ -233,8 +235,13 @@ def _extract_lines(
             it = 0
             while it < need:
                 it += 1
-                i = act[_rand_below(state, n_act)]
-                j = act[_rand_below(state, n_act)]
+                # the second point is drawn near the first in the boundary's trace order:
+                # pixels of one line are neighbours there far more often than a random pair
+                qi = _rand_below(state, n_act)
+                lo = max(0, qi - pair_window)
+                hi = min(n_act, qi + pair_window + 1)
+                i = act[qi]
+                j = act[lo + _rand_below(state, hi - lo)]
                 si, sj = bear[i], bear[j]
                 n0 = si[1] * sj[2] - si[2] * sj[1]
                 n1 = si[2] * sj[0] - si[0] * sj[2]
@@ -286,3 +293,99 @@ def _extract_lines(
                     k += 1
             n_act = k
     return n_lines
+
+
+@njit(cache=True, nogil=True)
+def _trace_boundaries(edges, min_pixels, order_out, comp_off_out):
+    """Boundaries: 8-connected edge pixels, each traced depth-first from its first pixel in
+    raster order (so that consecutive points mostly follow the edge); boundaries with fewer than
+    ``min_pixels`` pixels are dropped.
+
+    Parameters
+    ----------
+    edges : (H, W) uint8
+        Non-zero on edge pixels (not modified).
+    order_out : (P_max,) int64
+        Receives the flat pixel indices ``v * W + u``, boundary after boundary.
+    comp_off_out : (C_max + 1,) int64
+        Receives the boundaries' offsets into ``order_out``.
+
+    Returns
+    -------
+    (n_points, n_boundaries)
+    """
+    H, W = edges.shape
+    todo = edges.copy()
+    stack = np.empty(order_out.shape[0] + 8, np.int64)
+    n = 0
+    n_b = 0
+    comp_off_out[0] = 0
+    for v0 in range(H):
+        for u0 in range(W):
+            if todo[v0, u0] == 0:
+                continue
+            start = n
+            top = 0
+            stack[top] = v0 * W + u0
+            top += 1
+            todo[v0, u0] = 0
+            while top > 0:
+                top -= 1
+                p = stack[top]
+                order_out[n] = p
+                n += 1
+                v = p // W
+                u = p - v * W
+                for dv in range(-1, 2):
+                    vv = v + dv
+                    if vv < 0 or vv >= H:
+                        continue
+                    for du in range(-1, 2):
+                        uu = u + du
+                        if uu < 0 or uu >= W or todo[vv, uu] == 0:
+                            continue
+                        todo[vv, uu] = 0
+                        stack[top] = vv * W + uu
+                        top += 1
+            if n - start < min_pixels:
+                n = start
+            else:
+                n_b += 1
+                comp_off_out[n_b] = n
+    return n, n_b
+
+
+@njit(cache=True, nogil=True)
+def _lines_order(line_of, t_along, n_lines, order_out, offsets_out):
+    """Points of each line, ordered by line then by their angle along it.
+
+    Parameters
+    ----------
+    line_of : (P,) int64
+        Line of each point (-1: none).
+    t_along : (P,) float64
+        Angle of each point along its line.
+    order_out : (P,) int64
+        Receives the point indices (the first ``offsets_out[-1]`` are set).
+    offsets_out : (n_lines + 1,) int64
+        Receives the lines' offsets.
+    """
+    counts = np.zeros(n_lines, np.int64)
+    for i in range(line_of.shape[0]):
+        if line_of[i] >= 0:
+            counts[line_of[i]] += 1
+    offsets_out[0] = 0
+    for k in range(n_lines):
+        offsets_out[k + 1] = offsets_out[k] + counts[k]
+    fill = offsets_out[:-1].copy()
+    for i in range(line_of.shape[0]):
+        k = line_of[i]
+        if k >= 0:
+            order_out[fill[k]] = i
+            fill[k] += 1
+    for k in range(n_lines):
+        a, b = offsets_out[k], offsets_out[k + 1]
+        seg = order_out[a:b].copy()
+        o = np.argsort(t_along[seg])
+        for q in range(b - a):
+            order_out[a + q] = seg[o[q]]
