@@ -3,8 +3,11 @@
 - :class:`PlaceModel`: training descriptors (float32), their labels, the class names, the
   descriptor's name, n and metric, and the calibration it was made for; saved as ``.npz`` and
   loaded with ``allow_pickle=False`` (see :meth:`PlaceModel.save` for the keys).
-- :func:`nearest`: the label of the nearest training descriptor (1-NN, as the paper), an exact
-  numba scan that abandons a row once its partial distance passes the best so far.
+- :func:`nearest`: the label of the nearest training descriptor (1-NN, as the paper), exact. For
+  L1 the model keeps a uint8 copy of its descriptors (scaled by their maximum / 255) and each
+  row's quantization error; one pass over the uint8 rows (a quarter of the memory) gives a lower
+  bound of every row's distance, and the float distance is computed only for rows whose bound is
+  below the best so far (:func:`pipeline.kernels.place._nearest_l1_quantized`).
 - :class:`TemporalFilter`: a hidden Markov model over the place classes, run forward (the
   helmet sees a continuous walk). The hidden place stays with probability ``1 - p_switch`` per
   frame and otherwise moves to any other class alike; the 1-NN label is right with probability
@@ -30,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.descriptors import LisDescriber
-from pipeline.kernels.place import _nearest_l1, _nearest_l2
+from pipeline.kernels.place import _nearest_l1, _nearest_l1_quantized, _nearest_l2
 from pipeline.lines import BearingTable, LineConfig, LineSet
 from pipeline.lis import LisDescriptor, descriptor_size
 from pipeline.vanishing import VanishingConfig, VanishingPoints
@@ -39,6 +42,17 @@ FORMAT = "omnihelm-place-model"
 VERSION = 1
 #: metric name -> exact 1-NN kernel ``(train (N, D) float32, query (D,) float32) -> (i, d)``
 METRICS = {"l1": _nearest_l1, "l2": _nearest_l2}
+
+
+def quantize(x: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(rint(x / scale) as uint8 clipped to 0..255, sum |x - scale * x8| over the last axis)``;
+    the error sums are rounded up by 1e-6 relative plus 1e-9 so that bounds built on them stay
+    bounds despite float rounding."""
+    x = np.asarray(x, dtype=np.float64)
+    x8 = np.clip(np.rint(x / scale), 0, 255).astype(np.uint8)
+    err = np.abs(x - scale * x8.astype(np.float64)).sum(axis=-1)
+    err = err * (1 + 1e-6) + 1e-9 + 1e-6 * np.abs(x).sum(axis=-1)
+    return np.ascontiguousarray(x8), err
 
 
 class ModelError(ValueError):
@@ -99,6 +113,12 @@ class PlaceModel:
             raise ModelError(
                 f"model: LIS n={self.n} has {descriptor_size(self.n)} values, got {d.shape[1]}"
             )
+        if self.metric == "l1" and d.min() >= 0.0:  # uint8 copy for the bounded 1-NN scan
+            scale = max(float(d.max()), 1e-12) / 255.0
+            d8, err = quantize(d, scale)
+            object.__setattr__(self, "_quantized", (scale, d8, err))
+        else:
+            object.__setattr__(self, "_quantized", None)
 
     @property
     def size(self) -> int:
@@ -235,7 +255,13 @@ def nearest_index(model: PlaceModel, descriptor) -> tuple[int, float]:
         raise ValueError(f"descriptor has {q.size} values, the model's have {model.size}")
     if not np.all(np.isfinite(q)):
         raise ValueError("descriptor contains NaN or infinity")
-    i, d = METRICS[model.metric](model.descriptors, np.ascontiguousarray(q))
+    q = np.ascontiguousarray(q)
+    if model._quantized is not None:
+        scale, d8, err = model._quantized
+        q8, q_err = quantize(q, scale)
+        i, d = _nearest_l1_quantized(model.descriptors, d8, err, scale, q, q8, float(q_err))
+    else:
+        i, d = METRICS[model.metric](model.descriptors, q)
     return int(i), float(d)
 
 
@@ -431,6 +457,9 @@ def warm_up() -> None:
     q = np.zeros(4, np.float32)
     for kernel in METRICS.values():
         kernel(train, q)
+    t8, err = quantize(train, 1.0)
+    q8, q_err = quantize(q, 1.0)
+    _nearest_l1_quantized(train, t8, err, 1.0, q, q8, float(q_err))
 
 
 __all__ = [

@@ -4,12 +4,14 @@
   RANSAC, vanishing points, descriptor) on the frames of a simulated route walk, each frame
   ``repeats`` times, with OpenCV held to one thread (the numba kernels are single-threaded), after
   one warm-up frame; medians per stage.
-- **1-NN**: :func:`pipeline.place.nearest` against ``train_size`` training descriptors. They are
-  the walk's LIS descriptors, each repeated with its sectors rolled by a random whole number and
-  every bin scaled by a random factor in [0.8, 1.2] (so that there are ``train_size`` distinct
-  but realistic histograms; no two are equal), queried with the walk's own descriptors at
-  another visit (other textures and lighting). Also the numpy brute force on the same data, as a
-  reference the kernel must beat.
+- **1-NN**: :func:`pipeline.place.nearest` against ``train_size`` training descriptors: the LIS
+  of ``train_frames`` frames of a route walk, each repeated with every bin scaled by a random
+  factor in [0.8, 1.2] (``train_size`` distinct histograms, as a long walk's near-duplicate
+  frames), queried with the LIS of other frames of the walk at another visit (other textures and
+  lighting). Also the numpy brute force on the same data, as a reference the kernel must beat.
+
+Times are wall-clock medians (``*_ms``) and, for the LIS, CPU-time medians of the process
+(``cpu_ms``: on a loaded machine, closer to what one free core would take).
 """
 
 from __future__ import annotations
@@ -27,17 +29,20 @@ class SpeedConfig:
     repeats: int = 3
     n: int = 8
     train_size: int = 20_000
+    train_frames: int = 100
     queries: int = 50
     building: int = 1
     seed: int = 0
 
 
-def _frames(size, cfg: SpeedConfig, visit: int = 0):
+def _frames(size, cfg: SpeedConfig, visit: int = 0, frames=None, walk_frames=None):
     from hal.sim.session import SimOptions, SimSession
 
-    session = SimSession(SimOptions(building=cfg.building, walk="route", frames=cfg.frames))
+    walk_frames = walk_frames or cfg.frames
+    session = SimSession(SimOptions(building=cfg.building, walk="route", frames=walk_frames))
     view = session.view("omni", size, visit)
-    return view.calibration, [view.render(k, 0.0, lines=False).image for k in range(cfg.frames)]
+    ks = range(walk_frames) if frames is None else frames
+    return view.calibration, [view.render(k, 0.0, lines=False).image for k in ks]
 
 
 def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
@@ -52,7 +57,6 @@ def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
     cv2.setNumThreads(1)
     try:
         out: dict = {"lis": {}, "nearest": {}}
-        descs: list[np.ndarray] = []
         for size in cfg.sizes:
             calib, images = _frames(size, cfg)
             table = BearingTable.from_calibration(calib)
@@ -61,27 +65,24 @@ def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
             stages: dict[str, list[float]] = {}
             for img in images:
                 for _ in range(cfg.repeats):
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     fr = d.frame(img)
                     total = 1e3 * (time.perf_counter() - t0)
+                    stages.setdefault("cpu_ms", []).append(1e3 * (time.process_time() - c0))
                     for k, v in fr.timings.items():
                         stages.setdefault(k, []).append(v)
                     stages.setdefault("total_ms", []).append(total)
                     stages.setdefault("lines", []).append(len(fr.lines))
-                if size == cfg.sizes[0]:
-                    descs.append(fr.descriptor.values)
             out["lis"][f"{size[0]}x{size[1]}"] = {k: float(np.median(v)) for k, v in stages.items()}
         # 1-NN against train_size descriptors (module docstring)
         rng = np.random.default_rng(cfg.seed)
-        base = np.stack(descs)
-        S, n = 4 * cfg.n, cfg.n
+        walk = 3 * cfg.train_frames
+        calib0, images = _frames(cfg.sizes[0], cfg, 0, range(0, walk, 3), walk)
+        d = LisDescriber(BearingTable.from_calibration(calib0), cfg.n)
+        base = np.stack([d.describe(img).values for img in images])
         reps = -(-cfg.train_size // len(base))
-        train = np.repeat(base, reps, axis=0)[: cfg.train_size].reshape(-1, 3, S, n)
-        shifts = rng.integers(0, S, len(train))
-        idx = (np.arange(S)[None, :] + shifts[:, None]) % S
-        train = np.take_along_axis(train, idx[:, None, :, None], axis=2).reshape(len(train), -1)
+        train = np.repeat(base, reps, axis=0)[: cfg.train_size]
         train = train * rng.uniform(0.8, 1.2, train.shape)
-        calib0, _ = _frames(cfg.sizes[0], SpeedConfig(frames=1))
         model = PlaceModel(
             descriptors=train,
             labels=rng.integers(0, 5, len(train)),
@@ -92,16 +93,16 @@ def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
             calibration=calib0.to_dict(),
             fingerprint="",
         )
-        calib, images = _frames(cfg.sizes[0], cfg, visit=1)
-        d = LisDescriber(BearingTable.from_calibration(calib), cfg.n)
+        q_frames = range(1, walk, max(1, walk // cfg.queries))
+        _, images = _frames(cfg.sizes[0], cfg, 1, q_frames, walk)
         queries = [d.describe(img).values for img in images]
-        queries = [queries[k % len(queries)] for k in range(cfg.queries)]
         warm_up()
         t_nn, t_np = [], []
-        for q in queries:
+        for q in queries:  # the kernel alone (a numpy pass in between would flush the caches)
             t0 = time.perf_counter()
             nearest(model, q)
             t_nn.append(1e3 * (time.perf_counter() - t0))
+        for q in queries[:10]:
             t0 = time.perf_counter()
             np.abs(model.descriptors - q.astype(np.float32)).sum(axis=1).argmin()
             t_np.append(1e3 * (time.perf_counter() - t0))

@@ -227,3 +227,36 @@ def test_same_lines_without_jit(tmp_path):
     assert np.allclose(np.load(tmp_path / "n.npy"), ls.normals, atol=1e-12)
     assert len(ls) >= 2
     json.dumps(ls.lengths.tolist())
+
+
+def test_trace_boundaries_matches_connected_components():
+    from pipeline.kernels.lines import _trace_boundaries
+
+    rng = np.random.default_rng(11)
+    edges = (rng.random((60, 80)) < 0.25).astype(np.uint8) * 255
+    order = np.empty(int(np.count_nonzero(edges)), np.int64)
+    off = np.empty(order.size + 2, np.int64)
+    n, nb = _trace_boundaries(edges, 5, order, off)
+    n_cc, labels, stats, _ = cv2.connectedComponentsWithStats(edges, connectivity=8)
+    want = {
+        frozenset(np.flatnonzero(labels.ravel() == c).tolist())
+        for c in range(1, n_cc)
+        if stats[c, cv2.CC_STAT_AREA] >= 5
+    }
+    got = {frozenset(order[off[b] : off[b + 1]].tolist()) for b in range(nb)}
+    assert got == want and n == sum(len(s) for s in want)
+
+
+def test_lines_order_matches_lexsort():
+    from pipeline.kernels.lines import _lines_order
+
+    rng = np.random.default_rng(12)
+    line_of = rng.integers(-1, 7, 300)
+    t = rng.uniform(-3, 3, 300)
+    order = np.empty(300, np.int64)
+    off = np.empty(8, np.int64)
+    _lines_order(line_of, t, 7, order, off)
+    on = np.flatnonzero(line_of >= 0)
+    want = on[np.lexsort((t[on], line_of[on]))]
+    assert np.array_equal(order[: off[-1]], want)
+    assert np.array_equal(np.diff(off), np.bincount(line_of[on], minlength=7))

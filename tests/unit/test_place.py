@@ -70,7 +70,10 @@ def test_nearest_kernels_without_jit():
     script = (
         "import numpy as np; from pipeline.kernels.place import _nearest_l1, _nearest_l2;"
         "r = np.random.default_rng(1); t = r.uniform(0, 5, (40, 70)).astype(np.float32);"
-        "q = t[11] + np.float32(0.01); print(_nearest_l1(t, q)[0], _nearest_l2(t, q)[0])"
+        "q = t[11] + np.float32(0.01); print(_nearest_l1(t, q)[0], _nearest_l2(t, q)[0]);"
+        "from pipeline.place import PlaceModel, nearest_index;"
+        "m = PlaceModel(t, np.zeros(40), ('a',), 'x', 8, 'l1', {}, '');"
+        "print(nearest_index(m, q)[0])"
     )
     env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
     out = subprocess.run(
@@ -82,7 +85,7 @@ def test_nearest_kernels_without_jit():
         check=True,
         timeout=120,
     )
-    assert out.stdout.split() == ["11", "11"]
+    assert out.stdout.split() == ["11", "11", "11"]
 
 
 def test_nearest_label_and_size_check():
@@ -217,3 +220,29 @@ def test_recognizer_on_images():
     assert rec.update(imgs[1]).changed is False
     with pytest.raises(ValueError, match="image is 80x60"):
         rec.update(np.zeros((60, 80), np.uint8))
+
+
+def test_quantized_nearest_is_exact_on_lis_like_data():
+    """The uint8 bound never prunes the true nearest: same index and distance as brute force."""
+    from pipeline.kernels.place import _sad_u8
+    from pipeline.place import quantize
+
+    rng = np.random.default_rng(9)
+    base = rng.gamma(0.3, 2.0, (30, 192)) * (rng.random((30, 192)) < 0.4)  # sparse histograms
+    train = np.repeat(base, 20, axis=0) * rng.uniform(0.8, 1.2, (600, 192))
+    m = PlaceModel(train, rng.integers(0, 5, 600), CLASSES, "lis", 4, "l1", {}, "")
+    scale, t8, err = m._quantized
+    q8, _ = quantize(train[:2], scale)
+    out = np.empty(600, np.uint32)
+    _sad_u8(t8, q8[0], out)
+    assert np.array_equal(out, np.abs(t8.astype(int) - q8[0].astype(int)).sum(axis=1))
+    for k in range(40):
+        q = base[k % 30] * rng.uniform(0.7, 1.3, 192) + (k % 3) * rng.gamma(0.2, 1.0, 192)
+        dist = np.abs(m.descriptors.astype(np.float64) - q.astype(np.float32)).sum(axis=1)
+        i, d = nearest_index(m, q)
+        assert i == int(np.argmin(dist)) and d == pytest.approx(dist.min(), rel=1e-9)
+    # the model's own rows: distance 0, ties to the first copy
+    m2 = PlaceModel(
+        np.vstack([train[:5], train[:5]]), np.zeros(10), CLASSES, "lis", 4, "l1", {}, ""
+    )
+    assert nearest_index(m2, train[3]) == (3, 0.0)

@@ -37,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     for size, t in out["lis"].items():
         tgt = targets.get(size)
         print(
-            f"LIS {size}: total {t['total_ms']:.2f} ms median (lines {t['lines_ms']:.2f}, "
+            f"LIS {size}: total {t['total_ms']:.2f} ms median, CPU {t['cpu_ms']:.2f} ms "
+            f"(lines {t['lines_ms']:.2f}, "
             f"vanishing {t['vanishing_ms']:.2f}, describe {t['describe_ms']:.2f}; "
             f"{t['lines']:.0f} lines)" + (f"   target <= {tgt:g} ms" if tgt else "")
         )
