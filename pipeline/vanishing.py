@@ -6,8 +6,11 @@ a direction ``v`` have plane normals perpendicular to ``v``, so two such lines g
 1. **Vertical** (VP1): hypotheses ``v = n_i x n_j`` from random pairs of lines (drawn with
    probability proportional to their pixel counts: long lines have the best normals), kept only if
    ``v`` lies within ``prior_deg`` of the vertical prior; a line votes for ``v`` with its pixel
-   count if ``|v . n| < sin(inlier_deg)``. The most voted hypothesis is refined (the unit vector
-   minimising ``sum w (v . n)^2`` over its voters) and its voters are re-collected. The prior is
+   count if ``|v . n| < sin(tol)``, ``tol = max(inlier_deg, 2 endpoint_px / K)`` for a line of
+   ``K`` pixels (moving its end points by ``endpoint_px`` sideways tilts its plane by that much:
+   short lines get a wider tolerance, 4.6 degrees at 25 pixels). The most voted hypothesis is
+   refined (the unit vector minimising ``sum w (v . n)^2`` over its voters) and its voters are
+   re-collected. The prior is
    gravity in the camera frame when the helmet's IMU gives it (``gravity_cam``, within
    ``gravity_prior_deg``: the head tilts, the accelerometer knows by how much), else the camera's
    upright vertical (:attr:`pipeline.lines.LineSet.upright`, within ``upright_prior_deg``: wide
@@ -41,7 +44,8 @@ from pipeline.lines import LineSet
 class VanishingConfig:
     """Tunables of :func:`classify_lines` (angles in degrees)."""
 
-    inlier_deg: float = 2.0  #: a line votes for v if |v . n| < sin(inlier_deg)
+    inlier_deg: float = 2.0  #: a line votes for v if |v . n| < sin(max(inlier_deg, tilt))
+    endpoint_px: float = 1.0  #: tilt = 2 endpoint_px / pixels rad: a short line's normal error
     gravity_prior_deg: float = 10.0  #: vertical hypotheses within this of the IMU's gravity
     upright_prior_deg: float = 25.0  #: ... or of the upright camera vertical (no IMU)
     horizon_deg: float = 10.0  #: horizontal hypotheses within this of perpendicular to vertical
@@ -127,10 +131,10 @@ def _ransac_vp(
     H = H[accept(H)]
     if H.shape[0] == 0:
         return None, none
-    sin_in = math.sin(math.radians(cfg.inlier_deg))
+    sin_in = _tolerances(weights, cfg)
     in_pool = np.zeros(L, bool)
     in_pool[pool] = True
-    votes = (np.abs(H @ normals.T) < sin_in) & in_pool[None, :]
+    votes = (np.abs(H @ normals.T) < sin_in[None, :]) & in_pool[None, :]
     score = votes.astype(np.float64) @ weights
     best = int(np.argmax(score))
     if score[best] < cfg.min_votes:
@@ -148,6 +152,12 @@ def _ransac_vp(
     if weights[voters].sum() < cfg.min_votes:
         return None, none
     return v, voters
+
+
+def _tolerances(lengths: np.ndarray, cfg: VanishingConfig) -> np.ndarray:
+    """Per-line ``sin(tol)`` (module docstring)."""
+    tilt = 2.0 * cfg.endpoint_px / np.maximum(lengths, 1.0)
+    return np.sin(np.maximum(math.radians(cfg.inlier_deg), np.minimum(tilt, 0.5)))
 
 
 def _sign_largest_positive(v: np.ndarray) -> np.ndarray:
@@ -204,7 +214,7 @@ def classify_lines(
     from_prior = v1 is None
     if from_prior:
         v1 = prior.copy()
-        vert = np.abs(N @ v1) < math.sin(math.radians(config.inlier_deg))
+        vert = np.abs(N @ v1) < _tolerances(w, config)
     if v1 @ prior < 0:
         v1 = -v1
     labels[vert] = VERTICAL

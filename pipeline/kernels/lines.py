@@ -94,7 +94,8 @@ def _largest_run(bear, pix_ang, inl, m, normal, gap_px, run, t_out):
 
     Points are ordered by their angle ``t`` about ``normal``; a run ends where two neighbours are
     more than ``gap_px`` pixel angles apart (the circle wraps around). The run's point indices go
-    to ``run`` (in order of ``t``) and their angles to ``t_out``; returns the run's length.
+    to ``run`` (in order along the circle) and their angles from the run's first point to
+    ``t_out``; returns the run's length.
     """
     # an orthonormal basis (e1, e2) of the circle's plane
     n0, n1, n2 = normal[0], normal[1], normal[2]
@@ -146,10 +147,13 @@ def _largest_run(bear, pix_ang, inl, m, normal, gap_px, run, t_out):
                 cur_len += 1
     if cur_len > best_len:
         best_len, best_start = cur_len, cur_start
+    t0 = t[order[(start + best_start) % m]]
     for r in range(best_len):
         q = order[(start + best_start + r) % m]
         run[r] = inl[q]
-        t_out[r] = t[q]
+        # the angle from the run's first point, in [0, 2 pi): increasing along the run even
+        # where it crosses the +-pi cut
+        t_out[r] = (t[q] - t0) % (2.0 * math.pi)
     return best_len
 
 
