@@ -50,7 +50,7 @@ class VanishingConfig:
     upright_prior_deg: float = 25.0  #: ... or of the upright camera vertical (no IMU)
     horizon_deg: float = 10.0  #: horizontal hypotheses within this of perpendicular to vertical
     orthogonal_deg: float = 10.0  #: VP3 hypotheses within this of perpendicular to VP2
-    iterations: int = 256  #: RANSAC pairs per vanishing point
+    iterations: int = 128  #: RANSAC pairs per vanishing point
     min_votes: int = 40  #: pixels of support a vanishing point needs
     min_pair_deg: float = 2.0  #: two normals closer than this make no hypothesis
     seed: int = 0
