@@ -97,11 +97,12 @@ def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
         _, images = _frames(cfg.sizes[0], cfg, 1, q_frames, walk)
         queries = [d.describe(img).values for img in images]
         warm_up()
-        t_nn, t_np = [], []
+        t_nn, c_nn, t_np = [], [], []
         for q in queries:  # the kernel alone (a numpy pass in between would flush the caches)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             nearest(model, q)
             t_nn.append(1e3 * (time.perf_counter() - t0))
+            c_nn.append(1e3 * (time.process_time() - c0))
         for q in queries[:10]:
             t0 = time.perf_counter()
             np.abs(model.descriptors - q.astype(np.float32)).sum(axis=1).argmin()
@@ -110,6 +111,7 @@ def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
             "train": len(train),
             "size": int(train.shape[1]),
             "kernel_ms": float(np.median(t_nn)),
+            "cpu_ms": float(np.median(c_nn)),
             "numpy_brute_force_ms": float(np.median(t_np)),
         }
         return out

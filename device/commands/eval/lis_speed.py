@@ -44,7 +44,8 @@ def run(args: argparse.Namespace) -> int:
         )
     nn = out["nearest"]
     print(
-        f"1-NN against {nn['train']} x {nn['size']}: {nn['kernel_ms']:.3f} ms median "
-        f"(numpy brute force {nn['numpy_brute_force_ms']:.2f} ms)   target <= 2 ms"
+        f"1-NN against {nn['train']} x {nn['size']}: {nn['kernel_ms']:.3f} ms median, CPU "
+        f"{nn['cpu_ms']:.3f} ms (numpy brute force {nn['numpy_brute_force_ms']:.2f} ms)"
+        "   target <= 2 ms"
     )
     return 0
