@@ -48,6 +48,10 @@ class LineConfig:
     Defaults: the Canny thresholds are low for 8-bit images (after a sigma-1 blur) because the
     creases between two walls of the same paint differ only by their shading (40/100 found 68 %
     of the simulator's GT lines longer than 40 px, 15/45 79 %; lower still mostly adds texture);
+    on a noisy image they are raised to ``noise_low`` / ``noise_high`` x the median Sobel
+    magnitude that its noise alone would give (:func:`noise_sigma`, :func:`noise_gain`): pure
+    noise then rarely seeds an edge (its magnitudes are about Rayleigh: 5 x the median is past
+    the 99.99 % point) or continues one;
     ``inlier_px`` = 1.5 is Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter for
     640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame.
     """
@@ -55,6 +59,8 @@ class LineConfig:
     canny_low: float = 15.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
     canny_high: float = 45.0  #: Canny high threshold
     canny_sigma: float = 1.0  #: Gaussian blur before Canny, pixels (0: none)
+    noise_low: float = 2.5  #: Canny low >= this x the median Sobel magnitude of the image noise
+    noise_high: float = 5.0  #: Canny high >= this x the same
     min_pixels: int = 20  #: smallest line (and boundary), pixels
     inlier_px: float = 1.5  #: a pixel is on a line within this distance, pixels
     min_sample_px: float = 8.0  #: the two RANSAC samples are at least this far apart, pixels
@@ -240,12 +246,51 @@ class LineSet:
         return np.repeat(np.arange(len(self), dtype=np.int64), np.diff(self.offsets))
 
 
+_NOISE_GAIN: dict[float, float] = {}
+
+
+def noise_gain(sigma: float) -> float:
+    """Median 3x3-Sobel L1 magnitude of unit white noise after a Gaussian blur of ``sigma``
+    (measured once on a seeded 256x256 noise image)."""
+    if sigma not in _NOISE_GAIN:
+        noise = np.random.default_rng(0).normal(size=(256, 256)).astype(np.float32)
+        if sigma > 0:
+            noise = cv2.GaussianBlur(noise, (0, 0), sigma)
+        gx = cv2.Sobel(noise, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(noise, cv2.CV_32F, 0, 1, ksize=3)
+        _NOISE_GAIN[sigma] = float(np.median(np.abs(gx) + np.abs(gy)))
+    return _NOISE_GAIN[sigma]
+
+
+def noise_sigma(image: np.ndarray, table: BearingTable) -> float:
+    """Robust estimate of the image noise, gray levels: the MAD of horizontal neighbour
+    differences on every 4th row of the valid area (flat walls dominate an indoor frame, so the
+    median sees the noise, not the edges); 0 for a clean 8-bit image."""
+    rows = image[::4].astype(np.int16)
+    ok = table.valid[::4, 1:] & table.valid[::4, :-1]
+    d = (rows[:, 1:] - rows[:, :-1])[ok]
+    if d.size < 100:
+        return 0.0
+    med = np.median(d)
+    return float(1.4826 * np.median(np.abs(d - med)) / math.sqrt(2.0))
+
+
+def canny_thresholds(image: np.ndarray, table: BearingTable, config: LineConfig):
+    """``(low, high)``: the configured thresholds, raised above the image's own noise (see
+    :class:`LineConfig`)."""
+    g = noise_sigma(image, table) * noise_gain(config.canny_sigma)
+    return max(config.canny_low, config.noise_low * g), max(
+        config.canny_high, config.noise_high * g
+    )
+
+
 def detect_edges(image: np.ndarray, table: BearingTable, config: LineConfig) -> np.ndarray:
     """Canny edges of ``image`` inside the table's valid area, (H, W) uint8 (255 = edge)."""
     img = image
     if config.canny_sigma > 0:
         img = cv2.GaussianBlur(image, (0, 0), config.canny_sigma)
-    edges = cv2.Canny(img, config.canny_low, config.canny_high, apertureSize=3)
+    low, high = canny_thresholds(image, table, config)
+    edges = cv2.Canny(img, low, high, apertureSize=3)
     return cv2.bitwise_and(edges, edges, mask=table._valid_u8)
 
 

@@ -260,3 +260,24 @@ def test_lines_order_matches_lexsort():
     want = on[np.lexsort((t[on], line_of[on]))]
     assert np.array_equal(order[: off[-1]], want)
     assert np.array_equal(np.diff(off), np.bincount(line_of[on], minlength=7))
+
+
+def test_canny_thresholds_rise_with_the_image_noise():
+    from pipeline.lines import canny_thresholds, noise_sigma
+
+    table = BearingTable.from_calibration(pinhole())
+    rng = np.random.default_rng(13)
+    flat = np.full((240, 320), 120.0)
+    flat[:, 160:] = 60.0  # one edge: the estimate must not see it
+    clean = flat.astype(np.uint8)
+    assert noise_sigma(clean, table) == 0.0
+    assert canny_thresholds(clean, table, LineConfig()) == (15.0, 45.0)
+    noisy = np.clip(flat + rng.normal(0, 10, flat.shape), 0, 255).astype(np.uint8)
+    assert noise_sigma(noisy, table) == pytest.approx(10.0, rel=0.1)
+    low, high = canny_thresholds(noisy, table, LineConfig())
+    assert low > 15.0 and high == pytest.approx(2 * low)
+    # the step of 60 gray levels is still found under that noise, and little else
+    ls = extract_lines(noisy, BearingTable.from_calibration(pinhole()))
+    n = true_normal(np.array([0.0, -1, 1]), np.array([0.0, 1, 1]))  # the column u = 159.5
+    assert min(angle_deg(n, m) for m in ls.normals) < 1.0
+    assert ls.lengths.sum() < 3 * 240
