@@ -171,7 +171,8 @@ def test_clear_errors(outdoor, capsys, tmp_path):
     assert not (tmp_path / "m.npz").exists()
 
 
-def test_train_from_a_simulated_session(capsys, tmp_path):
+@pytest.mark.parametrize("kind", ["folder", "mcap"])
+def test_train_from_a_simulated_session(kind, capsys, tmp_path):
     ds = tmp_path / "ds"
     code, _, err = run(
         capsys,
@@ -189,12 +190,30 @@ def test_train_from_a_simulated_session(capsys, tmp_path):
     )
     assert code == 0, err
     truth = [json.loads(x) for x in (ds / "truth.jsonl").read_text().splitlines()]
+    source = ds
+    if kind == "mcap":
+        source = tmp_path / "s.mcap"
+        code, _, err = run(
+            capsys,
+            "sim",
+            "--building",
+            "1",
+            "--walk",
+            "route",
+            "--frames",
+            "4",
+            "--size",
+            "160x120",
+            "--out",
+            str(source),
+        )
+        assert code == 0, err
     model = tmp_path / "m.npz"
     code, out, err = run(
         capsys,
         "train",
         "--session",
-        str(ds),
+        str(source),
         "--every",
         "2",
         "--out",
@@ -209,5 +228,6 @@ def test_train_from_a_simulated_session(capsys, tmp_path):
     frames = [str(ds / "frames" / f"{k:06d}.png") for k in (0, 2)]
     code, out, err = run(capsys, "classify", "--model", str(model), *frames, "--json")
     assert code == 0, err
-    got = [json.loads(x)["label"] for x in out.splitlines()]
-    assert got == [truth[0]["place"], truth[2]["place"]]
+    got = [json.loads(x) for x in out.splitlines()]
+    assert [g["label"] for g in got] == [truth[0]["place"], truth[2]["place"]]
+    assert all(g["distance"] == 0.0 for g in got)  # the same frames, bit for bit
