@@ -271,8 +271,14 @@ def noise_sigma(image: np.ndarray, table: BearingTable) -> float:
     d = (rows[:, 1:] - rows[:, :-1])[ok]
     if d.size < 100:
         return 0.0
-    med = np.median(d)
-    return float(1.4826 * np.median(np.abs(d - med)) / math.sqrt(2.0))
+    med = _int_median(d + 255) - 255  # medians of integers by counting: O(n)
+    return float(1.4826 * _int_median(np.abs(d - med)) / math.sqrt(2.0))
+
+
+def _int_median(x: np.ndarray) -> int:
+    """Lower median of non-negative integers."""
+    cum = np.cumsum(np.bincount(x))
+    return int(np.searchsorted(cum, (x.size + 1) // 2))
 
 
 def canny_thresholds(image: np.ndarray, table: BearingTable, config: LineConfig):
