@@ -33,7 +33,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipeline.kernels.lines import _extract_lines, _lines_order, _trace_boundaries
+from pipeline.kernels.lines import (
+    _assemble,
+    _extract_lines,
+    _gather_rows,
+    _lines_order,
+    _trace_boundaries,
+)
 
 #: the camera's vertical when the wearer is upright, by calibration model: the catadioptric
 #: camera's optical axis is the mirror axis (vertical on an upright helmet); a pinhole camera
@@ -334,8 +340,9 @@ def extract_lines(
         return _empty(table)
     flat = flat[:n_pts]
     comp_off = comp_off[: n_b + 1]
-    bear = np.ascontiguousarray(table.bearings.reshape(-1, 3)[flat])
-    pix_ang = np.ascontiguousarray(table.pixel_angle.ravel()[flat])
+    bear = np.empty((flat.size, 3))
+    pix_ang = np.empty(flat.size)
+    _gather_rows(flat, table.bearings.reshape(-1, 3), table.pixel_angle.reshape(-1), bear, pix_ang)
     normals = np.empty((config.max_lines, 3))
     line_of = np.empty(flat.size, np.int64)
     t_along = np.zeros(flat.size)
@@ -364,11 +371,10 @@ def extract_lines(
     _lines_order(line_of, t_along, n_lines, sel, offsets)
     sel = sel[: offsets[-1]]
     per_line = np.diff(offsets)
-    fl = flat[sel]
     pixels = np.empty((sel.size, 2))
-    pixels[:, 0] = fl % w
-    pixels[:, 1] = fl // w
-    tt = t_along[sel]
+    bearings = np.empty((sel.size, 3))
+    tt = np.empty(sel.size)
+    _assemble(sel, flat, bear, t_along, w, pixels, bearings, tt)
     arcs = np.zeros(n_lines)
     if n_lines:
         first, last = offsets[:-1], offsets[1:] - 1
@@ -378,7 +384,7 @@ def extract_lines(
         normals=np.ascontiguousarray(normals[:n_lines]),
         offsets=offsets,
         pixels=pixels,
-        bearings=bear[sel],
+        bearings=bearings,
         lengths=per_line,
         arcs=arcs,
         image_size=table.size,

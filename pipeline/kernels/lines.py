@@ -393,3 +393,30 @@ def _lines_order(line_of, t_along, n_lines, order_out, offsets_out):
         o = np.argsort(t_along[seg])
         for q in range(b - a):
             order_out[a + q] = seg[o[q]]
+
+
+@njit(cache=True, nogil=True)
+def _gather_rows(flat, bearings, pixel_angle, bear_out, ang_out):
+    """``bear_out[i] = bearings[flat[i]]``, ``ang_out[i] = pixel_angle[flat[i]]`` (flat tables:
+    (H * W, 3) and (H * W,))."""
+    for i in range(flat.shape[0]):
+        p = flat[i]
+        bear_out[i, 0] = bearings[p, 0]
+        bear_out[i, 1] = bearings[p, 1]
+        bear_out[i, 2] = bearings[p, 2]
+        ang_out[i] = pixel_angle[p]
+
+
+@njit(cache=True, nogil=True)
+def _assemble(sel, flat, bear, t_along, width, pixels_out, bear_out, t_out):
+    """The line points in line order: pixels ``[u, v]``, bearings and angles of ``sel``."""
+    for i in range(sel.shape[0]):
+        k = sel[i]
+        p = flat[k]
+        v = p // width
+        pixels_out[i, 0] = p - v * width
+        pixels_out[i, 1] = v
+        bear_out[i, 0] = bear[k, 0]
+        bear_out[i, 1] = bear[k, 1]
+        bear_out[i, 2] = bear[k, 2]
+        t_out[i] = t_along[k]
