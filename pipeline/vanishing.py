@@ -140,8 +140,8 @@ def _ransac_vp(
     if score[best] < cfg.min_votes:
         return None, none
     v = H[best]
-    for _ in range(2):  # refine, re-collect the voters
-        voters = votes[best] if _ == 0 else (np.abs(normals @ v) < sin_in) & in_pool
+    for rnd in range(2):  # refine, re-collect the voters
+        voters = votes[best] if rnd == 0 else (np.abs(normals @ v) < sin_in) & in_pool
         if voters.sum() < 2:
             break
         v_new = _refine(normals[voters], weights[voters])
