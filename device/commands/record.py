@@ -238,6 +238,9 @@ def run(args: argparse.Namespace) -> int:
             kind: {"uri": getattr(args, kind), "backend": type(dev).__name__}
             for kind, dev in devices.items()
         }
+        board_imu = getattr(camera, "imu_extrinsics", None)
+        if board_imu is not None:  # a DepthAI board's own camera-IMU extrinsics, kept with the file
+            description["camera"]["imu_extrinsics"] = board_imu.to_dict()
         description["host"] = platform.node()
         writer = SessionWriter(
             args.out,

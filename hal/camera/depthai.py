@@ -38,6 +38,15 @@ host took the frame. ``seq`` is the board's sequence number relative to the firs
 shows a frame the non-blocking queue (``maxSize=4``) dropped; drops are counted in ``dropped``.
 ``delivered_fps`` is the rate frames really arrive at, from the board's timestamps over the
 first second.
+
+Camera-IMU extrinsics: at ``open`` the board's EEPROM calibration (``device.readCalibration()``)
+is asked for the IMU-to-camera transform of ``socket``
+(:func:`hal.calibration.imu_extrinsics_from_depthai`: ``getImuToCameraExtrinsics``, centimetres
+turned into metres). When the board has one it is
+:attr:`DepthAICamera.imu_extrinsics` (the board IMU frame of ``depthai-imu:`` into this sensor's
+frame); most boards have none (the SDK: "IMU calibration data is not available on device yet"),
+and then it is None. It describes the board, not the mirror: a ``calibration.toml``'s ``[imu]``
+table, measured through the mirror (Kalibr), takes precedence over it.
 """
 
 from __future__ import annotations
@@ -58,7 +67,7 @@ from typing import Any
 from hal.camera._image import to_gray
 from hal.camera.base import Camera
 from hal.device import deadline, remaining
-from hal.errors import DeviceInitError, DeviceIOError, DriverNotAvailableError
+from hal.errors import CalibrationError, DeviceInitError, DeviceIOError, DriverNotAvailableError
 from hal.rate import DeliveredRate, RateMeter
 from hal.types import Frame
 from hal.uri import DeviceUri, parse_bool
@@ -397,6 +406,9 @@ class DepthAICamera(DeliveredRate, Camera):
         sequence-number gaps).
     delivered_fps
         Frames per second really delivered (board timestamps, first second), None before two.
+    imu_extrinsics
+        The board's IMU-to-camera extrinsics (:class:`hal.calibration.ImuExtrinsics`, metres)
+        read at ``open``, or None when its calibration holds none.
 
     Raises
     ------
@@ -439,6 +451,7 @@ class DepthAICamera(DeliveredRate, Camera):
         self._first_seq: int | None = None
         self._last_seq: int | None = None
         self.dropped = 0
+        self.imu_extrinsics = None
         self._meter = RateMeter(1.0)
 
     def _streams(self, dai: ModuleType) -> Callable[[Any], list[StreamSpec]]:
@@ -461,9 +474,30 @@ class DepthAICamera(DeliveredRate, Camera):
         self._session, self._queue = DepthAISession.acquire(
             dai, self.device_id, "camera", streams, self.uri
         )
+        self.imu_extrinsics = self._board_imu_extrinsics(self._session)
         self._first_seq = self._last_seq = None
         self.dropped = 0
         self._meter.reset()
+
+    def _board_imu_extrinsics(self, session: DepthAISession) -> Any:
+        """The board calibration's IMU-to-camera extrinsics of this socket, or None."""
+        from hal.calibration import imu_extrinsics_from_depthai
+
+        dai = session.dai
+        try:
+            handler = session.device.readCalibration()
+            imu = imu_extrinsics_from_depthai(
+                handler, board_socket(dai, self.socket_name, self.uri)
+            )
+        except (CalibrationError, *sdk_errors(dai)) as exc:
+            log.info(
+                "%s: no camera-IMU extrinsics in board %s: %s", self.uri, session.device_id, exc
+            )
+            return None
+        log.info(
+            "%s: camera-IMU extrinsics from board %s's calibration", self.uri, session.device_id
+        )
+        return imu
 
     def _close(self) -> None:
         session, self._session, self._queue = self._session, None, None

@@ -11,8 +11,11 @@ Names, signatures and behaviour follow depthai 3.12 (checked against the install
 queue drops its oldest message when full), ``ImgFrame.getFrame/getCvFrame/getType/
 getTimestampDevice/getTimestamp/getSequenceNum``, ``IMUData.packets`` of ``acceleroMeter`` /
 ``gyroscope`` reports (``x y z getTimestampDevice()``), ``pipeline.start/isRunning/stop``,
-``XLinkError`` / ``XLinkReadError`` (``RuntimeError`` subclasses) and
-``MessageQueue.QueueException``.
+``XLinkError`` / ``XLinkReadError`` (``RuntimeError`` subclasses),
+``MessageQueue.QueueException``, and ``Device.readCalibration()`` with the ``CalibrationHandler``'s
+``getImuToCameraExtrinsics(socket, useSpecTranslation)`` (4x4, translation in cm) and its inverse
+``getCameraToImuExtrinsics``; without an IMU calibration both raise ``RuntimeError`` ("IMU
+calibration data is not available on device yet.", as the real SDK does).
 
 Behaviour as the SDK has it (depthai 3.12, checked against the installed package and its docs):
 
@@ -107,6 +110,9 @@ class Board:
     clock0_s: float = 1234.5
     seq0: int = 1000
     vanishes: bool = False  # listed as available, gone when booted (taken meanwhile)
+    #: socket name -> 4x4 IMU-to-camera transform, translation in cm, as ``setImuExtrinsics``
+    #: stores it; empty: the board's EEPROM holds no IMU calibration (most boards)
+    imu_to_camera_cm: dict = field(default_factory=dict)
     # what the backend did, for assertions
     booted: bool = False
     closed: int = 0
@@ -509,6 +515,22 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
             self._running = False
             self._closed = True
 
+    class CalibrationHandler:
+        def __init__(self, board=None):
+            self._board = board
+
+        def _imu_to_camera(self, cameraId):
+            T = self._board.imu_to_camera_cm.get(cameraId.name) if self._board else None
+            if T is None:
+                raise RuntimeError("IMU calibration data is not available on device yet.")
+            return np.array(T, dtype=float)
+
+        def getImuToCameraExtrinsics(self, cameraId, useSpecTranslation=False):  # noqa: N802
+            return self._imu_to_camera(cameraId).tolist()
+
+        def getCameraToImuExtrinsics(self, cameraId, useSpecTranslation=False):  # noqa: N802
+            return np.linalg.inv(self._imu_to_camera(cameraId)).tolist()
+
     class DeviceInfo:
         def __init__(self, deviceIdOrName=""):
             self._id = deviceIdOrName
@@ -547,6 +569,9 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
         def getConnectedIMU(self):  # noqa: N802
             return self._board.imu
 
+        def readCalibration(self):  # noqa: N802
+            return CalibrationHandler(self._board)
+
         def close(self):
             if not self._closed:
                 self._closed = True
@@ -563,6 +588,7 @@ def make(boards: list[Board], *, calibrated_imu_streams: bool = True) -> types.M
     dai.XLinkError = XLinkError
     dai.XLinkReadError = XLinkReadError
     dai.CameraBoardSocket = CameraBoardSocket
+    dai.CalibrationHandler = CalibrationHandler
     dai.IMUSensor = IMUSensor
     dai.ImgFrame = ImgFrame
     dai.IMUData = IMUData

@@ -317,12 +317,73 @@ def test_board_without_imu_runs_the_camera_alone(monkeypatch, scene):
             open_imu("depthai-imu:").open()
 
 
+#: a board's IMU-to-camera transform as DepthAI stores it (rotation, translation in cm)
+IMU_TO_CAM_CM = np.array(
+    [[0.0, -1.0, 0.0, 2.0], [1.0, 0.0, 0.0, -1.5], [0.0, 0.0, 1.0, 0.5], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+def test_board_calibration_gives_the_camera_imu_extrinsics_in_metres(monkeypatch, scene):
+    _install(monkeypatch, Board(MXID, scene=scene, imu_to_camera_cm={"CAM_A": IMU_TO_CAM_CM}))
+    cam = open_camera("depthai:?width=64&height=40")
+    assert cam.imu_extrinsics is None  # read at open
+    with cam:
+        imu = cam.imu_extrinsics
+        np.testing.assert_allclose(imu.rotation, IMU_TO_CAM_CM[:3, :3], atol=1e-12)
+        np.testing.assert_allclose(imu.translation, [0.02, -0.015, 0.005], atol=1e-12)
+        assert cam.read(1.0) is not None
+
+
+@pytest.mark.parametrize("board_calib", [{}, {"CAM_A": IMU_TO_CAM_CM}], ids=["none", "other"])
+def test_board_without_extrinsics_of_the_socket_runs_without_them(monkeypatch, scene, board_calib):
+    _install(monkeypatch, Board(MXID, scene=scene, imu_to_camera_cm=board_calib))
+    with open_camera("depthai:?width=64&height=40&socket=CAM_B") as cam:
+        assert cam.imu_extrinsics is None
+        assert cam.read(1.0) is not None
+
+
+def test_real_sdk_calibration_handler_gives_what_the_fake_gives(real_dai):
+    """The direction and units of the fake's extrinsics are the real SDK's: a real
+    ``CalibrationHandler`` holding ``setImuExtrinsics(CAM_A, R, t_cm)`` reads back as the fake."""
+    from hal.calibration import imu_extrinsics_from_depthai
+    from hal.errors import CalibrationError
+
+    dai = real_dai
+    cam_a = dai.CameraBoardSocket.CAM_A
+    handler = dai.CalibrationHandler()
+    with pytest.raises(CalibrationError, match="no IMU-to-camera extrinsics"):
+        imu_extrinsics_from_depthai(handler, cam_a)  # a board without an IMU calibration
+    handler.setCameraIntrinsics(
+        cam_a, [[500.0, 0.0, 320.0], [0.0, 500.0, 200.0], [0, 0, 1]], 640, 400
+    )
+    t_cm = IMU_TO_CAM_CM[:3, 3].tolist()
+    handler.setImuExtrinsics(cam_a, IMU_TO_CAM_CM[:3, :3].tolist(), t_cm, t_cm)
+    fake = fake_depthai.make([Board(MXID, imu_to_camera_cm={"CAM_A": IMU_TO_CAM_CM})])
+    fake_handler = fake.Device(fake.DeviceInfo(MXID)).readCalibration()
+    fake_cam_a = fake.CameraBoardSocket.CAM_A
+    for name in ("getImuToCameraExtrinsics", "getCameraToImuExtrinsics"):
+        np.testing.assert_allclose(
+            getattr(handler, name)(cam_a, False),
+            getattr(fake_handler, name)(fake_cam_a, False),
+            atol=1e-6,
+            err_msg=name,
+        )
+    real, faked = (
+        imu_extrinsics_from_depthai(h, s) for h, s in ((handler, cam_a), (fake_handler, fake_cam_a))
+    )
+    np.testing.assert_allclose(real.matrix(), faked.matrix(), atol=1e-6)
+    np.testing.assert_allclose(real.translation, [0.02, -0.015, 0.005], atol=1e-6)
+
+
 # ------------------------------------------------------------------------- the fake vs depthai
 #: every name of the SDK the backends use: (dotted path in the module, attribute or None)
 USED_API = [
     ("Device", "getAllAvailableDevices"),
     ("Device", "setMaxReconnectionAttempts"),
     ("Device", "getConnectedIMU"),
+    ("Device", "readCalibration"),
+    ("CalibrationHandler", "getImuToCameraExtrinsics"),
+    ("CalibrationHandler", "getCameraToImuExtrinsics"),
     ("Device", "close"),
     ("DeviceInfo", "getDeviceId"),
     ("Pipeline", "create"),
