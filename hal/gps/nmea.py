@@ -40,7 +40,9 @@ Fields (gpsd's conventions, checked against gpsd's own decodings in ``*.log.chk`
     is the receiver's clock guess: 1999-08-21 on an MTK chip). A date before
     ``rollover_before`` (default 2017-01-01, the last leap second gpsd's build knows, 18 s) is
     taken to come from a receiver hit by the 10-bit GPS week rollover and is moved forward by
-    1024 weeks, as gpsd does.
+    1024 weeks, as gpsd does: its ``gpsd_utc_resolve`` (timebase.c) treats RMC's and ZDA's dates
+    alike, so a ZDA's 4-digit year before 2017 moves too. A ZDA year outside 1900-2200 is
+    malformed (gpsd's bounds): that ZDA gives no date.
     ``mode`` (0 unknown, 1 no fix, 2 = 2D, 3 = 3D): GGA's when the epoch has one (quality 0, 8
     = simulated, or 0 satellites -> no fix; an altitude -> 3D, else 2D), else GSA's fix type,
     else RMC/GLL status (A -> a fix whose dimension is the last known one, 2D at first; V -> no
@@ -71,6 +73,8 @@ log = logging.getLogger(__name__)
 KNOT = 1852.0 / 3600.0
 #: the 10-bit GPS week counter wraps after 1024 weeks
 WEEK_ROLLOVER = _dt.timedelta(weeks=1024)
+#: years a ZDA may carry (gpsd's processZDA refuses others as malformed)
+ZDA_YEARS = (1900, 2200)
 #: gpsd's build-time reference: the leap second of 2017-01-01 (GPS - UTC = 18 s)
 DEFAULT_ROLLOVER_BEFORE = _dt.date(2017, 1, 1)
 #: sentence types that carry the UTC time of day
@@ -467,6 +471,8 @@ class NmeaDecoder:
         day, month, year = (_value(msg, k) for k in ("day", "month", "year"))
         if day is None or month is None or year is None:
             return
+        if not ZDA_YEARS[0] <= int(year) <= ZDA_YEARS[1]:
+            return  # gpsd: "malformed ZDA year"
         try:
             ep.date = _dt.date(int(year), int(month), int(day))
         except ValueError:

@@ -128,6 +128,26 @@ def test_zda_gives_the_date():
     assert fix.utc == dt.datetime(2017, 1, 10, 0, 9, 41, tzinfo=UTC)
 
 
+def test_zda_year_before_2017_moves_1024_weeks_like_rmc_as_gpsd():
+    # gpsd_utc_resolve serves RMC and ZDA alike: a 4-digit year before 2017 moves too
+    zda = checksum("GPZDA,123519.00,23,03,1994,00,00")
+    (fix,), _ = decode(zda)
+    (rmc_fix,), _ = decode(RMC)
+    assert (
+        fix.utc
+        == rmc_fix.utc
+        == dt.datetime(1994, 3, 23, 12, 35, 19, tzinfo=UTC) + dt.timedelta(weeks=1024)
+    )
+    (kept,), _ = decode(zda, rollover_before=None)
+    assert kept.utc == dt.datetime(1994, 3, 23, 12, 35, 19, tzinfo=UTC)
+
+
+@pytest.mark.parametrize("year", ["1899", "2201"])
+def test_zda_year_outside_gpsd_bounds_gives_no_date(year):
+    (fix,), _ = decode(checksum(f"GPZDA,123519.00,23,03,{year},00,00"))
+    assert fix.utc is None
+
+
 def test_simulated_positions_are_no_fix():
     gga = checksum("GPGGA,214350,4023.8600,N,00339.1630,W,8,09,2.0,695.7,M,51.6,M,,")
     (fix,), _ = decode(gga)
@@ -427,13 +447,6 @@ def test_an_unreadable_log_is_a_device_io_error_with_errno(tmp_path, monkeypatch
         assert exc.value.errno == errno.EIO
 
 
-def _zda(body: str) -> bytes:
-    checksum = 0
-    for ch in body:
-        checksum ^= ord(ch)
-    return f"${body}*{checksum:02X}\r\n".encode()
-
-
 def test_zda_only_log_never_steps_back_at_midnight(tmp_path, capsys):
     # a receiver whose ZDA date lags the time of day by one epoch at midnight: 00:00:00 still
     # dated the 31st would be a day before 23:59:59; UTC keeps going forward instead
@@ -445,7 +458,7 @@ def test_zda_only_log_never_steps_back_at_midnight(tmp_path, capsys):
         "GPZDA,000002.00,01,01,2020,00,00",
     ]
     log = tmp_path / "zda.nmea"
-    log.write_bytes(b"".join(_zda(x) for x in lines))
+    log.write_text("".join(checksum(x) + "\r\n" for x in lines))
     assert main(["gps", "--source", f"file://{log}?rate=0", "--json"]) == 0
     utc = [json.loads(x)["utc"] for x in capsys.readouterr().out.splitlines()]
     assert utc == [
