@@ -505,11 +505,25 @@ def test_record_stops_on_request_and_buffers_drop_the_oldest(tmp_path, session):
     stop = threading.Event()
     cam = SessionCamera(src, rate=0.05)  # 20x slower than recorded: runs ~8 s
     cam.open()
-    threading.Timer(0.3, stop.set).start()
-    t = time.monotonic()
+    asked: list[float] = []
+    read = cam.read
+
+    def read_then_ask_stop(timeout=None):
+        # the stop is asked from the stream's reader thread once the first frame is read (not
+        # after a wall-clock delay, which a loaded machine stretches)
+        frame = read(timeout)
+        if frame is not None and not asked:
+            asked.append(time.monotonic())
+            stop.set()
+        return frame
+
+    cam.read = read_then_ask_stop
     summary = record_session({"camera": cam}, writer, stop=stop, config=RecordConfig())
     writer.close()
-    assert time.monotonic() - t < 1.5 and summary.read["camera"] < 12
+    assert asked and time.monotonic() - asked[0] < 1.5
+    assert 1 <= summary.read["camera"] < 12
+    # what was read before the stop was written, none lost in the buffer
+    assert summary.messages == {sch.TOPIC_IMAGE: summary.read["camera"]}
     buffers = _Buffers({"imu": 3})
     for s in make_imu(5):
         buffers.put("imu", s)
