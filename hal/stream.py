@@ -20,6 +20,14 @@ previous frame). In the spirit of python-can's ``Notifier`` / ``BufferedReader``
 Ties (equal ``t_host_ns``) go IMU, then GPS, then the frame, so a frame's bundle holds the IMU
 sample taken at its own instant.
 
+**The daemon** (live sensors, a pipeline that must work on the newest frame): give the camera a
+queue of one, ``SensorStream(cam, imu, gps, queue_size={"camera": 1})``, and iterate
+:meth:`SensorStream.frames`: while the pipeline works on a frame, newer frames replace the
+queued one (each replaced frame counted in :attr:`SensorStream.drops`), so the next bundle is
+the newest frame, and its IMU samples still cover every instant since the previous bundle (the
+IMU queue, 2 s by default, must outlast the slowest frame). Use the stream in a ``with`` block
+(or call :meth:`SensorStream.close`): its reader threads run until then.
+
 **One timebase.** Live drivers and the simulator stamp ``t_host_ns`` with this host's monotonic
 clock; recorded sessions keep the recording's host clock (all their topics share it). Files
 without a host clock (a folder of frames, a video, an IMU CSV, an NMEA log:
@@ -34,7 +42,8 @@ first samples taken as simultaneous (the files hold nothing that would say other
 Faults: a ``HalError`` (or a backend bug) from one device is logged and kept in
 :attr:`SensorStream.faults`; that device stops, the others go on. The stream ends
 (``EOFError`` from :meth:`SensorStream.read`, the end of iteration) when every device has ended,
-or after :meth:`SensorStream.stop` once what was already read has been handed out.
+or after :meth:`SensorStream.stop` once what was already read has been handed out;
+:meth:`SensorStream.frames` ends when the camera has (an IMU alone gives no bundles).
 """
 
 from __future__ import annotations
@@ -83,8 +92,13 @@ class StreamConfig:
         longer waited for.
     imu_wait
         Seconds :meth:`SensorStream.frames` holds a live frame for an IMU sample at or after it
-        (the IMU of a frame's interval may be read after the frame). Unpaced streams always
-        wait for it (it comes without delay).
+        (the IMU of a frame's interval may be read after the frame), counted from the frame's
+        ``t_host_ns`` or, when that is later (a replay's recorded clock), from when it was
+        read. Unpaced streams always wait for it (it comes without delay).
+    bundle_max
+        Samples per kind :meth:`SensorStream.frames` keeps for the next bundle; while the camera
+        gives no frame (stalled) older ones are dropped and counted in ``drops``: 60 s of
+        200 Hz IMU.
     """
 
     queue_size: Mapping[str, int] = field(
@@ -93,6 +107,7 @@ class StreamConfig:
     read_timeout: float = 0.25
     join_timeout: float = 2.0
     imu_wait: float = 0.1
+    bundle_max: int = 12_000
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,9 +170,13 @@ class _Queues:
         self.dropped: collections.Counter[str] = collections.Counter()
 
     def put(self, kind: str, sample: Any) -> None:
-        """Queue ``sample``: when full, a live device drops its oldest, an unpaced one waits."""
+        """Queue ``sample``: when full, a live device drops its oldest, an unpaced one waits.
+        After :meth:`end` (a reader no longer waited for at a stop) it is dropped, counted."""
         with self._readable:
             queue, size = self._queues[kind], self._sizes[kind]
+            if kind in self._ended:
+                self.dropped[kind] += 1
+                return
             if kind in self._unpaced:
                 while len(queue) >= size and not self._stop.is_set():
                     self._room.wait(self._poll)
@@ -294,6 +313,7 @@ class SensorStream:
         # unthreaded merge: the next sample of each device (None: not read yet), ended devices
         self._heads: dict[str, Sample | None] = dict.fromkeys(self.devices)
         self._ended: set[str] = set()
+        self._bundle_drops: collections.Counter[str] = collections.Counter()
 
     # ------------------------------------------------------------------------- life cycle
     def start(self) -> None:
@@ -344,8 +364,12 @@ class SensorStream:
 
     @property
     def drops(self) -> dict[str, int]:
-        """Samples dropped per device kind (only kinds that dropped any)."""
-        return {} if self._queues is None else {k: n for k, n in self._queues.dropped.items() if n}
+        """Samples dropped per device kind (only kinds that dropped any): live queues full,
+        and :meth:`frames` waiting past ``bundle_max`` for a frame."""
+        dropped = collections.Counter(self._bundle_drops)
+        if self._queues is not None:
+            dropped.update(self._queues.dropped)
+        return {k: n for k, n in dropped.items() if n}
 
     def exhausted(self, kind: str) -> bool:
         """True when device ``kind`` (or an absent one) will give no more samples."""
@@ -403,32 +427,46 @@ class SensorStream:
                 yield sample
 
     def frames(self) -> Iterator[FrameBundle]:
-        """Yield one :class:`FrameBundle` per frame, in time order.
+        """Yield one :class:`FrameBundle` per frame, in time order, until the camera has ended.
 
         A frame is held until an IMU sample at or after its time has been read (or the IMU has
         ended, or, in a live stream, ``imu_wait`` s of ``clock`` have passed since the frame's
-        time), so its bundle holds its whole interval. Samples after the last frame are not yielded.
+        time, or since it was read if that is earlier), so its bundle holds its whole interval.
+        Samples after the last frame are not yielded; at most ``bundle_max`` of each kind wait
+        for the next frame (older ones are dropped, counted in :attr:`drops`).
+
+        Raises
+        ------
+        ValueError
+            The stream has no camera.
         """
-        pending: collections.deque[Frame] = collections.deque()
-        imu: list[ImuSample] = []
-        gps: list[GpsFix] = []
+        if "camera" not in self.devices:
+            raise ValueError("SensorStream.frames: the stream has no camera")
+        keep = max(1, int(self.config.bundle_max))
+        pending: collections.deque[tuple[Frame, int]] = collections.deque()  # (frame, due ns)
+        waiting: dict[str, collections.deque] = {
+            "imu": collections.deque(maxlen=keep),
+            "gps": collections.deque(maxlen=keep),
+        }
         last_imu_ns: int | None = None
         wait_ns = int(self.config.imu_wait * 1e9)
 
-        def ready(frame: Frame, ended: bool) -> bool:
+        def ready(frame: Frame, due_ns: int, ended: bool) -> bool:
             if ended or self.exhausted("imu"):
                 return True
             if last_imu_ns is not None and last_imu_ns >= frame.t_host_ns:  # one IMU is in order
                 return True
-            return self.live and self.clock() - frame.t_host_ns >= wait_ns
+            return self.live and self.clock() >= due_ns
 
         def bundle(frame: Frame) -> FrameBundle:
             t = frame.t_host_ns
-            mine_imu = sorted((s for s in imu if s.t_host_ns <= t), key=_t)
-            mine_gps = sorted((g for g in gps if g.t_host_ns <= t), key=_t)
-            imu[:] = [s for s in imu if s.t_host_ns > t]
-            gps[:] = [g for g in gps if g.t_host_ns > t]
-            return FrameBundle(frame, tuple(mine_imu), tuple(mine_gps))
+            mine = {}
+            for kind, queue in waiting.items():
+                mine[kind] = tuple(sorted((s for s in queue if s.t_host_ns <= t), key=_t))
+                later = [s for s in queue if s.t_host_ns > t]
+                queue.clear()
+                queue.extend(later)
+            return FrameBundle(frame, mine["imu"], mine["gps"])
 
         ended = False
         while not ended or pending:
@@ -439,14 +477,20 @@ class SensorStream:
                     ended = True
                     sample = None
                 if isinstance(sample, Frame):
-                    pending.append(sample)
-                elif isinstance(sample, ImuSample):
-                    imu.append(sample)
-                    last_imu_ns = max(last_imu_ns or sample.t_host_ns, sample.t_host_ns)
-                elif isinstance(sample, GpsFix):
-                    gps.append(sample)
-            while pending and ready(pending[0], ended):
-                yield bundle(pending.popleft())
+                    read_ns = int(self.clock())
+                    pending.append((sample, min(sample.t_host_ns, read_ns) + wait_ns))
+                elif sample is not None:
+                    kind = kind_of(sample)
+                    queue = waiting[kind]
+                    if len(queue) == keep:
+                        self._bundle_drops[kind] += 1  # the deque drops its oldest
+                    queue.append(sample)
+                    if kind == "imu":
+                        last_imu_ns = max(last_imu_ns or sample.t_host_ns, sample.t_host_ns)
+                if not pending and self.exhausted("camera"):
+                    return  # no frame will come: the IMU alone gives no bundles
+            while pending and ready(*pending[0], ended):
+                yield bundle(pending.popleft()[0])
 
     # --------------------------------------------------------------------------- internals
     def _read_merge(self) -> Sample:

@@ -358,3 +358,81 @@ def test_stream_refuses_no_device_and_closed_devices():
         SensorStream()
     with pytest.raises(ValueError, match="open the imu"):
         SensorStream(imu=Scripted([], realtime=False))
+
+
+class Endless(Device):
+    """A live IMU that never ends: one sample every 5 ms of its own time, given at once."""
+
+    realtime = True
+
+    def _open(self):
+        self.i = 0
+
+    def _close(self):
+        pass
+
+    def _read(self, timeout):
+        self.i += 1
+        return imu(self.i, T0 + self.i * 5 * MS)
+
+
+def test_frames_keep_the_newest_frame_for_a_slow_pipeline_and_every_imu_sample():
+    # the daemon's use: a camera queue of one. The pipeline is busy (nobody reads) while the
+    # live camera gives 5 frames: the bundle is the newest frame, 4 replaced frames are counted,
+    # and the IMU of the whole interval (queue 400) is in its bundle
+    frames, imus, _ = walk(n_frames=5, n_imu=27)  # IMU up to 130 ms, the last frame at 132 ms
+    camera = Scripted(frames, realtime=True)
+    sensor = Scripted(imus, realtime=True)
+    devices = opened(camera=camera, imu=sensor)
+    with SensorStream(**devices, queue_size={"camera": 1}) as stream:
+        stream.start()
+        assert camera.ended.wait(10.0) and sensor.ended.wait(10.0)
+        bundles = list(stream.frames())
+    assert [b.frame for b in bundles] == frames[-1:]
+    assert list(bundles[0].imu) == imus
+    assert stream.drops == {"camera": 4}
+
+
+def test_frames_end_with_the_camera_while_a_live_imu_goes_on():
+    frames, _, _ = walk(n_frames=6)
+    devices = opened(camera=Scripted(frames, realtime=True, fail_at=3), imu=Endless())
+    with SensorStream(**devices, queue_size={"imu": 8}) as stream:
+        bundles = list(stream.frames())  # without the end it would wait for frames forever
+    assert [b.frame for b in bundles] == frames[:3]
+    assert stream.faults == {"camera": "fake: cable pulled [EIO]"}
+
+
+def test_frames_keep_at_most_bundle_max_samples_for_a_stalled_camera():
+    frames = [frame(0, T0), frame(1, T0 + 200 * MS)]
+    imus = [imu(i, T0 + i * 5 * MS) for i in range(41)]  # 0..200 ms
+    devices = opened(camera=Scripted(frames, realtime=False), imu=Scripted(imus, realtime=False))
+    stream = SensorStream(**devices, config=StreamConfig(bundle_max=8))
+    bundles = list(stream.frames())
+    assert [list(b.imu) for b in bundles] == [imus[:1], imus[-8:]]
+    assert stream.drops == {"imu": 32}
+
+
+def test_frames_hold_a_replayed_frame_from_when_it_was_read():
+    # a paced session replay keeps its recorded host clock, here 1000 s ahead of this host's:
+    # the IMU wait counts from when the frame was read, not from its recorded time
+    gate = threading.Event()
+    looks = iter(range(10**6))
+    later = T0 + 1000 * 10**9
+    camera = Scripted([frame(0, later)], realtime=True)
+    sensor = Scripted([imu(0, later + MS)], realtime=True, gate=gate, gate_at=0)
+    devices = opened(camera=camera, imu=sensor)
+    config = StreamConfig(imu_wait=0.02, read_timeout=0.01)
+    # the injected clock moves 10 ms per look (not with the machine's time)
+    stream = SensorStream(**devices, clock=lambda: T0 + next(looks) * 10 * MS, config=config)
+    first = next(stream.frames())
+    assert first.frame.seq == 0 and first.imu == ()
+    assert next(looks) < 100  # released after a few looks, not after 1000 s of them
+    gate.set()
+    stream.close()
+
+
+def test_a_sample_put_after_its_device_ended_is_dropped_and_counted():
+    b = _Queues({"imu": 4}, realtime={"imu": True})
+    b.end("imu")  # a reader no longer waited for at a stop
+    b.put("imu", imu(0, 10))
+    assert b.take(0) is None and b.dropped == {"imu": 1}
