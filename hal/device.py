@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import abc
 import time
-from collections.abc import Callable
-from typing import Generic, TypeVar
+from collections.abc import Callable, Iterator
+from typing import Any, Generic, TypeVar
 
 from hal.errors import HalError
 
@@ -102,13 +102,7 @@ class Device(abc.ABC, Generic[T]):
 
     def __iter__(self):
         """Yield samples until the source ends (``EOFError`` from ``_read``) or a fault."""
-        while True:
-            try:
-                sample = self.read(None)
-            except EOFError:
-                return
-            if sample is not None:
-                yield sample
+        return read_until_end(self.read)
 
     def __enter__(self):
         self.open()
@@ -161,3 +155,14 @@ def wait_until(due: float, timeout: float | None) -> bool:
         return False
     time.sleep(wait)
     return True
+
+
+def read_until_end(read: Callable[[float | None], Any]) -> Iterator[Any]:
+    """Yield ``read(None)``'s samples (None skipped) until it raises ``EOFError``."""
+    while True:
+        try:
+            sample = read(None)
+        except EOFError:
+            return
+        if sample is not None:
+            yield sample

@@ -56,7 +56,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from hal.device import Device
+from hal.device import Device, read_until_end
 from hal.errors import HalError
 from hal.types import Frame, GpsFix, ImuSample
 
@@ -418,13 +418,7 @@ class SensorStream:
 
     def __iter__(self) -> Iterator[Sample]:
         """Yield every sample in time order until the stream ends."""
-        while True:
-            try:
-                sample = self.read(None)
-            except EOFError:
-                return
-            if sample is not None:
-                yield sample
+        return read_until_end(self.read)
 
     def frames(self) -> Iterator[FrameBundle]:
         """Yield one :class:`FrameBundle` per frame, in time order, until the camera has ended.
