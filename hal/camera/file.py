@@ -150,9 +150,25 @@ def list_folder(folder: Path) -> list[ListedImage]:
     return [ListedImage(folder / name, None) for name in names]
 
 
-#: the bytes a whole file of the format ends with (a cut file lacks them; libjpeg would decode
-#: its first part and fill the rest with gray, with only a warning on stderr)
-_END_MARKERS = {".jpg": b"\xff\xd9", ".jpeg": b"\xff\xd9", ".png": b"IEND\xaeB`\x82"}
+#: the end of the image data of each format (a cut file lacks it; libjpeg would decode its first
+#: part and fill the rest with gray, with only a warning on stderr)
+_PNG_END = b"IEND\xaeB`\x82"
+_JPEG_EOI, _JPEG_SOS = b"\xff\xd9", b"\xff\xda"
+
+
+def _truncated(suffix: str, data: bytes) -> bool:
+    """True when a JPEG or PNG file's image data is cut short.
+
+    A JPEG is whole when an end-of-image marker follows its last start-of-scan (entropy-coded
+    data cannot hold ``FF D9``: an ``FF`` byte there is stuffed ``FF 00``); bytes after it (a
+    camera's trailer, padding) are allowed, and an EXIF thumbnail's own end marker, which comes
+    before the main image's scans, does not count. A PNG is whole when it holds its IEND chunk.
+    """
+    if suffix in (".jpg", ".jpeg"):
+        return data.rfind(_JPEG_EOI) < data.rfind(_JPEG_SOS)
+    if suffix == ".png":
+        return _PNG_END not in data
+    return False
 
 
 def _decode(path: Path) -> tuple[np.ndarray | None, str | None]:
@@ -161,8 +177,7 @@ def _decode(path: Path) -> tuple[np.ndarray | None, str | None]:
         data = path.read_bytes()
     except OSError as exc:
         return None, f"does not decode as an image: cannot be read ({exc.strerror or exc})"
-    marker = _END_MARKERS.get(path.suffix.lower())
-    if marker is not None and not data.rstrip(b"\x00").endswith(marker):
+    if _truncated(path.suffix.lower(), data):
         kind = path.suffix.lstrip(".").upper()
         return None, f"does not decode as an image: truncated (no {kind} end marker)"
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)

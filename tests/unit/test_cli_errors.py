@@ -155,6 +155,27 @@ def test_truncated_jpeg_is_skipped_with_a_warning_and_counted(tmp_path, capsys, 
     assert len(warnings) == 1 and "truncated" in warnings[0] and "skipped (1 so far)" in warnings[0]
 
 
+def test_whole_jpeg_with_trailing_bytes_or_a_thumbnail_is_not_truncated(tmp_path):
+    from hal.camera import open_camera
+
+    folder = _folder_with_a_truncated_jpeg(tmp_path)
+    (folder / "2.jpg").unlink()
+    data = (folder / "1.jpg").read_bytes()
+    (folder / "1.jpg").write_bytes(data + b"\x00\x00TRAILER")  # a camera's trailer after EOI
+    # an APP1 segment holding a whole thumbnail (its own EOI) before the main image's scans...
+    thumb = (folder / "0.jpg").read_bytes()
+    app1 = b"\xff\xe1" + (len(thumb) + 2).to_bytes(2, "big") + thumb
+    (folder / "3.jpg").write_bytes(data[:2] + app1 + data[2:])
+    with open_camera(f"file://{folder}?rate=0") as cam:
+        assert [cam.read().seq for _ in range(3)] == [0, 1, 2]
+    # ...does not make the main image whole when it is cut
+    (folder / "3.jpg").write_bytes((data[:2] + app1 + data[2:])[: len(app1) + len(data) // 2])
+    with open_camera(f"file://{folder}?rate=0") as cam:
+        cam.read(), cam.read()
+        with pytest.raises(DeviceIOError, match=r"3\.jpg does not decode.*truncated"):
+            cam.read()
+
+
 def test_truncated_jpeg_without_skip_bad_ends_that_device_with_exit_1(tmp_path, capsys):
     folder = _folder_with_a_truncated_jpeg(tmp_path)
     out = tmp_path / "o.mcap"
