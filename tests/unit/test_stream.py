@@ -436,3 +436,19 @@ def test_a_sample_put_after_its_device_ended_is_dropped_and_counted():
     b.end("imu")  # a reader no longer waited for at a stop
     b.put("imu", imu(0, 10))
     assert b.take(0) is None and b.dropped == {"imu": 1}
+
+
+def test_close_from_another_thread_ends_a_read_blocked_on_a_stalled_sensor():
+    gate = threading.Event()  # never set: the live IMU gives nothing
+    _, imus, _ = walk(n_imu=3)
+    sensor = Scripted(imus, realtime=True, gate=gate, gate_at=0)
+    devices = opened(imu=sensor)
+    stream = SensorStream(**devices, config=StreamConfig(read_timeout=0.01, join_timeout=5.0))
+    stream.start()
+    closer = threading.Thread(target=stream.close)
+    closer.start()
+    with pytest.raises(EOFError):
+        stream.read(None)  # no deadline: only the close can end it
+    closer.join(10.0)
+    assert not closer.is_alive() and stream.stopped
+    assert stream.counts == {} and stream.faults == {}
