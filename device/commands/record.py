@@ -61,17 +61,18 @@ class RecordConfig:
     ----------
     buffer
         Samples each device may have waiting for the writer before the oldest is dropped, or
-        an unpaced device waits (about 1 s of 30 fps frames, 2 s of 200 Hz IMU, 16 s of 1 Hz
-        GPS).
+        an unpaced device waits (default: :class:`hal.stream.StreamConfig`'s ``queue_size``,
+        about 1 s of 30 fps frames, 2 s of 200 Hz IMU, 16 s of 1 Hz GPS).
     read_timeout
-        Seconds a device thread waits in ``read`` before it checks for a stop.
+        Seconds a device thread waits in ``read`` before it checks for a stop (default: the
+        stream's).
     join_timeout
-        Seconds to wait for a device thread to end at stop.
+        Seconds to wait for a device thread to end at stop (default: the stream's).
     """
 
-    buffer: Mapping[str, int] = field(default_factory=lambda: {"camera": 30, "imu": 400, "gps": 16})
-    read_timeout: float = 0.25
-    join_timeout: float = 2.0
+    buffer: Mapping[str, int] = field(default_factory=lambda: dict(StreamConfig().queue_size))
+    read_timeout: float = StreamConfig.read_timeout
+    join_timeout: float = StreamConfig.join_timeout
 
 
 @dataclass
