@@ -34,7 +34,12 @@ class HarrisConfig:
     min_distance
         Spatial spread, px: a corner closer than this to a stronger kept corner is dropped.
     block_size
-        Harris structure-tensor neighbourhood, px (odd).
+        Harris structure-tensor neighbourhood, px (odd). 5: the gradients (3x3 Sobel) are
+        summed over a larger neighbourhood than they are taken on, the textbook integration
+        scale; 3 lets the sensor noise and the camera's sharpening halo split a corner into
+        peaks a few px apart that swap rank between frames. On simulated pairs (10 a cell,
+        buildings 0 and 1) 5 raised the good-correspondence rate in all 8 camera x building x
+        measure cells, by 0-4 points (``omnihelm eval matching``, see the README).
     k
         Harris' k (det - k trace^2), the usual 0.04.
     window
@@ -44,7 +49,7 @@ class HarrisConfig:
     max_points: int = 300
     quality: float = 0.001
     min_distance: float = 5.0
-    block_size: int = 3
+    block_size: int = 5
     k: float = 0.04
     window: int = 9
 

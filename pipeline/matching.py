@@ -76,9 +76,11 @@ class MatchConfig:
     d_min
         Guard of the proximity distance, px (d below it counts as d_min).
     parallel
-        Spread the pair loop of an ungated search over the cores (numba threads). A search with
-        the radius gate always runs on one thread: its work is too small to pay the hand-off,
-        and on a busy machine a parallel kernel waits for its slowest thread.
+        Spread the pair loop of an ungated search over the cores (numba threads). Off by
+        default: on the helmet each frame's matching gets one core, a 400 x 400 search is
+        about 10 ms of one thread, too little to pay the hand-off, and on a busy machine a
+        parallel kernel waits for its slowest thread (the bench of ``omnihelm eval matching
+        --bench`` reports both). A search with the radius gate always runs on one thread.
     window
         Side of the square window, px (odd).
     """
@@ -92,7 +94,7 @@ class MatchConfig:
     radius: float | None = None
     d_min: float = 1.0
     window: int = 9
-    parallel: bool = True
+    parallel: bool = False
 
     def __post_init__(self) -> None:
         if self.measure not in MEASURES:

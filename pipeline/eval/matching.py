@@ -45,6 +45,8 @@ VISIBLE_TOLERANCE = (0.03, 0.02)
 GYRO_ERROR_DPS = 1.0
 #: the optional hard search radius reported beside the paper's soft criterion, px
 RADIUS_GATE = 16.0
+#: fresh processes timed for the warm start (median)
+WARM_RUNS = 5
 #: head-turn rates of the fast pairs, deg/s
 HEADTURN_RATES = (60.0, 120.0)
 #: the paper's good correspondence rates (Tables 1-2) and improvements with noise (Tables 3-4)
@@ -528,8 +530,10 @@ def rgbd_truth_check(root: Path) -> list[dict]:
 def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> dict:
     """Median times of the MI matcher on one simulated catadioptric pair (``points`` x
     ``points``, both directions and the second chance, windows described in the timing), with
-    the radius gate, and ORB + cross-check on the same pair for scale; then a warm start (numba
-    cache present) and a cold compile (empty cache) in fresh processes."""
+    the radius gate, and ORB + cross-check on the same pair for scale; wall and thread CPU time
+    of the one-thread matcher (the default), wall time of the parallel kernel; then the warm
+    start (numba cache present; median of :data:`WARM_RUNS` fresh processes) and a cold compile
+    (empty cache) in a fresh process."""
     import os
     import subprocess
     import sys
@@ -551,21 +555,22 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
         return 1e3 * float(np.median(ts))
 
     out["load_average"] = os.getloadavg()[0]
+    # wall time (perf_counter) and this thread's CPU time (thread_time: what the one-thread
+    # matcher costs whatever the machine's load); the parallel kernel only by wall time
     for name, cfg in (
-        ("mi_ms", MatchConfig(measure="mi")),
-        ("mi_one_thread_ms", MatchConfig(measure="mi", parallel=False)),
-        ("mi_radius_ms", MatchConfig(measure="mi", radius=radius)),
-        ("cc_ms", MatchConfig(measure="cc")),
-        ("cc_radius_ms", MatchConfig(measure="cc", radius=radius)),
+        ("mi", MatchConfig(measure="mi")),
+        ("mi_parallel", MatchConfig(measure="mi", parallel=True)),
+        ("mi_radius", MatchConfig(measure="mi", radius=radius)),
+        ("cc", MatchConfig(measure="cc")),
+        ("cc_parallel", MatchConfig(measure="cc", parallel=True)),
+        ("cc_radius", MatchConfig(measure="cc", radius=radius)),
     ):
         m = Matcher(cfg)
-        out[name] = median_ms(lambda m=m: m.match(pair.image1, p1, pair.image2, p2))
+        fn = lambda m=m: m.match(pair.image1, p1, pair.image2, p2)  # noqa: E731
+        out[f"{name}_ms"] = median_ms(fn)
+        if not cfg.parallel:
+            out[f"{name}_cpu_ms"] = median_ms(fn, clock=time.thread_time)
     out["radius_px"] = radius
-    # CPU time of this thread: what the one-thread matcher costs whatever the machine's load
-    serial = Matcher(MatchConfig(measure="mi", parallel=False))
-    out["mi_one_thread_cpu_ms"] = median_ms(
-        lambda: serial.match(pair.image1, p1, pair.image2, p2), clock=time.thread_time
-    )
     det = cv2.ORB_create(nfeatures=1000)
     bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
 
@@ -588,12 +593,17 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
     )
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    warm = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
-    out["warm_start_s"] = float(warm.stdout.split()[-1]) if warm.returncode == 0 else math.nan
+
+    def start_s(run_env) -> float:
+        run = subprocess.run([sys.executable, "-c", script], env=run_env, capture_output=True,
+                             text=True)  # fmt: skip
+        return float(run.stdout.split()[-1]) if run.returncode == 0 else math.nan
+
+    start_s(env)  # fills numba's cache if it was empty: the warm runs below find it
+    warm = [start_s(env) for _ in range(WARM_RUNS)]
+    out["warm_start_s"] = float(np.median(warm))
+    out["warm_start_runs_s"] = warm
     with tempfile.TemporaryDirectory() as cache:
         cold_env = dict(env, NUMBA_CACHE_DIR=cache)
-        cold = subprocess.run(
-            [sys.executable, "-c", script], env=cold_env, capture_output=True, text=True
-        )
-    out["cold_start_s"] = float(cold.stdout.split()[-1]) if cold.returncode == 0 else math.nan
+        out["cold_start_s"] = start_s(cold_env)
     return out

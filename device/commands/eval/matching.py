@@ -123,16 +123,23 @@ def run(args: argparse.Namespace) -> int:
             n1, n2 = out["points"]
             print(f"MI/CC matcher on one simulated catadioptric pair, {n1} x {n2} points,")
             print(f"both directions + second chance, median of {out['repeats']} runs:")
-            print(f"  MI                 {out['mi_ms']:7.2f} ms   (target <= 20 ms)")
-            print(f"  MI, one thread     {out['mi_one_thread_ms']:7.2f} ms")
-            print(f"  MI, one thread CPU {out['mi_one_thread_cpu_ms']:7.2f} ms (thread CPU time)")
+            print("  (wall ms / thread CPU ms, medians)")
             r = out["radius_px"]
-            print(f"  MI, radius {r:g} px  {out['mi_radius_ms']:7.2f} ms   (target <= 3 ms)")
-            print(f"  CC                 {out['cc_ms']:7.2f} ms")
-            print(f"  CC, radius {r:g} px  {out['cc_radius_ms']:7.2f} ms")
+            for key, label, target in (
+                ("mi", "MI, one thread", "  (target <= 20 ms)"),
+                ("mi_parallel", "MI, parallel", ""),
+                ("mi_radius", f"MI, radius {r:g} px", "  (target <= 3 ms)"),
+                ("cc", "CC, one thread", ""),
+                ("cc_parallel", "CC, parallel", ""),
+                ("cc_radius", f"CC, radius {r:g} px", ""),
+            ):
+                cpu = out.get(f"{key}_cpu_ms")
+                cpu_s = f" / {cpu:6.2f}" if cpu is not None else " " * 9
+                print(f"  {label:18s} {out[f'{key}_ms']:7.2f}{cpu_s}{target}")
             print(f"  ORB+cross-check    {out['orb_crosscheck_ms']:7.2f} ms (detection included)")
             print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms")
-            print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s")
+            runs = ", ".join(f"{x:.2f}" for x in out["warm_start_runs_s"])
+            print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s ({runs})")
             print(f"  cold start (empty numba cache)       {out['cold_start_s']:.2f} s")
             print(
                 f"  (load average {out['load_average']:.1f} at the start, {os.cpu_count()} cores)"
