@@ -34,12 +34,13 @@ class HarrisConfig:
     min_distance
         Spatial spread, px: a corner closer than this to a stronger kept corner is dropped.
     block_size
-        Harris structure-tensor neighbourhood, px (odd). 5: the gradients (3x3 Sobel) are
-        summed over a larger neighbourhood than they are taken on, the textbook integration
-        scale; 3 lets the sensor noise and the camera's sharpening halo split a corner into
-        peaks a few px apart that swap rank between frames. On simulated pairs (10 a cell,
-        buildings 0 and 1) 5 raised the good-correspondence rate in all 8 camera x building x
-        measure cells, by 0-4 points (``omnihelm eval matching``, see the README).
+        Harris structure-tensor neighbourhood, px (odd). 7: the gradients (3x3 Sobel) are
+        summed over a neighbourhood about twice their own scale, the textbook integration
+        scale; with 3 the sensor noise and the camera's sharpening halo split a corner into
+        peaks a few px apart that swap rank between frames. 7 raised the share of points that
+        are found again (the test's shifted rectangles, 0.92 -> 0.95) and the good-correspondence
+        rate of simulated pairs in 7 of 8 camera x building x measure cells, by up to 5 points
+        (see the README); 5 was as good on the simulation but worse on the rectangles.
     k
         Harris' k (det - k trace^2), the usual 0.04.
     window
@@ -49,7 +50,7 @@ class HarrisConfig:
     max_points: int = 300
     quality: float = 0.001
     min_distance: float = 5.0
-    block_size: int = 5
+    block_size: int = 7
     k: float = 0.04
     window: int = 9
 

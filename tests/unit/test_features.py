@@ -60,3 +60,38 @@ def test_bad_input():
         HarrisConfig(window=8)
     assert detect(np.zeros((6, 6), np.uint8)).shape == (0, 2)
     assert detect(np.full((50, 50), 7, np.uint8)).shape == (0, 2)
+
+
+def _rectangles(shift, noise_seed, h=240, w=320):
+    """Gray rectangles drawn 4x finer, moved by ``shift`` px, blurred, box-downsampled, with
+    2.5 gray levels of noise: a scene whose corners a detector should find again."""
+    rng = np.random.default_rng(5)
+    big = np.full((4 * h, 4 * w), 90, np.float32)
+    for _ in range(120):
+        x, y = rng.integers(0, 4 * (w - 20), 2)
+        dx, dy = rng.integers(20, 160, 2)
+        cv2.rectangle(big, (int(x), int(y)), (int(x + dx), int(y + dy)),
+                      float(rng.integers(30, 230)), -1)  # fmt: skip
+    m = np.float32([[1, 0, 4 * shift[0]], [0, 1, 4 * shift[1]]])
+    big = cv2.warpAffine(big, m, big.shape[::-1], borderMode=cv2.BORDER_REFLECT)
+    img = cv2.resize(cv2.GaussianBlur(big, (0, 0), 2.0), (w, h), interpolation=cv2.INTER_AREA)
+    img = img + np.random.default_rng(noise_seed).normal(0, 2.5, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _found_again(config: HarrisConfig) -> float:
+    shares = []
+    for k, shift in enumerate(((0.6, 0.3), (1.3, -0.7), (-0.4, 0.9))):
+        p1 = detect(_rectangles((0.0, 0.0), k), config=config)
+        p2 = detect(_rectangles(shift, k + 10), config=config)
+        d = np.linalg.norm(p1[:, None] + np.array(shift) - p2[None], axis=2).min(axis=1)
+        shares.append(float((d <= 2.0).mean()))
+    return float(np.mean(shares))
+
+
+def test_default_block_finds_corners_again_after_a_subpixel_move():
+    # the same N per frame; a point is found again if frame 2 has one within 2 px of its move
+    default = _found_again(HarrisConfig(max_points=100))
+    narrow = _found_again(HarrisConfig(max_points=100, block_size=3))
+    assert default >= 0.93
+    assert default > narrow
