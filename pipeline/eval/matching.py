@@ -6,10 +6,10 @@ of ``shared/data/rgbd`` (depth + poses).
 
 Ground truth. A point P of frame 1 with a known 3D point (range / depth at its pixel) *lands* in
 frame 2 where that 3D point projects, if it is in view there and visible (frame 2's range / depth
-at the landing pixel agrees with the point's distance within :data:`VISIBLE_TOLERANCE`). The true
-correspondents of P are the interest points of frame 2 within :data:`GT_RADIUS` (2 px) of the
-landing. A point without a known 3D point (no range: sky, a depth hole) or whose visibility
-cannot be checked (a depth hole in frame 2) is left out of the scores.
+around the landing agrees with the point's distance: :func:`_visible`). The true correspondents
+of P are the interest points of frame 2 within :data:`GT_RADIUS` (2 px) of the landing. A point
+without a known 3D point (no range: sky, a depth hole) or whose visibility cannot be checked (a
+depth hole in frame 2) is left out of the scores.
 
 Scores, per method and pair set (summed over the pairs):
 
@@ -88,6 +88,35 @@ class Pair:
     dt: float = 1.0 / 30.0
 
 
+def _visible(range2: np.ndarray, px: np.ndarray, expect: np.ndarray):
+    """Whether 3D points at distance ``expect`` (K,) m landing at sub-pixel ``px`` (K, 2) are
+    the surface frame 2 sees there; and whether frame 2 knows its range there at all.
+
+    The range map is sampled at pixel centres and the landing falls between four of them: the
+    point is visible if one of the four agrees within :data:`VISIBLE_TOLERANCE`, or if
+    ``expect`` lies between their ranges (a surface seen at a grazing angle, where the range
+    changes by more than the tolerance from one pixel to the next). Testing the nearest pixel
+    alone called points at occlusion edges and on grazing walls hidden while frame 2 saw them
+    (their KLT track ended within 0.4 px of the landing, beside a Harris point).
+    """
+    h, w = range2.shape
+    x0 = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
+    y0 = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    four = np.stack([range2[y0, x0], range2[y0, x1], range2[y1, x0], range2[y1, x1]], axis=1)
+    four = four.astype(np.float64)
+    ok = np.isfinite(four) & (four > 0)
+    known = ok.any(axis=1)
+    rel, ab = VISIBLE_TOLERANCE
+    tol = (rel * expect + ab)[:, None]
+    agree = (ok & (np.abs(four - expect[:, None]) <= tol)).any(axis=1)
+    lo = np.where(ok, four, np.inf).min(axis=1)
+    hi = np.where(ok, four, -np.inf).max(axis=1)
+    between = known & (lo <= expect) & (expect <= hi)
+    return agree | between, known
+
+
 def _range_landing(range1, range2, model, R_21, t_21, depth_is_z: bool):
     """A ``landing`` function from per-pixel range (or z depth) maps, in m."""
     h, w = range1.shape
@@ -111,14 +140,8 @@ def _range_landing(range1, range2, model, R_21, t_21, depth_is_z: bool):
         keep = np.zeros(len(b), dtype=bool)
         ok_idx = np.flatnonzero(valid)
         if len(ok_idx):
-            q = np.round(px[ok_idx]).astype(np.int64)
-            q[:, 0] = np.clip(q[:, 0], 0, w - 1)
-            q[:, 1] = np.clip(q[:, 1], 0, h - 1)
-            r2 = range2[q[:, 1], q[:, 0]].astype(np.float64)
             expect = X2[ok_idx, 2] if depth_is_z else np.linalg.norm(X2[ok_idx], axis=1)
-            known = np.isfinite(r2) & (r2 > 0)
-            rel, ab = VISIBLE_TOLERANCE
-            vis = known & (np.abs(r2 - expect) <= rel * expect + ab)
+            vis, known = _visible(range2, px[ok_idx], expect)
             land[ok_idx[vis]] = px[ok_idx[vis]]
             keep[ok_idx] = True
             if depth_is_z:  # a depth hole in frame 2: visibility unknown, not scored

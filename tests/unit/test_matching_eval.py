@@ -42,3 +42,23 @@ def test_range_landing_on_a_plane_with_an_occluder():
     assert np.isnan(land[1]).all()  # lands at u = 9.5: behind the occluder
     assert np.isnan(land[2]).all()  # leaves the image
     assert scored.all()
+
+
+def test_visible_between_pixels_at_an_edge_and_on_a_grazing_wall():
+    r2 = np.full((10, 10), 5.0, dtype=np.float32)
+    r2[:, 5:] = 2.0  # an occluder covers u >= 5
+    r2[8:, :] = np.linspace(9.0, 18.0, 10)[None, :]  # rows 8-9: a wall seen at a grazing angle
+    px = np.array(
+        [
+            [4.4, 2.0],  # between u = 4 (wall, 5 m) and u = 5 (occluder): the wall is seen
+            [5.6, 2.0],  # between two occluder pixels: the 5 m point is hidden
+            [3.5, 8.2],  # on the ramp: 12.5 m lies between pixels of 12 and 13 m
+            [3.5, 8.2],  # 15 m is behind the ramp there
+        ]
+    )
+    expect = np.array([5.0, 5.0, 12.5, 15.0])
+    vis, known = ev._visible(r2, px, expect)
+    assert vis.tolist() == [True, False, True, False]
+    assert known.all()
+    vis, known = ev._visible(np.full((4, 4), np.nan, np.float32), px[:1] * 0 + 1.5, expect[:1])
+    assert not vis[0] and not known[0]
