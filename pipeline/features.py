@@ -37,10 +37,11 @@ class HarrisConfig:
         Harris structure-tensor neighbourhood, px (odd). 7: the gradients (3x3 Sobel) are
         summed over a neighbourhood about twice their own scale, the textbook integration
         scale; with 3 the sensor noise and the camera's sharpening halo split a corner into
-        peaks a few px apart that swap rank between frames. 7 raised the share of points that
-        are found again (the test's shifted rectangles, 0.92 -> 0.95) and the good-correspondence
-        rate of simulated pairs in 7 of 8 camera x building x measure cells, by up to 5 points
-        (see the README); 5 was as good on the simulation but worse on the rectangles.
+        peaks a few px apart that swap rank between frames. Against 3, on 16 simulated pairs a
+        cell (buildings 0 and 1, MID and CCD): without noise +0 to +3 points in all 8 cells;
+        with sigma 25, +3 to +5 perspective, -1.2 to +0.6 catadioptric; the share of points
+        found again after a sub-pixel move of the test's rectangles 0.92 -> 0.95 (5: as good
+        on the simulation, worse on the rectangles).
     k
         Harris' k (det - k trace^2), the usual 0.04.
     window
