@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
                 ("cc_radius", f"CC, radius {r:g} px", ""),
             ):
                 cpu = out.get(f"{key}_cpu_ms")
-                cpu_s = f" / {cpu:6.2f}" if cpu is not None else " " * 9
+                cpu_s = f" / {cpu:6.2f}" if cpu is not None else ""
                 print(f"  {label:18s} {out[f'{key}_ms']:7.2f}{cpu_s}{target}")
             print(f"  ORB+cross-check    {out['orb_crosscheck_ms']:7.2f} ms (detection included)")
             print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms")
