@@ -6,10 +6,10 @@ of ``shared/data/rgbd`` (depth + poses).
 
 Ground truth. A point P of frame 1 with a known 3D point (range / depth at its pixel) *lands* in
 frame 2 where that 3D point projects, if it is in view there and visible (frame 2's range / depth
-at the landing pixel agrees with the point's distance within :data:`VISIBLE_TOLERANCE`). The true
-correspondents of P are the interest points of frame 2 within :data:`GT_RADIUS` (2 px) of the
-landing. A point without a known 3D point (no range: sky, a depth hole) or whose visibility
-cannot be checked (a depth hole in frame 2) is left out of the scores.
+around the landing agrees with the point's distance: :func:`_visible`). The true correspondents
+of P are the interest points of frame 2 within :data:`GT_RADIUS` (2 px) of the landing. A point
+without a known 3D point (no range: sky, a depth hole) or whose visibility cannot be checked (a
+depth hole in frame 2) is left out of the scores.
 
 Scores, per method and pair set (summed over the pairs):
 
@@ -45,6 +45,8 @@ VISIBLE_TOLERANCE = (0.03, 0.02)
 GYRO_ERROR_DPS = 1.0
 #: the optional hard search radius reported beside the paper's soft criterion, px
 RADIUS_GATE = 16.0
+#: fresh processes timed for the warm start (median)
+WARM_RUNS = 5
 #: head-turn rates of the fast pairs, deg/s
 HEADTURN_RATES = (60.0, 120.0)
 #: the paper's good correspondence rates (Tables 1-2) and improvements with noise (Tables 3-4)
@@ -86,6 +88,35 @@ class Pair:
     dt: float = 1.0 / 30.0
 
 
+def _visible(range2: np.ndarray, px: np.ndarray, expect: np.ndarray):
+    """Whether 3D points at distance ``expect`` (K,) m landing at sub-pixel ``px`` (K, 2) are
+    the surface frame 2 sees there; and whether frame 2 knows its range there at all.
+
+    The range map is sampled at pixel centres and the landing falls between four of them: the
+    point is visible if one of the four agrees within :data:`VISIBLE_TOLERANCE`, or if
+    ``expect`` lies between their ranges (a surface seen at a grazing angle, where the range
+    changes by more than the tolerance from one pixel to the next). Testing the nearest pixel
+    alone called points at occlusion edges and on grazing walls hidden while frame 2 saw them
+    (their KLT track ended within 0.4 px of the landing, beside a Harris point).
+    """
+    h, w = range2.shape
+    x0 = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
+    y0 = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    four = np.stack([range2[y0, x0], range2[y0, x1], range2[y1, x0], range2[y1, x1]], axis=1)
+    four = four.astype(np.float64)
+    ok = np.isfinite(four) & (four > 0)
+    known = ok.any(axis=1)
+    rel, ab = VISIBLE_TOLERANCE
+    tol = (rel * expect + ab)[:, None]
+    agree = (ok & (np.abs(four - expect[:, None]) <= tol)).any(axis=1)
+    lo = np.where(ok, four, np.inf).min(axis=1)
+    hi = np.where(ok, four, -np.inf).max(axis=1)
+    between = known & (lo <= expect) & (expect <= hi)
+    return agree | between, known
+
+
 def _range_landing(range1, range2, model, R_21, t_21, depth_is_z: bool):
     """A ``landing`` function from per-pixel range (or z depth) maps, in m."""
     h, w = range1.shape
@@ -109,14 +140,8 @@ def _range_landing(range1, range2, model, R_21, t_21, depth_is_z: bool):
         keep = np.zeros(len(b), dtype=bool)
         ok_idx = np.flatnonzero(valid)
         if len(ok_idx):
-            q = np.round(px[ok_idx]).astype(np.int64)
-            q[:, 0] = np.clip(q[:, 0], 0, w - 1)
-            q[:, 1] = np.clip(q[:, 1], 0, h - 1)
-            r2 = range2[q[:, 1], q[:, 0]].astype(np.float64)
             expect = X2[ok_idx, 2] if depth_is_z else np.linalg.norm(X2[ok_idx], axis=1)
-            known = np.isfinite(r2) & (r2 > 0)
-            rel, ab = VISIBLE_TOLERANCE
-            vis = known & (np.abs(r2 - expect) <= rel * expect + ab)
+            vis, known = _visible(range2, px[ok_idx], expect)
             land[ok_idx[vis]] = px[ok_idx[vis]]
             keep[ok_idx] = True
             if depth_is_z:  # a depth hole in frame 2: visibility unknown, not scored
@@ -528,8 +553,10 @@ def rgbd_truth_check(root: Path) -> list[dict]:
 def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> dict:
     """Median times of the MI matcher on one simulated catadioptric pair (``points`` x
     ``points``, both directions and the second chance, windows described in the timing), with
-    the radius gate, and ORB + cross-check on the same pair for scale; then a warm start (numba
-    cache present) and a cold compile (empty cache) in fresh processes."""
+    the radius gate, and ORB + cross-check on the same pair for scale; wall and thread CPU time
+    of the one-thread matcher (the default), wall time of the parallel kernel; then the warm
+    start (numba cache present; median of :data:`WARM_RUNS` fresh processes) and a cold compile
+    (empty cache) in a fresh process."""
     import os
     import subprocess
     import sys
@@ -551,21 +578,22 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
         return 1e3 * float(np.median(ts))
 
     out["load_average"] = os.getloadavg()[0]
+    # wall time (perf_counter) and this thread's CPU time (thread_time: what the one-thread
+    # matcher costs whatever the machine's load); the parallel kernel only by wall time
     for name, cfg in (
-        ("mi_ms", MatchConfig(measure="mi")),
-        ("mi_one_thread_ms", MatchConfig(measure="mi", parallel=False)),
-        ("mi_radius_ms", MatchConfig(measure="mi", radius=radius)),
-        ("cc_ms", MatchConfig(measure="cc")),
-        ("cc_radius_ms", MatchConfig(measure="cc", radius=radius)),
+        ("mi", MatchConfig(measure="mi")),
+        ("mi_parallel", MatchConfig(measure="mi", parallel=True)),
+        ("mi_radius", MatchConfig(measure="mi", radius=radius)),
+        ("cc", MatchConfig(measure="cc")),
+        ("cc_parallel", MatchConfig(measure="cc", parallel=True)),
+        ("cc_radius", MatchConfig(measure="cc", radius=radius)),
     ):
         m = Matcher(cfg)
-        out[name] = median_ms(lambda m=m: m.match(pair.image1, p1, pair.image2, p2))
+        fn = lambda m=m: m.match(pair.image1, p1, pair.image2, p2)  # noqa: E731
+        out[f"{name}_ms"] = median_ms(fn)
+        if not cfg.parallel:
+            out[f"{name}_cpu_ms"] = median_ms(fn, clock=time.thread_time)
     out["radius_px"] = radius
-    # CPU time of this thread: what the one-thread matcher costs whatever the machine's load
-    serial = Matcher(MatchConfig(measure="mi", parallel=False))
-    out["mi_one_thread_cpu_ms"] = median_ms(
-        lambda: serial.match(pair.image1, p1, pair.image2, p2), clock=time.thread_time
-    )
     det = cv2.ORB_create(nfeatures=1000)
     bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
 
@@ -588,12 +616,17 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
     )
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    warm = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
-    out["warm_start_s"] = float(warm.stdout.split()[-1]) if warm.returncode == 0 else math.nan
+
+    def start_s(run_env) -> float:
+        run = subprocess.run([sys.executable, "-c", script], env=run_env, capture_output=True,
+                             text=True)  # fmt: skip
+        return float(run.stdout.split()[-1]) if run.returncode == 0 else math.nan
+
+    start_s(env)  # fills numba's cache if it was empty: the warm runs below find it
+    warm = [start_s(env) for _ in range(WARM_RUNS)]
+    out["warm_start_s"] = float(np.median(warm))
+    out["warm_start_runs_s"] = warm
     with tempfile.TemporaryDirectory() as cache:
         cold_env = dict(env, NUMBA_CACHE_DIR=cache)
-        cold = subprocess.run(
-            [sys.executable, "-c", script], env=cold_env, capture_output=True, text=True
-        )
-    out["cold_start_s"] = float(cold.stdout.split()[-1]) if cold.returncode == 0 else math.nan
+        out["cold_start_s"] = start_s(cold_env)
     return out
