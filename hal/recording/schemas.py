@@ -31,6 +31,15 @@ float64 x
 float64 y
 float64 z"""
 
+_POINT = """\
+float64 x
+float64 y
+float64 z"""
+
+_POSE = """\
+geometry_msgs/Point position
+geometry_msgs/Quaternion orientation"""
+
 _NAVSATSTATUS = """\
 int8 STATUS_NO_FIX = -1
 int8 STATUS_FIX = 0
@@ -49,6 +58,8 @@ _DEPENDENCIES = {
     "geometry_msgs/Quaternion": _QUATERNION,
     "geometry_msgs/Vector3": _VECTOR3,
     "sensor_msgs/NavSatStatus": _NAVSATSTATUS,
+    "geometry_msgs/Pose": _POSE,
+    "geometry_msgs/Point": _POINT,
 }
 
 
@@ -64,6 +75,7 @@ IMU = "sensor_msgs/msg/Imu"
 TEMPERATURE = "sensor_msgs/msg/Temperature"
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
 SENTENCE = "nmea_msgs/msg/Sentence"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 
 #: schema name -> full concatenated ROS 2 message definition
 MSGDEFS: dict[str, str] = {
@@ -107,6 +119,16 @@ MSGDEFS: dict[str, str] = {
     SENTENCE: _concatenate(
         "std_msgs/Header header\nstring sentence",
         ("std_msgs/Header", "builtin_interfaces/Time"),
+    ),
+    POSE_STAMPED: _concatenate(
+        "std_msgs/Header header\ngeometry_msgs/Pose pose",
+        (
+            "std_msgs/Header",
+            "builtin_interfaces/Time",
+            "geometry_msgs/Pose",
+            "geometry_msgs/Point",
+            "geometry_msgs/Quaternion",
+        ),
     ),
 }
 

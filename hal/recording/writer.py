@@ -79,7 +79,25 @@ _FIX_DETAIL_SCHEMA = json.dumps(
     }
 ).encode()
 #: JSON schema name -> jsonschema text
-_JSON_SCHEMAS = {"omnihelm/Json": _JSON_SCHEMA, "omnihelm/GpsFix": _FIX_DETAIL_SCHEMA}
+#: Foxglove's ImageAnnotations (points/lines drawn over an image), as Foxglove reads it from a JSON
+#: channel: the schema name must be "foxglove.ImageAnnotations"; this is a subset of its schema
+_IMAGE_ANNOTATIONS_SCHEMA = json.dumps(
+    {
+        "title": "foxglove.ImageAnnotations",
+        "type": "object",
+        "properties": {
+            "circles": {"type": "array"},
+            "points": {"type": "array", "description": "PointsAnnotation: type 4 = LINE_LIST"},
+            "texts": {"type": "array"},
+        },
+    }
+).encode()
+IMAGE_ANNOTATIONS = "foxglove.ImageAnnotations"
+_JSON_SCHEMAS = {
+    "omnihelm/Json": _JSON_SCHEMA,
+    "omnihelm/GpsFix": _FIX_DETAIL_SCHEMA,
+    IMAGE_ANNOTATIONS: _IMAGE_ANNOTATIONS_SCHEMA,
+}
 
 
 class _SessionFile:
@@ -319,7 +337,48 @@ class SessionWriter:
         detail = fix_to_json(fix)
         self._add_json(sch.TOPIC_FIX_DETAIL, detail, fix.t_host_ns, stamp, clock, "omnihelm/GpsFix")
 
-    def write_json(self, topic: str, t_ns: int, obj: dict) -> None:
+    def write_pose(
+        self,
+        topic: str,
+        t_ns: int,
+        position: tuple[float, float, float],
+        orientation_wxyz: tuple[float, float, float, float],
+        frame_id: str = "world",
+    ) -> None:
+        """Write one ``geometry_msgs/msg/PoseStamped`` (a pose estimate, e.g. the odometry's).
+
+        Parameters
+        ----------
+        topic
+            Channel name, e.g. ``/pipeline/pose``; not one of the sensor topics.
+        t_ns
+            Host monotonic time of the pose (its frame's ``t_host_ns``), ns: log time and stamp.
+        position
+            (x, y, z) in ``frame_id``, m.
+        orientation_wxyz
+            Unit quaternion (w, x, y, z).
+
+        Raises
+        ------
+        ValueError
+            Reserved topic.
+        RecordingError
+            The file could not be written; the recording has ended.
+        """
+        if not topic or topic in RESERVED_TOPICS:
+            raise ValueError(f"write_pose: topic {topic!r} is empty or reserved for sensors")
+        w, x, y, z = (float(v) for v in orientation_wxyz)
+        px, py, pz = (float(v) for v in position)
+        msg = {
+            "header": _header(int(t_ns), frame_id),
+            "pose": {
+                "position": {"x": px, "y": py, "z": pz},
+                "orientation": {"x": x, "y": y, "z": z, "w": w},
+            },
+        }
+        self._add_ros(topic, sch.POSE_STAMPED, msg, int(t_ns), int(t_ns), False)
+
+    def write_json(self, topic: str, t_ns: int, obj: dict, schema: str = "omnihelm/Json") -> None:
         """Write ``obj`` as one JSON message on ``topic`` (ground truth, events...).
 
         Parameters
@@ -330,6 +389,9 @@ class SessionWriter:
             Host monotonic time of the message, ns (its log time).
         obj
             JSON-serialisable dict; numpy scalars and arrays are converted; NaN is refused.
+        schema
+            ``"omnihelm/Json"`` (any object) or :data:`IMAGE_ANNOTATIONS` (Foxglove draws it
+            over the image of the same stamp).
 
         Raises
         ------
@@ -340,7 +402,11 @@ class SessionWriter:
         """
         if not topic or topic in RESERVED_TOPICS:
             raise ValueError(f"write_json: topic {topic!r} is empty or reserved for sensors")
-        self._add_json(topic, obj, int(t_ns), int(t_ns), False, "omnihelm/Json")
+        if schema not in ("omnihelm/Json", IMAGE_ANNOTATIONS):
+            raise ValueError(
+                f"write_json: schema {schema!r}; expected omnihelm/Json or {IMAGE_ANNOTATIONS}"
+            )
+        self._add_json(topic, obj, int(t_ns), int(t_ns), False, schema)
 
     # ---------------------------------------------------------------- life cycle
     def flush_if_due(self) -> None:

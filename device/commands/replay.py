@@ -1,0 +1,169 @@
+"""``omnihelm replay SESSION``: the daemon's pipeline on a recorded session.
+
+The session's camera, IMU and GPS are read back through the HAL (``file:///SESSION``), as fast as
+possible by default and without loss (every frame is processed, in order), so the same session
+gives the same events on every run; ``--realtime`` replays at the recorded pace (a live-like run:
+frames may then be dropped when the pipeline is behind). Writes, into ``--out DIR`` (default:
+``SESSION`` without ``.mcap`` + ``.replay``):
+
+- ``events.jsonl``: every event but ``health`` (whose timings differ run to run);
+- ``trajectory.tum``: the poses, TUM format (``t_s x y z qx qy qz qw``, t = frame time in s);
+- ``summary.json``: frames, events per type, per-frame latency median/p99, per-stage median ms,
+  stages not run and why.
+
+A session that is not a recording is exit 2; a damaged one (cut by a crash) replays up to the
+damage, said in one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from device.commands.run import (
+    add_source_arguments,
+    config_from_args,
+    print_summary,
+    run_with_signals,
+)
+from device.events import JsonlFileSink
+from hal.errors import RecordingError
+
+
+class TumSink:
+    """Collect ``pose`` events into a TUM trajectory file at close."""
+
+    name = "trajectory"
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.rows: list[str] = []
+
+    def emit(self, event: dict[str, Any], line: bytes) -> None:
+        if event["type"] == "pose":
+            x, y, z = event["position"]
+            w, qx, qy, qz = event["orientation"]
+            self.rows.append(
+                f"{event['t_ns'] * 1e-9:.9f} {x:.9f} {y:.9f} {z:.9f} "
+                f"{qx:.9f} {qy:.9f} {qz:.9f} {w:.9f}"
+            )
+
+    def close(self) -> None:
+        self.path.write_text("".join(r + "\n" for r in self.rows), encoding="utf-8")
+
+
+class ReplayEventsSink(JsonlFileSink):
+    """The replay's ``events.jsonl``: every event but ``health``."""
+
+    name = "replay-events"
+
+    def emit(self, event: dict[str, Any], line: bytes) -> None:
+        if event["type"] != "health":
+            super().emit(event, line)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``omnihelm replay``."""
+    parser = subparsers.add_parser(
+        "replay",
+        help="run the pipeline on a recorded session (same events on every run)",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    parser.add_argument("session", type=Path, metavar="SESSION", help="a .mcap recording")
+    add_source_arguments(parser)
+    parser.add_argument("--realtime", action="store_true", help="replay at the recorded pace")
+    parser.add_argument("--out", type=Path, metavar="DIR", help="output folder")
+    parser.set_defaults(func=run)
+
+
+def check_session(path: Path) -> str | None:
+    """Raise RecordingError when ``path`` is no session; the damage line when it is cut."""
+    from hal.recording import SessionReader
+
+    if not path.is_file():
+        raise RecordingError(f"session {path}: no such file; expected a .mcap recording")
+    with SessionReader(path) as reader:
+        if reader.damage is not None:
+            return f"{reader.damage}; replaying up to it"
+    return None
+
+
+def _progress():
+    from tqdm import tqdm
+
+    bar = tqdm(unit=" frames", file=sys.stderr, disable=None, mininterval=0.5)
+    return bar, lambda n: bar.update(n - bar.n)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``omnihelm replay``."""
+    session = args.session.resolve()
+    damage = check_session(session)
+    if damage:
+        print(f"omnihelm replay: warning: {damage}", file=sys.stderr)
+    rate = 1 if args.realtime else 0
+    uri = f"file://{session}?rate={rate}"
+    out = args.out or session.with_suffix(".replay")
+    out.mkdir(parents=True, exist_ok=True)
+    events_path = out / "events.jsonl"
+    events_path.unlink(missing_ok=True)
+    config = config_from_args(
+        args,
+        **{
+            ("devices", "camera"): uri,
+            ("devices", "imu"): uri,
+            ("devices", "gps"): uri,
+            ("sinks", "speech"): False,  # a replay on a laptop does not talk
+        },
+    )
+    sinks = [ReplayEventsSink(events_path), TumSink(out / "trajectory.tum")]
+    bar, progress = _progress()
+    try:
+        result = run_with_signals(
+            config,
+            live=bool(args.realtime),
+            health_events=bool(args.realtime),
+            extra_sinks=sinks,
+            on_progress=progress,
+        )
+    finally:
+        bar.close()
+    s = result.stats
+    summary = {
+        "session": str(session),
+        "frames": s.frames,
+        "dropped": s.dropped,
+        "events": s.events,
+        "latency_ms": _stats(s.latency_ms),
+        "stage_ms": {name: _stats(v) for name, v in s.stage_ms.items()},
+        "stages_not_run": {x.name: x.reason for x in result.slots if x.stage is None},
+        "wall_s": round(s.wall_s, 3),
+        "stopped": s.reason,
+        "damage": damage,
+        "out": {
+            "events": str(events_path),
+            "trajectory": str(out / "trajectory.tum"),
+            "summary": str(out / "summary.json"),
+        },
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    print_summary(result, to=sys.stderr if config.sinks.json else sys.stdout)
+    if not config.sinks.json:
+        print(f"wrote {events_path}, {out / 'trajectory.tum'}, {out / 'summary.json'}")
+    return s.exit_status
+
+
+def _stats(values: list[float]) -> dict[str, float] | None:
+    if not values:
+        return None
+    a = np.asarray(values)
+    return {
+        "median": round(float(np.median(a)), 3),
+        "p99": round(float(np.percentile(a, 99)), 3),
+        "n": len(values),
+    }

@@ -1,0 +1,253 @@
+"""Build and run the daemon from a :class:`device.config.Config` (``omnihelm run``, ``replay``).
+
+Start-up order, so that ``READY=1`` means what systemd is told it means: sinks (a socket that
+cannot be created is a bad configuration, exit 2, before any sensor is touched), sensors opened
+through their supervisors, calibration, stages and their warm-up (numba kernels compiled, or
+loaded from ``NUMBA_CACHE_DIR``), recording, then the loop, which sends ``READY=1`` as it starts.
+"""
+
+from __future__ import annotations
+
+import logging
+import platform
+import threading
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from device.config import Config, SinksConfig
+from device.daemon import Daemon, RunStats, StageSlot
+from device.events import (
+    EspeakSpeaker,
+    EventBus,
+    JsonlFileSink,
+    Sink,
+    SocketSink,
+    Speaker,
+    SpeechSink,
+    StdoutSink,
+)
+from device.notify import Notifier
+from device.recorder import ResultsRecorder
+from device.stages import build_slots
+from device.supervisor import SupervisedDevice
+from hal.errors import HalError, RecordingError
+
+log = logging.getLogger(__name__)
+
+KINDS = ("camera", "imu", "gps")
+
+
+def build_sinks(
+    config: SinksConfig,
+    *,
+    speaker: Callable[[], Speaker] | None = None,
+    extra: Iterable[Sink] = (),
+) -> tuple[EventBus, dict[str, str]]:
+    """The event bus and, per optional sink not used, why (for the log and the summary).
+
+    Parameters
+    ----------
+    speaker
+        Builds the speaker (default: espeak-ng); a missing program leaves speech off.
+    extra
+        More sinks (tests, the replay's event file).
+
+    Raises
+    ------
+    OSError, ValueError
+        The events file or the socket cannot be created (bad path, unknown group).
+    """
+    sinks: list[Sink] = []
+    notes: dict[str, str] = {}
+    try:
+        if config.stdout:
+            sinks.append(StdoutSink(json_lines=config.json))
+        if config.events_file is not None:
+            sinks.append(JsonlFileSink(config.events_file))
+        if config.socket is not None:
+            sinks.append(
+                SocketSink(
+                    config.socket,
+                    mode=config.socket_mode,
+                    group=config.socket_group,
+                    backlog=config.socket_backlog,
+                )
+            )
+        if config.speech:
+            try:
+                made = (speaker or (lambda: EspeakSpeaker(config.speech_command, config.voice)))()
+            except FileNotFoundError as exc:
+                notes["speech"] = f"off: {exc}"
+                log.info("speech off: %s", exc)
+            else:
+                sinks.append(SpeechSink(made))
+        sinks.extend(extra)
+    except BaseException:
+        for sink in sinks:
+            sink.close()
+        raise
+    return EventBus(sinks), notes
+
+
+def open_sensors(
+    config: Config, on_error: Callable[[str, str], None] | None = None
+) -> dict[str, SupervisedDevice]:
+    """Build and open a supervised device per configured URI.
+
+    Raises
+    ------
+    ValueError, DriverNotAvailableError
+        A bad URI or a backend that cannot exist here (exit 2). A sensor that is absent is not an
+        error: its supervisor keeps reopening it.
+    """
+    from hal.camera import open_camera
+    from hal.gps import open_gps
+    from hal.imu import open_imu
+
+    openers = {"camera": open_camera, "imu": open_imu, "gps": open_gps}
+    devices: dict[str, SupervisedDevice] = {}
+    try:
+        for kind in KINDS:
+            uri = getattr(config.devices, kind)
+            if not uri:
+                continue
+            device = SupervisedDevice(
+                kind,
+                lambda uri=uri, opener=openers[kind]: opener(uri),
+                config.supervisor,
+                on_error=on_error,
+            )
+            device.open()
+            devices[kind] = device
+    except BaseException:
+        for device in devices.values():
+            device.close()
+        raise
+    if "camera" not in devices:
+        for device in devices.values():
+            device.close()
+        raise ValueError("[devices] camera: no camera URI; expected one (the pipeline needs it)")
+    return devices
+
+
+def load_calibration_for(config: Config, camera: SupervisedDevice) -> Any:
+    """``[pipeline] calibration`` when given, else the camera's own (or None)."""
+    if config.pipeline.calibration is not None:
+        from hal.calibration import load_calibration
+
+        return load_calibration(config.pipeline.calibration)
+    return camera.calibration
+
+
+@dataclass
+class Session:
+    """What :func:`run` started, for the caller's summary."""
+
+    stats: RunStats
+    slots: list[StageSlot]
+    notes: dict[str, str]
+    record_error: str | None = None
+
+
+def run(
+    config: Config,
+    *,
+    stop: threading.Event | None = None,
+    notifier: Notifier | None = None,
+    live: bool | None = None,
+    health_events: bool = True,
+    extra_sinks: Iterable[Sink] = (),
+    speaker: Callable[[], Speaker] | None = None,
+    slots: list[StageSlot] | None = None,
+    on_progress: Callable[[int], None] | None = None,
+) -> Session:
+    """Run the daemon on ``config`` until its sources end, ``max_frames``, or ``stop``.
+
+    Parameters
+    ----------
+    live
+        None: live when any sensor is paced by the world (``realtime``); False: lossless replay.
+    health_events
+        False for replays (their timings differ run to run; the events must not).
+    slots
+        The stage slots (default: :func:`device.stages.build_slots`); tests and the bench pass
+        their own.
+    on_progress
+        Called with the processed frame count after each frame (the replay's progress bar).
+
+    Raises
+    ------
+    ConfigError, ValueError, OSError, HalError
+        A bad configuration, URI, calibration or output path (before anything runs).
+    """
+    from hal.recording import SessionWriter
+
+    notifier = notifier or Notifier()
+    stop = stop or threading.Event()
+    bus, notes = build_sinks(config.sinks, speaker=speaker, extra=extra_sinks)
+    holder: dict[str, Daemon] = {}
+
+    def on_error(kind: str, message: str) -> None:
+        if "daemon" in holder:
+            holder["daemon"].report_sensor_error(kind, message)
+
+    sensors: dict[str, SupervisedDevice] = {}
+    writer = None
+    try:
+        sensors = open_sensors(config, on_error)
+        calibration = load_calibration_for(config, sensors["camera"])
+        if slots is None:
+            slots = build_slots(config.pipeline, calibration)
+        if live is None:
+            live = any(d.realtime for d in sensors.values())
+        recorder = None
+        if config.record.path is not None:
+            description: dict[str, Any] = {
+                kind: {"uri": dev.uri, "backend": type(dev.inner).__name__}
+                for kind, dev in sensors.items()
+            }
+            description["host"] = platform.node()
+            description["stages"] = {s.name: s.health() for s in slots}
+            writer = SessionWriter(config.record.path, calibration=calibration, device=description)
+            recorder = ResultsRecorder(writer)
+        from hal.stream import SensorStream
+
+        stream = SensorStream(**sensors, live=live)
+
+        def bundles():
+            try:
+                yield from stream.frames()
+            finally:
+                stream.close()
+
+        daemon = Daemon(
+            bundles,
+            slots,
+            bus,
+            config=config.daemon,
+            live=live,
+            sensors=sensors,
+            notifier=notifier,
+            recorder=recorder,
+            health_events=health_events,
+            on_progress=on_progress,
+        )
+        holder["daemon"] = daemon
+        daemon.warm_up()
+        stats = daemon.run(stop)
+        record_error = daemon.record_error
+    finally:
+        if writer is not None:
+            try:
+                writer.close()
+            except RecordingError as exc:
+                log.error("%s", exc)
+        for device in sensors.values():
+            try:
+                device.close()
+            except HalError as exc:
+                log.warning("closing %s: %s", device.kind, exc)
+        bus.close()
+        notifier.close()
+    return Session(stats, slots, notes, record_error)

@@ -1,0 +1,133 @@
+"""The pipeline's stages as the daemon drives them (:class:`device.daemon.Stage`).
+
+Each adapter owns one object of ``pipeline/`` and turns its result into events:
+
+- ``odometry`` (every frame): ``pipeline.odometry.Odometry``; the gyro samples since the previous
+  frame, rotated into the camera frame by the calibration's IMU extrinsics; -> ``pose`` events;
+- ``place`` (every frame): ``pipeline.place.PlaceRecognizer``; the gravity direction in the camera
+  frame from the accelerometer (the vanishing points' prior); -> ``place`` events on a change of
+  the filtered place, and the lines for the recording's image annotations;
+- ``layout`` (on place changes only): the layout stage of issue 10.
+
+A stage whose module is not in this build, or that lacks what it needs (a calibration, a place
+model), leaves its slot empty with the reason: no events of its kind, and health says why.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from device.config import PipelineConfig
+from device.daemon import FRAME, PLACE_CHANGE, FrameWork, StageSlot
+from hal.types import ImuSample
+
+log = logging.getLogger(__name__)
+
+
+def _missing(module: str) -> str | None:
+    """None when ``module`` imports, else why not (an empty slot's reason)."""
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        if getattr(exc, "name", None) == module:
+            return f"{module} is not in this build"
+        return f"{module} cannot be imported: {exc}"
+    return None
+
+
+def quat_wxyz(R: np.ndarray) -> list[float]:
+    """Unit quaternion [w, x, y, z] of a rotation matrix (3, 3) (Shepperd's method, w >= 0)."""
+    m = np.asarray(R, dtype=float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    q = np.asarray(q)
+    q /= np.linalg.norm(q)
+    if q[0] < 0:
+        q = -q
+    return [float(v) for v in q]
+
+
+def imu_rotation(calibration: Any) -> np.ndarray | None:
+    """The IMU-to-camera rotation (3, 3) of the calibration (``v_cam = R @ v_imu``), or None."""
+    extr = getattr(calibration, "imu", None)
+    if extr is None:
+        return None
+    return np.asarray(extr.rotation, dtype=float)
+
+
+def gravity_in_camera(
+    samples: Sequence[ImuSample], R_cam_imu: np.ndarray | None
+) -> np.ndarray | None:
+    """Unit direction of gravity (down) in the camera frame from the accelerometer, or None.
+
+    The mean specific force of the interval points up (it is minus gravity at rest, and the
+    wearer's accelerations average out over a frame or more); None without samples or extrinsics.
+    """
+    if not samples or R_cam_imu is None:
+        return None
+    f = np.mean([s.accel for s in samples], axis=0)
+    n = float(np.linalg.norm(f))
+    if not np.isfinite(n) or n < 1e-6:
+        return None
+    return -(R_cam_imu @ (f / n))
+
+
+def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
+    """The three stage slots, each filled when its stage can run here.
+
+    Parameters
+    ----------
+    config
+        The pipeline section of the configuration.
+    calibration
+        The camera's calibration (``hal.calibration.Calibration``), or None.
+    """
+    slots = []
+    for name, module, trigger, factory in (
+        ("odometry", "pipeline.odometry", FRAME, _odometry_stage),
+        ("place", "pipeline.place", FRAME, _place_stage),
+        ("layout", "pipeline.layout", PLACE_CHANGE, _layout_stage),
+    ):
+        reason = _missing(module)
+        stage = None
+        if reason is None:
+            if calibration is None:
+                reason = "no calibration (give [pipeline] calibration or a camera that has one)"
+            else:
+                stage, reason = factory(config, calibration)
+        if stage is None:
+            log.warning("stage %s: slot empty: %s", name, reason)
+        slots.append(StageSlot(name, stage, trigger, reason or ""))
+    return slots
+
+
+def _odometry_stage(config: PipelineConfig, calibration: Any):
+    return None, "pipeline.odometry has no daemon adapter yet"
+
+
+def _place_stage(config: PipelineConfig, calibration: Any):
+    return None, "pipeline.place has no daemon adapter yet"
+
+
+def _layout_stage(config: PipelineConfig, calibration: Any):
+    return None, "pipeline.layout has no daemon adapter yet"
+
+
+__all__ = ["FrameWork", "Path", "build_slots", "gravity_in_camera", "imu_rotation", "quat_wxyz"]
