@@ -280,6 +280,8 @@ class Daemon:
             while not stop.is_set():
                 item = self._handoff.get(0.25)
                 if isinstance(item, _End):
+                    if self._failed_sensors():
+                        break
                     if item.error is not None:
                         self.stats.exit_status = 1
                         self.stats.reason = f"sensor stream failed: {item.error}"
@@ -295,10 +297,7 @@ class Daemon:
                         break
                 elif self._camera_down():
                     self.notifier.watchdog()  # the degraded loop is alive: health goes on
-                failed = [k for k, d in self.sensors.items() if getattr(d, "state", OK) == FAILED]
-                if failed:
-                    self.stats.exit_status = 1
-                    self.stats.reason = f"{', '.join(failed)}: failed past the limit"
+                if self._failed_sensors():
                     break
                 if self._clock() >= next_health:
                     self._health()
@@ -316,6 +315,14 @@ class Daemon:
         self.stats.events = dict(self.bus.counts)
         self.stats.wall_s = self._clock() - start
         return self.stats
+
+    def _failed_sensors(self) -> bool:
+        """True (and the exit status set) when a sensor failed past the supervisor's limit."""
+        failed = [k for k, d in self.sensors.items() if getattr(d, "state", OK) == FAILED]
+        if failed:
+            self.stats.exit_status = 1
+            self.stats.reason = f"{', '.join(failed)}: failed past the limit"
+        return bool(failed)
 
     def _feed(self, stop: threading.Event) -> None:
         error: BaseException | None = None

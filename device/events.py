@@ -72,6 +72,7 @@ class StdoutSink:
         self._json = json_lines
         self._position: list[float] | None = None
         self._place: str | None = None
+        self._t0: int | None = None  # times are shown from the first event on
 
     def emit(self, event: dict[str, Any], line: bytes) -> None:
         if self._json:
@@ -86,7 +87,9 @@ class StdoutSink:
     def format(self, event: dict[str, Any]) -> str | None:
         """The human-readable line of ``event``, or None for events that print nothing."""
         kind = event["type"]
-        t = f"{event['t_ns'] * 1e-9:10.2f} s"
+        if self._t0 is None:
+            self._t0 = int(event["t_ns"])
+        t = f"{(event['t_ns'] - self._t0) * 1e-9:8.1f} s"
         if kind == "pose":
             self._position = event["position"]
             return None
