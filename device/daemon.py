@@ -184,6 +184,15 @@ def _merge_dropped(old, new):
     return type(new)(new.frame, imu, gps)
 
 
+def warm_up(slots: Iterable[StageSlot]) -> None:
+    """Compile (or load from the numba cache) every stage's kernels (before READY=1)."""
+    for slot in slots:
+        if slot.stage is not None:
+            t0 = time.perf_counter()
+            slot.stage.warm_up()
+            log.info("%s: warmed up in %.2f s", slot.name, time.perf_counter() - t0)
+
+
 def _percentile(values: Sequence[float], q: float) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else 0.0
 
@@ -252,15 +261,6 @@ class Daemon:
         self._interval_latency: list[float] = []
         self._interval_start = clock()
         self._interval_counts: collections.Counter[str] = collections.Counter()
-
-    # ------------------------------------------------------------------ start-up
-    def warm_up(self) -> None:
-        """Compile (or load from the numba cache) every stage's kernels."""
-        for slot in self.slots:
-            if slot.stage is not None:
-                t0 = time.perf_counter()
-                slot.stage.warm_up()
-                log.info("%s: warmed up in %.2f s", slot.name, time.perf_counter() - t0)
 
     # ------------------------------------------------------------------ the loop
     def run(self, stop: threading.Event | None = None) -> RunStats:
@@ -457,4 +457,5 @@ __all__ = [
     "Stage",
     "StageSlot",
     "gps_event",
+    "warm_up",
 ]

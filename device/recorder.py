@@ -28,12 +28,13 @@ TOPIC_POSE = "/pipeline/pose"
 TOPIC_PLACE = "/pipeline/place"
 TOPIC_LAYOUT = "/pipeline/layout"
 TOPIC_LINES = "/pipeline/lines"
-#: colour of the drawn lines per vanishing-direction class (0, 1, 2; other = unclassified)
+#: colour of the drawn lines per line label of pipeline.vanishing (0 none: grey, 1 vertical: red,
+#: 2 and 3 the two horizontal directions: green and blue)
 LINE_COLOURS = [
+    {"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0},
     {"r": 1.0, "g": 0.2, "b": 0.2, "a": 1.0},
     {"r": 0.2, "g": 1.0, "b": 0.2, "a": 1.0},
     {"r": 0.3, "g": 0.5, "b": 1.0, "a": 1.0},
-    {"r": 1.0, "g": 1.0, "b": 0.2, "a": 1.0},
 ]
 
 
@@ -64,8 +65,10 @@ class ResultsRecorder:
                 w.write_json(TOPIC_PLACE, work.t_ns, event)
             elif kind == "layout":
                 w.write_json(TOPIC_LAYOUT, work.t_ns, event)
-        polylines = work.results.get("lines")
-        if polylines is not None:
+        place = work.results.get("place")
+        if place is not None:
+            lines = place.lines
+            polylines = [(lines.line_pixels(i), int(place.labels[i])) for i in range(len(lines))]
             w.write_json(
                 TOPIC_LINES,
                 _stamp_ns(work),
@@ -86,8 +89,8 @@ def annotations(polylines: list[tuple[np.ndarray, int]], stamp_ns: int) -> dict[
     Parameters
     ----------
     polylines
-        ``(pixels (n, 2) float [u, v], direction class)`` per image line (a catadioptric line is a
-        conic arc: its sampled pixels).
+        ``(pixels (n, 2) float [u, v], label)`` per image line (a catadioptric line is a conic
+        arc: its edge pixels, in order along it); label as :data:`LINE_COLOURS`.
     stamp_ns
         The image's stamp, ns.
     """
@@ -97,7 +100,7 @@ def annotations(polylines: list[tuple[np.ndarray, int]], stamp_ns: int) -> dict[
         pts = np.asarray(pixels, dtype=float)
         if len(pts) < 2:
             continue
-        colour = LINE_COLOURS[cls] if 0 <= cls < 3 else LINE_COLOURS[3]
+        colour = LINE_COLOURS[cls] if 0 <= cls < len(LINE_COLOURS) else LINE_COLOURS[0]
         points.append(
             {
                 "timestamp": {"sec": sec, "nsec": nsec},

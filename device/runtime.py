@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from device.config import Config, SinksConfig
-from device.daemon import Daemon, RunStats, StageSlot
+from device.daemon import Daemon, RunStats, StageSlot, warm_up
 from device.events import (
     EspeakSpeaker,
     EventBus,
@@ -131,13 +131,28 @@ def open_sensors(
     return devices
 
 
-def load_calibration_for(config: Config, camera: SupervisedDevice) -> Any:
-    """``[pipeline] calibration`` when given, else the camera's own (or None)."""
+def probe_calibration(config: Config) -> Any:
+    """``[pipeline] calibration`` when given, else the camera's own (the camera is opened for
+    it and closed again; None when it has none).
+
+    Raises
+    ------
+    CalibrationError
+        A bad calibration file (exit 2).
+    HalError
+        No calibration file and the camera cannot be opened to ask (exit 1: systemd retries).
+    """
     if config.pipeline.calibration is not None:
         from hal.calibration import load_calibration
 
         return load_calibration(config.pipeline.calibration)
-    return camera.calibration
+    from hal.camera import open_camera
+
+    uri = config.devices.camera
+    if not uri:
+        return None
+    with open_camera(uri) as camera:
+        return camera.calibration
 
 
 @dataclass
@@ -195,10 +210,13 @@ def run(
     sensors: dict[str, SupervisedDevice] = {}
     writer = None
     try:
-        sensors = open_sensors(config, on_error)
-        calibration = load_calibration_for(config, sensors["camera"])
+        # stages first (a first run may train the simulator's place model; kernels compile or
+        # load), so the sensors open just before the loop and no stale backlog waits for it
+        calibration = probe_calibration(config)
         if slots is None:
             slots = build_slots(config.pipeline, calibration)
+        warm_up(slots)
+        sensors = open_sensors(config, on_error)
         if live is None:
             live = any(d.realtime for d in sensors.values())
         recorder = None
@@ -234,7 +252,6 @@ def run(
             on_progress=on_progress,
         )
         holder["daemon"] = daemon
-        daemon.warm_up()
         stats = daemon.run(stop)
         record_error = daemon.record_error
     finally:

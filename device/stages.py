@@ -122,8 +122,70 @@ def _odometry_stage(config: PipelineConfig, calibration: Any):
     return None, "pipeline.odometry has no daemon adapter yet"
 
 
+class PlaceStage:
+    """``pipeline.place.PlaceRecognizer`` per frame; a ``place`` event when the filtered place
+    changes. ``confidence`` is the temporal filter's posterior of the new place (0..1); a change
+    below ``min_place_confidence`` is not announced (the place then stays the last announced).
+    """
+
+    name = "place"
+
+    def __init__(self, model_path: Path, calibration: Any, config: PipelineConfig) -> None:
+        from pipeline.lines import BearingTable
+        from pipeline.place import PlaceModel, PlaceRecognizer
+
+        self._model = PlaceModel.load(model_path)
+        self._table = BearingTable.from_calibration(calibration)
+        self._make = lambda: PlaceRecognizer(self._model, self._table)
+        self.recognizer = self._make()
+        self._R_cam_imu = imu_rotation(calibration)
+        self._min_confidence = config.min_place_confidence
+        self.announced: str | None = None
+
+    def warm_up(self) -> None:
+        import pipeline.place
+
+        pipeline.place.warm_up()
+        # every kernel of a frame (lines, vanishing points, LIS), on a textured frame, through a
+        # throwaway recognizer so that the real one's filter starts fresh
+        w, h = self._table.size
+        rng = np.random.default_rng(0)
+        image = (rng.random((h, w)) * 255).astype(np.uint8)
+        image[:, :: max(1, w // 16)] = 255
+        self._make().update(image)
+
+    def process(self, work: FrameWork) -> None:
+        gravity = gravity_in_camera(work.imu, self._R_cam_imu)
+        result = self.recognizer.update(work.frame.image, gravity_cam=gravity)
+        work.results["place"] = result
+        if not result.changed:
+            return
+        confidence = float(np.max(self.recognizer.filter.posterior))
+        if confidence < self._min_confidence or result.filtered_label == self.announced:
+            return
+        work.place_changed = True
+        work.events.append(
+            {
+                "type": "place",
+                "category": result.filtered_label,
+                "confidence": round(confidence, 4),
+                "previous": self.announced,
+                "label": result.label,
+                "distance": round(float(result.distance), 4),
+            }
+        )
+        self.announced = result.filtered_label
+
+
 def _place_stage(config: PipelineConfig, calibration: Any):
-    return None, "pipeline.place has no daemon adapter yet"
+    from device.place_model import ensure_default_model
+
+    path = config.place_model
+    if path is None:
+        path, reason = ensure_default_model(calibration)
+        if path is None:
+            return None, reason
+    return PlaceStage(path, calibration, config), ""
 
 
 def _layout_stage(config: PipelineConfig, calibration: Any):

@@ -1,0 +1,126 @@
+"""The default place model of the simulated helmet, trained once and cached.
+
+A place model is made for one calibration (``omnihelm train``). A real helmet is configured
+with its own (``[pipeline] place_model``). For the simulated helmet (``omnihelm run`` with no
+arguments) the daemon trains one itself, the first time, on a DIFFERENT building than the
+built-in route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
+:data:`TRAIN_FRAMES`), so the route's place events are a test of generalisation, not a replay of
+the training set. Deterministic: the same seeds give the same model, byte for byte. It is cached
+as ``place-model-<calibration fingerprint>.npz`` in the cache folder (``$CACHE_DIRECTORY`` under
+systemd, else ``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``), a few hundred kB.
+
+Chosen over shipping a binary in the repository: it follows the simulator's calibration if that
+ever changes, and what it is made of is this module's few lines.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+TRAIN_BUILDING = 2
+TRAIN_FRAMES = 240
+DESCRIPTOR = "lis"
+N = 8
+
+
+def cache_dir(env: dict[str, str] | None = None) -> Path:
+    """Where the default model is cached (see the module docstring)."""
+    env = dict(os.environ) if env is None else env
+    if env.get("CACHE_DIRECTORY"):  # systemd's CacheDirectory=omnihelm
+        return Path(env["CACHE_DIRECTORY"].split(":")[0])
+    base = env.get("XDG_CACHE_HOME") or str(Path(env.get("HOME", "/tmp")) / ".cache")
+    return Path(base) / "omnihelm"
+
+
+def sim_camera_of(calibration: Any) -> str | None:
+    """``omni`` / ``pinhole`` when ``calibration`` is the simulator's for that camera, else None."""
+    from hal.sim.session import CAMERAS, default_calibration
+    from pipeline.lines import calibration_fingerprint
+
+    fp = calibration_fingerprint(calibration)
+    for camera in CAMERAS:
+        if calibration_fingerprint(default_calibration(camera, calibration.size)) == fp:
+            return camera
+    return None
+
+
+def default_model_path(calibration: Any, folder: Path | None = None) -> Path:
+    from pipeline.lines import calibration_fingerprint
+
+    fp = calibration_fingerprint(calibration)
+    return (folder or cache_dir()) / f"place-model-{fp[:16]}.npz"
+
+
+def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
+    """A :class:`pipeline.place.PlaceModel` from the simulated route of :data:`TRAIN_BUILDING`."""
+    from hal.sim.session import SimOptions, SimSession
+    from pipeline.descriptors import make_describer
+    from pipeline.lines import BearingTable, calibration_fingerprint
+    from pipeline.place import PlaceModel
+
+    session = SimSession(
+        SimOptions(
+            building=TRAIN_BUILDING,
+            walk="route",
+            frames=frames,
+            camera=camera,
+            size=calibration.size,
+        )
+    )
+    view = session.view()
+    table = BearingTable.from_calibration(calibration)
+    describer = make_describer(DESCRIPTOR, table, N)
+    values, names = [], []
+    for k in range(frames):
+        image = view.render(k, lines=False).image
+        values.append(np.asarray(describer.describe(image).values, dtype=np.float32))
+        names.append(str(view.truth(k)["place"]))
+    classes = sorted(set(names))
+    index = {c: i for i, c in enumerate(classes)}
+    log.info("default place model: %s", dict(sorted(Counter(names).items())))
+    return PlaceModel(
+        descriptors=np.stack(values),
+        labels=np.array([index[c] for c in names], np.int16),
+        classes=tuple(classes),
+        descriptor=DESCRIPTOR,
+        n=int(describer.n),
+        metric=describer.metric,
+        calibration=calibration.to_dict(),
+        fingerprint=calibration_fingerprint(calibration),
+    )
+
+
+def ensure_default_model(calibration: Any, folder: Path | None = None) -> tuple[Path | None, str]:
+    """The cached default model for the simulator's ``calibration`` (trained if missing).
+
+    Returns
+    -------
+    (path, "") or (None, why there is none): not the simulator's calibration.
+    """
+    camera = sim_camera_of(calibration)
+    if camera is None:
+        return None, "no place model: set [pipeline] place_model (made by omnihelm train)"
+    path = default_model_path(calibration, folder)
+    if path.is_file():
+        return path, ""
+    log.warning(
+        "training the simulated helmet's place model (once; building %d, %d frames) into %s",
+        TRAIN_BUILDING,
+        TRAIN_FRAMES,
+        path,
+    )
+    t0 = time.perf_counter()
+    model = train_sim_model(calibration, camera)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)  # written to a temporary file and renamed: a killed run leaves no half model
+    log.warning("place model trained in %.0f s", time.perf_counter() - t0)
+    return path, ""
