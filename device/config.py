@@ -25,6 +25,7 @@ File format (every key optional)::
     calibration = "/etc/omnihelm/calibration.toml"
     place_model = "/var/lib/omnihelm/place-model.npz"
     camera_height = 1.75
+    stages = ["odometry", "place", "layout"]
     [sinks]
     stdout = true
     events_file = "/var/lib/omnihelm/events.jsonl"
@@ -90,12 +91,16 @@ class PipelineConfig:
         Height of the camera above the floor, m (a standing adult's helmet).
     min_place_confidence
         A place change is announced only at or above this confidence (0..1).
+    stages
+        The stages to run, of ``odometry``, ``place``, ``layout`` (TOML: a list; environment and
+        command line: comma-separated). A stage left out keeps its slot empty.
     """
 
     calibration: Path | None = None
     place_model: Path | None = None
     camera_height: float = 1.75
     min_place_confidence: float = 0.0
+    stages: tuple[str, ...] = ("odometry", "place", "layout")
 
 
 @dataclass(frozen=True)
@@ -312,6 +317,16 @@ def _word(v: Any) -> str:
     return v
 
 
+STAGES = ("odometry", "place", "layout")
+
+
+def _stages(v: Any) -> tuple[str, ...]:
+    items = [x.strip() for x in v.split(",") if x.strip()] if isinstance(v, str) else v
+    if not isinstance(items, list | tuple) or any(x not in STAGES for x in items):
+        raise ValueError(f"a list of stages out of {', '.join(STAGES)}")
+    return tuple(x for x in STAGES if x in items)
+
+
 def _max_frames(v: Any) -> int | None:
     if v in ("", None):
         return None
@@ -331,6 +346,7 @@ _PARSERS: dict[str, dict[str, Callable[[Any], Any]]] = {
         "place_model": _path,
         "camera_height": _height,
         "min_place_confidence": _fraction,
+        "stages": _stages,
     },
     "sinks": {
         "stdout": _bool,

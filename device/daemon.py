@@ -105,12 +105,13 @@ class StageSlot:
     trigger: str = FRAME
     reason: str = ""
     runs: int = 0
+    failures: int = 0
     times_ms: collections.deque = field(default_factory=lambda: collections.deque(maxlen=2000))
 
     def health(self) -> dict[str, Any]:
         if self.stage is None:
             return {"state": "missing", "reason": self.reason}
-        out: dict[str, Any] = {"state": "running", "runs": self.runs}
+        out: dict[str, Any] = {"state": "running", "runs": self.runs, "failures": self.failures}
         if self.times_ms:
             out["median_ms"] = round(float(np.median(self.times_ms)), 3)
         return out
@@ -355,7 +356,14 @@ class Daemon:
             if slot.stage is None or (slot.trigger == PLACE_CHANGE and not work.place_changed):
                 continue
             s0 = time.perf_counter()
-            slot.stage.process(work)
+            try:
+                slot.stage.process(work)
+            except Exception as exc:  # one bad frame must not end the helmet's run
+                slot.failures += 1
+                if slot.failures in (1, 10, 100) or slot.failures % 1000 == 0:
+                    log.exception("stage %s failed on frame %d", slot.name, work.frame.seq)
+                self._error(f"stage {slot.name}", f"{type(exc).__name__}: {exc}", work.t_ns)
+                continue
             ms = (time.perf_counter() - s0) * 1e3
             slot.runs += 1
             slot.times_ms.append(ms)

@@ -107,7 +107,9 @@ def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
     ):
         reason = _missing(module)
         stage = None
-        if reason is None:
+        if name not in config.stages:
+            reason = "left out by [pipeline] stages"
+        elif reason is None:
             if calibration is None:
                 reason = "no calibration (give [pipeline] calibration or a camera that has one)"
             else:
@@ -118,8 +120,82 @@ def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
     return slots
 
 
+def ring_mask(calibration: Any) -> np.ndarray | None:
+    """(H, W) bool: the mirror's useful ring of the calibration, or None (no ring given)."""
+    mirror = getattr(calibration, "mirror", None)
+    if mirror is None:
+        return None
+    w, h = calibration.size
+    (cx, cy), (r0, r1) = mirror.center, mirror.radius
+    v, u = np.mgrid[0:h, 0:w]
+    r2 = (u - cx) ** 2 + (v - cy) ** 2
+    return (r2 >= r0 * r0) & (r2 <= r1 * r1)
+
+
+def gyro_rows(samples: Sequence[ImuSample]) -> np.ndarray | None:
+    """(K, 4) float64 ``[t_ns, wx, wy, wz]`` (rad/s, IMU frame) of the samples, or None."""
+    if not samples:
+        return None
+    return np.array([(s.t_host_ns, *s.gyro) for s in samples], dtype=np.float64)
+
+
+class OdometryStage:
+    """``pipeline.odometry.Odometry`` per frame, fed the gyro samples since the last frame (when
+    the calibration has IMU extrinsics); a ``pose`` event per frame. The trajectory starts at the
+    first frame, its down direction from the accelerometer of that frame's interval when there is
+    an IMU."""
+
+    name = "odometry"
+
+    def __init__(self, calibration: Any, config: PipelineConfig) -> None:
+        from pipeline.odometry import Odometry
+
+        model = calibration.camera_model()
+        self._R_cam_imu = imu_rotation(calibration)
+        mask = ring_mask(calibration)
+        self._size = calibration.size
+
+        def make(gravity):
+            return Odometry(
+                model,
+                R_cam_imu=self._R_cam_imu,
+                camera_height=config.camera_height,
+                mask=mask,
+                gravity_cam=gravity,
+            )
+
+        self._make = make
+        self.odometry = None
+
+    def warm_up(self) -> None:
+        # two textured frames through a throwaway tracker: every kernel of a frame compiles
+        w, h = self._size
+        rng = np.random.default_rng(0)
+        image = (rng.random((h, w)) * 255).astype(np.uint8)
+        odo = self._make(None)
+        odo.update(image, 1_000_000_000)
+        odo.update(np.roll(image, 2, axis=1), 1_033_000_000)
+
+    def process(self, work: FrameWork) -> None:
+        if self.odometry is None:
+            self.odometry = self._make(gravity_in_camera(work.imu, self._R_cam_imu))
+        gyro = gyro_rows(work.imu) if self._R_cam_imu is not None else None
+        result = self.odometry.update(work.frame.image, work.t_ns, gyro)
+        work.results["odometry"] = result
+        T = np.asarray(result.pose)
+        work.events.append(
+            {
+                "type": "pose",
+                "seq": int(work.frame.seq),
+                "position": [round(float(v), 6) for v in T[:3, 3]],
+                "orientation": [round(v, 8) for v in quat_wxyz(T[:3, :3])],
+                "ok": bool(result.ok),
+            }
+        )
+
+
 def _odometry_stage(config: PipelineConfig, calibration: Any):
-    return None, "pipeline.odometry has no daemon adapter yet"
+    return OdometryStage(calibration, config), ""
 
 
 class PlaceStage:

@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     events_path.unlink(missing_ok=True)
     config = config_from_args(
         args,
-        **{
+        {
             ("devices", "camera"): uri,
             ("devices", "imu"): uri,
             ("devices", "gps"): uri,

@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def config_from_args(args: argparse.Namespace, **extra) -> Config:
+def config_from_args(args: argparse.Namespace, extra: dict | None = None) -> Config:
     """Load the configuration with the command line as its top layer."""
     cli = {
         ("devices", "camera"): getattr(args, "camera", None),
@@ -63,7 +63,7 @@ def config_from_args(args: argparse.Namespace, **extra) -> Config:
     }
     if args.json:
         cli["sinks", "json"] = True
-    cli.update(extra)
+    cli.update(extra or {})
     return load_config(cli, config_file=args.config)
 
 

@@ -271,3 +271,37 @@ def test_stop_event_ends_a_live_run():
     )
     assert session.stats.reason == "stopped by a signal"
     assert 4 <= session.stats.frames < 300
+
+
+class FailsOnFrame3:
+    name = "odometry"
+
+    def warm_up(self):
+        pass
+
+    def process(self, work):
+        if work.frame.seq == 3:
+            raise ValueError("frame time is not after the previous one")
+        work.events.append(
+            {
+                "type": "pose",
+                "seq": work.frame.seq,
+                "position": [0.0, 0.0, 0.0],
+                "orientation": [1.0, 0.0, 0.0, 0.0],
+                "ok": True,
+            }
+        )
+
+
+def test_a_stage_failing_on_one_frame_is_an_error_event_and_the_run_goes_on():
+    sink = ListSink()
+    session = run(
+        _config(devices__camera=SIM, devices__imu="", devices__gps=""),
+        extra_sinks=[sink],
+        slots=[StageSlot("odometry", FailsOnFrame3(), FRAME)],
+        health_events=False,
+    )
+    assert session.stats.frames == 12
+    assert [e["seq"] for e in sink.of("pose")] == [s for s in range(12) if s != 3]
+    (error,) = sink.of("error")
+    assert error["source"] == "stage odometry" and "not after" in error["message"]
