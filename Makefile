@@ -15,13 +15,13 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-# The main job on its embedded default: the simulated helmet (camera, IMU, GPS of one walk),
-# read through the HAL in real time and recorded, then a picture of what was simulated.
-SIM := sim:?building=1&walk=route&fps=10&rate=1
+# The main job on its embedded default: `omnihelm run`, the whole product on the simulated helmet
+# (camera, IMU and GPS of a walk through building 1 read through the HAL in real time, the
+# pipeline's stages, events on the terminal), bounded to the route's 300 frames (30 s), recorded
+# with its results for Foxglove; then a picture of what was simulated.
 run: $(STAMP)
 	mkdir -p runs
-	$(VENV)/bin/omnihelm record --camera "$(SIM)" --imu "$(SIM)" --gps "$(SIM)" \
-		--duration 30 --force --out runs/helmet-sim.mcap
+	$(VENV)/bin/omnihelm run --max-frames 300 --record runs/helmet-sim.mcap --force
 	$(VENV)/bin/omnihelm sim --building 1 --preview runs/helmet-sim.png --preview-frame 40
 
 test: $(STAMP)
