@@ -87,9 +87,12 @@ class StdoutSink:
     def format(self, event: dict[str, Any]) -> str | None:
         """The human-readable line of ``event``, or None for events that print nothing."""
         kind = event["type"]
-        if self._t0 is None:
-            self._t0 = int(event["t_ns"])
-        t = f"{(event['t_ns'] - self._t0) * 1e-9:8.1f} s"
+        if kind == "health":  # stamped "now", not with a sensor time: no time column
+            t = "  status"
+        else:
+            if self._t0 is None:
+                self._t0 = int(event["t_ns"])
+            t = f"{(event['t_ns'] - self._t0) * 1e-9:6.1f} s"
         if kind == "pose":
             self._position = event["position"]
             return None

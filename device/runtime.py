@@ -176,6 +176,7 @@ def run(
     speaker: Callable[[], Speaker] | None = None,
     slots: list[StageSlot] | None = None,
     on_progress: Callable[[int], None] | None = None,
+    warm_only: bool = False,
 ) -> Session:
     """Run the daemon on ``config`` until its sources end, ``max_frames``, or ``stop``.
 
@@ -190,6 +191,9 @@ def run(
         their own.
     on_progress
         Called with the processed frame count after each frame (the replay's progress bar).
+    warm_only
+        Build the stages, compile their kernels into the numba cache, and return (installing
+        on a helmet runs this, so that its first boot needs no compile).
 
     Raises
     ------
@@ -216,6 +220,8 @@ def run(
         if slots is None:
             slots = build_slots(config.pipeline, calibration)
         warm_up(slots)
+        if warm_only:
+            return Session(RunStats(reason="warmed up"), slots, notes)
         sensors = open_sensors(config, on_error)
         if live is None:
             live = any(d.realtime for d in sensors.values())
