@@ -232,3 +232,22 @@ def test_cut_session_replays_up_to_the_damage(session_file, tmp_path, monkeypatc
     assert len(warnings) == 1 and str(cut) in warnings[0] and "replaying up to it" in warnings[0]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert 0 < summary["frames"] < 40
+
+
+def test_warm_up_builds_the_stages_and_exits(tiny_model, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("OMNIHELM_CONFIG", str(tmp_path / "none.toml"))
+    monkeypatch.setenv("OMNIHELM_PIPELINE_PLACE_MODEL", str(tiny_model))
+    assert main(["run", "--camera", UNPACED, "--imu", "", "--gps", "", "--warm-up"]) == 0
+    out = capsys.readouterr().out
+    assert "0 frames" in out and "stopped: warmed up" in out
+    assert "stage place: not run" not in out
+
+
+def test_bad_place_model_is_exit_2(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("OMNIHELM_CONFIG", str(tmp_path / "none.toml"))
+    bad = tmp_path / "model.npz"
+    bad.write_bytes(b"not a model")
+    monkeypatch.setenv("OMNIHELM_PIPELINE_PLACE_MODEL", str(bad))
+    assert main(["run", "--camera", UNPACED, "--imu", "", "--gps", "", "--max-frames", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0]
