@@ -224,6 +224,8 @@ class Daemon:
         False: no ``health`` events (replay: their timings differ between runs).
     on_progress
         Called with the processed frame count after each frame (a progress bar).
+    stream_drops
+        Samples the sensor stream dropped per sensor kind (its live queues), for health.
     clock
         Monotonic seconds (tests inject one).
     """
@@ -241,6 +243,7 @@ class Daemon:
         recorder: Callable[[FrameWork], None] | None = None,
         health_events: bool = True,
         on_progress: Callable[[int], None] | None = None,
+        stream_drops: Callable[[], Mapping[str, int]] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self._bundles = bundles
@@ -253,6 +256,7 @@ class Daemon:
         self.recorder = recorder
         self.health_events = health_events
         self.on_progress = on_progress
+        self._stream_drops = stream_drops or dict
         self._clock = clock
         self.stats = RunStats()
         self.record_error: str | None = None
@@ -404,8 +408,11 @@ class Daemon:
             state = dev.health() if isinstance(dev, SupervisedDevice) else {"state": OK}
             n = self._sensor_counts[kind] - self._interval_counts[kind]
             state["fps"] = round(n / span, 2)
+            # dropped by the stream's queue (a reader fell behind), plus, for the camera, the
+            # frames the pipeline skipped to stay on the newest one
+            state["drops"] = int(self._stream_drops().get(kind, 0))
             if kind == "camera":
-                state["drops"] = self._handoff.dropped
+                state["drops"] += self._handoff.dropped
             sensors[kind] = state
         lat = self._interval_latency
         event: dict[str, Any] = {

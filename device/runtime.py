@@ -256,6 +256,7 @@ def run(
             recorder=recorder,
             health_events=health_events,
             on_progress=on_progress,
+            stream_drops=lambda: stream.drops,
         )
         holder["daemon"] = daemon
         stats = daemon.run(stop)
