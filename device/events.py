@@ -438,8 +438,21 @@ class EventBus:
         self.failed: dict[str, str] = {}
 
     def emit(self, event: dict[str, Any]) -> None:
-        """Send ``event`` (a dict with ``type`` and ``t_ns``) to every sink."""
-        line = encode(event)
+        """Send ``event`` (a dict with ``type`` and ``t_ns``) to every sink.
+
+        An event that is not valid JSON (a NaN from a stage) is replaced by an ``error`` event
+        naming it: never a line that a client cannot parse, never a stopped pipeline.
+        """
+        try:
+            line = encode(event)
+        except (TypeError, ValueError) as exc:
+            event = {
+                "type": "error",
+                "t_ns": int(event.get("t_ns", 0)),
+                "source": f"event {event.get('type')}",
+                "message": f"not valid JSON: {exc}",
+            }
+            line = encode(event)
         self.counts[event["type"]] += 1
         broken = []
         for sink in self.sinks:

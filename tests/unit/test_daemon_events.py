@@ -262,3 +262,11 @@ def test_bus_closes_a_failing_sink_reports_it_and_goes_on():
     assert [e["type"] for e in lines] == ["pose", "error", "place"]
     assert lines[1]["source"] == "sink exploding" and "No space" in lines[1]["message"]
     assert bad.closed and bus.sinks[0].name == "stdout"
+
+
+def test_bus_turns_an_invalid_event_into_an_error_event():
+    out = io.StringIO()
+    bus = EventBus([StdoutSink(out, json_lines=True)])
+    bus.emit({"type": "pose", "t_ns": 5, "position": [float("nan"), 0.0, 0.0]})
+    (event,) = [json.loads(x) for x in out.getvalue().splitlines()]
+    assert event["type"] == "error" and event["source"] == "event pose" and event["t_ns"] == 5
