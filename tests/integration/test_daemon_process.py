@@ -251,3 +251,49 @@ def test_bad_place_model_is_exit_2(tmp_path, monkeypatch, capsys):
     assert main(["run", "--camera", UNPACED, "--imu", "", "--gps", "", "--max-frames", "2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(bad) in err[0]
+
+
+def test_record_holds_sensors_and_results_for_foxglove(tiny_model, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("OMNIHELM_CONFIG", str(tmp_path / "none.toml"))
+    monkeypatch.setenv("OMNIHELM_PIPELINE_PLACE_MODEL", str(tiny_model))
+    rec = tmp_path / "out.mcap"
+    assert (
+        main(
+            [
+                "run",
+                "--camera",
+                UNPACED,
+                "--imu",
+                UNPACED,
+                "--gps",
+                UNPACED,
+                "--record",
+                str(rec),
+                "--json",
+            ]
+        )
+        == 0
+    )
+    events = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    with SessionReader(rec) as reader:
+        assert reader.complete
+        msgs = list(reader.messages())
+    by_topic: dict[str, list] = {}
+    for m in msgs:
+        by_topic.setdefault(m.topic, []).append(m)
+    assert len(by_topic["/camera/image/compressed"]) == 40
+    assert len(by_topic["/imu/data_raw"]) > 700
+    places = [e for e in events if e["type"] == "place"]
+    assert [m.message for m in by_topic["/pipeline/place"]] == places
+    lines = by_topic["/pipeline/lines"]
+    assert len(lines) == 40 and lines[0].schema == "foxglove.ImageAnnotations"
+    drawn = [p for m in lines for p in m.message["points"]]
+    assert drawn and all(p["type"] == 3 and len(p["points"]) >= 2 for p in drawn)
+    image_stamps = [m.publish_time for m in by_topic["/camera/image/compressed"]]
+    ann = lines[0].message["points"][0]["timestamp"] if lines[0].message["points"] else None
+    if ann is not None:  # drawn over the image of the same stamp
+        assert ann["sec"] * 10**9 + ann["nsec"] in image_stamps
+    poses = by_topic.get("/pipeline/pose", [])
+    if poses:  # with the odometry stage in this build
+        assert poses[0].schema == "geometry_msgs/msg/PoseStamped"
+        assert len(poses) == 40 and poses[0].message.header.frame_id == "world"

@@ -305,3 +305,19 @@ def test_a_stage_failing_on_one_frame_is_an_error_event_and_the_run_goes_on():
     assert [e["seq"] for e in sink.of("pose")] == [s for s in range(12) if s != 3]
     (error,) = sink.of("error")
     assert error["source"] == "stage odometry" and "not after" in error["message"]
+
+
+def test_recorded_poses_are_pose_stamped(tmp_path):
+    from hal.recording import SessionReader
+
+    rec = tmp_path / "poses.mcap"
+    run(
+        _config(devices__camera=SIM, devices__imu="", devices__gps="", record__path=str(rec)),
+        slots=[StageSlot("odometry", MeanStage(), FRAME)],
+        health_events=False,
+    )
+    with SessionReader(rec) as reader:
+        poses = [m for m in reader.messages() if m.topic == "/pipeline/pose"]
+    assert len(poses) == 12 and poses[0].schema == "geometry_msgs/msg/PoseStamped"
+    p = poses[3].message.pose
+    assert p.orientation.w == 1.0 and p.position.x > 0 and p.position.y == 0.0
