@@ -1,12 +1,13 @@
 """``omnihelm bench``: the daemon's end-to-end figures (the issue's targets), measured.
 
 1. **Throughput and latency** per image size: a simulated route is recorded once (cached), then
-   replayed through every stage of this build exactly as ``omnihelm replay`` does (lossless, as
-   fast as possible), so rendering is not counted: frames/s sustained (frames / wall time, PNG
-   decoding in the reader thread included), per-frame latency median and p99 (all stages), each
+   replayed, in a fresh process, through every stage of this build as ``omnihelm replay`` does
+   (lossless, as fast as possible), so rendering is not counted: frames/s sustained (frames /
+   wall time, PNG decoding in the reader thread included), per-frame latency median and p99 (all stages), each
    stage's share of the frame time (its mean over the sum of the means).
-2. **Memory**: resident set size after the replays, and its growth while the stages run over the
-   session's frames again and again (``--memory-frames``; the issue's 50,000 take ~25 min here).
+2. **Memory**: each replay process's peak resident set size, and, in another fresh process, the
+   RSS while the stages run over the session's frames again and again (``--memory-frames``; the
+   issue's 50,000 would take about half an hour here), at 1/10 of the frames and at the end.
 3. **Start**: seconds from starting ``omnihelm run`` to its ``READY=1``, with an empty numba cache
    (cold) and again with the cache it filled (warm).
 
@@ -102,7 +103,8 @@ def _stats(values: list[float]) -> dict[str, float]:
 
 
 def replay_figures(path: Path) -> dict[str, Any]:
-    """Replay ``path`` through the stages; the throughput, latency and stage figures."""
+    """Replay ``path`` through the stages; the throughput, latency and stage figures (run it in
+    a fresh interpreter, :func:`_in_child`, for its own RSS)."""
     from device.runtime import run as run_daemon
 
     uri = f"file://{path}?rate=0"
@@ -130,30 +132,58 @@ def replay_figures(path: Path) -> dict[str, Any]:
 
 
 def memory_figures(path: Path, frames: int) -> dict[str, Any]:
-    """RSS while every stage runs over the session's frames, cycled, ``frames`` times."""
+    """RSS while every stage runs over the session's frames, decoded again on every pass, until
+    ``frames`` frames (in this process: call it in a fresh one, see :func:`_in_child`)."""
     from device.daemon import FrameWork
     from device.stages import build_slots
     from hal.camera import open_camera
-
-    camera = open_camera(f"file://{path}?rate=0")
-    with camera:
-        images = [f.image for f in camera]
-        calibration = camera.calibration
-    slots = [s for s in build_slots(load_config().pipeline, calibration) if s.stage is not None]
     from hal.types import Frame
 
+    with open_camera(f"file://{path}?rate=0") as camera:
+        calibration = camera.calibration
+    slots = [s for s in build_slots(load_config().pipeline, calibration) if s.stage is not None]
     marks: dict[int, float] = {}
-    t_ns = 1_000_000_000
-    for k in range(frames):
-        t_ns += 100_000_000
-        work = FrameWork(Frame(images[k % len(images)], k, t_ns))
-        for slot in slots:
-            if slot.trigger == "frame" or work.place_changed:
-                slot.stage.process(work)
-        if k + 1 in (frames // 10, frames):
-            marks[k + 1] = round(_rss_mb(), 1)
+    t_ns, k = 1_000_000_000, 0
+    while k < frames:
+        with open_camera(f"file://{path}?rate=0") as camera:
+            for frame in camera:
+                t_ns += 100_000_000  # time goes on across passes (the odometry needs it)
+                work = FrameWork(Frame(frame.image, k, t_ns))
+                for slot in slots:
+                    if slot.trigger == "frame" or work.place_changed:
+                        slot.stage.process(work)
+                k += 1
+                if k in (frames // 10, frames):
+                    marks[k] = round(_rss_mb(), 1)
+                if k >= frames:
+                    break
     first, last = min(marks), max(marks)
-    return {"frames": frames, "rss_mb": marks, "growth_mb": round(marks[last] - marks[first], 1)}
+    return {
+        "frames": frames,
+        "rss_mb": marks,
+        "growth_mb": round(marks[last] - marks[first], 1),
+        "stages": [s.name for s in slots],
+    }
+
+
+def _in_child(function: str, *args: str) -> dict[str, Any]:
+    """Run ``function(*args)`` of this module in a fresh interpreter (so that its RSS is its own)
+    and return its result, with the child's peak RSS in MB."""
+    code = (
+        "import json, resource, sys\n"
+        "from pathlib import Path\n"
+        f"from device.commands.bench import {function} as f\n"
+        "out = f(Path(sys.argv[1]), *map(int, sys.argv[2:]))\n"
+        "out['peak_rss_mb'] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)\n"
+        "print('BENCH-RESULT ' + json.dumps(out))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=7200
+    )
+    for line in proc.stdout.splitlines():
+        if line.startswith("BENCH-RESULT "):
+            return json.loads(line[len("BENCH-RESULT ") :])
+    raise RuntimeError(f"bench {function} failed: {proc.stderr.strip()[-2000:]}")
 
 
 def start_figures(path: Path) -> dict[str, Any]:
@@ -223,10 +253,9 @@ def run(args: argparse.Namespace) -> int:
     sessions = {}
     for size in sizes:
         sessions[size] = _session(size, args.frames, folder)
-        report["sizes"][size] = replay_figures(sessions[size])
+        report["sizes"][size] = _in_child("replay_figures", str(sessions[size]))
         _say(args, f"{size}: {json.dumps(report['sizes'][size])}")
-    report["rss_after_replays_mb"] = round(_rss_mb(), 1)
-    report["memory"] = memory_figures(sessions[sizes[0]], args.memory_frames)
+    report["memory"] = _in_child("memory_figures", str(sessions[sizes[0]]), str(args.memory_frames))
     _say(args, f"memory: {json.dumps(report['memory'])}")
     if not args.no_start:
         report["start"] = start_figures(sessions[sizes[0]])
@@ -255,9 +284,10 @@ def _table(report: dict[str, Any]) -> None:
         for name, why in r["stages_not_run"].items():
             print(f"  {name:10s} not run: {why}")
     m = report["memory"]
+    peaks = ", ".join(f"{k} {r['peak_rss_mb']} MB" for k, r in report["sizes"].items())
     print(
-        f"RSS after the replays {report['rss_after_replays_mb']} MB; memory run {m['rss_mb']} "
-        f"MB, growth {m['growth_mb']} MB over {m['frames']} frames"
+        f"peak RSS of each replay: {peaks}; memory run {m['rss_mb']} MB, growth "
+        f"{m['growth_mb']} MB over {m['frames']} frames (peak {m['peak_rss_mb']} MB)"
     )
     if "start" in report:
         print(f"start to READY=1: {report['start']}")
