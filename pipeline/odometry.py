@@ -1,0 +1,489 @@
+"""Visual odometry of the helmet: MI/CC matches between consecutive frames -> camera motion.
+
+One :class:`Odometry` object is driven frame by frame (no threads, no files)::
+
+    odo = Odometry(model, OdometryConfig(), R_cam_imu=R_ci, camera_height=1.75, mask=ring)
+    for frame, gyro in stream:
+        result = odo.update(frame.image, frame.t_ns, gyro)   # gyro: (K, 4) [t_ns, wx, wy, wz]
+        result.pose                                           # T_world_cam (4, 4)
+
+Per frame:
+
+1. **Points**: Harris corners (:func:`pipeline.features.detect`, in the mirror ring ``mask``),
+   their matching windows described once (:meth:`pipeline.matching.Matcher.describe`), and
+   their bearings (the camera model's ``lift`` of the whole-pixel corners: ``cv2.cornerSubPix``
+   made the matched pairs' errors larger on simulated frames, median 0.78 px against 0.62 px).
+2. **Matching** with the previous frame (proximity-weighted MI/CC, seed 000). The proximity
+   distance is measured from where the rotation between the frames predicts each point
+   (:func:`pipeline.matching.predict_points`): the gyro's integrated rotation when there is an
+   IMU, else the last frame's rotation (constant angular velocity).
+3. **Pose** (:func:`pipeline.relpose.relative_pose`): essential matrix on the sphere by RANSAC
+   (8-point; 2-point on the translation direction with the gyro's rotation held), refined, or
+   the rotation-only model when the baseline is too small to see.
+4. **Gyro fusion**: the gyro's integrated rotation (bias-corrected) is the prior of the
+   rotation, weighted by its covariance (white noise over the interval plus the bias's
+   uncertainty); vision's own rotation, compared with the gyro's, updates the bias estimate
+   (a Kalman filter on a random-walk bias), so vision bounds the gyro's drift and the gyro
+   carries the frames where vision fails.
+5. **Scale** (:func:`pipeline.relpose.floor_scale`): the length of the unit translation that
+   puts the matched points below the horizon on the floor ``camera_height`` below the camera
+   (down = gravity, tracked through the poses from the first frame's). No floor in view: the
+   last metric speed is kept.
+
+The world frame is the first camera frame (its pose is the identity); lengths are in the unit of
+``camera_height`` (metres by default).
+
+Choices where the issue is silent (each tested in ``tests/unit/test_odometry.py``):
+
+- a frame without a usable pose (``ok = False``: too few matches or inliers) moves by the
+  gyro's rotation (or the last rotation without IMU) and the last velocity: the trajectory
+  never stops on a dropped frame, and ``ok`` says it was not seen;
+- the first frame's down direction is the IMU's gravity when given (``gravity_cam``), else the
+  camera kind's usual mounting (:func:`default_down`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.features import HarrisConfig, detect
+from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
+from pipeline.matching import Matcher, MatchConfig, Windows, predict_points
+from pipeline.relpose import (
+    FloorConfig,
+    RelPose,
+    RelPoseConfig,
+    floor_scale,
+    fuse_rotation_prior,
+    relative_pose,
+)
+
+_DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """Every tunable of the odometry, with its reason.
+
+    Attributes
+    ----------
+    harris
+        Interest points (:class:`pipeline.features.HarrisConfig`).
+    match
+        Matcher (:class:`pipeline.matching.MatchConfig`); the search radius is set per frame
+        from ``search_radius_px``.
+    search_radius_px
+        Hard gate of the matcher around each point's predicted position, px (None: off). With
+        a rotation prediction only the translation's parallax is left, a few pixels per frame.
+    inlier_threshold_px
+        RANSAC inlier threshold, px: residual angles are converted to pixels with the angular
+        size of the pixel at each point (:func:`pixels_per_radian`). 2 px: matched whole-pixel
+        corners of true pairs are within 2 px for 89 % of them on simulated frames.
+    ransac_iterations, ransac_confidence
+        RANSAC cap and adaptive-stop confidence.
+    min_inliers
+        Fewer inliers: the frame's pose is not seen (``ok = False``).
+    floor
+        Floor-scale tunables (:class:`pipeline.relpose.FloorConfig`).
+    camera_height
+        Camera above the floor when none is given to :class:`Odometry`, m (1.75: a 1.65 m eye
+        height plus the helmet).
+    gyro_noise_density
+        Gyro white noise, rad/s/sqrt(Hz) (MPU-6050 datasheet: 0.005 deg/s/sqrt(Hz)).
+    gyro_bias_walk
+        Gyro bias random walk, rad/s^2/sqrt(Hz) (Allan-variance order of MEMS parts, 2e-5).
+    gyro_bias_sigma
+        Turn-on bias uncertainty, rad/s (1 deg/s: a typical untrimmed MEMS gyro).
+    seed
+        Seed of the RANSAC sampling.
+    """
+
+    harris: HarrisConfig = field(default_factory=HarrisConfig)
+    match: MatchConfig = field(default_factory=MatchConfig)
+    search_radius_px: float | None = 24.0
+    inlier_threshold_px: float = 2.0
+    ransac_iterations: int = 300
+    ransac_confidence: float = 0.999
+    min_inliers: int = 12
+    floor: FloorConfig = field(default_factory=FloorConfig)
+    camera_height: float = 1.75
+    gyro_noise_density: float = 0.005 * _DEG
+    gyro_bias_walk: float = 2e-5
+    gyro_bias_sigma: float = 1.0 * _DEG
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.search_radius_px is not None and not self.search_radius_px > 0:
+            raise ValueError(f"search_radius_px must be > 0 or None, got {self.search_radius_px}")
+        for name in ("inlier_threshold_px", "camera_height"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.min_inliers < 8:
+            raise ValueError(f"min_inliers must be >= 8, got {self.min_inliers}")
+
+
+@dataclass(frozen=True)
+class OdometryResult:
+    """What :meth:`Odometry.update` returns for one frame.
+
+    Attributes
+    ----------
+    pose
+        (4, 4) float64 ``T_world_cam`` (world = the first camera frame).
+    ok
+        True if vision measured this frame's motion (False: first frame, or dead-reckoned).
+    model
+        ``first``, ``essential``, ``rotation`` or ``none``.
+    points, matches, inliers
+        Interest points of this frame, matches with the previous one, RANSAC inliers.
+    scale_from
+        ``floor`` (measured), ``kept`` (the last speed), ``none`` (no translation).
+    timings
+        ms per part: ``points`` (detect + describe + lift), ``matching``, ``pose``, ``scale``,
+        ``total``.
+    gyro_bias
+        (3,) current gyro bias estimate in the IMU frame, rad/s, or None without IMU.
+    """
+
+    pose: np.ndarray
+    ok: bool
+    model: str
+    points: int
+    matches: int
+    inliers: int
+    scale_from: str
+    timings: dict[str, float]
+    gyro_bias: np.ndarray | None = None
+
+
+def default_down(model) -> np.ndarray:
+    """The down direction in the camera frame of a level camera of ``model``'s kind.
+
+    A catadioptric camera (unified model with ``xi > 0``, or OCam) looks up at its mirror, so its
+    z axis points down (the simulator's and the usual helmet mounting); a perspective camera
+    looks forward, image rows going down (+y)."""
+    xi = getattr(model, "xi", None)
+    if xi is None or xi > 0:
+        return np.array([0.0, 0.0, 1.0])
+    return np.array([0.0, 1.0, 0.0])
+
+
+def pixels_per_radian(model) -> np.ndarray:
+    """(H, W) float64: pixels per radian of ray angle at each pixel (from the angle between the
+    rays of horizontally adjacent pixels; the unified model is conformal, so it holds in every
+    direction there). NaN where a pixel has no ray."""
+    rays = model.lift_grid()
+    c = np.einsum("ijk,ijk->ij", rays[:, 1:], rays[:, :-1])
+    ang = np.arccos(np.clip(c, -1.0, 1.0))
+    ang = np.concatenate([ang, ang[:, -1:]], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = 1.0 / ang
+    out[~np.isfinite(out)] = np.nan
+    return out
+
+
+def integrate_gyro(
+    samples: np.ndarray, t0_ns: int, t1_ns: int, bias: np.ndarray, last: np.ndarray | None
+) -> np.ndarray:
+    """Rotation ``R_b0_b1`` of the IMU body from ``t0_ns`` to ``t1_ns``.
+
+    Parameters
+    ----------
+    samples
+        (K, 4) float64 ``[t_ns, wx, wy, wz]`` (rad/s), time-ordered.
+    t0_ns, t1_ns
+        The interval, ns.
+    bias
+        (3,) rad/s subtracted from every sample.
+    last
+        The sample before ``samples`` (the previous call's last one), or None.
+
+    The rate is linear between samples (trapezoid) and held past the first and last one.
+    """
+    s = np.asarray(samples, dtype=np.float64).reshape(-1, 4)
+    if last is not None:
+        s = np.vstack([last[None, :], s])
+    R = np.eye(3)
+    if len(s) == 0 or t1_ns <= t0_ns:
+        return R
+    ts = s[:, 0]
+    w = s[:, 1:] - bias
+    # knots: the interval ends and the samples inside it
+    inside = (ts > t0_ns) & (ts < t1_ns)
+    knots = np.concatenate([[t0_ns], ts[inside], [t1_ns]])
+    rates = np.stack([np.interp(knots, ts, w[:, k]) for k in range(3)], axis=1)
+    for k in range(len(knots) - 1):
+        dt = (knots[k + 1] - knots[k]) * 1e-9
+        R = R @ exp_so3(0.5 * (rates[k] + rates[k + 1]) * dt)
+    return R
+
+
+class GyroBias:
+    """Kalman filter of the gyro bias (3,) rad/s, a random walk, from vision's rotations.
+
+    Measurement: with the gyro integrated over ``T`` seconds after removing the estimate ``b``,
+    ``z = log(R_gyro' R_vision) ~ -T (b_true - b) + n`` (body frame), ``n`` vision's rotation
+    noise."""
+
+    def __init__(self, sigma0: float, walk: float) -> None:
+        self.b = np.zeros(3)
+        self.P = np.eye(3) * sigma0**2
+        self.walk = float(walk)
+
+    def predict(self, T: float) -> None:
+        self.P = self.P + np.eye(3) * (self.walk**2 * T)
+
+    def update(self, z: np.ndarray, T: float, cov_z: np.ndarray) -> None:
+        S = T * T * self.P + cov_z
+        K = -T * self.P @ np.linalg.inv(S)
+        self.b = self.b + K @ z
+        self.P = (np.eye(3) + T * K) @ self.P
+        self.P = 0.5 * (self.P + self.P.T)
+
+
+@dataclass
+class _Frame:
+    image: np.ndarray
+    t_ns: int
+    windows: Windows
+    bearings: np.ndarray  # (N, 3), NaN rows where a point has no ray
+    points: np.ndarray
+    px_per_rad: np.ndarray  # (N,) at each point
+
+
+class Odometry:
+    """The odometry stage (see the module docstring).
+
+    Parameters
+    ----------
+    model
+        The camera model (:class:`hal.camera_model.CameraModel`) of every frame.
+    config
+        Tunables (:class:`OdometryConfig`).
+    R_cam_imu
+        (3, 3) rotation with ``v_cam = R_cam_imu @ v_imu`` (the calibration's IMU extrinsics);
+        None: the gyro samples are not used.
+    camera_height
+        Camera above the floor (m, or any unit the trajectory should have); None:
+        ``config.camera_height``.
+    mask
+        (H, W) bool: where interest points may lie (the mirror ring); None: the whole image.
+    gravity_cam
+        (3,) down direction in the first camera frame (e.g. from the IMU's accelerometer at
+        rest); None: :func:`default_down` of the model.
+    matcher
+        The matcher object (``describe`` / ``match_windows``); None: the MI/CC matcher of
+        ``config.match``. Tests and comparisons inject another one.
+    """
+
+    def __init__(
+        self,
+        model,
+        config: OdometryConfig | None = None,
+        R_cam_imu: np.ndarray | None = None,
+        camera_height: float | None = None,
+        *,
+        mask: np.ndarray | None = None,
+        gravity_cam: np.ndarray | None = None,
+        matcher=None,
+    ) -> None:
+        self.model = model
+        self.config = cfg = config or OdometryConfig()
+        self.R_ci = None if R_cam_imu is None else np.asarray(R_cam_imu, dtype=np.float64)
+        if self.R_ci is not None:
+            if self.R_ci.shape != (3, 3) or not np.allclose(
+                self.R_ci @ self.R_ci.T, np.eye(3), atol=1e-6
+            ):
+                raise ValueError("R_cam_imu must be a 3x3 rotation matrix")
+        self.height = float(cfg.camera_height if camera_height is None else camera_height)
+        if not (self.height > 0 and math.isfinite(self.height)):
+            raise ValueError(f"camera height must be a positive number, got {camera_height}")
+        w, h = model.size
+        if mask is not None and (mask.shape != (h, w) or mask.dtype != np.bool_):
+            raise ValueError(f"mask must be a bool array of shape {(h, w)}")
+        self.mask = mask
+        down = default_down(model) if gravity_cam is None else np.asarray(gravity_cam, float)
+        if down.shape != (3,) or not np.linalg.norm(down) > 0:
+            raise ValueError("gravity_cam must be a non-zero 3-vector")
+        self.down_world = down / np.linalg.norm(down)
+        self.px_per_rad = pixels_per_radian(model)
+        self.relpose_config = RelPoseConfig(
+            threshold=cfg.inlier_threshold_px,
+            iterations=cfg.ransac_iterations,
+            confidence=cfg.ransac_confidence,
+            min_inliers=cfg.min_inliers,
+            seed=cfg.seed,
+        )
+        if matcher is None:
+            from dataclasses import replace
+
+            matcher = Matcher(replace(cfg.match, radius=cfg.search_radius_px))
+        self.matcher = matcher
+        self.bias = (
+            GyroBias(cfg.gyro_bias_sigma, cfg.gyro_bias_walk) if self.R_ci is not None else None
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous frame: the next one starts a new trajectory at the identity."""
+        self._prev: _Frame | None = None
+        self._pose = np.eye(4)
+        self._R_last = np.eye(3)  # last inter-frame rotation R_21 (constant-rate prediction)
+        self._v_last = np.zeros(3)  # last metric velocity in the previous camera frame, unit/s
+        self._last_gyro: np.ndarray | None = None
+        self._seq = 0
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Current ``T_world_cam`` (4, 4)."""
+        return self._pose.copy()
+
+    # ---------------------------------------------------------------- per frame
+    def _describe(self, image: np.ndarray, t_ns: int) -> _Frame:
+        pts = detect(image, self.mask, self.config.harris)
+        windows = self.matcher.describe(image, pts)
+        bearings = self.model.lift(pts) if len(pts) else np.zeros((0, 3))
+        ij = pts.astype(np.int64)
+        scale = self.px_per_rad[ij[:, 1], ij[:, 0]] if len(pts) else np.zeros(0)
+        bearings[~np.isfinite(scale)] = np.nan
+        return _Frame(image, int(t_ns), windows, bearings, pts, scale)
+
+    def _gyro_rotation(self, gyro, t0: int, t1: int) -> np.ndarray | None:
+        """R_21 (camera) from the gyro samples, or None without IMU."""
+        if self.R_ci is None or gyro is None:
+            return None
+        g = np.asarray(gyro, dtype=np.float64).reshape(-1, 4)
+        if g.size and not np.all(np.isfinite(g)):
+            raise ValueError("gyro samples must be finite [t_ns, wx, wy, wz] rows")
+        if len(g) == 0 and self._last_gyro is None:
+            return None
+        R_b = integrate_gyro(g, t0, t1, self.bias.b, self._last_gyro)
+        if len(g):
+            self._last_gyro = g[-1].copy()
+        return self.R_ci @ R_b.T @ self.R_ci.T
+
+    def update(self, image: np.ndarray, t_ns: int, gyro: np.ndarray | None = None):
+        """Take one frame; returns its :class:`OdometryResult`.
+
+        Parameters
+        ----------
+        image
+            (H, W) uint8 gray frame of the model's size.
+        t_ns
+            Its time, ns (increasing).
+        gyro
+            (K, 4) float64 ``[t_ns, wx, wy, wz]`` (rad/s, IMU frame) samples since the last
+            frame, or None (no IMU, or none this frame).
+
+        Raises
+        ------
+        ValueError
+            Wrong image size or type, time not increasing, bad gyro samples.
+        """
+        w, h = self.model.size
+        if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.shape != (h, w):
+            got = getattr(image, "shape", None)
+            raise ValueError(f"frame must be a uint8 gray image of {w}x{h} (the calibration's), "
+                             f"got shape {got}")
+        t_ns = int(t_ns)
+        prev = self._prev
+        if prev is not None and t_ns <= prev.t_ns:
+            raise ValueError(f"frame time {t_ns} ns is not after the previous one {prev.t_ns} ns")
+        timings: dict[str, float] = {}
+        c0 = time.perf_counter()
+        cur = self._describe(image, t_ns)
+        c1 = time.perf_counter()
+        timings["points"] = (c1 - c0) * 1e3
+        if prev is None:
+            self._prev = cur
+            if gyro is not None and len(gyro):
+                self._last_gyro = np.asarray(gyro, dtype=np.float64).reshape(-1, 4)[-1].copy()
+            timings.update(matching=0.0, pose=0.0, scale=0.0, total=timings["points"])
+            return OdometryResult(self.pose, False, "first", len(cur.points), 0, 0, "none",
+                                  timings, self._bias_vector())
+        dt = (t_ns - prev.t_ns) * 1e-9
+        R_gyro = self._gyro_rotation(gyro, prev.t_ns, t_ns)
+        R_pred = R_gyro if R_gyro is not None else self._R_last
+        predicted = predict_points(prev.points, R_pred, self.model) if len(prev.points) else None
+        m = self.matcher.match_windows(prev.windows, cur.windows, predicted)
+        f1 = prev.bearings[m.pairs[:, 0]]
+        f2 = cur.bearings[m.pairs[:, 1]]
+        good = np.isfinite(f1).all(axis=1) & np.isfinite(f2).all(axis=1)
+        f1, f2 = f1[good], f2[good]
+        weights = 0.5 * (prev.px_per_rad[m.pairs[good, 0]] + cur.px_per_rad[m.pairs[good, 1]])
+        c2 = time.perf_counter()
+        timings["matching"] = (c2 - c1) * 1e3
+        pose = relative_pose(f1, f2, self.relpose_config, R_prior=R_gyro, weights=weights)
+        R, t_unit = self._fuse(pose, R_gyro, dt)
+        c3 = time.perf_counter()
+        timings["pose"] = (c3 - c2) * 1e3
+        t, scale_from = self._scale(pose, f1, f2, R, t_unit, dt)
+        c4 = time.perf_counter()
+        timings["scale"] = (c4 - c3) * 1e3
+        timings["total"] = (c4 - c0) * 1e3
+        # X2 = R X1 + t  ->  T_12 = [R' | -R' t]
+        self._pose = self._pose @ invert_pose(make_pose(R, t))
+        self._R_last = R
+        self._v_last = t / dt
+        self._prev = cur
+        return OdometryResult(
+            self.pose,
+            pose.model != "none",
+            pose.model,
+            len(cur.points),
+            int(len(m.pairs)),
+            pose.n_inliers,
+            scale_from,
+            timings,
+            self._bias_vector(),
+        )
+
+    def _bias_vector(self) -> np.ndarray | None:
+        return None if self.bias is None else self.bias.b.copy()
+
+    def _fuse(self, pose: RelPose, R_gyro: np.ndarray | None, dt: float):
+        """Vision's rotation with the gyro's prior; updates the bias. Returns (R_21, t unit)."""
+        cfg = self.config
+        if R_gyro is None:
+            if pose.model == "none":
+                return self._R_last, np.zeros(3)
+            return pose.R, pose.t
+        kf = self.bias
+        kf.predict(dt)
+        # gyro rotation covariance over dt (body frame): white noise + the bias's uncertainty
+        cov_body = np.eye(3) * cfg.gyro_noise_density**2 * dt + kf.P * dt * dt
+        cov_cam = self.R_ci @ cov_body @ self.R_ci.T
+        if pose.model == "none":
+            return R_gyro, np.zeros(3)
+        info = pose.information[:3, :3]
+        try:
+            cov_vis_cam = np.linalg.inv(info)
+        except np.linalg.LinAlgError:
+            return R_gyro, pose.t
+        # bias update from vision's own rotation (independent of the prior)
+        R_b_gyro = self.R_ci.T @ R_gyro.T @ self.R_ci
+        R_b_vis = self.R_ci.T @ pose.R.T @ self.R_ci
+        z = log_so3(R_b_gyro.T @ R_b_vis)
+        cov_z = self.R_ci.T @ cov_vis_cam @ self.R_ci
+        R, t = fuse_rotation_prior(pose, R_gyro, cov_cam)
+        kf.update(z, dt, cov_z)
+        return R, t
+
+    def _scale(self, pose: RelPose, f1, f2, R, t_unit, dt: float):
+        """Metric translation of the frame pair and where its length came from."""
+        if pose.model == "rotation":
+            return np.zeros(3), "none"
+        if pose.model == "essential":
+            down1 = self._pose[:3, :3].T @ self.down_world
+            inl = pose.inliers
+            fs = floor_scale(f1[inl], f2[inl], R, t_unit, down1, self.height, self.config.floor)
+            if math.isfinite(fs.scale) and fs.scale > 0:
+                return fs.scale * t_unit, "floor"
+            # the direction is seen, the length is not: the last speed along it
+            return float(np.linalg.norm(self._v_last)) * dt * t_unit, "kept"
+        # no pose at all: keep the last velocity (constant-velocity dead reckoning)
+        return self._v_last * dt, "kept"

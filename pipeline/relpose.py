@@ -1,0 +1,492 @@
+"""Relative pose of two views from matched bearing vectors, and its metric scale from the floor.
+
+Works on unit bearings (any central camera: pinhole, unified sphere, OCam), so the essential
+matrix lives on the sphere and rays beyond 90 degrees off the optical axis (a catadioptric image)
+need no special case. A motion is ``X2 = R @ X1 + t`` (camera-2 coordinates of a point from its
+camera-1 coordinates); ``E = [t]x R``.
+
+Models:
+
+- ``essential``: 8-point MSAC on bearings (vision only) or, given a rotation prior (the gyro),
+  2-point MSAC on the translation direction with the rotation held; then Gauss-Newton on the
+  rotation and the translation direction over the inliers (Huber weights, residual = angle of
+  ``f2`` off the epipolar plane), which also gives the 5x5 information matrix;
+- ``rotation``: the baseline is too small to see: the rotation fitted to the essential inliers
+  (Kabsch) explains the pairs as well by Torr's GRIC, so the motion is a pure rotation (``t = 0``);
+- ``none``: too few matches or inliers.
+
+Scale (:func:`floor_scale`): floor points lie below the horizon at a known depth along their ray
+once the camera's height and the down direction are known (``depth = h / (down . f1)``); each
+matched point below the horizon votes for the scale of the unit translation that makes it sit on
+the floor. Floor points all vote for one value, while walls, furniture and people each vote for
+another (nearer than the floor, so larger), so the largest consensus in log-scale is the floor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.geometry import exp_so3, log_so3, skew
+from pipeline.kernels.relpose import (
+    _essential_residuals,
+    _kabsch,
+    _ransac_essential,
+    _ransac_translation,
+)
+
+
+@dataclass(frozen=True)
+class RelPoseConfig:
+    """Tunables of :func:`relative_pose` (angles in rad; the odometry sets them from pixels).
+
+    Attributes
+    ----------
+    threshold
+        Inlier threshold on the weighted residuals: rad with unit weights, pixels with weights
+        in pixels per radian (the odometry's).
+    iterations
+        Cap of RANSAC iterations (8-point hypotheses; the 2-point translation uses as many).
+    confidence
+        Probability of having drawn one all-inlier sample before the adaptive stop.
+    min_inliers
+        Fewer inliers than this: model ``none``.
+    refine_iterations
+        Gauss-Newton iterations of the refinement.
+    seed
+        Seed of the RANSAC sampling (reproducible runs).
+    """
+
+    threshold: float = 0.01
+    iterations: int = 300
+    confidence: float = 0.999
+    min_inliers: int = 12
+    refine_iterations: int = 5
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RelPose:
+    """A relative motion ``X2 = R @ X1 + t`` (``t`` unit, or zero for ``rotation``/``none``).
+
+    Attributes
+    ----------
+    model
+        ``essential``, ``rotation`` or ``none``.
+    R
+        (3, 3) float64.
+    t
+        (3,) float64, unit for ``essential``.
+    inliers
+        (N,) bool over the input pairs.
+    information
+        (5, 5) float64 information (inverse covariance) of the left rotation perturbation
+        ``R <- exp(d) R`` (first 3) and the translation direction in :attr:`t_basis` (last 2);
+        ``rotation`` models fill the first 3x3 only. Zero for ``none``.
+    t_basis
+        (3, 2) float64 orthonormal basis of the tangent plane of ``t``.
+    sigma
+        Robust spread of the inlier residuals, rad.
+    parallax
+        Median inlier parallax after de-rotation (residual unit).
+    """
+
+    model: str
+    R: np.ndarray
+    t: np.ndarray
+    inliers: np.ndarray
+    information: np.ndarray
+    t_basis: np.ndarray
+    sigma: float
+    parallax: float
+
+    @property
+    def n_inliers(self) -> int:
+        return int(np.count_nonzero(self.inliers))
+
+
+def _check_bearings(f1: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    f1 = np.ascontiguousarray(f1, dtype=np.float64)
+    f2 = np.ascontiguousarray(f2, dtype=np.float64)
+    if f1.ndim != 2 or f1.shape[1] != 3 or f1.shape != f2.shape:
+        raise ValueError(f"bearings must be two (N, 3) arrays, got {f1.shape} and {f2.shape}")
+    if not (np.all(np.isfinite(f1)) and np.all(np.isfinite(f2))):
+        raise ValueError("bearings must be finite (drop the NaN rows of unliftable pixels first)")
+    return f1, f2
+
+
+def tangent_basis(t: np.ndarray) -> np.ndarray:
+    """(3, 2) orthonormal basis of the plane orthogonal to unit ``t``."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = np.cross(t, a)
+    b1 /= np.linalg.norm(b1)
+    return np.stack([b1, np.cross(t, b1)], axis=1)
+
+
+def triangulate_depths(
+    f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depths ``(l1, l2)`` (N,) along ``f1`` and ``f2`` with ``l2 f2 ~ l1 R f1 + t`` (least
+    squares of the two rays, midpoint method), in the unit of ``t``."""
+    g = f1 @ R.T
+    gf = np.einsum("ij,ij->i", g, f2)
+    tg = g @ t
+    tf = f2 @ t
+    den = 1.0 - gf * gf
+    den = np.where(np.abs(den) < 1e-12, np.nan, den)
+    # normal equations of min |l1 g + t - l2 f|^2
+    l1 = (gf * tf - tg) / den
+    l2 = (tf - gf * tg) / den
+    return l1, l2
+
+
+def decompose_essential(
+    E: np.ndarray, f1: np.ndarray, f2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(R, t)`` of the four factorisations of ``E`` that puts most pairs in front of both
+    cameras (cheirality)."""
+    U, _, Vt = np.linalg.svd(E)
+    if np.linalg.det(U) < 0:
+        U = -U
+    if np.linalg.det(Vt) < 0:
+        Vt = -Vt
+    W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    best, best_n = None, -1
+    for R in (U @ W @ Vt, U @ W.T @ Vt):
+        for t in (U[:, 2], -U[:, 2]):
+            n = count_in_front(f1, f2, R, t)
+            if n > best_n:
+                best, best_n = (R, t.copy()), n
+    return best
+
+
+def count_in_front(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray) -> int:
+    """Pairs whose triangulated point lies in front of both views (positive depths)."""
+    l1, l2 = triangulate_depths(f1, f2, R, t)
+    return int(np.count_nonzero((l1 > 0) & (l2 > 0)))
+
+
+def _huber(r: np.ndarray, k: float) -> np.ndarray:
+    a = np.abs(r)
+    return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+
+
+def refine_essential(
+    f1: np.ndarray,
+    f2: np.ndarray,
+    w: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    config: RelPoseConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Gauss-Newton on ``(R, t/|t|)`` over inlier pairs ``f1, f2`` (N, 3) with weights ``w``.
+
+    Residual: ``w f2 . (t x R f1) / |t x R f1|``, the sine of the angle of ``f2`` off the
+    epipolar plane, weighted; Huber weights at the RANSAC threshold.
+
+    Returns
+    -------
+    R (3, 3), t (3,) unit, information (5, 5) (1/rad^2), t_basis (3, 2), sigma (residual unit)
+    """
+    k = config.threshold
+    sigma = k
+    info = np.zeros((5, 5))
+    for _ in range(max(1, config.refine_iterations)):
+        g = f1 @ R.T
+        c = np.cross(t, g)
+        s = w / np.maximum(np.linalg.norm(c, axis=1), 1e-12)
+        r = np.einsum("ij,ij->i", f2, c) * s
+        B = tangent_basis(t)
+        J = np.empty((len(r), 5))
+        tg = g @ t
+        fg = np.einsum("ij,ij->i", f2, g)
+        J[:, :3] = s[:, None] * (tg[:, None] * f2 - fg[:, None] * t[None, :])
+        J[:, 3:] = s[:, None] * (np.cross(g, f2) @ B)
+        hw = _huber(r, k)
+        JW = J * hw[:, None]
+        H = JW.T @ J + 1e-12 * np.eye(5)
+        dx = -np.linalg.solve(H, JW.T @ r)
+        R = exp_so3(dx[:3]) @ R
+        t = t + B @ dx[3:]
+        t /= np.linalg.norm(t)
+        sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-9)
+        info = H / sigma**2
+        if float(dx @ dx) < 1e-16:
+            break
+    return R, t, info, tangent_basis(t), sigma
+
+
+def refine_rotation(
+    f1: np.ndarray, f2: np.ndarray, w: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Closed-form rotation of inlier pairs (Kabsch, then again without the pairs beyond 3
+    median residuals: one stray pair moves a least-squares rotation by its error / N) and its
+    3x3 information (1/rad^2) for residuals weighted by ``w``; ``R`` is only the fallback for
+    fewer than 2 pairs.
+
+    Returns ``(R, information, sigma)`` (sigma per coordinate, in the weighted unit)."""
+    if len(f1) < 2:
+        return R, np.zeros((3, 3)), math.inf
+    idx = np.arange(len(f1), dtype=np.int64)
+    for _ in range(2):
+        R = _kabsch(f1, f2, idx, len(idx))
+        r = np.linalg.norm(np.cross(f2, f1 @ R.T), axis=1) * w
+        keep = np.flatnonzero(r <= 3.0 * np.median(r) + 1e-12)
+        if len(keep) < 2 or len(keep) == len(idx):
+            break
+        idx = keep.astype(np.int64)
+    g = f1[idx] @ R.T
+    ww = w[idx] ** 2
+    r = np.linalg.norm(np.cross(f2[idx], g), axis=1) * w[idx]
+    # a 2-D residual: its per-coordinate sigma from the Rayleigh median (1.1774 sigma)
+    sigma = max(float(np.median(r)) / 1.1774, 1e-9)
+    # d(f2 x exp(d) g)/dd ~ -[f]x[g]x, whose J'J is I - g g' for f ~ g
+    H = np.sum(ww) * np.eye(3) - (g * ww[:, None]).T @ g
+    return R, H / sigma**2, sigma
+
+
+def gric(residuals: np.ndarray, sigma: float, d: int, k: int, r: int = 4) -> float:
+    """Torr's geometric robust information criterion of a model of manifold dimension ``d`` and
+    ``k`` parameters on ``r``-dimensional data (two image points: r = 4), residuals in the unit
+    of ``sigma``; the lower, the better."""
+    n = len(residuals)
+    e2 = (residuals / sigma) ** 2
+    return float(np.sum(np.minimum(e2, 2.0 * (r - d))) + math.log(r) * d * n + math.log(r * n) * k)
+
+
+def relative_pose(
+    f1: np.ndarray,
+    f2: np.ndarray,
+    config: RelPoseConfig | None = None,
+    R_prior: np.ndarray | None = None,
+    weights: np.ndarray | None = None,
+) -> RelPose:
+    """Robust relative pose of matched bearings.
+
+    Parameters
+    ----------
+    f1, f2
+        (N, 3) float64 unit bearings of the matched points in views 1 and 2 (finite).
+    config
+        Tunables (defaults: :class:`RelPoseConfig`).
+    R_prior
+        (3, 3) rotation prior (the integrated gyro): RANSAC then draws only the translation
+        direction (2 points instead of 8). The returned rotation is vision's own (refined);
+        fusing it with the prior is the caller's (it knows the prior's covariance).
+    weights
+        (N,) residual weights, e.g. pixels per radian at each point (then the thresholds are in
+        pixels); None: 1 (thresholds in radians).
+
+    Returns
+    -------
+    RelPose
+        The model is chosen by GRIC (Torr 1998) between the refined essential matrix and the
+        rotation fitted to its inliers: a rotation wins when it explains the pairs as well,
+        since its two fewer degrees of freedom per pair cost less (a pure rotation, or a
+        baseline too small to see).
+    """
+    cfg = config or RelPoseConfig()
+    f1, f2 = _check_bearings(f1, f2)
+    n = len(f1)
+    w = np.ones(n) if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
+    if w.shape != (n,) or not np.all(np.isfinite(w) & (w > 0)):
+        raise ValueError(f"weights must be {n} positive finite numbers")
+    none = RelPose(
+        "none",
+        np.eye(3) if R_prior is None else np.asarray(R_prior, dtype=np.float64),
+        np.zeros(3),
+        np.zeros(n, dtype=bool),
+        np.zeros((5, 5)),
+        np.zeros((3, 2)),
+        math.inf,
+        0.0,
+    )
+    if n < max(cfg.min_inliers, 8):
+        return none
+    if R_prior is None:
+        E, inl = _ransac_essential(
+            f1, f2, w, cfg.threshold, cfg.iterations, cfg.confidence, cfg.seed
+        )
+        if np.count_nonzero(inl) < cfg.min_inliers:
+            return none
+        R, t = decompose_essential(E, f1[inl], f2[inl])
+    else:
+        R = np.ascontiguousarray(R_prior, dtype=np.float64)
+        t, inl = _ransac_translation(
+            f1, f2, w, R, cfg.threshold, cfg.iterations, cfg.confidence, cfg.seed
+        )
+        if np.count_nonzero(inl) < cfg.min_inliers:
+            return none
+        if count_in_front(f1[inl], f2[inl], R, -t) > count_in_front(f1[inl], f2[inl], R, t):
+            t = -t
+    R, t, info, B, sigma = refine_essential(f1[inl], f2[inl], w[inl], R, t, cfg)
+    res_e = np.empty(n)
+    _essential_residuals(f1, f2, w, np.ascontiguousarray(skew(t) @ R), res_e)
+    inl_e = res_e < cfg.threshold
+    if np.count_nonzero(inl_e) >= cfg.min_inliers:
+        inl = inl_e
+    # the rotation-only alternative, fitted to the same inliers
+    R_rot, info_rot, sigma_rot = refine_rotation(f1[inl], f2[inl], w[inl], R)
+    res_r = np.linalg.norm(np.cross(f2, f1 @ R_rot.T), axis=1) * w
+    parallax = float(np.median(res_r[inl]))
+    s = max(1.4826 * float(np.median(res_e[inl])), 1e-9)
+    # compared on the essential inliers: the outliers of both models would only add the same
+    # cap per pair for the two, weighted against the rotation by its larger cap
+    if gric(res_r[inl], s, 2, 3) < gric(res_e[inl], s, 3, 5):
+        inl_r = res_r < cfg.threshold
+        if np.count_nonzero(inl_r) < cfg.min_inliers:
+            return none
+        R_rot, info_rot, sigma_rot = refine_rotation(f1[inl_r], f2[inl_r], w[inl_r], R_rot)
+        info_r = np.zeros((5, 5))
+        info_r[:3, :3] = info_rot
+        return RelPose(
+            "rotation", R_rot, np.zeros(3), inl_r, info_r, np.zeros((3, 2)), sigma_rot, parallax
+        )
+    return RelPose("essential", R, t, inl, info, B, sigma, parallax)
+
+
+def fuse_rotation_prior(
+    pose: RelPose, R_prior: np.ndarray, cov_prior: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Combine vision's pose with a rotation prior of covariance ``cov_prior`` (3, 3) (left
+    perturbation, rad^2): one Gauss-Newton step of ``|x|_H^2 + |x_rot - d_prior|_P^2`` around
+    vision's estimate (``d_prior = log(R_prior R_vision')``).
+
+    Returns
+    -------
+    R (3, 3), t (3,) (unit, or zero for a rotation-only pose)
+    """
+    d = log_so3(R_prior @ pose.R.T)
+    P_inv = np.linalg.inv(cov_prior)
+    if pose.model == "rotation":
+        H = pose.information[:3, :3]
+        x = np.linalg.solve(H + P_inv, P_inv @ d)
+        return exp_so3(x) @ pose.R, pose.t
+    H = pose.information.copy()
+    H[:3, :3] += P_inv
+    rhs = np.zeros(5)
+    rhs[:3] = P_inv @ d
+    x = np.linalg.solve(H, rhs)
+    t = pose.t + pose.t_basis @ x[3:]
+    return exp_so3(x[:3]) @ pose.R, t / np.linalg.norm(t)
+
+
+@dataclass(frozen=True)
+class FloorConfig:
+    """Tunables of :func:`floor_scale`.
+
+    Attributes
+    ----------
+    min_depression
+        Rays less than this below the horizon are not floor candidates, rad (5 deg: nearer the
+        horizon a degree of tilt error moves the floor point by metres).
+    max_depression
+        Rays more than this below the horizon are not candidates, rad (80 deg: right under the
+        wearer is the wearer's own body).
+    tolerance
+        Half-width of the consensus window in log-scale (0.08: +-8 %).
+    min_points
+        Fewer floor points in the consensus: no scale from this frame pair.
+    min_lever
+        A point votes only if the translation moves it by at least this angle, rad (its vote's
+        error is the matching error divided by this lever).
+    """
+
+    min_depression: float = math.radians(5.0)
+    max_depression: float = math.radians(80.0)
+    tolerance: float = 0.08
+    min_points: int = 6
+    min_lever: float = 0.01
+
+
+@dataclass(frozen=True)
+class FloorScale:
+    """Scale of the unit translation from floor points.
+
+    Attributes
+    ----------
+    scale
+        Metric length of the translation (the unit of the camera height), or NaN if not found.
+    floor
+        (N,) bool: the pairs taken as floor points.
+    candidates
+        Number of pairs below the horizon that could vote.
+    """
+
+    scale: float
+    floor: np.ndarray
+    candidates: int
+
+
+def floor_scale(
+    f1: np.ndarray,
+    f2: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    down1: np.ndarray,
+    height: float,
+    config: FloorConfig | None = None,
+) -> FloorScale:
+    """Length of the translation ``t`` (unit) that puts the floor ``height`` below camera 1.
+
+    Parameters
+    ----------
+    f1, f2
+        (N, 3) float64 inlier bearings in views 1 and 2.
+    R, t
+        The motion ``X2 = R X1 + s t`` (``t`` unit), ``s`` to be found.
+    down1
+        (3,) unit down direction (gravity) in camera 1.
+    height
+        Camera height above the floor (m or any unit: the scale comes out in it).
+    config
+        Tunables.
+
+    Returns
+    -------
+    FloorScale
+        Each candidate ``i`` (a ray below the horizon) has the floor point
+        ``X_i = height / (down1 . f1_i) f1_i``; its vote is the ``s`` that minimises
+        ``|f2_i x (R X_i + s t)|``, i.e. ``s_i = -(a_i . b_i) / |b_i|^2`` with
+        ``a_i = f2_i x R X_i``, ``b_i = f2_i x t``. The largest cluster of ``log s_i`` within
+        ``tolerance`` wins; the scale is the least-squares ``s`` over it.
+    """
+    cfg = config or FloorConfig()
+    n = len(f1)
+    none = FloorScale(math.nan, np.zeros(n, dtype=bool), 0)
+    if n == 0 or not np.any(t):
+        return none
+    cos_down = f1 @ down1  # sin of the depression below the horizon
+    cand = (cos_down > math.sin(cfg.min_depression)) & (cos_down < math.sin(cfg.max_depression))
+    X = np.zeros_like(f1)
+    X[cand] = (height / cos_down[cand])[:, None] * f1[cand]
+    a = np.cross(f2, X @ R.T)
+    b = np.cross(f2, t[None, :])
+    bb = np.einsum("ij,ij->i", b, b)
+    # the lever: how far a unit of translation moves the point, as an angle (|b| for unit t
+    # measures it at the point's depth: |b| / depth)
+    depth = np.where(cand, height / np.maximum(cos_down, 1e-9), np.inf)
+    lever = np.sqrt(bb) / depth
+    cand &= lever > cfg.min_lever
+    s = np.full(n, np.nan)
+    s[cand] = -np.einsum("ij,ij->i", a[cand], b[cand]) / bb[cand]
+    cand &= s > 0
+    m = int(np.count_nonzero(cand))
+    if m < cfg.min_points:
+        return FloorScale(math.nan, np.zeros(n, dtype=bool), m)
+    ls = np.log(s[cand])
+    order = np.sort(ls)
+    # the widest-populated window of width 2*tolerance (sliding over the sorted votes)
+    hi = np.searchsorted(order, order + 2.0 * cfg.tolerance, side="right")
+    counts = hi - np.arange(m)
+    k = int(np.argmax(counts))
+    centre = 0.5 * (order[k] + order[hi[k] - 1])
+    floor = np.zeros(n, dtype=bool)
+    floor[cand] = np.abs(ls - centre) <= cfg.tolerance
+    if np.count_nonzero(floor) < cfg.min_points:
+        return FloorScale(math.nan, np.zeros(n, dtype=bool), m)
+    # least squares over the floor points: sum |a_i + s b_i|^2
+    scale = float(-np.sum(np.einsum("ij,ij->i", a[floor], b[floor])) / np.sum(bb[floor]))
+    return FloorScale(scale, floor, m)
