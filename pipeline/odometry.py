@@ -46,19 +46,21 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from pipeline.features import HarrisConfig, detect
 from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
-from pipeline.matching import Matcher, MatchConfig, Windows, predict_points
+from pipeline.matching import MatchConfig, Matcher, Windows, predict_points
 from pipeline.relpose import (
     FloorConfig,
     RelPose,
     RelPoseConfig,
-    floor_scale,
+    floor_votes,
     fuse_rotation_prior,
+    lowest_consensus,
     relative_pose,
 )
 
@@ -87,6 +89,12 @@ class OdometryConfig:
         RANSAC cap and adaptive-stop confidence.
     min_inliers
         Fewer inliers: the frame's pose is not seen (``ok = False``).
+    keyframe_tracks
+        The pose is measured from the last keyframe through the tracks of chained
+        frame-to-frame matches (a longer baseline than one frame: the floor's parallax, hence
+        the scale, and the rotation are measured over it, and errors add per keyframe, not per
+        frame); a new keyframe starts when fewer than this share of the tracks of the first
+        frame after it are left (or inliers fall under twice ``min_inliers``).
     floor
         Floor-scale tunables (:class:`pipeline.relpose.FloorConfig`).
     camera_height
@@ -109,6 +117,7 @@ class OdometryConfig:
     ransac_iterations: int = 300
     ransac_confidence: float = 0.999
     min_inliers: int = 12
+    keyframe_tracks: float = 0.5
     floor: FloorConfig = field(default_factory=FloorConfig)
     camera_height: float = 1.75
     gyro_noise_density: float = 0.005 * _DEG
@@ -253,6 +262,7 @@ class _Frame:
     bearings: np.ndarray  # (N, 3), NaN rows where a point has no ray
     points: np.ndarray
     px_per_rad: np.ndarray  # (N,) at each point
+    track: np.ndarray | None = None  # (N,) index of each point's track start in the keyframe
 
 
 class Odometry:
@@ -319,8 +329,6 @@ class Odometry:
             seed=cfg.seed,
         )
         if matcher is None:
-            from dataclasses import replace
-
             matcher = Matcher(replace(cfg.match, radius=cfg.search_radius_px))
         self.matcher = matcher
         self.bias = (
@@ -329,13 +337,19 @@ class Odometry:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous frame: the next one starts a new trajectory at the identity."""
+        """Forget the past frames: the next one starts a new trajectory at the identity."""
         self._prev: _Frame | None = None
+        self._kf: _Frame | None = None
+        self._kf_pose = np.eye(4)  # T_world_kf
+        self._kf_tracks = 0
         self._pose = np.eye(4)
-        self._R_last = np.eye(3)  # last inter-frame rotation R_21 (constant-rate prediction)
-        self._v_last = np.zeros(3)  # last metric velocity in the previous camera frame, unit/s
+        self._R_prev_kf = np.eye(3)  # X_prev = R X_kf + t: the previous frame from the keyframe
+        self._t_prev_kf = np.zeros(3)
+        self._R_gyro_kf: np.ndarray | None = None  # the gyro's R_cur_kf (camera frame)
+        self._R_step = np.eye(3)  # last inter-frame rotation (constant-rate prediction)
+        self._speed = 0.0  # last measured speed, unit/s
+        self._votes: deque = deque()  # (t_ns, speed votes) of recent frames
         self._last_gyro: np.ndarray | None = None
-        self._seq = 0
 
     @property
     def pose(self) -> np.ndarray:
@@ -344,7 +358,8 @@ class Odometry:
 
     # ---------------------------------------------------------------- per frame
     def _describe(self, image: np.ndarray, t_ns: int) -> _Frame:
-        pts = detect(image, self.mask, self.config.harris)
+        cfg = self.config
+        pts = detect(image, self.mask, cfg.harris)
         windows = self.matcher.describe(image, pts)
         bearings = self.model.lift(pts) if len(pts) else np.zeros((0, 3))
         ij = pts.astype(np.int64)
@@ -352,8 +367,8 @@ class Odometry:
         bearings[~np.isfinite(scale)] = np.nan
         return _Frame(image, int(t_ns), windows, bearings, pts, scale)
 
-    def _gyro_rotation(self, gyro, t0: int, t1: int) -> np.ndarray | None:
-        """R_21 (camera) from the gyro samples, or None without IMU."""
+    def _gyro_step(self, gyro, t0: int, t1: int) -> np.ndarray | None:
+        """R_21 (camera) from the gyro samples of the interval, or None without IMU."""
         if self.R_ci is None or gyro is None:
             return None
         g = np.asarray(gyro, dtype=np.float64).reshape(-1, 4)
@@ -365,6 +380,15 @@ class Odometry:
         if len(g):
             self._last_gyro = g[-1].copy()
         return self.R_ci @ R_b.T @ self.R_ci.T
+
+    def _set_keyframe(self, frame: _Frame, pose: np.ndarray) -> None:
+        frame.track = np.arange(len(frame.points), dtype=np.int64)
+        self._kf = frame
+        self._kf_pose = pose.copy()
+        self._kf_tracks = 0  # tracks of the first frame after the keyframe (set then)
+        self._R_prev_kf = np.eye(3)
+        self._t_prev_kf = np.zeros(3)
+        self._R_gyro_kf = np.eye(3) if self.R_ci is not None else None
 
     def update(self, image: np.ndarray, t_ns: int, gyro: np.ndarray | None = None):
         """Take one frame; returns its :class:`OdometryResult`.
@@ -387,8 +411,9 @@ class Odometry:
         w, h = self.model.size
         if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.shape != (h, w):
             got = getattr(image, "shape", None)
-            raise ValueError(f"frame must be a uint8 gray image of {w}x{h} (the calibration's), "
-                             f"got shape {got}")
+            raise ValueError(
+                f"frame must be a uint8 gray image of {w}x{h} (the calibration's), got shape {got}"
+            )
         t_ns = int(t_ns)
         prev = self._prev
         if prev is not None and t_ns <= prev.t_ns:
@@ -399,37 +424,69 @@ class Odometry:
         c1 = time.perf_counter()
         timings["points"] = (c1 - c0) * 1e3
         if prev is None:
+            self._set_keyframe(cur, self._pose)
             self._prev = cur
             if gyro is not None and len(gyro):
                 self._last_gyro = np.asarray(gyro, dtype=np.float64).reshape(-1, 4)[-1].copy()
             timings.update(matching=0.0, pose=0.0, scale=0.0, total=timings["points"])
-            return OdometryResult(self.pose, False, "first", len(cur.points), 0, 0, "none",
-                                  timings, self._bias_vector())
+            return OdometryResult(
+                self.pose,
+                False,
+                "first",
+                len(cur.points),
+                0,
+                0,
+                "none",
+                timings,
+                self._bias_vector(),
+            )
+        kf = self._kf
         dt = (t_ns - prev.t_ns) * 1e-9
-        R_gyro = self._gyro_rotation(gyro, prev.t_ns, t_ns)
-        R_pred = R_gyro if R_gyro is not None else self._R_last
+        T_kf = (t_ns - kf.t_ns) * 1e-9
+        R_step_gyro = self._gyro_step(gyro, prev.t_ns, t_ns)
+        R_gyro = None
+        if R_step_gyro is not None and self._R_gyro_kf is not None:
+            R_gyro = R_step_gyro @ self._R_gyro_kf
+        R_pred = R_step_gyro if R_step_gyro is not None else self._R_step
         predicted = predict_points(prev.points, R_pred, self.model) if len(prev.points) else None
         m = self.matcher.match_windows(prev.windows, cur.windows, predicted)
-        f1 = prev.bearings[m.pairs[:, 0]]
-        f2 = cur.bearings[m.pairs[:, 1]]
+        # chain the matches into tracks from the keyframe
+        cur.track = np.full(len(cur.points), -1, dtype=np.int64)
+        if len(m.pairs):
+            cur.track[m.pairs[:, 1]] = prev.track[m.pairs[:, 0]]
+        sel = np.flatnonzero(cur.track >= 0)
+        f1 = kf.bearings[cur.track[sel]]
+        f2 = cur.bearings[sel]
         good = np.isfinite(f1).all(axis=1) & np.isfinite(f2).all(axis=1)
-        f1, f2 = f1[good], f2[good]
-        weights = 0.5 * (prev.px_per_rad[m.pairs[good, 0]] + cur.px_per_rad[m.pairs[good, 1]])
+        sel, f1, f2 = sel[good], f1[good], f2[good]
+        weights = 0.5 * (kf.px_per_rad[cur.track[sel]] + cur.px_per_rad[sel])
         c2 = time.perf_counter()
         timings["matching"] = (c2 - c1) * 1e3
         pose = relative_pose(f1, f2, self.relpose_config, R_prior=R_gyro, weights=weights)
-        R, t_unit = self._fuse(pose, R_gyro, dt)
+        R, t_unit = self._fuse(pose, R_gyro, T_kf)
         c3 = time.perf_counter()
         timings["pose"] = (c3 - c2) * 1e3
-        t, scale_from = self._scale(pose, f1, f2, R, t_unit, dt)
+        t, scale_from = self._scale(pose, f1, f2, weights, R, t_unit, T_kf, dt, t_ns)
         c4 = time.perf_counter()
         timings["scale"] = (c4 - c3) * 1e3
         timings["total"] = (c4 - c0) * 1e3
-        # X2 = R X1 + t  ->  T_12 = [R' | -R' t]
-        self._pose = self._pose @ invert_pose(make_pose(R, t))
-        self._R_last = R
-        self._v_last = t / dt
+        # X_cur = R X_kf + t  ->  T_world_cur = T_world_kf [R' | -R' t]
+        self._pose = self._kf_pose @ invert_pose(make_pose(R, t))
+        self._R_step = R @ self._R_prev_kf.T
+        self._R_prev_kf, self._t_prev_kf = R, t
+        if R_gyro is not None:
+            self._R_gyro_kf = R_gyro
         self._prev = cur
+        tracked = len(sel)
+        if self._kf_tracks == 0:
+            self._kf_tracks = tracked
+        if (
+            pose.model == "none"
+            or tracked < self.config.keyframe_tracks * self._kf_tracks
+            or pose.n_inliers < 2 * self.config.min_inliers
+        ):
+            self._update_bias(pose, R_gyro, T_kf)
+            self._set_keyframe(cur, self._pose)
         return OdometryResult(
             self.pose,
             pose.model != "none",
@@ -445,45 +502,69 @@ class Odometry:
     def _bias_vector(self) -> np.ndarray | None:
         return None if self.bias is None else self.bias.b.copy()
 
-    def _fuse(self, pose: RelPose, R_gyro: np.ndarray | None, dt: float):
-        """Vision's rotation with the gyro's prior; updates the bias. Returns (R_21, t unit)."""
+    def _gyro_cov_cam(self, T: float) -> np.ndarray:
+        """Covariance (camera frame, rad^2) of the gyro's rotation over ``T`` seconds: white
+        noise plus the bias estimate's uncertainty."""
         cfg = self.config
+        cov_body = np.eye(3) * cfg.gyro_noise_density**2 * T + self.bias.P * T * T
+        return self.R_ci @ cov_body @ self.R_ci.T
+
+    def _fuse(self, pose: RelPose, R_gyro: np.ndarray | None, T: float):
+        """Vision's rotation from the keyframe with the gyro's prior. Returns (R, t unit)."""
         if R_gyro is None:
             if pose.model == "none":
-                return self._R_last, np.zeros(3)
+                return self._R_step @ self._R_prev_kf, np.zeros(3)
             return pose.R, pose.t
-        kf = self.bias
-        kf.predict(dt)
-        # gyro rotation covariance over dt (body frame): white noise + the bias's uncertainty
-        cov_body = np.eye(3) * cfg.gyro_noise_density**2 * dt + kf.P * dt * dt
-        cov_cam = self.R_ci @ cov_body @ self.R_ci.T
         if pose.model == "none":
             return R_gyro, np.zeros(3)
+        self.bias.predict(0.0)
+        return fuse_rotation_prior(pose, R_gyro, self._gyro_cov_cam(T))
+
+    def _update_bias(self, pose: RelPose, R_gyro: np.ndarray | None, T: float) -> None:
+        """At a keyframe change: vision's own rotation over the keyframe's span, against the
+        gyro's, updates the bias (the span is long, so the measurement is precise)."""
+        if R_gyro is None or pose.model == "none" or T <= 0:
+            return
         info = pose.information[:3, :3]
         try:
             cov_vis_cam = np.linalg.inv(info)
         except np.linalg.LinAlgError:
-            return R_gyro, pose.t
-        # bias update from vision's own rotation (independent of the prior)
+            return
+        kf = self.bias
+        kf.predict(T)
         R_b_gyro = self.R_ci.T @ R_gyro.T @ self.R_ci
         R_b_vis = self.R_ci.T @ pose.R.T @ self.R_ci
         z = log_so3(R_b_gyro.T @ R_b_vis)
-        cov_z = self.R_ci.T @ cov_vis_cam @ self.R_ci
-        R, t = fuse_rotation_prior(pose, R_gyro, cov_cam)
-        kf.update(z, dt, cov_z)
-        return R, t
+        kf.update(z, T, self.R_ci.T @ cov_vis_cam @ self.R_ci)
 
-    def _scale(self, pose: RelPose, f1, f2, R, t_unit, dt: float):
-        """Metric translation of the frame pair and where its length came from."""
+    def _scale(self, pose: RelPose, f1, f2, w, R, t_unit, T: float, dt: float, t_ns: int):
+        """Metric translation from the keyframe and where its length came from.
+
+        Each essential pose's floor votes, divided by the time since the keyframe, are speed
+        votes; the votes of the last ``floor.window_s`` seconds are pooled and their
+        :func:`pipeline.relpose.lowest_consensus` is the speed (a standing wearer empties the
+        pool: the next walk starts afresh)."""
+        cfg = self.config.floor
         if pose.model == "rotation":
+            self._votes.clear()
             return np.zeros(3), "none"
         if pose.model == "essential":
-            down1 = self._pose[:3, :3].T @ self.down_world
+            down_kf = self._kf_pose[:3, :3].T @ self.down_world
             inl = pose.inliers
-            fs = floor_scale(f1[inl], f2[inl], R, t_unit, down1, self.height, self.config.floor)
-            if math.isfinite(fs.scale) and fs.scale > 0:
-                return fs.scale * t_unit, "floor"
+            v = floor_votes(f1[inl], f2[inl], R, t_unit, down_kf, self.height, cfg, w[inl])
+            horizon = t_ns - int(cfg.window_s * 1e9)
+            while self._votes and self._votes[0][0] < horizon:
+                self._votes.popleft()
+            if len(v.scale):
+                self._votes.append((t_ns, v.scale / max(T, 1e-9)))
+            if self._votes:
+                speeds = np.concatenate([x[1] for x in self._votes])
+                members = lowest_consensus(speeds, cfg.tolerance, cfg.min_points)
+                if members is not None:
+                    self._speed = float(np.exp(np.mean(np.log(speeds[members]))))
+                    return self._speed * T * t_unit, "floor"
             # the direction is seen, the length is not: the last speed along it
-            return float(np.linalg.norm(self._v_last)) * dt * t_unit, "kept"
-        # no pose at all: keep the last velocity (constant-velocity dead reckoning)
-        return self._v_last * dt, "kept"
+            return self._speed * T * t_unit, "kept"
+        # no pose at all: keep going at the last velocity (constant-velocity dead reckoning)
+        step = self._t_prev_kf / max(T - dt, 1e-9) * dt if T > dt else np.zeros(3)
+        return self._t_prev_kf + step, "kept"

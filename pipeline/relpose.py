@@ -375,7 +375,7 @@ def fuse_rotation_prior(
 
 @dataclass(frozen=True)
 class FloorConfig:
-    """Tunables of :func:`floor_scale`.
+    """Tunables of the floor scale (:func:`floor_votes`, :func:`lowest_consensus`).
 
     Attributes
     ----------
@@ -385,20 +385,26 @@ class FloorConfig:
     max_depression
         Rays more than this below the horizon are not candidates, rad (80 deg: right under the
         wearer is the wearer's own body).
-    tolerance
-        Half-width of the consensus window in log-scale (0.08: +-8 %).
-    min_points
-        Fewer floor points in the consensus: no scale from this frame pair.
     min_lever
-        A point votes only if the translation moves it by at least this angle, rad (its vote's
-        error is the matching error divided by this lever).
+        A point votes only if the translation of its voted length moves it by at least this
+        much, in the unit of the weights (pixels for the odometry): its vote's relative error
+        is its matching error divided by this lever.
+    tolerance
+        Half-width of the consensus window of the votes, in log-scale (0.25: +-25 %, about the
+        spread of true floor points' votes at a one-frame baseline in simulated walks).
+    min_points
+        Fewer votes in the consensus: no scale.
+    window_s
+        The odometry pools the speed votes of this many seconds (the floor points of one frame
+        pair are a handful; a walker's speed changes slowly).
     """
 
     min_depression: float = math.radians(5.0)
     max_depression: float = math.radians(80.0)
-    tolerance: float = 0.08
-    min_points: int = 6
-    min_lever: float = 0.01
+    min_lever: float = 1.5
+    tolerance: float = 0.25
+    min_points: int = 5
+    window_s: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -412,12 +418,121 @@ class FloorScale:
     floor
         (N,) bool: the pairs taken as floor points.
     candidates
-        Number of pairs below the horizon that could vote.
+        Number of pairs that voted.
     """
 
     scale: float
     floor: np.ndarray
     candidates: int
+
+
+@dataclass(frozen=True)
+class FloorVotes:
+    """What each pair below the horizon says the translation's length is, if it is floor.
+
+    Attributes
+    ----------
+    index
+        (M,) int64 indices of the voting pairs.
+    scale
+        (M,) float64 their votes (> 0).
+    lever
+        (M,) float64 pixels (weight unit) the voted translation moves each point by.
+    a, b
+        (M, 3) float64 ``f2 x R X`` and ``f2 x t`` (the least-squares terms).
+    """
+
+    index: np.ndarray
+    scale: np.ndarray
+    lever: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+
+
+def floor_votes(
+    f1: np.ndarray,
+    f2: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    down1: np.ndarray,
+    height: float,
+    config: FloorConfig | None = None,
+    weights: np.ndarray | None = None,
+) -> FloorVotes:
+    """Votes for the length of ``t`` (unit) from the pairs below the horizon.
+
+    Each candidate ``i`` (a ray between ``min_depression`` and ``max_depression`` below the
+    horizon) has the floor point ``X_i = height / (down1 . f1_i) f1_i``; its vote is the ``s``
+    that minimises ``|f2_i x (R X_i + s t)|``: ``s_i = -(a_i . b_i) / |b_i|^2`` with
+    ``a_i = f2_i x R X_i``, ``b_i = f2_i x t``. Votes that are not positive, or whose lever is
+    under ``min_lever``, are dropped.
+
+    Parameters
+    ----------
+    f1, f2
+        (N, 3) float64 inlier bearings in views 1 and 2.
+    R, t
+        The motion ``X2 = R X1 + s t`` (``t`` unit).
+    down1
+        (3,) unit down direction (gravity) in camera 1.
+    height
+        Camera height above the floor (the votes come out in its unit).
+    config
+        Tunables.
+    weights
+        (N,) pixels per radian at each pair (the lever is then in pixels); None: 1.
+    """
+    cfg = config or FloorConfig()
+    n = len(f1)
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+    empty = FloorVotes(
+        np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
+    )
+    if n == 0 or not np.any(t):
+        return empty
+    cos_down = f1 @ down1  # sin of the depression below the horizon
+    cand = (cos_down > math.sin(cfg.min_depression)) & (cos_down < math.sin(cfg.max_depression))
+    idx = np.flatnonzero(cand)
+    if len(idx) == 0:
+        return empty
+    X = (height / cos_down[idx])[:, None] * f1[idx]
+    RX = X @ R.T
+    a = np.cross(f2[idx], RX)
+    b = np.cross(f2[idx], t[None, :])
+    bb = np.einsum("ij,ij->i", b, b)
+    s = -np.einsum("ij,ij->i", a, b) / np.maximum(bb, 1e-300)
+    lever = w[idx] * np.sqrt(bb) * np.abs(s) / np.linalg.norm(RX, axis=1)
+    keep = (s > 0) & (lever >= cfg.min_lever)
+    return FloorVotes(idx[keep], s[keep], lever[keep], a[keep], b[keep])
+
+
+def lowest_consensus(values: np.ndarray, tolerance: float, min_points: int) -> np.ndarray | None:
+    """The members of the lowest window of ``+-tolerance`` in log-value that holds at least
+    ``min_points`` values and a fifth as many as the most populated window.
+
+    Nothing below the horizon is farther than the floor (walls, furniture and people are
+    nearer, and vote for a larger scale), so the floor is the lowest consistent group of votes;
+    the share keeps a few stray low votes from making a group. Votes are counted, not weighted
+    by their lever: weighting favours the near walls, whose votes move most.
+
+    Returns
+    -------
+    (M,) bool mask over ``values``, or None if no window has ``min_points``.
+    """
+    m = len(values)
+    if m < min_points:
+        return None
+    order = np.argsort(values)
+    ls = np.log(values[order])
+    hi = np.searchsorted(ls, ls + 2.0 * tolerance, side="right")
+    count = hi - np.arange(m)
+    ok = (count >= min_points) & (count >= 0.2 * count.max())
+    if not np.any(ok):
+        return None
+    k = int(np.flatnonzero(ok)[0])
+    members = np.zeros(m, dtype=bool)
+    members[order[k : hi[k]]] = True
+    return members
 
 
 def floor_scale(
@@ -428,65 +543,20 @@ def floor_scale(
     down1: np.ndarray,
     height: float,
     config: FloorConfig | None = None,
+    weights: np.ndarray | None = None,
 ) -> FloorScale:
-    """Length of the translation ``t`` (unit) that puts the floor ``height`` below camera 1.
-
-    Parameters
-    ----------
-    f1, f2
-        (N, 3) float64 inlier bearings in views 1 and 2.
-    R, t
-        The motion ``X2 = R X1 + s t`` (``t`` unit), ``s`` to be found.
-    down1
-        (3,) unit down direction (gravity) in camera 1.
-    height
-        Camera height above the floor (m or any unit: the scale comes out in it).
-    config
-        Tunables.
-
-    Returns
-    -------
-    FloorScale
-        Each candidate ``i`` (a ray below the horizon) has the floor point
-        ``X_i = height / (down1 . f1_i) f1_i``; its vote is the ``s`` that minimises
-        ``|f2_i x (R X_i + s t)|``, i.e. ``s_i = -(a_i . b_i) / |b_i|^2`` with
-        ``a_i = f2_i x R X_i``, ``b_i = f2_i x t``. The largest cluster of ``log s_i`` within
-        ``tolerance`` wins; the scale is the least-squares ``s`` over it.
-    """
+    """Length of the translation ``t`` (unit) that puts the floor ``height`` below camera 1,
+    from one view pair: :func:`floor_votes`, their :func:`lowest_consensus`, then the
+    least-squares ``s`` over the consensus (``sum |a_i + s b_i|^2``).
+    Arguments as :func:`floor_votes`."""
     cfg = config or FloorConfig()
     n = len(f1)
-    none = FloorScale(math.nan, np.zeros(n, dtype=bool), 0)
-    if n == 0 or not np.any(t):
-        return none
-    cos_down = f1 @ down1  # sin of the depression below the horizon
-    cand = (cos_down > math.sin(cfg.min_depression)) & (cos_down < math.sin(cfg.max_depression))
-    X = np.zeros_like(f1)
-    X[cand] = (height / cos_down[cand])[:, None] * f1[cand]
-    a = np.cross(f2, X @ R.T)
-    b = np.cross(f2, t[None, :])
-    bb = np.einsum("ij,ij->i", b, b)
-    # the lever: how far a unit of translation moves the point, as an angle (|b| for unit t
-    # measures it at the point's depth: |b| / depth)
-    depth = np.where(cand, height / np.maximum(cos_down, 1e-9), np.inf)
-    lever = np.sqrt(bb) / depth
-    cand &= lever > cfg.min_lever
-    s = np.full(n, np.nan)
-    s[cand] = -np.einsum("ij,ij->i", a[cand], b[cand]) / bb[cand]
-    cand &= s > 0
-    m = int(np.count_nonzero(cand))
-    if m < cfg.min_points:
-        return FloorScale(math.nan, np.zeros(n, dtype=bool), m)
-    ls = np.log(s[cand])
-    order = np.sort(ls)
-    # the widest-populated window of width 2*tolerance (sliding over the sorted votes)
-    hi = np.searchsorted(order, order + 2.0 * cfg.tolerance, side="right")
-    counts = hi - np.arange(m)
-    k = int(np.argmax(counts))
-    centre = 0.5 * (order[k] + order[hi[k] - 1])
+    v = floor_votes(f1, f2, R, t, down1, height, cfg, weights)
+    members = lowest_consensus(v.scale, cfg.tolerance, cfg.min_points)
+    if members is None:
+        return FloorScale(math.nan, np.zeros(n, dtype=bool), len(v.index))
+    a, b = v.a[members], v.b[members]
+    scale = float(-np.sum(np.einsum("ij,ij->i", a, b)) / np.sum(np.einsum("ij,ij->i", b, b)))
     floor = np.zeros(n, dtype=bool)
-    floor[cand] = np.abs(ls - centre) <= cfg.tolerance
-    if np.count_nonzero(floor) < cfg.min_points:
-        return FloorScale(math.nan, np.zeros(n, dtype=bool), m)
-    # least squares over the floor points: sum |a_i + s b_i|^2
-    scale = float(-np.sum(np.einsum("ij,ij->i", a[floor], b[floor])) / np.sum(bb[floor]))
-    return FloorScale(scale, floor, m)
+    floor[v.index[members]] = True
+    return FloorScale(scale, floor, len(v.index))

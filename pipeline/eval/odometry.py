@@ -113,9 +113,7 @@ def run(
     down_imu = -imu.accel[rest].mean(axis=0)
     down_cam = R_cam_imu @ (down_imu / np.linalg.norm(down_imu))
     runs = {
-        "imu": Odometry(
-            model, cfg.odometry, R_cam_imu, height, mask=mask, gravity_cam=down_cam
-        ),
+        "imu": Odometry(model, cfg.odometry, R_cam_imu, height, mask=mask, gravity_cam=down_cam),
         "vision": Odometry(model, cfg.odometry, None, height, mask=mask),
     }
     gyro = np.column_stack([imu.t_ns.astype(np.float64), imu.gyro])

@@ -5,8 +5,9 @@
   odometry's scale is metric, so scale errors must show), then the RMSE of the position
   differences.
 - **RPE per metre** (evo ``evo_rpe tum ref est --delta 1 --delta_unit m``, translation part):
-  pose pairs ``(i, j)`` that start each time the *reference* path has grown by ``delta`` metres
-  since the last pair point (evo's ``filter_pairs_by_path``, consecutive pairs), error
+  pose pairs ``(i, j)`` of consecutive pair points: the first pose, then each pose where the
+  *reference* path has grown by ``delta`` metres since the last pair point (evo 1.38's
+  ``filter_pairs_by_path``, consecutive pairs), error
   ``E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)``, RMSE of ``|trans(E)|``.
 
 Poses are (N, 4, 4) float64 ``T_world_cam`` sampled at the same times (associate first).
@@ -59,14 +60,13 @@ def ate_rmse(est: np.ndarray, ref: np.ndarray) -> float:
 
 
 def path_pairs(ref: np.ndarray, delta: float) -> list[tuple[int, int]]:
-    """evo's consecutive pairs by path length: indices where the reference path has grown by
-    ``delta`` since the previous such index (counted from the first pose), paired in order."""
-    ids = []
+    """evo's consecutive pairs by path length: the first pose and each index where the reference
+    path has grown by ``delta`` since the previous such index, paired in order."""
+    ids = [0]
     path = 0.0
     p = ref[:, :3, 3]
-    for i in range(len(p)):
-        if i:
-            path += float(np.linalg.norm(p[i] - p[i - 1]))
+    for i in range(1, len(p)):
+        path += float(np.linalg.norm(p[i] - p[i - 1]))
         if path >= delta:
             ids.append(i)
             path = 0.0

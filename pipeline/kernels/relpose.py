@@ -3,8 +3,9 @@
 Conventions (all kernels): ``f1``, ``f2`` are (N, 3) float64 C-contiguous unit bearings of the
 same points in camera 1 and camera 2; a motion is ``X2 = R @ X1 + t`` (camera-2 coordinates of a
 point from its camera-1 coordinates), so the essential matrix is ``E = [t]x R`` and
-``f2 . (E f1) = 0`` for a true match. Residuals are angles (rad, small-angle sines) times a per-pair weight ``w`` (N,) (the odometry
-passes pixels per radian at each point, so that residuals and thresholds are in pixels; a
+``f2 . (E f1) = 0`` for a true match. Residuals are angles (rad, small-angle sines) times a
+per-pair weight ``w`` (N,) (the odometry passes pixels per radian at each point, so that
+residuals and thresholds are in pixels; a
 catadioptric ring's pixel covers 2-3 times more angle at its inner rim than at its outer one):
 
 - essential: the symmetric distance of ``f2`` to the epipolar plane of ``f1`` (and back),

@@ -39,6 +39,8 @@ def _scene(rng, n=200, R=None, t=None, noise=0.0, outliers=0.0, floor_share=0.0,
     X = _unit(X) * rng.uniform(2.0, 8.0, (n, 1))
     k = int(n * floor_share)
     if k:
+        # a room: nothing below its floor
+        X[k:, 2] = np.maximum(X[k:, 2], -0.9 * height)
         ang = rng.uniform(0, 2 * np.pi, k)
         r = rng.uniform(1.0, 8.0, k)
         X[:k] = np.stack([r * np.cos(ang), r * np.sin(ang), np.full(k, -height)], axis=1)
@@ -121,9 +123,7 @@ def test_tiny_baseline_is_rotation_only():
     assert rotation_angle(pose.R.T @ R) < math.radians(0.05)
     # a real baseline is not taken for a rotation
     f1, f2, _, _ = _scene(rng, 200, R, np.array([0.3, 0, 0]), noise=0.0005)
-    assert relative_pose(f1, f2, RelPoseConfig(threshold=0.004)).model == (
-        "essential"
-    )
+    assert relative_pose(f1, f2, RelPoseConfig(threshold=0.004)).model == ("essential")
 
 
 def test_too_few_matches_is_none():
@@ -162,14 +162,22 @@ def test_floor_scale_finds_floor_among_walls():
     down = np.array([0.0, 0.0, -1.0])
     pose = relative_pose(f1, f2, RelPoseConfig(threshold=0.003))
     assert pose.model == "essential"
-    fs = floor_scale(f1[pose.inliers], f2[pose.inliers], pose.R, pose.t, down, 1.5)
-    assert fs.scale == pytest.approx(np.linalg.norm(t), rel=0.03)
-    on_floor = np.abs(X[pose.inliers, 2] + 1.5) < 1e-9
-    assert np.count_nonzero(fs.floor & ~on_floor) <= 0.1 * np.count_nonzero(fs.floor)
+    px = np.full(len(f1), 1.0 / 0.002)  # weights: pixels per radian (a 0.002 rad pixel)
+    inl = pose.inliers
+    fs = floor_scale(f1[inl], f2[inl], pose.R, pose.t, down, 1.5, weights=px[inl])
+    assert fs.scale == pytest.approx(np.linalg.norm(t), rel=0.08)
+    # a tight window (precise votes) keeps the floor points only
+    tight = floor_scale(
+        f1[inl], f2[inl], pose.R, pose.t, down, 1.5, FloorConfig(tolerance=0.05), px[inl]
+    )
+    assert tight.scale == pytest.approx(np.linalg.norm(t), rel=0.03)
+    on_floor = np.abs(X[inl, 2] + 1.5) < 1e-9
+    assert np.count_nonzero(tight.floor & ~on_floor) <= 0.1 * np.count_nonzero(tight.floor)
+    assert np.count_nonzero(tight.floor & on_floor) >= 0.4 * np.count_nonzero(on_floor)
     # no floor in view (everything above the horizon): no scale
     up = np.array([0.0, 0.0, 1.0])
     sel = (f1 @ up > 0.2) & pose.inliers
-    fs = floor_scale(f1[sel], f2[sel], pose.R, pose.t, down, 1.5, FloorConfig())
+    fs = floor_scale(f1[sel], f2[sel], pose.R, pose.t, down, 1.5, FloorConfig(), px[sel])
     assert math.isnan(fs.scale)
 
 
