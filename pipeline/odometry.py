@@ -79,8 +79,10 @@ class OdometryConfig:
         Matcher (:class:`pipeline.matching.MatchConfig`); the search radius is set per frame
         from ``search_radius_px``.
     search_radius_px
-        Hard gate of the matcher around each point's predicted position, px (None: off). With
-        a rotation prediction only the translation's parallax is left, a few pixels per frame.
+        Hard gate of the matcher around each point's predicted position, px (None: off), used
+        when the gyro predicts the rotation: only the translation's parallax is left then, a
+        few pixels per frame. Without a gyro the matcher searches the whole frame (the
+        proximity criterion still favours near candidates).
     inlier_threshold_px
         RANSAC inlier threshold, px: residual angles are converted to pixels with the angular
         size of the pixel at each point (:func:`pixels_per_radian`). 2 px: matched whole-pixel
@@ -287,7 +289,8 @@ class Odometry:
         rest); None: :func:`default_down` of the model.
     matcher
         The matcher object (``describe`` / ``match_windows``); None: the MI/CC matcher of
-        ``config.match``. Tests and comparisons inject another one.
+        ``config.match`` (with ``search_radius_px`` when the gyro predicts). Tests and
+        comparisons inject another one.
     """
 
     def __init__(
@@ -329,8 +332,10 @@ class Odometry:
             seed=cfg.seed,
         )
         if matcher is None:
-            matcher = Matcher(replace(cfg.match, radius=cfg.search_radius_px))
-        self.matcher = matcher
+            self.matcher = Matcher(cfg.match)
+            self.gated_matcher = Matcher(replace(cfg.match, radius=cfg.search_radius_px))
+        else:
+            self.matcher = self.gated_matcher = matcher
         self.bias = (
             GyroBias(cfg.gyro_bias_sigma, cfg.gyro_bias_walk) if self.R_ci is not None else None
         )
@@ -449,7 +454,10 @@ class Odometry:
             R_gyro = R_step_gyro @ self._R_gyro_kf
         R_pred = R_step_gyro if R_step_gyro is not None else self._R_step
         predicted = predict_points(prev.points, R_pred, self.model) if len(prev.points) else None
-        m = self.matcher.match_windows(prev.windows, cur.windows, predicted)
+        # the gate only where the gyro predicts the rotation: the last frame's rotation is no
+        # promise (and the first pair of a recording has none)
+        matcher = self.gated_matcher if R_step_gyro is not None else self.matcher
+        m = matcher.match_windows(prev.windows, cur.windows, predicted)
         # chain the matches into tracks from the keyframe
         cur.track = np.full(len(cur.points), -1, dtype=np.int64)
         if len(m.pairs):

@@ -1,0 +1,219 @@
+"""``omnihelm odometry``: the camera's trajectory from recorded frames (and the IMU's gyro).
+
+    omnihelm odometry SOURCE [--calib FILE] [--camera-height H] [--imu URI] [--no-imu]
+                     --out TRAJ.tum [--json]
+
+SOURCE is a folder of frames (name order, or its ``timestamps.txt`` of ``TIMESTAMP FILENAME``
+lines in seconds, as the HAL's ``file:`` backend reads it), a recorded MCAP session (its IMU is
+used unless ``--no-imu``) or any camera URI of the HAL (``sim:?...&rate=0``, ``file:///...``).
+Paths are read as fast as possible. ``--calib`` may be left out where the source carries its
+calibration (sessions, the simulator). The gyro is used when the calibration has camera-IMU
+extrinsics (``[imu]``); its samples come from ``--imu URI`` or the session.
+
+``TRAJ.tum``: one ``timestamp tx ty tz qx qy qz qw`` line per frame (seconds of the frames' time
+axis; the first camera frame is the world frame; metres, or the unit of ``--camera-height``).
+``--json`` prints ``{"frames", "poses", "seen", "imu", "ms_per_frame": {part: median ms},
+"out"}``; a progress bar goes to a terminal otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from device.commands._common import print_json
+
+#: gravity's magnitude, m/s^2, and how far from it the first samples' mean may be to be "at rest"
+G0 = 9.80665
+REST_TOLERANCE = 0.05
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "odometry",
+        help="the camera's trajectory from recorded frames (TUM file)",
+        description="Visual odometry (MI/CC matches, essential matrix on the sphere, gyro "
+        "fusion, metric scale from the camera's height above the floor) over a folder of "
+        "frames, a recorded session or any camera URI; writes a TUM trajectory.",
+    )
+    p.add_argument("source", metavar="SOURCE", help="folder of frames, session.mcap or URI")
+    p.add_argument("--calib", metavar="FILE", help="calibration (default: the source's own)")
+    p.add_argument(
+        "--camera-height",
+        type=float,
+        metavar="H",
+        help="camera above the floor (default 1.75 m); the trajectory is in its unit",
+    )
+    p.add_argument("--imu", metavar="URI", help="IMU source (file:///imu.csv, a session, sim:)")
+    p.add_argument("--no-imu", action="store_true", help="vision only, even if there is an IMU")
+    p.add_argument("--out", metavar="TRAJ.tum", required=True, help="trajectory file to write")
+    p.add_argument("--json", action="store_true", help="print a summary as JSON")
+    p.set_defaults(func=run)
+
+
+def _source_uri(source: str) -> str:
+    """A path becomes an unpaced ``file:`` URI; a URI is kept."""
+    path = Path(source)
+    if path.exists():
+        if path.is_dir() and not any(path.iterdir()):
+            raise ValueError(f"{source}: the folder is empty (expected image files)")
+        return f"file://{path.resolve()}?rate=0"
+    if ":" in source.split("/")[0]:
+        return source
+    raise ValueError(f"{source}: no such file or folder (expected frames, a session or a URI)")
+
+
+def _calibration(args: argparse.Namespace, camera):
+    from hal.calibration import load_calibration
+
+    if args.calib:
+        return load_calibration(args.calib)
+    calib = getattr(camera, "calibration", None)
+    if calib is None:
+        raise ValueError(f"{args.source}: the source carries no calibration: give --calib FILE")
+    return calib
+
+
+def _gravity(samples, R_cam_imu: np.ndarray, t0_ns: int) -> np.ndarray | None:
+    """Down in the first camera frame from the accelerometer, if the helmet was at rest."""
+    acc = np.array([s.accel for s in samples if s.t_host_ns <= t0_ns + 200_000_000])
+    if len(acc) == 0:
+        return None
+    mean = acc.mean(axis=0)
+    if abs(np.linalg.norm(mean) - G0) > REST_TOLERANCE * G0:
+        return None  # moving at the start: the mean is not gravity
+    return R_cam_imu @ (-mean / np.linalg.norm(mean))
+
+
+def run(args: argparse.Namespace) -> int:
+    from hal.camera import open_camera
+    from hal.errors import DeviceInitError, DeviceIOError
+    from hal.imu import open_imu
+    from hal.stream import SensorStream
+    from pipeline.features import calibration_mask
+    from pipeline.geometry import format_tum
+    from pipeline.odometry import Odometry
+
+    if args.camera_height is not None and not (
+        args.camera_height > 0 and math.isfinite(args.camera_height)
+    ):
+        raise ValueError(f"--camera-height {args.camera_height}: expected a positive number")
+    if args.imu and args.no_imu:
+        raise ValueError("--imu and --no-imu: give one of them")
+    out = Path(args.out)
+    if out.is_dir():
+        raise ValueError(f"--out {args.out}: is a folder (expected a file name)")
+    if not out.parent.is_dir():
+        raise ValueError(f"--out {args.out}: no such folder {out.parent}")
+    uri = _source_uri(args.source)
+    is_session = uri.split("?")[0].lower().endswith(".mcap")
+    camera = open_camera(uri)
+    try:
+        camera.open()
+    except DeviceInitError as exc:
+        if uri.startswith("file:"):  # a folder without images, a list naming none...
+            raise ValueError(str(exc)) from None
+        raise
+    imu = None
+    try:
+        calib = _calibration(args, camera)
+        extr = getattr(calib, "imu", None)
+        imu_uri = args.imu or (uri if is_session and not args.no_imu else None)
+        if imu_uri and not args.no_imu:
+            if extr is None:
+                raise ValueError(
+                    f"{args.calib or args.source}: the calibration has no camera-IMU "
+                    "extrinsics ([imu]): add them or give --no-imu"
+                )
+            imu = open_imu(imu_uri)
+            imu.open()
+        model = calib.camera_model()
+        w, h = calib.size
+        mask = calibration_mask(calib, (h, w))
+        R_ci = None if imu is None else np.asarray(extr.rotation, dtype=np.float64)
+        stream = SensorStream(camera, imu)
+        poses, times, seen = [], [], 0
+        timings: list[dict[str, float]] = []
+        odo = None
+        bar = None
+        if not args.json and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            bar = tqdm(unit="frame", file=sys.stderr)
+        try:
+            for k, bundle in enumerate(stream.frames()):
+                image = bundle.frame.image
+                if image.shape != (h, w):
+                    what = "the calibration's" if k == 0 else "the first frame's"
+                    raise ValueError(
+                        f"{args.source}: frame {k} is {image.shape[1]}x{image.shape[0]}, "
+                        f"expected {what} {w}x{h}"
+                    )
+                gyro = None
+                if imu is not None:
+                    gyro = np.array(
+                        [(s.t_host_ns, *s.gyro) for s in bundle.imu], dtype=np.float64
+                    ).reshape(-1, 4)
+                if odo is None:
+                    down = None
+                    if imu is not None:
+                        down = _gravity(bundle.imu, R_ci, bundle.frame.t_host_ns)
+                    odo = Odometry(
+                        model, None, R_ci, args.camera_height, mask=mask, gravity_cam=down
+                    )
+                t = bundle.frame.t_host_ns
+                if times and t <= times[-1]:
+                    raise ValueError(f"{args.source}: frame {k} is not later than frame {k - 1}")
+                res = odo.update(image, t, gyro)
+                poses.append(res.pose)
+                times.append(t)
+                seen += int(res.ok)
+                if k:
+                    timings.append(res.timings)
+                if bar is not None:
+                    bar.update(1)
+        except DeviceIOError as exc:
+            if uri.startswith("file:"):  # an unreadable image, or one of another size
+                raise ValueError(str(exc)) from None
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            faults = dict(stream.faults)
+    finally:
+        camera.close()
+        if imu is not None:
+            imu.close()
+    if "camera" in faults:
+        if uri.startswith("file:"):
+            raise ValueError(faults["camera"])
+        from hal.errors import HalError
+
+        raise HalError(faults["camera"])
+    if not poses:
+        raise ValueError(f"{args.source}: no frame could be read")
+    t0 = times[0]
+    tmp = out.with_name(out.name + ".part")
+    tmp.write_text(format_tum(np.array(times) - t0, np.array(poses)))
+    os.replace(tmp, out)
+    if args.json:
+        parts = ("points", "matching", "pose", "scale", "total")
+        print_json(
+            {
+                "frames": len(poses),
+                "poses": len(poses),
+                "seen": seen,
+                "imu": imu is not None,
+                "ms_per_frame": {
+                    p: (round(float(np.median([t[p] for t in timings])), 3) if timings else None)
+                    for p in parts
+                },
+                "out": str(out),
+            }
+        )
+    return 0

@@ -1,0 +1,149 @@
+"""The odometry stage: gyro integration, the bias filter, and frames of the simulated helmet."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pipeline.geometry import exp_so3, log_so3, rotation_angle
+from pipeline.odometry import GyroBias, Odometry, OdometryConfig, integrate_gyro
+
+
+def test_integrate_gyro_constant_rate_and_bias():
+    w = np.array([0.1, -0.2, 0.3])
+    bias = np.array([0.01, 0.0, -0.02])
+    t = np.arange(0, 1_000_000_001, 5_000_000)  # 200 Hz over 1 s
+    samples = np.column_stack([t, np.tile(w + bias, (len(t), 1))])
+    R = integrate_gyro(samples, 0, 1_000_000_000, bias, None)
+    assert np.allclose(log_so3(R), w, atol=1e-12)
+    # an interval that does not start or end on a sample: the rate is held/interpolated
+    R = integrate_gyro(samples[10:50], 52_500_000, 247_500_000, bias, samples[9])
+    assert np.allclose(log_so3(R), w * 0.195, atol=1e-12)
+
+
+def test_bias_filter_converges_to_the_true_bias():
+    rng = np.random.default_rng(0)
+    true_b = np.radians([1.0, -0.5, 0.8])
+    kf = GyroBias(math.radians(1.0), 2e-5)
+    sigma_v = math.radians(0.1)  # vision's rotation noise per measurement
+    T = 0.4
+    for _ in range(200):
+        kf.predict(T)
+        # z = log(R_gyro' R_vision) ~ -T (b_true - b) + n
+        z = -T * (true_b - kf.b) + rng.normal(0, sigma_v, 3)
+        kf.update(z, T, np.eye(3) * sigma_v**2)
+    assert np.degrees(np.linalg.norm(kf.b - true_b)) < 0.05
+    assert np.all(np.sqrt(np.diag(kf.P)) < math.radians(0.05))
+
+
+@pytest.fixture(scope="module")
+def sim_walk():
+    """The first 4 s of a simulated route at 10 fps: 2 s standing, then walking off."""
+    from hal.sim.session import SimOptions, SimSession
+
+    session = SimSession(SimOptions(building=1, walk="route", frames=40, fps=10.0))
+    view = session.view()
+    frames = [view.render(k, lines=False).image for k in range(session.walk.n_frames)]
+    truth = [view.camera_pose(k) for k in range(session.walk.n_frames)]
+    return session, view, frames, truth
+
+
+def _run(sim_walk, with_imu: bool):
+    from pipeline.features import ring_mask
+
+    session, view, frames, truth = sim_walk
+    calib = view.calibration
+    w, h = calib.size
+    mask = ring_mask(calib.mirror, (h, w))
+    imu = session.imu
+    gyro = np.column_stack([imu.t_ns.astype(np.float64), imu.gyro])
+    R_ci = calib.imu.rotation if with_imu else None
+    odo = Odometry(calib.camera_model(), OdometryConfig(), R_ci, 1.75, mask=mask)
+    t_ns = session.walk.frame_t_ns
+    out, lo = [], 0
+    for k, image in enumerate(frames):
+        hi = int(np.searchsorted(imu.t_ns, t_ns[k], side="right"))
+        out.append(odo.update(image, int(t_ns[k]), gyro[lo:hi] if with_imu else None))
+        lo = hi
+    return out
+
+
+@pytest.mark.parametrize("with_imu", [True, False], ids=["imu", "vision"])
+def test_sim_walk_rotation_standing_and_distance(sim_walk, with_imu):
+    _, _, _, truth = sim_walk
+    res = _run(sim_walk, with_imu)
+    R0, t0 = truth[0]
+    # standing still for the first second: mostly rotation-only frames, no translation at all
+    assert sum(r.model == "rotation" for r in res[1:10]) >= 7
+    assert all(np.linalg.norm(r.pose[:3, 3]) < 0.01 for r in res[:10])
+    # every frame seen, rotation within a degree of the truth at the end
+    assert sum(r.ok for r in res[1:]) >= 0.9 * (len(res) - 1)
+    R_true = R0.T @ truth[-1][0]
+    assert math.degrees(rotation_angle(res[-1].pose[:3, :3].T @ R_true)) < 1.0
+    # walked distance in metres from the floor: within 35 % of the truth
+    est = np.array([r.pose[:3, 3] for r in res])
+    true = np.array([R0.T @ (t - t0) for _, t in truth])
+    d_est = np.sum(np.linalg.norm(np.diff(est, axis=0), axis=1))
+    d_true = np.sum(np.linalg.norm(np.diff(true, axis=0), axis=1))
+    assert d_true > 1.0
+    assert abs(d_est / d_true - 1.0) < 0.35
+    assert any(r.scale_from == "floor" for r in res)
+    for r in res[1:]:
+        assert set(r.timings) == {"points", "matching", "pose", "scale", "total"}
+    if with_imu:
+        assert res[-1].gyro_bias is not None
+    else:
+        assert res[-1].gyro_bias is None
+
+
+def test_bad_input_is_refused():
+    from hal.sim.session import default_calibration
+
+    model = default_calibration("omni", (64, 48)).camera_model()
+    odo = Odometry(model)
+    with pytest.raises(ValueError, match="64x48"):
+        odo.update(np.zeros((40, 64), np.uint8), 0)
+    with pytest.raises(ValueError, match="uint8"):
+        odo.update(np.zeros((48, 64), np.float32), 0)
+    odo.update(np.zeros((48, 64), np.uint8), 10)
+    with pytest.raises(ValueError, match="not after"):
+        odo.update(np.zeros((48, 64), np.uint8), 10)
+    with pytest.raises(ValueError, match="rotation"):
+        Odometry(model, R_cam_imu=np.eye(3) * 2)
+    with pytest.raises(ValueError, match="height"):
+        Odometry(model, camera_height=-1.0)
+
+
+def test_kernels_run_without_jit():
+    """The RANSAC kernels give the same answer interpreted (NUMBA_DISABLE_JIT=1)."""
+    code = (
+        "import numpy as np\n"
+        "from pipeline.geometry import exp_so3\n"
+        "from pipeline.relpose import relative_pose, RelPoseConfig\n"
+        "rng = np.random.default_rng(1)\n"
+        "X = rng.normal(size=(60, 3)); X *= 4 / np.linalg.norm(X, axis=1)[:, None]\n"
+        "R = exp_so3(np.array([0.05, 0.1, -0.02])); t = np.array([0.3, 0.0, 0.1])\n"
+        "f1 = X / np.linalg.norm(X, axis=1)[:, None]; X2 = X @ R.T + t\n"
+        "f2 = X2 / np.linalg.norm(X2, axis=1)[:, None]\n"
+        "for prior in (None, R):\n"
+        "    p = relative_pose(f1, f2, RelPoseConfig(threshold=1e-3), R_prior=prior)\n"
+        "    print(p.model, np.round(p.R, 6).tolist(), np.round(p.t, 6).tolist())\n"
+    )
+    env = dict(os.environ)
+    outs = []
+    for jit in ("1", "0"):
+        env["NUMBA_DISABLE_JIT"] = jit
+        run = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+        )
+        assert run.returncode == 0, run.stderr
+        outs.append(run.stdout)
+    assert outs[0] == outs[1]
+    assert outs[0].count("essential") == 2
+    R = exp_so3(np.array([0.05, 0.1, -0.02]))
+    assert str(np.round(R, 6).tolist()) in outs[0]
