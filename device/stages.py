@@ -29,6 +29,11 @@ from hal.types import ImuSample
 
 log = logging.getLogger(__name__)
 
+#: standard gravity, m/s^2
+G0 = 9.80665
+#: the accelerometer's mean counts as gravity within this fraction of g
+REST_TOLERANCE = 0.1
+
 
 def _missing(module: str) -> str | None:
     """None when ``module`` imports, else why not (an empty slot's reason)."""
@@ -77,14 +82,15 @@ def gravity_in_camera(
 ) -> np.ndarray | None:
     """Unit direction of gravity (down) in the camera frame from the accelerometer, or None.
 
-    The mean specific force of the interval points up (it is minus gravity at rest, and the
-    wearer's accelerations average out over a frame or more); None without samples or extrinsics.
+    The mean specific force of the interval points up (it is minus gravity when the head is not
+    accelerating); None without samples or extrinsics, or when its norm is more than
+    :data:`REST_TOLERANCE` away from g (the wearer is accelerating: it is not gravity).
     """
     if not samples or R_cam_imu is None:
         return None
     f = np.mean([s.accel for s in samples], axis=0)
     n = float(np.linalg.norm(f))
-    if not np.isfinite(n) or n < 1e-6:
+    if not np.isfinite(n) or abs(n - G0) > REST_TOLERANCE * G0:
         return None
     return -(R_cam_imu @ (f / n))
 
@@ -120,18 +126,6 @@ def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
     return slots
 
 
-def ring_mask(calibration: Any) -> np.ndarray | None:
-    """(H, W) bool: the mirror's useful ring of the calibration, or None (no ring given)."""
-    mirror = getattr(calibration, "mirror", None)
-    if mirror is None:
-        return None
-    w, h = calibration.size
-    (cx, cy), (r0, r1) = mirror.center, mirror.radius
-    v, u = np.mgrid[0:h, 0:w]
-    r2 = (u - cx) ** 2 + (v - cy) ** 2
-    return (r2 >= r0 * r0) & (r2 <= r1 * r1)
-
-
 def gyro_rows(samples: Sequence[ImuSample]) -> np.ndarray | None:
     """(K, 4) float64 ``[t_ns, wx, wy, wz]`` (rad/s, IMU frame) of the samples, or None."""
     if not samples:
@@ -148,12 +142,13 @@ class OdometryStage:
     name = "odometry"
 
     def __init__(self, calibration: Any, config: PipelineConfig) -> None:
+        from pipeline.features import calibration_mask
         from pipeline.odometry import Odometry
 
         model = calibration.camera_model()
         self._R_cam_imu = imu_rotation(calibration)
-        mask = ring_mask(calibration)
         self._size = calibration.size
+        mask = calibration_mask(calibration, (self._size[1], self._size[0]))
 
         def make(gravity):
             return Odometry(
