@@ -109,7 +109,7 @@ def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
     for name, module, trigger, factory in (
         ("odometry", "pipeline.odometry", FRAME, _odometry_stage),
         ("place", "pipeline.place", FRAME, _place_stage),
-        ("layout", "pipeline.layout", PLACE_CHANGE, _layout_stage),
+        ("layout", "pipeline.layout_trigger", PLACE_CHANGE, _layout_stage),
     ):
         reason = _missing(module)
         stage = None
@@ -259,8 +259,52 @@ def _place_stage(config: PipelineConfig, calibration: Any):
     return PlaceStage(path, calibration, config), ""
 
 
+class LayoutStage:
+    """``pipeline.layout_trigger.LayoutTrigger`` on the frames whose place changed (the daemon
+    runs this slot only then), on the place stage's lines, labels and vanishing points of that
+    frame; a ``layout`` event with the floor polygon (m, floor frame) or "no layout" and why.
+    Needs the place stage (without it the slot never runs)."""
+
+    name = "layout"
+
+    def __init__(self, calibration: Any, config: PipelineConfig) -> None:
+        from pipeline.layout_trigger import LayoutTrigger
+
+        self.trigger = LayoutTrigger(calibration.model)
+        self._height = config.camera_height
+        self._R_cam_imu = imu_rotation(calibration)
+
+    def warm_up(self) -> None:
+        import pipeline.layout as layout
+
+        if hasattr(layout, "warm_up"):
+            layout.warm_up()
+
+    def process(self, work: FrameWork) -> None:
+        place = work.results.get("place")
+        if place is None:
+            return
+        down = gravity_in_camera(work.imu, self._R_cam_imu)
+        layout = self.trigger.update(place, self._height, down_cam=down)
+        if layout is None:
+            return
+        work.results["layout"] = layout
+        doc = layout.to_dict()
+        doc.pop("boundary_px", None)  # pixels for drawing, not for listeners
+        polygon = doc.get("floor_polygon")
+        if polygon:
+            xy = np.asarray(polygon)
+            w, d = np.ptp(xy[:, 0]), np.ptp(xy[:, 1])
+            summary = f"{w:.1f} x {d:.1f} m, {len(doc.get('openings', []))} openings"
+        else:
+            summary = f"no layout: {doc.get('reason')}"
+        work.events.append({"type": "layout", "summary": summary, **doc})
+
+
 def _layout_stage(config: PipelineConfig, calibration: Any):
-    return None, "pipeline.layout has no daemon adapter yet"
+    if "place" not in config.stages:
+        return None, "needs the place stage (its lines and place changes)"
+    return LayoutStage(calibration, config), ""
 
 
 __all__ = ["FrameWork", "Path", "build_slots", "gravity_in_camera", "imu_rotation", "quat_wxyz"]
