@@ -5,9 +5,11 @@
    (lossless, as fast as possible), so rendering is not counted: frames/s sustained (frames /
    wall time, PNG decoding in the reader thread included), per-frame latency median and p99
    (all stages), each stage's share of the frame time (its mean over the sum of the means).
-2. **Memory**: each replay process's peak resident set size, and, in another fresh process, the
-   RSS while the stages run over the session's frames again and again (``--memory-frames``; the
-   issue's 50,000 would take about half an hour here), at 1/10 of the frames and at the end.
+2. **Memory and CPU**: each replay process's peak resident set size, and, in another fresh
+   process, the RSS while the stages run over the session's frames again and again
+   (``--memory-frames``; the issue's 50,000 would take about half an hour here), at 1/10 of the
+   frames and at the end; there also the process CPU time of each stage call (the cost of a frame
+   on this machine, free of the waiting that a shared machine adds to wall times).
 3. **Start**: seconds from starting ``omnihelm run`` to its ``READY=1``, with an empty numba cache
    (cold) and again with the cache it filled (warm).
 
@@ -143,6 +145,7 @@ def memory_figures(path: Path, frames: int) -> dict[str, Any]:
         calibration = camera.calibration
     slots = [s for s in build_slots(load_config().pipeline, calibration) if s.stage is not None]
     marks: dict[int, float] = {}
+    cpu: dict[str, list[float]] = {}
     t_ns, k = 1_000_000_000, 0
     while k < frames:
         with open_camera(f"file://{path}?rate=0") as camera:
@@ -151,7 +154,9 @@ def memory_figures(path: Path, frames: int) -> dict[str, Any]:
                 work = FrameWork(Frame(frame.image, k, t_ns))
                 for slot in slots:
                     if slot.trigger == "frame" or work.place_changed:
+                        c0 = time.process_time()
                         slot.stage.process(work)
+                        cpu.setdefault(slot.name, []).append((time.process_time() - c0) * 1e3)
                 k += 1
                 if k in (frames // 10, frames):
                     marks[k] = round(_rss_mb(), 1)
@@ -267,6 +272,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def sizes_first(report: dict[str, Any]) -> str:
+    return next(iter(report["sizes"]), "?")
+
+
 def _say(args, text: str) -> None:
     print(f"bench: {text}", file=sys.stderr)
 
@@ -288,6 +297,12 @@ def _table(report: dict[str, Any]) -> None:
     print(
         f"peak RSS of each replay: {peaks}; memory run {m['rss_mb']} MB, growth "
         f"{m['growth_mb']} MB over {m['frames']} frames (peak {m['peak_rss_mb']} MB)"
+    )
+    cpu = m.get("cpu_ms_per_frame") or {}
+    print(
+        f"CPU time per frame ({sizes_first(report)}): median {cpu.get('median')} ms, p99 "
+        f"{cpu.get('p99')} ms; per stage: "
+        + ", ".join(f"{k} {v['median']} ms" for k, v in m.get("stage_cpu_ms", {}).items())
     )
     if "start" in report:
         print(f"start to READY=1: {report['start']}")
