@@ -70,6 +70,8 @@ def _session(size: str, frames: int, folder: Path) -> Path:
     from device.cli import main
 
     path = folder / f"bench-{size}-{frames}.mcap"
+    if path.is_file() and _frame_count(path) != frames:  # cut short (a stop while recording)
+        path.unlink()
     if not path.is_file():
         uri = f"sim:?building=1&walk=route&frames={frames}&fps=10&size={size}&rate=0"
         tmp = path.with_suffix(".tmp.mcap")
@@ -93,6 +95,13 @@ def _session(size: str, frames: int, folder: Path) -> Path:
             raise RuntimeError(f"recording the bench session {path} failed")
         os.replace(tmp, path)
     return path
+
+
+def _frame_count(path: Path) -> int:
+    from hal.recording import SessionReader
+
+    with SessionReader(path) as reader:
+        return sum(1 for _ in reader.messages(["/camera/image/compressed"], decode=False))
 
 
 def _stats(values: list[float]) -> dict[str, float]:
@@ -163,11 +172,16 @@ def memory_figures(path: Path, frames: int) -> dict[str, Any]:
                 if k >= frames:
                     break
     first, last = min(marks), max(marks)
+    every_frame = [cpu[s.name] for s in slots if s.trigger == "frame" and s.name in cpu]
+    per_frame = [sum(v) for v in zip(*every_frame, strict=True)] if every_frame else []
     return {
         "frames": frames,
         "rss_mb": marks,
         "growth_mb": round(marks[last] - marks[first], 1),
-        "stages": [s.name for s in slots],
+        # process CPU time (all its threads) per stage call: what a stage costs the machine
+        # whatever else runs on it (nothing else runs in this process meanwhile)
+        "stage_cpu_ms": {name: _stats(v) for name, v in cpu.items()},
+        "cpu_ms_per_frame": _stats(per_frame) if per_frame else None,
     }
 
 
