@@ -1,39 +1,40 @@
 """Room layout from one frame's vanishing-point-classified lines: the floor plan around the wearer.
 
-Method (after Omedes et al. and López-Nicolás et al., layout from a single catadioptric image
-with the floor-ceiling symmetry; the same steps and priors for every place):
+Method (after Omedes et al., layout from a single catadioptric image: hypotheses from the lines,
+scored by the consistency of every line with the surface it would lie on, as in Lee et al.'s
+orientation map; the same steps and priors for every place):
 
 1. **Frame.** The vertical vanishing point gives ``up`` (its sign from ``down_cam``, the IMU's
    gravity, else the camera's nominal down); VP2 projected on the horizontal plane gives the
    axis ``a``, and ``b = up x a``.
 2. **Wall candidates.** A horizontal line (class VP2 or VP3) whose bearings all lie below the
-   horizon is taken as a wall-floor boundary on the floor plane ``z = -h`` (h = the camera's
-   height above the floor); one all above the horizon as a wall-ceiling boundary on ``z = +c``,
-   ``c`` unknown. A VP2 line is a wall ``b = const`` along ``a``; a VP3 line a wall ``a = const``.
-   Its offset is the median of its points' perpendicular coordinates, its extent their span
-   along the wall; lines within ``min_elevation_deg`` of the horizon are left out (their
-   distance is ill-conditioned).
-3. **Ceiling height.** A floor and a ceiling candidate on the same side of the same axis that
-   overlap in azimuth are the bottom and top of one wall: their ratio of offsets is ``c``. The
-   weighted mode of these ratios (log domain) is the frame's ``c``; every ceiling candidate
-   then becomes metric. Without such a pair, ``LayoutConfig.ceiling_height_m`` (a known ceiling
-   height, if configured) gives ``c``; else only the floor candidates count.
-4. **Walls.** Candidates of one side of one axis whose offsets agree (``merge_m``, or
-   ``merge_rel`` of the distance) are one wall: offset the weighted mean, extent the union.
-   Walls supported by fewer than ``min_wall_pixels`` edge pixels are dropped (clutter).
-   A wall's end is carried to a perpendicular wall that it nearly meets (``corner_gap_m``), so
-   that a corner the mirror ring or furniture hides still closes.
-5. **Floor polygon.** The plane is cut into cells by the walls' offsets and ends; the floor is
-   the cells connected to the camera's cell without crossing a wall (a flood fill), its outline
-   a rectilinear (Manhattan) polygon: rectangles, L-shapes and more. Sides with no wall stay
-   open up to the farthest evidence (corridor ends), listed in ``open_sides``.
-6. **Openings.** Gaps of ``opening_min_m`` to ``opening_max_m`` in a wall's evidence are
-   reported as openings (doorways); a wall over a door often continues at the ceiling, so an
-   opening is found only where the whole height of the gap lacks edges.
+   horizon may be a wall-floor boundary on the floor plane ``z = -h`` (h = the camera's height
+   above the floor); one all above the horizon a wall-ceiling boundary on ``z = +c`` (``c``
+   unknown, so its distance is known per unit of ``c``). A VP2 line is a wall ``b = const``
+   along ``a``, a VP3 line a wall ``a = const``; its distance is the median of its points'
+   perpendicular coordinates. Lines within ``min_elevation_deg`` of the horizon are left out
+   (their distance is ill-conditioned).
+3. **Box hypotheses.** For each ceiling height ``c`` of a grid, each of the four sides takes its
+   ``per_side`` strongest floor candidates and ceiling candidates (scaled by ``c``), or no wall
+   (an open side, as a corridor's end). Every combination is a box ``(+a, -a, +b, -b, c)``.
+4. **Score.** Each edge pixel's ray meets one surface of a box; the pixel is consistent when
+   its line's class can lie there (a vertical line on a wall; a line along ``a`` on the floor,
+   the ceiling or a wall ``b = const``; along ``b`` likewise). The box of most consistent pixels
+   wins (a numba kernel, :mod:`pipeline.kernels.layout`; a ray in one quadrant meets only two
+   sides, so the score splits into four tables and every combination is summed exactly).
+   Clutter lines count against every hypothesis alike; a real wall is where the evidence of
+   walls ends and that of floor and ceiling begins.
+5. **Result.** The floor polygon is the box; an open side stops at the farthest evidence of the
+   walls along it. Walls are the box's closed sides; openings are gaps of ``opening_min_m`` to
+   ``opening_max_m`` in a wall's boundary evidence (a door's wall often continues at the ceiling
+   above it, so a doorway is found only where the boundary is seen missing at both).
 
 Assumptions: a Manhattan world (walls along two orthogonal horizontal directions), a flat floor
-parallel to the ceiling, a known camera height. When they fail the result is "no layout" with the
-reason (:attr:`Layout.reason`), never a made-up polygon.
+and ceiling, a known camera height, a room that a box describes from where the camera stands (an
+L-shaped room gives the box of the leg the camera is in). When they fail the result is "no
+layout" with the reason (:attr:`Layout.reason`), never a made-up polygon: no horizontal vanishing
+point, no wall-floor boundary seen (no scale), fewer than two opposite walls, or lines that fit
+no box (consistency below ``min_consistency``).
 
 Coordinates: metres on the floor plane, origin below the camera; ``x`` is the camera's x axis
 projected on the floor plane (along the vertical), ``y = up x x``: the camera frame's x and y
@@ -48,6 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.kernels.layout import _quadrant_scores
 from pipeline.lines import LineSet
 from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VanishingPoints
 
@@ -55,6 +57,14 @@ from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VanishingPoints
 #: its own reflection, straight down, at the centre: the unified model's +z; a pinhole camera's
 #: image rows run down its +y)
 NOMINAL_DOWN = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
+
+#: the sides of a box, in the order of its distances
+SIDES = ("+a", "-a", "+b", "-b")
+
+#: ceiling heights above the camera that the hypotheses try first, m (0.3 to 4 m, 16 % apart);
+#: then 9 more around the best, 4 % apart
+CEILING_GRID = np.exp(np.linspace(math.log(0.3), math.log(4.0), 18))
+CEILING_REFINE = np.exp(np.linspace(-0.16, 0.16, 9))
 
 
 @dataclass(frozen=True)
@@ -64,58 +74,60 @@ class LayoutConfig:
     Attributes
     ----------
     min_elevation_deg
-        Lines with a point closer than this to the horizon are not used (3 deg).
+        Candidate lines with a point closer than this to the horizon are not used (3 deg).
     min_line_pixels
         Shorter candidate lines are not used (12 edge pixels).
-    max_range_m
-        Candidates farther than this from the camera are not used (20 m).
-    ceiling_bin
-        Bin width of the ceiling-ratio histogram, relative (0.04 = 4 %).
+    min_wall_m, max_range_m
+        Walls nearer or farther than these are not tried (0.3 m, 15 m).
+    per_side
+        Floor and ceiling candidates tried per side, the strongest (6 each).
     ceiling_height_m
-        The ceiling's height above the floor when it is known (installation setting); used only
-        when no wall is seen at both floor and ceiling. None: unknown.
+        The ceiling's height above the floor when it is known (an installation setting); None:
+        tried over :data:`CEILING_GRID`.
+    max_evidence
+        Edge pixels scored at most (every k-th beyond it): 2500.
+    min_consistency
+        Below this share of consistent pixels, no box fits: "no layout" (0.6).
     merge_m, merge_rel
-        Candidates on one side of one axis closer than ``max(merge_m, merge_rel * distance)``
-        are one wall (0.2 m, 6 %).
-    min_wall_pixels
-        A wall needs this many edge pixels in all (30).
-    corner_gap_m
-        A wall's end within this of a perpendicular wall is carried to it (1.0 m).
+        A candidate within ``max(merge_m, merge_rel * distance)`` of a wall supports it
+        (0.15 m, 5 %).
     opening_min_m, opening_max_m
         Gaps of this length in a wall's evidence are openings (0.6 m, 2.5 m).
     """
 
     min_elevation_deg: float = 3.0
     min_line_pixels: int = 12
-    max_range_m: float = 20.0
-    ceiling_bin: float = 0.04
+    min_wall_m: float = 0.3
+    max_range_m: float = 15.0
+    per_side: int = 6
     ceiling_height_m: float | None = None
-    merge_m: float = 0.2
-    merge_rel: float = 0.06
-    min_wall_pixels: int = 30
-    corner_gap_m: float = 1.0
+    max_evidence: int = 2500
+    min_consistency: float = 0.6
+    merge_m: float = 0.15
+    merge_rel: float = 0.05
     opening_min_m: float = 0.6
     opening_max_m: float = 2.5
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_elevation_deg < 45.0:
             raise ValueError(f"min_elevation_deg: expected 0..45, got {self.min_elevation_deg}")
-        for name in ("max_range_m", "ceiling_bin", "merge_m", "corner_gap_m", "opening_max_m"):
+        for name in ("min_wall_m", "max_range_m", "merge_m", "opening_max_m"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
+        if self.per_side < 1 or self.max_evidence < 1:
+            raise ValueError("per_side and max_evidence: expected >= 1")
         if self.ceiling_height_m is not None and not self.ceiling_height_m > 0:
             raise ValueError(f"ceiling_height_m: expected > 0 m, got {self.ceiling_height_m}")
         if not 0 <= self.opening_min_m < self.opening_max_m:
             raise ValueError("opening_min_m: expected 0 <= opening_min_m < opening_max_m")
+        if not 0 <= self.min_consistency <= 1:
+            raise ValueError(f"min_consistency: expected 0..1, got {self.min_consistency}")
 
 
 @dataclass(frozen=True)
 class Wall:
-    """One wall on the floor plan, floor frame, metres.
-
-    ``start``/``end`` are its ends (along its axis), ``axis`` 0 when it runs along the layout's
-    first direction ``a``, 1 along ``b``; ``pixels`` the edge pixels that support it.
-    """
+    """One wall on the floor plan: its ends ``start``, ``end`` (m, floor frame), the layout axis
+    it runs along (0: ``a``, 1: ``b``) and the edge pixels of the boundary lines on it."""
 
     start: tuple[float, float]
     end: tuple[float, float]
@@ -129,21 +141,23 @@ class Layout:
 
     Attributes
     ----------
-    floor_polygon : (K, 2) float64 or None
-        The floor's outline, counter-clockwise, metres, floor frame; None: no layout.
+    floor_polygon : (4, 2) float64 or None
+        The floor's outline, counter-clockwise, m, floor frame; None: no layout.
     reason : str
         Why there is no layout ("" when there is one).
     walls : list of Wall
     openings : list of ((x, y), (x, y))
         Gaps in the walls (doorways), their two ends.
     open_sides : list of str
-        Sides with no wall seen, by the layout axes: ``"+a"``, ``"-a"``, ``"+b"``, ``"-b"``.
+        Sides with no wall, of :data:`SIDES`.
     boundary_px : (M, 2) float64
-        Image pixels of the lines used as wall-floor (and wall-ceiling) boundaries.
-    axes : (3, 3) float64
+        Image pixels of the boundary lines on the walls.
+    axes : (3, 3) float64 or None
         Rows ``a``, ``b``, ``up`` in the camera frame.
     ceiling_m : float or None
-        The ceiling's height above the camera, when known.
+        The ceiling's height above the camera.
+    consistency : float
+        Share of edge pixels consistent with the layout.
     timings : dict of str to float
         ``total_ms``.
     """
@@ -156,6 +170,7 @@ class Layout:
     boundary_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     axes: np.ndarray | None = None
     ceiling_m: float | None = None
+    consistency: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -167,9 +182,8 @@ class Layout:
             "walls": [{"from": _round(w.start), "to": _round(w.end)} for w in self.walls],
             "openings": [{"from": _round(p), "to": _round(q)} for p, q in self.openings],
             "open_sides": list(self.open_sides),
-            "ceiling_height_above_camera_m": None
-            if self.ceiling_m is None
-            else round(float(self.ceiling_m), 3),
+            "ceiling_above_camera_m": None if self.ceiling_m is None else round(self.ceiling_m, 3),
+            "consistency": round(self.consistency, 3),
             "boundary_px": _round(self.boundary_px, 1),
         }
 
@@ -180,30 +194,29 @@ def _round(a, digits: int = 3) -> list:
 
 @dataclass
 class _Candidate:
-    axis: int  # 0: wall along a (b = offset), 1: wall along b (a = offset)
-    offset: float  # perpendicular coordinate (m, or per unit ceiling distance)
-    lo: float  # extent along the wall
+    """A horizontal line taken as a wall's floor (or ceiling) boundary."""
+
+    axis: int  # 0: a wall along a (b = offset, sides +b/-b); 1: along b (a = offset, +a/-a)
+    offset: float  # perpendicular coordinate: m (floor), per unit of c (ceiling)
+    lo: float  # its extent along the wall, same unit
     hi: float
-    az_lo: float  # azimuth interval of its points, rad (unwrapped around its mean)
-    az_hi: float
-    weight: int
+    weight: int  # edge pixels
     ceiling: bool
     line: int
 
 
 def floor_frame(vps: VanishingPoints, down_cam) -> np.ndarray:
-    """Rows ``a``, ``b``, ``up`` (camera frame) of the layout axes; ``down_cam`` fixes the sign.
+    """(3, 3): rows ``a``, ``b``, ``up`` (camera frame); ``down_cam`` sets the sign of up.
 
-    Raises ValueError when a direction is missing (no horizontal vanishing point).
+    Raises ValueError when there is no horizontal vanishing point.
     """
     v = np.asarray(vps.vertical, dtype=np.float64)
-    d = np.asarray(down_cam, dtype=np.float64)
-    up = -v if v @ d > 0 else v
+    up = -v if v @ np.asarray(down_cam, dtype=np.float64) > 0 else v
     up = up / np.linalg.norm(up)
-    h = np.asarray(vps.horizontal, dtype=np.float64)
-    if not np.all(np.isfinite(h[0])):
+    h0 = np.asarray(vps.horizontal, dtype=np.float64)[0]
+    if not np.all(np.isfinite(h0)):
         raise ValueError("no horizontal vanishing point: the walls' directions are unknown")
-    a = h[0] - (h[0] @ up) * up
+    a = h0 - (h0 @ up) * up
     a /= np.linalg.norm(a)
     return np.stack([a, np.cross(up, a), up])
 
@@ -232,99 +245,98 @@ def recover_layout(
         the floor. None: the model's nominal down (:data:`NOMINAL_DOWN`).
     model
         The calibration's model name, for the nominal down.
+    config
+        Tunables.
+    clock
+        Seconds counter for the timing (injectable).
+
+    Raises
+    ------
+    ValueError
+        A camera height that is not a positive number; labels of another length.
     """
     t0 = clock()
-    if not (camera_height > 0 and math.isfinite(camera_height)):
-        raise ValueError(f"camera_height: expected a positive number of metres, got {camera_height}")
+    h = float(camera_height)
+    if not (h > 0 and math.isfinite(h)):
+        raise ValueError(
+            f"camera_height: expected a positive number of metres, got {camera_height}"
+        )
     labels = np.asarray(labels)
     if labels.shape != (len(lines),):
         raise ValueError(f"labels: expected shape ({len(lines)},), got {labels.shape}")
     if down_cam is None:
         down_cam = NOMINAL_DOWN.get(model, (0.0, 0.0, 1.0))
+
+    def none(reason: str, axes=None, consistency: float = 0.0) -> Layout:
+        ms = {"total_ms": 1e3 * (clock() - t0)}
+        return Layout(None, reason=reason, axes=axes, consistency=consistency, timings=ms)
+
     try:
         axes = floor_frame(vps, down_cam)
     except ValueError as exc:
-        return _none(str(exc), t0, clock)
-    cands = _candidates(lines, labels, axes, float(camera_height), config)
-    if not cands:
-        return _none("no horizontal line below or above the horizon", t0, clock, axes)
-    ceiling = _ceiling_distance(cands, float(camera_height), config)
-    metric = [c for c in cands if not c.ceiling]
-    if ceiling is not None:
-        for c in cands:
-            if c.ceiling:
-                c.offset, c.lo, c.hi = c.offset * ceiling, c.lo * ceiling, c.hi * ceiling
-                metric.append(c)
-    metric = [
-        c for c in metric if abs(c.offset) <= config.max_range_m and c.hi - c.lo > 0 and c.offset
-    ]
-    walls = _merge(metric, config)
-    sides = {(w["axis"], w["offset"] > 0) for w in walls}
-    if not any((ax, s) in sides for ax in (0, 1) for s in (True, False)) or len(walls) < 2:
-        return _none(
-            "fewer than two walls seen"
-            + ("" if ceiling is not None else " (and the ceiling height is unknown)"),
-            t0,
-            clock,
-            axes,
-        )
-    if not ({(0, True), (0, False)} <= sides or {(1, True), (1, False)} <= sides):
-        return _none("no two opposite walls seen: the floor is not enclosed", t0, clock, axes)
-    _close_corners(walls, config)
-    poly, open_sides = _floor_polygon(walls)
-    if poly is None:
-        return _none("the walls do not enclose the camera", t0, clock, axes)
-    openings = _openings(walls, config)
+        return none(str(exc))
+    cands = _candidates(lines, labels, axes, h, config)
+    if not any(not c.ceiling for c in cands) and config.ceiling_height_m is None:
+        return none("no wall-floor boundary seen: the scale is unknown", axes)
+    B, cls = _evidence(lines, labels, axes, config)
+    box, score, ceiling = _best_box(cands, B, cls, h, config)
+    fraction = score / max(len(B), 1)
+    closed = [math.isfinite(d) for d in box]
+    if fraction < config.min_consistency:
+        return none(f"the lines fit no Manhattan box ({100 * fraction:.0f}% consistent)", axes)
+    if not ((closed[0] and closed[1]) or (closed[2] and closed[3])):
+        return none("no two opposite walls seen: the floor is not enclosed", axes, fraction)
+    support = _support(cands, box, ceiling, config)
+    (a0, a1), (b0, b1) = extent = _box_extent(box, support, config)
     to_xy = _plan_rotation(axes)
-    used = {c.line for c in metric}
-    boundary = (
-        np.concatenate([lines.line_pixels(i) for i in sorted(used)])
-        if used
-        else np.zeros((0, 2))
-    )
+    walls, openings = [], []
+    for side, d in enumerate(box):
+        if not closed[side]:
+            continue
+        axis = 1 if side < 2 else 0  # the walls of +a/-a are a = const and run along b
+        offset = d if side % 2 == 0 else -d
+        lo, hi = extent[1] if axis == 1 else extent[0]
+        pts = [_point(axis, offset, t) for t in (lo, hi)]
+        walls.append(
+            Wall(*(tuple(to_xy @ p) for p in pts), axis, sum(c.weight for c in support[side]))
+        )
+        for p, q in _gaps(support[side], ceiling, axis, offset, config):
+            openings.append((tuple(to_xy @ p), tuple(to_xy @ q)))
+    used = sorted({c.line for cl in support for c in cl})
+    boundary = np.concatenate([lines.line_pixels(i) for i in used]) if used else np.zeros((0, 2))
     return Layout(
-        floor_polygon=poly @ to_xy.T,
-        walls=[
-            Wall(
-                tuple(to_xy @ _point(w, w["lo"])),
-                tuple(to_xy @ _point(w, w["hi"])),
-                w["axis"],
-                w["weight"],
-            )
-            for w in walls
-        ],
-        openings=[(tuple(to_xy @ p), tuple(to_xy @ q)) for p, q in openings],
-        open_sides=open_sides,
+        floor_polygon=np.array([[a0, b0], [a1, b0], [a1, b1], [a0, b1]]) @ to_xy.T,
+        walls=walls,
+        openings=openings,
+        open_sides=[n for n, c in zip(SIDES, closed, strict=True) if not c],
         boundary_px=boundary,
         axes=axes,
         ceiling_m=ceiling,
+        consistency=fraction,
         timings={"total_ms": 1e3 * (clock() - t0)},
     )
-
-
-def _none(reason: str, t0: float, clock, axes=None) -> Layout:
-    return Layout(None, reason=reason, axes=axes, timings={"total_ms": 1e3 * (clock() - t0)})
 
 
 def _plan_rotation(axes: np.ndarray) -> np.ndarray:
     """(2, 2): (a, b) coordinates -> the output floor frame (camera x projected, y = up x x)."""
     a, b, up = axes
     x = np.array([1.0, 0.0, 0.0]) - up[0] * up
-    if np.linalg.norm(x) < 1e-6:  # camera x vertical: use its z instead
+    if np.linalg.norm(x) < 1e-6:  # camera x vertical (never on a helmet): use its z
         x = np.array([0.0, 0.0, 1.0]) - up[2] * up
     x /= np.linalg.norm(x)
     y = np.cross(up, x)
     return np.array([[a @ x, b @ x], [a @ y, b @ y]])
 
 
-def _point(w: dict, t: float) -> np.ndarray:
-    """The (a, b) point at position ``t`` along wall ``w``."""
-    return np.array([t, w["offset"]]) if w["axis"] == 0 else np.array([w["offset"], t])
+def _point(axis: int, offset: float, t: float) -> np.ndarray:
+    """The (a, b) point at ``t`` along the wall of ``axis`` at ``offset``."""
+    return np.array([t, offset]) if axis == 0 else np.array([offset, t])
 
 
 def _candidates(
     lines: LineSet, labels: np.ndarray, axes: np.ndarray, h: float, config: LayoutConfig
 ) -> list[_Candidate]:
+    """The horizontal lines wholly below (floor) or above (ceiling) the horizon."""
     sin_min = math.sin(math.radians(config.min_elevation_deg))
     out = []
     for i in np.flatnonzero((labels == HORIZONTAL_1) | (labels == HORIZONTAL_2)):
@@ -341,17 +353,12 @@ def _candidates(
         P = B[:, :2] * scale[:, None]
         axis = 0 if labels[i] == HORIZONTAL_1 else 1  # VP2 lines run along a
         along, across = P[:, axis], P[:, 1 - axis]
-        az = np.arctan2(B[:, 1], B[:, 0])
-        mean = math.atan2(np.sin(az).mean(), np.cos(az).mean())
-        az = (az - mean + math.pi) % (2 * math.pi) - math.pi + mean
         out.append(
             _Candidate(
                 axis,
                 float(np.median(across)),
                 float(along.min()),
                 float(along.max()),
-                float(az.min()),
-                float(az.max()),
                 len(B),
                 ceiling,
                 int(i),
@@ -360,230 +367,118 @@ def _candidates(
     return out
 
 
-def _overlap(p: _Candidate, q: _Candidate) -> bool:
-    """Do the azimuth intervals of ``p`` and ``q`` overlap (on the circle)?"""
-    cp, cq = (p.az_lo + p.az_hi) / 2, (q.az_lo + q.az_hi) / 2
-    d = (cq - cp + math.pi) % (2 * math.pi) - math.pi
-    return abs(d) <= (p.az_hi - p.az_lo) / 2 + (q.az_hi - q.az_lo) / 2
+def _evidence(lines: LineSet, labels: np.ndarray, axes: np.ndarray, config: LayoutConfig):
+    """Bearings (layout frame) and classes of the classified lines' pixels, thinned."""
+    point_labels = np.repeat(labels, np.diff(lines.offsets))
+    keep = np.flatnonzero(point_labels > 0)
+    keep = keep[:: max(1, math.ceil(len(keep) / config.max_evidence))]
+    return np.ascontiguousarray(lines.bearings[keep] @ axes.T), point_labels[keep].astype(np.int8)
 
 
-def _tolerance(d, config: LayoutConfig):
-    return np.maximum(config.merge_m, config.merge_rel * np.abs(d))
+def _side_distances(cands, side: int, c: float, config: LayoutConfig) -> np.ndarray:
+    """(2 per_side + 1,): the distances tried for the wall of ``side`` at ceiling ``c``; inf:
+    open (and padding)."""
+    axis = 1 if side < 2 else 0
+    sign = 1.0 if side % 2 == 0 else -1.0
+    found = []
+    for ceiling in (False, True):
+        sel = [x for x in cands if x.axis == axis and x.offset * sign > 0 and x.ceiling == ceiling]
+        sel.sort(key=lambda x: -x.weight)
+        found += [abs(x.offset) * (c if ceiling else 1.0) for x in sel[: config.per_side]]
+    found = [d for d in found if config.min_wall_m <= d <= config.max_range_m]
+    out = np.full(2 * config.per_side + 1, np.inf)
+    out[: len(found)] = found
+    return out
 
 
-def _side_arrays(cands: list[_Candidate], axis: int, sign: float, ceiling: bool):
-    sel = [c for c in cands if c.axis == axis and c.offset * sign > 0 and c.ceiling == ceiling]
-    return (
-        np.array([c.offset for c in sel], np.float64),
-        np.array([c.weight for c in sel], np.float64),
-        sel,
-    )
+def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutConfig):
+    """(box distances (+a, -a, +b, -b; inf: open), its score, its ceiling above the camera)."""
+    if config.ceiling_height_m is not None:
+        return _best_box_at(
+            cands, B, cls, h, np.array([max(config.ceiling_height_m - h, 0.05)]), config
+        )
+    box, score, c = _best_box_at(cands, B, cls, h, CEILING_GRID, config)
+    fine = _best_box_at(cands, B, cls, h, c * CEILING_REFINE, config)
+    return fine if fine[1] >= score else (box, score, c)
 
 
-#: the ceiling distances (above the camera, m) that :func:`_ceiling_distance` tries
-CEILING_GRID = np.exp(np.linspace(np.log(0.3), np.log(6.0), 160))
-
-
-def _ceiling_distance(cands: list[_Candidate], h: float, config: LayoutConfig) -> float | None:
-    """The ceiling's height above the camera that makes most walls seen at both boundaries.
-
-    For a trial ``c``, a side's best wall is the floor candidate with the largest geometric mean
-    of its floor support and the ceiling support at ``offset / c``; the score of ``c`` sums the
-    four sides. Clutter (on the floor or on the walls) rarely lines up at both boundaries of
-    several walls for one ``c``; the walls do.
-    """
-    score = np.zeros(len(CEILING_GRID))
-    for axis in (0, 1):
-        for sign in (1.0, -1.0):
-            Df, wf, _ = _side_arrays(cands, axis, sign, False)
-            Ug, wg, _ = _side_arrays(cands, axis, sign, True)
-            if not len(Df) or not len(Ug):
-                continue
-            tol = _tolerance(Df, config)
-            sf = (wf[None, :] * (np.abs(Df[:, None] - Df[None, :]) < tol[:, None])).sum(1)
-            near = np.abs(Ug[None, None, :] * CEILING_GRID[:, None, None] - Df[None, :, None])
-            sg = (wg[None, None, :] * (near < tol[None, :, None])).sum(2)  # (nc, nf)
-            score += np.sqrt(sf[None, :] * sg).max(1)
-    if score.max() > 0:
-        best = float(CEILING_GRID[int(np.argmax(score))])
-        return best
-    if config.ceiling_height_m is not None and config.ceiling_height_m > h:
-        return config.ceiling_height_m - h
-    return None
-
-
-def _merge(cands: list[_Candidate], config: LayoutConfig) -> list[dict]:
-    """One wall per side: the offset with the most support from (metric) candidates."""
-    walls = []
-    for axis in (0, 1):
-        for sign in (1.0, -1.0):
-            sel = [c for c in cands if c.axis == axis and c.offset * sign > 0]
-            if not sel:
-                continue
-            D = np.array([c.offset for c in sel])
-            w = np.array([c.weight for c in sel], np.float64)
-            both = np.array([c.ceiling for c in sel])
-            tol = _tolerance(D, config)
-            close = np.abs(D[:, None] - D[None, :]) < tol[:, None]
-            support_f = (close * (w * ~both)[None, :]).sum(1)
-            support_g = (close * (w * both)[None, :]).sum(1)
-            # a wall seen at both boundaries beats clutter seen at one
-            score = np.sqrt(support_f * support_g) + 0.25 * (support_f + support_g)
-            k = int(np.argmax(score))
-            if support_f[k] + support_g[k] < config.min_wall_pixels:
-                continue
-            cl = [c for c, m in zip(sel, close[k], strict=True) if m]
-            walls.append(
-                {
-                    "axis": axis,
-                    "offset": float(
-                        np.average([c.offset for c in cl], weights=[c.weight for c in cl])
-                    ),
-                    "lo": min(c.lo for c in cl),
-                    "hi": max(c.hi for c in cl),
-                    "spans": sorted((c.lo, c.hi) for c in cl),
-                    "weight": int(sum(c.weight for c in cl)),
-                }
+def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, config: LayoutConfig):
+    dist = np.stack([[_side_distances(cands, s, c, config) for s in range(4)] for c in ceilings])
+    K, _, N = dist.shape
+    weights = np.ones(len(B))
+    q = {}
+    for sa, ia in ((1.0, 0), (-1.0, 1)):
+        for sb, ib in ((1.0, 2), (-1.0, 3)):
+            out = np.zeros((K, N, N))
+            _quadrant_scores(
+                B, cls, weights, sa, sb, dist[:, ia].copy(), dist[:, ib].copy(), ceilings, h, out
             )
-    return walls
+            q[ia, ib] = out
+    # total[k, +a, -a, +b, -b]
+    total = (
+        q[0, 2][:, :, None, :, None]
+        + q[0, 3][:, :, None, None, :]
+        + q[1, 2][:, None, :, :, None]
+        + q[1, 3][:, None, :, None, :]
+    )
+    k, i0, i1, j0, j1 = np.unravel_index(int(np.argmax(total)), total.shape)
+    box = (dist[k, 0, i0], dist[k, 1, i1], dist[k, 2, j0], dist[k, 3, j1])
+    return tuple(float(d) for d in box), float(total[k, i0, i1, j0, j1]), float(ceilings[k])
 
 
-def _close_corners(walls: list[dict], config: LayoutConfig) -> None:
-    """Carry each wall's ends to a perpendicular wall they nearly meet (a hidden corner)."""
-    for w in walls:
-        for end in ("lo", "hi"):
-            t = w[end]
-            best = None
-            for p in walls:
-                if p["axis"] == w["axis"]:
-                    continue
-                gap = abs(p["offset"] - t)
-                # p must reach w's line (its extent comes within the gap of w's offset)
-                reach = min(abs(p["lo"] - w["offset"]), abs(p["hi"] - w["offset"]))
-                inside = p["lo"] <= w["offset"] <= p["hi"]
-                if gap < config.corner_gap_m and (inside or reach < config.corner_gap_m):
-                    if best is None or gap < abs(best - t):
-                        best = p["offset"]
-            if best is not None:
-                w[end] = min(w[end], best) if end == "lo" else max(w[end], best)
-    for w in walls:  # and perpendicular walls reach each other's lines at a corner
-        w["lo"], w["hi"] = min(w["lo"], w["hi"]), max(w["lo"], w["hi"])
-
-
-def _floor_polygon(walls: list[dict]) -> tuple[np.ndarray | None, list[str]]:
-    """Flood-fill the cells around the camera that no wall separates; their outline (a, b)."""
-    xs = {0.0}
-    ys = {0.0}
-    for w in walls:
-        (ys if w["axis"] == 0 else xs).add(w["offset"])
-        (xs if w["axis"] == 0 else ys).update((w["lo"], w["hi"]))
-    xs, ys = np.array(sorted(xs)), np.array(sorted(ys))
-    nx, ny = len(xs) - 1, len(ys) - 1
-    if nx < 1 or ny < 1:
-        return None, []
-    # blocked[i, j] edges: vertical edge at xs[i] between cells (i-1, j) and (i, j), etc.
-    block_v = np.zeros((nx + 1, ny), bool)
-    block_h = np.zeros((nx, ny + 1), bool)
-    eps = 1e-9
-    for w in walls:
-        if w["axis"] == 1:  # a = offset: a vertical edge line
-            i = int(np.searchsorted(xs, w["offset"] - eps))
-            mid = (ys[:-1] + ys[1:]) / 2
-            block_v[i, (mid > w["lo"]) & (mid < w["hi"])] = True
-        else:
-            j = int(np.searchsorted(ys, w["offset"] - eps))
-            mid = (xs[:-1] + xs[1:]) / 2
-            block_h[(mid > w["lo"]) & (mid < w["hi"]), j] = True
-    i0 = int(np.searchsorted(xs, 0.0, side="right")) - 1
-    j0 = int(np.searchsorted(ys, 0.0, side="right")) - 1
-    i0, j0 = min(max(i0, 0), nx - 1), min(max(j0, 0), ny - 1)
-    inside = np.zeros((nx, ny), bool)
-    stack = [(i0, j0)]
-    inside[i0, j0] = True
-    while stack:
-        i, j = stack.pop()
-        for di, dj, blocked in (
-            (1, 0, block_v[i + 1, j]),
-            (-1, 0, block_v[i, j]),
-            (0, 1, block_h[i, j + 1]),
-            (0, -1, block_h[i, j]),
-        ):
-            k, m = i + di, j + dj
-            if 0 <= k < nx and 0 <= m < ny and not blocked and not inside[k, m]:
-                inside[k, m] = True
-                stack.append((k, m))
-    open_sides = []
-    for name, edge in (
-        ("+a", inside[-1, :] & ~block_v[-1, :]),
-        ("-a", inside[0, :] & ~block_v[0, :]),
-        ("+b", inside[:, -1] & ~block_h[:, -1]),
-        ("-b", inside[:, 0] & ~block_h[:, 0]),
-    ):
-        if edge.any():
-            open_sides.append(name)
-    return _outline(inside, xs, ys), open_sides
-
-
-def _outline(inside: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray | None:
-    """The counter-clockwise outer boundary of a set of grid cells, collinear points removed."""
-    nx, ny = inside.shape
-    pad = np.zeros((nx + 2, ny + 2), bool)
-    pad[1:-1, 1:-1] = inside
-    nxt: dict[tuple[int, int], tuple[int, int]] = {}
-    for i, j in zip(*np.nonzero(inside), strict=True):
-        ci, cj = i + 1, j + 1
-        # directed edges with the cell on their left (counter-clockwise), vertex (i, j) = corner
-        if not pad[ci, cj - 1]:
-            nxt[(i, j)] = (i + 1, j)
-        if not pad[ci + 1, cj]:
-            nxt[(i + 1, j)] = (i + 1, j + 1)
-        if not pad[ci, cj + 1]:
-            nxt[(i + 1, j + 1)] = (i, j + 1)
-        if not pad[ci - 1, cj]:
-            nxt[(i, j + 1)] = (i, j)
-    best, best_area = None, 0.0
-    seen = set()
-    for start in list(nxt):
-        if start in seen:
-            continue
-        loop, v = [], start
-        while v not in seen and v in nxt:
-            seen.add(v)
-            loop.append(v)
-            v = nxt[v]
-        if len(loop) < 4:
-            continue
-        P = np.array([[xs[i], ys[j]] for i, j in loop])
-        area = 0.5 * float(np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1]))
-        if area > best_area:
-            best, best_area = P, area
-    if best is None:
-        return None
-    keep = []
-    n = len(best)
-    for k in range(n):
-        p, q, r = best[k - 1], best[k], best[(k + 1) % n]
-        cross = (q[0] - p[0]) * (r[1] - q[1]) - (q[1] - p[1]) * (r[0] - q[0])
-        if abs(cross) > 1e-12:
-            keep.append(q)
-    return np.array(keep)
-
-
-def _openings(walls: list[dict], config: LayoutConfig) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Gaps in each wall's evidence of a doorway's length."""
+def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Candidate]]:
+    """Per side, the candidates on its wall (distance within the tolerance)."""
     out = []
-    for w in walls:
-        reach = w["spans"][0][1]
-        for lo, hi in w["spans"][1:]:
-            gap = lo - reach
-            if config.opening_min_m <= gap <= config.opening_max_m:
-                out.append((_point(w, reach), _point(w, lo)))
-            reach = max(reach, hi)
+    for side, d in enumerate(box):
+        axis = 1 if side < 2 else 0
+        sign = 1.0 if side % 2 == 0 else -1.0
+        tol = max(config.merge_m, config.merge_rel * d) if math.isfinite(d) else 0.0
+        out.append(
+            [
+                x
+                for x in cands
+                if x.axis == axis
+                and x.offset * sign > 0
+                and abs(abs(x.offset) * (ceiling if x.ceiling else 1.0) - d) < tol
+            ]
+        )
+    return out
+
+
+def _box_extent(box, support, config: LayoutConfig) -> list[tuple[float, float]]:
+    """[(a_lo, a_hi), (b_lo, b_hi)] of the floor: the walls, or on an open side the farthest
+    evidence of the walls along it (within ``max_range_m``)."""
+    out = []
+    for pos, neg, along_sides in ((0, 1, (2, 3)), (2, 3, (0, 1))):
+        spans = [(x.lo * s, x.hi * s) for i in along_sides for x in support[i] for s in [1.0]]
+        hi, lo = box[pos], -box[neg]
+        if not math.isfinite(hi):
+            hi = min(max([b for _, b in spans] + [config.min_wall_m]), config.max_range_m)
+        if not math.isfinite(lo):
+            lo = max(min([a for a, _ in spans] + [-config.min_wall_m]), -config.max_range_m)
+        out.append((lo, hi))
+    return out
+
+
+def _gaps(support, ceiling: float, axis: int, offset: float, config: LayoutConfig):
+    """Gaps of a doorway's length in a wall's boundary evidence: [((a, b), (a, b)), ...]."""
+    spans = sorted(
+        (x.lo * (ceiling if x.ceiling else 1.0), x.hi * (ceiling if x.ceiling else 1.0))
+        for x in support
+    )
+    out = []
+    if not spans:
+        return out
+    reach = spans[0][1]
+    for lo, hi in spans[1:]:
+        if config.opening_min_m <= lo - reach <= config.opening_max_m:
+            out.append((_point(axis, offset, reach), _point(axis, offset, lo)))
+        reach = max(reach, hi)
     return out
 
 
 def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> float:
-    """IoU of two simple polygons (K, 2) m, by rasterising both on a ``resolution_m`` grid."""
+    """IoU of two simple polygons (K, 2) m, rasterised on a ``resolution_m`` grid."""
     import cv2
 
     p, q = np.asarray(p, np.float64), np.asarray(q, np.float64)
@@ -602,4 +497,14 @@ def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> flo
     return float(np.logical_and(*masks).sum() / union) if union else 0.0
 
 
-__all__ = ["NOMINAL_DOWN", "Layout", "LayoutConfig", "Wall", "floor_frame", "polygon_iou", "recover_layout"]
+__all__ = [
+    "CEILING_GRID",
+    "NOMINAL_DOWN",
+    "SIDES",
+    "Layout",
+    "LayoutConfig",
+    "Wall",
+    "floor_frame",
+    "polygon_iou",
+    "recover_layout",
+]
