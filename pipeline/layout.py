@@ -23,7 +23,10 @@ orientation map; the same steps and priors for every place):
    wins (a numba kernel, :mod:`pipeline.kernels.layout`; a ray in one quadrant meets only two
    sides, so the score splits into four tables and every combination is summed exactly).
    Clutter lines count against every hypothesis alike; a real wall is where the evidence of
-   walls ends and that of floor and ceiling begins.
+   walls ends and that of floor and ceiling begins. A boundary term adds the candidate lines
+   that lie on a box's walls (explained as their floor or ceiling boundaries), weighted by
+   ``boundary_weight``: without it a wall's own boundary lines, horizontal, would be as
+   consistent on the floor of a larger box.
 5. **Result.** The floor polygon is the box; an open side stops at the farthest evidence of the
    walls along it. Walls are the box's closed sides; openings are gaps of ``opening_min_m`` to
    ``opening_max_m`` in a wall's boundary evidence (a door's wall often continues at the ceiling
@@ -61,10 +64,8 @@ NOMINAL_DOWN = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.
 #: the sides of a box, in the order of its distances
 SIDES = ("+a", "-a", "+b", "-b")
 
-#: ceiling heights above the camera that the hypotheses try first, m (0.3 to 4 m, 16 % apart);
-#: then 9 more around the best, 4 % apart
-CEILING_GRID = np.exp(np.linspace(math.log(0.3), math.log(4.0), 18))
-CEILING_REFINE = np.exp(np.linspace(-0.16, 0.16, 9))
+#: ceiling heights above the camera tried when no wall shows both boundaries, m (16 % apart)
+CEILING_GRID = np.exp(np.linspace(math.log(0.2), math.log(5.0), 22))
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,12 @@ class LayoutConfig:
         Floor and ceiling candidates tried per side, the strongest (6 each).
     ceiling_height_m
         The ceiling's height above the floor when it is known (an installation setting); None:
-        tried over :data:`CEILING_GRID`.
+        estimated (see :func:`_ceiling_hypotheses`).
+    min_ceiling_m, max_ceiling_m
+        The ceiling heights above the floor that are possible at all (2 m, 6 m): no walkway
+        has a lower ceiling.
+    max_ceilings
+        Ceiling hypotheses tried at most (12).
     max_evidence
         Edge pixels scored at most (every k-th beyond it): 2500.
     min_consistency
@@ -91,6 +97,9 @@ class LayoutConfig:
     merge_m, merge_rel
         A candidate within ``max(merge_m, merge_rel * distance)`` of a wall supports it
         (0.15 m, 5 %).
+    boundary_weight
+        Weight of the boundary term: the candidate lines a box explains as its walls' floor or
+        ceiling boundaries, as a share of all evidence when every candidate is explained (0.5).
     opening_min_m, opening_max_m
         Gaps of this length in a wall's evidence are openings (0.6 m, 2.5 m).
     """
@@ -101,10 +110,14 @@ class LayoutConfig:
     max_range_m: float = 15.0
     per_side: int = 6
     ceiling_height_m: float | None = None
+    min_ceiling_m: float = 2.0
+    max_ceiling_m: float = 6.0
+    max_ceilings: int = 12
     max_evidence: int = 2500
     min_consistency: float = 0.6
     merge_m: float = 0.15
     merge_rel: float = 0.05
+    boundary_weight: float = 0.5
     opening_min_m: float = 0.6
     opening_max_m: float = 2.5
 
@@ -375,13 +388,13 @@ def _evidence(lines: LineSet, labels: np.ndarray, axes: np.ndarray, config: Layo
     return np.ascontiguousarray(lines.bearings[keep] @ axes.T), point_labels[keep].astype(np.int8)
 
 
-def _side_distances(cands, side: int, c: float, config: LayoutConfig) -> np.ndarray:
+def _side_distances(cands, side: int, c: float, observed: bool, config) -> np.ndarray:
     """(2 per_side + 1,): the distances tried for the wall of ``side`` at ceiling ``c``; inf:
     open (and padding)."""
     axis = 1 if side < 2 else 0
     sign = 1.0 if side % 2 == 0 else -1.0
     found = []
-    for ceiling in (False, True):
+    for ceiling in (False, True) if observed else (False,):
         sel = [x for x in cands if x.axis == axis and x.offset * sign > 0 and x.ceiling == ceiling]
         sel.sort(key=lambda x: -x.weight)
         found += [abs(x.offset) * (c if ceiling else 1.0) for x in sel[: config.per_side]]
@@ -393,17 +406,51 @@ def _side_distances(cands, side: int, c: float, config: LayoutConfig) -> np.ndar
 
 def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutConfig):
     """(box distances (+a, -a, +b, -b; inf: open), its score, its ceiling above the camera)."""
+    ceilings, observed = _ceiling_hypotheses(cands, h, config)
+    return _best_box_at(cands, B, cls, h, ceilings, observed, config)
+
+
+def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> np.ndarray:
+    """The ceiling heights (above the camera, m) worth trying.
+
+    A known ceiling height is the only one. Otherwise the ratio of a floor and a ceiling
+    candidate on the same side is the ceiling of a wall seen at both its boundaries: the
+    heaviest ratios (4 % bins) between ``min_ceiling_m`` and ``max_ceiling_m`` above the floor
+    are tried. Without such a pair the ceiling is not observable and only floor candidates
+    place walls; the grid then only sets where the ceiling begins.
+    """
     if config.ceiling_height_m is not None:
-        return _best_box_at(
-            cands, B, cls, h, np.array([max(config.ceiling_height_m - h, 0.05)]), config
-        )
-    box, score, c = _best_box_at(cands, B, cls, h, CEILING_GRID, config)
-    fine = _best_box_at(cands, B, cls, h, c * CEILING_REFINE, config)
-    return fine if fine[1] >= score else (box, score, c)
+        return np.array([max(config.ceiling_height_m - h, 0.05)]), True
+    lo, hi = config.min_ceiling_m - h, config.max_ceiling_m - h
+    ratios, weights = [], []
+    for side in range(4):
+        axis = 1 if side < 2 else 0
+        sign = 1.0 if side % 2 == 0 else -1.0
+        mine = [x for x in cands if x.axis == axis and x.offset * sign > 0]
+        floors = sorted((x for x in mine if not x.ceiling), key=lambda x: -x.weight)
+        ceilings = sorted((x for x in mine if x.ceiling), key=lambda x: -x.weight)
+        for f in floors[: config.per_side]:
+            for g in ceilings[: config.per_side]:
+                r = f.offset / g.offset
+                if lo <= r <= hi:
+                    ratios.append(r)
+                    weights.append(min(f.weight, g.weight))
+    if not ratios:
+        return np.array([c for c in CEILING_GRID if lo <= c <= hi] or [max(lo, 0.05)]), False
+    bins = np.round(np.log(ratios) / 0.04)
+    keys, inverse = np.unique(bins, return_inverse=True)
+    mass = np.bincount(inverse, weights=weights)
+    top = np.argsort(-mass)[: config.max_ceilings]
+    logr, w = np.log(ratios), np.asarray(weights, np.float64)
+    return np.array([np.exp(np.average(logr, weights=(inverse == t) * w)) for t in top]), True
 
 
-def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, config: LayoutConfig):
-    dist = np.stack([[_side_distances(cands, s, c, config) for s in range(4)] for c in ceilings])
+def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, observed: bool, config):
+    """:func:`_best_box` over the given ceilings (ceiling candidates place walls if
+    ``observed``)."""
+    dist = np.stack(
+        [[_side_distances(cands, s, c, observed, config) for s in range(4)] for c in ceilings]
+    )
     K, _, N = dist.shape
     weights = np.ones(len(B))
     q = {}
@@ -414,16 +461,40 @@ def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, config: LayoutCo
                 B, cls, weights, sa, sb, dist[:, ia].copy(), dist[:, ib].copy(), ceilings, h, out
             )
             q[ia, ib] = out
+    # boundary support: a candidate line on a side's wall is explained as its boundary
+    sup = np.zeros((K, 4, N))
+    for k, c in enumerate(ceilings):
+        for side in range(4):
+            sup[k, side] = _boundary_support(cands, side, dist[k, side], c, observed, config)
+    sup *= config.boundary_weight * len(B) / max(sum(x.weight for x in cands), 1)
     # total[k, +a, -a, +b, -b]
     total = (
         q[0, 2][:, :, None, :, None]
         + q[0, 3][:, :, None, None, :]
         + q[1, 2][:, None, :, :, None]
         + q[1, 3][:, None, :, None, :]
+        + sup[:, 0, :, None, None, None]
+        + sup[:, 1, None, :, None, None]
+        + sup[:, 2, None, None, :, None]
+        + sup[:, 3, None, None, None, :]
     )
     k, i0, i1, j0, j1 = np.unravel_index(int(np.argmax(total)), total.shape)
     box = (dist[k, 0, i0], dist[k, 1, i1], dist[k, 2, j0], dist[k, 3, j1])
     return tuple(float(d) for d in box), float(total[k, i0, i1, j0, j1]), float(ceilings[k])
+
+
+def _boundary_support(cands, side: int, distances, c: float, observed: bool, config):
+    """(N,): edge pixels of the candidates on the wall of ``side`` at each distance."""
+    axis = 1 if side < 2 else 0
+    sign = 1.0 if side % 2 == 0 else -1.0
+    out = np.zeros(len(distances))
+    for x in cands:
+        if x.axis != axis or x.offset * sign <= 0 or (x.ceiling and not observed):
+            continue
+        d = abs(x.offset) * (c if x.ceiling else 1.0)
+        tol = np.maximum(config.merge_m, config.merge_rel * distances)
+        out += x.weight * (np.abs(distances - d) < tol)
+    return out
 
 
 def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Candidate]]:

@@ -1,0 +1,319 @@
+"""The layout experiment (``omnihelm eval layout``): floor polygons against the simulator's truth.
+
+Frames come from simulated route walks (catadioptric camera, the helmet's true camera height, as
+the product has it from its configuration). Each frame is scored against the floor polygon of the
+space the camera stands in, turned into the layout's floor frame (camera x projected on the
+floor, origin below the camera) with the true camera pose:
+
+- **IoU**: 2D intersection over union of the two polygons (rasterised at 2 cm);
+- **corner error**: mean distance from each true corner to the nearest corner of the estimate, m;
+- **corridor width**: a corridor's truth polygon is a stretch of the corridor, so it is scored by
+  its width (the shorter side of its truth) against the distance between the estimate's two
+  walls along the corridor, relative error;
+- **ms per call** of :func:`pipeline.layout.recover_layout` (lines and vanishing points apart).
+
+Frames are grouped as ``room`` (a rectangular room with at most one piece of furniture per
+m^2, things on tables included), ``cluttered room`` (more), ``L-shaped room`` (a truth polygon
+of 6 corners) and ``corridor`` (IoU and corners are not scored there: its truth is a stretch of
+the corridor, not what the camera sees of it). Door zones, stairwells, the cabin and the street
+are left out. Each frame is scored twice: with the ceiling estimated from the lines, and with it
+known (an installation setting; here the space's true ceiling height). The route part runs
+the place stage (a LIS model trained on another walk of the same building) with :class:`pipeline.layout_trigger.LayoutTrigger` over a route and counts the layout
+runs against the true place changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.layout import LayoutConfig, polygon_iou, recover_layout
+from pipeline.lines import BearingTable, extract_lines
+from pipeline.vanishing import classify_lines
+
+#: furniture pieces per m^2 of floor above which a room counts as cluttered
+CLUTTERED_PER_M2 = 1.0
+
+
+@dataclass(frozen=True)
+class LayoutEvalConfig:
+    """What ``omnihelm eval layout`` runs.
+
+    Attributes
+    ----------
+    buildings
+        Building seeds of the route walks.
+    frames
+        Frames per route (spread over the whole route).
+    size
+        Image (width, height).
+    route_frames
+        Frames of the route of the trigger count (0: skip it); at ``route_fps``.
+    """
+
+    buildings: tuple[int, ...] = (1, 2, 3)
+    frames: int = 80
+    size: tuple[int, int] = (1024, 768)
+    route_frames: int = 0
+    route_fps: float = 2.0
+
+
+def floor_frame_polygon(polygon_world: np.ndarray, floor_z: float, R_wc, t_wc, axes) -> np.ndarray:
+    """(K, 2): a world floor polygon in the layout's floor frame (see :mod:`pipeline.layout`)."""
+    P = np.c_[np.asarray(polygon_world, np.float64), np.full(len(polygon_world), floor_z)]
+    C = (P - np.asarray(t_wc)) @ np.asarray(R_wc)  # camera frame
+    up = axes[2]
+    x = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    x /= np.linalg.norm(x)
+    y = np.cross(up, x)
+    return np.c_[C @ x, C @ y]
+
+
+def corner_error(truth: np.ndarray, estimate: np.ndarray) -> float:
+    """Mean distance from each true corner to the nearest estimated corner, m."""
+    d = np.linalg.norm(truth[:, None, :] - estimate[None, :, :], axis=2)
+    return float(d.min(1).mean())
+
+
+def corridor_width(estimate_layout) -> float | None:
+    """The distance between the estimate's two parallel walls of the shorter enclosed span."""
+    spans = []
+    walls = estimate_layout.walls
+    for i, w in enumerate(walls):
+        for v in walls[i + 1 :]:
+            if w.axis == v.axis:
+                d = np.asarray(w.end) - np.asarray(w.start)
+                d /= np.linalg.norm(d)
+                n = np.array([-d[1], d[0]])
+                spans.append(abs(float((np.asarray(v.start) - np.asarray(w.start)) @ n)))
+    return min(spans) if spans else None
+
+
+def _group(space, building) -> str:
+    if space.category == "room":
+        if len(space.polygon) > 4:
+            return "L-shaped room"
+        x0, y0, x1, y1 = space.bbox
+        area = (x1 - x0) * (y1 - y0)
+        inside = sum(
+            1
+            for c in building.clutter
+            if x0 <= c.center[0] <= x1 and y0 <= c.center[1] <= y1 and c.storey == space.storey
+        )
+        return "cluttered room" if inside / area > CLUTTERED_PER_M2 else "room"
+    return space.category
+
+
+def frames(config: LayoutEvalConfig) -> Iterator[dict]:
+    """The evaluation frames: dicts of image, calibration, camera height, pose, space, group."""
+    from hal.sim.session import SimOptions, get_session
+
+    for b in config.buildings:
+        s = get_session(
+            SimOptions(building=b, walk="route", frames=config.frames, size=config.size)
+        )
+        view = s.view()
+        for k in range(s.walk.n_frames):
+            truth = view.truth(k)
+            space = s.building.space_at(np.asarray(truth["position"]))
+            if space is None or truth["camera_height"] is None:
+                continue
+            group = _group(space, s.building)
+            if group not in GROUPS:
+                continue
+            R_wc, t_wc = view.camera_pose(k)
+            yield {
+                "building": b,
+                "frame": k,
+                "image": view.render(k, lines=False).image,
+                "calibration": view.calibration,
+                "camera_height": truth["camera_height"],
+                "R_wc": R_wc,
+                "t_wc": t_wc,
+                "polygon": space.polygon,
+                "floor_z": space.floor_z,
+                "ceiling_height": space.ceiling_z - space.floor_z,
+                "group": group,
+            }
+
+
+#: the groups scored, in the order of the table
+GROUPS = ("room", "cluttered room", "L-shaped room", "corridor")
+
+
+def score_frame(case: dict, table: BearingTable, config: LayoutConfig | None = None) -> dict:
+    """One frame's layout and its scores (``iou``, ``corner_m``, ``width_rel``, ``ms``)."""
+    config = config or LayoutConfig()
+    lines = extract_lines(case["image"], table)
+    vps, labels = classify_lines(lines)
+    layout = recover_layout(
+        lines, labels, vps, case["camera_height"], model=table.model, config=config
+    )
+    row = {
+        "group": case["group"],
+        "building": case["building"],
+        "frame": case["frame"],
+        "ms": layout.timings["total_ms"],
+        "layout": layout.floor_polygon is not None,
+        "reason": layout.reason,
+        "iou": 0.0 if case["group"] != "corridor" else None,
+        "corner_m": None,
+        "width_rel": None,
+    }
+    if layout.floor_polygon is None:
+        return row
+    truth = floor_frame_polygon(
+        case["polygon"], case["floor_z"], case["R_wc"], case["t_wc"], layout.axes
+    )
+    if case["group"] != "corridor":
+        row["iou"] = polygon_iou(layout.floor_polygon, truth)
+        row["corner_m"] = corner_error(truth, layout.floor_polygon)
+    else:
+        x0, y0, x1, y1 = (
+            case["polygon"][:, 0].min(),
+            case["polygon"][:, 1].min(),
+            case["polygon"][:, 0].max(),
+            case["polygon"][:, 1].max(),
+        )
+        true_width = min(x1 - x0, y1 - y0)
+        width = corridor_width(layout)
+        if width is not None:
+            row["width_rel"] = abs(width - true_width) / true_width
+    return row
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Per group: frames, share with a layout, mean IoU (no layout = 0), median corner error,
+    corridor width within 10 %, median ms."""
+    out = []
+    for g in GROUPS:
+        r = [x for x in rows if x["group"] == g]
+        if not r:
+            continue
+        corners = [x["corner_m"] for x in r if x["corner_m"] is not None]
+        ious = [x["iou"] for x in r if x["iou"] is not None]
+        laid = [x["iou"] for x in r if x["iou"] is not None and x["layout"]]
+        widths = [x["width_rel"] for x in r if x["width_rel"] is not None]
+        out.append(
+            {
+                "group": g,
+                "frames": len(r),
+                "with_layout": sum(x["layout"] for x in r) / len(r),
+                "mean_iou": float(np.mean(ious)) if ious else None,
+                "mean_iou_of_layouts": float(np.mean(laid)) if laid else None,
+                "median_corner_m": float(np.median(corners)) if corners else None,
+                "width_within_10pct": (
+                    float(np.mean([w <= 0.10 for w in widths])) if widths else None
+                ),
+                "median_width_rel": float(np.median(widths)) if widths else None,
+                "median_ms": float(np.median([x["ms"] for x in r])),
+            }
+        )
+    return out
+
+
+#: the two ways the ceiling is had: estimated from the lines, or known (an installation setting,
+#: here the simulated space's true ceiling height)
+CEILING_MODES = ("estimated", "known")
+
+
+def run(config: LayoutEvalConfig = LayoutEvalConfig(), progress=None) -> dict:
+    """The whole experiment: ``{"config", "rows", "summary", "route"}``; rows and summary per
+    ceiling mode (:data:`CEILING_MODES`)."""
+    tables: dict[str, BearingTable] = {}
+    rows: dict[str, list[dict]] = {m: [] for m in CEILING_MODES}
+    for case in frames(config):
+        key = repr(case["calibration"].to_dict())
+        if key not in tables:
+            tables[key] = BearingTable.from_calibration(case["calibration"])
+        rows["estimated"].append(score_frame(case, tables[key]))
+        known = LayoutConfig(ceiling_height_m=case["ceiling_height"])
+        rows["known"].append(score_frame(case, tables[key], known))
+        if progress:
+            progress(1)
+    result = {
+        "config": {
+            "buildings": list(config.buildings),
+            "frames": config.frames,
+            "size": list(config.size),
+        },
+        "rows": rows,
+        "summary": {m: summarise(r) for m, r in rows.items()},
+    }
+    if config.route_frames:
+        result["route"] = route_triggers(config)
+    return result
+
+
+def route_triggers(config: LayoutEvalConfig) -> dict:
+    """Layout runs of the trigger on a route against the true place changes.
+
+    A LIS model is trained on a route of the same building with another seed (every frame), then
+    the place stage and the trigger run over the test route; a true change is matched when a
+    layout run falls within 1 s after it.
+    """
+    from hal.sim.session import SimOptions, get_session
+    from pipeline.descriptors import LisDescriber
+    from pipeline.layout_trigger import LayoutTrigger
+    from pipeline.lines import calibration_fingerprint
+    from pipeline.place import PlaceModel, PlaceRecognizer
+
+    b = config.buildings[0]
+    n_train = max(config.route_frames, 100)
+    train = get_session(
+        SimOptions(building=b, walk="route", frames=n_train, seed=b + 1000, size=config.size)
+    )
+    tv = train.view()
+    table = BearingTable.from_calibration(tv.calibration)
+    describer = LisDescriber(table, 8)
+    descs, labels = [], []
+    for k in range(train.walk.n_frames):
+        descs.append(describer.frame(tv.render(k, lines=False).image).descriptor.values)
+        labels.append(tv.truth(k)["place"])
+    classes = sorted(set(labels))
+    model = PlaceModel(
+        descriptors=np.stack(descs),
+        labels=np.array([classes.index(c) for c in labels], np.int16),
+        classes=tuple(classes),
+        descriptor="lis",
+        n=8,
+        metric="l1",
+        calibration=tv.calibration.to_dict(),
+        fingerprint=calibration_fingerprint(tv.calibration),
+    )
+    test = get_session(
+        SimOptions(
+            building=b,
+            walk="route",
+            frames=config.route_frames,
+            fps=config.route_fps,
+            size=config.size,
+            visit=1,
+        )
+    )
+    view = test.view()
+    place = PlaceRecognizer(model, table)
+    trigger = LayoutTrigger(table.model)
+    runs, true_changes, last = [], [], None
+    for k in range(test.walk.n_frames):
+        truth = view.truth(k)
+        t = truth["t_ns"] / 1e9
+        if truth["place"] != last:
+            if last is not None:
+                true_changes.append(t)
+            last = truth["place"]
+        result = place.update(view.render(k, lines=False).image)
+        if trigger.update(result, truth["camera_height"] or 1.75) is not None:
+            runs.append(t)
+    matched = sum(any(0 <= r - c <= 1.0 for r in runs) for c in true_changes)
+    return {
+        "frames": test.walk.n_frames,
+        "fps": config.route_fps,
+        "true_changes": len(true_changes),
+        "layout_runs": len(runs),
+        "runs_per_change": len(runs) / max(len(true_changes), 1),
+        "changes_with_a_run_within_1s": matched,
+        "median_layout_ms": trigger.stats()["median_ms"],
+    }

@@ -1,0 +1,339 @@
+"""Layout recovery (pipeline.layout, pipeline.layout_trigger, omnihelm layout)."""
+
+from __future__ import annotations
+
+import json
+import math
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from device.cli import main
+from hal.calibration import MirrorRing, load_calibration, save_calibration
+from pipeline.kernels.layout import _quadrant_scores
+from pipeline.layout import LayoutConfig, floor_frame, polygon_iou, recover_layout
+from pipeline.layout_trigger import LayoutTrigger
+from pipeline.lines import LineSet
+from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingPoints
+
+#: the synthetic camera frame: z down (a catadioptric camera's nominal down), x, y horizontal
+UP = np.array([0.0, 0.0, -1.0])
+VPS = VanishingPoints(
+    vertical=np.array([0.0, 0.0, 1.0]),
+    horizontal=np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+)
+
+
+def _segment(p0, p1, px_per_deg=3.0, max_up_deg=25.0, min_up_deg=-45.0):
+    """Bearings of a 3D segment (camera frame, z down) that a catadioptric camera sees, as many
+    as the pixels of its image (``px_per_deg`` along its arc)."""
+    a, b = np.asarray(p0, float), np.asarray(p1, float)
+    arc = math.degrees(math.acos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+    t = np.linspace(0.0, 1.0, max(2, int(arc * px_per_deg)))[:, None]
+    X = np.asarray(p0, float) * (1 - t) + np.asarray(p1, float) * t
+    s = X / np.linalg.norm(X, axis=1, keepdims=True)
+    elev = np.degrees(np.arcsin(s @ UP))
+    return s[(elev < max_up_deg) & (elev > min_up_deg)]
+
+
+def _room_lines(x0, x1, y0, y1, h, c, clutter=0, seed=0):
+    """A LineSet and labels of a box room: the floor and ceiling boundaries of its four walls,
+    its vertical corners, and ``clutter`` random short lines of random classes."""
+    segs, labels = [], []
+    for z in (h, -c):  # floor (z down: +h), ceiling
+        segs += [((x0, y0, z), (x1, y0, z)), ((x0, y1, z), (x1, y1, z))]
+        labels += [HORIZONTAL_1, HORIZONTAL_1]
+        segs += [((x0, y0, z), (x0, y1, z)), ((x1, y0, z), (x1, y1, z))]
+        labels += [HORIZONTAL_2, HORIZONTAL_2]
+    for x in (x0, x1):
+        for y in (y0, y1):
+            segs.append(((x, y, h), (x, y, -c)))
+            labels.append(VERTICAL)
+    rng = np.random.default_rng(seed)
+    for _ in range(clutter):
+        p = rng.uniform((x0, y0, -c), (x1, y1, h))
+        d = np.eye(3)[rng.integers(3)] * rng.uniform(0.2, 0.6)
+        segs.append((p, p + d))
+        labels.append(int(rng.integers(1, 4)))
+    bear, offs, keep = [], [0], []
+    for (p0, p1), lab in zip(segs, labels, strict=True):
+        b = _segment(p0, p1)
+        if len(b) < 14:
+            continue
+        bear.append(b)
+        offs.append(offs[-1] + len(b))
+        keep.append(lab)
+    B = np.concatenate(bear)
+    normals = []
+    for b in bear:
+        n = np.cross(b[0], b[-1])
+        normals.append(n / np.linalg.norm(n))
+    lines = LineSet(
+        normals=np.array(normals),
+        offsets=np.array(offs, np.int64),
+        pixels=np.zeros((len(B), 2)),
+        bearings=B,
+        lengths=np.diff(offs).astype(np.int64),
+        arcs=np.ones(len(bear)),
+        image_size=(640, 480),
+        upright=np.array([0.0, 0.0, 1.0]),
+    )
+    return lines, np.array(keep, np.int8)
+
+
+def _truth(x0, x1, y0, y1, axes):
+    """The room's polygon in the layout's floor frame (camera x projected, y = up x x)."""
+    P = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+    up = axes[2]
+    x = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    x /= np.linalg.norm(x)
+    return np.c_[P @ x, P @ np.cross(up, x)]
+
+
+@pytest.mark.parametrize(
+    "room",
+    [(-1.5, 2.0, -2.2, 1.8), (-4.0, 1.0, -1.2, 3.5), (-0.9, 0.9, -6.0, 6.0)],
+)
+def test_a_box_room_is_recovered_with_its_ceiling(room):
+    h, c = 1.7, 1.0
+    lines, labels = _room_lines(*room, h, c)
+    layout = recover_layout(lines, labels, VPS, h)
+    assert layout.floor_polygon is not None, layout.reason
+    assert polygon_iou(layout.floor_polygon, _truth(*room, layout.axes)) > 0.93
+    assert layout.ceiling_m == pytest.approx(c, rel=0.06)
+    assert not layout.open_sides and len(layout.walls) == 4
+
+
+def test_clutter_does_not_move_the_walls():
+    room, h, c = (-2.0, 2.5, -1.6, 2.4), 1.75, 1.05
+    lines, labels = _room_lines(*room, h, c, clutter=25, seed=3)
+    layout = recover_layout(lines, labels, VPS, h)
+    assert layout.floor_polygon is not None, layout.reason
+    assert polygon_iou(layout.floor_polygon, _truth(*room, layout.axes)) > 0.85
+
+
+def test_a_known_ceiling_height_sets_the_scale():
+    room, h, c = (-1.5, 2.0, -2.2, 1.8), 1.7, 1.0
+    lines, labels = _room_lines(*room, h, c)
+    keep = [i for i in range(len(lines)) if labels[i] != VERTICAL]  # ceiling lines only:
+    ceiling = [i for i in keep if np.all(lines.line_bearings(i) @ UP > 0)]  # drop the floor's
+    sub = _subset(lines, ceiling)
+    sub_labels = labels[ceiling]
+    assert recover_layout(sub, sub_labels, VPS, h).floor_polygon is None  # no scale
+    layout = recover_layout(sub, sub_labels, VPS, h, config=LayoutConfig(ceiling_height_m=h + c))
+    assert layout.floor_polygon is not None, layout.reason
+    assert polygon_iou(layout.floor_polygon, _truth(*room, layout.axes)) > 0.9
+
+
+def _subset(lines: LineSet, idx) -> LineSet:
+    parts = [lines.line_bearings(i) for i in idx]
+    offs = np.cumsum([0] + [len(p) for p in parts])
+    return LineSet(
+        normals=lines.normals[idx],
+        offsets=offs.astype(np.int64),
+        pixels=np.zeros((offs[-1], 2)),
+        bearings=np.concatenate(parts),
+        lengths=np.diff(offs).astype(np.int64),
+        arcs=lines.arcs[idx],
+        image_size=lines.image_size,
+        upright=lines.upright,
+    )
+
+
+def test_no_layout_has_a_reason():
+    lines, labels = _room_lines(-1.5, 2.0, -2.2, 1.8, 1.7, 1.0)
+    no_h = VanishingPoints(VPS.vertical, np.full((2, 3), np.nan))
+    layout = recover_layout(lines, labels, no_h, 1.7)
+    assert layout.floor_polygon is None and "horizontal vanishing point" in layout.reason
+    verticals = [i for i in range(len(lines)) if labels[i] == VERTICAL]
+    only_v = recover_layout(_subset(lines, verticals), labels[verticals], VPS, 1.7)
+    assert only_v.floor_polygon is None and only_v.reason
+    assert only_v.to_dict() == {"floor_polygon": None, "reason": only_v.reason}
+    with pytest.raises(ValueError, match="camera_height"):
+        recover_layout(lines, labels, VPS, -1.0)
+    with pytest.raises(ValueError, match="labels"):
+        recover_layout(lines, labels[:-1], VPS, 1.7)
+
+
+def test_floor_frame_takes_the_sign_of_up_from_gravity():
+    axes = floor_frame(VPS, (0.0, 0.0, 1.0))
+    assert axes[2] @ UP == pytest.approx(1.0)
+    assert np.allclose(axes @ axes.T, np.eye(3))
+    flipped = VanishingPoints(-VPS.vertical, VPS.horizontal)
+    assert np.allclose(floor_frame(flipped, (0.0, 0.0, 1.0))[2], axes[2])
+
+
+def _naive_scores(B, cls, w, sa, sb, oa, ob, ceilings, h):
+    K, NA = oa.shape
+    out = np.zeros((K, NA, ob.shape[1]))
+    for p in range(len(B)):
+        x, y, z = B[p, 0] * sa, B[p, 1] * sb, B[p, 2]
+        if cls[p] not in (1, 2, 3) or x <= 0 or y <= 0:
+            continue
+        for k in range(K):
+            for i in range(NA):
+                for j in range(ob.shape[1]):
+                    ta, tb = oa[k, i] / x, ob[k, j] / y
+                    t = min(ta, tb)
+                    zz = t * z
+                    if zz < -h or zz > ceilings[k]:
+                        ok = cls[p] != 1
+                    elif ta < tb:
+                        ok = cls[p] != 2
+                    else:
+                        ok = cls[p] != 3
+                    out[k, i, j] += w[p] * ok
+    return out
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_quadrant_kernel_matches_a_naive_reference(jit):
+    rng = np.random.default_rng(7)
+    B = rng.normal(size=(300, 3))
+    B /= np.linalg.norm(B, axis=1, keepdims=True)
+    cls = rng.integers(0, 4, 300).astype(np.int8)
+    w = rng.uniform(0.5, 2.0, 300)
+    oa = rng.uniform(0.3, 5.0, (3, 4))
+    ob = rng.uniform(0.3, 5.0, (3, 5))
+    oa[0, 3] = np.inf  # an open side
+    ceilings = np.array([0.5, 1.0, 2.0])
+    for sa, sb in ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)):
+        out = np.zeros((3, 4, 5))
+        kernel = _quadrant_scores if jit else _quadrant_scores.py_func
+        kernel(B, cls, w, sa, sb, oa, ob, ceilings, 1.7, out)
+        assert np.allclose(out, _naive_scores(B, cls, w, sa, sb, oa, ob, ceilings, 1.7))
+
+
+def test_polygon_iou():
+    sq = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    assert polygon_iou(sq, sq) == pytest.approx(1.0, abs=0.01)
+    assert polygon_iou(sq, sq + [1.0, 0.0]) == pytest.approx(1 / 3, abs=0.02)
+    assert polygon_iou(sq, sq + [5.0, 0.0]) == 0.0
+
+
+def test_the_trigger_runs_only_on_place_changes():
+    lines, labels = _room_lines(-1.5, 2.0, -2.2, 1.8, 1.7, 1.0)
+    ticks = iter(range(1000))
+    trigger = LayoutTrigger("omni", clock=lambda: next(ticks) * 0.01)
+    changes = [True, False, False, True, False]
+    out = [
+        trigger.update(SimpleNamespace(changed=c, lines=lines, labels=labels, vps=VPS), 1.7)
+        for c in changes
+    ]
+    assert [o is not None for o in out] == changes
+    stats = trigger.stats()
+    assert stats["frames"] == 5 and stats["runs"] == 2
+    assert stats["median_ms"] > 0
+    assert trigger.last is out[3]
+
+
+@pytest.fixture(scope="module")
+def sim_room(tmp_path_factory):
+    """A simulated frame in a room, its calibration, camera height and truth polygon."""
+    from hal.sim.session import SimOptions, get_session
+    from pipeline.eval.layout import floor_frame_polygon
+
+    s = get_session(SimOptions(building=1, walk="route", frames=80, size=(1024, 768)))
+    view = s.view()
+    tmp = tmp_path_factory.mktemp("layout")
+    truth = view.truth(0)
+    space = s.building.space_at(np.asarray(truth["position"]))
+    assert space.category == "room"
+    cv2.imwrite(str(tmp / "room.png"), view.render(0, lines=False).image)
+    save_calibration(view.calibration, tmp / "calibration.toml")
+    R_wc, t_wc = view.camera_pose(0)
+    return {
+        "image": str(tmp / "room.png"),
+        "calib": str(tmp / "calibration.toml"),
+        "height": truth["camera_height"],
+        "ceiling": space.ceiling_z - space.floor_z,
+        "truth": lambda axes: floor_frame_polygon(space.polygon, space.floor_z, R_wc, t_wc, axes),
+        "dir": tmp,
+    }
+
+
+def test_layout_of_a_simulated_room(sim_room):
+    from pipeline.lines import BearingTable, extract_lines
+    from pipeline.vanishing import classify_lines
+
+    table = BearingTable.from_calibration(load_calibration(sim_room["calib"]))
+    image = cv2.imread(sim_room["image"], cv2.IMREAD_GRAYSCALE)
+    lines = extract_lines(image, table)
+    vps, labels = classify_lines(lines)
+    known = LayoutConfig(ceiling_height_m=sim_room["ceiling"])
+    layout = recover_layout(lines, labels, vps, sim_room["height"], config=known)
+    assert layout.floor_polygon is not None, layout.reason
+    # measured 0.99 (omnihelm eval layout); the margin allows for renderer changes
+    assert polygon_iou(layout.floor_polygon, sim_room["truth"](layout.axes)) > 0.8
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_layout_command(sim_room, capsys):
+    overlay = sim_room["dir"] / "overlay.png"
+    args = ("layout", sim_room["image"], "--calib", sim_room["calib"])
+    code, out, err = run(
+        capsys,
+        *args,
+        "--camera-height",
+        str(sim_room["height"]),
+        "--overlay",
+        str(overlay),
+        "--json",
+    )
+    assert code == 0, err
+    doc = json.loads(out)
+    if doc["floor_polygon"] is None:
+        assert doc["reason"]
+    else:
+        assert len(doc["floor_polygon"]) == 4 and doc["walls"] and "boundary_px" in doc
+    assert cv2.imread(str(overlay)).shape[1] > 1024  # the image and the plan beside it
+    code, out, err = run(capsys, *args, "--camera-height", "-2")
+    assert code == 2 and "--camera-height" in err and len(err.strip().splitlines()) == 1
+    small = sim_room["dir"] / "small.png"
+    cv2.imwrite(str(small), np.zeros((100, 100), np.uint8))
+    code, out, err = run(
+        capsys, "layout", str(small), "--calib", sim_room["calib"], "--camera-height", "1.7"
+    )
+    assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", ["outdoor", "indoor"])
+def test_real_images_give_a_layout_or_a_reason(shared_data, tmp_path, name, capsys):
+    d = shared_data / "catadioptric"
+    if name == "outdoor":  # outdoor_mei.yaml is for the crop img[80:, 310:1540]
+        calib = load_calibration(d / "outdoor_mei.yaml", size=(1230, 1000))
+        crop = (slice(80, None), slice(310, 1540))
+        ring = MirrorRing((609.6, 510.8), (219.9, 477.4))
+        calib = calib.with_mirror(ring)
+    else:  # the OCamCalib file is for the crop img[:, 300:1600]
+        calib = load_calibration(d / "indoor_lab_calib_results_ocamcalib.txt", size=(1300, 1080))
+        crop = (slice(None), slice(300, 1600))
+        calib = calib.with_mirror(MirrorRing((650.0, 540.0), (235.0, 540.0)))
+    img = cv2.imread(
+        str(d / f"{name}_{'lab_' if name == 'indoor' else ''}catadioptric_1920x1080.jpg"),
+        cv2.IMREAD_GRAYSCALE,
+    )[crop]
+    cv2.imwrite(str(tmp_path / "img.png"), np.ascontiguousarray(img))
+    save_calibration(calib, tmp_path / "c.toml")
+    code, out, err = run(
+        capsys,
+        "layout",
+        str(tmp_path / "img.png"),
+        "--calib",
+        str(tmp_path / "c.toml"),
+        "--camera-height",
+        "1.6",
+        "--json",
+    )
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["floor_polygon"] is not None or doc["reason"]
+    if doc["floor_polygon"] is not None:
+        assert all(math.isfinite(v) for p in doc["floor_polygon"] for v in p)
