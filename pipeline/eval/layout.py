@@ -18,8 +18,9 @@ of 6 corners) and ``corridor`` (IoU and corners are not scored there: its truth 
 the corridor, not what the camera sees of it). Door zones, stairwells, the cabin and the street
 are left out. Each frame is scored twice: with the ceiling estimated from the lines, and with it
 known (an installation setting; here the space's true ceiling height). The route part runs
-the place stage (a LIS model trained on another walk of the same building) with :class:`pipeline.layout_trigger.LayoutTrigger` over a route and counts the layout
-runs against the true place changes.
+the place stage (a LIS model trained on another walk of the same building) with
+:class:`pipeline.layout_trigger.LayoutTrigger` over a route and counts the layout runs against
+the true place changes.
 """
 
 from __future__ import annotations
