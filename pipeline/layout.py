@@ -1,0 +1,581 @@
+"""Room layout from one frame's vanishing-point-classified lines: the floor plan around the wearer.
+
+Method (after Omedes et al., layout from a single catadioptric image: hypotheses from the lines,
+scored by the consistency of every line with the surface it would lie on, as in Lee et al.'s
+orientation map; the same steps and priors for every place):
+
+1. **Frame.** The vertical vanishing point gives ``up`` (its sign from ``down_cam``, the IMU's
+   gravity, else the camera's nominal down); VP2 projected on the horizontal plane gives the
+   axis ``a``, and ``b = up x a``.
+2. **Wall candidates.** A horizontal line (class VP2 or VP3) whose bearings all lie below the
+   horizon may be a wall-floor boundary on the floor plane ``z = -h`` (h = the camera's height
+   above the floor); one all above the horizon a wall-ceiling boundary on ``z = +c`` (``c``
+   unknown, so its distance is known per unit of ``c``). A VP2 line is a wall ``b = const``
+   along ``a``, a VP3 line a wall ``a = const``; its distance is the median of its points'
+   perpendicular coordinates. Lines within ``min_elevation_deg`` of the horizon are left out
+   (their distance is ill-conditioned).
+3. **Box hypotheses.** For each ceiling height ``c`` of a grid, each of the four sides takes its
+   ``per_side`` strongest floor candidates and ceiling candidates (scaled by ``c``), or no wall
+   (an open side, as a corridor's end). Every combination is a box ``(+a, -a, +b, -b, c)``.
+4. **Score.** Each edge pixel's ray meets one surface of a box; the pixel is consistent when
+   its line's class can lie there (a vertical line on a wall; a line along ``a`` on the floor,
+   the ceiling or a wall ``b = const``; along ``b`` likewise). The box of most consistent pixels
+   wins (a numba kernel, :mod:`pipeline.kernels.layout`; a ray in one quadrant meets only two
+   sides, so the score splits into four tables and every combination is summed exactly).
+   Clutter lines count against every hypothesis alike; a real wall is where the evidence of
+   walls ends and that of floor and ceiling begins. A boundary term adds the candidate lines
+   that lie on a box's walls (explained as their floor or ceiling boundaries), weighted by
+   ``boundary_weight``: without it a wall's own boundary lines, horizontal, would be as
+   consistent on the floor of a larger box.
+5. **Result.** The floor polygon is the box; an open side stops at the farthest evidence of the
+   walls along it. Walls are the box's closed sides; openings are gaps of ``opening_min_m`` to
+   ``opening_max_m`` in a wall's boundary evidence (a door's wall often continues at the ceiling
+   above it, so a doorway is found only where the boundary is seen missing at both).
+
+Assumptions: a Manhattan world (walls along two orthogonal horizontal directions), a flat floor
+and ceiling, a known camera height, a room that a box describes from where the camera stands (an
+L-shaped room gives the box of the leg the camera is in). When they fail the result is "no
+layout" with the reason (:attr:`Layout.reason`), never a made-up polygon: no horizontal vanishing
+point, no wall-floor boundary seen (no scale), fewer than two opposite walls, or lines that fit
+no box (consistency below ``min_consistency``).
+
+Coordinates: metres on the floor plane, origin below the camera; ``x`` is the camera's x axis
+projected on the floor plane (along the vertical), ``y = up x x``: the camera frame's x and y
+(up to the sign of y) when its optical axis is vertical.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.kernels.layout import _quadrant_scores
+from pipeline.lines import LineSet
+from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VanishingPoints
+
+#: the camera's nominal "down" by calibration model (a catadioptric camera under its mirror sees
+#: its own reflection, straight down, at the centre: the unified model's +z; a pinhole camera's
+#: image rows run down its +y)
+NOMINAL_DOWN = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
+
+#: the sides of a box, in the order of its distances
+SIDES = ("+a", "-a", "+b", "-b")
+
+#: ceiling heights above the camera tried when no wall shows both boundaries, m (16 % apart)
+CEILING_GRID = np.exp(np.linspace(math.log(0.2), math.log(5.0), 22))
+
+
+@dataclass(frozen=True)
+class LayoutConfig:
+    """Tunables of :func:`recover_layout` (see the module docstring for the steps).
+
+    Attributes
+    ----------
+    min_elevation_deg
+        Candidate lines with a point closer than this to the horizon are not used (3 deg).
+    min_line_pixels
+        Shorter candidate lines are not used (12 edge pixels).
+    min_wall_m, max_range_m
+        Walls nearer or farther than these are not tried (0.3 m, 15 m).
+    per_side
+        Floor and ceiling candidates tried per side, the strongest (6 each).
+    ceiling_height_m
+        The ceiling's height above the floor when it is known (an installation setting); None:
+        estimated (see :func:`_ceiling_hypotheses`).
+    min_ceiling_m, max_ceiling_m
+        The ceiling heights above the floor that are possible at all (2 m, 6 m): no walkway
+        has a lower ceiling.
+    max_ceilings
+        Ceiling hypotheses tried at most (12).
+    max_evidence
+        Edge pixels scored at most (every k-th beyond it): 2500.
+    min_consistency
+        Below this share of consistent pixels, no box fits: "no layout" (0.6).
+    merge_m, merge_rel
+        A candidate within ``max(merge_m, merge_rel * distance)`` of a wall supports it
+        (0.15 m, 5 %).
+    boundary_weight
+        Weight of the boundary term: the candidate lines a box explains as its walls' floor or
+        ceiling boundaries, as a share of all evidence when every candidate is explained (0.5).
+    opening_min_m, opening_max_m
+        Gaps of this length in a wall's evidence are openings (0.6 m, 2.5 m).
+    """
+
+    min_elevation_deg: float = 3.0
+    min_line_pixels: int = 12
+    min_wall_m: float = 0.3
+    max_range_m: float = 15.0
+    per_side: int = 6
+    ceiling_height_m: float | None = None
+    min_ceiling_m: float = 2.0
+    max_ceiling_m: float = 6.0
+    max_ceilings: int = 12
+    max_evidence: int = 2500
+    min_consistency: float = 0.6
+    merge_m: float = 0.15
+    merge_rel: float = 0.05
+    boundary_weight: float = 0.5
+    opening_min_m: float = 0.6
+    opening_max_m: float = 2.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.min_elevation_deg < 45.0:
+            raise ValueError(f"min_elevation_deg: expected 0..45, got {self.min_elevation_deg}")
+        for name in ("min_wall_m", "max_range_m", "merge_m", "opening_max_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
+        if self.per_side < 1 or self.max_evidence < 1:
+            raise ValueError("per_side and max_evidence: expected >= 1")
+        if self.ceiling_height_m is not None and not self.ceiling_height_m > 0:
+            raise ValueError(f"ceiling_height_m: expected > 0 m, got {self.ceiling_height_m}")
+        if not 0 <= self.opening_min_m < self.opening_max_m:
+            raise ValueError("opening_min_m: expected 0 <= opening_min_m < opening_max_m")
+        if not 0 <= self.min_consistency <= 1:
+            raise ValueError(f"min_consistency: expected 0..1, got {self.min_consistency}")
+
+
+@dataclass(frozen=True)
+class Wall:
+    """One wall on the floor plan: its ends ``start``, ``end`` (m, floor frame), the layout axis
+    it runs along (0: ``a``, 1: ``b``) and the edge pixels of the boundary lines on it."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    axis: int
+    pixels: int
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The layout of one frame.
+
+    Attributes
+    ----------
+    floor_polygon : (4, 2) float64 or None
+        The floor's outline, counter-clockwise, m, floor frame; None: no layout.
+    reason : str
+        Why there is no layout ("" when there is one).
+    walls : list of Wall
+    openings : list of ((x, y), (x, y))
+        Gaps in the walls (doorways), their two ends.
+    open_sides : list of str
+        Sides with no wall, of :data:`SIDES`.
+    boundary_px : (M, 2) float64
+        Image pixels of the boundary lines on the walls.
+    axes : (3, 3) float64 or None
+        Rows ``a``, ``b``, ``up`` in the camera frame.
+    ceiling_m : float or None
+        The ceiling's height above the camera.
+    consistency : float
+        Share of edge pixels consistent with the layout.
+    timings : dict of str to float
+        ``total_ms``.
+    """
+
+    floor_polygon: np.ndarray | None
+    reason: str = ""
+    walls: list[Wall] = field(default_factory=list)
+    openings: list[tuple[tuple[float, float], tuple[float, float]]] = field(default_factory=list)
+    open_sides: list[str] = field(default_factory=list)
+    boundary_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    axes: np.ndarray | None = None
+    ceiling_m: float | None = None
+    consistency: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The JSON of ``omnihelm layout`` (see the README)."""
+        if self.floor_polygon is None:
+            return {"floor_polygon": None, "reason": self.reason}
+        return {
+            "floor_polygon": _round(self.floor_polygon),
+            "walls": [{"from": _round(w.start), "to": _round(w.end)} for w in self.walls],
+            "openings": [{"from": _round(p), "to": _round(q)} for p, q in self.openings],
+            "open_sides": list(self.open_sides),
+            "ceiling_above_camera_m": None if self.ceiling_m is None else round(self.ceiling_m, 3),
+            "consistency": round(self.consistency, 3),
+            "boundary_px": _round(self.boundary_px, 1),
+        }
+
+
+def _round(a, digits: int = 3) -> list:
+    return np.round(np.asarray(a, dtype=np.float64), digits).tolist()
+
+
+@dataclass
+class _Candidate:
+    """A horizontal line taken as a wall's floor (or ceiling) boundary."""
+
+    axis: int  # 0: a wall along a (b = offset, sides +b/-b); 1: along b (a = offset, +a/-a)
+    offset: float  # perpendicular coordinate: m (floor), per unit of c (ceiling)
+    lo: float  # its extent along the wall, same unit
+    hi: float
+    weight: int  # edge pixels
+    ceiling: bool
+    line: int
+
+
+def floor_frame(vps: VanishingPoints, down_cam) -> np.ndarray:
+    """(3, 3): rows ``a``, ``b``, ``up`` (camera frame); ``down_cam`` sets the sign of up.
+
+    Raises ValueError when there is no horizontal vanishing point.
+    """
+    v = np.asarray(vps.vertical, dtype=np.float64)
+    up = -v if v @ np.asarray(down_cam, dtype=np.float64) > 0 else v
+    up = up / np.linalg.norm(up)
+    h0 = np.asarray(vps.horizontal, dtype=np.float64)[0]
+    if not np.all(np.isfinite(h0)):
+        raise ValueError("no horizontal vanishing point: the walls' directions are unknown")
+    a = h0 - (h0 @ up) * up
+    a /= np.linalg.norm(a)
+    return np.stack([a, np.cross(up, a), up])
+
+
+def recover_layout(
+    lines: LineSet,
+    labels: np.ndarray,
+    vps: VanishingPoints,
+    camera_height: float,
+    *,
+    down_cam=None,
+    model: str = "omni",
+    config: LayoutConfig = LayoutConfig(),
+    clock=time.perf_counter,
+) -> Layout:
+    """The layout of one frame (see the module docstring).
+
+    Parameters
+    ----------
+    lines, labels, vps
+        From :func:`pipeline.lines.extract_lines` and :func:`pipeline.vanishing.classify_lines`.
+    camera_height
+        The camera's height above the floor, m (> 0).
+    down_cam : (3,) float, optional
+        Gravity (down) in the camera frame, e.g. from the IMU; sets which side of the horizon is
+        the floor. None: the model's nominal down (:data:`NOMINAL_DOWN`).
+    model
+        The calibration's model name, for the nominal down.
+    config
+        Tunables.
+    clock
+        Seconds counter for the timing (injectable).
+
+    Raises
+    ------
+    ValueError
+        A camera height that is not a positive number; labels of another length.
+    """
+    t0 = clock()
+    h = float(camera_height)
+    if not (h > 0 and math.isfinite(h)):
+        raise ValueError(
+            f"camera_height: expected a positive number of metres, got {camera_height}"
+        )
+    labels = np.asarray(labels)
+    if labels.shape != (len(lines),):
+        raise ValueError(f"labels: expected shape ({len(lines)},), got {labels.shape}")
+    if down_cam is None:
+        down_cam = NOMINAL_DOWN.get(model, (0.0, 0.0, 1.0))
+
+    def none(reason: str, axes=None, consistency: float = 0.0) -> Layout:
+        ms = {"total_ms": 1e3 * (clock() - t0)}
+        return Layout(None, reason=reason, axes=axes, consistency=consistency, timings=ms)
+
+    try:
+        axes = floor_frame(vps, down_cam)
+    except ValueError as exc:
+        return none(str(exc))
+    cands = _candidates(lines, labels, axes, h, config)
+    if not any(not c.ceiling for c in cands) and config.ceiling_height_m is None:
+        return none("no wall-floor boundary seen: the scale is unknown", axes)
+    B, cls = _evidence(lines, labels, axes, config)
+    box, score, ceiling = _best_box(cands, B, cls, h, config)
+    fraction = score / max(len(B), 1)
+    closed = [math.isfinite(d) for d in box]
+    if fraction < config.min_consistency:
+        return none(f"the lines fit no Manhattan box ({100 * fraction:.0f}% consistent)", axes)
+    if not ((closed[0] and closed[1]) or (closed[2] and closed[3])):
+        return none("no two opposite walls seen: the floor is not enclosed", axes, fraction)
+    support = _support(cands, box, ceiling, config)
+    (a0, a1), (b0, b1) = extent = _box_extent(box, support, config)
+    to_xy = _plan_rotation(axes)
+    walls, openings = [], []
+    for side, d in enumerate(box):
+        if not closed[side]:
+            continue
+        axis = 1 if side < 2 else 0  # the walls of +a/-a are a = const and run along b
+        offset = d if side % 2 == 0 else -d
+        lo, hi = extent[1] if axis == 1 else extent[0]
+        pts = [_point(axis, offset, t) for t in (lo, hi)]
+        walls.append(
+            Wall(*(tuple(to_xy @ p) for p in pts), axis, sum(c.weight for c in support[side]))
+        )
+        for p, q in _gaps(support[side], ceiling, axis, offset, config):
+            openings.append((tuple(to_xy @ p), tuple(to_xy @ q)))
+    used = sorted({c.line for cl in support for c in cl})
+    boundary = np.concatenate([lines.line_pixels(i) for i in used]) if used else np.zeros((0, 2))
+    return Layout(
+        floor_polygon=np.array([[a0, b0], [a1, b0], [a1, b1], [a0, b1]]) @ to_xy.T,
+        walls=walls,
+        openings=openings,
+        open_sides=[n for n, c in zip(SIDES, closed, strict=True) if not c],
+        boundary_px=boundary,
+        axes=axes,
+        ceiling_m=ceiling,
+        consistency=fraction,
+        timings={"total_ms": 1e3 * (clock() - t0)},
+    )
+
+
+def _plan_rotation(axes: np.ndarray) -> np.ndarray:
+    """(2, 2): (a, b) coordinates -> the output floor frame (camera x projected, y = up x x)."""
+    a, b, up = axes
+    x = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    if np.linalg.norm(x) < 1e-6:  # camera x vertical (never on a helmet): use its z
+        x = np.array([0.0, 0.0, 1.0]) - up[2] * up
+    x /= np.linalg.norm(x)
+    y = np.cross(up, x)
+    return np.array([[a @ x, b @ x], [a @ y, b @ y]])
+
+
+def _point(axis: int, offset: float, t: float) -> np.ndarray:
+    """The (a, b) point at ``t`` along the wall of ``axis`` at ``offset``."""
+    return np.array([t, offset]) if axis == 0 else np.array([offset, t])
+
+
+def _candidates(
+    lines: LineSet, labels: np.ndarray, axes: np.ndarray, h: float, config: LayoutConfig
+) -> list[_Candidate]:
+    """The horizontal lines wholly below (floor) or above (ceiling) the horizon."""
+    sin_min = math.sin(math.radians(config.min_elevation_deg))
+    out = []
+    for i in np.flatnonzero((labels == HORIZONTAL_1) | (labels == HORIZONTAL_2)):
+        B = lines.line_bearings(int(i)) @ axes.T  # (K, 3): a, b, up
+        if len(B) < config.min_line_pixels:
+            continue
+        up = B[:, 2]
+        if np.all(up < -sin_min):
+            scale, ceiling = h / -up, False
+        elif np.all(up > sin_min):
+            scale, ceiling = 1.0 / up, True
+        else:
+            continue
+        P = B[:, :2] * scale[:, None]
+        axis = 0 if labels[i] == HORIZONTAL_1 else 1  # VP2 lines run along a
+        along, across = P[:, axis], P[:, 1 - axis]
+        out.append(
+            _Candidate(
+                axis,
+                float(np.median(across)),
+                float(along.min()),
+                float(along.max()),
+                len(B),
+                ceiling,
+                int(i),
+            )
+        )
+    return out
+
+
+def _evidence(lines: LineSet, labels: np.ndarray, axes: np.ndarray, config: LayoutConfig):
+    """Bearings (layout frame) and classes of the classified lines' pixels, thinned."""
+    point_labels = np.repeat(labels, np.diff(lines.offsets))
+    keep = np.flatnonzero(point_labels > 0)
+    keep = keep[:: max(1, math.ceil(len(keep) / config.max_evidence))]
+    return np.ascontiguousarray(lines.bearings[keep] @ axes.T), point_labels[keep].astype(np.int8)
+
+
+def _side_distances(cands, side: int, c: float, observed: bool, config) -> np.ndarray:
+    """(2 per_side + 1,): the distances tried for the wall of ``side`` at ceiling ``c``; inf:
+    open (and padding)."""
+    axis = 1 if side < 2 else 0
+    sign = 1.0 if side % 2 == 0 else -1.0
+    found = []
+    for ceiling in (False, True) if observed else (False,):
+        sel = [x for x in cands if x.axis == axis and x.offset * sign > 0 and x.ceiling == ceiling]
+        sel.sort(key=lambda x: -x.weight)
+        found += [abs(x.offset) * (c if ceiling else 1.0) for x in sel[: config.per_side]]
+    found = [d for d in found if config.min_wall_m <= d <= config.max_range_m]
+    out = np.full(2 * config.per_side + 1, np.inf)
+    out[: len(found)] = found
+    return out
+
+
+def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutConfig):
+    """(box distances (+a, -a, +b, -b; inf: open), its score, its ceiling above the camera)."""
+    ceilings, observed = _ceiling_hypotheses(cands, h, config)
+    return _best_box_at(cands, B, cls, h, ceilings, observed, config)
+
+
+def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> np.ndarray:
+    """The ceiling heights (above the camera, m) worth trying.
+
+    A known ceiling height is the only one. Otherwise the ratio of a floor and a ceiling
+    candidate on the same side is the ceiling of a wall seen at both its boundaries: the
+    heaviest ratios (4 % bins) between ``min_ceiling_m`` and ``max_ceiling_m`` above the floor
+    are tried. Without such a pair the ceiling is not observable and only floor candidates
+    place walls; the grid then only sets where the ceiling begins.
+    """
+    if config.ceiling_height_m is not None:
+        return np.array([max(config.ceiling_height_m - h, 0.05)]), True
+    lo, hi = config.min_ceiling_m - h, config.max_ceiling_m - h
+    ratios, weights = [], []
+    for side in range(4):
+        axis = 1 if side < 2 else 0
+        sign = 1.0 if side % 2 == 0 else -1.0
+        mine = [x for x in cands if x.axis == axis and x.offset * sign > 0]
+        floors = sorted((x for x in mine if not x.ceiling), key=lambda x: -x.weight)
+        ceilings = sorted((x for x in mine if x.ceiling), key=lambda x: -x.weight)
+        for f in floors[: config.per_side]:
+            for g in ceilings[: config.per_side]:
+                r = f.offset / g.offset
+                if lo <= r <= hi:
+                    ratios.append(r)
+                    weights.append(min(f.weight, g.weight))
+    if not ratios:
+        return np.array([c for c in CEILING_GRID if lo <= c <= hi] or [max(lo, 0.05)]), False
+    bins = np.round(np.log(ratios) / 0.04)
+    keys, inverse = np.unique(bins, return_inverse=True)
+    mass = np.bincount(inverse, weights=weights)
+    top = np.argsort(-mass)[: config.max_ceilings]
+    logr, w = np.log(ratios), np.asarray(weights, np.float64)
+    return np.array([np.exp(np.average(logr, weights=(inverse == t) * w)) for t in top]), True
+
+
+def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, observed: bool, config):
+    """:func:`_best_box` over the given ceilings (ceiling candidates place walls if
+    ``observed``)."""
+    dist = np.stack(
+        [[_side_distances(cands, s, c, observed, config) for s in range(4)] for c in ceilings]
+    )
+    K, _, N = dist.shape
+    weights = np.ones(len(B))
+    q = {}
+    for sa, ia in ((1.0, 0), (-1.0, 1)):
+        for sb, ib in ((1.0, 2), (-1.0, 3)):
+            out = np.zeros((K, N, N))
+            _quadrant_scores(
+                B, cls, weights, sa, sb, dist[:, ia].copy(), dist[:, ib].copy(), ceilings, h, out
+            )
+            q[ia, ib] = out
+    # boundary support: a candidate line on a side's wall is explained as its boundary
+    sup = np.zeros((K, 4, N))
+    for k, c in enumerate(ceilings):
+        for side in range(4):
+            sup[k, side] = _boundary_support(cands, side, dist[k, side], c, observed, config)
+    sup *= config.boundary_weight * len(B) / max(sum(x.weight for x in cands), 1)
+    # total[k, +a, -a, +b, -b]
+    total = (
+        q[0, 2][:, :, None, :, None]
+        + q[0, 3][:, :, None, None, :]
+        + q[1, 2][:, None, :, :, None]
+        + q[1, 3][:, None, :, None, :]
+        + sup[:, 0, :, None, None, None]
+        + sup[:, 1, None, :, None, None]
+        + sup[:, 2, None, None, :, None]
+        + sup[:, 3, None, None, None, :]
+    )
+    k, i0, i1, j0, j1 = np.unravel_index(int(np.argmax(total)), total.shape)
+    box = (dist[k, 0, i0], dist[k, 1, i1], dist[k, 2, j0], dist[k, 3, j1])
+    return tuple(float(d) for d in box), float(total[k, i0, i1, j0, j1]), float(ceilings[k])
+
+
+def _boundary_support(cands, side: int, distances, c: float, observed: bool, config):
+    """(N,): edge pixels of the candidates on the wall of ``side`` at each distance."""
+    axis = 1 if side < 2 else 0
+    sign = 1.0 if side % 2 == 0 else -1.0
+    out = np.zeros(len(distances))
+    for x in cands:
+        if x.axis != axis or x.offset * sign <= 0 or (x.ceiling and not observed):
+            continue
+        d = abs(x.offset) * (c if x.ceiling else 1.0)
+        tol = np.maximum(config.merge_m, config.merge_rel * distances)
+        out += x.weight * (np.abs(distances - d) < tol)
+    return out
+
+
+def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Candidate]]:
+    """Per side, the candidates on its wall (distance within the tolerance)."""
+    out = []
+    for side, d in enumerate(box):
+        axis = 1 if side < 2 else 0
+        sign = 1.0 if side % 2 == 0 else -1.0
+        tol = max(config.merge_m, config.merge_rel * d) if math.isfinite(d) else 0.0
+        out.append(
+            [
+                x
+                for x in cands
+                if x.axis == axis
+                and x.offset * sign > 0
+                and abs(abs(x.offset) * (ceiling if x.ceiling else 1.0) - d) < tol
+            ]
+        )
+    return out
+
+
+def _box_extent(box, support, config: LayoutConfig) -> list[tuple[float, float]]:
+    """[(a_lo, a_hi), (b_lo, b_hi)] of the floor: the walls, or on an open side the farthest
+    evidence of the walls along it (within ``max_range_m``)."""
+    out = []
+    for pos, neg, along_sides in ((0, 1, (2, 3)), (2, 3, (0, 1))):
+        spans = [(x.lo * s, x.hi * s) for i in along_sides for x in support[i] for s in [1.0]]
+        hi, lo = box[pos], -box[neg]
+        if not math.isfinite(hi):
+            hi = min(max([b for _, b in spans] + [config.min_wall_m]), config.max_range_m)
+        if not math.isfinite(lo):
+            lo = max(min([a for a, _ in spans] + [-config.min_wall_m]), -config.max_range_m)
+        out.append((lo, hi))
+    return out
+
+
+def _gaps(support, ceiling: float, axis: int, offset: float, config: LayoutConfig):
+    """Gaps of a doorway's length in a wall's boundary evidence: [((a, b), (a, b)), ...]."""
+    spans = sorted(
+        (x.lo * (ceiling if x.ceiling else 1.0), x.hi * (ceiling if x.ceiling else 1.0))
+        for x in support
+    )
+    out = []
+    if not spans:
+        return out
+    reach = spans[0][1]
+    for lo, hi in spans[1:]:
+        if config.opening_min_m <= lo - reach <= config.opening_max_m:
+            out.append((_point(axis, offset, reach), _point(axis, offset, lo)))
+        reach = max(reach, hi)
+    return out
+
+
+def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> float:
+    """IoU of two simple polygons (K, 2) m, rasterised on a ``resolution_m`` grid."""
+    import cv2
+
+    p, q = np.asarray(p, np.float64), np.asarray(q, np.float64)
+    lo = np.minimum(p.min(0), q.min(0)) - 2 * resolution_m
+    hi = np.maximum(p.max(0), q.max(0)) + 2 * resolution_m
+    size = np.ceil((hi - lo) / resolution_m).astype(int) + 1
+    if size.prod() > 4e7:
+        raise ValueError(f"polygons too large to compare at {resolution_m} m")
+    masks = []
+    for poly in (p, q):
+        m = np.zeros((size[1], size[0]), np.uint8)
+        pts = np.round((poly - lo) / resolution_m * 16).astype(np.int32)
+        cv2.fillPoly(m, [pts], 1, lineType=cv2.LINE_8, shift=4)
+        masks.append(m.astype(bool))
+    union = np.logical_or(*masks).sum()
+    return float(np.logical_and(*masks).sum() / union) if union else 0.0
+
+
+__all__ = [
+    "CEILING_GRID",
+    "NOMINAL_DOWN",
+    "SIDES",
+    "Layout",
+    "LayoutConfig",
+    "Wall",
+    "floor_frame",
+    "polygon_iou",
+    "recover_layout",
+]
