@@ -4,7 +4,7 @@
    replayed, in a fresh process, through every stage of this build as ``omnihelm replay`` does
    (lossless, as fast as possible), so rendering is not counted: frames/s sustained (frames /
    wall time, PNG decoding in the reader thread included), per-frame latency median and p99
-   (all stages), each stage's share of the frame time (its mean over the sum of the means).
+   (all stages), each stage's share of the frame time (its summed time over all stages' summed time).
 2. **Memory and CPU**: each replay process's peak resident set size, and, in another fresh
    process, the RSS while the stages run over the session's frames again and again
    (``--memory-frames``; the issue's 50,000 would take about half an hour here), at 1/10 of the
@@ -130,14 +130,17 @@ def replay_figures(path: Path) -> dict[str, Any]:
     )
     session = run_daemon(config, live=False, health_events=False)
     s = session.stats
-    means = {k: float(np.mean(v)) for k, v in s.stage_ms.items()}
-    total = sum(means.values()) or 1.0
+    # a stage's share of the frame time: its time summed over the run (layout runs only on place
+    # changes) over all stages' summed time
+    sums = {k: float(np.sum(v)) for k, v in s.stage_ms.items()}
+    total = sum(sums.values()) or 1.0
     return {
         "frames": s.frames,
         "fps": round(s.frames / s.wall_s, 2) if s.wall_s else None,
         "latency_ms": _stats(s.latency_ms) if s.latency_ms else None,
         "stage_ms": {k: _stats(v) for k, v in s.stage_ms.items()},
-        "stage_share": {k: round(m / total, 3) for k, m in means.items()},
+        "stage_share": {k: round(m / total, 3) for k, m in sums.items()},
+        "stage_runs": {k: len(v) for k, v in s.stage_ms.items()},
         "stages_not_run": {x.name: x.reason for x in session.slots if x.stage is None},
     }
 
