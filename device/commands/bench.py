@@ -4,7 +4,7 @@
    replayed, in a fresh process, through every stage of this build as ``omnihelm replay`` does
    (lossless, as fast as possible), so rendering is not counted: frames/s sustained (frames /
    wall time, PNG decoding in the reader thread included), per-frame latency median and p99
-   (all stages), each stage's share of the frame time (its summed time over all stages' summed time).
+   (all stages), each stage's share of the frame time (its summed time over all stages' sum).
 2. **Memory and CPU**: each replay process's peak resident set size, and, in another fresh
    process, the RSS while the stages run over the session's frames again and again
    (``--memory-frames``; the issue's 50,000 would take about half an hour here), at 1/10 of the
