@@ -567,7 +567,7 @@ class Odometry:
                 self._votes.append((t_ns, v.scale / max(T, 1e-9)))
             if self._votes:
                 speeds = np.concatenate([x[1] for x in self._votes])
-                members = lowest_consensus(speeds, cfg.tolerance, cfg.min_points)
+                members = lowest_consensus(speeds, cfg.tolerance, cfg.min_points, cfg.share)
                 if members is not None:
                     self._speed = float(np.exp(np.mean(np.log(speeds[members]))))
                     return self._speed * T * t_unit, "floor"

@@ -394,6 +394,9 @@ class FloorConfig:
         spread of true floor points' votes at a one-frame baseline in simulated walks).
     min_points
         Fewer votes in the consensus: no scale.
+    share
+        The floor's window must hold this share of the most populated window's votes (a few
+        stray low votes do not make a floor).
     window_s
         The odometry pools the speed votes of this many seconds (the floor points of one frame
         pair are a handful; a walker's speed changes slowly).
@@ -404,6 +407,7 @@ class FloorConfig:
     min_lever: float = 1.5
     tolerance: float = 0.25
     min_points: int = 5
+    share: float = 0.5
     window_s: float = 1.5
 
 
@@ -506,9 +510,11 @@ def floor_votes(
     return FloorVotes(idx[keep], s[keep], lever[keep], a[keep], b[keep])
 
 
-def lowest_consensus(values: np.ndarray, tolerance: float, min_points: int) -> np.ndarray | None:
+def lowest_consensus(
+    values: np.ndarray, tolerance: float, min_points: int, share: float = 0.5
+) -> np.ndarray | None:
     """The members of the lowest window of ``+-tolerance`` in log-value that holds at least
-    ``min_points`` values and a fifth as many as the most populated window.
+    ``min_points`` values and ``share`` as many as the most populated window.
 
     Nothing below the horizon is farther than the floor (walls, furniture and people are
     nearer, and vote for a larger scale), so the floor is the lowest consistent group of votes;
@@ -526,7 +532,7 @@ def lowest_consensus(values: np.ndarray, tolerance: float, min_points: int) -> n
     ls = np.log(values[order])
     hi = np.searchsorted(ls, ls + 2.0 * tolerance, side="right")
     count = hi - np.arange(m)
-    ok = (count >= min_points) & (count >= 0.2 * count.max())
+    ok = (count >= min_points) & (count >= share * count.max())
     if not np.any(ok):
         return None
     k = int(np.flatnonzero(ok)[0])
@@ -552,7 +558,7 @@ def floor_scale(
     cfg = config or FloorConfig()
     n = len(f1)
     v = floor_votes(f1, f2, R, t, down1, height, cfg, weights)
-    members = lowest_consensus(v.scale, cfg.tolerance, cfg.min_points)
+    members = lowest_consensus(v.scale, cfg.tolerance, cfg.min_points, cfg.share)
     if members is None:
         return FloorScale(math.nan, np.zeros(n, dtype=bool), len(v.index))
     a, b = v.a[members], v.b[members]
