@@ -154,10 +154,13 @@ class OdometryResult:
     scale_from
         ``floor`` (measured), ``kept`` (the last speed), ``none`` (no translation).
     timings
-        ms per part: ``points`` (detect + describe + lift), ``matching``, ``pose``, ``scale``,
-        ``total``.
+        Wall ms per part: ``points`` (detect + describe + lift), ``matching``, ``pose``,
+        ``scale``, ``total``.
     gyro_bias
         (3,) current gyro bias estimate in the IMU frame, rad/s, or None without IMU.
+    cpu_timings
+        The same parts in this thread's CPU ms (what each part costs, without the time spent
+        waiting for a core on a loaded machine).
     """
 
     pose: np.ndarray
@@ -169,6 +172,7 @@ class OdometryResult:
     scale_from: str
     timings: dict[str, float]
     gyro_bias: np.ndarray | None = None
+    cpu_timings: dict[str, float] = field(default_factory=dict)
 
 
 def default_down(model) -> np.ndarray:
@@ -425,9 +429,12 @@ class Odometry:
             raise ValueError(f"frame time {t_ns} ns is not after the previous one {prev.t_ns} ns")
         timings: dict[str, float] = {}
         c0 = time.perf_counter()
+        u0 = time.thread_time()
         cur = self._describe(image, t_ns)
         c1 = time.perf_counter()
+        u1 = time.thread_time()
         timings["points"] = (c1 - c0) * 1e3
+        cpu = {"points": (u1 - u0) * 1e3}
         if prev is None:
             self._set_keyframe(cur, self._pose)
             self._prev = cur
@@ -469,15 +476,22 @@ class Odometry:
         sel, f1, f2 = sel[good], f1[good], f2[good]
         weights = 0.5 * (kf.px_per_rad[cur.track[sel]] + cur.px_per_rad[sel])
         c2 = time.perf_counter()
+        u2 = time.thread_time()
         timings["matching"] = (c2 - c1) * 1e3
+        cpu["matching"] = (u2 - u1) * 1e3
         pose = relative_pose(f1, f2, self.relpose_config, R_prior=R_gyro, weights=weights)
         R, t_unit = self._fuse(pose, R_gyro, T_kf)
         c3 = time.perf_counter()
+        u3 = time.thread_time()
         timings["pose"] = (c3 - c2) * 1e3
+        cpu["pose"] = (u3 - u2) * 1e3
         t, scale_from = self._scale(pose, f1, f2, weights, R, t_unit, T_kf, dt, t_ns)
         c4 = time.perf_counter()
+        u4 = time.thread_time()
         timings["scale"] = (c4 - c3) * 1e3
         timings["total"] = (c4 - c0) * 1e3
+        cpu["scale"] = (u4 - u3) * 1e3
+        cpu["total"] = (u4 - u0) * 1e3
         # X_cur = R X_kf + t  ->  T_world_cur = T_world_kf [R' | -R' t]
         self._pose = self._kf_pose @ invert_pose(make_pose(R, t))
         self._R_step = R @ self._R_prev_kf.T
@@ -505,6 +519,7 @@ class Odometry:
             scale_from,
             timings,
             self._bias_vector(),
+            cpu,
         )
 
     def _bias_vector(self) -> np.ndarray | None:

@@ -9,7 +9,9 @@ other vision only. Both trajectories are compared with the simulator's truth:
 - RPE per metre (translation RMSE over 1 m segments of the true path);
 - final heading error (yaw about gravity, no alignment: both start at the true first pose) and
   final position error;
-- per-part time of the odometry (median ms per frame);
+- per-part cost of the odometry (median CPU ms of the updating thread per frame; medians of
+  each part taken separately) and the median wall ms of a frame (on a shared machine it
+  includes waiting for a core);
 - the share of frames whose translation length came from the floor.
 
 The metrics follow evo's definitions (:mod:`pipeline.eval.trajectory`).
@@ -121,6 +123,7 @@ def run(
     t_ns = session.walk.frame_t_ns
     poses = {k: np.empty((frames, 4, 4)) for k in runs}
     timings = {k: [] for k in runs}
+    cpu_t = {k: [] for k in runs}
     stats = {k: {"ok": 0, "floor": 0, "rotation": 0, "inliers": []} for k in runs}
     gt = np.empty((frames, 4, 4))
     lo = 0
@@ -136,6 +139,7 @@ def run(
             poses[name][k] = res.pose
             if k:
                 timings[name].append(res.timings)
+                cpu_t[name].append(res)
                 st = stats[name]
                 st["ok"] += int(res.ok)
                 st["floor"] += int(res.scale_from == "floor")
@@ -181,6 +185,10 @@ def run(
             "rotation_only_pct": round(100.0 * st["rotation"] / pairs, 1),
             "median_inliers": int(np.median(st["inliers"])) if st["inliers"] else 0,
             "ms_median": parts,
+            "cpu_ms_median": {
+                part: round(float(np.median([t.cpu_timings[part] for t in cpu_t[name]])), 3)
+                for part in ("points", "matching", "pose", "scale", "total")
+            },
         }
         bias = runs[name]._bias_vector()
         if bias is not None:
@@ -221,9 +229,14 @@ def format_table(summary: dict) -> str:
     row("rotation-only frames (%)", "rotation_only_pct", "{:.1f}")
     row("median inliers", "median_inliers", "{:d}")
     for part in ("points", "matching", "pose", "scale", "total"):
-        vals = [f"{r[k]['ms_median'][part]:.2f}" for k in RUNS]
+        vals = [f"{r[k]['cpu_ms_median'][part]:.2f}" for k in RUNS]
         tgt = "<= 15 ms (one core)" if part == "total" else ""
-        lines.append(f"{'ms per frame, ' + part:28s}{vals[0]:>14s}{vals[1]:>14s}   {tgt}")
+        lines.append(f"{'CPU ms per frame, ' + part:28s}{vals[0]:>14s}{vals[1]:>14s}   {tgt}")
+    vals = [f"{r[k]['ms_median']['total']:.2f}" for k in RUNS]
+    lines.append(
+        f"{'wall ms per frame, total':28s}{vals[0]:>14s}{vals[1]:>14s}   "
+        "(includes waiting for a shared core)"
+    )
     if "gyro_bias_error_deg_s" in r["imu"]:
         lines.append(
             f"gyro bias at the end: true {r['imu']['gyro_bias_true_deg_s']:.3f} deg/s, "
