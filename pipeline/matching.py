@@ -4,25 +4,33 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
 
 - **Windows**: ``window`` x ``window`` (9x9 = 81 samples) gray levels around each whole-pixel point.
 - **MI**: each window is quantised on its own range, ``(g - min) * bins // (max - min + 1)``,
-  into ``bins`` labels (default 8: with 81 samples a 16 x 16 joint histogram is mostly empty and
-  MI's small-sample bias swamps it; min-max per window keeps low-contrast walls informative and
-  MI is invariant to the remap anyway). ``MI = H(X) + H(Y) - H(X, Y)`` in nats from the counts.
+  into ``bins`` labels (default 8: 4 and 6 were no better on simulated pairs; 16 would give 256
+  joint cells for 81 samples, mostly empty, and 4x the pair cost; min-max per window keeps
+  low-contrast walls informative and MI is invariant to the remap anyway).
+  ``MI = H(X) + H(Y) - H(X, Y)`` in nats from the counts.
 - **CC**: Pearson's correlation of the 81 gray levels; a flat window has CC 0 with anything.
 - **Proximity**: ``criterion = similarity / sqrt(max(d, d_min))`` with ``d`` the pixel distance
   from P (or from where the gyro predicts P: ``predicted``) to Q. ``d_min = 1`` px is the guard for
   d = 0: whole-pixel points cannot tell 0 from 1 px, so both get weight 1.
-- **Threshold**: on the *similarity* of the best candidate (MI nats or CC), not on the criterion,
-  so that it means "these windows look alike" with and without proximity. The defaults (MI 0.6
-  nats, CC 0.6) were chosen on 6 simulated pairs per image type (0.3-1.2 nats, 0.4-0.9 tried):
-  the same value was best or within 0.02 of best for perspective and catadioptric images, with
-  and without noise, so one threshold per measure serves both image types
-  (:data:`DEFAULT_THRESHOLD`).
+- **Threshold**: on the *similarity* of the best candidate, not on the criterion, so that it
+  means "these windows look alike" with and without proximity. For MI it is on the normalised
+  MI, ``MI / sqrt(H(X) H(Y))`` in [0, 1]: an absolute MI threshold can never be met by a
+  low-entropy window (a two-level edge corner has MI <= log 2 even with a perfect copy), so it
+  would reject the corners richest in geometry. Defaults: NMI 0.3 (chosen on 6 simulated pairs
+  per cell of buildings 1 and 3, NMI 0.15-0.5 tried, after absolute MI 0.3-1.2 nats on building
+  0), CC 0.6 (0.4-0.9 tried on building 0, 0.5-0.7 confirmed on building 1). The same value was
+  best or within 0.03 of best for perspective and catadioptric images, with and without noise,
+  so one threshold per measure serves both image types (:data:`DEFAULT_THRESHOLD`).
+  ``scores`` stay the plain MI (nats) / CC.
 - **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
 - **Second chance**: only when the reverse check fails (not when the best is below threshold).
   The confidence of P is ``(c1 - c2) / c1`` with c1, c2 P's best and runner-up criterion values.
   A *low* confidence (a tie or near-tie, below ``confidence_gate``) means the runner-up R is as
   plausible as Q: then R gets its reverse check (and the threshold) and P-R is kept if R's best is
-  P. A confident P whose reverse check failed has no correspondent.
+  P. A confident P whose reverse check failed has no correspondent. Gate 0.05: on simulated
+  pairs the second chance changed the good correspondence rate by +0.1 to -0.7 points (gates
+  0.05-0.4 tried, 0.05 the least harmful); it is kept on as the paper's method, and
+  ``omnihelm eval matching`` reports the rate without it beside.
 - **Radius gate** (optional, off by default): pairs farther than ``radius`` px from P (or its
   prediction) are never candidates; a hard gate, unlike the paper's soft proximity, and cheaper.
 
@@ -41,8 +49,8 @@ import numpy as np
 from pipeline.kernels import matching as _k
 
 MEASURES = ("mi", "cc")
-#: default similarity thresholds (MI nats with 8 bins, CC), set with ``omnihelm eval matching``
-DEFAULT_THRESHOLD = {"mi": 0.6, "cc": 0.6}
+#: default thresholds (normalised MI, CC), set with ``omnihelm eval matching``
+DEFAULT_THRESHOLD = {"mi": 0.3, "cc": 0.6}
 
 
 @dataclass(frozen=True)
@@ -56,7 +64,7 @@ class MatchConfig:
     proximity
         Divide the similarity by ``sqrt(d)`` (MID / CCD); False: the plain similarity.
     threshold
-        Minimum similarity of a candidate (MI nats / CC); None: :data:`DEFAULT_THRESHOLD`.
+        Minimum similarity of a candidate (normalised MI / CC); None: :data:`DEFAULT_THRESHOLD`.
     bins
         Gray-level labels per window for MI (2..16).
     second_chance
@@ -67,6 +75,12 @@ class MatchConfig:
         Hard search radius, px (None: no gate).
     d_min
         Guard of the proximity distance, px (d below it counts as d_min).
+    parallel
+        Spread the pair loop of an ungated search over the cores (numba threads). Off by
+        default: on the helmet each frame's matching gets one core, a 400 x 400 search is
+        about 10 ms of one thread, too little to pay the hand-off, and on a busy machine a
+        parallel kernel waits for its slowest thread (the bench of ``omnihelm eval matching
+        --bench`` reports both). A search with the radius gate always runs on one thread.
     window
         Side of the square window, px (odd).
     """
@@ -76,10 +90,11 @@ class MatchConfig:
     threshold: float | None = None
     bins: int = 8
     second_chance: bool = True
-    confidence_gate: float = 0.1
+    confidence_gate: float = 0.05
     radius: float | None = None
     d_min: float = 1.0
     window: int = 9
+    parallel: bool = False
 
     def __post_init__(self) -> None:
         if self.measure not in MEASURES:
@@ -113,6 +128,11 @@ class Windows:
         ``[u, v]`` whole pixels.
     labels : (N, window^2) uint8 or None
         Quantised windows (MI).
+    masks : (N, bins, words) uint64 or None
+        Bit masks of the samples of each present label, packed first (MI;
+        :func:`pipeline.kernels.matching._label_masks`).
+    n_used : (N,) int64 or None
+        Number of labels present in each window (MI).
     entropy : (N,) float64 or None
         Marginal entropy of each window, nats (MI).
     normalized : (N, window^2) float64 or None
@@ -121,6 +141,8 @@ class Windows:
 
     points: np.ndarray
     labels: np.ndarray | None = None
+    masks: np.ndarray | None = None
+    n_used: np.ndarray | None = None
     entropy: np.ndarray | None = None
     normalized: np.ndarray | None = None
 
@@ -226,7 +248,10 @@ class Matcher:
             labels = np.empty((len(pts), m), dtype=np.uint8)
             entropy = np.empty(len(pts), dtype=np.float64)
             _k._quantize_windows(img, ipts, half, cfg.bins, labels, entropy)
-            return Windows(pts, labels=labels, entropy=entropy)
+            masks = np.empty((len(pts), cfg.bins, (m + 63) // 64), dtype=np.uint64)
+            n_used = np.empty(len(pts), dtype=np.int64)
+            _k._label_masks(labels, cfg.bins, masks, n_used)
+            return Windows(pts, labels, masks, n_used, entropy)
         normalized = np.empty((len(pts), m), dtype=np.float64)
         _k._normalize_windows(img, ipts, half, normalized)
         return Windows(pts, normalized=normalized)
@@ -240,16 +265,20 @@ class Matcher:
         sim = np.empty((len(w1), len(w2)), dtype=np.float64)
         if len(w1) == 0 or len(w2) == 0:
             return sim
+        parallel = cfg.parallel and cfg.radius is None
         if cfg.measure == "mi":
             if w1.labels is None or w2.labels is None:
                 raise ValueError("windows were described for CC, the matcher measures MI")
-            _k._mi_scores(
-                w1.labels, w1.entropy, w2.labels, w2.entropy, cfg.bins, ref, w2.points, r2, sim
-            )
+            m = cfg.window * cfg.window
+            kernel = _k._mi_scores if parallel else _k._mi_scores_serial
+            a = (w1.masks, w1.n_used, w1.entropy)
+            b = (w2.masks, w2.n_used, w2.entropy)
+            kernel(*a, *b, m, ref, w2.points, r2, sim)
         else:
             if w1.normalized is None or w2.normalized is None:
                 raise ValueError("windows were described for MI, the matcher measures CC")
-            _k._cc_scores(w1.normalized, w2.normalized, ref, w2.points, r2, sim)
+            kernel = _k._cc_scores if parallel else _k._cc_scores_serial
+            kernel(w1.normalized, w2.normalized, ref, w2.points, r2, sim)
         return sim
 
     def match_windows(
@@ -275,9 +304,15 @@ class Matcher:
         m = 0
         if n1 and n2:
             _k._criterion(sim, ref, w2.points, cfg.proximity, float(cfg.d_min), crit)
+            mi = cfg.measure == "mi"
+            h1 = w1.entropy if mi else np.zeros(n1)
+            h2 = w2.entropy if mi else np.zeros(n2)
             m = _k._match(
                 sim,
                 crit,
+                h1,
+                h2,
+                mi,
                 cfg.similarity_threshold,
                 cfg.second_chance,
                 float(cfg.confidence_gate),

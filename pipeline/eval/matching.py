@@ -16,7 +16,10 @@ Scores, per method and pair set (summed over the pairs):
 - **good correspondence rate** (the paper's): the share of scored points of frame 1 whose match is
   a true correspondent, or that got no match and have no true correspondent;
 - **precision**: the share of the matches of scored points that are true correspondents;
-- matches per pair and ms per pair (interest points of both frames + matching, on this machine).
+- matches per pair and ms per pair (interest points of both frames + matching, on this machine);
+- where the errors are, as shares of the scored points: ``no_truth`` (no true correspondent was
+  detected), ``false_match`` (of those, matched anyway), ``refused`` (a true correspondent, but
+  no match).
 """
 
 from __future__ import annotations
@@ -40,6 +43,10 @@ VISIBLE_TOLERANCE = (0.03, 0.02)
 #: residual gyro error of the rotation prediction, deg/s (after the odometry's bias estimate;
 #: the MPU-6050's white noise, 0.005 deg/s/sqrt(Hz), is negligible over one frame)
 GYRO_ERROR_DPS = 1.0
+#: the optional hard search radius reported beside the paper's soft criterion, px
+RADIUS_GATE = 16.0
+#: fresh processes timed for the warm start (median)
+WARM_RUNS = 5
 #: head-turn rates of the fast pairs, deg/s
 HEADTURN_RATES = (60.0, 120.0)
 #: the paper's good correspondence rates (Tables 1-2) and improvements with noise (Tables 3-4)
@@ -226,6 +233,9 @@ class Score:
 
     scored: int = 0
     good: int = 0
+    no_truth: int = 0
+    false_match: int = 0
+    refused: int = 0
     matches: int = 0
     correct: int = 0
     pairs: int = 0
@@ -253,6 +263,9 @@ class Score:
         self.good += int((s & matched & is_true).sum() + (s & ~matched & ~has_true).sum())
         self.matches += int((s & matched).sum())
         self.correct += int((s & matched & is_true).sum())
+        self.no_truth += int((s & ~has_true).sum())
+        self.false_match += int((s & ~has_true & matched).sum())
+        self.refused += int((s & has_true & ~matched).sum())
 
     def summary(self) -> dict:
         ms = 1e3 * float(np.median(self.seconds)) if self.seconds else math.nan
@@ -263,6 +276,11 @@ class Score:
             "precision": self.correct / self.matches if self.matches else math.nan,
             "matches_per_pair": self.matches / self.pairs if self.pairs else math.nan,
             "ms_per_pair": ms,
+            # shares of the scored points: no true correspondent; of those, matched anyway;
+            # a true correspondent but no match
+            "no_truth": self.no_truth / self.scored if self.scored else math.nan,
+            "false_match": self.false_match / self.scored if self.scored else math.nan,
+            "refused": self.refused / self.scored if self.scored else math.nan,
         }
 
 
@@ -386,7 +404,16 @@ def evaluate(pairs: list[Pair], methods: dict[str, Method], harris: HarrisConfig
 
 # ------------------------------------------------------------------------------ the experiment
 CAMERAS = ("pinhole", "omni")
-DEFAULT_HARRIS = HarrisConfig()
+#: interest points per image in the paper's experiment (113 perspective, 196 omnidirectional);
+#: the experiment uses the same counts (at 300 the rates are 2-6 points lower, see the README)
+PAPER_POINTS = {"pinhole": 113, "omni": 196, "rgbd": 113}
+
+
+def paper_harris(camera: str) -> HarrisConfig:
+    """:class:`HarrisConfig` with the paper's point count for ``camera``."""
+    return HarrisConfig(max_points=PAPER_POINTS[camera])
+
+
 NOISES = (0.0, 25.0)
 
 
@@ -400,8 +427,9 @@ def peers() -> dict[str, Method]:
     }
 
 
-def paper_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, building: int = 0):
-    """Tables 1-4 of the paper on simulated pairs, with the peers on the same pairs.
+def paper_experiment(n_pairs: int, harris: HarrisConfig | None = None, building: int = 0):
+    """Tables 1-4 of the paper on simulated pairs, with the peers on the same pairs; ``harris``
+    None: the paper's point counts (:data:`PAPER_POINTS`).
 
     Returns
     -------
@@ -417,13 +445,22 @@ def paper_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, buildi
                 for prox in (False, True):
                     name = f"{measure.upper()}{'D' if prox else ''}"
                     methods[name] = ours(MatchConfig(measure=measure, proximity=prox))
+            for measure in ("mi", "cc"):
+                name = measure.upper() + "D"
+                methods[f"{name} no 2nd ch."] = ours(
+                    MatchConfig(measure=measure, second_chance=False)
+                )
+                methods[f"{name} r{RADIUS_GATE:g}"] = ours(
+                    MatchConfig(measure=measure, radius=RADIUS_GATE)
+                )
             methods.update(peers())
-            for name, summary in evaluate(pairs, methods, harris).items():
+            h = harris or paper_harris(camera)
+            for name, summary in evaluate(pairs, methods, h).items():
                 rows.append({"camera": camera, "noise": noise, "method": name, **summary})
     return rows
 
 
-def headturn_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, building: int = 0):
+def headturn_experiment(n_pairs: int, harris: HarrisConfig | None = None, building: int = 0):
     """Fast head turns (60-120 deg/s): proximity from the same pixel vs from the gyro's
     prediction (rotation-compensated), with the peers; rows as :func:`paper_experiment`."""
     rows = []
@@ -435,12 +472,13 @@ def headturn_experiment(n_pairs: int, harris: HarrisConfig = DEFAULT_HARRIS, bui
             methods[f"{measure.upper()}D"] = ours(cfg)
             methods[f"{measure.upper()}D+gyro"] = ours(cfg, rotation=True)
         methods.update(peers())
-        for name, summary in evaluate(pairs, methods, harris).items():
+        h = harris or paper_harris(camera)
+        for name, summary in evaluate(pairs, methods, h).items():
             rows.append({"camera": camera, "noise": 0.0, "method": name, **summary})
     return rows
 
 
-def rgbd_experiment(root: Path, harris: HarrisConfig = DEFAULT_HARRIS):
+def rgbd_experiment(root: Path, harris: HarrisConfig | None = None):
     """The real RGB-D frames (depth + pose = ground truth); rows as :func:`paper_experiment`."""
     pairs = list(rgbd_pairs(root))
     methods: dict[str, Method] = {}
@@ -455,16 +493,47 @@ def rgbd_experiment(root: Path, harris: HarrisConfig = DEFAULT_HARRIS):
     methods.update(peers())
     return [
         {"camera": "rgbd", "noise": 0.0, "method": name, **summary}
-        for name, summary in evaluate(pairs, methods, harris).items()
+        for name, summary in evaluate(pairs, methods, harris or paper_harris("rgbd")).items()
     ]
 
 
+def rgbd_truth_check(root: Path) -> list[dict]:
+    """How exact the RGB-D ground truth is: per pair, the rotation between the frames and the
+    median distance from the landing to the match of ORB + cross-check matches that are inliers
+    of a RANSAC essential matrix (1 px); a truth good to 2 px gives medians well below 2 px."""
+    orb_det = cv2.ORB_create(nfeatures=1000)
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+    fx, fy, cx, cy = RGBD_INTRINSICS
+    out = []
+    for pair in rgbd_pairs(root):
+        k1, d1 = orb_det.detectAndCompute(pair.image1, None)
+        k2, d2 = orb_det.detectAndCompute(pair.image2, None)
+        ms = bf.match(d1, d2)
+        a = np.array([k1[m.queryIdx].pt for m in ms], dtype=np.float64)
+        b = np.array([k2[m.trainIdx].pt for m in ms], dtype=np.float64)
+        _, inl = cv2.findEssentialMat(a, b, focal=fx, pp=(cx, cy), threshold=1.0)
+        inl = inl.ravel().astype(bool)
+        land, _ = pair.landing(a[inl])
+        err = np.linalg.norm(land - b[inl], axis=1)
+        err = err[np.isfinite(err)]
+        angle = math.degrees(math.acos(np.clip((np.trace(pair.R_21) - 1) / 2, -1, 1)))
+        out.append({
+            "rotation_deg": angle,
+            "inliers": int(inl.sum()),
+            "with_truth": int(len(err)),
+            "median_truth_error_px": float(np.median(err)) if len(err) else math.nan,
+        })  # fmt: skip
+    return out
+
+
 # ------------------------------------------------------------------------------------- bench
-def bench(repeats: int = 30, points: int = 400, radius: float = 16.0) -> dict:
+def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> dict:
     """Median times of the MI matcher on one simulated catadioptric pair (``points`` x
     ``points``, both directions and the second chance, windows described in the timing), with
-    the radius gate, and ORB + cross-check on the same pair for scale; then a warm start (numba
-    cache present) and a cold compile (empty cache) in fresh processes."""
+    the radius gate, and ORB + cross-check on the same pair for scale; wall and thread CPU time
+    of the one-thread matcher (the default), wall time of the parallel kernel; then the warm
+    start (numba cache present; median of :data:`WARM_RUNS` fresh processes) and a cold compile
+    (empty cache) in a fresh process."""
     import os
     import subprocess
     import sys
@@ -476,23 +545,31 @@ def bench(repeats: int = 30, points: int = 400, radius: float = 16.0) -> dict:
     p2 = detect(pair.image2, pair.mask, harris)
     out: dict = {"points": [len(p1), len(p2)], "repeats": repeats}
 
-    def median_ms(fn) -> float:
+    def median_ms(fn, clock=time.perf_counter) -> float:
         fn()
         ts = []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0 = clock()
             fn()
-            ts.append(time.perf_counter() - t0)
+            ts.append(clock() - t0)
         return 1e3 * float(np.median(ts))
 
+    out["load_average"] = os.getloadavg()[0]
+    # wall time (perf_counter) and this thread's CPU time (thread_time: what the one-thread
+    # matcher costs whatever the machine's load); the parallel kernel only by wall time
     for name, cfg in (
-        ("mi_ms", MatchConfig(measure="mi")),
-        ("mi_radius_ms", MatchConfig(measure="mi", radius=radius)),
-        ("cc_ms", MatchConfig(measure="cc")),
-        ("cc_radius_ms", MatchConfig(measure="cc", radius=radius)),
+        ("mi", MatchConfig(measure="mi")),
+        ("mi_parallel", MatchConfig(measure="mi", parallel=True)),
+        ("mi_radius", MatchConfig(measure="mi", radius=radius)),
+        ("cc", MatchConfig(measure="cc")),
+        ("cc_parallel", MatchConfig(measure="cc", parallel=True)),
+        ("cc_radius", MatchConfig(measure="cc", radius=radius)),
     ):
         m = Matcher(cfg)
-        out[name] = median_ms(lambda m=m: m.match(pair.image1, p1, pair.image2, p2))
+        fn = lambda m=m: m.match(pair.image1, p1, pair.image2, p2)  # noqa: E731
+        out[f"{name}_ms"] = median_ms(fn)
+        if not cfg.parallel:
+            out[f"{name}_cpu_ms"] = median_ms(fn, clock=time.thread_time)
     out["radius_px"] = radius
     det = cv2.ORB_create(nfeatures=1000)
     bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
@@ -516,12 +593,17 @@ def bench(repeats: int = 30, points: int = 400, radius: float = 16.0) -> dict:
     )
     root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    warm = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
-    out["warm_start_s"] = float(warm.stdout.split()[-1]) if warm.returncode == 0 else math.nan
+
+    def start_s(run_env) -> float:
+        run = subprocess.run([sys.executable, "-c", script], env=run_env, capture_output=True,
+                             text=True)  # fmt: skip
+        return float(run.stdout.split()[-1]) if run.returncode == 0 else math.nan
+
+    start_s(env)  # fills numba's cache if it was empty: the warm runs below find it
+    warm = [start_s(env) for _ in range(WARM_RUNS)]
+    out["warm_start_s"] = float(np.median(warm))
+    out["warm_start_runs_s"] = warm
     with tempfile.TemporaryDirectory() as cache:
         cold_env = dict(env, NUMBA_CACHE_DIR=cache)
-        cold = subprocess.run(
-            [sys.executable, "-c", script], env=cold_env, capture_output=True, text=True
-        )
-    out["cold_start_s"] = float(cold.stdout.split()[-1]) if cold.returncode == 0 else math.nan
+        out["cold_start_s"] = start_s(cold_env)
     return out

@@ -28,6 +28,12 @@ def register(subparsers) -> None:
         "--pairs", type=int, default=8, metavar="N", help="simulated pairs per cell (default 8)"
     )
     p.add_argument("--building", type=int, default=0, metavar="SEED", help="simulated building")
+    p.add_argument(
+        "--points",
+        type=int,
+        metavar="N",
+        help="interest points per image (default: the paper's, 113 perspective, 196 omni)",
+    )
     p.add_argument("--bench", action="store_true", help="time the matcher instead")
     p.add_argument("--repeats", type=int, default=30, metavar="N", help="bench repetitions")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -48,13 +54,14 @@ def _pct(x: float) -> str:
 def _print_rows(title: str, rows: list[dict]) -> None:
     print(f"\n{title}")
     print(
-        f"  {'camera':8} {'noise':>5}  {'method':17} {'good rate':>9} {'precision':>9} "
-        f"{'matches':>8} {'ms/pair':>8}"
+        f"  {'camera':8} {'noise':>5}  {'method':19} {'good rate':>9} {'precision':>9} "
+        f"{'matches':>8} {'ms/pair':>8}  {'no truth':>8} {'false m.':>8} {'refused':>8}"
     )
     for r in rows:
         print(
-            f"  {r['camera']:8} {r['noise']:5.0f}  {r['method']:17} {_pct(r['good_rate']):>9} "
-            f"{_pct(r['precision']):>9} {r['matches_per_pair']:8.1f} {r['ms_per_pair']:8.1f}"
+            f"  {r['camera']:8} {r['noise']:5.0f}  {r['method']:19} {_pct(r['good_rate']):>9} "
+            f"{_pct(r['precision']):>9} {r['matches_per_pair']:8.1f} {r['ms_per_pair']:8.1f}  "
+            f"{_pct(r['no_truth']):>8} {_pct(r['false_match']):>8} {_pct(r['refused']):>8}"
         )
 
 
@@ -103,8 +110,11 @@ def _print_paper(table: list[dict]) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.eval import matching as ev
 
-    if args.pairs < 1 or args.repeats < 1:
-        raise ValueError("--pairs and --repeats: expected positive numbers")
+    if args.pairs < 1 or args.repeats < 1 or (args.points is not None and args.points < 1):
+        raise ValueError("--pairs, --repeats and --points: expected positive numbers")
+    from pipeline.features import HarrisConfig
+
+    harris = None if args.points is None else HarrisConfig(max_points=args.points)
     if args.bench:
         out = ev.bench(repeats=args.repeats)
         if args.json:
@@ -113,20 +123,33 @@ def run(args: argparse.Namespace) -> int:
             n1, n2 = out["points"]
             print(f"MI/CC matcher on one simulated catadioptric pair, {n1} x {n2} points,")
             print(f"both directions + second chance, median of {out['repeats']} runs:")
-            print(f"  MI                 {out['mi_ms']:7.2f} ms   (target <= 20 ms)")
+            print("  (wall ms / thread CPU ms, medians)")
             r = out["radius_px"]
-            print(f"  MI, radius {r:g} px  {out['mi_radius_ms']:7.2f} ms   (target <= 3 ms)")
-            print(f"  CC                 {out['cc_ms']:7.2f} ms")
-            print(f"  CC, radius {r:g} px  {out['cc_radius_ms']:7.2f} ms")
+            for key, label, target in (
+                ("mi", "MI, one thread", "  (target <= 20 ms)"),
+                ("mi_parallel", "MI, parallel", ""),
+                ("mi_radius", f"MI, radius {r:g} px", "  (target <= 3 ms)"),
+                ("cc", "CC, one thread", ""),
+                ("cc_parallel", "CC, parallel", ""),
+                ("cc_radius", f"CC, radius {r:g} px", ""),
+            ):
+                cpu = out.get(f"{key}_cpu_ms")
+                cpu_s = f" / {cpu:6.2f}" if cpu is not None else " " * 9
+                print(f"  {label:18s} {out[f'{key}_ms']:7.2f}{cpu_s}{target}")
             print(f"  ORB+cross-check    {out['orb_crosscheck_ms']:7.2f} ms (detection included)")
             print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms")
-            print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s")
+            runs = ", ".join(f"{x:.2f}" for x in out["warm_start_runs_s"])
+            print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s ({runs})")
             print(f"  cold start (empty numba cache)       {out['cold_start_s']:.2f} s")
+            print(
+                f"  (load average {out['load_average']:.1f} at the start, {os.cpu_count()} cores)"
+            )
         return 0
-    paper_rows = ev.paper_experiment(args.pairs, building=args.building)
-    head_rows = ev.headturn_experiment(args.pairs, building=args.building)
+    paper_rows = ev.paper_experiment(args.pairs, harris, building=args.building)
+    head_rows = ev.headturn_experiment(args.pairs, harris, building=args.building)
     rgbd = _shared_rgbd()
-    rgbd_rows = ev.rgbd_experiment(rgbd) if rgbd else []
+    rgbd_rows = ev.rgbd_experiment(rgbd, harris) if rgbd else []
+    rgbd_check = ev.rgbd_truth_check(rgbd) if rgbd else []
     table = _paper_table(paper_rows)
     if args.json:
         print_json(
@@ -137,10 +160,13 @@ def run(args: argparse.Namespace) -> int:
                     "simulated": paper_rows,
                     "headturn": head_rows,
                     "rgbd": rgbd_rows,
+                    "rgbd_truth_check": rgbd_check,
                 }
             )
         )
         return 0
+    pts = "113 / 196 (the paper's)" if args.points is None else str(args.points)
+    print(f"Interest points per image: {pts}; building {args.building}")
     _print_paper(table)
     _print_rows(f"All methods on the same simulated pairs ({args.pairs} per cell)", paper_rows)
     _print_rows(
@@ -152,6 +178,12 @@ def run(args: argparse.Namespace) -> int:
         _print_rows(
             "Real RGB-D frames (shared/data/rgbd, 4 pairs; +gyro: true rotation)", rgbd_rows
         )
+        print("  truth check per pair (median |landing - match| of ORB RANSAC inliers):")
+        for k, c in enumerate(rgbd_check, 1):
+            print(
+                f"    {k}-{k + 1}: rotation {c['rotation_deg']:.1f} deg, "
+                f"{c['with_truth']} inliers with truth, {c['median_truth_error_px']:.2f} px"
+            )
     else:
         print("\nReal RGB-D frames: shared/data/rgbd not found (set OMNIHELM_SHARED)")
     return 0
