@@ -177,11 +177,17 @@ def test_camera_cable_pulled_and_plugged_back(monkeypatch):
     assert session.stats.exit_status == 0
     assert session.stats.frames == 20  # it went on after the reconnect
     errors = sink.of("error")
-    assert errors and "X_LINK_ERROR" in errors[0]["message"]
+    # the SDK reports a lost board at our get() as a closed queue (hal.camera.depthai)
+    assert errors and "14442C10D13EABCE00" in errors[0]["message"]
+    assert "device lost" in errors[0]["message"]
     last = sink.of("health")[-1]["sensors"]["camera"]
     assert last["state"] == OK and last["failures"] == 1 and last["reopens"] == 1
+    # the fake board runs on a virtual clock, faster than the pipeline: the daemon keeps the
+    # newest frame (drops are fine); the reopened board counts from 0 again, exactly once
     seqs = [e["seq"] for e in sink.of("pose")]
-    assert seqs[:8] == list(range(8)) and seqs[8] == 0  # the reopened board counts from 0
+    resets = [i for i in range(1, len(seqs)) if seqs[i] < seqs[i - 1]]
+    assert len(resets) == 1, seqs
+    assert max(seqs[: resets[0]]) < 8  # the first session gave 8 frames before the cable went
 
 
 def test_camera_that_never_comes_back_exits_1(monkeypatch):
