@@ -9,7 +9,8 @@ floor, origin below the camera) with the true camera pose:
 - **corner error**: mean distance from each true corner to the nearest corner of the estimate, m;
 - **corridor width**: a corridor's truth polygon is a stretch of the corridor, so it is scored by
   its width (the shorter side of its truth) against the distance between the estimate's two
-  walls along the corridor, relative error;
+  walls parallel to the truth's long side, relative error; a frame without a layout or without
+  those two walls is a miss;
 - **ms per call** of :func:`pipeline.layout.recover_layout` (lines and vanishing points apart).
 
 Frames are grouped as ``room`` (a rectangular room with at most one piece of furniture per
@@ -78,18 +79,23 @@ def corner_error(truth: np.ndarray, estimate: np.ndarray) -> float:
     return float(d.min(1).mean())
 
 
-def corridor_width(estimate_layout) -> float | None:
-    """The distance between the estimate's two parallel walls of the shorter enclosed span."""
-    spans = []
-    walls = estimate_layout.walls
-    for i, w in enumerate(walls):
-        for v in walls[i + 1 :]:
-            if w.axis == v.axis:
-                d = np.asarray(w.end) - np.asarray(w.start)
-                d /= np.linalg.norm(d)
-                n = np.array([-d[1], d[0]])
-                spans.append(abs(float((np.asarray(v.start) - np.asarray(w.start)) @ n)))
-    return min(spans) if spans else None
+def corridor_width(estimate_layout, along) -> float | None:
+    """The distance between the estimate's two walls parallel to the corridor, m.
+
+    ``along`` (2,) is the corridor's direction in the floor frame (from its truth). The walls
+    across the corridor (its ends, or false ends) are not widths; with fewer than two walls along
+    it there is no width (None, scored as a miss).
+    """
+    along = np.asarray(along, np.float64) / np.linalg.norm(along)
+    n = np.array([-along[1], along[0]])
+    offsets = []
+    for w in estimate_layout.walls:
+        d = np.asarray(w.end) - np.asarray(w.start)
+        if abs(d @ along) >= 0.9 * np.linalg.norm(d):  # within 26 deg of the corridor
+            offsets.append(float(np.asarray(w.start) @ n))
+    if not (any(o > 0 for o in offsets) and any(o < 0 for o in offsets)):
+        return None
+    return min(o for o in offsets if o > 0) - max(o for o in offsets if o < 0)
 
 
 def _group(space, building) -> str:
@@ -152,6 +158,11 @@ def score_frame(case: dict, table: BearingTable, config: LayoutConfig | None = N
     layout = recover_layout(
         lines, labels, vps, case["camera_height"], model=table.model, config=config
     )
+    return score_layout(case, layout)
+
+
+def score_layout(case: dict, layout) -> dict:
+    """The scores of one frame's :class:`pipeline.layout.Layout` against its case's truth."""
     row = {
         "group": case["group"],
         "building": case["building"],
@@ -172,22 +183,23 @@ def score_frame(case: dict, table: BearingTable, config: LayoutConfig | None = N
         row["iou"] = polygon_iou(layout.floor_polygon, truth)
         row["corner_m"] = corner_error(truth, layout.floor_polygon)
     else:
-        x0, y0, x1, y1 = (
-            case["polygon"][:, 0].min(),
-            case["polygon"][:, 1].min(),
-            case["polygon"][:, 0].max(),
-            case["polygon"][:, 1].max(),
-        )
-        true_width = min(x1 - x0, y1 - y0)
-        width = corridor_width(layout)
+        true_width, along = _corridor_axis(truth)
+        width = corridor_width(layout, along)
         if width is not None:
             row["width_rel"] = abs(width - true_width) / true_width
     return row
 
 
+def _corridor_axis(truth: np.ndarray) -> tuple[float, np.ndarray]:
+    """A rectangular stretch of corridor (4, 2): its width, m, and its direction (2,)."""
+    e = np.diff(np.vstack([truth, truth[:1]]), axis=0)[:2]
+    lengths = np.linalg.norm(e, axis=1)
+    return float(lengths.min()), e[int(np.argmax(lengths))] / lengths.max()
+
+
 def summarise(rows: list[dict]) -> list[dict]:
     """Per group: frames, share with a layout, mean IoU (no layout = 0), median corner error,
-    corridor width within 10 %, median ms."""
+    corridor width within 10 % (of all corridor frames) and share with a width, median ms."""
     out = []
     for g in GROUPS:
         r = [x for x in rows if x["group"] == g]
@@ -205,9 +217,15 @@ def summarise(rows: list[dict]) -> list[dict]:
                 "mean_iou": float(np.mean(ious)) if ious else None,
                 "mean_iou_of_layouts": float(np.mean(laid)) if laid else None,
                 "median_corner_m": float(np.median(corners)) if corners else None,
+                # over every corridor frame: no layout or no two walls along it is a miss
                 "width_within_10pct": (
-                    float(np.mean([w <= 0.10 for w in widths])) if widths else None
+                    float(
+                        np.mean([w is not None and w <= 0.10 for w in (x["width_rel"] for x in r)])
+                    )
+                    if g == "corridor"
+                    else None
                 ),
+                "width_measured": (len(widths) / len(r) if g == "corridor" else None),
                 "median_width_rel": float(np.median(widths)) if widths else None,
                 "median_ms": float(np.median([x["ms"] for x in r])),
             }

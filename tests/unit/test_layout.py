@@ -337,3 +337,22 @@ def test_real_images_give_a_layout_or_a_reason(shared_data, tmp_path, name, caps
     assert doc["floor_polygon"] is not None or doc["reason"]
     if doc["floor_polygon"] is not None:
         assert all(math.isfinite(v) for p in doc["floor_polygon"] for v in p)
+
+
+def test_corridor_width_is_measured_between_the_walls_along_the_corridor():
+    from pipeline.eval.layout import _corridor_axis, corridor_width
+    from pipeline.layout import Wall
+
+    # a corridor 2 m wide along x, closed by a false end wall 0.8 m ahead: the width is the
+    # span across the corridor, not the shorter span of the box
+    walls = [
+        Wall((-0.8, -1.0), (-0.8, 1.0), 1, 50),
+        Wall((-0.8, 1.0), (6.0, 1.0), 0, 50),
+        Wall((-0.8, -1.0), (6.0, -1.0), 0, 50),
+    ]
+    layout = SimpleNamespace(walls=walls)
+    truth = np.array([[-3.0, -1.1], [7.0, -1.1], [7.0, 1.1], [-3.0, 1.1]])
+    width, along = _corridor_axis(truth)
+    assert width == pytest.approx(2.2) and abs(along @ [1.0, 0.0]) == pytest.approx(1.0)
+    assert corridor_width(layout, along) == pytest.approx(2.0)
+    assert corridor_width(SimpleNamespace(walls=walls[:2]), along) is None  # one wall: no width
