@@ -14,7 +14,10 @@ orientation map; the same steps and priors for every place):
    along ``a``, a VP3 line a wall ``a = const``; its distance is the median of its points'
    perpendicular coordinates. Lines within ``min_elevation_deg`` of the horizon are left out
    (their distance is ill-conditioned).
-3. **Box hypotheses.** For each ceiling height ``c`` of a grid, each of the four sides takes its
+3. **Box hypotheses.** For each ceiling height ``c`` tried (the ratios of a floor and a ceiling
+   candidate of one side, else a grid; a known ceiling, and with it a lower level of the walls'
+   upper lines where the floor/ceiling pairs agree on one: a cable trunking under a ceiling
+   boundary out of view), each of the four sides takes its
    ``per_side`` strongest floor candidates and ceiling candidates (scaled by ``c``), or no wall
    (an open side, as a corridor's end). Every combination is a box ``(+a, -a, +b, -b, c)``.
 4. **Score.** Each edge pixel's ray meets one surface of a box; the pixel is consistent when
@@ -84,7 +87,9 @@ class LayoutConfig:
         Floor and ceiling candidates tried per side, the strongest (6 each).
     ceiling_height_m
         The ceiling's height above the floor when it is known (an installation setting); None:
-        estimated (see :func:`_ceiling_hypotheses`).
+        estimated (see :func:`_ceiling_hypotheses`). Known, the walls' upper lines are still
+        tried at a lower level when the lines agree on one (a cable trunking under a ceiling
+        boundary out of view, :func:`_upper_line_level`).
     min_ceiling_m, max_ceiling_m
         The ceiling heights above the floor that are possible at all (2 m, 6 m): no walkway
         has a lower ceiling.
@@ -168,7 +173,8 @@ class Layout:
     axes : (3, 3) float64 or None
         Rows ``a``, ``b``, ``up`` in the camera frame.
     ceiling_m : float or None
-        The ceiling's height above the camera.
+        The height above the camera of the walls' upper boundary lines: the ceiling, or a
+        line along the walls under it (a cable trunking) when that fits better.
     consistency : float
         Share of edge pixels consistent with the layout.
     timings : dict of str to float
@@ -410,18 +416,21 @@ def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutCon
     return _best_box_at(cands, B, cls, h, ceilings, observed, config)
 
 
-def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> np.ndarray:
-    """The ceiling heights (above the camera, m) worth trying.
+def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> tuple[np.ndarray, bool]:
+    """The heights above the camera (m) of the walls' upper lines worth trying, and whether the
+    upper candidates place walls.
 
-    A known ceiling height is the only one. Otherwise the ratio of a floor and a ceiling
+    A known ceiling height is tried, and a lower level of the walls' upper lines when the lines
+    say so (:func:`_upper_line_level`). Otherwise the ratio of a floor and a ceiling
     candidate on the same side is the ceiling of a wall seen at both its boundaries: the
     heaviest ratios (4 % bins) between ``min_ceiling_m`` and ``max_ceiling_m`` above the floor
     are tried. Without such a pair the ceiling is not observable and only floor candidates
     place walls; the grid then only sets where the ceiling begins.
     """
-    if config.ceiling_height_m is not None:
-        return np.array([max(config.ceiling_height_m - h, 0.05)]), True
+    known = config.ceiling_height_m
     lo, hi = config.min_ceiling_m - h, config.max_ceiling_m - h
+    if known is not None:
+        lo, hi = min(lo, known - h), max(hi, known - h)
     ratios, weights = [], []
     for side in range(4):
         axis = 1 if side < 2 else 0
@@ -435,6 +444,8 @@ def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> np.ndarray:
                 if lo <= r <= hi:
                     ratios.append(r)
                     weights.append(min(f.weight, g.weight))
+    if known is not None:
+        return _upper_line_level(ratios, weights, max(known - h, 0.05), config), True
     if not ratios:
         return np.array([c for c in CEILING_GRID if lo <= c <= hi] or [max(lo, 0.05)]), False
     bins = np.round(np.log(ratios) / 0.04)
@@ -443,6 +454,34 @@ def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> np.ndarray:
     top = np.argsort(-mass)[: config.max_ceilings]
     logr, w = np.log(ratios), np.asarray(weights, np.float64)
     return np.array([np.exp(np.average(logr, weights=(inverse == t) * w)) for t in top]), True
+
+
+def _upper_line_level(ratios, weights, c: float, config: LayoutConfig) -> np.ndarray:
+    """The levels (above the camera, m) to try for the walls' upper lines when the ceiling is
+    known to be ``c``: ``c`` and, when the floor/upper pairs of the sides (``ratios``, their
+    ``weights``) agree on one lower level (4 % bins) more than on ``c``, that level too; the
+    box score chooses.
+
+    Why: the highest horizontal line seen on a wall is its ceiling boundary only when that is in
+    view; in a narrow corridor it is above the mirror's field (a 2.5 m ceiling 1.1 m away is
+    34 deg up) and the line is a cable trunking or a cornice under it. Taken at ``c`` it would put
+    the wall ``c / level`` times too far. Levels above ``c`` are impossible and not tried.
+    """
+    if not ratios:
+        return np.array([c])
+    r, w = np.asarray(ratios), np.asarray(weights, np.float64)
+    tol = config.merge_rel
+    at_c = w[np.abs(np.log(r / c)) < tol].sum()
+    below = r < c * (1 - tol)
+    if not below.any():
+        return np.array([c])
+    bins = np.round(np.log(r[below]) / 0.04)
+    keys, inverse = np.unique(bins, return_inverse=True)
+    mass = np.bincount(inverse, weights=w[below])
+    t = int(np.argmax(mass))
+    if mass[t] <= at_c:
+        return np.array([c])
+    return np.array([c, np.exp(np.average(np.log(r[below]), weights=(inverse == t) * w[below]))])
 
 
 def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, observed: bool, config):

@@ -356,3 +356,15 @@ def test_corridor_width_is_measured_between_the_walls_along_the_corridor():
     assert width == pytest.approx(2.2) and abs(along @ [1.0, 0.0]) == pytest.approx(1.0)
     assert corridor_width(layout, along) == pytest.approx(2.0)
     assert corridor_width(SimpleNamespace(walls=walls[:2]), along) is None  # one wall: no width
+
+
+def test_a_known_ceiling_above_the_view_does_not_push_the_walls_out():
+    # a 2.2 m corridor whose ceiling boundary (0.75 m above the camera, 34 deg up) is out of
+    # view: the highest lines seen on its walls are a cable trunking 0.32 m lower
+    corridor, h, trunking, ceiling = (-6.0, 6.0, -1.1, 1.1), 1.75, 0.43, 2.5
+    lines, labels = _room_lines(*corridor, h, trunking)
+    known = LayoutConfig(ceiling_height_m=ceiling)
+    layout = recover_layout(lines, labels, VPS, h, config=known)
+    assert layout.floor_polygon is not None, layout.reason
+    assert polygon_iou(layout.floor_polygon, _truth(*corridor, layout.axes)) > 0.85
+    assert layout.ceiling_m == pytest.approx(trunking, rel=0.06)  # the upper lines' level
