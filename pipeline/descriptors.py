@@ -6,11 +6,14 @@ called as ``factory(table: BearingTable, n: int)`` and returns a *describer*, an
 
 - ``name`` (str), ``n`` (int, what the model file records; descriptors without an n ignore it),
   ``size`` (int, the descriptor's length), ``metric`` (a key of :data:`pipeline.place.METRICS`:
-  ``"l1"`` or ``"l2"``);
+  ``"l1"``, ``"l2"`` or ``"sector-l2"``);
 - ``describe(image (H, W) uint8, gravity_cam=None)`` returning an object with ``values``
   ((size,) float64) and ``orientation_deg`` (float, or None if the descriptor has no reference).
 
-Adding a descriptor is one line here (e.g. ``"gist": ("pipeline.gist", "GistDescriber")``).
+Adding a descriptor is one line here. Registered: ``lis`` (L1), ``gist``
+(:mod:`pipeline.baselines.gist`, L2) and ``omnigist`` (:mod:`pipeline.baselines.omnigist`, its
+4-sector rotation distance ``sector-l2``); the two baselines need the calibration's mirror ring
+for their crop / unwrap and ignore ``n`` (recorded in the model file only).
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from pipeline.vanishing import VanishingConfig, VanishingPoints, classify_lines
 #: descriptor name -> (module, factory)
 DESCRIPTORS: dict[str, tuple[str, str]] = {
     "lis": ("pipeline.descriptors", "LisDescriber"),
+    "gist": ("pipeline.baselines.gist", "GistDescriber"),
+    "omnigist": ("pipeline.baselines.omnigist", "OmniGistDescriber"),
 }
 
 

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.baselines.omnigist import nearest as _nearest_sector_l2
 from pipeline.descriptors import LisDescriber
 from pipeline.kernels.place import _nearest_l1, _nearest_l1_quantized, _nearest_l2
 from pipeline.lines import BearingTable, LineConfig, LineSet
@@ -40,8 +41,12 @@ from pipeline.vanishing import VanishingConfig, VanishingPoints
 
 FORMAT = "omnihelm-place-model"
 VERSION = 1
-#: metric name -> exact 1-NN kernel ``(train (N, D) float32, query (D,) float32) -> (i, d)``
-METRICS = {"l1": _nearest_l1, "l2": _nearest_l2}
+#: metric name -> exact 1-NN kernel ``(train (N, D) float32, query (D,) float32) -> (i, d)``;
+#: ``"sector-l2"`` is OmniGist's sum of per-sector L2 distances minimised over the 4 circular
+#: sector shifts (:func:`pipeline.baselines.omnigist.nearest`; D must be a multiple of 4)
+METRICS = {"l1": _nearest_l1, "l2": _nearest_l2, "sector-l2": _nearest_sector_l2}
+#: sectors of the ``"sector-l2"`` metric (OmniGist's default; the model file does not record it)
+SECTOR_L2_SECTORS = 4
 
 
 def quantize(x: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -75,7 +80,7 @@ class PlaceModel:
     n : int
         The descriptor's n (LIS rings).
     metric : str
-        ``"l1"`` or ``"l2"`` (:data:`METRICS`).
+        ``"l1"``, ``"l2"`` or ``"sector-l2"`` (:data:`METRICS`).
     calibration : dict
         The calibration the descriptors were made with
         (:meth:`hal.calibration.Calibration.to_dict`).
@@ -109,6 +114,11 @@ class PlaceModel:
             raise ModelError(f"model: metric {self.metric!r}: expected one of {sorted(METRICS)}")
         if not np.all(np.isfinite(d)):
             raise ModelError("model: descriptors contain NaN or infinity")
+        if self.metric == "sector-l2" and d.shape[1] % SECTOR_L2_SECTORS:
+            raise ModelError(
+                f"model: metric 'sector-l2' needs a multiple of {SECTOR_L2_SECTORS} values, "
+                f"got {d.shape[1]}"
+            )
         if self.descriptor == "lis" and d.shape[1] != descriptor_size(self.n):
             raise ModelError(
                 f"model: LIS n={self.n} has {descriptor_size(self.n)} values, got {d.shape[1]}"

@@ -247,3 +247,22 @@ def test_quantized_nearest_is_exact_on_lis_like_data():
         np.vstack([train[:5], train[:5]]), np.zeros(10), CLASSES, "lis", 4, "l1", {}, ""
     )
     assert nearest_index(m2, train[3]) == (3, 0.0)
+
+
+def test_sector_l2_metric_is_omnigists_rotation_distance():
+    from pipeline.baselines import omnigist
+    from pipeline.place import METRICS, warm_up
+
+    rng = np.random.default_rng(3)
+    train = rng.uniform(0, 1, (30, 4 * 16)).astype(np.float32)
+    # a query = training row 7 with its sectors rolled by one (a 90-degree turn) plus noise
+    q = np.roll(train[7].reshape(4, 16), 1, axis=0).ravel() + rng.normal(0, 1e-3, 64)
+    m = PlaceModel(train, np.arange(30) % 5, CLASSES, "omnigist", 8, "sector-l2", {}, "")
+    i, d = nearest_index(m, q.astype(np.float32))
+    brute = omnigist.distances(q, train)
+    assert i == 7 == int(np.argmin(brute)) and d == pytest.approx(float(brute[7]), rel=1e-6)
+    assert d < 0.05 < float(np.abs(train[7] - q).sum())  # the plain distance is large
+    assert METRICS["sector-l2"] is omnigist.nearest
+    with pytest.raises(ModelError, match="multiple of 4"):
+        PlaceModel(train[:, :63], np.zeros(30), CLASSES, "omnigist", 8, "sector-l2", {}, "")
+    warm_up()  # every metric's kernel, sector-l2 included

@@ -231,3 +231,69 @@ def test_train_from_a_simulated_session(kind, capsys, tmp_path):
     got = [json.loads(x) for x in out.splitlines()]
     assert [g["label"] for g in got] == [truth[0]["place"], truth[2]["place"]]
     assert all(g["distance"] == 0.0 for g in got)  # the same frames, bit for bit
+
+
+@pytest.mark.parametrize(
+    ("name", "size", "metric"), [("gist", 512, "l2"), ("omnigist", 2048, "sector-l2")]
+)
+def test_baseline_descriptors_describe_train_classify(
+    outdoor, capsys, tmp_path, name, size, metric
+):
+    code, out, err = run(
+        capsys,
+        "describe",
+        outdoor["half"],
+        "--calib",
+        outdoor["half_calib"],
+        "--descriptor",
+        name,
+        "--json",
+    )
+    assert code == 0, err
+    doc = json.loads(out)
+    assert len(doc["descriptor"]) == size and doc["orientation_deg"] is None
+    assert np.isfinite(doc["descriptor"]).all() and np.ptp(doc["descriptor"]) > 0
+    csv = tmp_path / "labels.csv"
+    csv.write_text(f"image,label\n{outdoor['half']},street\n{outdoor['flipped']},mirrored\n")
+    model = tmp_path / f"{name}.npz"
+    code, out, err = run(
+        capsys,
+        "train",
+        "--calib",
+        outdoor["half_calib"],
+        "--labels",
+        str(csv),
+        "--out",
+        str(model),
+        "--descriptor",
+        name,
+        "--json",
+    )
+    assert code == 0, err
+    from pipeline.place import PlaceModel
+
+    m = PlaceModel.load(model)
+    assert (m.descriptor, m.metric, m.size) == (name, metric, size)
+    # the image rotated by 180 degrees about the mirror's centre: OmniGist's sector shift undoes
+    # it (it stays "street"), the plain Gist sees another picture
+    half = cv2.imread(outdoor["half"], cv2.IMREAD_GRAYSCALE)
+    rot = cv2.warpAffine(
+        half, cv2.getRotationMatrix2D(tuple(c / 2 for c in RING.center), 180, 1.0), half.shape[::-1]
+    )
+    cv2.imwrite(str(tmp_path / "rot.png"), rot)
+    code, out, err = run(
+        capsys,
+        "classify",
+        "--model",
+        str(model),
+        outdoor["flipped"],
+        outdoor["half"],
+        str(tmp_path / "rot.png"),
+        "--json",
+    )
+    assert code == 0, err
+    rows = [json.loads(x) for x in out.splitlines()]
+    assert [r["label"] for r in rows[:2]] == ["mirrored", "street"]
+    assert rows[0]["distance"] == 0.0 and rows[1]["distance"] == 0.0
+    if name == "omnigist":
+        assert rows[2]["label"] == "street"
