@@ -8,14 +8,11 @@
   row's quantization error; one pass over the uint8 rows (a quarter of the memory) gives a lower
   bound of every row's distance, and the float distance is computed only for rows whose bound is
   below the best so far (:func:`pipeline.kernels.place._nearest_l1_quantized`).
-- :class:`TemporalFilter`: a hidden Markov model over the place classes, run forward (the
-  helmet sees a continuous walk). The hidden place stays with probability ``1 - p_switch`` per
-  frame and otherwise moves to any other class alike; the 1-NN label is right with probability
-  ``p_hit`` and otherwise any other class alike. The filtered label is the posterior's argmax;
-  with the defaults (5 classes) a new place needs 3 frames in a row of its label before the
-  filtered label follows, so one or two odd frames never flicker the output. A *place-change
-  event* is a frame whose filtered label differs from the previous frame's (the first frame is
-  one: the place becomes known).
+- :class:`TemporalFilter`: a hidden Markov model over the place classes with per-class dwell
+  times in seconds and moves between neighbouring classes (a door sits between a corridor and a
+  room), driven by the frames' times, smoothed with a short fixed lag (0.5 s) so that a door
+  crossed in 1-2 s is not swallowed. A *place-change event* is a frame whose reported label
+  differs from the previous frame's (the first frame is one: the place becomes known).
 - :class:`PlaceRecognizer`: image -> lines -> vanishing points -> LIS -> 1-NN -> filter, per frame,
   for the daemon; layout recovery runs on the lines and labels of the frames with ``changed``.
 """
@@ -277,31 +274,135 @@ def nearest_index(model: PlaceModel, descriptor) -> tuple[int, float]:
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """The temporal filter's HMM (see the module docstring).
+    """The temporal filter's hidden Markov model (see :class:`TemporalFilter`); times in seconds,
+    so one config serves any frame rate.
 
-    ``p_switch`` = 0.02: a place lasts about 50 frames on average (5 s at 10 fps; a doorway is
-    crossed in about 1 s, so a door/jamb visit still gets through after 3 frames); ``p_hit`` = 0.6:
-    below the 1-NN precision expected on real data (the paper's 72-78 %), so the filter does not
-    trust single frames too much.
+    Attributes
+    ----------
+    dwell_s
+        ``(class, mean time spent in it per visit)`` pairs. A doorway is crossed in 1-2 s (the
+        issue), hence 1.5 s; rooms 10 s, corridors 20 s, stairs and lifts 15 s (a flight of stairs
+        or a lift ride). Classes not listed (a user's own model) get ``default_dwell_s``.
+    default_dwell_s
+        Mean dwell of an unlisted class, s.
+    neighbours
+        Unordered pairs of classes one can walk directly between: a door sits between a corridor
+        and a room or a stairwell; corridors lead to stairs and lifts. Leaving a class, the next
+        class is one of its neighbours (alike), or with relative weight ``leak`` any other (a
+        door not seen, a map the defaults do not know). A class with no listed neighbour leads
+        to every other class alike.
+    leak
+        Weight of a non-neighbour destination against a neighbour's 1.
+    p_hit
+        Probability that the 1-NN label is the true place (otherwise any other class alike):
+        below the 1-NN precision on the simulated walks (93 %), near the paper's real data
+        (72-78 %), so that two odd frames in a row do not flip a long stay.
+    lag_s
+        Fixed lag of the smoother, s: the label reported at time ``t`` is the place at (at
+        most) ``t - lag_s`` given the frames up to ``t``. 0 = the causal forward filter. 0.5 s
+        lets a 1-2 s door visit be seen from its first frames, at half a second of delay.
+    default_fps
+        Frame rate assumed when :meth:`TemporalFilter.update` gets no time.
     """
 
-    p_switch: float = 0.02  #: per-frame probability that the place changes
-    p_hit: float = 0.6  #: probability that the 1-NN label is the true place
+    dwell_s: tuple[tuple[str, float], ...] = (
+        ("corridor", 20.0),
+        ("room", 10.0),
+        ("door", 1.5),
+        ("stairs", 15.0),
+        ("elevator", 15.0),
+    )
+    default_dwell_s: float = 10.0
+    neighbours: tuple[tuple[str, str], ...] = (
+        ("door", "corridor"),
+        ("door", "room"),
+        ("door", "stairs"),
+        ("corridor", "stairs"),
+        ("corridor", "elevator"),
+    )
+    leak: float = 0.05
+    p_hit: float = 0.7
+    lag_s: float = 0.5
+    default_fps: float = 10.0
 
     def __post_init__(self) -> None:
-        if not (0.0 < self.p_switch < 1.0 and 0.0 < self.p_hit < 1.0):
-            raise ValueError(f"p_switch and p_hit must be in (0, 1), got {self}")
+        if not 0.0 < self.p_hit < 1.0:
+            raise ValueError(f"p_hit must be in (0, 1), got {self.p_hit}")
+        dwell = [d for _, d in self.dwell_s] + [self.default_dwell_s]
+        if not all(np.isfinite(d) and d > 0 for d in dwell):
+            raise ValueError(
+                f"dwell times must be > 0 s, got {self.dwell_s}, {self.default_dwell_s}"
+            )
+        if not (self.leak >= 0 and self.lag_s >= 0 and self.default_fps > 0):
+            raise ValueError(
+                f"leak and lag_s must be >= 0 and default_fps > 0, got {self.leak}, "
+                f"{self.lag_s}, {self.default_fps}"
+            )
+
+    def generator(self, classes: Sequence[str]) -> np.ndarray:
+        """The continuous-time transition rates ``Q`` (K, K), 1/s, of ``classes``: leave class
+        ``i`` at rate ``1 / dwell_i``, towards ``j`` in proportion to the neighbour weights; rows
+        sum to 0. ``expm(Q dt)`` is the transition matrix over ``dt`` seconds."""
+        K = len(classes)
+        dwell = dict(self.dwell_s)
+        pairs = {frozenset(p) for p in self.neighbours}
+        Q = np.zeros((K, K))
+        for i, a in enumerate(classes):
+            if K == 1:
+                break
+            w = np.array([1.0 if frozenset((a, b)) in pairs else self.leak for b in classes])
+            w[i] = 0.0
+            if not any(frozenset((a, b)) in pairs for b in classes if b != a) or w.sum() == 0:
+                w = np.ones(K)
+                w[i] = 0.0
+            Q[i] = w / w.sum() / dwell.get(a, self.default_dwell_s)
+            Q[i, i] = -Q[i].sum()
+        return Q
+
+
+def _expm(A: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring of a 12-term Taylor series (K <= ~20: a
+    generator times a frame interval has a small norm, so two or three squarings)."""
+    s = max(0, int(np.ceil(np.log2(max(float(np.abs(A).sum(axis=1).max()), 1e-300)))) + 1)
+    A = A / 2.0**s
+    E = np.eye(len(A))
+    term = np.eye(len(A))
+    for k in range(1, 13):
+        term = term @ A / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
 
 
 class TemporalFilter:
-    """Forward HMM filter over the place classes (module docstring).
+    """Fixed-lag HMM smoother over the place classes, driven by the frames' times.
+
+    The hidden place is a continuous-time Markov chain (:meth:`FilterConfig.generator`: per-class
+    dwell times in seconds, moves between neighbouring classes), so the transition matrix over a
+    frame interval ``dt`` is ``expm(Q dt)`` and the filter behaves the same at 5 or 30 fps or with
+    dropped frames. Each frame's 1-NN label is an observation (right with probability ``p_hit``).
+    The forward pass runs frame by frame; the label returned by :meth:`update` is the posterior
+    argmax of the oldest frame at most ``lag_s`` old, smoothed with the frames after it (a
+    backward pass over at most ``lag_s`` of frames), so the delay never exceeds ``lag_s`` (at
+    5 fps and 0.5 s it is 0.4 s). A *place-change event* is an update whose label differs from
+    the previous update's (the first update is one: the place becomes known).
+
+    Attributes
+    ----------
+    posterior : (K,) float64
+        The reported frame's class probabilities.
+    label : str or None
+        The last reported label.
+    frame : int
+        Index (from 0 since :meth:`reset`) of the frame the last label is for.
 
     Parameters
     ----------
     classes
         Class names.
     config
-        The HMM's probabilities.
+        The model (:class:`FilterConfig`).
     """
 
     def __init__(self, classes: Sequence[str], config: FilterConfig = FilterConfig()) -> None:
@@ -311,39 +412,106 @@ class TemporalFilter:
         self.config = config
         K = len(self.classes)
         self._index = {c: i for i, c in enumerate(self.classes)}
+        self._Q = config.generator(self.classes)
         if K == 1:
-            self._T = np.ones((1, 1))
-            self._miss = 0.0
-        else:
-            ps = config.p_switch
-            self._T = np.full((K, K), ps / (K - 1))
-            np.fill_diagonal(self._T, 1.0 - ps)
-            self._miss = (1.0 - config.p_hit) / (K - 1)
+            self._emit = np.ones((1, 1))
+        else:  # _emit[o] = P(observed o | each hidden class)
+            self._emit = np.full((K, K), (1.0 - config.p_hit) / (K - 1))
+            np.fill_diagonal(self._emit, config.p_hit)
+        self._cache: dict[int, np.ndarray] = {}
         self.reset()
 
     def reset(self) -> None:
         """Forget the past: the next frame is a place change."""
-        self.posterior = np.full(len(self.classes), 1.0 / len(self.classes))
+        K = len(self.classes)
+        self.posterior = np.full(K, 1.0 / K)
         self.label: str | None = None
+        self.frame = -1
+        self._alpha = np.full(K, 1.0 / K)
+        self._t: float | None = None
+        self._count = 0
+        # the frames not yet older than the lag, and the reported one: (t_s, obs, P_in, alpha)
+        self._buffer: list[tuple[float, int, np.ndarray, np.ndarray]] = []
+        self._first = 0  # frame index of self._buffer[0]
 
-    def update(self, label: str) -> tuple[str, bool]:
-        """One frame's 1-NN label -> (filtered label, changed).
+    def _transition(self, dt: float) -> np.ndarray:
+        key = int(round(dt * 1e4))  # 0.1 ms steps: frame intervals repeat, so this caches well
+        P = self._cache.get(key)
+        if P is None:
+            P = _expm(self._Q * (key * 1e-4))
+            if len(self._cache) < 256:
+                self._cache[key] = P
+        return P
+
+    def update(self, label: str, t_ns: int | None = None) -> tuple[str, bool]:
+        """One frame's 1-NN label -> (smoothed label of the frame up to ``lag_s`` ago, changed).
+
+        Parameters
+        ----------
+        label
+            The frame's 1-NN class.
+        t_ns
+            The frame's time, ns (any epoch, non-decreasing); None: ``1 / default_fps`` after
+            the previous frame.
 
         Raises
         ------
         ValueError
-            ``label`` is not one of the classes.
+            ``label`` is not one of the classes, or ``t_ns`` goes back in time.
         """
         if label not in self._index:
             raise ValueError(f"label {label!r} is not one of the model's classes {self.classes}")
-        like = np.full(len(self.classes), self._miss)
-        like[self._index[label]] = self.config.p_hit if len(self.classes) > 1 else 1.0
-        post = (self.posterior @ self._T) * like
-        self.posterior = post / post.sum()
+        if t_ns is None:
+            t = 0.0 if self._t is None else self._t + 1.0 / self.config.default_fps
+        else:
+            t = float(t_ns) * 1e-9
+            if self._t is not None and t < self._t:
+                raise ValueError(
+                    f"t_ns {t_ns} is before the previous frame's ({self._t * 1e9:.0f})"
+                )
+        obs = self._index[label]
+        P = self._transition(0.0 if self._t is None else t - self._t)
+        alpha = (self._alpha @ P) * self._emit[obs]
+        self._alpha = alpha / alpha.sum()
+        self._t = t
+        self._buffer.append((t, obs, P, self._alpha))
+        self._count += 1
+        # the reported frame: the oldest at most lag_s old (never one before the last reported)
+        target = max(0, self.frame - self._first)
+        while (
+            target < len(self._buffer) - 1
+            and t - self._buffer[target][0] > self.config.lag_s + 1e-9
+        ):
+            target += 1
+        self._buffer = self._buffer[target:]
+        self._first += target
+        return self._report(0)
+
+    def _smoothed(self, k: int) -> np.ndarray:
+        """Class posterior of buffered frame ``k`` given every buffered frame (backward pass)."""
+        beta = np.ones(len(self.classes))
+        for j in range(len(self._buffer) - 1, k, -1):
+            _, obs, P, _ = self._buffer[j]
+            beta = P @ (self._emit[obs] * beta)
+            beta /= beta.sum()
+        post = self._buffer[k][3] * beta
+        return post / post.sum()
+
+    def _report(self, k: int) -> tuple[str, bool]:
+        self.posterior = self._smoothed(k)
         best = self.classes[int(np.argmax(self.posterior))]
         changed = best != self.label
         self.label = best
+        self.frame = self._first + k
         return best, changed
+
+    def finish(self) -> list[tuple[int, str]]:
+        """At the end of a stream: ``(frame index, smoothed label)`` of the frames not reported
+        yet (the last ``lag_s``), given every frame; :attr:`label` ends as the last frame's."""
+        out = []
+        for k in range(self.frame - self._first + 1, len(self._buffer)):
+            out.append((self._first + k, self._report(k)[0]))
+        return out
 
 
 @dataclass(frozen=True)
@@ -366,7 +534,7 @@ class PlaceResult:
     distance : float
         Its L1 distance.
     filtered_label : str
-        The temporal filter's class.
+        The temporal filter's class: the place up to ``FilterConfig.lag_s`` (0.5 s) ago, smoothed.
     changed : bool
         A place-change event (the filtered label changed; True on the first frame).
     lines, labels, vps, descriptor
@@ -431,7 +599,7 @@ class PlaceRecognizer:
         self.update(np.zeros((h, w), np.uint8))
         self.filter.reset()
 
-    def update(self, image: np.ndarray, gravity_cam=None) -> PlaceResult:
+    def update(self, image: np.ndarray, gravity_cam=None, t_ns: int | None = None) -> PlaceResult:
         """Process one frame.
 
         Parameters
@@ -440,6 +608,8 @@ class PlaceRecognizer:
             The frame (the calibration's size).
         gravity_cam : (3,) float, optional
             The vertical in the camera frame, if an IMU gives it.
+        t_ns : int, optional
+            The frame's time, ns, for the temporal filter (default: 10 fps after the previous).
 
         Raises
         ------
@@ -451,7 +621,7 @@ class PlaceRecognizer:
         t1 = self.clock()
         label, distance = nearest(self.model, fr.descriptor)
         t2 = self.clock()
-        filtered, changed = self.filter.update(label)
+        filtered, changed = self.filter.update(label, t_ns)
         timings = dict(fr.timings)
         timings["nearest_ms"] = 1e3 * (t2 - t1)
         timings["total_ms"] = 1e3 * (self.clock() - t0)

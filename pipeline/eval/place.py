@@ -24,9 +24,9 @@ vision system" (SenseCam 2013), section Experiments, redone on the simulated bui
   ``normalised = d / mean_between``, ``z = (d - mean_between) / std_between``. Target: LIS's mean
   normalised distance <= half of Gist's and of OmniGist's.
 - **Temporal filter**: the LIS classifier's filter (:class:`pipeline.place.TemporalFilter`) over
-  the 1-NN labels of the test walk as a stream (5 frames/s; its switch probability scaled to
-  that rate, see :func:`temporal_filter_labels`); the comparison table also shows it on the
-  sparser comparison frames.
+  the 1-NN labels of the test walk as a stream (5 frames/s, the frames' times drive it; see
+  :func:`temporal_filter_labels`); the comparison table also shows it on the sparser comparison
+  frames.
 - **Head tilt and gravity**: a test walk with larger head pitch and roll; LIS of its frames with
   the upright vertical-VP prior against the IMU's gravity prior (accelerometer averaged over
   +-0.25 s), 1-NN against the training walk's model (made once, upright prior); the vertical
@@ -62,8 +62,7 @@ PAPER_SHARES = {
 #: the paper's Fig. 10 figures (precision, %) and descriptor sizes
 PAPER_PRECISION = {"lis": (72.0, 78.0), "gist": 83.0, "omnigist": 88.0}
 PAPER_SIZES = {"gist": 920, "omnigist": 3480}
-#: the frame rate the temporal filter's per-frame switch probability is meant for
-#: (pipeline.place.FilterConfig: "a place lasts about 50 frames on average (5 s at 10 fps)")
+#: the frame rate reported for a stream of a single frame
 FILTER_FPS = 10.0
 
 
@@ -328,21 +327,20 @@ def rotation_curve(described: Described, mean_b: float, std_b: float) -> dict:
 
 
 def temporal_filter_labels(labels: np.ndarray, t_s: np.ndarray, classes=CLASSES) -> np.ndarray:
-    """The LIS classifier's temporal filter (:class:`pipeline.place.TemporalFilter`) run over a
-    1-NN label stream of frames at times ``t_s``.
+    """The LIS classifier's temporal filter (:class:`pipeline.place.TemporalFilter`, default
+    config: dwell times in seconds, fixed lag 0.5 s) run online over a 1-NN label stream of frames
+    at times ``t_s``; each frame gets the label the filter reported for it (with the lag), the
+    last ``lag_s`` of frames the labels of :meth:`~pipeline.place.TemporalFilter.finish`."""
+    from pipeline.place import TemporalFilter
 
-    The filter's switch probability is per frame, its default set for a helmet at
-    ``FILTER_FPS``; the evaluation's walks are sampled sparser (about 2 frames/s, to keep the run
-    short), so the probability is scaled to the same place-change rate per second:
-    ``p = 1 - (1 - p_default) ^ (FILTER_FPS / fps)``.
-    """
-    from pipeline.place import FilterConfig, TemporalFilter
-
-    fps = _fps(t_s)
-    default = FilterConfig()
-    p_switch = 1.0 - (1.0 - default.p_switch) ** (FILTER_FPS / fps)
-    filt = TemporalFilter(list(classes), FilterConfig(p_switch=min(0.5, p_switch)))
-    return np.array([filt.update(str(lab))[0] for lab in labels])
+    filt = TemporalFilter(list(classes))
+    out = np.empty(len(labels), dtype=object)
+    for lab, t in zip(labels, t_s, strict=True):
+        best, _ = filt.update(str(lab), int(round(float(t) * 1e9)))
+        out[filt.frame] = best
+    for i, best in filt.finish():
+        out[i] = best
+    return out.astype(str)
 
 
 def _fps(t_s: np.ndarray) -> float:

@@ -154,31 +154,98 @@ def test_model_for_another_calibration_is_refused():
 
 
 # ------------------------------------------------------------------ temporal filter
-def run_filter(labels, **cfg):
+def run_filter(labels, fps=None, **cfg):
+    """Online run; each frame gets the label the filter reported for it (lag included)."""
     f = TemporalFilter(CLASSES, FilterConfig(**cfg))
-    return [f.update(x) for x in labels]
+    out = [None] * len(labels)
+    changes = []
+    for i, x in enumerate(labels):
+        best, changed = f.update(x, None if fps is None else int(round(i * 1e9 / fps)))
+        out[f.frame] = best
+        if changed:
+            changes.append(i)
+    for i, best in f.finish():
+        out[i] = best
+    return out, changes
+
+
+def walk(fps, parts):
+    """Labels of consecutive (class, seconds) stays at ``fps``."""
+    return [c for c, sec in parts for _ in range(int(round(sec * fps)))]
 
 
 def test_filter_ignores_one_or_two_odd_frames():
-    seq = ["corridor"] * 20 + ["room"] + ["corridor"] * 5 + ["door"] * 2 + ["corridor"] * 5
-    out = run_filter(seq)
-    assert [o[0] for o in out] == ["corridor"] * len(seq)
-    assert [o[1] for o in out] == [True] + [False] * (len(seq) - 1)
+    seq = ["corridor"] * 20 + ["room"] + ["corridor"] * 5 + ["elevator"] * 2 + ["corridor"] * 5
+    out, changes = run_filter(seq)
+    assert out == ["corridor"] * len(seq)
+    assert changes == [0]
 
 
-def test_filter_follows_a_real_change_after_three_frames():
-    out = run_filter(["corridor"] * 30 + ["room"] * 6)
-    labels = [o[0] for o in out]
-    first_room = labels.index("room")
-    assert first_room == 30 + 2  # the third room frame
-    assert [i for i, o in enumerate(out) if o[1]] == [0, first_room]
+def test_filter_keeps_a_short_door_visit_at_any_frame_rate():
+    """corridor 8 s, door 1.2 s, room 6 s: the door is reported (most of its frames, from its
+    first ones thanks to the lag) at 5, 10 and 30 fps, with the frames' times."""
+    for fps in (5.0, 10.0, 30.0):
+        truth = walk(fps, [("corridor", 8), ("door", 1.2), ("room", 6)])
+        out, changes = run_filter(truth, fps=fps)
+        door = [o for o, t in zip(out, truth, strict=True) if t == "door"]
+        assert door.count("door") >= 0.8 * len(door), fps
+        assert out[-1] == "room" and out[0] == "corridor"
+        assert len(changes) == 3, fps  # first frame, door, room
+
+
+def test_filter_delay_is_at_most_the_lag():
+    f = TemporalFilter(CLASSES)  # lag 0.5 s
+    t_ns = []
+    for i in range(40):
+        t_ns.append(i * 133_000_000)  # 7.5 fps
+        f.update("corridor", t_ns[-1])
+        assert 0 <= t_ns[-1] - t_ns[f.frame] <= 500_000_000
+    assert t_ns[-1] - t_ns[f.frame] > 500_000_000 - 133_000_000  # the oldest within the lag
+    causal = TemporalFilter(CLASSES, FilterConfig(lag_s=0.0))
+    causal.update("room", 0)
+    assert causal.update("room", 10**8) == ("room", False) and causal.frame == 1
+    assert causal.finish() == []
+
+
+def test_filter_default_time_is_10_fps():
+    seq = walk(10, [("corridor", 5), ("door", 1.0), ("room", 3), ("stairs", 0.2), ("room", 2)])
+    assert run_filter(seq) == run_filter(seq, fps=10.0)
+
+
+def test_filter_rates_follow_the_dwell_times_and_neighbours():
+    cfg = FilterConfig()
+    Q = cfg.generator(CLASSES)
+    i = {c: k for k, c in enumerate(CLASSES)}
+    np.testing.assert_allclose(Q.sum(axis=1), 0.0, atol=1e-12)
+    assert Q[i["door"], i["door"]] == pytest.approx(-1 / 1.5)
+    assert Q[i["corridor"], i["corridor"]] == pytest.approx(-1 / 20.0)
+    # a room is left through a door; going straight to the lift is a leak
+    assert Q[i["room"], i["door"]] == pytest.approx(Q[i["room"], i["elevator"]] / cfg.leak)
+    # unknown classes: every destination alike, the default dwell
+    Qu = cfg.generator(("street", "park"))
+    np.testing.assert_allclose(Qu, [[-0.1, 0.1], [0.1, -0.1]])
+    from pipeline.place import _expm
+
+    P = _expm(Q * 0.37)
+    np.testing.assert_allclose(P.sum(axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(P @ _expm(Q * 0.63), _expm(Q * 1.0), atol=1e-12)
+    assert np.all(P >= 0)
 
 
 def test_filter_errors_and_single_class():
     with pytest.raises(ValueError, match="not one of"):
         TemporalFilter(CLASSES).update("kitchen")
-    with pytest.raises(ValueError, match="p_switch"):
-        FilterConfig(p_switch=0.0)
+    with pytest.raises(ValueError, match="p_hit"):
+        FilterConfig(p_hit=1.0)
+    with pytest.raises(ValueError, match="dwell"):
+        FilterConfig(default_dwell_s=0.0)
+    with pytest.raises(ValueError, match="lag_s"):
+        FilterConfig(lag_s=-1.0)
+    f = TemporalFilter(CLASSES)
+    f.update("room", 2_000_000_000)
+    with pytest.raises(ValueError, match="before the previous"):
+        f.update("room", 1_000_000_000)
+    assert f.update("room", 2_000_000_000) == ("room", False)  # the same time is fine
     f = TemporalFilter(["only"])
     assert f.update("only") == ("only", True) and f.update("only") == ("only", False)
     f.reset()
