@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import abc
 import time
+from collections.abc import Callable
 from typing import Generic, TypeVar
 
 from hal.errors import HalError
@@ -27,8 +28,30 @@ class Device(abc.ABC, Generic[T]):
     #: replayed as fast as possible, ``rate=0``), so a consumer may block it and lose nothing.
     realtime: bool = True
 
+    #: True: ``t_host_ns`` is a host clock (this host's monotonic clock for live drivers and the
+    #: simulator; the recording host's for sessions). False: the source has no host clock (a
+    #: folder of frames, a video, an IMU table, an NMEA log) and stamps its samples on its own
+    #: time axis until :meth:`anchor` puts it on a host timeline (``hal.stream`` does).
+    clocked: bool = True
+
     def __init__(self) -> None:
         self._is_open = False
+        #: host ns of the source's first sample once anchored (unclocked sources), else None
+        self._anchor_ns: int | None = None
+
+    def anchor(self, origin_ns: int) -> None:
+        """Put an unclocked source on a host timeline: from now on each sample's ``t_host_ns``
+        is ``origin_ns`` plus the sample's time on the source's own schedule (ns after the
+        source's first sample, the pace of a replay at ``rate=1``).
+
+        Raises
+        ------
+        ValueError
+            The source has a clock of its own (:attr:`clocked`): its stamps are kept.
+        """
+        if self.clocked:
+            raise ValueError(f"{self!r}: has a host clock, it cannot be anchored")
+        self._anchor_ns = int(origin_ns)
 
     @property
     def is_open(self) -> bool:
@@ -109,14 +132,19 @@ class Device(abc.ABC, Generic[T]):
         """Return a sample, None on timeout; raise ``EOFError`` when a finite source has ended."""
 
 
+#: the monotonic clock (s) of :func:`deadline` and :func:`remaining`; a test whose fake device
+#: runs on a virtual clock (``tests/fakes/fake_depthai.py``) sets the same clock here
+MONOTONIC: Callable[[], float] = time.monotonic
+
+
 def deadline(timeout: float | None) -> float | None:
     """Monotonic time (s) at which ``timeout`` runs out, or None for no deadline."""
-    return None if timeout is None else time.monotonic() + max(0.0, timeout)
+    return None if timeout is None else MONOTONIC() + max(0.0, timeout)
 
 
 def remaining(until: float | None) -> float | None:
     """Seconds left before ``until`` (never negative), or None for no deadline."""
-    return None if until is None else max(0.0, until - time.monotonic())
+    return None if until is None else max(0.0, until - MONOTONIC())
 
 
 def wait_until(due: float, timeout: float | None) -> bool:

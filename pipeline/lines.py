@@ -33,7 +33,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pipeline.kernels.lines import _extract_lines, _lines_order, _trace_boundaries
+from pipeline.kernels.lines import (
+    _assemble,
+    _extract_lines,
+    _gather_rows,
+    _lines_order,
+    _trace_boundaries,
+)
 
 #: the camera's vertical when the wearer is upright, by calibration model: the catadioptric
 #: camera's optical axis is the mirror axis (vertical on an upright helmet); a pinhole camera
@@ -48,6 +54,10 @@ class LineConfig:
     Defaults: the Canny thresholds are low for 8-bit images (after a sigma-1 blur) because the
     creases between two walls of the same paint differ only by their shading (40/100 found 68 %
     of the simulator's GT lines longer than 40 px, 15/45 79 %; lower still mostly adds texture);
+    on a noisy image they are raised to ``noise_low`` / ``noise_high`` x the median Sobel
+    magnitude that its noise alone would give (:func:`noise_sigma`, :func:`noise_gain`): pure
+    noise then rarely seeds an edge (its magnitudes are about Rayleigh: 5 x the median is past
+    the 99.99 % point) or continues one;
     ``inlier_px`` = 1.5 is Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter for
     640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame.
     """
@@ -55,6 +65,8 @@ class LineConfig:
     canny_low: float = 15.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
     canny_high: float = 45.0  #: Canny high threshold
     canny_sigma: float = 1.0  #: Gaussian blur before Canny, pixels (0: none)
+    noise_low: float = 2.5  #: Canny low >= this x the median Sobel magnitude of the image noise
+    noise_high: float = 5.0  #: Canny high >= this x the same
     min_pixels: int = 20  #: smallest line (and boundary), pixels
     inlier_px: float = 1.5  #: a pixel is on a line within this distance, pixels
     min_sample_px: float = 8.0  #: the two RANSAC samples are at least this far apart, pixels
@@ -240,12 +252,57 @@ class LineSet:
         return np.repeat(np.arange(len(self), dtype=np.int64), np.diff(self.offsets))
 
 
+_NOISE_GAIN: dict[float, float] = {}
+
+
+def noise_gain(sigma: float) -> float:
+    """Median 3x3-Sobel L1 magnitude of unit white noise after a Gaussian blur of ``sigma``
+    (measured once on a seeded 256x256 noise image)."""
+    if sigma not in _NOISE_GAIN:
+        noise = np.random.default_rng(0).normal(size=(256, 256)).astype(np.float32)
+        if sigma > 0:
+            noise = cv2.GaussianBlur(noise, (0, 0), sigma)
+        gx = cv2.Sobel(noise, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(noise, cv2.CV_32F, 0, 1, ksize=3)
+        _NOISE_GAIN[sigma] = float(np.median(np.abs(gx) + np.abs(gy)))
+    return _NOISE_GAIN[sigma]
+
+
+def noise_sigma(image: np.ndarray, table: BearingTable) -> float:
+    """Robust estimate of the image noise, gray levels: the MAD of horizontal neighbour
+    differences on every 4th row of the valid area (flat walls dominate an indoor frame, so the
+    median sees the noise, not the edges); 0 for a clean 8-bit image."""
+    rows = image[::4].astype(np.int16)
+    ok = table.valid[::4, 1:] & table.valid[::4, :-1]
+    d = (rows[:, 1:] - rows[:, :-1])[ok]
+    if d.size < 100:
+        return 0.0
+    med = _int_median(d + 255) - 255  # medians of integers by counting: O(n)
+    return float(1.4826 * _int_median(np.abs(d - med)) / math.sqrt(2.0))
+
+
+def _int_median(x: np.ndarray) -> int:
+    """Lower median of non-negative integers."""
+    cum = np.cumsum(np.bincount(x))
+    return int(np.searchsorted(cum, (x.size + 1) // 2))
+
+
+def canny_thresholds(image: np.ndarray, table: BearingTable, config: LineConfig):
+    """``(low, high)``: the configured thresholds, raised above the image's own noise (see
+    :class:`LineConfig`)."""
+    g = noise_sigma(image, table) * noise_gain(config.canny_sigma)
+    return max(config.canny_low, config.noise_low * g), max(
+        config.canny_high, config.noise_high * g
+    )
+
+
 def detect_edges(image: np.ndarray, table: BearingTable, config: LineConfig) -> np.ndarray:
     """Canny edges of ``image`` inside the table's valid area, (H, W) uint8 (255 = edge)."""
     img = image
     if config.canny_sigma > 0:
         img = cv2.GaussianBlur(image, (0, 0), config.canny_sigma)
-    edges = cv2.Canny(img, config.canny_low, config.canny_high, apertureSize=3)
+    low, high = canny_thresholds(image, table, config)
+    edges = cv2.Canny(img, low, high, apertureSize=3)
     return cv2.bitwise_and(edges, edges, mask=table._valid_u8)
 
 
@@ -283,8 +340,9 @@ def extract_lines(
         return _empty(table)
     flat = flat[:n_pts]
     comp_off = comp_off[: n_b + 1]
-    bear = np.ascontiguousarray(table.bearings.reshape(-1, 3)[flat])
-    pix_ang = np.ascontiguousarray(table.pixel_angle.ravel()[flat])
+    bear = np.empty((flat.size, 3))
+    pix_ang = np.empty(flat.size)
+    _gather_rows(flat, table.bearings.reshape(-1, 3), table.pixel_angle.reshape(-1), bear, pix_ang)
     normals = np.empty((config.max_lines, 3))
     line_of = np.empty(flat.size, np.int64)
     t_along = np.zeros(flat.size)
@@ -313,11 +371,10 @@ def extract_lines(
     _lines_order(line_of, t_along, n_lines, sel, offsets)
     sel = sel[: offsets[-1]]
     per_line = np.diff(offsets)
-    fl = flat[sel]
     pixels = np.empty((sel.size, 2))
-    pixels[:, 0] = fl % w
-    pixels[:, 1] = fl // w
-    tt = t_along[sel]
+    bearings = np.empty((sel.size, 3))
+    tt = np.empty(sel.size)
+    _assemble(sel, flat, bear, t_along, w, pixels, bearings, tt)
     arcs = np.zeros(n_lines)
     if n_lines:
         first, last = offsets[:-1], offsets[1:] - 1
@@ -327,7 +384,7 @@ def extract_lines(
         normals=np.ascontiguousarray(normals[:n_lines]),
         offsets=offsets,
         pixels=pixels,
-        bearings=bear[sel],
+        bearings=bearings,
         lengths=per_line,
         arcs=arcs,
         image_size=table.size,

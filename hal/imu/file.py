@@ -7,12 +7,16 @@ URI format::
 
 ``rate`` is the replay speed: 1.0 at the recorded pace, 2.0 twice as fast, 0 as fast as possible.
 Samples keep their recorded times (``t_host_ns`` = ``t_device_ns`` = the file's time), so a
-replay gives the same samples as the recording. The layout is told from the header:
+replay gives the same samples as the recording. A CSV has no host clock (``clocked`` False): once
+anchored (:meth:`hal.device.Device.anchor`, as :mod:`hal.stream` does) ``t_host_ns`` is the
+anchor plus the time since the table's first row. The layout is told from the header:
 
 - ours (``imu.csv`` of the simulator's data set): ``t_ns,gyro_x,gyro_y,gyro_z,accel_x,accel_y,
   accel_z[,temperature]`` in ns, rad/s, m/s^2, degC (``gx``/``ax`` style names are accepted too);
 - x-io Technologies' (``shared/data/imu/sensor_data.csv``): ``Time (s),Gyroscope X (deg/s),...,
   Accelerometer X (g),...[,Magnetometer ...]``, converted to ns, rad/s and m/s^2 (g = 9.80665).
+
+Axis frame: the table's own, as recorded (nothing is rotated); a session's, as recorded.
 
 The whole table is read and checked at ``open``: a malformed file is refused with one line that
 names the file, the line and what was expected; nothing is half-loaded.
@@ -30,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from hal.device import wait_until
-from hal.errors import DeviceInitError
+from hal.errors import SourceError
 from hal.imu.base import Imu
 from hal.types import ImuSample
 from hal.uri import DeviceUri, parse_rate
@@ -102,6 +106,18 @@ def load_imu_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         Unknown header, a row that does not convert, or times that go backwards.
     """
     path = Path(path)
+    try:
+        return _load_imu_csv(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"IMU file {path}: not a text CSV (byte {exc.start} is not UTF-8); expected an IMU "
+            "table (or a session .mcap)"
+        ) from None
+    except OSError as exc:
+        raise SourceError(f"IMU file {path}: {exc.strerror or exc}", errno=exc.errno) from None
+
+
+def _load_imu_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     with open(path, newline="", encoding="utf-8") as f:
         reader = csv.reader(f)
         try:
@@ -171,6 +187,7 @@ class FileImu(Imu):
             self._session = SessionImu(uri)
             self.realtime = self._session.realtime
             return
+        self.clocked = False  # a table's own time axis (hal.stream anchors it)
         self.rate = uri.take_options({"rate": parse_rate}).get("rate", 1.0)
         self.realtime = self.rate > 0.0  # rate 0: samples come as fast as they are read
         self._data = None
@@ -181,8 +198,13 @@ class FileImu(Imu):
         if self._session is not None:
             self._session.open()
             return
+        if self.path.is_dir():
+            raise SourceError(
+                f"IMU file {self.path}: is a directory; expected an IMU CSV or a session .mcap",
+                errno=21,
+            )
         if not self.path.is_file():
-            raise DeviceInitError(f"IMU file {self.path}: no such file", errno=2)
+            raise SourceError(f"IMU file {self.path}: no such file", errno=2)
         self._data = load_imu_csv(self.path)
         self._index = 0
         self._t0_wall = time.monotonic()
@@ -206,10 +228,11 @@ class FileImu(Imu):
                 return None
         self._index = k + 1
         t = int(t_ns[k])
+        host = t if self._anchor_ns is None else self._anchor_ns + t - int(t_ns[0])
         return ImuSample(
             gyro=(float(gyro[k, 0]), float(gyro[k, 1]), float(gyro[k, 2])),
             accel=(float(accel[k, 0]), float(accel[k, 1]), float(accel[k, 2])),
-            t_host_ns=t,
+            t_host_ns=host,
             t_device_ns=t,
             temperature=None if temperature is None else float(temperature[k]),
         )

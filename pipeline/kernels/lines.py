@@ -94,7 +94,8 @@ def _largest_run(bear, pix_ang, inl, m, normal, gap_px, run, t_out):
 
     Points are ordered by their angle ``t`` about ``normal``; a run ends where two neighbours are
     more than ``gap_px`` pixel angles apart (the circle wraps around). The run's point indices go
-    to ``run`` (in order of ``t``) and their angles to ``t_out``; returns the run's length.
+    to ``run`` (in order along the circle) and their angles from the run's first point to
+    ``t_out``; returns the run's length.
     """
     # an orthonormal basis (e1, e2) of the circle's plane
     n0, n1, n2 = normal[0], normal[1], normal[2]
@@ -146,10 +147,13 @@ def _largest_run(bear, pix_ang, inl, m, normal, gap_px, run, t_out):
                 cur_len += 1
     if cur_len > best_len:
         best_len, best_start = cur_len, cur_start
+    t0 = t[order[(start + best_start) % m]]
     for r in range(best_len):
         q = order[(start + best_start + r) % m]
         run[r] = inl[q]
-        t_out[r] = t[q]
+        # the angle from the run's first point, in [0, 2 pi): increasing along the run even
+        # where it crosses the +-pi cut
+        t_out[r] = (t[q] - t0) % (2.0 * math.pi)
     return best_len
 
 
@@ -389,3 +393,30 @@ def _lines_order(line_of, t_along, n_lines, order_out, offsets_out):
         o = np.argsort(t_along[seg])
         for q in range(b - a):
             order_out[a + q] = seg[o[q]]
+
+
+@njit(cache=True, nogil=True)
+def _gather_rows(flat, bearings, pixel_angle, bear_out, ang_out):
+    """``bear_out[i] = bearings[flat[i]]``, ``ang_out[i] = pixel_angle[flat[i]]`` (flat tables:
+    (H * W, 3) and (H * W,))."""
+    for i in range(flat.shape[0]):
+        p = flat[i]
+        bear_out[i, 0] = bearings[p, 0]
+        bear_out[i, 1] = bearings[p, 1]
+        bear_out[i, 2] = bearings[p, 2]
+        ang_out[i] = pixel_angle[p]
+
+
+@njit(cache=True, nogil=True)
+def _assemble(sel, flat, bear, t_along, width, pixels_out, bear_out, t_out):
+    """The line points in line order: pixels ``[u, v]``, bearings and angles of ``sel``."""
+    for i in range(sel.shape[0]):
+        k = sel[i]
+        p = flat[k]
+        v = p // width
+        pixels_out[i, 0] = p - v * width
+        pixels_out[i, 1] = v
+        bear_out[i, 0] = bear[k, 0]
+        bear_out[i, 1] = bear[k, 1]
+        bear_out[i, 2] = bear[k, 2]
+        t_out[i] = t_along[k]

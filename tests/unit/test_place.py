@@ -70,7 +70,10 @@ def test_nearest_kernels_without_jit():
     script = (
         "import numpy as np; from pipeline.kernels.place import _nearest_l1, _nearest_l2;"
         "r = np.random.default_rng(1); t = r.uniform(0, 5, (40, 70)).astype(np.float32);"
-        "q = t[11] + np.float32(0.01); print(_nearest_l1(t, q)[0], _nearest_l2(t, q)[0])"
+        "q = t[11] + np.float32(0.01); print(_nearest_l1(t, q)[0], _nearest_l2(t, q)[0]);"
+        "from pipeline.place import PlaceModel, nearest_index;"
+        "m = PlaceModel(t, np.zeros(40), ('a',), 'x', 8, 'l1', {}, '');"
+        "print(nearest_index(m, q)[0])"
     )
     env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
     out = subprocess.run(
@@ -82,7 +85,7 @@ def test_nearest_kernels_without_jit():
         check=True,
         timeout=120,
     )
-    assert out.stdout.split() == ["11", "11"]
+    assert out.stdout.split() == ["11", "11", "11"]
 
 
 def test_nearest_label_and_size_check():
@@ -151,31 +154,98 @@ def test_model_for_another_calibration_is_refused():
 
 
 # ------------------------------------------------------------------ temporal filter
-def run_filter(labels, **cfg):
+def run_filter(labels, fps=None, **cfg):
+    """Online run; each frame gets the label the filter reported for it (lag included)."""
     f = TemporalFilter(CLASSES, FilterConfig(**cfg))
-    return [f.update(x) for x in labels]
+    out = [None] * len(labels)
+    changes = []
+    for i, x in enumerate(labels):
+        best, changed = f.update(x, None if fps is None else int(round(i * 1e9 / fps)))
+        out[f.frame] = best
+        if changed:
+            changes.append(i)
+    for i, best in f.finish():
+        out[i] = best
+    return out, changes
+
+
+def walk(fps, parts):
+    """Labels of consecutive (class, seconds) stays at ``fps``."""
+    return [c for c, sec in parts for _ in range(int(round(sec * fps)))]
 
 
 def test_filter_ignores_one_or_two_odd_frames():
-    seq = ["corridor"] * 20 + ["room"] + ["corridor"] * 5 + ["door"] * 2 + ["corridor"] * 5
-    out = run_filter(seq)
-    assert [o[0] for o in out] == ["corridor"] * len(seq)
-    assert [o[1] for o in out] == [True] + [False] * (len(seq) - 1)
+    seq = ["corridor"] * 20 + ["room"] + ["corridor"] * 5 + ["elevator"] * 2 + ["corridor"] * 5
+    out, changes = run_filter(seq)
+    assert out == ["corridor"] * len(seq)
+    assert changes == [0]
 
 
-def test_filter_follows_a_real_change_after_three_frames():
-    out = run_filter(["corridor"] * 30 + ["room"] * 6)
-    labels = [o[0] for o in out]
-    first_room = labels.index("room")
-    assert first_room == 30 + 2  # the third room frame
-    assert [i for i, o in enumerate(out) if o[1]] == [0, first_room]
+def test_filter_keeps_a_short_door_visit_at_any_frame_rate():
+    """corridor 8 s, door 1.2 s, room 6 s: the door is reported (most of its frames, from its
+    first ones thanks to the lag) at 5, 10 and 30 fps, with the frames' times."""
+    for fps in (5.0, 10.0, 30.0):
+        truth = walk(fps, [("corridor", 8), ("door", 1.2), ("room", 6)])
+        out, changes = run_filter(truth, fps=fps)
+        door = [o for o, t in zip(out, truth, strict=True) if t == "door"]
+        assert door.count("door") >= 0.8 * len(door), fps
+        assert out[-1] == "room" and out[0] == "corridor"
+        assert len(changes) == 3, fps  # first frame, door, room
+
+
+def test_filter_delay_is_at_most_the_lag():
+    f = TemporalFilter(CLASSES)  # lag 0.5 s
+    t_ns = []
+    for i in range(40):
+        t_ns.append(i * 133_000_000)  # 7.5 fps
+        f.update("corridor", t_ns[-1])
+        assert 0 <= t_ns[-1] - t_ns[f.frame] <= 500_000_000
+    assert t_ns[-1] - t_ns[f.frame] > 500_000_000 - 133_000_000  # the oldest within the lag
+    causal = TemporalFilter(CLASSES, FilterConfig(lag_s=0.0))
+    causal.update("room", 0)
+    assert causal.update("room", 10**8) == ("room", False) and causal.frame == 1
+    assert causal.finish() == []
+
+
+def test_filter_default_time_is_10_fps():
+    seq = walk(10, [("corridor", 5), ("door", 1.0), ("room", 3), ("stairs", 0.2), ("room", 2)])
+    assert run_filter(seq) == run_filter(seq, fps=10.0)
+
+
+def test_filter_rates_follow_the_dwell_times_and_neighbours():
+    cfg = FilterConfig()
+    Q = cfg.generator(CLASSES)
+    i = {c: k for k, c in enumerate(CLASSES)}
+    np.testing.assert_allclose(Q.sum(axis=1), 0.0, atol=1e-12)
+    assert Q[i["door"], i["door"]] == pytest.approx(-1 / 1.5)
+    assert Q[i["corridor"], i["corridor"]] == pytest.approx(-1 / 20.0)
+    # a room is left through a door; going straight to the lift is a leak
+    assert Q[i["room"], i["door"]] == pytest.approx(Q[i["room"], i["elevator"]] / cfg.leak)
+    # unknown classes: every destination alike, the default dwell
+    Qu = cfg.generator(("street", "park"))
+    np.testing.assert_allclose(Qu, [[-0.1, 0.1], [0.1, -0.1]])
+    from pipeline.place import _expm
+
+    P = _expm(Q * 0.37)
+    np.testing.assert_allclose(P.sum(axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(P @ _expm(Q * 0.63), _expm(Q * 1.0), atol=1e-12)
+    assert np.all(P >= 0)
 
 
 def test_filter_errors_and_single_class():
     with pytest.raises(ValueError, match="not one of"):
         TemporalFilter(CLASSES).update("kitchen")
-    with pytest.raises(ValueError, match="p_switch"):
-        FilterConfig(p_switch=0.0)
+    with pytest.raises(ValueError, match="p_hit"):
+        FilterConfig(p_hit=1.0)
+    with pytest.raises(ValueError, match="dwell"):
+        FilterConfig(default_dwell_s=0.0)
+    with pytest.raises(ValueError, match="lag_s"):
+        FilterConfig(lag_s=-1.0)
+    f = TemporalFilter(CLASSES)
+    f.update("room", 2_000_000_000)
+    with pytest.raises(ValueError, match="before the previous"):
+        f.update("room", 1_000_000_000)
+    assert f.update("room", 2_000_000_000) == ("room", False)  # the same time is fine
     f = TemporalFilter(["only"])
     assert f.update("only") == ("only", True) and f.update("only") == ("only", False)
     f.reset()
@@ -209,6 +279,7 @@ def test_recognizer_on_images():
     )
     ticks = iter(np.arange(0, 100, 0.001))
     rec = PlaceRecognizer(m, table, clock=lambda: float(next(ticks)))
+    rec.warm_up()
     r = rec.update(imgs[1])
     assert (r.label, r.distance, r.filtered_label, r.changed) == ("b", 0.0, "b", True)
     assert len(r.lines) > 0 and r.labels.shape == (len(r.lines),)
@@ -217,3 +288,48 @@ def test_recognizer_on_images():
     assert rec.update(imgs[1]).changed is False
     with pytest.raises(ValueError, match="image is 80x60"):
         rec.update(np.zeros((60, 80), np.uint8))
+
+
+def test_quantized_nearest_is_exact_on_lis_like_data():
+    """The uint8 bound never prunes the true nearest: same index and distance as brute force."""
+    from pipeline.kernels.place import _sad_u8
+    from pipeline.place import quantize
+
+    rng = np.random.default_rng(9)
+    base = rng.gamma(0.3, 2.0, (30, 192)) * (rng.random((30, 192)) < 0.4)  # sparse histograms
+    train = np.repeat(base, 20, axis=0) * rng.uniform(0.8, 1.2, (600, 192))
+    m = PlaceModel(train, rng.integers(0, 5, 600), CLASSES, "lis", 4, "l1", {}, "")
+    scale, t8, err = m._quantized
+    q8, _ = quantize(train[:2], scale)
+    out = np.empty(600, np.uint32)
+    _sad_u8(t8, q8[0], out)
+    assert np.array_equal(out, np.abs(t8.astype(int) - q8[0].astype(int)).sum(axis=1))
+    for k in range(40):
+        q = base[k % 30] * rng.uniform(0.7, 1.3, 192) + (k % 3) * rng.gamma(0.2, 1.0, 192)
+        dist = np.abs(m.descriptors.astype(np.float64) - q.astype(np.float32)).sum(axis=1)
+        i, d = nearest_index(m, q)
+        assert i == int(np.argmin(dist)) and d == pytest.approx(dist.min(), rel=1e-9)
+    # the model's own rows: distance 0, ties to the first copy
+    m2 = PlaceModel(
+        np.vstack([train[:5], train[:5]]), np.zeros(10), CLASSES, "lis", 4, "l1", {}, ""
+    )
+    assert nearest_index(m2, train[3]) == (3, 0.0)
+
+
+def test_sector_l2_metric_is_omnigists_rotation_distance():
+    from pipeline.baselines import omnigist
+    from pipeline.place import METRICS, warm_up
+
+    rng = np.random.default_rng(3)
+    train = rng.uniform(0, 1, (30, 4 * 16)).astype(np.float32)
+    # a query = training row 7 with its sectors rolled by one (a 90-degree turn) plus noise
+    q = np.roll(train[7].reshape(4, 16), 1, axis=0).ravel() + rng.normal(0, 1e-3, 64)
+    m = PlaceModel(train, np.arange(30) % 5, CLASSES, "omnigist", 8, "sector-l2", {}, "")
+    i, d = nearest_index(m, q.astype(np.float32))
+    brute = omnigist.distances(q, train)
+    assert i == 7 == int(np.argmin(brute)) and d == pytest.approx(float(brute[7]), rel=1e-6)
+    assert d < 0.05 < float(np.abs(train[7] - q).sum())  # the plain distance is large
+    assert METRICS["sector-l2"] is omnigist.nearest
+    with pytest.raises(ModelError, match="multiple of 4"):
+        PlaceModel(train[:, :63], np.zeros(30), CLASSES, "omnigist", 8, "sector-l2", {}, "")
+    warm_up()  # every metric's kernel, sector-l2 included

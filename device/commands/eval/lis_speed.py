@@ -37,13 +37,15 @@ def run(args: argparse.Namespace) -> int:
     for size, t in out["lis"].items():
         tgt = targets.get(size)
         print(
-            f"LIS {size}: total {t['total_ms']:.2f} ms median (lines {t['lines_ms']:.2f}, "
+            f"LIS {size}: total {t['total_ms']:.2f} ms median, CPU {t['cpu_ms']:.2f} ms "
+            f"(lines {t['lines_ms']:.2f}, "
             f"vanishing {t['vanishing_ms']:.2f}, describe {t['describe_ms']:.2f}; "
             f"{t['lines']:.0f} lines)" + (f"   target <= {tgt:g} ms" if tgt else "")
         )
     nn = out["nearest"]
     print(
-        f"1-NN against {nn['train']} x {nn['size']}: {nn['kernel_ms']:.3f} ms median "
-        f"(numpy brute force {nn['numpy_brute_force_ms']:.2f} ms)   target <= 2 ms"
+        f"1-NN against {nn['train']} x {nn['size']}: {nn['kernel_ms']:.3f} ms median, CPU "
+        f"{nn['cpu_ms']:.3f} ms (numpy brute force {nn['numpy_brute_force_ms']:.2f} ms)"
+        "   target <= 2 ms"
     )
     return 0
