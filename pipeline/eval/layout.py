@@ -271,7 +271,8 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
 
     A LIS model is trained on a route of the same building with another seed (every frame), then
     the place stage and the trigger run over the test route; a true change is matched when a
-    layout run falls within 1 s after it.
+    layout run falls within 1 s after it; ``lags_s`` is each change's delay to its first run
+    (None: no run before the next change).
     """
     from hal.sim.session import SimOptions, get_session
     from pipeline.descriptors import LisDescriber
@@ -323,10 +324,16 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
             if last is not None:
                 true_changes.append(t)
             last = truth["place"]
-        result = place.update(view.render(k, lines=False).image)
+        result = place.update(view.render(k, lines=False).image, t_ns=truth["t_ns"])
         if trigger.update(result, truth["camera_height"] or 1.75) is not None:
             runs.append(t)
     matched = sum(any(0 <= r - c <= 1.0 for r in runs) for c in true_changes)
+    # per true change, the delay of the first run after it and before the next change, s
+    ends = true_changes[1:] + [float("inf")]
+    lags = [
+        min((round(r - c, 2) for r in runs if c <= r < e), default=None)
+        for c, e in zip(true_changes, ends, strict=True)
+    ]
     return {
         "frames": test.walk.n_frames,
         "fps": config.route_fps,
@@ -334,5 +341,6 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         "layout_runs": len(runs),
         "runs_per_change": len(runs) / max(len(true_changes), 1),
         "changes_with_a_run_within_1s": matched,
+        "lags_s": lags,
         "median_layout_ms": trigger.stats()["median_ms"],
     }
