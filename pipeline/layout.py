@@ -587,6 +587,17 @@ def _gaps(support, ceiling: float, axis: int, offset: float, config: LayoutConfi
     return out
 
 
+def warm_up() -> None:
+    """Compile (or load from the numba cache) the layout kernel, so that the first place change
+    does not wait for it (the daemon calls it before it reports ready)."""
+    B = np.array([[0.6, 0.6, -0.5]])
+    out = np.zeros((1, 1, 1))
+    ones = np.ones((1, 1))
+    _quadrant_scores(
+        B, np.array([1], np.int8), np.ones(1), 1.0, 1.0, ones, ones, np.ones(1), 1.7, out
+    )
+
+
 def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> float:
     """IoU of two simple polygons (K, 2) m, rasterised on a ``resolution_m`` grid."""
     import cv2
@@ -617,4 +628,5 @@ __all__ = [
     "floor_frame",
     "polygon_iou",
     "recover_layout",
+    "warm_up",
 ]

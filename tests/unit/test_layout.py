@@ -368,3 +368,14 @@ def test_a_known_ceiling_above_the_view_does_not_push_the_walls_out():
     assert layout.floor_polygon is not None, layout.reason
     assert polygon_iou(layout.floor_polygon, _truth(*corridor, layout.axes)) > 0.85
     assert layout.ceiling_m == pytest.approx(trunking, rel=0.06)  # the upper lines' level
+
+
+def test_warm_up_compiles_the_signature_a_layout_uses():
+    from pipeline.layout import warm_up
+
+    warm_up()
+    compiled = list(_quadrant_scores.signatures)
+    assert compiled
+    lines, labels = _room_lines(-1.5, 2.0, -2.2, 1.8, 1.7, 1.0)
+    recover_layout(lines, labels, VPS, 1.7)
+    assert list(_quadrant_scores.signatures) == compiled  # nothing left to compile mid-run
