@@ -206,9 +206,9 @@ def realism_report(
     ``real_args`` are the arguments of :func:`real_reference` but ``r_max`` (the simulated
     ring's outer radius is used).
     """
+    from hal.sim.generate import generate_building
     from hal.sim.render import Renderer
     from hal.sim.session import default_calibration
-    from hal.sim.world import generate_building
 
     calib = default_calibration("omni", size)
     ring = calib.mirror
@@ -326,9 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.frames < 30:
         ap.error("--frames must be >= 30 for a meaningful median")
 
+    from hal.sim.generate import generate_building
     from hal.sim.render import Renderer
     from hal.sim.session import default_calibration
-    from hal.sim.world import generate_building
 
     t0 = time.perf_counter()
     building = generate_building(a.building)

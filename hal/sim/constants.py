@@ -1,9 +1,9 @@
 """Integer codes shared by the simulator's geometry, material tables and numba kernels.
 
-Defined once here; :mod:`hal.sim.world` (and its parts), :mod:`hal.sim.textures` and
-:mod:`hal.sim.kernels` import them. Plain module-level ``int`` s (not an ``IntEnum``): numba
-freezes module globals into the compiled kernels as constants, so ``kind == KIND_SHAFT`` costs
-what ``kind == 1`` did.
+Defined once here; the building's modules (:mod:`hal.sim.geometry`, :mod:`hal.sim.generate`,
+:mod:`hal.sim.furnish`), :mod:`hal.sim.textures` and :mod:`hal.sim.kernels` import them. Plain
+module-level ``int`` s (not an ``IntEnum``): numba freezes module globals into the compiled
+kernels as constants, so ``kind == KIND_SHAFT`` costs what ``kind == 1`` did.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Generation of the simulated building from its seed (see :mod:`hal.sim.world` for the layout).
+"""Generation of the simulated building from its seed (the layout: :mod:`hal.sim.geometry`).
 
 :func:`generate_building` draws the plan's dimensions, then builds every storey part by part:
 the corridor, the stairwell, the elevator, the rooms on both sides, the entrance and street;

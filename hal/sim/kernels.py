@@ -1,5 +1,5 @@
 """numba kernels of the simulator's renderer: ray marching through the 2.5D band grids of
-:mod:`hal.sim.world`, analytic clutter intersection, procedural textures and shading.
+:mod:`hal.sim.geometry`, analytic clutter intersection, procedural textures and shading.
 
 Only ``@njit`` functions live here; :mod:`hal.sim.render` checks the inputs and calls them.
 
@@ -1622,36 +1622,72 @@ def _finish(y, y_blur, amount, sd, idx, z, extra_sigma, out):
 
 
 # ------------------------------------------------------------------------------ antialiasing
+@njit(cache=True, nogil=True, inline="always")
+def _step(rr, traced, p, q, back, fwd, ok_back, ok_fwd, jump):
+    """Whether the range jumps between neighbours ``p`` and ``q`` (``q`` after ``p`` along a
+    row or column; ``back`` before ``p``, ``fwd`` after ``q``, valid where ``ok_*``): the
+    difference exceeds ``jump`` (relative to the nearer) *and* differs as much from the nearer
+    of the outer pairs' differences. A smooth surface seen at a grazing angle (the far floor of
+    a corridor: the range grows by several % per pixel) is not an edge; a silhouette is."""
+    ra = rr[p]
+    rb = rr[q]
+    d = rb - ra
+    lim = jump * min(ra, rb)
+    if abs(d) <= lim:
+        return False
+    pred = 0.0
+    best = abs(d)
+    if ok_back and traced[back]:
+        e = ra - rr[back]
+        if abs(d - e) < best:
+            best = abs(d - e)
+            pred = e
+    if ok_fwd and traced[fwd]:
+        e = rr[fwd] - rb
+        if abs(d - e) < best:
+            pred = e
+    return abs(d - pred) > lim
+
+
 @njit(cache=True, nogil=True)
-def _edge_mask(rng, img, traced, w, h, jump, contrast, out):
-    """Mark ``out[p] = True`` for traced pixels on an edge: the range differs from the right or
-    lower neighbour's by more than ``jump`` (relative to the nearer; sky counts as 1e4 m) or
-    the log exposure by more than ``contrast``. Both pixels of a pair are marked.
+def _edge_mask(rng, img, traced, w, h, jump, contrast, sat, out):
+    """Mark ``out[p] = True`` for traced pixels on an edge, both pixels of a pair of right or
+    lower neighbours: the range steps (:func:`_step`, ``jump`` relative; sky counts as 1e4 m)
+    or the log exposure, clipped at ``sat`` (above it the tone curve leaves less than 2 gray
+    levels: the texture inside a lamp is not an edge), differs by more than ``contrast``.
 
     ``rng``, ``img`` float32 (h * w,); ``traced``, ``out`` bool (h * w,).
     """
     n = h * w
-    lg = np.empty(n, np.float32)
+    ex = np.empty(n, np.float32)
     rr = np.empty(n, np.float32)
+    k = math.exp(contrast)
     for p in range(n):
         if traced[p]:
-            lg[p] = math.log(img[p] + 0.02)
+            ex[p] = min(img[p], sat) + 0.02
             rr[p] = 1.0e4 if math.isinf(rng[p]) else rng[p]
     for v in range(h):
         for u in range(w):
             p = v * w + u
             if not traced[p]:
                 continue
-            ra = rr[p]
-            la = lg[p]
+            xa = ex[p]
             if u + 1 < w and traced[p + 1]:
-                rb = rr[p + 1]
-                if abs(ra - rb) > jump * min(ra, rb) or abs(la - lg[p + 1]) > contrast:
+                xb = ex[p + 1]
+                if (
+                    xa > k * xb
+                    or xb > k * xa
+                    or _step(rr, traced, p, p + 1, p - 1, p + 2, u >= 1, u + 2 < w, jump)
+                ):
                     out[p] = True
                     out[p + 1] = True
             if v + 1 < h and traced[p + w]:
-                rb = rr[p + w]
-                if abs(ra - rb) > jump * min(ra, rb) or abs(la - lg[p + w]) > contrast:
+                xb = ex[p + w]
+                if (
+                    xa > k * xb
+                    or xb > k * xa
+                    or _step(rr, traced, p, p + w, p - w, p + 2 * w, v >= 1, v + 2 < h, jump)
+                ):
                     out[p] = True
                     out[p + w] = True
 

@@ -15,8 +15,10 @@ do not change: a person stands inside a space.
 
 Choices where nothing says otherwise: walkers keep to a lane ``WALK_LANE`` m off the
 corridor's centre line (the wearer's route follows the centre line) and turn at the ends of
-their stretch; nobody stands on the walkway of a room (door -> centre) nor within
-``CLEAR_FURNITURE`` m of furniture; a person whose outline comes within ``CAMERA_CLEAR`` m of
+their stretch, a stretch of their lane clear of furniture, walls and the people standing in the
+corridor (a disc of ``BOUND_R`` round each walker); nobody stands on the walkway of a room (door
+-> centre), within ``CLEAR_FURNITURE`` m of furniture, nor with any part over a wall or a step;
+a person whose outline comes within ``CAMERA_CLEAR`` m of
 the camera is left out of that frame (people step aside; the camera never sees the inside of
 someone).
 """
@@ -29,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hal.sim.constants import CL_CLOTH, CL_SKIN, SHAPE_BOX, SHAPE_CYLINDER
-from hal.sim.geometry import STOREY_H, Building
+from hal.sim.geometry import CELL, STOREY_H, Building
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,8 @@ CAMERA_CLEAR = 0.35
 PARTS = 7
 #: radius of a person's bounding cylinder, m (arms swinging included)
 BOUND_R = 0.42
+#: shortest stretch of a corridor a walker walks to and fro, m
+MIN_STRETCH = 3.0
 
 
 @dataclass(frozen=True)
@@ -115,6 +119,15 @@ class People:
             for c in building.clutter
         ]
         self._clutter = np.array(fp, dtype=np.float64).reshape(-1, 4)
+        # axis-aligned footprints [storey, x0, y0, x1, y1, z0] of the furniture
+        boxes = []
+        for c in building.clutter:
+            cs, sn = abs(math.cos(c.yaw)), abs(math.sin(c.yaw))
+            hx, hy = float(c.half[0]), float(c.half[1])
+            ex, ey = (hx, hx) if c.shape != "box" else (cs * hx + sn * hy, sn * hx + cs * hy)
+            cx, cy = float(c.center[0]), float(c.center[1])
+            boxes.append((c.storey, cx - ex, cy - ey, cx + ex, cy + ey, c.z0))
+        self._boxes = np.array(boxes, dtype=np.float64).reshape(-1, 6)
         self._walkways = self._room_walkways()
         for s in building.spaces:
             if s.category == "room":
@@ -128,7 +141,7 @@ class People:
                     # by a wall, out of the walkers' lanes
                     side = 1.0 if rng.random() < 0.5 else -1.0
                     yc = 0.5 * (y0 + y1)
-                    y = yc + side * (0.5 * (y1 - y0) - 0.3)
+                    y = yc + side * (0.5 * (y1 - y0) - BOUND_R - 0.02)
                     self._stand_in(rng, (x0, y - 0.01, x1, y + 0.01), s.storey, s.floor_z, 0.3)
         self._walkers(rng)
 
@@ -145,7 +158,24 @@ class People:
                 out.append((storey, p, q))
         return out
 
-    def _free(self, x: float, y: float, storey: int, r: float) -> bool:
+    def _floor_clear(self, x: float, y: float, z: float, r: float) -> bool:
+        """The floor within ``r`` of (x, y) is open floor at height ``z`` (no wall, jamb, step
+        or opening): the disc's centre and 16 points of its circle."""
+        g = self.building.grid
+        ang = np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False)
+        xs = np.concatenate([[x], x + r * np.cos(ang)])
+        ys = np.concatenate([[y], y + r * np.sin(ang)])
+        col = np.floor((xs - g.origin[0]) / CELL).astype(np.int64)
+        row = np.floor((ys - g.origin[1]) / CELL).astype(np.int64)
+        nb, ny, nx = g.floor.shape
+        if col.min() < 0 or row.min() < 0 or col.max() >= nx or row.max() >= ny:
+            return False
+        band = self.building.band_of_z(z + 1.0)
+        return bool(np.all(np.abs(g.floor[band, row, col] - z) < 0.02))
+
+    def _free(self, x: float, y: float, storey: int, r: float, z: float | None = None) -> bool:
+        if z is not None and not self._floor_clear(x, y, z, BOUND_R):
+            return False
         c = self._clutter
         on = c[:, 0] == storey
         if on.any():
@@ -182,7 +212,7 @@ class People:
             y = float(rng.uniform(min(y0 + margin, y1), max(y1 - margin, y0 + margin)))
             if y1 - y0 < 2 * margin:
                 y = 0.5 * (y0 + y1)
-            if self._free(x, y, storey, 0.3):
+            if self._free(x, y, storey, 0.3, z):
                 self.persons.append(Person((x, y), (x, y), z, storey, 0.0, 0.0, yaw, **body))
                 return
 
@@ -197,16 +227,23 @@ class People:
             x0 = min(s.bbox[0] for s in segs) + 1.5
             x1 = max(s.bbox[2] for s in segs) - 1.5
             yc = 0.5 * (segs[0].bbox[1] + segs[0].bbox[3])
+            z = segs[0].floor_z
             for _ in range(int(rng.integers(lo, hi + 1))):
                 body = self._body(rng)
-                a = float(rng.uniform(x0, x0 + 0.5 * (x1 - x0)))
-                b = float(rng.uniform(a + 0.3 * (x1 - x0), x1))
                 y = yc + (WALK_LANE if rng.random() < 0.5 else -WALK_LANE)
+                free = self._lane_free(storey, z, y, x0, x1)
+                lengths = np.array([f1 - f0 for f0, f1 in free])
+                pick, u, v = rng.random(3)
+                if lengths.size == 0:
+                    continue
+                f0, f1 = free[int(np.searchsorted(np.cumsum(lengths) / lengths.sum(), pick))]
+                a = f0 + u * 0.5 * (f1 - f0)
+                b = a + 0.3 * (f1 - f0) + v * (f1 - a - 0.3 * (f1 - f0))
                 self.persons.append(
                     Person(
                         (a, y),
                         (b, y),
-                        segs[0].floor_z,
+                        z,
                         storey,
                         float(rng.uniform(*self.config.speed)),
                         float(rng.random()),
@@ -214,6 +251,34 @@ class People:
                         **body,
                     )
                 )
+
+    def _lane_free(
+        self, storey: int, z: float, y: float, x0: float, x1: float
+    ) -> list[tuple[float, float]]:
+        """Stretches ``[xa, xb]`` of the lane at ``y`` between ``x0`` and ``x1`` at least
+        ``MIN_STRETCH`` long where a walker (a disc of ``BOUND_R``) meets no furniture, nobody
+        standing and no wall."""
+        blocked = []
+        bx = self._boxes
+        on = (bx[:, 0] == storey) & (bx[:, 5] < z + 2.0)
+        on &= (bx[:, 2] < y + BOUND_R) & (bx[:, 4] > y - BOUND_R)
+        blocked += [(b[1] - BOUND_R, b[3] + BOUND_R) for b in bx[on]]
+        for o in self.persons:
+            if o.storey == storey and abs(o.a[1] - y) < 2.0 * BOUND_R:
+                blocked.append((o.a[0] - 2.0 * BOUND_R, o.a[0] + 2.0 * BOUND_R))
+        xs = np.arange(x0, x1 + 1e-9, 2.0 * CELL)
+        for x in xs:
+            if not self._floor_clear(float(x), y, z, BOUND_R):
+                blocked.append((x - 2.0 * CELL, x + 2.0 * CELL))
+        out = []
+        start = x0
+        for b0, b1 in sorted(blocked):
+            if b0 > start and b0 - start >= MIN_STRETCH:
+                out.append((start, min(b0, x1)))
+            start = max(start, b1)
+        if x1 - start >= MIN_STRETCH:
+            out.append((start, x1))
+        return [(a, b) for a, b in out if b - a >= MIN_STRETCH]
 
     # ------------------------------------------------------------------ at a time
     def pose(self, p: Person, t: float) -> tuple[float, float, float, float]:

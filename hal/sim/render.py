@@ -2,7 +2,7 @@
 
 Every pixel's bearing is lifted once through the calibration's camera model
 (``calibration.camera_model().lift``) and cached; a frame turns the bearings into world rays with
-``R_wc`` and marches them through the band grids of :mod:`hal.sim.world` in one numba kernel
+``R_wc`` and marches them through the band grids of :mod:`hal.sim.geometry` in one numba kernel
 (:func:`hal.sim.kernels._render`) that also shades them into a *linear* exposure (scene
 radiance times the visit's gain: lamps and windows are several times brighter than a lit wall).
 Then, as in a camera, in this order:
@@ -91,10 +91,12 @@ class LookConfig:
         Rays per pixel at edges, the centre ray included (1: one ray per pixel everywhere; 3,
         the default: the centre and two at (+1/4, -1/4) and (-1/4, +1/4) px, spread along
         both axes at half the cost of a 2 x 2 grid's four extra rays; 5: the centre and the
-        2 x 2 grid). Edge pixels are those whose range differs from a neighbour's by more than
-        ``aa_range_jump`` (relative) or whose linear exposure does by more than
-        ``aa_contrast`` (natural log): silhouettes, wall corners, lamp and window borders,
-        high-contrast texture edges.
+        2 x 2 grid). Edge pixels are those whose range steps from a neighbour's by more than
+        ``aa_range_jump`` (relative; a step, not the steady growth of the range over a surface
+        seen at a grazing angle) or whose linear exposure, clipped where the tone curve
+        saturates, differs by more than ``aa_contrast`` (natural log): silhouettes, lamp and
+        window borders, high-contrast texture edges; not the far floor of a corridor nor the
+        texture inside a saturated lamp.
     aa_range_jump, aa_contrast : float
     housing_gray : float
         Gray level of the camera housing around the mirror (the real indoor image: ~36, 29-53).
@@ -235,6 +237,9 @@ HOUSING_BAND = 6.0
 #: sub-pixel offsets of the extra rays of an edge pixel, px, in the order they are used: with
 #: the centre ray, 3 rays spread along both axes; 5: the centre and a 2 x 2 grid
 _AA_OFFSETS = np.array([[0.25, -0.25], [-0.25, 0.25], [-0.25, -0.25], [0.25, 0.25]])
+#: linear exposure above which the edge test sees no contrast: gray 253 even at the rim's
+#: vignetting (the tone curve leaves less than 2 gray levels above it)
+_AA_SAT = float(inverse_tone(253.0)) / (1.0 - VIGNETTE)
 #: no moving objects in a frame
 _NO_DYN = np.zeros((0, 7), dtype=np.float64)
 
@@ -291,7 +296,7 @@ class Renderer:
     Parameters
     ----------
     building
-        From :func:`hal.sim.world.generate_building`.
+        From :func:`hal.sim.generate.generate_building`.
     calibration
         A :class:`hal.calibration.Calibration` (its ``camera_model()`` and ``mirror`` ring are
         used); a bare :class:`hal.camera_model.CameraModel` works too (no ring).
@@ -523,6 +528,7 @@ class Renderer:
             h,
             float(self.look.aa_range_jump),
             float(self.look.aa_contrast),
+            _AA_SAT,
             edge,
         )
         return np.flatnonzero(edge)

@@ -1,7 +1,7 @@
 """One simulated helmet session: building + walk + IMU + GPS, and camera views of it.
 
 A :class:`SimSession` is everything the simulator knows about one walk: the building
-(:func:`hal.sim.world.generate_building`), the helmet trajectory (:mod:`hal.sim.walk`), the IMU
+(:func:`hal.sim.generate.generate_building`), the helmet trajectory (:mod:`hal.sim.walk`), the IMU
 samples (:mod:`hal.sim.imu`) and the GPS epochs (:mod:`hal.sim.gps`). Cameras look at it through a
 :class:`SimView` (calibration, camera-in-helmet rotation, renderer), so the camera frames, the IMU
 and the GPS of a session all come from the same walk. The data set writer
@@ -314,7 +314,7 @@ class SimSession:
         self.gps_config = gps_config or GpsConfig()
         self.walk_config = walk_config or WalkConfig()
         if building is None:
-            from hal.sim.world import generate_building
+            from hal.sim.generate import generate_building
 
             building = generate_building(options.building)
         self.building = building

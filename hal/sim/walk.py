@@ -566,7 +566,7 @@ def make_walk(
     ----------
     building
         Anything with ``plan_route(seed) -> list[Waypoint]`` and ``floor_z_at(p) -> float``
-        (:class:`hal.sim.world.Building`).
+        (:class:`hal.sim.geometry.Building`).
     kind
         ``route``, ``rotation`` or ``pairs``.
     n_frames

@@ -1,8 +1,9 @@
 """The mirror ring estimated from simulated frames alone agrees with the simulator's calibration.
 
 This ties the simulator (hal.sim) to the ring estimator (hal.mirror_ring) that users run on real
-images: a simulated frame must carry the same cues (black outside r_max, the camera's own dark
-reflection inside r_min) that the real catadioptric images have.
+images: a simulated frame must carry the same cues that the real catadioptric images have (the
+mirror's soft rim at r_max over the dark, uneven camera housing and its bevel, the rig's
+support rod crossing the ring, the camera's own dark reflection inside r_min).
 """
 
 from __future__ import annotations

@@ -18,9 +18,10 @@ import pytest
 
 from hal.sim import kernels as kern
 from hal.sim.constants import KIND_ELEV_DOOR, KIND_SHAFT, SHAPE_BOX, SHAPE_CYLINDER
+from hal.sim.generate import generate_building
+from hal.sim.geometry import CELL, EYE_HEIGHT
 from hal.sim.people import PARTS
 from hal.sim.render import Renderer
-from hal.sim.world import CELL, EYE_HEIGHT, generate_building
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the tiny frame rendered compiled and interpreted
@@ -80,12 +81,14 @@ def test_tiny_frame_is_the_same_compiled_and_interpreted(tmp_path):
     ok = np.isfinite(fast["range"])
     np.testing.assert_array_equal(ok, np.isfinite(slow["range"]))
     np.testing.assert_allclose(fast["range"][ok], slow["range"][ok], rtol=1e-6, atol=1e-6)
-    # shading: the same hashes; fastmath may round the float arithmetic differently in the
-    # last bits, and a texture edge may then flip in a rare pixel
+    # shading: the same hashes and the same arithmetic. On x86-64 the two frames are
+    # bit-identical (measured, fastmath on or off); fastmath's contraction into fused
+    # multiply-adds (aarch64) rounds the last bits differently, which may flip a texture edge
+    # in a rare pixel: two of the 1728 at the most
     rel = np.abs(fast["linear"] - slow["linear"]) / np.maximum(np.abs(slow["linear"]), 1e-3)
-    assert np.mean(rel < 1e-4) > 0.995
+    assert np.sum(rel >= 1e-4) <= 2
     diff = np.abs(fast["image"].astype(int) - slow["image"].astype(int))
-    assert np.mean(diff <= 1) > 0.995 and np.mean(diff == 0) > 0.95
+    assert np.sum(diff > 1) <= 2 and np.sum(diff > 0) <= 5
 
 
 def test_hash_is_the_same_for_numpy_ints_python_ints_and_compiled():
@@ -116,6 +119,43 @@ def test_object_keys_agree_with_python():
             h = (h * 1000003 + int(o) + 1) % (1 << 62)
         ref.append(h)
     np.testing.assert_array_equal(fast.reshape(-1), ref)
+
+
+# --------------------------------------------------------------------------- edge mask
+def _edges(rng: np.ndarray, img: np.ndarray, sat: float = 12.0) -> np.ndarray:
+    h, w = rng.shape
+    out = np.zeros(h * w, bool)
+    traced = np.ones(h * w, bool)
+    args = (rng.astype(np.float32).reshape(-1), img.astype(np.float32).reshape(-1), traced)
+    kern._edge_mask(*args, w, h, 0.05, 1.0, sat, out)
+    slow = np.zeros(h * w, bool)
+    kern._edge_mask.py_func(*args, w, h, 0.05, 1.0, sat, slow)
+    np.testing.assert_array_equal(out, slow)
+    return out.reshape(h, w)
+
+
+def test_edge_mask_marks_steps_not_grazing_surfaces_nor_saturated_texture():
+    w = 24
+    flat = np.full((6, w), 0.5)
+    # a floor seen at a grazing angle: the range grows 9 % per pixel, smoothly: no edge
+    ramp = np.tile(2.0 * 1.09 ** np.arange(w), (6, 1))
+    assert not _edges(ramp, flat).any()
+    # a silhouette: a near object in front of that floor: only the pixels either side
+    step = ramp.copy()
+    step[:, 10:] = ramp[:, 10:] * 2.0
+    e = _edges(step, flat)
+    assert e[:, 9:11].all() and e.sum() == 2 * 6
+    # the sky behind a wall is an edge
+    sky = np.full((6, w), 5.0)
+    sky[:, 12:] = np.inf
+    assert _edges(sky, flat)[:, 11:13].all() and _edges(sky, flat).sum() == 2 * 6
+    # contrast: a lamp's louvres (both sides saturate) are not an edge, its border is
+    lamp = np.full((6, w), 0.3)
+    lamp[:, 6:] = np.where(np.arange(6, w) % 2 == 0, 20.0, 60.0)
+    e = _edges(np.full((6, w), 3.0), lamp)
+    assert e[:, 5:7].all() and e.sum() == 2 * 6
+    # below saturation the same texture is
+    assert _edges(np.full((6, w), 3.0), lamp / 60.0)[:, 8:].all()
 
 
 # --------------------------------------------------------------------------- object hits

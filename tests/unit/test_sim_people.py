@@ -6,10 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hal.sim.people import BOUND_R, CAMERA_CLEAR, PARTS, WALK_LANE, People
-from hal.sim.render import Renderer
+from hal.sim.constants import SHAPE_BOX
+from hal.sim.generate import generate_building
+from hal.sim.geometry import CELL, EYE_HEIGHT
+from hal.sim.people import BOUND_R, CAMERA_CLEAR, PARTS, WALK_LANE, People, _parts
+from hal.sim.render import Renderer, _clutter_array
 from hal.sim.session import default_calibration
-from hal.sim.world import EYE_HEIGHT, generate_building
 
 R_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 
@@ -38,7 +40,10 @@ def test_walkers_move_in_their_lane_and_standing_people_do_not(building):
         if not p.walking:
             assert (x0, y0) == (x1, y1)
             continue
-        assert 0.8 * p.speed < np.hypot(x1 - x0, y1 - y0) <= p.speed + 1e-9  # or turned
+        # the path walked in 1 s (turning at the stretch's ends) is the speed
+        xs = np.array([people.pose(p, t)[0] for t in np.linspace(0.0, 1.0, 201)])
+        assert np.sum(np.abs(np.diff(xs))) == pytest.approx(p.speed, rel=0.01)
+        assert np.hypot(x1 - x0, y1 - y0) <= p.speed + 1e-9
         cor = next(s for s in corridors if s.storey == p.storey)
         yc = 0.5 * (cor.bbox[1] + cor.bbox[3])
         for t in np.linspace(0.0, 120.0, 97):
@@ -98,3 +103,56 @@ def test_session_frames_place_the_walkers_at_the_frame_time(monkeypatch):
         view.render(k, lines=False)
     assert seen == [float(view.session.walk.frame_t[0]), float(view.session.walk.frame_t[3])]
     assert seen[1] > seen[0]
+
+
+def _footprint(row: np.ndarray) -> np.ndarray:
+    """(K, 2) world xy points covering a primitive's footprint (its outline and inside)."""
+    if row[0] == SHAPE_BOX:
+        g = np.linspace(-1.0, 1.0, 5)
+        loc = np.array([(a * row[3], b * row[4]) for a in g for b in g])
+        c, s = row[5], row[6]
+        rot = np.array([[c, -s], [s, c]])
+        return row[1:3] + loc @ rot.T
+    ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    ring = row[3] * np.stack([np.cos(ang), np.sin(ang)], 1)
+    return row[1:3] + np.concatenate([[[0.0, 0.0]], ring])
+
+
+def _inside_xy(row: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    q = pts - row[1:3]
+    if row[0] == SHAPE_BOX:
+        lx = row[5] * q[:, 0] + row[6] * q[:, 1]
+        ly = -row[6] * q[:, 0] + row[5] * q[:, 1]
+        return (np.abs(lx) < row[3]) & (np.abs(ly) < row[4])
+    return np.hypot(q[:, 0], q[:, 1]) < row[3]
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_nobody_is_inside_a_wall_furniture_or_someone_standing(seed):
+    b = generate_building(seed)
+    people = People(b, 0)
+    furniture = _clutter_array(b)
+    f_storey = np.array([c.storey for c in b.clutter])
+    g = b.grid
+    standing = [p for p in people.persons if not p.walking]
+    for t in np.arange(0.0, 90.0, 3.0):
+        for p in people.persons:
+            x, y, heading, gait = people.pose(p, t)
+            near = np.flatnonzero(
+                (f_storey == p.storey)
+                & (np.hypot(furniture[:, 1] - x, furniture[:, 2] - y) < 3.0)
+                & (furniture[:, 7] < p.z + p.height)
+            )
+            for row in _parts(p, x, y, heading, gait):
+                pts = _footprint(np.asarray(row))
+                col = np.floor((pts[:, 0] - g.origin[0]) / CELL).astype(int)
+                rr = np.floor((pts[:, 1] - g.origin[1]) / CELL).astype(int)
+                floor = g.floor[b.band_of_z(p.z + 1.0), rr, col]
+                assert np.all(np.abs(floor - p.z) < 0.02), ("wall or step", seed, t, p)
+                for j in near:
+                    assert not _inside_xy(furniture[j], pts).any(), ("furniture", seed, t, p)
+            if p.walking:
+                for o in standing:
+                    if o.storey == p.storey:
+                        assert np.hypot(o.a[0] - x, o.a[1] - y) > 2 * BOUND_R, (seed, t, p, o)
+    assert sum(p.walking for p in people.persons) >= 2 and len(standing) >= 5

@@ -7,9 +7,10 @@ import cv2
 import numpy as np
 import pytest
 
+from hal.sim.generate import generate_building
+from hal.sim.geometry import EYE_HEIGHT, WALL
 from hal.sim.render import LookConfig, Renderer
 from hal.sim.session import default_calibration
-from hal.sim.world import EYE_HEIGHT, WALL, generate_building
 
 # camera z axis world-down, image up = world north
 R_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
@@ -149,7 +150,7 @@ def test_gt_lines_direction_classes_match_3d(omni, corridor_pose):
 
 
 def test_floor_polygon_contains_the_camera(omni, building):
-    from hal.sim.world import _point_in_polygon
+    from hal.sim.geometry import _point_in_polygon
 
     for w in building.plan_route(2)[::7]:
         t = w.position + [0.0, 0.0, EYE_HEIGHT]
@@ -386,6 +387,24 @@ def test_rig_parts_are_in_the_image_and_the_range_map(omni, scene_only, corridor
     # the same for any pose: the rig moves with the camera
     c = omni.render(_yaw(R, 1.0), t, lines=False, sensor_noise=False)
     np.testing.assert_array_equal(np.isclose(c.range, look.rod_range), rod)
+
+
+def test_gt_lines_do_not_run_over_the_rig(omni, scene_only, corridor_pose):
+    """The rig's pixels are not scene: a GT line behind the rod or the visor loses the pixels
+    they cover (the visibility test allows one pixel of slack, at the parts' borders only)."""
+    R, t, _ = corridor_pose
+    a = omni.render(R, t, sensor_noise=False)
+    b = scene_only.render(R, t, sensor_noise=False)
+    look = omni.look
+    rig = np.isclose(a.range, look.rod_range) | np.isclose(a.range, look.helmet_range)
+    # rig pixels whose 3 x 3 neighbourhood is all rig: no line may have a pixel there
+    core = cv2.erode(rig.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    assert core.sum() > 200
+    on_core = [core[ln.pixels[:, 1], ln.pixels[:, 0]].sum() for ln in a.lines]
+    assert sum(on_core) == 0
+    crossed = sum(core[ln.pixels[:, 1], ln.pixels[:, 0]].sum() for ln in b.lines)
+    assert crossed > 10  # without the rig, lines do run there
+    assert sum(len(ln.pixels) for ln in a.lines) < sum(len(ln.pixels) for ln in b.lines)
 
 
 def test_edges_are_antialiased(building, corridor_pose):

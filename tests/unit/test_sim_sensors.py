@@ -164,7 +164,7 @@ def test_no_fix_sentences_leave_fields_empty():
 
 
 def test_sky_view_from_a_building_with_and_without_outdoor():
-    from hal.sim.world import generate_building
+    from hal.sim.generate import generate_building
 
     with_street = next(s for s in range(10) if generate_building(s).has_outdoor)
     b = generate_building(with_street)

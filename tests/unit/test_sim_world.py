@@ -8,15 +8,9 @@ import numpy as np
 import pytest
 
 from hal.sim.accel import march_grid
-from hal.sim.world import (
-    CORRIDOR_DEPTH_MAX,
-    EYE_HEIGHT,
-    PLACES,
-    STOREY_H,
-    Building,
-    Clutter,
-    generate_building,
-)
+from hal.sim.furnish import CORRIDOR_DEPTH_MAX
+from hal.sim.generate import generate_building
+from hal.sim.geometry import EYE_HEIGHT, PLACES, STOREY_H, Building, Clutter
 
 
 @pytest.fixture(scope="module")
