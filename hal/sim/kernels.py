@@ -1622,7 +1622,7 @@ def _finish(y, y_blur, amount, sd, idx, z, extra_sigma, out):
 
 
 # ------------------------------------------------------------------------------ antialiasing
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _step(rr, traced, p, q, back, fwd, ok_back, ok_fwd, jump):
     """Whether the range jumps between neighbours ``p`` and ``q`` (``q`` after ``p`` along a
     row or column; ``back`` before ``p``, ``fwd`` after ``q``, valid where ``ok_*``): the
@@ -1672,21 +1672,31 @@ def _edge_mask(rng, img, traced, w, h, jump, contrast, sat, out):
             if not traced[p]:
                 continue
             xa = ex[p]
+            ra = rr[p]
+            # the cheap tests first; the step test only where the range changes fast
             if u + 1 < w and traced[p + 1]:
                 xb = ex[p + 1]
+                rb = rr[p + 1]
                 if (
                     xa > k * xb
                     or xb > k * xa
-                    or _step(rr, traced, p, p + 1, p - 1, p + 2, u >= 1, u + 2 < w, jump)
+                    or (
+                        abs(rb - ra) > jump * min(ra, rb)
+                        and _step(rr, traced, p, p + 1, p - 1, p + 2, u >= 1, u + 2 < w, jump)
+                    )
                 ):
                     out[p] = True
                     out[p + 1] = True
             if v + 1 < h and traced[p + w]:
                 xb = ex[p + w]
+                rb = rr[p + w]
                 if (
                     xa > k * xb
                     or xb > k * xa
-                    or _step(rr, traced, p, p + w, p - w, p + 2 * w, v >= 1, v + 2 < h, jump)
+                    or (
+                        abs(rb - ra) > jump * min(ra, rb)
+                        and _step(rr, traced, p, p + w, p - w, p + 2 * w, v >= 1, v + 2 < h, jump)
+                    )
                 ):
                     out[p] = True
                     out[p + w] = True

@@ -564,9 +564,16 @@ class Renderer:
         kern._subpixel_rays(self._bear, self._ju, self._jv, k, np.ascontiguousarray(offs), sub)
         sub_r = np.empty(m, np.float32)
         sub_i = np.empty(m, np.float32)
+        self._cast(sub, np.arange(m, dtype=np.int64), R, t, cab, objs, gp, dyn, sub_r, sub_i)
+        img_flat[edge] = (img_flat[edge] + sub_i.reshape(n_s, -1).sum(axis=0)) / (n_s + 1)
+
+    def _cast(self, bear, pix, R, t, cab, objs, gp, dyn, out_range, out_img) -> None:
+        """Trace and shade the rays ``bear`` (N, 3) (camera frame) from ``t`` into pixels
+        ``pix`` (N,) int64 of ``out_range`` and ``out_img`` (float32, flat): the render kernel
+        on this renderer's building, with the frame's objects, cabin state and parameters."""
         kern._render(
-            sub,
-            np.arange(m, dtype=np.int64),
+            bear,
+            pix,
             R,
             t,
             self.building.band_of_z(float(t[2])),
@@ -581,10 +588,9 @@ class Renderer:
             self._cmat,
             gp,
             dyn,
-            sub_r,
-            sub_i,
+            out_range,
+            out_img,
         )
-        img_flat[edge] = (img_flat[edge] + sub_i.reshape(n_s, -1).sum(axis=0)) / (n_s + 1)
 
     def _glare(self, img: np.ndarray) -> np.ndarray:
         """Veiling glare of the highlights: the exposure above 1 blurred wide (on a quarter
@@ -696,26 +702,7 @@ class Renderer:
         objs, dyn = self._frame_objects(t, 0.0 if time_s is None else float(time_s))
         rng_flat = np.full(w * h, np.nan, dtype=np.float32)
         img_flat = np.zeros(w * h, dtype=np.float32)
-        kern._render(
-            self._bear,
-            self._pix,
-            R,
-            t,
-            b.band_of_z(float(t[2])),
-            *self._grid,
-            self._band_z,
-            self._gorg,
-            CELL,
-            self._obj_list,
-            objs,
-            cab,
-            self._smat,
-            self._cmat,
-            gp,
-            dyn,
-            rng_flat,
-            img_flat,
-        )
+        self._cast(self._bear, self._pix, R, t, cab, objs, gp, dyn, rng_flat, img_flat)
         if self.look.aa_samples > 1:
             self._antialias(rng_flat, img_flat, R, t, b, cab, objs, gp, dyn)
         img = img_flat.reshape(h, w)

@@ -330,21 +330,13 @@ def _kernel_rays(r: Renderer, d: np.ndarray, o: np.ndarray, R: np.ndarray, gp=No
 
         gp = textures.global_params(r.building, r.visit, 1.0)
         gp[kern.G_PIX] = r._pix_ang
-    kern._render(
+    r._cast(
         np.ascontiguousarray(d, dtype=np.float64),
         np.arange(n, dtype=np.int64),
         np.ascontiguousarray(R, dtype=np.float64),
         np.ascontiguousarray(o, dtype=np.float64),
-        r.building.band_of_z(float(o[2])),
-        *r._grid,
-        r._band_z,
-        r._gorg,
-        CELL,
-        r._obj_list,
-        objs,
         r.cabin_state(o),
-        r._smat,
-        r._cmat,
+        objs,
         gp,
         dyn,
         rng_out,
