@@ -10,10 +10,16 @@ be swapped) and ``h_nal`` (non-aligned), each bin as 100 x its edges / all edges
 
 Layout of ``values`` (``3 * 4n * n`` float64): ``[h_VVP, h_HVP, h_nal]``, each sector-major
 (``bin = sector * n + ring``, ring 0 the innermost). Sectors run in increasing image angle
-``atan2(v - cy, u - cx)`` from 0. Rotation reference: the three histograms are rolled together so
-that the sector with the most vertical edges comes first (ties: the lowest sector; no vertical
-edge: no roll); ``orientation_deg`` is that sector's start angle, degrees in [0, 360).
-Distance: :func:`l1` (equation (7)).
+``atan2(v - cy, u - cx)`` from the *rotation reference* ``theta`` (``orientation_deg``, degrees in
+[0, 360)): the start of the ``reference_deg`` (22.5 degree) arc that holds the most vertical-line
+edge pixels, found on a 0.5-degree histogram of their angles (circular sliding sum, the peak
+refined by a parabola), so it follows a turn of the wearer continuously instead of in steps of
+a sector. *Choice*: the paper rolls the histograms so that the sector with most vertical edges
+comes first (``reference_deg = 0`` here); that reference jumps by a sector whenever two sectors'
+counts swap and cannot follow a turn smaller than a sector, which doubled LIS n=8's distance
+under rotation on the simulated rotation walk (0.57 against 0.33 of the between-place distance).
+A fixed arc in degrees, not in sectors, makes the reference the same for every n. No vertical
+edge: ``theta = 0``. Distance: :func:`l1` (equation (7)).
 """
 
 from __future__ import annotations
@@ -42,12 +48,16 @@ class LisConfig:
     r_min, r_max : float or None
         Grid radii, pixels; None: 0 and half the shorter image side. :meth:`for_table` takes
         them from the calibration's mirror ring.
+    reference_deg
+        Width of the arc of most vertical edges that sets the rotation reference, degrees (module
+        docstring); 0: the paper's sector of most vertical edges.
     """
 
     n: int = 8
     center: tuple[float, float] | None = None
     r_min: float | None = None
     r_max: float | None = None
+    reference_deg: float = 22.5
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n, int | np.integer) and 1 <= self.n <= 64):
@@ -55,14 +65,17 @@ class LisConfig:
         r0, r1 = self.r_min, self.r_max
         if r0 is not None and r1 is not None and not 0 <= r0 < r1:
             raise ValueError(f"LIS radii: expected 0 <= r_min < r_max, got {r0}, {r1}")
+        if not 0.0 <= self.reference_deg < 360.0:
+            raise ValueError(f"LIS reference_deg must be in [0, 360), got {self.reference_deg}")
 
     @classmethod
-    def for_table(cls, table: BearingTable, n: int = 8) -> LisConfig:
-        """The grid on the table's mirror ring (none: the whole image about its centre)."""
+    def for_table(cls, table: BearingTable, n: int = 8, **kw) -> LisConfig:
+        """The grid on the table's mirror ring (none: the whole image about its centre); ``kw``:
+        the other fields."""
         if table.ring is None:
-            return cls(n=n)
+            return cls(n=n, **kw)
         cx, cy, r0, r1 = table.ring
-        return cls(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+        return cls(n=n, center=(cx, cy), r_min=r0, r_max=r1, **kw)
 
     @property
     def size(self) -> int:
@@ -84,7 +97,7 @@ class LisDescriptor:
     values : (3 * 4n * n,) float64
         ``[h_VVP, h_HVP, h_nal]`` after the rotation reference (layout: module docstring).
     orientation_deg : float
-        Start angle of the reference sector, degrees in [0, 360).
+        The rotation reference (where sector 0 starts), degrees in [0, 360).
     n : int
     """
 
@@ -138,12 +151,18 @@ def describe(lines: LineSet, labels: np.ndarray, config: LisConfig = LisConfig()
     dv = lines.pixels[:, 1] - cy
     r = np.hypot(du, dv)
     ang = np.arctan2(dv, du)  # (-pi, pi]
-    sector = np.floor(ang * (S / (2.0 * math.pi))).astype(np.int64) % S
     ring = np.floor((r - r0) * (n / (r1 - r0))).astype(np.int64)
     # kind per point: 0 vertical, 1 horizontal (either), 2 non-aligned
     kind_of_label = np.array([2, 0, 1, 1], np.int64)
     kind = np.repeat(kind_of_label[labels.astype(np.int64)], np.diff(lines.offsets))
     inside = (ring >= 0) & (ring < n)
+    if config.reference_deg > 0:
+        theta = reference_angle(ang[(kind == 0) & inside], config.reference_deg)
+        sector = np.floor((ang - theta) * (S / (2.0 * math.pi))).astype(np.int64) % S
+        idx = kind[inside] * bins + sector[inside] * n + ring[inside]
+        hist = np.bincount(idx, minlength=3 * bins).astype(np.float64)
+        return LisDescriptor(hist * (100.0 / total), math.degrees(theta) % 360.0, n)
+    sector = np.floor(ang * (S / (2.0 * math.pi))).astype(np.int64) % S
     idx = kind[inside] * bins + sector[inside] * n + ring[inside]
     hist = np.bincount(idx, minlength=3 * bins).astype(np.float64).reshape(3, S, n)
     vertical_per_sector = hist[0].sum(axis=1)
@@ -151,6 +170,30 @@ def describe(lines: LineSet, labels: np.ndarray, config: LisConfig = LisConfig()
     hist = np.roll(hist, -ref, axis=1)
     values = hist.reshape(-1) * (100.0 / total)
     return LisDescriptor(values, ref * 360.0 / S, n)
+
+
+#: bins per degree of the rotation reference's angle histogram
+REFERENCE_BINS_PER_DEG = 2
+
+
+def reference_angle(angles: np.ndarray, width_deg: float) -> float:
+    """Start angle, radians in [0, 2 pi), of the ``width_deg`` arc holding most of ``angles``
+    (radians, any range): 0.5-degree histogram, circular sliding sum over the arc, its first
+    maximum refined by a parabola through it and its neighbours. No angles: 0."""
+    F = 360 * REFERENCE_BINS_PER_DEG
+    if angles.size == 0:
+        return 0.0
+    fine = np.bincount(
+        np.floor(angles * (F / (2.0 * math.pi))).astype(np.int64) % F, minlength=F
+    ).astype(np.float64)
+    w = max(1, int(round(width_deg * REFERENCE_BINS_PER_DEG)))
+    c = np.concatenate([[0.0], np.cumsum(np.concatenate([fine, fine[: w - 1]]))])
+    arc = c[w : w + F] - c[:F]  # arc[k]: the bins k .. k + w - 1
+    k = int(np.argmax(arc))
+    a, b, d = arc[k - 1], arc[k], arc[(k + 1) % F]
+    den = a - 2.0 * b + d
+    off = 0.5 * (a - d) / den if den < 0 else 0.0
+    return ((k + off) * (2.0 * math.pi / F)) % (2.0 * math.pi)
 
 
 def l1(a: np.ndarray, b: np.ndarray) -> float:
@@ -168,4 +211,12 @@ def l1(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).sum())
 
 
-__all__ = ["PAPER_N", "LisConfig", "LisDescriptor", "describe", "descriptor_size", "l1"]
+__all__ = [
+    "PAPER_N",
+    "LisConfig",
+    "LisDescriptor",
+    "describe",
+    "descriptor_size",
+    "l1",
+    "reference_angle",
+]

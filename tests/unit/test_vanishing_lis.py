@@ -108,13 +108,13 @@ def test_no_lines_and_bad_gravity():
 
 
 # ------------------------------------------------------------------ LIS
-def naive_lis(pixels, kinds, n, cx, cy, r0, r1):
-    """Bin by bin with plain loops: (3, 4n, n) counts, before the rotation reference."""
+def naive_lis(pixels, kinds, n, cx, cy, r0, r1, theta=0.0):
+    """Bin by bin with plain loops: (3, 4n, n) counts, sectors from the angle ``theta``."""
     S = 4 * n
     h = np.zeros((3, S, n))
     for (u, v), k in zip(pixels, kinds, strict=True):
         r = math.hypot(u - cx, v - cy)
-        a = math.atan2(v - cy, u - cx) % (2 * math.pi)
+        a = (math.atan2(v - cy, u - cx) - theta) % (2 * math.pi)
         ring = int((r - r0) // ((r1 - r0) / n))
         sector = int(a // (2 * math.pi / S)) % S
         if 0 <= ring < n:
@@ -133,7 +133,7 @@ def test_lis_matches_the_naive_histogram(n):
     pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
     labels = rng.integers(0, 4, 30).astype(np.int8)
     ls = line_set(rng.normal(size=(30, 3)), lengths, pixels)
-    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1, reference_deg=0.0)
     d = describe(ls, labels, cfg)
     assert d.values.shape == (descriptor_size(n),) == (3 * 4 * n * n,)
     kinds = np.repeat(np.array([2, 0, 1, 1])[labels], lengths)
@@ -143,6 +143,69 @@ def test_lis_matches_the_naive_histogram(n):
     assert np.allclose(d.values, expect)
     assert d.orientation_deg == pytest.approx(ref * 360.0 / (4 * n))
     assert d.values.sum() <= 100.0 + 1e-9
+
+
+def naive_reference(angles, width_deg):
+    """Brute force: the start (0.01-degree steps) of the arc holding most angles."""
+    best, best_count = 0.0, -1
+    deg = np.degrees(angles) % 360
+    for start in np.arange(0, 360, 0.01):
+        count = int(np.sum((deg - start) % 360 < width_deg))
+        if count > best_count:
+            best, best_count = start, count
+    return best, best_count
+
+
+@pytest.mark.parametrize("n", [2, 8])
+def test_lis_with_the_arc_reference_matches_the_naive_histogram(n):
+    rng = np.random.default_rng(10 + n)
+    cx, cy, r0, r1 = 320.3, 240.7, 50.0, 220.0
+    lengths = rng.integers(5, 40, 30)
+    P = int(lengths.sum())
+    r = rng.uniform(r0 + 1, r1 - 1, P)
+    a = rng.uniform(0, 2 * math.pi, P)
+    labels = rng.integers(0, 4, 30).astype(np.int8)
+    labels[3] = 1
+    kinds = np.repeat(np.array([2, 0, 1, 1])[labels], lengths)
+    a[kinds == 0] = rng.normal(2.0, 0.15, int((kinds == 0).sum()))  # verticals around 115 deg
+    pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
+    ls = line_set(rng.normal(size=(30, 3)), lengths, pixels)
+    d = describe(ls, labels, LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1))
+    start, count = naive_reference(a[kinds == 0], 22.5)
+    # the arc found holds as many vertical pixels as the best, to the histogram's 0.5 deg
+    found = int(np.sum((np.degrees(a[kinds == 0]) - d.orientation_deg) % 360 < 22.5))
+    assert found >= count - int(np.sum(np.abs(np.degrees(a[kinds == 0]) % 360 - start) < 1.0))
+    assert abs(d.orientation_deg - start) < 2.0
+    expect = naive_lis(pixels, kinds, n, cx, cy, r0, r1, math.radians(d.orientation_deg))
+    assert np.allclose(d.values, expect.reshape(-1) * 100.0 / P)
+
+
+def test_lis_arc_reference_follows_any_turn():
+    """A turn by a fraction of a sector moves the reference by as much: the descriptor barely
+    changes (the paper's sector reference cannot follow it)."""
+    rng = np.random.default_rng(5)
+    n = 8
+    cx, cy, r0, r1 = 300.0, 200.0, 40.0, 180.0
+    lengths = np.full(40, 25)
+    P = int(lengths.sum())
+    r = rng.uniform(r0, r1, P)
+    a = rng.uniform(0, 2 * math.pi, P)
+    labels = rng.integers(0, 4, 40).astype(np.int8)
+    labels[:3] = 1
+    a[:75] = rng.normal(1.0, 0.03, 75)  # three vertical lines near 57 deg
+    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+    paper = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1, reference_deg=0.0)
+
+    def lis(shift, c):
+        b = a + shift
+        px = np.stack([cx + r * np.cos(b), cy + r * np.sin(b)], axis=1)
+        return describe(line_set(np.ones((40, 3)), lengths, px), labels, c)
+
+    for turn_deg in (3.7, 5.6, 97.0):
+        d0, d1 = lis(0.0, cfg), lis(math.radians(turn_deg), cfg)
+        assert (d1.orientation_deg - d0.orientation_deg) % 360 == pytest.approx(turn_deg, abs=0.3)
+        assert l1(d0, d1) < 0.25 * l1(lis(0.0, paper), lis(math.radians(turn_deg), paper)) + 2.0
+    assert l1(lis(0.0, cfg), lis(math.radians(5.6), cfg)) < 3.0  # of 200: a few boundary pixels
 
 
 def test_lis_rotation_reference_undoes_a_sector_rotation():
@@ -156,7 +219,7 @@ def test_lis_rotation_reference_undoes_a_sector_rotation():
     labels = rng.integers(0, 4, 20).astype(np.int8)
     labels[0] = 1
     a[:25] = 0.3  # one strong vertical line: a clear reference sector
-    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1, reference_deg=0.0)
 
     def lis(shift):
         b = a + shift
@@ -176,6 +239,8 @@ def test_lis_config_and_l1_errors():
         LisConfig(n=0)
     with pytest.raises(ValueError, match="radii"):
         LisConfig(r_min=10, r_max=5)
+    with pytest.raises(ValueError, match="reference_deg"):
+        LisConfig(reference_deg=-1.0)
     with pytest.raises(ValueError, match="different sizes"):
         l1(np.zeros(48), np.zeros(192))
     assert l1(np.ones(4), np.zeros(4)) == 4.0
