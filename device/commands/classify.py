@@ -1,8 +1,10 @@
 """``omnihelm classify --model MODEL [--calib FILE] IMAGE...``: the place of each image (1-NN).
 
 One JSON line per image with ``--json``: ``{"image": PATH, "label": LABEL, "distance": D}``; with
-``--temporal`` the images are a sequence in the given order and each line also has
-``filtered_label`` and ``changed`` (:class:`pipeline.place.TemporalFilter`). Without ``--calib``
+``--temporal`` the images are a sequence in the given order, 10 frames/s (the filter's default),
+and each line also has ``filtered_label`` (that image's place, smoothed with the images up to
+0.5 s after it: :class:`pipeline.place.TemporalFilter`) and ``changed`` (it differs from the
+previous line's); a line is printed once its label is final. Without ``--calib``
 the calibration stored in the model is used; with it, it must be the model's.
 """
 
@@ -59,15 +61,36 @@ def run(args: argparse.Namespace) -> int:
     describer = make_describer(model.descriptor, table, model.n)
     gravity = parse_gravity(args.gravity)
     filt = TemporalFilter(model.classes) if args.temporal else None
-    for path in args.images:
-        image = read_image(path, table)
-        label, distance = nearest(model, describer.describe(image, gravity))
-        row = {"image": path, "label": label, "distance": distance}
+    pending: list[dict] = []  # rows whose smoothed label may still change
+    previous: list[str | None] = [None]
+
+    def emit(row: dict) -> None:
         if filt is not None:
-            row["filtered_label"], row["changed"] = filt.update(label)
+            row["changed"] = row["filtered_label"] != previous[0]
+            previous[0] = row["filtered_label"]
         if args.json:
             print_json(row)
         else:
             extra = f"  {row['filtered_label']}" if filt is not None else ""
-            print(f"{path}  {label}  {distance:.3f}{extra}")
+            print(f"{row['image']}  {row['label']}  {row['distance']:.3f}{extra}")
+
+    first = 0  # index of pending[0]
+    for path in args.images:
+        image = read_image(path, table)
+        label, distance = nearest(model, describer.describe(image, gravity))
+        row = {"image": path, "label": label, "distance": distance}
+        if filt is None:
+            emit(row)
+            continue
+        pending.append(row)
+        best, _ = filt.update(label)
+        pending[filt.frame - first]["filtered_label"] = best
+        while first < filt.frame:  # the frames before the reported one are final
+            emit(pending.pop(0))
+            first += 1
+    if filt is not None:
+        for i, best in filt.finish():
+            pending[i - first]["filtered_label"] = best
+        for row in pending:
+            emit(row)
     return 0

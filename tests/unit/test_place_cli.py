@@ -134,6 +134,18 @@ def test_train_and_classify(outdoor, capsys, tmp_path):
         "--temporal",
     )
     assert code == 0 and json.loads(out)["changed"] is True
+    # a sequence (10 frames/s): one odd image is smoothed away, a lasting change is followed;
+    # every image gets a line, in order, each with its own smoothed label
+    seq = [outdoor["half"]] * 6 + [outdoor["flipped"]] + [outdoor["half"]] * 4
+    seq += [outdoor["flipped"]] * 8
+    code, out, err = run(capsys, "classify", "--model", str(model), *seq, "--json", "--temporal")
+    assert code == 0, err
+    rows = [json.loads(x) for x in out.splitlines()]
+    assert [r["image"] for r in rows] == seq
+    assert [r["label"] for r in rows][6] == "mirrored"
+    filtered = [r["filtered_label"] for r in rows]
+    assert filtered[:11] == ["street"] * 11 and filtered[-6:] == ["mirrored"] * 6
+    assert sum(r["changed"] for r in rows) == 2 and rows[0]["changed"]
     code, out, err = run(
         capsys, "classify", "--model", str(model), "--calib", outdoor["calib"], outdoor["image"]
     )
