@@ -227,7 +227,8 @@ class PlaceStage:
 
     def process(self, work: FrameWork) -> None:
         gravity = gravity_in_camera(work.imu, self._R_cam_imu)
-        result = self.recognizer.update(work.frame.image, gravity_cam=gravity)
+        # the filter runs on the frames' own times (its dwell times are seconds, not frames)
+        result = self.recognizer.update(work.frame.image, gravity_cam=gravity, t_ns=work.t_ns)
         work.results["place"] = result
         if not result.changed:
             return
