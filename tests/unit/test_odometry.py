@@ -84,9 +84,9 @@ def test_sim_walk_rotation_standing_and_distance(sim_walk, with_imu):
     # every frame seen, rotation within a degree of the truth at the end
     assert sum(r.ok for r in res[1:]) >= 0.9 * (len(res) - 1)
     R_true = R0.T @ truth[-1][0]
-    # vision alone: 1.40 deg measured since the simulator's and the matcher's latest changes
-    # (under 1 deg before; walkers and the Harris block size ruled out on this clip, the cause
-    # not yet found: see the README's odometry section); with the gyro 0.25 deg, bound 1 kept
+    # vision alone: 1.40 deg measured since the simulator antialiases its edges (3 rays per edge
+    # pixel; 0.40 deg with one ray: softer edges, as a real lens gives, cost the vision-only
+    # rotation; see the README's odometry section); with the gyro 0.25 deg, bound 1 kept
     bound = 1.0 if with_imu else 2.0
     assert math.degrees(rotation_angle(res[-1].pose[:3, :3].T @ R_true)) < bound
     # walked distance in metres from the floor: within 35 % of the truth
