@@ -285,6 +285,8 @@ class Daemon:
             while not stop.is_set():
                 item = self._handoff.get(0.25)
                 if isinstance(item, _End):
+                    if stop.is_set():
+                        break  # the feeder ended the stream because a stop was asked for
                     if self._failed_sensors():
                         break
                     if item.error is not None:
