@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from device.cli import main
+from hal.errors import RecordingError
 from hal.recording import SessionReader
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -129,6 +130,11 @@ def test_sigkill_while_recording_leaves_a_readable_file(tmp_path):
     try:
         manager.wait_for("READY")
         manager.wait_for("WATCHDOG", 20)
+        # chunks are flushed every 0.5 s of the writer's time: on a loaded machine wait (with a
+        # deadline) until a dozen frames are on disk, then kill
+        deadline = time.monotonic() + 60
+        while _frames_on_disk(rec) < 12 and time.monotonic() < deadline:
+            time.sleep(0.2)
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=30)
     finally:
@@ -139,10 +145,19 @@ def test_sigkill_while_recording_leaves_a_readable_file(tmp_path):
     with SessionReader(rec) as reader:
         assert not reader.complete
         frames = [m for m in reader.messages(errors="ignore") if m.topic.startswith("/camera")]
-    # 20 frames were processed; chunks are flushed every 0.5 s (5 frames at 10 fps)
+    # what was flushed before the kill is readable
     assert len(frames) >= 12
     seqs = [m.sequence for m in frames]
     assert seqs == sorted(seqs)
+
+
+def _frames_on_disk(path) -> int:
+    """Camera frames readable in a recording being written (0 while it has none)."""
+    try:
+        with SessionReader(path) as reader:
+            return sum(m.topic.startswith("/camera") for m in reader.messages(errors="ignore"))
+    except (RecordingError, OSError):  # not yet a readable file: nothing on disk
+        return 0
 
 
 @pytest.fixture(scope="module")
