@@ -306,7 +306,7 @@ def recover_layout(
     if not ((closed[0] and closed[1]) or (closed[2] and closed[3])):
         return none("no two opposite walls seen: the floor is not enclosed", axes, fraction)
     support = _support(cands, box, ceiling, config)
-    (a0, a1), (b0, b1) = extent = _box_extent(box, support, config)
+    (a0, a1), (b0, b1) = extent = _box_extent(box, support, ceiling, config)
     to_xy = _plan_rotation(axes)
     walls, openings = [], []
     for side, d in enumerate(box):
@@ -555,12 +555,17 @@ def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Can
     return out
 
 
-def _box_extent(box, support, config: LayoutConfig) -> list[tuple[float, float]]:
+def _box_extent(box, support, ceiling: float, config: LayoutConfig) -> list[tuple[float, float]]:
     """[(a_lo, a_hi), (b_lo, b_hi)] of the floor: the walls, or on an open side the farthest
-    evidence of the walls along it (within ``max_range_m``)."""
+    evidence of the walls along it (within ``max_range_m``; a ceiling line's extent, per unit
+    of the ceiling's height, scaled by it)."""
     out = []
     for pos, neg, along_sides in ((0, 1, (2, 3)), (2, 3, (0, 1))):
-        spans = [(x.lo * s, x.hi * s) for i in along_sides for x in support[i] for s in [1.0]]
+        spans = [
+            (x.lo * (ceiling if x.ceiling else 1.0), x.hi * (ceiling if x.ceiling else 1.0))
+            for i in along_sides
+            for x in support[i]
+        ]
         hi, lo = box[pos], -box[neg]
         if not math.isfinite(hi):
             hi = min(max([b for _, b in spans] + [config.min_wall_m]), config.max_range_m)

@@ -379,3 +379,31 @@ def test_warm_up_compiles_the_signature_a_layout_uses():
     lines, labels = _room_lines(-1.5, 2.0, -2.2, 1.8, 1.7, 1.0)
     recover_layout(lines, labels, VPS, 1.7)
     assert list(_quadrant_scores.signatures) == compiled  # nothing left to compile mid-run
+
+
+def test_an_open_corridor_ends_at_its_walls_metric_extent():
+    # a corridor's two long walls only (no end walls): the floor stops where the walls' lines
+    # do, the ceiling lines' extents in metres (c = 0.6 m, known), not per unit of c
+    h, c = 1.7, 0.6
+    segs = []
+    for x in (-0.9, 0.9):
+        segs += [((x, -5.0, h), (x, 5.0, h)), ((x, -5.0, -c), (x, 5.0, -c))]
+    bear = [_segment(p0, p1) for p0, p1 in segs]
+    offs = np.cumsum([0] + [len(b) for b in bear])
+    normals = [np.cross(b[0], b[-1]) / np.linalg.norm(np.cross(b[0], b[-1])) for b in bear]
+    lines = LineSet(
+        normals=np.array(normals),
+        offsets=offs.astype(np.int64),
+        pixels=np.zeros((offs[-1], 2)),
+        bearings=np.concatenate(bear),
+        lengths=np.diff(offs).astype(np.int64),
+        arcs=np.ones(len(bear)),
+        image_size=(640, 480),
+        upright=np.array([0.0, 0.0, 1.0]),
+    )
+    labels = np.full(len(bear), HORIZONTAL_2, np.int8)  # along y = VP3's direction
+    layout = recover_layout(lines, labels, VPS, h, config=LayoutConfig(ceiling_height_m=h + c))
+    assert layout.floor_polygon is not None, layout.reason
+    assert len(layout.open_sides) == 2
+    along = np.abs(layout.floor_polygon @ np.array([0.0, 1.0]))
+    assert along.max() <= 5.0 + 0.05
