@@ -26,6 +26,7 @@ import numpy as np
 from device.config import PipelineConfig
 from device.daemon import FRAME, PLACE_CHANGE, FrameWork, StageSlot
 from hal.types import ImuSample
+from pipeline.geometry import quat_from_matrix
 
 log = logging.getLogger(__name__)
 
@@ -44,29 +45,6 @@ def _missing(module: str) -> str | None:
             return f"{module} is not in this build"
         return f"{module} cannot be imported: {exc}"
     return None
-
-
-def quat_wxyz(R: np.ndarray) -> list[float]:
-    """Unit quaternion [w, x, y, z] of a rotation matrix (3, 3) (Shepperd's method, w >= 0)."""
-    m = np.asarray(R, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
-    if q[0] < 0:
-        q = -q
-    return [float(v) for v in q]
 
 
 def imu_rotation(calibration: Any) -> np.ndarray | None:
@@ -183,7 +161,7 @@ class OdometryStage:
                 "type": "pose",
                 "seq": int(work.frame.seq),
                 "position": [round(float(v), 6) for v in T[:3, 3]],
-                "orientation": [round(v, 8) for v in quat_wxyz(T[:3, :3])],
+                "orientation": [round(float(v), 8) for v in quat_from_matrix(T[:3, :3])],
                 "ok": bool(result.ok),
             }
         )
@@ -308,4 +286,4 @@ def _layout_stage(config: PipelineConfig, calibration: Any):
     return LayoutStage(calibration, config), ""
 
 
-__all__ = ["FrameWork", "Path", "build_slots", "gravity_in_camera", "imu_rotation", "quat_wxyz"]
+__all__ = ["FrameWork", "Path", "build_slots", "gravity_in_camera", "imu_rotation"]
