@@ -220,6 +220,18 @@ def _jacobi_eigh(A):
 
 
 @njit(cache=True, nogil=True)
+def _needed_iterations(count, n, k, confidence, needed):
+    """RANSAC's adaptive stop: the samples of ``k`` that find an all-inlier one with
+    ``confidence`` when ``count`` of ``n`` are inliers (``needed`` kept when that is unknown)."""
+    p_good = (count / n) ** k
+    if p_good >= 1.0 - 1e-12:
+        return 1
+    if p_good > 1e-12:
+        return int(np.ceil(np.log(1.0 - confidence) / np.log(1.0 - p_good)))
+    return needed
+
+
+@njit(cache=True, nogil=True)
 def _ransac_essential(f1, f2, w, threshold, iterations, confidence, seed):
     """MSAC over 8-point hypotheses. Returns ``(E (3, 3), inlier mask (N,) bool)``.
 
@@ -241,11 +253,7 @@ def _ransac_essential(f1, f2, w, threshold, iterations, confidence, seed):
         if cost < best_cost:
             best_cost = cost
             best_E = E
-            p_good = (count / n) ** 8
-            if p_good >= 1.0 - 1e-12:
-                needed = 1
-            elif p_good > 1e-12:
-                needed = int(np.ceil(np.log(1.0 - confidence) / np.log(1.0 - p_good)))
+            needed = _needed_iterations(count, n, 8, confidence, needed)
         it += 1
     _essential_residuals(f1, f2, w, best_E, res)
     return best_E, res < threshold
@@ -299,11 +307,7 @@ def _ransac_translation(f1, f2, w, R, threshold, iterations, confidence, seed):
         if cost < best_cost:
             best_cost = cost
             best_t = t
-            p_good = (count / n) ** 2
-            if p_good >= 1.0 - 1e-12:
-                needed = 1
-            elif p_good > 1e-12:
-                needed = int(np.ceil(np.log(1.0 - confidence) / np.log(1.0 - p_good)))
+            needed = _needed_iterations(count, n, 2, confidence, needed)
     E[:, :] = _skew_times(best_t, R)
     _essential_residuals(f1, f2, w, E, res)
     return best_t, res < threshold
@@ -364,10 +368,6 @@ def _ransac_rotation(f1, f2, w, threshold, iterations, confidence, seed):
         if cost < best_cost:
             best_cost = cost
             best_R = R
-            p_good = (count / n) ** 2
-            if p_good >= 1.0 - 1e-12:
-                needed = 1
-            elif p_good > 1e-12:
-                needed = int(np.ceil(np.log(1.0 - confidence) / np.log(1.0 - p_good)))
+            needed = _needed_iterations(count, n, 2, confidence, needed)
     _rotation_residuals(f1, f2, w, best_R, res)
     return best_R, res < threshold
