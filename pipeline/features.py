@@ -1,10 +1,12 @@
 """Interest points: Harris corners, the N strongest with a spatial spread (seed 000, step 1).
 
-:func:`detect` runs the Harris detector (OpenCV's ``goodFeaturesToTrack`` in Harris mode:
-the Harris response, 3x3 non-maximum suppression, a quality floor relative to the strongest
-corner, then the strongest corners first, each at least ``min_distance`` px from every stronger
-one kept, which is the spatial spread). Points are whole pixels, so a 9x9 matching window is
-read without interpolation. Where a point may lie:
+:func:`detect` runs the Harris detector as it is usually defined (Harris & Stephens 1988;
+Mikolajczyk & Schmid 2004): gradients at a derivative scale (Gaussian ``derivative_sigma``, then
+a 3x3 Sobel), the structure tensor weighted by a Gaussian of the integration scale
+(``integration_sigma``), the response ``det - k trace^2``; then 3x3 non-maximum suppression, a
+quality floor relative to the strongest corner, and the strongest corners first, each at least
+``min_distance`` px from every stronger one kept (the spatial spread). Points are whole pixels,
+so a 9x9 matching window is read without interpolation. Where a point may lie:
 
 - its whole matching window (``window`` x ``window``) lies inside the image (the border);
 - its whole window lies inside ``mask`` (the mask is eroded by the window): with a catadioptric
@@ -14,10 +16,13 @@ read without interpolation. Where a point may lie:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from pipeline.kernels import features as _k
 
 
 @dataclass(frozen=True)
@@ -33,15 +38,29 @@ class HarrisConfig:
         ``qualityLevel``; 0.001 keeps weak but real corners of low-contrast indoor walls).
     min_distance
         Spatial spread, px: a corner closer than this to a stronger kept corner is dropped.
+    integration
+        ``"gaussian"``: the structure tensor weighted by a Gaussian (``derivative_sigma``,
+        ``integration_sigma``; the standard detector, used by the matching experiment and
+        ``omnihelm match``). ``"box"``: OpenCV's ``goodFeaturesToTrack`` in Harris mode, the
+        tensor summed over a ``block_size`` square of 3x3 Sobel gradients (the default, which
+        the odometry's settings were chosen with; its tests fail with the Gaussian detector, see
+        the README's matching section).
     block_size
-        Harris structure-tensor neighbourhood, px (odd). 7: the gradients (3x3 Sobel) are
-        summed over a neighbourhood about twice their own scale, the textbook integration
-        scale; with 3 the sensor noise and the camera's sharpening halo split a corner into
-        peaks a few px apart that swap rank between frames. Against 3, on 16 simulated pairs a
-        cell (buildings 0 and 1, MID and CCD): without noise +0 to +3 points in all 8 cells;
-        with sigma 25, +3 to +5 perspective, -1.2 to +0.6 catadioptric; the share of points
-        found again after a sub-pixel move of the test's rectangles 0.92 -> 0.95 (5: as good
-        on the simulation, worse on the rectangles).
+        Side of the box, px (odd), with ``integration="box"``.
+    derivative_sigma
+        Derivative scale, px: the image is smoothed by a Gaussian of this sigma before the 3x3
+        Sobel gradients (the detector's own noise filter).
+    integration_sigma
+        Integration scale, px: the Gaussian that weights the structure tensor around a pixel,
+        twice the derivative scale (the usual ratio). A Gaussian, not a box: a box window
+        (OpenCV's ``blockSize``) weights its edge pixels as much as its centre, so a gradient
+        entering or leaving the box changes the response in steps, and one corner splits into
+        peaks 3-5 px apart that swap rank between frames. 1.4 / 2.8 against the former 7x7
+        box (``omnihelm eval matching``, 8 pairs a cell, buildings 0 and 1, noise 0): frame 1's
+        points with no Harris point of frame 2 within 2 px of their true landing 28-31 % ->
+        14-17 %; the scales 0.7/1.5, 1/1.5, 1/2, 1/2.5, 1.5/3 and 2/4 px were tried, 1.4/2.8 and
+        1.5/3 were the best or within a point of it in every noise-free cell, 1/2 was 1-3
+        points lower.
     k
         Harris' k (det - k trace^2), the usual 0.04.
     window
@@ -51,7 +70,10 @@ class HarrisConfig:
     max_points: int = 300
     quality: float = 0.001
     min_distance: float = 5.0
+    integration: str = "box"
     block_size: int = 7
+    derivative_sigma: float = 1.4
+    integration_sigma: float = 2.8
     k: float = 0.04
     window: int = 9
 
@@ -62,8 +84,14 @@ class HarrisConfig:
             raise ValueError(f"quality must be in (0, 1), got {self.quality}")
         if self.min_distance < 0:
             raise ValueError(f"min_distance must be >= 0, got {self.min_distance}")
+        if self.integration not in ("gaussian", "box"):
+            raise ValueError(f"integration must be 'gaussian' or 'box', got {self.integration!r}")
         if self.block_size < 3 or self.block_size % 2 == 0:
             raise ValueError(f"block_size must be odd and >= 3, got {self.block_size}")
+        if not self.derivative_sigma >= 0:
+            raise ValueError(f"derivative_sigma must be >= 0 px, got {self.derivative_sigma}")
+        if not self.integration_sigma > 0:
+            raise ValueError(f"integration_sigma must be > 0 px, got {self.integration_sigma}")
         if self.window < 1 or self.window % 2 == 0:
             raise ValueError(f"window must be odd and >= 1, got {self.window}")
 
@@ -120,6 +148,40 @@ def valid_region(shape: tuple[int, int], mask: np.ndarray | None, window: int = 
     return region
 
 
+def harris_response(image: np.ndarray, config: HarrisConfig = HarrisConfig()) -> np.ndarray:
+    """The Harris response of a gray image at the scales of ``config``.
+
+    Parameters
+    ----------
+    image : (H, W) uint8
+
+    Returns
+    -------
+    (H, W) float32
+        ``det(M) - k trace(M)^2`` with M the Gaussian-weighted structure tensor of the
+        gradients (gray levels per px, so the response is in (gray/px)^4).
+    """
+    f = image.astype(np.float32)
+    if config.derivative_sigma > 0:
+        f = _gaussian(f, config.derivative_sigma)
+    # Sobel 3x3 / 8: the central difference with a [1 2 1] / 4 cross smoothing, gray per px
+    ix = cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    iy = cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    s = config.integration_sigma
+    a = _gaussian(ix * ix, s)
+    b = _gaussian(iy * iy, s)
+    c = _gaussian(ix * iy, s)
+    trace = a + b
+    return a * b - c * c - np.float32(config.k) * trace * trace
+
+
+def _gaussian(image: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur of a float32 image, the kernel cut at 2.5 sigma (it keeps 98.8 % of the
+    weight and is a third shorter than OpenCV's default of 4 sigma); borders reflected."""
+    half = max(1, math.ceil(2.5 * sigma))
+    return cv2.GaussianBlur(image, (2 * half + 1, 2 * half + 1), sigma)
+
+
 def detect(
     image: np.ndarray, mask: np.ndarray | None = None, config: HarrisConfig = HarrisConfig()
 ) -> np.ndarray:
@@ -154,16 +216,32 @@ def detect(
     region = valid_region(image.shape, mask, config.window)
     if not region.any():
         return np.zeros((0, 2), dtype=np.float64)
-    corners = cv2.goodFeaturesToTrack(
-        np.ascontiguousarray(image),
-        maxCorners=config.max_points,
-        qualityLevel=config.quality,
-        minDistance=config.min_distance,
-        mask=region.astype(np.uint8),
-        blockSize=config.block_size,
-        useHarrisDetector=True,
-        k=config.k,
-    )
-    if corners is None:
-        return np.zeros((0, 2), dtype=np.float64)
-    return np.round(corners.reshape(-1, 2).astype(np.float64))
+    if config.integration == "box":
+        corners = cv2.goodFeaturesToTrack(
+            np.ascontiguousarray(image),
+            maxCorners=config.max_points,
+            qualityLevel=config.quality,
+            minDistance=config.min_distance,
+            mask=region.astype(np.uint8),
+            blockSize=config.block_size,
+            useHarrisDetector=True,
+            k=config.k,
+        )
+        if corners is None:
+            return np.zeros((0, 2), dtype=np.float64)
+        return np.round(corners.reshape(-1, 2).astype(np.float64))
+    response = harris_response(image, config)
+    # 3x3 non-maximum suppression: a pixel is a candidate if no neighbour is stronger
+    peak = (response >= cv2.dilate(response, np.ones((3, 3), np.uint8))) & region
+    strongest = float(response[region].max())
+    if not strongest > 0:
+        return np.zeros((0, 2), dtype=np.float64)  # no corner at all (a flat or edge-only image)
+    peak &= response > config.quality * strongest
+    vs, us = np.nonzero(peak)
+    order = np.argsort(-response[vs, us], kind="stable")  # strongest first, ties in raster order
+    us = us[order].astype(np.float64)
+    vs = vs[order].astype(np.float64)
+    keep = np.empty(len(us), dtype=np.int64)
+    n = _k._spread(us, vs, float(config.min_distance), int(config.max_points),
+                   image.shape[0], image.shape[1], keep)  # fmt: skip
+    return np.stack([us[keep[:n]], vs[keep[:n]]], axis=1)

@@ -49,8 +49,15 @@ import numpy as np
 from pipeline.kernels import matching as _k
 
 MEASURES = ("mi", "cc")
-#: default thresholds (normalised MI, CC), set with ``omnihelm eval matching``
+#: default thresholds (normalised MI, CC), set with ``omnihelm eval matching`` for the points of
+#: the box Harris detector (:class:`pipeline.features.HarrisConfig`'s default, the odometry's)
 DEFAULT_THRESHOLD = {"mi": 0.3, "cc": 0.6}
+#: thresholds for the points of the Gaussian Harris detector (``HarrisConfig(integration=
+#: "gaussian")``), which the matching experiment and ``omnihelm match`` use: its points are
+#: found again more often, so fewer have no correspondent and a lower bar pays (NMI 0.15-0.3 and
+#: CC 0.4-0.6 scanned, 8 pairs a cell, buildings 0 and 1: 0.25 / 0.5 within 1.5 points of the
+#: best of each cell; the former 0.3 / 0.6 lose 5-9 (MI) and 3-6 (CC) points with sigma 25)
+GAUSSIAN_THRESHOLD = {"mi": 0.25, "cc": 0.5}
 
 
 @dataclass(frozen=True)

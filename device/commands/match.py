@@ -1,12 +1,14 @@
 """``omnihelm match``: match the interest points of two images (seed 000's MI/CC matcher).
 
     omnihelm match IMG1 IMG2 [--calib FILE] [--measure mi|cc] [--no-proximity] [--points N]
-                   [--overlay OUT.png] [--json]
+                   [--detector gaussian|box] [--overlay OUT.png] [--json]
 
 ``--json`` prints ``{"points1": [[u, v], ...], "points2": [[u, v], ...], "matches": [[i, j], ...]}``
 (indices into the two point lists). ``--calib`` gives the image size to check and, when it has a
 mirror ring, the ring the points must lie in. ``--overlay`` draws frame 1 with its points (red),
 frame 2's points (blue) and a green segment from each matched point to its match.
+``--detector``: the Gaussian Harris points with their thresholds (the default, as the matching
+experiment), or the box 7x7 Harris with the library's default thresholds (as the odometry).
 """
 
 from __future__ import annotations
@@ -34,6 +36,12 @@ def register(subparsers) -> None:
         "--no-proximity", action="store_true", help="plain similarity, without MI/sqrt(d)"
     )
     p.add_argument("--points", type=int, metavar="N", help="interest points per image (300)")
+    p.add_argument(
+        "--detector",
+        choices=("gaussian", "box"),
+        default="gaussian",
+        help="Harris structure tensor weighted by a Gaussian (default) or summed over a 7x7 box",
+    )
     p.add_argument("--overlay", metavar="OUT.png", help="draw the matches into this image")
     p.add_argument("--json", action="store_true", help="print the points and matches as JSON")
     p.set_defaults(func=run)
@@ -63,7 +71,7 @@ def _draw(path: str, img1: np.ndarray, p1, p2, pairs) -> None:
 def run(args: argparse.Namespace) -> int:
     from hal.mirror_ring import read_gray
     from pipeline.features import HarrisConfig, calibration_mask, detect
-    from pipeline.matching import MatchConfig, Matcher
+    from pipeline.matching import GAUSSIAN_THRESHOLD, MatchConfig, Matcher
 
     if args.points is not None and args.points < 1:
         raise ValueError(f"--points {args.points}: expected a positive number")
@@ -88,10 +96,15 @@ def run(args: argparse.Namespace) -> int:
                 f"{img1.shape[1]}x{img1.shape[0]} (convert it with omnihelm calib convert --crop)"
             )
         mask = calibration_mask(calib, img1.shape)
-    harris = HarrisConfig() if args.points is None else HarrisConfig(max_points=args.points)
+    harris = HarrisConfig(integration=args.detector)
+    if args.points is not None:
+        harris = HarrisConfig(max_points=args.points, integration=args.detector)
     p1 = detect(img1, mask, harris)
     p2 = detect(img2, mask, harris)
-    matcher = Matcher(MatchConfig(measure=args.measure, proximity=not args.no_proximity))
+    threshold = GAUSSIAN_THRESHOLD[args.measure] if args.detector == "gaussian" else None
+    matcher = Matcher(
+        MatchConfig(measure=args.measure, proximity=not args.no_proximity, threshold=threshold)
+    )
     result = matcher.match(img1, p1, img2, p2)
     if args.overlay:
         _draw(args.overlay, img1, p1, p2, result.pairs)

@@ -27,14 +27,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from pipeline.features import HarrisConfig, detect, valid_region
-from pipeline.matching import MatchConfig, Matcher, predict_points
+from pipeline.matching import GAUSSIAN_THRESHOLD, MatchConfig, Matcher, predict_points
 
 #: a true correspondent lies within this many px of the landing (the issue's 2 px)
 GT_RADIUS = 2.0
@@ -312,13 +312,22 @@ class Score:
 Method = Callable[[Pair, HarrisConfig], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-def ours(config: MatchConfig, rotation: bool = False, gyro_error_dps: float = GYRO_ERROR_DPS):
+def ours(
+    config: MatchConfig,
+    rotation: bool = False,
+    gyro_error_dps: float = GYRO_ERROR_DPS,
+    detector: str | None = None,
+):
     """Harris + :class:`Matcher`; ``rotation``: rotation-compensated proximity with the true
-    rotation perturbed by ``gyro_error_dps`` x dt about a random (seeded) axis."""
+    rotation perturbed by ``gyro_error_dps`` x dt about a random (seeded) axis; ``detector``:
+    the Harris ``integration`` to use instead of the experiment's (``"box"``: the library's
+    default, the odometry's)."""
     matcher = Matcher(config)
     rng = np.random.default_rng(3)
 
     def run(pair: Pair, harris: HarrisConfig):
+        if detector is not None:
+            harris = replace(harris, integration=detector)
         p1 = detect(pair.image1, pair.mask, harris)
         p2 = detect(pair.image2, pair.mask, harris)
         predicted = None
@@ -433,8 +442,15 @@ PAPER_POINTS = {"pinhole": 113, "omni": 196, "rgbd": 113}
 
 
 def paper_harris(camera: str) -> HarrisConfig:
-    """:class:`HarrisConfig` with the paper's point count for ``camera``."""
-    return HarrisConfig(max_points=PAPER_POINTS[camera])
+    """The Gaussian Harris detector (``integration="gaussian"``) with the paper's point count for
+    ``camera``."""
+    return HarrisConfig(max_points=PAPER_POINTS[camera], integration="gaussian")
+
+
+def match_config(measure: str, **kwargs) -> MatchConfig:
+    """:class:`MatchConfig` of the experiment: ``measure`` with the thresholds of the Gaussian
+    Harris points (:data:`pipeline.matching.GAUSSIAN_THRESHOLD`), other fields from kwargs."""
+    return MatchConfig(measure=measure, threshold=GAUSSIAN_THRESHOLD[measure], **kwargs)
 
 
 NOISES = (0.0, 25.0)
@@ -467,15 +483,14 @@ def paper_experiment(n_pairs: int, harris: HarrisConfig | None = None, building:
             for measure in ("mi", "cc"):
                 for prox in (False, True):
                     name = f"{measure.upper()}{'D' if prox else ''}"
-                    methods[name] = ours(MatchConfig(measure=measure, proximity=prox))
+                    methods[name] = ours(match_config(measure, proximity=prox))
             for measure in ("mi", "cc"):
                 name = measure.upper() + "D"
-                methods[f"{name} no 2nd ch."] = ours(
-                    MatchConfig(measure=measure, second_chance=False)
-                )
-                methods[f"{name} r{RADIUS_GATE:g}"] = ours(
-                    MatchConfig(measure=measure, radius=RADIUS_GATE)
-                )
+                # the library's defaults (box 7x7 Harris, thresholds 0.3 / 0.6): as before
+                methods[f"{name} box"] = ours(MatchConfig(measure=measure), detector="box")
+                methods[f"{name} no 2nd ch."] = ours(match_config(measure, second_chance=False))
+                gated = match_config(measure, radius=RADIUS_GATE)
+                methods[f"{name} r{RADIUS_GATE:g}"] = ours(gated)
             methods.update(peers())
             h = harris or paper_harris(camera)
             for name, summary in evaluate(pairs, methods, h).items():
@@ -491,7 +506,7 @@ def headturn_experiment(n_pairs: int, harris: HarrisConfig | None = None, buildi
         pairs = list(sim_pairs(camera, 0.0, n_pairs, building=building, headturn=True))
         methods: dict[str, Method] = {}
         for measure in ("mi", "cc"):
-            cfg = MatchConfig(measure=measure)
+            cfg = match_config(measure)
             methods[f"{measure.upper()}D"] = ours(cfg)
             methods[f"{measure.upper()}D+gyro"] = ours(cfg, rotation=True)
         methods.update(peers())
@@ -508,10 +523,10 @@ def rgbd_experiment(root: Path, harris: HarrisConfig | None = None):
     for measure in ("mi", "cc"):
         for prox in (False, True):
             methods[f"{measure.upper()}{'D' if prox else ''}"] = ours(
-                MatchConfig(measure=measure, proximity=prox)
+                match_config(measure, proximity=prox)
             )
         methods[f"{measure.upper()}D+gyro"] = ours(
-            MatchConfig(measure=measure), rotation=True, gyro_error_dps=0.0
+            match_config(measure), rotation=True, gyro_error_dps=0.0
         )
     methods.update(peers())
     return [
@@ -604,6 +619,8 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
 
     out["orb_crosscheck_ms"] = median_ms(orb_pair)
     out["harris_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, harris))
+    gauss = HarrisConfig(integration="gaussian")
+    out["harris_gaussian_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, gauss))
     script = (
         "import time; t0 = time.perf_counter()\n"
         "import numpy as np\n"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hal.calibration import MirrorRing
-from pipeline.features import HarrisConfig, detect, ring_mask, valid_region
+from pipeline.features import HarrisConfig, detect, harris_response, ring_mask, valid_region
 
 
 def checkerboard(h=120, w=160, cell=10):
@@ -15,9 +15,10 @@ def checkerboard(h=120, w=160, cell=10):
     return (((u // cell + v // cell) % 2) * 200 + 20).astype(np.uint8)
 
 
-def test_finds_checkerboard_corners_whole_pixels_strongest_first():
+@pytest.mark.parametrize("integration", ["box", "gaussian"])
+def test_finds_checkerboard_corners_whole_pixels_strongest_first(integration):
     img = cv2.GaussianBlur(checkerboard(), (3, 3), 0.8)
-    pts = detect(img, config=HarrisConfig(max_points=500))
+    pts = detect(img, config=HarrisConfig(max_points=500, integration=integration))
     assert pts.dtype == np.float64 and pts.shape[1] == 2
     np.testing.assert_array_equal(pts, np.round(pts))
     # inner corners sit at multiples of 10 (between pixels 9 and 10): within 1 px of one
@@ -36,12 +37,16 @@ def test_max_points_and_spread():
     assert d.min() >= 8.0 - 1e-9
 
 
-def test_border_and_mask_keep_the_whole_window_inside():
+@pytest.mark.parametrize("integration", ["box", "gaussian"])
+def test_border_and_mask_keep_the_whole_window_inside(integration):
     rng = np.random.default_rng(2)
     img = rng.integers(0, 256, (100, 120), dtype=np.uint8)
     ring = MirrorRing(center=(60.0, 50.0), radius=(15.0, 45.0))
     mask = ring_mask(ring, img.shape)
-    pts = detect(img, mask, HarrisConfig(max_points=1000, min_distance=1.0))
+    # small scales: white noise has a corner every few px (at the default scales, one per ~17 px)
+    fine = HarrisConfig(max_points=1000, min_distance=1.0, integration=integration,
+                        derivative_sigma=0.5, integration_sigma=1.0)  # fmt: skip
+    pts = detect(img, mask, fine)
     assert len(pts) > 50
     for u, v in pts.astype(int):
         assert 4 <= u <= 115 and 4 <= v <= 95
@@ -58,8 +63,12 @@ def test_bad_input():
         detect(np.zeros((10, 10), np.uint8), np.ones((9, 10), bool))
     with pytest.raises(ValueError):
         HarrisConfig(window=8)
-    assert detect(np.zeros((6, 6), np.uint8)).shape == (0, 2)
-    assert detect(np.full((50, 50), 7, np.uint8)).shape == (0, 2)
+    with pytest.raises(ValueError, match="integration"):
+        HarrisConfig(integration="hann")
+    for integration in ("box", "gaussian"):
+        cfg = HarrisConfig(integration=integration)
+        assert detect(np.zeros((6, 6), np.uint8), config=cfg).shape == (0, 2)
+        assert detect(np.full((50, 50), 7, np.uint8), config=cfg).shape == (0, 2)
 
 
 def _rectangles(shift, noise_seed, h=240, w=320):
@@ -79,19 +88,73 @@ def _rectangles(shift, noise_seed, h=240, w=320):
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
-def _found_again(config: HarrisConfig) -> float:
+def _found_again(detector) -> float:
     shares = []
     for k, shift in enumerate(((0.6, 0.3), (1.3, -0.7), (-0.4, 0.9))):
-        p1 = detect(_rectangles((0.0, 0.0), k), config=config)
-        p2 = detect(_rectangles(shift, k + 10), config=config)
+        p1 = detector(_rectangles((0.0, 0.0), k))
+        p2 = detector(_rectangles(shift, k + 10))
         d = np.linalg.norm(p1[:, None] + np.array(shift) - p2[None], axis=2).min(axis=1)
         shares.append(float((d <= 2.0).mean()))
     return float(np.mean(shares))
 
 
-def test_default_block_finds_corners_again_after_a_subpixel_move():
-    # the same N per frame; a point is found again if frame 2 has one within 2 px of its move
-    default = _found_again(HarrisConfig(max_points=100))
-    narrow = _found_again(HarrisConfig(max_points=100, block_size=3))
-    assert default >= 0.93
-    assert default > narrow
+def test_gaussian_scales_find_corners_again_after_a_subpixel_move():
+    # the same N per frame; a point is found again if frame 2 has one within 2 px of its move.
+    # Measured: Gaussian 1.4 / 2.8 px 0.98, finer scales 0.93, the box 7x7 0.96, box 3x3 0.92
+    def found(**kw):
+        cfg = HarrisConfig(max_points=100, **kw)
+        return _found_again(lambda im: detect(im, config=cfg))
+
+    gaussian = found(integration="gaussian")
+    assert gaussian >= 0.96
+    assert gaussian > found(integration="gaussian", derivative_sigma=0.7, integration_sigma=1.4)
+    box7 = found(integration="box")
+    assert gaussian > box7 > found(integration="box", block_size=3)
+
+
+def test_response_is_the_gaussian_structure_tensor_and_spread_is_greedy():
+    # a naive numpy reference of harris_response on a small image (sums of the 2.5-sigma
+    # Gaussian kernel, reflected borders as OpenCV's default)
+    img = cv2.GaussianBlur(checkerboard(60, 70, 12), (3, 3), 0.8)
+    cfg = HarrisConfig(integration="gaussian", derivative_sigma=1.0, integration_sigma=2.0)
+
+    def blur(a, sigma):
+        half = int(np.ceil(2.5 * sigma))
+        x = np.arange(-half, half + 1)
+        g = np.exp(-0.5 * (x / sigma) ** 2)
+        g /= g.sum()
+        p = np.pad(a, half, mode="reflect")
+        p = np.apply_along_axis(lambda r: np.convolve(r, g, mode="valid"), 1, p)
+        return np.apply_along_axis(lambda c: np.convolve(c, g, mode="valid"), 0, p)
+
+    f = blur(img.astype(np.float64), 1.0)
+    p = np.pad(f, 1, mode="reflect")
+    dx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
+    dy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2
+    q = np.pad(dx, 1, mode="reflect")
+    ix = (q[:-2, 1:-1] + 2 * q[1:-1, 1:-1] + q[2:, 1:-1]) / 4
+    q = np.pad(dy, 1, mode="reflect")
+    iy = (q[1:-1, :-2] + 2 * q[1:-1, 1:-1] + q[1:-1, 2:]) / 4
+    a, b, c = blur(ix * ix, 2.0), blur(iy * iy, 2.0), blur(ix * iy, 2.0)
+    ref = a * b - c * c - cfg.k * (a + b) ** 2
+    got = harris_response(img, cfg)
+    inner = (slice(8, -8), slice(8, -8))  # OpenCV reflects without the edge pixel: skip borders
+    np.testing.assert_allclose(got[inner], ref[inner], rtol=1e-3, atol=1e-3 * np.abs(ref).max())
+    # the spread: every kept point is >= min_distance from every stronger kept one, and a
+    # dropped peak lies within min_distance of a kept point stronger than itself
+    cfg = HarrisConfig(max_points=1000, min_distance=7.0, integration="gaussian")
+    pts = detect(img, config=cfg)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(len(pts)) * 1e9
+    assert d.min() >= 7.0
+    r = harris_response(img, cfg)
+    u, v = pts[:, 0].astype(int), pts[:, 1].astype(int)
+    assert np.all(np.diff(r[v, u]) <= 0)  # strongest first
+    region = valid_region(img.shape, None, cfg.window)
+    peak = (r >= cv2.dilate(r, np.ones((3, 3), np.uint8))) & region & (r > 1e-3 * r[region].max())
+    pv, pu = np.nonzero(peak)
+    kept = {(int(a), int(b)) for a, b in zip(u, v, strict=True)}
+    dropped = [(a, b) for a, b in zip(pu, pv, strict=True) if (a, b) not in kept]
+    assert dropped
+    for a, b in dropped:
+        near = np.hypot(u - a, v - b) < 7.0
+        assert (near & (r[v, u] >= r[b, a])).any()

@@ -114,7 +114,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--pairs, --repeats and --points: expected positive numbers")
     from pipeline.features import HarrisConfig
 
-    harris = None if args.points is None else HarrisConfig(max_points=args.points)
+    harris = None
+    if args.points is not None:
+        harris = HarrisConfig(max_points=args.points, integration="gaussian")
     if args.bench:
         out = ev.bench(repeats=args.repeats)
         if args.json:
@@ -137,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
                 cpu_s = f" / {cpu:6.2f}" if cpu is not None else ""
                 print(f"  {label:18s} {out[f'{key}_ms']:7.2f}{cpu_s}{target}")
             print(f"  ORB+cross-check    {out['orb_crosscheck_ms']:7.2f} ms (detection included)")
-            print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms")
+            print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms (box 7x7, the default)")
+            print(f"  Harris, Gaussian   {out['harris_gaussian_ms']:7.2f} ms (the experiment's)")
             runs = ", ".join(f"{x:.2f}" for x in out["warm_start_runs_s"])
             print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s ({runs})")
             print(f"  cold start (empty numba cache)       {out['cold_start_s']:.2f} s")
@@ -166,7 +169,8 @@ def run(args: argparse.Namespace) -> int:
         )
         return 0
     pts = "113 / 196 (the paper's)" if args.points is None else str(args.points)
-    print(f"Interest points per image: {pts}; building {args.building}")
+    print(f"Interest points per image: {pts} (Gaussian Harris); building {args.building}")
+    print("  ('box' rows: the box 7x7 Harris and thresholds 0.3 / 0.6, the library's defaults)")
     _print_paper(table)
     _print_rows(f"All methods on the same simulated pairs ({args.pairs} per cell)", paper_rows)
     _print_rows(
