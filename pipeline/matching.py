@@ -20,7 +20,11 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
   per cell of buildings 1 and 3, NMI 0.15-0.5 tried, after absolute MI 0.3-1.2 nats on building
   0), CC 0.6 (0.4-0.9 tried on building 0, 0.5-0.7 confirmed on building 1). The same value was
   best or within 0.03 of best for perspective and catadioptric images, with and without noise,
-  so one threshold per measure serves both image types (:data:`DEFAULT_THRESHOLD`).
+  so one threshold per measure serves both image types (:data:`DEFAULT_THRESHOLD`, for the box
+  Harris points of :class:`pipeline.features.HarrisConfig`'s default). The points of the
+  Gaussian Harris detector are found again more often, so a point has a correspondent more
+  often and the bar is lower: NMI 0.25, CC 0.5 (:data:`GAUSSIAN_THRESHOLD`, again one value for
+  both image types and both noise levels).
   ``scores`` stay the plain MI (nats) / CC.
 - **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
 - **Second chance**: only when the reverse check fails (not when the best is below threshold).

@@ -535,6 +535,57 @@ def rgbd_experiment(root: Path, harris: HarrisConfig | None = None):
     ]
 
 
+#: the outdoor catadioptric image of shared/data/catadioptric, its crop (the calibration's) and
+#: its mirror ring (centre, r_min, r_max px, as in tests/unit/test_match_cli.py)
+REAL_OMNI = ("outdoor_catadioptric_1920x1080.jpg", (slice(80, None), slice(310, 1540)),
+             (609.7, 510.9), (220.0, 477.0))  # fmt: skip
+#: the turns of the real catadioptric image about the mirror's axis, deg
+REAL_TURNS = (1.0, 2.0, 4.0)
+
+
+def real_omni_pairs(folder: Path) -> Iterator[tuple[float, Pair]]:
+    """The real outdoor catadioptric image and itself turned about the mirror's centre by each
+    of :data:`REAL_TURNS` (a turn of the head about the mirror's axis, exactly an image
+    rotation for a central catadioptric camera): real texture, optics and noise, with an exact
+    truth (the rotation). Frame 2 is resampled bilinearly, so it is a little smoother."""
+    name, crop, center, radius = REAL_OMNI
+    color = cv2.imread(str(Path(folder) / name), cv2.IMREAD_COLOR)
+    if color is None:
+        raise ValueError(f"{folder}/{name} is unreadable")
+    gray = np.ascontiguousarray(cv2.cvtColor(color[crop], cv2.COLOR_BGR2GRAY))
+    h, w = gray.shape
+    v, u = np.mgrid[0:h, 0:w]
+    r2 = (u - center[0]) ** 2 + (v - center[1]) ** 2
+    mask = (r2 >= radius[0] ** 2) & (r2 <= radius[1] ** 2)
+    for angle in REAL_TURNS:
+        A = cv2.getRotationMatrix2D(center, angle, 1.0)
+        turned = cv2.warpAffine(gray, A, (w, h), flags=cv2.INTER_LINEAR)
+
+        def landing(points, A=A):
+            pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+            return pts @ A[:, :2].T + A[:, 2], np.ones(len(pts), dtype=bool)
+
+        yield angle, Pair(gray, turned, None, mask, landing, np.eye(3))
+
+
+def real_omni_experiment(folder: Path) -> list[dict]:
+    """:func:`real_omni_pairs`: MID / CCD (the experiment's detector and thresholds), the box
+    Harris with the library's defaults, and the peers; one row per (turn, method), ``noise``
+    holding the turn in degrees; 300 points."""
+    rows = []
+    for angle, pair in real_omni_pairs(folder):
+        methods: dict[str, Method] = {}
+        for measure in ("mi", "cc"):
+            name = measure.upper() + "D"
+            methods[name] = ours(match_config(measure))
+            methods[f"{name} box"] = ours(MatchConfig(measure=measure), detector="box")
+        methods.update(peers())
+        harris = HarrisConfig(integration="gaussian")
+        for name, summary in evaluate([pair], methods, harris).items():
+            rows.append({"camera": "real omni", "noise": angle, "method": name, **summary})
+    return rows
+
+
 def rgbd_truth_check(root: Path) -> list[dict]:
     """How exact the RGB-D ground truth is: per pair, the rotation between the frames and the
     median distance from the landing to the match of ORB + cross-check matches that are inliers

@@ -153,6 +153,12 @@ def run(args: argparse.Namespace) -> int:
     rgbd = _shared_rgbd()
     rgbd_rows = ev.rgbd_experiment(rgbd, harris) if rgbd else []
     rgbd_check = ev.rgbd_truth_check(rgbd) if rgbd else []
+    omni_dir = rgbd.parent / "catadioptric" if rgbd else None
+    real_omni = (
+        ev.real_omni_experiment(omni_dir)
+        if omni_dir and (omni_dir / ev.REAL_OMNI[0]).is_file()
+        else []
+    )
     table = _paper_table(paper_rows)
     if args.json:
         print_json(
@@ -164,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
                     "headturn": head_rows,
                     "rgbd": rgbd_rows,
                     "rgbd_truth_check": rgbd_check,
+                    "real_omni_turned": real_omni,
                 }
             )
         )
@@ -190,6 +197,12 @@ def run(args: argparse.Namespace) -> int:
             )
     else:
         print("\nReal RGB-D frames: shared/data/rgbd not found (set OMNIHELM_SHARED)")
+    if real_omni:
+        _print_rows(
+            "Real catadioptric image (shared/data/catadioptric, outdoor) and itself turned about "
+            "the mirror's axis; 'noise' column = the turn, deg; 300 points",
+            real_omni,
+        )
     return 0
 
 
