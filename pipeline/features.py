@@ -230,7 +230,15 @@ def detect(
         if corners is None:
             return np.zeros((0, 2), dtype=np.float64)
         return np.round(corners.reshape(-1, 2).astype(np.float64))
-    response = harris_response(image, config)
+    # the response only over the region's bounding box plus the filters' reach (the mirror
+    # ring of a catadioptric image leaves a third of the frame out): the same values inside
+    rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
+    reach = 2 + sum(max(1, math.ceil(2.5 * s)) for s in (config.derivative_sigma,
+                                                          config.integration_sigma))  # fmt: skip
+    v0, v1 = max(rows[0] - reach, 0), min(rows[-1] + reach + 1, image.shape[0])
+    u0, u1 = max(cols[0] - reach, 0), min(cols[-1] + reach + 1, image.shape[1])
+    response = harris_response(image[v0:v1, u0:u1], config)
+    region = region[v0:v1, u0:u1]
     # 3x3 non-maximum suppression: a pixel is a candidate if no neighbour is stronger
     peak = (response >= cv2.dilate(response, np.ones((3, 3), np.uint8))) & region
     strongest = float(response[region].max())
@@ -239,8 +247,8 @@ def detect(
     peak &= response > config.quality * strongest
     vs, us = np.nonzero(peak)
     order = np.argsort(-response[vs, us], kind="stable")  # strongest first, ties in raster order
-    us = us[order].astype(np.float64)
-    vs = vs[order].astype(np.float64)
+    us = us[order].astype(np.float64) + u0
+    vs = vs[order].astype(np.float64) + v0
     keep = np.empty(len(us), dtype=np.int64)
     n = _k._spread(us, vs, float(config.min_distance), int(config.max_points),
                    image.shape[0], image.shape[1], keep)  # fmt: skip
