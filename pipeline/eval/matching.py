@@ -528,6 +528,7 @@ def rgbd_experiment(root: Path, harris: HarrisConfig | None = None):
         methods[f"{measure.upper()}D+gyro"] = ours(
             match_config(measure), rotation=True, gyro_error_dps=0.0
         )
+        methods[f"{measure.upper()}D box"] = ours(MatchConfig(measure=measure), detector="box")
     methods.update(peers())
     return [
         {"camera": "rgbd", "noise": 0.0, "method": name, **summary}
