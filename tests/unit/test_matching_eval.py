@@ -62,3 +62,23 @@ def test_visible_between_pixels_at_an_edge_and_on_a_grazing_wall():
     assert known.all()
     vis, known = ev._visible(np.full((4, 4), np.nan, np.float32), px[:1] * 0 + 1.5, expect[:1])
     assert not vis[0] and not known[0]
+
+
+def test_real_catadioptric_turn_truth_lands_on_the_same_content(shared_data):
+    # the landing of a turned real image's corners: the turned image shows there what the
+    # original shows at the corner (9x9 windows correlate), and the configs are the experiment's
+    from pipeline.features import HarrisConfig, detect
+
+    angle, pair = next(ev.real_omni_pairs(shared_data / "catadioptric"))
+    assert angle == ev.REAL_TURNS[0]
+    pts = detect(pair.image1, pair.mask, HarrisConfig(max_points=50, integration="gaussian"))
+    land, scored = pair.landing(pts)
+    assert scored.all() and len(pts) == 50
+    cc = []
+    for (u, v), (x, y) in zip(pts.astype(int), np.round(land).astype(int), strict=True):
+        a = pair.image1[v - 4 : v + 5, u - 4 : u + 5].astype(float).ravel()
+        b = pair.image2[y - 4 : y + 5, x - 4 : x + 5].astype(float).ravel()
+        cc.append(np.corrcoef(a, b)[0, 1])
+    assert np.median(cc) > 0.8
+    assert ev.paper_harris("omni").integration == "gaussian"
+    assert ev.match_config("cc").similarity_threshold == 0.5
