@@ -1,12 +1,20 @@
 """Interest points: Harris corners, the N strongest with a spatial spread (seed 000, step 1).
 
-:func:`detect` runs the Harris detector as it is usually defined (Harris & Stephens 1988;
-Mikolajczyk & Schmid 2004): gradients at a derivative scale (Gaussian ``derivative_sigma``, then
-a 3x3 Sobel), the structure tensor weighted by a Gaussian of the integration scale
-(``integration_sigma``), the response ``det - k trace^2``; then 3x3 non-maximum suppression, a
-quality floor relative to the strongest corner, and the strongest corners first, each at least
-``min_distance`` px from every stronger one kept (the spatial spread). Points are whole pixels,
-so a 9x9 matching window is read without interpolation. Where a point may lie:
+:func:`detect` runs one of two Harris detectors (``HarrisConfig.integration``):
+
+- ``"gaussian"``, the detector as it is usually defined (Harris & Stephens 1988; Mikolajczyk &
+  Schmid 2004): gradients at a derivative scale (Gaussian ``derivative_sigma``, then a 3x3
+  Sobel), the structure tensor weighted by a Gaussian of the integration scale
+  (``integration_sigma``), the response ``det - k trace^2`` (:func:`harris_response`); then 3x3
+  non-maximum suppression, a quality floor relative to the strongest corner, and the strongest
+  corners first, each at least ``min_distance`` px from every stronger one kept (the spatial
+  spread, :func:`pipeline.kernels.features._spread`). The matching experiment and
+  ``omnihelm match`` use it;
+- ``"box"`` (the default, the odometry's): OpenCV's ``goodFeaturesToTrack`` in Harris mode, the
+  same steps with the tensor summed over a ``block_size`` square.
+
+Points are whole pixels, so a 9x9 matching window is read without interpolation. Where a point
+may lie:
 
 - its whole matching window (``window`` x ``window``) lies inside the image (the border);
 - its whole window lies inside ``mask`` (the mask is eroded by the window): with a catadioptric
@@ -55,10 +63,10 @@ class HarrisConfig:
         twice the derivative scale (the usual ratio). A Gaussian, not a box: a box window
         (OpenCV's ``blockSize``) weights its edge pixels as much as its centre, so a gradient
         entering or leaving the box changes the response in steps, and one corner splits into
-        peaks 3-5 px apart that swap rank between frames. 1.4 / 2.8 against the former 7x7
+        peaks 3-5 px apart that swap rank between frames. 1.4 / 2.8 against the 7x7
         box (``omnihelm eval matching``, 8 pairs a cell, buildings 0 and 1, noise 0): frame 1's
         points with no Harris point of frame 2 within 2 px of their true landing 28-31 % ->
-        14-17 %; the scales 0.7/1.5, 1/1.5, 1/2, 1/2.5, 1.5/3 and 2/4 px were tried, 1.4/2.8 and
+        15-18 %; the scales 0.7/1.5, 1/1.5, 1/2, 1/2.5, 1.5/3 and 2/4 px were tried, 1.4/2.8 and
         1.5/3 were the best or within a point of it in every noise-free cell, 1/2 was 1-3
         points lower.
     k
