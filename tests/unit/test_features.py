@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -27,10 +32,11 @@ def test_finds_checkerboard_corners_whole_pixels_strongest_first(integration):
     assert 100 <= len(pts) <= 500
 
 
-def test_max_points_and_spread():
+@pytest.mark.parametrize("integration", ["box", "gaussian"])
+def test_max_points_and_spread(integration):
     rng = np.random.default_rng(0)
     img = cv2.GaussianBlur(rng.integers(0, 256, (200, 200), dtype=np.uint8), (5, 5), 1.2)
-    cfg = HarrisConfig(max_points=50, min_distance=8.0)
+    cfg = HarrisConfig(max_points=50, min_distance=8.0, integration=integration)
     pts = detect(img, config=cfg)
     assert len(pts) == 50
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(len(pts)) * 1e9
@@ -158,3 +164,29 @@ def test_response_is_the_gaussian_structure_tensor_and_spread_is_greedy():
     for a, b in dropped:
         near = np.hypot(u - a, v - b) < 7.0
         assert (near & (r[v, u] >= r[b, a])).any()
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="already without JIT")
+def test_spread_kernel_runs_without_jit():
+    """The Gaussian detector's tests pass with NUMBA_DISABLE_JIT=1 (the spread kernel in plain
+    Python)."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
+    tests = [
+        f"{__file__}::{name}"
+        for name in (
+            "test_response_is_the_gaussian_structure_tensor_and_spread_is_greedy",
+            "test_max_points_and_spread",
+            "test_border_and_mask_keep_the_whole_window_inside",
+        )
+    ]
+    out = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *tests],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
