@@ -59,8 +59,9 @@ DEFAULT_THRESHOLD = {"mi": 0.3, "cc": 0.6}
 #: thresholds for the points of the Gaussian Harris detector (``HarrisConfig(integration=
 #: "gaussian")``), which the matching experiment and ``omnihelm match`` use: its points are
 #: found again more often, so fewer have no correspondent and a lower bar pays (NMI 0.15-0.3 and
-#: CC 0.4-0.6 scanned, 8 pairs a cell, buildings 0 and 1: 0.25 / 0.5 within 1.5 points of the
-#: best of each cell; the former 0.3 / 0.6 lose 5-9 (MI) and 3-6 (CC) points with sigma 25)
+#: CC 0.4-0.6 scanned, 8 pairs a cell, buildings 0 and 1: NMI 0.25 within 2 points of the best
+#: of each cell, CC 0.5 within 0.5 without noise and 1.7-3.1 below CC 0.4 with sigma 25; the
+#: former 0.3 / 0.6 lose 5.6-8 (MI) and 3.7-4.5 (CC) points with sigma 25)
 GAUSSIAN_THRESHOLD = {"mi": 0.25, "cc": 0.5}
 
 
