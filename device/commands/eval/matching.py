@@ -114,7 +114,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--pairs, --repeats and --points: expected positive numbers")
     from pipeline.features import HarrisConfig
 
-    harris = None if args.points is None else HarrisConfig(max_points=args.points)
+    harris = None
+    if args.points is not None:
+        harris = HarrisConfig(max_points=args.points, integration="gaussian")
     if args.bench:
         out = ev.bench(repeats=args.repeats)
         if args.json:
@@ -137,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
                 cpu_s = f" / {cpu:6.2f}" if cpu is not None else ""
                 print(f"  {label:18s} {out[f'{key}_ms']:7.2f}{cpu_s}{target}")
             print(f"  ORB+cross-check    {out['orb_crosscheck_ms']:7.2f} ms (detection included)")
-            print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms")
+            print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms (box 7x7, the default)")
+            print(f"  Harris, Gaussian   {out['harris_gaussian_ms']:7.2f} ms (the experiment's)")
             runs = ", ".join(f"{x:.2f}" for x in out["warm_start_runs_s"])
             print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s ({runs})")
             print(f"  cold start (empty numba cache)       {out['cold_start_s']:.2f} s")
@@ -150,6 +153,12 @@ def run(args: argparse.Namespace) -> int:
     rgbd = _shared_rgbd()
     rgbd_rows = ev.rgbd_experiment(rgbd, harris) if rgbd else []
     rgbd_check = ev.rgbd_truth_check(rgbd) if rgbd else []
+    omni_dir = rgbd.parent / "catadioptric" if rgbd else None
+    real_omni = (
+        ev.real_omni_experiment(omni_dir)
+        if omni_dir and (omni_dir / ev.REAL_OMNI[0]).is_file()
+        else []
+    )
     table = _paper_table(paper_rows)
     if args.json:
         print_json(
@@ -161,12 +170,14 @@ def run(args: argparse.Namespace) -> int:
                     "headturn": head_rows,
                     "rgbd": rgbd_rows,
                     "rgbd_truth_check": rgbd_check,
+                    "real_omni_turned": real_omni,
                 }
             )
         )
         return 0
     pts = "113 / 196 (the paper's)" if args.points is None else str(args.points)
-    print(f"Interest points per image: {pts}; building {args.building}")
+    print(f"Interest points per image: {pts} (Gaussian Harris); building {args.building}")
+    print("  ('box' rows: the box 7x7 Harris and thresholds 0.3 / 0.6, the library's defaults)")
     _print_paper(table)
     _print_rows(f"All methods on the same simulated pairs ({args.pairs} per cell)", paper_rows)
     _print_rows(
@@ -186,6 +197,12 @@ def run(args: argparse.Namespace) -> int:
             )
     else:
         print("\nReal RGB-D frames: shared/data/rgbd not found (set OMNIHELM_SHARED)")
+    if real_omni:
+        _print_rows(
+            "Real catadioptric image (shared/data/catadioptric, outdoor) and itself turned about "
+            "the mirror's axis; 'noise' column = the turn, deg; 300 points",
+            real_omni,
+        )
     return 0
 
 
