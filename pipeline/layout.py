@@ -105,6 +105,10 @@ class LayoutConfig:
     boundary_weight
         Weight of the boundary term: the candidate lines a box explains as its walls' floor or
         ceiling boundaries, as a share of all evidence when every candidate is explained (0.5).
+    ceiling_prior_m, ceiling_prior_log_sd, ceiling_prior_weight
+        The prior on an estimated ceiling's height above the floor (:func:`_ceiling_prior`):
+        log-normal, median 2.6 m, log standard deviation 0.15 (2.25-3.0 m at one sigma), weight
+        0.02 of the evidence at one sigma squared.
     opening_min_m, opening_max_m
         Gaps of this length in a wall's evidence are openings (0.6 m, 2.5 m).
     """
@@ -123,13 +127,23 @@ class LayoutConfig:
     merge_m: float = 0.15
     merge_rel: float = 0.05
     boundary_weight: float = 0.5
+    ceiling_prior_m: float = 2.6
+    ceiling_prior_log_sd: float = 0.15
+    ceiling_prior_weight: float = 0.02
     opening_min_m: float = 0.6
     opening_max_m: float = 2.5
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_elevation_deg < 45.0:
             raise ValueError(f"min_elevation_deg: expected 0..45, got {self.min_elevation_deg}")
-        for name in ("min_wall_m", "max_range_m", "merge_m", "opening_max_m"):
+        for name in (
+            "min_wall_m",
+            "max_range_m",
+            "merge_m",
+            "opening_max_m",
+            "ceiling_prior_m",
+            "ceiling_prior_log_sd",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
         if self.per_side < 1 or self.max_evidence < 1:
@@ -138,6 +152,10 @@ class LayoutConfig:
             raise ValueError(f"ceiling_height_m: expected > 0 m, got {self.ceiling_height_m}")
         if not 0 <= self.opening_min_m < self.opening_max_m:
             raise ValueError("opening_min_m: expected 0 <= opening_min_m < opening_max_m")
+        if not self.ceiling_prior_weight >= 0:
+            raise ValueError(
+                f"ceiling_prior_weight: expected >= 0, got {self.ceiling_prior_weight}"
+            )
         if not 0 <= self.min_consistency <= 1:
             raise ValueError(f"min_consistency: expected 0..1, got {self.min_consistency}")
 
@@ -355,35 +373,49 @@ def _point(axis: int, offset: float, t: float) -> np.ndarray:
 def _candidates(
     lines: LineSet, labels: np.ndarray, axes: np.ndarray, h: float, config: LayoutConfig
 ) -> list[_Candidate]:
-    """The horizontal lines wholly below (floor) or above (ceiling) the horizon."""
+    """The horizontal lines wholly below (floor) or above (ceiling) the horizon.
+
+    Vectorised over the lines' points (a frame has a few hundred lines; a loop of numpy calls per
+    line was half of the layout's time).
+    """
     sin_min = math.sin(math.radians(config.min_elevation_deg))
-    out = []
-    for i in np.flatnonzero((labels == HORIZONTAL_1) | (labels == HORIZONTAL_2)):
-        B = lines.line_bearings(int(i)) @ axes.T  # (K, 3): a, b, up
-        if len(B) < config.min_line_pixels:
-            continue
-        up = B[:, 2]
-        if np.all(up < -sin_min):
-            scale, ceiling = h / -up, False
-        elif np.all(up > sin_min):
-            scale, ceiling = 1.0 / up, True
-        else:
-            continue
-        P = B[:, :2] * scale[:, None]
-        axis = 0 if labels[i] == HORIZONTAL_1 else 1  # VP2 lines run along a
-        along, across = P[:, axis], P[:, 1 - axis]
-        out.append(
-            _Candidate(
-                axis,
-                float(np.median(across)),
-                float(along.min()),
-                float(along.max()),
-                len(B),
-                ceiling,
-                int(i),
-            )
+    idx = np.flatnonzero((labels == HORIZONTAL_1) | (labels == HORIZONTAL_2))
+    counts = (lines.offsets[idx + 1] - lines.offsets[idx]).astype(np.int64)
+    keep = counts >= config.min_line_pixels
+    idx, counts = idx[keep], counts[keep]
+    if not len(idx):
+        return []
+    starts = np.cumsum(counts) - counts  # of each line in the gathered points
+    owner = np.repeat(np.arange(len(idx)), counts)
+    points = np.repeat(lines.offsets[idx] - starts, counts) + np.arange(counts.sum())
+    B = lines.bearings[points] @ axes.T  # (P, 3): a, b, up
+    up = B[:, 2]
+    below = np.minimum.reduceat(-up, starts) > sin_min  # every point below the horizon
+    above = np.minimum.reduceat(up, starts) > sin_min
+    with np.errstate(divide="ignore"):
+        scale = np.where(np.repeat(below, counts), h / -up, 1.0 / up)
+    axis = np.where(labels[idx] == HORIZONTAL_1, 0, 1)  # VP2 lines run along a
+    along_i = np.repeat(axis, counts)
+    P = B[:, :2] * scale[:, None]
+    rows = np.arange(len(P))
+    along, across = P[rows, along_i], P[rows, 1 - along_i]
+    order = np.lexsort((across, owner))  # each line's points by their perpendicular coordinate
+    s = across[order]
+    mid = starts + counts // 2
+    median = np.where(counts % 2 == 1, s[mid], 0.5 * (s[mid - 1] + s[mid]))
+    lo, hi = np.minimum.reduceat(along, starts), np.maximum.reduceat(along, starts)
+    return [
+        _Candidate(
+            int(axis[k]),
+            float(median[k]),
+            float(lo[k]),
+            float(hi[k]),
+            int(counts[k]),
+            bool(above[k]),
+            int(idx[k]),
         )
-    return out
+        for k in np.flatnonzero(below | above)
+    ]
 
 
 def _evidence(lines: LineSet, labels: np.ndarray, axes: np.ndarray, config: LayoutConfig):
@@ -411,9 +443,37 @@ def _side_distances(cands, side: int, c: float, observed: bool, config) -> np.nd
 
 
 def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutConfig):
-    """(box distances (+a, -a, +b, -b; inf: open), its score, its ceiling above the camera)."""
+    """(box distances (+a, -a, +b, -b; inf: open), its score, its ceiling above the camera).
+
+    A known ceiling (and the lower level of :func:`_upper_line_level`): one box search over those
+    levels. An estimated one: two steps, because the ceiling's own evidence is what chooses it.
+    First the ceiling: boxes whose walls only the floor lines place (metric, whatever the
+    ceiling), scored with the boundary term of the upper lines at each hypothesis, so that a
+    height wins where the wall-ceiling lines of the sides fall on the walls of the floor lines
+    (one height shared by every side), with a prior from typical ceiling heights
+    (:func:`_ceiling_prior`). Without that step, the ceiling lines placing walls made every
+    height fit about as well: at a low hypothesis they put all four walls within a metre, where
+    the mirror's -45..+25 deg see only walls and every line finds a wall it may lie on. Then the
+    box at the chosen height, the upper lines placing walls too (a wall whose floor boundary
+    clutter hides).
+    """
     ceilings, observed = _ceiling_hypotheses(cands, h, config)
+    if config.ceiling_height_m is None and observed and len(ceilings) > 1:
+        prior = _ceiling_prior(ceilings, h, config) * len(B)
+        _, _, c = _best_box_at(cands, B, cls, h, ceilings, True, config, False, prior)
+        ceilings = np.array([c])
     return _best_box_at(cands, B, cls, h, ceilings, observed, config)
+
+
+def _ceiling_prior(ceilings: np.ndarray, h: float, config: LayoutConfig) -> np.ndarray:
+    """(K,): the log-normal prior on the ceiling's height above the floor, ``h + ceilings``, as a
+    share of the evidence: ``-w z^2 / 2``, ``z = ln(H / ceiling_prior_m) / ceiling_prior_log_sd``.
+
+    Interior ceilings are mostly 2.4-3.0 m (building codes ask for 2.1-2.5 m at least); the
+    prior only decides between hypotheses the lines support about as well.
+    """
+    z = np.log((h + np.asarray(ceilings)) / config.ceiling_prior_m) / config.ceiling_prior_log_sd
+    return -config.ceiling_prior_weight * 0.5 * z**2
 
 
 def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> tuple[np.ndarray, bool]:
@@ -484,12 +544,32 @@ def _upper_line_level(ratios, weights, c: float, config: LayoutConfig) -> np.nda
     return np.array([c, np.exp(np.average(np.log(r[below]), weights=(inverse == t) * w[below]))])
 
 
-def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, observed: bool, config):
-    """:func:`_best_box` over the given ceilings (ceiling candidates place walls if
-    ``observed``)."""
-    dist = np.stack(
-        [[_side_distances(cands, s, c, observed, config) for s in range(4)] for c in ceilings]
-    )
+def _best_box_at(
+    cands,
+    B,
+    cls,
+    h: float,
+    ceilings: np.ndarray,
+    observed: bool,
+    config,
+    walls_from_ceiling: bool | None = None,
+    prior: np.ndarray | None = None,
+):
+    """:func:`_best_box` over the given ceilings: the upper candidates count in the boundary term
+    if ``observed``, and place walls if ``walls_from_ceiling`` (default: ``observed``);
+    ``prior`` (K,) is added to every box of its ceiling."""
+    if walls_from_ceiling is None:
+        walls_from_ceiling = observed
+    if walls_from_ceiling:
+        dist = np.stack(
+            [[_side_distances(cands, s, c, True, config) for s in range(4)] for c in ceilings]
+        )
+    else:  # the floor lines' walls do not depend on the ceiling
+        one = np.stack([_side_distances(cands, s, 1.0, False, config) for s in range(4)])
+        dist = np.repeat(one[None], len(ceilings), axis=0)
+    # the distances are packed before their inf padding: one inf (an open side) is enough
+    n_open = int((~np.isfinite(dist)).sum(axis=2).min())
+    dist = np.ascontiguousarray(dist[:, :, : dist.shape[2] - max(n_open - 1, 0)])
     K, _, N = dist.shape
     weights = np.ones(len(B))
     q = {}
@@ -506,6 +586,8 @@ def _best_box_at(cands, B, cls, h: float, ceilings: np.ndarray, observed: bool, 
         for side in range(4):
             sup[k, side] = _boundary_support(cands, side, dist[k, side], c, observed, config)
     sup *= config.boundary_weight * len(B) / max(sum(x.weight for x in cands), 1)
+    if prior is not None:
+        sup[:, 0] += np.asarray(prior, np.float64)[:, None]
     # total[k, +a, -a, +b, -b]
     total = (
         q[0, 2][:, :, None, :, None]
@@ -526,14 +608,16 @@ def _boundary_support(cands, side: int, distances, c: float, observed: bool, con
     """(N,): edge pixels of the candidates on the wall of ``side`` at each distance."""
     axis = 1 if side < 2 else 0
     sign = 1.0 if side % 2 == 0 else -1.0
-    out = np.zeros(len(distances))
-    for x in cands:
-        if x.axis != axis or x.offset * sign <= 0 or (x.ceiling and not observed):
-            continue
-        d = abs(x.offset) * (c if x.ceiling else 1.0)
-        tol = np.maximum(config.merge_m, config.merge_rel * distances)
-        out += x.weight * (np.abs(distances - d) < tol)
-    return out
+    mine = [
+        x for x in cands if x.axis == axis and x.offset * sign > 0 and (observed or not x.ceiling)
+    ]
+    distances = np.asarray(distances, np.float64)
+    if not mine:
+        return np.zeros(len(distances))
+    d = np.array([abs(x.offset) * (c if x.ceiling else 1.0) for x in mine])
+    w = np.array([x.weight for x in mine], np.float64)
+    tol = np.maximum(config.merge_m, config.merge_rel * distances)
+    return (np.abs(distances[:, None] - d[None, :]) < tol[:, None]) @ w
 
 
 def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Candidate]]:
