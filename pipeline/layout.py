@@ -20,6 +20,11 @@ orientation map; the same steps and priors for every place):
    boundary out of view), each of the four sides takes its
    ``per_side`` strongest floor candidates and ceiling candidates (scaled by ``c``), or no wall
    (an open side, as a corridor's end). Every combination is a box ``(+a, -a, +b, -b, c)``.
+   With several heights the height is chosen first (:func:`_best_box`): the boxes whose walls
+   only the floor candidates place (metric whatever ``c``), scored with the boundary term of
+   the upper lines at each ``c`` (the height where the sides' wall-ceiling lines fall on the
+   floor lines' walls) plus, when estimated, a prior from typical ceiling heights; the height
+   is then measured from the upper lines on that box's walls, and the boxes at it are searched.
 4. **Score.** Each edge pixel's ray meets one surface of a box; the pixel is consistent when
    its line's class can lie there (a vertical line on a wall; a line along ``a`` on the floor,
    the ceiling or a wall ``b = const``; along ``b`` likewise). The box of most consistent pixels
@@ -104,7 +109,8 @@ class LayoutConfig:
         (0.15 m, 5 %).
     boundary_weight
         Weight of the boundary term: the candidate lines a box explains as its walls' floor or
-        ceiling boundaries, as a share of all evidence when every candidate is explained (0.5).
+        ceiling boundaries, as a share of all evidence when every candidate is explained
+        (0.25; of 0.25, 0.5 and 1.0 the best on the simulated eval frames, see the README).
     ceiling_prior_m, ceiling_prior_log_sd, ceiling_prior_weight
         The prior on an estimated ceiling's height above the floor (:func:`_ceiling_prior`):
         log-normal, median 2.6 m, log standard deviation 0.15 (2.25-3.0 m at one sigma), weight
@@ -126,7 +132,7 @@ class LayoutConfig:
     min_consistency: float = 0.6
     merge_m: float = 0.15
     merge_rel: float = 0.05
-    boundary_weight: float = 0.5
+    boundary_weight: float = 0.25
     ceiling_prior_m: float = 2.6
     ceiling_prior_log_sd: float = 0.15
     ceiling_prior_weight: float = 0.02
@@ -458,11 +464,37 @@ def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutCon
     clutter hides).
     """
     ceilings, observed = _ceiling_hypotheses(cands, h, config)
-    if config.ceiling_height_m is None and observed and len(ceilings) > 1:
-        prior = _ceiling_prior(ceilings, h, config) * len(B)
-        _, _, c = _best_box_at(cands, B, cls, h, ceilings, True, config, False, prior)
+    if observed and len(ceilings) > 1:
+        known = config.ceiling_height_m is not None
+        prior = None if known else _ceiling_prior(ceilings, h, config) * len(B)
+        box, _, c = _best_box_at(cands, B, cls, h, ceilings, True, config, False, prior)
+        if not known:
+            c = _refine_ceiling(cands, box, c, config)
         ceilings = np.array([c])
     return _best_box_at(cands, B, cls, h, ceilings, observed, config)
+
+
+def _refine_ceiling(cands, box, c: float, config: LayoutConfig) -> float:
+    """The ceiling height (above the camera, m) that the upper lines on the walls of ``box``
+    (placed by the floor lines) give, each ``wall distance / its offset per unit of c``: their
+    weighted median in log; ``c`` when no upper line is on a wall."""
+    logs, weights = [], []
+    for side, d in enumerate(box):
+        if not math.isfinite(d):
+            continue
+        axis = 1 if side < 2 else 0
+        sign = 1.0 if side % 2 == 0 else -1.0
+        tol = max(config.merge_m, config.merge_rel * d)
+        for x in cands:
+            if x.ceiling and x.axis == axis and x.offset * sign > 0:
+                if abs(abs(x.offset) * c - d) < tol:
+                    logs.append(math.log(d / abs(x.offset)))
+                    weights.append(x.weight)
+    if not logs:
+        return c
+    order = np.argsort(logs)
+    cw = np.cumsum(np.asarray(weights, np.float64)[order])
+    return float(math.exp(logs[order[int(np.searchsorted(cw, 0.5 * cw[-1]))]]))
 
 
 def _ceiling_prior(ceilings: np.ndarray, h: float, config: LayoutConfig) -> np.ndarray:
