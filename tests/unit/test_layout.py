@@ -407,3 +407,108 @@ def test_an_open_corridor_ends_at_its_walls_metric_extent():
     assert len(layout.open_sides) == 2
     along = np.abs(layout.floor_polygon @ np.array([0.0, 1.0]))
     assert along.max() <= 5.0 + 0.05
+
+
+def test_an_estimated_ceiling_is_the_one_the_floor_lines_walls_confirm():
+    # building 2, frame 14 of the eval's route: the ceiling hypotheses of the floor/ceiling line
+    # pairs include 0.27 m above the camera, where the upper lines put all four walls within a
+    # metre (the mirror's -45..+25 deg then see only walls, and every line finds one it may lie
+    # on); the box search used to choose it (IoU 0.08). The ceiling step takes the height whose
+    # upper lines fall on the walls the floor lines place: measured IoU 0.97, ceiling 0.95 m.
+    from hal.sim.session import SimOptions, get_session
+    from pipeline.eval.layout import floor_frame_polygon
+    from pipeline.lines import BearingTable, extract_lines
+    from pipeline.vanishing import classify_lines
+
+    s = get_session(SimOptions(building=2, walk="route", frames=80, size=(1024, 768)))
+    view = s.view()
+    truth = view.truth(14)
+    space = s.building.space_at(np.asarray(truth["position"]))
+    assert space.category == "room"
+    table = BearingTable.from_calibration(view.calibration)
+    lines = extract_lines(view.render(14, lines=False).image, table)
+    vps, labels = classify_lines(lines)
+    h = truth["camera_height"]
+    layout = recover_layout(lines, labels, vps, h, model=table.model)
+    assert layout.floor_polygon is not None, layout.reason
+    R_wc, t_wc = view.camera_pose(14)
+    poly = floor_frame_polygon(space.polygon, space.floor_z, R_wc, t_wc, layout.axes)
+    assert polygon_iou(layout.floor_polygon, poly) > 0.8
+    assert layout.ceiling_m == pytest.approx(space.ceiling_z - space.floor_z - h, rel=0.1)
+
+
+def test_the_ceiling_prior_prefers_typical_heights():
+    from pipeline.layout import _ceiling_prior
+
+    config = LayoutConfig()
+    h = 1.7
+    c = np.array([0.3, 0.6, 0.9, 1.5, 3.0])
+    p = _ceiling_prior(c, h, config)
+    assert p[np.argmax(p)] == pytest.approx(0.0, abs=0.01)  # 2.6 m is the most likely
+    assert np.argmax(p) == 2 and p[0] < p[1] and p[3] > p[4]
+    # symmetric in log about the median, one sigma costs half the weight
+    sd, med = config.ceiling_prior_log_sd, config.ceiling_prior_m
+    up, down = np.exp(np.log(med) + sd) - h, np.exp(np.log(med) - sd) - h
+    assert _ceiling_prior(np.array([up, down]), h, config) == pytest.approx(
+        [-config.ceiling_prior_weight / 2] * 2
+    )
+    assert np.all(_ceiling_prior(c, h, LayoutConfig(ceiling_prior_weight=0.0)) == 0.0)
+    for bad in ({"ceiling_prior_m": 0.0}, {"ceiling_prior_log_sd": -1.0}):
+        with pytest.raises(ValueError):
+            LayoutConfig(**bad)
+    with pytest.raises(ValueError, match="ceiling_prior_weight"):
+        LayoutConfig(ceiling_prior_weight=-0.1)
+
+
+def test_the_ceiling_is_measured_from_the_upper_lines_on_the_walls():
+    from pipeline.layout import _Candidate, _refine_ceiling
+
+    # walls at +a 2.0 and -b 1.5 (placed by floor lines); upper lines on them at 0.95 m, one
+    # far off the walls at the hypothesis 1.0 (a ceiling lamp) that must not count
+    cands = [
+        _Candidate(1, 2.0 / 0.95, -1.0, 1.0, 100, True, 0),
+        _Candidate(0, -1.5 / 0.95, -1.0, 1.0, 60, True, 1),
+        _Candidate(0, -0.5, -1.0, 1.0, 500, True, 2),
+        _Candidate(1, 2.0, -1.0, 1.0, 80, False, 3),
+    ]
+    box = (2.0, math.inf, math.inf, 1.5)
+    assert _refine_ceiling(cands, box, 1.0, LayoutConfig()) == pytest.approx(0.95)
+    assert _refine_ceiling(cands[2:], box, 1.0, LayoutConfig()) == 1.0  # nothing on the walls
+
+
+def _candidates_reference(lines, labels, axes, h, config):
+    """The per-line loop that ``_candidates`` vectorises."""
+    sin_min = math.sin(math.radians(config.min_elevation_deg))
+    out = []
+    for i in np.flatnonzero((labels == HORIZONTAL_1) | (labels == HORIZONTAL_2)):
+        B = lines.line_bearings(int(i)) @ axes.T
+        if len(B) < config.min_line_pixels:
+            continue
+        up = B[:, 2]
+        if np.all(up < -sin_min):
+            scale, ceiling = h / -up, False
+        elif np.all(up > sin_min):
+            scale, ceiling = 1.0 / up, True
+        else:
+            continue
+        P = B[:, :2] * scale[:, None]
+        axis = 0 if labels[i] == HORIZONTAL_1 else 1
+        along, across = P[:, axis], P[:, 1 - axis]
+        out.append((axis, np.median(across), along.min(), along.max(), len(B), ceiling, int(i)))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_candidates_match_the_per_line_reference(seed):
+    from pipeline.layout import _candidates
+
+    lines, labels = _room_lines(-2.0, 2.5, -1.6, 2.4, 1.75, 1.05, clutter=30, seed=seed)
+    axes = floor_frame(VPS, (0.0, 0.0, 1.0))
+    config = LayoutConfig(min_line_pixels=14)
+    got = _candidates(lines, labels, axes, 1.75, config)
+    ref = _candidates_reference(lines, labels, axes, 1.75, config)
+    assert len(got) == len(ref) > 8
+    assert any(c.ceiling for c in got) and any(not c.ceiling for c in got)
+    for c, r in zip(got, ref, strict=True):
+        assert (c.axis, c.weight, c.ceiling, c.line) == (r[0], r[4], r[5], r[6])
+        assert [c.offset, c.lo, c.hi] == pytest.approx(list(r[1:4]), abs=1e-12)
