@@ -613,10 +613,10 @@ def _best_box_at(
             )
             q[ia, ib] = out
     # boundary support: a candidate line on a side's wall is explained as its boundary
-    sup = np.zeros((K, 4, N))
-    for k, c in enumerate(ceilings):
-        for side in range(4):
-            sup[k, side] = _boundary_support(cands, side, dist[k, side], c, observed, config)
+    sup = np.stack(
+        [_boundary_support(cands, s, dist[:, s], ceilings, observed, config) for s in range(4)],
+        axis=1,
+    )
     sup *= config.boundary_weight * len(B) / max(sum(x.weight for x in cands), 1)
     if prior is not None:
         sup[:, 0] += np.asarray(prior, np.float64)[:, None]
@@ -636,8 +636,9 @@ def _best_box_at(
     return tuple(float(d) for d in box), float(total[k, i0, i1, j0, j1]), float(ceilings[k])
 
 
-def _boundary_support(cands, side: int, distances, c: float, observed: bool, config):
-    """(N,): edge pixels of the candidates on the wall of ``side`` at each distance."""
+def _boundary_support(cands, side: int, distances, ceilings, observed: bool, config):
+    """(K, N): edge pixels of the candidates on the wall of ``side`` at each of the distances
+    ``distances`` (K, N) tried at ceiling ``ceilings[k]``."""
     axis = 1 if side < 2 else 0
     sign = 1.0 if side % 2 == 0 else -1.0
     mine = [
@@ -645,11 +646,14 @@ def _boundary_support(cands, side: int, distances, c: float, observed: bool, con
     ]
     distances = np.asarray(distances, np.float64)
     if not mine:
-        return np.zeros(len(distances))
-    d = np.array([abs(x.offset) * (c if x.ceiling else 1.0) for x in mine])
+        return np.zeros(distances.shape)
+    offset = np.array([abs(x.offset) for x in mine])
+    upper = np.array([x.ceiling for x in mine])
     w = np.array([x.weight for x in mine], np.float64)
-    tol = np.maximum(config.merge_m, config.merge_rel * distances)
-    return (np.abs(distances[:, None] - d[None, :]) < tol[:, None]) @ w
+    d = np.where(upper, offset * np.asarray(ceilings, np.float64)[:, None], offset)  # (K, M)
+    tol = np.maximum(config.merge_m, config.merge_rel * distances)  # (K, N)
+    hit = np.abs(distances[:, :, None] - d[:, None, :]) < tol[:, :, None]
+    return hit @ w
 
 
 def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Candidate]]:
