@@ -272,7 +272,9 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
     A LIS model is trained on a route of the same building with another seed (every frame), then
     the place stage and the trigger run over the test route; a true change is matched when a
     layout run falls within 1 s after it; ``lags_s`` is each change's delay to its first run
-    (None: no run before the next change).
+    (None: no run before the next change); ``changes_with_the_1nn_label_within_1s`` counts the
+    changes after which a frame within 1 s has the right 1-NN label (the evidence a trigger
+    acting before the filter confirms could have).
     """
     from hal.sim.session import SimOptions, get_session
     from pipeline.descriptors import LisDescriber
@@ -317,6 +319,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
     place = PlaceRecognizer(model, table)
     trigger = LayoutTrigger(table.model)
     runs, true_changes, last = [], [], None
+    seen = []  # (t, the 1-NN label, the true place) of every frame
     for k in range(test.walk.n_frames):
         truth = view.truth(k)
         t = truth["t_ns"] / 1e9
@@ -325,6 +328,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
                 true_changes.append(t)
             last = truth["place"]
         result = place.update(view.render(k, lines=False).image, t_ns=truth["t_ns"])
+        seen.append((t, result.label, truth["place"]))
         if trigger.update(result, truth["camera_height"] or 1.75) is not None:
             runs.append(t)
     matched = sum(any(0 <= r - c <= 1.0 for r in runs) for c in true_changes)
@@ -334,6 +338,11 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         min((round(r - c, 2) for r in runs if c <= r < e), default=None)
         for c, e in zip(true_changes, ends, strict=True)
     ]
+    # what a trigger fed by the place stage could know at best: a frame within 1 s after the
+    # change whose own 1-NN label is already the place it is in
+    nn_within = sum(
+        any(0 <= t - c <= 1.0 and label == now for t, label, now in seen) for c in true_changes
+    )
     return {
         "frames": test.walk.n_frames,
         "fps": config.route_fps,
@@ -341,6 +350,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         "layout_runs": len(runs),
         "runs_per_change": len(runs) / max(len(true_changes), 1),
         "changes_with_a_run_within_1s": matched,
+        "changes_with_the_1nn_label_within_1s": nn_within,
         "lags_s": lags,
         "median_layout_ms": trigger.stats()["median_ms"],
     }
