@@ -552,7 +552,7 @@ def _upper_line_level(ratios, weights, c: float, config: LayoutConfig) -> np.nda
     """The levels (above the camera, m) to try for the walls' upper lines when the ceiling is
     known to be ``c``: ``c`` and, when the floor/upper pairs of the sides (``ratios``, their
     ``weights``) agree on one lower level (4 % bins) more than on ``c``, that level too; the
-    box score chooses.
+    ceiling step of :func:`_best_box` chooses.
 
     Why: the highest horizontal line seen on a wall is its ceiling boundary only when that is in
     view; in a narrow corridor it is above the mirror's field (a 2.5 m ceiling 1.1 m away is
