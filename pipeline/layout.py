@@ -451,17 +451,18 @@ def _side_distances(cands, side: int, c: float, observed: bool, config) -> np.nd
 def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutConfig):
     """(box distances (+a, -a, +b, -b; inf: open), its score, its ceiling above the camera).
 
-    A known ceiling (and the lower level of :func:`_upper_line_level`): one box search over those
-    levels. An estimated one: two steps, because the ceiling's own evidence is what chooses it.
-    First the ceiling: boxes whose walls only the floor lines place (metric, whatever the
-    ceiling), scored with the boundary term of the upper lines at each hypothesis, so that a
-    height wins where the wall-ceiling lines of the sides fall on the walls of the floor lines
-    (one height shared by every side), with a prior from typical ceiling heights
-    (:func:`_ceiling_prior`). Without that step, the ceiling lines placing walls made every
-    height fit about as well: at a low hypothesis they put all four walls within a metre, where
-    the mirror's -45..+25 deg see only walls and every line finds a wall it may lie on. Then the
-    box at the chosen height, the upper lines placing walls too (a wall whose floor boundary
-    clutter hides).
+    With several heights to try (the estimated hypotheses, or a known ceiling and the lower level
+    of :func:`_upper_line_level`) the height is chosen first, by the evidence that depends on
+    it: boxes whose walls only the floor lines place (metric whatever the ceiling), scored with
+    the boundary term of the upper lines at each height, so that a height wins where the upper
+    lines of the sides fall on the walls of the floor lines (one height shared by every side);
+    an estimated height also gets a prior from typical ceilings (:func:`_ceiling_prior`) and is
+    then measured from the upper lines on that box's walls (:func:`_refine_ceiling`). Without
+    that step the upper lines placing walls made every height fit about as well: at a low one
+    they put all four walls within a metre, where the mirror's -45..+25 deg see only walls and
+    every line finds a wall it may lie on. Then the box search at the chosen height, the upper
+    lines placing walls too (a wall nearer than the camera height has its floor boundary below
+    the mirror's view; clutter hides others).
     """
     ceilings, observed = _ceiling_hypotheses(cands, h, config)
     if observed and len(ceilings) > 1:
