@@ -56,6 +56,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.kernels.layout import _quadrant_scores
+from pipeline.layout_shapes import (
+    ShapeConfig,
+    box_shape,
+    ceiling_observed,
+    edge_support,
+    extend_box,
+    wall_openings,
+)
 from pipeline.lines import LineSet
 from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VanishingPoints
 
@@ -107,6 +115,8 @@ class LayoutConfig:
         ceiling boundaries, as a share of all evidence when every candidate is explained (0.5).
     opening_min_m, opening_max_m
         Gaps of this length in a wall's evidence are openings (0.6 m, 2.5 m).
+    shapes
+        The shapes beyond the box (L-shapes; :class:`pipeline.layout_shapes.ShapeConfig`).
     """
 
     min_elevation_deg: float = 3.0
@@ -125,6 +135,7 @@ class LayoutConfig:
     boundary_weight: float = 0.5
     opening_min_m: float = 0.6
     opening_max_m: float = 2.5
+    shapes: ShapeConfig = ShapeConfig()
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_elevation_deg < 45.0:
@@ -159,7 +170,7 @@ class Layout:
 
     Attributes
     ----------
-    floor_polygon : (4, 2) float64 or None
+    floor_polygon : (K, 2) float64 or None
         The floor's outline, counter-clockwise, m, floor frame; None: no layout.
     reason : str
         Why there is no layout ("" when there is one).
@@ -306,25 +317,14 @@ def recover_layout(
     if not ((closed[0] and closed[1]) or (closed[2] and closed[3])):
         return none("no two opposite walls seen: the floor is not enclosed", axes, fraction)
     support = _support(cands, box, ceiling, config)
-    (a0, a1), (b0, b1) = extent = _box_extent(box, support, ceiling, config)
-    to_xy = _plan_rotation(axes)
-    walls, openings = [], []
-    for side, d in enumerate(box):
-        if not closed[side]:
-            continue
-        axis = 1 if side < 2 else 0  # the walls of +a/-a are a = const and run along b
-        offset = d if side % 2 == 0 else -d
-        lo, hi = extent[1] if axis == 1 else extent[0]
-        pts = [_point(axis, offset, t) for t in (lo, hi)]
-        walls.append(
-            Wall(*(tuple(to_xy @ p) for p in pts), axis, sum(c.weight for c in support[side]))
-        )
-        for p, q in _gaps(support[side], ceiling, axis, offset, config):
-            openings.append((tuple(to_xy @ p), tuple(to_xy @ q)))
-    used = sorted({c.line for cl in support for c in cl})
+    extent = _box_extent(box, support, ceiling, config)
+    observed = ceiling_observed(cands, ceiling, config)
+    shape = extend_box(box, extent, ceiling, observed, cands, B, cls, h, config)
+    shape = shape or box_shape(box, extent)
+    walls, openings, used = _walls(shape, cands, ceiling, _plan_rotation(axes), config)
     boundary = np.concatenate([lines.line_pixels(i) for i in used]) if used else np.zeros((0, 2))
     return Layout(
-        floor_polygon=np.array([[a0, b0], [a1, b0], [a1, b1], [a0, b1]]) @ to_xy.T,
+        floor_polygon=shape.vertices @ _plan_rotation(axes).T,
         walls=walls,
         openings=openings,
         open_sides=[n for n, c in zip(SIDES, closed, strict=True) if not c],
@@ -575,21 +575,20 @@ def _box_extent(box, support, ceiling: float, config: LayoutConfig) -> list[tupl
     return out
 
 
-def _gaps(support, ceiling: float, axis: int, offset: float, config: LayoutConfig):
-    """Gaps of a doorway's length in a wall's boundary evidence: [((a, b), (a, b)), ...]."""
-    spans = sorted(
-        (x.lo * (ceiling if x.ceiling else 1.0), x.hi * (ceiling if x.ceiling else 1.0))
-        for x in support
-    )
-    out = []
-    if not spans:
-        return out
-    reach = spans[0][1]
-    for lo, hi in spans[1:]:
-        if config.opening_min_m <= lo - reach <= config.opening_max_m:
-            out.append((_point(axis, offset, reach), _point(axis, offset, lo)))
-        reach = max(reach, hi)
-    return out
+def _walls(shape, cands, ceiling: float, to_xy: np.ndarray, config: LayoutConfig):
+    """The walls (:class:`Wall`, output frame) of a floor shape's closed edges, their openings
+    (pairs of output-frame points) and the candidate lines on them (line indices)."""
+    walls, openings, used = [], [], set()
+    support = edge_support(shape, cands, ceiling, config)
+    for (axis, offset, lo, hi, closed), mine in zip(shape.edges(), support, strict=True):
+        if not closed:
+            continue
+        pts = [to_xy @ _point(axis, offset, t) for t in (lo, hi)]
+        walls.append(Wall(*(tuple(p) for p in pts), axis, sum(x.weight for x in mine)))
+        for t0, t1 in wall_openings(axis, offset, lo, hi, cands, config):
+            openings.append(tuple(tuple(to_xy @ _point(axis, offset, t)) for t in (t0, t1)))
+        used.update(x.line for x in mine)
+    return walls, openings, sorted(used)
 
 
 def warm_up() -> None:

@@ -11,6 +11,9 @@ floor, origin below the camera) with the true camera pose:
   its width (the shorter side of its truth) against the distance between the estimate's two
   walls parallel to the truth's long side, relative error; a frame without a layout or without
   those two walls is a miss;
+- **openings**: the doorways of the space's outline (where a door zone crosses it) against the
+  layout's openings; a found opening matches a true one when it is parallel to it and its
+  midpoint is within 0.5 m of the true one's; counted per group (true, found, matched);
 - **ms per call** of :func:`pipeline.layout.recover_layout` (lines and vanishing points apart).
 
 Frames are grouped as ``room`` (a rectangular room with at most one piece of furniture per
@@ -98,6 +101,53 @@ def corridor_width(estimate_layout, along) -> float | None:
     return min(o for o in offsets if o > 0) - max(o for o in offsets if o < 0)
 
 
+def true_openings(space, building) -> list[np.ndarray]:
+    """The doorways of ``space``'s outline: [(2, 2) world xy of the two jambs, m, ...].
+
+    A door zone (a ``door`` space: the opening widened across its wall) that an edge of the
+    outline crosses holds a doorway; the part of that edge inside the zone is the opening.
+    """
+    out = []
+    poly = np.asarray(space.polygon, np.float64)
+    edges = zip(poly, np.roll(poly, -1, axis=0), strict=True)
+    for p, q in edges:
+        axis = 0 if abs(q[1] - p[1]) < 1e-9 else 1  # the edge runs along x (0) or y (1)
+        lo, hi = sorted((p[axis], q[axis]))
+        for d in building.spaces:
+            if d.category != "door" or d.storey != space.storey:
+                continue
+            x0, y0, x1, y1 = d.bbox
+            zlo, zhi = ((x0, x1), (y0, y1))[axis]  # the zone along the edge
+            clo, chi = ((x0, x1), (y0, y1))[1 - axis]  # and across it
+            if not (clo < p[1 - axis] < chi):
+                continue
+            a, b = max(lo, zlo), min(hi, zhi)
+            if b - a > 0.3:  # a doorway, not a corner of a zone touching the edge
+                seg = np.array([[a, p[1 - axis]], [b, p[1 - axis]]])
+                out.append(seg if axis == 0 else seg[:, ::-1])
+    return out
+
+
+def opening_matches(truth: list[np.ndarray], found: list, tol_m: float = 0.5) -> int:
+    """How many true openings (floor-frame segments (2, 2)) a found one matches: parallel and
+    with its midpoint within ``tol_m``; each found opening matches one true one at most."""
+    used: set[int] = set()
+    n = 0
+    for t in truth:
+        t = np.asarray(t, np.float64)
+        dt = t[1] - t[0]
+        for i, f in enumerate(found):
+            f = np.asarray(f, np.float64)
+            df = f[1] - f[0]
+            parallel = abs(dt @ df) >= 0.9 * np.linalg.norm(dt) * np.linalg.norm(df)
+            near = np.linalg.norm(t.mean(0) - f.mean(0)) <= tol_m
+            if i not in used and parallel and near:
+                used.add(i)
+                n += 1
+                break
+    return n
+
+
 def _group(space, building) -> str:
     if space.category == "room":
         if len(space.polygon) > 4:
@@ -143,6 +193,7 @@ def frames(config: LayoutEvalConfig) -> Iterator[dict]:
                 "floor_z": space.floor_z,
                 "ceiling_height": space.ceiling_z - space.floor_z,
                 "group": group,
+                "openings": true_openings(space, s.building),
             }
 
 
@@ -173,12 +224,20 @@ def score_layout(case: dict, layout) -> dict:
         "iou": 0.0 if case["group"] != "corridor" else None,
         "corner_m": None,
         "width_rel": None,
+        "openings_true": len(case.get("openings", [])),
+        "openings_found": len(layout.openings),
+        "openings_matched": 0,
     }
     if layout.floor_polygon is None:
         return row
     truth = floor_frame_polygon(
         case["polygon"], case["floor_z"], case["R_wc"], case["t_wc"], layout.axes
     )
+    doors = [
+        floor_frame_polygon(d, case["floor_z"], case["R_wc"], case["t_wc"], layout.axes)
+        for d in case.get("openings", [])
+    ]
+    row["openings_matched"] = opening_matches(doors, layout.openings)
     if case["group"] != "corridor":
         row["iou"] = polygon_iou(layout.floor_polygon, truth)
         row["corner_m"] = corner_error(truth, layout.floor_polygon)
@@ -199,7 +258,8 @@ def _corridor_axis(truth: np.ndarray) -> tuple[float, np.ndarray]:
 
 def summarise(rows: list[dict]) -> list[dict]:
     """Per group: frames, share with a layout, mean IoU (no layout = 0), median corner error,
-    corridor width within 10 % (of all corridor frames) and share with a width, median ms."""
+    corridor width within 10 % (of all corridor frames) and share with a width, median ms, and
+    the doorways (true, found, matched: see :func:`opening_matches`)."""
     out = []
     for g in GROUPS:
         r = [x for x in rows if x["group"] == g]
@@ -228,6 +288,10 @@ def summarise(rows: list[dict]) -> list[dict]:
                 "width_measured": (len(widths) / len(r) if g == "corridor" else None),
                 "median_width_rel": float(np.median(widths)) if widths else None,
                 "median_ms": float(np.median([x["ms"] for x in r])),
+                # doorways: true ones in the frames, found ones, found ones on a true one
+                "openings_true": sum(x["openings_true"] for x in r),
+                "openings_found": sum(x["openings_found"] for x in r),
+                "openings_matched": sum(x["openings_matched"] for x in r),
             }
         )
     return out

@@ -11,6 +11,7 @@ walls of those two sides, so the score of a box is the sum of four quadrant scor
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 #: line classes (as :mod:`pipeline.vanishing` labels them)
@@ -68,3 +69,81 @@ def _quadrant_scores(bearings, classes, weights, sa, sb, offsets_a, offsets_b, c
                         ok = cls != _ALONG_B
                     if ok:
                         out[k, i, j] += w
+
+
+@njit(cache=True, nogil=True)
+def _stepped_side_scores(bearings, classes, weights, wall_lo, wall_hi, steps, near, far, h, c, out):
+    """Add each pixel's consistency to ``out[s, i, j]`` for boxes whose wall ``u = const`` is
+    stepped: at ``near[i]`` over ``v <= steps[s]`` and at ``far[j]`` over ``v >= steps[s]``,
+    joined by a wall ``v = steps[s]`` between the two (an L-shaped floor).
+
+    A canonical frame of one side (:mod:`pipeline.layout_shapes`): ``u`` towards the stepped
+    side, ``v`` along it. Only the pixels whose rays head towards the side (``u > 0``) are
+    scored: the other rays meet the same surfaces whatever the side is.
+
+    Parameters
+    ----------
+    bearings : (P, 3) float64
+        Unit bearings (u, v, up).
+    classes : (P,) int8
+        1 vertical, 2 along u, 3 along v (others are skipped).
+    weights : (P,) float64
+    wall_lo, wall_hi : float
+        The ``v`` of the box's walls along u (-inf, inf: open), wall_lo < 0 < wall_hi.
+    steps : (S,) float64
+        The ``v`` of the step.
+    near, far : (NI,), (NJ,) float64
+        The side's distances (> 0) below and above the step.
+    h, c : float
+        Floor depth below and ceiling height above the camera, m.
+    out : (S, NI, NJ) float64
+    """
+    P = bearings.shape[0]
+    for p in range(P):
+        cls = classes[p]
+        x = bearings[p, 0]
+        if x <= 0.0 or (cls != _VERTICAL and cls != _ALONG_A and cls != _ALONG_B):
+            continue
+        y = bearings[p, 1]
+        z = bearings[p, 2]
+        w = weights[p]
+        # the walls v = const along u: v = wall_hi ahead when y > 0, wall_lo when y < 0
+        t_side = np.inf
+        if y > 0.0:
+            t_side = wall_hi / y
+        elif y < 0.0:
+            t_side = wall_lo / y
+        for s in range(steps.shape[0]):
+            st = steps[s]
+            t_step = st / y if y != 0.0 else np.inf
+            if t_step <= 0.0:
+                t_step = np.inf
+            u_step = t_step * x
+            for i in range(near.shape[0]):
+                ti = near[i] / x
+                if ti * y > st:  # crosses u = near[i] above the step: no wall there
+                    ti = np.inf
+                for j in range(far.shape[0]):
+                    tj = far[j] / x
+                    if tj * y < st:
+                        tj = np.inf
+                    lo = near[i] if near[i] < far[j] else far[j]
+                    hi = far[j] if near[i] < far[j] else near[i]
+                    ts = t_step if lo <= u_step <= hi else np.inf
+                    t = t_side
+                    along_v_wall = True
+                    if ti < t:
+                        t, along_v_wall = ti, False
+                    if tj < t:
+                        t, along_v_wall = tj, False
+                    if ts < t:
+                        t, along_v_wall = ts, True
+                    height = t * z
+                    if height < -h or height > c:
+                        ok = cls != _VERTICAL
+                    elif along_v_wall:  # a wall v = const spans u and the vertical
+                        ok = cls != _ALONG_B
+                    else:
+                        ok = cls != _ALONG_A
+                    if ok:
+                        out[s, i, j] += w
