@@ -585,7 +585,7 @@ def _walls(shape, cands, ceiling: float, to_xy: np.ndarray, config: LayoutConfig
             continue
         pts = [to_xy @ _point(axis, offset, t) for t in (lo, hi)]
         walls.append(Wall(*(tuple(p) for p in pts), axis, sum(x.weight for x in mine)))
-        for t0, t1 in wall_openings(axis, offset, lo, hi, cands, config):
+        for t0, t1 in wall_openings(axis, offset, lo, hi, cands, ceiling, config):
             openings.append(tuple(tuple(to_xy @ _point(axis, offset, t)) for t in (t0, t1)))
         used.update(x.line for x in mine)
     return walls, openings, sorted(used)

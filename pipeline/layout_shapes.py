@@ -15,12 +15,13 @@ clearly more than the box: a gain above :attr:`ShapeConfig.margin` of the eviden
 room has no boundary lines beyond its walls in the rays that meet them (only clutter or a door's
 view), so it stays a box.
 
-**Doorways.** A door's wall goes on above it (the lintel, the ceiling boundary), so the wall's
-floor boundary has a gap there, and through the gap the floor of the next space is seen: floor
-boundary lines of the same direction farther out, whose extent seen from the camera falls in the
-gap. A gap in the floor boundary of a doorway's length with such a line seen through it is an
-opening; a gap with none is something standing in front of the wall (furniture), not an
-opening.
+**Doorways.** A door's wall goes on above it: its lintel, a horizontal edge on the wall's plane
+between the camera and the ceiling (a door is higher than a helmet), and under it the wall's
+floor boundary is missing. An upper line that, put on the wall's plane, lies below the ceiling,
+is of a doorway's length and has the floor boundary missing under it is a doorway
+(:func:`wall_openings`). A gap in the floor boundary alone is not: furniture in front of the
+wall hides the boundary as well; nor is a gap at both the floor and the ceiling alone (a door's
+ceiling boundary goes on above it).
 
 Coordinates: the layout frame's (a, b) on the floor plane, m, as in :mod:`pipeline.layout`.
 """
@@ -53,15 +54,22 @@ class ShapeConfig:
     margin
         The L is taken when it explains more than this share of the evidence beyond the box
         (0.03).
+    distances, steps
+        Per side, the wall distances (the strongest candidates' besides the box's) and the
+        step positions tried at most (5, 8).
     """
 
     l_shapes: bool = True
     min_leg_m: float = 1.0
     margin: float = 0.03
+    distances: int = 5
+    steps: int = 8
 
     def __post_init__(self) -> None:
         if not self.min_leg_m > 0 or not self.margin >= 0:
             raise ValueError("min_leg_m: expected > 0; margin: expected >= 0")
+        if self.distances < 1 or self.steps < 1:
+            raise ValueError("distances and steps: expected >= 1")
 
 
 @dataclass(frozen=True)
@@ -135,7 +143,7 @@ def extend_box(box, extent, ceiling: float, observed: bool, cands, B, cls, h: fl
     sc = config.shapes
     if not sc.l_shapes or not len(B):
         return None
-    usable = [x for x in cands if observed or not x.ceiling]
+    usable = _metric([x for x in cands if observed or not x.ceiling], ceiling)
     sup_scale = config.boundary_weight * len(B) / max(sum(x.weight for x in cands), 1)
     best = None
     for side in range(4):
@@ -197,20 +205,29 @@ def _signed_area(V: np.ndarray) -> float:
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
-def _canonical(cands, ceiling: float, f: _SideFrame):
-    """The candidates as walls in the side's frame, metres: (offset, lo, hi, weight) arrays of
-    the walls u = const (running along v, on the side: u > 0) and v = const (along u)."""
-    walls_u, walls_v = [], []
-    for x in cands:
+def _metric(cands, ceiling: float) -> np.ndarray:
+    """(L, 5) float64: the candidates' axis, offset, lo, hi (m: a ceiling candidate's scaled
+    by ``ceiling``) and weight."""
+    out = np.zeros((len(cands), 5))
+    for r, x in enumerate(cands):
         s = _scale(x, ceiling)
-        if x.axis == 1 - f.n:  # runs along v: a wall u = const
-            if f.sn * x.offset > 0:
-                walls_u.append((f.sn * x.offset * s, x.lo * s, x.hi * s, x.weight))
-        else:
-            lo, hi = sorted((f.sn * x.lo * s, f.sn * x.hi * s))
-            walls_v.append((x.offset * s, lo, hi, x.weight))
-    as_array = lambda w: np.array(w, np.float64).reshape(-1, 4)  # noqa: E731
-    return as_array(walls_u), as_array(walls_v)
+        out[r] = (x.axis, x.offset * s, x.lo * s, x.hi * s, x.weight)
+    return out
+
+
+def _canonical(M: np.ndarray, f: _SideFrame):
+    """The candidates (:func:`_metric`) as walls in the side's frame, m: (offset, lo, hi,
+    weight) arrays of the walls u = const (running along v, on the side: u > 0) and v = const
+    (along u)."""
+    runs_v = M[:, 0] == 1 - f.n
+    U = M[runs_v & (f.sn * M[:, 1] > 0)][:, 1:]
+    U[:, 0] *= f.sn
+    V = M[~runs_v][:, 1:].copy()
+    V[:, 1], V[:, 2] = (
+        np.minimum(f.sn * V[:, 1], f.sn * V[:, 2]),
+        np.maximum(f.sn * V[:, 1], f.sn * V[:, 2]),
+    )
+    return U, V
 
 
 def _top(values, weights, tol_of, k: int) -> list[float]:
@@ -230,17 +247,17 @@ def _mostly_in(lo, hi, a, b):
     return np.minimum(hi, b) - np.maximum(lo, a) >= 0.5 * (hi - lo)
 
 
-def _step_side(f: _SideFrame, D: float, cands, ceiling, B, cls, h, sup_scale, config):
+def _step_side(f: _SideFrame, D: float, M, ceiling, B, cls, h, sup_scale, config):
     """The best stepped wall for the side at ``D``: (gain over the box in evidence pixels,
     step v, near distance (v below the step), far distance (above)) or None."""
     sc = config.shapes
-    walls_u, walls_v = _canonical(cands, ceiling, f)
+    walls_u, walls_v = _canonical(M, f)
     fits = (walls_u[:, 0] >= config.min_wall_m) & (walls_u[:, 0] <= config.max_range_m)
     walls_u = walls_u[fits]
     if not len(walls_u):
         return None
     tol = lambda d: _tol(d, config)  # noqa: E731
-    dists = _top(walls_u[:, 0], walls_u[:, 3], tol, config.per_side)
+    dists = _top(walls_u[:, 0], walls_u[:, 3], tol, sc.distances)
     dists = [D] + [d for d in dists if abs(d - D) >= tol(D)]
     # the step: where the side's boundary lines end, or a line along u (the step's own wall)
     ends = np.r_[walls_u[:, 1], walls_u[:, 2]]
@@ -249,19 +266,26 @@ def _step_side(f: _SideFrame, D: float, cands, ceiling, B, cls, h, sup_scale, co
     t_all = np.r_[ends, walls_v[reach, 0]]
     t_w = np.r_[end_w, walls_v[reach, 3]]
     inside = (t_all >= f.v_lo + sc.min_leg_m) & (t_all <= f.v_hi - sc.min_leg_m)
-    steps = _top(t_all[inside], t_w[inside], lambda _: config.merge_m, 2 * config.per_side)
+    steps = _top(t_all[inside], t_w[inside], lambda _: config.merge_m, sc.steps)
     if not steps or len(dists) < 2:
         return None
-    rays = np.empty_like(B)
-    rays[:, 0] = f.sn * B[:, f.n]
-    rays[:, 1] = B[:, 1 - f.n]
-    rays[:, 2] = B[:, 2]
-    k = cls.copy()
-    if f.n == 1:  # along a is along v here, along b along u
-        k[cls == _ALONG_A], k[cls == _ALONG_B] = _ALONG_B, _ALONG_A
     S, d = np.array(steps), np.array(dists)
+    # only the rays that reach the nearest wall tried before the floor, the ceiling and the
+    # walls along u can meet another surface in one hypothesis than in another
+    x, y, z = f.sn * B[:, f.n], B[:, 1 - f.n], B[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_near = np.where(x > 0, d.min() / x, np.inf)
+        t_other = np.where(z < 0, -h / z, np.where(z > 0, ceiling / z, np.inf))
+        t_other = np.minimum(
+            t_other, np.where(y > 0, f.wall_hi / y, np.where(y < 0, f.wall_lo / y, np.inf))
+        )
+    keep = np.flatnonzero(t_near <= t_other)
+    rays = np.ascontiguousarray(np.c_[x[keep], y[keep], z[keep]])
+    k = cls[keep]
+    if f.n == 1:  # along a is along v here, along b along u
+        k = np.where(k == _ALONG_A, _ALONG_B, np.where(k == _ALONG_B, _ALONG_A, k)).astype(np.int8)
     px = np.zeros((len(S), len(d), len(d)))
-    _stepped_side_scores(rays, k, np.ones(len(B)), f.wall_lo, f.wall_hi, S, d, d, h, ceiling, px)
+    _stepped_side_scores(rays, k, np.ones(len(k)), f.wall_lo, f.wall_hi, S, d, d, h, ceiling, px)
     # boundary term: the side's lines on the part of the wall they lie along, the step's lines
     u, v = walls_u, walls_v
     at = np.abs(u[:, 0, None] - d[None, :]) < np.maximum(config.merge_m, config.merge_rel * d)
@@ -331,35 +355,42 @@ def edge_support(shape: Shape, cands, ceiling: float, config) -> list[list]:
     return out
 
 
-def wall_openings(axis: int, offset: float, lo: float, hi: float, cands, config):
+def wall_openings(axis: int, offset: float, lo: float, hi: float, cands, ceiling: float, config):
     """The doorways of the wall along ``axis`` at ``offset`` over [lo, hi] (m): [(t0, t1), ...]
     along it (see the module docstring).
 
-    The gaps of ``opening_min_m`` to ``opening_max_m`` in the wall's floor boundary lines (and
-    between them and the wall's ends) through which a floor boundary line farther out (of the
-    same direction, on the same side) is seen: at least half of its extent, seen from the
-    camera on the wall (scaled by the ratio of the distances), falls in the gap.
+    A lintel is an upper line of the wall's direction and side that, put on the wall's plane,
+    lies between the camera and the ceiling ``ceiling`` (above the camera, m), of a doorway's
+    length (``opening_min_m`` to ``opening_max_m``); it is a doorway when the wall's floor
+    boundary is missing under most (70 %) of it: a gap of at least ``opening_min_m`` in the
+    floor lines on the wall (or between them and the wall's ends). Overlapping doorways are
+    one. A wall with no floor line on it has no doorway (nothing says where the floor is
+    missing).
     """
     tol = _tol(offset, config)
-    floor = [x for x in cands if not x.ceiling and x.axis == axis and x.offset * offset > 0]
-    on = sorted((x.lo, x.hi) for x in floor if abs(x.offset - offset) < tol)
-    beyond = [
-        (x.lo * abs(offset / x.offset), x.hi * abs(offset / x.offset))
-        for x in floor
-        if abs(x.offset) > abs(offset) + tol
-    ]
-    if not on or not beyond:
+    mine = [x for x in cands if x.axis == axis and x.offset * offset > 0]
+    on = sorted((x.lo, x.hi) for x in mine if not x.ceiling and abs(x.offset - offset) < tol)
+    if not on:
         return []
     gaps, reach = [], lo
     for a, b in on + [(hi, hi)]:
         if a - reach >= config.opening_min_m:
             gaps.append((reach, min(a, hi)))
         reach = max(reach, b)
-    out = []
-    for g0, g1 in gaps:
-        if not config.opening_min_m <= g1 - g0 <= config.opening_max_m:
+    found = []
+    for x in mine:
+        level = offset / x.offset  # its height above the camera, were it on the wall
+        if not x.ceiling or not 0 < level < ceiling * (1 - config.merge_rel):
             continue
-        seen = [(p, q) for p, q in beyond if min(q, g1 + tol) - max(p, g0 - tol) >= 0.5 * (q - p)]
-        if seen:
-            out.append((g0, g1))
-    return out
+        p, q = x.lo * level, x.hi * level
+        if not config.opening_min_m <= q - p <= config.opening_max_m:
+            continue
+        if any(min(q, g1) - max(p, g0) >= 0.7 * (q - p) for g0, g1 in gaps):
+            found.append((p, q))
+    merged: list[tuple[float, float]] = []
+    for p, q in sorted(found):
+        if merged and p <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(q, merged[-1][1]))
+        else:
+            merged.append((p, q))
+    return [(p, q) for p, q in merged if q - p <= config.opening_max_m]

@@ -56,6 +56,8 @@ class LayoutEvalConfig:
         Image (width, height).
     route_frames
         Frames of the route of the trigger count (0: skip it); at ``route_fps``.
+    groups
+        The groups scored (None: all of :data:`GROUPS`); frames of the others are not rendered.
     """
 
     buildings: tuple[int, ...] = (1, 2, 3)
@@ -63,6 +65,7 @@ class LayoutEvalConfig:
     size: tuple[int, int] = (1024, 768)
     route_frames: int = 0
     route_fps: float = 2.0
+    groups: tuple[str, ...] | None = None
 
 
 def floor_frame_polygon(polygon_world: np.ndarray, floor_z: float, R_wc, t_wc, axes) -> np.ndarray:
@@ -178,7 +181,7 @@ def frames(config: LayoutEvalConfig) -> Iterator[dict]:
             if space is None or truth["camera_height"] is None:
                 continue
             group = _group(space, s.building)
-            if group not in GROUPS:
+            if group not in (config.groups or GROUPS):
                 continue
             R_wc, t_wc = view.camera_pose(k)
             yield {
@@ -321,6 +324,7 @@ def run(config: LayoutEvalConfig = LayoutEvalConfig(), progress=None) -> dict:
             "buildings": list(config.buildings),
             "frames": config.frames,
             "size": list(config.size),
+            "groups": list(config.groups or GROUPS),
         },
         "rows": rows,
         "summary": {m: summarise(r) for m, r in rows.items()},

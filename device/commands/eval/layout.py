@@ -32,22 +32,33 @@ def register(subparsers) -> None:
         metavar="N",
         help="also count the trigger's layout runs on a route of N frames at 2 fps (0: skip)",
     )
+    p.add_argument(
+        "--groups",
+        nargs="+",
+        metavar="GROUP",
+        help="score only these groups (quoted: 'room' 'cluttered room' 'L-shaped room' "
+        "'corridor'); the others' frames are not rendered (all)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON (with every frame's row)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from hal.sim.session import parse_size
-    from pipeline.eval.layout import LayoutEvalConfig
+    from pipeline.eval.layout import GROUPS, LayoutEvalConfig
     from pipeline.eval.layout import run as evaluate
 
     if args.frames < 1 or args.route_frames < 0:
         raise ValueError("--frames must be positive and --route-frames not negative")
+    unknown = sorted(set(args.groups or ()) - set(GROUPS))
+    if unknown:
+        raise ValueError(f"--groups: unknown {unknown}, expected some of {list(GROUPS)}")
     cfg = LayoutEvalConfig(
         buildings=tuple(args.buildings),
         frames=args.frames,
         size=parse_size(args.size),
         route_frames=args.route_frames,
+        groups=tuple(args.groups) if args.groups else None,
     )
     out = evaluate(cfg)
     if args.json:
@@ -55,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"buildings {' '.join(map(str, cfg.buildings))}, {args.frames} frames each, {args.size}")
     head = f"{'group':<15} {'frames':>6} {'layout':>7} {'IoU':>6} {'IoU|lay':>8} {'corner m':>9}"
-    print(head + f" {'width<=10%':>10} {'ms':>6}")
+    print(head + f" {'width<=10%':>10} {'ms':>6} {'doors true/found/matched':>25}")
 
     def f(x, fmt):
         return "-" if x is None else format(x, fmt)
@@ -67,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
                 f"{r['group']:<15} {r['frames']:>6} {100 * r['with_layout']:>6.0f}% "
                 f"{f(r['mean_iou'], '>6.2f')} {f(r['mean_iou_of_layouts'], '>8.2f')} "
                 f"{f(r['median_corner_m'], '>9.2f')} {f(r['width_within_10pct'], '>10.0%')} "
-                f"{r['median_ms']:>6.1f}"
+                f"{r['median_ms']:>6.1f} "
+                f"{r['openings_true']:>11}/{r['openings_found']}/{r['openings_matched']}"
             )
     if "route" in out:
         r = out["route"]
