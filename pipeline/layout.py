@@ -30,17 +30,19 @@ orientation map; the same steps and priors for every place):
    that lie on a box's walls (explained as their floor or ceiling boundaries), weighted by
    ``boundary_weight``: without it a wall's own boundary lines, horizontal, would be as
    consistent on the floor of a larger box.
-5. **Result.** The floor polygon is the box; an open side stops at the farthest evidence of the
-   walls along it. Walls are the box's closed sides; openings are gaps of ``opening_min_m`` to
-   ``opening_max_m`` in a wall's boundary evidence (a door's wall often continues at the ceiling
-   above it, so a doorway is found only where the boundary is seen missing at both).
+5. **Result.** The floor is the box; an open side stops at the farthest evidence of the walls
+   along it. Beyond the box, one of its walls may be stepped (an L-shaped floor: the box and one
+   rectangle beyond or cut from one side, :func:`pipeline.layout_shapes.extend_box`), scored
+   with the same consistency and taken only when it explains clearly more than the box. Walls
+   are the floor's closed edges; openings are doorways: a lintel line on a wall over a gap in
+   its floor boundary (:func:`pipeline.layout_shapes.wall_openings`).
 
 Assumptions: a Manhattan world (walls along two orthogonal horizontal directions), a flat floor
-and ceiling, a known camera height, a room that a box describes from where the camera stands (an
-L-shaped room gives the box of the leg the camera is in). When they fail the result is "no
-layout" with the reason (:attr:`Layout.reason`), never a made-up polygon: no horizontal vanishing
-point, no wall-floor boundary seen (no scale), fewer than two opposite walls, or lines that fit
-no box (consistency below ``min_consistency``).
+and ceiling, a known camera height, a room that a box or an L describes from where the camera
+stands (a U or a T gives the box or the L of the part the camera sees best). When they fail
+the result is "no layout" with the reason (:attr:`Layout.reason`), never a made-up polygon: no
+horizontal vanishing point, no wall-floor boundary seen (no scale), fewer than two opposite
+walls, or lines that fit no box (consistency below ``min_consistency``).
 
 Coordinates: metres on the floor plane, origin below the camera; ``x`` is the camera's x axis
 projected on the floor plane (along the vertical), ``y = up x x``: the camera frame's x and y

@@ -12,8 +12,9 @@ import pytest
 
 from device.cli import main
 from hal.calibration import MirrorRing, load_calibration, save_calibration
-from pipeline.kernels.layout import _quadrant_scores
+from pipeline.kernels.layout import _quadrant_scores, _stepped_side_scores
 from pipeline.layout import LayoutConfig, floor_frame, polygon_iou, recover_layout
+from pipeline.layout_shapes import ShapeConfig
 from pipeline.layout_trigger import LayoutTrigger
 from pipeline.lines import LineSet
 from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingPoints
@@ -292,7 +293,7 @@ def test_layout_command(sim_room, capsys):
     if doc["floor_polygon"] is None:
         assert doc["reason"]
     else:
-        assert len(doc["floor_polygon"]) == 4 and doc["walls"] and "boundary_px" in doc
+        assert len(doc["floor_polygon"]) in (4, 6) and doc["walls"] and "boundary_px" in doc
     assert cv2.imread(str(overlay)).shape[1] > 1024  # the image and the plan beside it
     code, out, err = run(capsys, *args, "--camera-height", "-2")
     assert code == 2 and "--camera-height" in err and len(err.strip().splitlines()) == 1
@@ -407,3 +408,225 @@ def test_an_open_corridor_ends_at_its_walls_metric_extent():
     assert len(layout.open_sides) == 2
     along = np.abs(layout.floor_polygon @ np.array([0.0, 1.0]))
     assert along.max() <= 5.0 + 0.05
+
+
+def _line_set(segs, labels, visible=None):
+    """A LineSet and labels of 3D segments (camera frame, z down) as the camera sees them; with
+    ``visible(p) -> bool`` (p: a 3D point) a segment keeps only its visible runs."""
+    bear, offs, keep = [], [0], []
+    for (p0, p1), lab in zip(segs, labels, strict=True):
+        p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+        runs = [(0.0, 1.0)]
+        if visible is not None:
+            t = np.linspace(0.0, 1.0, 401)
+            ok = np.array([visible(p0 + s * (p1 - p0)) for s in t])
+            runs, start = [], None
+            for s, v in zip(t, ok, strict=True):
+                if v and start is None:
+                    start = s
+                if not v and start is not None:
+                    runs.append((start, s))
+                    start = None
+            if start is not None:
+                runs.append((start, 1.0))
+        for s0, s1 in runs:
+            b = _segment(p0 + s0 * (p1 - p0), p0 + s1 * (p1 - p0))
+            if len(b) < 14:
+                continue
+            bear.append(b)
+            offs.append(offs[-1] + len(b))
+            keep.append(lab)
+    normals = [np.cross(b[0], b[-1]) / np.linalg.norm(np.cross(b[0], b[-1])) for b in bear]
+    B = np.concatenate(bear)
+    lines = LineSet(
+        normals=np.array(normals),
+        offsets=np.array(offs, np.int64),
+        pixels=np.zeros((len(B), 2)),
+        bearings=B,
+        lengths=np.diff(offs).astype(np.int64),
+        arcs=np.ones(len(bear)),
+        image_size=(640, 480),
+        upright=np.array([0.0, 0.0, 1.0]),
+    )
+    return lines, np.array(keep, np.int8)
+
+
+def _polygon_room(poly, h, c):
+    """The lines of a Manhattan room of outline ``poly`` (K, 2) (camera x, y) seen from the
+    origin: each wall's floor and ceiling boundaries and the vertical corners, where no wall
+    hides them."""
+    poly = np.asarray(poly, float)
+    edges = list(zip(poly, np.roll(poly, -1, axis=0), strict=True))
+
+    def visible(p):
+        # no wall crosses the sight line from the camera to p (its own wall aside)
+        q = p[:2] * (1 - 1e-3)
+        for a, b in edges:
+            d1, d2 = q, b - a
+            den = d1[0] * d2[1] - d1[1] * d2[0]
+            if abs(den) < 1e-12:
+                continue
+            s = (a[0] * d2[1] - a[1] * d2[0]) / den  # along the sight line
+            u = (a[0] * d1[1] - a[1] * d1[0]) / den  # along the wall
+            if 0 < s < 1 and 0 <= u <= 1:
+                return False
+        return True
+
+    segs, labels = [], []
+    for a, b in edges:
+        lab = HORIZONTAL_1 if abs(b[1] - a[1]) < 1e-9 else HORIZONTAL_2
+        for z in (h, -c):
+            segs.append(((a[0], a[1], z), (b[0], b[1], z)))
+            labels.append(lab)
+        segs.append(((a[0], a[1], h), (a[0], a[1], -c)))
+        labels.append(VERTICAL)
+    return _line_set(segs, labels, visible)
+
+
+def _plan(poly, axes):
+    """A camera-frame outline (K, 2) in the layout's floor frame (as :func:`_truth`)."""
+    P = np.c_[np.asarray(poly, float), np.zeros(len(poly))]
+    up = axes[2]
+    x = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    x /= np.linalg.norm(x)
+    return np.c_[P @ x, P @ np.cross(up, x)]
+
+
+#: two L-shaped rooms around the camera: the other leg's side wall hidden behind the corner, and
+#: seen through the leg's opening
+L_ROOMS = [
+    [(-1.5, -2.2), (4.5, -2.2), (4.5, -0.2), (2.0, -0.2), (2.0, 1.8), (-1.5, 1.8)],
+    [(-2.0, -1.6), (1.8, -1.6), (1.8, 1.9), (-0.2, 1.9), (-0.2, 4.8), (-2.0, 4.8)],
+]
+
+
+@pytest.mark.parametrize("room", L_ROOMS)
+def test_an_l_shaped_room_is_recovered_as_an_l(room):
+    h, c = 1.7, 1.0
+    lines, labels = _polygon_room(room, h, c)
+    layout = recover_layout(lines, labels, VPS, h)
+    assert layout.floor_polygon is not None, layout.reason
+    assert len(layout.floor_polygon) == 6 and len(layout.walls) == 6
+    assert polygon_iou(layout.floor_polygon, _plan(room, layout.axes)) > 0.9
+    # the box alone (L-shapes off) covers one leg only
+    box_only = LayoutConfig(shapes=ShapeConfig(l_shapes=False))
+    box = recover_layout(lines, labels, VPS, h, config=box_only)
+    assert len(box.floor_polygon) == 4
+    assert polygon_iou(box.floor_polygon, _plan(room, box.axes)) < 0.85
+
+
+@pytest.mark.parametrize(
+    "room", [(-1.5, 2.0, -2.2, 1.8), (-4.0, 1.0, -1.2, 3.5), (-0.9, 0.9, -6.0, 6.0)]
+)
+@pytest.mark.parametrize("clutter", [0, 25])
+def test_a_box_room_stays_a_box(room, clutter):
+    x0, x1, y0, y1 = room
+    lines, labels = _room_lines(*room, 1.75, 1.05, clutter=clutter, seed=5)
+    layout = recover_layout(lines, labels, VPS, 1.75)
+    assert layout.floor_polygon is not None, layout.reason
+    assert len(layout.floor_polygon) == 4
+
+
+def _door_room(lintel: bool):
+    """A box room whose wall y = 2.6 has a 0.9 m gap in its floor boundary at x 0.5..1.4: a
+    doorway with its lintel 2.1 m above the floor, or (``lintel=False``) something standing in
+    front of the wall."""
+    x0, x1, y0, y1, h, c = -2.5, 3.0, -2.2, 2.6, 1.7, 1.0
+    lines, labels = _room_lines(x0, x1, y0, y1, h, c)
+    keep = [
+        i
+        for i in range(len(lines))
+        if not (labels[i] == HORIZONTAL_1 and np.all(lines.line_bearings(i)[:, 1] > 0))
+        or np.all(lines.line_bearings(i) @ UP > 0)
+    ]  # all but the floor boundary of the wall y = y1
+    segs = [((x0, y1, h), (0.5, y1, h)), ((1.4, y1, h), (x1, y1, h))]
+    seg_labels = [HORIZONTAL_1, HORIZONTAL_1]
+    if lintel:
+        segs.append(((0.5, y1, h - 2.1), (1.4, y1, h - 2.1)))
+        seg_labels.append(HORIZONTAL_1)
+    extra, extra_labels = _line_set(segs, seg_labels)
+    parts = [lines.line_bearings(i) for i in keep] + [
+        extra.line_bearings(i) for i in range(len(extra))
+    ]
+    return _line_set_from_bearings(parts), np.r_[labels[keep], extra_labels].astype(np.int8)
+
+
+def _line_set_from_bearings(parts):
+    offs = np.cumsum([0] + [len(p) for p in parts])
+    normals = [np.cross(b[0], b[-1]) / np.linalg.norm(np.cross(b[0], b[-1])) for b in parts]
+    return LineSet(
+        normals=np.array(normals),
+        offsets=offs.astype(np.int64),
+        pixels=np.zeros((offs[-1], 2)),
+        bearings=np.concatenate(parts),
+        lengths=np.diff(offs).astype(np.int64),
+        arcs=np.ones(len(parts)),
+        image_size=(640, 480),
+        upright=np.array([0.0, 0.0, 1.0]),
+    )
+
+
+def test_a_doorway_is_a_lintel_over_a_gap_in_the_floor_boundary():
+    lines, labels = _door_room(lintel=True)
+    layout = recover_layout(lines, labels, VPS, 1.7)
+    assert layout.floor_polygon is not None, layout.reason
+    assert len(layout.openings) == 1
+    door = _plan([(0.5, 2.6), (1.4, 2.6)], layout.axes)
+    (p, q) = np.asarray(layout.openings[0])
+    assert np.linalg.norm((p + q) / 2 - door.mean(0)) < 0.15
+    assert np.linalg.norm(q - p) == pytest.approx(0.9, abs=0.15)
+    # the same gap with no lintel over it (furniture hiding the boundary) is no doorway
+    lines, labels = _door_room(lintel=False)
+    assert recover_layout(lines, labels, VPS, 1.7).openings == []
+
+
+def _naive_stepped(B, cls, wall_lo, wall_hi, steps, near, far, h, c):
+    """First hit of each ray among the stepped side's wall segments, by brute force."""
+    out = np.zeros((len(steps), len(near), len(far)))
+    for p in range(len(B)):
+        x, y, z = B[p]
+        if x <= 0 or cls[p] not in (1, 2, 3):
+            continue
+        for s, st in enumerate(steps):
+            for i, dn in enumerate(near):
+                for j, df in enumerate(far):
+                    walls = [  # (axis of the normal: 0 u, 1 v; offset; span lo, hi)
+                        (1, wall_hi, -np.inf, np.inf),
+                        (1, wall_lo, -np.inf, np.inf),
+                        (0, dn, -np.inf, st),
+                        (0, df, st, np.inf),
+                        (1, st, min(dn, df), max(dn, df)),
+                    ]
+                    best, kind = np.inf, 1
+                    for k, off, lo, hi in walls:
+                        comp = x if k == 0 else y
+                        if comp == 0 or not np.isfinite(off):
+                            continue
+                        t = off / comp
+                        other = (y if k == 0 else x) * t
+                        if 0 < t < best and lo <= other <= hi:
+                            best, kind = t, k
+                    zz = best * z
+                    if zz < -h or zz > c:
+                        ok = cls[p] != 1
+                    else:
+                        ok = cls[p] != (2 if kind == 0 else 3)
+                    out[s, i, j] += ok
+    return out
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_stepped_side_kernel_matches_a_naive_reference(jit):
+    rng = np.random.default_rng(11)
+    B = rng.normal(size=(300, 3))
+    B /= np.linalg.norm(B, axis=1, keepdims=True)
+    cls = rng.integers(0, 4, 300).astype(np.int8)
+    steps = np.array([-0.7, 0.4, 1.3])
+    near = np.array([1.0, 2.5, 4.0])
+    far = np.array([1.5, 3.0])
+    for wall_lo, wall_hi in ((-2.0, 2.2), (-np.inf, 1.8), (-1.5, np.inf)):
+        out = np.zeros((3, 3, 2))
+        kernel = _stepped_side_scores if jit else _stepped_side_scores.py_func
+        kernel(B, cls, np.ones(300), wall_lo, wall_hi, steps, near, far, 1.7, 1.0, out)
+        ref = _naive_stepped(B, cls, wall_lo, wall_hi, steps, near, far, 1.7, 1.0)
+        assert np.allclose(out, ref)
