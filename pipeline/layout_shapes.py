@@ -1,19 +1,21 @@
 """Floor shapes beyond the box, for :mod:`pipeline.layout`: L-shaped rooms and doorways.
 
-**L.** A room seen from one of its legs gives a best box that is that leg: the walls the camera
-sees in full. Beyond one of the box's walls the room may go on over part of that side (the other
-leg): the wall then covers only part of its side and, over the rest, boundary lines lie farther
-out. So after the box, each closed side with wall evidence that stops short of the side's ends
-(at ``t``, where its boundary lines end) is tried extended by one rectangle, from the wall to a
-farther candidate of the same side (``far``), over the part of the side beyond ``t``: the box
-plus that rectangle is the L. It is scored as the boxes are: each edge pixel's ray meets one
-surface and is consistent when its line's class can lie there, plus the boundary term (the
-candidate lines the walls explain as their floor or ceiling boundaries). Only the rays that meet
-the extended wall in the box can meet another surface in the L (the L contains the box and only
-that wall changes), so the gain is computed on them alone. The L is taken when it explains
-clearly more than the box: a gain above :attr:`ShapeConfig.margin` of the evidence. A true box
-room has no boundary lines beyond its walls in the rays that meet them (only clutter or a door's
-view), so it stays a box.
+**L.** A room seen from one of its legs gives a best box that is that leg (the walls the camera
+sees in full), or one spanning both legs at a compromise distance. In an L one side of the box
+is stepped: its wall stands at one distance over part of the side and at another over the rest,
+the two joined by a short wall across (the step, at ``v = t`` along the side). So after the
+box, each closed side is tried stepped: both distances among the side's strongest candidates and
+the box's own, ``t`` where a candidate line of the side ends or where a line across the side
+lies (the step's own wall, when it is in view); the other three sides stay the box's. That is
+the box with one rectangle added beyond a wall or cut from it. It is scored as the boxes are:
+each edge pixel's ray meets one surface and is consistent when its line's class can lie there
+(numba kernel :func:`pipeline.kernels.layout._stepped_side_scores`), plus the boundary term (the
+candidate lines the walls explain as their floor or ceiling boundaries, here only over the part
+of the side each wall covers). Only the rays that can reach the stepped side before the floor,
+the ceiling and the other walls meet another surface in one hypothesis than in another, so only
+they are scored. The L is taken when it explains clearly more than the box: a gain above
+:attr:`ShapeConfig.margin` of the evidence. A true box room has no boundary lines off its walls
+in the rays that meet them (only clutter or a door's view), so it stays a box.
 
 **Doorways.** A door's wall goes on above it: its lintel, a horizontal edge on the wall's plane
 between the camera and the ceiling (a door is higher than a helmet), and under it the wall's
