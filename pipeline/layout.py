@@ -13,7 +13,11 @@ orientation map; the same steps and priors for every place):
    unknown, so its distance is known per unit of ``c``). A VP2 line is a wall ``b = const``
    along ``a``, a VP3 line a wall ``a = const``; its distance is the median of its points'
    perpendicular coordinates. Lines within ``min_elevation_deg`` of the horizon are left out
-   (their distance is ill-conditioned).
+   (their distance is ill-conditioned). A wall-floor boundary is the lowest horizontal line of
+   its wall at its azimuths, so a floor candidate loses a pixel of weight for every pixel of a
+   vertical line whose ray meets the floor before it at its azimuths (a rail or a board's
+   lower edge on the wall, with the wall's vertical lines below it:
+   :func:`_discount_contradicted`).
 3. **Box hypotheses.** For each ceiling height ``c`` tried (the ratios of a floor and a ceiling
    candidate of one side, else a grid; a known ceiling, and with it a lower level of the walls'
    upper lines where the floor/ceiling pairs agree on one: a cable trunking under a ceiling
@@ -56,13 +60,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pipeline.kernels.layout import _quadrant_scores
+from pipeline.kernels.layout import _floor_before_lines, _quadrant_scores
 from pipeline.lines import LineSet
-from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VanishingPoints
+from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingPoints
 
 #: the camera's nominal "down" by calibration model (a catadioptric camera under its mirror sees
 #: its own reflection, straight down, at the centre: the unified model's +z; a pinhole camera's
@@ -319,6 +323,7 @@ def recover_layout(
     except ValueError as exc:
         return none(str(exc))
     cands = _candidates(lines, labels, axes, h, config)
+    cands = _discount_contradicted(cands, lines, labels, axes, h, config)
     if not any(not c.ceiling for c in cands) and config.ceiling_height_m is None:
         return none("no wall-floor boundary seen: the scale is unknown", axes)
     B, cls = _evidence(lines, labels, axes, config)
@@ -421,6 +426,49 @@ def _candidates(
             int(idx[k]),
         )
         for k in np.flatnonzero(below | above)
+    ]
+
+
+def _discount_contradicted(
+    cands, lines: LineSet, labels: np.ndarray, axes: np.ndarray, h: float, config: LayoutConfig
+) -> list[_Candidate]:
+    """The candidates with each floor candidate's weight less the vertical-line pixels that lie
+    on the floor before it at its azimuths; those left with no weight are dropped.
+
+    A wall-floor boundary is the lowest horizontal line of its wall at its azimuths: the wall's
+    vertical lines (door frames, locker and cabinet edges, pipes) end at it, and below it in
+    the image is floor, where no vertical line lies. A horizontal line higher on the wall (a
+    dado or chair rail, a cabinet top, a board's lower edge), read as a floor boundary, lies
+    farther than the wall by ``h / (h - its height)`` (about twice at 0.9 m), and the wall's
+    vertical lines below it contradict it: their rays meet the floor before it (by more than
+    the merge tolerance, so the wall's own foot does not count). Each contradicting pixel
+    takes one of the candidate's own pixels, as the box score counts pixels. Upper candidates
+    are left as they are (verticals above a ceiling line were no help on the eval frames).
+    """
+    floor = [i for i, c in enumerate(cands) if not c.ceiling]
+    if not floor:
+        return cands
+    sin_min = math.sin(math.radians(config.min_elevation_deg))
+    V = lines.bearings[np.repeat(labels, np.diff(lines.offsets)) == VERTICAL] @ axes.T
+    V = V[V[:, 2] < -sin_min]
+    points = np.ascontiguousarray(V[:, :2] * (h / -V[:, 2])[:, None])
+    offset = np.array([cands[i].offset for i in floor], np.float64)
+    tol = np.maximum(config.merge_m, config.merge_rel * np.abs(offset))
+    n = np.zeros(len(floor))
+    _floor_before_lines(
+        points,
+        np.array([cands[i].axis for i in floor], np.int64),
+        offset,
+        np.array([cands[i].lo for i in floor], np.float64),
+        np.array([cands[i].hi for i in floor], np.float64),
+        tol,
+        n,
+    )
+    weight = {i: cands[i].weight - int(k) for i, k in zip(floor, n, strict=True)}
+    return [
+        replace(c, weight=weight[i]) if i in weight else c
+        for i, c in enumerate(cands)
+        if weight.get(i, 1) > 0
     ]
 
 
@@ -722,6 +770,8 @@ def warm_up() -> None:
     _quadrant_scores(
         B, np.array([1], np.int8), np.ones(1), 1.0, 1.0, ones, ones, np.ones(1), 1.7, out
     )
+    one = np.ones(1)
+    _floor_before_lines(np.ones((1, 2)), np.zeros(1, np.int64), one, -one, one, one, np.zeros(1))
 
 
 def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> float:

@@ -68,3 +68,38 @@ def _quadrant_scores(bearings, classes, weights, sa, sb, offsets_a, offsets_b, c
                         ok = cls != _ALONG_B
                     if ok:
                         out[k, i, j] += w
+
+
+@njit(cache=True, nogil=True)
+def _floor_before_lines(points, axes, offsets, lo, hi, tol, out):
+    """Count, per floor candidate, the points that lie on the floor before it at its azimuths.
+
+    Parameters
+    ----------
+    points : (P, 2) float64
+        Floor-plane points (a, b), m: where the rays of vertical-line pixels meet the floor.
+    axes : (C,) int64
+        0: the candidate runs along ``a`` (at ``b = offset``), 1: along ``b``.
+    offsets, lo, hi : (C,) float64
+        Its perpendicular coordinate and its extent along itself, m.
+    tol : (C,) float64
+        A point counts only when nearer than ``|offset| - tol`` across.
+    out : (C,) float64
+        Incremented by the points' count.
+    """
+    P = points.shape[0]
+    for c in range(offsets.shape[0]):
+        d = abs(offsets[c])
+        sign = 1.0 if offsets[c] > 0.0 else -1.0
+        n = 0
+        for p in range(P):
+            if axes[c] == 0:
+                along, across = points[p, 0], points[p, 1] * sign
+            else:
+                along, across = points[p, 1], points[p, 0] * sign
+            if across <= 0.0 or across >= d - tol[c]:
+                continue
+            at_line = along * d / across  # where the point's azimuth meets the candidate
+            if lo[c] <= at_line <= hi[c]:
+                n += 1
+        out[c] += n
