@@ -512,3 +512,79 @@ def test_candidates_match_the_per_line_reference(seed):
     for c, r in zip(got, ref, strict=True):
         assert (c.axis, c.weight, c.ceiling, c.line) == (r[0], r[4], r[5], r[6])
         assert [c.offset, c.lo, c.hi] == pytest.approx(list(r[1:4]), abs=1e-12)
+
+
+def _lines_of(segs):
+    """A LineSet of 3D segments (camera frame, z down) as the catadioptric camera sees them, and
+    their labels; ``segs`` is [((p0, p1), label), ...]."""
+    bear, labels = [], []
+    for (p0, p1), lab in segs:
+        b = _segment(p0, p1)
+        if len(b) >= 14:
+            bear.append(b)
+            labels.append(lab)
+    offs = np.cumsum([0] + [len(b) for b in bear])
+    normals = [np.cross(b[0], b[-1]) / np.linalg.norm(np.cross(b[0], b[-1])) for b in bear]
+    lines = LineSet(
+        normals=np.array(normals),
+        offsets=offs.astype(np.int64),
+        pixels=np.zeros((offs[-1], 2)),
+        bearings=np.concatenate(bear),
+        lengths=np.diff(offs).astype(np.int64),
+        arcs=np.ones(len(bear)),
+        image_size=(640, 480),
+        upright=np.array([0.0, 0.0, 1.0]),
+    )
+    return lines, np.array(labels, np.int8)
+
+
+def _railed_corridor(h=1.75, c=0.75, half=1.1, rail=0.95):
+    """A corridor along x, ``2 half`` wide, ``c`` m of ceiling above the camera, whose walls carry
+    a rail ``rail`` m above the floor (two edges 6 cm apart), a cable trunking 0.32 m under the
+    ceiling, vertical pipes every metre (lines from the floor to 2 m) that break the rail's
+    lines, and between them a low cabinet 0.3 m wide (its sides from the floor to 0.8 m) that
+    hides the wall-floor boundary behind it. That is seen only obliquely (58 deg down across the
+    corridor, beyond the mirror's -45 deg), the rail across."""
+    segs = []
+    for y in (-half, half):
+        for z in (-c, 0.32 - c):  # the ceiling boundary, the trunking
+            segs.append((((-6.0, y, z), (6.0, y, z)), HORIZONTAL_1))
+        for x in np.arange(-6.0, 6.0, 1.0):
+            segs.append((((x, y, h), (x, y, h - 2.0)), VERTICAL))  # a pipe
+            for z in (h - rail, h - rail - 0.06):  # the rail between the pipes
+                segs.append((((x + 0.05, y, z), (x + 0.95, y, z)), HORIZONTAL_1))
+            for u in (0.35, 0.65):  # the cabinet's sides, the floor boundary beside it
+                segs.append((((x + u, y, h), (x + u, y, h - 0.8)), VERTICAL))
+                segs.append((((x + u - 0.3, y, h), (x + u, y, h)), HORIZONTAL_1))
+    return _lines_of(segs)
+
+
+def test_a_rail_on_the_walls_is_not_their_floor_boundary():
+    # building 2, frame 4 of the eval: a dado rail 0.92-0.98 m up both corridor walls reads,
+    # below the horizon, as floor boundaries at twice the walls' distance, heavier than the real
+    # ones (seen only obliquely); with the trunking it made a box twice as wide. The vertical
+    # lines on the wall below the rail are the evidence against it (before: 2.76 m of 2.2).
+    from pipeline.layout import _candidates, _discount_contradicted
+
+    h, half = 1.75, 1.1
+    lines, labels = _railed_corridor(h=h, half=half)
+    axes = floor_frame(VPS, (0.0, 0.0, 1.0))
+    config = LayoutConfig()
+    cands = [c for c in _candidates(lines, labels, axes, h, config) if not c.ceiling]
+    rail = [c for c in cands if abs(c.offset) > 1.5 * half]
+    real = [c for c in cands if abs(abs(c.offset) - half) < 0.05]
+    assert real and len(rail) > 6
+    for side in (-1, 1):  # on each wall, more rail lines heavier than the real ones than are tried
+        heavier = [
+            c for c in rail if c.offset * side > 0 and c.weight > max(x.weight for x in real)
+        ]
+        assert len(heavier) > config.per_side
+    kept = {c.line: c.weight for c in _discount_contradicted(cands, lines, labels, axes, h, config)}
+    assert all(kept[c.line] == c.weight for c in real)  # nothing vertical before the real ones
+    assert sum(kept.get(c.line, 0) for c in rail) < 0.5 * sum(c.weight for c in rail)
+    for ceiling in (None, h + 0.75):
+        layout = recover_layout(
+            lines, labels, VPS, h, config=LayoutConfig(ceiling_height_m=ceiling)
+        )
+        assert layout.floor_polygon is not None, layout.reason
+        assert np.ptp(layout.floor_polygon[:, 1]) == pytest.approx(2 * half, rel=0.1)  # across
