@@ -443,7 +443,12 @@ def _discount_contradicted(
     vertical lines below it contradict it: their rays meet the floor before it (by more than
     the merge tolerance, so the wall's own foot does not count). Each contradicting pixel
     takes one of the candidate's own pixels, as the box score counts pixels. Upper candidates
-    are left as they are (verticals above a ceiling line were no help on the eval frames).
+    are left as they are (the same rule above them was mixed on the eval frames, see the README).
+
+    ``cands`` are :func:`_candidates`'s (floor offsets and extents in m), ``lines``/``labels``
+    the frame's, ``axes`` (3, 3) the layout frame, ``h`` the camera height (m). Returns the
+    candidates in their order, discounted ones as copies (the weights that rank them, enter the
+    boundary term and :attr:`Wall.pixels`).
     """
     floor = [i for i, c in enumerate(cands) if not c.ceiling]
     if not floor:
