@@ -479,7 +479,13 @@ class Odometry:
         u2 = time.thread_time()
         timings["matching"] = (c2 - c1) * 1e3
         cpu["matching"] = (u2 - u1) * 1e3
-        pose = relative_pose(f1, f2, self.relpose_config, R_prior=R_gyro, weights=weights)
+        # the rotation RANSAC holds: the last frame's fused rotation from the keyframe carried
+        # on by the gyro's step (its error is one step of bias, not the whole span's: holding
+        # the gyro's own rotation from the keyframe, 3-4 deg off after a long standing
+        # keyframe with the turn-on bias still unknown, made RANSAC pick inliers of the wrong
+        # rotation and the refinement stop 1-3 deg off)
+        R_hold = None if R_step_gyro is None else R_step_gyro @ self._R_prev_kf
+        pose = relative_pose(f1, f2, self.relpose_config, R_prior=R_hold, weights=weights)
         R, t_unit = self._fuse(pose, R_gyro, T_kf)
         c3 = time.perf_counter()
         u3 = time.thread_time()
