@@ -11,8 +11,10 @@ Per frame:
 
 1. **Points**: Harris corners (:func:`pipeline.features.detect`, in the mirror ring ``mask``),
    their matching windows described once (:meth:`pipeline.matching.Matcher.describe`), and
-   their bearings (the camera model's ``lift`` of the whole-pixel corners: ``cv2.cornerSubPix``
-   made the matched pairs' errors larger on simulated frames, median 0.78 px against 0.62 px).
+   their bearings (the camera model's ``lift`` of each corner at the sub-pixel peak of its own
+   Harris response, :func:`subpixel_corners`; ``cv2.cornerSubPix``, a different criterion
+   (the gradients' orthogonality), made the matched pairs' errors larger on simulated frames,
+   median 0.78 px against 0.62 px for whole pixels).
 2. **Matching** with the previous frame (proximity-weighted MI/CC, seed 000). The proximity
    distance is measured from where the rotation between the frames predicts each point
    (:func:`pipeline.matching.predict_points`): the gyro's integrated rotation when there is an
@@ -53,11 +55,13 @@ import numpy as np
 
 from pipeline.features import HarrisConfig, detect
 from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
+from pipeline.kernels.subpixel import _harris_peaks
 from pipeline.matching import MatchConfig, Matcher, Windows, predict_points
 from pipeline.relpose import (
     FloorConfig,
     RelPose,
     RelPoseConfig,
+    condition_on_rotation,
     floor_votes,
     fuse_rotation_prior,
     lowest_consensus,
@@ -87,6 +91,10 @@ class OdometryConfig:
         RANSAC inlier threshold, px: residual angles are converted to pixels with the angular
         size of the pixel at each point (:func:`pixels_per_radian`). 2 px: matched whole-pixel
         corners of true pairs are within 2 px for 89 % of them on simulated frames.
+    subpixel
+        Lift each corner at the sub-pixel peak of its Harris response
+        (:func:`subpixel_corners`) instead of its whole pixel (the matching windows stay on
+        the whole pixel).
     ransac_iterations, ransac_confidence
         RANSAC cap and adaptive-stop confidence.
     min_inliers
@@ -108,6 +116,15 @@ class OdometryConfig:
         Gyro bias random walk, rad/s^2/sqrt(Hz) (Allan-variance order of MEMS parts, 2e-5).
     gyro_bias_sigma
         Turn-on bias uncertainty, rad/s (1 deg/s: a typical untrimmed MEMS gyro).
+    gate_probability
+        With a gyro, vision's rotation from the keyframe is tested against the gyro's
+        (chi-square of their difference, 3 degrees of freedom, over the sum of both
+        covariances): beyond this quantile vision's rotation is not fused and does not update
+        the bias (the gyro's rotation is taken, vision keeps the translation's direction).
+        0.999: a false rejection per thousand frames costs only that frame's vision.
+    vision_noise_window
+        Frames of innovations (vision against gyro) from which :class:`VisionNoise` learns how
+        much larger vision's rotation errors are than its inlier information says.
     seed
         Seed of the RANSAC sampling.
     """
@@ -116,6 +133,7 @@ class OdometryConfig:
     match: MatchConfig = field(default_factory=MatchConfig)
     search_radius_px: float | None = 24.0
     inlier_threshold_px: float = 2.0
+    subpixel: bool = True
     ransac_iterations: int = 300
     ransac_confidence: float = 0.999
     min_inliers: int = 12
@@ -125,6 +143,8 @@ class OdometryConfig:
     gyro_noise_density: float = 0.005 * _DEG
     gyro_bias_walk: float = 2e-5
     gyro_bias_sigma: float = 1.0 * _DEG
+    gate_probability: float = 0.999
+    vision_noise_window: int = 200
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -135,6 +155,10 @@ class OdometryConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.min_inliers < 8:
             raise ValueError(f"min_inliers must be >= 8, got {self.min_inliers}")
+        if not 0.5 < self.gate_probability < 1.0:
+            raise ValueError(f"gate_probability must be in (0.5, 1), got {self.gate_probability}")
+        if self.vision_noise_window < 1:
+            raise ValueError(f"vision_noise_window must be >= 1, got {self.vision_noise_window}")
 
 
 @dataclass(frozen=True)
@@ -161,6 +185,9 @@ class OdometryResult:
     cpu_timings
         The same parts in this thread's CPU ms (what each part costs, without the time spent
         waiting for a core on a loaded machine).
+    gated
+        True if vision's rotation failed the chi-square test against the gyro's (the gyro's
+        rotation was taken); always False without IMU.
     """
 
     pose: np.ndarray
@@ -173,6 +200,7 @@ class OdometryResult:
     timings: dict[str, float]
     gyro_bias: np.ndarray | None = None
     cpu_timings: dict[str, float] = field(default_factory=dict)
+    gated: bool = False
 
 
 def default_down(model) -> np.ndarray:
@@ -187,6 +215,25 @@ def default_down(model) -> np.ndarray:
     return np.array([0.0, 1.0, 0.0])
 
 
+def subpixel_corners(image: np.ndarray, pts: np.ndarray, block: int, k: float) -> np.ndarray:
+    """(N, 2) float64 sub-pixel ``[u, v]`` of whole-pixel Harris corners ``pts`` (N, 2) of the
+    uint8 gray ``image``: the peak of the Harris response (``block`` x ``block`` structure
+    tensor, Harris' ``k``) fitted by a parabola along each axis, within half a pixel of the
+    whole pixel (:func:`pipeline.kernels.subpixel._harris_peaks`)."""
+    if not isinstance(image, np.ndarray) or image.ndim != 2 or image.dtype != np.uint8:
+        raise ValueError("image must be a 2-D uint8 array")
+    p = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    ij = np.round(p).astype(np.int64)
+    h, w = image.shape
+    if len(ij) and (ij.min() < 0 or np.any(ij[:, 0] >= w) or np.any(ij[:, 1] >= h)):
+        raise ValueError("corners must lie inside the image")
+    if block < 3 or block % 2 == 0:
+        raise ValueError(f"block must be odd and >= 3, got {block}")
+    out = np.empty((len(ij), 2))
+    _harris_peaks(np.ascontiguousarray(image), np.ascontiguousarray(ij), int(block), float(k), out)
+    return out
+
+
 def pixels_per_radian(model) -> np.ndarray:
     """(H, W) float64: pixels per radian of ray angle at each pixel (from the angle between the
     rays of horizontally adjacent pixels; the unified model is conformal, so it holds in every
@@ -199,6 +246,18 @@ def pixels_per_radian(model) -> np.ndarray:
         out = 1.0 / ang
     out[~np.isfinite(out)] = np.nan
     return out
+
+
+def _rotation_covariance(pose: RelPose) -> np.ndarray | None:
+    """(3, 3) covariance of vision's rotation (rad^2, camera frame) from the pose's
+    information, the translation direction marginalised out (an essential pose's rotation and
+    translation are correlated: forward motion and a turn look alike at the edges of the
+    view); None if singular."""
+    k = 3 if pose.model == "rotation" else 5
+    try:
+        return np.linalg.inv(pose.information[:k, :k])[:3, :3]
+    except np.linalg.LinAlgError:
+        return None
 
 
 def integrate_gyro(
@@ -258,6 +317,76 @@ class GyroBias:
         self.b = self.b + K @ z
         self.P = (np.eye(3) + T * K) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
+
+
+def chi2_3_quantile(p: float) -> float:
+    """Quantile ``p`` of the chi-square distribution with 3 degrees of freedom (bisection on
+    its closed-form CDF; no SciPy)."""
+
+    def cdf(x: float) -> float:
+        r = math.sqrt(x)
+        return math.erf(r / math.sqrt(2.0)) - math.sqrt(2.0 / math.pi) * r * math.exp(-x / 2.0)
+
+    lo, hi = 0.0, 100.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cdf(mid) < p else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+#: median of the chi-square distribution with 3 degrees of freedom
+_CHI2_3_MEDIAN = chi2_3_quantile(0.5)
+
+
+class VisionNoise:
+    """How much larger vision's rotation errors are than its inlier information says.
+
+    The information of a relative pose (:attr:`pipeline.relpose.RelPose.information`) treats
+    the matched points' errors as independent; they are not (the same blur, the same corner
+    shift on neighbouring points, the same scene geometry), so it is overconfident, by a factor
+    that depends on the camera and the scene, not on the point count. The factor ``s`` (>= 1)
+    multiplies vision's covariance; it is learnt from the innovations ``d`` of vision's rotation
+    against the gyro's, whose covariance ``C_g`` is known from the datasheet and the bias
+    filter: ``s`` makes the median of ``d' (s C_v + C_g)^-1 d`` over the last ``window`` frames
+    the chi-square median (3 degrees of freedom). A median, so that the gated-out failures do
+    not inflate it. Only frames where the gyro is the more precise (``tr C_g < tr C_v``) are
+    learnt from: before the bias is known the gyro's error is one draw of the turn-on bias
+    shared by every frame, which says nothing about vision. ``s = 1`` (the inlier information
+    as is) until ``min_samples`` such frames are in."""
+
+    def __init__(self, window: int, min_samples: int = 10) -> None:
+        self.min_samples = int(min_samples)
+        self._d: deque = deque(maxlen=int(window))
+        self._cv: deque = deque(maxlen=int(window))
+        self._cg: deque = deque(maxlen=int(window))
+        self.scale = 1.0
+
+    def add(self, d: np.ndarray, cov_vision: np.ndarray, cov_gyro: np.ndarray) -> None:
+        """One frame's innovation ``d`` (3,) rad, vision's covariance as its information says
+        and the gyro's (3, 3) rad^2; re-estimates :attr:`scale`."""
+        if not np.trace(cov_gyro) < np.trace(cov_vision):
+            return
+        self._d.append(np.asarray(d, dtype=np.float64))
+        self._cv.append(np.asarray(cov_vision, dtype=np.float64))
+        self._cg.append(np.asarray(cov_gyro, dtype=np.float64))
+        if len(self._d) < self.min_samples:
+            return
+        d_, cv, cg = np.array(self._d), np.array(self._cv), np.array(self._cg)
+
+        def median_nis(log_s: float) -> float:
+            S = math.exp(log_s) * cv + cg
+            return float(
+                np.median(np.einsum("ni,ni->n", d_, np.linalg.solve(S, d_[..., None])[..., 0]))
+            )
+
+        lo, hi = 0.0, math.log(1e4)
+        if median_nis(lo) <= _CHI2_3_MEDIAN:
+            self.scale = 1.0
+            return
+        for _ in range(30):  # the median NIS decreases with the scale
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if median_nis(mid) > _CHI2_3_MEDIAN else (lo, mid)
+        self.scale = math.exp(hi)
 
 
 @dataclass
@@ -343,6 +472,8 @@ class Odometry:
         self.bias = (
             GyroBias(cfg.gyro_bias_sigma, cfg.gyro_bias_walk) if self.R_ci is not None else None
         )
+        self.vision_noise = VisionNoise(cfg.vision_noise_window)
+        self._gate = chi2_3_quantile(cfg.gate_probability)
         self.reset()
 
     def reset(self) -> None:
@@ -359,6 +490,7 @@ class Odometry:
         self._speed = 0.0  # last measured speed, unit/s
         self._votes: deque = deque()  # (t_ns, speed votes) of recent frames
         self._last_gyro: np.ndarray | None = None
+        self._gated = False  # this frame's vision rotation failed the gyro's chi-square test
 
     @property
     def pose(self) -> np.ndarray:
@@ -370,7 +502,10 @@ class Odometry:
         cfg = self.config
         pts = detect(image, self.mask, cfg.harris)
         windows = self.matcher.describe(image, pts)
-        bearings = self.model.lift(pts) if len(pts) else np.zeros((0, 3))
+        exact = pts
+        if cfg.subpixel and len(pts):
+            exact = subpixel_corners(image, pts, cfg.harris.block_size, cfg.harris.k)
+        bearings = self.model.lift(exact) if len(pts) else np.zeros((0, 3))
         ij = pts.astype(np.int64)
         scale = self.px_per_rad[ij[:, 1], ij[:, 0]] if len(pts) else np.zeros(0)
         bearings[~np.isfinite(scale)] = np.nan
@@ -526,6 +661,7 @@ class Odometry:
             timings,
             self._bias_vector(),
             cpu,
+            self._gated,
         )
 
     def _bias_vector(self) -> np.ndarray | None:
@@ -544,21 +680,35 @@ class Odometry:
             if pose.model == "none":
                 return self._R_step @ self._R_prev_kf, np.zeros(3)
             return pose.R, pose.t
+        self._gated = False
         if pose.model == "none":
             return R_gyro, np.zeros(3)
-        self.bias.predict(0.0)
-        return fuse_rotation_prior(pose, R_gyro, self._gyro_cov_cam(T))
+        cov_vis = _rotation_covariance(pose)
+        if cov_vis is None:
+            self._gated = True
+            return condition_on_rotation(pose, R_gyro)
+        cov_gyro = self._gyro_cov_cam(T)
+        d = log_so3(R_gyro @ pose.R.T)
+        self.vision_noise.add(d, cov_vis, cov_gyro)
+        s = self.vision_noise.scale
+        nis = float(d @ np.linalg.solve(s * cov_vis + cov_gyro, d))
+        if nis > self._gate:
+            # vision disagrees with the gyro beyond both their errors: a failure of vision
+            # (wrong inliers, a moving crowd), not of the gyro, whose errors are bounded by
+            # its datasheet and the bias filter
+            self._gated = True
+            return condition_on_rotation(pose, R_gyro)
+        return fuse_rotation_prior(pose, R_gyro, cov_gyro, information_scale=1.0 / s)
 
     def _update_bias(self, pose: RelPose, R_gyro: np.ndarray | None, T: float) -> None:
         """At a keyframe change: vision's own rotation over the keyframe's span, against the
         gyro's, updates the bias (the span is long, so the measurement is precise)."""
-        if R_gyro is None or pose.model == "none" or T <= 0:
+        if R_gyro is None or pose.model == "none" or T <= 0 or self._gated:
             return
-        info = pose.information[:3, :3]
-        try:
-            cov_vis_cam = np.linalg.inv(info)
-        except np.linalg.LinAlgError:
+        cov_vis_cam = _rotation_covariance(pose)
+        if cov_vis_cam is None:
             return
+        cov_vis_cam = cov_vis_cam * self.vision_noise.scale
         kf = self.bias
         kf.predict(T)
         R_b_gyro = self.R_ci.T @ R_gyro.T @ self.R_ci

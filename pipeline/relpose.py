@@ -348,11 +348,12 @@ def relative_pose(
 
 
 def fuse_rotation_prior(
-    pose: RelPose, R_prior: np.ndarray, cov_prior: np.ndarray
+    pose: RelPose, R_prior: np.ndarray, cov_prior: np.ndarray, information_scale: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Combine vision's pose with a rotation prior of covariance ``cov_prior`` (3, 3) (left
     perturbation, rad^2): one Gauss-Newton step of ``|x|_H^2 + |x_rot - d_prior|_P^2`` around
-    vision's estimate (``d_prior = log(R_prior R_vision')``).
+    vision's estimate (``d_prior = log(R_prior R_vision')``), ``H`` vision's information
+    times ``information_scale`` (below 1 where it is known to be overconfident).
 
     Returns
     -------
@@ -361,16 +362,39 @@ def fuse_rotation_prior(
     d = log_so3(R_prior @ pose.R.T)
     P_inv = np.linalg.inv(cov_prior)
     if pose.model == "rotation":
-        H = pose.information[:3, :3]
+        H = pose.information[:3, :3] * information_scale
         x = np.linalg.solve(H + P_inv, P_inv @ d)
         return exp_so3(x) @ pose.R, pose.t
-    H = pose.information.copy()
+    H = pose.information * information_scale
     H[:3, :3] += P_inv
     rhs = np.zeros(5)
     rhs[:3] = P_inv @ d
     x = np.linalg.solve(H, rhs)
     t = pose.t + pose.t_basis @ x[3:]
     return exp_so3(x[:3]) @ pose.R, t / np.linalg.norm(t)
+
+
+def condition_on_rotation(pose: RelPose, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vision's pose with its rotation replaced by ``R`` (3, 3) (a trusted one, e.g. the gyro's
+    when vision's failed the test against it): the translation direction moves as vision's
+    information couples it to the rotation (the limit of :func:`fuse_rotation_prior` for a
+    prior of zero covariance: ``x_t = -H_tt^-1 H_tr d``).
+
+    Returns
+    -------
+    R (3, 3), t (3,) (unit, or zero for a rotation-only or ``none`` pose)
+    """
+    R = np.asarray(R, dtype=np.float64)
+    if pose.model != "essential":
+        return R, pose.t
+    d = log_so3(R @ pose.R.T)
+    H = pose.information
+    try:
+        x_t = -np.linalg.solve(H[3:, 3:], H[3:, :3] @ d)
+    except np.linalg.LinAlgError:
+        return R, pose.t
+    t = pose.t + pose.t_basis @ x_t
+    return R, t / np.linalg.norm(t)
 
 
 @dataclass(frozen=True)
