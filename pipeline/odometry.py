@@ -351,15 +351,18 @@ class VisionNoise:
     the chi-square median (3 degrees of freedom). A median, so that the gated-out failures do
     not inflate it. Only frames where the gyro is the more precise (``tr C_g < tr C_v``) are
     learnt from: before the bias is known the gyro's error is one draw of the turn-on bias
-    shared by every frame, which says nothing about vision. ``s = 1`` (the inlier information
-    as is) until ``min_samples`` such frames are in."""
+    shared by every frame, which says nothing about vision. Until ``min_samples`` such frames
+    are in, ``s = prior_scale``: the first bias update comes before anything is learnt, and
+    one overconfident measurement then (the inlier information as is) leaves the bias filter
+    sure of a wrong bias for minutes (0.035 deg/s of yaw at 4 of its sigmas on the simulated
+    route); a prior that under-trusts vision lets the first updates share the work."""
 
-    def __init__(self, window: int, min_samples: int = 10) -> None:
+    def __init__(self, window: int, min_samples: int = 10, prior_scale: float = 10.0) -> None:
         self.min_samples = int(min_samples)
         self._d: deque = deque(maxlen=int(window))
         self._cv: deque = deque(maxlen=int(window))
         self._cg: deque = deque(maxlen=int(window))
-        self.scale = 1.0
+        self.scale = float(prior_scale)
 
     def add(self, d: np.ndarray, cov_vision: np.ndarray, cov_gyro: np.ndarray) -> None:
         """One frame's innovation ``d`` (3,) rad, vision's covariance as its information says

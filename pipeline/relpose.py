@@ -410,9 +410,9 @@ class FloorConfig:
         Rays more than this below the horizon are not candidates, rad (80 deg: right under the
         wearer is the wearer's own body).
     min_lever
-        A point votes only if the translation of its voted length moves it by at least this
-        much, in the unit of the weights (pixels for the odometry): its vote's relative error
-        is its matching error divided by this lever.
+        A point votes only if the translation of the pair's median vote moves it by at least
+        this much, in the unit of the weights (pixels for the odometry): its vote's relative
+        error is its matching error divided by this lever.
     tolerance
         Half-width of the consensus window of the votes, in log-scale (0.25: +-25 %, about the
         spread of true floor points' votes at a one-frame baseline in simulated walks).
@@ -465,7 +465,8 @@ class FloorVotes:
     scale
         (M,) float64 their votes (> 0).
     lever
-        (M,) float64 pixels (weight unit) the voted translation moves each point by.
+        (M,) float64 pixels (weight unit) the translation of the pair's median vote moves each
+        point by.
     a, b
         (M, 3) float64 ``f2 x R X`` and ``f2 x t`` (the least-squares terms).
     """
@@ -492,8 +493,8 @@ def floor_votes(
     Each candidate ``i`` (a ray between ``min_depression`` and ``max_depression`` below the
     horizon) has the floor point ``X_i = height / (down1 . f1_i) f1_i``; its vote is the ``s``
     that minimises ``|f2_i x (R X_i + s t)|``: ``s_i = -(a_i . b_i) / |b_i|^2`` with
-    ``a_i = f2_i x R X_i``, ``b_i = f2_i x t``. Votes that are not positive, or whose lever is
-    under ``min_lever``, are dropped.
+    ``a_i = f2_i x R X_i``, ``b_i = f2_i x t``. Votes that are not positive, or whose lever (at
+    the pair's median positive vote) is under ``min_lever``, are dropped.
 
     Parameters
     ----------
@@ -529,8 +530,15 @@ def floor_votes(
     b = np.cross(f2[idx], t[None, :])
     bb = np.einsum("ij,ij->i", b, b)
     s = -np.einsum("ij,ij->i", a, b) / np.maximum(bb, 1e-300)
-    lever = w[idx] * np.sqrt(bb) * np.abs(s) / np.linalg.norm(RX, axis=1)
-    keep = (s > 0) & (lever >= cfg.min_lever)
+    pos = s > 0
+    if not np.any(pos):
+        return empty
+    # each point's lever at one scale common to the pair (the median positive vote), not at
+    # its own vote: a lever taken at the point's own vote keeps the votes that noise made
+    # large and drops those it made small, so slow walking (small, noisy votes) came out fast
+    s_ref = float(np.median(s[pos]))
+    lever = w[idx] * np.sqrt(bb) * s_ref / np.linalg.norm(RX, axis=1)
+    keep = pos & (lever >= cfg.min_lever)
     return FloorVotes(idx[keep], s[keep], lever[keep], a[keep], b[keep])
 
 
