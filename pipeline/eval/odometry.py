@@ -12,7 +12,8 @@ other vision only. Both trajectories are compared with the simulator's truth:
 - per-part cost of the odometry (median CPU ms of the updating thread per frame; medians of
   each part taken separately) and the median wall ms of a frame (on a shared machine it
   includes waiting for a core);
-- the share of frames whose translation length came from the floor.
+- the share of frames whose translation length came from the floor, and of those whose
+  vision rotation failed the chi-square test against the gyro's (``gated``).
 
 The metrics follow evo's definitions (:mod:`pipeline.eval.trajectory`).
 """
@@ -124,7 +125,7 @@ def run(
     poses = {k: np.empty((frames, 4, 4)) for k in runs}
     timings = {k: [] for k in runs}
     cpu_t = {k: [] for k in runs}
-    stats = {k: {"ok": 0, "floor": 0, "rotation": 0, "inliers": []} for k in runs}
+    stats = {k: {"ok": 0, "floor": 0, "rotation": 0, "gated": 0, "inliers": []} for k in runs}
     gt = np.empty((frames, 4, 4))
     lo = 0
     for k in range(frames):
@@ -144,6 +145,7 @@ def run(
                 st["ok"] += int(res.ok)
                 st["floor"] += int(res.scale_from == "floor")
                 st["rotation"] += int(res.model == "rotation")
+                st["gated"] += int(res.gated)
                 st["inliers"].append(res.inliers)
         if progress is not None:
             progress(k + 1, frames)
@@ -183,6 +185,7 @@ def run(
             "seen_pct": round(100.0 * st["ok"] / pairs, 1),
             "floor_scale_pct": round(100.0 * st["floor"] / pairs, 1),
             "rotation_only_pct": round(100.0 * st["rotation"] / pairs, 1),
+            "vision_gated_pct": round(100.0 * st["gated"] / pairs, 2),
             "median_inliers": int(np.median(st["inliers"])) if st["inliers"] else 0,
             "ms_median": parts,
             "cpu_ms_median": {
@@ -227,6 +230,7 @@ def format_table(summary: dict) -> str:
     row("frames seen by vision (%)", "seen_pct", "{:.1f}")
     row("scale from the floor (%)", "floor_scale_pct", "{:.1f}")
     row("rotation-only frames (%)", "rotation_only_pct", "{:.1f}")
+    row("vision gated out (%)", "vision_gated_pct", "{:.2f}")
     row("median inliers", "median_inliers", "{:d}")
     for part in ("points", "matching", "pose", "scale", "total"):
         vals = [f"{r[k]['cpu_ms_median'][part]:.2f}" for k in RUNS]
