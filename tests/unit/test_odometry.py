@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 
 from pipeline.geometry import exp_so3, log_so3, rotation_angle
-from pipeline.odometry import GyroBias, Odometry, OdometryConfig, integrate_gyro
+from pipeline.odometry import (
+    GyroBias,
+    Odometry,
+    OdometryConfig,
+    VisionNoise,
+    chi2_3_quantile,
+    integrate_gyro,
+    subpixel_corners,
+)
 
 
 def test_integrate_gyro_constant_rate_and_bias():
@@ -39,6 +47,67 @@ def test_bias_filter_converges_to_the_true_bias():
         kf.update(z, T, np.eye(3) * sigma_v**2)
     assert np.degrees(np.linalg.norm(kf.b - true_b)) < 0.05
     assert np.all(np.sqrt(np.diag(kf.P)) < math.radians(0.05))
+
+
+def test_chi2_3_quantiles():
+    assert chi2_3_quantile(0.5) == pytest.approx(2.3660, abs=1e-3)
+    assert chi2_3_quantile(0.999) == pytest.approx(16.266, abs=1e-2)
+
+
+def test_vision_noise_learns_how_overconfident_vision_is():
+    rng = np.random.default_rng(3)
+    sigma = math.radians(0.05)  # what vision's inlier information claims per axis
+    cov_v = np.eye(3) * sigma**2
+    cov_g = np.eye(3) * (0.2 * sigma) ** 2  # a gyro with a known bias: more precise
+    vn = VisionNoise(200, min_samples=10, prior_scale=10.0)
+    # frames where the gyro is the less precise teach nothing (its bias is one shared draw)
+    for _ in range(50):
+        vn.add(rng.normal(0, 30 * sigma, 3), cov_v, cov_v * 4)
+    assert vn.scale == 10.0
+    # vision's errors are 3x what it claims (variance 9x), with 5 % gross failures
+    for _ in range(200):
+        d = rng.normal(0, 3 * sigma, 3) + rng.normal(0, 0.2 * sigma, 3)
+        if rng.random() < 0.05:
+            d = d + rng.normal(0, 50 * sigma, 3)
+        vn.add(d, cov_v, cov_g)
+    assert vn.scale == pytest.approx(9.0, rel=0.3)
+    # honest vision: no inflation below the information's own claim
+    vn = VisionNoise(200)
+    for _ in range(100):
+        vn.add(rng.normal(0, 0.5 * sigma, 3), cov_v, cov_g)
+    assert vn.scale == 1.0
+
+
+def _corner(x0: float, y0: float, size=(64, 64), s=1.0) -> np.ndarray:
+    """A soft-edged bright quadrant (x > x0, y > y0): a blurred L corner at (x0, y0)."""
+    y, x = np.mgrid[0 : size[1], 0 : size[0]].astype(np.float64)
+    q = 1.0 / (1.0 + np.exp(-(x - x0) / s)) / (1.0 + np.exp(-(y - y0) / s))
+    return np.round(60 + 130 * q).astype(np.uint8)
+
+
+def test_subpixel_corners_move_with_the_corner():
+    """The Harris peak of a blurred corner sits a fixed offset inside it; what matters for the
+    bearings is that it follows the corner's sub-pixel moves (the whole pixel jumps by 0 or
+    1). Also the same response and parabola as OpenCV's ``cornerHarris``."""
+    import cv2
+
+    base = None
+    for d in (0.0, 0.2, 0.4, 0.6, 0.8):
+        image = _corner(30.1 + d, 31.3 + 0.5 * d)
+        R = cv2.cornerHarris(image.astype(np.float32), 7, 3, 0.04)
+        v, u = np.unravel_index(np.argmax(R), R.shape)
+        sub = subpixel_corners(image, np.array([[u, v]], dtype=np.float64), 7, 0.04)[0]
+        base = sub if base is None else base
+        assert np.all(np.abs(sub - base - [d, 0.5 * d]) < 0.1)
+        left, centre, right = R[v, u - 1], R[v, u], R[v, u + 1]
+        ref = u + 0.5 * (left - right) / (left - 2 * centre + right)
+        assert sub[0] == pytest.approx(ref, abs=1e-4)
+    # at the image border (reflected), and not a peak: the whole pixel is kept
+    flat = np.full((20, 20), 90, np.uint8)
+    pts = np.array([[0.0, 0.0], [19.0, 10.0], [10.0, 10.0]])
+    assert np.array_equal(subpixel_corners(flat, pts, 7, 0.04), pts)
+    with pytest.raises(ValueError, match="inside"):
+        subpixel_corners(flat, np.array([[20.0, 3.0]]), 7, 0.04)
 
 
 @pytest.fixture(scope="module")
@@ -84,10 +153,11 @@ def test_sim_walk_rotation_standing_and_distance(sim_walk, with_imu):
     # every frame seen, rotation within a degree of the truth at the end
     assert sum(r.ok for r in res[1:]) >= 0.9 * (len(res) - 1)
     R_true = R0.T @ truth[-1][0]
-    # vision alone: 1.40 deg measured since the simulator antialiases its edges (3 rays per edge
-    # pixel; 0.40 deg with one ray: softer edges, as a real lens gives, cost the vision-only
-    # rotation; see the README's odometry section); with the gyro 0.25 deg, bound 1 kept
-    bound = 1.0 if with_imu else 2.0
+    # measured: vision alone 0.71 deg (1.40 with whole-pixel bearings on the antialiased
+    # frames, bound then loosened to 2, tightened back to 1 with the sub-pixel Harris peaks);
+    # with the gyro 0.21 deg (4.43 with the 5-ray antialiasing before the RANSAC held the
+    # fused rotation instead of the gyro's whole span, see the README's odometry section)
+    bound = 0.5 if with_imu else 1.0
     assert math.degrees(rotation_angle(res[-1].pose[:3, :3].T @ R_true)) < bound
     # walked distance in metres from the floor: within 35 % of the truth
     est = np.array([r.pose[:3, 3] for r in res])
@@ -137,6 +207,11 @@ def test_kernels_run_without_jit():
         "for prior in (None, R):\n"
         "    p = relative_pose(f1, f2, RelPoseConfig(threshold=1e-3), R_prior=prior)\n"
         "    print(p.model, np.round(p.R, 6).tolist(), np.round(p.t, 6).tolist())\n"
+        "from pipeline.odometry import subpixel_corners\n"
+        "y, x = np.mgrid[0:40, 0:40].astype(float)\n"
+        "im = np.round(128 + 100 * np.tanh((x - 20.3) / 1.5) * np.tanh((y - 19.6) / 1.5))\n"
+        "pts = np.array([[20.0, 20.0], [5.0, 5.0], [0.0, 39.0]])\n"
+        "print(np.round(subpixel_corners(im.astype(np.uint8), pts, 7, 0.04), 9).tolist())\n"
     )
     env = dict(os.environ)
     outs = []

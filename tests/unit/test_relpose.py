@@ -21,7 +21,9 @@ from pipeline.kernels.relpose import _essential_residuals, _rotation_residuals
 from pipeline.relpose import (
     FloorConfig,
     RelPoseConfig,
+    condition_on_rotation,
     floor_scale,
+    floor_votes,
     fuse_rotation_prior,
     relative_pose,
     triangulate_depths,
@@ -152,6 +154,38 @@ def test_fusion_weights_prior_by_covariance():
     R_mid, _ = fuse_rotation_prior(pose, off, np.linalg.inv(pose.information[:3, :3]))
     a, b = rotation_angle(R_mid.T @ pose.R), rotation_angle(R_mid.T @ off)
     assert 0 < a < 0.01 and 0 < b < 0.01
+
+
+def test_condition_on_rotation_is_the_limit_of_a_sure_prior():
+    rng = np.random.default_rng(11)
+    R = exp_so3(np.array([0.01, 0.2, 0.0]))
+    t = np.array([0.3, 0.0, 0.1])
+    f1, f2, _, _ = _scene(rng, 200, R, t, noise=0.002)
+    pose = relative_pose(f1, f2, RelPoseConfig(threshold=0.01))
+    off = exp_so3(np.array([0.0, 0.005, 0.01])) @ pose.R
+    R_c, t_c = condition_on_rotation(pose, off)
+    R_f, t_f = fuse_rotation_prior(pose, off, np.eye(3) * 1e-14)
+    assert np.allclose(R_c, off)
+    assert rotation_angle(R_f.T @ off) < 1e-6
+    assert np.allclose(t_c, t_f, atol=1e-6)
+    assert np.linalg.norm(t_c) == pytest.approx(1.0)
+    # the translation moved with the rotation as vision's information couples them
+    assert not np.allclose(t_c, pose.t, atol=1e-6)
+
+
+def test_floor_votes_are_not_selected_by_their_own_value():
+    """Slow walking: 3 cm between the views, 1 px of noise on 500 px/rad bearings. A lever
+    taken at each point's own vote dropped the points that noise made vote low (their median
+    came out 6-7 % high); at the pair's median vote the kept votes' median is the truth."""
+    t = np.array([0.03, 0.0, 0.0])
+    R = exp_so3(np.array([0.0, 0.0, 0.02]))
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        f1, f2, _, _ = _scene(rng, 300, R, t, noise=0.001, floor_share=1.0, height=1.5)
+        px = np.full(len(f1), 500.0)
+        v = floor_votes(f1, f2, R, t / 0.03, np.array([0.0, 0.0, -1.0]), 1.5, FloorConfig(), px)
+        assert len(v.scale) > 150
+        assert np.median(v.scale) == pytest.approx(0.03, rel=0.03)
 
 
 def test_floor_scale_finds_floor_among_walls():
