@@ -120,7 +120,7 @@ class OdometryConfig:
         With a gyro, vision's rotation from the keyframe is tested against the gyro's
         (chi-square of their difference, 3 degrees of freedom, over the sum of both
         covariances): beyond this quantile vision's rotation is not fused and does not update
-        the bias (the gyro's rotation is taken, vision keeps the translation's direction).
+        the bias (the gyro's rotation is taken, the translation's direction conditioned on it).
         0.999: a false rejection per thousand frames costs only that frame's vision.
     vision_noise_window
         Frames of innovations (vision against gyro) from which :class:`VisionNoise` learns how
@@ -354,8 +354,8 @@ class VisionNoise:
     shared by every frame, which says nothing about vision. Until ``min_samples`` such frames
     are in, ``s = prior_scale``: the first bias update comes before anything is learnt, and
     one overconfident measurement then (the inlier information as is) leaves the bias filter
-    sure of a wrong bias for minutes (0.035 deg/s of yaw at 4 of its sigmas on the simulated
-    route); a prior that under-trusts vision lets the first updates share the work."""
+    sure of a wrong bias for a minute and more (0.035 deg/s of yaw at 4 of its sigmas on the
+    simulated route); a prior that under-trusts vision lets the first updates share the work."""
 
     def __init__(self, window: int, min_samples: int = 10, prior_scale: float = 10.0) -> None:
         self.min_samples = int(min_samples)
@@ -679,11 +679,11 @@ class Odometry:
 
     def _fuse(self, pose: RelPose, R_gyro: np.ndarray | None, T: float):
         """Vision's rotation from the keyframe with the gyro's prior. Returns (R, t unit)."""
+        self._gated = False
         if R_gyro is None:
             if pose.model == "none":
                 return self._R_step @ self._R_prev_kf, np.zeros(3)
             return pose.R, pose.t
-        self._gated = False
         if pose.model == "none":
             return R_gyro, np.zeros(3)
         cov_vis = _rotation_covariance(pose)
