@@ -359,37 +359,35 @@ class VisionNoise:
 
     def __init__(self, window: int, min_samples: int = 10, prior_scale: float = 10.0) -> None:
         self.min_samples = int(min_samples)
-        self._d: deque = deque(maxlen=int(window))
-        self._cv: deque = deque(maxlen=int(window))
-        self._cg: deque = deque(maxlen=int(window))
+        self._q: deque = deque(maxlen=int(window))
+        self._g: deque = deque(maxlen=int(window))
         self.scale = float(prior_scale)
 
     def add(self, d: np.ndarray, cov_vision: np.ndarray, cov_gyro: np.ndarray) -> None:
         """One frame's innovation ``d`` (3,) rad, vision's covariance as its information says
-        and the gyro's (3, 3) rad^2; re-estimates :attr:`scale`."""
+        and the gyro's (3, 3) rad^2; re-estimates :attr:`scale`.
+
+        Each frame is kept as ``q = d' C_v^-1 d`` and the gyro's share ``g = tr(C_v^-1 C_g) / 3``
+        in vision's units, so that its NIS at scale ``s`` is ``q / (s + g)`` (exact when
+        ``C_g`` is proportional to ``C_v``; the gyro is the smaller term here anyway): the
+        scale is then a median, not a search."""
+        cov_vision = np.asarray(cov_vision, dtype=np.float64)
+        cov_gyro = np.asarray(cov_gyro, dtype=np.float64)
         if not np.trace(cov_gyro) < np.trace(cov_vision):
             return
-        self._d.append(np.asarray(d, dtype=np.float64))
-        self._cv.append(np.asarray(cov_vision, dtype=np.float64))
-        self._cg.append(np.asarray(cov_gyro, dtype=np.float64))
-        if len(self._d) < self.min_samples:
+        d = np.asarray(d, dtype=np.float64)
+        try:
+            info = np.linalg.inv(cov_vision)
+        except np.linalg.LinAlgError:
             return
-        d_, cv, cg = np.array(self._d), np.array(self._cv), np.array(self._cg)
-
-        def median_nis(log_s: float) -> float:
-            S = math.exp(log_s) * cv + cg
-            return float(
-                np.median(np.einsum("ni,ni->n", d_, np.linalg.solve(S, d_[..., None])[..., 0]))
-            )
-
-        lo, hi = 0.0, math.log(1e4)
-        if median_nis(lo) <= _CHI2_3_MEDIAN:
-            self.scale = 1.0
+        self._q.append(float(d @ info @ d))
+        self._g.append(float(np.trace(info @ cov_gyro)) / 3.0)
+        if len(self._q) < self.min_samples:
             return
-        for _ in range(30):  # the median NIS decreases with the scale
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if median_nis(mid) > _CHI2_3_MEDIAN else (lo, mid)
-        self.scale = math.exp(hi)
+        # NIS_i(s) = q_i / (s + g_i) exceeds the chi-square median m exactly when
+        # s < q_i / m - g_i: the median NIS is m at the median of those
+        r = np.array(self._q) / _CHI2_3_MEDIAN - np.array(self._g)
+        self.scale = max(1.0, float(np.median(r)))
 
 
 @dataclass
