@@ -39,6 +39,47 @@ def _segment(p0, p1, px_per_deg=3.0, max_up_deg=25.0, min_up_deg=-45.0):
     return s[(elev < max_up_deg) & (elev > min_up_deg)]
 
 
+def _line_set(segs, labels, visible=None):
+    """A LineSet and labels of 3D segments (camera frame, z down) as the camera sees them; with
+    ``visible(p) -> bool`` (p: a 3D point) a segment keeps only its visible runs."""
+    bear, offs, keep = [], [0], []
+    for (p0, p1), lab in zip(segs, labels, strict=True):
+        p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+        runs = [(0.0, 1.0)]
+        if visible is not None:
+            t = np.linspace(0.0, 1.0, 401)
+            ok = np.array([visible(p0 + s * (p1 - p0)) for s in t])
+            runs, start = [], None
+            for s, v in zip(t, ok, strict=True):
+                if v and start is None:
+                    start = s
+                if not v and start is not None:
+                    runs.append((start, s))
+                    start = None
+            if start is not None:
+                runs.append((start, 1.0))
+        for s0, s1 in runs:
+            b = _segment(p0 + s0 * (p1 - p0), p0 + s1 * (p1 - p0))
+            if len(b) < 14:
+                continue
+            bear.append(b)
+            offs.append(offs[-1] + len(b))
+            keep.append(lab)
+    normals = [np.cross(b[0], b[-1]) / np.linalg.norm(np.cross(b[0], b[-1])) for b in bear]
+    B = np.concatenate(bear)
+    lines = LineSet(
+        normals=np.array(normals),
+        offsets=np.array(offs, np.int64),
+        pixels=np.zeros((len(B), 2)),
+        bearings=B,
+        lengths=np.diff(offs).astype(np.int64),
+        arcs=np.ones(len(bear)),
+        image_size=(640, 480),
+        upright=np.array([0.0, 0.0, 1.0]),
+    )
+    return lines, np.array(keep, np.int8)
+
+
 def _room_lines(x0, x1, y0, y1, h, c, clutter=0, seed=0):
     """A LineSet and labels of a box room: the floor and ceiling boundaries of its four walls,
     its vertical corners, and ``clutter`` random short lines of random classes."""
@@ -58,30 +99,7 @@ def _room_lines(x0, x1, y0, y1, h, c, clutter=0, seed=0):
         d = np.eye(3)[rng.integers(3)] * rng.uniform(0.2, 0.6)
         segs.append((p, p + d))
         labels.append(int(rng.integers(1, 4)))
-    bear, offs, keep = [], [0], []
-    for (p0, p1), lab in zip(segs, labels, strict=True):
-        b = _segment(p0, p1)
-        if len(b) < 14:
-            continue
-        bear.append(b)
-        offs.append(offs[-1] + len(b))
-        keep.append(lab)
-    B = np.concatenate(bear)
-    normals = []
-    for b in bear:
-        n = np.cross(b[0], b[-1])
-        normals.append(n / np.linalg.norm(n))
-    lines = LineSet(
-        normals=np.array(normals),
-        offsets=np.array(offs, np.int64),
-        pixels=np.zeros((len(B), 2)),
-        bearings=B,
-        lengths=np.diff(offs).astype(np.int64),
-        arcs=np.ones(len(bear)),
-        image_size=(640, 480),
-        upright=np.array([0.0, 0.0, 1.0]),
-    )
-    return lines, np.array(keep, np.int8)
+    return _line_set(segs, labels)
 
 
 def _truth(x0, x1, y0, y1, axes):
@@ -515,47 +533,6 @@ def test_candidates_match_the_per_line_reference(seed):
         assert [c.offset, c.lo, c.hi] == pytest.approx(list(r[1:4]), abs=1e-12)
 
 
-def _line_set(segs, labels, visible=None):
-    """A LineSet and labels of 3D segments (camera frame, z down) as the camera sees them; with
-    ``visible(p) -> bool`` (p: a 3D point) a segment keeps only its visible runs."""
-    bear, offs, keep = [], [0], []
-    for (p0, p1), lab in zip(segs, labels, strict=True):
-        p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
-        runs = [(0.0, 1.0)]
-        if visible is not None:
-            t = np.linspace(0.0, 1.0, 401)
-            ok = np.array([visible(p0 + s * (p1 - p0)) for s in t])
-            runs, start = [], None
-            for s, v in zip(t, ok, strict=True):
-                if v and start is None:
-                    start = s
-                if not v and start is not None:
-                    runs.append((start, s))
-                    start = None
-            if start is not None:
-                runs.append((start, 1.0))
-        for s0, s1 in runs:
-            b = _segment(p0 + s0 * (p1 - p0), p0 + s1 * (p1 - p0))
-            if len(b) < 14:
-                continue
-            bear.append(b)
-            offs.append(offs[-1] + len(b))
-            keep.append(lab)
-    normals = [np.cross(b[0], b[-1]) / np.linalg.norm(np.cross(b[0], b[-1])) for b in bear]
-    B = np.concatenate(bear)
-    lines = LineSet(
-        normals=np.array(normals),
-        offsets=np.array(offs, np.int64),
-        pixels=np.zeros((len(B), 2)),
-        bearings=B,
-        lengths=np.diff(offs).astype(np.int64),
-        arcs=np.ones(len(bear)),
-        image_size=(640, 480),
-        upright=np.array([0.0, 0.0, 1.0]),
-    )
-    return lines, np.array(keep, np.int8)
-
-
 def _polygon_room(poly, h, c):
     """The lines of a Manhattan room of outline ``poly`` (K, 2) (camera x, y) seen from the
     origin: each wall's floor and ceiling boundaries and the vertical corners, where no wall
@@ -737,30 +714,6 @@ def test_stepped_side_kernel_matches_a_naive_reference(jit):
         assert np.allclose(out, ref)
 
 
-def _lines_of(segs):
-    """A LineSet of 3D segments (camera frame, z down) as the catadioptric camera sees them, and
-    their labels; ``segs`` is [((p0, p1), label), ...]."""
-    bear, labels = [], []
-    for (p0, p1), lab in segs:
-        b = _segment(p0, p1)
-        if len(b) >= 14:
-            bear.append(b)
-            labels.append(lab)
-    offs = np.cumsum([0] + [len(b) for b in bear])
-    normals = [np.cross(b[0], b[-1]) / np.linalg.norm(np.cross(b[0], b[-1])) for b in bear]
-    lines = LineSet(
-        normals=np.array(normals),
-        offsets=offs.astype(np.int64),
-        pixels=np.zeros((offs[-1], 2)),
-        bearings=np.concatenate(bear),
-        lengths=np.diff(offs).astype(np.int64),
-        arcs=np.ones(len(bear)),
-        image_size=(640, 480),
-        upright=np.array([0.0, 0.0, 1.0]),
-    )
-    return lines, np.array(labels, np.int8)
-
-
 def _railed_corridor(h=1.75, c=0.75, half=1.1, rail=0.95):
     """A corridor along x, ``2 half`` wide, ``c`` m of ceiling above the camera, whose walls carry
     a rail ``rail`` m above the floor (two edges 6 cm apart), a cable trunking 0.32 m under the
@@ -779,7 +732,7 @@ def _railed_corridor(h=1.75, c=0.75, half=1.1, rail=0.95):
             for u in (0.35, 0.65):  # the cabinet's sides, the floor boundary beside it
                 segs.append((((x + u, y, h), (x + u, y, h - 0.8)), VERTICAL))
                 segs.append((((x + u - 0.3, y, h), (x + u, y, h)), HORIZONTAL_1))
-    return _lines_of(segs)
+    return _line_set([seg for seg, _ in segs], [lab for _, lab in segs])
 
 
 def test_a_rail_on_the_walls_is_not_their_floor_boundary():
