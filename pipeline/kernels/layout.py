@@ -18,6 +18,16 @@ from numba import njit
 _VERTICAL, _ALONG_A, _ALONG_B = 1, 2, 3
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _consistent(cls, height, h, c, wall_class):
+    """Whether a pixel of line class ``cls`` may lie where its ray meets the box: the floor or
+    the ceiling (``height`` below ``-h`` or above ``c``: horizontal lines only), else a wall,
+    where every class but the horizontal one across the wall (``wall_class``) may lie."""
+    if height < -h or height > c:
+        return cls != _VERTICAL
+    return cls != wall_class
+
+
 @njit(cache=True, nogil=True)
 def _quadrant_scores(bearings, classes, weights, sa, sb, offsets_a, offsets_b, ceilings, h, out):
     """Add each pixel's consistency to ``out[k, i, j]`` (ceiling k, a-offset i, b-offset j).
@@ -60,14 +70,9 @@ def _quadrant_scores(bearings, classes, weights, sa, sb, offsets_a, offsets_b, c
                 for j in range(NB):
                     tb = offsets_b[k, j] / y
                     t = ta if ta < tb else tb
-                    height = t * z
-                    if height < -h or height > c:
-                        ok = cls != _VERTICAL  # floor or ceiling: horizontal lines only
-                    elif ta < tb:  # the wall a = const spans b and the vertical
-                        ok = cls != _ALONG_A
-                    else:
-                        ok = cls != _ALONG_B
-                    if ok:
+                    # the wall a = const spans b and the vertical, b = const a and the vertical
+                    wall = _ALONG_A if ta < tb else _ALONG_B
+                    if _consistent(cls, t * z, h, c, wall):
                         out[k, i, j] += w
 
 
@@ -138,14 +143,8 @@ def _stepped_side_scores(bearings, classes, weights, wall_lo, wall_hi, steps, ne
                         t, along_v_wall = tj, False
                     if ts < t:
                         t, along_v_wall = ts, True
-                    height = t * z
-                    if height < -h or height > c:
-                        ok = cls != _VERTICAL
-                    elif along_v_wall:  # a wall v = const spans u and the vertical
-                        ok = cls != _ALONG_B
-                    else:
-                        ok = cls != _ALONG_A
-                    if ok:
+                    wall = _ALONG_B if along_v_wall else _ALONG_A  # v = const spans u
+                    if _consistent(cls, t * z, h, c, wall):
                         out[s, i, j] += w
 
 
