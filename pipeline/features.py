@@ -2,19 +2,21 @@
 
 :func:`detect` runs one of two Harris detectors (``HarrisConfig.integration``):
 
-- ``"gaussian"``, the detector as it is usually defined (Harris & Stephens 1988; Mikolajczyk &
-  Schmid 2004): gradients at a derivative scale (Gaussian ``derivative_sigma``, then a 3x3
-  Sobel), the structure tensor weighted by a Gaussian of the integration scale
+- ``"gaussian"`` (the default: the odometry, the daemon, the matching experiment and
+  ``omnihelm match``), the detector as it is usually defined (Harris & Stephens 1988;
+  Mikolajczyk & Schmid 2004): gradients at a derivative scale (Gaussian ``derivative_sigma``,
+  then a 3x3 Sobel), the structure tensor weighted by a Gaussian of the integration scale
   (``integration_sigma``), the response ``det - k trace^2`` (:func:`harris_response`); then 3x3
   non-maximum suppression, a quality floor relative to the strongest corner, and the strongest
   corners first, each at least ``min_distance`` px from every stronger one kept (the spatial
-  spread, :func:`pipeline.kernels.features._spread`). The matching experiment and
-  ``omnihelm match`` use it;
-- ``"box"`` (the default, the odometry's): OpenCV's ``goodFeaturesToTrack`` in Harris mode, the
-  same steps with the tensor summed over a ``block_size`` square.
+  spread, :func:`pipeline.kernels.features._spread`);
+- ``"box"``, the named alternative the matching experiment compares against (its "box" rows):
+  OpenCV's ``goodFeaturesToTrack`` in Harris mode, the same steps with the tensor summed over a
+  ``block_size`` square.
 
-Points are whole pixels, so a 9x9 matching window is read without interpolation. Where a point
-may lie:
+Points are whole pixels, so a 9x9 matching window is read without interpolation;
+:func:`detect_subpixel` adds each one's sub-pixel peak of the same response (for bearings).
+Where a point may lie:
 
 - its whole matching window (``window`` x ``window``) lies inside the image (the border);
 - its whole window lies inside ``mask`` (the mask is eroded by the window): with a catadioptric
@@ -47,12 +49,12 @@ class HarrisConfig:
     min_distance
         Spatial spread, px: a corner closer than this to a stronger kept corner is dropped.
     integration
-        ``"gaussian"``: the structure tensor weighted by a Gaussian (``derivative_sigma``,
-        ``integration_sigma``; the standard detector, used by the matching experiment and
-        ``omnihelm match``). ``"box"``: OpenCV's ``goodFeaturesToTrack`` in Harris mode, the
-        tensor summed over a ``block_size`` square of 3x3 Sobel gradients (the default, which
-        the odometry's settings were chosen with; its tests fail with the Gaussian detector, see
-        the README's matching section).
+        ``"gaussian"`` (default): the structure tensor weighted by a Gaussian
+        (``derivative_sigma``, ``integration_sigma``; the standard detector, used by the
+        odometry, the matching experiment and ``omnihelm match``). ``"box"``: OpenCV's
+        ``goodFeaturesToTrack`` in Harris mode, the tensor summed over a ``block_size`` square
+        of 3x3 Sobel gradients (kept as the alternative the matching experiment compares
+        against; its matching thresholds are :data:`pipeline.matching.BOX_THRESHOLD`).
     block_size
         Side of the box, px (odd), with ``integration="box"``.
     derivative_sigma
@@ -78,7 +80,7 @@ class HarrisConfig:
     max_points: int = 300
     quality: float = 0.001
     min_distance: float = 5.0
-    integration: str = "box"
+    integration: str = "gaussian"
     block_size: int = 7
     derivative_sigma: float = 1.4
     integration_sigma: float = 2.8
@@ -215,15 +217,55 @@ def detect(
     ValueError
         ``image`` is not a 2-D uint8 array or ``mask`` is not a bool array of its shape.
     """
+    return _detect(image, mask, config, False)[0]
+
+
+def detect_subpixel(
+    image: np.ndarray, mask: np.ndarray | None = None, config: HarrisConfig = HarrisConfig()
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`detect`'s corners and the sub-pixel peak of each one's Harris response.
+
+    A whole pixel is up to half a pixel off the corner, and on soft (antialiased, defocused)
+    edges the response's peak is flat, so which pixel wins shifts as the corner moves; the
+    peak's position does not jump. It is the vertex of a parabola through the response at the
+    corner and its two neighbours along each axis, on the very response the detector ranked
+    (:func:`harris_response`, reused; with ``integration="box"``, OpenCV's ``cornerHarris`` of
+    the same ``block_size``, computed for this). The matcher keeps the whole pixels (its windows
+    are read without interpolation); the odometry lifts the sub-pixel ones to bearings.
+
+    Returns
+    -------
+    points : (N, 2) float64
+        As :func:`detect`: whole pixels, strongest first.
+    subpixel : (N, 2) float64
+        ``[u, v]`` of each peak, within 0.5 px of its whole pixel along each axis (the whole
+        pixel itself along an axis where the response is not a peak).
+    """
+    return _detect(image, mask, config, True)
+
+
+def _detect(image, mask, config: HarrisConfig, subpixel: bool):
+    """(points, sub-pixel points or None) of :func:`detect` / :func:`detect_subpixel`."""
     if not isinstance(image, np.ndarray) or image.ndim != 2 or image.dtype != np.uint8:
         raise ValueError("image must be a 2-D uint8 array (a gray image)")
     if mask is not None:
         mask = np.asarray(mask)
         if mask.shape != image.shape or mask.dtype != np.bool_:
             raise ValueError(f"mask must be a bool array of shape {image.shape}")
+    none = np.zeros((0, 2), dtype=np.float64)
     region = valid_region(image.shape, mask, config.window)
     if not region.any():
-        return np.zeros((0, 2), dtype=np.float64)
+        return none, none.copy() if subpixel else None
+    # the response only over the region's bounding box plus the filters' reach (the mirror
+    # ring of a catadioptric image leaves a third of the frame out): the same values inside
+    rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
+    if config.integration == "box":
+        reach = 2 + config.block_size // 2
+    else:
+        reach = 2 + sum(max(1, math.ceil(2.5 * s)) for s in (config.derivative_sigma,
+                                                              config.integration_sigma))  # fmt: skip
+    v0, v1 = max(rows[0] - reach, 0), min(rows[-1] + reach + 1, image.shape[0])
+    u0, u1 = max(cols[0] - reach, 0), min(cols[-1] + reach + 1, image.shape[1])
     if config.integration == "box":
         corners = cv2.goodFeaturesToTrack(
             np.ascontiguousarray(image),
@@ -236,22 +278,22 @@ def detect(
             k=config.k,
         )
         if corners is None:
-            return np.zeros((0, 2), dtype=np.float64)
-        return np.round(corners.reshape(-1, 2).astype(np.float64))
-    # the response only over the region's bounding box plus the filters' reach (the mirror
-    # ring of a catadioptric image leaves a third of the frame out): the same values inside
-    rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
-    reach = 2 + sum(max(1, math.ceil(2.5 * s)) for s in (config.derivative_sigma,
-                                                          config.integration_sigma))  # fmt: skip
-    v0, v1 = max(rows[0] - reach, 0), min(rows[-1] + reach + 1, image.shape[0])
-    u0, u1 = max(cols[0] - reach, 0), min(cols[-1] + reach + 1, image.shape[1])
+            return none, none.copy() if subpixel else None
+        pts = np.round(corners.reshape(-1, 2).astype(np.float64))
+        if not subpixel:
+            return pts, None
+        # goodFeaturesToTrack keeps its response to itself: the same one, in the crop only
+        crop = np.ascontiguousarray(image[v0:v1, u0:u1])
+        response = cv2.cornerHarris(crop, config.block_size, 3, config.k)
+        return pts, _peaks(response, pts, u0, v0)
     response = harris_response(image[v0:v1, u0:u1], config)
     region = region[v0:v1, u0:u1]
     # 3x3 non-maximum suppression: a pixel is a candidate if no neighbour is stronger
     peak = (response >= cv2.dilate(response, np.ones((3, 3), np.uint8))) & region
     strongest = float(response[region].max())
     if not strongest > 0:
-        return np.zeros((0, 2), dtype=np.float64)  # no corner at all (a flat or edge-only image)
+        # no corner at all (a flat or edge-only image)
+        return none, none.copy() if subpixel else None
     peak &= response > config.quality * strongest
     vs, us = np.nonzero(peak)
     order = np.argsort(-response[vs, us], kind="stable")  # strongest first, ties in raster order
@@ -260,4 +302,27 @@ def detect(
     keep = np.empty(len(us), dtype=np.int64)
     n = _k._spread(us, vs, float(config.min_distance), int(config.max_points),
                    image.shape[0], image.shape[1], keep)  # fmt: skip
-    return np.stack([us[keep[:n]], vs[keep[:n]]], axis=1)
+    pts = np.stack([us[keep[:n]], vs[keep[:n]]], axis=1)
+    return pts, _peaks(response, pts, u0, v0) if subpixel else None
+
+
+def _peaks(response: np.ndarray, pts: np.ndarray, u0: int, v0: int) -> np.ndarray:
+    """(N, 2) float64 sub-pixel peaks of whole-pixel ``pts`` (N, 2) ``[u, v]`` of the image, on
+    ``response`` (a float crop of the image whose corner is pixel ``(u0, v0)``; every point and
+    its 4 neighbours inside it): per axis, the vertex of the parabola through the response at
+    offsets -1, 0, 1, clipped to +-0.5 px; offset 0 where the three are not a peak (curvature
+    not negative)."""
+    out = pts.copy()
+    if not len(pts):
+        return out
+    u = pts[:, 0].astype(np.int64) - u0
+    v = pts[:, 1].astype(np.int64) - v0
+    r = response.astype(np.float64)
+    centre = r[v, u]
+    for axis, (lo, hi) in enumerate(((r[v, u - 1], r[v, u + 1]), (r[v - 1, u], r[v + 1, u]))):
+        curv = lo - 2.0 * centre + hi
+        peak = curv < 0.0
+        d = np.zeros(len(pts))
+        d[peak] = 0.5 * (lo[peak] - hi[peak]) / curv[peak]
+        out[:, axis] += np.clip(d, -0.5, 0.5)
+    return out

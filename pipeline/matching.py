@@ -16,14 +16,14 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
   means "these windows look alike" with and without proximity. For MI it is on the normalised
   MI, ``MI / sqrt(H(X) H(Y))`` in [0, 1]: an absolute MI threshold can never be met by a
   low-entropy window (a two-level edge corner has MI <= log 2 even with a perfect copy), so it
-  would reject the corners richest in geometry. Defaults: NMI 0.3 (chosen on 6 simulated pairs
+  would reject the corners richest in geometry. For the box Harris points: NMI 0.3 (chosen on 6 simulated pairs
   per cell of buildings 1 and 3, NMI 0.15-0.5 tried, after absolute MI 0.3-1.2 nats on building
   0), CC 0.6 (0.4-0.9 tried on building 0, 0.5-0.7 confirmed on building 1). The same value was
   best or within 0.03 of best for perspective and catadioptric images, with and without noise,
-  so one threshold per measure serves both image types (:data:`DEFAULT_THRESHOLD`, for the box
-  Harris points of :class:`pipeline.features.HarrisConfig`'s default). The points of the
+  so one threshold per measure serves both image types (:data:`BOX_THRESHOLD`, for the points of
+  the box Harris detector, ``HarrisConfig(integration="box")``). The points of the default,
   Gaussian Harris detector are found again more often, so a point has a correspondent more
-  often and the bar is lower: NMI 0.25, CC 0.5 (:data:`GAUSSIAN_THRESHOLD`, again one value for
+  often and the bar is lower: NMI 0.25, CC 0.5 (:data:`DEFAULT_THRESHOLD`, again one value for
   both image types and both noise levels).
   ``scores`` stay the plain MI (nats) / CC.
 - **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
@@ -53,16 +53,16 @@ import numpy as np
 from pipeline.kernels import matching as _k
 
 MEASURES = ("mi", "cc")
-#: default thresholds (normalised MI, CC), set with ``omnihelm eval matching`` for the points of
-#: the box Harris detector (:class:`pipeline.features.HarrisConfig`'s default, the odometry's)
-DEFAULT_THRESHOLD = {"mi": 0.3, "cc": 0.6}
-#: thresholds for the points of the Gaussian Harris detector (``HarrisConfig(integration=
-#: "gaussian")``), which the matching experiment and ``omnihelm match`` use: its points are
-#: found again more often, so fewer have no correspondent and a lower bar pays (NMI 0.15-0.3 and
-#: CC 0.4-0.6 scanned, 8 pairs a cell, buildings 0 and 1: NMI 0.25 within 2 points of the best
-#: of each cell, CC 0.5 within 0.5 without noise and 1.7-3.1 below CC 0.4 with sigma 25; the
-#: former 0.3 / 0.6 lose 5.6-8 (MI) and 3.7-4.5 (CC) points with sigma 25)
-GAUSSIAN_THRESHOLD = {"mi": 0.25, "cc": 0.5}
+#: default thresholds (normalised MI, CC), for the points of the default Gaussian Harris
+#: detector (:class:`pipeline.features.HarrisConfig`): its points are found again more often, so
+#: fewer have no correspondent and a lower bar pays (NMI 0.15-0.3 and CC 0.4-0.6 scanned, 8
+#: pairs a cell, buildings 0 and 1: NMI 0.25 within 2 points of the best of each cell, CC 0.5
+#: within 0.5 without noise and 1.7-3.1 below CC 0.4 with sigma 25; the box detector's 0.3 / 0.6
+#: lose 5.6-8 (MI) and 3.7-4.5 (CC) points with sigma 25)
+DEFAULT_THRESHOLD = {"mi": 0.25, "cc": 0.5}
+#: thresholds for the points of the box Harris detector (``HarrisConfig(integration="box")``),
+#: set with ``omnihelm eval matching``
+BOX_THRESHOLD = {"mi": 0.3, "cc": 0.6}
 
 
 @dataclass(frozen=True)

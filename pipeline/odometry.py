@@ -12,7 +12,7 @@ Per frame:
 1. **Points**: Harris corners (:func:`pipeline.features.detect`, in the mirror ring ``mask``),
    their matching windows described once (:meth:`pipeline.matching.Matcher.describe`), and
    their bearings (the camera model's ``lift`` of each corner at the sub-pixel peak of its own
-   Harris response, :func:`subpixel_corners`; ``cv2.cornerSubPix``, a different criterion
+   Harris response, :func:`pipeline.features.detect_subpixel`; ``cv2.cornerSubPix``, a different criterion
    (the gradients' orthogonality), made the matched pairs' errors larger on simulated frames,
    median 0.78 px against 0.62 px for whole pixels).
 2. **Matching** with the previous frame (proximity-weighted MI/CC, seed 000). The proximity
@@ -53,9 +53,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pipeline.features import HarrisConfig, detect
+from pipeline.features import HarrisConfig, detect, detect_subpixel
 from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
-from pipeline.kernels.subpixel import _harris_peaks
 from pipeline.matching import MatchConfig, Matcher, Windows, predict_points
 from pipeline.relpose import (
     FloorConfig,
@@ -93,7 +92,7 @@ class OdometryConfig:
         corners of true pairs are within 2 px for 89 % of them on simulated frames.
     subpixel
         Lift each corner at the sub-pixel peak of its Harris response
-        (:func:`subpixel_corners`) instead of its whole pixel (the matching windows stay on
+        (:func:`pipeline.features.detect_subpixel`) instead of its whole pixel (the matching windows stay on
         the whole pixel).
     ransac_iterations, ransac_confidence
         RANSAC cap and adaptive-stop confidence.
@@ -213,25 +212,6 @@ def default_down(model) -> np.ndarray:
     if xi is None or xi > 0:
         return np.array([0.0, 0.0, 1.0])
     return np.array([0.0, 1.0, 0.0])
-
-
-def subpixel_corners(image: np.ndarray, pts: np.ndarray, block: int, k: float) -> np.ndarray:
-    """(N, 2) float64 sub-pixel ``[u, v]`` of whole-pixel Harris corners ``pts`` (N, 2) of the
-    uint8 gray ``image``: the peak of the Harris response (``block`` x ``block`` structure
-    tensor, Harris' ``k``) fitted by a parabola along each axis, within half a pixel of the
-    whole pixel (:func:`pipeline.kernels.subpixel._harris_peaks`)."""
-    if not isinstance(image, np.ndarray) or image.ndim != 2 or image.dtype != np.uint8:
-        raise ValueError("image must be a 2-D uint8 array")
-    p = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
-    ij = np.round(p).astype(np.int64)
-    h, w = image.shape
-    if len(ij) and (ij.min() < 0 or np.any(ij[:, 0] >= w) or np.any(ij[:, 1] >= h)):
-        raise ValueError("corners must lie inside the image")
-    if block < 3 or block % 2 == 0:
-        raise ValueError(f"block must be odd and >= 3, got {block}")
-    out = np.empty((len(ij), 2))
-    _harris_peaks(np.ascontiguousarray(image), np.ascontiguousarray(ij), int(block), float(k), out)
-    return out
 
 
 def pixels_per_radian(model) -> np.ndarray:
@@ -501,11 +481,11 @@ class Odometry:
     # ---------------------------------------------------------------- per frame
     def _describe(self, image: np.ndarray, t_ns: int) -> _Frame:
         cfg = self.config
-        pts = detect(image, self.mask, cfg.harris)
+        if cfg.subpixel:
+            pts, exact = detect_subpixel(image, self.mask, cfg.harris)
+        else:
+            pts = exact = detect(image, self.mask, cfg.harris)
         windows = self.matcher.describe(image, pts)
-        exact = pts
-        if cfg.subpixel and len(pts):
-            exact = subpixel_corners(image, pts, cfg.harris.block_size, cfg.harris.k)
         bearings = self.model.lift(exact) if len(pts) else np.zeros((0, 3))
         ij = pts.astype(np.int64)
         scale = self.px_per_rad[ij[:, 1], ij[:, 0]] if len(pts) else np.zeros(0)

@@ -71,7 +71,7 @@ def _draw(path: str, img1: np.ndarray, p1, p2, pairs) -> None:
 def run(args: argparse.Namespace) -> int:
     from hal.mirror_ring import read_gray
     from pipeline.features import HarrisConfig, calibration_mask, detect
-    from pipeline.matching import GAUSSIAN_THRESHOLD, MatchConfig, Matcher
+    from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher
 
     if args.points is not None and args.points < 1:
         raise ValueError(f"--points {args.points}: expected a positive number")
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         harris = HarrisConfig(max_points=args.points, integration=args.detector)
     p1 = detect(img1, mask, harris)
     p2 = detect(img2, mask, harris)
-    threshold = GAUSSIAN_THRESHOLD[args.measure] if args.detector == "gaussian" else None
+    threshold = BOX_THRESHOLD[args.measure] if args.detector == "box" else None
     matcher = Matcher(
         MatchConfig(measure=args.measure, proximity=not args.no_proximity, threshold=threshold)
     )

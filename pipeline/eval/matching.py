@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 
 from pipeline.features import HarrisConfig, detect, valid_region
-from pipeline.matching import GAUSSIAN_THRESHOLD, MatchConfig, Matcher, predict_points
+from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher, predict_points
 
 #: a true correspondent lies within this many px of the landing (the issue's 2 px)
 GT_RADIUS = 2.0
@@ -320,8 +320,8 @@ def ours(
 ):
     """Harris + :class:`Matcher`; ``rotation``: rotation-compensated proximity with the true
     rotation perturbed by ``gyro_error_dps`` x dt about a random (seeded) axis; ``detector``:
-    the Harris ``integration`` to use instead of the experiment's (``"box"``: the library's
-    default, the odometry's)."""
+    the Harris ``integration`` to use instead of the experiment's (``"box"``: the alternative
+    the experiment compares against, with :func:`box_config`)."""
     matcher = Matcher(config)
     rng = np.random.default_rng(3)
 
@@ -442,15 +442,20 @@ PAPER_POINTS = {"pinhole": 113, "omni": 196, "rgbd": 113}
 
 
 def paper_harris(camera: str) -> HarrisConfig:
-    """The Gaussian Harris detector (``integration="gaussian"``) with the paper's point count for
-    ``camera``."""
-    return HarrisConfig(max_points=PAPER_POINTS[camera], integration="gaussian")
+    """The (default, Gaussian) Harris detector with the paper's point count for ``camera``."""
+    return HarrisConfig(max_points=PAPER_POINTS[camera])
 
 
 def match_config(measure: str, **kwargs) -> MatchConfig:
-    """:class:`MatchConfig` of the experiment: ``measure`` with the thresholds of the Gaussian
-    Harris points (:data:`pipeline.matching.GAUSSIAN_THRESHOLD`), other fields from kwargs."""
-    return MatchConfig(measure=measure, threshold=GAUSSIAN_THRESHOLD[measure], **kwargs)
+    """:class:`MatchConfig` of the experiment: ``measure`` with the default thresholds (those of
+    the default, Gaussian Harris points), other fields from kwargs."""
+    return MatchConfig(measure=measure, **kwargs)
+
+
+def box_config(measure: str) -> MatchConfig:
+    """:class:`MatchConfig` of the "box" rows: ``measure`` with the thresholds of the box Harris
+    points (:data:`pipeline.matching.BOX_THRESHOLD`)."""
+    return MatchConfig(measure=measure, threshold=BOX_THRESHOLD[measure])
 
 
 NOISES = (0.0, 25.0)
@@ -486,8 +491,8 @@ def paper_experiment(n_pairs: int, harris: HarrisConfig | None = None, building:
                     methods[name] = ours(match_config(measure, proximity=prox))
             for measure in ("mi", "cc"):
                 name = measure.upper() + "D"
-                # the library's defaults (box 7x7 Harris, thresholds 0.3 / 0.6): as before
-                methods[f"{name} box"] = ours(MatchConfig(measure=measure), detector="box")
+                # the alternative detector (box 7x7 Harris, its thresholds 0.3 / 0.6)
+                methods[f"{name} box"] = ours(box_config(measure), detector="box")
                 methods[f"{name} no 2nd ch."] = ours(match_config(measure, second_chance=False))
                 gated = match_config(measure, radius=RADIUS_GATE)
                 methods[f"{name} r{RADIUS_GATE:g}"] = ours(gated)
@@ -528,7 +533,7 @@ def rgbd_experiment(root: Path, harris: HarrisConfig | None = None):
         methods[f"{measure.upper()}D+gyro"] = ours(
             match_config(measure), rotation=True, gyro_error_dps=0.0
         )
-        methods[f"{measure.upper()}D box"] = ours(MatchConfig(measure=measure), detector="box")
+        methods[f"{measure.upper()}D box"] = ours(box_config(measure), detector="box")
     methods.update(peers())
     return [
         {"camera": "rgbd", "noise": 0.0, "method": name, **summary}
@@ -570,8 +575,8 @@ def real_omni_pairs(folder: Path) -> Iterator[tuple[float, Pair]]:
 
 
 def real_omni_experiment(folder: Path) -> list[dict]:
-    """:func:`real_omni_pairs`: MID / CCD (the experiment's detector and thresholds), the box
-    Harris with the library's defaults, and the peers; one row per (turn, method), ``noise``
+    """:func:`real_omni_pairs`: MID / CCD (the default detector and thresholds), the box
+    Harris with its thresholds, and the peers; one row per (turn, method), ``noise``
     holding the turn in degrees; 300 points."""
     rows = []
     for angle, pair in real_omni_pairs(folder):
@@ -579,10 +584,9 @@ def real_omni_experiment(folder: Path) -> list[dict]:
         for measure in ("mi", "cc"):
             name = measure.upper() + "D"
             methods[name] = ours(match_config(measure))
-            methods[f"{name} box"] = ours(MatchConfig(measure=measure), detector="box")
+            methods[f"{name} box"] = ours(box_config(measure), detector="box")
         methods.update(peers())
-        harris = HarrisConfig(integration="gaussian")
-        for name, summary in evaluate([pair], methods, harris).items():
+        for name, summary in evaluate([pair], methods, HarrisConfig()).items():
             rows.append({"camera": "real omni", "noise": angle, "method": name, **summary})
     return rows
 
@@ -671,8 +675,8 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
 
     out["orb_crosscheck_ms"] = median_ms(orb_pair)
     out["harris_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, harris))
-    gauss = HarrisConfig(integration="gaussian")
-    out["harris_gaussian_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, gauss))
+    box = replace(harris, integration="box")
+    out["harris_box_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, box))
     script = (
         "import time; t0 = time.perf_counter()\n"
         "import numpy as np\n"

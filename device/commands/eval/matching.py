@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
 
     harris = None
     if args.points is not None:
-        harris = HarrisConfig(max_points=args.points, integration="gaussian")
+        harris = HarrisConfig(max_points=args.points)
     if args.bench:
         out = ev.bench(repeats=args.repeats)
         if args.json:
@@ -139,8 +139,8 @@ def run(args: argparse.Namespace) -> int:
                 cpu_s = f" / {cpu:6.2f}" if cpu is not None else ""
                 print(f"  {label:18s} {out[f'{key}_ms']:7.2f}{cpu_s}{target}")
             print(f"  ORB+cross-check    {out['orb_crosscheck_ms']:7.2f} ms (detection included)")
-            print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms (box 7x7, the default)")
-            print(f"  Harris, Gaussian   {out['harris_gaussian_ms']:7.2f} ms (the experiment's)")
+            print(f"  Harris, one frame  {out['harris_ms']:7.2f} ms (Gaussian, the default)")
+            print(f"  Harris, box 7x7    {out['harris_box_ms']:7.2f} ms (the alternative)")
             runs = ", ".join(f"{x:.2f}" for x in out["warm_start_runs_s"])
             print(f"  warm start to the first matched pair {out['warm_start_s']:.2f} s ({runs})")
             print(f"  cold start (empty numba cache)       {out['cold_start_s']:.2f} s")
