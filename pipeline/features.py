@@ -262,8 +262,8 @@ def _detect(image, mask, config: HarrisConfig, subpixel: bool):
     if config.integration == "box":
         reach = 2 + config.block_size // 2
     else:
-        reach = 2 + sum(max(1, math.ceil(2.5 * s)) for s in (config.derivative_sigma,
-                                                              config.integration_sigma))  # fmt: skip
+        sigmas = (config.derivative_sigma, config.integration_sigma)
+        reach = 2 + sum(max(1, math.ceil(2.5 * s)) for s in sigmas)
     v0, v1 = max(rows[0] - reach, 0), min(rows[-1] + reach + 1, image.shape[0])
     u0, u1 = max(cols[0] - reach, 0), min(cols[-1] + reach + 1, image.shape[1])
     if config.integration == "box":

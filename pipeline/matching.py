@@ -16,15 +16,15 @@ The method (``docs/algorithms.md`` section 1), with the choices the paper leaves
   means "these windows look alike" with and without proximity. For MI it is on the normalised
   MI, ``MI / sqrt(H(X) H(Y))`` in [0, 1]: an absolute MI threshold can never be met by a
   low-entropy window (a two-level edge corner has MI <= log 2 even with a perfect copy), so it
-  would reject the corners richest in geometry. For the box Harris points: NMI 0.3 (chosen on 6 simulated pairs
-  per cell of buildings 1 and 3, NMI 0.15-0.5 tried, after absolute MI 0.3-1.2 nats on building
-  0), CC 0.6 (0.4-0.9 tried on building 0, 0.5-0.7 confirmed on building 1). The same value was
-  best or within 0.03 of best for perspective and catadioptric images, with and without noise,
-  so one threshold per measure serves both image types (:data:`BOX_THRESHOLD`, for the points of
-  the box Harris detector, ``HarrisConfig(integration="box")``). The points of the default,
-  Gaussian Harris detector are found again more often, so a point has a correspondent more
-  often and the bar is lower: NMI 0.25, CC 0.5 (:data:`DEFAULT_THRESHOLD`, again one value for
-  both image types and both noise levels).
+  would reject the corners richest in geometry. Defaults (:data:`DEFAULT_THRESHOLD`, for the
+  points of the default, Gaussian Harris detector): NMI 0.25, CC 0.5. For the points of the box
+  Harris detector (``HarrisConfig(integration="box")``, :data:`BOX_THRESHOLD`): NMI 0.3 (chosen
+  on 6 simulated pairs per cell of buildings 1 and 3, NMI 0.15-0.5 tried, after absolute MI
+  0.3-1.2 nats on building 0), CC 0.6 (0.4-0.9 tried on building 0, 0.5-0.7 confirmed on
+  building 1); the Gaussian detector's points are found again more often, so a point has a
+  correspondent more often and the bar is lower. Each value was best or within 0.03 of best
+  for perspective and catadioptric images, with and without noise, so one threshold per
+  measure serves both image types.
   ``scores`` stay the plain MI (nats) / CC.
 - **Reverse check**: the candidate Q's own best point in frame 1 by the same criterion must be P.
 - **Second chance**: only when the reverse check fails (not when the best is below threshold).

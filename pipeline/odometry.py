@@ -12,9 +12,9 @@ Per frame:
 1. **Points**: Harris corners (:func:`pipeline.features.detect`, in the mirror ring ``mask``),
    their matching windows described once (:meth:`pipeline.matching.Matcher.describe`), and
    their bearings (the camera model's ``lift`` of each corner at the sub-pixel peak of its own
-   Harris response, :func:`pipeline.features.detect_subpixel`; ``cv2.cornerSubPix``, a different criterion
-   (the gradients' orthogonality), made the matched pairs' errors larger on simulated frames,
-   median 0.78 px against 0.62 px for whole pixels).
+   Harris response, :func:`pipeline.features.detect_subpixel`; ``cv2.cornerSubPix``, a
+   different criterion (the gradients' orthogonality), made the matched pairs' errors larger
+   on simulated frames, median 0.78 px against 0.62 px for whole pixels).
 2. **Matching** with the previous frame (proximity-weighted MI/CC, seed 000). The proximity
    distance is measured from where the rotation between the frames predicts each point
    (:func:`pipeline.matching.predict_points`): the gyro's integrated rotation when there is an
@@ -92,8 +92,8 @@ class OdometryConfig:
         corners of true pairs are within 2 px for 89 % of them on simulated frames.
     subpixel
         Lift each corner at the sub-pixel peak of its Harris response
-        (:func:`pipeline.features.detect_subpixel`) instead of its whole pixel (the matching windows stay on
-        the whole pixel).
+        (:func:`pipeline.features.detect_subpixel`) instead of its whole pixel (the matching
+        windows stay on the whole pixel).
     ransac_iterations, ransac_confidence
         RANSAC cap and adaptive-stop confidence.
     min_inliers

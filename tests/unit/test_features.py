@@ -12,7 +12,15 @@ import numpy as np
 import pytest
 
 from hal.calibration import MirrorRing
-from pipeline.features import HarrisConfig, detect, harris_response, ring_mask, valid_region
+from pipeline.features import (
+    HarrisConfig,
+    _peaks,
+    detect,
+    detect_subpixel,
+    harris_response,
+    ring_mask,
+    valid_region,
+)
 
 
 def checkerboard(h=120, w=160, cell=10):
@@ -75,6 +83,47 @@ def test_bad_input():
         cfg = HarrisConfig(integration=integration)
         assert detect(np.zeros((6, 6), np.uint8), config=cfg).shape == (0, 2)
         assert detect(np.full((50, 50), 7, np.uint8), config=cfg).shape == (0, 2)
+
+
+def _corner(x0: float, y0: float, size=(64, 64), s=1.0) -> np.ndarray:
+    """A soft-edged bright quadrant (x > x0, y > y0): a blurred L corner at (x0, y0)."""
+    y, x = np.mgrid[0 : size[1], 0 : size[0]].astype(np.float64)
+    q = 1.0 / (1.0 + np.exp(-(x - x0) / s)) / (1.0 + np.exp(-(y - y0) / s))
+    return np.round(60 + 130 * q).astype(np.uint8)
+
+
+@pytest.mark.parametrize("integration", ["box", "gaussian"])
+def test_subpixel_peaks_move_with_the_corner(integration):
+    """The Harris peak of a blurred corner sits a fixed offset inside it; what matters for the
+    bearings is that it follows the corner's sub-pixel moves (the whole pixel jumps by 0 or
+    1). It is the parabola through the detector's own response: ``harris_response`` for the
+    Gaussian detector, OpenCV's ``cornerHarris`` for the box one."""
+    cfg = HarrisConfig(max_points=1, integration=integration)
+    base = None
+    for d in (0.0, 0.2, 0.4, 0.6, 0.8):
+        image = _corner(30.1 + d, 31.3 + 0.5 * d)
+        pts, sub = detect_subpixel(image, config=cfg)
+        assert np.array_equal(pts, detect(image, config=cfg)) and len(pts) == 1
+        u, v = pts[0].astype(int)
+        assert abs(u - 30.1 - d) < 3 and abs(v - 31.3 - 0.5 * d) < 3  # the corner, not noise
+        base = sub[0] if base is None else base
+        assert np.all(np.abs(sub[0] - base - [d, 0.5 * d]) < 0.1)
+        if integration == "box":
+            R = cv2.cornerHarris(image, 7, 3, 0.04).astype(np.float64)
+        else:
+            R = harris_response(image, cfg).astype(np.float64)
+        for axis, (lo, c, hi) in enumerate(
+            ((R[v, u - 1], R[v, u], R[v, u + 1]), (R[v - 1, u], R[v, u], R[v + 1, u]))
+        ):
+            ref = pts[0, axis] + 0.5 * (lo - hi) / (lo - 2 * c + hi)
+            assert sub[0, axis] == pytest.approx(ref, abs=1e-4)
+    # no corner: nothing; a response that is not a peak along an axis: the whole pixel kept
+    assert detect_subpixel(np.full((50, 50), 7, np.uint8), config=cfg)[1].shape == (0, 2)
+    ramp = np.tile(np.arange(20.0), (20, 1))  # rises along u, flat along v
+    pts = np.array([[10.0, 10.0], [5.0, 12.0]])
+    assert np.array_equal(_peaks(ramp, pts, 0, 0), pts)
+    bump = -((np.arange(20.0) - 10.3) ** 2)[None, :] * np.ones((20, 1))
+    assert _peaks(bump, pts[:1], 0, 0)[0] == pytest.approx([10.3, 10.0])
 
 
 def _rectangles(shift, noise_seed, h=240, w=320):

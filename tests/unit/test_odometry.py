@@ -18,7 +18,6 @@ from pipeline.odometry import (
     VisionNoise,
     chi2_3_quantile,
     integrate_gyro,
-    subpixel_corners,
 )
 
 
@@ -76,38 +75,6 @@ def test_vision_noise_learns_how_overconfident_vision_is():
     for _ in range(100):
         vn.add(rng.normal(0, 0.5 * sigma, 3), cov_v, cov_g)
     assert vn.scale == 1.0
-
-
-def _corner(x0: float, y0: float, size=(64, 64), s=1.0) -> np.ndarray:
-    """A soft-edged bright quadrant (x > x0, y > y0): a blurred L corner at (x0, y0)."""
-    y, x = np.mgrid[0 : size[1], 0 : size[0]].astype(np.float64)
-    q = 1.0 / (1.0 + np.exp(-(x - x0) / s)) / (1.0 + np.exp(-(y - y0) / s))
-    return np.round(60 + 130 * q).astype(np.uint8)
-
-
-def test_subpixel_corners_move_with_the_corner():
-    """The Harris peak of a blurred corner sits a fixed offset inside it; what matters for the
-    bearings is that it follows the corner's sub-pixel moves (the whole pixel jumps by 0 or
-    1). Also the same response and parabola as OpenCV's ``cornerHarris``."""
-    import cv2
-
-    base = None
-    for d in (0.0, 0.2, 0.4, 0.6, 0.8):
-        image = _corner(30.1 + d, 31.3 + 0.5 * d)
-        R = cv2.cornerHarris(image.astype(np.float32), 7, 3, 0.04)
-        v, u = np.unravel_index(np.argmax(R), R.shape)
-        sub = subpixel_corners(image, np.array([[u, v]], dtype=np.float64), 7, 0.04)[0]
-        base = sub if base is None else base
-        assert np.all(np.abs(sub - base - [d, 0.5 * d]) < 0.1)
-        left, centre, right = R[v, u - 1], R[v, u], R[v, u + 1]
-        ref = u + 0.5 * (left - right) / (left - 2 * centre + right)
-        assert sub[0] == pytest.approx(ref, abs=1e-4)
-    # at the image border (reflected), and not a peak: the whole pixel is kept
-    flat = np.full((20, 20), 90, np.uint8)
-    pts = np.array([[0.0, 0.0], [19.0, 10.0], [10.0, 10.0]])
-    assert np.array_equal(subpixel_corners(flat, pts, 7, 0.04), pts)
-    with pytest.raises(ValueError, match="inside"):
-        subpixel_corners(flat, np.array([[20.0, 3.0]]), 7, 0.04)
 
 
 @pytest.fixture(scope="module")
@@ -207,11 +174,6 @@ def test_kernels_run_without_jit():
         "for prior in (None, R):\n"
         "    p = relative_pose(f1, f2, RelPoseConfig(threshold=1e-3), R_prior=prior)\n"
         "    print(p.model, np.round(p.R, 6).tolist(), np.round(p.t, 6).tolist())\n"
-        "from pipeline.odometry import subpixel_corners\n"
-        "y, x = np.mgrid[0:40, 0:40].astype(float)\n"
-        "im = np.round(128 + 100 * np.tanh((x - 20.3) / 1.5) * np.tanh((y - 19.6) / 1.5))\n"
-        "pts = np.array([[20.0, 20.0], [5.0, 5.0], [0.0, 39.0]])\n"
-        "print(np.round(subpixel_corners(im.astype(np.uint8), pts, 7, 0.04), 9).tolist())\n"
     )
     env = dict(os.environ)
     outs = []
