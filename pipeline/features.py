@@ -282,10 +282,8 @@ def _detect(image, mask, config: HarrisConfig, subpixel: bool):
         pts = np.round(corners.reshape(-1, 2).astype(np.float64))
         if not subpixel:
             return pts, None
-        # goodFeaturesToTrack keeps its response to itself: the same one, in the crop only
-        crop = np.ascontiguousarray(image[v0:v1, u0:u1])
-        response = cv2.cornerHarris(crop, config.block_size, 3, config.k)
-        return pts, _peaks(response, pts, u0, v0)
+        # goodFeaturesToTrack keeps its response to itself: the same one, around each point
+        return pts, _vertex(_box_neighbourhoods(image, pts, config.block_size, config.k), pts)
     response = harris_response(image[v0:v1, u0:u1], config)
     region = region[v0:v1, u0:u1]
     # 3x3 non-maximum suppression: a pixel is a candidate if no neighbour is stronger
@@ -303,26 +301,39 @@ def _detect(image, mask, config: HarrisConfig, subpixel: bool):
     n = _k._spread(us, vs, float(config.min_distance), int(config.max_points),
                    image.shape[0], image.shape[1], keep)  # fmt: skip
     pts = np.stack([us[keep[:n]], vs[keep[:n]]], axis=1)
-    return pts, _peaks(response, pts, u0, v0) if subpixel else None
+    if not subpixel:
+        return pts, None
+    # the detector's own response at each point and its 8 neighbours (all inside the crop)
+    d = np.arange(-1, 2)
+    v = pts[:, 1].astype(np.int64)[:, None, None] - v0 + d[None, :, None]
+    u = pts[:, 0].astype(np.int64)[:, None, None] - u0 + d[None, None, :]
+    return pts, _vertex(response[v, u], pts)
 
 
-def _peaks(response: np.ndarray, pts: np.ndarray, u0: int, v0: int) -> np.ndarray:
-    """(N, 2) float64 sub-pixel peaks of whole-pixel ``pts`` (N, 2) ``[u, v]`` of the image, on
-    ``response`` (a float crop of the image whose corner is pixel ``(u0, v0)``; every point and
-    its 4 neighbours inside it): per axis, the vertex of the parabola through the response at
-    offsets -1, 0, 1, clipped to +-0.5 px; offset 0 where the three are not a peak (curvature
-    not negative)."""
-    out = pts.copy()
-    if not len(pts):
-        return out
-    u = pts[:, 0].astype(np.int64) - u0
-    v = pts[:, 1].astype(np.int64) - v0
-    r = response.astype(np.float64)
-    centre = r[v, u]
-    for axis, (lo, hi) in enumerate(((r[v, u - 1], r[v, u + 1]), (r[v - 1, u], r[v + 1, u]))):
+def _box_neighbourhoods(image: np.ndarray, pts: np.ndarray, block: int, k: float) -> np.ndarray:
+    """(N, 3, 3) float64 box Harris response (OpenCV's ``cornerHarris``: 3x3 Sobel, the tensor
+    summed over ``block`` x ``block``, up to its constant scale, which moves no peak) at each
+    whole-pixel point of ``pts`` (N, 2) ``[u, v]`` and its 8 neighbours, from patches of
+    ``block + 4`` px around the points only (borders reflected as OpenCV's default; numba
+    kernel :func:`pipeline.kernels.features._box_harris_3x3`)."""
+    out = np.empty((len(pts), 3, 3))
+    ij = np.ascontiguousarray(pts, dtype=np.int64)
+    _k._box_harris_3x3(np.ascontiguousarray(image), ij, int(block), float(k), out)
+    return out
+
+
+def _vertex(nb: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(N, 2) float64 sub-pixel peaks of whole-pixel ``pts`` (N, 2) ``[u, v]`` from ``nb``
+    (N, 3, 3), the response at each point (``nb[:, 1, 1]``) and its neighbours (rows v - 1..v + 1,
+    columns u - 1..u + 1): per axis, the vertex of the parabola through the three values on it,
+    clipped to +-0.5 px; offset 0 where they are not a peak (curvature not negative)."""
+    out = pts.astype(np.float64).copy()
+    nb = nb.astype(np.float64)
+    centre = nb[:, 1, 1]
+    for axis, (lo, hi) in enumerate(((nb[:, 1, 0], nb[:, 1, 2]), (nb[:, 0, 1], nb[:, 2, 1]))):
         curv = lo - 2.0 * centre + hi
         peak = curv < 0.0
-        d = np.zeros(len(pts))
+        d = np.zeros(len(out))
         d[peak] = 0.5 * (lo[peak] - hi[peak]) / curv[peak]
         out[:, axis] += np.clip(d, -0.5, 0.5)
     return out

@@ -55,7 +55,7 @@ import numpy as np
 
 from pipeline.features import HarrisConfig, detect, detect_subpixel
 from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
-from pipeline.matching import MatchConfig, Matcher, Windows, predict_points
+from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher, Windows, predict_points
 from pipeline.relpose import (
     FloorConfig,
     RelPose,
@@ -77,10 +77,18 @@ class OdometryConfig:
     Attributes
     ----------
     harris
-        Interest points (:class:`pipeline.features.HarrisConfig`).
+        Interest points (:class:`pipeline.features.HarrisConfig`): the box detector
+        (``integration="box"``), not the library's default Gaussian one. With the Gaussian
+        detector and its threshold the 200 m route came out worse with the IMU (ATE 1.61 %
+        against 1.02 %, final heading 1.40 against 0.89 deg, distance +11.6 % against +6.3 %;
+        ``omnihelm eval odometry --distance 200``) and the 4 s clip of
+        ``tests/unit/test_odometry.py`` 36-37 % short (the box: 4 %), though its rotation was
+        better (vision 0.27 against 0.71 deg, IMU 0.13 against 0.21): see the README's odometry
+        section.
     match
-        Matcher (:class:`pipeline.matching.MatchConfig`); the search radius is set per frame
-        from ``search_radius_px``.
+        Matcher (:class:`pipeline.matching.MatchConfig`), with the box points' threshold
+        (:data:`pipeline.matching.BOX_THRESHOLD`, NMI 0.3; set ``threshold`` with the measure
+        and the detector); the search radius is set per frame from ``search_radius_px``.
     search_radius_px
         Hard gate of the matcher around each point's predicted position, px (None: off), used
         when the gyro predicts the rotation: only the translation's parallax is left then, a
@@ -128,8 +136,8 @@ class OdometryConfig:
         Seed of the RANSAC sampling.
     """
 
-    harris: HarrisConfig = field(default_factory=HarrisConfig)
-    match: MatchConfig = field(default_factory=MatchConfig)
+    harris: HarrisConfig = field(default_factory=lambda: HarrisConfig(integration="box"))
+    match: MatchConfig = field(default_factory=lambda: MatchConfig(threshold=BOX_THRESHOLD["mi"]))
     search_radius_px: float | None = 24.0
     inlier_threshold_px: float = 2.0
     subpixel: bool = True

@@ -14,7 +14,7 @@ import pytest
 from hal.calibration import MirrorRing
 from pipeline.features import (
     HarrisConfig,
-    _peaks,
+    _vertex,
     detect,
     detect_subpixel,
     harris_response,
@@ -119,11 +119,11 @@ def test_subpixel_peaks_move_with_the_corner(integration):
             assert sub[0, axis] == pytest.approx(ref, abs=1e-4)
     # no corner: nothing; a response that is not a peak along an axis: the whole pixel kept
     assert detect_subpixel(np.full((50, 50), 7, np.uint8), config=cfg)[1].shape == (0, 2)
-    ramp = np.tile(np.arange(20.0), (20, 1))  # rises along u, flat along v
-    pts = np.array([[10.0, 10.0], [5.0, 12.0]])
-    assert np.array_equal(_peaks(ramp, pts, 0, 0), pts)
-    bump = -((np.arange(20.0) - 10.3) ** 2)[None, :] * np.ones((20, 1))
-    assert _peaks(bump, pts[:1], 0, 0)[0] == pytest.approx([10.3, 10.0])
+    pts = np.array([[10.0, 10.0]])
+    ramp = np.tile(np.arange(3.0), (1, 3, 1))  # rises along u, flat along v
+    assert np.array_equal(_vertex(ramp, pts), pts)
+    bump = np.tile(-((np.arange(3.0) - 1.3) ** 2), (1, 3, 1))
+    assert _vertex(bump, pts)[0] == pytest.approx([10.3, 10.0])
 
 
 def _rectangles(shift, noise_seed, h=240, w=320):
