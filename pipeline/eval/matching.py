@@ -635,8 +635,11 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
 
     pair = next(sim_pairs("omni", 0.0, 1))
     harris = HarrisConfig(max_points=points, min_distance=3.0)
-    p1 = detect(pair.image1, pair.mask, harris)
-    p2 = detect(pair.image2, pair.mask, harris)
+    # the matcher's bench is at ``points`` x ``points``: the box detector's points (the Gaussian
+    # one's quality floor keeps only about 140 on this noise-free pair)
+    box = replace(harris, integration="box")
+    p1 = detect(pair.image1, pair.mask, box)
+    p2 = detect(pair.image2, pair.mask, box)
     out: dict = {"points": [len(p1), len(p2)], "repeats": repeats}
 
     def median_ms(fn, clock=time.perf_counter) -> float:
@@ -675,7 +678,6 @@ def bench(repeats: int = 30, points: int = 400, radius: float = RADIUS_GATE) -> 
 
     out["orb_crosscheck_ms"] = median_ms(orb_pair)
     out["harris_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, harris))
-    box = replace(harris, integration="box")
     out["harris_box_ms"] = median_ms(lambda: detect(pair.image1, pair.mask, box))
     script = (
         "import time; t0 = time.perf_counter()\n"
