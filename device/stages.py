@@ -274,7 +274,8 @@ class LayoutStage:
         if polygon:
             xy = np.asarray(polygon)
             w, d = np.ptp(xy[:, 0]), np.ptp(xy[:, 1])
-            summary = f"{w:.1f} x {d:.1f} m, {len(doc.get('openings', []))} openings"
+            n = len(doc.get("openings", []))
+            summary = f"{w:.1f} x {d:.1f} m, {n} opening{'' if n == 1 else 's'}"
         else:
             summary = f"no layout: {doc.get('reason')}"
         work.events.append({"type": "layout", "summary": summary, **doc})
