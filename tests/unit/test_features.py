@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -21,6 +18,7 @@ from pipeline.features import (
     ring_mask,
     valid_region,
 )
+from tests.nojit import run_without_jit
 
 
 def checkerboard(h=120, w=160, cell=10):
@@ -215,27 +213,15 @@ def test_response_is_the_gaussian_structure_tensor_and_spread_is_greedy():
         assert (near & (r[v, u] >= r[b, a])).any()
 
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
 @pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="already without JIT")
 def test_spread_kernel_runs_without_jit():
     """The Gaussian detector's tests pass with NUMBA_DISABLE_JIT=1 (the spread kernel in plain
     Python)."""
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
-    tests = [
-        f"{__file__}::{name}"
-        for name in (
+    run_without_jit(
+        __file__,
+        (
             "test_response_is_the_gaussian_structure_tensor_and_spread_is_greedy",
             "test_max_points_and_spread",
             "test_border_and_mask_keep_the_whole_window_inside",
-        )
-    ]
-    out = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *tests],
-        env=env,
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
+        ),
     )
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +11,7 @@ import pytest
 from hal.calibration import Calibration
 from pipeline.kernels import matching as kern
 from pipeline.matching import MatchConfig, Matcher, predict_points
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.nojit import run_without_jit
 
 
 # ------------------------------------------------------------------ naive references
@@ -236,10 +232,9 @@ def test_predict_points_pure_rotation_round_trip():
 @pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="already without JIT")
 def test_kernels_run_without_jit():
     """The same tests pass with NUMBA_DISABLE_JIT=1 (the kernels are plain Python there)."""
-    env = dict(os.environ, NUMBA_DISABLE_JIT="1", PYTHONPATH=str(ROOT))
-    tests = [
-        f"{__file__}::{name}"
-        for name in (
+    run_without_jit(
+        __file__,
+        (
             "test_mi_matrix_matches_naive",
             "test_cc_matrix_matches_naive",
             "test_entropy_and_labels_match_naive",
@@ -247,16 +242,8 @@ def test_kernels_run_without_jit():
             "test_reverse_check_keeps_mutual_best_only",
             "test_mi_threshold_is_on_the_normalised_mi",
             "test_radius_gate_excludes_far_pairs",
-        )
-    ]
-    out = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *tests],
-        env=env,
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
+        ),
     )
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
 
 
 @pytest.mark.parametrize("measure", ["mi", "cc"])
