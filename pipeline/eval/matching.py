@@ -369,26 +369,23 @@ def _binary_or_float(des1, des2, norm, ratio: float | None):
 def orb(ratio: float | None = None, features: int = 1000) -> Method:
     """OpenCV ORB (``features`` keypoints) + brute-force Hamming: cross-check (``ratio`` None)
     or Lowe's ratio test."""
-    det = cv2.ORB_create(nfeatures=features)
-
-    def run(pair: Pair, harris: HarrisConfig):
-        m = _mask_u8(pair)
-        k1, d1 = det.detectAndCompute(pair.image1, m)
-        k2, d2 = det.detectAndCompute(pair.image2, m)
-        return _kp_points(k1), _kp_points(k2), _binary_or_float(d1, d2, cv2.NORM_HAMMING, ratio)
-
-    return run
+    return _opencv_method(cv2.ORB_create(nfeatures=features), cv2.NORM_HAMMING, ratio)
 
 
 def sift(ratio: float = 0.75) -> Method:
     """OpenCV SIFT + brute-force L2 + Lowe's ratio test."""
-    det = cv2.SIFT_create()
+    return _opencv_method(cv2.SIFT_create(), cv2.NORM_L2, ratio)
+
+
+def _opencv_method(det, norm: int, ratio: float | None) -> Method:
+    """An OpenCV detector-descriptor ``det`` in the mirror ring, matched by brute force under
+    ``norm``: cross-check (``ratio`` None) or Lowe's ratio test."""
 
     def run(pair: Pair, harris: HarrisConfig):
         m = _mask_u8(pair)
         k1, d1 = det.detectAndCompute(pair.image1, m)
         k2, d2 = det.detectAndCompute(pair.image2, m)
-        return _kp_points(k1), _kp_points(k2), _binary_or_float(d1, d2, cv2.NORM_L2, ratio)
+        return _kp_points(k1), _kp_points(k2), _binary_or_float(d1, d2, norm, ratio)
 
     return run
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from hal.calibration import Calibration
@@ -82,3 +84,22 @@ def test_real_catadioptric_turn_truth_lands_on_the_same_content(shared_data):
     assert np.median(cc) > 0.8
     assert ev.paper_harris("omni").integration == "gaussian"
     assert ev.match_config("cc").similarity_threshold == 0.5
+
+
+def test_the_peers_match_a_frame_shifted_3_px():
+    # a frame against itself shifted 3 px right: every peer's matches are valid indices, and
+    # most of them land 3 px to the right (cross-check and ratio test alike)
+    from pipeline.features import HarrisConfig
+
+    pair = next(ev.sim_pairs("omni", 0.0, 1))
+    shifted = np.zeros_like(pair.image1)
+    shifted[:, 3:] = pair.image1[:, :-3]
+    moved = replace(pair, image2=shifted, mask=pair.mask & np.roll(pair.mask, 3, 1))
+    for name, method in ev.peers().items():
+        p1, p2, assign = method(moved, HarrisConfig())
+        assert assign.shape == (len(p1),), name
+        ok = assign >= 0
+        assert ok.sum() > 20, name
+        assert assign[ok].max() < len(p2), name
+        d = p2[assign[ok]] - p1[ok]
+        assert np.mean(np.all(np.abs(d - [3.0, 0.0]) < 1.5, axis=1)) > 0.8, name
