@@ -43,8 +43,8 @@ def cache_dir(env: dict[str, str] | None = None) -> Path:
 
 def sim_camera_of(calibration: Any) -> str | None:
     """``omni`` / ``pinhole`` when ``calibration`` is the simulator's for that camera, else None."""
-    from hal.sim.session import CAMERAS, default_calibration
     from pipeline.lines import calibration_fingerprint
+    from sim.session import CAMERAS, default_calibration
 
     fp = calibration_fingerprint(calibration)
     for camera in CAMERAS:
@@ -62,10 +62,10 @@ def default_model_path(calibration: Any, folder: Path | None = None) -> Path:
 
 def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
     """A :class:`pipeline.place.PlaceModel` from the simulated route of :data:`TRAIN_BUILDING`."""
-    from hal.sim.session import SimOptions, SimSession
     from pipeline.descriptors import make_describer
     from pipeline.lines import BearingTable, calibration_fingerprint
     from pipeline.place import PlaceModel
+    from sim.session import SimOptions, SimSession
 
     session = SimSession(
         SimOptions(

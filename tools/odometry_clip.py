@@ -2,7 +2,7 @@
 
 Renders the first ``--frames`` frames of building ``--building``'s route at 10 fps with the
 simulator's edge antialiasing set to ``--aa-samples`` rays per edge pixel
-(:class:`hal.sim.render.LookConfig`), runs :class:`pipeline.odometry.Odometry` on them without
+(:class:`sim.render.LookConfig`), runs :class:`pipeline.odometry.Odometry` on them without
 and with the simulated MPU-6050's gyro, and prints one JSON line per mode: the end rotation error
 (deg), the largest rotation error along the clip, the median and largest per-frame rotation
 error, and the distance walked against the truth (%). The 4 s clip of
@@ -18,12 +18,12 @@ import math
 
 import numpy as np
 
-from hal.sim.render import LookConfig, Renderer
-from hal.sim.session import SimOptions, SimSession
 from pipeline.features import HarrisConfig, ring_mask
 from pipeline.geometry import rotation_angle
 from pipeline.matching import MatchConfig
 from pipeline.odometry import Odometry, OdometryConfig
+from sim.render import LookConfig, Renderer
+from sim.session import SimOptions, SimSession
 
 
 def run(session: SimSession, frames: list[np.ndarray], truth: list, config, with_imu: bool):

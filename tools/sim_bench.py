@@ -206,9 +206,9 @@ def realism_report(
     ``real_args`` are the arguments of :func:`real_reference` but ``r_max`` (the simulated
     ring's outer radius is used).
     """
-    from hal.sim.generate import generate_building
-    from hal.sim.render import Renderer
-    from hal.sim.session import default_calibration
+    from sim.generate import generate_building
+    from sim.render import Renderer
+    from sim.session import default_calibration
 
     calib = default_calibration("omni", size)
     ring = calib.mirror
@@ -251,7 +251,9 @@ def realism_report(
 def route_poses(building, n: int, camera: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n`` camera poses spread along the building's route (yaw turning as it goes); the omni
     camera's axis points world-down, the pinhole camera looks horizontally."""
-    route = building.plan_route(0)
+    from sim.routes import plan_route
+
+    route = plan_route(building, 0)
     pts = np.array([w.position for w in route])
     idx = np.linspace(0, len(pts) - 1, n).astype(int)
     out = []
@@ -326,14 +328,14 @@ def main(argv: list[str] | None = None) -> int:
     if a.frames < 30:
         ap.error("--frames must be >= 30 for a meaningful median")
 
-    from hal.sim.generate import generate_building
-    from hal.sim.render import Renderer
-    from hal.sim.session import default_calibration
+    from sim.generate import generate_building
+    from sim.render import Renderer
+    from sim.session import default_calibration
 
     t0 = time.perf_counter()
     building = generate_building(a.building)
     t_gen = time.perf_counter() - t0
-    from hal.sim.render import LookConfig
+    from sim.render import LookConfig
 
     look = LookConfig() if a.aa_samples is None else LookConfig(aa_samples=a.aa_samples)
     renderer = Renderer(

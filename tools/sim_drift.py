@@ -1,6 +1,6 @@
 """Gyro drift of the simulated IMU over a walk: ``python -m tools.sim_drift [--building SEED]``.
 
-Integrates the simulated gyroscope over the whole walk (:func:`hal.sim.imu.integrate_gyro`) for
+Integrates the simulated gyroscope over the whole walk (:func:`sim.imu.integrate_gyro`) for
 each IMU error model and prints, as JSON, the angle (degrees) between the integrated rotation and
 the true one at the end of the walk: what odometry fused with the gyro must correct.
 """
@@ -12,8 +12,8 @@ import json
 
 import numpy as np
 
-from hal.sim.imu import integrate_gyro
-from hal.sim.session import IMU_MODELS, SimOptions, SimSession
+from sim.imu import integrate_gyro
+from sim.session import IMU_MODELS, SimOptions, SimSession
 
 
 def end_rotation_error_deg(session: SimSession) -> float:

@@ -7,13 +7,13 @@ Usage::
                  [--out DIR | --out SESSION.mcap [--no-range]]
                  [--preview OUT.png [--preview-frame K]] [--json]
 
-``--out DIR`` writes the folder described in :mod:`hal.sim.dataset` (frames, range maps,
+``--out DIR`` writes the folder described in :mod:`sim.dataset` (frames, range maps,
 calibration, truth, TUM trajectory, lines, layout, IMU CSV, NMEA, README); ``--out X.mcap`` writes
 the same session in the recording format with the truth on ``/truth/...`` channels. A progress
 bar goes to stderr on runs of 20 frames or more (when stderr is a terminal). ``--json`` prints a
 summary: frames, place counts, duration, IMU samples, GPS epochs and fixes, paths, seconds.
 ``--preview OUT.png`` draws one frame with its GT lines (coloured by direction class) and floor
-polygon beside the storey's plan with the route (:mod:`hal.sim.preview`).
+polygon beside the storey's plan with the route (:mod:`sim.preview`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def register(subparsers) -> None:
         description="Simulate the helmet (camera, IMU, GPS) walking through a generated "
         "building; write a data set folder with ground truth, an MCAP session, or a preview.",
     )
-    from hal.sim.walk import WALK_KINDS
+    from sim.walk import WALK_KINDS
 
     p.add_argument("--building", type=int, default=0, metavar="SEED", help="building seed (0)")
     p.add_argument("--walk", choices=WALK_KINDS, default="route", help="kind of walk (route)")
@@ -70,7 +70,7 @@ def register(subparsers) -> None:
 
 
 def _size(text: str) -> tuple[int, int]:
-    from hal.sim.session import parse_size
+    from sim.session import parse_size
 
     try:
         return parse_size(text)
@@ -93,7 +93,7 @@ def _progress(total: int):
 
 
 def run(args: argparse.Namespace) -> int:
-    from hal.sim.session import SimOptions, SimSession
+    from sim.session import SimOptions, SimSession
 
     if not args.out and not args.preview:
         raise ValueError("sim: give --out DIR, --out FILE.mcap or --preview OUT.png")
@@ -119,13 +119,13 @@ def run(args: argparse.Namespace) -> int:
         update, close = _progress(n)
         try:
             if str(args.out).lower().endswith(".mcap"):
-                from hal.sim.dataset import write_mcap
+                from sim.dataset import write_mcap
 
                 summary = write_mcap(
                     session, args.out, progress=update, include_range=not args.no_range
                 )
             else:
-                from hal.sim.dataset import write_dataset
+                from sim.dataset import write_dataset
 
                 summary = write_dataset(session, args.out, progress=update)
         finally:
@@ -151,11 +151,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_preview(session, path: str, k: int):
-    """The preview (hal.sim.preview) of frame ``k``: GT lines, floor polygon, plan and route."""
-    from hal.sim.preview import write_preview
+    """The preview (sim.preview) of frame ``k``: GT lines, floor polygon, plan and route."""
+    from sim.preview import write_preview
+    from sim.routes import plan_route
 
     view = session.view()
     R_wc, t_wc = view.camera_pose(k)
     result = view.render(k, session.options.noise)
-    route = session.building.plan_route(session.options.walk_seed)
+    route = plan_route(session.building, session.options.walk_seed)
     return write_preview(path, view.renderer, R_wc, t_wc, route=route, result=result)

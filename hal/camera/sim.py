@@ -1,4 +1,4 @@
-"""``sim:`` camera: the simulated helmet camera (a rendered building, :mod:`hal.sim`).
+"""``sim:`` camera: the simulated helmet camera (a rendered building, :mod:`sim`).
 
 URI format (shared with the ``sim:`` IMU and GPS, so one URI opens all three on one walk)::
 
@@ -23,9 +23,9 @@ import numpy as np
 
 from hal.camera.base import Camera
 from hal.device import deadline, remaining
-from hal.sim.session import SimSource
 from hal.types import Frame
 from hal.uri import DeviceUri
+from sim.session import SimSource
 
 
 class SimCamera(SimSource, Camera):
@@ -71,7 +71,7 @@ class SimCamera(SimSource, Camera):
         return Frame(image, k, self._pacer.origin_ns + t, t)
 
     def truth(self, seq: int) -> dict:
-        """Ground truth of frame ``seq`` (see :meth:`hal.sim.session.SimView.truth`)."""
+        """Ground truth of frame ``seq`` (see :meth:`sim.session.SimView.truth`)."""
         if self._view is None:
             raise ValueError(f"{self!r}: open the camera before asking for its ground truth")
         return self._view.truth(seq)

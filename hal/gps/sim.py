@@ -1,4 +1,4 @@
-"""``sim:`` GPS: the NMEA receiver of the simulated helmet (:mod:`hal.sim.gps`).
+"""``sim:`` GPS: the NMEA receiver of the simulated helmet (:mod:`sim.gps`).
 
 URI format (the same options as the ``sim:`` camera and IMU, so one URI opens all three)::
 
@@ -17,9 +17,9 @@ from __future__ import annotations
 from hal.device import deadline, remaining
 from hal.gps.base import Gps
 from hal.gps.nmea import NmeaDecoder
-from hal.sim.gps import GpsEpoch
-from hal.sim.session import SimSource
 from hal.types import GpsFix
+from sim.gps import GpsEpoch
+from sim.session import SimSource
 
 
 def epoch_fix(epoch: GpsEpoch, t_host_ns: int) -> GpsFix:

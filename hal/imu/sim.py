@@ -1,4 +1,4 @@
-"""``sim:`` IMU: the MPU-6050-class IMU of the simulated helmet (:mod:`hal.sim.imu`).
+"""``sim:`` IMU: the MPU-6050-class IMU of the simulated helmet (:mod:`sim.imu`).
 
 URI format (the same options as the ``sim:`` camera and GPS, so one URI opens all three)::
 
@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from hal.device import deadline, remaining
 from hal.imu.base import Imu
-from hal.sim.session import SimSource
 from hal.types import ImuSample
+from sim.session import SimSource
 
 
 class SimImu(SimSource, Imu):

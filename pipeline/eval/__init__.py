@@ -1,2 +1,2 @@
 """Evaluation of the pipeline against ground truth: the only part of ``pipeline`` that may read the
-simulator's truth (``hal.sim``). Nothing outside ``pipeline.eval`` imports it."""
+simulator's truth (``sim``). Nothing outside ``pipeline.eval`` imports it."""

@@ -1,6 +1,6 @@
 """Simulated walks for the evaluations, rendered once and cached on disk.
 
-A :class:`WalkFrames` is the frames of one simulated walk (``hal.sim``) with what the evaluations
+A :class:`WalkFrames` is the frames of one simulated walk (``sim``) with what the evaluations
 need from its truth: the place label of every frame, the camera attitude, and the IMU's gravity
 direction in the camera frame (what the helmet's vertical-VP prior uses). Rendering is most of the
 cost of an evaluation (about 0.1 s a frame), so the frames are kept as PNG (lossless) under a
@@ -20,8 +20,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hal.sim.session import SimOptions, SimSession
-from hal.sim.walk import WalkConfig
+from sim.session import SimOptions, SimSession
+from sim.walk import WalkConfig
 
 log = logging.getLogger(__name__)
 

@@ -168,7 +168,7 @@ def _group(space, building) -> str:
 
 def frames(config: LayoutEvalConfig) -> Iterator[dict]:
     """The evaluation frames: dicts of image, calibration, camera height, pose, space, group."""
-    from hal.sim.session import SimOptions, get_session
+    from sim.session import SimOptions, get_session
 
     for b in config.buildings:
         s = get_session(
@@ -344,11 +344,11 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
     changes after which a frame within 1 s has the right 1-NN label (the evidence a trigger
     acting before the filter confirms could have).
     """
-    from hal.sim.session import SimOptions, get_session
     from pipeline.descriptors import LisDescriber
     from pipeline.layout_trigger import LayoutTrigger
     from pipeline.lines import calibration_fingerprint
     from pipeline.place import PlaceModel, PlaceRecognizer
+    from sim.session import SimOptions, get_session
 
     b = config.buildings[0]
     n_train = max(config.route_frames, 100)

@@ -1,7 +1,7 @@
 """Line extraction and vertical vanishing point against the simulator's ground truth.
 
 For every ``every``-th frame of a simulated walk, rendered with its ground-truth lines
-(:class:`hal.sim.render.LineTruth`: the visible parts of the building's 3D edges and their pixels):
+(:class:`sim.render.LineTruth`: the visible parts of the building's 3D edges and their pixels):
 
 - **recall**: of the GT lines with more than ``min_gt_pixels`` pixels (the issue's "longer than
   40 px"), the share *found*: at least ``cover`` of their pixels have, within ``radius_px``, a
@@ -126,7 +126,7 @@ def evaluate_lines(
     progress=None,
 ) -> dict:
     """Run the evaluation (module docstring); returns a JSON-ready dict of the figures."""
-    from hal.sim.session import SimOptions, SimSession
+    from sim.session import SimOptions, SimSession
 
     line_config = line_config or LineConfig()
     vanishing = vanishing or VanishingConfig()

@@ -36,7 +36,7 @@ class SpeedConfig:
 
 
 def _frames(size, cfg: SpeedConfig, visit: int = 0, frames=None, walk_frames=None):
-    from hal.sim.session import SimOptions, SimSession
+    from sim.session import SimOptions, SimSession
 
     walk_frames = walk_frames or cfg.frames
     session = SimSession(SimOptions(building=cfg.building, walk="route", frames=walk_frames))

@@ -180,8 +180,8 @@ def sim_pairs(
     ``headturn=True``: frame 2 is also turned about the world vertical by ``rate * dt`` with a
     rate uniform in :data:`HEADTURN_RATES` deg/s, either way (seeded), a quick look to the side.
     """
-    from hal.sim.session import SimOptions, get_session
     from pipeline.features import calibration_mask
+    from sim.session import SimOptions, get_session
 
     session = get_session(SimOptions(building=building, walk="pairs", frames=2 * n_pairs))
     view = session.view(camera=camera, size=size)

@@ -84,8 +84,8 @@ def run(
     progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Run the eval; returns a JSON-ready summary (see :func:`format_table`)."""
-    from hal.sim.session import SimOptions, SimSession
-    from hal.sim.walk import WalkConfig
+    from sim.session import SimOptions, SimSession
+    from sim.walk import WalkConfig
 
     cfg = config or OdometryEvalConfig()
     probe = SimSession(SimOptions(building=cfg.building, walk="route", frames=1, imu=cfg.imu))

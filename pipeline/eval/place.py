@@ -5,7 +5,7 @@ vision system" (SenseCam 2013), section Experiments, redone on the simulated bui
 
 - **Data** (Table 1): a training walk and a test walk "recorded months later": another route
   (another walk seed: other rooms, the other way up and down) on another visit (textures and
-  lighting changed: ``hal.sim`` ``visit``), same building. The sim's survey route is
+  lighting changed: ``sim`` ``visit``), same building. The sim's survey route is
   corridor-majority with the elevator rarest, as the paper's sequences; the shares reached are
   reported beside Table 1's (no frames are dropped to force them: the test walk stays a
   continuous stream for the temporal filter).
@@ -46,10 +46,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hal.sim.session import SimOptions
-from hal.sim.walk import WalkConfig
 from pipeline.baselines import gist, omnigist
 from pipeline.eval.frames import WalkFrames, default_cache_dir, render_walk
+from sim.session import SimOptions
+from sim.walk import WalkConfig
 
 log = logging.getLogger(__name__)
 

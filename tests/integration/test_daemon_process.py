@@ -164,7 +164,7 @@ def _frames_on_disk(path) -> int:
 def tiny_model(tmp_path_factory):
     """A real place model for the 160x120 simulated camera (40 frames of building 2)."""
     from device.place_model import train_sim_model
-    from hal.sim.session import default_calibration
+    from sim.session import default_calibration
 
     path = tmp_path_factory.mktemp("model") / "place.npz"
     train_sim_model(default_calibration("omni", (160, 120)), "omni", frames=40).save(path)

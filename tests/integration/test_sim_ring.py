@@ -1,6 +1,6 @@
 """The mirror ring estimated from simulated frames alone agrees with the simulator's calibration.
 
-This ties the simulator (hal.sim) to the ring estimator (hal.mirror_ring) that users run on real
+This ties the simulator (sim) to the ring estimator (hal.mirror_ring) that users run on real
 images: a simulated frame must carry the same cues that the real catadioptric images have (the
 mirror's soft rim at r_max over the dark, uneven camera housing and its bevel, the rig's
 support rod crossing the ring, the camera's own dark reflection inside r_min).
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from hal.mirror_ring import estimate_mirror_ring
-from hal.sim.session import SimOptions, SimSession
+from sim.session import SimOptions, SimSession
 
 
 def test_ring_of_simulated_frames_matches_their_calibration():

@@ -265,7 +265,7 @@ def test_bad_images_are_clear_errors(image, message):
 
 
 def test_omnigist_needs_a_mirror_ring():
-    from hal.sim.session import default_calibration
+    from sim.session import default_calibration
 
     calib = default_calibration("pinhole")
     with pytest.raises(ValueError, match="mirror ring"):
@@ -286,8 +286,8 @@ def test_bad_configs(kwargs):
 
 # ---------------------------------------------------------------- describers for the registry
 def test_describers_follow_the_registry_contract():
-    from hal.sim.session import default_calibration
     from pipeline.lines import BearingTable
+    from sim.session import default_calibration
 
     calib = default_calibration("omni", (160, 120))
     table = BearingTable.from_calibration(calib)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hal.sim.session import SimOptions
 from pipeline.baselines import gist
 from pipeline.eval import place, place_report
 from pipeline.eval.frames import render_walk
+from sim.session import SimOptions
 
 
 def test_confusion_and_scores_by_hand():

@@ -190,14 +190,14 @@ def test_gps_command_count_duration_and_text(shared_data, capsys):
 
 
 def test_simulator_imu_csv_round_trip(tmp_path, capsys):
-    """The simulator's own writer (hal/sim/dataset.py) -> file: backend -> the same samples."""
+    """The simulator's own writer (sim/dataset.py) -> file: backend -> the same samples."""
     from types import SimpleNamespace
 
     import numpy as np
 
-    from hal.sim.dataset import write_imu_csv
-    from hal.sim.imu import simulate_imu
-    from hal.sim.walk import rotation_trajectory
+    from sim.dataset import write_imu_csv
+    from sim.imu import simulate_imu
+    from sim.walk import rotation_trajectory
 
     trajectory, _ = rotation_trajectory(np.zeros(3), 3)
     series = simulate_imu(trajectory, rate_hz=200.0, t_end=0.2, seed=3)

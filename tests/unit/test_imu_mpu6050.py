@@ -97,8 +97,8 @@ def test_reads_back_real_imu_samples_within_one_step(
 
 
 def test_reads_back_simulated_imu(monkeypatch):
-    from hal.sim.imu import ImuNoise, simulate_imu
-    from hal.sim.walk import rotation_trajectory
+    from sim.imu import ImuNoise, simulate_imu
+    from sim.walk import rotation_trajectory
 
     trajectory, _ = rotation_trajectory(np.zeros(3), 3)
     series = simulate_imu(trajectory, rate_hz=200.0, noise=ImuNoise.none(), t_end=0.1)

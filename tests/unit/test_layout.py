@@ -251,8 +251,8 @@ def test_the_trigger_runs_only_on_place_changes():
 @pytest.fixture(scope="module")
 def sim_room(tmp_path_factory):
     """A simulated frame in a room, its calibration, camera height and truth polygon."""
-    from hal.sim.session import SimOptions, get_session
     from pipeline.eval.layout import floor_frame_polygon
+    from sim.session import SimOptions, get_session
 
     s = get_session(SimOptions(building=1, walk="route", frames=80, size=(1024, 768)))
     view = s.view()
@@ -434,10 +434,10 @@ def test_an_estimated_ceiling_is_the_one_the_floor_lines_walls_confirm():
     # metre (the mirror's -45..+25 deg then see only walls, and every line finds one it may lie
     # on); the box search used to choose it (IoU 0.08). The ceiling step takes the height whose
     # upper lines fall on the walls the floor lines place: measured IoU 0.97, ceiling 0.95 m.
-    from hal.sim.session import SimOptions, get_session
     from pipeline.eval.layout import floor_frame_polygon
     from pipeline.lines import BearingTable, extract_lines
     from pipeline.vanishing import classify_lines
+    from sim.session import SimOptions, get_session
 
     s = get_session(SimOptions(building=2, walk="route", frames=80, size=(1024, 768)))
     view = s.view()

@@ -404,11 +404,11 @@ def test_chartplotter_differences_are_a_choice_of_sentence(shared_data, capsys):
 
 @pytest.mark.parametrize("sky", ["open", "none"])
 def test_simulator_nmea_round_trip(sky):
-    """The simulated receiver's sentences (hal/sim/gps.py) decode to the epochs it simulated."""
+    """The simulated receiver's sentences (sim/gps.py) decode to the epochs it simulated."""
     import numpy as np
 
-    from hal.sim.gps import simulate_gps
-    from hal.sim.walk import rotation_trajectory
+    from sim.gps import simulate_gps
+    from sim.walk import rotation_trajectory
 
     trajectory, _ = rotation_trajectory(np.zeros(3), 30)
     epochs = simulate_gps(trajectory, lambda p: sky, seed=1, t_end=4.0)

@@ -80,7 +80,7 @@ def test_vision_noise_learns_how_overconfident_vision_is():
 @pytest.fixture(scope="module")
 def sim_walk():
     """The first 4 s of a simulated route at 10 fps: 2 s standing, then walking off."""
-    from hal.sim.session import SimOptions, SimSession
+    from sim.session import SimOptions, SimSession
 
     session = SimSession(SimOptions(building=1, walk="route", frames=40, fps=10.0))
     view = session.view()
@@ -143,7 +143,7 @@ def test_sim_walk_rotation_standing_and_distance(sim_walk, with_imu):
 
 
 def test_bad_input_is_refused():
-    from hal.sim.session import default_calibration
+    from sim.session import default_calibration
 
     model = default_calibration("omni", (64, 48)).camera_model()
     odo = Odometry(model)

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hal.sim import kernels as kern
-from hal.sim.constants import KIND_ELEV_DOOR, KIND_SHAFT, SHAPE_BOX, SHAPE_CYLINDER
-from hal.sim.generate import generate_building
-from hal.sim.geometry import CELL, EYE_HEIGHT
-from hal.sim.people import PARTS
-from hal.sim.render import Renderer
+from sim import kernels as kern
+from sim.constants import KIND_ELEV_DOOR, KIND_SHAFT, SHAPE_BOX, SHAPE_CYLINDER
+from sim.generate import generate_building
+from sim.geometry import CELL, EYE_HEIGHT
+from sim.people import PARTS
+from sim.render import Renderer
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the tiny frame rendered compiled and interpreted
@@ -30,7 +30,7 @@ TINY = (48, 36)
 
 def _tiny_pose(b):
     """A camera in building 1's corridor 1.5 m behind a walker (time 0), axis world-down."""
-    from hal.sim.people import WALK_LANE, People
+    from sim.people import WALK_LANE, People
 
     people = People(b)
     p = next(q for q in people.persons if q.walking)
@@ -46,7 +46,7 @@ def _tiny_pose(b):
 def _tiny_frame(out: str | None = None, **renderer_args) -> dict[str, np.ndarray]:
     """A 48x36 omni frame of building 1's corridor with a walker in view: image, range and the
     linear exposure straight from the kernel."""
-    from hal.sim.session import default_calibration
+    from sim.session import default_calibration
 
     b = generate_building(1)
     r = Renderer(b, default_calibration("omni", TINY), **renderer_args)
@@ -326,7 +326,7 @@ def _kernel_rays(r: Renderer, d: np.ndarray, o: np.ndarray, R: np.ndarray, gp=No
     rng_out = np.full(n, np.nan, np.float32)
     img = np.zeros(n, np.float32)
     if gp is None:
-        from hal.sim import textures
+        from sim import textures
 
         gp = textures.global_params(r.building, r.visit, 1.0)
         gp[kern.G_PIX] = r._pix_ang
@@ -351,7 +351,7 @@ def building():
 
 
 def test_ray_caster_against_the_cell_walk_reference(building):
-    from hal.sim.session import default_calibration
+    from sim.session import default_calibration
 
     r = Renderer(building, default_calibration("omni", (40, 30)))
     rng = np.random.default_rng(6)
@@ -395,7 +395,7 @@ if __name__ == "__main__":
 
 
 def test_people_hits_against_the_brute_force_reference(building):
-    from hal.sim.session import default_calibration
+    from sim.session import default_calibration
 
     r = Renderer(building, default_calibration("omni", (40, 30)))
     rng = np.random.default_rng(8)

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hal.sim.constants import SHAPE_BOX
-from hal.sim.generate import generate_building
-from hal.sim.geometry import CELL, EYE_HEIGHT
-from hal.sim.people import BOUND_R, CAMERA_CLEAR, PARTS, WALK_LANE, People, _parts
-from hal.sim.render import Renderer, _clutter_array
-from hal.sim.session import default_calibration
+from sim.constants import SHAPE_BOX
+from sim.generate import generate_building
+from sim.geometry import CELL, EYE_HEIGHT
+from sim.people import BOUND_R, CAMERA_CLEAR, PARTS, WALK_LANE, People, _parts
+from sim.render import Renderer, _clutter_array
+from sim.session import default_calibration
 
 R_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 
@@ -94,7 +94,7 @@ def test_a_person_in_view_occludes_image_range_and_lines(building):
 
 
 def test_session_frames_place_the_walkers_at_the_frame_time(monkeypatch):
-    from hal.sim.session import SimOptions, get_session
+    from sim.session import SimOptions, get_session
 
     view = get_session(SimOptions(building=1, walk="route", frames=5, size=(64, 48))).view()
     seen = []

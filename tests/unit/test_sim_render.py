@@ -7,10 +7,11 @@ import cv2
 import numpy as np
 import pytest
 
-from hal.sim.generate import generate_building
-from hal.sim.geometry import EYE_HEIGHT, WALL
-from hal.sim.render import LookConfig, Renderer
-from hal.sim.session import default_calibration
+from sim.generate import generate_building
+from sim.geometry import EYE_HEIGHT, WALL
+from sim.render import LookConfig, Renderer
+from sim.routes import plan_route
+from sim.session import default_calibration
 
 # camera z axis world-down, image up = world north
 R_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
@@ -117,7 +118,7 @@ def test_gt_lines_lie_on_strong_edges(omni, corridor_pose, building):
     ratios = []
     for R, t in [
         corridor_pose[:2],
-        (R_DOWN, building.plan_route(0)[0].position + [0.0, 0.0, EYE_HEIGHT]),
+        (R_DOWN, plan_route(building, 0)[0].position + [0.0, 0.0, EYE_HEIGHT]),
     ]:
         res = omni.render(R, t)
         assert len(res.lines) > 20
@@ -150,9 +151,9 @@ def test_gt_lines_direction_classes_match_3d(omni, corridor_pose):
 
 
 def test_floor_polygon_contains_the_camera(omni, building):
-    from hal.sim.geometry import _point_in_polygon
+    from sim.geometry import _point_in_polygon
 
-    for w in building.plan_route(2)[::7]:
+    for w in plan_route(building, 2)[::7]:
         t = w.position + [0.0, 0.0, EYE_HEIGHT]
         res = omni.render(R_DOWN, t, lines=False)
         assert res.floor_polygon.shape[1] == 2 and len(res.floor_polygon) >= 4
@@ -267,8 +268,8 @@ def test_camera_inside_a_wall_or_outside_sees_nothing_negative(scene_only):
 
 
 def test_materials_follow_building_and_visit(building):
-    from hal.sim import kernels as kern
-    from hal.sim import textures
+    from sim import kernels as kern
+    from sim import textures
 
     a0 = textures.space_materials(building, 0)
     np.testing.assert_array_equal(a0, textures.space_materials(building, 0))
@@ -356,7 +357,7 @@ def test_sensor_noise_follows_the_signal_and_the_tone_curve(omni, corridor_pose)
 
 
 def test_tone_curve_is_monotonic_saturating_and_invertible():
-    from hal.sim.render import inverse_tone, tone_curve
+    from sim.render import inverse_tone, tone_curve
 
     s = np.linspace(0.0, 16.0, 2001)
     y = tone_curve(s)

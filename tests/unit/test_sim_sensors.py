@@ -9,7 +9,7 @@ import pytest
 from pynmeagps import NMEAReader
 
 from hal.gps.nmea import NmeaDecoder
-from hal.sim.gps import (
+from sim.gps import (
     GpsConfig,
     enu_to_geodetic,
     epoch_sentences,
@@ -18,7 +18,7 @@ from hal.sim.gps import (
     simulate_gps,
     sky_view,
 )
-from hal.sim.imu import (
+from sim.imu import (
     G0,
     GRAVITY_W,
     ImuNoise,
@@ -26,7 +26,7 @@ from hal.sim.imu import (
     rotation_angle,
     simulate_imu,
 )
-from hal.sim.walk import route_walk
+from sim.walk import route_walk
 from tests.unit.test_sim_walk import WAYPOINTS, _stand_in_floor
 
 
@@ -164,7 +164,7 @@ def test_no_fix_sentences_leave_fields_empty():
 
 
 def test_sky_view_from_a_building_with_and_without_outdoor():
-    from hal.sim.generate import generate_building
+    from sim.generate import generate_building
 
     with_street = next(s for s in range(10) if generate_building(s).has_outdoor)
     b = generate_building(with_street)
@@ -180,7 +180,7 @@ def test_sky_view_from_a_building_with_and_without_outdoor():
             states.add(sky(np.array([x, y, 1.75])))
     assert {"open", "degraded"} <= states
     # along the route of a building with a street: open sky, the entrance, then indoors
-    from hal.sim.session import SimOptions, get_session
+    from sim.session import SimOptions, get_session
 
     epochs = get_session(SimOptions(building=with_street, frames=50)).gps
     assert {e.sky for e in epochs} == {"open", "degraded", "none"}
@@ -210,7 +210,7 @@ def test_sim_uri_rejects_unknown_and_bad_options():
 def test_sim_imu_and_gps_come_from_one_walk():
     from hal.gps import open_gps
     from hal.imu import open_imu
-    from hal.sim.session import SimOptions, get_session
+    from sim.session import SimOptions, get_session
 
     session = get_session(SimOptions(building=1, walk="route", frames=20))
     with open_imu(URI) as imu, open_gps(URI + "&camera=pinhole") as gps:

@@ -8,7 +8,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from hal.sim.walk import (
+from sim.walk import (
     R_BC_OMNI,
     R_BC_PINHOLE,
     Trajectory,
@@ -209,7 +209,7 @@ def test_bad_walk_arguments_are_named():
 def test_route_of_3000_frames_visits_every_place_like_the_paper(seed):
     # the LIS paper's sequences: corridor 61-70 %, room 12-19 %, door 4-9 %, stairs 9-10 %,
     # elevator 2-4 % of the frames; the done-when rule: corridor the majority, elevator the rarest
-    from hal.sim.generate import generate_building
+    from sim.generate import generate_building
 
     building = generate_building(seed)
     walk = make_walk(building, "route", 3000, seed=seed)

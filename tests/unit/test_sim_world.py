@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from hal.sim.accel import march_grid
-from hal.sim.furnish import CORRIDOR_DEPTH_MAX
-from hal.sim.generate import generate_building
-from hal.sim.geometry import EYE_HEIGHT, PLACES, STOREY_H, Building, Clutter
+from sim.accel import march_grid
+from sim.furnish import CORRIDOR_DEPTH_MAX
+from sim.generate import generate_building
+from sim.geometry import EYE_HEIGHT, PLACES, STOREY_H, Building, Clutter
+from sim.routes import plan_route
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,7 @@ def test_same_seed_gives_identical_building():
     assert len(a.clutter) == len(b.clutter)
     for ca, cb in zip(a.clutter, b.clutter, strict=True):
         assert (ca.shape, ca.yaw, ca.z0, ca.z1) == (cb.shape, cb.yaw, cb.z0, cb.z1)
-    ra, rb = a.plan_route(3), b.plan_route(3)
+    ra, rb = plan_route(a, 3), plan_route(b, 3)
     assert len(ra) == len(rb)
     for wa, wb in zip(ra, rb, strict=True):
         np.testing.assert_array_equal(wa.position, wb.position)
@@ -223,7 +224,7 @@ def _distance_to_footprint(c: Clutter, xy: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_walk_never_brushes_furniture(seed):
     # the wearer's body (0.2 m, half a shoulder width, round the helmet) passes every piece
-    from hal.sim.walk import make_walk
+    from sim.walk import make_walk
 
     b = generate_building(seed)
     walk = make_walk(b, "route", 100, seed=seed)
@@ -241,7 +242,7 @@ def test_the_walk_never_brushes_furniture(seed):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_route_visits_all_places_through_free_space(seed):
     b = generate_building(seed)
-    route = b.plan_route(seed + 10)
+    route = plan_route(b, seed + 10)
     places = {w.place for w in route}
     assert {"corridor", "room", "door", "stairs", "elevator"} <= places
     assert {w.action for w in route} == {"walk", "stop", "ride"}

@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-from hal.sim.session import SimOptions, SimSession
+from sim.session import SimOptions, SimSession
 from tools.sim_drift import end_rotation_error_deg
 
 

@@ -44,9 +44,9 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hal.sim.session import parse_size
     from pipeline.eval.layout import GROUPS, LayoutEvalConfig
     from pipeline.eval.layout import run as evaluate
+    from sim.session import parse_size
 
     if args.frames < 1 or args.route_frames < 0:
         raise ValueError("--frames must be positive and --route-frames not negative")

@@ -34,8 +34,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hal.sim.session import parse_size
     from pipeline.eval.lines import LinesEvalConfig, evaluate_lines
+    from sim.session import parse_size
 
     if args.every < 1 or args.frames < 1:
         raise ValueError("--frames and --every must be positive")

@@ -2,8 +2,8 @@
 
 Every pixel's bearing is lifted once through the calibration's camera model
 (``calibration.camera_model().lift``) and cached; a frame turns the bearings into world rays with
-``R_wc`` and marches them through the band grids of :mod:`hal.sim.geometry` in one numba kernel
-(:func:`hal.sim.kernels._render`) that also shades them into a *linear* exposure (scene
+``R_wc`` and marches them through the band grids of :mod:`sim.geometry` in one numba kernel
+(:func:`sim.kernels._render`) that also shades them into a *linear* exposure (scene
 radiance times the visit's gain: lamps and windows are several times brighter than a lit wall).
 Then, as in a camera, in this order:
 
@@ -20,7 +20,7 @@ Then, as in a camera, in this order:
    so edges are not perfectly sharp; on an omni frame the blur grows to ``RIM_SIGMA`` at the
    rim, where a real mirror image is softest (so the rim is soft, not a 1-px step); the
    mirror's vignetting (radial darkening towards the rim);
-4. the sensor and the camera's processing (:func:`hal.sim.kernels._tone` and ``_finish``): the
+4. the sensor and the camera's processing (:func:`sim.kernels._tone` and ``_finish``): the
    tone curve :func:`tone_curve` (a filmic S-curve that saturates the lamps and windows, then
    the sRGB gamma); a mild unsharp mask (``SHARPEN`` at ``SHARPEN_SIGMA`` px, as a camera's
    processing does: edges get its slight halo, not a perfect step); shot noise (``E_PER_UNIT``
@@ -28,7 +28,7 @@ Then, as in a camera, in this order:
    tone curve, plus Gaussian noise of ``noise_sigma`` gray levels (the papers' setting);
    rounding to ``uint8``; ``sensor_noise=False`` leaves out the shot and read noise.
 
-People (:mod:`hal.sim.people`) are traced with the furniture; ``render(time_s=)`` says where
+People (:mod:`sim.people`) are traced with the furniture; ``render(time_s=)`` says where
 the walkers are.
 
 The range map holds the distance in metres along each pixel's bearing from the camera centre;
@@ -48,12 +48,14 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from hal.sim import kernels as kern
-from hal.sim import textures
-from hal.sim.accel import march_grid
-from hal.sim.constants import SHAPE_BOX, SHAPE_CYLINDER
-from hal.sim.geometry import CABIN_H, CELL, STOREY_H, Building
-from hal.sim.people import People
+from sim import kernels as kern
+from sim import lines as gt_lines
+from sim import textures
+from sim.accel import march_grid
+from sim.constants import SHAPE_BOX, SHAPE_CYLINDER
+from sim.geometry import CABIN_H, CELL, STOREY_H, Building
+from sim.lines import LineTruth
+from sim.people import People
 
 log = logging.getLogger(__name__)
 
@@ -185,27 +187,6 @@ def inverse_tone(gray: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class LineTruth:
-    """A visible part of a 3D line segment of the geometry.
-
-    Attributes
-    ----------
-    p0, p1 : (3,) float64
-        End points of the visible part, world frame, m.
-    direction_class : str
-        ``"vertical"`` (world z), ``"horizontal1"`` (world x), ``"horizontal2"`` (world y) or
-        ``"other"``.
-    pixels : (M, 2) int64
-        ``(u, v)`` pixels where the part is visible, in order from ``p0`` to ``p1``.
-    """
-
-    p0: np.ndarray
-    p1: np.ndarray
-    direction_class: str
-    pixels: np.ndarray
-
-
-@dataclass
 class RenderResult:
     """One rendered frame and its ground truth.
 
@@ -296,7 +277,7 @@ class Renderer:
     Parameters
     ----------
     building
-        From :func:`hal.sim.generate.generate_building`.
+        From :func:`sim.generate.generate_building`.
     calibration
         A :class:`hal.calibration.Calibration` (its ``camera_model()`` and ``mirror`` ring are
         used); a bare :class:`hal.camera_model.CameraModel` works too (no ring).
@@ -761,8 +742,6 @@ class Renderer:
             result.place = sp.category
             result.space_id = sp.id
         if lines and self.model is not None:
-            from hal.sim import lines as gt_lines
-
             if self._edges is None:
                 self._edges = gt_lines.building_edges(b)
             result.lines = gt_lines.visible_lines(self._edges, b, cab, R, t, self.model, rmap)

@@ -34,9 +34,9 @@ import cv2
 import numpy as np
 
 from hal.device import Device
-from hal.sim.session import SimSession, SimView
 from hal.stream import SensorStream
 from hal.types import Frame, GpsFix, ImuSample
+from sim.session import SimSession, SimView
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +113,7 @@ def _pixel_list(pixels: np.ndarray) -> list:
 
 
 def line_record(line) -> dict:
-    """One ground-truth line (:class:`hal.sim.render.LineTruth`) as a JSON object."""
+    """One ground-truth line (:class:`sim.render.LineTruth`) as a JSON object."""
     pixels = np.asarray(line.pixels)
     return {
         "p0": [round(float(v), 6) for v in np.asarray(line.p0).ravel()],
@@ -183,7 +183,7 @@ class _WalkCamera(_WalkDevice):
         return Frame(np.ascontiguousarray(res.image), k, t, t)
 
     def result(self, seq: int):
-        """The :class:`hal.sim.render.RenderResult` of frame ``seq`` (once: it is let go)."""
+        """The :class:`sim.render.RenderResult` of frame ``seq`` (once: it is let go)."""
         return self._results.pop(seq)
 
 

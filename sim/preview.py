@@ -14,8 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hal.sim.geometry import CELL, Building, Waypoint
-from hal.sim.render import Renderer, RenderResult
+from sim.geometry import CELL, Building, Waypoint
+from sim.render import Renderer, RenderResult
 
 #: BGR colours of the direction classes
 LINE_COLOURS = {

@@ -4,7 +4,7 @@ A walk is a :class:`Trajectory` (the helmet's pose as a function of time) plus t
 camera frames. The trajectory is a uniform cubic B-spline (C2) over six channels, the helmet
 position ``x, y, z`` (world, m) and its attitude ``yaw, pitch, roll`` (rad,
 ``R_wb = Rz(yaw) Ry(pitch) Rx(roll)``). Being a closed-form function of time, its first and
-second derivatives are exact, so the simulated IMU (:mod:`hal.sim.imu`) is derived from it without
+second derivatives are exact, so the simulated IMU (:mod:`sim.imu`) is derived from it without
 numerical differentiation.
 
 Frames (see the team brief):
@@ -19,7 +19,7 @@ Frames (see the team brief):
 
 Walk kinds:
 
-- ``route``: along the building's planned route (:meth:`Building.plan_route`), walking 1.0-1.5 m/s
+- ``route``: along the building's planned route (:func:`sim.routes.plan_route`), walking 1.0-1.5 m/s
   (0.5-0.7 m/s along the flight on stairs) with stops, smooth turns, head bobbing at step
   frequency, head yaw / pitch / roll oscillating a few degrees, the helmet 1.75 m above the
   (smoothed) floor under it, and elevator rides with a smooth accelerate-cruise-decelerate
@@ -38,6 +38,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from sim.routes import plan_route
 
 log = logging.getLogger(__name__)
 
@@ -565,8 +567,7 @@ def make_walk(
     Parameters
     ----------
     building
-        Anything with ``plan_route(seed) -> list[Waypoint]`` and ``floor_z_at(p) -> float``
-        (:class:`hal.sim.geometry.Building`).
+        The building (:class:`sim.geometry.Building`).
     kind
         ``route``, ``rotation`` or ``pairs``.
     n_frames
@@ -588,7 +589,7 @@ def make_walk(
         raise ValueError(f"walk must be one of {', '.join(WALK_KINDS)}, got {kind!r}")
     if n_frames < 1:
         raise ValueError(f"frames must be >= 1, got {n_frames}")
-    waypoints = list(building.plan_route(seed))
+    waypoints = plan_route(building, seed)
     if kind == "rotation":
         # the first room on the route (else its start): a place with walls all around
         spot_wp = next((w for w in waypoints if _attr(w, "place") == "room"), waypoints[0])

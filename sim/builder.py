@@ -1,12 +1,12 @@
-"""The painter of the band grids while a building is generated (:mod:`hal.sim.generate`), and
+"""The painter of the band grids while a building is generated (:mod:`sim.generate`), and
 its route graph."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from hal.sim.constants import KIND_NORMAL
-from hal.sim.geometry import BIG, CELL, Clutter, Grid, Space
+from sim.constants import KIND_NORMAL
+from sim.geometry import BIG, CELL, Clutter, Grid, Space
 
 
 class _Builder:

@@ -1,7 +1,7 @@
 """Integer codes shared by the simulator's geometry, material tables and numba kernels.
 
-Defined once here; the building's modules (:mod:`hal.sim.geometry`, :mod:`hal.sim.generate`,
-:mod:`hal.sim.furnish`), :mod:`hal.sim.textures` and :mod:`hal.sim.kernels` import them. Plain
+Defined once here; the building's modules (:mod:`sim.geometry`, :mod:`sim.generate`,
+:mod:`sim.furnish`), :mod:`sim.textures` and :mod:`sim.kernels` import them. Plain
 module-level ``int`` s (not an ``IntEnum``): numba freezes module globals into the compiled
 kernels as constants, so ``kind == KIND_SHAFT`` costs what ``kind == 1`` did.
 """

@@ -1,4 +1,4 @@
-"""Route planning in the simulated building: the survey walk of :meth:`Building.plan_route`
+"""Route planning in the simulated building: the survey walk of :func:`plan_route`
 over the route graph the generator built."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from hal.sim.geometry import EYE_HEIGHT, Building, Waypoint
+from sim.geometry import EYE_HEIGHT, Building, Waypoint
 
 
 def _shortest(graph: dict, a: str, b: str) -> list[str]:
@@ -50,8 +50,33 @@ ROUTE_ROOM_STOP = (1.5, 3.0)
 ROUTE_TURN_STOP = (1.5, 2.5)
 
 
-def plan_route(building: Building, rng: np.random.Generator) -> list[Waypoint]:
-    """The waypoints of :meth:`Building.plan_route` (see there for the tour)."""
+def plan_route(building: Building, seed: int) -> list[Waypoint]:
+    """A survey walk through the building that visits every place category present.
+
+    On every storey it visits, the wearer walks the corridor from end to end and back
+    (turning on the spot at the far end), entering one room per end-to-end traversal (a
+    few rooms, not every room) with a short stop in it. The tour starts in a ground-floor
+    room or on the street, covers the ground storey, goes up by the elevator or the stairs
+    (by ``seed``), covers the upper storey, comes down the other way, covers the ground
+    storey again and ends in a room or out on the street. So the stairs are taken once and
+    the elevator once, and a building with a street always has its street on the route.
+    See :data:`ROUTE_ROOM_STOP`, :data:`ROUTE_TURN_STOP` for the stop durations and
+    :mod:`sim.walk` for the speeds; together they give corridor-dominated place
+    proportions like the LIS paper's sequences (corridor 61-70 %, elevator 2-4 %).
+
+    Parameters
+    ----------
+    building
+        The building to walk through.
+    seed
+        Chooses the rooms, the way up, the start and end and the stop durations
+        (deterministic).
+
+    Returns
+    -------
+    list of Waypoint
+    """
+    rng = np.random.default_rng([building.seed, seed, 7])
     graph = building._graph
     nodes = graph["nodes"]
     n = building.n_storeys
@@ -144,7 +169,3 @@ def plan_route(building: Building, rng: np.random.Generator) -> list[Waypoint]:
             continue
         out.append(w)
     return out
-
-
-#: the old private name
-_plan_route = plan_route

@@ -17,17 +17,18 @@ Direction classes: ``vertical`` = world z, ``horizontal1`` = world x, ``horizont
 ``other``. A segment is visible where its samples, projected through the camera model, land on a
 pixel whose range (3x3 neighbourhood, for edges on silhouettes) matches the sample's distance
 within ``RANGE_TOL_REL`` * d + ``RANGE_TOL_ABS``; each run of visible samples becomes one
-:class:`hal.sim.render.LineTruth`.
+:class:`LineTruth`.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from hal.sim.geometry import BIG, CELL, Building
+from sim.geometry import BIG, CELL, Building
 
 CLASSES = ("vertical", "horizontal1", "horizontal2", "other")
 #: visibility tolerance on the range: relative part and absolute part, m
@@ -39,6 +40,27 @@ MAX_DISTANCE = 25.0
 MIN_PIXELS = 5
 #: angular sample spacing along a segment, rad (about half a pixel of a 640x480 omni frame)
 SAMPLE_ANGLE = 0.004
+
+
+@dataclass
+class LineTruth:
+    """A visible part of a 3D line segment of the geometry.
+
+    Attributes
+    ----------
+    p0, p1 : (3,) float64
+        End points of the visible part, world frame, m.
+    direction_class : str
+        ``"vertical"`` (world z), ``"horizontal1"`` (world x), ``"horizontal2"`` (world y) or
+        ``"other"``.
+    pixels : (M, 2) int64
+        ``(u, v)`` pixels where the part is visible, in order from ``p0`` to ``p1``.
+    """
+
+    p0: np.ndarray
+    p1: np.ndarray
+    direction_class: str
+    pixels: np.ndarray
 
 
 @njit(cache=True, nogil=True)
@@ -305,7 +327,7 @@ def visible_lines(
     building
         The building (for the elevator cabin).
     cab : (4,) float64
-        Cabin state of the frame (:meth:`hal.sim.render.Renderer.cabin_state`).
+        Cabin state of the frame (:meth:`sim.render.Renderer.cabin_state`).
     R_wc, t_wc
         Camera pose (camera-to-world rotation, camera centre), world frame.
     model
@@ -315,10 +337,8 @@ def visible_lines(
 
     Returns
     -------
-    list of hal.sim.render.LineTruth
+    list of LineTruth
     """
-    from hal.sim.render import LineTruth
-
     p0, p1, cls = edges.p0, edges.p1, edges.cls
     if building.in_cabin(float(t_wc[0]), float(t_wc[1])):
         extra = np.asarray(_cabin_edges(building, cab), dtype=np.float64)

@@ -1,6 +1,6 @@
 """Material tables of the simulated building: what every surface looks like on a given visit.
 
-The procedural textures themselves are numba functions in :mod:`hal.sim.kernels`; this module
+The procedural textures themselves are numba functions in :mod:`sim.kernels`; this module
 chooses their parameters. Two sources of randomness are kept apart:
 
 - the **building** (``seed``): which floor covering, ceiling type and wall finish each space has
@@ -11,7 +11,7 @@ chooses their parameters. Two sources of randomness are kept apart:
   changes between visits.
 
 Albedos are linear reflectances in [0, 1]; lamp intensities are relative (1 = a typical office).
-The camera (exposure gain, tone curve, sensor noise) is :mod:`hal.sim.render`'s; the gain of a
+The camera (exposure gain, tone curve, sensor noise) is :mod:`sim.render`'s; the gain of a
 visit is here (``G_GAIN``: 1 puts a lit white wall near the tone curve's shoulder).
 """
 
@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from hal.sim import kernels as kern
-from hal.sim.constants import (
+from sim import kernels as kern
+from sim.constants import (
     CL_CAR,
     CL_CARDBOARD,
     CL_CLOTH,
@@ -55,7 +55,7 @@ from hal.sim.constants import (
     WALL_PAINT,
     WALL_STEEL,
 )
-from hal.sim.geometry import Building
+from sim.geometry import Building
 
 
 def _lamp_grid(x0: float, y0: float, x1: float, y1: float, spacing: float) -> tuple:
@@ -80,7 +80,7 @@ def space_materials(building: Building, visit: int) -> np.ndarray:
     Returns
     -------
     (n_spaces, NP) float64
-        One row per space, columns as the ``S_*`` constants of :mod:`hal.sim.kernels`.
+        One row per space, columns as the ``S_*`` constants of :mod:`sim.kernels`.
     """
     rb = np.random.default_rng([building.seed, 4101])  # fixed per building
     rv = np.random.default_rng([building.seed, int(visit), 4102])  # per visit
@@ -219,7 +219,7 @@ def clutter_materials(building: Building, visit: int) -> np.ndarray:
 
 
 def global_params(building: Building, visit: int, exposure: float) -> np.ndarray:
-    """Global render parameters (``G_*`` of :mod:`hal.sim.kernels`): sun, sky, tone, gain."""
+    """Global render parameters (``G_*`` of :mod:`sim.kernels`): sun, sky, tone, gain."""
     rv = np.random.default_rng([building.seed, int(visit), 4104])
     az = rv.uniform(0.0, 2.0 * math.pi)
     el = rv.uniform(math.radians(25.0), math.radians(60.0))

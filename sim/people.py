@@ -6,7 +6,7 @@ building's seed and the visit (other people on another day); where a walker is d
 time only.
 
 A person is a handful of the renderer's primitives (clutter rows of
-:func:`hal.sim.render._clutter_array`, see :mod:`hal.sim.kernels`): two legs (cylinders) that
+:func:`sim.render._clutter_array`, see :mod:`sim.kernels`): two legs (cylinders) that
 swing with the gait, a torso (box), two arms (boxes) and a head (cylinder), clothes of a
 per-person shade (the fractional part of the material column, see ``_obj_albedo``), skin and
 hair. They are traced like the furniture, so the range map, the GT lines' visibility (which
@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.sim.constants import CL_CLOTH, CL_SKIN, SHAPE_BOX, SHAPE_CYLINDER
-from hal.sim.geometry import CELL, STOREY_H, Building
+from sim.constants import CL_CLOTH, CL_SKIN, SHAPE_BOX, SHAPE_CYLINDER
+from sim.geometry import CELL, STOREY_H, Building
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The simulated helmet IMU: exact rates and specific force from a walk, plus MEMS errors.
 
-The truth comes from the closed-form trajectory (:class:`hal.sim.walk.Trajectory`):
+The truth comes from the closed-form trajectory (:class:`sim.walk.Trajectory`):
 
 - angular rate ``omega_b`` = the helmet's angular velocity in its own frame (from the Euler rates);
 - specific force ``f_b = R_bw (a_w - g_w)`` with ``g_w = (0, 0, -9.80665)`` m/s^2, so a helmet at
@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hal.sim.walk import Trajectory
+from sim.walk import Trajectory
 
 #: standard gravity, m/s^2
 G0 = 9.80665

@@ -1,7 +1,7 @@
 """numba kernels of the simulator's renderer: ray marching through the 2.5D band grids of
-:mod:`hal.sim.geometry`, analytic clutter intersection, procedural textures and shading.
+:mod:`sim.geometry`, analytic clutter intersection, procedural textures and shading.
 
-Only ``@njit`` functions live here; :mod:`hal.sim.render` checks the inputs and calls them.
+Only ``@njit`` functions live here; :mod:`sim.render` checks the inputs and calls them.
 
 The marcher (``_trace``) is an Amanatides-Woo grid walk over *rectangles* instead of cells: each
 band is split once (``_decompose``) into axis-aligned rectangles of identical cells (same floor,
@@ -25,14 +25,14 @@ the room's window side, times ambient occlusion near floor, wall and ceiling edg
 clutter; glossy floors add a blurred reflection of the lamps; outdoors, sky ambient plus a sun.
 The result is a *linear* exposure (lamps and windows far above a lit wall); the camera's
 response (``_tone``, ``_finish``: tone curve, sharpening, sensor noise) is applied by
-:mod:`hal.sim.render` after the optics' blur.
+:mod:`sim.render` after the optics' blur.
 
-Moving objects (people, :mod:`hal.sim.people`) are not in the cell lists: every ray tests
+Moving objects (people, :mod:`sim.people`) are not in the cell lists: every ray tests
 their bounding cylinders after the march (``_hit_dynamic``). Edge pixels get extra sub-pixel
-rays (``_edge_mask``, ``_subpixel_rays``; :mod:`hal.sim.render` averages them).
+rays (``_edge_mask``, ``_subpixel_rays``; :mod:`sim.render` averages them).
 
 Every integer code (hit types, cell kinds, materials, floor and wall types, the ``S_*`` /
-``G_*`` table columns) is defined once in :mod:`hal.sim.constants` and imported here; the
+``G_*`` table columns) is defined once in :mod:`sim.constants` and imported here; the
 integer hashes mask their products explicitly, so the kernels give the same results compiled
 and under ``NUMBA_DISABLE_JIT=1`` (tests/unit/test_sim_kernels.py).
 
@@ -51,7 +51,7 @@ Array conventions (all C-contiguous):
   none), unused]``.
 - ``smat`` float64 (n_spaces, NP) material of every space, ``cmat`` float64 (n_materials, 4)
   clutter materials, ``gp`` float64 global parameters; columns are named in
-  :mod:`hal.sim.textures`.
+  :mod:`sim.textures`.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hal.sim.constants import (  # noqa: F401 - the S_*/G_* names stay importable from here
+from sim.constants import (  # noqa: F401 - the S_*/G_* names stay importable from here
     CEIL_TILES,
     FLOOR_ASPHALT,
     FLOOR_CARPET,
@@ -996,7 +996,7 @@ def _wall_albedo(sm, gp, u, z, plane, floor_z, mat_to, kind_to, seed, fp):
 
 
 DOOR_FRAME_TOP = 2.2
-#: storey height of the building (the one of hal.sim.constants; this name is kept for importers)
+#: storey height of the building (the one of sim.constants; this name is kept for importers)
 STOREY = STOREY_H
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.sim.walk import Trajectory
+from sim.walk import Trajectory
 
 SKY_OPEN, SKY_DEGRADED, SKY_NONE = "open", "degraded", "none"
 

@@ -1,11 +1,11 @@
 """One simulated helmet session: building + walk + IMU + GPS, and camera views of it.
 
 A :class:`SimSession` is everything the simulator knows about one walk: the building
-(:func:`hal.sim.generate.generate_building`), the helmet trajectory (:mod:`hal.sim.walk`), the IMU
-samples (:mod:`hal.sim.imu`) and the GPS epochs (:mod:`hal.sim.gps`). Cameras look at it through a
+(:func:`sim.generate.generate_building`), the helmet trajectory (:mod:`sim.walk`), the IMU
+samples (:mod:`sim.imu`) and the GPS epochs (:mod:`sim.gps`). Cameras look at it through a
 :class:`SimView` (calibration, camera-in-helmet rotation, renderer), so the camera frames, the IMU
 and the GPS of a session all come from the same walk. The data set writer
-(:mod:`hal.sim.dataset`) and the ``sim:`` backends (``hal/camera/sim.py``, ``hal/imu/sim.py``,
+(:mod:`sim.dataset`) and the ``sim:`` backends (``hal/camera/sim.py``, ``hal/imu/sim.py``,
 ``hal/gps/sim.py``) share sessions through :func:`get_session`, a small cache keyed by the options
 that define the walk, so three backends opened from the same URI see one walk and one clock.
 
@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from hal.sim.gps import GpsConfig, GpsEpoch, simulate_gps, sky_view
-from hal.sim.imu import ImuNoise, ImuSeries, simulate_imu
-from hal.sim.walk import (
+from sim.gps import GpsConfig, GpsEpoch, simulate_gps, sky_view
+from sim.imu import ImuNoise, ImuSeries, simulate_imu
+from sim.walk import (
     R_BC_OMNI,
     R_BC_PINHOLE,
     T_BC,
@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 
 CAMERAS = ("omni", "pinhole")
 DEFAULT_SIZE = (640, 480)
-#: camera-in-helmet rotation per camera kind (see hal.sim.walk)
+#: camera-in-helmet rotation per camera kind (see sim.walk)
 R_BC = {"omni": R_BC_OMNI, "pinhole": R_BC_PINHOLE}
 
 #: catadioptric default: unified model with xi = 1 (a parabolic mirror seen by a telecentric lens,
@@ -63,7 +63,7 @@ OMNI_RIM = 0.45
 PINHOLE_HFOV = 60.0
 #: frames of a walk when none are asked for: a route, a full turn of 10-degree steps, 50 pairs
 DEFAULT_FRAMES = {"route": 300, "rotation": 36, "pairs": 100}
-#: IMU error models by name (see hal.sim.imu.ImuNoise)
+#: IMU error models by name (see sim.imu.ImuNoise)
 IMU_MODELS = {
     "mpu6050": ImuNoise(),
     "mpu6050-calibrated": ImuNoise().without_bias(),
@@ -123,7 +123,7 @@ def imu_extrinsics(camera: str = "omni"):
     """The helmet's camera-IMU extrinsics for ``camera`` (:class:`hal.calibration.ImuExtrinsics`).
 
     The simulated IMU measures in the helmet frame b (x forward, y left, z up) and the camera
-    sits in it by ``R_wc = R_wb @ R_bc`` and ``p_wc = p_wb + R_wb @ T_BC`` (:mod:`hal.sim.walk`):
+    sits in it by ``R_wc = R_wb @ R_bc`` and ``p_wc = p_wb + R_wb @ T_BC`` (:mod:`sim.walk`):
     ``v_b = R_bc @ v_c``. So ``v_cam = R_bc.T @ v_imu`` and the IMU's origin in the camera frame
     is ``-R_bc.T @ T_BC``.
     """
@@ -158,7 +158,7 @@ class SimOptions:
         Number of frames; None: :data:`DEFAULT_FRAMES` of the walk (route 300, rotation 36,
         pairs 100).
     fps
-        Frame (or pair) rate; None spreads the frames over the route (see :mod:`hal.sim.walk`).
+        Frame (or pair) rate; None spreads the frames over the route (see :mod:`sim.walk`).
     seed
         Route / wearer / sensor-noise seed; None uses the building seed.
     camera
@@ -237,10 +237,10 @@ class SimView:
 
     @property
     def renderer(self):
-        """:class:`hal.sim.render.Renderer` for this camera (built on first use)."""
+        """:class:`sim.render.Renderer` for this camera (built on first use)."""
         with self._lock:
             if self._renderer is None:
-                from hal.sim.render import Renderer
+                from sim.render import Renderer
 
                 self._renderer = Renderer(self.session.building, self.calibration, visit=self.visit)
             return self._renderer
@@ -251,7 +251,7 @@ class SimView:
         return R[0], t[0]
 
     def render(self, k: int, noise: float = 0.0, *, lines: bool = True):
-        """Render frame ``k``: a :class:`hal.sim.render.RenderResult` (image, range, lines,
+        """Render frame ``k``: a :class:`sim.render.RenderResult` (image, range, lines,
         floor_polygon); the noise of frame ``k`` is seeded by (seed, visit, k). ``lines=False``
         skips the GT lines (more than half the time of a frame), for sources of images only."""
         R_wc, t_wc = self.camera_pose(k)
@@ -314,7 +314,7 @@ class SimSession:
         self.gps_config = gps_config or GpsConfig()
         self.walk_config = walk_config or WalkConfig()
         if building is None:
-            from hal.sim.generate import generate_building
+            from sim.generate import generate_building
 
             building = generate_building(options.building)
         self.building = building

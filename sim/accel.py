@@ -1,9 +1,9 @@
 """The renderer's acceleration structure over a building's band grids: the split of every band
-into rectangles of identical cells (:func:`hal.sim.kernels._decompose`) that the ray marcher
+into rectangles of identical cells (:func:`sim.kernels._decompose`) that the ray marcher
 steps through, and the cell lists of the static clutter.
 
 Built once per building on the renderer's side (:func:`march_grid` caches it on the building),
-not by the generator: the geometry (:class:`hal.sim.geometry.Grid`) knows nothing of how it is
+not by the generator: the geometry (:class:`sim.geometry.Grid`) knows nothing of how it is
 traced.
 """
 
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.sim import kernels as kern
-from hal.sim.geometry import CELL, Building, Clutter, Grid
+from sim import kernels as kern
+from sim.geometry import CELL, Building, Clutter, Grid
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from hal.sim.builder import _Builder
-from hal.sim.constants import (
+from sim.builder import _Builder
+from sim.constants import (
     CL_CAR,
     CL_CARDBOARD,
     CL_DOOR,
@@ -18,7 +18,7 @@ from hal.sim.constants import (
     CL_PLANT,
     CL_WOOD,
 )
-from hal.sim.geometry import DOOR_H, Clutter
+from sim.geometry import DOOR_H, Clutter
 
 
 def _door_leaf(

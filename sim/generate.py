@@ -1,4 +1,4 @@
-"""Generation of the simulated building from its seed (the layout: :mod:`hal.sim.geometry`).
+"""Generation of the simulated building from its seed (the layout: :mod:`sim.geometry`).
 
 :func:`generate_building` draws the plan's dimensions, then builds every storey part by part:
 the corridor, the stairwell, the elevator, the rooms on both sides, the entrance and street;
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hal.sim.builder import _Builder
-from hal.sim.constants import (
+from sim.builder import _Builder
+from sim.constants import (
     KIND_ELEV_DOOR,
     KIND_SHAFT,
     MAT_BRICK,
@@ -24,8 +24,8 @@ from hal.sim.constants import (
     MAT_WINDOW,
     STOREY_H,
 )
-from hal.sim.furnish import _door_leaf, _furnish_corridor, _furnish_room, _street_clutter
-from hal.sim.geometry import (
+from sim.furnish import _door_leaf, _furnish_corridor, _furnish_room, _street_clutter
+from sim.geometry import (
     BAND0_BOTTOM,
     BIG,
     CABIN,

@@ -1,0 +1,37 @@
+"""Every tunable of the pipeline's stages for one camera, in one typed object.
+
+The front end is built from a calibration and a :class:`StageSettings`; ``device/config.py`` reads
+them from the configuration's stage sections (``[odometry]``, ``[matching]``, ``[lines]``,
+``[place]``, ``[layout]``). Each stage keeps its own frozen config dataclass, with every default's
+unit and what it was chosen on documented there; this object only gathers them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pipeline.layout import LayoutConfig
+from pipeline.odometry import OdometryConfig
+from pipeline.place import PlaceConfig
+
+
+@dataclass(frozen=True)
+class StageSettings:
+    """The stages' settings of one camera.
+
+    Attributes
+    ----------
+    odometry
+        ``[odometry]``; its ``match`` is ``[matching]``.
+    place
+        ``[place]``; its ``lines`` is ``[lines]``.
+    layout
+        ``[layout]``.
+    camera_height
+        Height of the camera above the floor, m (odometry's metric scale, layout's floor).
+    """
+
+    odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    place: PlaceConfig = field(default_factory=PlaceConfig)
+    layout: LayoutConfig = field(default_factory=LayoutConfig)
+    camera_height: float = 1.75
