@@ -107,7 +107,7 @@ class HarrisConfig:
 
 
 def ring_mask(mirror, shape: tuple[int, int]) -> np.ndarray:
-    """The pixels of the mirror's useful ring.
+    """The pixels of the mirror's useful ring: :meth:`hal.calibration.MirrorRing.mask`.
 
     Parameters
     ----------
@@ -121,19 +121,14 @@ def ring_mask(mirror, shape: tuple[int, int]) -> np.ndarray:
     (H, W) bool
         True where ``r_min <= |(u, v) - center| <= r_max``.
     """
-    h, w = int(shape[0]), int(shape[1])
-    cx, cy = mirror.center
-    r_min, r_max = mirror.radius
-    v, u = np.mgrid[0:h, 0:w]
-    r2 = (u - cx) ** 2 + (v - cy) ** 2
-    return (r2 >= r_min**2) & (r2 <= r_max**2)
+    return mirror.mask(shape)
 
 
 def calibration_mask(calibration, shape: tuple[int, int]) -> np.ndarray | None:
     """:func:`ring_mask` of ``calibration.mirror``, or None when the calibration has no ring."""
     if calibration is None or calibration.mirror is None:
         return None
-    return ring_mask(calibration.mirror, shape)
+    return calibration.mirror.mask(shape)
 
 
 def valid_region(shape: tuple[int, int], mask: np.ndarray | None, window: int = 9) -> np.ndarray:

@@ -1,0 +1,554 @@
+"""The calibration types: :class:`Calibration` (one camera's intrinsics, with its optional
+:class:`MirrorRing` and :class:`ImuExtrinsics`), checked on construction.
+
+A calibration is written and read as the product's TOML (:meth:`Calibration.dumps`,
+:meth:`Calibration.loads`; :mod:`hal.calibration.toml`) and as a JSON-ready dict
+(:meth:`Calibration.to_dict`, :meth:`Calibration.from_dict`, e.g. inside a place model);
+:meth:`Calibration.fingerprint` names its parameters in 16 hex digits.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from hal.calibration._values import (
+    MODELS,
+    ROTATION_TOLERANCE,
+    Fields,
+    against,
+    all_finite,
+    as_number_list,
+    check,
+    quaternion_rotation,
+)
+from hal.calibration.toml import format_toml, parse_toml
+from hal.camera_model import CameraModel, OcamModel, OmniModel
+from hal.errors import CalibrationError
+
+#: largest image side accepted, pixels (a 100 MP sensor is 11648 x 8736; larger is a typo)
+MAX_IMAGE_SIDE = 32768
+#: a distortion must leave at least this share of the pixels that lift without it liftable
+#: (sampled on a DISTORTION_GRID x DISTORTION_GRID grid over the image or its mirror ring)
+MIN_LIFTED_SHARE = 0.5
+DISTORTION_GRID = 24
+#: largest IMU-to-camera distance accepted, m (a helmet is smaller; catches mm or cm units)
+MAX_IMU_OFFSET_M = 2.0
+
+
+@dataclass(frozen=True, eq=False)
+class ImuExtrinsics:
+    """Where the IMU sits on the camera: ``v_cam = rotation @ v_imu + translation``.
+
+    Attributes
+    ----------
+    rotation : numpy.ndarray
+        (3, 3) float64, read-only: maps vectors of the IMU's frame into the camera's frame (its
+        columns are the IMU's axes in camera coordinates). Gyro rates and specific forces turn
+        with it alone: ``omega_cam = rotation @ omega_imu``.
+    translation : numpy.ndarray
+        (3,) float64, read-only, metres: the IMU's origin in the camera frame.
+
+    Raises
+    ------
+    CalibrationError
+        ``rotation`` is not a rotation (orthonormal with det +1 within
+        :data:`ROTATION_TOLERANCE`), or ``translation`` is not 3 finite metres within
+        :data:`MAX_IMU_OFFSET_M`.
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    def __post_init__(self) -> None:
+        try:
+            R = np.array(self.rotation, dtype=np.float64)
+            t = np.array(self.translation, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise CalibrationError("calibration: key 'imu': expected numbers") from None
+        check(R.shape == (3, 3) and np.all(np.isfinite(R)), "imu.rotation", "a 3x3 finite matrix")
+        err = float(np.max(np.abs(R @ R.T - np.eye(3))))
+        det = float(np.linalg.det(R))
+        check(
+            err <= ROTATION_TOLERANCE and abs(det - 1.0) <= ROTATION_TOLERANCE,
+            "imu.rotation",
+            f"a rotation (orthonormal, det +1), got |R R^T - I| {err:.2g}, det {det:.4g}",
+        )
+        check(t.shape == (3,) and np.all(np.isfinite(t)), "imu.translation", "3 finite numbers")
+        dist = float(np.linalg.norm(t))
+        check(
+            dist <= MAX_IMU_OFFSET_M,
+            "imu.translation",
+            f"metres, at most {MAX_IMU_OFFSET_M} m from the camera, got {dist:.3g} m",
+        )
+        R.setflags(write=False)
+        t.setflags(write=False)
+        object.__setattr__(self, "rotation", R)
+        object.__setattr__(self, "translation", t)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ImuExtrinsics):
+            return NotImplemented
+        return bool(
+            np.array_equal(self.rotation, other.rotation)
+            and np.array_equal(self.translation, other.translation)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.rotation.tobytes(), self.translation.tobytes()))
+
+    @classmethod
+    def from_matrix(cls, T: Any) -> ImuExtrinsics:
+        """From a 4x4 ``T_cam_imu`` (``p_cam = T @ [p_imu, 1]``; Kalibr's convention), metres."""
+        M = np.array(T, dtype=np.float64)
+        check(M.shape == (4, 4), "imu", "a 4x4 matrix T_cam_imu")
+        check(np.allclose(M[3], (0, 0, 0, 1)), "imu", "a 4x4 matrix with last row 0 0 0 1")
+        return cls(M[:3, :3], M[:3, 3])
+
+    @classmethod
+    def from_quaternion(cls, wxyz: Any, translation: Any) -> ImuExtrinsics:
+        """From a unit quaternion ``[w, x, y, z]`` of the rotation (Hamilton, active)."""
+        return cls(quaternion_rotation(wxyz), translation)
+
+    def matrix(self) -> np.ndarray:
+        """The 4x4 float64 ``T_cam_imu``."""
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.translation
+        return T
+
+    def inverse(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_imu_cam (3, 3), camera origin in the IMU frame (3,) m)``."""
+        return self.rotation.T.copy(), -self.rotation.T @ self.translation
+
+    def to_dict(self) -> dict[str, list]:
+        """``{"rotation": 3x3 row-major nested list, "translation": [x, y, z] m}``."""
+        return {"rotation": self.rotation.tolist(), "translation": self.translation.tolist()}
+
+
+@dataclass(frozen=True)
+class MirrorRing:
+    """The useful ring of a catadioptric image.
+
+    Attributes
+    ----------
+    center : (float, float)
+        ``(cx, cy)`` of the ring in pixels.
+    radius : (float, float)
+        ``(r_min, r_max)`` in pixels: inside ``r_min`` the camera sees itself, outside ``r_max`` the
+        mirror's support or nothing.
+    """
+
+    center: tuple[float, float]
+    radius: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        check(len(self.center) == 2 and all_finite(self.center), "mirror.center", "2 numbers")
+        r = self.radius
+        check(len(r) == 2 and all_finite(r), "mirror.radius", "2 numbers [r_min, r_max]")
+        check(0.0 <= r[0] < r[1], "mirror.radius", f"0 <= r_min < r_max, got {list(r)}")
+        # one spelling per value, so equal rings compare equal (and print as floats)
+        object.__setattr__(self, "center", (float(self.center[0]), float(self.center[1])))
+        object.__setattr__(self, "radius", (float(r[0]), float(r[1])))
+
+    def contains(self, u: Any, v: Any, margin: float = 0.0) -> np.ndarray:
+        """Which points ``(u, v)`` (column, row; px; arrays that broadcast) lie on the ring.
+
+        True where ``r_min + margin <= |(u, v) - center| <= r_max - margin``: ``margin`` (px,
+        >= 0) keeps away from the blurred rims.
+
+        Raises
+        ------
+        ValueError
+            ``margin`` negative or not finite.
+        """
+        if not (math.isfinite(margin) and margin >= 0.0):
+            raise ValueError(f"mirror ring margin: expected finite pixels >= 0, got {margin}")
+        cx, cy = self.center
+        lo, hi = self.radius[0] + margin, self.radius[1] - margin
+        # squared radii: no square root per pixel
+        du = np.asarray(u, dtype=np.float64) - cx
+        dv = np.asarray(v, dtype=np.float64) - cy
+        r2 = du**2 + dv**2
+        return (r2 >= lo * lo) & (r2 <= hi * hi) if lo <= hi else np.zeros(r2.shape, dtype=bool)
+
+    def mask(self, shape: tuple[int, int], margin: float = 0.0) -> np.ndarray:
+        """The ring's valid pixels in an image of ``shape`` ``(height, width)``.
+
+        Returns
+        -------
+        (H, W) bool
+            :meth:`contains` of every pixel centre (integer column and row).
+        """
+        h, w = int(shape[0]), int(shape[1])
+        if h < 0 or w < 0:
+            raise ValueError(f"mirror ring mask: expected a (height, width) >= 0, got {shape}")
+        v, u = np.ogrid[0:h, 0:w]
+        return self.contains(u, v, margin)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        """``{"center": [cx, cy], "radius": [r_min, r_max]}``."""
+        return {"center": list(self.center), "radius": list(self.radius)}
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Intrinsic calibration of one camera (plus the optional mirror ring).
+
+    Attributes
+    ----------
+    model : str
+        ``"omni"`` (unified sphere), ``"pinhole"`` (``xi = 0``) or ``"ocam"`` (Scaramuzza).
+    size : (int, int)
+        ``(width, height)`` in pixels.
+    center : (float, float)
+        ``(cx, cy)`` (column, row) in pixels.
+    focal : (float, float) or None
+        ``(fx, fy)`` in pixels (omni, pinhole).
+    xi : float or None
+        Mirror parameter (omni; always 0.0 for pinhole; None for ocam).
+    distortion : (float, float, float, float) or None
+        ``(k1, k2, p1, p2)`` (omni, pinhole; None is stored as zeros).
+    skew : float
+        ``K[0, 1]`` in pixels (omni, pinhole).
+    polynomial, inverse_polynomial : tuple of float or None
+        OCamCalib ``pol`` and ``invpol``, increasing powers (ocam).
+    affine : (float, float, float) or None
+        OCamCalib ``(c, d, e)`` (ocam).
+    mirror : MirrorRing or None
+        The useful ring, if known.
+    imu : ImuExtrinsics or None
+        Where the IMU sits on this camera (``v_cam = R v_imu + t``), if known.
+    """
+
+    model: str
+    size: tuple[int, int]
+    center: tuple[float, float]
+    focal: tuple[float, float] | None = None
+    xi: float | None = None
+    distortion: tuple[float, float, float, float] | None = None
+    skew: float = 0.0
+    polynomial: tuple[float, ...] | None = None
+    inverse_polynomial: tuple[float, ...] | None = None
+    affine: tuple[float, float, float] | None = None
+    mirror: MirrorRing | None = field(default=None)
+    imu: ImuExtrinsics | None = None
+
+    def __post_init__(self) -> None:
+        check(self.imu is None or isinstance(self.imu, ImuExtrinsics), "imu", "ImuExtrinsics")
+        check(self.model in MODELS, "model", f"one of {MODELS}, got {self.model!r}")
+        check(
+            len(self.size) == 2 and all(isinstance(s, int) and s > 0 for s in self.size),
+            "size",
+            f"2 positive integers [width, height], got {self.size!r}",
+        )
+        check(
+            max(self.size) <= MAX_IMAGE_SIDE,
+            "size",
+            f"at most {MAX_IMAGE_SIDE} pixels per side, got {list(self.size)}",
+        )
+        check(len(self.center) == 2 and all_finite(self.center), "center", "2 finite numbers")
+        if self.model == "ocam":
+            for name in ("polynomial", "inverse_polynomial", "affine"):
+                check(getattr(self, name) is not None, name, "a value for model 'ocam'")
+            try:
+                self.camera_model()
+            except ValueError as exc:
+                raise CalibrationError(f"calibration: {exc}") from None
+            return
+        check(self.focal is not None, "focal", "2 numbers [fx, fy]")
+        f = self.focal
+        check(len(f) == 2 and all_finite(f) and min(f) > 0, "focal", f"2 numbers > 0, got {f}")
+        if self.model == "pinhole":
+            check(self.xi in (None, 0.0), "xi", "0 or absent for model 'pinhole'")
+        else:
+            xi = self.xi
+            check(xi is not None and math.isfinite(xi) and xi >= 0, "xi", f">= 0, got {xi}")
+        d = self.distortion
+        check(d is None or (len(d) == 4 and all_finite(d)), "distortion", "4 numbers")
+        # one spelling per value, so equal calibrations compare equal (and print as floats)
+        put = object.__setattr__
+        put(self, "distortion", (0.0,) * 4 if d is None else tuple(float(k) for k in d))
+        put(self, "focal", tuple(float(v) for v in f))
+        put(self, "center", tuple(float(v) for v in self.center))
+        put(self, "xi", 0.0 if self.model == "pinhole" else float(self.xi))
+        put(self, "skew", float(self.skew))
+        check(math.isfinite(self.skew), "skew", "a finite number")
+
+    def check_usable(self) -> None:
+        """Refuse a distortion that leaves most of the image without rays (a fold close to the
+        centre: ``[1e300, 1e300, 0, 0]``, or coefficients in the wrong units): with it, fewer
+        than :data:`MIN_LIFTED_SHARE` of the pixels that lift without distortion (sampled over
+        the image, or its mirror ring) have a ray. :func:`load_calibration` calls it (it builds
+        the camera model: tens of ms, so not on every construction).
+
+        Raises
+        ------
+        CalibrationError
+            The distortion makes the model unusable.
+        """
+        if self.model == "ocam" or not any(self.distortion):
+            return
+        w, h = self.size
+        u, v = np.meshgrid(
+            np.linspace(0, w - 1, DISTORTION_GRID), np.linspace(0, h - 1, DISTORTION_GRID)
+        )
+        px = np.stack([u.ravel(), v.ravel()], axis=1)
+        if self.mirror is not None:
+            inside = self.mirror.contains(px[:, 0], px[:, 1])
+            px = px[inside] if inside.any() else px
+        try:
+            with np.errstate(all="ignore"):
+                lifted = self.camera_model().lift(px, backend="numpy")
+                plain = (
+                    replace(self, distortion=(0.0,) * 4).camera_model().lift(px, backend="numpy")
+                )
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise CalibrationError(
+                f"calibration: key 'distortion': expected coefficients that keep the model "
+                f"usable over the image; {list(self.distortion)} breaks it ({exc})"
+            ) from None
+        n_plain = int(np.count_nonzero(~np.isnan(plain[:, 0])))
+        n = int(np.count_nonzero(~np.isnan(lifted[:, 0])))
+        check(
+            n_plain == 0 or n >= MIN_LIFTED_SHARE * n_plain,
+            "distortion",
+            f"coefficients that keep the model usable over the image; with "
+            f"{list(self.distortion)} only {100 * n / n_plain:.0f}% of the pixels sampled have a "
+            "ray",
+        )
+
+    # ------------------------------------------------------------------ model
+    def camera_model(self) -> CameraModel:
+        """The :class:`~hal.camera_model.CameraModel` this calibration describes."""
+        if self.model == "ocam":
+            return OcamModel(
+                self.size, self.polynomial, self.inverse_polynomial, self.center, self.affine
+            )
+        return OmniModel(
+            self.size,
+            self.xi if self.model == "omni" else 0.0,
+            self.focal,
+            self.center,
+            self.distortion or (0.0, 0.0, 0.0, 0.0),
+            self.skew,
+        )
+
+    # -------------------------------------------------------------- transforms
+    def cropped(self, x0: int, y0: int, width: int, height: int) -> Calibration:
+        """The calibration of ``image[y0:y0 + height, x0:x0 + width]``.
+
+        Negative ``x0``/``y0`` (with a larger size) express the reverse: a calibration made on a
+        crop, given for the full image.
+
+        Parameters
+        ----------
+        x0, y0
+            Column and row of the crop's top-left pixel in this calibration's image.
+        width, height
+            Size of the crop in pixels (> 0).
+        """
+        if width <= 0 or height <= 0:
+            raise ValueError(f"crop size must be positive, got {width}x{height}")
+        cx, cy = self.center
+        mirror = None
+        if self.mirror is not None:
+            mx, my = self.mirror.center
+            mirror = MirrorRing((mx - x0, my - y0), self.mirror.radius)
+        return replace(
+            self, size=(int(width), int(height)), center=(cx - x0, cy - y0), mirror=mirror
+        )
+
+    def scaled(self, factor: float) -> Calibration:
+        """The calibration of this image resized by ``factor`` (e.g. 0.5 halves each side).
+
+        Pixel centres map as ``u' = factor (u + 0.5) - 0.5``.
+
+        Raises
+        ------
+        ValueError
+            ``factor <= 0`` or the scaled size is not a whole number of pixels.
+        """
+        if not (factor > 0 and math.isfinite(factor)):
+            raise ValueError(f"scale factor must be > 0, got {factor}")
+        size_f = (self.size[0] * factor, self.size[1] * factor)
+        size = (round(size_f[0]), round(size_f[1]))
+        if max(abs(a - b) for a, b in zip(size_f, size, strict=True)) > 1e-6 or min(size) < 1:
+            raise ValueError(f"scaling {self.size} by {factor} does not give whole pixels")
+
+        def pt(p: tuple[float, float]) -> tuple[float, float]:
+            return (factor * (p[0] + 0.5) - 0.5, factor * (p[1] + 0.5) - 0.5)
+
+        mirror = None
+        if self.mirror is not None:
+            r0, r1 = self.mirror.radius
+            mirror = MirrorRing(pt(self.mirror.center), (r0 * factor, r1 * factor))
+        changes: dict[str, Any] = {"size": size, "center": pt(self.center), "mirror": mirror}
+        if self.model == "ocam":
+            # ray ~ (r, pol(r)) = (r'/s, pol(r'/s)) ~ (r', s pol(r'/s)): a_i' = a_i s^(1 - i)
+            changes["polynomial"] = tuple(
+                a * factor ** (1 - i) for i, a in enumerate(self.polynomial)
+            )
+            changes["inverse_polynomial"] = tuple(b * factor for b in self.inverse_polynomial)
+        else:
+            changes["focal"] = (self.focal[0] * factor, self.focal[1] * factor)
+            changes["skew"] = self.skew * factor
+        return replace(self, **changes)
+
+    def with_mirror(self, mirror: MirrorRing | None) -> Calibration:
+        """This calibration with another mirror ring."""
+        return replace(self, mirror=mirror)
+
+    def with_imu(self, imu: ImuExtrinsics | None) -> Calibration:
+        """This calibration with other IMU extrinsics."""
+        return replace(self, imu=imu)
+
+    # ------------------------------------------------------------------ output
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict with the TOML's keys.
+
+        Always has ``model``, ``size``, ``xi``, ``focal``, ``center``, ``distortion`` and
+        ``mirror`` (null where the model has no such parameter; ``xi`` is 0 for pinhole);
+        ``skew`` for omni/pinhole; ``polynomial``, ``inverse_polynomial``, ``affine`` for ocam;
+        ``imu`` (``{"rotation", "translation"}`` or null).
+        """
+        ocam = self.model == "ocam"
+        out: dict[str, Any] = {
+            "model": self.model,
+            "size": list(self.size),
+            "xi": None if ocam else (self.xi if self.model == "omni" else 0.0),
+            "focal": None if ocam else list(self.focal),
+            "center": list(self.center),
+            "distortion": None if ocam else list(self.distortion or (0.0, 0.0, 0.0, 0.0)),
+        }
+        if ocam:
+            out["polynomial"] = list(self.polynomial)
+            out["inverse_polynomial"] = list(self.inverse_polynomial)
+            out["affine"] = list(self.affine)
+        else:
+            out["skew"] = self.skew
+        out["mirror"] = None if self.mirror is None else self.mirror.to_dict()
+        out["imu"] = None if self.imu is None else self.imu.to_dict()
+        return out
+
+    def to_toml_dict(self) -> dict[str, Any]:
+        """The ``{"camera": {...}, "mirror": {...}, "imu": {...}}`` document
+        :func:`save_calibration` writes."""
+        flat = self.to_dict()
+        keys = ["model", "size"]
+        if self.model == "ocam":
+            keys += ["center", "polynomial", "inverse_polynomial", "affine"]
+        else:
+            keys += (["xi"] if self.model == "omni" else []) + ["focal", "center", "distortion"]
+            keys += ["skew"] if self.skew != 0.0 else []
+        doc: dict[str, Any] = {"camera": {k: flat[k] for k in keys}}
+        if self.mirror is not None:
+            doc["mirror"] = self.mirror.to_dict()
+        if self.imu is not None:
+            doc["imu"] = self.imu.to_dict()
+        return doc
+
+    def dumps(self) -> str:
+        """The product's TOML text of this calibration (:meth:`loads` reads it back equal)."""
+        return format_toml(self.to_toml_dict())
+
+    def fingerprint(self) -> str:
+        """16 hex digits naming every parameter (SHA-256 of :meth:`to_dict` as sorted JSON):
+        equal calibrations have the same, any changed parameter another."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    # ------------------------------------------------------------------- input
+    @classmethod
+    def loads(cls, text: str, *, source: str = "calibration") -> Calibration:
+        """The calibration of the product's TOML ``text`` (the format of the package docstring).
+
+        Parameters
+        ----------
+        text
+            TOML text, e.g. of :meth:`dumps`.
+        source
+            What messages name (the file's path).
+
+        Raises
+        ------
+        CalibrationError
+            Not TOML, an unknown table or key, a missing or wrong value: one line naming
+            ``source`` and the key.
+        """
+        return cls.from_dict(parse_toml(text, source), source=source)
+
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any], *, source: str = "calibration") -> Calibration:
+        """The inverse of :meth:`to_dict` (also what a place model stores).
+
+        ``model``, ``size`` and ``center`` are required, and the model's parameters (``focal``
+        and, for omni, ``xi``; ``polynomial``, ``inverse_polynomial``, ``affine`` for ocam);
+        ``distortion``, ``skew``, ``mirror`` and ``imu`` may be absent or null.
+
+        Raises
+        ------
+        CalibrationError
+            A missing key or a wrong value: one line naming ``source`` and the key.
+        """
+        if not isinstance(doc, Mapping):
+            raise CalibrationError(
+                f"{source}: expected a mapping of calibration keys, got {type(doc).__name__}"
+            )
+        f = Fields(source, doc)
+        model = f.string("model", f"one of {MODELS}")
+        if model not in MODELS:
+            raise f.fail("model", f"one of {MODELS}", model)
+        kwargs: dict[str, Any] = {
+            "model": model,
+            "size": f.size("size"),
+            "center": f.numbers("center", 2, "2 numbers [cx, cy] in pixels"),
+        }
+        if model == "ocam":
+            for key in ("polynomial", "inverse_polynomial"):
+                kwargs[key] = f.numbers(key, None, "a list of numbers")
+            kwargs["affine"] = f.numbers("affine", 3, "3 numbers [c, d, e]")
+        else:
+            kwargs["focal"] = f.numbers("focal", 2, "2 numbers [fx, fy] in pixels")
+            xi = doc.get("xi")
+            kwargs["xi"] = None if xi is None else f.number("xi", "a number >= 0")
+            if doc.get("distortion") is not None:
+                kwargs["distortion"] = f.numbers("distortion", 4, "4 numbers [k1, k2, p1, p2]")
+            kwargs["skew"] = f.number("skew", "a number (pixels)", 0.0)
+        try:
+            if doc.get("mirror") is not None:
+                mf = f.table("mirror", "a mapping {center, radius}")
+                kwargs["mirror"] = MirrorRing(
+                    mf.numbers("center", 2, "2 numbers [cx, cy]"),
+                    mf.numbers("radius", 2, "2 numbers [r_min, r_max] in pixels"),
+                )
+            if doc.get("imu") is not None:
+                imf = f.table("imu", "a mapping {rotation, translation}")
+                rows = imf.raw("rotation", "3 rows of 3 numbers")
+                if not (
+                    isinstance(rows, list | tuple | np.ndarray)
+                    and len(rows) == 3
+                    and all(as_number_list(r) is not None and len(r) == 3 for r in rows)
+                ):
+                    raise imf.fail("rotation", "3 rows of 3 numbers", rows)
+                kwargs["imu"] = ImuExtrinsics(
+                    np.array([as_number_list(r) for r in rows]),
+                    imf.numbers("translation", 3, "3 numbers [x, y, z] in metres"),
+                )
+            return cls(**kwargs)
+        except CalibrationError as exc:
+            raise against(exc, source) from None
+
+
+def build(source: str, **kwargs: Any) -> Calibration:
+    """A :class:`Calibration` of ``kwargs``; any inconsistency is reported against ``source``."""
+    try:
+        return Calibration(**kwargs)
+    except CalibrationError as exc:
+        raise against(exc, source) from None
