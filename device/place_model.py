@@ -43,27 +43,24 @@ def cache_dir(env: dict[str, str] | None = None) -> Path:
 
 def sim_camera_of(calibration: Any) -> str | None:
     """``omni`` / ``pinhole`` when ``calibration`` is the simulator's for that camera, else None."""
-    from pipeline.lines import calibration_fingerprint
     from sim.session import CAMERAS, default_calibration
 
-    fp = calibration_fingerprint(calibration)
+    fp = calibration.fingerprint()
     for camera in CAMERAS:
-        if calibration_fingerprint(default_calibration(camera, calibration.size)) == fp:
+        if default_calibration(camera, calibration.size).fingerprint() == fp:
             return camera
     return None
 
 
 def default_model_path(calibration: Any, folder: Path | None = None) -> Path:
-    from pipeline.lines import calibration_fingerprint
-
-    fp = calibration_fingerprint(calibration)
+    fp = calibration.fingerprint()
     return (folder or cache_dir()) / f"place-model-{fp[:16]}.npz"
 
 
 def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
     """A :class:`pipeline.place.PlaceModel` from the simulated route of :data:`TRAIN_BUILDING`."""
     from pipeline.descriptors import make_describer
-    from pipeline.lines import BearingTable, calibration_fingerprint
+    from pipeline.lines import BearingTable
     from pipeline.place import PlaceModel
     from sim.session import SimOptions, SimSession
 
@@ -95,7 +92,7 @@ def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
         n=int(describer.n),
         metric=describer.metric,
         calibration=calibration.to_dict(),
-        fingerprint=calibration_fingerprint(calibration),
+        fingerprint=calibration.fingerprint(),
     )
 
 

@@ -25,8 +25,6 @@ size for one calibration (built once, from any :class:`hal.camera_model.CameraMo
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from dataclasses import dataclass
 
@@ -87,12 +85,6 @@ class LineConfig:
             raise ValueError("inlier_px > 0, gap_px >= 1, min_sample_px >= 0 expected")
 
 
-def calibration_fingerprint(calibration) -> str:
-    """A short stable hash of a :class:`hal.calibration.Calibration` (all its parameters)."""
-    text = json.dumps(calibration.to_dict(), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
 class BearingTable:
     """Per-calibration lookup tables: every pixel's bearing, angular size and validity.
 
@@ -117,7 +109,8 @@ class BearingTable:
     model : str
         The calibration's model name.
     fingerprint : str
-        :func:`calibration_fingerprint` of the calibration (``""`` if built from a bare model).
+        :meth:`hal.calibration.Calibration.fingerprint` of the calibration (``""`` if built
+        from a bare model).
     """
 
     def __init__(
@@ -176,7 +169,7 @@ class BearingTable:
             ring=ring,
             ring_margin=ring_margin,
             model_name=calibration.model,
-            fingerprint=calibration_fingerprint(calibration),
+            fingerprint=calibration.fingerprint(),
         )
 
     def check_image(self, image: np.ndarray, what: str = "image") -> np.ndarray:
@@ -410,7 +403,6 @@ __all__ = [
     "BearingTable",
     "LineConfig",
     "LineSet",
-    "calibration_fingerprint",
     "detect_edges",
     "extract_lines",
 ]

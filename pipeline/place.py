@@ -82,7 +82,7 @@ class PlaceModel:
         The calibration the descriptors were made with
         (:meth:`hal.calibration.Calibration.to_dict`).
     fingerprint : str
-        :func:`pipeline.lines.calibration_fingerprint` of it.
+        :meth:`hal.calibration.Calibration.fingerprint` of it.
     """
 
     descriptors: np.ndarray

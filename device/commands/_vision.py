@@ -53,39 +53,6 @@ def load_calib(path: str):
     return calib
 
 
-def calibration_from_dict(doc: dict):
-    """The :class:`hal.calibration.Calibration` of a ``to_dict()`` document (a model's)."""
-    from hal.calibration import Calibration, MirrorRing
-
-    def tup(key):
-        v = doc.get(key)
-        return None if v is None else tuple(v)
-
-    mirror = doc.get("mirror")
-    kwargs = {
-        "model": doc["model"],
-        "size": tuple(int(x) for x in doc["size"]),
-        "center": tuple(doc["center"]),
-        "mirror": None
-        if mirror is None
-        else MirrorRing(tuple(mirror["center"]), tuple(mirror["radius"])),
-    }
-    if doc["model"] == "ocam":
-        kwargs |= {
-            "polynomial": tup("polynomial"),
-            "inverse_polynomial": tup("inverse_polynomial"),
-            "affine": tup("affine"),
-        }
-    else:
-        kwargs |= {
-            "focal": tup("focal"),
-            "xi": doc.get("xi"),
-            "distortion": tup("distortion"),
-            "skew": float(doc.get("skew", 0.0)),
-        }
-    return Calibration(**kwargs)
-
-
 def table_for(calib):
     from pipeline.lines import BearingTable
 

@@ -13,13 +13,7 @@ from __future__ import annotations
 import argparse
 
 from device.commands._common import print_json
-from device.commands._vision import (
-    calibration_from_dict,
-    load_calib,
-    parse_gravity,
-    read_image,
-    table_for,
-)
+from device.commands._vision import load_calib, parse_gravity, read_image, table_for
 
 
 def register(subparsers) -> None:
@@ -42,8 +36,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hal.calibration import Calibration
     from pipeline.descriptors import make_describer
-    from pipeline.lines import calibration_fingerprint
     from pipeline.place import PlaceModel, TemporalFilter, nearest
 
     model = PlaceModel.load(args.model)
@@ -52,11 +46,11 @@ def run(args: argparse.Namespace) -> int:
         model.check_compatible(
             descriptor=model.descriptor,
             n=model.n,
-            fingerprint=calibration_fingerprint(calib),
+            fingerprint=calib.fingerprint(),
             what=f"{args.model} with --calib {args.calib}",
         )
     else:
-        calib = calibration_from_dict(model.calibration)
+        calib = Calibration.from_dict(model.calibration, source=f"{args.model}: calibration")
     table = table_for(calib)
     describer = make_describer(model.descriptor, table, model.n)
     gravity = parse_gravity(args.gravity)

@@ -126,7 +126,6 @@ def session_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray | P
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.descriptors import make_describer
-    from pipeline.lines import calibration_fingerprint
     from pipeline.place import PlaceModel
 
     if args.every < 1:
@@ -171,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
         n=int(describer.n),
         metric=describer.metric,
         calibration=calib.to_dict(),
-        fingerprint=calibration_fingerprint(calib),
+        fingerprint=calib.fingerprint(),
     )
     model.save(args.out)
     summary = {

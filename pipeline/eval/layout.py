@@ -346,7 +346,6 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
     """
     from pipeline.descriptors import LisDescriber
     from pipeline.layout_trigger import LayoutTrigger
-    from pipeline.lines import calibration_fingerprint
     from pipeline.place import PlaceModel, PlaceRecognizer
     from sim.session import SimOptions, get_session
 
@@ -371,7 +370,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         n=8,
         metric="l1",
         calibration=tv.calibration.to_dict(),
-        fingerprint=calibration_fingerprint(tv.calibration),
+        fingerprint=tv.calibration.fingerprint(),
     )
     test = get_session(
         SimOptions(

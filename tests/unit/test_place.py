@@ -13,7 +13,7 @@ import pytest
 
 from hal.calibration import Calibration
 from pipeline.kernels.place import _nearest_l1, _nearest_l2
-from pipeline.lines import BearingTable, calibration_fingerprint
+from pipeline.lines import BearingTable
 from pipeline.lis import descriptor_size
 from pipeline.place import (
     FilterConfig,
@@ -44,7 +44,7 @@ def model(N=50, n=2, seed=0, c=None) -> PlaceModel:
         n=n,
         metric="l1",
         calibration=c.to_dict(),
-        fingerprint=calibration_fingerprint(c),
+        fingerprint=c.fingerprint(),
     )
 
 
@@ -275,7 +275,7 @@ def test_recognizer_on_images():
         n=2,
         metric="l1",
         calibration=c.to_dict(),
-        fingerprint=calibration_fingerprint(c),
+        fingerprint=c.fingerprint(),
     )
     ticks = iter(np.arange(0, 100, 0.001))
     rec = PlaceRecognizer(m, table, clock=lambda: float(next(ticks)))
