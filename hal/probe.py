@@ -144,7 +144,7 @@ def list_depthai(
     list of dict
         ``{"device_id", "name", "state", "protocol", "platform", "uri", "imu_uri"}`` per board.
     """
-    from hal.camera.depthai import import_depthai, stdout_to_stderr
+    from hal.depthai_board import import_depthai, stdout_to_stderr
     from hal.errors import DriverNotAvailableError
 
     notes = [] if notes is None else notes

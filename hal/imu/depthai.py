@@ -41,7 +41,7 @@ how much earlier (device clock) it was taken than the batch's last gyroscope rep
 host times ordered and spaced like the samples instead of bunched.
 
 The board is shared with a ``depthai:`` camera of the same process through
-:class:`hal.camera.depthai.DepthAISession` (open the camera first). Errors as for ``depthai:``:
+:class:`hal.depthai_board.DepthAISession` (open the camera first). Errors as for ``depthai:``:
 a missing SDK is :class:`DriverNotAvailableError`, an XLink error :class:`DeviceIOError`.
 """
 
@@ -53,63 +53,22 @@ from collections import deque
 from types import ModuleType
 from typing import Any
 
-from hal.camera.depthai import (
+from hal.depthai_board import (
     DepthAISession,
     StreamSpec,
     import_depthai,
+    imu_stream,
     sdk_errors,
     timedelta_ns,
 )
 from hal.device import deadline, remaining
-from hal.errors import DeviceIOError, DriverNotAvailableError
+from hal.errors import DeviceIOError
 from hal.imu.base import Imu
 from hal.rate import RateMeter
 from hal.types import ImuSample
 from hal.uri import DeviceUri
 
 log = logging.getLogger(__name__)
-
-#: packets per batch message; with threshold 1 the board sends as soon as a packet is ready and
-#: batches only when the link is busy
-MAX_BATCH_REPORTS = 10
-
-
-def board_has_imu(device: Any) -> bool:
-    """True when the booted board reports an IMU chip."""
-    try:
-        name = str(device.getConnectedIMU())
-    except RuntimeError as exc:
-        log.warning("depthai: cannot ask the board for its IMU: %s", exc)
-        return False
-    return name.strip().upper() not in ("", "NONE")
-
-
-def imu_sensors(dai: ModuleType) -> tuple[str, str]:
-    """Names of the accelerometer and gyroscope streams this SDK offers (calibrated first)."""
-    for accel, gyro in (
-        ("ACCELEROMETER_CALIBRATED", "GYROSCOPE_CALIBRATED"),
-        ("ACCELEROMETER_RAW", "GYROSCOPE_RAW"),
-    ):
-        if hasattr(dai.IMUSensor, accel) and hasattr(dai.IMUSensor, gyro):
-            return accel, gyro
-    raise DriverNotAvailableError(
-        "depthai-imu backend: this depthai has no accelerometer/gyroscope streams (need v3)"
-    )
-
-
-def imu_stream(dai: ModuleType, rate: int) -> StreamSpec:
-    """The IMU stream of a session: accelerometer and gyroscope at ``rate`` Hz."""
-    accel, gyro = imu_sensors(dai)
-
-    def build(dai: ModuleType, pipeline: Any) -> Any:
-        imu = pipeline.create(dai.node.IMU)
-        sensors = [getattr(dai.IMUSensor, accel), getattr(dai.IMUSensor, gyro)]
-        imu.enableIMUSensor(sensors, int(rate))  # reportRate: int (a float is a TypeError)
-        imu.setBatchReportThreshold(1)
-        imu.setMaxBatchReports(MAX_BATCH_REPORTS)
-        return imu.out
-
-    return StreamSpec("imu", (rate, accel, gyro), build)
 
 
 class DepthAIImu(Imu):

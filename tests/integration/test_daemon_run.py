@@ -177,7 +177,7 @@ def test_camera_cable_pulled_and_plugged_back(monkeypatch):
     assert session.stats.exit_status == 0
     assert session.stats.frames == 20  # it went on after the reconnect
     errors = sink.of("error")
-    # the SDK reports a lost board at our get() as a closed queue (hal.camera.depthai)
+    # the SDK reports a lost board at our get() as a closed queue (hal.depthai_board)
     assert errors and "14442C10D13EABCE00" in errors[0]["message"]
     assert "device lost" in errors[0]["message"]
     last = sink.of("health")[-1]["sensors"]["camera"]

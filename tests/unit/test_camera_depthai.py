@@ -12,7 +12,7 @@ import pytest
 
 import hal.device as hal_device
 from hal.camera import open_camera
-from hal.camera.depthai import DepthAISession
+from hal.depthai_board import DepthAISession
 from hal.errors import DeviceInitError, DeviceIOError, DriverNotAvailableError
 from hal.imu import open_imu
 from tests.fakes import fake_depthai
@@ -432,7 +432,7 @@ def _resolve(module, dotted):
 
 @pytest.fixture(scope="module")
 def real_dai():
-    from hal.camera.depthai import stdout_to_stderr
+    from hal.depthai_board import stdout_to_stderr
 
     with stdout_to_stderr():
         return pytest.importorskip("depthai")

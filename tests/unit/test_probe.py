@@ -200,7 +200,7 @@ def test_measure_rates_of_a_camera_a_board_and_an_i2c_imu(fake_tree, monkeypatch
     the BNO08x board's IMU runs its accelerometer at 250 Hz and its calibrated gyroscope at
     100 Hz for the default 200, the MPU-6500 converts at 200 Hz."""
     import hal.camera.v4l2 as v4l2
-    from hal.camera.depthai import DepthAISession
+    from hal.depthai_board import DepthAISession
     from hal.imu import mpu6050 as mpu
     from hal.probe import measure_rates
     from tests.fakes.fake_i2c import FakeClock, FakeI2CAdapter, FakeMpu6050
