@@ -10,6 +10,7 @@ from pathlib import Path
 from hal.calibration.kalibr import read_kalibr
 from hal.calibration.ocamcalib import read_ocam_txt, read_ocam_yaml
 from hal.calibration.opencv import read_filestorage, read_k_d_xi
+from hal.calibration.toml import parse_toml
 from hal.calibration.types import Calibration
 from hal.errors import CalibrationError
 
@@ -100,7 +101,7 @@ def _load_any(p: Path, size: tuple[int, int] | None, camera: str | None) -> Cali
         "",
     )
     if suffix == ".toml" or re.match(r"\[(camera|mirror)\]", first_value):
-        return Calibration.loads(text, source=str(p))
+        return Calibration.from_dict(parse_toml(text, str(p)), source=str(p))
     if head.startswith("%YAML") or head.startswith("<?xml") or "<opencv_storage>" in head:
         return read_filestorage(p, size)
     if suffix == ".xml":

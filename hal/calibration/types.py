@@ -179,12 +179,24 @@ class MirrorRing:
         return (r2 >= lo * lo) & (r2 <= hi * hi) if lo <= hi else np.zeros(r2.shape, dtype=bool)
 
     def mask(self, shape: tuple[int, int], margin: float = 0.0) -> np.ndarray:
-        """The ring's valid pixels in an image of ``shape`` ``(height, width)``.
+        """The ring's valid pixels: the one definition of the mirror mask.
+
+        Parameters
+        ----------
+        shape
+            ``(height, width)`` of the image, pixels.
+        margin
+            Pixels (>= 0) kept away from both rims (see :meth:`contains`).
 
         Returns
         -------
-        (H, W) bool
+        (H, W) bool, C-contiguous
             :meth:`contains` of every pixel centre (integer column and row).
+
+        Raises
+        ------
+        ValueError
+            A negative size or margin.
         """
         h, w = int(shape[0]), int(shape[1])
         if h < 0 or w < 0:
@@ -199,7 +211,10 @@ class MirrorRing:
 
 @dataclass(frozen=True)
 class Calibration:
-    """Intrinsic calibration of one camera (plus the optional mirror ring).
+    """Intrinsic calibration of one camera (plus the optional mirror ring and IMU extrinsics).
+
+    Checked on construction; as text :meth:`dumps` / :meth:`loads` (the product's TOML), as data
+    :meth:`to_dict` / :meth:`from_dict`, named by :meth:`fingerprint`.
 
     Attributes
     ----------
@@ -467,7 +482,8 @@ class Calibration:
     # ------------------------------------------------------------------- input
     @classmethod
     def loads(cls, text: str, *, source: str = "calibration") -> Calibration:
-        """The calibration of the product's TOML ``text`` (the format of the package docstring).
+        """The calibration of the product's TOML ``text`` (the format of the package docstring),
+        checked as :func:`~hal.calibration.load_calibration` checks a file (:meth:`check_usable`).
 
         Parameters
         ----------
@@ -482,7 +498,12 @@ class Calibration:
             Not TOML, an unknown table or key, a missing or wrong value: one line naming
             ``source`` and the key.
         """
-        return cls.from_dict(parse_toml(text, source), source=source)
+        calib = cls.from_dict(parse_toml(text, source), source=source)
+        try:
+            calib.check_usable()
+        except CalibrationError as exc:
+            raise against(exc, source) from None
+        return calib
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any], *, source: str = "calibration") -> Calibration:

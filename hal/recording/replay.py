@@ -19,7 +19,6 @@ from __future__ import annotations
 import datetime as _dt
 import logging
 import os
-import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import replace
@@ -29,9 +28,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from hal.calibration import Calibration
 from hal.camera.base import Camera
 from hal.device import wait_until
-from hal.errors import CalibrationError, DeviceIOError, RecordingError
+from hal.errors import DeviceIOError, RecordingError
 from hal.gps.base import Gps
 from hal.imu.base import Imu
 from hal.recording import schemas as sch
@@ -155,7 +155,8 @@ class SessionCamera(_SessionSource, Camera):
         if not self._calibration_read:
             with SessionReader(self.path) as reader:
                 text = reader.calibration_toml
-            self._calibration = None if text is None else _load_calibration(text, self.path)
+            source = f"session {self.path}: calibration attachment"
+            self._calibration = None if text is None else Calibration.loads(text, source=source)
             self._calibration_read = True
         return self._calibration
 
@@ -263,15 +264,3 @@ def fix_from_json(obj: dict) -> GpsFix:
         t_device_ns=obj.get("t_device_ns"),
         sentences=tuple(obj.get("sentences", ())),
     )
-
-
-def _load_calibration(text: str, path: Path):
-    from hal.calibration import load_calibration
-
-    with tempfile.TemporaryDirectory(prefix="omnihelm-calib-") as tmp:
-        calib_path = Path(tmp) / "calibration.toml"
-        calib_path.write_text(text, encoding="utf-8")
-        try:
-            return load_calibration(calib_path)
-        except CalibrationError as exc:
-            raise CalibrationError(f"session {path}: calibration attachment: {exc}") from exc

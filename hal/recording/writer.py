@@ -22,7 +22,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -202,7 +201,7 @@ class SessionWriter:
         self._last_sync = time.monotonic()
         # everything that can refuse its input is serialised before the file exists
         device_json = None if device is None else json.dumps(device, sort_keys=True, default=str)
-        calibration_toml = None if calibration is None else _calibration_toml(calibration)
+        calibration_toml = None if calibration is None else calibration.dumps()
         try:
             self._file = _SessionFile(opener(self.path))
         except OSError as exc:
@@ -629,14 +628,3 @@ def _json_default(obj: Any) -> Any:
     if isinstance(obj, _dt.datetime):
         return obj.isoformat()
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
-
-
-def _calibration_toml(calibration: Calibration) -> str:
-    """The calibration in the product's TOML format, as ``hal.calibration.save_calibration``
-    writes it (so ``load_calibration`` reads it back)."""
-    from hal.calibration import save_calibration
-
-    with tempfile.TemporaryDirectory(prefix="omnihelm-calib-") as tmp:
-        path = Path(tmp) / "calibration.toml"
-        save_calibration(calibration, path)
-        return path.read_text(encoding="utf-8")

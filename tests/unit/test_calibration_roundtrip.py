@@ -186,3 +186,14 @@ def test_calibration_mask_is_the_mirror_mask_and_a_bad_margin_is_refused():
     assert calibration_mask(PINHOLE, (48, 64)) is None
     with pytest.raises(ValueError, match="margin"):
         RING.mask((480, 640), -1.0)
+
+
+def test_loads_checks_like_a_file_load(tmp_path):
+    folded = replace(OMNI, distortion=(1e300, 1e300, 0.0, 0.0))  # constructs: not yet usable
+    path = tmp_path / "folded.toml"
+    save_calibration(folded, path)
+    with pytest.raises(CalibrationError, match=r"^attachment: key 'distortion'") as info:
+        Calibration.loads(folded.dumps(), source="attachment")
+    with pytest.raises(CalibrationError, match="key 'distortion'") as from_file:
+        load_calibration(path)
+    assert str(from_file.value) == str(info.value).replace("attachment", str(path), 1)
