@@ -39,6 +39,8 @@ def _kalibr_imu(f: Fields) -> ImuExtrinsics | None:
 
 
 def read_kalibr(path: Path, doc: dict, cams: list[str], camera: str | None) -> Calibration:
+    """Camera ``camera`` (default the first of ``cams``, the keys with a ``camera_model``) of a
+    parsed camchain ``doc``."""
     name = camera or cams[0]
     if name not in doc or not isinstance(doc[name], dict):
         raise CalibrationError(f"{path}: no camera '{name}' (the file has {', '.join(cams)})")

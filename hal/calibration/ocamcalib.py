@@ -105,6 +105,7 @@ def read_ocam_txt(path: Path, text: str) -> Calibration:
 
 
 def read_ocam_yaml(path: Path, doc: dict) -> Calibration:
+    """OCamCalib's fields in a parsed YAML ``doc``: ``ss invpol xy cde shape``."""
     f = Fields(str(path), doc)
     pol = _counted(f, "ss", f.numbers("ss", None, "a list 'n, a0, a1, ...'"))
     inv = _counted(f, "invpol", f.numbers("invpol", None, "a list 'n, b0, b1, ...'"))
