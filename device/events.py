@@ -11,11 +11,14 @@ sample it is about; for ``health``, of the moment it was made):
 - ``health``: every few seconds: ``sensors`` (state, fps, drops, failures per sensor), ``fps``,
   ``latency_ms`` (median and p99 over the interval), ``frames``, ``dropped``, ``stages`` (each
   stage's state, "missing: reason" for an empty slot), ``sinks``;
-- ``error``: ``source`` and ``message`` (a sensor fault, a sink that failed).
+- ``error``: ``source`` and ``message`` (a sensor fault, a sink that failed);
+- ``command``: a command of the wearer (:mod:`device.wearer_input`): ``command`` (``volume +1``),
+  ``source`` (``socket``, ``button KEY_PLAYPAUSE (long)``), ``error`` when it failed.
 
 Sinks: :class:`StdoutSink` (JSON lines or human-readable lines), :class:`JsonlFileSink`,
 :class:`SocketSink` (a Unix domain socket any number of local clients read; a slow or dead client
-loses its own events and never blocks the pipeline) and :class:`SpeechSink` (place changes spoken
+loses its own events and never blocks the pipeline; what a client writes are commands of the
+wearer, one per line) and :class:`SpeechSink` (place changes spoken
 by espeak-ng). :class:`EventBus` sends each event to every sink; a sink that fails is reported
 once by an ``error`` event and closed, the others go on.
 """
@@ -33,7 +36,8 @@ import socket
 import subprocess
 import sys
 import threading
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
@@ -152,13 +156,19 @@ class JsonlFileSink:
 
 
 class _Client:
-    __slots__ = ("sock", "queue", "pending", "dropped")
+    __slots__ = ("sock", "queue", "pending", "dropped", "inbox", "skipping")
 
     def __init__(self, sock: socket.socket, backlog: int) -> None:
         self.sock = sock
         self.queue: collections.deque[bytes] = collections.deque(maxlen=backlog)
         self.pending = memoryview(b"")  # the rest of a line being sent (lines are never cut)
         self.dropped = 0
+        self.inbox = b""  # what the client wrote after its last newline
+        self.skipping = False  # inside a line too long to be a command, until its newline
+
+
+#: the longest line a client may write, bytes (a command is a few words)
+MAX_COMMAND_LINE = 256
 
 
 class SocketSink:
@@ -167,7 +177,13 @@ class SocketSink:
     ``emit`` only appends the line to each client's queue (bounded: a full queue drops its oldest
     line, counted per client) and wakes the sender thread, which writes with non-blocking sends.
     A client that does not read therefore loses its own oldest events; one that is gone (EPIPE,
-    ECONNRESET) is closed. Clients only read: what they send is discarded.
+    ECONNRESET) is closed.
+
+    What a client writes are commands, one per line (UTF-8, at most :data:`MAX_COMMAND_LINE`
+    bytes), handed to ``on_line`` in the socket's thread; a line it refuses (or any line, when
+    there is no ``on_line``) is answered to that client alone with one ``error`` line
+    (``source`` "socket command"). Nothing a client writes can block the sender: ``on_line``
+    only queues (:meth:`device.wearer_input.WearerInput.submit_line`).
 
     Parameters
     ----------
@@ -179,6 +195,9 @@ class SocketSink:
         Group of the socket file (name or number); None keeps the daemon's.
     backlog
         Lines queued per client.
+    on_line
+        Takes one command line (without its newline) and returns the error text to answer, or
+        None when it was taken; None: the daemon takes no commands (each line is answered so).
 
     Raises
     ------
@@ -197,9 +216,11 @@ class SocketSink:
         mode: int = 0o660,
         group: str | None = None,
         backlog: int = 256,
+        on_line: Callable[[str], str | None] | None = None,
     ) -> None:
         self.path = Path(path)
         self._backlog = backlog
+        self._on_line = on_line
         gid = None
         if group is not None:
             try:
@@ -286,8 +307,10 @@ class SocketSink:
     def _service(self, client: _Client, mask: int) -> None:
         try:
             if mask & selectors.EVENT_READ:
-                if not client.sock.recv(4096):  # the client closed its side
+                data = client.sock.recv(4096)
+                if not data:  # the client closed its side
                     raise ConnectionResetError("closed by the client")
+                self._take_lines(client, data)
             while True:
                 if not client.pending:
                     with self._lock:
@@ -300,6 +323,48 @@ class SocketSink:
             return
         except OSError:
             self._drop(client)
+
+    def _take_lines(self, client: _Client, data: bytes) -> None:
+        """Hand the client's complete lines to ``on_line``; queue the answers to refusals."""
+        *lines, client.inbox = (client.inbox + data).split(b"\n")
+        if len(client.inbox) > MAX_COMMAND_LINE:
+            client.inbox = b""
+            if not client.skipping:
+                client.skipping = True
+                self._answer(client, f"line longer than {MAX_COMMAND_LINE} bytes: not a command")
+        for raw in lines:
+            if client.skipping:  # the end of the over-long line
+                client.skipping = False
+                continue
+            if len(raw) > MAX_COMMAND_LINE:
+                self._answer(client, f"line longer than {MAX_COMMAND_LINE} bytes: not a command")
+                continue
+            try:
+                line = raw.decode("utf-8").strip()
+            except UnicodeDecodeError:
+                self._answer(client, "a command line must be UTF-8 text")
+                continue
+            if not line:
+                continue
+            if self._on_line is None:
+                reply = f"{line!r} not taken: this daemon takes no commands (no announcer)"
+            else:
+                reply = self._on_line(line)
+            if reply is not None:
+                self._answer(client, reply)
+
+    def _answer(self, client: _Client, message: str) -> None:
+        """One ``error`` line to this client only, after the lines already queued for it."""
+        line = encode(
+            {
+                "type": "error",
+                "t_ns": time.monotonic_ns(),
+                "source": "socket command",
+                "message": message,
+            }
+        )
+        with self._lock:
+            client.queue.append(line)
 
     def _drop(self, client: _Client) -> None:
         with self._lock:

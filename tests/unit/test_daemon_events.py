@@ -270,3 +270,55 @@ def test_bus_turns_an_invalid_event_into_an_error_event():
     bus.emit({"type": "pose", "t_ns": 5, "position": [float("nan"), 0.0, 0.0]})
     (event,) = [json.loads(x) for x in out.getvalue().splitlines()]
     assert event["type"] == "error" and event["source"] == "event pose" and event["t_ns"] == 5
+
+
+def _error_lines(client, n):
+    lines = _read_lines(client, n)
+    assert all(x["type"] == "error" and x["source"] == "socket command" for x in lines)
+    return [x["message"] for x in lines]
+
+
+def test_socket_lines_go_to_the_handler_and_refusals_are_answered_to_that_client(tmp_path):
+    path = tmp_path / "events.sock"
+    taken = []
+
+    def on_line(line):
+        taken.append(line)
+        return None if line == "repeat" else f"unknown command {line!r}"
+
+    sink = SocketSink(path, on_line=on_line)
+    try:
+        sender, other = _connect(path), _connect(path)
+        assert _wait(lambda: sink.clients == 2)
+        sender.sendall(b"repeat\r\n\nrep")  # a blank line is skipped, a cut one waits
+        sender.sendall(b"eat\nshout\n")
+        assert _error_lines(sender, 1) == ["unknown command 'shout'"]
+        assert taken == ["repeat", "repeat", "shout"]
+        sink.emit(POSE, encode(POSE))
+        assert _read_lines(other, 1) == [POSE]  # the other client got no answer of the sender's
+        assert _read_lines(sender, 1) == [POSE]  # events go to every client, senders too
+        sender.sendall(b"x" * 300 + b"\n" + b"\xff\xfe\n" + b"y" * 5000)
+        sender.sendall(b"y\nrepeat\nlast\n")
+        assert _error_lines(sender, 4)[1:] == [
+            "a command line must be UTF-8 text",
+            "line longer than 256 bytes: not a command",
+            "unknown command 'last'",
+        ]
+        assert taken[-2:] == ["repeat", "last"]
+        sender.close()
+        other.close()
+    finally:
+        sink.close()
+
+
+def test_a_socket_without_a_handler_answers_that_it_takes_no_commands(tmp_path):
+    path = tmp_path / "events.sock"
+    sink = SocketSink(path)
+    try:
+        client = _connect(path)
+        client.sendall(b"where\n")
+        (message,) = _error_lines(client, 1)
+        assert "takes no commands" in message
+        client.close()
+    finally:
+        sink.close()
