@@ -39,6 +39,13 @@ File format (every key optional)::
     backoff_initial_s = 0.5
     [daemon]
     health_interval_s = 5.0
+    [input]
+    device = "/dev/omnihelm-button"
+    long_press_s = 0.7
+    [input.keys]
+    KEY_PLAYPAUSE = "repeat"
+    [input.long_keys]
+    KEY_PLAYPAUSE = "where"
 """
 
 from __future__ import annotations
@@ -50,6 +57,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+from device.wearer_input import InputConfig, parse_key_map
 
 #: the system configuration file (layer 3) when ``--config`` is not given
 SYSTEM_CONFIG = Path("/etc/omnihelm/omnihelm.toml")
@@ -211,6 +220,7 @@ class Config:
     record: RecordConfig = field(default_factory=RecordConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    input: InputConfig = field(default_factory=InputConfig)
 
 
 # ------------------------------------------------------------------ value parsers
@@ -327,6 +337,16 @@ def _stages(v: Any) -> tuple[str, ...]:
     return tuple(x for x in STAGES if x in items)
 
 
+def _non_negative(v: Any) -> float:
+    try:
+        x = _number(v, float)
+    except ValueError:
+        x = -1.0
+    if x < 0:
+        raise ValueError("a number >= 0")
+    return float(x)
+
+
 def _max_frames(v: Any) -> int | None:
     if v in ("", None):
         return None
@@ -372,6 +392,13 @@ _PARSERS: dict[str, dict[str, Callable[[Any], Any]]] = {
         "health_interval_s": _positive(float),
         "queue_size": _positive(int),
         "max_frames": _max_frames,
+    },
+    "input": {
+        "device": _uri,
+        "keys": parse_key_map,
+        "long_keys": parse_key_map,
+        "long_press_s": _positive(float),
+        "repeat_s": _non_negative,
     },
 }
 #: short environment names (those of /etc/default/omnihelm) -> (section, key)

@@ -39,6 +39,7 @@ from device.config import DaemonConfig
 from device.events import EventBus
 from device.notify import Notifier
 from device.supervisor import FAILED, OK, SupervisedDevice
+from device.wearer_input import WearerInput
 from hal.device import Device
 from hal.types import Frame, GpsFix, ImuSample
 
@@ -228,6 +229,9 @@ class Daemon:
         Samples the sensor stream dropped per sensor kind (its live queues), for health.
     clock
         Monotonic seconds (tests inject one).
+    wearer
+        The wearer's commands (button, socket): run on each turn of the loop, in this thread
+        (issue 18 item 4); None: no commands.
     """
 
     def __init__(
@@ -245,8 +249,10 @@ class Daemon:
         on_progress: Callable[[int], None] | None = None,
         stream_drops: Callable[[], Mapping[str, int]] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        wearer: WearerInput | None = None,
     ) -> None:
         self._bundles = bundles
+        self.wearer = wearer
         self.slots = list(slots)
         self.bus = bus
         self.config = config or DaemonConfig()
@@ -304,6 +310,11 @@ class Daemon:
                         break
                 elif self._camera_down():
                     self.notifier.watchdog()  # the degraded loop is alive: health goes on
+                # wearer input (issue 18): the commands queued by the button and the socket
+                # run here, at least every 0.25 s, in the thread that drives the announcer
+                if self.wearer is not None:
+                    for event in self.wearer.drain():
+                        self.bus.emit(event)
                 if self._failed_sensors():
                     break
                 if self._clock() >= next_health:

@@ -9,10 +9,11 @@ loaded from ``NUMBA_CACHE_DIR``), recording, then the loop, which sends ``READY=
 from __future__ import annotations
 
 import logging
+import math
 import platform
 import threading
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from device.config import Config, SinksConfig
@@ -31,6 +32,7 @@ from device.notify import Notifier
 from device.recorder import ResultsRecorder
 from device.stages import build_slots
 from device.supervisor import SupervisedDevice
+from device.wearer_input import WearerControls, WearerInput
 from hal.errors import HalError, RecordingError
 
 log = logging.getLogger(__name__)
@@ -43,6 +45,7 @@ def build_sinks(
     *,
     speaker: Callable[[], Speaker] | None = None,
     extra: Iterable[Sink] = (),
+    on_line: Callable[[str], str | None] | None = None,
 ) -> tuple[EventBus, dict[str, str]]:
     """The event bus and, per optional sink not used, why (for the log and the summary).
 
@@ -52,6 +55,9 @@ def build_sinks(
         Builds the speaker (default: espeak-ng); a missing program leaves speech off.
     extra
         More sinks (tests, the replay's event file).
+    on_line
+        Takes the command lines the socket's clients write (:meth:`WearerInput.submit_line`);
+        None: they are answered that the daemon takes no commands.
 
     Raises
     ------
@@ -72,6 +78,7 @@ def build_sinks(
                     mode=config.socket_mode,
                     group=config.socket_group,
                     backlog=config.socket_backlog,
+                    on_line=on_line,
                 )
             )
         if config.speech:
@@ -155,6 +162,32 @@ def probe_calibration(config: Config) -> Any:
         return camera.calibration
 
 
+def build_wearer_input(config: Config, controls: WearerControls) -> WearerInput:
+    """The wearer's commands for ``controls``: from the ``[input] device`` button, if any (a
+    supervised device: a button unplugged or not yet paired is reopened with the supervisor's
+    backoff, without a silence limit, and never given up), and from the socket.
+
+    Raises
+    ------
+    ValueError, DriverNotAvailableError
+        A bad button URI (exit 2).
+    """
+    from hal.input import open_input
+
+    wearer = WearerInput(controls, config.input)
+    uri = config.input.device
+    if uri:
+        wearer.device = SupervisedDevice(
+            "button",
+            lambda: open_input(uri),
+            # a button is quiet for hours: silence is no fault; and without it the helmet
+            # still speaks, so it never makes the daemon give up
+            replace(config.supervisor, silence_s=math.inf, max_failures=0),
+            on_error=wearer.report_error,
+        )
+    return wearer
+
+
 @dataclass
 class Session:
     """What :func:`run` started, for the caller's summary."""
@@ -177,6 +210,7 @@ def run(
     slots: list[StageSlot] | None = None,
     on_progress: Callable[[int], None] | None = None,
     warm_only: bool = False,
+    controls: WearerControls | None = None,
 ) -> Session:
     """Run the daemon on ``config`` until its sources end, ``max_frames``, or ``stop``.
 
@@ -194,6 +228,9 @@ def run(
     warm_only
         Build the stages, compile their kernels into the numba cache, and return (installing
         on a helmet runs this, so that its first boot needs no compile).
+    controls
+        What the wearer's commands (``[input]`` button, socket lines) drive: the speech
+        policy's announcer; None: no commands.
 
     Raises
     ------
@@ -204,7 +241,13 @@ def run(
 
     notifier = notifier or Notifier()
     stop = stop or threading.Event()
-    bus, notes = build_sinks(config.sinks, speaker=speaker, extra=extra_sinks)
+    wearer = None if controls is None else build_wearer_input(config, controls)
+    bus, notes = build_sinks(
+        config.sinks,
+        speaker=speaker,
+        extra=extra_sinks,
+        on_line=None if wearer is None else wearer.submit_line,
+    )
     holder: dict[str, Daemon] = {}
 
     def on_error(kind: str, message: str) -> None:
@@ -251,17 +294,25 @@ def run(
             bus,
             config=config.daemon,
             live=live,
-            sensors=sensors,
+            # the button's state (reopening, its last error) in health, beside the sensors
+            sensors=sensors
+            if wearer is None or wearer.device is None
+            else {**sensors, "button": wearer.device},
             notifier=notifier,
             recorder=recorder,
             health_events=health_events,
             on_progress=on_progress,
             stream_drops=lambda: stream.drops,
+            wearer=wearer,
         )
         holder["daemon"] = daemon
+        if wearer is not None:
+            wearer.start()
         stats = daemon.run(stop)
         record_error = daemon.record_error
     finally:
+        if wearer is not None:
+            wearer.close()
         if writer is not None:
             try:
                 writer.close()

@@ -256,3 +256,24 @@ def test_a_button_on_a_pipe_drives_the_announcer(tmp_path):
     finally:
         os.close(w)
         wearer.close()
+
+
+def test_the_input_section_of_the_configuration(tmp_path):
+    from device.config import ConfigError, load_config
+
+    path = tmp_path / "omnihelm.toml"
+    path.write_text(
+        '[input]\ndevice = "/dev/omnihelm-button"\nlong_press_s = 1.0\n'
+        '[input.keys]\nBTN_0 = "repeat"\n[input.long_keys]\nBTN_0 = "where"\n'
+    )
+    config = load_config(config_file=path, env={}).input
+    assert config.device == "/dev/omnihelm-button" and config.long_press_s == 1.0
+    assert config.keys == {0x100: Command("repeat")}
+    assert config.long_keys == {0x100: Command("where")}
+    env = load_config(env={"OMNIHELM_INPUT_KEYS": "KEY_ENTER=volume -2", "OMNIHELM_CONFIG": "/x"})
+    assert env.input.keys == {28: Command("volume", -2)} and env.input.device is None
+    path.write_text('[input.keys]\nKEY_PLAYPAUSE = "louder"\n')
+    with pytest.raises(ConfigError, match=r"\[input\] keys = .*unknown command 'louder'"):
+        load_config(config_file=path, env={})
+    with pytest.raises(ConfigError, match=r"\[input\] repeat_s = '-1': expected a number >= 0"):
+        load_config(env={"OMNIHELM_INPUT_REPEAT_S": "-1", "OMNIHELM_CONFIG": "/x"})
