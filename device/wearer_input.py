@@ -200,7 +200,7 @@ def parse_key_map(value: Any) -> dict[int, Command]:
         for item in filter(None, (x.strip() for x in value.split(","))):
             key, sep, command = item.partition("=")
             if not sep:
-                raise ValueError(f'KEY=command pairs separated by commas; got {item!r}')
+                raise ValueError(f"KEY=command pairs separated by commas; got {item!r}")
             pairs[key.strip()] = command.strip()
         value = pairs
     if not isinstance(value, Mapping) or not all(isinstance(v, str) for v in value.values()):

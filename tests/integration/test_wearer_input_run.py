@@ -71,7 +71,5 @@ def test_button_and_socket_commands_reach_the_announcer_under_the_daemon(tmp_pat
     assert session.stats.reason == "stopped by a signal"
     assert sorted(fake.calls) == [("volume", 1), ("where_am_i",)]
     assert sorted(e["source"] for e in commands) == ["button KEY_VOLUMEUP", "socket"]
-    (refusal,) = [
-        json.loads(x) for x in answers.splitlines() if b'"socket command"' in x
-    ]
+    (refusal,) = [json.loads(x) for x in answers.splitlines() if b'"socket command"' in x]
     assert refusal["message"].startswith("unknown command 'shout'")

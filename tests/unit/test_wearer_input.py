@@ -20,8 +20,9 @@ from hal.input.base import InputEvent
 from hal.input.codes import EV_KEY, EV_SYN, KEYS, SYN_DROPPED, SYN_REPORT
 from hal.input.evdev import pack_event
 
-PLAY, UP, DOWN, NEXT = (KEYS[k] for k in ("KEY_PLAYPAUSE", "KEY_VOLUMEUP", "KEY_VOLUMEDOWN",
-                                          "KEY_NEXTSONG"))
+PLAY, UP, DOWN, NEXT = (
+    KEYS[k] for k in ("KEY_PLAYPAUSE", "KEY_VOLUMEUP", "KEY_VOLUMEDOWN", "KEY_NEXTSONG")
+)
 S = 1_000_000_000
 
 
