@@ -441,8 +441,13 @@ class WearerInput:
         return events
 
     # ---------------------------------------------------------------- the button
-    def step(self, timeout: float) -> None:
+    def step(self, timeout: float) -> InputEvent | None:
         """One read of the button (up to ``timeout`` s) and the presses it completes, queued.
+
+        Returns
+        -------
+        InputEvent or None
+            The event read, None when the timeout ran out.
 
         Raises
         ------
@@ -463,8 +468,11 @@ class WearerInput:
         for press in presses:
             if not self.submit(press.command, press.source):
                 log.warning("%s: %s dropped, the loop is behind", press.source, press.command)
+        return event
 
-    def _timeout(self) -> float:
+    def timeout(self) -> float:
+        """How long the next :meth:`step` may wait: until a held key's long press or repeat is
+        due, at most :attr:`POLL_S`."""
         due = self.decoder.next_due_ns()
         if due is None or self._offset_ns is None:
             return self.POLL_S
@@ -475,7 +483,7 @@ class WearerInput:
         assert self.device is not None
         try:
             while not self._stop.is_set():
-                self.step(self._timeout())
+                self.step(self.timeout())
         except EOFError:
             log.info("button %s: its events have ended", self.device.uri)
         except HalError as exc:  # an unsupervised device: nothing reopens it

@@ -14,6 +14,9 @@ the URI that opens it (``uri``), so ``omnihelm probe`` output can be pasted into
   chip (one read per address, no configuration change, via ``hal.imu.mpu6050.probe_mpu``).
 - Serial: ``serial.tools.list_ports.comports()`` with USB ids (a GPS is usually a u-blox 1546:xxxx
   or a USB-serial bridge).
+- Input: the event devices with keys (the wearer's button) or a vibration motor, from
+  ``/sys/class/input/eventN``: name, the media keys they have, force-feedback rumble, the stable
+  ``/dev/input/by-id`` links and whether ``/dev/omnihelm-button`` (the udev rule's) points there.
 
 Problems (permission denied, SDK missing) are collected in ``notes`` instead of raised: a probe
 reports what it can see.
@@ -288,6 +291,77 @@ def list_serial(lister: Callable[[], list[Any]] = _comports) -> list[dict[str, A
     return out
 
 
+#: the keys that make an event device look like a media button (hal.input.codes)
+MEDIA_KEYS = {
+    "KEY_PLAYPAUSE": 164,
+    "KEY_PLAYCD": 200,
+    "KEY_VOLUMEUP": 115,
+    "KEY_VOLUMEDOWN": 114,
+    "KEY_NEXTSONG": 163,
+    "KEY_PREVIOUSSONG": 165,
+}
+_FF_RUMBLE = 0x50
+
+
+def _bitmap(text: str | None) -> int:
+    """A sysfs capability bitmap (hex C longs, the most significant first) as one integer."""
+    if not text:
+        return 0
+    bits = 8 * struct.calcsize("@l")
+    value = 0
+    for word in text.split():
+        value = (value << bits) | int(word, 16)
+    return value
+
+
+def list_inputs(
+    dev_root: str | os.PathLike = "/dev", sys_root: str | os.PathLike = "/sys/class/input"
+) -> list[dict[str, Any]]:
+    """The input event devices with keys or a rumble motor.
+
+    Returns
+    -------
+    list of dict
+        ``{"path", "name", "media_keys", "keys", "rumble", "by_id", "button", "uri"}`` per
+        device in number order: ``media_keys`` the names of :data:`MEDIA_KEYS` it has, ``keys``
+        how many keys, ``button`` True when ``/dev/omnihelm-button`` links to it.
+    """
+    dev, sysfs = Path(dev_root), Path(sys_root)
+    links: dict[str, list[str]] = {}
+    by_id = dev / "input" / "by-id"
+    if by_id.is_dir():
+        for link in sorted(by_id.iterdir()):
+            with contextlib.suppress(OSError):
+                links.setdefault(link.resolve().name, []).append(str(link))
+    button = None
+    with contextlib.suppress(OSError):
+        if (dev / "omnihelm-button").exists():
+            button = (dev / "omnihelm-button").resolve().name
+    out = []
+    for node in sorted(sysfs.glob("event*"), key=lambda p: natural_key(p.name)):
+        if not node.name[len("event") :].isdigit():
+            continue
+        caps = node / "device" / "capabilities"
+        keys = _bitmap(_read_text(caps / "key"))
+        rumble = bool(_bitmap(_read_text(caps / "ff")) >> _FF_RUMBLE & 1)
+        if not keys and not rumble:
+            continue  # a mouse wheel, a lid switch, an accelerometer...
+        path = str(dev / "input" / node.name)
+        out.append(
+            {
+                "path": path,
+                "name": _read_text(node / "device" / "name"),
+                "media_keys": [k for k, code in MEDIA_KEYS.items() if keys >> code & 1],
+                "keys": keys.bit_count(),
+                "rumble": rumble,
+                "by_id": links.get(node.name, []),
+                "button": button == node.name,
+                "uri": f"evdev://{path}",
+            }
+        )
+    return out
+
+
 def probe_all(
     dev_root: str | os.PathLike = "/dev",
     sys_root: str | os.PathLike = "/sys/class/video4linux",
@@ -296,9 +370,10 @@ def probe_all(
     dai_module: ModuleType | None = None,
     open_bus: Callable[[str], Any] = _open_smbus,
     serial_lister: Callable[[], list[Any]] = _comports,
+    input_root: str | os.PathLike = "/sys/class/input",
 ) -> dict[str, Any]:
     """Everything above in one JSON-ready dict: ``v4l2``, ``depthai``, ``i2c``, ``serial``,
-    ``notes``."""
+    ``input``, ``notes``."""
     notes: list[str] = []
     result = {
         "v4l2": list_v4l2(dev_root, sys_root, querycap),
@@ -310,6 +385,7 @@ def probe_all(
     except (ImportError, OSError) as exc:
         notes.append(f"serial: cannot list ports ({exc})")
         result["serial"] = []
+    result["input"] = list_inputs(dev_root, input_root)
     result["notes"] = notes
     return result
 

@@ -1,4 +1,5 @@
-"""``omnihelm probe [--json]``: list the cameras, DepthAI boards, I2C IMUs and serial ports here."""
+"""``omnihelm probe [--json]``: list the cameras, DepthAI boards, I2C IMUs, serial ports and the
+wearer's buttons here."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``probe`` subcommand."""
     parser = subparsers.add_parser(
         "probe",
-        help="list V4L2 cameras, DepthAI boards, I2C IMUs and serial ports",
+        help="list V4L2 cameras, DepthAI boards, I2C IMUs, serial ports and buttons",
         description=(
             "List the devices the helmet can use, each with the URI that opens it: V4L2 video "
             "nodes, DepthAI boards, MPU-6050 family IMUs answering on I2C buses (0x68/0x69), "
@@ -92,13 +93,20 @@ def format_text(found: dict[str, Any]) -> str:
     for port in found["serial"]:
         usb = f"  USB {port['vid']:04x}:{port['pid']:04x}" if port.get("vid") is not None else ""
         lines.append(f"  {port['device']}  {port.get('description') or ''}{usb}  {port['uri']}")
-    for title in ("v4l2", "depthai", "i2c", "serial"):
-        if not found[title]:
+    lines.append("Input devices (buttons, vibration):")
+    for dev in found.get("input", []):
+        what = ", ".join(dev["media_keys"]) or f"{dev['keys']} keys"
+        what += ", rumble" if dev["rumble"] else ""
+        link = "  = /dev/omnihelm-button" if dev["button"] else ""
+        lines.append(f"  {dev['path']}  {dev['name'] or '?'}  [{what}]  {dev['uri']}{link}")
+    for title in ("v4l2", "depthai", "i2c", "serial", "input"):
+        if not found.get(title):
             header = {
                 "v4l2": "V4L2 video nodes:",
                 "depthai": "DepthAI boards:",
                 "i2c": "I2C buses:",
                 "serial": "Serial ports:",
+                "input": "Input devices (buttons, vibration):",
             }[title]
             lines[lines.index(header)] = header + " none"
     if found["notes"]:

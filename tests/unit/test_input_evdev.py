@@ -174,3 +174,45 @@ def test_the_supervisor_reopens_a_button_that_went_away(fifo):
     finally:
         os.close(w)
         dev.close()
+
+
+def test_probe_lists_buttons_and_rumble_motors(tmp_path, capsys):
+    from device.commands.probe import format_text
+    from hal.probe import list_inputs
+
+    dev, sysfs = tmp_path / "dev", tmp_path / "sys"
+    (dev / "input" / "by-id").mkdir(parents=True)
+
+    def node(n, name, key="", ff=""):
+        caps = sysfs / f"event{n}" / "device" / "capabilities"
+        caps.mkdir(parents=True)
+        (sysfs / f"event{n}" / "device" / "name").write_text(name + "\n")
+        (caps / "key").write_text(key + "\n")
+        (caps / "ff").write_text(ff + "\n")
+        (dev / "input" / f"event{n}").write_bytes(b"")
+
+    # the kernel's bitmaps: hex C longs (64 bits here), most significant first
+    media = (1 << 164) | (1 << 115) | (1 << 114) | (1 << 163)
+    words = [(media >> (64 * i)) & (2**64 - 1) for i in range(3)][::-1]
+    node(10, "USB media button", " ".join(f"{w:x}" for w in words))
+    node(2, "vibrator", "0", "10000 0")  # FF_RUMBLE (0x50): bit 16 of the second word
+    node(3, "lid switch", "0")
+    (dev / "input" / "by-id" / "usb-Media_Button-event-kbd").symlink_to(dev / "input" / "event10")
+    (dev / "omnihelm-button").symlink_to(dev / "input" / "event10")
+    found = list_inputs(dev, sysfs)
+    assert [f["path"] for f in found] == [f"{dev}/input/event2", f"{dev}/input/event10"]
+    vib, button = found
+    assert vib["rumble"] and vib["keys"] == 0 and not vib["button"]
+    assert button["media_keys"] == [
+        "KEY_PLAYPAUSE",
+        "KEY_VOLUMEUP",
+        "KEY_VOLUMEDOWN",
+        "KEY_NEXTSONG",
+    ]
+    assert button["button"] and button["by_id"] == [f"{dev}/input/by-id/usb-Media_Button-event-kbd"]
+    assert button["uri"] == f"evdev://{dev}/input/event10"
+    text = format_text(
+        {"v4l2": [], "depthai": [], "i2c": [], "serial": [], "input": found, "notes": []}
+    )
+    assert "event10  USB media button  [KEY_PLAYPAUSE, KEY_VOLUMEUP" in text
+    assert "= /dev/omnihelm-button" in text and "vibrator  [0 keys, rumble]" in text

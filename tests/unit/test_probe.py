@@ -21,7 +21,7 @@ def test_probe_json_on_this_machine(capfd):
     assert main(["probe", "--json"]) == 0
     out, err = capfd.readouterr()
     found = json.loads(out)  # stdout is exactly one JSON document, SDK chatter went to stderr
-    assert set(found) == {"v4l2", "depthai", "i2c", "serial", "notes"}
+    assert set(found) == {"v4l2", "depthai", "i2c", "serial", "input", "notes"}
     # what is there is listed, nothing more (this container has no camera, board or I2C bus)
     assert [n["path"] for n in found["v4l2"]] == sorted(
         p for p in glob.glob("/dev/video*") if p[len("/dev/video") :].isdigit()

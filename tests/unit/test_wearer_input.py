@@ -232,10 +232,10 @@ def test_a_button_on_a_pipe_drives_the_announcer(tmp_path):
             os.write(w, pack_event(EV_KEY, code, value, int(t * S)))
         for _ in range(3):
             wearer.step(1.0)
-        assert wearer._timeout() == pytest.approx(0.25)
+        assert wearer.timeout() == pytest.approx(0.25)
         clock.ns += int(0.6 * S)
         wearer.step(0)
-        assert wearer._timeout() == pytest.approx(0.1)
+        assert wearer.timeout() == pytest.approx(0.1)
         events = wearer.drain()
         assert fake.calls == [("verbosity", 1)]
         assert events[0]["source"] == "button KEY_NEXTSONG"
@@ -278,3 +278,37 @@ def test_the_input_section_of_the_configuration(tmp_path):
         load_config(config_file=path, env={})
     with pytest.raises(ConfigError, match=r"\[input\] repeat_s = '-1': expected a number >= 0"):
         load_config(env={"OMNIHELM_INPUT_REPEAT_S": "-1", "OMNIHELM_CONFIG": "/x"})
+
+
+def test_the_input_command_shows_presses_and_unmapped_keys(tmp_path, capsys, monkeypatch):
+    from device.cli import main
+
+    path = tmp_path / "events.bin"
+    camera = KEYS["KEY_CAMERA"]
+    path.write_bytes(
+        b"".join(
+            pack_event(EV_KEY, code, value, int(t * S))
+            for code, value, t in (
+                (PLAY, 1, 1.0),
+                (PLAY, 0, 1.2),
+                (PLAY, 1, 2.0),
+                (PLAY, 2, 2.8),  # the kernel's auto-repeat: held past 0.7 s
+                (PLAY, 0, 3.0),
+                (camera, 1, 4.0),
+                (camera, 0, 4.1),
+            )
+        )
+    )
+    monkeypatch.setenv("OMNIHELM_CONFIG", str(tmp_path / "none.toml"))  # no system file
+    assert main(["input", "--device", str(path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out == [
+        "KEY_PLAYPAUSE -> repeat",
+        "KEY_PLAYPAUSE (long) -> where",
+        "KEY_CAMERA (code 212): no command",
+    ]
+    assert main(["input", "--device", str(path), "--json", "--count", "1"]) == 0
+    (line,) = capsys.readouterr().out.splitlines()
+    assert '"command": "repeat"' in line and '"source": "button KEY_PLAYPAUSE"' in line
+    assert main(["input"]) == 2
+    assert "no button: give --device URI" in capsys.readouterr().err
