@@ -65,8 +65,9 @@ class Sink(Protocol):
 class StdoutSink:
     """Events on a text stream: JSON lines, or what a person wants to read.
 
-    Human-readable: a line per place change and layout, a status line per ``health`` event (fps,
-    drops, latency, position), and errors; poses and fixes only move the status line's position.
+    Human-readable: a line per place change, layout and command of the wearer, a status line per
+    ``health`` event (fps, drops, latency, position), and errors; poses and fixes only move the
+    status line's position.
     """
 
     name = "stdout"
@@ -108,6 +109,9 @@ class StdoutSink:
             return f"{t}  layout: {event.get('summary') or event.get('reason') or 'computed'}"
         if kind == "error":
             return f"{t}  error: {event['source']}: {event['message']}"
+        if kind == "command":
+            failed = f", failed: {event['error']}" if event.get("error") else ""
+            return f"{t}  command: {event['command']} ({event['source']}){failed}"
         if kind == "health":
             sensors = ", ".join(
                 f"{name} {s['state']}" + (f" {s['fps']:.1f}/s" if s.get("fps") else "")

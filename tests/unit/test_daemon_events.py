@@ -322,3 +322,17 @@ def test_a_socket_without_a_handler_answers_that_it_takes_no_commands(tmp_path):
         client.close()
     finally:
         sink.close()
+
+
+def test_stdout_shows_the_wearers_commands():
+    out = io.StringIO()
+    sink = StdoutSink(out)
+    for event in (
+        {"type": "command", "t_ns": 0, "command": "where", "source": "button KEY_PLAYPAUSE (long)"},
+        {"type": "command", "t_ns": 10**9, "command": "mute", "source": "socket", "error": "E: x"},
+    ):
+        sink.emit(event, encode(event))
+    assert out.getvalue().splitlines() == [
+        "   0.0 s  command: where (button KEY_PLAYPAUSE (long))",
+        "   1.0 s  command: mute (socket), failed: E: x",
+    ]
