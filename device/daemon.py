@@ -6,6 +6,8 @@ Threads::
         -> feeder thread: FrameBundle(frame, imu since the last frame, gps) -> handoff queue
         -> processing loop (this thread): stages in order -> events -> EventBus -> sinks
                                           + recording, health every few seconds, WATCHDOG=1
+                                          + the wearer's commands (WearerInput.drain)
+    wearer-input thread (the button) and the events socket's thread -> command queue
 
 The handoff between the stream and the stages keeps the pipeline on the newest frame: with live
 sources it holds ``queue_size`` bundles and drops the oldest, counted (its IMU samples and fixes

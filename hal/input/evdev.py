@@ -119,6 +119,7 @@ class EvdevInput(Input):
         self.grab = uri.take_options({"grab": parse_bool}).get("grab", False)
         self.name = self.path
         self._fd = -1
+        self._poller: select.poll | None = None
         self._finite = False
         self._rest = b""
         self._pending: deque[InputEvent] = deque()
@@ -155,6 +156,8 @@ class EvdevInput(Input):
             raise
         self._finite = stat.S_ISREG(mode)
         self._fd = fd
+        self._poller = select.poll()  # poll, not select: any fd number
+        self._poller.register(fd, select.POLLIN)
         self._rest = b""
         self._pending.clear()
         log.info("button %s (%s) open", self.path, self.name)
@@ -163,15 +166,13 @@ class EvdevInput(Input):
         if self._fd >= 0:
             os.close(self._fd)  # also releases a grab
             self._fd = -1
+            self._poller = None
 
     def _read(self, timeout: float | None) -> InputEvent | None:
         until = deadline(timeout)
         while not self._pending:
             left = remaining(until)
-            try:
-                ready, _, _ = select.select([self._fd], [], [], left)
-            except InterruptedError:
-                continue
+            ready = self._poller.poll(None if left is None else left * 1000.0)
             if not ready:
                 return None
             try:
