@@ -183,7 +183,7 @@ def build_wearer_input(config: Config, controls: WearerControls) -> WearerInput:
             # a button is quiet for hours: silence is no fault; and without it the helmet
             # still speaks, so it never makes the daemon give up
             replace(config.supervisor, silence_s=math.inf, max_failures=0),
-            on_error=wearer.report_error,
+            on_error=wearer.device_failed,
         )
     return wearer
 

@@ -284,6 +284,10 @@ class PressDecoder:
         self._dropping = False
         self.dropped_reports = 0
 
+    def reset(self) -> None:
+        """Forget every held key (the device went away: their releases will never come)."""
+        self._holds.clear()
+
     def feed(self, event: InputEvent) -> list[Press]:
         """The presses ``event`` completes (time: ``event.t_device_ns``)."""
         if event.type == EV_SYN:
@@ -291,7 +295,7 @@ class PressDecoder:
                 # the kernel lost events for this reader: the keys' states are unknown until
                 # the next report, so every hold ends without a command
                 self._dropping = True
-                self._holds.clear()
+                self.reset()
                 self.dropped_reports += 1
             elif event.code == SYN_REPORT:
                 self._dropping = False
@@ -411,6 +415,14 @@ class WearerInput:
         """A fault to show as an ``error`` event at the next :meth:`drain` (any thread)."""
         with self._lock:
             self._errors.append((self._clock(), source, message))
+
+    def device_failed(self, kind: str, message: str) -> None:
+        """The supervisor's ``on_error`` for the button (called in the button's thread): held
+        keys are forgotten, so that a volume key held while the headset dropped does not
+        repeat for ever, and the fault becomes an ``error`` event."""
+        self.decoder.reset()
+        self._offset_ns = None  # a reopened device may stamp on another clock
+        self.report_error(kind, message)
 
     # ---------------------------------------------------------------- the loop's side
     def drain(self) -> list[dict[str, Any]]:

@@ -15,6 +15,7 @@ from device.wearer_input import (
     parse_command,
     parse_key_map,
 )
+from hal.device import Device
 from hal.input import open_input
 from hal.input.base import InputEvent
 from hal.input.codes import EV_KEY, EV_SYN, KEYS, SYN_DROPPED, SYN_REPORT
@@ -312,3 +313,50 @@ def test_the_input_command_shows_presses_and_unmapped_keys(tmp_path, capsys, mon
     assert '"command": "repeat"' in line and '"source": "button KEY_PLAYPAUSE"' in line
     assert main(["input"]) == 2
     assert "no button: give --device URI" in capsys.readouterr().err
+
+
+def test_a_button_that_fails_while_a_key_is_held_forgets_the_hold():
+    """A Bluetooth remote dropping while "louder" is held: no endless repeats after."""
+    from device.config import SupervisorConfig
+    from device.supervisor import SupervisedDevice
+    from hal.errors import DeviceIOError
+
+    class Flaky(Device):
+        uri = "fake:"
+
+        def __init__(self, script):
+            super().__init__()
+            self.script = script
+
+        def _open(self):
+            pass
+
+        def _close(self):
+            pass
+
+        def _read(self, timeout):
+            step = self.script.pop(0) if self.script else None
+            if isinstance(step, BaseException):
+                raise step
+            return step
+
+    clock, fake = Clock(), FakeAnnouncer()
+    script = [_key(NEXT, 1, 100.0), DeviceIOError("reading button: ENODEV")]
+    wearer = WearerInput(fake, clock=clock)
+    wearer.device = SupervisedDevice(
+        "button",
+        lambda: Flaky(script),
+        SupervisorConfig(silence_s=float("inf"), max_failures=0),
+        clock=lambda: clock.ns * 1e-9,
+        sleep=lambda s: None,
+        on_error=wearer.device_failed,
+    )
+    wearer.device.open()
+    wearer.step(0)  # the press: verbose +1 at once, a repeat due in 0.7 s
+    wearer.step(0)  # the device fails
+    clock.ns += 5 * S
+    wearer.step(0)
+    events = wearer.drain()
+    assert fake.calls == [("verbosity", 1)]
+    assert events[0]["type"] == "error" and "ENODEV" in events[0]["message"]
+    assert wearer.decoder.next_due_ns() is None
