@@ -4,7 +4,8 @@ Commands, one line each (the socket's grammar; the ``[input]`` key tables use th
 
     repeat            say the last utterance again
     where             where am I: the current place, its layout, how long since the change
-    mute | unmute     silence the speech (urgent warnings too: the wearer asked) / speak again
+    mute | unmute     silence the speech / speak again (what a mute lets through is the
+                      announcer's policy)
     volume +N | -N    louder / softer by N steps (N = 1..10, the sign is required)
     verbose +N | -N   say more / less
 
@@ -232,7 +233,7 @@ class InputConfig:
         a margin that forgives a slow press; phones use 0.4-0.5 s for sighted users).
     repeat_s
         Seconds between repeats of a held volume or verbose key without a long press, after a
-        first wait of ``long_press_s``; 0 = no repeat (0.4: two steps a second, slow enough to
+        first wait of ``long_press_s``; 0 = no repeat (0.4: 2.5 steps a second, slow enough to
         hear each step).
     """
 
