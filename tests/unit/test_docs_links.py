@@ -17,7 +17,7 @@ PAGES = sorted(
     [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "systemd").glob("*.md")]
 )
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
-FENCE = re.compile(r"^(```|~~~).*?^\1", re.S | re.M)
+FENCE = re.compile(r"^ {0,3}(```|~~~).*?^ {0,3}\1", re.S | re.M)
 CODE_SPAN = re.compile(r"(`+)(?:(?!\1).)+?\1", re.S)
 
 
@@ -73,7 +73,8 @@ def test_checker_finds_a_broken_link(tmp_path: Path) -> None:
     page.write_text(
         "[ok](there.md) [ok](there.md#a-heading) [web](https://example.org/x)\n"
         "[missing](nowhere.md) [bad anchor](there.md#other)\n"
-        "`[in code](nowhere.md)`\n```\n[fenced](nowhere.md)\n```\n",
+        "`[in code](nowhere.md)`\n```\n[fenced](nowhere.md)\n```\n"
+        "1. a list\n   ```sh\n   [fenced in a list](nowhere.md)\n   ```\n",
         encoding="utf-8",
     )
     found = broken(page, root=tmp_path)
