@@ -3,53 +3,61 @@
 Precedence, highest first (a key set in a higher layer wins over the same key below it):
 
 1. the command line (``omnihelm run --camera URI --max-frames N ...``);
-2. the environment: ``OMNIHELM_<SECTION>_<KEY>`` (``OMNIHELM_SINKS_SOCKET=/run/x.sock``), and
-   the short names ``OMNIHELM_CAMERA``, ``OMNIHELM_IMU``, ``OMNIHELM_GPS`` of
-   ``/etc/default/omnihelm`` for ``[devices]``; other ``OMNIHELM_*`` variables
-   (``OMNIHELM_SHARED``) are not configuration and are ignored;
+2. the environment: ``OMNIHELM_<SECTION>_<KEY>`` (``OMNIHELM_SINKS_SOCKET=/run/x.sock``; a
+   sub-table's dot is an underscore: ``OMNIHELM_ODOMETRY_FLOOR_MIN_LEVER=2``), and the short
+   names ``OMNIHELM_CAMERA``, ``OMNIHELM_IMU``, ``OMNIHELM_GPS`` of ``/etc/default/omnihelm`` for
+   ``[devices]``; other ``OMNIHELM_*`` variables (``OMNIHELM_SHARED``) are not configuration and
+   are ignored;
 3. the file: ``--config FILE`` if given (it must exist), else ``/etc/omnihelm/omnihelm.toml`` if it
    exists (``OMNIHELM_CONFIG`` names another system file);
-4. the defaults of the dataclasses below (the simulated helmet on a built-in route).
+4. the defaults of the dataclasses (the simulated helmet on a built-in route; every stage's
+   defaults are in ``configs/sim-helmet.toml``).
+
+Sections (every key optional; ``configs/helmet-example.toml`` is a commented real helmet's):
+
+- the daemon's: ``[devices]`` :class:`DevicesConfig`, ``[pipeline]`` :class:`PipelineConfig`,
+  ``[sinks]`` :class:`SinksConfig`, ``[record]`` :class:`RecordConfig`, ``[supervisor]``
+  :class:`SupervisorConfig`, ``[daemon]`` :class:`DaemonConfig`, ``[speech]``
+  :class:`device.speech.SpeechConfig`;
+- the stages' (:data:`STAGE_SECTIONS`, read into one :class:`pipeline.settings.StageSettings`,
+  :meth:`Config.stage_settings`): ``[odometry]`` (``OdometryConfig``; its detector and floor
+  scale are the sub-tables ``[odometry.harris]`` and ``[odometry.floor]``), ``[matching]`` (the
+  odometry's matcher, ``MatchConfig``), ``[lines]`` (``LineConfig``), ``[place]``
+  (``PlaceConfig``: ``[place.vanishing]``, ``[place.lis]``, ``[place.filter]``), ``[layout]``
+  (``LayoutConfig``, ``[layout.shapes]``). The camera's height above the floor is ``[pipeline]
+  camera_height`` only (the odometry's scale and the layout's floor).
+
+A nested dataclass is a sub-table. The keys, their types and their ranges are not listed here: they
+are the dataclasses' fields, read from their annotations (``int``, ``float``, ``bool``, ``str``,
+``Path``, ``X | None`` with ``""`` for None, tuples as TOML arrays or comma-separated strings,
+``Literal[...]`` choices) and :func:`pipeline.tunables.tunable` ranges: adding a field adds its key.
 
 A bad value anywhere is a :class:`ConfigError` (a ``ValueError``): one line naming where it came
 from (file, environment variable or option), the key, and what was expected; ``omnihelm`` prints
-it and exits with status 2. Unknown keys are errors too (a typo must not be silently ignored).
-
-File format (every key optional)::
-
-    [devices]
-    camera = "v4l2:///dev/video0?width=1280&height=1024&fps=15"
-    imu = "i2c:///dev/i2c-1?address=0x68&rate=200"
-    gps = "/dev/omnihelm-gps"
-    [pipeline]
-    calibration = "/etc/omnihelm/calibration.toml"
-    place_model = "/var/lib/omnihelm/place-model.npz"
-    camera_height = 1.75
-    stages = ["odometry", "place", "layout"]
-    [sinks]
-    stdout = true
-    events_file = "/var/lib/omnihelm/events.jsonl"
-    socket = "/run/omnihelm/events.sock"
-    socket_mode = "0660"
-    socket_group = "omnihelm"
-    speech = true
-    [record]
-    path = "/var/lib/omnihelm/sessions/run.mcap"
-    [supervisor]
-    backoff_initial_s = 0.5
-    [daemon]
-    health_interval_s = 5.0
+it and exits with status 2. Unknown keys are errors too (a typo must not be silently ignored), and
+a key that moved names its new place (``[sinks] speech moved to [speech] enabled``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
+import json
 import math
 import os
 import tomllib
+import types
+import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
+
+from device.speech import SpeechConfig
+from pipeline.tunables import Range, field_range, tunable
+
+if TYPE_CHECKING:
+    from pipeline.settings import StageSettings
 
 #: the system configuration file (layer 3) when ``--config`` is not given
 SYSTEM_CONFIG = Path("/etc/omnihelm/omnihelm.toml")
@@ -57,238 +65,13 @@ ENV_PREFIX = "OMNIHELM_"
 #: the built-in route: the simulated helmet of building 1, paced in real time like hardware
 SIM_DEFAULT = "sim:?building=1&walk=route&fps=10&rate=1"
 
+Stage = Literal["odometry", "place", "layout"]
+#: the pipeline's stages, in their order
+STAGES: tuple[str, ...] = typing.get_args(Stage)
+
 
 class ConfigError(ValueError):
     """A configuration value is wrong: the message names its source, key and what was expected."""
-
-
-@dataclass(frozen=True)
-class DevicesConfig:
-    """Sensor URIs (README "Device URIs"); None or "" = no such sensor.
-
-    Attributes
-    ----------
-    camera, imu, gps
-        HAL URIs. Default: the simulated helmet (:data:`SIM_DEFAULT`) for all three.
-    """
-
-    camera: str | None = SIM_DEFAULT
-    imu: str | None = SIM_DEFAULT
-    gps: str | None = SIM_DEFAULT
-
-
-@dataclass(frozen=True)
-class PipelineConfig:
-    """What the pipeline stages need.
-
-    Attributes
-    ----------
-    calibration
-        Camera calibration file; None = the camera's own (sim, DepthAI, recorded sessions).
-    place_model
-        Place-recognition model (``.npz`` of ``omnihelm train``); None = no place stage.
-    camera_height
-        Height of the camera above the floor, m (a standing adult's helmet).
-    min_place_confidence
-        A place change is announced only at or above this confidence (0..1).
-    stages
-        The stages to run, of ``odometry``, ``place``, ``layout`` (TOML: a list; environment and
-        command line: comma-separated). A stage left out keeps its slot empty.
-    """
-
-    calibration: Path | None = None
-    place_model: Path | None = None
-    camera_height: float = 1.75
-    min_place_confidence: float = 0.0
-    stages: tuple[str, ...] = ("odometry", "place", "layout")
-
-
-@dataclass(frozen=True)
-class SinksConfig:
-    """Where events go.
-
-    Attributes
-    ----------
-    stdout
-        Print events on standard output (journald under systemd).
-    json
-        Standard output as JSON lines instead of the human-readable lines.
-    events_file
-        Append events as JSON lines to this file; None = no file.
-    socket
-        Unix domain socket (stream) serving the JSON lines to any number of local clients;
-        None = no socket.
-    socket_mode
-        Permission bits of the socket file (octal in TOML/env as a string: ``"0660"``).
-    socket_group
-        Group owning the socket file (name or number); None = the daemon's group.
-    socket_backlog
-        Events queued per socket client before its oldest are dropped (a slow client loses
-        events, never slows the pipeline).
-    speech
-        Speak place changes through espeak-ng when it is installed.
-    speech_command
-        The text-to-speech program (espeak-ng's command line: ``-v VOICE TEXT``).
-    voice
-        espeak-ng voice.
-    """
-
-    stdout: bool = True
-    json: bool = False
-    events_file: Path | None = None
-    socket: Path | None = None
-    socket_mode: int = 0o660
-    socket_group: str | None = None
-    socket_backlog: int = 256
-    speech: bool = True
-    speech_command: str = "espeak-ng"
-    voice: str = "en"
-
-
-@dataclass(frozen=True)
-class RecordConfig:
-    """Recording of sensors and results.
-
-    Attributes
-    ----------
-    path
-        One MCAP file of sensors + pipeline results; None = no recording.
-    """
-
-    path: Path | None = None
-
-
-@dataclass(frozen=True)
-class SupervisorConfig:
-    """Sensor supervision (:mod:`device.supervisor`).
-
-    Attributes
-    ----------
-    silence_s
-        A sensor that gives nothing for this long is treated as failed (closed and reopened).
-    backoff_initial_s, backoff_max_s
-        Wait before the first reopen; doubled per consecutive failure up to the cap.
-    healthy_s
-        Samples for this long after a reopen reset the failure count.
-    max_failures
-        Consecutive failures of one sensor after which the daemon exits with status 1 (systemd
-        restarts it); 0 = never give up.
-    """
-
-    silence_s: float = 3.0
-    backoff_initial_s: float = 0.5
-    backoff_max_s: float = 10.0
-    healthy_s: float = 10.0
-    max_failures: int = 20
-
-
-@dataclass(frozen=True)
-class DaemonConfig:
-    """The processing loop.
-
-    Attributes
-    ----------
-    health_interval_s
-        Seconds between ``health`` events.
-    queue_size
-        Frames waiting for the pipeline from a live camera before the oldest is dropped.
-    max_frames
-        Stop after this many processed frames; None = until the sources end or a signal.
-    """
-
-    health_interval_s: float = 5.0
-    queue_size: int = 2
-    max_frames: int | None = None
-
-
-@dataclass(frozen=True)
-class Config:
-    """The whole configuration (see the module docstring for its layers)."""
-
-    devices: DevicesConfig = field(default_factory=DevicesConfig)
-    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
-    sinks: SinksConfig = field(default_factory=SinksConfig)
-    record: RecordConfig = field(default_factory=RecordConfig)
-    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
-    daemon: DaemonConfig = field(default_factory=DaemonConfig)
-
-
-# ------------------------------------------------------------------ value parsers
-# Each takes the raw value (a TOML value, or a string from the environment / command line) and
-# returns the typed value or raises ValueError with the "expected ..." text.
-def _uri(v: Any) -> str | None:
-    if not isinstance(v, str):
-        raise ValueError('a device URI string ("" for none)')
-    return v or None
-
-
-def _path(v: Any) -> Path | None:
-    if not isinstance(v, str | os.PathLike):
-        raise ValueError('a file path string ("" for none)')
-    return Path(v) if str(v) else None
-
-
-def _bool(v: Any) -> bool:
-    if isinstance(v, bool):
-        return v
-    if isinstance(v, str) and v.lower() in ("1", "true", "yes", "on", "0", "false", "no", "off"):
-        return v.lower() in ("1", "true", "yes", "on")
-    raise ValueError("true or false")
-
-
-def _number(v: Any, kind: type) -> float | int:
-    if isinstance(v, bool):
-        raise ValueError("a number")
-    if isinstance(v, str):
-        v = kind(v)
-    if kind is int and not isinstance(v, int):
-        raise ValueError("an integer")
-    if not isinstance(v, int | float) or not math.isfinite(v):
-        raise ValueError("a finite number")
-    return kind(v)
-
-
-def _positive(kind: type) -> Callable[[Any], Any]:
-    def parse(v: Any):
-        try:
-            x = _number(v, kind)
-        except ValueError:
-            x = None
-        if x is None or x <= 0:
-            raise ValueError(f"a positive {'integer' if kind is int else 'number'}")
-        return x
-
-    return parse
-
-
-def _non_negative_int(v: Any) -> int:
-    try:
-        x = _number(v, int)
-    except ValueError:
-        x = -1
-    if x < 0:
-        raise ValueError("an integer >= 0")
-    return int(x)
-
-
-def _fraction(v: Any) -> float:
-    try:
-        x = _number(v, float)
-    except ValueError:
-        x = -1.0
-    if not 0.0 <= x <= 1.0:
-        raise ValueError("a number from 0 to 1")
-    return float(x)
-
-
-def _height(v: Any) -> float:
-    try:
-        x = _number(v, float)
-    except ValueError:
-        x = -1.0
-    if not 0.3 <= x <= 3.0:
-        raise ValueError("a camera height in metres, 0.3 to 3.0")
-    return float(x)
 
 
 def _mode(v: Any) -> int:
@@ -311,68 +94,206 @@ def _group(v: Any) -> str | None:
     return v or None
 
 
-def _word(v: Any) -> str:
-    if not isinstance(v, str) or not v.strip():
-        raise ValueError("a non-empty string")
-    return v
+@dataclass(frozen=True)
+class DevicesConfig:
+    """``[devices]``: sensor URIs (README "Device URIs"); ``""`` = no such sensor.
+
+    Attributes
+    ----------
+    camera, imu, gps
+        HAL URIs. Default: the simulated helmet (:data:`SIM_DEFAULT`) for all three.
+    """
+
+    camera: str | None = SIM_DEFAULT
+    imu: str | None = SIM_DEFAULT
+    gps: str | None = SIM_DEFAULT
 
 
-STAGES = ("odometry", "place", "layout")
+@dataclass(frozen=True)
+class PipelineConfig:
+    """``[pipeline]``: what the stages need besides their settings.
+
+    Attributes
+    ----------
+    calibration
+        Camera calibration file; None = the camera's own (sim, DepthAI, recorded sessions).
+    place_model
+        Place-recognition model (``.npz`` of ``omnihelm train``); None = the simulated helmet's
+        own (trained once), or no place stage for another camera.
+    camera_height
+        Height of the camera above the floor, m, 0.3 to 3.0: the odometry's metric scale and the
+        layout's floor (1.75: a standing adult's 1.65 m eye height plus the helmet, the
+        simulator's walker; the one place it is set: :meth:`Config.stage_settings` passes it on,
+        and ``pipeline.odometry.CAMERA_HEIGHT`` is the same default, held equal by a test).
+    min_place_confidence
+        A place change is announced only at or above this confidence (0..1; 0: every change).
+    stages
+        The stages to run, of ``odometry``, ``place``, ``layout`` (TOML: a list; environment and
+        command line: comma-separated). A stage left out keeps its slot empty.
+    """
+
+    calibration: Path | None = None
+    place_model: Path | None = None
+    camera_height: float = tunable(1.75, ge=0.3, le=3.0, unit="m")
+    min_place_confidence: float = tunable(0.0, ge=0.0, le=1.0)
+    stages: tuple[Stage, ...] = STAGES
 
 
-def _stages(v: Any) -> tuple[str, ...]:
-    items = [x.strip() for x in v.split(",") if x.strip()] if isinstance(v, str) else v
-    if not isinstance(items, list | tuple) or any(x not in STAGES for x in items):
-        raise ValueError(f"a list of stages out of {', '.join(STAGES)}")
-    return tuple(x for x in STAGES if x in items)
+@dataclass(frozen=True)
+class SinksConfig:
+    """``[sinks]``: where events go (speech is ``[speech]``).
+
+    Attributes
+    ----------
+    stdout
+        Print events on standard output (journald under systemd).
+    json
+        Standard output as JSON lines instead of the human-readable lines.
+    events_file
+        Append events as JSON lines to this file; None = no file.
+    socket
+        Unix domain socket (stream) serving the JSON lines to any number of local clients;
+        None = no socket.
+    socket_mode
+        Permission bits of the socket file (octal in TOML/env as a string: ``"0660"``).
+    socket_group
+        Group owning the socket file (name or number); None = the daemon's group.
+    socket_backlog
+        Events queued per socket client before its oldest are dropped (a slow client loses
+        events, never slows the pipeline).
+    """
+
+    stdout: bool = True
+    json: bool = False
+    events_file: Path | None = None
+    socket: Path | None = None
+    socket_mode: int = field(default=0o660, metadata={"parse": _mode, "dump": "{:04o}"})
+    socket_group: str | None = field(default=None, metadata={"parse": _group})
+    socket_backlog: int = tunable(256, gt=0)
 
 
-def _max_frames(v: Any) -> int | None:
-    if v in ("", None):
-        return None
-    try:
-        x = _number(v, int)
-    except ValueError:
-        x = -1
-    if x < 1:
-        raise ValueError('a positive integer ("" for no limit)')
-    return int(x)
+@dataclass(frozen=True)
+class RecordConfig:
+    """``[record]``: recording of sensors and results.
+
+    Attributes
+    ----------
+    path
+        One MCAP file of sensors + pipeline results; None = no recording.
+    """
+
+    path: Path | None = None
 
 
-_PARSERS: dict[str, dict[str, Callable[[Any], Any]]] = {
-    "devices": {"camera": _uri, "imu": _uri, "gps": _uri},
-    "pipeline": {
-        "calibration": _path,
-        "place_model": _path,
-        "camera_height": _height,
-        "min_place_confidence": _fraction,
-        "stages": _stages,
-    },
-    "sinks": {
-        "stdout": _bool,
-        "json": _bool,
-        "events_file": _path,
-        "socket": _path,
-        "socket_mode": _mode,
-        "socket_group": _group,
-        "socket_backlog": _positive(int),
-        "speech": _bool,
-        "speech_command": _word,
-        "voice": _word,
-    },
-    "record": {"path": _path},
-    "supervisor": {
-        "silence_s": _positive(float),
-        "backoff_initial_s": _positive(float),
-        "backoff_max_s": _positive(float),
-        "healthy_s": _positive(float),
-        "max_failures": _non_negative_int,
-    },
-    "daemon": {
-        "health_interval_s": _positive(float),
-        "queue_size": _positive(int),
-        "max_frames": _max_frames,
-    },
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """``[supervisor]``: sensor supervision (:mod:`device.supervisor`).
+
+    Attributes
+    ----------
+    silence_s
+        A sensor that gives nothing for this long is treated as failed (closed and reopened).
+    backoff_initial_s, backoff_max_s
+        Wait before the first reopen; doubled per consecutive failure up to the cap.
+    healthy_s
+        Samples for this long after a reopen reset the failure count.
+    max_failures
+        Consecutive failures of one sensor after which the daemon exits with status 1 (systemd
+        restarts it); 0 = never give up.
+    """
+
+    silence_s: float = tunable(3.0, gt=0)
+    backoff_initial_s: float = tunable(0.5, gt=0)
+    backoff_max_s: float = tunable(10.0, gt=0)
+    healthy_s: float = tunable(10.0, gt=0)
+    max_failures: int = tunable(20, ge=0)
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """``[daemon]``: the processing loop.
+
+    Attributes
+    ----------
+    health_interval_s
+        Seconds between ``health`` events.
+    queue_size
+        Frames waiting for the pipeline from a live camera before the oldest is dropped.
+    max_frames
+        Stop after this many processed frames; None = until the sources end or a signal.
+    """
+
+    health_interval_s: float = tunable(5.0, gt=0)
+    queue_size: int = tunable(2, gt=0)
+    max_frames: int | None = tunable(None, gt=0)
+
+
+def _default_settings() -> StageSettings:
+    # imported here, not at the top: reading this module (``omnihelm --help``) must not load the
+    # stages' modules (numba, OpenCV); building a Config does
+    from pipeline.settings import StageSettings
+
+    return StageSettings()
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration (see the module docstring for its layers and sections).
+
+    Attributes
+    ----------
+    devices, pipeline, sinks, record, supervisor, daemon, speech
+        The daemon's sections.
+    settings
+        The stages' sections (:data:`STAGE_SECTIONS`); its ``camera_height`` is always
+        ``pipeline.camera_height``.
+    """
+
+    devices: DevicesConfig = field(default_factory=DevicesConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    sinks: SinksConfig = field(default_factory=SinksConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    daemon: DaemonConfig = field(default_factory=DaemonConfig)
+    speech: SpeechConfig = field(default_factory=SpeechConfig)
+    settings: StageSettings = field(default_factory=_default_settings)
+
+    def __post_init__(self) -> None:
+        if self.settings.camera_height != self.pipeline.camera_height:
+            height = self.pipeline.camera_height
+            object.__setattr__(self, "settings", replace(self.settings, camera_height=height))
+
+    def stage_settings(self) -> StageSettings:
+        """The stages' settings of this camera, with ``[pipeline] camera_height``."""
+        return self.settings
+
+
+# ------------------------------------------------------------------ the sections
+#: section name -> path of attributes from :class:`Config` to its dataclass; a nested dataclass
+#: field of a section is its sub-table ``[section.field]`` unless its path is a section itself
+SECTIONS: dict[str, tuple[str, ...]] = {
+    "devices": ("devices",),
+    "pipeline": ("pipeline",),
+    "sinks": ("sinks",),
+    "record": ("record",),
+    "supervisor": ("supervisor",),
+    "daemon": ("daemon",),
+    "speech": ("speech",),
+}
+#: the stages' sections: name -> path in :class:`pipeline.settings.StageSettings`
+STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
+    "odometry": ("odometry",),
+    "matching": ("odometry", "match"),
+    "lines": ("place", "lines"),
+    "place": ("place",),
+    "layout": ("layout",),
+}
+SECTIONS |= {name: ("settings", *path) for name, path in STAGE_SECTIONS.items()}
+#: (section, key) that moved -> their new (section, key)
+MOVED = {
+    ("sinks", "speech"): ("speech", "enabled"),
+    ("sinks", "speech_command"): ("speech", "command"),
+    ("sinks", "voice"): ("speech", "voice"),
 }
 #: short environment names (those of /etc/default/omnihelm) -> (section, key)
 ENV_ALIASES = {
@@ -380,20 +301,261 @@ ENV_ALIASES = {
     "OMNIHELM_IMU": ("devices", "imu"),
     "OMNIHELM_GPS": ("devices", "gps"),
 }
+_LIGHT: dict[str, type] = {
+    "devices": DevicesConfig,
+    "pipeline": PipelineConfig,
+    "sinks": SinksConfig,
+    "record": RecordConfig,
+    "supervisor": SupervisorConfig,
+    "daemon": DaemonConfig,
+    "speech": SpeechConfig,
+}
 
 
+@dataclass(frozen=True)
+class _Key:
+    """One key: its parser (raw value -> typed value, or ValueError with the expected text)."""
+
+    parse: Callable[[Any], Any]
+    expected: str | None  # None: the parser's ValueError says it
+    dump: str | None = None
+
+
+@dataclass
+class _Table:
+    """A section or sub-table: its keys, and the names of its sub-tables."""
+
+    name: str
+    path: tuple[str, ...]
+    cls: type
+    keys: dict[str, _Key]
+    tables: list[str]
+    elsewhere: dict[str, str]  # a nested field that is another section: key -> that section
+
+
+_SCHEMA: dict[str, _Table] = {}
+
+
+def _class_at(path: tuple[str, ...]) -> type:
+    """The dataclass at ``path`` from :class:`Config` (the stages' imported here, lazily)."""
+    if path[0] != "settings":
+        cls = _LIGHT[path[0]]
+        rest = path[1:]
+    else:
+        cls = importlib.import_module("pipeline.settings").StageSettings
+        rest = path[1:]
+    for name in rest:
+        cls = typing.get_type_hints(cls)[name]
+    return cls
+
+
+def _table(name: str) -> _Table:
+    """The schema of section or sub-table ``name`` (built once from the dataclass's fields)."""
+    if name in _SCHEMA:
+        return _SCHEMA[name]
+    if name in SECTIONS:
+        path = SECTIONS[name]
+    else:
+        parent, _, key = name.rpartition(".")
+        path = (*_table(parent).path, key)
+    cls = _class_at(path)
+    hints = typing.get_type_hints(cls)
+    keys, tables, elsewhere = {}, [], {}
+    by_path = {p: n for n, p in SECTIONS.items()}
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            sub = (*path, f.name)
+            if sub in by_path:
+                elsewhere[f.name] = by_path[sub]
+            else:
+                tables.append(f.name)
+            continue
+        if path == ("settings",) or f.name.startswith("_"):
+            continue
+        keys[f.name] = _key(tp, f)
+    table = _Table(name, path, cls, keys, tables, elsewhere)
+    _SCHEMA[name] = table
+    return table
+
+
+def _is_section(name: str) -> bool:
+    if name in SECTIONS:
+        return True
+    parent, _, key = name.rpartition(".")
+    return bool(parent) and _is_section(parent) and key in _table(parent).tables
+
+
+# ------------------------------------------------------------------ value parsers from types
+def _number(v: Any, kind: type) -> int | float:
+    if isinstance(v, bool):
+        raise ValueError
+    if isinstance(v, str):
+        v = kind(v.strip())
+    if kind is int and not isinstance(v, int):
+        raise ValueError
+    if not isinstance(v, int | float) or not math.isfinite(v):
+        raise ValueError
+    return kind(v)
+
+
+def _bool(v: Any) -> bool:
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, str) and v.lower() in ("1", "true", "yes", "on", "0", "false", "no", "off"):
+        return v.lower() in ("1", "true", "yes", "on")
+    raise ValueError
+
+
+def _items(v: Any) -> list:
+    """A TOML array, a table (its ``[key, value]`` pairs) or a string (a TOML array, or
+    comma-separated items) as a list."""
+    if isinstance(v, dict):
+        return [[k, x] for k, x in v.items()]
+    if isinstance(v, str):
+        text = v.strip()
+        if text.startswith("["):
+            try:
+                return tomllib.loads(f"v = {text}")["v"]
+            except tomllib.TOMLDecodeError:
+                raise ValueError from None
+        return [x.strip() for x in text.split(",") if x.strip()]
+    if isinstance(v, list | tuple):
+        return list(v)
+    raise ValueError
+
+
+def _scalar(tp: Any, rng: Range | None) -> tuple[Callable[[Any], Any], str]:
+    """Parser and expected text of a value of type ``tp`` (no None)."""
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+
+        def choice(v: Any) -> Any:
+            if v not in choices:
+                raise ValueError
+            return v
+
+        return choice, "one of " + ", ".join(repr(c) for c in choices)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        variadic = len(args) == 2 and args[1] is Ellipsis
+        parts = [_scalar(a, rng) for a in (args[:1] if variadic else args)]
+
+        def tup(v: Any) -> tuple:
+            items = _items(v)
+            if not variadic and len(items) != len(parts):
+                raise ValueError
+            ps = parts * len(items) if variadic else parts
+            return tuple(p(x) for (p, _), x in zip(ps, items, strict=True))
+
+        if variadic:
+            what = f"a list of {_plural(parts[0][1])}"
+        else:
+            what = "a list of " + ", ".join(e for _, e in parts)
+        return tup, what
+    if tp is bool:
+        return _bool, "true or false"
+    if tp in (int, float):
+        noun = "integer" if tp is int else "number"
+
+        def num(v: Any) -> int | float:
+            x = _number(v, tp)
+            if rng is not None and not rng.holds(x):
+                raise ValueError
+            return x
+
+        return num, (rng.describe(noun) if rng else f"a{'n' if tp is int else ''} {noun}")
+    if tp is str:
+
+        def text(v: Any) -> str:
+            if not isinstance(v, str) or not v.strip():
+                raise ValueError
+            return v
+
+        return text, "a non-empty string"
+    if tp is Path:
+
+        def path(v: Any) -> Path:
+            if not isinstance(v, str | os.PathLike) or not str(v):
+                raise ValueError
+            return Path(v)
+
+        return path, "a file path string"
+    raise TypeError(f"configuration: no parser for the type {tp!r}")
+
+
+def _plural(expected: str) -> str:
+    """``"a number"`` -> ``"numbers"``; ``"one of 'a', 'b'"`` -> ``"items out of 'a', 'b'"``."""
+    if expected.startswith("one of "):
+        return "items out of " + expected[len("one of ") :]
+    if expected.startswith("a list of "):
+        return "lists of " + expected[len("a list of ") :]
+    for article in ("an ", "a "):
+        if expected.startswith(article):
+            expected = expected[len(article) :]
+            break
+    word, _, rest = expected.partition(" ")
+    if word in ("integer", "number", "string"):
+        return f"{word}s {rest}".strip()
+    return f"{expected}s"
+
+
+def _key(tp: Any, f: dataclasses.Field) -> _Key:
+    """The key of field ``f`` of type ``tp``: its parser from the type and the declared range,
+    or the field's own ``metadata["parse"]``."""
+    dump = f.metadata.get("dump")
+    if "parse" in f.metadata:  # its ValueError's text is what it expects
+        return _Key(f.metadata["parse"], None, dump)
+    args = typing.get_args(tp)
+    optional = typing.get_origin(tp) in (typing.Union, types.UnionType) and type(None) in args
+    if optional:
+        rest = [a for a in args if a is not type(None)]
+        if len(rest) != 1:
+            raise TypeError(f"configuration: no parser for the type {tp!r}")
+        parse, expected = _scalar(rest[0], field_range(f))
+
+        def none_or(v: Any, parse=parse) -> Any:
+            return None if v is None or v == "" else parse(v)
+
+        return _Key(none_or, f'{expected} ("" for none)', dump)
+    parse, expected = _scalar(tp, field_range(f))
+    return _Key(parse, expected, dump)
+
+
+# ------------------------------------------------------------------ the layers
 def _parse(section: str, key: str, value: Any, where: str) -> Any:
     """The typed value of ``[section] key``; ConfigError naming ``where`` otherwise."""
-    keys = _PARSERS.get(section)
-    if keys is None:
-        raise ConfigError(f"{where}: unknown section [{section}]; expected one of {list(_PARSERS)}")
-    parser = keys.get(key)
-    if parser is None:
-        raise ConfigError(f"{where}: [{section}] unknown key {key!r}; expected one of {list(keys)}")
+    if (section, key) in MOVED:
+        new_section, new_key = MOVED[section, key]
+        raise ConfigError(f"{where}: [{section}] {key} moved to [{new_section}] {new_key}")
+    if not _is_section(section):
+        raise ConfigError(f"{where}: unknown section [{section}]; expected one of {list(SECTIONS)}")
+    table = _table(section)
+    if key in table.elsewhere:
+        raise ConfigError(
+            f"{where}: [{section}] {key}: is the section [{table.elsewhere[key]}]; set it there"
+        )
+    spec = table.keys.get(key)
+    if spec is None:
+        subs = [f"[{section}.{t}]" for t in table.tables]
+        raise ConfigError(
+            f"{where}: [{section}] unknown key {key!r}; expected one of {list(table.keys) + subs}"
+        )
     try:
-        return parser(value)
+        return spec.parse(value)
     except (ValueError, TypeError) as exc:
-        raise ConfigError(f"{where}: [{section}] {key} = {value!r}: expected {exc}") from None
+        expected = spec.expected or str(exc)
+        raise ConfigError(f"{where}: [{section}] {key} = {value!r}: expected {expected}") from None
+
+
+def _file_table(section: str, table: dict, where: str, out: dict[tuple[str, str], Any]) -> None:
+    for key, value in table.items():
+        sub = f"{section}.{key}"
+        if isinstance(value, dict) and key not in _table(section).keys and _is_section(sub):
+            _file_table(sub, value, where, out)
+        else:
+            out[section, key] = _parse(section, key, value, where)
 
 
 def _file_layer(path: Path) -> dict[tuple[str, str], Any]:
@@ -408,11 +570,35 @@ def _file_layer(path: Path) -> dict[tuple[str, str], Any]:
     for section, table in doc.items():
         if not isinstance(table, dict):
             raise ConfigError(
-                f"{path}: {section!r} must be a [table]; expected one of {list(_PARSERS)}"
+                f"{path}: {section!r} must be a [table]; expected one of {list(SECTIONS)}"
             )
-        for key, value in table.items():
-            out[section, key] = _parse(section, key, value, str(path))
+        if not _is_section(section):
+            raise ConfigError(
+                f"{path}: unknown section [{section}]; expected one of {list(SECTIONS)}"
+            )
+        _file_table(section, table, str(path), out)
     return out
+
+
+def _env_sections(section: str) -> list[str]:
+    """``section`` and its sub-tables, deepest first."""
+    table = _table(section)
+    subs = [s for t in table.tables for s in _env_sections(f"{section}.{t}")]
+    return [*subs, section]
+
+
+def _env_key(rest: str) -> tuple[str, str] | None:
+    """``odometry_floor_min_lever`` -> ``("odometry.floor", "min_lever")``; None: not a
+    configuration variable."""
+    top = next((s for s in SECTIONS if rest.startswith(s + "_")), None)
+    if top is None:
+        return None
+    for section in _env_sections(top):
+        prefix = section.replace(".", "_") + "_"
+        key = rest[len(prefix) :]
+        if rest.startswith(prefix) and (key in _table(section).keys or section == top):
+            return section, key
+    return None
 
 
 def _env_layer(env: Mapping[str, str]) -> dict[tuple[str, str], Any]:
@@ -423,13 +609,32 @@ def _env_layer(env: Mapping[str, str]) -> dict[tuple[str, str], Any]:
         else:
             if not name.startswith(ENV_PREFIX):
                 continue
-            rest = name[len(ENV_PREFIX) :].lower()
-            section = next((s for s in _PARSERS if rest.startswith(s + "_")), None)
-            if section is None:
+            found = _env_key(name[len(ENV_PREFIX) :].lower())
+            if found is None:
                 continue  # OMNIHELM_SHARED, OMNIHELM_HW, OMNIHELM_CONFIG: not configuration keys
-            key = rest[len(section) + 1 :]
+            section, key = found
         out[section, key] = _parse(section, key, value, f"environment {name}")
     return out
+
+
+def _path_of(section: str) -> tuple[str, ...]:
+    return _table(section).path
+
+
+def _apply(obj: Any, changes: dict[tuple[str, ...], dict[str, Any]], prefix: tuple[str, ...]):
+    """``obj`` (the dataclass at ``prefix``) with the changes at and below ``prefix``."""
+    own = dict(changes.get(prefix, {}))
+    for f in dataclasses.fields(obj):
+        sub = (*prefix, f.name)
+        if any(p[: len(sub)] == sub for p in changes):
+            own[f.name] = _apply(getattr(obj, f.name), changes, sub)
+    if not own:
+        return obj
+    try:
+        return replace(obj, **own)
+    except ValueError as exc:
+        name = next((s for s in _SCHEMA if _SCHEMA[s].path == prefix), ".".join(prefix))
+        raise ConfigError(f"configuration: [{name}] {exc}") from None
 
 
 def load_config(
@@ -444,7 +649,8 @@ def load_config(
     ----------
     cli
         ``(section, key) -> value`` set on the command line (strings or typed values); keys
-        whose value is None are not given.
+        whose value is None are not given. A sub-table's section is dotted
+        (``("place.lis", "n")``).
     config_file
         ``--config FILE``: must exist. None: the system file, if it exists.
     env
@@ -453,8 +659,8 @@ def load_config(
     Raises
     ------
     ConfigError
-        A bad value, an unknown key, an unreadable or invalid file (one line: source, key,
-        expected).
+        A bad value, an unknown or moved key, an unreadable or invalid file (one line: source,
+        key, expected).
     """
     env = os.environ if env is None else env
     values: dict[tuple[str, str], Any] = {}
@@ -471,11 +677,10 @@ def load_config(
     for (section, key), value in (cli or {}).items():
         if value is not None:
             values[section, key] = _parse(section, key, value, f"--{key.replace('_', '-')}")
-    config = Config()
-    for section in _PARSERS:
-        changes = {k: v for (s, k), v in values.items() if s == section}
-        if changes:
-            config = replace(config, **{section: replace(getattr(config, section), **changes)})
+    changes: dict[tuple[str, ...], dict[str, Any]] = {}
+    for (section, key), value in values.items():
+        changes.setdefault(_path_of(section), {})[key] = value
+    config = _apply(Config(), changes, ())
     s = config.supervisor
     if s.backoff_max_s < s.backoff_initial_s:
         raise ConfigError(
@@ -483,3 +688,60 @@ def load_config(
             f"({s.backoff_initial_s})"
         )
     return config
+
+
+# ------------------------------------------------------------------ writing
+def _toml_value(v: Any, dump: str | None = None) -> str:
+    if dump is not None:
+        return json.dumps(dump.format(v))
+    if v is None:
+        return '""'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str | Path):
+        return json.dumps(str(v))
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML form for {v!r}")
+
+
+def to_toml(config: Config) -> str:
+    """Every key of every section of ``config`` as TOML that :func:`load_config` reads back to
+    the same configuration (``configs/sim-helmet.toml`` is ``to_toml(Config())``)."""
+    out: list[str] = []
+
+    def emit(name: str, obj: Any) -> None:
+        table = _table(name)
+        out.append(f"[{name}]")
+        for key, spec in table.keys.items():
+            out.append(f"{key} = {_toml_value(getattr(obj, key), spec.dump)}")
+        out.append("")
+        for sub in table.tables:
+            emit(f"{name}.{sub}", getattr(obj, sub))
+
+    for name, path in SECTIONS.items():
+        obj = config
+        for attr in path:
+            obj = getattr(obj, attr)
+        emit(name, obj)
+    return "\n".join(out)
+
+
+__all__ = [
+    "MOVED",
+    "SECTIONS",
+    "STAGES",
+    "STAGE_SECTIONS",
+    "Config",
+    "ConfigError",
+    "DaemonConfig",
+    "DevicesConfig",
+    "PipelineConfig",
+    "RecordConfig",
+    "SinksConfig",
+    "SupervisorConfig",
+    "load_config",
+    "to_toml",
+]

@@ -81,6 +81,9 @@ class LisDescriber:
         LIS rings (sectors ``4n``).
     lines, vanishing
         Tunables of the two first stages.
+    lis
+        The grid's other settings (``reference_deg``; a centre or radius given is kept, else the
+        calibration's mirror ring); its ``n`` is ``n``.
     clock
         Seconds counter for the timings (injectable for tests).
     """
@@ -95,10 +98,16 @@ class LisDescriber:
         *,
         lines: LineConfig | None = None,
         vanishing: VanishingConfig | None = None,
+        lis: LisConfig | None = None,
         clock=time.perf_counter,
     ) -> None:
         self.table = table
-        self.config = LisConfig.for_table(table, n)
+        grid = (
+            {f: getattr(lis, f) for f in ("center", "r_min", "r_max", "reference_deg")}
+            if lis
+            else {}
+        )
+        self.config = LisConfig.for_table(table, n, **grid)
         self.n = self.config.n
         self.size = self.config.size
         self.line_config = lines or LineConfig()

@@ -28,26 +28,31 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
 
 from pipeline.kernels import features as _k
+from pipeline.tunables import check_ranges, tunable
 
 
 @dataclass(frozen=True)
 class HarrisConfig:
-    """Every tunable of the interest points.
+    """Every tunable of the interest points (the odometry's: ``[odometry.harris]``); the
+    defaults were chosen on the simulator's 640x480 catadioptric frames.
 
     Attributes
     ----------
     max_points
-        N, the strongest corners kept (the paper had 113 perspective / 196 omnidirectional).
+        N, the strongest corners kept (the paper had 113 perspective / 196 omnidirectional; 300
+        on the simulator's 640x480 frames; more costs matching time, about quadratically).
     quality
         Corners weaker than ``quality`` x the strongest response are dropped (OpenCV's
         ``qualityLevel``; 0.001 keeps weak but real corners of low-contrast indoor walls).
     min_distance
-        Spatial spread, px: a corner closer than this to a stronger kept corner is dropped.
+        Spatial spread, px: a corner closer than this to a stronger kept corner is dropped (5 px on
+        640x480 frames; scale it with the image).
     integration
         ``"gaussian"`` (default): the structure tensor weighted by a Gaussian
         (``derivative_sigma``, ``integration_sigma``; the standard detector, used by the
@@ -56,7 +61,8 @@ class HarrisConfig:
         of 3x3 Sobel gradients (kept as the alternative the matching experiment compares
         against; its matching thresholds are :data:`pipeline.matching.BOX_THRESHOLD`).
     block_size
-        Side of the box, px (odd), with ``integration="box"``.
+        Side of the box, px (odd, >= 3), with ``integration="box"`` (7: the matching
+        experiment's box rows).
     derivative_sigma
         Derivative scale, px: the image is smoothed by a Gaussian of this sigma before the 3x3
         Sobel gradients (the detector's own noise filter).
@@ -72,38 +78,25 @@ class HarrisConfig:
         1.5/3 were the best or within a point of it in every noise-free cell, 1/2 was 1-3
         points lower.
     k
-        Harris' k (det - k trace^2), the usual 0.04.
+        Harris' k (det - k trace^2), the usual 0.04 (0..0.25).
     window
         Side of the matching window the point must leave room for (9: the paper's 9x9).
     """
 
-    max_points: int = 300
-    quality: float = 0.001
-    min_distance: float = 5.0
-    integration: str = "gaussian"
-    block_size: int = 7
-    derivative_sigma: float = 1.4
-    integration_sigma: float = 2.8
-    k: float = 0.04
-    window: int = 9
+    max_points: int = tunable(300, ge=1)
+    quality: float = tunable(0.001, gt=0, lt=1)
+    min_distance: float = tunable(5.0, ge=0)
+    integration: Literal["gaussian", "box"] = "gaussian"
+    block_size: int = tunable(7, ge=3, odd=True)
+    derivative_sigma: float = tunable(1.4, ge=0)
+    integration_sigma: float = tunable(2.8, gt=0)
+    k: float = tunable(0.04, gt=0, lt=0.25)
+    window: int = tunable(9, ge=1, odd=True)
 
     def __post_init__(self) -> None:
-        if self.max_points < 1:
-            raise ValueError(f"max_points must be >= 1, got {self.max_points}")
-        if not 0.0 < self.quality < 1.0:
-            raise ValueError(f"quality must be in (0, 1), got {self.quality}")
-        if self.min_distance < 0:
-            raise ValueError(f"min_distance must be >= 0, got {self.min_distance}")
+        check_ranges(self)
         if self.integration not in ("gaussian", "box"):
             raise ValueError(f"integration must be 'gaussian' or 'box', got {self.integration!r}")
-        if self.block_size < 3 or self.block_size % 2 == 0:
-            raise ValueError(f"block_size must be odd and >= 3, got {self.block_size}")
-        if not self.derivative_sigma >= 0:
-            raise ValueError(f"derivative_sigma must be >= 0 px, got {self.derivative_sigma}")
-        if not self.integration_sigma > 0:
-            raise ValueError(f"integration_sigma must be > 0 px, got {self.integration_sigma}")
-        if self.window < 1 or self.window % 2 == 0:
-            raise ValueError(f"window must be odd and >= 1, got {self.window}")
 
 
 def ring_mask(mirror, shape: tuple[int, int]) -> np.ndarray:

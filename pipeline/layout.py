@@ -76,6 +76,7 @@ from pipeline.layout_shapes import (
     wall_openings,
 )
 from pipeline.lines import LineSet
+from pipeline.tunables import check_ranges, tunable
 from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingPoints
 
 #: the camera's nominal "down" by calibration model (a catadioptric camera under its mirror sees
@@ -92,7 +93,10 @@ CEILING_GRID = np.exp(np.linspace(math.log(0.2), math.log(5.0), 22))
 
 @dataclass(frozen=True)
 class LayoutConfig:
-    """Tunables of :func:`recover_layout` (see the module docstring for the steps).
+    """Tunables of :func:`recover_layout` (see the module docstring for the steps; ``[layout]``
+    of the configuration). Lengths in m, angles in degrees; the defaults were chosen on the
+    simulator's buildings (``omnihelm eval layout``). On a real helmet the one to set is
+    ``ceiling_height_m`` when the building's ceilings are known.
 
     Attributes
     ----------
@@ -135,52 +139,39 @@ class LayoutConfig:
         The shapes beyond the box (L-shapes; :class:`pipeline.layout_shapes.ShapeConfig`).
     """
 
-    min_elevation_deg: float = 3.0
-    min_line_pixels: int = 12
-    min_wall_m: float = 0.3
-    max_range_m: float = 15.0
-    per_side: int = 6
-    ceiling_height_m: float | None = None
-    min_ceiling_m: float = 2.0
-    max_ceiling_m: float = 6.0
-    max_ceilings: int = 12
-    max_evidence: int = 2500
-    min_consistency: float = 0.6
-    merge_m: float = 0.15
-    merge_rel: float = 0.05
-    boundary_weight: float = 0.25
-    ceiling_prior_m: float = 2.6
-    ceiling_prior_log_sd: float = 0.15
-    ceiling_prior_weight: float = 0.02
-    opening_min_m: float = 0.6
-    opening_max_m: float = 2.5
+    min_elevation_deg: float = tunable(3.0, ge=0, lt=45)
+    min_line_pixels: int = tunable(12, ge=1)
+    min_wall_m: float = tunable(0.3, gt=0)
+    max_range_m: float = tunable(15.0, gt=0)
+    per_side: int = tunable(6, ge=1)
+    ceiling_height_m: float | None = tunable(None, gt=0)
+    min_ceiling_m: float = tunable(2.0, gt=0)
+    max_ceiling_m: float = tunable(6.0, gt=0)
+    max_ceilings: int = tunable(12, ge=1)
+    max_evidence: int = tunable(2500, ge=1)
+    min_consistency: float = tunable(0.6, ge=0, le=1)
+    merge_m: float = tunable(0.15, gt=0)
+    merge_rel: float = tunable(0.05, ge=0)
+    boundary_weight: float = tunable(0.25, ge=0)
+    ceiling_prior_m: float = tunable(2.6, gt=0)
+    ceiling_prior_log_sd: float = tunable(0.15, gt=0)
+    ceiling_prior_weight: float = tunable(0.02, ge=0)
+    opening_min_m: float = tunable(0.6, ge=0)
+    opening_max_m: float = tunable(2.5, gt=0)
     shapes: ShapeConfig = ShapeConfig()
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.min_elevation_deg < 45.0:
-            raise ValueError(f"min_elevation_deg: expected 0..45, got {self.min_elevation_deg}")
-        for name in (
-            "min_wall_m",
-            "max_range_m",
-            "merge_m",
-            "opening_max_m",
-            "ceiling_prior_m",
-            "ceiling_prior_log_sd",
-        ):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
-        if self.per_side < 1 or self.max_evidence < 1:
-            raise ValueError("per_side and max_evidence: expected >= 1")
-        if self.ceiling_height_m is not None and not self.ceiling_height_m > 0:
-            raise ValueError(f"ceiling_height_m: expected > 0 m, got {self.ceiling_height_m}")
-        if not 0 <= self.opening_min_m < self.opening_max_m:
-            raise ValueError("opening_min_m: expected 0 <= opening_min_m < opening_max_m")
-        if not self.ceiling_prior_weight >= 0:
+        check_ranges(self)
+        if not self.opening_min_m < self.opening_max_m:
             raise ValueError(
-                f"ceiling_prior_weight: expected >= 0, got {self.ceiling_prior_weight}"
+                f"opening_min_m = {self.opening_min_m}: expected < opening_max_m "
+                f"({self.opening_max_m})"
             )
-        if not 0 <= self.min_consistency <= 1:
-            raise ValueError(f"min_consistency: expected 0..1, got {self.min_consistency}")
+        if not self.min_ceiling_m < self.max_ceiling_m:
+            raise ValueError(
+                f"min_ceiling_m = {self.min_ceiling_m}: expected < max_ceiling_m "
+                f"({self.max_ceiling_m})"
+            )
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pipeline.kernels.layout import _stepped_side_scores
+from pipeline.tunables import check_ranges, tunable
 
 #: line classes (as :mod:`pipeline.vanishing` labels them)
 _VERTICAL, _ALONG_A, _ALONG_B = 1, 2, 3
@@ -44,7 +45,8 @@ _VERTICAL, _ALONG_A, _ALONG_B = 1, 2, 3
 
 @dataclass(frozen=True)
 class ShapeConfig:
-    """Tunables of the shapes beyond the box.
+    """Tunables of the shapes beyond the box (``[layout.shapes]``; chosen on the simulator's
+    L-shaped rooms, ``omnihelm eval layout``).
 
     Attributes
     ----------
@@ -62,16 +64,13 @@ class ShapeConfig:
     """
 
     l_shapes: bool = True
-    min_leg_m: float = 1.0
-    margin: float = 0.03
-    distances: int = 5
-    steps: int = 8
+    min_leg_m: float = tunable(1.0, gt=0)
+    margin: float = tunable(0.03, ge=0)
+    distances: int = tunable(5, ge=1)
+    steps: int = tunable(8, ge=1)
 
     def __post_init__(self) -> None:
-        if not self.min_leg_m > 0 or not self.margin >= 0:
-            raise ValueError("min_leg_m: expected > 0; margin: expected >= 0")
-        if self.distances < 1 or self.steps < 1:
-            raise ValueError("distances and steps: expected >= 1")
+        check_ranges(self)
 
 
 @dataclass(frozen=True)

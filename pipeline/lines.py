@@ -40,6 +40,7 @@ from pipeline.kernels.lines import (
     _lines_order,
     _trace_boundaries,
 )
+from pipeline.tunables import check_ranges, tunable
 
 #: the camera's vertical when the wearer is upright, by calibration model: the catadioptric
 #: camera's optical axis is the mirror axis (vertical on an upright helmet); a pinhole camera
@@ -49,42 +50,52 @@ UPRIGHT = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.
 
 @dataclass(frozen=True)
 class LineConfig:
-    """Tunables of :func:`extract_lines` (pixels are image pixels).
+    """Tunables of :func:`extract_lines` (pixels are image pixels; ``[lines]`` of the
+    configuration).
 
-    Defaults: the Canny thresholds are low for 8-bit images (after a sigma-1 blur) because the
-    creases between two walls of the same paint differ only by their shading (40/100 found 68 %
-    of the simulator's GT lines longer than 40 px, 15/45 79 %; lower still mostly adds texture);
-    on a noisy image they are raised to ``noise_low`` / ``noise_high`` x the median Sobel
-    magnitude that its noise alone would give (:func:`noise_sigma`, :func:`noise_gain`): pure
-    noise then rarely seeds an edge (its magnitudes are about Rayleigh: 5 x the median is past
-    the 99.99 % point) or continues one;
+    Defaults, chosen on the simulator's 640x480 catadioptric frames: the Canny thresholds are low
+    for 8-bit images (after a sigma-1 blur) because the creases between two walls of the same
+    paint differ only by their shading (40/100 found 68 % of the simulator's GT lines longer than
+    40 px, 15/45 79 %; lower still mostly adds texture); on a noisy image they are raised to
+    ``noise_low`` / ``noise_high`` x the median Sobel magnitude that its noise alone would give
+    (:func:`noise_sigma`, :func:`noise_gain`): pure noise then rarely seeds an edge (its
+    magnitudes are about Rayleigh: 5 x the median is past the 99.99 % point) or continues one;
     ``inlier_px`` = 1.5 is Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter for
-    640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame.
+    640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame. A
+    real camera with more texture or noise than the simulator's walls: raise the Canny
+    thresholds first; a larger image: scale the pixel lengths with it.
     """
 
-    canny_low: float = 15.0  #: Canny hysteresis low threshold (3x3 Sobel, L1 magnitude)
-    canny_high: float = 45.0  #: Canny high threshold
-    canny_sigma: float = 1.0  #: Gaussian blur before Canny, pixels (0: none)
-    noise_low: float = 2.5  #: Canny low >= this x the median Sobel magnitude of the image noise
-    noise_high: float = 5.0  #: Canny high >= this x the same
-    min_pixels: int = 20  #: smallest line (and boundary), pixels
-    inlier_px: float = 1.5  #: a pixel is on a line within this distance, pixels
-    min_sample_px: float = 8.0  #: the two RANSAC samples are at least this far apart, pixels
-    gap_px: float = 4.0  #: a line has no gap longer than this, pixels
-    iterations: int = 64  #: RANSAC samples per fit at most (fewer once 99 % sure)
-    score_sample: int = 128  #: hypotheses are scored on at most this many points of a boundary
-    pair_window: int = 16  #: the 2nd sample is within this many points of the 1st (trace order)
-    max_failures: int = 2  #: failed fits in a row before a boundary is given up
-    max_lines: int = 4096  #: lines per frame at most
+    canny_low: float = tunable(15.0, ge=0)  #: Canny hysteresis low threshold (3x3 Sobel, L1)
+    canny_high: float = tunable(45.0, ge=0)  #: Canny high threshold
+    canny_sigma: float = tunable(1.0, ge=0)  #: Gaussian blur before Canny, pixels (0: none)
+    #: Canny low >= this x the median Sobel magnitude of the image noise
+    noise_low: float = tunable(2.5, ge=0)
+    noise_high: float = tunable(5.0, ge=0)  #: Canny high >= this x the same
+    min_pixels: int = tunable(20, ge=3)  #: smallest line (and boundary), pixels
+    inlier_px: float = tunable(1.5, gt=0)  #: a pixel is on a line within this distance, pixels
+    #: the two RANSAC samples are at least this far apart, pixels
+    min_sample_px: float = tunable(8.0, ge=0)
+    gap_px: float = tunable(4.0, ge=1)  #: a line has no gap longer than this, pixels
+    iterations: int = tunable(64, ge=1)  #: RANSAC samples per fit at most (fewer once 99 % sure)
+    #: hypotheses are scored on at most this many points of a boundary
+    score_sample: int = tunable(128, ge=1)
+    #: the 2nd sample is within this many points of the 1st (trace order)
+    pair_window: int = tunable(16, ge=1)
+    max_failures: int = tunable(2, ge=1)  #: failed fits in a row before a boundary is given up
+    max_lines: int = tunable(4096, ge=1)  #: lines per frame at most
     seed: int = 1  #: RANSAC seed (the same image gives the same lines)
 
     def __post_init__(self) -> None:
-        if not (0 <= self.canny_low <= self.canny_high):
-            raise ValueError(f"canny thresholds: expected 0 <= low <= high, got {self}")
-        if self.min_pixels < 3 or self.iterations < 1 or self.max_failures < 1:
-            raise ValueError("min_pixels >= 3, iterations >= 1 and max_failures >= 1 expected")
-        if not (self.inlier_px > 0 and self.gap_px >= 1 and self.min_sample_px >= 0):
-            raise ValueError("inlier_px > 0, gap_px >= 1, min_sample_px >= 0 expected")
+        check_ranges(self)
+        if not self.canny_low <= self.canny_high:
+            raise ValueError(
+                f"canny_low = {self.canny_low}: expected <= canny_high ({self.canny_high})"
+            )
+        if not self.noise_low <= self.noise_high:
+            raise ValueError(
+                f"noise_low = {self.noise_low}: expected <= noise_high ({self.noise_high})"
+            )
 
 
 def calibration_fingerprint(calibration) -> str:

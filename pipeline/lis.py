@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.lines import BearingTable, LineSet
+from pipeline.tunables import check_ranges, tunable
 
 #: the n of the paper's experiments
 PAPER_N = (2, 4, 8, 16)
@@ -37,45 +38,49 @@ PAPER_N = (2, 4, 8, 16)
 
 @dataclass(frozen=True)
 class LisConfig:
-    """The polar grid of the descriptor.
+    """The polar grid of the descriptor (``[place.lis]`` of the configuration).
 
     Attributes
     ----------
     n
-        Rings; sectors are ``4 n`` (the paper: 2, 4, 8, 16; best 8).
+        Rings; sectors are ``4 n`` (the paper: 2, 4, 8, 16; best 8, and 8 on the simulator's
+        walks, ``omnihelm eval place``).
     center : (cx, cy) or None
-        Grid centre, pixels; None: the image centre.
+        Grid centre, pixels; None: the calibration's mirror ring's (:meth:`for_table`), or the
+        image centre without a ring.
     r_min, r_max : float or None
-        Grid radii, pixels; None: 0 and half the shorter image side. :meth:`for_table` takes
-        them from the calibration's mirror ring.
+        Grid radii, pixels; None: the mirror ring's (:meth:`for_table`), or 0 and half the
+        shorter image side.
     reference_deg
         Width of the arc of most vertical edges that sets the rotation reference, degrees (module
-        docstring); 0: the paper's sector of most vertical edges.
+        docstring; 22.5: the rotation walk's distance 0.33 of the between-place distance against
+        0.57 for the paper's reference); 0: the paper's sector of most vertical edges.
     """
 
     n: int = 8
     center: tuple[float, float] | None = None
-    r_min: float | None = None
-    r_max: float | None = None
-    reference_deg: float = 22.5
+    r_min: float | None = tunable(None, ge=0)
+    r_max: float | None = tunable(None, gt=0)
+    reference_deg: float = tunable(22.5, ge=0, lt=360)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n, int | np.integer) and 1 <= self.n <= 64):
             raise ValueError(f"LIS n must be an integer in 1..64, got {self.n!r}")
+        check_ranges(self)
         r0, r1 = self.r_min, self.r_max
         if r0 is not None and r1 is not None and not 0 <= r0 < r1:
             raise ValueError(f"LIS radii: expected 0 <= r_min < r_max, got {r0}, {r1}")
-        if not 0.0 <= self.reference_deg < 360.0:
-            raise ValueError(f"LIS reference_deg must be in [0, 360), got {self.reference_deg}")
 
     @classmethod
     def for_table(cls, table: BearingTable, n: int = 8, **kw) -> LisConfig:
         """The grid on the table's mirror ring (none: the whole image about its centre); ``kw``:
-        the other fields."""
+        the other fields (a centre or radius given there is kept)."""
         if table.ring is None:
             return cls(n=n, **kw)
         cx, cy, r0, r1 = table.ring
-        return cls(n=n, center=(cx, cy), r_min=r0, r_max=r1, **kw)
+        ring = {"center": (cx, cy), "r_min": r0, "r_max": r1}
+        given = {k: v for k, v in kw.items() if v is not None}
+        return cls(n=n, **(kw | ring | given))
 
     @property
     def size(self) -> int:

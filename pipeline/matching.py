@@ -46,13 +46,17 @@ there, so a quick head turn does not push the true correspondent far from "the s
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from pipeline.kernels import matching as _k
+from pipeline.tunables import check_ranges, tunable
 
-MEASURES = ("mi", "cc")
+Measure = Literal["mi", "cc"]
+MEASURES: tuple[str, ...] = typing.get_args(Measure)
 #: default thresholds (normalised MI, CC), for the points of the default Gaussian Harris
 #: detector (:class:`pipeline.features.HarrisConfig`): its points are found again more often, so
 #: fewer have no correspondent and a lower bar pays (NMI 0.15-0.3 and CC 0.4-0.6 scanned, 8
@@ -67,7 +71,10 @@ BOX_THRESHOLD = {"mi": 0.3, "cc": 0.6}
 
 @dataclass(frozen=True)
 class MatchConfig:
-    """Every tunable of the matcher.
+    """Every tunable of the matcher (the odometry's: the ``[matching]`` section). The defaults
+    are the seed's (MI with proximity, 9x9 windows, 8 bins) checked with ``omnihelm eval
+    matching`` on the simulator's frames; the odometry's own threshold is
+    :data:`BOX_THRESHOLD` (its detector's).
 
     Attributes
     ----------
@@ -76,17 +83,20 @@ class MatchConfig:
     proximity
         Divide the similarity by ``sqrt(d)`` (MID / CCD); False: the plain similarity.
     threshold
-        Minimum similarity of a candidate (normalised MI / CC); None: :data:`DEFAULT_THRESHOLD`.
+        Minimum similarity of a candidate (normalised MI 0..1, CC -1..1); None:
+        :data:`DEFAULT_THRESHOLD` of the measure. Set it with the measure and the detector.
     bins
-        Gray-level labels per window for MI (2..16).
+        Gray-level labels per window for MI (2..16; 8: the seed's, 81 pixels per window).
     second_chance
         Try the runner-up when the reverse check fails and the confidence is low.
     confidence_gate
-        The runner-up is tried only when ``(c1 - c2) / c1 < confidence_gate``.
+        The runner-up is tried only when ``(c1 - c2) / c1 < confidence_gate`` (0..1; 0.05).
     radius
-        Hard search radius, px (None: no gate).
+        Hard search radius, px (None: no gate; the odometry sets it per frame from its
+        ``search_radius_px``).
     d_min
-        Guard of the proximity distance, px (d below it counts as d_min).
+        Guard of the proximity distance, px (d below it counts as d_min; 1 px: a point found
+        where predicted is not infinitely favoured).
     parallel
         Spread the pair loop of an ungated search over the cores (numba threads). Off by
         default: on the helmet each frame's matching gets one core, a 400 x 400 search is
@@ -94,35 +104,24 @@ class MatchConfig:
         parallel kernel waits for its slowest thread (the bench of ``omnihelm eval matching
         --bench`` reports both). A search with the radius gate always runs on one thread.
     window
-        Side of the square window, px (odd).
+        Side of the square window, px (odd; 9: the paper's 9x9).
     """
 
-    measure: str = "mi"
+    measure: Measure = "mi"
     proximity: bool = True
-    threshold: float | None = None
-    bins: int = 8
+    threshold: float | None = tunable(None, ge=-1, le=1)
+    bins: int = tunable(8, ge=2, le=16)
     second_chance: bool = True
-    confidence_gate: float = 0.05
-    radius: float | None = None
-    d_min: float = 1.0
-    window: int = 9
+    confidence_gate: float = tunable(0.05, ge=0, le=1)
+    radius: float | None = tunable(None, gt=0)
+    d_min: float = tunable(1.0, gt=0)
+    window: int = tunable(9, ge=1, odd=True)
     parallel: bool = False
 
     def __post_init__(self) -> None:
+        check_ranges(self)
         if self.measure not in MEASURES:
             raise ValueError(f"measure must be one of {', '.join(MEASURES)}, got {self.measure!r}")
-        if not 2 <= self.bins <= 16:
-            raise ValueError(f"bins must be in 2..16, got {self.bins}")
-        if not 0.0 <= self.confidence_gate <= 1.0:
-            raise ValueError(f"confidence_gate must be in [0, 1], got {self.confidence_gate}")
-        if self.radius is not None and not self.radius > 0:
-            raise ValueError(f"radius must be > 0 px or None, got {self.radius}")
-        if not self.d_min > 0:
-            raise ValueError(f"d_min must be > 0 px, got {self.d_min}")
-        if self.window < 1 or self.window % 2 == 0:
-            raise ValueError(f"window must be odd and >= 1, got {self.window}")
-        if self.threshold is not None and not math.isfinite(self.threshold):
-            raise ValueError(f"threshold must be finite or None, got {self.threshold}")
 
     @property
     def similarity_threshold(self) -> float:

@@ -66,34 +66,44 @@ from pipeline.relpose import (
     lowest_consensus,
     relative_pose,
 )
+from pipeline.tunables import check_ranges, tunable
 
 _DEG = math.pi / 180.0
+#: the camera's height above the floor when none is given, m: a standing adult's 1.65 m eye
+#: height plus the helmet (the simulator's walker); the configuration's ``[pipeline]
+#: camera_height`` sets it (:class:`pipeline.settings.StageSettings`)
+CAMERA_HEIGHT = 1.75
 
 
 @dataclass(frozen=True)
 class OdometryConfig:
-    """Every tunable of the odometry, with its reason.
+    """Every tunable of the odometry, with its reason (``[odometry]`` of the configuration).
+
+    The defaults were chosen on the simulator's helmet (640x480 catadioptric frames at 10 fps,
+    ``omnihelm eval odometry`` and the 4 s clip of ``tests/unit/test_odometry.py``); on a real
+    camera the ones to look at first are the detector (``harris``), ``search_radius_px`` (the
+    frame rate and walking speed) and the gyro's noise (its datasheet).
 
     Attributes
     ----------
     harris
-        Interest points (:class:`pipeline.features.HarrisConfig`): the box detector
-        (``integration="box"``), not the library's default Gaussian one. With the Gaussian
-        detector and its threshold the 200 m route came out worse with the IMU (ATE 1.61 %
-        against 1.02 %, final heading 1.40 against 0.89 deg, distance +11.6 % against +6.3 %;
-        ``omnihelm eval odometry --distance 200``) and the 4 s clip of
-        ``tests/unit/test_odometry.py`` 36-37 % short (the box: 4 %), though its rotation was
-        better (vision 0.27 against 0.71 deg, IMU 0.13 against 0.21): see the README's odometry
-        section.
+        Interest points (:class:`pipeline.features.HarrisConfig`, ``[odometry.harris]``): the box
+        detector (``integration="box"``), not the library's default Gaussian one. With the
+        Gaussian detector and its threshold the 200 m route came out worse with the IMU (ATE
+        1.61 % against 1.02 %, final heading 1.40 against 0.89 deg, distance +11.6 % against
+        +6.3 %; ``omnihelm eval odometry --distance 200``) and the 4 s clip 36-37 % short (the
+        box: 4 %), though its rotation was better (vision 0.27 against 0.71 deg, IMU 0.13
+        against 0.21).
     match
-        Matcher (:class:`pipeline.matching.MatchConfig`), with the box points' threshold
-        (:data:`pipeline.matching.BOX_THRESHOLD`, NMI 0.3; set ``threshold`` with the measure
-        and the detector); the search radius is set per frame from ``search_radius_px``.
+        Matcher (:class:`pipeline.matching.MatchConfig`, the ``[matching]`` section), with the
+        box points' threshold (:data:`pipeline.matching.BOX_THRESHOLD`, NMI 0.3; set
+        ``threshold`` with the measure and the detector); the search radius is set per frame
+        from ``search_radius_px``.
     search_radius_px
         Hard gate of the matcher around each point's predicted position, px (None: off), used
         when the gyro predicts the rotation: only the translation's parallax is left then, a
-        few pixels per frame. Without a gyro the matcher searches the whole frame (the
-        proximity criterion still favours near candidates).
+        few pixels per frame (24 px: a brisk walk at 10 fps on the simulator's 640x480 frames;
+        raise it for a lower frame rate or a larger image).
     inlier_threshold_px
         RANSAC inlier threshold, px: residual angles are converted to pixels with the angular
         size of the pixel at each point (:func:`pixels_per_radian`). 2 px: matched whole-pixel
@@ -101,24 +111,25 @@ class OdometryConfig:
     subpixel
         Lift each corner at the sub-pixel peak of its Harris response
         (:func:`pipeline.features.detect_subpixel`) instead of its whole pixel (the matching
-        windows stay on the whole pixel).
+        windows stay on the whole pixel). True: median pair error 0.62 px against 0.78 px for
+        ``cv2.cornerSubPix`` on simulated frames (module docstring).
     ransac_iterations, ransac_confidence
-        RANSAC cap and adaptive-stop confidence.
+        RANSAC cap (300 hypotheses) and adaptive-stop confidence (0.999: the usual choice).
     min_inliers
-        Fewer inliers: the frame's pose is not seen (``ok = False``).
+        Fewer inliers (>= 8, the 8-point minimum): the frame's pose is not seen (``ok =
+        False``); 12 leaves the 8-point solver a margin against one wrong match.
     keyframe_tracks
         The pose is measured from the last keyframe through the tracks of chained
         frame-to-frame matches (a longer baseline than one frame: the floor's parallax, hence
         the scale, and the rotation are measured over it, and errors add per keyframe, not per
-        frame); a new keyframe starts when fewer than this share of the tracks of the first
-        frame after it are left (or inliers fall under twice ``min_inliers``).
+        frame); a new keyframe starts when fewer than this share (0..1; 0.5 on the simulated
+        walks) of the tracks of the first frame after it are left (or inliers fall under twice
+        ``min_inliers``).
     floor
-        Floor-scale tunables (:class:`pipeline.relpose.FloorConfig`).
-    camera_height
-        Camera above the floor when none is given to :class:`Odometry`, m (1.75: a 1.65 m eye
-        height plus the helmet).
+        Floor-scale tunables (:class:`pipeline.relpose.FloorConfig`, ``[odometry.floor]``).
     gyro_noise_density
-        Gyro white noise, rad/s/sqrt(Hz) (MPU-6050 datasheet: 0.005 deg/s/sqrt(Hz)).
+        Gyro white noise, rad/s/sqrt(Hz) (MPU-6050 datasheet: 0.005 deg/s/sqrt(Hz); set it from
+        your IMU's datasheet).
     gyro_bias_walk
         Gyro bias random walk, rad/s^2/sqrt(Hz) (Allan-variance order of MEMS parts, 2e-5).
     gyro_bias_sigma
@@ -126,46 +137,40 @@ class OdometryConfig:
     gate_probability
         With a gyro, vision's rotation from the keyframe is tested against the gyro's
         (chi-square of their difference, 3 degrees of freedom, over the sum of both
-        covariances): beyond this quantile vision's rotation is not fused and does not update
-        the bias (the gyro's rotation is taken, the translation's direction conditioned on it).
-        0.999: a false rejection per thousand frames costs only that frame's vision.
+        covariances): beyond this quantile (0.5..1) vision's rotation is not fused and does not
+        update the bias (the gyro's rotation is taken, the translation's direction conditioned
+        on it). 0.999: a false rejection per thousand frames costs only that frame's vision.
     vision_noise_window
         Frames of innovations (vision against gyro) from which :class:`VisionNoise` learns how
-        much larger vision's rotation errors are than its inlier information says.
+        much larger vision's rotation errors are than its inlier information says (200: 20 s at
+        10 fps).
     seed
-        Seed of the RANSAC sampling.
+        Seed of the RANSAC sampling (the same frames give the same trajectory).
+
+    The camera's height above the floor is not here: it is the front end's
+    (:class:`pipeline.settings.StageSettings`, ``[pipeline] camera_height``), passed to
+    :class:`Odometry`.
     """
 
     harris: HarrisConfig = field(default_factory=lambda: HarrisConfig(integration="box"))
     match: MatchConfig = field(default_factory=lambda: MatchConfig(threshold=BOX_THRESHOLD["mi"]))
-    search_radius_px: float | None = 24.0
-    inlier_threshold_px: float = 2.0
+    search_radius_px: float | None = tunable(24.0, gt=0)
+    inlier_threshold_px: float = tunable(2.0, gt=0)
     subpixel: bool = True
-    ransac_iterations: int = 300
-    ransac_confidence: float = 0.999
-    min_inliers: int = 12
-    keyframe_tracks: float = 0.5
+    ransac_iterations: int = tunable(300, ge=1)
+    ransac_confidence: float = tunable(0.999, gt=0, lt=1)
+    min_inliers: int = tunable(12, ge=8)
+    keyframe_tracks: float = tunable(0.5, ge=0, le=1)
     floor: FloorConfig = field(default_factory=FloorConfig)
-    camera_height: float = 1.75
-    gyro_noise_density: float = 0.005 * _DEG
-    gyro_bias_walk: float = 2e-5
-    gyro_bias_sigma: float = 1.0 * _DEG
-    gate_probability: float = 0.999
-    vision_noise_window: int = 200
+    gyro_noise_density: float = tunable(0.005 * _DEG, gt=0)
+    gyro_bias_walk: float = tunable(2e-5, ge=0)
+    gyro_bias_sigma: float = tunable(1.0 * _DEG, gt=0)
+    gate_probability: float = tunable(0.999, gt=0.5, lt=1)
+    vision_noise_window: int = tunable(200, ge=1)
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.search_radius_px is not None and not self.search_radius_px > 0:
-            raise ValueError(f"search_radius_px must be > 0 or None, got {self.search_radius_px}")
-        for name in ("inlier_threshold_px", "camera_height"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.min_inliers < 8:
-            raise ValueError(f"min_inliers must be >= 8, got {self.min_inliers}")
-        if not 0.5 < self.gate_probability < 1.0:
-            raise ValueError(f"gate_probability must be in (0.5, 1), got {self.gate_probability}")
-        if self.vision_noise_window < 1:
-            raise ValueError(f"vision_noise_window must be >= 1, got {self.vision_noise_window}")
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
@@ -403,7 +408,7 @@ class Odometry:
         None: the gyro samples are not used.
     camera_height
         Camera above the floor (m, or any unit the trajectory should have); None:
-        ``config.camera_height``.
+        :data:`CAMERA_HEIGHT`.
     mask
         (H, W) bool: where interest points may lie (the mirror ring); None: the whole image.
     gravity_cam
@@ -434,7 +439,7 @@ class Odometry:
                 self.R_ci @ self.R_ci.T, np.eye(3), atol=1e-6
             ):
                 raise ValueError("R_cam_imu must be a 3x3 rotation matrix")
-        self.height = float(cfg.camera_height if camera_height is None else camera_height)
+        self.height = float(CAMERA_HEIGHT if camera_height is None else camera_height)
         if not (self.height > 0 and math.isfinite(self.height)):
             raise ValueError(f"camera height must be a positive number, got {camera_height}")
         w, h = model.size

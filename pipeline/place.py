@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -33,11 +34,13 @@ from pipeline.baselines.omnigist import nearest as _nearest_sector_l2
 from pipeline.descriptors import LisDescriber
 from pipeline.kernels.place import _nearest_l1, _nearest_l1_quantized, _nearest_l2
 from pipeline.lines import BearingTable, LineConfig, LineSet
-from pipeline.lis import LisDescriptor, descriptor_size
+from pipeline.lis import LisConfig, LisDescriptor, descriptor_size
+from pipeline.tunables import check_ranges, tunable
 from pipeline.vanishing import VanishingConfig, VanishingPoints
 
 FORMAT = "omnihelm-place-model"
-VERSION = 1
+#: 2: the model records the settings its descriptors were made with (``settings``)
+VERSION = 2
 #: metric name -> exact 1-NN kernel ``(train (N, D) float32, query (D,) float32) -> (i, d)``;
 #: ``"sector-l2"`` is OmniGist's sum of per-sector L2 distances minimised over the 4 circular
 #: sector shifts (:func:`pipeline.baselines.omnigist.nearest`; D must be a multiple of 4)
@@ -83,6 +86,10 @@ class PlaceModel:
         (:meth:`hal.calibration.Calibration.to_dict`).
     fingerprint : str
         :func:`pipeline.lines.calibration_fingerprint` of it.
+    settings : dict of str to dict
+        The settings the descriptors were made with, by configuration section
+        (:meth:`PlaceConfig.model_settings`: ``lines``, ``place.vanishing``, ``place.lis``; empty
+        for a descriptor that uses none of them); :meth:`check_settings` compares them.
     """
 
     descriptors: np.ndarray
@@ -93,6 +100,7 @@ class PlaceModel:
     metric: str
     calibration: dict
     fingerprint: str
+    settings: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         d = np.ascontiguousarray(self.descriptors, dtype=np.float32)
@@ -138,9 +146,10 @@ class PlaceModel:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the model as ``.npz`` (uncompressed: it loads without a copy of each array).
 
-        Keys: ``format`` ("omnihelm-place-model"), ``version`` (1), ``descriptors`` (N, D)
+        Keys: ``format`` ("omnihelm-place-model"), ``version`` (2), ``descriptors`` (N, D)
         float32, ``labels`` (N,) int16, ``classes`` (K,) str, ``descriptor`` str, ``n`` int,
-        ``metric`` str, ``calibration`` (JSON text), ``fingerprint`` str. No object arrays, so
+        ``metric`` str, ``calibration`` (JSON text), ``fingerprint`` str, ``settings`` (JSON
+        text). No object arrays, so
         ``np.load(..., allow_pickle=False)`` reads it. Written to a temporary file then renamed.
         """
         p = Path(path)
@@ -159,6 +168,7 @@ class PlaceModel:
                     metric=np.array(self.metric),
                     calibration=np.array(json.dumps(self.calibration, sort_keys=True)),
                     fingerprint=np.array(self.fingerprint),
+                    settings=np.array(json.dumps(self.settings, sort_keys=True)),
                 )
             os.replace(tmp, p)
         except BaseException:
@@ -172,7 +182,8 @@ class PlaceModel:
         Raises
         ------
         ModelError
-            Unreadable, not a model file, a missing or malformed key, or another version. One
+            Unreadable, not a model file, a missing or malformed key, or another version (a
+            version-1 model, which does not record its settings, is told to be made again). One
             line naming the file and what was expected.
         """
         p = Path(path)
@@ -186,15 +197,29 @@ class PlaceModel:
                     raise ModelError(f"{p}: not an omnihelm place model: missing {missing}")
                 if str(z["format"]) != FORMAT:
                     raise ModelError(f"{p}: format {str(z['format'])!r}: expected {FORMAT!r}")
-                if int(z["version"]) != VERSION:
-                    raise ModelError(f"{p}: model version {int(z['version'])}: expected {VERSION}")
-                arrays = {k: z[k] for k in need}
+                version = int(z["version"])
+                if version == 1:
+                    raise ModelError(
+                        f"{p}: a version-1 place model, which does not record the settings of "
+                        "its lines, vanishing points and descriptor; make it again with "
+                        "omnihelm train (version 2)"
+                    )
+                if version != VERSION:
+                    raise ModelError(f"{p}: model version {version}: expected {VERSION}")
+                if "settings" not in keys:
+                    raise ModelError(f"{p}: not an omnihelm place model: missing ['settings']")
+                arrays = {k: z[k] for k in need | {"settings"}}
         except ModelError:
             raise
         except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
             raise ModelError(f"{p}: not a readable place model (.npz): {exc}") from None
         try:
             calibration = json.loads(str(arrays["calibration"]))
+            settings = json.loads(str(arrays["settings"]))
+            if not isinstance(settings, dict) or not all(
+                isinstance(v, dict) for v in settings.values()
+            ):
+                raise ValueError("settings are not tables of values")
             if arrays["classes"].dtype.kind != "U":
                 raise ValueError("classes are not strings")
             return cls(
@@ -206,6 +231,7 @@ class PlaceModel:
                 metric=str(arrays["metric"]),
                 calibration=calibration,
                 fingerprint=str(arrays["fingerprint"]),
+                settings=settings,
             )
         except ModelError as exc:
             raise ModelError(f"{p}: {exc}") from None
@@ -228,6 +254,27 @@ class PlaceModel:
                 f"{what}: made for another calibration ({self.calibration.get('model')} "
                 f"{size}, fingerprint {self.fingerprint}), not this one (fingerprint {fingerprint})"
             )
+
+    def check_settings(self, config: PlaceConfig, what: str = "model") -> None:
+        """Raise :class:`ModelError` naming the first setting the model was made with that
+        ``config`` (the stage's settings here) sets otherwise: the descriptors would not
+        compare. Exact equality (what may differ and still match is not known yet)."""
+        now = _plain(config.model_settings())
+        for section, values in sorted(self.settings.items()):
+            current = now.get(section, {})
+            for key, value in sorted(values.items()):
+                if key not in current or current[key] != value:
+                    here = json.dumps(current[key]) if key in current else "not a setting"
+                    raise ModelError(
+                        f"{what}: made with [{section}] {key} = {json.dumps(value)}, but it is "
+                        f"{here} here: set it back, or make the model again with these "
+                        "settings (omnihelm train)"
+                    )
+
+
+def _plain(doc: dict) -> dict:
+    """``doc`` as its JSON text reads back (tuples as lists), to compare with a loaded model's."""
+    return json.loads(json.dumps(doc, sort_keys=True))
 
 
 def nearest(model: PlaceModel, descriptor) -> tuple[str, float]:
@@ -274,17 +321,20 @@ def nearest_index(model: PlaceModel, descriptor) -> tuple[int, float]:
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """The temporal filter's hidden Markov model (see :class:`TemporalFilter`); times in seconds,
-    so one config serves any frame rate.
+    """The temporal filter's hidden Markov model (see :class:`TemporalFilter`; ``[place.filter]``
+    of the configuration); times in seconds, so one config serves any frame rate. Chosen for the
+    simulator's buildings and their five classes; a model with other classes: list their dwell
+    times and neighbours.
 
     Attributes
     ----------
     dwell_s
-        ``(class, mean time spent in it per visit)`` pairs. A doorway is crossed in 1-2 s (the
-        issue), hence 1.5 s; rooms 10 s, corridors 20 s, stairs and lifts 15 s (a flight of stairs
-        or a lift ride). Classes not listed (a user's own model) get ``default_dwell_s``.
+        ``(class, mean time spent in it per visit, s)`` pairs (TOML: ``[["door", 1.5], ...]`` or
+        a table ``{door = 1.5, ...}``). A doorway is crossed in 1-2 s (the issue), hence 1.5 s;
+        rooms 10 s, corridors 20 s, stairs and lifts 15 s (a flight of stairs or a lift ride).
+        Classes not listed (a user's own model) get ``default_dwell_s``.
     default_dwell_s
-        Mean dwell of an unlisted class, s.
+        Mean dwell of an unlisted class, s (10).
     neighbours
         Unordered pairs of classes one can walk directly between: a door sits between a corridor
         and a room or a stairwell; corridors lead to stairs and lifts. Leaving a class, the next
@@ -292,27 +342,31 @@ class FilterConfig:
         door not seen, a map the defaults do not know). A class with no listed neighbour leads
         to every other class alike.
     leak
-        Weight of a non-neighbour destination against a neighbour's 1.
+        Weight of a non-neighbour destination against a neighbour's 1 (0.05).
     p_hit
-        Probability that the 1-NN label is the true place (otherwise any other class alike):
-        below the 1-NN precision on the simulated walks (93 %), near the paper's real data
-        (72-78 %), so that two odd frames in a row do not flip a long stay.
+        Probability (0..1) that the 1-NN label is the true place (otherwise any other class
+        alike): 0.7, below the 1-NN precision on the simulated walks (93 %), near the paper's
+        real data (72-78 %), so that two odd frames in a row do not flip a long stay.
     lag_s
         Fixed lag of the smoother, s: the label reported at time ``t`` is the place at (at
         most) ``t - lag_s`` given the frames up to ``t``. 0 = the causal forward filter. 0.5 s
         lets a 1-2 s door visit be seen from its first frames, at half a second of delay.
     default_fps
-        Frame rate assumed when :meth:`TemporalFilter.update` gets no time.
+        Frame rate assumed when :meth:`TemporalFilter.update` gets no time, frames/s (10: the
+        simulated helmet's).
     """
 
-    dwell_s: tuple[tuple[str, float], ...] = (
-        ("corridor", 20.0),
-        ("room", 10.0),
-        ("door", 1.5),
-        ("stairs", 15.0),
-        ("elevator", 15.0),
+    dwell_s: tuple[tuple[str, float], ...] = tunable(
+        (
+            ("corridor", 20.0),
+            ("room", 10.0),
+            ("door", 1.5),
+            ("stairs", 15.0),
+            ("elevator", 15.0),
+        ),
+        gt=0,
     )
-    default_dwell_s: float = 10.0
+    default_dwell_s: float = tunable(10.0, gt=0)
     neighbours: tuple[tuple[str, str], ...] = (
         ("door", "corridor"),
         ("door", "room"),
@@ -320,24 +374,13 @@ class FilterConfig:
         ("corridor", "stairs"),
         ("corridor", "elevator"),
     )
-    leak: float = 0.05
-    p_hit: float = 0.7
-    lag_s: float = 0.5
-    default_fps: float = 10.0
+    leak: float = tunable(0.05, ge=0)
+    p_hit: float = tunable(0.7, gt=0, lt=1)
+    lag_s: float = tunable(0.5, ge=0)
+    default_fps: float = tunable(10.0, gt=0)
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.p_hit < 1.0:
-            raise ValueError(f"p_hit must be in (0, 1), got {self.p_hit}")
-        dwell = [d for _, d in self.dwell_s] + [self.default_dwell_s]
-        if not all(np.isfinite(d) and d > 0 for d in dwell):
-            raise ValueError(
-                f"dwell times must be > 0 s, got {self.dwell_s}, {self.default_dwell_s}"
-            )
-        if not (self.leak >= 0 and self.lag_s >= 0 and self.default_fps > 0):
-            raise ValueError(
-                f"leak and lag_s must be >= 0 and default_fps > 0, got {self.leak}, "
-                f"{self.lag_s}, {self.default_fps}"
-            )
+        check_ranges(self)
 
     def generator(self, classes: Sequence[str]) -> np.ndarray:
         """The continuous-time transition rates ``Q`` (K, K), 1/s, of ``classes``: leave class
@@ -516,11 +559,47 @@ class TemporalFilter:
 
 @dataclass(frozen=True)
 class PlaceConfig:
-    """Tunables of :class:`PlaceRecognizer`: its stages' configs."""
+    """Tunables of :class:`PlaceRecognizer`: its stages' configs (``[place]`` of the
+    configuration; each part its own table).
+
+    Attributes
+    ----------
+    lines
+        Line extraction (:class:`pipeline.lines.LineConfig`), the ``[lines]`` section (layout
+        recovery reuses the place stage's lines).
+    vanishing
+        Vanishing points and line classes (:class:`pipeline.vanishing.VanishingConfig`),
+        ``[place.vanishing]``.
+    lis
+        The descriptor's grid (:class:`pipeline.lis.LisConfig`), ``[place.lis]``; its ``n``
+        must be the place model's.
+    filter
+        The temporal filter (:class:`FilterConfig`), ``[place.filter]``.
+
+    A place model records ``lines``, ``vanishing`` and ``lis`` (:meth:`model_settings`); the
+    filter works on labels and may differ.
+    """
 
     lines: LineConfig = LineConfig()
     vanishing: VanishingConfig = VanishingConfig()
+    lis: LisConfig = LisConfig()
     filter: FilterConfig = FilterConfig()
+
+    def model_settings(self) -> dict[str, dict]:
+        """What a LIS place model's descriptors depend on, by configuration section:
+        ``{"lines": ..., "place.vanishing": ..., "place.lis": ...}`` (each the dataclass's
+        fields)."""
+        return {
+            "lines": dataclasses.asdict(self.lines),
+            "place.vanishing": dataclasses.asdict(self.vanishing),
+            "place.lis": dataclasses.asdict(self.lis),
+        }
+
+    def describer(self, table: BearingTable, *, clock=time.perf_counter) -> LisDescriber:
+        """The LIS describer of these settings for ``table``'s camera."""
+        return LisDescriber(
+            table, self.lis.n, lines=self.lines, vanishing=self.vanishing, lis=self.lis, clock=clock
+        )
 
 
 @dataclass(frozen=True)
@@ -564,14 +643,15 @@ class PlaceRecognizer:
     table
         The camera's :class:`~pipeline.lines.BearingTable`.
     config
-        Stage tunables.
+        Stage tunables; the lines', vanishing points' and LIS's must be the model's.
     clock
         Seconds counter for the timings (injectable for tests).
 
     Raises
     ------
     ModelError
-        The model is not a LIS model or was made for another calibration.
+        The model is not a LIS model, was made for another calibration, or with other settings
+        (the message names the first that differs).
     """
 
     def __init__(
@@ -583,12 +663,20 @@ class PlaceRecognizer:
         clock=time.perf_counter,
     ) -> None:
         model.check_compatible(descriptor="lis", n=model.n, fingerprint=table.fingerprint)
+        model.check_settings(config)
         self.model = model
         self.table = table
         self.config = config
         self.clock = clock
+        # the model's n: a model made in code records no settings, and check_settings has
+        # held [place.lis] n to the model's when it does
         self.describer = LisDescriber(
-            table, model.n, lines=config.lines, vanishing=config.vanishing, clock=clock
+            table,
+            model.n,
+            lines=config.lines,
+            vanishing=config.vanishing,
+            lis=config.lis,
+            clock=clock,
         )
         self.filter = TemporalFilter(model.classes, config.filter)
 

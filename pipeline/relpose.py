@@ -36,6 +36,7 @@ from pipeline.kernels.relpose import (
     _ransac_essential,
     _ransac_translation,
 )
+from pipeline.tunables import check_ranges, tunable
 
 
 @dataclass(frozen=True)
@@ -399,7 +400,8 @@ def condition_on_rotation(pose: RelPose, R: np.ndarray) -> tuple[np.ndarray, np.
 
 @dataclass(frozen=True)
 class FloorConfig:
-    """Tunables of the floor scale (:func:`floor_votes`, :func:`lowest_consensus`).
+    """Tunables of the floor scale (:func:`floor_votes`, :func:`lowest_consensus`; the
+    odometry's ``[odometry.floor]``); chosen on the simulator's walks (a 1.75 m camera, 10 fps).
 
     Attributes
     ----------
@@ -408,31 +410,39 @@ class FloorConfig:
         horizon a degree of tilt error moves the floor point by metres).
     max_depression
         Rays more than this below the horizon are not candidates, rad (80 deg: right under the
-        wearer is the wearer's own body).
+        wearer is the wearer's own body; lower it if the body or a cane shows in the image).
     min_lever
         A point votes only if the translation of the pair's median vote moves it by at least
-        this much, in the unit of the weights (pixels for the odometry): its vote's relative
-        error is its matching error divided by this lever.
+        this much, in the unit of the weights (pixels for the odometry; 1.5 px): its vote's
+        relative error is its matching error divided by this lever.
     tolerance
         Half-width of the consensus window of the votes, in log-scale (0.25: +-25 %, about the
         spread of true floor points' votes at a one-frame baseline in simulated walks).
     min_points
-        Fewer votes in the consensus: no scale.
+        Fewer votes in the consensus: no scale (5).
     share
-        The floor's window must hold this share of the most populated window's votes (a few
-        stray low votes do not make a floor).
+        The floor's window must hold this share (0..1) of the most populated window's votes
+        (0.5: a few stray low votes do not make a floor).
     window_s
-        The odometry pools the speed votes of this many seconds (the floor points of one frame
-        pair are a handful; a walker's speed changes slowly).
+        The odometry pools the speed votes of this many seconds (1.5 s: the floor points of one
+        frame pair are a handful; a walker's speed changes slowly).
     """
 
-    min_depression: float = math.radians(5.0)
-    max_depression: float = math.radians(80.0)
-    min_lever: float = 1.5
-    tolerance: float = 0.25
-    min_points: int = 5
-    share: float = 0.5
-    window_s: float = 1.5
+    min_depression: float = tunable(math.radians(5.0), ge=0, lt=math.pi / 2)
+    max_depression: float = tunable(math.radians(80.0), gt=0, le=math.pi / 2)
+    min_lever: float = tunable(1.5, ge=0)
+    tolerance: float = tunable(0.25, gt=0)
+    min_points: int = tunable(5, ge=1)
+    share: float = tunable(0.5, ge=0, le=1)
+    window_s: float = tunable(1.5, gt=0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+        if not self.min_depression < self.max_depression:
+            raise ValueError(
+                f"min_depression = {self.min_depression}: expected < max_depression "
+                f"({self.max_depression})"
+            )
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,13 @@
 """Every tunable of the pipeline's stages for one camera, in one typed object.
 
 The front end is built from a calibration and a :class:`StageSettings`; ``device/config.py`` reads
-them from the configuration's stage sections (``[odometry]``, ``[matching]``, ``[lines]``,
-``[place]``, ``[layout]``). Each stage keeps its own frozen config dataclass, with every default's
-unit and what it was chosen on documented there; this object only gathers them.
+them from the configuration's stage sections, one per part (``device.config.STAGE_SECTIONS``):
+``[odometry]`` (with ``[odometry.harris]``, ``[odometry.floor]``), ``[matching]`` (the
+odometry's ``match``), ``[lines]`` (the place stage's ``lines``), ``[place]`` (with
+``[place.vanishing]``, ``[place.lis]``, ``[place.filter]``) and ``[layout]`` (with
+``[layout.shapes]``); the camera height is ``[pipeline] camera_height``. Each stage keeps its own
+frozen config dataclass, with every default's unit and what it was chosen on documented there and
+its ranges declared on its fields (:mod:`pipeline.tunables`); this object only gathers them.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pipeline.layout import LayoutConfig
-from pipeline.odometry import OdometryConfig
+from pipeline.odometry import CAMERA_HEIGHT, OdometryConfig
 from pipeline.place import PlaceConfig
 
 
@@ -24,14 +28,15 @@ class StageSettings:
     odometry
         ``[odometry]``; its ``match`` is ``[matching]``.
     place
-        ``[place]``; its ``lines`` is ``[lines]``.
+        ``[place]``; its ``lines`` is ``[lines]`` (the layout reuses the place stage's lines).
     layout
         ``[layout]``.
     camera_height
-        Height of the camera above the floor, m (odometry's metric scale, layout's floor).
+        Height of the camera above the floor, m (odometry's metric scale, layout's floor):
+        ``[pipeline] camera_height`` (default :data:`pipeline.odometry.CAMERA_HEIGHT`, 1.75).
     """
 
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
     place: PlaceConfig = field(default_factory=PlaceConfig)
     layout: LayoutConfig = field(default_factory=LayoutConfig)
-    camera_height: float = 1.75
+    camera_height: float = CAMERA_HEIGHT

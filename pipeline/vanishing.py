@@ -38,29 +38,38 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.lines import LineSet
+from pipeline.tunables import check_ranges, tunable
 
 
 @dataclass(frozen=True)
 class VanishingConfig:
-    """Tunables of :func:`classify_lines` (angles in degrees)."""
+    """Tunables of :func:`classify_lines` (angles in degrees; ``[place.vanishing]`` of the
+    configuration). Chosen on the simulator's 640x480 frames (module docstring: ``inlier_deg``
+    between the Zaragoza code's and Bazin's); the priors cover a head's usual pitch and roll:
+    widen ``upright_prior_deg`` for a helmet worn tilted without an IMU.
+    """
 
-    inlier_deg: float = 2.0  #: a line votes for v if |v . n| < sin(max(inlier_deg, tilt))
-    endpoint_px: float = 1.0  #: tilt = 2 endpoint_px / pixels rad: a short line's normal error
-    gravity_prior_deg: float = 10.0  #: vertical hypotheses within this of the IMU's gravity
-    upright_prior_deg: float = 25.0  #: ... or of the upright camera vertical (no IMU)
-    horizon_deg: float = 10.0  #: horizontal hypotheses within this of perpendicular to vertical
-    orthogonal_deg: float = 10.0  #: VP3 hypotheses within this of perpendicular to VP2
-    iterations: int = 128  #: RANSAC pairs per vanishing point
-    min_votes: int = 40  #: pixels of support a vanishing point needs
-    min_pair_deg: float = 2.0  #: two normals closer than this make no hypothesis
-    seed: int = 0
+    #: a line votes for v if |v . n| < sin(max(inlier_deg, tilt)), deg (2)
+    inlier_deg: float = tunable(2.0, gt=0, lt=90)
+    #: tilt = 2 endpoint_px / pixels rad: a short line's normal error, px (1)
+    endpoint_px: float = tunable(1.0, ge=0)
+    #: vertical hypotheses within this of the IMU's gravity, deg (10: the IMU knows the tilt)
+    gravity_prior_deg: float = tunable(10.0, gt=0, lt=90)
+    #: ... or of the upright camera vertical (no IMU), deg (25: a head's usual pitch and roll)
+    upright_prior_deg: float = tunable(25.0, gt=0, lt=90)
+    #: horizontal hypotheses within this of perpendicular to vertical, deg (10)
+    horizon_deg: float = tunable(10.0, gt=0, lt=90)
+    #: VP3 hypotheses within this of perpendicular to VP2, deg (10)
+    orthogonal_deg: float = tunable(10.0, gt=0, lt=90)
+    iterations: int = tunable(128, ge=1)  #: RANSAC pairs per vanishing point (128)
+    #: pixels of support a vanishing point needs (40: two 20-pixel lines)
+    min_votes: int = tunable(40, ge=1)
+    #: two normals closer than this make no hypothesis, deg (2: their cross product is noise)
+    min_pair_deg: float = tunable(2.0, ge=0, lt=90)
+    seed: int = 0  #: RANSAC seed (the same lines give the same vanishing points)
 
     def __post_init__(self) -> None:
-        for name in ("inlier_deg", "gravity_prior_deg", "upright_prior_deg", "horizon_deg"):
-            if not 0.0 < getattr(self, name) < 90.0:
-                raise ValueError(f"{name} must be in (0, 90) degrees, got {getattr(self, name)}")
-        if self.iterations < 1:
-            raise ValueError(f"iterations must be >= 1, got {self.iterations}")
+        check_ranges(self)
 
 
 @dataclass(frozen=True)
