@@ -5,9 +5,12 @@ with its own (``[pipeline] place_model``). For the simulated helmet (``omnihelm 
 arguments) the daemon trains one itself, the first time, on a DIFFERENT building than the
 built-in route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
 :data:`TRAIN_FRAMES`), so the route's place events are a test of generalisation, not a replay of
-the training set. Deterministic: the same seeds give the same model, byte for byte. It is cached
-as ``place-model-<calibration fingerprint>.npz`` in the cache folder (``$CACHE_DIRECTORY`` under
-systemd, else ``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``), a few hundred kB.
+the training set. It is made with the configured place settings (``[lines]``, ``[place.vanishing]``,
+``[place.lis]``) and records them. Deterministic: the same seeds and settings give the same model,
+byte for byte. It is cached as ``place-model-<calibration fingerprint>-<settings
+fingerprint>.npz`` in the cache folder (``$CACHE_DIRECTORY`` under systemd, else
+``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``), a few hundred kB: changing a setting makes
+(once) the model of the new settings.
 
 Chosen over shipping a binary in the repository: it follows the simulator's calibration if that
 ever changes, and what it is made of is this module's few lines.
@@ -15,21 +18,25 @@ ever changes, and what it is made of is this module's few lines.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import os
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from pipeline.place import PlaceConfig
 
 log = logging.getLogger(__name__)
 
 TRAIN_BUILDING = 2
 TRAIN_FRAMES = 240
 DESCRIPTOR = "lis"
-N = 8
 
 
 def cache_dir(env: dict[str, str] | None = None) -> Path:
@@ -53,16 +60,19 @@ def sim_camera_of(calibration: Any) -> str | None:
     return None
 
 
-def default_model_path(calibration: Any, folder: Path | None = None) -> Path:
+def default_model_path(calibration: Any, place: PlaceConfig, folder: Path | None = None) -> Path:
+    """Where the default model of this calibration and these place settings is cached."""
     from pipeline.lines import calibration_fingerprint
 
     fp = calibration_fingerprint(calibration)
-    return (folder or cache_dir()) / f"place-model-{fp[:16]}.npz"
+    text = json.dumps(place.model_settings(), sort_keys=True)
+    settings = hashlib.sha256(text.encode()).hexdigest()[:8]
+    return (folder or cache_dir()) / f"place-model-{fp[:16]}-{settings}.npz"
 
 
-def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
-    """A :class:`pipeline.place.PlaceModel` from the simulated route of :data:`TRAIN_BUILDING`."""
-    from pipeline.descriptors import make_describer
+def train_sim_model(calibration: Any, camera: str, place: PlaceConfig, frames: int = TRAIN_FRAMES):
+    """A :class:`pipeline.place.PlaceModel` from the simulated route of :data:`TRAIN_BUILDING`,
+    made with the place settings ``place``."""
     from pipeline.lines import BearingTable, calibration_fingerprint
     from pipeline.place import PlaceModel
     from sim.session import SimOptions, SimSession
@@ -78,7 +88,7 @@ def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
     )
     view = session.view()
     table = BearingTable.from_calibration(calibration)
-    describer = make_describer(DESCRIPTOR, table, N)
+    describer = place.describer(table)
     values, names = [], []
     for k in range(frames):
         image = view.render(k, lines=False).image
@@ -96,11 +106,15 @@ def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
         metric=describer.metric,
         calibration=calibration.to_dict(),
         fingerprint=calibration_fingerprint(calibration),
+        settings=place.model_settings(),
     )
 
 
-def ensure_default_model(calibration: Any, folder: Path | None = None) -> tuple[Path | None, str]:
-    """The cached default model for the simulator's ``calibration`` (trained if missing).
+def ensure_default_model(
+    calibration: Any, place: PlaceConfig, folder: Path | None = None
+) -> tuple[Path | None, str]:
+    """The cached default model for the simulator's ``calibration`` and the place settings
+    ``place`` (trained if missing).
 
     Returns
     -------
@@ -109,7 +123,7 @@ def ensure_default_model(calibration: Any, folder: Path | None = None) -> tuple[
     camera = sim_camera_of(calibration)
     if camera is None:
         return None, "no place model: set [pipeline] place_model (made by omnihelm train)"
-    path = default_model_path(calibration, folder)
+    path = default_model_path(calibration, place, folder)
     if path.is_file():
         return path, ""
     log.warning(
@@ -119,7 +133,7 @@ def ensure_default_model(calibration: Any, folder: Path | None = None) -> tuple[
         path,
     )
     t0 = time.perf_counter()
-    model = train_sim_model(calibration, camera)
+    model = train_sim_model(calibration, camera, place)
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)  # written to a temporary file and renamed: a killed run leaves no half model
     log.warning("place model trained in %.0f s", time.perf_counter() - t0)

@@ -29,6 +29,7 @@ from device.events import (
 )
 from device.notify import Notifier
 from device.recorder import ResultsRecorder
+from device.speech import SpeechConfig
 from device.stages import build_slots
 from device.supervisor import SupervisedDevice
 from hal.errors import HalError, RecordingError
@@ -40,6 +41,7 @@ KINDS = ("camera", "imu", "gps")
 
 def build_sinks(
     config: SinksConfig,
+    speech: SpeechConfig,
     *,
     speaker: Callable[[], Speaker] | None = None,
     extra: Iterable[Sink] = (),
@@ -48,6 +50,8 @@ def build_sinks(
 
     Parameters
     ----------
+    config, speech
+        The ``[sinks]`` and ``[speech]`` sections.
     speaker
         Builds the speaker (default: espeak-ng); a missing program leaves speech off.
     extra
@@ -74,9 +78,9 @@ def build_sinks(
                     backlog=config.socket_backlog,
                 )
             )
-        if config.speech:
+        if speech.enabled:
             try:
-                made = (speaker or (lambda: EspeakSpeaker(config.speech_command, config.voice)))()
+                made = (speaker or (lambda: EspeakSpeaker(speech.command, speech.voice)))()
             except FileNotFoundError as exc:
                 notes["speech"] = f"off: {exc}"
                 log.info("speech off: %s", exc)
@@ -204,7 +208,7 @@ def run(
 
     notifier = notifier or Notifier()
     stop = stop or threading.Event()
-    bus, notes = build_sinks(config.sinks, speaker=speaker, extra=extra_sinks)
+    bus, notes = build_sinks(config.sinks, config.speech, speaker=speaker, extra=extra_sinks)
     holder: dict[str, Daemon] = {}
 
     def on_error(kind: str, message: str) -> None:
@@ -218,7 +222,7 @@ def run(
         # load), so the sensors open just before the loop and no stale backlog waits for it
         calibration = probe_calibration(config)
         if slots is None:
-            slots = build_slots(config.pipeline, calibration)
+            slots = build_slots(config.pipeline, calibration, config.stage_settings())
         warm_up(slots)
         if warm_only:
             return Session(RunStats(reason="warmed up"), slots, notes)

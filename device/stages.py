@@ -19,7 +19,7 @@ import importlib
 import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from device.config import PipelineConfig
 from device.daemon import FRAME, PLACE_CHANGE, FrameWork, StageSlot
 from hal.types import ImuSample
 from pipeline.geometry import quat_from_matrix
+
+if TYPE_CHECKING:
+    from pipeline.settings import StageSettings
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +76,9 @@ def gravity_in_camera(
     return -(R_cam_imu @ (f / n))
 
 
-def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
+def build_slots(
+    config: PipelineConfig, calibration: Any, settings: StageSettings
+) -> list[StageSlot]:
     """The three stage slots, each filled when its stage can run here.
 
     Parameters
@@ -82,6 +87,8 @@ def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
         The pipeline section of the configuration.
     calibration
         The camera's calibration (``hal.calibration.Calibration``), or None.
+    settings
+        The stages' settings (``Config.stage_settings()``).
     """
     slots = []
     for name, module, trigger, factory in (
@@ -97,7 +104,7 @@ def build_slots(config: PipelineConfig, calibration: Any) -> list[StageSlot]:
             if calibration is None:
                 reason = "no calibration (give [pipeline] calibration or a camera that has one)"
             else:
-                stage, reason = factory(config, calibration)
+                stage, reason = factory(config, calibration, settings)
         if stage is None:
             log.warning("stage %s: slot empty: %s", name, reason)
         slots.append(StageSlot(name, stage, trigger, reason or ""))
@@ -119,7 +126,7 @@ class OdometryStage:
 
     name = "odometry"
 
-    def __init__(self, calibration: Any, config: PipelineConfig) -> None:
+    def __init__(self, calibration: Any, settings: StageSettings) -> None:
         from pipeline.features import calibration_mask
         from pipeline.odometry import Odometry
 
@@ -131,8 +138,9 @@ class OdometryStage:
         def make(gravity):
             return Odometry(
                 model,
+                settings.odometry,
                 R_cam_imu=self._R_cam_imu,
-                camera_height=config.camera_height,
+                camera_height=settings.camera_height,
                 mask=mask,
                 gravity_cam=gravity,
             )
@@ -167,8 +175,8 @@ class OdometryStage:
         )
 
 
-def _odometry_stage(config: PipelineConfig, calibration: Any):
-    return OdometryStage(calibration, config), ""
+def _odometry_stage(config: PipelineConfig, calibration: Any, settings: StageSettings):
+    return OdometryStage(calibration, settings), ""
 
 
 class PlaceStage:
@@ -179,13 +187,15 @@ class PlaceStage:
 
     name = "place"
 
-    def __init__(self, model_path: Path, calibration: Any, config: PipelineConfig) -> None:
+    def __init__(
+        self, model_path: Path, calibration: Any, config: PipelineConfig, settings: StageSettings
+    ) -> None:
         from pipeline.lines import BearingTable
         from pipeline.place import PlaceModel, PlaceRecognizer
 
         self._model = PlaceModel.load(model_path)
         self._table = BearingTable.from_calibration(calibration)
-        self._make = lambda: PlaceRecognizer(self._model, self._table)
+        self._make = lambda: PlaceRecognizer(self._model, self._table, settings.place)
         self.recognizer = self._make()
         self._R_cam_imu = imu_rotation(calibration)
         self._min_confidence = config.min_place_confidence
@@ -227,15 +237,15 @@ class PlaceStage:
         self.announced = result.filtered_label
 
 
-def _place_stage(config: PipelineConfig, calibration: Any):
+def _place_stage(config: PipelineConfig, calibration: Any, settings: StageSettings):
     from device.place_model import ensure_default_model
 
     path = config.place_model
     if path is None:
-        path, reason = ensure_default_model(calibration)
+        path, reason = ensure_default_model(calibration, settings.place)
         if path is None:
             return None, reason
-    return PlaceStage(path, calibration, config), ""
+    return PlaceStage(path, calibration, config, settings), ""
 
 
 class LayoutStage:
@@ -246,11 +256,11 @@ class LayoutStage:
 
     name = "layout"
 
-    def __init__(self, calibration: Any, config: PipelineConfig) -> None:
+    def __init__(self, calibration: Any, settings: StageSettings) -> None:
         from pipeline.layout_trigger import LayoutTrigger
 
-        self.trigger = LayoutTrigger(calibration.model)
-        self._height = config.camera_height
+        self.trigger = LayoutTrigger(calibration.model, settings.layout)
+        self._height = settings.camera_height
         self._R_cam_imu = imu_rotation(calibration)
 
     def warm_up(self) -> None:
@@ -281,10 +291,10 @@ class LayoutStage:
         work.events.append({"type": "layout", "summary": summary, **doc})
 
 
-def _layout_stage(config: PipelineConfig, calibration: Any):
+def _layout_stage(config: PipelineConfig, calibration: Any, settings: StageSettings):
     if "place" not in config.stages:
         return None, "needs the place stage (its lines and place changes)"
-    return LayoutStage(calibration, config), ""
+    return LayoutStage(calibration, settings), ""
 
 
 __all__ = ["FrameWork", "Path", "build_slots", "gravity_in_camera", "imu_rotation"]

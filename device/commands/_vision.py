@@ -22,16 +22,57 @@ def add_calib_argument(p: argparse.ArgumentParser, *, required: bool = True) -> 
     )
 
 
-def add_descriptor_arguments(p: argparse.ArgumentParser) -> None:
+def add_descriptor_arguments(p: argparse.ArgumentParser, *, configured: bool = False) -> None:
+    """``--n`` and ``--descriptor``; ``configured``: ``--n`` defaults to the configuration's
+    ``[place.lis] n`` (see :func:`add_config_argument`)."""
     from pipeline.descriptors import DESCRIPTORS
 
-    p.add_argument("--n", type=int, default=8, help="LIS rings n (sectors 4n; default 8)")
+    if configured:
+        p.add_argument("--n", type=int, help="LIS rings n (sectors 4n; default: [place.lis] n, 8)")
+    else:
+        p.add_argument("--n", type=int, default=8, help="LIS rings n (sectors 4n; default 8)")
     p.add_argument(
         "--descriptor",
         default="lis",
         choices=sorted(DESCRIPTORS),
         help="whole-image descriptor (default lis)",
     )
+
+
+def add_config_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="configuration whose [lines] and [place] settings describe the images (default: "
+        "the system's, /etc/omnihelm/omnihelm.toml, if any; OMNIHELM_* variables apply)",
+    )
+
+
+def place_settings(config_file: str | None, n: int | None = None):
+    """The configuration's place settings (:class:`pipeline.place.PlaceConfig`), with ``--n``
+    over ``[place.lis] n`` when given.
+
+    Raises
+    ------
+    ConfigError
+        A bad configuration (one line).
+    """
+    from device.config import load_config
+
+    config = load_config({("place.lis", "n"): n}, config_file=config_file)
+    return config.stage_settings().place
+
+
+def describer_for(name: str, table, place):
+    """``(describer, settings)``: the describer ``name`` for ``table``'s camera and the settings a
+    model made with it records (:meth:`pipeline.place.PlaceConfig.model_settings`). The LIS uses
+    the place settings' lines, vanishing points and grid; the baselines use none of them (their
+    settings are empty and ``n`` is only recorded)."""
+    if name == "lis":
+        return place.describer(table), place.model_settings()
+    from pipeline.descriptors import make_describer
+
+    return make_describer(name, table, place.lis.n), {}
 
 
 def load_calib(path: str):

@@ -125,7 +125,7 @@ def replay_figures(path: Path) -> dict[str, Any]:
             ("devices", "imu"): uri,
             ("devices", "gps"): uri,
             ("sinks", "stdout"): False,
-            ("sinks", "speech"): False,
+            ("speech", "enabled"): False,
         }
     )
     session = run_daemon(config, live=False, health_events=False)
@@ -155,7 +155,9 @@ def memory_figures(path: Path, frames: int) -> dict[str, Any]:
 
     with open_camera(f"file://{path}?rate=0") as camera:
         calibration = camera.calibration
-    slots = [s for s in build_slots(load_config().pipeline, calibration) if s.stage is not None]
+    config = load_config()
+    slots = build_slots(config.pipeline, calibration, config.stage_settings())
+    slots = [s for s in slots if s.stage is not None]
     marks: dict[int, float] = {}
     cpu: dict[str, list[float]] = {}
     t_ns, k = 1_000_000_000, 0

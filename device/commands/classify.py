@@ -5,7 +5,10 @@ One JSON line per image with ``--json``: ``{"image": PATH, "label": LABEL, "dist
 and each line also has ``filtered_label`` (that image's place, smoothed with the images up to
 0.5 s after it: :class:`pipeline.place.TemporalFilter`) and ``changed`` (it differs from the
 previous line's); a line is printed once its label is final. Without ``--calib``
-the calibration stored in the model is used; with it, it must be the model's.
+the calibration stored in the model is used; with it, it must be the model's. A LIS is made with the
+configuration's ``[lines]``, ``[place.vanishing]`` and ``[place.lis]`` settings (``--config``, else
+the system's; ``n`` is the model's), which must be the model's (the error names the first that
+differs); the temporal filter is ``[place.filter]``.
 """
 
 from __future__ import annotations
@@ -14,9 +17,12 @@ import argparse
 
 from device.commands._common import print_json
 from device.commands._vision import (
+    add_config_argument,
     calibration_from_dict,
+    describer_for,
     load_calib,
     parse_gravity,
+    place_settings,
     read_image,
     table_for,
 )
@@ -37,16 +43,18 @@ def register(subparsers) -> None:
     p.add_argument(
         "--temporal", action="store_true", help="also run the temporal filter over the images"
     )
+    add_config_argument(p)
     p.add_argument("--json", action="store_true", help="print JSON lines")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.descriptors import make_describer
     from pipeline.lines import calibration_fingerprint
     from pipeline.place import PlaceModel, TemporalFilter, nearest
 
     model = PlaceModel.load(args.model)
+    place = place_settings(args.config, model.n)  # the model's n: its descriptors' size
+    model.check_settings(place, what=args.model)
     if args.calib:
         calib = load_calib(args.calib)
         model.check_compatible(
@@ -58,9 +66,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         calib = calibration_from_dict(model.calibration)
     table = table_for(calib)
-    describer = make_describer(model.descriptor, table, model.n)
+    describer, _ = describer_for(model.descriptor, table, place)
     gravity = parse_gravity(args.gravity)
-    filt = TemporalFilter(model.classes) if args.temporal else None
+    filt = TemporalFilter(model.classes, place.filter) if args.temporal else None
     pending: list[dict] = []  # rows whose smoothed label may still change
     previous: list[str | None] = [None]
 

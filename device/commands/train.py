@@ -2,11 +2,15 @@
 
     omnihelm train --calib FILE --labels LABELS.csv --out MODEL [--n 8] [--descriptor lis]
     omnihelm train --session DIR|FILE.mcap [--every K] --out MODEL [--n 8] [--descriptor lis]
+                   [--config FILE]
 
 ``LABELS.csv`` has a header with the columns ``image,label`` (others are ignored); image paths are
 relative to the CSV's folder or absolute. ``--session`` takes a simulated data set folder
 (``frames/``, ``truth.jsonl``, ``calibration.toml``) or a session file with its truth
 (``/truth/place``), every K-th frame; its calibration comes with it unless ``--calib`` is given.
+The LIS is made with the configuration's ``[lines]``, ``[place.vanishing]`` and ``[place.lis]``
+settings (``--config``, else the system's; ``--n`` over ``[place.lis] n``), and the model records
+them: the daemon refuses it, naming the setting, if its own differ.
 """
 
 from __future__ import annotations
@@ -23,7 +27,15 @@ from pathlib import Path
 import numpy as np
 
 from device.commands._common import print_json
-from device.commands._vision import add_descriptor_arguments, load_calib, read_image, table_for
+from device.commands._vision import (
+    add_config_argument,
+    add_descriptor_arguments,
+    describer_for,
+    load_calib,
+    place_settings,
+    read_image,
+    table_for,
+)
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +52,8 @@ def register(subparsers) -> None:
     p.add_argument("--calib", metavar="FILE", help="calibration (required with --labels)")
     p.add_argument("--every", type=int, default=1, metavar="K", help="--session: every K-th frame")
     p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
-    add_descriptor_arguments(p)
+    add_descriptor_arguments(p, configured=True)
+    add_config_argument(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
 
@@ -125,12 +138,12 @@ def session_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray | P
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.descriptors import make_describer
     from pipeline.lines import calibration_fingerprint
     from pipeline.place import PlaceModel
 
     if args.every < 1:
         raise ValueError(f"--every {args.every}: expected a positive number of frames")
+    place = place_settings(args.config, args.n)
     if args.labels:
         if not args.calib:
             raise ValueError("--labels needs --calib FILE (the calibration of the images)")
@@ -149,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
             calib = _session_calibration_from_mcap(session)
         items = session_frames(session, args.every)
     table = table_for(calib)
-    describer = make_describer(args.descriptor, table, args.n)
+    describer, settings = describer_for(args.descriptor, table, place)
     values, names = [], []
     for name, image, label in items:
         img = read_image(image, table) if isinstance(image, Path) else image
@@ -172,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
         metric=describer.metric,
         calibration=calib.to_dict(),
         fingerprint=calibration_fingerprint(calib),
+        settings=settings,
     )
     model.save(args.out)
     summary = {

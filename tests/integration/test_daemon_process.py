@@ -164,10 +164,12 @@ def _frames_on_disk(path) -> int:
 def tiny_model(tmp_path_factory):
     """A real place model for the 160x120 simulated camera (40 frames of building 2)."""
     from device.place_model import train_sim_model
+    from pipeline.place import PlaceConfig
     from sim.session import default_calibration
 
     path = tmp_path_factory.mktemp("model") / "place.npz"
-    train_sim_model(default_calibration("omni", (160, 120)), "omni", frames=40).save(path)
+    calibration = default_calibration("omni", (160, 120))
+    train_sim_model(calibration, "omni", PlaceConfig(), frames=40).save(path)
     return path
 
 

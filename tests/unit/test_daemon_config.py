@@ -77,7 +77,10 @@ def test_objects_are_frozen():
         ),
         ('[sinks]\nsocket_mode = "rw-"\n', "[sinks] socket_mode = 'rw-': expected permission bits"),
         ("[sinks]\nstdout = 3\n", "[sinks] stdout = 3: expected true or false"),
-        ("[pipeline]\ncamera_height = 12.0\n", "camera_height = 12.0: expected a number from 0.3 to 3 m"),
+        (
+            "[pipeline]\ncamera_height = 12.0\n",
+            "camera_height = 12.0: expected a number from 0.3 to 3 m",
+        ),
         ("[daemon]\nqueue_sise = 3\n", "[daemon] unknown key 'queue_sise'; expected one of"),
         ("[demon]\nx = 1\n", "unknown section [demon]"),
         ("[daemon\n", "not valid TOML"),
