@@ -3,7 +3,9 @@
 ``--json``: ``{"lines": [{"normal": [x, y, z], "class": "vertical" | "horizontal" | "none",
 "pixels": K}, ...], "vanishing_points": {"vertical": [x, y, z], "horizontal": [[x, y, z] | null,
 [x, y, z] | null]}}`` (camera frame; a missing horizontal VP is null). ``--overlay OUT.png`` draws
-the lines coloured by class (vertical red, horizontal blue and green, none magenta).
+the lines coloured by class (vertical red, horizontal blue and green, none magenta). The settings
+are the configuration's ``[lines]`` and ``[place.vanishing]`` (``--config FILE``, else the
+system's): the way to try them on a camera's images.
 """
 
 from __future__ import annotations
@@ -15,8 +17,10 @@ import numpy as np
 from device.commands._common import print_json
 from device.commands._vision import (
     add_calib_argument,
+    add_config_argument,
     load_calib,
     parse_gravity,
+    place_settings,
     read_image,
     table_for,
 )
@@ -42,6 +46,7 @@ def register(subparsers) -> None:
         help="the vertical in the camera frame (e.g. from the IMU); default: the upright camera",
     )
     p.add_argument("--overlay", metavar="OUT.png", help="write the lines drawn on the image")
+    add_config_argument(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=run)
 
@@ -67,8 +72,9 @@ def run(args: argparse.Namespace) -> int:
     calib = load_calib(args.calib)
     image = read_image(args.image, calib)  # its size is checked before the table is built
     table = table_for(calib)
-    lines = extract_lines(image, table)
-    vps, labels = classify_lines(lines, parse_gravity(args.gravity))
+    place = place_settings(args.config)  # [lines] and [place.vanishing]
+    lines = extract_lines(image, table, place.lines)
+    vps, labels = classify_lines(lines, parse_gravity(args.gravity), place.vanishing)
     if args.overlay:
         import cv2
 

@@ -13,11 +13,12 @@ import pytest
 
 from hal.calibration import Calibration
 from pipeline.kernels.place import _nearest_l1, _nearest_l2
-from pipeline.lines import BearingTable, calibration_fingerprint
-from pipeline.lis import descriptor_size
+from pipeline.lines import BearingTable, LineConfig, calibration_fingerprint
+from pipeline.lis import LisConfig, descriptor_size
 from pipeline.place import (
     FilterConfig,
     ModelError,
+    PlaceConfig,
     PlaceModel,
     PlaceRecognizer,
     TemporalFilter,
@@ -33,7 +34,7 @@ def calib(w=160, h=120) -> Calibration:
     return Calibration("pinhole", (w, h), ((w - 1) / 2, (h - 1) / 2), focal=(100.0, 100.0), xi=0.0)
 
 
-def model(N=50, n=2, seed=0, c=None) -> PlaceModel:
+def model(N=50, n=2, seed=0, c=None, settings=None) -> PlaceModel:
     rng = np.random.default_rng(seed)
     c = c or calib()
     return PlaceModel(
@@ -45,6 +46,7 @@ def model(N=50, n=2, seed=0, c=None) -> PlaceModel:
         metric="l1",
         calibration=c.to_dict(),
         fingerprint=calibration_fingerprint(c),
+        settings={} if settings is None else settings,
     )
 
 
@@ -151,6 +153,70 @@ def test_model_for_another_calibration_is_refused():
         PlaceRecognizer(m, other)
     with pytest.raises(ModelError, match="descriptor 'lis' n=2, not 'lis' n=8"):
         m.check_compatible(descriptor="lis", n=8, fingerprint=m.fingerprint)
+
+
+def test_model_records_its_settings_and_reads_them_back(tmp_path):
+    config = PlaceConfig(lines=LineConfig(canny_low=20.0), lis=LisConfig(n=2))
+    m = model(settings=config.model_settings())
+    m.save(tmp_path / "m.npz")
+    back = PlaceModel.load(tmp_path / "m.npz")
+    assert set(back.settings) == {"lines", "place.vanishing", "place.lis"}
+    assert back.settings["lines"]["canny_low"] == 20.0
+    back.check_settings(config)  # the settings it was made with: accepted
+    # the LIS grid's tuple comes back as a JSON list and still compares equal
+    grid = PlaceConfig(lis=LisConfig(n=2, center=(80.0, 60.0)))
+    with_grid = model(settings=grid.model_settings())
+    with_grid.save(tmp_path / "g.npz")
+    PlaceModel.load(tmp_path / "g.npz").check_settings(grid)
+
+
+@pytest.mark.parametrize(
+    "config, expected",
+    [
+        (
+            PlaceConfig(lis=LisConfig(n=2)),
+            r"made with \[lines\] canny_low = 20.0, but it is 15.0 here",
+        ),
+        (
+            PlaceConfig(lines=LineConfig(canny_low=20.0), lis=LisConfig(n=4)),
+            r"made with \[place.lis\] n = 2, but it is 4 here",
+        ),
+    ],
+)
+def test_other_settings_are_refused_naming_the_setting(config, expected):
+    made = PlaceConfig(lines=LineConfig(canny_low=20.0), lis=LisConfig(n=2))
+    m = model(settings=made.model_settings())
+    with pytest.raises(ModelError, match=expected) as exc:
+        m.check_settings(config)
+    assert "omnihelm train" in str(exc.value) and "\n" not in str(exc.value)
+    table = BearingTable.from_calibration(calib())
+    with pytest.raises(ModelError, match=expected):
+        PlaceRecognizer(m, table, config)
+    PlaceRecognizer(m, table, made)  # its own settings: accepted
+
+
+def test_a_setting_the_model_has_and_the_stage_not_is_named():
+    settings = PlaceConfig(lis=LisConfig(n=2)).model_settings()
+    settings["lines"]["retired"] = 3
+    with pytest.raises(ModelError, match=r"\[lines\] retired = 3, but it is not a setting here"):
+        model(settings=settings).check_settings(PlaceConfig(lis=LisConfig(n=2)))
+
+
+def test_version_1_model_says_to_make_it_again(tmp_path):
+    model().save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz") as z:
+        arrays = {k: z[k] for k in z.files if k != "settings"}
+    arrays["version"] = np.array(1)
+    np.savez(tmp_path / "old.npz", **arrays)
+    with pytest.raises(ModelError) as exc:
+        PlaceModel.load(tmp_path / "old.npz")
+    message = str(exc.value)
+    assert "old.npz" in message and "version-1" in message and "omnihelm train" in message
+    # a version-2 file without its settings is malformed, not old
+    arrays["version"] = np.array(2)
+    np.savez(tmp_path / "no_settings.npz", **arrays)
+    with pytest.raises(ModelError, match=r"missing \['settings'\]"):
+        PlaceModel.load(tmp_path / "no_settings.npz")
 
 
 # ------------------------------------------------------------------ temporal filter
