@@ -160,7 +160,8 @@ class SinksConfig:
         Group owning the socket file (name or number); None = the daemon's group.
     socket_backlog
         Events queued per socket client before its oldest are dropped (a slow client loses
-        events, never slows the pipeline).
+        events, never slows the pipeline; 256: minutes of place and layout events, seconds of
+        10 fps poses).
     """
 
     stdout: bool = True
@@ -192,14 +193,16 @@ class SupervisorConfig:
     Attributes
     ----------
     silence_s
-        A sensor that gives nothing for this long is treated as failed (closed and reopened).
+        A sensor that gives nothing for this long, s, is treated as failed (closed and reopened;
+        3 s: 30 frames at 10 fps, 600 IMU samples at 200 Hz, 3 GPS fixes at 1 Hz).
     backoff_initial_s, backoff_max_s
-        Wait before the first reopen; doubled per consecutive failure up to the cap.
+        Wait before the first reopen, s (0.5); doubled per consecutive failure up to the cap
+        (10 s: a replugged USB device is back within it).
     healthy_s
-        Samples for this long after a reopen reset the failure count.
+        Samples for this long after a reopen, s, reset the failure count (10).
     max_failures
         Consecutive failures of one sensor after which the daemon exits with status 1 (systemd
-        restarts it); 0 = never give up.
+        restarts it); 0 = never give up (20: a few minutes of backoff).
     """
 
     silence_s: float = tunable(3.0, gt=0)
@@ -216,9 +219,10 @@ class DaemonConfig:
     Attributes
     ----------
     health_interval_s
-        Seconds between ``health`` events.
+        Seconds between ``health`` events (5: a listener sees a stall within seconds).
     queue_size
-        Frames waiting for the pipeline from a live camera before the oldest is dropped.
+        Frames waiting for the pipeline from a live camera before the oldest is dropped (2: at
+        most a frame behind the camera; more only delays what is said).
     max_frames
         Stop after this many processed frames; None = until the sources end or a signal.
     """
@@ -327,7 +331,6 @@ class _Table:
 
     name: str
     path: tuple[str, ...]
-    cls: type
     keys: dict[str, _Key]
     tables: list[str]
     elsewhere: dict[str, str]  # a nested field that is another section: key -> that section
@@ -337,14 +340,13 @@ _SCHEMA: dict[str, _Table] = {}
 
 
 def _class_at(path: tuple[str, ...]) -> type:
-    """The dataclass at ``path`` from :class:`Config` (the stages' imported here, lazily)."""
-    if path[0] != "settings":
-        cls = _LIGHT[path[0]]
-        rest = path[1:]
-    else:
+    """The dataclass at ``path`` from :class:`Config` (the stages' module imported here, lazily:
+    only a configuration that is read needs it)."""
+    if path[0] == "settings":
         cls = importlib.import_module("pipeline.settings").StageSettings
-        rest = path[1:]
-    for name in rest:
+    else:
+        cls = _LIGHT[path[0]]
+    for name in path[1:]:
         cls = typing.get_type_hints(cls)[name]
     return cls
 
@@ -371,10 +373,8 @@ def _table(name: str) -> _Table:
             else:
                 tables.append(f.name)
             continue
-        if path == ("settings",) or f.name.startswith("_"):
-            continue
         keys[f.name] = _key(tp, f)
-    table = _Table(name, path, cls, keys, tables, elsewhere)
+    table = _Table(name, path, keys, tables, elsewhere)
     _SCHEMA[name] = table
     return table
 
@@ -452,7 +452,7 @@ def _scalar(tp: Any, rng: Range | None) -> tuple[Callable[[Any], Any], str]:
         if variadic:
             what = f"a list of {_plural(parts[0][1])}"
         else:
-            what = "a list of " + ", ".join(e for _, e in parts)
+            what = "a list [" + ", ".join(e for _, e in parts) + "]"
         return tup, what
     if tp is bool:
         return _bool, "true or false"
@@ -486,11 +486,12 @@ def _scalar(tp: Any, rng: Range | None) -> tuple[Callable[[Any], Any], str]:
 
 
 def _plural(expected: str) -> str:
-    """``"a number"`` -> ``"numbers"``; ``"one of 'a', 'b'"`` -> ``"items out of 'a', 'b'"``."""
+    """``"a number"`` -> ``"numbers"``; ``"one of 'a', 'b'"`` -> ``"items out of 'a', 'b'"``;
+    ``"a list [a, b]"`` -> ``"lists [a, b]"``."""
     if expected.startswith("one of "):
         return "items out of " + expected[len("one of ") :]
-    if expected.startswith("a list of "):
-        return "lists of " + expected[len("a list of ") :]
+    if expected.startswith("a list"):
+        return "lists" + expected[len("a list") :]
     for article in ("an ", "a "):
         if expected.startswith(article):
             expected = expected[len(article) :]

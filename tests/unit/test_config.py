@@ -173,7 +173,7 @@ def test_empty_string_is_none(tmp_path):
         ("[place.filter]\np_hit = 1\n", "[place.filter] p_hit = 1: expected a number > 0 and < 1"),
         (
             '[place.filter]\ndwell_s = [["door", -1]]\n',
-            "[place.filter] dwell_s = [['door', -1]]: expected a list of lists of",
+            "dwell_s = [['door', -1]]: expected a list of lists [a non-empty string, a positive",
         ),
         ("[place.lis]\ncenter = [1, 2, 3]\n", "[place.lis] center = [1, 2, 3]: expected a list"),
         ("[lines]\ncanny_low = nan\n", "[lines] canny_low = nan: expected a number >= 0"),
