@@ -194,6 +194,7 @@ class PlaceStage:
         from pipeline.place import PlaceModel, PlaceRecognizer
 
         self._model = PlaceModel.load(model_path)
+        self._model.check_settings(settings.place, what=f"[pipeline] place_model {model_path}")
         self._table = BearingTable.from_calibration(calibration)
         self._make = lambda: PlaceRecognizer(self._model, self._table, settings.place)
         self.recognizer = self._make()
