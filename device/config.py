@@ -273,17 +273,14 @@ class Config:
 
 
 # ------------------------------------------------------------------ the sections
+#: the daemon's sections: each field of :class:`Config` but ``settings`` (its default factory is
+#: the section's dataclass), so a new section is one field there
+_LIGHT: dict[str, type] = {
+    f.name: f.default_factory for f in dataclasses.fields(Config) if f.name != "settings"
+}
 #: section name -> path of attributes from :class:`Config` to its dataclass; a nested dataclass
 #: field of a section is its sub-table ``[section.field]`` unless its path is a section itself
-SECTIONS: dict[str, tuple[str, ...]] = {
-    "devices": ("devices",),
-    "pipeline": ("pipeline",),
-    "sinks": ("sinks",),
-    "record": ("record",),
-    "supervisor": ("supervisor",),
-    "daemon": ("daemon",),
-    "speech": ("speech",),
-}
+SECTIONS: dict[str, tuple[str, ...]] = {name: (name,) for name in _LIGHT}
 #: the stages' sections: name -> path in :class:`pipeline.settings.StageSettings`
 STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
     "odometry": ("odometry",),
@@ -304,15 +301,6 @@ ENV_ALIASES = {
     "OMNIHELM_CAMERA": ("devices", "camera"),
     "OMNIHELM_IMU": ("devices", "imu"),
     "OMNIHELM_GPS": ("devices", "gps"),
-}
-_LIGHT: dict[str, type] = {
-    "devices": DevicesConfig,
-    "pipeline": PipelineConfig,
-    "sinks": SinksConfig,
-    "record": RecordConfig,
-    "supervisor": SupervisorConfig,
-    "daemon": DaemonConfig,
-    "speech": SpeechConfig,
 }
 
 
