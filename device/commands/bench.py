@@ -223,7 +223,7 @@ def start_figures(path: Path) -> dict[str, Any]:
                 os.environ,
                 NOTIFY_SOCKET=str(sock_path),
                 NUMBA_CACHE_DIR=str(Path(tmp) / "numba"),
-                OMNIHELM_SINKS_SPEECH="0",
+                OMNIHELM_SPEECH_ENABLED="0",
             )
             t0 = time.monotonic()
             proc = subprocess.Popen(

@@ -27,7 +27,7 @@ def _env(tmp_path, **extra):
     env = dict(os.environ)
     env.update(
         OMNIHELM_CONFIG=str(tmp_path / "none.toml"),
-        OMNIHELM_SINKS_SPEECH="0",
+        OMNIHELM_SPEECH_ENABLED="0",
         PYTHONPATH=str(ROOT),
         NOTIFY_SOCKET=str(tmp_path / "notify.sock"),
     )
