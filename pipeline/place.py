@@ -1,8 +1,10 @@
 """Place classification: a model of training descriptors, 1-NN, a temporal filter, a frame stage.
 
 - :class:`PlaceModel`: training descriptors (float32), their labels, the class names, the
-  descriptor's name, n and metric, and the calibration it was made for; saved as ``.npz`` and
-  loaded with ``allow_pickle=False`` (see :meth:`PlaceModel.save` for the keys).
+  descriptor's name, n and metric, the calibration it was made for and the settings of the lines,
+  vanishing points and LIS it was made with (a model used with others is refused, naming the
+  setting); saved as ``.npz`` and loaded with ``allow_pickle=False`` (see :meth:`PlaceModel.save`
+  for the keys).
 - :func:`nearest`: the label of the nearest training descriptor (1-NN, as the paper), exact. For
   L1 the model keeps a uint8 copy of its descriptors (scaled by their maximum / 255) and each
   row's quantization error; one pass over the uint8 rows (a quarter of the memory) gives a lower
