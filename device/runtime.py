@@ -30,6 +30,7 @@ from device.events import (
 )
 from device.notify import Notifier
 from device.recorder import ResultsRecorder
+from device.speech import SpeechConfig
 from device.stages import build_slots
 from device.supervisor import SupervisedDevice
 from device.wearer_input import WearerControls, WearerInput
@@ -42,6 +43,7 @@ KINDS = ("camera", "imu", "gps")
 
 def build_sinks(
     config: SinksConfig,
+    speech: SpeechConfig,
     *,
     speaker: Callable[[], Speaker] | None = None,
     extra: Iterable[Sink] = (),
@@ -51,6 +53,8 @@ def build_sinks(
 
     Parameters
     ----------
+    config, speech
+        The ``[sinks]`` and ``[speech]`` sections.
     speaker
         Builds the speaker (default: espeak-ng); a missing program leaves speech off.
     extra
@@ -81,9 +85,9 @@ def build_sinks(
                     on_line=on_line,
                 )
             )
-        if config.speech:
+        if speech.enabled:
             try:
-                made = (speaker or (lambda: EspeakSpeaker(config.speech_command, config.voice)))()
+                made = (speaker or (lambda: EspeakSpeaker(speech.command, speech.voice)))()
             except FileNotFoundError as exc:
                 notes["speech"] = f"off: {exc}"
                 log.info("speech off: %s", exc)
@@ -244,6 +248,7 @@ def run(
     wearer = None if controls is None else build_wearer_input(config, controls)
     bus, notes = build_sinks(
         config.sinks,
+        config.speech,
         speaker=speaker,
         extra=extra_sinks,
         on_line=None if wearer is None else wearer.submit_line,
@@ -261,7 +266,7 @@ def run(
         # load), so the sensors open just before the loop and no stale backlog waits for it
         calibration = probe_calibration(config)
         if slots is None:
-            slots = build_slots(config.pipeline, calibration)
+            slots = build_slots(config.pipeline, calibration, config.stage_settings())
         warm_up(slots)
         if warm_only:
             return Session(RunStats(reason="warmed up"), slots, notes)

@@ -59,6 +59,7 @@ from hal.input.codes import (
     key_code,
     key_name,
 )
+from pipeline.tunables import check_ranges, tunable
 
 log = logging.getLogger(__name__)
 
@@ -212,6 +213,15 @@ def parse_key_map(value: Any) -> dict[int, Command]:
         raise ValueError(f"key = command with a known key and a command ({exc})") from None
 
 
+def dump_key_map(keys: Mapping[int, Command]) -> str:
+    """``keys`` as a TOML inline table that :func:`parse_key_map` reads back."""
+    return "{" + ", ".join(f'{key_name(k)} = "{c}"' for k, c in keys.items()) + "}"
+
+
+#: how the configuration reads and writes a key table (``device.config``)
+_KEY_MAP = {"parse": parse_key_map, "dump": dump_key_map}
+
+
 @dataclass(frozen=True)
 class InputConfig:
     """The wearer's button (``[input]``).
@@ -238,10 +248,17 @@ class InputConfig:
     """
 
     device: str | None = None
-    keys: Mapping[int, Command] = field(default_factory=lambda: dict(DEFAULT_KEYS))
-    long_keys: Mapping[int, Command] = field(default_factory=lambda: dict(DEFAULT_LONG_KEYS))
-    long_press_s: float = 0.7
-    repeat_s: float = 0.4
+    keys: Mapping[int, Command] = field(
+        default_factory=lambda: dict(DEFAULT_KEYS), metadata=_KEY_MAP
+    )
+    long_keys: Mapping[int, Command] = field(
+        default_factory=lambda: dict(DEFAULT_LONG_KEYS), metadata=_KEY_MAP
+    )
+    long_press_s: float = tunable(0.7, gt=0)
+    repeat_s: float = tunable(0.4, ge=0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
 
 
 # ------------------------------------------------------------------ presses
