@@ -44,6 +44,22 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return (th / (2.0 * math.sin(th))) * w
 
 
+def angle_between(u: np.ndarray, v: np.ndarray, *, axial: bool = False) -> np.ndarray:
+    """Angle between vectors, rad, in [0, pi]: ``atan2(|u x v|, u . v)``.
+
+    ``u``, ``v``: (..., 3) float, broadcast against each other, any non-zero length; ``axial``:
+    they are axes (a vanishing direction, a plane's normal), their signs ignored, in [0, pi/2]
+    (``atan2(|u x v|, |u . v|)``). Unlike
+    ``acos(u . v)`` it stays exact near 0 and pi: acos's slope is infinite at 1, so a dot product
+    rounded by 1e-16 gives an angle off by 1.5e-8 rad there (and of non-unit inputs, more).
+    Returns (...,) float64 (a 0-d array for two (3,) vectors: ``float()`` it).
+    """
+    u = np.asarray(u, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    dot = np.sum(u * v, axis=-1)
+    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=-1), np.abs(dot) if axial else dot)
+
+
 def rotation_angle(R: np.ndarray) -> float:
     """Angle of a rotation matrix, rad."""
     return math.acos(max(-1.0, min(1.0, (float(np.trace(R)) - 1.0) / 2.0)))

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.geometry import angle_between
 from pipeline.lines import BearingTable, LineConfig, extract_lines
 from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingConfig, classify_lines
 
@@ -116,7 +117,7 @@ def match_frame(lines, labels, gt_lines, R_wc, t_wc, size, cfg: LinesEvalConfig)
 
 
 def _angle_deg(v: np.ndarray, truth: np.ndarray) -> float:
-    return math.degrees(math.acos(min(1.0, abs(float(v @ truth)))))
+    return math.degrees(float(angle_between(v, truth, axial=True)))
 
 
 def evaluate_lines(

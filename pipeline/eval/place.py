@@ -48,6 +48,7 @@ import numpy as np
 
 from pipeline.baselines import gist, omnigist
 from pipeline.eval.frames import WalkFrames, default_cache_dir, render_walk
+from pipeline.geometry import angle_between
 from sim.session import SimOptions
 from sim.walk import WalkConfig
 
@@ -352,8 +353,7 @@ def _fps(t_s: np.ndarray) -> float:
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angles between unit rows, sign ignored (a vanishing direction has no sign), degrees."""
-    c = np.abs(np.sum(a * b, axis=1)) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
-    return np.degrees(np.arccos(np.clip(c, 0.0, 1.0)))
+    return np.degrees(angle_between(a, b, axial=True))
 
 
 # ---------------------------------------------------------------- the experiment

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from hal.calibration import Calibration, MirrorRing
+from pipeline.geometry import angle_between
 from pipeline.kernels.lines import _count_inliers, _largest_run, _sym3_smallest
 from pipeline.lines import BearingTable, LineConfig, extract_lines
 
@@ -59,7 +60,7 @@ def true_normal(p0, p1):
 
 
 def angle_deg(n, m):
-    return math.degrees(math.acos(min(1.0, abs(float(n @ m)))))
+    return math.degrees(float(angle_between(n, m, axial=True)))
 
 
 # ------------------------------------------------------------------ kernels vs naive references

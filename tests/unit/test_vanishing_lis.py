@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from pipeline.geometry import angle_between
 from pipeline.lines import LineSet
 from pipeline.lis import LisConfig, describe, descriptor_size, l1
 from pipeline.vanishing import VanishingConfig, classify_lines
@@ -58,7 +59,8 @@ def manhattan_normals(R, rng, counts=(12, 10, 8), clutter=6):
 
 
 def angle(u, v):
-    return math.degrees(math.acos(min(1.0, abs(float(u @ v)))))
+    """Degrees between two axes (atan2: exact near 0, where acos of a dot product is not)."""
+    return math.degrees(float(angle_between(u, v, axial=True)))
 
 
 @pytest.mark.parametrize("tilt", [0.0, 8.0, 18.0])
