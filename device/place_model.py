@@ -1,20 +1,29 @@
-"""The default place model of the simulated helmet, trained once and cached.
+"""The default place model of the simulated helmet: made at set-up, loaded by the daemon.
 
 A place model is made for one calibration (``omnihelm train``). A real helmet is configured
-with its own (``[pipeline] place_model``). For the simulated helmet (``omnihelm run`` with no
-arguments) the daemon trains one itself, the first time, on a DIFFERENT building than the
-built-in route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
+with its own (``[pipeline] place_model``). The simulated helmet's (``omnihelm run`` with no
+arguments) is made by ``omnihelm train --sim``, which the set-up step (``make``'s venv target)
+runs: the daemon only loads it, and without it starts with the place slot empty and the reason
+naming that command (nothing is trained on the start path). It is trained on a DIFFERENT building
+than the built-in route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
 :data:`TRAIN_FRAMES`), so the route's place events are a test of generalisation, not a replay of
-the training set. Deterministic: the same seeds give the same model, byte for byte. It is cached
-as ``place-model-<calibration fingerprint>.npz`` in the cache folder (``$CACHE_DIRECTORY`` under
-systemd, else ``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``), a few hundred kB.
+the training set. Deterministic: the same seeds give the same model, byte for byte.
 
-Chosen over shipping a binary in the repository: it follows the simulator's calibration if that
-ever changes, and what it is made of is this module's few lines.
+It is cached as ``place-model-<key>.npz`` (a few hundred kB) in the cache folder
+(``$CACHE_DIRECTORY`` under systemd, else ``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``).
+The key (:func:`model_key`) is a digest of all it is made from: the calibration's fingerprint,
+the recipe (building, frames, descriptor, n) and the source files of ``sim/`` and of
+``pipeline/`` (not ``pipeline/eval/``): a change to the simulator or the descriptor makes a new
+key, so a stale model is never loaded (``make`` trains the new one; old files may be deleted).
+
+Chosen over shipping a binary in the repository: it follows the simulator's calibration and
+code when they change, and what it is made of is this module's few lines.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import logging
 import os
 import time
@@ -53,11 +62,35 @@ def sim_camera_of(calibration: Any) -> str | None:
     return None
 
 
-def default_model_path(calibration: Any, folder: Path | None = None) -> Path:
+def _source_files() -> list[Path]:
+    """The ``.py`` files the simulated helmet's model is made by (``sim/``, ``pipeline/`` but not
+    ``pipeline/eval/``), sorted; found without importing them."""
+    files: list[Path] = []
+    for package in ("sim", "pipeline"):
+        spec = importlib.util.find_spec(package)
+        for root in spec.submodule_search_locations or ():
+            for path in Path(root).rglob("*.py"):
+                if "eval" not in path.relative_to(root).parts:
+                    files.append(path)
+    return sorted(files)
+
+
+def model_key(calibration: Any) -> str:
+    """16 hex digits naming the default model of ``calibration`` (see the module docstring)."""
     from pipeline.lines import calibration_fingerprint
 
-    fp = calibration_fingerprint(calibration)
-    return (folder or cache_dir()) / f"place-model-{fp[:16]}.npz"
+    h = hashlib.sha256()
+    recipe = (calibration_fingerprint(calibration), TRAIN_BUILDING, TRAIN_FRAMES, DESCRIPTOR, N)
+    h.update(repr(recipe).encode())
+    for path in _source_files():
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def default_model_path(calibration: Any, folder: Path | None = None) -> Path:
+    """Where the default model of ``calibration`` is cached (whether or not it exists)."""
+    return (folder or cache_dir()) / f"place-model-{model_key(calibration)}.npz"
 
 
 def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
@@ -99,12 +132,17 @@ def train_sim_model(calibration: Any, camera: str, frames: int = TRAIN_FRAMES):
     )
 
 
-def ensure_default_model(calibration: Any, folder: Path | None = None) -> tuple[Path | None, str]:
-    """The cached default model for the simulator's ``calibration`` (trained if missing).
+#: what makes the simulated helmet's model (the reason of an empty place slot names it)
+TRAIN_COMMAND = "omnihelm train --sim"
+
+
+def default_model(calibration: Any, folder: Path | None = None) -> tuple[Path | None, str]:
+    """The cached default model for the simulator's ``calibration``, never trained here.
 
     Returns
     -------
-    (path, "") or (None, why there is none): not the simulator's calibration.
+    (path, "") or (None, why there is none): not the simulator's calibration, or not made yet
+    (the reason names the command that makes it).
     """
     camera = sim_camera_of(calibration)
     if camera is None:
@@ -112,8 +150,31 @@ def ensure_default_model(calibration: Any, folder: Path | None = None) -> tuple[
     path = default_model_path(calibration, folder)
     if path.is_file():
         return path, ""
-    log.warning(
-        "training the simulated helmet's place model (once; building %d, %d frames) into %s",
+    return None, f"no place model at {path}: make it with '{TRAIN_COMMAND}' (make does at set-up)"
+
+
+def make_default_model(
+    calibration: Any, folder: Path | None = None, *, force: bool = False
+) -> tuple[Path, bool]:
+    """Train and cache the default model of the simulator's ``calibration`` unless it is there.
+
+    Returns
+    -------
+    (path, trained): ``trained`` False when the cached model was kept.
+
+    Raises
+    ------
+    ValueError
+        ``calibration`` is not one of the simulator's.
+    """
+    camera = sim_camera_of(calibration)
+    if camera is None:
+        raise ValueError("the calibration is not the simulator's: train a model with --labels")
+    path = default_model_path(calibration, folder)
+    if path.is_file() and not force:
+        return path, False
+    log.info(
+        "training the simulated helmet's place model (building %d, %d frames) into %s",
         TRAIN_BUILDING,
         TRAIN_FRAMES,
         path,
@@ -122,5 +183,5 @@ def ensure_default_model(calibration: Any, folder: Path | None = None) -> tuple[
     model = train_sim_model(calibration, camera)
     path.parent.mkdir(parents=True, exist_ok=True)
     model.save(path)  # written to a temporary file and renamed: a killed run leaves no half model
-    log.warning("place model trained in %.0f s", time.perf_counter() - t0)
-    return path, ""
+    log.info("place model trained in %.0f s", time.perf_counter() - t0)
+    return path, True

@@ -2,8 +2,10 @@
 
 Start-up order, so that ``READY=1`` means what systemd is told it means: sinks (a socket that
 cannot be created is a bad configuration, exit 2, before any sensor is touched), sensors opened
-through their supervisors, calibration, stages and their warm-up (numba kernels compiled, or
-loaded from ``NUMBA_CACHE_DIR``), recording, then the loop, which sends ``READY=1`` as it starts.
+through their supervisors, calibration, stages and their warm-up (numba kernels loaded from the
+cache that :func:`warm_up` filled at set-up, ``NUMBA_CACHE_DIR`` under systemd), recording, then
+the loop, which sends ``READY=1`` as it starts. Nothing is trained or compiled on this path when
+the set-up step ran (``omnihelm train --sim``, ``omnihelm warm-up``).
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from device.config import Config, SinksConfig
-from device.daemon import Daemon, RunStats, StageSlot, warm_up
+from device.daemon import Daemon, RunStats, StageSlot
+from device.daemon import warm_up as warm_up_slots
 from device.events import (
     EspeakSpeaker,
     EventBus,
@@ -155,6 +158,29 @@ def probe_calibration(config: Config) -> Any:
         return camera.calibration
 
 
+def warm_up(config: Config) -> list[StageSlot]:
+    """Compile every kernel the daemon of ``config`` runs into the numba cache (the set-up step).
+
+    The stages are built and warmed as :func:`run` does; the simulated sensors (``sim:`` URIs)
+    are opened and read once, so that the simulator's renderer and IMU compile too. Real sensors
+    are not opened (an install must not need the hardware). Returns the slots (an empty one
+    says why: a missing place model is made by ``omnihelm train --sim``).
+    """
+    calibration = probe_calibration(config)
+    slots = build_slots(config.pipeline, calibration)
+    warm_up_slots(slots)
+    from hal.camera import open_camera
+    from hal.gps import open_gps
+    from hal.imu import open_imu
+
+    for kind, opener in (("camera", open_camera), ("imu", open_imu), ("gps", open_gps)):
+        uri = getattr(config.devices, kind)
+        if uri and uri.startswith("sim:"):
+            with opener(uri) as device:
+                device.read(timeout=10.0)
+    return slots
+
+
 @dataclass
 class Session:
     """What :func:`run` started, for the caller's summary."""
@@ -176,7 +202,6 @@ def run(
     speaker: Callable[[], Speaker] | None = None,
     slots: list[StageSlot] | None = None,
     on_progress: Callable[[int], None] | None = None,
-    warm_only: bool = False,
 ) -> Session:
     """Run the daemon on ``config`` until its sources end, ``max_frames``, or ``stop``.
 
@@ -191,9 +216,6 @@ def run(
         their own.
     on_progress
         Called with the processed frame count after each frame (the replay's progress bar).
-    warm_only
-        Build the stages, compile their kernels into the numba cache, and return (installing
-        on a helmet runs this, so that its first boot needs no compile).
 
     Raises
     ------
@@ -214,14 +236,12 @@ def run(
     sensors: dict[str, SupervisedDevice] = {}
     writer = None
     try:
-        # stages first (a first run may train the simulator's place model; kernels compile or
-        # load), so the sensors open just before the loop and no stale backlog waits for it
+        # stages first (their kernels load from the cache), so the sensors open just before the
+        # loop and no stale backlog waits for it
         calibration = probe_calibration(config)
         if slots is None:
             slots = build_slots(config.pipeline, calibration)
-        warm_up(slots)
-        if warm_only:
-            return Session(RunStats(reason="warmed up"), slots, notes)
+        warm_up_slots(slots)
         sensors = open_sensors(config, on_error)
         if live is None:
             live = any(d.realtime for d in sensors.values())

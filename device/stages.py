@@ -228,11 +228,11 @@ class PlaceStage:
 
 
 def _place_stage(config: PipelineConfig, calibration: Any):
-    from device.place_model import ensure_default_model
+    from device.place_model import default_model
 
     path = config.place_model
     if path is None:
-        path, reason = ensure_default_model(calibration)
+        path, reason = default_model(calibration)
         if path is None:
             return None, reason
     return PlaceStage(path, calibration, config), ""
@@ -254,10 +254,9 @@ class LayoutStage:
         self._R_cam_imu = imu_rotation(calibration)
 
     def warm_up(self) -> None:
-        import pipeline.layout as layout
+        import pipeline.layout
 
-        if hasattr(layout, "warm_up"):
-            layout.warm_up()
+        pipeline.layout.warm_up()
 
     def process(self, work: FrameWork) -> None:
         place = work.results.get("place")

@@ -41,7 +41,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``omnihelm bench``."""
     parser = subparsers.add_parser(
         "bench",
-        help="measure the daemon end to end (fps, latency, stage shares, memory, start)",
         description=__doc__.split("\n\n", 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -95,6 +94,14 @@ def _session(size: str, frames: int, folder: Path) -> Path:
             raise RuntimeError(f"recording the bench session {path} failed")
         os.replace(tmp, path)
     return path
+
+
+def _place_model(size: str) -> None:
+    """The simulated helmet's place model at ``size`` (the daemon only loads it), made once."""
+    from device.place_model import make_default_model
+    from sim.session import default_calibration, parse_size
+
+    make_default_model(default_calibration("omni", parse_size(size)))
 
 
 def _frame_count(path: Path) -> int:
@@ -275,6 +282,7 @@ def run(args: argparse.Namespace) -> int:
     sessions = {}
     for size in sizes:
         sessions[size] = _session(size, args.frames, folder)
+        _place_model(size)
         report["sizes"][size] = _in_child("replay_figures", str(sessions[size]))
         _say(args, f"{size}: {json.dumps(report['sizes'][size])}")
     report["memory"] = _in_child("memory_figures", str(sessions[sizes[0]]), str(args.memory_frames))

@@ -228,7 +228,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``omnihelm calib`` and its subcommands."""
     parser = subparsers.add_parser(
         "calib",
-        help="camera calibration: show, convert, lift, project, mirror ring, benchmark",
         description=__doc__.split("\n\n")[0],
     )
     sub = parser.add_subparsers(dest="calib_command", metavar="SUBCOMMAND", required=True)

@@ -25,7 +25,6 @@ from device.commands._vision import (
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "classify",
-        help="place category of images with a trained model",
         description="Classify images with a place model (omnihelm train): nearest neighbour.",
     )
     p.add_argument("images", nargs="+", metavar="IMAGE", help="image files")

@@ -22,7 +22,6 @@ from device.commands._vision import (
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "describe",
-        help="whole-image descriptor (LIS) of an image",
         description="Compute the whole-image descriptor of one image.",
     )
     p.add_argument("image", metavar="IMAGE", help="image file (read as gray)")

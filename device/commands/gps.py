@@ -24,7 +24,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``gps`` subcommand."""
     parser = subparsers.add_parser(
         "gps",
-        help="print GPS fixes from a receiver, an NMEA log or a session",
         description=__doc__.split("\n\n", 1)[1],
     )
     parser.add_argument("--source", required=True, metavar="URI", help="GPS URI")

@@ -18,7 +18,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``imu`` subcommand."""
     parser = subparsers.add_parser(
         "imu",
-        help="print IMU samples from a chip, a CSV table or a session",
         description=__doc__.split("\n\n", 1)[1],
     )
     parser.add_argument("--source", required=True, metavar="URI", help="IMU URI")

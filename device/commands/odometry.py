@@ -36,7 +36,6 @@ REST_TOLERANCE = 0.05
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "odometry",
-        help="the camera's trajectory from recorded frames (TUM file)",
         description="Visual odometry (MI/CC matches, essential matrix on the sphere, gyro "
         "fusion, metric scale from the camera's height above the floor) over a folder of "
         "frames, a recorded session or any camera URI; writes a TUM trajectory.",

@@ -12,7 +12,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``probe`` subcommand."""
     parser = subparsers.add_parser(
         "probe",
-        help="list V4L2 cameras, DepthAI boards, I2C IMUs and serial ports",
         description=(
             "List the devices the helmet can use, each with the URI that opens it: V4L2 video "
             "nodes, DepthAI boards, MPU-6050 family IMUs answering on I2C buses (0x68/0x69), "

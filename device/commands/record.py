@@ -186,7 +186,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``omnihelm record``."""
     parser = subparsers.add_parser(
         "record",
-        help="record camera, IMU and GPS into one MCAP session file",
         description="Record camera, IMU and GPS into one MCAP session file (ROS 2 messages). "
         "Stops at --duration, SIGINT/SIGTERM, or when every device has ended. Exit status 1 "
         "after a device fault or a write failure (the file stays readable).",

@@ -71,7 +71,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``omnihelm replay``."""
     parser = subparsers.add_parser(
         "replay",
-        help="run the pipeline on a recorded session (same events on every run)",
         description=__doc__.split("\n\n", 1)[1],
     )
     parser.add_argument("session", type=Path, metavar="SESSION", help="a .mcap recording")

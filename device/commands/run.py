@@ -37,7 +37,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``omnihelm run``."""
     parser = subparsers.add_parser(
         "run",
-        help="run the helmet daemon (default: the simulated helmet on a built-in route)",
         description=__doc__.split("\n\n", 1)[1],
     )
     add_source_arguments(parser)
@@ -47,12 +46,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--record", metavar="S.mcap", help="record sensors and results")
     parser.add_argument("--force", action="store_true", help="replace --record if it exists")
     parser.add_argument("--socket", metavar="PATH", help="serve events on a Unix socket")
-    parser.add_argument(
-        "--warm-up",
-        action="store_true",
-        help="compile the stages' kernels into the numba cache (and train the simulator's "
-        "place model if needed), then exit: run at install",
-    )
     parser.set_defaults(func=run)
 
 
@@ -112,6 +105,6 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if config.record.path is not None and config.record.path.exists() and not args.force:
         raise ValueError(f"--record {config.record.path}: exists; use --force to replace it")
-    session = run_with_signals(config, warm_only=args.warm_up)
+    session = run_with_signals(config)
     print_summary(session, to=sys.stderr if config.sinks.json else sys.stdout)
     return session.stats.exit_status

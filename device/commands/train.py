@@ -2,11 +2,17 @@
 
     omnihelm train --calib FILE --labels LABELS.csv --out MODEL [--n 8] [--descriptor lis]
     omnihelm train --session DIR|FILE.mcap [--every K] --out MODEL [--n 8] [--descriptor lis]
+    omnihelm train --sim [--force] [--out MODEL]
 
 ``LABELS.csv`` has a header with the columns ``image,label`` (others are ignored); image paths are
 relative to the CSV's folder or absolute. ``--session`` takes a simulated data set folder
 (``frames/``, ``truth.jsonl``, ``calibration.toml``) or a session file with its truth
 (``/truth/place``), every K-th frame; its calibration comes with it unless ``--calib`` is given.
+``--sim`` makes the simulated helmet's model, the one ``omnihelm run`` loads by default: trained
+on building 2, written to ``$XDG_CACHE_HOME/omnihelm/place-model-KEY.npz`` (``~/.cache/omnihelm``
+by default, ``$CACHE_DIRECTORY`` under systemd), KEY a digest of the calibration, the recipe and
+the sources of ``sim/`` and ``pipeline/``; kept when it is there unless ``--force``. The set-up
+step runs it.
 """
 
 from __future__ import annotations
@@ -31,15 +37,23 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
-        help="build a place model from labelled images or a simulated session",
-        description="Describe labelled images and save them as a 1-NN place model (.npz).",
+        description="Describe labelled images and save them as a 1-NN place model (.npz). --sim "
+        "makes the simulated helmet's model from its survey walk of building 2 and caches it where "
+        "omnihelm run loads it ($XDG_CACHE_HOME/omnihelm or ~/.cache/omnihelm, $CACHE_DIRECTORY "
+        "under systemd), named by a digest of what it is made from; the set-up step runs it.",
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--labels", metavar="LABELS.csv", help="CSV with columns image,label")
     src.add_argument("--session", metavar="DIR|FILE.mcap", help="simulated data set or session")
+    src.add_argument(
+        "--sim",
+        action="store_true",
+        help="the simulated helmet's model, into the cache omnihelm run loads it from",
+    )
     p.add_argument("--calib", metavar="FILE", help="calibration (required with --labels)")
     p.add_argument("--every", type=int, default=1, metavar="K", help="--session: every K-th frame")
-    p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
+    p.add_argument("--out", metavar="MODEL", help="model file to write (.npz; not with --sim)")
+    p.add_argument("--force", action="store_true", help="--sim: train even if it is cached")
     add_descriptor_arguments(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
@@ -124,11 +138,35 @@ def session_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray | P
         log.warning("%s: %d frames without a /truth/place were left out", path, len(pending))
 
 
+def _run_sim(args: argparse.Namespace) -> int:
+    """``--sim``: the simulated helmet's model (the daemon's default), cached."""
+    from device.place_model import DESCRIPTOR, N, make_default_model
+    from sim.session import default_calibration
+
+    if args.labels or args.session or args.calib:
+        raise ValueError("--sim takes no --calib: the model is for the simulator's calibration")
+    if (args.descriptor, args.n) != (DESCRIPTOR, N):
+        raise ValueError(f"--sim: the daemon's model is --descriptor {DESCRIPTOR} --n {N}")
+    if args.out:
+        raise ValueError("--sim writes into the cache omnihelm run reads (see --help): no --out")
+    calib = default_calibration("omni")
+    path, trained = make_default_model(calib, force=args.force)
+    if args.json:
+        print_json({"model": str(path), "trained": trained})
+    else:
+        print(f"{path}: {'trained' if trained else 'already made (--force trains it again)'}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from pipeline.descriptors import make_describer
     from pipeline.lines import calibration_fingerprint
     from pipeline.place import PlaceModel
 
+    if args.sim:
+        return _run_sim(args)
+    if not args.out:
+        raise ValueError("--out MODEL: expected the model file to write")
     if args.every < 1:
         raise ValueError(f"--every {args.every}: expected a positive number of frames")
     if args.labels:

@@ -252,10 +252,29 @@ def test_cut_session_replays_up_to_the_damage(session_file, tmp_path, monkeypatc
 def test_warm_up_builds_the_stages_and_exits(tiny_model, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("OMNIHELM_CONFIG", str(tmp_path / "none.toml"))
     monkeypatch.setenv("OMNIHELM_PIPELINE_PLACE_MODEL", str(tiny_model))
-    assert main(["run", "--camera", UNPACED, "--imu", "", "--gps", "", "--warm-up"]) == 0
+    monkeypatch.setenv("OMNIHELM_CAMERA", UNPACED)
+    monkeypatch.setenv("OMNIHELM_IMU", "")
+    monkeypatch.setenv("OMNIHELM_GPS", "")
+    assert main(["warm-up"]) == 0
     out = capsys.readouterr().out
-    assert "0 frames" in out and "stopped: warmed up" in out
-    assert "stage place: not run" not in out
+    assert "stage odometry: warm" in out and "stage place: warm" in out
+    assert "stage layout: warm" in out and "warmed up in" in out
+
+
+def test_without_its_model_the_simulated_helmet_starts_with_the_place_slot_empty(
+    tmp_path, monkeypatch, capsys
+):
+    # nothing is trained on the start path: the daemon says which command makes the model
+    monkeypatch.setenv("OMNIHELM_CONFIG", str(tmp_path / "none.toml"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "empty-cache"))
+    monkeypatch.delenv("CACHE_DIRECTORY", raising=False)
+    argv = ["run", "--camera", UNPACED, "--imu", "", "--gps", "", "--max-frames", "2"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "2 frames" in out
+    assert "stage place: not run (no place model at " in out
+    assert "make it with 'omnihelm train --sim'" in out
+    assert not (tmp_path / "empty-cache").exists()
 
 
 def test_bad_place_model_is_exit_2(tmp_path, monkeypatch, capsys):

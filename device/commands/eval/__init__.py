@@ -15,7 +15,6 @@ import pkgutil
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "eval",
-        help="run an evaluation experiment on simulated or recorded data",
         description="Run one of the evaluation experiments and print its table (or --json).",
     )
     sub = p.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
