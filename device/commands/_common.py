@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -19,6 +21,27 @@ def print_json(obj: Any) -> None:
     """Write ``obj`` as one JSON document (or line) to stdout and flush it."""
     sys.stdout.write(json.dumps(obj, allow_nan=False) + "\n")
     sys.stdout.flush()
+
+
+def check_image_out(path: str | os.PathLike | None, option: str = "--overlay") -> None:
+    """Raise ValueError (one line) unless an image can be written at ``path``: an extension
+    OpenCV writes and an existing, writable folder. Called before the work, so that a typo
+    (``x.jpgg``) does not cost a run and a traceback. None: nothing to check."""
+    if path is None:
+        return
+    import cv2
+
+    p = Path(path)
+    if not cv2.haveImageWriter(str(p)):
+        kind = f"'{p.suffix}' images" if p.suffix else "a name without an extension"
+        raise ValueError(f"{option} {path}: OpenCV cannot write {kind}; expected .png or .jpg")
+    folder = p.parent
+    if p.is_dir():
+        raise ValueError(f"{option} {path}: is a folder; expected an image file name")
+    if not folder.is_dir():
+        raise ValueError(f"{option} {path}: no folder {folder}; expected an existing one")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"{option} {path}: the folder {folder} is not writable")
 
 
 def check_limits(count: int | None, duration: float | None) -> None:

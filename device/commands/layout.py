@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from device.commands._common import print_json
+from device.commands._common import check_image_out, print_json
 from device.commands._vision import (
     add_calib_argument,
     load_calib,
@@ -27,7 +27,6 @@ from device.commands._vision import (
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "layout",
-        help="the floor plan around the camera from one image",
         description="Recover the room's layout (floor polygon, walls, openings) from the "
         "vanishing-point-classified lines of one catadioptric image.",
     )
@@ -63,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.lines import extract_lines
     from pipeline.vanishing import classify_lines
 
+    check_image_out(args.overlay)
     if not (args.camera_height > 0 and np.isfinite(args.camera_height)):
         raise ValueError(f"--camera-height {args.camera_height}: expected a positive number of m")
     if args.ceiling_height is not None and not args.ceiling_height > args.camera_height:

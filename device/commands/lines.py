@@ -12,7 +12,7 @@ import argparse
 
 import numpy as np
 
-from device.commands._common import print_json
+from device.commands._common import check_image_out, print_json
 from device.commands._vision import (
     add_calib_argument,
     load_calib,
@@ -28,7 +28,6 @@ COLOURS = ((255, 0, 255), (0, 0, 255), (255, 64, 0), (0, 200, 0))
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "lines",
-        help="scene lines and vanishing points of an image",
         description="Extract the scene lines of an image (great circles on the sphere), classify "
         "them by vanishing point.",
     )
@@ -64,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.lines import extract_lines
     from pipeline.vanishing import LABEL_NAMES, classify_lines
 
+    check_image_out(args.overlay)
     calib = load_calib(args.calib)
     image = read_image(args.image, calib)  # its size is checked before the table is built
     table = table_for(calib)

@@ -18,13 +18,12 @@ import os
 
 import numpy as np
 
-from device.commands._common import print_json
+from device.commands._common import check_image_out, print_json
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "match",
-        help="match the interest points of two images (MI/CC with proximity)",
         description="Harris points in both images, matched by MI or CC with the proximity "
         "criterion, the reverse check and the second chance (seed 000).",
     )
@@ -73,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.features import HarrisConfig, calibration_mask, detect
     from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher
 
+    check_image_out(args.overlay)
     if args.points is not None and args.points < 1:
         raise ValueError(f"--points {args.points}: expected a positive number")
     for path in (args.image1, args.image2):

@@ -22,13 +22,12 @@ import argparse
 import sys
 import time
 
-from device.commands._common import print_json
+from device.commands._common import check_image_out, print_json
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "sim",
-        help="simulate the helmet in a generated building; write a data set or an MCAP session",
         description="Simulate the helmet (camera, IMU, GPS) walking through a generated "
         "building; write a data set folder with ground truth, an MCAP session, or a preview.",
     )
@@ -97,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.out and not args.preview:
         raise ValueError("sim: give --out DIR, --out FILE.mcap or --preview OUT.png")
+    check_image_out(args.preview, "--preview")
     options = SimOptions(
         building=args.building,
         walk=args.walk,

@@ -229,3 +229,30 @@ def test_calib_show_keeps_a_strong_but_usable_distortion(tmp_path, capsys):
     path.write_text(CAMERA_TOML.format(size="[1280, 1024]", distortion="[-0.3, 0.1, 0, 0]"))
     assert main(["calib", "show", str(path), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["distortion"] == [-0.3, 0.1, 0.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["lines", "IMG", "--calib", "CALIB"],
+        ["layout", "IMG", "--calib", "CALIB", "--camera-height", "1.7"],
+        ["match", "IMG", "IMG"],
+        ["sim", "--building", "1"],
+    ],
+)
+@pytest.mark.parametrize(
+    "out, needle",
+    [
+        ("x.jpgg", "cannot write '.jpgg' images; expected .png or .jpg"),
+        ("x", "cannot write a name without an extension"),
+        ("none/x.png", "no folder"),
+    ],
+)
+def test_an_image_to_write_is_checked_before_the_work(tmp_path, capsys, argv, out, needle):
+    # the files are not even read: the output is checked first (exit 2, one line, no traceback)
+    option = "--preview" if argv[0] == "sim" else "--overlay"
+    target = str(tmp_path / out)
+    argv = [a.replace("IMG", str(tmp_path / "a.png")).replace("CALIB", "c.toml") for a in argv]
+    assert main([*argv, option, target]) == 2
+    line = one_line(capsys)
+    assert line.startswith(f"omnihelm {argv[0]}: error: {option} {target}: ") and needle in line
