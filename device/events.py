@@ -39,8 +39,6 @@ from typing import Any, Protocol, TextIO
 
 log = logging.getLogger(__name__)
 
-EVENT_TYPES = ("pose", "place", "layout", "gps", "health", "error")
-
 
 def encode(event: dict[str, Any]) -> bytes:
     """One event as a JSON line (UTF-8, compact, keys sorted so that replays compare bytewise)."""

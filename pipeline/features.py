@@ -51,10 +51,12 @@ class HarrisConfig:
     integration
         ``"gaussian"`` (default): the structure tensor weighted by a Gaussian
         (``derivative_sigma``, ``integration_sigma``; the standard detector, used by the
-        odometry, the matching experiment and ``omnihelm match``). ``"box"``: OpenCV's
-        ``goodFeaturesToTrack`` in Harris mode, the tensor summed over a ``block_size`` square
-        of 3x3 Sobel gradients (kept as the alternative the matching experiment compares
-        against; its matching thresholds are :data:`pipeline.matching.BOX_THRESHOLD`).
+        matching experiment and by ``omnihelm match`` unless ``--detector box``). ``"box"``:
+        OpenCV's ``goodFeaturesToTrack`` in Harris mode, the tensor summed over a
+        ``block_size`` square of 3x3 Sobel gradients (the odometry's detector,
+        :class:`pipeline.odometry.OdometryConfig` says why; the matching experiment compares
+        it with the Gaussian one; its matching thresholds are
+        :data:`pipeline.matching.BOX_THRESHOLD`).
     block_size
         Side of the box, px (odd), with ``integration="box"``.
     derivative_sigma

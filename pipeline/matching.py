@@ -1,6 +1,8 @@
 """Proximity-weighted MI/CC matching of interest points between two close frames (seed 000).
 
-The method (``docs/algorithms.md`` section 1), with the choices the paper leaves open:
+The method of the proximity-weighted matching paper (seed 000: Harris points, 9x9 windows compared
+by MI or CC, a proximity criterion, a reverse check and a second chance), with the choices the
+paper leaves open:
 
 - **Windows**: ``window`` x ``window`` (9x9 = 81 samples) gray levels around each whole-pixel point.
 - **MI**: each window is quantised on its own range, ``(g - min) * bins // (max - min + 1)``,
@@ -413,12 +415,3 @@ def predict_points(points: np.ndarray, R_21: np.ndarray, model) -> np.ndarray:
         sub[valid] = pixels[valid]
         out[ok] = sub
     return out
-
-
-def warm_up(config: MatchConfig = MatchConfig()) -> None:
-    """Compile (or load from numba's cache) the kernels of ``config`` on a tiny problem, so that
-    the first real frame does not pay for it."""
-    rng = np.random.default_rng(0)
-    img = rng.integers(0, 256, (24, 24), dtype=np.uint8)
-    pts = np.array([[8.0, 8.0], [12.0, 14.0], [15.0, 9.0]])
-    Matcher(config).match(img, pts, img, pts, predicted=np.full_like(pts, np.nan))

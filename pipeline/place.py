@@ -592,13 +592,6 @@ class PlaceRecognizer:
         )
         self.filter = TemporalFilter(model.classes, config.filter)
 
-    def warm_up(self) -> None:
-        """Compile every kernel (a blank frame through the stages, then a fresh filter): the
-        daemon calls it before it reports ready, so the first frame has no compile stall."""
-        w, h = self.table.size
-        self.update(np.zeros((h, w), np.uint8))
-        self.filter.reset()
-
     def update(self, image: np.ndarray, gravity_cam=None, t_ns: int | None = None) -> PlaceResult:
         """Process one frame.
 

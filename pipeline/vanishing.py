@@ -1,6 +1,6 @@
 """Vanishing points of a Manhattan scene from line normals, and the lines' classes.
 
-The seed's RANSAC classification (``algorithms.md`` section 2.2), on the sphere: lines parallel to
+The LIS paper's RANSAC classification (seed 001), on the sphere: lines parallel to
 a direction ``v`` have plane normals perpendicular to ``v``, so two such lines give ``v = n1 x n2``.
 
 1. **Vertical** (VP1): hypotheses ``v = n_i x n_j`` from random pairs of lines (drawn with

@@ -279,7 +279,6 @@ def test_recognizer_on_images():
     )
     ticks = iter(np.arange(0, 100, 0.001))
     rec = PlaceRecognizer(m, table, clock=lambda: float(next(ticks)))
-    rec.warm_up()
     r = rec.update(imgs[1])
     assert (r.label, r.distance, r.filtered_label, r.changed) == ("b", 0.0, "b", True)
     assert len(r.lines) > 0 and r.labels.shape == (len(r.lines),)
