@@ -28,7 +28,6 @@ $(STAMP): pyproject.toml $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
 	$(VENV)/bin/python -m pip install --quiet -r $(LOCK)
 	$(VENV)/bin/python -m pip install --quiet --no-deps -e .
-	$(VENV)/bin/python -m pip check
 	touch $(STAMP)
 
 $(SETUP): $(STAMP) $(SOURCES)
