@@ -16,7 +16,7 @@ LOCK := requirements/lock-$(ARCH).txt
 LOCK_ARCHS := x86_64 aarch64
 LOCK_PYTHON := 3.11
 # what the place model and the numba cache are made from: a change sets the step up again
-SOURCES := $(shell find device hal pipeline sim -name '*.py' -not -path 'pipeline/eval/*')
+SOURCES := $(shell find hal pipeline sim -name '*.py' -not -path 'pipeline/eval/*')
 
 .PHONY: run test lint lock clean
 

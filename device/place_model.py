@@ -12,9 +12,10 @@ the training set. Deterministic: the same seeds give the same model, byte for by
 It is cached as ``place-model-<key>.npz`` (a few hundred kB) in the cache folder
 (``$CACHE_DIRECTORY`` under systemd, else ``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``).
 The key (:func:`model_key`) is a digest of all it is made from: the calibration's fingerprint,
-the recipe (building, frames, descriptor, n) and the source files of ``sim/`` and of
-``pipeline/`` (not ``pipeline/eval/``): a change to the simulator or the descriptor makes a new
-key, so a stale model is never loaded (``make`` trains the new one; old files may be deleted).
+the recipe (building, frames, descriptor, n) and the source files of ``sim/``, ``hal/`` and
+``pipeline/`` (not ``pipeline/eval/``): a change to the simulator, the camera model or the
+descriptor makes a new key, so a stale model is never loaded (``make`` trains the new one; old
+files may be deleted).
 
 Chosen over shipping a binary in the repository: it follows the simulator's calibration and
 code when they change, and what it is made of is this module's few lines.
@@ -63,10 +64,10 @@ def sim_camera_of(calibration: Any) -> str | None:
 
 
 def _source_files() -> list[Path]:
-    """The ``.py`` files the simulated helmet's model is made by (``sim/``, ``pipeline/`` but not
-    ``pipeline/eval/``), sorted; found without importing them."""
+    """The ``.py`` files the simulated helmet's model is made by (``sim/``, ``hal/``, ``pipeline/``
+    but not ``pipeline/eval/``), sorted; found without importing them."""
     files: list[Path] = []
-    for package in ("sim", "pipeline"):
+    for package in ("sim", "hal", "pipeline"):
         spec = importlib.util.find_spec(package)
         for root in spec.submodule_search_locations or ():
             for path in Path(root).rglob("*.py"):

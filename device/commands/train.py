@@ -11,8 +11,8 @@ relative to the CSV's folder or absolute. ``--session`` takes a simulated data s
 ``--sim`` makes the simulated helmet's model, the one ``omnihelm run`` loads by default: trained
 on building 2, written to ``$XDG_CACHE_HOME/omnihelm/place-model-KEY.npz`` (``~/.cache/omnihelm``
 by default, ``$CACHE_DIRECTORY`` under systemd), KEY a digest of the calibration, the recipe and
-the sources of ``sim/`` and ``pipeline/``; kept when it is there unless ``--force``. The set-up
-step runs it.
+the sources of ``sim/``, ``hal/`` and ``pipeline/``; kept when it is there unless ``--force``.
+The set-up step runs it.
 """
 
 from __future__ import annotations

@@ -1,0 +1,49 @@
+"""The simulated helmet's default place model: looked up, never trained, on the daemon's start
+path; made by ``omnihelm train --sim`` under a key of what it is made from."""
+
+from __future__ import annotations
+
+import pytest
+
+from device.place_model import (
+    TRAIN_COMMAND,
+    default_model,
+    default_model_path,
+    make_default_model,
+    model_key,
+)
+from sim.session import default_calibration
+
+
+def test_the_key_follows_the_calibration_and_is_stable():
+    omni = default_calibration("omni", (160, 120))
+    assert model_key(omni) == model_key(default_calibration("omni", (160, 120)))
+    assert model_key(omni) != model_key(default_calibration("omni", (320, 240)))
+    assert model_key(omni) != model_key(default_calibration("pinhole", (160, 120)))
+    assert len(model_key(omni)) == 16
+
+
+def test_a_missing_model_is_not_trained_and_the_reason_names_the_command(tmp_path):
+    calib = default_calibration("omni", (160, 120))
+    path, reason = default_model(calib, tmp_path)
+    assert path is None
+    assert str(default_model_path(calib, tmp_path)) in reason and f"'{TRAIN_COMMAND}'" in reason
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_made_model_is_found_and_not_made_again(tmp_path):
+    calib = default_calibration("omni", (160, 120))
+    made = default_model_path(calib, tmp_path)
+    made.write_bytes(b"a model")  # the lookup does not read it (the place stage loads it)
+    assert default_model(calib, tmp_path) == (made, "")
+    assert make_default_model(calib, tmp_path) == (made, False)
+    assert made.read_bytes() == b"a model"
+
+
+def test_a_calibration_not_of_the_simulator_has_no_default(tmp_path):
+    calib = default_calibration("omni", (160, 120))
+    other = type(calib)(**{**calib.__dict__, "size": (161, 120)})
+    path, reason = default_model(other, tmp_path)
+    assert path is None and "set [pipeline] place_model" in reason
+    with pytest.raises(ValueError, match="not the simulator's"):
+        make_default_model(other, tmp_path)
