@@ -151,7 +151,20 @@ def default_model(calibration: Any, folder: Path | None = None) -> tuple[Path | 
     path = default_model_path(calibration, folder)
     if path.is_file():
         return path, ""
-    return None, f"no place model at {path}: make it with '{TRAIN_COMMAND}' (make does at set-up)"
+    return None, f"no place model at {path}: make it with '{train_command(calibration, camera)}'"
+
+
+def train_command(calibration: Any, camera: str) -> str:
+    """The command that makes the default model of the simulator's ``camera`` at the size of
+    ``calibration`` (:data:`TRAIN_COMMAND` for the helmet's default, which make runs)."""
+    from sim.session import DEFAULT_SIZE
+
+    command = TRAIN_COMMAND
+    if camera != "omni":
+        command += f" --camera {camera}"
+    if tuple(calibration.size) != DEFAULT_SIZE:
+        command += f" --size {calibration.size[0]}x{calibration.size[1]}"
+    return command
 
 
 def make_default_model(

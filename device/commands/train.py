@@ -54,6 +54,15 @@ def register(subparsers) -> None:
     p.add_argument("--every", type=int, default=1, metavar="K", help="--session: every K-th frame")
     p.add_argument("--out", metavar="MODEL", help="model file to write (.npz; not with --sim)")
     p.add_argument("--force", action="store_true", help="--sim: train even if it is cached")
+    p.add_argument(
+        "--camera",
+        choices=("omni", "pinhole"),
+        default="omni",
+        help="--sim: the simulated camera (default omni, the helmet's)",
+    )
+    p.add_argument(
+        "--size", metavar="WxH", default="640x480", help="--sim: the image size (640x480)"
+    )
     add_descriptor_arguments(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
@@ -141,7 +150,7 @@ def session_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray | P
 def _run_sim(args: argparse.Namespace) -> int:
     """``--sim``: the simulated helmet's model (the daemon's default), cached."""
     from device.place_model import DESCRIPTOR, N, make_default_model
-    from sim.session import default_calibration
+    from sim.session import default_calibration, parse_size
 
     if args.labels or args.session or args.calib:
         raise ValueError("--sim takes no --calib: the model is for the simulator's calibration")
@@ -149,7 +158,7 @@ def _run_sim(args: argparse.Namespace) -> int:
         raise ValueError(f"--sim: the daemon's model is --descriptor {DESCRIPTOR} --n {N}")
     if args.out:
         raise ValueError("--sim writes into the cache omnihelm run reads (see --help): no --out")
-    calib = default_calibration("omni")
+    calib = default_calibration(args.camera, parse_size(args.size))
     path, trained = make_default_model(calib, force=args.force)
     if args.json:
         print_json({"model": str(path), "trained": trained})
@@ -167,6 +176,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_sim(args)
     if not args.out:
         raise ValueError("--out MODEL: expected the model file to write")
+    if (args.camera, args.size) != ("omni", "640x480"):
+        raise ValueError("--camera and --size are --sim's (the images' calibration says them)")
     if args.every < 1:
         raise ValueError(f"--every {args.every}: expected a positive number of frames")
     if args.labels:

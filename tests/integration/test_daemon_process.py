@@ -273,7 +273,7 @@ def test_without_its_model_the_simulated_helmet_starts_with_the_place_slot_empty
     out = capsys.readouterr().out
     assert "2 frames" in out
     assert "stage place: not run (no place model at " in out
-    assert "make it with 'omnihelm train --sim'" in out
+    assert "make it with 'omnihelm train --sim --size 160x120'" in out
     assert not (tmp_path / "empty-cache").exists()
 
 
