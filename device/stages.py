@@ -239,11 +239,11 @@ class PlaceStage:
 
 
 def _place_stage(config: PipelineConfig, calibration: Any, settings: StageSettings):
-    from device.place_model import ensure_default_model
+    from device.place_model import default_model
 
     path = config.place_model
     if path is None:
-        path, reason = ensure_default_model(calibration, settings.place)
+        path, reason = default_model(calibration, settings.place)
         if path is None:
             return None, reason
     return PlaceStage(path, calibration, config, settings), ""
@@ -265,10 +265,9 @@ class LayoutStage:
         self._R_cam_imu = imu_rotation(calibration)
 
     def warm_up(self) -> None:
-        import pipeline.layout as layout
+        import pipeline.layout
 
-        if hasattr(layout, "warm_up"):
-            layout.warm_up()
+        pipeline.layout.warm_up()
 
     def process(self, work: FrameWork) -> None:
         place = work.results.get("place")

@@ -23,7 +23,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``input`` subcommand."""
     parser = subparsers.add_parser(
         "input",
-        help="show the wearer's button presses and the commands they map to",
         description=__doc__.split("\n\n", 1)[1],
     )
     parser.add_argument("--device", metavar="URI", help="the button (default: [input] device)")

@@ -3,6 +3,7 @@
     omnihelm train --calib FILE --labels LABELS.csv --out MODEL [--n 8] [--descriptor lis]
     omnihelm train --session DIR|FILE.mcap [--every K] --out MODEL [--n 8] [--descriptor lis]
                    [--config FILE]
+    omnihelm train --sim [--force] [--camera omni|pinhole] [--size WxH] [--config FILE]
 
 ``LABELS.csv`` has a header with the columns ``image,label`` (others are ignored); image paths are
 relative to the CSV's folder or absolute. ``--session`` takes a simulated data set folder
@@ -11,6 +12,12 @@ relative to the CSV's folder or absolute. ``--session`` takes a simulated data s
 The LIS is made with the configuration's ``[lines]``, ``[place.vanishing]`` and ``[place.lis]``
 settings (``--config``, else the system's; ``--n`` over ``[place.lis] n``), and the model records
 them: the daemon refuses it, naming the setting, if its own differ.
+``--sim`` makes the simulated helmet's model, the one ``omnihelm run`` loads by default: trained
+on building 2 with the configuration's place settings, written to
+``$XDG_CACHE_HOME/omnihelm/place-model-KEY.npz`` (``~/.cache/omnihelm`` by default,
+``$CACHE_DIRECTORY`` under systemd), KEY a digest of the calibration, the recipe, the place
+settings and the sources of ``sim/``, ``hal/`` and ``pipeline/``; kept when it is there unless
+``--force``. The set-up step runs it.
 """
 
 from __future__ import annotations
@@ -43,15 +50,32 @@ log = logging.getLogger(__name__)
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
-        help="build a place model from labelled images or a simulated session",
-        description="Describe labelled images and save them as a 1-NN place model (.npz).",
+        description="Describe labelled images and save them as a 1-NN place model (.npz). --sim "
+        "makes the simulated helmet's model from its survey walk of building 2 and caches it where "
+        "omnihelm run loads it ($XDG_CACHE_HOME/omnihelm or ~/.cache/omnihelm, $CACHE_DIRECTORY "
+        "under systemd), named by a digest of what it is made from; the set-up step runs it.",
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--labels", metavar="LABELS.csv", help="CSV with columns image,label")
     src.add_argument("--session", metavar="DIR|FILE.mcap", help="simulated data set or session")
+    src.add_argument(
+        "--sim",
+        action="store_true",
+        help="the simulated helmet's model, into the cache omnihelm run loads it from",
+    )
     p.add_argument("--calib", metavar="FILE", help="calibration (required with --labels)")
     p.add_argument("--every", type=int, default=1, metavar="K", help="--session: every K-th frame")
-    p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.npz)")
+    p.add_argument("--out", metavar="MODEL", help="model file to write (.npz; not with --sim)")
+    p.add_argument("--force", action="store_true", help="--sim: train even if it is cached")
+    p.add_argument(
+        "--camera",
+        choices=("omni", "pinhole"),
+        default="omni",
+        help="--sim: the simulated camera (default omni, the helmet's)",
+    )
+    p.add_argument(
+        "--size", metavar="WxH", default="640x480", help="--sim: the image size (640x480)"
+    )
     add_descriptor_arguments(p, configured=True)
     add_config_argument(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -137,9 +161,36 @@ def session_frames(path: Path, every: int) -> Iterator[tuple[str, np.ndarray | P
         log.warning("%s: %d frames without a /truth/place were left out", path, len(pending))
 
 
+def _run_sim(args: argparse.Namespace) -> int:
+    """``--sim``: the simulated helmet's model (the daemon's default), cached."""
+    from device.place_model import DESCRIPTOR, make_default_model
+    from sim.session import default_calibration, parse_size
+
+    if args.labels or args.session or args.calib:
+        raise ValueError("--sim takes no --calib: the model is for the simulator's calibration")
+    if args.descriptor != DESCRIPTOR:
+        raise ValueError(f"--sim: the daemon's model is --descriptor {DESCRIPTOR}")
+    if args.out:
+        raise ValueError("--sim writes into the cache omnihelm run reads (see --help): no --out")
+    calib = default_calibration(args.camera, parse_size(args.size))
+    place = place_settings(args.config, args.n)
+    path, trained = make_default_model(calib, place, force=args.force)
+    if args.json:
+        print_json({"model": str(path), "trained": trained})
+    else:
+        print(f"{path}: {'trained' if trained else 'already made (--force trains it again)'}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from pipeline.place import PlaceModel
 
+    if args.sim:
+        return _run_sim(args)
+    if not args.out:
+        raise ValueError("--out MODEL: expected the model file to write")
+    if (args.camera, args.size) != ("omni", "640x480"):
+        raise ValueError("--camera and --size are --sim's (the images' calibration says them)")
     if args.every < 1:
         raise ValueError(f"--every {args.every}: expected a positive number of frames")
     place = place_settings(args.config, args.n)
