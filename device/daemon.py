@@ -59,6 +59,9 @@ class FrameWork:
         IMU samples since the previous processed frame, time order.
     gps
         GPS fixes since the previous processed frame.
+    input
+        The frame as the front end's stages take it (:class:`pipeline.frontend.FrameInput`:
+        its gravity and gyro rows), prepared once by the first stage that takes the frame.
     t_ns
         The frame's host monotonic time, ns (the ``t_ns`` of its events).
     results
@@ -74,6 +77,7 @@ class FrameWork:
     frame: Frame
     imu: tuple[ImuSample, ...] = ()
     gps: tuple[GpsFix, ...] = ()
+    input: Any = None
     results: dict[str, Any] = field(default_factory=dict)
     place_changed: bool = False
     events: list[dict[str, Any]] = field(default_factory=list)

@@ -10,6 +10,30 @@ import math
 
 import numpy as np
 
+#: the camera's down direction on an upright wearer, by calibration model (the mounting, not the
+#: projection's parameters: an ``omni`` calibration with ``xi = 0`` is still a camera under its
+#: mirror): a catadioptric camera sees its own reflection straight down at the image centre, the
+#: unified model's +z (OCam's too); a pinhole camera looks ahead, its image rows running down +y
+_NOMINAL_DOWN = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
+
+
+def nominal_down(model: str) -> np.ndarray:
+    """(3,) float64 unit down direction in the camera frame of a level camera of calibration
+    model ``model`` (``omni``, ``ocam``, ``pinhole``): the vertical prior and the first frame's
+    down when no IMU gives gravity.
+
+    Raises
+    ------
+    ValueError
+        An unknown model name.
+    """
+    try:
+        return np.array(_NOMINAL_DOWN[model], dtype=np.float64)
+    except KeyError:
+        raise ValueError(
+            f"camera model {model!r}: expected one of {', '.join(_NOMINAL_DOWN)}"
+        ) from None
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """``[v]x`` (3, 3): ``skew(a) @ b == cross(a, b)``."""

@@ -66,6 +66,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pipeline.geometry import nominal_down
 from pipeline.kernels.layout import _floor_before_lines, _quadrant_scores
 from pipeline.layout_shapes import (
     ShapeConfig,
@@ -77,11 +78,6 @@ from pipeline.layout_shapes import (
 )
 from pipeline.lines import LineSet
 from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingPoints
-
-#: the camera's nominal "down" by calibration model (a catadioptric camera under its mirror sees
-#: its own reflection, straight down, at the centre: the unified model's +z; a pinhole camera's
-#: image rows run down its +y)
-NOMINAL_DOWN = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
 
 #: the sides of a box, in the order of its distances
 SIDES = ("+a", "-a", "+b", "-b")
@@ -302,7 +298,7 @@ def recover_layout(
         The camera's height above the floor, m (> 0).
     down_cam : (3,) float, optional
         Gravity (down) in the camera frame, e.g. from the IMU; sets which side of the horizon is
-        the floor. None: the model's nominal down (:data:`NOMINAL_DOWN`).
+        the floor. None: the model's nominal down (:func:`pipeline.geometry.nominal_down`).
     model
         The calibration's model name, for the nominal down.
     config
@@ -325,7 +321,7 @@ def recover_layout(
     if labels.shape != (len(lines),):
         raise ValueError(f"labels: expected shape ({len(lines)},), got {labels.shape}")
     if down_cam is None:
-        down_cam = NOMINAL_DOWN.get(model, (0.0, 0.0, 1.0))
+        down_cam = nominal_down(model)
 
     def none(reason: str, axes=None, consistency: float = 0.0) -> Layout:
         ms = {"total_ms": 1e3 * (clock() - t0)}
@@ -802,7 +798,6 @@ def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> flo
 
 __all__ = [
     "CEILING_GRID",
-    "NOMINAL_DOWN",
     "SIDES",
     "Layout",
     "LayoutConfig",

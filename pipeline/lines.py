@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pipeline.geometry import nominal_down
 from pipeline.kernels.lines import (
     _assemble,
     _extract_lines,
@@ -44,7 +45,6 @@ from pipeline.kernels.lines import (
 #: the camera's vertical when the wearer is upright, by calibration model: the catadioptric
 #: camera's optical axis is the mirror axis (vertical on an upright helmet); a pinhole camera
 #: looks forward with image rows along the vertical (camera y = down).
-UPRIGHT = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,36 @@ def calibration_fingerprint(calibration) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def pixel_angle(bearings: np.ndarray) -> np.ndarray:
+    """(H, W) float64 angular size of each pixel, rad: the mean angle between its bearing and its
+    right and lower neighbours' (the last column and row take their neighbour's); pixels without
+    a ray (NaN ``bearings``) take the median of the others (1e-3 rad if none has one).
+
+    Parameters
+    ----------
+    bearings
+        (H, W, 3) float64 unit bearings of the pixel centres, NaN where a pixel has no ray.
+    """
+    h, w = bearings.shape[:2]
+    ok = np.isfinite(bearings[..., 0])
+    b = np.where(ok[..., None], bearings, 0.0)
+    right = np.full((h, w), np.nan)
+    down = np.full((h, w), np.nan)
+    right[:, :-1] = np.arccos(np.clip(np.einsum("ijk,ijk->ij", b[:, :-1], b[:, 1:]), -1, 1))
+    down[:-1, :] = np.arccos(np.clip(np.einsum("ijk,ijk->ij", b[:-1], b[1:]), -1, 1))
+    right[:, -1] = right[:, -2]
+    down[-1, :] = down[-2, :]
+    both = np.stack([right, down])
+    both[:, ~ok] = np.nan
+    good = np.isfinite(both) & (both > 0)
+    n_good = good.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ang = np.where(good, both, 0.0).sum(axis=0) / n_good
+    ang[n_good == 0] = np.nan
+    fallback = float(np.nanmedian(ang)) if np.isfinite(ang).any() else 1e-3
+    return np.ascontiguousarray(np.where(np.isfinite(ang), ang, fallback))
+
+
 class BearingTable:
     """Per-calibration lookup tables: every pixel's bearing, angular size and validity.
 
@@ -112,8 +142,8 @@ class BearingTable:
     ring : (cx, cy, r_min, r_max) or None
         The mirror ring, pixels (None: no ring, e.g. a pinhole camera).
     upright : (3,) float64
-        The camera's vertical on an upright wearer (:data:`UPRIGHT`), the vertical prior when no
-        gravity is known.
+        The camera's vertical on an upright wearer (:func:`pipeline.geometry.nominal_down`), the
+        vertical prior when no gravity is known.
     model : str
         The calibration's model name.
     fingerprint : str
@@ -133,22 +163,7 @@ class BearingTable:
         self.size = (int(w), int(h))
         self.bearings = np.ascontiguousarray(model.lift_grid(), dtype=np.float64)
         ok = np.isfinite(self.bearings[..., 0])
-        b = np.where(ok[..., None], self.bearings, 0.0)
-        right = np.full((h, w), np.nan)
-        down = np.full((h, w), np.nan)
-        right[:, :-1] = np.arccos(np.clip(np.einsum("ijk,ijk->ij", b[:, :-1], b[:, 1:]), -1, 1))
-        down[:-1, :] = np.arccos(np.clip(np.einsum("ijk,ijk->ij", b[:-1], b[1:]), -1, 1))
-        right[:, -1] = right[:, -2]
-        down[-1, :] = down[-2, :]
-        both = np.stack([right, down])
-        both[:, ~ok] = np.nan
-        good = np.isfinite(both) & (both > 0)
-        n_good = good.sum(axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ang = np.where(good, both, 0.0).sum(axis=0) / n_good
-        ang[n_good == 0] = np.nan
-        fallback = float(np.nanmedian(ang)) if np.isfinite(ang).any() else 1e-3
-        self.pixel_angle = np.ascontiguousarray(np.where(np.isfinite(ang), ang, fallback))
+        self.pixel_angle = pixel_angle(self.bearings)
         valid = ok.copy()
         self.ring = None
         if ring is not None:
@@ -161,7 +176,7 @@ class BearingTable:
         self.valid = valid
         self._valid_u8 = valid.astype(np.uint8)
         self.model = model_name
-        self.upright = np.asarray(UPRIGHT.get(model_name, (0.0, 0.0, 1.0)), dtype=np.float64)
+        self.upright = nominal_down(model_name)
         self.fingerprint = fingerprint
 
     @classmethod
@@ -406,7 +421,7 @@ def _empty(table: BearingTable) -> LineSet:
 
 
 __all__ = [
-    "UPRIGHT",
+    "pixel_angle",
     "BearingTable",
     "LineConfig",
     "LineSet",

@@ -40,8 +40,9 @@ Choices where the issue is silent (each tested in ``tests/unit/test_odometry.py`
 - a frame without a usable pose (``ok = False``: too few matches or inliers) moves by the
   gyro's rotation (or the last rotation without IMU) and the last velocity: the trajectory
   never stops on a dropped frame, and ``ok`` says it was not seen;
-- the first frame's down direction is the IMU's gravity when given (``gravity_cam``), else the
-  camera kind's usual mounting (:func:`default_down`).
+- the first frame's down direction is given (``gravity_cam``): the front end
+  (:class:`pipeline.frontend.FrontEnd`) gives the IMU's gravity, else the camera's nominal down
+  (:func:`pipeline.geometry.nominal_down`).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ import numpy as np
 
 from pipeline.features import HarrisConfig, detect, detect_subpixel
 from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
+from pipeline.lines import pixel_angle as pixel_angle_table
 from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher, Windows, predict_points
 from pipeline.relpose import (
     FloorConfig,
@@ -96,8 +98,8 @@ class OdometryConfig:
         proximity criterion still favours near candidates).
     inlier_threshold_px
         RANSAC inlier threshold, px: residual angles are converted to pixels with the angular
-        size of the pixel at each point (:func:`pixels_per_radian`). 2 px: matched whole-pixel
-        corners of true pairs are within 2 px for 89 % of them on simulated frames.
+        size of the pixel at each point (:func:`pipeline.lines.pixel_angle`). 2 px: matched
+        whole-pixel corners of true pairs are within 2 px for 89 % of them on simulated frames.
     subpixel
         Lift each corner at the sub-pixel peak of its Harris response
         (:func:`pipeline.features.detect_subpixel`) instead of its whole pixel (the matching
@@ -208,32 +210,6 @@ class OdometryResult:
     gyro_bias: np.ndarray | None = None
     cpu_timings: dict[str, float] = field(default_factory=dict)
     gated: bool = False
-
-
-def default_down(model) -> np.ndarray:
-    """The down direction in the camera frame of a level camera of ``model``'s kind.
-
-    A catadioptric camera (unified model with ``xi > 0``, or OCam) looks up at its mirror, so its
-    z axis points down (the simulator's and the usual helmet mounting); a perspective camera
-    looks forward, image rows going down (+y)."""
-    xi = getattr(model, "xi", None)
-    if xi is None or xi > 0:
-        return np.array([0.0, 0.0, 1.0])
-    return np.array([0.0, 1.0, 0.0])
-
-
-def pixels_per_radian(model) -> np.ndarray:
-    """(H, W) float64: pixels per radian of ray angle at each pixel (from the angle between the
-    rays of horizontally adjacent pixels; the unified model is conformal, so it holds in every
-    direction there). NaN where a pixel has no ray."""
-    rays = model.lift_grid()
-    c = np.einsum("ijk,ijk->ij", rays[:, 1:], rays[:, :-1])
-    ang = np.arccos(np.clip(c, -1.0, 1.0))
-    ang = np.concatenate([ang, ang[:, -1:]], axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = 1.0 / ang
-    out[~np.isfinite(out)] = np.nan
-    return out
 
 
 def _rotation_covariance(pose: RelPose) -> np.ndarray | None:
@@ -407,8 +383,11 @@ class Odometry:
     mask
         (H, W) bool: where interest points may lie (the mirror ring); None: the whole image.
     gravity_cam
-        (3,) down direction in the first camera frame (e.g. from the IMU's accelerometer at
-        rest); None: :func:`default_down` of the model.
+        (3,) down direction in the first camera frame: the IMU's gravity, else the camera's
+        nominal down (:func:`pipeline.geometry.nominal_down` of the calibration's model).
+    pixel_angle
+        (H, W) float64 angular size of each pixel, rad (:func:`pipeline.lines.pixel_angle`, the
+        front end's camera table); None: computed from the model's rays.
     matcher
         The matcher object (``describe`` / ``match_windows``); None: the MI/CC matcher of
         ``config.match`` (with ``search_radius_px`` when the gyro predicts). Tests and
@@ -423,7 +402,8 @@ class Odometry:
         camera_height: float | None = None,
         *,
         mask: np.ndarray | None = None,
-        gravity_cam: np.ndarray | None = None,
+        gravity_cam: np.ndarray,
+        pixel_angle: np.ndarray | None = None,
         matcher=None,
     ) -> None:
         self.model = model
@@ -441,11 +421,16 @@ class Odometry:
         if mask is not None and (mask.shape != (h, w) or mask.dtype != np.bool_):
             raise ValueError(f"mask must be a bool array of shape {(h, w)}")
         self.mask = mask
-        down = default_down(model) if gravity_cam is None else np.asarray(gravity_cam, float)
+        down = np.asarray(gravity_cam, float)
         if down.shape != (3,) or not np.linalg.norm(down) > 0:
             raise ValueError("gravity_cam must be a non-zero 3-vector")
         self.down_world = down / np.linalg.norm(down)
-        self.px_per_rad = pixels_per_radian(model)
+        if pixel_angle is None:
+            pixel_angle = pixel_angle_table(model.lift_grid())
+        if pixel_angle.shape != (h, w):
+            raise ValueError(f"pixel_angle must be of shape {(h, w)}")
+        # pixels per radian of ray angle at each pixel (the RANSAC threshold's conversion)
+        self.px_per_rad = 1.0 / pixel_angle
         self.relpose_config = RelPoseConfig(
             threshold=cfg.inlier_threshold_px,
             iterations=cfg.ransac_iterations,

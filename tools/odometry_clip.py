@@ -2,10 +2,11 @@
 
 Renders the first ``--frames`` frames of building ``--building``'s route at 10 fps with the
 simulator's edge antialiasing set to ``--aa-samples`` rays per edge pixel
-(:class:`sim.render.LookConfig`), runs :class:`pipeline.odometry.Odometry` on them without
-and with the simulated MPU-6050's gyro, and prints one JSON line per mode: the end rotation error
-(deg), the largest rotation error along the clip, the median and largest per-frame rotation
-error, and the distance walked against the truth (%). The 4 s clip of
+(:class:`sim.render.LookConfig`), runs the odometry through the helmet's front end
+(:class:`pipeline.frontend.FrontEnd`: the calibration's ``[imu]``, its gravity, camera height
+1.75 m) on them without and with the simulated MPU-6050, and prints one JSON line per mode:
+the end rotation error (deg), the largest rotation error along the clip, the median and
+largest per-frame rotation error, and the distance walked against the truth (%). The 4 s clip of
 ``tests/unit/test_odometry.py`` is the default; ``--detector gaussian`` runs the odometry on the
 Gaussian Harris points with their matching threshold instead of its box default.
 """
@@ -18,10 +19,13 @@ import math
 
 import numpy as np
 
-from pipeline.features import HarrisConfig, ring_mask
+from pipeline.eval.frames import imu_per_frame
+from pipeline.features import HarrisConfig
+from pipeline.frontend import FrontEnd
 from pipeline.geometry import rotation_angle
 from pipeline.matching import MatchConfig
-from pipeline.odometry import Odometry, OdometryConfig
+from pipeline.odometry import OdometryConfig
+from pipeline.settings import StageSettings
 from sim.render import LookConfig, Renderer
 from sim.session import SimOptions, SimSession
 
@@ -30,18 +34,14 @@ def run(session: SimSession, frames: list[np.ndarray], truth: list, config, with
     """Odometry over ``frames``; the rotation and distance figures against ``truth``
     (``[(R_wc, t_wc), ...]``)."""
     view = session.view()
-    calib = view.calibration
-    w, h = calib.size
-    imu = session.imu
-    gyro = np.column_stack([imu.t_ns.astype(np.float64), imu.gyro])
-    R_ci = calib.imu.rotation if with_imu else None
-    odo = Odometry(calib.camera_model(), config, R_ci, 1.75, mask=ring_mask(calib.mirror, (h, w)))
+    settings = StageSettings(odometry=config, camera_height=1.75)
+    fe = FrontEnd(view.calibration, settings, use_imu=with_imu)
     t_ns = session.walk.frame_t_ns
-    res, lo = [], 0
-    for k, image in enumerate(frames):
-        hi = int(np.searchsorted(imu.t_ns, t_ns[k], side="right"))
-        res.append(odo.update(image, int(t_ns[k]), gyro[lo:hi] if with_imu else None))
-        lo = hi
+    samples = imu_per_frame(session.imu, t_ns)
+    res = [
+        fe.odometry(fe.prepare(image, int(t_ns[k]), samples[k], k))
+        for k, image in enumerate(frames)
+    ]
     R0, t0 = truth[0]
     err = [
         math.degrees(rotation_angle(r.pose[:3, :3].T @ (R0.T @ R)))

@@ -2,7 +2,9 @@
 
 A :class:`WalkFrames` is the frames of one simulated walk (``sim``) with what the evaluations
 need from its truth: the place label of every frame, the camera attitude, and the IMU's gravity
-direction in the camera frame (what the helmet's vertical-VP prior uses). Rendering is most of the
+direction in the camera frame as the helmet's front end estimates it
+(:class:`pipeline.frontend.GravityEstimator` on the simulated accelerometer, turned by the
+calibration's ``[imu]``: what the vertical-VP prior uses). Rendering is most of the
 cost of an evaluation (about 0.1 s a frame), so the frames are kept as PNG (lossless) under a
 cache folder keyed by everything that defines them; a second run reads them back.
 """
@@ -20,14 +22,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from hal.types import ImuSample
+from pipeline.frontend import GravityEstimator
 from sim.session import SimOptions, SimSession
 from sim.walk import WalkConfig
 
 log = logging.getLogger(__name__)
 
-#: half-width of the window the accelerometer is averaged over for the gravity direction, s: long
-#: enough to average out the head bob (1.9 Hz steps), short against head tilts (0.1-0.6 Hz)
-GRAVITY_WINDOW_S = 0.25
 #: bump to invalidate every cached frame when the renderer changes
 CACHE_VERSION = 1
 
@@ -60,8 +61,9 @@ class WalkFrames:
     R_wc
         (N, 3, 3) float64 camera-to-world rotations (truth).
     gravity_cam
-        (N, 3) float64 unit "up" direction in the camera frame from the simulated IMU's
-        accelerometer (averaged over +-``GRAVITY_WINDOW_S``), as the helmet would measure it.
+        (N, 3) float64 unit gravity (down) direction in the camera frame from the simulated
+        IMU's accelerometer, as the helmet's front end estimates it; NaN rows where it gives none
+        (the head accelerating).
     t_s
         (N,) float64 frame times, s.
     calibration
@@ -105,15 +107,40 @@ def _cache_key(options: SimOptions, walk_config: WalkConfig) -> str:
     return hashlib.sha1(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _gravity_cam(session: SimSession, t_s: np.ndarray, R_bc: np.ndarray) -> np.ndarray:
-    imu = session.imu
-    t_imu = imu.t_ns * 1e-9
-    up = np.empty((len(t_s), 3))
-    for i, t in enumerate(t_s):
-        lo, hi = np.searchsorted(t_imu, [t - GRAVITY_WINDOW_S, t + GRAVITY_WINDOW_S])
-        a = imu.accel[lo : max(hi, lo + 1)].mean(axis=0)  # specific force: up when still
-        up[i] = R_bc.T @ (a / np.linalg.norm(a))
-    return up
+def imu_per_frame(imu, frame_t_ns: np.ndarray) -> list[tuple[ImuSample, ...]]:
+    """The simulated IMU's samples (:class:`sim.imu.ImuSeries`) of each frame's interval, as the
+    sensor stream bundles them: those after the previous frame's time up to the frame's own.
+
+    Parameters
+    ----------
+    imu
+        The session's IMU series (``t_ns``, ``gyro`` rad/s, ``accel`` m/s^2, IMU frame).
+    frame_t_ns
+        (N,) int frame times, ns, increasing.
+    """
+    cut = np.searchsorted(imu.t_ns, np.asarray(frame_t_ns), side="right")
+    out, lo = [], 0
+    for hi in cut:
+        out.append(
+            tuple(
+                ImuSample(tuple(imu.gyro[i]), tuple(imu.accel[i]), int(imu.t_ns[i]))
+                for i in range(lo, int(hi))
+            )
+        )
+        lo = int(hi)
+    return out
+
+
+def _gravity_cam(session: SimSession, calibration) -> np.ndarray:
+    t_ns = session.walk.frame_t_ns
+    est = GravityEstimator(calibration.imu.rotation)
+    down = np.full((len(t_ns), 3), np.nan)
+    for i, samples in enumerate(imu_per_frame(session.imu, t_ns)):
+        est.feed_imu(samples)
+        g = est.feed_camera(int(t_ns[i]))
+        if g is not None:
+            down[i] = g.down
+    return down
 
 
 def render_walk(
@@ -169,7 +196,7 @@ def render_walk(
         images=images,
         places=places,
         R_wc=R_wc,
-        gravity_cam=_gravity_cam(session, t_s, view.R_bc),
+        gravity_cam=_gravity_cam(session, view.calibration),
         t_s=t_s,
         calibration=view.calibration,
     )

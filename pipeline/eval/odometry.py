@@ -1,9 +1,10 @@
 """``omnihelm eval odometry``: the odometry on simulated routes, with and without the IMU.
 
 One simulated walk (building, route, frame rate) is rendered frame by frame and fed to two
-:class:`pipeline.odometry.Odometry` objects at once, one given the simulated MPU-6050's gyro
-(turn-on bias included: the datasheet part, not a perfect IMU) and the camera-IMU rotation, the
-other vision only. Both trajectories are compared with the simulator's truth:
+front ends (:class:`pipeline.frontend.FrontEnd`, the helmet's wiring: the calibration's ``[imu]``
+extrinsics, its gravity estimate, the configured camera height) at once, one given the simulated
+MPU-6050's samples (turn-on bias included: the datasheet part, not a perfect IMU), the other
+vision only. Both trajectories are compared with the simulator's truth:
 
 - ATE RMSE after rigid alignment (no scale fix) and as a share of the distance walked;
 - RPE per metre (translation RMSE over 1 m segments of the true path);
@@ -27,8 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.eval.trajectory import ate_rmse, heading_error_deg, path_length, rpe_rmse
+from pipeline.frontend import FrontEnd
 from pipeline.geometry import make_pose
-from pipeline.odometry import Odometry, OdometryConfig
+from pipeline.odometry import OdometryConfig
+from pipeline.settings import StageSettings
 
 #: the two runs of the eval
 RUNS = ("imu", "vision")
@@ -56,6 +59,8 @@ class OdometryEvalConfig:
         Simulated IMU model (``mpu6050``: the datasheet part with its turn-on bias).
     odometry
         The odometry's tunables.
+    camera_height
+        The configured camera height, m (``[pipeline] camera_height``: the daemon's default).
     """
 
     building: int = 1
@@ -66,6 +71,7 @@ class OdometryEvalConfig:
     noise: float = 0.0
     imu: str = "mpu6050"
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    camera_height: float = StageSettings().camera_height
 
 
 def _frames_for_distance(session, distance: float, fps: float) -> int:
@@ -84,8 +90,8 @@ def run(
     progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Run the eval; returns a JSON-ready summary (see :func:`format_table`)."""
+    from pipeline.eval.frames import imu_per_frame
     from sim.session import SimOptions, SimSession
-    from sim.walk import WalkConfig
 
     cfg = config or OdometryEvalConfig()
     probe = SimSession(SimOptions(building=cfg.building, walk="route", frames=1, imu=cfg.imu))
@@ -102,41 +108,26 @@ def run(
     )
     session = SimSession(opts)
     view = session.view()
-    model = view.calibration.camera_model()
-    mask = None
-    if view.calibration.mirror is not None:
-        from pipeline.features import ring_mask
-
-        mask = ring_mask(view.calibration.mirror, (cfg.size[1], cfg.size[0]))
-    R_cam_imu = view.R_bc.T  # v_cam = R_bc' v_body (the IMU sits in the helmet frame)
-    height = WalkConfig().helmet_height
-    imu = session.imu
-    # gravity in the first camera frame from the accelerometer while the wearer stands still
-    rest = imu.t_ns < 0.5e9
-    down_imu = -imu.accel[rest].mean(axis=0)
-    down_cam = R_cam_imu @ (down_imu / np.linalg.norm(down_imu))
+    settings = StageSettings(odometry=cfg.odometry, camera_height=cfg.camera_height)
     runs = {
-        "imu": Odometry(model, cfg.odometry, R_cam_imu, height, mask=mask, gravity_cam=down_cam),
-        "vision": Odometry(model, cfg.odometry, None, height, mask=mask),
+        "imu": FrontEnd(view.calibration, settings),
+        "vision": FrontEnd(view.calibration, settings, use_imu=False),
     }
-    gyro = np.column_stack([imu.t_ns.astype(np.float64), imu.gyro])
+    imu = session.imu
     frames = session.walk.n_frames
     t_ns = session.walk.frame_t_ns
+    samples = imu_per_frame(imu, t_ns)
     poses = {k: np.empty((frames, 4, 4)) for k in runs}
     timings = {k: [] for k in runs}
     cpu_t = {k: [] for k in runs}
     stats = {k: {"ok": 0, "floor": 0, "rotation": 0, "gated": 0, "inliers": []} for k in runs}
     gt = np.empty((frames, 4, 4))
-    lo = 0
     for k in range(frames):
         R_wc, t_wc = view.camera_pose(k)
         gt[k] = make_pose(R_wc, t_wc)
         image = view.render(k, cfg.noise, lines=False).image
-        hi = int(np.searchsorted(imu.t_ns, t_ns[k], side="right"))
-        samples = gyro[lo:hi]
-        lo = hi
-        for name, odo in runs.items():
-            res = odo.update(image, int(t_ns[k]), samples if name == "imu" else None)
+        for name, fe in runs.items():
+            res = fe.odometry(fe.prepare(image, int(t_ns[k]), samples[k], k))
             poses[name][k] = res.pose
             if k:
                 timings[name].append(res.timings)
@@ -193,7 +184,7 @@ def run(
                 for part in ("points", "matching", "pose", "scale", "total")
             },
         }
-        bias = runs[name]._bias_vector()
+        bias = runs[name].tracker._bias_vector()
         if bias is not None:
             true_b = imu.gyro_bias[-1]
             out["runs"][name]["gyro_bias_error_deg_s"] = round(

@@ -240,6 +240,8 @@ def describe_lis(
         t0 = time.perf_counter()
         lines = extract_lines(im, table, line_cfg)
         g = frames.gravity_cam[i] if gravity else None
+        if g is not None and not np.all(np.isfinite(g)):
+            g = None  # the head was accelerating: no gravity, the upright prior
         vps, labels = vanishing.classify_lines(lines, gravity_cam=g)
         common = time.perf_counter() - t0
         if not vps.vertical_from_prior:  # a prior is not a measurement

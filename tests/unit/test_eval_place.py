@@ -71,8 +71,10 @@ def test_render_walk_caches_frames(tmp_path):
     again = render_walk("rotation", opts, cache_dir=tmp_path)
     np.testing.assert_array_equal(first.images, again.images)
     assert first.images.shape == (3, 48, 64) and first.images.dtype == np.uint8
-    # a rotation on the spot, head level: the IMU's up is the camera's -z (it looks down)
-    assert np.all(first.gravity_cam @ np.array([0.0, 0.0, -1.0]) > np.cos(np.radians(2.0)))
+    # a rotation on the spot, head level: the front end's gravity (down) is the camera's +z
+    g = first.gravity_cam[np.isfinite(first.gravity_cam[:, 0])]
+    assert len(g) >= 0.8 * len(first.gravity_cam)
+    assert np.all(g @ np.array([0.0, 0.0, 1.0]) > np.cos(np.radians(2.0)))
     np.testing.assert_allclose(first.up_cam_truth, [[0, 0, -1]] * 3, atol=1e-9)
     # another visit is another cache entry, with other textures and lighting
     other = render_walk("rotation", SimOptions(**{**opts.__dict__, "visit": 1}), cache_dir=tmp_path)

@@ -90,23 +90,18 @@ def sim_walk():
 
 
 def _run(sim_walk, with_imu: bool):
-    from pipeline.features import ring_mask
+    """The clip through the helmet's front end (the calibration's [imu], its gravity)."""
+    from pipeline.eval.frames import imu_per_frame
+    from pipeline.frontend import FrontEnd
 
-    session, view, frames, truth = sim_walk
-    calib = view.calibration
-    w, h = calib.size
-    mask = ring_mask(calib.mirror, (h, w))
-    imu = session.imu
-    gyro = np.column_stack([imu.t_ns.astype(np.float64), imu.gyro])
-    R_ci = calib.imu.rotation if with_imu else None
-    odo = Odometry(calib.camera_model(), OdometryConfig(), R_ci, 1.75, mask=mask)
+    session, view, frames, _ = sim_walk
+    fe = FrontEnd(view.calibration, use_imu=with_imu)
     t_ns = session.walk.frame_t_ns
-    out, lo = [], 0
-    for k, image in enumerate(frames):
-        hi = int(np.searchsorted(imu.t_ns, t_ns[k], side="right"))
-        out.append(odo.update(image, int(t_ns[k]), gyro[lo:hi] if with_imu else None))
-        lo = hi
-    return out
+    samples = imu_per_frame(session.imu, t_ns)
+    return [
+        fe.odometry(fe.prepare(image, int(t_ns[k]), samples[k], k))
+        for k, image in enumerate(frames)
+    ]
 
 
 @pytest.mark.parametrize("with_imu", [True, False], ids=["imu", "vision"])
@@ -146,7 +141,8 @@ def test_bad_input_is_refused():
     from sim.session import default_calibration
 
     model = default_calibration("omni", (64, 48)).camera_model()
-    odo = Odometry(model)
+    down = np.array([0.0, 0.0, 1.0])
+    odo = Odometry(model, gravity_cam=down)
     with pytest.raises(ValueError, match="64x48"):
         odo.update(np.zeros((40, 64), np.uint8), 0)
     with pytest.raises(ValueError, match="uint8"):
@@ -155,9 +151,11 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="not after"):
         odo.update(np.zeros((48, 64), np.uint8), 10)
     with pytest.raises(ValueError, match="rotation"):
-        Odometry(model, R_cam_imu=np.eye(3) * 2)
+        Odometry(model, R_cam_imu=np.eye(3) * 2, gravity_cam=down)
     with pytest.raises(ValueError, match="height"):
-        Odometry(model, camera_height=-1.0)
+        Odometry(model, camera_height=-1.0, gravity_cam=down)
+    with pytest.raises(ValueError, match="gravity_cam"):
+        Odometry(model, gravity_cam=np.zeros(3))
 
 
 def test_kernels_run_without_jit():

@@ -5,7 +5,9 @@
                            [--noise SIGMA] [--json]
 
 The default walks 60 m (a few minutes); ``--distance 200`` is the issue's 200 m route. The
-computation is :mod:`pipeline.eval.odometry`; this module prints its table.
+odometry runs through the helmet's front end with the configuration's ``[pipeline]
+camera_height`` (as ``omnihelm run`` does). The computation is :mod:`pipeline.eval.odometry`;
+this module prints its table.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from device.config import load_config
     from pipeline.eval.odometry import OdometryEvalConfig, format_table
     from pipeline.eval.odometry import run as run_eval
 
@@ -49,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         fps=args.fps,
         camera=args.camera,
         noise=args.noise,
+        camera_height=load_config().pipeline.camera_height,
     )
     bar = None
     progress = None

@@ -1,0 +1,455 @@
+"""The front end of one camera: its tables, its IMU, one gravity estimate, and the stages per frame.
+
+A :class:`FrontEnd` is built from a :class:`hal.calibration.Calibration` and the stages'
+:class:`~pipeline.settings.StageSettings` (plus a place model for the place stage). It owns, one
+definition each:
+
+- the camera tables (:class:`CameraTables`): the model, the bearing of every pixel, its angular
+  size and validity (:class:`pipeline.lines.BearingTable`), the interest points' mask (the mirror
+  ring, :func:`pipeline.features.calibration_mask`) and the nominal down
+  (:func:`pipeline.geometry.nominal_down` of the calibration's model);
+- the IMU extrinsics (``R_cam_imu`` of the calibration's ``[imu]``; None: the IMU is not used,
+  :attr:`FrontEnd.imu_missing` says why);
+- the IMU buffering and the one gravity estimate (:class:`GravityEstimator`: ``feed_imu`` /
+  ``feed_camera``, as OpenVINS's ``feed_measurement_imu`` / ``feed_measurement_camera``);
+- the stages, driven per frame: odometry (every frame), place (every frame, with a model) and
+  layout (only on a frame whose announced place changed: the gate and the counts are here).
+
+Per frame::
+
+    fi = fe.prepare(image, t_ns, imu_samples)   # cheap: gravity, gyro rows, the frame
+    pose = fe.odometry(fi)                       # OdometryResult
+    place = fe.place(fi)                         # PlaceUpdate (None without a model)
+    layout = fe.layout(fi, place)                # Layout on an announced change, else None
+
+or ``fe.step(image, t_ns, imu_samples)`` for the four in order. The state of each step is its own
+(``prepare``: the IMU buffer; ``odometry``: the tracker; ``place``: the recognizer, its filter and
+the announced place; ``layout``: its counts), so a scheduler may run different steps on different
+threads as long as each step's calls come in frame order (frame k's place beside frame k+1's
+odometry); ``layout(fi, place)`` needs that frame's place first. Nothing here starts a thread.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.features import calibration_mask
+from pipeline.geometry import nominal_down
+from pipeline.layout import Layout, recover_layout
+from pipeline.lines import BearingTable
+from pipeline.odometry import Odometry, OdometryResult
+from pipeline.settings import StageSettings
+
+#: standard gravity, m/s^2
+G0 = 9.80665
+#: the accelerometer's mean counts as gravity within this fraction of :data:`G0`
+REST_TOLERANCE = 0.1
+#: the accelerometer is averaged over the last this many seconds up to a frame, s: about half a
+#: step of a walk (1.9 Hz steps) against the head's tilts (0.1-0.6 Hz)
+GRAVITY_WINDOW_S = 0.25
+#: why the IMU is not used when the calibration has no extrinsics (health and the commands say it)
+IMU_MISSING = "the calibration has no camera-IMU extrinsics ([imu]): the IMU is not used"
+#: the stages, in the order of a frame
+STAGES = ("odometry", "place", "layout")
+
+
+@dataclass(frozen=True)
+class Gravity:
+    """Gravity in the camera frame at one frame.
+
+    Attributes
+    ----------
+    down
+        (3,) float64 unit direction of gravity (down), camera frame.
+    t_ns
+        The frame's time, ns.
+    samples
+        Accelerometer samples averaged.
+    norm
+        Norm of their mean specific force, m/s^2 (within :data:`REST_TOLERANCE` of g).
+    """
+
+    down: np.ndarray
+    t_ns: int
+    samples: int
+    norm: float
+
+
+class GravityEstimator:
+    """The direction of gravity in the camera frame from the accelerometer.
+
+    ``feed_imu(samples)`` buffers the samples (any batching, time order); ``feed_camera(t_ns)``
+    gives the gravity of the frame at ``t_ns``: minus the mean specific force of the samples of
+    the last ``window_s`` up to it, turned into the camera frame, or None without samples or
+    when its norm is more than ``tolerance`` of g away from g (the head is accelerating: the mean
+    is not gravity).
+
+    Parameters
+    ----------
+    R_cam_imu
+        (3, 3) rotation, ``v_cam = R_cam_imu @ v_imu``.
+    window_s, tolerance
+        See :data:`GRAVITY_WINDOW_S`, :data:`REST_TOLERANCE`.
+    """
+
+    def __init__(
+        self,
+        R_cam_imu: np.ndarray,
+        window_s: float = GRAVITY_WINDOW_S,
+        tolerance: float = REST_TOLERANCE,
+    ) -> None:
+        R = np.asarray(R_cam_imu, dtype=np.float64)
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
+            raise ValueError("R_cam_imu: expected a 3x3 rotation matrix")
+        if not window_s > 0:
+            raise ValueError(f"window_s: expected > 0 s, got {window_s}")
+        self.R_cam_imu = R
+        self.window_ns = int(window_s * 1e9)
+        self.tolerance = float(tolerance)
+        self._buffer: collections.deque[tuple[int, np.ndarray]] = collections.deque()
+
+    def feed_imu(self, samples: Sequence) -> None:
+        """Buffer ``hal.types.ImuSample`` s (``accel`` m/s^2, IMU frame; ``t_host_ns``)."""
+        for s in samples:
+            self._buffer.append((int(s.t_host_ns), np.asarray(s.accel, dtype=np.float64)))
+
+    def feed_camera(self, t_ns: int) -> Gravity | None:
+        """The gravity of the frame at ``t_ns`` (see the class docstring); the samples older
+        than its window are forgotten (frames come in time order)."""
+        t_ns = int(t_ns)
+        start = t_ns - self.window_ns
+        buf = self._buffer
+        while buf and buf[0][0] <= start:
+            buf.popleft()
+        acc = [a for t, a in buf if t <= t_ns]
+        if not acc:
+            return None
+        f = np.mean(acc, axis=0)
+        n = float(np.linalg.norm(f))
+        if not np.isfinite(n) or abs(n - G0) > self.tolerance * G0:
+            return None
+        return Gravity(-(self.R_cam_imu @ (f / n)), t_ns, len(acc), n)
+
+
+@dataclass(frozen=True)
+class CameraTables:
+    """What the stages need of the camera, computed once from its calibration.
+
+    Attributes
+    ----------
+    model
+        The camera model (:class:`hal.camera_model.CameraModel`).
+    kind
+        The calibration's model name (``omni``, ``ocam``, ``pinhole``).
+    size
+        ``(width, height)``, px.
+    table
+        Bearings (H, W, 3), pixel angle (H, W) rad and valid pixels (H, W) bool of the lines
+        (:class:`pipeline.lines.BearingTable`).
+    mask
+        (H, W) bool: where the odometry's interest points may lie (the mirror ring), or None.
+    down
+        (3,) nominal down in the camera frame (:func:`pipeline.geometry.nominal_down`).
+    """
+
+    model: object
+    kind: str
+    size: tuple[int, int]
+    table: BearingTable
+    mask: np.ndarray | None
+    down: np.ndarray
+
+    @classmethod
+    def from_calibration(cls, calibration) -> CameraTables:
+        table = BearingTable.from_calibration(calibration)
+        w, h = calibration.size
+        return cls(
+            model=calibration.camera_model(),
+            kind=calibration.model,
+            size=(int(w), int(h)),
+            table=table,
+            mask=calibration_mask(calibration, (h, w)),
+            down=nominal_down(calibration.model),
+        )
+
+
+@dataclass(frozen=True)
+class FrameInput:
+    """One frame as the stages take it (:meth:`FrontEnd.prepare`).
+
+    Attributes
+    ----------
+    image
+        (H, W) uint8 gray frame.
+    t_ns
+        Its time, ns.
+    seq
+        The source's frame counter.
+    gyro
+        (K, 4) float64 ``[t_ns, wx, wy, wz]`` (rad/s, IMU frame) since the previous frame, or
+        None (no IMU extrinsics).
+    gravity
+        The frame's :class:`Gravity`, or None (no IMU, or the head was accelerating).
+    """
+
+    image: np.ndarray
+    t_ns: int
+    seq: int = 0
+    gyro: np.ndarray | None = None
+    gravity: Gravity | None = None
+
+
+@dataclass(frozen=True)
+class PlaceUpdate:
+    """The place stage's output of one frame.
+
+    Attributes
+    ----------
+    result
+        The recognizer's :class:`pipeline.place.PlaceResult` (raw label, filtered label, lines,
+        vanishing points).
+    confidence
+        The temporal filter's posterior of the filtered place (0..1).
+    changed
+        The announced place changed on this frame: the filtered place changed, to another place
+        than the last announced, at or above ``min_place_confidence`` (layout runs then).
+    previous
+        The place announced before this change (None: the first).
+    """
+
+    result: object
+    confidence: float
+    changed: bool
+    previous: str | None = None
+
+    @property
+    def category(self) -> str:
+        """The filtered place."""
+        return self.result.filtered_label
+
+
+@dataclass
+class LayoutStats:
+    """The layout step's counts: frames seen, runs (announced changes), run times (ms)."""
+
+    frames: int = 0
+    runs: int = 0
+    durations_ms: list[float] = field(default_factory=list)
+
+    @property
+    def median_ms(self) -> float | None:
+        return float(np.median(self.durations_ms)) if self.durations_ms else None
+
+    @property
+    def max_ms(self) -> float | None:
+        return float(max(self.durations_ms)) if self.durations_ms else None
+
+
+@dataclass(frozen=True)
+class FrameOutput:
+    """:meth:`FrontEnd.step`'s result: the frame's input and each stage's result (None: the
+    stage did not run)."""
+
+    input: FrameInput
+    pose: OdometryResult | None
+    place: PlaceUpdate | None
+    layout: Layout | None
+
+
+class FrontEnd:
+    """The stages of one camera (see the module docstring).
+
+    Parameters
+    ----------
+    calibration
+        The camera's :class:`hal.calibration.Calibration` (its ``[imu]`` sets the extrinsics).
+    settings
+        The stages' settings (:class:`pipeline.settings.StageSettings`; ``camera_height`` is the
+        odometry's scale and the layout's floor).
+    place_model
+        A LIS :class:`pipeline.place.PlaceModel` made for this calibration; None: no place
+        stage (nor layout).
+    min_place_confidence
+        A place change is announced (and layout runs) only at or above this posterior (0..1).
+    use_imu
+        False: the IMU is not used even when the calibration has extrinsics (vision only).
+    clock
+        Seconds counter of the layout's timings (injectable).
+
+    Raises
+    ------
+    pipeline.place.ModelError
+        The place model was made for another calibration.
+    """
+
+    def __init__(
+        self,
+        calibration,
+        settings: StageSettings | None = None,
+        place_model=None,
+        *,
+        min_place_confidence: float = 0.0,
+        use_imu: bool = True,
+        clock=time.perf_counter,
+    ) -> None:
+        self.calibration = calibration
+        self.settings = settings or StageSettings()
+        self.camera = CameraTables.from_calibration(calibration)
+        extr = getattr(calibration, "imu", None)
+        self.R_cam_imu = (
+            np.asarray(extr.rotation, dtype=np.float64) if extr is not None and use_imu else None
+        )
+        self.imu_missing: str | None = IMU_MISSING if extr is None else None
+        self.gravity = None if self.R_cam_imu is None else GravityEstimator(self.R_cam_imu)
+        self.min_place_confidence = float(min_place_confidence)
+        self._clock = clock
+        self._tracker: Odometry | None = None
+        self.recognizer = None
+        if place_model is not None:
+            self.recognizer = self._recognizer(place_model)
+        self.place_model = place_model
+        self.announced: str | None = None
+        self.layout_stats = LayoutStats()
+
+    # ---------------------------------------------------------------- construction
+    def _recognizer(self, model):
+        from pipeline.place import PlaceRecognizer
+
+        return PlaceRecognizer(model, self.camera.table, self.settings.place)
+
+    def _odometry(self, down: np.ndarray) -> Odometry:
+        return Odometry(
+            self.camera.model,
+            self.settings.odometry,
+            self.R_cam_imu,
+            self.settings.camera_height,
+            mask=self.camera.mask,
+            gravity_cam=down,
+            pixel_angle=self.camera.table.pixel_angle,
+        )
+
+    @property
+    def tracker(self) -> Odometry | None:
+        """The odometry's tracker (None before the first frame)."""
+        return self._tracker
+
+    @property
+    def stages(self) -> tuple[str, ...]:
+        """The stages this front end can run (layout needs the place stage)."""
+        return STAGES if self.recognizer is not None else ("odometry",)
+
+    def warm_up(self, stage: str) -> None:
+        """Compile (or load from the numba cache) ``stage``'s kernels on textured frames through
+        throwaway objects, so that the real ones start fresh."""
+        w, h = self.camera.size
+        rng = np.random.default_rng(0)
+        image = (rng.random((h, w)) * 255).astype(np.uint8)
+        if stage == "odometry":
+            odo = self._odometry(self.camera.down)
+            odo.update(image, 1_000_000_000)
+            odo.update(np.roll(image, 2, axis=1), 1_033_000_000)
+        elif stage == "place" and self.recognizer is not None:
+            import pipeline.place
+
+            pipeline.place.warm_up()
+            image[:, :: max(1, w // 16)] = 255
+            self._recognizer(self.place_model).update(image)
+        elif stage == "layout":
+            import pipeline.layout
+
+            pipeline.layout.warm_up()
+        elif stage not in STAGES:
+            raise ValueError(f"stage {stage!r}: expected one of {', '.join(STAGES)}")
+
+    # ------------------------------------------------------------------- per frame
+    def prepare(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0):
+        """The frame's :class:`FrameInput`: its IMU samples (``hal.types.ImuSample``, those since
+        the previous frame) buffered, its gravity and gyro rows. Call it in frame order."""
+        gyro = None
+        gravity = None
+        if self.gravity is not None:
+            self.gravity.feed_imu(imu)
+            gravity = self.gravity.feed_camera(t_ns)
+            gyro = np.array([(s.t_host_ns, *s.gyro) for s in imu], dtype=np.float64)
+            gyro = gyro.reshape(-1, 4)
+        return FrameInput(image, int(t_ns), int(seq), gyro, gravity)
+
+    def down(self, fi: FrameInput) -> np.ndarray:
+        """The frame's down direction: the IMU's gravity, else the nominal down."""
+        return self.camera.down if fi.gravity is None else fi.gravity.down
+
+    def odometry(self, fi: FrameInput) -> OdometryResult:
+        """The odometry of the frame; the trajectory starts at the first frame, its down the
+        first frame's :meth:`down`."""
+        if self._tracker is None:
+            self._tracker = self._odometry(self.down(fi))
+        return self._tracker.update(fi.image, fi.t_ns, fi.gyro)
+
+    def place(self, fi: FrameInput) -> PlaceUpdate | None:
+        """The place of the frame (None without a place model). The filter runs on the frames'
+        own times (its dwell times are seconds, not frames)."""
+        if self.recognizer is None:
+            return None
+        g = None if fi.gravity is None else fi.gravity.down
+        result = self.recognizer.update(fi.image, gravity_cam=g, t_ns=fi.t_ns)
+        confidence = float(np.max(self.recognizer.filter.posterior))
+        changed = (
+            result.changed
+            and confidence >= self.min_place_confidence
+            and result.filtered_label != self.announced
+        )
+        previous = self.announced
+        if changed:
+            self.announced = result.filtered_label
+        return PlaceUpdate(result, confidence, changed, previous)
+
+    def layout(self, fi: FrameInput, place: PlaceUpdate | None) -> Layout | None:
+        """The room's layout on a frame whose announced place changed (``place.changed``), from
+        that frame's lines, labels and vanishing points; None on the other frames."""
+        self.layout_stats.frames += 1
+        if place is None or not place.changed:
+            return None
+        t0 = self._clock()
+        r = place.result
+        layout = recover_layout(
+            r.lines,
+            r.labels,
+            r.vps,
+            self.settings.camera_height,
+            down_cam=self.down(fi),
+            model=self.camera.kind,
+            config=self.settings.layout,
+            clock=self._clock,
+        )
+        self.layout_stats.durations_ms.append(1e3 * (self._clock() - t0))
+        self.layout_stats.runs += 1
+        return layout
+
+    def step(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0):
+        """:meth:`prepare`, then :meth:`odometry`, :meth:`place` and :meth:`layout` in order."""
+        fi = self.prepare(image, t_ns, imu, seq)
+        pose = self.odometry(fi)
+        place = self.place(fi)
+        return FrameOutput(fi, pose, place, self.layout(fi, place))
+
+
+__all__ = [
+    "G0",
+    "GRAVITY_WINDOW_S",
+    "IMU_MISSING",
+    "REST_TOLERANCE",
+    "STAGES",
+    "CameraTables",
+    "FrameInput",
+    "FrameOutput",
+    "FrontEnd",
+    "Gravity",
+    "GravityEstimator",
+    "LayoutStats",
+    "PlaceUpdate",
+]

@@ -1,0 +1,176 @@
+"""The front end: its tables, the one gravity estimate, the nominal down, the place-layout gate."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hal.calibration import Calibration, ImuExtrinsics
+from hal.types import ImuSample
+from pipeline.frontend import (
+    G0,
+    IMU_MISSING,
+    FrontEnd,
+    GravityEstimator,
+)
+from pipeline.geometry import exp_so3, nominal_down
+from pipeline.layout import recover_layout
+from pipeline.lines import BearingTable, calibration_fingerprint
+
+#: the IMU's x forward, y left, z up in a camera frame whose z points down
+R_CI = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def _still(t0_ns: int, n: int, up_imu=(0.0, 0.0, 1.0), extra=(0.0, 0.0, 0.0), rate_hz=200):
+    """``n`` IMU samples at rest (specific force g along ``up_imu``) plus ``extra`` m/s^2."""
+    f = G0 * np.asarray(up_imu, float) / np.linalg.norm(up_imu) + np.asarray(extra, float)
+    dt = int(1e9 / rate_hz)
+    return [ImuSample((0.01, 0.0, 0.0), tuple(f), t0_ns + i * dt) for i in range(n)]
+
+
+def omni(w=160, h=120, xi=0.9, imu=True) -> Calibration:
+    from hal.calibration import MirrorRing
+
+    return Calibration(
+        "omni",
+        (w, h),
+        (w / 2, h / 2),
+        focal=(w / 2, w / 2),
+        xi=xi,
+        mirror=MirrorRing((w / 2, h / 2), (h * 0.1, h * 0.48)),
+        imu=ImuExtrinsics(R_CI.tolist(), (0.0, 0.0, 0.0)) if imu else None,
+    )
+
+
+def test_gravity_at_rest_is_the_imu_up_turned_into_the_camera():
+    tilt = exp_so3(np.radians([10.0, -5.0, 0.0]))
+    est = GravityEstimator(R_CI)
+    up = tilt @ [0.0, 0.0, 1.0]
+    est.feed_imu(_still(0, 100, up))
+    g = est.feed_camera(int(0.5e9))
+    assert g is not None and g.samples == 49  # (0.25, 0.5] s at 200 Hz: 0.255 ... 0.495 s
+    assert g.norm == pytest.approx(G0)
+    assert np.allclose(g.down, -(R_CI @ up), atol=1e-12)
+    # untilted: the camera's +z (it looks down at its mirror)
+    est.feed_imu(_still(int(0.5e9) + 5_000_000, 100))
+    assert np.allclose(est.feed_camera(int(1.0e9)).down, [0.0, 0.0, 1.0], atol=1e-12)
+
+
+def test_gravity_refuses_an_accelerating_head_and_forgets_old_samples():
+    est = GravityEstimator(R_CI)
+    assert est.feed_camera(0) is None  # no sample yet
+    est.feed_imu(_still(0, 50, extra=(0.0, 0.0, 1.5)))  # 15 % over g: not at rest
+    assert est.feed_camera(int(0.25e9)) is None
+    # samples of an earlier window are forgotten: a frame a second later has none
+    assert est.feed_camera(int(1.3e9)) is None
+    # samples after the frame do not count for it
+    est.feed_imu(_still(int(1.4e9), 10))
+    assert est.feed_camera(int(1.35e9)) is None
+    assert est.feed_camera(int(1.5e9)) is not None
+    with pytest.raises(ValueError, match="rotation"):
+        GravityEstimator(np.eye(3) * 2)
+
+
+def test_nominal_down_is_one_definition_for_omni_with_xi_zero():
+    """An ``omni`` calibration with xi = 0 is a camera under its mirror: +z for every stage
+    (the odometry's first down used to be +y there, from the projection's xi)."""
+    for xi in (0.0, 0.9):
+        c = omni(xi=xi, imu=False)
+        fe = FrontEnd(c)
+        assert np.array_equal(fe.camera.down, [0.0, 0.0, 1.0])
+        assert np.array_equal(fe.camera.table.upright, fe.camera.down)  # place's prior
+        image = np.zeros((120, 160), np.uint8)
+        fe.odometry(fe.prepare(image, 1_000_000_000))
+        assert np.array_equal(fe.tracker.down_world, fe.camera.down)
+    pinhole = Calibration("pinhole", (160, 120), (80, 60), focal=(100.0, 100.0))
+    fe = FrontEnd(pinhole)
+    assert np.array_equal(fe.camera.down, [0.0, 1.0, 0.0]) and fe.camera.mask is None
+    assert np.array_equal(BearingTable.from_calibration(pinhole).upright, [0.0, 1.0, 0.0])
+    with pytest.raises(ValueError, match="expected one of"):
+        nominal_down("fisheye")
+
+
+def test_without_imu_extrinsics_the_imu_is_not_used_and_it_is_said():
+    fe = FrontEnd(omni(imu=False))
+    assert fe.imu_missing == IMU_MISSING and fe.gravity is None
+    fi = fe.prepare(np.zeros((120, 160), np.uint8), 1_000_000_000, _still(0, 40))
+    assert fi.gyro is None and fi.gravity is None
+    # with extrinsics: the gyro rows of the frame's samples, its gravity
+    fe = FrontEnd(omni())
+    assert fe.imu_missing is None
+    samples = _still(800_000_000, 40)
+    fi = fe.prepare(np.zeros((120, 160), np.uint8), 1_000_000_000, samples, seq=3)
+    assert fi.gyro.shape == (40, 4) and fi.gyro[0, 0] == 800_000_000 and fi.seq == 3
+    assert np.allclose(fi.gravity.down, [0.0, 0.0, 1.0])
+    # vision only on request, though the calibration has them
+    fe = FrontEnd(omni(), use_imu=False)
+    assert fe.imu_missing is None and fe.gravity is None and fe.R_cam_imu is None
+
+
+def _place_model(c, images, names):
+    from pipeline.descriptors import LisDescriber
+    from pipeline.place import PlaceModel
+
+    d = LisDescriber(BearingTable.from_calibration(c), 2)
+    return PlaceModel(
+        descriptors=np.stack([d.describe(i).values for i in images]),
+        labels=np.arange(len(images)),
+        classes=tuple(names),
+        descriptor="lis",
+        n=2,
+        metric="l1",
+        calibration=c.to_dict(),
+        fingerprint=calibration_fingerprint(c),
+    )
+
+
+def _boxes(seed: int, grey: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    img = np.full((120, 160), 30, np.uint8)
+    for _ in range(8):
+        x0, y0 = rng.integers(20, 120), rng.integers(15, 90)
+        img[y0 : y0 + rng.integers(8, 30), x0 : x0 + rng.integers(8, 30)] = grey
+    return img
+
+
+def test_layout_runs_only_when_the_announced_place_changes():
+    c = omni(imu=False)
+    a, b = _boxes(1, 200), _boxes(2, 120)
+    ticks = iter(range(10_000))
+    fe = FrontEnd(c, place_model=_place_model(c, [a, b], ["room", "corridor"]))
+    fe._clock = lambda: next(ticks) * 0.01
+    out = []
+    # 1 s of "room", then 3 s of "corridor" (the filter's dwell needs a few frames), 10 fps
+    for k, img in enumerate([a] * 10 + [b] * 30):
+        out.append(fe.step(img, 1_000_000_000 + k * 100_000_000, seq=k))
+    changed = [k for k, o in enumerate(out) if o.place.changed]
+    assert changed and changed[0] == 0 and out[0].place.previous is None
+    assert [o.layout is not None for o in out] == [o.place.changed for o in out]
+    assert fe.layout_stats.runs == len(changed) and fe.layout_stats.frames == len(out)
+    assert fe.layout_stats.median_ms > 0
+    # the announced places alternate: no change to the place already announced
+    cats = [out[k].place.category for k in changed]
+    assert all(x != y for x, y in zip(cats, cats[1:], strict=False))
+    # the layout is the one of that frame's lines with the nominal down and the settings' height
+    k = changed[-1]
+    r = out[k].place.result
+    again = recover_layout(r.lines, r.labels, r.vps, 1.75, down_cam=[0, 0, 1], model="omni")
+    assert again.to_dict()["reason"] == out[k].layout.to_dict()["reason"]
+    # above every posterior: nothing announced, no layout
+    fe = FrontEnd(
+        c, place_model=_place_model(c, [a, b], ["room", "corridor"]), min_place_confidence=1.1
+    )
+    outs = [fe.step(img, 1_000_000_000 + k * 100_000_000) for k, img in enumerate([a, b] * 3)]
+    assert not any(o.place.changed or o.layout is not None for o in outs)
+    assert fe.layout_stats.runs == 0
+
+
+def test_a_place_model_of_another_calibration_is_refused():
+    from pipeline.place import ModelError
+
+    c = omni(imu=False)
+    model = _place_model(c, [_boxes(1, 200)], ["room"])
+    with pytest.raises(ModelError):
+        FrontEnd(replace(c, size=(200, 150), center=(100.0, 75.0)), place_model=model)
