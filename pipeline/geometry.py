@@ -127,7 +127,7 @@ def invert_pose(T: np.ndarray) -> np.ndarray:
     return make_pose(R.T, -R.T @ t)
 
 
-def format_tum(t_ns: np.ndarray, poses: np.ndarray) -> str:
+def format_tum(t_ns: np.ndarray, poses: np.ndarray, notes=None) -> str:
     """TUM trajectory text: one ``timestamp tx ty tz qx qy qz qw`` line per pose.
 
     Parameters
@@ -136,9 +136,15 @@ def format_tum(t_ns: np.ndarray, poses: np.ndarray) -> str:
         (N,) int timestamps, ns (written in seconds with 9 decimals).
     poses
         (N, 4, 4) float64 ``T_world_cam``.
+    notes
+        (N,) str or None per pose: a ``# note`` comment line written before the pose's line
+        (TUM readers skip comments); None: no comments.
     """
     lines = []
-    for t, T in zip(np.asarray(t_ns), np.asarray(poses), strict=True):
+    notes = [None] * len(np.asarray(t_ns)) if notes is None else list(notes)
+    for t, T, note in zip(np.asarray(t_ns), np.asarray(poses), notes, strict=True):
+        if note:
+            lines.append(f"# {note}")
         w, x, y, z = quat_from_matrix(T[:3, :3])
         tx, ty, tz = T[:3, 3]
         lines.append(

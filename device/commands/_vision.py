@@ -86,10 +86,17 @@ def calibration_from_dict(doc: dict):
     return Calibration(**kwargs)
 
 
-def table_for(calib):
-    from pipeline.lines import BearingTable
+def camera_for(calib):
+    """The front end's camera tables of ``calib`` (:class:`pipeline.frontend.CameraTables`:
+    bearings, pixel angles, valid pixels, nominal down), as the helmet's stages use them."""
+    from pipeline.frontend import CameraTables
 
-    return BearingTable.from_calibration(calib)
+    return CameraTables.from_calibration(calib)
+
+
+def table_for(calib):
+    """The bearing table of ``calib``'s front-end tables (:func:`camera_for`)."""
+    return camera_for(calib).table
 
 
 def read_image(path: str | Path, table=None) -> np.ndarray:

@@ -17,10 +17,10 @@ import numpy as np
 from device.commands._common import print_json
 from device.commands._vision import (
     add_calib_argument,
+    camera_for,
     load_calib,
     parse_gravity,
     read_image,
-    table_for,
 )
 
 
@@ -71,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
         )
     calib = load_calib(args.calib)
     image = read_image(args.image, calib)
-    table = table_for(calib)
+    camera = camera_for(calib)
+    table = camera.table
     gravity = parse_gravity(args.gravity)
     lines = extract_lines(image, table)
     vps, labels = classify_lines(lines, gravity)
@@ -80,8 +81,8 @@ def run(args: argparse.Namespace) -> int:
         labels,
         vps,
         args.camera_height,
-        down_cam=gravity,
-        model=table.model,
+        down_cam=camera.down if gravity is None else gravity,
+        model=camera.kind,
         config=LayoutConfig(ceiling_height_m=args.ceiling_height),
     )
     if args.overlay:

@@ -11,9 +11,15 @@ calibration (sessions, the simulator). The gyro is used when the calibration has
 extrinsics (``[imu]``); its samples come from ``--imu URI`` or the session.
 
 ``TRAJ.tum``: one ``timestamp tx ty tz qx qy qz qw`` line per frame (seconds of the frames' time
-axis; the first camera frame is the world frame; metres, or the unit of ``--camera-height``).
-``--json`` prints ``{"frames", "poses", "seen", "imu", "ms_per_frame": {part: median ms},
-"out"}``; a progress bar goes to a terminal otherwise.
+axis; the first camera frame is the world frame; metres, or the unit of ``--camera-height``). A
+pose vision did not measure (too few matches or inliers: carried on by the gyro's rotation, or
+the last rotation, and the last velocity) follows a ``# unmeasured: ...`` comment line.
+``--json`` prints ``{"frames", "poses", "seen", "unmeasured": [frame index, ...], "imu",
+"ms_per_frame": {part: median ms}, "out"}`` (the first frame, the world frame, is neither seen
+nor unmeasured); a progress bar goes to a terminal otherwise.
+
+The frames go through the helmet's front end (:class:`pipeline.frontend.FrontEnd`: the
+calibration's tables and ``[imu]``, its gravity estimate), as ``omnihelm run`` drives them.
 """
 
 from __future__ import annotations
@@ -27,10 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from device.commands._common import print_json
-
-#: gravity's magnitude, m/s^2, and how far from it the first samples' mean may be to be "at rest"
-G0 = 9.80665
-REST_TOLERANCE = 0.05
 
 
 def register(subparsers) -> None:
@@ -79,25 +81,14 @@ def _calibration(args: argparse.Namespace, camera):
     return calib
 
 
-def _gravity(samples, R_cam_imu: np.ndarray, t0_ns: int) -> np.ndarray | None:
-    """Down in the first camera frame from the accelerometer, if the helmet was at rest."""
-    acc = np.array([s.accel for s in samples if s.t_host_ns <= t0_ns + 200_000_000])
-    if len(acc) == 0:
-        return None
-    mean = acc.mean(axis=0)
-    if abs(np.linalg.norm(mean) - G0) > REST_TOLERANCE * G0:
-        return None  # moving at the start: the mean is not gravity
-    return R_cam_imu @ (-mean / np.linalg.norm(mean))
-
-
 def run(args: argparse.Namespace) -> int:
     from hal.camera import open_camera
     from hal.errors import DeviceInitError, DeviceIOError
     from hal.imu import open_imu
     from hal.stream import SensorStream
-    from pipeline.features import calibration_mask
+    from pipeline.frontend import FrontEnd
     from pipeline.geometry import format_tum
-    from pipeline.odometry import Odometry
+    from pipeline.settings import StageSettings
 
     if args.camera_height is not None and not (
         args.camera_height > 0 and math.isfinite(args.camera_height)
@@ -132,14 +123,14 @@ def run(args: argparse.Namespace) -> int:
                 )
             imu = open_imu(imu_uri)
             imu.open()
-        model = calib.camera_model()
-        w, h = calib.size
-        mask = calibration_mask(calib, (h, w))
-        R_ci = None if imu is None else np.asarray(extr.rotation, dtype=np.float64)
+        settings = StageSettings()
+        if args.camera_height is not None:
+            settings = StageSettings(camera_height=args.camera_height)
+        fe = FrontEnd(calib, settings, use_imu=imu is not None)
+        w, h = fe.camera.size
         stream = SensorStream(camera, imu)
-        poses, times, seen = [], [], 0
+        poses, times, seen, unmeasured = [], [], 0, []
         timings: list[dict[str, float]] = []
-        odo = None
         bar = None
         if not args.json and sys.stderr.isatty():
             from tqdm import tqdm
@@ -154,27 +145,17 @@ def run(args: argparse.Namespace) -> int:
                         f"{args.source}: frame {k} is {image.shape[1]}x{image.shape[0]}, "
                         f"expected {what} {w}x{h}"
                     )
-                gyro = None
-                if imu is not None:
-                    gyro = np.array(
-                        [(s.t_host_ns, *s.gyro) for s in bundle.imu], dtype=np.float64
-                    ).reshape(-1, 4)
-                if odo is None:
-                    down = None
-                    if imu is not None:
-                        down = _gravity(bundle.imu, R_ci, bundle.frame.t_host_ns)
-                    odo = Odometry(
-                        model, None, R_ci, args.camera_height, mask=mask, gravity_cam=down
-                    )
                 t = bundle.frame.t_host_ns
                 if times and t <= times[-1]:
                     raise ValueError(f"{args.source}: frame {k} is not later than frame {k - 1}")
-                res = odo.update(image, t, gyro)
+                res = fe.odometry(fe.prepare(image, t, bundle.imu, bundle.frame.seq))
                 poses.append(res.pose)
                 times.append(t)
                 seen += int(res.ok)
                 if k:
                     timings.append(res.timings)
+                    if not res.ok:
+                        unmeasured.append(k)
                 if bar is not None:
                     bar.update(1)
         except DeviceIOError as exc:
@@ -199,7 +180,16 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"{args.source}: no frame could be read")
     t0 = times[0]
     tmp = out.with_name(out.name + ".part")
-    tmp.write_text(format_tum(np.array(times) - t0, np.array(poses)))
+    gap = "gyro's" if imu is not None else "last"
+    notes = [
+        f"unmeasured: too few matches or inliers, carried on by the {gap} rotation and the "
+        "last velocity"
+        if k in set(unmeasured)
+        else None
+        for k in range(len(poses))
+    ]
+    notes[0] = "the world frame: the first camera frame"
+    tmp.write_text(format_tum(np.array(times) - t0, np.array(poses), notes))
     os.replace(tmp, out)
     if args.json:
         parts = ("points", "matching", "pose", "scale", "total")
@@ -208,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
                 "frames": len(poses),
                 "poses": len(poses),
                 "seen": seen,
+                "unmeasured": unmeasured,
                 "imu": imu is not None,
                 "ms_per_frame": {
                     p: (round(float(np.median([t[p] for t in timings])), 3) if timings else None)

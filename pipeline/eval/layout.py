@@ -22,9 +22,9 @@ of 6 corners) and ``corridor`` (IoU and corners are not scored there: its truth 
 the corridor, not what the camera sees of it). Door zones, stairwells, the cabin and the street
 are left out. Each frame is scored twice: with the ceiling estimated from the lines, and with it
 known (an installation setting; here the space's true ceiling height). The route part runs
-the place stage (a LIS model trained on another walk of the same building) with
-:class:`pipeline.layout_trigger.LayoutTrigger` over a route and counts the layout runs against
-the true place changes.
+the place stage (a LIS model trained on another walk of the same building) and the layout
+through :class:`pipeline.frontend.FrontEnd` over a route and counts the layout runs against the
+true place changes.
 """
 
 from __future__ import annotations
@@ -345,9 +345,11 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
     acting before the filter confirms could have).
     """
     from pipeline.descriptors import LisDescriber
-    from pipeline.layout_trigger import LayoutTrigger
+    from pipeline.eval.frames import imu_per_frame
+    from pipeline.frontend import FrontEnd
     from pipeline.lines import calibration_fingerprint
-    from pipeline.place import PlaceModel, PlaceRecognizer
+    from pipeline.place import PlaceModel
+    from pipeline.settings import StageSettings
     from sim.session import SimOptions, get_session
 
     b = config.buildings[0]
@@ -384,8 +386,9 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         )
     )
     view = test.view()
-    place = PlaceRecognizer(model, table)
-    trigger = LayoutTrigger(table.model)
+    # the helmet's wiring: the calibration's [imu] and gravity, the configured camera height
+    fe = FrontEnd(view.calibration, StageSettings(), model)
+    imu = imu_per_frame(test.imu, test.walk.frame_t_ns)
     runs, true_changes, last = [], [], None
     seen = []  # (t, the 1-NN label, the true place) of every frame
     for k in range(test.walk.n_frames):
@@ -395,9 +398,10 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
             if last is not None:
                 true_changes.append(t)
             last = truth["place"]
-        result = place.update(view.render(k, lines=False).image, t_ns=truth["t_ns"])
-        seen.append((t, result.label, truth["place"]))
-        if trigger.update(result, truth["camera_height"] or 1.75) is not None:
+        fi = fe.prepare(view.render(k, lines=False).image, truth["t_ns"], imu[k], k)
+        update = fe.place(fi)
+        seen.append((t, update.result.label, truth["place"]))
+        if fe.layout(fi, update) is not None:
             runs.append(t)
     matched = sum(any(0 <= r - c <= 1.0 for r in runs) for c in true_changes)
     # per true change, the delay of the first run after it and before the next change, s
@@ -420,5 +424,5 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         "changes_with_a_run_within_1s": matched,
         "changes_with_the_1nn_label_within_1s": nn_within,
         "lags_s": lags,
-        "median_layout_ms": trigger.stats()["median_ms"],
+        "median_layout_ms": fe.layout_stats.median_ms,
     }

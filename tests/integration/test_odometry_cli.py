@@ -115,3 +115,26 @@ def test_source_without_calibration(tmp_path, shared_data, capsys):
     res = _run(capsys, shared_data / "rgbd" / "color", "--out", tmp_path / "t.tum")
     _one_line_error(*res)
     assert "--calib" in res[2]
+
+
+def test_unmeasured_poses_are_marked(tmp_path, capsys):
+    """Blank frames give vision nothing: their poses are carried on, and marked so."""
+    import json
+
+    from hal.calibration import load_calibration
+
+    w, h = load_calibration(CALIB).size
+    folder = tmp_path / "blank"
+    folder.mkdir()
+    for k in range(1, 4):
+        cv2.imwrite(str(folder / f"{k}.png"), np.full((h, w), 90, np.uint8))
+    out = tmp_path / "blank.tum"
+    code, stdout, err = _run(capsys, folder, "--calib", CALIB, "--out", out, "--json")
+    assert code == 0, err
+    summary = json.loads(stdout)
+    assert summary["seen"] == 0 and summary["unmeasured"] == [1, 2]
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("# the world frame")
+    notes = [i for i, line in enumerate(lines) if line.startswith("# unmeasured")]
+    assert len(notes) == 2 and all(not lines[i + 1].startswith("#") for i in notes)
+    assert len(parse_tum(out.read_text())[0]) == 3  # comments are skipped by TUM readers

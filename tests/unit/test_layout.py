@@ -1,4 +1,4 @@
-"""Layout recovery (pipeline.layout, pipeline.layout_trigger, omnihelm layout)."""
+"""Layout recovery (pipeline.layout, omnihelm layout; the front end gates it on place changes)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ from hal.calibration import MirrorRing, load_calibration, save_calibration
 from pipeline.kernels.layout import _quadrant_scores, _stepped_side_scores
 from pipeline.layout import LayoutConfig, floor_frame, polygon_iou, recover_layout
 from pipeline.layout_shapes import ShapeConfig
-from pipeline.layout_trigger import LayoutTrigger
 from pipeline.lines import LineSet
 from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingPoints
 
@@ -230,22 +229,6 @@ def test_polygon_iou():
     assert polygon_iou(sq, sq) == pytest.approx(1.0, abs=0.01)
     assert polygon_iou(sq, sq + [1.0, 0.0]) == pytest.approx(1 / 3, abs=0.02)
     assert polygon_iou(sq, sq + [5.0, 0.0]) == 0.0
-
-
-def test_the_trigger_runs_only_on_place_changes():
-    lines, labels = _room_lines(-1.5, 2.0, -2.2, 1.8, 1.7, 1.0)
-    ticks = iter(range(1000))
-    trigger = LayoutTrigger("omni", clock=lambda: next(ticks) * 0.01)
-    changes = [True, False, False, True, False]
-    out = [
-        trigger.update(SimpleNamespace(changed=c, lines=lines, labels=labels, vps=VPS), 1.7)
-        for c in changes
-    ]
-    assert [o is not None for o in out] == changes
-    stats = trigger.stats()
-    assert stats["frames"] == 5 and stats["runs"] == 2
-    assert stats["median_ms"] > 0
-    assert trigger.last is out[3]
 
 
 @pytest.fixture(scope="module")

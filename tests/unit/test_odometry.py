@@ -14,7 +14,6 @@ from pipeline.geometry import exp_so3, log_so3, rotation_angle
 from pipeline.odometry import (
     GyroBias,
     Odometry,
-    OdometryConfig,
     VisionNoise,
     chi2_3_quantile,
     integrate_gyro,
