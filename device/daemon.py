@@ -3,15 +3,17 @@
 Threads::
 
     sensor threads (hal.stream.SensorStream, one per device, supervised devices inside)
-        -> feeder thread: FrameBundle(frame, imu since the last frame, gps) -> handoff queue
-        -> processing loop (this thread): stages in order -> events -> EventBus -> sinks
-                                          + recording, health every few seconds, WATCHDOG=1
+        -> the camera's queue ([daemon] queue_size frames; the IMU's and GPS's own queues)
+        -> processing loop (this thread): FrameBundle(frame, imu since the last frame, gps)
+           -> stages in order -> events -> EventBus -> sinks
+           + recording, health every few seconds, WATCHDOG=1
 
-The handoff between the stream and the stages keeps the pipeline on the newest frame: with live
-sources it holds ``queue_size`` bundles and drops the oldest, counted (its IMU samples and fixes
-are carried over into the next bundle, so the gyro integration and GPS reports lose nothing);
-with unpaced sources (replay) it waits, so a replay processes every frame and gives the same
-events each time.
+One queue between the camera and the stages, the stream's (``SensorStream(...,
+queue_size={"camera": queue_size})``, built by :func:`device.runtime.run`): with live sources it
+holds ``queue_size`` frames and drops the oldest, counted in the stream's drops (the IMU samples
+and fixes of a dropped frame go to the next bundle, once, so the gyro integration and GPS
+reports lose nothing); with unpaced sources (replay) it waits, so a replay processes every frame
+and gives the same events each time.
 
 Stages (:class:`Stage`) are small objects driven frame by frame; each :class:`StageSlot` holds one
 or is empty with the reason (then the daemon emits no events of that kind and says so in every
@@ -135,60 +137,6 @@ class RunStats:
     reason: str = ""
 
 
-class _End:
-    """The feeder's end marker, with the exception that ended the stream (None: it ended)."""
-
-    def __init__(self, error: BaseException | None) -> None:
-        self.error = error
-
-
-class _Handoff:
-    """The bundles between the stream and the stages: live = drop the oldest (its IMU samples
-    and fixes are kept for the next one), unpaced = wait for room."""
-
-    def __init__(self, size: int, live: bool) -> None:
-        self._cond = threading.Condition()
-        self._items: collections.deque = collections.deque()
-        self._size = max(1, size)
-        self._live = live
-        self.dropped = 0
-        self._closed = False
-
-    def put(self, item: Any) -> None:
-        with self._cond:
-            if not isinstance(item, _End):
-                while not self._live and len(self._items) >= self._size and not self._closed:
-                    self._cond.wait(0.1)
-                if self._live and len(self._items) >= self._size:
-                    old = self._items.popleft()
-                    self.dropped += 1
-                    item = _merge_dropped(old, item)
-            self._items.append(item)
-            self._cond.notify_all()
-
-    def get(self, timeout: float) -> Any | None:
-        with self._cond:
-            if not self._items:
-                self._cond.wait(timeout)
-            if not self._items:
-                return None
-            item = self._items.popleft()
-            self._cond.notify_all()
-            return item
-
-    def close(self) -> None:
-        with self._cond:
-            self._closed = True
-            self._cond.notify_all()
-
-
-def _merge_dropped(old, new):
-    """``new`` with the IMU samples and fixes of the dropped ``old`` bundle in front."""
-    imu = tuple(getattr(old, "imu", ())) + tuple(getattr(new, "imu", ()))
-    gps = tuple(getattr(old, "gps", ())) + tuple(getattr(new, "gps", ()))
-    return type(new)(new.frame, imu, gps)
-
-
 def warm_up(slots: Iterable[StageSlot]) -> None:
     """Compile (or load from the numba cache) every stage's kernels (before READY=1)."""
     for slot in slots:
@@ -208,16 +156,15 @@ class Daemon:
     Parameters
     ----------
     bundles
-        Builds the iterable of ``FrameBundle(frame, imu, gps)`` (called once, in the feeder
-        thread): normally ``SensorStream(...).frames``.
+        Builds the iterable of ``FrameBundle(frame, imu, gps)`` (called once, iterated by the
+        loop), None items when no frame came for a while (the loop's turn for health and the
+        watchdog): normally ``SensorStream(...).frames(timeout=0.25)``.
     slots
         The stage slots, in order (odometry, place, layout).
     bus
         Where events go.
     config
         Loop tunables.
-    live
-        True: live sources (drop the oldest bundle when behind); False: replay (lossless).
     sensors
         Kind -> device, for health (supervised devices report state and failures).
     notifier
@@ -229,7 +176,11 @@ class Daemon:
     on_progress
         Called with the processed frame count after each frame (a progress bar).
     stream_drops
-        Samples the sensor stream dropped per sensor kind (its live queues), for health.
+        Samples the sensor stream dropped per sensor kind (its live queues; the camera's are
+        the frames the pipeline skipped to stay on the newest ones), for health.
+    imu_unused
+        Why an IMU that is there is not used (the calibration has no ``[imu]``), for health;
+        None: used (or none).
     clock
         Monotonic seconds (tests inject one).
     """
@@ -241,30 +192,29 @@ class Daemon:
         bus: EventBus,
         *,
         config: DaemonConfig | None = None,
-        live: bool = True,
         sensors: Mapping[str, Device] | None = None,
         notifier: Notifier | None = None,
         recorder: Callable[[FrameWork], None] | None = None,
         health_events: bool = True,
         on_progress: Callable[[int], None] | None = None,
         stream_drops: Callable[[], Mapping[str, int]] | None = None,
+        imu_unused: str | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self._bundles = bundles
         self.slots = list(slots)
         self.bus = bus
         self.config = config or DaemonConfig()
-        self.live = live
         self.sensors = dict(sensors or {})
         self.notifier = notifier or Notifier({})
         self.recorder = recorder
         self.health_events = health_events
         self.on_progress = on_progress
         self._stream_drops = stream_drops or dict
+        self.imu_unused = imu_unused
         self._clock = clock
         self.stats = RunStats()
         self.record_error: str | None = None
-        self._handoff = _Handoff(self.config.queue_size, live)
         self._sensor_counts: collections.Counter[str] = collections.Counter()
         self._interval_frames = 0
         self._interval_latency: list[float] = []
@@ -280,25 +230,26 @@ class Daemon:
         """
         stop = stop or threading.Event()
         start = self._clock()
-        feeder = threading.Thread(target=self._feed, args=(stop,), name="feeder", daemon=True)
-        feeder.start()
         self.notifier.ready(self._status_line())
         next_health = self._clock() + self.config.health_interval_s
         max_frames = self.config.max_frames
+        bundles = iter(self._bundles())
         try:
             while not stop.is_set():
-                item = self._handoff.get(0.25)
-                if isinstance(item, _End):
-                    if stop.is_set():
-                        break  # the feeder ended the stream because a stop was asked for
+                try:
+                    item = next(bundles)
+                except StopIteration:
+                    if stop.is_set() or self._failed_sensors():
+                        break
+                    self.stats.reason = "the sources ended"
+                    break
+                except Exception as exc:  # reported as an event; the traceback goes to the log
+                    log.exception("sensor stream failed")
                     if self._failed_sensors():
                         break
-                    if item.error is not None:
-                        self.stats.exit_status = 1
-                        self.stats.reason = f"sensor stream failed: {item.error}"
-                        self._error("stream", str(item.error), self._now_ns())
-                    else:
-                        self.stats.reason = "the sources ended"
+                    self.stats.exit_status = 1
+                    self.stats.reason = f"sensor stream failed: {exc}"
+                    self._error("stream", str(exc), self._now_ns())
                     break
                 if item is not None:
                     self._process(item)
@@ -315,17 +266,22 @@ class Daemon:
                     next_health = self._clock() + self.config.health_interval_s
         finally:
             stop.set()
-            self._handoff.close()
             self.notifier.stopping()
-            feeder.join(2.0)
+            close = getattr(bundles, "close", None)
+            if close is not None:
+                close()  # a generator's finally (the stream's close) runs now
         if not self.stats.reason:
             self.stats.reason = "stopped by a signal"
         if self.health_events:
             self._health()
-        self.stats.dropped = self._handoff.dropped
+        self.stats.dropped = self._dropped()
         self.stats.events = dict(self.bus.counts)
         self.stats.wall_s = self._clock() - start
         return self.stats
+
+    def _dropped(self) -> int:
+        """Frames the camera's queue dropped (the pipeline was behind)."""
+        return int(self._stream_drops().get("camera", 0))
 
     def _failed_sensors(self) -> bool:
         """True (and the exit status set) when a sensor failed past the supervisor's limit."""
@@ -334,18 +290,6 @@ class Daemon:
             self.stats.exit_status = 1
             self.stats.reason = f"{', '.join(failed)}: failed past the limit"
         return bool(failed)
-
-    def _feed(self, stop: threading.Event) -> None:
-        error: BaseException | None = None
-        try:
-            for bundle in self._bundles():
-                if stop.is_set():
-                    break
-                self._handoff.put(bundle)
-        except BaseException as exc:  # reported by the loop; the traceback goes to the log
-            log.exception("sensor stream failed")
-            error = exc
-        self._handoff.put(_End(error))
 
     def _camera_down(self) -> bool:
         camera = self.sensors.get("camera")
@@ -414,11 +358,11 @@ class Daemon:
             state = dev.health() if isinstance(dev, SupervisedDevice) else {"state": OK}
             n = self._sensor_counts[kind] - self._interval_counts[kind]
             state["fps"] = round(n / span, 2)
-            # dropped by the stream's queue (a reader fell behind), plus, for the camera, the
-            # frames the pipeline skipped to stay on the newest one
+            # dropped by the stream's queue: for the camera, the frames the pipeline skipped to
+            # stay on the newest ones
             state["drops"] = int(self._stream_drops().get(kind, 0))
-            if kind == "camera":
-                state["drops"] += self._handoff.dropped
+            if kind == "imu" and self.imu_unused:
+                state["unused"] = self.imu_unused
             sensors[kind] = state
         lat = self._interval_latency
         event: dict[str, Any] = {
@@ -426,7 +370,7 @@ class Daemon:
             "t_ns": self._now_ns(),
             "fps": round(self._interval_frames / span, 2),
             "frames": self.stats.frames,
-            "dropped": self._handoff.dropped,
+            "dropped": self._dropped(),
             "latency_ms": (
                 {"median": round(_percentile(lat, 50), 3), "p99": round(_percentile(lat, 99), 3)}
                 if lat

@@ -155,6 +155,21 @@ def probe_calibration(config: Config) -> Any:
         return camera.calibration
 
 
+#: seconds the loop waits for a frame before its turn for health and the watchdog
+LOOP_TIMEOUT_S = 0.25
+
+
+def imu_unused_reason(config: Config, calibration: Any, sensors) -> str | None:
+    """Why the IMU that is configured is not used (the calibration has no ``[imu]``), said as
+    ``omnihelm odometry`` says it; None when it is used or there is none."""
+    if "imu" not in sensors or calibration is None or getattr(calibration, "imu", None):
+        return None
+    from pipeline.frontend import IMU_MISSING
+
+    where = config.pipeline.calibration or "the camera's calibration"
+    return f"{where}: {IMU_MISSING} (no gyro, no gravity): add [imu] to the calibration"
+
+
 @dataclass
 class Session:
     """What :func:`run` started, for the caller's summary."""
@@ -237,11 +252,16 @@ def run(
             recorder = ResultsRecorder(writer)
         from hal.stream import SensorStream
 
-        stream = SensorStream(**sensors, live=live)
+        imu_unused = imu_unused_reason(config, calibration, sensors)
+        if imu_unused:
+            log.warning("imu: %s", imu_unused)
+            notes["imu"] = imu_unused  # the run's summary says it again
+        # the one frame queue between the camera and the stages: the stream's camera queue
+        stream = SensorStream(**sensors, live=live, queue_size={"camera": config.daemon.queue_size})
 
         def bundles():
             try:
-                yield from stream.frames()
+                yield from stream.frames(timeout=LOOP_TIMEOUT_S)
             finally:
                 stream.close()
 
@@ -250,13 +270,13 @@ def run(
             slots,
             bus,
             config=config.daemon,
-            live=live,
             sensors=sensors,
             notifier=notifier,
             recorder=recorder,
             health_events=health_events,
             on_progress=on_progress,
             stream_drops=lambda: stream.drops,
+            imu_unused=imu_unused,
         )
         holder["daemon"] = daemon
         stats = daemon.run(stop)

@@ -20,13 +20,17 @@ previous frame). In the spirit of python-can's ``Notifier`` / ``BufferedReader``
 Ties (equal ``t_host_ns``) go IMU, then GPS, then the frame, so a frame's bundle holds the IMU
 sample taken at its own instant.
 
-**The daemon** (live sensors, a pipeline that must work on the newest frame): give the camera a
-queue of one, ``SensorStream(cam, imu, gps, queue_size={"camera": 1})``, and iterate
-:meth:`SensorStream.frames`: while the pipeline works on a frame, newer frames replace the
-queued one (each replaced frame counted in :attr:`SensorStream.drops`), so the next bundle is
-the newest frame, and its IMU samples still cover every instant since the previous bundle (the
-IMU queue, 2 s by default, must outlast the slowest frame). Use the stream in a ``with`` block
-(or call :meth:`SensorStream.close`): its reader threads run until then.
+**The daemon** (live sensors, a pipeline that must work on the newest frame) iterates
+:meth:`SensorStream.frames` in its processing loop with the camera's queue set to its
+``[daemon] queue_size`` (``SensorStream(cam, imu, gps, queue_size={"camera": n})``, default 2):
+that queue is the only one between the camera and the stages. While the pipeline works on a
+frame, the camera's reader keeps at most ``n`` newer frames and drops the oldest (each counted in
+:attr:`SensorStream.drops`), so the next bundle is at most ``n`` frames old, and its IMU samples
+and GPS fixes still cover every instant since the previous bundle (those of a dropped frame go
+to the next bundle, once; the IMU queue, 2 s by default, must outlast the slowest frame).
+``frames(timeout=...)`` yields None when no frame came for that long, so the loop can send its
+health and watchdog while the camera is down. Use the stream in a ``with`` block (or call
+:meth:`SensorStream.close`): its reader threads run until then.
 
 **One timebase.** Live drivers and the simulator stamp ``t_host_ns`` with this host's monotonic
 clock; recorded sessions keep the recording's host clock (all their topics share it). Files
@@ -420,8 +424,12 @@ class SensorStream:
         """Yield every sample in time order until the stream ends."""
         return read_until_end(self.read)
 
-    def frames(self) -> Iterator[FrameBundle]:
+    def frames(self, timeout: float | None = None) -> Iterator[FrameBundle | None]:
         """Yield one :class:`FrameBundle` per frame, in time order, until the camera has ended.
+
+        ``timeout``: seconds without a bundle after which None is yielded (reader threads
+        only; the caller's loop may do its own work, then iterate on), even while other devices
+        go on giving samples; None: wait.
 
         A frame is held until an IMU sample at or after its time has been read (or the IMU has
         ended, or, in a live stream, ``imu_wait`` s of ``clock`` have passed since the frame's
@@ -463,10 +471,14 @@ class SensorStream:
             return FrameBundle(frame, mine["imu"], mine["gps"])
 
         ended = False
+        idle_since = time.monotonic()  # when the last bundle (or None) was yielded
         while not ended or pending:
             if not ended:
+                wait = self.config.imu_wait if pending else None
+                if timeout is not None and not pending:
+                    wait = max(0.0, timeout - (time.monotonic() - idle_since))
                 try:
-                    sample = self.read(self.config.imu_wait if pending else None)
+                    sample = self.read(wait)
                 except EOFError:
                     ended = True
                     sample = None
@@ -483,8 +495,12 @@ class SensorStream:
                         last_imu_ns = max(last_imu_ns or sample.t_host_ns, sample.t_host_ns)
                 if not pending and self.exhausted("camera"):
                     return  # no frame will come: the IMU alone gives no bundles
+                if timeout is not None and not pending and time.monotonic() - idle_since >= timeout:
+                    yield None
+                    idle_since = time.monotonic()
             while pending and ready(*pending[0], ended):
                 yield bundle(pending.popleft()[0])
+                idle_since = time.monotonic()
 
     # --------------------------------------------------------------------------- internals
     def _read_merge(self) -> Sample:
