@@ -70,7 +70,7 @@ def _draw(path: str, img1: np.ndarray, p1, p2, pairs) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hal.mirror_ring import read_gray
-    from pipeline.features import HarrisConfig, calibration_mask, detect
+    from pipeline.features import HarrisConfig, detect
     from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher
 
     if args.points is not None and args.points < 1:
@@ -95,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
                 f"{args.calib}: a calibration of {calib.size[0]}x{calib.size[1]} images, expected "
                 f"{img1.shape[1]}x{img1.shape[0]} (convert it with omnihelm calib convert --crop)"
             )
-        mask = calibration_mask(calib, img1.shape)
+        from pipeline.frontend import CameraTables
+
+        mask = CameraTables.from_calibration(calib).mask  # the odometry's interest points
     harris = HarrisConfig(integration=args.detector)
     if args.points is not None:
         harris = HarrisConfig(max_points=args.points, integration=args.detector)

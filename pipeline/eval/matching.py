@@ -180,13 +180,13 @@ def sim_pairs(
     ``headturn=True``: frame 2 is also turned about the world vertical by ``rate * dt`` with a
     rate uniform in :data:`HEADTURN_RATES` deg/s, either way (seeded), a quick look to the side.
     """
-    from pipeline.features import calibration_mask
+    from pipeline.frontend import CameraTables
     from sim.session import SimOptions, get_session
 
     session = get_session(SimOptions(building=building, walk="pairs", frames=2 * n_pairs))
     view = session.view(camera=camera, size=size)
-    model = view.calibration.camera_model()
-    mask = calibration_mask(view.calibration, (size[1], size[0]))
+    camera = CameraTables.from_calibration(view.calibration)
+    model, mask = camera.model, camera.mask  # the odometry's model and interest-point mask
     rng = np.random.default_rng([building, 7, int(headturn)])
     for k in range(n_pairs):
         R1, t1 = view.camera_pose(2 * k)

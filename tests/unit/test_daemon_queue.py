@@ -101,3 +101,20 @@ def test_frames_give_the_loop_a_turn_while_the_camera_is_stalled():
         assert later.frame.seq == 1
         assert all(s.t_host_ns <= later.frame.t_host_ns for s in later.imu)
         it.close()
+
+
+def test_a_missing_imu_extrinsics_is_said_when_an_imu_is_there():
+    from dataclasses import replace
+
+    from device.config import load_config
+    from device.runtime import imu_unused_reason
+    from sim.session import SimOptions, SimSession
+
+    config = load_config({}, env={"OMNIHELM_CONFIG": "/nonexistent/omnihelm.toml"})
+    calib = SimSession(SimOptions(frames=1, size=(64, 48))).view().calibration
+    assert calib.imu is not None
+    assert imu_unused_reason(config, calib, {"camera": 1, "imu": 2}) is None
+    bare = replace(calib, imu=None)
+    why = imu_unused_reason(config, bare, {"camera": 1, "imu": 2})
+    assert "the calibration has no camera-IMU extrinsics ([imu])" in why
+    assert imu_unused_reason(config, bare, {"camera": 1}) is None  # no IMU: nothing to say
