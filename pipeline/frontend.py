@@ -35,6 +35,7 @@ import collections
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -44,6 +45,10 @@ from pipeline.layout import Layout, recover_layout
 from pipeline.lines import BearingTable
 from pipeline.odometry import Odometry, OdometryResult
 from pipeline.settings import StageSettings
+
+if TYPE_CHECKING:
+    from hal.camera_model import CameraModel
+    from pipeline.place import PlaceModel, PlaceRecognizer, PlaceResult
 
 #: standard gravity, m/s^2
 G0 = 9.80665
@@ -157,7 +162,7 @@ class CameraTables:
         (3,) nominal down in the camera frame (:func:`pipeline.geometry.nominal_down`).
     """
 
-    model: object
+    model: CameraModel
     kind: str
     size: tuple[int, int]
     table: BearingTable
@@ -222,7 +227,7 @@ class PlaceUpdate:
         The place announced before this change (None: the first).
     """
 
-    result: object
+    result: PlaceResult
     confidence: float
     changed: bool
     previous: str | None = None
@@ -309,7 +314,7 @@ class FrontEnd:
         self.min_place_confidence = float(min_place_confidence)
         self._clock = clock
         self._tracker: Odometry | None = None
-        self.recognizer = None
+        self.recognizer: PlaceRecognizer | None = None
         if place_model is not None:
             self.recognizer = self._recognizer(place_model)
         self.place_model = place_model
@@ -317,7 +322,7 @@ class FrontEnd:
         self.layout_stats = LayoutStats()
 
     # ---------------------------------------------------------------- construction
-    def _recognizer(self, model):
+    def _recognizer(self, model: PlaceModel) -> PlaceRecognizer:
         from pipeline.place import PlaceRecognizer
 
         return PlaceRecognizer(model, self.camera.table, self.settings.place)
@@ -337,11 +342,6 @@ class FrontEnd:
     def tracker(self) -> Odometry | None:
         """The odometry's tracker (None before the first frame)."""
         return self._tracker
-
-    @property
-    def stages(self) -> tuple[str, ...]:
-        """The stages this front end can run (layout needs the place stage)."""
-        return STAGES if self.recognizer is not None else ("odometry",)
 
     def warm_up(self, stage: str) -> None:
         """Compile (or load from the numba cache) ``stage``'s kernels on textured frames through
@@ -367,7 +367,7 @@ class FrontEnd:
             raise ValueError(f"stage {stage!r}: expected one of {', '.join(STAGES)}")
 
     # ------------------------------------------------------------------- per frame
-    def prepare(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0):
+    def prepare(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0) -> FrameInput:
         """The frame's :class:`FrameInput`: its IMU samples (``hal.types.ImuSample``, those since
         the previous frame) buffered, its gravity and gyro rows. Call it in frame order."""
         gyro = None
@@ -430,7 +430,7 @@ class FrontEnd:
         self.layout_stats.runs += 1
         return layout
 
-    def step(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0):
+    def step(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0) -> FrameOutput:
         """:meth:`prepare`, then :meth:`odometry`, :meth:`place` and :meth:`layout` in order."""
         fi = self.prepare(image, t_ns, imu, seq)
         pose = self.odometry(fi)
