@@ -217,13 +217,4 @@ class LayoutStage:
         work.events.append({"type": "layout", "summary": summary, **doc})
 
 
-def front_end_of(slots) -> Any:
-    """The front end behind the slots built by :func:`build_slots` (None: none filled)."""
-    for slot in slots:
-        shared = getattr(slot.stage, "_shared", None)
-        if shared is not None:
-            return shared.fe
-    return None
-
-
-__all__ = ["build_front_end", "build_slots", "front_end_of"]
+__all__ = ["build_front_end", "build_slots"]
