@@ -174,3 +174,31 @@ def test_a_place_model_of_another_calibration_is_refused():
     model = _place_model(c, [_boxes(1, 200)], ["room"])
     with pytest.raises(ModelError):
         FrontEnd(replace(c, size=(200, 150), center=(100.0, 75.0)), place_model=model)
+
+
+def test_the_steps_give_the_same_results_when_a_scheduler_overlaps_them():
+    """Frame k's place and layout after frame k+1's odometry (as the device's scheduler runs
+    them on two threads): each step's state is its own, so the results are those of step()."""
+    c = omni()
+    a, b = _boxes(1, 200), _boxes(2, 120)
+    model = _place_model(c, [a, b], ["room", "corridor"])
+    images = [a] * 4 + [b] * 12 + [np.roll(b, 3, axis=1)] * 4
+    times = [1_000_000_000 + k * 100_000_000 for k in range(len(images))]
+    imus = [_still(t - 100_000_000 + 5_000_000, 20) for t in times]
+    ordered = FrontEnd(c, place_model=model)
+    want = [ordered.step(images[k], times[k], imus[k], k) for k in range(len(images))]
+    fe = FrontEnd(c, place_model=model)
+    inputs, poses, places, layouts = [], [], [], []
+    for k in range(len(images) + 1):
+        if k < len(images):
+            inputs.append(fe.prepare(images[k], times[k], imus[k], k))
+            poses.append(fe.odometry(inputs[k]))
+        if k:  # the previous frame's place and layout, after this frame's odometry
+            places.append(fe.place(inputs[k - 1]))
+            layouts.append(fe.layout(inputs[k - 1], places[-1]))
+    for w, fi, pose, place, layout in zip(want, inputs, poses, places, layouts, strict=True):
+        assert np.array_equal(w.input.gravity.down, fi.gravity.down)
+        assert np.array_equal(w.pose.pose, pose.pose)
+        assert (w.place.category, w.place.changed) == (place.category, place.changed)
+        assert (w.layout is None) == (layout is None)
+    assert fe.layout_stats.runs == ordered.layout_stats.runs >= 2
