@@ -185,7 +185,6 @@ def run(
     *,
     stop: threading.Event | None = None,
     notifier: Notifier | None = None,
-    live: bool | None = None,
     health_events: bool = True,
     extra_sinks: Iterable[Sink] = (),
     speaker: Callable[[], Speaker] | None = None,
@@ -197,8 +196,6 @@ def run(
 
     Parameters
     ----------
-    live
-        None: live when any sensor is paced by the world (``realtime``); False: lossless replay.
     health_events
         False for replays (their timings differ run to run; the events must not).
     slots
@@ -238,8 +235,6 @@ def run(
         if warm_only:
             return Session(RunStats(reason="warmed up"), slots, notes)
         sensors = open_sensors(config, on_error)
-        if live is None:
-            live = any(d.realtime for d in sensors.values())
         recorder = None
         if config.record.path is not None:
             description: dict[str, Any] = {
@@ -256,8 +251,10 @@ def run(
         if imu_unused:
             log.warning("imu: %s", imu_unused)
             notes["imu"] = imu_unused  # the run's summary says it again
-        # the one frame queue between the camera and the stages: the stream's camera queue
-        stream = SensorStream(**sensors, live=live, queue_size={"camera": config.daemon.queue_size})
+        # the one frame queue between the camera and the stages: the stream's camera queue. Its
+        # readers are threads (a replay's decoding overlaps the stages); a live sensor drops its
+        # oldest when the loop is behind, an unpaced one (a replay at rate 0) waits: lossless
+        stream = SensorStream(**sensors, live=True, queue_size={"camera": config.daemon.queue_size})
 
         def bundles():
             try:

@@ -128,7 +128,7 @@ def replay_figures(path: Path) -> dict[str, Any]:
             ("sinks", "speech"): False,
         }
     )
-    session = run_daemon(config, live=False, health_events=False)
+    session = run_daemon(config, health_events=False)
     s = session.stats
     # a stage's share of the frame time: its time summed over the run (layout runs only on place
     # changes) over all stages' summed time

@@ -126,7 +126,6 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = run_with_signals(
             config,
-            live=bool(args.realtime),
             health_events=bool(args.realtime),
             extra_sinks=sinks,
             on_progress=progress,
