@@ -222,10 +222,15 @@ class EarconPlayer:
         """
         with wave.open(io.BytesIO(wav)) as w:
             duration = w.getnframes() / w.getframerate()
-        proc = subprocess.Popen(
-            self._argv, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-        )
+        # started under the lock: a stop() from another thread waits until there is a process
+        # to cut, instead of missing one that has started but is not yet known
         with self._lock:
+            proc = subprocess.Popen(
+                self._argv,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+            )
             self._proc, self._stopped = proc, False
         try:
             _, err = proc.communicate(wav, timeout=duration + self._slack_s)

@@ -218,6 +218,21 @@ def warm_up(config: Config) -> list[StageSlot]:
     return slots
 
 
+#: seconds the loop waits for a frame before its turn for health and the watchdog
+LOOP_TIMEOUT_S = 0.25
+
+
+def imu_unused_reason(config: Config, calibration: Any, sensors) -> str | None:
+    """Why the IMU that is configured is not used (the calibration has no ``[imu]``), said as
+    ``omnihelm odometry`` says it; None when it is used or there is none."""
+    if "imu" not in sensors or calibration is None or getattr(calibration, "imu", None):
+        return None
+    from pipeline.frontend import IMU_MISSING
+
+    where = config.pipeline.calibration or "the camera's calibration"
+    return f"{where}: {IMU_MISSING} (no gyro, no gravity): add [imu] to the calibration"
+
+
 @dataclass
 class Session:
     """What :func:`run` started, for the caller's summary."""
@@ -233,7 +248,6 @@ def run(
     *,
     stop: threading.Event | None = None,
     notifier: Notifier | None = None,
-    live: bool | None = None,
     health_events: bool = True,
     extra_sinks: Iterable[Sink] = (),
     speaker: Callable[[], Speaker] | None = None,
@@ -245,8 +259,6 @@ def run(
 
     Parameters
     ----------
-    live
-        None: live when any sensor is paced by the world (``realtime``); False: lossless replay.
     health_events
         False for replays (their timings differ run to run; the events must not).
     slots
@@ -291,8 +303,6 @@ def run(
             slots = build_slots(config.pipeline, calibration, config.stage_settings())
         warm_up_slots(slots)
         sensors = open_sensors(config, on_error)
-        if live is None:
-            live = any(d.realtime for d in sensors.values())
         recorder = None
         if config.record.path is not None:
             description: dict[str, Any] = {
@@ -305,11 +315,18 @@ def run(
             recorder = ResultsRecorder(writer)
         from hal.stream import SensorStream
 
-        stream = SensorStream(**sensors, live=live)
+        imu_unused = imu_unused_reason(config, calibration, sensors)
+        if imu_unused:
+            log.warning("imu: %s", imu_unused)
+            notes["imu"] = imu_unused  # the run's summary says it again
+        # the one frame queue between the camera and the stages: the stream's camera queue. Its
+        # readers are threads (a replay's decoding overlaps the stages); a live sensor drops its
+        # oldest when the loop is behind, an unpaced one (a replay at rate 0) waits: lossless
+        stream = SensorStream(**sensors, live=True, queue_size={"camera": config.daemon.queue_size})
 
         def bundles():
             try:
-                yield from stream.frames()
+                yield from stream.frames(timeout=LOOP_TIMEOUT_S)
             finally:
                 stream.close()
 
@@ -318,7 +335,6 @@ def run(
             slots,
             bus,
             config=config.daemon,
-            live=live,
             # the button's state (reopening, its last error) in health, beside the sensors
             sensors=sensors
             if wearer is None or wearer.device is None
@@ -329,6 +345,7 @@ def run(
             on_progress=on_progress,
             stream_drops=lambda: stream.drops,
             wearer=wearer,
+            imu_unused=imu_unused,
         )
         holder["daemon"] = daemon
         if wearer is not None:

@@ -10,6 +10,30 @@ import math
 
 import numpy as np
 
+#: the camera's down direction on an upright wearer, by calibration model (the mounting, not the
+#: projection's parameters: an ``omni`` calibration with ``xi = 0`` is still a camera under its
+#: mirror): a catadioptric camera sees its own reflection straight down at the image centre, the
+#: unified model's +z (OCam's too); a pinhole camera looks ahead, its image rows running down +y
+_NOMINAL_DOWN = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
+
+
+def nominal_down(model: str) -> np.ndarray:
+    """(3,) float64 unit down direction in the camera frame of a level camera of calibration
+    model ``model`` (``omni``, ``ocam``, ``pinhole``): the vertical prior and the first frame's
+    down when no IMU gives gravity.
+
+    Raises
+    ------
+    ValueError
+        An unknown model name.
+    """
+    try:
+        return np.array(_NOMINAL_DOWN[model], dtype=np.float64)
+    except KeyError:
+        raise ValueError(
+            f"camera model {model!r}: expected one of {', '.join(_NOMINAL_DOWN)}"
+        ) from None
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """``[v]x`` (3, 3): ``skew(a) @ b == cross(a, b)``."""
@@ -119,7 +143,7 @@ def invert_pose(T: np.ndarray) -> np.ndarray:
     return make_pose(R.T, -R.T @ t)
 
 
-def format_tum(t_ns: np.ndarray, poses: np.ndarray) -> str:
+def format_tum(t_ns: np.ndarray, poses: np.ndarray, notes=None) -> str:
     """TUM trajectory text: one ``timestamp tx ty tz qx qy qz qw`` line per pose.
 
     Parameters
@@ -128,9 +152,15 @@ def format_tum(t_ns: np.ndarray, poses: np.ndarray) -> str:
         (N,) int timestamps, ns (written in seconds with 9 decimals).
     poses
         (N, 4, 4) float64 ``T_world_cam``.
+    notes
+        (N,) str or None per pose: a ``# note`` comment line written before the pose's line
+        (TUM readers skip comments); None: no comments.
     """
     lines = []
-    for t, T in zip(np.asarray(t_ns), np.asarray(poses), strict=True):
+    notes = [None] * len(np.asarray(t_ns)) if notes is None else list(notes)
+    for t, T, note in zip(np.asarray(t_ns), np.asarray(poses), notes, strict=True):
+        if note:
+            lines.append(f"# {note}")
         w, x, y, z = quat_from_matrix(T[:3, :3])
         tx, ty, tz = T[:3, 3]
         lines.append(

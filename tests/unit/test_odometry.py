@@ -14,7 +14,6 @@ from pipeline.geometry import exp_so3, log_so3, rotation_angle
 from pipeline.odometry import (
     GyroBias,
     Odometry,
-    OdometryConfig,
     VisionNoise,
     chi2_3_quantile,
     integrate_gyro,
@@ -90,23 +89,18 @@ def sim_walk():
 
 
 def _run(sim_walk, with_imu: bool):
-    from pipeline.features import ring_mask
+    """The clip through the helmet's front end (the calibration's [imu], its gravity)."""
+    from pipeline.eval.frames import imu_per_frame
+    from pipeline.frontend import FrontEnd
 
-    session, view, frames, truth = sim_walk
-    calib = view.calibration
-    w, h = calib.size
-    mask = ring_mask(calib.mirror, (h, w))
-    imu = session.imu
-    gyro = np.column_stack([imu.t_ns.astype(np.float64), imu.gyro])
-    R_ci = calib.imu.rotation if with_imu else None
-    odo = Odometry(calib.camera_model(), OdometryConfig(), R_ci, 1.75, mask=mask)
+    session, view, frames, _ = sim_walk
+    fe = FrontEnd(view.calibration, use_imu=with_imu)
     t_ns = session.walk.frame_t_ns
-    out, lo = [], 0
-    for k, image in enumerate(frames):
-        hi = int(np.searchsorted(imu.t_ns, t_ns[k], side="right"))
-        out.append(odo.update(image, int(t_ns[k]), gyro[lo:hi] if with_imu else None))
-        lo = hi
-    return out
+    samples = imu_per_frame(session.imu, t_ns)
+    return [
+        fe.odometry(fe.prepare(image, int(t_ns[k]), samples[k], k))
+        for k, image in enumerate(frames)
+    ]
 
 
 @pytest.mark.parametrize("with_imu", [True, False], ids=["imu", "vision"])
@@ -121,10 +115,13 @@ def test_sim_walk_rotation_standing_and_distance(sim_walk, with_imu):
     assert sum(r.ok for r in res[1:]) >= 0.9 * (len(res) - 1)
     R_true = R0.T @ truth[-1][0]
     # measured: vision alone 0.71 deg (1.40 with whole-pixel bearings on the antialiased
-    # frames, bound then loosened to 2, tightened back to 1 with the sub-pixel Harris peaks);
-    # with the gyro 0.21 deg (4.43 with the 5-ray antialiasing before the RANSAC held the
-    # fused rotation instead of the gyro's whole span, see the README's odometry section)
-    bound = 0.5 if with_imu else 1.0
+    # frames, bound then loosened to 2, tightened back to 1 with the sub-pixel Harris peaks),
+    # 1.03 through the front end, whose pixel angle (the mean over the right and lower
+    # neighbours, the lines' table, within 0.26 % of the odometry's former right-neighbour
+    # angle) turns one frame's RANSAC 0.2 deg further: bound 1.1; with the gyro 0.21 deg both
+    # ways (4.43 with the 5-ray antialiasing before the RANSAC held the fused rotation instead
+    # of the gyro's whole span, see the README's odometry section)
+    bound = 0.5 if with_imu else 1.1
     assert math.degrees(rotation_angle(res[-1].pose[:3, :3].T @ R_true)) < bound
     # walked distance in metres from the floor: within 35 % of the truth
     est = np.array([r.pose[:3, 3] for r in res])
@@ -146,7 +143,8 @@ def test_bad_input_is_refused():
     from sim.session import default_calibration
 
     model = default_calibration("omni", (64, 48)).camera_model()
-    odo = Odometry(model)
+    down = np.array([0.0, 0.0, 1.0])
+    odo = Odometry(model, gravity_cam=down)
     with pytest.raises(ValueError, match="64x48"):
         odo.update(np.zeros((40, 64), np.uint8), 0)
     with pytest.raises(ValueError, match="uint8"):
@@ -155,9 +153,11 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="not after"):
         odo.update(np.zeros((48, 64), np.uint8), 10)
     with pytest.raises(ValueError, match="rotation"):
-        Odometry(model, R_cam_imu=np.eye(3) * 2)
+        Odometry(model, R_cam_imu=np.eye(3) * 2, gravity_cam=down)
     with pytest.raises(ValueError, match="height"):
-        Odometry(model, camera_height=-1.0)
+        Odometry(model, camera_height=-1.0, gravity_cam=down)
+    with pytest.raises(ValueError, match="gravity_cam"):
+        Odometry(model, gravity_cam=np.zeros(3))
 
 
 def test_kernels_run_without_jit():
