@@ -13,8 +13,19 @@
 3. **Start**: seconds from starting ``omnihelm run`` to its ``READY=1``, with an empty numba cache
    (cold) and again with the cache it filled (warm).
 
+``--cores 1,2`` measures instead the helmet's board budget: for each N, a fresh process pinned to
+N cores (``os.sched_setaffinity``) loads the recorded walk (640x480 by default, the first of
+``--sizes``; decoded before the clock starts), then runs the daemon's stages over it twice on
+fresh stage objects: one after the other on one thread (the daemon's loop of today), and
+pipelined by :class:`device.scheduler.Pipeline` (a thread per stage, frame k + 1's odometry beside
+frame k's place). Reported per run: frames/s (frames / wall), latency (submit to the end of the
+last stage), and per stage its median thread CPU ms and wall ms per call and how many frames it
+ran on (layout runs on place changes only: its figures are of those frames); and the process
+CPU per frame (every thread's, numba's and OpenCV's included).
+
 Targets: >= 30 frames/s, latency median <= 20 ms and p99 <= 40 ms at 640x480; RSS <= 400 MB,
-<= 10 MB growth; warm start <= 3 s. The machine's load is reported beside the figures.
+<= 10 MB growth; warm start <= 3 s; with ``--cores 2``: every stage's median CPU <= 11 ms per
+frame and >= 80 frames/s pipelined. The machine's load is reported beside the figures.
 """
 
 from __future__ import annotations
@@ -53,6 +64,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--memory-frames", type=int, default=3000, metavar="N", help="frames of the memory run"
     )
     parser.add_argument("--no-start", action="store_true", help="skip the start-up timing")
+    parser.add_argument(
+        "--cores",
+        metavar="N[,N...]",
+        help="measure the stages serial and pipelined, pinned to N cores each (e.g. 1,2)",
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.set_defaults(func=run)
 
@@ -188,10 +204,17 @@ def memory_figures(path: Path, frames: int) -> dict[str, Any]:
     }
 
 
-def _in_child(function: str, *args: str) -> dict[str, Any]:
+def _in_child(function: str, *args: str, cores: int | None = None) -> dict[str, Any]:
     """Run ``function(*args)`` of this module in a fresh interpreter (so that its RSS is its own)
-    and return its result, with the child's peak RSS in MB."""
-    code = (
+    and return its result, with the child's peak RSS in MB. ``cores``: the child pins itself to
+    the first ``cores`` CPUs it may run on before it imports anything else (numpy's, numba's and
+    OpenCV's thread pools then size themselves to them)."""
+    pin = ""
+    if cores is not None:
+        pin = (
+            f"import os\nos.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:{int(cores)}])\n"
+        )
+    code = pin + (
         "import json, resource, sys\n"
         "from pathlib import Path\n"
         f"from device.commands.bench import {function} as f\n"
@@ -206,6 +229,125 @@ def _in_child(function: str, *args: str) -> dict[str, Any]:
         if line.startswith("BENCH-RESULT "):
             return json.loads(line[len("BENCH-RESULT ") :])
     raise RuntimeError(f"bench {function} failed: {proc.stderr.strip()[-2000:]}")
+
+
+def load_walk(path: Path) -> tuple[Any, list]:
+    """The calibration and every frame bundle (:class:`hal.stream.FrameBundle`: the frame, the
+    IMU samples and fixes since the previous one) of the recorded session, decoded in memory."""
+    from hal.camera import open_camera
+    from hal.gps import open_gps
+    from hal.imu import open_imu
+    from hal.stream import SensorStream
+
+    uri = f"file://{path}?rate=0"
+    with open_camera(uri) as camera, open_imu(uri) as imu, open_gps(uri) as gps:
+        with SensorStream(camera, imu, gps, live=False) as stream:
+            return camera.calibration, list(stream.frames())
+
+
+class _Timed:
+    """A slot's stage as a per-frame callable (a ``place_change`` slot runs only on the frames
+    whose place changed) that keeps the thread CPU and wall ms of each frame it ran on."""
+
+    def __init__(self, slot) -> None:
+        from device.daemon import FRAME
+
+        self.name = slot.name
+        self._process = slot.stage.process
+        self._every_frame = slot.trigger == FRAME
+        self.cpu_ms: list[float] = []
+        self.wall_ms: list[float] = []
+
+    def __call__(self, work) -> None:
+        if not (self._every_frame or work.place_changed):
+            return
+        c0, w0 = time.thread_time_ns(), time.perf_counter_ns()
+        self._process(work)
+        self.cpu_ms.append((time.thread_time_ns() - c0) / 1e6)
+        self.wall_ms.append((time.perf_counter_ns() - w0) / 1e6)
+
+
+def run_stages(bundles: list, slots: list, pipelined: bool) -> dict[str, Any]:
+    """Every bundle through the filled ``slots`` (:class:`device.daemon.StageSlot`), one after
+    the other on this thread, or ``pipelined`` (:class:`device.scheduler.Pipeline`, a thread per
+    stage); the figures of the run (see the module docstring)."""
+    from device.daemon import FrameWork
+    from device.scheduler import Pipeline
+
+    stages = [_Timed(slot) for slot in slots if slot.stage is not None]
+    latency: list[float] = []
+    started: dict[int, int] = {}
+
+    def done(work) -> None:
+        latency.append((time.perf_counter_ns() - started.pop(id(work))) / 1e6)
+
+    works = [FrameWork(b.frame, tuple(b.imu), tuple(b.gps)) for b in bundles]
+    c0, w0 = time.process_time(), time.perf_counter()
+    if pipelined:
+        with Pipeline([(s.name, s) for s in stages], sink=done) as runner:
+            for work in works:
+                started[id(work)] = time.perf_counter_ns()
+                runner.submit(work)
+    else:
+        for work in works:
+            started[id(work)] = time.perf_counter_ns()
+            for stage in stages:
+                stage(work)
+            done(work)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    return {
+        "fps": round(len(works) / wall, 1) if wall > 0 else None,
+        "wall_s": round(wall, 2),
+        "latency_ms": _stats(latency),
+        "process_cpu_ms_per_frame": round(cpu * 1e3 / max(len(works), 1), 2),
+        # the CPUs' worth the process got (process CPU / wall): below the pinned count on a
+        # machine that others share, whatever the stages could do
+        "cores_used": round(cpu / wall, 2) if wall > 0 else None,
+        "stages": {
+            s.name: {
+                "frames": len(s.cpu_ms),
+                "cpu_ms": _stats(s.cpu_ms) if s.cpu_ms else None,
+                "wall_ms": _stats(s.wall_ms) if s.wall_ms else None,
+            }
+            for s in stages
+        },
+    }
+
+
+def core_figures(path: Path, cores: int) -> dict[str, Any]:
+    """The stages over the recorded walk ``path``, serial then pipelined, each on fresh stage
+    objects, in this process (pinned to ``cores`` CPUs by :func:`_in_child`)."""
+    from device.daemon import warm_up
+    from device.stages import build_slots
+
+    calibration, bundles = load_walk(path)
+    out: dict[str, Any] = {
+        "cores": cores,
+        "affinity": sorted(os.sched_getaffinity(0)),
+        "frames": len(bundles),
+        "load_1min": round(os.getloadavg()[0], 2),
+    }
+    for mode in ("serial", "pipelined"):
+        slots = build_slots(load_config().pipeline, calibration)
+        warm_up(slots)
+        out[mode] = run_stages(bundles, slots, pipelined=mode == "pipelined")
+        out["stages_not_run"] = {x.name: x.reason for x in slots if x.stage is None}
+    out["load_1min_end"] = round(os.getloadavg()[0], 2)
+    return out
+
+
+def _parse_cores(text: str) -> list[int]:
+    allowed = len(os.sched_getaffinity(0))
+    try:
+        cores = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        cores = []
+    if not cores or not all(1 <= n <= allowed for n in cores):
+        raise ValueError(
+            f"--cores {text!r}: expected core counts from 1 to {allowed} (the CPUs this process "
+            "may run on), comma-separated, e.g. 1,2"
+        )
+    return cores
 
 
 def start_figures(path: Path) -> dict[str, Any]:
@@ -261,9 +403,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.frames < 10 or args.memory_frames < 10:
         raise ValueError("--frames and --memory-frames: expected at least 10")
+    cores = _parse_cores(args.cores) if args.cores is not None else None
     sizes = [s.strip() for s in args.sizes.split(",") if s.strip()]
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
+    if cores is not None:
+        return _run_cores(args, cores, sizes[0], folder)
     report: dict[str, Any] = {
         "machine": {
             "cpus": os.cpu_count(),
@@ -287,6 +432,66 @@ def run(args: argparse.Namespace) -> int:
     else:
         _table(report)
     return 0
+
+
+def _run_cores(args: argparse.Namespace, cores: list[int], size: str, folder: Path) -> int:
+    """``omnihelm bench --cores``: :func:`core_figures` per core count, each in a pinned child."""
+    path = _session(size, args.frames, folder)
+    report: dict[str, Any] = {
+        "machine": {
+            "cpus": os.cpu_count(),
+            "load_1min": round(os.getloadavg()[0], 2),
+            "platform": sys.platform,
+        },
+        "size": size,
+        "cores": {},
+    }
+    for n in cores:
+        report["cores"][str(n)] = _in_child("core_figures", str(path), str(n), cores=n)
+        _say(args, f"{n} cores: {json.dumps(report['cores'][str(n)])}")
+    report["machine"]["load_1min_end"] = round(os.getloadavg()[0], 2)
+    if args.json:
+        print_json(report)
+    else:
+        _cores_table(report)
+    return 0
+
+
+def _cores_table(report: dict[str, Any]) -> None:
+    runs = report["cores"]
+    m = report["machine"]
+    print(
+        f"machine: {m['cpus']} CPUs, load (1 min) {m['load_1min']} -> {m['load_1min_end']}; "
+        f"{report['size']}, {next(iter(runs.values()))['frames']} frames, medians"
+    )
+    cols = [(n, mode) for n in runs for mode in ("serial", "pipelined")]
+    head = "".join(
+        f"{f'{n} core' + ('s' if n != '1' else '') + ' ' + mode:>22s}" for n, mode in cols
+    )
+    print(f"{'':24s}{head}")
+
+    def row(label: str, cell) -> None:
+        print(f"{label:24s}" + "".join(f"{cell(runs[n][mode]):>22s}" for n, mode in cols))
+
+    row("frames/s", lambda r: f"{r['fps']}")
+    row("latency ms (p99)", lambda r: f"{r['latency_ms']['median']} ({r['latency_ms']['p99']})")
+    row("process CPU ms/frame", lambda r: f"{r['process_cpu_ms_per_frame']}")
+    row("cores used (CPU / wall)", lambda r: f"{r['cores_used']}")
+    names = next(iter(runs.values()))["serial"]["stages"]
+    for name in names:
+
+        def cell(r, name=name) -> str:
+            s = r["stages"][name]
+            if not s["frames"]:
+                return "not run"
+            return f"{s['cpu_ms']['median']} / {s['wall_ms']['median']} [{s['frames']}]"
+
+        row(f"{name} CPU / wall ms", cell)
+    print("  stage cells: median thread CPU ms / wall ms per call [frames it ran on]")
+    for n, r in runs.items():
+        print(f"  {n} cores: CPUs {r['affinity']}, load {r['load_1min']} -> {r['load_1min_end']}")
+        for name, why in r.get("stages_not_run", {}).items():
+            print(f"  {name}: not run: {why}")
 
 
 def sizes_first(report: dict[str, Any]) -> str:
