@@ -192,8 +192,70 @@ def _gaussian(image: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(image, (2 * half + 1, 2 * half + 1), sigma)
 
 
+@dataclass(frozen=True)
+class HarrisRegion:
+    """Where a detector's points may lie in the frames of one camera: computed once per mask
+    (the window-eroded mask, its bounding box), not per frame. Build it with :meth:`of`.
+
+    Attributes
+    ----------
+    shape : (int, int)
+        ``(height, width)`` of the frames.
+    config : HarrisConfig
+        The detector it is for (the box's margin is its filters' reach).
+    region : (H, W) bool
+        :func:`valid_region` of the mask.
+    box : (v0, v1, u0, u1) or None
+        The region's bounding box grown by the filters' reach, clipped to the image (the
+        response inside the region is the same computed on this crop as on the whole frame);
+        None when the region is empty.
+    crop_mask : (v1 - v0, u1 - u0) uint8 or None
+        The region over ``box`` as OpenCV's mask (1 inside).
+    """
+
+    shape: tuple[int, int]
+    config: HarrisConfig
+    region: np.ndarray
+    box: tuple[int, int, int, int] | None
+    crop_mask: np.ndarray | None
+
+    @classmethod
+    def of(
+        cls, shape: tuple[int, int], mask: np.ndarray | None, config: HarrisConfig = HarrisConfig()
+    ) -> HarrisRegion:
+        """The region of frames of ``shape`` (H, W) with ``mask`` ((H, W) bool or None).
+
+        Raises
+        ------
+        ValueError
+            ``mask`` is not a bool array of ``shape``.
+        """
+        shape = (int(shape[0]), int(shape[1]))
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != shape or mask.dtype != np.bool_:
+                raise ValueError(f"mask must be a bool array of shape {shape}")
+        region = valid_region(shape, mask, config.window)
+        if not region.any():
+            return cls(shape, config, region, None, None)
+        rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
+        if config.integration == "box":
+            reach = 2 + config.block_size // 2
+        else:
+            sigmas = (config.derivative_sigma, config.integration_sigma)
+            reach = 2 + sum(max(1, math.ceil(2.5 * s)) for s in sigmas)
+        v0, v1 = max(int(rows[0]) - reach, 0), min(int(rows[-1]) + reach + 1, shape[0])
+        u0, u1 = max(int(cols[0]) - reach, 0), min(int(cols[-1]) + reach + 1, shape[1])
+        crop = np.ascontiguousarray(region[v0:v1, u0:u1].astype(np.uint8))
+        return cls(shape, config, region, (v0, v1, u0, u1), crop)
+
+
 def detect(
-    image: np.ndarray, mask: np.ndarray | None = None, config: HarrisConfig = HarrisConfig()
+    image: np.ndarray,
+    mask: np.ndarray | None = None,
+    config: HarrisConfig = HarrisConfig(),
+    *,
+    region: HarrisRegion | None = None,
 ) -> np.ndarray:
     """Harris interest points of a gray image, strongest first.
 
@@ -205,6 +267,9 @@ def detect(
         Pixels that show the scene (e.g. :func:`ring_mask`); None: the whole image.
     config
         Tunables (:class:`HarrisConfig`).
+    region
+        ``HarrisRegion.of(image.shape, mask, config)`` made once for a camera's frames (then
+        ``mask`` is not read): the same points without recomputing the region per frame.
 
     Returns
     -------
@@ -215,13 +280,18 @@ def detect(
     Raises
     ------
     ValueError
-        ``image`` is not a 2-D uint8 array or ``mask`` is not a bool array of its shape.
+        ``image`` is not a 2-D uint8 array, ``mask`` is not a bool array of its shape, or
+        ``region`` is for another shape or configuration.
     """
-    return _detect(image, mask, config, False)[0]
+    return _detect(image, mask, config, False, region)[0]
 
 
 def detect_subpixel(
-    image: np.ndarray, mask: np.ndarray | None = None, config: HarrisConfig = HarrisConfig()
+    image: np.ndarray,
+    mask: np.ndarray | None = None,
+    config: HarrisConfig = HarrisConfig(),
+    *,
+    region: HarrisRegion | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`detect`'s corners and the sub-pixel peak of each one's Harris response.
 
@@ -232,6 +302,7 @@ def detect_subpixel(
     (:func:`harris_response`, reused; with ``integration="box"``, OpenCV's ``cornerHarris`` of
     the same ``block_size``, computed for this). The matcher keeps the whole pixels (its windows
     are read without interpolation); the odometry lifts the sub-pixel ones to bearings.
+    ``region`` as in :func:`detect`.
 
     Returns
     -------
@@ -241,54 +312,51 @@ def detect_subpixel(
         ``[u, v]`` of each peak, within 0.5 px of its whole pixel along each axis (the whole
         pixel itself along an axis where the response is not a peak).
     """
-    return _detect(image, mask, config, True)
+    return _detect(image, mask, config, True, region)
 
 
-def _detect(image, mask, config: HarrisConfig, subpixel: bool):
+def _detect(image, mask, config: HarrisConfig, subpixel: bool, region: HarrisRegion | None):
     """(points, sub-pixel points or None) of :func:`detect` / :func:`detect_subpixel`."""
     if not isinstance(image, np.ndarray) or image.ndim != 2 or image.dtype != np.uint8:
         raise ValueError("image must be a 2-D uint8 array (a gray image)")
-    if mask is not None:
-        mask = np.asarray(mask)
-        if mask.shape != image.shape or mask.dtype != np.bool_:
-            raise ValueError(f"mask must be a bool array of shape {image.shape}")
+    if region is None:
+        region = HarrisRegion.of(image.shape, mask, config)
+    elif region.shape != image.shape or region.config != config:
+        raise ValueError(
+            f"region is for {region.shape[1]}x{region.shape[0]} frames and {region.config}, "
+            f"the image is {image.shape[1]}x{image.shape[0]}, the detector {config}"
+        )
     none = np.zeros((0, 2), dtype=np.float64)
-    region = valid_region(image.shape, mask, config.window)
-    if not region.any():
+    if region.box is None:
         return none, none.copy() if subpixel else None
     # the response only over the region's bounding box plus the filters' reach (the mirror
     # ring of a catadioptric image leaves a third of the frame out): the same values inside
-    rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
+    v0, v1, u0, u1 = region.box
     if config.integration == "box":
-        reach = 2 + config.block_size // 2
-    else:
-        sigmas = (config.derivative_sigma, config.integration_sigma)
-        reach = 2 + sum(max(1, math.ceil(2.5 * s)) for s in sigmas)
-    v0, v1 = max(rows[0] - reach, 0), min(rows[-1] + reach + 1, image.shape[0])
-    u0, u1 = max(cols[0] - reach, 0), min(cols[-1] + reach + 1, image.shape[1])
-    if config.integration == "box":
+        # OpenCV's response, threshold (the maximum inside the mask), 3x3 dilation, ranking (ties
+        # in raster order) and spacing give the same corners on the crop as on the whole frame
         corners = cv2.goodFeaturesToTrack(
-            np.ascontiguousarray(image),
+            np.ascontiguousarray(image[v0:v1, u0:u1]),
             maxCorners=config.max_points,
             qualityLevel=config.quality,
             minDistance=config.min_distance,
-            mask=region.astype(np.uint8),
+            mask=region.crop_mask,
             blockSize=config.block_size,
             useHarrisDetector=True,
             k=config.k,
         )
         if corners is None:
             return none, none.copy() if subpixel else None
-        pts = np.round(corners.reshape(-1, 2).astype(np.float64))
+        pts = np.round(corners.reshape(-1, 2).astype(np.float64)) + (u0, v0)
         if not subpixel:
             return pts, None
         # goodFeaturesToTrack keeps its response to itself: the same one, around each point
         return pts, _vertex(_box_neighbourhoods(image, pts, config.block_size, config.k), pts)
     response = harris_response(image[v0:v1, u0:u1], config)
-    region = region[v0:v1, u0:u1]
+    crop = region.region[v0:v1, u0:u1]
     # 3x3 non-maximum suppression: a pixel is a candidate if no neighbour is stronger
-    peak = (response >= cv2.dilate(response, np.ones((3, 3), np.uint8))) & region
-    strongest = float(response[region].max())
+    peak = (response >= cv2.dilate(response, np.ones((3, 3), np.uint8))) & crop
+    strongest = float(response[crop].max())
     if not strongest > 0:
         # no corner at all (a flat or edge-only image)
         return none, none.copy() if subpixel else None

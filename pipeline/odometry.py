@@ -53,7 +53,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pipeline.features import HarrisConfig, detect, detect_subpixel
+from pipeline.features import HarrisConfig, HarrisRegion, detect, detect_subpixel
 from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
 from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher, Windows, predict_points
 from pipeline.relpose import (
@@ -441,6 +441,8 @@ class Odometry:
         if mask is not None and (mask.shape != (h, w) or mask.dtype != np.bool_):
             raise ValueError(f"mask must be a bool array of shape {(h, w)}")
         self.mask = mask
+        # the detector's region of this camera's frames, once (not eroded again per frame)
+        self._region = HarrisRegion.of((h, w), mask, cfg.harris)
         down = default_down(model) if gravity_cam is None else np.asarray(gravity_cam, float)
         if down.shape != (3,) or not np.linalg.norm(down) > 0:
             raise ValueError("gravity_cam must be a non-zero 3-vector")
@@ -490,9 +492,9 @@ class Odometry:
     def _describe(self, image: np.ndarray, t_ns: int) -> _Frame:
         cfg = self.config
         if cfg.subpixel:
-            pts, exact = detect_subpixel(image, self.mask, cfg.harris)
+            pts, exact = detect_subpixel(image, None, cfg.harris, region=self._region)
         else:
-            pts = exact = detect(image, self.mask, cfg.harris)
+            pts = exact = detect(image, None, cfg.harris, region=self._region)
         windows = self.matcher.describe(image, pts)
         bearings = self.model.lift(exact) if len(pts) else np.zeros((0, 3))
         ij = pts.astype(np.int64)

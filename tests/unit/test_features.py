@@ -11,6 +11,7 @@ import pytest
 from hal.calibration import MirrorRing
 from pipeline.features import (
     HarrisConfig,
+    HarrisRegion,
     _vertex,
     detect,
     detect_subpixel,
@@ -66,6 +67,42 @@ def test_border_and_mask_keep_the_whole_window_inside(integration):
     # the ring's own edges (a bright ring on black) give no corners: all are inside the region
     region = valid_region(img.shape, mask, 9)
     assert region[pts[:, 1].astype(int), pts[:, 0].astype(int)].all()
+
+
+def test_box_detector_on_the_ring_crop_is_opencvs_on_the_whole_frame():
+    # the detector runs goodFeaturesToTrack on the ring's bounding box only: the same corners,
+    # in the same order, as on the whole frame with the whole mask
+    rng = np.random.default_rng(5)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (240, 320), dtype=np.uint8), (0, 0), 1.5)
+    mask = ring_mask(MirrorRing(center=(170.0, 115.0), radius=(25.0, 100.0)), img.shape)
+    cfg = HarrisConfig(integration="box", max_points=200)
+    whole = cv2.goodFeaturesToTrack(
+        img, maxCorners=200, qualityLevel=cfg.quality, minDistance=cfg.min_distance,
+        mask=valid_region(img.shape, mask, 9).astype(np.uint8), blockSize=cfg.block_size,
+        useHarrisDetector=True, k=cfg.k,
+    )  # fmt: skip
+    pts = detect(img, mask, cfg)
+    assert len(pts) == 200
+    np.testing.assert_array_equal(pts, np.round(whole.reshape(-1, 2).astype(np.float64)))
+
+
+@pytest.mark.parametrize("integration", ["box", "gaussian"])
+def test_a_region_made_once_gives_the_same_points(integration):
+    rng = np.random.default_rng(6)
+    cfg = HarrisConfig(integration=integration)
+    mask = ring_mask(MirrorRing(center=(80.0, 60.0), radius=(15.0, 55.0)), (120, 160))
+    region = HarrisRegion.of((120, 160), mask, cfg)
+    for _ in range(3):
+        img = cv2.GaussianBlur(rng.integers(0, 256, (120, 160), dtype=np.uint8), (0, 0), 1.0)
+        a, b = detect_subpixel(img, mask, cfg), detect_subpixel(img, None, cfg, region=region)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+    with pytest.raises(ValueError, match="region is for 160x120"):
+        detect(np.zeros((100, 160), np.uint8), config=cfg, region=region)
+    with pytest.raises(ValueError, match="region is for"):
+        detect(np.zeros((120, 160), np.uint8), config=HarrisConfig(max_points=5), region=region)
+    with pytest.raises(ValueError, match="mask"):
+        HarrisRegion.of((120, 160), mask[:-1], cfg)
 
 
 def test_bad_input():
