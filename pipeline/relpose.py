@@ -35,6 +35,7 @@ from pipeline.kernels.relpose import (
     _kabsch,
     _ransac_essential,
     _ransac_translation,
+    _refine_essential,
 )
 
 
@@ -168,11 +169,6 @@ def count_in_front(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray)
     return int(np.count_nonzero((l1 > 0) & (l2 > 0)))
 
 
-def _huber(r: np.ndarray, k: float) -> np.ndarray:
-    a = np.abs(r)
-    return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
-
-
 def refine_essential(
     f1: np.ndarray,
     f2: np.ndarray,
@@ -184,38 +180,34 @@ def refine_essential(
     """Gauss-Newton on ``(R, t/|t|)`` over inlier pairs ``f1, f2`` (N, 3) with weights ``w``.
 
     Residual: ``w f2 . (t x R f1) / |t x R f1|``, the sine of the angle of ``f2`` off the
-    epipolar plane, weighted; Huber weights at the RANSAC threshold.
+    epipolar plane, weighted; Huber weights at the RANSAC threshold; the normal equations
+    solved by Cholesky (numba kernel :func:`pipeline.kernels.relpose._refine_essential`, every
+    iteration without the GIL).
 
     Returns
     -------
     R (3, 3), t (3,) unit, information (5, 5) (1/rad^2), t_basis (3, 2), sigma (residual unit)
     """
-    k = config.threshold
-    sigma = k
-    info = np.zeros((5, 5))
-    for _ in range(max(1, config.refine_iterations)):
-        g = f1 @ R.T
-        c = np.cross(t, g)
-        s = w / np.maximum(np.linalg.norm(c, axis=1), 1e-12)
-        r = np.einsum("ij,ij->i", f2, c) * s
-        B = tangent_basis(t)
-        J = np.empty((len(r), 5))
-        tg = g @ t
-        fg = np.einsum("ij,ij->i", f2, g)
-        J[:, :3] = s[:, None] * (tg[:, None] * f2 - fg[:, None] * t[None, :])
-        J[:, 3:] = s[:, None] * (np.cross(g, f2) @ B)
-        hw = _huber(r, k)
-        JW = J * hw[:, None]
-        H = JW.T @ J + 1e-12 * np.eye(5)
-        dx = -np.linalg.solve(H, JW.T @ r)
-        R = exp_so3(dx[:3]) @ R
-        t = t + B @ dx[3:]
-        t /= np.linalg.norm(t)
-        sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-9)
-        info = H / sigma**2
-        if float(dx @ dx) < 1e-16:
-            break
-    return R, t, info, tangent_basis(t), sigma
+    f1, f2 = _check_bearings(f1, f2)
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    if w.shape != (len(f1),):
+        raise ValueError(f"weights must have shape ({len(f1)},), got {w.shape}")
+    R_out, t_out = np.empty((3, 3)), np.empty(3)
+    info, B = np.empty((5, 5)), np.empty((3, 2))
+    sigma = _refine_essential(
+        f1,
+        f2,
+        w,
+        np.ascontiguousarray(R, dtype=np.float64),
+        np.ascontiguousarray(t, dtype=np.float64),
+        float(config.threshold),
+        int(config.refine_iterations),
+        R_out,
+        t_out,
+        info,
+        B,
+    )
+    return R_out, t_out, info, B, float(sigma)
 
 
 def refine_rotation(

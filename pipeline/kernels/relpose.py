@@ -371,3 +371,143 @@ def _ransac_rotation(f1, f2, w, threshold, iterations, confidence, seed):
             needed = _needed_iterations(count, n, 2, confidence, needed)
     _rotation_residuals(f1, f2, w, best_R, res)
     return best_R, res < threshold
+
+
+@njit(cache=True, nogil=True)
+def _cross3(a, b):
+    out = np.empty(3)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _tangent_basis(t, B):
+    """Fill ``B`` (3, 2) with an orthonormal basis of the plane orthogonal to unit ``t`` (as
+    :func:`pipeline.relpose.tangent_basis`)."""
+    a = np.zeros(3)
+    if abs(t[0]) < 0.9:
+        a[0] = 1.0
+    else:
+        a[1] = 1.0
+    b1 = _cross3(t, a)
+    nb = np.sqrt(_dot3(b1, b1))
+    for i in range(3):
+        b1[i] /= nb
+    b2 = _cross3(t, b1)
+    for i in range(3):
+        B[i, 0] = b1[i]
+        B[i, 1] = b2[i]
+
+
+@njit(cache=True, nogil=True)
+def _exp_so3(v):
+    """Rotation (3, 3) of the rotation vector ``v`` (3,) rad (Rodrigues; as
+    :func:`pipeline.geometry.exp_so3`)."""
+    th = np.sqrt(_dot3(v, v))
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    K2 = _mm3(K, K)
+    if th < 1e-8:
+        a, b = 1.0, 0.5
+    else:
+        a, b = np.sin(th) / th, (1.0 - np.cos(th)) / (th * th)
+    R = np.eye(3)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] += a * K[i, j] + b * K2[i, j]
+    return R
+
+
+@njit(cache=True, nogil=True)
+def _solve_spd(H, b):
+    """``H^-1 b`` of a small symmetric positive definite ``H`` (n, n) (Cholesky)."""
+    n = H.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = H[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            s = H[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@njit(cache=True, nogil=True)
+def _refine_essential(f1, f2, w, R0, t0, k, iterations, R, t, info, B):
+    """Gauss-Newton on ``(R, t/|t|)`` over pairs ``f1, f2`` (N, 3) with weights ``w`` (N,) and
+    Huber weights at ``k`` (the method of :func:`pipeline.relpose.refine_essential`, whose
+    wrapper checks the inputs); starts at ``R0`` (3, 3), ``t0`` (3,) unit. Fills ``R`` (3, 3),
+    ``t`` (3,), ``info`` (5, 5) (1/residual unit^2) and ``B`` (3, 2), the tangent basis of
+    ``t``; returns sigma (residual unit)."""
+    n = f1.shape[0]
+    R[:, :] = R0
+    t[:] = t0
+    sigma = k
+    info[:, :] = 0.0
+    r = np.empty(n)
+    J = np.empty(5)
+    g = np.empty(3)
+    for _ in range(max(1, iterations)):
+        _tangent_basis(t, B)
+        H = np.zeros((5, 5))
+        rhs = np.zeros(5)
+        for i in range(n):
+            for a in range(3):
+                g[a] = R[a, 0] * f1[i, 0] + R[a, 1] * f1[i, 1] + R[a, 2] * f1[i, 2]
+            c = _cross3(t, g)
+            s = w[i] / max(np.sqrt(_dot3(c, c)), 1e-12)
+            ri = (f2[i, 0] * c[0] + f2[i, 1] * c[1] + f2[i, 2] * c[2]) * s
+            r[i] = ri
+            tg = _dot3(g, t)
+            fg = f2[i, 0] * g[0] + f2[i, 1] * g[1] + f2[i, 2] * g[2]
+            for a in range(3):
+                J[a] = s * (tg * f2[i, a] - fg * t[a])
+            gx0 = g[1] * f2[i, 2] - g[2] * f2[i, 1]
+            gx1 = g[2] * f2[i, 0] - g[0] * f2[i, 2]
+            gx2 = g[0] * f2[i, 1] - g[1] * f2[i, 0]
+            for b in range(2):
+                J[3 + b] = s * (gx0 * B[0, b] + gx1 * B[1, b] + gx2 * B[2, b])
+            ar = abs(ri)
+            hw = 1.0 if ar <= k else k / max(ar, 1e-300)
+            for a in range(5):
+                rhs[a] += hw * J[a] * ri
+                for b in range(a, 5):
+                    H[a, b] += hw * J[a] * J[b]
+        for a in range(5):
+            H[a, a] += 1e-12
+            for b in range(a):
+                H[a, b] = H[b, a]
+        dx = _solve_spd(H, rhs)
+        for a in range(5):
+            dx[a] = -dx[a]
+        R[:, :] = _mm3(_exp_so3(dx[:3]), R)
+        for a in range(3):
+            t[a] += B[a, 0] * dx[3] + B[a, 1] * dx[4]
+        nt = np.sqrt(_dot3(t, t))
+        for a in range(3):
+            t[a] /= nt
+        sigma = max(1.4826 * np.median(np.abs(r)), 1e-9)
+        for a in range(5):
+            for b in range(5):
+                info[a, b] = H[a, b] / (sigma * sigma)
+        if _dot3(dx[:3], dx[:3]) + dx[3] * dx[3] + dx[4] * dx[4] < 1e-16:
+            break
+    _tangent_basis(t, B)
+    return sigma
