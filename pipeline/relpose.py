@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.geometry import exp_so3, log_so3, skew
+from pipeline.geometry import cross, exp_so3, log_so3, skew
 from pipeline.kernels.relpose import (
     _essential_residuals,
     _kabsch,
@@ -121,9 +121,9 @@ def _check_bearings(f1: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, np.ndar
 def tangent_basis(t: np.ndarray) -> np.ndarray:
     """(3, 2) orthonormal basis of the plane orthogonal to unit ``t``."""
     a = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    b1 = np.cross(t, a)
+    b1 = cross(t, a)
     b1 /= np.linalg.norm(b1)
-    return np.stack([b1, np.cross(t, b1)], axis=1)
+    return np.stack([b1, cross(t, b1)], axis=1)
 
 
 def triangulate_depths(
@@ -224,14 +224,14 @@ def refine_rotation(
     idx = np.arange(len(f1), dtype=np.int64)
     for _ in range(2):
         R = _kabsch(f1, f2, idx, len(idx))
-        r = np.linalg.norm(np.cross(f2, f1 @ R.T), axis=1) * w
+        r = np.linalg.norm(cross(f2, f1 @ R.T), axis=1) * w
         keep = np.flatnonzero(r <= 3.0 * np.median(r) + 1e-12)
         if len(keep) < 2 or len(keep) == len(idx):
             break
         idx = keep.astype(np.int64)
     g = f1[idx] @ R.T
     ww = w[idx] ** 2
-    r = np.linalg.norm(np.cross(f2[idx], g), axis=1) * w[idx]
+    r = np.linalg.norm(cross(f2[idx], g), axis=1) * w[idx]
     # a 2-D residual: its per-coordinate sigma from the Rayleigh median (1.1774 sigma)
     sigma = max(float(np.median(r)) / 1.1774, 1e-9)
     # d(f2 x exp(d) g)/dd ~ -[f]x[g]x, whose J'J is I - g g' for f ~ g
@@ -321,7 +321,7 @@ def relative_pose(
         inl = inl_e
     # the rotation-only alternative, fitted to the same inliers
     R_rot, info_rot, sigma_rot = refine_rotation(f1[inl], f2[inl], w[inl], R)
-    res_r = np.linalg.norm(np.cross(f2, f1 @ R_rot.T), axis=1) * w
+    res_r = np.linalg.norm(cross(f2, f1 @ R_rot.T), axis=1) * w
     parallax = float(np.median(res_r[inl]))
     s = max(1.4826 * float(np.median(res_e[inl])), 1e-9)
     # compared on the essential inliers: the outliers of both models would only add the same
@@ -518,8 +518,8 @@ def floor_votes(
         return empty
     X = (height / cos_down[idx])[:, None] * f1[idx]
     RX = X @ R.T
-    a = np.cross(f2[idx], RX)
-    b = np.cross(f2[idx], t[None, :])
+    a = cross(f2[idx], RX)
+    b = cross(f2[idx], t[None, :])
     bb = np.einsum("ij,ij->i", b, b)
     s = -np.einsum("ij,ij->i", a, b) / np.maximum(bb, 1e-300)
     pos = s > 0

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.geometry import cross
 from pipeline.lines import LineSet
 
 
@@ -122,7 +123,7 @@ def _ransac_vp(
         return None, none
     p = weights[pool] / weights[pool].sum()
     pairs = rng.choice(pool, size=(cfg.iterations, 2), p=p)
-    H = np.cross(normals[pairs[:, 0]], normals[pairs[:, 1]])
+    H = cross(normals[pairs[:, 0]], normals[pairs[:, 1]])
     ln = np.linalg.norm(H, axis=1)
     ok = ln > math.sin(math.radians(cfg.min_pair_deg))
     H = H[ok] / ln[ok, None]
