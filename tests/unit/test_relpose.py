@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.geometry import (
+    cross,
     exp_so3,
     format_tum,
     log_so3,
@@ -25,9 +26,12 @@ from pipeline.relpose import (
     floor_scale,
     floor_votes,
     fuse_rotation_prior,
+    refine_essential,
     relative_pose,
+    tangent_basis,
     triangulate_depths,
 )
+from tests.nojit import run_without_jit
 
 
 def _unit(v):
@@ -96,6 +100,54 @@ def test_residual_kernels_match_numpy():
     assert np.allclose(out, ref, atol=1e-12)
     _rotation_residuals(f1, f2, np.ones(len(f1)), R, out)
     assert np.allclose(out, np.linalg.norm(np.cross(f2, f1 @ R.T), axis=1), atol=1e-12)
+
+
+def _refine_reference(f1, f2, w, R, t, k, iterations):
+    """The Gauss-Newton of :func:`refine_essential` in plain numpy (its kernel's reference)."""
+    sigma, info = k, np.zeros((5, 5))
+    for _ in range(iterations):
+        g = f1 @ R.T
+        c = np.cross(t, g)
+        s = w / np.maximum(np.linalg.norm(c, axis=1), 1e-12)
+        r = np.einsum("ij,ij->i", f2, c) * s
+        B = tangent_basis(t)
+        J = np.empty((len(r), 5))
+        J[:, :3] = s[:, None] * ((g @ t)[:, None] * f2 - np.einsum("ij,ij->i", f2, g)[:, None] * t)
+        J[:, 3:] = s[:, None] * (np.cross(g, f2) @ B)
+        hw = np.where(np.abs(r) <= k, 1.0, k / np.maximum(np.abs(r), 1e-300))
+        H = (J * hw[:, None]).T @ J + 1e-12 * np.eye(5)
+        dx = -np.linalg.solve(H, (J * hw[:, None]).T @ r)
+        R = exp_so3(dx[:3]) @ R
+        t = t + B @ dx[3:]
+        t /= np.linalg.norm(t)
+        sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-9)
+        info = H / sigma**2
+        if float(dx @ dx) < 1e-16:
+            break
+    return R, t, info, tangent_basis(t), sigma
+
+
+def test_refine_kernel_is_the_numpy_gauss_newton():
+    rng = np.random.default_rng(8)
+    R_true, t_true = exp_so3(np.array([0.02, -0.05, 0.03])), _unit(np.array([0.4, 0.1, -0.2]))
+    f1, f2, _, _ = _scene(rng, 120, R_true, 0.3 * t_true, noise=1e-3, outliers=0.1)
+    w = rng.uniform(100.0, 300.0, len(f1))
+    R0 = exp_so3(rng.normal(size=3) * 0.01) @ R_true
+    t0 = _unit(t_true + rng.normal(size=3) * 0.05)
+    cfg = RelPoseConfig(threshold=2.0)
+    got = refine_essential(f1, f2, w, R0, t0, cfg)
+    ref = _refine_reference(f1, f2, w, R0, t0, 2.0, cfg.refine_iterations)
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    assert rotation_angle(got[0] @ R_true.T) < rotation_angle(R0 @ R_true.T)
+    np.testing.assert_allclose(got[3].T @ got[1], 0.0, atol=1e-12)  # the basis is of t's plane
+    np.testing.assert_array_equal(cross(f1, f2), np.cross(f1, f2))
+    with pytest.raises(ValueError, match="weights"):
+        refine_essential(f1, f2, w[:-1], R0, t0, cfg)
+
+
+def test_refine_kernel_runs_without_jit():
+    run_without_jit(__file__, ("test_refine_kernel_is_the_numpy_gauss_newton",))
 
 
 @pytest.mark.parametrize("with_prior", [False, True], ids=["vision", "gyro-prior"])
