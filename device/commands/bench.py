@@ -19,9 +19,11 @@ N cores (``os.sched_setaffinity``) loads the recorded walk (640x480 by default, 
 fresh stage objects: one after the other on one thread (the daemon's loop of today), and
 pipelined by :class:`device.scheduler.Pipeline` (a thread per stage, frame k + 1's odometry beside
 frame k's place). Reported per run: frames/s (frames / wall), latency (submit to the end of the
-last stage), and per stage its median thread CPU ms and wall ms per call and how many frames it
-ran on (layout runs on place changes only: its figures are of those frames); and the process
-CPU per frame (every thread's, numba's and OpenCV's included).
+last stage; fed as fast as it takes them, a pipelined frame also waits in the stages' inboxes:
+up to two frames per stage), and per stage its median thread CPU ms and wall ms per call and
+how many frames it ran on (layout runs on place changes only: its figures are of those frames);
+the process CPU per frame (every thread's, numba's and OpenCV's included) and the cores' worth
+the process got (process CPU / wall: on a shared machine, fewer than it was pinned to).
 
 Targets: >= 30 frames/s, latency median <= 20 ms and p99 <= 40 ms at 640x480; RSS <= 400 MB,
 <= 10 MB growth; warm start <= 3 s; with ``--cores 2``: every stage's median CPU <= 11 ms per
