@@ -192,7 +192,7 @@ def _gaussian(image: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(image, (2 * half + 1, 2 * half + 1), sigma)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: identity, not element-wise, equality
 class HarrisRegion:
     """Where a detector's points may lie in the frames of one camera: computed once per mask
     (the window-eroded mask, its bounding box), not per frame. Build it with :meth:`of`.
