@@ -29,12 +29,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.geometry import exp_so3, log_so3, skew
+from pipeline.geometry import cross, exp_so3, log_so3, skew
 from pipeline.kernels.relpose import (
     _essential_residuals,
     _kabsch,
     _ransac_essential,
     _ransac_translation,
+    _refine_essential,
 )
 from pipeline.tunables import check_ranges, tunable
 
@@ -121,9 +122,9 @@ def _check_bearings(f1: np.ndarray, f2: np.ndarray) -> tuple[np.ndarray, np.ndar
 def tangent_basis(t: np.ndarray) -> np.ndarray:
     """(3, 2) orthonormal basis of the plane orthogonal to unit ``t``."""
     a = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    b1 = np.cross(t, a)
+    b1 = cross(t, a)
     b1 /= np.linalg.norm(b1)
-    return np.stack([b1, np.cross(t, b1)], axis=1)
+    return np.stack([b1, cross(t, b1)], axis=1)
 
 
 def triangulate_depths(
@@ -169,11 +170,6 @@ def count_in_front(f1: np.ndarray, f2: np.ndarray, R: np.ndarray, t: np.ndarray)
     return int(np.count_nonzero((l1 > 0) & (l2 > 0)))
 
 
-def _huber(r: np.ndarray, k: float) -> np.ndarray:
-    a = np.abs(r)
-    return np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
-
-
 def refine_essential(
     f1: np.ndarray,
     f2: np.ndarray,
@@ -185,38 +181,34 @@ def refine_essential(
     """Gauss-Newton on ``(R, t/|t|)`` over inlier pairs ``f1, f2`` (N, 3) with weights ``w``.
 
     Residual: ``w f2 . (t x R f1) / |t x R f1|``, the sine of the angle of ``f2`` off the
-    epipolar plane, weighted; Huber weights at the RANSAC threshold.
+    epipolar plane, weighted; Huber weights at the RANSAC threshold; the normal equations
+    solved by Cholesky (numba kernel :func:`pipeline.kernels.relpose._refine_essential`, every
+    iteration without the GIL).
 
     Returns
     -------
     R (3, 3), t (3,) unit, information (5, 5) (1/rad^2), t_basis (3, 2), sigma (residual unit)
     """
-    k = config.threshold
-    sigma = k
-    info = np.zeros((5, 5))
-    for _ in range(max(1, config.refine_iterations)):
-        g = f1 @ R.T
-        c = np.cross(t, g)
-        s = w / np.maximum(np.linalg.norm(c, axis=1), 1e-12)
-        r = np.einsum("ij,ij->i", f2, c) * s
-        B = tangent_basis(t)
-        J = np.empty((len(r), 5))
-        tg = g @ t
-        fg = np.einsum("ij,ij->i", f2, g)
-        J[:, :3] = s[:, None] * (tg[:, None] * f2 - fg[:, None] * t[None, :])
-        J[:, 3:] = s[:, None] * (np.cross(g, f2) @ B)
-        hw = _huber(r, k)
-        JW = J * hw[:, None]
-        H = JW.T @ J + 1e-12 * np.eye(5)
-        dx = -np.linalg.solve(H, JW.T @ r)
-        R = exp_so3(dx[:3]) @ R
-        t = t + B @ dx[3:]
-        t /= np.linalg.norm(t)
-        sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-9)
-        info = H / sigma**2
-        if float(dx @ dx) < 1e-16:
-            break
-    return R, t, info, tangent_basis(t), sigma
+    f1, f2 = _check_bearings(f1, f2)
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    if w.shape != (len(f1),):
+        raise ValueError(f"weights must have shape ({len(f1)},), got {w.shape}")
+    R_out, t_out = np.empty((3, 3)), np.empty(3)
+    info, B = np.empty((5, 5)), np.empty((3, 2))
+    sigma = _refine_essential(
+        f1,
+        f2,
+        w,
+        np.ascontiguousarray(R, dtype=np.float64),
+        np.ascontiguousarray(t, dtype=np.float64),
+        float(config.threshold),
+        int(config.refine_iterations),
+        R_out,
+        t_out,
+        info,
+        B,
+    )
+    return R_out, t_out, info, B, float(sigma)
 
 
 def refine_rotation(
@@ -233,14 +225,14 @@ def refine_rotation(
     idx = np.arange(len(f1), dtype=np.int64)
     for _ in range(2):
         R = _kabsch(f1, f2, idx, len(idx))
-        r = np.linalg.norm(np.cross(f2, f1 @ R.T), axis=1) * w
+        r = np.linalg.norm(cross(f2, f1 @ R.T), axis=1) * w
         keep = np.flatnonzero(r <= 3.0 * np.median(r) + 1e-12)
         if len(keep) < 2 or len(keep) == len(idx):
             break
         idx = keep.astype(np.int64)
     g = f1[idx] @ R.T
     ww = w[idx] ** 2
-    r = np.linalg.norm(np.cross(f2[idx], g), axis=1) * w[idx]
+    r = np.linalg.norm(cross(f2[idx], g), axis=1) * w[idx]
     # a 2-D residual: its per-coordinate sigma from the Rayleigh median (1.1774 sigma)
     sigma = max(float(np.median(r)) / 1.1774, 1e-9)
     # d(f2 x exp(d) g)/dd ~ -[f]x[g]x, whose J'J is I - g g' for f ~ g
@@ -330,7 +322,7 @@ def relative_pose(
         inl = inl_e
     # the rotation-only alternative, fitted to the same inliers
     R_rot, info_rot, sigma_rot = refine_rotation(f1[inl], f2[inl], w[inl], R)
-    res_r = np.linalg.norm(np.cross(f2, f1 @ R_rot.T), axis=1) * w
+    res_r = np.linalg.norm(cross(f2, f1 @ R_rot.T), axis=1) * w
     parallax = float(np.median(res_r[inl]))
     s = max(1.4826 * float(np.median(res_e[inl])), 1e-9)
     # compared on the essential inliers: the outliers of both models would only add the same
@@ -536,8 +528,8 @@ def floor_votes(
         return empty
     X = (height / cos_down[idx])[:, None] * f1[idx]
     RX = X @ R.T
-    a = np.cross(f2[idx], RX)
-    b = np.cross(f2[idx], t[None, :])
+    a = cross(f2[idx], RX)
+    b = cross(f2[idx], t[None, :])
     bb = np.einsum("ij,ij->i", b, b)
     s = -np.einsum("ij,ij->i", a, b) / np.maximum(bb, 1e-300)
     pos = s > 0
