@@ -226,11 +226,17 @@ class DaemonConfig:
         most a frame behind the camera; more only delays what is said).
     max_frames
         Stop after this many processed frames; None = until the sources end or a signal.
+    overlap_stages
+        Run each stage on its own thread, frames handed on in order (:mod:`device.scheduler`):
+        frame k's place beside frame k + 1's odometry, so a multi-core board keeps the camera's
+        rate; the events are the same as one after the other (true: the helmet's board has 4
+        cores; false: one thread, for profiling a stage).
     """
 
     health_interval_s: float = tunable(5.0, gt=0)
     queue_size: int = tunable(2, gt=0)
     max_frames: int | None = tunable(None, gt=0)
+    overlap_stages: bool = True
 
 
 def _default_settings() -> StageSettings:

@@ -8,6 +8,9 @@ Threads::
            -> stages in order -> events -> EventBus -> sinks
            + recording, health every few seconds, WATCHDOG=1
            + the wearer's commands (WearerInput.drain)
+    stage threads ([daemon] overlap_stages, device.scheduler.Pipeline): one per filled slot,
+        each stage's frames in order, frame k's place beside frame k + 1's odometry; the frame's
+        events, recording and counts are done by the last stage's thread, in frame order
     wearer-input thread (the button) and the events socket's thread -> command queue
 
 One queue between the camera and the stages, the stream's (``SensorStream(...,
@@ -30,6 +33,7 @@ still sends health events); a loop that hangs sends nothing and systemd restarts
 from __future__ import annotations
 
 import collections
+import functools
 import logging
 import threading
 import time
@@ -42,6 +46,7 @@ import numpy as np
 from device.config import DaemonConfig
 from device.events import EventBus
 from device.notify import Notifier
+from device.scheduler import Pipeline
 from device.supervisor import FAILED, OK, SupervisedDevice
 from device.wearer_input import WearerInput
 from hal.device import Device
@@ -77,6 +82,8 @@ class FrameWork:
         Events the stages made for this frame (dicts without ``t_ns``: the daemon adds it).
     timings_ms
         Stage name -> wall time of its ``process``, ms.
+    started
+        ``time.perf_counter()`` when the loop took the frame (its latency's start), s.
     """
 
     frame: Frame
@@ -87,6 +94,7 @@ class FrameWork:
     place_changed: bool = False
     events: list[dict[str, Any]] = field(default_factory=list)
     timings_ms: dict[str, float] = field(default_factory=dict)
+    started: float = 0.0
 
     @property
     def t_ns(self) -> int:
@@ -221,6 +229,9 @@ class Daemon:
         self._stream_drops = stream_drops or dict
         self.imu_unused = imu_unused
         self._clock = clock
+        # every emit, from this thread, the last stage's thread and the supervisors': the sinks
+        # (and the speech policy behind them) see one event at a time
+        self._emit_lock = threading.RLock()
         self.stats = RunStats()
         self.record_error: str | None = None
         self._sensor_counts: collections.Counter[str] = collections.Counter()
@@ -242,6 +253,8 @@ class Daemon:
         next_health = self._clock() + self.config.health_interval_s
         max_frames = self.config.max_frames
         bundles = iter(self._bundles())
+        runner = self._runner()
+        submitted = 0
         try:
             while not stop.is_set():
                 try:
@@ -260,9 +273,16 @@ class Daemon:
                     self._error("stream", str(exc), self._now_ns())
                     break
                 if item is not None:
-                    self._process(item)
+                    work = self._begin(item)
+                    if runner is None:
+                        for slot in self.slots:
+                            self._run_slot(slot, work)
+                        self._finish(work)
+                    else:
+                        runner.submit(work)  # waits while the first stage is busy
+                    submitted += 1
                     self.notifier.watchdog()
-                    if max_frames is not None and self.stats.frames >= max_frames:
+                    if max_frames is not None and submitted >= max_frames:
                         self.stats.reason = f"--max-frames {max_frames}"
                         break
                 elif self._camera_down():
@@ -271,13 +291,15 @@ class Daemon:
                 # run here, at least every 0.25 s, in the thread that drives the announcer
                 if self.wearer is not None:
                     for event in self.wearer.drain():
-                        self.bus.emit(event)
+                        self._emit(event)
                 if self._failed_sensors():
                     break
                 if self._clock() >= next_health:
                     self._health()
                     next_health = self._clock() + self.config.health_interval_s
         finally:
+            if runner is not None:
+                runner.close()  # the frames inside go through the stages and are emitted
             stop.set()
             self.notifier.stopping()
             close = getattr(bundles, "close", None)
@@ -311,52 +333,83 @@ class Daemon:
     def _now_ns(self) -> int:
         return time.monotonic_ns()
 
-    def _process(self, bundle: Any) -> None:
-        t0 = time.perf_counter()
+    def _runner(self) -> Pipeline | None:
+        """The stage threads (``[daemon] overlap_stages`` and more than one filled slot), or
+        None: the stages run one after the other on the loop's thread."""
+        slots = [slot for slot in self.slots if slot.stage is not None]
+        if not self.config.overlap_stages or len(slots) < 2:
+            return None
+        return Pipeline(
+            [(slot.name, functools.partial(self._run_slot, slot)) for slot in slots],
+            sink=self._finish,
+        )
+
+    def _begin(self, bundle: Any) -> FrameWork:
+        """The frame's work, its sensors counted and its fixes' events first in its events."""
         work = FrameWork(bundle.frame, tuple(bundle.imu), tuple(bundle.gps))
+        work.started = time.perf_counter()
         self._sensor_counts["camera"] += 1
         self._sensor_counts["imu"] += len(work.imu)
         self._sensor_counts["gps"] += len(work.gps)
-        for fix in work.gps:
-            self.bus.emit(gps_event(fix))
-        for slot in self.slots:
-            if slot.stage is None or (slot.trigger == PLACE_CHANGE and not work.place_changed):
-                continue
-            s0 = time.perf_counter()
-            try:
-                slot.stage.process(work)
-            except Exception as exc:  # one bad frame must not end the helmet's run
-                slot.failures += 1
-                if slot.failures in (1, 10, 100) or slot.failures % 1000 == 0:
-                    log.exception("stage %s failed on frame %d", slot.name, work.frame.seq)
-                self._error(f"stage {slot.name}", f"{type(exc).__name__}: {exc}", work.t_ns)
-                continue
-            ms = (time.perf_counter() - s0) * 1e3
-            slot.runs += 1
-            slot.times_ms.append(ms)
-            work.timings_ms[slot.name] = ms
-            self.stats.stage_ms.setdefault(slot.name, []).append(ms)
-        for event in work.events:
-            event.setdefault("t_ns", work.t_ns)
-            self.bus.emit(event)
-        if self.recorder is not None:
-            try:
-                self.recorder(work)
-            except Exception as exc:  # disk full, card removed: the helmet goes on without it
-                log.error("recording failed, the pipeline goes on without it: %s", exc)
-                self.recorder = None
-                self.record_error = str(exc)
-                self._error("record", str(exc), work.t_ns)
-        latency = (time.perf_counter() - t0) * 1e3
-        self.stats.frames += 1
-        self.stats.latency_ms.append(latency)
-        self._interval_frames += 1
-        self._interval_latency.append(latency)
+        work.events.extend(gps_event(fix) for fix in work.gps)
+        return work
+
+    def _run_slot(self, slot: StageSlot, work: FrameWork) -> None:
+        """One stage on one frame (any thread: a slot's frames come one at a time, in order)."""
+        if slot.stage is None or (slot.trigger == PLACE_CHANGE and not work.place_changed):
+            return
+        s0 = time.perf_counter()
+        try:
+            slot.stage.process(work)
+        except Exception as exc:  # one bad frame must not end the helmet's run
+            slot.failures += 1
+            if slot.failures in (1, 10, 100) or slot.failures % 1000 == 0:
+                log.exception("stage %s failed on frame %d", slot.name, work.frame.seq)
+            work.events.append(
+                {
+                    "type": "error",
+                    "t_ns": work.t_ns,
+                    "source": f"stage {slot.name}",
+                    "message": f"{type(exc).__name__}: {exc}",
+                }
+            )
+            return
+        ms = (time.perf_counter() - s0) * 1e3
+        slot.runs += 1
+        slot.times_ms.append(ms)
+        work.timings_ms[slot.name] = ms
+
+    def _finish(self, work: FrameWork) -> None:
+        """The frame's events, recording and counts (the loop's or the last stage's thread,
+        frames in order)."""
+        with self._emit_lock:
+            for name, ms in work.timings_ms.items():
+                self.stats.stage_ms.setdefault(name, []).append(ms)
+            for event in work.events:
+                event.setdefault("t_ns", work.t_ns)
+                self.bus.emit(event)
+            if self.recorder is not None:
+                try:
+                    self.recorder(work)
+                except Exception as exc:  # disk full, card removed: the helmet goes on
+                    log.error("recording failed, the pipeline goes on without it: %s", exc)
+                    self.recorder = None
+                    self.record_error = str(exc)
+                    self._error("record", str(exc), work.t_ns)
+            latency = (time.perf_counter() - work.started) * 1e3
+            self.stats.frames += 1
+            self.stats.latency_ms.append(latency)
+            self._interval_frames += 1
+            self._interval_latency.append(latency)
         if self.on_progress is not None:
             self.on_progress(self.stats.frames)
 
+    def _emit(self, event: dict[str, Any]) -> None:
+        with self._emit_lock:
+            self.bus.emit(event)
+
     def _error(self, source: str, message: str, t_ns: int) -> None:
-        self.bus.emit({"type": "error", "t_ns": t_ns, "source": source, "message": message})
+        self._emit({"type": "error", "t_ns": t_ns, "source": source, "message": message})
 
     def report_sensor_error(self, kind: str, message: str) -> None:
         """Supervisor callback: a sensor failed (an ``error`` event)."""
@@ -400,9 +453,10 @@ class Daemon:
         return event
 
     def _health(self) -> None:
-        event = self.health()
+        with self._emit_lock:  # the interval's counts are the last stage's thread's too
+            event = self.health()
         if self.health_events:
-            self.bus.emit(event)
+            self._emit(event)
         self.notifier.status(self._status_line(event))
 
     def _status_line(self, event: dict[str, Any] | None = None) -> str:

@@ -451,6 +451,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_cores(args: argparse.Namespace, cores: list[int], size: str, folder: Path) -> int:
     """``omnihelm bench --cores``: :func:`core_figures` per core count, each in a pinned child."""
+    _place_model(size)  # all three stages run (the daemon only loads the model)
     path = _session(size, args.frames, folder)
     report: dict[str, Any] = {
         "machine": {
