@@ -14,6 +14,10 @@ the URI that opens it (``uri``), so ``omnihelm probe`` output can be pasted into
   chip (one read per address, no configuration change, via ``hal.imu.mpu6050.probe_mpu``).
 - Serial: ``serial.tools.list_ports.comports()`` with USB ids (a GPS is usually a u-blox 1546:xxxx
   or a USB-serial bridge).
+- Audio outputs (the voice): the ALSA cards of ``/proc/asound/cards`` and their playback nodes
+  ``/dev/snd/pcmC<card>D<device>p``, each with the ``[speech] output`` that names it
+  (``plughw:CARD=<id>,DEV=<device>``) and whether this user may open it; the speech programs
+  (espeak-ng, aplay, pw-play) found on ``PATH``; a PipeWire socket seen is a note.
 
 Problems (permission denied, SDK missing) are collected in ``notes`` instead of raised: a probe
 reports what it can see.
@@ -288,17 +292,69 @@ def list_serial(lister: Callable[[], list[Any]] = _comports) -> list[dict[str, A
     return out
 
 
+_CARD_LINE = re.compile(r"^\s*(\d+)\s+\[(\S+)\s*\]:\s*(.*)$")
+
+
+def list_audio(
+    asound_root: str | os.PathLike = "/proc/asound",
+    dev_root: str | os.PathLike = "/dev",
+    notes: list[str] | None = None,
+    which: Callable[[str], str | None] | None = None,
+    runtime_root: str | os.PathLike = "/run/user",
+) -> dict[str, Any]:
+    """``outputs`` (one per ALSA playback device) and ``programs`` (name -> path or None)."""
+    import shutil
+
+    which = which or shutil.which
+    notes = notes if notes is not None else []
+    outputs: list[dict[str, Any]] = []
+    cards_text = _read_text(Path(asound_root) / "cards")
+    if cards_text is None:
+        notes.append(f"audio: no {Path(asound_root) / 'cards'} (no ALSA sound card, or no driver)")
+    snd = Path(dev_root) / "snd"
+    for line in (cards_text or "").splitlines():
+        m = _CARD_LINE.match(line)
+        if m is None:
+            continue
+        card, card_id, name = int(m.group(1)), m.group(2), m.group(3).strip()
+        nodes = sorted(snd.glob(f"pcmC{card}D*p"), key=lambda p: natural_key(p.name))
+        for node in nodes:
+            dev = int(node.name[len(f"pcmC{card}D") : -1])
+            outputs.append(
+                {
+                    "card": card,
+                    "id": card_id,
+                    "name": name,
+                    "device": dev,
+                    "path": str(node),
+                    "output": f"plughw:CARD={card_id},DEV={dev}",
+                    "access": os.access(node, os.R_OK | os.W_OK),
+                }
+            )
+    if any(not o["access"] for o in outputs):
+        notes.append("audio: playback nodes not writable: add the user to the 'audio' group")
+    root = Path(runtime_root)
+    if root.is_dir() and any(root.glob("*/pipewire-0")):
+        notes.append('audio: PipeWire runs here: [speech] output = "default" goes through it')
+    programs = {name: which(name) for name in ("espeak-ng", "aplay", "pw-play")}
+    if programs["espeak-ng"] is None:
+        notes.append("audio: espeak-ng not installed (Debian: apt-get install espeak-ng)")
+    return {"outputs": outputs, "programs": programs}
+
+
 def probe_all(
     dev_root: str | os.PathLike = "/dev",
     sys_root: str | os.PathLike = "/sys/class/video4linux",
     *,
+    asound_root: str | os.PathLike = "/proc/asound",
+    which: Callable[[str], str | None] | None = None,
     querycap: Callable[[str], bool | None] = query_capture,
     dai_module: ModuleType | None = None,
     open_bus: Callable[[str], Any] = _open_smbus,
     serial_lister: Callable[[], list[Any]] = _comports,
 ) -> dict[str, Any]:
     """Everything above in one JSON-ready dict: ``v4l2``, ``depthai``, ``i2c``, ``serial``,
-    ``notes``."""
+    ``audio``, ``notes``."""
     notes: list[str] = []
     result = {
         "v4l2": list_v4l2(dev_root, sys_root, querycap),
@@ -310,6 +366,7 @@ def probe_all(
     except (ImportError, OSError) as exc:
         notes.append(f"serial: cannot list ports ({exc})")
         result["serial"] = []
+    result["audio"] = list_audio(asound_root, dev_root, notes, which)
     result["notes"] = notes
     return result
 

@@ -1,4 +1,5 @@
-"""``omnihelm probe [--json]``: list the cameras, DepthAI boards, I2C IMUs and serial ports here."""
+"""``omnihelm probe [--json]``: list the cameras, DepthAI boards, I2C IMUs, serial ports and audio
+outputs here."""
 
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``probe`` subcommand."""
     parser = subparsers.add_parser(
         "probe",
-        help="list V4L2 cameras, DepthAI boards, I2C IMUs and serial ports",
+        help="list V4L2 cameras, DepthAI boards, I2C IMUs, serial ports and audio outputs",
         description=(
             "List the devices the helmet can use, each with the URI that opens it: V4L2 video "
             "nodes, DepthAI boards, MPU-6050 family IMUs answering on I2C buses (0x68/0x69), "
-            "serial ports. Read-only by default: nothing is opened or configured. --measure "
+            "serial ports, ALSA audio outputs and the speech programs. Read-only by default: "
+            "nothing is opened or configured. --measure "
             "then streams each capture node and DepthAI board for its first second (a few "
             "seconds each) to report the frame and IMU rates it really delivers; a device in "
             "use is not disturbed (it fails to open and says so). Exit status 0 even when "
@@ -92,6 +94,15 @@ def format_text(found: dict[str, Any]) -> str:
     for port in found["serial"]:
         usb = f"  USB {port['vid']:04x}:{port['pid']:04x}" if port.get("vid") is not None else ""
         lines.append(f"  {port['device']}  {port.get('description') or ''}{usb}  {port['uri']}")
+    audio = found.get("audio") or {"outputs": [], "programs": {}}
+    lines.append("Audio outputs ([speech] output):")
+    for out in audio["outputs"]:
+        access = "" if out["access"] else "  [no access: audio group?]"
+        lines.append(f"  {out['path']}  {out['name']}  {out['output']}{access}")
+    if not audio["outputs"]:
+        lines[-1] += " none"
+    programs = ", ".join(f"{k} {v or 'missing'}" for k, v in audio["programs"].items())
+    lines.append(f"Speech programs: {programs or 'none'}")
     for title in ("v4l2", "depthai", "i2c", "serial"):
         if not found[title]:
             header = {

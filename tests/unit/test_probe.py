@@ -11,7 +11,15 @@ from types import SimpleNamespace
 import pytest
 
 from device.cli import main
-from hal.probe import list_depthai, list_i2c, list_serial, list_v4l2, probe_all, query_capture
+from hal.probe import (
+    list_audio,
+    list_depthai,
+    list_i2c,
+    list_serial,
+    list_v4l2,
+    probe_all,
+    query_capture,
+)
 from tests.fakes import fake_depthai
 
 MXID = "14442C10D13EABCE00"
@@ -21,7 +29,7 @@ def test_probe_json_on_this_machine(capfd):
     assert main(["probe", "--json"]) == 0
     out, err = capfd.readouterr()
     found = json.loads(out)  # stdout is exactly one JSON document, SDK chatter went to stderr
-    assert set(found) == {"v4l2", "depthai", "i2c", "serial", "notes"}
+    assert set(found) == {"v4l2", "depthai", "i2c", "serial", "audio", "notes"}
     # what is there is listed, nothing more (this container has no camera, board or I2C bus)
     assert [n["path"] for n in found["v4l2"]] == sorted(
         p for p in glob.glob("/dev/video*") if p[len("/dev/video") :].isdigit()
@@ -171,6 +179,8 @@ def test_probe_all_on_the_fake_tree(fake_tree):
         dai_module=fake_depthai.make([]),
         open_bus=lambda path: FakeBus({}),
         serial_lister=lambda: [],
+        asound_root=_fake_asound(dev),
+        which=lambda name: f"/usr/bin/{name}",
     )
     json.dumps(found, allow_nan=False)
     assert len(found["v4l2"]) == 3 and found["depthai"] == [] and found["serial"] == []
@@ -305,3 +315,35 @@ def test_an_imu_held_by_a_kernel_driver_is_listed_as_busy(fake_tree):
         {"address": "0x68", "chip": None, "busy": True, "uri": f"i2c://{dev}/i2c-1?address=0x68"}
     ]
     assert any("kernel driver" in n for n in notes)
+
+
+def _fake_asound(dev):
+    """A /proc/asound with one card (two playback nodes, one capture node) beside ``dev``."""
+    asound = dev.parent / "asound"
+    asound.mkdir(exist_ok=True)
+    (asound / "cards").write_text(
+        " 0 [Headphones     ]: bcm2835_headpho - bcm2835 Headphones\n"
+        "                      bcm2835 Headphones\n"
+    )
+    (dev / "snd").mkdir(exist_ok=True)
+    for name in ("pcmC0D0p", "pcmC0D1p", "pcmC0D0c", "controlC0"):
+        (dev / "snd" / name).touch()
+    return asound
+
+
+def test_audio_outputs_and_speech_programs(tmp_path):
+    dev = tmp_path / "dev"
+    dev.mkdir()
+    asound = _fake_asound(dev)
+    notes = []
+    found = list_audio(asound, dev, notes, which=lambda n: None if n == "pw-play" else f"/b/{n}")
+    assert [(o["path"].rsplit("/", 1)[1], o["output"]) for o in found["outputs"]] == [
+        ("pcmC0D0p", "plughw:CARD=Headphones,DEV=0"),
+        ("pcmC0D1p", "plughw:CARD=Headphones,DEV=1"),
+    ]
+    assert found["outputs"][0]["name"] == "bcm2835_headpho - bcm2835 Headphones"
+    assert found["programs"] == {"espeak-ng": "/b/espeak-ng", "aplay": "/b/aplay", "pw-play": None}
+    assert notes == []
+    none = list_audio(tmp_path / "nowhere", dev, notes, which=lambda n: None)
+    assert none["outputs"] == [] and any("no ALSA sound card" in n for n in notes)
+    assert any("apt-get install espeak-ng" in n for n in notes)

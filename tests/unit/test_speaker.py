@@ -1,0 +1,114 @@
+"""device.speaker: espeak-ng through a player, its failures detected (fake programs at the
+process boundary: tests/fakes/fake_audio.py)."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from device.speaker import CUT, FAILED, FINISHED, EspeakSpeaker
+from tests.fakes.fake_audio import make_fake_audio
+
+
+class Outcomes:
+    def __init__(self):
+        self.items = []
+        self._cond = threading.Condition()
+
+    def __call__(self, outcome, reason):
+        with self._cond:
+            self.items.append((outcome, reason))
+            self._cond.notify_all()
+
+    def wait(self, n=1, timeout=10.0):
+        with self._cond:
+            assert self._cond.wait_for(lambda: len(self.items) >= n, timeout), self.items
+        return self.items
+
+
+def _speaker(audio, **kw):
+    return EspeakSpeaker(audio.espeak, "en", which=audio.which, **kw)
+
+
+@pytest.fixture
+def audio(tmp_path):
+    return make_fake_audio(tmp_path / "card")
+
+
+def test_plays_through_the_player_with_voice_rate_and_volume(audio):
+    speaker = _speaker(audio)
+    done = Outcomes()
+    speaker.say("corridor", rate=160, volume=120, on_end=done)
+    assert done.wait() == [(FINISHED, "")]
+    speaker.close()
+    assert audio.said == ["-v en -s 160 -a 120 --stdout corridor"]
+    assert audio.played == 1
+
+
+@pytest.mark.parametrize(
+    ("flag", "expect"),
+    [
+        ("snd", "aplay: main:850: audio open error: No such file or directory"),
+        ("busy", "aplay: main:850: audio open error: Device or resource busy"),
+    ],
+)
+def test_no_device_or_busy_device_is_a_failure(audio, flag, expect):
+    audio.set(flag, on=flag != "snd")  # the device removed, or held by another program
+    speaker = _speaker(audio)
+    done = Outcomes()
+    speaker.say("stairs", rate=175, volume=100, on_end=done)
+    assert done.wait() == [(FAILED, expect)]
+    speaker.close()
+
+
+def test_espeak_playing_itself_exits_0_without_a_device_and_is_still_a_failure(audio):
+    audio.set("snd", on=False)
+    speaker = _speaker(audio, player="")
+    done = Outcomes()
+    speaker.say("room", rate=175, volume=100, on_end=done)
+    ((outcome, reason),) = done.wait()
+    speaker.close()
+    assert outcome == FAILED and "ALSA lib confmisc.c:855" in reason
+
+
+def test_missing_voice_and_missing_program_are_failures(audio):
+    done = Outcomes()
+    speaker = EspeakSpeaker(audio.espeak, "xx", which=audio.which)
+    speaker.say("room", rate=175, volume=100, on_end=done)
+    speaker.close()
+    gone = EspeakSpeaker("espeak-ng", which=lambda name: None)
+    gone.say("room", rate=175, volume=100, on_end=done)
+    gone.close()
+    (a, why_a), (b, why_b) = done.wait(2)
+    assert a == b == FAILED
+    assert why_a == "espeak-ng: Failed to read voice 'xx'"
+    assert why_b.startswith("espeak-ng: not installed")
+
+
+def test_a_new_utterance_cuts_the_current_one(audio):
+    audio.set("hang")  # the player never ends by itself
+    speaker = _speaker(audio)
+    first, second = Outcomes(), Outcomes()
+    speaker.say("corridor, about 4 by 5 metres", rate=175, volume=100, on_end=first)
+    speaker.say("stairs", rate=175, volume=100, on_end=second)
+    assert first.wait() == [(CUT, "")]
+    speaker.cut()
+    assert second.wait() == [(CUT, "")]
+    speaker.close()
+
+
+def test_a_playback_that_never_ends_is_a_failure(audio):
+    audio.set("hang")
+    ticks = iter(range(0, 10_000, 5))  # each look at the clock: 5 s later
+    speaker = _speaker(audio, clock=lambda: float(next(ticks)))
+    done = Outcomes()
+    speaker.say("room", rate=175, volume=100, on_end=done)
+    ((outcome, reason),) = done.wait()
+    speaker.close()
+    assert outcome == FAILED and reason.startswith("playback stalled past 2 s")
+
+
+def test_unknown_player_is_refused():
+    with pytest.raises(ValueError, match="speech player 'mpv'"):
+        EspeakSpeaker(player="mpv")
