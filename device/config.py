@@ -32,7 +32,12 @@ File format (every key optional)::
     socket = "/run/omnihelm/events.sock"
     socket_mode = "0660"
     socket_group = "omnihelm"
-    speech = true
+    [speech]
+    enabled = true
+    voice = "en"
+    output = "default"
+    [helmet]
+    forward = [0.0, -1.0, 0.0]
     [record]
     path = "/var/lib/omnihelm/sessions/run.mcap"
     [supervisor]
@@ -50,6 +55,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+from device.speech import SpeechConfig
 
 #: the system configuration file (layer 3) when ``--config`` is not given
 SYSTEM_CONFIG = Path("/etc/omnihelm/omnihelm.toml")
@@ -89,8 +96,6 @@ class PipelineConfig:
         Place-recognition model (``.npz`` of ``omnihelm train``); None = no place stage.
     camera_height
         Height of the camera above the floor, m (a standing adult's helmet).
-    min_place_confidence
-        A place change is announced only at or above this confidence (0..1).
     stages
         The stages to run, of ``odometry``, ``place``, ``layout`` (TOML: a list; environment and
         command line: comma-separated). A stage left out keeps its slot empty.
@@ -99,7 +104,6 @@ class PipelineConfig:
     calibration: Path | None = None
     place_model: Path | None = None
     camera_height: float = 1.75
-    min_place_confidence: float = 0.0
     stages: tuple[str, ...] = ("odometry", "place", "layout")
 
 
@@ -125,12 +129,8 @@ class SinksConfig:
     socket_backlog
         Events queued per socket client before its oldest are dropped (a slow client loses
         events, never slows the pipeline).
-    speech
-        Speak place changes through espeak-ng when it is installed.
-    speech_command
-        The text-to-speech program (espeak-ng's command line: ``-v VOICE TEXT``).
-    voice
-        espeak-ng voice.
+
+    Speech is ``[speech]`` (:class:`device.speech.SpeechConfig`).
     """
 
     stdout: bool = True
@@ -140,9 +140,21 @@ class SinksConfig:
     socket_mode: int = 0o660
     socket_group: str | None = None
     socket_backlog: int = 256
-    speech: bool = True
-    speech_command: str = "espeak-ng"
-    voice: str = "en"
+
+
+@dataclass(frozen=True)
+class HelmetConfig:
+    """How the camera sits on the helmet (set at installation).
+
+    Attributes
+    ----------
+    forward
+        The wearer's forward as a direction in the camera frame (3 numbers, normalised on
+        load): the 12 o'clock of the spoken directions. Default ``[0, -1, 0]``: the simulated
+        helmet's camera (x right, y backward, z down; image up is forward).
+    """
+
+    forward: tuple[float, float, float] = (0.0, -1.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -208,6 +220,8 @@ class Config:
     devices: DevicesConfig = field(default_factory=DevicesConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     sinks: SinksConfig = field(default_factory=SinksConfig)
+    speech: SpeechConfig = field(default_factory=SpeechConfig)
+    helmet: HelmetConfig = field(default_factory=HelmetConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
@@ -320,6 +334,38 @@ def _word(v: Any) -> str:
 STAGES = ("odometry", "place", "layout")
 
 
+def _axis(v: Any) -> tuple[float, float, float]:
+    if isinstance(v, str):
+        v = v.replace(",", " ").split()
+    try:
+        xyz = [_number(x, float) for x in v] if isinstance(v, list | tuple) else []
+    except ValueError:
+        xyz = []
+    n = math.sqrt(sum(x * x for x in xyz)) if len(xyz) == 3 else 0.0
+    if n < 1e-9:
+        raise ValueError("a non-zero direction of 3 numbers, e.g. [0.0, -1.0, 0.0]")
+    return (xyz[0] / n, xyz[1] / n, xyz[2] / n)
+
+
+def _ranged(kind: type, lo: float, hi: float) -> Callable[[Any], Any]:
+    def parse(v: Any):
+        try:
+            x = _number(v, kind)
+        except ValueError:
+            x = None
+        if x is None or not lo <= x <= hi:
+            raise ValueError(f"{'an integer' if kind is int else 'a number'} from {lo:g} to {hi:g}")
+        return x
+
+    return parse
+
+
+def _text(v: Any) -> str:
+    if not isinstance(v, str):
+        raise ValueError("a string")
+    return v
+
+
 def _stages(v: Any) -> tuple[str, ...]:
     items = [x.strip() for x in v.split(",") if x.strip()] if isinstance(v, str) else v
     if not isinstance(items, list | tuple) or any(x not in STAGES for x in items):
@@ -345,7 +391,6 @@ _PARSERS: dict[str, dict[str, Callable[[Any], Any]]] = {
         "calibration": _path,
         "place_model": _path,
         "camera_height": _height,
-        "min_place_confidence": _fraction,
         "stages": _stages,
     },
     "sinks": {
@@ -356,10 +401,31 @@ _PARSERS: dict[str, dict[str, Callable[[Any], Any]]] = {
         "socket_mode": _mode,
         "socket_group": _group,
         "socket_backlog": _positive(int),
-        "speech": _bool,
-        "speech_command": _word,
-        "voice": _word,
     },
+    "speech": {
+        "enabled": _bool,
+        "command": _word,
+        "voice": _word,
+        "language": _word,
+        "rate": _ranged(int, 80, 500),
+        "volume": _ranged(int, 0, 200),
+        "player": _text,
+        "output": _word,
+        "stall_s": _positive(float),
+        "dwell_s": _ranged(float, 0, 60),
+        "urgent_dwell_s": _ranged(float, 0, 60),
+        "min_confidence": _fraction,
+        "max_per_minute": _positive(int),
+        "return_s": _ranged(float, 0, 600),
+        "stale_s": _positive(float),
+        "retry_s": _positive(float),
+        "verbosity": _ranged(int, 0, 2),
+        "layout_confidence": _fraction,
+        "earcons": _bool,
+        "board_check_s": _positive(float),
+        "board_repeat_s": _positive(float),
+    },
+    "helmet": {"forward": _axis},
     "record": {"path": _path},
     "supervisor": {
         "silence_s": _positive(float),
@@ -475,7 +541,10 @@ def load_config(
     for section in _PARSERS:
         changes = {k: v for (s, k), v in values.items() if s == section}
         if changes:
-            config = replace(config, **{section: replace(getattr(config, section), **changes)})
+            try:
+                config = replace(config, **{section: replace(getattr(config, section), **changes)})
+            except ValueError as exc:  # a dataclass's own check across keys ([speech])
+                raise ConfigError(str(exc)) from None
     s = config.supervisor
     if s.backoff_max_s < s.backoff_initial_s:
         raise ConfigError(

@@ -228,6 +228,9 @@ class Daemon:
         Samples the sensor stream dropped per sensor kind (its live queues), for health.
     clock
         Monotonic seconds (tests inject one).
+    speech
+        The announcer's sink (:class:`device.speech.SpeechSink`): polled each turn of the loop
+        for the ``speech`` events to emit and record; None: no speech.
     """
 
     def __init__(
@@ -245,6 +248,7 @@ class Daemon:
         on_progress: Callable[[int], None] | None = None,
         stream_drops: Callable[[], Mapping[str, int]] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        speech: Any = None,
     ) -> None:
         self._bundles = bundles
         self.slots = list(slots)
@@ -258,6 +262,7 @@ class Daemon:
         self.on_progress = on_progress
         self._stream_drops = stream_drops or dict
         self._clock = clock
+        self.speech = speech  # voice: the announcer, polled by the loop
         self.stats = RunStats()
         self.record_error: str | None = None
         self._handoff = _Handoff(self.config.queue_size, live)
@@ -304,6 +309,7 @@ class Daemon:
                         break
                 elif self._camera_down():
                     self.notifier.watchdog()  # the degraded loop is alive: health goes on
+                self._speech_turn()  # voice: what is due is said (never waits for audio)
                 if self._failed_sensors():
                     break
                 if self._clock() >= next_health:
@@ -313,6 +319,8 @@ class Daemon:
             stop.set()
             self._handoff.close()
             self.notifier.stopping()
+            if self.speech is not None:  # voice: "navigation stopped" (urgent)
+                self._emit_speech(self.speech.announcer.shutdown(self._now_ns()))
             feeder.join(2.0)
         if not self.stats.reason:
             self.stats.reason = "stopped by a signal"
@@ -394,6 +402,22 @@ class Daemon:
         if self.on_progress is not None:
             self.on_progress(self.stats.frames)
 
+    # voice: the announcer's turn; its events go to the sinks and into the recording
+    def _speech_turn(self) -> None:
+        if self.speech is None:
+            return
+        states = {k: getattr(d, "state", OK) for k, d in self.sensors.items()}
+        self._emit_speech(self.speech.poll(self._now_ns(), states))
+
+    def _emit_speech(self, events: list[dict[str, Any]]) -> None:
+        for event in events:
+            self.bus.emit(event)
+            if self.recorder is not None and hasattr(self.recorder, "write_event"):
+                try:
+                    self.recorder.write_event(event)
+                except Exception as exc:
+                    log.error("recording a speech event failed: %s", exc)
+
     def _error(self, source: str, message: str, t_ns: int) -> None:
         self.bus.emit({"type": "error", "t_ns": t_ns, "source": source, "message": message})
 
@@ -432,6 +456,8 @@ class Daemon:
             "stages": {slot.name: slot.health() for slot in self.slots},
             "sinks": [sink.name for sink in self.bus.sinks],
         }
+        if self.speech is not None:  # voice: "failed" with the reason when audio does not play
+            event["speech"] = self.speech.health()
         self._interval_start = now
         self._interval_frames = 0
         self._interval_latency = []

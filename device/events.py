@@ -11,12 +11,15 @@ sample it is about; for ``health``, of the moment it was made):
 - ``health``: every few seconds: ``sensors`` (state, fps, drops, failures per sensor), ``fps``,
   ``latency_ms`` (median and p99 over the interval), ``frames``, ``dropped``, ``stages`` (each
   stage's state, "missing: reason" for an empty slot), ``sinks``;
-- ``error``: ``source`` and ``message`` (a sensor fault, a sink that failed).
+- ``error``: ``source`` and ``message`` (a sensor fault, a sink that failed, speech that does
+  not play: source ``speech``);
+- ``speech``: per utterance, ``state`` ``started`` then ``finished``, ``cut`` or ``failed``, with
+  ``text``, ``priority`` (urgent, normal, info), ``kind``, ``id`` (:mod:`device.speech`).
 
 Sinks: :class:`StdoutSink` (JSON lines or human-readable lines), :class:`JsonlFileSink`,
 :class:`SocketSink` (a Unix domain socket any number of local clients read; a slow or dead client
-loses its own events and never blocks the pipeline) and :class:`SpeechSink` (place changes spoken
-by espeak-ng). :class:`EventBus` sends each event to every sink; a sink that fails is reported
+loses its own events and never blocks the pipeline) (and :class:`device.speech.SpeechSink`: what the
+wearer hears). :class:`EventBus` sends each event to every sink; a sink that fails is reported
 once by an ``error`` event and closed, the others go on.
 """
 
@@ -28,9 +31,7 @@ import json
 import logging
 import os
 import selectors
-import shutil
 import socket
-import subprocess
 import sys
 import threading
 from collections.abc import Iterable
@@ -39,7 +40,7 @@ from typing import Any, Protocol, TextIO
 
 log = logging.getLogger(__name__)
 
-EVENT_TYPES = ("pose", "place", "layout", "gps", "health", "error")
+EVENT_TYPES = ("pose", "place", "layout", "gps", "health", "error", "speech")
 
 
 def encode(event: dict[str, Any]) -> bytes:
@@ -347,80 +348,6 @@ def _remove_stale_socket(path: Path) -> None:
     finally:
         probe.close()
     raise FileExistsError(f"events socket {path}: another daemon is serving it")
-
-
-class Speaker(Protocol):
-    """Says a short text without blocking the caller."""
-
-    def say(self, text: str) -> None: ...
-
-    def close(self) -> None: ...
-
-
-class EspeakSpeaker:
-    """Speech through espeak-ng: one process per utterance; a new place interrupts the last one
-    (the wearer needs the newest place, not a queue of stale ones).
-
-    Parameters
-    ----------
-    command
-        The program (``espeak-ng``); its path is looked up once.
-    voice
-        espeak-ng voice (``-v``).
-
-    Raises
-    ------
-    FileNotFoundError
-        The program is not installed.
-    """
-
-    def __init__(self, command: str = "espeak-ng", voice: str = "en") -> None:
-        exe = shutil.which(command)
-        if exe is None:
-            raise FileNotFoundError(f"{command}: not installed")
-        self._argv = [exe, "-v", voice]
-        self._proc: subprocess.Popen | None = None
-
-    def say(self, text: str) -> None:
-        if self._proc is not None and self._proc.poll() is None:
-            self._proc.terminate()
-            self._proc.wait(1.0)
-        self._proc = subprocess.Popen(
-            [*self._argv, text],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-
-    def close(self) -> None:
-        if self._proc is not None and self._proc.poll() is None:
-            self._proc.wait(5.0)
-
-
-#: what is spoken for each place category
-SPOKEN = {
-    "corridor": "corridor",
-    "room": "room",
-    "door": "door",
-    "stairs": "stairs",
-    "elevator": "elevator",
-}
-
-
-class SpeechSink:
-    """Speak place changes ("stairs") and sensor losses through a :class:`Speaker`."""
-
-    name = "speech"
-
-    def __init__(self, speaker: Speaker) -> None:
-        self._speaker = speaker
-
-    def emit(self, event: dict[str, Any], line: bytes) -> None:
-        if event["type"] == "place":
-            self._speaker.say(SPOKEN.get(event["category"], str(event["category"])))
-
-    def close(self) -> None:
-        self._speaker.close()
 
 
 class EventBus:

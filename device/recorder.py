@@ -4,6 +4,8 @@ Besides the sensor topics of :class:`hal.recording.SessionWriter` (frames, IMU, 
 
 - ``/pipeline/pose``: ``geometry_msgs/msg/PoseStamped`` (camera in world, frame ``world``);
 - ``/pipeline/place``, ``/pipeline/layout``: JSON, the ``place`` and ``layout`` events;
+- ``/pipeline/speech``: JSON, the ``speech`` events (what the wearer heard, when, and whether
+  it was finished or cut);
 - ``/pipeline/lines``: ``foxglove.ImageAnnotations`` (JSON): the place stage's lines, which
   Foxglove draws over ``/camera/image/compressed`` (same stamp).
 
@@ -28,6 +30,7 @@ TOPIC_POSE = "/pipeline/pose"
 TOPIC_PLACE = "/pipeline/place"
 TOPIC_LAYOUT = "/pipeline/layout"
 TOPIC_LINES = "/pipeline/lines"
+TOPIC_SPEECH = "/pipeline/speech"
 #: colour of the drawn lines per line label of pipeline.vanishing (0 none: grey, 1 vertical: red,
 #: 2 and 3 the two horizontal directions: green and blue)
 LINE_COLOURS = [
@@ -49,6 +52,11 @@ class ResultsRecorder:
 
     def __init__(self, writer: SessionWriter) -> None:
         self.writer = writer
+
+    def write_event(self, event: dict[str, Any]) -> None:
+        """Record one ``speech`` event (stamped with its own ``t_ns``)."""
+        if event.get("type") == "speech":
+            self.writer.write_json(TOPIC_SPEECH, int(event["t_ns"]), event)
 
     def __call__(self, work: FrameWork) -> None:
         w = self.writer

@@ -13,22 +13,16 @@ import platform
 import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from device.config import Config, SinksConfig
 from device.daemon import Daemon, RunStats, StageSlot, warm_up
-from device.events import (
-    EspeakSpeaker,
-    EventBus,
-    JsonlFileSink,
-    Sink,
-    SocketSink,
-    Speaker,
-    SpeechSink,
-    StdoutSink,
-)
+from device.events import EventBus, JsonlFileSink, Sink, SocketSink, StdoutSink
 from device.notify import Notifier
 from device.recorder import ResultsRecorder
+from device.speaker import Speaker
+from device.speech import Announcer, SpeechSink, build_speaker
 from device.stages import build_slots
 from device.supervisor import SupervisedDevice
 from hal.errors import HalError, RecordingError
@@ -41,15 +35,15 @@ KINDS = ("camera", "imu", "gps")
 def build_sinks(
     config: SinksConfig,
     *,
-    speaker: Callable[[], Speaker] | None = None,
+    speech: SpeechSink | None = None,
     extra: Iterable[Sink] = (),
 ) -> tuple[EventBus, dict[str, str]]:
     """The event bus and, per optional sink not used, why (for the log and the summary).
 
     Parameters
     ----------
-    speaker
-        Builds the speaker (default: espeak-ng); a missing program leaves speech off.
+    speech
+        The announcer's sink (:func:`build_speech`), or None.
     extra
         More sinks (tests, the replay's event file).
 
@@ -74,20 +68,37 @@ def build_sinks(
                     backlog=config.socket_backlog,
                 )
             )
-        if config.speech:
-            try:
-                made = (speaker or (lambda: EspeakSpeaker(config.speech_command, config.voice)))()
-            except FileNotFoundError as exc:
-                notes["speech"] = f"off: {exc}"
-                log.info("speech off: %s", exc)
-            else:
-                sinks.append(SpeechSink(made))
+        if speech is not None:
+            sinks.append(speech)
         sinks.extend(extra)
     except BaseException:
         for sink in sinks:
             sink.close()
         raise
     return EventBus(sinks), notes
+
+
+def build_speech(config: Config, speaker: Callable[[], Speaker] | None = None) -> SpeechSink:
+    """The announcer of ``[speech]`` as a sink: espeak-ng (or ``speaker()``), the helmet's
+    forward, the board's battery and temperatures, the recording's disk.
+
+    A speaker that cannot play (no program, no device) is not an error here: the announcer
+    reports each failure (``error`` event, ``health``) and retries.
+    """
+    from device.board import BoardMonitor
+
+    made = speaker() if speaker is not None else build_speaker(config.speech)
+    record = config.record.path
+    board = BoardMonitor(disk_path=None if record is None else Path(record).parent)
+    simulated = any(str(getattr(config.devices, kind) or "").startswith("sim:") for kind in KINDS)
+    announcer = Announcer(
+        made,
+        config.speech,
+        forward_cam=config.helmet.forward,
+        board=board,
+        simulated=simulated,
+    )
+    return SpeechSink(announcer)
 
 
 def open_sensors(
@@ -194,6 +205,8 @@ def run(
     warm_only
         Build the stages, compile their kernels into the numba cache, and return (installing
         on a helmet runs this, so that its first boot needs no compile).
+    speaker
+        Builds the speaker (tests: a fake); default that of ``[speech]``.
 
     Raises
     ------
@@ -204,7 +217,10 @@ def run(
 
     notifier = notifier or Notifier()
     stop = stop or threading.Event()
-    bus, notes = build_sinks(config.sinks, speaker=speaker, extra=extra_sinks)
+    speech = build_speech(config, speaker) if config.speech.enabled else None
+    bus, notes = build_sinks(config.sinks, speech=speech, extra=extra_sinks)
+    if speech is None:
+        notes["speech"] = "off: [speech] enabled = false"
     holder: dict[str, Daemon] = {}
 
     def on_error(kind: str, message: str) -> None:
@@ -257,6 +273,7 @@ def run(
             health_events=health_events,
             on_progress=on_progress,
             stream_drops=lambda: stream.drops,
+            speech=speech,
         )
         holder["daemon"] = daemon
         stats = daemon.run(stop)

@@ -163,6 +163,8 @@ class OdometryStage:
                 "position": [round(float(v), 6) for v in T[:3, 3]],
                 "orientation": [round(float(v), 8) for v in quat_from_matrix(T[:3, :3])],
                 "ok": bool(result.ok),
+                # voice: world up, for stairs up or down (the odometry's vertical motion)
+                "up": [round(-float(v), 6) for v in self.odometry.down_world],
             }
         )
 
@@ -173,8 +175,9 @@ def _odometry_stage(config: PipelineConfig, calibration: Any):
 
 class PlaceStage:
     """``pipeline.place.PlaceRecognizer`` per frame; a ``place`` event when the filtered place
-    changes. ``confidence`` is the temporal filter's posterior of the new place (0..1); a change
-    below ``min_place_confidence`` is not announced (the place then stays the last announced).
+    changes. ``confidence`` is the temporal filter's posterior of the new place (0..1); every
+    change of the filter is an event (the one confidence floor is the announcer's,
+    ``[speech] min_confidence``).
     """
 
     name = "place"
@@ -188,7 +191,6 @@ class PlaceStage:
         self._make = lambda: PlaceRecognizer(self._model, self._table)
         self.recognizer = self._make()
         self._R_cam_imu = imu_rotation(calibration)
-        self._min_confidence = config.min_place_confidence
         self.announced: str | None = None
 
     def warm_up(self) -> None:
@@ -211,7 +213,7 @@ class PlaceStage:
         if not result.changed:
             return
         confidence = float(np.max(self.recognizer.filter.posterior))
-        if confidence < self._min_confidence or result.filtered_label == self.announced:
+        if result.filtered_label == self.announced:
             return
         work.place_changed = True
         work.events.append(
@@ -270,6 +272,8 @@ class LayoutStage:
         work.results["layout"] = layout
         doc = layout.to_dict()
         doc.pop("boundary_px", None)  # pixels for drawing, not for listeners
+        if layout.axes is not None:  # voice: the spoken clock directions need the floor's up
+            doc["up_cam"] = [round(float(v), 6) for v in layout.axes[2]]
         polygon = doc.get("floor_polygon")
         if polygon:
             xy = np.asarray(polygon)

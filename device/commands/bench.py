@@ -125,7 +125,7 @@ def replay_figures(path: Path) -> dict[str, Any]:
             ("devices", "imu"): uri,
             ("devices", "gps"): uri,
             ("sinks", "stdout"): False,
-            ("sinks", "speech"): False,
+            ("speech", "enabled"): False,
         }
     )
     session = run_daemon(config, live=False, health_events=False)

@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
             ("devices", "camera"): uri,
             ("devices", "imu"): uri,
             ("devices", "gps"): uri,
-            ("sinks", "speech"): False,  # a replay on a laptop does not talk
+            ("speech", "enabled"): False,  # a replay on a laptop does not talk
         },
     )
     sinks = [ReplayEventsSink(events_path), TumSink(out / "trajectory.tum")]

@@ -43,7 +43,7 @@ class ListSink:
 
 
 def _config(**cli):
-    base = {("sinks", "stdout"): False, ("sinks", "speech"): False}
+    base = {("sinks", "stdout"): False, ("speech", "enabled"): False}
     base.update({tuple(k.split("__")): v for k, v in cli.items()})
     return load_config(base, env=NOENV)
 

@@ -1,4 +1,5 @@
-"""device.events: the sinks (stdout, JSON-lines file, Unix socket, speech) and the bus."""
+"""device.events: the sinks (stdout, JSON-lines file, Unix socket) and the bus (speech:
+test_speech.py, test_speaker.py)."""
 
 from __future__ import annotations
 
@@ -11,11 +12,9 @@ import time
 import pytest
 
 from device.events import (
-    EspeakSpeaker,
     EventBus,
     JsonlFileSink,
     SocketSink,
-    SpeechSink,
     StdoutSink,
     encode,
 )
@@ -201,42 +200,6 @@ def test_stale_socket_file_is_replaced_live_one_refused(tmp_path):
 def test_unknown_group_is_a_value_error(tmp_path):
     with pytest.raises(ValueError, match="no such group"):
         SocketSink(tmp_path / "s.sock", group="no-such-group-omnihelm")
-
-
-class FakeSpeaker:
-    def __init__(self):
-        self.said = []
-
-    def say(self, text):
-        self.said.append(text)
-
-    def close(self):
-        pass
-
-
-def test_speech_says_place_changes_only():
-    speaker = FakeSpeaker()
-    sink = SpeechSink(speaker)
-    for e in (POSE, PLACE, HEALTH):
-        sink.emit(e, encode(e))
-    assert speaker.said == ["stairs"]
-
-
-def test_espeak_missing_is_file_not_found():
-    with pytest.raises(FileNotFoundError, match="not installed"):
-        EspeakSpeaker("omnihelm-no-such-tts")
-
-
-def test_espeak_speaker_runs_the_program(tmp_path):
-    # a stand-in program with espeak-ng's command line, at the process boundary
-    log = tmp_path / "said.txt"
-    prog = tmp_path / "fake-espeak"
-    prog.write_text(f'#!/bin/sh\necho "$@" >> {log}\n')
-    prog.chmod(0o755)
-    speaker = EspeakSpeaker(str(prog), voice="en-gb")
-    speaker.say("stairs")
-    speaker.close()
-    assert log.read_text().strip() == "-v en-gb stairs"
 
 
 class Exploding:

@@ -1,0 +1,72 @@
+"""``omnihelm say TEXT``: say one text through the configured voice and output, and say whether
+it played.
+
+Uses ``[speech]`` of the configuration (``--config`` or ``/etc/omnihelm/omnihelm.toml``):
+command, voice, rate, volume, player and output, as the daemon would; ``--output`` tries
+another device. Exit status 0 when it played, 1 with the player's or espeak-ng's error when it
+did not (no device, a busy one, a missing voice, a missing program), 2 for a bad configuration.
+``--catalogue`` prints every message the helmet says instead (a Markdown table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``omnihelm say``."""
+    parser = subparsers.add_parser(
+        "say",
+        help="test the voice: say TEXT through [speech] (exit 1 if it cannot play)",
+        description=__doc__.split("\n\n", 1)[1],
+    )
+    parser.add_argument("text", nargs="*", help='what to say (default: "omnihelm speech test")')
+    parser.add_argument("--config", type=Path, metavar="FILE", help="TOML configuration")
+    parser.add_argument("--output", metavar="DEVICE", help="output device instead of [speech]'s")
+    parser.add_argument("--voice", metavar="VOICE", help="espeak-ng voice instead of [speech]'s")
+    parser.add_argument(
+        "--catalogue", action="store_true", help="print the message catalogue and exit"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Say the text; returns the exit status."""
+    from device import messages
+
+    if args.catalogue:
+        print(messages.markdown_table(), end="")
+        return 0
+    from device.config import load_config
+    from device.speaker import FINISHED, EspeakSpeaker, expected_duration_s
+
+    cli = {("speech", "output"): args.output, ("speech", "voice"): args.voice}
+    config = load_config(cli, config_file=args.config).speech
+    text = " ".join(args.text) or messages.text("speech.test", config.language)
+    speaker = EspeakSpeaker(
+        config.command,
+        config.voice,
+        player=config.player,
+        output=config.output,
+        stall_s=config.stall_s,
+    )
+    done = threading.Event()
+    result: list[tuple[str, str]] = []
+
+    def on_end(outcome: str, reason: str) -> None:
+        result.append((outcome, reason))
+        done.set()
+
+    speaker.say(text, rate=config.rate, volume=config.volume, on_end=on_end)
+    # the speaker's own stall check ends a playback that hangs; this bound is only a backstop
+    done.wait(expected_duration_s(text, config.rate) * 1.5 + config.stall_s + 5.0)
+    speaker.close(1.0)
+    outcome, reason = result[0] if result else ("failed", "no answer from the speaker")
+    if outcome != FINISHED:
+        print(f"omnihelm say: error: {reason} ({speaker.describe()})", file=sys.stderr)
+        return 1
+    print(f"said {text!r} through {speaker.describe()}")
+    return 0

@@ -1,0 +1,704 @@
+"""What the helmet says and when: the announcement policy between the events and the speaker.
+
+:class:`Announcer` is pure (its clock and speaker are given): the daemon feeds it every event
+(:meth:`Announcer.observe`, through :class:`SpeechSink`) and calls :meth:`Announcer.poll` each
+turn of its loop with the time and the sensors' states; ``poll`` starts what is due and returns
+the ``speech`` (and ``error``) events to emit and record. The wearer's input (buttons, socket
+commands) calls :meth:`~Announcer.repeat`, :meth:`~Announcer.where_am_i`, :meth:`~Announcer.mute`,
+:meth:`~Announcer.unmute`, :meth:`~Announcer.volume`, :meth:`~Announcer.verbosity` from its own
+thread.
+
+Priorities:
+
+- ``urgent``: stairs, elevator, a sensor lost, the daemon stopping. Said at once (the place after
+  ``urgent_dwell_s``), cutting a normal or info utterance; never rate-limited, said even muted.
+- ``normal``: other place changes with their layout, the board's problems. Wait for the current
+  utterance; a newer place replaces a waiting one (merged: only the newest place is said, with
+  its room's layout); dropped when older than ``stale_s``.
+- ``info``: ready, simulation mode, a sensor back, answers to the wearer. Never interrupt; the
+  answers go before waiting normal ones (the wearer asked).
+
+A place change (a ``place`` event: the filter's change) is said once it is stable: the filter
+stayed on it ``dwell_s`` and its confidence at the change was at least ``min_confidence`` (the
+one confidence floor: the place stage announces every change of the filter); at most
+``max_per_minute`` place utterances in any 60 s (urgent ones not counted); a return to the
+previously said place within ``return_s`` of leaving it is not said again.
+
+Each utterance gives two ``speech`` events: ``state`` ``started``, then ``finished``, ``cut``
+(an urgent one took over) or ``failed`` (the speaker could not play it: also an ``error``
+event, ``health`` says it, and it is retried with a doubling delay while it is fresh).
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import logging
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from device import messages
+from device.board import DISK_FULL, BoardMonitor
+from device.speaker import CUT, FAILED, FINISHED, Speaker
+
+log = logging.getLogger(__name__)
+
+URGENT, NORMAL, INFO = "urgent", "normal", "info"
+#: places that interrupt (a fall or a door that moves)
+URGENT_PLACES = ("stairs", "elevator")
+#: places whose layout is said with them
+LAYOUT_PLACES = ("room",)
+#: verbosity levels: 0 urgent only (and answers), 1 + place changes, 2 + rooms' layout
+VERBOSITY_MAX = 2
+#: one volume step of :meth:`Announcer.volume`, espeak-ng amplitude
+VOLUME_STEP = 20
+#: a vertical speed beyond this over the last seconds is going up or down the stairs, m/s
+STAIRS_SPEED = 0.12
+
+
+@dataclass(frozen=True)
+class SpeechConfig:
+    """The ``[speech]`` section: the voice, the output, and the announcement policy.
+
+    Attributes
+    ----------
+    enabled
+        Speak at all (false: no announcer, no ``speech`` events: replays and benches).
+    command
+        The synthesizer, espeak-ng's command line (``-v VOICE -s RATE -a VOLUME --stdout``).
+    voice
+        espeak-ng voice (``en``, ``en-gb``, ``fr`` ...).
+    language
+        Message catalogue language (:mod:`device.messages`); default ``en``.
+    rate
+        Speaking rate, words per minute (espeak-ng ``-s``; its default 175).
+    volume
+        Amplitude, espeak-ng ``-a``, 0..200 (its default 100); the wearer steps it by 20.
+    player
+        ``aplay`` (ALSA), ``pw-play`` (PipeWire), or ``""`` (espeak-ng plays itself; failures
+        then seen on its stderr only).
+    output
+        The player's output device: ALSA PCM name (``default``, ``plughw:1,0``,
+        ``bluealsa:DEV=XX:XX:XX:XX:XX:XX``) or a PipeWire node; default ``default``.
+    stall_s
+        A playback running this long past its text's duration is a failure, s (default 2).
+    dwell_s
+        A place change is said after the filter stayed on it this long, s (default 1.0: the
+        filter's own smoothing already holds a change 0.5 s).
+    urgent_dwell_s
+        The same for stairs and elevators, s (default 0.3: their word must come within 1 s of
+        the filter's change).
+    min_confidence
+        The filter's posterior at the change below which it is never said (0..1, default 0.6).
+    max_per_minute
+        Place utterances in any 60 s, urgent ones not counted (default 4).
+    return_s
+        A return to the previously said place within this long of leaving it is not said, s
+        (default 6).
+    stale_s
+        A normal utterance waiting longer than this is dropped, s (default 4).
+    retry_s
+        First wait before a failed utterance is tried again, doubled per failure up to 30 s.
+    verbosity
+        0 urgent only (and answers), 1 + place changes, 2 + the layout of rooms (default 2).
+    layout_confidence
+        The layout's consistency (0..1) from which its summary is said (default 0.75; below,
+        nothing about the room's shape).
+    earcons
+        Short tones instead of the place words where the wearer prefers them (not in this
+        build: the setting is read and refused when true).
+    board_check_s
+        Seconds between reads of the battery, temperatures and disk (default 10).
+    board_repeat_s
+        A board problem still present is said again after this long, s (default 300).
+    """
+
+    enabled: bool = True
+    command: str = "espeak-ng"
+    voice: str = "en"
+    language: str = "en"
+    rate: int = 175
+    volume: int = 100
+    player: str = "aplay"
+    output: str = "default"
+    stall_s: float = 2.0
+    dwell_s: float = 1.0
+    urgent_dwell_s: float = 0.3
+    min_confidence: float = 0.6
+    max_per_minute: int = 4
+    return_s: float = 6.0
+    stale_s: float = 4.0
+    retry_s: float = 1.0
+    verbosity: int = 2
+    layout_confidence: float = 0.75
+    earcons: bool = False
+    board_check_s: float = 10.0
+    board_repeat_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.volume <= 200:
+            raise ValueError(f"[speech] volume = {self.volume}: expected 0 to 200")
+        if not 80 <= self.rate <= 500:
+            raise ValueError(f"[speech] rate = {self.rate}: expected 80 to 500 words per minute")
+        if not 0 <= self.verbosity <= VERBOSITY_MAX:
+            raise ValueError(f"[speech] verbosity = {self.verbosity}: expected 0 to 2")
+        if self.language not in messages.CATALOGUE:
+            raise ValueError(
+                f"[speech] language = {self.language!r}: expected one of {list(messages.CATALOGUE)}"
+            )
+        if self.earcons:
+            raise ValueError("[speech] earcons = true: expected false (no earcons in this build)")
+
+
+@dataclass
+class Utterance:
+    """One thing to say."""
+
+    id: int
+    text: str
+    priority: str
+    kind: str  # place, sensor, board, record, status, answer
+    created_ns: int
+    place: str | None = None
+    retry_at_ns: int = 0
+    started_ns: int | None = None
+
+
+def _rank(u: Utterance) -> tuple[int, int]:
+    order = {URGENT: 0, NORMAL: 2, INFO: 3}[u.priority]
+    if u.kind == "answer":
+        order = 1
+    return order, u.created_ns
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """(3, 3) rotation of a unit quaternion ``[w, x, y, z]``."""
+    w, x, y, z = (float(v) for v in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def clock_hour(direction_cam, forward_cam, up_cam) -> int:
+    """The clock direction (1..12, 12 = straight ahead, 3 = right) of a direction.
+
+    All three are 3-vectors in the same camera frame; ``direction`` and ``forward`` are taken
+    in the horizontal plane (perpendicular to ``up``).
+    """
+    up = np.asarray(up_cam, float) / np.linalg.norm(up_cam)
+    f = np.asarray(forward_cam, float)
+    f = f - (f @ up) * up
+    d = np.asarray(direction_cam, float)
+    d = d - (d @ up) * up
+    right = np.cross(f, up)
+    angle = np.degrees(np.arctan2(d @ right, d @ f)) % 360.0  # clockwise seen from above
+    hour = int(round(angle / 30.0)) % 12
+    return 12 if hour == 0 else hour
+
+
+def layout_summary(
+    layout: Mapping[str, Any],
+    R_then: np.ndarray | None,
+    R_now: np.ndarray | None,
+    forward_cam,
+    *,
+    min_consistency: float,
+    language: str = "en",
+) -> str | None:
+    """The room's size and its openings by clock direction now, or None (no layout, or one
+    whose consistency is below ``min_consistency``).
+
+    Parameters
+    ----------
+    layout
+        A ``layout`` event: ``floor_polygon`` (K, 2) m in the layout's floor frame (x: the
+        camera's x on the floor, y = up x x), ``openings`` [{from, to}], ``consistency``,
+        ``up_cam`` (the up direction in the camera frame of the layout's frame).
+    R_then, R_now
+        Camera-in-world rotations (3, 3) at the layout's frame and now (odometry); None: the
+        head has not turned (no odometry).
+    forward_cam
+        The helmet's forward, camera frame (``[helmet] forward``).
+    """
+    polygon = layout.get("floor_polygon")
+    up = layout.get("up_cam")
+    if not polygon or up is None or float(layout.get("consistency", 0.0)) < min_consistency:
+        return None
+    xy = np.asarray(polygon, float)
+    w, d = sorted((max(1, round(float(np.ptp(xy[:, 0])))), max(1, round(float(np.ptp(xy[:, 1]))))))
+    parts = [messages.text("layout.size", language, width=w, depth=d)]
+    up_then = np.asarray(up, float) / np.linalg.norm(up)
+    x = np.array([1.0, 0.0, 0.0]) - up_then[0] * up_then
+    if np.linalg.norm(x) < 1e-6:
+        x = np.array([0.0, 0.0, 1.0]) - up_then[2] * up_then
+    x /= np.linalg.norm(x)
+    y = np.cross(up_then, x)
+    R_rel = np.eye(3) if R_then is None or R_now is None else R_now.T @ R_then
+    up_now = R_rel @ up_then
+    hours = []
+    for opening in layout.get("openings") or []:
+        mid = (np.asarray(opening["from"], float) + np.asarray(opening["to"], float)) / 2.0
+        d_now = R_rel @ (mid[0] * x + mid[1] * y)
+        hours.append(clock_hour(d_now, forward_cam, up_now))
+    hours = sorted(set(hours))
+    if hours:
+        key = "layout.opening" if len(hours) == 1 else "layout.openings"
+        parts.append(messages.text(key, language, clocks=messages.join([str(h) for h in hours])))
+    return ", ".join(parts)
+
+
+class Announcer:
+    """The announcement policy (module docstring).
+
+    Parameters
+    ----------
+    speaker
+        Where utterances go (:class:`device.speaker.Speaker`).
+    config
+        The ``[speech]`` settings.
+    forward_cam
+        The helmet's forward in the camera frame (``[helmet] forward``), for clock directions.
+    board
+        The board's battery, temperature and disk; None: not checked.
+    simulated
+        The sensors are simulated: "simulation mode" is said at start.
+    clock
+        Monotonic ns, for the wearer's commands (``poll`` gets its time from the caller).
+    """
+
+    def __init__(
+        self,
+        speaker: Speaker,
+        config: SpeechConfig | None = None,
+        *,
+        forward_cam=(0.0, -1.0, 0.0),
+        board: BoardMonitor | None = None,
+        simulated: bool = False,
+        clock: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
+        self.speaker = speaker
+        self.config = config or SpeechConfig()
+        self.forward_cam = np.asarray(forward_cam, float)
+        self.board = board
+        self.simulated = simulated
+        self._clock = clock
+        self._lock = threading.RLock()
+        self._ended: collections.deque[tuple[int, str, str]] = collections.deque()
+        self._inflight: dict[int, Utterance] = {}
+        self._current: Utterance | None = None
+        self._queue: list[Utterance] = []
+        self._out: list[dict[str, Any]] = []
+        self._next_id = 1
+        self._started = False
+        self.muted = False
+        self.volume_level = self.config.volume
+        self.verbosity_level = self.config.verbosity
+        self.last_text: str | None = None
+        # place state
+        self._candidate: tuple[str, int, float] | None = None  # category, since, confidence
+        self._said: str | None = None
+        self._said_ns = 0
+        self._prev_said: str | None = None
+        self._place_times: collections.deque[int] = collections.deque()
+        self._layout: tuple[dict[str, Any], np.ndarray | None, int] | None = None
+        self._poses: collections.deque[tuple[int, np.ndarray, np.ndarray]] = collections.deque()
+        self._up_world: np.ndarray | None = None
+        # sensors and board
+        self._sensor_ok: dict[str, bool] = {}
+        self._lost: set[str] = set()
+        self._board_next_ns = 0
+        self._board_said: dict[str, int] = {}
+        # failures
+        self.failures = 0
+        self.error: str | None = None
+        self.played = 0
+        self._retry_ns = 0
+
+    # ------------------------------------------------------------------ inputs
+    def observe(self, event: Mapping[str, Any]) -> None:
+        """Take one daemon event (pose, place, layout, error; others are ignored)."""
+        kind = event.get("type")
+        t = int(event.get("t_ns", 0))
+        with self._lock:
+            if kind == "pose":
+                R = quat_to_matrix(event["orientation"])
+                self._poses.append((t, np.asarray(event["position"], float), R))
+                while self._poses and t - self._poses[0][0] > 5_000_000_000:
+                    self._poses.popleft()
+                if event.get("up") is not None:
+                    self._up_world = np.asarray(event["up"], float)
+            elif kind == "place":
+                self._candidate = (str(event["category"]), t, float(event["confidence"]))
+            elif kind == "layout":
+                R = self._poses[-1][2] if self._poses else None
+                self._layout = (dict(event), R, t)
+            elif kind == "error" and event.get("source") == "record":
+                message = str(event.get("message", ""))
+                full = "No space" in message or "ENOSPC" in message or "disk full" in message
+                key = "board.disk_full" if full else "record.stopped"
+                self._enqueue(messages.text(key, self._lang), NORMAL, "record", t)
+
+    def poll(self, now_ns: int, sensors: Mapping[str, str] | None = None) -> list[dict[str, Any]]:
+        """One turn: take the speaker's outcomes, decide, start what is due.
+
+        Parameters
+        ----------
+        now_ns
+            The daemon's monotonic time, ns (that of its events).
+        sensors
+            Sensor kind -> supervisor state (``ok``, ``starting``, ``reopening``, ``failed``).
+
+        Returns
+        -------
+        The ``speech`` and ``error`` events of this turn (for the bus and the recording).
+        """
+        with self._lock:
+            self._take_outcomes(now_ns)
+            if not self._started:
+                self._started = True
+                self._enqueue(messages.text("ready", self._lang), INFO, "status", now_ns)
+                if self.simulated:
+                    self._enqueue(messages.text("simulation", self._lang), INFO, "status", now_ns)
+            self._sensors(sensors or {}, now_ns)
+            self._check_board(now_ns)
+            self._place(now_ns)
+            self._drop_stale(now_ns)
+            self._start_due(now_ns)
+            out, self._out = self._out, []
+            return out
+
+    def shutdown(self, now_ns: int) -> list[dict[str, Any]]:
+        """Say the daemon is stopping (urgent); the caller closes the speaker after."""
+        with self._lock:
+            self._queue.clear()
+            self._enqueue(messages.text("stopping", self._lang), URGENT, "status", now_ns)
+            return self.poll(now_ns)
+
+    # ------------------------------------------------------------------ the wearer
+    def repeat(self) -> None:
+        """Say the last utterance again (not an answer)."""
+        with self._lock:
+            text = self.last_text or messages.text("answer.nothing_yet", self._lang)
+            self._answer(text)
+
+    def where_am_i(self) -> None:
+        """Say the current place, for how long, and its room's layout (directions as now)."""
+        with self._lock:
+            if self._said is None:
+                self._answer(messages.text("answer.where_unknown", self._lang))
+                return
+            now = self._clock()
+            since = messages.duration(max(0.0, (now - self._said_ns) * 1e-9), self._lang)
+            text = messages.text(
+                "answer.where", self._lang, place=self._place_word(self._said), duration=since
+            )
+            summary = self._summary() if self._said in LAYOUT_PLACES else None
+            self._answer(text + (", " + summary if summary else ""))
+
+    def mute(self) -> None:
+        """Silence all but urgent utterances (said: "speech muted")."""
+        with self._lock:
+            self._answer(messages.text("answer.muted", self._lang))
+            self._queue = [u for u in self._queue if u.priority == URGENT or u.kind == "answer"]
+            self.muted = True
+
+    def unmute(self) -> None:
+        """Speak again (said: "speech on")."""
+        with self._lock:
+            self.muted = False
+            self._answer(messages.text("answer.unmuted", self._lang))
+
+    def volume(self, delta: int) -> None:
+        """Louder (+1) or softer (-1) by steps of :data:`VOLUME_STEP`, within 0..200."""
+        with self._lock:
+            self.volume_level = int(np.clip(self.volume_level + VOLUME_STEP * delta, 0, 200))
+            level = round(self.volume_level / VOLUME_STEP)
+            self._answer(messages.text("answer.volume", self._lang, level=level))
+
+    def verbosity(self, delta: int) -> None:
+        """More (+1) or less (-1) said, within 0..2 (:data:`VERBOSITY_MAX`)."""
+        with self._lock:
+            self.verbosity_level = int(np.clip(self.verbosity_level + delta, 0, VERBOSITY_MAX))
+            self._answer(messages.text(f"answer.verbosity.{self.verbosity_level}", self._lang))
+
+    def health(self) -> dict[str, Any]:
+        """``state`` ok | failed (with ``error``), played and failed counts, and the settings the
+        wearer changed."""
+        with self._lock:
+            out: dict[str, Any] = {
+                "state": "failed" if self.error else "ok",
+                "played": self.played,
+                "failures": self.failures,
+                "muted": self.muted,
+                "volume": self.volume_level,
+                "verbosity": self.verbosity_level,
+            }
+            if self.error:
+                out["error"] = self.error
+            return out
+
+    # ------------------------------------------------------------------ internals
+    @property
+    def _lang(self) -> str:
+        return self.config.language
+
+    def _answer(self, text: str) -> None:
+        self._enqueue(text, INFO, "answer", self._clock())
+
+    def _enqueue(self, text: str, priority: str, kind: str, now_ns: int, place=None) -> None:
+        if self.muted and priority != URGENT and kind != "answer":
+            return
+        if kind == "place":  # merged: only the newest place waits
+            self._queue = [u for u in self._queue if u.kind != "place"]
+        self._queue.append(Utterance(self._next_id, text, priority, kind, now_ns, place))
+        self._next_id += 1
+        self._queue.sort(key=_rank)
+
+    def _on_end(self, uid: int, outcome: str, reason: str) -> None:
+        self._ended.append((uid, outcome, reason))  # from the speaker's thread; poll takes it
+
+    def _take_outcomes(self, now_ns: int) -> None:
+        while self._ended:
+            uid, outcome, reason = self._ended.popleft()
+            u = self._inflight.pop(uid, None)
+            if u is None:
+                continue
+            if self._current is not None and self._current.id == uid:
+                self._current = None
+            self._out.append(self._speech_event(u, outcome, now_ns, reason))
+            if outcome == FAILED:
+                self.failures += 1
+                delay = min(30.0, self.config.retry_s * 2 ** min(self.failures - 1, 5))
+                self._retry_ns = now_ns + int(delay * 1e9)
+                if self.error != reason:
+                    self._out.append(
+                        {"type": "error", "t_ns": now_ns, "source": "speech", "message": reason}
+                    )
+                self.error = reason
+                fresh = u.priority == URGENT or (now_ns - u.created_ns) * 1e-9 < self.config.stale_s
+                if fresh and not any(q.id == u.id for q in self._queue):
+                    u.retry_at_ns = self._retry_ns
+                    self._queue.append(u)
+                    self._queue.sort(key=_rank)
+            elif outcome == FINISHED:
+                self.played += 1
+                if self.error is not None:
+                    log.info("speech works again")
+                self.error = None
+                self.failures = 0
+
+    def _speech_event(self, u: Utterance, state: str, now_ns: int, reason: str = "") -> dict:
+        event = {
+            "type": "speech",
+            "t_ns": now_ns,
+            "state": state,
+            "text": u.text,
+            "priority": u.priority,
+            "kind": u.kind,
+            "id": u.id,
+        }
+        if u.place is not None:
+            event["place"] = u.place
+        if u.started_ns is not None and state != "started":
+            event["started_ns"] = u.started_ns
+        if reason:
+            event["reason"] = reason
+        return event
+
+    def _sensors(self, sensors: Mapping[str, str], now_ns: int) -> None:
+        for kind, state in sensors.items():
+            ok = state == "ok"
+            was = self._sensor_ok.get(kind)
+            self._sensor_ok[kind] = ok
+            known = kind in ("camera", "imu", "gps")
+            name = messages.text(f"sensor.{kind}", self._lang) if known else kind
+            if was and not ok and kind not in self._lost:
+                self._lost.add(kind)
+                text = messages.text("sensor.lost", self._lang, sensor=name)
+                self._enqueue(text, URGENT, "sensor", now_ns)
+            elif ok and kind in self._lost:
+                self._lost.discard(kind)
+                text = messages.text("sensor.back", self._lang, sensor=name)
+                self._enqueue(text, INFO, "sensor", now_ns)
+
+    def _check_board(self, now_ns: int) -> None:
+        if self.board is None or now_ns < self._board_next_ns:
+            return
+        self._board_next_ns = now_ns + int(self.config.board_check_s * 1e9)
+        problems = self.board.problems()
+        for key in list(self._board_said):
+            if key not in problems:
+                del self._board_said[key]
+        for key, reading in problems.items():
+            last = self._board_said.get(key)
+            if last is not None and (now_ns - last) * 1e-9 < self.config.board_repeat_s:
+                continue
+            self._board_said[key] = now_ns
+            fields = {"percent": int(reading.get("percent", 0))}
+            text = messages.text(f"board.{key}", self._lang, **fields)
+            self._enqueue(text, URGENT if key != DISK_FULL else NORMAL, "board", now_ns)
+
+    def _place(self, now_ns: int) -> None:
+        cand = self._candidate
+        if cand is None:
+            return
+        category, since, confidence = cand
+        if category == self._said or confidence < self.config.min_confidence:
+            return
+        urgent = category in URGENT_PLACES
+        dwell = self.config.urgent_dwell_s if urgent else self.config.dwell_s
+        if (now_ns - since) * 1e-9 < dwell:
+            return
+        returning = (
+            category == self._prev_said
+            and (now_ns - self._said_ns) * 1e-9 <= self.config.return_s + dwell
+        )
+        window = now_ns - 60_000_000_000
+        while self._place_times and self._place_times[0] <= window:
+            self._place_times.popleft()
+        if not urgent and not returning and len(self._place_times) >= self.config.max_per_minute:
+            return  # paced: said when the minute has room, if the place still holds
+        self._prev_said, self._said, self._said_ns = self._said, category, now_ns
+        if returning and not urgent:
+            # the wearer stepped out and back: no new word; a waiting one is now wrong
+            self._queue = [u for u in self._queue if u.kind != "place"]
+            return
+        if not urgent and self.verbosity_level < 1:
+            return
+        text = self._place_word(category)
+        if category in LAYOUT_PLACES and self.verbosity_level >= 2:
+            summary = self._summary(since)
+            if summary:
+                text = f"{text}, {summary}"
+        if not urgent:
+            self._place_times.append(now_ns)
+        self._enqueue(text, URGENT if urgent else NORMAL, "place", now_ns, category)
+
+    def _place_word(self, category: str) -> str:
+        key = f"place.{category}"
+        if category == "stairs":
+            vz = self._vertical_speed()
+            if vz is not None and abs(vz) >= STAIRS_SPEED:
+                key = "place.stairs_up" if vz > 0 else "place.stairs_down"
+        if key not in messages.CATALOGUE["en"]:
+            return messages.text("place.other", self._lang, category=category)
+        return messages.text(key, self._lang)
+
+    def _vertical_speed(self) -> float | None:
+        """Up speed over the poses of the last seconds, m/s (odometry units), or None."""
+        if self._up_world is None or len(self._poses) < 2:
+            return None
+        (t0, p0, _), (t1, p1, _) = self._poses[0], self._poses[-1]
+        if t1 - t0 < 500_000_000:
+            return None
+        return float((p1 - p0) @ self._up_world) / ((t1 - t0) * 1e-9)
+
+    def _summary(self, since_ns: int | None = None) -> str | None:
+        if self._layout is None:
+            return None
+        event, R_then, t = self._layout
+        if since_ns is not None and t < since_ns - 1_000_000_000:
+            return None  # the layout of an earlier place
+        R_now = self._poses[-1][2] if self._poses else None
+        return layout_summary(
+            event,
+            R_then,
+            R_now,
+            self.forward_cam,
+            min_consistency=self.config.layout_confidence,
+            language=self._lang,
+        )
+
+    def _drop_stale(self, now_ns: int) -> None:
+        keep = []
+        for u in self._queue:
+            age = (now_ns - u.created_ns) * 1e-9
+            if u.priority == NORMAL and u.kind == "place" and u.place != self._said:
+                continue  # superseded by a newer place
+            if u.priority == NORMAL and u.kind != "board" and age > self.config.stale_s:
+                continue
+            keep.append(u)
+        self._queue = keep
+
+    def _start_due(self, now_ns: int) -> None:
+        if not self._queue:
+            return
+        head = self._queue[0]
+        if head.retry_at_ns > now_ns:
+            return
+        busy = self._current is not None
+        if busy and not (head.priority == URGENT and self._current.priority != URGENT):
+            return
+        self._queue.pop(0)
+        head.started_ns = now_ns
+        self._current = head
+        self._inflight[head.id] = head
+        if head.kind != "answer":
+            self.last_text = head.text
+        self._out.append(self._speech_event(head, "started", now_ns))
+        self.speaker.say(
+            head.text,
+            rate=self.config.rate,
+            volume=self.volume_level,
+            on_end=functools.partial(self._on_end, head.id),
+        )
+
+
+class SpeechSink:
+    """The event sink that feeds an :class:`Announcer` (and closes its speaker)."""
+
+    name = "speech"
+
+    def __init__(self, announcer: Announcer) -> None:
+        self.announcer = announcer
+
+    def emit(self, event: dict[str, Any], line: bytes) -> None:
+        self.announcer.observe(event)
+
+    def poll(self, now_ns: int, sensors: Mapping[str, str]) -> list[dict[str, Any]]:
+        return self.announcer.poll(now_ns, sensors)
+
+    def health(self) -> dict[str, Any]:
+        return self.announcer.health()
+
+    def close(self) -> None:
+        self.announcer.speaker.close()
+
+
+def build_speaker(config: SpeechConfig) -> Speaker:
+    """The speaker of ``config``: espeak-ng through its player."""
+    from device.speaker import EspeakSpeaker
+
+    return EspeakSpeaker(
+        config.command,
+        config.voice,
+        player=config.player,
+        output=config.output,
+        stall_s=config.stall_s,
+    )
+
+
+__all__ = [
+    "CUT",
+    "INFO",
+    "NORMAL",
+    "URGENT",
+    "URGENT_PLACES",
+    "Announcer",
+    "SpeechConfig",
+    "SpeechSink",
+    "Utterance",
+    "build_speaker",
+    "clock_hour",
+    "layout_summary",
+    "quat_to_matrix",
+]

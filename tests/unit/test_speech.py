@@ -1,0 +1,427 @@
+"""device.speech: the announcement policy with a fake clock and a fake speaker; the catalogue;
+the board's readings; the speech events in a recorded MCAP."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from device import messages
+from device.board import BoardLimits, BoardMonitor
+from device.speaker import CUT, FAILED, FINISHED
+from device.speech import (
+    INFO,
+    NORMAL,
+    URGENT,
+    Announcer,
+    SpeechConfig,
+    clock_hour,
+    layout_summary,
+)
+
+S = 1_000_000_000
+
+
+class FakeSpeaker:
+    """Records what it is asked to say; the test ends utterances (as the speaker thread would)."""
+
+    def __init__(self):
+        self.said = []  # texts, in order
+        self._open = []  # (text, on_end) not ended yet
+        self.volumes = []
+
+    def say(self, text, *, rate, volume, on_end):
+        for _, cb in self._open:  # a new utterance cuts the one playing
+            cb(CUT, "")
+        self._open = [(text, on_end)]
+        self.said.append(text)
+        self.volumes.append(volume)
+
+    def cut(self):
+        for _, cb in self._open:
+            cb(CUT, "")
+        self._open = []
+
+    def end(self, outcome=FINISHED, reason=""):
+        text, cb = self._open.pop(0)
+        cb(outcome, reason)
+        return text
+
+    @property
+    def playing(self):
+        return self._open[0][0] if self._open else None
+
+    def close(self, timeout=3.0):
+        pass
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0
+
+    def __call__(self):
+        return self.t
+
+
+def _start(config=None, **kw):
+    """An announcer past its "ready" (said and finished) at t = 0."""
+    speaker, clock = FakeSpeaker(), Clock()
+    ann = Announcer(speaker, config or SpeechConfig(), clock=clock, **kw)
+    events = ann.poll(0)
+    assert speaker.said == ["helmet ready"] and events[0]["state"] == "started"
+    speaker.end()
+    ann.poll(0)
+    return ann, speaker, clock
+
+
+def _place(ann, t, category, confidence=0.9):
+    ann.observe({"type": "place", "t_ns": t, "category": category, "confidence": confidence})
+
+
+def _run(ann, speaker, clock, t_from, t_to, step=0.1, finish=True):
+    """Poll every ``step`` s; each started utterance finishes at the next poll (finish=True)."""
+    events = []
+    t = t_from
+    while t <= t_to + 1e-9:
+        clock.t = int(t * S)
+        events += ann.poll(clock.t)
+        if finish and speaker.playing is not None:
+            speaker.end()
+        t += step
+    clock.t = int(t_to * S)
+    events += ann.poll(clock.t)
+    return events
+
+
+def test_ready_and_simulation_mode_at_start_are_info():
+    speaker = FakeSpeaker()
+    ann = Announcer(speaker, simulated=True, clock=Clock())
+    (started,) = ann.poll(0)
+    assert started["text"] == "helmet ready" and started["priority"] == INFO
+    speaker.end()
+    events = ann.poll(1)
+    assert [e["state"] for e in events] == ["finished", "started"]
+    assert speaker.said == ["helmet ready", "simulation mode"]
+
+
+def test_a_place_is_said_after_its_dwell_and_only_above_the_floor():
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, min_confidence=0.6))
+    _place(ann, 10 * S, "corridor", 0.9)
+    assert ann.poll(int(10.9 * S)) == []
+    (started,) = ann.poll(11 * S)
+    assert started["text"] == "corridor" and started["priority"] == NORMAL
+    speaker.end()
+    _place(ann, 20 * S, "room", 0.55)  # below the floor: never said
+    _run(ann, speaker, clock, 20, 30)
+    assert speaker.said == ["helmet ready", "corridor"]
+
+
+def test_a_change_that_does_not_last_its_dwell_is_not_said():
+    ann, speaker, clock = _start()
+    _place(ann, 1 * S, "corridor")
+    _run(ann, speaker, clock, 1, 3)
+    _place(ann, 5 * S, "door")
+    _place(ann, int(5.5 * S), "corridor")  # the filter came back before the dwell ended
+    _run(ann, speaker, clock, 5, 10)
+    assert speaker.said == ["helmet ready", "corridor"]
+
+
+def test_urgent_interrupts_a_normal_utterance():
+    ann, speaker, clock = _start(SpeechConfig(urgent_dwell_s=0.3))
+    _place(ann, 1 * S, "corridor")
+    ann.poll(2 * S)
+    assert speaker.playing == "corridor"
+    _place(ann, int(2.1 * S), "stairs")
+    assert ann.poll(int(2.3 * S)) == []  # its dwell
+    events = ann.poll(int(2.4 * S))
+    assert speaker.said[-1] == "stairs"
+    ((started,),) = [[e for e in events if e["state"] == "started"]]
+    assert started["priority"] == URGENT and started["place"] == "stairs"
+    cut = ann.poll(int(2.5 * S))
+    assert [(e["text"], e["state"]) for e in cut] == [("corridor", "cut")]
+
+
+def test_normal_waits_for_the_current_utterance_and_info_never_interrupts():
+    ann, speaker, clock = _start()
+    ann.repeat()  # an answer (info): "helmet ready" again
+    ann.poll(0)
+    assert speaker.playing == "helmet ready"
+    _place(ann, 0, "corridor")
+    ann.poll(2 * S)
+    assert speaker.said == ["helmet ready", "helmet ready"]  # the place waits
+    speaker.end()
+    ann.poll(int(2.1 * S))
+    assert speaker.playing == "corridor"
+    clock.t = int(2.2 * S)
+    ann.where_am_i()
+    ann.poll(int(2.2 * S))
+    assert speaker.playing == "corridor"  # the answer does not cut it
+    speaker.end()
+    ann.poll(int(2.3 * S))
+    assert speaker.playing.startswith("corridor, for")
+
+
+def test_waiting_places_are_merged_into_the_newest_and_stale_ones_dropped():
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, stale_s=4.0))
+    ann.repeat()
+    ann.poll(0)  # a long answer plays and is not ended for a while
+    _place(ann, 0, "corridor")
+    ann.poll(int(1.0 * S))
+    _place(ann, int(1.5 * S), "room")
+    ann.poll(int(2.6 * S))
+    speaker.end()
+    ann.poll(int(2.7 * S))
+    assert speaker.said[-1] == "room"  # corridor never said: superseded while it waited
+    speaker.end()
+    ann.repeat()
+    ann.poll(3 * S)
+    _place(ann, 3 * S, "corridor")
+    ann.poll(4 * S)  # queued behind the answer ...
+    speaker.end()
+    ann.poll(9 * S)  # ... 5 s later: stale, dropped
+    assert speaker.said[-1] == "room" and speaker.playing is None
+
+
+def test_at_most_n_place_utterances_per_minute_urgent_not_counted():
+    ann, speaker, clock = _start(SpeechConfig(max_per_minute=4, return_s=0.0))
+    places = ["corridor", "room", "door", "corridor", "room", "door", "stairs", "corridor"]
+    for i, category in enumerate(places):
+        _place(ann, (1 + 5 * i) * S, category)
+        _run(ann, speaker, clock, 1 + 5 * i, 5 + 5 * i)
+    # 4 normal ones in the first minute, the urgent stairs beyond the cap, then the paced one
+    assert speaker.said[1:] == ["corridor", "room", "door", "corridor", "stairs"]
+    _run(ann, speaker, clock, 40, 62)
+    assert speaker.said[-1] == "corridor"  # said once the minute had room, the place still held
+
+
+def test_a_quick_return_to_the_previous_place_is_not_said_twice():
+    ann, speaker, clock = _start(SpeechConfig(return_s=6.0))
+    _place(ann, 1 * S, "corridor")
+    _run(ann, speaker, clock, 1, 3)
+    _place(ann, 4 * S, "room")
+    _run(ann, speaker, clock, 4, 6)
+    _place(ann, 7 * S, "corridor")  # back within 6 s of leaving it
+    _run(ann, speaker, clock, 7, 12)
+    assert speaker.said[1:] == ["corridor", "room"]
+    _place(ann, 30 * S, "room")  # a later return is a change again
+    _run(ann, speaker, clock, 30, 33)
+    assert speaker.said[-1] == "room" and len(speaker.said) == 4
+
+
+def test_a_failure_is_an_error_in_health_and_is_retried():
+    ann, speaker, clock = _start(SpeechConfig(retry_s=1.0))
+    _place(ann, 0, "stairs")
+    ann.poll(1 * S)
+    speaker.end(FAILED, "aplay: main:850: audio open error: No such file or directory")
+    events = ann.poll(int(1.1 * S))
+    kinds = [(e["type"], e.get("state")) for e in events]
+    assert kinds == [("speech", "failed"), ("error", None)]
+    assert events[1]["source"] == "speech" and "audio open error" in events[1]["message"]
+    assert ann.health()["state"] == "failed" and "audio open error" in ann.health()["error"]
+    assert ann.poll(int(1.5 * S)) == []  # waits retry_s
+    ann.poll(int(2.2 * S))
+    assert speaker.said[-1] == "stairs"  # retried
+    speaker.end()
+    ann.poll(int(2.3 * S))
+    assert ann.health()["state"] == "ok" and ann.health()["played"] == 2
+
+
+def test_sensor_lost_is_urgent_and_back_is_info():
+    ann, speaker, clock = _start()
+    ann.poll(1 * S, {"camera": "ok", "imu": "ok"})
+    ann.repeat()
+    ann.poll(2 * S, {"camera": "ok", "imu": "ok"})
+    events = ann.poll(3 * S, {"camera": "reopening", "imu": "ok"})
+    assert speaker.said[-1] == "camera lost"
+    assert [e["priority"] for e in events if e["state"] == "started"] == [URGENT]
+    speaker.end()
+    ann.poll(4 * S, {"camera": "reopening", "imu": "ok"})
+    ann.poll(5 * S, {"camera": "ok", "imu": "ok"})
+    assert speaker.said[-1] == "camera back"
+    assert speaker.said.count("camera lost") == 1
+
+
+def test_the_wearer_commands():
+    ann, speaker, clock = _start(SpeechConfig(volume=100))
+    ann.repeat()
+    ann.poll(0)
+    assert speaker.said[-1] == "helmet ready"
+    speaker.end()
+    ann.volume(+1)
+    ann.poll(0)
+    assert speaker.said[-1] == "volume 6" and speaker.volumes[-1] == 120
+    speaker.end()
+    ann.verbosity(-1)
+    ann.poll(0)
+    assert speaker.said[-1] == "places only"
+    speaker.end()
+    ann.where_am_i()
+    ann.poll(0)
+    assert speaker.said[-1] == "place not known yet"
+    speaker.end()
+    ann.mute()
+    ann.poll(0)
+    assert speaker.said[-1] == "speech muted"
+    speaker.end()
+    _place(ann, 1 * S, "corridor")
+    _run(ann, speaker, clock, 1, 4)
+    assert speaker.said[-1] == "speech muted"  # muted: the normal place is not said
+    _place(ann, 5 * S, "stairs")
+    _run(ann, speaker, clock, 5, 6)
+    assert speaker.said[-1] == "stairs"  # urgent: said even muted
+    ann.unmute()
+    ann.poll(6 * S)
+    assert speaker.said[-1] == "speech on"
+    speaker.end()
+    clock.t = 50 * S
+    ann.where_am_i()
+    ann.poll(50 * S)
+    assert speaker.said[-1] == "stairs, for 45 seconds"
+
+
+def test_stairs_going_up_from_the_odometry():
+    ann, speaker, clock = _start()
+    for k in range(21):  # 2 s climbing 0.3 m/s along world up = -y
+        ann.observe(
+            {
+                "type": "pose",
+                "t_ns": k * S // 10,
+                "position": [0.5 * k / 10, -0.3 * k / 10, 0.0],
+                "orientation": [1.0, 0.0, 0.0, 0.0],
+                "up": [0.0, -1.0, 0.0],
+            }
+        )
+    _place(ann, 2 * S, "stairs")
+    _run(ann, speaker, clock, 2, 3)
+    assert speaker.said[-1] == "stairs going up"
+
+
+def test_clock_hours():
+    forward, up = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, -1.0])  # the sim's camera
+    right = np.cross(forward, up)
+    assert np.allclose(right, [1.0, 0.0, 0.0])  # camera x is the wearer's right
+    assert clock_hour(forward, forward, up) == 12
+    assert clock_hour(right, forward, up) == 3
+    assert clock_hour(-forward, forward, up) == 6
+    sixty_left = -right * math.sin(math.pi / 3) + forward * math.cos(math.pi / 3)
+    assert clock_hour(sixty_left, forward, up) == 10
+
+
+LAYOUT = {
+    "type": "layout",
+    "t_ns": 0,
+    "floor_polygon": [[-2.0, -1.5], [2.1, -1.5], [2.1, 3.6], [-2.0, 3.6]],
+    # floor frame: x = camera x (right), y = up x x; with up = -z_cam: y = -y_cam = forward
+    "openings": [{"from": [2.1, 0.0], "to": [2.1, 1.0]}, {"from": [-0.5, 3.6], "to": [0.5, 3.6]}],
+    "consistency": 0.9,
+    "up_cam": [0.0, 0.0, -1.0],
+}
+
+
+def test_layout_summary_in_clock_directions_at_the_moment_of_speaking():
+    fwd = (0.0, -1.0, 0.0)
+    text = layout_summary(LAYOUT, None, None, fwd, min_consistency=0.75)
+    assert text == "about 4 by 5 metres, openings at 3 and 12 o'clock"
+    # the head turned 90 degrees right since the layout: the door ahead is now at 9 o'clock,
+    # the one on the right is ahead
+    c, s = math.cos(math.pi / 2), math.sin(math.pi / 2)
+    yaw_right = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # about camera z (down)
+    text = layout_summary(LAYOUT, np.eye(3), yaw_right, fwd, min_consistency=0.75)
+    assert text == "about 4 by 5 metres, openings at 9 and 12 o'clock"
+    low = dict(LAYOUT, consistency=0.5)
+    assert layout_summary(low, None, None, fwd, min_consistency=0.75) is None
+
+
+def test_a_room_is_said_with_its_layout():
+    ann, speaker, clock = _start()
+    _place(ann, 1 * S, "room")
+    ann.observe(dict(LAYOUT, t_ns=1 * S))
+    _run(ann, speaker, clock, 1, 3)
+    assert speaker.said[-1] == "room, about 4 by 5 metres, openings at 3 and 12 o'clock"
+
+
+def test_board_problems_from_a_fake_sysfs(tmp_path):
+    power, thermal = tmp_path / "power_supply", tmp_path / "thermal"
+    (power / "BAT0").mkdir(parents=True)
+    (power / "BAT0" / "type").write_text("Battery\n")
+    (power / "BAT0" / "status").write_text("Discharging\n")
+    (power / "BAT0" / "capacity").write_text("12\n")
+    (power / "AC").mkdir()
+    (power / "AC" / "type").write_text("Mains\n")
+    (thermal / "thermal_zone0").mkdir(parents=True)
+    (thermal / "thermal_zone0" / "temp").write_text("83500\n")
+    board = BoardMonitor(power, thermal, tmp_path, BoardLimits(disk_free_mb=1e12))
+    problems = board.problems()
+    assert problems["battery_low"] == {"percent": 12}
+    assert problems["too_hot"] == {"celsius": 83.5}
+    assert "disk_full" in problems
+    speaker, clock = FakeSpeaker(), Clock()
+    ann = Announcer(speaker, clock=clock, board=board)
+    _run(ann, speaker, clock, 0, 1)
+    # urgent first, then the disk (normal), then "ready" (info)
+    assert speaker.said == [
+        "battery low, 12 percent",
+        "helmet too hot",
+        "recording disk full",
+        "helmet ready",
+    ]
+    _run(ann, speaker, clock, 1, 60)
+    assert len(speaker.said) == 4  # not repeated within board_repeat_s
+    assert BoardMonitor(tmp_path / "no", tmp_path / "no").problems() == {}
+
+
+def test_catalogue_has_every_key_and_fills_fields():
+    assert messages.text("layout.openings", clocks="2 and 9") == "openings at 2 and 9 o'clock"
+    assert messages.join(["2", "5", "9"]) == "2, 5 and 9"
+    assert messages.duration(3) == "3 seconds" and messages.duration(200) == "3 minutes"
+    assert messages.text("ready", "xx") == "helmet ready"  # unknown language: English
+    assert "| `place.stairs` | stairs |" in messages.markdown_table()
+
+
+def test_speech_config_checks():
+    with pytest.raises(ValueError, match=r"\[speech\] volume = 300"):
+        SpeechConfig(volume=300)
+    with pytest.raises(ValueError, match=r"\[speech\] language = 'xx'"):
+        SpeechConfig(language="xx")
+
+
+def test_speech_events_in_a_recorded_mcap_read_back(tmp_path):
+    from device.recorder import TOPIC_SPEECH, ResultsRecorder
+    from hal.recording import SessionWriter
+    from hal.recording.reader import SessionReader
+
+    ann, speaker, clock = _start()
+    _place(ann, 1 * S, "stairs")
+    events = _run(ann, speaker, clock, 1, 2)
+    path = tmp_path / "s.mcap"
+    writer = SessionWriter(path)
+    recorder = ResultsRecorder(writer)
+    for event in events:
+        recorder.write_event(event)
+    writer.close()
+    with SessionReader(path) as reader:
+        got = [m for m in reader.messages() if m.topic == TOPIC_SPEECH]
+    assert [(m.message["text"], m.message["state"]) for m in got] == [
+        ("stairs", "started"),
+        ("stairs", "finished"),
+    ]
+
+
+def test_speech_and_helmet_sections_of_the_configuration(tmp_path):
+    from device.config import ConfigError, load_config
+
+    path = tmp_path / "omnihelm.toml"
+    path.write_text(
+        '[speech]\nrate = 150\noutput = "plughw:1,0"\nmin_confidence = 0.7\n'
+        "[helmet]\nforward = [0, 0, 2]\n"
+    )
+    config = load_config(config_file=path, env={})
+    assert config.speech.rate == 150 and config.speech.output == "plughw:1,0"
+    assert config.speech.min_confidence == 0.7 and config.helmet.forward == (0.0, 0.0, 1.0)
+    path.write_text("[speech]\nvolume = 300\n")
+    with pytest.raises(ConfigError, match=r"\[speech\] volume = 300: expected an integer from 0"):
+        load_config(config_file=path, env={})
+    with pytest.raises(ConfigError, match="non-zero direction"):
+        load_config({("helmet", "forward"): "0,0,0"}, env={})
