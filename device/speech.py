@@ -59,6 +59,8 @@ VERBOSITY_MAX = 2
 VOLUME_STEP = 20
 #: a vertical speed beyond this over the last seconds is going up or down the stairs, m/s
 STAIRS_SPEED = 0.12
+#: over this window, s (the stairs word comes within a second of the climb's start)
+STAIRS_WINDOW_S = 1.5
 
 
 @dataclass(frozen=True)
@@ -98,8 +100,8 @@ class SpeechConfig:
     max_per_minute
         Place utterances in any 60 s, urgent ones not counted (default 4).
     return_s
-        A return to the previously said place within this long of leaving it is not said, s
-        (default 6).
+        A return to the previously said place is not said when the filter stayed in the place
+        between for at most this long, s (default 4).
     stale_s
         A normal utterance waiting longer than this is dropped, s (default 4).
     retry_s
@@ -131,7 +133,7 @@ class SpeechConfig:
     urgent_dwell_s: float = 0.3
     min_confidence: float = 0.6
     max_per_minute: int = 4
-    return_s: float = 6.0
+    return_s: float = 4.0
     stale_s: float = 4.0
     retry_s: float = 1.0
     verbosity: int = 2
@@ -307,6 +309,7 @@ class Announcer:
         self._candidate: tuple[str, int, float] | None = None  # category, since, confidence
         self._said: str | None = None
         self._said_ns = 0
+        self._said_since = 0  # the filter's change to the said place, ns
         self._prev_said: str | None = None
         self._place_times: collections.deque[int] = collections.deque()
         self._layout: tuple[dict[str, Any], np.ndarray | None, int] | None = None
@@ -397,7 +400,7 @@ class Announcer:
                 self._answer(messages.text("answer.where_unknown", self._lang))
                 return
             now = self._clock()
-            since = messages.duration(max(0.0, (now - self._said_ns) * 1e-9), self._lang)
+            since = messages.duration(max(0.0, (now - self._said_since) * 1e-9), self._lang)
             text = messages.text(
                 "answer.where", self._lang, place=self._place_word(self._said), duration=since
             )
@@ -558,16 +561,18 @@ class Announcer:
         dwell = self.config.urgent_dwell_s if urgent else self.config.dwell_s
         if (now_ns - since) * 1e-9 < dwell:
             return
+        # the filter's time in the place between: a doorway stepped through and back
         returning = (
             category == self._prev_said
-            and (now_ns - self._said_ns) * 1e-9 <= self.config.return_s + dwell
+            and (since - self._said_since) * 1e-9 <= self.config.return_s
         )
         window = now_ns - 60_000_000_000
         while self._place_times and self._place_times[0] <= window:
             self._place_times.popleft()
         if not urgent and not returning and len(self._place_times) >= self.config.max_per_minute:
             return  # paced: said when the minute has room, if the place still holds
-        self._prev_said, self._said, self._said_ns = self._said, category, now_ns
+        self._prev_said, self._said = self._said, category
+        self._said_ns, self._said_since = now_ns, since
         if returning and not urgent:
             # the wearer stepped out and back: no new word; a waiting one is now wrong
             self._queue = [u for u in self._queue if u.kind != "place"]
@@ -594,10 +599,12 @@ class Announcer:
         return messages.text(key, self._lang)
 
     def _vertical_speed(self) -> float | None:
-        """Up speed over the poses of the last seconds, m/s (odometry units), or None."""
+        """Up speed over the last :data:`STAIRS_WINDOW_S` of poses, m/s (odometry units), or
+        None (no poses, no up)."""
         if self._up_world is None or len(self._poses) < 2:
             return None
-        (t0, p0, _), (t1, p1, _) = self._poses[0], self._poses[-1]
+        t1, p1, _ = self._poses[-1]
+        t0, p0, _ = next(p for p in self._poses if t1 - p[0] <= STAIRS_WINDOW_S * 1e9)
         if t1 - t0 < 500_000_000:
             return None
         return float((p1 - p0) @ self._up_world) / ((t1 - t0) * 1e-9)

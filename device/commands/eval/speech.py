@@ -1,0 +1,80 @@
+"""``omnihelm eval speech``: what the wearer would hear on simulated walks, against the truth.
+
+    omnihelm eval speech [--json] [--building SEED ...] [--frames N] [--fps F]
+                         [--cache DIR | --no-cache]
+
+Per building's test walk: place utterances per minute, the share of utterances completed, the
+filter's changes per minute against the truth's, each true change of place (lasting >= 3 s) and
+how soon it was said, each urgent place (stairs, elevator) and how soon its word was said after
+the filter's change and the true one, a camera loss's latency; then the issue's targets.
+Computation: :mod:`device.speech_eval`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from device.commands._common import print_json
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "speech",
+        help="the voice on simulated walks: what is said, when, against the true places",
+        description=__doc__.split("\n\n", 2)[2],
+    )
+    p.add_argument("--json", action="store_true", help="one JSON document instead of tables")
+    p.add_argument(
+        "--building",
+        type=int,
+        action="append",
+        metavar="SEED",
+        help="a building seed (repeat it; default 1, 2 and 3)",
+    )
+    p.add_argument("--frames", type=int, metavar="N", help="at most N frames of each test walk")
+    p.add_argument("--fps", type=float, default=5.0, help="test stream frame rate (default 5)")
+    cache = p.add_mutually_exclusive_group()
+    cache.add_argument("--cache", metavar="DIR", type=Path, help="frame cache folder")
+    cache.add_argument("--no-cache", action="store_true", help="render without caching")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from device import speech_eval
+    from pipeline.eval.frames import default_cache_dir
+
+    if args.frames is not None and args.frames < 50:
+        raise ValueError(f"--frames {args.frames}: expected at least 50")
+    if not args.fps > 0:
+        raise ValueError(f"--fps {args.fps}: expected a positive frame rate")
+    cache = None if args.no_cache else (args.cache or default_cache_dir())
+    report = speech_eval.run(
+        tuple(args.building or (1, 2, 3)),
+        frames=args.frames,
+        fps=args.fps,
+        cache_dir=cache,
+        progress=lambda m: print(m, file=sys.stderr),
+    )
+    if args.json:
+        print_json(report)
+        return 0
+    f = report["figures"]
+    print(f"walks: {', '.join(report['walks'])}, {f['minutes']:.1f} min at {args.fps:g} fps")
+    for name, w in report["walks"].items():
+        print(
+            f"  {name}: {w['place_utterances_per_minute']:.2f} place utterances/min, "
+            f"{w['completed_share']:.1%} completed, filter {w['filter_changes']} changes for "
+            f"{w['truth_changes']} true, urgent said {sum(u['said'] for u in w['urgent'])}"
+            f"/{len(w['urgent'])}"
+        )
+    print(
+        f"true changes (>= 3 s): {f['true_changes']}, said {f['true_changes_said_share']:.1%}, "
+        f"within 2.5 s {f['true_changes_said_in_time_share']:.1%}, latency median "
+        f"{f['true_change_latency_s_median']} s, p90 {f['true_change_latency_s_p90']} s"
+    )
+    print("targets:")
+    for t in report["targets"]:
+        mark = "reached" if t["reached"] else "NOT reached"
+        print(f"  {t['target']}: {t['value']} ({t['bound']}): {mark}")
+    return 0
