@@ -62,8 +62,9 @@ class Sink(Protocol):
 class StdoutSink:
     """Events on a text stream: JSON lines, or what a person wants to read.
 
-    Human-readable: a line per place change and layout, a status line per ``health`` event (fps,
-    drops, latency, position), and errors; poses and fixes only move the status line's position.
+    Human-readable: a line per place change, layout and utterance (``said``; a cut or failed one
+    again), a status line per ``health`` event (fps, drops, latency, position), and errors;
+    poses and fixes only move the status line's position.
     """
 
     name = "stdout"
@@ -105,6 +106,11 @@ class StdoutSink:
             return f"{t}  layout: {event.get('summary') or event.get('reason') or 'computed'}"
         if kind == "error":
             return f"{t}  error: {event['source']}: {event['message']}"
+        if kind == "speech":  # what the wearer hears (a cut or failed one says so)
+            state = event["state"]
+            if state == "started":
+                return f"{t}  said ({event['priority']}): {event['text']}"
+            return None if state == "finished" else f"{t}  speech {state}: {event['text']}"
         if kind == "health":
             sensors = ", ".join(
                 f"{name} {s['state']}" + (f" {s['fps']:.1f}/s" if s.get("fps") else "")

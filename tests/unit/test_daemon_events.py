@@ -233,3 +233,11 @@ def test_bus_turns_an_invalid_event_into_an_error_event():
     bus.emit({"type": "pose", "t_ns": 5, "position": [float("nan"), 0.0, 0.0]})
     (event,) = [json.loads(x) for x in out.getvalue().splitlines()]
     assert event["type"] == "error" and event["source"] == "event pose" and event["t_ns"] == 5
+
+
+def test_stdout_says_what_was_said():
+    sink = StdoutSink(io.StringIO())
+    base = {"type": "speech", "t_ns": 0, "text": "stairs", "priority": "urgent", "id": 1}
+    assert sink.format(dict(base, state="started")) == "   0.0 s  said (urgent): stairs"
+    assert sink.format(dict(base, state="finished")) is None
+    assert sink.format(dict(base, state="cut")) == "   0.0 s  speech cut: stairs"
