@@ -407,7 +407,10 @@ class Daemon:
         if self.speech is None:
             return
         states = {k: getattr(d, "state", OK) for k, d in self.sensors.items()}
-        self._emit_speech(self.speech.poll(self._now_ns(), states))
+        events = self.speech.poll(self._now_ns(), states)
+        self._emit_speech(events)
+        if any(e["type"] == "error" for e in events):
+            self._health()  # a voice that cannot play is in health now, not at the next interval
 
     def _emit_speech(self, events: list[dict[str, Any]]) -> None:
         for event in events:

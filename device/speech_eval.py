@@ -1,7 +1,8 @@
 """``omnihelm eval speech``: what the wearer would hear on simulated walks, against the truth.
 
 Per building: a training walk makes the 1-NN place model (LIS, n = 8, as ``eval place``); a test
-walk (another seed and visit) is a stream at ``fps``; each frame's 1-NN label goes through the
+walk (another seed and visit) is a stream at ``fps`` (at most ``frames``: 1400 at 5 fps is the
+whole route, about 4 minutes, as ``eval place``'s stream); each frame's 1-NN label goes through the
 product's temporal filter (:class:`pipeline.place.TemporalFilter`, its defaults), whose changes
 are the ``place`` events of the daemon (confidence: the filter's posterior); the truth's camera
 poses are the ``pose`` events (world up = +z). The :class:`device.speech.Announcer` with its
@@ -297,7 +298,7 @@ def _walk_labels(building: int, frames: int | None, fps: float, size, cache_dir)
 def run(
     buildings=(1, 2, 3),
     *,
-    frames: int | None = None,
+    frames: int | None = 1400,
     fps: float = 5.0,
     size=(640, 480),
     cache_dir=None,

@@ -74,7 +74,7 @@ def test_audio_device_removed_under_a_running_daemon(tmp_path):
             ("sinks", "stdout"): False,
             ("speech", "urgent_dwell_s"): 0.0,
             ("speech", "retry_s"): 0.2,
-            ("daemon", "health_interval_s"): 0.05,
+            ("daemon", "health_interval_s"): 60.0,  # the failure brings its own health event
         },
         env=NOENV,
     )

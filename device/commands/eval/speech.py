@@ -32,7 +32,13 @@ def register(subparsers) -> None:
         metavar="SEED",
         help="a building seed (repeat it; default 1, 2 and 3)",
     )
-    p.add_argument("--frames", type=int, metavar="N", help="at most N frames of each test walk")
+    p.add_argument(
+        "--frames",
+        type=int,
+        default=1400,
+        metavar="N",
+        help="at most N frames of each test walk (default 1400: the whole route at 5 fps)",
+    )
     p.add_argument("--fps", type=float, default=5.0, help="test stream frame rate (default 5)")
     cache = p.add_mutually_exclusive_group()
     cache.add_argument("--cache", metavar="DIR", type=Path, help="frame cache folder")
