@@ -10,9 +10,10 @@ thread.
 
 Priorities:
 
-- ``urgent``: stairs, elevator, a sensor lost, the daemon stopping. Said at once (the place after
+- ``urgent``: stairs, elevator, the camera or IMU lost, the daemon stopping, the board too hot
+  or its battery low. Said at once (the place after
   ``urgent_dwell_s``), cutting a normal or info utterance; never rate-limited, said even muted.
-- ``normal``: other place changes with their layout, the board's problems. Wait for the current
+- ``normal``: other place changes with their layout, the GPS lost, the recording's disk full. Wait for the current
   utterance; a newer place replaces a waiting one (merged: only the newest place is said, with
   its room's layout); dropped when older than ``stale_s``.
 - ``info``: ready, simulation mode, a sensor back, answers to the wearer. Never interrupt; the
@@ -103,7 +104,7 @@ class SpeechConfig:
         A return to the previously said place is not said when the filter stayed in the place
         between for at most this long, s (default 4).
     stale_s
-        A normal utterance waiting longer than this is dropped, s (default 4).
+        A place utterance waiting longer than this is dropped, s (default 4).
     retry_s
         First wait before a failed utterance is tried again, doubled per failure up to 30 s.
     verbosity
@@ -527,7 +528,9 @@ class Announcer:
             if was and not ok and kind not in self._lost:
                 self._lost.add(kind)
                 text = messages.text("sensor.lost", self._lang, sensor=name)
-                self._enqueue(text, URGENT, "sensor", now_ns)
+                # the wearer walks blind without the camera or the IMU; a GPS lost is news
+                priority = URGENT if kind in ("camera", "imu") else NORMAL
+                self._enqueue(text, priority, "sensor", now_ns)
             elif ok and kind in self._lost:
                 self._lost.discard(kind)
                 text = messages.text("sensor.back", self._lang, sensor=name)
@@ -631,7 +634,7 @@ class Announcer:
             age = (now_ns - u.created_ns) * 1e-9
             if u.priority == NORMAL and u.kind == "place" and u.place != self._said:
                 continue  # superseded by a newer place
-            if u.priority == NORMAL and u.kind != "board" and age > self.config.stale_s:
+            if u.priority == NORMAL and u.kind == "place" and age > self.config.stale_s:
                 continue
             keep.append(u)
         self._queue = keep
