@@ -11,11 +11,11 @@ thread.
 Priorities:
 
 - ``urgent``: stairs, elevator, the camera or IMU lost, the daemon stopping, the board too hot
-  or its battery low. Said at once (the place after
-  ``urgent_dwell_s``), cutting a normal or info utterance; never rate-limited, said even muted.
-- ``normal``: other place changes with their layout, the GPS lost, the recording's disk full. Wait for the current
-  utterance; a newer place replaces a waiting one (merged: only the newest place is said, with
-  its room's layout); dropped when older than ``stale_s``.
+  or its battery low. Said at once (a place after ``urgent_dwell_s``), cutting a normal or info
+  utterance; never rate-limited, said even muted.
+- ``normal``: other place changes with their layout, the GPS lost, the recording's disk full.
+  They wait for the current utterance; a newer place replaces a waiting one (merged: only the
+  newest place is said, with its room's layout); a place is dropped when older than ``stale_s``.
 - ``info``: ready, simulation mode, a sensor back, answers to the wearer. Never interrupt; the
   answers go before waiting normal ones (the wearer asked).
 
