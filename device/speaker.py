@@ -113,6 +113,7 @@ class EspeakSpeaker:
         self._next: _Job | None = None
         self._cut = False
         self._closed = False
+        self._last_error: str | None = None
         self._thread = threading.Thread(target=self._run, name="speaker", daemon=True)
         self._thread.start()
 
@@ -158,8 +159,12 @@ class EspeakSpeaker:
                     return
                 job, self._next, self._cut = self._next, None, False
             outcome, reason = self._play(job)
-            if outcome == FAILED:
-                log.error("speech failed: %s", reason)
+            if outcome == FAILED and reason != self._last_error:
+                log.error("speech failed: %s", reason)  # once per cause: retries are not news
+            if outcome == FINISHED and self._last_error is not None:
+                log.warning("speech plays again")
+            if outcome != CUT:
+                self._last_error = reason if outcome == FAILED else None
             try:
                 job.on_end(outcome, reason)
             except Exception:  # the announcer's bug must not kill the speaker

@@ -495,8 +495,6 @@ class Announcer:
                     self._queue.sort(key=_rank)
             elif outcome == FINISHED:
                 self.played += 1
-                if self.error is not None:
-                    log.info("speech works again")
                 self.error = None
                 self.failures = 0
 
