@@ -91,15 +91,19 @@ class SpeechConfig:
     stall_s
         A playback running this long past its text's duration is a failure, s (default 2).
     dwell_s
-        A place change is said after the filter stayed on it this long, s (default 1.0: the
-        filter's own smoothing already holds a change 0.5 s).
+        A place change is said after the filter stayed on it this long, s (default 1.5, chosen
+        on ``omnihelm eval speech``'s walks: 1.0 says 74 % of the true changes, as the flicker
+        uses up the per-minute budget; 1.5 says 88 %; 2.0 is late more often).
     urgent_dwell_s
         The same for stairs and elevators, s (default 0.3: their word must come within 1 s of
         the filter's change).
     min_confidence
-        The filter's posterior at the change below which it is never said (0..1, default 0.6).
+        The filter's posterior at the change below which it is never said (0..1, default 0.45,
+        chosen on the walks: true changes out of a stairwell come at 0.47; 0.6 misses 12 % more
+        of the true changes and removes no more false ones).
     max_per_minute
-        Place utterances in any 60 s, urgent ones not counted (default 4).
+        Place utterances in any 60 s, urgent ones not counted (default 4, the issue's target; the
+        simulated routes change place 4 times a minute, so the cap does delay some).
     return_s
         A return to the previously said place is not said when the filter stayed in the place
         between for at most this long, s (default 4).
@@ -130,9 +134,9 @@ class SpeechConfig:
     player: str = "aplay"
     output: str = "default"
     stall_s: float = 2.0
-    dwell_s: float = 1.0
+    dwell_s: float = 1.5
     urgent_dwell_s: float = 0.3
-    min_confidence: float = 0.6
+    min_confidence: float = 0.45
     max_per_minute: int = 4
     return_s: float = 4.0
     stale_s: float = 4.0

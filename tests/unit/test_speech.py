@@ -129,7 +129,7 @@ def test_a_change_that_does_not_last_its_dwell_is_not_said():
 
 
 def test_urgent_interrupts_a_normal_utterance():
-    ann, speaker, clock = _start(SpeechConfig(urgent_dwell_s=0.3))
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, urgent_dwell_s=0.3))
     _place(ann, 1 * S, "corridor")
     ann.poll(2 * S)
     assert speaker.playing == "corridor"
@@ -185,7 +185,7 @@ def test_waiting_places_are_merged_into_the_newest_and_stale_ones_dropped():
 
 
 def test_at_most_n_place_utterances_per_minute_urgent_not_counted():
-    ann, speaker, clock = _start(SpeechConfig(max_per_minute=4, return_s=0.0))
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, max_per_minute=4, return_s=0.0))
     places = ["corridor", "room", "door", "corridor", "room", "door", "stairs", "corridor"]
     for i, category in enumerate(places):
         _place(ann, (1 + 5 * i) * S, category)
