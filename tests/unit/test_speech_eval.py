@@ -56,3 +56,11 @@ def test_the_walk_is_said_and_scored():
     report = pooled({"synthetic": result})
     reached = {t["target"]: t["reached"] for t in report["targets"]}
     assert reached["urgent places said"] and reached["sensor loss said after, s (max)"]
+
+
+def test_eval_speech_refuses_bad_arguments(capsys):
+    from device.cli import main
+
+    assert main(["eval", "speech", "--frames", "10"]) == 2
+    assert "--frames 10: expected at least 50" in capsys.readouterr().err
+    assert main(["eval", "speech", "--fps", "0"]) == 2
