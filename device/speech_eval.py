@@ -252,6 +252,8 @@ def score(
         "urgent": urgent,
         "sensor_loss_said_after_s": loss,
         "said": [(round(e["t_s"], 2), e["text"], e["priority"]) for e in started],
+        "filter": [(round(t, 2), label, round(c, 3)) for t, label, c in changes],
+        "truth": [(label, round(a, 2), round(b, 2)) for label, a, b in raw_segments(truth, t_s)],
     }
 
 
@@ -419,6 +421,49 @@ def pooled(walks: dict[str, dict]) -> dict[str, Any]:
     return {"figures": figures, "targets": targets}
 
 
+def write_plots(report: dict[str, Any], out_dir: Path) -> list[Path]:
+    """``speech-<walk>.png`` per walk: the true places, the filter's and what was said, on
+    one time axis (needs matplotlib, the ``plots`` extra)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    colours = {
+        "corridor": "#9ecae1",
+        "room": "#a1d99b",
+        "door": "#fdae6b",
+        "stairs": "#de2d26",
+        "elevator": "#756bb1",
+        "outdoor": "#bdbdbd",
+    }
+    paths = []
+    for name, walk in report["walks"].items():
+        end = walk["truth"][-1][2]
+        fig, ax = plt.subplots(figsize=(max(8.0, end / 12.0), 3.2))
+        for label, a, b in walk["truth"]:
+            ax.barh(2, b - a, left=a, color=colours.get(label, "#dddddd"), edgecolor="none")
+        changes = walk["filter"]
+        for (t, label, _), nxt in zip(changes, [*changes[1:], (end, None, 0)], strict=True):
+            ax.barh(1, nxt[0] - t, left=t, color=colours.get(label, "#dddddd"), edgecolor="none")
+        for t, text, priority in walk["said"]:
+            ax.plot([t], [0], marker="v", color="#de2d26" if priority == "urgent" else "black")
+            ax.text(t, -0.25, text, rotation=60, ha="right", va="top", fontsize=6)
+        ax.set_yticks([0, 1, 2], ["said", "filter", "truth"])
+        ax.set_ylim(-2.2, 2.6)
+        ax.set_xlabel("time, s")
+        ax.set_title(f"{name}: what the wearer hears")
+        handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()]
+        ax.legend(handles, list(colours), ncol=6, fontsize=6, loc="upper right")
+        fig.tight_layout()
+        path = out_dir / f"speech-{name}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
 def _max(values) -> float | None:
     vals = [v for v in values if v is not None]
     return max(vals) if vals else None
@@ -436,4 +481,4 @@ def _target(what: str, value, op: str, bound) -> dict:
     return {"target": what, "value": value, "bound": f"{op} {bound:g}", "reached": bool(ok)}
 
 
-__all__ = ["SimSpeaker", "pooled", "run", "score", "simulate", "stable_segments"]
+__all__ = ["SimSpeaker", "pooled", "run", "score", "simulate", "stable_segments", "write_plots"]

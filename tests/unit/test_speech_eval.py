@@ -64,3 +64,15 @@ def test_eval_speech_refuses_bad_arguments(capsys):
     assert main(["eval", "speech", "--frames", "10"]) == 2
     assert "--frames 10: expected at least 50" in capsys.readouterr().err
     assert main(["eval", "speech", "--fps", "0"]) == 2
+
+
+def test_timeline_plot_is_written(tmp_path):
+    import pytest
+
+    pytest.importorskip("matplotlib")
+    from device.speech_eval import write_plots
+
+    truth, t_s, labels, positions, R_wc = _walk()
+    sim = simulate(truth, t_s, labels, positions, R_wc)
+    (path,) = write_plots({"walks": {"synthetic": score(truth, t_s, sim, None)}}, tmp_path)
+    assert path.name == "speech-synthetic.png" and path.stat().st_size > 10_000

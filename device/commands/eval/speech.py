@@ -1,13 +1,14 @@
 """``omnihelm eval speech``: what the wearer would hear on simulated walks, against the truth.
 
-    omnihelm eval speech [--json] [--building SEED ...] [--frames N] [--fps F]
+    omnihelm eval speech [--json] [--plots DIR] [--building SEED ...] [--frames N] [--fps F]
                          [--cache DIR | --no-cache]
 
 Per building's test walk: place utterances per minute, the share of utterances completed, the
 filter's changes per minute against the truth's, each true change of place (lasting >= 3 s) and
 how soon it was said, each urgent place (stairs, elevator) and how soon its word was said after
 the filter's change and the true one, a camera loss's latency; then the issue's targets.
-Computation: :mod:`device.speech_eval`.
+``--plots DIR`` writes a timeline per walk (true places, the filter's, what was said) as PNG
+(needs the ``plots`` extra: matplotlib). Computation: :mod:`device.speech_eval`.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ def register(subparsers) -> None:
         description=__doc__.split("\n\n", 2)[2],
     )
     p.add_argument("--json", action="store_true", help="one JSON document instead of tables")
+    p.add_argument("--plots", metavar="DIR", type=Path, help="write a PNG timeline per walk")
     p.add_argument(
         "--building",
         type=int,
@@ -54,6 +56,10 @@ def run(args) -> int:
         raise ValueError(f"--frames {args.frames}: expected at least 50")
     if not args.fps > 0:
         raise ValueError(f"--fps {args.fps}: expected a positive frame rate")
+    if args.plots is not None:
+        from pipeline.eval.place_report import check_plotting
+
+        check_plotting()  # fail before minutes of work, not after
     cache = None if args.no_cache else (args.cache or default_cache_dir())
     report = speech_eval.run(
         tuple(args.building or (1, 2, 3)),
@@ -62,6 +68,9 @@ def run(args) -> int:
         cache_dir=cache,
         progress=lambda m: print(m, file=sys.stderr),
     )
+    if args.plots is not None:
+        for path in speech_eval.write_plots(report, args.plots):
+            print(f"wrote {path}", file=sys.stderr)
     if args.json:
         print_json(report)
         return 0
