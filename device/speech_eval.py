@@ -1,8 +1,9 @@
 """``omnihelm eval speech``: what the wearer would hear on simulated walks, against the truth.
 
 Per building: a training walk makes the 1-NN place model (LIS, n = 8, as ``eval place``); a test
-walk (another seed and visit) is a stream at ``fps`` (at most ``frames``: 1400 at 5 fps is the
-whole route, about 4 minutes, as ``eval place``'s stream); each frame's 1-NN label goes through the
+walk (another seed and visit; its route, and the same route walked backwards) is a stream at
+``fps`` (at most ``frames``: 1400 at 5 fps is the whole route, about 4 minutes, as ``eval
+place``'s stream); each frame's 1-NN label goes through the
 product's temporal filter (:class:`pipeline.place.TemporalFilter`, its defaults), whose changes
 are the ``place`` events of the daemon (confidence: the filter's posterior); the truth's camera
 poses are the ``pose`` events (world up = +z). The :class:`device.speech.Announcer` with its
@@ -257,14 +258,15 @@ def score(
     }
 
 
-def _walk_labels(building: int, frames: int | None, fps: float, size, cache_dir) -> dict:
+def _walk_labels(building: int, walk: str, frames: int | None, fps: float, size, cache_dir) -> dict:
     """Render (cached) the training and test walks of ``building``; the test stream's truth,
     times, 1-NN labels and true poses (kept in ``cache_dir`` too: the policy's figures can be
     remade without describing the frames again)."""
     keys = ("truth", "t_s", "labels", "positions", "R_wc")
     store = None
     if cache_dir is not None:
-        name = f"speech-walk-b{building}-f{frames}-fps{fps:g}-{size[0]}x{size[1]}.npz"
+        tag = "" if walk == "route" else f"-{walk}"
+        name = f"speech-walk-b{building}{tag}-f{frames}-fps{fps:g}-{size[0]}x{size[1]}.npz"
         store = Path(cache_dir) / name
         if store.is_file():
             with np.load(store) as z:
@@ -277,7 +279,7 @@ def _walk_labels(building: int, frames: int | None, fps: float, size, cache_dir)
     train = render_walk(
         "train", SimOptions(frames=480, seed=1, visit=0, **common), cache_dir=cache_dir
     )
-    test_opts = SimOptions(frames=frames, fps=fps, seed=2, visit=1, **common)
+    test_opts = SimOptions(walk=walk, frames=frames, fps=fps, seed=2, visit=1, **common)
     test = render_walk("test", test_opts, cache_dir=cache_dir)
     (tr,), _ = describe_lis(train, (8,))
     (te,), _ = describe_lis(test, (8,))
@@ -300,6 +302,7 @@ def _walk_labels(building: int, frames: int | None, fps: float, size, cache_dir)
 def run(
     buildings=(1, 2, 3),
     *,
+    walks=("route", "reverse"),
     frames: int | None = 1400,
     fps: float = 5.0,
     size=(640, 480),
@@ -312,10 +315,10 @@ def run(
     config = config or SpeechConfig()
     t_start = time.perf_counter()
     duration = espeak_duration(config.voice)
-    walks = {}
-    for b in buildings:
-        say(f"building {b}: rendering (cached), describing, 1-NN")
-        w = _walk_labels(b, frames, fps, size, cache_dir)
+    results = {}
+    for b, kind in [(b, k) for b in buildings for k in walks]:
+        say(f"building {b}, {kind}: rendering (cached), describing, 1-NN")
+        w = _walk_labels(b, kind, frames, fps, size, cache_dir)
         mid = float(w["t_s"][0] + (w["t_s"][-1] - w["t_s"][0]) / 2)
         sim = simulate(
             w["truth"],
@@ -327,17 +330,20 @@ def run(
             duration=duration,
             loss_at_s=mid,
         )
-        walks[f"building-{b}"] = score(w["truth"], w["t_s"], sim, mid)
-    report = pooled(walks)
+        results[f"building-{b}" + ("" if kind == "route" else f"-{kind}")] = score(
+            w["truth"], w["t_s"], sim, mid
+        )
+    report = pooled(results)
     report["config"] = {
         "buildings": list(buildings),
+        "walks": list(walks),
         "frames": frames,
         "fps": fps,
         "size": list(size),
         "speech": asdict(config),
         "durations": "espeak-ng --stdout" if duration is not None else "expected_duration_s",
     }
-    report["walks"] = walks
+    report["walks"] = results
     report["seconds"] = round(time.perf_counter() - t_start, 1)
     return report
 

@@ -62,7 +62,7 @@ OMNI_RIM = 0.45
 #: pinhole default: 60 degrees horizontal field of view, a typical webcam
 PINHOLE_HFOV = 60.0
 #: frames of a walk when none are asked for: a route, a full turn of 10-degree steps, 50 pairs
-DEFAULT_FRAMES = {"route": 300, "rotation": 36, "pairs": 100}
+DEFAULT_FRAMES = {"route": 300, "reverse": 300, "rotation": 36, "pairs": 100}
 #: IMU error models by name (see sim.imu.ImuNoise)
 IMU_MODELS = {
     "mpu6050": ImuNoise(),

@@ -27,6 +27,7 @@ Walk kinds:
   evenly over the whole route unless a frame rate is given.
 - ``rotation``: ``N`` (36) frames 10 degrees apart about the vertical axis at one spot, turning at a
   constant 20 deg/s (one frame every 0.5 s).
+- ``reverse``: the same route walked backwards, from its end to its start.
 - ``pairs``: ``N // 2`` pairs of frames 1/30 s apart, the pairs spread along the route.
 """
 
@@ -43,7 +44,7 @@ from sim.routes import plan_route
 
 log = logging.getLogger(__name__)
 
-WALK_KINDS = ("route", "rotation", "pairs")
+WALK_KINDS = ("route", "reverse", "rotation", "pairs")
 
 #: camera-in-helmet rotation of the catadioptric camera: columns are the camera axes in the helmet
 #: frame; x_c = right (-y_b), y_c = backward (-x_b), z_c = down (-z_b). Image up = forward.
@@ -535,7 +536,7 @@ def frame_times(kind: str, trajectory: Trajectory, n_frames: int, fps: float | N
     if n_frames < 1:
         raise ValueError(f"frames must be >= 1, got {n_frames}")
     T = trajectory.duration
-    if kind == "route":
+    if kind in ("route", "reverse"):
         if fps:
             t = np.arange(n_frames) / fps
             t = t[t <= T]
@@ -569,7 +570,8 @@ def make_walk(
     building
         The building (:class:`sim.geometry.Building`).
     kind
-        ``route``, ``rotation`` or ``pairs``.
+        ``route``, ``reverse`` (the route walked from its end to its start), ``rotation``
+        or ``pairs``.
     n_frames
         Number of frames (``rotation``: frames 10 degrees apart, 36 for a full turn).
     seed
@@ -590,6 +592,8 @@ def make_walk(
     if n_frames < 1:
         raise ValueError(f"frames must be >= 1, got {n_frames}")
     waypoints = plan_route(building, seed)
+    if kind == "reverse":  # the same survey walked from its end to its start
+        waypoints = waypoints[::-1]
     if kind == "rotation":
         # the first room on the route (else its start): a place with walls all around
         spot_wp = next((w for w in waypoints if _attr(w, "place") == "room"), waypoints[0])

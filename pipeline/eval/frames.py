@@ -99,7 +99,7 @@ class WalkFrames:
 
 def _cache_key(options: SimOptions, walk_config: WalkConfig) -> str:
     opts = asdict(options)
-    if options.fps is not None and options.walk == "route":
+    if options.fps is not None and options.walk in ("route", "reverse"):
         opts["frames"] = None  # frame k is at k / fps whatever the frame cap
     doc = {"v": CACHE_VERSION, "options": opts, "walk": asdict(walk_config)}
     return hashlib.sha1(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]

@@ -195,7 +195,7 @@ def test_route_frames_at_a_given_rate_stop_at_the_end_of_the_route():
 
 
 def test_bad_walk_arguments_are_named():
-    with pytest.raises(ValueError, match="walk must be one of route, rotation, pairs"):
+    with pytest.raises(ValueError, match="walk must be one of route, reverse, rotation, pairs"):
         frame_times("circle", Trajectory(0, 0.02, np.zeros((10, 6))), 5, None)
     with pytest.raises(ValueError, match="frames must be >= 1"):
         frame_times("route", Trajectory(0, 0.02, np.zeros((10, 6))), 0, None)
@@ -237,3 +237,15 @@ def test_route_of_3000_frames_visits_every_place_like_the_paper(seed):
     t = np.arange(0.0, walk.trajectory.duration, 0.01)
     yaw_rate = np.degrees(np.abs(walk.trajectory.angular_velocity(t)[:, 2]))
     assert np.percentile(yaw_rate, 99) < 150 and yaw_rate.max() < 200
+
+
+def test_reverse_walk_is_the_route_from_its_end():
+    from sim.session import SimOptions, SimSession
+
+    def runs(walk):
+        places = SimSession(SimOptions(building=2, walk=walk, frames=120, seed=2)).places()
+        return [p for k, p in enumerate(places) if k == 0 or places[k - 1] != p]
+
+    route, reverse = runs("route"), runs("reverse")
+    assert reverse[0] == route[-1] and reverse[-1] == route[0]
+    assert {"stairs", "elevator"} <= set(reverse)

@@ -1,7 +1,7 @@
 """``omnihelm eval speech``: what the wearer would hear on simulated walks, against the truth.
 
-    omnihelm eval speech [--json] [--plots DIR] [--building SEED ...] [--frames N] [--fps F]
-                         [--cache DIR | --no-cache]
+    omnihelm eval speech [--json] [--plots DIR] [--building SEED ...] [--walk route|reverse ...]
+                         [--frames N] [--fps F] [--cache DIR | --no-cache]
 
 Per building's test walk: place utterances per minute, the share of utterances completed, the
 filter's changes per minute against the truth's, each true change of place (lasting >= 3 s) and
@@ -35,6 +35,12 @@ def register(subparsers) -> None:
         help="a building seed (repeat it; default 1, 2 and 3)",
     )
     p.add_argument(
+        "--walk",
+        action="append",
+        choices=("route", "reverse"),
+        help="the test walks (repeat it; default both: the route and the route backwards)",
+    )
+    p.add_argument(
         "--frames",
         type=int,
         default=1400,
@@ -63,6 +69,7 @@ def run(args) -> int:
     cache = None if args.no_cache else (args.cache or default_cache_dir())
     report = speech_eval.run(
         tuple(args.building or (1, 2, 3)),
+        walks=tuple(args.walk or ("route", "reverse")),
         frames=args.frames,
         fps=args.fps,
         cache_dir=cache,
