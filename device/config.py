@@ -416,6 +416,7 @@ _PARSERS: dict[str, dict[str, Callable[[Any], Any]]] = {
         "urgent_dwell_s": _ranged(float, 0, 60),
         "min_confidence": _fraction,
         "max_per_minute": _positive(int),
+        "place_burst": _positive(int),
         "return_s": _ranged(float, 0, 600),
         "stale_s": _positive(float),
         "retry_s": _positive(float),

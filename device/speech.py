@@ -21,9 +21,10 @@ Priorities:
 
 A place change (a ``place`` event: the filter's change) is said once it is stable: the filter
 stayed on it ``dwell_s`` and its confidence at the change was at least ``min_confidence`` (the
-one confidence floor: the place stage announces every change of the filter); at most
-``max_per_minute`` place utterances in any 60 s (urgent ones not counted); a return to the
-previously said place within ``return_s`` of leaving it is not said again.
+one confidence floor: the place stage announces every change of the filter); paced to
+``max_per_minute`` place utterances a minute (a token bucket of ``place_burst``; urgent ones not
+counted); a return to the previously said place is not said again when the filter was in the
+place between for at most ``return_s``.
 
 Each utterance gives two ``speech`` events: ``state`` ``started``, then ``finished``, ``cut``
 (an urgent one took over) or ``failed`` (the speaker could not play it: also an ``error``
@@ -102,8 +103,12 @@ class SpeechConfig:
         chosen on the walks: true changes out of a stairwell come at 0.47; 0.6 misses 12 % more
         of the true changes and removes no more false ones).
     max_per_minute
-        Place utterances in any 60 s, urgent ones not counted (default 4, the issue's target; the
-        simulated routes change place 4 times a minute, so the cap does delay some).
+        Place utterances a minute on average, urgent ones not counted (default 4, the issue's
+        target): a token bucket refilled at this rate and holding ``place_burst``.
+    place_burst
+        Place utterances that may follow each other unpaced (default 3: on the walks, which
+        change place 4 times a minute, a 60 s window of 4 said 88 % of the true changes, 69 %
+        within 2.5 s; the bucket of 3 says 90 %, 83 % within 2.5 s, at 4.15 a minute).
     return_s
         A return to the previously said place is not said when the filter stayed in the place
         between for at most this long, s (default 4).
@@ -138,6 +143,7 @@ class SpeechConfig:
     urgent_dwell_s: float = 0.3
     min_confidence: float = 0.45
     max_per_minute: int = 4
+    place_burst: int = 3
     return_s: float = 4.0
     stale_s: float = 4.0
     retry_s: float = 1.0
@@ -316,7 +322,9 @@ class Announcer:
         self._said_ns = 0
         self._said_since = 0  # the filter's change to the said place, ns
         self._prev_said: str | None = None
-        self._place_times: collections.deque[int] = collections.deque()
+        # the pacing's token bucket: max_per_minute tokens a minute, at most place_burst saved
+        self._tokens = float(self.config.place_burst)
+        self._tokens_ns: int | None = None
         self._layout: tuple[dict[str, Any], np.ndarray | None, int] | None = None
         self._poses: collections.deque[tuple[int, np.ndarray, np.ndarray]] = collections.deque()
         self._up_world: np.ndarray | None = None
@@ -571,10 +579,11 @@ class Announcer:
             category == self._prev_said
             and (since - self._said_since) * 1e-9 <= self.config.return_s
         )
-        window = now_ns - 60_000_000_000
-        while self._place_times and self._place_times[0] <= window:
-            self._place_times.popleft()
-        if not urgent and not returning and len(self._place_times) >= self.config.max_per_minute:
+        if self._tokens_ns is not None:
+            gained = (now_ns - self._tokens_ns) * 1e-9 * self.config.max_per_minute / 60.0
+            self._tokens = min(float(self.config.place_burst), self._tokens + gained)
+        self._tokens_ns = now_ns
+        if not urgent and not returning and self._tokens < 1.0:
             return  # paced: said when the minute has room, if the place still holds
         self._prev_said, self._said = self._said, category
         self._said_ns, self._said_since = now_ns, since
@@ -590,7 +599,7 @@ class Announcer:
             if summary:
                 text = f"{text}, {summary}"
         if not urgent:
-            self._place_times.append(now_ns)
+            self._tokens -= 1.0
         self._enqueue(text, URGENT if urgent else NORMAL, "place", now_ns, category)
 
     def _place_word(self, category: str) -> str:

@@ -184,16 +184,20 @@ def test_waiting_places_are_merged_into_the_newest_and_stale_ones_dropped():
     assert speaker.said[-1] == "room" and speaker.playing is None
 
 
-def test_at_most_n_place_utterances_per_minute_urgent_not_counted():
-    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, max_per_minute=4, return_s=0.0))
-    places = ["corridor", "room", "door", "corridor", "room", "door", "stairs", "corridor"]
-    for i, category in enumerate(places):
-        _place(ann, (1 + 5 * i) * S, category)
-        _run(ann, speaker, clock, 1 + 5 * i, 5 + 5 * i)
-    # 4 normal ones in the first minute, the urgent stairs beyond the cap, then the paced one
-    assert speaker.said[1:] == ["corridor", "room", "door", "corridor", "stairs"]
-    _run(ann, speaker, clock, 40, 62)
-    assert speaker.said[-1] == "corridor"  # said once the minute had room, the place still held
+def test_places_are_paced_by_a_token_bucket_urgent_not_counted():
+    config = SpeechConfig(dwell_s=1.0, max_per_minute=4, place_burst=3, return_s=0.0)
+    ann, speaker, clock = _start(config)
+    for i, category in enumerate(["corridor", "room", "door", "corridor", "stairs"]):
+        _place(ann, (1 + 2 * i) * S, category)
+        _run(ann, speaker, clock, 1 + 2 * i, 2.9 + 2 * i)
+    # a burst of 3, then the bucket is empty (one token per 15 s): the corridor at 7 s waits
+    # and is superseded by the stairs, which are urgent and said at once
+    assert speaker.said[1:] == ["corridor", "room", "door", "stairs"]
+    _place(ann, 20 * S, "corridor")
+    _run(ann, speaker, clock, 20, 20.9)
+    assert speaker.said[-1] == "stairs"  # 0.27 + 14/15 tokens: not yet
+    _run(ann, speaker, clock, 21, 22)
+    assert speaker.said[-1] == "corridor"  # a token: said, the place still held
 
 
 def test_a_quick_return_to_the_previous_place_is_not_said_twice():
