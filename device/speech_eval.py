@@ -229,7 +229,10 @@ def score(
         u = {"place": label, "t_s": round(start, 2), "lasts_s": round(end - start, 2)}
         u["said"] = bool(said)
         u["after_truth_s"] = round(said[0]["t_s"] - start, 2) if said else None
-        u["after_filter_s"] = round(said[0]["t_s"] - filt[0][0], 2) if said and filt else None
+        # the filter's change the word answers: the last one to this place before it was said
+        # (a filter that flickers out and back restarts the dwell)
+        before = [c for c in filt if said and c[0] <= said[0]["t_s"]]
+        u["after_filter_s"] = round(said[0]["t_s"] - before[-1][0], 2) if before else None
         u["filter_changed"] = bool(filt)
         urgent.append(u)
     loss = None
