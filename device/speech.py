@@ -93,22 +93,23 @@ class SpeechConfig:
         A playback running this long past its text's duration is a failure, s (default 2).
     dwell_s
         A place change is said after the filter stayed on it this long, s (default 1.5, chosen
-        on ``omnihelm eval speech``'s walks: 1.0 says 74 % of the true changes, as the flicker
-        uses up the per-minute budget; 1.5 says 88 %; 2.0 is late more often).
+        on ``omnihelm eval speech``'s six walks, floor 0.45: 1.0 says 90 % of the true changes,
+        75 % within 2.5 s, at 4.75 place words a minute; 1.5: 94 %, 85 %, 4.26; 2.0: 94 %,
+        71 %, 4.04).
     urgent_dwell_s
         The same for stairs and elevators, s (default 0.3: their word must come within 1 s of
-        the filter's change).
+        the filter's change; 0.0 adds 3 false alarms on the six walks, 0.6 is 0.3 s later).
     min_confidence
         The filter's posterior at the change below which it is never said (0..1, default 0.45,
-        chosen on the walks: true changes out of a stairwell come at 0.47; 0.6 misses 12 % more
-        of the true changes and removes no more false ones).
+        chosen on the walks: a true change out of a stairwell comes at 0.47; with 0.6 only 81 %
+        of the true changes are said, 71 % within 2.5 s).
     max_per_minute
         Place utterances a minute on average, urgent ones not counted (default 4, the issue's
         target): a token bucket refilled at this rate and holding ``place_burst``.
     place_burst
-        Place utterances that may follow each other unpaced (default 3: on the walks, which
-        change place 4 times a minute, a 60 s window of 4 said 88 % of the true changes, 69 %
-        within 2.5 s; the bucket of 3 says 90 %, 83 % within 2.5 s, at 4.15 a minute).
+        Place utterances that may follow each other unpaced (default 3: the walks change place
+        about 4 times a minute; a burst of 1 says 80 % of the true changes, 49 % within 2.5 s;
+        3 says 94 %, 85 % within 2.5 s; a 60 s window of 4 said 88 %, 69 %).
     return_s
         A return to the previously said place is not said when the filter stayed in the place
         between for at most this long, s (default 4).
