@@ -410,15 +410,21 @@ class Announcer:
     def where_am_i(self) -> None:
         """Say the current place, for how long, and its room's layout (directions as now)."""
         with self._lock:
-            if self._said is None:
+            # the filter's place when above the floor (it may not be said yet: paced, muted)
+            cand = self._candidate
+            if cand is not None and cand[2] >= self.config.min_confidence:
+                place, t0 = cand[0], cand[1]
+            else:
+                place, t0 = self._said, self._said_since
+            if place is None:
                 self._answer(messages.text("answer.where_unknown", self._lang))
                 return
             now = self._clock()
-            since = messages.duration(max(0.0, (now - self._said_since) * 1e-9), self._lang)
+            since = messages.duration(max(0.0, (now - t0) * 1e-9), self._lang)
             text = messages.text(
-                "answer.where", self._lang, place=self._place_word(self._said), duration=since
+                "answer.where", self._lang, place=self._place_word(place), duration=since
             )
-            summary = self._summary() if self._said in LAYOUT_PLACES else None
+            summary = self._summary() if place in LAYOUT_PLACES else None
             self._answer(text + (", " + summary if summary else ""))
 
     def mute(self) -> None:

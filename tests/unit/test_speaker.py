@@ -91,6 +91,7 @@ def test_a_new_utterance_cuts_the_current_one(audio):
     speaker = _speaker(audio)
     first, second = Outcomes(), Outcomes()
     speaker.say("corridor, about 4 by 5 metres", rate=175, volume=100, on_end=first)
+    assert first.items == []  # say() returned while the player runs: nothing waits for audio
     speaker.say("stairs", rate=175, volume=100, on_end=second)
     assert first.wait() == [(CUT, "")]
     speaker.cut()
