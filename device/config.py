@@ -110,6 +110,35 @@ class DevicesConfig:
     gps: str | None = SIM_DEFAULT
 
 
+def _axis(v: Any) -> tuple[float, float, float]:
+    if isinstance(v, str):
+        v = v.replace(",", " ").split()
+    try:
+        xyz = [float(x) for x in v] if isinstance(v, list | tuple) else []
+    except (TypeError, ValueError):
+        xyz = []
+    n = math.sqrt(sum(x * x for x in xyz)) if len(xyz) == 3 else 0.0
+    if not n > 1e-9 or not math.isfinite(n):
+        raise ValueError("a non-zero direction of 3 numbers, e.g. [0.0, -1.0, 0.0]")
+    return (xyz[0] / n, xyz[1] / n, xyz[2] / n)
+
+
+@dataclass(frozen=True)
+class HelmetConfig:
+    """``[helmet]``: how the camera sits on the helmet (set at installation).
+
+    Attributes
+    ----------
+    forward
+        The wearer's forward as a direction in the camera frame (3 numbers, normalised on
+        load): the 12 o'clock of the spoken directions. Default ``[0, -1, 0]``: the simulated
+        helmet's camera (x right, y backward, z down; image up is forward); a real helmet sets
+        its own.
+    """
+
+    forward: tuple[float, float, float] = field(default=(0.0, -1.0, 0.0), metadata={"parse": _axis})
+
+
 @dataclass(frozen=True)
 class PipelineConfig:
     """``[pipeline]``: what the stages need besides their settings.
@@ -126,8 +155,6 @@ class PipelineConfig:
         layout's floor (1.75: a standing adult's 1.65 m eye height plus the helmet, the
         simulator's walker; the one place it is set: :meth:`Config.stage_settings` passes it on,
         and ``pipeline.odometry.CAMERA_HEIGHT`` is the same default, held equal by a test).
-    min_place_confidence
-        A place change is announced only at or above this confidence (0..1; 0: every change).
     stages
         The stages to run, of ``odometry``, ``place``, ``layout`` (TOML: a list; environment and
         command line: comma-separated). A stage left out keeps its slot empty.
@@ -136,7 +163,6 @@ class PipelineConfig:
     calibration: Path | None = None
     place_model: Path | None = None
     camera_height: float = tunable(1.75, ge=0.3, le=3.0, unit="m")
-    min_place_confidence: float = tunable(0.0, ge=0.0, le=1.0)
     stages: tuple[Stage, ...] = STAGES
 
 
@@ -253,7 +279,7 @@ class Config:
 
     Attributes
     ----------
-    devices, pipeline, sinks, record, supervisor, daemon, speech, input
+    devices, pipeline, sinks, record, supervisor, daemon, speech, helmet, input
         The daemon's sections.
     settings
         The stages' sections (:data:`STAGE_SECTIONS`); its ``camera_height`` is always
@@ -267,6 +293,7 @@ class Config:
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     speech: SpeechConfig = field(default_factory=SpeechConfig)
+    helmet: HelmetConfig = field(default_factory=HelmetConfig)
     input: InputConfig = field(default_factory=InputConfig)
     settings: StageSettings = field(default_factory=_default_settings)
 
@@ -303,6 +330,8 @@ MOVED = {
     ("sinks", "speech"): ("speech", "enabled"),
     ("sinks", "speech_command"): ("speech", "command"),
     ("sinks", "voice"): ("speech", "voice"),
+    # one confidence floor, the speech policy's (issue 18)
+    ("pipeline", "min_place_confidence"): ("speech", "min_confidence"),
 }
 #: short environment names (those of /etc/default/omnihelm) -> (section, key)
 ENV_ALIASES = {

@@ -197,6 +197,9 @@ class Daemon:
     wearer
         The wearer's commands (button, socket): run on each turn of the loop, in this thread
         (issue 18 item 4); None: no commands.
+    speech
+        The announcer's sink (:class:`device.speech.SpeechSink`): polled each turn of the loop
+        for the ``speech`` events to emit and record; None: no speech.
     """
 
     def __init__(
@@ -215,6 +218,7 @@ class Daemon:
         imu_unused: str | None = None,
         clock: Callable[[], float] = time.monotonic,
         wearer: WearerInput | None = None,
+        speech: Any = None,
     ) -> None:
         self._bundles = bundles
         self.wearer = wearer
@@ -232,6 +236,7 @@ class Daemon:
         # every emit, from this thread, the last stage's thread and the supervisors': the sinks
         # (and the speech policy behind them) see one event at a time
         self._emit_lock = threading.RLock()
+        self.speech = speech  # the announcer, polled by the loop
         self.stats = RunStats()
         self.record_error: str | None = None
         self._sensor_counts: collections.Counter[str] = collections.Counter()
@@ -292,6 +297,7 @@ class Daemon:
                 if self.wearer is not None:
                     for event in self.wearer.drain():
                         self._emit(event)
+                self._speech_turn()  # what is due is said (never waits for audio)
                 if self._failed_sensors():
                     break
                 if self._clock() >= next_health:
@@ -302,6 +308,8 @@ class Daemon:
                 runner.close()  # the frames inside go through the stages and are emitted
             stop.set()
             self.notifier.stopping()
+            if self.speech is not None:  # "navigation stopped" (urgent)
+                self._emit_speech(self.speech.announcer.shutdown(self._now_ns()))
             close = getattr(bundles, "close", None)
             if close is not None:
                 close()  # a generator's finally (the stream's close) runs now
@@ -408,6 +416,27 @@ class Daemon:
         with self._emit_lock:
             self.bus.emit(event)
 
+    # the announcer's turn; its events go to the sinks and into the recording
+    def _speech_turn(self) -> None:
+        if self.speech is None:
+            return
+        states = {k: getattr(d, "state", OK) for k, d in self.sensors.items()}
+        with self._emit_lock:
+            events = self.speech.poll(self._now_ns(), states)
+            self._emit_speech(events)
+        if any(e["type"] == "error" for e in events):
+            self._health()  # a voice that cannot play is in health now, not at the next interval
+
+    def _emit_speech(self, events: list[dict[str, Any]]) -> None:
+        with self._emit_lock:
+            for event in events:
+                self.bus.emit(event)
+                if self.recorder is not None and hasattr(self.recorder, "write_event"):
+                    try:
+                        self.recorder.write_event(event)
+                    except Exception as exc:
+                        log.error("recording a speech event failed: %s", exc)
+
     def _error(self, source: str, message: str, t_ns: int) -> None:
         self._emit({"type": "error", "t_ns": t_ns, "source": source, "message": message})
 
@@ -446,6 +475,8 @@ class Daemon:
             "stages": {slot.name: slot.health() for slot in self.slots},
             "sinks": [sink.name for sink in self.bus.sinks],
         }
+        if self.speech is not None:  # voice: "failed" with the reason when audio does not play
+            event["speech"] = self.speech.health()
         self._interval_start = now
         self._interval_frames = 0
         self._interval_latency = []

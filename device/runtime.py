@@ -16,24 +16,17 @@ import platform
 import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from device.config import Config, SinksConfig
 from device.daemon import Daemon, RunStats, StageSlot
 from device.daemon import warm_up as warm_up_slots
-from device.events import (
-    EspeakSpeaker,
-    EventBus,
-    JsonlFileSink,
-    Sink,
-    SocketSink,
-    Speaker,
-    SpeechSink,
-    StdoutSink,
-)
+from device.events import EventBus, JsonlFileSink, Sink, SocketSink, StdoutSink
 from device.notify import Notifier
 from device.recorder import ResultsRecorder
-from device.speech import SpeechConfig
+from device.speaker import Speaker
+from device.speech import Announcer, SpeechSink, build_speaker
 from device.stages import build_slots
 from device.supervisor import SupervisedDevice
 from device.wearer_input import WearerControls, WearerInput
@@ -46,9 +39,8 @@ KINDS = ("camera", "imu", "gps")
 
 def build_sinks(
     config: SinksConfig,
-    speech: SpeechConfig,
     *,
-    speaker: Callable[[], Speaker] | None = None,
+    speech: SpeechSink | None = None,
     extra: Iterable[Sink] = (),
     on_line: Callable[[str], str | None] | None = None,
 ) -> tuple[EventBus, dict[str, str]]:
@@ -56,10 +48,10 @@ def build_sinks(
 
     Parameters
     ----------
-    config, speech
-        The ``[sinks]`` and ``[speech]`` sections.
-    speaker
-        Builds the speaker (default: espeak-ng); a missing program leaves speech off.
+    config
+        The ``[sinks]`` section.
+    speech
+        The announcer's sink (:func:`build_speech`), or None.
     extra
         More sinks (tests, the replay's event file).
     on_line
@@ -88,20 +80,37 @@ def build_sinks(
                     on_line=on_line,
                 )
             )
-        if speech.enabled:
-            try:
-                made = (speaker or (lambda: EspeakSpeaker(speech.command, speech.voice)))()
-            except FileNotFoundError as exc:
-                notes["speech"] = f"off: {exc}"
-                log.info("speech off: %s", exc)
-            else:
-                sinks.append(SpeechSink(made))
+        if speech is not None:
+            sinks.append(speech)
         sinks.extend(extra)
     except BaseException:
         for sink in sinks:
             sink.close()
         raise
     return EventBus(sinks), notes
+
+
+def build_speech(config: Config, speaker: Callable[[], Speaker] | None = None) -> SpeechSink:
+    """The announcer of ``[speech]`` as a sink: espeak-ng (or ``speaker()``), the helmet's
+    forward, the board's battery and temperatures, the recording's disk.
+
+    A speaker that cannot play (no program, no device) is not an error here: the announcer
+    reports each failure (``error`` event, ``health``) and retries.
+    """
+    from device.board import BoardMonitor
+
+    made = speaker() if speaker is not None else build_speaker(config.speech)
+    record = config.record.path
+    board = BoardMonitor(disk_path=None if record is None else Path(record).parent)
+    simulated = any(str(getattr(config.devices, kind) or "").startswith("sim:") for kind in KINDS)
+    announcer = Announcer(
+        made,
+        config.speech,
+        forward_cam=config.helmet.forward,
+        board=board,
+        simulated=simulated,
+    )
+    return SpeechSink(announcer)
 
 
 def open_sensors(
@@ -266,9 +275,11 @@ def run(
         their own.
     on_progress
         Called with the processed frame count after each frame (the replay's progress bar).
+    speaker
+        Builds the speaker (tests: a fake); default that of ``[speech]``.
     controls
-        What the wearer's commands (``[input]`` button, socket lines) drive: the speech
-        policy's announcer; None: no commands.
+        What the wearer's commands (``[input]`` button, socket lines) drive; default: the
+        speech policy's announcer (none when ``[speech] enabled = false``).
 
     Raises
     ------
@@ -279,14 +290,18 @@ def run(
 
     notifier = notifier or Notifier()
     stop = stop or threading.Event()
+    speech = build_speech(config, speaker) if config.speech.enabled else None
+    if controls is None and speech is not None:
+        controls = speech.announcer
     wearer = None if controls is None else build_wearer_input(config, controls)
     bus, notes = build_sinks(
         config.sinks,
-        config.speech,
-        speaker=speaker,
+        speech=speech,
         extra=extra_sinks,
         on_line=None if wearer is None else wearer.submit_line,
     )
+    if speech is None:
+        notes["speech"] = "off: [speech] enabled = false"
     holder: dict[str, Daemon] = {}
 
     def on_error(kind: str, message: str) -> None:
@@ -346,6 +361,7 @@ def run(
             stream_drops=lambda: stream.drops,
             wearer=wearer,
             imu_unused=imu_unused,
+            speech=speech,
         )
         holder["daemon"] = daemon
         if wearer is not None:

@@ -87,7 +87,7 @@ def build_front_end(config: PipelineConfig, calibration: Any, settings: StageSet
         if path is not None:
             model = PlaceModel.load(path)
             model.check_settings(settings.place, what=f"[pipeline] place_model {path}")
-    fe = FrontEnd(calibration, settings, model, min_place_confidence=config.min_place_confidence)
+    fe = FrontEnd(calibration, settings, model)
     return fe, reason
 
 
@@ -162,14 +162,17 @@ class OdometryStage:
                 "position": [round(float(v), 6) for v in T[:3, 3]],
                 "orientation": [round(float(v), 8) for v in quat_from_matrix(T[:3, :3])],
                 "ok": bool(result.ok),
+                # world up, for stairs up or down (the odometry's vertical motion)
+                "up": [round(-float(v), 6) for v in self._shared.fe.world_down],
             }
         )
 
 
 class PlaceStage:
-    """:meth:`FrontEnd.place` per frame; a ``place`` event when the announced place changes.
-    ``confidence`` is the temporal filter's posterior of the new place (0..1); a change below
-    ``min_place_confidence`` is not announced (the place then stays the last announced)."""
+    """:meth:`FrontEnd.place` per frame; a ``place`` event when the filtered place changes.
+    ``confidence`` is the temporal filter's posterior of the new place (0..1); every change of
+    the filter is an event (the one confidence floor is the announcer's, ``[speech]
+    min_confidence``)."""
 
     name = "place"
 
@@ -220,6 +223,8 @@ class LayoutStage:
         work.results["layout"] = layout
         doc = layout.to_dict()
         doc.pop("boundary_px", None)  # pixels for drawing, not for listeners
+        if layout.axes is not None:  # voice: the spoken clock directions need the floor's up
+            doc["up_cam"] = [round(float(v), 6) for v in layout.axes[2]]
         polygon = doc.get("floor_polygon")
         if polygon:
             xy = np.asarray(polygon)

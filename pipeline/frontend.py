@@ -222,7 +222,8 @@ class PlaceUpdate:
         The temporal filter's posterior of the filtered place (0..1).
     changed
         The announced place changed on this frame: the filtered place changed, to another place
-        than the last announced, at or above ``min_place_confidence`` (layout runs then).
+        than the last announced (layout runs then; whether it is said is the speech policy's,
+        with its one confidence floor).
     previous
         The place announced before this change (None: the first).
     """
@@ -279,8 +280,6 @@ class FrontEnd:
     place_model
         A LIS :class:`pipeline.place.PlaceModel` made for this calibration; None: no place
         stage (nor layout).
-    min_place_confidence
-        A place change is announced (and layout runs) only at or above this posterior (0..1).
     use_imu
         False: the IMU is not used even when the calibration has extrinsics (vision only).
     clock
@@ -298,7 +297,6 @@ class FrontEnd:
         settings: StageSettings | None = None,
         place_model=None,
         *,
-        min_place_confidence: float = 0.0,
         use_imu: bool = True,
         clock=time.perf_counter,
     ) -> None:
@@ -311,7 +309,6 @@ class FrontEnd:
         )
         self.imu_missing: str | None = IMU_MISSING if extr is None else None
         self.gravity = None if self.R_cam_imu is None else GravityEstimator(self.R_cam_imu)
-        self.min_place_confidence = float(min_place_confidence)
         self._clock = clock
         self._tracker: Odometry | None = None
         self.recognizer: PlaceRecognizer | None = None
@@ -379,6 +376,12 @@ class FrontEnd:
             gyro = gyro.reshape(-1, 4)
         return FrameInput(image, int(t_ns), int(seq), gyro, gravity)
 
+    @property
+    def world_down(self) -> np.ndarray | None:
+        """(3,) down in the odometry's world frame (the first camera frame), or None before the
+        first frame."""
+        return None if self._tracker is None else self._tracker.down_world
+
     def down(self, fi: FrameInput) -> np.ndarray:
         """The frame's down direction: the IMU's gravity, else the nominal down."""
         return self.camera.down if fi.gravity is None else fi.gravity.down
@@ -398,11 +401,7 @@ class FrontEnd:
         g = None if fi.gravity is None else fi.gravity.down
         result = self.recognizer.update(fi.image, gravity_cam=g, t_ns=fi.t_ns)
         confidence = float(np.max(self.recognizer.filter.posterior))
-        changed = (
-            result.changed
-            and confidence >= self.min_place_confidence
-            and result.filtered_label != self.announced
-        )
+        changed = result.changed and result.filtered_label != self.announced
         previous = self.announced
         if changed:
             self.announced = result.filtered_label

@@ -20,10 +20,11 @@ COMMANDS: dict[str, str] = {
     "lines": "scene lines and vanishing points of an image",
     "match": "match the interest points of two images (MI/CC with proximity)",
     "odometry": "the camera's trajectory from recorded frames (TUM file)",
-    "probe": "list V4L2 cameras, DepthAI boards, I2C IMUs, serial ports and buttons",
+    "probe": "list cameras, DepthAI boards, I2C IMUs, serial ports, buttons and audio outputs",
     "record": "record camera, IMU and GPS into one MCAP session file",
     "replay": "run the pipeline on a recorded session (same events on every run)",
     "run": "run the helmet daemon (default: the simulated helmet on a built-in route)",
+    "say": "test the voice: say TEXT through [speech] (exit 1 if it cannot play)",
     "sim": "simulate the helmet in a generated building; write a data set or an MCAP session",
     "train": "build a place model from labelled images or a simulated session (--sim: the "
     "simulated helmet's)",

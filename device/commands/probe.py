@@ -1,5 +1,5 @@
-"""``omnihelm probe [--json]``: list the cameras, DepthAI boards, I2C IMUs, serial ports and the
-wearer's buttons here."""
+"""``omnihelm probe [--json]``: list the cameras, DepthAI boards, I2C IMUs, serial ports, the
+wearer's buttons and the audio outputs here."""
 
 from __future__ import annotations
 
@@ -16,7 +16,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "List the devices the helmet can use, each with the URI that opens it: V4L2 video "
             "nodes, DepthAI boards, MPU-6050 family IMUs answering on I2C buses (0x68/0x69), "
-            "serial ports. Read-only by default: nothing is opened or configured. --measure "
+            "serial ports, ALSA audio outputs and the speech programs. Read-only by default: "
+            "nothing is opened or configured. --measure "
             "then streams each capture node and DepthAI board for its first second (a few "
             "seconds each) to report the frame and IMU rates it really delivers; a device in "
             "use is not disturbed (it fails to open and says so). Exit status 0 even when "
@@ -98,6 +99,15 @@ def format_text(found: dict[str, Any]) -> str:
         what += ", rumble" if dev["rumble"] else ""
         link = "  = /dev/omnihelm-button" if dev["button"] else ""
         lines.append(f"  {dev['path']}  {dev['name'] or '?'}  [{what}]  {dev['uri']}{link}")
+    audio = found.get("audio") or {"outputs": [], "programs": {}}
+    lines.append("Audio outputs ([speech] output):")
+    for out in audio["outputs"]:
+        access = "" if out["access"] else "  [no access: audio group?]"
+        lines.append(f"  {out['path']}  {out['name']}  {out['output']}{access}")
+    if not audio["outputs"]:
+        lines[-1] += " none"
+    programs = ", ".join(f"{k} {v or 'missing'}" for k, v in audio["programs"].items())
+    lines.append(f"Speech programs: {programs or 'none'}")
     for title in ("v4l2", "depthai", "i2c", "serial", "input"):
         if not found.get(title):
             header = {

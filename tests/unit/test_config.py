@@ -245,16 +245,17 @@ def test_moved_keys_name_their_new_place(tmp_path, old, new):
 
 
 def test_speech_settings_reach_the_speech_sink():
-    from device.events import SpeechSink
-    from device.runtime import build_sinks
+    from device.runtime import build_sinks, build_speech
+    from device.speech import SpeechSink
 
-    made = []
     quiet = SinksConfig(stdout=False)
-    bus, _ = build_sinks(quiet, SpeechConfig(enabled=False), speaker=lambda: made.append(1))
-    assert made == [] and not bus.sinks
-    bus, _ = build_sinks(quiet, SpeechConfig(), speaker=lambda: object())
+    bus, _ = build_sinks(quiet, speech=None)
+    assert not bus.sinks
+    config = Config(sinks=quiet, speech=SpeechConfig(rate=150, min_confidence=0.6))
+    speech = build_speech(config, speaker=lambda: object())
+    assert speech.announcer.config == config.speech
+    bus, _ = build_sinks(quiet, speech=speech)
     assert [type(s) for s in bus.sinks] == [SpeechSink]
-    bus.close()
 
 
 # ------------------------------------------------------------------ camera height, one place

@@ -158,13 +158,6 @@ def test_layout_runs_only_when_the_announced_place_changes():
     r = out[k].place.result
     again = recover_layout(r.lines, r.labels, r.vps, 1.75, down_cam=[0, 0, 1], model="omni")
     assert again.to_dict()["reason"] == out[k].layout.to_dict()["reason"]
-    # above every posterior: nothing announced, no layout
-    fe = FrontEnd(
-        c, place_model=_place_model(c, [a, b], ["room", "corridor"]), min_place_confidence=1.1
-    )
-    outs = [fe.step(img, 1_000_000_000 + k * 100_000_000) for k, img in enumerate([a, b] * 3)]
-    assert not any(o.place.changed or o.layout is not None for o in outs)
-    assert fe.layout_stats.runs == 0
 
 
 def test_a_place_model_of_another_calibration_is_refused():
