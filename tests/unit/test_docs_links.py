@@ -95,3 +95,9 @@ def test_readme_lists_every_command() -> None:
     listed = {re.match(r"\| `omnihelm ((?:eval )?[a-z-]+)", row).group(1) for row in rows}
     assert "eval matching" in commands()
     assert [c for c in commands() if c not in listed] == []
+
+
+def test_the_docs_show_the_message_catalogue_as_it_is() -> None:
+    from device.messages import markdown_table
+
+    assert markdown_table() in (ROOT / "docs" / "speech.md").read_text(encoding="utf-8")
