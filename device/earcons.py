@@ -2,9 +2,10 @@
 
 Each place kind has a motif of one to three tones (:data:`EARCONS`), synthesized with numpy
 into a WAV (16-bit mono PCM at :data:`SAMPLE_RATE`) by :func:`earcon_wav`, and played by
-:class:`EarconPlayer` through the same ALSA path as the speech (``aplay -D DEVICE`` of the
-WAV on standard input). The speaker (:mod:`device.speech`) decides when one is played
-instead of the word.
+the speaker's thread through the speech's own player and output (:class:`device.speaker.
+EspeakSpeaker`: ``aplay -D OUTPUT`` of the WAV on standard input), so that it is cut and its
+failures reported like a word. The announcer (:mod:`device.speech`, ``[speech] earcons``)
+decides when one is played instead of the word or before it.
 
 How the motifs were chosen (no listening study yet: to be checked with wearers):
 
@@ -24,9 +25,6 @@ How the motifs were chosen (no listening study yet: to be checked with wearers):
 from __future__ import annotations
 
 import io
-import shutil
-import subprocess
-import threading
 import wave
 from dataclasses import dataclass
 
@@ -168,108 +166,10 @@ def earcon_wav(kind: str, *, volume: float = 1.0) -> bytes:
     return out.getvalue()
 
 
-class EarconError(RuntimeError):
-    """An earcon could not be played: the message has the player's own error line."""
-
-
-class EarconPlayer:
-    """Plays WAV bytes with ``aplay`` on an ALSA device; one at a time, cut by :meth:`stop`.
-
-    Parameters
-    ----------
-    device
-        The ALSA device (``aplay -D``: ``default``, ``plughw:1,0``, ``bluealsa``, ``pipewire``);
-        None: aplay's default.
-    command
-        The player (``aplay`` of Debian's alsa-utils); its path is looked up once.
-    slack_s
-        How long past the sound's own duration a play may take before it is a failure
-        (a device that blocks): within the 2 s in which a speech failure must be known.
-
-    Raises
-    ------
-    FileNotFoundError
-        The player is not installed.
-    """
-
-    def __init__(
-        self, device: str | None = "default", command: str = "aplay", slack_s: float = 2.0
-    ) -> None:
-        exe = shutil.which(command)
-        if exe is None:
-            raise FileNotFoundError(
-                f"{command}: not installed (Debian: apt-get install alsa-utils)"
-            )
-        self._argv = [exe, "-q"] + (["-D", device] if device else []) + ["-"]
-        self._slack_s = slack_s
-        self._lock = threading.Lock()
-        self._proc: subprocess.Popen | None = None
-        self._stopped = False
-
-    def play(self, wav: bytes) -> bool:
-        """Play ``wav`` to its end (blocking: call it from the speaker's thread).
-
-        Returns
-        -------
-        bool
-            True when it played to its end, False when :meth:`stop` cut it.
-
-        Raises
-        ------
-        EarconError
-            The player failed (no device, a busy device: its exit status and error line) or
-            did not finish in time (it is killed).
-        """
-        with wave.open(io.BytesIO(wav)) as w:
-            duration = w.getnframes() / w.getframerate()
-        # started under the lock: a stop() from another thread waits until there is a process
-        # to cut, instead of missing one that has started but is not yet known
-        with self._lock:
-            proc = subprocess.Popen(
-                self._argv,
-                stdin=subprocess.PIPE,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE,
-            )
-            self._proc, self._stopped = proc, False
-        try:
-            _, err = proc.communicate(wav, timeout=duration + self._slack_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
-            raise EarconError(
-                f"{self._argv[0]}: still playing {duration + self._slack_s:.1f} s after the "
-                f"start of a {duration:.2f} s sound (a blocked audio device?)"
-            ) from None
-        except BrokenPipeError:  # the player died before it read the sound
-            _, err = proc.communicate()
-        finally:
-            with self._lock:
-                self._proc = None
-        if self._stopped:
-            return False
-        if proc.returncode != 0:
-            lines = err.decode("utf-8", "replace").strip().splitlines()
-            raise EarconError(
-                f"{self._argv[0]} exited with status {proc.returncode}: "
-                f"{lines[-1] if lines else 'no message'}"
-            )
-        return True
-
-    def stop(self) -> None:
-        """Cut the earcon being played, if any (from any thread)."""
-        with self._lock:
-            if self._proc is not None and self._proc.poll() is None:
-                self._stopped = True
-                self._proc.terminate()
-
-
 __all__ = [
     "EARCONS",
     "LEVEL",
     "SAMPLE_RATE",
-    "EarconError",
-    "EarconPlayer",
     "Tone",
     "earcon_duration_s",
     "earcon_wav",

@@ -14,17 +14,26 @@ A failure (a program's exit status, an error on stderr, a program that is gone, 
 outlasts the text's duration by ``stall_s``) ends the utterance as ``failed`` with the reason
 (the first stderr line); the announcer reports it (``error`` event, health) and retries.
 
+An earcon (:mod:`device.earcons`: a WAV of a few tones) goes through the same player and the
+same thread, before the text or instead of it (``say(text, sound=wav)``, ``text`` empty): it is
+cut like a word, and a player that fails on it is a failure like speech's (exit status, error
+line, a device that blocks past the sound's length plus ``stall_s``). The WAV is written to the
+player's standard input without blocking (the thread keeps watching for a cut meanwhile).
+
 The speaker never blocks its caller: :meth:`EspeakSpeaker.say` hands the text to the speaker's
 thread and returns; the outcome comes back through the ``on_end`` callback.
 """
 
 from __future__ import annotations
 
+import io
 import logging
+import os
 import shutil
 import subprocess
 import threading
 import time
+import wave
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -42,12 +51,21 @@ PLAYERS: dict[str, Callable[[str], list[str]]] = {
 class Speaker(Protocol):
     """Says one text at a time, without blocking the caller."""
 
-    def say(self, text: str, *, rate: int, volume: int, on_end: Callable[[str, str], None]) -> None:
+    def say(
+        self,
+        text: str,
+        *,
+        rate: int,
+        volume: int,
+        on_end: Callable[[str, str], None],
+        sound: bytes | None = None,
+    ) -> None:
         """Start ``text`` now, cutting what is being said (its ``on_end`` gets ``"cut"``).
 
-        ``rate`` words per minute, ``volume`` espeak-ng amplitude 0..200. ``on_end(outcome,
-        reason)`` is called once, from any thread: outcome ``finished``, ``cut`` or ``failed``
-        (reason: why, else "").
+        ``rate`` words per minute, ``volume`` espeak-ng amplitude 0..200. ``sound``: a WAV
+        file's bytes (an earcon) played before the text, one utterance with it; ``text`` ""
+        plays the sound alone. ``on_end(outcome, reason)`` is called once, from any thread:
+        outcome ``finished``, ``cut`` or ``failed`` (reason: why, else "").
         """
 
     def cut(self) -> None:
@@ -63,6 +81,23 @@ class _Job:
     rate: int
     volume: int
     on_end: Callable[[str, str], None]
+    sound: bytes | None = None
+    sound_s: float = 0.0  # the sound's length, s
+
+
+def wav_duration_s(wav: bytes) -> float:
+    """The length of a WAV file's sound, s.
+
+    Raises
+    ------
+    ValueError
+        Not a WAV file.
+    """
+    try:
+        with wave.open(io.BytesIO(wav)) as w:
+            return w.getnframes() / w.getframerate()
+    except (wave.Error, EOFError) as exc:
+        raise ValueError(f"sound: expected a WAV file's bytes ({exc})") from None
 
 
 def expected_duration_s(text: str, rate: int) -> float:
@@ -124,11 +159,20 @@ class EspeakSpeaker:
         args = " ".join(PLAYERS[self.player](self.output))
         return f"{self.command} -v {self.voice} --stdout | {self.player} {args}"
 
-    def say(self, text: str, *, rate: int, volume: int, on_end: Callable[[str, str], None]) -> None:
+    def say(
+        self,
+        text: str,
+        *,
+        rate: int,
+        volume: int,
+        on_end: Callable[[str, str], None],
+        sound: bytes | None = None,
+    ) -> None:
+        sound_s = 0.0 if sound is None else wav_duration_s(sound)  # a bad WAV: the caller's
         with self._cond:
             if self._next is not None:  # never started: it was cut before it began
                 self._next.on_end(CUT, "")
-            self._next = _Job(text, int(rate), int(volume), on_end)
+            self._next = _Job(text, int(rate), int(volume), on_end, sound, sound_s)
             self._cut = True  # the one playing, if any, stops
             self._cond.notify_all()
 
@@ -177,12 +221,48 @@ class EspeakSpeaker:
         speak = [exe, "-v", self.voice, "-s", str(job.rate), "-a", str(job.volume)]
         if not self.player:
             return [*speak, job.text], None
+        player = self._player_argv()
+        if isinstance(player, str):
+            return player
+        return [*speak, "--stdout", job.text], player
+
+    def _player_argv(self) -> list[str] | str:
         player = self._which(self.player)
         if player is None:
             return f"{self.player}: not installed (Debian: apt-get install alsa-utils)"
-        return [*speak, "--stdout", job.text], [player, *PLAYERS[self.player](self.output)]
+        return [player, *PLAYERS[self.player](self.output)]
 
     def _play(self, job: _Job) -> tuple[str, str]:
+        if job.sound is not None:
+            outcome, reason = self._play_sound(job)
+            if outcome != FINISHED or not job.text:
+                return outcome, reason
+            with self._cond:
+                if self._cut:  # cut as the sound ended: the words are not started
+                    return CUT, ""
+        return self._speak(job)
+
+    def _play_sound(self, job: _Job) -> tuple[str, str]:
+        if not self.player:
+            return FAILED, "earcons need a player ([speech] player aplay or pw-play)"
+        argv = self._player_argv()
+        if isinstance(argv, str):
+            return FAILED, argv
+        try:
+            proc = self._popen(
+                argv, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+            )
+        except OSError as exc:
+            return FAILED, f"{argv[0]}: cannot start: {exc.strerror or exc}"
+        os.set_blocking(proc.stdin.fileno(), False)  # a player that does not read: no hang here
+        feed = _Feed(proc.stdin, job.sound)
+        deadline = self._clock() + job.sound_s + self._stall_s
+        ended = self._wait([proc], deadline, feed)
+        if ended is not None:
+            return ended
+        return _verdict([proc], [argv])
+
+    def _speak(self, job: _Job) -> tuple[str, str]:
         argv = self._argv(job)
         if isinstance(argv, str):
             return FAILED, argv
@@ -209,7 +289,18 @@ class EspeakSpeaker:
             _stop(procs)
             return FAILED, f"{speak_argv[0]}: cannot start: {exc.strerror or exc}"
         deadline = self._clock() + expected_duration_s(job.text, job.rate) * 1.5 + self._stall_s
+        ended = self._wait(procs, deadline)
+        if ended is not None:
+            return ended
+        return _verdict(procs, [speak_argv, *([play_argv] if play_argv else [])])
+
+    def _wait(
+        self, procs: list[subprocess.Popen], deadline: float, feed: _Feed | None = None
+    ) -> tuple[str, str] | None:
+        """Until the programs end (None), a cut or the deadline (their outcome: stopped)."""
         while any(p.poll() is None for p in procs):
+            if feed is not None:
+                feed()
             with self._cond:
                 if self._cut:
                     _stop(procs)
@@ -219,13 +310,46 @@ class EspeakSpeaker:
                 _stop(procs)
                 why = f"playback stalled past {self._stall_s:g} s (output {self.output} busy?)"
                 return FAILED, why
-        return _verdict(procs, [speak_argv, *([play_argv] if play_argv else [])])
+        if feed is not None:
+            feed.close()
+        return None
+
+
+class _Feed:
+    """Writes bytes to a non-blocking pipe as it takes them (a WAV to a player's stdin)."""
+
+    def __init__(self, pipe, data: bytes) -> None:
+        self._pipe, self._data, self._at = pipe, memoryview(data), 0
+
+    def __call__(self) -> None:
+        if self._pipe.closed:
+            return
+        try:
+            while self._at < len(self._data):
+                self._at += os.write(self._pipe.fileno(), self._data[self._at :])
+        except BlockingIOError:  # the pipe is full: the rest at the next turn
+            return
+        except BrokenPipeError:  # the player died: its exit status and error line say why
+            pass
+        self.close()
+
+    def close(self) -> None:
+        if not self._pipe.closed:
+            try:
+                self._pipe.close()
+            except BrokenPipeError:
+                pass
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
     for p in procs:
         if p.poll() is None:
             p.terminate()
+        if p.stdin is not None and not p.stdin.closed:
+            try:
+                p.stdin.close()
+            except BrokenPipeError:
+                pass
     for p in procs:
         try:
             p.wait(1.0)
@@ -262,4 +386,5 @@ __all__ = [
     "EspeakSpeaker",
     "Speaker",
     "expected_duration_s",
+    "wav_duration_s",
 ]

@@ -6,7 +6,7 @@ it: the device is gone), ``busy`` = another program holds it, ``hang`` = the pla
 with an ALSA error on stderr when there is no device (the trap of issue 18); with ``--stdout``
 it writes WAV bytes; an unknown voice is "Failed to read voice" and exit 1; aplay exits 1 with
 "audio open error" when the device is missing or busy. ``said.log`` gets espeak-ng's arguments,
-``played.log`` a line per playback.
+``played.log`` a line per playback, ``last.wav`` what aplay was last given.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ echo played >> "$dir/played.log"
 
 APLAY = r"""#!/bin/sh
 dir='{dir}'
-cat > /dev/null
+cat > "$dir/last.wav"
 if [ ! -e "$dir/snd" ]; then
     echo "aplay: main:850: audio open error: No such file or directory" >&2; exit 1
 fi
@@ -72,6 +72,11 @@ class FakeAudio:
     def played(self) -> int:
         log = self.dir / "played.log"
         return len(log.read_text().splitlines()) if log.exists() else 0
+
+    @property
+    def last_wav(self) -> bytes:
+        """What aplay read from its standard input last (an earcon's WAV, espeak-ng's output)."""
+        return (self.dir / "last.wav").read_bytes()
 
     @property
     def said(self) -> list[str]:

@@ -113,3 +113,80 @@ def test_a_playback_that_never_ends_is_a_failure(audio):
 def test_unknown_player_is_refused():
     with pytest.raises(ValueError, match="speech player 'mpv'"):
         EspeakSpeaker(player="mpv")
+
+
+# ------------------------------------------------------------------ earcons, same thread
+def test_an_earcon_goes_to_the_player_then_the_words(audio):
+    from device.earcons import earcon_wav
+
+    speaker = _speaker(audio, output="plughw:1,0")
+    done = Outcomes()
+    wav = earcon_wav("door")
+    speaker.say("", rate=175, volume=100, on_end=done, sound=wav)  # the earcon alone
+    assert done.wait() == [(FINISHED, "")]
+    assert audio.last_wav == wav and audio.played == 1 and audio.said == []
+    speaker.say("stairs", rate=175, volume=100, on_end=done, sound=earcon_wav("stairs"))
+    assert done.wait(2)[1] == (FINISHED, "")
+    speaker.close()
+    assert audio.played == 3  # the tones, then the word: one utterance
+    assert audio.said == ["-v en -s 175 -a 100 --stdout stairs"]
+
+
+@pytest.mark.parametrize(
+    ("flag", "expect"),
+    [
+        ("snd", "aplay: main:850: audio open error: No such file or directory"),
+        ("busy", "aplay: main:850: audio open error: Device or resource busy"),
+    ],
+)
+def test_an_earcon_that_cannot_play_is_a_failure_and_its_words_are_not_started(
+    audio, flag, expect
+):
+    from device.earcons import earcon_wav
+
+    audio.set(flag, on=flag != "snd")
+    speaker = _speaker(audio)
+    done = Outcomes()
+    speaker.say("room", rate=175, volume=100, on_end=done, sound=earcon_wav("room"))
+    assert done.wait() == [(FAILED, expect)]
+    speaker.close()
+    assert audio.said == []
+
+
+def test_an_earcon_on_a_blocked_device_is_a_failure_in_time(audio):
+    from device.earcons import earcon_wav
+
+    audio.set("hang")
+    ticks = iter(range(0, 10_000, 5))
+    speaker = _speaker(audio, clock=lambda: float(next(ticks)))
+    done = Outcomes()
+    speaker.say("", rate=175, volume=100, on_end=done, sound=earcon_wav("corridor"))
+    ((outcome, reason),) = done.wait()
+    speaker.close()
+    assert outcome == FAILED and reason.startswith("playback stalled past 2 s")
+
+
+def test_an_urgent_word_cuts_an_earcon(audio):
+    from device.earcons import earcon_wav
+
+    audio.set("hang")
+    speaker = _speaker(audio)
+    first, second = Outcomes(), Outcomes()
+    speaker.say("", rate=175, volume=100, on_end=first, sound=earcon_wav("elevator"))
+    speaker.say("camera lost", rate=175, volume=100, on_end=second)
+    assert first.wait() == [(CUT, "")]
+    speaker.cut()
+    assert second.wait() == [(CUT, "")]
+    speaker.close()
+
+
+def test_earcons_need_a_player_and_a_wav(audio):
+    from device.earcons import earcon_wav
+
+    speaker = _speaker(audio, player="")
+    done = Outcomes()
+    speaker.say("", rate=175, volume=100, on_end=done, sound=earcon_wav("room"))
+    assert done.wait() == [(FAILED, "earcons need a player ([speech] player aplay or pw-play)")]
+    with pytest.raises(ValueError, match="expected a WAV file's bytes"):
+        speaker.say("", rate=175, volume=100, on_end=done, sound=b"not a wav")
+    speaker.close()
