@@ -18,7 +18,7 @@ Sections (every key optional; ``configs/helmet-example.toml`` is a commented rea
 - the daemon's: ``[devices]`` :class:`DevicesConfig`, ``[pipeline]`` :class:`PipelineConfig`,
   ``[sinks]`` :class:`SinksConfig`, ``[record]`` :class:`RecordConfig`, ``[supervisor]``
   :class:`SupervisorConfig`, ``[daemon]`` :class:`DaemonConfig`, ``[speech]``
-  :class:`device.speech.SpeechConfig`;
+  :class:`device.speech.SpeechConfig`, ``[haptic]`` :class:`device.haptic.HapticConfig`;
 - the stages' (:data:`STAGE_SECTIONS`, read into one :class:`pipeline.settings.StageSettings`,
   :meth:`Config.stage_settings`): ``[odometry]`` (``OdometryConfig``; its detector and floor
   scale are the sub-tables ``[odometry.harris]`` and ``[odometry.floor]``), ``[matching]`` (the
@@ -53,6 +53,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+from device.haptic import HapticConfig
 from device.speech import SpeechConfig
 from device.wearer_input import InputConfig
 from pipeline.tunables import Range, field_range, tunable
@@ -279,7 +280,7 @@ class Config:
 
     Attributes
     ----------
-    devices, pipeline, sinks, record, supervisor, daemon, speech, helmet, input
+    devices, pipeline, sinks, record, supervisor, daemon, speech, haptic, helmet, input
         The daemon's sections.
     settings
         The stages' sections (:data:`STAGE_SECTIONS`); its ``camera_height`` is always
@@ -293,6 +294,7 @@ class Config:
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     speech: SpeechConfig = field(default_factory=SpeechConfig)
+    haptic: HapticConfig = field(default_factory=HapticConfig)
     helmet: HelmetConfig = field(default_factory=HelmetConfig)
     input: InputConfig = field(default_factory=InputConfig)
     settings: StageSettings = field(default_factory=_default_settings)

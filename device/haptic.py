@@ -14,10 +14,37 @@ stairs. 40 ms is about the shortest pulse a coin motor spins up for and is felt;
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
+from hal.errors import HalError
 from hal.input.ff import RumbleMotor
+from pipeline.tunables import check_ranges, tunable
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class HapticConfig:
+    """``[haptic]``: a vibration motor beside the speaker.
+
+    Attributes
+    ----------
+    device
+        Its force-feedback event device (``/dev/input/eventN``, or the name a udev rule gives
+        it; ``omnihelm probe`` marks it ``rumble``); ``""`` = none (default).
+    retry_s
+        Seconds between attempts to open it again after it failed or went away (default 5:
+        a motor plugged back is used within seconds; an attempt is one ``open``).
+    """
+
+    device: str | None = None
+    retry_s: float = tunable(5.0, gt=0)
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +68,11 @@ PATTERNS: dict[str, Pulses] = {
     "stairs up": Pulses(3, 0.10, 0.10),
     "stairs down": Pulses(3, 0.25, 0.10),
 }
+
+
+#: the pattern of an urgent utterance that is no place (a sensor lost, the board too hot or its
+#: battery low, the daemon stopping): four long strong pulses, unlike every place's
+URGENT_PATTERN = Pulses(4, 0.25, 0.12)
 
 
 def haptic_pattern(kind: str) -> Pulses:
@@ -106,4 +138,125 @@ class RumbleHaptic:
         self.motor.close()
 
 
-__all__ = ["PATTERNS", "Haptic", "Pulses", "RumbleHaptic", "haptic_pattern"]
+class HapticChannel:
+    """The announcer's motor: its failures reported, itself reopened (module docstring).
+
+    Parameters
+    ----------
+    path
+        The motor's event device (``[haptic] device``).
+    retry_s
+        Seconds between attempts to open it again.
+    opener
+        Builds the :class:`Haptic` of ``path`` (default :class:`RumbleHaptic`); raises a
+        :class:`hal.errors.HalError` when it cannot.
+
+    Not thread-safe: the announcer calls it under its lock.
+    """
+
+    def __init__(
+        self,
+        path: str,
+        *,
+        retry_s: float = 5.0,
+        opener: Callable[[str], Haptic] = RumbleHaptic,
+    ) -> None:
+        self.path = path
+        self._opener = opener
+        self._retry_ns = int(retry_s * 1e9)
+        self._haptic: Haptic | None = None
+        self._retry_at: int | None = None  # None: set at the next poll (no time known yet)
+        self._reported: str | None = None
+        self._pending: list[str] = []  # new failures, stamped and emitted by poll()
+        self.error: str | None = None
+        self.pulses = 0
+        self.dropped = 0
+        self.failures = 0
+        self._open(None)  # at start: a missing motor is said at once, not at the first place
+
+    def pulse(self, pattern: Pulses, now_ns: int, *, cut: bool = False) -> None:
+        """Start ``pattern`` (``cut``: stop what plays first, for an urgent one); dropped while
+        the motor is away."""
+        if self._haptic is None:
+            self.dropped += 1
+            return
+        try:
+            if cut:
+                self._haptic.stop()
+            self._haptic.play(pattern)
+        except HalError as exc:
+            self.dropped += 1
+            self._fail(str(exc), now_ns)
+            return
+        self.pulses += 1
+
+    def poll(self, now_ns: int) -> list[dict[str, Any]]:
+        """Open the motor again when it is due; the ``error`` events of new failures."""
+        if self._haptic is None:
+            if self._retry_at is None:
+                self._retry_at = now_ns + self._retry_ns
+            elif now_ns >= self._retry_at:
+                self._open(now_ns)
+        out = [
+            {"type": "error", "t_ns": now_ns, "source": "haptic", "message": m}
+            for m in self._pending
+        ]
+        self._pending.clear()
+        return out
+
+    def health(self) -> dict[str, Any]:
+        """``state`` ok | failed (with ``error``), the device, pulses played and dropped."""
+        out: dict[str, Any] = {
+            "state": "failed" if self._haptic is None else "ok",
+            "device": self.path,
+            "pulses": self.pulses,
+            "dropped": self.dropped,
+            "failures": self.failures,
+        }
+        if self.error is not None:
+            out["error"] = self.error
+        return out
+
+    def close(self) -> None:
+        if self._haptic is not None:
+            self._close_quietly()
+
+    def _open(self, now_ns: int | None) -> None:
+        try:
+            self._haptic = self._opener(self.path)
+        except HalError as exc:
+            self._fail(str(exc), now_ns)
+            return
+        if self.error is not None:
+            log.warning("haptic: vibration motor %s back", self.path)
+        self.error = self._reported = None
+
+    def _fail(self, message: str, now_ns: int | None) -> None:
+        self.failures += 1
+        self.error = message
+        self._retry_at = None if now_ns is None else now_ns + self._retry_ns
+        if self._haptic is not None:
+            self._close_quietly()
+        if message != self._reported:  # once per cause: the retries are not news
+            self._reported = message
+            log.error("haptic: %s", message)
+            self._pending.append(message)
+
+    def _close_quietly(self) -> None:
+        haptic, self._haptic = self._haptic, None
+        try:
+            haptic.close()
+        except (HalError, OSError) as exc:
+            log.debug("haptic: closing %s: %s", self.path, exc)
+
+
+__all__ = [
+    "PATTERNS",
+    "URGENT_PATTERN",
+    "Haptic",
+    "HapticChannel",
+    "HapticConfig",
+    "Pulses",
+    "RumbleHaptic",
+    "haptic_pattern",
+]

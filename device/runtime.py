@@ -91,24 +91,30 @@ def build_sinks(
 
 
 def build_speech(config: Config, speaker: Callable[[], Speaker] | None = None) -> SpeechSink:
-    """The announcer of ``[speech]`` as a sink: espeak-ng (or ``speaker()``), the helmet's
-    forward, the board's battery and temperatures, the recording's disk.
+    """The announcer of ``[speech]`` as a sink: espeak-ng (or ``speaker()``), the vibration
+    motor of ``[haptic]``, the helmet's forward, the board's battery and temperatures, the
+    recording's disk.
 
-    A speaker that cannot play (no program, no device) is not an error here: the announcer
-    reports each failure (``error`` event, ``health``) and retries.
+    A speaker that cannot play (no program, no device) or a motor that is missing is not an
+    error here: the announcer reports each failure (``error`` event, ``health``) and retries.
     """
     from device.board import BoardMonitor
+    from device.haptic import HapticChannel
 
     made = speaker() if speaker is not None else build_speaker(config.speech)
     record = config.record.path
     board = BoardMonitor(disk_path=None if record is None else Path(record).parent)
     simulated = any(str(getattr(config.devices, kind) or "").startswith("sim:") for kind in KINDS)
+    haptic = None
+    if config.haptic.device:
+        haptic = HapticChannel(config.haptic.device, retry_s=config.haptic.retry_s)
     announcer = Announcer(
         made,
         config.speech,
         forward_cam=config.helmet.forward,
         board=board,
         simulated=simulated,
+        haptic=haptic,
     )
     return SpeechSink(announcer)
 
@@ -302,6 +308,8 @@ def run(
     )
     if speech is None:
         notes["speech"] = "off: [speech] enabled = false"
+        if config.haptic.device:  # the announcer decides the pulses
+            notes["haptic"] = "off: [speech] enabled = false"
     holder: dict[str, Daemon] = {}
 
     def on_error(kind: str, message: str) -> None:

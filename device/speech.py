@@ -28,7 +28,22 @@ place between for at most ``return_s``.
 
 Each utterance gives two ``speech`` events: ``state`` ``started``, then ``finished``, ``cut``
 (an urgent one took over) or ``failed`` (the speaker could not play it: also an ``error``
-event, ``health`` says it, and it is retried with a doubling delay while it is fresh).
+event, ``health`` says it, and it is retried with a doubling delay while it is fresh). A place
+cut by an urgent utterance that is not a place (a sensor lost, the board) is said again after
+it while the filter still holds it and it is not stale (``stale_s`` from its decision; the
+same ``id``: ``started``, ``cut``, ``started``, ``finished``).
+
+Earcons (``earcons = true``, :mod:`device.earcons`): a place change is its tones instead of its
+word at verbosity 1, the tones then the word (and a room's layout) at verbosity 2; stairs and
+elevators always keep their word after the tones (a tone alone is not enough for a hazard).
+The tones are part of the utterance (the ``speech`` event's ``earcon``: the place kind), played
+by the speaker's thread, cut and failed like words. ``repeat`` says the place's word.
+
+The haptic channel (``[haptic] device``, :class:`device.haptic.HapticChannel`) pulses the
+place's pattern as a place utterance first starts (earcons or not, verbosity 1 or 2) and
+:data:`device.haptic.URGENT_PATTERN` as any other urgent one does, stopping what pulses first;
+muted, only the urgent ones (as the voice). Its failures are ``error`` events (source
+``haptic``) and ``health``'s ``haptic``.
 """
 
 from __future__ import annotations
@@ -46,6 +61,8 @@ import numpy as np
 
 from device import messages
 from device.board import DISK_FULL, BoardMonitor
+from device.earcons import EARCONS, earcon_wav
+from device.haptic import PATTERNS, URGENT_PATTERN, HapticChannel
 from device.speaker import CUT, FAILED, FINISHED, Speaker
 from pipeline.tunables import check_ranges, tunable
 
@@ -124,8 +141,9 @@ class SpeechConfig:
         The layout's consistency (0..1) from which its summary is said (default 0.75; below,
         nothing about the room's shape).
     earcons
-        Short tones instead of the place words where the wearer prefers them (not in this
-        build: the setting is read and refused when true).
+        Place changes as short tones (:mod:`device.earcons`) where the wearer prefers them:
+        the tones alone at verbosity 1, before the word at 2; stairs and elevators keep their
+        word (default false). Needs a ``player`` (the tones are WAVs played by it).
     board_check_s
         Seconds between reads of the battery, temperatures and disk (default 10).
     board_repeat_s
@@ -161,8 +179,11 @@ class SpeechConfig:
             raise ValueError(
                 f"[speech] language = {self.language!r}: expected one of {list(messages.CATALOGUE)}"
             )
-        if self.earcons:
-            raise ValueError("[speech] earcons = true: expected false (no earcons in this build)")
+        if self.earcons and not self.player:
+            raise ValueError(
+                '[speech] earcons = true with player = "": expected a player (aplay or '
+                "pw-play: the tones are WAVs it plays)"
+            )
 
 
 @dataclass
@@ -177,6 +198,14 @@ class Utterance:
     place: str | None = None
     retry_at_ns: int = 0
     started_ns: int | None = None
+    #: the place kind of its earcon and haptic pattern (a key of EARCONS), or None
+    motif: str | None = None
+    #: its motif's tones are played before the text (``text`` "": the tones alone)
+    earcon: bool = False
+    #: what ``repeat`` says when the text is the tones alone (the place's word)
+    word: str = ""
+    #: its haptic pattern was played (a retried or re-said utterance does not pulse again)
+    pulsed: bool = False
 
 
 def _rank(u: Utterance) -> tuple[int, int]:
@@ -215,6 +244,23 @@ def clock_hour(direction_cam, forward_cam, up_cam) -> int:
     return 12 if hour == 0 else hour
 
 
+def floor_size(polygon) -> tuple[float, float]:
+    """The floor's extent along its walls, shorter first, m.
+
+    ``polygon`` (K, 2) m is a layout's floor (a box or an L: its edges along the room's two
+    wall directions, which the camera's x, the floor frame's x, is not: a room seen at 45
+    degrees has a bounding box in that frame up to 1.4 times its own). The directions are
+    those of its longest edge and the perpendicular.
+    """
+    xy = np.asarray(polygon, float)
+    edges = np.diff(np.vstack([xy, xy[:1]]), axis=0)
+    a = edges[int(np.argmax(np.linalg.norm(edges, axis=1)))]
+    a = a / np.linalg.norm(a)
+    b = np.array([-a[1], a[0]])
+    w, d = sorted((float(np.ptp(xy @ a)), float(np.ptp(xy @ b))))
+    return w, d
+
+
 def layout_summary(
     layout: Mapping[str, Any],
     R_then: np.ndarray | None,
@@ -243,8 +289,7 @@ def layout_summary(
     up = layout.get("up_cam")
     if not polygon or up is None or float(layout.get("consistency", 0.0)) < min_consistency:
         return None
-    xy = np.asarray(polygon, float)
-    w, d = sorted((max(1, round(float(np.ptp(xy[:, 0])))), max(1, round(float(np.ptp(xy[:, 1]))))))
+    w, d = (max(1, round(v)) for v in floor_size(polygon))
     parts = [messages.text("layout.size", language, width=w, depth=d)]
     up_then = np.asarray(up, float) / np.linalg.norm(up)
     x = np.array([1.0, 0.0, 0.0]) - up_then[0] * up_then
@@ -283,6 +328,8 @@ class Announcer:
         The sensors are simulated: "simulation mode" is said at start.
     clock
         Monotonic ns, for the wearer's commands (``poll`` gets its time from the caller).
+    haptic
+        The vibration motor (``[haptic] device``); None: none.
     """
 
     def __init__(
@@ -294,8 +341,10 @@ class Announcer:
         board: BoardMonitor | None = None,
         simulated: bool = False,
         clock: Callable[[], int] = time.monotonic_ns,
+        haptic: HapticChannel | None = None,
     ) -> None:
         self.speaker = speaker
+        self.haptic = haptic
         self.config = config or SpeechConfig()
         self.forward_cam = np.asarray(forward_cam, float)
         self.board = board
@@ -386,6 +435,8 @@ class Announcer:
             self._place(now_ns)
             self._drop_stale(now_ns)
             self._start_due(now_ns)
+            if self.haptic is not None:
+                self._out.extend(self.haptic.poll(now_ns))
             out, self._out = self._out, []
             return out
 
@@ -463,6 +514,8 @@ class Announcer:
             }
             if self.error:
                 out["error"] = self.error
+            if self.haptic is not None:
+                out["haptic"] = self.haptic.health()
             return out
 
     # ------------------------------------------------------------------ internals
@@ -473,12 +526,14 @@ class Announcer:
     def _answer(self, text: str) -> None:
         self._enqueue(text, INFO, "answer", self._clock())
 
-    def _enqueue(self, text: str, priority: str, kind: str, now_ns: int, place=None) -> None:
+    def _enqueue(
+        self, text: str, priority: str, kind: str, now_ns: int, place=None, **extra
+    ) -> None:
         if self.muted and priority != URGENT and kind != "answer":
             return
         if kind == "place":  # merged: only the newest place waits
             self._queue = [u for u in self._queue if u.kind != "place"]
-        self._queue.append(Utterance(self._next_id, text, priority, kind, now_ns, place))
+        self._queue.append(Utterance(self._next_id, text, priority, kind, now_ns, place, **extra))
         self._next_id += 1
         self._queue.sort(key=_rank)
 
@@ -512,6 +567,24 @@ class Announcer:
                 self.played += 1
                 self.error = None
                 self.failures = 0
+            elif outcome == CUT and self._still_current(u, now_ns):
+                self._queue.append(u)  # cut by a sensor's or the board's word: said after it
+                self._queue.sort(key=_rank)
+
+    def _still_current(self, u: Utterance, now_ns: int) -> bool:
+        """A cut place utterance that is still worth saying: the place said last, the filter
+        still on it, not stale, not muted, not queued already."""
+        cand = self._candidate
+        return (
+            u.kind == "place"
+            and u.priority == NORMAL
+            and u.place == self._said
+            and cand is not None
+            and cand[0] == u.place
+            and (now_ns - u.created_ns) * 1e-9 <= self.config.stale_s
+            and not self.muted
+            and not any(q.id == u.id for q in self._queue)
+        )
 
     def _speech_event(self, u: Utterance, state: str, now_ns: int, reason: str = "") -> dict:
         event = {
@@ -525,6 +598,8 @@ class Announcer:
         }
         if u.place is not None:
             event["place"] = u.place
+        if u.earcon:
+            event["earcon"] = u.motif
         if u.started_ns is not None and state != "started":
             event["started_ns"] = u.started_ns
         if reason:
@@ -596,21 +671,35 @@ class Announcer:
             return
         if not urgent and self.verbosity_level < 1:
             return
-        text = self._place_word(category)
+        kind = self._place_kind(category)
+        word = self._place_word(category, kind)
+        text = word
         if category in LAYOUT_PLACES and self.verbosity_level >= 2:
             summary = self._summary(since)
             if summary:
                 text = f"{text}, {summary}"
+        earcon = self.config.earcons and kind in EARCONS
+        if earcon and not urgent and self.verbosity_level < 2:
+            text = ""  # the tones alone (a hazard keeps its word)
         if not urgent:
             self._tokens -= 1.0
-        self._enqueue(text, URGENT if urgent else NORMAL, "place", now_ns, category)
+        motif = kind if kind in EARCONS else None
+        priority = URGENT if urgent else NORMAL
+        self._enqueue(
+            text, priority, "place", now_ns, category, motif=motif, earcon=earcon, word=word
+        )
 
-    def _place_word(self, category: str) -> str:
-        key = f"place.{category}"
+    def _place_kind(self, category: str) -> str:
+        """The place's kind: its category, stairs with their direction where the odometry's
+        vertical speed tells (``stairs up``, ``stairs down``)."""
         if category == "stairs":
             vz = self._vertical_speed()
             if vz is not None and abs(vz) >= STAIRS_SPEED:
-                key = "place.stairs_up" if vz > 0 else "place.stairs_down"
+                return "stairs up" if vz > 0 else "stairs down"
+        return category
+
+    def _place_word(self, category: str, kind: str | None = None) -> str:
+        key = "place." + (kind or self._place_kind(category)).replace(" ", "_")
         if key not in messages.CATALOGUE["en"]:
             return messages.text("place.other", self._lang, category=category)
         return messages.text(key, self._lang)
@@ -667,14 +756,36 @@ class Announcer:
         self._current = head
         self._inflight[head.id] = head
         if head.kind != "answer":
-            self.last_text = head.text
+            self.last_text = head.text or head.word
         self._out.append(self._speech_event(head, "started", now_ns))
+        sound = None
+        if head.earcon and head.motif is not None:
+            # the tones at the words' loudness: espeak-ng's default amplitude (100) plays them at
+            # their level (-6 dBFS), softer steps scale them down, louder ones keep the headroom
+            sound = _earcon(head.motif, min(100, self.volume_level))
         self.speaker.say(
             head.text,
             rate=self.config.rate,
             volume=self.volume_level,
             on_end=functools.partial(self._on_end, head.id),
+            sound=sound,
         )
+        if self.haptic is not None and not head.pulsed:
+            head.pulsed = True
+            if head.motif is not None:
+                pattern = PATTERNS[head.motif]
+            elif head.priority == URGENT:
+                pattern = URGENT_PATTERN
+            else:
+                return  # info, answers, normal news: no pulse
+            self.haptic.pulse(pattern, now_ns, cut=head.priority == URGENT)
+
+
+@functools.lru_cache(maxsize=64)
+def _earcon(kind: str, volume: int) -> bytes:
+    """The WAV of ``kind``'s earcon at espeak-ng amplitude ``volume`` (0..100: 0..1 of its
+    level)."""
+    return earcon_wav(kind, volume=volume / 100.0)
 
 
 class SpeechSink:
@@ -696,6 +807,8 @@ class SpeechSink:
 
     def close(self) -> None:
         self.announcer.speaker.close()
+        if self.announcer.haptic is not None:
+            self.announcer.haptic.close()
 
 
 def build_speaker(config: SpeechConfig) -> Speaker:
@@ -723,6 +836,7 @@ __all__ = [
     "Utterance",
     "build_speaker",
     "clock_hour",
+    "floor_size",
     "layout_summary",
     "quat_to_matrix",
 ]

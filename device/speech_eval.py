@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from device.speaker import CUT, FINISHED, expected_duration_s
+from device.speaker import CUT, FINISHED, expected_duration_s, wav_duration_s
 from device.speech import URGENT_PLACES, Announcer, SpeechConfig
 
 log = logging.getLogger(__name__)
@@ -55,16 +55,20 @@ TARGETS = {
 
 
 class SimSpeaker:
-    """A speaker on the eval's clock: an utterance lasts ``duration(text, rate)`` s."""
+    """A speaker on the eval's clock: an utterance lasts ``duration(text, rate)`` s, plus its
+    earcon's length."""
 
     def __init__(self, clock: Callable[[], int], duration: Callable[[str, int], float]) -> None:
         self._clock, self._duration = clock, duration
         self._playing: tuple[Callable[[str, str], None], int] | None = None
 
-    def say(self, text: str, *, rate: int, volume: int, on_end) -> None:
+    def say(self, text: str, *, rate: int, volume: int, on_end, sound=None) -> None:
         if self._playing is not None:
             self._playing[0](CUT, "")
-        self._playing = (on_end, self._clock() + int(self._duration(text, rate) * S))
+        seconds = (wav_duration_s(sound) if sound is not None else 0.0) + (
+            self._duration(text, rate) if text else 0.0
+        )
+        self._playing = (on_end, self._clock() + int(seconds * S))
 
     def tick(self, now_ns: int) -> None:
         if self._playing is not None and now_ns >= self._playing[1]:

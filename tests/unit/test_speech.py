@@ -31,13 +31,15 @@ class FakeSpeaker:
         self.said = []  # texts, in order
         self._open = []  # (text, on_end) not ended yet
         self.volumes = []
+        self.sounds = []  # the WAV given with each text (an earcon), or None
 
-    def say(self, text, *, rate, volume, on_end):
+    def say(self, text, *, rate, volume, on_end, sound=None):
         for _, cb in self._open:  # a new utterance cuts the one playing
             cb(CUT, "")
         self._open = [(text, on_end)]
         self.said.append(text)
         self.volumes.append(volume)
+        self.sounds.append(sound)
 
     def cut(self):
         for _, cb in self._open:
