@@ -139,9 +139,7 @@ def test_an_earcon_goes_to_the_player_then_the_words(audio):
         ("busy", "aplay: main:850: audio open error: Device or resource busy"),
     ],
 )
-def test_an_earcon_that_cannot_play_is_a_failure_and_its_words_are_not_started(
-    audio, flag, expect
-):
+def test_an_earcon_that_cannot_play_is_a_failure_and_its_words_are_not_started(audio, flag, expect):
     from device.earcons import earcon_wav
 
     audio.set(flag, on=flag != "snd")

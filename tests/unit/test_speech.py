@@ -431,3 +431,138 @@ def test_speech_and_helmet_sections_of_the_configuration(tmp_path):
         load_config(config_file=path, env={})
     with pytest.raises(ConfigError, match="non-zero direction"):
         load_config({("helmet", "forward"): "0,0,0"}, env={})
+
+
+# ------------------------------------------------------------------ earcons, re-said places
+def _wav_kind(wav):
+    from device.earcons import EARCONS, earcon_wav
+
+    return next(k for k in EARCONS if earcon_wav(k) == wav) if wav is not None else None
+
+
+def test_earcons_instead_of_the_word_at_verbosity_1_and_before_it_at_2():
+    ann, speaker, clock = _start(SpeechConfig(earcons=True, verbosity=1))
+    _place(ann, 1 * S, "corridor")
+    events = _run(ann, speaker, clock, 1, 3)
+    assert speaker.said[-1] == "" and _wav_kind(speaker.sounds[-1]) == "corridor"
+    (started,) = [e for e in events if e["state"] == "started"]
+    assert started["earcon"] == "corridor" and started["text"] == "" and started["place"]
+    ann.repeat()  # the wearer did not know the tones: repeat says the word
+    _run(ann, speaker, clock, 3, 4)
+    assert speaker.said[-1] == "corridor" and speaker.sounds[-1] is None
+    ann.verbosity(+1)
+    _run(ann, speaker, clock, 4, 5)
+    _place(ann, 10 * S, "room")
+    ann.observe(dict(LAYOUT, t_ns=10 * S))
+    _run(ann, speaker, clock, 10, 13)
+    assert speaker.said[-1] == "room, about 4 by 5 metres, openings at 3 and 12 o'clock"
+    assert _wav_kind(speaker.sounds[-1]) == "room"
+
+
+def test_with_earcons_a_hazard_keeps_its_word_after_its_tones():
+    ann, speaker, clock = _start(SpeechConfig(earcons=True, verbosity=1))
+    for k in range(21):  # going down the stairs: world up = +z
+        ann.observe(
+            {
+                "type": "pose",
+                "t_ns": k * S // 10,
+                "position": [0.0, 0.0, -0.3 * k / 10],
+                "orientation": [1.0, 0.0, 0.0, 0.0],
+                "up": [0.0, 0.0, 1.0],
+            }
+        )
+    _place(ann, 2 * S, "stairs")
+    events = _run(ann, speaker, clock, 2, 3)
+    assert speaker.said[-1] == "stairs going down"
+    assert _wav_kind(speaker.sounds[-1]) == "stairs down"
+    (started,) = [e for e in events if e["state"] == "started"]
+    assert started["priority"] == URGENT and started["earcon"] == "stairs down"
+    _place(ann, 10 * S, "elevator")
+    _run(ann, speaker, clock, 10, 11)
+    assert speaker.said[-1] == "elevator" and _wav_kind(speaker.sounds[-1]) == "elevator"
+
+
+def test_earcons_are_cut_and_failed_like_words():
+    ann, speaker, clock = _start(SpeechConfig(earcons=True, verbosity=1, retry_s=1.0))
+    _place(ann, 1 * S, "door")
+    ann.poll(int(2.5 * S))
+    assert speaker.playing == "" and _wav_kind(speaker.sounds[-1]) == "door"
+    speaker.end(FAILED, "aplay: main:850: audio open error: Device or resource busy")
+    events = ann.poll(int(2.6 * S))
+    assert [(e["type"], e.get("state")) for e in events] == [("speech", "failed"), ("error", None)]
+    assert ann.health()["state"] == "failed"
+    ann.poll(int(3.7 * S))
+    assert _wav_kind(speaker.sounds[-1]) == "door"  # retried
+    ann.poll(int(3.8 * S), {"camera": "ok"})
+    events = ann.poll(4 * S, {"camera": "reopening"})
+    assert speaker.said[-1] == "camera lost"
+    assert [(e["text"], e["state"]) for e in ann.poll(int(4.1 * S))] == [("", "cut")]
+
+
+def test_earcons_need_a_player():
+    with pytest.raises(ValueError, match=r'earcons = true with player = "": expected a player'):
+        SpeechConfig(earcons=True, player="")
+
+
+def test_a_place_cut_by_a_sensor_word_is_said_again_if_still_current():
+    ann, speaker, clock = _start()
+    ann.poll(0, {"camera": "ok"})
+    _place(ann, 1 * S, "corridor")
+    ann.poll(int(2.5 * S), {"camera": "ok"})
+    assert speaker.playing == "corridor"
+    ann.poll(3 * S, {"camera": "reopening"})  # urgent: cuts the corridor
+    assert speaker.playing == "camera lost"
+    events = ann.poll(int(3.1 * S), {"camera": "reopening"})
+    assert [(e["text"], e["state"]) for e in events] == [("corridor", "cut")]
+    speaker.end()
+    events = ann.poll(int(4.0 * S), {"camera": "reopening"})
+    assert speaker.playing == "corridor"  # said again after the urgent word, the same id
+    started = [e for e in events if e["state"] == "started"]
+    assert started[0]["id"] == [e["id"] for e in events if e["text"] == "corridor"][0]
+    speaker.end()
+    ann.poll(int(4.1 * S), {"camera": "reopening"})
+    # a place the filter left while the urgent word played is not said again; nor a stale one
+    _place(ann, 10 * S, "room")
+    ann.poll(int(11.5 * S), {"camera": "reopening"})
+    assert speaker.playing == "room"
+    ann.poll(12 * S, {"camera": "ok"})
+    ann.poll(int(12.1 * S), {"imu": "ok"})
+    ann.poll(int(12.2 * S), {"imu": "failed"})
+    assert speaker.playing == "motion sensor lost"
+    _place(ann, int(12.3 * S), "door")  # the filter moved on (not said yet: its dwell)
+    speaker.end()
+    ann.poll(int(12.4 * S))
+    assert speaker.playing != "room"
+    assert speaker.said.count("room") == 1
+
+
+def test_a_place_cut_by_its_own_stale_age_is_dropped():
+    ann, speaker, clock = _start(SpeechConfig(stale_s=2.0))
+    ann.poll(0, {"camera": "ok"})
+    _place(ann, 1 * S, "corridor")
+    ann.poll(int(2.5 * S), {"camera": "ok"})
+    ann.poll(3 * S, {"camera": "reopening"})
+    ann.poll(int(3.1 * S))
+    ann.poll(int(5.0 * S))  # the urgent word still plays: the corridor is now 2.5 s old
+    speaker.end()
+    ann.poll(int(5.1 * S))
+    assert speaker.said.count("corridor") == 1 and speaker.playing is None
+
+
+def test_a_room_seen_at_an_angle_is_said_with_its_own_size():
+    from device.speech import floor_size
+
+    c, s = math.cos(math.radians(40)), math.sin(math.radians(40))
+    R = np.array([[c, -s], [s, c]])
+    box = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 6.0], [0.0, 6.0]]) @ R.T
+    assert floor_size(box) == pytest.approx((4.0, 6.0))
+    ell = np.array([[0, 0], [5, 0], [5, 2], [2, 2], [2, 4], [0, 4]], float) @ R.T
+    assert floor_size(ell) == pytest.approx((4.0, 5.0))
+    text = layout_summary(
+        dict(LAYOUT, floor_polygon=box.tolist(), openings=[]),
+        None,
+        None,
+        (0.0, -1.0, 0.0),
+        min_consistency=0.75,
+    )
+    assert text == "about 4 by 6 metres"  # the camera-frame bounding box would be 7 by 7
