@@ -259,7 +259,7 @@ def score(
         "true_changes": true_changes,
         "urgent": urgent,
         "sensor_loss_said_after_s": loss,
-        "said": [(round(e["t_s"], 2), e["text"], e["priority"]) for e in started],
+        "said": [(round(e["t_s"], 2), _heard(e), e["priority"]) for e in started],
         "filter": [(round(t, 2), label, round(c, 3)) for t, label, c in changes],
         "truth": [(label, round(a, 2), round(b, 2)) for label, a, b in raw_segments(truth, t_s)],
     }
@@ -475,6 +475,12 @@ def write_plots(report: dict[str, Any], out_dir: Path) -> list[Path]:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _heard(e: dict[str, Any]) -> str:
+    """What the wearer heard of a ``speech`` event: its earcon's tones, then its text."""
+    tones = f"({e['earcon']} tones)" if e.get("earcon") else ""
+    return " ".join(t for t in (tones, e["text"]) if t)
 
 
 def _max(values) -> float | None:

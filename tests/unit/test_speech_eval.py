@@ -4,6 +4,7 @@ figures against a known truth."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from device.speech_eval import pooled, score, simulate, stable_segments
 
@@ -76,3 +77,23 @@ def test_timeline_plot_is_written(tmp_path):
     sim = simulate(truth, t_s, labels, positions, R_wc)
     (path,) = write_plots({"walks": {"synthetic": score(truth, t_s, sim, None)}}, tmp_path)
     assert path.name == "speech-synthetic.png" and path.stat().st_size > 10_000
+
+
+def test_the_walk_with_earcons_is_tones_and_the_hazard_keeps_its_word():
+    from device.earcons import earcon_duration_s
+    from device.speech import SpeechConfig
+
+    truth, t_s, labels, positions, R_wc = _walk()
+    config = SpeechConfig(earcons=True, verbosity=1)
+    sim = simulate(truth, t_s, labels, positions, R_wc, config=config)
+    result = score(truth, t_s, sim, None)
+    said = [text for _, text, _ in result["said"]]
+    assert "(room tones)" in said and "(corridor tones)" in said and "room" not in said
+    assert "(stairs up tones) stairs going up" in said
+    (urgent,) = result["urgent"]
+    assert urgent["said"] and urgent["after_filter_s"] <= 1.0
+    # an utterance lasts its tones: the corridor's ends 0.12 s after it started
+    events = sim["events"]
+    corridor = next(e for e in events if e.get("earcon") == "corridor" and e["state"] == "started")
+    (end,) = [e for e in events if e["id"] == corridor["id"] and e["state"] == "finished"]
+    assert end["t_s"] - corridor["t_s"] == pytest.approx(earcon_duration_s("corridor"), abs=0.11)

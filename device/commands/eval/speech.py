@@ -1,12 +1,15 @@
 """``omnihelm eval speech``: what the wearer would hear on simulated walks, against the truth.
 
     omnihelm eval speech [--json] [--plots DIR] [--building SEED ...] [--walk route|reverse ...]
-                         [--frames N] [--fps F] [--cache DIR | --no-cache]
+                         [--frames N] [--fps F] [--earcons] [--verbosity 0|1|2]
+                         [--cache DIR | --no-cache]
 
 Per building's test walk: place utterances per minute, the share of utterances completed, the
 filter's changes per minute against the truth's, each true change of place (lasting >= 3 s) and
 how soon it was said, each urgent place (stairs, elevator) and how soon its word was said after
 the filter's change and the true one, a camera loss's latency; then the issue's targets.
+``--earcons`` and ``--verbosity`` set those of ``[speech]`` (the other settings are its
+defaults): with earcons at verbosity 1 a place is its tones alone.
 ``--plots DIR`` writes a timeline per walk (true places, the filter's, what was said) as PNG
 (needs the ``plots`` extra: matplotlib). Computation: :mod:`device.speech_eval`.
 """
@@ -48,6 +51,10 @@ def register(subparsers) -> None:
         help="at most N frames of each test walk (default 1400: the whole route at 5 fps)",
     )
     p.add_argument("--fps", type=float, default=5.0, help="test stream frame rate (default 5)")
+    p.add_argument("--earcons", action="store_true", help="[speech] earcons = true")
+    p.add_argument(
+        "--verbosity", type=int, choices=(0, 1, 2), help="[speech] verbosity (default 2)"
+    )
     cache = p.add_mutually_exclusive_group()
     cache.add_argument("--cache", metavar="DIR", type=Path, help="frame cache folder")
     cache.add_argument("--no-cache", action="store_true", help="render without caching")
@@ -55,7 +62,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from dataclasses import replace
+
     from device import speech_eval
+    from device.speech import SpeechConfig
     from pipeline.eval.frames import default_cache_dir
 
     if args.frames is not None and args.frames < 50:
@@ -67,12 +77,16 @@ def run(args) -> int:
 
         check_plotting()  # fail before minutes of work, not after
     cache = None if args.no_cache else (args.cache or default_cache_dir())
+    config = replace(SpeechConfig(), earcons=args.earcons)
+    if args.verbosity is not None:
+        config = replace(config, verbosity=args.verbosity)
     report = speech_eval.run(
         tuple(args.building or (1, 2, 3)),
         walks=tuple(args.walk or ("route", "reverse")),
         frames=args.frames,
         fps=args.fps,
         cache_dir=cache,
+        config=config,
         progress=lambda m: print(m, file=sys.stderr),
     )
     if args.plots is not None:
