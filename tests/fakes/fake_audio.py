@@ -6,7 +6,8 @@ it: the device is gone), ``busy`` = another program holds it, ``hang`` = the pla
 with an ALSA error on stderr when there is no device (the trap of issue 18); with ``--stdout``
 it writes WAV bytes; an unknown voice is "Failed to read voice" and exit 1; aplay exits 1 with
 "audio open error" when the device is missing or busy. ``said.log`` gets espeak-ng's arguments,
-``played.log`` a line per playback, ``last.wav`` what aplay was last given.
+``played.log`` a line per playback (aplay's: with the bytes it played), ``last.wav`` what aplay
+was last given.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ if [ -e "$dir/busy" ]; then
     echo "aplay: main:850: audio open error: Device or resource busy" >&2; exit 1
 fi
 if [ -e "$dir/hang" ]; then exec sleep 30; fi
-echo played >> "$dir/played.log"
+echo "played $(wc -c < "$dir/last.wav")" >> "$dir/played.log"
 """
 
 
@@ -72,6 +73,13 @@ class FakeAudio:
     def played(self) -> int:
         log = self.dir / "played.log"
         return len(log.read_text().splitlines()) if log.exists() else 0
+
+    @property
+    def played_bytes(self) -> list[int]:
+        """The size of each sound aplay played, in order."""
+        log = self.dir / "played.log"
+        lines = log.read_text().splitlines() if log.exists() else []
+        return [int(ln.split()[1]) for ln in lines if len(ln.split()) == 2]
 
     @property
     def last_wav(self) -> bytes:

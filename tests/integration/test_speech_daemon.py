@@ -1,5 +1,6 @@
 """Speech under a running daemon: the audio device removed mid-run is detected, reported
-(``error`` event, ``health``) and retried; ``omnihelm say`` with the same fake programs."""
+(``error`` event, ``health``) and retried; earcons through the same player with a vibration
+motor that is missing; ``omnihelm say`` with the same fake programs."""
 
 from __future__ import annotations
 
@@ -106,6 +107,63 @@ def test_audio_device_removed_under_a_running_daemon(tmp_path):
     # retried once the device was back: the stairs were said after all
     assert ("stairs", "failed") in speech and ("stairs", "finished") in speech
     assert speech[-1] == ("navigation stopped", "started")
+
+
+class Collect:
+    name = "collect"
+
+    def __init__(self, stage):
+        self.stage = stage
+        self.events = []
+
+    def emit(self, event, line):
+        self.events.append(event)
+        if event["type"] == "speech" and event["text"] == "simulation mode":
+            if event["state"] == "finished":
+                self.stage.armed = True
+
+    def close(self):
+        pass
+
+
+def test_earcons_and_a_missing_motor_under_a_running_daemon(tmp_path):
+    from device.earcons import earcon_wav
+
+    audio = make_fake_audio(tmp_path / "card")
+    stage = Stairs()
+    sink = Collect(stage)
+    motor = tmp_path / "no-vibrator"
+    config = load_config(
+        {
+            ("devices", "camera"): SIM,
+            ("devices", "imu"): SIM,
+            ("devices", "gps"): "",
+            ("sinks", "stdout"): False,
+            ("speech", "urgent_dwell_s"): 0.0,
+            ("speech", "earcons"): True,
+            ("haptic", "device"): str(motor),
+            ("daemon", "health_interval_s"): 60.0,  # the motor's failure brings its own
+        },
+        env=NOENV,
+    )
+    session = run(
+        config,
+        extra_sinks=[sink],
+        slots=[StageSlot("place", stage, FRAME)],
+        speaker=lambda: EspeakSpeaker(audio.espeak, "en", which=audio.which),
+    )
+    assert session.stats.exit_status == 0  # a missing motor never stops the daemon
+    errors = [e for e in sink.events if e["type"] == "error" and e["source"] == "haptic"]
+    assert len(errors) == 1 and errors[0]["message"].startswith(f"opening vibration motor {motor}")
+    (health,) = [e for e in sink.events if e["type"] == "health"][:1]
+    assert health["speech"]["state"] == "ok" and health["speech"]["haptic"]["state"] == "failed"
+    speech = [
+        (e["text"], e["state"], e.get("earcon")) for e in sink.events if e["type"] == "speech"
+    ]
+    # the stairs: their tones then their word, one utterance through the fake aplay
+    assert ("stairs", "started", "stairs") in speech and ("stairs", "finished", "stairs") in speech
+    assert audio.said.count("-v en -s 175 -a 100 --stdout stairs") == 1
+    assert len(earcon_wav("stairs")) in audio.played_bytes
 
 
 def test_say_command_plays_or_says_why_not(tmp_path, monkeypatch, capsys):
