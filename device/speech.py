@@ -138,8 +138,18 @@ class SpeechConfig:
     verbosity
         0 urgent only (and answers), 1 + place changes, 2 + the layout of rooms (default 2).
     layout_confidence
-        The layout's consistency (0..1) from which its summary is said (default 0.75; below,
-        nothing about the room's shape).
+        The layout's ``consistency`` from which its summary (size, openings) is said; below,
+        nothing about the room's shape (default 1.0). The consistency is no probability: the
+        share of the frame's edge pixels consistent with the box plus the boundary term (up to
+        ``[layout] boundary_weight``, 0.25), so 0..1.25, and the layout stage already gives no
+        layout below ``[layout] min_consistency`` (0.6). On the 100 room layouts of the three
+        buildings' routes (``python -m tools.layout_speech``: 640x480, ceiling estimated) it
+        spans 0.955-1.115 (median 1.02) and tells good layouts from bad ones weakly
+        (correlation with IoU 0.25): 0.75 kept all 100 (mean IoU 0.76, size said within 1 m
+        on both sides 67 %); 1.0 keeps 72 (0.78, 71 %); 1.04 keeps 27 (0.80, 82 %). 1.0: a
+        layout whose box explains at least as much as the frame's edge pixels. The openings
+        found are right 13 % of the time whatever the threshold (the layout's doorway test,
+        ``docs/layout.md``).
     earcons
         Place changes as short tones (:mod:`device.earcons`) where the wearer prefers them:
         the tones alone at verbosity 1, before the word at 2; stairs and elevators keep their
@@ -168,7 +178,7 @@ class SpeechConfig:
     stale_s: float = tunable(4.0, gt=0)
     retry_s: float = tunable(1.0, gt=0)
     verbosity: int = tunable(2, ge=0, le=VERBOSITY_MAX)
-    layout_confidence: float = tunable(0.75, ge=0, le=1)
+    layout_confidence: float = tunable(1.0, ge=0)
     earcons: bool = False
     board_check_s: float = tunable(10.0, gt=0)
     board_repeat_s: float = tunable(300.0, gt=0)

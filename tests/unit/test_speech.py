@@ -321,7 +321,7 @@ LAYOUT = {
     "floor_polygon": [[-2.0, -1.5], [2.1, -1.5], [2.1, 3.6], [-2.0, 3.6]],
     # floor frame: x = camera x (right), y = up x x; with up = -z_cam: y = -y_cam = forward
     "openings": [{"from": [2.1, 0.0], "to": [2.1, 1.0]}, {"from": [-0.5, 3.6], "to": [0.5, 3.6]}],
-    "consistency": 0.9,
+    "consistency": 1.03,  # the box's share of edge pixels plus its boundary term
     "up_cam": [0.0, 0.0, -1.0],
 }
 
@@ -566,3 +566,11 @@ def test_a_room_seen_at_an_angle_is_said_with_its_own_size():
         min_consistency=0.75,
     )
     assert text == "about 4 by 6 metres"  # the camera-frame bounding box would be 7 by 7
+
+
+def test_a_room_whose_layout_explains_less_than_its_pixels_is_said_without_its_shape():
+    ann, speaker, clock = _start()
+    _place(ann, 1 * S, "room")
+    ann.observe(dict(LAYOUT, t_ns=1 * S, consistency=0.98))  # below the default 1.0
+    _run(ann, speaker, clock, 1, 3)
+    assert speaker.said[-1] == "room"
