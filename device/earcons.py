@@ -140,6 +140,13 @@ def synthesize(
     return np.round(samples * (LEVEL * volume * 32767 / peak)).astype(np.int16)
 
 
+def earcon_volume(amplitude: int) -> float:
+    """The earcon volume (0..1) that goes with espeak-ng amplitude ``amplitude`` (0..200): its
+    default, 100, plays the tones at their level (:data:`LEVEL`), softer steps scale them down,
+    louder ones keep the headroom."""
+    return max(0, min(100, int(amplitude))) / 100.0
+
+
 def earcon_wav(kind: str, *, volume: float = 1.0) -> bytes:
     """The earcon of a place kind as a WAV file's bytes (16-bit mono PCM at SAMPLE_RATE).
 
@@ -172,6 +179,7 @@ __all__ = [
     "SAMPLE_RATE",
     "Tone",
     "earcon_duration_s",
+    "earcon_volume",
     "earcon_wav",
     "synthesize",
 ]

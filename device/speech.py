@@ -61,7 +61,7 @@ import numpy as np
 
 from device import messages
 from device.board import DISK_FULL, BoardMonitor
-from device.earcons import EARCONS, earcon_wav
+from device.earcons import EARCONS, earcon_volume, earcon_wav
 from device.haptic import PATTERNS, URGENT_PATTERN, HapticChannel
 from device.speaker import CUT, FAILED, FINISHED, Speaker
 from pipeline.tunables import check_ranges, tunable
@@ -770,9 +770,7 @@ class Announcer:
         self._out.append(self._speech_event(head, "started", now_ns))
         sound = None
         if head.earcon and head.motif is not None:
-            # the tones at the words' loudness: espeak-ng's default amplitude (100) plays them at
-            # their level (-6 dBFS), softer steps scale them down, louder ones keep the headroom
-            sound = _earcon(head.motif, min(100, self.volume_level))
+            sound = _earcon(head.motif, self.volume_level)
         self.speaker.say(
             head.text,
             rate=self.config.rate,
@@ -791,11 +789,10 @@ class Announcer:
             self.haptic.pulse(pattern, now_ns, cut=head.priority == URGENT)
 
 
-@functools.lru_cache(maxsize=64)
-def _earcon(kind: str, volume: int) -> bytes:
-    """The WAV of ``kind``'s earcon at espeak-ng amplitude ``volume`` (0..100: 0..1 of its
-    level)."""
-    return earcon_wav(kind, volume=volume / 100.0)
+@functools.lru_cache(maxsize=128)
+def _earcon(kind: str, amplitude: int) -> bytes:
+    """The WAV of ``kind``'s earcon at the words' espeak-ng ``amplitude``."""
+    return earcon_wav(kind, volume=earcon_volume(amplitude))
 
 
 class SpeechSink:

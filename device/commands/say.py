@@ -5,7 +5,9 @@ Uses ``[speech]`` of the configuration (``--config`` or ``/etc/omnihelm/omnihelm
 command, voice, rate, volume, player and output, as the daemon would; ``--output`` tries
 another device. Exit status 0 when it played, 1 with the player's or espeak-ng's error when it
 did not (no device, a busy one, a missing voice, a missing program), 2 for a bad configuration.
-``--catalogue`` prints every message the helmet says instead (a Markdown table).
+``--earcon KIND`` plays that place kind's tones (``[speech] earcons``) before the text, or
+alone when no text is given. ``--catalogue`` prints every message the helmet says instead (a
+Markdown table).
 """
 
 from __future__ import annotations
@@ -27,6 +29,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--output", metavar="DEVICE", help="output device instead of [speech]'s")
     parser.add_argument("--voice", metavar="VOICE", help="espeak-ng voice instead of [speech]'s")
     parser.add_argument(
+        "--earcon",
+        metavar="KIND",
+        help="play the tones of a place kind first (corridor, room, door, elevator, stairs, "
+        "'stairs up', 'stairs down'); alone without TEXT",
+    )
+    parser.add_argument(
         "--catalogue", action="store_true", help="print the message catalogue and exit"
     )
     parser.set_defaults(func=run)
@@ -44,7 +52,13 @@ def run(args: argparse.Namespace) -> int:
 
     cli = {("speech", "output"): args.output, ("speech", "voice"): args.voice}
     config = load_config(cli, config_file=args.config).speech
-    text = " ".join(args.text) or messages.text("speech.test", config.language)
+    sound = None
+    if args.earcon is not None:
+        from device.earcons import earcon_volume, earcon_wav
+
+        sound = earcon_wav(args.earcon, volume=earcon_volume(config.volume))  # as the daemon
+    default = "" if sound is not None else messages.text("speech.test", config.language)
+    text = " ".join(args.text) or default
     speaker = EspeakSpeaker(
         config.command,
         config.voice,
@@ -59,13 +73,16 @@ def run(args: argparse.Namespace) -> int:
         result.append((outcome, reason))
         done.set()
 
-    speaker.say(text, rate=config.rate, volume=config.volume, on_end=on_end)
+    speaker.say(text, rate=config.rate, volume=config.volume, on_end=on_end, sound=sound)
     # the speaker's own stall check ends a playback that hangs; this bound is only a backstop
-    done.wait(expected_duration_s(text, config.rate) * 1.5 + config.stall_s + 5.0)
+    done.wait(expected_duration_s(text, config.rate) * 1.5 + 2 * config.stall_s + 5.0)
     speaker.close(1.0)
     outcome, reason = result[0] if result else ("failed", "no answer from the speaker")
     if outcome != FINISHED:
         print(f"omnihelm say: error: {reason} ({speaker.describe()})", file=sys.stderr)
         return 1
-    print(f"said {text!r} through {speaker.describe()}")
+    what = " and ".join(
+        w for w in (f"the {args.earcon} tones" if sound else "", repr(text) if text else "") if w
+    )
+    print(f"said {what} through {speaker.describe()}")
     return 0

@@ -167,6 +167,8 @@ def test_earcons_and_a_missing_motor_under_a_running_daemon(tmp_path):
 
 
 def test_say_command_plays_or_says_why_not(tmp_path, monkeypatch, capsys):
+    from device.earcons import earcon_wav
+
     audio = make_fake_audio(tmp_path / "card")
     monkeypatch.setenv("PATH", f"{audio.dir}:/usr/bin:/bin")
     monkeypatch.setenv("OMNIHELM_CONFIG", "/nonexistent/omnihelm.toml")
@@ -177,3 +179,10 @@ def test_say_command_plays_or_says_why_not(tmp_path, monkeypatch, capsys):
     assert main(["say", "--output", "plughw:1,0"]) == 1
     err = capsys.readouterr().err
     assert "audio open error: No such file or directory" in err and "-D plughw:1,0" in err
+    audio.set("snd")
+    assert main(["say", "--earcon", "stairs up"]) == 0
+    assert "said the stairs up tones through" in capsys.readouterr().out
+    assert audio.last_wav == earcon_wav("stairs up")
+    assert len(audio.said) == 2  # the tones alone: espeak-ng not run
+    assert main(["say", "--earcon", "kitchen"]) == 2
+    assert "earcon 'kitchen': unknown place kind" in capsys.readouterr().err
