@@ -216,6 +216,8 @@ class Utterance:
     word: str = ""
     #: its haptic pattern was played (a retried or re-said utterance does not pulse again)
     pulsed: bool = False
+    #: a room's place change (ns): its layout's summary is added to ``word`` at each start
+    layout_since: int | None = None
 
 
 def _rank(u: Utterance) -> tuple[int, int]:
@@ -684,10 +686,8 @@ class Announcer:
         kind = self._place_kind(category)
         word = self._place_word(category, kind)
         text = word
-        if category in LAYOUT_PLACES and self.verbosity_level >= 2:
-            summary = self._summary(since)
-            if summary:
-                text = f"{text}, {summary}"
+        # a room's layout is summed up as its utterance starts (the clock directions of then)
+        layout = since if category in LAYOUT_PLACES and self.verbosity_level >= 2 else None
         earcon = self.config.earcons and kind in EARCONS
         if earcon and not urgent and self.verbosity_level < 2:
             text = ""  # the tones alone (a hazard keeps its word)
@@ -696,7 +696,15 @@ class Announcer:
         motif = kind if kind in EARCONS else None
         priority = URGENT if urgent else NORMAL
         self._enqueue(
-            text, priority, "place", now_ns, category, motif=motif, earcon=earcon, word=word
+            text,
+            priority,
+            "place",
+            now_ns,
+            category,
+            motif=motif,
+            earcon=earcon,
+            word=word,
+            layout_since=layout,
         )
 
     def _place_kind(self, category: str) -> str:
@@ -765,6 +773,9 @@ class Announcer:
         head.started_ns = now_ns
         self._current = head
         self._inflight[head.id] = head
+        if head.layout_since is not None:  # waited, or re-said: the head may have turned
+            summary = self._summary(head.layout_since)
+            head.text = f"{head.word}, {summary}" if summary else head.word
         if head.kind != "answer":
             self.last_text = head.text or head.word
         self._out.append(self._speech_event(head, "started", now_ns))

@@ -574,3 +574,25 @@ def test_a_room_whose_layout_explains_less_than_its_pixels_is_said_without_its_s
     ann.observe(dict(LAYOUT, t_ns=1 * S, consistency=0.98))  # below the default 1.0
     _run(ann, speaker, clock, 1, 3)
     assert speaker.said[-1] == "room"
+
+
+def test_a_waiting_room_is_summed_up_with_the_directions_of_when_it_starts():
+    from pipeline.geometry import quat_from_matrix
+
+    def pose(t, R):
+        q = quat_from_matrix(R).tolist()
+        ann.observe({"type": "pose", "t_ns": t, "position": [0.0, 0.0, 0.0], "orientation": q})
+
+    ann, speaker, clock = _start()
+    pose(0, np.eye(3))
+    _place(ann, 1 * S, "room")
+    ann.observe(dict(LAYOUT, t_ns=1 * S))
+    ann.repeat()  # an answer plays while the room's dwell ends: the room waits
+    ann.poll(int(1.0 * S))
+    ann.poll(int(2.6 * S))
+    assert speaker.playing == "helmet ready"
+    c, s = math.cos(math.pi / 2), math.sin(math.pi / 2)
+    pose(int(2.8 * S), np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))  # turned right
+    speaker.end()
+    ann.poll(3 * S)
+    assert speaker.playing == "room, about 4 by 5 metres, openings at 9 and 12 o'clock"
