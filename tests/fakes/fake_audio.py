@@ -1,4 +1,5 @@
-"""Stand-ins for espeak-ng and aplay at the process boundary, with their failure behaviours.
+"""Stand-ins for espeak-ng and aplay at the process boundary, with their failure behaviours;
+and a speaker that only records (:class:`FakeSpeaker`, for the announcer's policy).
 
 The folder they are made in is the "sound card": ``snd`` present = a device to play on (remove
 it: the device is gone), ``busy`` = another program holds it, ``hang`` = the player never ends,
@@ -14,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+
+from device.speaker import CUT, FINISHED
 
 ESPEAK = r"""#!/bin/sh
 dir='{dir}'
@@ -106,3 +109,46 @@ def make_fake_audio(folder: Path, voices=("en",)) -> FakeAudio:
         prog.chmod(0o755)
         paths.append(str(prog))
     return FakeAudio(folder, *paths)
+
+
+class FakeSpeaker:
+    """Records what it is asked to say; the test ends utterances (as the speaker thread would)."""
+
+    def __init__(self):
+        self.said = []  # texts, in order
+        self._open = []  # (text, on_end) not ended yet
+        self.volumes = []
+        self.sounds = []  # the WAV given with each text (an earcon), or None
+
+    def say(self, text, *, rate, volume, on_end, sound=None):
+        for _, cb in self._open:  # a new utterance cuts the one playing
+            cb(CUT, "")
+        self._open = [(text, on_end)]
+        self.said.append(text)
+        self.volumes.append(volume)
+        self.sounds.append(sound)
+
+    def cut(self):
+        for _, cb in self._open:
+            cb(CUT, "")
+        self._open = []
+
+    def end(self, outcome=FINISHED, reason=""):
+        text, cb = self._open.pop(0)
+        cb(outcome, reason)
+        return text
+
+    @property
+    def playing(self):
+        return self._open[0][0] if self._open else None
+
+    def close(self, timeout=3.0):
+        pass
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0
+
+    def __call__(self):
+        return self.t

@@ -137,7 +137,7 @@ S = 1_000_000_000
 def _announcer(path, **config):
     from device.haptic import HapticChannel
     from device.speech import Announcer, SpeechConfig
-    from tests.unit.test_speech import Clock, FakeSpeaker
+    from tests.fakes.fake_audio import Clock, FakeSpeaker
 
     speaker, clock = FakeSpeaker(), Clock()
     channel = HapticChannel(str(path), retry_s=5.0)
@@ -282,7 +282,7 @@ def test_haptic_section_of_the_configuration_builds_the_channel(motor_node, tmp_
 
     path, reader, kernel = motor_node
     config = load_config({("haptic", "device"): str(path)}, env={})
-    from tests.unit.test_speech import FakeSpeaker
+    from tests.fakes.fake_audio import FakeSpeaker
 
     sink = build_speech(config, speaker=FakeSpeaker)
     assert sink.announcer.haptic is not None and sink.announcer.haptic.path == str(path)

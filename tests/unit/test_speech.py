@@ -10,7 +10,7 @@ import pytest
 
 from device import messages
 from device.board import BoardLimits, BoardMonitor
-from device.speaker import CUT, FAILED, FINISHED
+from device.speaker import FAILED
 from device.speech import (
     INFO,
     NORMAL,
@@ -20,51 +20,9 @@ from device.speech import (
     clock_hour,
     layout_summary,
 )
+from tests.fakes.fake_audio import Clock, FakeSpeaker
 
 S = 1_000_000_000
-
-
-class FakeSpeaker:
-    """Records what it is asked to say; the test ends utterances (as the speaker thread would)."""
-
-    def __init__(self):
-        self.said = []  # texts, in order
-        self._open = []  # (text, on_end) not ended yet
-        self.volumes = []
-        self.sounds = []  # the WAV given with each text (an earcon), or None
-
-    def say(self, text, *, rate, volume, on_end, sound=None):
-        for _, cb in self._open:  # a new utterance cuts the one playing
-            cb(CUT, "")
-        self._open = [(text, on_end)]
-        self.said.append(text)
-        self.volumes.append(volume)
-        self.sounds.append(sound)
-
-    def cut(self):
-        for _, cb in self._open:
-            cb(CUT, "")
-        self._open = []
-
-    def end(self, outcome=FINISHED, reason=""):
-        text, cb = self._open.pop(0)
-        cb(outcome, reason)
-        return text
-
-    @property
-    def playing(self):
-        return self._open[0][0] if self._open else None
-
-    def close(self, timeout=3.0):
-        pass
-
-
-class Clock:
-    def __init__(self):
-        self.t = 0
-
-    def __call__(self):
-        return self.t
 
 
 def _start(config=None, **kw):
