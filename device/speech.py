@@ -37,13 +37,15 @@ Earcons (``earcons = true``, :mod:`device.earcons`): a place change is its tones
 word at verbosity 1, the tones then the word (and a room's layout) at verbosity 2; stairs and
 elevators always keep their word after the tones (a tone alone is not enough for a hazard).
 The tones are part of the utterance (the ``speech`` event's ``earcon``: the place kind), played
-by the speaker's thread, cut and failed like words. ``repeat`` says the place's word.
+by the speaker's thread, cut and failed like words. ``repeat`` says the place's word; a place
+with no tones of its own (``outdoor``) keeps its word.
 
 The haptic channel (``[haptic] device``, :class:`device.haptic.HapticChannel`) pulses the
 place's pattern as a place utterance first starts (earcons or not, verbosity 1 or 2) and
 :data:`device.haptic.URGENT_PATTERN` as any other urgent one does, stopping what pulses first;
-muted, only the urgent ones (as the voice). Its failures are ``error`` events (source
-``haptic``) and ``health``'s ``haptic``.
+muted, only the urgent ones (as the voice). It pulses whether or not the audio plays (a
+retried utterance does not pulse again). Its failures are ``error`` events (source ``haptic``)
+and ``health``'s ``haptic``.
 """
 
 from __future__ import annotations
