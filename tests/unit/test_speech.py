@@ -554,3 +554,11 @@ def test_a_waiting_room_is_summed_up_with_the_directions_of_when_it_starts():
     speaker.end()
     ann.poll(3 * S)
     assert speaker.playing == "room, about 4 by 5 metres, openings at 9 and 12 o'clock"
+
+
+def test_with_earcons_a_place_without_tones_keeps_its_word():
+    ann, speaker, clock = _start(SpeechConfig(earcons=True, verbosity=1))
+    _place(ann, 1 * S, "outdoor")
+    events = _run(ann, speaker, clock, 1, 3)
+    assert speaker.said[-1] == "outside" and speaker.sounds[-1] is None
+    assert "earcon" not in [e for e in events if e["state"] == "started"][0]
