@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from device.speaker import CUT, FINISHED, expected_duration_s
+from device.speaker import CUT, FINISHED, expected_duration_s, wav_duration_s
 from device.speech import URGENT_PLACES, Announcer, SpeechConfig
 
 log = logging.getLogger(__name__)
@@ -55,16 +55,20 @@ TARGETS = {
 
 
 class SimSpeaker:
-    """A speaker on the eval's clock: an utterance lasts ``duration(text, rate)`` s."""
+    """A speaker on the eval's clock: an utterance lasts ``duration(text, rate)`` s, plus its
+    earcon's length."""
 
     def __init__(self, clock: Callable[[], int], duration: Callable[[str, int], float]) -> None:
         self._clock, self._duration = clock, duration
         self._playing: tuple[Callable[[str, str], None], int] | None = None
 
-    def say(self, text: str, *, rate: int, volume: int, on_end) -> None:
+    def say(self, text: str, *, rate: int, volume: int, on_end, sound=None) -> None:
         if self._playing is not None:
             self._playing[0](CUT, "")
-        self._playing = (on_end, self._clock() + int(self._duration(text, rate) * S))
+        seconds = (wav_duration_s(sound) if sound is not None else 0.0) + (
+            self._duration(text, rate) if text else 0.0
+        )
+        self._playing = (on_end, self._clock() + int(seconds * S))
 
     def tick(self, now_ns: int) -> None:
         if self._playing is not None and now_ns >= self._playing[1]:
@@ -255,7 +259,7 @@ def score(
         "true_changes": true_changes,
         "urgent": urgent,
         "sensor_loss_said_after_s": loss,
-        "said": [(round(e["t_s"], 2), e["text"], e["priority"]) for e in started],
+        "said": [(round(e["t_s"], 2), _heard(e), e["priority"]) for e in started],
         "filter": [(round(t, 2), label, round(c, 3)) for t, label, c in changes],
         "truth": [(label, round(a, 2), round(b, 2)) for label, a, b in raw_segments(truth, t_s)],
     }
@@ -471,6 +475,12 @@ def write_plots(report: dict[str, Any], out_dir: Path) -> list[Path]:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _heard(e: dict[str, Any]) -> str:
+    """What the wearer heard of a ``speech`` event: its earcon's tones, then its text."""
+    tones = f"({e['earcon']} tones)" if e.get("earcon") else ""
+    return " ".join(t for t in (tones, e["text"]) if t)
 
 
 def _max(values) -> float | None:

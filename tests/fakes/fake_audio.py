@@ -1,4 +1,5 @@
-"""Stand-ins for espeak-ng and aplay at the process boundary, with their failure behaviours.
+"""Stand-ins for espeak-ng and aplay at the process boundary, with their failure behaviours;
+and a speaker that only records (:class:`FakeSpeaker`, for the announcer's policy).
 
 The folder they are made in is the "sound card": ``snd`` present = a device to play on (remove
 it: the device is gone), ``busy`` = another program holds it, ``hang`` = the player never ends,
@@ -6,13 +7,16 @@ it: the device is gone), ``busy`` = another program holds it, ``hang`` = the pla
 with an ALSA error on stderr when there is no device (the trap of issue 18); with ``--stdout``
 it writes WAV bytes; an unknown voice is "Failed to read voice" and exit 1; aplay exits 1 with
 "audio open error" when the device is missing or busy. ``said.log`` gets espeak-ng's arguments,
-``played.log`` a line per playback.
+``played.log`` a line per playback (aplay's: with the bytes it played), ``last.wav`` what aplay
+was last given.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+
+from device.speaker import CUT, FINISHED
 
 ESPEAK = r"""#!/bin/sh
 dir='{dir}'
@@ -35,7 +39,7 @@ echo played >> "$dir/played.log"
 
 APLAY = r"""#!/bin/sh
 dir='{dir}'
-cat > /dev/null
+cat > "$dir/last.wav"
 if [ ! -e "$dir/snd" ]; then
     echo "aplay: main:850: audio open error: No such file or directory" >&2; exit 1
 fi
@@ -43,7 +47,7 @@ if [ -e "$dir/busy" ]; then
     echo "aplay: main:850: audio open error: Device or resource busy" >&2; exit 1
 fi
 if [ -e "$dir/hang" ]; then exec sleep 30; fi
-echo played >> "$dir/played.log"
+echo "played $(wc -c < "$dir/last.wav")" >> "$dir/played.log"
 """
 
 
@@ -74,6 +78,18 @@ class FakeAudio:
         return len(log.read_text().splitlines()) if log.exists() else 0
 
     @property
+    def played_bytes(self) -> list[int]:
+        """The size of each sound aplay played, in order."""
+        log = self.dir / "played.log"
+        lines = log.read_text().splitlines() if log.exists() else []
+        return [int(ln.split()[1]) for ln in lines if len(ln.split()) == 2]
+
+    @property
+    def last_wav(self) -> bytes:
+        """What aplay read from its standard input last (an earcon's WAV, espeak-ng's output)."""
+        return (self.dir / "last.wav").read_bytes()
+
+    @property
     def said(self) -> list[str]:
         log = self.dir / "said.log"
         return log.read_text().splitlines() if log.exists() else []
@@ -93,3 +109,46 @@ def make_fake_audio(folder: Path, voices=("en",)) -> FakeAudio:
         prog.chmod(0o755)
         paths.append(str(prog))
     return FakeAudio(folder, *paths)
+
+
+class FakeSpeaker:
+    """Records what it is asked to say; the test ends utterances (as the speaker thread would)."""
+
+    def __init__(self):
+        self.said = []  # texts, in order
+        self._open = []  # (text, on_end) not ended yet
+        self.volumes = []
+        self.sounds = []  # the WAV given with each text (an earcon), or None
+
+    def say(self, text, *, rate, volume, on_end, sound=None):
+        for _, cb in self._open:  # a new utterance cuts the one playing
+            cb(CUT, "")
+        self._open = [(text, on_end)]
+        self.said.append(text)
+        self.volumes.append(volume)
+        self.sounds.append(sound)
+
+    def cut(self):
+        for _, cb in self._open:
+            cb(CUT, "")
+        self._open = []
+
+    def end(self, outcome=FINISHED, reason=""):
+        text, cb = self._open.pop(0)
+        cb(outcome, reason)
+        return text
+
+    @property
+    def playing(self):
+        return self._open[0][0] if self._open else None
+
+    def close(self, timeout=3.0):
+        pass
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0
+
+    def __call__(self):
+        return self.t
