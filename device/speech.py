@@ -152,6 +152,11 @@ class SpeechConfig:
         layout whose box explains at least as much as the frame's edge pixels. The openings
         found are right 13 % of the time whatever the threshold (the layout's doorway test,
         ``docs/layout.md``).
+    say_openings
+        Say a room's openings by clock direction after its size (default false: the layout's
+        doorways are right 13 % of the time on the simulator's rooms, ``docs/layout.md``, and a
+        doorway said where there is a wall sends the wearer at it; a size that is wrong costs
+        less. Turn it on where the layout's doorways have been measured good).
     earcons
         Place changes as short tones (:mod:`device.earcons`) where the wearer prefers them:
         the tones alone at verbosity 1, before the word at 2; stairs and elevators keep their
@@ -181,6 +186,7 @@ class SpeechConfig:
     retry_s: float = tunable(1.0, gt=0)
     verbosity: int = tunable(2, ge=0, le=VERBOSITY_MAX)
     layout_confidence: float = tunable(1.0, ge=0)
+    say_openings: bool = False
     earcons: bool = False
     board_check_s: float = tunable(10.0, gt=0)
     board_repeat_s: float = tunable(300.0, gt=0)
@@ -282,6 +288,7 @@ def layout_summary(
     forward_cam,
     *,
     min_consistency: float,
+    openings: bool = True,
     language: str = "en",
 ) -> str | None:
     """The room's size and its openings by clock direction now, or None (no layout, or one
@@ -298,6 +305,8 @@ def layout_summary(
         head has not turned (no odometry).
     forward_cam
         The helmet's forward, camera frame (``[helmet] forward``).
+    openings
+        Say the openings (``[speech] say_openings``); False: the size alone.
     """
     polygon = layout.get("floor_polygon")
     up = layout.get("up_cam")
@@ -314,7 +323,7 @@ def layout_summary(
     R_rel = np.eye(3) if R_then is None or R_now is None else R_now.T @ R_then
     up_now = R_rel @ up_then
     hours = []
-    for opening in layout.get("openings") or []:
+    for opening in (layout.get("openings") or []) if openings else []:
         mid = (np.asarray(opening["from"], float) + np.asarray(opening["to"], float)) / 2.0
         d_now = R_rel @ (mid[0] * x + mid[1] * y)
         hours.append(clock_hour(d_now, forward_cam, up_now))
@@ -748,6 +757,7 @@ class Announcer:
             R_now,
             self.forward_cam,
             min_consistency=self.config.layout_confidence,
+            openings=self.config.say_openings,
             language=self._lang,
         )
 

@@ -303,6 +303,11 @@ def test_a_room_is_said_with_its_layout():
     _place(ann, 1 * S, "room")
     ann.observe(dict(LAYOUT, t_ns=1 * S))
     _run(ann, speaker, clock, 1, 3)
+    assert speaker.said[-1] == "room, about 4 by 5 metres"  # its openings not by default
+    ann, speaker, clock = _start(SpeechConfig(say_openings=True))
+    _place(ann, 1 * S, "room")
+    ann.observe(dict(LAYOUT, t_ns=1 * S))
+    _run(ann, speaker, clock, 1, 3)
     assert speaker.said[-1] == "room, about 4 by 5 metres, openings at 3 and 12 o'clock"
 
 
@@ -399,7 +404,7 @@ def _wav_kind(wav):
 
 
 def test_earcons_instead_of_the_word_at_verbosity_1_and_before_it_at_2():
-    ann, speaker, clock = _start(SpeechConfig(earcons=True, verbosity=1))
+    ann, speaker, clock = _start(SpeechConfig(earcons=True, verbosity=1, say_openings=True))
     _place(ann, 1 * S, "corridor")
     events = _run(ann, speaker, clock, 1, 3)
     assert speaker.said[-1] == "" and _wav_kind(speaker.sounds[-1]) == "corridor"
@@ -541,7 +546,7 @@ def test_a_waiting_room_is_summed_up_with_the_directions_of_when_it_starts():
         q = quat_from_matrix(R).tolist()
         ann.observe({"type": "pose", "t_ns": t, "position": [0.0, 0.0, 0.0], "orientation": q})
 
-    ann, speaker, clock = _start()
+    ann, speaker, clock = _start(SpeechConfig(say_openings=True))
     pose(0, np.eye(3))
     _place(ann, 1 * S, "room")
     ann.observe(dict(LAYOUT, t_ns=1 * S))
@@ -562,3 +567,11 @@ def test_with_earcons_a_place_without_tones_keeps_its_word():
     events = _run(ann, speaker, clock, 1, 3)
     assert speaker.said[-1] == "outside" and speaker.sounds[-1] is None
     assert "earcon" not in [e for e in events if e["state"] == "started"][0]
+
+
+def test_openings_are_said_only_when_the_setting_asks_for_them():
+    fwd = (0.0, -1.0, 0.0)
+    assert not SpeechConfig().say_openings  # the layout's doorways are right 13 % of the time
+    assert layout_summary(LAYOUT, None, None, fwd, min_consistency=0.75, openings=False) == (
+        "about 4 by 5 metres"
+    )
