@@ -5,41 +5,54 @@ support, a housing, or nothing), inside ``r_min`` the camera sees its own reflec
 disc). Both boundaries, and the rims of a housing around the mirror, are circles about the
 mirror's axis; a checkerboard, a bag or a window in the scene is not. Real images cut the mirror
 with the frame (the indoor image of ``shared/data`` loses its top and bottom) and surround it with
-bright housings (the outdoor one). The estimator therefore relies on edges whose gradient points
-along the radius, never on a dark border:
+housings darker or brighter than the mirror's edge (the outdoor one: a silver rim, a black ring,
+then daylight). The estimator therefore relies on edges whose gradient points along the radius,
+of either sign, never on a dark border, and it works in polar coordinates about the centre:
 
-1. **Centre by gradient voting** (the first stage of the gradient Hough transform, on a copy of
-   ~360 px): every strong edge pixel votes along its gradient line, both ways, with its gradient
-   magnitude as weight (a rim's step outweighs texture and sensor noise); all circles about the
-   axis vote for one point, straight edges smear theirs along lines. The peak of the smoothed
-   accumulator is the first centre; its height over the accumulator's mean (``peak_ratio``) says
-   whether the image has concentric circles at all. With a calibration's principal point as
-   prior (``prior=``) the accumulator is weighted by a Gaussian about it.
-2. **Radius by angular coverage**: about that centre, the edge pixels (gradients of a copy
-   smoothed twice as much as the fit's, so that a noisy housing does not outnumber the rim) whose
-   gradient points inward
-   (bright inside, dark outside) and within ``radial_cos`` of the radius are binned by radius and
-   angle; a radius's *coverage* is the share of the angles where that circle is inside the image
-   that have such an edge. A housing's rims are circles outside the mirror, so ``r_max`` is the
-   innermost coverage peak beyond ``r_max_from`` that is at least ``strong_fraction`` of the best
-   one (a housing rim can be a cleaner circle than the mirror edge that the scene interrupts).
-3. **Robust circle fit**: on each ray the sharpest bright-to-dark point near that circle (sub-pixel;
-   rays cut by the frame drop out), RANSAC (3-point samples, seeded) to drop rays where the scene
-   hides the edge, then a Tukey-weighted (IRLS) geometric fit of centre and ``r_max``; repeated
-   about the new centre until it moves < 0.5 px.
-4. ``r_min``: the strongest dark-to-bright circular step (median over rays of the radial step)
+1. **Centre by gradient voting** (the first stage of the gradient Hough transform, Ballard 1981,
+   on a copy of ~360 px): every strong edge pixel votes along its gradient line, both ways, with
+   its gradient magnitude as weight (a rim's step outweighs texture and sensor noise); all
+   circles about the axis vote for one point, straight edges smear theirs along lines. The peak
+   of the smoothed accumulator is the first centre (``peak_ratio``: its height over the
+   accumulator's mean, reported only: a panorama's sinusoid lines reach 4.8x, a real mirror cut
+   on three sides 5.9x). With a calibration's principal point as prior (``prior=``) the
+   accumulator is weighted by a Gaussian about it.
+2. **Radius: the circle where the scene ends.** About that centre, on each of ``n_rays`` rays,
+   the strong radial edges (gradient magnitude above the image's own ``edge_percentile``, within
+   ``radial_cos`` of the radius) of each sign; a radius's *coverage* is the share of the rays on
+   which the circle is inside the image that carry such an edge at it. Coverage peaks are circles
+   about the axis: the mirror's rim, a housing's rims outside it, circular things of the scene
+   (a plaza around the mast) inside. The rim is the one the scene ends at: beyond it the housing
+   is turned (circularly symmetric), its gradients radial, so the tangential gradient beyond the
+   rim is a fraction of that inside (``texture_band``), while a scene circle has scene on both
+   sides and a housing rim housing on both. Each peak is scored ``coverage x (1 - outside /
+   inside)``; ``r_max`` is the innermost peak scoring at least ``strong_fraction`` of the best (a
+   housing's rim can be a cleaner circle than the mirror's edge that the scene interrupts), and
+   its sign (mirror brighter or darker than its surround) the rim's polarity.
+3. **Robust circle fit**: on each ray the sharpest step of that polarity near the circle
+   (sub-pixel; rays cut by the frame drop out), RANSAC (3-point samples, seeded) to drop rays
+   where the scene hides the edge, then a Tukey-weighted (IRLS) geometric fit of centre and
+   ``r_max``; repeated about the new centre until it settles.
+4. **Score** (``confidence``), on the part of the fitted circle inside the frame: the share of
+   its rays whose sharpest radial step near the circle is on it (within ``ransac_tolerance``),
+   strong (the image's ``edge_percentile`` again) and of the rim's polarity: how much of the
+   visible arc carries a radial edge, times the consistency of its contrast (``coverage``: the
+   same of either sign; ``confidence / coverage`` is the consistency). A mirror's rim keeps one
+   contrast around it where the scene does not hide it; a circle fitted to a photograph's edges
+   picks up short arcs of both signs. An image is refused (:class:`NoMirrorError`, a
+   ``ValueError``, "no mirror") below ``min_confidence``, when less than ``min_visible`` of the
+   circle is in the frame (an arc that short does not fix a centre), or when no camera
+   reflection is found inside.
+5. ``r_min``: the strongest dark-to-bright circular step (median over rays of the radial step)
    between 10 % and 80 % of ``r_max`` about the same centre (a camera's reflection covers 40-46 %
    of its mirror in the real images; the bound keeps the lens's dark pupil from being taken).
 
-``confidence`` is the share of the rays on which the circle is inside the image that agree with the
-fitted edge (inliers of step 3). An image is refused (``ValueError``, "no mirror") when its
-votes have no peak (a perspective photograph: ratio <= 3 on the RGB-D frames of ``shared/data``,
->= 7 on the catadioptric ones and their crops), when no radius has enough coverage, when the
-confidence is below ``min_confidence``, or when no camera reflection is found inside.
-
-The centre is the mirror's; the reflection of a slightly tilted camera is not exactly concentric,
-and then ``r_min`` is where its boundary is on most rays. A calibration's principal point is the
-optical axis, which can sit ~10 px from the mirror's centre on real rigs.
+Every length is a fraction of the radius or of the image's shorter side, every strength a
+percentile of the image's own gradients, every direction an angle; pixel floors (a 1-px blur,
+a 1.5-px inlier band) are where sampling, not the scene, sets the limit. The centre is the
+mirror's; the reflection of a slightly tilted camera is not exactly concentric, and then ``r_min``
+is where its boundary is on most rays. A calibration's principal point is the optical axis, which
+can sit ~10 px from the mirror's centre on real rigs.
 """
 
 from __future__ import annotations
@@ -60,23 +73,23 @@ log = logging.getLogger(__name__)
 class RingSettings:
     """Tunables of :func:`estimate_mirror_ring` (fractions of a radius unless said otherwise)."""
 
-    n_rays: int = 720  #: rays of the polar sampling and angle bins of the coverage
-    vote_size: float = 360.0  #: shorter side (px) of the copy the centre is voted on
+    n_rays: int = 720  #: rays of the polar sampling (0.5 degree apart)
+    vote_size: float = 360.0  #: shorter side (px) of the copy the centre is voted on (a budget)
     vote_edges: int = 6000  #: strong edge pixels that vote (random subset, seeded)
     vote_percentile: float = 90.0  #: gradient magnitude percentile of a voting edge pixel
-    min_peak_ratio: float = 5.0  #: accumulator peak / mean below which there is no mirror
     prior_sigma: float = 0.05  #: of the shorter image side: Gaussian width of a centre prior
-    edge_percentile: float = 85.0  #: gradient magnitude percentile of a coverage edge pixel
-    radial_cos: float = 0.9  #: |cos| between gradient and radius of a radial edge pixel
+    edge_percentile: float = 85.0  #: gradient magnitude percentile of a strong edge
+    radial_cos: float = 0.9  #: |cos| between gradient and radius of a radial edge (26 degrees)
     r_max_from: float = 0.30  #: r_max beyond this fraction of half the shorter image side
-    min_coverage: float = 0.5  #: of the visible angles, for a circle to be a candidate
-    strong_fraction: float = 0.75  #: of the best coverage, for the innermost-peak rule
+    texture_band: tuple[float, float] = (0.03, 0.10)  #: the rim test's windows each side of it
+    strong_fraction: float = 0.75  #: of the best rim score, for the innermost-peak rule
     step_window: float = 0.04  #: w of the circular-step profile, fraction of r_max
     r_min_range: tuple[float, float] = (0.10, 0.80)  #: r_min search range, fraction of r_max
     edge_band: float = 0.04  #: per-ray edge search half-width around the circle, fraction
     ransac_iterations: int = 300
     ransac_tolerance: float = 0.006  #: inlier distance, fraction of the radius (>= 1.5 px)
-    min_confidence: float = 0.3  #: inlier share of the visible rays below which it is refused
+    min_visible: float = 0.2  #: share of the circle in the frame below which it is refused
+    min_confidence: float = 0.25  #: score (module doc, step 4) below which it is refused
     max_refinements: int = 4
     seed: int = 0
 
@@ -90,17 +103,28 @@ class RingEstimate:
     mirror : MirrorRing
         Centre (cx, cy) and radius (r_min, r_max) in pixels of the image given.
     confidence : float
-        Share (0..1) of the rays on which the r_max circle lies inside the image whose edge agrees
-        with the fit.
+        The score (0..1, module doc step 4): share of the rays on which the r_max circle lies
+        inside the image that carry a strong radial edge of the rim's polarity on it.
+    coverage : float
+        The same share for an edge of either polarity (``confidence / coverage``: the contrast's
+        consistency around the rim).
     visible : float
         Share (0..1) of the r_max circle inside the image (less than 1 when the frame cuts it).
+    texture_drop : float
+        ``1 - outside / inside`` (0..1) of the tangential gradient just outside and inside the
+        rim: the scene ends there (module doc step 2).
+    polarity : int
+        +1: the mirror's edge is brighter than what surrounds it; -1: darker (a bright housing).
     peak_ratio : float
         Height of the centre vote over the accumulator's mean (concentric circles: high).
     """
 
     mirror: MirrorRing
     confidence: float
+    coverage: float
     visible: float
+    texture_drop: float
+    polarity: int
     peak_ratio: float
 
     @property
@@ -112,13 +136,31 @@ class RingEstimate:
         return self.mirror.radius
 
     def to_dict(self) -> dict:
-        """``{"mirror": {...}, "confidence", "visible", "peak_ratio"}``."""
+        """``{"mirror", "confidence", "coverage", "visible", "texture_drop", "polarity", ...}``."""
         return {
             "mirror": self.mirror.to_dict(),
             "confidence": round(self.confidence, 3),
+            "coverage": round(self.coverage, 3),
             "visible": round(self.visible, 3),
+            "texture_drop": round(self.texture_drop, 3),
+            "polarity": self.polarity,
             "peak_ratio": round(self.peak_ratio, 2),
         }
+
+
+class NoMirrorError(ValueError):
+    """No mirror ring in the image (one line saying why).
+
+    Attributes
+    ----------
+    confidence : float
+        The score (module doc step 4) of the best circle found, 0 when none could be fitted: what
+        separates a refused photograph from an accepted mirror.
+    """
+
+    def __init__(self, message: str, confidence: float = 0.0) -> None:
+        super().__init__(message)
+        self.confidence = float(confidence)
 
 
 def read_gray(path: str | os.PathLike[str]) -> np.ndarray:
@@ -157,13 +199,28 @@ def _polar(image: np.ndarray, center: tuple[float, float], r_end: int, n_rays: i
     outside the image."""
     import cv2
 
-    theta = np.linspace(0.0, 2.0 * np.pi, n_rays, endpoint=False, dtype=np.float32)
+    theta = _ray_angles(n_rays)
     r = np.arange(r_end, dtype=np.float32)
     map_x = (center[0] + np.cos(theta)[:, None] * r[None, :]).astype(np.float32)
     map_y = (center[1] + np.sin(theta)[:, None] * r[None, :]).astype(np.float32)
     return cv2.remap(
         image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan
     )
+
+
+def _ray_angles(n_rays: int) -> np.ndarray:
+    """(n_rays,) float32 radians, the rays of :func:`_polar`."""
+    return np.linspace(0.0, 2.0 * np.pi, n_rays, endpoint=False, dtype=np.float32)
+
+
+def _radial_tangential(grads, center, r_end: int, n_rays: int) -> tuple[np.ndarray, np.ndarray]:
+    """The image gradient about ``center`` in polar samples: (radial, |tangential|), each
+    (n_rays, r_end) float32, NaN outside the image. Radial > 0: brighter outward."""
+    gx, gy, _ = grads
+    px, py = _polar(gx, center, r_end, n_rays), _polar(gy, center, r_end, n_rays)
+    theta = _ray_angles(n_rays)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    return px * c + py * s, np.abs(py * c - px * s)
 
 
 def _box_means(polar: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -201,31 +258,39 @@ def _circle_from_3(p: np.ndarray) -> tuple[float, float, float] | None:
     return ux, uy, math.hypot(x1 - ux, y1 - uy)
 
 
-def _edge_points(polar, center, r_guess, band, cfg) -> np.ndarray:
-    """Per ray, the sharpest bright-to-dark point within ``r_guess +- band`` (sub-pixel)."""
-    lo, hi = max(2, int(r_guess - band)), min(polar.shape[1] - 2, int(r_guess + band))
+def _edge_points(radial: np.ndarray, r_guess: float, band: float, polarity: int, tau: float):
+    """Per ray, the strong step of ``polarity`` nearest ``r_guess`` within ``+- band``.
+
+    ``radial`` is :func:`_radial_tangential`'s first array; a step is a local maximum of the
+    gradient along the radius (sign of ``polarity`` made positive) of at least ``tau``: the
+    nearest, not the sharpest, so that a sharper scene edge beside the rim does not pull the fit.
+    Returns ``(rays, radii, visible)``: the rays with such a step (int), its radius there
+    (sub-pixel, px), and the number of rays whose whole band is inside the image."""
+    lo = max(1, int(r_guess - band))
+    hi = min(radial.shape[1] - 1, int(math.ceil(r_guess + band)) + 1)
+    empty = np.empty(0)
     if hi - lo < 3:
-        return np.empty((0, 2))
-    deriv = polar[:, lo + 1 : hi + 1] - polar[:, lo - 1 : hi - 1]  # central difference x 2
-    ok = np.isfinite(deriv).all(axis=1)
-    if not ok.any():
-        return np.empty((0, 2))
-    rays = np.flatnonzero(ok)
-    d = deriv[rays]
-    k = np.argmin(d, axis=1)
-    inner = (k > 0) & (k < d.shape[1] - 1)
-    kk = np.clip(k, 1, d.shape[1] - 2)
-    dm, d0, dp = (
-        d[np.arange(len(k)), kk - 1],
-        d[np.arange(len(k)), kk],
-        d[np.arange(len(k)), kk + 1],
-    )
+        return empty.astype(np.int64), empty, 0
+    seg = -polarity * radial[:, lo - 1 : hi + 1]  # +1: bright inside, the step goes down outward
+    inside = np.isfinite(seg).all(axis=1)
+    d = seg[inside]
+    mid = d[:, 1:-1]
+    peak = (mid >= d[:, :-2]) & (mid > d[:, 2:]) & (mid >= tau)
+    dist = np.where(peak, np.abs(lo + np.arange(mid.shape[1]) - r_guess)[None, :], np.inf)
+    k = np.argmin(dist, axis=1)
+    has = np.isfinite(dist[np.arange(len(k)), k])
+    rays = np.flatnonzero(inside)[has]
+    k = k[has]
+    dm, d0, dp = (d[has][np.arange(len(k)), k + i] for i in (0, 1, 2))
     denom = dm - 2 * d0 + dp
-    with np.errstate(all="ignore"):
-        offset = np.where(inner & (denom > 0), 0.5 * (dm - dp) / denom, 0.0)
-    r = lo + kk + np.clip(offset, -0.5, 0.5)
-    theta = 2.0 * np.pi * rays / cfg.n_rays
-    return np.stack([center[0] + r * np.cos(theta), center[1] + r * np.sin(theta)], axis=1)
+    with np.errstate(all="ignore"):  # vertex of the parabola through the peak and its neighbours
+        offset = np.where(denom < 0, 0.5 * (dm - dp) / denom, 0.0)
+    return rays, lo + k + np.clip(offset, -0.5, 0.5), int(inside.sum())
+
+
+def _to_xy(center, rays: np.ndarray, radii: np.ndarray, n_rays: int) -> np.ndarray:
+    theta = 2.0 * np.pi * rays / n_rays
+    return np.stack([center[0] + radii * np.cos(theta), center[1] + radii * np.sin(theta)], axis=1)
 
 
 def _r_end(center: tuple[float, float], w: int, h: int) -> int:
@@ -300,7 +365,7 @@ def _vote_centre(img: np.ndarray, prior, cfg: RingSettings) -> tuple[tuple[float
     gx, gy, mag = _gradients(small, 1.5)
     ys, xs = np.nonzero(mag > max(1e-3, float(np.percentile(mag, cfg.vote_percentile))))
     if len(xs) < 50:
-        raise ValueError("no mirror in the image: too few edges (expected a catadioptric image)")
+        raise NoMirrorError("no mirror in the image: too few edges (expected a catadioptric image)")
     if len(xs) > cfg.vote_edges:
         pick = np.random.default_rng(cfg.seed).choice(len(xs), cfg.vote_edges, replace=False)
         xs, ys = xs[pick], ys[pick]
@@ -328,47 +393,88 @@ def _vote_centre(img: np.ndarray, prior, cfg: RingSettings) -> tuple[tuple[float
     return ((x + 0.5) * f - 0.5, (y + 0.5) * f - 0.5), ratio
 
 
-def _visible_share(h: int, w: int, center, radii: np.ndarray, n: int) -> np.ndarray:
-    """Per radius, the share of ``n`` angles where that circle is inside the image (3 px in)."""
-    th = 2.0 * np.pi * (np.arange(n) + 0.5) / n
-    x = center[0] + np.cos(th)[None, :] * radii[:, None]
-    y = center[1] + np.sin(th)[None, :] * radii[:, None]
-    return ((x >= 3) & (x < w - 3) & (y >= 3) & (y < h - 3)).mean(axis=1)
+def _peaks(cover: np.ndarray, k: np.ndarray) -> list[int]:
+    """Radii (indices) of the local maxima of ``cover`` > 0, at least ``2 k`` apart (the
+    stronger kept): one per circle, though its edge spreads over ``+- k``."""
+    interior = np.zeros(len(cover), bool)
+    interior[1:-1] = (cover[1:-1] >= cover[:-2]) & (cover[1:-1] >= cover[2:]) & (cover[1:-1] > 0)
+    kept: list[int] = []
+    for j in sorted(np.flatnonzero(interior), key=lambda i: -cover[i]):
+        if all(abs(j - i) > 2 * k[j] for i in kept):
+            kept.append(int(j))
+    return kept
 
 
-def _outer_radius(grads, shape, center, cfg: RingSettings) -> float:
-    """The innermost strong bright-to-dark circle about ``center`` (step 2 of the module doc)."""
-    gx, gy, mag = grads
+def _texture_drop(tang: np.ndarray, j: int, cfg: RingSettings) -> float:
+    """``1 - outside / inside`` of the median (over rays) tangential gradient in the windows
+    ``texture_band`` inside and outside radius ``j`` (0 when no ray holds both windows)."""
+    b0, b1 = cfg.texture_band
+    inside = tang[:, int(j * (1.0 - b1)) : max(int(j * (1.0 - b1)) + 1, int(j * (1.0 - b0)))]
+    lo = int(math.ceil(j * (1.0 + b0)))
+    outside = tang[:, lo : max(lo + 1, int(math.ceil(j * (1.0 + b1))))]
+    if outside.shape[1] == 0:
+        return 0.0
+    ok = np.isfinite(inside).all(axis=1) & np.isfinite(outside).all(axis=1)
+    if not ok.any():
+        return 0.0
+    t_in = float(np.median(inside[ok].mean(axis=1)))
+    t_out = float(np.median(outside[ok].mean(axis=1)))
+    return max(0.0, 1.0 - t_out / t_in) if t_in > 0 else 0.0
+
+
+def _outer_radius(grads, tau: float, shape, center, cfg: RingSettings) -> tuple[float, int]:
+    """``(r_max, polarity)``: the circle the scene ends at (step 2 of the module doc)."""
     h, w = shape
-    ys, xs = np.nonzero(mag > max(1e-3, float(np.percentile(mag, cfg.edge_percentile))))
-    dx, dy = xs - center[0], ys - center[1]
-    rho = np.maximum(np.hypot(dx, dy), 1e-9)
-    cos = (gx[ys, xs] * dx + gy[ys, xs] * dy) / (mag[ys, xs] * rho)
-    inward = cos < -cfg.radial_cos  # bright inside, dark outside
-    rho, ang = rho[inward], np.arctan2(dy[inward], dx[inward])
-    bin_w = max(2.0, min(h, w) / 300.0)
-    n_r = int(math.hypot(h, w) / bin_w) + 3
-    rb = (rho / bin_w).astype(np.int64)
-    ab = ((ang + np.pi) / (2.0 * np.pi) * cfg.n_rays).astype(np.int64) % cfg.n_rays
-    hit = np.zeros((n_r, cfg.n_rays), bool)
-    hit[rb, ab] = True
-    near = hit.copy()  # an edge within one bin of the radius counts
-    near[1:] |= hit[:-1]
-    near[:-1] |= hit[1:]
-    radii = (np.arange(n_r) + 0.5) * bin_w
-    vis = _visible_share(h, w, center, radii, 360)
-    with np.errstate(all="ignore"):
-        cover = np.where(vis > 0.2, near.mean(axis=1) / vis, 0.0)
-    cover[: int(cfg.r_max_from * min(h, w) / 2.0 / bin_w)] = 0.0
-    best = float(cover.max())
-    if best < cfg.min_coverage:
-        raise ValueError(
-            f"no mirror in the image: no circular edge (best covers {best:.0%} of its circle)"
-        )
-    peak = np.zeros(n_r, bool)
-    peak[1:-1] = (cover[1:-1] >= cover[:-2]) & (cover[1:-1] >= cover[2:])
-    strong = np.flatnonzero(peak & (cover >= cfg.strong_fraction * best))
-    return float(radii[strong[0]])
+    r_end = _r_end(center, w, h)
+    radial, tang = _radial_tangential(grads, center, r_end, cfg.n_rays)
+    finite = np.isfinite(radial)
+    with np.errstate(invalid="ignore"):  # NaN outside the image compares False
+        mag = np.hypot(radial, tang)
+        strong = (mag >= tau) & (np.abs(radial) >= cfg.radial_cos * mag)
+    n_vis = finite.sum(axis=0)
+    j = np.arange(r_end)
+    k = np.maximum(1, np.rint(cfg.ransac_tolerance * j)).astype(np.int64)  # centre still coarse
+    lo, hi = np.clip(j - 2 * k, 0, r_end), np.clip(j + 2 * k + 1, 0, r_end)
+    usable = (n_vis >= cfg.min_visible * cfg.n_rays) & (j >= cfg.r_max_from * min(h, w) / 2.0)
+    found: list[tuple[float, float, int, int]] = []  # (rim score, coverage, radius, polarity)
+    for polarity in (1, -1):
+        hit = strong & (polarity * radial < 0)  # +1: brighter inside, the step goes down outward
+        csum = np.zeros((cfg.n_rays, r_end + 1), np.int32)
+        np.cumsum(hit, axis=1, out=csum[:, 1:])
+        near = (csum[:, hi] - csum[:, lo]) > 0
+        cover = np.where(usable, (near & finite).sum(axis=0) / np.maximum(n_vis, 1), 0.0)
+        for r in _peaks(cover, k):
+            found.append((cover[r] * _texture_drop(tang, r, cfg), float(cover[r]), r, polarity))
+    if not found:
+        raise NoMirrorError("no mirror in the image: no circular edge about the voted centre")
+    best = max(f[0] for f in found)
+    if best > 0:
+        rims = [f for f in found if f[0] >= cfg.strong_fraction * best]
+        _, _, r, polarity = min(rims, key=lambda f: f[2])
+    else:  # nowhere does the scene end: the best circle, for its score
+        _, _, r, polarity = max(found, key=lambda f: f[1])
+    log.debug("ring: %d circle candidates, r_max %d polarity %+d", len(found), r, polarity)
+    return float(r), polarity
+
+
+def _score(grads, tau: float, shape, center, r: float, polarity: int, cfg: RingSettings):
+    """``(confidence, coverage, visible, texture_drop)`` of the circle (module doc, step 4)."""
+    h, w = shape
+    radial, tang = _radial_tangential(grads, center, _r_end(center, w, h), cfg.n_rays)
+    tol = max(1.5, cfg.ransac_tolerance * r)
+    rays, rad, n_vis = _edge_points(radial, r, tol, polarity, tau)
+    visible = n_vis / cfg.n_rays
+    if visible < cfg.min_visible:  # an arc this short fixes no circle: nothing to score
+        return 0.0, 0.0, visible, 0.0
+    same = np.zeros(cfg.n_rays, bool)
+    same[rays[np.abs(rad - r) < tol]] = True
+    rays2, rad2, _ = _edge_points(radial, r, tol, -polarity, tau)
+    other = np.zeros(cfg.n_rays, bool)
+    other[rays2[np.abs(rad2 - r) < tol]] = True
+    n_same, n_either = int(same.sum()), int((same | other).sum())
+    consistency = n_same / n_either if n_either else 0.0
+    drop = _texture_drop(tang, int(round(r)), cfg)
+    return n_same / n_vis * consistency * drop, n_either / n_vis, visible, drop
 
 
 def estimate_mirror_ring(
@@ -392,12 +498,15 @@ def estimate_mirror_ring(
     Returns
     -------
     RingEstimate
-        The ring (``.mirror``, also ``.center``, ``.radius``) and its ``confidence``.
+        The ring (``.mirror``, also ``.center``, ``.radius``) and its score ``confidence``.
 
     Raises
     ------
     ValueError
-        Not a 2-D image, or no mirror in it (module doc: when an image is refused).
+        Not a 2-D image of at least 32x32.
+    NoMirrorError
+        (a ``ValueError``) No mirror in it (module doc: when an image is refused); its
+        ``confidence`` is the best circle's score.
     """
     import cv2
 
@@ -408,47 +517,53 @@ def estimate_mirror_ring(
     h, w = img.shape
     img = img.astype(np.float32)
     center, ratio = _vote_centre(img, prior, cfg)
-    if ratio < cfg.min_peak_ratio:
-        raise ValueError(
-            f"no mirror in the image: no concentric circles (vote peak {ratio:.1f}x the mean, "
-            f"expected >= {cfg.min_peak_ratio:g}x; a perspective photograph?)"
-        )
-    sigma = max(1.0, min(h, w) / 500.0)
+    sigma = max(1.0, min(h, w) / 500.0)  # ~2 px at 1080 rows: JPEG blocks and sensor noise
     g = cv2.GaussianBlur(img, (0, 0), sigma)
-    grads = _gradients(img, 2.0 * sigma)  # smoother: a noisy housing must not outnumber the rim
-    r_max = _outer_radius(grads, (h, w), center, cfg)
-    confidence = visible = 0.0
+    fine = _gradients(img, sigma)
+    coarse = _gradients(img, 2.0 * sigma)  # smoother: a noisy housing must not outnumber the rim
+    tau_fine = float(np.percentile(fine[2], cfg.edge_percentile))
+    tau_coarse = float(np.percentile(coarse[2], cfg.edge_percentile))
+    r_max, polarity = _outer_radius(coarse, tau_coarse, (h, w), center, cfg)
     for _ in range(cfg.max_refinements):
-        polar = _polar(g, center, _r_end(center, w, h), cfg.n_rays)
-        pts = _edge_points(polar, center, r_max, max(3.0, cfg.edge_band * r_max), cfg)
-        if len(pts) < 10:
-            raise ValueError("no mirror in the image: its edge is on too few rays to fit a circle")
-        tol = max(1.5, cfg.ransac_tolerance * r_max)
+        radial, _ = _radial_tangential(fine, center, _r_end(center, w, h), cfg.n_rays)
         band = max(3.0, cfg.edge_band * r_max)
+        tol = max(1.5, cfg.ransac_tolerance * r_max)
+        rays, rad, _ = _edge_points(radial, r_max, band, polarity, tau_fine)
+        if len(rays) < 10:
+            raise NoMirrorError("no mirror in the image: its edge is on too few rays to fit")
+        pts = _to_xy(center, rays, rad, cfg.n_rays)
         start = _ransac_circle(pts, tol, (*center, r_max), band, cfg)
         if start is None:
-            raise ValueError("no mirror in the image: no circle through its edge points")
+            raise NoMirrorError("no mirror in the image: no circle through its edge points")
         cx, cy, r = _irls_circle(pts, start, tol)
         if not (math.isfinite(cx + cy + r) and r > 0):
-            raise ValueError("no mirror in the image: the edge fit diverged")
-        inliers = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r) < tol
-        visible = float(_visible_share(h, w, (cx, cy), np.array([r]), cfg.n_rays)[0])
-        confidence = min(1.0, inliers.sum() / max(1.0, visible * cfg.n_rays))
+            raise NoMirrorError("no mirror in the image: the edge fit diverged")
         moved = math.hypot(cx - center[0], cy - center[1])
         center, r_max = (cx, cy), r
-        log.debug(
-            "ring: centre %.2f %.2f r_max %.2f conf %.2f moved %.2f", cx, cy, r, confidence, moved
-        )
-        if moved < 0.5:
+        log.debug("ring: centre %.2f %.2f r_max %.2f moved %.2f", cx, cy, r, moved)
+        if moved < 0.1 * tol:
             break
-    if confidence < cfg.min_confidence:
-        raise ValueError(
-            f"no mirror in the image: only {confidence:.0%} of the rays agree on its edge "
-            f"(expected >= {cfg.min_confidence:.0%})"
+    confidence, coverage, visible, drop = _score(
+        fine, tau_fine, (h, w), center, r_max, polarity, cfg
+    )
+    if visible < cfg.min_visible:
+        raise NoMirrorError(
+            f"no mirror in the image: only {visible:.0%} of its circle is in the frame "
+            f"(expected >= {cfg.min_visible:.0%})"
         )
-    r_min = _inner_radius(g, center, r_max, cfg)
-    return RingEstimate(MirrorRing((float(center[0]), float(center[1])), (r_min, float(r_max))),
-                        float(confidence), visible, ratio)  # fmt: skip
+    if confidence < cfg.min_confidence:
+        raise NoMirrorError(
+            f"no mirror in the image: its best circle scores {confidence:.2f} (a radial edge on "
+            f"{coverage:.0%} of its visible arc, the texture {drop:.0%} lower outside it; "
+            f"expected >= {cfg.min_confidence:g})",
+            confidence,
+        )
+    try:
+        r_min = _inner_radius(g, center, r_max, cfg)
+    except NoMirrorError as exc:
+        raise NoMirrorError(str(exc), confidence) from None
+    mirror = MirrorRing((float(center[0]), float(center[1])), (r_min, float(r_max)))
+    return RingEstimate(mirror, confidence, coverage, visible, drop, polarity, ratio)
 
 
 def _inner_radius(g: np.ndarray, center, r_max: float, cfg: RingSettings) -> float:
@@ -462,7 +577,7 @@ def _inner_radius(g: np.ndarray, center, r_max: float, cfg: RingSettings) -> flo
     peak[1:-1] = (profile[1:-1] >= profile[:-2]) & (profile[1:-1] > profile[2:])
     candidates = np.where(peak[lo:hi] & (profile[lo:hi] > 0), profile[lo:hi], np.nan)
     if not np.isfinite(candidates).any():
-        raise ValueError(
+        raise NoMirrorError(
             "no mirror in the image: no camera reflection (dark disc) inside the circle"
         )
     k = lo + int(np.nanargmax(candidates))
@@ -472,4 +587,4 @@ def _inner_radius(g: np.ndarray, center, r_max: float, cfg: RingSettings) -> flo
     return float(k + np.clip(offset, -0.5, 0.5))
 
 
-__all__ = ["RingEstimate", "RingSettings", "estimate_mirror_ring", "read_gray"]
+__all__ = ["NoMirrorError", "RingEstimate", "RingSettings", "estimate_mirror_ring", "read_gray"]
