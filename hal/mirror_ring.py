@@ -33,16 +33,18 @@ of either sign, never on a dark border, and it works in polar coordinates about 
    (sub-pixel; rays cut by the frame drop out), RANSAC (3-point samples, seeded) to drop rays
    where the scene hides the edge, then a Tukey-weighted (IRLS) geometric fit of centre and
    ``r_max``; repeated about the new centre until it settles.
-4. **Score** (``confidence``), on the part of the fitted circle inside the frame: the share of
-   its rays whose sharpest radial step near the circle is on it (within ``ransac_tolerance``),
-   strong (the image's ``edge_percentile`` again) and of the rim's polarity: how much of the
-   visible arc carries a radial edge, times the consistency of its contrast (``coverage``: the
-   same of either sign; ``confidence / coverage`` is the consistency). A mirror's rim keeps one
-   contrast around it where the scene does not hide it; a circle fitted to a photograph's edges
-   picks up short arcs of both signs. An image is refused (:class:`NoMirrorError`, a
-   ``ValueError``, "no mirror") below ``min_confidence``, when less than ``min_visible`` of the
-   circle is in the frame (an arc that short does not fix a centre), or when no camera
-   reflection is found inside.
+4. **Score** (``confidence``), on the part of the fitted circle inside the frame, the product of
+   three shares in 0..1: how much of the visible arc carries a radial edge (the rays with a strong
+   step, the image's ``edge_percentile`` again, within ``ransac_tolerance`` of the circle), the
+   consistency of its contrast (of those, the share of the rim's polarity: a mirror's rim keeps
+   one contrast where the scene does not hide it, a circle fitted to a photograph's edges picks
+   up both), and how much the texture drops across it (step 2: the scene ends at a rim, not at a
+   door frame). ``coverage`` is the first share, ``texture_drop`` the third. Measured: real
+   mirrors (2 cameras, cut on 1-3 sides, bright housings, 2 sizes) 0.43-1.00, the 24 real
+   photographs of ``shared/data`` (panoramas, RGB-D frames; 2 sizes) 0.00-0.23. An image is
+   refused (:class:`NoMirrorError`, a ``ValueError``, "no mirror") below ``min_confidence``, when
+   less than ``min_visible`` of the circle is in the frame (an arc that short does not fix a
+   centre: its score is 0), or when no camera reflection is found inside.
 5. ``r_min``: the strongest dark-to-bright circular step (median over rays of the radial step)
    between 10 % and 80 % of ``r_max`` about the same centre (a camera's reflection covers 40-46 %
    of its mirror in the real images; the bound keeps the lens's dark pupil from being taken).
@@ -103,11 +105,10 @@ class RingEstimate:
     mirror : MirrorRing
         Centre (cx, cy) and radius (r_min, r_max) in pixels of the image given.
     confidence : float
-        The score (0..1, module doc step 4): share of the rays on which the r_max circle lies
-        inside the image that carry a strong radial edge of the rim's polarity on it.
+        The score (0..1, module doc step 4): edge share x contrast consistency x texture drop,
+        on the part of the r_max circle inside the image.
     coverage : float
-        The same share for an edge of either polarity (``confidence / coverage``: the contrast's
-        consistency around the rim).
+        Share of the visible rays with a strong radial edge (of either contrast) on the circle.
     visible : float
         Share (0..1) of the r_max circle inside the image (less than 1 when the frame cuts it).
     texture_drop : float
