@@ -28,3 +28,22 @@ def test_ring_of_simulated_frames_matches_their_calibration():
     # 14 px too large), as it can on a real camera; most frames must give the reflection itself.
     assert np.median(r_min_errors) < 2.0, r_min_errors
     assert sum(e < 2.0 for e in r_min_errors) >= len(r_min_errors) - 1, r_min_errors
+
+
+def test_ring_of_the_parabolic_mirror_at_1280x1024_and_cut():
+    """The simulator's mirror is parabolic (xi = 1; the real outdoor one is hyperbolic, Mei xi
+    1.52): at 1280x1024, and cut by the frame at 0.7 r_max below the centre (issue 17 item 6).
+    Measured: centre 0.02-0.28 px off, score 0.69 (0.77 cut)."""
+    from hal.mirror_ring import RingSettings
+
+    session = SimSession(SimOptions(building=1, frames=300))
+    view = session.view(size=(1280, 1024))
+    truth = view.calibration.mirror
+    for k in (50, 150):
+        image = view.render(k, noise=8.0, lines=False).image
+        cut = np.ascontiguousarray(image[: int(truth.center[1] + 0.7 * truth.radius[1])])
+        for img in (image, cut):
+            ring = estimate_mirror_ring(img)
+            assert np.hypot(*np.subtract(ring.center, truth.center)) < 1.0, k
+            assert abs(ring.radius[1] - truth.radius[1]) < 1.5, k
+            assert ring.confidence >= RingSettings().min_confidence

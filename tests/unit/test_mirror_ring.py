@@ -128,7 +128,7 @@ def test_the_principal_point_prior_keeps_a_small_crop_on_the_mirror(shared_data)
 
 @pytest.mark.parametrize("k", [1, 2, 3, 4, 5])
 def test_perspective_photographs_are_refused(shared_data, k):
-    """RGB-D colour frames (a pinhole camera): vote peaks 2.3-2.7x the mean, mirrors 7.2-12.8x."""
+    """RGB-D colour frames (a pinhole camera): scores 0.00-0.09 (see the margin test below)."""
     image = read_gray(shared_data / "rgbd" / "color" / f"{k}.png")
     with pytest.raises(ValueError, match="no mirror in the image"):
         estimate_mirror_ring(image)
