@@ -81,11 +81,11 @@ OUTDOOR_CROPS = [(80, 310, 1000, 1230), (0, 0, 1080, 1920), (0, 700, 1080, 1000)
 
 @pytest.mark.parametrize("crop", INDOOR_CROPS)
 def test_ring_of_the_real_indoor_image_and_its_cut_crops(shared_data, crop):
-    """Measured (full-image px): centre 9.8 px from OCamCalib's (the optical axis, not the
-    mirror's centre) on the calibration's crop, 6.9-16.1 px on the crops that cut the mirror on
-    3 or 4 sides; r_max 582-600 px vs the file's ROI 600, r_min 237-240 vs its 235. The former
-    dark-border estimator refused the crops x0=600 and (150, 400) ("only 38 % / 19 % of rays
-    agree") and was 19 px off on x0=300 w=1000."""
+    """Measured (full-image px): centre 9.9 px from OCamCalib's (the optical axis, not the
+    mirror's centre) on the calibration's crop, 7.0-16.4 px on the crops that cut the mirror on
+    3 or 4 sides; r_max 593-600 px vs the file's ROI 600, r_min 237-239 vs its 235; scores
+    0.59-0.86. The dark-border estimator before the gradient one refused the crops x0=600 and
+    (150, 400) and was 19 px off on x0=300 w=1000."""
     cat = shared_data / "catadioptric"
     y0, x0, h, w = crop
     est = estimate_mirror_ring(_crop(read_gray(cat / INDOOR), *crop))
@@ -99,10 +99,10 @@ def test_ring_of_the_real_indoor_image_and_its_cut_crops(shared_data, crop):
 
 @pytest.mark.parametrize("crop", OUTDOOR_CROPS)
 def test_ring_of_the_real_outdoor_image_and_its_cut_crops(shared_data, crop):
-    """Measured: centre 10.8 px from the Mei principal point on its crop, 10.8-18.3 px on the cut
-    crops (the former estimator refused x0=700); r_max 477-485 px: the end of the scene, not the
-    silver rim and the bright housing outside it (a cleaner circle at ~605 px); the tilted
-    camera's reflection is not a circle
+    """Measured: centre 11.8 px from the Mei principal point on its crop, 11.6-18.0 px on the cut
+    crops (the dark-border estimator refused x0=700); r_max 478-485 px: the end of the scene,
+    not the silver rim and the bright housing outside it (a cleaner circle at ~605 px); the
+    tilted camera's reflection is not a circle
     (~220 px at the sides, more at top and bottom), r_min is its boundary at the sides."""
     cat = shared_data / "catadioptric"
     y0, x0, h, w = crop
