@@ -6,11 +6,12 @@ called as ``factory(table: BearingTable, n: int)`` and returns a *describer*, an
 
 - ``name`` (str), ``n`` (int, what the model file records; descriptors without an n ignore it),
   ``size`` (int, the descriptor's length), ``metric`` (a key of :data:`pipeline.place.METRICS`:
-  ``"l1"``, ``"l2"`` or ``"sector-l2"``);
+  ``"quadrant-l1"``, ``"l2"`` or ``"sector-l2"``);
 - ``describe(image (H, W) uint8, gravity_cam=None)`` returning an object with ``values``
   ((size,) float64) and ``orientation_deg`` (float, or None if the descriptor has no reference).
 
-Adding a descriptor is one line here. Registered: ``lis`` (L1), ``gist``
+Adding a descriptor is one line here. Registered: ``lis`` (L1 over its four quadrant shifts,
+``quadrant-l1``: :func:`pipeline.lis.distance`), ``gist``
 (:mod:`pipeline.baselines.gist`, L2) and ``omnigist`` (:mod:`pipeline.baselines.omnigist`, its
 4-sector rotation distance ``sector-l2``); the two baselines need the calibration's mirror ring
 for their crop / unwrap and ignore ``n`` (recorded in the model file only).
@@ -89,7 +90,7 @@ class LisDescriber:
     """
 
     name = "lis"
-    metric = "l1"
+    metric = "quadrant-l1"
 
     def __init__(
         self,
@@ -121,7 +122,7 @@ class LisDescriber:
         t1 = self.clock()
         vps, labels = classify_lines(lines, gravity_cam, self.vanishing_config)
         t2 = self.clock()
-        desc = describe(lines, labels, self.config)
+        desc = describe(lines, labels, self.config, vps)
         t3 = self.clock()
         timings = {
             "lines_ms": 1e3 * (t1 - t0),

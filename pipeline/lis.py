@@ -10,20 +10,32 @@ be swapped) and ``h_nal`` (non-aligned), each bin as 100 x its edges / all edges
 
 Layout of ``values`` (``3 * 4n * n`` float64): ``[h_VVP, h_HVP, h_nal]``, each sector-major
 (``bin = sector * n + ring``, ring 0 the innermost). Sectors run in increasing image angle
-``atan2(v - cy, u - cx)`` from the *rotation reference* ``theta`` (``orientation_deg``, degrees in
-[0, 360)): the start of the ``reference_deg`` (22.5 degree) arc that holds the most vertical-line
-edge pixels, found on a 0.5-degree histogram of their angles (circular sliding sum, the peak
-refined by a parabola), so it follows a turn of the wearer continuously instead of in steps of
-a sector. *Choice*: the paper rolls the histograms so that the sector with most vertical edges
-comes first (``reference_deg = 0`` here); that reference jumps by a sector whenever two sectors'
-counts swap and cannot follow a turn smaller than a sector, which doubled LIS n=8's distance
-under rotation on the simulated rotation walk (0.57 against 0.33 of the between-place distance).
-A fixed arc in degrees, not in sectors, makes the reference the same for every n. No vertical
-edge: ``theta = 0``. Distance: :func:`l1` (equation (7)).
+``atan2(v - cy, u - cx)`` from the *rotation reference* ``theta`` (``orientation_deg``).
+
+**Rotation reference** (*choice*; the paper rolls the histograms so that the sector of most
+vertical edges comes first). A Manhattan room has four horizontal directions 90 degrees apart,
+and the frame's horizontal vanishing points give them: ``theta`` is their image azimuth modulo
+90 degrees, ``atan2(d_y, d_x)`` of each horizontal VP ``d`` (camera frame; the image angle of a
+direction for a camera whose z axis is the mirror's, as the unified and OCam models), the two
+VPs averaged on the circle of ``4 theta`` weighted by their lines' pixels, in [0, 90). The
+reference follows a turn of the wearer continuously (the VPs do) and is the same for every n.
+Which of the four quadrants comes first cannot be chosen stably: any rule that picks one (the
+quadrant of most vertical edges) swaps when two quadrants' counts swap, which turned a real
+frame's reference by 90 degrees on 1 turn in 6 (L1 150 of 200 against 40 unturned) on the
+shared real rooms. So the descriptors are compared over the four quadrant shifts (:func:`distance`,
+as OmniGist compares its four sectors): the quadrant is not chosen at all. Without a horizontal
+VP the reference falls back to the start of the ``reference_deg`` (22.5 degree) arc that holds
+the most vertical-line edge pixels, found on a 0.5-degree histogram of their angles (circular
+sliding sum, the peak refined by a parabola); ``reference_deg = 0``: the paper's sector of most
+vertical edges. No horizontal VP and no vertical edge: ``theta = 0``.
+
+Distance: :func:`distance`, the L1 of equation (7) minimised over the four circular shifts of
+``n`` sectors (90 degrees); :func:`l1` is the plain L1.
 """
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
 
@@ -31,6 +43,7 @@ import numpy as np
 
 from pipeline.lines import BearingTable, LineSet
 from pipeline.tunables import check_ranges, tunable
+from pipeline.vanishing import HORIZONTAL_1, VanishingPoints
 
 #: the n of the paper's experiments
 PAPER_N = (2, 4, 8, 16)
@@ -52,9 +65,10 @@ class LisConfig:
         Grid radii, pixels; None: the mirror ring's (:meth:`for_table`), or 0 and half the
         shorter image side.
     reference_deg
-        Width of the arc of most vertical edges that sets the rotation reference, degrees (module
-        docstring; 22.5: the rotation walk's distance 0.33 of the between-place distance against
-        0.57 for the paper's reference); 0: the paper's sector of most vertical edges.
+        Width of the arc of most vertical edges that sets the rotation reference of a frame
+        without a horizontal vanishing point, degrees (module docstring; 22.5: the rotation
+        walk's distance 0.33 of the between-place distance against 0.57 for the paper's
+        reference, when it was the only reference); 0: the paper's sector of most vertical edges.
     """
 
     n: int = 8
@@ -119,7 +133,12 @@ def _grid(lines: LineSet, config: LisConfig) -> tuple[float, float, float, float
     return float(cx), float(cy), r0, r1
 
 
-def describe(lines: LineSet, labels: np.ndarray, config: LisConfig = LisConfig()) -> LisDescriptor:
+def describe(
+    lines: LineSet,
+    labels: np.ndarray,
+    config: LisConfig = LisConfig(),
+    vps: VanishingPoints | None = None,
+) -> LisDescriptor:
     """The LIS of one frame's classified lines.
 
     Parameters
@@ -131,6 +150,9 @@ def describe(lines: LineSet, labels: np.ndarray, config: LisConfig = LisConfig()
         horizontal).
     config
         The grid.
+    vps
+        The frame's vanishing points (the same call's): the horizontal ones set the rotation
+        reference (module docstring). None, or no horizontal VP: the vertical-edge arc.
 
     Returns
     -------
@@ -161,8 +183,10 @@ def describe(lines: LineSet, labels: np.ndarray, config: LisConfig = LisConfig()
     kind_of_label = np.array([2, 0, 1, 1], np.int64)
     kind = np.repeat(kind_of_label[labels.astype(np.int64)], np.diff(lines.offsets))
     inside = (ring >= 0) & (ring < n)
-    if config.reference_deg > 0:
+    theta = None if vps is None else manhattan_angle(vps, lines, labels)
+    if theta is None and config.reference_deg > 0:
         theta = reference_angle(ang[(kind == 0) & inside], config.reference_deg)
+    if theta is not None:
         sector = np.floor((ang - theta) * (S / (2.0 * math.pi))).astype(np.int64) % S
         idx = kind[inside] * bins + sector[inside] * n + ring[inside]
         hist = np.bincount(idx, minlength=3 * bins).astype(np.float64)
@@ -175,6 +199,22 @@ def describe(lines: LineSet, labels: np.ndarray, config: LisConfig = LisConfig()
     hist = np.roll(hist, -ref, axis=1)
     values = hist.reshape(-1) * (100.0 / total)
     return LisDescriptor(values, ref * 360.0 / S, n)
+
+
+def manhattan_angle(vps: VanishingPoints, lines: LineSet, labels: np.ndarray) -> float | None:
+    """The image azimuth of the room's horizontal directions modulo 90 degrees, radians in
+    [0, pi / 2): ``atan2(d_y, d_x)`` of each found horizontal VP ``d``, averaged as ``4 theta``
+    on the circle, weighted by the edge pixels of its lines (labels 2, 3). None without a
+    horizontal VP (or when the two cancel exactly)."""
+    z = 0j
+    for k, d in enumerate(np.asarray(vps.horizontal, dtype=np.float64)):
+        if not np.all(np.isfinite(d)) or math.hypot(d[0], d[1]) < 1e-9:
+            continue
+        w = float(lines.lengths[labels == HORIZONTAL_1 + k].sum())
+        z += max(w, 1.0) * cmath.exp(4j * math.atan2(d[1], d[0]))
+    if abs(z) < 1e-12:
+        return None
+    return (math.atan2(z.imag, z.real) / 4.0) % (math.pi / 2.0)
 
 
 #: bins per degree of the rotation reference's angle histogram
@@ -216,12 +256,64 @@ def l1(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).sum())
 
 
+def quadrant_shifts(values: np.ndarray, n: int | None = None) -> np.ndarray:
+    """(4, ..., D): ``values`` (..., D) turned by 0, 1, 2 and 3 quadrants (``k n`` sectors
+    rolled in each of the three histograms). ``n`` None: from ``D = 12 n^2``.
+
+    Raises
+    ------
+    ValueError
+        ``D`` is not the size of a LIS (or of the given ``n``).
+    """
+    v = np.asarray(values)
+    D = v.shape[-1]
+    if n is None:
+        n = math.isqrt(D // 12)
+    if D != descriptor_size(int(n)):
+        raise ValueError(f"a LIS has 12 n^2 values (n={n}: {descriptor_size(int(n))}), got {D}")
+    n = int(n)
+    grid = v.reshape(*v.shape[:-1], 3, 4 * n, n)
+    return np.stack([np.roll(grid, -k * n, axis=-2).reshape(v.shape) for k in range(4)])
+
+
+def distance(a, b) -> float:
+    """The LIS distance: the L1 (equation (7)) of ``a`` against ``b`` turned by 0..3 quadrants,
+    the smallest (module docstring). ``a``, ``b``: :class:`LisDescriptor` s or (D,) arrays.
+
+    Raises
+    ------
+    ValueError
+        Different lengths, or not the length of a LIS.
+    """
+    a = np.asarray(getattr(a, "values", a), dtype=np.float64)
+    b = np.asarray(getattr(b, "values", b), dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"descriptors of different sizes: {a.shape} and {b.shape}")
+    return float(np.abs(quadrant_shifts(b) - a).sum(axis=-1).min())
+
+
+def distances(query, train) -> np.ndarray:
+    """(N,) float64 :func:`distance` of ``query`` (D,) to every row of ``train`` (N, D)."""
+    t = np.asarray(train, dtype=np.float64)
+    q = np.asarray(getattr(query, "values", query), dtype=np.float64).reshape(-1)
+    if t.ndim != 2 or t.shape[1] != q.size:
+        raise ValueError(f"distances need (D,) and (N, D), got {q.shape} and {t.shape}")
+    out = np.full(t.shape[0], np.inf)
+    for qk in quadrant_shifts(q):
+        np.minimum(out, np.abs(t - qk).sum(axis=1), out=out)
+    return out
+
+
 __all__ = [
     "PAPER_N",
     "LisConfig",
     "LisDescriptor",
     "describe",
     "descriptor_size",
+    "distance",
+    "distances",
     "l1",
+    "manhattan_angle",
+    "quadrant_shifts",
     "reference_angle",
 ]

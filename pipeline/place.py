@@ -36,17 +36,40 @@ from pipeline.baselines.omnigist import nearest as _nearest_sector_l2
 from pipeline.descriptors import LisDescriber
 from pipeline.kernels.place import _nearest_l1, _nearest_l1_quantized, _nearest_l2
 from pipeline.lines import BearingTable, LineConfig, LineSet
-from pipeline.lis import LisConfig, LisDescriptor, descriptor_size
+from pipeline.lis import LisConfig, LisDescriptor, descriptor_size, quadrant_shifts
 from pipeline.tunables import check_ranges, tunable
 from pipeline.vanishing import VanishingConfig, VanishingPoints
 
 FORMAT = "omnihelm-place-model"
-#: 2: the model records the settings its descriptors were made with (``settings``)
-VERSION = 2
+#: 2: the model records the settings its descriptors were made with (``settings``); 3: the LIS
+#: turned to its Manhattan reference and compared over its quadrant shifts (``quadrant-l1``)
+VERSION = 3
+
+
+def _nearest_quadrant_l1(train: np.ndarray, query: np.ndarray) -> tuple[int, float]:
+    """1-NN of a LIS under :func:`pipeline.lis.distance`: the L1 scan for the query turned by
+    0..3 quadrants, the smallest (ties: the smaller turn, then the first row)."""
+    best_i, best = -1, np.inf
+    for qk in quadrant_shifts(query):
+        i, d = _nearest_l1(train, np.ascontiguousarray(qk, dtype=np.float32))
+        if d < best:
+            best_i, best = i, d
+    return best_i, best
+
+
 #: metric name -> exact 1-NN kernel ``(train (N, D) float32, query (D,) float32) -> (i, d)``;
-#: ``"sector-l2"`` is OmniGist's sum of per-sector L2 distances minimised over the 4 circular
-#: sector shifts (:func:`pipeline.baselines.omnigist.nearest`; D must be a multiple of 4)
-METRICS = {"l1": _nearest_l1, "l2": _nearest_l2, "sector-l2": _nearest_sector_l2}
+#: ``"quadrant-l1"`` is the LIS's L1 minimised over its 4 quadrant shifts
+#: (:func:`pipeline.lis.distance`; a LIS model's metric); ``"sector-l2"`` is OmniGist's sum of
+#: per-sector L2 distances minimised over the 4 circular sector shifts
+#: (:func:`pipeline.baselines.omnigist.nearest`; D must be a multiple of 4)
+METRICS = {
+    "l1": _nearest_l1,
+    "quadrant-l1": _nearest_quadrant_l1,
+    "l2": _nearest_l2,
+    "sector-l2": _nearest_sector_l2,
+}
+#: the metrics scanned with the uint8 lower bound (:func:`pipeline.place.quantize`)
+L1_METRICS = ("l1", "quadrant-l1")
 #: sectors of the ``"sector-l2"`` metric (OmniGist's default; the model file does not record it)
 SECTOR_L2_SECTORS = 4
 
@@ -82,7 +105,8 @@ class PlaceModel:
     n : int
         The descriptor's n (LIS rings).
     metric : str
-        ``"l1"``, ``"l2"`` or ``"sector-l2"`` (:data:`METRICS`).
+        ``"l1"``, ``"quadrant-l1"`` (a LIS model's), ``"l2"`` or ``"sector-l2"``
+        (:data:`METRICS`).
     calibration : dict
         The calibration the descriptors were made with
         (:meth:`hal.calibration.Calibration.to_dict`).
@@ -130,7 +154,12 @@ class PlaceModel:
             raise ModelError(
                 f"model: LIS n={self.n} has {descriptor_size(self.n)} values, got {d.shape[1]}"
             )
-        if self.metric == "l1" and d.min() >= 0.0:  # uint8 copy for the bounded 1-NN scan
+        if self.descriptor == "lis" and self.metric != "quadrant-l1":
+            raise ModelError(
+                f"model: a LIS compares with metric 'quadrant-l1' (its quadrant shifts), "
+                f"not {self.metric!r}"
+            )
+        if self.metric in L1_METRICS and d.min() >= 0.0:  # uint8 copy for the bounded 1-NN scan
             scale = max(float(d.max()), 1e-12) / 255.0
             d8, err = quantize(d, scale)
             object.__setattr__(self, "_quantized", (scale, d8, err))
@@ -148,7 +177,7 @@ class PlaceModel:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the model as ``.npz`` (uncompressed: it loads without a copy of each array).
 
-        Keys: ``format`` ("omnihelm-place-model"), ``version`` (2), ``descriptors`` (N, D)
+        Keys: ``format`` ("omnihelm-place-model"), ``version`` (3), ``descriptors`` (N, D)
         float32, ``labels`` (N,) int16, ``classes`` (K,) str, ``descriptor`` str, ``n`` int,
         ``metric`` str, ``calibration`` (JSON text), ``fingerprint`` str, ``settings`` (JSON
         text). No object arrays, so
@@ -203,8 +232,15 @@ class PlaceModel:
                 if version == 1:
                     raise ModelError(
                         f"{p}: a version-1 place model, which does not record the settings of "
-                        "its lines, vanishing points and descriptor; make it again with "
-                        "omnihelm train (version 2)"
+                        f"its lines, vanishing points and descriptor; make it again with "
+                        f"omnihelm train (version {VERSION})"
+                    )
+                if version == 2:
+                    raise ModelError(
+                        f"{p}: a version-2 place model, whose LIS are turned to the arc of most "
+                        f"vertical edges; this LIS turns to the room's horizontal vanishing "
+                        f"points and compares over its quadrant shifts: make it again with "
+                        f"omnihelm train (version {VERSION})"
                     )
                 if version != VERSION:
                     raise ModelError(f"{p}: model version {version}: expected {VERSION}")
@@ -293,7 +329,8 @@ def nearest(model: PlaceModel, descriptor) -> tuple[str, float]:
     -------
     label : str
     distance : float
-        In the model's metric (ties: the first training descriptor).
+        In the model's metric (ties: the first training descriptor; ``quadrant-l1``: the
+        smaller turn first).
 
     Raises
     ------
@@ -314,8 +351,14 @@ def nearest_index(model: PlaceModel, descriptor) -> tuple[int, float]:
     q = np.ascontiguousarray(q)
     if model._quantized is not None:
         scale, d8, err = model._quantized
-        q8, q_err = quantize(q, scale)
-        i, d = _nearest_l1_quantized(model.descriptors, d8, err, scale, q, q8, float(q_err))
+        turns = quadrant_shifts(q) if model.metric == "quadrant-l1" else q[None]
+        i, d = -1, np.inf
+        for qk in turns:  # ties: the smaller turn, then the first row (as the plain kernels)
+            qk = np.ascontiguousarray(qk, dtype=np.float32)
+            q8, q_err = quantize(qk, scale)
+            ik, dk = _nearest_l1_quantized(model.descriptors, d8, err, scale, qk, q8, float(q_err))
+            if dk < d:
+                i, d = ik, dk
     else:
         i, d = METRICS[model.metric](model.descriptors, q)
     return int(i), float(d)
@@ -723,8 +766,8 @@ class PlaceRecognizer:
 
 def warm_up() -> None:
     """Compile the 1-NN kernels (the daemon calls it before reporting ready)."""
-    train = np.zeros((2, 4), np.float32)
-    q = np.zeros(4, np.float32)
+    train = np.zeros((2, 12), np.float32)  # 12: a LIS of n = 1, and 4 sectors of 3
+    q = np.zeros(12, np.float32)
     for kernel in METRICS.values():
         kernel(train, q)
     t8, err = quantize(train, 1.0)

@@ -370,7 +370,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         classes=tuple(classes),
         descriptor="lis",
         n=8,
-        metric="l1",
+        metric="quadrant-l1",
         calibration=tv.calibration.to_dict(),
         fingerprint=tv.calibration.fingerprint(),
     )

@@ -89,7 +89,7 @@ def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
             classes=("corridor", "door", "elevator", "room", "stairs"),
             descriptor="lis",
             n=cfg.n,
-            metric="l1",
+            metric="quadrant-l1",
             calibration=calib0.to_dict(),
             fingerprint="",
         )

@@ -10,7 +10,8 @@ vision system" (SenseCam 2013), section Experiments, redone on the simulated bui
   reported beside Table 1's (no frames are dropped to force them: the test walk stays a
   continuous stream for the temporal filter).
 - **Classification** (Fig. 9, 10): every test frame gets the label of its nearest training frame
-  (1-NN) for LIS with n = 2, 4, 8, 16 (L1), Gist (L2) and OmniGist (min over sector shifts).
+  (1-NN) for LIS with n = 2, 4, 8, 16 (L1 over its quadrant shifts), Gist (L2) and OmniGist
+  (min over sector shifts).
   *precision* = share of test frames labelled right; *class precision* of a class = share of its
   test frames labelled right (the diagonal of the row-normalised confusion matrix, the paper's
   Fig. 9 rows); *average class precision* = their mean over the classes in the test walk.
@@ -189,10 +190,6 @@ class Described:
         return Described(self.name, self.values[::step], self.ms[::step], self.distances)
 
 
-def _l1(query: np.ndarray, train: np.ndarray) -> np.ndarray:
-    return np.abs(np.asarray(train, np.float32) - np.asarray(query, np.float32)).sum(axis=1)
-
-
 def describe_baselines(frames: WalkFrames) -> list[Described]:
     """Gist and OmniGist of every frame (the Gist on the mirror ring's square)."""
     ring = frames.calibration.mirror
@@ -249,10 +246,12 @@ def describe_lis(
             vertical[i] = vps.vertical
         for n in ns:
             t1 = time.perf_counter()
-            d = lis.describe(lines, labels, configs[n])
+            d = lis.describe(lines, labels, configs[n], vps)
             ms[n].append((common + time.perf_counter() - t1) * 1e3)
             values[n].append(np.asarray(d.values, dtype=np.float32))
-    described = [Described(f"lis-n{n}", np.stack(values[n]), np.array(ms[n]), _l1) for n in ns]
+    described = [
+        Described(f"lis-n{n}", np.stack(values[n]), np.array(ms[n]), lis.distances) for n in ns
+    ]
     return described, vertical
 
 

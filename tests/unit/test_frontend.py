@@ -120,7 +120,7 @@ def _place_model(c, images, names):
         classes=tuple(names),
         descriptor="lis",
         n=2,
-        metric="l1",
+        metric="quadrant-l1",
         calibration=c.to_dict(),
         fingerprint=c.fingerprint(),
     )

@@ -15,6 +15,7 @@ from hal.calibration import Calibration
 from pipeline.kernels.place import _nearest_l1, _nearest_l2
 from pipeline.lines import BearingTable, LineConfig
 from pipeline.lis import LisConfig, descriptor_size
+from pipeline.lis import distances as lis_distances
 from pipeline.place import (
     FilterConfig,
     ModelError,
@@ -43,7 +44,7 @@ def model(N=50, n=2, seed=0, c=None, settings=None) -> PlaceModel:
         classes=CLASSES,
         descriptor="lis",
         n=n,
-        metric="l1",
+        metric="quadrant-l1",
         calibration=c.to_dict(),
         fingerprint=c.fingerprint(),
         settings={} if settings is None else settings,
@@ -106,7 +107,7 @@ def test_model_round_trip(tmp_path):
     back = PlaceModel.load(tmp_path / "m.npz")
     assert np.array_equal(back.descriptors, m.descriptors)
     assert np.array_equal(back.labels, m.labels)
-    assert back.classes == CLASSES and back.n == 2 and back.metric == "l1"
+    assert back.classes == CLASSES and back.n == 2 and back.metric == "quadrant-l1"
     assert back.calibration == m.calibration and back.fingerprint == m.fingerprint
     with np.load(tmp_path / "m.npz", allow_pickle=False) as z:  # no pickled object inside
         assert {z[k].dtype.kind for k in z.files} <= {"f", "i", "U"}
@@ -212,8 +213,13 @@ def test_version_1_model_says_to_make_it_again(tmp_path):
         PlaceModel.load(tmp_path / "old.npz")
     message = str(exc.value)
     assert "old.npz" in message and "version-1" in message and "omnihelm train" in message
-    # a version-2 file without its settings is malformed, not old
+    # version 2: its LIS had the vertical-edge reference and compared without quadrant shifts
     arrays["version"] = np.array(2)
+    np.savez(tmp_path / "v2.npz", **arrays)
+    with pytest.raises(ModelError, match=r"v2\.npz: a version-2 place model.*omnihelm train"):
+        PlaceModel.load(tmp_path / "v2.npz")
+    # a version-3 file without its settings is malformed, not old
+    arrays["version"] = np.array(3)
     np.savez(tmp_path / "no_settings.npz", **arrays)
     with pytest.raises(ModelError, match=r"missing \['settings'\]"):
         PlaceModel.load(tmp_path / "no_settings.npz")
@@ -339,7 +345,7 @@ def test_recognizer_on_images():
         classes=("a", "b", "c"),
         descriptor="lis",
         n=2,
-        metric="l1",
+        metric="quadrant-l1",
         calibration=c.to_dict(),
         fingerprint=c.fingerprint(),
     )
@@ -363,7 +369,7 @@ def test_quantized_nearest_is_exact_on_lis_like_data():
     rng = np.random.default_rng(9)
     base = rng.gamma(0.3, 2.0, (30, 192)) * (rng.random((30, 192)) < 0.4)  # sparse histograms
     train = np.repeat(base, 20, axis=0) * rng.uniform(0.8, 1.2, (600, 192))
-    m = PlaceModel(train, rng.integers(0, 5, 600), CLASSES, "lis", 4, "l1", {}, "")
+    m = PlaceModel(train, rng.integers(0, 5, 600), CLASSES, "lis", 4, "quadrant-l1", {}, "")
     scale, t8, err = m._quantized
     q8, _ = quantize(train[:2], scale)
     out = np.empty(600, np.uint32)
@@ -371,12 +377,12 @@ def test_quantized_nearest_is_exact_on_lis_like_data():
     assert np.array_equal(out, np.abs(t8.astype(int) - q8[0].astype(int)).sum(axis=1))
     for k in range(40):
         q = base[k % 30] * rng.uniform(0.7, 1.3, 192) + (k % 3) * rng.gamma(0.2, 1.0, 192)
-        dist = np.abs(m.descriptors.astype(np.float64) - q.astype(np.float32)).sum(axis=1)
+        dist = lis_distances(q.astype(np.float32), m.descriptors)
         i, d = nearest_index(m, q)
         assert i == int(np.argmin(dist)) and d == pytest.approx(dist.min(), rel=1e-9)
     # the model's own rows: distance 0, ties to the first copy
     m2 = PlaceModel(
-        np.vstack([train[:5], train[:5]]), np.zeros(10), CLASSES, "lis", 4, "l1", {}, ""
+        np.vstack([train[:5], train[:5]]), np.zeros(10), CLASSES, "lis", 4, "quadrant-l1", {}, ""
     )
     assert nearest_index(m2, train[3]) == (3, 0.0)
 

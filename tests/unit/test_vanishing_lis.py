@@ -249,3 +249,93 @@ def test_lis_config_and_l1_errors():
     empty = line_set(np.zeros((0, 3)) + 1, [])
     d = describe(empty, np.zeros(0, np.int8), LisConfig(n=2))
     assert d.values.shape == (48,) and not d.values.any()
+
+
+# ---------------------------------------------------------------- the Manhattan reference
+def _vps(azimuth_deg):
+    """Vanishing points of a level camera (z down) whose room's walls run at ``azimuth_deg``."""
+    from pipeline.vanishing import VanishingPoints
+
+    a = math.radians(azimuth_deg)
+    h = np.array([[math.cos(a), math.sin(a), 0.0], [-math.sin(a), math.cos(a), 0.0]])
+    return VanishingPoints(np.array([0.0, 0.0, 1.0]), h)
+
+
+@pytest.mark.parametrize("turn_deg", [0.0, 7.3, 44.9, 45.1, 90.0, 133.0, 271.4])
+def test_manhattan_reference_follows_a_turn_and_the_quadrants_undo_it(turn_deg):
+    """A turn of the room (its lines' pixels and its VPs) moves the reference by the turn modulo
+    90 degrees, and the quadrant distance undoes it: the same histograms, whichever quadrant
+    comes first (a stable quadrant cannot be chosen; none is)."""
+    from pipeline.lis import distance, manhattan_angle, quadrant_shifts
+
+    rng = np.random.default_rng(3)
+    n = 4
+    cx, cy, r0, r1 = 300.0, 200.0, 40.0, 180.0
+    lengths = np.full(40, 25)
+    P = int(lengths.sum())
+    r = rng.uniform(r0 + 1, r1 - 1, P)
+    a = rng.uniform(0, 2 * math.pi, P)
+    labels = rng.integers(0, 4, 40).astype(np.int8)
+    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+
+    def lis(turn):
+        b = a + math.radians(turn)
+        px = np.stack([cx + r * np.cos(b), cy + r * np.sin(b)], axis=1)
+        ls = line_set(np.ones((40, 3)), lengths, px)
+        return ls, describe(ls, labels, cfg, _vps(20.0 + turn))
+
+    ls0, d0 = lis(0.0)
+    ls1, d1 = lis(turn_deg)
+    assert d0.orientation_deg == pytest.approx(20.0, abs=1e-9)
+    assert manhattan_angle(_vps(20.0 + turn_deg), ls1, labels) == pytest.approx(
+        math.radians((20.0 + turn_deg) % 90.0), abs=1e-9
+    )
+    assert d1.orientation_deg == pytest.approx((20.0 + turn_deg) % 90.0, abs=1e-9)
+    assert distance(d0, d1) == pytest.approx(0.0, abs=1e-9)
+    # the plain L1 is 0 for d1 turned back by the k quadrants the turn moved its sectors by
+    k = int(((turn_deg + 20.0) // 90) % 4)
+    assert l1(d0, quadrant_shifts(d1.values, n)[k]) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_without_horizontal_vps_the_vertical_arc_is_the_reference():
+    from pipeline.vanishing import VanishingPoints
+
+    rng = np.random.default_rng(4)
+    cx, cy, r0, r1 = 300.0, 200.0, 40.0, 180.0
+    lengths = np.full(20, 25)
+    P = int(lengths.sum())
+    r = rng.uniform(r0 + 1, r1 - 1, P)
+    a = rng.uniform(0, 2 * math.pi, P)
+    labels = rng.integers(0, 4, 20).astype(np.int8)
+    labels[0] = 1
+    a[:25] = 1.0  # one strong vertical line at 57.3 deg
+    px = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
+    ls = line_set(np.ones((20, 3)), lengths, px)
+    cfg = LisConfig(n=4, center=(cx, cy), r_min=r0, r_max=r1)
+    none = VanishingPoints(np.array([0.0, 0.0, 1.0]), np.full((2, 3), np.nan))
+    with_none = describe(ls, labels, cfg, none)
+    assert np.array_equal(with_none.values, describe(ls, labels, cfg).values)
+    assert with_none.orientation_deg == pytest.approx(describe(ls, labels, cfg).orientation_deg)
+
+
+def test_quadrant_distance_and_its_errors():
+    from pipeline.lis import distance, distances, quadrant_shifts
+
+    rng = np.random.default_rng(5)
+    n = 2
+    a, b = rng.random(descriptor_size(n)), rng.random(descriptor_size(n))
+    turned = quadrant_shifts(b)
+    assert turned.shape == (4, 48)
+    # a quadrant turn rolls each histogram by n sectors of n rings
+    grid = b.reshape(3, 4 * n, n)
+    assert np.array_equal(turned[1].reshape(3, 4 * n, n), np.roll(grid, -n, axis=1))
+    assert distance(a, turned[3]) == pytest.approx(distance(a, b))
+    assert distance(b, turned[2]) == 0.0
+    assert distance(a, b) == pytest.approx(min(l1(a, t) for t in turned))
+    np.testing.assert_allclose(
+        distances(a, np.stack([b, turned[1], a])), [distance(a, b)] * 2 + [0]
+    )
+    with pytest.raises(ValueError, match="12 n"):
+        quadrant_shifts(np.zeros(50))
+    with pytest.raises(ValueError, match="different sizes"):
+        distance(np.zeros(48), np.zeros(192))
