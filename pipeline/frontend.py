@@ -407,6 +407,14 @@ class FrontEnd:
             self.announced = result.filtered_label
         return PlaceUpdate(result, confidence, changed, previous)
 
+    def reset_place(self) -> None:
+        """Forget the place stage's past (its filter, the announced place): the next frame is a
+        place change, as the first after a start (``omnihelm eval real`` puts the wearer in
+        another room without rebuilding the camera's tables)."""
+        if self.recognizer is not None:
+            self.recognizer.filter.reset()
+        self.announced = None
+
     def layout(self, fi: FrameInput, place: PlaceUpdate | None) -> Layout | None:
         """The room's layout on a frame whose announced place changed (``place.changed``), from
         that frame's lines, labels and vanishing points; None on the other frames."""

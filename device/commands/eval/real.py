@@ -1,0 +1,61 @@
+"""``omnihelm eval real``: the shared real panoramas seen through helmet calibrations.
+
+    omnihelm eval real [--json] [--plots DIR] [--quick] [--data DIR]
+
+The 17 real ZInD rooms of ``../shared/data/panoramas`` rendered through the simulated helmet's
+calibration (640x480 and 1280x1024), the helmet with the head pitched by 10 degrees, and the
+real ``outdoor_mei.yaml`` mirror; per calibration: the rotation ratio of LIS, Gist and OmniGist
+(a frame turned about the mirror's axis by 10..350 degrees, over the distance between rooms,
+medians), the layout's mean 2D IoU against the human floor polygon (no layout = 0) with the
+ceiling estimated and given, and the place label agreement of the same room through two
+calibrations; beside them the simulator's figures of the same measures (the eval that gives
+them is named). ``--quick``: 3 rooms, the helmet and the real mirror, 5 turns, no simulator
+figures. ``--plots DIR`` writes the rotation distances as PNG (needs matplotlib).
+Computation: :mod:`pipeline.eval.real`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from device.commands._common import print_json
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "real",
+        help="the shared real rooms through helmet calibrations: LIS rotation, layout, place",
+        description=__doc__.split("\n\n", 2)[2],
+    )
+    p.add_argument("--json", action="store_true", help="one JSON document instead of tables")
+    p.add_argument("--plots", metavar="DIR", type=Path, help="write PNG plots into DIR")
+    p.add_argument("--quick", action="store_true", help="a small run (tests, smoke checks)")
+    p.add_argument(
+        "--data",
+        metavar="DIR",
+        type=Path,
+        help="the shared data folder (default $OMNIHELM_SHARED/data, else ../shared/data)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pipeline.eval import real
+
+    if args.plots is not None:
+        from pipeline.eval.place_report import check_plotting
+
+        check_plotting()  # fail before minutes of work, not after
+    data = args.data or real.default_data_dir()
+    if not (data / "panoramas" / "zind" / "zind_data.json").is_file():
+        raise ValueError(f"--data {data}: expected the shared data folder (panoramas/zind/...)")
+    cfg = real.RealEvalConfig.quick(data) if args.quick else real.RealEvalConfig(data)
+    report = real.run(cfg, progress=lambda msg: print(f"eval real: {msg}", file=sys.stderr))
+    if args.plots is not None:
+        report["plots"] = [str(p) for p in real.write_plots(report, args.plots)]
+    if args.json:
+        print_json(report)
+    else:
+        sys.stdout.write(real.format_tables(report))
+    return 0

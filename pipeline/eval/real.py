@@ -1,0 +1,694 @@
+"""Real rooms seen through helmet calibrations (``omnihelm eval real``).
+
+The shared real panoramas (``../shared/data/panoramas/zind``: 17 equirectangular photographs of
+13 rooms of one home, Zillow's ZInD sample, with human floor polygons, camera and ceiling heights
+and room labels) are seen through a set of catadioptric calibrations: every pixel of the
+catadioptric image is lifted to its bearing with the calibration, turned into the panorama's
+frame by the head's pose, and looked up in the panorama (:func:`equirect_lookup`, bilinear). The
+result is a real catadioptric frame of a room whose floor plan is known.
+
+Calibrations (:func:`calibrations`): the simulated helmet's (``sim.session.default_calibration``
+"omni", 640x480), the same mirror at 1280x1024, the helmet's with the head pitched by 10 degrees,
+and the real mirror of ``catadioptric/outdoor_mei.yaml`` (Mei's model, xi 1.52, 1230x1000; its
+mirror ring measured on its own real image, :func:`hal.mirror_ring.estimate_mirror_ring`).
+
+Figures, per calibration:
+
+- **Rotation ratio** of LIS, Gist and OmniGist (:mod:`pipeline.baselines`): every room's frame
+  turned about the mirror's axis by 10, 20, ..., 350 degrees (the bearings turned, so the frames
+  are exact renders, not image rotations); the median of each turned frame's distance to the
+  unturned one over the median distance between the unturned frames of different rooms (ZInD's
+  complete rooms). As ``omnihelm eval place``'s rotation target, with medians.
+- **Layout**: ``pipeline.layout.recover_layout`` run by the helmet's front end
+  (:class:`pipeline.frontend.FrontEnd`: the place stage's lines and vanishing points, gravity
+  from an accelerometer at rest where the calibration has IMU extrinsics, the camera height set
+  to the room's), with the ceiling estimated and given (``[layout] ceiling_height_m``); the mean
+  2D IoU of the floor polygon against the human ``layout_raw`` polygon, "no layout" counted as 0.
+- **Place agreement**: for each ordered pair of calibrations (A, B), a place model of the rooms'
+  frames through A (labels: the rooms' labels, "bedroom", "closet", ...), each room's frame
+  through B classified by it (1-NN in the descriptor's own metric; the model is used directly:
+  a model of another calibration is refused by the place stage): the share labelled with the
+  room's label, and the share whose nearest frame is the same room.
+
+Beside them, the simulator's figure of the same measure from an existing eval, with its command
+(:func:`simulator_figures`; ``--quick`` leaves them out).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.baselines import gist, omnigist
+from pipeline.eval.layout import floor_frame_polygon
+from pipeline.layout import LayoutConfig, polygon_iou
+from pipeline.lis import distances as lis_distances
+from pipeline.settings import StageSettings
+
+#: turns of the rotation experiment, degrees (the LIS paper's Fig. 12: 10 degrees apart)
+TURNS_DEG = tuple(range(10, 360, 10))
+#: the quick run's turns
+QUICK_TURNS_DEG = (40, 130, 200, 290, 340)
+#: the head pitch of the tilted calibration, degrees
+TILT_DEG = 10.0
+#: the real mirror's calibration and image (``catadioptric/`` of the shared data) and the crop
+#: the calibration is for (rows from 80, columns 310..1540: 1230x1000)
+MEI_CALIBRATION = "catadioptric/outdoor_mei.yaml"
+MEI_IMAGE = "catadioptric/outdoor_catadioptric_1920x1080.jpg"
+MEI_CROP = (310, 80, 1230, 1000)
+#: accelerometer rate and span fed before a frame, Hz and s (covers the gravity window)
+IMU_RATE_HZ = 100.0
+IMU_SPAN_S = 0.3
+
+
+def default_data_dir() -> Path:
+    """``$OMNIHELM_SHARED/data``, else ``shared/data`` beside the project's folder."""
+    env = os.environ.get("OMNIHELM_SHARED")
+    if env:
+        return Path(env) / "data"
+    return Path(__file__).resolve().parents[2].parent / "shared" / "data"
+
+
+# ---------------------------------------------------------------- the panoramas
+@dataclass(frozen=True)
+class RealRoom:
+    """One annotated real panorama.
+
+    Attributes
+    ----------
+    name
+        ``pano_N`` (ZInD's panorama id).
+    room
+        The complete room it is in (two panoramas of one room share it).
+    label
+        The room's label ("bedroom", "closet", ...).
+    path
+        The equirectangular JPEG.
+    polygon
+        (K, 2) float64 floor polygon, m, panorama frame (x, y horizontal, z up; the camera at
+        the origin): ZInD's ``layout_raw`` times the metres per unit.
+    camera_height_m, ceiling_height_m
+        Heights above the floor, m.
+    """
+
+    name: str
+    room: str
+    label: str
+    path: Path
+    polygon: np.ndarray
+    camera_height_m: float
+    ceiling_height_m: float
+
+    def image(self) -> np.ndarray:
+        """(H, W) uint8 gray panorama."""
+        import cv2
+
+        im = cv2.imread(str(self.path), cv2.IMREAD_GRAYSCALE)
+        if im is None:
+            raise ValueError(f"{self.path}: not a readable image")
+        return im
+
+
+def load_rooms(data_dir: Path) -> list[RealRoom]:
+    """The ZInD panoramas of ``data_dir/panoramas/zind`` (``zind_data.json``; units: one unit is
+    the camera height, ``scale_meters_per_coordinate`` of the floor times the panorama's
+    ``floor_plan_transformation.scale`` metres).
+
+    Raises
+    ------
+    ValueError
+        The folder or its annotation is missing or malformed (one line naming it).
+    """
+    root = Path(data_dir) / "panoramas" / "zind"
+    path = root / "zind_data.json"
+    try:
+        doc = json.loads(path.read_text())
+        rooms = []
+        for floor, complete in doc["merger"].items():
+            metres = float(doc["scale_meters_per_coordinate"][floor])
+            for room_id, partials in complete.items():
+                for partial in partials.values():
+                    for pano_id, p in partial.items():
+                        unit = metres * float(p["floor_plan_transformation"]["scale"])
+                        cam = float(p["camera_height"])
+                        rooms.append(
+                            RealRoom(
+                                name=pano_id,
+                                room=room_id,
+                                label=str(p["label"]),
+                                path=root / p["image_path"],
+                                polygon=np.asarray(p["layout_raw"]["vertices"], float) * unit,
+                                camera_height_m=cam * unit,
+                                ceiling_height_m=float(p["ceiling_height"]) * unit,
+                            )
+                        )
+    except FileNotFoundError:
+        raise ValueError(f"{path}: not found (the shared real panoramas)") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a ZInD annotation ({exc})") from None
+    return sorted(rooms, key=lambda r: int(r.name.split("_")[-1]))
+
+
+def equirect_lookup(panorama: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The panorama's value in each direction (bilinear).
+
+    Parameters
+    ----------
+    panorama : (H, W) uint8
+        Equirectangular image: ``u = (lon / 2 pi + 0.5) W``, ``v = (0.5 - lat / pi) H`` (pixel
+        edges; pixel ``j`` is centred at ``j + 0.5``), ``lon = atan2(x, y)``,
+        ``lat = atan2(z, hypot(x, y))`` (the shared data's convention, z up).
+    directions : (..., 3) float
+        Directions in the panorama's frame (any length); NaN rows have no value.
+
+    Returns
+    -------
+    (...) uint8
+        0 where the direction is NaN. Longitude wraps around; latitude is clamped at the poles'
+        rows.
+
+    Raises
+    ------
+    ValueError
+        Not a 2-D uint8 panorama, or directions not (..., 3).
+    """
+    import cv2
+
+    pano = np.asarray(panorama)
+    if pano.ndim != 2 or pano.dtype != np.uint8 or min(pano.shape) < 2:
+        raise ValueError(f"panorama: expected a (H, W) uint8 image, got {pano.shape} {pano.dtype}")
+    d = np.asarray(directions, dtype=np.float64)
+    if d.ndim < 1 or d.shape[-1] != 3:
+        raise ValueError(f"directions: expected (..., 3), got {d.shape}")
+    H, W = pano.shape
+    flat = d.reshape(-1, 3)
+    ok = np.all(np.isfinite(flat), axis=1) & (np.abs(flat).sum(axis=1) > 0)
+    x, y, z = (np.where(ok, flat[:, k], 1.0) for k in range(3))
+    lon = np.arctan2(x, y)
+    lat = np.arctan2(z, np.hypot(x, y))
+    u = ((lon / (2.0 * math.pi) + 0.5) * W - 0.5) % W
+    v = np.clip((0.5 - lat / math.pi) * H - 0.5, 0.0, H - 1.0)
+    # remap wants a 2-D map (SHRT_MAX columns at most): one row per 4096 samples
+    n = flat.shape[0]
+    cols = min(n, 4096) if n else 1
+    rows = -(-n // cols) if n else 1
+    pad = rows * cols - n
+    mu = np.pad(u, (0, pad)).astype(np.float32).reshape(rows, cols)
+    mv = np.pad(v, (0, pad)).astype(np.float32).reshape(rows, cols)
+    out = cv2.remap(pano, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP).reshape(-1)[:n]
+    out = np.where(ok, out, 0).astype(np.uint8)
+    return out.reshape(d.shape[:-1])
+
+
+# ---------------------------------------------------------------- the cameras
+@dataclass(frozen=True)
+class View:
+    """A calibration and the head pose it is worn with.
+
+    Attributes
+    ----------
+    name
+        Its name in the tables.
+    calibration
+        :class:`hal.calibration.Calibration` (with a mirror ring).
+    R_bc
+        (3, 3) camera -> helmet rotation (``sim.walk.R_BC_OMNI``: camera z down, image up
+        forward).
+    pitch_deg
+        The head's pitch (a turn about the helmet's left axis), degrees.
+    """
+
+    name: str
+    calibration: object
+    R_bc: np.ndarray
+    pitch_deg: float = 0.0
+
+    def rotation(self, yaw_deg: float = 0.0, turn_deg: float = 0.0) -> np.ndarray:
+        """(3, 3) camera -> panorama frame: the head's yaw about the vertical, its pitch, and a
+        turn about the mirror's axis (the camera's z)."""
+        R_wb = _rot_z(math.radians(yaw_deg)) @ _rot_y(math.radians(self.pitch_deg))
+        return R_wb @ self.R_bc @ _rot_z(math.radians(turn_deg))
+
+
+def _rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def mei_calibration(data_dir: Path):
+    """The real mirror's calibration (``outdoor_mei.yaml`` on its crop) with the mirror ring
+    measured on its real image."""
+    from hal.calibration import load_calibration
+    from hal.mirror_ring import estimate_mirror_ring, read_gray
+
+    x0, y0, w, h = MEI_CROP
+    calib = load_calibration(Path(data_dir) / MEI_CALIBRATION, size=(w, h))
+    image = read_gray(Path(data_dir) / MEI_IMAGE)[y0 : y0 + h, x0 : x0 + w]
+    ring = estimate_mirror_ring(image, prior=calib.center)
+    return calib.with_mirror(ring.mirror)
+
+
+#: the calibrations, in the tables' order
+VIEW_NAMES = ("helmet-640", "helmet-1280", "helmet-tilt10", "mei-1230")
+
+
+def calibrations(data_dir: Path, names: tuple[str, ...] = VIEW_NAMES) -> list[View]:
+    """The :class:`View` s named (see :data:`VIEW_NAMES` and the module docstring)."""
+    from sim.session import default_calibration
+    from sim.walk import R_BC_OMNI
+
+    make = {
+        "helmet-640": lambda: View("helmet-640", default_calibration("omni"), R_BC_OMNI),
+        "helmet-1280": lambda: View(
+            "helmet-1280", default_calibration("omni", (1280, 1024)), R_BC_OMNI
+        ),
+        "helmet-tilt10": lambda: View(
+            "helmet-tilt10", default_calibration("omni"), R_BC_OMNI, TILT_DEG
+        ),
+        "mei-1230": lambda: View("mei-1230", mei_calibration(data_dir), R_BC_OMNI),
+    }
+    unknown = [n for n in names if n not in make]
+    if unknown:
+        raise ValueError(f"calibrations {unknown}: expected some of {', '.join(VIEW_NAMES)}")
+    return [make[n]() for n in names]
+
+
+def render(panorama: np.ndarray, bearings: np.ndarray, R_wc: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 catadioptric frame: each pixel's bearing (``bearings`` (H, W, 3), camera
+    frame, NaN without a ray) turned by ``R_wc`` and looked up in the panorama."""
+    return equirect_lookup(panorama, bearings @ np.asarray(R_wc, dtype=np.float64).T)
+
+
+def imu_at_rest(calibration, R_wc: np.ndarray, t_ns: int) -> list:
+    """The accelerometer samples of a head at rest before ``t_ns`` (``IMU_SPAN_S`` at
+    ``IMU_RATE_HZ``): the specific force of gravity in the IMU frame, no gyro; [] without IMU
+    extrinsics. (The rendered frames have no IMU: this is what a still one measures.)"""
+    from hal.types import ImuSample
+    from pipeline.frontend import G0
+
+    if getattr(calibration, "imu", None) is None:
+        return []
+    up_cam = np.asarray(R_wc).T @ np.array([0.0, 0.0, 1.0])
+    f_imu = np.asarray(calibration.imu.rotation).T @ (G0 * up_cam)
+    k = int(IMU_SPAN_S * IMU_RATE_HZ)
+    step = int(1e9 / IMU_RATE_HZ)
+    return [
+        ImuSample((0.0, 0.0, 0.0), tuple(float(a) for a in f_imu), int(t_ns - i * step))
+        for i in range(k, -1, -1)
+    ]
+
+
+# ---------------------------------------------------------------- the experiment
+@dataclass(frozen=True)
+class RealEvalConfig:
+    """What a run covers.
+
+    Attributes
+    ----------
+    data_dir
+        The shared data folder (``panoramas/``, ``catadioptric/``).
+    views
+        Calibration names (:data:`VIEW_NAMES`).
+    rooms
+        At most this many panoramas (None: all), taken spread over the list.
+    turns_deg
+        Turns about the mirror's axis of the rotation experiment.
+    simulator
+        Also run the simulator's evals for the figures beside (minutes).
+    """
+
+    data_dir: Path
+    views: tuple[str, ...] = VIEW_NAMES
+    rooms: int | None = None
+    turns_deg: tuple[float, ...] = TURNS_DEG
+    simulator: bool = True
+
+    @classmethod
+    def quick(cls, data_dir: Path) -> RealEvalConfig:
+        """3 panoramas of 3 rooms, the helmet and the real mirror, 5 turns, no simulator."""
+        return cls(
+            data_dir,
+            views=("helmet-640", "mei-1230"),
+            rooms=3,
+            turns_deg=QUICK_TURNS_DEG,
+            simulator=False,
+        )
+
+
+def _pick(rooms: list[RealRoom], k: int | None) -> list[RealRoom]:
+    if k is None or k >= len(rooms):
+        return rooms
+    # one panorama per room first, spread over the list
+    firsts = [r for i, r in enumerate(rooms) if all(q.room != r.room for q in rooms[:i])]
+    idx = np.linspace(0, len(firsts) - 1, k).round().astype(int)
+    return [firsts[i] for i in idx]
+
+
+def _describers(view: View, place):
+    from pipeline.lines import BearingTable
+
+    table = BearingTable.from_calibration(view.calibration)
+    ring = view.calibration.mirror
+    lis_d = place.describer(table)
+    gcfg, ocfg = gist.GistConfig(), omnigist.OmniGistConfig()
+    return table, {
+        "lis": (lambda im: lis_d.describe(im).values, lis_distances),
+        "gist": (lambda im: gist.describe(im, gcfg, ring), gist.distances),
+        "omnigist": (lambda im: omnigist.describe(im, ring, ocfg), omnigist.distances),
+    }
+
+
+def _rotation(descs: dict, turned: dict, rooms: list[RealRoom], dist) -> dict:
+    per_room = np.array(
+        [[float(dist(descs[i], t[None])[0]) for t in ts] for i, ts in turned.items()]
+    )
+    rot = per_room.ravel()
+    between = [
+        float(dist(descs[i], descs[j][None])[0])
+        for i in range(len(rooms))
+        for j in range(i + 1, len(rooms))
+        if rooms[i].room != rooms[j].room
+    ]
+    med_r, med_b = float(np.median(rot)), float(np.median(between)) if between else math.nan
+    return {
+        "turned_median": med_r,
+        "turned_max": float(np.max(rot)),
+        "between_median": med_b,
+        "between_min": float(np.min(between)) if between else None,
+        "ratio": med_r / med_b if between else None,
+        # per turn: the median over the rooms, in units of the between-room median
+        "curve": (np.median(per_room, axis=0) / med_b).tolist() if between else None,
+    }
+
+
+def _layouts(view: View, frames: list[np.ndarray], rooms: list[RealRoom], model, place) -> dict:
+    """Mean IoU (no layout = 0) with the ceiling estimated and given, through the front end."""
+    from pipeline.frontend import FrontEnd
+
+    out = {}
+    R_wc = view.rotation()
+    for mode in ("estimated", "given"):
+        ious, rows = [], []
+        fe = None
+        for k, (im, room) in enumerate(zip(frames, rooms, strict=True)):
+            ceiling = room.ceiling_height_m if mode == "given" else None
+            settings = StageSettings(
+                place=place,
+                layout=replace(LayoutConfig(), ceiling_height_m=ceiling),
+                camera_height=room.camera_height_m,
+            )
+            if fe is None:
+                fe = FrontEnd(view.calibration, settings, model)
+            else:  # the same camera's tables, the room's heights
+                fe.settings = settings
+                fe.reset_place()
+            t_ns = (k + 1) * 10_000_000_000
+            fi = fe.prepare(im, t_ns, imu_at_rest(view.calibration, R_wc, t_ns), seq=k)
+            layout = fe.layout(fi, fe.place(fi))
+            iou = 0.0
+            if layout is not None and layout.floor_polygon is not None:
+                truth = floor_frame_polygon(
+                    room.polygon, -room.camera_height_m, R_wc, np.zeros(3), layout.axes
+                )
+                iou = polygon_iou(layout.floor_polygon, truth)
+            ious.append(iou)
+            rows.append(
+                {
+                    "pano": room.name,
+                    "iou": round(iou, 3),
+                    "reason": "" if layout is None else layout.reason,
+                    "consistency": None if layout is None else round(layout.consistency, 3),
+                }
+            )
+        out[mode] = {
+            "mean_iou": float(np.mean(ious)),
+            "median_iou": float(np.median(ious)),
+            "with_layout": float(np.mean([r["reason"] == "" for r in rows])),
+            "rooms": rows,
+        }
+    return out
+
+
+def _place_model(descs: np.ndarray, rooms: list[RealRoom], view: View, metric: str, name: str):
+    from pipeline.place import PlaceModel
+
+    classes = sorted({r.label for r in rooms})
+    return PlaceModel(
+        descriptors=np.asarray(descs, np.float32),
+        labels=np.array([classes.index(r.label) for r in rooms], np.int16),
+        classes=tuple(classes),
+        descriptor=name,
+        n=8,
+        metric=metric,
+        calibration=view.calibration.to_dict(),
+        fingerprint=view.calibration.fingerprint(),
+    )
+
+
+def _agreement(values: dict, rooms: list[RealRoom], views: list[View], metric) -> list[dict]:
+    from pipeline.place import nearest_index
+
+    out = []
+    for a in views:
+        for b in views:
+            if a.name == b.name:
+                continue
+            row = {"train": a.name, "test": b.name}
+            for name, m in metric.items():
+                model = _place_model(values[a.name][name], rooms, a, m, name)
+                same_label = same_room = 0
+                for i, room in enumerate(rooms):
+                    j, _ = nearest_index(model, values[b.name][name][i])
+                    same_label += rooms[j].label == room.label
+                    same_room += rooms[j].room == room.room
+                row[name] = {
+                    "label_agreement": same_label / len(rooms),
+                    "same_room": same_room / len(rooms),
+                }
+            out.append(row)
+    return out
+
+
+def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> dict:
+    """Every figure of the module docstring; a JSON-ready dict."""
+    from pipeline.place import PlaceConfig
+
+    say = progress or (lambda msg: None)
+    t0 = time.perf_counter()
+    rooms = _pick(load_rooms(cfg.data_dir), cfg.rooms)
+    views = calibrations(cfg.data_dir, tuple(cfg.views))
+    place = PlaceConfig()
+    metric = {"lis": "quadrant-l1", "gist": "l2", "omnigist": "sector-l2"}
+    panos = {r.name: r.image() for r in rooms}
+    per_view, values = {}, {}
+    for view in views:
+        say(f"{view.name}: rendering and describing {len(rooms)} rooms")
+        table, describers = _describers(view, place)
+        frames = [render(panos[r.name], table.bearings, view.rotation()) for r in rooms]
+        descs = {n: np.stack([f(im) for im in frames]) for n, (f, _) in describers.items()}
+        turned = {n: {} for n in describers}
+        for i, r in enumerate(rooms):
+            for turn in cfg.turns_deg:
+                im = render(panos[r.name], table.bearings, view.rotation(turn_deg=turn))
+                for n, (f, _) in describers.items():
+                    turned[n].setdefault(i, []).append(f(im))
+        rotation = {
+            n: _rotation(descs[n], turned[n], rooms, dist) for n, (_, dist) in describers.items()
+        }
+        say(f"{view.name}: layout through the front end")
+        lis_model = _place_model(descs["lis"], rooms, view, "quadrant-l1", "lis")
+        layout = _layouts(view, frames, rooms, lis_model, place)
+        values[view.name] = descs
+        best = min(rotation["gist"]["ratio"], rotation["omnigist"]["ratio"])
+        per_view[view.name] = {
+            "calibration": {
+                "model": view.calibration.model,
+                "size": list(view.calibration.size),
+                "xi": view.calibration.xi,
+                "pitch_deg": view.pitch_deg,
+            },
+            "rotation": rotation,
+            "rotation_target": {
+                "lis_over_best_baseline": rotation["lis"]["ratio"] / best,
+                "bound": "<= 0.5",
+                "reached": bool(rotation["lis"]["ratio"] <= 0.5 * best),
+            },
+            "layout": layout,
+        }
+    agreement = _agreement(values, rooms, views, metric) if len(views) > 1 else []
+    report = {
+        "rooms": [{"pano": r.name, "room": r.room, "label": r.label} for r in rooms],
+        "turns_deg": list(cfg.turns_deg),
+        "views": per_view,
+        "place_agreement": agreement,
+        "simulator": simulator_figures(progress=say) if cfg.simulator else None,
+        "seconds": time.perf_counter() - t0,
+    }
+    return report
+
+
+def simulator_figures(progress: Callable[[str], None] | None = None) -> dict:
+    """The simulator's figures of the same measures, from the existing evals' quick forms
+    (``omnihelm eval place --quick``: its rotation sweep; ``omnihelm eval layout``'s rooms of
+    20 frames of building 1); place agreement across calibrations has no simulator eval."""
+    from pipeline.eval import layout as layout_eval
+    from pipeline.eval import place as place_eval
+
+    say = progress or (lambda msg: None)
+    say("simulator: omnihelm eval place --quick (its rotation sweep)")
+    p = place_eval.run(place_eval.PlaceEvalConfig.quick(), progress=None)
+    curves = p["rotation"]["methods"]
+    rotation = {
+        "command": "omnihelm eval place --quick",
+        "lis": curves["lis-n8"]["mean_normalised"],
+        "gist": curves["gist"]["mean_normalised"],
+        "omnigist": curves["omnigist"]["mean_normalised"],
+        "note": "mean (not median) distance of the rotation walk over the mean between places",
+    }
+    cmd = "omnihelm eval layout --buildings 1 --frames 20 --groups room"
+    say(f"simulator: {cmd}")
+    lrep = layout_eval.run(
+        layout_eval.LayoutEvalConfig(buildings=(1,), frames=20, groups=("room",))
+    )
+    layout = {"command": cmd}
+    for mode, name in (("estimated", "estimated"), ("known", "given")):
+        room = next((g for g in lrep["summary"][mode] if g["group"] == "room"), {})
+        layout[name] = room.get("mean_iou")
+    return {"rotation": rotation, "layout": layout, "place_agreement": None}
+
+
+# ---------------------------------------------------------------- output
+def _f(x, fmt="{:.2f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def format_tables(report: dict) -> str:
+    """The report as text tables (what ``omnihelm eval real`` prints)."""
+    sim = report.get("simulator") or {}
+    srot, slay = sim.get("rotation") or {}, sim.get("layout") or {}
+    lines = [
+        f"Real rooms: {len(report['rooms'])} panoramas (ZInD), turns "
+        f"{report['turns_deg'][0]}..{report['turns_deg'][-1]} deg "
+        f"({len(report['turns_deg'])}), {report['seconds']:.0f} s",
+        "",
+        "Rotation ratio (median distance to itself turned / median between rooms; lower is "
+        "better; target LIS <= 0.5 x the better baseline)",
+        f"{'calibration':<15}{'LIS':>7}{'Gist':>7}{'OmniG':>7}{'LIS/best':>10}  reached"
+        "  LIS max turned / min between",
+    ]
+    for name, v in report["views"].items():
+        r, t = v["rotation"], v["rotation_target"]
+        lines.append(
+            f"{name:<15}{_f(r['lis']['ratio']):>7}{_f(r['gist']['ratio']):>7}"
+            f"{_f(r['omnigist']['ratio']):>7}{_f(t['lis_over_best_baseline']):>10}  "
+            f"{'yes' if t['reached'] else 'NO ':<7}  "
+            f"{_f(r['lis']['turned_max'], '{:.0f}')} / {_f(r['lis']['between_min'], '{:.0f}')}"
+        )
+    if srot:
+        lines.append(
+            f"{'simulator':<15}{_f(srot['lis']):>7}{_f(srot['gist']):>7}"
+            f"{_f(srot['omnigist']):>7}{_f(srot['lis'] / min(srot['gist'], srot['omnigist'])):>10}"
+            f"  ({srot['command']}; {srot['note']})"
+        )
+    else:
+        lines.append("simulator: not run (--quick); omnihelm eval place gives its rotation sweep")
+    lines += [
+        "",
+        "Layout: mean 2D IoU against the human floor polygon (no layout = 0; median; share with "
+        "a layout)",
+        f"{'calibration':<15}{'estimated':>22}{'ceiling given':>24}",
+    ]
+    for name, v in report["views"].items():
+        cells = []
+        for mode in ("estimated", "given"):
+            m = v["layout"][mode]
+            cells.append(
+                f"{m['mean_iou']:.2f} ({m['median_iou']:.2f}; {100 * m['with_layout']:.0f}%)"
+            )
+        lines.append(f"{name:<15}{cells[0]:>22}{cells[1]:>24}")
+    if slay:
+        lines.append(
+            f"{'simulator':<15}{_f(slay.get('estimated')):>22}{_f(slay.get('given')):>24}"
+            f"  ({slay['command']})"
+        )
+    else:
+        lines.append("simulator: not run (--quick); omnihelm eval layout gives its rooms' IoU")
+    lines += [
+        "",
+        "Place: a model of the rooms through one calibration, the rooms through another "
+        "classified by it (label agreement / same room)",
+        f"{'model':<15}{'frames':<15}{'LIS':>11}{'Gist':>11}{'OmniGist':>11}",
+    ]
+    for row in report["place_agreement"]:
+        cells = [
+            f"{row[n]['label_agreement']:.2f}/{row[n]['same_room']:.2f}"
+            for n in ("lis", "gist", "omnigist")
+        ]
+        lines.append(f"{row['train']:<15}{row['test']:<15}" + "".join(f"{c:>11}" for c in cells))
+    lines.append("simulator: no eval gives it (a model is refused by another calibration)")
+    return "\n".join(lines) + "\n"
+
+
+def write_plots(report: dict, out_dir: Path) -> list[Path]:
+    """``real_rotation.png``: per calibration, each descriptor's median distance to the turned
+    frames (in between-room medians) against the turn. Returns the paths written."""
+    from pipeline.eval.place_report import check_plotting
+
+    check_plotting()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    views = report["views"]
+    fig, axes = plt.subplots(1, len(views), figsize=(3.6 * len(views), 3.0), squeeze=False)
+    for ax, (name, v) in zip(axes[0], views.items(), strict=True):
+        for desc, r in v["rotation"].items():
+            if r["curve"] is not None:
+                ax.plot(report["turns_deg"], r["curve"], marker=".", label=desc)
+        ax.axhline(1.0, color="grey", lw=0.8, ls=":")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("turn about the mirror axis, deg")
+        ax.set_xticks(range(0, 361, 90))
+    axes[0][0].set_ylabel("distance / between rooms")
+    axes[0][-1].legend(fontsize=8)
+    fig.tight_layout()
+    path = out_dir / "real_rotation.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+__all__ = [
+    "QUICK_TURNS_DEG",
+    "TURNS_DEG",
+    "VIEW_NAMES",
+    "RealEvalConfig",
+    "RealRoom",
+    "View",
+    "calibrations",
+    "default_data_dir",
+    "equirect_lookup",
+    "format_tables",
+    "imu_at_rest",
+    "load_rooms",
+    "mei_calibration",
+    "render",
+    "run",
+    "simulator_figures",
+    "write_plots",
+]
