@@ -18,7 +18,7 @@ Figures, per calibration:
   turned about the mirror's axis by 10, 20, ..., 350 degrees (the bearings turned, so the frames
   are exact renders, not image rotations); the median of each turned frame's distance to the
   unturned one over the median distance between the unturned frames of different rooms (ZInD's
-  complete rooms). As ``omnihelm eval place``'s rotation target, with medians.
+  annotated rooms). As ``omnihelm eval place``'s rotation target, with medians.
 - **Layout**: ``pipeline.layout.recover_layout`` run by the helmet's front end
   (:class:`pipeline.frontend.FrontEnd`: the place stage's lines and vanishing points, gravity
   from an accelerometer at rest where the calibration has IMU extrinsics, the camera height set
@@ -86,7 +86,8 @@ class RealRoom:
     name
         ``pano_N`` (ZInD's panorama id).
     room
-        The complete room it is in (two panoramas of one room share it).
+        The room it is in (ZInD's partial room: an annotated room; two panoramas of one room
+        share it).
     label
         The room's label ("bedroom", "closet", ...).
     path
@@ -133,8 +134,8 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
         rooms = []
         for floor, complete in doc["merger"].items():
             metres = float(doc["scale_meters_per_coordinate"][floor])
-            for room_id, partials in complete.items():
-                for partial in partials.values():
+            for partials in complete.values():
+                for room_id, partial in partials.items():
                     for pano_id, p in partial.items():
                         unit = metres * float(p["floor_plan_transformation"]["scale"])
                         cam = float(p["camera_height"])
@@ -151,7 +152,7 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
                         )
     except FileNotFoundError:
         raise ValueError(f"{path}: not found (the shared real panoramas)") from None
-    except (KeyError, TypeError, ValueError) as exc:
+    except (AttributeError, KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a ZInD annotation ({exc})") from None
     return sorted(rooms, key=lambda r: int(r.name.split("_")[-1]))
 

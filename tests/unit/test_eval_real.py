@@ -1,0 +1,137 @@
+"""``omnihelm eval real``: the panorama lookup, real frames turned about the mirror's axis, the
+quick run through the command."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.eval import real
+
+
+def _direction(lon: float, lat: float) -> np.ndarray:
+    """The unit direction of a longitude ``atan2(x, y)`` and latitude (z up), radians."""
+    return np.array([math.sin(lon) * math.cos(lat), math.cos(lon) * math.cos(lat), math.sin(lat)])
+
+
+# ---------------------------------------------------------------- the lookup
+def test_lookup_at_pixel_centres_is_the_pixel_and_between_them_bilinear():
+    H, W = 32, 64
+    cols = np.tile(np.arange(W, dtype=np.uint8) * 3, (H, 1))
+    rows = np.tile((np.arange(H, dtype=np.uint8) * 5)[:, None], (1, W))
+
+    def at(u, v):  # continuous pixel coordinates (pixel j centred at j + 0.5)
+        lon = (u / W - 0.5) * 2 * math.pi
+        lat = (0.5 - v / H) * math.pi
+        return _direction(lon, lat)
+
+    assert real.equirect_lookup(cols, at(10.5, 7.5)) == 30
+    assert real.equirect_lookup(rows, at(10.5, 7.5)) == 35
+    assert real.equirect_lookup(cols, at(11.0, 7.5)) in (31, 32)  # halfway between 30 and 33
+    assert real.equirect_lookup(rows, at(10.5, 8.25)) in (38, 39)  # a quarter from 35 to 40
+    # any length, any shape; the panorama's centre is straight ahead (+y), lon grows with +x
+    d = np.stack([at(32.5, 16.5) * 4.0, at(40.5, 16.5)]).reshape(1, 2, 3)
+    np.testing.assert_array_equal(real.equirect_lookup(cols, d), [[96, 120]])
+    np.testing.assert_allclose(at(32.0, 16.0), [0.0, 1.0, 0.0], atol=1e-12)
+    # the longitude wraps: between the last column and the first
+    assert real.equirect_lookup(cols, at(0.0, 7.5)) in (94, 95)  # (189 + 0) / 2
+    # straight up and down: the top and bottom rows; no ray: 0
+    assert real.equirect_lookup(rows, np.array([0.0, 0.0, 1.0])) == 0
+    assert real.equirect_lookup(rows, np.array([0.0, 0.0, -1.0])) == rows[-1, 0]
+    assert real.equirect_lookup(cols, np.array([np.nan, 0, 1])) == 0
+
+
+@pytest.mark.parametrize(
+    ("pano", "directions", "message"),
+    [
+        (np.zeros((8, 16), np.float32), np.zeros((1, 3)), "uint8"),
+        (np.zeros((8, 16, 3), np.uint8), np.zeros((1, 3)), r"\(H, W\) uint8"),
+        (np.zeros((8, 16), np.uint8), np.zeros((4, 2)), r"\(\.\.\., 3\)"),
+    ],
+)
+def test_lookup_bad_input(pano, directions, message):
+    with pytest.raises(ValueError, match=message):
+        real.equirect_lookup(pano, directions)
+
+
+def test_missing_annotation_is_one_clear_line(tmp_path):
+    with pytest.raises(ValueError, match=r"zind_data\.json: not found"):
+        real.load_rooms(tmp_path)
+    (tmp_path / "panoramas" / "zind").mkdir(parents=True)
+    (tmp_path / "panoramas" / "zind" / "zind_data.json").write_text('{"merger": 3}')
+    with pytest.raises(ValueError, match="not a ZInD annotation"):
+        real.load_rooms(tmp_path)
+
+
+# ---------------------------------------------------------------- real frames
+@pytest.fixture(scope="module")
+def rooms(shared_data):
+    return real.load_rooms(shared_data)
+
+
+def test_the_rooms_and_their_units(rooms):
+    assert len(rooms) == 17 and len({r.room for r in rooms}) == 13
+    assert {"bedroom", "closet", "bathroom"} <= {r.label for r in rooms}
+    for r in rooms:  # ZInD: one unit is the camera height, about 1.43 m here
+        assert 1.2 < r.camera_height_m < 1.7 and r.ceiling_height_m > r.camera_height_m
+        assert r.polygon.ndim == 2 and r.polygon.shape[1] == 2 and len(r.polygon) >= 4
+
+
+def test_a_real_frame_turned_by_1_to_359_degrees_keeps_its_lis(rooms, shared_data):
+    """The LIS of a real room turned about the mirror's axis stays far closer to the unturned
+    frame than any other room's frame is, at every turn (the vertical-edge reference jumped by
+    ~40 degrees after 9 and gave 5x the distance)."""
+    from pipeline.lines import BearingTable
+    from pipeline.lis import distance
+    from pipeline.place import PlaceConfig
+
+    view = real.calibrations(shared_data, ("helmet-640",))[0]
+    table = BearingTable.from_calibration(view.calibration)
+    describer = PlaceConfig().describer(table)
+    by_name = {r.name: r for r in rooms}
+    room, others = by_name["pano_24"], [by_name[n] for n in ("pano_3", "pano_29", "pano_32")]
+    pano = room.image()
+
+    def lis(pano_image, turn=0.0):
+        return describer.describe(real.render(pano_image, table.bearings, view.rotation(0, turn)))
+
+    d0 = lis(pano)
+    between = min(distance(d0, lis(o.image())) for o in others)
+    turns = (1, 9, 11, 44, 46, 89, 91, 135, 179, 181, 226, 271, 314, 359)
+    dist = [distance(d0, lis(pano, t)) for t in turns]
+    assert max(dist) < 0.6 * between, dict(zip(turns, np.round(dist, 1), strict=True))
+
+
+def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
+    from device.cli import main
+
+    assert main(["eval", "real", "--quick", "--json", "--data", str(shared_data)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [r["pano"] for r in doc["rooms"]] == ["pano_3", "pano_24", "pano_32"]
+    assert set(doc["views"]) == {"helmet-640", "mei-1230"} and doc["simulator"] is None
+    for v in doc["views"].values():
+        rot = v["rotation"]
+        for name in ("lis", "gist", "omnigist"):
+            assert 0 < rot[name]["ratio"] < 2 and len(rot[name]["curve"]) == 5
+        assert rot["lis"]["ratio"] < min(rot["gist"]["ratio"], rot["omnigist"]["ratio"])
+        for mode in ("estimated", "given"):
+            lay = v["layout"][mode]
+            assert 0 <= lay["mean_iou"] <= 1 and len(lay["rooms"]) == 3
+            assert all(0 <= x["iou"] <= 1 for x in lay["rooms"])
+    pairs = {(a["train"], a["test"]) for a in doc["place_agreement"]}
+    assert pairs == {("helmet-640", "mei-1230"), ("mei-1230", "helmet-640")}
+    for row in doc["place_agreement"]:
+        assert 0 <= row["lis"]["label_agreement"] <= 1 and 0 <= row["lis"]["same_room"] <= 1
+    text = real.format_tables(doc)
+    assert "Rotation ratio" in text and "mei-1230" in text and "not run (--quick)" in text
+
+
+def test_missing_data_folder_is_exit_2(tmp_path, capsys):
+    from device.cli import main
+
+    assert main(["eval", "real", "--quick", "--data", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "expected the shared data folder" in err[0]
