@@ -372,25 +372,35 @@ def _describers(view: View, place):
 
 
 def _rotation(descs: dict, turned: dict, rooms: list[RealRoom], dist) -> dict:
+    """The rotation figures of one descriptor (module docstring), plus the share of turned
+    frames farther from their unturned frame than its nearest other room is (``lost``: the
+    turn would make the room another), and the ratio of the means (``eval place``'s form)."""
     per_room = np.array(
         [[float(dist(descs[i], t[None])[0]) for t in ts] for i, ts in turned.items()]
     )
     rot = per_room.ravel()
-    between = [
-        float(dist(descs[i], descs[j][None])[0])
-        for i in range(len(rooms))
-        for j in range(i + 1, len(rooms))
-        if rooms[i].room != rooms[j].room
-    ]
-    med_r, med_b = float(np.median(rot)), float(np.median(between)) if between else math.nan
+    D = np.array(
+        [
+            [float(dist(descs[i], descs[j][None])[0]) for j in range(len(rooms))]
+            for i in range(len(rooms))
+        ]
+    )
+    other = np.array([[a.room != b.room for b in rooms] for a in rooms])
+    between = D[np.triu(other, 1)]
+    if between.size == 0:
+        return {"turned_median": float(np.median(rot)), "ratio": None, "curve": None}
+    nearest_other = np.where(other, D, np.inf).min(axis=1)
+    med_r, med_b = float(np.median(rot)), float(np.median(between))
     return {
         "turned_median": med_r,
         "turned_max": float(np.max(rot)),
         "between_median": med_b,
-        "between_min": float(np.min(between)) if between else None,
-        "ratio": med_r / med_b if between else None,
+        "between_min": float(np.min(between)),
+        "ratio": med_r / med_b,
+        "ratio_of_means": float(np.mean(rot) / np.mean(between)),
+        "lost": float(np.mean(per_room > nearest_other[list(turned)][:, None])),
         # per turn: the median over the rooms, in units of the between-room median
-        "curve": (np.median(per_room, axis=0) / med_b).tolist() if between else None,
+        "curve": (np.median(per_room, axis=0) / med_b).tolist(),
     }
 
 
@@ -585,9 +595,10 @@ def format_tables(report: dict) -> str:
         f"({len(report['turns_deg'])}), {report['seconds']:.0f} s",
         "",
         "Rotation ratio (median distance to itself turned / median between rooms; lower is "
-        "better; target LIS <= 0.5 x the better baseline)",
+        "better; target LIS <= 0.5 x the better baseline; lost: turned frames farther than the "
+        "room's nearest other room; means: the ratio of the means)",
         f"{'calibration':<15}{'LIS':>7}{'Gist':>7}{'OmniG':>7}{'LIS/best':>10}  reached"
-        "  LIS max turned / min between",
+        "  lost LIS/Gist/OmniG  means LIS/Gist/OmniG",
     ]
     for name, v in report["views"].items():
         r, t = v["rotation"], v["rotation_target"]
@@ -595,7 +606,9 @@ def format_tables(report: dict) -> str:
             f"{name:<15}{_f(r['lis']['ratio']):>7}{_f(r['gist']['ratio']):>7}"
             f"{_f(r['omnigist']['ratio']):>7}{_f(t['lis_over_best_baseline']):>10}  "
             f"{'yes' if t['reached'] else 'NO ':<7}  "
-            f"{_f(r['lis']['turned_max'], '{:.0f}')} / {_f(r['lis']['between_min'], '{:.0f}')}"
+            + "/".join(f"{100 * r[n]['lost']:.0f}%" for n in ("lis", "gist", "omnigist")).ljust(19)
+            + "  "
+            + "/".join(_f(r[n]["ratio_of_means"]) for n in ("lis", "gist", "omnigist"))
         )
     if srot:
         lines.append(
