@@ -20,10 +20,11 @@ direction for a camera whose z axis is the mirror's, as the unified and OCam mod
 VPs averaged on the circle of ``4 theta`` weighted by their lines' pixels, in [0, 90). The
 reference follows a turn of the wearer continuously (the VPs do) and is the same for every n.
 Which of the four quadrants comes first cannot be chosen stably: any rule that picks one (the
-quadrant of most vertical edges) swaps when two quadrants' counts swap, which turned a real
-frame's reference by 90 degrees on 1 turn in 6 (L1 150 of 200 against 40 unturned) on the
-shared real rooms. So the descriptors are compared over the four quadrant shifts (:func:`distance`,
-as OmniGist compares its four sectors): the quadrant is not chosen at all. Without a horizontal
+quadrant of most vertical edges) swaps when two quadrants' counts swap: on 24 turned frames of
+4 shared real rooms through the helmet's calibration it swapped once (L1 157 of 200, against a
+median of 44), the vertical-edge arc alone 6 times. So the descriptors are compared over the
+four quadrant shifts (:func:`distance`, as OmniGist compares its four sectors): the quadrant is
+not chosen at all. Without a horizontal
 VP the reference falls back to the start of the ``reference_deg`` (22.5 degree) arc that holds
 the most vertical-line edge pixels, found on a 0.5-degree histogram of their angles (circular
 sliding sum, the peak refined by a parabola); ``reference_deg = 0``: the paper's sector of most
