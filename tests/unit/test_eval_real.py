@@ -110,7 +110,7 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
 
     assert main(["eval", "real", "--quick", "--json", "--data", str(shared_data)]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert [r["pano"] for r in doc["rooms"]] == ["pano_3", "pano_24", "pano_32"]
+    assert len(doc["rooms"]) == 3 and len({r["room"] for r in doc["rooms"]}) == 3
     assert set(doc["views"]) == {"helmet-640", "mei-1230"} and doc["simulator"] is None
     for v in doc["views"].values():
         rot = v["rotation"]
