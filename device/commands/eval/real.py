@@ -1,6 +1,7 @@
 """``omnihelm eval real``: the shared real panoramas seen through helmet calibrations.
 
-    omnihelm eval real [--json] [--plots DIR] [--quick] [--data DIR]
+    omnihelm eval real [--json] [--plots DIR] [--quick] [--calibrations NAME ...]
+                       [--no-simulator] [--data DIR]
 
 The 17 real ZInD rooms of ``../shared/data/panoramas`` rendered through the simulated helmet's
 calibration (640x480 and 1280x1024), the helmet with the head pitched by 10 degrees, and the
@@ -17,6 +18,7 @@ Computation: :mod:`pipeline.eval.real`.
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from device.commands._common import print_json
@@ -31,6 +33,17 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="one JSON document instead of tables")
     p.add_argument("--plots", metavar="DIR", type=Path, help="write PNG plots into DIR")
     p.add_argument("--quick", action="store_true", help="a small run (tests, smoke checks)")
+    p.add_argument(
+        "--calibrations",
+        nargs="+",
+        metavar="NAME",
+        help="only these calibrations (helmet-640 helmet-1280 helmet-tilt10 mei-1230: all)",
+    )
+    p.add_argument(
+        "--no-simulator",
+        action="store_true",
+        help="leave out the simulator's figures (they run its evals: minutes)",
+    )
     p.add_argument(
         "--data",
         metavar="DIR",
@@ -51,6 +64,15 @@ def run(args) -> int:
     if not (data / "panoramas" / "zind" / "zind_data.json").is_file():
         raise ValueError(f"--data {data}: expected the shared data folder (panoramas/zind/...)")
     cfg = real.RealEvalConfig.quick(data) if args.quick else real.RealEvalConfig(data)
+    if args.calibrations:
+        unknown = [c for c in args.calibrations if c not in real.VIEW_NAMES]
+        if unknown:
+            raise ValueError(
+                f"--calibrations {' '.join(unknown)}: expected some of {' '.join(real.VIEW_NAMES)}"
+            )
+        cfg = replace(cfg, views=tuple(args.calibrations))
+    if args.no_simulator:
+        cfg = replace(cfg, simulator=False)
     report = real.run(cfg, progress=lambda msg: print(f"eval real: {msg}", file=sys.stderr))
     if args.plots is not None:
         report["plots"] = [str(p) for p in real.write_plots(report, args.plots)]
