@@ -3,15 +3,15 @@
     omnihelm eval real [--json] [--plots DIR] [--quick] [--calibrations NAME ...]
                        [--no-simulator] [--data DIR]
 
-The 17 real ZInD rooms of ``../shared/data/panoramas`` rendered through the simulated helmet's
-calibration (640x480 and 1280x1024), the helmet with the head pitched by 10 degrees, and the
-real ``outdoor_mei.yaml`` mirror; per calibration: the rotation ratio of LIS, Gist and OmniGist
-(a frame turned about the mirror's axis by 10..350 degrees, over the distance between rooms,
-medians), the layout's mean 2D IoU against the human floor polygon (no layout = 0) with the
+The 17 real ZInD panoramas (13 rooms) of ``../shared/data/panoramas`` rendered through the
+simulated helmet's calibration (640x480 and 1280x1024), the helmet with the head pitched by 10
+degrees, and the real ``outdoor_mei.yaml`` mirror; per calibration: the rotation ratio of LIS, Gist
+and OmniGist (a frame turned about the mirror's axis by 10..350 degrees, over the distance between
+rooms, medians), the layout's mean 2D IoU against the human floor polygon (no layout = 0) with the
 ceiling estimated and given, and the place label agreement of the same room through two
-calibrations; beside them the simulator's figures of the same measures (the eval that gives
-them is named). ``--quick``: 3 rooms, the helmet and the real mirror, 5 turns, no simulator
-figures. ``--plots DIR`` writes the rotation distances as PNG (needs matplotlib).
+calibrations; beside them the simulator's figures of the same measures (the eval that gives them is
+named). ``--quick``: 3 rooms, the helmet and the real mirror, 5 turns, no simulator figures.
+``--plots DIR`` writes the rotation distances as PNG (needs matplotlib).
 Computation: :mod:`pipeline.eval.real`.
 """
 
