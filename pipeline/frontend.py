@@ -347,9 +347,13 @@ class FrontEnd:
         rng = np.random.default_rng(0)
         image = (rng.random((h, w)) * 255).astype(np.uint8)
         if stage == "odometry":
+            import pipeline.relpose
+
             odo = self._odometry(self.camera.down)
             odo.update(image, 1_000_000_000)
             odo.update(np.roll(image, 2, axis=1), 1_033_000_000)
+            pipeline.relpose.warm_up()
+            self.camera.model.project(np.array([[0.0, 0.6, 0.8]]))  # the gyro's predictions
         elif stage == "place" and self.recognizer is not None:
             import pipeline.place
 

@@ -67,7 +67,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pipeline.geometry import nominal_down
-from pipeline.kernels.layout import _floor_before_lines, _quadrant_scores
+from pipeline.kernels.layout import _floor_before_lines, _quadrant_scores, _stepped_side_scores
 from pipeline.layout_shapes import (
     ShapeConfig,
     box_shape,
@@ -765,6 +765,8 @@ def warm_up() -> None:
     )
     one = np.ones(1)
     _floor_before_lines(np.ones((1, 2)), np.zeros(1, np.int64), one, -one, one, one, np.zeros(1))
+    # the L-shaped side (pipeline.layout_shapes), tried on a room's first change too
+    _stepped_side_scores(B, np.array([1], np.int8), one, -1.0, 1.0, one, one, one, 1.7, 1.0, out)
 
 
 def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> float:

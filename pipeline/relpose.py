@@ -600,3 +600,13 @@ def floor_scale(
     floor = np.zeros(n, dtype=bool)
     floor[v.index[members]] = True
     return FloorScale(scale, floor, len(v.index))
+
+
+def warm_up() -> None:
+    """Compile (or load from the numba cache) the rotation-known translation RANSAC, the path a
+    frame takes when the gyro's rotation is held (an odometry's warm-up on still frames does not
+    reach it), so that the first such frame of a walk does not wait for it."""
+    rng = np.random.default_rng(0)
+    f1 = rng.normal(size=(16, 3))
+    f1 /= np.linalg.norm(f1, axis=1, keepdims=True)
+    _ransac_translation(f1, f1.copy(), np.ones(16), np.eye(3), 1e-3, 8, 0.99, 1)
