@@ -57,7 +57,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -173,7 +173,7 @@ class SpeechConfig:
     language: str = "en"
     rate: int = tunable(175, ge=80, le=500)
     volume: int = tunable(100, ge=0, le=200)
-    player: str = "aplay"
+    player: Literal["aplay", "pw-play", ""] = "aplay"
     output: str = "default"
     stall_s: float = tunable(2.0, gt=0)
     dwell_s: float = tunable(1.5, ge=0, le=60)

@@ -334,3 +334,10 @@ def test_default_place_model_is_cached_per_settings(tmp_path):
     b = default_model_path(calibration, PlaceConfig(lines=LineConfig(canny_low=20.0)), tmp_path)
     assert a != b and a.parent == b.parent == tmp_path
     assert a == default_model_path(calibration, PlaceConfig(), tmp_path)
+
+
+def test_the_speech_player_is_one_of_the_known_or_none():
+    # "" lets espeak-ng play itself (no aplay or pw-play on the board): a choice, not a typo
+    assert load_config(env=dict(NOENV, OMNIHELM_SPEECH_PLAYER="")).speech.player == ""
+    with pytest.raises(ConfigError, match=r"\[speech\] player = 'vlc': expected one of"):
+        load_config(env=dict(NOENV, OMNIHELM_SPEECH_PLAYER="vlc"))
