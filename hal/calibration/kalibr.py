@@ -24,15 +24,18 @@ log = logging.getLogger(__name__)
 
 
 def _kalibr_imu(f: Fields) -> ImuExtrinsics | None:
-    """Kalibr's ``T_cam_imu`` (camchain-imucam.yaml): IMU -> this camera, metres."""
+    """Kalibr's ``T_cam_imu`` (camchain-imucam.yaml): IMU -> this camera, metres; with its
+    ``timeshift_cam_imu`` (s; t_imu = t_cam + shift) as ``time_offset_s``."""
     if not f.has("T_cam_imu"):
         return None
     value = f.raw("T_cam_imu", "a 4x4 matrix")
     seq = as_number_list(value, flat=True)
     if seq is None or len(seq) != 16:
         raise f.fail("T_cam_imu", "a 4x4 matrix (4 rows of 4 numbers)", value)
+    shift = f.number("timeshift_cam_imu", "a number (seconds)", 0.0)
     try:
-        return ImuExtrinsics.from_matrix(np.array(seq).reshape(4, 4))
+        M = np.array(seq).reshape(4, 4)
+        return ImuExtrinsics(ImuExtrinsics.from_matrix(M).rotation, M[:3, 3], time_offset_s=shift)
     except CalibrationError as exc:
         detail = str(exc).split(": ", 1)[-1]
         raise CalibrationError(f"{f.source}: key '{f.prefix}T_cam_imu': {detail}") from None

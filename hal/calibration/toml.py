@@ -34,7 +34,7 @@ CAMERA_KEYS = {
     "pinhole": {"model", "size", "focal", "center", "distortion", "skew"},
     "ocam": {"model", "size", "center", "polynomial", "inverse_polynomial", "affine"},
 }
-IMU_KEYS = {"rotation", "quaternion_wxyz", "translation"}
+IMU_KEYS = {"rotation", "quaternion_wxyz", "translation", "time_offset_s"}
 
 
 def parse_toml(text: str, source: str) -> dict[str, Any]:
@@ -111,13 +111,17 @@ def parse_toml(text: str, source: str) -> dict[str, Any]:
 
 
 def _imu_table(top: Fields, table: Any) -> dict[str, Any]:
-    """The ``[imu]`` table: ``rotation`` (3x3 rows) or ``quaternion_wxyz``, and ``translation``."""
+    """The ``[imu]`` table: ``rotation`` (3x3 rows) or ``quaternion_wxyz``, ``translation``, and
+    ``time_offset_s`` (optional, 0: IMU time = camera time + offset, Kalibr's sign)."""
     if not isinstance(table, dict):
         raise top.fail("imu", "a table [imu]", table)
     f = Fields(top.source, table, "imu.")
     extra = set(table) - IMU_KEYS
     if extra:
-        raise f.fail(sorted(extra)[0], "only the keys rotation (or quaternion_wxyz), translation")
+        raise f.fail(
+            sorted(extra)[0],
+            "only the keys rotation (or quaternion_wxyz), translation, time_offset_s",
+        )
     if ("rotation" in table) == ("quaternion_wxyz" in table):
         raise f.fail("rotation", "either rotation (3x3 rows) or quaternion_wxyz [w, x, y, z]")
     translation = f.numbers("translation", 3, "3 numbers [x, y, z] in metres")
@@ -136,7 +140,8 @@ def _imu_table(top: Fields, table: Any) -> dict[str, Any]:
         ):
             raise f.fail("rotation", "3 rows of 3 numbers [[r00, r01, r02], ...]", rows)
         rotation = [as_number_list(r) for r in rows]
-    return {"rotation": rotation, "translation": translation}
+    offset = f.number("time_offset_s", "a number (seconds)", 0.0)
+    return {"rotation": rotation, "translation": translation, "time_offset_s": offset}
 
 
 def _toml_value(value: Any) -> str:

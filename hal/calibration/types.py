@@ -40,6 +40,8 @@ MIN_LIFTED_SHARE = 0.5
 DISTORTION_GRID = 24
 #: largest IMU-to-camera distance accepted, m (a helmet is smaller; catches mm or cm units)
 MAX_IMU_OFFSET_M = 2.0
+#: largest camera-IMU time offset accepted, s (real ones are ms; catches ms or ns units)
+MAX_IMU_TIME_OFFSET_S = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +56,9 @@ class ImuExtrinsics:
         with it alone: ``omega_cam = rotation @ omega_imu``.
     translation : numpy.ndarray
         (3,) float64, read-only, metres: the IMU's origin in the camera frame.
+    time_offset_s : float
+        Seconds, Kalibr's ``timeshift_cam_imu`` and its sign: IMU time = camera time + offset
+        (an IMU sample stamped ``t_imu`` was taken at camera time ``t_imu - time_offset_s``).
 
     Raises
     ------
@@ -65,6 +70,7 @@ class ImuExtrinsics:
 
     rotation: np.ndarray
     translation: np.ndarray
+    time_offset_s: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -87,10 +93,20 @@ class ImuExtrinsics:
             "imu.translation",
             f"metres, at most {MAX_IMU_OFFSET_M} m from the camera, got {dist:.3g} m",
         )
+        try:
+            dt = float(self.time_offset_s)
+        except (TypeError, ValueError):
+            dt = float("nan")
+        check(
+            np.isfinite(dt) and abs(dt) <= MAX_IMU_TIME_OFFSET_S,
+            "imu.time_offset_s",
+            f"seconds within +-{MAX_IMU_TIME_OFFSET_S}, got {self.time_offset_s!r}",
+        )
         R.setflags(write=False)
         t.setflags(write=False)
         object.__setattr__(self, "rotation", R)
         object.__setattr__(self, "translation", t)
+        object.__setattr__(self, "time_offset_s", dt)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, ImuExtrinsics):
@@ -98,10 +114,11 @@ class ImuExtrinsics:
         return bool(
             np.array_equal(self.rotation, other.rotation)
             and np.array_equal(self.translation, other.translation)
+            and self.time_offset_s == other.time_offset_s
         )
 
     def __hash__(self) -> int:
-        return hash((self.rotation.tobytes(), self.translation.tobytes()))
+        return hash((self.rotation.tobytes(), self.translation.tobytes(), self.time_offset_s))
 
     @classmethod
     def from_matrix(cls, T: Any) -> ImuExtrinsics:
@@ -127,9 +144,16 @@ class ImuExtrinsics:
         """``(R_imu_cam (3, 3), camera origin in the IMU frame (3,) m)``."""
         return self.rotation.T.copy(), -self.rotation.T @ self.translation
 
-    def to_dict(self) -> dict[str, list]:
-        """``{"rotation": 3x3 row-major nested list, "translation": [x, y, z] m}``."""
-        return {"rotation": self.rotation.tolist(), "translation": self.translation.tolist()}
+    def to_dict(self) -> dict[str, Any]:
+        """``{"rotation": 3x3 row-major nested list, "translation": [x, y, z] m,
+        "time_offset_s": s}`` (the offset only when it is not 0)."""
+        out: dict[str, Any] = {
+            "rotation": self.rotation.tolist(),
+            "translation": self.translation.tolist(),
+        }
+        if self.time_offset_s:
+            out["time_offset_s"] = self.time_offset_s
+        return out
 
 
 @dataclass(frozen=True)
@@ -561,6 +585,7 @@ class Calibration:
                 kwargs["imu"] = ImuExtrinsics(
                     np.array([as_number_list(r) for r in rows]),
                     imf.numbers("translation", 3, "3 numbers [x, y, z] in metres"),
+                    imf.number("time_offset_s", "a number (seconds)", 0.0),
                 )
             return cls(**kwargs)
         except CalibrationError as exc:

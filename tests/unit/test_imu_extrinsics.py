@@ -248,3 +248,31 @@ def test_sim_data_set_calibration_has_the_extrinsics(tmp_path, capsys):
     meta = json.loads((out / "meta.json").read_text())
     assert doc["imu"]["rotation"] == np.array(meta["R_bc"]).T.tolist()
     assert doc["imu"]["translation"] == [0.0, 0.0, 0.0]
+
+
+def test_time_offset_round_trips_and_reads_kalibrs_timeshift(tmp_path):
+    """``[imu] time_offset_s`` (Kalibr's sign: t_imu = t_cam + offset) survives the TOML writer
+    and reader, is read from a camchain-imucam's ``timeshift_cam_imu``, and a value in the wrong
+    unit (ms) is refused naming the key."""
+    from hal.calibration import load_calibration
+
+    calib = load_calibration(
+        _write(
+            tmp_path / "camchain-imucam.yaml",
+            "cam0:\n  camera_model: omni\n  intrinsics: [0.9, 300.0, 300.0, 320.0, 240.0]\n"
+            "  distortion_model: none\n  resolution: [640, 480]\n"
+            "  T_cam_imu: [[1,0,0,0.01],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\n"
+            "  timeshift_cam_imu: 0.0123\n",
+        )
+    )
+    assert calib.imu.time_offset_s == pytest.approx(0.0123)
+    assert calib.imu.translation[0] == pytest.approx(0.01)
+    again = type(calib).loads(calib.dumps(), source="round trip")
+    assert again.imu == calib.imu and again.imu.time_offset_s == pytest.approx(0.0123)
+    with pytest.raises(CalibrationError, match="imu.time_offset_s"):
+        ImuExtrinsics(np.eye(3), np.zeros(3), time_offset_s=12.3)
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
