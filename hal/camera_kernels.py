@@ -15,6 +15,10 @@ Parameter vectors (float64, 1-D):
   (``hal.camera_model.distortion_safe_r2``).
 - ocam ``params``: ``[cx, cy, c, d, e, r_valid, theta_max]``; ``pol`` and ``invpol`` are the
   OCamCalib polynomials in increasing powers.
+- double sphere ``params``: ``[fx, fy, cx, cy, xi, alpha, w2, r2_max]`` (validity ``z > -w2 |X|``,
+  liftable ``|m|^2 <= r2_max``).
+- EUCM ``params``: ``[fx, fy, cx, cy, alpha, beta, w, r2_max]`` (validity ``z > -w d``).
+- Kannala-Brandt ``params``: ``[fx, fy, cx, cy, k1, k2, k3, k4, theta_max, rd_max]``.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ NEWTON_TOLERANCE = 1e-13
 RIM_TOLERANCE = 1e-12
 #: halvings of a Newton step tried before the inversion gives up on a pixel
 MAX_STEP_HALVINGS = 40
+#: iterations allowed to invert the Kannala-Brandt polynomial (Newton, bisection as a fallback)
+KB_ITERATIONS = 60
 
 
 @njit(cache=True, nogil=True)
@@ -288,3 +294,215 @@ def _ocam_project(points, params, invpol, pixels, valid):
         pixels[i, 0] = xr * e + yr + cx
         pixels[i, 1] = xr * c + yr * d + cy
         valid[i] = True
+
+
+@njit(cache=True, nogil=True)
+def _ds_project(points, params, pixels, valid):
+    """Double-sphere projection of ``points`` (N, 3) into ``pixels`` (N, 2) and ``valid`` (N,)."""
+    fx, fy, cx, cy, xi, alpha, w2 = (
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+        params[6],
+    )
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        d1 = math.sqrt(x * x + y * y + z * z)
+        ok = d1 > 0.0 and d1 < np.inf and z > -w2 * d1
+        k = xi * d1 + z
+        d2 = math.sqrt(x * x + y * y + k * k)
+        den = alpha * d2 + (1.0 - alpha) * k
+        if not (ok and den > 0.0):
+            pixels[i, 0] = np.nan
+            pixels[i, 1] = np.nan
+            valid[i] = False
+            continue
+        pixels[i, 0] = fx * (x / den) + cx
+        pixels[i, 1] = fy * (y / den) + cy
+        valid[i] = True
+
+
+@njit(cache=True, nogil=True)
+def _ds_lift(pixels, params, bearings):
+    """Double-sphere lift of ``pixels`` (N, 2) into unit ``bearings`` (N, 3); NaN: no ray."""
+    fx, fy, cx, cy, xi, alpha, r2_max = (
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+        params[7],
+    )
+    for i in range(pixels.shape[0]):
+        mx = (pixels[i, 0] - cx) / fx
+        my = (pixels[i, 1] - cy) / fy
+        r2 = mx * mx + my * my
+        disc = -1.0
+        mz = 0.0
+        if r2 <= r2_max:
+            mz = (1.0 - alpha * alpha * r2) / (
+                alpha * math.sqrt(1.0 - (2.0 * alpha - 1.0) * r2) + 1.0 - alpha
+            )
+            disc = mz * mz + (1.0 - xi * xi) * r2
+        if not disc >= 0.0:
+            bearings[i, 0] = np.nan
+            bearings[i, 1] = np.nan
+            bearings[i, 2] = np.nan
+            continue
+        f = (mz * xi + math.sqrt(disc)) / (mz * mz + r2)
+        bx = f * mx
+        by = f * my
+        bz = f * mz - xi
+        n = math.sqrt(bx * bx + by * by + bz * bz)
+        bearings[i, 0] = bx / n
+        bearings[i, 1] = by / n
+        bearings[i, 2] = bz / n
+
+
+@njit(cache=True, nogil=True)
+def _eucm_project(points, params, pixels, valid):
+    """EUCM projection of ``points`` (N, 3) into ``pixels`` (N, 2) and ``valid`` (N,)."""
+    fx, fy, cx, cy, alpha, beta, w = (
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+        params[6],
+    )
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        n = math.sqrt(x * x + y * y + z * z)
+        d = math.sqrt(beta * (x * x + y * y) + z * z)
+        den = alpha * d + (1.0 - alpha) * z
+        if not (n > 0.0 and n < np.inf and z > -w * d and den > 0.0):
+            pixels[i, 0] = np.nan
+            pixels[i, 1] = np.nan
+            valid[i] = False
+            continue
+        pixels[i, 0] = fx * (x / den) + cx
+        pixels[i, 1] = fy * (y / den) + cy
+        valid[i] = True
+
+
+@njit(cache=True, nogil=True)
+def _eucm_lift(pixels, params, bearings):
+    """EUCM lift of ``pixels`` (N, 2) into unit ``bearings`` (N, 3); NaN: no ray."""
+    fx, fy, cx, cy, alpha, beta, r2_max = (
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+        params[7],
+    )
+    for i in range(pixels.shape[0]):
+        mx = (pixels[i, 0] - cx) / fx
+        my = (pixels[i, 1] - cy) / fy
+        r2 = mx * mx + my * my
+        if not r2 <= r2_max:
+            bearings[i, 0] = np.nan
+            bearings[i, 1] = np.nan
+            bearings[i, 2] = np.nan
+            continue
+        mz = (1.0 - beta * alpha * alpha * r2) / (
+            alpha * math.sqrt(1.0 - (2.0 * alpha - 1.0) * beta * r2) + 1.0 - alpha
+        )
+        n = math.sqrt(mx * mx + my * my + mz * mz)
+        bearings[i, 0] = mx / n
+        bearings[i, 1] = my / n
+        bearings[i, 2] = mz / n
+
+
+@njit(cache=True, nogil=True)
+def _kb_radius(theta, k1, k2, k3, k4):
+    """Kannala-Brandt ``d(theta) = theta (1 + k1 t^2 + k2 t^4 + k3 t^6 + k4 t^8)``."""
+    t2 = theta * theta
+    return theta * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+
+
+@njit(cache=True, nogil=True)
+def _kb_project(points, params, pixels, valid):
+    """Kannala-Brandt projection of ``points`` (N, 3) into ``pixels`` (N, 2), ``valid`` (N,)."""
+    fx, fy, cx, cy = params[0], params[1], params[2], params[3]
+    k1, k2, k3, k4, theta_max = params[4], params[5], params[6], params[7], params[8]
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        n = math.sqrt(x * x + y * y + z * z)
+        r = math.sqrt(x * x + y * y)
+        theta = math.atan2(r, z)
+        if not (n > 0.0 and n < np.inf and theta < theta_max):
+            pixels[i, 0] = np.nan
+            pixels[i, 1] = np.nan
+            valid[i] = False
+            continue
+        s = _kb_radius(theta, k1, k2, k3, k4) / r if r > 0.0 else 0.0
+        pixels[i, 0] = fx * (s * x) + cx
+        pixels[i, 1] = fy * (s * y) + cy
+        valid[i] = True
+
+
+@njit(cache=True, nogil=True)
+def _kb_lift(pixels, params, bearings):
+    """Kannala-Brandt lift of ``pixels`` (N, 2) into unit ``bearings`` (N, 3); NaN: no ray.
+
+    ``d(theta) = |m|`` is solved by Newton's steps inside a bisection bracket ``[lo, hi]`` of
+    ``[0, theta_max]`` (``d`` increases there, so a step leaving the bracket is replaced by its
+    midpoint: no divergence near ``theta_max`` where ``d'`` tends to 0).
+    """
+    fx, fy, cx, cy = params[0], params[1], params[2], params[3]
+    k1, k2, k3, k4, theta_max, rd_max = (
+        params[4],
+        params[5],
+        params[6],
+        params[7],
+        params[8],
+        params[9],
+    )
+    for i in range(pixels.shape[0]):
+        mx = (pixels[i, 0] - cx) / fx
+        my = (pixels[i, 1] - cy) / fy
+        rd = math.sqrt(mx * mx + my * my)
+        ok = False
+        theta = 0.0
+        if rd < rd_max:
+            tol = NEWTON_TOLERANCE * (1.0 + rd)
+            lo = 0.0
+            hi = theta_max
+            theta = min(rd, 0.5 * theta_max)
+            for it in range(KB_ITERATIONS + 1):
+                e = _kb_radius(theta, k1, k2, k3, k4) - rd
+                if abs(e) <= tol:
+                    ok = True
+                    break
+                if it == KB_ITERATIONS:
+                    break
+                if e > 0.0:
+                    hi = theta
+                elif e < 0.0:
+                    lo = theta
+                t2 = theta * theta
+                dp = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
+                step = theta - e / dp
+                theta = step if (step > lo and step < hi) else 0.5 * (lo + hi)
+        if not ok:
+            bearings[i, 0] = np.nan
+            bearings[i, 1] = np.nan
+            bearings[i, 2] = np.nan
+            continue
+        s = math.sin(theta) / rd if rd > 0.0 else 0.0
+        bearings[i, 0] = s * mx
+        bearings[i, 1] = s * my
+        bearings[i, 2] = math.cos(theta)

@@ -1,11 +1,16 @@
 """Camera models: pixel <-> unit bearing for the helmet's catadioptric camera.
 
-Two models, both with a vectorised numpy implementation and a numba kernel
+Five models, each with a vectorised numpy implementation and a numba kernel
 (:mod:`hal.camera_kernels`) that performs the same floating-point operations:
 
 - :class:`OmniModel`, the unified sphere model (Geyer & Daniilidis, Mei & Rives; the same as OpenCV
   ``cv::omnidir`` and Kalibr ``omni``) with radial-tangential distortion. Pinhole is ``xi = 0``.
 - :class:`OcamModel`, Scaramuzza's polynomial model (OCamCalib ``calib_results.txt``).
+- :class:`DoubleSphereModel` (Usenko, Demmel & Cremers 2018; Kalibr ``ds``),
+  :class:`EucmModel` (extended unified, Khomutenko, Garcia & Martinet 2016; Kalibr ``eucm``) and
+  :class:`KannalaBrandtModel` (Kannala & Brandt 2006; Kalibr ``pinhole`` + ``equidistant``,
+  OpenCV ``cv::fisheye``): closed-form (ds, eucm) or one-dimensional (KB) inverses, their
+  equations in each class's docstring.
 
 Conventions
 -----------
@@ -71,6 +76,8 @@ NEWTON_TOLERANCE = 1e-13
 RIM_TOLERANCE = 1e-12
 #: halvings of a Newton step tried before the inversion gives up on a pixel
 MAX_STEP_HALVINGS = 40
+#: iterations allowed to invert the Kannala-Brandt polynomial (Newton, bisection as a fallback)
+KB_ITERATIONS = 60
 #: cells of the safe-radius table, uniform in the diamond angle (see ``distortion_safe_r2``)
 SAFE_RADIUS_CELLS = 1024
 #: fold radii sampled per cell of the safe-radius table
@@ -716,12 +723,394 @@ class OcamModel(CameraModel):
         out[~ok] = np.nan
 
 
+def _fov_weight(alpha: float) -> float:
+    """``w`` of the validity rule ``z > -w d`` of the EUCM and the double sphere (Usenko et al.
+    2018, eqs. 22 and 44): ``alpha / (1 - alpha)`` for ``alpha <= 0.5``, else
+    ``(1 - alpha) / alpha``."""
+    return alpha / (1.0 - alpha) if alpha <= 0.5 else (1.0 - alpha) / alpha
+
+
+def _check_pinhole_part(focal: Sequence[float], center: Sequence[float], values: list) -> None:
+    if len(focal) != 2 or len(center) != 2:
+        raise ValueError("focal and center need 2 values each")
+    if not all(math.isfinite(float(x)) for x in values):
+        raise ValueError(f"camera parameters must be finite, got {values}")
+    if min(focal) <= 0.0:
+        raise ValueError(f"focal lengths must be > 0, got {tuple(focal)}")
+
+
+class DoubleSphereModel(CameraModel):
+    """Double sphere model (Usenko, Demmel & Cremers, 3DV 2018; Kalibr ``ds``; basalt ``ds``).
+
+    Project (eqs. 40-45)::
+
+        d1 = |X|;  d2 = |(x, y, xi d1 + z)|
+        u = fx x / (alpha d2 + (1 - alpha) (xi d1 + z)) + cx   (v alike with fy, y, cy)
+        valid: z > -w2 d1,  w2 = (w1 + xi) / sqrt(2 w1 xi + xi^2 + 1),
+               w1 = alpha / (1 - alpha) (alpha <= 0.5) else (1 - alpha) / alpha
+
+    Lift (eqs. 46-50): ``m = ((u - cx) / fx, (v - cy) / fy)``, ``r2 = |m|^2`` (at most
+    ``1 / (2 alpha - 1)`` for ``alpha > 0.5``), ``mz = (1 - alpha^2 r2) / (alpha sqrt(1 - (2 alpha
+    - 1) r2) + 1 - alpha)``, bearing ``(mz xi + sqrt(mz^2 + (1 - xi^2) r2)) / (mz^2 + r2) (mx, my,
+    mz) - (0, 0, xi)`` (no ray where the root's argument is negative).
+
+    Parameters
+    ----------
+    size
+        ``(width, height)`` in pixels.
+    xi, alpha
+        The model's two parameters: ``xi`` finite, ``0 <= alpha < 1``.
+    focal, center
+        ``(fx, fy)`` > 0 and ``(cx, cy)`` in pixels.
+
+    Raises
+    ------
+    ValueError
+        A non-finite parameter, a non-positive focal length or alpha outside ``[0, 1)``.
+    """
+
+    def __init__(
+        self,
+        size: tuple[int, int],
+        xi: float,
+        alpha: float,
+        focal: Sequence[float],
+        center: Sequence[float],
+    ) -> None:
+        _check_pinhole_part(focal, center, [xi, alpha, *focal, *center])
+        if not 0.0 <= alpha < 1.0:
+            raise ValueError(f"alpha must be in [0, 1), got {alpha}")
+        self.size = (int(size[0]), int(size[1]))
+        self.xi, self.alpha = float(xi), float(alpha)
+        self.focal = (float(focal[0]), float(focal[1]))
+        self.center = (float(center[0]), float(center[1]))
+        w1 = _fov_weight(self.alpha)
+        #: validity: z > -w2 |X|
+        self.w2 = (w1 + self.xi) / math.sqrt(2.0 * w1 * self.xi + self.xi * self.xi + 1.0)
+        #: largest liftable r2 = |m|^2
+        self.r2_max = 1.0 / (2.0 * self.alpha - 1.0) if self.alpha > 0.5 else math.inf
+        self._params = np.array(
+            [*self.focal, *self.center, self.xi, self.alpha, self.w2, self.r2_max],
+            dtype=np.float64,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"DoubleSphereModel(size={self.size}, xi={self.xi}, alpha={self.alpha}, "
+            f"focal={self.focal}, center={self.center})"
+        )
+
+    def _project_numba(self, pts: np.ndarray, pixels: np.ndarray, valid: np.ndarray) -> None:
+        from hal.camera_kernels import _ds_project
+
+        _ds_project(pts, self._params, pixels, valid)
+
+    def _lift_numba(self, px: np.ndarray, out: np.ndarray) -> None:
+        from hal.camera_kernels import _ds_lift
+
+        _ds_lift(px, self._params, out)
+
+    def _project_numpy(self, pts: np.ndarray, pixels: np.ndarray, valid: np.ndarray) -> None:
+        fx, fy = self.focal
+        cx, cy = self.center
+        xi, alpha = self.xi, self.alpha
+        x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+        with np.errstate(all="ignore"):
+            d1 = np.sqrt(x * x + y * y + z * z)
+            ok = (d1 > 0.0) & (d1 < np.inf) & (z > -self.w2 * d1)
+            k = xi * d1 + z
+            d2 = np.sqrt(x * x + y * y + k * k)
+            den = alpha * d2 + (1.0 - alpha) * k
+            ok &= den > 0.0
+            pixels[:, 0] = fx * (x / den) + cx
+            pixels[:, 1] = fy * (y / den) + cy
+        pixels[~ok] = np.nan
+        valid[:] = ok
+
+    def _lift_numpy(self, px: np.ndarray, out: np.ndarray) -> None:
+        fx, fy = self.focal
+        cx, cy = self.center
+        xi, alpha = self.xi, self.alpha
+        with np.errstate(all="ignore"):
+            mx = (px[:, 0] - cx) / fx
+            my = (px[:, 1] - cy) / fy
+            r2 = mx * mx + my * my
+            ok = r2 <= self.r2_max
+            mz = (1.0 - alpha * alpha * r2) / (
+                alpha * np.sqrt(1.0 - (2.0 * alpha - 1.0) * r2) + 1.0 - alpha
+            )
+            disc = mz * mz + (1.0 - xi * xi) * r2
+            ok &= disc >= 0.0
+            f = (mz * xi + np.sqrt(disc)) / (mz * mz + r2)
+            bx = f * mx
+            by = f * my
+            bz = f * mz - xi
+            n = np.sqrt(bx * bx + by * by + bz * bz)
+            out[:, 0] = bx / n
+            out[:, 1] = by / n
+            out[:, 2] = bz / n
+        out[~ok] = np.nan
+
+
+class EucmModel(CameraModel):
+    """Extended unified camera model (Khomutenko, Garcia & Martinet, RA-L 2016; Kalibr ``eucm``).
+
+    Project (Khomutenko eqs. 6-8; the validity as Usenko et al. 2018, eq. 22)::
+
+        d = sqrt(beta (x^2 + y^2) + z^2)
+        u = fx x / (alpha d + (1 - alpha) z) + cx              (v alike with fy, y, cy)
+        valid: z > -w d,  w = alpha / (1 - alpha) (alpha <= 0.5) else (1 - alpha) / alpha
+
+    Lift: ``m = ((u - cx) / fx, (v - cy) / fy)``, ``r2 = |m|^2`` (at most ``1 / (beta (2 alpha -
+    1))`` for ``alpha > 0.5``), ``mz = (1 - beta alpha^2 r2) / (alpha sqrt(1 - (2 alpha - 1) beta
+    r2) + 1 - alpha)``, bearing ``(mx, my, mz) / |(mx, my, mz)|``. ``beta = 1`` is the unified
+    model with ``xi = alpha / (1 - alpha)`` and focal lengths divided by ``1 - alpha``.
+
+    Parameters
+    ----------
+    size
+        ``(width, height)`` in pixels.
+    alpha, beta
+        ``0 <= alpha < 1``, ``beta > 0``.
+    focal, center
+        ``(fx, fy)`` > 0 and ``(cx, cy)`` in pixels.
+
+    Raises
+    ------
+    ValueError
+        A non-finite parameter, a non-positive focal length or beta, alpha outside ``[0, 1)``.
+    """
+
+    def __init__(
+        self,
+        size: tuple[int, int],
+        alpha: float,
+        beta: float,
+        focal: Sequence[float],
+        center: Sequence[float],
+    ) -> None:
+        _check_pinhole_part(focal, center, [alpha, beta, *focal, *center])
+        if not 0.0 <= alpha < 1.0:
+            raise ValueError(f"alpha must be in [0, 1), got {alpha}")
+        if not beta > 0.0:
+            raise ValueError(f"beta must be > 0, got {beta}")
+        self.size = (int(size[0]), int(size[1]))
+        self.alpha, self.beta = float(alpha), float(beta)
+        self.focal = (float(focal[0]), float(focal[1]))
+        self.center = (float(center[0]), float(center[1]))
+        #: validity: z > -w d
+        self.w = _fov_weight(self.alpha)
+        #: largest liftable r2 = |m|^2
+        self.r2_max = 1.0 / (self.beta * (2.0 * self.alpha - 1.0)) if self.alpha > 0.5 else math.inf
+        self._params = np.array(
+            [*self.focal, *self.center, self.alpha, self.beta, self.w, self.r2_max],
+            dtype=np.float64,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"EucmModel(size={self.size}, alpha={self.alpha}, beta={self.beta}, "
+            f"focal={self.focal}, center={self.center})"
+        )
+
+    def _project_numba(self, pts: np.ndarray, pixels: np.ndarray, valid: np.ndarray) -> None:
+        from hal.camera_kernels import _eucm_project
+
+        _eucm_project(pts, self._params, pixels, valid)
+
+    def _lift_numba(self, px: np.ndarray, out: np.ndarray) -> None:
+        from hal.camera_kernels import _eucm_lift
+
+        _eucm_lift(px, self._params, out)
+
+    def _project_numpy(self, pts: np.ndarray, pixels: np.ndarray, valid: np.ndarray) -> None:
+        fx, fy = self.focal
+        cx, cy = self.center
+        alpha, beta = self.alpha, self.beta
+        x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+        with np.errstate(all="ignore"):
+            n = np.sqrt(x * x + y * y + z * z)
+            d = np.sqrt(beta * (x * x + y * y) + z * z)
+            ok = (n > 0.0) & (n < np.inf) & (z > -self.w * d)
+            den = alpha * d + (1.0 - alpha) * z
+            ok &= den > 0.0
+            pixels[:, 0] = fx * (x / den) + cx
+            pixels[:, 1] = fy * (y / den) + cy
+        pixels[~ok] = np.nan
+        valid[:] = ok
+
+    def _lift_numpy(self, px: np.ndarray, out: np.ndarray) -> None:
+        fx, fy = self.focal
+        cx, cy = self.center
+        alpha, beta = self.alpha, self.beta
+        with np.errstate(all="ignore"):
+            mx = (px[:, 0] - cx) / fx
+            my = (px[:, 1] - cy) / fy
+            r2 = mx * mx + my * my
+            ok = r2 <= self.r2_max
+            mz = (1.0 - beta * alpha * alpha * r2) / (
+                alpha * np.sqrt(1.0 - (2.0 * alpha - 1.0) * beta * r2) + 1.0 - alpha
+            )
+            n = np.sqrt(mx * mx + my * my + mz * mz)
+            out[:, 0] = mx / n
+            out[:, 1] = my / n
+            out[:, 2] = mz / n
+        out[~ok] = np.nan
+
+
+def kb_theta_max(k: Sequence[float]) -> float:
+    """Largest incidence angle (rad) of a Kannala-Brandt model: the first angle in ``(0, pi]``
+    where ``d(theta) = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)`` stops
+    increasing (the smallest positive real root of ``d'``, a polynomial in ``theta^2``), else
+    ``pi``; less :data:`SAFE_RADIUS_MARGIN` of it."""
+    k1, k2, k3, k4 = (float(c) for c in k)
+    # d'(theta) = 1 + 3 k1 s + 5 k2 s^2 + 7 k3 s^3 + 9 k4 s^4, s = theta^2
+    coeffs = np.trim_zeros(np.array([9.0 * k4, 7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0]), "f")
+    limit = math.pi
+    if coeffs.size > 1:
+        roots = np.roots(coeffs)
+        real = roots[(np.abs(roots.imag) <= FOLD_ROOT_IMAG_TOLERANCE * np.abs(roots))].real
+        real = real[real > 0.0]
+        if real.size:
+            limit = min(limit, math.sqrt(float(real.min())))
+    return limit * (1.0 - SAFE_RADIUS_MARGIN)
+
+
+class KannalaBrandtModel(CameraModel):
+    """Kannala-Brandt model (Kannala & Brandt, PAMI 2006, eq. 6 with four terms; Kalibr
+    ``pinhole`` + ``equidistant``, OpenCV ``cv::fisheye``).
+
+    Project::
+
+        theta = atan2(|(x, y)|, z)
+        d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)
+        u = fx d x / |(x, y)| + cx                              (v alike with fy, y, cy)
+        valid: theta < theta_max (where d stops increasing, at most pi: :func:`kb_theta_max`)
+
+    Lift: ``m = ((u - cx) / fx, (v - cy) / fy)``, ``theta`` the root of ``d(theta) = |m|`` in
+    ``[0, theta_max)`` (Newton's steps, kept inside a bisection bracket; stops at
+    ``NEWTON_TOLERANCE (1 + |m|)``, gives up after :data:`KB_ITERATIONS`), bearing
+    ``(sin theta m / |m|, cos theta)``; no ray for ``|m| >= d(theta_max)``.
+
+    Parameters
+    ----------
+    size
+        ``(width, height)`` in pixels.
+    focal, center
+        ``(fx, fy)`` > 0 and ``(cx, cy)`` in pixels.
+    distortion
+        ``(k1, k2, k3, k4)``.
+
+    Raises
+    ------
+    ValueError
+        A non-finite parameter or a non-positive focal length.
+    """
+
+    def __init__(
+        self,
+        size: tuple[int, int],
+        focal: Sequence[float],
+        center: Sequence[float],
+        distortion: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    ) -> None:
+        if len(distortion) != 4:
+            raise ValueError("distortion needs 4 values (k1 k2 k3 k4)")
+        _check_pinhole_part(focal, center, [*focal, *center, *distortion])
+        self.size = (int(size[0]), int(size[1]))
+        self.focal = (float(focal[0]), float(focal[1]))
+        self.center = (float(center[0]), float(center[1]))
+        self.distortion = tuple(float(k) for k in distortion)
+        self.theta_max = kb_theta_max(self.distortion)
+        self.rd_max = float(self._radius(np.array([self.theta_max]))[0])
+        self._params = np.array(
+            [*self.focal, *self.center, *self.distortion, self.theta_max, self.rd_max],
+            dtype=np.float64,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"KannalaBrandtModel(size={self.size}, focal={self.focal}, center={self.center}, "
+            f"distortion={self.distortion})"
+        )
+
+    def _radius(self, theta: np.ndarray) -> np.ndarray:
+        """``d(theta)`` (as the kernel's ``_kb_radius``)."""
+        k1, k2, k3, k4 = self.distortion
+        t2 = theta * theta
+        return theta * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+
+    def _project_numba(self, pts: np.ndarray, pixels: np.ndarray, valid: np.ndarray) -> None:
+        from hal.camera_kernels import _kb_project
+
+        _kb_project(pts, self._params, pixels, valid)
+
+    def _lift_numba(self, px: np.ndarray, out: np.ndarray) -> None:
+        from hal.camera_kernels import _kb_lift
+
+        _kb_lift(px, self._params, out)
+
+    def _project_numpy(self, pts: np.ndarray, pixels: np.ndarray, valid: np.ndarray) -> None:
+        fx, fy = self.focal
+        cx, cy = self.center
+        x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+        with np.errstate(all="ignore"):
+            n = np.sqrt(x * x + y * y + z * z)
+            r = np.sqrt(x * x + y * y)
+            theta = np.arctan2(r, z)
+            ok = (n > 0.0) & (n < np.inf) & (theta < self.theta_max)
+            s = np.where(r > 0.0, self._radius(theta) / r, 0.0)
+            pixels[:, 0] = fx * (s * x) + cx
+            pixels[:, 1] = fy * (s * y) + cy
+        pixels[~ok] = np.nan
+        valid[:] = ok
+
+    def _lift_numpy(self, px: np.ndarray, out: np.ndarray) -> None:
+        fx, fy = self.focal
+        cx, cy = self.center
+        k1, k2, k3, k4 = self.distortion
+        with np.errstate(all="ignore"):
+            mx = (px[:, 0] - cx) / fx
+            my = (px[:, 1] - cy) / fy
+            rd = np.sqrt(mx * mx + my * my)
+            ok = rd < self.rd_max
+            tol = NEWTON_TOLERANCE * (1.0 + rd)
+            lo = np.zeros_like(rd)
+            hi = np.full_like(rd, self.theta_max)
+            theta = np.minimum(rd, 0.5 * self.theta_max)
+            active = ok.copy()
+            ok = np.zeros_like(ok)
+            for it in range(KB_ITERATIONS + 1):
+                e = self._radius(theta) - rd
+                done = active & (np.abs(e) <= tol)
+                ok |= done
+                active &= ~done
+                if it == KB_ITERATIONS or not active.any():
+                    break
+                hi = np.where(active & (e > 0.0), theta, hi)
+                lo = np.where(active & (e < 0.0), theta, lo)
+                t2 = theta * theta
+                dp = 1.0 + t2 * (3.0 * k1 + t2 * (5.0 * k2 + t2 * (7.0 * k3 + t2 * 9.0 * k4)))
+                step = theta - e / dp
+                inside = (step > lo) & (step < hi)  # False for NaN
+                theta = np.where(active, np.where(inside, step, 0.5 * (lo + hi)), theta)
+            s = np.where(rd > 0.0, np.sin(theta) / rd, 0.0)
+            out[:, 0] = s * mx
+            out[:, 1] = s * my
+            out[:, 2] = np.cos(theta)
+        out[~ok] = np.nan
+
+
 __all__ = [
     "CameraModel",
+    "DoubleSphereModel",
+    "EucmModel",
+    "KannalaBrandtModel",
     "OcamModel",
     "OmniModel",
     "diamond_angle",
     "distortion_safe_r2",
     "fold_radius",
+    "kb_theta_max",
     "radial_fold_r2",
 ]

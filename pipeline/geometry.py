@@ -13,14 +13,23 @@ import numpy as np
 #: the camera's down direction on an upright wearer, by calibration model (the mounting, not the
 #: projection's parameters: an ``omni`` calibration with ``xi = 0`` is still a camera under its
 #: mirror): a catadioptric camera sees its own reflection straight down at the image centre, the
-#: unified model's +z (OCam's too); a pinhole camera looks ahead, its image rows running down +y
-_NOMINAL_DOWN = {"omni": (0.0, 0.0, 1.0), "ocam": (0.0, 0.0, 1.0), "pinhole": (0.0, 1.0, 0.0)}
+#: unified model's +z (OCam's too, and the wide-angle models' that calibrate the same camera:
+#: double sphere, extended unified, Kannala-Brandt); a pinhole camera looks ahead, its image rows
+#: running down +y
+_NOMINAL_DOWN = {
+    "omni": (0.0, 0.0, 1.0),
+    "ocam": (0.0, 0.0, 1.0),
+    "ds": (0.0, 0.0, 1.0),
+    "eucm": (0.0, 0.0, 1.0),
+    "kb": (0.0, 0.0, 1.0),
+    "pinhole": (0.0, 1.0, 0.0),
+}
 
 
 def nominal_down(model: str) -> np.ndarray:
     """(3,) float64 unit down direction in the camera frame of a level camera of calibration
-    model ``model`` (``omni``, ``ocam``, ``pinhole``): the vertical prior and the first frame's
-    down when no IMU gives gravity.
+    model ``model`` (``omni``, ``ocam``, ``ds``, ``eucm``, ``kb``, ``pinhole``): the vertical
+    prior and the first frame's down when no IMU gives gravity.
 
     Raises
     ------

@@ -16,7 +16,11 @@ import numpy as np
 from hal.errors import CalibrationError
 
 #: the camera models of the product's format
-MODELS = ("omni", "pinhole", "ocam")
+MODELS = ("omni", "pinhole", "ocam", "ds", "eucm", "kb")
+#: the models with the pinhole's focal lengths and principal point (all but ocam)
+FOCAL_MODELS = ("omni", "pinhole", "ds", "eucm", "kb")
+#: the models whose ``distortion`` is radial-tangential (k1 k2 p1 p2); kb's is its k1..k4
+RADTAN_MODELS = ("omni", "pinhole")
 #: largest |R R^T - I| entry (and |det R - 1|) accepted for an IMU rotation: 3-decimal entries
 #: (0.707) pass, a scaled or sheared matrix does not
 ROTATION_TOLERANCE = 1e-3

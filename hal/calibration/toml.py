@@ -33,6 +33,9 @@ CAMERA_KEYS = {
     "omni": {"model", "size", "xi", "focal", "center", "distortion", "skew"},
     "pinhole": {"model", "size", "focal", "center", "distortion", "skew"},
     "ocam": {"model", "size", "center", "polynomial", "inverse_polynomial", "affine"},
+    "ds": {"model", "size", "xi", "alpha", "focal", "center"},
+    "eucm": {"model", "size", "alpha", "beta", "focal", "center"},
+    "kb": {"model", "size", "focal", "center", "distortion"},
 }
 IMU_KEYS = {"rotation", "quaternion_wxyz", "translation", "time_offset_s"}
 
@@ -102,11 +105,18 @@ def parse_toml(text: str, source: str) -> dict[str, Any]:
         out["polynomial"], out["inverse_polynomial"] = pol, inv
         return out
     out["focal"] = positive_focal(f, "focal", f.numbers("focal", 2, "2 numbers [fx, fy] in pixels"))
-    out["distortion"] = f.numbers("distortion", 4, "4 numbers [k1, k2, p1, p2]", None)
+    layout = "[k1, k2, k3, k4]" if model == "kb" else "[k1, k2, p1, p2]"
+    out["distortion"] = f.numbers("distortion", 4, f"4 numbers {layout}", None)
     out["skew"] = f.number("skew", "a number (pixels)", 0.0)
     out["xi"] = None
     if model == "omni":
         out["xi"] = nonnegative_xi(f, "xi", f.number("xi", "a number >= 0"))
+    elif model == "ds":
+        out["xi"] = f.number("xi", "a number (the double sphere's xi)")
+    if model in ("ds", "eucm"):
+        out["alpha"] = f.number("alpha", "a number in [0, 1)")
+    if model == "eucm":
+        out["beta"] = f.number("beta", "a number > 0")
     return out
 
 

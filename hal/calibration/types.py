@@ -20,6 +20,7 @@ import numpy as np
 
 from hal.calibration._values import (
     MODELS,
+    RADTAN_MODELS,
     ROTATION_TOLERANCE,
     Fields,
     against,
@@ -29,7 +30,14 @@ from hal.calibration._values import (
     quaternion_rotation,
 )
 from hal.calibration.toml import format_toml, parse_toml
-from hal.camera_model import CameraModel, OcamModel, OmniModel
+from hal.camera_model import (
+    CameraModel,
+    DoubleSphereModel,
+    EucmModel,
+    KannalaBrandtModel,
+    OcamModel,
+    OmniModel,
+)
 from hal.errors import CalibrationError
 
 #: largest image side accepted, pixels (a 100 MP sensor is 11648 x 8736; larger is a typo)
@@ -243,19 +251,23 @@ class Calibration:
     Attributes
     ----------
     model : str
-        ``"omni"`` (unified sphere), ``"pinhole"`` (``xi = 0``) or ``"ocam"`` (Scaramuzza).
+        ``"omni"`` (unified sphere), ``"pinhole"`` (``xi = 0``), ``"ocam"`` (Scaramuzza),
+        ``"ds"`` (double sphere), ``"eucm"`` (extended unified) or ``"kb"`` (Kannala-Brandt,
+        Kalibr's ``pinhole-equi``, OpenCV's fisheye).
     size : (int, int)
         ``(width, height)`` in pixels.
     center : (float, float)
         ``(cx, cy)`` (column, row) in pixels.
     focal : (float, float) or None
-        ``(fx, fy)`` in pixels (omni, pinhole).
+        ``(fx, fy)`` in pixels (every model but ocam).
     xi : float or None
-        Mirror parameter (omni; always 0.0 for pinhole; None for ocam).
+        Mirror parameter (omni, >= 0; always 0.0 for pinhole), the double sphere's ``xi`` (ds,
+        any sign); None for the others.
     distortion : (float, float, float, float) or None
-        ``(k1, k2, p1, p2)`` (omni, pinhole; None is stored as zeros).
+        ``(k1, k2, p1, p2)`` (omni, pinhole; None is stored as zeros), ``(k1, k2, k3, k4)`` (kb;
+        None is stored as zeros); None for ocam, ds, eucm.
     skew : float
-        ``K[0, 1]`` in pixels (omni, pinhole).
+        ``K[0, 1]`` in pixels (omni, pinhole; 0 for the others).
     polynomial, inverse_polynomial : tuple of float or None
         OCamCalib ``pol`` and ``invpol``, increasing powers (ocam).
     affine : (float, float, float) or None
@@ -264,6 +276,10 @@ class Calibration:
         The useful ring, if known.
     imu : ImuExtrinsics or None
         Where the IMU sits on this camera (``v_cam = R v_imu + t``), if known.
+    alpha : float or None
+        ``alpha`` in ``[0, 1)`` of ds and eucm; None for the others.
+    beta : float or None
+        ``beta > 0`` of eucm; None for the others.
     """
 
     model: str
@@ -278,6 +294,8 @@ class Calibration:
     affine: tuple[float, float, float] | None = None
     mirror: MirrorRing | None = field(default=None)
     imu: ImuExtrinsics | None = None
+    alpha: float | None = None
+    beta: float | None = None
 
     def __post_init__(self) -> None:
         check(self.imu is None or isinstance(self.imu, ImuExtrinsics), "imu", "ImuExtrinsics")
@@ -304,21 +322,56 @@ class Calibration:
         check(self.focal is not None, "focal", "2 numbers [fx, fy]")
         f = self.focal
         check(len(f) == 2 and all_finite(f) and min(f) > 0, "focal", f"2 numbers > 0, got {f}")
-        if self.model == "pinhole":
+        model = self.model
+        if model == "pinhole":
             check(self.xi in (None, 0.0), "xi", "0 or absent for model 'pinhole'")
-        else:
+        elif model == "omni":
             xi = self.xi
             check(xi is not None and math.isfinite(xi) and xi >= 0, "xi", f">= 0, got {xi}")
+        elif model == "ds":
+            xi = self.xi
+            check(xi is not None and math.isfinite(xi), "xi", f"a finite number, got {xi}")
+        else:
+            check(self.xi is None, "xi", f"absent for model {model!r}")
+        alpha, beta = self.alpha, self.beta
+        if model in ("ds", "eucm"):
+            check(
+                alpha is not None and math.isfinite(alpha) and 0.0 <= alpha < 1.0,
+                "alpha",
+                f"a number in [0, 1) for model {model!r}, got {alpha}",
+            )
+        else:
+            check(alpha is None, "alpha", f"absent for model {model!r}")
+        if model == "eucm":
+            check(
+                beta is not None and math.isfinite(beta) and beta > 0.0,
+                "beta",
+                f"a number > 0 for model 'eucm', got {beta}",
+            )
+        else:
+            check(beta is None, "beta", f"absent for model {model!r}")
         d = self.distortion
-        check(d is None or (len(d) == 4 and all_finite(d)), "distortion", "4 numbers")
+        if model in ("ds", "eucm"):
+            check(d is None, "distortion", f"absent for model {model!r} (it has none)")
+        else:
+            layout = "[k1, k2, k3, k4]" if model == "kb" else "[k1, k2, p1, p2]"
+            check(d is None or (len(d) == 4 and all_finite(d)), "distortion", f"4 numbers {layout}")
+        check(math.isfinite(self.skew), "skew", "a finite number")
+        if model not in RADTAN_MODELS:
+            check(self.skew == 0.0, "skew", f"0 for model {model!r} (it has no skew)")
         # one spelling per value, so equal calibrations compare equal (and print as floats)
         put = object.__setattr__
-        put(self, "distortion", (0.0,) * 4 if d is None else tuple(float(k) for k in d))
+        if model not in ("ds", "eucm"):
+            put(self, "distortion", (0.0,) * 4 if d is None else tuple(float(k) for k in d))
         put(self, "focal", tuple(float(v) for v in f))
         put(self, "center", tuple(float(v) for v in self.center))
-        put(self, "xi", 0.0 if self.model == "pinhole" else float(self.xi))
+        if model in ("omni", "pinhole", "ds"):
+            put(self, "xi", 0.0 if model == "pinhole" else float(self.xi))
         put(self, "skew", float(self.skew))
-        check(math.isfinite(self.skew), "skew", "a finite number")
+        if alpha is not None:
+            put(self, "alpha", float(alpha))
+        if beta is not None:
+            put(self, "beta", float(beta))
 
     def check_usable(self) -> None:
         """Refuse a distortion that leaves most of the image without rays (a fold close to the
@@ -332,7 +385,7 @@ class Calibration:
         CalibrationError
             The distortion makes the model unusable.
         """
-        if self.model == "ocam" or not any(self.distortion):
+        if self.model not in RADTAN_MODELS or not any(self.distortion):
             return
         w, h = self.size
         u, v = np.meshgrid(
@@ -370,6 +423,12 @@ class Calibration:
             return OcamModel(
                 self.size, self.polynomial, self.inverse_polynomial, self.center, self.affine
             )
+        if self.model == "ds":
+            return DoubleSphereModel(self.size, self.xi, self.alpha, self.focal, self.center)
+        if self.model == "eucm":
+            return EucmModel(self.size, self.alpha, self.beta, self.focal, self.center)
+        if self.model == "kb":
+            return KannalaBrandtModel(self.size, self.focal, self.center, self.distortion)
         return OmniModel(
             self.size,
             self.xi if self.model == "omni" else 0.0,
@@ -455,23 +514,30 @@ class Calibration:
         Always has ``model``, ``size``, ``xi``, ``focal``, ``center``, ``distortion`` and
         ``mirror`` (null where the model has no such parameter; ``xi`` is 0 for pinhole);
         ``skew`` for omni/pinhole; ``polynomial``, ``inverse_polynomial``, ``affine`` for ocam;
-        ``imu`` (``{"rotation", "translation"}`` or null).
+        ``alpha`` for ds and eucm, ``beta`` for eucm (absent for the others, so the older
+        models' dicts and fingerprints are unchanged); ``imu`` (``{"rotation", "translation"}``
+        or null).
         """
-        ocam = self.model == "ocam"
+        model = self.model
+        ocam = model == "ocam"
         out: dict[str, Any] = {
-            "model": self.model,
+            "model": model,
             "size": list(self.size),
-            "xi": None if ocam else (self.xi if self.model == "omni" else 0.0),
+            "xi": self.xi if model in ("omni", "ds") else (0.0 if model == "pinhole" else None),
             "focal": None if ocam else list(self.focal),
             "center": list(self.center),
-            "distortion": None if ocam else list(self.distortion or (0.0, 0.0, 0.0, 0.0)),
+            "distortion": None if self.distortion is None else list(self.distortion),
         }
         if ocam:
             out["polynomial"] = list(self.polynomial)
             out["inverse_polynomial"] = list(self.inverse_polynomial)
             out["affine"] = list(self.affine)
-        else:
+        elif model in RADTAN_MODELS:
             out["skew"] = self.skew
+        if self.alpha is not None:
+            out["alpha"] = self.alpha
+        if self.beta is not None:
+            out["beta"] = self.beta
         out["mirror"] = None if self.mirror is None else self.mirror.to_dict()
         out["imu"] = None if self.imu is None else self.imu.to_dict()
         return out
@@ -483,6 +549,12 @@ class Calibration:
         keys = ["model", "size"]
         if self.model == "ocam":
             keys += ["center", "polynomial", "inverse_polynomial", "affine"]
+        elif self.model == "ds":
+            keys += ["xi", "alpha", "focal", "center"]
+        elif self.model == "eucm":
+            keys += ["alpha", "beta", "focal", "center"]
+        elif self.model == "kb":
+            keys += ["focal", "center", "distortion"]
         else:
             keys += (["xi"] if self.model == "omni" else []) + ["focal", "center", "distortion"]
             keys += ["skew"] if self.skew != 0.0 else []
@@ -534,8 +606,9 @@ class Calibration:
         """The inverse of :meth:`to_dict` (also what a place model stores).
 
         ``model``, ``size`` and ``center`` are required, and the model's parameters (``focal``
-        and, for omni, ``xi``; ``polynomial``, ``inverse_polynomial``, ``affine`` for ocam);
-        ``distortion``, ``skew``, ``mirror`` and ``imu`` may be absent or null.
+        and, for omni and ds, ``xi``; ``alpha`` for ds and eucm, ``beta`` for eucm;
+        ``polynomial``, ``inverse_polynomial``, ``affine`` for ocam); ``distortion``, ``skew``,
+        ``mirror`` and ``imu`` may be absent or null.
 
         Raises
         ------
@@ -562,10 +635,14 @@ class Calibration:
         else:
             kwargs["focal"] = f.numbers("focal", 2, "2 numbers [fx, fy] in pixels")
             xi = doc.get("xi")
-            kwargs["xi"] = None if xi is None else f.number("xi", "a number >= 0")
+            kwargs["xi"] = None if xi is None else f.number("xi", "a number")
             if doc.get("distortion") is not None:
-                kwargs["distortion"] = f.numbers("distortion", 4, "4 numbers [k1, k2, p1, p2]")
+                layout = "[k1, k2, k3, k4]" if model == "kb" else "[k1, k2, p1, p2]"
+                kwargs["distortion"] = f.numbers("distortion", 4, f"4 numbers {layout}")
             kwargs["skew"] = f.number("skew", "a number (pixels)", 0.0)
+            for key in ("alpha", "beta"):
+                if doc.get(key) is not None:
+                    kwargs[key] = f.number(key, "a number")
         try:
             if doc.get("mirror") is not None:
                 mf = f.table("mirror", "a mapping {center, radius}")
