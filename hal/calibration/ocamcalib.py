@@ -114,3 +114,56 @@ def read_ocam_yaml(path: Path, doc: dict) -> Calibration:
     hw = f.numbers("shape", 2, "2 numbers [height, width]")
     size = f.check_size("shape", (hw[1], hw[0]))
     return _ocam(f, size, pol, inv, (row_col[1], row_col[0]), affine, None)
+
+
+def format_ocam_txt(calib: Calibration, target: str) -> tuple[str, list[str]]:
+    """OCamCalib's ``calib_results.txt`` of an ocam ``calib``: its sections and comment lines
+    (``pol`` and ``invpol`` with their counts, the centre as ``row column``, ``c d e``, ``height
+    width``), and omniunwarp's ``ROI max min radius`` line for a mirror ring centred on the
+    calibration's centre (the only ring the format holds). Floats by ``repr``: exact.
+
+    Returns
+    -------
+    (text, dropped)
+        The file's text, and what of ``calib`` the format has no place for (a ring elsewhere,
+        the IMU).
+
+    Raises
+    ------
+    CalibrationError
+        ``target``: a model other than ocam.
+    """
+    if calib.model != "ocam":
+        raise CalibrationError(
+            f"{target}: the ocamcalib format cannot hold the {calib.model} model (it holds ocam)"
+        )
+
+    def row(values) -> str:
+        return " ".join(repr(float(v)) for v in values)
+
+    pol, inv = calib.polynomial, calib.inverse_polynomial
+    cx, cy = calib.center
+    sections = [
+        (
+            "#polynomial coefficients for the DIRECT mapping function (ocam_model.ss in MATLAB). "
+            "These are used by cam2world",
+            f"{len(pol)} {row(pol)}",
+        ),
+        (
+            "#polynomial coefficients for the inverse mapping function (ocam_model.invpol in "
+            "MATLAB). These are used by world2cam",
+            f"{len(inv)} {row(inv)}",
+        ),
+        ('#center: "row" and "column", starting from 0 (C convention)', row((cy, cx))),
+        ('#affine parameters "c", "d", "e"', row(calib.affine)),
+        ('#image size: "height" and "width"', f"{calib.size[1]} {calib.size[0]}"),
+    ]
+    dropped = []
+    ring = calib.mirror
+    if ring is not None and ring.center == calib.center:
+        sections.append(("#ROI max min radius", row((ring.radius[1], ring.radius[0]))))
+    elif ring is not None:
+        dropped.append("the mirror ring (its centre is not the calibration's)")
+    if calib.imu is not None:
+        dropped.append("the IMU extrinsics")
+    return "".join(f"{head}\n\n{values}\n\n" for head, values in sections), dropped

@@ -1,7 +1,8 @@
 """OpenCV calibrations: ``cv::FileStorage`` YAML or XML (``%YAML:1.0`` / ``%YAML 1.2`` /
 ``<opencv_storage>``) and plain YAML with the same names (flat lists, like ``outdoor_mei.yaml``):
 ``K`` (or ``camera_matrix``), ``D`` (or ``distortion_coefficients``), ``xi`` (no ``xi``:
-pinhole), and the size in ``image_width``/``image_height`` if present."""
+pinhole), and the size in ``image_width``/``image_height`` if present. :func:`format_opencv`
+writes the FileStorage YAML back (omni, pinhole)."""
 
 from __future__ import annotations
 
@@ -113,3 +114,48 @@ def read_filestorage(path: Path, size: tuple[int, int] | None) -> Calibration:
     finally:
         fs.release()
     return read_k_d_xi(path, doc, size)
+
+
+#: the product's models OpenCV's FileStorage layout here holds (omnidir's K, D, xi; no xi: pinhole)
+OPENCV_MODELS = ("omni", "pinhole")
+
+
+def format_opencv(calib: Calibration, target: str) -> tuple[str, list[str]]:
+    """OpenCV ``cv::FileStorage`` YAML (XML for a ``.xml`` ``target``) of ``calib`` as
+    ``cv::omnidir`` writes it: ``K`` (3x3,
+    with the skew), ``D`` (1x4 k1 k2 p1 p2), ``xi`` (1x1; omitted for pinhole, which
+    :func:`read_k_d_xi` reads back as pinhole), ``image_width``, ``image_height``. Written by
+    OpenCV itself (doubles with 17 significant digits: exact).
+
+    Returns
+    -------
+    (text, dropped)
+        The file's text, and what of ``calib`` the format has no place for (mirror ring, IMU).
+
+    Raises
+    ------
+    CalibrationError
+        ``target``: a model other than omni or pinhole.
+    """
+    import cv2
+    import numpy as np
+
+    if calib.model not in OPENCV_MODELS:
+        raise CalibrationError(
+            f"{target}: the opencv format cannot hold the {calib.model} model (it holds "
+            f"{', '.join(OPENCV_MODELS)}: cv::omnidir's K, D, xi)"
+        )
+    (fx, fy), (cx, cy) = calib.focal, calib.center
+    K = np.array([[fx, calib.skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    # FileStorage's format from the name: XML for a .xml target, else YAML
+    kind = ".xml" if Path(target).suffix.lower() == ".xml" else ".yaml"
+    fs = cv2.FileStorage(kind, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
+    fs.write("image_width", int(calib.size[0]))
+    fs.write("image_height", int(calib.size[1]))
+    fs.write("K", K)
+    fs.write("D", np.array([calib.distortion], dtype=np.float64))
+    if calib.model == "omni":
+        fs.write("xi", np.array([[calib.xi]], dtype=np.float64))
+    text = fs.releaseAndGetString()
+    parts = (("the mirror ring", calib.mirror), ("the IMU extrinsics", calib.imu))
+    return text, [name for name, part in parts if part is not None]
