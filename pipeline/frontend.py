@@ -9,7 +9,9 @@ definition each:
   ring, :func:`pipeline.features.calibration_mask`) and the nominal down
   (:func:`pipeline.geometry.nominal_down` of the calibration's model);
 - the IMU extrinsics (``R_cam_imu`` of the calibration's ``[imu]``; None: the IMU is not used,
-  :attr:`FrontEnd.imu_missing` says why);
+  :attr:`FrontEnd.imu_missing` says why) and its clock: ``[imu] time_offset_s`` (Kalibr's
+  ``timeshift_cam_imu``: IMU time = camera time + offset) is taken off every IMU stamp, so the
+  gravity and the gyro rows are on the camera's time (camera time = IMU time - offset);
 - the IMU buffering and the one gravity estimate (:class:`GravityEstimator`: ``feed_imu`` /
   ``feed_camera``, as OpenVINS's ``feed_measurement_imu`` / ``feed_measurement_camera``);
 - the stages, driven per frame: odometry (every frame), place (every frame, with a model) and
@@ -100,6 +102,9 @@ class GravityEstimator:
         (3, 3) rotation, ``v_cam = R_cam_imu @ v_imu``.
     window_s, tolerance
         See :data:`GRAVITY_WINDOW_S`, :data:`REST_TOLERANCE`.
+    time_offset_ns
+        The IMU's clock ahead of the camera's, ns (``[imu] time_offset_s``): a sample stamped
+        ``t_host_ns`` is buffered at camera time ``t_host_ns - time_offset_ns``.
     """
 
     def __init__(
@@ -107,6 +112,7 @@ class GravityEstimator:
         R_cam_imu: np.ndarray,
         window_s: float = GRAVITY_WINDOW_S,
         tolerance: float = REST_TOLERANCE,
+        time_offset_ns: int = 0,
     ) -> None:
         R = np.asarray(R_cam_imu, dtype=np.float64)
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
@@ -116,12 +122,15 @@ class GravityEstimator:
         self.R_cam_imu = R
         self.window_ns = int(window_s * 1e9)
         self.tolerance = float(tolerance)
+        self.time_offset_ns = int(time_offset_ns)
         self._buffer: collections.deque[tuple[int, np.ndarray]] = collections.deque()
 
     def feed_imu(self, samples: Sequence) -> None:
-        """Buffer ``hal.types.ImuSample`` s (``accel`` m/s^2, IMU frame; ``t_host_ns``)."""
+        """Buffer ``hal.types.ImuSample`` s (``accel`` m/s^2, IMU frame; ``t_host_ns`` on the
+        IMU's clock, buffered on the camera's)."""
+        off = self.time_offset_ns
         for s in samples:
-            self._buffer.append((int(s.t_host_ns), np.asarray(s.accel, dtype=np.float64)))
+            self._buffer.append((int(s.t_host_ns) - off, np.asarray(s.accel, dtype=np.float64)))
 
     def feed_camera(self, t_ns: int) -> Gravity | None:
         """The gravity of the frame at ``t_ns`` (see the class docstring); the samples older
@@ -196,8 +205,8 @@ class FrameInput:
     seq
         The source's frame counter.
     gyro
-        (K, 4) float64 ``[t_ns, wx, wy, wz]`` (rad/s, IMU frame) since the previous frame, or
-        None (no IMU extrinsics).
+        (K, 4) float64 ``[t_ns, wx, wy, wz]`` (rad/s, IMU frame; ``t_ns`` on the camera's time)
+        since the previous frame, or None (no IMU extrinsics).
     gravity
         The frame's :class:`Gravity`, or None (no IMU, or the head was accelerating).
     """
@@ -308,7 +317,13 @@ class FrontEnd:
             np.asarray(extr.rotation, dtype=np.float64) if extr is not None and use_imu else None
         )
         self.imu_missing: str | None = IMU_MISSING if extr is None else None
-        self.gravity = None if self.R_cam_imu is None else GravityEstimator(self.R_cam_imu)
+        #: ``[imu] time_offset_s`` in ns: taken off the IMU's stamps (camera = IMU - offset)
+        self.imu_time_offset_ns = 0 if extr is None else round(extr.time_offset_s * 1e9)
+        self.gravity = (
+            None
+            if self.R_cam_imu is None
+            else GravityEstimator(self.R_cam_imu, time_offset_ns=self.imu_time_offset_ns)
+        )
         self._clock = clock
         self._tracker: Odometry | None = None
         self.recognizer: PlaceRecognizer | None = None
@@ -370,13 +385,15 @@ class FrontEnd:
     # ------------------------------------------------------------------- per frame
     def prepare(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0) -> FrameInput:
         """The frame's :class:`FrameInput`: its IMU samples (``hal.types.ImuSample``, those since
-        the previous frame) buffered, its gravity and gyro rows. Call it in frame order."""
+        the previous frame) buffered, its gravity and gyro rows, their stamps moved onto the
+        camera's time (less ``[imu] time_offset_s``). Call it in frame order."""
         gyro = None
         gravity = None
         if self.gravity is not None:
             self.gravity.feed_imu(imu)
             gravity = self.gravity.feed_camera(t_ns)
-            gyro = np.array([(s.t_host_ns, *s.gyro) for s in imu], dtype=np.float64)
+            off = self.imu_time_offset_ns
+            gyro = np.array([(s.t_host_ns - off, *s.gyro) for s in imu], dtype=np.float64)
             gyro = gyro.reshape(-1, 4)
         return FrameInput(image, int(t_ns), int(seq), gyro, gravity)
 

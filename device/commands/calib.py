@@ -3,7 +3,8 @@
 Subcommands::
 
     omnihelm calib show FILE [--json]                    the calibration, with the TOML's keys
-    omnihelm calib convert IN OUT.toml                   any supported format -> the product's TOML
+    omnihelm calib convert IN OUT [--to FORMAT]          any supported format -> toml (default),
+                                                         kalibr, opencv or ocamcalib
     omnihelm calib lift FILE --pixel U V [...] [--json]  pixels -> unit bearings (null: no ray)
     omnihelm calib project FILE --point X Y Z [...]      points -> pixels (null: not seen)
     omnihelm calib ring IMAGE [--calib FILE] [--json]    mirror ring (and confidence) from the image
@@ -101,17 +102,27 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_convert(args: argparse.Namespace) -> int:
-    from hal.calibration import MirrorRing, save_calibration
+    from hal.calibration import MirrorRing, format_for_path, save_calibration
 
+    fmt = args.to or format_for_path(args.out)
     calib = _load(args)
     if args.mirror:
         cx, cy, r_min, r_max = args.mirror
         calib = calib.with_mirror(MirrorRing((cx, cy), (r_min, r_max)))
-    save_calibration(calib, args.out)
+    dropped = save_calibration(calib, args.out, fmt)
     if args.json:
-        print_json({"written": str(args.out), "calibration": calib.to_dict()})
+        print_json(
+            {
+                "written": str(args.out),
+                "format": fmt,
+                "not_written": dropped,
+                "calibration": calib.to_dict(),
+            }
+        )
     else:
-        print(f"wrote {args.out} ({calib.model}, {calib.size[0]}x{calib.size[1]} px)")
+        print(f"wrote {args.out} ({fmt}: {calib.model}, {calib.size[0]}x{calib.size[1]} px)")
+        for part in dropped:
+            print(f"  not written: {part} (the {fmt} format has no place for it)")
     return 0
 
 
@@ -243,11 +254,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "convert",
-        help="convert a calibration to the product's TOML",
-        description="Read any supported calibration and write the product's TOML.",
+        help="convert a calibration (TOML, Kalibr, OpenCV, OCamCalib)",
+        description="Read any supported calibration and write it as the product's TOML, a "
+        "Kalibr camchain, OpenCV omnidir FileStorage or OCamCalib calib_results.txt (read back "
+        "equal); a model the format cannot hold is refused (exit 2).",
     )
     _add_calib_options(p)
-    p.add_argument("out", metavar="OUT.toml", help="TOML file to write")
+    p.add_argument("out", metavar="OUT", help="file to write")
+    p.add_argument(
+        "--to",
+        choices=("toml", "kalibr", "opencv", "ocamcalib"),
+        help="format (default from OUT's suffix: .txt ocamcalib, .xml opencv, .yaml must be "
+        "named, else toml)",
+    )
     p.add_argument(
         "--mirror",
         nargs=4,

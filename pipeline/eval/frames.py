@@ -133,7 +133,8 @@ def imu_per_frame(imu, frame_t_ns: np.ndarray) -> list[tuple[ImuSample, ...]]:
 
 def _gravity_cam(session: SimSession, calibration) -> np.ndarray:
     t_ns = session.walk.frame_t_ns
-    est = GravityEstimator(calibration.imu.rotation)
+    imu = calibration.imu
+    est = GravityEstimator(imu.rotation, time_offset_ns=round(imu.time_offset_s * 1e9))
     down = np.full((len(t_ns), 3), np.nan)
     for i, samples in enumerate(imu_per_frame(session.imu, t_ns)):
         est.feed_imu(samples)

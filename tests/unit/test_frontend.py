@@ -195,3 +195,58 @@ def test_the_steps_give_the_same_results_when_a_scheduler_overlaps_them():
         assert (w.place.category, w.place.changed) == (place.category, place.changed)
         assert (w.layout is None) == (layout is None)
     assert fe.layout_stats.runs == ordered.layout_stats.runs >= 2
+
+
+def test_the_imu_time_offset_moves_the_imu_stamps_onto_the_camera_time():
+    """``[imu] time_offset_s`` (Kalibr's timeshift_cam_imu: IMU time = camera time + offset):
+    a sample stamped t on the IMU's clock is at camera time t - offset, for the gyro rows the
+    odometry integrates and for the gravity's window."""
+    offset_s = 0.004
+    calib = omni()
+    shifted = replace(calib, imu=ImuExtrinsics(R_CI, (0.0, 0.0, 0.0), time_offset_s=offset_s))
+    image = np.zeros((120, 160), np.uint8)
+    # 10 samples stamped (IMU clock) 1.000 .. 1.045 s; the frame at camera time 1.043 s
+    samples = _still(int(1.0e9), 10)
+    fi0 = FrontEnd(calib).prepare(image, int(1.043e9), samples)
+    fi = FrontEnd(shifted).prepare(image, int(1.043e9), samples)
+    stamps = np.array([s.t_host_ns for s in samples], dtype=np.float64)
+    assert np.array_equal(fi0.gyro[:, 0], stamps)
+    assert np.array_equal(fi.gyro[:, 0], stamps - 4_000_000)
+    # the sample stamped 1.045 s (IMU) was taken at 1.041 s (camera): before the frame
+    assert fi0.gravity.samples == 9 and fi.gravity.samples == 10
+    # a negative offset (the IMU's clock behind) moves them the other way
+    late = replace(calib, imu=ImuExtrinsics(R_CI, (0.0, 0.0, 0.0), time_offset_s=-0.004))
+    assert FrontEnd(late).prepare(image, int(1.043e9), samples).gravity.samples == 8
+
+
+@pytest.mark.parametrize("model", ["ds", "eucm", "kb"])
+def test_the_wide_angle_models_run_through_the_front_end(model):
+    """A ds, eucm or kb calibration builds the camera's tables (bearings, mask, nominal down)
+    and runs the stages like an omni one."""
+    from hal.calibration import MirrorRing
+
+    params = {
+        "ds": {"xi": -0.2, "alpha": 0.6},
+        "eucm": {"alpha": 0.6, "beta": 1.1},
+        "kb": {"distortion": (0.02, -0.01, 0.001, 0.0)},
+    }[model]
+    w, h = 160, 120
+    calib = Calibration(
+        model,
+        (w, h),
+        (w / 2, h / 2),
+        focal=(w / 4, w / 4),
+        mirror=MirrorRing((w / 2, h / 2), (h * 0.1, h * 0.48)),
+        imu=ImuExtrinsics(R_CI, (0.0, 0.0, 0.0)),
+        **params,
+    )
+    fe = FrontEnd(calib)
+    assert fe.camera.kind == model
+    assert np.array_equal(fe.camera.down, [0.0, 0.0, 1.0])
+    assert fe.camera.mask is not None and fe.camera.mask.any()
+    # every pixel of the ring has a ray (the table's ring margin aside)
+    assert fe.camera.table.valid.sum() > 0.8 * fe.camera.mask.sum()
+    rng = np.random.default_rng(1)
+    image = (rng.random((h, w)) * 255).astype(np.uint8)
+    out = fe.step(image, int(1e9), _still(int(0.8e9), 40))
+    assert out.pose is not None and out.input.gravity is not None
