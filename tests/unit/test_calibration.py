@@ -189,7 +189,10 @@ BAD = [
     ("bad_truncated_opencv.yml", r"not a readable OpenCV FileStorage file: .*Parsing error"),
     ("bad_truncated_opencv.xml", r"not a readable OpenCV FileStorage file: .*Parsing error"),
     ("bad_truncated_calib_results.txt", r"missing key 'invpol' \(the inverse mapping polynomial"),
-    ("bad_kalibr_model.yaml", r"key 'cam0\.camera_model': expected 'omni' or 'pinhole'.*'ds'"),
+    (
+        "bad_kalibr_model.yaml",
+        r"key 'cam0\.camera_model': expected 'omni', 'pinhole', 'ds' or 'eucm'.*'omni-radtan'",
+    ),
     ("bad_nan_opencv.yml", r"key 'D': expected 4 numbers \[k1, k2, p1, p2\] \(finite\), got \[nan"),
 ]
 
