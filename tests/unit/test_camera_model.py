@@ -270,7 +270,8 @@ def test_numpy_and_numba_paths_share_their_constants():
     numba cache only tracks its own file); if one copy changes, both paths must."""
     from hal import camera_kernels, camera_model
 
-    for name in ("MAX_NEWTON_ITERATIONS", "NEWTON_TOLERANCE", "RIM_TOLERANCE", "MAX_STEP_HALVINGS"):
+    names = ("MAX_NEWTON_ITERATIONS", "NEWTON_TOLERANCE", "RIM_TOLERANCE", "MAX_STEP_HALVINGS")
+    for name in (*names, "KB_ITERATIONS"):
         assert getattr(camera_model, name) == getattr(camera_kernels, name), name
 
 
