@@ -385,7 +385,7 @@ class Calibration:
         CalibrationError
             The distortion makes the model unusable.
         """
-        if self.model not in RADTAN_MODELS or not any(self.distortion):
+        if self.model not in (*RADTAN_MODELS, "kb") or not any(self.distortion):
             return
         w, h = self.size
         u, v = np.meshgrid(

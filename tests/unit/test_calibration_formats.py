@@ -321,3 +321,15 @@ def test_calib_convert_to_every_format(capsys, tmp_path, shared_data):
         "(it holds omni, pinhole, kb, ds, eucm)"
     )
     assert len(err.splitlines()) == 1 and not (tmp_path / "x.yaml").exists()
+
+
+def test_a_kb_distortion_that_leaves_the_image_without_rays_is_refused(tmp_path):
+    """The radtan models' rule holds for kb's k1..k4: d(theta) turning back at 10 degrees leaves
+    most pixels without a ray."""
+    path = tmp_path / "kb.toml"
+    path.write_text(
+        '[camera]\nmodel = "kb"\nsize = [512, 512]\nfocal = [190.0, 190.0]\n'
+        "center = [255.0, 256.0]\ndistortion = [-10.0, 0.0, 0.0, 0.0]\n"
+    )
+    with pytest.raises(CalibrationError, match=r"kb\.toml: key 'distortion': expected .* usable"):
+        load_calibration(path)
