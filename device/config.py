@@ -203,15 +203,35 @@ class SinksConfig:
 
 @dataclass(frozen=True)
 class RecordConfig:
-    """``[record]``: recording of sensors and results.
+    """``[record]``: recording of sensors and results, what is kept and for how long
+    (:mod:`device.retention`; ``omnihelm run`` and ``omnihelm record`` apply it).
 
     Attributes
     ----------
     path
-        One MCAP file of sensors + pipeline results; None = no recording.
+        One MCAP file of sensors + pipeline results (``omnihelm run``); None = no recording.
+    images
+        Keep the camera's images (true). False keeps only the pipeline's results, the IMU and the
+        GPS: no bystander's face is stored (such a recording cannot be replayed through the
+        pipeline; its poses, places and layouts can be studied).
+    keep_days
+        Sessions (``*.mcap``) in the recordings' folder (that of the file being written) older than
+        this many days are removed, oldest first, never the one being written; 0 = no age limit
+        (30: a month of a rehabilitation centre's walks, then gone).
+    max_gb
+        The folder's sessions together at most this many GB (10^9 bytes): the oldest are removed
+        first until they fit, never the one being written; 0 = no size limit (20: hours of walks
+        with their images, a third of the helmet's 64 GB card).
+    prune_interval_min
+        While a recording runs, the limits are applied again at most this often, min (they are
+        applied when it starts; 10).
     """
 
     path: Path | None = None
+    images: bool = True
+    keep_days: float = tunable(30.0, ge=0, unit="days")
+    max_gb: float = tunable(20.0, ge=0, unit="GB")
+    prune_interval_min: float = tunable(10.0, gt=0, unit="min")
 
 
 @dataclass(frozen=True)
@@ -629,8 +649,12 @@ def _env_key(rest: str) -> tuple[str, str] | None:
     return None
 
 
-def _env_layer(env: Mapping[str, str]) -> dict[tuple[str, str], Any]:
+def _env_layer(
+    env: Mapping[str, str], names: dict[tuple[str, str], str] | None = None
+) -> dict[tuple[str, str], Any]:
+    """The environment's keys; ``names`` gets the variable that set each."""
     out: dict[tuple[str, str], Any] = {}
+    names = {} if names is None else names
     for name, value in sorted(env.items()):
         if name in ENV_ALIASES:
             section, key = ENV_ALIASES[name]
@@ -642,6 +666,7 @@ def _env_layer(env: Mapping[str, str]) -> dict[tuple[str, str], Any]:
                 continue  # OMNIHELM_SHARED, OMNIHELM_HW, OMNIHELM_CONFIG: not configuration keys
             section, key = found
         out[section, key] = _parse(section, key, value, f"environment {name}")
+        names[section, key] = name
     return out
 
 
@@ -671,7 +696,23 @@ def load_config(
     config_file: str | os.PathLike | None = None,
     env: Mapping[str, str] | None = None,
 ) -> Config:
-    """Read the layers (module docstring) into one :class:`Config`.
+    """Read the layers (module docstring) into one :class:`Config`: :func:`load_config_sources`
+    without the sources."""
+    return load_config_sources(cli, config_file=config_file, env=env)[0]
+
+
+#: the source of a key no layer sets
+DEFAULT_SOURCE = "default"
+
+
+def load_config_sources(
+    cli: Mapping[tuple[str, str], Any] | None = None,
+    *,
+    config_file: str | os.PathLike | None = None,
+    env: Mapping[str, str] | None = None,
+) -> tuple[Config, dict[tuple[str, str], str]]:
+    """Read the layers (module docstring) into one :class:`Config`, and where each value set
+    by a layer came from.
 
     Parameters
     ----------
@@ -684,6 +725,13 @@ def load_config(
     env
         The environment (default ``os.environ``).
 
+    Returns
+    -------
+    (config, sources)
+        ``sources``: ``(section, key) -> where`` its value came from, the winning layer's
+        ``"file PATH"``, ``"environment VAR"`` or ``"command line --option"``; a key not in it
+        has its :data:`DEFAULT_SOURCE` value (:func:`effective_values` lists both).
+
     Raises
     ------
     ConfigError
@@ -692,19 +740,27 @@ def load_config(
     """
     env = os.environ if env is None else env
     values: dict[tuple[str, str], Any] = {}
+    sources: dict[tuple[str, str], str] = {}
+
+    def layer(found: dict[tuple[str, str], Any], source: str | Callable[[str, str], str]) -> None:
+        values.update(found)
+        sources.update({k: source if isinstance(source, str) else source(*k) for k in found})
+
     if config_file is not None:
         path = Path(config_file)
         if not path.is_file():
             raise ConfigError(f"--config {path}: no such file; expected a TOML configuration")
-        values.update(_file_layer(path))
+        layer(_file_layer(path), f"file {path}")
     else:
         system = Path(env.get("OMNIHELM_CONFIG", SYSTEM_CONFIG))
         if system.is_file():
-            values.update(_file_layer(system))
-    values.update(_env_layer(env))
+            layer(_file_layer(system), f"file {system}")
+    env_names: dict[tuple[str, str], str] = {}
+    layer(_env_layer(env, env_names), lambda s, k: f"environment {env_names[s, k]}")
     for (section, key), value in (cli or {}).items():
         if value is not None:
-            values[section, key] = _parse(section, key, value, f"--{key.replace('_', '-')}")
+            option = f"--{key.replace('_', '-')}"
+            layer({(section, key): _parse(section, key, value, option)}, f"command line {option}")
     changes: dict[tuple[str, ...], dict[str, Any]] = {}
     for (section, key), value in values.items():
         changes.setdefault(_path_of(section), {})[key] = value
@@ -715,7 +771,7 @@ def load_config(
             f"[supervisor] backoff_max_s = {s.backoff_max_s}: expected >= backoff_initial_s "
             f"({s.backoff_initial_s})"
         )
-    return config
+    return config, sources
 
 
 # ------------------------------------------------------------------ writing
@@ -741,13 +797,20 @@ def to_toml(config: Config) -> str:
     """Every key of every section of ``config`` as TOML that :func:`load_config` reads back to
     the same configuration (``configs/sim-helmet.toml`` is ``to_toml(Config())``)."""
     out: list[str] = []
+    for name, keys in _walk(config):
+        out.append(f"[{name}]")
+        out.extend(f"{key} = {text}" for key, text in keys)
+        out.append("")
+    return "\n".join(out)
+
+
+def _walk(config: Config) -> list[tuple[str, list[tuple[str, str]]]]:
+    """Every section and sub-table of ``config`` in file order, each with its keys' TOML text."""
+    out: list[tuple[str, list[tuple[str, str]]]] = []
 
     def emit(name: str, obj: Any) -> None:
         table = _table(name)
-        out.append(f"[{name}]")
-        for key, spec in table.keys.items():
-            out.append(f"{key} = {_toml_value(getattr(obj, key), spec.dump)}")
-        out.append("")
+        out.append((name, [(k, _toml_value(getattr(obj, k), s.dump)) for k, s in table.keys.items()]))
         for sub in table.tables:
             emit(f"{name}.{sub}", getattr(obj, sub))
 
@@ -756,7 +819,25 @@ def to_toml(config: Config) -> str:
         for attr in path:
             obj = getattr(obj, attr)
         emit(name, obj)
-    return "\n".join(out)
+    return out
+
+
+def effective_values(
+    config: Config, sources: Mapping[tuple[str, str], str]
+) -> list[dict[str, str]]:
+    """Every key of ``config`` with its value and where it came from (``omnihelm doctor``).
+
+    Returns
+    -------
+    list of dict
+        ``{"section", "key", "value" (its TOML text), "source"}`` in file order; ``source`` is
+        that of :func:`load_config_sources`, or :data:`DEFAULT_SOURCE`.
+    """
+    return [
+        {"section": name, "key": key, "value": text, "source": sources.get((name, key), DEFAULT_SOURCE)}
+        for name, keys in _walk(config)
+        for key, text in keys
+    ]
 
 
 __all__ = [
@@ -766,12 +847,15 @@ __all__ = [
     "STAGE_SECTIONS",
     "Config",
     "ConfigError",
+    "DEFAULT_SOURCE",
     "DaemonConfig",
     "DevicesConfig",
     "PipelineConfig",
     "RecordConfig",
     "SinksConfig",
     "SupervisorConfig",
+    "effective_values",
     "load_config",
+    "load_config_sources",
     "to_toml",
 ]

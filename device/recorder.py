@@ -9,7 +9,8 @@ Besides the sensor topics of :class:`hal.recording.SessionWriter` (frames, IMU, 
 - ``/pipeline/lines``: ``foxglove.ImageAnnotations`` (JSON): the place stage's lines, which
   Foxglove draws over ``/camera/image/compressed`` (same stamp).
 
-Only the frames the pipeline processed are recorded (with a live camera that fell behind, the
+With ``[record] images = false`` no frame is written (the rest is). Only the frames the pipeline
+processed are recorded (with a live camera that fell behind, the
 dropped ones are not); every IMU sample and fix is.
 """
 
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from device.daemon import FrameWork
+from device.retention import Retention
 from hal.recording import SessionWriter
 from hal.recording.writer import IMAGE_ANNOTATIONS
 
@@ -48,10 +50,19 @@ class ResultsRecorder:
     ----------
     writer
         An open session writer (called from the processing loop only; closed by the caller).
+    images
+        Write the camera's frames (``[record] images``); False: only the results, IMU and GPS.
+    retention
+        The ``[record]`` limits over the recordings' folder, applied again from here at most
+        every ``prune_interval_min`` (:meth:`device.retention.Retention.due`).
     """
 
-    def __init__(self, writer: SessionWriter) -> None:
+    def __init__(
+        self, writer: SessionWriter, *, images: bool = True, retention: Retention | None = None
+    ) -> None:
         self.writer = writer
+        self.images = images
+        self.retention = retention
 
     def write_event(self, event: dict[str, Any]) -> None:
         """Record one ``speech`` event (stamped with its own ``t_ns``)."""
@@ -64,7 +75,10 @@ class ResultsRecorder:
             w.write_imu(sample)
         for fix in work.gps:
             w.write_gps(fix)
-        w.write_frame(work.frame)
+        if self.images:
+            w.write_frame(work.frame)
+        if self.retention is not None:
+            self.retention.due()
         for event in work.events:
             kind = event["type"]
             if kind == "pose":

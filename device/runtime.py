@@ -25,6 +25,7 @@ from device.daemon import warm_up as warm_up_slots
 from device.events import EventBus, JsonlFileSink, Sink, SocketSink, StdoutSink
 from device.notify import Notifier
 from device.recorder import ResultsRecorder
+from device.retention import Retention
 from device.speaker import Speaker
 from device.speech import Announcer, SpeechSink, build_speaker
 from device.stages import build_slots
@@ -334,8 +335,11 @@ def run(
             }
             description["host"] = platform.node()
             description["stages"] = {s.name: s.health() for s in slots}
+            description["record"] = {"images": config.record.images}
             writer = SessionWriter(config.record.path, calibration=calibration, device=description)
-            recorder = ResultsRecorder(writer)
+            retention = Retention.of(config.record.path, config.record)
+            retention.apply()  # at the start; then at most every prune_interval_min
+            recorder = ResultsRecorder(writer, images=config.record.images, retention=retention)
         from hal.stream import SensorStream
 
         imu_unused = imu_unused_reason(config, calibration, sensors)

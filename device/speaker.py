@@ -315,6 +315,36 @@ class EspeakSpeaker:
         return None
 
 
+def say_and_wait(
+    speaker: EspeakSpeaker,
+    text: str,
+    *,
+    rate: int,
+    volume: int,
+    sound: bytes | None = None,
+    stall_s: float = 2.0,
+) -> tuple[str, str]:
+    """Say ``text`` (and ``sound`` first) through ``speaker``, wait for the end, close it.
+
+    The test of an output (``omnihelm say``, ``omnihelm doctor``): the daemon's code path, one
+    utterance. Returns ``(outcome, reason)`` as :meth:`Speaker.say`'s ``on_end`` gets them
+    (``failed`` with "no answer from the speaker" past a backstop bound).
+    """
+    done = threading.Event()
+    result: list[tuple[str, str]] = []
+
+    def on_end(outcome: str, reason: str) -> None:
+        result.append((outcome, reason))
+        done.set()
+
+    speaker.say(text, rate=rate, volume=volume, on_end=on_end, sound=sound)
+    # the speaker's own stall check ends a playback that hangs; this bound is only a backstop
+    sound_s = 0.0 if sound is None else wav_duration_s(sound)
+    done.wait(expected_duration_s(text, rate) * 1.5 + sound_s + 2 * stall_s + 5.0)
+    speaker.close(1.0)
+    return result[0] if result else (FAILED, "no answer from the speaker")
+
+
 class _Feed:
     """Writes bytes to a non-blocking pipe as it takes them (a WAV to a player's stdin)."""
 
@@ -386,5 +416,6 @@ __all__ = [
     "EspeakSpeaker",
     "Speaker",
     "expected_duration_s",
+    "say_and_wait",
     "wav_duration_s",
 ]

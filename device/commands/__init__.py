@@ -12,6 +12,8 @@ COMMANDS: dict[str, str] = {
     "calib": "camera calibration: show, convert, lift, project, mirror ring, benchmark",
     "classify": "place category of images with a trained model",
     "describe": "whole-image descriptor (LIS) of an image",
+    "doctor": "check the installation: devices, groups, audio, numba cache, calibration, "
+    "place model, the configuration's sources",
     "eval": "run an evaluation experiment on simulated or recorded data",
     "gps": "print GPS fixes from a receiver, an NMEA log or a session",
     "input": "show each press of the wearer's button and the command it gives",

@@ -23,6 +23,11 @@ Faults:
   daemon, the sensors do not stop) until the duration or a signal, and the exit status is 1.
 
 Stops at ``--duration``, at SIGINT/SIGTERM, or when every device has ended (file sources).
+
+``[record]`` of the configuration (``--config`` or the system file, as ``omnihelm run`` reads it):
+``images = false`` writes no camera frame (IMU and GPS only; the camera is still read, its
+calibration kept), and ``keep_days`` / ``max_gb`` are applied to ``--out``'s folder when the
+recording starts and every ``prune_interval_min`` while it runs (:mod:`device.retention`).
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from device.commands._common import print_json
+from device.retention import Retention
 from hal.device import Device
 from hal.errors import RecordingError
 from hal.recording import SessionWriter
@@ -100,6 +106,8 @@ def record_session(
     duration: float | None = None,
     stop: threading.Event | None = None,
     config: RecordConfig | None = None,
+    images: bool = True,
+    retention: Retention | None = None,
 ) -> RecordSummary:
     """Record opened ``devices`` into ``writer`` until ``duration``, ``stop`` or their end.
 
@@ -115,6 +123,11 @@ def record_session(
         Set it (from a signal handler or another thread) to end the recording.
     config
         Buffer sizes and timeouts.
+    images
+        Write the camera's frames (``[record] images``); False: they are read and not written.
+    retention
+        The ``[record]`` limits over the recordings' folder, applied again from this loop at
+        most every ``prune_interval_min``.
 
     Returns
     -------
@@ -146,11 +159,15 @@ def record_session(
                 sample = stream.read(0.1)
             except EOFError:
                 break
+            if retention is not None:
+                retention.due()
             if sample is None:
                 if error is None:
                     error = _flush_if_due(writer)
                 continue
             kind = kind_of(sample)
+            if kind == "camera" and not images:
+                continue
             if error is not None:
                 unrecorded[kind] += 1
                 continue
@@ -197,6 +214,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--duration", type=float, metavar="SEC", help="stop after SEC seconds")
     parser.add_argument("--force", action="store_true", help="replace --out if it exists")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help="TOML configuration: its [record] images, keep_days, max_gb apply to --out's folder",
+    )
     parser.set_defaults(func=run)
 
 
@@ -229,6 +252,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration {args.duration}: expected seconds > 0")
     if args.out.exists() and not args.force:
         raise ValueError(f"{args.out} exists; use --force to replace it")
+    from device.config import load_config
+
+    kept = load_config({}, config_file=args.config).record
     devices = _open_devices(args)
     stop = threading.Event()
     previous = {}
@@ -242,15 +268,25 @@ def run(args: argparse.Namespace) -> int:
         if board_imu is not None:  # a DepthAI board's own camera-IMU extrinsics, kept with the file
             description["camera"]["imu_extrinsics"] = board_imu.to_dict()
         description["host"] = platform.node()
+        description["record"] = {"images": kept.images}
         writer = SessionWriter(
             args.out,
             calibration=getattr(camera, "calibration", None),
             device=description,
         )
+        retention = Retention.of(args.out, kept)
+        retention.apply()  # at the start; then at most every prune_interval_min
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, lambda *_: stop.set())
         try:
-            summary = record_session(devices, writer, duration=args.duration, stop=stop)
+            summary = record_session(
+                devices,
+                writer,
+                duration=args.duration,
+                stop=stop,
+                images=kept.images,
+                retention=retention,
+            )
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import threading
 from pathlib import Path
 
 
@@ -48,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         print(messages.markdown_table(), end="")
         return 0
     from device.config import load_config
-    from device.speaker import FINISHED, EspeakSpeaker, expected_duration_s
+    from device.speaker import FINISHED, EspeakSpeaker, say_and_wait
 
     cli = {("speech", "output"): args.output, ("speech", "voice"): args.voice}
     config = load_config(cli, config_file=args.config).speech
@@ -66,18 +65,9 @@ def run(args: argparse.Namespace) -> int:
         output=config.output,
         stall_s=config.stall_s,
     )
-    done = threading.Event()
-    result: list[tuple[str, str]] = []
-
-    def on_end(outcome: str, reason: str) -> None:
-        result.append((outcome, reason))
-        done.set()
-
-    speaker.say(text, rate=config.rate, volume=config.volume, on_end=on_end, sound=sound)
-    # the speaker's own stall check ends a playback that hangs; this bound is only a backstop
-    done.wait(expected_duration_s(text, config.rate) * 1.5 + 2 * config.stall_s + 5.0)
-    speaker.close(1.0)
-    outcome, reason = result[0] if result else ("failed", "no answer from the speaker")
+    outcome, reason = say_and_wait(
+        speaker, text, rate=config.rate, volume=config.volume, sound=sound, stall_s=config.stall_s
+    )
     if outcome != FINISHED:
         print(f"omnihelm say: error: {reason} ({speaker.describe()})", file=sys.stderr)
         return 1

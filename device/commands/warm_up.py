@@ -5,7 +5,8 @@ neither ``omnihelm run`` nor the first boot compiles while frames arrive: the da
 the configuration (``--config``, as ``omnihelm run`` reads it) are built and warmed, and the
 simulated sensors (``sim:`` URIs) are read once for the simulator's kernels. Real sensors are not
 opened. The cache is numba's: beside the sources, or ``NUMBA_CACHE_DIR``. Prints one line per
-stage; exit status 0 even when a slot is empty (the line says why), 2 for a bad configuration.
+stage; exit status 0 even when a slot is empty (the line says why), 2 for a bad configuration. The
+kernels that are then cached are recorded (:mod:`device.kernel_cache`) for ``omnihelm doctor``.
 """
 
 from __future__ import annotations
@@ -31,5 +32,13 @@ def run(args: argparse.Namespace) -> int:
     for slot in slots:
         state = "warm" if slot.stage is not None else f"slot empty: {slot.reason}"
         print(f"stage {slot.name}: {state}")
+    from device.kernel_cache import write_record
+
+    try:
+        path, cached = write_record()
+    except OSError as exc:  # the daemon still loads the cache; only doctor lacks the record
+        print(f"warm-up record not written ({exc}): omnihelm doctor cannot check the cache")
+    else:
+        print(f"{len(cached)} kernels cached; recorded in {path} (omnihelm doctor checks it)")
     print(f"warmed up in {time.perf_counter() - t0:.1f} s")
     return 0
