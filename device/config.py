@@ -810,7 +810,9 @@ def _walk(config: Config) -> list[tuple[str, list[tuple[str, str]]]]:
 
     def emit(name: str, obj: Any) -> None:
         table = _table(name)
-        out.append((name, [(k, _toml_value(getattr(obj, k), s.dump)) for k, s in table.keys.items()]))
+        out.append(
+            (name, [(k, _toml_value(getattr(obj, k), s.dump)) for k, s in table.keys.items()])
+        )
         for sub in table.tables:
             emit(f"{name}.{sub}", getattr(obj, sub))
 
@@ -834,7 +836,12 @@ def effective_values(
         that of :func:`load_config_sources`, or :data:`DEFAULT_SOURCE`.
     """
     return [
-        {"section": name, "key": key, "value": text, "source": sources.get((name, key), DEFAULT_SOURCE)}
+        {
+            "section": name,
+            "key": key,
+            "value": text,
+            "source": sources.get((name, key), DEFAULT_SOURCE),
+        }
         for name, keys in _walk(config)
         for key, text in keys
     ]

@@ -30,8 +30,8 @@ The checks, in order (:func:`run_checks`):
 ``numba-cache``
     Every kernel the last ``omnihelm warm-up`` cached (its record) has an entry in numba's cache
     index for this source, read as numba reads it (the index's numba version, the source file's
-    stamp, then the entry's key: the CPU and the function's bytecode), without compiling
-    anything (:mod:`device.kernel_cache`).
+    stamp: its content's hash, then the entry's key: the CPU and the function's bytecode),
+    without compiling anything (:mod:`device.kernel_cache`).
 ``calibration``
     ``[pipeline] calibration`` (or the camera's own) loads; with a ``[mirror]`` ring, one frame of
     the camera, the ring estimated on it (:func:`hal.mirror_ring.estimate_mirror_ring`) agrees with
@@ -48,7 +48,6 @@ user's groups, the ``/dev`` and ``/proc/asound`` roots, the camera opener, the d
 from __future__ import annotations
 
 import grp
-import importlib
 import os
 import pwd
 import stat as stat_mod
@@ -448,7 +447,9 @@ def check_numba_cache(host: Host, config_file: str | os.PathLike | None = None) 
 
     where = cache_location(host.env)
     recorded, cold = cold_kernels(host.env)
-    env = f"NUMBA_CACHE_DIR={host.env['NUMBA_CACHE_DIR']} " if host.env.get("NUMBA_CACHE_DIR") else ""
+    env = (
+        f"NUMBA_CACHE_DIR={host.env['NUMBA_CACHE_DIR']} " if host.env.get("NUMBA_CACHE_DIR") else ""
+    )
     config_flag = f" --config {config_file}" if config_file else ""
     fix = (
         f"{env}omnihelm warm-up{config_flag}, as the daemon's user and with its environment "
@@ -513,13 +514,15 @@ def check_calibration(config, host: Host) -> tuple[Check, Any]:
         return Check("calibration", FAIL, f"{where}: the camera cannot be opened: {exc}", fix), None
     if calibration is None:
         fix = "give [pipeline] calibration (omnihelm calib convert writes one)"
-        return Check("calibration", WARN, f"no calibration: the stages' slots stay empty", fix), None
+        return Check("calibration", WARN, "no calibration: the stages' slots stay empty", fix), None
     details: dict[str, Any] = {"model": calibration.model, "size": list(calibration.size)}
     head = f"{where}: {calibration.model} {calibration.size[0]}x{calibration.size[1]}"
     ring = calibration.mirror
     if ring is None:
         if calibration.model == "pinhole":
-            return Check("calibration", OK, head + ", no mirror (pinhole)", details=details), calibration
+            return Check(
+                "calibration", OK, head + ", no mirror (pinhole)", details=details
+            ), calibration
         fix = "find it with omnihelm calib ring IMAGE; add it with omnihelm calib convert --mirror"
         return Check("calibration", WARN, head + ": no [mirror] ring", fix, details), calibration
     try:
@@ -559,7 +562,9 @@ def check_place_model(config, calibration) -> Check:
     if "place" not in config.pipeline.stages:
         return Check("place-model", OK, "place stage left out ([pipeline] stages)")
     if calibration is None:
-        return Check("place-model", WARN, "not checked: no calibration", "see the calibration check")
+        return Check(
+            "place-model", WARN, "not checked: no calibration", "see the calibration check"
+        )
     from pipeline.place import ModelError, PlaceModel
 
     settings = config.stage_settings()
@@ -616,7 +621,7 @@ def format_text(report: Report, *, every_key: bool = False) -> str:
         lines.append(f"{c.status.upper():4s}  {c.name:12s} {c.summary}")
         if c.fix:
             lines.append(f"{'':18s} fix: {c.fix}")
-    values = next((c.details["values"] for c in report.checks if c.name == "config"), None)
+    values = next((c.details.get("values") for c in report.checks if c.name == "config"), None)
     if values:
         shown = [v for v in values if every_key or v["source"] != "default"]
         title = "every key" if every_key else "keys not at their defaults (--all: every key)"

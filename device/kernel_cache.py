@@ -4,9 +4,10 @@ compiling; and the record of what ``omnihelm warm-up`` cached.
 numba keeps, per ``@njit(cache=True)`` function, an index ``<func>-<line>.pyXY.nbi`` (in
 ``NUMBA_CACHE_DIR``, else beside the source in ``__pycache__``, else a user folder) naming one
 data file per compiled signature. ``IndexDataCacheFile._load_index`` gives nothing when the index
-was written by another numba version or for another stamp (modification time and size) of the
-source file; an entry is then loaded when its key is the one computed here for its signature (the
-CPU's magic tuple, the hashes of the function's bytecode and closure). :func:`cached_entries`
+was written by another numba version or for another stamp of the source file (numba 0.68: the
+hash of the file's content; a file edited and put back is fresh again); an entry is then loaded
+when its key is the one computed here for its signature (the CPU's magic tuple, the hashes of
+the function's bytecode and closure). :func:`cached_entries`
 counts the entries that pass both, by numba's own code.
 
 Not every kernel gets an entry: a kernel called only from other kernels is compiled into them,

@@ -171,8 +171,7 @@ class Retention:
                 continue
             age_days = (now - s.mtime) / DAY_S
             log.info(
-                "recordings: removed %s (%.1f days old, %.2f GB; [record] keep_days %g, "
-                "max_gb %g)",
+                "recordings: removed %s (%.1f days old, %.2f GB; [record] keep_days %g, max_gb %g)",
                 s.path,
                 age_days,
                 s.size / GB,
