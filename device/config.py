@@ -220,8 +220,9 @@ class RecordConfig:
         (30: a month of a rehabilitation centre's walks, then gone).
     max_gb
         The folder's sessions together at most this many GB (10^9 bytes): the oldest are removed
-        first until they fit, never the one being written; 0 = no size limit (20: hours of walks
-        with their images, a third of the helmet's 64 GB card).
+        first until they fit, never the one being written; 0 = no size limit (20: ~4.5 h of the
+        simulated helmet's 640x480 frames at 10 fps, 1.2 MB/s; without images 12.5 kB/s, ~440 h;
+        a third of a 64 GB card).
     prune_interval_min
         While a recording runs, the limits are applied again at most this often, min (they are
         applied when it starts; 10).

@@ -326,3 +326,30 @@ def test_recorded_poses_are_pose_stamped(tmp_path):
     assert len(poses) == 12 and poses[0].schema == "geometry_msgs/msg/PoseStamped"
     p = poses[3].message.pose
     assert p.orientation.w == 1.0 and p.position.x > 0 and p.position.y == 0.0
+
+
+def test_record_images_false_keeps_results_only_and_old_sessions_go_at_the_start(tmp_path):
+    import os
+
+    from hal.recording import SessionReader
+
+    old = tmp_path / "old.mcap"
+    old.write_bytes(b"x")
+    os.utime(old, (0, 0))  # 1970: past any keep_days
+    rec = tmp_path / "results.mcap"
+    run(
+        _config(
+            devices__camera=SIM,
+            devices__imu="",
+            devices__gps="",
+            record__path=str(rec),
+            record__images="false",
+            record__keep_days="1",
+        ),
+        slots=[StageSlot("odometry", MeanStage(), FRAME)],
+        health_events=False,
+    )
+    assert not old.exists() and rec.exists()
+    with SessionReader(rec) as reader:
+        topics = {m.topic for m in reader.messages()}
+    assert "/pipeline/pose" in topics and "/camera/image/compressed" not in topics
