@@ -285,10 +285,10 @@ def _depthai_problem(target: Target, host: Host) -> tuple[str, str] | None:
     ids = [b["device_id"] for b in boards]
     if target.board and target.board in ids or not target.board and boards:
         return None
-    what = f"board {target.board}" if target.board else "no board"
+    what = f"board {target.board} not available" if target.board else "no board available"
     why = "; ".join(notes) or f"found {ids or 'none'}"
     fix = "plug the OAK in (USB 3); `omnihelm probe` lists boards; " + UDEV_FIX
-    return f"DepthAI {what} not available ({why})", fix
+    return f"DepthAI {what} ({why})", fix
 
 
 def configured_devices(config) -> list[tuple[str, str]]:
@@ -510,7 +510,10 @@ def check_calibration(config, host: Host) -> tuple[Check, Any]:
         fix = "correct the file, or convert it: omnihelm calib convert (docs/calibration.md)"
         return Check("calibration", FAIL, f"{where}: {exc}", fix), None
     except (HalError, OSError, ValueError) as exc:
-        fix = "the devices check says why the camera does not open"
+        fix = (
+            "the devices check says why the camera does not open; a running daemon holds it "
+            "(systemctl stop omnihelm first)"
+        )
         return Check("calibration", FAIL, f"{where}: the camera cannot be opened: {exc}", fix), None
     if calibration is None:
         fix = "give [pipeline] calibration (omnihelm calib convert writes one)"

@@ -170,7 +170,7 @@ class Retention:
                 log.warning("recordings: cannot remove %s: %s", s.path, exc.strerror or exc)
                 continue
             age_days = (now - s.mtime) / DAY_S
-            log.info(
+            log.warning(  # a deletion is said where it is seen (the terminal, journald)
                 "recordings: removed %s (%.1f days old, %.2f GB; [record] keep_days %g, max_gb %g)",
                 s.path,
                 age_days,

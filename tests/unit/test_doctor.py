@@ -307,3 +307,24 @@ def test_a_model_of_another_calibration_or_settings_fails(tmp_path):
     assert check.status == FAIL and "[place.lis] n" in check.summary
     config = _config(tmp_path, '[pipeline]\nstages = ["odometry"]\n')
     assert check_place_model(config, other).status == OK  # left out: nothing to check
+
+
+def test_a_depthai_board_that_is_not_plugged_in_fails_the_camera(tmp_path):
+    from tests.fakes import fake_depthai
+
+    config = _config(
+        tmp_path,
+        '[devices]\ncamera = "depthai://14442C10D13EABCE00"\nimu = "depthai-imu:"\ngps = ""\n',
+    )
+    plugged = Host(
+        env=NOENV, dai_module=fake_depthai.make([fake_depthai.Board("14442C10D13EABCE00")])
+    )
+    check, _ = check_devices(config, plugged)
+    assert check.status == OK, check.summary
+    other = Host(env=NOENV, dai_module=fake_depthai.make([fake_depthai.Board("AAAA")]))
+    check, _ = check_devices(config, other)
+    assert check.status == FAIL and "board 14442C10D13EABCE00 not available" in check.summary
+    assert check.details["imu"]["status"] == OK  # depthai-imu: with no id, any board
+    check, _ = check_devices(config, Host(env=NOENV, dai_module=fake_depthai.make([])))
+    assert check.details["imu"]["status"] == WARN and "DepthAI no board available" in check.summary
+    assert "99-omnihelm.rules" in check.fix
