@@ -5,9 +5,10 @@ value came from: default, file, environment variable, command line), the user an
 the configured devices and their permissions (the group to join), the groups, the audio output
 and one test utterance (``--no-sound`` skips it), the numba cache, the calibration and its
 mirror ring on a live frame, the place model against the calibration and the settings. Exit
-status 1 when a check fails (the daemon cannot work), 0 otherwise (warnings included), 2 for a
-bad command line. ``--camera``, ``--imu``, ``--gps`` override the configuration as for
-``omnihelm run``. Under ``systemd/sandbox-run`` it checks what the service would see.
+status 1 when a check fails (the daemon cannot work; a bad value in the configuration too), 0
+otherwise (warnings included), 2 for a bad command line (a ``--config`` file that is not
+there). ``--camera``, ``--imu``, ``--gps`` override the configuration as for ``omnihelm run``.
+Under ``systemd/sandbox-run`` it checks what the service would see.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the checks and print them; returns the exit status."""
     from device.doctor import format_text, run_checks
 
+    if args.config is not None and not args.config.is_file():  # the command line's, not a finding
+        raise ValueError(f"--config {args.config}: no such file; expected a TOML configuration")
     cli = {("devices", k): getattr(args, k) for k in ("camera", "imu", "gps")}
     report = run_checks(cli, config_file=args.config, sound=not args.no_sound)
     if args.json:

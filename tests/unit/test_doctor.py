@@ -328,3 +328,15 @@ def test_a_depthai_board_that_is_not_plugged_in_fails_the_camera(tmp_path):
     check, _ = check_devices(config, Host(env=NOENV, dai_module=fake_depthai.make([])))
     assert check.details["imu"]["status"] == WARN and "DepthAI no board available" in check.summary
     assert "99-omnihelm.rules" in check.fix
+
+
+def test_the_command_exits_1_on_a_failed_check_and_2_on_a_missing_config(tmp_path, capsys):
+    from device.cli import main
+
+    assert main(["doctor", "--config", str(tmp_path / "none.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[daemon]\nqueue_size = 0\n")
+    assert main(["doctor", "--config", str(bad), "--no-sound", "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["status"] == FAIL and doc["checks"][0]["name"] == "config"
