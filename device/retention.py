@@ -2,7 +2,9 @@
 
 A recording holds the wearer's walks and, with ``[record] images = true``, bystanders' faces: it
 must not outlive its use. The sessions of a folder are its ``*.mcap`` files (regular files, not
-in sub-folders); their age is their modification time (a session's last write). The limits:
+in sub-folders) that omnihelm wrote (their MCAP header's library is ``omnihelm-session/...``: an
+MCAP file of another tool in the same folder is never removed); their age is their modification
+time (a session's last write). The limits:
 
 1. every session older than ``keep_days`` is removed;
 2. then, while the sessions together exceed ``max_gb``, the oldest is removed.
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import os
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,6 +31,9 @@ log = logging.getLogger(__name__)
 
 GB = 1_000_000_000
 DAY_S = 86_400.0
+#: what :class:`hal.recording.SessionWriter` puts in the MCAP header's library field
+LIBRARY_PREFIX = b"omnihelm-session/"
+_MAGIC = b"\x89MCAP0\r\n"
 
 
 @dataclass(frozen=True)
@@ -56,9 +62,31 @@ def sessions(folder: str | os.PathLike) -> list[Session]:
             st = entry.stat(follow_symlinks=False)
         except OSError:  # removed meanwhile
             continue
+        if not is_omnihelm_session(entry.path):
+            continue
         out.append(Session(Path(entry.path), st.st_mtime, st.st_size))
     out.sort(key=lambda s: (s.mtime, s.path.name))
     return out
+
+
+def is_omnihelm_session(path: str | os.PathLike) -> bool:
+    """Whether ``path`` starts as an MCAP file omnihelm wrote: the magic, then the Header record
+    (opcode 0x01, u64 length, profile and library as u32-length strings) whose library starts
+    with :data:`LIBRARY_PREFIX`. Unreadable or another writer's file: False (kept)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(512)
+    except OSError:
+        return False
+    if not head.startswith(_MAGIC) or len(head) < 22 or head[8] != 0x01:
+        return False
+    at = 17  # magic 8, opcode 1, record length 8
+    (n,) = struct.unpack_from("<I", head, at)
+    at += 4 + n  # skip the profile
+    if at + 4 > len(head):
+        return False
+    (n,) = struct.unpack_from("<I", head, at)
+    return head[at + 4 : at + 4 + n].startswith(LIBRARY_PREFIX)
 
 
 def to_remove(

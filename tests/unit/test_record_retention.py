@@ -8,17 +8,23 @@ import os
 from pathlib import Path
 
 import numpy as np
+from mcap.writer import Writer
 
 from device.config import RecordConfig
-from device.retention import DAY_S, GB, Retention, sessions, to_remove
+from device.retention import DAY_S, GB, Retention, is_omnihelm_session, sessions, to_remove
 
 NOW = 1_800_000_000.0  # wall clock of the test, s
 
 
-def _session(folder: Path, name: str, age_days: float, size: int) -> Path:
+def _session(
+    folder: Path, name: str, age_days: float, size: int, library: str = "omnihelm-session/3"
+) -> Path:
+    """A session file: an MCAP start (magic and header, as the writer makes it), ``size`` bytes
+    (sparse: the size counts, not the disk), ``age_days`` old."""
     path = folder / name
     with open(path, "wb") as fh:
-        fh.truncate(size)  # sparse: the size counts, not the disk
+        Writer(fh).start(profile="ros2", library=library)
+        fh.truncate(max(size, fh.tell()))
     t = NOW - age_days * DAY_S
     os.utime(path, (t, t))
     return path
@@ -152,3 +158,17 @@ def test_omnihelm_record_writes_no_frame_with_images_false(tmp_path):
     assert summary.read == {"camera": 10, "imu": 50}
     assert sch.TOPIC_IMAGE not in summary.messages and summary.messages[sch.TOPIC_IMU] == 50
     assert not old.exists()  # 1.5 GB over the 1 GB limit: removed from the loop's first turn
+
+
+def test_only_omnihelm_sessions_are_candidates(tmp_path):
+    """An MCAP file of another tool, or a file that only ends in .mcap, is never a session: a
+    folder shared with other recordings loses nothing but omnihelm's old sessions."""
+    ours = _session(tmp_path, "ours.mcap", 40, 10)
+    foreign = _session(tmp_path, "rosbag.mcap", 40, 10, library="mcap-ros2-support 0.5")
+    (tmp_path / "notes.mcap").write_text("not an mcap file")
+    assert is_omnihelm_session(ours) and not is_omnihelm_session(foreign)
+    assert not is_omnihelm_session(tmp_path / "notes.mcap")
+    assert [s.path.name for s in sessions(tmp_path)] == ["ours.mcap"]
+    found = sessions(tmp_path)
+    gone = to_remove(found, keep_days=30, max_gb=0, current=None, now=NOW)
+    assert [s.path.name for s in gone] == ["ours.mcap"]
