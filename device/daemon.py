@@ -431,11 +431,15 @@ class Daemon:
         with self._emit_lock:
             for event in events:
                 self.bus.emit(event)
-                if self.recorder is not None and hasattr(self.recorder, "write_event"):
-                    try:
-                        self.recorder.write_event(event)
-                    except Exception as exc:
-                        log.error("recording a speech event failed: %s", exc)
+                self._record_event(event)
+
+    def _record_event(self, event: dict[str, Any]) -> None:
+        """A speech or health event into the recording (under the emit lock)."""
+        if self.recorder is not None and hasattr(self.recorder, "write_event"):
+            try:
+                self.recorder.write_event(event)
+            except Exception as exc:
+                log.error("recording a %s event failed: %s", event.get("type"), exc)
 
     def _error(self, source: str, message: str, t_ns: int) -> None:
         self._emit({"type": "error", "t_ns": t_ns, "source": source, "message": message})
@@ -486,8 +490,9 @@ class Daemon:
     def _health(self) -> None:
         with self._emit_lock:  # the interval's counts are the last stage's thread's too
             event = self.health()
-        if self.health_events:
-            self._emit(event)
+            if self.health_events:
+                self.bus.emit(event)
+                self._record_event(event)
         self.notifier.status(self._status_line(event))
 
     def _status_line(self, event: dict[str, Any] | None = None) -> str:

@@ -1,13 +1,23 @@
-"""``--record``: the sensors and the pipeline's results in one MCAP session.
+"""``--record``: the sensors and the pipeline's results in one MCAP session, drawn by Foxglove.
 
-Besides the sensor topics of :class:`hal.recording.SessionWriter` (frames, IMU, GPS):
+Besides the sensor topics of :class:`hal.recording.SessionWriter` (frames, IMU, GPS), per
+processed frame, every message with its frame's log time and stamp (``header.stamp`` = the
+image's, so Foxglove draws each result with its image):
 
+- ``/tf``: ``tf2_msgs/msg/TFMessage``: ``camera -> imu`` (the calibration's ``[imu]``) and, with a
+  pose, ``world -> camera``;
 - ``/pipeline/pose``: ``geometry_msgs/msg/PoseStamped`` (camera in world, frame ``world``);
-- ``/pipeline/place``, ``/pipeline/layout``: JSON, the ``place`` and ``layout`` events;
-- ``/pipeline/speech``: JSON, the ``speech`` events (what the wearer heard, when, and whether
-  it was finished or cut);
-- ``/pipeline/lines``: ``foxglove.ImageAnnotations`` (JSON): the place stage's lines, which
-  Foxglove draws over ``/camera/image/compressed`` (same stamp).
+- ``/pipeline/lines``: ``foxglove.ImageAnnotations``: the place stage's lines (one LINE_LIST per
+  direction class), drawn over ``/camera/image/compressed``;
+- ``/pipeline/place``: ``omnihelm/Place`` (JSON with numeric ``confidence``, ``distance``,
+  ``category_index`` for the plot panel), the ``place`` events;
+- ``/pipeline/layout``: JSON, the ``layout`` events; its floor polygon also as
+  ``/pipeline/floor`` (``foxglove.SceneUpdate``, a line loop on the floor, in ``world`` when
+  the frame has a pose, else in ``camera``) and ``/pipeline/floor_image``
+  (``foxglove.ImageAnnotations``: the polygon's edges projected into its image, LINE_LIST);
+- ``/pipeline/speech``: JSON, the ``speech`` events (what the wearer heard, when, finished or cut);
+- ``/log``: ``foxglove.Log``: place changes, layouts and speech as text lines;
+- ``/diagnostics``: ``diagnostic_msgs/msg/DiagnosticArray``: the ``health`` events.
 
 Only the frames the pipeline processed are recorded (with a live camera that fell behind, the
 dropped ones are not); every IMU sample and fix is.
@@ -15,22 +25,32 @@ dropped ones are not); every IMU sample and fix is.
 
 from __future__ import annotations
 
+import json
 import logging
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from device.daemon import FrameWork
 from hal.recording import SessionWriter
-from hal.recording.writer import IMAGE_ANNOTATIONS
+from hal.recording import schemas as sch
+from pipeline.geometry import quat_from_matrix
+
+if TYPE_CHECKING:
+    from hal.calibration import Calibration
 
 log = logging.getLogger(__name__)
 
+TOPIC_TF = "/tf"
 TOPIC_POSE = "/pipeline/pose"
 TOPIC_PLACE = "/pipeline/place"
 TOPIC_LAYOUT = "/pipeline/layout"
+TOPIC_FLOOR = "/pipeline/floor"
+TOPIC_FLOOR_IMAGE = "/pipeline/floor_image"
 TOPIC_LINES = "/pipeline/lines"
 TOPIC_SPEECH = "/pipeline/speech"
+TOPIC_LOG = "/log"
+TOPIC_DIAGNOSTICS = "/diagnostics"
 #: colour of the drawn lines per line label of pipeline.vanishing (0 none: grey, 1 vertical: red,
 #: 2 and 3 the two horizontal directions: green and blue)
 LINE_COLOURS = [
@@ -39,6 +59,10 @@ LINE_COLOURS = [
     {"r": 0.2, "g": 1.0, "b": 0.2, "a": 1.0},
     {"r": 0.3, "g": 0.5, "b": 1.0, "a": 1.0},
 ]
+#: place categories, their ``category_index`` on ``/pipeline/place``
+PLACE_CATEGORIES = ("corridor", "room", "door", "stairs", "elevator", "outdoor")
+FLOOR_COLOUR = {"r": 1.0, "g": 0.8, "b": 0.0, "a": 1.0}
+_NO_FILL = {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0}
 
 
 class ResultsRecorder:
@@ -48,76 +72,327 @@ class ResultsRecorder:
     ----------
     writer
         An open session writer (called from the processing loop only; closed by the caller).
+    calibration
+        The camera's calibration: its ``[imu]`` gives the static ``camera -> imu`` transform of
+        ``/tf`` (None, or no ``[imu]``: no such transform).
+    camera_height
+        The camera above the floor, m: where the floor polygon is drawn in 3-D.
     """
 
-    def __init__(self, writer: SessionWriter) -> None:
+    def __init__(
+        self,
+        writer: SessionWriter,
+        calibration: Calibration | None = None,
+        camera_height: float = 1.75,
+    ) -> None:
         self.writer = writer
+        self.camera_height = float(camera_height)
+        self._camera_imu = None
+        self._model = None if calibration is None else calibration.camera_model()
+        extr = getattr(calibration, "imu", None)
+        if extr is not None:
+            self._camera_imu = _transform(
+                sch.FRAME_CAMERA, sch.FRAME_IMU, extr.rotation, extr.translation
+            )
 
     def write_event(self, event: dict[str, Any]) -> None:
-        """Record one ``speech`` event (stamped with its own ``t_ns``)."""
-        if event.get("type") == "speech":
-            self.writer.write_json(TOPIC_SPEECH, int(event["t_ns"]), event)
+        """Record one event of the daemon's own clock: ``speech`` (JSON and a log line) and
+        ``health`` (``/diagnostics``), stamped with its ``t_ns``; others are ignored."""
+        kind = event.get("type")
+        t_ns = int(event.get("t_ns", 0))
+        if kind == "speech":
+            self.writer.write_json(TOPIC_SPEECH, t_ns, event)
+            text = f"speech {event.get('state')}: {event.get('text')!r}"
+            self.writer.write_json(TOPIC_LOG, t_ns, log_line(t_ns, "speech", text), sch.LOG)
+        elif kind == "health":
+            self.writer.write_ros(
+                TOPIC_DIAGNOSTICS, sch.DIAGNOSTIC_ARRAY, t_ns, diagnostics(event, t_ns)
+            )
 
     def __call__(self, work: FrameWork) -> None:
-        w = self.writer
+        w, frame, t = self.writer, work.frame, work.t_ns
         for sample in work.imu:
             w.write_imu(sample)
         for fix in work.gps:
             w.write_gps(fix)
-        w.write_frame(work.frame)
+        w.write_frame(frame)
+        stamp = w.frame_stamp(frame)
+        pose = next((e for e in work.events if e["type"] == "pose"), None)
+        transforms = [] if self._camera_imu is None else [dict(self._camera_imu)]
+        T_wc = None
+        if pose is not None:
+            T_wc = _pose_matrix(pose["position"], pose["orientation"])
+            R, p = T_wc[:3, :3], T_wc[:3, 3]
+            transforms.append(_transform(sch.FRAME_WORLD, sch.FRAME_CAMERA, R, p))
+        if transforms:
+            for tf in transforms:
+                tf["header"] = sch.ros_header(stamp, tf["header"]["frame_id"])
+            w.write_ros(TOPIC_TF, sch.TF_MESSAGE, t, {"transforms": transforms}, frame=frame)
         for event in work.events:
             kind = event["type"]
             if kind == "pose":
-                w.write_pose(TOPIC_POSE, work.t_ns, event["position"], event["orientation"])
+                w.write_pose(TOPIC_POSE, t, event["position"], event["orientation"], frame=frame)
             elif kind == "place":
-                w.write_json(TOPIC_PLACE, work.t_ns, event)
+                w.write_json(TOPIC_PLACE, t, place_record(event), sch.PLACE, frame=frame)
+                text = f"place: {event['category']} ({event['confidence']:.2f})"
+                w.write_json(TOPIC_LOG, t, log_line(stamp, "place", text), sch.LOG, frame=frame)
             elif kind == "layout":
-                w.write_json(TOPIC_LAYOUT, work.t_ns, event)
+                w.write_json(TOPIC_LAYOUT, t, event, frame=frame)
+                text = f"layout: {event.get('summary')}"
+                w.write_json(TOPIC_LOG, t, log_line(stamp, "layout", text), sch.LOG, frame=frame)
         place = work.results.get("place")
         if place is not None:
             lines = place.lines
             polylines = [(lines.line_pixels(i), int(place.labels[i])) for i in range(len(lines))]
             w.write_json(
-                TOPIC_LINES,
-                _stamp_ns(work),
-                annotations(polylines, _stamp_ns(work)),
-                schema=IMAGE_ANNOTATIONS,
+                TOPIC_LINES, t, annotations(polylines, stamp), sch.IMAGE_ANNOTATIONS, frame=frame
             )
+        layout = work.results.get("layout")
+        if layout is not None and layout.floor_polygon is not None and layout.axes is not None:
+            points = floor_points(layout.floor_polygon, layout.axes, self.camera_height)
+            frame_id = sch.FRAME_CAMERA
+            if T_wc is not None:
+                points = points @ T_wc[:3, :3].T + T_wc[:3, 3]
+                frame_id = sch.FRAME_WORLD
+            w.write_json(
+                TOPIC_FLOOR, t, floor_scene(points, frame_id, stamp), sch.SCENE_UPDATE, frame=frame
+            )
+            if self._model is not None:
+                cam = points if T_wc is None else (points - T_wc[:3, 3]) @ T_wc[:3, :3]
+                w.write_json(
+                    TOPIC_FLOOR_IMAGE,
+                    t,
+                    annotations(
+                        floor_pixels(self._model, cam), stamp, colour=FLOOR_COLOUR, thickness=3.0
+                    ),
+                    sch.IMAGE_ANNOTATIONS,
+                    frame=frame,
+                )
 
 
-def _stamp_ns(work: FrameWork) -> int:
-    # the image's header.stamp: the device time when the camera has a clock (writer's rule)
-    f = work.frame
-    return int(f.t_device_ns if f.t_device_ns is not None else f.t_host_ns)
+def place_record(event: dict[str, Any]) -> dict[str, Any]:
+    """``/pipeline/place``: the ``place`` event with ``category_index`` (the place's index in
+    :data:`PLACE_CATEGORIES`, -1 if another) for the plot panel."""
+    out = dict(event)
+    category = event.get("category")
+    out["category_index"] = PLACE_CATEGORIES.index(category) if category in PLACE_CATEGORIES else -1
+    return out
 
 
-def annotations(polylines: list[tuple[np.ndarray, int]], stamp_ns: int) -> dict[str, Any]:
-    """A ``foxglove.ImageAnnotations`` of line segments.
+def floor_pixels(model, points_cam: np.ndarray, per_edge: int = 24) -> list[tuple[np.ndarray, int]]:
+    """The floor polygon's edges in the image: (pixels (n, 2), -1) per run of visible points.
+
+    Parameters
+    ----------
+    model
+        The camera model (:meth:`hal.calibration.Calibration.camera_model`).
+    points_cam
+        (K, 3) float64 polygon corners in the camera frame, m.
+    per_edge
+        Points sampled along each edge (a straight edge is a curve in a catadioptric image).
+    """
+    P = np.asarray(points_cam, dtype=np.float64)
+    s = np.linspace(0.0, 1.0, per_edge, endpoint=False)[:, None]
+    dense = np.concatenate([P[i] + s * (P[(i + 1) % len(P)] - P[i]) for i in range(len(P))])
+    dense = np.vstack([dense, dense[:1]])  # closed
+    pixels, valid = model.project(dense, backend="numpy")  # a few points: no kernel to warm
+    runs, start = [], None
+    for i, ok in enumerate([*valid.tolist(), False]):
+        if ok and start is None:
+            start = i
+        elif not ok and start is not None:
+            if i - start >= 2:
+                runs.append((pixels[start:i], -1))
+            start = None
+    return runs
+
+
+def log_line(t_ns: int, name: str, text: str, level: int = sch.LOG_INFO) -> dict[str, Any]:
+    """A ``foxglove.Log`` message."""
+    return {
+        "timestamp": sch.foxglove_time(t_ns),
+        "level": int(level),
+        "message": text,
+        "name": name,
+        "file": "",
+        "line": 0,
+    }
+
+
+def diagnostics(event: dict[str, Any], t_ns: int) -> dict[str, Any]:
+    """A ``diagnostic_msgs/msg/DiagnosticArray`` of one ``health`` event: one status for the
+    loop (fps, frames, dropped, latency), one per sensor and per stage, and the voice's."""
+
+    def values(d: dict[str, Any]) -> list[dict[str, str]]:
+        return [
+            {"key": str(k), "value": v if isinstance(v, str) else json.dumps(v, default=str)}
+            for k, v in d.items()
+        ]
+
+    def level(state: Any) -> int:
+        s = str(state).lower()
+        if s in ("ok", "running", "on", "none"):
+            return sch.DIAG_OK
+        if s in ("failed", "error", "down"):
+            return sch.DIAG_ERROR
+        return sch.DIAG_WARN
+
+    loop = {k: event.get(k) for k in ("fps", "frames", "dropped", "latency_ms", "sinks")}
+    status = [
+        {
+            "level": sch.DIAG_OK,
+            "name": "omnihelm: loop",
+            "message": f"{event.get('fps')} frames/s, {event.get('dropped')} dropped",
+            "hardware_id": "",
+            "values": values(loop),
+        }
+    ]
+    for kind, state in (event.get("sensors") or {}).items():
+        s = state.get("state", "ok") if isinstance(state, dict) else state
+        status.append(
+            {
+                "level": level(s),
+                "name": f"omnihelm: sensor {kind}",
+                "message": str(s),
+                "hardware_id": kind,
+                "values": values(state if isinstance(state, dict) else {"state": state}),
+            }
+        )
+    for name, state in (event.get("stages") or {}).items():
+        d = state if isinstance(state, dict) else {"state": state}
+        status.append(
+            {
+                "level": sch.DIAG_WARN if d.get("failures") else sch.DIAG_OK,
+                "name": f"omnihelm: stage {name}",
+                "message": str(d.get("state", "")),
+                "hardware_id": "",
+                "values": values(d),
+            }
+        )
+    speech = event.get("speech")
+    if isinstance(speech, dict):
+        s = speech.get("state", "ok")
+        status.append(
+            {
+                "level": level(s),
+                "name": "omnihelm: speech",
+                "message": str(speech.get("reason", s)),
+                "hardware_id": "",
+                "values": values(speech),
+            }
+        )
+    return {"header": sch.ros_header(t_ns, ""), "status": status}
+
+
+def floor_points(polygon: np.ndarray, axes: np.ndarray, camera_height: float) -> np.ndarray:
+    """(K, 3) float64: the floor polygon of a layout (m, its floor frame) in the camera frame.
+
+    The floor frame (:mod:`pipeline.layout`): x = the camera's x projected on the floor, y =
+    up x x, origin under the camera; the floor is ``camera_height`` below the camera along up.
+    """
+    up = np.asarray(axes, dtype=np.float64)[2]
+    up = up / np.linalg.norm(up)
+    x = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    if np.linalg.norm(x) < 1e-6:  # as pipeline.layout._plan_rotation
+        x = np.array([0.0, 0.0, 1.0]) - up[2] * up
+    x /= np.linalg.norm(x)
+    y = np.cross(up, x)
+    p = np.asarray(polygon, dtype=np.float64)
+    return p[:, :1] * x + p[:, 1:2] * y - camera_height * up
+
+
+def floor_scene(points: np.ndarray, frame_id: str, stamp_ns: int) -> dict[str, Any]:
+    """A ``foxglove.SceneUpdate`` with the floor polygon ``points`` (K, 3) as a line loop."""
+    t = sch.foxglove_time(stamp_ns)
+    line = {
+        "type": sch.LINE_LOOP,
+        "pose": {
+            "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+        },
+        "thickness": 0.05,
+        "scale_invariant": False,
+        "points": [{"x": float(a), "y": float(b), "z": float(c)} for a, b, c in points],
+        "color": FLOOR_COLOUR,
+        "colors": [],
+        "indices": [],
+    }
+    entity = {
+        "timestamp": t,
+        "frame_id": frame_id,
+        "id": "floor",  # one entity: each layout replaces the previous one
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [],
+        "lines": [line],
+    }
+    for key in sch.SCENE_UNUSED:
+        entity[key] = []
+    return {"deletions": [], "entities": [entity]}
+
+
+def annotations(
+    polylines: list[tuple[np.ndarray, int]],
+    stamp_ns: int,
+    *,
+    colour: dict[str, float] | None = None,
+    thickness: float = 2.0,
+) -> dict[str, Any]:
+    """A ``foxglove.ImageAnnotations`` of polylines, as LINE_LIST annotations (one per colour).
 
     Parameters
     ----------
     polylines
         ``(pixels (n, 2) float [u, v], label)`` per image line (a catadioptric line is a conic
-        arc: its edge pixels, in order along it); label as :data:`LINE_COLOURS`.
+        arc: its edge pixels, in order along it); each becomes its n - 1 segments; label as
+        :data:`LINE_COLOURS`.
     stamp_ns
         The image's stamp, ns.
+    colour
+        One colour for all (default: per label).
     """
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    points = []
+    t = sch.foxglove_time(stamp_ns)
+    by_colour: dict[int, list[dict[str, float]]] = {}
     for pixels, cls in polylines:
         pts = np.asarray(pixels, dtype=float)
         if len(pts) < 2:
             continue
-        colour = LINE_COLOURS[cls] if 0 <= cls < len(LINE_COLOURS) else LINE_COLOURS[0]
-        points.append(
-            {
-                "timestamp": {"sec": sec, "nsec": nsec},
-                "type": 3,  # LINE_STRIP
-                "points": [{"x": float(u), "y": float(v)} for u, v in pts],
-                "outline_color": colour,
-                "outline_colors": [],
-                "fill_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0},
-                "thickness": 2.0,
-            }
-        )
+        key = cls if 0 <= cls < len(LINE_COLOURS) else -1
+        seg = by_colour.setdefault(key, [])
+        # LINE_LIST: point pairs, each one segment
+        ends = np.repeat(pts, 2, axis=0)[1:-1]
+        seg.extend({"x": float(u), "y": float(v)} for u, v in ends)
+    points = [
+        {
+            "timestamp": t,
+            "type": sch.POINTS_LINE_LIST,
+            "points": seg,
+            "outline_color": colour or LINE_COLOURS[max(key, 0)],
+            "outline_colors": [],
+            "fill_color": _NO_FILL,
+            "thickness": float(thickness),
+        }
+        for key, seg in sorted(by_colour.items())
+    ]
     return {"circles": [], "points": points, "texts": []}
+
+
+def _pose_matrix(position, orientation_wxyz) -> np.ndarray:
+    from pipeline.geometry import make_pose, matrix_from_quat
+
+    return make_pose(matrix_from_quat(np.asarray(orientation_wxyz, float)), np.asarray(position))
+
+
+def _transform(parent: str, child: str, R: np.ndarray, t: np.ndarray) -> dict[str, Any]:
+    """A ``geometry_msgs/TransformStamped``: ``child``'s pose in ``parent`` (p_parent = R p_child
+    + t); its header stamp is set by the caller."""
+    w, x, y, z = quat_from_matrix(np.asarray(R, dtype=np.float64))
+    tx, ty, tz = (float(v) for v in t)
+    return {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": parent},
+        "child_frame_id": child,
+        "transform": {
+            "translation": {"x": tx, "y": ty, "z": tz},
+            "rotation": {"x": float(x), "y": float(y), "z": float(z), "w": float(w)},
+        },
+    }

@@ -335,7 +335,7 @@ def run(
             description["host"] = platform.node()
             description["stages"] = {s.name: s.health() for s in slots}
             writer = SessionWriter(config.record.path, calibration=calibration, device=description)
-            recorder = ResultsRecorder(writer)
+            recorder = ResultsRecorder(writer, calibration, config.stage_settings().camera_height)
         from hal.stream import SensorStream
 
         imu_unused = imu_unused_reason(config, calibration, sensors)

@@ -35,6 +35,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from hal.errors import RecordingError
 from hal.recording import schemas as sch
+from hal.recording.clock import CLOCK_KEY, ClockMap
 
 log = logging.getLogger(__name__)
 
@@ -56,13 +57,15 @@ class SessionMessage:
     schema
         Schema name (``sensor_msgs/msg/Imu``, ``omnihelm/Json``...), "" when schemaless.
     log_time
-        Host monotonic time of the sample, ns (``t_host_ns``).
+        The sample's time on the stream's timebase, ns (``t_host_ns``).
     publish_time
-        ``t_device_ns`` when ``device_clock``, else ``t_host_ns``.
+        ``header.stamp``: format 2, when the sample was taken, on the same base; format 1,
+        ``t_device_ns`` when the device had a clock, else ``t_host_ns``.
     sequence
         Frame counter for frames, per-topic counter otherwise (uint32).
-    device_clock
-        True when the sample carried a device time.
+    device_time
+        The device's own time of the sample, ns (given back through the channel's clock
+        mapping, :mod:`hal.recording.clock`), or None when it is on the host clock.
     message
         The decoded message: a ROS 2 message object (attribute access) for CDR channels, a dict
         for JSON channels; None when read with ``decode=False``.
@@ -75,7 +78,7 @@ class SessionMessage:
     log_time: int
     publish_time: int
     sequence: int
-    device_clock: bool
+    device_time: int | None
     message: Any
     data: bytes
 
@@ -185,6 +188,7 @@ class SessionReader:
         schemas = dict(self._schemas)
         channels = dict(self._channels)
         decoders: dict[int, Callable[[bytes], Any]] = {}
+        clocks: dict[int, ClockMap | None] = {}
         factory = DecoderFactory()
         # a message may go out once no later chunk can start before it
         suffix_min = [2**64] * (len(self._chunks) + 1)
@@ -202,7 +206,7 @@ class SessionReader:
                         channels[record.id] = record
                     elif isinstance(record, Message):
                         msg = self._message(record, ref, channels, schemas, wanted, decode,
-                                            decoders, factory)  # fmt: skip
+                                            decoders, factory, clocks)  # fmt: skip
                         if msg is not None:
                             heapq.heappush(heap, (msg.log_time, count, msg))
                             count += 1
@@ -221,6 +225,11 @@ class SessionReader:
             if errors == "raise":
                 raise error
             log.warning("%s", error)
+
+    @property
+    def format_version(self) -> str | None:
+        """The file's format version (``omnihelm.session`` metadata), None when it has none."""
+        return self.metadata.get("omnihelm.session", {}).get("format_version")
 
     @property
     def calibration_toml(self) -> str | None:
@@ -348,6 +357,7 @@ class SessionReader:
         decode: bool,
         decoders: dict[int, Callable[[bytes], Any]],
         factory: DecoderFactory,
+        clocks: dict[int, ClockMap | None],
     ) -> SessionMessage | None:
         channel = channels.get(record.channel_id)
         if channel is None:
@@ -373,7 +383,7 @@ class SessionReader:
             log_time=record.log_time,
             publish_time=record.publish_time,
             sequence=record.sequence,
-            device_clock=channel.metadata.get(sch.DEVICE_CLOCK_KEY) == "true",
+            device_time=_device_time(channel, record.publish_time, clocks),
             message=value,
             data=record.data,
         )
@@ -391,6 +401,20 @@ class SessionReader:
 
 def _stream(body: bytes) -> ReadDataStream:
     return ReadDataStream(io.BytesIO(body))
+
+
+def _device_time(
+    channel: Channel, publish_time: int, clocks: dict[int, ClockMap | None]
+) -> int | None:
+    """The device time of a message: format 2 maps its stamp back; format 1 (and files without a
+    version) kept it as the stamp where ``omnihelm.device_clock`` is "true"."""
+    meta = channel.metadata
+    if CLOCK_KEY in meta:
+        if channel.id not in clocks:
+            clocks[channel.id] = ClockMap.from_metadata(meta)
+        clock = clocks[channel.id]
+        return None if clock is None else clock.to_device(publish_time)
+    return publish_time if meta.get(sch.DEVICE_CLOCK_KEY_V1) == "true" else None
 
 
 def _decoder(channel: Channel, schema: Schema | None, factory: DecoderFactory) -> Callable:

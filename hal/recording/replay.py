@@ -50,6 +50,8 @@ class _SessionSource:
 
     #: topics this device reads
     TOPICS: tuple[str, ...] = ()
+    #: the device whose clock exceptions apply (format 2's /omnihelm/clock_exceptions)
+    DEVICE = ""
 
     def _init_session(self, source: str | os.PathLike | DeviceUri, rate: float, strict: bool):
         if isinstance(source, DeviceUri):  # built by open_camera/open_imu/open_gps
@@ -113,6 +115,22 @@ class _SessionSource:
     def _convert(self, messages: Iterator[SessionMessage]) -> Iterator[Any]:
         raise NotImplementedError
 
+    def _with_device_times(
+        self, messages: Iterator[SessionMessage]
+    ) -> Iterator[tuple[SessionMessage, int | None]]:
+        """``(message, its sample's device time)``: the channel's mapping, or a clock exception
+        written just before it (same log time) for a sample that broke its channel's rule."""
+        pending: dict[int, int | None] = {}
+        for msg in messages:
+            if msg.topic == sch.TOPIC_CLOCK_EXCEPTIONS:
+                if msg.message.get("device") == self.DEVICE:
+                    pending[int(msg.message["t_host_ns"])] = msg.message.get("t_device_ns")
+                continue
+            if pending and msg.log_time in pending:
+                yield msg, pending.pop(msg.log_time)
+            else:
+                yield msg, msg.device_time
+
 
 class SessionCamera(_SessionSource, Camera):
     """Frames of a session file (``/camera/image/compressed``), bit-identical to the recorded ones.
@@ -133,7 +151,8 @@ class SessionCamera(_SessionSource, Camera):
         The recorded calibration (``calibration.toml`` attachment), or None; read on first use.
     """
 
-    TOPICS = (sch.TOPIC_IMAGE,)
+    TOPICS = (sch.TOPIC_IMAGE, sch.TOPIC_CLOCK_EXCEPTIONS)
+    DEVICE = "camera"
 
     def __init__(
         self, source: str | os.PathLike | DeviceUri, *, rate: float = 1.0, strict: bool = False
@@ -161,8 +180,8 @@ class SessionCamera(_SessionSource, Camera):
         return self._calibration
 
     def _convert(self, messages):
-        for msg in messages:
-            yield frame_from_message(msg, self.path)
+        for msg, t_device in self._with_device_times(messages):
+            yield frame_from_message(msg, self.path, t_device)
 
 
 class SessionImu(_SessionSource, Imu):
@@ -171,7 +190,8 @@ class SessionImu(_SessionSource, Imu):
     Parameters are those of :class:`SessionCamera`.
     """
 
-    TOPICS = (sch.TOPIC_IMU, sch.TOPIC_IMU_TEMPERATURE)
+    TOPICS = (sch.TOPIC_IMU, sch.TOPIC_IMU_TEMPERATURE, sch.TOPIC_CLOCK_EXCEPTIONS)
+    DEVICE = "imu"
 
     def __init__(
         self, source: str | os.PathLike | DeviceUri, *, rate: float = 1.0, strict: bool = False
@@ -182,11 +202,11 @@ class SessionImu(_SessionSource, Imu):
     def _convert(self, messages):
         # the writer puts a sample's Temperature right after its Imu, with the same log time
         pending: ImuSample | None = None
-        for msg in messages:
+        for msg, t_device in self._with_device_times(messages):
             if msg.topic == sch.TOPIC_IMU:
                 if pending is not None:
                     yield pending
-                pending = imu_from_message(msg)
+                pending = imu_from_message(msg, t_device)
             elif pending is not None and msg.log_time == pending.t_host_ns:
                 yield replace(pending, temperature=float(msg.message.temperature))
                 pending = None
@@ -213,8 +233,14 @@ class SessionGps(_SessionSource, Gps):
             yield fix_from_json(msg.message)
 
 
-def frame_from_message(msg: SessionMessage, path: Path | str = "?") -> Frame:
-    """A :class:`Frame` from a decoded ``CompressedImage`` message of a session.
+_CHANNEL = object()
+
+
+def frame_from_message(
+    msg: SessionMessage, path: Path | str = "?", t_device_ns: Any = _CHANNEL
+) -> Frame:
+    """A :class:`Frame` from a decoded ``CompressedImage`` message of a session; its device time
+    ``t_device_ns`` (default: the message's, from its channel's clock).
 
     Raises
     ------
@@ -232,18 +258,19 @@ def frame_from_message(msg: SessionMessage, path: Path | str = "?") -> Frame:
         image=np.ascontiguousarray(image),
         seq=msg.sequence,
         t_host_ns=msg.log_time,
-        t_device_ns=msg.publish_time if msg.device_clock else None,
+        t_device_ns=msg.device_time if t_device_ns is _CHANNEL else t_device_ns,
     )
 
 
-def imu_from_message(msg: SessionMessage) -> ImuSample:
-    """An :class:`ImuSample` (without temperature) from a decoded ``Imu`` message."""
+def imu_from_message(msg: SessionMessage, t_device_ns: Any = _CHANNEL) -> ImuSample:
+    """An :class:`ImuSample` (without temperature) from a decoded ``Imu`` message; its device
+    time ``t_device_ns`` (default: the message's)."""
     w, a = msg.message.angular_velocity, msg.message.linear_acceleration
     return ImuSample(
         gyro=(float(w.x), float(w.y), float(w.z)),
         accel=(float(a.x), float(a.y), float(a.z)),
         t_host_ns=msg.log_time,
-        t_device_ns=msg.publish_time if msg.device_clock else None,
+        t_device_ns=msg.device_time if t_device_ns is _CHANNEL else t_device_ns,
     )
 
 

@@ -8,10 +8,11 @@ Layout of a session file (see ``hal/recording/__init__.py`` for the full descrip
   written out and the file is ``fsync``-ed, so a process killed by SIGKILL or a power cut loses at
   most the last ``flush_interval`` seconds plus what was still queued.
 
-Timestamps: ``log_time`` is the sample's ``t_host_ns`` (host monotonic clock); ``publish_time`` and
-``header.stamp`` are ``t_device_ns`` when the device has a clock, else ``t_host_ns``; the channel
-metadata ``omnihelm.device_clock`` ("true"/"false") says which, so replay rebuilds both values
-exactly (a topic whose samples switch between the two gets a second channel with the same topic).
+Timestamps (format 2, :mod:`hal.recording.clock`): ``log_time`` is the sample's ``t_host_ns`` (the
+stream's timebase); ``publish_time`` = ``header.stamp`` is on the same base: a device's own clock
+mapped by the offset fixed at its first sample (recorded in the channel metadata with the drift,
+so replay gives the device time back), else the host time. A pipeline result carries its frame's
+log time and stamp. Each topic has one channel.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from mcap_ros2._dynamic import serialize_dynamic
 
 from hal.errors import RecordingError
 from hal.recording import schemas as sch
+from hal.recording.clock import ClockMap, host_metadata
 from hal.types import Frame, GpsFix, ImuSample
 
 if TYPE_CHECKING:
@@ -44,7 +46,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = "1"
+#: "2": one clock (clock.py), each topic once, /tf, SceneUpdate, Log, DiagnosticArray;
+#: "1" (or no version): log_time host, stamp device-or-host per channel (still read and replayed)
+FORMAT_VERSION = "2"
 #: every topic the writer fills itself; write_json may not use them
 RESERVED_TOPICS = frozenset(
     {
@@ -54,49 +58,17 @@ RESERVED_TOPICS = frozenset(
         sch.TOPIC_FIX,
         sch.TOPIC_NMEA,
         sch.TOPIC_FIX_DETAIL,
+        sch.TOPIC_CLOCK_EXCEPTIONS,
     }
 )
-_JSON_SCHEMA = json.dumps({"type": "object"}).encode()
-_FIX_DETAIL_SCHEMA = json.dumps(
-    {
-        "type": "object",
-        "description": "every field of hal.types.GpsFix; null = not given by the receiver",
-        "properties": {
-            "t_host_ns": {"type": "integer"},
-            "t_device_ns": {"type": ["integer", "null"]},
-            "utc": {"type": ["string", "null"], "description": "ISO 8601"},
-            "lat": {"type": ["number", "null"]},
-            "lon": {"type": ["number", "null"]},
-            "alt": {"type": ["number", "null"]},
-            "mode": {"type": "integer"},
-            "sats": {"type": ["integer", "null"]},
-            "hdop": {"type": ["number", "null"]},
-            "speed": {"type": ["number", "null"], "description": "m/s"},
-            "course": {"type": ["number", "null"], "description": "degrees from true north"},
-            "sentences": {"type": "array", "items": {"type": "string"}},
-        },
-    }
-).encode()
-#: JSON schema name -> jsonschema text
-#: Foxglove's ImageAnnotations (points/lines drawn over an image), as Foxglove reads it from a JSON
-#: channel: the schema name must be "foxglove.ImageAnnotations"; this is a subset of its schema
-_IMAGE_ANNOTATIONS_SCHEMA = json.dumps(
-    {
-        "title": "foxglove.ImageAnnotations",
-        "type": "object",
-        "properties": {
-            "circles": {"type": "array"},
-            "points": {"type": "array", "description": "PointsAnnotation: type 4 = LINE_LIST"},
-            "texts": {"type": "array"},
-        },
-    }
-).encode()
-IMAGE_ANNOTATIONS = "foxglove.ImageAnnotations"
-_JSON_SCHEMAS = {
-    "omnihelm/Json": _JSON_SCHEMA,
-    "omnihelm/GpsFix": _FIX_DETAIL_SCHEMA,
-    IMAGE_ANNOTATIONS: _IMAGE_ANNOTATIONS_SCHEMA,
-}
+#: JSON schemas write_json takes (the GPS detail is the writer's own)
+JSON_WRITE_SCHEMAS = (sch.JSON_ANY, sch.PLACE, sch.IMAGE_ANNOTATIONS, sch.SCENE_UPDATE, sch.LOG)
+#: ROS 2 types write_ros takes
+ROS_WRITE_SCHEMAS = (sch.POSE_STAMPED, sch.TF_MESSAGE, sch.DIAGNOSTIC_ARRAY)
+_GPS_CLOCK_NOTE = (
+    "stamped on receipt (host time): the receiver's UTC, from its first fix on, is "
+    "/gps/fix_detail t_device_ns and utc"
+)
 
 
 class _SessionFile:
@@ -189,7 +161,10 @@ class SessionWriter:
         self._png_params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_level)]
         self._schemas: dict[str, int] = {}
         self._encoders: dict[str, Callable[[Any], bytes]] = {}
-        self._channels: dict[tuple[str, bool], int] = {}
+        self._channels: dict[str, tuple[int, str]] = {}
+        #: device -> its clock's mapping onto the base (None: host stamps), set by its first sample
+        self._clocks: dict[str, ClockMap | None] = {}
+        self._clock_warned: set[str] = set()
         self._sequence: Counter[str] = Counter()
         #: messages written per topic (after a write failure: those in the file, up to its cut)
         self.counts: Counter[str] = Counter()
@@ -214,7 +189,10 @@ class SessionWriter:
                 {
                     "format_version": FORMAT_VERSION,
                     "created_utc": _dt.datetime.now(_dt.UTC).isoformat(),
-                    "log_time": "host monotonic clock, ns",
+                    "log_time": "the stream's timebase (t_host_ns: host monotonic clock, or "
+                    "the anchored time of a source without one), ns",
+                    "stamp": "header.stamp = publish_time: the time the sample was taken, on the "
+                    "log_time base; device clocks mapped (channel metadata omnihelm.clock.*)",
                     "flush_interval_s": repr(self.flush_interval),
                 },
             )
@@ -255,7 +233,7 @@ class SessionWriter:
         ok, png = cv2.imencode(".png", np.ascontiguousarray(image), self._png_params)
         if not ok:
             raise ValueError(f"frame {frame.seq}: OpenCV could not encode it as PNG")
-        stamp, clock = _stamp(frame.t_host_ns, frame.t_device_ns)
+        stamp = self._sample_stamp("camera", frame.t_host_ns, frame.t_device_ns)
         data = sch.encode_compressed_image(
             *sch.split_stamp(stamp), sch.FRAME_CAMERA, "png", png.data
         )
@@ -265,9 +243,13 @@ class SessionWriter:
             data,
             frame.t_host_ns,
             stamp,
-            clock,
+            self._clock_metadata("camera"),
             sequence=frame.seq,
         )
+
+    def frame_stamp(self, frame: Frame) -> int:
+        """The ``header.stamp`` of ``frame`` (and of every result of it), ns on the base."""
+        return self._stamp("camera", frame.t_host_ns, frame.t_device_ns)
 
     def write_imu(self, sample: ImuSample) -> None:
         """Write one sample as ``sensor_msgs/msg/Imu`` (+ ``Temperature`` when it has one).
@@ -277,8 +259,9 @@ class SessionWriter:
         RecordingError
             The file could not be written; the recording has ended.
         """
-        stamp, clock = _stamp(sample.t_host_ns, sample.t_device_ns)
-        header = _header(stamp, sch.FRAME_IMU)
+        stamp = self._sample_stamp("imu", sample.t_host_ns, sample.t_device_ns)
+        clock = self._clock_metadata("imu")
+        header = sch.ros_header(stamp, sch.FRAME_IMU)
         gx, gy, gz = (float(v) for v in sample.gyro)
         ax, ay, az = (float(v) for v in sample.accel)
         msg = {
@@ -307,8 +290,9 @@ class SessionWriter:
         RecordingError
             The file could not be written; the recording has ended.
         """
-        stamp, clock = _stamp(fix.t_host_ns, fix.t_device_ns)
-        header = _header(stamp, sch.FRAME_GPS)
+        # the receiver's UTC starts at its first fix: GPS topics are stamped on receipt
+        stamp, clock = int(fix.t_host_ns), host_metadata("gps", _GPS_CLOCK_NOTE)
+        header = sch.ros_header(stamp, sch.FRAME_GPS)
         for sentence in fix.sentences:
             msg = {"header": header, "sentence": sentence}
             self._add_ros(sch.TOPIC_NMEA, sch.SENTENCE, msg, fix.t_host_ns, stamp, clock)
@@ -334,7 +318,9 @@ class SessionWriter:
         }
         self._add_ros(sch.TOPIC_FIX, sch.NAVSATFIX, navsat, fix.t_host_ns, stamp, clock)
         detail = fix_to_json(fix)
-        self._add_json(sch.TOPIC_FIX_DETAIL, detail, fix.t_host_ns, stamp, clock, "omnihelm/GpsFix")
+        self._add_json(
+            sch.TOPIC_FIX_DETAIL, detail, fix.t_host_ns, stamp, clock, sch.GPS_FIX_DETAIL
+        )
 
     def write_pose(
         self,
@@ -342,7 +328,9 @@ class SessionWriter:
         t_ns: int,
         position: tuple[float, float, float],
         orientation_wxyz: tuple[float, float, float, float],
-        frame_id: str = "world",
+        frame_id: str = sch.FRAME_WORLD,
+        *,
+        frame: Frame | None = None,
     ) -> None:
         """Write one ``geometry_msgs/msg/PoseStamped`` (a pose estimate, e.g. the odometry's).
 
@@ -351,11 +339,14 @@ class SessionWriter:
         topic
             Channel name, e.g. ``/pipeline/pose``; not one of the sensor topics.
         t_ns
-            Host monotonic time of the pose (its frame's ``t_host_ns``), ns: log time and stamp.
+            The pose's time on the stream's timebase (its frame's ``t_host_ns``), ns: log time,
+            and the stamp when ``frame`` is None.
         position
             (x, y, z) in ``frame_id``, m.
         orientation_wxyz
             Unit quaternion (w, x, y, z).
+        frame
+            The frame the pose is of: the message gets its stamp (:meth:`frame_stamp`).
 
         Raises
         ------
@@ -364,48 +355,94 @@ class SessionWriter:
         RecordingError
             The file could not be written; the recording has ended.
         """
-        if not topic or topic in RESERVED_TOPICS:
-            raise ValueError(f"write_pose: topic {topic!r} is empty or reserved for sensors")
         w, x, y, z = (float(v) for v in orientation_wxyz)
         px, py, pz = (float(v) for v in position)
+        stamp = int(t_ns) if frame is None else self.frame_stamp(frame)
         msg = {
-            "header": _header(int(t_ns), frame_id),
+            "header": sch.ros_header(stamp, frame_id),
             "pose": {
                 "position": {"x": px, "y": py, "z": pz},
                 "orientation": {"x": x, "y": y, "z": z, "w": w},
             },
         }
-        self._add_ros(topic, sch.POSE_STAMPED, msg, int(t_ns), int(t_ns), False)
+        self.write_ros(topic, sch.POSE_STAMPED, t_ns, msg, frame=frame)
 
-    def write_json(self, topic: str, t_ns: int, obj: dict, schema: str = "omnihelm/Json") -> None:
-        """Write ``obj`` as one JSON message on ``topic`` (ground truth, events...).
+    def write_ros(
+        self, topic: str, schema: str, t_ns: int, msg: dict, *, frame: Frame | None = None
+    ) -> None:
+        """Write one ROS 2 message (CDR) of a type in :data:`ROS_WRITE_SCHEMAS`.
+
+        Parameters
+        ----------
+        topic
+            Channel name (``/tf``, ``/diagnostics``...); not one of the sensor topics.
+        schema
+            ``geometry_msgs/msg/PoseStamped``, ``tf2_msgs/msg/TFMessage`` or
+            ``diagnostic_msgs/msg/DiagnosticArray``.
+        t_ns
+            Log time on the stream's timebase, ns; the stamp too unless ``frame`` is given.
+        msg
+            The message as nested dicts; its stamps are the caller's (use
+            :meth:`frame_stamp`).
+        frame
+            The frame the message belongs to: stamp :meth:`frame_stamp`, the camera's clock.
+
+        Raises
+        ------
+        ValueError
+            Reserved topic or unknown schema.
+        RecordingError
+            The file could not be written; the recording has ended.
+        """
+        if not topic or topic in RESERVED_TOPICS:
+            raise ValueError(f"write_ros: topic {topic!r} is empty or reserved for sensors")
+        if schema not in ROS_WRITE_SCHEMAS:
+            raise ValueError(f"write_ros: schema {schema!r}; expected one of {ROS_WRITE_SCHEMAS}")
+        stamp, clock = self._result_time(t_ns, frame)
+        self._add_ros(topic, schema, msg, int(t_ns), stamp, clock)
+
+    def write_json(
+        self,
+        topic: str,
+        t_ns: int,
+        obj: dict,
+        schema: str = sch.JSON_ANY,
+        *,
+        frame: Frame | None = None,
+    ) -> None:
+        """Write ``obj`` as one JSON message on ``topic`` (ground truth, events, Foxglove types).
 
         Parameters
         ----------
         topic
             Channel name, e.g. ``/truth/pose``; not one of the sensor topics.
         t_ns
-            Host monotonic time of the message, ns (its log time).
+            Time of the message on the stream's timebase, ns: its log time, and its stamp
+            (``publish_time``) unless ``frame`` is given.
         obj
             JSON-serialisable dict; numpy scalars and arrays are converted; NaN is refused.
         schema
-            ``"omnihelm/Json"`` (any object) or :data:`IMAGE_ANNOTATIONS` (Foxglove draws it
-            over the image of the same stamp).
+            One of :data:`JSON_WRITE_SCHEMAS`: ``omnihelm/Json`` (any object), or a Foxglove type
+            (``foxglove.ImageAnnotations``, ``foxglove.SceneUpdate``, ``foxglove.Log``) that
+            Foxglove draws natively; their ``timestamp`` fields are the caller's.
+        frame
+            The frame the message is a result of: stamp :meth:`frame_stamp`.
 
         Raises
         ------
         ValueError
-            Reserved topic, or ``obj`` is not JSON-serialisable (NaN, unknown type).
+            Reserved topic, unknown schema, or ``obj`` is not JSON-serialisable (NaN...).
         RecordingError
             The file could not be written; the recording has ended.
         """
         if not topic or topic in RESERVED_TOPICS:
             raise ValueError(f"write_json: topic {topic!r} is empty or reserved for sensors")
-        if schema not in ("omnihelm/Json", IMAGE_ANNOTATIONS):
+        if schema not in JSON_WRITE_SCHEMAS:
             raise ValueError(
-                f"write_json: schema {schema!r}; expected omnihelm/Json or {IMAGE_ANNOTATIONS}"
+                f"write_json: schema {schema!r}; expected one of {', '.join(JSON_WRITE_SCHEMAS)}"
             )
-        self._add_json(topic, obj, int(t_ns), int(t_ns), False, schema)
+        stamp, clock = self._result_time(t_ns, frame)
+        self._add_json(topic, obj, int(t_ns), stamp, clock, schema)
 
     # ---------------------------------------------------------------- life cycle
     def flush_if_due(self) -> None:
@@ -469,8 +506,69 @@ class SessionWriter:
         return f"<SessionWriter {str(self.path)!r} {state} {sum(self.counts.values())} messages>"
 
     # ---------------------------------------------------------------- internals
+    def _stamp(self, device: str, t_host_ns: int, t_device_ns: int | None) -> int:
+        """The base stamp of a ``device`` sample; the device's mapping is fixed at its first."""
+        if device not in self._clocks:
+            self._clocks[device] = (
+                None
+                if t_device_ns is None
+                else ClockMap.at_first_sample(device, t_host_ns, t_device_ns)
+            )
+        clock = self._clocks[device]
+        if clock is not None and t_device_ns is not None:
+            return clock.to_base(t_device_ns)
+        return int(t_host_ns)
+
+    def _sample_stamp(self, device: str, t_host_ns: int, t_device_ns: int | None) -> int:
+        """:meth:`_stamp` of a sensor sample; a sample whose device time its channel's clock
+        cannot give back (none on a mapped device, one on a host-clocked device) is written on
+        ``/omnihelm/clock_exceptions`` first, so replay stays exact."""
+        stamp = self._stamp(device, t_host_ns, t_device_ns)
+        if (self._clocks[device] is None) != (t_device_ns is None):
+            if device not in self._clock_warned:
+                self._clock_warned.add(device)
+                log.warning(
+                    "recording %s: %s: a sample %s device time, unlike the device's first "
+                    "(kept on %s)",
+                    self.path,
+                    device,
+                    "with a" if t_device_ns is not None else "without",
+                    sch.TOPIC_CLOCK_EXCEPTIONS,
+                )
+            record = {"device": device, "t_host_ns": int(t_host_ns), "t_device_ns": t_device_ns}
+            self._add_json(
+                sch.TOPIC_CLOCK_EXCEPTIONS,
+                record,
+                int(t_host_ns),
+                int(t_host_ns),
+                host_metadata("host"),
+                sch.CLOCK_EXCEPTION,
+            )
+        return stamp
+
+    def _clock_metadata(self, device: str) -> dict[str, str]:
+        clock = self._clocks.get(device)
+        return host_metadata(device) if clock is None else clock.metadata()
+
+    def _result_time(self, t_ns: int, frame: Frame | None) -> tuple[int, dict[str, str]]:
+        """(stamp, channel metadata) of a message written at ``t_ns`` for ``frame``."""
+        if frame is None:
+            return int(t_ns), host_metadata("host")
+        if int(t_ns) != int(frame.t_host_ns):
+            raise ValueError(
+                f"a result of frame {frame.seq} at {t_ns} ns: expected its frame's time "
+                f"{frame.t_host_ns} ns"
+            )
+        return self.frame_stamp(frame), self._clock_metadata("camera")
+
     def _add_ros(
-        self, topic: str, schema: str, msg: dict, log_time: int, stamp: int, clock: bool
+        self,
+        topic: str,
+        schema: str,
+        msg: dict,
+        log_time: int,
+        stamp: int,
+        clock: dict[str, str],
     ) -> None:
         encoder = self._encoders.get(schema)
         if encoder is None:
@@ -479,7 +577,13 @@ class SessionWriter:
         self._add(topic, schema, encoder(msg), log_time, stamp, clock)
 
     def _add_json(
-        self, topic: str, obj: Any, log_time: int, stamp: int, clock: bool, schema: str
+        self,
+        topic: str,
+        obj: Any,
+        log_time: int,
+        stamp: int,
+        clock: dict[str, str],
+        schema: str,
     ) -> None:
         try:
             text = json.dumps(obj, allow_nan=False, default=_json_default, separators=(",", ":"))
@@ -494,10 +598,12 @@ class SessionWriter:
         data: bytes,
         log_time: int,
         publish_time: int,
-        clock: bool,
+        clock: dict[str, str],
         *,
         sequence: int | None = None,
     ) -> None:
+        """Every message passes here: ``log_time`` and ``publish_time`` (= header.stamp) on the
+        stream's timebase, ns; ``clock`` the channel metadata of its stamp's clock."""
         self._check()
         if log_time < 0 or publish_time < 0:
             raise ValueError(
@@ -523,27 +629,29 @@ class SessionWriter:
         except OSError as exc:
             raise self._fail("write failed", exc) from exc
 
-    def _channel(self, topic: str, schema: str, clock: bool) -> int:
-        key = (topic, clock)
-        channel = self._channels.get(key)
-        if channel is not None:
+    def _channel(self, topic: str, schema: str, clock: dict[str, str]) -> int:
+        """The one channel of ``topic`` (registered at its first message, with ``clock`` as its
+        metadata)."""
+        known = self._channels.get(topic)
+        if known is not None:
+            channel, known_schema = known
+            if known_schema != schema:
+                raise ValueError(f"{topic}: has schema {known_schema}, not {schema}")
             return channel
-        json_schema = _JSON_SCHEMAS.get(schema)
+        is_json = schema in sch.JSON_SCHEMAS
         schema_id = self._schemas.get(schema)
         if schema_id is None:
-            if json_schema is None:
+            if is_json:
+                schema_id = self._mcap.register_schema(
+                    schema, SchemaEncoding.JSONSchema, sch.json_schema_bytes(schema)
+                )
+            else:
                 data = sch.MSGDEFS[schema].encode()
                 schema_id = self._mcap.register_schema(schema, SchemaEncoding.ROS2, data)
-            else:
-                schema_id = self._mcap.register_schema(
-                    schema, SchemaEncoding.JSONSchema, json_schema
-                )
             self._schemas[schema] = schema_id
-        encoding = MessageEncoding.CDR if json_schema is None else MessageEncoding.JSON
-        channel = self._mcap.register_channel(
-            topic, encoding, schema_id, {sch.DEVICE_CLOCK_KEY: "true" if clock else "false"}
-        )
-        self._channels[key] = channel
+        encoding = MessageEncoding.JSON if is_json else MessageEncoding.CDR
+        channel = self._mcap.register_channel(topic, encoding, schema_id, dict(clock))
+        self._channels[topic] = (channel, schema)
         return channel
 
     def _sync(self) -> None:
@@ -602,18 +710,6 @@ def fix_to_json(fix: GpsFix) -> dict:
         "course": num(fix.course),
         "sentences": list(fix.sentences),
     }
-
-
-def _stamp(t_host_ns: int, t_device_ns: int | None) -> tuple[int, bool]:
-    """(stamp, has_device_clock): the device time when known, else the host time."""
-    if t_device_ns is None:
-        return int(t_host_ns), False
-    return int(t_device_ns), True
-
-
-def _header(stamp: int, frame_id: str) -> dict:
-    sec, nanosec = sch.split_stamp(stamp)
-    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": frame_id}
 
 
 def _nan_if_none(value: float | None) -> float:

@@ -152,9 +152,9 @@ def test_messages_come_in_log_time_order_across_chunks(tmp_path):
             writer.write_frame(f)
     with SessionReader(path) as reader:
         times = [m.log_time for m in reader.messages()]
-    assert times == sorted(times) and len(times) == 6 + 40 + sum(
-        s.temperature is not None for s in imu
-    )
+    temperatures = sum(s.temperature is not None for s in imu)
+    clock_gaps = sum(s.t_device_ns is None for s in imu)  # on /omnihelm/clock_exceptions
+    assert times == sorted(times) and len(times) == 6 + 40 + temperatures + clock_gaps
 
 
 def test_standard_mcap_reader_decodes_ros2_messages(session):
@@ -177,7 +177,12 @@ def test_standard_mcap_reader_decodes_ros2_messages(session):
     assert img.format == "png"
     decoded = cv2.imdecode(np.frombuffer(img.data, np.uint8), cv2.IMREAD_UNCHANGED)
     assert np.array_equal(decoded, frames[0].image)
-    assert img.header.stamp.nanosec == frames[0].t_device_ns % 10**9
+    # one base: the camera's clock mapped so that its first frame is at its host time
+    offset = frames[0].t_host_ns - frames[0].t_device_ns
+    assert sch.split_stamp(frames[0].t_host_ns) == (img.header.stamp.sec, img.header.stamp.nanosec)
+    msg1, img1 = got[sch.TOPIC_IMAGE][1]
+    assert msg1.publish_time == frames[1].t_device_ns + offset
+    assert img1.header.stamp.sec * 10**9 + img1.header.stamp.nanosec == msg1.publish_time
     msg, m = got[sch.TOPIC_IMU][1]
     assert msg.log_time == imu[1].t_host_ns
     assert (m.angular_velocity.x, m.linear_acceleration.z) == (imu[1].gyro[0], imu[1].accel[2])
@@ -219,7 +224,8 @@ def test_device_description_and_calibration_are_attached(tmp_path):
     with SessionReader(path) as reader:
         assert reader.device == {"camera": {"uri": "v4l2:///dev/video0"}}
         assert json.loads(reader.metadata["device"]["camera"]) == {"uri": "v4l2:///dev/video0"}
-        assert reader.metadata["omnihelm.session"]["format_version"] == "1"
+        assert reader.metadata["omnihelm.session"]["format_version"] == "2"
+        assert reader.format_version == "2"
     assert SessionCamera(path).calibration == calib
 
 
@@ -482,7 +488,7 @@ def test_record_survives_a_full_disk_and_keeps_reading(tmp_path, session):
     src, frames, imu, _ = session
     out = tmp_path / "out.mcap"
     writer = SessionWriter(
-        out, flush_interval=0.0, opener=lambda p: FailingFile(p, 4000, errno.ENOSPC)
+        out, flush_interval=0.0, opener=lambda p: FailingFile(p, 6000, errno.ENOSPC)
     )
     devices = {"camera": SessionCamera(src, rate=0), "imu": SessionImu(src, rate=0)}
     for d in devices.values():
@@ -603,3 +609,43 @@ def test_fix_detail_carries_every_gpsfix_field():
 
     fields = {f.name for f in dataclasses.fields(GpsFix)}
     assert set(fix_to_json(make_fixes(2)[1])) == fields
+
+
+# ------------------------------------------------------------------------ format 1 files
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "recording"
+
+
+def test_a_format_1_recording_still_replays_exactly():
+    # written by the format 1 writer (commit f83d5ac) from this module's generators: two frames
+    # on the camera's clock and one without, IMU with clock gaps, a fix before and after UTC
+    path = FIXTURES / "v1-session.mcap"
+    frames = make_frames(2, size=(16, 12)) + [
+        Frame(f.image, f.seq + 2, f.t_host_ns + 10**8, None) for f in make_frames(1, size=(16, 12))
+    ]
+    with SessionReader(path) as reader:
+        assert reader.format_version == "1"
+        topics = Counter(m.topic for m in reader.messages(decode=False))
+    assert topics[sch.TOPIC_IMAGE] == 3 and sch.TOPIC_CLOCK_EXCEPTIONS not in topics
+    assert_frames_equal(replay_all(SessionCamera(path, rate=0)), frames)
+    assert replay_all(SessionImu(path, rate=0)) == make_imu(10)
+    assert replay_all(SessionGps(path, rate=0)) == make_fixes(2)
+
+
+def test_clock_exceptions_keep_replay_exact_and_each_topic_has_one_channel(tmp_path):
+    frames = make_frames(3)
+    frames += [Frame(f.image, f.seq + 3, f.t_host_ns + 10**8, None) for f in make_frames(2)]
+    path = tmp_path / "s.mcap"
+    write_session(path, frames, make_imu(20), make_fixes(3))
+    assert_frames_equal(replay_all(SessionCamera(path, rate=0)), frames)
+    assert replay_all(SessionImu(path, rate=0)) == make_imu(20)
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    topics = Counter(c.topic for c in summary.channels.values())
+    assert set(topics.values()) == {1}, topics  # the GPS topics too, before and after the fix
+    meta = {c.topic: c.metadata for c in summary.channels.values()}
+    assert meta[sch.TOPIC_IMAGE]["omnihelm.clock"] == "device"
+    assert int(meta[sch.TOPIC_IMAGE]["omnihelm.clock.offset_ns"]) == 5_000_000
+    assert meta[sch.TOPIC_FIX]["omnihelm.clock"] == "host"
+    with SessionReader(path) as reader:
+        gaps = [m.message for m in reader.messages([sch.TOPIC_CLOCK_EXCEPTIONS])]
+    assert [g["device"] for g in gaps].count("camera") == 2
