@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import json
 import logging
+import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -77,6 +79,17 @@ class ResultsRecorder:
         ``/tf`` (None, or no ``[imu]``: no such transform).
     camera_height
         The camera above the floor, m: where the floor polygon is drawn in 3-D.
+    clock, perf
+        The daemon's host clock (``time.monotonic_ns``, the ``t_ns`` of its own events) and
+        ``time.perf_counter`` (``FrameWork.started``); tests inject both.
+
+    Attributes
+    ----------
+    stream_offset_ns
+        Stream time minus host time when the latest frame came into the loop, ns: the daemon's
+        own events (speech, health: host clock) are logged at ``t_ns + stream_offset_ns``, on
+        the stream's timebase (near 0 for live sensors; a replay or an unpaced simulator runs on
+        its own recorded or simulated time).
     """
 
     def __init__(
@@ -84,8 +97,13 @@ class ResultsRecorder:
         writer: SessionWriter,
         calibration: Calibration | None = None,
         camera_height: float = 1.75,
+        *,
+        clock: Callable[[], int] = time.monotonic_ns,
+        perf: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.writer = writer
+        self.stream_offset_ns = 0
+        self._clock, self._perf = clock, perf
         self.camera_height = float(camera_height)
         self._camera_imu = None
         self._model = None if calibration is None else calibration.camera_model()
@@ -97,9 +115,10 @@ class ResultsRecorder:
 
     def write_event(self, event: dict[str, Any]) -> None:
         """Record one event of the daemon's own clock: ``speech`` (JSON and a log line) and
-        ``health`` (``/diagnostics``), stamped with its ``t_ns``; others are ignored."""
+        ``health`` (``/diagnostics``), at its ``t_ns`` moved onto the stream's timebase
+        (:attr:`stream_offset_ns`; the JSON keeps the event as it is); others are ignored."""
         kind = event.get("type")
-        t_ns = int(event.get("t_ns", 0))
+        t_ns = max(0, int(event.get("t_ns", 0)) + self.stream_offset_ns)
         if kind == "speech":
             self.writer.write_json(TOPIC_SPEECH, t_ns, event)
             text = f"speech {event.get('state')}: {event.get('text')!r}"
@@ -111,6 +130,9 @@ class ResultsRecorder:
 
     def __call__(self, work: FrameWork) -> None:
         w, frame, t = self.writer, work.frame, work.t_ns
+        # when the frame came into the loop, on the host clock: the daemon's events map from it
+        waited = self._perf() - work.started if work.started else 0.0
+        self.stream_offset_ns = t - (self._clock() - int(waited * 1e9))
         for sample in work.imu:
             w.write_imu(sample)
         for fix in work.gps:
