@@ -108,3 +108,10 @@ class GpsFix:
     course: float | None = None
     t_device_ns: int | None = None
     sentences: tuple[str, ...] = ()
+
+
+def seconds_text(t_ns: int) -> str:
+    """ns -> seconds as text, exact (9 decimals, as TUM files and ``timestamps.txt`` hold them)."""
+    t = int(t_ns)
+    sign, t = ("-", -t) if t < 0 else ("", t)
+    return f"{sign}{t // 1_000_000_000}.{t % 1_000_000_000:09d}"

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from hal.types import seconds_text
+
 #: the camera's down direction on an upright wearer, by calibration model (the mounting, not the
 #: projection's parameters: an ``omni`` calibration with ``xi = 0`` is still a camera under its
 #: mirror): a catadioptric camera sees its own reflection straight down at the image centre, the
@@ -152,7 +154,7 @@ def invert_pose(T: np.ndarray) -> np.ndarray:
     return make_pose(R.T, -R.T @ t)
 
 
-def format_tum(t_ns: np.ndarray, poses: np.ndarray, notes=None) -> str:
+def format_tum(t_ns: np.ndarray, poses: np.ndarray, notes=None, header: str = "") -> str:
     """TUM trajectory text: one ``timestamp tx ty tz qx qy qz qw`` line per pose.
 
     Parameters
@@ -164,8 +166,10 @@ def format_tum(t_ns: np.ndarray, poses: np.ndarray, notes=None) -> str:
     notes
         (N,) str or None per pose: a ``# note`` comment line written before the pose's line
         (TUM readers skip comments); None: no comments.
+    header
+        Comment lines first (each prefixed ``# ``): which time base, frames, units.
     """
-    lines = []
+    lines = [f"# {row}" for row in header.splitlines()]
     notes = [None] * len(np.asarray(t_ns)) if notes is None else list(notes)
     for t, T, note in zip(np.asarray(t_ns), np.asarray(poses), notes, strict=True):
         if note:
@@ -173,8 +177,7 @@ def format_tum(t_ns: np.ndarray, poses: np.ndarray, notes=None) -> str:
         w, x, y, z = quat_from_matrix(T[:3, :3])
         tx, ty, tz = T[:3, 3]
         lines.append(
-            f"{int(t) // 1_000_000_000}.{int(t) % 1_000_000_000:09d} "
-            f"{tx:.6f} {ty:.6f} {tz:.6f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}"
+            f"{seconds_text(t)} {tx:.6f} {ty:.6f} {tz:.6f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}"
         )
     return "\n".join(lines) + ("\n" if lines else "")
 

@@ -3,6 +3,7 @@
 Folder layout (also written into the folder as ``README``; see :data:`README_TEXT`)::
 
     frames/NNNNNN.png     uint8 grayscale frames
+    frames/timestamps.txt per frame: TIMESTAMP FILENAME (walk time, s), as the file: camera reads it
     range/NNNNNN.npy      float32 (H, W) distance along each pixel's bearing, m (NaN: no ray)
     calibration.toml      the camera's calibration (hal.calibration format, with the mirror ring)
     truth.jsonl           per frame: frame, t_ns, position, orientation, place, camera_height
@@ -35,7 +36,7 @@ import numpy as np
 
 from hal.device import Device
 from hal.stream import SensorStream
-from hal.types import Frame, GpsFix, ImuSample
+from hal.types import Frame, GpsFix, ImuSample, seconds_text
 from sim.session import SimSession, SimView
 
 log = logging.getLogger(__name__)
@@ -63,6 +64,9 @@ Frames and units
 
 Files
 - frames/NNNNNN.png: uint8 grayscale, frame NNNNNN (from 000000).
+- frames/timestamps.txt: `TIMESTAMP FILENAME` per frame (the TUM RGB-D `rgb.txt` list): the
+  frame's walk time in s and its file name; `omnihelm odometry DIR/frames` reads it, so its
+  trajectory is on the walk's time base as trajectory.tum is.
 - range/NNNNNN.npy: float32 (H, W): distance in m from the camera centre to the surface along the
   pixel's bearing (the 3D point is range * bearing, bearing from calibration.toml); NaN where the
   pixel has no ray (outside the mirror ring, the camera's own reflection), inf where it sees sky.
@@ -71,7 +75,9 @@ Files
 - truth.jsonl: one JSON object per frame: frame, t_ns, position [x, y, z] m, orientation
   [w, x, y, z], place (corridor | room | door | stairs | elevator | outdoor), camera_height (m,
   camera above the floor under it); pair walks also carry `pair`.
-- trajectory.tum: `timestamp tx ty tz qx qy qz qw` per frame (seconds; camera pose; TUM RGB-D).
+- trajectory.tum: `timestamp tx ty tz qx qy qz qw` per frame (camera pose; TUM RGB-D, as evo
+  reads it); timestamp = the frame's walk time, s (the time base of timestamps.txt, of the .mcap
+  session's log times, and so of `omnihelm replay --trajectory` on that session).
 - lines.jsonl: per frame {frame, t_ns, lines: [{p0, p1 (world, m), direction_class, pixels}]}.
   direction_class: vertical, horizontal axis 1 (x), horizontal axis 2 (y), other; pixels: [u, v]
   image points along the visible part of the segment.
@@ -138,11 +144,24 @@ def layout_record(session: SimSession, truth: dict, polygon) -> dict:
     }
 
 
+#: the header comment of the data set's trajectory.tum
+TUM_HEADER = (
+    "# timestamp tx ty tz qx qy qz qw (TUM; camera to world; metres)\n"
+    "# time: the walk's time base (frames/timestamps.txt, the .mcap session's log time), s\n"
+)
+
+
 def tum_line(truth: dict) -> str:
-    """``timestamp tx ty tz qx qy qz qw`` of one frame (TUM RGB-D format)."""
+    """``timestamp tx ty tz qx qy qz qw`` of one frame (TUM RGB-D format, time exact to 1 ns)."""
     w, x, y, z = truth["orientation"]
     tx, ty, tz = truth["position"]
-    return f"{truth['t_ns'] / 1e9:.9f} {tx:.9f} {ty:.9f} {tz:.9f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}"
+    t = seconds_text(truth["t_ns"])
+    return f"{t} {tx:.9f} {ty:.9f} {tz:.9f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}"
+
+
+def timestamps_line(t_ns: int, name: str) -> str:
+    """One ``frames/timestamps.txt`` line: ``TIMESTAMP FILENAME`` (s, exact to 1 ns)."""
+    return f"{seconds_text(t_ns)} {name}"
 
 
 class _WalkDevice(Device):
@@ -298,12 +317,14 @@ def write_dataset(
         stream,
         open(out / "truth.jsonl", "w") as f_truth,
         open(out / "trajectory.tum", "w") as f_tum,
+        open(out / "frames" / "timestamps.txt", "w") as f_times,
         open(out / "lines.jsonl", "w") as f_lines,
         open(out / "layout.jsonl", "w") as f_layout,
         open(out / "imu.csv", "w", newline="\n") as f_imu,
         open(out / "gps.nmea", "w", newline="") as f_gps,
     ):
-        f_tum.write("# timestamp tx ty tz qx qy qz qw (camera to world; seconds, metres)\n")
+        f_tum.write(TUM_HEADER)
+        f_times.write("# TIMESTAMP FILENAME: the frame's walk time (s) and its image\n")
         f_imu.write(IMU_CSV_HEADER)
         for sample in stream:
             if isinstance(sample, ImuSample):
@@ -318,6 +339,7 @@ def write_dataset(
             name = f"{k:06d}"
             if not cv2.imwrite(str(out / "frames" / f"{name}.png"), sample.image):
                 raise OSError(f"cannot write {out / 'frames' / (name + '.png')}")
+            f_times.write(timestamps_line(truth["t_ns"], f"{name}.png") + "\n")
             np.save(out / "range" / f"{name}.npy", np.ascontiguousarray(res.range, np.float32))
             f_truth.write(json.dumps(truth) + "\n")
             f_tum.write(tum_line(truth) + "\n")
@@ -327,8 +349,9 @@ def write_dataset(
             places[truth["place"]] += 1
             if progress is not None:
                 progress(k + 1)
-    names = ("frames", "range", "calibration.toml", "truth.jsonl", "trajectory.tum", "lines.jsonl")
-    names += ("layout.jsonl", "imu.csv", "gps.nmea", "meta.json", "README")
+    names = ("frames", "frames/timestamps.txt", "range", "calibration.toml", "truth.jsonl")
+    names += ("trajectory.tum", "lines.jsonl", "layout.jsonl", "imu.csv", "gps.nmea", "meta.json")
+    names += ("README",)
     return {
         "out": str(out),
         "frames": session.walk.n_frames,

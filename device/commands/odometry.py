@@ -10,8 +10,12 @@ Paths are read as fast as possible. ``--calib`` may be left out where the source
 calibration (sessions, the simulator). The gyro is used when the calibration has camera-IMU
 extrinsics (``[imu]``); its samples come from ``--imu URI`` or the session.
 
-``TRAJ.tum``: one ``timestamp tx ty tz qx qy qz qw`` line per frame (seconds of the frames' time
-axis; the first camera frame is the world frame; metres, or the unit of ``--camera-height``). A
+``TRAJ.tum``: one ``timestamp tx ty tz qx qy qz qw`` line per frame (the first camera frame is the
+world frame; metres, or the unit of ``--camera-height``), after a header comment saying the time
+base: the stream's, in seconds: a session's recorded log time (as ``omnihelm replay
+--trajectory`` writes), a folder's ``timestamps.txt`` times or a video's presentation times (the
+source's own axis, which the stream only shifts onto the host clock), else the time from the
+first frame (a folder without list: at ``fps``), or the host clock of a live or ``sim:`` camera. A
 pose vision did not measure (too few matches or inliers: carried on by the gyro's rotation, or
 the last rotation, and the last velocity) follows a ``# unmeasured: ...`` comment line.
 ``--json`` prints ``{"frames", "poses", "seen", "unmeasured": [frame index, ...], "imu",
@@ -80,6 +84,23 @@ def _calibration(args: argparse.Namespace, camera):
     return calib
 
 
+def _tum_times(clocked: bool, t_host: list[int], t_own: list[int | None]) -> tuple[np.ndarray, str]:
+    """(N,) ns of the trajectory and the header's name of their time base.
+
+    A clocked source (a session, a live or ``sim:`` camera) is on the stream's timebase already;
+    a file source without a host clock is put on it by an offset only (``hal.stream`` anchors
+    it), so its own axis, the list's times or a video's PTS, is written instead.
+    """
+    if clocked:
+        return np.array(
+            t_host, dtype=np.int64
+        ), "the stream's timebase (t_host_ns: a session's log time)"
+    if all(t is not None for t in t_own):
+        return np.array(t_own, dtype=np.int64), "the source's own (timestamps.txt or video PTS)"
+    t = np.array(t_host, dtype=np.int64)
+    return t - t[0], "from the first frame (no timestamps.txt: at the folder's fps)"
+
+
 def run(args: argparse.Namespace) -> int:
     from hal.camera import open_camera
     from hal.errors import DeviceInitError, DeviceIOError
@@ -128,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         fe = FrontEnd(calib, settings, use_imu=imu is not None)
         w, h = fe.camera.size
         stream = SensorStream(camera, imu)
-        poses, times, seen, unmeasured = [], [], 0, []
+        poses, times, own, seen, unmeasured = [], [], [], 0, []
         timings: list[dict[str, float]] = []
         bar = None
         if not args.json and sys.stderr.isatty():
@@ -147,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
                 t = bundle.frame.t_host_ns
                 if times and t <= times[-1]:
                     raise ValueError(f"{args.source}: frame {k} is not later than frame {k - 1}")
+                own.append(bundle.frame.t_device_ns)
                 res = fe.odometry(fe.prepare(image, t, bundle.imu, bundle.frame.seq))
                 poses.append(res.pose)
                 times.append(t)
@@ -177,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
         raise HalError(faults["camera"])
     if not poses:
         raise ValueError(f"{args.source}: no frame could be read")
-    t0 = times[0]
+    tum_times, base = _tum_times(getattr(camera, "clocked", True), times, own)
     tmp = out.with_name(out.name + ".part")
     gap = "gyro's" if imu is not None else "last"
     notes = [
@@ -188,7 +210,8 @@ def run(args: argparse.Namespace) -> int:
         for k in range(len(poses))
     ]
     notes[0] = "the world frame: the first camera frame"
-    tmp.write_text(format_tum(np.array(times) - t0, np.array(poses), notes))
+    header = f"timestamp tx ty tz qx qy qz qw (TUM)\ntime: {base}, s"
+    tmp.write_text(format_tum(tum_times, np.array(poses), notes, header=header))
     os.replace(tmp, out)
     if args.json:
         parts = ("points", "matching", "pose", "scale", "total")

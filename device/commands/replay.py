@@ -7,7 +7,10 @@ frames may then be dropped when the pipeline is behind). Writes, into ``--out DI
 ``SESSION`` without ``.mcap`` + ``.replay``):
 
 - ``events.jsonl``: every event but ``health`` (whose timings differ run to run);
-- ``trajectory.tum``: the poses, TUM format (``t_s x y z qx qy qz qw``, t = frame time in s);
+- ``trajectory.tum`` (or ``--trajectory OUT.tum``): the poses, TUM format (``t tx ty tz qx qy qz
+  qw``, as evo reads it), t = the frame's time on the session's timebase (its recorded log
+  time, s: a simulated session's walk time, so its ``/truth/pose`` and the ``omnihelm sim --out
+  DIR`` ground truth ``trajectory.tum`` associate with it exactly), said in a header comment;
 - ``summary.json``: frames, events per type, per-frame latency median/p99, per-stage median ms,
   stages not run and why.
 
@@ -34,27 +37,39 @@ from device.commands.run import (
 from device.events import JsonlFileSink
 from hal.errors import RecordingError
 
+#: the header comment of the TUM files replay writes
+TUM_HEADER = (
+    "timestamp tx ty tz qx qy qz qw (TUM; evo_ape tum GT.tum THIS.tum --align)\n"
+    "time: the session's timebase: each frame's recorded log time (t_host_ns), s\n"
+    "pose: camera in world (world = the odometry's first camera frame), m"
+)
+
 
 class TumSink:
-    """Collect ``pose`` events into a TUM trajectory file at close."""
+    """Collect ``pose`` events into a TUM trajectory file at close (``t_ns``: the frame's time
+    on the session's timebase)."""
 
     name = "trajectory"
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self.rows: list[str] = []
+        self.times: list[int] = []
+        self.poses: list[np.ndarray] = []
 
     def emit(self, event: dict[str, Any], line: bytes) -> None:
         if event["type"] == "pose":
-            x, y, z = event["position"]
-            w, qx, qy, qz = event["orientation"]
-            self.rows.append(
-                f"{event['t_ns'] * 1e-9:.9f} {x:.9f} {y:.9f} {z:.9f} "
-                f"{qx:.9f} {qy:.9f} {qz:.9f} {w:.9f}"
-            )
+            from pipeline.geometry import make_pose, matrix_from_quat
+
+            R = matrix_from_quat(np.asarray(event["orientation"], dtype=np.float64))
+            self.times.append(int(event["t_ns"]))
+            self.poses.append(make_pose(R, np.asarray(event["position"], dtype=np.float64)))
 
     def close(self) -> None:
-        self.path.write_text("".join(r + "\n" for r in self.rows), encoding="utf-8")
+        from pipeline.geometry import format_tum
+
+        poses = np.array(self.poses).reshape(-1, 4, 4)
+        text = format_tum(np.array(self.times, dtype=np.int64), poses, header=TUM_HEADER)
+        self.path.write_text(text, encoding="utf-8")
 
 
 class ReplayEventsSink(JsonlFileSink):
@@ -77,6 +92,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_source_arguments(parser)
     parser.add_argument("--realtime", action="store_true", help="replay at the recorded pace")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--trajectory",
+        type=Path,
+        metavar="OUT.tum",
+        help="the TUM trajectory file (default: DIR/trajectory.tum)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -108,6 +129,12 @@ def run(args: argparse.Namespace) -> int:
     rate = 1 if args.realtime else 0
     uri = f"file://{session}?rate={rate}"
     out = args.out or session.with_suffix(".replay")
+    trajectory = args.trajectory or out / "trajectory.tum"
+    if args.trajectory is not None:
+        if trajectory.is_dir():
+            raise ValueError(f"--trajectory {trajectory}: is a folder (expected a .tum file)")
+        if not trajectory.parent.is_dir():
+            raise ValueError(f"--trajectory {trajectory}: no such folder {trajectory.parent}")
     out.mkdir(parents=True, exist_ok=True)
     events_path = out / "events.jsonl"
     events_path.unlink(missing_ok=True)
@@ -120,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
             ("speech", "enabled"): False,  # a replay on a laptop does not talk
         },
     )
-    sinks = [ReplayEventsSink(events_path), TumSink(out / "trajectory.tum")]
+    sinks = [ReplayEventsSink(events_path), TumSink(trajectory)]
     bar, progress = _progress()
     try:
         result = run_with_signals(
@@ -145,14 +172,14 @@ def run(args: argparse.Namespace) -> int:
         "damage": damage,
         "out": {
             "events": str(events_path),
-            "trajectory": str(out / "trajectory.tum"),
+            "trajectory": str(trajectory),
             "summary": str(out / "summary.json"),
         },
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print_summary(result, to=sys.stderr if config.sinks.json else sys.stdout)
     if not config.sinks.json:
-        print(f"wrote {events_path}, {out / 'trajectory.tum'}, {out / 'summary.json'}")
+        print(f"wrote {events_path}, {trajectory}, {out / 'summary.json'}")
     return s.exit_status
 
 

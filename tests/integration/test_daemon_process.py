@@ -206,7 +206,8 @@ def test_replay_gives_identical_events_twice(
     assert summary["stage_ms"]["place"]["n"] == 40
     assert (outs[0] / "trajectory.tum").read_text() == (outs[1] / "trajectory.tum").read_text()
     if "pose" in kinds:  # with the odometry stage in this build
-        assert len((outs[0] / "trajectory.tum").read_text().splitlines()) == 40
+        rows = (outs[0] / "trajectory.tum").read_text().splitlines()
+        assert len([r for r in rows if not r.startswith("#")]) == 40
 
 
 def test_corrupt_session_is_exit_2_one_line(tmp_path):

@@ -134,7 +134,9 @@ def test_unmeasured_poses_are_marked(tmp_path, capsys):
     summary = json.loads(stdout)
     assert summary["seen"] == 0 and summary["unmeasured"] == [1, 2]
     lines = out.read_text().splitlines()
-    assert lines[0].startswith("# the world frame")
+    assert lines[0].startswith("# timestamp tx ty tz qx qy qz qw")
+    assert lines[1] == "# time: from the first frame (no timestamps.txt: at the folder's fps), s"
+    assert lines[2].startswith("# the world frame")
     notes = [i for i, line in enumerate(lines) if line.startswith("# unmeasured")]
     assert len(notes) == 2 and all(not lines[i + 1].startswith("#") for i in notes)
     assert len(parse_tum(out.read_text())[0]) == 3  # comments are skipped by TUM readers
