@@ -376,10 +376,10 @@ def write_mcap(
     """Write ``session`` as one MCAP recording (:class:`hal.recording.writer.SessionWriter`).
 
     Sensor messages are those the ``sim:`` backends yield (log time = walk time, ns; device time
-    beside it); the truth goes on JSON channels ``/truth/pose`` (t_ns, position, orientation,
-    camera_height, place), ``/truth/place``, ``/truth/lines``, ``/truth/layout`` and, unless
-    ``include_range`` is False, ``/truth/range`` (width, height, dtype float32, little-endian bytes
-    in base64).
+    beside it); the truth goes, with its frame's log time and stamp, on JSON channels
+    ``/truth/pose`` (t_ns, position, orientation, camera_height, place), ``/truth/place``,
+    ``/truth/lines``, ``/truth/layout`` and, unless ``include_range`` is False, ``/truth/range``
+    (width, height, dtype float32, little-endian bytes in base64).
 
     Returns
     -------
@@ -418,11 +418,16 @@ def write_mcap(
             truth = view.truth(i)
             res = camera.result(i)
             w.write_frame(sample)
-            w.write_json("/truth/pose", t_ns, truth)
-            w.write_json("/truth/place", t_ns, {"frame": i, "place": truth["place"]})
+            w.write_json("/truth/pose", t_ns, truth, frame=sample)
+            w.write_json("/truth/place", t_ns, {"frame": i, "place": truth["place"]}, frame=sample)
             lines = [line_record(li) for li in res.lines]
-            w.write_json("/truth/lines", t_ns, {"frame": i, "lines": lines})
-            w.write_json("/truth/layout", t_ns, layout_record(session, truth, res.floor_polygon))
+            w.write_json("/truth/lines", t_ns, {"frame": i, "lines": lines}, frame=sample)
+            w.write_json(
+                "/truth/layout",
+                t_ns,
+                layout_record(session, truth, res.floor_polygon),
+                frame=sample,
+            )
             if include_range:
                 rng = np.ascontiguousarray(res.range, dtype="<f4")
                 data = base64.b64encode(rng.tobytes()).decode("ascii")
@@ -436,6 +441,7 @@ def write_mcap(
                         "dtype": "<f4",
                         "data": data,
                     },
+                    frame=sample,
                 )
             places[truth["place"]] += 1
             done += 1
