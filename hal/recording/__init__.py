@@ -1,6 +1,6 @@
-"""Sessions: one MCAP file per recording, in standard ROS 2 message types.
+"""Sessions: one MCAP file per recording, in standard ROS 2 and Foxglove message types.
 
-Format (``FORMAT_VERSION`` "1", MCAP profile ``ros2``, zstd chunks)::
+Format (``FORMAT_VERSION`` "2", MCAP profile ``ros2``, zstd chunks), one channel per topic::
 
     topic                       type                              from
     /camera/image/compressed    sensor_msgs/msg/CompressedImage   Frame (format "png", mono8)
@@ -12,15 +12,26 @@ Format (``FORMAT_VERSION`` "1", MCAP profile ``ros2``, zstd chunks)::
                                                                   NaN = unknown, covariance from
                                                                   HDOP x 4 m, APPROXIMATED)
     /gps/fix_detail             JSON (omnihelm/GpsFix)            every GpsFix field, exact
-    any other topic             JSON (omnihelm/Json)              SessionWriter.write_json
+    /omnihelm/clock_exceptions  JSON (omnihelm/ClockException)    a sample whose device time its
+                                                                  channel's clock cannot give back
+    write_ros topics            PoseStamped, TFMessage,           the daemon's results
+                                DiagnosticArray                   (device/recorder.py)
+    write_json topics           JSON: omnihelm/Json, .../Place,   ground truth, events; Foxglove
+                                foxglove.ImageAnnotations,        draws the foxglove.* ones
+                                foxglove.SceneUpdate, foxglove.Log
 
     attachments: calibration.toml (product calibration format), device.json
-    metadata:    omnihelm.session (format_version, created_utc), device (top-level keys)
+    metadata:    omnihelm.session (format_version, created_utc, log_time, stamp), device
 
-Time: ``log_time`` = ``t_host_ns`` (host monotonic clock, ns); ``publish_time`` = ``header.stamp``
-= ``t_device_ns`` when the device has a clock, else ``t_host_ns``; the channel metadata
-``omnihelm.device_clock`` says which. ``sequence`` = the frame counter. So replay rebuilds every
-Frame / ImuSample / GpsFix exactly.
+Time (:mod:`hal.recording.clock`): ``log_time`` = ``t_host_ns``, the stream's timebase;
+``publish_time`` = ``header.stamp`` = when the sample was taken, on the same base: a device's
+clock mapped by an offset fixed at its first sample (offset, reference and drift in the channel
+metadata ``omnihelm.clock.*``, so :attr:`SessionMessage.device_time` gives its own time back),
+else the host time (GPS: on receipt; its UTC is in ``/gps/fix_detail``). A pipeline result
+carries its frame's log time and stamp. ``sequence`` = the frame counter. So replay rebuilds
+every Frame / ImuSample / GpsFix exactly. Format 1 files (log time host, stamp = device time
+where ``omnihelm.device_clock`` is "true", a topic split in two channels when that changed) are
+read and replayed as they were.
 
 Power loss: chunks are closed and the file fsync-ed every 0.5 s, so SIGKILL or a power cut loses
 at most that. :class:`SessionReader` reads files without a footer and stops at the first damage,
