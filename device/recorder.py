@@ -121,8 +121,10 @@ class ResultsRecorder:
         t_ns = max(0, int(event.get("t_ns", 0)) + self.stream_offset_ns)
         if kind == "speech":
             self.writer.write_json(TOPIC_SPEECH, t_ns, event)
-            text = f"speech {event.get('state')}: {event.get('text')!r}"
-            self.writer.write_json(TOPIC_LOG, t_ns, log_line(t_ns, "speech", text), sch.LOG)
+            state = event.get("state")
+            text = f"speech {state}: {event.get('text')!r}"
+            level = sch.LOG_WARNING if state == "failed" else sch.LOG_INFO  # no audio played
+            self.writer.write_json(TOPIC_LOG, t_ns, log_line(t_ns, "speech", text, level), sch.LOG)
         elif kind == "health":
             self.writer.write_ros(
                 TOPIC_DIAGNOSTICS, sch.DIAGNOSTIC_ARRAY, t_ns, diagnostics(event, t_ns)
@@ -284,9 +286,10 @@ def diagnostics(event: dict[str, Any], t_ns: int) -> dict[str, Any]:
         d = state if isinstance(state, dict) else {"state": state}
         status.append(
             {
-                "level": sch.DIAG_WARN if d.get("failures") else sch.DIAG_OK,
+                # "missing" (a slot without its stage) or failed frames: a warning
+                "level": max(level(d.get("state")), sch.DIAG_WARN if d.get("failures") else 0),
                 "name": f"omnihelm: stage {name}",
-                "message": str(d.get("state", "")),
+                "message": str(d.get("reason") or d.get("state", "")),
                 "hardware_id": "",
                 "values": values(d),
             }

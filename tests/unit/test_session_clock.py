@@ -108,8 +108,11 @@ def recorded(tmp_path_factory):
         r.write_event({"type": "speech", "t_ns": host[0] + 5, "state": "started", "text": "x"})
         r.write_event(
             {"type": "health", "t_ns": host[0] + 9, "fps": 10.0, "frames": N, "dropped": 0,
-             "latency_ms": None, "sensors": {"camera": {"state": "ok", "fps": 10.0}},
-             "stages": {"odometry": {"runs": N}}, "sinks": []}
+             "latency_ms": None,
+             "sensors": {"camera": {"state": "ok", "fps": 10.0}, "imu": {"state": "failed"}},
+             "stages": {"odometry": {"state": "running", "runs": N, "failures": 0},
+                        "place": {"state": "missing", "reason": "no place model"}},
+             "sinks": []}
         )  # fmt: skip
     return path
 
@@ -221,5 +224,11 @@ def test_the_daemon_s_own_events_are_logged_on_the_stream_s_timebase(recorded):
     assert speech.log_time == last + 43_000_000 + 5 + offset
     (*_, health, diag), = topics[rec.TOPIC_DIAGNOSTICS]  # fmt: skip
     assert health.log_time == _stamp_of(diag) == last + 43_000_000 + 9 + offset
-    names = [s.name for s in diag.status]
-    assert names == ["omnihelm: loop", "omnihelm: sensor camera", "omnihelm: stage odometry"]
+    status = {s.name: (s.level, s.message) for s in diag.status}
+    assert status == {
+        "omnihelm: loop": (sch.DIAG_OK, "10.0 frames/s, 0 dropped"),
+        "omnihelm: sensor camera": (sch.DIAG_OK, "ok"),
+        "omnihelm: sensor imu": (sch.DIAG_ERROR, "failed"),
+        "omnihelm: stage odometry": (sch.DIAG_OK, "running"),
+        "omnihelm: stage place": (sch.DIAG_WARN, "no place model"),
+    }
