@@ -377,13 +377,17 @@ class SessionReader:
                 raise _DamageError(
                     ref.offset, f"message on {channel.topic} does not decode ({exc})"
                 ) from None
+        try:
+            device_time = _device_time(channel, record.publish_time, clocks)
+        except ValueError as exc:
+            raise _DamageError(ref.offset, f"channel {channel.topic}: {exc}") from None
         return SessionMessage(
             topic=channel.topic,
             schema="" if schema is None else schema.name,
             log_time=record.log_time,
             publish_time=record.publish_time,
             sequence=record.sequence,
-            device_time=_device_time(channel, record.publish_time, clocks),
+            device_time=device_time,
             message=value,
             data=record.data,
         )

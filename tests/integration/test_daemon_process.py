@@ -321,11 +321,28 @@ def test_record_holds_sensors_and_results_for_foxglove(tiny_model, tmp_path, mon
     assert len(by_topic["/camera/image/compressed"]) == 40
     assert len(by_topic["/imu/data_raw"]) > 700
     places = [e for e in events if e["type"] == "place"]
-    assert [m.message for m in by_topic["/pipeline/place"]] == places
+    recorded = [dict(m.message) for m in by_topic["/pipeline/place"]]
+    assert all(isinstance(r.pop("category_index"), int) for r in recorded)  # for the plot panel
+    assert recorded == places
     lines = by_topic["/pipeline/lines"]
     assert len(lines) == 40 and lines[0].schema == "foxglove.ImageAnnotations"
     drawn = [p for m in lines for p in m.message["points"]]
-    assert drawn and all(p["type"] == 3 and len(p["points"]) >= 2 for p in drawn)
+    # LINE_LIST (4), as the schema says: point pairs
+    assert drawn and all(p["type"] == 4 and len(p["points"]) % 2 == 0 for p in drawn)
+    assert len(by_topic["/tf"]) == 40  # world <- camera per pose, camera <- imu
+    if any(e["type"] == "layout" and e.get("floor_polygon") for e in events):
+        assert by_topic["/pipeline/floor"][0].schema == "foxglove.SceneUpdate"
+    # every result of a frame on the frame's log time and stamp
+    frame_time = {m.log_time: m.publish_time for m in by_topic["/camera/image/compressed"]}
+    for topic in (
+        "/tf",
+        "/pipeline/pose",
+        "/pipeline/lines",
+        "/pipeline/place",
+        "/pipeline/layout",
+    ):
+        for m in by_topic.get(topic, []):
+            assert frame_time[m.log_time] == m.publish_time, topic
     image_stamps = [m.publish_time for m in by_topic["/camera/image/compressed"]]
     ann = lines[0].message["points"][0]["timestamp"] if lines[0].message["points"] else None
     if ann is not None:  # drawn over the image of the same stamp
