@@ -232,3 +232,66 @@ def test_the_daemon_s_own_events_are_logged_on_the_stream_s_timebase(recorded):
         "omnihelm: stage odometry": (sch.DIAG_OK, "running"),
         "omnihelm: stage place": (sch.DIAG_WARN, "no place model"),
     }
+
+
+def _sdk_signatures():
+    """Class -> {keyword: annotation} and enum -> {value: name} of foxglove-sdk's message stubs."""
+    import ast
+    from pathlib import Path
+
+    import foxglove
+
+    stub = Path(foxglove.__file__).parent / "_foxglove_py" / "messages.pyi"
+    classes, enums = {}, {}
+    for node in ast.parse(stub.read_text()).body:
+        if not isinstance(node, ast.ClassDef):
+            continue
+        if any(ast.unparse(b) == "Enum" for b in node.bases):
+            enums[node.name] = {
+                ast.literal_eval(a.value): a.targets[0].id
+                for a in node.body
+                if isinstance(a, ast.Assign)
+            }
+        for fn in node.body:
+            if isinstance(fn, ast.FunctionDef) and fn.name == "__new__":
+                classes[node.name] = {a.arg: ast.unparse(a.annotation) for a in fn.args.kwonlyargs}
+    return classes, enums
+
+
+def _sdk_object(name: str, obj: dict, classes: dict, enums: dict):
+    """``obj`` built as foxglove-sdk's message ``name``: a wrong field name, type or enum value
+    fails here as it would fail to draw in Foxglove."""
+    import foxglove.messages as fm
+
+    params = classes[name]
+    assert set(obj) <= set(params), (name, sorted(set(obj) - set(params)))
+
+    def value(annotation: str, v):
+        annotation = annotation.replace(" | None", "")
+        if annotation.startswith("list["):
+            return [value(annotation[5:-1], x) for x in v]
+        if annotation in ("float", "int", "str", "bool"):
+            assert isinstance(v, float | int | str | bool), (name, annotation, v)
+            return float(v) if annotation == "float" else v
+        if annotation in ("Timestamp", "Duration"):
+            assert set(v) == {"sec", "nsec"}, (name, v)
+            return getattr(fm, annotation)(sec=v["sec"], nsec=v["nsec"])
+        if annotation in enums:
+            return getattr(getattr(fm, annotation), enums[annotation][v])
+        return _sdk_object(annotation, v, classes, enums)
+
+    return getattr(fm, name)(**{k: value(params[k], v) for k, v in obj.items()})
+
+
+def test_foxglove_channels_are_the_sdk_s_message_types(recorded):
+    pytest.importorskip("foxglove.messages")
+    classes, enums = _sdk_signatures()
+    _, topics = _by_topic(recorded)
+    seen = set()
+    for messages in topics.values():
+        for schema, _, _, msg in messages:
+            if schema.name.startswith("foxglove."):
+                sdk = _sdk_object(schema.name.removeprefix("foxglove."), msg, classes, enums)
+                assert sdk.encode()
+                seen.add(schema.name)
+    assert seen == {sch.IMAGE_ANNOTATIONS, sch.SCENE_UPDATE, sch.LOG}
