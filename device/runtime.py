@@ -339,7 +339,13 @@ def run(
             writer = SessionWriter(config.record.path, calibration=calibration, device=description)
             retention = Retention.of(config.record.path, config.record)
             retention.apply()  # at the start; then at most every prune_interval_min
-            recorder = ResultsRecorder(writer, images=config.record.images, retention=retention)
+            recorder = ResultsRecorder(
+                writer,
+                calibration,
+                config.stage_settings().camera_height,
+                images=config.record.images,
+                retention=retention,
+            )
         from hal.stream import SensorStream
 
         imu_unused = imu_unused_reason(config, calibration, sensors)

@@ -125,7 +125,7 @@ def test_the_daemon_recorder_keeps_no_image_with_images_false(tmp_path):
         mono.t = 30.0 * k
         frame = Frame(np.zeros((8, 8), np.uint8), k, 1_000 + k)
         imu = [ImuSample(t_host_ns=900 + k, gyro=(0.0, 0.0, 0.0), accel=(0.0, 0.0, 9.8))]
-        event = {"type": "place", "t_ns": 1_000 + k, "place": "corridor"}
+        event = {"type": "place", "t_ns": 1_000 + k, "category": "corridor", "confidence": 0.9}
         recorder(FrameWork(frame=frame, imu=tuple(imu), events=[event]))
     writer.close()
     assert not late.exists()  # the second due() (60 s) removed it
