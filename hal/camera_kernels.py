@@ -288,3 +288,89 @@ def _ocam_project(points, params, invpol, pixels, valid):
         pixels[i, 0] = xr * e + yr + cx
         pixels[i, 1] = xr * c + yr * d + cy
         valid[i] = True
+
+
+#: intrinsics of the omni Jacobian's columns, in order (``_omni_project_jacobian``)
+OMNI_JACOBIAN_PARAMS = ("fx", "fy", "cx", "cy", "skew", "xi", "k1", "k2", "p1", "p2")
+
+
+@njit(cache=True, nogil=True)
+def _omni_project_jacobian(points, params, pixels, d_intrinsics, d_point, valid):
+    """Unified-sphere projection with its analytic Jacobians (no fold or image test).
+
+    ``points`` (N, 3) camera frame; ``params`` the first 10 entries of the omni vector
+    (``[fx, fy, cx, cy, skew, xi, k1, k2, p1, p2]``). Writes ``pixels`` (N, 2),
+    ``d_intrinsics`` (N, 2, 10) d pixel / d params (the columns of
+    :data:`OMNI_JACOBIAN_PARAMS`), ``d_point`` (N, 2, 3) d pixel / d point and ``valid`` (N,):
+    False where the point has no projection (``z/|X| + xi <= 0``) or the distortion folds (its
+    Jacobian determinant <= 0); those rows are zeros.
+    """
+    fx, fy, cx, cy, skew, xi = params[0], params[1], params[2], params[3], params[4], params[5]
+    k1, k2, p1, p2 = params[6], params[7], params[8], params[9]
+    for i in range(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        n = math.sqrt(x * x + y * y + z * z)
+        den = z + xi * n  # = n (zs + xi)
+        for a in range(2):
+            pixels[i, a] = 0.0
+            for j in range(10):
+                d_intrinsics[i, a, j] = 0.0
+            for j in range(3):
+                d_point[i, a, j] = 0.0
+        if not (n > 0.0 and den > 0.0):
+            valid[i] = False
+            continue
+        mx = x / den
+        my = y / den
+        r2 = mx * mx + my * my
+        rad = 1.0 + k1 * r2 + k2 * r2 * r2
+        radp = 2.0 * k1 + 4.0 * k2 * r2
+        # d md / d m, symmetric
+        ja = rad + radp * mx * mx + 2.0 * p1 * my + 6.0 * p2 * mx
+        jb = radp * mx * my + 2.0 * p1 * mx + 2.0 * p2 * my
+        jc = rad + radp * my * my + 6.0 * p1 * my + 2.0 * p2 * mx
+        valid[i] = ja * jc - jb * jb > 0.0
+        mdx = mx * rad + 2.0 * p1 * mx * my + p2 * (r2 + 2.0 * mx * mx)
+        mdy = my * rad + p1 * (r2 + 2.0 * my * my) + 2.0 * p2 * mx * my
+        pixels[i, 0] = fx * mdx + skew * mdy + cx
+        pixels[i, 1] = fy * mdy + cy
+        # pixel = A md + c with A = [[fx, skew], [0, fy]]
+        d_intrinsics[i, 0, 0] = mdx
+        d_intrinsics[i, 1, 1] = mdy
+        d_intrinsics[i, 0, 2] = 1.0
+        d_intrinsics[i, 1, 3] = 1.0
+        d_intrinsics[i, 0, 4] = mdy
+        # d md / d (k1, k2, p1, p2)
+        dk = (mx * r2, my * r2, mx * r2 * r2, my * r2 * r2)
+        dp1x, dp1y = 2.0 * mx * my, r2 + 2.0 * my * my
+        dp2x, dp2y = r2 + 2.0 * mx * mx, 2.0 * mx * my
+        d_intrinsics[i, 0, 6] = fx * dk[0] + skew * dk[1]
+        d_intrinsics[i, 1, 6] = fy * dk[1]
+        d_intrinsics[i, 0, 7] = fx * dk[2] + skew * dk[3]
+        d_intrinsics[i, 1, 7] = fy * dk[3]
+        d_intrinsics[i, 0, 8] = fx * dp1x + skew * dp1y
+        d_intrinsics[i, 1, 8] = fy * dp1y
+        d_intrinsics[i, 0, 9] = fx * dp2x + skew * dp2y
+        d_intrinsics[i, 1, 9] = fy * dp2y
+        # d pixel / d m = A J
+        gux = fx * ja + skew * jb
+        guy = fx * jb + skew * jc
+        gvx = fy * jb
+        gvy = fy * jc
+        # d m / d xi = -m n / den
+        dmx_xi = -mx * n / den
+        dmy_xi = -my * n / den
+        d_intrinsics[i, 0, 5] = gux * dmx_xi + guy * dmy_xi
+        d_intrinsics[i, 1, 5] = gvx * dmx_xi + gvy * dmy_xi
+        # d den / d P = xi P / n + (0, 0, 1); d m / d P = (e_k - m d den / d P) / den
+        dd0 = xi * x / n
+        dd1 = xi * y / n
+        dd2 = xi * z / n + 1.0
+        for k in range(3):
+            ddk = dd0 if k == 0 else (dd1 if k == 1 else dd2)
+            dmx = ((1.0 if k == 0 else 0.0) - mx * ddk) / den
+            dmy = ((1.0 if k == 1 else 0.0) - my * ddk) / den
+            d_point[i, 0, k] = gux * dmx + guy * dmy
+            d_point[i, 1, k] = gvx * dmx + gvy * dmy

@@ -341,6 +341,52 @@ def distortion_safe_r2(distortion: Sequence[float], r2_fold: float = math.inf) -
     return np.ascontiguousarray(safe * safe, dtype=np.float64)
 
 
+def omni_project_jacobian(
+    points: np.ndarray, intrinsics: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Unified-sphere projection of ``points`` with its analytic Jacobians (numba kernel).
+
+    For calibration: no fold, field-of-view or image test beyond the projection existing.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Points in the camera frame (any unit).
+    intrinsics : 10 floats
+        ``[fx, fy, cx, cy, skew, xi, k1, k2, p1, p2]`` (the order of
+        ``hal.camera_kernels.OMNI_JACOBIAN_PARAMS``).
+
+    Returns
+    -------
+    pixels : (N, 2) float64
+    d_intrinsics : (N, 2, 10) float64
+        d pixel / d intrinsics, px per unit of each parameter.
+    d_point : (N, 2, 3) float64
+        d pixel / d point, px per unit of the points.
+    valid : (N,) bool
+        False where the point has no projection (``z/|X| + xi <= 0``) or the distortion folds;
+        those rows are zeros.
+
+    Raises
+    ------
+    ValueError
+        ``points`` not (N, 3), or not 10 finite intrinsics.
+    """
+    from hal.camera_kernels import _omni_project_jacobian
+
+    pts = _as_rows(points, 3, "points")
+    par = np.ascontiguousarray(intrinsics, dtype=np.float64).reshape(-1)
+    if par.shape != (10,) or not np.all(np.isfinite(par)):
+        raise ValueError(f"intrinsics must be 10 finite numbers, got {np.shape(intrinsics)}")
+    n = pts.shape[0]
+    pixels = np.empty((n, 2))
+    d_intr = np.empty((n, 2, 10))
+    d_pt = np.empty((n, 2, 3))
+    valid = np.empty(n, dtype=np.bool_)
+    _omni_project_jacobian(pts, par, pixels, d_intr, d_pt, valid)
+    return pixels, d_intr, d_pt, valid
+
+
 class OmniModel(CameraModel):
     """Unified sphere model (Mei; OpenCV ``omnidir``; Kalibr ``omni``) with radtan distortion.
 
@@ -723,5 +769,6 @@ __all__ = [
     "diamond_angle",
     "distortion_safe_r2",
     "fold_radius",
+    "omni_project_jacobian",
     "radial_fold_r2",
 ]
