@@ -1,0 +1,130 @@
+"""The checkerboard: its points on the board and its corners found in an image.
+
+``COLSxROWS`` is OpenCV's pattern size: the *inner* corners of a row and of a column (a board
+of 9 x 7 squares has 8 x 6). Corners come in OpenCV's order, row by row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+#: cornerSubPix's half window (px) and stop criteria
+SUBPIX_WINDOW = 4
+SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
+#: images whose shorter side is below this are also searched at twice the size (small squares)
+UPSCALE_BELOW = 800
+
+
+def parse_pattern(text: str) -> tuple[int, int]:
+    """``"COLSxROWS"`` -> ``(cols, rows)`` inner corners, each >= 2.
+
+    Raises
+    ------
+    ValueError
+        Not two integers >= 2 joined by ``x``.
+    """
+    parts = str(text).lower().split("x")
+    try:
+        cols, rows = (int(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--board: expected COLSxROWS inner corners (e.g. 8x6), got {text!r}")
+    if cols < 2 or rows < 2:
+        raise ValueError(f"--board: expected at least 2x2 inner corners, got {text!r}")
+    return cols, rows
+
+
+def board_points(pattern: tuple[int, int], square: float) -> np.ndarray:
+    """(cols * rows, 3) float64 m: the inner corners on the board (z = 0), OpenCV's order."""
+    cols, rows = pattern
+    j, i = np.mgrid[0:rows, 0:cols]
+    return np.stack([i.ravel(), j.ravel(), np.zeros(i.size)], axis=1) * float(square)
+
+
+@dataclass
+class Detection:
+    """The corners of one image, or why there are none.
+
+    Attributes
+    ----------
+    name : str
+        The image (its path).
+    corners : (cols * rows, 2) float64 or None
+        Pixels (column, row; origin at the centre of the top-left pixel).
+    reason : str
+        Empty when found, else why not ("no board found", "corners off the mirror ring", ...).
+    """
+
+    name: str
+    corners: np.ndarray | None
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.corners is not None
+
+
+def _masked(gray: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """The image with everything off the mask set to the ring's median gray (no rim edges)."""
+    if mask is None:
+        return gray
+    out = gray.copy()
+    out[~mask] = np.uint8(np.median(gray[mask])) if mask.any() else 0
+    return out
+
+
+def _classic(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | None:
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, corners = cv2.findChessboardCorners(gray, pattern, flags=flags)
+    if not ok:
+        return None
+    win = (SUBPIX_WINDOW, SUBPIX_WINDOW)
+    corners = cv2.cornerSubPix(gray, corners, win, (-1, -1), SUBPIX_CRITERIA)
+    return corners.reshape(-1, 2).astype(np.float64)
+
+
+def _sector(gray: np.ndarray, pattern: tuple[int, int], scale: int) -> np.ndarray | None:
+    img = gray
+    if scale != 1:
+        img = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    ok, corners = cv2.findChessboardCornersSB(img, pattern, flags=flags)
+    if not ok:
+        return None
+    # pixel centres: u = (u' + 0.5) / scale - 0.5
+    return (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5
+
+
+def find_corners(
+    gray: np.ndarray,
+    pattern: tuple[int, int],
+    *,
+    mask: np.ndarray | None = None,
+    name: str = "image",
+) -> Detection:
+    """The board's inner corners in ``gray`` ((H, W) uint8), inside ``mask`` ((H, W) bool).
+
+    OpenCV's ``findChessboardCorners`` + ``cornerSubPix`` first (fast); where it fails,
+    ``findChessboardCornersSB`` (the sector-based detector: sturdier on the warped squares of a
+    mirror image), also on a 2x copy of a small image. Corners off the mask are refused.
+    """
+    if gray.ndim != 2 or gray.dtype != np.uint8:
+        raise ValueError(f"{name}: expected a grayscale uint8 image, got {gray.dtype} {gray.shape}")
+    img = _masked(gray, mask)
+    corners = _classic(img, pattern)
+    if corners is None:
+        corners = _sector(img, pattern, 1)
+    if corners is None and min(img.shape) < UPSCALE_BELOW:
+        corners = _sector(img, pattern, 2)
+    if corners is None:
+        return Detection(name, None, f"no {pattern[0]}x{pattern[1]} board found")
+    if mask is not None:
+        h, w = mask.shape
+        iu = np.clip(np.rint(corners[:, 0]).astype(int), 0, w - 1)
+        iv = np.clip(np.rint(corners[:, 1]).astype(int), 0, h - 1)
+        off = int(np.count_nonzero(~mask[iv, iu]))
+        if off:
+            return Detection(name, None, f"{off} corners off the mirror ring")
+    return Detection(name, corners)
