@@ -8,6 +8,7 @@ Subcommands::
     omnihelm calib project FILE --point X Y Z [...]      points -> pixels (null: not seen)
     omnihelm calib ring IMAGE [--calib FILE] [--json]    mirror ring (and confidence) from the image
     omnihelm calib bench [--json]                        median timings of lift/project
+    omnihelm calib camera IMAGES... --board CxR --square M   calibrate from checkerboard images
 
 Every command that reads a calibration takes ``--size W H`` (for files without an image size),
 ``--camera NAME`` (Kalibr camchain), ``--crop X0 Y0 W H`` and ``--scale F`` (the calibration of a
@@ -23,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from device.commands import _calib_camera
 from device.commands._common import print_json
 
 #: calibration used by ``calib bench`` when no file is given: the example of issue 2 (1280x1024)
@@ -336,3 +338,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--repeat", type=int, default=5, help="timed runs (default 5)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_bench)
+
+    _calib_camera.register(sub)

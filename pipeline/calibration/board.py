@@ -11,8 +11,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-#: cornerSubPix's half window (px) and stop criteria
-SUBPIX_WINDOW = 4
+#: cornerSubPix's largest half window (px), its share of the nearest corner's distance (a window
+#: reaching the next corner pulls towards it) and stop criteria
+SUBPIX_WINDOW = 5
+SUBPIX_SHARE = 0.4
 SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
 #: images whose shorter side is below this are also searched at twice the size (small squares)
 UPSCALE_BELOW = 800
@@ -80,8 +82,11 @@ def _classic(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | None:
     ok, corners = cv2.findChessboardCorners(gray, pattern, flags=flags)
     if not ok:
         return None
-    win = (SUBPIX_WINDOW, SUBPIX_WINDOW)
-    corners = cv2.cornerSubPix(gray, corners, win, (-1, -1), SUBPIX_CRITERIA)
+    pts = corners.reshape(-1, 2)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    half = int(np.clip(SUBPIX_SHARE * float(np.min(d)), 2, SUBPIX_WINDOW))
+    corners = cv2.cornerSubPix(gray, corners, (half, half), (-1, -1), SUBPIX_CRITERIA)
     return corners.reshape(-1, 2).astype(np.float64)
 
 

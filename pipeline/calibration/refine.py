@@ -210,7 +210,7 @@ def refine_omni(
             lam *= 4.0
         if not improved:
             break
-        step = float(np.max(np.abs(dk) / np.maximum(np.abs(k[free]), 1e-3)))
+        step = float(np.max(np.abs(dk) / np.maximum(np.abs(k[free]), 1e-3), initial=0.0))
         k, pose, res, jk, jp = k_new, pose_new, res_new, jk_new, jp_new
         done = cost - cost_new <= TOLERANCE * cost or step < TOLERANCE
         cost = cost_new

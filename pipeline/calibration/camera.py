@@ -1,0 +1,191 @@
+"""The whole camera calibration: images of a checkerboard -> a :class:`Calibration`.
+
+1. The mirror ring on the images (:func:`hal.mirror_ring.estimate_mirror_ring` on up to
+   :data:`RING_IMAGES` of them, the median of those found): the corners' mask, the model's
+   starting centre and the calibration's ``[mirror]``.
+2. The corners of every image (:func:`.board.find_corners`); failures are listed, not fatal.
+3. The initial estimate (:mod:`.mei_init` for omni, :mod:`.scaramuzza` for ocam).
+4. The refinement (:func:`.refine.refine_omni`); an image whose RMS is more than
+   :data:`OUTLIER_RMS` times the median (and above :data:`OUTLIER_FLOOR_PX`) has misplaced
+   corners: it is dropped with its reason and the rest refined again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hal.calibration import Calibration, MirrorRing
+from hal.camera_kernels import OMNI_JACOBIAN_PARAMS
+from pipeline.calibration.board import Detection, board_points, find_corners
+from pipeline.calibration.mei_init import initial_estimate
+from pipeline.calibration.refine import OmniFit, refine_omni
+
+#: images the mirror ring is estimated on
+RING_IMAGES = 3
+#: corners kept this many pixels inside the ring's rims (the rims' blur)
+RING_MARGIN_PX = 2.0
+#: fewest images with corners a calibration is made from
+MIN_IMAGES = 3
+#: an image with RMS above this many times the median (and the floor) is dropped
+OUTLIER_RMS = 3.0
+OUTLIER_FLOOR_PX = 0.5
+MODELS = ("omni", "ocam")
+
+
+@dataclass
+class CameraCalibration:
+    """What :func:`calibrate_camera` found.
+
+    Attributes
+    ----------
+    calibration : Calibration
+        The model, with its ``[mirror]`` ring when one was found.
+    detections : list of Detection
+        Every image's corners or reason (the refinement's rejections included).
+    used : list of str
+        Names of the images the model was fitted to, in order.
+    rms : dict of str -> float
+        RMS reprojection error per used image, px.
+    rms_all : float
+        Over every corner used, px.
+    std : dict of str -> float
+        Standard deviations of the fitted parameters (omni: ``fx fy cx cy skew xi k1 k2 p1 p2``).
+    residuals : dict of str -> (N, 2) float64
+        Projection minus detection per used image, px.
+    ring_found : bool
+        Whether the mirror ring was found on the images.
+    """
+
+    calibration: Calibration
+    detections: list[Detection]
+    used: list[str]
+    rms: dict[str, float]
+    rms_all: float
+    std: dict[str, float]
+    residuals: dict[str, np.ndarray] = field(repr=False)
+    ring_found: bool = True
+
+    @property
+    def failed(self) -> list[Detection]:
+        """The images not used, with their reasons."""
+        return [d for d in self.detections if not d.ok]
+
+
+def find_ring(images: list[np.ndarray]) -> MirrorRing | None:
+    """The median ring of the first :data:`RING_IMAGES` images where one is found, or None."""
+    from hal.mirror_ring import estimate_mirror_ring
+
+    rings = []
+    for img in images[:RING_IMAGES]:
+        try:
+            rings.append(estimate_mirror_ring(img).mirror)
+        except ValueError:
+            continue
+    if not rings:
+        return None
+    c = np.median([r.center for r in rings], axis=0)
+    rad = np.median([r.radius for r in rings], axis=0)
+    return MirrorRing((float(c[0]), float(c[1])), (float(rad[0]), float(rad[1])))
+
+
+def calibrate_camera(
+    images: list[tuple[str, np.ndarray]],
+    pattern: tuple[int, int],
+    square: float,
+    *,
+    model: str = "omni",
+    mirror: MirrorRing | None = None,
+) -> CameraCalibration:
+    """Calibrate the camera from ``images`` ``[(name, (H, W) uint8), ...]`` of a ``pattern``
+    (inner corners) board of ``square`` m squares.
+
+    ``mirror`` (optional) is the ring to use instead of estimating it.
+
+    Raises
+    ------
+    ValueError
+        Fewer than :data:`MIN_IMAGES` images with corners, images of different sizes, an
+        unknown model, or a square that is not a positive length.
+    """
+    if model not in MODELS:
+        raise ValueError(f"--model {model}: expected one of {', '.join(MODELS)}")
+    if not (square > 0 and math.isfinite(square)):
+        raise ValueError(f"--square {square}: expected the squares' side in metres, > 0")
+    if not images:
+        raise ValueError("calib camera: no images")
+    shapes = {img.shape for _, img in images}
+    if len(shapes) != 1:
+        raise ValueError(f"calib camera: the images have different sizes {sorted(shapes)}")
+    h, w = images[0][1].shape
+    ring = mirror if mirror is not None else find_ring([img for _, img in images])
+    mask = ring.mask((h, w), RING_MARGIN_PX) if ring is not None else None
+    detections = [find_corners(img, pattern, mask=mask, name=name) for name, img in images]
+    good = [d for d in detections if d.ok]
+    if len(good) < MIN_IMAGES:
+        raise ValueError(
+            f"calib camera: the {pattern[0]}x{pattern[1]} board was found in {len(good)} of "
+            f"{len(images)} images; at least {MIN_IMAGES} are needed"
+        )
+    board = board_points(pattern, square)
+    center = ring.center if ring is not None else ((w - 1) / 2, (h - 1) / 2)
+    if model == "ocam":
+        from pipeline.calibration.scaramuzza import calibrate_ocam
+
+        return calibrate_ocam(board, detections, pattern, (w, h), center, ring)
+    gamma, poses = initial_estimate(board, [d.corners for d in good], pattern, center)
+    k0 = np.array([gamma, gamma, center[0], center[1], 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    fit = refine_omni(board, [d.corners for d in good], k0, poses)
+    med = float(np.median(fit.rms))
+    bad = [
+        i
+        for i, r in enumerate(fit.rms)
+        if r > OUTLIER_RMS * med and r > OUTLIER_FLOOR_PX
+    ]
+    if bad and len(good) - len(bad) >= MIN_IMAGES:
+        for i in bad:
+            good[i].reason = (
+                f"reprojection RMS {fit.rms[i]:.2f} px, {fit.rms[i] / med:.1f}x the median: "
+                "corners misplaced"
+            )
+            good[i].corners = None
+        keep = [i for i in range(len(good)) if i not in bad]
+        fit = refine_omni(
+            board,
+            [good[i].corners for i in keep],
+            fit.intrinsics,
+            [fit.poses[i] for i in keep],
+        )
+        good = [good[i] for i in keep]
+    return _omni_result(fit, good, detections, (w, h), ring)
+
+
+def _omni_result(
+    fit: OmniFit, good: list[Detection], detections, size, ring: MirrorRing | None
+) -> CameraCalibration:
+    fx, fy, cx, cy, skew, xi, k1, k2, p1, p2 = (float(v) for v in fit.intrinsics)
+    if xi < 0:
+        raise ValueError(f"calib camera: the fit gave xi = {xi:.3g} < 0; take more varied views")
+    calib = Calibration(
+        "omni",
+        (int(size[0]), int(size[1])),
+        (cx, cy),
+        focal=(fx, fy),
+        xi=xi,
+        distortion=(k1, k2, p1, p2),
+        skew=skew,
+        mirror=ring,
+    )
+    calib.check_usable()
+    return CameraCalibration(
+        calibration=calib,
+        detections=detections,
+        used=[d.name for d in good],
+        rms={d.name: r for d, r in zip(good, fit.rms, strict=True)},
+        rms_all=fit.rms_all,
+        std={n: float(s) for n, s in zip(OMNI_JACOBIAN_PARAMS, fit.std, strict=True)},
+        residuals={d.name: r for d, r in zip(good, fit.residuals, strict=True)},
+        ring_found=ring is not None,
+    )
