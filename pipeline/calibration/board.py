@@ -21,20 +21,22 @@ UPSCALE_BELOW = 800
 
 
 def parse_pattern(text: str) -> tuple[int, int]:
-    """``"COLSxROWS"`` -> ``(cols, rows)`` inner corners, each >= 2.
+    """``"COLSxROWS"`` -> ``(cols, rows)`` inner corners, each >= 3 (OpenCV's detectors' least).
 
     Raises
     ------
     ValueError
-        Not two integers >= 2 joined by ``x``.
+        Not two integers >= 3 joined by ``x``.
     """
     parts = str(text).lower().split("x")
     try:
         cols, rows = (int(p) for p in parts)
     except ValueError:
-        raise ValueError(f"--board: expected COLSxROWS inner corners (e.g. 8x6), got {text!r}")
-    if cols < 2 or rows < 2:
-        raise ValueError(f"--board: expected at least 2x2 inner corners, got {text!r}")
+        raise ValueError(
+            f"--board: expected COLSxROWS inner corners (e.g. 8x6), got {text!r}"
+        ) from None
+    if cols < 3 or rows < 3:
+        raise ValueError(f"--board: expected at least 3x3 inner corners, got {text!r}")
     return cols, rows
 
 
@@ -77,29 +79,32 @@ def _masked(gray: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return out
 
 
-def _classic(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | None:
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-    ok, corners = cv2.findChessboardCorners(gray, pattern, flags=flags)
-    if not ok:
-        return None
-    pts = corners.reshape(-1, 2)
+def _subpix(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """``corners`` (N, 2) refined by cornerSubPix, its window below the corners' spacing."""
+    pts = corners.reshape(-1, 2).astype(np.float32)
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
     np.fill_diagonal(d, np.inf)
     half = int(np.clip(SUBPIX_SHARE * float(np.min(d)), 2, SUBPIX_WINDOW))
-    corners = cv2.cornerSubPix(gray, corners, (half, half), (-1, -1), SUBPIX_CRITERIA)
-    return corners.reshape(-1, 2).astype(np.float64)
+    refined = cv2.cornerSubPix(gray, pts.reshape(-1, 1, 2), (half, half), (-1, -1), SUBPIX_CRITERIA)
+    return refined.reshape(-1, 2).astype(np.float64)
+
+
+def _classic(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | None:
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, corners = cv2.findChessboardCorners(gray, pattern, flags=flags)
+    return _subpix(gray, corners) if ok else None
 
 
 def _sector(gray: np.ndarray, pattern: tuple[int, int], scale: int) -> np.ndarray | None:
     img = gray
     if scale != 1:
         img = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
-    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    ok, corners = cv2.findChessboardCornersSB(img, pattern, flags=flags)
+    # without CALIB_CB_ACCURACY (3-4x slower): cornerSubPix on the image refines them
+    ok, corners = cv2.findChessboardCornersSB(img, pattern, flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
     if not ok:
         return None
     # pixel centres: u = (u' + 0.5) / scale - 0.5
-    return (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5
+    return _subpix(gray, (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5)
 
 
 def find_corners(

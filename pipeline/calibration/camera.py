@@ -13,6 +13,8 @@
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +35,8 @@ MIN_IMAGES = 3
 OUTLIER_RMS = 3.0
 OUTLIER_FLOOR_PX = 0.5
 MODELS = ("omni", "ocam")
+#: the starts of xi the refinement is run from (the first is Mei and Rives')
+XI_STARTS = (1.0, 1.5, 2.0)
 
 
 @dataclass
@@ -55,6 +59,8 @@ class CameraCalibration:
         Standard deviations of the fitted parameters (omni: ``fx fy cx cy skew xi k1 k2 p1 p2``).
     residuals : dict of str -> (N, 2) float64
         Projection minus detection per used image, px.
+    poses : dict of str -> (R (3, 3), t (3,))
+        The board's pose per used image (``p_cam = R p_board + t``, m).
     ring_found : bool
         Whether the mirror ring was found on the images.
     """
@@ -66,6 +72,7 @@ class CameraCalibration:
     rms_all: float
     std: dict[str, float]
     residuals: dict[str, np.ndarray] = field(repr=False)
+    poses: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False, default_factory=dict)
     ring_found: bool = True
 
     @property
@@ -122,7 +129,11 @@ def calibrate_camera(
     h, w = images[0][1].shape
     ring = mirror if mirror is not None else find_ring([img for _, img in images])
     mask = ring.mask((h, w), RING_MARGIN_PX) if ring is not None else None
-    detections = [find_corners(img, pattern, mask=mask, name=name) for name, img in images]
+    # OpenCV's detectors release the GIL: one thread per core
+    with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 4))) as pool:
+        detections = list(
+            pool.map(lambda item: find_corners(item[1], pattern, mask=mask, name=item[0]), images)
+        )
     good = [d for d in detections if d.ok]
     if len(good) < MIN_IMAGES:
         raise ValueError(
@@ -136,8 +147,7 @@ def calibrate_camera(
 
         return calibrate_ocam(board, detections, pattern, (w, h), center, ring)
     gamma, poses = initial_estimate(board, [d.corners for d in good], pattern, center)
-    k0 = np.array([gamma, gamma, center[0], center[1], 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
-    fit = refine_omni(board, [d.corners for d in good], k0, poses)
+    fit = refine_from_starts(board, [d.corners for d in good], gamma, center, poses)
     med = float(np.median(fit.rms))
     bad = [
         i
@@ -160,6 +170,22 @@ def calibrate_camera(
         )
         good = [good[i] for i in keep]
     return _omni_result(fit, good, detections, (w, h), ring)
+
+
+def refine_from_starts(board, corner_sets, gamma: float, center, poses) -> OmniFit:
+    """The best of :func:`~.refine.refine_omni` from Mei and Rives' start (xi = 1, focal gamma)
+    and from the larger xi of :data:`XI_STARTS`: the cost has a local minimum near xi = 1 when
+    the truth's xi is well above it and the distortion absorbs the difference (measured: a
+    start at xi 1 stuck at RMS 1.7x the truth's with xi 1.32). Each start keeps the centre's
+    scale, ``focal / (1 + xi) = gamma / 2``, and the poses of the initial estimate."""
+    best = None
+    for xi in XI_STARTS:
+        f = gamma * (1.0 + xi) / 2.0
+        k0 = np.array([f, f, center[0], center[1], 0.0, xi, 0.0, 0.0, 0.0, 0.0])
+        fit = refine_omni(board, corner_sets, k0, poses)
+        if best is None or fit.rms_all < best.rms_all:
+            best = fit
+    return best
 
 
 def _omni_result(
@@ -187,5 +213,23 @@ def _omni_result(
         rms_all=fit.rms_all,
         std={n: float(s) for n, s in zip(OMNI_JACOBIAN_PARAMS, fit.std, strict=True)},
         residuals={d.name: r for d, r in zip(good, fit.residuals, strict=True)},
+        poses={d.name: p for d, p in zip(good, fit.poses, strict=True)},
         ring_found=ring is not None,
     )
+
+
+def model_difference(truth: Calibration, found: Calibration, *, grid: int = 60) -> float:
+    """Largest distance (px) between the pixels ``truth`` and ``found`` give the same bearings:
+    the bearings of a ``grid`` x ``grid`` lattice of pixels on ``truth``'s mirror ring (the
+    whole image without one) projected through ``found``. ``inf`` when ``found`` loses one."""
+    w, h = truth.size
+    u, v = np.meshgrid(np.linspace(0, w - 1, grid), np.linspace(0, h - 1, grid))
+    px = np.stack([u.ravel(), v.ravel()], axis=1)
+    if truth.mirror is not None:
+        px = px[truth.mirror.contains(px[:, 0], px[:, 1], RING_MARGIN_PX)]
+    rays = truth.camera_model().lift(px)
+    ok = np.all(np.isfinite(rays), axis=1)
+    pix, valid = found.camera_model().project(rays[ok], within_image=False)
+    if not valid.all():
+        return math.inf
+    return float(np.max(np.linalg.norm(pix - px[ok], axis=1)))

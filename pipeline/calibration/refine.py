@@ -193,8 +193,10 @@ def refine_omni(
             CB = np.einsum("ikl,ilm->ikm", C, Binv)
             S = Ad - np.einsum("ikm,inm->kn", CB, C)
             rhs = -gk + np.einsum("ikm,im->k", CB, gp)
+            # Jacobi scaling: focal (hundreds of px) and distortion (hundredths) in one system
+            dsc = 1.0 / np.sqrt(np.maximum(np.diag(S), 1e-300))
             try:
-                dk = np.linalg.solve(S, rhs)
+                dk = dsc * np.linalg.solve(S * dsc[:, None] * dsc[None, :], dsc * rhs)
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue
@@ -209,6 +211,7 @@ def refine_omni(
                 break
             lam *= 4.0
         if not improved:
+            stop = "no step lowers the cost"
             break
         step = float(np.max(np.abs(dk) / np.maximum(np.abs(k[free]), 1e-3), initial=0.0))
         k, pose, res, jk, jp = k_new, pose_new, res_new, jk_new, jp_new
