@@ -56,13 +56,17 @@ def pose_from_rays(board: np.ndarray, rays: np.ndarray) -> tuple[np.ndarray, np.
     mu = xy.mean(axis=0)
     s = float(np.sqrt(np.mean(np.sum((xy - mu) ** 2, axis=1)))) or 1.0
     q = np.column_stack([(xy - mu) / s, np.ones(len(xy))])
-    rows = []
-    for (x, y, z), p in zip(rays, q, strict=True):
-        # ray x (H p) = 0: two independent rows (of the three)
-        rows.append(np.concatenate([np.zeros(3), -z * p, y * p]))
-        rows.append(np.concatenate([z * p, np.zeros(3), -x * p]))
-        rows.append(np.concatenate([-y * p, x * p, np.zeros(3)]))
-    _, _, vt = np.linalg.svd(np.asarray(rows))
+    # ray x (H p) = 0: three rows per point (two independent)
+    x, y, z = rays[:, 0:1], rays[:, 1:2], rays[:, 2:3]
+    zero = np.zeros_like(q)
+    rows = np.concatenate(
+        [
+            np.hstack([zero, -z * q, y * q]),
+            np.hstack([z * q, zero, -x * q]),
+            np.hstack([-y * q, x * q, zero]),
+        ]
+    )
+    _, _, vt = np.linalg.svd(rows, full_matrices=False)
     H = vt[-1].reshape(3, 3)
     # undo the normalisation: p_norm = N p with N = [[1/s, 0, -mu/s], [0, 1/s, ...], [0, 0, 1]]
     N = np.array([[1 / s, 0, -mu[0] / s], [0, 1 / s, -mu[1] / s], [0, 0, 1.0]])

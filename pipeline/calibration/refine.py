@@ -18,7 +18,6 @@ optimum (``S`` the Schur complement: the intrinsics' block of the inverse normal
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -48,16 +47,16 @@ def _skew(p: np.ndarray) -> np.ndarray:
 
 
 def right_jacobian(w: np.ndarray) -> np.ndarray:
-    """(3, 3) right Jacobian of SO(3) at the rotation vector ``w`` (rad)."""
-    th = float(np.linalg.norm(w))
-    W = _skew(np.asarray(w, dtype=np.float64).reshape(1, 3))[0]
-    if th < 1e-8:
-        return np.eye(3) - 0.5 * W
-    return (
-        np.eye(3)
-        - (1 - math.cos(th)) / th**2 * W
-        + (th - math.sin(th)) / th**3 * (W @ W)
-    )
+    """(n, 3, 3) right Jacobians of SO(3) at the rotation vectors ``w`` (n, 3), rad:
+    ``J_r = I - (1 - cos t) / t^2 [w]x + (t - sin t) / t^3 [w]x^2``."""
+    w = np.asarray(w, dtype=np.float64).reshape(-1, 3)
+    th = np.linalg.norm(w, axis=1)
+    W = _skew(w)
+    small = th < 1e-8
+    t = np.where(small, 1.0, th)
+    a = np.where(small, 0.5, (1 - np.cos(t)) / t**2)
+    b = np.where(small, 1.0 / 6.0, (t - np.sin(t)) / t**3)
+    return np.eye(3)[None] - a[:, None, None] * W + b[:, None, None] * (W @ W)
 
 
 @dataclass
@@ -110,6 +109,24 @@ def huber_cost(lengths: np.ndarray, f_scale: float) -> float:
     return float(np.sum(np.where(inner, 0.5 * e * e, f_scale * (e - 0.5 * f_scale))))
 
 
+def _normal(jk, jp, res, wts):
+    """The weighted normal equations' blocks: ``A`` (nf, nf) of the intrinsics, ``B`` (n, 6, 6)
+    of each pose, ``C`` (n, nf, 6) between them, and the gradients ``gk`` (nf,), ``gp`` (n, 6)."""
+    n_img = jk.shape[0]
+    w2 = np.repeat(wts, 2, axis=1)[:, :, None]  # (n, 2P, 1): both coordinates of a corner
+    Jk = jk.reshape(n_img, -1, jk.shape[-1])
+    Jp = jp.reshape(n_img, -1, 6)
+    r = res.reshape(n_img, -1, 1)
+    Jkt = Jk.transpose(0, 2, 1)
+    Jpt = Jp.transpose(0, 2, 1)
+    A = np.sum(Jkt @ (w2 * Jk), axis=0)
+    C = Jkt @ (w2 * Jp)
+    B = Jpt @ (w2 * Jp)
+    gk = np.sum(Jkt @ (w2 * r), axis=0)[:, 0]
+    gp = (Jpt @ (w2 * r))[:, :, 0]
+    return A, B, C, gk, gp
+
+
 def refine_omni(
     board: np.ndarray,
     corner_sets: list[np.ndarray],
@@ -158,20 +175,26 @@ def refine_omni(
     pose = np.stack([np.concatenate([cv2.Rodrigues(R)[0].ravel(), t]) for R, t in poses])
     skew_board = _skew(board)
 
+    n_pts = board.shape[0]
+
     def evaluate(k: np.ndarray, pose: np.ndarray, want_jac: bool):
-        res = np.empty_like(obs)
-        jk = np.empty(obs.shape + (nf,)) if want_jac else None
-        jp = np.empty(obs.shape + (6,)) if want_jac else None
-        for i in range(n_img):
-            w, t = pose[i, :3], pose[i, 3:]
-            R = cv2.Rodrigues(w)[0]
-            pix, d_k, d_p, ok = omni_project_jacobian(board @ R.T + t, k)
-            # a point with no projection: a large residual, no gradient (it is down-weighted)
-            res[i] = np.where(ok[:, None], pix - obs[i], 1e3)
-            if want_jac:
-                jk[i] = d_k[:, :, free]
-                jp[i, :, :, :3] = d_p @ (-(R[None] @ skew_board) @ right_jacobian(w))
-                jp[i, :, :, 3:] = d_p
+        Rs = np.stack([cv2.Rodrigues(pose[i, :3])[0] for i in range(n_img)])
+        X = np.einsum("ikl,pl->ipk", Rs, board) + pose[:, None, 3:]
+        pix, d_k, d_p, ok = omni_project_jacobian(X.reshape(-1, 3), k)
+        pix = pix.reshape(obs.shape)
+        ok = ok.reshape(n_img, n_pts)
+        # a point with no projection: a large residual, no gradient (it is down-weighted)
+        res = np.where(ok[..., None], pix - obs, 1e3)
+        if not want_jac:
+            return res, None, None
+        jk = d_k[:, :, free].reshape(obs.shape + (nf,))
+        d_p = d_p.reshape(n_img, n_pts, 2, 3)
+        # d X / d w = -R [p]x J_r(w), per image and point
+        Jr = right_jacobian(pose[:, :3])
+        dXdw = -(Rs[:, None] @ skew_board[None]) @ Jr[:, None]
+        jp = np.empty(obs.shape + (6,))
+        jp[..., :3] = d_p @ dXdw
+        jp[..., 3:] = d_p
         return res, jk, jp
 
     res, jk, jp = evaluate(k, pose, True)
@@ -179,20 +202,15 @@ def refine_omni(
     lam = 1e-3
     it = 0
     for it in range(1, max_iterations + 1):
-        wts = huber_weights(np.linalg.norm(res, axis=2), f_scale)
-        A = np.einsum("ipak,ip,ipal->kl", jk, wts, jk)
-        C = np.einsum("ipak,ip,ipal->ikl", jk, wts, jp)
-        B = np.einsum("ipak,ip,ipal->ikl", jp, wts, jp)
-        gk = np.einsum("ipak,ip,ipa->k", jk, wts, res)
-        gp = np.einsum("ipak,ip,ipa->ik", jp, wts, res)
+        A, B, C, gk, gp = _normal(jk, jp, res, huber_weights(np.linalg.norm(res, axis=2), f_scale))
         improved = False
         while lam < 1e12:
             Ad = A + lam * np.diag(np.diag(A))
-            Bd = B + lam * np.einsum("ik,kl->ikl", np.einsum("ikk->ik", B), np.eye(6))
+            Bd = B + lam * (np.diagonal(B, axis1=1, axis2=2)[:, :, None] * np.eye(6))
             Binv = np.linalg.inv(Bd)
-            CB = np.einsum("ikl,ilm->ikm", C, Binv)
-            S = Ad - np.einsum("ikm,inm->kn", CB, C)
-            rhs = -gk + np.einsum("ikm,im->k", CB, gp)
+            CB = C @ Binv
+            S = Ad - np.sum(CB @ C.transpose(0, 2, 1), axis=0)
+            rhs = -gk + np.sum(CB @ gp[:, :, None], axis=0)[:, 0]
             # Jacobi scaling: focal (hundreds of px) and distortion (hundredths) in one system
             dsc = 1.0 / np.sqrt(np.maximum(np.diag(S), 1e-300))
             try:
@@ -200,7 +218,7 @@ def refine_omni(
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue
-            dp = np.einsum("ikl,il->ik", Binv, -gp - np.einsum("ikl,k->il", C, dk))
+            dp = (Binv @ (-gp - C.transpose(0, 2, 1) @ dk)[:, :, None])[:, :, 0]
             k_new = k.copy()
             k_new[free] += dk
             pose_new = pose + dp
@@ -222,10 +240,8 @@ def refine_omni(
             break
     # the intrinsics' covariance: sigma^2 times the inverse Schur complement (no damping)
     wts = huber_weights(np.linalg.norm(res, axis=2), f_scale)
-    A = np.einsum("ipak,ip,ipal->kl", jk, wts, jk)
-    C = np.einsum("ipak,ip,ipal->ikl", jk, wts, jp)
-    B = np.einsum("ipak,ip,ipal->ikl", jp, wts, jp)
-    S = A - np.einsum("ikl,ilm,inm->kn", C, np.linalg.pinv(B), C)
+    A, B, C, _, _ = _normal(jk, jp, res, wts)
+    S = A - np.sum(C @ np.linalg.pinv(B) @ C.transpose(0, 2, 1), axis=0)
     dof = max(res.size - nf - 6 * n_img, 1)
     sigma2 = float(np.sum(wts[..., None] * res**2)) / dof
     std = np.zeros(10)
