@@ -235,7 +235,9 @@ class BoardRenderer:
         self._bear = np.ascontiguousarray(bearings[self._idx])
         # the room: smooth variation over the sphere (a few random waves of the bearing)
         wave_rng = np.random.default_rng(2017)
-        self._waves = wave_rng.normal(size=(6, 3)) * np.array([[2.0], [3.0], [5.0], [8.0], [13.0], [21.0]])
+        self._waves = wave_rng.normal(size=(6, 3)) * np.array(
+            [[2.0], [3.0], [5.0], [8.0], [13.0], [21.0]]
+        )
         self._phases = wave_rng.uniform(0, 2 * math.pi, size=6)
         self._amps = np.array([1.0, 0.8, 0.6, 0.5, 0.35, 0.25])
         self._bg = self._background(self._bear)
@@ -335,8 +337,12 @@ class BoardRenderer:
         gray = tone_curve(img2.ravel() * self._vig)
         gray = np.where(self._scene, gray, self._fixed)
         if noise_sigma > 0:
-            gen = rng if rng is not None else np.random.default_rng(
-                int.from_bytes(np.concatenate([R.ravel(), t]).tobytes()[-8:], "little")
+            gen = (
+                rng
+                if rng is not None
+                else np.random.default_rng(
+                    int.from_bytes(np.concatenate([R.ravel(), t]).tobytes()[-8:], "little")
+                )
             )
             gray = gray + gen.normal(0.0, float(noise_sigma), size=gray.shape)
         image = np.clip(np.rint(gray), 0, 255).astype(np.uint8).reshape(h, w)

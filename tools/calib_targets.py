@@ -50,7 +50,9 @@ def distorted_1280() -> Calibration:
         distortion=(0.0731, 0.0754, 0.0006, -0.0010),
     )
     model = calib.camera_model()
-    rays = np.array([[math.sin(math.radians(a)), 0.0, math.cos(math.radians(a))] for a in (50, 110)])
+    rays = np.array(
+        [[math.sin(math.radians(a)), 0.0, math.cos(math.radians(a))] for a in (50, 110)]
+    )
     pix, _ = model.project(rays, within_image=False)
     r = np.abs(pix[:, 0] - calib.center[0])
     return calib.with_mirror(MirrorRing(calib.center, (float(r[0]), float(min(r[1], 480.0)))))
@@ -93,7 +95,9 @@ def measure(name: str, truth: Calibration, n: int, seed: int) -> dict:
         "size": list(truth.size),
         "images": n,
         "used": len(res.used),
-        "focal_err_pct": round(100 * max(abs(a / b - 1) for a, b in zip(found.focal, truth.focal, strict=True)), 3),
+        "focal_err_pct": round(
+            100 * max(abs(a / b - 1) for a, b in zip(found.focal, truth.focal, strict=True)), 3
+        ),
         "center_err_px": round(float(np.hypot(*np.subtract(found.center, truth.center))), 3),
         "xi_err_pct": round(100 * abs(found.xi / truth.xi - 1), 3),
         "bearing_px": round(model_difference(truth, found), 4),

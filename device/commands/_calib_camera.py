@@ -208,9 +208,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "OCam) to images of a checkerboard held round the helmet; write it with its mirror ring.",
     )
     p.add_argument("images", metavar="IMAGES", nargs="+", help="images of the board")
-    p.add_argument(
-        "--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 8x6"
-    )
+    p.add_argument("--board", required=True, metavar="COLSxROWS", help="inner corners, e.g. 8x6")
     p.add_argument(
         "--square", required=True, type=float, metavar="METRES", help="side of a square, m"
     )

@@ -149,11 +149,7 @@ def calibrate_camera(
     gamma, poses = initial_estimate(board, [d.corners for d in good], pattern, center)
     fit = refine_from_starts(board, [d.corners for d in good], gamma, center, poses)
     med = float(np.median(fit.rms))
-    bad = [
-        i
-        for i, r in enumerate(fit.rms)
-        if r > OUTLIER_RMS * med and r > OUTLIER_FLOOR_PX
-    ]
+    bad = [i for i, r in enumerate(fit.rms) if r > OUTLIER_RMS * med and r > OUTLIER_FLOOR_PX]
     if bad and len(good) - len(bad) >= MIN_IMAGES:
         for i in bad:
             good[i].reason = (

@@ -137,7 +137,10 @@ def initial_estimate(
     for gamma in trial:
         poses = [pose_from_rays(board, lift_parabolic(c, gamma, center)) for c in corner_sets]
         err = np.concatenate(
-            [_reprojection(board, c, gamma, center, R, t) for c, (R, t) in zip(corner_sets, poses, strict=True)]
+            [
+                _reprojection(board, c, gamma, center, R, t)
+                for c, (R, t) in zip(corner_sets, poses, strict=True)
+            ]
         )
         score = float(np.median(err))
         if best is None or score < best[0]:

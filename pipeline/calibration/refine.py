@@ -200,8 +200,8 @@ def refine_omni(
     res, jk, jp = evaluate(k, pose, True)
     cost = huber_cost(np.linalg.norm(res, axis=2), f_scale)
     lam = 1e-3
-    it = 0
-    for it in range(1, max_iterations + 1):
+    steps = 0
+    for _ in range(max_iterations):
         A, B, C, gk, gp = _normal(jk, jp, res, huber_weights(np.linalg.norm(res, axis=2), f_scale))
         improved = False
         while lam < 1e12:
@@ -229,10 +229,10 @@ def refine_omni(
                 break
             lam *= 4.0
         if not improved:
-            stop = "no step lowers the cost"
-            break
+            break  # no step lowers the cost: the minimum
         step = float(np.max(np.abs(dk) / np.maximum(np.abs(k[free]), 1e-3), initial=0.0))
         k, pose, res, jk, jp = k_new, pose_new, res_new, jk_new, jp_new
+        steps += 1
         done = cost - cost_new <= TOLERANCE * cost or step < TOLERANCE
         cost = cost_new
         lam = max(lam / 3.0, 1e-9)
@@ -255,5 +255,5 @@ def refine_omni(
         residuals=[res[i] for i in range(n_img)],
         rms=[float(np.sqrt(np.mean(lengths[i] ** 2))) for i in range(n_img)],
         rms_all=float(np.sqrt(np.mean(lengths**2))),
-        iterations=it,
+        iterations=steps,
     )

@@ -8,10 +8,11 @@ A board point ``(X, Y, 0)`` at pose ``[r1 r2 t]`` lies on the ray: ``ray x (X r1
 orthonormality gives ``r31 r32`` and the scale (4 sign choices). The first two rows are then
 linear in ``a0 a2 a3 a4`` and each image's ``t3``: one least-squares system over all images,
 the sign choice of each image the one with the smallest residual, ``a0 < 0`` (OCamCalib's
-sign: the centre's ray is the optical axis) and the board in front (along its rays). The centre is the mirror ring's, the affine part
-the identity (``c = 1, d = e = 0``). The inverse polynomial (``invpol``, rho of the ray's angle)
-is fitted to the direct one over the image. No nonlinear refinement follows (the omni model
-has one: :mod:`.refine`); the RMS reported is this linear estimate's.
+sign: the centre's ray is the optical axis) and the board in front (along its rays). The
+centre is the mirror ring's, the affine part the identity (``c = 1, d = e = 0``). The inverse
+polynomial (``invpol``, rho of the ray's angle) is fitted to the direct one over the image.
+No nonlinear refinement follows (the omni model has one: :mod:`.refine`); the RMS reported is
+this linear estimate's.
 """
 
 from __future__ import annotations
@@ -72,7 +73,9 @@ def _rows(board, xy, e):
     return np.vstack([top, bot]), np.concatenate([-y * Cz, x * Cz])
 
 
-def linear_ocam(board: np.ndarray, corner_sets: list[np.ndarray], center) -> tuple[np.ndarray, list]:
+def linear_ocam(
+    board: np.ndarray, corner_sets: list[np.ndarray], center
+) -> tuple[np.ndarray, list]:
     """``(pol (5,), poses)``: Scaramuzza's linear estimate; ``pol`` in increasing powers (a1 = 0),
     poses ``(R, t)`` in OCamCalib's frame.
 

@@ -20,7 +20,7 @@ from pipeline.calibration.camera import (
     model_difference,
     refine_from_starts,
 )
-from pipeline.calibration.mei_init import initial_estimate, line_gamma, lift_parabolic
+from pipeline.calibration.mei_init import initial_estimate, lift_parabolic, line_gamma
 from pipeline.calibration.refine import refine_omni
 from pipeline.calibration.scaramuzza import linear_ocam
 from sim.checkerboard import Board, BoardRenderer, board_views, held_poses
@@ -140,7 +140,9 @@ def test_init_and_refinement_recover_the_truth_from_exact_corners(which: str) ->
 
 
 def test_scaramuzza_linear_estimate_fits_an_ocam_camera(shared_data) -> None:
-    calib = load_calibration(shared_data / "catadioptric" / "indoor_lab_calib_results_ocamcalib.txt")
+    calib = load_calibration(
+        shared_data / "catadioptric" / "indoor_lab_calib_results_ocamcalib.txt"
+    )
     w, h = calib.size
     calib = calib.with_mirror(MirrorRing(calib.center, (0.15 * h, 0.45 * h)))
     board = Board(8, 6, 0.05)
