@@ -114,8 +114,9 @@ def _normal(jk, jp, res, wts):
     of each pose, ``C`` (n, nf, 6) between them, and the gradients ``gk`` (nf,), ``gp`` (n, 6)."""
     n_img = jk.shape[0]
     w2 = np.repeat(wts, 2, axis=1)[:, :, None]  # (n, 2P, 1): both coordinates of a corner
-    Jk = jk.reshape(n_img, -1, jk.shape[-1])
-    Jp = jp.reshape(n_img, -1, 6)
+    rows = 2 * jk.shape[1]
+    Jk = jk.reshape(n_img, rows, jk.shape[-1])
+    Jp = jp.reshape(n_img, rows, 6)
     r = res.reshape(n_img, -1, 1)
     Jkt = Jk.transpose(0, 2, 1)
     Jpt = Jp.transpose(0, 2, 1)
@@ -230,7 +231,11 @@ def refine_omni(
             lam *= 4.0
         if not improved:
             break  # no step lowers the cost: the minimum
-        step = float(np.max(np.abs(dk) / np.maximum(np.abs(k[free]), 1e-3), initial=0.0))
+        # the largest change: relative for the intrinsics, rad and m for the poses
+        step = max(
+            float(np.max(np.abs(dk) / np.maximum(np.abs(k[free]), 1e-3), initial=0.0)),
+            float(np.max(np.abs(dp))),
+        )
         k, pose, res, jk, jp = k_new, pose_new, res_new, jk_new, jp_new
         steps += 1
         done = cost - cost_new <= TOLERANCE * cost or step < TOLERANCE

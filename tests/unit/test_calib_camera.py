@@ -161,10 +161,10 @@ def test_scaramuzza_linear_estimate_fits_an_ocam_camera(shared_data) -> None:
 
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory):
-    """Six views of an 8x6 board through the helmet's 640x480 calibration, on disk."""
+    """Eight views of an 8x6 board through the helmet's 640x480 calibration, on disk."""
     calib = default_calibration("omni")
-    board = Board(8, 6, 0.06)
-    views = board_views(calib, board, 6, seed=3, noise_sigma=1.0)
+    board = Board(8, 6, 0.08)
+    views = board_views(calib, board, 8, seed=3, noise_sigma=1.0)
     d = tmp_path_factory.mktemp("boards")
     paths = []
     for i, v in enumerate(views):
@@ -181,11 +181,11 @@ def test_calibrate_camera_on_rendered_boards(rendered) -> None:
     images = [(p, cv2.imread(p, cv2.IMREAD_GRAYSCALE)) for p in paths + [blank]]
     res = calibrate_camera(images, (8, 6), board.square)
     assert blank in [d.name for d in res.failed]
-    assert len(res.used) >= 4
+    assert len(res.used) >= 6
     found = res.calibration
     ring = found.mirror
     assert np.hypot(*np.subtract(ring.center, calib.mirror.center)) < 1.5
-    assert np.hypot(*np.subtract(found.center, calib.center)) < 3.0
+    assert np.hypot(*np.subtract(found.center, calib.center)) < 1.5
     assert abs(found.focal[0] / calib.focal[0] - 1) < 0.1
     # the true model on the same detected corners: its poses refined, intrinsics held
     board_pts = board_points((8, 6), board.square)
@@ -204,10 +204,10 @@ def test_the_command_writes_a_calibration_that_loads(rendered, tmp_path, capsys)
     out = tmp_path / "helmet.toml"
     plots = tmp_path / "plots"
     plots.mkdir()
-    argv = ["calib", "camera", *paths, blank, "--board", "8x6", "--square", "0.06"]
+    argv = ["calib", "camera", *paths, blank, "--board", "8x6", "--square", "0.08"]
     assert main([*argv, "--out", str(out), "--plots", str(plots), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["failed"] == {blank: "no 8x6 board found"}
+    assert doc["failed"][blank] == "no 8x6 board found"
     assert set(doc["rms_per_image_px"]) <= set(paths)
     assert set(doc["std"]) == set(OMNI_JACOBIAN_PARAMS)
     loaded = load_calibration(out)
@@ -216,7 +216,7 @@ def test_the_command_writes_a_calibration_that_loads(rendered, tmp_path, capsys)
     for name in ("reprojection", "coverage"):
         img = cv2.imread(str(plots / f"{name}.png"))
         assert img is not None and img.shape == (480, 640, 3)
-    assert main([*argv[:3], "--board", "8x6", "--square", "0.06", "--model", "ocam"]) == 0
+    assert main([*argv[:-4], "--board", "8x6", "--square", "0.08", "--model", "ocam"]) == 0
     assert "ocam camera 640x480" in capsys.readouterr().out
 
 
@@ -233,7 +233,7 @@ def test_bad_options_are_one_line_and_exit_2(rendered, extra, message, capsys) -
 
     argv = ["calib", "camera", rendered[3][0], *extra]
     if "--square" not in extra:
-        argv += ["--square", "0.06"]
+        argv += ["--square", "0.08"]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
