@@ -94,9 +94,14 @@ class RealRoom:
         The equirectangular JPEG.
     polygon
         (K, 2) float64 floor polygon, m, panorama frame (x, y horizontal, z up; the camera at
-        the origin): ZInD's ``layout_raw`` times the metres per unit.
+        the origin): ZInD's ``layout_raw`` times the metres per unit, its x negated (see
+        :func:`load_rooms`).
     camera_height_m, ceiling_height_m
         Heights above the floor, m.
+    inside
+        ZInD's ``is_inside``: the camera stands in the annotated room. False: the room was
+        annotated from outside it (a closet seen through its door from the hall), and the room
+        around the camera, which a layout gives, is not annotated.
     """
 
     name: str
@@ -106,6 +111,7 @@ class RealRoom:
     polygon: np.ndarray
     camera_height_m: float
     ceiling_height_m: float
+    inside: bool = True
 
     def image(self) -> np.ndarray:
         """(H, W) uint8 gray panorama."""
@@ -121,6 +127,12 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
     """The ZInD panoramas of ``data_dir/panoramas/zind`` (``zind_data.json``; units: one unit is
     the camera height, ``scale_meters_per_coordinate`` of the floor times the panorama's
     ``floor_plan_transformation.scale`` metres).
+
+    ZInD's local x axis is the mirror image of the panorama convention's (``lon = atan2(x, y)``,
+    :func:`equirect_lookup`): with the vertices as stored, the polygon's corners fall between
+    the panorama's vertical edges; with x negated they fall on them (the horizontal gradient at
+    the corners' columns between floor and ceiling is 1.03-4.3x higher in all 17 panoramas), so
+    x is negated here, the only place that reads the annotation.
 
     Raises
     ------
@@ -145,9 +157,11 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
                                 room=room_id,
                                 label=str(p["label"]),
                                 path=root / p["image_path"],
-                                polygon=np.asarray(p["layout_raw"]["vertices"], float) * unit,
+                                polygon=np.asarray(p["layout_raw"]["vertices"], float)
+                                * np.array([-unit, unit]),
                                 camera_height_m=cam * unit,
                                 ceiling_height_m=float(p["ceiling_height"]) * unit,
+                                inside=bool(p.get("is_inside", True)),
                             )
                         )
     except FileNotFoundError:
