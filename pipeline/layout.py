@@ -51,7 +51,16 @@ and ceiling, a known camera height, a room that a box or an L describes from whe
 stands (a U or a T gives the box or the L of the part the camera sees best). When they fail
 the result is "no layout" with the reason (:attr:`Layout.reason`), never a made-up polygon: no
 horizontal vanishing point, no wall-floor boundary seen (no scale), fewer than two opposite
-walls, or lines that fit no box (consistency below ``min_consistency``).
+walls, lines that fit no box (consistency below ``min_consistency``), or walls whose boundaries
+the lines hardly measure (confidence below ``min_confidence``).
+
+**Confidence** (:func:`_confidence`): the box score (Lee et al.'s orientation consistency) is
+no measure of being right: clutter counts against every box alike, and on real rooms wrong
+boxes score as high as right ones (0.95-1.10). What tells them apart is what the boundary
+evidence of the Manhattan layout methods (Lee et al. 2009; Flint et al.; Zhang et al.'s
+PanoContext) measures: how much of the chosen walls' outline is under a seen wall-floor or
+wall-ceiling boundary line. A wall placed by a line seen through a door, or by a rug's edge,
+has its boundary measured only over that line's short span.
 
 Coordinates: metres on the floor plane, origin below the camera; ``x`` is the camera's x axis
 projected on the floor plane (along the vertical), ``y = up x x``: the camera frame's x and y
@@ -118,6 +127,10 @@ class LayoutConfig:
         Edge pixels scored at most (every k-th beyond it): 2500.
     min_consistency
         Below this share of consistent pixels, no box fits: "no layout" (0.6).
+    min_confidence
+        Below this :attr:`Layout.confidence` (the share of the walls' outline their boundary
+        lines measure), "no layout" with the reason (0.3; see :func:`_confidence` and
+        ``docs/layout.md`` for what it was chosen on).
     merge_m, merge_rel
         A candidate within ``max(merge_m, merge_rel * distance)`` of a wall supports it
         (0.15 m, 5 %).
@@ -146,6 +159,7 @@ class LayoutConfig:
     max_ceilings: int = tunable(12, ge=1)
     max_evidence: int = tunable(2500, ge=1)
     min_consistency: float = tunable(0.6, ge=0, le=1)
+    min_confidence: float = tunable(0.3, ge=0, le=1)
     merge_m: float = tunable(0.15, gt=0)
     merge_rel: float = tunable(0.05, ge=0)
     boundary_weight: float = tunable(0.25, ge=0)
@@ -204,7 +218,15 @@ class Layout:
         The height above the camera of the walls' upper boundary lines: the ceiling, or a
         line along the walls under it (a cable trunking) when that fits better.
     consistency : float
-        Share of edge pixels consistent with the layout.
+        Share of edge pixels consistent with the layout plus the boundary term (0..1.25; no
+        probability: wrong boxes reach 1.0 too).
+    confidence : float
+        In [0, 1]: the share of the closed walls' length under their wall-floor or
+        wall-ceiling boundary lines (:func:`_confidence`). Also set on a layout refused for it.
+    evidence : dict
+        The confidence's parts: ``coverage`` (the confidence), ``floor``, ``upper`` (the shares
+        under floor, upper lines), ``both`` (under both at once), ``walls`` (closed walls),
+        ``consistency``.
     timings : dict of str to float
         ``total_ms``.
     """
@@ -218,6 +240,8 @@ class Layout:
     axes: np.ndarray | None = None
     ceiling_m: float | None = None
     consistency: float = 0.0
+    confidence: float = 0.0
+    evidence: dict = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -231,6 +255,7 @@ class Layout:
             "open_sides": list(self.open_sides),
             "ceiling_above_camera_m": None if self.ceiling_m is None else round(self.ceiling_m, 3),
             "consistency": round(self.consistency, 3),
+            "confidence": round(self.confidence, 3),
             "boundary_px": _round(self.boundary_px, 1),
         }
 
@@ -340,6 +365,15 @@ def recover_layout(
     shape = extend_box(box, extent, ceiling, observed, cands, B, cls, h, config)
     shape = shape or box_shape(box, extent)
     walls, openings, used = _walls(shape, cands, ceiling, _plan_rotation(axes), config)
+    confidence, evidence = _confidence(shape, cands, ceiling, fraction, config)
+    if confidence < config.min_confidence:
+        refused = none(
+            f"the walls' boundary lines measure {100 * confidence:.0f}% of the outline "
+            f"(confidence below {config.min_confidence})",
+            axes,
+            fraction,
+        )
+        return replace(refused, confidence=confidence, evidence=evidence)
     boundary = np.concatenate([lines.line_pixels(i) for i in used]) if used else np.zeros((0, 2))
     return Layout(
         floor_polygon=shape.vertices @ _plan_rotation(axes).T,
@@ -350,8 +384,55 @@ def recover_layout(
         axes=axes,
         ceiling_m=ceiling,
         consistency=fraction,
+        confidence=confidence,
+        evidence=evidence,
         timings={"total_ms": 1e3 * (clock() - t0)},
     )
+
+
+def _covered(spans, lo: float, hi: float) -> float:
+    """Length of [lo, hi] covered by the union of ``spans`` [(a, b), ...]."""
+    total, reach = 0.0, lo
+    for a, b in sorted(spans):
+        a, b = max(a, reach), min(b, hi)
+        if b > a:
+            total += b - a
+            reach = b
+    return total
+
+
+def _confidence(shape, cands, ceiling: float, fraction: float, config: LayoutConfig):
+    """(confidence in [0, 1], its parts): how much of the layout the lines measure.
+
+    Follows the boundary evidence of the Manhattan layout literature (Lee, Hebert, Kanade 2009;
+    Flint et al.'s hypothesis scoring; Zhang et al.'s PanoContext): a wall is known where its
+    wall-floor or wall-ceiling boundary is seen. ``coverage``: the share of the closed walls'
+    length under their boundary lines (floor or upper, on the wall within the merge tolerance;
+    the union of their extents). ``both``: the share covered by a floor and an upper line at
+    once (two measurements of the wall's distance, independent with a known ceiling).
+    """
+    length = floor_cov = upper_cov = any_cov = both_cov = 0.0
+    support = edge_support(shape, cands, ceiling, config)
+    for (_, _, lo, hi, closed), mine in zip(shape.edges(), support, strict=True):
+        if not closed or hi <= lo:
+            continue
+        length += hi - lo
+        fl = [(x.lo, x.hi) for x in mine if not x.ceiling]
+        up = [(x.lo * ceiling, x.hi * ceiling) for x in mine if x.ceiling]
+        f, u, a = _covered(fl, lo, hi), _covered(up, lo, hi), _covered(fl + up, lo, hi)
+        floor_cov, upper_cov, any_cov = floor_cov + f, upper_cov + u, any_cov + a
+        both_cov += f + u - a
+    if length <= 0:
+        return 0.0, {}
+    parts = {
+        "coverage": any_cov / length,
+        "floor": floor_cov / length,
+        "upper": upper_cov / length,
+        "both": both_cov / length,
+        "walls": int(shape.closed.sum()),
+        "consistency": fraction,
+    }
+    return float(parts["coverage"]), parts
 
 
 def _plan_rotation(axes: np.ndarray) -> np.ndarray:

@@ -419,13 +419,15 @@ def _rotation(descs: dict, turned: dict, rooms: list[RealRoom], dist) -> dict:
 
 
 def _layouts(view: View, frames: list[np.ndarray], rooms: list[RealRoom], model, place) -> dict:
-    """Mean IoU (no layout = 0) with the ceiling estimated and given, through the front end."""
+    """Per ceiling mode (estimated, given): the mean IoU (no layout = 0) over every panorama and
+    over those whose camera stands in the annotated room (:attr:`RealRoom.inside`), and the
+    confidence's calibration (:func:`confidence_calibration`), through the front end."""
     from pipeline.frontend import FrontEnd
 
     out = {}
     R_wc = view.rotation()
     for mode in ("estimated", "given"):
-        ious, rows = [], []
+        rows = []
         fe = None
         for k, (im, room) in enumerate(zip(frames, rooms, strict=True)):
             ceiling = room.ceiling_height_m if mode == "given" else None
@@ -442,28 +444,62 @@ def _layouts(view: View, frames: list[np.ndarray], rooms: list[RealRoom], model,
             t_ns = (k + 1) * 10_000_000_000
             fi = fe.prepare(im, t_ns, imu_at_rest(view.calibration, R_wc, t_ns), seq=k)
             layout = fe.layout(fi, fe.place(fi))
-            iou = 0.0
+            iou, size = 0.0, None
             if layout is not None and layout.floor_polygon is not None:
                 truth = floor_frame_polygon(
                     room.polygon, -room.camera_height_m, R_wc, np.zeros(3), layout.axes
                 )
                 iou = polygon_iou(layout.floor_polygon, truth)
-            ious.append(iou)
+                size = _round2(np.ptp(layout.floor_polygon, axis=0))
             rows.append(
                 {
                     "pano": room.name,
+                    "inside": room.inside,
                     "iou": round(iou, 3),
-                    "reason": "" if layout is None else layout.reason,
+                    "reason": "no place change" if layout is None else layout.reason,
                     "consistency": None if layout is None else round(layout.consistency, 3),
+                    "confidence": None if layout is None else round(layout.confidence, 3),
+                    "size_m": size,
                 }
             )
+        ious = [r["iou"] for r in rows]
+        inside = [r["iou"] for r in rows if r["inside"]]
         out[mode] = {
             "mean_iou": float(np.mean(ious)),
             "median_iou": float(np.median(ious)),
+            "mean_iou_inside": float(np.mean(inside)) if inside else None,
+            "inside": len(inside),
             "with_layout": float(np.mean([r["reason"] == "" for r in rows])),
+            "confidence": confidence_calibration(rows),
             "rooms": rows,
         }
     return out
+
+
+def _round2(a) -> list:
+    return [round(float(x), 2) for x in a]
+
+
+#: the confidence target's figures: of the layouts given with at least this confidence ...
+CONFIDENT = 0.7
+#: ... this share has at least this IoU (issue 17)
+CONFIDENT_SHARE, CONFIDENT_IOU = 0.8, 0.6
+
+
+def confidence_calibration(rows: list[dict], inside_only: bool = True) -> dict:
+    """Of the layouts (rows with ``iou``, ``confidence``, ``reason`` "" and ``inside``) given
+    with confidence >= :data:`CONFIDENT`: how many, and the share with IoU >=
+    :data:`CONFIDENT_IOU` (target >= :data:`CONFIDENT_SHARE`); over the panoramas taken inside
+    their room (``inside_only``: outside it the annotated room is not the one a layout gives)."""
+    laid = [r for r in rows if r["reason"] == "" and (r.get("inside", True) or not inside_only)]
+    sure = [r for r in laid if r["confidence"] is not None and r["confidence"] >= CONFIDENT]
+    share = float(np.mean([r["iou"] >= CONFIDENT_IOU for r in sure])) if sure else None
+    return {
+        "layouts": len(laid),
+        "confident": len(sure),
+        "confident_iou_share": share,
+        "reached": share is not None and share >= CONFIDENT_SHARE,
+    }
 
 
 def _place_model(descs: np.ndarray, rooms: list[RealRoom], view: View, metric: str, name: str):
@@ -646,6 +682,21 @@ def format_tables(report: dict) -> str:
                 f"{m['mean_iou']:.2f} ({m['median_iou']:.2f}; {100 * m['with_layout']:.0f}%)"
             )
         lines.append(f"{name:<15}{cells[0]:>22}{cells[1]:>24}")
+    lines += [
+        "",
+        "Layout on the panoramas taken inside their room (mean IoU, no layout = 0; of the "
+        f"layouts with confidence >= {CONFIDENT}: how many, and the share with IoU >= "
+        f"{CONFIDENT_IOU}, target >= {CONFIDENT_SHARE:.0%})",
+        f"{'calibration':<15}{'estimated':>26}{'ceiling given':>26}",
+    ]
+    for name, v in report["views"].items():
+        cells = []
+        for mode in ("estimated", "given"):
+            m = v["layout"][mode]
+            c = m["confidence"]
+            share = "-" if c["confident_iou_share"] is None else f"{c['confident_iou_share']:.0%}"
+            cells.append(f"{_f(m['mean_iou_inside'])} of {m['inside']} ({c['confident']}: {share})")
+        lines.append(f"{name:<15}{cells[0]:>26}{cells[1]:>26}")
     if slay:
         lines.append(
             f"{'simulator':<15}{_f(slay.get('estimated')):>22}{_f(slay.get('given')):>24}"
@@ -709,6 +760,7 @@ __all__ = [
     "RealRoom",
     "View",
     "calibrations",
+    "confidence_calibration",
     "default_data_dir",
     "equirect_lookup",
     "format_tables",

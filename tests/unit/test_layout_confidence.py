@@ -1,0 +1,136 @@
+"""Layout confidence, open sides and a static camera's stability (issue 17 item 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.layout import LayoutConfig, recover_layout
+from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL
+from tests.unit.test_layout import VPS, _line_set, _room_lines
+
+
+def _room_with_boundaries(x0, x1, y0, y1, h, c, walls, seed=0, clutter=20):
+    """A box room whose floor and ceiling boundaries are seen on ``walls`` (of "-x", "+x",
+    "-y", "+y") only, with its vertical corners and ``clutter`` short random lines."""
+    segs, labels = [], []
+    for z in (h, -c):
+        if "-y" in walls:
+            segs.append(((x0, y0, z), (x1, y0, z)))
+            labels.append(HORIZONTAL_1)
+        if "+y" in walls:
+            segs.append(((x0, y1, z), (x1, y1, z)))
+            labels.append(HORIZONTAL_1)
+        if "-x" in walls:
+            segs.append(((x0, y0, z), (x0, y1, z)))
+            labels.append(HORIZONTAL_2)
+        if "+x" in walls:
+            segs.append(((x1, y0, z), (x1, y1, z)))
+            labels.append(HORIZONTAL_2)
+    for x in (x0, x1):
+        for y in (y0, y1):
+            segs.append(((x, y, h), (x, y, -c)))
+            labels.append(VERTICAL)
+    rng = np.random.default_rng(seed)
+    for _ in range(clutter):
+        p = rng.uniform((x0, y0, -c), (x1, y1, h))
+        d = np.eye(3)[rng.integers(3)] * rng.uniform(0.2, 0.6)
+        segs.append((p, p + d))
+        labels.append(int(rng.integers(1, 4)))
+    return _line_set(segs, labels)
+
+
+def floor_size(polygon: np.ndarray) -> np.ndarray:
+    """(2,) the extents of a Manhattan floor polygon along its own two directions, m."""
+    e = polygon[1] - polygon[0]
+    e = e / np.linalg.norm(e)
+    return np.ptp(polygon @ np.array([e, [-e[1], e[0]]]).T, axis=0)
+
+
+def test_confidence_is_the_share_of_the_walls_their_boundaries_measure():
+    room, h, c = (-1.5, 2.0, -2.2, 1.8), 1.7, 1.0
+    full = recover_layout(*_room_lines(*room, h, c), VPS, h)
+    assert full.floor_polygon is not None, full.reason
+    assert 0.9 <= full.confidence <= 1.0
+    assert full.evidence["walls"] == 4 and full.evidence["both"] > 0.9
+    # two walls' boundaries hidden (furniture along them): the box may still be found, but
+    # half of its outline is no longer measured, and the confidence says so
+    half = recover_layout(*_room_with_boundaries(*room, h, c, ("-x", "-y")), VPS, h)
+    if half.floor_polygon is not None:
+        assert 0.0 <= half.confidence < 0.75 * full.confidence
+    else:
+        assert half.reason
+    # the JSON carries it
+    assert full.to_dict()["confidence"] == pytest.approx(full.confidence, abs=1e-3)
+
+
+def test_below_the_confidence_threshold_there_is_no_layout_with_its_reason():
+    room, h, c = (-1.5, 2.0, -2.2, 1.8), 1.7, 1.0
+    lines, labels = _room_with_boundaries(*room, h, c, ("-x", "-y"))
+    given = recover_layout(lines, labels, VPS, h, config=LayoutConfig(min_confidence=0.0))
+    assert given.floor_polygon is not None, given.reason
+    strict = LayoutConfig(min_confidence=min(1.0, given.confidence + 0.05))
+    refused = recover_layout(lines, labels, VPS, h, config=strict)
+    assert refused.floor_polygon is None and "confidence" in refused.reason
+    assert refused.confidence == pytest.approx(given.confidence)
+
+
+def test_a_corridor_running_out_of_view_is_open_not_closed_by_clutter():
+    # a 2.2 m corridor 20 m long, its doors' frames on both walls, and short lines across it
+    # at its far ends (a mat's edge on the floor, a poster's edge, a sign under the ceiling):
+    # they are no end walls; the corridor's ends are open sides
+    h, c = 1.6, 0.9
+    segs, labels = [], []
+    for x in (-1.1, 1.1):
+        for z in (h, -c):
+            segs.append(((x, -8.0, z), (x, 12.0, z)))
+            labels.append(HORIZONTAL_2)
+        for y in np.arange(-6.0, 10.0, 2.0):
+            segs.append(((x, y, h), (x, y, -c)))
+            labels.append(VERTICAL)
+    for y, z, length in ((9.0, h, 0.5), (-6.5, h, 0.4), (7.5, -c, 0.6)):
+        segs.append(((-length / 2, y, z), (length / 2, y, z)))
+        labels.append(HORIZONTAL_1)
+    lines, lab = _line_set(segs, labels)
+    for config in (LayoutConfig(), LayoutConfig(ceiling_height_m=h + c)):
+        layout = recover_layout(lines, lab, VPS, h, config=config)
+        assert layout.floor_polygon is not None, layout.reason
+        assert sorted(layout.open_sides) == ["+b", "-b"]
+        width = min(floor_size(layout.floor_polygon))
+        assert width == pytest.approx(2.2, rel=0.05)
+        assert layout.confidence > 0.9  # both walls it gives are measured end to end
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="not reached (issue 17 item 2): one frame in ten puts a wall on another boundary "
+    "line 0.5 m nearer (a side 11 % short); per-frame layouts do not hold it",
+)
+def test_a_static_camera_in_a_real_room_gives_the_same_size_on_ten_frames(shared_data):
+    """Ten frames of a camera that does not move (a real room, pano_24 of the shared ZInD
+    panoramas, through the helmet's calibration; each frame with its own sensor noise, 2 grey
+    levels): the floor's width and length each within 5 % of their median."""
+    from pipeline.eval import real
+    from pipeline.lines import BearingTable, extract_lines
+    from pipeline.vanishing import classify_lines
+
+    room = {r.name: r for r in real.load_rooms(shared_data)}["pano_24"]
+    view = real.calibrations(shared_data, ("helmet-640",))[0]
+    table = BearingTable.from_calibration(view.calibration)
+    R_wc = view.rotation()
+    down = R_wc.T @ np.array([0.0, 0.0, -1.0])
+    base = real.render(room.image(), table.bearings, R_wc).astype(np.float64)
+    rng = np.random.default_rng(7)
+    sizes = []
+    for _ in range(10):
+        frame = np.clip(base + rng.normal(0.0, 2.0, base.shape), 0, 255).astype(np.uint8)
+        lines = extract_lines(frame, table)
+        vps, labels = classify_lines(lines)
+        layout = recover_layout(
+            lines, labels, vps, room.camera_height_m, down_cam=down, model=table.model
+        )
+        assert layout.floor_polygon is not None, layout.reason
+        sizes.append(floor_size(layout.floor_polygon))
+    sizes = np.array(sizes)
+    rel = np.abs(sizes / np.median(sizes, axis=0) - 1.0)
+    assert rel.max() <= 0.05, np.round(sizes, 2)
