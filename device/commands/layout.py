@@ -2,8 +2,9 @@
 
 ``--json``: ``{"floor_polygon": [[x, y], ...], "walls": [{"from": [x, y], "to": [x, y]}, ...],
 "openings": [{"from": ..., "to": ...}, ...], "open_sides": [...], "ceiling_above_camera_m": C,
-"consistency": F, "boundary_px": [[u, v], ...]}`` (metres on the floor plane, origin below the
-camera, x = the camera's x axis projected on the floor; see :mod:`pipeline.layout`), or
+"consistency": F, "confidence": F, "boundary_px": [[u, v], ...]}`` (metres on the floor plane,
+origin below the camera, x = the camera's x axis projected on the floor; see
+:mod:`pipeline.layout`), or
 ``{"floor_polygon": null, "reason": "..."}`` when no layout fits. ``--overlay OUT.png`` draws the
 boundary lines on the image and the floor plan beside it.
 """
@@ -102,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
     opened = f", open towards {' '.join(layout.open_sides)}" if layout.open_sides else ""
     print(
         f"floor {size[0]:.2f} x {size[1]:.2f} m, {len(layout.walls)} walls, "
-        f"{len(layout.openings)} openings{opened} ({100 * layout.consistency:.0f}% consistent)"
+        f"{len(layout.openings)} openings{opened} ({100 * layout.consistency:.0f}% consistent, "
+        f"confidence {layout.confidence:.2f})"
     )
     for x, y in p:
         print(f"  corner {x:+7.2f} {y:+7.2f}")
