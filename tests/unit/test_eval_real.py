@@ -80,6 +80,56 @@ def test_the_rooms_and_their_units(rooms):
         assert r.polygon.ndim == 2 and r.polygon.shape[1] == 2 and len(r.polygon) >= 4
 
 
+def _corner_edge_strength(room, polygon) -> float:
+    """Mean horizontal gradient of the panorama at the columns of the polygon's corners,
+    between their floor and ceiling rows (a room's corner is a vertical edge)."""
+    import cv2
+
+    im = cv2.GaussianBlur(room.image().astype(np.float32), (5, 5), 1.0)
+    gx = np.abs(cv2.Sobel(im, cv2.CV_32F, 1, 0))
+    H, W = im.shape
+    total = 0.0
+    for x, y in polygon:
+        u = (math.atan2(x, y) / (2 * math.pi) + 0.5) * W
+        d = math.hypot(x, y)
+        top = math.atan2(room.ceiling_height_m - room.camera_height_m, d)
+        bottom = math.atan2(-room.camera_height_m, d)
+        v0, v1 = (int((0.5 - lat / math.pi) * H) for lat in (top, bottom))
+        cols = np.arange(int(u) - 2, int(u) + 3) % W
+        total += float(gx[v0:v1, cols].max(axis=1).mean())
+    return total / len(polygon)
+
+
+def test_the_floor_polygons_corners_stand_on_the_panoramas_vertical_edges(rooms):
+    """The human polygon in the panorama's frame: its corners at the room's corners (vertical
+    edges) in every panorama; its mirror image (ZInD's x as stored) puts them between."""
+    for r in rooms:
+        mirrored = r.polygon * np.array([-1.0, 1.0])
+        assert _corner_edge_strength(r, r.polygon) > _corner_edge_strength(r, mirrored), r.name
+    assert {r.name for r in rooms if not r.inside} == {
+        "pano_3",
+        "pano_9",
+        "pano_13",
+        "pano_20",
+        "pano_23",
+        "pano_32",
+    }
+
+
+def test_confidence_calibration_counts_the_confident_layouts_inside_their_room():
+    rows = [
+        {"iou": 0.9, "confidence": 0.8, "reason": "", "inside": True},
+        {"iou": 0.5, "confidence": 0.75, "reason": "", "inside": True},
+        {"iou": 0.1, "confidence": 0.9, "reason": "", "inside": False},  # another room's
+        {"iou": 0.0, "confidence": 0.2, "reason": "confidence below 0.3", "inside": True},
+        {"iou": 0.2, "confidence": 0.4, "reason": "", "inside": True},
+    ]
+    out = real.confidence_calibration(rows)
+    assert out == {"layouts": 3, "confident": 2, "confident_iou_share": 0.5, "reached": False}
+    assert real.confidence_calibration(rows[:1])["reached"]
+    assert real.confidence_calibration([])["confident_iou_share"] is None
+
+
 def test_a_real_frame_turned_by_1_to_359_degrees_keeps_its_lis(rooms, shared_data):
     """The LIS of a real room turned about the mirror's axis stays far closer to the unturned
     frame than any other room's frame is, at every turn (the vertical-edge reference jumped by
@@ -121,12 +171,16 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
             lay = v["layout"][mode]
             assert 0 <= lay["mean_iou"] <= 1 and len(lay["rooms"]) == 3
             assert all(0 <= x["iou"] <= 1 for x in lay["rooms"])
+            assert all(x["confidence"] is None or 0 <= x["confidence"] <= 1 for x in lay["rooms"])
+            assert lay["inside"] == sum(x["inside"] for x in lay["rooms"])
+            assert set(lay["confidence"]) >= {"confident", "confident_iou_share", "reached"}
     pairs = {(a["train"], a["test"]) for a in doc["place_agreement"]}
     assert pairs == {("helmet-640", "mei-1230"), ("mei-1230", "helmet-640")}
     for row in doc["place_agreement"]:
         assert 0 <= row["lis"]["label_agreement"] <= 1 and 0 <= row["lis"]["same_room"] <= 1
     text = real.format_tables(doc)
     assert "Rotation ratio" in text and "mei-1230" in text and "not run (--quick)" in text
+    assert "taken inside their room" in text
 
 
 def test_missing_data_folder_is_exit_2(tmp_path, capsys):
