@@ -682,6 +682,13 @@ def format_tables(report: dict) -> str:
                 f"{m['mean_iou']:.2f} ({m['median_iou']:.2f}; {100 * m['with_layout']:.0f}%)"
             )
         lines.append(f"{name:<15}{cells[0]:>22}{cells[1]:>24}")
+    if slay:
+        lines.append(
+            f"{'simulator':<15}{_f(slay.get('estimated')):>22}{_f(slay.get('given')):>24}"
+            f"  ({slay['command']})"
+        )
+    else:
+        lines.append("simulator: not run (--quick); omnihelm eval layout gives its rooms' IoU")
     lines += [
         "",
         "Layout on the panoramas taken inside their room (mean IoU, no layout = 0; of the "
@@ -697,13 +704,6 @@ def format_tables(report: dict) -> str:
             share = "-" if c["confident_iou_share"] is None else f"{c['confident_iou_share']:.0%}"
             cells.append(f"{_f(m['mean_iou_inside'])} of {m['inside']} ({c['confident']}: {share})")
         lines.append(f"{name:<15}{cells[0]:>26}{cells[1]:>26}")
-    if slay:
-        lines.append(
-            f"{'simulator':<15}{_f(slay.get('estimated')):>22}{_f(slay.get('given')):>24}"
-            f"  ({slay['command']})"
-        )
-    else:
-        lines.append("simulator: not run (--quick); omnihelm eval layout gives its rooms' IoU")
     lines += [
         "",
         "Place: a model of the rooms through one calibration, the rooms through another "
