@@ -94,9 +94,14 @@ class RealRoom:
         The equirectangular JPEG.
     polygon
         (K, 2) float64 floor polygon, m, panorama frame (x, y horizontal, z up; the camera at
-        the origin): ZInD's ``layout_raw`` times the metres per unit.
+        the origin): ZInD's ``layout_raw`` times the metres per unit, its x negated (see
+        :func:`load_rooms`).
     camera_height_m, ceiling_height_m
         Heights above the floor, m.
+    inside
+        ZInD's ``is_inside``: the camera stands in the annotated room. False: the room was
+        annotated from outside it (a closet seen through its door from the hall), and the room
+        around the camera, which a layout gives, is not annotated.
     """
 
     name: str
@@ -106,6 +111,7 @@ class RealRoom:
     polygon: np.ndarray
     camera_height_m: float
     ceiling_height_m: float
+    inside: bool = True
 
     def image(self) -> np.ndarray:
         """(H, W) uint8 gray panorama."""
@@ -121,6 +127,12 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
     """The ZInD panoramas of ``data_dir/panoramas/zind`` (``zind_data.json``; units: one unit is
     the camera height, ``scale_meters_per_coordinate`` of the floor times the panorama's
     ``floor_plan_transformation.scale`` metres).
+
+    ZInD's local x axis is the mirror image of the panorama convention's (``lon = atan2(x, y)``,
+    :func:`equirect_lookup`): with the vertices as stored, the polygon's corners fall between
+    the panorama's vertical edges; with x negated they fall on them (the horizontal gradient at
+    the corners' columns between floor and ceiling is 1.03-4.3x higher in all 17 panoramas), so
+    x is negated here, the only place that reads the annotation.
 
     Raises
     ------
@@ -145,9 +157,11 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
                                 room=room_id,
                                 label=str(p["label"]),
                                 path=root / p["image_path"],
-                                polygon=np.asarray(p["layout_raw"]["vertices"], float) * unit,
+                                polygon=np.asarray(p["layout_raw"]["vertices"], float)
+                                * np.array([-unit, unit]),
                                 camera_height_m=cam * unit,
                                 ceiling_height_m=float(p["ceiling_height"]) * unit,
+                                inside=bool(p.get("is_inside", True)),
                             )
                         )
     except FileNotFoundError:
@@ -405,13 +419,15 @@ def _rotation(descs: dict, turned: dict, rooms: list[RealRoom], dist) -> dict:
 
 
 def _layouts(view: View, frames: list[np.ndarray], rooms: list[RealRoom], model, place) -> dict:
-    """Mean IoU (no layout = 0) with the ceiling estimated and given, through the front end."""
+    """Per ceiling mode (estimated, given): the mean IoU (no layout = 0) over every panorama and
+    over those whose camera stands in the annotated room (:attr:`RealRoom.inside`), and the
+    confidence's calibration (:func:`confidence_calibration`), through the front end."""
     from pipeline.frontend import FrontEnd
 
     out = {}
     R_wc = view.rotation()
     for mode in ("estimated", "given"):
-        ious, rows = [], []
+        rows = []
         fe = None
         for k, (im, room) in enumerate(zip(frames, rooms, strict=True)):
             ceiling = room.ceiling_height_m if mode == "given" else None
@@ -428,28 +444,62 @@ def _layouts(view: View, frames: list[np.ndarray], rooms: list[RealRoom], model,
             t_ns = (k + 1) * 10_000_000_000
             fi = fe.prepare(im, t_ns, imu_at_rest(view.calibration, R_wc, t_ns), seq=k)
             layout = fe.layout(fi, fe.place(fi))
-            iou = 0.0
+            iou, size = 0.0, None
             if layout is not None and layout.floor_polygon is not None:
                 truth = floor_frame_polygon(
                     room.polygon, -room.camera_height_m, R_wc, np.zeros(3), layout.axes
                 )
                 iou = polygon_iou(layout.floor_polygon, truth)
-            ious.append(iou)
+                size = _round2(np.ptp(layout.floor_polygon, axis=0))
             rows.append(
                 {
                     "pano": room.name,
+                    "inside": room.inside,
                     "iou": round(iou, 3),
-                    "reason": "" if layout is None else layout.reason,
+                    "reason": "no place change" if layout is None else layout.reason,
                     "consistency": None if layout is None else round(layout.consistency, 3),
+                    "confidence": None if layout is None else round(layout.confidence, 3),
+                    "size_m": size,
                 }
             )
+        ious = [r["iou"] for r in rows]
+        inside = [r["iou"] for r in rows if r["inside"]]
         out[mode] = {
             "mean_iou": float(np.mean(ious)),
             "median_iou": float(np.median(ious)),
+            "mean_iou_inside": float(np.mean(inside)) if inside else None,
+            "inside": len(inside),
             "with_layout": float(np.mean([r["reason"] == "" for r in rows])),
+            "confidence": confidence_calibration(rows),
             "rooms": rows,
         }
     return out
+
+
+def _round2(a) -> list:
+    return [round(float(x), 2) for x in a]
+
+
+#: the confidence target's figures: of the layouts given with at least this confidence ...
+CONFIDENT = 0.7
+#: ... this share has at least this IoU (issue 17)
+CONFIDENT_SHARE, CONFIDENT_IOU = 0.8, 0.6
+
+
+def confidence_calibration(rows: list[dict], inside_only: bool = True) -> dict:
+    """Of the layouts (rows with ``iou``, ``confidence``, ``reason`` "" and ``inside``) given
+    with confidence >= :data:`CONFIDENT`: how many, and the share with IoU >=
+    :data:`CONFIDENT_IOU` (target >= :data:`CONFIDENT_SHARE`); over the panoramas taken inside
+    their room (``inside_only``: outside it the annotated room is not the one a layout gives)."""
+    laid = [r for r in rows if r["reason"] == "" and (r.get("inside", True) or not inside_only)]
+    sure = [r for r in laid if r["confidence"] is not None and r["confidence"] >= CONFIDENT]
+    share = float(np.mean([r["iou"] >= CONFIDENT_IOU for r in sure])) if sure else None
+    return {
+        "layouts": len(laid),
+        "confident": len(sure),
+        "confident_iou_share": share,
+        "reached": share is not None and share >= CONFIDENT_SHARE,
+    }
 
 
 def _place_model(descs: np.ndarray, rooms: list[RealRoom], view: View, metric: str, name: str):
@@ -641,6 +691,21 @@ def format_tables(report: dict) -> str:
         lines.append("simulator: not run (--quick); omnihelm eval layout gives its rooms' IoU")
     lines += [
         "",
+        "Layout on the panoramas taken inside their room (mean IoU, no layout = 0; of the "
+        f"layouts with confidence >= {CONFIDENT}: how many, and the share with IoU >= "
+        f"{CONFIDENT_IOU}, target >= {CONFIDENT_SHARE:.0%})",
+        f"{'calibration':<15}{'estimated':>26}{'ceiling given':>26}",
+    ]
+    for name, v in report["views"].items():
+        cells = []
+        for mode in ("estimated", "given"):
+            m = v["layout"][mode]
+            c = m["confidence"]
+            share = "-" if c["confident_iou_share"] is None else f"{c['confident_iou_share']:.0%}"
+            cells.append(f"{_f(m['mean_iou_inside'])} of {m['inside']} ({c['confident']}: {share})")
+        lines.append(f"{name:<15}{cells[0]:>26}{cells[1]:>26}")
+    lines += [
+        "",
         "Place: a model of the rooms through one calibration, the rooms through another "
         "classified by it (label agreement / same room)",
         f"{'model':<15}{'frames':<15}{'LIS':>11}{'Gist':>11}{'OmniGist':>11}",
@@ -695,6 +760,7 @@ __all__ = [
     "RealRoom",
     "View",
     "calibrations",
+    "confidence_calibration",
     "default_data_dir",
     "equirect_lookup",
     "format_tables",
