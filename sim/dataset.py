@@ -79,7 +79,11 @@ Files
   floor_polygon [[x, y], ...] (world, m; the space the camera is in)}.
 - imu.csv: header `t_ns,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z`; 200 Hz; rad/s and m/s^2
   (specific force: +9.81 on z at rest), helmet frame, MPU-6050-class noise and biases
-  (meta.json imu_model, imu_noise: densities per sqrt(Hz), turn-on bias sigmas, ranges).
+  (meta.json imu_model, imu_noise: densities per sqrt(Hz), turn-on bias sigmas, ranges). An IMU
+  mounted turned or with a clock offset (meta.json imu_rotation_deg, imu_time_offset_s) reads in
+  its own axes, late by the offset; meta.json imu_truth is the true camera-IMU extrinsics
+  (rotation: v_cam = R v_imu; time_offset_s: IMU time = camera time + offset), calibration.toml
+  keeps the helmet's nominal ones.
 - gps.nmea: NMEA 0183 sentences (RMC, GGA, GSA per 1 Hz epoch, UTC from meta.json gps.start_utc);
   world x, y map to latitude/longitude through a local tangent plane at meta.json gps.origin_*.
   Indoors there is no fix (GGA quality 0, RMC V, GSA mode 1); at the entrance a degraded fix.
@@ -290,6 +294,7 @@ def write_dataset(
     meta = session.metadata()
     meta.update(camera=view.camera, size=list(view.size), visit=view.visit, noise=noise)
     meta["R_bc"] = view.R_bc.tolist()
+    meta["imu_truth"] = session.imu_truth(view.camera).to_dict()
     (out / "meta.json").write_text(json.dumps(_jsonable(meta), indent=2, sort_keys=True) + "\n")
     (out / "README").write_text(README_TEXT)
     places: Counter[str] = Counter()
@@ -378,6 +383,7 @@ def write_mcap(
     meta = session.metadata()
     meta.update(camera=view.camera, size=list(view.size), visit=view.visit, noise=noise)
     meta["R_bc"] = view.R_bc.tolist()
+    meta["imu_truth"] = session.imu_truth(view.camera).to_dict()
     meta["source"] = "omnihelm sim"
     imu, gps = session.imu, session.gps
     places: Counter[str] = Counter()

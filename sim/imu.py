@@ -9,7 +9,10 @@ The truth comes from the closed-form trajectory (:class:`sim.walk.Trajectory`):
 The sensor adds, per axis and independently, a constant initial bias, a bias random walk, white
 noise and (optionally) the quantisation and saturation of the chosen full-scale range, as an
 InvenSense MPU-6050 would (see :class:`ImuNoise` for the figures and their sources). The axes are
-the helmet's (x forward, y left, z up); the IMU sits at the camera's viewpoint (no lever arm).
+the helmet's (x forward, y left, z up) unless the IMU is mounted turned (``mount``: the IMU's axes
+in the helmet frame, ``v_b = mount @ v_imu``); the IMU sits at the camera's viewpoint (no lever
+arm). Its clock may run ``time_offset_s`` ahead of the camera's (Kalibr's sign: IMU time = camera
+time + offset): the sample stamped ``t`` measures the motion at camera time ``t - offset``.
 """
 
 from __future__ import annotations
@@ -131,6 +134,8 @@ def simulate_imu(
     noise: ImuNoise | None = None,
     seed: int = 0,
     t_end: float | None = None,
+    mount: np.ndarray | None = None,
+    time_offset_s: float = 0.0,
 ) -> ImuSeries:
     """Sample the IMU along ``trajectory`` from its start to ``t_end`` (default: its end).
 
@@ -146,6 +151,12 @@ def simulate_imu(
         Seeds the noise and biases.
     t_end
         Last time, s.
+    mount
+        (3, 3) rotation: the IMU's axes in the helmet frame (``v_b = mount @ v_imu``); None: the
+        helmet's own axes. The readings (and their errors) are in the IMU's axes.
+    time_offset_s
+        The IMU clock's lead over the camera's, s: the sample stamped ``t`` (IMU time) is the
+        motion at walk (camera) time ``t - time_offset_s`` (held at the walk's ends).
 
     Returns
     -------
@@ -158,7 +169,10 @@ def simulate_imu(
     period_ns = round(1e9 / rate_hz)
     t_ns = np.arange(0, int(round(t_end * 1e9)) + 1, period_ns, dtype=np.int64)
     t = t_ns.astype(np.float64) * 1e-9
-    gyro_true, accel_true = true_imu(trajectory, t)
+    gyro_true, accel_true = true_imu(trajectory, t - float(time_offset_s))
+    if mount is not None:
+        R_ib = np.asarray(mount, dtype=np.float64).T  # v_imu = mount^T v_b
+        gyro_true, accel_true = gyro_true @ R_ib.T, accel_true @ R_ib.T
     rng = np.random.default_rng([int(seed), 0x1A0])
     dt = period_ns * 1e-9
     n = len(t)

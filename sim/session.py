@@ -61,8 +61,9 @@ OMNI_THETA_MAX = 115.0
 OMNI_RIM = 0.45
 #: pinhole default: 60 degrees horizontal field of view, a typical webcam
 PINHOLE_HFOV = 60.0
-#: frames of a walk when none are asked for: a route, a full turn of 10-degree steps, 50 pairs
-DEFAULT_FRAMES = {"route": 300, "reverse": 300, "rotation": 36, "pairs": 100}
+#: frames of a walk when none are asked for: a route, a full turn of 10-degree steps, 50 pairs,
+#: a 30 s head turn at 20 fps
+DEFAULT_FRAMES = {"route": 300, "reverse": 300, "rotation": 36, "pairs": 100, "head-turn": 600}
 #: IMU error models by name (see sim.imu.ImuNoise)
 IMU_MODELS = {
     "mpu6050": ImuNoise(),
@@ -119,18 +120,30 @@ def default_calibration(camera: str = "omni", size: tuple[int, int] = DEFAULT_SI
     )
 
 
-def imu_extrinsics(camera: str = "omni"):
+def imu_extrinsics(camera: str = "omni", mount=None, time_offset_s: float = 0.0):
     """The helmet's camera-IMU extrinsics for ``camera`` (:class:`hal.calibration.ImuExtrinsics`).
 
     The simulated IMU measures in the helmet frame b (x forward, y left, z up) and the camera
     sits in it by ``R_wc = R_wb @ R_bc`` and ``p_wc = p_wb + R_wb @ T_BC`` (:mod:`sim.walk`):
     ``v_b = R_bc @ v_c``. So ``v_cam = R_bc.T @ v_imu`` and the IMU's origin in the camera frame
-    is ``-R_bc.T @ T_BC``.
+    is ``-R_bc.T @ T_BC``. An IMU mounted turned (``mount``: its axes in the helmet frame,
+    ``v_b = mount @ v_imu``) has ``v_cam = R_bc.T @ mount @ v_imu``; ``time_offset_s`` is its
+    clock's lead (Kalibr's sign).
     """
     from hal.calibration import ImuExtrinsics
 
     R_bc = R_BC[camera]
-    return ImuExtrinsics(R_bc.T, -R_bc.T @ T_BC)
+    R = R_bc.T if mount is None else R_bc.T @ np.asarray(mount, dtype=np.float64)
+    return ImuExtrinsics(R, -R_bc.T @ T_BC, time_offset_s)
+
+
+def imu_mount(rotation_deg) -> np.ndarray:
+    """The IMU's axes in the helmet frame from its ``(roll, pitch, yaw)`` degrees off the
+    helmet's: ``Rz(yaw) @ Ry(pitch) @ Rx(roll)`` (3, 3)."""
+    from sim.walk import rot_zyx
+
+    r, p, y = (np.array([math.radians(float(v))]) for v in rotation_deg)
+    return rot_zyx(y, p, r)[0]
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -173,6 +186,12 @@ class SimOptions:
         IMU error model (:data:`IMU_MODELS`): ``mpu6050`` (the datasheet part, turn-on bias
         included), ``mpu6050-calibrated`` (its turn-on bias removed, as after a static bias
         calibration) or ``perfect`` (the exact values).
+    imu_rotation
+        The IMU's mounting on the helmet, ``(roll, pitch, yaw)`` degrees off the helmet's axes
+        (:func:`imu_mount`; each within +-180): the camera-IMU rotation the calibration finds.
+    imu_time_offset
+        The IMU clock's lead over the camera's, s (Kalibr's sign: IMU time = camera time +
+        offset; within +-1 s): every IMU stamp is late by it.
     """
 
     building: int = 0
@@ -185,6 +204,8 @@ class SimOptions:
     noise: float = 0.0
     visit: int = 0
     imu: str = "mpu6050"
+    imu_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    imu_time_offset: float = 0.0
 
     def __post_init__(self) -> None:
         if self.imu not in IMU_MODELS:
@@ -203,6 +224,17 @@ class SimOptions:
             raise ValueError(f"noise must be a sigma in gray levels (0..255), got {self.noise}")
         if self.visit < 0:
             raise ValueError(f"visit must be >= 0, got {self.visit}")
+        rot = tuple(float(v) for v in self.imu_rotation)
+        if len(rot) != 3 or not all(math.isfinite(v) and abs(v) <= 180.0 for v in rot):
+            raise ValueError(
+                "imu rotation must be roll, pitch, yaw degrees within +-180, "
+                f"got {self.imu_rotation}"
+            )
+        object.__setattr__(self, "imu_rotation", rot)
+        if not (math.isfinite(self.imu_time_offset) and abs(self.imu_time_offset) <= 1.0):
+            raise ValueError(
+                f"imu time offset must be seconds within +-1, got {self.imu_time_offset}"
+            )
 
     @property
     def walk_seed(self) -> int:
@@ -211,7 +243,16 @@ class SimOptions:
     @property
     def walk_key(self) -> tuple:
         """The options that define the walk (and so the IMU and GPS), not the camera."""
-        return (self.building, self.walk, self.frames, self.fps, self.walk_seed, self.imu)
+        return (
+            self.building,
+            self.walk,
+            self.frames,
+            self.fps,
+            self.walk_seed,
+            self.imu,
+            self.imu_rotation,
+            self.imu_time_offset,
+        )
 
 
 class SimView:
@@ -345,13 +386,24 @@ class SimSession:
 
     @cached_property
     def imu(self) -> ImuSeries:
-        """The IMU samples at 200 Hz from 0 to :attr:`t_end`."""
+        """The IMU samples at 200 Hz from 0 to :attr:`t_end` (turned by the options' mounting,
+        stamped late by their time offset)."""
+        o = self.options
         return simulate_imu(
             self.walk.trajectory,
             noise=self.imu_noise,
-            seed=self.options.walk_seed,
+            seed=o.walk_seed,
             t_end=self.t_end,
+            mount=imu_mount(o.imu_rotation) if any(o.imu_rotation) else None,
+            time_offset_s=o.imu_time_offset,
         )
+
+    def imu_truth(self, camera: str | None = None):
+        """The true camera-IMU extrinsics of ``camera`` (default: the options'), with the
+        mounting and the time offset (:func:`imu_extrinsics`); the calibration a session carries
+        keeps the helmet's nominal ones, as an uncalibrated helmet's would."""
+        o = self.options
+        return imu_extrinsics(camera or o.camera, imu_mount(o.imu_rotation), o.imu_time_offset)
 
     @cached_property
     def gps(self) -> list[GpsEpoch]:
@@ -407,6 +459,9 @@ class SimSession:
             "imu_rate_hz": 200.0,
             "imu_model": o.imu,
             "imu_noise": asdict(self.imu_noise),
+            "imu_rotation_deg": list(o.imu_rotation),
+            "imu_time_offset_s": o.imu_time_offset,
+            "imu_truth": self.imu_truth().to_dict(),
             "gps": {
                 k: (v.isoformat() if hasattr(v, "isoformat") else v)
                 for k, v in asdict(self.gps_config).items()

@@ -29,6 +29,10 @@ Walk kinds:
   constant 20 deg/s (one frame every 0.5 s).
 - ``reverse``: the same route walked backwards, from its end to its start.
 - ``pairs``: ``N // 2`` pairs of frames 1/30 s apart, the pairs spread along the route.
+- ``head-turn``: the camera-IMU calibration's motion (``omnihelm calib imu``): standing in the
+  first room of the route, the wearer turns the head about all three axes (yaw, pitch and roll
+  each a sum of two seeded sines, 0.2-1.1 Hz; rates of about 0.4-2 rad/s) for ``N`` frames at
+  ``head_turn_fps`` (600 frames: 30 s at 20 fps), the camera swinging on the neck's pivot.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ from sim.routes import plan_route
 
 log = logging.getLogger(__name__)
 
-WALK_KINDS = ("route", "reverse", "rotation", "pairs")
+WALK_KINDS = ("route", "reverse", "rotation", "pairs", "head-turn")
 
 #: camera-in-helmet rotation of the catadioptric camera: columns are the camera axes in the helmet
 #: frame; x_c = right (-y_b), y_c = backward (-x_b), z_c = down (-z_b). Image up = forward.
@@ -100,6 +104,20 @@ class WalkConfig:
         Turning rate of the rotation sweep, deg/s (10 degrees per 0.5 s frame).
     pair_interval
         Time between the two frames of a pair, s (1/30 s, the matching paper's setting).
+    head_turn_fps
+        Frame rate of a ``head-turn`` walk when none is given, Hz (20: the head turns up to
+        about 6 degrees between frames, which the vision-only odometry follows).
+    head_turn_yaw, head_turn_pitch, head_turn_roll
+        Amplitudes of the head's two sines about each axis, degrees (slow, fast): a person
+        looking left and right, nodding and tilting the head (the rate's magnitude: median
+        1 rad/s, 95 % under 1.9 rad/s). Zero pitch and roll is a turn about one axis (the
+        calibration refuses it).
+    head_turn_ramp
+        The turning fades in and out over this many seconds at each end (the head starts and
+        ends at rest), s.
+    neck_lever
+        Height of the camera's viewpoint above the neck's pivot, m: the head turns about the
+        neck, so the camera also moves a little (as it does on a wearer).
     """
 
     helmet_height: float = 1.75
@@ -119,6 +137,12 @@ class WalkConfig:
     knot_interval: float = 0.02
     rotation_rate: float = 20.0
     pair_interval: float = 1.0 / 30.0
+    head_turn_fps: float = 20.0
+    head_turn_yaw: tuple[float, float] = (35.0, 10.0)
+    head_turn_pitch: tuple[float, float] = (15.0, 6.0)
+    head_turn_roll: tuple[float, float] = (12.0, 5.0)
+    head_turn_ramp: float = 1.0
+    neck_lever: float = 0.15
 
 
 def rot_zyx(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
@@ -521,6 +545,66 @@ def rotation_trajectory(
     return Trajectory(0.0, h, control), frame_t_ns
 
 
+def head_turn_trajectory(
+    spot: np.ndarray,
+    n_frames: int,
+    *,
+    seed: int,
+    fps: float | None = None,
+    config: WalkConfig | None = None,
+) -> tuple[Trajectory, np.ndarray]:
+    """The head turning about all three axes at one spot (the ``head-turn`` walk).
+
+    Each Euler angle (yaw, pitch, roll) is a sum of two sines (the amplitudes of
+    ``config.head_turn_*``; frequencies seeded in 0.2-0.35 Hz and 0.6-1.1 Hz, random phases),
+    faded in and out over ``head_turn_ramp`` seconds; the camera sits ``neck_lever`` above the
+    neck's pivot, which stands ``helmet_height - neck_lever`` above ``spot``.
+
+    Parameters
+    ----------
+    spot
+        (3,) floor point, m.
+    n_frames
+        Number of frames, ``1 / fps`` apart.
+    seed
+        Seeds the frequencies and phases.
+    fps
+        Frame rate, Hz (None: ``config.head_turn_fps``).
+    config
+        Walk tunables.
+
+    Returns
+    -------
+    trajectory, frame_t_ns
+    """
+    cfg = config or WalkConfig()
+    fps = cfg.head_turn_fps if fps is None else float(fps)
+    if not fps > 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    rng = np.random.default_rng([int(seed), 0x4E7])
+    h = cfg.knot_interval
+    ramp = cfg.head_turn_ramp
+    T = (n_frames - 1) / fps + 2 * ramp
+    ts = np.arange(int(math.ceil(T / h)) + 1) * h
+    # fade: 0 at the ends, 1 between the ramps (smooth step, so the rates start at zero)
+    u = np.clip(np.minimum(ts, T - ts) / ramp, 0.0, 1.0) if ramp > 0 else np.ones_like(ts)
+    fade = u * u * (3 - 2 * u)
+    angles = []
+    for slow, fast in (cfg.head_turn_yaw, cfg.head_turn_pitch, cfg.head_turn_roll):
+        f = rng.uniform([0.2, 0.6], [0.35, 1.1])
+        ph = rng.uniform(0.0, 2 * np.pi, 2)
+        a = math.radians(slow) * np.sin(2 * np.pi * f[0] * ts + ph[0])
+        a = a + math.radians(fast) * np.sin(2 * np.pi * f[1] * ts + ph[1])
+        angles.append(fade * a)
+    yaw, pitch, roll = angles
+    R = rot_zyx(yaw, pitch, roll)
+    pivot = np.asarray(spot, dtype=np.float64) + [0.0, 0.0, cfg.helmet_height - cfg.neck_lever]
+    pos = pivot + R[:, :, 2] * cfg.neck_lever  # the camera on the head's up axis
+    control = np.column_stack([pos, yaw, pitch, roll])
+    frame_t_ns = np.round((ramp + np.arange(n_frames) / fps) * 1e9).astype(np.int64)
+    return Trajectory(0.0, h, control), frame_t_ns
+
+
 def frame_times(kind: str, trajectory: Trajectory, n_frames: int, fps: float | None, config=None):
     """Frame times (ns) of a ``route`` or ``pairs`` walk over ``trajectory``.
 
@@ -570,14 +654,15 @@ def make_walk(
     building
         The building (:class:`sim.geometry.Building`).
     kind
-        ``route``, ``reverse`` (the route walked from its end to its start), ``rotation``
-        or ``pairs``.
+        ``route``, ``reverse`` (the route walked from its end to its start), ``rotation``,
+        ``pairs`` or ``head-turn``.
     n_frames
         Number of frames (``rotation``: frames 10 degrees apart, 36 for a full turn).
     seed
         Route and wearer seed.
     fps
-        Frame rate of ``route`` (or pair rate of ``pairs``); None spreads the frames over the route.
+        Frame rate of ``route`` (or pair rate of ``pairs``); None spreads the frames over the route
+        (``head-turn``: None is ``config.head_turn_fps``).
     config
         Walk tunables.
 
@@ -594,11 +679,14 @@ def make_walk(
     waypoints = plan_route(building, seed)
     if kind == "reverse":  # the same survey walked from its end to its start
         waypoints = waypoints[::-1]
-    if kind == "rotation":
+    if kind in ("rotation", "head-turn"):
         # the first room on the route (else its start): a place with walls all around
         spot_wp = next((w for w in waypoints if _attr(w, "place") == "room"), waypoints[0])
         spot = np.asarray(_attr(spot_wp, "position"), dtype=np.float64)
-        traj, t_ns = rotation_trajectory(spot, n_frames, cfg)
+        if kind == "rotation":
+            traj, t_ns = rotation_trajectory(spot, n_frames, cfg)
+        else:
+            traj, t_ns = head_turn_trajectory(spot, n_frames, seed=seed, fps=fps, config=cfg)
         return Walk(kind, traj, t_ns, config=cfg)
     traj, rides = route_walk(waypoints, building.floor_z_at, seed=seed, config=cfg)
     t_ns, pair = frame_times(kind, traj, n_frames, fps, cfg)

@@ -2,8 +2,9 @@
 
 Usage::
 
-    omnihelm sim --building SEED --walk route|rotation|pairs --frames N --camera omni|pinhole
-                 [--size WxH] [--noise SIGMA] [--visit K] [--fps F] [--seed S] [--imu MODEL]
+    omnihelm sim --building SEED --walk route|rotation|pairs|head-turn --frames N
+                 --camera omni|pinhole [--size WxH] [--noise SIGMA] [--visit K] [--fps F]
+                 [--seed S] [--imu MODEL] [--imu-rotation ROLL PITCH YAW] [--imu-time-offset S]
                  [--out DIR | --out SESSION.mcap [--no-range]]
                  [--preview OUT.png [--preview-frame K]] [--json]
 
@@ -14,6 +15,12 @@ bar goes to stderr on runs of 20 frames or more (when stderr is a terminal). ``-
 summary: frames, place counts, duration, IMU samples, GPS epochs and fixes, paths, seconds.
 ``--preview OUT.png`` draws one frame with its GT lines (coloured by direction class) and floor
 polygon beside the storey's plan with the route (:mod:`sim.preview`).
+
+``--walk head-turn`` (600 frames, 30 s at 20 fps) is the camera-IMU calibration's motion
+(``omnihelm calib imu``); ``--imu-rotation`` mounts the IMU turned by roll, pitch, yaw degrees on
+the helmet and ``--imu-time-offset`` stamps its samples late by S seconds (IMU time = camera time
++ offset); the truth is in the metadata (``imu_truth``), the session's calibration keeps the
+nominal extrinsics.
 """
 
 from __future__ import annotations
@@ -36,7 +43,10 @@ def register(subparsers) -> None:
     p.add_argument("--building", type=int, default=0, metavar="SEED", help="building seed (0)")
     p.add_argument("--walk", choices=WALK_KINDS, default="route", help="kind of walk (route)")
     p.add_argument(
-        "--frames", type=int, metavar="N", help="frames (route 300, rotation 36, pairs 100)"
+        "--frames",
+        type=int,
+        metavar="N",
+        help="frames (route 300, rotation 36, pairs 100, head-turn 600)",
     )
     p.add_argument("--camera", choices=("omni", "pinhole"), default="omni", help="camera (omni)")
     p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH", help="640x480")
@@ -51,6 +61,21 @@ def register(subparsers) -> None:
         choices=("mpu6050", "mpu6050-calibrated", "perfect"),
         default="mpu6050",
         help="IMU error model (mpu6050: datasheet noise and turn-on bias)",
+    )
+    p.add_argument(
+        "--imu-rotation",
+        nargs=3,
+        type=float,
+        default=(0.0, 0.0, 0.0),
+        metavar=("ROLL", "PITCH", "YAW"),
+        help="the IMU mounted turned on the helmet, degrees (0 0 0)",
+    )
+    p.add_argument(
+        "--imu-time-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="IMU clock ahead of the camera's, s (IMU time = camera time + S; 0)",
     )
     p.add_argument("--out", metavar="DIR|FILE.mcap", help="data set folder or .mcap session")
     p.add_argument(
@@ -108,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
         noise=args.noise,
         visit=args.visit,
         imu=args.imu,
+        imu_rotation=tuple(args.imu_rotation),
+        imu_time_offset=args.imu_time_offset,
     )
     t0 = time.perf_counter()
     session = SimSession(options)
