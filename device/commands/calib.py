@@ -8,6 +8,8 @@ Subcommands::
     omnihelm calib project FILE --point X Y Z [...]      points -> pixels (null: not seen)
     omnihelm calib ring IMAGE [--calib FILE] [--json]    mirror ring (and confidence) from the image
     omnihelm calib bench [--json]                        median timings of lift/project
+    omnihelm calib imu SESSION --calib FILE [--out FILE]  camera-IMU rotation, time offset
+    omnihelm calib check SESSION --calib FILE [--json]   lines, gyro-vision agreement, ring
 
 Every command that reads a calibration takes ``--size W H`` (for files without an image size),
 ``--camera NAME`` (Kalibr camchain), ``--crop X0 Y0 W H`` and ``--scale F`` (the calibration of a
@@ -336,3 +338,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--repeat", type=int, default=5, help="timed runs (default 5)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_bench)
+
+    from device.commands import _calib_check, _calib_imu
+
+    _calib_imu.register(sub)
+    _calib_check.register(sub)
