@@ -9,8 +9,9 @@ Three checks, each with its bound (exit 1 when one fails, 0 when all that could 
 - **lines**: the frames' lines (every ``K``-th frame, 30) straight on the sphere: the RMS angle of
   their points to their great circles (lines spanning 15 degrees or more, refitted), at most
   :data:`LINES_BOUND_DEG`;
-- **gyro**: the gyro-vision rotation agreement: vision-only odometry's rates against the gyro's
-  after the calibration's ``[imu]`` rotation and time offset (the bias fitted), RMS at most
+- **gyro**: the gyro-vision rotation agreement: vision-only odometry's rotation over
+  :data:`GYRO_WINDOW_S` windows against the gyro's (integrated, bias fitted) after the
+  calibration's ``[imu]`` rotation and time offset, over the window's length, RMS at most
   :data:`GYRO_BOUND_DEG_S` (skipped without ``[imu]`` or IMU samples);
 - **ring**: the mirror ring found on the frames against the calibration's ``[mirror]``: the
   centre within :data:`RING_CENTER_BOUND_PX`, the outer radius within :data:`RING_RADIUS_BOUND`
@@ -28,12 +29,23 @@ import numpy as np
 
 from device.commands._common import print_json
 
-#: lines: RMS angle to their great circles, degrees (simulated 640x480 frames through the right
-#: calibration: 0.28)
+#: lines: RMS angle to their great circles, degrees (simulated 640x480 frames of the head turn
+#: through the right calibration: 0.27; the extraction's RANSAC splits a bent line into pieces that
+#: each fit, so a centre 20 px off, xi 0.6 for 1, the focal 15 % short or k1 0.3 gave 0.28, 0.23,
+#: 0.30, 0.25: the bound catches lines that fit no great circle at all, the ring and the gyro
+#: catch a wrong centre)
 LINES_BOUND_DEG = 0.5
-#: gyro: RMS of vision's rate minus the calibrated gyro's, deg/s (the simulated head turn with the
-#: MPU-6050 through the right calibration: 2.6; with the rotation 3 degrees off: 5.6)
-GYRO_BOUND_DEG_S = 4.0
+#: gyro: RMS of the rotation between vision's and the calibrated gyro's over a window, over its
+#: length, deg/s (the simulated 30 s head turn with the MPU-6050, 640x480, through the
+#: calibration ``calib imu`` found: 0.57; its rotation 1, 2, 3 degrees off: 0.93, 1.61, 2.35; its
+#: offset 10 ms off: 1.95; 6 s at 320x240: 1.46, and 2.81 with 3 degrees off)
+GYRO_BOUND_DEG_S = 2.0
+#: gyro: the rotations are compared over windows of this length, s (vision's rotation error
+#: weighs 1 / window on the rate, an error of the calibration's rotation about its angle times the
+#: turning rate, which a longer window of a head turning back and forth averages away: 0.25 s,
+#: 0.5 s, 1 s and 2 s gave the right calibration 0.87, 0.57, 0.39, 0.32 deg/s and one 3 degrees
+#: off 2.62, 2.35, 1.97, 1.11)
+GYRO_WINDOW_S = 0.5
 #: ring: the found centre's distance from the calibration's, px
 RING_CENTER_BOUND_PX = 3.0
 #: ring: the outer radius's relative difference
@@ -110,17 +122,37 @@ def _ring(images, calib) -> dict:
     }
 
 
+def _describe(name: str, c: dict) -> str:
+    """One check's line: its figure and its bound."""
+    bound = f"bound {c['bound']:g} {c['unit']}"
+    if name == "lines":
+        return f"RMS {c['value']:.3f} deg to great circles ({c['lines']} lines; {bound})"
+    if name == "gyro":
+        return f"RMS {c['value']:.2f} deg/s vision against the calibrated gyro ({bound})"
+    return (
+        f"centre {c['value']:.2f} px off, r_max {100 * c['radius_rel']:.1f} % off ({bound}, "
+        f"{100 * RING_RADIUS_BOUND:g} %)"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
-    from device.commands._calib_imu import SessionData, vision_rates
+    from device.commands._calib_imu import SessionData, vision_rotations
     from hal.calibration import load_calibration
-    from pipeline.calibration.imu import rate_agreement
+    from pipeline.calibration.imu import camera_rates, rate_agreement
 
     if args.every < 1:
         raise ValueError(f"--every {args.every}: expected a frame step >= 1")
     calib = load_calibration(args.calib)
     data = SessionData(args.session)
     kept: list = []
-    rates, n_frames = vision_rates(data, calib, args.every, kept)
+    t, R_wc, ok = vision_rotations(data, calib, args.every, kept)
+    n_frames = len(t)
+    rates = camera_rates(t, R_wc, ok)
+    # frames GYRO_WINDOW_S apart (measured ones): vision's rotation noise weighs less on the
+    # rate over a window, a rotation error of the calibration as much
+    step = max(1, round(GYRO_WINDOW_S / (float(np.median(np.diff(t))) * 1e-9)))
+    sel = np.flatnonzero(ok)[::step]
+    window = (t[sel], R_wc[sel])
     images = [im for _, im in kept]
     checks: dict[str, dict] = {}
     checks["lines"] = _lines(images, calib) | {"bound": LINES_BOUND_DEG, "unit": "deg"}
@@ -133,7 +165,9 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             gyro = {"value": None, "passed": None, "note": f"skipped: {exc}"}
         else:
-            ag = rate_agreement(rates, gyro_t, g, calib.imu.rotation, calib.imu.time_offset_s)
+            ag = rate_agreement(
+                rates, gyro_t, g, calib.imu.rotation, calib.imu.time_offset_s, window
+            )
             gyro = {
                 "value": ag.rms_deg_s,
                 "median": ag.median_deg_s,
@@ -157,13 +191,5 @@ def run(args: argparse.Namespace) -> int:
             if c["value"] is None:
                 print(f"  {name:<6} {verdict}  {c.get('note', '')}")
                 continue
-            what = {
-                "lines": f"RMS {c['value']:.3f} deg to great circles ({c['lines']} lines)",
-                "gyro": f"RMS {c['value']:.2f} deg/s vision against the calibrated gyro",
-                "ring": f"centre {c['value']:.2f} px off, r_max {100 * c['radius_rel']:.1f} % off",
-            }[name]
-            bound = f"bound {c['bound']:g} {c['unit']}"
-            if name == "ring":
-                bound += f", {100 * RING_RADIUS_BOUND:g} %"
-            print(f"  {name:<6} {verdict}  {what} ({bound})")
+            print(f"  {name:<6} {verdict}  {_describe(name, c)}")
     return 1 if failed else 0

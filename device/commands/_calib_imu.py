@@ -123,15 +123,15 @@ class SessionData:
             cam.close()
 
 
-def vision_rates(data: SessionData, calib, keep_every: int = 0, kept: list | None = None):
-    """Vision's :class:`pipeline.calibration.imu.CameraRates` over the session's frames, and the
-    number of frames."""
-    from pipeline.calibration.imu import camera_rates, vision_rotations
+def vision_rotations(data: SessionData, calib, keep_every: int = 0, kept: list | None = None):
+    """The vision-only odometry's ``(t_ns, R_wc, ok)`` over the session's frames
+    (:func:`pipeline.calibration.imu.vision_rotations`)."""
+    from pipeline.calibration.imu import vision_rotations as rotations
 
-    t, R, ok = vision_rotations(data.frames(calib.size, keep_every, kept), calib)
+    t, R, ok = rotations(data.frames(calib.size, keep_every, kept), calib)
     if len(t) < 2:
         raise ValueError(f"{data.path}: the session has {len(t)} frame(s) (expected a head turn)")
-    return camera_rates(t, R, ok), len(t)
+    return t, R, ok
 
 
 def _angle_deg(R: np.ndarray) -> float:
@@ -140,7 +140,7 @@ def _angle_deg(R: np.ndarray) -> float:
 
 def run(args: argparse.Namespace) -> int:
     from hal.calibration import load_calibration, save_calibration
-    from pipeline.calibration.imu import calibrate_imu
+    from pipeline.calibration.imu import calibrate_imu, camera_rates
 
     calib = load_calibration(args.calib)
     if args.out:
@@ -149,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--out {args.out}: expected a file in an existing folder")
     data = SessionData(args.session)
     gyro_t, gyro = data.imu()
-    rates, n_frames = vision_rates(data, calib)
+    t, R_wc, ok = vision_rotations(data, calib)
+    rates, n_frames = camera_rates(t, R_wc, ok), len(t)
     result = calibrate_imu(rates, gyro_t, gyro)
     translation = calib.imu.translation if calib.imu is not None else np.zeros(3)
     extr = result.extrinsics(translation)

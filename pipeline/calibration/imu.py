@@ -178,8 +178,11 @@ class ImuCalibration:
         }
 
 
-def camera_rates(t_ns: np.ndarray, R_wc: np.ndarray, ok: np.ndarray | None = None) -> CameraRates:
-    """The mean rates over consecutive frames whose rotations vision measured.
+def camera_rates(
+    t_ns: np.ndarray, R_wc: np.ndarray, ok: np.ndarray | None = None, step: int = 1
+) -> CameraRates:
+    """The mean rates over frame intervals (frame k to frame k + ``step``) whose rotations vision
+    measured.
 
     Parameters
     ----------
@@ -190,6 +193,9 @@ def camera_rates(t_ns: np.ndarray, R_wc: np.ndarray, ok: np.ndarray | None = Non
     ok
         (N,) bool: vision measured the frame's pose (the odometry's ``ok``; the first frame, the
         world frame, counts as measured); None: all. An interval is kept when both ends are.
+    step
+        Frames per interval (1: consecutive frames; more: longer intervals, where vision's
+        rotation noise weighs less against the rate).
 
     Returns
     -------
@@ -198,8 +204,10 @@ def camera_rates(t_ns: np.ndarray, R_wc: np.ndarray, ok: np.ndarray | None = Non
     Raises
     ------
     ValueError
-        Shapes that do not agree, or times not increasing.
+        Shapes that do not agree, times not increasing, or a step < 1.
     """
+    if step < 1:
+        raise ValueError(f"step must be >= 1 frame, got {step}")
     t = np.asarray(t_ns, dtype=np.int64).reshape(-1)
     R = np.asarray(R_wc, dtype=np.float64)
     if R.shape != (len(t), 3, 3):
@@ -211,12 +219,12 @@ def camera_rates(t_ns: np.ndarray, R_wc: np.ndarray, ok: np.ndarray | None = Non
         raise ValueError(f"ok must have {len(t)} entries, got {keep.shape}")
     if len(t):
         keep[0] = True
-    sel = np.flatnonzero(keep[:-1] & keep[1:])
+    sel = np.flatnonzero(keep[:-step] & keep[step:]) if len(t) > step else np.zeros(0, int)
     omega = np.empty((len(sel), 3))
     for i, k in enumerate(sel):
-        dt = (t[k + 1] - t[k]) * 1e-9
-        omega[i] = log_so3(R[k].T @ R[k + 1]) / dt  # R_wc(k+1) = R_wc(k) exp(w dt)
-    return CameraRates(t[sel], t[sel + 1], omega)
+        dt = (t[k + step] - t[k]) * 1e-9
+        omega[i] = log_so3(R[k].T @ R[k + step]) / dt  # R_wc(k+s) = R_wc(k) exp(w dt)
+    return CameraRates(t[sel], t[sel + step], omega)
 
 
 class GyroIntegral:
@@ -267,6 +275,28 @@ class GyroIntegral:
         s0 = (rates.t0_ns - self.origin_ns) * 1e-9 + offset_s
         s1 = (rates.t1_ns - self.origin_ns) * 1e-9 + offset_s
         return (self.at(s1) - self.at(s0)) / (s1 - s0)[:, None]
+
+    def rotations(self, rates: CameraRates, offset_s: float, bias: np.ndarray) -> np.ndarray:
+        """The gyro's rotation (IMU frame, ``R_i0_i1``) over each interval of ``rates`` shifted
+        by ``offset_s``, the bias taken off: the product of the rotations of the interpolated
+        rate's mean between consecutive samples (and the interval's ends), (M, 3, 3); NaN where
+        the IMU does not cover it."""
+        b = np.asarray(bias, dtype=np.float64).reshape(3)
+        s0 = (rates.t0_ns - self.origin_ns) * 1e-9 + offset_s
+        s1 = (rates.t1_ns - self.origin_ns) * 1e-9 + offset_s
+        out = np.full((len(s0), 3, 3), np.nan)
+        lo, hi = self.span_s()
+        for i in range(len(s0)):
+            if s0[i] < lo or s1[i] > hi:
+                continue
+            inner = self.t[(self.t > s0[i]) & (self.t < s1[i])]
+            knots = np.concatenate([[s0[i]], inner, [s1[i]]])
+            G = self.at(knots)
+            R = np.eye(3)
+            for j in range(len(knots) - 1):
+                R = R @ exp_so3(G[j + 1] - G[j] - b * (knots[j + 1] - knots[j]))
+            out[i] = R
+        return out
 
 
 def excitation(omega: np.ndarray) -> np.ndarray:
@@ -467,9 +497,17 @@ def rate_agreement(
     gyro: np.ndarray,
     rotation: np.ndarray,
     time_offset_s: float,
+    window: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> RateAgreement:
     """The gyro-vision agreement of a calibration (``R_cam_imu`` and offset given): the bias is
-    fitted (it changes every power-up), then the residuals' RMS.
+    fitted on ``rates`` (it changes every power-up), then the residuals' RMS.
+
+    ``window``: ``(t_ns (W,), R_wc (W, 3, 3))`` of frames a window apart (measured ones); then
+    the residual is the rotation between vision's rotation over each window and the gyro's
+    (integrated, turned by the calibration's rotation), over the window's length: exact for any
+    motion, where the mean rates differ on long windows when the axis turns. Vision's rotation
+    error weighs ``1 / window`` on it, an error of the calibration's rotation the same at any
+    window (about its angle times the turning rate).
 
     Raises
     ------
@@ -482,12 +520,26 @@ def rate_agreement(
     ok = np.isfinite(g).all(axis=1)
     if not ok.any():
         raise ValueError("the gyro covers none of the frame intervals")
-    w, g = rates.omega[ok], g[ok]
-    b = np.mean(g - w @ R, axis=0)  # R' w = g - b in the mean
-    norms = np.linalg.norm((g - b) @ R.T - w, axis=1) / _DEG
-    return RateAgreement(
-        float(np.sqrt(np.mean(norms**2))), float(np.median(norms)), b, int(ok.sum())
-    )
+    b = np.mean(g[ok] - rates.omega[ok] @ R, axis=0)  # R' w = g - b in the mean
+    if window is None:
+        norms = np.linalg.norm((g[ok] - b) @ R.T - rates.omega[ok], axis=1) / _DEG
+        return RateAgreement(
+            float(np.sqrt(np.mean(norms**2))), float(np.median(norms)), b, int(ok.sum())
+        )
+    t_ns, R_wc = window
+    rw = CameraRates(t_ns[:-1], t_ns[1:], np.zeros((len(t_ns) - 1, 3)))
+    Rg = gi.rotations(rw, float(time_offset_s), b)
+    norms = []
+    for k in range(len(rw)):
+        if not np.all(np.isfinite(Rg[k])):
+            continue
+        R_vis = R_wc[k].T @ R_wc[k + 1]
+        e = log_so3(R_vis.T @ R @ Rg[k] @ R.T)
+        norms.append(np.linalg.norm(e) / ((t_ns[k + 1] - t_ns[k]) * 1e-9) / _DEG)
+    if not norms:
+        raise ValueError("the gyro covers none of the windows")
+    n = np.array(norms)
+    return RateAgreement(float(np.sqrt(np.mean(n**2))), float(np.median(n)), b, len(n))
 
 
 def vision_rotations(
