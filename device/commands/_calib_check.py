@@ -7,8 +7,8 @@ Usage::
 Three checks, each with its bound (exit 1 when one fails, 0 when all that could run passed):
 
 - **lines**: the frames' lines (every ``K``-th frame, 30) straight on the sphere: the RMS angle of
-  their points to their great circles (lines spanning 15 degrees or more, refitted), at most
-  :data:`LINES_BOUND_DEG`;
+  their points to their great circles (lines spanning 15 degrees or more, refitted), degrees, at
+  most :data:`LINES_BOUND_PX` times the median angular size of the ring's pixels;
 - **gyro**: the gyro-vision rotation agreement: vision-only odometry's rotation over
   :data:`GYRO_WINDOW_S` windows against the gyro's (integrated, bias fitted) after the
   calibration's ``[imu]`` rotation and time offset, over the window's length, RMS at most
@@ -29,12 +29,14 @@ import numpy as np
 
 from device.commands._common import print_json
 
-#: lines: RMS angle to their great circles, degrees (simulated 640x480 frames of the head turn
-#: through the right calibration: 0.27; the extraction's RANSAC splits a bent line into pieces that
-#: each fit, so a centre 20 px off, xi 0.6 for 1, the focal 15 % short or k1 0.3 gave 0.28, 0.23,
-#: 0.30, 0.25: the bound catches lines that fit no great circle at all, the ring and the gyro
-#: catch a wrong centre)
-LINES_BOUND_DEG = 0.5
+#: lines: RMS angle to their great circles, in the median angular size of the ring's pixels (the
+#: bound is said in degrees: 0.36 degree per pixel on the simulator's 640x480 frames, 0.73 on
+#: 320x240). The head turn's frames through the right calibration: 0.75 px (0.27 and 0.56
+#: degree). The extraction's RANSAC splits a bent line into pieces that each fit, so on 640x480
+#: a centre 20 px off, xi 0.6 for 1, the focal 15 % short or k1 0.3 gave 0.28, 0.23, 0.30, 0.25
+#: degree: the bound catches lines that fit no great circle at all; the ring and the gyro catch
+#: a wrong centre
+LINES_BOUND_PX = 1.0
 #: gyro: RMS of the rotation between vision's and the calibrated gyro's over a window, over its
 #: length, deg/s (the simulated 30 s head turn with the MPU-6050, 640x480, through the
 #: calibration ``calib imu`` found: 0.57; its rotation 1, 2, 3 degrees off: 0.93, 1.61, 2.35; its
@@ -89,10 +91,22 @@ def _lines(images, calib) -> dict:
             sq += float(a @ a)
             n_points += len(a)
             n_lines += 1
+    bound = LINES_BOUND_PX * math.degrees(float(np.median(table.pixel_angle[table.valid])))
     if not n_lines:
-        return {"value": None, "passed": False, "note": "no line of 15 degrees or more found"}
+        return {
+            "value": None,
+            "passed": False,
+            "bound": bound,
+            "note": "no line of 15 degrees or more found",
+        }
     rms = math.sqrt(sq / n_points)
-    return {"value": rms, "passed": rms <= LINES_BOUND_DEG, "lines": n_lines, "points": n_points}
+    return {
+        "value": rms,
+        "passed": rms <= bound,
+        "bound": bound,
+        "lines": n_lines,
+        "points": n_points,
+    }
 
 
 def _ring(images, calib) -> dict:
@@ -124,7 +138,7 @@ def _ring(images, calib) -> dict:
 
 def _describe(name: str, c: dict) -> str:
     """One check's line: its figure and its bound."""
-    bound = f"bound {c['bound']:g} {c['unit']}"
+    bound = f"bound {c['bound']:.3g} {c['unit']}"
     if name == "lines":
         return f"RMS {c['value']:.3f} deg to great circles ({c['lines']} lines; {bound})"
     if name == "gyro":
@@ -155,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     window = (t[sel], R_wc[sel])
     images = [im for _, im in kept]
     checks: dict[str, dict] = {}
-    checks["lines"] = _lines(images, calib) | {"bound": LINES_BOUND_DEG, "unit": "deg"}
+    checks["lines"] = _lines(images, calib) | {"unit": "deg"}
     gyro: dict
     if calib.imu is None:
         gyro = {"value": None, "passed": None, "note": "skipped: the calibration has no [imu]"}

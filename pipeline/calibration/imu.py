@@ -72,8 +72,8 @@ class ImuCalibConfig:
         I2C IMU's latencies, tens of ms; the search costs one pass per IMU sample of lag).
     min_excitation_deg_s
         The least spread of the rates about any axis, deg/s (10: the simulated head turn has
-        25-30 deg/s about its least-turned axis; a turn about one axis with a level head has
-        under 2).
+        24-28 deg/s about its least-turned axis; a turn about one axis with a level head about
+        3, vision's rotation noise of 0.1 degree per frame at 20 fps).
     min_intervals
         Fewer frame intervals with a measured rotation are refused (100: 5 s at 20 fps).
     loss_scale_deg_s
