@@ -174,7 +174,6 @@ def run(args: argparse.Namespace) -> int:
             }
         )
         return 0
-    R = extr.rotation
     print(
         f"{args.session}: {n_frames} frames, {result.intervals} intervals with vision's "
         f"rotation ({result.inliers} within the loss), turning spread "
@@ -191,13 +190,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"                {changed:.2f} deg from {args.calib}'s")
     bias = ", ".join(f"{v:+.3f}" for v in result.gyro_bias / (math.pi / 180))
     print(f"  gyro bias     [{bias}] deg/s; residual RMS {result.residual_rms_deg_s:.2f} deg/s")
-    rows = ", ".join("[" + ", ".join(f"{v:.9f}" for v in row) + "]" for row in R)
-    table = (
-        "[imu]\n"
-        f"rotation = [{rows}]\n"
-        f"translation = [{', '.join(f'{v:.6g}' for v in extr.translation)}]\n"
-        f"time_offset_s = {extr.time_offset_s:.6f}\n"
-    )
+    from hal.calibration.toml import format_toml
+
+    # the [imu] table as the calibration's own writer spells it
+    table = format_toml({"imu": new.to_toml_dict()["imu"]})
     if args.out:
         print(f"wrote {args.out} with its [imu] table")
     else:
