@@ -221,6 +221,18 @@ def test_calib_imu_finds_the_truth_and_check_passes_it_and_fails_wrong_ones(head
     assert checks["ring"]["value"] == pytest.approx(8.0, abs=1.0)
 
 
+def test_calib_imu_without_out_prints_the_table_to_paste(head_turn, capsys):
+    import tomllib
+
+    session, calib, truth, _ = head_turn
+    assert main(["calib", "imu", str(session), "--calib", str(calib)]) == 0
+    out = capsys.readouterr().out
+    assert "not written: give --out FILE" in out
+    table = tomllib.loads(out[out.index("[imu]") : out.index("(not written")])["imu"]
+    assert angle_deg(truth.rotation, np.array(table["rotation"])) < 1.0
+    assert abs(table["time_offset_s"] - truth.time_offset_s) < 0.003
+
+
 def test_calib_imu_and_check_bad_input_is_one_line(head_turn, capsys, tmp_path):
     session, calib, _, _ = head_turn
     assert main(["calib", "imu", str(tmp_path / "none.mcap"), "--calib", str(calib)]) == 2
