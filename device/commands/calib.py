@@ -10,6 +10,8 @@ Subcommands::
     omnihelm calib ring IMAGE [--calib FILE] [--json]    mirror ring (and confidence) from the image
     omnihelm calib bench [--json]                        median timings of lift/project
     omnihelm calib camera IMAGES... --board CxR --square M   calibrate from checkerboard images
+    omnihelm calib imu SESSION --calib FILE [--out FILE]  camera-IMU rotation, time offset
+    omnihelm calib check SESSION --calib FILE [--json]   lines, gyro-vision agreement, ring
 
 Every command that reads a calibration takes ``--size W H`` (for files without an image size),
 ``--camera NAME`` (Kalibr camchain), ``--crop X0 Y0 W H`` and ``--scale F`` (the calibration of a
@@ -25,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from device.commands import _calib_camera
+from device.commands import _calib_camera, _calib_check, _calib_imu
 from device.commands._common import print_json
 
 #: calibration used by ``calib bench`` when no file is given: the example of issue 2 (1280x1024)
@@ -359,3 +361,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_bench)
 
     _calib_camera.register(sub)
+    _calib_imu.register(sub)
+    _calib_check.register(sub)

@@ -1,4 +1,6 @@
-"""Camera calibration from checkerboard images (``omnihelm calib camera``).
+"""Calibrating a helmet with its own software: the camera from checkerboard images
+(``omnihelm calib camera``), the camera-IMU rotation and time offset from a head turn
+(``omnihelm calib imu``).
 
 - :mod:`.board`: the board's points and its corners found in an image (OpenCV's detectors,
   inside the mirror ring's mask); a failure is a :class:`~.board.Detection` with its reason.
@@ -9,4 +11,6 @@
 - :mod:`.refine`: robust nonlinear refinement of the intrinsics and all board poses with
   analytic sparse Jacobians, and the parameters' standard deviations.
 - :mod:`.camera`: the whole chain, :func:`~.camera.calibrate_camera`.
+- :mod:`.imu`: the camera's rotation rate from vision against the gyro's: the time offset by
+  cross-correlation, the rotation by a closed-form alignment, then a joint refinement.
 """
