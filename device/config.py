@@ -16,7 +16,8 @@ Precedence, highest first (a key set in a higher layer wins over the same key be
 Sections (every key optional; ``configs/helmet-example.toml`` is a commented real helmet's):
 
 - the daemon's: ``[devices]`` :class:`DevicesConfig`, ``[pipeline]`` :class:`PipelineConfig`,
-  ``[sinks]`` :class:`SinksConfig`, ``[record]`` :class:`RecordConfig`, ``[supervisor]``
+  ``[sinks]`` :class:`SinksConfig`, ``[record]`` :class:`RecordConfig`, ``[live]``
+  :class:`LiveConfig`, ``[supervisor]``
   :class:`SupervisorConfig`, ``[daemon]`` :class:`DaemonConfig`, ``[speech]``
   :class:`device.speech.SpeechConfig`, ``[haptic]`` :class:`device.haptic.HapticConfig`;
 - the stages' (:data:`STAGE_SECTIONS`, read into one :class:`pipeline.settings.StageSettings`,
@@ -214,6 +215,43 @@ class RecordConfig:
     path: Path | None = None
 
 
+def _listen(v: Any) -> str | None:
+    """``[HOST:]PORT`` -> ``"HOST:PORT"`` (host ``127.0.0.1`` when not given); ``""`` None."""
+    from device.live import parse_listen
+
+    return None if v in ("", None) else parse_listen(str(v))
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """``[live]``: the live view, the recording's channels over the Foxglove WebSocket protocol
+    (``omnihelm run --live``, docs/live.md; the ``live`` extra).
+
+    Attributes
+    ----------
+    listen
+        ``[HOST:]PORT`` to serve on; None = off (the default). The host is ``127.0.0.1`` unless
+        given: the protocol has no authentication (watch from a laptop through ``ssh -L``).
+    max_image_hz
+        Images sent per second and image topic at most, 0.1 to 30 (5: the mirror's alignment
+        and the overlays are watchable, a few Mbit/s of PNG over Wi-Fi; the rest are skipped).
+    image_queue
+        Images waiting per image topic for the sender before the oldest is dropped (2: a slow
+        link loses images first and shows the newest).
+    queue
+        Messages waiting per other topic before the oldest is dropped (1000: 5 s of 200 Hz IMU).
+    client_backlog
+        Messages the server buffers per client before it drops the oldest (256: about a second
+        of every topic; at most some 60 MB of 640x480 PNG on the board).
+    """
+
+    listen: str | None = field(default=None, metadata={"parse": _listen})
+    max_image_hz: float = tunable(5.0, ge=0.1, le=30.0, unit="Hz")
+    image_queue: int = tunable(2, gt=0)
+    queue: int = tunable(1000, gt=0)
+    client_backlog: int = tunable(256, gt=0)
+
+
 @dataclass(frozen=True)
 class SupervisorConfig:
     """``[supervisor]``: sensor supervision (:mod:`device.supervisor`).
@@ -280,7 +318,7 @@ class Config:
 
     Attributes
     ----------
-    devices, pipeline, sinks, record, supervisor, daemon, speech, haptic, helmet, input
+    devices, pipeline, sinks, record, live, supervisor, daemon, speech, haptic, helmet, input
         The daemon's sections.
     settings
         The stages' sections (:data:`STAGE_SECTIONS`); its ``camera_height`` is always
@@ -291,6 +329,7 @@ class Config:
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     sinks: SinksConfig = field(default_factory=SinksConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
+    live: LiveConfig = field(default_factory=LiveConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     daemon: DaemonConfig = field(default_factory=DaemonConfig)
     speech: SpeechConfig = field(default_factory=SpeechConfig)
@@ -335,6 +374,8 @@ MOVED = {
     # one confidence floor, the speech policy's (issue 18)
     ("pipeline", "min_place_confidence"): ("speech", "min_confidence"),
 }
+#: (section, key) -> the option that sets it when it is not ``--key`` (named in errors)
+OPTIONS = {("record", "path"): "--record", ("live", "listen"): "--live"}
 #: short environment names (those of /etc/default/omnihelm) -> (section, key)
 ENV_ALIASES = {
     "OMNIHELM_CAMERA": ("devices", "camera"),
@@ -704,7 +745,8 @@ def load_config(
     values.update(_env_layer(env))
     for (section, key), value in (cli or {}).items():
         if value is not None:
-            values[section, key] = _parse(section, key, value, f"--{key.replace('_', '-')}")
+            option = OPTIONS.get((section, key), f"--{key.replace('_', '-')}")
+            values[section, key] = _parse(section, key, value, option)
     changes: dict[tuple[str, ...], dict[str, Any]] = {}
     for (section, key), value in values.items():
         changes.setdefault(_path_of(section), {})[key] = value

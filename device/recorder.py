@@ -10,18 +10,21 @@ Besides the sensor topics of :class:`hal.recording.SessionWriter` (frames, IMU, 
   Foxglove draws over ``/camera/image/compressed`` (same stamp).
 
 Only the frames the pipeline processed are recorded (with a live camera that fell behind, the
-dropped ones are not); every IMU sample and fix is.
+dropped ones are not); every IMU sample and fix is. The live view without ``--record`` (a writer
+with no file) passes ``frame_due``: a frame it would not send is not even encoded.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from device.daemon import FrameWork
 from hal.recording import SessionWriter
+from hal.recording.schemas import TOPIC_IMAGE
 from hal.recording.writer import IMAGE_ANNOTATIONS
 
 log = logging.getLogger(__name__)
@@ -48,10 +51,16 @@ class ResultsRecorder:
     ----------
     writer
         An open session writer (called from the processing loop only; closed by the caller).
+    frame_due
+        Called as ``frame_due(topic)`` before a frame is written: False skips it (the live
+        view's image rate when there is no file); None: every frame is written.
     """
 
-    def __init__(self, writer: SessionWriter) -> None:
+    def __init__(
+        self, writer: SessionWriter, frame_due: Callable[[str], bool] | None = None
+    ) -> None:
         self.writer = writer
+        self.frame_due = frame_due
 
     def write_event(self, event: dict[str, Any]) -> None:
         """Record one ``speech`` event (stamped with its own ``t_ns``)."""
@@ -64,7 +73,8 @@ class ResultsRecorder:
             w.write_imu(sample)
         for fix in work.gps:
             w.write_gps(fix)
-        w.write_frame(work.frame)
+        if self.frame_due is None or self.frame_due(TOPIC_IMAGE):
+            w.write_frame(work.frame)
         for event in work.events:
             kind = event["type"]
             if kind == "pose":

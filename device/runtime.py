@@ -23,6 +23,7 @@ from device.config import Config, SinksConfig
 from device.daemon import Daemon, RunStats, StageSlot
 from device.daemon import warm_up as warm_up_slots
 from device.events import EventBus, JsonlFileSink, Sink, SocketSink, StdoutSink
+from device.live import LiveView, open_live
 from device.notify import Notifier
 from device.recorder import ResultsRecorder
 from device.speaker import Speaker
@@ -269,6 +270,7 @@ def run(
     slots: list[StageSlot] | None = None,
     on_progress: Callable[[int], None] | None = None,
     controls: WearerControls | None = None,
+    live: LiveView | None = None,
 ) -> Session:
     """Run the daemon on ``config`` until its sources end, ``max_frames``, or ``stop``.
 
@@ -286,6 +288,9 @@ def run(
     controls
         What the wearer's commands (``[input]`` button, socket lines) drive; default: the
         speech policy's announcer (none when ``[speech] enabled = false``).
+    live
+        The live view the session writer feeds (the caller's, closed by it: the bench's and
+        the tests', on a port they know); default: that of ``[live]`` (none when it is off).
 
     Raises
     ------
@@ -318,7 +323,10 @@ def run(
 
     sensors: dict[str, SupervisedDevice] = {}
     writer = None
+    own_live = live is None
     try:
+        if live is None:  # first: a port in use is said before the kernels load
+            live = open_live(config.live)
         # stages first (their kernels load from the cache), so the sensors open just before the
         # loop and no stale backlog waits for it
         calibration = probe_calibration(config)
@@ -327,15 +335,20 @@ def run(
         warm_up_slots(slots)
         sensors = open_sensors(config, on_error)
         recorder = None
-        if config.record.path is not None:
+        if config.record.path is not None or live is not None:
             description: dict[str, Any] = {
                 kind: {"uri": dev.uri, "backend": type(dev.inner).__name__}
                 for kind, dev in sensors.items()
             }
             description["host"] = platform.node()
             description["stages"] = {s.name: s.health() for s in slots}
-            writer = SessionWriter(config.record.path, calibration=calibration, device=description)
-            recorder = ResultsRecorder(writer)
+            # the live view sees what the file gets; with no file, only the frames it sends
+            # are encoded
+            writer = SessionWriter(
+                config.record.path, calibration=calibration, device=description, listener=live
+            )
+            live_only = config.record.path is None
+            recorder = ResultsRecorder(writer, frame_due=live.image_due if live_only else None)
         from hal.stream import SensorStream
 
         imu_unused = imu_unused_reason(config, calibration, sensors)
@@ -389,6 +402,10 @@ def run(
                 device.close()
             except HalError as exc:
                 log.warning("closing %s: %s", device.kind, exc)
+        if live is not None:
+            notes["live"] = live.summary()
+            if own_live:
+                live.close()
         bus.close()
         notifier.close()
     return Session(stats, slots, notes, record_error)

@@ -7,6 +7,8 @@ systemd it is ``Type=notify``: ``READY=1`` once kernels and sensors are ready, `
 after progress (see ``systemd/omnihelm.service``). Stops at ``--max-frames``, when the sources
 end, or on SIGTERM/SIGINT (the recording is then closed complete). Exit status 1 when a sensor
 failed past the supervisor's limit (systemd restarts the service), 2 for a bad configuration.
+``--live [HOST:]PORT`` serves the recording's channels to Foxglove as they are made, with or
+without ``--record`` (docs/live.md; the ``live`` extra).
 """
 
 from __future__ import annotations
@@ -46,6 +48,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--record", metavar="S.mcap", help="record sensors and results")
     parser.add_argument("--force", action="store_true", help="replace --record if it exists")
     parser.add_argument("--socket", metavar="PATH", help="serve events on a Unix socket")
+    parser.add_argument(
+        "--live",
+        metavar="[HOST:]PORT",
+        help="serve the recording's channels to Foxglove (WebSocket; host 127.0.0.1 unless given; "
+        "docs/live.md)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -59,6 +67,7 @@ def config_from_args(args: argparse.Namespace, extra: dict | None = None) -> Con
         ("sinks", "events_file"): args.events,
         ("sinks", "socket"): getattr(args, "socket", None),
         ("record", "path"): getattr(args, "record", None),
+        ("live", "listen"): getattr(args, "live", None),
     }
     if args.json:
         cli["sinks", "json"] = True

@@ -12,6 +12,9 @@ Timestamps: ``log_time`` is the sample's ``t_host_ns`` (host monotonic clock); `
 ``header.stamp`` are ``t_device_ns`` when the device has a clock, else ``t_host_ns``; the channel
 metadata ``omnihelm.device_clock`` ("true"/"false") says which, so replay rebuilds both values
 exactly (a topic whose samples switch between the two gets a second channel with the same topic).
+
+A :class:`RecordingListener` (the live view) sees every channel and message as the file gets
+them, the same bytes; with ``path=None`` the writer has no file and only the listener sees them.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO, Protocol
 
 import cv2
 import numpy as np
@@ -139,6 +142,94 @@ class _SessionFile:
         self._raw.close()
 
 
+class RecordingListener(Protocol):
+    """Sees what a :class:`SessionWriter` writes, as the file holds it (the live view).
+
+    Called from the writer's thread: it must return at once (queue, never wait).
+    """
+
+    def on_channel(
+        self,
+        channel_id: int,
+        topic: str,
+        message_encoding: str,
+        schema_name: str,
+        schema_encoding: str,
+        schema_data: bytes,
+        metadata: dict[str, str],
+    ) -> None:
+        """A new channel (``message_encoding`` ``cdr`` or ``json``; ``schema_encoding``
+        ``ros2msg`` or ``jsonschema``)."""
+
+    def on_message(self, channel_id: int, log_time: int, publish_time: int, data: bytes) -> None:
+        """One message (times in ns) on a channel given before."""
+
+
+class _Tee:
+    """mcap's Writer as :class:`SessionWriter` drives it, every channel and message shown to a
+    listener too: the writer's registrations (``_channel``) and messages (``_add``) pass here."""
+
+    def __init__(self, writer: Any, listener: RecordingListener) -> None:
+        self._writer = writer
+        self._listener = listener
+        self._schemas: dict[int, tuple[str, str, bytes]] = {}
+
+    def __getattr__(self, name: str) -> Any:  # start, add_metadata, flush, finish...
+        return getattr(self._writer, name)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema_id = self._writer.register_schema(name, encoding, data)
+        self._schemas[schema_id] = (name, encoding, bytes(data))
+        return schema_id
+
+    def register_channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None
+    ) -> int:
+        channel_id = self._writer.register_channel(topic, message_encoding, schema_id, metadata)
+        name, encoding, data = self._schemas[schema_id]
+        self._listener.on_channel(
+            channel_id, topic, message_encoding, name, encoding, data, dict(metadata or {})
+        )
+        return channel_id
+
+    def add_message(
+        self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
+    ) -> None:
+        self._writer.add_message(
+            channel_id=channel_id,
+            log_time=log_time,
+            data=data,
+            publish_time=publish_time,
+            sequence=sequence,
+        )
+        self._listener.on_message(channel_id, log_time, publish_time, data)
+
+
+class _NoFile:
+    """The file and mcap Writer of a writer with ``path=None``: nothing is kept (ids counted)."""
+
+    def __init__(self) -> None:
+        self._schemas = 0
+        self._channels = 0
+
+    def register_schema(self, *_: Any) -> int:
+        self._schemas += 1
+        return self._schemas
+
+    def register_channel(self, *_: Any) -> int:
+        self._channels += 1
+        return self._channels
+
+    def _nothing(self, *_: Any, **__: Any) -> None:
+        return None
+
+    start = add_metadata = add_attachment = add_message = finish = _nothing
+    write = flush = sync = truncate_to = close = _nothing
+
+    def tell(self) -> int:
+        return 0
+
+
 def _default_opener(path: Path) -> BinaryIO:
     return open(path, "wb", buffering=0)  # noqa: SIM115 - closed by SessionWriter.close
 
@@ -151,7 +242,8 @@ class SessionWriter:
     Parameters
     ----------
     path
-        Output ``.mcap`` file; replaced if it exists.
+        Output ``.mcap`` file; replaced if it exists. None: no file (only ``listener`` sees
+        the session: the live view without ``--record``).
     calibration
         The camera's calibration, stored as the attachment ``calibration.toml``.
     device
@@ -166,6 +258,8 @@ class SessionWriter:
         larger file.
     opener
         Opens ``path`` for binary writing with no buffering (tests inject a failing file here).
+    listener
+        Sees every channel and message as written (:class:`RecordingListener`); None: none.
 
     Raises
     ------
@@ -175,7 +269,7 @@ class SessionWriter:
 
     def __init__(
         self,
-        path: str | os.PathLike,
+        path: str | os.PathLike | None,
         *,
         calibration: Calibration | None = None,
         device: dict | None = None,
@@ -183,8 +277,9 @@ class SessionWriter:
         chunk_size: int = 4 * 1024 * 1024,
         png_level: int = 1,
         opener: Callable[[Path], BinaryIO] = _default_opener,
+        listener: RecordingListener | None = None,
     ) -> None:
-        self.path = Path(path)
+        self.path = None if path is None else Path(path)
         self.flush_interval = float(flush_interval)
         self._png_params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_level)]
         self._schemas: dict[str, int] = {}
@@ -202,11 +297,17 @@ class SessionWriter:
         # everything that can refuse its input is serialised before the file exists
         device_json = None if device is None else json.dumps(device, sort_keys=True, default=str)
         calibration_toml = None if calibration is None else calibration.dumps()
-        try:
-            self._file = _SessionFile(opener(self.path))
-        except OSError as exc:
-            raise self._error("cannot create the recording", exc) from exc
-        self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        if self.path is None:
+            self._file = self._mcap = _NoFile()
+        else:
+            try:
+                self._file = _SessionFile(opener(self.path))
+            except OSError as exc:
+                raise self._error("cannot create the recording", exc) from exc
+            compression = CompressionType.ZSTD
+            self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=compression)
+        if listener is not None:
+            self._mcap = _Tee(self._mcap, listener)
         try:
             self._mcap.start(profile="ros2", library=f"omnihelm-session/{FORMAT_VERSION}")
             self._mcap.add_metadata(
