@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2._dynamic import generate_dynamic
-from mcap_ros2.decoder import DecoderFactory
 
 from device.cli import main
 from device.config import ConfigError, load_config
@@ -244,13 +243,12 @@ def test_a_foxglove_client_sees_the_recordings_channels_and_messages(tmp_path):
     assert not live.dropped and client.error is None
 
     with open(record, "rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        reader = make_reader(fh)
         summary = reader.get_summary()
         recorded = defaultdict(list)
-        decoded = {}
-        for _schema, channel, message, ros in reader.iter_decoded_messages(log_time_order=False):
+        for _, channel, message in reader.iter_messages(log_time_order=False):
             recorded[channel.topic].append((message.log_time, bytes(message.data)))
-            decoded[channel.topic, message.log_time] = ros
+    schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
     # the same channels: topic, encodings, schema, metadata
     advertised = {c["topic"]: c for c in client.channels.values()}
     for channel in summary.channels.values():
@@ -278,7 +276,9 @@ def test_a_foxglove_client_sees_the_recordings_channels_and_messages(tmp_path):
         ad = advertised[topic]
         log_time, data = got[topic][-1]
         ros = generate_dynamic(ad["schemaName"], ad["schema"])[ad["schemaName"]](data)
-        return ros, decoded[topic, log_time]
+        schema = schemas[topic]
+        held = dict(recorded[topic])[log_time]
+        return ros, generate_dynamic(schema.name, schema.data.decode())[schema.name](held)
 
     image_msg, held = decode(sch.TOPIC_IMAGE)
     image = cv2.imdecode(np.frombuffer(bytes(image_msg.data), np.uint8), cv2.IMREAD_UNCHANGED)
