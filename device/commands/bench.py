@@ -13,6 +13,10 @@
 3. **Start**: seconds from starting ``omnihelm run`` to its ``READY=1``, with an empty numba cache
    (cold) and again with the cache it filled (warm).
 
+``--live`` runs each replay of 1. again with the live view on (``[live]`` defaults, a free port
+on 127.0.0.1) and a WebSocket client in the same process subscribed to every channel from the
+first frame on: its figures beside those without, and what the client received.
+
 ``--cores 1,2`` measures instead the helmet's board budget: for each N, a fresh process pinned to
 N cores (``os.sched_setaffinity``) loads the recorded walk (640x480 by default, the first of
 ``--sizes``; decoded before the clock starts), then runs the daemon's stages over it twice on
@@ -69,6 +73,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--cores",
         metavar="N[,N...]",
         help="measure the stages serial and pipelined, pinned to N cores each (e.g. 1,2)",
+    )
+    parser.add_argument(
+        "--live",
+        action="store_true",
+        help="each replay again with the live view on and a client subscribed (beside)",
     )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.set_defaults(func=run)
@@ -140,9 +149,15 @@ def _stats(values: list[float]) -> dict[str, float]:
     }
 
 
-def replay_figures(path: Path) -> dict[str, Any]:
+def replay_figures(path: Path, live: int = 0) -> dict[str, Any]:
     """Replay ``path`` through the stages; the throughput, latency and stage figures (run it in
-    a fresh interpreter, :func:`_in_child`, for its own RSS)."""
+    a fresh interpreter, :func:`_in_child`, for its own RSS). ``live`` 1: with the live view on
+    (``[live]`` defaults, any free port) and a client in this process subscribed to every
+    channel from the first frame on; its figures under ``live``."""
+    return _with_live_client(path) if live else _replay(path)
+
+
+def _replay(path: Path, run_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     from device.runtime import run as run_daemon
 
     uri = f"file://{path}?rate=0"
@@ -153,9 +168,10 @@ def replay_figures(path: Path) -> dict[str, Any]:
             ("devices", "gps"): uri,
             ("sinks", "stdout"): False,
             ("speech", "enabled"): False,
+            ("live", "listen"): "",  # the live view only as the caller passes it
         }
     )
-    session = run_daemon(config, health_events=False)
+    session = run_daemon(config, health_events=False, **(run_kwargs or {}))
     s = session.stats
     # a stage's share of the frame time: its time summed over the run (layout runs only on place
     # changes) over all stages' summed time
@@ -170,6 +186,41 @@ def replay_figures(path: Path) -> dict[str, Any]:
         "stage_runs": {k: len(v) for k, v in s.stage_ms.items()},
         "stages_not_run": {x.name: x.reason for x in session.slots if x.stage is None},
     }
+
+
+def _with_live_client(path: Path) -> dict[str, Any]:
+    """:func:`replay_figures` with the live view and a client (``bench --live``)."""
+    from device.live import LiveClient, open_live
+
+    config = load_config({("live", "listen"): "127.0.0.1:0"})
+    live = open_live(config.live)
+    client = LiveClient(f"ws://127.0.0.1:{live.port}", keep=False)
+    subscribed = {}
+
+    def on_progress(frames: int) -> None:
+        if frames == 1:  # the first frame made the channels; the client subscribes to them
+            subscribed["ok"] = live.wait_subscribed(30.0)
+
+    try:
+        out = _replay(path, {"live": live, "on_progress": on_progress})
+        t0 = time.monotonic()
+        sent = sum(live.sent.values())
+        client.wait(lambda c: c.count >= sent, 30.0)  # what the sender handed on, received
+        drain_s = time.monotonic() - t0
+    finally:
+        client.close()
+        live.close()
+    out["live"] = {
+        "subscribed": subscribed.get("ok", False),
+        "sent": dict(live.sent),
+        "images_skipped": dict(live.skipped),
+        "dropped": dict(live.dropped),
+        "client_messages": client.count,
+        "client_mb": round(client.bytes / 1e6, 2),
+        "drain_s": round(drain_s, 3),
+        "max_image_hz": config.live.max_image_hz,
+    }
+    return out
 
 
 def memory_figures(path: Path, frames: int) -> dict[str, Any]:
@@ -437,6 +488,11 @@ def run(args: argparse.Namespace) -> int:
         _place_model(size)
         report["sizes"][size] = _in_child("replay_figures", str(sessions[size]))
         _say(args, f"{size}: {json.dumps(report['sizes'][size])}")
+        if args.live:
+            report["sizes"][size]["with_live"] = _in_child(
+                "replay_figures", str(sessions[size]), "1"
+            )
+            _say(args, f"{size} with live: {json.dumps(report['sizes'][size]['with_live'])}")
     report["memory"] = _in_child("memory_figures", str(sessions[sizes[0]]), str(args.memory_frames))
     _say(args, f"memory: {json.dumps(report['memory'])}")
     if not args.no_start:
@@ -518,6 +574,24 @@ def _say(args, text: str) -> None:
     print(f"bench: {text}", file=sys.stderr)
 
 
+def _live_row(base: dict[str, Any], r: dict[str, Any]) -> None:
+    """The replay with the live view and a client beside the one without."""
+    lat, lat0 = r["latency_ms"] or {}, base["latency_ms"] or {}
+    v = r["live"]
+    print(
+        f"  with --live and a client: {r['fps']} frames/s (without: {base['fps']}), latency "
+        f"median {lat.get('median')} ms (without: {lat0.get('median')}), p99 {lat.get('p99')} ms "
+        f"(without: {lat0.get('p99')}), peak RSS {r.get('peak_rss_mb')} MB (without: "
+        f"{base.get('peak_rss_mb')})"
+    )
+    images = sum(n for t, n in v["sent"].items() if t.startswith("/camera"))
+    print(
+        f"  live: {v['client_messages']} messages ({v['client_mb']} MB, {images} images at most "
+        f"{v['max_image_hz']} Hz) received, {sum(v['images_skipped'].values())} images skipped, "
+        f"dropped {v['dropped'] or 'none'}; subscribed from frame 1: {v['subscribed']}"
+    )
+
+
 def _table(report: dict[str, Any]) -> None:
     print(f"machine: {report['machine']}")
     for size, r in report["sizes"].items():
@@ -530,6 +604,8 @@ def _table(report: dict[str, Any]) -> None:
             print(f"  {name:10s} {share * 100:5.1f} %  median {r['stage_ms'][name]['median']} ms")
         for name, why in r["stages_not_run"].items():
             print(f"  {name:10s} not run: {why}")
+        if "with_live" in r:
+            _live_row(r, r["with_live"])
     m = report["memory"]
     peaks = ", ".join(f"{k} {r['peak_rss_mb']} MB" for k, r in report["sizes"].items())
     print(

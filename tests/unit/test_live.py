@@ -289,3 +289,16 @@ def test_a_foxglove_client_sees_the_recordings_channels_and_messages(tmp_path):
     assert pose.pose.position.x == held.pose.position.x
     fix = json.loads(got[sch.TOPIC_FIX_DETAIL][-1][1])
     assert fix["t_host_ns"] == got[sch.TOPIC_FIX_DETAIL][-1][0] and "sentences" in fix
+
+
+def test_run_live_without_record_serves_and_says_so(monkeypatch, capsys, tmp_path):
+    monkeypatch.setenv("OMNIHELM_SPEECH_ENABLED", "0")
+    monkeypatch.setenv("OMNIHELM_CONFIG", str(tmp_path / "none.toml"))
+    code = main(
+        ["run", "--live", "127.0.0.1:0", "--camera", SIM, "--imu", SIM, "--gps", SIM]
+        + ["--max-frames", "3", "--json"]
+    )
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "live: served on ws://127.0.0.1:" in err and "messages sent" in err
+    assert not list(tmp_path.iterdir())  # no file without --record
