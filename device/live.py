@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import collections
 import ipaddress
+import json
 import logging
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -42,6 +44,7 @@ IMAGE_SCHEMAS = frozenset(
         "foxglove.RawImage",
     }
 )
+_UNKNOWN_CHANNEL = re.compile(r"[Uu]nknown channel(?: ID)?:\s*(\d+)")
 _LISTEN_EXPECTED = "[HOST:]PORT, e.g. 8765, 127.0.0.1:8765 or [::1]:8765 (port 0-65535)"
 
 
@@ -205,6 +208,8 @@ class LiveView:
         self._new: list[tuple[int, tuple]] = []  # channels the sender still has to create
         self._last_image: dict[str, float] = {}
         self._closing = False
+        #: CPU seconds of the sender thread, once closed
+        self.sender_cpu_s = 0.0
         #: messages handed to the SDK for its subscribed clients, per topic
         self.sent: collections.Counter[str] = collections.Counter()
         #: messages no client subscribed to when their turn came, per topic
@@ -257,8 +262,22 @@ class LiveView:
         fox = next((c.fox for c in self._channels.values() if c.topic == topic), None)
         return fox is None or fox.has_sinks()
 
+    def frame_due(self, topic: str) -> bool:
+        """:meth:`image_due`, a False counted as skipped: asked before a frame is encoded (the
+        writer without a file, :class:`device.recorder.ResultsRecorder`)."""
+        due = self.image_due(topic)
+        if not due:
+            self.skipped[topic] += 1
+        return due
+
     # ------------------------------------------------------------ the sender
     def _send_loop(self) -> None:
+        try:
+            self._send_all()
+        finally:
+            self.sender_cpu_s = time.thread_time()  # this thread's CPU (the bench reports it)
+
+    def _send_all(self) -> None:
         while True:
             with self._wake:
                 while not self._closing and not self._new and not self._queues:
@@ -413,26 +432,38 @@ class LiveClient:
         self.count = 0
         self.bytes = 0
         self.error: BaseException | None = None
+        #: CPU seconds of the client's thread, once closed
+        self.cpu_s = 0.0
         self._keep = keep
         self._changed = threading.Condition()
         connection = connect(
             url, subprotocols=list(self.SUBPROTOCOLS), open_timeout=timeout, max_size=None
         )
         self._ws = connection.__enter__()  # websockets 17: a connection is a context manager
+        self.server_info = json.loads(self._ws.recv(timeout=timeout))  # the server's first word
         self._thread = threading.Thread(target=self._run, name="live-client", daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
-        import json
         import struct
 
         from websockets.exceptions import ConnectionClosed
 
+        retries: collections.Counter[int] = collections.Counter()
         try:
             while True:
                 frame = self._ws.recv()
                 if isinstance(frame, str):
                     message = json.loads(frame)
+                    if message.get("op") == "status" and message.get("level") == 2:
+                        # the server may refuse a subscription that crossed the channel's own
+                        # advertisement (seen with foxglove-sdk 0.30): ask again, up to 5 times
+                        found = _UNKNOWN_CHANNEL.search(str(message.get("message", "")))
+                        i = int(found.group(1)) if found else -1
+                        retries[i] += 1
+                        if i in self.channels and retries[i] <= 5:
+                            sub = {"op": "subscribe", "subscriptions": [{"id": i, "channelId": i}]}
+                            self._ws.send(json.dumps(sub))
                     if message.get("op") == "advertise":
                         subscriptions = []
                         with self._changed:
@@ -459,6 +490,7 @@ class LiveClient:
         except Exception as exc:  # kept for the caller: a protocol error fails its wait
             self.error = exc
         finally:
+            self.cpu_s = time.thread_time()
             with self._changed:
                 self._changed.notify_all()
 

@@ -348,7 +348,7 @@ def run(
                 config.record.path, calibration=calibration, device=description, listener=live
             )
             live_only = config.record.path is None
-            recorder = ResultsRecorder(writer, frame_due=live.image_due if live_only else None)
+            recorder = ResultsRecorder(writer, frame_due=live.frame_due if live_only else None)
         from hal.stream import SensorStream
 
         imu_unused = imu_unused_reason(config, calibration, sensors)

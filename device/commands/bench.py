@@ -218,6 +218,10 @@ def _with_live_client(path: Path) -> dict[str, Any]:
         "client_messages": client.count,
         "client_mb": round(client.bytes / 1e6, 2),
         "drain_s": round(drain_s, 3),
+        # CPU of the live view's sender thread and of the client's (in this process: a laptop's
+        # client costs the helmet nothing)
+        "sender_cpu_s": round(live.sender_cpu_s, 2),
+        "client_cpu_s": round(client.cpu_s, 2),
         "max_image_hz": config.live.max_image_hz,
     }
     return out
@@ -588,7 +592,8 @@ def _live_row(base: dict[str, Any], r: dict[str, Any]) -> None:
     print(
         f"  live: {v['client_messages']} messages ({v['client_mb']} MB, {images} images at most "
         f"{v['max_image_hz']} Hz) received, {sum(v['images_skipped'].values())} images skipped, "
-        f"dropped {v['dropped'] or 'none'}; subscribed from frame 1: {v['subscribed']}"
+        f"dropped {v['dropped'] or 'none'}; subscribed from frame 1: {v['subscribed']}; CPU "
+        f"of the sender {v['sender_cpu_s']} s, of the in-process client {v['client_cpu_s']} s"
     )
 
 
