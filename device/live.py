@@ -210,6 +210,8 @@ class LiveView:
         self._closing = False
         #: CPU seconds of the sender thread, once closed
         self.sender_cpu_s = 0.0
+        #: what the SDK refused (an advertisement, a message), counted and logged
+        self.errors = 0
         #: messages handed to the SDK for its subscribed clients, per topic
         self.sent: collections.Counter[str] = collections.Counter()
         #: messages no client subscribed to when their turn came, per topic
@@ -286,15 +288,20 @@ class LiveView:
                     return
                 new, self._new = self._new, []
                 item = None if new else self._queues.pop()
-            for channel_id, spec in new:  # outside the lock: the writer never waits for the SDK
-                self._advertise(channel_id, *spec)
-            if item is not None:
-                channel, log_time, data = item
-                if channel.fox is not None and channel.fox.has_sinks():
-                    channel.fox.log(data, log_time=log_time)
-                    self.sent[channel.topic] += 1
-                else:  # no client subscribes: the SDK would drop it
-                    self.unwatched[channel.topic] += 1
+            try:  # outside the lock: the writer never waits for the SDK
+                for channel_id, spec in new:
+                    self._advertise(channel_id, *spec)
+                if item is not None:
+                    channel, log_time, data = item
+                    if channel.fox is not None and channel.fox.has_sinks():
+                        channel.fox.log(data, log_time=log_time)
+                        self.sent[channel.topic] += 1
+                    else:  # no client subscribes: the SDK would drop it
+                        self.unwatched[channel.topic] += 1
+            except Exception as exc:  # the live view is a window on the run, never its end
+                self.errors += 1
+                if self.errors in (1, 10, 100) or self.errors % 1000 == 0:
+                    log.warning("live view: %s (%d so far)", exc, self.errors)
 
     def _advertise(
         self,

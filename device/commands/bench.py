@@ -15,7 +15,9 @@
 
 ``--live`` runs each replay of 1. again with the live view on (``[live]`` defaults, a free port
 on 127.0.0.1) and a WebSocket client in the same process subscribed to every channel from the
-first frame on: its figures beside those without, and what the client received.
+first frame on, and once more with ``--record`` to a scratch file and no live view (the session
+writer's own cost, which the live view shares: it is the writer's listener): the figures beside
+those without, and what the client received.
 
 ``--cores 1,2`` measures instead the helmet's board budget: for each N, a fresh process pinned to
 N cores (``os.sched_setaffinity``) loads the recorded walk (640x480 by default, the first of
@@ -149,15 +151,23 @@ def _stats(values: list[float]) -> dict[str, float]:
     }
 
 
-def replay_figures(path: Path, live: int = 0) -> dict[str, Any]:
+def replay_figures(path: Path, mode: int = 0) -> dict[str, Any]:
     """Replay ``path`` through the stages; the throughput, latency and stage figures (run it in
-    a fresh interpreter, :func:`_in_child`, for its own RSS). ``live`` 1: with the live view on
+    a fresh interpreter, :func:`_in_child`, for its own RSS). ``mode`` 1: with the live view on
     (``[live]`` defaults, any free port) and a client in this process subscribed to every
-    channel from the first frame on; its figures under ``live``."""
-    return _with_live_client(path) if live else _replay(path)
+    channel from the first frame on, its figures under ``live``; 2: recording (``--record``)
+    to a scratch file instead, what the session writer costs without the live view."""
+    if mode == 1:
+        return _with_live_client(path)
+    if mode == 2:
+        with tempfile.TemporaryDirectory() as scratch:
+            return _replay(path, record=Path(scratch) / "bench-record.mcap")
+    return _replay(path)
 
 
-def _replay(path: Path, run_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+def _replay(
+    path: Path, run_kwargs: dict[str, Any] | None = None, record: Path | None = None
+) -> dict[str, Any]:
     from device.runtime import run as run_daemon
 
     uri = f"file://{path}?rate=0"
@@ -169,6 +179,7 @@ def _replay(path: Path, run_kwargs: dict[str, Any] | None = None) -> dict[str, A
             ("sinks", "stdout"): False,
             ("speech", "enabled"): False,
             ("live", "listen"): "",  # the live view only as the caller passes it
+            ("record", "path"): None if record is None else str(record),
         }
     )
     session = run_daemon(config, health_events=False, **(run_kwargs or {}))
@@ -492,11 +503,10 @@ def run(args: argparse.Namespace) -> int:
         _place_model(size)
         report["sizes"][size] = _in_child("replay_figures", str(sessions[size]))
         _say(args, f"{size}: {json.dumps(report['sizes'][size])}")
-        if args.live:
-            report["sizes"][size]["with_live"] = _in_child(
-                "replay_figures", str(sessions[size]), "1"
-            )
-            _say(args, f"{size} with live: {json.dumps(report['sizes'][size]['with_live'])}")
+        if args.live:  # the live view, and the recording alone: what the writer costs
+            for key, mode in (("with_live", "1"), ("with_record", "2")):
+                report["sizes"][size][key] = _in_child("replay_figures", str(sessions[size]), mode)
+                _say(args, f"{size} {key}: {json.dumps(report['sizes'][size][key])}")
     report["memory"] = _in_child("memory_figures", str(sessions[sizes[0]]), str(args.memory_frames))
     _say(args, f"memory: {json.dumps(report['memory'])}")
     if not args.no_start:
@@ -578,16 +588,16 @@ def _say(args, text: str) -> None:
     print(f"bench: {text}", file=sys.stderr)
 
 
-def _live_row(base: dict[str, Any], r: dict[str, Any]) -> None:
-    """The replay with the live view and a client beside the one without."""
-    lat, lat0 = r["latency_ms"] or {}, base["latency_ms"] or {}
+def _live_row(base: dict[str, Any], r: dict[str, Any], rec: dict[str, Any]) -> None:
+    """The replay with the live view and a client beside the one without, and the one with
+    ``--record`` alone (the session writer's own cost, which the live view shares)."""
+    for label, x in (("with --live and a client", r), ("with --record, no live view", rec)):
+        lat = x["latency_ms"] or {}
+        print(
+            f"  {label}: {x['fps']} frames/s, latency median {lat.get('median')} ms, "
+            f"p99 {lat.get('p99')} ms, peak RSS {x.get('peak_rss_mb')} MB"
+        )
     v = r["live"]
-    print(
-        f"  with --live and a client: {r['fps']} frames/s (without: {base['fps']}), latency "
-        f"median {lat.get('median')} ms (without: {lat0.get('median')}), p99 {lat.get('p99')} ms "
-        f"(without: {lat0.get('p99')}), peak RSS {r.get('peak_rss_mb')} MB (without: "
-        f"{base.get('peak_rss_mb')})"
-    )
     images = sum(n for t, n in v["sent"].items() if t.startswith("/camera"))
     print(
         f"  live: {v['client_messages']} messages ({v['client_mb']} MB, {images} images at most "
@@ -610,7 +620,7 @@ def _table(report: dict[str, Any]) -> None:
         for name, why in r["stages_not_run"].items():
             print(f"  {name:10s} not run: {why}")
         if "with_live" in r:
-            _live_row(r, r["with_live"])
+            _live_row(r, r["with_live"], r["with_record"])
     m = report["memory"]
     peaks = ", ".join(f"{k} {r['peak_rss_mb']} MB" for k, r in report["sizes"].items())
     print(
