@@ -208,6 +208,7 @@ class LiveView:
         self._new: list[tuple[int, tuple]] = []  # channels the sender still has to create
         self._last_image: dict[str, float] = {}
         self._closing = False
+        self._busy = False  # the sender holds a message outside the lock
         #: CPU seconds of the sender thread, once closed
         self.sender_cpu_s = 0.0
         #: what the SDK refused (an advertisement, a message), counted and logged
@@ -288,20 +289,33 @@ class LiveView:
                     return
                 new, self._new = self._new, []
                 item = None if new else self._queues.pop()
+                self._busy = True
             try:  # outside the lock: the writer never waits for the SDK
                 for channel_id, spec in new:
                     self._advertise(channel_id, *spec)
                 if item is not None:
                     channel, log_time, data = item
                     if channel.fox is not None and channel.fox.has_sinks():
+                        self.sent[channel.topic] += 1  # counted first: a client may be quicker
                         channel.fox.log(data, log_time=log_time)
-                        self.sent[channel.topic] += 1
                     else:  # no client subscribes: the SDK would drop it
                         self.unwatched[channel.topic] += 1
             except Exception as exc:  # the live view is a window on the run, never its end
                 self.errors += 1
                 if self.errors in (1, 10, 100) or self.errors % 1000 == 0:
                     log.warning("live view: %s (%d so far)", exc, self.errors)
+            with self._wake:
+                self._busy = False
+                if not self._queues and not self._new:
+                    self._wake.notify_all()  # drained: for wait_drained
+
+    def wait_drained(self, timeout: float) -> bool:
+        """Wait until every message queued so far is handed to the SDK (the end of a run: a
+        test's or the bench's client then waits for them); False after ``timeout`` seconds."""
+        with self._wake:
+            return self._wake.wait_for(
+                lambda: not self._queues and not self._new and not self._busy, timeout
+            )
 
     def _advertise(
         self,
@@ -441,6 +455,8 @@ class LiveClient:
         self.error: BaseException | None = None
         #: CPU seconds of the client's thread, once closed
         self.cpu_s = 0.0
+        #: the server's status messages (warnings, errors), as sent
+        self.status: list[dict[str, Any]] = []
         self._keep = keep
         self._changed = threading.Condition()
         connection = connect(
@@ -462,6 +478,8 @@ class LiveClient:
                 frame = self._ws.recv()
                 if isinstance(frame, str):
                     message = json.loads(frame)
+                    if message.get("op") == "status":
+                        self.status.append(message)
                     if message.get("op") == "status" and message.get("level") == 2:
                         # the server may refuse a subscription that crossed the channel's own
                         # advertisement (seen with foxglove-sdk 0.30): ask again, up to 5 times

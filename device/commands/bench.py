@@ -215,6 +215,7 @@ def _with_live_client(path: Path) -> dict[str, Any]:
     try:
         out = _replay(path, {"live": live, "on_progress": on_progress})
         t0 = time.monotonic()
+        live.wait_drained(30.0)
         sent = sum(live.sent.values())
         client.wait(lambda c: c.count >= sent, 30.0)  # what the sender handed on, received
         drain_s = time.monotonic() - t0

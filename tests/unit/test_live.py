@@ -186,7 +186,7 @@ def test_images_are_limited_to_max_image_hz_and_counted():
                 live.on_message(1, k, k, b"x")
                 live.on_message(2, k, k, b"y")
                 now[0] += 0.125
-            assert client.wait(lambda c: c.count == 12, WAIT_S)
+            assert client.wait(lambda c: c.count == 12, WAIT_S), (client.count, client.status)
         assert due == [True, False] * 4
         assert live.skipped == {sch.TOPIC_IMAGE: 4} and live.sent == {
             sch.TOPIC_IMAGE: 4,
@@ -233,9 +233,11 @@ def test_a_foxglove_client_sees_the_recordings_channels_and_messages(tmp_path):
 
     try:
         session = run_daemon(config, health_events=False, on_progress=on_progress, live=live)
+        assert live.wait_drained(WAIT_S)
         sent = sum(live.sent.values())
-        assert gate["ok"], "the client did not subscribe"
-        assert client.wait(lambda c: c.count >= sent, WAIT_S), (client.count, sent, client.error)
+        state = (client.count, sent, client.error, client.status, live.unwatched, live.errors)
+        assert gate["ok"], f"the client did not subscribe: {state}"
+        assert client.wait(lambda c: c.count >= sent, WAIT_S), state
     finally:
         client.close()
         live.close()
