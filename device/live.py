@@ -32,6 +32,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from hal.recording.schemas import TOPIC_IMAGE
+
 log = logging.getLogger(__name__)
 
 INSTALL_HINT = "pip install 'omnihelm[live]'"
@@ -219,7 +221,8 @@ class LiveView:
         self.unwatched: collections.Counter[str] = collections.Counter()
         #: messages dropped by a full queue (the sender behind), per topic
         self.dropped = self._queues.dropped
-        #: images skipped by the rate limit or because no client subscribes, per topic
+        #: messages not made or not queued: images beyond the rate limit, topics no client
+        #: subscribes to (:meth:`wants`), per topic
         self.skipped: collections.Counter[str] = collections.Counter()
         self._sender = threading.Thread(target=self._send_loop, name="live-sender", daemon=True)
         self._sender.start()
@@ -262,13 +265,20 @@ class LiveView:
         last = self._last_image.get(topic)
         if last is not None and self._clock() - last < self._period:
             return False
-        fox = next((c.fox for c in self._channels.values() if c.topic == topic), None)
-        return fox is None or fox.has_sinks()
+        return self._watched(topic)
 
-    def frame_due(self, topic: str) -> bool:
-        """:meth:`image_due`, a False counted as skipped: asked before a frame is encoded (the
-        writer without a file, :class:`device.recorder.ResultsRecorder`)."""
-        due = self.image_due(topic)
+    def _watched(self, topic: str) -> bool:
+        """A client subscribes to ``topic``, or it is not advertised yet (its first message)."""
+        foxes = [c.fox for c in self._channels.values() if c.topic == topic]
+        return not foxes or any(f is None or f.has_sinks() for f in foxes)
+
+    def wants(self, topic: str) -> bool:
+        """Whether a message on ``topic`` is worth making now, asked before it is encoded when
+        there is no file (:class:`device.recorder.ResultsRecorder`): an image when
+        :meth:`image_due`, another topic while a client subscribes to it; a False is counted in
+        :attr:`skipped`."""
+        is_image = any(c.image for c in self._channels.values() if c.topic == topic)
+        due = self.image_due(topic) if is_image or topic == TOPIC_IMAGE else self._watched(topic)
         if not due:
             self.skipped[topic] += 1
         return due

@@ -11,7 +11,7 @@ Besides the sensor topics of :class:`hal.recording.SessionWriter` (frames, IMU, 
 
 Only the frames the pipeline processed are recorded (with a live camera that fell behind, the
 dropped ones are not); every IMU sample and fix is. The live view without ``--record`` (a writer
-with no file) passes ``frame_due``: a frame it would not send is not even encoded.
+with no file) passes ``wants``: a frame or lines it would not send are not even encoded.
 """
 
 from __future__ import annotations
@@ -51,16 +51,15 @@ class ResultsRecorder:
     ----------
     writer
         An open session writer (called from the processing loop only; closed by the caller).
-    frame_due
-        Called as ``frame_due(topic)`` before a frame is written: False skips it (the live
-        view's image rate when there is no file); None: every frame is written.
+    wants
+        Called as ``wants(topic)`` before a frame or the drawn lines (the costly messages) are
+        made: False skips them (:meth:`device.live.LiveView.wants` when there is no file: the
+        image rate, what no client subscribes to); None: everything is written.
     """
 
-    def __init__(
-        self, writer: SessionWriter, frame_due: Callable[[str], bool] | None = None
-    ) -> None:
+    def __init__(self, writer: SessionWriter, wants: Callable[[str], bool] | None = None) -> None:
         self.writer = writer
-        self.frame_due = frame_due
+        self.wants = wants or (lambda topic: True)
 
     def write_event(self, event: dict[str, Any]) -> None:
         """Record one ``speech`` event (stamped with its own ``t_ns``)."""
@@ -73,7 +72,7 @@ class ResultsRecorder:
             w.write_imu(sample)
         for fix in work.gps:
             w.write_gps(fix)
-        if self.frame_due is None or self.frame_due(TOPIC_IMAGE):
+        if self.wants(TOPIC_IMAGE):
             w.write_frame(work.frame)
         for event in work.events:
             kind = event["type"]
@@ -84,7 +83,7 @@ class ResultsRecorder:
             elif kind == "layout":
                 w.write_json(TOPIC_LAYOUT, work.t_ns, event)
         place = work.results.get("place")
-        if place is not None:
+        if place is not None and self.wants(TOPIC_LINES):
             lines = place.lines
             polylines = [(lines.line_pixels(i), int(place.labels[i])) for i in range(len(lines))]
             w.write_json(

@@ -342,13 +342,13 @@ def run(
             }
             description["host"] = platform.node()
             description["stages"] = {s.name: s.health() for s in slots}
-            # the live view sees what the file gets; with no file, only the frames it sends
-            # are encoded
+            # the live view sees what the file gets; with no file, only the frames and lines
+            # it sends are made
             writer = SessionWriter(
                 config.record.path, calibration=calibration, device=description, listener=live
             )
             live_only = config.record.path is None
-            recorder = ResultsRecorder(writer, frame_due=live.frame_due if live_only else None)
+            recorder = ResultsRecorder(writer, wants=live.wants if live_only else None)
         from hal.stream import SensorStream
 
         imu_unused = imu_unused_reason(config, calibration, sensors)

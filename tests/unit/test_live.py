@@ -304,3 +304,23 @@ def test_run_live_without_record_serves_and_says_so(monkeypatch, capsys, tmp_pat
     assert code == 0, err
     assert "live: served on ws://127.0.0.1:" in err and "messages sent" in err
     assert not list(tmp_path.iterdir())  # no file without --record
+
+
+def test_wants_skips_what_no_client_watches_and_the_recorder_skips_it_unmade():
+    from device.daemon import FrameWork
+    from device.recorder import TOPIC_LINES, ResultsRecorder
+
+    with LiveView("127.0.0.1:0") as live:
+        assert live.wants(TOPIC_LINES)  # not advertised yet: its first message advertises it
+        live.on_channel(1, TOPIC_LINES, "json", "foxglove.ImageAnnotations", "jsonschema", b"", {})
+        assert live.wait_drained(WAIT_S)  # advertised, nobody subscribed
+        assert not live.wants(TOPIC_LINES) and live.skipped[TOPIC_LINES] == 1
+        with LiveClient(f"ws://127.0.0.1:{live.port}"):
+            assert live.wait_subscribed(WAIT_S)
+            assert live.wants(TOPIC_LINES)
+    seen = Collect()
+    frame = make_frames(1)[0]
+    with SessionWriter(None, listener=seen) as writer:
+        ResultsRecorder(writer, wants=lambda topic: topic != sch.TOPIC_IMAGE)(FrameWork(frame))
+        ResultsRecorder(writer)(FrameWork(frame))
+    assert [m[0] for m in seen.messages] == [sch.TOPIC_IMAGE]  # the second recorder's only
