@@ -20,8 +20,9 @@ image's, so Foxglove draws each result with its image):
 - ``/diagnostics``: ``diagnostic_msgs/msg/DiagnosticArray``: the ``health`` events.
 
 With ``[record] images = false`` no frame is written (the rest is). Only the frames the pipeline
-processed are recorded (with a live camera that fell behind, the
-dropped ones are not); every IMU sample and fix is.
+processed are recorded (with a live camera that fell behind, the dropped ones are not); every IMU
+sample and fix is. The live view without ``--record`` (a writer with no file) passes ``wants``: a
+frame or lines it would not send are not even encoded.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from device.daemon import FrameWork
 from device.retention import Retention
 from hal.recording import SessionWriter
 from hal.recording import schemas as sch
+from hal.recording.schemas import TOPIC_IMAGE
 from pipeline.geometry import quat_from_matrix
 
 if TYPE_CHECKING:
@@ -86,6 +88,10 @@ class ResultsRecorder:
     retention
         The ``[record]`` limits over the recordings' folder, applied again from here at most
         every ``prune_interval_min`` (:meth:`device.retention.Retention.due`).
+    wants
+        Called as ``wants(topic)`` before a frame or the drawn lines (the costly messages) are
+        made: False skips them (:meth:`device.live.LiveView.wants` when there is no file: the
+        image rate, what no client subscribes to); None: everything is written.
     clock, perf
         The daemon's host clock (``time.monotonic_ns``, the ``t_ns`` of its own events) and
         ``time.perf_counter`` (``FrameWork.started``); tests inject both.
@@ -107,12 +113,14 @@ class ResultsRecorder:
         *,
         images: bool = True,
         retention: Retention | None = None,
+        wants: Callable[[str], bool] | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
         perf: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.writer = writer
         self.images = images
         self.retention = retention
+        self.wants = wants or (lambda topic: True)
         self.stream_offset_ns = 0
         self._clock, self._perf = clock, perf
         self.camera_height = float(camera_height)
@@ -150,7 +158,7 @@ class ResultsRecorder:
             w.write_imu(sample)
         for fix in work.gps:
             w.write_gps(fix)
-        if self.images:
+        if self.images and self.wants(TOPIC_IMAGE):
             w.write_frame(frame)
         if self.retention is not None:
             self.retention.due()
@@ -179,7 +187,7 @@ class ResultsRecorder:
                 text = f"layout: {event.get('summary')}"
                 w.write_json(TOPIC_LOG, t, log_line(stamp, "layout", text), sch.LOG, frame=frame)
         place = work.results.get("place")
-        if place is not None:
+        if place is not None and self.wants(TOPIC_LINES):
             lines = place.lines
             polylines = [(lines.line_pixels(i), int(place.labels[i])) for i in range(len(lines))]
             w.write_json(

@@ -13,6 +13,9 @@ stream's timebase); ``publish_time`` = ``header.stamp`` is on the same base: a d
 mapped by the offset fixed at its first sample (recorded in the channel metadata with the drift,
 so replay gives the device time back), else the host time. A pipeline result carries its frame's
 log time and stamp. Each topic has one channel.
+
+A :class:`RecordingListener` (the live view) sees every channel and message as the file gets
+them, the same bytes; with ``path=None`` the writer has no file and only the listener sees them.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from mcap_ros2._dynamic import serialize_dynamic
 from hal.errors import RecordingError
 from hal.recording import schemas as sch
 from hal.recording.clock import ClockMap, host_metadata
+from hal.recording.listener import NoFile, RecordingListener, Tee
 from hal.types import Frame, GpsFix, ImuSample
 
 if TYPE_CHECKING:
@@ -123,7 +127,8 @@ class SessionWriter:
     Parameters
     ----------
     path
-        Output ``.mcap`` file; replaced if it exists.
+        Output ``.mcap`` file; replaced if it exists. None: no file (only ``listener`` sees
+        the session: the live view without ``--record``).
     calibration
         The camera's calibration, stored as the attachment ``calibration.toml``.
     device
@@ -138,6 +143,8 @@ class SessionWriter:
         larger file.
     opener
         Opens ``path`` for binary writing with no buffering (tests inject a failing file here).
+    listener
+        Sees every channel and message as written (:class:`RecordingListener`); None: none.
 
     Raises
     ------
@@ -147,7 +154,7 @@ class SessionWriter:
 
     def __init__(
         self,
-        path: str | os.PathLike,
+        path: str | os.PathLike | None,
         *,
         calibration: Calibration | None = None,
         device: dict | None = None,
@@ -155,8 +162,9 @@ class SessionWriter:
         chunk_size: int = 4 * 1024 * 1024,
         png_level: int = 1,
         opener: Callable[[Path], BinaryIO] = _default_opener,
+        listener: RecordingListener | None = None,
     ) -> None:
-        self.path = Path(path)
+        self.path = None if path is None else Path(path)
         self.flush_interval = float(flush_interval)
         self._png_params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_level)]
         self._schemas: dict[str, int] = {}
@@ -177,11 +185,17 @@ class SessionWriter:
         # everything that can refuse its input is serialised before the file exists
         device_json = None if device is None else json.dumps(device, sort_keys=True, default=str)
         calibration_toml = None if calibration is None else calibration.dumps()
-        try:
-            self._file = _SessionFile(opener(self.path))
-        except OSError as exc:
-            raise self._error("cannot create the recording", exc) from exc
-        self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        if self.path is None:
+            self._file = self._mcap = NoFile()
+        else:
+            try:
+                self._file = _SessionFile(opener(self.path))
+            except OSError as exc:
+                raise self._error("cannot create the recording", exc) from exc
+            compression = CompressionType.ZSTD
+            self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=compression)
+        if listener is not None:
+            self._mcap = Tee(self._mcap, listener)
         try:
             self._mcap.start(profile="ros2", library=f"omnihelm-session/{FORMAT_VERSION}")
             self._mcap.add_metadata(
