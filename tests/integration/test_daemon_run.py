@@ -333,8 +333,11 @@ def test_record_images_false_keeps_results_only_and_old_sessions_go_at_the_start
 
     from hal.recording import SessionReader
 
+    from mcap.writer import Writer
+
     old = tmp_path / "old.mcap"
-    old.write_bytes(b"x")
+    with open(old, "wb") as fh:  # an omnihelm session's start: retention removes only those
+        Writer(fh).start(profile="ros2", library="omnihelm-session/2")
     os.utime(old, (0, 0))  # 1970: past any keep_days
     rec = tmp_path / "results.mcap"
     run(
