@@ -331,9 +331,9 @@ def test_recorded_poses_are_pose_stamped(tmp_path):
 def test_record_images_false_keeps_results_only_and_old_sessions_go_at_the_start(tmp_path):
     import os
 
-    from hal.recording import SessionReader
-
     from mcap.writer import Writer
+
+    from hal.recording import SessionReader
 
     old = tmp_path / "old.mcap"
     with open(old, "wb") as fh:  # an omnihelm session's start: retention removes only those
