@@ -140,17 +140,24 @@ class SpeechConfig:
     verbosity
         0 urgent only (and answers), 1 + place changes, 2 + the layout of rooms (default 2).
     layout_confidence
-        The layout's ``consistency`` from which its summary (size, openings) is said; below,
-        nothing about the room's shape (default 1.0). The consistency is no probability: the
-        share of the frame's edge pixels consistent with the box plus the boundary term (up to
-        ``[layout] boundary_weight``, 0.25), so 0..1.25, and the layout stage already gives no
-        layout below ``[layout] min_consistency`` (0.6). On the 100 room layouts of the three
-        buildings' routes (``python -m tools.layout_speech``: 640x480, ceiling estimated) it
-        spans 0.955-1.115 (median 1.02) and tells good layouts from bad ones weakly
-        (correlation with IoU 0.25): 0.75 kept all 100 (mean IoU 0.76, size said within 1 m
-        on both sides 67 %); 1.0 keeps 72 (0.78, 71 %); 1.04 keeps 27 (0.80, 82 %). 1.0: a
-        layout whose box explains at least as much as the frame's edge pixels. The openings
-        found are right 13 % of the time whatever the threshold (the layout's doorway test,
+        The layout's ``confidence`` (0..1, :attr:`pipeline.layout.Layout.confidence`: the share
+        of the closed walls' length under seen wall-floor or wall-ceiling boundary lines) from
+        which its summary (size, openings) is said; below, nothing about the room's shape
+        (default 0.7). Until issue 17 this was a cut on the box score ``consistency``, which
+        does not tell right from wrong (on the real rooms' wrong layouts as high as on right
+        ones); a configuration written for it (1.0) now says almost no room. 0.7 is issue 17's
+        "confident layout" (:data:`pipeline.eval.real.CONFIDENT`), set before these figures:
+        at least 70 % of the outline measured, about all but one wall of a box. The layout
+        stage gives no layout below ``[layout] min_confidence`` (0.3). Measured per threshold
+        (0.3 / 0.5 / 0.6 / 0.7 / 0.8 / 0.9): on the 99 room layouts of the three buildings'
+        routes (``python -m tools.layout_speech``: 640x480, ceiling estimated) 99 / 89 / 72 /
+        53 / 29 / 14 said, the size within 1 m on both sides 67 / 66 / 71 / 70 / 79 / 86 %
+        (the simulator's rooms are mostly right whatever the confidence: correlation with IoU
+        0.13); on the real rooms (the 17 ZInD panoramas through the four calibrations of
+        :mod:`pipeline.eval.real`, the 39 layouts of panoramas taken inside their room, ceiling
+        estimated) 39 / 24 / 16 / 10 / 5 / 1 said, IoU >= 0.6 in 36 / 54 / 69 / 80 / 80 /
+        100 %; the old cut (consistency >= 1.0) said 23 there, 57 % right. The openings found
+        are right 10-15 % of the time whatever the threshold (the layout's doorway test,
         ``docs/layout.md``).
     say_openings
         Say a room's openings by clock direction after its size (default false: the layout's
@@ -185,7 +192,7 @@ class SpeechConfig:
     stale_s: float = tunable(4.0, gt=0)
     retry_s: float = tunable(1.0, gt=0)
     verbosity: int = tunable(2, ge=0, le=VERBOSITY_MAX)
-    layout_confidence: float = tunable(1.0, ge=0)
+    layout_confidence: float = tunable(0.7, ge=0, le=1)
     say_openings: bool = False
     earcons: bool = False
     board_check_s: float = tunable(10.0, gt=0)
@@ -287,19 +294,21 @@ def layout_summary(
     R_now: np.ndarray | None,
     forward_cam,
     *,
-    min_consistency: float,
+    min_confidence: float,
     openings: bool = True,
     language: str = "en",
 ) -> str | None:
     """The room's size and its openings by clock direction now, or None (no layout, or one
-    whose consistency is below ``min_consistency``).
+    whose ``confidence`` is below ``min_confidence``; an event without one, as a recording
+    made before the layout had it, counts as 0).
 
     Parameters
     ----------
     layout
         A ``layout`` event: ``floor_polygon`` (K, 2) m in the layout's floor frame (x: the
-        camera's x on the floor, y = up x x), ``openings`` [{from, to}], ``consistency``,
-        ``up_cam`` (the up direction in the camera frame of the layout's frame).
+        camera's x on the floor, y = up x x), ``openings`` [{from, to}], ``confidence`` (0..1,
+        :attr:`pipeline.layout.Layout.confidence`), ``up_cam`` (the up direction in the camera
+        frame of the layout's frame).
     R_then, R_now
         Camera-in-world rotations (3, 3) at the layout's frame and now (odometry); None: the
         head has not turned (no odometry).
@@ -310,7 +319,7 @@ def layout_summary(
     """
     polygon = layout.get("floor_polygon")
     up = layout.get("up_cam")
-    if not polygon or up is None or float(layout.get("consistency", 0.0)) < min_consistency:
+    if not polygon or up is None or float(layout.get("confidence", 0.0)) < min_confidence:
         return None
     w, d = (max(1, round(v)) for v in floor_size(polygon))
     parts = [messages.text("layout.size", language, width=w, depth=d)]
@@ -756,7 +765,7 @@ class Announcer:
             R_then,
             R_now,
             self.forward_cam,
-            min_consistency=self.config.layout_confidence,
+            min_confidence=self.config.layout_confidence,
             openings=self.config.say_openings,
             language=self._lang,
         )

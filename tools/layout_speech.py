@@ -3,12 +3,14 @@ layout_confidence``: ``python -m tools.layout_speech [--frames N] [--size WxH]``
 
 The room frames of ``omnihelm eval layout``'s route walks (rooms, cluttered rooms, L-shaped
 rooms of buildings 1-3; the ceiling estimated, as the helmet runs) go through the product's
-lines, vanishing points and layout; for each layout: its ``consistency`` (the share of edge
-pixels consistent with it plus the boundary term, up to ``1 + boundary_weight``), the size the
-voice says (:func:`device.speech.floor_size`, rounded to metres) against the true room's, and
-its openings against the true doorways (:func:`pipeline.eval.layout.opening_matches`). Printed
-as JSON: the consistency's spread, then per threshold the layouts kept, their mean IoU, the
-share whose spoken size is within 1 m on both sides, and the openings found and right.
+lines, vanishing points and layout; for each layout: its ``confidence`` (the share of the closed
+walls' length under seen boundary lines, :attr:`pipeline.layout.Layout.confidence`, what the
+voice gates on), its ``consistency`` (the box score, for comparison), the size the voice says
+(:func:`device.speech.floor_size`, rounded to metres) against the true room's, and its openings
+against the true doorways (:func:`pipeline.eval.layout.opening_matches`). Printed as JSON: the
+confidence's spread, each score's correlation with the IoU, then per threshold on the confidence
+the layouts kept, their mean IoU, the share whose spoken size is within 1 m on both sides, and
+the openings found and right.
 """
 
 from __future__ import annotations
@@ -30,11 +32,13 @@ from pipeline.lines import BearingTable, extract_lines
 from pipeline.vanishing import classify_lines
 from sim.session import parse_size
 
-THRESHOLDS = (0.6, 0.75, 0.9, 1.0, 1.02, 1.04)
+#: on ``Layout.confidence``; 0.3 is ``[layout] min_confidence`` (every layout given)
+THRESHOLDS = (0.3, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
 def rows(config: LayoutEvalConfig) -> list[dict]:
-    """One row per room frame with a layout: consistency, IoU, spoken and true size, openings."""
+    """One row per room frame with a layout: confidence, consistency, IoU, spoken and true size,
+    openings."""
     tables: dict[str, BearingTable] = {}
     out = []
     for case in frames(config):
@@ -53,6 +57,7 @@ def rows(config: LayoutEvalConfig) -> list[dict]:
         out.append(
             {
                 "group": case["group"],
+                "confidence": float(layout.confidence),
                 "consistency": float(layout.consistency),
                 "iou": float(polygon_iou(layout.floor_polygon, truth)),
                 "size_right": all(abs(a - b) <= 1 for a, b in zip(said, true, strict=True)),
@@ -64,11 +69,12 @@ def rows(config: LayoutEvalConfig) -> list[dict]:
 
 
 def table(found: list[dict]) -> dict:
-    """The consistency's spread and the figures per threshold of :data:`THRESHOLDS`."""
-    c = np.array([r["consistency"] for r in found])
+    """The confidence's spread and the figures per threshold of :data:`THRESHOLDS`."""
+    c = np.array([r["confidence"] for r in found])
+    iou = [r["iou"] for r in found]
     per = []
     for th in THRESHOLDS:
-        kept = [r for r in found if r["consistency"] >= th]
+        kept = [r for r in found if r["confidence"] >= th]
         n_open = sum(r["openings_found"] for r in kept)
         per.append(
             {
@@ -84,14 +90,17 @@ def table(found: list[dict]) -> dict:
         )
     return {
         "layouts": len(found),
-        "consistency": {
+        "confidence": {
             "min": round(float(c.min()), 3),
             "p10": round(float(np.percentile(c, 10)), 3),
             "median": round(float(np.median(c)), 3),
             "p90": round(float(np.percentile(c, 90)), 3),
             "max": round(float(c.max()), 3),
         },
-        "corr_consistency_iou": round(float(np.corrcoef(c, [r["iou"] for r in found])[0, 1]), 2),
+        "corr_confidence_iou": round(float(np.corrcoef(c, iou)[0, 1]), 2),
+        "corr_consistency_iou": round(
+            float(np.corrcoef([r["consistency"] for r in found], iou)[0, 1]), 2
+        ),
         "thresholds": per,
     }
 

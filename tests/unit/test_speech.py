@@ -279,23 +279,27 @@ LAYOUT = {
     "floor_polygon": [[-2.0, -1.5], [2.1, -1.5], [2.1, 3.6], [-2.0, 3.6]],
     # floor frame: x = camera x (right), y = up x x; with up = -z_cam: y = -y_cam = forward
     "openings": [{"from": [2.1, 0.0], "to": [2.1, 1.0]}, {"from": [-0.5, 3.6], "to": [0.5, 3.6]}],
-    "consistency": 1.03,  # the box's share of edge pixels plus its boundary term
+    "consistency": 1.03,  # the box's score: not what the voice goes by
+    "confidence": 0.9,  # the share of the walls' outline under seen boundary lines
     "up_cam": [0.0, 0.0, -1.0],
 }
 
 
 def test_layout_summary_in_clock_directions_at_the_moment_of_speaking():
     fwd = (0.0, -1.0, 0.0)
-    text = layout_summary(LAYOUT, None, None, fwd, min_consistency=0.75)
+    text = layout_summary(LAYOUT, None, None, fwd, min_confidence=0.6)
     assert text == "about 4 by 5 metres, openings at 3 and 12 o'clock"
     # the head turned 90 degrees right since the layout: the door ahead is now at 9 o'clock,
     # the one on the right is ahead
     c, s = math.cos(math.pi / 2), math.sin(math.pi / 2)
     yaw_right = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # about camera z (down)
-    text = layout_summary(LAYOUT, np.eye(3), yaw_right, fwd, min_consistency=0.75)
+    text = layout_summary(LAYOUT, np.eye(3), yaw_right, fwd, min_confidence=0.6)
     assert text == "about 4 by 5 metres, openings at 9 and 12 o'clock"
-    low = dict(LAYOUT, consistency=0.5)
-    assert layout_summary(low, None, None, fwd, min_consistency=0.75) is None
+    low = dict(LAYOUT, confidence=0.5, consistency=1.1)  # a high box score does not help
+    assert layout_summary(low, None, None, fwd, min_confidence=0.6) is None
+    # a layout event recorded before the layout had a confidence: its shape is not said
+    old = {k: v for k, v in LAYOUT.items() if k != "confidence"}
+    assert layout_summary(old, None, None, fwd, min_confidence=0.6) is None
 
 
 def test_a_room_is_said_with_its_layout():
@@ -354,6 +358,9 @@ def test_speech_config_checks():
         SpeechConfig(volume=300)
     with pytest.raises(ValueError, match=r"\[speech\] language = 'xx'"):
         SpeechConfig(language="xx")
+    # a share of the walls' outline now, no longer the box score (up to 1.25)
+    with pytest.raises(ValueError, match=r"layout_confidence = 1.1: expected a number from 0 to 1"):
+        SpeechConfig(layout_confidence=1.1)
 
 
 def test_speech_events_in_a_recorded_mcap_read_back(tmp_path):
@@ -526,15 +533,15 @@ def test_a_room_seen_at_an_angle_is_said_with_its_own_size():
         None,
         None,
         (0.0, -1.0, 0.0),
-        min_consistency=0.75,
+        min_confidence=0.6,
     )
     assert text == "about 4 by 6 metres"  # the camera-frame bounding box would be 7 by 7
 
 
-def test_a_room_whose_layout_explains_less_than_its_pixels_is_said_without_its_shape():
+def test_a_room_whose_walls_the_lines_hardly_measure_is_said_without_its_shape():
     ann, speaker, clock = _start()
     _place(ann, 1 * S, "room")
-    ann.observe(dict(LAYOUT, t_ns=1 * S, consistency=0.98))  # below the default 1.0
+    ann.observe(dict(LAYOUT, t_ns=1 * S, confidence=0.65))  # below the default 0.7
     _run(ann, speaker, clock, 1, 3)
     assert speaker.said[-1] == "room"
 
@@ -572,6 +579,6 @@ def test_with_earcons_a_place_without_tones_keeps_its_word():
 def test_openings_are_said_only_when_the_setting_asks_for_them():
     fwd = (0.0, -1.0, 0.0)
     assert not SpeechConfig().say_openings  # the layout's doorways are right 13 % of the time
-    assert layout_summary(LAYOUT, None, None, fwd, min_consistency=0.75, openings=False) == (
+    assert layout_summary(LAYOUT, None, None, fwd, min_confidence=0.6, openings=False) == (
         "about 4 by 5 metres"
     )

@@ -5,9 +5,10 @@ from __future__ import annotations
 from tools.layout_speech import table
 
 
-def _row(consistency, iou, size_right, found, right):
+def _row(confidence, consistency, iou, size_right, found, right):
     return {
         "group": "room",
+        "confidence": confidence,
         "consistency": consistency,
         "iou": iou,
         "size_right": size_right,
@@ -16,18 +17,24 @@ def _row(consistency, iou, size_right, found, right):
     }
 
 
-def test_each_threshold_keeps_the_layouts_at_or_above_it():
-    rows = [_row(0.97, 0.5, False, 2, 0), _row(1.01, 0.8, True, 1, 1), _row(1.05, 0.9, True, 3, 1)]
+def test_each_threshold_keeps_the_layouts_whose_confidence_is_at_or_above_it():
+    # the box score runs against the IoU here: the thresholds must follow the confidence
+    rows = [
+        _row(0.4, 1.08, 0.5, False, 2, 0),
+        _row(0.75, 1.0, 0.8, True, 1, 1),
+        _row(0.95, 0.97, 0.9, True, 3, 1),
+    ]
     out = table(rows)
-    assert out["layouts"] == 3 and out["consistency"]["min"] == 0.97
+    assert out["layouts"] == 3 and out["confidence"]["min"] == 0.4
     by = {t["layout_confidence"]: t for t in out["thresholds"]}
-    assert by[0.75]["layouts"] == 3 and by[0.75]["size_within_1m"] == 0.667
-    assert by[1.0] == {
-        "layout_confidence": 1.0,
+    assert by[0.3]["layouts"] == 3 and by[0.3]["size_within_1m"] == 0.667
+    assert by[0.7] == {
+        "layout_confidence": 0.7,
         "layouts": 2,
         "mean_iou": 0.85,
         "size_within_1m": 1.0,
         "openings_found": 4,
         "openings_right": 2,
     }
-    assert by[1.04]["layouts"] == 1 and out["corr_consistency_iou"] > 0.9
+    assert by[0.9]["layouts"] == 1
+    assert out["corr_confidence_iou"] > 0.9 and out["corr_consistency_iou"] < -0.5
