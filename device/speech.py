@@ -143,9 +143,9 @@ class SpeechConfig:
         The layout's ``confidence`` (0..1, :attr:`pipeline.layout.Layout.confidence`: the share
         of the closed walls' length under seen wall-floor or wall-ceiling boundary lines) from
         which its summary (size, openings) is said; below, nothing about the room's shape
-        (default 0.7). Until issue 17 this was a cut on the box score ``consistency``, which
-        does not tell right from wrong (on the real rooms' wrong layouts as high as on right
-        ones); a configuration written for it (1.0) now says almost no room. 0.7 is issue 17's
+        (default 0.7). Until issue 17 this was a cut on the box score ``consistency`` (0..1.25),
+        which tells right layouts from wrong ones less well (figures below); a configuration
+        written for it (1.0) now says almost no room's shape. 0.7 is issue 17's
         "confident layout" (:data:`pipeline.eval.real.CONFIDENT`), set before these figures:
         at least 70 % of the outline measured, about all but one wall of a box. The layout
         stage gives no layout below ``[layout] min_confidence`` (0.3). Measured per threshold

@@ -1,5 +1,5 @@
 """What the voice would say of the rooms' layouts, against the truth, per ``[speech]
-layout_confidence``: ``python -m tools.layout_speech [--frames N] [--size WxH]``.
+layout_confidence``: ``python -m tools.layout_speech [--frames N] [--size WxH] [--real]``.
 
 The room frames of ``omnihelm eval layout``'s route walks (rooms, cluttered rooms, L-shaped
 rooms of buildings 1-3; the ceiling estimated, as the helmet runs) go through the product's
@@ -10,7 +10,11 @@ voice gates on), its ``consistency`` (the box score, for comparison), the size t
 against the true doorways (:func:`pipeline.eval.layout.opening_matches`). Printed as JSON: the
 confidence's spread, each score's correlation with the IoU, then per threshold on the confidence
 the layouts kept, their mean IoU, the share whose spoken size is within 1 m on both sides, and
-the openings found and right.
+the openings found and right, and the share with IoU >= 0.6 (issue 17's "right" layout).
+
+``--real``: the same table over the real rooms instead (:mod:`pipeline.eval.real`, its layout
+part: the 17 ZInD panoramas through its four calibrations, the ceiling estimated, the layouts
+of the panoramas taken inside their room; no size or openings there, only the IoU; about 5 min).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import json
 import numpy as np
 
 from device.speech import floor_size
+from pipeline.eval import real
 from pipeline.eval.layout import (
     LayoutEvalConfig,
     floor_frame_polygon,
@@ -68,6 +73,49 @@ def rows(config: LayoutEvalConfig) -> list[dict]:
     return out
 
 
+def real_rows(data_dir=None) -> list[dict]:
+    """One row per real room layout (panoramas taken inside their room, ceiling estimated, every
+    view of :data:`pipeline.eval.real.VIEW_NAMES`): confidence, consistency, IoU; the size and
+    openings None (not measured there)."""
+    # one turn: the rotation figures are not wanted here, and the run needs one
+    cfg = real.RealEvalConfig(
+        data_dir or real.default_data_dir(), turns_deg=(90.0,), simulator=False
+    )
+    report = real.run(cfg)
+    return [
+        {
+            "group": f"{view}/{r['pano']}",
+            "confidence": r["confidence"],
+            "consistency": r["consistency"],
+            "iou": r["iou"],
+            "size_right": None,
+            "openings_found": None,
+            "openings_right": None,
+        }
+        for view, v in report["views"].items()
+        for r in v["layout"]["estimated"]["rooms"]
+        if r["inside"] and r["reason"] == ""
+    ]
+
+
+def _share(values: list) -> float | None:
+    values = [v for v in values if v is not None]
+    return round(float(np.mean(values)), 3) if values else None
+
+
+def _total(values: list) -> int | None:
+    values = [v for v in values if v is not None]
+    return int(sum(values)) if values else None
+
+
+def _corr(a, b) -> float | None:
+    """Pearson's correlation, or None where either side is constant (JSON has no NaN)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(a) < 2 or a.std() == 0 or b.std() == 0:
+        return None
+    return round(float(np.corrcoef(a, b)[0, 1]), 2)
+
+
 def table(found: list[dict]) -> dict:
     """The confidence's spread and the figures per threshold of :data:`THRESHOLDS`."""
     c = np.array([r["confidence"] for r in found])
@@ -75,17 +123,15 @@ def table(found: list[dict]) -> dict:
     per = []
     for th in THRESHOLDS:
         kept = [r for r in found if r["confidence"] >= th]
-        n_open = sum(r["openings_found"] for r in kept)
         per.append(
             {
                 "layout_confidence": th,
                 "layouts": len(kept),
-                "mean_iou": round(float(np.mean([r["iou"] for r in kept])), 3) if kept else None,
-                "size_within_1m": round(float(np.mean([r["size_right"] for r in kept])), 3)
-                if kept
-                else None,
-                "openings_found": n_open,
-                "openings_right": sum(r["openings_right"] for r in kept),
+                "mean_iou": _share([r["iou"] for r in kept]),
+                "iou_at_least_0.6": _share([r["iou"] >= real.CONFIDENT_IOU for r in kept]),
+                "size_within_1m": _share([r["size_right"] for r in kept]),
+                "openings_found": _total([r["openings_found"] for r in kept]),
+                "openings_right": _total([r["openings_right"] for r in kept]),
             }
         )
     return {
@@ -97,10 +143,8 @@ def table(found: list[dict]) -> dict:
             "p90": round(float(np.percentile(c, 90)), 3),
             "max": round(float(c.max()), 3),
         },
-        "corr_confidence_iou": round(float(np.corrcoef(c, iou)[0, 1]), 2),
-        "corr_consistency_iou": round(
-            float(np.corrcoef([r["consistency"] for r in found], iou)[0, 1]), 2
-        ),
+        "corr_confidence_iou": _corr(c, iou),
+        "corr_consistency_iou": _corr([r["consistency"] for r in found], iou),
         "thresholds": per,
     }
 
@@ -109,7 +153,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.layout_speech", description=__doc__)
     ap.add_argument("--frames", type=int, default=240, help="frames per route (default 240)")
     ap.add_argument("--size", type=parse_size, default=(640, 480), help="default 640x480")
+    ap.add_argument("--real", action="store_true", help="the real rooms instead (about 5 min)")
     args = ap.parse_args(argv)
+    if args.real:
+        print(json.dumps(table(real_rows()), indent=2))
+        return 0
     groups = ("room", "cluttered room", "L-shaped room")
     config = LayoutEvalConfig(frames=args.frames, size=args.size, groups=groups)
     print(json.dumps(table(rows(config)), indent=2))
