@@ -153,10 +153,10 @@ class SpeechConfig:
         routes (``python -m tools.layout_speech``: 640x480, ceiling estimated) 99 / 89 / 72 /
         53 / 29 / 14 said, the size within 1 m on both sides 67 / 66 / 71 / 70 / 79 / 86 %
         (the simulator's rooms are mostly right whatever the confidence: correlation with IoU
-        0.13); on the real rooms (the 17 ZInD panoramas through the four calibrations of
-        :mod:`pipeline.eval.real`, the 39 layouts of panoramas taken inside their room, ceiling
-        estimated) 39 / 24 / 16 / 10 / 5 / 1 said, IoU >= 0.6 in 36 / 54 / 69 / 80 / 80 /
-        100 %; the old cut (consistency >= 1.0) said 23 there, 57 % right. The openings found
+        0.13); on the real rooms (``python -m tools.layout_speech --real``: the 17 ZInD
+        panoramas through the four calibrations of :mod:`pipeline.eval.real`, the 39 layouts of
+        those taken inside their room, ceiling estimated) 39 / 24 / 16 / 10 / 5 / 1 said, IoU
+        >= 0.6 in 36 / 54 / 69 / 80 / 80 / 100 %; the old cut (consistency >= 1.0) said 23 there, 57 % right. The openings found
         are right 10-15 % of the time whatever the threshold (the layout's doorway test,
         ``docs/layout.md``).
     say_openings
