@@ -156,9 +156,9 @@ class SpeechConfig:
         0.13); on the real rooms (``python -m tools.layout_speech --real``: the 17 ZInD
         panoramas through the four calibrations of :mod:`pipeline.eval.real`, the 39 layouts of
         those taken inside their room, ceiling estimated) 39 / 24 / 16 / 10 / 5 / 1 said, IoU
-        >= 0.6 in 36 / 54 / 69 / 80 / 80 / 100 %; the old cut (consistency >= 1.0) said 23 there, 57 % right. The openings found
-        are right 10-15 % of the time whatever the threshold (the layout's doorway test,
-        ``docs/layout.md``).
+        >= 0.6 in 36 / 54 / 69 / 80 / 80 / 100 %; the old cut (consistency >= 1.0) said 23
+        there, 57 % right. The openings found are right 10-15 % of the time whatever the
+        threshold (the layout's doorway test, ``docs/layout.md``).
     say_openings
         Say a room's openings by clock direction after its size (default false: the layout's
         doorways are right 13 % of the time on the simulator's rooms, ``docs/layout.md``, and a
