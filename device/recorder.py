@@ -67,6 +67,8 @@ LINE_COLOURS = [
 ]
 #: place categories, their ``category_index`` on ``/pipeline/place``
 PLACE_CATEGORIES = ("corridor", "room", "door", "stairs", "elevator", "outdoor")
+#: pixels of path along a drawn line between the points of /pipeline/lines (subsample_path)
+LINE_STEP_PX = 4.0
 FLOOR_COLOUR = {"r": 1.0, "g": 0.8, "b": 0.0, "a": 1.0}
 _NO_FILL = {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.0}
 
@@ -188,11 +190,8 @@ class ResultsRecorder:
                 w.write_json(TOPIC_LOG, t, log_line(stamp, "layout", text), sch.LOG, frame=frame)
         place = work.results.get("place")
         if place is not None and self.wants(TOPIC_LINES):
-            lines = place.lines
-            polylines = [(lines.line_pixels(i), int(place.labels[i])) for i in range(len(lines))]
-            w.write_json(
-                TOPIC_LINES, t, annotations(polylines, stamp), sch.IMAGE_ANNOTATIONS, frame=frame
-            )
+            msg = lines_annotations(place.lines, place.labels, stamp)
+            w.write_json(TOPIC_LINES, t, msg, sch.IMAGE_ANNOTATIONS, frame=frame)
         layout = work.results.get("layout")
         if layout is not None and layout.floor_polygon is not None and layout.axes is not None:
             points = floor_points(layout.floor_polygon, layout.axes, self.camera_height)
@@ -391,36 +390,120 @@ def annotations(
     ----------
     polylines
         ``(pixels (n, 2) float [u, v], label)`` per image line (a catadioptric line is a conic
-        arc: its edge pixels, in order along it); each becomes its n - 1 segments; label as
-        :data:`LINE_COLOURS`.
+        arc: its pixels, in order along it); each becomes its n - 1 segments (none when n < 2);
+        label as :data:`LINE_COLOURS`.
     stamp_ns
         The image's stamp, ns.
     colour
         One colour for all (default: per label).
     """
+    pts = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p, _ in polylines]
+    counts = np.array([len(p) for p in pts], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    pixels = np.concatenate(pts) if pts else np.zeros((0, 2))
+    labels = np.array([cls for _, cls in polylines], dtype=np.int64)
+    return _line_lists(pixels, offsets, labels, stamp_ns, colour=colour, thickness=thickness)
+
+
+def lines_annotations(
+    lines, labels: np.ndarray, stamp_ns: int, step_px: float = LINE_STEP_PX
+) -> dict[str, Any]:
+    """``/pipeline/lines``: the ``foxglove.ImageAnnotations`` of a frame's lines.
+
+    Parameters
+    ----------
+    lines
+        The frame's :class:`pipeline.lines.LineSet` (its ``pixels`` (P, 2) and ``offsets``).
+    labels
+        (L,) int: each line's direction class, as :data:`LINE_COLOURS`.
+    stamp_ns
+        The image's stamp, ns.
+    step_px
+        A line's edge pixels are drawn through one point per ``step_px`` pixels of path along
+        it (:func:`subsample_path`), its two ends always.
+    """
+    pixels = np.asarray(lines.pixels, dtype=np.float64).reshape(-1, 2)
+    offsets = np.asarray(lines.offsets, dtype=np.int64)
+    keep = subsample_path(pixels, offsets, step_px)
+    kept = np.concatenate([[0], np.cumsum(keep)])[offsets]  # offsets into the kept points
+    return _line_lists(pixels[keep], kept, np.asarray(labels, dtype=np.int64), stamp_ns)
+
+
+def subsample_path(pixels: np.ndarray, offsets: np.ndarray, step_px: float) -> np.ndarray:
+    """(P,) bool: the points of each polyline kept to draw it through one point per ``step_px``.
+
+    A point is kept when the path length from its polyline's first point (pixels, summed over
+    its segments) enters a new multiple of ``step_px``; the first and last points always are.
+    A chord of ``step_px`` on an arc of curvature radius R pixels is off the arc by at most
+    ``step_px**2 / (8 R)``: for 4 px and the tightest line arcs of the helmet's images (R of
+    some 20 px and more), 0.1 px, below a drawn line's 2 px width.
+
+    Parameters
+    ----------
+    pixels
+        (P, 2) float64 points ``[u, v]`` of all polylines, each in order along it.
+    offsets
+        (L + 1,) int64: polyline ``i`` is ``pixels[offsets[i]:offsets[i + 1]]``.
+    step_px
+        Pixels of path between kept points (> 0); 0 or less keeps every point.
+    """
+    n = len(pixels)
+    keep = np.ones(n, dtype=bool)
+    if n == 0 or step_px <= 0:
+        return keep
+    counts = np.diff(offsets)
+    d = np.zeros(n)
+    d[1:] = np.hypot(*(pixels[1:] - pixels[:-1]).T)
+    starts = offsets[:-1][counts > 0]
+    d[starts] = 0.0  # no segment from the previous polyline's last point
+    cum = np.cumsum(d)
+    cum -= np.repeat(cum[offsets[:-1]], counts)  # from each polyline's first point
+    bins = np.floor(cum / step_px)
+    keep[1:] = bins[1:] != bins[:-1]
+    keep[starts] = True
+    keep[offsets[1:][counts > 0] - 1] = True
+    return keep
+
+
+def _line_lists(
+    pixels: np.ndarray,
+    offsets: np.ndarray,
+    labels: np.ndarray,
+    stamp_ns: int,
+    *,
+    colour: dict[str, float] | None = None,
+    thickness: float = 2.0,
+) -> dict[str, Any]:
+    """The ``foxglove.ImageAnnotations`` of polylines ``pixels`` (P, 2) split by ``offsets``
+    (L + 1,), one LINE_LIST per colour (``labels`` (L,), as :data:`LINE_COLOURS`; label order,
+    then polyline order); a polyline of fewer than 2 points draws nothing. Coordinates rounded
+    to 0.01 px (short JSON)."""
     t = sch.foxglove_time(stamp_ns)
-    by_colour: dict[int, list[dict[str, float]]] = {}
-    for pixels, cls in polylines:
-        pts = np.asarray(pixels, dtype=float)
-        if len(pts) < 2:
-            continue
-        key = cls if 0 <= cls < len(LINE_COLOURS) else -1
-        seg = by_colour.setdefault(key, [])
-        # LINE_LIST: point pairs, each one segment
-        ends = np.repeat(pts, 2, axis=0)[1:-1]
-        seg.extend({"x": float(u), "y": float(v)} for u, v in ends)
-    points = [
-        {
-            "timestamp": t,
-            "type": sch.POINTS_LINE_LIST,
-            "points": seg,
-            "outline_color": colour or LINE_COLOURS[max(key, 0)],
-            "outline_colors": [],
-            "fill_color": _NO_FILL,
-            "thickness": float(thickness),
-        }
-        for key, seg in sorted(by_colour.items())
-    ]
+    counts = np.diff(offsets)
+    keys = np.where((labels >= 0) & (labels < len(LINE_COLOURS)), labels, -1)
+    # LINE_LIST: point pairs, each one segment: inner points twice, the ends once
+    rep = np.full(len(pixels), 2, dtype=np.int64)
+    drawn = counts >= 2
+    rep[offsets[:-1][drawn]] = 1
+    rep[offsets[1:][drawn] - 1] = 1
+    rep[offsets[:-1][counts == 1]] = 0
+    point_key = np.repeat(keys, counts)
+    rounded = np.round(pixels, 2)
+    points = []
+    for key in np.unique(keys[drawn]).tolist():
+        sel = point_key == key
+        ends = np.repeat(rounded[sel], rep[sel], axis=0).tolist()
+        points.append(
+            {
+                "timestamp": t,
+                "type": sch.POINTS_LINE_LIST,
+                "points": [{"x": u, "y": v} for u, v in ends],
+                "outline_color": colour or LINE_COLOURS[max(key, 0)],
+                "outline_colors": [],
+                "fill_color": _NO_FILL,
+                "thickness": float(thickness),
+            }
+        )
     return {"circles": [], "points": points, "texts": []}
 
 

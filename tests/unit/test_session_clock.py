@@ -36,13 +36,11 @@ class _Lines:
     """The part of pipeline.lines.LineSet the recorder reads."""
 
     def __init__(self, pixels: list[np.ndarray]) -> None:
-        self._pixels = pixels
+        self.pixels = np.concatenate(pixels)
+        self.offsets = np.concatenate([[0], np.cumsum([len(p) for p in pixels])])
 
     def __len__(self) -> int:
-        return len(self._pixels)
-
-    def line_pixels(self, i: int) -> np.ndarray:
-        return self._pixels[i]
+        return len(self.offsets) - 1
 
 
 class _Place:
