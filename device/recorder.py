@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import json
 import logging
+import queue
+import threading
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -152,10 +154,20 @@ class ResultsRecorder:
             )
 
     def __call__(self, work: FrameWork) -> None:
-        w, frame, t = self.writer, work.frame, work.t_ns
-        # when the frame came into the loop, on the host clock: the daemon's events map from it
+        """Record ``work`` (the loop's call, right after the frame's stages)."""
+        self.stream_offset_ns = self.stream_offset(work)
+        self.write(work)
+
+    def stream_offset(self, work: FrameWork) -> int:
+        """Stream time minus host time when ``work``'s frame came into the loop, ns (called
+        when its stages are done: the time since is measured back from now)."""
         waited = self._perf() - work.started if work.started else 0.0
-        self.stream_offset_ns = t - (self._clock() - int(waited * 1e9))
+        return work.t_ns - (self._clock() - int(waited * 1e9))
+
+    def write(self, work: FrameWork) -> None:
+        """Write the frame, its IMU samples and fixes, and its results (the offset for the
+        daemon's events is the caller's: :meth:`__call__`, :class:`RecorderThread`)."""
+        w, frame, t = self.writer, work.frame, work.t_ns
         for sample in work.imu:
             w.write_imu(sample)
         for fix in work.gps:
@@ -213,6 +225,103 @@ class ResultsRecorder:
                     sch.IMAGE_ANNOTATIONS,
                     frame=frame,
                 )
+
+
+class RecorderThread:
+    """A :class:`ResultsRecorder` on a thread of its own: the daemon's thread only queues.
+
+    Frames and the daemon's events (:meth:`write_event`) are written in the order they are
+    queued. The queue holds at most ``queue_size`` items; when the writer falls that far behind
+    the caller waits for room (backpressure: nothing is dropped). A write error ends the
+    recording: it is raised by the next call (the daemon then goes on without recording) or
+    by :meth:`close`, and what is queued after it is discarded.
+
+    Parameters
+    ----------
+    recorder
+        The recorder it drives (its writer is used from this thread only, until closed).
+    queue_size
+        Items queued at most (>= 1). A SIGKILL loses these on top of the writer's
+        ``flush_interval``: 4 frames is 0.4 s at 10 frames/s.
+
+    Attributes
+    ----------
+    cpu_s
+        CPU seconds of the writer thread, once closed.
+    """
+
+    def __init__(self, recorder: ResultsRecorder, queue_size: int = 4) -> None:
+        if queue_size < 1:
+            raise ValueError(f"recorder queue_size: expected >= 1, got {queue_size}")
+        self.recorder = recorder
+        self.error: Exception | None = None
+        self.cpu_s = 0.0
+        self.stream_offset_ns = 0
+        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
+        self._closed = self._raised = False
+        self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
+        self._thread.start()
+
+    def __call__(self, work: FrameWork) -> None:
+        """Queue ``work`` (its stages done); raises the writer's error if it has failed."""
+        self._check()
+        self.stream_offset_ns = self.recorder.stream_offset(work)  # now, not when written
+        self._queue.put((work, self.stream_offset_ns))
+
+    def write_event(self, event: dict[str, Any]) -> None:
+        """Queue a daemon event (:meth:`ResultsRecorder.write_event`), on the latest frame's
+        offset."""
+        self._check()
+        self._queue.put((event, self.stream_offset_ns))
+
+    def close(self) -> None:
+        """Write what is queued, stop the thread; safe to call twice (the writer stays open:
+        its owner closes it).
+
+        Raises
+        ------
+        Exception
+            The writer's error, if one ended the recording and was not raised before.
+        """
+        self._stop()
+        if self.error is not None and not self._raised:
+            self._raised = True
+            raise self.error
+
+    def _check(self) -> None:
+        if self.error is not None:
+            self._stop()  # the thread ends after discarding what is queued
+            self._raised = True
+            raise self.error
+        if self._closed:
+            raise RuntimeError("recorder thread: already closed")
+
+    def _stop(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._queue.put(None)
+            self._thread.join()
+
+    def _run(self) -> None:
+        failed = False
+        try:
+            while True:
+                item = self._queue.get()
+                if item is None:
+                    return
+                if failed:
+                    continue
+                obj, offset = item
+                try:
+                    self.recorder.stream_offset_ns = offset
+                    if isinstance(obj, FrameWork):
+                        self.recorder.write(obj)
+                    else:
+                        self.recorder.write_event(obj)
+                except Exception as exc:  # disk full, card removed: raised to the caller
+                    self.error, failed = exc, True
+        finally:
+            self.cpu_s = time.thread_time()
 
 
 def place_record(event: dict[str, Any]) -> dict[str, Any]:

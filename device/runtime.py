@@ -25,7 +25,7 @@ from device.daemon import warm_up as warm_up_slots
 from device.events import EventBus, JsonlFileSink, Sink, SocketSink, StdoutSink
 from device.live import LiveView, open_live
 from device.notify import Notifier
-from device.recorder import ResultsRecorder
+from device.recorder import RecorderThread, ResultsRecorder
 from device.retention import Retention
 from device.speaker import Speaker
 from device.speech import Announcer, SpeechSink, build_speaker
@@ -324,6 +324,7 @@ def run(
 
     sensors: dict[str, SupervisedDevice] = {}
     writer = None
+    recorder: RecorderThread | None = None
     own_live = live is None
     try:
         if live is None:  # first: a port in use is said before the kernels load
@@ -335,7 +336,6 @@ def run(
             slots = build_slots(config.pipeline, calibration, config.stage_settings())
         warm_up_slots(slots)
         sensors = open_sensors(config, on_error)
-        recorder = None
         if config.record.path is not None or live is not None:
             description: dict[str, Any] = {
                 kind: {"uri": dev.uri, "backend": type(dev.inner).__name__}
@@ -354,13 +354,16 @@ def run(
             if not live_only:
                 retention = Retention.of(config.record.path, config.record)
                 retention.apply()  # at the start; then at most every prune_interval_min
-            recorder = ResultsRecorder(
-                writer,
-                calibration,
-                config.stage_settings().camera_height,
-                images=config.record.images,
-                retention=retention,
-                wants=live.wants if live_only else None,
+            # encoded and written on a thread of its own: the daemon's thread only queues
+            recorder = RecorderThread(
+                ResultsRecorder(
+                    writer,
+                    calibration,
+                    config.stage_settings().camera_height,
+                    images=config.record.images,
+                    retention=retention,
+                    wants=live.wants if live_only else None,
+                )
             )
         from hal.stream import SensorStream
 
@@ -401,10 +404,21 @@ def run(
         if wearer is not None:
             wearer.start()
         stats = daemon.run(stop)
+        if recorder is not None:
+            try:
+                recorder.close()  # what is queued is written
+            except Exception as exc:  # the last frames' write failed
+                log.error("recording failed: %s", exc)
+                daemon.record_error = daemon.record_error or str(exc)
         record_error = daemon.record_error
     finally:
         if wearer is not None:
             wearer.close()
+        if recorder is not None:
+            try:
+                recorder.close()
+            except Exception as exc:
+                log.error("recording failed: %s", exc)
         if writer is not None:
             try:
                 writer.close()

@@ -90,8 +90,10 @@ def _fox(t: dict) -> int:
     return t["sec"] * 10**9 + t["nsec"]
 
 
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory):
+@pytest.fixture(scope="module", params=["loop", "thread"])
+def recorded(tmp_path_factory, request):
+    """The session, recorded from the loop's thread or through rec.RecorderThread (the daemon's
+    way: the same file)."""
     path = tmp_path_factory.mktemp("clock") / "s.mcap"
     host = [T0 + 40_000_000]  # the daemon's host clock: 40 ms behind the stream... then on
     perf = [10.0]
@@ -99,6 +101,8 @@ def recorded(tmp_path_factory):
         r = rec.ResultsRecorder(
             writer, _calibration(), 1.6, clock=lambda: host[0], perf=lambda: perf[0]
         )
+        if request.param == "thread":
+            r = rec.RecorderThread(r, queue_size=2)
         for k in range(N):
             host[0] = T0 + k * PERIOD + 40_000_000 + 3_000_000  # 3 ms in the loop
             perf[0] = 10.003
@@ -112,6 +116,8 @@ def recorded(tmp_path_factory):
                         "place": {"state": "missing", "reason": "no place model"}},
              "sinks": []}
         )  # fmt: skip
+        if request.param == "thread":
+            r.close()
     return path
 
 
