@@ -12,6 +12,8 @@ Threads::
         each stage's frames in order, frame k's place beside frame k + 1's odometry; the frame's
         events, recording and counts are done by the last stage's thread, in frame order
     wearer-input thread (the button) and the events socket's thread -> command queue
+    recorder thread (``--record``, device.recorder.RecorderThread): the loop only queues the
+        frame's work; its encoding and writing are done there, in order
 
 One queue between the camera and the stages, the stream's (``SensorStream(...,
 queue_size={"camera": queue_size})``, built by :func:`device.runtime.run`): with live sources it

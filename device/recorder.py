@@ -22,7 +22,8 @@ image's, so Foxglove draws each result with its image):
 With ``[record] images = false`` no frame is written (the rest is). Only the frames the pipeline
 processed are recorded (with a live camera that fell behind, the dropped ones are not); every IMU
 sample and fix is. The live view without ``--record`` (a writer with no file) passes ``wants``: a
-frame or lines it would not send are not even encoded.
+frame or lines it would not send are not even encoded. ``omnihelm run`` drives the recorder
+through :class:`RecorderThread`: the daemon's thread only queues each frame.
 """
 
 from __future__ import annotations

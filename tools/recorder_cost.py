@@ -8,8 +8,11 @@ p90) thread CPU ms per frame of the call (``total``) and of its parts, each meas
 on the same frames: the frame's PNG (``frame``: :meth:`hal.recording.SessionWriter.write_frame`
 into a writer with no file), the lines' annotations built (``lines_build``) and their JSON
 encoded (``lines_json``); ``rest`` = total - those (``/tf``, events, floor, IMU and GPS, the
-file). Thread CPU time (``time.thread_time_ns``) is what the daemon's thread spends, free of
-the waiting that a loaded machine adds; the load is printed beside.
+file). Then again as ``omnihelm run`` records, through :class:`device.recorder.RecorderThread`:
+``daemon_thread``, the calling thread's CPU per frame (it only queues), and the writer thread's
+CPU per frame (``writer_thread_cpu_ms_per_frame``). Thread CPU time (``time.thread_time_ns``)
+is what a thread spends, free of the waiting that a loaded machine adds; the load is printed
+beside.
 
 Options: ``--frames N`` (default 100: the first N frames of the walk), ``--session PATH``.
 """
@@ -53,7 +56,13 @@ def measure(session: Path, frames: int) -> dict:
             if slot.trigger == "frame" or work.place_changed:
                 slot.stage.process(work)
         works.append(work)
-    parts: dict[str, list[int]] = {"total": [], "frame": [], "lines_build": [], "lines_json": []}
+    parts: dict[str, list[int]] = {
+        "total": [],
+        "frame": [],
+        "lines_build": [],
+        "lines_json": [],
+        "daemon_thread": [],
+    }
     lines_per_frame, points_per_frame = [], []
     with tempfile.TemporaryDirectory() as scratch:
         out = Path(scratch) / "cost.mcap"
@@ -64,6 +73,16 @@ def measure(session: Path, frames: int) -> dict:
                 recorder(work)
                 parts["total"].append(time.thread_time_ns() - c0)
         size = out.stat().st_size
+        # as omnihelm run records: the loop's thread only queues, the writer thread does the rest
+        with SessionWriter(Path(scratch) / "thread.mcap", calibration=calibration) as writer:
+            threaded = rec.RecorderThread(
+                rec.ResultsRecorder(writer, calibration, settings.camera_height)
+            )
+            for work in works:
+                c0 = time.thread_time_ns()
+                threaded(work)
+                parts["daemon_thread"].append(time.thread_time_ns() - c0)
+            threaded.close()
     with SessionWriter(None) as nofile:
         for work in works:
             c0 = time.thread_time_ns()
@@ -90,6 +109,7 @@ def measure(session: Path, frames: int) -> dict:
         "load_1min": round(os.getloadavg()[0], 2),
         "thread_cpu_ms": {k: _ms(v) for k, v in parts.items() if v},
         "rest_ms_median": round(rest / 1e6, 2),
+        "writer_thread_cpu_ms_per_frame": round(threaded.cpu_s * 1e3 / len(works), 2),
         "lines_per_frame_median": float(np.median(lines_per_frame)) if lines_per_frame else 0,
         "drawn_points_per_frame_median": float(np.median(points_per_frame))
         if points_per_frame
