@@ -334,6 +334,10 @@ MOVED = {
     ("sinks", "voice"): ("speech", "voice"),
     # one confidence floor, the speech policy's (issue 18)
     ("pipeline", "min_place_confidence"): ("speech", "min_confidence"),
+    # the LIS bins elevations of the bearings, not image radii (issue 17 item 4)
+    ("place.lis", "center"): ("place.lis", "elevation_deg"),
+    ("place.lis", "r_min"): ("place.lis", "elevation_deg"),
+    ("place.lis", "r_max"): ("place.lis", "elevation_deg"),
 }
 #: short environment names (those of /etc/default/omnihelm) -> (section, key)
 ENV_ALIASES = {
@@ -624,7 +628,8 @@ def _env_key(rest: str) -> tuple[str, str] | None:
     for section in _env_sections(top):
         prefix = section.replace(".", "_") + "_"
         key = rest[len(prefix) :]
-        if rest.startswith(prefix) and (key in _table(section).keys or section == top):
+        known = key in _table(section).keys or (section, key) in MOVED
+        if rest.startswith(prefix) and (known or section == top):
             return section, key
     return None
 

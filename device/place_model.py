@@ -1,7 +1,8 @@
 """The default place model of the simulated helmet: made at set-up, loaded by the daemon.
 
-A place model is made for one calibration (``omnihelm train``). A real helmet is configured
-with its own (``[pipeline] place_model``). The simulated helmet's (``omnihelm run`` with no
+A place model is made through one calibration (``omnihelm train``); a LIS model classifies the
+frames of any camera that sees its band of elevations, so this one is a start for any helmet. A
+real helmet is configured with its own (``[pipeline] place_model``). The simulated helmet's (``omnihelm run`` with no
 arguments) is made by ``omnihelm train --sim``, which the set-up step (``make``'s venv target)
 runs: the daemon only loads it, and without it starts with the place slot empty and the reason
 naming that command (nothing is trained on the start path). It is trained on a DIFFERENT building
@@ -136,6 +137,7 @@ def train_sim_model(calibration: Any, camera: str, place: PlaceConfig, frames: i
         calibration=calibration.to_dict(),
         fingerprint=calibration.fingerprint(),
         settings=place.model_settings(),
+        **place.model_bands(describer),
     )
 
 

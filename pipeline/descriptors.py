@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.lines import BearingTable, LineConfig, LineSet, extract_lines
-from pipeline.lis import LisConfig, LisDescriptor, describe
+from pipeline.lis import LisConfig, LisDescriptor, describe, field_of_view
 from pipeline.vanishing import VanishingConfig, VanishingPoints, classify_lines
 
 #: descriptor name -> (module, factory)
@@ -83,10 +83,17 @@ class LisDescriber:
     lines, vanishing
         Tunables of the two first stages.
     lis
-        The grid's other settings (``reference_deg``; a centre or radius given is kept, else the
-        calibration's mirror ring); its ``n`` is ``n``.
+        The grid's other settings (``reference_deg``; ``elevation_deg`` given is kept, None is the
+        camera's field of view); its ``n`` is ``n``.
     clock
         Seconds counter for the timings (injectable for tests).
+
+    Attributes
+    ----------
+    config
+        The grid, ``elevation_deg`` resolved.
+    field_of_view : (lo, hi)
+        The camera's :func:`pipeline.lis.field_of_view`, degrees.
     """
 
     name = "lis"
@@ -103,12 +110,10 @@ class LisDescriber:
         clock=time.perf_counter,
     ) -> None:
         self.table = table
-        grid = (
-            {f: getattr(lis, f) for f in ("center", "r_min", "r_max", "reference_deg")}
-            if lis
-            else {}
-        )
-        self.config = LisConfig.for_table(table, n, **grid)
+        self.field_of_view = field_of_view(table)
+        lis = lis or LisConfig()
+        band = lis.elevation_deg if lis.elevation_deg is not None else self.field_of_view
+        self.config = LisConfig(n=n, elevation_deg=band, reference_deg=lis.reference_deg)
         self.n = self.config.n
         self.size = self.config.size
         self.line_config = lines or LineConfig()

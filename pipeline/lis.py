@@ -1,34 +1,50 @@
-"""LIS, the Line Image Signature (Rituerto, Murillo, Guerrero, SenseCam 2013; the seed paper).
+"""LIS, the Line Image Signature (Rituerto, Murillo, Guerrero, SenseCam 2013; the seed paper), on
+the sphere of calibrated bearings.
 
-The image between radii ``r_min`` and ``r_max`` about ``center`` is cut into ``4n`` angular sectors
-x ``n`` rings (ring ``k`` spans ``r_min + k (r_max - r_min) / n`` up to the next, equal widths as
-the paper's Fig. 6). Three histograms of ``4n * n`` bins count the edge pixels of the lines of each
-kind in each bin: ``h_VVP`` (vertical-VP lines), ``h_HVP`` (both horizontal VPs, so the two cannot
-be swapped) and ``h_nal`` (non-aligned), each bin as 100 x its edges / all edges of all lines
-(equation (5); edges outside the grid count in the total, with the mirror-ring mask of
-:class:`pipeline.lines.BearingTable` there are none).
+The paper cuts the image between two radii about the mirror's centre into ``4n`` angular sectors
+x ``n`` rings. A radius is a property of one camera (its mirror, its size, its resolution), so a
+model made through one camera could not classify another's frames. Here the bins are those of
+the *sphere of bearings* (:attr:`pipeline.lines.LineSet.bearings`, calibrated): ``4n`` sectors of
+azimuth about the vertical x ``n`` rings of elevation above the horizontal plane, equal angular
+widths between ``elevation_deg = (lo, hi)``. The vertical is the frame's vertical vanishing
+point (:attr:`pipeline.vanishing.VanishingPoints.vertical`: the IMU's gravity or the upright
+prior refined by the lines, so a tilted head bins as a level one), or the camera's upright
+(:attr:`pipeline.lines.LineSet.upright`) without vanishing points. For a catadioptric camera
+level on the head the rings are the paper's rings (a ring of the mirror is a cone of bearings
+about its axis) and the sectors its sectors (the image angle about the centre is the bearing's
+azimuth).
+
+``elevation_deg`` None is the camera's field of view (:func:`field_of_view`: the band of
+elevations its valid pixels see at every azimuth), resolved by :meth:`LisConfig.for_table`; a
+place model records the band its bins span and its camera's field of view, and another camera
+can use the model when its field of view covers that band (:func:`check_field_of_view`).
+
+Three histograms of ``4n * n`` bins count the edge pixels of the lines of each kind in each bin:
+``h_VVP`` (vertical-VP lines), ``h_HVP`` (both horizontal VPs, so the two cannot be swapped) and
+``h_nal`` (non-aligned), each bin as 100 x its edges / the edges of all lines *inside the band*
+(the paper's equation (5) divides by all edges; inside the band, a camera that sees more of the
+sphere than the band gives the same values as one that sees just the band).
 
 Layout of ``values`` (``3 * 4n * n`` float64): ``[h_VVP, h_HVP, h_nal]``, each sector-major
-(``bin = sector * n + ring``, ring 0 the innermost). Sectors run in increasing image angle
-``atan2(v - cy, u - cx)`` from the *rotation reference* ``theta`` (``orientation_deg``).
+(``bin = sector * n + ring``, ring 0 the lowest elevation). Sectors run in increasing azimuth
+``atan2(b . e2, b . e1)`` (:func:`sphere_axes`) from the *rotation reference* ``theta``
+(``orientation_deg``).
 
 **Rotation reference** (*choice*; the paper rolls the histograms so that the sector of most
 vertical edges comes first). A Manhattan room has four horizontal directions 90 degrees apart,
-and the frame's horizontal vanishing points give them: ``theta`` is their image azimuth modulo
-90 degrees, ``atan2(d_y, d_x)`` of each horizontal VP ``d`` (camera frame; the image angle of a
-direction for a camera whose z axis is the mirror's, as the unified and OCam models), the two
-VPs averaged on the circle of ``4 theta`` weighted by their lines' pixels, in [0, 90). The
-reference follows a turn of the wearer continuously (the VPs do) and is the same for every n.
-Which of the four quadrants comes first cannot be chosen stably: any rule that picks one (the
-quadrant of most vertical edges) swaps when two quadrants' counts swap: on 24 turned frames of
-4 shared real rooms through the helmet's calibration it swapped once (L1 157 of 200, against a
-median of 44), the vertical-edge arc alone 6 times. So the descriptors are compared over the
-four quadrant shifts (:func:`distance`, as OmniGist compares its four sectors): the quadrant is
-not chosen at all. Without a horizontal
-VP the reference falls back to the start of the ``reference_deg`` (22.5 degree) arc that holds
-the most vertical-line edge pixels, found on a 0.5-degree histogram of their angles (circular
-sliding sum, the peak refined by a parabola); ``reference_deg = 0``: the paper's sector of most
-vertical edges. No horizontal VP and no vertical edge: ``theta = 0``.
+and the frame's horizontal vanishing points give them: ``theta`` is their azimuth modulo
+90 degrees, the two VPs averaged on the circle of ``4 theta`` weighted by their lines' pixels,
+in [0, 90). The reference follows a turn of the wearer continuously (the VPs do) and is the same
+for every n. Which of the four quadrants comes first cannot be chosen stably: any rule that
+picks one (the quadrant of most vertical edges) swaps when two quadrants' counts swap: on 24
+turned frames of 4 shared real rooms through the helmet's calibration it swapped once (L1 157 of
+200, against a median of 44), the vertical-edge arc alone 6 times. So the descriptors are
+compared over the four quadrant shifts (:func:`distance`, as OmniGist compares its four
+sectors): the quadrant is not chosen at all. Without a horizontal VP the reference falls back to
+the start of the ``reference_deg`` (22.5 degree) arc that holds the most vertical-line edge
+pixels, found on a 0.5-degree histogram of their azimuths (circular sliding sum, the peak refined
+by a parabola); ``reference_deg = 0``: the paper's sector of most vertical edges. No horizontal
+VP and no vertical edge: ``theta = 0``.
 
 Distance: :func:`distance`, the L1 of equation (7) minimised over the four circular shifts of
 ``n`` sectors (90 degrees); :func:`l1` is the plain L1.
@@ -48,23 +64,27 @@ from pipeline.vanishing import HORIZONTAL_1, VanishingPoints
 
 #: the n of the paper's experiments
 PAPER_N = (2, 4, 8, 16)
+#: azimuth bins over which :func:`field_of_view` takes the band seen at every azimuth, degrees
+FOV_AZIMUTH_STEP_DEG = 5.0
+#: a camera may miss this share of the outermost rings' height and still use a model's band
+#: (:func:`check_field_of_view`; *choice*: half a ring keeps most of the ring's edges)
+FOV_RING_SLACK = 0.5
 
 
 @dataclass(frozen=True)
 class LisConfig:
-    """The polar grid of the descriptor (``[place.lis]`` of the configuration).
+    """The grid of the descriptor on the sphere (``[place.lis]`` of the configuration).
 
     Attributes
     ----------
     n
-        Rings; sectors are ``4 n`` (the paper: 2, 4, 8, 16; best 8, and 8 on the simulator's
-        walks, ``omnihelm eval place``).
-    center : (cx, cy) or None
-        Grid centre, pixels; None: the calibration's mirror ring's (:meth:`for_table`), or the
-        image centre without a ring.
-    r_min, r_max : float or None
-        Grid radii, pixels; None: the mirror ring's (:meth:`for_table`), or 0 and half the
-        shorter image side.
+        Rings of elevation; sectors of azimuth are ``4 n`` (the paper: 2, 4, 8, 16; best 8, and
+        8 on the simulator's walks, ``omnihelm eval place``).
+    elevation_deg : (lo, hi) or None
+        The band the rings span, degrees of elevation above the horizontal plane (negative:
+        below); None: the camera's field of view (:func:`field_of_view`, resolved by
+        :meth:`for_table`; :func:`describe` given None bins the whole sphere). Set it to the
+        band several cameras share to make one model for all of them.
     reference_deg
         Width of the arc of most vertical edges that sets the rotation reference of a frame
         without a horizontal vanishing point, degrees (module docstring; 22.5: the rotation
@@ -73,29 +93,34 @@ class LisConfig:
     """
 
     n: int = 8
-    center: tuple[float, float] | None = None
-    r_min: float | None = tunable(None, ge=0)
-    r_max: float | None = tunable(None, gt=0)
+    elevation_deg: tuple[float, float] | None = None
     reference_deg: float = tunable(22.5, ge=0, lt=360)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n, int | np.integer) and 1 <= self.n <= 64):
             raise ValueError(f"LIS n must be an integer in 1..64, got {self.n!r}")
         check_ranges(self)
-        r0, r1 = self.r_min, self.r_max
-        if r0 is not None and r1 is not None and not 0 <= r0 < r1:
-            raise ValueError(f"LIS radii: expected 0 <= r_min < r_max, got {r0}, {r1}")
+        band = self.elevation_deg
+        if band is not None:
+            try:
+                lo, hi = (float(x) for x in band)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"LIS elevation_deg: expected (lo, hi) degrees, got {band!r}"
+                ) from None
+            if not -90.0 <= lo < hi <= 90.0:
+                raise ValueError(
+                    f"LIS elevation_deg: expected -90 <= lo < hi <= 90 degrees, got {lo}, {hi}"
+                )
+            object.__setattr__(self, "elevation_deg", (lo, hi))
 
     @classmethod
     def for_table(cls, table: BearingTable, n: int = 8, **kw) -> LisConfig:
-        """The grid on the table's mirror ring (none: the whole image about its centre); ``kw``:
-        the other fields (a centre or radius given there is kept)."""
-        if table.ring is None:
-            return cls(n=n, **kw)
-        cx, cy, r0, r1 = table.ring
-        ring = {"center": (cx, cy), "r_min": r0, "r_max": r1}
-        given = {k: v for k, v in kw.items() if v is not None}
-        return cls(n=n, **(kw | ring | given))
+        """The grid for ``table``'s camera: ``elevation_deg`` None (or not given) becomes the
+        camera's :func:`field_of_view`; ``kw``: the other fields."""
+        if kw.get("elevation_deg") is None:
+            kw["elevation_deg"] = field_of_view(table)
+        return cls(n=n, **kw)
 
     @property
     def size(self) -> int:
@@ -108,6 +133,87 @@ def descriptor_size(n: int) -> int:
     return 12 * n * n
 
 
+def sphere_axes(down) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(d, e1, e2)``, three (3,) float64 unit vectors, camera frame: ``d`` the unit ``down``,
+    ``e1`` the camera's x (its y if x is within 1 degree of ``d``) made perpendicular to ``d``,
+    ``e2 = d x e1``. Azimuth is ``atan2(b . e2, b . e1)``: for a camera whose z is ``d`` the
+    image angle ``atan2(v - cy, u - cx)`` of a catadioptric camera.
+
+    Raises
+    ------
+    ValueError
+        ``down`` is not a finite non-zero 3-vector.
+    """
+    d = np.asarray(down, dtype=np.float64).reshape(-1)
+    norm = float(np.linalg.norm(d)) if d.size == 3 else 0.0
+    if d.size != 3 or not np.isfinite(norm) or norm < 1e-12:
+        raise ValueError(f"LIS vertical: expected a finite non-zero 3-vector, got {down!r}")
+    d = d / norm
+    ref = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < math.cos(math.radians(1.0)) else np.eye(3)[1]
+    e1 = ref - (ref @ d) * d
+    e1 /= np.linalg.norm(e1)
+    e2 = np.array(
+        [d[1] * e1[2] - d[2] * e1[1], d[2] * e1[0] - d[0] * e1[2], d[0] * e1[1] - d[1] * e1[0]]
+    )
+    return d, e1, e2
+
+
+def elevation_azimuth(bearings: np.ndarray, down) -> tuple[np.ndarray, np.ndarray]:
+    """Elevation above the plane perpendicular to ``down`` (positive: away from ``down``) and
+    azimuth (:func:`sphere_axes`) of unit ``bearings`` (..., 3): two (...,) float64 arrays,
+    radians, elevation in [-pi/2, pi/2], azimuth in (-pi, pi]."""
+    d, e1, e2 = sphere_axes(down)
+    b = np.asarray(bearings, dtype=np.float64)
+    el = -np.arcsin(np.clip(b @ d, -1.0, 1.0))
+    return el, np.arctan2(b @ e2, b @ e1)
+
+
+def field_of_view(table: BearingTable, down=None) -> tuple[float, float]:
+    """The band of elevations, degrees ``(lo, hi)``, that ``table``'s valid pixels see at every
+    azimuth (about ``down``, default the camera's upright :attr:`BearingTable.upright`): over
+    :data:`FOV_AZIMUTH_STEP_DEG` bins of azimuth, the largest of the bins' lowest elevations and
+    the smallest of their highest (bins without a valid pixel, e.g. beside a pinhole camera's
+    view, are left out).
+
+    Raises
+    ------
+    ValueError
+        The table has no valid pixel, or no band is seen at every azimuth it sees.
+    """
+    b = table.bearings[table.valid]
+    if b.shape[0] == 0:
+        raise ValueError(f"{table!r}: no valid pixel, no field of view")
+    el, az = elevation_azimuth(b, table.upright if down is None else down)
+    k = int(round(360.0 / FOV_AZIMUTH_STEP_DEG))
+    idx = np.floor((az + math.pi) * (k / (2.0 * math.pi))).astype(np.int64) % k
+    lo = np.full(k, np.inf)
+    hi = np.full(k, -np.inf)
+    np.minimum.at(lo, idx, el)
+    np.maximum.at(hi, idx, el)
+    seen = np.isfinite(lo)
+    band = (math.degrees(float(lo[seen].max())), math.degrees(float(hi[seen].min())))
+    if not band[0] < band[1]:
+        raise ValueError(f"{table!r}: no band of elevations is seen at every azimuth")
+    return band
+
+
+def check_field_of_view(
+    elevation_deg: tuple[float, float], n: int, fov_deg: tuple[float, float]
+) -> str | None:
+    """Why a camera of field of view ``fov_deg`` (degrees, :func:`field_of_view`) cannot give
+    the LIS of ``n`` rings over ``elevation_deg``, one line; None when it can: it sees the band
+    up to :data:`FOV_RING_SLACK` of a ring at either end."""
+    lo, hi = (float(x) for x in elevation_deg)
+    f0, f1 = (float(x) for x in fov_deg)
+    slack = FOV_RING_SLACK * (hi - lo) / int(n)
+    if f0 <= lo + slack and f1 >= hi - slack:
+        return None
+    return (
+        f"its LIS rings span elevations {lo:.1f}..{hi:.1f} deg ({n} rings of "
+        f"{(hi - lo) / n:.1f} deg), this camera sees {f0:.1f}..{f1:.1f} deg at every azimuth"
+    )
+
+
 @dataclass(frozen=True)
 class LisDescriptor:
     """One frame's LIS.
@@ -117,7 +223,7 @@ class LisDescriptor:
     values : (3 * 4n * n,) float64
         ``[h_VVP, h_HVP, h_nal]`` after the rotation reference (layout: module docstring).
     orientation_deg : float
-        The rotation reference (where sector 0 starts), degrees in [0, 360).
+        The rotation reference (where sector 0 starts), degrees of azimuth in [0, 360).
     n : int
     """
 
@@ -126,12 +232,15 @@ class LisDescriptor:
     n: int
 
 
-def _grid(lines: LineSet, config: LisConfig) -> tuple[float, float, float, float]:
-    w, h = lines.image_size
-    cx, cy = config.center if config.center is not None else ((w - 1) / 2.0, (h - 1) / 2.0)
-    r0 = 0.0 if config.r_min is None else float(config.r_min)
-    r1 = min(w, h) / 2.0 if config.r_max is None else float(config.r_max)
-    return float(cx), float(cy), r0, r1
+def _down(lines: LineSet, vps: VanishingPoints | None) -> np.ndarray:
+    """The frame's down: the vertical VP turned to the camera's upright, or the upright."""
+    up = np.asarray(lines.upright, dtype=np.float64)
+    if vps is None:
+        return up
+    v = np.asarray(vps.vertical, dtype=np.float64)
+    if not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-12:
+        return up
+    return v if v @ up >= 0 else -v
 
 
 def describe(
@@ -145,20 +254,21 @@ def describe(
     Parameters
     ----------
     lines
-        The frame's lines.
+        The frame's lines (their ``bearings`` are binned).
     labels : (L,) int8
         Their classes from :func:`pipeline.vanishing.classify_lines` (0 none, 1 vertical, 2 and 3
         horizontal).
     config
-        The grid.
+        The grid (``elevation_deg`` None: the whole sphere, -90..90 degrees).
     vps
-        The frame's vanishing points (the same call's): the horizontal ones set the rotation
-        reference (module docstring). None, or no horizontal VP: the vertical-edge arc.
+        The frame's vanishing points (the same call's): the vertical sets the elevation and
+        azimuth, the horizontal ones the rotation reference (module docstring). None: the
+        camera's upright and the vertical-edge arc.
 
     Returns
     -------
     LisDescriptor
-        All zeros (orientation 0) for a frame without lines.
+        All zeros (orientation 0) for a frame without lines in the band.
 
     Raises
     ------
@@ -171,20 +281,22 @@ def describe(
         raise ValueError(f"labels: expected shape ({len(lines)},), got {labels.shape}")
     S = 4 * n
     bins = S * n
-    total = int(lines.offsets[-1])
-    if total == 0:
+    if int(lines.offsets[-1]) == 0:
         return LisDescriptor(np.zeros(3 * bins), 0.0, n)
-    cx, cy, r0, r1 = _grid(lines, config)
-    du = lines.pixels[:, 0] - cx
-    dv = lines.pixels[:, 1] - cy
-    r = np.hypot(du, dv)
-    ang = np.arctan2(dv, du)  # (-pi, pi]
-    ring = np.floor((r - r0) * (n / (r1 - r0))).astype(np.int64)
+    lo, hi = config.elevation_deg if config.elevation_deg is not None else (-90.0, 90.0)
+    r0, r1 = math.radians(lo), math.radians(hi)
+    down = _down(lines, vps)
+    el, ang = elevation_azimuth(lines.bearings, down)
+    ring = np.floor((el - r0) * (n / (r1 - r0))).astype(np.int64)
+    ring[el == r1] = n - 1  # the band's top edge belongs to it (a band up to 90 degrees)
     # kind per point: 0 vertical, 1 horizontal (either), 2 non-aligned
     kind_of_label = np.array([2, 0, 1, 1], np.int64)
     kind = np.repeat(kind_of_label[labels.astype(np.int64)], np.diff(lines.offsets))
     inside = (ring >= 0) & (ring < n)
-    theta = None if vps is None else manhattan_angle(vps, lines, labels)
+    total = int(inside.sum())
+    if total == 0:
+        return LisDescriptor(np.zeros(3 * bins), 0.0, n)
+    theta = None if vps is None else manhattan_angle(vps, lines, labels, down)
     if theta is None and config.reference_deg > 0:
         theta = reference_angle(ang[(kind == 0) & inside], config.reference_deg)
     if theta is not None:
@@ -202,17 +314,22 @@ def describe(
     return LisDescriptor(values, ref * 360.0 / S, n)
 
 
-def manhattan_angle(vps: VanishingPoints, lines: LineSet, labels: np.ndarray) -> float | None:
-    """The image azimuth of the room's horizontal directions modulo 90 degrees, radians in
-    [0, pi / 2): ``atan2(d_y, d_x)`` of each found horizontal VP ``d``, averaged as ``4 theta``
-    on the circle, weighted by the edge pixels of its lines (labels 2, 3). None without a
-    horizontal VP (or when the two cancel exactly)."""
+def manhattan_angle(
+    vps: VanishingPoints, lines: LineSet, labels: np.ndarray, down=None
+) -> float | None:
+    """The azimuth (:func:`sphere_axes` of ``down``, default the frame's vertical VP turned to
+    the camera's upright) of the room's horizontal directions modulo 90 degrees, radians in
+    [0, pi / 2): each found horizontal VP's azimuth averaged as ``4 theta`` on the circle,
+    weighted by the edge pixels of its lines (labels 2, 3). None without a horizontal VP (or
+    when the two cancel exactly)."""
+    _, e1, e2 = sphere_axes(_down(lines, vps) if down is None else down)
     z = 0j
     for k, d in enumerate(np.asarray(vps.horizontal, dtype=np.float64)):
-        if not np.all(np.isfinite(d)) or math.hypot(d[0], d[1]) < 1e-9:
+        x, y = float(d @ e1), float(d @ e2)
+        if not np.all(np.isfinite(d)) or math.hypot(x, y) < 1e-9:
             continue
         w = float(lines.lengths[labels == HORIZONTAL_1 + k].sum())
-        z += max(w, 1.0) * cmath.exp(4j * math.atan2(d[1], d[0]))
+        z += max(w, 1.0) * cmath.exp(4j * math.atan2(y, x))
     if abs(z) < 1e-12:
         return None
     return (math.atan2(z.imag, z.real) / 4.0) % (math.pi / 2.0)
@@ -306,15 +423,21 @@ def distances(query, train) -> np.ndarray:
 
 
 __all__ = [
+    "FOV_AZIMUTH_STEP_DEG",
+    "FOV_RING_SLACK",
     "PAPER_N",
     "LisConfig",
     "LisDescriptor",
+    "check_field_of_view",
     "describe",
     "descriptor_size",
     "distance",
     "distances",
+    "elevation_azimuth",
+    "field_of_view",
     "l1",
     "manhattan_angle",
     "quadrant_shifts",
     "reference_angle",
+    "sphere_axes",
 ]

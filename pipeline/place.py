@@ -3,7 +3,9 @@
 - :class:`PlaceModel`: training descriptors (float32), their labels, the class names, the
   descriptor's name, n and metric, the calibration it was made for and the settings of the lines,
   vanishing points and LIS it was made with (a model used with others is refused, naming the
-  setting); saved as ``.npz`` and loaded with ``allow_pickle=False`` (see :meth:`PlaceModel.save`
+  setting); a LIS model also records its band of elevations and its camera's field of view, and
+  classifies the frames of any camera that sees the band (:meth:`PlaceModel.check_compatible`);
+  saved as ``.npz`` and loaded with ``allow_pickle=False`` (see :meth:`PlaceModel.save`
   for the keys).
 - :func:`nearest`: the label of the nearest training descriptor (1-NN, as the paper), exact. For
   L1 the model keeps a uint8 copy of its descriptors (scaled by their maximum / 255) and each
@@ -36,14 +38,21 @@ from pipeline.baselines.omnigist import nearest as _nearest_sector_l2
 from pipeline.descriptors import LisDescriber
 from pipeline.kernels.place import _nearest_l1, _nearest_l1_quantized, _nearest_l2
 from pipeline.lines import BearingTable, LineConfig, LineSet
-from pipeline.lis import LisConfig, LisDescriptor, descriptor_size, quadrant_shifts
+from pipeline.lis import (
+    LisConfig,
+    LisDescriptor,
+    check_field_of_view,
+    descriptor_size,
+    field_of_view,
+    quadrant_shifts,
+)
 from pipeline.tunables import check_ranges, tunable
 from pipeline.vanishing import VanishingConfig, VanishingPoints
 
 FORMAT = "omnihelm-place-model"
 #: 2: the model records the settings its descriptors were made with (``settings``); 3: the LIS
 #: turned to its Manhattan reference and compared over its quadrant shifts (``quadrant-l1``)
-VERSION = 3
+VERSION = 4
 
 
 def _nearest_quadrant_l1(train: np.ndarray, query: np.ndarray) -> tuple[int, float]:
@@ -116,6 +125,15 @@ class PlaceModel:
         The settings the descriptors were made with, by configuration section
         (:meth:`PlaceConfig.model_settings`: ``lines``, ``place.vanishing``, ``place.lis``; empty
         for a descriptor that uses none of them); :meth:`check_settings` compares them.
+    elevation_deg : (lo, hi) or None
+        A LIS model's band of elevations, degrees (:attr:`pipeline.lis.LisConfig.elevation_deg`
+        resolved): every camera bins its frames there.
+    field_of_view : (lo, hi) or None
+        The training camera's :func:`pipeline.lis.field_of_view`, degrees.
+
+    A LIS model with ``elevation_deg`` classifies the frames of any camera whose field of view
+    covers the band (:meth:`check_compatible`); one without (made in code) only its own
+    calibration's. The other descriptors (image crops, not bearings) only their calibration's.
     """
 
     descriptors: np.ndarray
@@ -127,8 +145,23 @@ class PlaceModel:
     calibration: dict
     fingerprint: str
     settings: dict = field(default_factory=dict)
+    elevation_deg: tuple[float, float] | None = None
+    field_of_view: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        for name in ("elevation_deg", "field_of_view"):
+            band = getattr(self, name)
+            if band is None:
+                continue
+            try:
+                lo, hi = (float(x) for x in band)
+            except (TypeError, ValueError):
+                raise ModelError(f"model: {name} must be (lo, hi) degrees, got {band!r}") from None
+            if not -90.0 <= lo < hi <= 90.0:
+                raise ModelError(f"model: {name} must be -90 <= lo < hi <= 90, got {lo}, {hi}")
+            object.__setattr__(self, name, (lo, hi))
+        if self.elevation_deg is not None and self.descriptor != "lis":
+            raise ModelError(f"model: elevation_deg is a LIS model's, not {self.descriptor!r}'s")
         d = np.ascontiguousarray(self.descriptors, dtype=np.float32)
         object.__setattr__(self, "descriptors", d)
         object.__setattr__(self, "labels", np.ascontiguousarray(self.labels, dtype=np.int16))
@@ -177,10 +210,11 @@ class PlaceModel:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the model as ``.npz`` (uncompressed: it loads without a copy of each array).
 
-        Keys: ``format`` ("omnihelm-place-model"), ``version`` (3), ``descriptors`` (N, D)
+        Keys: ``format`` ("omnihelm-place-model"), ``version`` (4), ``descriptors`` (N, D)
         float32, ``labels`` (N,) int16, ``classes`` (K,) str, ``descriptor`` str, ``n`` int,
         ``metric`` str, ``calibration`` (JSON text), ``fingerprint`` str, ``settings`` (JSON
-        text). No object arrays, so
+        text), ``elevation_deg`` and ``field_of_view`` ((2,) float64 degrees, (0,) for None).
+        No object arrays, so
         ``np.load(..., allow_pickle=False)`` reads it. Written to a temporary file then renamed.
         """
         p = Path(path)
@@ -200,6 +234,8 @@ class PlaceModel:
                     calibration=np.array(json.dumps(self.calibration, sort_keys=True)),
                     fingerprint=np.array(self.fingerprint),
                     settings=np.array(json.dumps(self.settings, sort_keys=True)),
+                    elevation_deg=_band_array(self.elevation_deg),
+                    field_of_view=_band_array(self.field_of_view),
                 )
             os.replace(tmp, p)
         except BaseException:
@@ -222,8 +258,10 @@ class PlaceModel:
             with np.load(p, allow_pickle=False) as z:
                 keys = set(z.files)
                 need = {"format", "version", "descriptors", "labels", "classes", "descriptor"}
-                need |= {"n", "metric", "calibration", "fingerprint"}
-                missing = sorted(need - keys)
+                need |= {"n", "metric", "calibration", "fingerprint", "settings"}
+                need |= {"elevation_deg", "field_of_view"}
+                base = {"format", "version"}
+                missing = sorted(base - keys)
                 if missing:
                     raise ModelError(f"{p}: not an omnihelm place model: missing {missing}")
                 if str(z["format"]) != FORMAT:
@@ -242,11 +280,18 @@ class PlaceModel:
                         f"points and compares over its quadrant shifts: make it again with "
                         f"omnihelm train (version {VERSION})"
                     )
+                if version == 3:
+                    raise ModelError(
+                        f"{p}: a version-3 place model, whose LIS bins image radii of one "
+                        f"camera; this LIS bins elevations of the bearings, for any camera: "
+                        f"make it again with omnihelm train (version {VERSION})"
+                    )
                 if version != VERSION:
                     raise ModelError(f"{p}: model version {version}: expected {VERSION}")
-                if "settings" not in keys:
-                    raise ModelError(f"{p}: not an omnihelm place model: missing ['settings']")
-                arrays = {k: z[k] for k in need | {"settings"}}
+                missing = sorted(need - keys)
+                if missing:
+                    raise ModelError(f"{p}: not an omnihelm place model: missing {missing}")
+                arrays = {k: z[k] for k in need}
         except ModelError:
             raise
         except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
@@ -270,6 +315,8 @@ class PlaceModel:
                 calibration=calibration,
                 fingerprint=str(arrays["fingerprint"]),
                 settings=settings,
+                elevation_deg=_band_tuple(arrays["elevation_deg"]),
+                field_of_view=_band_tuple(arrays["field_of_view"]),
             )
         except ModelError as exc:
             raise ModelError(f"{p}: {exc}") from None
@@ -277,14 +324,32 @@ class PlaceModel:
             raise ModelError(f"{p}: malformed place model: {exc}") from None
 
     def check_compatible(
-        self, *, descriptor: str, n: int, fingerprint: str, what: str = "model"
+        self,
+        *,
+        descriptor: str,
+        n: int,
+        fingerprint: str,
+        field_of_view: tuple[float, float] | None = None,
+        what: str = "model",
     ) -> None:
-        """Raise :class:`ModelError` unless the model was made with this descriptor, n and
-        calibration."""
+        """Raise :class:`ModelError` unless the model can classify this camera's frames: made
+        with this descriptor and n, and either a LIS band (``elevation_deg``) that the camera's
+        ``field_of_view`` (degrees, :func:`pipeline.lis.field_of_view`) covers
+        (:func:`pipeline.lis.check_field_of_view`), or this calibration (``fingerprint``)."""
         if descriptor != self.descriptor or int(n) != self.n:
             raise ModelError(
                 f"{what}: made with descriptor {self.descriptor!r} n={self.n}, "
                 f"not {descriptor!r} n={n}"
+            )
+        if fingerprint == self.fingerprint:
+            return
+        if self.elevation_deg is not None and field_of_view is not None:
+            why = check_field_of_view(self.elevation_deg, self.n, field_of_view)
+            if why is None:
+                return
+            raise ModelError(
+                f"{what}: {why}: make a model through this camera (omnihelm train), or set "
+                f"[place.lis] elevation_deg to a band both cameras see"
             )
         if fingerprint != self.fingerprint:
             size = self.calibration.get("size")
@@ -308,6 +373,19 @@ class PlaceModel:
                         f"{here} here: set it back, or make the model again with these "
                         "settings (omnihelm train)"
                     )
+
+
+def _band_array(band: tuple[float, float] | None) -> np.ndarray:
+    return np.zeros(0) if band is None else np.asarray(band, dtype=np.float64)
+
+
+def _band_tuple(a: np.ndarray) -> tuple[float, float] | None:
+    a = np.asarray(a, dtype=np.float64).reshape(-1)
+    if a.size == 0:
+        return None
+    if a.size != 2:
+        raise ValueError(f"a band is (lo, hi), got {a.size} values")
+    return (float(a[0]), float(a[1]))
 
 
 def _plain(doc: dict) -> dict:
@@ -640,6 +718,26 @@ class PlaceConfig:
             "place.lis": dataclasses.asdict(self.lis),
         }
 
+    def for_model(self, model: PlaceModel) -> PlaceConfig:
+        """These settings with a LIS model's band of elevations (``[place.lis] elevation_deg``):
+        every camera bins its frames where the model's were binned. Unchanged for a model
+        without a band."""
+        if model.elevation_deg is None:
+            return self
+        lis = dataclasses.replace(self.lis, elevation_deg=model.elevation_deg)
+        return dataclasses.replace(self, lis=lis)
+
+    def model_bands(self, describer) -> dict:
+        """The ``elevation_deg`` and ``field_of_view`` a model made with ``describer`` records:
+        a :class:`~pipeline.descriptors.LisDescriber`'s band and camera field of view; none for
+        the other descriptors."""
+        if not isinstance(describer, LisDescriber):
+            return {}
+        return {
+            "elevation_deg": describer.config.elevation_deg,
+            "field_of_view": describer.field_of_view,
+        }
+
     def describer(self, table: BearingTable, *, clock=time.perf_counter) -> LisDescriber:
         """The LIS describer of these settings for ``table``'s camera."""
         return LisDescriber(
@@ -684,7 +782,8 @@ class PlaceRecognizer:
     Parameters
     ----------
     model
-        A LIS :class:`PlaceModel` made for ``table``'s calibration.
+        A LIS :class:`PlaceModel` made for ``table``'s calibration, or with a band of elevations
+        that ``table``'s field of view covers.
     table
         The camera's :class:`~pipeline.lines.BearingTable`.
     config
@@ -695,8 +794,9 @@ class PlaceRecognizer:
     Raises
     ------
     ModelError
-        The model is not a LIS model, was made for another calibration, or with other settings
-        (the message names the first that differs).
+        The model is not a LIS model, needs elevations this camera does not see (or, without a
+        band, was made for another calibration), or was made with other settings (the message
+        names the first that differs).
     """
 
     def __init__(
@@ -707,20 +807,26 @@ class PlaceRecognizer:
         *,
         clock=time.perf_counter,
     ) -> None:
-        model.check_compatible(descriptor="lis", n=model.n, fingerprint=table.fingerprint)
+        model.check_compatible(
+            descriptor="lis",
+            n=model.n,
+            fingerprint=table.fingerprint,
+            field_of_view=field_of_view(table),
+        )
         model.check_settings(config)
         self.model = model
         self.table = table
         self.config = config
         self.clock = clock
-        # the model's n: a model made in code records no settings, and check_settings has
-        # held [place.lis] n to the model's when it does
+        # the model's n and band: a model made in code records no settings, and check_settings
+        # has held [place.lis] to the model's when it does; the band is the training camera's
+        lis = config.for_model(model).lis
         self.describer = LisDescriber(
             table,
             model.n,
             lines=config.lines,
             vanishing=config.vanishing,
-            lis=config.lis,
+            lis=lis,
             clock=clock,
         )
         self.filter = TemporalFilter(model.classes, config.filter)

@@ -5,7 +5,9 @@ One JSON line per image with ``--json``: ``{"image": PATH, "label": LABEL, "dist
 and each line also has ``filtered_label`` (that image's place, smoothed with the images up to
 0.5 s after it: :class:`pipeline.place.TemporalFilter`) and ``changed`` (it differs from the
 previous line's); a line is printed once its label is final. Without ``--calib``
-the calibration stored in the model is used; with it, it must be the model's. A LIS is made with the
+the calibration stored in the model is used; with it, a LIS model takes any calibration whose field
+of view covers the model's band of elevations (refused in one line saying which elevations are
+missing), the other descriptors only the model's calibration. A LIS is made with the
 configuration's ``[lines]``, ``[place.vanishing]`` and ``[place.lis]`` settings (``--config``, else
 the system's; ``n`` is the model's), which must be the model's (the error names the first that
 differs); the temporal filter is ``[place.filter]``.
@@ -48,6 +50,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hal.calibration import Calibration
+    from pipeline.lis import field_of_view
     from pipeline.place import PlaceModel, TemporalFilter, nearest
 
     model = PlaceModel.load(args.model)
@@ -59,10 +62,12 @@ def run(args: argparse.Namespace) -> int:
             descriptor=model.descriptor,
             n=model.n,
             fingerprint=calib.fingerprint(),
+            field_of_view=field_of_view(table_for(calib)) if model.descriptor == "lis" else None,
             what=f"{args.model} with --calib {args.calib}",
         )
     else:
         calib = Calibration.from_dict(model.calibration, source=f"{args.model}: calibration")
+    place = place.for_model(model)  # a LIS model's band of elevations, on any camera
     table = table_for(calib)
     describer, _ = describer_for(model.descriptor, table, place)
     gravity = parse_gravity(args.gravity)

@@ -236,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
         calibration=calib.to_dict(),
         fingerprint=calib.fingerprint(),
         settings=settings,
+        **place.model_bands(describer),
     )
     model.save(args.out)
     summary = {

@@ -78,7 +78,7 @@ def test_every_field_of_every_section_is_a_key():
 def test_to_toml_reads_back_to_the_same_configuration(tmp_path):
     config = _load(
         tmp_path,
-        "[lines]\ncanny_low = 20.0\ncanny_high = 60\n[place.lis]\ncenter = [320, 240]\n"
+        "[lines]\ncanny_low = 20.0\ncanny_high = 60\n[place.lis]\nelevation_deg = [-30, 20]\n"
         '[place.filter]\ndwell_s = {door = 2.0}\n[sinks]\nsocket_mode = "0640"\n'
         "[daemon]\nmax_frames = 5\n",
     )
@@ -125,12 +125,12 @@ def test_sub_tables_inline_env_and_cli(tmp_path):
         OMNIHELM_PLACE_LIS_N="4",
         OMNIHELM_LINES_CANNY_LOW="12.5",
         OMNIHELM_MATCHING_PROXIMITY="off",
-        OMNIHELM_PLACE_LIS_CENTER="320, 240",
+        OMNIHELM_PLACE_LIS_ELEVATION_DEG="-30, 20",
     )
     s = load_config(env=env).stage_settings()
     assert s.odometry.floor.min_lever == 3.0 and s.place.lis.n == 4
     assert s.place.lines.canny_low == 12.5 and s.odometry.match.proximity is False
-    assert s.place.lis.center == (320.0, 240.0)
+    assert s.place.lis.elevation_deg == (-30.0, 20.0)
     cli = load_config({("place.lis", "n"): "2", ("lines", "min_pixels"): 30}, env=env)
     assert cli.stage_settings().place.lis.n == 2  # the command line over the environment
     assert cli.stage_settings().place.lines.min_pixels == 30
@@ -175,7 +175,11 @@ def test_empty_string_is_none(tmp_path):
             '[place.filter]\ndwell_s = [["door", -1]]\n',
             "dwell_s = [['door', -1]]: expected a list of lists [a non-empty string, a positive",
         ),
-        ("[place.lis]\ncenter = [1, 2, 3]\n", "[place.lis] center = [1, 2, 3]: expected a list"),
+        (
+            "[place.lis]\nelevation_deg = [1, 2, 3]\n",
+            "[place.lis] elevation_deg = [1, 2, 3]: expected a list",
+        ),
+        ("[place.lis]\nr_min = 20\n", "[place.lis] r_min moved to [place.lis] elevation_deg"),
         ("[lines]\ncanny_low = nan\n", "[lines] canny_low = nan: expected a number >= 0"),
         ('[speech]\ncommand = ""\n', "[speech] command = '': expected a non-empty string"),
         ('[pipeline]\nstages = ["odometry", "x"]\n', "expected a list of items out of"),
@@ -198,8 +202,8 @@ def test_bad_env_value_of_a_sub_table_names_the_variable():
 def test_a_rule_across_two_keys_names_the_section(tmp_path):
     message = _error(tmp_path, "[lines]\ncanny_low = 50.0\n")
     assert message.startswith("configuration: [lines] canny_low = 50.0: expected <= canny_high")
-    message = _error(tmp_path, "[place.lis]\nr_min = 200\nr_max = 100\n")
-    assert "[place.lis]" in message and "r_min < r_max" in message
+    message = _error(tmp_path, "[place.lis]\nelevation_deg = [20, -10]\n")
+    assert "[place.lis]" in message and "lo < hi" in message
 
 
 @pytest.mark.parametrize(
@@ -237,7 +241,7 @@ def test_moved_keys_name_their_new_place(tmp_path, old, new):
     (section, key), (new_section, new_key) = old, new
     message = _error(tmp_path, f'[{section}]\n{key} = "x"\n')
     assert f"[{section}] {key} moved to [{new_section}] {new_key}" in message
-    var = f"OMNIHELM_{section}_{key}".upper()
+    var = f"OMNIHELM_{section}_{key}".upper().replace(".", "_")
     with pytest.raises(ConfigError, match=rf"environment {var}: \[{section}\] {key} moved to"):
         load_config(env=dict(NOENV, **{var: "x"}))
     with pytest.raises(ConfigError, match="moved to"):

@@ -165,7 +165,7 @@ def test_model_records_its_settings_and_reads_them_back(tmp_path):
     assert back.settings["lines"]["canny_low"] == 20.0
     back.check_settings(config)  # the settings it was made with: accepted
     # the LIS grid's tuple comes back as a JSON list and still compares equal
-    grid = PlaceConfig(lis=LisConfig(n=2, center=(80.0, 60.0)))
+    grid = PlaceConfig(lis=LisConfig(n=2, elevation_deg=(-30.0, 20.0)))
     with_grid = model(settings=grid.model_settings())
     with_grid.save(tmp_path / "g.npz")
     PlaceModel.load(tmp_path / "g.npz").check_settings(grid)
@@ -218,8 +218,13 @@ def test_version_1_model_says_to_make_it_again(tmp_path):
     np.savez(tmp_path / "v2.npz", **arrays)
     with pytest.raises(ModelError, match=r"v2\.npz: a version-2 place model.*omnihelm train"):
         PlaceModel.load(tmp_path / "v2.npz")
-    # a version-3 file without its settings is malformed, not old
+    # version 3: its LIS binned image radii of one camera
     arrays["version"] = np.array(3)
+    np.savez(tmp_path / "v3.npz", **arrays)
+    with pytest.raises(ModelError, match=r"v3\.npz: a version-3 place model.*omnihelm train"):
+        PlaceModel.load(tmp_path / "v3.npz")
+    # a version-4 file without its settings is malformed, not old
+    arrays["version"] = np.array(4)
     np.savez(tmp_path / "no_settings.npz", **arrays)
     with pytest.raises(ModelError, match=r"missing \['settings'\]"):
         PlaceModel.load(tmp_path / "no_settings.npz")

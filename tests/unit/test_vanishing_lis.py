@@ -21,7 +21,19 @@ def rot(axis, deg):
     return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
 
 
-def line_set(normals, lengths, pixels=None, size=(640, 480), upright=(0, 0, 1)):
+#: the band of elevations the LIS tests bin, degrees (image radii r0..r1 map onto it)
+BAND = (-40.0, 25.0)
+
+
+def sphere(r, a, r0, r1):
+    """(P, 3) bearings of a level catadioptric camera (z down) at azimuth ``a`` and the
+    elevation that maps the image radius ``r`` linearly from ``r0..r1`` onto :data:`BAND`."""
+    lo, hi = np.radians(BAND)
+    el = lo + (np.asarray(r) - r0) * ((hi - lo) / (r1 - r0))
+    return np.stack([np.cos(el) * np.cos(a), np.cos(el) * np.sin(a), -np.sin(el)], axis=1)
+
+
+def line_set(normals, lengths, pixels=None, size=(640, 480), upright=(0, 0, 1), bearings=None):
     normals = np.asarray(normals, float)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     lengths = np.asarray(lengths, np.int64)
@@ -33,7 +45,7 @@ def line_set(normals, lengths, pixels=None, size=(640, 480), upright=(0, 0, 1)):
         normals=normals,
         offsets=offsets,
         pixels=np.asarray(pixels, float),
-        bearings=np.zeros((P, 3)),
+        bearings=np.zeros((P, 3)) if bearings is None else np.asarray(bearings, float),
         lengths=lengths,
         arcs=np.zeros(len(lengths)),
         image_size=size,
@@ -134,17 +146,19 @@ def test_lis_matches_the_naive_histogram(n):
     a = rng.uniform(0, 2 * math.pi, P)
     pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
     labels = rng.integers(0, 4, 30).astype(np.int8)
-    ls = line_set(rng.normal(size=(30, 3)), lengths, pixels)
-    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1, reference_deg=0.0)
+    ls = line_set(rng.normal(size=(30, 3)), lengths, pixels, bearings=sphere(r, a, r0, r1))
+    cfg = LisConfig(n=n, elevation_deg=BAND, reference_deg=0.0)
     d = describe(ls, labels, cfg)
     assert d.values.shape == (descriptor_size(n),) == (3 * 4 * n * n,)
     kinds = np.repeat(np.array([2, 0, 1, 1])[labels], lengths)
     h = naive_lis(pixels, kinds, n, cx, cy, r0, r1)
     ref = int(np.argmax(h[0].sum(axis=1)))
-    expect = np.roll(h, -ref, axis=1).reshape(-1) * 100.0 / P
+    # 100 x the bin's edges / the edges inside the band
+    expect = np.roll(h, -ref, axis=1).reshape(-1) * 100.0 / h.sum()
+    assert h.sum() < P  # some edges lie outside the band: they do not count
     assert np.allclose(d.values, expect)
     assert d.orientation_deg == pytest.approx(ref * 360.0 / (4 * n))
-    assert d.values.sum() <= 100.0 + 1e-9
+    assert d.values.sum() == pytest.approx(100.0)
 
 
 def naive_reference(angles, width_deg):
@@ -171,8 +185,8 @@ def test_lis_with_the_arc_reference_matches_the_naive_histogram(n):
     kinds = np.repeat(np.array([2, 0, 1, 1])[labels], lengths)
     a[kinds == 0] = rng.normal(2.0, 0.15, int((kinds == 0).sum()))  # verticals around 115 deg
     pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
-    ls = line_set(rng.normal(size=(30, 3)), lengths, pixels)
-    d = describe(ls, labels, LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1))
+    ls = line_set(rng.normal(size=(30, 3)), lengths, pixels, bearings=sphere(r, a, r0, r1))
+    d = describe(ls, labels, LisConfig(n=n, elevation_deg=BAND))
     start, count = naive_reference(a[kinds == 0], 22.5)
     # the arc found holds as many vertical pixels as the best, to the histogram's 0.5 deg
     found = int(np.sum((np.degrees(a[kinds == 0]) - d.orientation_deg) % 360 < 22.5))
@@ -195,13 +209,15 @@ def test_lis_arc_reference_follows_any_turn():
     labels = rng.integers(0, 4, 40).astype(np.int8)
     labels[:3] = 1
     a[:75] = rng.normal(1.0, 0.03, 75)  # three vertical lines near 57 deg
-    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
-    paper = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1, reference_deg=0.0)
+    cfg = LisConfig(n=n, elevation_deg=BAND)
+    paper = LisConfig(n=n, elevation_deg=BAND, reference_deg=0.0)
 
     def lis(shift, c):
         b = a + shift
         px = np.stack([cx + r * np.cos(b), cy + r * np.sin(b)], axis=1)
-        return describe(line_set(np.ones((40, 3)), lengths, px), labels, c)
+        return describe(
+            line_set(np.ones((40, 3)), lengths, px, bearings=sphere(r, b, r0, r1)), labels, c
+        )
 
     for turn_deg in (3.7, 5.6, 97.0):
         d0, d1 = lis(0.0, cfg), lis(math.radians(turn_deg), cfg)
@@ -221,12 +237,14 @@ def test_lis_rotation_reference_undoes_a_sector_rotation():
     labels = rng.integers(0, 4, 20).astype(np.int8)
     labels[0] = 1
     a[:25] = 0.3  # one strong vertical line: a clear reference sector
-    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1, reference_deg=0.0)
+    cfg = LisConfig(n=n, elevation_deg=BAND, reference_deg=0.0)
 
     def lis(shift):
         b = a + shift
         px = np.stack([cx + r * np.cos(b), cy + r * np.sin(b)], axis=1)
-        return describe(line_set(np.ones((20, 3)), lengths, px), labels, cfg)
+        return describe(
+            line_set(np.ones((20, 3)), lengths, px, bearings=sphere(r, b, r0, r1)), labels, cfg
+        )
 
     d0 = lis(0.0)
     sector = 2 * math.pi / (4 * n)
@@ -239,8 +257,10 @@ def test_lis_rotation_reference_undoes_a_sector_rotation():
 def test_lis_config_and_l1_errors():
     with pytest.raises(ValueError, match="n must be"):
         LisConfig(n=0)
-    with pytest.raises(ValueError, match="radii"):
-        LisConfig(r_min=10, r_max=5)
+    with pytest.raises(ValueError, match="lo < hi"):
+        LisConfig(elevation_deg=(10.0, 5.0))
+    with pytest.raises(ValueError, match="expected \\(lo, hi\\)"):
+        LisConfig(elevation_deg=(1.0, 2.0, 3.0))
     with pytest.raises(ValueError, match="reference_deg"):
         LisConfig(reference_deg=-1.0)
     with pytest.raises(ValueError, match="different sizes"):
@@ -276,12 +296,12 @@ def test_manhattan_reference_follows_a_turn_and_the_quadrants_undo_it(turn_deg):
     r = rng.uniform(r0 + 1, r1 - 1, P)
     a = rng.uniform(0, 2 * math.pi, P)
     labels = rng.integers(0, 4, 40).astype(np.int8)
-    cfg = LisConfig(n=n, center=(cx, cy), r_min=r0, r_max=r1)
+    cfg = LisConfig(n=n, elevation_deg=BAND)
 
     def lis(turn):
         b = a + math.radians(turn)
         px = np.stack([cx + r * np.cos(b), cy + r * np.sin(b)], axis=1)
-        ls = line_set(np.ones((40, 3)), lengths, px)
+        ls = line_set(np.ones((40, 3)), lengths, px, bearings=sphere(r, b, r0, r1))
         return ls, describe(ls, labels, cfg, _vps(20.0 + turn))
 
     ls0, d0 = lis(0.0)
@@ -310,8 +330,8 @@ def test_without_horizontal_vps_the_vertical_arc_is_the_reference():
     labels[0] = 1
     a[:25] = 1.0  # one strong vertical line at 57.3 deg
     px = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
-    ls = line_set(np.ones((20, 3)), lengths, px)
-    cfg = LisConfig(n=4, center=(cx, cy), r_min=r0, r_max=r1)
+    ls = line_set(np.ones((20, 3)), lengths, px, bearings=sphere(r, a, r0, r1))
+    cfg = LisConfig(n=4, elevation_deg=BAND)
     none = VanishingPoints(np.array([0.0, 0.0, 1.0]), np.full((2, 3), np.nan))
     with_none = describe(ls, labels, cfg, none)
     assert np.array_equal(with_none.values, describe(ls, labels, cfg).values)
