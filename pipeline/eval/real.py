@@ -27,8 +27,14 @@ Figures, per calibration:
 - **Place agreement**: for each ordered pair of calibrations (A, B), a place model of the rooms'
   frames through A (labels: the rooms' labels, "bedroom", "closet", ...), each room's frame
   through B classified by it (1-NN in the descriptor's own metric; the model is used directly:
-  a model of another calibration is refused by the place stage): the share labelled with the
-  room's label, and the share whose nearest frame is the same room.
+  the place stage accepts a LIS model of another calibration whose band of elevations the camera
+  sees, and refuses the baselines'): the share labelled with the room's label, and the share
+  whose nearest frame is the same room. For the LIS also ``same_room_max`` (the largest
+  distance of a room through A to itself through B), ``different_min`` (the smallest between two
+  different rooms, through A and B) and ``closer``: the share of rooms whose own frame through B
+  is closer than every other room's through B. With several calibrations the LIS bins the band
+  of elevations all of them see (``[place.lis] elevation_deg``, the intersection of their
+  :func:`pipeline.lis.field_of_view`), as one model for several helmets is made.
 
 Beside them, the simulator's figure of the same measure from an existing eval, with its command
 (:func:`simulator_figures`; ``--quick`` leaves them out).
@@ -471,6 +477,8 @@ def _place_model(descs: np.ndarray, rooms: list[RealRoom], view: View, metric: s
 def _agreement(values: dict, rooms: list[RealRoom], views: list[View], metric) -> list[dict]:
     from pipeline.place import nearest_index
 
+    other = np.array([[a.room != b.room for b in rooms] for a in rooms])
+
     out = []
     for a in views:
         for b in views:
@@ -488,6 +496,16 @@ def _agreement(values: dict, rooms: list[RealRoom], views: list[View], metric) -
                     "label_agreement": same_label / len(rooms),
                     "same_room": same_room / len(rooms),
                 }
+                if name == "lis" and other.any():
+                    va, vb = values[a.name][name], values[b.name][name]
+                    D = np.stack([lis_distances(va[i], vb) for i in range(len(rooms))])
+                    own = np.diag(D)
+                    nearest_other = np.where(other, D, np.inf).min(axis=1)
+                    row[name] |= {
+                        "same_room_max": float(own.max()),
+                        "different_min": float(D[other].min()),
+                        "closer": float(np.mean(own < nearest_other)),
+                    }
             out.append(row)
     return out
 
@@ -501,6 +519,13 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
     rooms = _pick(load_rooms(cfg.data_dir), cfg.rooms)
     views = calibrations(cfg.data_dir, tuple(cfg.views))
     place = PlaceConfig()
+    if len(views) > 1:  # one band of elevations that every calibration sees
+        from pipeline.lines import BearingTable
+        from pipeline.lis import LisConfig, field_of_view
+
+        fovs = [field_of_view(BearingTable.from_calibration(v.calibration)) for v in views]
+        band = (max(f[0] for f in fovs), min(f[1] for f in fovs))
+        place = replace(place, lis=LisConfig(elevation_deg=band))
     metric = {"lis": "quadrant-l1", "gist": "l2", "omnigist": "sector-l2"}
     panos = {r.name: r.image() for r in rooms}
     per_view, values = {}, {}
@@ -543,6 +568,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
         "rooms": [{"pano": r.name, "room": r.room, "label": r.label} for r in rooms],
         "turns_deg": list(cfg.turns_deg),
         "views": per_view,
+        "lis_band_deg": list(place.lis.elevation_deg) if place.lis.elevation_deg else None,
         "place_agreement": agreement,
         "simulator": simulator_figures(progress=say) if cfg.simulator else None,
         "seconds": time.perf_counter() - t0,
@@ -643,15 +669,29 @@ def format_tables(report: dict) -> str:
         "",
         "Place: a model of the rooms through one calibration, the rooms through another "
         "classified by it (label agreement / same room)",
-        f"{'model':<15}{'frames':<15}{'LIS':>11}{'Gist':>11}{'OmniGist':>11}",
+        f"{'model':<15}{'frames':<15}{'LIS':>11}{'Gist':>11}{'OmniGist':>11}"
+        f"{'LIS: own room max / others min, closer':>42}",
     ]
     for row in report["place_agreement"]:
         cells = [
             f"{row[n]['label_agreement']:.2f}/{row[n]['same_room']:.2f}"
             for n in ("lis", "gist", "omnigist")
         ]
-        lines.append(f"{row['train']:<15}{row['test']:<15}" + "".join(f"{c:>11}" for c in cells))
-    lines.append("simulator: no eval gives it (a model is refused by another calibration)")
+        d = row["lis"]
+        extra = (
+            f"{d['same_room_max']:>20.1f} / {d['different_min']:.1f}, {d['closer']:.2f}"
+            if "closer" in d
+            else ""
+        )
+        lines.append(
+            f"{row['train']:<15}{row['test']:<15}" + "".join(f"{c:>11}" for c in cells) + extra
+        )
+    band = report.get("lis_band_deg")
+    if band:
+        lines.append(
+            f"LIS band of elevations (seen by every calibration): {band[0]:.1f}..{band[1]:.1f} deg"
+        )
+    lines.append("simulator: omnihelm eval place --cameras (the walks through four cameras)")
     return "\n".join(lines) + "\n"
 
 

@@ -135,3 +135,48 @@ def test_missing_data_folder_is_exit_2(tmp_path, capsys):
     assert main(["eval", "real", "--quick", "--data", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "expected the shared data folder" in err[0]
+
+
+# ---------------------------------------------------------------- one model, several cameras
+def test_a_model_through_one_calibration_classifies_another_cameras_frames(rooms, shared_data):
+    """A LIS model of real rooms made through the helmet's camera (640x480) classifies the same
+    rooms seen through another mirror (the real Mei one, 1230x1000) by the place stage itself:
+    accepted (its field of view covers the model's band), each room its own label, and each
+    room's frame through the other camera nearer to its own than to any other room's."""
+    from pipeline.lines import BearingTable
+    from pipeline.lis import LisConfig, distance, field_of_view
+    from pipeline.place import PlaceConfig, PlaceModel, PlaceRecognizer
+
+    helmet, mei = real.calibrations(shared_data, ("helmet-640", "mei-1230"))
+    t_helmet = BearingTable.from_calibration(helmet.calibration)
+    t_mei = BearingTable.from_calibration(mei.calibration)
+    f_helmet, f_mei = field_of_view(t_helmet), field_of_view(t_mei)
+    band = (max(f_helmet[0], f_mei[0]), min(f_helmet[1], f_mei[1]))
+    place = PlaceConfig(lis=LisConfig(elevation_deg=band))
+    by_name = {r.name: r for r in rooms}
+    picked = [by_name[n] for n in ("pano_24", "pano_3", "pano_29", "pano_32")]
+    panos = [r.image() for r in picked]
+    train = place.describer(t_helmet)
+    values = [train.describe(real.render(p, t_helmet.bearings, helmet.rotation())) for p in panos]
+    labels = [f"{r.label}-{r.room}" for r in picked]
+    model = PlaceModel(
+        descriptors=np.stack([v.values for v in values]),
+        labels=np.arange(len(picked)),
+        classes=tuple(labels),
+        descriptor="lis",
+        n=8,
+        metric="quadrant-l1",
+        calibration=helmet.calibration.to_dict(),
+        fingerprint=helmet.calibration.fingerprint(),
+        settings=place.model_settings(),
+        **place.model_bands(train),
+    )
+    assert model.fingerprint != t_mei.fingerprint  # another calibration, accepted
+    recognizer = PlaceRecognizer(model, t_mei, place)
+    other = place.describer(t_mei)
+    for k, p in enumerate(panos):
+        image = real.render(p, t_mei.bearings, mei.rotation())
+        assert recognizer.update(image).label == labels[k]
+        d = other.describe(image)
+        own = distance(d, values[k])
+        assert all(own < distance(d, values[j]) for j in range(len(panos)) if j != k)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -409,3 +410,46 @@ def test_sector_l2_metric_is_omnigists_rotation_distance():
     with pytest.raises(ModelError, match="multiple of 4"):
         PlaceModel(train[:, :63], np.zeros(30), CLASSES, "omnigist", 8, "sector-l2", {}, "")
     warm_up()  # every metric's kernel, sector-l2 included
+
+
+# ------------------------------------------------------------------ models across cameras
+def test_a_model_needing_elevations_the_camera_does_not_see_is_refused():
+    """A LIS model records its band of elevations: a camera of another calibration that sees
+    the band is accepted, one whose field of view misses part of it is refused in one line that
+    gives both; a model without a band (made in code) only takes its own calibration."""
+    from pipeline.lis import field_of_view
+    from sim.session import default_calibration
+
+    small = default_calibration("omni", (160, 120))
+    other = default_calibration("omni", (200, 150))
+    t_small, t_other = (BearingTable.from_calibration(c) for c in (small, other))
+    lo, hi = field_of_view(t_small)
+    assert lo < -30 and hi > 20  # the helmet's mirror: below and above the horizon
+
+    def lis_model(band):
+        m = model(n=2, c=small)
+        fov = (lo, hi)
+        return dataclasses.replace(m, elevation_deg=band, field_of_view=fov)
+
+    PlaceRecognizer(lis_model((lo + 2.0, hi - 2.0)), t_other)  # inside: accepted
+    wide = lis_model((lo - 25.0, hi))
+    with pytest.raises(ModelError) as exc:
+        PlaceRecognizer(wide, t_other)
+    message = str(exc.value)
+    assert "\n" not in message and "elevations" in message and "this camera sees" in message
+    assert f"{lo - 25.0:.1f}..{hi:.1f}" in message
+    # its own camera is accepted whatever the band (the same calibration)
+    PlaceRecognizer(wide, t_small)
+    with pytest.raises(ModelError, match="made for another calibration"):
+        PlaceRecognizer(lis_model(None), t_other)
+
+
+def test_a_model_records_its_band_and_field_of_view(tmp_path):
+    m = model(n=2)
+    m = dataclasses.replace(m, elevation_deg=(-30.0, 20.0), field_of_view=(-41, 24))
+    m.save(tmp_path / "m.npz")
+    back = PlaceModel.load(tmp_path / "m.npz")
+    assert back.elevation_deg == (-30.0, 20.0) and back.field_of_view == (-41.0, 24.0)
+    assert PlaceModel.load(tmp_path / "m.npz").elevation_deg == (-30.0, 20.0)
+    with pytest.raises(ModelError, match="elevation_deg must be"):
+        dataclasses.replace(m, elevation_deg=(20.0, -30.0))
