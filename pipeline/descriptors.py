@@ -127,7 +127,7 @@ class LisDescriber:
         t1 = self.clock()
         vps, labels = classify_lines(lines, gravity_cam, self.vanishing_config)
         t2 = self.clock()
-        desc = describe(lines, labels, self.config, vps)
+        desc = describe(lines, labels, self.config, vps, gravity_cam)
         t3 = self.clock()
         timings = {
             "lines_ms": 1e3 * (t1 - t0),

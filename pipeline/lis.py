@@ -6,10 +6,11 @@ x ``n`` rings. A radius is a property of one camera (its mirror, its size, its r
 model made through one camera could not classify another's frames. Here the bins are those of
 the *sphere of bearings* (:attr:`pipeline.lines.LineSet.bearings`, calibrated): ``4n`` sectors of
 azimuth about the vertical x ``n`` rings of elevation above the horizontal plane, equal angular
-widths between ``elevation_deg = (lo, hi)``. The vertical is the frame's vertical vanishing
-point (:attr:`pipeline.vanishing.VanishingPoints.vertical`: the IMU's gravity or the upright
-prior refined by the lines, so a tilted head bins as a level one), or the camera's upright
-(:attr:`pipeline.lines.LineSet.upright`) without vanishing points. For a catadioptric camera
+widths between ``elevation_deg = (lo, hi)``. The vertical is the IMU's gravity in the camera
+frame when it is known (so a tilted head bins as a level one), else the camera's upright
+(:attr:`pipeline.lines.LineSet.upright`). *Choice*: not the vertical vanishing point refined by
+the lines, which on a frame with few vertical lines moves by several degrees between the two
+priors (10 degrees on a frame of boxes) and would move every bin with it. For a catadioptric camera
 level on the head the rings are the paper's rings (a ring of the mirror is a cone of bearings
 about its axis) and the sectors its sectors (the image angle about the centre is the bearing's
 azimuth).
@@ -232,15 +233,20 @@ class LisDescriptor:
     n: int
 
 
-def _down(lines: LineSet, vps: VanishingPoints | None) -> np.ndarray:
-    """The frame's down: the vertical VP turned to the camera's upright, or the upright."""
+def frame_down(lines: LineSet, gravity_cam=None) -> np.ndarray:
+    """(3,) float64 the frame's down, camera frame: ``gravity_cam`` (either sign, turned to the
+    camera's upright, unit) when given, else the camera's upright ``lines.upright``.
+
+    Raises
+    ------
+    ValueError
+        ``gravity_cam`` is not a finite non-zero 3-vector.
+    """
     up = np.asarray(lines.upright, dtype=np.float64)
-    if vps is None:
+    if gravity_cam is None:
         return up
-    v = np.asarray(vps.vertical, dtype=np.float64)
-    if not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-12:
-        return up
-    return v if v @ up >= 0 else -v
+    d = sphere_axes(gravity_cam)[0]
+    return d if d @ up >= 0 else -d
 
 
 def describe(
@@ -248,6 +254,7 @@ def describe(
     labels: np.ndarray,
     config: LisConfig = LisConfig(),
     vps: VanishingPoints | None = None,
+    gravity_cam=None,
 ) -> LisDescriptor:
     """The LIS of one frame's classified lines.
 
@@ -261,9 +268,11 @@ def describe(
     config
         The grid (``elevation_deg`` None: the whole sphere, -90..90 degrees).
     vps
-        The frame's vanishing points (the same call's): the vertical sets the elevation and
-        azimuth, the horizontal ones the rotation reference (module docstring). None: the
-        camera's upright and the vertical-edge arc.
+        The frame's vanishing points (the same call's): the horizontal ones set the rotation
+        reference (module docstring). None: the vertical-edge arc.
+    gravity_cam : (3,) float, optional
+        The vertical in the camera frame (the IMU's, either sign): elevation and azimuth are
+        about it. None: the camera's upright.
 
     Returns
     -------
@@ -273,7 +282,7 @@ def describe(
     Raises
     ------
     ValueError
-        ``labels`` does not have one entry per line.
+        ``labels`` does not have one entry per line, or a bad ``gravity_cam``.
     """
     n = int(config.n)
     labels = np.asarray(labels)
@@ -285,7 +294,7 @@ def describe(
         return LisDescriptor(np.zeros(3 * bins), 0.0, n)
     lo, hi = config.elevation_deg if config.elevation_deg is not None else (-90.0, 90.0)
     r0, r1 = math.radians(lo), math.radians(hi)
-    down = _down(lines, vps)
+    down = frame_down(lines, gravity_cam)
     el, ang = elevation_azimuth(lines.bearings, down)
     ring = np.floor((el - r0) * (n / (r1 - r0))).astype(np.int64)
     ring[el == r1] = n - 1  # the band's top edge belongs to it (a band up to 90 degrees)
@@ -317,12 +326,11 @@ def describe(
 def manhattan_angle(
     vps: VanishingPoints, lines: LineSet, labels: np.ndarray, down=None
 ) -> float | None:
-    """The azimuth (:func:`sphere_axes` of ``down``, default the frame's vertical VP turned to
-    the camera's upright) of the room's horizontal directions modulo 90 degrees, radians in
-    [0, pi / 2): each found horizontal VP's azimuth averaged as ``4 theta`` on the circle,
-    weighted by the edge pixels of its lines (labels 2, 3). None without a horizontal VP (or
-    when the two cancel exactly)."""
-    _, e1, e2 = sphere_axes(_down(lines, vps) if down is None else down)
+    """The azimuth (:func:`sphere_axes` of ``down``, default the camera's upright) of the
+    room's horizontal directions modulo 90 degrees, radians in [0, pi / 2): each found
+    horizontal VP's azimuth averaged as ``4 theta`` on the circle, weighted by the edge pixels
+    of its lines (labels 2, 3). None without a horizontal VP (or when the two cancel exactly)."""
+    _, e1, e2 = sphere_axes(lines.upright if down is None else down)
     z = 0j
     for k, d in enumerate(np.asarray(vps.horizontal, dtype=np.float64)):
         x, y = float(d @ e1), float(d @ e2)
@@ -435,6 +443,7 @@ __all__ = [
     "distances",
     "elevation_azimuth",
     "field_of_view",
+    "frame_down",
     "l1",
     "manhattan_angle",
     "quadrant_shifts",

@@ -246,7 +246,7 @@ def describe_lis(
             vertical[i] = vps.vertical
         for n in ns:
             t1 = time.perf_counter()
-            d = lis.describe(lines, labels, configs[n], vps)
+            d = lis.describe(lines, labels, configs[n], vps, g)
             ms[n].append((common + time.perf_counter() - t1) * 1e3)
             values[n].append(np.asarray(d.values, dtype=np.float32))
     described = [

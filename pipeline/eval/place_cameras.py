@@ -192,7 +192,7 @@ def _lines(camera: Camera, images: np.ndarray, down: np.ndarray):
     for im, g in zip(images, down, strict=True):
         lines = extract_lines(im, table, LineConfig())
         vps, labels = classify_lines(lines, gravity_cam=g)
-        out.append((lines, labels, vps))
+        out.append((lines, labels, vps, g))
     return table, out
 
 
@@ -241,7 +241,10 @@ def run(
     def values(name: str, role: str, band) -> np.ndarray:
         cfg_lis = lis.LisConfig(n=cfg.n, elevation_deg=band)
         return np.stack(
-            [lis.describe(ls, lab, cfg_lis, vps).values for ls, lab, vps in walks[name, role][1]]
+            [
+                lis.describe(ls, lab, cfg_lis, vps, g).values
+                for ls, lab, vps, g in walks[name, role][1]
+            ]
         )
 
     bands = {}

@@ -121,7 +121,8 @@ def test_train_and_classify(outdoor, capsys, tmp_path):
     rows = [json.loads(x) for x in out.splitlines()]
     assert [r["label"] for r in rows] == ["mirrored", "street"]
     assert all(r["distance"] == 0.0 for r in rows)
-    # the model's calibration given explicitly is accepted, another one is refused
+    # the model's calibration given explicitly is accepted, and so is another one that sees its
+    # band of elevations (the same mirror at full size; a too-narrow one: test_place.py)
     code, out, err = run(
         capsys,
         "classify",
@@ -147,9 +148,17 @@ def test_train_and_classify(outdoor, capsys, tmp_path):
     assert filtered[:11] == ["street"] * 11 and filtered[-6:] == ["mirrored"] * 6
     assert sum(r["changed"] for r in rows) == 2 and rows[0]["changed"]
     code, out, err = run(
-        capsys, "classify", "--model", str(model), "--calib", outdoor["calib"], outdoor["image"]
+        capsys,
+        "classify",
+        "--model",
+        str(model),
+        "--calib",
+        outdoor["calib"],
+        outdoor["image"],
+        "--json",
     )
-    assert code == 2 and "another calibration" in err and len(err.strip().splitlines()) == 1
+    assert code == 0, err
+    assert json.loads(out)["label"] == "street"
 
 
 def test_clear_errors(outdoor, capsys, tmp_path):
