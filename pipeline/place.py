@@ -363,7 +363,7 @@ class PlaceModel:
         ``config`` (the stage's settings here) sets otherwise: the descriptors would not
         compare. Exact equality (what may differ and still match is not known yet)."""
         now = _plain(config.model_settings())
-        for section, values in sorted(self.settings.items()):
+        for section, values in sorted(_plain(self.settings).items()):
             current = now.get(section, {})
             for key, value in sorted(values.items()):
                 if key not in current or current[key] != value:

@@ -300,9 +300,12 @@ def run(
         },
         "shared_band_deg": list(shared),
         "classes": {
-            role: dict(
-                zip(*np.unique(walks[cams[0].name, role][2], return_counts=True), strict=True)
-            )
+            role: {
+                str(k): int(v)
+                for k, v in zip(
+                    *np.unique(walks[cams[0].name, role][2], return_counts=True), strict=True
+                )
+            }
             for role in ("train", "test")
         },
         "bands": bands,
