@@ -1,15 +1,16 @@
 """The default place model of the simulated helmet: made at set-up, loaded by the daemon.
 
 A place model is made through one calibration (``omnihelm train``); a LIS model classifies the
-frames of any camera that sees its band of elevations, so this one is a start for any helmet. A
-real helmet is configured with its own (``[pipeline] place_model``). The simulated helmet's
-(``omnihelm run`` with no arguments) is made by ``omnihelm train --sim``, which the set-up step
-(``make``'s venv target) runs: the daemon only loads it, and without it starts with the place slot
-empty and the reason naming that command (nothing is trained on the start path). It is trained on a
-DIFFERENT building than the built-in route walks (building :data:`TRAIN_BUILDING`, its survey
-route, every frame of :data:`TRAIN_FRAMES`), so the route's place events are a test of
-generalisation, not a replay of the training set. Deterministic: the same seeds give the same
-model, byte for byte.
+frames of any camera that sees its band of elevations, so this one (the simulated mirror's field of
+view, -41.4..23.9 deg) is a start for a helmet whose mirror sees as low (the real Mei mirror,
+-20.0..23.7 deg, does not: it is refused, saying so). A real helmet is configured with its own
+(``[pipeline] place_model``). The simulated helmet's (``omnihelm run`` with no arguments) is made
+by ``omnihelm train --sim``, which the set-up step (``make``'s venv target) runs: the daemon only
+loads it, and without it starts with the place slot empty and the reason naming that command
+(nothing is trained on the start path). It is trained on a DIFFERENT building than the built-in
+route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
+:data:`TRAIN_FRAMES`), so the route's place events are a test of generalisation, not a replay of
+the training set. Deterministic: the same seeds give the same model, byte for byte.
 
 It is cached as ``place-model-<key>.npz`` (a few hundred kB) in the cache folder
 (``$CACHE_DIRECTORY`` under systemd, else ``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``).
