@@ -267,6 +267,7 @@ def run(
     extra_sinks: Iterable[Sink] = (),
     speaker: Callable[[], Speaker] | None = None,
     slots: list[StageSlot] | None = None,
+    warmed: bool = False,
     on_progress: Callable[[int], None] | None = None,
     controls: WearerControls | None = None,
 ) -> Session:
@@ -279,6 +280,9 @@ def run(
     slots
         The stage slots (default: :func:`device.stages.build_slots`); tests and the bench pass
         their own.
+    warmed
+        The given ``slots`` were warmed up already (a batch worker's, reused across sessions):
+        not warmed again.
     on_progress
         Called with the processed frame count after each frame (the replay's progress bar).
     speaker
@@ -324,7 +328,8 @@ def run(
         calibration = probe_calibration(config)
         if slots is None:
             slots = build_slots(config.pipeline, calibration, config.stage_settings())
-        warm_up_slots(slots)
+        if not warmed:
+            warm_up_slots(slots)
         sensors = open_sensors(config, on_error)
         recorder = None
         if config.record.path is not None:

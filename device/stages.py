@@ -140,6 +140,19 @@ def build_slots(
     return slots
 
 
+def reset_slots(slots: list[StageSlot]) -> None:
+    """Make the stages of ``slots`` start afresh, as newly built ones do (the front end's
+    :meth:`~pipeline.frontend.FrontEnd.reset`): a batch worker replays its sessions through one
+    set of slots, and each session's events are those of a fresh build."""
+    fronts = {}
+    for slot in slots:
+        shared = getattr(slot.stage, "_shared", None)
+        if shared is not None:
+            fronts[id(shared)] = shared.fe
+    for fe in fronts.values():
+        fe.reset()
+
+
 class OdometryStage:
     """:meth:`FrontEnd.odometry` per frame; a ``pose`` event per frame."""
 
@@ -236,4 +249,4 @@ class LayoutStage:
         work.events.append({"type": "layout", "summary": summary, **doc})
 
 
-__all__ = ["build_front_end", "build_slots"]
+__all__ = ["build_front_end", "build_slots", "reset_slots"]

@@ -419,6 +419,15 @@ class FrontEnd:
             self.recognizer.filter.reset()
         self.announced = None
 
+    def reset(self) -> None:
+        """Forget every frame: the next one starts a new session, as on a new front end (the
+        tables and the place model are kept; ``omnihelm batch replay`` reuses one front end
+        for a worker's sessions and gets the events of a fresh one)."""
+        self.gravity = None if self.R_cam_imu is None else GravityEstimator(self.R_cam_imu)
+        self._tracker = None
+        self.reset_place()
+        self.layout_stats = LayoutStats()
+
     def layout(self, fi: FrameInput, place: PlaceUpdate | None) -> Layout | None:
         """The room's layout on a frame whose announced place changed (``place.changed``), from
         that frame's lines, labels and vanishing points; None on the other frames."""

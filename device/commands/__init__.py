@@ -8,6 +8,7 @@ command that runs is imported. A new command is a module here and a row in the t
 
 #: command name -> its one-line help (the module is ``device.commands.<name with _ for ->``)
 COMMANDS: dict[str, str] = {
+    "batch": "a fleet's sessions, place model or eval on Dask (replay, train, eval)",
     "bench": "measure the daemon end to end (fps, latency, stage shares, memory, start)",
     "calib": "camera calibration: show, convert, lift, project, mirror ring, benchmark",
     "classify": "place category of images with a trained model",

@@ -19,9 +19,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,8 +34,13 @@ from device.commands.run import (
     print_summary,
     run_with_signals,
 )
+from device.config import Config
 from device.events import JsonlFileSink
 from hal.errors import RecordingError
+
+if TYPE_CHECKING:
+    from device.daemon import StageSlot
+    from device.runtime import Session as RuntimeSession
 
 
 class TumSink:
@@ -99,38 +107,68 @@ def _progress():
     return bar, lambda n: bar.update(n - bar.n)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run ``omnihelm replay``."""
-    session = args.session.resolve()
-    damage = check_session(session)
-    if damage:
-        print(f"omnihelm replay: warning: {damage}", file=sys.stderr)
-    rate = 1 if args.realtime else 0
-    uri = f"file://{session}?rate={rate}"
-    out = args.out or session.with_suffix(".replay")
+def session_config(config: Config, session: Path, *, realtime: bool = False) -> Config:
+    """``config`` with the camera, IMU and GPS read back from ``session`` and the voice off (a
+    replay on a laptop or a cluster's worker does not talk)."""
+    uri = f"file://{session}?rate={1 if realtime else 0}"
+    return replace(
+        config,
+        devices=replace(config.devices, camera=uri, imu=uri, gps=uri),
+        speech=replace(config.speech, enabled=False),
+    )
+
+
+def replay_session(
+    config: Config,
+    session: Path,
+    out: Path,
+    *,
+    realtime: bool = False,
+    damage: str | None = None,
+    slots: list[StageSlot] | None = None,
+    on_progress: Callable[[int], None] | None = None,
+    signals: bool = True,
+) -> tuple[RuntimeSession, dict[str, Any]]:
+    """Replay ``session`` through the pipeline of ``config`` into ``out``: ``events.jsonl``,
+    ``trajectory.tum``, then ``summary.json`` (written last, by a rename: its presence says the
+    replay is complete). Both ``omnihelm replay`` and ``omnihelm batch replay`` run this.
+
+    Parameters
+    ----------
+    config
+        The configuration; its devices are set to ``session`` (:func:`session_config`).
+    damage
+        :func:`check_session`'s line, kept in the summary.
+    slots
+        The stage slots to reuse, warmed up (a batch worker's, reset here); default: built and
+        warmed for the run.
+    signals
+        Stop cleanly on SIGINT/SIGTERM (only in a process's main thread).
+
+    Returns
+    -------
+    The run (:class:`device.runtime.Session`) and the summary written.
+    """
+    from device.runtime import run as run_daemon
+    from device.stages import reset_slots
+
+    config = session_config(config, session, realtime=realtime)
     out.mkdir(parents=True, exist_ok=True)
     events_path = out / "events.jsonl"
+    summary_path = out / "summary.json"
+    summary_path.unlink(missing_ok=True)
     events_path.unlink(missing_ok=True)
-    config = config_from_args(
-        args,
-        {
-            ("devices", "camera"): uri,
-            ("devices", "imu"): uri,
-            ("devices", "gps"): uri,
-            ("speech", "enabled"): False,  # a replay on a laptop does not talk
-        },
-    )
+    if slots is not None:
+        reset_slots(slots)
     sinks = [ReplayEventsSink(events_path), TumSink(out / "trajectory.tum")]
-    bar, progress = _progress()
-    try:
-        result = run_with_signals(
-            config,
-            health_events=bool(args.realtime),
-            extra_sinks=sinks,
-            on_progress=progress,
-        )
-    finally:
-        bar.close()
+    result = (run_with_signals if signals else run_daemon)(
+        config,
+        health_events=bool(realtime),
+        extra_sinks=sinks,
+        on_progress=on_progress,
+        slots=slots,
+        warmed=slots is not None,
+    )
     s = result.stats
     summary = {
         "session": str(session),
@@ -146,14 +184,35 @@ def run(args: argparse.Namespace) -> int:
         "out": {
             "events": str(events_path),
             "trajectory": str(out / "trajectory.tum"),
-            "summary": str(out / "summary.json"),
+            "summary": str(summary_path),
         },
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    tmp = summary_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, summary_path)
+    return result, summary
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``omnihelm replay``."""
+    session = args.session.resolve()
+    damage = check_session(session)
+    if damage:
+        print(f"omnihelm replay: warning: {damage}", file=sys.stderr)
+    out = args.out or session.with_suffix(".replay")
+    config = config_from_args(args)
+    bar, progress = _progress()
+    try:
+        result, summary = replay_session(
+            config, session, out, realtime=args.realtime, damage=damage, on_progress=progress
+        )
+    finally:
+        bar.close()
     print_summary(result, to=sys.stderr if config.sinks.json else sys.stdout)
     if not config.sinks.json:
-        print(f"wrote {events_path}, {out / 'trajectory.tum'}, {out / 'summary.json'}")
-    return s.exit_status
+        o = summary["out"]
+        print(f"wrote {o['events']}, {o['trajectory']}, {o['summary']}")
+    return result.stats.exit_status
 
 
 def _stats(values: list[float]) -> dict[str, float] | None:

@@ -1,10 +1,12 @@
 """``omnihelm train``: build a place model (training descriptors + labels) for ``classify``.
 
-    omnihelm train --calib FILE --labels LABELS.csv --out MODEL [--n 8] [--descriptor lis]
-    omnihelm train --session DIR|FILE.mcap [--every K] --out MODEL [--n 8] [--descriptor lis]
-                   [--config FILE]
+    omnihelm train [--labels LABELS.csv ...] [--session DIR|FILE.mcap ...] [--calib FILE]
+                   [--every K] --out MODEL [--n 8] [--descriptor lis] [--config FILE]
     omnihelm train --sim [--force] [--camera omni|pinhole] [--size WxH] [--config FILE]
 
+``--labels`` and ``--session`` may be given several times, mixed: the model holds the
+descriptors of every input in the order given (``omnihelm batch train`` computes them in parallel
+and writes the same model, byte for byte); all inputs must share one calibration.
 ``LABELS.csv`` has a header with the columns ``image,label`` (others are ignored); image paths are
 relative to the CSV's folder or absolute. ``--session`` takes a simulated data set folder
 (``frames/``, ``truth.jsonl``, ``calibration.toml``) or a session file with its truth
@@ -26,10 +28,12 @@ import argparse
 import csv
 import json
 import logging
+import pickle
 import tempfile
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +47,7 @@ from device.commands._vision import (
     read_image,
     table_for,
 )
+from pipeline.tasks import chunks
 
 log = logging.getLogger(__name__)
 
@@ -55,10 +60,8 @@ def register(subparsers) -> None:
         "omnihelm run loads it ($XDG_CACHE_HOME/omnihelm or ~/.cache/omnihelm, $CACHE_DIRECTORY "
         "under systemd), named by a digest of what it is made from; the set-up step runs it.",
     )
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--labels", metavar="LABELS.csv", help="CSV with columns image,label")
-    src.add_argument("--session", metavar="DIR|FILE.mcap", help="simulated data set or session")
-    src.add_argument(
+    add_source_arguments(p)
+    p.add_argument(
         "--sim",
         action="store_true",
         help="the simulated helmet's model, into the cache omnihelm run loads it from",
@@ -80,6 +83,32 @@ def register(subparsers) -> None:
     add_config_argument(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
+
+
+class _Source(argparse.Action):
+    """Appends ``(option, value)`` to ``sources``: the inputs in command-line order."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        sources = list(getattr(namespace, "sources", None) or [])
+        sources.append((self.dest, values))
+        namespace.sources = sources
+
+
+def add_source_arguments(p: argparse.ArgumentParser) -> None:
+    """``--labels`` and ``--session``, each repeatable (shared with ``omnihelm batch train``)."""
+    p.set_defaults(sources=[])
+    p.add_argument(
+        "--labels",
+        action=_Source,
+        metavar="LABELS.csv",
+        help="CSV with columns image,label (repeatable)",
+    )
+    p.add_argument(
+        "--session",
+        action=_Source,
+        metavar="DIR|FILE.mcap",
+        help="simulated data set or session (repeatable)",
+    )
 
 
 def csv_samples(path: Path) -> list[tuple[Path, str]]:
@@ -166,7 +195,7 @@ def _run_sim(args: argparse.Namespace) -> int:
     from device.place_model import DESCRIPTOR, make_default_model
     from sim.session import default_calibration, parse_size
 
-    if args.labels or args.session or args.calib:
+    if args.calib:
         raise ValueError("--sim takes no --calib: the model is for the simulator's calibration")
     if args.descriptor != DESCRIPTOR:
         raise ValueError(f"--sim: the daemon's model is --descriptor {DESCRIPTOR}")
@@ -182,37 +211,83 @@ def _run_sim(args: argparse.Namespace) -> int:
     return 0
 
 
-def run(args: argparse.Namespace) -> int:
-    from pipeline.place import PlaceModel
+#: images per task of a labels file or a data set folder (``omnihelm batch train``)
+CHUNK = 32
 
-    if args.sim:
-        return _run_sim(args)
-    if not args.out:
-        raise ValueError("--out MODEL: expected the model file to write")
-    if (args.camera, args.size) != ("omni", "640x480"):
-        raise ValueError("--camera and --size are --sim's (the images' calibration says them)")
+
+def training_inputs(args: argparse.Namespace) -> tuple[Any, list[tuple]]:
+    """The calibration of the inputs and the pieces of work that describe them, in order:
+    ``("images", ((name, path, label), ...))`` of at most :data:`CHUNK` images, or
+    ``("mcap", path, every)`` for a session file (read as a stream by one task).
+
+    Raises
+    ------
+    ValueError
+        No input, a missing one, ``--labels`` without ``--calib``, a session without a
+        calibration, or inputs of different calibrations.
+    """
+    sources = args.sources or []
+    if not sources:
+        raise ValueError("expected --labels, --session or --sim")
     if args.every < 1:
         raise ValueError(f"--every {args.every}: expected a positive number of frames")
-    place = place_settings(args.config, args.n)
-    if args.labels:
-        if not args.calib:
-            raise ValueError("--labels needs --calib FILE (the calibration of the images)")
-        samples = csv_samples(Path(args.labels))
-        calib = load_calib(args.calib)
-        items = ((str(p), p, label) for p, label in samples)
-    else:
-        session = Path(args.session)
-        if not session.exists():
-            raise ValueError(f"--session {session}: no such folder or file")
-        if args.calib:
-            calib = load_calib(args.calib)
-        elif session.is_dir():
-            calib = load_calib(str(session / "calibration.toml"))
+    calib = load_calib(args.calib) if args.calib else None
+    first = None
+    units: list[tuple] = []
+    for option, value in sources:
+        path = Path(value)
+        if option == "labels":
+            if calib is None:
+                raise ValueError("--labels needs --calib FILE (the calibration of the images)")
+            rows = [(str(p), str(p), label) for p, label in csv_samples(path)]
+            own = calib
         else:
-            calib = _session_calibration_from_mcap(session)
-        items = session_frames(session, args.every)
-    table = table_for(calib)
-    describer, settings = describer_for(args.descriptor, table, place)
+            if not path.exists():
+                raise ValueError(f"--session {path}: no such folder or file")
+            if calib is not None:
+                own = calib
+            elif path.is_dir():
+                own = load_calib(str(path / "calibration.toml"))
+            else:
+                own = _session_calibration_from_mcap(path)
+            rows = None
+            if path.is_dir():
+                rows = [(n, str(p), label) for n, p, label in session_frames(path, args.every)]
+        if first is None:
+            first = (f"--{option} {value}", own)
+        elif own.fingerprint() != first[1].fingerprint():
+            raise ValueError(
+                f"--{option} {value}: its calibration differs from that of {first[0]}; "
+                "expected one calibration for the model"
+            )
+        if rows is None:
+            units.append(("mcap", str(path), args.every))
+        else:
+            units.extend(("images", tuple(rows[a:b])) for a, b in chunks(len(rows), CHUNK))
+    return first[1], units
+
+
+_describers: dict[bytes, tuple] = {}
+
+
+def _describer(calib, descriptor: str, place) -> tuple:
+    """``(table, describer, settings)`` of ``calib``, made once per process (the camera's
+    tables take a while; a worker describes many pieces of one calibration)."""
+    key = pickle.dumps((calib.to_dict(), descriptor, place), protocol=4)
+    if key not in _describers:
+        table = table_for(calib)
+        _describers.clear()  # one calibration at a time
+        _describers[key] = (table, *describer_for(descriptor, table, place))
+    return _describers[key]
+
+
+def describe_unit(unit: tuple, calib, descriptor: str, place) -> tuple[np.ndarray, list[str]]:
+    """Describe one piece of :func:`training_inputs`: ``(values (N, D) float32, labels)``."""
+    table, describer, _ = _describer(calib, descriptor, place)
+    if unit[0] == "mcap":
+        items = session_frames(Path(unit[1]), unit[2])
+    else:
+        items = ((name, Path(image), label) for name, image, label in unit[1])
     values, names = [], []
     for name, image, label in items:
         img = read_image(image, table) if isinstance(image, Path) else image
@@ -220,14 +295,39 @@ def run(args: argparse.Namespace) -> int:
             table.check_image(img, what=name)
         values.append(np.asarray(describer.describe(img).values, dtype=np.float32))
         names.append(label)
-        if len(values) % 100 == 0:
-            log.info("%d images described", len(values))
     if not values:
+        return np.zeros((0, 0), np.float32), []
+    return np.stack(values), names
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``omnihelm train`` (and ``omnihelm batch train``, whose ``args.mapper`` describes
+    the inputs on a cluster: :data:`pipeline.tasks.Mapper`)."""
+    from pipeline.place import PlaceModel
+    from pipeline.tasks import serial_map
+
+    if args.sim:
+        if args.sources:
+            raise ValueError("--sim takes no --labels or --session")
+        return _run_sim(args)
+    if not args.out:
+        raise ValueError("--out MODEL: expected the model file to write")
+    if (args.camera, args.size) != ("omni", "640x480"):
+        raise ValueError("--camera and --size are --sim's (the images' calibration says them)")
+    place = place_settings(args.config, args.n)
+    calib, units = training_inputs(args)
+    mapper = getattr(args, "mapper", None) or serial_map
+    parts = mapper(describe_unit, [(u, calib, args.descriptor, place) for u in units])
+    parts = [(v, n) for v, n in parts if n]
+    if not parts:
         raise ValueError("no training images")
+    values = np.concatenate([v for v, _ in parts])
+    names = [label for _, n in parts for label in n]
+    _, describer, settings = _describer(calib, args.descriptor, place)
     classes = sorted(set(names))
     index = {c: i for i, c in enumerate(classes)}
     model = PlaceModel(
-        descriptors=np.stack(values),
+        descriptors=values,
         labels=np.array([index[c] for c in names], np.int16),
         classes=tuple(classes),
         descriptor=args.descriptor,

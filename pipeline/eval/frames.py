@@ -24,6 +24,7 @@ import numpy as np
 
 from hal.types import ImuSample
 from pipeline.frontend import GravityEstimator
+from pipeline.tasks import Mapper, chunks, serial_map
 from sim.session import SimOptions, SimSession
 from sim.walk import WalkConfig
 
@@ -143,12 +144,31 @@ def _gravity_cam(session: SimSession, calibration) -> np.ndarray:
     return down
 
 
+#: frames per piece of rendering work (a frame is about 0.1-0.5 s at 640x480)
+RENDER_CHUNK = 8
+
+
+def render_frames(options: SimOptions, walk_config: WalkConfig, ks: tuple[int, ...]) -> list:
+    """The (H, W) uint8 frames ``ks`` of the walk ``options``, rendered (a piece of work of
+    :func:`render_walk`; the walk is made once per process and walk)."""
+    key = _cache_key(options, walk_config)
+    view = _views.get(key)
+    if view is None:
+        _views.clear()  # one walk at a time: a worker renders a walk's pieces in a row
+        view = _views[key] = SimSession(options, walk_config=walk_config).view()
+    return [view.render(k, options.noise, lines=False).image for k in ks]
+
+
+_views: dict[str, object] = {}
+
+
 def render_walk(
     name: str,
     options: SimOptions,
     walk_config: WalkConfig | None = None,
     *,
     cache_dir: Path | None = None,
+    mapper: Mapper | None = None,
 ) -> WalkFrames:
     """Render (or read back from the cache) every frame of a simulated walk.
 
@@ -162,6 +182,9 @@ def render_walk(
         Walk tunables (e.g. larger head pitch / roll amplitudes for the head-tilt walk).
     cache_dir
         Folder of the frame cache; None renders without caching.
+    mapper
+        Renders the frames not in the cache, in pieces of :data:`RENDER_CHUNK` (default: here;
+        ``omnihelm batch eval``: on a cluster). The frames are the same either way.
     """
     cfg = walk_config or WalkConfig()
     session = SimSession(options, walk_config=cfg)
@@ -173,21 +196,29 @@ def render_walk(
         folder.mkdir(parents=True, exist_ok=True)
     images = np.empty((n, options.size[1], options.size[0]), dtype=np.uint8)
     R_wc = np.empty((n, 3, 3))
-    hits = 0
+    missing = []
     for k in range(n):
         path = None if folder is None else folder / f"{k:06d}.png"
         img = None
         if path is not None and path.is_file():
             img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            hits += img is not None and img.shape == images.shape[1:]
         if img is None or img.shape != images.shape[1:]:
-            img = view.render(k, options.noise, lines=False).image
-            if path is not None:
+            missing.append(k)
+        else:
+            images[k] = img
+        R_wc[k] = view.camera_pose(k)[0]
+    hits = n - len(missing)
+    pieces = [(options, cfg, tuple(missing[a:b])) for a, b in chunks(len(missing), RENDER_CHUNK)]
+    for ks, rendered in zip(
+        (p[2] for p in pieces), (mapper or serial_map)(render_frames, pieces), strict=True
+    ):
+        for k, img in zip(ks, rendered, strict=True):
+            images[k] = img
+            if folder is not None:
+                path = folder / f"{k:06d}.png"
                 tmp = path.with_suffix(".tmp.png")
                 cv2.imwrite(str(tmp), img)
                 os.replace(tmp, path)
-        images[k] = img
-        R_wc[k] = view.camera_pose(k)[0]
     log.info("%s walk: %d frames (%d from the cache)", name, n, hits)
     t_s = session.walk.frame_t_ns * 1e-9
     places = np.array(session.places())

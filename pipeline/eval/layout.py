@@ -29,13 +29,14 @@ true place changes.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from pipeline.layout import LayoutConfig, polygon_iou, recover_layout
 from pipeline.lines import BearingTable, extract_lines
+from pipeline.tasks import Mapper, chunks, serial_map
 from pipeline.vanishing import classify_lines
 
 #: furniture pieces per m^2 of floor above which a room counts as cluttered
@@ -166,10 +167,12 @@ def _group(space, building) -> str:
     return space.category
 
 
-def frames(config: LayoutEvalConfig) -> Iterator[dict]:
-    """The evaluation frames: dicts of image, calibration, camera height, pose, space, group."""
+def frame_keys(config: LayoutEvalConfig) -> list[tuple[int, int]]:
+    """``(building, frame)`` of every evaluation frame (in a space of a scored group, with a
+    camera height), in order; nothing is rendered."""
     from sim.session import SimOptions, get_session
 
+    keys = []
     for b in config.buildings:
         s = get_session(
             SimOptions(building=b, walk="route", frames=config.frames, size=config.size)
@@ -180,24 +183,67 @@ def frames(config: LayoutEvalConfig) -> Iterator[dict]:
             space = s.building.space_at(np.asarray(truth["position"]))
             if space is None or truth["camera_height"] is None:
                 continue
-            group = _group(space, s.building)
-            if group not in (config.groups or GROUPS):
-                continue
-            R_wc, t_wc = view.camera_pose(k)
-            yield {
-                "building": b,
-                "frame": k,
-                "image": view.render(k, lines=False).image,
-                "calibration": view.calibration,
-                "camera_height": truth["camera_height"],
-                "R_wc": R_wc,
-                "t_wc": t_wc,
-                "polygon": space.polygon,
-                "floor_z": space.floor_z,
-                "ceiling_height": space.ceiling_z - space.floor_z,
-                "group": group,
-                "openings": true_openings(space, s.building),
+            if _group(space, s.building) in (config.groups or GROUPS):
+                keys.append((b, k))
+    return keys
+
+
+def frame_case(config: LayoutEvalConfig, building: int, k: int) -> dict:
+    """Frame ``k`` of ``building``'s route (one of :func:`frame_keys`), rendered: a dict of
+    image, calibration, camera height, pose, space, group."""
+    from sim.session import SimOptions, get_session
+
+    s = get_session(
+        SimOptions(building=building, walk="route", frames=config.frames, size=config.size)
+    )
+    view = s.view()
+    truth = view.truth(k)
+    space = s.building.space_at(np.asarray(truth["position"]))
+    R_wc, t_wc = view.camera_pose(k)
+    return {
+        "building": building,
+        "frame": k,
+        "image": view.render(k, lines=False).image,
+        "calibration": view.calibration,
+        "camera_height": truth["camera_height"],
+        "R_wc": R_wc,
+        "t_wc": t_wc,
+        "polygon": space.polygon,
+        "floor_z": space.floor_z,
+        "ceiling_height": space.ceiling_z - space.floor_z,
+        "group": _group(space, s.building),
+        "openings": true_openings(space, s.building),
+    }
+
+
+def frames(config: LayoutEvalConfig) -> Iterator[dict]:
+    """The evaluation frames (:func:`frame_case` of each of :func:`frame_keys`), rendered one
+    at a time."""
+    for b, k in frame_keys(config):
+        yield frame_case(config, b, k)
+
+
+_tables: dict[str, BearingTable] = {}
+
+
+def score_frames(config: LayoutEvalConfig, keys: Sequence[tuple[int, int]]) -> list[dict]:
+    """Render and score the frames ``keys``: per frame ``{"estimated": row, "known": row}``
+    (the two ceiling modes, :data:`CEILING_MODES`). A piece of work of :func:`run`."""
+    out = []
+    for b, k in keys:
+        case = frame_case(config, b, k)
+        key = repr(case["calibration"].to_dict())
+        if key not in _tables:
+            _tables.clear()  # one camera at a time
+            _tables[key] = BearingTable.from_calibration(case["calibration"])
+        known = LayoutConfig(ceiling_height_m=case["ceiling_height"])
+        out.append(
+            {
+                "estimated": score_frame(case, _tables[key]),
+                "known": score_frame(case, _tables[key], known),
             }
+        )
+    return out
 
 
 #: the groups scored, in the order of the table
@@ -305,20 +351,28 @@ def summarise(rows: list[dict]) -> list[dict]:
 CEILING_MODES = ("estimated", "known")
 
 
-def run(config: LayoutEvalConfig = LayoutEvalConfig(), progress=None) -> dict:
+#: frames per piece of work (rendering and scoring one is about a second at 1024x768)
+CHUNK = 4
+
+
+def run(
+    config: LayoutEvalConfig = LayoutEvalConfig(),
+    progress=None,
+    mapper: Mapper | None = None,
+) -> dict:
     """The whole experiment: ``{"config", "rows", "summary", "route"}``; rows and summary per
-    ceiling mode (:data:`CEILING_MODES`)."""
-    tables: dict[str, BearingTable] = {}
+    ceiling mode (:data:`CEILING_MODES`). The frames are rendered and scored in pieces of
+    :data:`CHUNK` by ``mapper`` (default: here, one after the other; ``omnihelm batch eval``:
+    on a cluster); the figures are the same either way (but the timings)."""
+    keys = frame_keys(config)
+    pieces = [(config, tuple(keys[a:b])) for a, b in chunks(len(keys), CHUNK)]
     rows: dict[str, list[dict]] = {m: [] for m in CEILING_MODES}
-    for case in frames(config):
-        key = repr(case["calibration"].to_dict())
-        if key not in tables:
-            tables[key] = BearingTable.from_calibration(case["calibration"])
-        rows["estimated"].append(score_frame(case, tables[key]))
-        known = LayoutConfig(ceiling_height_m=case["ceiling_height"])
-        rows["known"].append(score_frame(case, tables[key], known))
-        if progress:
-            progress(1)
+    for done in (mapper or serial_map)(score_frames, pieces):
+        for pair in done:
+            for mode in CEILING_MODES:
+                rows[mode].append(pair[mode])
+            if progress:
+                progress(1)
     result = {
         "config": {
             "buildings": list(config.buildings),

@@ -50,6 +50,7 @@ import numpy as np
 from pipeline.baselines import gist, omnigist
 from pipeline.eval.frames import WalkFrames, default_cache_dir, render_walk
 from pipeline.geometry import angle_between
+from pipeline.tasks import Mapper
 from sim.session import SimOptions
 from sim.walk import WalkConfig
 
@@ -358,37 +359,47 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- the experiment
-def _walk(cfg: PlaceEvalConfig, name: str, **kw) -> WalkFrames:
+def _walk(cfg: PlaceEvalConfig, name: str, mapper: Mapper | None = None, **kw) -> WalkFrames:
     walk_config = kw.pop("walk_config", None)
     opts = SimOptions(building=cfg.building, size=tuple(cfg.size), imu="mpu6050-calibrated", **kw)
-    return render_walk(name, opts, walk_config, cache_dir=cfg.cache_dir)
+    return render_walk(name, opts, walk_config, cache_dir=cfg.cache_dir, mapper=mapper)
 
 
 def _method_row(name: str, size: int, ms: np.ndarray, sc: dict) -> dict:
     return {"name": name, "size": size, "ms_median": float(np.median(ms)), **sc}
 
 
-def run(cfg: PlaceEvalConfig | None = None, progress: Callable[[str], None] | None = None) -> dict:
-    """Run every experiment; returns the report (JSON-ready, see the module docstring)."""
+def run(
+    cfg: PlaceEvalConfig | None = None,
+    progress: Callable[[str], None] | None = None,
+    mapper: Mapper | None = None,
+) -> dict:
+    """Run every experiment; returns the report (JSON-ready, see the module docstring).
+    ``mapper`` renders the walks' frames (:func:`pipeline.eval.frames.render_walk`; default
+    here, ``omnihelm batch eval place``: on a cluster)."""
     cfg = cfg or PlaceEvalConfig()
     say = progress or (lambda msg: log.info("%s", msg))
     t_start = time.perf_counter()
     say("rendering the walks (cached after the first run)")
-    train = _walk(cfg, "train", frames=cfg.train_frames, seed=cfg.train_seed, visit=cfg.train_visit)
+    train = _walk(
+        cfg, "train", mapper, frames=cfg.train_frames, seed=cfg.train_seed, visit=cfg.train_visit
+    )
     stream = _walk(
         cfg,
         "test",
+        mapper,
         frames=cfg.test_frames,
         fps=cfg.test_fps,
         seed=cfg.test_seed,
         visit=cfg.test_visit,
     )
     test = stream.subset(cfg.compare_every)
-    rot = _walk(cfg, "rotation", walk="rotation", seed=cfg.test_seed, visit=cfg.test_visit)
+    rot = _walk(cfg, "rotation", mapper, walk="rotation", seed=cfg.test_seed, visit=cfg.test_visit)
     tilt_walk = WalkConfig(pitch_amplitude=cfg.tilt_pitch_deg, roll_amplitude=cfg.tilt_roll_deg)
     tilt = _walk(
         cfg,
         "tilt",
+        mapper,
         frames=cfg.tilt_frames,
         seed=cfg.test_seed,
         visit=cfg.test_visit,

@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         route_frames=args.route_frames,
         groups=tuple(args.groups) if args.groups else None,
     )
-    out = evaluate(cfg)
+    out = evaluate(cfg, mapper=getattr(args, "mapper", None))
     if args.json:
         print_json(out)
         return 0

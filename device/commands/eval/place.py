@@ -56,7 +56,11 @@ def run(args) -> int:
     elif args.cache is not None:
         kw["cache_dir"] = args.cache
     cfg = place.PlaceEvalConfig.quick(**kw) if args.quick else place.PlaceEvalConfig(**kw)
-    report = place.run(cfg, progress=lambda msg: print(f"eval place: {msg}", file=sys.stderr))
+    report = place.run(
+        cfg,
+        progress=lambda msg: print(f"eval place: {msg}", file=sys.stderr),
+        mapper=getattr(args, "mapper", None),
+    )
     if args.plots is not None:
         report["plots"] = [str(p) for p in place_report.write_plots(report, args.plots)]
     if args.json:
