@@ -33,6 +33,7 @@ import resource
 import sys
 import threading
 import time
+import uuid
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -309,10 +310,11 @@ def run_replay(
 
     out.mkdir(parents=True, exist_ok=True)
     names = output_names(sessions)
+    run = uuid.uuid4().hex[:8]  # keys of their own: a re-run in the same client is new work
     shared = client.scatter(config, broadcast=True, hash=False)
     futures = {
         client.submit(
-            replay_task, shared, str(s), str(out / name), force, pure=False, key=f"replay-{name}"
+            replay_task, shared, str(s), str(out / name), force, key=f"replay-{name}-{run}"
         ): i
         for i, (s, name) in enumerate(zip(sessions, names, strict=True))
     }
