@@ -220,7 +220,9 @@ def test_render_walk_on_the_cluster_gives_the_same_frames(client):
     opts = SimOptions(building=3, walk="route", frames=10, size=(160, 120))
     a = render_walk("test", opts)
     b = render_walk("test", opts, mapper=batch.dask_mapper(client, progress=False))
-    assert np.array_equal(a.images, b.images) and np.array_equal(a.gravity_cam, b.gravity_cam)
+    assert np.array_equal(a.images, b.images) and np.array_equal(
+        a.gravity_cam, b.gravity_cam, equal_nan=True
+    )
 
 
 def test_without_dask_batch_says_how_to_install_it(monkeypatch, capsys):
