@@ -2,4 +2,5 @@
 
 from device.cli import main
 
-raise SystemExit(main())
+if __name__ == "__main__":  # not when a worker process of omnihelm batch imports it again
+    raise SystemExit(main())

@@ -27,6 +27,7 @@ import csv
 import hashlib
 import io
 import json
+import logging
 import os
 import pickle
 import resource
@@ -240,16 +241,21 @@ def replay_task(config: Config, session: str, out: str, force: bool = False) -> 
 def open_client(scheduler: str | None = None, workers: int | None = None) -> Iterator[Any]:
     """A :class:`distributed.Client` of the cluster at ``scheduler`` (``tcp://HOST:PORT``), or of
     a :class:`distributed.LocalCluster` of ``workers`` processes (default: the cores), one
-    thread each; closed (and the local cluster stopped) on exit."""
+    thread each; closed (and the local cluster stopped) on exit. Dask's own log says only
+    warnings (``-v`` on the command line: everything)."""
+    if logging.getLogger().getEffectiveLevel() >= logging.WARNING:
+        # the local workers are new processes: they read Dask's configuration from the env
+        os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")
+        logging.getLogger("distributed").setLevel(logging.WARNING)
     from distributed import Client, LocalCluster
 
     if scheduler:
         with Client(scheduler, timeout=30) as client:
             yield client
         return
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers {workers}: expected >= 1")
     n = workers or os.cpu_count() or 1
-    if n < 1:
-        raise ValueError(f"--workers {n}: expected >= 1")
     with (
         LocalCluster(
             n_workers=n,
