@@ -88,13 +88,13 @@ def speedup(work: Path, n: int, frames: int, size: str, workers: int, env: dict)
 def overhead(work: Path, n: int, size: str, workers: int, env: dict) -> dict:
     one = work / f"b1-{size}-5.mcap"
     make_session(one, 1, 5, size, env)
-    folder = work / "many"
+    folder = work / f"many-{n}"
     folder.mkdir(exist_ok=True)
     names = [folder / f"s{i:05d}.mcap" for i in range(n)]
     for p in names:
         if not p.exists():
             os.link(one, p)
-    out = work / "many-out"
+    out = work / f"many-{n}-out"
     argv = [*OMNIHELM, "batch", "replay", str(folder), "--out", str(out), "--force"]
     wall, stdout = _run([*argv, "--workers", str(workers), "--json"], env)
     rows = json.loads(stdout)
