@@ -237,6 +237,20 @@ def replay_task(config: Config, session: str, out: str, force: bool = False) -> 
 
 
 # ------------------------------------------------------------------ client side
+#: Dask settings of the local workers, measured on replays of 640x480 sessions: glibc's
+#: ``MALLOC_TRIM_THRESHOLD_`` (which the nanny sets by default) makes every frame-sized array an
+#: mmap and its page faults (+50 % per frame); the statistical profiler samples every thread's
+#: stack every 10 ms (the stage threads' GIL). Neither helps a replay.
+WORKER_CONFIG = {
+    "distributed.nanny.pre-spawn-environ": {
+        "OMP_NUM_THREADS": 1,
+        "MKL_NUM_THREADS": 1,
+        "OPENBLAS_NUM_THREADS": 1,
+    },
+    "distributed.worker.profile.enabled": False,
+}
+
+
 @contextlib.contextmanager
 def open_client(scheduler: str | None = None, workers: int | None = None) -> Iterator[Any]:
     """A :class:`distributed.Client` of the cluster at ``scheduler`` (``tcp://HOST:PORT``), or of
@@ -247,6 +261,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         # the local workers are new processes: they read Dask's configuration from the env
         os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")
         logging.getLogger("distributed").setLevel(logging.WARNING)
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -257,6 +272,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         raise ValueError(f"--workers {workers}: expected >= 1")
     n = workers or os.cpu_count() or 1
     with (
+        dask.config.set(WORKER_CONFIG),
         LocalCluster(
             n_workers=n,
             threads_per_worker=1,

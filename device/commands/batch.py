@@ -99,7 +99,9 @@ def run_replay(args: argparse.Namespace) -> int:
     from device.config import load_config
 
     sessions = batch.expand_sessions(args.sessions)
-    config = load_config({("sinks", "json"): False}, config_file=args.config)
+    # the events go to each session's files, not to the workers' stdout
+    no_stdout = {("sinks", "json"): False, ("sinks", "stdout"): False}
+    config = load_config(no_stdout, config_file=args.config)
     with batch.open_client(args.scheduler, args.workers) as client:
         _say_cluster(client, f"{len(sessions)} sessions")
         rows = batch.run_replay(client, config, sessions, args.out, force=args.force)

@@ -90,7 +90,7 @@ def client():
 def _config():
     from device.config import load_config
 
-    return load_config({("sinks", "json"): False})
+    return load_config({("sinks", "json"): False, ("sinks", "stdout"): False})
 
 
 def _same_as_serial(out: Path, serial_out: Path) -> None:
