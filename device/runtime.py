@@ -269,6 +269,7 @@ def run(
     extra_sinks: Iterable[Sink] = (),
     speaker: Callable[[], Speaker] | None = None,
     slots: list[StageSlot] | None = None,
+    warmed: bool = False,
     on_progress: Callable[[int], None] | None = None,
     controls: WearerControls | None = None,
     live: LiveView | None = None,
@@ -282,6 +283,9 @@ def run(
     slots
         The stage slots (default: :func:`device.stages.build_slots`); tests and the bench pass
         their own.
+    warmed
+        The given ``slots`` were warmed up already (a batch worker's, reused across sessions):
+        not warmed again.
     on_progress
         Called with the processed frame count after each frame (the replay's progress bar).
     speaker
@@ -334,7 +338,8 @@ def run(
         calibration = probe_calibration(config)
         if slots is None:
             slots = build_slots(config.pipeline, calibration, config.stage_settings())
-        warm_up_slots(slots)
+        if not warmed:
+            warm_up_slots(slots)
         sensors = open_sensors(config, on_error)
         if config.record.path is not None or live is not None:
             description: dict[str, Any] = {
