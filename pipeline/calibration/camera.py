@@ -8,6 +8,9 @@
 4. The refinement (:func:`.refine.refine_omni`); an image whose RMS is more than
    :data:`OUTLIER_RMS` times the median (and above :data:`OUTLIER_FLOOR_PX`) has misplaced
    corners: it is dropped with its reason and the rest refined again.
+5. The terms the corners cannot see (of :data:`OPTIONAL_TERMS`, by Schwarz's criterion) are
+   held at zero one at a time and the rest refined again (:func:`fix_unobservable`): on small
+   squares focal, xi and k1 trade along a valley the corners cannot resolve.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from hal.calibration import Calibration, MirrorRing
 from hal.camera_kernels import OMNI_JACOBIAN_PARAMS
 from pipeline.calibration.board import Detection, board_points, find_corners
 from pipeline.calibration.mei_init import initial_estimate
-from pipeline.calibration.refine import OmniFit, refine_omni
+from pipeline.calibration.refine import F_SCALE, OmniFit, huber_cost, refine_omni
 
 #: images the mirror ring is estimated on
 RING_IMAGES = 3
@@ -37,6 +40,11 @@ OUTLIER_FLOOR_PX = 0.5
 MODELS = ("omni", "ocam")
 #: the starts of xi the refinement is run from (the first is Mei and Rives')
 XI_STARTS = (1.0, 1.5, 2.0)
+#: the terms held at zero when the data cannot see them: those that trade with the focal and
+#: xi (the radial distortion) and the skew (Mei's toolbox holds it by default). The tangential
+#: terms stay free: they are not in the valley (std 2-5e-4 on every calibration measured) and
+#: holding a real one biases the centre (xi 1.32, p1 0.0006 held: centre 0.56 px off, 0.39 free)
+OPTIONAL_TERMS = ("skew", "k1", "k2")
 
 
 @dataclass
@@ -165,6 +173,7 @@ def calibrate_camera(
             [fit.poses[i] for i in keep],
         )
         good = [good[i] for i in keep]
+    fit = fix_unobservable(board, [d.corners for d in good], fit)
     return _omni_result(fit, good, detections, (w, h), ring)
 
 
@@ -182,6 +191,45 @@ def refine_from_starts(board, corner_sets, gamma: float, center, poses) -> OmniF
         if best is None or fit.rms_all < best.rms_all:
             best = fit
     return best
+
+
+def _chi2(fit: OmniFit) -> float:
+    """Twice the Huber cost of ``fit``'s residuals (the sum of squares for inliers), px^2."""
+    lengths = np.linalg.norm(np.stack(fit.residuals), axis=2)
+    return 2.0 * huber_cost(lengths, F_SCALE)
+
+
+def fix_unobservable(board, corner_sets, fit: OmniFit) -> OmniFit:
+    """``fit`` refined again with the :data:`OPTIONAL_TERMS` the corners cannot see held at 0,
+    by backward elimination on Schwarz's criterion (BIC): each free term is held in turn (the
+    rest refined from ``fit``), and the one whose holding raises the cost least is held for
+    good while that rise is below ``ln(m)`` (``m`` residuals) in units of the residuals'
+    variance. A test on the standard deviations alone (hold a term within 2 std of zero) kept
+    a spurious k1 (3.7 std) on the valley's noise. Measured on the 640x480 helmet (truth xi 1,
+    no distortion, corners found to 0.4 px): with every term free the focal lands 4.8 % off
+    (xi 8.7 %, std of the focal 6.6 px); with the terms held, 0.1 % (xi 0.06 %, 0.45 px)."""
+    names = OMNI_JACOBIAN_PARAMS
+    m = 2 * sum(len(c) for c in corner_sets)
+    # the variance per residual of the full model (its degrees of freedom)
+    n_free = len(names) + 6 * len(corner_sets)
+    sigma2 = _chi2(fit) / max(m - n_free, 1)
+    penalty = math.log(m) * sigma2
+    fixed: list[str] = []
+    while len(fixed) < len(OPTIONAL_TERMS):
+        trials = {}
+        for n in OPTIONAL_TERMS:
+            if n in fixed:
+                continue
+            held = (*fixed, n)
+            k0 = fit.intrinsics.copy()
+            k0[[names.index(h) for h in held]] = 0.0
+            trials[n] = refine_omni(board, corner_sets, k0, fit.poses, fixed=held)
+        best = min(trials, key=lambda n: _chi2(trials[n]))
+        if _chi2(trials[best]) - _chi2(fit) >= penalty:
+            break
+        fixed.append(best)
+        fit = trials[best]
+    return fit
 
 
 def _omni_result(

@@ -17,6 +17,7 @@ from pipeline.calibration.board import Detection, board_points, find_corners, pa
 from pipeline.calibration.camera import (
     _omni_result,
     calibrate_camera,
+    fix_unobservable,
     model_difference,
     refine_from_starts,
 )
@@ -137,6 +138,48 @@ def test_init_and_refinement_recover_the_truth_from_exact_corners(which: str) ->
     assert np.all(fit.std > 0)
     assert abs(found.focal[0] / calib.focal[0] - 1) < 0.005
     assert abs(found.xi / calib.xi - 1) < 0.01
+
+
+def _noisy_corners(calib, board, n, sigma, seed):
+    rng = np.random.default_rng(seed)
+    P = board.corners()
+    poses = held_poses(board, calib, n, rng)
+    model = calib.camera_model()
+    corners = [
+        model.project(P @ R.T + t, within_image=False)[0] + rng.normal(0, sigma, (P.shape[0], 2))
+        for R, t in poses
+    ]
+    k = np.array([*calib.focal, *calib.center, calib.skew, calib.xi, *calib.distortion])
+    return P, corners, k, poses
+
+
+def test_terms_the_corners_cannot_see_are_held_and_the_focal_found() -> None:
+    # the helmet's 640x480 (no distortion), corners to 0.3 px: every term free, focal, xi and
+    # k1 wander along their valley; held, the focal and xi are found
+    calib = default_calibration("omni")
+    P, corners, k, poses = _noisy_corners(calib, Board(8, 6, 0.06), 16, 0.3, 1)
+    free = refine_omni(P, corners, k, poses)
+    held = fix_unobservable(P, corners, free)
+    names = list(OMNI_JACOBIAN_PARAMS)
+    for n in ("skew", "k1", "k2"):
+        assert held.intrinsics[names.index(n)] == 0.0 and held.std[names.index(n)] == 0.0, n
+    # the valley (what the rule is for): the free focal's std is several % of it, held a tenth
+    # of that, and the held focal within 3 of its std of the truth
+    assert free.std[0] > 0.02 * k[0] and held.std[0] < 0.005 * k[0]
+    assert abs(held.intrinsics[0] - k[0]) < 3 * held.std[0]
+    assert abs(held.intrinsics[5] / k[5] - 1) < 0.01
+    assert held.rms_all <= 1.01 * free.rms_all
+
+
+def test_distortion_the_corners_see_is_kept() -> None:
+    calib = _distorted()
+    P, corners, k, poses = _noisy_corners(calib, Board(8, 6, 0.05), 16, 0.1, 2)
+    fit = fix_unobservable(P, corners, refine_omni(P, corners, k, poses))
+    names = list(OMNI_JACOBIAN_PARAMS)
+    for n in ("k1", "k2"):
+        i = names.index(n)
+        assert fit.std[i] > 0 and fit.intrinsics[i] == pytest.approx(k[i], abs=3 * fit.std[i])
+    assert fit.intrinsics[names.index("skew")] == 0.0
 
 
 def test_scaramuzza_linear_estimate_fits_an_ocam_camera(shared_data) -> None:
