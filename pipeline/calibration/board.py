@@ -18,6 +18,15 @@ SUBPIX_SHARE = 0.4
 SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
 #: images whose shorter side is below this are also searched at twice the size (small squares)
 UPSCALE_BELOW = 800
+#: on a small image, corners closer than this (px) are found again by the sector detector with
+#: its own sub-pixel fit on a copy this many times the size, not cornerSubPix: its window (below
+#: the spacing) is then too small. Measured on the 640x480 helmet's boards (squares 4-17 px),
+#: error to the true corners: cornerSubPix 0.27-0.80 px RMS per board with a 5x5 window, the
+#: sector detector with CALIB_CB_ACCURACY on the 2x copy 0.05-0.12 px; with windows of 11x11,
+#: 0.07-0.11 either way. Not on large images: there it took 65-80 s for 20 boards (2x copies of
+#: 1280x1024) and moved focal and xi within their std (0.75 %) the wrong way
+FINE_BELOW_PX = SUBPIX_WINDOW / SUBPIX_SHARE
+FINE_SCALE = 2
 
 
 def parse_pattern(text: str) -> tuple[int, int]:
@@ -79,12 +88,18 @@ def _masked(gray: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return out
 
 
+def _spacing(corners: np.ndarray) -> float:
+    """The smallest distance between two of ``corners`` (N, 2), px."""
+    pts = corners.reshape(-1, 2)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    return float(np.min(d))
+
+
 def _subpix(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """``corners`` (N, 2) refined by cornerSubPix, its window below the corners' spacing."""
     pts = corners.reshape(-1, 2).astype(np.float32)
-    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
-    np.fill_diagonal(d, np.inf)
-    half = int(np.clip(SUBPIX_SHARE * float(np.min(d)), 2, SUBPIX_WINDOW))
+    half = int(np.clip(SUBPIX_SHARE * _spacing(pts), 2, SUBPIX_WINDOW))
     refined = cv2.cornerSubPix(gray, pts.reshape(-1, 1, 2), (half, half), (-1, -1), SUBPIX_CRITERIA)
     return refined.reshape(-1, 2).astype(np.float64)
 
@@ -107,6 +122,17 @@ def _sector(gray: np.ndarray, pattern: tuple[int, int], scale: int) -> np.ndarra
     return _subpix(gray, (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5)
 
 
+def _fine(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | None:
+    """The sector detector's corners with its own sub-pixel fit (``CALIB_CB_ACCURACY``) on a
+    :data:`FINE_SCALE` x copy, in ``gray``'s pixels, or None."""
+    big = cv2.resize(gray, None, fx=FINE_SCALE, fy=FINE_SCALE, interpolation=cv2.INTER_CUBIC)
+    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY
+    ok, corners = cv2.findChessboardCornersSB(big, pattern, flags=flags)
+    if not ok:
+        return None
+    return (corners.reshape(-1, 2).astype(np.float64) + 0.5) / FINE_SCALE - 0.5
+
+
 def find_corners(
     gray: np.ndarray,
     pattern: tuple[int, int],
@@ -118,7 +144,9 @@ def find_corners(
 
     OpenCV's ``findChessboardCorners`` + ``cornerSubPix`` first (fast); where it fails,
     ``findChessboardCornersSB`` (the sector-based detector: sturdier on the warped squares of a
-    mirror image), also on a 2x copy of a small image. Corners off the mask are refused.
+    mirror image), also on a 2x copy of a small image. On a small image, corners closer than
+    :data:`FINE_BELOW_PX` are found again by :func:`_fine` (kept when it finds the board).
+    Corners off the mask are refused.
     """
     if gray.ndim != 2 or gray.dtype != np.uint8:
         raise ValueError(f"{name}: expected a grayscale uint8 image, got {gray.dtype} {gray.shape}")
@@ -130,6 +158,10 @@ def find_corners(
         corners = _sector(img, pattern, 2)
     if corners is None:
         return Detection(name, None, f"no {pattern[0]}x{pattern[1]} board found")
+    if min(img.shape) < UPSCALE_BELOW and _spacing(corners) < FINE_BELOW_PX:
+        fine = _fine(img, pattern)
+        if fine is not None:
+            corners = fine
     if mask is not None:
         h, w = mask.shape
         iu = np.clip(np.rint(corners[:, 0]).astype(int), 0, w - 1)

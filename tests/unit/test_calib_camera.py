@@ -295,3 +295,28 @@ def test_pattern_and_board_points() -> None:
     np.testing.assert_allclose(pts[:4], [[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0, 0.1, 0]])
     det = find_corners(np.zeros((60, 80), np.uint8), (3, 3))
     assert not det.ok and "no 3x3 board" in det.reason
+
+
+def test_small_squares_are_found_to_a_tenth_of_a_pixel() -> None:
+    # the helmet's 640x480, a board 0.8-1.0 m away: squares of ~6 px, where cornerSubPix's
+    # window (below the spacing) left 0.3-0.8 px per board
+    calib = default_calibration("omni")
+    board = Board(8, 6, 0.06)
+    rng = np.random.default_rng(4)
+    renderer = BoardRenderer(calib, board)
+    errors = []
+    for R, t in held_poses(board, calib, 3, rng, distance=(0.8, 1.0), max_tilt_deg=20.0):
+        view = renderer.render(R, t, rng=rng, noise_sigma=2.0)
+        det = find_corners(view.image, (8, 6), mask=calib.mirror.mask((480, 640), 2.0))
+        if not det.ok:
+            continue
+        g = det.corners.reshape(6, 8, 2)
+        # OpenCV may start from any end of the rows or columns
+        best = min(
+            (g, g[::-1], g[:, ::-1], g[::-1, ::-1]),
+            key=lambda c: np.sum((c.reshape(-1, 2) - view.corners) ** 2),
+        )
+        errors.append(best.reshape(-1, 2) - view.corners)
+    assert errors, "no board found"
+    e = np.concatenate(errors)
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 0.2
