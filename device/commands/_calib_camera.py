@@ -160,6 +160,8 @@ def _cmd_camera(args: argparse.Namespace) -> int:
         "rms_px": round(result.rms_all, 4),
         "rms_per_image_px": {k: round(v, 4) for k, v in result.rms.items()},
         "std": {k: float(f"{v:.4g}") for k, v in result.std.items()},
+        # the terms held at 0 because the corners do not need them (their std is then 0)
+        "held": [k for k, v in result.std.items() if v == 0.0],
         "failed": {d.name: d.reason for d in result.failed},
         "mirror_found": result.ring_found,
         "written": args.out,
@@ -175,7 +177,8 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     )
     values = dict(zip(result.std, _values(c), strict=False))
     for key, sd in result.std.items():
-        print(f"  {key:<5} {values.get(key, float('nan')):12.6g}  +- {sd:.3g}")
+        spread = f"+- {sd:.3g}" if sd > 0 else "held: the corners do not need it"
+        print(f"  {key:<5} {values.get(key, float('nan')):12.6g}  {spread}")
     if c.mirror is not None:
         (mx, my), (r0, r1) = c.mirror.center, c.mirror.radius
         print(f"  mirror center [{mx:.2f}, {my:.2f}] radius [{r0:.2f}, {r1:.2f}]")

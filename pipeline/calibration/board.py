@@ -18,15 +18,16 @@ SUBPIX_SHARE = 0.4
 SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 1e-3)
 #: images whose shorter side is below this are also searched at twice the size (small squares)
 UPSCALE_BELOW = 800
-#: on a small image, corners closer than this (px) are found again by the sector detector with
-#: its own sub-pixel fit on a copy this many times the size, not cornerSubPix: its window (below
-#: the spacing) is then too small. Measured on the 640x480 helmet's boards (squares 4-17 px),
-#: error to the true corners: cornerSubPix 0.27-0.80 px RMS per board with a 5x5 window, the
-#: sector detector with CALIB_CB_ACCURACY on the 2x copy 0.05-0.12 px; with windows of 11x11,
-#: 0.07-0.11 either way. Not on large images: there it took 65-80 s for 20 boards (2x copies of
-#: 1280x1024) and moved focal and xi within their std (0.75 %) the wrong way
+#: on a small image, corners closer than this (px) are found again by the sector detector with its
+#: own sub-pixel fit on a copy these many times the size (the next when it fails: a board of 6 px
+#: squares found only at 3x, 0.08 px; cornerSubPix 0.48 px), not cornerSubPix: its window (below
+#: the spacing) is then too small. Measured on the 640x480 helmet's boards (squares 4-17 px), error
+#: to the true corners: cornerSubPix 0.27-0.80 px RMS per board with a 5x5 window, the sector
+#: detector with CALIB_CB_ACCURACY on the 2x copy 0.05-0.12 px; with windows of 11x11, 0.07-0.11
+#: either way. Not on large images: there it took 65-80 s for 20 boards (2x copies of 1280x1024)
+#: and moved focal and xi within their std (0.75 %) the wrong way
 FINE_BELOW_PX = SUBPIX_WINDOW / SUBPIX_SHARE
-FINE_SCALE = 2
+FINE_SCALES = (2, 3)
 
 
 def parse_pattern(text: str) -> tuple[int, int]:
@@ -123,14 +124,15 @@ def _sector(gray: np.ndarray, pattern: tuple[int, int], scale: int) -> np.ndarra
 
 
 def _fine(gray: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | None:
-    """The sector detector's corners with its own sub-pixel fit (``CALIB_CB_ACCURACY``) on a
-    :data:`FINE_SCALE` x copy, in ``gray``'s pixels, or None."""
-    big = cv2.resize(gray, None, fx=FINE_SCALE, fy=FINE_SCALE, interpolation=cv2.INTER_CUBIC)
+    """The sector detector's corners with its own sub-pixel fit (``CALIB_CB_ACCURACY``) on the
+    first copy of :data:`FINE_SCALES` where it finds the board, in ``gray``'s pixels, or None."""
     flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY
-    ok, corners = cv2.findChessboardCornersSB(big, pattern, flags=flags)
-    if not ok:
-        return None
-    return (corners.reshape(-1, 2).astype(np.float64) + 0.5) / FINE_SCALE - 0.5
+    for scale in FINE_SCALES:
+        big = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+        ok, corners = cv2.findChessboardCornersSB(big, pattern, flags=flags)
+        if ok:
+            return (corners.reshape(-1, 2).astype(np.float64) + 0.5) / scale - 0.5
+    return None
 
 
 def find_corners(

@@ -253,6 +253,8 @@ def test_the_command_writes_a_calibration_that_loads(rendered, tmp_path, capsys)
     assert doc["failed"][blank] == "no 8x6 board found"
     assert set(doc["rms_per_image_px"]) <= set(paths)
     assert set(doc["std"]) == set(OMNI_JACOBIAN_PARAMS)
+    # no skew in the truth: held at 0 (8 boards keep a k1 on the valley: see docs/calibrate.md)
+    assert "skew" in doc["held"] and doc["calibration"]["skew"] == 0.0
     loaded = load_calibration(out)
     assert loaded.model == "omni" and loaded.mirror is not None
     assert loaded.to_dict() == doc["calibration"]
