@@ -17,6 +17,7 @@ from pipeline.calibration.board import Detection, board_points, find_corners, pa
 from pipeline.calibration.camera import (
     _omni_result,
     calibrate_camera,
+    fix_unobservable,
     model_difference,
     refine_from_starts,
 )
@@ -139,6 +140,48 @@ def test_init_and_refinement_recover_the_truth_from_exact_corners(which: str) ->
     assert abs(found.xi / calib.xi - 1) < 0.01
 
 
+def _noisy_corners(calib, board, n, sigma, seed):
+    rng = np.random.default_rng(seed)
+    P = board.corners()
+    poses = held_poses(board, calib, n, rng)
+    model = calib.camera_model()
+    corners = [
+        model.project(P @ R.T + t, within_image=False)[0] + rng.normal(0, sigma, (P.shape[0], 2))
+        for R, t in poses
+    ]
+    k = np.array([*calib.focal, *calib.center, calib.skew, calib.xi, *calib.distortion])
+    return P, corners, k, poses
+
+
+def test_terms_the_corners_cannot_see_are_held_and_the_focal_found() -> None:
+    # the helmet's 640x480 (no distortion), corners to 0.3 px: every term free, focal, xi and
+    # k1 wander along their valley; held, the focal and xi are found
+    calib = default_calibration("omni")
+    P, corners, k, poses = _noisy_corners(calib, Board(8, 6, 0.06), 16, 0.3, 1)
+    free = refine_omni(P, corners, k, poses)
+    held = fix_unobservable(P, corners, free)
+    names = list(OMNI_JACOBIAN_PARAMS)
+    for n in ("skew", "k1", "k2"):
+        assert held.intrinsics[names.index(n)] == 0.0 and held.std[names.index(n)] == 0.0, n
+    # the valley (what the rule is for): the free focal's std is several % of it, held a tenth
+    # of that, and the held focal within 3 of its std of the truth
+    assert free.std[0] > 0.02 * k[0] and held.std[0] < 0.005 * k[0]
+    assert abs(held.intrinsics[0] - k[0]) < 3 * held.std[0]
+    assert abs(held.intrinsics[5] / k[5] - 1) < 0.01
+    assert held.rms_all <= 1.01 * free.rms_all
+
+
+def test_distortion_the_corners_see_is_kept() -> None:
+    calib = _distorted()
+    P, corners, k, poses = _noisy_corners(calib, Board(8, 6, 0.05), 16, 0.1, 2)
+    fit = fix_unobservable(P, corners, refine_omni(P, corners, k, poses))
+    names = list(OMNI_JACOBIAN_PARAMS)
+    for n in ("k1", "k2"):
+        i = names.index(n)
+        assert fit.std[i] > 0 and fit.intrinsics[i] == pytest.approx(k[i], abs=3 * fit.std[i])
+    assert fit.intrinsics[names.index("skew")] == 0.0
+
+
 def test_scaramuzza_linear_estimate_fits_an_ocam_camera(shared_data) -> None:
     calib = load_calibration(
         shared_data / "catadioptric" / "indoor_lab_calib_results_ocamcalib.txt"
@@ -210,6 +253,8 @@ def test_the_command_writes_a_calibration_that_loads(rendered, tmp_path, capsys)
     assert doc["failed"][blank] == "no 8x6 board found"
     assert set(doc["rms_per_image_px"]) <= set(paths)
     assert set(doc["std"]) == set(OMNI_JACOBIAN_PARAMS)
+    # no skew in the truth: held at 0 (8 boards keep a k1 on the valley: see docs/calibrate.md)
+    assert "skew" in doc["held"] and doc["calibration"]["skew"] == 0.0
     loaded = load_calibration(out)
     assert loaded.model == "omni" and loaded.mirror is not None
     assert loaded.to_dict() == doc["calibration"]
@@ -252,3 +297,28 @@ def test_pattern_and_board_points() -> None:
     np.testing.assert_allclose(pts[:4], [[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0, 0.1, 0]])
     det = find_corners(np.zeros((60, 80), np.uint8), (3, 3))
     assert not det.ok and "no 3x3 board" in det.reason
+
+
+def test_small_squares_are_found_to_a_tenth_of_a_pixel() -> None:
+    # the helmet's 640x480, a board 0.8-1.0 m away: squares of ~6 px, where cornerSubPix's
+    # window (below the spacing) left 0.3-0.8 px per board
+    calib = default_calibration("omni")
+    board = Board(8, 6, 0.06)
+    rng = np.random.default_rng(4)
+    renderer = BoardRenderer(calib, board)
+    errors = []
+    for R, t in held_poses(board, calib, 3, rng, distance=(0.8, 1.0), max_tilt_deg=20.0):
+        view = renderer.render(R, t, rng=rng, noise_sigma=2.0)
+        det = find_corners(view.image, (8, 6), mask=calib.mirror.mask((480, 640), 2.0))
+        if not det.ok:
+            continue
+        g = det.corners.reshape(6, 8, 2)
+        # OpenCV may start from any end of the rows or columns
+        best = min(
+            (g, g[::-1], g[:, ::-1], g[::-1, ::-1]),
+            key=lambda c: np.sum((c.reshape(-1, 2) - view.corners) ** 2),
+        )
+        errors.append(best.reshape(-1, 2) - view.corners)
+    assert errors, "no board found"
+    e = np.concatenate(errors)
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 0.2
