@@ -10,7 +10,8 @@
 - :mod:`.scaramuzza`: Scaramuzza's linear estimate of the OCam polynomial model.
 - :mod:`.refine`: robust nonlinear refinement of the intrinsics and all board poses with
   analytic sparse Jacobians, and the parameters' standard deviations.
-- :mod:`.camera`: the whole chain, :func:`~.camera.calibrate_camera`.
+- :mod:`.camera`: the whole chain, :func:`~.camera.calibrate_camera`; :mod:`.result` what it
+  found (:class:`~.result.CameraCalibration`).
 - :mod:`.imu`: the camera's rotation rate from vision against the gyro's: the time offset by
   cross-correlation, the rotation by a closed-form alignment, then a joint refinement.
 """

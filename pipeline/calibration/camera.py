@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +26,8 @@ from hal.camera_kernels import OMNI_JACOBIAN_PARAMS
 from pipeline.calibration.board import Detection, board_points, find_corners
 from pipeline.calibration.mei_init import initial_estimate
 from pipeline.calibration.refine import F_SCALE, OmniFit, huber_cost, refine_omni
+from pipeline.calibration.result import CameraCalibration
+from pipeline.calibration.scaramuzza import calibrate_ocam
 
 #: images the mirror ring is estimated on
 RING_IMAGES = 3
@@ -45,48 +46,6 @@ XI_STARTS = (1.0, 1.5, 2.0)
 #: terms stay free: they are not in the valley (std 2-5e-4 on every calibration measured) and
 #: holding a real one biases the centre (xi 1.32, p1 0.0006 held: centre 0.56 px off, 0.39 free)
 OPTIONAL_TERMS = ("skew", "k1", "k2")
-
-
-@dataclass
-class CameraCalibration:
-    """What :func:`calibrate_camera` found.
-
-    Attributes
-    ----------
-    calibration : Calibration
-        The model, with its ``[mirror]`` ring when one was found.
-    detections : list of Detection
-        Every image's corners or reason (the refinement's rejections included).
-    used : list of str
-        Names of the images the model was fitted to, in order.
-    rms : dict of str -> float
-        RMS reprojection error per used image, px.
-    rms_all : float
-        Over every corner used, px.
-    std : dict of str -> float
-        Standard deviations of the fitted parameters (omni: ``fx fy cx cy skew xi k1 k2 p1 p2``).
-    residuals : dict of str -> (N, 2) float64
-        Projection minus detection per used image, px.
-    poses : dict of str -> (R (3, 3), t (3,))
-        The board's pose per used image (``p_cam = R p_board + t``, m).
-    ring_found : bool
-        Whether the mirror ring was found on the images.
-    """
-
-    calibration: Calibration
-    detections: list[Detection]
-    used: list[str]
-    rms: dict[str, float]
-    rms_all: float
-    std: dict[str, float]
-    residuals: dict[str, np.ndarray] = field(repr=False)
-    poses: dict[str, tuple[np.ndarray, np.ndarray]] = field(repr=False, default_factory=dict)
-    ring_found: bool = True
-
-    @property
-    def failed(self) -> list[Detection]:
-        """The images not used, with their reasons."""
-        return [d for d in self.detections if not d.ok]
 
 
 def find_ring(images: list[np.ndarray]) -> MirrorRing | None:
@@ -151,8 +110,6 @@ def calibrate_camera(
     board = board_points(pattern, square)
     center = ring.center if ring is not None else ((w - 1) / 2, (h - 1) / 2)
     if model == "ocam":
-        from pipeline.calibration.scaramuzza import calibrate_ocam
-
         return calibrate_ocam(board, detections, pattern, (w, h), center, ring)
     gamma, poses = initial_estimate(board, [d.corners for d in good], pattern, center)
     fit = refine_from_starts(board, [d.corners for d in good], gamma, center, poses)

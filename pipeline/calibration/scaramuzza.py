@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from hal.calibration import Calibration, MirrorRing
+from pipeline.calibration.result import CameraCalibration
 
 #: degree of the fitted inverse polynomial, and its samples over the radius
 INVPOL_DEGREE = 10
@@ -140,9 +141,7 @@ def inverse_polynomial(pol: np.ndarray, rho_max: float, degree: int = INVPOL_DEG
 
 
 def calibrate_ocam(board, detections, pattern, size, center, ring: MirrorRing | None):
-    """The OCam :class:`~.camera.CameraCalibration` of the images' corners (linear estimate)."""
-    from pipeline.calibration.camera import CameraCalibration
-
+    """The OCam :class:`~.result.CameraCalibration` of the images' corners (linear estimate)."""
     good = [d for d in detections if d.ok]
     pol, poses = linear_ocam(board, [d.corners for d in good], center)
     w, h = size
