@@ -398,9 +398,22 @@ MOVED = {
     ("place.lis", "center"): ("place.lis", "elevation_deg"),
     ("place.lis", "r_min"): ("place.lis", "elevation_deg"),
     ("place.lis", "r_max"): ("place.lis", "elevation_deg"),
+    # distances on the image in angle, not in one image's pixels (issue 17)
+    ("lines", "min_pixels"): ("lines", "alignment_p"),
+    ("lines", "inlier_px"): ("lines", "inlier_deg"),
+    ("lines", "min_sample_px"): ("lines", "min_sample_deg"),
+    ("lines", "gap_px"): ("lines", "gap_deg"),
+    ("lines", "pair_window"): ("lines", "pair_window_deg"),
+    ("odometry", "search_radius_px"): ("odometry", "search_radius_deg"),
+    ("odometry", "inlier_threshold_px"): ("odometry", "inlier_threshold_deg"),
 }
 #: (section, key) -> the option that sets it when it is not ``--key`` (named in errors)
 OPTIONS = {("record", "path"): "--record", ("live", "listen"): "--live"}
+#: what a moved key's error adds when its unit changed from pixels to degrees
+TO_DEGREES = (
+    " (an angle now, deg, not pixels: a pixel of the simulated helmet's 640x480 frames is "
+    "0.3648 deg; yours is printed by omnihelm lines)"
+)
 #: short environment names (those of /etc/default/omnihelm) -> (section, key)
 ENV_ALIASES = {
     "OMNIHELM_CAMERA": ("devices", "camera"),
@@ -622,7 +635,9 @@ def _parse(section: str, key: str, value: Any, where: str) -> Any:
     """The typed value of ``[section] key``; ConfigError naming ``where`` otherwise."""
     if (section, key) in MOVED:
         new_section, new_key = MOVED[section, key]
-        raise ConfigError(f"{where}: [{section}] {key} moved to [{new_section}] {new_key}")
+        to_deg = section in ("lines", "odometry", "layout") and new_key.endswith("_deg")
+        unit = TO_DEGREES if to_deg and not key.endswith("_deg") else ""
+        raise ConfigError(f"{where}: [{section}] {key} moved to [{new_section}] {new_key}{unit}")
     if not _is_section(section):
         raise ConfigError(f"{where}: unknown section [{section}]; expected one of {list(SECTIONS)}")
     table = _table(section)

@@ -347,7 +347,7 @@ class FrontEnd:
             self.settings.camera_height,
             mask=self.camera.mask,
             gravity_cam=down,
-            pixel_angle=self.camera.table.pixel_angle,
+            table=self.camera.table,
         )
 
     @property

@@ -5,19 +5,29 @@ set of pixels whose bearing ``s`` satisfies ``n . s = 0`` (a great circle on the
 in a catadioptric image, a straight line in a pinhole one). Following Bermudez et al. (the
 seed's line extraction; ``algorithms-detail.md`` section 4.1):
 
-1. Gaussian blur (``canny_sigma``), then Canny (``canny_low``/``canny_high`` on the 3x3 Sobel).
-   Edges outside the table's valid area (no ray, outside the mirror ring shrunk by its margin:
-   the rim and the camera's own reflection are circles, not lines) are dropped.
+1. Gaussian blur (``canny_sigma``), then Canny (``canny_low``/``canny_high`` on the 3x3
+   Sobel, raised above the image's noise). Edges outside the table's valid area (no ray,
+   outside the mirror ring shrunk by its margin: the rim and the camera's own reflection are
+   circles, not lines) are dropped.
 2. Boundaries: 8-connected edge pixels, traced depth-first so that consecutive points mostly
-   follow the edge; boundaries with fewer than ``min_pixels`` pixels are dropped.
+   follow the edge; boundaries with fewer pixels than the smallest line are dropped (an
+   a-contrario count of support pixels, :meth:`LineConfig.min_pixels`).
 3. On each boundary, a two-point RANSAC of great circles on the lifted bearings: ``n = s1 x s2``
-   (samples at least ``min_sample_px`` apart), inliers ``|n . s| < inlier_px * a(s)`` where
-   ``a`` is the angular size of the pixel (the table's ``pixel_angle``: the pixel threshold of
-   Bermudez et al. turned into an angle per pixel, isotropically). The best hypothesis is refined
-   by total least squares on its inliers; of those, the largest run along the circle without a
-   gap of more than ``gap_px`` pixels is the line (a great circle can pass through two unrelated
-   pieces of a boundary); its points leave the boundary and the fit repeats until fewer than
-   ``min_pixels`` points are left or ``max_failures`` fits in a row find no line.
+   (samples at least ``min_sample_deg`` apart), inliers ``|n . s| < inlier * a(s)`` where
+   ``a`` is the angular size of the pixel (the table's ``pixel_angle``) and ``inlier`` the
+   ``inlier_deg`` in pixels of the camera's median pixel angle (the pixel threshold of
+   Bermudez et al. turned into an angle per pixel, isotropically). The best hypothesis is
+   refined by total least squares on its inliers; of those, the largest run along the circle
+   without a gap of more than ``gap_deg`` is the line (a great circle can pass through two
+   unrelated pieces of a boundary); its points leave the boundary and the fit repeats until
+   too few points are left or ``max_failures`` fits in a row find no line.
+
+Every geometric tolerance is an angle (:class:`LineConfig`), turned into this camera's pixels
+once (:meth:`LineConfig.in_pixels` with :attr:`BearingTable.pixel_deg`); the smallest line is a
+count of support pixels that grows with the log of the image's size (Desolneux, Moisan, Morel's
+number of false alarms), and the blur and Canny thresholds stay in pixels and gray levels (the
+image's sampling and noise): the same scene gives the same lines at 640x480 and 1280x1024
+(``tests/unit/test_scale_invariance.py``).
 
 Lifting costs nothing per frame: :class:`BearingTable` holds every pixel's bearing and angular
 size for one calibration (built once, from any :class:`hal.camera_model.CameraModel`).
@@ -46,40 +56,82 @@ from pipeline.tunables import check_ranges, tunable
 #: looks forward with image rows along the vertical (camera y = down).
 
 
+#: the pixel the angular defaults were chosen on, deg: the median angular size of a pixel of the
+#: simulated helmet's 640x480 frames in their line area (:attr:`BearingTable.pixel_deg`,
+#: 0.36480 deg); each ``..._deg`` default below is today's pixel value times it, to 4 digits
+SIM_PIXEL_DEG = 0.3648
+
+
+def to_pixels(deg: float, pixel_deg: float) -> float:
+    """An angle ``deg`` (degrees) in pixels of ``pixel_deg`` degrees (the camera's
+    :attr:`BearingTable.pixel_deg`), rounded to 1e-4 px: a default given in degrees to four
+    digits is then exactly its pixel value on the camera it was chosen on (Canny's thresholds
+    are floored to integers: 14.9999 would not be 15)."""
+    return round(float(deg) / float(pixel_deg), 4)
+
+
 @dataclass(frozen=True)
 class LineConfig:
-    """Tunables of :func:`extract_lines` (pixels are image pixels; ``[lines]`` of the
-    configuration).
+    """Tunables of :func:`extract_lines` (``[lines]`` of the configuration). Geometric
+    distances are angles on the sphere, deg: each is turned into pixels of the camera's median
+    pixel angle (:attr:`BearingTable.pixel_deg`, :func:`to_pixels`), then into an angle per
+    point with that point's own pixel angle, so they mean the same at any image size or field
+    of view. The smallest line is an a-contrario count (:meth:`min_pixels`); the blur is in
+    pixels and the Canny thresholds follow the image's own noise.
 
-    Defaults, chosen on the simulator's 640x480 catadioptric frames: the Canny thresholds are low
-    for 8-bit images (after a sigma-1 blur) because the creases between two walls of the same
-    paint differ only by their shading (40/100 found 68 % of the simulator's GT lines longer than
-    40 px, 15/45 79 %; lower still mostly adds texture); on a noisy image they are raised to
-    ``noise_low`` / ``noise_high`` x the median Sobel magnitude that its noise alone would give
-    (:func:`noise_sigma`, :func:`noise_gain`): pure noise then rarely seeds an edge (its
-    magnitudes are about Rayleigh: 5 x the median is past the 99.99 % point) or continues one;
-    ``inlier_px`` = 1.5 is Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter for
-    640x480 frames; ``min_pixels`` = 20 keeps the short door jambs of a 640x480 omni frame. A
-    real camera with more texture or noise than the simulator's walls: raise the Canny
-    thresholds first; a larger image: scale the pixel lengths with it.
+    Defaults, each chosen on the simulator's 640x480 catadioptric frames (a pixel of
+    :data:`SIM_PIXEL_DEG` = 0.3648 deg; ``omnihelm eval lines``) and written as that many
+    pixels of it:
+
+    - ``canny_sigma`` 1 px: the blur before Canny, against the sensor's noise and aliasing,
+      which live in pixels (a blur in angle, 1.6 px at 1024x768, loses the faint creases);
+    - ``canny_low`` / ``canny_high`` 15 / 45: floors of the Canny thresholds, the 3x3 Sobel's L1
+      magnitude after that blur (a step's gradient per pixel does not depend on the image's
+      size when the blur is in pixels). Low for 8-bit images because the creases between two
+      walls of the same paint differ only by their shading (40/100 found 68 % of the
+      simulator's GT lines longer than 40 px, 15/45 79 %; lower still mostly adds texture).
+      The rule is the image's noise: the thresholds are ``noise_low`` / ``noise_high``
+      (2.5 / 5) x the median Sobel magnitude that its noise alone would give
+      (:func:`noise_sigma`, :func:`noise_gain`) when that is higher: pure noise then rarely
+      seeds an edge (its magnitudes are about Rayleigh: 5 x the median is past the 99.99 %
+      point) or continues one;
+    - ``inlier_deg`` 0.5472 (1.5 px): Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly
+      stricter for 640x480 frames;
+    - ``alignment_p`` 0.3: the smallest line (and boundary) is the support count ``k`` at which
+      ``N^2 p^k`` false lines are expected in a frame of ``N`` valid pixels is about one
+      (:meth:`min_pixels`; ``N^2`` the pairs of end points, Desolneux et al.'s number of tests):
+      20 px on the simulator's 640x480 frames (it keeps their short door jambs; ``p`` was
+      chosen for that), 21 px at 1024x768, 22 px at 1280x1024. An angle instead (7.3 deg = 20
+      px at 640x480) would be 32 px at 1024x768 and lose the short wall edges the layout needs;
+    - ``min_sample_deg`` 2.9184 (8 px), ``gap_deg`` 1.4592 (4 px), ``pair_window_deg`` 5.8368
+      (16 px): the RANSAC samples' spread, the largest gap within a line, and how far along
+      the boundary the second sample is drawn, the seed's pixel values;
+    - the counts (``iterations`` 64, ``score_sample`` 128, ``max_failures`` 2, ``max_lines``) do
+      not depend on the image's size.
+
+    A real camera with more texture or noise than the simulator's walls: raise ``noise_low`` /
+    ``noise_high`` (or the floors) first.
     """
 
-    canny_low: float = tunable(15.0, ge=0)  #: Canny hysteresis low threshold (3x3 Sobel, L1)
-    canny_high: float = tunable(45.0, ge=0)  #: Canny high threshold
+    canny_low: float = tunable(15.0, ge=0)  #: Canny low threshold floor (3x3 Sobel, L1)
+    canny_high: float = tunable(45.0, ge=0)  #: Canny high threshold floor, the same
     canny_sigma: float = tunable(1.0, ge=0)  #: Gaussian blur before Canny, pixels (0: none)
     #: Canny low >= this x the median Sobel magnitude of the image noise
     noise_low: float = tunable(2.5, ge=0)
     noise_high: float = tunable(5.0, ge=0)  #: Canny high >= this x the same
-    min_pixels: int = tunable(20, ge=3)  #: smallest line (and boundary), pixels
-    inlier_px: float = tunable(1.5, gt=0)  #: a pixel is on a line within this distance, pixels
-    #: the two RANSAC samples are at least this far apart, pixels
-    min_sample_px: float = tunable(8.0, ge=0)
-    gap_px: float = tunable(4.0, ge=1)  #: a line has no gap longer than this, pixels
+    #: chance that a pixel of a random boundary supports a line (the a-contrario smallest line)
+    alignment_p: float = tunable(0.3, gt=0, lt=1)
+    #: a pixel is on a line within this angle, deg (0.5472 = 1.5 px at 640x480)
+    inlier_deg: float = tunable(0.5472, gt=0)
+    #: the two RANSAC samples are at least this far apart, deg (2.9184 = 8 px at 640x480)
+    min_sample_deg: float = tunable(2.9184, ge=0)
+    #: a line has no gap longer than this, deg (1.4592 = 4 px at 640x480)
+    gap_deg: float = tunable(1.4592, gt=0)
     iterations: int = tunable(64, ge=1)  #: RANSAC samples per fit at most (fewer once 99 % sure)
     #: hypotheses are scored on at most this many points of a boundary
     score_sample: int = tunable(128, ge=1)
-    #: the 2nd sample is within this many points of the 1st (trace order)
-    pair_window: int = tunable(16, ge=1)
+    #: the 2nd sample is within this angle of the 1st along the boundary, deg (16 px at 640x480)
+    pair_window_deg: float = tunable(5.8368, gt=0)
     max_failures: int = tunable(2, ge=1)  #: failed fits in a row before a boundary is given up
     max_lines: int = tunable(4096, ge=1)  #: lines per frame at most
     seed: int = 1  #: RANSAC seed (the same image gives the same lines)
@@ -94,6 +146,38 @@ class LineConfig:
             raise ValueError(
                 f"noise_low = {self.noise_low}: expected <= noise_high ({self.noise_high})"
             )
+
+    def min_pixels(self, n_pixels: int) -> int:
+        """The smallest line, support pixels, in a frame of ``n_pixels`` valid pixels: the
+        ``k`` (rounded, at least 3) with ``n_pixels^2 * alignment_p^k = 1``, one false line
+        expected per frame (Desolneux, Moisan, Morel: the number of tests grows with the image,
+        the count only with its log)."""
+        k = 2.0 * math.log(max(int(n_pixels), 2)) / -math.log(self.alignment_p)
+        return max(3, int(round(k)))
+
+    def in_pixels(self, pixel_deg: float, n_pixels: int) -> LinePixels:
+        """These settings in pixels of ``pixel_deg`` degrees (:func:`to_pixels`) on a frame of
+        ``n_pixels`` valid pixels (:meth:`min_pixels`)."""
+        return LinePixels(
+            min_pixels=self.min_pixels(n_pixels),
+            inlier=to_pixels(self.inlier_deg, pixel_deg),
+            min_sample=to_pixels(self.min_sample_deg, pixel_deg),
+            gap=max(1.0, to_pixels(self.gap_deg, pixel_deg)),
+            pair_window=max(1, int(round(to_pixels(self.pair_window_deg, pixel_deg)))),
+        )
+
+
+@dataclass(frozen=True)
+class LinePixels:
+    """:class:`LineConfig`'s angles in one camera's pixels (:meth:`LineConfig.in_pixels`): the
+    smallest line (edge pixels), the inlier distance, the samples' spread, the largest gap (px)
+    and the pair window (points)."""
+
+    min_pixels: int
+    inlier: float
+    min_sample: float
+    gap: float
+    pair_window: int
 
 
 def pixel_angle(bearings: np.ndarray) -> np.ndarray:
@@ -142,6 +226,12 @@ class BearingTable:
         Pixels that may carry lines: a ray, and inside the mirror ring shrunk on both sides by
         ``max(3 px, ring_margin * r_max)`` (when the calibration has a ring): the rim and the
         reflection's edge are blurred circles that would otherwise give arcs of lines.
+    n_valid : int
+        How many pixels are ``valid`` (the a-contrario smallest line counts tests with it).
+    pixel_deg : float
+        The camera's pixel in angle, deg: the median of ``pixel_angle`` over the ``valid``
+        pixels (over those with a ray if none is valid). The angular settings of the lines and
+        the odometry are turned into pixels with it (:func:`to_pixels`).
     ring : (cx, cy, r_min, r_max) or None
         The mirror ring, pixels (None: no ring, e.g. a pinhole camera).
     upright : (3,) float64
@@ -178,6 +268,11 @@ class BearingTable:
             margin = max(3.0, ring_margin * r1)
             valid &= (r > r0 + margin) & (r < r1 - margin)
         self.valid = valid
+        self.n_valid = int(np.count_nonzero(valid))
+        where = valid if valid.any() else ok
+        self.pixel_deg = (
+            math.degrees(float(np.median(self.pixel_angle[where]))) if where.any() else 0.05
+        )
         self._valid_u8 = valid.astype(np.uint8)
         self.model = model_name
         self.upright = nominal_down(model_name)
@@ -349,12 +444,13 @@ def extract_lines(
         ``image`` is not (H, W) uint8 of the calibration's size.
     """
     image = table.check_image(image)
+    px = config.in_pixels(table.pixel_deg, table.n_valid)
     edges = detect_edges(image, table, config)
     h, w = image.shape
     n_edges = int(np.count_nonzero(edges))
     flat = np.empty(n_edges, np.int64)
-    comp_off = np.empty(n_edges // max(int(config.min_pixels), 1) + 2, np.int64)
-    n_pts, n_b = _trace_boundaries(edges, int(config.min_pixels), flat, comp_off)
+    comp_off = np.empty(n_edges // px.min_pixels + 2, np.int64)
+    n_pts, n_b = _trace_boundaries(edges, px.min_pixels, flat, comp_off)
     if n_b == 0:
         return _empty(table)
     flat = flat[:n_pts]
@@ -369,13 +465,13 @@ def extract_lines(
         bear,
         pix_ang,
         comp_off,
-        float(config.inlier_px),
-        float(config.min_sample_px),
-        float(config.gap_px),
+        px.inlier,
+        px.min_sample,
+        px.gap,
         int(config.iterations),
         int(config.score_sample),
-        int(config.pair_window),
-        int(config.min_pixels),
+        px.pair_window,
+        px.min_pixels,
         int(config.max_failures),
         int(config.seed),
         normals,
@@ -428,7 +524,10 @@ __all__ = [
     "pixel_angle",
     "BearingTable",
     "LineConfig",
+    "LinePixels",
     "LineSet",
+    "SIM_PIXEL_DEG",
     "detect_edges",
     "extract_lines",
+    "to_pixels",
 ]

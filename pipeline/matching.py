@@ -95,7 +95,7 @@ class MatchConfig:
         The runner-up is tried only when ``(c1 - c2) / c1 < confidence_gate`` (0..1; 0.05).
     radius
         Hard search radius, px (None: no gate; the odometry sets it per frame from its
-        ``search_radius_px``).
+        ``search_radius_deg``, in this camera's pixels).
     d_min
         Guard of the proximity distance, px (d below it counts as d_min; 1 px: a point found
         where predicted is not infinitely favoured).

@@ -56,7 +56,7 @@ import numpy as np
 
 from pipeline.features import HarrisConfig, HarrisRegion, detect, detect_subpixel
 from pipeline.geometry import exp_so3, invert_pose, log_so3, make_pose
-from pipeline.lines import pixel_angle as pixel_angle_table
+from pipeline.lines import BearingTable, to_pixels
 from pipeline.matching import BOX_THRESHOLD, MatchConfig, Matcher, Windows, predict_points
 from pipeline.relpose import (
     FloorConfig,
@@ -83,8 +83,12 @@ class OdometryConfig:
 
     The defaults were chosen on the simulator's helmet (640x480 catadioptric frames at 10 fps,
     ``omnihelm eval odometry`` and the 4 s clip of ``tests/unit/test_odometry.py``); on a real
-    camera the ones to look at first are the detector (``harris``), ``search_radius_px`` (the
-    frame rate and walking speed) and the gyro's noise (its datasheet).
+    camera the ones to look at first are the detector (``harris``), ``search_radius_deg`` (the
+    frame rate and walking speed) and the gyro's noise (its datasheet). Distances on the image
+    are angles (deg), turned into pixels of the camera's median pixel angle
+    (:attr:`pipeline.lines.BearingTable.pixel_deg`, :func:`pipeline.lines.to_pixels`): the
+    defaults are their pixel values on the simulator's 640x480 frames (a pixel of
+    :data:`pipeline.lines.SIM_PIXEL_DEG` = 0.3648 deg), the same angles on any other camera.
 
     Attributes
     ----------
@@ -100,15 +104,16 @@ class OdometryConfig:
         Matcher (:class:`pipeline.matching.MatchConfig`, the ``[matching]`` section), with the
         box points' threshold (:data:`pipeline.matching.BOX_THRESHOLD`, NMI 0.3; set
         ``threshold`` with the measure and the detector); the search radius is set per frame
-        from ``search_radius_px``.
-    search_radius_px
-        Hard gate of the matcher around each point's predicted position, px (None: off), used
+        from ``search_radius_deg``.
+    search_radius_deg
+        Hard gate of the matcher around each point's predicted position, deg (None: off), used
         when the gyro predicts the rotation: only the translation's parallax is left then, a
-        few pixels per frame (24 px: a brisk walk at 10 fps on the simulator's 640x480 frames;
-        raise it for a lower frame rate or a larger image).
-    inlier_threshold_px
-        RANSAC inlier threshold, px: residual angles are converted to pixels with the angular
-        size of the pixel at each point (:func:`pipeline.lines.pixel_angle`). 2 px: matched
+        few degrees per frame (8.7552 deg = 24 px of the simulator's 640x480 frames: a brisk
+        walk at 10 fps; raise it for a lower frame rate).
+    inlier_threshold_deg
+        RANSAC inlier threshold, deg, in pixels of the median pixel angle; residual angles are
+        converted to pixels with the angular size of the pixel at each point
+        (:func:`pipeline.lines.pixel_angle`). 0.7296 deg = 2 px at 640x480: matched
         whole-pixel corners of true pairs are within 2 px for 89 % of them on simulated frames.
     subpixel
         Lift each corner at the sub-pixel peak of its Harris response
@@ -156,8 +161,8 @@ class OdometryConfig:
 
     harris: HarrisConfig = field(default_factory=lambda: HarrisConfig(integration="box"))
     match: MatchConfig = field(default_factory=lambda: MatchConfig(threshold=BOX_THRESHOLD["mi"]))
-    search_radius_px: float | None = tunable(24.0, gt=0)
-    inlier_threshold_px: float = tunable(2.0, gt=0)
+    search_radius_deg: float | None = tunable(8.7552, gt=0)
+    inlier_threshold_deg: float = tunable(0.7296, gt=0)
     subpixel: bool = True
     ransac_iterations: int = tunable(300, ge=1)
     ransac_confidence: float = tunable(0.999, gt=0, lt=1)
@@ -390,12 +395,13 @@ class Odometry:
     gravity_cam
         (3,) down direction in the first camera frame: the IMU's gravity, else the camera's
         nominal down (:func:`pipeline.geometry.nominal_down` of the calibration's model).
-    pixel_angle
-        (H, W) float64 angular size of each pixel, rad (:func:`pipeline.lines.pixel_angle`, the
-        front end's camera table); None: computed from the model's rays.
+    table
+        The camera's :class:`pipeline.lines.BearingTable` (the front end's): the angular size
+        of each pixel and the median one, which turn the angular settings into pixels; None:
+        made from the model.
     matcher
         The matcher object (``describe`` / ``match_windows``); None: the MI/CC matcher of
-        ``config.match`` (with ``search_radius_px`` when the gyro predicts). Tests and
+        ``config.match`` (with ``search_radius_deg`` when the gyro predicts). Tests and
         comparisons inject another one.
     """
 
@@ -408,7 +414,7 @@ class Odometry:
         *,
         mask: np.ndarray | None = None,
         gravity_cam: np.ndarray,
-        pixel_angle: np.ndarray | None = None,
+        table: BearingTable | None = None,
         matcher=None,
     ) -> None:
         self.model = model
@@ -432,14 +438,16 @@ class Odometry:
         if down.shape != (3,) or not np.linalg.norm(down) > 0:
             raise ValueError("gravity_cam must be a non-zero 3-vector")
         self.down_world = down / np.linalg.norm(down)
-        if pixel_angle is None:
-            pixel_angle = pixel_angle_table(model.lift_grid())
-        if pixel_angle.shape != (h, w):
-            raise ValueError(f"pixel_angle must be of shape {(h, w)}")
+        if table is None:
+            table = BearingTable(model)
+        if table.size != (w, h):
+            raise ValueError(f"table is for {table.size}, the model for {(w, h)}")
         # pixels per radian of ray angle at each pixel (the RANSAC threshold's conversion)
-        self.px_per_rad = 1.0 / pixel_angle
+        self.px_per_rad = 1.0 / table.pixel_angle
+        radius = cfg.search_radius_deg
+        self.search_radius_px = None if radius is None else to_pixels(radius, table.pixel_deg)
         self.relpose_config = RelPoseConfig(
-            threshold=cfg.inlier_threshold_px,
+            threshold=to_pixels(cfg.inlier_threshold_deg, table.pixel_deg),
             iterations=cfg.ransac_iterations,
             confidence=cfg.ransac_confidence,
             min_inliers=cfg.min_inliers,
@@ -447,7 +455,7 @@ class Odometry:
         )
         if matcher is None:
             self.matcher = Matcher(cfg.match)
-            self.gated_matcher = Matcher(replace(cfg.match, radius=cfg.search_radius_px))
+            self.gated_matcher = Matcher(replace(cfg.match, radius=self.search_radius_px))
         else:
             self.matcher = self.gated_matcher = matcher
         self.bias = (

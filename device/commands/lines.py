@@ -1,11 +1,13 @@
 """``omnihelm lines IMAGE --calib FILE``: the scene lines of one image and their vanishing points.
 
 ``--json``: ``{"lines": [{"normal": [x, y, z], "class": "vertical" | "horizontal" | "none",
-"pixels": K}, ...], "vanishing_points": {"vertical": [x, y, z], "horizontal": [[x, y, z] | null,
-[x, y, z] | null]}}`` (camera frame; a missing horizontal VP is null). ``--overlay OUT.png`` draws
-the lines coloured by class (vertical red, horizontal blue and green, none magenta). The settings
-are the configuration's ``[lines]`` and ``[place.vanishing]`` (``--config FILE``, else the
-system's): the way to try them on a camera's images.
+"pixels": K, "arc_deg": A}, ...], "pixel_deg": P, "vanishing_points": {"vertical": [x, y, z],
+"horizontal": [[x, y, z] | null, [x, y, z] | null]}}`` (camera frame; a missing horizontal VP
+is null; ``arc_deg`` the angle a line spans, ``pixel_deg`` the camera's median pixel angle, deg:
+the unit the ``[lines]`` and ``[odometry]`` angles are turned into pixels with).
+``--overlay OUT.png`` draws the lines coloured by class (vertical red, horizontal blue and green,
+none magenta). The settings are the configuration's ``[lines]`` and ``[place.vanishing]``
+(``--config FILE``, else the system's): the way to try them on a camera's images.
 """
 
 from __future__ import annotations
@@ -85,16 +87,18 @@ def run(args: argparse.Namespace) -> int:
             "normal": [float(x) for x in lines.normals[i]],
             "class": LABEL_NAMES[int(labels[i])],
             "pixels": int(lines.lengths[i]),
+            "arc_deg": float(np.degrees(lines.arcs[i])),
         }
         for i in range(len(lines))
     ]
     if args.json:
-        print_json({"lines": rows, "vanishing_points": vps.to_dict()})
+        print_json({"lines": rows, "pixel_deg": table.pixel_deg, "vanishing_points": vps.to_dict()})
         return 0
     counts = dict.fromkeys(("vertical", "horizontal", "none"), 0)
     for r in rows:
         counts[r["class"]] += 1
     print(f"{len(rows)} lines: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+    print(f"pixel angle   {table.pixel_deg:.4f} deg (median; the settings' angles are in it)")
     d = vps.to_dict()
     fmt = lambda v: "-" if v is None else "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"  # noqa: E731
     print(

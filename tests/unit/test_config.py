@@ -89,7 +89,7 @@ def test_to_toml_reads_back_to_the_same_configuration(tmp_path):
 def test_stage_sections_reach_the_stage_settings(tmp_path):
     config = _load(
         tmp_path,
-        "[odometry]\nmin_inliers = 10\nsearch_radius_px = 30\n"
+        "[odometry]\nmin_inliers = 10\nsearch_radius_deg = 30\n"
         '[odometry.harris]\nmax_points = 400\nintegration = "gaussian"\n'
         "[odometry.floor]\nmin_lever = 2.0\n"
         '[matching]\nmeasure = "cc"\nbins = 6\n'
@@ -98,8 +98,8 @@ def test_stage_sections_reach_the_stage_settings(tmp_path):
         "[layout]\nceiling_height_m = 2.7\n[layout.shapes]\nl_shapes = false\n",
     )
     s = config.stage_settings()
-    assert s.odometry.min_inliers == 10 and s.odometry.search_radius_px == 30.0
-    assert isinstance(s.odometry.search_radius_px, float)
+    assert s.odometry.min_inliers == 10 and s.odometry.search_radius_deg == 30.0
+    assert isinstance(s.odometry.search_radius_deg, float)
     assert s.odometry.harris.max_points == 400 and s.odometry.harris.integration == "gaussian"
     assert s.odometry.floor.min_lever == 2.0
     assert (s.odometry.match.measure, s.odometry.match.bins) == ("cc", 6)
@@ -131,9 +131,9 @@ def test_sub_tables_inline_env_and_cli(tmp_path):
     assert s.odometry.floor.min_lever == 3.0 and s.place.lis.n == 4
     assert s.place.lines.canny_low == 12.5 and s.odometry.match.proximity is False
     assert s.place.lis.elevation_deg == (-30.0, 20.0)
-    cli = load_config({("place.lis", "n"): "2", ("lines", "min_pixels"): 30}, env=env)
+    cli = load_config({("place.lis", "n"): "2", ("lines", "alignment_p"): 0.2}, env=env)
     assert cli.stage_settings().place.lis.n == 2  # the command line over the environment
-    assert cli.stage_settings().place.lines.min_pixels == 30
+    assert cli.stage_settings().place.lines.alignment_p == 0.2
 
 
 def test_tuples_of_pairs_as_list_table_or_string(tmp_path):
@@ -147,8 +147,8 @@ def test_tuples_of_pairs_as_list_table_or_string(tmp_path):
 
 
 def test_empty_string_is_none(tmp_path):
-    s = _load(tmp_path, '[odometry]\nsearch_radius_px = ""\n[matching]\nthreshold = ""\n')
-    assert s.stage_settings().odometry.search_radius_px is None
+    s = _load(tmp_path, '[odometry]\nsearch_radius_deg = ""\n[matching]\nthreshold = ""\n')
+    assert s.stage_settings().odometry.search_radius_deg is None
     assert s.stage_settings().odometry.match.threshold is None
 
 
@@ -160,8 +160,8 @@ def test_empty_string_is_none(tmp_path):
         ("[matching]\nwindow = 8\n", "[matching] window = 8: expected an odd integer >= 1"),
         ('[matching]\nmeasure = "ssd"\n', "measure = 'ssd': expected one of 'mi', 'cc'"),
         (
-            "[odometry]\nsearch_radius_px = -3\n",
-            '[odometry] search_radius_px = -3: expected a positive number ("" for none)',
+            "[odometry]\nsearch_radius_deg = -3\n",
+            '[odometry] search_radius_deg = -3: expected a positive number ("" for none)',
         ),
         ("[odometry]\nsubpixel = 2\n", "[odometry] subpixel = 2: expected true or false"),
         (

@@ -170,7 +170,9 @@ def test_pinhole_lines_are_straight_and_their_normals_true():
     img = np.zeros((240, 320), np.uint8)
     for p0, p1 in SEGMENTS_PINHOLE:
         draw_segment(img, calib, p0, p1)
-    ls = extract_lines(img, BearingTable.from_calibration(calib))
+    table = BearingTable.from_calibration(calib)
+    px = LineConfig().in_pixels(table.pixel_deg, table.n_valid)
+    ls = extract_lines(img, table)
     assert ls.offsets[-1] == ls.pixels.shape[0] == ls.bearings.shape[0]
     assert np.array_equal(np.diff(ls.offsets), ls.lengths)
     assert np.allclose(np.linalg.norm(ls.normals, axis=1), 1.0)
@@ -178,13 +180,14 @@ def test_pinhole_lines_are_straight_and_their_normals_true():
         n = true_normal(np.array(p0), np.array(p1))
         best = min(angle_deg(n, m) for m in ls.normals)
         assert best < 1.0  # Canny finds the two sides of the 2 px stroke, 1 px off
-    # every point of a line is on its great circle (within the inlier distance)
+    # every point of a line is on its great circle (within the inlier distance; the last
+    # least-squares refit on the kept run may move a short line's circle by a fraction of it)
     res = np.abs(np.einsum("ij,ij->i", ls.bearings, ls.normals[ls.point_line()]))
-    assert res.max() < 1.5 * 1.0 / 200 * 1.05 + 1e-9
+    assert res.max() < px.inlier * table.pixel_angle.max() * 1.25 + 1e-9
     # points are ordered along the line: neighbours are close in the image
     for i in range(len(ls)):
         steps = np.linalg.norm(np.diff(ls.line_pixels(i), axis=0), axis=1)
-        assert steps.max() <= LineConfig().gap_px * 1.5 + 1
+        assert steps.max() <= px.gap * 1.5 + 1
 
 
 def test_omni_lines_are_great_circles():
@@ -282,3 +285,33 @@ def test_canny_thresholds_rise_with_the_image_noise():
     n = true_normal(np.array([0.0, -1, 1]), np.array([0.0, 1, 1]))  # the column u = 159.5
     assert min(angle_deg(n, m) for m in ls.normals) < 1.0
     assert ls.lengths.sum() < 3 * 240
+
+
+# ------------------------------------------------------------------ settings in angle
+def test_angles_are_the_tuned_pixels_on_the_simulated_helmet():
+    """The defaults (deg) are exactly the pixel values they were tuned as on the simulator's
+    640x480 frames, and the same angles on a frame twice as fine; the smallest line is an
+    a-contrario count that grows only with the log of the frame's size."""
+    from pipeline.lines import SIM_PIXEL_DEG, LinePixels, to_pixels
+    from sim.session import default_calibration
+
+    table = BearingTable.from_calibration(default_calibration("omni", (640, 480)))
+    assert table.pixel_deg == pytest.approx(SIM_PIXEL_DEG, rel=1e-4)
+    assert LineConfig().in_pixels(table.pixel_deg, table.n_valid) == LinePixels(
+        min_pixels=20, inlier=1.5, min_sample=8.0, gap=4.0, pair_window=16
+    )
+    fine = BearingTable.from_calibration(default_calibration("omni", (1280, 960)))
+    assert fine.pixel_deg == pytest.approx(table.pixel_deg / 2, rel=0.01)
+    px = LineConfig().in_pixels(fine.pixel_deg, fine.n_valid)
+    assert (px.min_pixels, px.pair_window) == (22, 32)
+    assert px.inlier == pytest.approx(3.0, rel=0.01) and px.gap == pytest.approx(8.0, rel=0.01)
+    assert to_pixels(0.7296, table.pixel_deg) == 2.0
+    # the layout's 1024x768 frames keep lines of about 20 px (an angle would make it 32)
+    assert LineConfig().min_pixels(330144) == 21
+
+
+def test_line_pixels_keep_their_lower_bounds():
+    config = LineConfig(alignment_p=0.001, gap_deg=0.01, pair_window_deg=0.01)
+    px = config.in_pixels(0.3648, 128961)
+    assert (px.min_pixels, px.gap, px.pair_window) == (3, 1.0, 1)
+    assert LineConfig().min_pixels(1) == 3
