@@ -400,12 +400,10 @@ MOVED = {
     ("place.lis", "r_max"): ("place.lis", "elevation_deg"),
     # distances on the image in angle, not in one image's pixels (issue 17)
     ("lines", "min_pixels"): ("lines", "alignment_p"),
-    ("lines", "inlier_px"): ("lines", "inlier_deg"),
     ("lines", "min_sample_px"): ("lines", "min_sample_deg"),
     ("lines", "gap_px"): ("lines", "gap_deg"),
     ("lines", "pair_window"): ("lines", "pair_window_deg"),
     ("odometry", "search_radius_px"): ("odometry", "search_radius_deg"),
-    ("odometry", "inlier_threshold_px"): ("odometry", "inlier_threshold_deg"),
 }
 #: (section, key) -> the option that sets it when it is not ``--key`` (named in errors)
 OPTIONS = {("record", "path"): "--record", ("live", "listen"): "--live"}

@@ -13,17 +13,18 @@ seed's line extraction; ``algorithms-detail.md`` section 4.1):
    follow the edge; boundaries with fewer pixels than the smallest line are dropped (an
    a-contrario count of support pixels, :meth:`LineConfig.min_pixels`).
 3. On each boundary, a two-point RANSAC of great circles on the lifted bearings: ``n = s1 x s2``
-   (samples at least ``min_sample_deg`` apart), inliers ``|n . s| < inlier * a(s)`` where
-   ``a`` is the angular size of the pixel (the table's ``pixel_angle``) and ``inlier`` the
-   ``inlier_deg`` in pixels of the camera's median pixel angle (the pixel threshold of
+   (samples at least ``min_sample_deg`` apart), inliers ``|n . s| < inlier_px * a(s)`` where
+   ``a`` is the angular size of the pixel (the table's ``pixel_angle``: the pixel threshold of
    Bermudez et al. turned into an angle per pixel, isotropically). The best hypothesis is
    refined by total least squares on its inliers; of those, the largest run along the circle
    without a gap of more than ``gap_deg`` is the line (a great circle can pass through two
    unrelated pieces of a boundary); its points leave the boundary and the fit repeats until
    too few points are left or ``max_failures`` fits in a row find no line.
 
-Every geometric tolerance is an angle (:class:`LineConfig`), turned into this camera's pixels
-once (:meth:`LineConfig.in_pixels` with :attr:`BearingTable.pixel_deg`); the smallest line is a
+The tolerances of the scene's geometry (gaps, the samples' spread) are angles
+(:class:`LineConfig`), turned into this camera's pixels once (:meth:`LineConfig.in_pixels` with
+:attr:`BearingTable.pixel_deg`); the inlier distance is the edges' noise, pixels; the smallest
+line is a
 count of support pixels that grows with the log of the image's size (Desolneux, Moisan, Morel's
 number of false alarms), and the blur and Canny thresholds stay in pixels and gray levels (the
 image's sampling and noise): the same scene gives the same lines at 640x480 and 1280x1024
@@ -95,8 +96,11 @@ class LineConfig:
       (:func:`noise_sigma`, :func:`noise_gain`) when that is higher: pure noise then rarely
       seeds an edge (its magnitudes are about Rayleigh: 5 x the median is past the 99.99 %
       point) or continues one;
-    - ``inlier_deg`` 0.5472 (1.5 px): Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly
-      stricter for 640x480 frames;
+    - ``inlier_px`` 1.5 px: Bermudez et al.'s 0.002 x 1024 rows (2 px) made slightly stricter
+      for 640x480 frames; in pixels at any size (turned into an angle with each point's own
+      pixel angle): it is the edges' localisation noise, and Canny localises to a pixel
+      whatever the pixel's angle (in angle, 2.4 px at 1024x768, it cost ``omnihelm eval
+      layout`` 0.05 of room IoU);
     - ``alignment_p`` 0.3: the smallest line (and boundary) is the support count ``k`` at which
       ``N^2 p^k`` false lines are expected in a frame of ``N`` valid pixels is about one
       (:meth:`min_pixels`; ``N^2`` the pairs of end points, Desolneux et al.'s number of tests):
@@ -122,7 +126,7 @@ class LineConfig:
     #: chance that a pixel of a random boundary supports a line (the a-contrario smallest line)
     alignment_p: float = tunable(0.3, gt=0, lt=1)
     #: a pixel is on a line within this angle, deg (0.5472 = 1.5 px at 640x480)
-    inlier_deg: float = tunable(0.5472, gt=0)
+    inlier_px: float = tunable(1.5, gt=0)
     #: the two RANSAC samples are at least this far apart, deg (2.9184 = 8 px at 640x480)
     min_sample_deg: float = tunable(2.9184, ge=0)
     #: a line has no gap longer than this, deg (1.4592 = 4 px at 640x480)
@@ -160,7 +164,7 @@ class LineConfig:
         ``n_pixels`` valid pixels (:meth:`min_pixels`)."""
         return LinePixels(
             min_pixels=self.min_pixels(n_pixels),
-            inlier=to_pixels(self.inlier_deg, pixel_deg),
+            inlier=float(self.inlier_px),
             min_sample=to_pixels(self.min_sample_deg, pixel_deg),
             gap=max(1.0, to_pixels(self.gap_deg, pixel_deg)),
             pair_window=max(1, int(round(to_pixels(self.pair_window_deg, pixel_deg)))),

@@ -84,11 +84,12 @@ class OdometryConfig:
     The defaults were chosen on the simulator's helmet (640x480 catadioptric frames at 10 fps,
     ``omnihelm eval odometry`` and the 4 s clip of ``tests/unit/test_odometry.py``); on a real
     camera the ones to look at first are the detector (``harris``), ``search_radius_deg`` (the
-    frame rate and walking speed) and the gyro's noise (its datasheet). Distances on the image
-    are angles (deg), turned into pixels of the camera's median pixel angle
-    (:attr:`pipeline.lines.BearingTable.pixel_deg`, :func:`pipeline.lines.to_pixels`): the
-    defaults are their pixel values on the simulator's 640x480 frames (a pixel of
-    :data:`pipeline.lines.SIM_PIXEL_DEG` = 0.3648 deg), the same angles on any other camera.
+    frame rate and walking speed) and the gyro's noise (its datasheet). The search radius (the
+    parallax of a walk) is an angle, turned into pixels of the camera's median pixel angle
+    (:attr:`pipeline.lines.BearingTable.pixel_deg`, :func:`pipeline.lines.to_pixels`; its
+    default is its pixel value on the simulator's 640x480 frames, a pixel of
+    :data:`pipeline.lines.SIM_PIXEL_DEG` = 0.3648 deg); the inlier threshold, the corners'
+    localisation noise, stays in pixels.
 
     Attributes
     ----------
@@ -110,10 +111,9 @@ class OdometryConfig:
         when the gyro predicts the rotation: only the translation's parallax is left then, a
         few degrees per frame (8.7552 deg = 24 px of the simulator's 640x480 frames: a brisk
         walk at 10 fps; raise it for a lower frame rate).
-    inlier_threshold_deg
-        RANSAC inlier threshold, deg, in pixels of the median pixel angle; residual angles are
-        converted to pixels with the angular size of the pixel at each point
-        (:func:`pipeline.lines.pixel_angle`). 0.7296 deg = 2 px at 640x480: matched
+    inlier_threshold_px
+        RANSAC inlier threshold, px: residual angles are converted to pixels with the angular
+        size of the pixel at each point (:func:`pipeline.lines.pixel_angle`). 2 px: matched
         whole-pixel corners of true pairs are within 2 px for 89 % of them on simulated frames.
     subpixel
         Lift each corner at the sub-pixel peak of its Harris response
@@ -162,7 +162,7 @@ class OdometryConfig:
     harris: HarrisConfig = field(default_factory=lambda: HarrisConfig(integration="box"))
     match: MatchConfig = field(default_factory=lambda: MatchConfig(threshold=BOX_THRESHOLD["mi"]))
     search_radius_deg: float | None = tunable(8.7552, gt=0)
-    inlier_threshold_deg: float = tunable(0.7296, gt=0)
+    inlier_threshold_px: float = tunable(2.0, gt=0)
     subpixel: bool = True
     ransac_iterations: int = tunable(300, ge=1)
     ransac_confidence: float = tunable(0.999, gt=0, lt=1)
@@ -447,7 +447,7 @@ class Odometry:
         radius = cfg.search_radius_deg
         self.search_radius_px = None if radius is None else to_pixels(radius, table.pixel_deg)
         self.relpose_config = RelPoseConfig(
-            threshold=to_pixels(cfg.inlier_threshold_deg, table.pixel_deg),
+            threshold=cfg.inlier_threshold_px,
             iterations=cfg.ransac_iterations,
             confidence=cfg.ransac_confidence,
             min_inliers=cfg.min_inliers,

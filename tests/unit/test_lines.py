@@ -180,10 +180,9 @@ def test_pinhole_lines_are_straight_and_their_normals_true():
         n = true_normal(np.array(p0), np.array(p1))
         best = min(angle_deg(n, m) for m in ls.normals)
         assert best < 1.0  # Canny finds the two sides of the 2 px stroke, 1 px off
-    # every point of a line is on its great circle (within the inlier distance; the last
-    # least-squares refit on the kept run may move a short line's circle by a fraction of it)
+    # every point of a line is on its great circle (within the inlier distance)
     res = np.abs(np.einsum("ij,ij->i", ls.bearings, ls.normals[ls.point_line()]))
-    assert res.max() < px.inlier * table.pixel_angle.max() * 1.25 + 1e-9
+    assert res.max() < px.inlier * table.pixel_angle.max() * 1.05 + 1e-9
     # points are ordered along the line: neighbours are close in the image
     for i in range(len(ls)):
         steps = np.linalg.norm(np.diff(ls.line_pixels(i), axis=0), axis=1)
@@ -304,7 +303,8 @@ def test_angles_are_the_tuned_pixels_on_the_simulated_helmet():
     assert fine.pixel_deg == pytest.approx(table.pixel_deg / 2, rel=0.01)
     px = LineConfig().in_pixels(fine.pixel_deg, fine.n_valid)
     assert (px.min_pixels, px.pair_window) == (22, 32)
-    assert px.inlier == pytest.approx(3.0, rel=0.01) and px.gap == pytest.approx(8.0, rel=0.01)
+    # the inlier distance is the edges' localisation noise: pixels at any size
+    assert px.inlier == 1.5 and px.gap == pytest.approx(8.0, rel=0.01)
     assert to_pixels(0.7296, table.pixel_deg) == 2.0
     # the layout's 1024x768 frames keep lines of about 20 px (an angle would make it 32)
     assert LineConfig().min_pixels(330144) == 21
