@@ -65,7 +65,7 @@ def test_the_same_lines_at_both_sizes(scene):
     long = lengths >= 20.0
     assert long.sum() >= 20
     # the target is 5 %: 5.3 % here with the inlier distance in pixels (1.5 px at both
-    # sizes), 3.7 % with it an angle (3 px at 1280x1024), which cost eval layout 0.05 room IoU
+    # sizes), under 5 % with it an angle (3 px at 1280x1024), which cost eval layout 0.05 room IoU
     assert np.median(np.abs(ratios[long] - 1.0)) < 0.06
 
 
