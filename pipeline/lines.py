@@ -59,7 +59,7 @@ from pipeline.tunables import check_ranges, tunable
 
 #: the pixel the angular defaults were chosen on, deg: the median angular size of a pixel of the
 #: simulated helmet's 640x480 frames in their line area (:attr:`BearingTable.pixel_deg`,
-#: 0.36480 deg); each ``..._deg`` default below is today's pixel value times it, to 4 digits
+#: 0.36480 deg); each ``..._deg`` default below is its former pixel value times it, to 4 digits
 SIM_PIXEL_DEG = 0.3648
 
 
@@ -81,8 +81,8 @@ class LineConfig:
     pixels and the Canny thresholds follow the image's own noise.
 
     Defaults, each chosen on the simulator's 640x480 catadioptric frames (a pixel of
-    :data:`SIM_PIXEL_DEG` = 0.3648 deg; ``omnihelm eval lines``) and written as that many
-    pixels of it:
+    :data:`SIM_PIXEL_DEG` = 0.3648 deg; ``omnihelm eval lines``), the angles written as that
+    many pixels of it (the table in ``docs/place.md``):
 
     - ``canny_sigma`` 1 px: the blur before Canny, against the sensor's noise and aliasing,
       which live in pixels (a blur in angle, 1.6 px at 1024x768, loses the faint creases);
@@ -125,7 +125,7 @@ class LineConfig:
     noise_high: float = tunable(5.0, ge=0)  #: Canny high >= this x the same
     #: chance that a pixel of a random boundary supports a line (the a-contrario smallest line)
     alignment_p: float = tunable(0.3, gt=0, lt=1)
-    #: a pixel is on a line within this angle, deg (0.5472 = 1.5 px at 640x480)
+    #: a pixel is on a line within this distance, pixels (of that pixel's own angle)
     inlier_px: float = tunable(1.5, gt=0)
     #: the two RANSAC samples are at least this far apart, deg (2.9184 = 8 px at 640x480)
     min_sample_deg: float = tunable(2.9184, ge=0)
