@@ -57,6 +57,7 @@ COLUMNS = (
     "dropped",
     "ms_per_frame",
     "wall_s",
+    "cpu_s",
     "task_s",
     "stages_built",
     "peak_rss_mb",
@@ -196,7 +197,7 @@ def replay_task(config: Config, session: str, out: str, force: bool = False) -> 
     from device.commands.replay import check_session, replay_session, session_config
     from device.runtime import probe_calibration
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     path, folder = Path(session), Path(out)
     summary_path = folder / "summary.json"
     if summary_path.is_file() and not force:
@@ -231,6 +232,7 @@ def replay_task(config: Config, session: str, out: str, force: bool = False) -> 
         summary,
         error=error,
         stages_built=built,
+        cpu_s=round(time.process_time() - c0, 3),
         task_s=round(time.perf_counter() - t0, 3),
         peak_rss_mb=_peak_rss_mb(),
     )

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -36,14 +37,22 @@ ROOT = Path(__file__).resolve().parents[1]
 OMNIHELM = [sys.executable, "-m", "device"]
 
 
-def _run(argv: list[str], env: dict) -> tuple[float, str]:
-    t0 = time.perf_counter()
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _run(argv: list[str], env: dict) -> tuple[float, str, float]:
+    """Run ``argv``: its wall time (s), its stdout and the CPU time (user + sys, s) of it and
+    of the processes it waited for (a batch's local workers)."""
+    t0, c0 = time.perf_counter(), _children_cpu()
     proc = subprocess.run(argv, env=env, cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    cpu = _children_cpu() - c0
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["?"])[-1]
         raise SystemExit(f"batch_bench: {' '.join(argv[2:5])}...: exit {proc.returncode}: {tail}")
-    return wall, proc.stdout
+    return wall, proc.stdout, cpu
 
 
 def make_session(path: Path, building: int, frames: int, size: str, env: dict) -> None:
@@ -59,12 +68,14 @@ def speedup(work: Path, n: int, frames: int, size: str, workers: int, env: dict)
     for b, s in enumerate(sessions, start=1):
         make_session(s, b, frames, size, env)
     serial = work / "serial"
-    t_serial = 0.0
+    t_serial = cpu_serial = 0.0
     for s in sessions:
-        t_serial += _run([*OMNIHELM, "replay", str(s), "--out", str(serial / s.stem)], env)[0]
+        wall, _, cpu = _run([*OMNIHELM, "replay", str(s), "--out", str(serial / s.stem)], env)
+        t_serial += wall
+        cpu_serial += cpu
     out = work / "batch"
     argv = [*OMNIHELM, "batch", "replay", *map(str, sessions), "--out", str(out), "--force"]
-    t_batch, stdout = _run([*argv, "--workers", str(workers), "--json"], env)
+    t_batch, stdout, cpu_batch = _run([*argv, "--workers", str(workers), "--json"], env)
     rows = json.loads(stdout)
     same = all(
         (out / s.stem / f).read_bytes() == (serial / s.stem / f).read_bytes()
@@ -79,6 +90,9 @@ def speedup(work: Path, n: int, frames: int, size: str, workers: int, env: dict)
         "serial_s": round(t_serial, 1),
         "batch_s": round(t_batch, 1),
         "speedup": round(t_serial / t_batch, 2),
+        "serial_cpu_s": round(cpu_serial, 1),
+        "batch_cpu_s": round(cpu_batch, 1),
+        "sessions_cpu_s": round(sum(r["cpu_s"] or 0.0 for r in rows), 1),
         "identical": same,
         "failed": sum(r["status"] != "replayed" for r in rows),
         "peak_rss_mb": max(r["peak_rss_mb"] or 0 for r in rows),
@@ -96,7 +110,7 @@ def overhead(work: Path, n: int, size: str, workers: int, env: dict) -> dict:
             os.link(one, p)
     out = work / f"many-{n}-out"
     argv = [*OMNIHELM, "batch", "replay", str(folder), "--out", str(out), "--force"]
-    wall, stdout = _run([*argv, "--workers", str(workers), "--json"], env)
+    wall, stdout, _ = _run([*argv, "--workers", str(workers), "--json"], env)
     rows = json.loads(stdout)
     own = sum(r["wall_s"] or 0.0 for r in rows)
     return {
@@ -155,7 +169,7 @@ def memory(work: Path, first: Path, frames: int, env: dict) -> dict:
     make_long_session(first, long, frames)
     out = work / "long-out"
     argv = [*OMNIHELM, "batch", "replay", str(long), "--out", str(out), "--force"]
-    wall, stdout = _run([*argv, "--workers", "1", "--json"], env)
+    wall, stdout, _ = _run([*argv, "--workers", "1", "--json"], env)
     row = json.loads(stdout)[0]
     return {
         "frames": row["frames"],
@@ -209,6 +223,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{s['sessions']} sessions x {s['frames']} frames ({s['size']}): serial replays "
             f"{s['serial_s']} s, batch of {s['workers']} workers {s['batch_s']} s: "
             f"{s['speedup']}x; identical: {s['identical']}; worker peak RSS {s['peak_rss_mb']} MB"
+        )
+        print(
+            f"CPU (user + sys): serial replays {s['serial_cpu_s']} s, batch {s['batch_cpu_s']} s "
+            f"(of which the sessions' tasks {s['sessions_cpu_s']} s)"
         )
     if "overhead" in report:
         o = report["overhead"]
