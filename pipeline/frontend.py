@@ -373,8 +373,12 @@ class FrontEnd:
             import pipeline.place
 
             pipeline.place.warm_up()
-            image[:, :: max(1, w // 16)] = 255
-            self._recognizer(self.place_model).update(image)
+            # clean bars, not the noise: the edge thresholds follow the image's noise, and on the
+            # noisy frame no boundary was long enough to reach the line fit's kernels
+            bars = np.zeros_like(image)
+            for x in range(w // 32, w, max(1, w // 8)):
+                bars[:, x : x + max(2, w // 64)] = 200
+            self._recognizer(self.place_model).update(bars)
         elif stage == "layout":
             import pipeline.layout
 
