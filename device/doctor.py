@@ -583,8 +583,18 @@ def check_place_model(config, calibration) -> Check:
         what = f"the simulated helmet's place model {path}"
     try:
         model = PlaceModel.load(path)
+        fov = None
+        if model.elevation_deg is not None:  # a LIS model with a band serves any camera that
+            from pipeline.lines import BearingTable  # sees enough of it, as the stage accepts
+            from pipeline.lis import field_of_view
+
+            fov = field_of_view(BearingTable.from_calibration(calibration))
         model.check_compatible(
-            descriptor="lis", n=model.n, fingerprint=calibration.fingerprint(), what=what
+            descriptor="lis",
+            n=model.n,
+            fingerprint=calibration.fingerprint(),
+            field_of_view=fov,
+            what=what,
         )
         model.check_settings(settings.place, what=what)
     except ModelError as exc:

@@ -32,6 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from device.recorder import TOPIC_FLOOR, TOPIC_LAYOUT, TOPIC_PLACE
 from hal.recording.schemas import TOPIC_IMAGE
 
 log = logging.getLogger(__name__)
@@ -46,6 +47,10 @@ IMAGE_SCHEMAS = frozenset(
         "foxglove.RawImage",
     }
 )
+#: topics whose last message is the session's state until the next one (the place, the layout, its
+#: floor: each sent only when it changes): a client that subscribes later gets the last one at once
+#: (ROS's latched topics), not an empty panel until the wearer's next change
+LATCHED_TOPICS = frozenset({TOPIC_PLACE, TOPIC_LAYOUT, TOPIC_FLOOR})
 _UNKNOWN_CHANNEL = re.compile(r"[Uu]nknown channel(?: ID)?:\s*(\d+)")
 _LISTEN_EXPECTED = "[HOST:]PORT, e.g. 8765, 127.0.0.1:8765 or [::1]:8765 (port 0-65535)"
 
@@ -96,6 +101,7 @@ class _Channel:
     image: bool
     queue: collections.deque
     fox: Any = None  # the SDK's channel, made by the sender thread
+    last: tuple[int, bytes] | None = None  # a latched topic's last message (log time, data)
 
 
 class ChannelQueues:
@@ -115,6 +121,8 @@ class ChannelQueues:
 
     def put(self, channel_id: int, log_time: int, data: bytes) -> None:
         channel = self.channels[channel_id]
+        if channel.topic in LATCHED_TOPICS:
+            channel.last = (log_time, data)
         if len(channel.queue) == channel.queue.maxlen:
             self.dropped[channel.topic] += 1  # the deque drops its oldest
         self._seq += 1
@@ -354,6 +362,11 @@ class LiveView:
     def _on_subscribe(self, fox_id: int, topic: str, delta: int) -> None:
         with self._wake:
             self._subscribed[fox_id] += delta
+            if delta > 0:  # a latched topic's last message again, for the new client
+                for channel_id, channel in self._channels.items():
+                    if channel.last is not None and channel.fox is not None:
+                        if channel.fox.id() == fox_id:
+                            self._queues.put(channel_id, *channel.last)
             self._wake.notify_all()
         log.info("live view: %s %s", "subscribed" if delta > 0 else "unsubscribed", topic)
 

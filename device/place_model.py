@@ -1,19 +1,18 @@
 """The default place model of the simulated helmet: made at set-up, loaded by the daemon.
 
 A place model is made through one calibration (``omnihelm train``); a LIS model classifies the
-frames of any camera that sees its band of elevations. This one bins the default band,
-:data:`pipeline.lis.HORIZON_BAND_DEG` (-20..20 degrees about the horizon), not the simulated
-mirror's whole field of view (-41.4..23.9 deg): the horizon band is what the helmets' mirrors
-share (the simulated one at every size, the real Mei mirror of ``outdoor_mei.yaml``, -20.0..23.7;
-the reasons in :mod:`pipeline.lis`), so this model serves any helmet that sees it as a start
-until the helmet has its own, and a camera that does not (the lab's downward OCam crop,
--87.7..-32.4) is refused, saying which elevations are missing. A real helmet is configured with
-its own (``[pipeline] place_model``). The simulated helmet's (``omnihelm run`` with no
-arguments) is made by ``omnihelm train --sim``, which the set-up step (``make``'s venv target)
-runs: the daemon only
-loads it, and without it starts with the place slot empty and the reason naming that command
-(nothing is trained on the start path). It is trained on a DIFFERENT building than the built-in
-route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
+frames of any camera that sees enough of its band of elevations (on the rings both see). This one
+bins the default band, :data:`pipeline.lis.HORIZON_BAND_DEG` (-20..20 degrees about the horizon),
+not the simulated mirror's whole field of view (-41.4..23.9 deg): the horizon band is what the
+helmets' mirrors share (the simulated one at every size, the real Mei mirror of
+``outdoor_mei.yaml``, -20.0..23.7; the reasons in :mod:`pipeline.lis`), so this model serves any
+helmet that sees it as a start until the helmet has its own, and a camera that does not (the lab's
+downward OCam crop, -87.7..-32.4) is refused, saying which elevations are missing. A real helmet is
+configured with its own (``[pipeline] place_model``). The simulated helmet's (``omnihelm run`` with
+no arguments) is made by ``omnihelm train --sim``, which the set-up step (``make``'s venv target)
+runs: the daemon only loads it, and without it starts with the place slot empty and the reason
+naming that command (nothing is trained on the start path). It is trained on a DIFFERENT building
+than the built-in route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
 :data:`TRAIN_FRAMES`), so the route's place events are a test of generalisation, not a replay of
 the training set. Deterministic: the same seeds give the same model, byte for byte.
 

@@ -26,7 +26,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.lines import BearingTable, LineConfig, LineSet, extract_lines
-from pipeline.lis import LisConfig, LisDescriptor, check_field_of_view, describe, field_of_view
+from pipeline.lis import (
+    LisConfig,
+    LisDescriptor,
+    check_field_of_view,
+    describe,
+    field_of_view,
+    overlap_rings,
+    restrict_rings,
+)
 from pipeline.vanishing import VanishingConfig, VanishingPoints, classify_lines
 
 #: descriptor name -> (module, factory)
@@ -85,14 +93,21 @@ class LisDescriber:
     lis
         The grid's other settings (``reference_deg``; ``elevation_deg`` given is kept, None is the
         camera's field of view); its ``n`` is ``n``.
+    rings : (k0, k1), optional
+        Bin only the rings ``k0 <= ring < k1`` (the rest 0, each descriptor normalised over
+        these: :func:`pipeline.lis.restrict_rings`): the rings a place model and this camera
+        both see (:meth:`pipeline.place.PlaceModel.for_camera`). None: the rings this camera
+        sees of the band (:func:`pipeline.lis.overlap_rings`; all of them on a camera that
+        sees the band).
     clock
         Seconds counter for the timings (injectable for tests).
 
     Raises
     ------
     ValueError
-        The camera does not see the band (:func:`pipeline.lis.check_field_of_view`: its rings
-        would be empty), one line naming both bands and the setting.
+        The camera sees too little of the band (:func:`pipeline.lis.check_field_of_view`: the
+        rings it sees span less than :data:`pipeline.lis.MIN_OVERLAP_DEG`), one line naming
+        both bands and the setting.
 
     Attributes
     ----------
@@ -100,6 +115,8 @@ class LisDescriber:
         The grid, ``elevation_deg`` resolved.
     field_of_view : (lo, hi)
         The camera's :func:`pipeline.lis.field_of_view`, degrees.
+    rings : (k0, k1)
+        The rings binned (``(0, n)``: all).
     """
 
     name = "lis"
@@ -113,6 +130,7 @@ class LisDescriber:
         lines: LineConfig | None = None,
         vanishing: VanishingConfig | None = None,
         lis: LisConfig | None = None,
+        rings: tuple[int, int] | None = None,
         clock=time.perf_counter,
     ) -> None:
         self.table = table
@@ -126,6 +144,12 @@ class LisDescriber:
                 '("" for its own field of view)'
             )
         self.config = LisConfig(n=n, elevation_deg=band, reference_deg=lis.reference_deg)
+        if rings is None:
+            rings = overlap_rings(band, n, self.field_of_view)
+        k0, k1 = (int(k) for k in rings)
+        if not 0 <= k0 < k1 <= n:
+            raise ValueError(f"LIS rings: expected 0 <= k0 < k1 <= {n}, got {rings!r}")
+        self.rings = (k0, k1)
         self.n = self.config.n
         self.size = self.config.size
         self.line_config = lines or LineConfig()
@@ -140,6 +164,9 @@ class LisDescriber:
         vps, labels = classify_lines(lines, gravity_cam, self.vanishing_config)
         t2 = self.clock()
         desc = describe(lines, labels, self.config, vps, gravity_cam)
+        if self.rings != (0, self.n):
+            values = restrict_rings(desc.values, self.n, self.rings)
+            desc = LisDescriptor(values, desc.orientation_deg, desc.n)
         t3 = self.clock()
         timings = {
             "lines_ms": 1e3 * (t1 - t0),

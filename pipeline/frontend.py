@@ -392,8 +392,10 @@ class FrontEnd:
             self._recognizer(self.place_model).update(bars)
         elif stage == "layout":
             import pipeline.layout
+            import pipeline.layout_fusion
 
             pipeline.layout.warm_up()
+            pipeline.layout_fusion.warm_up()
         elif stage not in STAGES:
             raise ValueError(f"stage {stage!r}: expected one of {', '.join(STAGES)}")
 

@@ -23,7 +23,10 @@ orientation map; the same steps and priors for every place):
    upper lines where the floor/ceiling pairs agree on one: a cable trunking under a ceiling
    boundary out of view), each of the four sides takes its
    ``per_side`` strongest floor candidates and ceiling candidates (scaled by ``c``), or no wall
-   (an open side, as a corridor's end). Every combination is a box ``(+a, -a, +b, -b, c)``.
+   (an open side, as a corridor's end), and walls out of view that a corner places (a wall
+   nearer than the floor's lowest ray has no boundary line in view: an adjacent wall's
+   distance times the azimuth ratio of a vertical line at their corner, :func:`_corner_walls`,
+   kept only with that adjacent wall). Every combination is a box ``(+a, -a, +b, -b, c)``.
    With several heights the height is chosen first (:func:`_best_box`): the boxes whose walls
    only the floor candidates place (metric whatever ``c``), scored with the boundary term of
    the upper lines at each ``c`` (the height where the sides' wall-ceiling lines fall on the
@@ -86,12 +89,18 @@ import numpy as np
 
 from pipeline.geometry import nominal_down
 from pipeline.kernels.layout import (
+    _boundary_lines,
     _floor_before_lines,
     _orientation_map,
     _orientation_quadrant_scores,
     _quadrant_scores,
 )
-from pipeline.kernels.layout_shapes import polygon_consistency, step_gains, stepped_polygon
+from pipeline.kernels.layout_shapes import (
+    polygon_consistency,
+    step_gains,
+    stepped_polygon,
+    wall_coverage,
+)
 from pipeline.layout_shapes import (
     ShapeConfig,
     ceiling_observed,
@@ -166,6 +175,9 @@ class LayoutConfig:
         no worse through helmet-1280 and helmet-tilt10, which did not take part in the choice.
     orientation_sample_deg
         Spacing of the orientation map's directions on the sphere (3 deg).
+    corner_walls
+        Walls out of view placed by their corners tried per side at most
+        (:func:`_corner_walls`; 4; 0: off).
     shapes
         The shapes beyond the box (Manhattan polygons;
         :class:`pipeline.layout_shapes.ShapeConfig`).
@@ -193,6 +205,7 @@ class LayoutConfig:
     opening_max_m: float = tunable(2.5, gt=0)
     orientation_weight: float = tunable(0.5, ge=0)
     orientation_sample_deg: float = tunable(3.0, gt=0, le=20)
+    corner_walls: int = tunable(4, ge=0)
     shapes: ShapeConfig = ShapeConfig()
 
     def __post_init__(self) -> None:
@@ -629,24 +642,13 @@ def _candidates(
     if not len(idx):
         return []
     starts = np.cumsum(counts) - counts  # of each line in the gathered points
-    owner = np.repeat(np.arange(len(idx)), counts)
     points = np.repeat(lines.offsets[idx] - starts, counts) + np.arange(counts.sum())
-    B = lines.bearings[points] @ axes.T  # (P, 3): a, b, up
-    up = B[:, 2]
-    below = np.minimum.reduceat(-up, starts) > sin_min  # every point below the horizon
-    above = np.minimum.reduceat(up, starts) > sin_min
-    with np.errstate(divide="ignore"):
-        scale = np.where(np.repeat(below, counts), h / -up, 1.0 / up)
-    axis = np.where(labels[idx] == HORIZONTAL_1, 0, 1)  # VP2 lines run along a
-    along_i = np.repeat(axis, counts)
-    P = B[:, :2] * scale[:, None]
-    rows = np.arange(len(P))
-    along, across = P[rows, along_i], P[rows, 1 - along_i]
-    order = np.lexsort((across, owner))  # each line's points by their perpendicular coordinate
-    s = across[order]
-    mid = starts + counts // 2
-    median = np.where(counts % 2 == 1, s[mid], 0.5 * (s[mid - 1] + s[mid]))
-    lo, hi = np.minimum.reduceat(along, starts), np.maximum.reduceat(along, starts)
+    B = np.ascontiguousarray(lines.bearings[points] @ axes.T)  # (P, 3): a, b, up
+    axis = np.where(labels[idx] == HORIZONTAL_1, 0, 1).astype(np.int64)  # VP2 lines run along a
+    n = len(idx)
+    below, above = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    median, lo, hi = np.empty(n), np.empty(n), np.empty(n)
+    _boundary_lines(B, starts, counts, axis, h, sin_min, below, above, median, lo, hi)
     return [
         _Candidate(
             int(axis[k]),
@@ -702,8 +704,8 @@ def _discount_contradicted(
         n,
     )
     weight = {i: cands[i].weight - int(k) for i, k in zip(floor, n, strict=True)}
-    return [
-        replace(c, weight=weight[i]) if i in weight else c
+    return [  # new candidates, not dataclasses.replace (8x its cost), the same fields
+        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line) if i in weight else c
         for i, c in enumerate(cands)
         if weight.get(i, 1) > 0
     ]
@@ -733,6 +735,22 @@ def _sphere_directions(spacing_deg: float) -> np.ndarray:
 
 #: azimuth sectors (about the camera's z axis) in which the image's field of view is judged
 _FOV_SECTORS = 36
+
+
+@functools.lru_cache(maxsize=4)
+def _sphere_fov_keys(spacing_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Of :func:`_sphere_directions` ``(spacing_deg)``: (N,) float64 the angle of each from the
+    camera's z axis, rad, and (N,) int64 its azimuth sector of :data:`_FOV_SECTORS` (made once:
+    the field of view of every search is judged on them)."""
+    S = _sphere_directions(spacing_deg)
+    st = np.arccos(np.clip(S[:, 2], -1.0, 1.0))
+    ss = ((np.arctan2(S[:, 1], S[:, 0]) + math.pi) / (2 * math.pi) * _FOV_SECTORS).astype(
+        np.int64
+    ) % _FOV_SECTORS
+    st.setflags(write=False)
+    ss.setflags(write=False)
+    return st, ss
+
 
 #: a line's pixel within this angle of a swept line touches it (a corner, a vertical line
 #: standing on a floor line) and does not stop the sweep, deg (a few pixels of the lines' fit)
@@ -767,10 +785,7 @@ def _orientation_evidence(
     seen = np.zeros(_FOV_SECTORS, bool)
     seen[sector] = True
     S = _sphere_directions(float(config.orientation_sample_deg))
-    st = np.arccos(np.clip(S[:, 2], -1.0, 1.0))
-    ss = ((np.arctan2(S[:, 1], S[:, 0]) + math.pi) / (2 * math.pi) * _FOV_SECTORS).astype(
-        np.int64
-    ) % _FOV_SECTORS
+    st, ss = _sphere_fov_keys(float(config.orientation_sample_deg))
     S = S[(st >= theta.min()) & (st <= theta.max()) & seen[ss]]
     samples = np.ascontiguousarray(S @ axes.T)
     counts = np.diff(lines.offsets)[used]
@@ -831,7 +846,7 @@ def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutCon
         if not known:
             c = _refine_ceiling(cands, box, c, config)
         ceilings = np.array([c])
-    return _best_box_at(cands, B, cls, h, ceilings, observed, config, orient=orient)
+    return _best_box_at(cands, B, cls, h, ceilings, observed, config, orient=orient, corners=True)
 
 
 def _refine_ceiling(cands, box, c: float, config: LayoutConfig) -> float:
@@ -947,12 +962,15 @@ def _best_box_at(
     walls_from_ceiling: bool | None = None,
     prior: np.ndarray | None = None,
     orient=None,
+    corners: bool = False,
 ):
     """:func:`_best_box` over the given ceilings: the upper candidates count in the boundary term
     if ``observed``, and place walls if ``walls_from_ceiling`` (default: ``observed``);
     ``prior`` (K,) is added to every box of its ceiling; ``orient`` (the samples and labels of
-    :func:`_orientation_evidence`, or None) adds the orientation term. The score returned
-    leaves the orientation term out (it is the consistency's numerator)."""
+    :func:`_orientation_evidence`, or None) adds the orientation term; ``corners`` adds the
+    walls out of view that their corners place (:func:`_corner_walls`; not in the ceiling
+    step, which scores the floor lines' boxes). The score returned leaves the orientation term
+    out (it is the consistency's numerator)."""
     if walls_from_ceiling is None:
         walls_from_ceiling = observed
     if walls_from_ceiling:
@@ -962,6 +980,9 @@ def _best_box_at(
     else:  # the floor lines' walls do not depend on the ceiling
         one = np.stack([_side_distances(cands, s, 1.0, False, config) for s in range(4)])
         dist = np.repeat(one[None], len(ceilings), axis=0)
+    placed_by = {}
+    if corners and config.corner_walls > 0:
+        dist, placed_by = _corner_walls(dist, B, cls, h, config)
     # the distances are packed before their inf padding: one inf (an open side) is enough
     n_open = int((~np.isfinite(dist)).sum(axis=2).min())
     dist = np.ascontiguousarray(dist[:, :, : dist.shape[2] - max(n_open - 1, 0)])
@@ -988,6 +1009,22 @@ def _best_box_at(
     if prior is not None:
         sup[:, 0] += np.asarray(prior, np.float64)[:, None]
     k, i0, i1, j0, j1 = _argmax_box(q, sup)
+    while placed_by:  # a wall its corner places stands only with the wall of that corner
+        idx = (i0, i1, j0, j1)
+        wrong = [
+            s
+            for s in range(4)
+            if (k, s, idx[s]) in placed_by
+            and not any(
+                abs(dist[k, t, idx[t]] - d) < max(config.merge_m, config.merge_rel * d)
+                for t, d in placed_by[k, s, idx[s]]
+            )
+        ]
+        if not wrong:
+            break
+        for s in wrong:
+            sup[k, s, idx[s]] = -np.inf
+        k, i0, i1, j0, j1 = _argmax_box(q, sup)
     score = (
         q[0, 2][k, i0, j0]
         + q[0, 3][k, i0, j1]
@@ -1005,6 +1042,82 @@ def _best_box_at(
             om[0, 2][k, i0, j0] + om[0, 3][k, i0, j1] + om[1, 2][k, i1, j0] + om[1, 3][k, i1, j1]
         )
     return tuple(float(d) for d in box), score, float(ceilings[k])
+
+
+def _corner_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config):
+    """``dist`` (K, 4, N) with, per ceiling and side, up to ``corner_walls`` more distances:
+    walls whose floor boundary is out of view, placed by a corner; and which adjacent wall
+    places each, ``{(k, side, slot): [(adjacent side, its distance), ...]}``.
+
+    A wall nearer than the floor's lowest ray reaches (the rim: ``h / tan`` of the lowest
+    elevation the edge pixels ``B`` show) has no wall-floor boundary in view, and its
+    wall-ceiling boundary is above the mirror's field too in a small room, so no candidate
+    line places it and the box search would give the room beyond the next line seen (a floor
+    line through a door, a rug's edge). Its distance is still fixed by a corner: a Manhattan
+    box's corner azimuths fix its shape up to scale (Lee, Hebert, Kanade 2009's corner
+    reasoning; Zhang et al.'s PanoContext), and the vertical line standing at the junction of
+    two walls gives the corner's azimuth; with the adjacent wall's distance ``d`` from its own
+    boundary (floor or ceiling line, whichever is in view) the corner at azimuth ``(u, v)``
+    (the wall's normal and the adjacent wall's normal coordinates of the vertical line's
+    bearing) places the wall at ``d |u| / |v|``. Tried only where that corner's foot is
+    nearer than the rim (else its boundary would be in view), beyond ``min_wall_m`` and not
+    within the merge tolerance of a distance already tried; the strongest (vertical-line
+    pixels at the corner's azimuth, 1-deg bins) first. Such a wall has no boundary term and
+    no coverage in the confidence (it is not measured by a boundary line), and
+    :func:`_best_box_at` keeps it only in a box with the adjacent wall that placed it.
+    """
+    V = B[cls == VERTICAL]
+    if not len(V):
+        return dist, {}
+    lowest = math.asin(min(max(-float(B[:, 2].min()), 1e-6), 1.0))
+    rim = h / math.tan(lowest)
+    _, inverse = np.unique(
+        np.round(np.arctan2(V[:, 1], V[:, 0]) / math.radians(1.0)), return_inverse=True
+    )
+    weight = np.bincount(inverse)
+    uv = np.stack([np.bincount(inverse, V[:, i]) for i in (0, 1)], axis=1)  # mean direction
+    uv = uv[np.argsort(-weight, kind="stable")]  # the strongest corners first
+    K, _, N = dist.shape
+    M = config.corner_walls
+    out = np.full((K, 4, N + M), np.inf)
+    out[:, :, :N] = dist
+    placed_by: dict = {}
+    for k in range(K):
+        if k and np.array_equal(dist[k], dist[k - 1]):  # the floor lines' walls, every c
+            out[k] = out[k - 1]
+            placed_by.update({(k, s, i): by for (kk, s, i), by in placed_by.items() if kk == k - 1})
+            continue
+        for side in range(4):
+            n, sign = (0 if side < 2 else 1), (1.0 if side % 2 == 0 else -1.0)
+            own, other = uv[:, n] * sign, uv[:, 1 - n]  # along the side's normal, the other's
+            tried = [float(d) for d in dist[k, side] if math.isfinite(d)]
+            n_found = len(tried)
+            proposals = []  # (corner rank, the wall's rank, x, adjacent side, its distance)
+            for t in (2, 3) if n == 0 else (0, 1):
+                d = dist[k, t][np.isfinite(dist[k, t])]
+                at = (own > 0) & (other * (1.0 if t % 2 == 0 else -1.0) > 0)
+                if not len(d) or not at.any():
+                    continue
+                rank = np.flatnonzero(at)
+                x = d[None, :] * (own[rank] / np.abs(other[rank]))[:, None]  # (corners, walls)
+                ok = (x >= config.min_wall_m) & (np.hypot(x, d[None, :]) < rim)
+                for i, j in zip(*np.nonzero(ok), strict=True):
+                    proposals.append((int(rank[i]), int(j), float(x[i, j]), t, float(d[j])))
+            for *_, x, t, d in sorted(proposals):  # the strongest corners and walls first
+                near = [
+                    i
+                    for i, f in enumerate(tried)
+                    if abs(x - f) < max(config.merge_m, config.merge_rel * f)
+                ]
+                if near:  # tried already; a corner wall may have several corners
+                    if near[0] >= n_found:
+                        placed_by[k, side, near[0]].append((t, d))
+                    continue
+                if len(tried) - n_found < M:
+                    placed_by[k, side, len(tried)] = [(t, d)]
+                    tried.append(x)
+            out[k, side, : len(tried)] = tried
+    return out, placed_by
 
 
 def _argmax_box(q: dict, sup: np.ndarray) -> tuple[int, int, int, int, int]:
@@ -1136,6 +1249,10 @@ def warm_up() -> None:
     )
     one = np.ones(1)
     _floor_before_lines(np.ones((1, 2)), np.zeros(1, np.int64), one, -one, one, one, np.zeros(1))
+    flags, n0 = np.zeros(1, np.bool_), np.zeros(1, np.int64)
+    _boundary_lines(
+        B, n0, n0 + 1, n0, 1.7, 0.05, flags, flags.copy(), one.copy(), one.copy(), one.copy()
+    )
     # the polygon's steps (pipeline.layout_shapes), tried on a room's first change too
     V = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
     closed = np.ones(4, np.bool_)
@@ -1149,6 +1266,8 @@ def warm_up() -> None:
     rays = np.r_[B, B]
     step_gains(V, closed, steps, rays, k2, np.ones(2), now, reach, az, M, 1.7, 1.0, params, gains)
     stepped_polygon(V, closed, 0, -2.0, -1.0, 0.0, 0.3, np.empty((8, 2)), np.empty(8, np.bool_))
+    edges = np.c_[np.zeros(1), 2.0 * one, -one, one, one]
+    wall_coverage(edges, edges, M, 1.7, 1.0, -0.7, 0.4, 0.15, 0.05, 0.05)
     # the orientation map and its term (:func:`_orientation_evidence`)
     cls = np.array([1], np.int8)
     labels = np.zeros(1, np.int8)

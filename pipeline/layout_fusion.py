@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipeline.kernels.layout_fusion import merge_pieces
 from pipeline.layout import (
     Layout,
     LayoutConfig,
@@ -148,14 +149,15 @@ def move(
         along, across = x.axis, 1 - x.axis  # past axes: along the wall, across it
         lo = sign[along] * x.lo + q[to[along]] / scale
         hi = sign[along] * x.hi + q[to[along]] / scale
-        out.append(
-            replace(
-                x,
-                axis=0 if to[along] == 0 else 1,
-                offset=sign[across] * x.offset + q[to[across]] / scale,
-                lo=min(lo, hi),
-                hi=max(lo, hi),
-                line=x.line if same else -1,
+        out.append(  # a new candidate, not dataclasses.replace: 8x faster, the same fields
+            _Candidate(
+                0 if to[along] == 0 else 1,
+                sign[across] * x.offset + q[to[across]] / scale,
+                min(lo, hi),
+                max(lo, hi),
+                x.weight,
+                x.ceiling,
+                x.line if same else -1,
             )
         )
     classes = ev.classes
@@ -181,55 +183,52 @@ def merge(
     first, each later one joining the candidate of its axis, side and kind within the merge
     tolerance that has no piece of its frame yet (else a new one). Offset: the weighted mean of
     its pieces; extent: their union; weight: their sum over the number of frames (rounded,
-    at least 1); line: the current frame's piece's, else -1."""
+    at least 1); line: the current frame's piece's, else -1. The loop over the pieces is the
+    kernel :func:`pipeline.kernels.layout_fusion.merge_pieces`."""
     n = max(len(per_frame), 1)
     pieces = sorted(
         ((x, k) for k, cands in enumerate(per_frame) for x in cands), key=lambda p: -p[0].weight
     )
-    groups: list[dict] = []
-    for x, k in pieces:
-        tol = max(layout.merge_m / (c_ref if x.ceiling else 1.0), layout.merge_rel * abs(x.offset))
-        best = None
-        for g in groups:
-            if (g["axis"], g["ceiling"]) != (x.axis, x.ceiling) or k in g["frames"]:
-                continue
-            gap = abs(g["offset"] - x.offset)
-            if g["offset"] * x.offset > 0 and gap < tol:
-                if best is None or gap < abs(best["offset"] - x.offset):
-                    best = g
-        if best is None:
-            groups.append(
-                {
-                    "axis": x.axis,
-                    "ceiling": x.ceiling,
-                    "frames": {k},
-                    "w": float(x.weight),
-                    "wo": x.weight * x.offset,
-                    "offset": x.offset,
-                    "lo": x.lo,
-                    "hi": x.hi,
-                    "line": x.line if k == current else -1,
-                }
-            )
-            continue
-        best["frames"].add(k)
-        best["w"] += x.weight
-        best["wo"] += x.weight * x.offset
-        best["offset"] = best["wo"] / best["w"]
-        best["lo"], best["hi"] = min(best["lo"], x.lo), max(best["hi"], x.hi)
-        if k == current:
-            best["line"] = x.line
+    if not pieces:
+        return []
+    axis = np.array([x.axis for x, _ in pieces], np.int64)
+    ceiling = np.array([x.ceiling for x, _ in pieces], np.bool_)
+    offset = np.array([x.offset for x, _ in pieces], np.float64)
+    frame = np.array([k for _, k in pieces], np.int64)
+    # an upper line's offset is per unit of the ceiling's height, and so its tolerance
+    tol = np.maximum(
+        np.where(ceiling, layout.merge_m / c_ref, layout.merge_m), layout.merge_rel * np.abs(offset)
+    )
+    group = np.empty(len(pieces), np.int64)
+    out = np.empty((len(pieces), 5))
+    count = merge_pieces(
+        axis,
+        ceiling,
+        offset,
+        np.array([x.lo for x, _ in pieces], np.float64),
+        np.array([x.hi for x, _ in pieces], np.float64),
+        np.array([x.weight for x, _ in pieces], np.float64),
+        frame,
+        tol,
+        n,
+        group,
+        out,
+    )
+    _, first = np.unique(group, return_index=True)  # each group's first piece: axis, kind
+    lines = np.full(count, -1, np.int64)
+    for p in np.flatnonzero(frame == current):
+        lines[group[p]] = pieces[p][0].line
     return [
         _Candidate(
-            g["axis"],
-            float(g["offset"]),
-            float(g["lo"]),
-            float(g["hi"]),
-            max(1, round(g["w"] / n)),
-            g["ceiling"],
-            g["line"],
+            int(axis[first[g]]),
+            float(out[g, 2]),
+            float(out[g, 3]),
+            float(out[g, 4]),
+            max(1, round(float(out[g, 0]) / n)),
+            pieces[first[g]][0].ceiling,
+            int(lines[g]),
         )
-        for g in groups
+        for g in range(count)
     ]
 
 
@@ -360,6 +359,25 @@ class RoomLayout:
         return fused
 
 
+def warm_up() -> None:
+    """Compile (or load from the numba cache) the fusion's kernel, so that the first fused
+    search of a place does not wait for it (the front end's layout warm-up calls it)."""
+    one = np.ones(1)
+    merge_pieces(
+        np.zeros(1, np.int64),
+        np.zeros(1, np.bool_),
+        one,
+        -one,
+        one,
+        one,
+        np.zeros(1, np.int64),
+        one,
+        1,
+        np.empty(1, np.int64),
+        np.empty((1, 5)),
+    )
+
+
 def same_layout(a: Layout | None, b: Layout | None, layout: LayoutConfig) -> bool:
     """Whether two layouts of one place are the same for the wearer within the layout's own
     resolution: both without a floor, or the same open sides, corners and each floor extent
@@ -390,4 +408,5 @@ __all__ = [
     "merge",
     "move",
     "same_layout",
+    "warm_up",
 ]

@@ -53,7 +53,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.kernels.layout_shapes import polygon_consistency, step_gains, stepped_polygon
+from pipeline.kernels.layout_shapes import (
+    polygon_consistency,
+    step_gains,
+    stepped_polygon,
+    wall_coverage,
+)
 from pipeline.tunables import check_ranges, tunable
 
 
@@ -285,43 +290,29 @@ def _coverage(shape: Shape, old: Shape, M: np.ndarray, h: float, ceiling: float,
     floor boundary there (or its ceiling boundary, when the ceiling candidates count) is within
     the elevations ``view`` (min, max of the sines of the edge pixels' elevations) the camera
     sees. Covered: within the extent of a candidate on the wall (its offset within the merge
-    tolerance). Sampled every 5 cm.
+    tolerance). Sampled every 5 cm (the kernel
+    :func:`pipeline.kernels.layout_shapes.wall_coverage`).
     """
-    step = 0.05
-    edges = list(shape.edges())
-    olds = [e for e in old.edges() if e[4]] if old is not shape else []
-    pts, covered = [], []
-    for axis, offset, lo, hi, closed in edges:
-        if not closed:
-            continue
-        t = lo + step * (np.arange(max(int((hi - lo) / step), 1)) + 0.5)
-        fresh = np.ones(len(t), bool)
-        for ax, off, a, b, _ in olds:
-            if ax == axis and abs(off - offset) < 1e-9:
-                fresh &= ~((t >= a - 1e-9) & (t <= b + 1e-9))
-        t = t[fresh]
-        mine = (M[:, 0] == axis) & (M[:, 1] * offset > 0)
-        mine &= np.abs(M[:, 1] - offset) < _tol(offset, config)
-        covered.append(((t[:, None] >= M[mine, 2]) & (t[:, None] <= M[mine, 3])).any(axis=1))
-        P = np.zeros((len(t), 2))
-        P[:, axis], P[:, 1 - axis] = t, offset
-        pts.append(P)
-    if not pts or not sum(len(p) for p in pts):
-        return 0.0, 0.0
-    P, cov = np.concatenate(pts), np.concatenate(covered)
-    blocked = np.zeros(len(P), bool)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for axis, offset, lo, hi, _ in edges:
-            s = offset / P[:, 1 - axis]  # where the sight line meets the edge's line
-            at = s * P[:, axis]
-            blocked |= (s > 0) & (s < 1 - 1e-6) & (at >= lo) & (at <= hi)
-    r = np.linalg.norm(P, axis=1)
-    floor_seen = -h / np.hypot(r, h) >= view[0]
-    upper_seen = ceiling / np.hypot(r, ceiling) <= view[1]
-    seen = ~blocked & (floor_seen | upper_seen)
-    if not seen.any():
-        return 0.0, 0.0
-    return float(cov[seen].mean()), float(seen.sum() * step)
+    edges = _edge_table(shape)
+    olds = _edge_table(old) if old is not shape else np.zeros((0, 5))
+    olds = olds[olds[:, 4] > 0]
+    return wall_coverage(
+        edges,
+        np.ascontiguousarray(olds),
+        np.ascontiguousarray(M, dtype=np.float64),
+        h,
+        ceiling,
+        view[0],
+        view[1],
+        config.merge_m,
+        config.merge_rel,
+        0.05,
+    )
+
+
+def _edge_table(shape: Shape) -> np.ndarray:
+    """(n, 5) float64: :meth:`Shape.edges` as rows (axis, offset, lo, hi, closed as 1.0 / 0.0)."""
+    return np.array(list(shape.edges()), np.float64).reshape(-1, 5)
 
 
 def _metric(cands, ceiling: float) -> np.ndarray:

@@ -106,7 +106,9 @@ class LineConfig:
       (:meth:`min_pixels`; ``N^2`` the pairs of end points, Desolneux et al.'s number of tests):
       20 px on the simulator's 640x480 frames (it keeps their short door jambs; ``p`` was
       chosen for that), 21 px at 1024x768, 22 px at 1280x1024. An angle instead (7.3 deg = 20
-      px at 640x480) would be 32 px at 1024x768 and lose the short wall edges the layout needs;
+      px at 640x480) would be 32 px at 1024x768 and lose the short wall edges the layout needs
+      (measured: ``omnihelm eval layout`` room IoU 0.910 -> 0.871, cluttered room 0.807 ->
+      0.692, ceiling estimated; ``docs/place.md``);
     - ``min_sample_deg`` 2.9184 (8 px), ``gap_deg`` 1.4592 (4 px), ``pair_window_deg`` 5.8368
       (16 px): the RANSAC samples' spread, the largest gap within a line, and how far along
       the boundary the second sample is drawn, the seed's pixel values;

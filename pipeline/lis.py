@@ -29,8 +29,11 @@ of ``indoor_lab_catadioptric_1920x1080.jpg`` looks down, -87.7..-32.4) is refuse
 it is configured with a band it sees. ``elevation_deg`` None is the camera's own field of view,
 resolved by :meth:`LisConfig.for_table` (a model for that camera alone). A place model records
 the band its bins span and its camera's field of view, and another camera can use the model when
-its field of view covers that band (:func:`check_field_of_view`), so a model made with the
-default band through any helmet's mirror classifies the frames of any other.
+the rings of that band both cameras see span at least :data:`MIN_OVERLAP_DEG`
+(:func:`check_field_of_view`): both descriptors are then compared on those rings alone, each
+normalised over them (:func:`overlap_rings`, :func:`restrict_rings`), so a model made with the
+default band through any helmet's mirror classifies the frames of any other, and of a mirror
+that sees only part of the band.
 
 Three histograms of ``4n * n`` bins count the edge pixels of the lines of each kind in each bin:
 ``h_VVP`` (vertical-VP lines), ``h_HVP`` (both horizontal VPs, so the two cannot be swapped) and
@@ -45,19 +48,22 @@ Layout of ``values`` (``3 * 4n * n`` float64): ``[h_VVP, h_HVP, h_nal]``, each s
 
 **Rotation reference** (*choice*; the paper rolls the histograms so that the sector of most
 vertical edges comes first). A Manhattan room has four horizontal directions 90 degrees apart,
-and the frame's horizontal vanishing points give them: ``theta`` is their azimuth modulo
-90 degrees, the two VPs averaged on the circle of ``4 theta`` weighted by their lines' pixels,
-in [0, 90). The reference follows a turn of the wearer continuously (the VPs do) and is the same
-for every n. Which of the four quadrants comes first cannot be chosen stably: any rule that
-picks one (the quadrant of most vertical edges) swaps when two quadrants' counts swap: on 24
-turned frames of 4 shared real rooms through the helmet's calibration it swapped once (L1 157 of
-200, against a median of 44), the vertical-edge arc alone 6 times. So the descriptors are
-compared over the four quadrant shifts (:func:`distance`, as OmniGist compares its four
-sectors): the quadrant is not chosen at all. Without a horizontal VP the reference falls back to
-the start of the ``reference_deg`` (22.5 degree) arc that holds the most vertical-line edge
-pixels, found on a 0.5-degree histogram of their azimuths (circular sliding sum, the peak refined
-by a parabola); ``reference_deg = 0``: the paper's sector of most vertical edges. No horizontal
-VP and no vertical edge: ``theta = 0``.
+and the lines of the frame's horizontal vanishing points give them: ``theta`` is their azimuth
+modulo 90 degrees, each such line's own horizontal direction (about the vertical, or about the
+frame's vertical VP when the two disagree and the lines agree better about it) averaged on the
+circle of ``4 theta``, weighted by its edge pixels *inside the band* (:func:`manhattan_angle`:
+the evidence two cameras that see the band share), in [0, 90). The reference follows a turn of
+the wearer continuously (the lines do) and is the same for every n. Which of the four quadrants
+comes first cannot be chosen stably: any rule that picks one (the quadrant of most vertical
+edges) swaps when two quadrants' counts swap: on 24 turned frames of 4 shared real rooms through
+the helmet's calibration it swapped once (L1 157 of 200, against a median of 44), the
+vertical-edge arc alone 6 times. So the descriptors are compared over the four quadrant shifts
+(:func:`distance`, as OmniGist compares its four sectors): the quadrant is not chosen at all.
+Without a horizontal VP (or without one of its lines inside the band) the reference falls back
+to the start of the ``reference_deg`` (22.5 degree) arc that holds the most vertical-line edge
+pixels, found on a 0.5-degree histogram of their azimuths (circular sliding sum, the peak
+refined by a parabola); ``reference_deg = 0``: the paper's sector of most vertical edges. No
+horizontal VP and no vertical edge: ``theta = 0``.
 
 Distance: :func:`distance`, the L1 of equation (7) minimised over the four circular shifts of
 ``n`` sectors (90 degrees); :func:`l1` is the plain L1.
@@ -65,7 +71,6 @@ Distance: :func:`distance`, the L1 of equation (7) minimised over the four circu
 
 from __future__ import annotations
 
-import cmath
 import math
 from dataclasses import dataclass
 
@@ -82,9 +87,13 @@ FOV_AZIMUTH_STEP_DEG = 5.0
 #: the default band of the LIS rings, degrees of elevation (module docstring: the band the
 #: helmets' mirrors share, symmetric about the horizon)
 HORIZON_BAND_DEG = (-20.0, 20.0)
-#: a camera may miss this share of the outermost rings' height and still use a model's band
-#: (:func:`check_field_of_view`; *choice*: half a ring keeps most of the ring's edges)
+#: a camera may miss this share of a ring's height and still use the ring (:func:`ring_span`;
+#: *choice*: half a ring keeps most of the ring's edges)
 FOV_RING_SLACK = 0.5
+#: the least elevation, degrees, that the rings a model and a camera both see must span for the
+#: model to classify the camera's frames (:func:`check_field_of_view`; the reasons and the
+#: measurement in docs/place.md)
+MIN_OVERLAP_DEG = 15.0
 
 
 @dataclass(frozen=True)
@@ -214,23 +223,86 @@ def field_of_view(table: BearingTable, down=None) -> tuple[float, float]:
     return band
 
 
+def ring_span(
+    elevation_deg: tuple[float, float], n: int, fov_deg: tuple[float, float] | None
+) -> tuple[int, int]:
+    """The rings ``[k0, k1)`` of the ``n`` rings over ``elevation_deg`` that a camera of field
+    of view ``fov_deg`` (degrees, :func:`field_of_view`; None: all) sees: a ring counts when the
+    camera misses at most :data:`FOV_RING_SLACK` of its height. The rings seen are contiguous
+    (a field of view is one band); ``k0 == k1`` when none is."""
+    lo, hi = (float(x) for x in elevation_deg)
+    n = int(n)
+    if fov_deg is None:
+        return 0, n
+    f0, f1 = (float(x) for x in fov_deg)
+    w = (hi - lo) / n
+    eps = 1e-9 * w
+    k0 = max(0, math.ceil((f0 - lo) / w - FOV_RING_SLACK - eps))
+    k1 = min(n, math.floor((f1 - lo) / w + FOV_RING_SLACK + eps))
+    return (k0, k1) if k0 < k1 else (0, 0)
+
+
+def overlap_rings(
+    elevation_deg: tuple[float, float], n: int, *fovs: tuple[float, float] | None
+) -> tuple[int, int]:
+    """The rings ``[k0, k1)`` every field of view of ``fovs`` sees (:func:`ring_span`; None
+    sees all): the bins a model made through one camera and the frames of another share."""
+    k0, k1 = 0, int(n)
+    for fov in fovs:
+        a, b = ring_span(elevation_deg, n, fov)
+        k0, k1 = max(k0, a), min(k1, b)
+    return (k0, k1) if k0 < k1 else (0, 0)
+
+
 def check_field_of_view(
-    elevation_deg: tuple[float, float], n: int, fov_deg: tuple[float, float]
+    elevation_deg: tuple[float, float],
+    n: int,
+    fov_deg: tuple[float, float],
+    model_fov_deg: tuple[float, float] | None = None,
 ) -> str | None:
     """Why a camera of field of view ``fov_deg`` (degrees, :func:`field_of_view`) cannot give
-    the LIS of ``n`` rings over ``elevation_deg``, one line; None when it can: it sees the band
-    up to :data:`FOV_RING_SLACK` of a ring at either end."""
+    the LIS of ``n`` rings over ``elevation_deg`` (made through a camera of ``model_fov_deg``,
+    None: one that sees the band), one line; None when it can: the rings both see
+    (:func:`overlap_rings`) span at least :data:`MIN_OVERLAP_DEG` of elevation, or every ring
+    of the band (a band narrower than that)."""
     lo, hi = (float(x) for x in elevation_deg)
     f0, f1 = (float(x) for x in fov_deg)
-    slack = FOV_RING_SLACK * (hi - lo) / int(n)
-    if f0 <= lo + slack and f1 >= hi - slack:
+    w = (hi - lo) / int(n)
+    k0, k1 = overlap_rings(elevation_deg, n, fov_deg, model_fov_deg)
+    if (k1 - k0) * w >= min(MIN_OVERLAP_DEG, hi - lo) - 1e-9:
         return None
-    none = " (none of the band)" if f1 <= lo or f0 >= hi else ""
+    both = "none of the band" if k0 == k1 else f"{lo + k0 * w:.1f}..{lo + k1 * w:.1f} deg"
+    made = ""
+    if model_fov_deg is not None:
+        m0, m1 = (float(x) for x in model_fov_deg)
+        made = f", its own camera {m0:.1f}..{m1:.1f}"
     return (
-        f"its LIS rings span elevations {lo:.1f}..{hi:.1f} deg ({n} rings of "
-        f"{(hi - lo) / n:.1f} deg), this camera sees {f0:.1f}..{f1:.1f} deg at every "
-        f"azimuth{none}"
+        f"its LIS rings span elevations {lo:.1f}..{hi:.1f} deg ({n} rings of {w:.1f} deg"
+        f"{made}), this camera sees {f0:.1f}..{f1:.1f} deg at every azimuth: the rings both "
+        f"see span {both}, below the {MIN_OVERLAP_DEG:.0f} deg needed to classify"
     )
+
+
+def restrict_rings(values: np.ndarray, n: int, rings: tuple[int, int]) -> np.ndarray:
+    """``values`` (..., 3 * 4n * n) LIS on the rings ``[k0, k1)`` only: the other rings' bins
+    set to 0 and each descriptor scaled to sum 100 again over the rings kept (0 stays 0), i.e.
+    the edges of each kind in each bin over the edges inside the rings kept, as
+    :func:`describe` normalises over the band. The L1 of two such descriptors is then a
+    distance between two distributions on the same bins, 0..200 whatever the rings kept, so
+    distances over different overlaps compare. float64, a new array."""
+    v = np.array(values, dtype=np.float64)
+    n = int(n)
+    if v.shape[-1] != descriptor_size(n):
+        raise ValueError(f"a LIS has 12 n^2 values (n={n}: {descriptor_size(n)}), got {v.shape}")
+    k0, k1 = (int(k) for k in rings)
+    if not 0 <= k0 < k1 <= n:
+        raise ValueError(f"rings: expected 0 <= k0 < k1 <= {n}, got {k0}, {k1}")
+    grid = v.reshape(*v.shape[:-1], 3, 4 * n, n)
+    grid[..., :k0] = 0.0
+    grid[..., k1:] = 0.0
+    total = grid.sum(axis=(-3, -2, -1), keepdims=True)
+    np.divide(grid * 100.0, total, out=grid, where=total > 0)
+    return grid.reshape(v.shape)
 
 
 @dataclass(frozen=True)
@@ -286,8 +358,9 @@ def describe(
     config
         The grid (``elevation_deg`` None: the whole sphere, -90..90 degrees).
     vps
-        The frame's vanishing points (the same call's): the horizontal ones set the rotation
-        reference (module docstring). None: the vertical-edge arc.
+        The frame's vanishing points (the same call's): the lines of the horizontal ones set
+        the rotation reference (:func:`manhattan_angle`, module docstring). None: the
+        vertical-edge arc.
     gravity_cam : (3,) float, optional
         The vertical in the camera frame (the IMU's, either sign): elevation and azimuth are
         about it. None: the camera's upright.
@@ -323,7 +396,7 @@ def describe(
     total = int(inside.sum())
     if total == 0:
         return LisDescriptor(np.zeros(3 * bins), 0.0, n)
-    theta = None if vps is None else manhattan_angle(vps, lines, labels, down)
+    theta = None if vps is None else manhattan_angle(vps, lines, labels, down, inside)
     if theta is None and config.reference_deg > 0:
         theta = reference_angle(ang[(kind == 0) & inside], config.reference_deg)
     if theta is not None:
@@ -341,24 +414,84 @@ def describe(
     return LisDescriptor(values, ref * 360.0 / S, n)
 
 
+#: the frame's vertical vanishing point and ``down`` within this angle, degrees, are one vertical
+#: to :func:`manhattan_angle` (*choice*: above the vertical VP's own error on a level head, 0.1-1.4
+#: degrees on the simulator's rotation walk; below the tilted head's, docs/place.md); beyond it
+#: the reference is about whichever of the two the lines agree about best
+VERTICAL_AGREE_DEG = 2.0
+
+
 def manhattan_angle(
-    vps: VanishingPoints, lines: LineSet, labels: np.ndarray, down=None
+    vps: VanishingPoints,
+    lines: LineSet,
+    labels: np.ndarray,
+    down=None,
+    inside: np.ndarray | None = None,
 ) -> float | None:
     """The azimuth (:func:`sphere_axes` of ``down``, default the camera's upright) of the
-    room's horizontal directions modulo 90 degrees, radians in [0, pi / 2): each found
-    horizontal VP's azimuth averaged as ``4 theta`` on the circle, weighted by the edge pixels
-    of its lines (labels 2, 3). None without a horizontal VP (or when the two cancel exactly)."""
-    _, e1, e2 = sphere_axes(lines.upright if down is None else down)
-    z = 0j
-    for k, d in enumerate(np.asarray(vps.horizontal, dtype=np.float64)):
-        x, y = float(d @ e1), float(d @ e2)
-        if not np.all(np.isfinite(d)) or math.hypot(x, y) < 1e-9:
-            continue
-        w = float(lines.lengths[labels == HORIZONTAL_1 + k].sum())
-        z += max(w, 1.0) * cmath.exp(4j * math.atan2(y, x))
-    if abs(z) < 1e-12:
+    room's horizontal directions modulo 90 degrees, radians in [0, pi / 2), from the lines of
+    the found horizontal vanishing points of ``vps`` (labels 2, 3) *inside the band*: each
+    line's own horizontal direction ``v x normal`` (a horizontal line's direction is
+    perpendicular to its plane's normal and to the vertical ``v``), averaged as ``4 theta`` on
+    the circle, weighted by its edge pixels inside the band (``inside`` (P,) bool per point;
+    None: all). ``v`` is ``down``; when the frame's vertical vanishing point ``vps.vertical``
+    is more than :data:`VERTICAL_AGREE_DEG` from it, ``v`` is whichever of the two the lines
+    agree about best (the longer resultant of their ``4 theta``, per unit weight).
+
+    *Choice*: the lines, not the vanishing points' fitted directions: on the real rooms one
+    room's VPs lay 10 degrees from its lines' directions through Mei's mirror and not through
+    the helmet's (about a sector), another's 20 degrees through a tilted head, and each room's
+    own frame was then farther than another room's (docs/place.md); inside the band, so that
+    two cameras turn a room's bins on the evidence both see. *Choice*, the vertical: a line
+    near the horizon has its plane near the horizontal, so an error ``e`` of ``v`` turns its
+    direction by about ``e / tan(elevation)`` (``|v x normal|`` is small) and scatters the
+    lines' directions. On the simulator's head-tilt walk ``down`` is far off (the upright prior
+    10.2 degrees at the median, the IMU's gravity of an accelerating head 5.2, 15 at p90) and
+    the vertical VP, against which the lines were classified, 0.4; on a level head the upright
+    is exact and the vertical VP 0.1-1.4 off (the rotation walk), and with an exact gravity a
+    VP several degrees off is the wrong one (the cross-camera eval's tilted camera): so the VP
+    replaces ``down`` only when they disagree and the lines agree better about it. The
+    direction found is horizontal, so its azimuth about a ``down`` a few degrees off errs only
+    to second order. None without a horizontal line in the band (or when they cancel
+    exactly)."""
+    d, e1, e2 = sphere_axes(lines.upright if down is None else down)
+    labels = np.asarray(labels)
+    found = [
+        HORIZONTAL_1 + k
+        for k, v in enumerate(np.asarray(vps.horizontal, dtype=np.float64))
+        if np.all(np.isfinite(v))
+    ]
+    horizontal = np.flatnonzero(np.isin(labels, found))
+    if horizontal.size == 0:
         return None
-    return (math.atan2(z.imag, z.real) / 4.0) % (math.pi / 2.0)
+    counts = np.diff(lines.offsets)
+    if inside is None:
+        w = counts[horizontal].astype(np.float64)
+    else:
+        cum = np.concatenate([[0], np.cumsum(np.asarray(inside, dtype=np.int64))])
+        w = (cum[lines.offsets[horizontal + 1]] - cum[lines.offsets[horizontal]]).astype(np.float64)
+    normals = np.asarray(lines.normals, dtype=np.float64)[horizontal]
+
+    def mean_direction(v: np.ndarray) -> tuple[float | None, float]:
+        # the lines' 4 theta about v: (theta, resultant length / weight in [0, 1])
+        h = np.cross(v, normals)
+        x, y = h @ e1, h @ e2
+        ok = (x * x + y * y > 1e-18) & (w > 0)
+        if not ok.any():
+            return None, 0.0
+        z = complex(np.sum(w[ok] * np.exp(4j * np.arctan2(y[ok], x[ok]))))
+        if abs(z) < 1e-12:
+            return None, 0.0
+        return (math.atan2(z.imag, z.real) / 4.0) % (math.pi / 2.0), abs(z) / float(w[ok].sum())
+
+    theta, r = mean_direction(d)
+    v = np.asarray(vps.vertical, dtype=np.float64)
+    nv = float(np.linalg.norm(v)) if np.all(np.isfinite(v)) else 0.0
+    if nv > 1e-12 and abs(float(v @ d)) / nv < math.cos(math.radians(VERTICAL_AGREE_DEG)):
+        theta_v, r_v = mean_direction(v / nv)
+        if r_v > r:  # the lines agree better about the vertical VP: down is the one off
+            theta = theta_v
+    return theta
 
 
 #: bins per degree of the rotation reference's angle histogram
@@ -452,7 +585,9 @@ __all__ = [
     "FOV_AZIMUTH_STEP_DEG",
     "FOV_RING_SLACK",
     "HORIZON_BAND_DEG",
+    "MIN_OVERLAP_DEG",
     "PAPER_N",
+    "VERTICAL_AGREE_DEG",
     "LisConfig",
     "LisDescriptor",
     "check_field_of_view",
@@ -466,6 +601,9 @@ __all__ = [
     "l1",
     "manhattan_angle",
     "quadrant_shifts",
+    "overlap_rings",
     "reference_angle",
+    "restrict_rings",
+    "ring_span",
     "sphere_axes",
 ]

@@ -4,7 +4,8 @@
   descriptor's name, n and metric, the calibration it was made for and the settings of the lines,
   vanishing points and LIS it was made with (a model used with others is refused, naming the
   setting); a LIS model also records its band of elevations and its camera's field of view, and
-  classifies the frames of any camera that sees the band (:meth:`PlaceModel.check_compatible`);
+  classifies the frames of any camera that sees enough of the band, on the rings both cameras
+  see (:meth:`PlaceModel.check_compatible`, :meth:`PlaceModel.for_camera`);
   saved as ``.npz`` and loaded with ``allow_pickle=False`` (see :meth:`PlaceModel.save`
   for the keys).
 - :func:`nearest`: the label of the nearest training descriptor (1-NN, as the paper), exact. For
@@ -44,7 +45,9 @@ from pipeline.lis import (
     check_field_of_view,
     descriptor_size,
     field_of_view,
+    overlap_rings,
     quadrant_shifts,
+    restrict_rings,
 )
 from pipeline.tunables import check_ranges, tunable
 from pipeline.vanishing import VanishingConfig, VanishingPoints
@@ -131,8 +134,9 @@ class PlaceModel:
     field_of_view : (lo, hi) or None
         The training camera's :func:`pipeline.lis.field_of_view`, degrees.
 
-    A LIS model with ``elevation_deg`` classifies the frames of any camera whose field of view
-    covers the band (:meth:`check_compatible`); one without (made in code) only its own
+    A LIS model with ``elevation_deg`` classifies the frames of any camera that sees enough of
+    the band (:meth:`check_compatible`), on the rings both cameras see (:meth:`for_camera`);
+    one without (made in code) only its own
     calibration's. The other descriptors (image crops, not bearings) only their calibration's.
     """
 
@@ -333,17 +337,19 @@ class PlaceModel:
         what: str = "model",
     ) -> None:
         """Raise :class:`ModelError` unless the model can classify this camera's frames: made
-        with this descriptor and n, and either a LIS band (``elevation_deg``) that the camera's
-        ``field_of_view`` (degrees, :func:`pipeline.lis.field_of_view`) covers
-        (:func:`pipeline.lis.check_field_of_view`; whatever the calibration: rings the camera
-        does not see stay empty), or this calibration (``fingerprint``)."""
+        with this descriptor and n, and either a LIS band (``elevation_deg``) of which this
+        camera's ``field_of_view`` (degrees, :func:`pipeline.lis.field_of_view`) and the
+        model's own camera's both see enough (:func:`pipeline.lis.check_field_of_view`: rings
+        spanning :data:`pipeline.lis.MIN_OVERLAP_DEG`; whatever the calibration: the model then
+        classifies on the rings both see, :meth:`for_camera`), or this calibration
+        (``fingerprint``)."""
         if descriptor != self.descriptor or int(n) != self.n:
             raise ModelError(
                 f"{what}: made with descriptor {self.descriptor!r} n={self.n}, "
                 f"not {descriptor!r} n={n}"
             )
         if self.elevation_deg is not None and field_of_view is not None:
-            why = check_field_of_view(self.elevation_deg, self.n, field_of_view)
+            why = check_field_of_view(self.elevation_deg, self.n, field_of_view, self.field_of_view)
             if why is None:
                 return
             raise ModelError(
@@ -356,6 +362,22 @@ class PlaceModel:
                 f"{what}: made for another calibration ({self.calibration.get('model')} "
                 f"{size}, fingerprint {self.fingerprint}), not this one (fingerprint {fingerprint})"
             )
+
+    def for_camera(self, field_of_view: tuple[float, float] | None) -> tuple[PlaceModel, tuple]:
+        """``(model, rings)``: this model on the rings ``[k0, k1)`` of its band that its own
+        camera and a camera of ``field_of_view`` (degrees) both see
+        (:func:`pipeline.lis.overlap_rings`), its descriptors restricted to them and normalised
+        over them (:func:`pipeline.lis.restrict_rings`), to compare with that camera's frames
+        binned on the same rings (:class:`pipeline.descriptors.LisDescriber`'s ``rings``).
+        Itself and ``(0, n)`` when both see every ring, or for a model without a band. Call
+        :meth:`check_compatible` first (an overlap too small is not refused here)."""
+        if self.elevation_deg is None:
+            return self, (0, self.n)
+        rings = overlap_rings(self.elevation_deg, self.n, self.field_of_view, field_of_view)
+        if rings == (0, self.n) or rings[0] == rings[1]:
+            return self, rings
+        values = restrict_rings(self.descriptors, self.n, rings).astype(np.float32)
+        return dataclasses.replace(self, descriptors=values), rings
 
     def check_settings(self, config: PlaceConfig, what: str = "model") -> None:
         """Raise :class:`ModelError` naming the first setting the model was made with that
@@ -737,10 +759,19 @@ class PlaceConfig:
             "field_of_view": describer.field_of_view,
         }
 
-    def describer(self, table: BearingTable, *, clock=time.perf_counter) -> LisDescriber:
-        """The LIS describer of these settings for ``table``'s camera."""
+    def describer(
+        self, table: BearingTable, *, rings: tuple[int, int] | None = None, clock=time.perf_counter
+    ) -> LisDescriber:
+        """The LIS describer of these settings for ``table``'s camera (``rings``: the rings a
+        model and the camera both see, :meth:`PlaceModel.for_camera`; None: the camera's)."""
         return LisDescriber(
-            table, self.lis.n, lines=self.lines, vanishing=self.vanishing, lis=self.lis, clock=clock
+            table,
+            self.lis.n,
+            lines=self.lines,
+            vanishing=self.vanishing,
+            lis=self.lis,
+            rings=rings,
+            clock=clock,
         )
 
 
@@ -782,7 +813,9 @@ class PlaceRecognizer:
     ----------
     model
         A LIS :class:`PlaceModel` made for ``table``'s calibration, or with a band of elevations
-        that ``table``'s field of view covers.
+        of which ``table``'s field of view sees enough (:meth:`PlaceModel.check_compatible`);
+        :attr:`model` is then the model on the rings both see (:meth:`PlaceModel.for_camera`),
+        :attr:`rings` those rings.
     table
         The camera's :class:`~pipeline.lines.BearingTable`.
     config
@@ -806,13 +839,13 @@ class PlaceRecognizer:
         *,
         clock=time.perf_counter,
     ) -> None:
+        fov = field_of_view(table)
         model.check_compatible(
-            descriptor="lis",
-            n=model.n,
-            fingerprint=table.fingerprint,
-            field_of_view=field_of_view(table),
+            descriptor="lis", n=model.n, fingerprint=table.fingerprint, field_of_view=fov
         )
         model.check_settings(config)
+        # a camera that sees part of the model's band: both on the rings both see
+        model, self.rings = model.for_camera(fov)
         self.model = model
         self.table = table
         self.config = config
@@ -826,6 +859,7 @@ class PlaceRecognizer:
             lines=config.lines,
             vanishing=config.vanishing,
             lis=lis,
+            rings=self.rings,
             clock=clock,
         )
         self.filter = TemporalFilter(model.classes, config.filter)

@@ -69,7 +69,11 @@ def run(args: argparse.Namespace) -> int:
         calib = Calibration.from_dict(model.calibration, source=f"{args.model}: calibration")
     place = place.for_model(model)  # a LIS model's band of elevations, on any camera
     table = table_for(calib)
-    describer, _ = describer_for(model.descriptor, table, place)
+    if model.descriptor == "lis":  # on the rings of the band the model and this camera both see
+        model, rings = model.for_camera(field_of_view(table))
+        describer = place.describer(table, rings=rings)
+    else:
+        describer, _ = describer_for(model.descriptor, table, place)
     gravity = parse_gravity(args.gravity)
     filt = TemporalFilter(model.classes, place.filter) if args.temporal else None
     pending: list[dict] = []  # rows whose smoothed label may still change

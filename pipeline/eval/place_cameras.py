@@ -24,8 +24,20 @@ Three bands of elevations (:attr:`pipeline.lis.LisConfig.elevation_deg`):
   :func:`pipeline.lis.field_of_view`);
 - ``own``: each model its training camera's field of view (``elevation_deg = ""``);
 
-a pair whose test camera does not see the band is refused, with the reason
-(:meth:`pipeline.place.PlaceModel.check_compatible`), as ``classify`` and the daemon would.
+a pair whose test camera does not see enough of the band is refused, with the reason
+(:meth:`pipeline.place.PlaceModel.check_compatible`), as ``classify`` and the daemon would;
+a camera that sees part of the band is classified on the rings both see
+(:meth:`pipeline.place.PlaceModel.for_camera`).
+
+**Cut cameras** (:func:`cut_camera`, ``cuts`` of the report): what classifying on the overlap
+costs. The first camera (the helmet, 640x480) with its mirror ring narrowed so that it sees the
+default band only up to (``top`` cut) or from (``bottom`` cut) an elevation, leaving
+:attr:`CamerasEvalConfig.cut_overlaps_deg` of the band seen; the test walk's frames are the
+uncut camera's (the ring only says which pixels carry the mirror: a narrower ring is a camera
+whose mirror shows less), their lines found again inside the narrower ring. Every ``default``
+model classifies them on the rings both see, refused or not by
+:data:`pipeline.lis.MIN_OVERLAP_DEG` (``refused`` says which): precision, and of the model's
+own camera's.
 
 Everything a run depends on is in :class:`CamerasEvalConfig`; :func:`run` returns a JSON-ready
 dict, :func:`format_tables` prints it.
@@ -67,6 +79,8 @@ class CamerasEvalConfig:
         Head pitch of the tilted camera, degrees.
     cameras
         Names of :data:`CAMERAS`.
+    cut_overlaps_deg
+        The cut cameras' overlaps with the default band, degrees (module docstring; () none).
     cache_dir
         Rendered frames are kept there (None: not kept).
     """
@@ -81,6 +95,7 @@ class CamerasEvalConfig:
     n: int = 8
     tilt_deg: float = 15.0
     cameras: tuple[str, ...] = CAMERAS
+    cut_overlaps_deg: tuple[float, ...] = (35.0, 30.0, 25.0, 20.0, 15.0, 10.0, 5.0)
     cache_dir: Path | None = field(default_factory=default_cache_dir)
 
     def __post_init__(self) -> None:
@@ -93,8 +108,10 @@ class CamerasEvalConfig:
 
     @classmethod
     def quick(cls, **kw) -> CamerasEvalConfig:
-        """A small run for tests and smoke checks: 40 frames a walk."""
-        return cls(**({"train_frames": 40, "test_frames": 40} | kw))
+        """A small run for tests and smoke checks: 40 frames a walk, two cuts."""
+        return cls(
+            **({"train_frames": 40, "test_frames": 40, "cut_overlaps_deg": (20.0, 10.0)} | kw)
+        )
 
 
 @dataclass(frozen=True)
@@ -125,6 +142,53 @@ def cameras(cfg: CamerasEvalConfig) -> list[Camera]:
 def _rot_y(deg: float) -> np.ndarray:
     c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+#: a cut camera's edge lies this far past the ring boundary of the overlap, degrees: the ring
+#: beyond is then missed by far more than :data:`pipeline.lis.FOV_RING_SLACK` of it
+CUT_MARGIN_DEG = 1.0
+
+
+def cut_camera(camera: Camera, side: str, edge_deg: float) -> Camera:
+    """``camera`` (a catadioptric one, elevation growing with the image radius, as the
+    helmet's) with its mirror ring narrowed so that its :func:`pipeline.lis.field_of_view`
+    ends at ``edge_deg`` (``side`` "top": it sees up to there; "bottom": from there), within
+    0.1 degree: the ring's outer (inner) radius found by bisection.
+
+    Raises
+    ------
+    ValueError
+        ``side`` is not "top" or "bottom", or ``edge_deg`` is outside the camera's view.
+    """
+    from hal.calibration.types import MirrorRing
+    from pipeline.lines import BearingTable
+    from pipeline.lis import field_of_view
+
+    if side not in ("top", "bottom"):
+        raise ValueError(f"cut side {side!r}: expected 'top' or 'bottom'")
+    ring = camera.calibration.mirror
+    (cx, cy), (r0, r1) = ring.center, ring.radius
+    f0, f1 = field_of_view(BearingTable.from_calibration(camera.calibration))
+    if not f0 < edge_deg < f1:
+        raise ValueError(f"cut at {edge_deg} deg: outside {camera.name}'s view {f0:.1f}..{f1:.1f}")
+
+    def with_radius(r: float):
+        radii = (r0, r) if side == "top" else (r, r1)
+        return camera.calibration.with_mirror(MirrorRing((cx, cy), radii))
+
+    a, b = r0, r1  # the edge grows with the radius on this mirror
+    for _ in range(40):
+        mid = 0.5 * (a + b)
+        try:
+            fov = field_of_view(BearingTable.from_calibration(with_radius(mid)))
+            e = fov[1] if side == "top" else fov[0]
+        except ValueError:  # no band left: too narrow
+            e = -90.0 if side == "top" else 90.0
+        if abs(e - edge_deg) < 0.05:
+            break
+        a, b = (mid, b) if e < edge_deg else (a, mid)
+    name = f"{camera.name}-{side}{edge_deg:+.0f}"
+    return Camera(name, with_radius(mid), camera.pitch_deg)
 
 
 def render_walk(
@@ -252,6 +316,7 @@ def run(
 
     bands = {}
     default = lis.LisConfig().elevation_deg
+    models, own_precision = {}, {}  # the default band's, for the cut cameras
     for mode in ("default", "shared", "own"):
         rows = []
         for a in cams:
@@ -284,10 +349,13 @@ def run(
                 if b.name == a.name:
                     own = row["precision"]
                 rows.append(row)
+            if mode == "default":
+                models[a.name], own_precision[a.name] = model, own
             for row in rows[-len(cams) :]:
                 if row["precision"] is not None and own:
                     row["of_own"] = row["precision"] / own
         bands[mode] = rows
+    cuts = _cuts(cfg, cams[0], models, own_precision, say) if cfg.cut_overlaps_deg else []
     cross = [r for r in bands["default"] if r["train"] != r["test"]]
     worst = min((r.get("of_own", 0.0) for r in cross), default=None)
     return {
@@ -314,6 +382,7 @@ def run(
             for role in ("train", "test")
         },
         "bands": bands,
+        "cuts": cuts,
         "target": {
             "what": "precision A -> B / A -> A, default band, worst pair",
             "value": worst,
@@ -322,6 +391,75 @@ def run(
         },
         "seconds": time.perf_counter() - t0,
     }
+
+
+def _cuts(cfg: CamerasEvalConfig, base: Camera, models: dict, own: dict, say) -> list[dict]:
+    """The cut cameras' rows (module docstring): per side, overlap and default model, the
+    precision on the rings both see, of the model's own camera's, and the refusal if any."""
+    from pipeline import lis
+    from pipeline.place import nearest
+
+    lo, hi = lis.LisConfig().elevation_deg
+    w = (hi - lo) / cfg.n
+    images, down, truth = render_walk(cfg, base, cfg.test_seed, cfg.test_visit, cfg.test_frames)
+    grid = lis.LisConfig(n=cfg.n, elevation_deg=(lo, hi))
+    rows = []
+    for side in ("top", "bottom"):
+        for overlap in cfg.cut_overlaps_deg:
+            edge = lo + overlap + CUT_MARGIN_DEG if side == "top" else hi - overlap - CUT_MARGIN_DEG
+            cam = cut_camera(base, side, edge)
+            say(f"{cam.name}: the test walk through the cut ring")
+            table, described = _lines(cam, images, down)
+            f = lis.field_of_view(table)
+            values = np.stack(
+                [lis.describe(d[0], d[1], grid, d[2], d[3]).values for d in described]
+            )
+            for name, model in models.items():
+                row = {
+                    "side": side,
+                    "camera": cam.name,
+                    "field_of_view_deg": list(f),
+                    "train": name,
+                    "refused": lis.check_field_of_view((lo, hi), cfg.n, f, model.field_of_view),
+                }
+                m, rings = model.for_camera(f)
+                row["rings"] = list(rings)
+                row["overlap_deg"] = (rings[1] - rings[0]) * w
+                if rings[0] == rings[1]:
+                    rows.append(row | {"precision": None})
+                    continue
+                q = lis.restrict_rings(values, cfg.n, rings)
+                pred = np.array([nearest(m, v)[0] for v in q])
+                row["precision"] = float(np.mean(pred == truth))
+                row["of_own"] = row["precision"] / own[name] if own[name] else None
+                rows.append(row)
+    return rows
+
+
+def _cuts_table(rows: list[dict]) -> list[str]:
+    if not rows:
+        return []
+    names = list(dict.fromkeys(r["train"] for r in rows))
+    out = [
+        "\ncut cameras (the first camera's ring narrowed), default band: precision (of own)",
+        f"  {'side':6s} {'fov':>13s} {'overlap':>7s}  " + "  ".join(f"{n:>16s}" for n in names),
+    ]
+    for key in dict.fromkeys((r["side"], r["camera"]) for r in rows):
+        group = [r for r in rows if (r["side"], r["camera"]) == key]
+        lo, hi = group[0]["field_of_view_deg"]
+        cells = []
+        for r in group:
+            if r["precision"] is None:
+                cells.append(f"{'-':>16s}")
+            else:
+                mark = "*" if r["refused"] else " "
+                cells.append(f"{100 * r['precision']:5.1f} % ({100 * r['of_own']:3.0f} %){mark}")
+        out.append(
+            f"  {key[0]:6s} {lo:5.1f}..{hi:5.1f} {group[0]['overlap_deg']:5.1f}  "
+            + "  ".join(cells)
+        )
+    out.append("  (* refused by the place stage: the overlap is below the least it classifies on)")
+    return out
 
 
 def format_tables(report: dict) -> str:
@@ -347,6 +485,7 @@ def format_tables(report: dict) -> str:
                 out.append(
                     f"  {r['train']:14s} -> {r['test']:14s} {100 * r['precision']:5.1f} %{of}"
                 )
+    out += _cuts_table(report.get("cuts", []))
     t = report["target"]
     value = "n/a" if t["value"] is None else f"{100 * t['value']:.0f} %"
     state = "reached" if t["reached"] else "not reached"
@@ -354,4 +493,13 @@ def format_tables(report: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-__all__ = ["CAMERAS", "Camera", "CamerasEvalConfig", "cameras", "format_tables", "run"]
+__all__ = [
+    "CAMERAS",
+    "CUT_MARGIN_DEG",
+    "Camera",
+    "CamerasEvalConfig",
+    "cameras",
+    "cut_camera",
+    "format_tables",
+    "run",
+]

@@ -36,6 +36,10 @@ Figures, per calibration:
   of elevations all of them see (``[place.lis] elevation_deg``, the intersection of their
   :func:`pipeline.lis.field_of_view`), as one model for several helmets is made.
 
+Every LIS (the rotation, the place agreement, the two sizes) is described about the vertical a
+still IMU measures at the frame's pose (:meth:`View.down`: the tilted head's known tilt), as the
+helmet's front end gives the place stage its IMU's gravity.
+
 - **Static camera** (:func:`static_stability`): ten frames of each room, each with its own
   sensor noise, through one front end as the daemon runs it (``reset`` between rooms): the
   width and length of the layouts within 5 % of their median, "K of N rooms"; in sequence (the
@@ -269,6 +273,12 @@ class View:
         R_wb = _rot_z(math.radians(yaw_deg)) @ _rot_y(math.radians(self.pitch_deg))
         return R_wb @ self.R_bc @ _rot_z(math.radians(turn_deg))
 
+    def down(self, yaw_deg: float = 0.0, turn_deg: float = 0.0) -> np.ndarray:
+        """(3,) the world's down in the camera frame at that pose: the vertical a still IMU
+        measures (the tilted head's known tilt), what the helmet's front end gives the place
+        stage."""
+        return self.rotation(yaw_deg, turn_deg).T @ np.array([0.0, 0.0, -1.0])
+
 
 def _rot_z(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
@@ -408,10 +418,12 @@ def _describers(view: View, place, names=("lis", "gist", "omnigist")):
     ring = view.calibration.mirror
     lis_d = place.describer(table)
     gcfg, ocfg = gist.GistConfig(), omnigist.OmniGistConfig()
+    # each takes the frame and the vertical in the camera frame (View.down: the IMU's); the
+    # LIS bins about it, as the place stage does on the helmet; the baselines have no use for it
     every = {
-        "lis": (lambda im: lis_d.describe(im).values, lis_distances),
-        "gist": (lambda im: gist.describe(im, gcfg, ring), gist.distances),
-        "omnigist": (lambda im: omnigist.describe(im, ring, ocfg), omnigist.distances),
+        "lis": (lambda im, down: lis_d.describe(im, down).values, lis_distances),
+        "gist": (lambda im, down: gist.describe(im, gcfg, ring), gist.distances),
+        "omnigist": (lambda im, down: omnigist.describe(im, ring, ocfg), omnigist.distances),
     }
     return table, {n: every[n] for n in names}
 
@@ -771,16 +783,18 @@ def room_labels(descs: np.ndarray, rooms: list[RealRoom], view: View) -> list[st
     return out
 
 
-def scale_figures(kept: dict, labels: dict, rooms: list[RealRoom]) -> dict:
-    """The same rooms through the two sizes of :data:`SCALE_PAIR` (issue 17 item 5, the
-    definitions of :mod:`pipeline.eval.scale`): the place stage's lines (the front end's, ceiling
-    estimated run) matched, each matched line's angular length; the layouts' width and length per
-    ceiling mode; the leave-one-room-out labels (:func:`room_labels`, the LIS on the band the two
-    sizes see, whatever other calibrations the run has). ``kept``: view name ->
-    :func:`_layouts`' second value; ``labels``: view name -> labels. Targets: within 5 %."""
+def scale_figures(
+    kept: dict, labels: dict, rooms: list[RealRoom], pair: tuple[str, str] = SCALE_PAIR
+) -> dict:
+    """The same rooms through the two sizes of ``pair`` (default :data:`SCALE_PAIR`; issue 17
+    item 5, the definitions of :mod:`pipeline.eval.scale`): the place stage's lines (the front
+    end's, ceiling estimated run) matched, each matched line's angular length; the layouts' width
+    and length per ceiling mode; the leave-one-room-out labels (:func:`room_labels`, the LIS on
+    the band the two sizes see, whatever other calibrations the run has). ``kept``: name ->
+    :func:`_layouts`' second value; ``labels``: name -> labels. Targets: within 5 %."""
     from pipeline.eval.scale import TARGET_REL, arc_figures, extent, extent_rel
 
-    a, b = SCALE_PAIR
+    a, b = pair
     lines = arc_figures(
         (la, lb)
         for (_, la), (_, lb) in zip(kept[a]["estimated"], kept[b]["estimated"], strict=True)
@@ -817,7 +831,7 @@ def scale_figures(kept: dict, labels: dict, rooms: list[RealRoom]) -> dict:
         }
     same = [x == y for x, y in zip(labels[a], labels[b], strict=True)]
     return {
-        "pair": list(SCALE_PAIR),
+        "pair": [a, b],
         "lines": lines,
         "layout": layout,
         "place": {
@@ -828,22 +842,46 @@ def scale_figures(kept: dict, labels: dict, rooms: list[RealRoom]) -> dict:
     }
 
 
-def two_sizes(data_dir: Path, rooms: list[RealRoom]) -> dict:
-    """:func:`scale_figures` of ``rooms`` alone (the two views of :data:`SCALE_PAIR`, their
-    shared LIS band, the layouts through the front end): what ``run`` reports, without the
-    rest."""
-    views = calibrations(data_dir, SCALE_PAIR)
+def two_sizes(
+    data_dir: Path,
+    rooms: list[RealRoom],
+    names: tuple[str, str] = SCALE_PAIR,
+    seeds: tuple[int, int] | None = None,
+) -> dict:
+    """:func:`scale_figures` of ``rooms`` alone (the two views ``names``, default those of
+    :data:`SCALE_PAIR`; the LIS on the band they and :data:`SCALE_PAIR` all see; the layouts
+    through the front end): for :data:`SCALE_PAIR`, what ``run`` reports, without the rest.
+    ``seeds``: the lines' RANSAC seed (``[lines] seed``) of each view (None: the configured one
+    at both). One view twice with two seeds gives the figures' own noise: how far one size's
+    layouts and labels move when only the lines' random draws differ (``python -m
+    tools.two_sizes_noise``); the pair's keys are then ``"name seed s"``.
+
+    Raises
+    ------
+    ValueError
+        One view twice with one seed.
+    """
+    views = calibrations(data_dir, tuple(dict.fromkeys(names + SCALE_PAIR)))
+    by_name = {v.name: v for v in views}
     place = shared_place(views)
+    seeds = seeds or (place.lines.seed, place.lines.seed)
+    keys = names
+    if names[0] == names[1]:
+        if seeds[0] == seeds[1]:
+            raise ValueError(f"two_sizes: {names[0]} twice needs two seeds, got {seeds}")
+        keys = tuple(f"{n} seed {s}" for n, s in zip(names, seeds, strict=True))
     panos = {r.name: r.image() for r in rooms}
     kept, labels = {}, {}
-    for view in views:
-        table, describers = _describers(view, place, ("lis",))
+    for key, name, seed in zip(keys, names, seeds, strict=True):
+        view = by_name[name]
+        arm = replace(place, lines=replace(place.lines, seed=int(seed)))
+        table, describers = _describers(view, arm, ("lis",))
         frames = [render(panos[r.name], table.bearings, view.rotation()) for r in rooms]
-        descs = np.stack([describers["lis"][0](im) for im in frames])
+        descs = np.stack([describers["lis"][0](im, view.down()) for im in frames])
         model = _place_model(descs, rooms, view, "quadrant-l1", "lis")
-        _, kept[view.name] = _layouts(view, frames, rooms, model, place)
-        labels[view.name] = room_labels(descs, rooms, view)
-    return scale_figures(kept, labels, rooms)
+        _, kept[key] = _layouts(view, frames, rooms, model, arm)
+        labels[key] = room_labels(descs, rooms, view)
+    return scale_figures(kept, labels, rooms, keys)
 
 
 # ---------------------------------------------------------------- the run
@@ -863,13 +901,14 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
         say(f"{view.name}: rendering and describing {len(rooms)} rooms")
         table, describers = _describers(view, place)
         frames = [render(panos[r.name], table.bearings, view.rotation()) for r in rooms]
-        descs = {n: np.stack([f(im) for im in frames]) for n, (f, _) in describers.items()}
+        down = view.down()
+        descs = {n: np.stack([f(im, down) for im in frames]) for n, (f, _) in describers.items()}
         turned = {n: {} for n in describers}
         for i, r in enumerate(rooms):
             for turn in cfg.turns_deg:
                 im = render(panos[r.name], table.bearings, view.rotation(turn_deg=turn))
                 for n, (f, _) in describers.items():
-                    turned[n].setdefault(i, []).append(f(im))
+                    turned[n].setdefault(i, []).append(f(im, view.down(turn_deg=turn)))
         rotation = {
             n: _rotation(descs[n], turned[n], rooms, dist) for n, (_, dist) in describers.items()
         }
@@ -880,7 +919,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
             # the two sizes' own band (the same at both), not the one of every calibration run
             pair = shared_place(calibrations(cfg.data_dir, SCALE_PAIR))
             _, lis_pair = _describers(view, pair, ("lis",))
-            pair_descs = np.stack([lis_pair["lis"][0](im) for im in frames])
+            pair_descs = np.stack([lis_pair["lis"][0](im, down) for im in frames])
             labels[view.name] = room_labels(pair_descs, rooms, view)
         stability = None
         if view.name in cfg.stability_views:

@@ -77,6 +77,59 @@ def _quadrant_scores(bearings, classes, weights, sa, sb, offsets_a, offsets_b, c
 
 
 @njit(cache=True, nogil=True)
+def _boundary_lines(B, starts, counts, axis, h, sin_min, below, above, median, lo, hi):
+    """Per horizontal line, whether it may be a wall's floor or ceiling boundary and where
+    (:func:`pipeline.layout._candidates`).
+
+    Parameters
+    ----------
+    B : (P, 3) float64
+        The lines' pixels' bearings (layout frame: a, b, up), line by line.
+    starts, counts : (L,) int64
+        Line ``i`` owns ``B[starts[i]:starts[i] + counts[i]]`` (``counts`` >= 1).
+    axis : (L,) int64
+        0: the line runs along ``a``, 1: along ``b``.
+    h : float
+        The camera's height above the floor, m.
+    sin_min : float
+        A line is below (above) the horizon when every pixel's ``up`` is below ``-sin_min``
+        (above ``sin_min``).
+    below, above : (L,) bool
+        Set: the line is wholly below, above the horizon.
+    median, lo, hi : (L,) float64
+        Set: the median of its pixels' perpendicular coordinates and the extent of their
+        coordinates along it, on the floor plane ``up = -h`` (below) or per unit of the
+        ceiling's height ``up = 1`` (above); NaN when it is neither.
+    """
+    for i in range(starts.shape[0]):
+        s0, m = starts[i], counts[i]
+        low, high = np.inf, np.inf  # the least -up and the least up
+        for p in range(s0, s0 + m):
+            low = min(low, -B[p, 2])
+            high = min(high, B[p, 2])
+        below[i] = low > sin_min
+        above[i] = high > sin_min
+        median[i] = lo[i] = hi[i] = np.nan
+        if not (below[i] or above[i]):  # no candidate (and a pixel may be on the horizon)
+            continue
+        ax = axis[i]
+        across = np.empty(m)
+        a_lo, a_hi = np.inf, -np.inf
+        for r in range(m):
+            p = s0 + r
+            up = B[p, 2]
+            scale = h / -up if below[i] else 1.0 / up
+            along = B[p, ax] * scale
+            across[r] = B[p, 1 - ax] * scale
+            a_lo = min(a_lo, along)
+            a_hi = max(a_hi, along)
+        across.sort()
+        mid = m // 2
+        median[i] = across[mid] if m % 2 == 1 else 0.5 * (across[mid - 1] + across[mid])
+        lo[i], hi[i] = a_lo, a_hi
+
+
+@njit(cache=True, nogil=True)
 def _floor_before_lines(points, axes, offsets, lo, hi, tol, out):
     """Count, per floor candidate, the points that lie on the floor before it at its azimuths.
 
@@ -117,6 +170,95 @@ _OM_NONE, _OM_UP, _OM_A, _OM_B = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
+def _binned(v):
+    """A bucket index of the values ``v`` (M,) for range queries: (the order of the values by
+    bucket, each bucket's start in it (B + 1,), the lowest value, buckets per unit); the bucket
+    of a value, :func:`_bucket`, never decreases with it."""
+    m = v.shape[0]
+    nb = m // 8 + 1
+    lo, hi = np.inf, -np.inf
+    for r in range(m):
+        lo = min(lo, v[r])
+        hi = max(hi, v[r])
+    scale = nb / (hi - lo) if hi > lo else 0.0
+    start = np.zeros(nb + 1, np.int64)
+    for r in range(m):
+        start[_bucket(v[r], lo, scale, nb) + 1] += 1
+    for b in range(nb):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    order = np.empty(m, np.int64)
+    for r in range(m):
+        b = _bucket(v[r], lo, scale, nb)
+        order[fill[b]] = r
+        fill[b] += 1
+    return order, start, lo, scale
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bucket(x, lo, scale, nb):
+    """The bucket of ``x`` in :func:`_binned`'s index (clamped to the buckets)."""
+    f = (x - lo) * scale
+    if not f > 0.0:  # below the lowest (or NaN)
+        return 0
+    if f >= nb - 1:
+        return nb - 1
+    return int(f)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _nearest_across(order, start, b_lo, b_scale, pv, pc, lo, hi, c0, touch):
+    """(below, above): the nearest sweep coordinates ``pc`` below and above ``c0`` of the
+    projected points whose ``pv`` lies in the segment's extent ``[lo, hi]`` (-inf, inf: none),
+    visiting only the buckets of :func:`_binned`'s index ``(order, start, b_lo, b_scale)`` of
+    ``pv`` that the extent covers; points within ``touch`` rad of the segment's great circle
+    (where another line meets it) are left out. The coordinates as in
+    :func:`_orientation_map`."""
+    below, above = -np.inf, np.inf
+    nb = start.shape[0] - 1
+    for r in range(
+        start[_bucket(lo, b_lo, b_scale, nb)], start[_bucket(hi, b_lo, b_scale, nb) + 1]
+    ):
+        t = order[r]
+        v = pv[t]
+        if v < lo or v > hi:
+            continue
+        c = pc[t]
+        # the angle between the point and the segment, about (c - c0) * w^2 / w_v
+        if abs(c - c0) < touch * (1.0 + v * v + c0 * c0) / np.sqrt(1.0 + v * v):
+            continue
+        if c > c0:
+            above = min(above, c)
+        else:
+            below = max(below, c)
+    return below, above
+
+
+@njit(cache=True, nogil=True)
+def _projected(X, classes, cls, n, j, k, sgn, min_w):
+    """The rows of ``X`` (N, 3) (of class ``cls`` of ``classes``; any when ``cls`` < 0) on the
+    hemisphere ``w = sgn X_n >= min_w``, in the gnomonic projection of :func:`_orientation_map`:
+    their indices (M,), ``X_j / w`` and ``X_k / w`` (M,) each, and :func:`_binned`'s index of
+    each of the two."""
+    idx = np.empty(X.shape[0], np.int64)
+    m = 0
+    for t in range(X.shape[0]):
+        if cls >= 0 and classes[t] != cls:
+            continue
+        if sgn * X[t, n] < min_w:
+            continue
+        idx[m] = t
+        m += 1
+    idx = idx[:m]
+    pj, pk = np.empty(m), np.empty(m)
+    for r in range(m):
+        w = sgn * X[idx[r], n]
+        pj[r] = X[idx[r], j] / w
+        pk[r] = X[idx[r], k] / w
+    return idx, pj, pk, _binned(pj), _binned(pk)
+
+
+@njit(cache=True, nogil=True)
 def _orientation_map(
     points, offsets, classes, blockers, blocker_classes, samples, min_w, touch_rad, out
 ):
@@ -137,6 +279,14 @@ def _orientation_map(
     "between" map of Lee et al.'s code: a sample swept from one side by each is often a wall
     beyond a floor's boundary line, whose sweep no vertical line stopped); it gets the normal
     when no other qualifies.
+
+    A wall's horizontal line is swept towards the horizon freely (a wall spans the camera's
+    height, between the floor and the ceiling) but away from it only up to the next line of its
+    direction over its extent: below the horizon its lowest line is where the wall may meet
+    the floor (most often the wall-floor boundary itself), above it its highest where it may
+    meet the ceiling, so a sweep past them labels the floor or the ceiling a wall (an L's
+    floor in front of its walls, where furniture's vertical lines close the sweep from both
+    sides).
 
     Parameters
     ----------
@@ -169,6 +319,20 @@ def _orientation_map(
         # the normal's axis n (up, a, b) and the two axes j, k of the surface's lines
         n, j, k = (2, 0, 1) if o == 0 else ((0, 1, 2) if o == 1 else (1, 0, 2))
         for sgn in (1.0, -1.0):
+            # the blockers (of lines along n) and the samples on the hemisphere, projected once
+            # for every line (each line's loops visit only those within its extent: the same
+            # values and tests, in another order, on outcomes that do not depend on it)
+            _, bj, bk, bin_bj, bin_bk = _projected(
+                blockers, blocker_classes, axis_class[n], n, j, k, sgn, min_w
+            )
+            sidx, sj, sk, bin_sj, bin_sk = _projected(
+                samples, blocker_classes, -1, n, j, k, sgn, min_w
+            )
+            # on a wall (o > 0) the pixels of its horizontal lines (along j), for the bound of
+            # each one's sweep away from the horizon (the next line of its direction)
+            _, hj, hk, bin_hj, _ = _projected(
+                blockers, blocker_classes, axis_class[j], n, j, k, sgn, min_w
+            )
             for i in range(L):
                 cl = classes[i]
                 if cl == axis_class[j]:
@@ -195,37 +359,41 @@ def _orientation_map(
                 if not ok:
                     continue
                 c0 /= offsets[i + 1] - offsets[i]
+                if slot == 0:  # v along j, c along k
+                    bv, bc, (border, bstart, blo, bscale) = bj, bk, bin_bj
+                    sv, sc, (sorder, sstart, slo, sscale) = sj, sk, bin_sj
+                else:
+                    bv, bc, (border, bstart, blo, bscale) = bk, bj, bin_bk
+                    sv, sc, (sorder, sstart, slo, sscale) = sk, sj, bin_sk
                 # the sweep in each direction stops at the nearest blocker over the extent
                 up_stop, down_stop = np.inf, -np.inf
-                for t in range(blockers.shape[0]):
-                    if blocker_classes[t] != axis_class[n]:
-                        continue
-                    w = sgn * blockers[t, n]
-                    if w < min_w:
-                        continue
-                    v = blockers[t, var_ax] / w
+                if o > 0 and slot == 0:  # a wall's horizontal line: c0 is its height's sign
+                    horder, hstart, hlo, hscale = bin_hj
+                    below, above = _nearest_across(
+                        horder, hstart, hlo, hscale, hj, hk, lo, hi, c0, touch_rad
+                    )
+                    # none beyond it: it is the lowest (highest) line, not swept away at all
+                    if c0 < 0.0:
+                        down_stop = below if below > -np.inf else c0
+                    elif c0 > 0.0:
+                        up_stop = above if above < np.inf else c0
+                below, above = _nearest_across(
+                    border, bstart, blo, bscale, bv, bc, lo, hi, c0, touch_rad
+                )
+                up_stop, down_stop = min(up_stop, above), max(down_stop, below)
+                nb = sstart.shape[0] - 1
+                r0 = sstart[_bucket(lo, slo, sscale, nb)]
+                r1 = sstart[_bucket(hi, slo, sscale, nb) + 1]
+                for r in range(r0, r1):
+                    t = sorder[r]
+                    v = sv[t]
                     if v < lo or v > hi:
                         continue
-                    c = blockers[t, const_ax] / w
-                    # the angle between the blocker and the line, about (c - c0) * w^2 / w_v
-                    if abs(c - c0) < touch_rad * (1.0 + v * v + c0 * c0) / np.sqrt(1.0 + v * v):
-                        continue
-                    if c > c0:
-                        up_stop = min(up_stop, c)
-                    else:
-                        down_stop = max(down_stop, c)
-                for s in range(N):
-                    w = sgn * samples[s, n]
-                    if w < min_w:
-                        continue
-                    v = samples[s, var_ax] / w
-                    if v < lo or v > hi:
-                        continue
-                    c = samples[s, const_ax] / w
+                    c = sc[t]
                     if c0 <= c < up_stop:  # the line below it, swept up
-                        swept[o, slot, 0, s] = True
+                        swept[o, slot, 0, sidx[t]] = True
                     elif down_stop < c < c0:
-                        swept[o, slot, 1, s] = True
+                        swept[o, slot, 1, sidx[t]] = True
     for s in range(N):
         label = 0
         count = 0

@@ -22,31 +22,42 @@ from pipeline.kernels.layout import _consistent
 _ALONG_A, _ALONG_B = 2, 3
 
 
+@njit(cache=True, nogil=True)
+def _edge_rows(V, n, E):
+    """``E[k]`` = (1.0 when edge k of the polygon ``V`` runs along a, else 0.0; its offset
+    across; lo, hi along it): the edges as :func:`_first_hit` tests them, made once per polygon
+    and not once per ray."""
+    for k in range(n):
+        k1 = k + 1 if k + 1 < n else 0
+        a0, b0, a1, b1 = V[k, 0], V[k, 1], V[k1, 0], V[k1, 1]
+        if b0 == b1:  # along a, at b = b0
+            E[k, 0], E[k, 1], E[k, 2], E[k, 3] = 1.0, b0, min(a0, a1), max(a0, a1)
+        else:
+            E[k, 0], E[k, 1], E[k, 2], E[k, 3] = 0.0, a0, min(b0, b1), max(b0, b1)
+
+
 @njit(cache=True, nogil=True, inline="always")
-def _first_hit(x, y, V, closed, n):
+def _first_hit(x, y, E, closed, n):
     """(distance along the horizontal ray (x, y) from the origin to the first edge it crosses,
     whether that edge is a wall, the class of line that cannot lie on it); inf when none is
-    crossed."""
+    crossed. ``E``: the polygon's :func:`_edge_rows`."""
     best = np.inf
     wall = 0
     ok = False
     for k in range(n):
-        p0, p1 = V[k], V[(k + 1) % n]
-        if p0[1] == p1[1]:  # along a, at b = p0[1]
+        if E[k, 0] == 1.0:  # along a, at b = E[k, 1]
             if y == 0.0:
                 continue
-            t = p0[1] / y
-            lo, hi = min(p0[0], p1[0]), max(p0[0], p1[0])
+            t = E[k, 1] / y
             at = t * x
             cls = _ALONG_B  # a wall b = const spans a and the vertical
         else:
             if x == 0.0:
                 continue
-            t = p0[0] / x
-            lo, hi = min(p0[1], p1[1]), max(p0[1], p1[1])
+            t = E[k, 1] / x
             at = t * y
             cls = _ALONG_A
-        if t > 0.0 and lo <= at <= hi and t < best:
+        if t > 0.0 and E[k, 2] <= at <= E[k, 3] and t < best:
             best, wall, ok = t, cls, closed[k]
     return best, ok, wall
 
@@ -82,8 +93,10 @@ def polygon_consistency(bearings, classes, weights, V, closed, h, c, out, reach)
     out, reach : (P,) float64
     """
     n = V.shape[0]
+    E = np.empty((n, 4))
+    _edge_rows(V, n, E)
     for p in range(bearings.shape[0]):
-        t, ok, wall = _first_hit(bearings[p, 0], bearings[p, 1], V, closed, n)
+        t, ok, wall = _first_hit(bearings[p, 0], bearings[p, 1], E, closed, n)
         reach[p] = t
         out[p] = _pixel(classes[p], bearings[p, 2], weights[p], t, ok, wall, h, c)
 
@@ -264,6 +277,7 @@ def step_gains(V, closed, steps, rays, classes, weights, now, reach, azimuth, M,
     W = np.empty((n + 4, 2))
     Cw = np.empty(n + 4, np.bool_)
     base = _support(V, closed, n, M, merge_m, merge_rel)
+    E = np.empty((n + 4, 4))
     for s in range(steps.shape[0]):
         k = int(steps[s, 0])
         d, t0, t1 = steps[s, 1], steps[s, 2], steps[s, 3]
@@ -297,6 +311,7 @@ def step_gains(V, closed, steps, rays, classes, weights, now, reach, azimuth, M,
         a_lo, a_hi = (min(t0, t1), max(t0, t1)) if ax == 0 else (min(D, d), max(D, d))
         b_lo, b_hi = (min(D, d), max(D, d)) if ax == 0 else (min(t0, t1), max(t0, t1))
         gain = 0.0
+        _edge_rows(W, m, E)
         for p in range(i0, min(i1, 2 * P)):
             x, y = rays[p, 0], rays[p, 1]
             if x == 0.0 or y == 0.0:
@@ -307,6 +322,78 @@ def step_gains(V, closed, steps, rays, classes, weights, now, reach, azimuth, M,
                 enter = max(min(ta0, ta1), min(tb0, tb1))
             if enter > reach[p] * (1.0 + 1e-9):
                 continue
-            t, ok, wall = _first_hit(x, y, W, Cw, m)
+            t, ok, wall = _first_hit(x, y, E, Cw, m)
             gain += _pixel(classes[p], rays[p, 2], weights[p], t, ok, wall, h, c) - now[p]
         out[s] = gain + scale * (_support(W, Cw, m, M, merge_m, merge_rel) - base)
+
+
+@njit(cache=True, nogil=True)
+def wall_coverage(edges, olds, M, h, c, view_lo, view_hi, tol_m, tol_rel, step):
+    """(share, length m) of the closed edges of a polygon that are not closed edges of another
+    and are in view, under their boundary lines (:func:`pipeline.layout_shapes._coverage`),
+    sampled every ``step`` m along them.
+
+    Parameters
+    ----------
+    edges : (n, 5) float64
+        Per edge of the polygon: axis it runs along (0: a, 1: b), offset across, lo, hi along,
+        closed (1.0) or open (0.0).
+    olds : (q, 5) float64
+        The other polygon's closed edges (the same columns): their parts are left out (none:
+        every closed edge counts).
+    M : (L, 5) float64
+        Candidate lines: axis, offset, lo, hi (m), weight.
+    h, c : float
+        Floor depth below and ceiling height above the camera, m.
+    view_lo, view_hi : float
+        The sines of the lowest and highest elevation the camera sees: a wall's point is in
+        view when the segment to it crosses no other edge and its floor boundary is at or above
+        ``view_lo`` or its ceiling boundary at or below ``view_hi``.
+    tol_m, tol_rel : float
+        A candidate is on an edge when its offset is within ``max(tol_m, tol_rel * |offset|)``.
+    step : float
+        m.
+    """
+    n = edges.shape[0]
+    seen = 0
+    covered = 0
+    for e in range(n):
+        if edges[e, 4] == 0.0:
+            continue
+        axis, offset, lo, hi = int(edges[e, 0]), edges[e, 1], edges[e, 2], edges[e, 3]
+        tol = max(tol_m, tol_rel * abs(offset))
+        for i in range(max(int((hi - lo) / step), 1)):
+            t = lo + step * (i + 0.5)
+            fresh = True
+            for o in range(olds.shape[0]):
+                if int(olds[o, 0]) == axis and abs(olds[o, 1] - offset) < 1e-9:
+                    if t >= olds[o, 2] - 1e-9 and t <= olds[o, 3] + 1e-9:
+                        fresh = False
+            if not fresh:
+                continue
+            px, py = (t, offset) if axis == 0 else (offset, t)
+            blocked = False
+            for f in range(n):
+                ax_f = int(edges[f, 0])
+                across = py if ax_f == 0 else px  # the point's coordinate across edge f
+                if across == 0.0:  # the sight line runs along the edge's line: no crossing
+                    continue
+                s = edges[f, 1] / across  # where the sight line meets the edge's line
+                at = s * (px if ax_f == 0 else py)
+                if s > 0 and s < 1 - 1e-6 and at >= edges[f, 2] and at <= edges[f, 3]:
+                    blocked = True
+            if blocked:
+                continue
+            r = np.sqrt(px * px + py * py)
+            if not (-h / np.hypot(r, h) >= view_lo or c / np.hypot(r, c) <= view_hi):
+                continue
+            seen += 1
+            for m in range(M.shape[0]):
+                if int(M[m, 0]) != axis or not M[m, 1] * offset > 0:
+                    continue
+                if abs(M[m, 1] - offset) < tol and t >= M[m, 2] and t <= M[m, 3]:
+                    covered += 1
+                    break
+    if seen == 0:
+        return 0.0, 0.0
+    return covered / seen, seen * step

@@ -224,10 +224,13 @@ def test_static_frames_are_the_render_with_their_own_noise():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not reached (issue 17 items 2 and 5; measured on all 17 panoramas): the same label for "
-    "11 of 17 (the 1-NN of a room between two near other rooms flips with the size), the layout "
-    "within 5 % in 4 of 16 rooms laid out (ceiling estimated; median 8.4 %, 3 laid out at one "
-    "size only; ceiling given: 5 of 14); the lines themselves hold (long ones 3.6 %, median)",
+    reason="not reached (issue 17 items 2 and 5; all 17 panoramas, the lines' seed 1): the same "
+    "label for 9 of 17, the layout within 5 % in 5 of 16 rooms laid out (ceiling estimated; "
+    "median 7.9 %; given: 6 of 15; main 1c15c34); one size against itself with another "
+    "RANSAC seed is not within 5 % everywhere either (640x480: 8-9 of 14-16 rooms, the same "
+    "label 71-82 %; "
+    "python -m tools.two_sizes_noise): the layout's and the 1-NN's sensitivity to the lines is "
+    "left, not the size; the long lines hold (3.6 %, median)",
 )
 def test_a_real_room_through_two_calibrations_same_label_and_layout(rooms, shared_data):
     """Issue 17's Done-when: every real room through the helmet's calibration at 640x480 and at
@@ -242,6 +245,19 @@ def test_a_real_room_through_two_calibrations_same_label_and_layout(rooms, share
     assert labels["helmet-640"] == labels["helmet-1280"], labels
     off = {n: rels[n] for n in laid if rels[n] is None or rels[n] > 0.05}
     assert not off, off
+
+
+def test_one_view_against_itself_with_another_seed(rooms, shared_data):
+    """The two-size figures' own noise (``tools.two_sizes_noise``): one view twice, the lines'
+    RANSAC seeded differently, keyed by the seeds; one seed twice is refused."""
+    few = rooms[:5]
+    two = real.two_sizes(shared_data, few, ("helmet-640", "helmet-640"), (1, 2))
+    keys = ["helmet-640 seed 1", "helmet-640 seed 2"]
+    assert two["pair"] == keys and sorted(two["place"]["labels"]) == keys
+    assert [r["pano"] for r in two["layout"]["estimated"]["per_room"]] == [r.name for r in few]
+    assert all(len(two["place"]["labels"][k]) == len(few) for k in keys)
+    with pytest.raises(ValueError, match="needs two seeds"):
+        real.two_sizes(shared_data, few, ("helmet-640", "helmet-640"), (3, 3))
 
 
 def test_missing_data_folder_is_exit_2(tmp_path, capsys):
@@ -295,3 +311,33 @@ def test_a_model_through_one_calibration_classifies_another_cameras_frames(rooms
         d = other.describe(image)
         own = distance(d, values[k])
         assert all(own < distance(d, values[j]) for j in range(len(panos)) if j != k)
+
+
+def test_a_real_room_is_nearer_itself_through_the_tilted_head_and_another_mirror(
+    rooms, shared_data
+):
+    """The two rooms whose rotation reference moved between calibrations (pano_31 through the
+    head tilted 10 degrees, described about the IMU's vertical; pano_32 through Mei's mirror
+    against the helmet's at 1280x1024), with the pair of different rooms that is nearest
+    (pano_15, pano_25): each room's frame through one calibration is nearer its own frame
+    through the other than any two different rooms are."""
+    from pipeline.lis import distance
+
+    views = real.calibrations(shared_data)
+    place = real.shared_place(views)
+    by_name = {r.name: r for r in rooms}
+    picked = [by_name[n] for n in ("pano_31", "pano_32", "pano_15", "pano_25")]
+    panos = [r.image() for r in picked]
+    tilted = next(v for v in views if v.name == "helmet-tilt10")
+    assert math.degrees(math.acos(tilted.down()[2])) == pytest.approx(10.0)  # the known tilt
+    values = {}
+    for view in views:
+        table, describers = real._describers(view, place, ("lis",))
+        f = describers["lis"][0]
+        values[view.name] = [
+            f(real.render(p, table.bearings, view.rotation()), view.down()) for p in panos
+        ]
+    for a, b in (("helmet-640", "helmet-tilt10"), ("helmet-1280", "mei-1230")):
+        D = np.array([[distance(x, y) for y in values[b]] for x in values[a]])
+        other = ~np.eye(len(picked), dtype=bool)
+        assert np.diag(D).max() < D[other].min(), (a, b, D.round(1))

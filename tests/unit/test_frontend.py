@@ -165,14 +165,23 @@ def test_layout_runs_only_when_the_announced_place_changes():
     assert again.to_dict()["reason"] == out[k].layout.to_dict()["reason"]
 
 
-def test_a_place_model_of_another_calibration_is_refused():
+def test_a_place_model_of_another_calibration_is_refused_unless_they_share_enough_band():
     from pipeline.place import ModelError
 
     c = omni(imu=False)
+    other = replace(c, size=(200, 150), center=(100.0, 75.0))
     model = _place_model(c, [_boxes(1, 200)], ["room"])
-    # the other camera sees -73.7..-52.1 deg, not the model's -68.2..-25.6
-    with pytest.raises(ModelError, match="this camera sees"):
-        FrontEnd(replace(c, size=(200, 150), center=(100.0, 75.0)), place_model=model)
+    # the other camera sees -73.7..-52.1 deg: of the model's two rings of -68.2..-25.6 it sees
+    # the lower one (21 deg): classified on it
+    fe = FrontEnd(other, place_model=model)
+    assert fe.recognizer.rings == (0, 1)
+    frame = np.zeros((150, 200), np.uint8)
+    frame[:, ::20] = 200  # bars: lines to classify
+    assert fe.step(frame, 1_000_000_000, seq=0).place.result.label == "room"
+    # a band of which it sees nothing
+    high = replace(model, elevation_deg=(-45.0, -26.0))
+    with pytest.raises(ModelError, match="this camera sees .* none of the band"):
+        FrontEnd(other, place_model=high)
 
 
 def test_the_steps_give_the_same_results_when_a_scheduler_overlaps_them():

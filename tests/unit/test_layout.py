@@ -12,12 +12,13 @@ import pytest
 
 from device.cli import main
 from hal.calibration import MirrorRing, load_calibration, save_calibration
-from pipeline.kernels.layout import _quadrant_scores
+from pipeline.kernels.layout import _boundary_lines, _quadrant_scores
 from pipeline.kernels.layout_shapes import (
     _support,
     polygon_consistency,
     step_gains,
     stepped_polygon,
+    wall_coverage,
 )
 from pipeline.layout import LayoutConfig, floor_frame, polygon_iou, recover_layout
 from pipeline.layout_shapes import ShapeConfig
@@ -382,7 +383,14 @@ def test_warm_up_compiles_the_signature_a_layout_uses():
     from pipeline.layout import warm_up
 
     warm_up()
-    kernels = (_quadrant_scores, polygon_consistency, step_gains, stepped_polygon)
+    kernels = (
+        _quadrant_scores,
+        _boundary_lines,
+        polygon_consistency,
+        step_gains,
+        stepped_polygon,
+        wall_coverage,
+    )
     compiled = [list(k.signatures) for k in kernels]
     assert all(compiled)
     lines, labels = _room_lines(-1.5, 2.0, -2.2, 1.8, 1.7, 1.0)
@@ -873,3 +881,84 @@ def test_a_rail_on_the_walls_is_not_their_floor_boundary():
         )
         assert layout.floor_polygon is not None, layout.reason
         assert np.ptp(layout.floor_polygon[:, 1]) == pytest.approx(2 * half, rel=0.1)  # across
+
+
+def _coverage_reference(shape, old, M, h, ceiling, view, config):
+    """``pipeline.layout_shapes._coverage`` in numpy over the sampled points (the kernel's
+    reference)."""
+    from pipeline.layout_shapes import _tol
+
+    step = 0.05
+    edges = list(shape.edges())
+    olds = [e for e in old.edges() if e[4]] if old is not shape else []
+    pts, covered = [], []
+    for axis, offset, lo, hi, closed in edges:
+        if not closed:
+            continue
+        t = lo + step * (np.arange(max(int((hi - lo) / step), 1)) + 0.5)
+        fresh = np.ones(len(t), bool)
+        for ax, off, a, b, _ in olds:
+            if ax == axis and abs(off - offset) < 1e-9:
+                fresh &= ~((t >= a - 1e-9) & (t <= b + 1e-9))
+        t = t[fresh]
+        mine = (M[:, 0] == axis) & (M[:, 1] * offset > 0)
+        mine &= np.abs(M[:, 1] - offset) < _tol(offset, config)
+        covered.append(((t[:, None] >= M[mine, 2]) & (t[:, None] <= M[mine, 3])).any(axis=1))
+        P = np.zeros((len(t), 2))
+        P[:, axis], P[:, 1 - axis] = t, offset
+        pts.append(P)
+    if not pts or not sum(len(p) for p in pts):
+        return 0.0, 0.0
+    P, cov = np.concatenate(pts), np.concatenate(covered)
+    blocked = np.zeros(len(P), bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for axis, offset, lo, hi, _ in edges:
+            s = offset / P[:, 1 - axis]
+            at = s * P[:, axis]
+            blocked |= (s > 0) & (s < 1 - 1e-6) & (at >= lo) & (at <= hi)
+    r = np.linalg.norm(P, axis=1)
+    seen = ~blocked & (
+        (-h / np.hypot(r, h) >= view[0]) | (ceiling / np.hypot(r, ceiling) <= view[1])
+    )
+    if not seen.any():
+        return 0.0, 0.0
+    return float(cov[seen].mean()), float(seen.sum() * step)
+
+
+def test_the_wall_coverage_kernel_gives_the_reference_figures_exactly():
+    from pipeline.layout_shapes import _coverage, _stepped, box_shape
+
+    rng = np.random.default_rng(11)
+    config = LayoutConfig()
+    checked = 0
+    for _ in range(60):
+        box = [float(rng.uniform(0.5, 4.0)) for _ in range(4)]
+        if rng.random() < 0.3:
+            box[int(rng.integers(0, 4))] = math.inf  # an open side
+        extent = [
+            (-box[1] if math.isfinite(box[1]) else -5.0, box[0] if math.isfinite(box[0]) else 5.0),
+            (-box[3] if math.isfinite(box[3]) else -5.0, box[2] if math.isfinite(box[2]) else 5.0),
+        ]
+        shape = box_shape(box, extent)
+        k = int(rng.integers(0, 4))
+        axis, offset, lo, hi, closed = list(shape.edges())[k]
+        t0, t1 = sorted(rng.uniform(lo, hi, 2))
+        step = (k, offset * float(rng.uniform(0.4, 1.8)), float(t0), float(t1))
+        try:
+            new = _stepped(shape, step, config)
+        except ValueError:
+            new = shape
+        M = np.c_[
+            rng.integers(0, 2, 40),
+            rng.choice([-1, 1], 40) * rng.uniform(0.4, 4.0, 40),
+            rng.uniform(-5, 0, 40),
+            rng.uniform(0, 5, 40),
+            rng.integers(1, 50, 40),
+        ].astype(np.float64)
+        M[:20, 1] = [e[1] for e in list(new.edges()) * 20][:20]  # lines on the walls too
+        view = (float(rng.uniform(-0.9, -0.3)), float(rng.uniform(0.1, 0.6)))
+        for a, b in ((new, new), (new, shape), (shape, new)):
+            got = _coverage(a, b, M, 1.6, 1.1, view, config)
+            assert got == _coverage_reference(a, b, M, 1.6, 1.1, view, config)
+            checked += got[1] > 0
+    assert checked > 60

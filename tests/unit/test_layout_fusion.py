@@ -171,3 +171,79 @@ def test_the_fused_evidence_has_the_layout_kernels_array_layout(moving_room):
     assert fusion.frames_fused >= 2
     for a in (fused.bearings, fused.classes):
         assert a.flags.c_contiguous, a.strides
+
+
+def _merge_reference(per_frame, layout, current, c_ref):
+    """:func:`merge` as a plain loop over the pieces and the groups (the numba kernel's
+    reference)."""
+    n = max(len(per_frame), 1)
+    pieces = sorted(
+        ((x, k) for k, cands in enumerate(per_frame) for x in cands), key=lambda p: -p[0].weight
+    )
+    groups = []
+    for x, k in pieces:
+        tol = max(layout.merge_m / (c_ref if x.ceiling else 1.0), layout.merge_rel * abs(x.offset))
+        best = None
+        for g in groups:
+            if (g["axis"], g["ceiling"]) != (x.axis, x.ceiling) or k in g["frames"]:
+                continue
+            gap = abs(g["offset"] - x.offset)
+            if g["offset"] * x.offset > 0 and gap < tol:
+                if best is None or gap < abs(best["offset"] - x.offset):
+                    best = g
+        if best is None:
+            groups.append(
+                {"axis": x.axis, "ceiling": x.ceiling, "frames": {k}, "w": float(x.weight),
+                 "wo": x.weight * x.offset, "offset": x.offset, "lo": x.lo, "hi": x.hi,
+                 "line": x.line if k == current else -1}
+            )  # fmt: skip
+            continue
+        best["frames"].add(k)
+        best["w"] += x.weight
+        best["wo"] += x.weight * x.offset
+        best["offset"] = best["wo"] / best["w"]
+        best["lo"], best["hi"] = min(best["lo"], x.lo), max(best["hi"], x.hi)
+        if k == current:
+            best["line"] = x.line
+    return [
+        _Candidate(g["axis"], g["offset"], g["lo"], g["hi"], max(1, round(g["w"] / n)),
+                   g["ceiling"], g["line"])
+        for g in groups
+    ]  # fmt: skip
+
+
+def test_the_merge_kernel_gives_the_reference_loops_candidates_exactly():
+    rng = np.random.default_rng(3)
+    layout = LayoutConfig()
+    for trial in range(40):
+        frames = []
+        for k in range(int(rng.integers(1, 6))):
+            cands = []
+            for i in range(int(rng.integers(0, 30))):
+                offset = float(rng.choice([-1, 1]) * rng.uniform(0.3, 4.0))
+                if trial % 2:  # near duplicates and equal weights: the ties
+                    offset = float(np.round(offset, 1))
+                lo = float(rng.uniform(-3, 1))
+                cands.append(
+                    _Candidate(int(rng.integers(0, 2)), offset, lo, lo + float(rng.uniform(0, 2)),
+                               int(rng.integers(1, 8 if trial % 2 else 80)),
+                               bool(rng.random() < 0.4), i if k == 0 else -1)
+                )  # fmt: skip
+            frames.append(cands)
+        c_ref = float(rng.uniform(0.5, 2.0))
+        assert merge(frames, layout, 0, c_ref) == _merge_reference(frames, layout, 0, c_ref)
+
+
+def test_the_front_ends_layout_warm_up_compiles_the_merge_kernel():
+    from pipeline.kernels.layout_fusion import merge_pieces
+    from pipeline.layout_fusion import warm_up
+
+    warm_up()
+    compiled = list(merge_pieces.signatures)
+    assert compiled
+    frames = [
+        [_Candidate(0, 2.0, -1.0, 1.0, 30, False, 1)],
+        [_Candidate(0, 2.05, 0, 2, 20, True, -1)],
+    ]
+    merge(frames, LayoutConfig(), current=0, c_ref=1.5)
+    assert list(merge_pieces.signatures) == compiled  # nothing left to compile mid-run

@@ -94,6 +94,109 @@ def test_orientation_kernel_matches_a_naive_reference(jit):
         np.testing.assert_allclose(out, _naive_agreement(S, labels, sa, sb, oa, ob, ceilings, 1.6))
 
 
+def _naive_orientation_map(points, offsets, classes, blockers, bcls, samples, min_w, touch):
+    """:func:`pipeline.kernels.layout._orientation_map` as plain loops: every line against
+    every blocker and every sample."""
+    N = len(samples)
+    swept = np.zeros((3, 2, 2, N), bool)
+    axis_class = (2, 3, 1)
+    for o, (n, j, k) in enumerate(((2, 0, 1), (0, 1, 2), (1, 0, 2))):
+        for sgn in (1.0, -1.0):
+            for i, cl in enumerate(classes):
+                if cl == axis_class[j]:
+                    slot, const_ax, var_ax = 0, k, j
+                elif cl == axis_class[k]:
+                    slot, const_ax, var_ax = 1, j, k
+                else:
+                    continue
+                P = points[offsets[i] : offsets[i + 1]]
+                w = sgn * P[:, n]
+                if not len(P) or (w < min_w).any():
+                    continue
+                c0 = 0.0
+                for t in range(len(P)):  # the kernel's order of the sum
+                    c0 += P[t, const_ax] / w[t]
+                c0 /= len(P)
+                v = P[:, var_ax] / w
+                lo, hi = v.min(), v.max()
+                up, down = np.inf, -np.inf
+                if o > 0 and slot == 0:  # a wall's horizontal line: up to the next of its class
+                    own = []
+                    for X, cb in zip(blockers, bcls, strict=True):
+                        wb = sgn * X[n]
+                        if cb != cl or wb < min_w or not lo <= X[var_ax] / wb <= hi:
+                            continue
+                        vb, c = X[var_ax] / wb, X[const_ax] / wb
+                        if abs(c - c0) >= touch * (1.0 + vb * vb + c0 * c0) / np.sqrt(
+                            1.0 + vb * vb
+                        ):
+                            own.append(c)
+                    if c0 < 0.0:
+                        down = max([c for c in own if c < c0], default=c0)
+                    elif c0 > 0.0:
+                        up = min([c for c in own if c > c0], default=c0)
+                for X, cb in zip(blockers, bcls, strict=True):
+                    wb = sgn * X[n]
+                    if cb != axis_class[n] or wb < min_w:
+                        continue
+                    vb, c = X[var_ax] / wb, X[const_ax] / wb
+                    if vb < lo or vb > hi:
+                        continue
+                    if abs(c - c0) < touch * (1.0 + vb * vb + c0 * c0) / np.sqrt(1.0 + vb * vb):
+                        continue
+                    up, down = (min(up, c), down) if c > c0 else (up, max(down, c))
+                for s, X in enumerate(samples):
+                    ws = sgn * X[n]
+                    if ws < min_w or not lo <= X[var_ax] / ws <= hi:
+                        continue
+                    c = X[const_ax] / ws
+                    if c0 <= c < up:
+                        swept[o, slot, 0, s] = True
+                    elif down < c < c0:
+                        swept[o, slot, 1, s] = True
+    out = np.zeros(N, np.int8)
+    for s in range(N):
+        qualify = [
+            (sw[0].all() and sw[1].any()) or (sw[1].all() and sw[0].any())
+            for sw in swept[:, :, :, s]
+        ]
+        out[s] = 1 + qualify.index(True) if sum(qualify) == 1 else 0
+    return out
+
+
+def test_orientation_map_kernel_matches_a_naive_reference():
+    from pipeline.kernels.layout import _orientation_map
+
+    rng = np.random.default_rng(5)
+    for trial in range(6):
+        L = 120
+        counts = rng.integers(1, 16, L)
+        offsets = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        classes = rng.integers(0, 4, L).astype(np.int8)
+        # each line's pixels about a point, along its class's axis: real segments
+        pts = []
+        for cl, m in zip(classes, counts, strict=True):
+            p = rng.normal(size=3)
+            axis = np.eye(3)[{1: 2, 2: 0, 3: 1}.get(int(cl), 0)]
+            pts.append(p + np.outer(np.linspace(-1.0, 1.0, m), axis))
+        points = np.concatenate(pts)
+        points /= np.linalg.norm(points, axis=1, keepdims=True)
+        blockers = rng.normal(size=(40, 3))
+        blockers /= np.linalg.norm(blockers, axis=1, keepdims=True)
+        bcls = rng.integers(0, 4, 40).astype(np.int8)
+        samples = rng.normal(size=(300, 3))
+        samples /= np.linalg.norm(samples, axis=1, keepdims=True)
+        if trial % 2:  # samples on a grid of the blockers' coordinates: ties at the bounds
+            samples = np.round(samples, 1) + 1e-3
+            samples /= np.linalg.norm(samples, axis=1, keepdims=True)
+        out = np.zeros(300, np.int8)
+        args = (points, offsets, classes, blockers, bcls, samples, 0.05, 0.02)
+        _orientation_map(*args, out)
+        expected = _naive_orientation_map(*args)
+        assert (out > 0).sum() > 10, (out > 0).sum()  # the case is not empty
+        np.testing.assert_array_equal(out, expected)
+
+
 def _rug_room(room, rug, h, c):
     """A box room's lines (its walls' floor and ceiling boundaries, its corners) and a rug's
     edges on its floor."""
@@ -161,3 +264,28 @@ def test_warm_up_compiles_the_orientation_kernels_a_layout_uses():
     recover_layout(lines, labels, VPS, H)
     now = [list(k.signatures) for k in (_orientation_map, _orientation_quadrant_scores)]
     assert now == compiled  # nothing left to compile mid-run
+
+
+def test_a_wall_is_not_swept_past_its_lowest_line_onto_the_floor():
+    """Two chair legs (short vertical lines standing on the floor) before a wall close the
+    sweep of each other from both sides; the wall's floor boundary swept down past itself
+    would make the floor between them a wall (Lee et al.'s sweep, unbounded): a wall's lowest
+    line is where it may meet the floor, and the floor there stays no wall."""
+    room = (-2.5, 2.5, -2.5, 2.5)
+    segs, labels = [], []
+    x0, x1, y0, y1 = room
+    for z in (H, -C):
+        segs += [((x0, y, z), (x1, y, z)) for y in (y0, y1)]
+        segs += [((x, y0, z), (x, y1, z)) for x in (x0, x1)]
+        labels += [HORIZONTAL_1] * 2 + [HORIZONTAL_2] * 2
+    segs += [((x, y, H), (x, y, -C)) for x in (x0, x1) for y in (y0, y1)]
+    labels += [VERTICAL] * 4
+    segs += [((1.0, y, H), (1.0, y, H - 0.9)) for y in (-1.0, 1.0)]  # legs 0.9 m tall
+    labels += [VERTICAL] * 2
+    lines, labels = _line_set(segs, labels)
+    axes, samples, orient = _map(lines, labels)
+    truth = _true_orientation(samples, axes, room, H, C)
+    floor = (truth == 1) & (samples[:, 2] < 0)
+    assert np.mean(orient[floor] >= 2) < 0.02
+    labelled = orient > 0
+    assert np.mean(orient[labelled] == truth[labelled]) > 0.95

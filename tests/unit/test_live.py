@@ -198,6 +198,35 @@ def test_images_are_limited_to_max_image_hz_and_counted():
     assert images == [0, 2, 4, 6]
 
 
+def test_a_late_client_gets_the_last_place_and_layout_at_once_and_no_stream_again():
+    from device.recorder import TOPIC_LAYOUT, TOPIC_PLACE
+
+    with LiveView("127.0.0.1:0") as live:
+        live.on_channel(1, TOPIC_PLACE, "json", "", "", b"", {})
+        live.on_channel(2, TOPIC_LAYOUT, "json", "", "", b"", {})
+        live.on_channel(3, sch.TOPIC_IMU, "cdr", sch.IMU, "ros2msg", b"", {})
+        for k, (place, layout, imu) in enumerate(
+            [(b'{"category": "room"}', b'{"summary": "3 x 4 m"}', b"imu0"),
+             (b'{"category": "corridor"}', b'{"summary": "2 x 9 m"}', b"imu1")]
+        ):  # fmt: skip
+            live.on_message(1, 10 + k, 10 + k, place)
+            live.on_message(2, 10 + k, 10 + k, layout)
+            live.on_message(3, 10 + k, 10 + k, imu)
+        assert live.wait_drained(WAIT_S)  # sent to nobody: no client yet
+        assert sum(live.unwatched.values()) == 6 and not live.sent
+        with LiveClient(f"ws://127.0.0.1:{live.port}") as client:
+            assert live.wait_subscribed(WAIT_S)
+            assert client.wait(lambda c: c.count >= 2, WAIT_S), (client.count, client.status)
+            assert live.wait_drained(WAIT_S)
+    got = {client.channels[cid]["topic"]: (t, data) for cid, t, data in client.messages}
+    # the last state of each latched topic, with its own log time; the IMU stream is not resent
+    assert got == {
+        TOPIC_PLACE: (11, b'{"category": "corridor"}'),
+        TOPIC_LAYOUT: (11, b'{"summary": "2 x 9 m"}'),
+    }
+    assert len(client.messages) == 2
+
+
 # ------------------------------------------------------------------ a client, end to end
 def test_a_foxglove_client_sees_the_recordings_channels_and_messages(tmp_path):
     from device.runtime import run as run_daemon

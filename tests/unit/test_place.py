@@ -415,10 +415,10 @@ def test_sector_l2_metric_is_omnigists_rotation_distance():
 # ------------------------------------------------------------------ models across cameras
 def test_a_model_needing_elevations_the_camera_does_not_see_is_refused():
     """A LIS model records its band of elevations: a camera of another calibration that sees
-    the band is accepted, one whose field of view misses part of it (its own too) is refused in
-    one line that gives both; a model without a band (made in code) only takes its own
-    calibration."""
-    from pipeline.lis import field_of_view
+    the band is accepted; one that sees part of it is accepted on the rings both see; one whose
+    rings in common span less than MIN_OVERLAP_DEG is refused in one line that gives both
+    bands; a model without a band (made in code) only takes its own calibration."""
+    from pipeline.lis import MIN_OVERLAP_DEG, field_of_view
     from sim.session import default_calibration
 
     small = default_calibration("omni", (160, 120))
@@ -427,24 +427,130 @@ def test_a_model_needing_elevations_the_camera_does_not_see_is_refused():
     lo, hi = field_of_view(t_small)
     assert lo < -30 and hi > 20  # the helmet's mirror: below and above the horizon
 
-    def lis_model(band):
-        m = model(n=2, c=small)
-        fov = (lo, hi)
-        return dataclasses.replace(m, elevation_deg=band, field_of_view=fov)
+    def lis_model(band, n=2):
+        m = model(n=n, c=small)
+        return dataclasses.replace(m, elevation_deg=band, field_of_view=(lo, hi))
 
-    PlaceRecognizer(lis_model((lo + 2.0, hi - 2.0)), t_other)  # inside: accepted
-    wide = lis_model((lo - 25.0, hi))
+    rec = PlaceRecognizer(lis_model((lo + 2.0, hi - 2.0)), t_other)  # inside: accepted
+    assert rec.rings == (0, 2)
+    # half the band above what the cameras see: its lower ring is what both see
+    partial = PlaceRecognizer(lis_model((lo, 2 * hi - lo)), t_other)
+    assert partial.rings == (0, 1) and partial.describer.rings == (0, 1)
+    # rings of 1 degree: the camera sees fewer than MIN_OVERLAP_DEG of them
+    narrow = lis_model((hi - MIN_OVERLAP_DEG + 5.0, hi + 35.0), n=int(MIN_OVERLAP_DEG + 30))
     with pytest.raises(ModelError) as exc:
-        PlaceRecognizer(wide, t_other)
+        PlaceRecognizer(narrow, t_other)
     message = str(exc.value)
     assert "\n" not in message and "elevations" in message and "this camera sees" in message
-    assert f"{lo - 25.0:.1f}..{hi:.1f}" in message
-    # its own camera does not see it either (train would have refused that band)
+    assert f"{hi - MIN_OVERLAP_DEG + 5.0:.1f}..{hi + 35.0:.1f} deg" in message
+    assert f"below the {MIN_OVERLAP_DEG:.0f} deg needed to classify" in message
+    # its own camera does not see enough of it either (train would have refused that band)
     with pytest.raises(ModelError, match="this camera sees"):
-        PlaceRecognizer(wide, t_small)
+        PlaceRecognizer(narrow, t_small)
     PlaceRecognizer(lis_model(None), t_small)
     with pytest.raises(ModelError, match="made for another calibration"):
         PlaceRecognizer(lis_model(None), t_other)
+
+
+def test_the_rings_a_camera_sees_and_the_overlap():
+    from pipeline.lis import MIN_OVERLAP_DEG, check_field_of_view, overlap_rings, ring_span
+
+    band = (-20.0, 20.0)  # 8 rings of 5 degrees
+    assert ring_span(band, 8, (-41.4, 23.9)) == (0, 8)
+    assert ring_span(band, 8, (-41.4, 17.6)) == (0, 8)  # misses under half of the top ring
+    assert ring_span(band, 8, (-41.4, 17.4)) == (0, 7)
+    assert ring_span(band, 8, (-13.0, 23.9)) == (1, 8)  # misses 3 of 5 degrees of ring 0
+    assert ring_span(band, 8, (-87.7, -32.4)) == (0, 0)
+    assert ring_span(band, 8, None) == (0, 8)
+    assert overlap_rings(band, 8, (-41.4, 6.0), (-13.0, 23.9), None) == (1, 5)
+    assert check_field_of_view(band, 8, (-41.4, 23.9)) is None
+    top = -20.0 + MIN_OVERLAP_DEG
+    assert check_field_of_view(band, 8, (-41.4, top + 1.0)) is None
+    why = check_field_of_view(band, 8, (-41.4, top - 5.0), (-30.0, 23.0))
+    assert f"the rings both see span -20.0..{top - 5.0:.1f} deg" in why
+    assert "its own camera -30.0..23.0" in why and "-41.4..%.1f" % (top - 5.0) in why
+    assert "none of the band" in check_field_of_view(band, 8, (-87.7, -32.4))
+    # a band narrower than the least overlap: all its rings are enough
+    assert check_field_of_view((0.0, 8.0), 2, (-41.4, 23.9)) is None
+
+
+def test_restricted_descriptors_are_distributions_on_the_rings_kept():
+    from pipeline.lis import distance, restrict_rings
+
+    rng = np.random.default_rng(3)
+    n = 4
+    v = rng.uniform(0, 1, (5, descriptor_size(n)))
+    v *= 100.0 / v.sum(axis=1, keepdims=True)
+    r = restrict_rings(v, n, (1, 3))
+    grid = r.reshape(5, 3, 4 * n, n)
+    assert np.all(grid[..., 0] == 0) and np.all(grid[..., 3] == 0)
+    np.testing.assert_allclose(r.sum(axis=1), 100.0)
+    # the kept bins keep their proportions
+    kept = v.reshape(5, 3, 4 * n, n)[..., 1:3]
+    np.testing.assert_allclose(
+        grid[..., 1:3], kept * 100.0 / kept.sum(axis=(1, 2, 3))[:, None, None, None]
+    )
+    # L1 over any overlap is a distance of two distributions: 0..200
+    for rings in ((0, 1), (0, 4), (2, 4)):
+        a, b = restrict_rings(v[0], n, rings), restrict_rings(v[1], n, rings)
+        assert 0.0 < distance(a, b) <= 200.0 and distance(a, a) == 0.0
+    assert np.all(restrict_rings(np.zeros(descriptor_size(n)), n, (1, 2)) == 0)
+    with pytest.raises(ValueError, match="rings"):
+        restrict_rings(v, n, (2, 2))
+
+
+def test_a_model_classifies_a_camera_that_sees_part_of_its_band():
+    """A model through the helmet's calibration classifies the same walk's frames through a
+    camera whose mirror ring shows the band only up to -2 degrees (its top 22 degrees missing):
+    on the rings both see, every frame's own training frame is nearer than any other frame (the
+    largest such distance below the smallest to another frame), and the place stage labels it;
+    a camera that sees 10 degrees of the band is refused, saying why."""
+    from pipeline.eval.place_cameras import Camera, cut_camera
+    from pipeline.lis import MIN_OVERLAP_DEG, field_of_view
+    from pipeline.lis import distances as lis_distances
+    from sim.session import SimOptions, SimSession, default_calibration
+
+    helmet = default_calibration("omni")
+    session = SimSession(SimOptions(building=3, walk="route", frames=400))
+    view = session.view()
+    picks = range(0, 400, 50)  # a room, a door, corridors
+    images = [view.render(k, lines=False).image for k in picks]
+    places = [str(view.truth(k)["place"]) for k in picks]
+    config = PlaceConfig()
+    train = config.describer(BearingTable.from_calibration(helmet))
+    classes = sorted(set(places))
+    m = PlaceModel(
+        descriptors=np.stack([train.describe(im).values for im in images]),
+        labels=np.array([classes.index(p) for p in places]),
+        classes=tuple(classes),
+        descriptor="lis",
+        n=8,
+        metric="quadrant-l1",
+        calibration=helmet.to_dict(),
+        fingerprint=helmet.fingerprint(),
+        settings=config.model_settings(),
+        **config.model_bands(train),
+    )
+    cut = cut_camera(Camera("helmet", helmet), "top", -2.0).calibration
+    t_cut = BearingTable.from_calibration(cut)
+    assert field_of_view(t_cut)[1] == pytest.approx(-2.0, abs=0.1)
+    rec = PlaceRecognizer(m, t_cut, config)
+    assert rec.rings == (0, 4)  # -20..0 deg: the top half of the band is not seen
+    grid = rec.model.descriptors.reshape(len(images), 3, 32, 8)
+    assert np.all(grid[..., 4:] == 0)
+    np.testing.assert_allclose(grid.sum(axis=(1, 2, 3)), 100.0, rtol=1e-5)
+    D = np.stack(
+        [lis_distances(rec.describer.describe(im), rec.model.descriptors) for im in images]
+    )
+    own = np.diag(D).copy()
+    np.fill_diagonal(D, np.inf)
+    assert own.max() < D.min()
+    assert [rec.update(im).label for im in images] == places
+    # 10 degrees in common: refused, naming both bands
+    small = cut_camera(Camera("helmet", helmet), "top", -20.0 + 11.0).calibration
+    assert MIN_OVERLAP_DEG > 10.0
+    with pytest.raises(ModelError, match=r"-20.0..20.0 deg .*the rings both see span -20.0..-10.0"):
+        PlaceRecognizer(m, BearingTable.from_calibration(small), config)
 
 
 def test_a_model_records_its_band_and_field_of_view(tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -297,11 +298,18 @@ def test_manhattan_reference_follows_a_turn_and_the_quadrants_undo_it(turn_deg):
     a = rng.uniform(0, 2 * math.pi, P)
     labels = rng.integers(0, 4, 40).astype(np.int8)
     cfg = LisConfig(n=n, elevation_deg=BAND)
+    # each horizontal line's plane holds its VP's direction (the room's walls at 20 degrees)
+    h = _vps(20.0).horizontal
+    w = rng.normal(size=(40, 3))
+    normals0 = np.where((labels == 2)[:, None], np.cross(h[0], w), w)
+    normals0 = np.where((labels == 3)[:, None], np.cross(h[1], w), normals0)
 
     def lis(turn):
         b = a + math.radians(turn)
         px = np.stack([cx + r * np.cos(b), cy + r * np.sin(b)], axis=1)
-        ls = line_set(np.ones((40, 3)), lengths, px, bearings=sphere(r, b, r0, r1))
+        c, s_ = math.cos(math.radians(turn)), math.sin(math.radians(turn))
+        Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+        ls = line_set(normals0 @ Rz.T, lengths, px, bearings=sphere(r, b, r0, r1))
         return ls, describe(ls, labels, cfg, _vps(20.0 + turn))
 
     ls0, d0 = lis(0.0)
@@ -309,6 +317,19 @@ def test_manhattan_reference_follows_a_turn_and_the_quadrants_undo_it(turn_deg):
     assert d0.orientation_deg == pytest.approx(20.0, abs=1e-9)
     assert manhattan_angle(_vps(20.0 + turn_deg), ls1, labels) == pytest.approx(
         math.radians((20.0 + turn_deg) % 90.0), abs=1e-9
+    )
+    # only the lines inside the band count: a line outside it does not move the reference
+    odd = np.flatnonzero(labels == 2)[0]
+    tilted = ls1.normals.copy()
+    tilted[odd] = np.cross(tilted[odd], [0.3, 0.1, 0.0]) + tilted[odd]
+    ls2 = dataclasses.replace(ls1, normals=tilted / np.linalg.norm(tilted, axis=1, keepdims=True))
+    inside = np.ones(len(ls2.bearings), bool)
+    inside[ls2.offsets[odd] : ls2.offsets[odd + 1]] = False
+    assert manhattan_angle(_vps(20.0 + turn_deg), ls2, labels, inside=inside) == pytest.approx(
+        math.radians((20.0 + turn_deg) % 90.0), abs=1e-9
+    )
+    assert manhattan_angle(_vps(20.0 + turn_deg), ls2, labels) != pytest.approx(
+        math.radians((20.0 + turn_deg) % 90.0), abs=1e-6
     )
     assert d1.orientation_deg == pytest.approx((20.0 + turn_deg) % 90.0, abs=1e-9)
     assert distance(d0, d1) == pytest.approx(0.0, abs=1e-9)
@@ -359,3 +380,46 @@ def test_quadrant_distance_and_its_errors():
         quadrant_shifts(np.zeros(50))
     with pytest.raises(ValueError, match="different sizes"):
         distance(np.zeros(48), np.zeros(192))
+
+
+def test_manhattan_reference_is_about_the_vertical_vp_not_a_tilted_down():
+    """Near-horizon lines (planes nearly horizontal) with a ``down`` 8 degrees off the room's
+    vertical (the IMU's gravity of an accelerating head): about ``down`` each line's direction
+    is off by about ``e / tan(elevation)``, about the frame's vertical VP exactly right, so the
+    lines agree better about the VP and it gives the walls' azimuths about ``down`` exactly.
+    With an exact ``down`` and a VP 8 degrees off, ``down`` is kept (docs/place.md)."""
+    from pipeline.lis import VERTICAL_AGREE_DEG, manhattan_angle, sphere_axes
+    from pipeline.vanishing import VanishingPoints
+
+    rng = np.random.default_rng(5)
+    vps = _vps(20.0)
+    k = rng.integers(0, 2, 30)
+    u = vps.horizontal[k]  # each line's direction
+    w = np.cross([0.0, 0.0, 1.0], u)  # horizontal, across the line
+    e = np.radians(rng.uniform(3.0, 15.0, 30) * rng.choice([-1.0, 1.0], 30))
+    p = np.cos(e)[:, None] * w - np.sin(e)[:, None] * np.array([0.0, 0.0, 1.0])  # up is -z
+    ls = line_set(np.cross(u, p), np.full(30, 20))
+    labels = (2 + k).astype(np.int8)
+    t = math.radians(8.0)
+    down = np.array([0.0, math.sin(t), math.cos(t)])
+    _, e1, e2 = sphere_axes(down)
+    # the lines' own azimuths about ``down`` (the two families' differ from 90 by 0.3 degrees)
+    z = np.sum(np.exp(4j * np.arctan2(u @ e2, u @ e1)))
+    expect = (math.atan2(z.imag, z.real) / 4) % (math.pi / 2)
+    assert manhattan_angle(vps, ls, labels, down) == pytest.approx(expect, abs=1e-9)
+    # about ``down`` itself (a vertical VP that agrees with it) the reference is degrees off
+    about_down = VanishingPoints(down, vps.horizontal)
+    off = (manhattan_angle(about_down, ls, labels, down) - expect + math.pi / 4) % (math.pi / 2)
+    assert abs(math.degrees(off - math.pi / 4)) > 3.0
+    # an exact ``down`` and a vertical VP 8 degrees off: the lines agree better about down
+    level = line_set(np.cross(u, p), np.full(30, 20))
+    wrong = VanishingPoints(down, vps.horizontal)
+    _, f1, f2 = sphere_axes([0.0, 0.0, 1.0])
+    z = np.sum(np.exp(4j * np.arctan2(u @ f2, u @ f1)))
+    assert manhattan_angle(wrong, level, labels, [0.0, 0.0, 1.0]) == pytest.approx(
+        (math.atan2(z.imag, z.real) / 4) % (math.pi / 2), abs=1e-9
+    )
+    # a vertical VP within VERTICAL_AGREE_DEG of ``down`` does not replace it
+    t2 = t - math.radians(0.5 * VERTICAL_AGREE_DEG)
+    near = VanishingPoints(np.array([0.0, math.sin(t2), math.cos(t2)]), vps.horizontal)
+    assert manhattan_angle(near, ls, labels, down) == manhattan_angle(about_down, ls, labels, down)
