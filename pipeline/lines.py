@@ -231,7 +231,9 @@ class BearingTable:
     valid : (H, W) bool
         Pixels that may carry lines: a ray, and inside the mirror ring shrunk on both sides by
         ``max(3 px, ring_margin * r_max)`` (when the calibration has a ring): the rim and the
-        reflection's edge are blurred circles that would otherwise give arcs of lines.
+        reflection's edge are blurred circles that would otherwise give arcs of lines; without
+        the rig's own pixels (``scene``: the calibration's rig mask, ``[mirror] rig_mask``),
+        whose edges are lines at a fixed place in every frame.
     n_valid : int
         How many pixels are ``valid`` (the a-contrario smallest line counts tests with it).
     pixel_deg : float
@@ -256,6 +258,7 @@ class BearingTable:
         *,
         ring: tuple[float, float, float, float] | None = None,
         ring_margin: float = 0.02,
+        scene: np.ndarray | None = None,
         model_name: str = "omni",
         fingerprint: str = "",
     ) -> None:
@@ -273,6 +276,10 @@ class BearingTable:
             r = np.hypot(u - cx, v - cy)
             margin = max(3.0, ring_margin * r1)
             valid &= (r > r0 + margin) & (r < r1 - margin)
+        if scene is not None:
+            if scene.shape != valid.shape or scene.dtype != np.bool_:
+                raise ValueError(f"scene mask must be a bool array of shape {valid.shape}")
+            valid &= scene
         self.valid = valid
         self.n_valid = int(np.count_nonzero(valid))
         where = valid if valid.any() else ok
@@ -286,15 +293,18 @@ class BearingTable:
 
     @classmethod
     def from_calibration(cls, calibration, *, ring_margin: float = 0.02) -> BearingTable:
-        """The table of a :class:`hal.calibration.Calibration` (its mirror ring, if any)."""
-        ring = None
+        """The table of a :class:`hal.calibration.Calibration` (its mirror ring and rig mask,
+        if any)."""
+        ring = scene = None
         if calibration.mirror is not None:
             (cx, cy), (r0, r1) = calibration.mirror.center, calibration.mirror.radius
             ring = (cx, cy, r0, r1)
+            scene = calibration.mirror.rig_scene(calibration.size)
         return cls(
             calibration.camera_model(),
             ring=ring,
             ring_margin=ring_margin,
+            scene=scene,
             model_name=calibration.model,
             fingerprint=calibration.fingerprint(),
         )

@@ -86,3 +86,16 @@ def read_samples(
         last = time.monotonic()
         shown += 1
         yield sample
+
+
+def rig_mask_option(path: str | None, size: tuple[int, int]) -> str | None:
+    """An eval's ``--rig-mask PNG``: its absolute path, checked against the eval's image size
+    (``(width, height)``); None without one."""
+    if path is None:
+        return None
+    from pathlib import Path
+
+    from hal.calibration.rig_mask import read_rig_mask
+
+    read_rig_mask(path, size)
+    return str(Path(path).resolve())

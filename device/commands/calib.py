@@ -12,6 +12,7 @@ Subcommands::
     omnihelm calib camera IMAGES... --board CxR --square M   calibrate from checkerboard images
     omnihelm calib imu SESSION --calib FILE [--out FILE]  camera-IMU rotation, time offset
     omnihelm calib check SESSION --calib FILE [--json]   lines, gyro-vision agreement, ring
+    omnihelm calib mask SESSION --calib FILE [--out FILE] the rig's self-occlusion mask
 
 Every command that reads a calibration takes ``--size W H`` (for files without an image size),
 ``--camera NAME`` (Kalibr camchain), ``--crop X0 Y0 W H`` and ``--scale F`` (the calibration of a
@@ -27,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from device.commands import _calib_camera, _calib_check, _calib_imu
+from device.commands import _calib_camera, _calib_check, _calib_imu, _calib_mask
 from device.commands._common import print_json
 
 #: calibration used by ``calib bench`` when no file is given: the example of issue 2 (1280x1024)
@@ -79,6 +80,13 @@ def _fmt(values: Any) -> str:
     return f"{values:.6g}" if isinstance(values, float) else str(values)
 
 
+def _rig_share(calib) -> float:
+    """Share of the mirror ring's pixels its rig mask hides."""
+    w, h = calib.size
+    ring = calib.mirror.without_rig_mask().mask((h, w))
+    return float((ring & ~calib.mirror.rig_scene(calib.size)).sum()) / max(int(ring.sum()), 1)
+
+
 def _cmd_show(args: argparse.Namespace) -> int:
     calib = _load(args)
     doc = calib.to_dict()
@@ -96,6 +104,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
     else:
         print(f"  mirror center       {_fmt(mirror['center'])}")
         print(f"  mirror radius       {_fmt(mirror['radius'])}")
+        if "rig_mask" in mirror:
+            share = _rig_share(calib)
+            print(f"  mirror rig_mask     {mirror['rig_mask']} ({share:.2%} of the ring)")
     imu = doc["imu"]
     if imu is None:
         print("  imu                 none (no camera-IMU extrinsics)")
@@ -363,3 +374,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _calib_camera.register(sub)
     _calib_imu.register(sub)
     _calib_check.register(sub)
+    _calib_mask.register(sub)

@@ -133,8 +133,10 @@ class Fields:
             raise self.fail(key, "2 positive integers [width, height]", list(value))
         return (int(value[0]), int(value[1]))
 
-    def string(self, key: str, expected: str) -> str:
-        value = self.raw(key, expected)
+    def string(self, key: str, expected: str, default: Any = MISSING) -> Any:
+        value = self.raw(key, expected, default)
+        if value is default and default is not MISSING:
+            return default
         if not isinstance(value, str):
             raise self.fail(key, expected, value)
         return value

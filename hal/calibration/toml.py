@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import tomllib
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from hal.calibration._values import (
@@ -87,12 +88,19 @@ def parse_toml(text: str, source: str) -> dict[str, Any]:
         if not isinstance(doc["mirror"], dict):
             raise top.fail("mirror", "a table [mirror]", doc["mirror"])
         mf = Fields(source, doc["mirror"], "mirror.")
-        extra = set(doc["mirror"]) - {"center", "radius"}
+        extra = set(doc["mirror"]) - {"center", "radius", "rig_mask"}
         if extra:
-            raise mf.fail(sorted(extra)[0], "only the keys center, radius", "unknown")
+            raise mf.fail(sorted(extra)[0], "only the keys center, radius, rig_mask", "unknown")
         center = mf.numbers("center", 2, "2 numbers [cx, cy]")
         radius = mf.numbers("radius", 2, "2 numbers [r_min, r_max] in pixels")
         out["mirror"] = {"center": center, "radius": ring_radius(mf, "radius", radius)}
+        mask = mf.string("rig_mask", "the path of a rig mask file (PNG)", None)
+        if mask is not None:
+            if not mask:
+                raise mf.fail("rig_mask", "the path of a rig mask file (PNG)", mask)
+            # relative to the calibration file's folder (the current one for text without a file)
+            base = Path(source).parent if Path(source).is_file() else Path.cwd()
+            out["mirror"]["rig_mask"] = str((base / mask).resolve())
     if "imu" in doc:
         out["imu"] = _imu_table(top, doc["imu"])
     out["size"] = f.size("size")

@@ -175,19 +175,47 @@ class MirrorRing:
     radius : (float, float)
         ``(r_min, r_max)`` in pixels: inside ``r_min`` the camera sees itself, outside ``r_max`` the
         mirror's support or nothing.
+    rig_mask : str or None
+        The rig's self-occlusion mask file (:mod:`hal.calibration.rig_mask`: 0 where the rig
+        hides the scene), or None. :meth:`contains` and :meth:`mask` leave its rig pixels out.
     """
 
     center: tuple[float, float]
     radius: tuple[float, float]
+    rig_mask: str | None = None
 
     def __post_init__(self) -> None:
         check(len(self.center) == 2 and all_finite(self.center), "mirror.center", "2 numbers")
         r = self.radius
         check(len(r) == 2 and all_finite(r), "mirror.radius", "2 numbers [r_min, r_max]")
         check(0.0 <= r[0] < r[1], "mirror.radius", f"0 <= r_min < r_max, got {list(r)}")
+        check(
+            self.rig_mask is None or (isinstance(self.rig_mask, str) and self.rig_mask != ""),
+            "mirror.rig_mask",
+            "the path of a rig mask file",
+        )
         # one spelling per value, so equal rings compare equal (and print as floats)
         object.__setattr__(self, "center", (float(self.center[0]), float(self.center[1])))
         object.__setattr__(self, "radius", (float(r[0]), float(r[1])))
+
+    def rig_scene(self, size: tuple[int, int] | None = None) -> np.ndarray | None:
+        """(H, W) bool of :attr:`rig_mask`: True where the rig does not hide the scene; None
+        without a rig mask.
+
+        Raises
+        ------
+        ValueError
+            The file is missing, not a mask, or not of ``size`` (``(width, height)``).
+        """
+        if self.rig_mask is None:
+            return None
+        from hal.calibration.rig_mask import read_rig_mask
+
+        return read_rig_mask(self.rig_mask, size)
+
+    def without_rig_mask(self) -> MirrorRing:
+        """This ring without its rig mask."""
+        return replace(self, rig_mask=None)
 
     def contains(self, u: Any, v: Any, margin: float = 0.0) -> np.ndarray:
         """Which points ``(u, v)`` (column, row; px; arrays that broadcast) lie on the ring.
@@ -208,7 +236,18 @@ class MirrorRing:
         du = np.asarray(u, dtype=np.float64) - cx
         dv = np.asarray(v, dtype=np.float64) - cy
         r2 = du**2 + dv**2
-        return (r2 >= lo * lo) & (r2 <= hi * hi) if lo <= hi else np.zeros(r2.shape, dtype=bool)
+        inside = (r2 >= lo * lo) & (r2 <= hi * hi) if lo <= hi else np.zeros(r2.shape, bool)
+        scene = self.rig_scene()
+        if scene is None:
+            return inside
+        # the rig mask at the nearest pixel; points off the image are not the rig's
+        h, w = scene.shape
+        col = np.rint(np.broadcast_to(np.asarray(u, dtype=np.float64), inside.shape))
+        row = np.rint(np.broadcast_to(np.asarray(v, dtype=np.float64), inside.shape))
+        on = inside & (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        hidden = np.zeros(inside.shape, dtype=bool)
+        hidden[on] = ~scene[row[on].astype(np.intp), col[on].astype(np.intp)]
+        return inside & ~hidden
 
     def mask(self, shape: tuple[int, int], margin: float = 0.0) -> np.ndarray:
         """The ring's valid pixels: the one definition of the mirror mask.
@@ -233,12 +272,18 @@ class MirrorRing:
         h, w = int(shape[0]), int(shape[1])
         if h < 0 or w < 0:
             raise ValueError(f"mirror ring mask: expected a (height, width) >= 0, got {shape}")
+        if self.rig_mask is not None:
+            self.rig_scene((w, h))  # a mask of another size is refused, not sampled
         v, u = np.ogrid[0:h, 0:w]
-        return self.contains(u, v, margin)
+        return np.ascontiguousarray(self.contains(u, v, margin))
 
-    def to_dict(self) -> dict[str, list[float]]:
-        """``{"center": [cx, cy], "radius": [r_min, r_max]}``."""
-        return {"center": list(self.center), "radius": list(self.radius)}
+    def to_dict(self) -> dict[str, Any]:
+        """``{"center": [cx, cy], "radius": [r_min, r_max]}``, and ``"rig_mask": path`` when it
+        has one (so rings without one keep their dicts and fingerprints)."""
+        out: dict[str, Any] = {"center": list(self.center), "radius": list(self.radius)}
+        if self.rig_mask is not None:
+            out["rig_mask"] = self.rig_mask
+        return out
 
 
 @dataclass(frozen=True)
@@ -572,7 +617,13 @@ class Calibration:
     def fingerprint(self) -> str:
         """16 hex digits naming every parameter (SHA-256 of :meth:`to_dict` as sorted JSON):
         equal calibrations have the same, any changed parameter another."""
-        text = json.dumps(self.to_dict(), sort_keys=True)
+        doc = self.to_dict()
+        if self.mirror is not None and self.mirror.rig_mask is not None:
+            from hal.calibration.rig_mask import mask_digest
+
+            # the mask's contents, not where the file is
+            doc["mirror"]["rig_mask"] = mask_digest(self.mirror.rig_mask)
+        text = json.dumps(doc, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     # ------------------------------------------------------------------- input
@@ -649,6 +700,7 @@ class Calibration:
                 kwargs["mirror"] = MirrorRing(
                     mf.numbers("center", 2, "2 numbers [cx, cy]"),
                     mf.numbers("radius", 2, "2 numbers [r_min, r_max] in pixels"),
+                    mf.string("rig_mask", "the path of a rig mask file", None),
                 )
             if doc.get("imu") is not None:
                 imf = f.table("imu", "a mapping {rotation, translation}")

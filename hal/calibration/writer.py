@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 from hal.calibration.kalibr import format_kalibr
@@ -63,16 +64,34 @@ def format_calibration(
         An unknown format, or a model the format cannot hold (one line naming both).
     """
     if fmt == "toml":
-        return HEADER + calib.dumps(), []
+        return HEADER + _relative_mask(calib, target).dumps(), []
+    mirror = calib.mirror
+    dropped_mask = [] if mirror is None or mirror.rig_mask is None else ["the rig mask"]
     if fmt == "kalibr":
-        return format_kalibr(calib, target)
+        text, dropped = format_kalibr(calib, target)
+        return text, dropped  # no mirror ring, so no mask either
     if fmt == "opencv":
         return format_opencv(calib, target)
     if fmt == "ocamcalib":
-        return format_ocam_txt(calib, target)
+        text, dropped = format_ocam_txt(calib, target)
+        return text, dropped + dropped_mask
     raise CalibrationError(
         f"{target}: unknown format {fmt!r}: expected one of {', '.join(FORMATS)}"
     )
+
+
+def _relative_mask(calib: Calibration, target: str) -> Calibration:
+    """``calib`` with its rig mask's path relative to ``target``'s folder when the mask is in
+    it or below it (a calibration folder moves as a whole), else as it is."""
+    mirror = calib.mirror
+    if mirror is None or mirror.rig_mask is None or not os.path.isabs(mirror.rig_mask):
+        return calib
+    folder = Path(target).resolve().parent
+    try:
+        rel = Path(mirror.rig_mask).resolve().relative_to(folder)
+    except ValueError:
+        return calib
+    return calib.with_mirror(replace(mirror, rig_mask=rel.as_posix()))
 
 
 def save_calibration(

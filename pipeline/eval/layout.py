@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.calibration.rig_mask import with_rig_mask
 from pipeline.layout import LayoutConfig, polygon_iou, recover_layout
 from pipeline.lines import BearingTable, extract_lines
 from pipeline.tasks import Mapper, chunks, serial_map
@@ -59,6 +60,9 @@ class LayoutEvalConfig:
         Frames of the route of the trigger count (0: skip it); at ``route_fps``.
     groups
         The groups scored (None: all of :data:`GROUPS`); frames of the others are not rendered.
+    rig_mask
+        A rig mask file (``omnihelm calib mask`` on a simulated walk of the eval's size) given
+        to the simulator's calibration as its ``[mirror] rig_mask``, or None.
     """
 
     buildings: tuple[int, ...] = (1, 2, 3)
@@ -67,6 +71,7 @@ class LayoutEvalConfig:
     route_frames: int = 0
     route_fps: float = 2.0
     groups: tuple[str, ...] | None = None
+    rig_mask: str | None = None
 
 
 def floor_frame_polygon(polygon_world: np.ndarray, floor_z: float, R_wc, t_wc, axes) -> np.ndarray:
@@ -204,7 +209,7 @@ def frame_case(config: LayoutEvalConfig, building: int, k: int) -> dict:
         "building": building,
         "frame": k,
         "image": view.render(k, lines=False).image,
-        "calibration": view.calibration,
+        "calibration": with_rig_mask(view.calibration, config.rig_mask),
         "camera_height": truth["camera_height"],
         "R_wc": R_wc,
         "t_wc": t_wc,
@@ -379,6 +384,7 @@ def run(
             "frames": config.frames,
             "size": list(config.size),
             "groups": list(config.groups or GROUPS),
+            "rig_mask": config.rig_mask,
         },
         "rows": rows,
         "summary": {m: summarise(r) for m, r in rows.items()},
@@ -411,7 +417,8 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         SimOptions(building=b, walk="route", frames=n_train, seed=b + 1000, size=config.size)
     )
     tv = train.view()
-    table = BearingTable.from_calibration(tv.calibration)
+    calibration = with_rig_mask(tv.calibration, config.rig_mask)
+    table = BearingTable.from_calibration(calibration)
     describer = LisDescriber(table, 8)
     descs, labels = [], []
     for k in range(train.walk.n_frames):
@@ -425,8 +432,8 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
         descriptor="lis",
         n=8,
         metric="quadrant-l1",
-        calibration=tv.calibration.to_dict(),
-        fingerprint=tv.calibration.fingerprint(),
+        calibration=calibration.to_dict(),
+        fingerprint=calibration.fingerprint(),
     )
     test = get_session(
         SimOptions(
@@ -440,7 +447,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
     )
     view = test.view()
     # the helmet's wiring: the calibration's [imu] and gravity, the configured camera height
-    fe = FrontEnd(view.calibration, StageSettings(), model)
+    fe = FrontEnd(with_rig_mask(view.calibration, config.rig_mask), StageSettings(), model)
     imu = imu_per_frame(test.imu, test.walk.frame_t_ns)
     runs, true_changes, last = [], [], None
     seen = []  # (t, the 1-NN label, the true place) of every frame

@@ -61,6 +61,9 @@ class OdometryEvalConfig:
         The odometry's tunables.
     camera_height
         The configured camera height, m (``[pipeline] camera_height``: the daemon's default).
+    rig_mask
+        A rig mask file (``omnihelm calib mask`` on a simulated walk of ``size``) as the
+        calibration's ``[mirror] rig_mask``, or None.
     """
 
     building: int = 1
@@ -72,6 +75,7 @@ class OdometryEvalConfig:
     imu: str = "mpu6050"
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
     camera_height: float = StageSettings().camera_height
+    rig_mask: str | None = None
 
 
 def _frames_for_distance(session, distance: float, fps: float) -> int:
@@ -90,6 +94,7 @@ def run(
     progress: Callable[[int, int], None] | None = None,
 ) -> dict:
     """Run the eval; returns a JSON-ready summary (see :func:`format_table`)."""
+    from pipeline.calibration.rig_mask import with_rig_mask
     from pipeline.eval.frames import imu_per_frame
     from sim.session import SimOptions, SimSession
 
@@ -109,9 +114,10 @@ def run(
     session = SimSession(opts)
     view = session.view()
     settings = StageSettings(odometry=cfg.odometry, camera_height=cfg.camera_height)
+    calibration = with_rig_mask(view.calibration, cfg.rig_mask)
     runs = {
-        "imu": FrontEnd(view.calibration, settings),
-        "vision": FrontEnd(view.calibration, settings, use_imu=False),
+        "imu": FrontEnd(calibration, settings),
+        "vision": FrontEnd(calibration, settings, use_imu=False),
     }
     imu = session.imu
     frames = session.walk.n_frames

@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.baselines import gist, omnigist
+from pipeline.calibration.rig_mask import with_rig_mask
 from pipeline.eval.frames import WalkFrames, default_cache_dir, render_walk
 from pipeline.geometry import angle_between
 from pipeline.tasks import Mapper
@@ -128,6 +129,9 @@ class PlaceEvalConfig:
     between_pairs: int = 3000
     seed: int = 0
     cache_dir: Path | None = field(default_factory=default_cache_dir)
+    #: a rig mask file (``omnihelm calib mask`` on a simulated walk of ``size``) as the
+    #: calibration's ``[mirror] rig_mask`` of every walk, or None
+    rig_mask: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("train_frames", "test_frames", "tilt_frames"):
@@ -362,7 +366,9 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _walk(cfg: PlaceEvalConfig, name: str, mapper: Mapper | None = None, **kw) -> WalkFrames:
     walk_config = kw.pop("walk_config", None)
     opts = SimOptions(building=cfg.building, size=tuple(cfg.size), imu="mpu6050-calibrated", **kw)
-    return render_walk(name, opts, walk_config, cache_dir=cfg.cache_dir, mapper=mapper)
+    frames = render_walk(name, opts, walk_config, cache_dir=cfg.cache_dir, mapper=mapper)
+    frames.calibration = with_rig_mask(frames.calibration, cfg.rig_mask)
+    return frames
 
 
 def _method_row(name: str, size: int, ms: np.ndarray, sc: dict) -> dict:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from device.commands._common import print_json
+from device.commands._common import print_json, rig_mask_option
 
 
 def register(subparsers) -> None:
@@ -39,6 +39,12 @@ def register(subparsers) -> None:
         help="score only these groups (quoted: 'room' 'cluttered room' 'L-shaped room' "
         "'corridor'); the others' frames are not rendered (all)",
     )
+    p.add_argument(
+        "--rig-mask",
+        metavar="PNG",
+        help="the rig's mask (omnihelm calib mask on a simulated walk of --size) as the "
+        "calibration's [mirror] rig_mask (none)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON (with every frame's row)")
     p.set_defaults(func=run)
 
@@ -59,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         size=parse_size(args.size),
         route_frames=args.route_frames,
         groups=tuple(args.groups) if args.groups else None,
+        rig_mask=rig_mask_option(args.rig_mask, parse_size(args.size)),
     )
     out = evaluate(cfg, mapper=getattr(args, "mapper", None))
     if args.json:

@@ -31,11 +31,18 @@ def register(subparsers) -> None:
     p.add_argument("--fps", type=float, default=10.0, metavar="F", help="frame rate (10)")
     p.add_argument("--camera", choices=("omni", "pinhole"), default="omni", help="camera (omni)")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="image noise (0)")
+    p.add_argument(
+        "--rig-mask",
+        metavar="PNG",
+        help="the rig's mask (omnihelm calib mask on a simulated 640x480 walk) as the "
+        "calibration's [mirror] rig_mask (none)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from device.commands._common import rig_mask_option
     from device.config import load_config
     from pipeline.eval.odometry import OdometryEvalConfig, format_table
     from pipeline.eval.odometry import run as run_eval
@@ -53,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         camera=args.camera,
         noise=args.noise,
         camera_height=load_config().pipeline.camera_height,
+        rig_mask=rig_mask_option(args.rig_mask, OdometryEvalConfig().size),
     )
     bar = None
     progress = None

@@ -17,9 +17,10 @@ others: :mod:`pipeline.eval.place_cameras`).
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
-from device.commands._common import print_json
+from device.commands._common import print_json, rig_mask_option
 
 
 def register(subparsers) -> None:
@@ -31,6 +32,12 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="one JSON document instead of tables")
     p.add_argument("--plots", metavar="DIR", type=Path, help="write PNG plots into DIR")
     p.add_argument("--quick", action="store_true", help="a small run (tests, smoke checks)")
+    p.add_argument(
+        "--rig-mask",
+        metavar="PNG",
+        help="the rig's mask (omnihelm calib mask on a simulated walk of the eval's size: "
+        "640x480, --quick 320x240) as the calibration's [mirror] rig_mask (none)",
+    )
     p.add_argument("--building", type=int, help="building seed (default 3)")
     p.add_argument(
         "--frames",
@@ -72,6 +79,8 @@ def run(args) -> int:
         place_report.check_plotting()  # fail before minutes of work, not after
     kw = _config_kwargs(args)
     cfg = place.PlaceEvalConfig.quick(**kw) if args.quick else place.PlaceEvalConfig(**kw)
+    if args.rig_mask is not None:
+        cfg = replace(cfg, rig_mask=rig_mask_option(args.rig_mask, cfg.size))
     report = place.run(
         cfg,
         progress=lambda msg: print(f"eval place: {msg}", file=sys.stderr),
