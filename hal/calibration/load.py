@@ -69,6 +69,11 @@ def load_calibration(
     """
     p = Path(path)
     calib = _load_any(p, size, camera)
+    if calib.mirror is not None and calib.mirror.rig_mask is not None:
+        try:
+            calib.mirror.rig_scene(calib.size)
+        except ValueError as exc:
+            raise CalibrationError(f"{p}: key 'mirror.rig_mask': {exc}") from None
     try:
         calib.check_usable()
     except CalibrationError as exc:
@@ -77,11 +82,6 @@ def load_calibration(
         raise CalibrationError(
             f"{p}: key 'size': expected the given size {list(size)}, got {list(calib.size)}"
         )
-    if calib.mirror is not None and calib.mirror.rig_mask is not None:
-        try:
-            calib.mirror.rig_scene(calib.size)
-        except ValueError as exc:
-            raise CalibrationError(f"{p}: key 'mirror.rig_mask': {exc}") from None
     return calib
 
 
