@@ -219,3 +219,12 @@ def test_calib_mask_refuses_a_still_recording(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "only 1 of 25 frames show motion" in err and err.strip().count("\n") == 0
     assert not (tmp_path / "m.png").exists()
+
+
+def test_an_eval_refuses_a_mask_of_another_size(tmp_path, capsys):
+    small = tmp_path / "small.png"
+    write_rig_mask(np.ones((48, 64), bool), small)
+    assert main(["eval", "layout", "--frames", "1", "--rig-mask", str(small)]) == 2
+    err = capsys.readouterr().err
+    assert "small.png: the rig mask is 64x48, the calibration is for 1024x768" in err
+    assert err.strip().count("\n") == 0
