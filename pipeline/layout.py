@@ -26,7 +26,9 @@ orientation map; the same steps and priors for every place):
    (an open side, as a corridor's end), and walls out of view that a corner places (a wall
    nearer than the floor's lowest ray has no boundary line in view: an adjacent wall's
    distance times the azimuth ratio of a vertical line at their corner, :func:`_corner_walls`,
-   kept only with that adjacent wall). Every combination is a box ``(+a, -a, +b, -b, c)``.
+   kept only with that adjacent wall; where no corner shows a line, the bound that a vertical
+   line whose foot is out of view sets, the wall meeting the rim's ray at its azimuth:
+   :func:`_rim_walls`). Every combination is a box ``(+a, -a, +b, -b, c)``.
    With several heights the height is chosen first (:func:`_best_box`): the boxes whose walls
    only the floor candidates place (metric whatever ``c``), scored with the boundary term of
    the upper lines at each ``c`` (the height where the sides' wall-ceiling lines fall on the
@@ -60,7 +62,8 @@ camera stands (the parts it sees; a part out of view is not added). When they fa
 the result is "no layout" with the reason (:attr:`Layout.reason`), never a made-up polygon: no
 horizontal vanishing point, no wall-floor boundary seen (no scale), fewer than two opposite
 walls, lines that fit no box (consistency below ``min_consistency``), or walls whose boundaries
-the lines hardly measure (confidence below ``min_confidence``).
+the lines hardly measure (confidence below ``min_confidence``; "walls too near" when most of
+the outline is nearer than the floor's lowest ray, where no floor boundary can be seen).
 
 **Confidence** (:func:`_confidence`): the box score (Lee et al.'s orientation consistency) is
 no measure of being right: clutter counts against every box alike, and on real rooms wrong
@@ -178,6 +181,14 @@ class LayoutConfig:
     corner_walls
         Walls out of view placed by their corners tried per side at most
         (:func:`_corner_walls`; 4; 0: off).
+    rim_walls, rim_tol_deg
+        Walls nearer than the rim bounded by a vertical line whose foot is out of view tried
+        per side at most (:func:`_rim_walls`; 2; 0: off), and how near the lowest elevation
+        seen a vertical line's lowest pixel must be for its foot to count as cut (2 deg: the
+        evidence is thinned to ``max_evidence`` pixels, several pixels apart along a line).
+        Chosen on the real panoramas through helmet-640 and helmet-1280 (1 to 4 per side give
+        the same layouts there; 1 deg finds no line at the rim), checked on the simulator
+        (``docs/layout.md``).
     shapes
         The shapes beyond the box (Manhattan polygons;
         :class:`pipeline.layout_shapes.ShapeConfig`).
@@ -206,6 +217,8 @@ class LayoutConfig:
     orientation_weight: float = tunable(0.5, ge=0)
     orientation_sample_deg: float = tunable(3.0, gt=0, le=20)
     corner_walls: int = tunable(4, ge=0)
+    rim_walls: int = tunable(2, ge=0)
+    rim_tol_deg: float = tunable(2.0, gt=0, le=10)
     shapes: ShapeConfig = ShapeConfig()
 
     def __post_init__(self) -> None:
@@ -481,17 +494,22 @@ def layout_from_evidence(
     observed = ceiling_observed(cands, ceiling, config)
     shape = refine_shape(box, extent, ceiling, observed, cands, B, cls, h, config)
     walls, openings, used = _walls(shape, cands, ceiling, _plan_rotation(axes), config)
-    confidence, evidence = _confidence(shape, cands, ceiling, fraction, config, orient, h)
+    rim = _rim_distance(B, h)
+    confidence, evidence = _confidence(shape, cands, ceiling, fraction, config, orient, h, rim)
     # refused on the boundary measure alone: the orientation's discount says a layout may be
     # another room's (what the wearer hears), not that its walls are unmeasured
     coverage = evidence.get("coverage", 0.0)
     if coverage < config.min_confidence:
-        refused = none(
+        measured = (
             f"the walls' boundary lines measure {100 * coverage:.0f}% of the outline "
-            f"(confidence below {config.min_confidence})",
-            axes,
-            fraction,
+            f"(confidence below {config.min_confidence})"
         )
+        if evidence.get("near", 0.0) >= 0.5:  # most of it where no floor boundary is in view
+            measured = (
+                f"walls too near: {100 * evidence['near']:.0f}% of the outline is nearer than "
+                f"the floor's lowest ray reaches ({rim:.1f} m), out of view; {measured}"
+            )
+        refused = none(measured, axes, fraction)
         return replace(refused, confidence=confidence, evidence=evidence)
     used = [i for i in used if i >= 0]  # lines of other frames have no pixels here
     boundary = np.concatenate([lines.line_pixels(i) for i in used]) if used else np.zeros((0, 2))
@@ -522,7 +540,14 @@ def _covered(spans, lo: float, hi: float) -> float:
 
 
 def _confidence(
-    shape, cands, ceiling: float, fraction: float, config: LayoutConfig, orient=None, h=None
+    shape,
+    cands,
+    ceiling: float,
+    fraction: float,
+    config: LayoutConfig,
+    orient=None,
+    h=None,
+    rim: float | None = None,
 ):
     """(confidence in [0, 1], its parts): how much of the layout the lines measure.
 
@@ -534,7 +559,10 @@ def _confidence(
     once (two measurements of the wall's distance, independent with a known ceiling).
     ``orientation``: the share of the orientation map's labelled directions (``orient``,
     :func:`_orientation_evidence`; ``h`` the floor's depth below the camera, m) whose surface
-    the layout explains (:func:`_orientation_agreement`).
+    the layout explains (:func:`_orientation_agreement`). ``near`` (with ``rim``, the floor's
+    nearest seen distance, m, :func:`_rim_distance`): the share of the closed walls' length
+    nearer than the rim, where their floor boundary is out of view (what "walls too near"
+    says when the layout is refused).
 
     The confidence is the coverage, lowered by the orientation's shortfall below
     :data:`ORIENTATION_AGREEMENT` (what a right layout explains on the simulator): walls whose
@@ -542,12 +570,15 @@ def _confidence(
     (seen through its door) or a part of the room only. Without an orientation map it is the
     coverage.
     """
-    length = floor_cov = upper_cov = any_cov = both_cov = 0.0
+    length = floor_cov = upper_cov = any_cov = both_cov = near = 0.0
     support = edge_support(shape, cands, ceiling, config)
-    for (_, _, lo, hi, closed), mine in zip(shape.edges(), support, strict=True):
+    for (_, offset, lo, hi, closed), mine in zip(shape.edges(), support, strict=True):
         if not closed or hi <= lo:
             continue
         length += hi - lo
+        if rim is not None and abs(offset) < rim:  # the part of the wall inside the rim
+            w = math.sqrt(rim**2 - offset**2)
+            near += max(0.0, min(hi, w) - max(lo, -w))
         fl = [(x.lo, x.hi) for x in mine if not x.ceiling]
         up = [(x.lo * ceiling, x.hi * ceiling) for x in mine if x.ceiling]
         f, u, a = _covered(fl, lo, hi), _covered(up, lo, hi), _covered(fl + up, lo, hi)
@@ -563,6 +594,8 @@ def _confidence(
         "walls": int(shape.closed.sum()),
         "consistency": fraction,
     }
+    if rim is not None:
+        parts["near"] = near / length
     confidence = parts["coverage"]
     agreement = (
         None if orient is None or h is None else _orientation_agreement(shape, orient, h, ceiling)
@@ -983,6 +1016,8 @@ def _best_box_at(
     placed_by = {}
     if corners and config.corner_walls > 0:
         dist, placed_by = _corner_walls(dist, B, cls, h, config)
+    if corners and config.rim_walls > 0:
+        dist = _rim_walls(dist, B, cls, h, config)
     # the distances are packed before their inf padding: one inf (an open side) is enough
     n_open = int((~np.isfinite(dist)).sum(axis=2).min())
     dist = np.ascontiguousarray(dist[:, :, : dist.shape[2] - max(n_open - 1, 0)])
@@ -1118,6 +1153,70 @@ def _corner_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, co
                     tried.append(x)
             out[k, side, : len(tried)] = tried
     return out, placed_by
+
+
+def _rim_distance(B: np.ndarray, h: float) -> float:
+    """The floor's nearest distance in view, m: ``h / tan`` of the lowest elevation the edge
+    pixels ``B`` (layout frame) show (the mirror's lowest ray, as the lines see it); inf
+    without pixels below the horizon."""
+    if not len(B) or float(B[:, 2].min()) >= 0:
+        return math.inf
+    return h / math.tan(math.asin(min(-float(B[:, 2].min()), 1.0)))
+
+
+def _rim_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config) -> np.ndarray:
+    """``dist`` (K, 4, N) with, per ceiling and side, up to ``rim_walls`` more distances: walls
+    nearer than the rim whose corners show no vertical line, bounded by the vertical surfaces
+    that hide the floor at the rim.
+
+    A vertical line whose lowest pixel is at the lowest elevation the edge pixels show (within
+    ``rim_tol_deg``: its foot is cut by the mirror's field) stands nearer than the rim (``h /
+    tan`` of that elevation) at its azimuth: there the floor is not seen, something vertical
+    is in front of it (Lee, Hebert, Kanade 2009's occlusion reasoning: a surface hides what is
+    behind it). A room's wall at that azimuth is then at most at the rim: the distance at which
+    the wall of a side meets the rim's ray there, ``rim |u|`` (``u`` the line's horizontal
+    direction along the side's normal). Tried per side for the strongest such lines (their
+    pixels), not within the merge tolerance of a distance tried already; the box score decides
+    (a line of furniture in front of a farther wall makes the bound wrong, and the edge term
+    sees it). Such a wall has no boundary term and no coverage in the confidence: it is an
+    upper bound, not a measurement.
+    """
+    V = B[cls == VERTICAL]
+    rim = _rim_distance(B, h)
+    if not len(V) or not math.isfinite(rim):
+        return dist
+    lowest = math.atan(h / rim)
+    el = np.arcsin(np.clip(V[:, 2], -1.0, 1.0))
+    _, inverse = np.unique(
+        np.round(np.arctan2(V[:, 1], V[:, 0]) / math.radians(1.0)), return_inverse=True
+    )
+    weight = np.bincount(inverse)
+    reach = np.full(len(weight), np.inf)
+    np.minimum.at(reach, inverse, el)
+    at_rim = reach <= -lowest + math.radians(config.rim_tol_deg)
+    if not at_rim.any():
+        return dist
+    uv = np.stack([np.bincount(inverse, V[:, i]) for i in (0, 1)], axis=1)
+    uv /= np.maximum(np.linalg.norm(uv, axis=1), 1e-12)[:, None]
+    order = [i for i in np.argsort(-weight, kind="stable") if at_rim[i]]
+    K, _, N = dist.shape
+    M = config.rim_walls
+    out = np.full((K, 4, N + M), np.inf)
+    out[:, :, :N] = dist
+    for k in range(K):
+        for side in range(4):
+            n, sign = (0 if side < 2 else 1), (1.0 if side % 2 == 0 else -1.0)
+            tried = [float(d) for d in out[k, side] if math.isfinite(d)]
+            n_found = len(tried)
+            for i in order:
+                x = rim * uv[i, n] * sign
+                if x < config.min_wall_m or len(tried) - n_found >= M:
+                    continue
+                if any(abs(x - f) < max(config.merge_m, config.merge_rel * f) for f in tried):
+                    continue
+                tried.append(x)
+            out[k, side, : len(tried)] = tried
+    return out
 
 
 def _argmax_box(q: dict, sup: np.ndarray) -> tuple[int, int, int, int, int]:

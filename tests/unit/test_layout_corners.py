@@ -28,9 +28,21 @@ def test_a_wall_nearer_than_the_lowest_ray_is_placed_by_its_corners(room, ceilin
     # the wall is not measured by a boundary line: the confidence says so
     assert closed.evidence["coverage"] < 0.75
     off = recover_layout(
+        lines,
+        labels,
+        VPS,
+        h,
+        config=LayoutConfig(ceiling_height_m=ceiling, corner_walls=0, rim_walls=0),
+    )
+    assert len(off.open_sides) == 1  # without the corners (and their rim bound) it stays open
+    # the corners' lines reach the rim: alone they bound the wall (pipeline.layout._rim_walls),
+    # farther than it is and nearer than the rim, a worse layout than the corners give
+    bound = recover_layout(
         lines, labels, VPS, h, config=LayoutConfig(ceiling_height_m=ceiling, corner_walls=0)
     )
-    assert len(off.open_sides) == 1  # without the corners the side stays open
+    assert not bound.open_sides
+    iou = polygon_iou(bound.floor_polygon, _truth(*room, bound.axes))
+    assert 0.6 < iou < polygon_iou(closed.floor_polygon, _truth(*room, closed.axes))
 
 
 def test_a_corner_places_the_wall_through_its_azimuth_and_only_inside_the_rim():
