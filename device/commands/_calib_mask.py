@@ -51,13 +51,13 @@ def register(sub) -> None:
 
 def _session_calibration(path: str):
     """The calibration a session carries (its ``calibration.toml`` attachment)."""
-    from hal.calibration import Calibration
     from hal.recording import SessionReader
 
-    text = SessionReader(path).calibration_toml
-    if text is None:
+    with SessionReader(path) as reader:
+        calib = reader.calibration()
+    if calib is None:
         raise ValueError(f"{path}: the session carries no calibration (give --calib FILE)")
-    return Calibration.loads(text, source=f"{path} (its calibration.toml)")
+    return calib
 
 
 def run(args: argparse.Namespace) -> int:

@@ -20,7 +20,8 @@ Format (``FORMAT_VERSION`` "2", MCAP profile ``ros2``, zstd chunks), one channel
                                 foxglove.ImageAnnotations,        draws the foxglove.* ones
                                 foxglove.SceneUpdate, foxglove.Log
 
-    attachments: calibration.toml (product calibration format), device.json
+    attachments: calibration.toml (product calibration format), device.json, rig-mask.png (the
+                 calibration's rig mask file, which the attached calibration names)
     metadata:    omnihelm.session (format_version, created_utc, log_time, stamp), device
 
 Time (:mod:`hal.recording.clock`): ``log_time`` = ``t_host_ns``, the stream's timebase;

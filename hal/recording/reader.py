@@ -14,17 +14,20 @@ start before it. That is exact, and holds in memory only as much as the writer's
 
 from __future__ import annotations
 
+import hashlib
 import heapq
 import io
 import json
 import logging
 import os
 import struct
+import tempfile
+import tomllib
 import zlib
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -36,6 +39,9 @@ from mcap_ros2.decoder import DecoderFactory
 from hal.errors import RecordingError
 from hal.recording import schemas as sch
 from hal.recording.clock import CLOCK_KEY, ClockMap
+
+if TYPE_CHECKING:
+    from hal.calibration import Calibration
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +115,7 @@ class SessionReader:
     Attributes
     ----------
     attachments
-        Attachment name -> bytes (``calibration.toml``, ``device.json``).
+        Attachment name -> bytes (``calibration.toml``, ``device.json``, ``rig-mask.png``).
     metadata
         Metadata record name -> key/value strings.
     complete
@@ -236,6 +242,57 @@ class SessionReader:
         """The calibration attachment as TOML text, or None."""
         data = self.attachments.get("calibration.toml")
         return None if data is None else data.decode("utf-8")
+
+    def calibration(self, cache_dir: str | os.PathLike | None = None) -> Calibration | None:
+        """The recorded calibration, or None; its rig mask, if it names one, from the recording.
+
+        A recording carries its calibration's rig mask as the attachment the calibration names
+        (``rig-mask.png``, :data:`hal.recording.writer.RIG_MASK_ATTACHMENT`): its bytes are
+        written once to ``cache_dir`` (default :func:`rig_mask_cache_dir`) as ``SHA256.png`` and
+        the calibration names that file, so its :meth:`~hal.calibration.Calibration.fingerprint`
+        (which hashes the mask's contents) is the recorded calibration's. A recording written
+        before masks were attached names the file's absolute path: used as it is when the file
+        is there.
+
+        Raises
+        ------
+        CalibrationError
+            The attachment does not load, or its rig mask is neither attached nor a file here,
+            or is not a mask of the calibration's size: one line naming it. The frames, IMU and
+            GPS stay readable.
+        """
+        from hal.calibration import Calibration
+        from hal.errors import CalibrationError
+
+        text = self.calibration_toml
+        if text is None:
+            return None
+        source = f"session {self.path}: calibration attachment"
+        calib = Calibration.loads(text, source=source)
+        mirror = calib.mirror
+        if mirror is None or mirror.rig_mask is None:
+            return calib
+        name = tomllib.loads(text)["mirror"]["rig_mask"]  # as written (loads resolved it)
+        data = self.attachments.get(name)
+        if data is not None:
+            try:
+                path = _cached_mask(data, cache_dir)
+            except OSError as exc:
+                raise CalibrationError(
+                    f"{source}: key 'mirror.rig_mask': cannot write the attached {name} to "
+                    f"the cache: {exc.strerror or exc}"
+                ) from None
+            calib = calib.with_mirror(replace(mirror, rig_mask=str(path)))
+        elif not (os.path.isabs(name) and os.path.isfile(name)):
+            raise CalibrationError(
+                f"{source}: key 'mirror.rig_mask': the rig mask {name} is not attached to "
+                "the recording (nor a file here): give the calibration with its mask"
+            )
+        try:
+            calib.mirror.rig_scene(calib.size)
+        except ValueError as exc:
+            raise CalibrationError(f"{source}: key 'mirror.rig_mask': {exc}") from None
+        return calib
 
     @property
     def device(self) -> dict | None:
@@ -401,6 +458,41 @@ class SessionReader:
         return RecordingError(
             f"session {self.path}: {damage.reason} at byte {damage.offset} of {self._size}{read}"
         )
+
+
+def rig_mask_cache_dir(env: Mapping[str, str] | None = None) -> Path:
+    """Where recorded rig masks are written: ``$CACHE_DIRECTORY`` (systemd's) or
+    ``$XDG_CACHE_HOME/omnihelm`` (``~/.cache/omnihelm``), folder ``rig-masks``."""
+    env = os.environ if env is None else env
+    if env.get("CACHE_DIRECTORY"):
+        base = Path(env["CACHE_DIRECTORY"].split(":")[0])
+    else:
+        home = env.get("HOME", "/tmp")
+        base = Path(env.get("XDG_CACHE_HOME") or Path(home) / ".cache") / "omnihelm"
+    return base / "rig-masks"
+
+
+def _cached_mask(data: bytes, cache_dir: str | os.PathLike | None) -> Path:
+    """The file of a recorded mask's bytes in the cache, named by their SHA-256 (written
+    atomically when it is not there with these bytes)."""
+    folder = Path(cache_dir) if cache_dir is not None else rig_mask_cache_dir()
+    path = folder / f"{hashlib.sha256(data).hexdigest()}.png"
+    try:
+        if path.read_bytes() == data:
+            return path
+    except OSError:
+        pass
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
 
 
 def _stream(body: bytes) -> ReadDataStream:

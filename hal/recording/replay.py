@@ -28,7 +28,6 @@ from typing import Any
 import cv2
 import numpy as np
 
-from hal.calibration import Calibration
 from hal.camera.base import Camera
 from hal.device import wait_until
 from hal.errors import DeviceIOError, RecordingError
@@ -148,7 +147,8 @@ class SessionCamera(_SessionSource, Camera):
     Attributes
     ----------
     calibration
-        The recorded calibration (``calibration.toml`` attachment), or None; read on first use.
+        The recorded calibration (``calibration.toml`` attachment, its rig mask from the
+        recording: :meth:`SessionReader.calibration`), or None; read on first use.
     """
 
     TOPICS = (sch.TOPIC_IMAGE, sch.TOPIC_CLOCK_EXCEPTIONS)
@@ -169,13 +169,12 @@ class SessionCamera(_SessionSource, Camera):
         Raises
         ------
         CalibrationError
-            The attachment is there but does not load.
+            The attachment is there but does not load, or its rig mask is not attached (one
+            line naming it; the frames still replay).
         """
         if not self._calibration_read:
             with SessionReader(self.path) as reader:
-                text = reader.calibration_toml
-            source = f"session {self.path}: calibration attachment"
-            self._calibration = None if text is None else Calibration.loads(text, source=source)
+                self._calibration = reader.calibration()
             self._calibration_read = True
         return self._calibration
 

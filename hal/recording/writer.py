@@ -2,7 +2,10 @@
 
 Layout of a session file (see ``hal/recording/__init__.py`` for the full description):
 
-- attachments ``calibration.toml`` (the product's calibration format) and ``device.json``;
+- attachments ``calibration.toml`` (the product's calibration format), ``device.json`` and,
+  when the calibration names a rig mask, its file's bytes as ``rig-mask.png`` (the attached
+  calibration names it so: the recording replays anywhere, :meth:`SessionReader.calibration
+  <hal.recording.reader.SessionReader.calibration>`);
   metadata ``omnihelm.session`` (format version, writer) and ``device`` (top-level keys);
 - chunks (zstd) closed by time: every ``flush_interval`` seconds (0.5 s) the chunk in progress is
   written out and the file is ``fsync``-ed, so a process killed by SIGKILL or a power cut loses at
@@ -29,6 +32,7 @@ import os
 import time
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
@@ -53,6 +57,8 @@ log = logging.getLogger(__name__)
 #: "2": one clock (clock.py), each topic once, /tf, SceneUpdate, Log, DiagnosticArray;
 #: "1" (or no version): log_time host, stamp device-or-host per channel (still read and replayed)
 FORMAT_VERSION = "2"
+#: the attachment of the calibration's rig mask file (the attached calibration names it)
+RIG_MASK_ATTACHMENT = "rig-mask.png"
 #: every topic the writer fills itself; write_json may not use them
 RESERVED_TOPICS = frozenset(
     {
@@ -130,7 +136,9 @@ class SessionWriter:
         Output ``.mcap`` file; replaced if it exists. None: no file (only ``listener`` sees
         the session: the live view without ``--record``).
     calibration
-        The camera's calibration, stored as the attachment ``calibration.toml``.
+        The camera's calibration, stored as the attachment ``calibration.toml``; its rig mask
+        file, if it names one, as the attachment ``rig-mask.png`` (:data:`RIG_MASK_ATTACHMENT`),
+        which the attached calibration names instead of the file's path.
     device
         Description of the device (URIs, models, serial numbers), JSON-serialisable; stored as the
         attachment ``device.json`` and the metadata record ``device``.
@@ -149,7 +157,8 @@ class SessionWriter:
     Raises
     ------
     RecordingError
-        The file cannot be created or its header written (errno kept).
+        The file cannot be created or its header written (errno kept), or the calibration's
+        rig mask file cannot be read or is not its mask (checked before the file is made).
     """
 
     def __init__(
@@ -184,7 +193,7 @@ class SessionWriter:
         self._last_sync = time.monotonic()
         # everything that can refuse its input is serialised before the file exists
         device_json = None if device is None else json.dumps(device, sort_keys=True, default=str)
-        calibration_toml = None if calibration is None else calibration.dumps()
+        calibration_toml, mask_png = self._calibration_attachments(calibration)
         if self.path is None:
             self._file = self._mcap = NoFile()
         else:
@@ -221,6 +230,8 @@ class SessionWriter:
             if calibration_toml is not None:
                 data = calibration_toml.encode()
                 self._mcap.add_attachment(0, 0, "calibration.toml", "application/toml", data)
+            if mask_png is not None:
+                self._mcap.add_attachment(0, 0, RIG_MASK_ATTACHMENT, "image/png", mask_png)
             self._sync()
         except OSError as exc:
             error = self._fail("cannot write the recording header", exc)
@@ -520,6 +531,31 @@ class SessionWriter:
         return f"<SessionWriter {str(self.path)!r} {state} {sum(self.counts.values())} messages>"
 
     # ---------------------------------------------------------------- internals
+    def _calibration_attachments(
+        self, calibration: Calibration | None
+    ) -> tuple[str | None, bytes | None]:
+        """(the ``calibration.toml`` text, the rig mask file's bytes or None): a calibration with
+        a rig mask is attached naming :data:`RIG_MASK_ATTACHMENT`, not the file's path (which
+        another machine does not have); the mask is checked as loading a calibration checks it.
+        """
+        if calibration is None:
+            return None, None
+        mirror = calibration.mirror
+        if mirror is None or mirror.rig_mask is None:
+            return calibration.dumps(), None
+        from hal.calibration.rig_mask import read_rig_mask
+
+        try:
+            read_rig_mask(mirror.rig_mask, calibration.size)
+            data = Path(mirror.rig_mask).read_bytes()
+        except (ValueError, OSError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise RecordingError(
+                f"recording {self.path}: the calibration's rig mask: {reason}"
+            ) from None
+        attached = calibration.with_mirror(replace(mirror, rig_mask=RIG_MASK_ATTACHMENT))
+        return attached.dumps(), data
+
     def _stamp(self, device: str, t_host_ns: int, t_device_ns: int | None) -> int:
         """The base stamp of a ``device`` sample; the device's mapping is fixed at its first."""
         if device not in self._clocks:
