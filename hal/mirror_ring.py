@@ -67,6 +67,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hal.calibration import MirrorRing
+from hal.image_file import decode_quietly
 
 log = logging.getLogger(__name__)
 
@@ -183,13 +184,8 @@ def read_gray(path: str | os.PathLike[str]) -> np.ndarray:
         data = np.fromfile(name, dtype=np.uint8)
     except OSError as exc:
         raise ValueError(f"{name}: cannot be read ({exc.strerror or exc})") from None
-    # imdecode does not print imread's "can't open/read file" warning; silence decoder chatter too
-    level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-    try:
-        image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None
-    finally:
-        cv2.utils.logging.setLogLevel(level)
+    # imdecode does not print imread's "can't open/read file" warning
+    image = decode_quietly(data, cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise ValueError(f"{name}: not a readable image (expected a file OpenCV can decode)")
     return np.ascontiguousarray(image)

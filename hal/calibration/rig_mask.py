@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hal.image_file import decode_quietly
+
 #: the gray level of a rig pixel and of a scene pixel in the file
 RIG, SCENE = 0, 255
 
@@ -53,12 +55,7 @@ def read_rig_mask(path: str | os.PathLike[str], size: tuple[int, int] | None = N
     if key in _CACHE:
         return _CACHE[key]
     data = np.fromfile(name, dtype=np.uint8)
-    level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-    try:
-        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    finally:
-        cv2.utils.logging.setLogLevel(level)
+    image = decode_quietly(data, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise ValueError(f"{name}: not an image (expected a rig mask PNG: 0 = rig, 255 = scene)")
     if image.ndim != 2 or image.dtype != np.uint8:
