@@ -24,6 +24,9 @@ Figures, per calibration:
   from an accelerometer at rest where the calibration has IMU extrinsics, the camera height set
   to the room's), with the ceiling estimated and given (``[layout] ceiling_height_m``); the mean
   2D IoU of the floor polygon against the human ``layout_raw`` polygon, "no layout" counted as 0.
+  Each room's row also has the shares of its outline whose wall-floor and wall-ceiling
+  boundaries the calibration sees at all (:func:`boundaries_in_view`: its band of elevations
+  against the annotated walls' distances), what any layout of its lines is bounded by.
 - **Place agreement**: for each ordered pair of calibrations (A, B), a place model of the rooms'
   frames through A (labels: the rooms' labels, "bedroom", "closet", ...), each room's frame
   through B classified by it (1-NN in the descriptor's own metric; the model is used directly:
@@ -242,6 +245,57 @@ def equirect_lookup(panorama: np.ndarray, directions: np.ndarray) -> np.ndarray:
     out = cv2.remap(pano, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP).reshape(-1)[:n]
     out = np.where(ok, out, 0).astype(np.uint8)
     return out.reshape(d.shape[:-1])
+
+
+#: azimuth bins of :func:`boundaries_in_view`, degrees
+VIEW_AZIMUTH_STEP_DEG = 2.0
+
+
+def boundaries_in_view(
+    room: RealRoom, bearings: np.ndarray, R_wc: np.ndarray
+) -> tuple[float | None, float | None]:
+    """The shares of the annotated outline (by azimuth about the camera, in
+    :data:`VIEW_AZIMUTH_STEP_DEG` bins) whose wall-floor and whose wall-ceiling boundary a
+    calibration sees: ``bearings`` (..., 3) its valid pixels' (camera frame, on the mirror ring:
+    :attr:`pipeline.lines.BearingTable.valid`; NaN rows are left out) turned by ``R_wc`` into
+    the panorama's frame; at each azimuth the wall's distance ``d`` along the
+    ray to the polygon (its first crossing), its floor boundary at elevation
+    ``-atan(h / d)`` and its ceiling boundary at ``atan((H - h) / d)`` (``h``, ``H`` the
+    camera's and ceiling's heights), seen when within the lowest and highest elevations the
+    calibration's pixels show at that azimuth. What the layout can measure at best, whatever
+    its lines (a wall nearer than ``h / tan`` of the lowest elevation shows no floor boundary).
+    (None, None) when no azimuth meets the polygon."""
+    b = np.asarray(bearings, dtype=np.float64).reshape(-1, 3)
+    b = b[np.all(np.isfinite(b), axis=1)] @ np.asarray(R_wc, dtype=np.float64).T
+    el = np.arctan2(b[:, 2], np.hypot(b[:, 0], b[:, 1]))
+    k = int(round(360.0 / VIEW_AZIMUTH_STEP_DEG))
+    idx = np.floor((np.arctan2(b[:, 1], b[:, 0]) + math.pi) * (k / (2.0 * math.pi))) % k
+    lo, hi = np.full(k, np.inf), np.full(k, -np.inf)
+    np.minimum.at(lo, idx.astype(np.int64), el)
+    np.maximum.at(hi, idx.astype(np.int64), el)
+    az = -math.pi + (np.arange(k) + 0.5) * (2.0 * math.pi / k)
+    ray = np.stack([np.cos(az), np.sin(az)], axis=1)  # (k, 2)
+    a = np.asarray(room.polygon, dtype=np.float64)
+    e = np.roll(a, -1, axis=0) - a  # (K, 2) edges a -> a + e
+
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    den = cross(ray[:, None, :], e[None, :, :])  # (k, K)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = cross(a, e)[None, :] / den
+        s = cross(a[None, :, :], ray[:, None, :]) / den
+    hit = (np.abs(den) > 1e-12) & (t > 0) & (s >= 0) & (s <= 1)
+    d = np.where(hit, t, np.inf).min(axis=1)
+    ok = np.isfinite(d) & np.isfinite(lo)
+    if not ok.any():
+        return None, None
+    h, above = room.camera_height_m, room.ceiling_height_m - room.camera_height_m
+    floor = -np.arctan(h / d[ok])
+    ceiling = np.arctan(above / d[ok])
+    floor_seen = (floor >= lo[ok]) & (floor <= hi[ok])
+    ceiling_seen = (ceiling >= lo[ok]) & (ceiling <= hi[ok])
+    return float(floor_seen.mean()), float(ceiling_seen.mean())
 
 
 # ---------------------------------------------------------------- the cameras
@@ -469,9 +523,13 @@ def _layouts(
     confidence's calibration (:func:`confidence_calibration`), through the front end. Also, per
     mode, each room's (layout or None, the place stage's lines) for :func:`scale_figures`."""
     from pipeline.frontend import FrontEnd
+    from pipeline.lines import BearingTable
 
     out, kept = {}, {}
     R_wc = view.rotation()
+    table = BearingTable.from_calibration(view.calibration)
+    bearings = table.bearings[table.valid]
+    in_view = [boundaries_in_view(room, bearings, R_wc) for room in rooms]
     for mode in ("estimated", "given"):
         rows = []
         kept[mode] = []
@@ -509,6 +567,9 @@ def _layouts(
                     "consistency": None if layout is None else round(layout.consistency, 3),
                     "confidence": None if layout is None else round(layout.confidence, 3),
                     "size_m": size,
+                    "floor_in_view": _round(in_view[k][0]),
+                    "ceiling_in_view": _round(in_view[k][1]),
+                    **_line_figures(update.result, view.down()),
                 }
             )
         ious = [r["iou"] for r in rows]
@@ -517,12 +578,39 @@ def _layouts(
             "mean_iou": float(np.mean(ious)),
             "median_iou": float(np.median(ious)),
             "mean_iou_inside": float(np.mean(inside)) if inside else None,
+            "floor_in_view_inside": _mean_of(rows, "floor_in_view"),
+            "ceiling_in_view_inside": _mean_of(rows, "ceiling_in_view"),
             "inside": len(inside),
             "with_layout": float(np.mean([r["reason"] == "" for r in rows])),
             "confidence": confidence_calibration(rows),
             "rooms": rows,
         }
     return out, kept
+
+
+def _line_figures(result, down: np.ndarray) -> dict:
+    """The place stage's lines of a frame by class (:data:`pipeline.vanishing.LABEL_NAMES`:
+    none, vertical, the two horizontal directions) and their angular length, degrees, and the
+    angle of its vertical vanishing point to the true vertical (``down``, the pose's), degrees."""
+    labels = np.asarray(result.labels)
+    arcs = np.degrees(np.asarray(result.lines.arcs, dtype=np.float64))
+    v = np.asarray(result.vps.vertical, dtype=np.float64)
+    cos = abs(float(v @ down)) / max(float(np.linalg.norm(v) * np.linalg.norm(down)), 1e-12)
+    return {
+        "lines": [int((labels == c).sum()) for c in range(4)],
+        "lines_arc_deg": [round(float(arcs[labels == c].sum()), 1) for c in range(4)],
+        "vertical_error_deg": round(math.degrees(math.acos(min(1.0, cos))), 2),
+    }
+
+
+def _mean_of(rows: list[dict], key: str) -> float | None:
+    """The mean of ``key`` over the rows inside their room where it is known (None: none)."""
+    vals = [r[key] for r in rows if r["inside"] and r[key] is not None]
+    return round(float(np.mean(vals)), 3) if vals else None
+
+
+def _round(x: float | None) -> float | None:
+    return None if x is None else round(float(x), 2)
 
 
 def _round2(a) -> list:
@@ -1098,7 +1186,8 @@ def format_tables(report: dict) -> str:
         "Layout on the panoramas taken inside their room (mean IoU, no layout = 0; of the "
         f"layouts with confidence >= {CONFIDENT}: how many, and the share with IoU >= "
         f"{CONFIDENT_IOU}, target >= {CONFIDENT_SHARE:.0%})",
-        f"{'calibration':<15}{'estimated':>26}{'ceiling given':>26}",
+        f"{'calibration':<15}{'estimated':>26}{'ceiling given':>26}"
+        "  outline in view: floor / ceiling boundary",
     ]
     for name, v in report["views"].items():
         cells = []
@@ -1107,7 +1196,9 @@ def format_tables(report: dict) -> str:
             c = m["confidence"]
             share = "-" if c["confident_iou_share"] is None else f"{c['confident_iou_share']:.0%}"
             cells.append(f"{_f(m['mean_iou_inside'])} of {m['inside']} ({c['confident']}: {share})")
-        lines.append(f"{name:<15}{cells[0]:>26}{cells[1]:>26}")
+        seen = [m.get(f"{b}_in_view_inside") for b in ("floor", "ceiling")]
+        seen_text = " / ".join("-" if x is None else f"{x:.0%}" for x in seen)
+        lines.append(f"{name:<15}{cells[0]:>26}{cells[1]:>26}  {seen_text}")
     lines += [
         "",
         "Place: a model of the rooms through one calibration, the rooms through another "

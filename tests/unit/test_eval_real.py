@@ -116,6 +116,36 @@ def test_the_floor_polygons_corners_stand_on_the_panoramas_vertical_edges(rooms)
     }
 
 
+def _band(lo_deg: float, hi_deg: float) -> np.ndarray:
+    """Bearings (camera frame) seeing every azimuth between two elevations (z up)."""
+    el, az = np.meshgrid(
+        np.radians(np.linspace(lo_deg, hi_deg, 60)), np.radians(np.arange(0.0, 360.0, 0.5))
+    )
+    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1)
+
+
+def test_boundaries_in_view_follow_the_band_of_elevations_the_calibration_sees():
+    # a 4 m square about the camera, 1.5 m above the floor, the ceiling 1 m above it: the floor
+    # boundary at -36.9 deg (wall middles) to -27.9 deg (corners), the ceiling's 26.6..19.5 deg
+    room = real.RealRoom(
+        "pano_0", "r", "bedroom", None,
+        np.array([[2.0, 2.0], [-2.0, 2.0], [-2.0, -2.0], [2.0, -2.0]]), 1.5, 2.5,
+    )  # fmt: skip
+    eye = np.eye(3)
+    assert real.boundaries_in_view(room, _band(-40, 30), eye) == (1.0, 1.0)
+    assert real.boundaries_in_view(room, _band(-20, 10), eye) == (0.0, 0.0)
+    # down to -30 deg: the floor boundary only where the wall is beyond 1.5 / tan 30 = 2.60 m
+    # (39.7..45 deg from each wall's middle), the ceiling's up to 20 deg beyond 2.75 m (43.3..)
+    floor, ceiling = real.boundaries_in_view(room, _band(-30, 20), eye)
+    assert floor == pytest.approx(1.0 - math.degrees(math.acos(2.0 / 2.598)) / 45.0, abs=0.05)
+    assert ceiling == pytest.approx(1.0 - math.degrees(math.acos(2.0 / 2.747)) / 45.0, abs=0.05)
+    # the camera upside down (z down): its band -40..20 deg is -20..40 deg of the room's
+    flip = np.diag([1.0, -1.0, -1.0])
+    assert real.boundaries_in_view(room, _band(-40, 20), eye)[0] == 1.0
+    assert real.boundaries_in_view(room, _band(-40, 20), flip) == (0.0, 1.0)
+    assert real.boundaries_in_view(room, _band(-30, 20)[:0], eye) == (None, None)
+
+
 def test_confidence_calibration_counts_the_confident_layouts_inside_their_room():
     rows = [
         {"iou": 0.9, "confidence": 0.8, "reason": "", "inside": True},
@@ -175,6 +205,17 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
             assert all(x["confidence"] is None or 0 <= x["confidence"] <= 1 for x in lay["rooms"])
             assert lay["inside"] == sum(x["inside"] for x in lay["rooms"])
             assert set(lay["confidence"]) >= {"confident", "confident_iou_share", "reached"}
+            for x in lay["rooms"]:
+                assert all(
+                    x[k] is None or 0 <= x[k] <= 1 for k in ("floor_in_view", "ceiling_in_view")
+                )
+                assert len(x["lines"]) == 4 and x["lines"][1] > 0  # a room has vertical lines
+                assert 0 <= x["vertical_error_deg"] < 5  # the real vertical, the head level
+    # the real mirror's camera hides the floor below -20 deg (the helmet's: below -41 deg): it
+    # sees no room's wall-floor boundary more than the helmet does
+    rows = [doc["views"][n]["layout"]["given"]["rooms"] for n in ("helmet-640", "mei-1230")]
+    for h, m in zip(*rows, strict=True):
+        assert h["pano"] == m["pano"] and (m["floor_in_view"] or 0) <= (h["floor_in_view"] or 0)
     names = set(doc["views"])
     pairs = {(a["train"], a["test"]) for a in doc["place_agreement"]}
     assert pairs == {(a, b) for a in names for b in names if a != b}
