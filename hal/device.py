@@ -126,9 +126,14 @@ class Device(abc.ABC, Generic[T]):
         """Return a sample, None on timeout; raise ``EOFError`` when a finite source has ended."""
 
 
-#: the monotonic clock (s) of :func:`deadline` and :func:`remaining`; a test whose fake device
-#: runs on a virtual clock (``tests/fakes/fake_depthai.py``) sets the same clock here
+#: the monotonic clock (s) of :func:`deadline` and :func:`remaining`, and of a replayed
+#: source's pace (:func:`pace_now`, :func:`wait_until`); a test whose fake device runs on a
+#: virtual clock (``tests/fakes/fake_depthai.py``) sets the same clock here, and a test of a
+#: paced file sets it with :data:`SLEEP` (``tests/fakes/fake_clock.py``): no test waits for
+#: the pace in real time
 MONOTONIC: Callable[[], float] = time.monotonic
+#: the sleep of :func:`wait_until` (a test's fake clock moves when it is called)
+SLEEP: Callable[[float], None] = time.sleep
 
 
 def deadline(timeout: float | None) -> float | None:
@@ -141,19 +146,26 @@ def remaining(until: float | None) -> float | None:
     return None if until is None else max(0.0, until - MONOTONIC())
 
 
+def pace_now() -> float:
+    """:data:`MONOTONIC` now (s): where a replayed source starts the pace it keeps with
+    :func:`wait_until`."""
+    return MONOTONIC()
+
+
 def wait_until(due: float, timeout: float | None) -> bool:
-    """Sleep until monotonic time ``due`` (s), the pace of a replayed sample.
+    """Sleep until monotonic time ``due`` (s, :data:`MONOTONIC`'s), the pace of a replayed
+    sample.
 
     Returns False, after sleeping ``timeout`` seconds, when ``due`` is further away than that
     (the caller's ``read`` then returns None); True once ``due`` has come.
     """
-    wait = due - time.monotonic()
+    wait = due - MONOTONIC()
     if wait <= 0.0:
         return True
     if timeout is not None and wait > timeout:
-        time.sleep(timeout)
+        SLEEP(timeout)
         return False
-    time.sleep(wait)
+    SLEEP(wait)
     return True
 
 

@@ -51,7 +51,7 @@ import numpy as np
 
 from hal.camera._image import to_gray
 from hal.camera.base import Camera
-from hal.device import wait_until
+from hal.device import pace_now, wait_until
 from hal.errors import DeviceIOError, SourceError
 from hal.types import Frame
 from hal.uri import DeviceUri, parse_bool, parse_rate
@@ -456,7 +456,7 @@ class FileCamera(Camera):
             self._pending = self._next()
         image, offset, t_dev = self._pending
         if self._t0 is None:  # the pace starts at the first frame, not at open
-            self._t0 = time.monotonic() - (offset / self.rate if self.rate > 0 else 0.0)
+            self._t0 = pace_now() - (offset / self.rate if self.rate > 0 else 0.0)
         if self.rate > 0 and not wait_until(self._t0 + offset / self.rate, timeout):
             return None
         self._pending = None

@@ -25,7 +25,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from hal.device import wait_until
+from hal.device import pace_now, wait_until
 from hal.errors import SourceError, wrap_os_error
 from hal.gps.base import Gps
 from hal.gps.nmea import DEFAULT_ROLLOVER_BEFORE, NmeaDecoder
@@ -101,7 +101,7 @@ class FileGps(Gps):
         self._decoder = NmeaDecoder(rollover_before=self.rollover)
         self._pending.clear()
         self._eof = False
-        self._last_due = time.monotonic()
+        self._last_due = pace_now()
         self._last_utc = None
         self._started = False
         self._schedule_s = 0.0

@@ -28,12 +28,11 @@ import csv
 import logging
 import math
 import re
-import time
 from pathlib import Path
 
 import numpy as np
 
-from hal.device import wait_until
+from hal.device import pace_now, wait_until
 from hal.errors import SourceError
 from hal.imu.base import Imu
 from hal.types import ImuSample
@@ -207,7 +206,7 @@ class FileImu(Imu):
             raise SourceError(f"IMU file {self.path}: no such file", errno=2)
         self._data = load_imu_csv(self.path)
         self._index = 0
-        self._t0_wall = time.monotonic()
+        self._t0_wall = pace_now()
         log.info("IMU file %s: %d samples", self.path, len(self._data[0]))
 
     def _close(self) -> None:

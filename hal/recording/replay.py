@@ -19,7 +19,6 @@ from __future__ import annotations
 import datetime as _dt
 import logging
 import os
-import time
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -30,7 +29,7 @@ import numpy as np
 
 from hal.calibration import Calibration
 from hal.camera.base import Camera
-from hal.device import wait_until
+from hal.device import pace_now, wait_until
 from hal.errors import DeviceIOError, RecordingError
 from hal.gps.base import Gps
 from hal.imu.base import Imu
@@ -81,7 +80,7 @@ class _SessionSource:
             raise DeviceIOError(str(exc), errno=exc.errno) from exc
         self._samples = self._convert(self._reader.messages(self.TOPICS))
         self._t0_log = self._reader.start_time or 0
-        self._t0_wall = time.monotonic()
+        self._t0_wall = pace_now()
         self._next = None
 
     def _close(self) -> None:

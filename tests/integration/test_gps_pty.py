@@ -19,6 +19,7 @@ import pytest
 from hal.errors import DeviceIOError
 from hal.gps import open_gps
 from hal.gps.nmea import fix_to_json
+from tests.fakes import fake_clock
 from tests.unit.test_nmea import differences, gpsd_tpv
 
 SPEEDUP = 20.0
@@ -51,17 +52,21 @@ def epochs(log: Path) -> list[bytes]:
 
 
 class PtyFeeder(threading.Thread):
-    """Writes bursts into a pty master at ``1 / SPEEDUP`` s per epoch; closes it when asked."""
+    """Writes bursts into a pty master at ``1 / SPEEDUP`` s per epoch; closes it when asked:
+    after ``close_after`` bursts, once ``close_now`` is set (at once if it is not given)."""
 
     def __init__(self, master: int, bursts: list[bytes], close_after: int | None = None):
         super().__init__(daemon=True)
         self.master, self.bursts, self.close_after = master, bursts, close_after
         self.done = threading.Event()
+        self.close_now: threading.Event | None = None
 
     def run(self) -> None:
         try:
             for i, burst in enumerate(self.bursts):
                 if self.close_after is not None and i == self.close_after:
+                    if self.close_now is not None:
+                        self.close_now.wait(20.0)
                     os.close(self.master)  # the receiver vanishes mid-stream
                     self.master = -1
                     return
@@ -120,16 +125,25 @@ def test_pty_closed_mid_stream_is_a_device_io_error(pty_pair, shared_data):
     gps = open_gps(f"serial://{path}")
     gps.open()
     feeder = PtyFeeder(master, bursts, close_after=4)
+    feeder.close_now = threading.Event()  # the receiver vanishes once 2 fixes were read
     feeder.start()
     got = 0
-    started = time.monotonic()
+    while got < 2:  # 4 bursts: 3 complete epochs (the 4th ends only when a 5th starts)
+        if gps.read(1.0) is not None:
+            got += 1
+    feeder.close_now.set()
+    assert feeder.done.wait(20.0)
+    # a vanished receiver does not hang the reader (nor give None for ever): the error comes
+    # at the first read after what was already buffered (at most the 3rd epoch's fix), each
+    # read on its own timeout; counted in reads, not in wall time a loaded machine stretches
+    reads = 0
     with pytest.raises(DeviceIOError) as info:
-        while time.monotonic() - started < 10:
+        while reads < 3:
+            reads += 1
             if gps.read(0.5) is not None:
                 got += 1
-    assert got >= 2  # fixes came before the receiver vanished
+    assert got <= 3 and reads <= 2, (got, reads)
     assert info.value.errno is not None  # EIO from the pty, or EIO for "ready but no data"
-    assert time.monotonic() - started < 5, "a vanished receiver must not hang the reader"
     gps.close()
 
 
@@ -161,11 +175,17 @@ def test_bad_serial_uris(uri, message):
 
 
 class EndlessNoise:
-    """A port that always has 4 KB of binary noise waiting: no epoch ever completes."""
+    """A port that always has 4 KB of binary noise waiting: no epoch ever completes. Each read
+    takes ``read_s`` of ``clock`` (the deadline clock, :data:`hal.device.MONOTONIC`)."""
 
     in_waiting = 4096
 
+    def __init__(self, clock, read_s: float) -> None:
+        self.clock, self.read_s, self.reads = clock, read_s, 0
+
     def read(self, size: int) -> bytes:
+        self.reads += 1
+        self.clock.advance(self.read_s)
         return b"\xff" * size
 
     def close(self) -> None:
@@ -173,14 +193,19 @@ class EndlessNoise:
 
 
 @pytest.mark.timeout(10)
-def test_endless_noise_cannot_hold_read_past_its_timeout():
+def test_endless_noise_cannot_hold_read_past_its_timeout(monkeypatch):
+    clock = fake_clock.install(monkeypatch)  # the deadline's clock moves only with the reads
     with open_gps("loop://") as gps:
         gps._port.close()
-        gps._port = EndlessNoise()
-        t0 = time.monotonic()
+        gps._port = noise = EndlessNoise(clock, read_s=0.01)
+        t0 = clock()
         assert gps.read(0.05) is None
+        # it read while its 50 ms lasted (5 reads of 10 ms), then once more of what is
+        # buffered, and returned: 10 ms past its timeout at most, never held by the noise
+        assert noise.reads <= 7 and clock() - t0 <= 0.05 + 0.02 + 1e-9, noise.reads
+        reads = noise.reads
         assert gps.read(0) is None  # a poll reads once, even with more always waiting
-        assert time.monotonic() - t0 < 2.0
+        assert noise.reads == reads + 1
         assert gps.bad_sentences > 0
 
 

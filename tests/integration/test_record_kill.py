@@ -3,15 +3,20 @@
 A child process runs the real record loop (``device.commands.record.record_session``: one thread
 per device, bounded buffers, the real ``SessionWriter``) on synthetic devices that produce samples
 at a fixed rate (30 Hz frames of 320x240 noise, 200 Hz IMU, 5 Hz GPS), stamped with the host's
-monotonic clock (CLOCK_MONOTONIC is system-wide, so the parent's kill time is comparable). After
-about 3 s the parent sends SIGKILL, then reads the file back: every sample up to its last one is
-there, frames bit-identical, and the gap between the last recovered sample and the kill is the loss.
+monotonic clock. Each device also writes its last sample's number and stamp into a small shared
+file (an ``mmap``: it survives the SIGKILL, as the kernel's page cache holds it). Once 3 s of
+frames are made the parent sends SIGKILL, then reads the file back: every sample up to its last one
+is there, frames bit-identical, and the loss is measured in the recording's own clock: the stamp of
+the last sample made before the kill minus the stamp of the last one in the file. (The parent's
+wall time is not the measure: on a loaded machine the kill comes late after its wait, or the
+child's threads did not run, and that time is no data lost.)
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -26,7 +31,7 @@ from hal.recording import SessionCamera, SessionGps, SessionImu, SessionReader
 ROOT = Path(__file__).resolve().parents[2]
 
 CHILD = r"""
-import sys, threading, time
+import mmap, os, struct, sys, time
 import numpy as np
 from device.commands.record import record_session
 from hal.camera.base import Camera
@@ -36,8 +41,13 @@ from hal.recording import SessionWriter
 from hal.types import Frame, GpsFix, ImuSample
 
 
+#: per device (its slot): the number and host stamp of the last sample made, two int64
+MADE = mmap.mmap(os.open(sys.argv[2], os.O_RDWR), 48)
+
+
 class Paced:
     period_ns = 0
+    slot = 0
     def _open(self):
         self.n = 0
         self.next_ns = time.monotonic_ns()
@@ -51,7 +61,9 @@ class Paced:
         if wait > 0:
             time.sleep(wait)
         self.next_ns += self.period_ns
-        sample = self.make(self.n, time.monotonic_ns())
+        t = time.monotonic_ns()
+        sample = self.make(self.n, t)
+        struct.pack_into("<qq", MADE, 16 * self.slot, self.n, t)
         self.n += 1
         return sample
 
@@ -65,12 +77,14 @@ class Cam(Paced, Camera):
 
 class Accel(Paced, Imu):
     period_ns = 5_000_000
+    slot = 1
     def make(self, n, t):
         return ImuSample((n * 1e-3, 0.0, 0.0), (0.0, 0.0, 9.81), t, n * 5_000_000, 35.0)
 
 
 class Nav(Paced, Gps):
     period_ns = 200_000_000
+    slot = 2
     def make(self, n, t):
         return GpsFix(t, lat=48.0 + n * 1e-6, lon=11.0, mode=3, sats=n, sentences=("$GPGGA*00",))
 
@@ -79,29 +93,43 @@ devices = {"camera": Cam(), "imu": Accel(), "gps": Nav()}
 for d in devices.values():
     d.open()
 writer = SessionWriter(sys.argv[1])
-threading.Timer(0.2, lambda: print("RECORDING", flush=True)).start()
 record_session(devices, writer)
 """
 
 
+#: the slots of the child's shared file
+MADE_SLOTS = ("camera", "imu", "gps")
+
+
+def _made(path: Path) -> dict[str, tuple[int, int]]:
+    """The child's shared file: per device, (number, host stamp) of its last sample made, or
+    (-1, 0) before its first."""
+    raw = path.read_bytes()
+    out = {}
+    for k, name in enumerate(MADE_SLOTS):
+        n, t = struct.unpack_from("<qq", raw, 16 * k)
+        out[name] = (n, t) if t else (-1, 0)
+    return out
+
+
 def test_sigkill_loses_less_than_one_second(tmp_path, capsys):
-    out = tmp_path / "killed.mcap"
-    child = subprocess.Popen(
-        [sys.executable, "-c", CHILD, str(out)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+    out, made_path = tmp_path / "killed.mcap", tmp_path / "made"
+    made_path.write_bytes(bytes(16 * len(MADE_SLOTS)))
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(out), str(made_path)], cwd=ROOT)
     try:
-        assert child.stdout.readline().strip() == "RECORDING"
-        started_ns = time.monotonic_ns()
-        time.sleep(3.0)
-        kill_ns = time.monotonic_ns()
+        # 3 s of the recording's own clock: 90 frames made (a frame waits for its time, so
+        # the 90th is at least 89 periods after the first); 60 s only guards against a hang
+        until = time.monotonic() + 60.0
+        while _made(made_path)["camera"][0] < 90:
+            assert child.poll() is None, f"the recorder ended with status {child.returncode}"
+            assert time.monotonic() < until, f"no 90 frames made in 60 s: {_made(made_path)}"
+            time.sleep(0.05)
         os.kill(child.pid, signal.SIGKILL)
     finally:
         child.kill()
         child.wait(10)
     assert child.returncode == -signal.SIGKILL
+    made = _made(made_path)  # the child is dead: its last samples made, final
 
     with SessionReader(out) as reader:
         assert not reader.complete
@@ -120,18 +148,21 @@ def test_sigkill_loses_less_than_one_second(tmp_path, capsys):
         ("gps", fixes, lambda g: g.sats),
     ):
         assert [key(s) for s in samples] == list(range(len(samples))), f"{name}: a gap"
-        losses[name] = (kill_ns - samples[-1].t_host_ns) / 1e9
+        last_n, last_ns = made[name]
+        assert len(samples) <= last_n + 1  # nothing in the file that was not made
+        losses[name] = (last_ns - samples[-1].t_host_ns) / 1e9
     for f in frames[:: max(1, len(frames) // 5)]:  # bit-identical frames
         want = np.random.default_rng(f.seq).integers(0, 256, (240, 320), dtype=np.uint8)
         assert np.array_equal(f.image, want) and f.t_device_ns == f.t_host_ns + 7
     assert all(s.temperature == 35.0 for s in imu)
-    assert frames[0].t_host_ns < started_ns  # the recording started before the wait
-    # every sample older than 1 s before the kill is there: the last one is less than 1 s old
-    # (GPS comes every 0.2 s, so its own period is added to the bound)
+    # every sample made more than 1 s before the last one made is there: the file's last one
+    # is less than 1 s older than the last made (GPS comes every 0.2 s: its own period is added
+    # to the bound, as its last sample in the file can be that much before the cut)
     assert losses["camera"] < 1.0 and losses["imu"] < 1.0 and losses["gps"] < 1.2, losses
     with capsys.disabled():
         print(
-            f"\nSIGKILL after {(kill_ns - frames[0].t_host_ns) / 1e9:.2f} s of recording: "
+            f"\nSIGKILL after {(made['camera'][1] - frames[0].t_host_ns) / 1e9:.2f} s of"
+            " recording: "
             + ", ".join(f"{k} {v:.3f} s lost" for k, v in losses.items())
             + f" ({len(frames)} frames, {len(imu)} IMU, {len(fixes)} fixes recovered)"
         )

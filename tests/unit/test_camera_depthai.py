@@ -466,7 +466,9 @@ def test_real_sdk_signatures_and_behaviour_the_backends_rely_on(real_dai):
     queue = dai.MessageQueue("probe", 4, False)
     t0 = time.monotonic()
     assert queue.get(datetime.timedelta(seconds=0.05)) is None
-    assert 0.04 <= time.monotonic() - t0 < 0.5
+    # the real SDK on the real clock: it waits its timeout (never less: a loaded machine only
+    # makes it longer), and returns; the upper bound only guards against a hang (100x)
+    assert 0.04 <= time.monotonic() - t0 < 5.0
     assert queue.tryGet() is None
     queue.close()
     with pytest.raises(dai.MessageQueue.QueueException):

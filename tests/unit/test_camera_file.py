@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import cv2
 import numpy as np
 import pytest
@@ -12,6 +10,7 @@ from hal.camera import open_camera
 from hal.camera.file import natural_key
 from hal.errors import DeviceInitError, DeviceIOError
 from hal.types import Frame
+from tests.fakes import fake_clock
 
 
 def _gray(path):
@@ -61,34 +60,39 @@ def tum_folder(tmp_path, shared_data):
     return tmp_path
 
 
-def test_timestamps_list_sets_order_device_time_and_pace(tum_folder, shared_data):
+def test_timestamps_list_sets_order_device_time_and_pace(tum_folder, shared_data, monkeypatch):
+    clock = fake_clock.install(monkeypatch)  # the pace clock: the schedule is checked exactly
     color = shared_data / "rgbd" / "color"
+    frames, handed = [], []
     with open_camera(f"file://{tum_folder}") as cam:  # rate=1: recorded pace
-        t0 = time.monotonic()
-        frames = list(cam)
-        elapsed = time.monotonic() - t0
+        for frame in cam:
+            frames.append(frame)
+            handed.append(clock())
+            if frame.seq == 1:
+                clock.advance(0.08)  # the machine stalls 80 ms after frame 1
     np.testing.assert_array_equal(frames[0].image, _gray(color / "3.png"))
     np.testing.assert_array_equal(frames[4].image, _gray(color / "2.png"))
     t_dev = [f.t_device_ns for f in frames]
     assert t_dev[0] == round(1305031102.175304 * 1e9)
     np.testing.assert_allclose(np.diff(t_dev), 50_000_000, atol=2000)
-    assert 0.19 <= elapsed < 1.0  # 4 gaps of 50 ms
-    # frame k is handed out no earlier than k * 50 ms after frame 0 (the pace is kept from the
-    # first frame, so a frame late on a loaded machine makes the gap after it shorter, not the
-    # schedule earlier: compare with frame 0, not with the previous frame)
-    host = (np.array([f.t_host_ns for f in frames]) - frames[0].t_host_ns) / 1e6
-    assert np.all(host[1:] >= 50 * np.arange(1, 5) - 5)
+    # frame k is handed out k * 50 ms after frame 0: the pace is kept from the first frame, so
+    # the stall makes frame 2 (due at 100 ms) come at once, at 130 ms, and frame 3 keeps its
+    # 150 ms (compared with frame 0, not with the previous frame)
+    assert np.array(handed) - handed[0] == pytest.approx([0, 0.05, 0.13, 0.15, 0.2], abs=1e-6)
+    host = [f.t_host_ns for f in frames]  # the host's clock when each was handed out
+    assert host == sorted(host)
 
 
-def test_rate_and_timeout(tum_folder):
-    # rate 0.1: 500 ms between frames, so a loaded machine cannot make the next one due
-    # before the short read below starts
+def test_rate_and_timeout(tum_folder, monkeypatch):
+    clock = fake_clock.install(monkeypatch)
+    # rate 0.1: 500 ms between frames
     with open_camera(f"file://{tum_folder}?rate=0.1") as cam:
         assert cam.read(1.0).seq == 0
-        t0 = time.monotonic()
+        t0 = clock()
         assert cam.read(timeout=0.03) is None  # the next frame is due later: None, on time
-        assert time.monotonic() - t0 < 0.3  # returned on its timeout, not at the frame (0.5 s)
-        assert cam.read(timeout=1.0).seq == 1  # and it was not lost
+        assert clock() - t0 == pytest.approx(0.03)  # returned on its timeout, not at the frame
+        assert cam.read(timeout=1.0).seq == 1  # and it was not lost, given at its time
+        assert clock() - t0 == pytest.approx(0.5)
 
 
 def test_list_file_given_directly(tum_folder):
@@ -182,12 +186,13 @@ def test_video_loop_keeps_device_time_increasing(video):
     assert [f.t_device_ns for f in frames] == [i * 40_000_000 for i in range(12)]
 
 
-def test_video_at_recorded_pace(video):
+def test_video_at_recorded_pace(video, monkeypatch):
+    clock = fake_clock.install(monkeypatch)
     path, _ = video
     with open_camera(f"file://{path}") as cam:
-        t0 = time.monotonic()
+        t0 = clock()
         assert len(list(cam)) == 5
-        assert 0.15 <= time.monotonic() - t0 < 1.0  # 4 frame periods of 40 ms
+        assert clock() - t0 == pytest.approx(0.16, abs=1e-3)  # 4 frame periods of 40 ms
 
 
 def test_not_a_video(tmp_path):

@@ -224,7 +224,9 @@ def test_opened_but_no_frames_is_a_disconnect_not_a_hang(node):
         with pytest.raises(DeviceIOError, match=r"opened but gave no frame within 0.2 s"):
             while cam.read(timeout=1.0) is None:
                 pass
-        assert time.monotonic() - t0 < 1.0
+        # the error (not None for ever) is the check; the bound only guards against a hang
+        # (25x the 0.2 s: a loaded machine stretches the driver's retries)
+        assert time.monotonic() - t0 < 5.0
 
 
 def test_late_first_frame_within_the_deadline_is_fine(node):

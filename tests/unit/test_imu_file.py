@@ -14,6 +14,7 @@ from hal.gps import open_gps
 from hal.imu import open_imu
 from hal.imu.file import load_imu_csv
 from hal.types import GpsFix, ImuSample
+from tests.fakes import fake_clock
 
 G = 9.80665
 
@@ -60,27 +61,30 @@ def test_our_csv_layout(tmp_path, capsys):
     assert got[2]["temperature"] == 25.7
 
 
-def test_recorded_pace_and_read_timeout(tmp_path):
-    # 0, then 200, 220, ... 280 ms: the long first gap leaves a loaded machine 200 ms before the
-    # second sample falls due, so the short read below must time out
+def test_recorded_pace_and_read_timeout(tmp_path, monkeypatch):
+    clock = fake_clock.install(monkeypatch)  # the pace clock: the schedule is checked exactly
+    # 0, then 200, 220, ... 280 ms
     times = [0] + [200_000_000 + k * 20_000_000 for k in range(5)]
     rows = "".join(f"{t},0,0,0,0,0,9.8\n" for t in times)
     path = tmp_path / "imu.csv"
     path.write_text("t_ns,gx,gy,gz,ax,ay,az\n" + rows)
     with open_imu(f"file://{path}?rate=1") as imu:
-        start = time.monotonic()
+        start = clock()
         assert imu.read(1.0).t_host_ns == 0
         assert imu.read(0.001) is None  # the next one is due in 200 ms: the timeout runs out
+        assert clock() - start == pytest.approx(0.001)
+        handed = []
         for _ in range(5):
             assert imu.read(1.0) is not None
-        elapsed = time.monotonic() - start
+            handed.append(clock() - start)
         with pytest.raises(EOFError):
             imu.read(1.0)
-    assert elapsed >= 0.275  # the 280 ms of the table at recorded pace
+    # each at its time in the table, at recorded pace
+    assert handed == pytest.approx([0.2, 0.22, 0.24, 0.26, 0.28])
+    slept = len(clock.slept)
     with open_imu(f"file://{path}?rate=0") as fast:
-        start = time.monotonic()
         assert len(list(fast)) == 6
-        assert time.monotonic() - start < 0.2  # not paced: well under the table's 280 ms
+    assert len(clock.slept) == slept  # not paced: no wait at all
 
 
 @pytest.mark.parametrize(
@@ -162,15 +166,16 @@ def test_imu_and_gps_from_a_recorded_session(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------- NMEA logs
-def test_nmea_log_at_its_pace(shared_data):
+def test_nmea_log_at_its_pace(shared_data, monkeypatch):
     log = shared_data / "nmea" / "ublox-lea-4s.log"
+    clock = fake_clock.install(monkeypatch)  # the pace clock
     with open_gps(f"file://{log}?rate=20") as gps:  # 1 s epochs at 20x: 50 ms apart
-        start = time.monotonic()
+        start = clock()
         fixes = list(gps)
-        elapsed = time.monotonic() - start
+        elapsed = clock() - start
     timed = [f for f in fixes if f.utc is not None]
     span = (timed[-1].utc - timed[0].utc).total_seconds()
-    assert span == 3.0 and elapsed >= span / 20 * 0.9
+    assert span == 3.0 and elapsed == pytest.approx(span / 20)
 
 
 def test_gps_command_count_duration_and_text(shared_data, capsys):
@@ -184,7 +189,8 @@ def test_gps_command_count_duration_and_text(shared_data, capsys):
     assert capsys.readouterr().out.startswith("2017-01-10T00:09:41.000Z 3D")
     start = time.monotonic()
     assert main(["gps", "--source", f"file://{log}?rate=1", "--duration", "0.3"]) == 0
-    assert time.monotonic() - start < 1.5
+    # the duration ended it, not the log (71 s at its pace); generous: a loaded machine
+    assert time.monotonic() - start < 10.0
     assert main(["gps", "--source", f"file://{log}", "--count", "0"]) == 2
     assert "--count 0" in capsys.readouterr().err
 

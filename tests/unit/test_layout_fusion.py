@@ -9,6 +9,7 @@ import pytest
 
 from pipeline.layout import LayoutConfig, LayoutEvidence, _Candidate, polygon_iou
 from pipeline.layout_fusion import FusionConfig, LayoutFusion, RoomLayout, merge, move
+from pipeline.lines import LineConfig
 from tests.unit.test_layout_confidence import floor_size
 
 
@@ -82,62 +83,97 @@ def test_one_candidate_per_boundary_line_over_the_frames():
 
 
 @pytest.fixture(scope="module")
-def moving_room():
+def moving_walk():
     """Frames 0-14 of building 1's route at 10 fps: the wearer walks 0.7 m through a 3.0 x
-    4.45 m room; each frame's evidence, its lines, the odometry's pose and the truth."""
+    4.45 m room; the camera's bearing table, and each frame's image, the odometry's pose, the
+    camera's height, its down direction and the truth (a function of the layout's axes)."""
     from pipeline.eval.frames import imu_per_frame
     from pipeline.eval.layout import floor_frame_polygon
     from pipeline.frontend import FrontEnd
-    from pipeline.layout import layout_evidence
-    from pipeline.lines import extract_lines
-    from pipeline.vanishing import classify_lines
     from sim.session import SimOptions, get_session
 
     s = get_session(SimOptions(building=1, walk="route", frames=600, fps=10))
     view = s.view()
     fe = FrontEnd(view.calibration)
     imu = imu_per_frame(s.imu, s.walk.frame_t_ns)
-    out = []
+    frames = []
     for k in range(15):
         truth = view.truth(k)
         fi = fe.prepare(view.render(k, lines=False).image, truth["t_ns"], imu[k], k)
         pose = fe.odometry(fi).pose
-        lines = extract_lines(fi.image, fe.camera.table)
-        vps, labels = classify_lines(lines)
-        h = truth["camera_height"]
-        ev = layout_evidence(lines, labels, vps, h, down_cam=fe.down(fi), model="omni")
         space = s.building.space_at(np.asarray(truth["position"]))
         R_wc, t_wc = view.camera_pose(k)
 
         def truth_in(axes, space=space, R_wc=R_wc, t_wc=t_wc):
             return floor_frame_polygon(space.polygon, space.floor_z, R_wc, t_wc, axes)
 
+        frames.append((fi.image, pose, truth["camera_height"], fe.down(fi), truth_in))
+    return fe.camera.table, frames
+
+
+def _room_frames(walk, lines_config: LineConfig) -> list:
+    """Each frame of ``walk``: its layout evidence, its lines, the odometry's pose, the truth."""
+    from pipeline.layout import layout_evidence
+    from pipeline.lines import extract_lines
+    from pipeline.vanishing import classify_lines
+
+    table, frames = walk
+    out = []
+    for image, pose, h, down, truth_in in frames:
+        lines = extract_lines(image, table, lines_config)
+        vps, labels = classify_lines(lines)
+        ev = layout_evidence(lines, labels, vps, h, down_cam=down, model="omni")
         out.append((ev, lines, pose, truth_in))
     return out
 
 
-def test_a_moving_camera_keeps_the_room_size_with_the_odometry_pose(moving_room):
+@pytest.fixture(scope="module")
+def moving_room(moving_walk):
+    """The walk's frames with the lines of the default configuration."""
+    return _room_frames(moving_walk, LineConfig())
+
+
+#: the RANSAC seeds of the lines the fusion test runs over (the same 15 frames each time)
+SEEDS = range(1, 9)
+
+
+def test_a_moving_camera_keeps_the_room_size_with_the_odometry_pose(moving_walk):
     """The fused layout of each frame's window (the frames within max_shift_m, moved by the
-    odometry's pose) against the frame's own: the room's IoU and size hold better."""
+    odometry's pose) against the frame's own: the room's IoU and size hold better.
+
+    Over the lines of 8 RANSAC seeds: the lines, and so each frame's layout, change with the
+    seed, and one seed's 15 frames can be a near tie (a mean IoU gain of 0.046 at seed 2, a
+    4.1 x 6.0 m fused room at seed 5). The 120 frames' mean IoU gains at least 0.05, no seed's
+    fused layouts are worse on average than its frames' own, and the median fused room is the
+    truth within the layout's own resolution (:func:`same_layout`'s ``max(merge_m, merge_rel *
+    extent)``: 0.15 x 0.22 m here, where one seed's ``rel=0.1`` was 0.30 x 0.45 m)."""
     from pipeline.layout import layout_from_evidence
 
     config = LayoutConfig()
-    fusion = LayoutFusion()
-    single, fused, sizes = [], [], []
-    for ev, lines, pose, truth_in in moving_room:
-        fusion.add(ev, pose)
-        for out, evidence in ((single, ev), (fused, fusion.evidence(config))):
-            layout = layout_from_evidence(evidence, lines, config=config)
-            if layout.floor_polygon is None:
-                out.append(0.0)
-                continue
-            out.append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
-            if out is fused:
-                sizes.append(np.sort(floor_size(layout.floor_polygon)))
-    assert fusion.frames_fused >= 3  # the walk's last frames, within 0.5 m
-    # per frame 0.64, fused 0.76 (measured)
-    assert np.mean(fused) >= np.mean(single) + 0.05, (np.mean(single), np.mean(fused))
-    assert np.median(sizes, axis=0) == pytest.approx([3.0, 4.45], rel=0.1)
+    single, fused, sizes = {}, {}, []
+    for seed in SEEDS:
+        fusion = LayoutFusion()
+        single[seed], fused[seed] = [], []
+        for ev, lines, pose, truth_in in _room_frames(moving_walk, LineConfig(seed=seed)):
+            fusion.add(ev, pose)
+            for out, evidence in ((single[seed], ev), (fused[seed], fusion.evidence(config))):
+                layout = layout_from_evidence(evidence, lines, config=config)
+                if layout.floor_polygon is None:
+                    out.append(0.0)
+                    continue
+                out.append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
+                if out is fused[seed]:
+                    sizes.append(np.sort(floor_size(layout.floor_polygon)))
+        assert fusion.frames_fused >= 3  # the walk's last frames, within 0.5 m
+    means = {s: (float(np.mean(single[s])), float(np.mean(fused[s]))) for s in SEEDS}
+    # seeds 1-8: per frame 0.613, fused 0.792 (measured; the seeds' own means 0.49-0.79 ->
+    # 0.67-0.90, their gains 0.046-0.35)
+    pooled = [np.mean([x for s in SEEDS for x in d[s]]) for d in (single, fused)]
+    assert pooled[1] >= pooled[0] + 0.05, (pooled, means)
+    assert all(f >= s for s, f in means.values()), means
+    truth = np.array([3.0, 4.45])
+    tol = np.maximum(config.merge_m, config.merge_rel * truth)
+    assert np.all(np.abs(np.median(sizes, axis=0) - truth) <= tol), np.median(sizes, axis=0)
 
 
 def test_the_refined_layout_is_given_only_when_it_differs(moving_room):

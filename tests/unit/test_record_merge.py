@@ -198,7 +198,9 @@ def test_stop_ends_a_recording_blocked_on_a_stalled_unpaced_device(tmp_path):
     threading.Thread(target=stop_when_blocked, daemon=True).start()
     config = RecordConfig(buffer={"camera": 2, "imu": 8, "gps": 16}, read_timeout=0.05)
     summary, _, in_file_order = record(tmp_path, devices, stop=stop, config=config)
-    assert time.monotonic() - stopped_at[0] < 2.0
+    # without the stop it never ends (the camera is silent): the bound only guards against a
+    # hang (generous: it includes closing the file and reading it back on a loaded machine)
+    assert time.monotonic() - stopped_at[0] < 10.0
     assert summary.dropped == {} and summary.read.get("camera", 0) == 0
     assert 8 <= summary.read["imu"] <= 10  # filled its buffer, then waited (+1 at the stop)
     assert summary.read["imu"] == 9

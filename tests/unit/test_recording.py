@@ -30,6 +30,7 @@ from hal.recording import SessionCamera, SessionGps, SessionImu, SessionReader, 
 from hal.recording import schemas as sch
 from hal.stream import _Queues as _Buffers
 from hal.types import Frame, GpsFix, ImuSample
+from tests.fakes import fake_clock
 
 T0 = 1_000_000_000_000  # host monotonic ns of the first sample
 
@@ -403,25 +404,29 @@ def test_header_write_failure_closes_the_file(tmp_path):
 
 
 # ------------------------------------------------------------------------ pacing, options
-def test_replay_pace_and_timeout(tmp_path):
+def test_replay_pace_and_timeout(tmp_path, monkeypatch):
+    clock = fake_clock.install(monkeypatch)  # the pace clock: the schedule is checked exactly
     path = tmp_path / "s.mcap"
     write_session(path, make_frames(10))  # 0.3 s of frames
     cam = SessionCamera(path, rate=1.0)
     with cam:
-        t = time.monotonic()
+        t = clock()
         first = cam.read(1.0)
         assert first.seq == 0
         rest = list(cam)
-        elapsed = time.monotonic() - t
-    assert len(rest) == 9 and elapsed >= 0.28
-    # at a tenth of the pace the next frame is 333 ms away (33 ms at rate 1 is less than a
-    # loaded CI machine may stall between two reads)
+        elapsed = clock() - t
+    assert len(rest) == 9 and elapsed == pytest.approx(0.3, abs=1e-6)  # 9 gaps of 33.3 ms
+    # at a tenth of the pace the next frame is 333 ms away: a poll and a short read time out
     with SessionCamera(path, rate=0.1) as slow:
         assert slow.read(1.0).seq == 0
+        t = clock()
         assert slow.read(0.0) is None and slow.read(0.05) is None
+        assert clock() - t == pytest.approx(0.05)  # each on its own timeout
+        assert slow.read(1.0).seq == 1 and clock() - t == pytest.approx(1 / 3, abs=1e-6)
+    slept = len(clock.slept)
     with SessionCamera(path, rate=0) as cam:
-        t = time.monotonic()
-        assert len(list(cam)) == 10 and time.monotonic() - t < 0.28
+        assert len(list(cam)) == 10
+    assert len(clock.slept) == slept  # not paced: no wait at all
 
 
 def test_uri_options(tmp_path, session):
@@ -526,7 +531,9 @@ def test_record_stops_on_request_and_buffers_drop_the_oldest(tmp_path, session):
     cam.read = read_then_ask_stop
     summary = record_session({"camera": cam}, writer, stop=stop, config=RecordConfig())
     writer.close()
-    assert asked and time.monotonic() - asked[0] < 1.5
+    # the stop ended it, not the source's end (12 frames, ~7 s at this pace): fewer read; no
+    # wall-clock bound (a loaded machine stretches it), pytest's timeout is the hang guard
+    assert asked
     assert 1 <= summary.read["camera"] < 12
     # what was read before the stop was written, none lost in the buffer
     assert summary.messages == {sch.TOPIC_IMAGE: summary.read["camera"]}
@@ -557,7 +564,10 @@ def test_record_duration_ends_the_recording(tmp_path, session, session_backends,
          "--duration", "0.4"]
     )  # fmt: skip
     text = capsys.readouterr().out
-    assert status == 0 and 0.4 <= time.monotonic() - t < 2.0
+    # at least the duration; that it ended there, not at the source's end (12 frames, ~7 s at
+    # this pace), is the message count below (a wall-clock bound is stretched by a loaded
+    # machine; pytest's timeout is the hang guard)
+    assert status == 0 and time.monotonic() - t >= 0.4
     assert f"{out}:" in text and "/camera/image/compressed" in text
     with SessionReader(out) as reader:
         assert reader.complete and 0 < len(list(reader.messages())) < 12
