@@ -2,16 +2,27 @@
 
 A child process runs the real record loop (``device.commands.record.record_session``: one thread
 per device, bounded buffers, the real ``SessionWriter``) on synthetic devices that produce samples
-at a fixed rate (30 Hz frames of 320x240 noise, 200 Hz IMU, 5 Hz GPS), stamped with the host's
-monotonic clock (CLOCK_MONOTONIC is system-wide, so the parent's kill time is comparable). After
-about 3 s the parent sends SIGKILL, then reads the file back: every sample up to its last one is
-there, frames bit-identical, and the gap between the last recovered sample and the kill is the loss.
+at a fixed rate (30 Hz frames of 160x120 noise, 200 Hz IMU, 5 Hz GPS), stamped with the host's
+monotonic clock. Each device writes its last sample's number and stamp into a small shared file
+(an ``mmap``: it survives the SIGKILL, the kernel's page cache holds it), and so does the writer
+for the last sample it was given. Once 3 s of frames are made the parent sends SIGKILL, then reads
+the file back: every sample up to its last one is there, frames bit-identical, and the loss is
+measured in the recording's own clock: the stamp of the last sample made before the kill minus the
+stamp of the last one in the file (what was still queued for the writer plus what it had not
+flushed yet).
+
+Not the parent's wall time: on a loaded machine the kill comes late after a wait, or the child's
+threads did not run, and that time is no data lost. Frames of 160x120, not 320x240: at load 15-17
+on 2 cores the writer thread did not keep up with 30 fps of 320x240 noise (its PNG), fell up to
+1 s behind (its buffer full) and the loss was that backlog (1.3 s once), a matter of the machine's
+CPU share and not of the file's crash safety; at 160x120 it stays within 0.13 s of the devices.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -26,7 +37,7 @@ from hal.recording import SessionCamera, SessionGps, SessionImu, SessionReader
 ROOT = Path(__file__).resolve().parents[2]
 
 CHILD = r"""
-import sys, threading, time
+import mmap, os, struct, sys, time
 import numpy as np
 from device.commands.record import record_session
 from hal.camera.base import Camera
@@ -36,8 +47,14 @@ from hal.recording import SessionWriter
 from hal.types import Frame, GpsFix, ImuSample
 
 
+#: per device (its slot): the number and host stamp of the last sample made, two int64; then
+#: (slots 3-5) the same of the last sample given to the writer
+MADE = mmap.mmap(os.open(sys.argv[2], os.O_RDWR), 96)
+
+
 class Paced:
     period_ns = 0
+    slot = 0
     def _open(self):
         self.n = 0
         self.next_ns = time.monotonic_ns()
@@ -51,7 +68,9 @@ class Paced:
         if wait > 0:
             time.sleep(wait)
         self.next_ns += self.period_ns
-        sample = self.make(self.n, time.monotonic_ns())
+        t = time.monotonic_ns()
+        sample = self.make(self.n, t)
+        struct.pack_into("<qq", MADE, 16 * self.slot, self.n, t)
         self.n += 1
         return sample
 
@@ -59,18 +78,20 @@ class Paced:
 class Cam(Paced, Camera):
     period_ns = 33_333_333
     def make(self, n, t):
-        image = np.random.default_rng(n).integers(0, 256, (240, 320), dtype=np.uint8)
+        image = np.random.default_rng(n).integers(0, 256, (120, 160), dtype=np.uint8)
         return Frame(image, n, t, t + 7)
 
 
 class Accel(Paced, Imu):
     period_ns = 5_000_000
+    slot = 1
     def make(self, n, t):
         return ImuSample((n * 1e-3, 0.0, 0.0), (0.0, 0.0, 9.81), t, n * 5_000_000, 35.0)
 
 
 class Nav(Paced, Gps):
     period_ns = 200_000_000
+    slot = 2
     def make(self, n, t):
         return GpsFix(t, lat=48.0 + n * 1e-6, lon=11.0, mode=3, sats=n, sentences=("$GPGGA*00",))
 
@@ -78,30 +99,57 @@ class Nav(Paced, Gps):
 devices = {"camera": Cam(), "imu": Accel(), "gps": Nav()}
 for d in devices.values():
     d.open()
-writer = SessionWriter(sys.argv[1])
-threading.Timer(0.2, lambda: print("RECORDING", flush=True)).start()
-record_session(devices, writer)
+class Writer(SessionWriter):
+    def write_frame(self, frame):
+        struct.pack_into("<qq", MADE, 48, frame.seq, frame.t_host_ns)
+        return super().write_frame(frame)
+
+    def write_imu(self, sample):
+        struct.pack_into("<qq", MADE, 64, round(sample.t_device_ns / 5_000_000), sample.t_host_ns)
+        return super().write_imu(sample)
+
+    def write_gps(self, fix):
+        struct.pack_into("<qq", MADE, 80, fix.sats, fix.t_host_ns)
+        return super().write_gps(fix)
+
+
+record_session(devices, Writer(sys.argv[1]))
 """
 
 
+#: the slots of the child's shared file
+MADE_SLOTS = ("camera", "imu", "gps")
+
+
+def _made(path: Path, given: bool = False) -> dict[str, tuple[int, int]]:
+    """The child's shared file: per device, (number, host stamp) of its last sample made (or
+    ``given`` to the writer), or (-1, 0) before its first."""
+    raw = path.read_bytes()
+    out = {}
+    for k, name in enumerate(MADE_SLOTS):
+        n, t = struct.unpack_from("<qq", raw, 16 * (k + (3 if given else 0)))
+        out[name] = (n, t) if t else (-1, 0)
+    return out
+
+
 def test_sigkill_loses_less_than_one_second(tmp_path, capsys):
-    out = tmp_path / "killed.mcap"
-    child = subprocess.Popen(
-        [sys.executable, "-c", CHILD, str(out)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+    out, made_path = tmp_path / "killed.mcap", tmp_path / "made"
+    made_path.write_bytes(bytes(2 * 16 * len(MADE_SLOTS)))
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(out), str(made_path)], cwd=ROOT)
     try:
-        assert child.stdout.readline().strip() == "RECORDING"
-        started_ns = time.monotonic_ns()
-        time.sleep(3.0)
-        kill_ns = time.monotonic_ns()
+        # 3 s of the recording's own clock: 90 frames made (a frame waits for its time, so
+        # the 90th is at least 89 periods after the first); 60 s only guards against a hang
+        until = time.monotonic() + 60.0
+        while _made(made_path)["camera"][0] < 90:
+            assert child.poll() is None, f"the recorder ended with status {child.returncode}"
+            assert time.monotonic() < until, f"no 90 frames made in 60 s: {_made(made_path)}"
+            time.sleep(0.05)
         os.kill(child.pid, signal.SIGKILL)
     finally:
         child.kill()
         child.wait(10)
     assert child.returncode == -signal.SIGKILL
+    made, given = _made(made_path), _made(made_path, given=True)  # the child is dead: final
 
     with SessionReader(out) as reader:
         assert not reader.complete
@@ -113,26 +161,30 @@ def test_sigkill_loses_less_than_one_second(tmp_path, capsys):
     imu = _replay(SessionImu(out, rate=0))
     fixes = _replay(SessionGps(out, rate=0))
 
-    losses = {}
+    losses, queued = {}, {}
     for name, samples, key in (
         ("camera", frames, lambda f: f.seq),
         ("imu", imu, lambda s: round(s.t_device_ns / 5_000_000)),
         ("gps", fixes, lambda g: g.sats),
     ):
         assert [key(s) for s in samples] == list(range(len(samples))), f"{name}: a gap"
-        losses[name] = (kill_ns - samples[-1].t_host_ns) / 1e9
+        last_n, last_ns = made[name]
+        assert len(samples) <= last_n + 1  # nothing in the file that was not made
+        losses[name] = (last_ns - samples[-1].t_host_ns) / 1e9
+        queued[name] = (last_ns - given[name][1]) / 1e9  # made, not yet given to the writer
     for f in frames[:: max(1, len(frames) // 5)]:  # bit-identical frames
-        want = np.random.default_rng(f.seq).integers(0, 256, (240, 320), dtype=np.uint8)
+        want = np.random.default_rng(f.seq).integers(0, 256, (120, 160), dtype=np.uint8)
         assert np.array_equal(f.image, want) and f.t_device_ns == f.t_host_ns + 7
     assert all(s.temperature == 35.0 for s in imu)
-    assert frames[0].t_host_ns < started_ns  # the recording started before the wait
-    # every sample older than 1 s before the kill is there: the last one is less than 1 s old
-    # (GPS comes every 0.2 s, so its own period is added to the bound)
-    assert losses["camera"] < 1.0 and losses["imu"] < 1.0 and losses["gps"] < 1.2, losses
+    # every sample made more than 1 s before the last one made is there: the file's last one
+    # is less than 1 s older than the last made (GPS comes every 0.2 s: its own period is added
+    # to the bound, as its last sample in the file can be that much before the cut)
+    assert losses["camera"] < 1.0 and losses["imu"] < 1.0 and losses["gps"] < 1.2, (losses, queued)
     with capsys.disabled():
         print(
-            f"\nSIGKILL after {(kill_ns - frames[0].t_host_ns) / 1e9:.2f} s of recording: "
-            + ", ".join(f"{k} {v:.3f} s lost" for k, v in losses.items())
+            f"\nSIGKILL after {(made['camera'][1] - frames[0].t_host_ns) / 1e9:.2f} s of"
+            " recording: "
+            + ", ".join(f"{k} {v:.3f} s lost ({queued[k]:.3f} queued)" for k, v in losses.items())
             + f" ({len(frames)} frames, {len(imu)} IMU, {len(fixes)} fixes recovered)"
         )
 
