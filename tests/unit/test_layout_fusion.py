@@ -137,9 +137,10 @@ def moving_room(moving_walk):
 SEEDS = range(1, 9)
 
 
-def test_a_moving_camera_keeps_the_room_size_with_the_odometry_pose(moving_walk):
+def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     """The fused layout of each frame's window (the frames within max_shift_m, moved by the
-    odometry's pose) against the frame's own: the room's IoU and size hold better.
+    odometry's pose) against the frame's own: the room's IoU and size hold better. (On this
+    short walk identity poses fuse as well: that the pose matters is not what this checks.)
 
     Over the lines of 8 RANSAC seeds: the lines, and so each frame's layout, change with the
     seed, and one seed's 15 frames can be a near tie (a mean IoU gain of 0.046 at seed 2, a
