@@ -87,6 +87,33 @@ def _rig_share(calib) -> float:
     return float((ring & ~calib.mirror.rig_scene(calib.size)).sum()) / max(int(ring.sum()), 1)
 
 
+def _floor_in_view(calib, camera_height: float) -> list[str]:
+    """The lines of ``calib show`` that say what the camera sees of the room: the band of
+    elevations its lines see at every azimuth (upright), and from how far away a wall's floor
+    boundary is in view at ``camera_height`` (m): a wall at distance ``d`` meets the floor at
+    ``-atan(h / d)`` below the horizon, so nearer walls than ``h / tan(-lowest)`` show only their
+    ceiling line, or nothing, to the layout (docs/layout.md, "The real Mei mirror")."""
+    import math
+
+    from pipeline.lines import BearingTable
+    from pipeline.lis import field_of_view
+
+    try:
+        lo, hi = field_of_view(BearingTable.from_calibration(calib))
+    except ValueError as exc:
+        return [f"  field of view       none ({exc})"]
+    seen = "" if calib.mirror is not None else " (no mirror ring: every pixel with a ray)"
+    out = [f"  field of view       {lo:+.1f}..{hi:+.1f} deg of elevation at every azimuth{seen}"]
+    if lo >= 0.0:
+        floor = "not in view (the camera sees no elevation below the horizon at every azimuth)"
+    else:
+        floor = (
+            f"in view from {camera_height / math.tan(math.radians(-lo)):.2f} m away at a camera "
+            f"height of {camera_height:g} m (nearer walls: no floor boundary for the layout)"
+        )
+    return out + [f"  floor               {floor}"]
+
+
 def _cmd_show(args: argparse.Namespace) -> int:
     calib = _load(args)
     doc = calib.to_dict()
@@ -113,6 +140,8 @@ def _cmd_show(args: argparse.Namespace) -> int:
     else:
         print(f"  imu rotation        {_fmt(imu['rotation'])}  (v_cam = R v_imu + t)")
         print(f"  imu translation     {_fmt(imu['translation'])} m")
+    for line in _floor_in_view(calib, args.camera_height):
+        print(line)
     return 0
 
 
@@ -264,6 +293,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Print a calibration file with the keys of the product's TOML format.",
     )
     _add_calib_options(p)
+    p.add_argument(
+        "--camera-height",
+        type=float,
+        default=1.75,
+        metavar="M",
+        help="the camera's height above the floor, m, for the floor's nearest distance in view "
+        "(default 1.75: [pipeline] camera_height's)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_show)
 

@@ -453,12 +453,12 @@ class Calibration:
             ) from None
         n_plain = int(np.count_nonzero(~np.isnan(plain[:, 0])))
         n = int(np.count_nonzero(~np.isnan(lifted[:, 0])))
+        share = 100 * n / n_plain if n_plain else 100.0  # the message is built before the check
         check(
             n_plain == 0 or n >= MIN_LIFTED_SHARE * n_plain,
             "distortion",
             f"coefficients that keep the model usable over the image; with "
-            f"{list(self.distortion)} only {100 * n / n_plain:.0f}% of the pixels sampled have a "
-            "ray",
+            f"{list(self.distortion)} only {share:.0f}% of the pixels sampled have a ray",
         )
 
     # ------------------------------------------------------------------ model

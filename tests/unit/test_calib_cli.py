@@ -184,3 +184,35 @@ def test_bench_rejects_zero_repeats(capsys):
     status, out, err = run(capsys, "bench", OMNI, "--scale", "0.125", "--repeat", "0")
     assert status == 2 and out == ""
     assert err.strip() == "omnihelm calib: error: --repeat must be >= 1, got 0"
+
+
+def test_show_says_from_how_far_the_floor_is_in_view(capsys, tmp_path, shared_data):
+    """The real Mei mirror with its image's ring (``eval real``'s) sees down to 20 deg below the
+    horizon: a wall's floor boundary is in view from ``h / tan(20 deg)`` away (3.96 m at ZInD's
+    1.44 m camera height), half as far at half the height; a ring cut to its outer part sees no
+    floor at all."""
+    from hal.calibration import MirrorRing, save_calibration
+    from pipeline.eval.real import mei_calibration
+
+    calib = mei_calibration(shared_data)
+    path = tmp_path / "mei.toml"
+    save_calibration(calib, path, "toml")
+
+    def floor_m(height: float) -> tuple[float, float]:
+        status, out, _ = run(capsys, "show", str(path), "--camera-height", str(height))
+        assert status == 0
+        fov = next(x for x in out.splitlines() if "field of view" in x)
+        lo = float(fov.split()[3].split("..")[0])
+        floor = next(x for x in out.splitlines() if x.strip().startswith("floor"))
+        return lo, float(floor.split("from ")[1].split(" m")[0])
+
+    lo, d = floor_m(1.44)
+    assert lo == pytest.approx(-20.0, abs=0.3)
+    assert d == pytest.approx(1.44 / np.tan(np.radians(-lo)), abs=0.01)
+    assert floor_m(0.72)[1] == pytest.approx(d / 2, abs=0.01)
+
+    (cx, cy), (_, r_max) = calib.mirror.center, calib.mirror.radius
+    outer = calib.with_mirror(MirrorRing((cx, cy), (0.9 * r_max, r_max)))
+    save_calibration(outer, path, "toml")
+    status, out, _ = run(capsys, "show", str(path))
+    assert status == 0 and "floor               not in view" in out
