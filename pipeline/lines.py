@@ -186,6 +186,16 @@ class LinePixels:
     pair_window: int
 
 
+#: the band left out on both sides of the mirror ring, fraction of its outer radius (module doc)
+RING_MARGIN = 0.02
+
+
+def rim_margin_px(r_max: float, ring_margin: float = RING_MARGIN) -> float:
+    """The pixels left out inside the mirror ring's rims, px: ``max(3 px, ring_margin *
+    r_max)`` (the rim and the camera's reflection are blurred circles, not lines)."""
+    return max(3.0, ring_margin * r_max)
+
+
 def pixel_angle(bearings: np.ndarray) -> np.ndarray:
     """(H, W) float64 angular size of each pixel, rad: the mean angle between its bearing and its
     right and lower neighbours' (the last column and row take their neighbour's); pixels without
@@ -257,7 +267,7 @@ class BearingTable:
         model,
         *,
         ring: tuple[float, float, float, float] | None = None,
-        ring_margin: float = 0.02,
+        ring_margin: float = RING_MARGIN,
         scene: np.ndarray | None = None,
         model_name: str = "omni",
         fingerprint: str = "",
@@ -274,7 +284,7 @@ class BearingTable:
             self.ring = (cx, cy, r0, r1)
             v, u = np.mgrid[0:h, 0:w]
             r = np.hypot(u - cx, v - cy)
-            margin = max(3.0, ring_margin * r1)
+            margin = rim_margin_px(r1, ring_margin)
             valid &= (r > r0 + margin) & (r < r1 - margin)
         if scene is not None:
             if scene.shape != valid.shape or scene.dtype != np.bool_:
@@ -292,7 +302,7 @@ class BearingTable:
         self.fingerprint = fingerprint
 
     @classmethod
-    def from_calibration(cls, calibration, *, ring_margin: float = 0.02) -> BearingTable:
+    def from_calibration(cls, calibration, *, ring_margin: float = RING_MARGIN) -> BearingTable:
         """The table of a :class:`hal.calibration.Calibration` (its mirror ring and rig mask,
         if any)."""
         ring = scene = None

@@ -194,6 +194,19 @@ def elevation_azimuth(bearings: np.ndarray, down) -> tuple[np.ndarray, np.ndarra
     return el, np.arctan2(b @ e2, b @ e1)
 
 
+def azimuth_bands(el: np.ndarray, az: np.ndarray, step_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per bin of ``step_deg`` of azimuth (bin ``i`` from ``-pi + i * step``), the lowest and
+    highest elevation of the directions ``(el, az)`` (radians, 1-D), each (K,) float64 with
+    inf / -inf where a bin has none."""
+    k = int(round(360.0 / step_deg))
+    idx = np.floor((np.asarray(az) + math.pi) * (k / (2.0 * math.pi))).astype(np.int64) % k
+    lo = np.full(k, np.inf)
+    hi = np.full(k, -np.inf)
+    np.minimum.at(lo, idx, el)
+    np.maximum.at(hi, idx, el)
+    return lo, hi
+
+
 def field_of_view(table: BearingTable, down=None) -> tuple[float, float]:
     """The band of elevations, degrees ``(lo, hi)``, that ``table``'s valid pixels see at every
     azimuth (about ``down``, default the camera's upright :attr:`BearingTable.upright`): over
@@ -210,12 +223,7 @@ def field_of_view(table: BearingTable, down=None) -> tuple[float, float]:
     if b.shape[0] == 0:
         raise ValueError(f"{table!r}: no valid pixel, no field of view")
     el, az = elevation_azimuth(b, table.upright if down is None else down)
-    k = int(round(360.0 / FOV_AZIMUTH_STEP_DEG))
-    idx = np.floor((az + math.pi) * (k / (2.0 * math.pi))).astype(np.int64) % k
-    lo = np.full(k, np.inf)
-    hi = np.full(k, -np.inf)
-    np.minimum.at(lo, idx, el)
-    np.maximum.at(hi, idx, el)
+    lo, hi = azimuth_bands(el, az, FOV_AZIMUTH_STEP_DEG)
     seen = np.isfinite(lo)
     band = (math.degrees(float(lo[seen].max())), math.degrees(float(hi[seen].min())))
     if not band[0] < band[1]:
@@ -590,6 +598,7 @@ __all__ = [
     "VERTICAL_AGREE_DEG",
     "LisConfig",
     "LisDescriptor",
+    "azimuth_bands",
     "check_field_of_view",
     "describe",
     "descriptor_size",

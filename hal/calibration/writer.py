@@ -68,8 +68,7 @@ def format_calibration(
     mirror = calib.mirror
     dropped_mask = [] if mirror is None or mirror.rig_mask is None else ["the rig mask"]
     if fmt == "kalibr":
-        text, dropped = format_kalibr(calib, target)
-        return text, dropped  # no mirror ring, so no mask either
+        return format_kalibr(calib, target)  # it drops the mirror ring, and so its mask
     if fmt == "opencv":
         return format_opencv(calib, target)
     if fmt == "ocamcalib":

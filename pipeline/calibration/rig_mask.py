@@ -42,8 +42,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-#: the lines' rim margin (:class:`pipeline.lines.BearingTable`'s default ``ring_margin``)
-RING_MARGIN = 0.02
+from pipeline.lines import rim_margin_px
 
 
 @dataclass(frozen=True)
@@ -136,9 +135,9 @@ def find_rig_mask(
     import cv2
 
     cfg = settings or RigMaskSettings()
-    ring_only = mirror.without_rig_mask() if mirror.rig_mask is not None else mirror
+    ring_only = mirror.without_rig_mask()
     r1 = ring_only.radius[1]
-    margin = max(3.0, RING_MARGIN * r1)
+    margin = rim_margin_px(r1)
     shape = None
     n_read = n_kept = 0
     last = None

@@ -74,6 +74,7 @@ import numpy as np
 from pipeline.baselines import gist, omnigist
 from pipeline.eval.layout import floor_frame_polygon
 from pipeline.layout import LayoutConfig, polygon_iou
+from pipeline.lis import azimuth_bands
 from pipeline.lis import distances as lis_distances
 from pipeline.settings import StageSettings
 
@@ -268,11 +269,8 @@ def boundaries_in_view(
     b = np.asarray(bearings, dtype=np.float64).reshape(-1, 3)
     b = b[np.all(np.isfinite(b), axis=1)] @ np.asarray(R_wc, dtype=np.float64).T
     el = np.arctan2(b[:, 2], np.hypot(b[:, 0], b[:, 1]))
-    k = int(round(360.0 / VIEW_AZIMUTH_STEP_DEG))
-    idx = np.floor((np.arctan2(b[:, 1], b[:, 0]) + math.pi) * (k / (2.0 * math.pi))) % k
-    lo, hi = np.full(k, np.inf), np.full(k, -np.inf)
-    np.minimum.at(lo, idx.astype(np.int64), el)
-    np.maximum.at(hi, idx.astype(np.int64), el)
+    lo, hi = azimuth_bands(el, np.arctan2(b[:, 1], b[:, 0]), VIEW_AZIMUTH_STEP_DEG)
+    k = len(lo)
     az = -math.pi + (np.arange(k) + 0.5) * (2.0 * math.pi / k)
     ray = np.stack([np.cos(az), np.sin(az)], axis=1)  # (k, 2)
     a = np.asarray(room.polygon, dtype=np.float64)
