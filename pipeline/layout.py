@@ -1017,7 +1017,7 @@ def _best_box_at(
     if corners and config.corner_walls > 0:
         dist, placed_by = _corner_walls(dist, B, cls, h, config)
     if corners and config.rim_walls > 0:
-        dist = _rim_walls(dist, B, cls, h, config)
+        dist = _rim_walls(dist, B, cls, h, config, placed_by)
     # the distances are packed before their inf padding: one inf (an open side) is enough
     n_open = int((~np.isfinite(dist)).sum(axis=2).min())
     dist = np.ascontiguousarray(dist[:, :, : dist.shape[2] - max(n_open - 1, 0)])
@@ -1164,7 +1164,9 @@ def _rim_distance(B: np.ndarray, h: float) -> float:
     return h / math.tan(math.asin(min(-float(B[:, 2].min()), 1.0)))
 
 
-def _rim_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config) -> np.ndarray:
+def _rim_walls(
+    dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config, placed_by=None
+) -> np.ndarray:
     """``dist`` (K, 4, N) with, per ceiling and side, up to ``rim_walls`` more distances: walls
     nearer than the rim whose corners show no vertical line, bounded by the vertical surfaces
     that hide the floor at the rim.
@@ -1180,9 +1182,20 @@ def _rim_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, confi
     (a line of furniture in front of a farther wall makes the bound wrong, and the edge term
     sees it). Such a wall has no boundary term and no coverage in the confidence: it is an
     upper bound, not a measurement.
+
+    ``placed_by`` (:func:`_corner_walls`'s ``{(k, side, slot): [(adjacent side, distance),
+    ...]}``, changed in place): a bound within the merge tolerance of a distance tried already
+    is not tried again, and when that distance is a corner wall, its key is removed: the corner
+    wall then stands with any adjacent wall, as the rim's bound does. :func:`_best_box_at`
+    keeps a corner wall only in a box with the adjacent wall that placed it; without this a
+    rim bound merged into a corner wall lost its own standing (pano_14 through helmet-640
+    with the ceiling given: the rim's 1.42 m merged into a corner wall at 1.36 m that stood
+    only with an upper line's wall at 0.67 m, and the box took the next room's wall at 4.58 m;
+    ``docs/layout.md``, "A known ceiling, room by room").
     """
     V = B[cls == VERTICAL]
     rim = _rim_distance(B, h)
+    placed_by = {} if placed_by is None else placed_by
     if not len(V) or not math.isfinite(rim):
         return dist
     lowest = math.atan(h / rim)
@@ -1212,7 +1225,14 @@ def _rim_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, confi
                 x = rim * uv[i, n] * sign
                 if x < config.min_wall_m or len(tried) - n_found >= M:
                     continue
-                if any(abs(x - f) < max(config.merge_m, config.merge_rel * f) for f in tried):
+                near = [
+                    j
+                    for j, f in enumerate(tried)
+                    if abs(x - f) < max(config.merge_m, config.merge_rel * f)
+                ]
+                for j in near:  # a corner wall the rim bounds as well stands alone
+                    placed_by.pop((k, side, j), None)
+                if near:
                     continue
                 tried.append(x)
             out[k, side, : len(tried)] = tried

@@ -97,6 +97,28 @@ def test_the_rim_bound_is_where_the_wall_meets_the_lowest_ray():
     assert got[1] == [2.0] and got[3] == [2.5]
 
 
+def test_a_rim_bound_frees_the_corner_wall_it_merges_with():
+    # the geometry of the test above: the rim's bound of +a at 1.6 cos 30 = 1.39 m. A corner
+    # wall at 1.45 m on +a (within the merge tolerance) that stands only with a +b wall at
+    # 0.5 m, and one at 0.9 m on -a (no bound there)
+    h = 1.6
+    az, el = math.radians(30), math.radians(-45)
+    at_rim = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    B = np.array([at_rim, [math.sqrt(0.5), 0.0, -math.sqrt(0.5)]])
+    cls = np.array([VERTICAL, HORIZONTAL_1], np.int8)
+    dist = np.full((1, 4, 3), np.inf)
+    dist[0, :, 0] = (3.0, 2.0, 2.5, 2.5)
+    dist[0, 0, 1], dist[0, 1, 1] = 1.45, 0.9
+    placed_by = {(0, 0, 1): [(2, 0.5)], (0, 1, 1): [(2, 0.5)]}
+    out = _rim_walls(dist, B, cls, h, LayoutConfig(), placed_by)
+    # not tried twice: the +a distances are the line's and the corner wall's
+    assert sorted(d for d in out[0, 0] if math.isfinite(d)) == pytest.approx([1.45, 3.0])
+    # the bound places that wall by itself: it stands with any +b wall now; the -a corner
+    # wall, which no bound meets, still stands only with the wall that placed it
+    assert (0, 0, 1) not in placed_by
+    assert placed_by[0, 1, 1] == [(2, 0.5)]
+
+
 @pytest.mark.parametrize("ceiling", [None, 2.7])
 def test_walls_out_of_view_give_no_layout_with_that_reason(ceiling):
     # a closet, the camera at its door: its four corners nearer than the rim (1.7 m), no
