@@ -43,10 +43,15 @@ orientation map; the same steps and priors for every place):
    walls ends and that of floor and ceiling begins. A boundary term adds the candidate lines
    that lie on a box's walls (explained as their floor or ceiling boundaries), weighted by
    ``boundary_weight``: without it a wall's own boundary lines, horizontal, would be as
-   consistent on the floor of a larger box. An orientation term (Lee, Hebert, Kanade 2009)
-   adds the share of the image's directions whose surface orientation, from the sweeps of the
-   lines that bound them (:func:`_orientation_evidence`), the box explains: the floor between a
-   rug's edge and the wall is floor there, which the box on the rug's edge makes wall.
+   consistent on the floor of a larger box. With the ceiling estimated, an upper line counts
+   there on a wall that a floor line measures too (a wall seen at both its boundaries, Flint
+   et al.'s and PanoContext's pairing), or where the wall's floor boundary is out of view
+   (:func:`_boundary_support`): alone, read at an estimate, a cable trunking's lip or a
+   ceiling tray's rails put a corridor's wall where there is none. An orientation term (Lee,
+   Hebert, Kanade 2009) adds the share of the image's directions whose surface orientation,
+   from the sweeps of the lines that bound them (:func:`_orientation_evidence`), the box
+   explains: the floor between a rug's edge and the wall is floor there, which the box on the
+   rug's edge makes wall.
 5. **Result.** The floor is the box; an open side stops at the farthest evidence of the walls
    along it. Beyond the box, its walls are stepped (a rectangle added beyond a part of a wall or
    cut from the floor, repeated: a Manhattan polygon, an L, a U, a T,
@@ -1035,9 +1040,15 @@ def _best_box_at(
     if om is not None:
         for key in q:
             q[key] = q[key] + om[key]
-    # boundary support: a candidate line on a side's wall is explained as its boundary
+    # boundary support: a candidate line on a side's wall is explained as its boundary; with
+    # the ceiling estimated, an upper line on a wall a floor line measures too, or where the
+    # wall's floor boundary is out of view
+    rim = _rim_distance(B, h) if config.ceiling_height_m is None else None
     sup = np.stack(
-        [_boundary_support(cands, s, dist[:, s], ceilings, observed, config) for s in range(4)],
+        [
+            _boundary_support(cands, s, dist[:, s], ceilings, observed, config, rim)
+            for s in range(4)
+        ],
         axis=1,
     )
     sup *= config.boundary_weight * len(B) / max(sum(x.weight for x in cands), 1)
@@ -1262,9 +1273,24 @@ def _orientation_tables(orient, dist: np.ndarray, ceilings, h: float, n_edges: i
     return out
 
 
-def _boundary_support(cands, side: int, distances, ceilings, observed: bool, config):
+def _boundary_support(
+    cands, side: int, distances, ceilings, observed: bool, config, rim: float | None = None
+):
     """(K, N): edge pixels of the candidates on the wall of ``side`` at each of the distances
-    ``distances`` (K, N) tried at ceiling ``ceilings[k]``."""
+    ``distances`` (K, N) tried at ceiling ``ceilings[k]``.
+
+    ``rim`` (m; None: off) pairs the boundaries: an upper candidate counts in full on a wall
+    only where a floor candidate is on it too (a wall seen at both its boundaries, the floor
+    line metric from the camera height and the upper one at the same distance through the
+    ceiling's height: Flint et al.'s pairing of a wall's floor and ceiling boundaries,
+    PanoContext's walls of both); on a wall with no floor line, only for the part of its
+    extent under which the floor boundary is out of view (nearer than ``rim``, the floor's
+    nearest distance in view: there no floor line can pair it). :func:`_best_box_at` pairs
+    them when the ceiling is estimated: an upper line then measures a wall only through the
+    estimate, and alone, a cable trunking's lip, a ceiling tray's rails or a door's lintel
+    read at it put walls where there are none (``docs/layout.md``, "Corridors, frame by
+    frame").
+    """
     axis = 1 if side < 2 else 0
     sign = 1.0 if side % 2 == 0 else -1.0
     mine = [
@@ -1276,10 +1302,22 @@ def _boundary_support(cands, side: int, distances, ceilings, observed: bool, con
     offset = np.array([abs(x.offset) for x in mine])
     upper = np.array([x.ceiling for x in mine])
     w = np.array([x.weight for x in mine], np.float64)
-    d = np.where(upper, offset * np.asarray(ceilings, np.float64)[:, None], offset)  # (K, M)
+    c = np.asarray(ceilings, np.float64)[:, None]
+    d = np.where(upper, offset * c, offset)  # (K, M)
     tol = np.maximum(config.merge_m, config.merge_rel * distances)  # (K, N)
     hit = np.abs(distances[:, :, None] - d[:, None, :]) < tol[:, :, None]
-    return hit @ w
+    if rim is None or not upper.any():
+        return hit @ w
+    floor = hit @ np.where(upper, 0.0, w)
+    # the share of each upper line's extent (K, M) over which the floor boundary of the wall
+    # at each distance (K, N) is out of view: |t| < sqrt(rim^2 - d^2) along the wall
+    lo = np.array([x.lo for x in mine]) * np.where(upper, c, 1.0)
+    hi = np.array([x.hi for x in mine]) * np.where(upper, c, 1.0)
+    half = np.sqrt(np.maximum(rim**2 - distances**2, 0.0))[:, :, None]  # (K, N, 1)
+    hidden = np.clip(np.minimum(hi[:, None], half) - np.maximum(lo[:, None], -half), 0.0, None)
+    share = hidden / np.maximum(hi - lo, 1e-9)[:, None]  # (K, N, M)
+    alone = np.einsum("knm,knm,m->kn", hit, np.minimum(share, 1.0), np.where(upper, w, 0.0))
+    return floor + np.where(floor > 0, hit @ np.where(upper, w, 0.0), alone)
 
 
 def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Candidate]]:

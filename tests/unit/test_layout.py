@@ -883,6 +883,54 @@ def test_a_rail_on_the_walls_is_not_their_floor_boundary():
         assert np.ptp(layout.floor_polygon[:, 1]) == pytest.approx(2 * half, rel=0.1)  # across
 
 
+def _trayed_corridor(h=1.75, c=0.75, half=1.1, tray=(0.25, 0.27, 0.53, 0.55)):
+    """A corridor along x, ``2 half`` wide, ``c`` m of ceiling above the camera: its walls'
+    floor and ceiling boundaries (both seen only obliquely, along the corridor), a vertical
+    line every 1.7 m on each wall, and a ladder cable tray on the ceiling to one side of the
+    camera (the simulator's: two rails 2 cm thick, their four edges ``tray`` m off the
+    centre)."""
+    segs = []
+    for y in (-half, half):
+        segs.append((((-8.0, y, h), (8.0, y, h)), HORIZONTAL_1))  # the floor boundary
+        segs.append((((-8.0, y, -c), (8.0, y, -c)), HORIZONTAL_1))  # the ceiling boundary
+        for x in np.arange(-8.0, 8.0, 1.7):
+            segs.append((((x, y, h), (x, y, h - 2.0)), VERTICAL))
+    for w in tray:
+        segs.append((((-8.0, -w, -c), (8.0, -w, -c)), HORIZONTAL_1))
+    return _line_set([seg for seg, _ in segs], [lab for _, lab in segs])
+
+
+def test_an_estimated_ceiling_places_no_wall_by_upper_lines_alone():
+    # the eval's corridors (e.g. building 2 frame 67: 0.30 m for 1.09): a cable tray's rails
+    # on the ceiling, to one side, read as wall-ceiling boundaries put that wall within 0.6 m
+    # of the camera; their four edges outweigh the wall's own two boundaries. With the ceiling
+    # estimated an upper line measures a wall with a floor line on it (before: 1.63 m of 2.2)
+    h, half = 1.75, 1.1
+    lines, labels = _trayed_corridor(h=h, half=half)
+    layout = recover_layout(lines, labels, VPS, h)
+    assert layout.floor_polygon is not None, layout.reason
+    assert layout.ceiling_m == pytest.approx(0.75, rel=0.05)
+    assert np.ptp(layout.floor_polygon[:, 1]) == pytest.approx(2 * half, rel=0.05)  # across
+
+
+def test_paired_boundaries_count_an_upper_line_alone_only_where_no_floor_line_is_in_view():
+    from pipeline.layout import _boundary_support, _Candidate
+
+    config, c, rim = LayoutConfig(), 0.75, 2.0
+    # the wall b = 1.5: the floor boundary under it is out of view for |a| < sqrt(4 - 2.25)
+    upper = _Candidate(0, 1.5 / c, -1.0 / c, 1.0 / c, 100, True, 0)  # wholly there: counts
+    half = _Candidate(0, 1.5 / c, 0.0, 2.64 / c, 60, True, 1)  # half of it there
+    far = _Candidate(0, 3.0 / c, 1.0 / c, 3.0 / c, 80, True, 2)  # the wall b = 3: beyond the rim
+    floor = _Candidate(0, 3.0, 2.5, 4.0, 30, False, 3)
+    cands = [upper, half, far]
+    d = np.array([[1.5, 3.0]])
+    args = (cands, 2, d, np.array([c]), True, config)
+    assert _boundary_support(*args)[0] == pytest.approx([160.0, 80.0])  # not paired: all
+    assert _boundary_support(*args, rim=rim)[0] == pytest.approx([130.0, 0.0], abs=0.5)
+    paired = _boundary_support(cands + [floor], 2, d, np.array([c]), True, config, rim=rim)
+    assert paired[0] == pytest.approx([130.0, 110.0], abs=0.5)  # a floor line pairs the far one
+
+
 def _coverage_reference(shape, old, M, h, ceiling, view, config):
     """``pipeline.layout_shapes._coverage`` in numpy over the sampled points (the kernel's
     reference)."""
