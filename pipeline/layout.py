@@ -1308,16 +1308,16 @@ def _boundary_support(
     hit = np.abs(distances[:, :, None] - d[:, None, :]) < tol[:, :, None]
     if rim is None or not upper.any():
         return hit @ w
-    floor = hit @ np.where(upper, 0.0, w)
-    # the share of each upper line's extent (K, M) over which the floor boundary of the wall
+    floor = hit[:, :, ~upper] @ w[~upper]
+    # the share of each upper line's extent (K, U) over which the floor boundary of the wall
     # at each distance (K, N) is out of view: |t| < sqrt(rim^2 - d^2) along the wall
-    lo = np.array([x.lo for x in mine]) * np.where(upper, c, 1.0)
-    hi = np.array([x.hi for x in mine]) * np.where(upper, c, 1.0)
+    on, wu = hit[:, :, upper], w[upper]
+    lo = np.array([x.lo for x in mine if x.ceiling]) * c  # (K, U), m
+    hi = np.array([x.hi for x in mine if x.ceiling]) * c
     half = np.sqrt(np.maximum(rim**2 - distances**2, 0.0))[:, :, None]  # (K, N, 1)
     hidden = np.clip(np.minimum(hi[:, None], half) - np.maximum(lo[:, None], -half), 0.0, None)
-    share = hidden / np.maximum(hi - lo, 1e-9)[:, None]  # (K, N, M)
-    alone = np.einsum("knm,knm,m->kn", hit, np.minimum(share, 1.0), np.where(upper, w, 0.0))
-    return floor + np.where(floor > 0, hit @ np.where(upper, w, 0.0), alone)
+    share = np.minimum(hidden / np.maximum(hi - lo, 1e-9)[:, None], 1.0)  # (K, N, U)
+    return floor + np.where(floor > 0, on @ wu, (on * share) @ wu)
 
 
 def _support(cands, box, ceiling: float, config: LayoutConfig) -> list[list[_Candidate]]:
