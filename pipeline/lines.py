@@ -6,9 +6,9 @@ in a catadioptric image, a straight line in a pinhole one). Following Bermudez e
 seed's line extraction; ``algorithms-detail.md`` section 4.1):
 
 1. Gaussian blur (``canny_sigma``), then Canny (``canny_low``/``canny_high`` on the 3x3
-   Sobel, raised above the image's noise). Edges outside the table's valid area (no ray,
-   outside the mirror ring shrunk by its margin: the rim and the camera's own reflection are
-   circles, not lines) are dropped.
+   Sobel, raised above the image's noise). Edges outside the table's area (no ray, outside
+   the mirror ring shrunk by its margin: the rim and the camera's own reflection are circles,
+   not lines) are dropped; the rig mask's pixels are in the area (step 4).
 2. Boundaries: 8-connected edge pixels, traced depth-first so that consecutive points mostly
    follow the edge; boundaries with fewer pixels than the smallest line are dropped (an
    a-contrario count of support pixels, :meth:`LineConfig.min_pixels`).
@@ -20,6 +20,18 @@ seed's line extraction; ``algorithms-detail.md`` section 4.1):
    without a gap of more than ``gap_deg`` is the line (a great circle can pass through two
    unrelated pieces of a boundary); its points leave the boundary and the fit repeats until
    too few points are left or ``max_failures`` fits in a row find no line.
+4. The rig (the calibration's ``[mirror] rig_mask``, :attr:`BearingTable.rig`): a line with
+   more than half of its points on the rig's pixels is the rig's (its rod's and visor's edges,
+   at the same place in every frame) and is dropped whole (:func:`drop_rig_lines`); every other
+   line is kept whole, its few points where it crosses the rig included. The edges, the noise,
+   the smallest line and the pixel's angle do not see the mask, so the lines with a rig mask
+   are the lines without it less the rig's. The rig's long lines lie wholly on a found mask,
+   a scene line crossing the rod has a few points on it (1-8 of 100-600 on the simulated
+   helmet): the half is a majority, not a fitted value. Cutting the edges at
+   the mask instead (as the valid area did before) split each scene line crossing the rod into
+   two shorter ones, whose own fits and halved weights moved the layout's ceiling hypotheses
+   (``omnihelm eval layout``'s cluttered rooms -0.10 of IoU, ceiling estimated, mean of 5
+   seeds; docs/layout.md, "The rig's mask").
 
 The tolerances of the scene's geometry (gaps, the samples' spread) are angles
 (:class:`LineConfig`), turned into this camera's pixels once (:meth:`LineConfig.in_pixels` with
@@ -244,11 +256,20 @@ class BearingTable:
         reflection's edge are blurred circles that would otherwise give arcs of lines; without
         the rig's own pixels (``scene``: the calibration's rig mask, ``[mirror] rig_mask``),
         whose edges are lines at a fixed place in every frame.
+    area : (H, W) bool
+        Where the lines are found: ``valid`` with the rig's pixels (:attr:`rig`). The edges, the
+        image's noise, :attr:`n_valid` and :attr:`pixel_deg` are taken on it, so that a rig mask
+        changes nothing but which lines are the rig's (module doc, step 4).
+    rig : (H, W) bool or None
+        The rig mask's pixels inside the ring's margins (None: no rig mask): a scene line
+        crossing the rig stays one boundary and one line; the lines lying mostly on it are
+        dropped whole (:func:`drop_rig_lines`).
     n_valid : int
-        How many pixels are ``valid`` (the a-contrario smallest line counts tests with it).
+        How many pixels are in :attr:`area` (the a-contrario smallest line counts tests with
+        it).
     pixel_deg : float
-        The camera's pixel in angle, deg: the median of ``pixel_angle`` over the ``valid``
-        pixels (over those with a ray if none is valid). The angular settings of the lines and
+        The camera's pixel in angle, deg: the median of ``pixel_angle`` over the :attr:`area`
+        pixels (over those with a ray if none is). The angular settings of the lines and
         the odometry are turned into pixels with it (:func:`to_pixels`).
     ring : (cx, cy, r_min, r_max) or None
         The mirror ring, pixels (None: no ring, e.g. a pinhole camera).
@@ -286,17 +307,20 @@ class BearingTable:
             r = np.hypot(u - cx, v - cy)
             margin = rim_margin_px(r1, ring_margin)
             valid &= (r > r0 + margin) & (r < r1 - margin)
+        self.area = valid.copy()  # the ring: a rig mask does not cut edges (module doc, step 4)
+        self.rig = None
         if scene is not None:
             if scene.shape != valid.shape or scene.dtype != np.bool_:
                 raise ValueError(f"scene mask must be a bool array of shape {valid.shape}")
+            self.rig = valid & ~scene
             valid &= scene
         self.valid = valid
-        self.n_valid = int(np.count_nonzero(valid))
-        where = valid if valid.any() else ok
+        self.n_valid = int(np.count_nonzero(self.area))
+        where = self.area if self.area.any() else ok
+        self._area_u8 = self.area.astype(np.uint8)
         self.pixel_deg = (
             math.degrees(float(np.median(self.pixel_angle[where]))) if where.any() else 0.05
         )
-        self._valid_u8 = valid.astype(np.uint8)
         self.model = model_name
         self.upright = nominal_down(model_name)
         self.fingerprint = fingerprint
@@ -410,10 +434,10 @@ def noise_gain(sigma: float) -> float:
 
 def noise_sigma(image: np.ndarray, table: BearingTable) -> float:
     """Robust estimate of the image noise, gray levels: the MAD of horizontal neighbour
-    differences on every 4th row of the valid area (flat walls dominate an indoor frame, so the
+    differences on every 4th row of the table's area (flat walls dominate an indoor frame, so the
     median sees the noise, not the edges); 0 for a clean 8-bit image."""
     rows = image[::4].astype(np.int16)
-    ok = table.valid[::4, 1:] & table.valid[::4, :-1]
+    ok = table.area[::4, 1:] & table.area[::4, :-1]
     d = (rows[:, 1:] - rows[:, :-1])[ok]
     if d.size < 100:
         return 0.0
@@ -437,13 +461,14 @@ def canny_thresholds(image: np.ndarray, table: BearingTable, config: LineConfig)
 
 
 def detect_edges(image: np.ndarray, table: BearingTable, config: LineConfig) -> np.ndarray:
-    """Canny edges of ``image`` inside the table's valid area, (H, W) uint8 (255 = edge)."""
+    """Canny edges of ``image`` inside the table's :attr:`area <BearingTable.area>` (its valid
+    area and the rig's pixels: a rig mask does not cut a boundary), (H, W) uint8 (255 = edge)."""
     img = image
     if config.canny_sigma > 0:
         img = cv2.GaussianBlur(image, (0, 0), config.canny_sigma)
     low, high = canny_thresholds(image, table, config)
     edges = cv2.Canny(img, low, high, apertureSize=3)
-    return cv2.bitwise_and(edges, edges, mask=table._valid_u8)
+    return cv2.bitwise_and(edges, edges, mask=table._area_u8)
 
 
 def extract_lines(
@@ -507,6 +532,8 @@ def extract_lines(
     if n_lines < 0:  # more lines than max_lines: keep what was found (the kernel stopped there)
         n_lines = config.max_lines
         line_of[line_of >= n_lines] = -1
+    if table.rig is not None and n_lines:
+        n_lines = drop_rig_lines(line_of, flat, table.rig.reshape(-1), n_lines, normals)
     sel = np.empty(flat.size, np.int64)
     offsets = np.empty(n_lines + 1, np.int64)
     _lines_order(line_of, t_along, n_lines, sel, offsets)
@@ -533,6 +560,45 @@ def extract_lines(
     )
 
 
+#: a line is the rig's when more than this share of its points lie on the rig mask (a majority)
+RIG_LINE_SHARE = 0.5
+
+
+def drop_rig_lines(
+    line_of: np.ndarray, flat: np.ndarray, rig: np.ndarray, n_lines: int, normals: np.ndarray
+) -> int:
+    """Drop the rig's lines (module doc, step 4), in place: the lines ``0..n_lines-1`` with
+    more than :data:`RIG_LINE_SHARE` of their points on ``rig``; the others are numbered again
+    in order, their normals moved up. Returns how many lines are left.
+
+    Parameters
+    ----------
+    line_of : (P,) int64
+        Each boundary point's line, -1 for none (set to -1 for a dropped line's points).
+    flat : (P,) int64
+        Each point's pixel, a row-major index into ``rig``.
+    rig : (H * W,) bool
+        :attr:`BearingTable.rig`, flattened.
+    n_lines
+        How many lines ``line_of`` numbers.
+    normals : (>= n_lines, 3) float64
+        The lines' normals.
+    """
+    on = line_of >= 0
+    ids = line_of[on]
+    total = np.bincount(ids, minlength=n_lines)
+    hidden = np.bincount(ids, weights=rig[flat[on]], minlength=n_lines)
+    rigs = hidden > RIG_LINE_SHARE * total
+    if not rigs.any():
+        return n_lines
+    keep = ~rigs
+    new_id = np.where(keep, np.cumsum(keep) - 1, -1)
+    line_of[on] = new_id[ids]
+    n_left = int(keep.sum())
+    normals[:n_left] = normals[:n_lines][keep]
+    return n_left
+
+
 def _empty(table: BearingTable) -> LineSet:
     return LineSet(
         normals=np.zeros((0, 3)),
@@ -554,6 +620,7 @@ __all__ = [
     "LineSet",
     "SIM_PIXEL_DEG",
     "detect_edges",
+    "drop_rig_lines",
     "extract_lines",
     "to_pixels",
 ]

@@ -174,7 +174,9 @@ def test_every_valid_area_leaves_the_rig_out(tmp_path):
     assert not masked.mirror.contains(u, v).any() and plain.mirror.contains(u, v).all()
     # lines (and so LIS) and the odometry's interest points
     t0, t1 = BearingTable.from_calibration(plain), BearingTable.from_calibration(masked)
-    assert np.array_equal(t1.valid, t0.valid & ~rod_band()) and t1.n_valid < t0.n_valid
+    assert np.array_equal(t1.valid, t0.valid & ~rod_band())
+    # the lines are found on the ring with the rig (its lines dropped after: test below)
+    assert np.array_equal(t1.area, t0.valid) and t1.n_valid == t0.n_valid
     assert np.array_equal(calibration_mask(masked, (H, W)), ring & ~rod_band())
     # a crop or a resize has other pixels: the mask is not carried over
     assert masked.scaled(0.5).mirror.rig_mask is None
@@ -228,3 +230,63 @@ def test_an_eval_refuses_a_mask_of_another_size(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "small.png: the rig mask is 64x48, the calibration is for 1024x768" in err
     assert err.strip().count("\n") == 0
+
+
+# ---------------------------------------------------------------------- the lines
+
+
+def _line_scene():
+    """A 640x480 helmet (horizon at r ~ 120.5 px): the horizon, a step between a dark floor and a
+    bright wall, and a rod's radial band below it; the rig mask a wider band at the rod's
+    azimuth across the whole ring (as a found mask is wider than the rod)."""
+    size, center = (640, 480), (319.5, 239.5)
+    calib = Calibration(
+        model="omni",
+        size=size,
+        center=center,
+        focal=(120.0, 120.0),
+        xi=1.0,
+        mirror=MirrorRing(center, (40.0, 230.0)),
+    )
+    v, u = np.mgrid[0 : size[1], 0 : size[0]]
+    du, dv = u - center[0], v - center[1]
+    r = np.hypot(du, dv)
+    az = 0.8
+    along = du * math.cos(az) + dv * math.sin(az)
+    across = np.abs(-du * math.sin(az) + dv * math.cos(az))
+    image = np.where(r < 120.5, 60, 180).astype(np.uint8)
+    image[(across <= 2.5) & (along > 45) & (along < 100)] = 250
+    rig = (across <= 8) & (along > 0)
+    return calib, image, rig
+
+
+def test_a_line_across_the_rig_stays_whole_and_the_rigs_lines_go(tmp_path):
+    from pipeline.lines import extract_lines
+
+    calib, image, rig = _line_scene()
+    write_rig_mask(~rig, tmp_path / "m.png")
+    masked = calib.with_mirror(
+        MirrorRing(calib.center, calib.mirror.radius, str(tmp_path / "m.png"))
+    )
+    plain_t, masked_t = BearingTable.from_calibration(calib), BearingTable.from_calibration(masked)
+    assert np.array_equal(masked_t.rig, plain_t.valid & rig) and plain_t.rig is None
+
+    def kinds(t):
+        lines = extract_lines(image, t)
+        up = np.abs(lines.normals @ t.upright)
+        return lines, np.flatnonzero(up > 0.98), np.flatnonzero(up < 0.2)
+
+    plain, horizon, radial = kinds(plain_t)
+    assert len(horizon) == 1 and len(radial) >= 1  # the rod's edges are lines without the mask
+    lines, horizon, radial = kinds(masked_t)
+    # the mask changes nothing but which lines are the rig's: the others, the same
+    on_rig = [
+        rig[p[:, 1], p[:, 0]].mean() > 0.5
+        for p in (np.rint(plain.line_pixels(i)).astype(int) for i in range(len(plain)))
+    ]
+    assert np.array_equal(lines.normals, plain.normals[~np.asarray(on_rig)]) and any(on_rig)
+    assert len(radial) == 0  # wholly on the rig: dropped
+    assert len(horizon) == 1  # one line, not cut where it crosses the mask
+    px = np.rint(lines.line_pixels(int(horizon[0]))).astype(int)
+    assert rig[px[:, 1], px[:, 0]].any()  # its points on the rig kept
+    assert len(px) >= 0.9 * 2 * math.pi * 120.5
