@@ -5,6 +5,12 @@ set of pixels whose bearing ``s`` satisfies ``n . s = 0`` (a great circle on the
 in a catadioptric image, a straight line in a pinhole one). Following Bermudez et al. (the
 seed's line extraction; ``algorithms-detail.md`` section 4.1):
 
+0. A camera whose pixel is finer than the working pixel angle the settings were chosen on
+   (``working_pixel_deg``, :data:`SIM_PIXEL_DEG`) is analysed on its image reduced by an integer
+   factor (box averaging) with its table reduced to match (:meth:`BearingTable.working`): the
+   same scene at 640x480 and 1280x1024 is then seen at about the same resolution (a
+   scale-space choice, as LSD's 0.8 sub-sampling); the lines' pixels are given back in the
+   camera's own image.
 1. Gaussian blur (``canny_sigma``), then Canny (``canny_low``/``canny_high`` on the 3x3
    Sobel, raised above the image's noise). Edges outside the table's valid area (no ray,
    outside the mirror ring shrunk by its margin: the rim and the camera's own reflection are
@@ -113,7 +119,18 @@ class LineConfig:
       (16 px): the RANSAC samples' spread, the largest gap within a line, and how far along
       the boundary the second sample is drawn, the seed's pixel values;
     - the counts (``iterations`` 64, ``score_sample`` 128, ``max_failures`` 2, ``max_lines``) do
-      not depend on the image's size.
+      not depend on the image's size;
+    - ``working_pixel_deg`` :data:`SIM_PIXEL_DEG` (0.3648 deg): the pixel angle every setting
+      above was chosen on. A camera whose pixel is finer is analysed on its image reduced by
+      the largest integer factor that keeps its pixel at most that (:func:`working_factor`;
+      box averaging, :func:`reduce_image`) with its table to match
+      (:meth:`BearingTable.working`), so that the blur, the Canny thresholds, the inlier
+      distance and the smallest line, which are pixels and counts, mean about the same at
+      every image size: a 1280x1024 helmet (0.171 deg) is analysed at 640x512 (0.342 deg), a
+      640x480 or 1024x768 one as it is. A scale-space choice, as LSD's default 0.8
+      sub-sampling (von Gioi et al.) and Lindeberg's inner scale: a finer sampling of the same
+      optics resolves texture the settings were not chosen for (the real rooms at 1280x1024
+      gave 2.4x the lines of 640x480). 0 keeps the camera's own pixels.
 
     A real camera with more texture or noise than the simulator's walls: raise ``noise_low`` /
     ``noise_high`` (or the floors) first.
@@ -140,6 +157,9 @@ class LineConfig:
     pair_window_deg: float = tunable(5.8368, gt=0)
     max_failures: int = tunable(2, ge=1)  #: failed fits in a row before a boundary is given up
     max_lines: int = tunable(4096, ge=1)  #: lines per frame at most
+    #: the lines are found on the image reduced to about this pixel angle, deg (an integer
+    #: factor, :func:`working_factor`; 0: the camera's own pixels)
+    working_pixel_deg: float = tunable(SIM_PIXEL_DEG, ge=0)
     seed: int = 1  #: RANSAC seed (the same image gives the same lines)
 
     def __post_init__(self) -> None:
@@ -184,6 +204,12 @@ class LinePixels:
     min_sample: float
     gap: float
     pair_window: int
+
+
+#: a camera within this fraction of ``k`` times finer than the working pixel is reduced by
+#: ``k`` (:func:`working_factor`): the median pixel angle of a frame exactly twice as fine
+#: is 0.015 % off half (1280x960 against 640x480), not a coarser working pixel
+WORKING_TOLERANCE = 0.01
 
 
 #: the band left out on both sides of the mirror ring, fraction of its outer radius (module doc)
@@ -300,6 +326,44 @@ class BearingTable:
         self.model = model_name
         self.upright = nominal_down(model_name)
         self.fingerprint = fingerprint
+        #: native pixels per pixel of this table (1: the camera's own image), and that size
+        self.factor = 1
+        self.native_size = self.size
+        self._source = (model, ring, ring_margin, scene)
+        self._working: dict[int, BearingTable] = {}
+
+    def working(self, working_pixel_deg: float) -> BearingTable:
+        """The table of this camera's image reduced to about ``working_pixel_deg`` (deg; 0:
+        this table): reduced by :func:`working_factor` (built once, kept). Its pixel ``(u',
+        v')`` is the mean of the ``factor`` x ``factor`` block of native pixels whose centre is
+        ``u = factor (u' + 0.5) - 0.5`` (:func:`reduce_image`; the last rows and columns that
+        do not fill a block are left out); its bearings are the native model's at those
+        centres, its ring scaled, its rig mask the blocks wholly of the scene, and its
+        :attr:`factor` and :attr:`native_size` say what it was reduced from."""
+        k = working_factor(self.pixel_deg, working_pixel_deg)
+        w, h = self.size
+        if k == 1 or self.factor != 1 or w // k < 2 or h // k < 2:
+            return self
+        if k not in self._working:
+            model, ring, ring_margin, scene = self._source
+            if ring is not None:
+                cx, cy, r0, r1 = ring
+                ring = ((cx + 0.5) / k - 0.5, (cy + 0.5) / k - 0.5, r0 / k, r1 / k)
+            if scene is not None:
+                hh, ww = h // k, w // k
+                scene = scene[: hh * k, : ww * k].reshape(hh, k, ww, k).all(axis=(1, 3))
+            t = BearingTable(
+                _ReducedModel(model, k),
+                ring=ring,
+                ring_margin=ring_margin,
+                scene=scene,
+                model_name=self.model,
+                fingerprint=self.fingerprint,
+            )
+            t.factor = k
+            t.native_size = self.size
+            self._working[k] = t
+        return self._working[k]
 
     @classmethod
     def from_calibration(cls, calibration, *, ring_margin: float = RING_MARGIN) -> BearingTable:
@@ -341,6 +405,50 @@ class BearingTable:
         return f"BearingTable(model={self.model!r}, size={self.size}, ring={self.ring})"
 
 
+def working_factor(pixel_deg: float, working_pixel_deg: float) -> int:
+    """The integer reduction of a camera of ``pixel_deg`` (deg, :attr:`BearingTable.pixel_deg`)
+    for a working pixel of ``working_pixel_deg`` (deg): the largest whole factor whose pixel is
+    not coarser than the working one (within :data:`WORKING_TOLERANCE`), at least 1 (1 when
+    ``working_pixel_deg`` is 0: the camera's own pixels). The settings were chosen on that pixel,
+    so no camera is analysed coarser than it: the simulated helmet at 1280x1024 (0.171 deg,
+    ratio 2.13) or 1280x960 (ratio 1.9997) is reduced by 2, at 1024x768 (ratio 1.60) or 640x480
+    not at all."""
+    if not (working_pixel_deg > 0 and pixel_deg > 0):
+        return 1
+    return max(1, int(math.floor(working_pixel_deg / pixel_deg * (1.0 + WORKING_TOLERANCE))))
+
+
+def reduce_image(image: np.ndarray, factor: int) -> np.ndarray:
+    """``image`` (H, W) reduced by the integer ``factor``: each output pixel the mean of a
+    ``factor`` x ``factor`` block (OpenCV's area interpolation at an integer ratio, rounded to
+    the input's type); the last ``H % factor`` rows and ``W % factor`` columns are left out, so
+    that pixel centres map as ``u = factor (u' + 0.5) - 0.5`` (:meth:`BearingTable.working`)."""
+    if factor == 1:
+        return image
+    h, w = image.shape[:2]
+    hh, ww = h // factor, w // factor
+    block = np.ascontiguousarray(image[: hh * factor, : ww * factor])
+    return cv2.resize(block, (ww, hh), interpolation=cv2.INTER_AREA)
+
+
+class _ReducedModel:
+    """What :class:`BearingTable` needs of a camera model (``size``, ``lift_grid``) for its image
+    reduced by ``factor``: the native model's bearings at the blocks' centres."""
+
+    def __init__(self, model, factor: int) -> None:
+        w, h = model.size
+        self.model = model
+        self.factor = int(factor)
+        self.size = (int(w) // self.factor, int(h) // self.factor)
+
+    def lift_grid(self) -> np.ndarray:
+        w, h = self.size
+        v, u = np.mgrid[0:h, 0:w]
+        px = np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64)
+        px = self.factor * (px + 0.5) - 0.5
+        return self.model.lift(px).reshape(h, w, 3)
+
+
 @dataclass(frozen=True)
 class LineSet:
     """The lines of one frame, struct-of-arrays.
@@ -354,11 +462,14 @@ class LineSet:
         Unit normal of each line's plane (with the viewpoint), camera frame; ``n . s = 0`` on it.
     offsets : (L + 1,) int64
     pixels : (P, 2) float64
-        ``[u, v]`` of each edge pixel of a line.
+        ``[u, v]`` of each edge pixel of a line, pixels of the camera's own image (the centre
+        of its block when the lines were found on a reduced image,
+        :attr:`LineConfig.working_pixel_deg`).
     bearings : (P, 3) float64
         Their unit bearings.
     lengths : (L,) int64
-        Edge pixels of each line (the paper's "edges"; the LIS histograms count them).
+        Edge pixels of each line (the paper's "edges"; the LIS histograms count them), of the
+        image the lines were found on (the working one).
     arcs : (L,) float64
         Angle each line spans on its great circle, rad.
     image_size : (int, int)
@@ -463,6 +574,8 @@ def extract_lines(
     Returns
     -------
     LineSet
+        Found on the image reduced to ``config.working_pixel_deg`` (:meth:`BearingTable.working`);
+        its pixels in the camera's own image.
 
     Raises
     ------
@@ -470,6 +583,9 @@ def extract_lines(
         ``image`` is not (H, W) uint8 of the calibration's size.
     """
     image = table.check_image(image)
+    native = table
+    table = native.working(config.working_pixel_deg)
+    image = reduce_image(image, table.factor)
     px = config.in_pixels(table.pixel_deg, table.n_valid)
     edges = detect_edges(image, table, config)
     h, w = image.shape
@@ -478,7 +594,7 @@ def extract_lines(
     comp_off = np.empty(n_edges // px.min_pixels + 2, np.int64)
     n_pts, n_b = _trace_boundaries(edges, px.min_pixels, flat, comp_off)
     if n_b == 0:
-        return _empty(table)
+        return _empty(native)
     flat = flat[:n_pts]
     comp_off = comp_off[: n_b + 1]
     bear = np.empty((flat.size, 3))
@@ -516,6 +632,8 @@ def extract_lines(
     bearings = np.empty((sel.size, 3))
     tt = np.empty(sel.size)
     _assemble(sel, flat, bear, t_along, w, pixels, bearings, tt)
+    if table.factor != 1:  # the blocks' centres in the camera's own pixels
+        pixels = table.factor * (pixels + 0.5) - 0.5
     arcs = np.zeros(n_lines)
     if n_lines:
         first, last = offsets[:-1], offsets[1:] - 1
@@ -528,8 +646,8 @@ def extract_lines(
         bearings=bearings,
         lengths=per_line,
         arcs=arcs,
-        image_size=table.size,
-        upright=table.upright.copy(),
+        image_size=native.size,
+        upright=native.upright.copy(),
     )
 
 
@@ -555,5 +673,7 @@ __all__ = [
     "SIM_PIXEL_DEG",
     "detect_edges",
     "extract_lines",
+    "reduce_image",
     "to_pixels",
+    "working_factor",
 ]

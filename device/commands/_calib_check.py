@@ -81,7 +81,8 @@ def _lines(images, calib) -> dict:
     table = BearingTable.from_calibration(calib)
     sq, n_points, n_lines = 0.0, 0, 0
     for image in images:
-        ls = extract_lines(image, table, LineConfig())
+        # the camera's own pixels: the calibration's straightness at its finest
+        ls = extract_lines(image, table, LineConfig(working_pixel_deg=0.0))
         for i in range(len(ls)):
             if ls.arcs[i] < math.radians(MIN_ARC_DEG):
                 continue

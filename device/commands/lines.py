@@ -98,7 +98,14 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         counts[r["class"]] += 1
     print(f"{len(rows)} lines: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+    work = table.working(place.lines.working_pixel_deg)
     print(f"pixel angle   {table.pixel_deg:.4f} deg (median; the settings' angles are in it)")
+    if work.factor > 1:
+        w, h = work.size
+        print(
+            f"lines found   at {w}x{h} ({work.pixel_deg:.4f} deg): the frame reduced by "
+            f"{work.factor} ([lines] working_pixel_deg {place.lines.working_pixel_deg:g})"
+        )
     d = vps.to_dict()
     fmt = lambda v: "-" if v is None else "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"  # noqa: E731
     print(

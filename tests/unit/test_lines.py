@@ -315,3 +315,82 @@ def test_line_pixels_keep_their_lower_bounds():
     px = config.in_pixels(0.3648, 128961)
     assert (px.min_pixels, px.gap, px.pair_window) == (3, 1.0, 1)
     assert LineConfig().min_pixels(1) == 3
+
+
+# ------------------------------------------------------------------ the working pixel angle
+def test_working_factor_is_the_largest_whole_factor_not_coarser():
+    from pipeline.lines import SIM_PIXEL_DEG, working_factor
+
+    assert working_factor(SIM_PIXEL_DEG, SIM_PIXEL_DEG) == 1
+    assert working_factor(0.18242, SIM_PIXEL_DEG) == 2  # 1280x960: 1.9997, not 1
+    assert working_factor(0.17102, SIM_PIXEL_DEG) == 2  # 1280x1024: 2.13
+    assert working_factor(0.22801, SIM_PIXEL_DEG) == 1  # 1024x768: 1.6, not coarser
+    assert working_factor(0.12162, SIM_PIXEL_DEG) == 3  # 1920x1440
+    assert working_factor(0.5, SIM_PIXEL_DEG) == 1  # a coarser camera as it is
+    assert working_factor(0.1, 0.0) == 1  # 0: the camera's own pixels
+
+
+def test_reduce_image_is_the_blocks_mean():
+    from pipeline.lines import reduce_image
+
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 256, (9, 13)).astype(np.uint8)
+    out = reduce_image(img, 2)
+    want = img[:8, :12].astype(float).reshape(4, 2, 6, 2).mean(axis=(1, 3))
+    assert out.shape == (4, 6) and out.dtype == np.uint8
+    assert np.abs(out - want).max() <= 0.5 + 1e-9
+    assert reduce_image(img, 1) is img
+
+
+def test_a_frame_twice_as_fine_gives_the_lines_of_the_coarse_one():
+    """The same omni camera at twice the size (``Calibration.scaled(2)``), its frame the coarse
+    one's pixels repeated 2x2: the lines are found on the reduced frame with the reduced table,
+    so they are the coarse frame's own lines (the same planes, support counts and spans), their
+    pixels given back in the fine frame (a block's centre); without the working pixel angle the
+    fine frame gives other lines."""
+    coarse = omni()
+    fine = coarse.scaled(2.0)
+    t_coarse = BearingTable.from_calibration(coarse)
+    t_fine = BearingTable.from_calibration(fine)
+    config = LineConfig(working_pixel_deg=t_coarse.pixel_deg)
+    work = t_fine.working(config.working_pixel_deg)
+    assert (work.factor, work.size, work.native_size) == (2, (480, 360), (960, 720))
+    assert t_fine.working(config.working_pixel_deg) is work  # built once
+    assert t_coarse.working(config.working_pixel_deg) is t_coarse
+    assert np.array_equal(work.valid, t_coarse.valid)
+    assert np.allclose(work.bearings[work.valid], t_coarse.bearings[t_coarse.valid], atol=1e-9)
+    img = np.full((360, 480), 40, np.uint8)
+    segs = [
+        ((2.0, 0.5, 1.0), (2.0, 0.5, -0.5)),
+        ((2.0, -1.5, 1.0), (2.0, 1.5, 1.0)),
+        ((-1.5, -2.0, 1.0), (1.5, -2.0, 1.0)),
+    ]
+    for p0, p1 in segs:
+        paint_step(img, t_coarse, p0, p1)
+    big = cv2.resize(img, (960, 720), interpolation=cv2.INTER_NEAREST)
+    a = extract_lines(img, t_coarse, config)
+    b = extract_lines(big, t_fine, config)
+    assert len(a) >= 3 and len(b) == len(a)
+    assert np.array_equal(a.lengths, b.lengths) and np.allclose(a.arcs, b.arcs, atol=1e-9)
+    assert np.allclose(a.normals, b.normals, atol=1e-9)
+    assert b.image_size == (960, 720)
+    assert np.allclose(b.pixels, 2.0 * (a.pixels + 0.5) - 0.5)
+    native = extract_lines(big, t_fine, LineConfig(working_pixel_deg=0.0))
+    assert native.lengths.sum() > 1.5 * a.lengths.sum()  # the fine frame's own edge pixels
+
+
+def test_the_working_table_keeps_the_rig_mask_blocks_wholly_of_the_scene():
+    calib = omni()
+    scene = np.ones((360, 480), bool)
+    scene[100:151, 200:233] = False  # the rig: rows 100-150, columns 200-232
+    ring = calib.mirror
+    base = BearingTable(
+        calib.camera_model(), ring=(*ring.center, *ring.radius), scene=np.ones_like(scene)
+    )
+    t = BearingTable(calib.camera_model(), ring=(*ring.center, *ring.radius), scene=scene)
+    w = t.working(2.0 * t.pixel_deg)
+    wb = base.working(2.0 * base.pixel_deg)
+    assert w.factor == 2 and w.size == (240, 180)
+    hidden = wb.valid & ~w.valid
+    rows, cols = np.nonzero(hidden)
+    assert hidden.any() and (rows.min(), rows.max(), cols.min(), cols.max()) == (50, 75, 100, 116)

@@ -1,7 +1,9 @@
 """The same simulated scene at 640x480 and 1280x1024 gives the same lines and place labels.
 
-The geometric settings are angles (:class:`pipeline.lines.LineConfig`) turned into each
-camera's pixels, the smallest line an a-contrario count of support pixels; the comparison is
+The finer frame is analysed at the working pixel angle (``[lines] working_pixel_deg``: 1280x1024
+reduced by 2, :meth:`pipeline.lines.BearingTable.working`); the geometric settings are angles
+(:class:`pipeline.lines.LineConfig`) turned into each camera's pixels, the smallest line an
+a-contrario count of support pixels; the comparison is
 :mod:`pipeline.eval.scale`'s (its figures on more frames: ``python -m tools.scale_invariance``).
 """
 
@@ -43,10 +45,10 @@ def _arc_ratios(small, large):
 
 def test_the_same_lines_at_both_sizes(scene):
     """The lines the coarser frame can hold (at least its smallest line's angle) are found at
-    both sizes (the finer one finds more: posters, window frames), and each matched line keeps
-    its angular length (the long ones within 6 %, median: the issue's 5 % is not reached). The finer
-    frame also finds shorter lines: its smallest line is an a-contrario count of support pixels
-    (22 px at 1280x1024 against 20 at 640x480), not an angle."""
+    both sizes, about as many (the finer frame is reduced to the working pixel angle: 499 and
+    499 here, 2.4x as many at its own pixels), and each matched line keeps its angular length
+    (the long ones within 3.0 %, median: the issue's 5 %; 5.3 % at the finer frame's own
+    pixels)."""
     _, views, frames = scene
     small = [f.lines for f in frames[SMALL]]
     large = [f.lines for f in frames[LARGE]]
@@ -54,8 +56,8 @@ def test_the_same_lines_at_both_sizes(scene):
     shortest = math.radians(LineConfig().min_pixels(table.n_valid) * table.pixel_deg)
     n_small = sum(int((ls.arcs >= shortest).sum()) for ls in small)
     n_large = sum(int((ls.arcs >= shortest).sum()) for ls in large)
-    # the finer frame resolves more (posters, window frames): at least the coarser's lines
-    assert 0.9 * n_small <= n_large <= 2.0 * n_small
+    # analysed at the same working pixel angle, the finer frame holds about the same lines
+    assert 0.9 * n_small <= n_large <= 1.3 * n_small
     ratios, lengths = _arc_ratios(small, large)
     assert len(ratios) > 0.3 * n_small
     # no bias, and a long line's length within 5 % (median); a short line's ends are a pixel
@@ -64,9 +66,8 @@ def test_the_same_lines_at_both_sizes(scene):
     assert np.median(np.abs(ratios - 1.0)) < 0.15
     long = lengths >= 20.0
     assert long.sum() >= 20
-    # the issue's target is 5 %: 5.3 % here with the inlier distance in pixels (1.5 px at both
-    # sizes), under 5 % with it an angle (3 px at 1280x1024), which cost eval layout 0.05 room IoU
-    assert np.median(np.abs(ratios[long] - 1.0)) < 0.06
+    # the issue's target, 5 %: 3.0 % here (5.3 % with the finer frame at its own pixels)
+    assert np.median(np.abs(ratios[long] - 1.0)) < 0.05
 
 
 def test_the_same_place_label_at_both_sizes(scene):
