@@ -67,6 +67,9 @@ from pipeline.tunables import check_ranges, tunable
 #: simulated helmet's 640x480 frames in their line area (:attr:`BearingTable.pixel_deg`,
 #: 0.36480 deg); each ``..._deg`` default below is its former pixel value times it, to 4 digits
 SIM_PIXEL_DEG = 0.3648
+#: the valid pixels of those frames (:attr:`BearingTable.n_valid`): no camera is reduced to a
+#: frame of fewer (:func:`working_factor`)
+SIM_VALID_PIXELS = 128961
 
 
 def to_pixels(deg: float, pixel_deg: float) -> float:
@@ -122,15 +125,16 @@ class LineConfig:
       not depend on the image's size;
     - ``working_pixel_deg`` :data:`SIM_PIXEL_DEG` (0.3648 deg): the pixel angle every setting
       above was chosen on. A camera whose pixel is finer is analysed on its image reduced by
-      the largest integer factor that keeps its pixel at most that (:func:`working_factor`;
-      box averaging, :func:`reduce_image`) with its table to match
-      (:meth:`BearingTable.working`), so that the blur, the Canny thresholds, the inlier
-      distance and the smallest line, which are pixels and counts, mean about the same at
-      every image size: a 1280x1024 helmet (0.171 deg) is analysed at 640x512 (0.342 deg), a
-      640x480 or 1024x768 one as it is. A scale-space choice, as LSD's default 0.8
-      sub-sampling (von Gioi et al.) and Lindeberg's inner scale: a finer sampling of the same
-      optics resolves texture the settings were not chosen for (the real rooms at 1280x1024
-      gave 2.4x the lines of 640x480). 0 keeps the camera's own pixels.
+      the largest integer factor that keeps its pixel at most that and its frame at least
+      that frame's valid pixels (:data:`SIM_VALID_PIXELS`; :func:`working_factor`; box
+      averaging, :func:`reduce_image`) with its table to match (:meth:`BearingTable.working`),
+      so that the blur, the Canny thresholds, the inlier distance and the smallest line, which
+      are pixels and counts, mean about the same at every image size: a 1280x1024 helmet
+      (0.171 deg) is analysed at 640x512 (0.342 deg), a 640x480 or 1024x768 one (or a 640x480
+      pinhole) as it is. A scale-space choice, as LSD's default 0.8 sub-sampling (von Gioi et
+      al.) and Lindeberg's inner scale: a finer sampling of the same optics resolves texture
+      the settings were not chosen for (the real rooms at 1280x1024 gave 2.4x the lines of
+      640x480). 0 keeps the camera's own pixels.
 
     A real camera with more texture or noise than the simulator's walls: raise ``noise_low`` /
     ``noise_high`` (or the floors) first.
@@ -340,7 +344,7 @@ class BearingTable:
         do not fill a block are left out); its bearings are the native model's at those
         centres, its ring scaled, its rig mask the blocks wholly of the scene, and its
         :attr:`factor` and :attr:`native_size` say what it was reduced from."""
-        k = working_factor(self.pixel_deg, working_pixel_deg)
+        k = working_factor(self.pixel_deg, working_pixel_deg, self.n_valid)
         w, h = self.size
         if k == 1 or self.factor != 1 or w // k < 2 or h // k < 2:
             return self
@@ -405,17 +409,24 @@ class BearingTable:
         return f"BearingTable(model={self.model!r}, size={self.size}, ring={self.ring})"
 
 
-def working_factor(pixel_deg: float, working_pixel_deg: float) -> int:
+def working_factor(pixel_deg: float, working_pixel_deg: float, n_valid: int | None = None) -> int:
     """The integer reduction of a camera of ``pixel_deg`` (deg, :attr:`BearingTable.pixel_deg`)
-    for a working pixel of ``working_pixel_deg`` (deg): the largest whole factor whose pixel is
-    not coarser than the working one (within :data:`WORKING_TOLERANCE`), at least 1 (1 when
-    ``working_pixel_deg`` is 0: the camera's own pixels). The settings were chosen on that pixel,
-    so no camera is analysed coarser than it: the simulated helmet at 1280x1024 (0.171 deg,
-    ratio 2.13) or 1280x960 (ratio 1.9997) is reduced by 2, at 1024x768 (ratio 1.60) or 640x480
-    not at all."""
+    and ``n_valid`` valid pixels (:attr:`BearingTable.n_valid`; None: not bounded by it) for a
+    working pixel of ``working_pixel_deg`` (deg): the largest whole factor at which the
+    camera is analysed neither coarser than the frame the settings were chosen on (its pixel
+    at most ``working_pixel_deg``) nor on fewer pixels (``n_valid / k^2`` at least
+    :data:`SIM_VALID_PIXELS`), both within :data:`WORKING_TOLERANCE`; at least 1 (1 when
+    ``working_pixel_deg`` is 0: the camera's own pixels). The simulated helmet at 1280x1024
+    (0.171 deg, ratio 2.13) or 1280x960 (ratio 1.9997) is reduced by 2, at 1024x768 (ratio 1.60)
+    or 640x480 not at all; a 640x480 pinhole (0.093 deg: ratio 3.94, but 307,200 pixels) not
+    at all: a narrow camera's fine pixel is its field of view, not a finer sampling of it."""
     if not (working_pixel_deg > 0 and pixel_deg > 0):
         return 1
-    return max(1, int(math.floor(working_pixel_deg / pixel_deg * (1.0 + WORKING_TOLERANCE))))
+    k = max(1, int(math.floor(working_pixel_deg / pixel_deg * (1.0 + WORKING_TOLERANCE))))
+    if n_valid is not None:
+        while k > 1 and n_valid * (1.0 + WORKING_TOLERANCE) < SIM_VALID_PIXELS * k * k:
+            k -= 1
+    return k
 
 
 def reduce_image(image: np.ndarray, factor: int) -> np.ndarray:
@@ -671,6 +682,7 @@ __all__ = [
     "LinePixels",
     "LineSet",
     "SIM_PIXEL_DEG",
+    "SIM_VALID_PIXELS",
     "detect_edges",
     "extract_lines",
     "reduce_image",

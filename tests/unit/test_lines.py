@@ -328,6 +328,11 @@ def test_working_factor_is_the_largest_whole_factor_not_coarser():
     assert working_factor(0.12162, SIM_PIXEL_DEG) == 3  # 1920x1440
     assert working_factor(0.5, SIM_PIXEL_DEG) == 1  # a coarser camera as it is
     assert working_factor(0.1, 0.0) == 1  # 0: the camera's own pixels
+    # never on fewer valid pixels than the frame the settings were chosen on
+    assert working_factor(0.17102, SIM_PIXEL_DEG, 586879) == 2  # the 1280x1024 helmet
+    assert working_factor(0.18242, SIM_PIXEL_DEG, 515813) == 2  # 1280x960: 128,953 px
+    assert working_factor(0.09263, SIM_PIXEL_DEG, 307200) == 1  # the 640x480 pinhole
+    assert working_factor(0.04632, SIM_PIXEL_DEG, 4 * 307200) == 3  # 1280x960 pinhole: 426x320
 
 
 def test_reduce_image_is_the_blocks_mean():
@@ -348,18 +353,18 @@ def test_a_frame_twice_as_fine_gives_the_lines_of_the_coarse_one():
     so they are the coarse frame's own lines (the same planes, support counts and spans), their
     pixels given back in the fine frame (a block's centre); without the working pixel angle the
     fine frame gives other lines."""
-    coarse = omni()
+    coarse = omni(640, 480)  # the simulated helmet's pixel and valid pixels
     fine = coarse.scaled(2.0)
     t_coarse = BearingTable.from_calibration(coarse)
     t_fine = BearingTable.from_calibration(fine)
-    config = LineConfig(working_pixel_deg=t_coarse.pixel_deg)
+    config = LineConfig()
     work = t_fine.working(config.working_pixel_deg)
-    assert (work.factor, work.size, work.native_size) == (2, (480, 360), (960, 720))
+    assert (work.factor, work.size, work.native_size) == (2, (640, 480), (1280, 960))
     assert t_fine.working(config.working_pixel_deg) is work  # built once
     assert t_coarse.working(config.working_pixel_deg) is t_coarse
     assert np.array_equal(work.valid, t_coarse.valid)
     assert np.allclose(work.bearings[work.valid], t_coarse.bearings[t_coarse.valid], atol=1e-9)
-    img = np.full((360, 480), 40, np.uint8)
+    img = np.full((480, 640), 40, np.uint8)
     segs = [
         ((2.0, 0.5, 1.0), (2.0, 0.5, -0.5)),
         ((2.0, -1.5, 1.0), (2.0, 1.5, 1.0)),
@@ -367,22 +372,22 @@ def test_a_frame_twice_as_fine_gives_the_lines_of_the_coarse_one():
     ]
     for p0, p1 in segs:
         paint_step(img, t_coarse, p0, p1)
-    big = cv2.resize(img, (960, 720), interpolation=cv2.INTER_NEAREST)
+    big = cv2.resize(img, (1280, 960), interpolation=cv2.INTER_NEAREST)
     a = extract_lines(img, t_coarse, config)
     b = extract_lines(big, t_fine, config)
     assert len(a) >= 3 and len(b) == len(a)
     assert np.array_equal(a.lengths, b.lengths) and np.allclose(a.arcs, b.arcs, atol=1e-9)
     assert np.allclose(a.normals, b.normals, atol=1e-9)
-    assert b.image_size == (960, 720)
+    assert b.image_size == (1280, 960)
     assert np.allclose(b.pixels, 2.0 * (a.pixels + 0.5) - 0.5)
     native = extract_lines(big, t_fine, LineConfig(working_pixel_deg=0.0))
     assert native.lengths.sum() > 1.5 * a.lengths.sum()  # the fine frame's own edge pixels
 
 
 def test_the_working_table_keeps_the_rig_mask_blocks_wholly_of_the_scene():
-    calib = omni()
-    scene = np.ones((360, 480), bool)
-    scene[100:151, 200:233] = False  # the rig: rows 100-150, columns 200-232
+    calib = omni(640, 480).scaled(2.0)
+    scene = np.ones((960, 1280), bool)
+    scene[200:242, 401:431] = False  # the rig: rows 200-241, columns 401-430
     ring = calib.mirror
     base = BearingTable(
         calib.camera_model(), ring=(*ring.center, *ring.radius), scene=np.ones_like(scene)
@@ -390,7 +395,8 @@ def test_the_working_table_keeps_the_rig_mask_blocks_wholly_of_the_scene():
     t = BearingTable(calib.camera_model(), ring=(*ring.center, *ring.radius), scene=scene)
     w = t.working(2.0 * t.pixel_deg)
     wb = base.working(2.0 * base.pixel_deg)
-    assert w.factor == 2 and w.size == (240, 180)
-    hidden = wb.valid & ~w.valid
+    assert w.factor == 2 and w.size == (640, 480)
+    hidden = wb.valid & ~w.valid  # the blocks with a rig pixel: rows 100-120, columns 200-215
     rows, cols = np.nonzero(hidden)
-    assert hidden.any() and (rows.min(), rows.max(), cols.min(), cols.max()) == (50, 75, 100, 116)
+    assert (rows.min(), rows.max(), cols.min(), cols.max()) == (100, 120, 200, 215)
+    assert hidden.sum() == 21 * 16
