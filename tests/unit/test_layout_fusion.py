@@ -84,9 +84,10 @@ def test_one_candidate_per_boundary_line_over_the_frames():
 
 @pytest.fixture(scope="module")
 def moving_walk():
-    """Frames 0-14 of building 1's route at 10 fps: the wearer walks 0.7 m through a 3.0 x
-    4.45 m room; the camera's bearing table, and each frame's image, the odometry's pose, the
-    camera's height, its down direction and the truth (a function of the layout's axes)."""
+    """Frames 0-14 of building 1's route at 10 fps, in a 3.0 x 4.45 m room: the wearer stands
+    at the route's start, the head turning by 5 degrees (the camera moves 3 mm, the odometry's
+    translation is 0); the camera's bearing table, and each frame's image, the odometry's pose,
+    the camera's height, its down direction and the truth (a function of the layout's axes)."""
     from pipeline.eval.frames import imu_per_frame
     from pipeline.eval.layout import floor_frame_polygon
     from pipeline.frontend import FrontEnd
@@ -139,8 +140,9 @@ SEEDS = range(1, 9)
 
 def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     """The fused layout of each frame's window (the frames within max_shift_m, moved by the
-    odometry's pose) against the frame's own: the room's IoU and size hold better. (On this
-    short walk identity poses fuse as well: that the pose matters is not what this checks.)
+    odometry's pose) against the frame's own: the room's IoU and size hold better. (The camera
+    does not translate on these frames, so identity poses fuse as well: that the poses matter
+    is :func:`test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not`'s.)
 
     Over the lines of 8 RANSAC seeds: the lines, and so each frame's layout, change with the
     seed, and one seed's 15 frames can be a near tie (a mean IoU gain of 0.046 at seed 2, a
@@ -175,6 +177,71 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     truth = np.array([3.0, 4.45])
     tol = np.maximum(config.merge_m, config.merge_rel * truth)
     assert np.all(np.abs(np.median(sizes, axis=0) - truth) <= tol), np.median(sizes, axis=0)
+
+
+@pytest.fixture(scope="module")
+def walking_room():
+    """Frames 18-30 (every third) of building 1's route at 10 fps: the wearer walks 1.2 m along
+    the 3.0 x 4.45 m room (0.17-0.38 m between the frames); the bearing table, and each frame's
+    image, true pose (the simulator's ``T_world_cam``), camera height, true down and truth."""
+    from pipeline.eval.layout import floor_frame_polygon
+    from pipeline.lines import BearingTable
+    from sim.session import SimOptions, get_session
+
+    s = get_session(SimOptions(building=1, walk="route", frames=600, fps=10))
+    view = s.view()
+    frames = []
+    for k in range(18, 31, 3):
+        truth = view.truth(k)
+        R_wc, t_wc = view.camera_pose(k)
+        space = s.building.space_at(np.asarray(truth["position"]))
+
+        def truth_in(axes, space=space, R_wc=R_wc, t_wc=t_wc):
+            return floor_frame_polygon(space.polygon, space.floor_z, R_wc, t_wc, axes)
+
+        down = R_wc.T @ np.array([0.0, 0.0, -1.0])
+        image = view.render(k, lines=False).image
+        frames.append((image, _pose(R_wc, t_wc), truth["camera_height"], down, truth_in))
+    return BearingTable.from_calibration(view.calibration), frames
+
+
+def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walking_room):
+    """The window of a walk whose frames translate by 1.2 m, fused into its last frame with the
+    true poses (the frames within max_shift_m, moved) and with identity poses (every frame, as
+    if it stood where the last one does: what fusion without the poses gives): the poses give
+    the better room. Over the lines of 8 RANSAC seeds (measured: mean IoU 0.80 with the poses,
+    0.60 with identity, 0.54 for the last frame alone; median room 2.9 x 4.4 m with the poses,
+    3.0 x 3.9 m with identity, the far frames' walls pulling the long side in)."""
+    from pipeline.layout import layout_from_evidence
+
+    table, frames = walking_room
+    starts, ends = frames[0][1][:3, 3], frames[-1][1][:3, 3]
+    assert np.linalg.norm(ends - starts) >= 1.0  # the walk's premise
+    config = LayoutConfig()
+    iou = {"true": [], "identity": []}
+    sizes = {"true": [], "identity": []}
+    for seed in SEEDS:
+        room = _room_frames((table, frames), LineConfig(seed=seed))
+        _, lines, _, truth_in = room[-1]
+        for poses in iou:
+            fusion = LayoutFusion()
+            for ev, _, pose, _ in room:
+                fusion.add(ev, pose if poses == "true" else np.eye(4))
+            layout = layout_from_evidence(fusion.evidence(config), lines, config=config)
+            # with the poses only the frames within max_shift_m (0.5 m) join; without, all 5
+            assert fusion.frames_fused == (2 if poses == "true" else 5)
+            if layout.floor_polygon is None:
+                iou[poses].append(0.0)
+                continue
+            iou[poses].append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
+            sizes[poses].append(np.sort(floor_size(layout.floor_polygon)))
+    means = {p: float(np.mean(v)) for p, v in iou.items()}
+    assert means["true"] >= means["identity"] + 0.1, iou
+    truth = np.array([3.0, 4.45])
+    tol = np.maximum(config.merge_m, config.merge_rel * truth)
+    median = {p: np.median(v, axis=0) for p, v in sizes.items()}
+    assert np.all(np.abs(median["true"] - truth) <= tol), median
+    assert np.any(np.abs(median["identity"] - truth) > tol), median
 
 
 def test_the_refined_layout_is_given_only_when_it_differs(moving_room):
