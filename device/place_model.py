@@ -130,21 +130,8 @@ def train_sim_model(calibration: Any, camera: str, place: PlaceConfig, frames: i
         image = view.render(k, lines=False).image
         values.append(np.asarray(describer.describe(image).values, dtype=np.float32))
         names.append(str(view.truth(k)["place"]))
-    classes = sorted(set(names))
-    index = {c: i for i, c in enumerate(classes)}
     log.info("default place model: %s", dict(sorted(Counter(names).items())))
-    return PlaceModel(
-        descriptors=np.stack(values),
-        labels=np.array([index[c] for c in names], np.int16),
-        classes=tuple(classes),
-        descriptor=DESCRIPTOR,
-        n=int(describer.n),
-        metric=describer.metric,
-        calibration=calibration.to_dict(),
-        fingerprint=calibration.fingerprint(),
-        settings=place.model_settings(),
-        **place.model_bands(describer),
-    )
+    return PlaceModel.from_describer(describer, np.stack(values), names, calibration)
 
 
 #: what makes the simulated helmet's model (the reason of an empty place slot names it)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import importlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -113,6 +113,10 @@ class LisDescriber:
     ----------
     config
         The grid, ``elevation_deg`` resolved.
+    lis_setting
+        The grid as it was set (``elevation_deg`` None kept: the camera's own field of view), n
+        ``n``: what a place model made with this describer records as ``[place.lis]``
+        (:meth:`pipeline.place.PlaceModel.from_describer`).
     field_of_view : (lo, hi)
         The camera's :func:`pipeline.lis.field_of_view`, degrees.
     rings : (k0, k1)
@@ -144,6 +148,7 @@ class LisDescriber:
                 '("" for its own field of view)'
             )
         self.config = LisConfig(n=n, elevation_deg=band, reference_deg=lis.reference_deg)
+        self.lis_setting = replace(lis, n=n)
         if rings is None:
             rings = overlap_rings(band, n, self.field_of_view)
         k0, k1 = (int(k) for k in rings)

@@ -138,6 +138,10 @@ class PlaceModel:
     the band (:meth:`check_compatible`), on the rings both cameras see (:meth:`for_camera`);
     one without (made in code) only its own
     calibration's. The other descriptors (image crops, not bearings) only their calibration's.
+
+    Made with :meth:`from_describer` (the describer's labelled descriptors: every caller, so
+    what a model records comes from one place); field by field only by :meth:`load` and by the
+    tests of the fields' checks.
     """
 
     descriptors: np.ndarray
@@ -202,6 +206,79 @@ class PlaceModel:
             object.__setattr__(self, "_quantized", (scale, d8, err))
         else:
             object.__setattr__(self, "_quantized", None)
+
+    @classmethod
+    def from_describer(
+        cls, describer, descriptors, names: Sequence[str], calibration
+    ) -> PlaceModel:
+        """The model of ``descriptors`` (N, D), made by ``describer`` from frames of
+        ``calibration``'s camera (a :class:`hal.calibration.Calibration`), each labelled with its
+        class name in ``names`` (N,).
+
+        Everything else the model records is the describer's and the calibration's, so that it
+        cannot differ between the callers (the trainer, the simulated helmet's default model,
+        the evals): ``classes`` the sorted names (``labels`` index them); ``descriptor``, ``n``
+        and ``metric`` the describer's ``name``, ``n`` and ``metric``; ``calibration`` and
+        ``fingerprint`` the calibration's :meth:`~hal.calibration.Calibration.to_dict` and
+        :meth:`~hal.calibration.Calibration.fingerprint`; for a
+        :class:`~pipeline.descriptors.LisDescriber`, ``settings`` its lines', vanishing points'
+        and grid's settings (:meth:`PlaceConfig.model_settings` of them, the grid as it was set:
+        an ``elevation_deg`` of None, the camera's own field of view, stays None to compare with
+        ``[place.lis]``), ``elevation_deg`` its band (resolved) and ``field_of_view`` its
+        camera's; for the other describers (which use none of these settings) no settings and no
+        band.
+
+        Raises
+        ------
+        ModelError
+            No descriptor, not one name per descriptor, descriptors not of the describer's size,
+            a describer whose bearing table is of another calibration, or a field's own check
+            (:class:`PlaceModel`).
+        """
+        values = np.asarray(descriptors, dtype=np.float32)
+        names = [str(c) for c in names]
+        if values.ndim != 2 or len(values) < 1:
+            raise ModelError(f"model: descriptors must be (N, D) with N >= 1, got {values.shape}")
+        if len(names) != len(values):
+            raise ModelError(f"model: {len(values)} descriptors but {len(names)} class names")
+        if values.shape[1] != int(describer.size):
+            raise ModelError(
+                f"model: a {describer.name} describer makes {describer.size} values, "
+                f"the descriptors have {values.shape[1]}"
+            )
+        fingerprint = calibration.fingerprint()
+        table = getattr(describer, "table", None)
+        if table is not None and table.fingerprint and table.fingerprint != fingerprint:
+            raise ModelError(
+                f"model: the describer's camera (fingerprint {table.fingerprint}) is not the "
+                f"calibration's (fingerprint {fingerprint})"
+            )
+        settings, bands = {}, {}
+        if isinstance(describer, LisDescriber):
+            made = PlaceConfig(
+                lines=describer.line_config,
+                vanishing=describer.vanishing_config,
+                lis=describer.lis_setting,
+            )
+            settings = made.model_settings()
+            bands = {
+                "elevation_deg": describer.config.elevation_deg,
+                "field_of_view": describer.field_of_view,
+            }
+        classes = sorted(set(names))
+        index = {c: i for i, c in enumerate(classes)}
+        return cls(
+            descriptors=values,
+            labels=np.array([index[c] for c in names], np.int16),
+            classes=tuple(classes),
+            descriptor=str(describer.name),
+            n=int(describer.n),
+            metric=str(describer.metric),
+            calibration=calibration.to_dict(),
+            fingerprint=fingerprint,
+            settings=settings,
+            **bands,
+        )
 
     @property
     def size(self) -> int:
@@ -747,17 +824,6 @@ class PlaceConfig:
             return self
         lis = dataclasses.replace(self.lis, elevation_deg=model.elevation_deg)
         return dataclasses.replace(self, lis=lis)
-
-    def model_bands(self, describer) -> dict:
-        """The ``elevation_deg`` and ``field_of_view`` a model made with ``describer`` records:
-        a :class:`~pipeline.descriptors.LisDescriber`'s band and camera field of view; none for
-        the other descriptors."""
-        if not isinstance(describer, LisDescriber):
-            return {}
-        return {
-            "elevation_deg": describer.config.elevation_deg,
-            "field_of_view": describer.field_of_view,
-        }
 
     def describer(
         self, table: BearingTable, *, rings: tuple[int, int] | None = None, clock=time.perf_counter

@@ -64,15 +64,15 @@ def place_settings(config_file: str | None, n: int | None = None):
 
 
 def describer_for(name: str, table, place):
-    """``(describer, settings)``: the describer ``name`` for ``table``'s camera and the settings a
-    model made with it records (:meth:`pipeline.place.PlaceConfig.model_settings`). The LIS uses
-    the place settings' lines, vanishing points and grid; the baselines use none of them (their
-    settings are empty and ``n`` is only recorded)."""
+    """The describer ``name`` for ``table``'s camera. The LIS uses the place settings' lines,
+    vanishing points and grid (a model made with it records them:
+    :meth:`pipeline.place.PlaceModel.from_describer`); the baselines use none of them (``n`` is
+    only recorded)."""
     if name == "lis":
-        return place.describer(table), place.model_settings()
+        return place.describer(table)
     from pipeline.descriptors import make_describer
 
-    return make_describer(name, table, place.lis.n), {}
+    return make_describer(name, table, place.lis.n)
 
 
 def load_calib(path: str):

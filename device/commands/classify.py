@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         model, rings = model.for_camera(field_of_view(table))
         describer = place.describer(table, rings=rings)
     else:
-        describer, _ = describer_for(model.descriptor, table, place)
+        describer = describer_for(model.descriptor, table, place)
     gravity = parse_gravity(args.gravity)
     filt = TemporalFilter(model.classes, place.filter) if args.temporal else None
     pending: list[dict] = []  # rows whose smoothed label may still change

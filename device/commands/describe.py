@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     image = read_image(args.image, calib)  # its size is checked before the table is built
     place = place_settings(args.config, args.n)
     table = table_for(calib)
-    describer, _ = describer_for(args.descriptor, table, place)
+    describer = describer_for(args.descriptor, table, place)
     d = describer.describe(image, parse_gravity(args.gravity))
     theta = None if d.orientation_deg is None else float(d.orientation_deg)
     values = [float(x) for x in d.values]

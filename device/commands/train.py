@@ -271,19 +271,19 @@ _describers: dict[bytes, tuple] = {}
 
 
 def _describer(calib, descriptor: str, place) -> tuple:
-    """``(table, describer, settings)`` of ``calib``, made once per process (the camera's
+    """``(table, describer)`` of ``calib``, made once per process (the camera's
     tables take a while; a worker describes many pieces of one calibration)."""
     key = pickle.dumps((calib.to_dict(), descriptor, place), protocol=4)
     if key not in _describers:
         table = table_for(calib)
         _describers.clear()  # one calibration at a time
-        _describers[key] = (table, *describer_for(descriptor, table, place))
+        _describers[key] = (table, describer_for(descriptor, table, place))
     return _describers[key]
 
 
 def describe_unit(unit: tuple, calib, descriptor: str, place) -> tuple[np.ndarray, list[str]]:
     """Describe one piece of :func:`training_inputs`: ``(values (N, D) float32, labels)``."""
-    table, describer, _ = _describer(calib, descriptor, place)
+    table, describer = _describer(calib, descriptor, place)
     if unit[0] == "mcap":
         items = session_frames(Path(unit[1]), unit[2])
     else:
@@ -323,21 +323,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("no training images")
     values = np.concatenate([v for v, _ in parts])
     names = [label for _, n in parts for label in n]
-    _, describer, settings = _describer(calib, args.descriptor, place)
-    classes = sorted(set(names))
-    index = {c: i for i, c in enumerate(classes)}
-    model = PlaceModel(
-        descriptors=values,
-        labels=np.array([index[c] for c in names], np.int16),
-        classes=tuple(classes),
-        descriptor=args.descriptor,
-        n=int(describer.n),
-        metric=describer.metric,
-        calibration=calib.to_dict(),
-        fingerprint=calib.fingerprint(),
-        settings=settings,
-        **place.model_bands(describer),
-    )
+    _, describer = _describer(calib, args.descriptor, place)
+    model = PlaceModel.from_describer(describer, values, names, calib)
     model.save(args.out)
     summary = {
         "model": args.out,

@@ -424,17 +424,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
     for k in range(train.walk.n_frames):
         descs.append(describer.frame(tv.render(k, lines=False).image).descriptor.values)
         labels.append(tv.truth(k)["place"])
-    classes = sorted(set(labels))
-    model = PlaceModel(
-        descriptors=np.stack(descs),
-        labels=np.array([classes.index(c) for c in labels], np.int16),
-        classes=tuple(classes),
-        descriptor="lis",
-        n=8,
-        metric="quadrant-l1",
-        calibration=calibration.to_dict(),
-        fingerprint=calibration.fingerprint(),
-    )
+    model = PlaceModel.from_describer(describer, np.stack(descs), labels, calibration)
     test = get_session(
         SimOptions(
             building=b,

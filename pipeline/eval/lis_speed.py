@@ -83,16 +83,9 @@ def lis_speed(cfg: SpeedConfig = SpeedConfig()) -> dict:
         reps = -(-cfg.train_size // len(base))
         train = np.repeat(base, reps, axis=0)[: cfg.train_size]
         train = train * rng.uniform(0.8, 1.2, train.shape)
-        model = PlaceModel(
-            descriptors=train,
-            labels=rng.integers(0, 5, len(train)),
-            classes=("corridor", "door", "elevator", "room", "stairs"),
-            descriptor="lis",
-            n=cfg.n,
-            metric="quadrant-l1",
-            calibration=calib0.to_dict(),
-            fingerprint="",
-        )
+        classes = ("corridor", "door", "elevator", "room", "stairs")
+        names = [classes[i] for i in rng.integers(0, 5, len(train))]
+        model = PlaceModel.from_describer(d, train, names, calib0)
         q_frames = range(1, walk, max(1, walk // cfg.queries))
         _, images = _frames(cfg.sizes[0], cfg, 1, q_frames, walk)
         queries = [d.describe(img).values for img in images]

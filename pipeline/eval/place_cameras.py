@@ -263,22 +263,15 @@ def _lines(camera: Camera, images: np.ndarray, down: np.ndarray):
     return table, out
 
 
-def _model(values: np.ndarray, places: np.ndarray, camera: Camera, n: int, band, fov):
+def _model(values: np.ndarray, places: np.ndarray, camera: Camera, table, n: int, band):
+    """The LIS model of ``values``, binned over ``band`` from the lines and vanishing points of
+    :func:`_lines` (the default settings) through ``camera`` (its bearing ``table``)."""
+    from pipeline.descriptors import LisDescriber
+    from pipeline.lis import LisConfig
     from pipeline.place import PlaceModel
 
-    classes = sorted(set(places.tolist()))
-    return PlaceModel(
-        descriptors=np.asarray(values, np.float32),
-        labels=np.array([classes.index(p) for p in places], np.int16),
-        classes=tuple(classes),
-        descriptor="lis",
-        n=n,
-        metric="quadrant-l1",
-        calibration=camera.calibration.to_dict(),
-        fingerprint=camera.calibration.fingerprint(),
-        elevation_deg=band,
-        field_of_view=fov,
-    )
+    describer = LisDescriber(table, n, lis=LisConfig(n=n, elevation_deg=band))
+    return PlaceModel.from_describer(describer, values, places.tolist(), camera.calibration)
 
 
 def run(
@@ -325,9 +318,9 @@ def run(
                 values(a.name, "train", band),
                 walks[a.name, "train"][2],
                 a,
+                walks[a.name, "train"][0],
                 cfg.n,
                 band,
-                fov[a.name],
             )
             own = None
             for b in cams:

@@ -68,6 +68,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -463,6 +464,16 @@ def _pick(rooms: list[RealRoom], k: int | None) -> list[RealRoom]:
     return [firsts[i] for i in idx]
 
 
+class _Describer(NamedTuple):
+    """One descriptor of :func:`_describers`: ``describe(frame, down)`` its values, its
+    ``distances`` and the ``describer`` a model of its values is made with
+    (:func:`_place_model`: the name, n, metric and settings the model records)."""
+
+    describe: Callable
+    distances: Callable
+    describer: object
+
+
 def _describers(view: View, place, names=("lis", "gist", "omnigist")):
     from pipeline.lines import BearingTable
 
@@ -473,11 +484,21 @@ def _describers(view: View, place, names=("lis", "gist", "omnigist")):
     # each takes the frame and the vertical in the camera frame (View.down: the IMU's); the
     # LIS bins about it, as the place stage does on the helmet; the baselines have no use for it
     every = {
-        "lis": (lambda im, down: lis_d.describe(im, down).values, lis_distances),
-        "gist": (lambda im, down: gist.describe(im, gcfg, ring), gist.distances),
-        "omnigist": (lambda im, down: omnigist.describe(im, ring, ocfg), omnigist.distances),
+        "lis": lambda: _Describer(
+            lambda im, down: lis_d.describe(im, down).values, lis_distances, lis_d
+        ),
+        "gist": lambda: _Describer(
+            lambda im, down: gist.describe(im, gcfg, ring),
+            gist.distances,
+            gist.GistDescriber(table, place.lis.n, gcfg),
+        ),
+        "omnigist": lambda: _Describer(
+            lambda im, down: omnigist.describe(im, ring, ocfg),
+            omnigist.distances,
+            omnigist.OmniGistDescriber(table, place.lis.n, ocfg),
+        ),
     }
-    return table, {n: every[n] for n in names}
+    return table, {n: every[n]() for n in names}
 
 
 def _rotation(descs: dict, turned: dict, rooms: list[RealRoom], dist) -> dict:
@@ -637,23 +658,19 @@ def confidence_calibration(rows: list[dict], inside_only: bool = True) -> dict:
     }
 
 
-def _place_model(descs: np.ndarray, rooms: list[RealRoom], view: View, metric: str, name: str):
+def _place_model(descs: np.ndarray, rooms: list[RealRoom], view: View, describer):
+    """The model of the rooms' descriptors ``descs`` made by ``describer`` through ``view``,
+    each labelled with its room's label."""
     from pipeline.place import PlaceModel
 
-    classes = sorted({r.label for r in rooms})
-    return PlaceModel(
-        descriptors=np.asarray(descs, np.float32),
-        labels=np.array([classes.index(r.label) for r in rooms], np.int16),
-        classes=tuple(classes),
-        descriptor=name,
-        n=8,
-        metric=metric,
-        calibration=view.calibration.to_dict(),
-        fingerprint=view.calibration.fingerprint(),
-    )
+    return PlaceModel.from_describer(describer, descs, [r.label for r in rooms], view.calibration)
 
 
-def _agreement(values: dict, rooms: list[RealRoom], views: list[View], metric) -> list[dict]:
+def _agreement(
+    values: dict, rooms: list[RealRoom], views: list[View], describers: dict
+) -> list[dict]:
+    """``describers``: view name -> descriptor name -> :class:`_Describer` (those of
+    ``values``)."""
     from pipeline.place import nearest_index
 
     other = np.array([[a.room != b.room for b in rooms] for a in rooms])
@@ -664,8 +681,8 @@ def _agreement(values: dict, rooms: list[RealRoom], views: list[View], metric) -
             if a.name == b.name:
                 continue
             row = {"train": a.name, "test": b.name}
-            for name, m in metric.items():
-                model = _place_model(values[a.name][name], rooms, a, m, name)
+            for name, d in describers[a.name].items():
+                model = _place_model(values[a.name][name], rooms, a, d.describer)
                 same_label = same_room = 0
                 for i, room in enumerate(rooms):
                     j, _ = nearest_index(model, values[b.name][name][i])
@@ -856,15 +873,16 @@ def static_stability(
 SCALE_PAIR = ("helmet-640", "helmet-1280")
 
 
-def room_labels(descs: np.ndarray, rooms: list[RealRoom], view: View) -> list[str]:
+def room_labels(descs: np.ndarray, rooms: list[RealRoom], view: View, describer) -> list[str]:
     """Each panorama's label by a LIS model of the other rooms' panoramas (1-NN, leave one room
-    out: a room's other panorama is left out too), through one calibration."""
+    out: a room's other panorama is left out too), through one calibration (``descs`` made by
+    the LIS ``describer``)."""
     from pipeline.place import nearest
 
     out = []
     for i, room in enumerate(rooms):
         keep = [j for j, r in enumerate(rooms) if r.room != room.room]
-        model = _place_model(descs[keep], [rooms[j] for j in keep], view, "quadrant-l1", "lis")
+        model = _place_model(descs[keep], [rooms[j] for j in keep], view, describer)
         out.append(nearest(model, descs[i])[0])
     return out
 
@@ -963,10 +981,11 @@ def two_sizes(
         arm = replace(place, lines=replace(place.lines, seed=int(seed)))
         table, describers = _describers(view, arm, ("lis",))
         frames = [render(panos[r.name], table.bearings, view.rotation()) for r in rooms]
-        descs = np.stack([describers["lis"][0](im, view.down()) for im in frames])
-        model = _place_model(descs, rooms, view, "quadrant-l1", "lis")
+        lis_d = describers["lis"]
+        descs = np.stack([lis_d.describe(im, view.down()) for im in frames])
+        model = _place_model(descs, rooms, view, lis_d.describer)
         _, kept[key] = _layouts(view, frames, rooms, model, arm)
-        labels[key] = room_labels(descs, rooms, view)
+        labels[key] = room_labels(descs, rooms, view, lis_d.describer)
     return scale_figures(kept, labels, rooms, keys)
 
 
@@ -980,33 +999,35 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
     rooms = _pick(load_rooms(cfg.data_dir), cfg.rooms)
     views = calibrations(cfg.data_dir, tuple(cfg.views))
     place = shared_place(views)
-    metric = {"lis": "quadrant-l1", "gist": "l2", "omnigist": "sector-l2"}
     panos = {r.name: r.image() for r in rooms}
-    per_view, values, kept, labels = {}, {}, {}, {}
+    per_view, values, kept, labels, made = {}, {}, {}, {}, {}
     for view in views:
         say(f"{view.name}: rendering and describing {len(rooms)} rooms")
         table, describers = _describers(view, place)
         frames = [render(panos[r.name], table.bearings, view.rotation()) for r in rooms]
         down = view.down()
-        descs = {n: np.stack([f(im, down) for im in frames]) for n, (f, _) in describers.items()}
+        made[view.name] = describers
+        descs = {
+            n: np.stack([d.describe(im, down) for im in frames]) for n, d in describers.items()
+        }
         turned = {n: {} for n in describers}
         for i, r in enumerate(rooms):
             for turn in cfg.turns_deg:
                 im = render(panos[r.name], table.bearings, view.rotation(turn_deg=turn))
-                for n, (f, _) in describers.items():
-                    turned[n].setdefault(i, []).append(f(im, view.down(turn_deg=turn)))
+                for n, d in describers.items():
+                    turned[n].setdefault(i, []).append(d.describe(im, view.down(turn_deg=turn)))
         rotation = {
-            n: _rotation(descs[n], turned[n], rooms, dist) for n, (_, dist) in describers.items()
+            n: _rotation(descs[n], turned[n], rooms, d.distances) for n, d in describers.items()
         }
         say(f"{view.name}: layout through the front end")
-        lis_model = _place_model(descs["lis"], rooms, view, "quadrant-l1", "lis")
+        lis_model = _place_model(descs["lis"], rooms, view, describers["lis"].describer)
         layout, kept[view.name] = _layouts(view, frames, rooms, lis_model, place)
         if view.name in SCALE_PAIR and set(SCALE_PAIR) <= set(cfg.views):
             # the two sizes' own band (the same at both), not the one of every calibration run
             pair = shared_place(calibrations(cfg.data_dir, SCALE_PAIR))
             _, lis_pair = _describers(view, pair, ("lis",))
-            pair_descs = np.stack([lis_pair["lis"][0](im, down) for im in frames])
-            labels[view.name] = room_labels(pair_descs, rooms, view)
+            pair_descs = np.stack([lis_pair["lis"].describe(im, down) for im in frames])
+            labels[view.name] = room_labels(pair_descs, rooms, view, lis_pair["lis"].describer)
         stability = None
         if view.name in cfg.stability_views:
             say(f"{view.name}: {STATIC_FRAMES} frames of a static camera per room")
@@ -1029,7 +1050,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
             "layout": layout,
             "stability": stability,
         }
-    agreement = _agreement(values, rooms, views, metric) if len(views) > 1 else []
+    agreement = _agreement(values, rooms, views, made) if len(views) > 1 else []
     scale = scale_figures(kept, labels, rooms) if set(SCALE_PAIR) <= set(labels) else None
     say("mirror ring: the real mirror images, cut and brightened, and the photographs")
     ring = ring_eval.run(cfg.data_dir, quick=cfg.ring_quick) if cfg.ring else None

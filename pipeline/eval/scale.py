@@ -141,17 +141,8 @@ def place_labels(view, train: list[int], test: list[int], place: PlaceConfig) ->
         return np.asarray(describer.describe(image).values, dtype=np.float32)
 
     names = [str(view.truth(k)["place"]) for k in train]
-    classes = sorted(set(names))
-    model = PlaceModel(
-        descriptors=np.stack([describe(k) for k in train]),
-        labels=np.array([classes.index(n) for n in names]),
-        classes=tuple(classes),
-        descriptor="lis",
-        n=place.lis.n,
-        metric="quadrant-l1",
-        calibration=view.calibration.to_dict(),
-        fingerprint=view.calibration.fingerprint(),
-    )
+    values = np.stack([describe(k) for k in train])
+    model = PlaceModel.from_describer(describer, values, names, view.calibration)
     return [nearest(model, describe(k))[0] for k in test]
 
 

@@ -272,20 +272,18 @@ def test_a_mirror_ring_the_live_frame_does_not_show_warns(tmp_path):
 
 
 def _model(path: Path, calibration, place) -> Path:
+    """A model made with ``place`` through ``calibration``, without its band of elevations (the
+    fields allow it): the fingerprint decides, it serves only this calibration."""
+    import dataclasses
+
+    from pipeline.lines import BearingTable
     from pipeline.lis import descriptor_size
     from pipeline.place import PlaceModel
 
-    PlaceModel(
-        descriptors=np.zeros((2, descriptor_size(place.lis.n)), np.float32),
-        labels=np.array([0, 1], np.int16),
-        classes=("corridor", "room"),
-        descriptor="lis",
-        n=place.lis.n,
-        metric="quadrant-l1",
-        calibration=calibration.to_dict(),
-        fingerprint=calibration.fingerprint(),
-        settings=place.model_settings(),
-    ).save(path)
+    describer = place.describer(BearingTable.from_calibration(calibration))
+    values = np.zeros((2, descriptor_size(place.lis.n)), np.float32)
+    model = PlaceModel.from_describer(describer, values, ["corridor", "room"], calibration)
+    dataclasses.replace(model, elevation_deg=None, field_of_view=None).save(path)
     return path
 
 

@@ -331,17 +331,8 @@ def test_a_model_through_one_calibration_classifies_another_cameras_frames(rooms
     train = place.describer(t_helmet)
     values = [train.describe(real.render(p, t_helmet.bearings, helmet.rotation())) for p in panos]
     labels = [f"{r.label}-{r.room}" for r in picked]
-    model = PlaceModel(
-        descriptors=np.stack([v.values for v in values]),
-        labels=np.arange(len(picked)),
-        classes=tuple(labels),
-        descriptor="lis",
-        n=8,
-        metric="quadrant-l1",
-        calibration=helmet.calibration.to_dict(),
-        fingerprint=helmet.calibration.fingerprint(),
-        settings=place.model_settings(),
-        **place.model_bands(train),
+    model = PlaceModel.from_describer(
+        train, np.stack([v.values for v in values]), labels, helmet.calibration
     )
     assert model.fingerprint != t_mei.fingerprint  # another calibration, accepted
     recognizer = PlaceRecognizer(model, t_mei, place)

@@ -18,6 +18,9 @@ from pipeline.frontend import (
 from pipeline.geometry import exp_so3, nominal_down
 from pipeline.layout import recover_layout
 from pipeline.lines import BearingTable
+from pipeline.lis import LisConfig
+from pipeline.place import PlaceConfig
+from pipeline.settings import StageSettings
 
 #: the IMU's x forward, y left, z up in a camera frame whose z points down
 R_CI = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -109,26 +112,18 @@ def test_without_imu_extrinsics_the_imu_is_not_used_and_it_is_said():
     assert fe.imu_missing is None and fe.gravity is None and fe.R_cam_imu is None
 
 
+#: the place settings of :func:`_place_model`'s models (the front end is given them)
+SETTINGS = StageSettings(place=PlaceConfig(lis=LisConfig(n=2, elevation_deg=None)))
+
+
 def _place_model(c, images, names):
     """A LIS model of ``c``'s frames binned over its own field of view (this camera looks down:
-    it does not see the default horizon band), as ``elevation_deg = ""`` makes one."""
-    from pipeline.descriptors import LisDescriber
-    from pipeline.lis import LisConfig
+    it does not see the default horizon band), as ``elevation_deg = ""`` makes one
+    (:data:`SETTINGS`)."""
     from pipeline.place import PlaceModel
 
-    d = LisDescriber(BearingTable.from_calibration(c), 2, lis=LisConfig(n=2, elevation_deg=None))
-    return PlaceModel(
-        descriptors=np.stack([d.describe(i).values for i in images]),
-        labels=np.arange(len(images)),
-        classes=tuple(names),
-        descriptor="lis",
-        n=2,
-        metric="quadrant-l1",
-        calibration=c.to_dict(),
-        fingerprint=c.fingerprint(),
-        elevation_deg=d.config.elevation_deg,
-        field_of_view=d.field_of_view,
-    )
+    d = SETTINGS.place.describer(BearingTable.from_calibration(c))
+    return PlaceModel.from_describer(d, np.stack([d.describe(i).values for i in images]), names, c)
 
 
 def _boxes(seed: int, grey: int) -> np.ndarray:
@@ -144,7 +139,7 @@ def test_layout_runs_only_when_the_announced_place_changes():
     c = omni(imu=False)
     a, b = _boxes(1, 200), _boxes(2, 120)
     ticks = iter(range(10_000))
-    fe = FrontEnd(c, place_model=_place_model(c, [a, b], ["room", "corridor"]))
+    fe = FrontEnd(c, SETTINGS, _place_model(c, [a, b], ["room", "corridor"]))
     fe._clock = lambda: next(ticks) * 0.01
     out = []
     # 1 s of "room", then 3 s of "corridor" (the filter's dwell needs a few frames), 10 fps
@@ -173,7 +168,7 @@ def test_a_place_model_of_another_calibration_is_refused_unless_they_share_enoug
     model = _place_model(c, [_boxes(1, 200)], ["room"])
     # the other camera sees -73.7..-52.1 deg: of the model's two rings of -68.2..-25.6 it sees
     # the lower one (21 deg): classified on it
-    fe = FrontEnd(other, place_model=model)
+    fe = FrontEnd(other, SETTINGS, model)
     assert fe.recognizer.rings == (0, 1)
     frame = np.zeros((150, 200), np.uint8)
     frame[:, ::20] = 200  # bars: lines to classify
@@ -181,7 +176,7 @@ def test_a_place_model_of_another_calibration_is_refused_unless_they_share_enoug
     # a band of which it sees nothing
     high = replace(model, elevation_deg=(-45.0, -26.0))
     with pytest.raises(ModelError, match="this camera sees .* none of the band"):
-        FrontEnd(other, place_model=high)
+        FrontEnd(other, SETTINGS, high)
 
 
 def test_the_steps_give_the_same_results_when_a_scheduler_overlaps_them():
@@ -193,9 +188,9 @@ def test_the_steps_give_the_same_results_when_a_scheduler_overlaps_them():
     images = [a] * 4 + [b] * 12 + [np.roll(b, 3, axis=1)] * 4
     times = [1_000_000_000 + k * 100_000_000 for k in range(len(images))]
     imus = [_still(t - 100_000_000 + 5_000_000, 20) for t in times]
-    ordered = FrontEnd(c, place_model=model)
+    ordered = FrontEnd(c, SETTINGS, model)
     want = [ordered.step(images[k], times[k], imus[k], k) for k in range(len(images))]
-    fe = FrontEnd(c, place_model=model)
+    fe = FrontEnd(c, SETTINGS, model)
     inputs, poses, places, layouts = [], [], [], []
     for k in range(len(images) + 1):
         if k < len(images):

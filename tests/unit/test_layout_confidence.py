@@ -135,8 +135,8 @@ def test_a_static_camera_in_a_real_room_gives_the_same_size_on_ten_frames(shared
     R_wc = view.rotation()
     base = real.render(room.image(), table.bearings, R_wc)
     settings = StageSettings(camera_height=room.camera_height_m)
-    lis = settings.place.describer(table).describe(base).values
-    model = real._place_model(lis[None], [room], view, "quadrant-l1", "lis")
+    describer = settings.place.describer(table)
+    model = real._place_model(describer.describe(base).values[None], [room], view, describer)
     fe = FrontEnd(view.calibration, settings, model)
     rng = np.random.default_rng(7)
     sizes, fused, base = [], [], base.astype(np.float64)

@@ -172,6 +172,62 @@ def test_model_records_its_settings_and_reads_them_back(tmp_path):
     PlaceModel.load(tmp_path / "g.npz").check_settings(grid)
 
 
+def test_a_model_from_its_describer_records_the_describers_settings(tmp_path):
+    """PlaceModel.from_describer: the name, n, metric, settings and band are the describer's,
+    the calibration and fingerprint the calibration's, the classes the sorted names; the file
+    reads back the same; the place stage takes it with the settings it was made with and
+    refuses it with others; a camera's own field of view (elevation_deg None) stays None in the
+    settings, resolved in the band. A baseline's records no settings and no band."""
+    from pipeline.baselines.gist import GistDescriber
+    from pipeline.lis import field_of_view
+
+    c = calib()
+    table = BearingTable.from_calibration(c)
+    config = PlaceConfig(lines=LineConfig(canny_low=20.0), lis=LisConfig(n=2))
+    d = config.describer(table)
+    rng = np.random.default_rng(4)
+    values = rng.uniform(0, 3, (6, d.size))
+    names = ["room", "door", "room", "corridor", "door", "room"]
+    m = PlaceModel.from_describer(d, values, names, c)
+    assert (m.descriptor, m.n, m.metric) == ("lis", 2, "quadrant-l1")
+    assert m.classes == ("corridor", "door", "room") and m.labels.tolist() == [2, 1, 2, 0, 1, 2]
+    assert m.calibration == c.to_dict() and m.fingerprint == c.fingerprint()
+    assert m.settings == config.model_settings()
+    assert m.elevation_deg == config.lis.elevation_deg and m.field_of_view == field_of_view(table)
+    m.save(tmp_path / "m.npz")
+    back = PlaceModel.load(tmp_path / "m.npz")
+    for name in ("classes", "descriptor", "n", "metric", "fingerprint", "elevation_deg"):
+        assert getattr(back, name) == getattr(m, name), name
+    assert np.array_equal(back.descriptors, m.descriptors)
+    assert np.array_equal(back.labels, m.labels)
+    PlaceRecognizer(back, table, config)
+    with pytest.raises(ModelError, match=r"\[lines\] canny_low = 20.0, but it is 15.0 here"):
+        PlaceRecognizer(back, table, PlaceConfig(lis=LisConfig(n=2)))
+    own = PlaceConfig(lis=LisConfig(n=2, elevation_deg=None))
+    m = PlaceModel.from_describer(own.describer(table), values, names, c)
+    assert m.settings["place.lis"]["elevation_deg"] is None
+    assert m.elevation_deg == m.field_of_view == field_of_view(table)
+    PlaceRecognizer(m, table, own)
+    g = GistDescriber(table, 8)
+    m = PlaceModel.from_describer(g, rng.uniform(0, 1, (2, g.size)), ["a", "b"], c)
+    assert (m.descriptor, m.n, m.metric, m.settings) == ("gist", 8, "l2", {})
+    assert m.elevation_deg is None and m.field_of_view is None
+
+
+def test_a_model_from_its_describer_refuses_what_does_not_fit():
+    c = calib()
+    d = PlaceConfig(lis=LisConfig(n=2)).describer(BearingTable.from_calibration(c))
+    values = np.ones((2, d.size))
+    with pytest.raises(ModelError, match="2 descriptors but 3 class names"):
+        PlaceModel.from_describer(d, values, ["a", "b", "c"], c)
+    with pytest.raises(ModelError, match=f"makes {d.size} values, the descriptors have 5"):
+        PlaceModel.from_describer(d, np.ones((2, 5)), ["a", "b"], c)
+    with pytest.raises(ModelError, match="N >= 1"):
+        PlaceModel.from_describer(d, np.ones((0, d.size)), [], c)
+    with pytest.raises(ModelError, match="the describer's camera .* is not the calibration's"):
+        PlaceModel.from_describer(d, values, ["a", "b"], calib(200, 150))
+
+
 @pytest.mark.parametrize(
     "config, expected",
     [
@@ -345,18 +401,10 @@ def test_recognizer_on_images():
             img[y0 : y0 + rng.integers(10, 40), x0 : x0 + rng.integers(10, 40)] = 200 - 40 * k
         imgs.append(img)
     d = LisDescriber(table, 2)
-    m = PlaceModel(
-        descriptors=np.stack([d.describe(i).values for i in imgs]),
-        labels=np.array([0, 1, 2]),
-        classes=("a", "b", "c"),
-        descriptor="lis",
-        n=2,
-        metric="quadrant-l1",
-        calibration=c.to_dict(),
-        fingerprint=c.fingerprint(),
-    )
+    m = PlaceModel.from_describer(d, np.stack([d.describe(i).values for i in imgs]), "abc", c)
     ticks = iter(np.arange(0, 100, 0.001))
-    rec = PlaceRecognizer(m, table, clock=lambda: float(next(ticks)))
+    config = PlaceConfig(lis=LisConfig(n=2))  # the describer's settings, which the model records
+    rec = PlaceRecognizer(m, table, config, clock=lambda: float(next(ticks)))
     r = rec.update(imgs[1])
     assert (r.label, r.distance, r.filtered_label, r.changed) == ("b", 0.0, "b", True)
     assert len(r.lines) > 0 and r.labels.shape == (len(r.lines),)
@@ -518,19 +566,8 @@ def test_a_model_classifies_a_camera_that_sees_part_of_its_band():
     places = [str(view.truth(k)["place"]) for k in picks]
     config = PlaceConfig()
     train = config.describer(BearingTable.from_calibration(helmet))
-    classes = sorted(set(places))
-    m = PlaceModel(
-        descriptors=np.stack([train.describe(im).values for im in images]),
-        labels=np.array([classes.index(p) for p in places]),
-        classes=tuple(classes),
-        descriptor="lis",
-        n=8,
-        metric="quadrant-l1",
-        calibration=helmet.to_dict(),
-        fingerprint=helmet.fingerprint(),
-        settings=config.model_settings(),
-        **config.model_bands(train),
-    )
+    values = np.stack([train.describe(im).values for im in images])
+    m = PlaceModel.from_describer(train, values, places, helmet)
     cut = cut_camera(Camera("helmet", helmet), "top", -2.0).calibration
     t_cut = BearingTable.from_calibration(cut)
     assert field_of_view(t_cut)[1] == pytest.approx(-2.0, abs=0.1)
