@@ -335,10 +335,12 @@ def run_replay(
     out.mkdir(parents=True, exist_ok=True)
     names = output_names(sessions)
     run = uuid.uuid4().hex[:8]  # keys of their own: a re-run in the same client is new work
-    shared = client.scatter(config, broadcast=True, hash=False)
+    # the config goes with each task, not scattered: scattered data has no lineage, so a
+    # worker killed while holding it failed every session (Dask: "lost scattered data, which
+    # can't be recovered"); a task that carries it is simply run again elsewhere
     futures = {
         client.submit(
-            replay_task, shared, str(s), str(out / name), force, key=f"replay-{name}-{run}"
+            replay_task, config, str(s), str(out / name), force, key=f"replay-{name}-{run}"
         ): i
         for i, (s, name) in enumerate(zip(sessions, names, strict=True))
     }
