@@ -710,11 +710,16 @@ class Odometry:
 
         Each essential pose's floor votes, divided by the time since the keyframe, are speed
         votes; the votes of the last ``floor.window_s`` seconds are pooled and their
-        :func:`pipeline.relpose.lowest_consensus` is the speed (a standing wearer empties the
-        pool: the next walk starts afresh)."""
+        :func:`pipeline.relpose.lowest_consensus` is the speed. A rotation-only pose (Torr's
+        GRIC: no baseline to see, the wearer stands) empties the pool and sets the speed to
+        zero: the next walk starts afresh, and a frame whose length is not measured after it
+        (``kept``) carries the standing speed, not the walking one from before the stop (which,
+        alternating with rotation-only frames that put the pose back on the keyframe, drew a
+        zigzag of up to 0.5 m a frame while standing: 1-1.5 m of the 20 m walk's path)."""
         cfg = self.config.floor
         if pose.model == "rotation":
             self._votes.clear()
+            self._speed = 0.0
             return np.zeros(3), "none"
         if pose.model == "essential":
             down_kf = self._kf_pose[:3, :3].T @ self.down_world

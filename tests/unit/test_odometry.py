@@ -139,6 +139,59 @@ def test_sim_walk_rotation_standing_and_distance(sim_walk, with_imu):
         assert res[-1].gyro_bias is None
 
 
+def _floor_pose(model, n=40, seed=0, floor=True):
+    """A pose of ``n`` bearings seen from the keyframe and 0.1 m further along x: floor points
+    1.75 m below the camera (``down`` = +z) or, ``floor=False``, points above the horizon."""
+    from pipeline.relpose import RelPose
+
+    rng = np.random.default_rng(seed)
+    X1 = np.column_stack(
+        [rng.uniform(-6, 6, n), rng.uniform(-6, 6, n), np.full(n, 1.75 if floor else -1.0)]
+    )
+    t = np.array([1.0, 0.0, 0.0])
+    X2 = X1 - 0.1 * t  # X2 = R X1 + s t with s = 0.1, t = -x
+    f1 = X1 / np.linalg.norm(X1, axis=1, keepdims=True)
+    f2 = X2 / np.linalg.norm(X2, axis=1, keepdims=True)
+    pose = RelPose(
+        model,
+        np.eye(3),
+        -t if model == "essential" else np.zeros(3),
+        np.ones(n, bool),
+        np.eye(5),
+        np.eye(3)[:, :2],
+        1e-3,
+        1.0,
+    )
+    return pose, f1, f2, np.full(n, 300.0)
+
+
+def test_a_standing_frame_zeroes_the_kept_speed():
+    """After a rotation-only frame (standing), a frame whose length is not measured carries the
+    standing speed, not the walking one from before the stop (which drew a zigzag of up to
+    0.5 m a frame at the 20 m walk's stop)."""
+    from sim.session import default_calibration
+
+    model = default_calibration("omni", (64, 48)).camera_model()
+    odo = Odometry(model, gravity_cam=np.array([0.0, 0.0, 1.0]))
+    pose, f1, f2, w = _floor_pose("essential")
+    # walking: 0.1 m in 0.1 s on the floor, 1 m/s
+    t, src = odo._scale(pose, f1, f2, w, pose.R, pose.t, 0.1, 0.1, 100_000_000)
+    assert src == "floor"
+    assert np.linalg.norm(t) == pytest.approx(0.1, rel=0.02)
+    # no floor in view, the floor's votes past the pool's 1.5 s: the walking speed is kept
+    pose, f1, f2, w = _floor_pose("essential", floor=False)
+    t, src = odo._scale(pose, f1, f2, w, pose.R, pose.t, 0.2, 0.1, 2_000_000_000)
+    assert src == "kept"
+    assert np.linalg.norm(t) == pytest.approx(0.2, rel=0.02)
+    # standing (rotation only), then a frame without the floor: nothing walked
+    rot, f1r, f2r, wr = _floor_pose("rotation")
+    t, src = odo._scale(rot, f1r, f2r, wr, rot.R, rot.t, 0.3, 0.1, 2_100_000_000)
+    assert src == "none" and not np.any(t)
+    t, src = odo._scale(pose, f1, f2, w, pose.R, pose.t, 0.4, 0.1, 2_200_000_000)
+    assert src == "kept"
+    assert np.linalg.norm(t) == 0.0
+
+
 def test_bad_input_is_refused():
     from sim.session import default_calibration
 
