@@ -32,11 +32,8 @@ orientation map; the same steps and priors for every place):
    With several heights the height is chosen first (:func:`_best_box`): the boxes whose walls
    only the floor candidates place (metric whatever ``c``), scored with the boundary term of
    the upper lines at each ``c`` (the height where the sides' wall-ceiling lines fall on the
-   floor lines' walls) plus, when estimated, a prior from typical ceiling heights (estimated,
-   the step tries twice ``per_side`` floor lines per side, as many distances as the search at
-   one height: a narrow corridor's floor boundaries, seen only far along it, are lighter than a
-   rail 0.9 m up its walls); the height is then measured from the upper lines on that box's
-   walls, and the boxes at it are searched.
+   floor lines' walls) plus, when estimated, a prior from typical ceiling heights; the height
+   is then measured from the upper lines on that box's walls, and the boxes at it are searched.
 4. **Score.** Each edge pixel's ray meets one surface of a box; the pixel is consistent when
    its line's class can lie there (a vertical line on a wall; a line along ``a`` on the floor,
    the ceiling or a wall ``b = const``; along ``b`` likewise). The box of most consistent pixels
@@ -146,8 +143,7 @@ class LayoutConfig:
     min_wall_m, max_range_m
         Walls nearer or farther than these are not tried (0.3 m, 15 m).
     per_side
-        Floor and ceiling candidates tried per side, the strongest (6 each; with the ceiling
-        estimated, its step tries twice as many floor ones, :func:`_best_box`).
+        Floor and ceiling candidates tried per side, the strongest (6 each).
     ceiling_height_m
         The ceiling's height above the floor when it is known (an installation setting); None:
         estimated (see :func:`_ceiling_hypotheses`). Known, the walls' upper lines are still
@@ -873,23 +869,18 @@ def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutCon
     the boundary term of the upper lines at each height, so that a height wins where the upper
     lines of the sides fall on the walls of the floor lines (one height shared by every side);
     an estimated height also gets a prior from typical ceilings (:func:`_ceiling_prior`) and is
-    then measured from the upper lines on that box's walls (:func:`_refine_ceiling`); estimated,
-    the step tries ``2 per_side`` floor lines per side (its walls are floor lines' alone, the
-    search's size at one height; ``docs/layout.md``, "The ceiling step in narrow corridors").
-    Without that step the upper lines placing walls made every height fit about as well: at a
-    low one they put all four walls within a metre, where the mirror's -45..+25 deg see only
-    walls and every line finds a wall it may lie on. Then the box search at the chosen height,
-    the upper lines placing walls too (a wall nearer than the camera height has its floor
-    boundary below the mirror's view; clutter hides others).
+    then measured from the upper lines on that box's walls (:func:`_refine_ceiling`). Without
+    that step the upper lines placing walls made every height fit about as well: at a low one
+    they put all four walls within a metre, where the mirror's -45..+25 deg see only walls and
+    every line finds a wall it may lie on. Then the box search at the chosen height, the upper
+    lines placing walls too (a wall nearer than the camera height has its floor boundary below
+    the mirror's view; clutter hides others).
     """
-    known = config.ceiling_height_m is not None
-    # estimated, the step places its walls by floor lines alone: it tries twice the floor lines
-    # per side, as many distances as the search at one height tries (floor and upper lines)
-    step = config if known else replace(config, per_side=2 * config.per_side)
-    ceilings, observed = _ceiling_hypotheses(cands, h, step)
+    ceilings, observed = _ceiling_hypotheses(cands, h, config)
     if observed and len(ceilings) > 1:
+        known = config.ceiling_height_m is not None
         prior = None if known else _ceiling_prior(ceilings, h, config) * len(B)
-        box, _, c = _best_box_at(cands, B, cls, h, ceilings, True, step, False, prior, orient)
+        box, _, c = _best_box_at(cands, B, cls, h, ceilings, True, config, False, prior, orient)
         if not known:
             c = _refine_ceiling(cands, box, c, config)
         ceilings = np.array([c])

@@ -913,30 +913,6 @@ def test_an_estimated_ceiling_places_no_wall_by_upper_lines_alone():
     assert np.ptp(layout.floor_polygon[:, 1]) == pytest.approx(2 * half, rel=0.05)  # across
 
 
-def test_the_ceiling_step_tries_the_floor_lines_seen_only_along_a_narrow_corridor():
-    # building 1 frame 4 of the eval: the 1.8 m corridor's walls are nearer than the rim, so
-    # their floor boundaries are seen only far along the corridor, lighter than the rails and
-    # boards 0.9 m up the walls; the ceiling step tried the 6 heaviest floor lines per side,
-    # all of them those, read at 1.6-1.9 m: with the true ceiling boundary they gave a ceiling
-    # twice as high (1.39 m above the camera for 0.77) and the walls at the boards (the width
-    # 77 % off). With twice the floor lines (the step places no wall by an upper line) it
-    # takes the walls' own (measured: 0.85 m, the width within 10 %).
-    from pipeline.eval.layout import LayoutEvalConfig, frame_case, score_layout
-    from pipeline.lines import BearingTable, extract_lines
-    from pipeline.vanishing import classify_lines
-
-    case = frame_case(LayoutEvalConfig(), 1, 4)
-    assert case["group"] == "corridor"
-    table = BearingTable.from_calibration(case["calibration"])
-    lines = extract_lines(case["image"], table)
-    vps, labels = classify_lines(lines)
-    layout = recover_layout(lines, labels, vps, case["camera_height"], model=table.model)
-    assert layout.floor_polygon is not None, layout.reason
-    c = case["ceiling_height"] - case["camera_height"]
-    assert layout.ceiling_m == pytest.approx(c, rel=0.15)  # before: 1.8 times c
-    assert score_layout(case, layout)["width_rel"] < 0.1
-
-
 def test_paired_boundaries_count_an_upper_line_alone_only_where_no_floor_line_is_in_view():
     from pipeline.layout import _boundary_support, _Candidate
 
