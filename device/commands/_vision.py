@@ -39,11 +39,11 @@ def add_descriptor_arguments(p: argparse.ArgumentParser, *, configured: bool = F
     )
 
 
-def add_config_argument(p: argparse.ArgumentParser) -> None:
+def add_config_argument(p: argparse.ArgumentParser, sections: str = "[lines] and [place]") -> None:
     p.add_argument(
         "--config",
         metavar="FILE",
-        help="configuration whose [lines] and [place] settings describe the images (default: "
+        help=f"configuration whose {sections} settings describe the images (default: "
         "the system's, /etc/omnihelm/omnihelm.toml, if any; OMNIHELM_* variables apply)",
     )
 

@@ -6,18 +6,22 @@
 origin below the camera, x = the camera's x axis projected on the floor; see
 :mod:`pipeline.layout`), or
 ``{"floor_polygon": null, "reason": "..."}`` when no layout fits. ``--overlay OUT.png`` draws the
-boundary lines on the image and the floor plan beside it.
+boundary lines on the image and the floor plan beside it. The settings are the configuration's
+``[lines]``, ``[place.vanishing]`` and ``[layout]`` (``--config FILE``, else the system's), the
+daemon's; ``--ceiling-height`` over ``[layout] ceiling_height_m``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
 from device.commands._common import check_image_out, print_json
 from device.commands._vision import (
     add_calib_argument,
+    add_config_argument,
     camera_for,
     load_calib,
     parse_gravity,
@@ -33,6 +37,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("image", metavar="IMAGE", help="image file (read as gray)")
     add_calib_argument(p)
+    add_config_argument(p, "[lines], [place.vanishing] and [layout]")
     p.add_argument(
         "--camera-height",
         type=float,
@@ -59,7 +64,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.layout import LayoutConfig, recover_layout
+    from device.config import load_config
+    from pipeline.layout import recover_layout
     from pipeline.lines import extract_lines
     from pipeline.vanishing import classify_lines
 
@@ -75,8 +81,14 @@ def run(args: argparse.Namespace) -> int:
     camera = camera_for(calib)
     table = camera.table
     gravity = parse_gravity(args.gravity)
-    lines = extract_lines(image, table)
-    vps, labels = classify_lines(lines, gravity)
+    # the daemon's settings (a helmet's [lines] working_pixel_deg, its [layout]), so that the
+    # command gives the layout the helmet would
+    settings = load_config(config_file=args.config).stage_settings()
+    layout_config = settings.layout
+    if args.ceiling_height is not None:
+        layout_config = dataclasses.replace(layout_config, ceiling_height_m=args.ceiling_height)
+    lines = extract_lines(image, table, settings.place.lines)
+    vps, labels = classify_lines(lines, gravity, settings.place.vanishing)
     layout = recover_layout(
         lines,
         labels,
@@ -84,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         args.camera_height,
         down_cam=camera.down if gravity is None else gravity,
         model=camera.kind,
-        config=LayoutConfig(ceiling_height_m=args.ceiling_height),
+        config=layout_config,
     )
     if args.overlay:
         import cv2

@@ -1010,3 +1010,32 @@ def test_the_wall_coverage_kernel_gives_the_reference_figures_exactly():
             assert got == _coverage_reference(a, b, M, 1.6, 1.1, view, config)
             checked += got[1] > 0
     assert checked > 60
+
+
+def test_layout_command_takes_the_daemons_settings(sim_room, capsys, tmp_path):
+    """``--config``: the lines, vanishing points and layout of the configuration (the helmet's
+    ``[lines]``, ``[layout]``), ``--ceiling-height`` over ``[layout] ceiling_height_m``; a bad
+    file is one line and exit 2."""
+    args = ("layout", sim_room["image"], "--calib", sim_room["calib"])
+    height = ("--camera-height", str(sim_room["height"]), "--json")
+    known = tmp_path / "known.toml"
+    known.write_text(f"[layout]\nceiling_height_m = {sim_room['height'] + 1.25}\n")
+    code, out, err = run(capsys, *args, *height, "--config", str(known))
+    assert code == 0, err
+    assert json.loads(out)["ceiling_above_camera_m"] == pytest.approx(1.25)
+    code, out, err = run(
+        capsys, *args, *height, "--config", str(known), "--ceiling-height",
+        str(sim_room["height"] + 1.0),
+    )  # fmt: skip
+    assert code == 0, err
+    assert json.loads(out)["ceiling_above_camera_m"] == pytest.approx(1.0)
+    few = tmp_path / "few.toml"
+    few.write_text("[lines]\nmax_lines = 2\n")
+    code, out, err = run(capsys, *args, *height, "--config", str(few))
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["floor_polygon"] is None and doc["reason"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[lines]\nmax_lines = 0\n")
+    code, out, err = run(capsys, *args, *height, "--config", str(bad))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "max_lines" in err
