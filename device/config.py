@@ -56,6 +56,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from device.haptic import HapticConfig
+from device.listen_address import parse_listen
 from device.speech import SpeechConfig
 from device.wearer_input import InputConfig
 from pipeline.tunables import Range, field_range, tunable
@@ -239,8 +240,6 @@ class RecordConfig:
 
 def _listen(v: Any) -> str | None:
     """``[HOST:]PORT`` -> ``"HOST:PORT"`` (host ``127.0.0.1`` when not given); ``""`` None."""
-    from device.live import parse_listen
-
     return None if v in ("", None) else parse_listen(str(v))
 
 

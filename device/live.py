@@ -22,7 +22,6 @@ says so in a warning when it is not a loopback address (docs/live.md: watch thro
 from __future__ import annotations
 
 import collections
-import ipaddress
 import json
 import logging
 import re
@@ -32,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from device.listen_address import is_loopback, split_listen
 from device.recorder import TOPIC_FLOOR, TOPIC_LAYOUT, TOPIC_PLACE
 from hal.recording.schemas import TOPIC_IMAGE
 
@@ -52,47 +52,6 @@ IMAGE_SCHEMAS = frozenset(
 #: (ROS's latched topics), not an empty panel until the wearer's next change
 LATCHED_TOPICS = frozenset({TOPIC_PLACE, TOPIC_LAYOUT, TOPIC_FLOOR})
 _UNKNOWN_CHANNEL = re.compile(r"[Uu]nknown channel(?: ID)?:\s*(\d+)")
-_LISTEN_EXPECTED = "[HOST:]PORT, e.g. 8765, 127.0.0.1:8765 or [::1]:8765 (port 0-65535)"
-
-
-def parse_listen(text: str) -> str:
-    """``"8765"`` -> ``"127.0.0.1:8765"``; ``"HOST:PORT"`` and ``"[V6]:PORT"`` kept as given.
-
-    Raises
-    ------
-    ValueError
-        Not ``[HOST:]PORT`` (the text says what is expected).
-    """
-    host, port = split_listen(text)
-    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
-
-
-def split_listen(text: str) -> tuple[str, int]:
-    """``(host, port)`` of ``[HOST:]PORT`` (host ``127.0.0.1`` when not given)."""
-    text = text.strip()
-    host, sep, port_text = text.rpartition(":")
-    if not sep:
-        host = "127.0.0.1"
-    elif ":" in host:  # IPv6: only in brackets, else its last group would read as the port
-        if not (host.startswith("[") and host.endswith("]")):
-            raise ValueError(_LISTEN_EXPECTED)
-        host = host[1:-1]
-    if not host or not port_text.isdigit():
-        raise ValueError(_LISTEN_EXPECTED)
-    port = int(port_text)
-    if port > 65535:
-        raise ValueError(_LISTEN_EXPECTED)
-    return host, port
-
-
-def is_loopback(host: str) -> bool:
-    """True for ``localhost``, ``127.0.0.0/8`` and ``::1``."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 @dataclass
@@ -147,7 +106,8 @@ class LiveView:
     Parameters
     ----------
     listen
-        ``[HOST:]PORT`` (:func:`parse_listen`); port 0: any free port (:attr:`port` says which).
+        ``[HOST:]PORT`` (:func:`device.listen_address.parse_listen`); port 0: any free port
+        (:attr:`port` says which).
     max_image_hz
         Images per second and image topic at most (the others are skipped, counted).
     image_queue, queue

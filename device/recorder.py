@@ -38,8 +38,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from device.daemon import FrameWork
 from device.retention import Retention
+from device.work import FrameWork
 from hal.recording import SessionWriter
 from hal.recording import schemas as sch
 from hal.recording.schemas import TOPIC_IMAGE

@@ -1,7 +1,7 @@
 """A pipelined runner of per-frame stages: one thread per stage, frames handed on in order.
 
 Given the stages as callables ``stage(item)`` (one item per frame, e.g. a
-:class:`device.daemon.FrameWork` that each stage fills), :class:`Pipeline` runs each stage on its
+:class:`device.work.FrameWork` that each stage fills), :class:`Pipeline` runs each stage on its
 own thread and passes every item through the stages in the given order::
 
     submit(k) -> [odometry] -> [place] -> [layout] -> sink(k)

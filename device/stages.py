@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from device.config import PipelineConfig
-from device.daemon import FRAME, FrameWork, StageSlot
+from device.daemon import FRAME, StageSlot
+from device.work import FrameWork
 from pipeline.geometry import quat_from_matrix
 
 if TYPE_CHECKING:

@@ -65,7 +65,7 @@ def calibration(name: str, data_dir: Path) -> Calibration:
 
         return default_calibration("omni")
     if name == "mei-1230":
-        from pipeline.eval.real import mei_calibration
+        from pipeline.eval.real_data import mei_calibration
 
         return mei_calibration(data_dir)
     if name == "distorted-1280":

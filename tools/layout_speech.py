@@ -33,6 +33,7 @@ from pipeline.eval.layout import (
     frames,
     opening_matches,
 )
+from pipeline.eval.real_data import default_data_dir
 from pipeline.layout import polygon_iou, recover_layout
 from pipeline.lines import BearingTable, extract_lines
 from pipeline.vanishing import classify_lines
@@ -79,9 +80,7 @@ def real_rows(data_dir=None) -> list[dict]:
     view of :data:`pipeline.eval.real.VIEW_NAMES`): confidence, consistency, IoU; the size and
     openings None (not measured there)."""
     # one turn: the rotation figures are not wanted here, and the run needs one
-    cfg = real.RealEvalConfig(
-        data_dir or real.default_data_dir(), turns_deg=(90.0,), simulator=False
-    )
+    cfg = real.RealEvalConfig(data_dir or default_data_dir(), turns_deg=(90.0,), simulator=False)
     report = real.run(cfg)
     return [
         {

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.eval.real import SCALE_PAIR, default_data_dir, load_rooms, two_sizes
+from pipeline.eval.real import SCALE_PAIR, load_rooms, two_sizes
+from pipeline.eval.real_data import default_data_dir
 from pipeline.eval.scale import TARGET_REL
 
 

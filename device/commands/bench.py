@@ -242,8 +242,8 @@ def _with_live_client(path: Path) -> dict[str, Any]:
 def memory_figures(path: Path, frames: int) -> dict[str, Any]:
     """RSS while every stage runs over the session's frames, decoded again on every pass, until
     ``frames`` frames (in this process: call it in a fresh one, see :func:`_in_child`)."""
-    from device.daemon import FrameWork
     from device.stages import build_slots
+    from device.work import FrameWork
     from hal.camera import open_camera
     from hal.types import Frame
 
@@ -351,8 +351,8 @@ def run_stages(bundles: list, slots: list, pipelined: bool) -> dict[str, Any]:
     """Every bundle through the filled ``slots`` (:class:`device.daemon.StageSlot`), one after
     the other on this thread, or ``pipelined`` (:class:`device.scheduler.Pipeline`, a thread per
     stage); the figures of the run (see the module docstring)."""
-    from device.daemon import FrameWork
     from device.scheduler import Pipeline
+    from device.work import FrameWork
 
     stages = [_Timed(slot) for slot in slots if slot.stage is not None]
     latency: list[float] = []

@@ -125,7 +125,7 @@ class Camera:
 
 def cameras(cfg: CamerasEvalConfig) -> list[Camera]:
     """The :class:`Camera` s of ``cfg.cameras`` (module docstring)."""
-    from pipeline.eval.real import default_data_dir, mei_calibration
+    from pipeline.eval.real_data import default_data_dir, mei_calibration
     from sim.session import default_calibration
 
     make = {

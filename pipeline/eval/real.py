@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -74,6 +73,7 @@ import numpy as np
 
 from pipeline.baselines import gist, omnigist
 from pipeline.eval.layout import floor_frame_polygon
+from pipeline.eval.real_data import mei_calibration
 from pipeline.layout import LayoutConfig, polygon_iou
 from pipeline.lis import azimuth_bands
 from pipeline.lis import distances as lis_distances
@@ -85,22 +85,9 @@ TURNS_DEG = tuple(range(10, 360, 10))
 QUICK_TURNS_DEG = (40, 130, 200, 290, 340)
 #: the head pitch of the tilted calibration, degrees
 TILT_DEG = 10.0
-#: the real mirror's calibration and image (``catadioptric/`` of the shared data) and the crop
-#: the calibration is for (rows from 80, columns 310..1540: 1230x1000)
-MEI_CALIBRATION = "catadioptric/outdoor_mei.yaml"
-MEI_IMAGE = "catadioptric/outdoor_catadioptric_1920x1080.jpg"
-MEI_CROP = (310, 80, 1230, 1000)
 #: accelerometer rate and span fed before a frame, Hz and s (covers the gravity window)
 IMU_RATE_HZ = 100.0
 IMU_SPAN_S = 0.3
-
-
-def default_data_dir() -> Path:
-    """``$OMNIHELM_SHARED/data``, else ``shared/data`` beside the project's folder."""
-    env = os.environ.get("OMNIHELM_SHARED")
-    if env:
-        return Path(env) / "data"
-    return Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 
 # ---------------------------------------------------------------- the panoramas
@@ -341,19 +328,6 @@ def _rot_z(a: float) -> np.ndarray:
 def _rot_y(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def mei_calibration(data_dir: Path):
-    """The real mirror's calibration (``outdoor_mei.yaml`` on its crop) with the mirror ring
-    measured on its real image."""
-    from hal.calibration import load_calibration
-    from hal.mirror_ring import estimate_mirror_ring, read_gray
-
-    x0, y0, w, h = MEI_CROP
-    calib = load_calibration(Path(data_dir) / MEI_CALIBRATION, size=(w, h))
-    image = read_gray(Path(data_dir) / MEI_IMAGE)[y0 : y0 + h, x0 : x0 + w]
-    ring = estimate_mirror_ring(image, prior=calib.center)
-    return calib.with_mirror(ring.mirror)
 
 
 #: the calibrations, in the tables' order
@@ -1401,12 +1375,10 @@ __all__ = [
     "View",
     "calibrations",
     "confidence_calibration",
-    "default_data_dir",
     "equirect_lookup",
     "format_tables",
     "imu_at_rest",
     "load_rooms",
-    "mei_calibration",
     "render",
     "room_labels",
     "run",

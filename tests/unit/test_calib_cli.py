@@ -192,7 +192,7 @@ def test_show_says_from_how_far_the_floor_is_in_view(capsys, tmp_path, shared_da
     1.44 m camera height), half as far at half the height; a ring cut to its outer part sees no
     floor at all."""
     from hal.calibration import MirrorRing, save_calibration
-    from pipeline.eval.real import mei_calibration
+    from pipeline.eval.real_data import mei_calibration
 
     calib = mei_calibration(shared_data)
     path = tmp_path / "mei.toml"

@@ -16,7 +16,8 @@ from mcap_ros2._dynamic import generate_dynamic
 
 from device.cli import main
 from device.config import ConfigError, load_config
-from device.live import ChannelQueues, LiveClient, LiveView, is_loopback, parse_listen
+from device.listen_address import is_loopback, parse_listen
+from device.live import ChannelQueues, LiveClient, LiveView
 from hal.recording import SessionWriter
 from hal.recording import schemas as sch
 from tests.unit.test_recording import make_fixes, make_frames, make_imu
@@ -336,8 +337,8 @@ def test_run_live_without_record_serves_and_says_so(monkeypatch, capsys, tmp_pat
 
 
 def test_wants_skips_what_no_client_watches_and_the_recorder_skips_it_unmade():
-    from device.daemon import FrameWork
     from device.recorder import TOPIC_LINES, ResultsRecorder
+    from device.work import FrameWork
 
     with LiveView("127.0.0.1:0") as live:
         assert live.wants(TOPIC_LINES)  # not advertised yet: its first message advertises it

@@ -91,7 +91,7 @@ def test_the_default_model_serves_the_mei_mirror_and_refuses_the_downward_lab_oc
     from device.place_model import train_sim_model
     from hal.calibration import load_calibration
     from hal.calibration.types import MirrorRing
-    from pipeline.eval.real import mei_calibration
+    from pipeline.eval.real_data import mei_calibration
     from pipeline.lines import BearingTable
     from pipeline.lis import HORIZON_BAND_DEG, field_of_view
     from pipeline.place import ModelError, PlaceRecognizer

@@ -105,8 +105,8 @@ def test_applied_at_most_every_interval_and_removal_errors_skipped(tmp_path):
 
 
 def test_the_daemon_recorder_keeps_no_image_with_images_false(tmp_path):
-    from device.daemon import FrameWork
     from device.recorder import ResultsRecorder
+    from device.work import FrameWork
     from hal.recording import SessionWriter
     from hal.types import Frame, ImuSample
 

@@ -9,8 +9,8 @@ import io
 import numpy as np
 import pytest
 
-from device.daemon import FrameWork
 from device.recorder import RecorderThread, ResultsRecorder
+from device.work import FrameWork
 from hal.errors import RecordingError
 from hal.recording import SessionReader, SessionWriter
 from hal.types import Frame, ImuSample

@@ -17,7 +17,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from device import recorder as rec
-from device.daemon import FrameWork
+from device.work import FrameWork
 from hal.calibration import Calibration
 from hal.calibration.types import ImuExtrinsics
 from hal.recording import SessionReader, SessionWriter

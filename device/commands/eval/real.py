@@ -60,12 +60,13 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from pipeline.eval import real
+    from pipeline.eval.real_data import default_data_dir
 
     if args.plots is not None:
         from pipeline.eval.place_report import check_plotting
 
         check_plotting()  # fail before minutes of work, not after
-    data = args.data or real.default_data_dir()
+    data = args.data or default_data_dir()
     if not (data / "panoramas" / "zind" / "zind_data.json").is_file():
         raise ValueError(f"--data {data}: expected the shared data folder (panoramas/zind/...)")
     cfg = real.RealEvalConfig.quick(data) if args.quick else real.RealEvalConfig(data)
