@@ -23,7 +23,13 @@ Figures, per calibration:
   (:class:`pipeline.frontend.FrontEnd`: the place stage's lines and vanishing points, gravity
   from an accelerometer at rest where the calibration has IMU extrinsics, the camera height set
   to the room's), with the ceiling estimated and given (``[layout] ceiling_height_m``); the mean
-  2D IoU of the floor polygon against the human ``layout_raw`` polygon, "no layout" counted as 0.
+  2D IoU of the floor polygon against the human ``layout_raw`` polygon, "no layout" counted as 0
+  (the issue's figure), and beside it against ZInD's ``layout_visible`` (what the panorama sees
+  of the home, derived by ZInD from the annotation for the panoramas that have one: 12 of 17
+  here): ``layout_raw`` is the annotated *partial* room, so in an open plan (the living / dining
+  room, a 44 m2 complete room annotated as 9 m2 parts) it is not the space walls bound, which a
+  layout of one frame gives, and a panorama taken outside its room (a closet from the hall) has
+  the closet's, not the room around the camera.
   Each room's row also has the shares of its outline whose wall-floor and wall-ceiling
   boundaries the calibration sees at all (:func:`boundaries_in_view`: its band of elevations
   against the annotated walls' distances), what any layout of its lines is bounded by.
@@ -116,6 +122,9 @@ class RealRoom:
         ZInD's ``is_inside``: the camera stands in the annotated room. False: the room was
         annotated from outside it (a closet seen through its door from the hall), and the room
         around the camera, which a layout gives, is not annotated.
+    visible
+        (K, 2) float64, as ``polygon``: ZInD's ``layout_visible`` (the floor the panorama sees,
+        across the open sides of its partial room), None where ZInD gives none.
     """
 
     name: str
@@ -126,6 +135,7 @@ class RealRoom:
     camera_height_m: float
     ceiling_height_m: float
     inside: bool = True
+    visible: np.ndarray | None = None
 
     def image(self) -> np.ndarray:
         """(H, W) uint8 gray panorama."""
@@ -165,17 +175,21 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
                     for pano_id, p in partial.items():
                         unit = metres * float(p["floor_plan_transformation"]["scale"])
                         cam = float(p["camera_height"])
+                        flip = np.array([-unit, unit])
+                        seen = p.get("layout_visible")
                         rooms.append(
                             RealRoom(
                                 name=pano_id,
                                 room=room_id,
                                 label=str(p["label"]),
                                 path=root / p["image_path"],
-                                polygon=np.asarray(p["layout_raw"]["vertices"], float)
-                                * np.array([-unit, unit]),
+                                polygon=np.asarray(p["layout_raw"]["vertices"], float) * flip,
                                 camera_height_m=cam * unit,
                                 ceiling_height_m=float(p["ceiling_height"]) * unit,
                                 inside=bool(p.get("is_inside", True)),
+                                visible=None
+                                if not seen
+                                else np.asarray(seen["vertices"], float) * flip,
                             )
                         )
     except FileNotFoundError:
@@ -545,17 +559,18 @@ def _layouts(
             layout = fe.layout(fi, update)
             kept[mode].append((layout, update.result.lines))
             iou, size = 0.0, None
+            iou_visible = None if room.visible is None else 0.0
             if layout is not None and layout.floor_polygon is not None:
-                truth = floor_frame_polygon(
-                    room.polygon, -room.camera_height_m, R_wc, np.zeros(3), layout.axes
-                )
-                iou = polygon_iou(layout.floor_polygon, truth)
+                iou = _iou(layout, room.polygon, room, R_wc)
+                if room.visible is not None:
+                    iou_visible = _iou(layout, room.visible, room, R_wc)
                 size = _round2(np.ptp(layout.floor_polygon, axis=0))
             rows.append(
                 {
                     "pano": room.name,
                     "inside": room.inside,
                     "iou": round(iou, 3),
+                    "iou_visible": None if iou_visible is None else round(iou_visible, 3),
                     "reason": "no place change" if layout is None else layout.reason,
                     "consistency": None if layout is None else round(layout.consistency, 3),
                     "confidence": None if layout is None else round(layout.confidence, 3),
@@ -567,6 +582,7 @@ def _layouts(
             )
         ious = [r["iou"] for r in rows]
         inside = [r["iou"] for r in rows if r["inside"]]
+        seen = [r["iou_visible"] for r in rows if r["iou_visible"] is not None]
         out[mode] = {
             "mean_iou": float(np.mean(ious)),
             "median_iou": float(np.median(ious)),
@@ -574,11 +590,20 @@ def _layouts(
             "floor_in_view_inside": _mean_of(rows, "floor_in_view"),
             "ceiling_in_view_inside": _mean_of(rows, "ceiling_in_view"),
             "inside": len(inside),
+            "mean_iou_visible": float(np.mean(seen)) if seen else None,
+            "visible": len(seen),
             "with_layout": float(np.mean([r["reason"] == "" for r in rows])),
             "confidence": confidence_calibration(rows),
             "rooms": rows,
         }
     return out, kept
+
+
+def _iou(layout, polygon: np.ndarray, room: RealRoom, R_wc: np.ndarray) -> float:
+    """The 2D IoU of ``layout``'s floor polygon and an annotated one (``polygon``, (K, 2) m,
+    the panorama's frame) on the floor plane, in the layout's axes."""
+    truth = floor_frame_polygon(polygon, -room.camera_height_m, R_wc, np.zeros(3), layout.axes)
+    return polygon_iou(layout.floor_polygon, truth)
 
 
 def _line_figures(result, down: np.ndarray) -> dict:
@@ -1155,9 +1180,10 @@ def format_tables(report: dict) -> str:
         lines.append("simulator: not run (--quick); omnihelm eval place gives its rotation sweep")
     lines += [
         "",
-        "Layout: mean 2D IoU against the human floor polygon (no layout = 0; median; share with "
-        "a layout)",
-        f"{'calibration':<15}{'estimated':>22}{'ceiling given':>24}",
+        "Layout: mean 2D IoU against the human floor polygon (ZInD's layout_raw; no layout = 0; "
+        "median; share with a layout), and against ZInD's visible layout (the floor the panorama "
+        "sees, where ZInD gives one), estimated / given",
+        f"{'calibration':<15}{'estimated':>22}{'ceiling given':>24}{'visible layout':>24}",
     ]
     for name, v in report["views"].items():
         cells = []
@@ -1166,7 +1192,10 @@ def format_tables(report: dict) -> str:
             cells.append(
                 f"{m['mean_iou']:.2f} ({m['median_iou']:.2f}; {100 * m['with_layout']:.0f}%)"
             )
-        lines.append(f"{name:<15}{cells[0]:>22}{cells[1]:>24}")
+        seen = [v["layout"][mode].get("mean_iou_visible") for mode in ("estimated", "given")]
+        n_seen = v["layout"]["estimated"].get("visible", 0)
+        seen_text = f"{_f(seen[0])} / {_f(seen[1])} of {n_seen}" if n_seen else "-"
+        lines.append(f"{name:<15}{cells[0]:>22}{cells[1]:>24}{seen_text:>24}")
     if slay:
         lines.append(
             f"{'simulator':<15}{_f(slay.get('estimated')):>22}{_f(slay.get('given')):>24}"

@@ -80,6 +80,36 @@ def test_the_rooms_and_their_units(rooms):
         assert r.polygon.ndim == 2 and r.polygon.shape[1] == 2 and len(r.polygon) >= 4
 
 
+def _area(p: np.ndarray) -> float:
+    return 0.5 * abs(float(p[:, 0] @ np.roll(p[:, 1], 1) - p[:, 1] @ np.roll(p[:, 0], 1)))
+
+
+def _contains_origin(p: np.ndarray) -> bool:
+    """Ray casting along +x from the origin."""
+    x0, y0 = p[:, 0], p[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    crosses = (y0 > 0) != (y1 > 0)
+    x_at = x0 + (0 - y0) * (x1 - x0) / np.where(y1 == y0, 1.0, y1 - y0)
+    return bool(np.sum(crosses & (x_at > 0)) % 2)
+
+
+def test_the_visible_layouts(rooms):
+    """ZInD's visible layout, where it gives one: around the camera, in the units and frame of
+    the partial room's polygon (equal to it in a room of one partial room), the open plan's
+    (the living / dining room) several times larger than its annotated part."""
+    seen = {r.name: r for r in rooms if r.visible is not None}
+    assert len(seen) == 12 and all(r.inside for r in seen.values() if r.name != "pano_3")
+    for r in seen.values():
+        assert _contains_origin(r.visible), r.name
+        assert _corner_edge_strength(r, r.visible) > _corner_edge_strength(
+            r, r.visible * np.array([-1.0, 1.0])
+        ), r.name
+    for name in ("pano_7", "pano_8", "pano_3"):
+        assert _area(seen[name].visible) > 3 * _area(seen[name].polygon)
+    for name in ("pano_14", "pano_24", "pano_27", "pano_29"):
+        assert _area(seen[name].visible) == pytest.approx(_area(seen[name].polygon), rel=0.05)
+
+
 def _corner_edge_strength(room, polygon) -> float:
     """Mean horizontal gradient of the panorama at the columns of the polygon's corners,
     between their floor and ceiling rows (a room's corner is a vertical edge)."""
@@ -204,6 +234,9 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
             assert all(0 <= x["iou"] <= 1 for x in lay["rooms"])
             assert all(x["confidence"] is None or 0 <= x["confidence"] <= 1 for x in lay["rooms"])
             assert lay["inside"] == sum(x["inside"] for x in lay["rooms"])
+            seen = [x["iou_visible"] for x in lay["rooms"] if x["iou_visible"] is not None]
+            assert lay["visible"] == len(seen) and all(0 <= x <= 1 for x in seen)
+            assert lay["visible"] == 0 or lay["mean_iou_visible"] == pytest.approx(np.mean(seen))
             assert set(lay["confidence"]) >= {"confident", "confident_iou_share", "reached"}
             for x in lay["rooms"]:
                 assert all(
