@@ -1,5 +1,6 @@
-"""Walls nearer than the rim with no corner line (pipeline.layout._rim_walls) and the "walls
-too near" reason."""
+"""Walls nearer than the rim with no corner line (pipeline.layout._rim_walls), the "walls
+too near" reason, and a space smaller than the mirror's field seen from inside (an elevator
+cab open onto its lobby: what the wearer hears)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from device.speech import SpeechConfig, layout_summary
 from pipeline.layout import (
     LayoutConfig,
     _confidence,
@@ -142,3 +144,57 @@ def test_the_near_share_is_the_outline_inside_the_rim():
     inside = 1.1 + sum(0.7 + math.sqrt(1.7**2 - d**2) for d in (0.5, 0.6))
     assert parts["near"] == pytest.approx(inside / 9.6)
     assert "near" not in _confidence(shape, [], 1.0, 1.0, LayoutConfig())[1]
+
+
+def _cab(half=0.9, door=0.45, lintel=2.1, far=3.0, side=1.0):
+    """An elevator cab (a square of ``2 half`` m, the camera at its centre: every wall and
+    corner nearer than the rim, none of their boundaries in view) whose door (``|y| < door`` in
+    its +x wall, head ``lintel`` m above the floor) is open onto a lobby (``x`` up to ``far``,
+    ``|y| < side``) whose floor and ceiling boundaries are seen through it, as the wearer
+    stands after walking in. Occluded: what the door's wall hides."""
+    head = H - lintel  # z down
+
+    def visible(p):
+        if p[0] <= half + 1e-6:
+            return True
+        y, z = p[1] * half / p[0], p[2] * half / p[0]  # where its ray crosses the door's wall
+        return abs(y) < door and head < z
+
+    segs, labels = [], []
+    for x in (-half, half):
+        for y in (-half, half):  # the cab's corners, their feet out of view
+            segs.append(((x, y, H), (x, y, -C)))
+            labels.append(VERTICAL)
+    for y in (-door, door):  # the jambs
+        segs.append(((half, y, H), (half, y, head)))
+        labels.append(VERTICAL)
+    segs.append(((half, -door, head), (half, door, head)))  # the lintel
+    labels.append(HORIZONTAL_2)
+    for z in (H, -C):  # the lobby's boundaries
+        segs.append(((far, -side, z), (far, side, z)))
+        labels.append(HORIZONTAL_2)
+        for y in (-side, side):
+            segs.append(((half, y, z), (far, y, z)))
+            labels.append(HORIZONTAL_1)
+    for y in (-side, side):
+        segs.append(((far, y, H), (far, y, -C)))
+        labels.append(VERTICAL)
+    return _line_set(segs, labels, visible)
+
+
+@pytest.mark.parametrize("ceiling", [None, H + C])
+def test_an_elevator_cab_open_onto_its_lobby_is_not_said_as_a_room_size(ceiling):
+    # what the wearer gets on walking into a cab (or a closet, seen from its door): the cab's
+    # walls are all nearer than the rim and give no boundary line; the lobby's lines, seen
+    # through the door, place a box of the cab and the lobby together (docs/layout.md, "Rooms
+    # smaller than the mirror's field"). Its walls are measured only through the door, so its
+    # confidence stays below what the voice says a size at, and no size is said
+    lines, labels = _cab()
+    layout = recover_layout(lines, labels, VPS, H, config=LayoutConfig(ceiling_height_m=ceiling))
+    assert layout.confidence < SpeechConfig().layout_confidence
+    assert layout.evidence["near"] >= 0.5  # most of its outline where no floor is in view
+    event = layout.to_dict()
+    if layout.axes is not None:
+        event["up_cam"] = layout.axes[2].tolist()
+    min_confidence = SpeechConfig().layout_confidence
+    assert layout_summary(event, None, None, [1.0, 0.0, 0.0], min_confidence=min_confidence) is None
