@@ -1418,10 +1418,10 @@ def warm_up() -> None:
     polygon_consistency(np.r_[B, B], k2, np.ones(2), V, closed, 1.7, 1.0, now, reach)
     M = np.array([[0.0, 2.0, -1.0, 0.0, 20.0]])
     params = np.array([0.3, 0.15, 0.05, 0.1])
-    steps, gains, spread = np.array([[0.0, -2.0, -1.0, 0.0]]), np.zeros(1), np.zeros(1)
+    steps, gains = np.array([[0.0, -2.0, -1.0, 0.0]]), np.zeros(1)
     az = np.array([0.8, 0.8 + 2 * math.pi])
-    rays, w = np.r_[B, B], np.ones(2)
-    step_gains(V, closed, steps, rays, k2, w, now, reach, az, M, 1.7, 1.0, params, gains, spread)
+    rays = np.r_[B, B]
+    step_gains(V, closed, steps, rays, k2, np.ones(2), now, reach, az, M, 1.7, 1.0, params, gains)
     stepped_polygon(V, closed, 0, -2.0, -1.0, 0.0, 0.3, np.empty((8, 2)), np.empty(8, np.bool_))
     edges = np.c_[np.zeros(1), 2.0 * one, -one, one, one]
     wall_coverage(edges, edges, M, 1.7, 1.0, -0.7, 0.4, 0.15, 0.05, 0.05)

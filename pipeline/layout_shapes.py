@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from statistics import NormalDist
 
 import numpy as np
 
@@ -83,10 +82,6 @@ class ShapeConfig:
         Corners at most (12).
     checks
         Steps of positive gain whose new walls are checked per round, best first (8).
-    step_level
-        The significance level of a step's gain (one-sided): a step is taken only when its gain
-        is beyond what the frame's noise gives a step that explains nothing, at this level
-        (:func:`significant`; 0.01; 0.5: any positive gain, as before).
     """
 
     polygons: bool = True
@@ -95,7 +90,6 @@ class ShapeConfig:
     steps: int = tunable(8, ge=1)
     max_corners: int = tunable(12, ge=4)
     checks: int = tunable(8, ge=1)
-    step_level: float = tunable(0.01, gt=0, le=0.5)
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -196,10 +190,8 @@ def refine_shape(box, extent, ceiling: float, observed: bool, cands, B, cls, h: 
         steps = _steps(shape, M, config)
         if not len(steps):
             break
-        gains, spread = np.empty(len(steps)), np.empty(len(steps))
-        step_gains(
-            V, closed, steps, rays, k2, w2, now, reach, az2, M, h, ceiling, params, gains, spread
-        )
+        gains = np.empty(len(steps))
+        step_gains(V, closed, steps, rays, k2, w2, now, reach, az2, M, h, ceiling, params, gains)
         need = max(_coverage(shape, shape, M, h, ceiling, view, config)[0], config.min_confidence)
         taken = None
         for i in np.argsort(-gains, kind="stable")[: sc.checks]:
@@ -207,8 +199,6 @@ def refine_shape(box, extent, ceiling: float, observed: bool, cands, B, cls, h: 
             if len(shape.vertices) + corners > sc.max_corners:
                 continue
             if not gains[i] > 0:
-                continue
-            if not significant(gains[i], spread[i], sc.step_level):
                 continue
             new = _stepped(shape, steps[i], config)
             cov, seen = _coverage(new, shape, M, h, ceiling, view, config)
@@ -224,16 +214,6 @@ def refine_shape(box, extent, ceiling: float, observed: bool, cands, B, cls, h: 
             break
         shape = Shape(taken.vertices, taken.closed, total / len(B))
     return shape
-
-
-def significant(gain: float, spread: float, level: float) -> bool:
-    """Whether a step's ``gain`` is beyond the noise of the score at the one-sided ``level``
-    (its ``spread``: the gain's variance under the null hypothesis, from
-    :func:`pipeline.kernels.layout_shapes.step_gains`): ``gain > z sqrt(spread)`` with
-    ``z`` the standard normal quantile of ``1 - level`` (the sign test's normal
-    approximation; 0.5: any positive gain)."""
-    z = -NormalDist().inv_cdf(level)
-    return bool(gain > 0 and gain > z * math.sqrt(max(spread, 0.0)))
 
 
 def _measured(new: float, removed: float, rho: float) -> bool:

@@ -223,28 +223,6 @@ def _segments_touch(a, b, p, q):
     ) <= min(max(a[1], b[1]), max(p[1], q[1]))
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _explains(V, closed, n, M, r, merge_m, merge_rel):
-    """Whether a closed edge of the polygon explains candidate line ``r`` of ``M`` as its
-    boundary (:func:`_support`)."""
-    axis, off, lo, hi = M[r, 0], M[r, 1], M[r, 2], M[r, 3]
-    for k in range(n):
-        if not closed[k]:
-            continue
-        p0, p1 = V[k], V[(k + 1) % n]
-        ax = 0 if p0[1] == p1[1] else 1
-        D = p0[1 - ax]
-        if ax != axis or D * off <= 0.0:
-            continue
-        if abs(off - D) >= max(merge_m, merge_rel * abs(D)):
-            continue
-        e0 = min(p0[ax], p1[ax]) - merge_m
-        e1 = max(p0[ax], p1[ax]) + merge_m
-        if min(hi, e1) - max(lo, e0) >= 0.5 * (hi - lo):
-            return True
-    return False
-
-
 @njit(cache=True, nogil=True)
 def _support(V, closed, n, M, merge_m, merge_rel):
     """Edge pixels of the candidate lines ``M`` (L, 5: axis, offset, lo, hi, weight; m) that a
@@ -252,21 +230,30 @@ def _support(V, closed, n, M, merge_m, merge_rel):
     ``max(merge_m, merge_rel * offset)``, at least half of it over the edge (+- merge_m)."""
     total = 0.0
     for r in range(M.shape[0]):
-        if _explains(V, closed, n, M, r, merge_m, merge_rel):
-            total += M[r, 4]
+        axis, off, lo, hi = M[r, 0], M[r, 1], M[r, 2], M[r, 3]
+        for k in range(n):
+            if not closed[k]:
+                continue
+            p0, p1 = V[k], V[(k + 1) % n]
+            ax = 0 if p0[1] == p1[1] else 1
+            D = p0[1 - ax]
+            if ax != axis or D * off <= 0.0:
+                continue
+            if abs(off - D) >= max(merge_m, merge_rel * abs(D)):
+                continue
+            e0 = min(p0[ax], p1[ax]) - merge_m
+            e1 = max(p0[ax], p1[ax]) + merge_m
+            if min(hi, e1) - max(lo, e0) >= 0.5 * (hi - lo):
+                total += M[r, 4]
+                break
     return total
 
 
 @njit(cache=True, nogil=True)
-def step_gains(
-    V, closed, steps, rays, classes, weights, now, reach, azimuth, M, h, c, params, out, spread
-):
+def step_gains(V, closed, steps, rays, classes, weights, now, reach, azimuth, M, h, c, params, out):
     """Per step of the polygon (``V``, ``closed``), the evidence it explains more than the
     polygon: the consistency of the rays it changes plus ``params[3]`` times the boundary
-    support (:func:`_support`); -inf when the step gives no valid floor. ``spread``: per step,
-    the variance of that gain under the null hypothesis that the step explains nothing (each
-    changed term as likely to go either way: a sign test on the rays and candidate lines it
-    changes, the sum of their squared changes; :func:`pipeline.layout_shapes.refine_shape`).
+    support (:func:`_support`); -inf when the step gives no valid floor.
 
     Parameters
     ----------
@@ -282,17 +269,14 @@ def step_gains(
         Floor depth below and ceiling height above the camera, m.
     params : (4,) float64
         margin (m: the origin's least distance to a wall), merge_m, merge_rel, boundary scale.
-    out, spread : (S,) float64
+    out : (S,) float64
     """
     n = V.shape[0]
     P = rays.shape[0] // 2
-    L = M.shape[0]
-    explained = np.empty(L, np.bool_)
-    for r in range(L):
-        explained[r] = _explains(V, closed, n, M, r, params[1], params[2])
     margin, merge_m, merge_rel, scale = params[0], params[1], params[2], params[3]
     W = np.empty((n + 4, 2))
     Cw = np.empty(n + 4, np.bool_)
+    base = _support(V, closed, n, M, merge_m, merge_rel)
     E = np.empty((n + 4, 4))
     for s in range(steps.shape[0]):
         k = int(steps[s, 0])
@@ -300,7 +284,6 @@ def step_gains(
         m = stepped_polygon(V, closed, k, d, t0, t1, margin, W, Cw)
         if m == 0:
             out[s] = -np.inf
-            spread[s] = 0.0
             continue
         # the polygons differ only inside the rectangle between the old and the new offset:
         # only the rays through it can meet another surface
@@ -328,7 +311,6 @@ def step_gains(
         a_lo, a_hi = (min(t0, t1), max(t0, t1)) if ax == 0 else (min(D, d), max(D, d))
         b_lo, b_hi = (min(D, d), max(D, d)) if ax == 0 else (min(t0, t1), max(t0, t1))
         gain = 0.0
-        var = 0.0
         _edge_rows(W, m, E)
         for p in range(i0, min(i1, 2 * P)):
             x, y = rays[p, 0], rays[p, 1]
@@ -341,17 +323,8 @@ def step_gains(
             if enter > reach[p] * (1.0 + 1e-9):
                 continue
             t, ok, wall = _first_hit(x, y, E, Cw, m)
-            change = _pixel(classes[p], rays[p, 2], weights[p], t, ok, wall, h, c) - now[p]
-            gain += change
-            var += change * change
-        support = 0.0
-        for r in range(L):
-            if _explains(W, Cw, m, M, r, merge_m, merge_rel) != explained[r]:
-                change = scale * M[r, 4] * (-1.0 if explained[r] else 1.0)
-                support += change
-                var += change * change
-        out[s] = gain + support
-        spread[s] = var
+            gain += _pixel(classes[p], rays[p, 2], weights[p], t, ok, wall, h, c) - now[p]
+        out[s] = gain + scale * (_support(W, Cw, m, M, merge_m, merge_rel) - base)
 
 
 @njit(cache=True, nogil=True)

@@ -598,20 +598,6 @@ def test_an_l_shaped_room_is_recovered_as_an_l(room):
     assert polygon_iou(box.floor_polygon, _plan(room, box.axes)) < 0.85
 
 
-def test_a_step_is_taken_only_beyond_the_noise_of_its_gain():
-    from pipeline.layout_shapes import significant
-
-    # the sign test: a gain of 28 over 400 changed pixels (sd 20) is 1.4 sd, noise at 1 %
-    assert not significant(28.0, 400.0, 0.01)
-    assert significant(28.0, 400.0, 0.5)  # the old rule: any positive gain
-    assert significant(60.0, 400.0, 0.01)  # 3 sd
-    assert not significant(-1.0, 0.0, 0.5)
-    # an L's step is far beyond it: the L is found at a strict level too
-    lines, labels = _polygon_room(L_ROOMS[0], 1.7, 1.0)
-    strict = LayoutConfig(shapes=ShapeConfig(step_level=1e-6))
-    assert len(recover_layout(lines, labels, VPS, 1.7, config=strict).floor_polygon) == 6
-
-
 #: rooms of 8 corners around the camera: a U (a notch cut from one wall: a pillar, a chimney
 #: breast), a T seen from its bar (its stem a notch out of one wall), a box stepped on two sides
 MANY_CORNERS = [
@@ -816,7 +802,7 @@ def test_step_gains_are_the_consistency_and_support_the_step_adds():
     now = np.zeros(1200)
     reach = np.zeros(1200)
     polygon_consistency(rays, k2, np.ones(1200), V, closed, 1.7, 1.0, now, reach)
-    gains, spread = np.zeros(len(steps)), np.zeros(len(steps))
+    gains = np.zeros(len(steps))
     params = np.array([0.3, 0.15, 0.05, 0.5])
     step_gains(
         V,
@@ -833,7 +819,6 @@ def test_step_gains_are_the_consistency_and_support_the_step_adds():
         1.0,
         params,
         gains,
-        spread,
     )
     assert gains[3] == -np.inf  # the wall would cross the camera
     W, C = np.zeros((8, 2)), np.zeros(8, np.bool_)
@@ -844,19 +829,6 @@ def test_step_gains_are_the_consistency_and_support_the_step_adds():
         after = _naive_polygon(B, cls, W[:m], C[:m], 1.7, 1.0).sum()
         sup = _support(W[:m], C[:m], m, M, 0.15, 0.05) - _support(V, closed, 4, M, 0.15, 0.05)
         assert gains[s] == pytest.approx(after - before + 0.5 * sup)
-        # the gain's variance under "explains nothing": its changed pixels (each +-1) and the
-        # squared boundary terms of the candidate lines it explains anew or no longer
-        changed = _naive_polygon(B, cls, W[:m], C[:m], 1.7, 1.0) != _naive_polygon(
-            B, cls, V, closed, 1.7, 1.0
-        )
-        lines = [
-            (0.5 * M[r, 4]) ** 2
-            for r in range(len(M))
-            if (_support(W[:m], C[:m], m, M[r : r + 1], 0.15, 0.05) > 0)
-            != (_support(V, closed, 4, M[r : r + 1], 0.15, 0.05) > 0)
-        ]
-        assert spread[s] == pytest.approx(changed.sum() + sum(lines))
-    assert spread[0] > 0 and spread[:3].min() >= 0
 
 
 def _railed_corridor(h=1.75, c=0.75, half=1.1, rail=0.95):
