@@ -34,6 +34,9 @@ orientation map; the same steps and priors for every place):
    the upper lines at each ``c`` (the height where the sides' wall-ceiling lines fall on the
    floor lines' walls) plus, when estimated, a prior from typical ceiling heights; the height
    is then measured from the upper lines on that box's walls, and the boxes at it are searched.
+   Estimated, the step takes a floor line for a wall's foot only where it is the lowest of its
+   wall: a nearer floor line at its azimuths, with wall between them on the orientation map,
+   takes its pixels there (a rail on the wall is not its foot; :func:`_lowest_on_wall`).
 4. **Score.** Each edge pixel's ray meets one surface of a box; the pixel is consistent when
    its line's class can lie there (a vertical line on a wall; a line along ``a`` on the floor,
    the ceiling or a wall ``b = const``; along ``b`` likewise). The box of most consistent pixels
@@ -876,15 +879,95 @@ def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutCon
     lines placing walls too (a wall nearer than the camera height has its floor boundary below
     the mirror's view; clutter hides others).
     """
-    ceilings, observed = _ceiling_hypotheses(cands, h, config)
+    known = config.ceiling_height_m is not None
+    # estimated, the step's floor lines are the lowest of their walls (:func:`_lowest_on_wall`)
+    step = cands if known else _lowest_on_wall(cands, h, orient, config)
+    ceilings, observed = _ceiling_hypotheses(step, h, config)
     if observed and len(ceilings) > 1:
-        known = config.ceiling_height_m is not None
         prior = None if known else _ceiling_prior(ceilings, h, config) * len(B)
-        box, _, c = _best_box_at(cands, B, cls, h, ceilings, True, config, False, prior, orient)
+        box, _, c = _best_box_at(step, B, cls, h, ceilings, True, config, False, prior, orient)
         if not known:
             c = _refine_ceiling(cands, box, c, config)
         ceilings = np.array([c])
     return _best_box_at(cands, B, cls, h, ceilings, observed, config, orient=orient, corners=True)
+
+
+def _lowest_on_wall(cands, h: float, orient, config: LayoutConfig) -> list[_Candidate]:
+    """The candidates with each floor candidate's weight less the pixels of the nearer floor
+    candidates of its side that lie at its azimuths with a wall between them; those left with
+    no weight are dropped (the ceiling step's floor lines, :func:`_best_box`).
+
+    A wall-floor boundary is the lowest horizontal line of its wall at its azimuths (Delage,
+    Lee and Ng 2006's floor-wall boundary, the lowest edge of the wall in each image column;
+    Lee, Hebert and Kanade 2009's walls, whose sweeps below the horizon stop at their lowest
+    line): at one azimuth, above a floor line that is a wall's foot is that wall, so a farther
+    floor candidate at the same azimuth (higher in the image) is a line on the wall (a rail, a
+    board's lower edge, read at ``h / (h - z)`` times the wall's distance) and cannot be that
+    wall's floor boundary. When the nearer line is a free-standing object's foot, the farther
+    may be the wall's, seen over the object: then the floor shows between them. So a nearer
+    candidate contradicts a farther one only where Lee et al.'s orientation map
+    (``orient``, :func:`_orientation_evidence`) labels more of the directions between them
+    (their azimuths in common, the floor between the two distances, each beyond the other's
+    merge tolerance) as the side's wall than as floor; with no map, or no labelled direction
+    between them, nothing is taken. As :func:`_discount_contradicted` counts, each
+    contradicting pixel takes one of the farther line's own over their common azimuths (the
+    pixels of each taken evenly over its azimuths). No constant is added.
+
+    The box search gets the candidates unchanged (its score decides between a wall and what
+    stands before it); only the ceiling step, whose walls and floor/ceiling pairs take a floor
+    line for a wall's foot, takes the lowest. ``h`` is the camera height (m).
+    """
+    floor = [i for i, c in enumerate(cands) if not c.ceiling]
+    if len(floor) < 2 or orient is None:
+        return cands
+    samples, labels = orient
+    down = (samples[:, 2] < 0) & (labels > 0)
+    S, labels_down = samples[down], labels[down]
+    on_floor = S[:, :2] * (h / -S[:, 2])[:, None]  # (a, b) where each direction meets the floor
+    weight = {}
+    for axis in (0, 1):  # a wall along a (b = offset, labelled 3 on the map) or along b (2)
+        wall_label = 3 if axis == 0 else 2
+        for sign in (1.0, -1.0):
+            mine = [i for i in floor if cands[i].axis == axis and cands[i].offset * sign > 0]
+            if len(mine) < 2:
+                continue
+            perp = on_floor[:, 1 - axis] * sign
+            ahead = perp > 0
+            az = np.arctan2(on_floor[ahead, axis], perp[ahead])  # from the wall's normal
+            perp, lab = perp[ahead], labels_down[ahead]
+            d = np.array([abs(cands[i].offset) for i in mine])
+            w = np.array([cands[i].weight for i in mine], np.float64)
+            a0 = np.arctan2([cands[i].lo for i in mine], d)
+            a1 = np.arctan2([cands[i].hi for i in mine], d)
+            span = np.maximum(a1 - a0, 1e-9)
+            tol = np.maximum(config.merge_m, config.merge_rel * d)
+            for u, i in enumerate(mine):
+                covered, lost = [], 0.0
+                for k in np.flatnonzero(d + tol < d[u] - tol[u]):
+                    z0, z1 = max(a0[u], a0[k]), min(a1[u], a1[k])
+                    if z1 <= z0:
+                        continue
+                    gap = (perp > d[k] + tol[k]) & (perp < d[u] - tol[u])
+                    seen = lab[gap & (az >= z0) & (az <= z1)]
+                    if np.count_nonzero(seen == wall_label) > np.count_nonzero(seen == 1):
+                        covered.append((z0, z1))
+                        lost += w[k] * (z1 - z0) / span[k]  # its pixels there
+                if not covered:
+                    continue
+                covered.sort()
+                share, reach = 0.0, a0[u]  # of this line's azimuths under a contradicting line
+                for z0, z1 in covered:
+                    if z1 > reach:
+                        share += z1 - max(z0, reach)
+                        reach = z1
+                weight[i] = int(round(w[u] - min(w[u] * share / span[u], lost)))
+    if not weight:
+        return cands
+    return [
+        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line) if i in weight else c
+        for i, c in enumerate(cands)
+        if weight.get(i, 1) > 0
+    ]
 
 
 def _refine_ceiling(cands, box, c: float, config: LayoutConfig) -> float:

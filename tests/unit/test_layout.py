@@ -913,6 +913,54 @@ def test_an_estimated_ceiling_places_no_wall_by_upper_lines_alone():
     assert np.ptp(layout.floor_polygon[:, 1]) == pytest.approx(2 * half, rel=0.05)  # across
 
 
+def test_the_ceiling_steps_floor_lines_are_the_lowest_of_their_wall():
+    # building 1's 1.8 m corridors: a rail 0.9 m up the wall, read as a floor line at twice the
+    # wall's distance, outweighs the wall's own foot (seen only obliquely); where the two lie
+    # at the same azimuths with wall between them on the orientation map, the rail is not that
+    # wall's foot. With floor between them (a wall seen over a low object) it may be: kept.
+    from pipeline.layout import _Candidate, _lowest_on_wall
+
+    config, h = LayoutConfig(), 1.6
+    rad = np.radians
+
+    def along(d, deg0, deg1):  # the extent along the wall b = d of the azimuths deg0..deg1
+        return d * math.tan(rad(deg0)), d * math.tan(rad(deg1))
+
+    foot = _Candidate(0, 1.0, *along(1.0, 40.0, 70.0), 30, False, 0)
+    rail = _Candidate(0, 2.0, *along(2.0, -60.0, 60.0), 120, False, 1)
+    other = _Candidate(0, -2.0, *along(2.0, -60.0, 60.0), 50, False, 2)  # the other wall
+    upper = _Candidate(0, 2.5, *along(2.5, -60.0, 60.0), 80, True, 3)
+    cands = [foot, rail, other, upper]
+    # the orientation map's directions whose floor point lies between the two lines (b from
+    # 1.2 to 1.8 m) at 42-58 deg, and others before the foot and beyond the rail
+    az, b = np.meshgrid(rad(np.arange(42.0, 59.0, 2.0)), np.arange(1.2, 1.81, 0.1))
+    between = np.stack([b * np.tan(az), b, np.full(b.shape, -h)], axis=-1).reshape(-1, 3)
+    elsewhere = np.array([[0.3, 0.6, -h], [1.0, 3.0, -h], [-0.5, 0.8, -h]])
+    samples = np.concatenate([between, elsewhere])
+    samples /= np.linalg.norm(samples, axis=1, keepdims=True)
+
+    def weights(wall_between: bool):
+        labels = np.full(len(samples), 1, np.int8)  # floor
+        labels[: len(between)] = 3 if wall_between else 1  # the wall b = const, or floor
+        out = _lowest_on_wall(cands, h, (samples, labels), config)
+        return {x.line: x.weight for x in out}
+
+    walled = weights(True)
+    # the rail loses the foot's pixels at their common azimuths (40-60 deg: 20 of the foot's
+    # 30 deg, 20 of its own 120): min(120 * 20 / 120, 30 * 20 / 30) = 20
+    assert walled == {0: 30, 1: 100, 2: 50, 3: 80}
+    assert weights(False) == {0: 30, 1: 120, 2: 50, 3: 80}  # floor between: a wall beyond
+    assert _lowest_on_wall(cands, h, None, config) is cands  # no map: nothing taken
+    # the rail wholly under a heavier foot at its azimuths: nothing of it left, dropped
+    wide = _Candidate(0, 1.0, *along(1.0, -65.0, 65.0), 400, False, 0)
+    az, b = np.meshgrid(rad(np.arange(-58.0, 59.0, 4.0)), np.arange(1.2, 1.81, 0.1))
+    samples = np.stack([b * np.tan(az), b, np.full(b.shape, -h)], axis=-1).reshape(-1, 3)
+    samples /= np.linalg.norm(samples, axis=1, keepdims=True)
+    labels = np.full(len(samples), 3, np.int8)
+    out = _lowest_on_wall([wide, rail, upper], h, (samples, labels), config)
+    assert [x.line for x in out] == [0, 3]
+
+
 def test_paired_boundaries_count_an_upper_line_alone_only_where_no_floor_line_is_in_view():
     from pipeline.layout import _boundary_support, _Candidate
 
