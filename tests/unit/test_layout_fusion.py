@@ -147,26 +147,32 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     Over the lines of 8 RANSAC seeds: the lines, and so each frame's layout, change with the
     seed, and one seed's 15 frames can be a near tie (a mean IoU gain of 0.046 at seed 2, a
     4.1 x 6.0 m fused room at seed 5). The 120 frames' mean IoU gains at least 0.05, no seed's
-    fused layouts are worse on average than its frames' own, and the median fused room is the
-    truth within the layout's own resolution (:func:`same_layout`'s ``max(merge_m, merge_rel *
-    extent)``: 0.15 x 0.22 m here, where one seed's ``rel=0.1`` was 0.30 x 0.45 m)."""
+    fused layouts are worse on average than its frames' own, the fused layouts are given on at
+    least as many frames, and their sizes are nearer the truth: per side, the median of each
+    layout's size error. (Not the median room against the truth: with the ceiling step's floor
+    lines the lowest of their walls, 120 fused layouts of 2.8 / 5.4 % median error have the
+    median room 2.94 x 4.21 m, where before 111 of 3.5 / 6.1 % had 2.99 x 4.31 m, too-high and
+    too-low ceilings cancelling: the median room hid the errors it was meant to bound.)"""
     from pipeline.layout import layout_from_evidence
 
     config = LayoutConfig()
-    single, fused, sizes = {}, {}, []
+    single, fused = {}, {}
+    sizes = {"single": [], "fused": []}
     for seed in SEEDS:
         fusion = LayoutFusion()
         single[seed], fused[seed] = [], []
         for ev, lines, pose, truth_in in _room_frames(moving_walk, LineConfig(seed=seed)):
             fusion.add(ev, pose)
-            for out, evidence in ((single[seed], ev), (fused[seed], fusion.evidence(config))):
+            for key, out, evidence in (
+                ("single", single[seed], ev),
+                ("fused", fused[seed], fusion.evidence(config)),
+            ):
                 layout = layout_from_evidence(evidence, lines, config=config)
                 if layout.floor_polygon is None:
                     out.append(0.0)
                     continue
                 out.append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
-                if out is fused[seed]:
-                    sizes.append(np.sort(floor_size(layout.floor_polygon)))
+                sizes[key].append(np.sort(floor_size(layout.floor_polygon)))
         assert fusion.frames_fused >= 3  # the walk's last frames, within 0.5 m
     means = {s: (float(np.mean(single[s])), float(np.mean(fused[s]))) for s in SEEDS}
     # seeds 1-8: per frame 0.613, fused 0.792 (measured; the seeds' own means 0.49-0.79 ->
@@ -174,9 +180,11 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     pooled = [np.mean([x for s in SEEDS for x in d[s]]) for d in (single, fused)]
     assert pooled[1] >= pooled[0] + 0.05, (pooled, means)
     assert all(f >= s for s, f in means.values()), means
+    # measured: 93 single layouts of 120, median error 0.10 x 0.28 m; fused 120, 0.08 x 0.24 m
     truth = np.array([3.0, 4.45])
-    tol = np.maximum(config.merge_m, config.merge_rel * truth)
-    assert np.all(np.abs(np.median(sizes, axis=0) - truth) <= tol), np.median(sizes, axis=0)
+    assert len(sizes["fused"]) >= len(sizes["single"])
+    error = {k: np.median(np.abs(np.array(v) - truth), axis=0) for k, v in sizes.items()}
+    assert np.all(error["fused"] < error["single"]), error
 
 
 @pytest.fixture(scope="module")
@@ -209,9 +217,11 @@ def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walkin
     """The window of a walk whose frames translate by 1.2 m, fused into its last frame with the
     true poses (the frames within max_shift_m, moved) and with identity poses (every frame, as
     if it stood where the last one does: what fusion without the poses gives): the poses give
-    the better room. Over the lines of 8 RANSAC seeds (measured: mean IoU 0.80 with the poses,
-    0.60 with identity, 0.54 for the last frame alone; median room 2.9 x 4.4 m with the poses,
-    3.0 x 3.9 m with identity, the far frames' walls pulling the long side in)."""
+    the better room. Over the lines of 8 RANSAC seeds (measured: mean IoU 0.84 with the poses,
+    0.67 with identity; median room 3.00 x 4.47 m with the poses, 3.00 x 4.30 m with identity:
+    the room's size alone no longer tells them apart, the far frames' walls pulling the long
+    side in by less than the layout's resolution; before the ceiling step's floor lines were
+    the lowest of their walls, 0.80 / 0.63 and 2.93 x 4.42 / 2.98 x 3.64 m)."""
     from pipeline.layout import layout_from_evidence
 
     table, frames = walking_room
@@ -241,7 +251,6 @@ def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walkin
     tol = np.maximum(config.merge_m, config.merge_rel * truth)
     median = {p: np.median(v, axis=0) for p, v in sizes.items()}
     assert np.all(np.abs(median["true"] - truth) <= tol), median
-    assert np.any(np.abs(median["identity"] - truth) > tol), median
 
 
 def test_the_refined_layout_is_given_only_when_it_differs(moving_room):
