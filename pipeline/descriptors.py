@@ -91,8 +91,8 @@ class LisDescriber:
     lines, vanishing
         Tunables of the two first stages.
     lis
-        The grid's other settings (``reference_deg``; ``elevation_deg`` given is kept, None is the
-        camera's field of view); its ``n`` is ``n``.
+        The grid's other settings (``reference_deg``, ``binning``; ``elevation_deg`` given is
+        kept, None is the camera's field of view); its ``n`` is ``n``.
     rings : (k0, k1), optional
         Bin only the rings ``k0 <= ring < k1`` (the rest 0, each descriptor normalised over
         these: :func:`pipeline.lis.restrict_rings`): the rings a place model and this camera
@@ -147,7 +147,7 @@ class LisDescriber:
                 f"[place.lis] elevation_deg: {why}: set it to a band this camera sees "
                 '("" for its own field of view)'
             )
-        self.config = LisConfig(n=n, elevation_deg=band, reference_deg=lis.reference_deg)
+        self.config = replace(lis, n=n, elevation_deg=band)
         self.lis_setting = replace(lis, n=n)
         if rings is None:
             rings = overlap_rings(band, n, self.field_of_view)

@@ -41,6 +41,21 @@ Three histograms of ``4n * n`` bins count the edge pixels of the lines of each k
 (the paper's equation (5) divides by all edges; inside the band, a camera that sees more of the
 sphere than the band gives the same values as one that sees just the band).
 
+**Soft bins** (``binning = "soft"``, the default; *choice*: the paper's LIS bins hard, each
+edge pixel counted in the one bin it falls in, ``binning = "hard"``): each edge point's weight
+is shared linearly between the two sectors whose centres are nearest (circular) and the two
+rings whose centres are nearest, the spatial part of SIFT's trilinear interpolation (Lowe,
+IJCV 2004, section 6.1; :func:`pipeline.kernels.lis._soft_histogram`). A hard bin moves a whole
+count to the next bin when a line shifts by a fraction of a degree across a bin edge (image
+noise, the image size, the lines' RANSAC seed, a turn of the head); a soft one moves it by that
+fraction. The population is the same: the points inside the band, each adding exactly 1 (the
+share a point between the band's edge and its edge ring's centre would give to a ring beyond
+the band goes to the edge ring), so the normalisation over the band, the ring restriction of
+two cameras (:func:`restrict_rings`) and the quadrant shifts are as with hard bins; a point
+outside the band counts nothing, as before. A model records its binning (``[place.lis]
+binning``); a model of the other binning is refused
+(:meth:`pipeline.place.PlaceModel.check_settings`).
+
 Layout of ``values`` (``3 * 4n * n`` float64): ``[h_VVP, h_HVP, h_nal]``, each sector-major
 (``bin = sector * n + ring``, ring 0 the lowest elevation). Sectors run in increasing azimuth
 ``atan2(b . e2, b . e1)`` (:func:`sphere_axes`) from the *rotation reference* ``theta``
@@ -76,6 +91,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.kernels.lis import _soft_histogram
 from pipeline.lines import BearingTable, LineSet
 from pipeline.tunables import check_ranges, tunable
 from pipeline.vanishing import HORIZONTAL_1, VanishingPoints
@@ -94,6 +110,8 @@ FOV_RING_SLACK = 0.5
 #: model to classify the camera's frames (:func:`check_field_of_view`; the reasons and the
 #: measurement in docs/place.md)
 MIN_OVERLAP_DEG = 15.0
+#: how :func:`describe` bins an edge point (:attr:`LisConfig.binning`; module docstring)
+BINNINGS = ("soft", "hard")
 
 
 @dataclass(frozen=True)
@@ -116,16 +134,25 @@ class LisConfig:
         without a horizontal vanishing point, degrees (module docstring; 22.5: the rotation
         walk's distance 0.33 of the between-place distance against 0.57 for the paper's
         reference, when it was the only reference); 0: the paper's sector of most vertical edges.
+    binning
+        ``"soft"`` (default): each edge point shared bilinearly between its two nearest sectors
+        and two nearest rings (SIFT's interpolation); ``"hard"``: the paper's, each point in the
+        bin it falls in (module docstring, :data:`BINNINGS`).
     """
 
     n: int = 8
     elevation_deg: tuple[float, float] | None = HORIZON_BAND_DEG
     reference_deg: float = tunable(22.5, ge=0, lt=360)
+    binning: str = "soft"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n, int | np.integer) and 1 <= self.n <= 64):
             raise ValueError(f"LIS n must be an integer in 1..64, got {self.n!r}")
         check_ranges(self)
+        if self.binning not in BINNINGS:
+            raise ValueError(
+                f"LIS binning: expected one of {', '.join(BINNINGS)}, got {self.binning!r}"
+            )
         band = self.elevation_deg
         if band is not None:
             try:
@@ -408,18 +435,49 @@ def describe(
     if theta is None and config.reference_deg > 0:
         theta = reference_angle(ang[(kind == 0) & inside], config.reference_deg)
     if theta is not None:
-        sector = np.floor((ang - theta) * (S / (2.0 * math.pi))).astype(np.int64) % S
-        idx = kind[inside] * bins + sector[inside] * n + ring[inside]
-        hist = np.bincount(idx, minlength=3 * bins).astype(np.float64)
+        hist = _histogram(config.binning, el, ang, kind, inside, ring, r0, r1, n, theta)
         return LisDescriptor(hist * (100.0 / total), math.degrees(theta) % 360.0, n)
-    sector = np.floor(ang * (S / (2.0 * math.pi))).astype(np.int64) % S
-    idx = kind[inside] * bins + sector[inside] * n + ring[inside]
-    hist = np.bincount(idx, minlength=3 * bins).astype(np.float64).reshape(3, S, n)
+    hist = _histogram(config.binning, el, ang, kind, inside, ring, r0, r1, n, 0.0)
+    hist = hist.reshape(3, S, n)
     vertical_per_sector = hist[0].sum(axis=1)
     ref = int(np.argmax(vertical_per_sector)) if vertical_per_sector.any() else 0
     hist = np.roll(hist, -ref, axis=1)
     values = hist.reshape(-1) * (100.0 / total)
     return LisDescriptor(values, ref * 360.0 / S, n)
+
+
+def _histogram(
+    binning: str,
+    el: np.ndarray,
+    ang: np.ndarray,
+    kind: np.ndarray,
+    inside: np.ndarray,
+    ring: np.ndarray,
+    r0: float,
+    r1: float,
+    n: int,
+    theta: float,
+) -> np.ndarray:
+    """(3 * 4n * n,) float64 the edge counts of the points ``inside`` the band, sector 0 from
+    ``theta`` (radians): ``"hard"`` each point's count in its bin (``ring`` its ring), ``"soft"``
+    shared between the four nearest bins (:func:`pipeline.kernels.lis._soft_histogram`). Each
+    point inside adds 1 either way."""
+    S = 4 * n
+    bins = S * n
+    if binning == "soft":
+        return _soft_histogram(
+            np.ascontiguousarray(el, dtype=np.float64),
+            np.ascontiguousarray(ang, dtype=np.float64),
+            np.ascontiguousarray(kind, dtype=np.int64),
+            np.ascontiguousarray(inside, dtype=np.bool_),
+            float(r0),
+            float(r1),
+            int(n),
+            float(theta),
+        )
+    sector = np.floor((ang - theta) * (S / (2.0 * math.pi))).astype(np.int64) % S
+    idx = kind[inside] * bins + sector[inside] * n + ring[inside]
+    return np.bincount(idx, minlength=3 * bins).astype(np.float64)
 
 
 #: the frame's vertical vanishing point and ``down`` within this angle, degrees, are one vertical
@@ -590,6 +648,7 @@ def distances(query, train) -> np.ndarray:
 
 
 __all__ = [
+    "BINNINGS",
     "FOV_AZIMUTH_STEP_DEG",
     "FOV_RING_SLACK",
     "HORIZON_BAND_DEG",

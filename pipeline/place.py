@@ -384,6 +384,7 @@ class PlaceModel:
                 isinstance(v, dict) for v in settings.values()
             ):
                 raise ValueError("settings are not tables of values")
+            settings = _settings_as_made(settings)
             if arrays["classes"].dtype.kind != "U":
                 raise ValueError("classes are not strings")
             return cls(
@@ -471,6 +472,24 @@ class PlaceModel:
                         f"{here} here: set it back, or make the model again with these "
                         "settings (omnihelm train)"
                     )
+
+
+#: settings added after models were saved without them, by section: the value every model that
+#: does not record one was made with (``[place.lis] binning``: the hard bins of the paper until
+#: the soft bins, docs/place.md), so that :meth:`PlaceModel.check_settings` refuses such a model
+#: under the new default instead of reading it as made with it
+SETTINGS_BEFORE: dict[str, dict] = {"place.lis": {"binning": "hard"}}
+
+
+def _settings_as_made(settings: dict) -> dict:
+    """``settings`` of a loaded model with :data:`SETTINGS_BEFORE` filled in where a section
+    it records lacks the key (a new dict)."""
+    out = {section: dict(values) for section, values in settings.items()}
+    for section, defaults in SETTINGS_BEFORE.items():
+        if section in out:
+            for key, value in defaults.items():
+                out[section].setdefault(key, value)
+    return out
 
 
 def _band_array(band: tuple[float, float] | None) -> np.ndarray:

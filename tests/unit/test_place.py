@@ -253,6 +253,32 @@ def test_other_settings_are_refused_naming_the_setting(config, expected):
     PlaceRecognizer(m, table, made)  # its own settings: accepted
 
 
+def test_a_model_of_the_other_binning_is_refused_in_one_line(tmp_path):
+    """[place.lis] binning is recorded; a model made with hard bins is refused by a stage
+    with soft ones and back; a model saved before the setting existed (no ``binning`` in its
+    settings) was made with hard bins and reads back as such."""
+    hard = PlaceConfig(lis=LisConfig(n=2, binning="hard"))
+    soft = PlaceConfig(lis=LisConfig(n=2))
+    assert soft.lis.binning == "soft" and soft.model_settings()["place.lis"]["binning"] == "soft"
+    for made, here in ((hard, soft), (soft, hard)):
+        m = model(settings=made.model_settings())
+        want = f'binning = "{made.lis.binning}", but it is "{here.lis.binning}" here'
+        with pytest.raises(ModelError, match=want) as exc:
+            m.check_settings(here)
+        assert "\n" not in str(exc.value)
+        m.check_settings(made)
+    old = soft.model_settings()
+    del old["place.lis"]["binning"]
+    model(settings=old).save(tmp_path / "old.npz")
+    back = PlaceModel.load(tmp_path / "old.npz")
+    assert back.settings["place.lis"]["binning"] == "hard"
+    back.check_settings(hard)
+    with pytest.raises(ModelError, match=r'\[place.lis\] binning = "hard", but it is "soft"'):
+        PlaceRecognizer(back, BearingTable.from_calibration(calib()), soft)
+    with pytest.raises(ValueError, match="LIS binning: expected one of soft, hard"):
+        LisConfig(binning="trilinear")
+
+
 def test_a_setting_the_model_has_and_the_stage_not_is_named():
     settings = PlaceConfig(lis=LisConfig(n=2)).model_settings()
     settings["lines"]["retired"] = 3

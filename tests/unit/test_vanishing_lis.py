@@ -123,8 +123,11 @@ def test_no_lines_and_bad_gravity():
 
 
 # ------------------------------------------------------------------ LIS
-def naive_lis(pixels, kinds, n, cx, cy, r0, r1, theta=0.0):
-    """Bin by bin with plain loops: (3, 4n, n) counts, sectors from the angle ``theta``."""
+def naive_lis(pixels, kinds, n, cx, cy, r0, r1, theta=0.0, binning="hard"):
+    """Bin by bin with plain loops: (3, 4n, n) counts, sectors from the angle ``theta``.
+    ``"soft"``: each point inside the band gives every bin ``max(0, 1 - distance)`` of its
+    weight in each axis, the distance from the bin's centre in bin widths (circular in
+    azimuth; the ring coordinate clipped to the centres of the band's edge rings)."""
     S = 4 * n
     h = np.zeros((3, S, n))
     for (u, v), k in zip(pixels, kinds, strict=True):
@@ -132,13 +135,24 @@ def naive_lis(pixels, kinds, n, cx, cy, r0, r1, theta=0.0):
         a = (math.atan2(v - cy, u - cx) - theta) % (2 * math.pi)
         ring = int((r - r0) // ((r1 - r0) / n))
         sector = int(a // (2 * math.pi / S)) % S
-        if 0 <= ring < n:
+        if not 0 <= ring < n:
+            continue
+        if binning == "hard":
             h[k, sector, ring] += 1
+            continue
+        x = a / (2 * math.pi / S)
+        y = min(max((r - r0) / ((r1 - r0) / n) - 0.5, 0.0), n - 1.0)
+        for s in range(S):
+            dx = abs(x - (s + 0.5)) % S
+            wx = max(0.0, 1.0 - min(dx, S - dx))
+            for j in range(n):
+                h[k, s, j] += wx * max(0.0, 1.0 - abs(y - j))
     return h
 
 
-@pytest.mark.parametrize("n", [2, 4, 8, 16])
-def test_lis_matches_the_naive_histogram(n):
+@pytest.mark.parametrize("binning", ["hard", "soft"])
+@pytest.mark.parametrize("n", [1, 2, 4, 8, 16])
+def test_lis_matches_the_naive_histogram(n, binning):
     rng = np.random.default_rng(n)
     cx, cy, r0, r1 = 320.3, 240.7, 50.0, 220.0
     lengths = rng.integers(5, 40, 30)
@@ -148,11 +162,11 @@ def test_lis_matches_the_naive_histogram(n):
     pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
     labels = rng.integers(0, 4, 30).astype(np.int8)
     ls = line_set(rng.normal(size=(30, 3)), lengths, pixels, bearings=sphere(r, a, r0, r1))
-    cfg = LisConfig(n=n, elevation_deg=BAND, reference_deg=0.0)
+    cfg = LisConfig(n=n, elevation_deg=BAND, reference_deg=0.0, binning=binning)
     d = describe(ls, labels, cfg)
     assert d.values.shape == (descriptor_size(n),) == (3 * 4 * n * n,)
     kinds = np.repeat(np.array([2, 0, 1, 1])[labels], lengths)
-    h = naive_lis(pixels, kinds, n, cx, cy, r0, r1)
+    h = naive_lis(pixels, kinds, n, cx, cy, r0, r1, binning=binning)
     ref = int(np.argmax(h[0].sum(axis=1)))
     # 100 x the bin's edges / the edges inside the band
     expect = np.roll(h, -ref, axis=1).reshape(-1) * 100.0 / h.sum()
@@ -173,8 +187,9 @@ def naive_reference(angles, width_deg):
     return best, best_count
 
 
+@pytest.mark.parametrize("binning", ["hard", "soft"])
 @pytest.mark.parametrize("n", [2, 8])
-def test_lis_with_the_arc_reference_matches_the_naive_histogram(n):
+def test_lis_with_the_arc_reference_matches_the_naive_histogram(n, binning):
     rng = np.random.default_rng(10 + n)
     cx, cy, r0, r1 = 320.3, 240.7, 50.0, 220.0
     lengths = rng.integers(5, 40, 30)
@@ -187,14 +202,46 @@ def test_lis_with_the_arc_reference_matches_the_naive_histogram(n):
     a[kinds == 0] = rng.normal(2.0, 0.15, int((kinds == 0).sum()))  # verticals around 115 deg
     pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
     ls = line_set(rng.normal(size=(30, 3)), lengths, pixels, bearings=sphere(r, a, r0, r1))
-    d = describe(ls, labels, LisConfig(n=n, elevation_deg=BAND))
+    d = describe(ls, labels, LisConfig(n=n, elevation_deg=BAND, binning=binning))
     start, count = naive_reference(a[kinds == 0], 22.5)
     # the arc found holds as many vertical pixels as the best, to the histogram's 0.5 deg
     found = int(np.sum((np.degrees(a[kinds == 0]) - d.orientation_deg) % 360 < 22.5))
     assert found >= count - int(np.sum(np.abs(np.degrees(a[kinds == 0]) % 360 - start) < 1.0))
     assert abs(d.orientation_deg - start) < 2.0
-    expect = naive_lis(pixels, kinds, n, cx, cy, r0, r1, math.radians(d.orientation_deg))
+    theta = math.radians(d.orientation_deg)
+    expect = naive_lis(pixels, kinds, n, cx, cy, r0, r1, theta, binning)
     assert np.allclose(d.values, expect.reshape(-1) * 100.0 / P)
+
+
+@pytest.mark.parametrize("n", [2, 8])
+def test_soft_bins_move_by_the_fraction_a_line_moves_across_a_bin_edge(n):
+    """Edge points on the edges between sectors and between rings, moved by 0.001 of a bin
+    across them: hard bins move every count to the next bin (L1 up to 200, less where one
+    point's move fills the bin another's leaves), soft bins by about that fraction (each
+    point's weight shared between the bins both sides)."""
+    rng = np.random.default_rng(20 + n)
+    S = 4 * n
+    cx, cy, r0, r1 = 320.0, 240.0, 50.0, 220.0
+    lengths = np.full(12, 10)
+    P = int(lengths.sum())
+    sector = rng.integers(0, S, P)
+    ring = rng.integers(1, n, P) if n > 1 else np.zeros(P, int)
+    labels = np.zeros(12, np.int8)  # non-aligned: no rotation reference moves with them
+    cfg = {
+        b: LisConfig(n=n, elevation_deg=BAND, reference_deg=0.0, binning=b)
+        for b in ("hard", "soft")
+    }
+    out = {b: [] for b in cfg}
+    for eps in (-1e-3, 1e-3):
+        a = (sector + eps) * (2 * math.pi / S)
+        r = r0 + (ring + eps) * ((r1 - r0) / n) if n > 1 else np.full(P, (r0 + r1) / 2)
+        pixels = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
+        ls = line_set(rng.normal(size=(12, 3)), lengths, pixels, bearings=sphere(r, a, r0, r1))
+        for b, c in cfg.items():
+            out[b].append(describe(ls, labels, c).values)
+    assert l1(*out["hard"]) > 100.0
+    assert l1(*out["soft"]) < 1.0
+    assert out["soft"][0].sum() == pytest.approx(100.0)
 
 
 def test_lis_arc_reference_follows_any_turn():
