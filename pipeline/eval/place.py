@@ -294,9 +294,16 @@ def scores(truth: np.ndarray, pred: np.ndarray, classes=CLASSES) -> dict:
     }
 
 
-def shares(labels: np.ndarray) -> dict[str, float]:
+def shares(labels: np.ndarray, classes=CLASSES) -> dict[str, float]:
     """% of frames per class."""
-    return {c: float(100.0 * np.mean(labels == c)) for c in CLASSES}
+    return {c: float(100.0 * np.mean(labels == c)) for c in classes}
+
+
+def walk_classes(*walks: WalkFrames) -> tuple[str, ...]:
+    """:data:`CLASSES` and, after them, any other place the walks visit (a building with an
+    outdoor entrance: its survey walks it), so that every frame is scored."""
+    seen = set().union(*(set(map(str, w.places)) for w in walks))
+    return CLASSES + tuple(sorted(seen - set(CLASSES)))
 
 
 def between_place_population(
@@ -371,8 +378,8 @@ def _walk(cfg: PlaceEvalConfig, name: str, mapper: Mapper | None = None, **kw) -
     return frames
 
 
-def _method_row(name: str, size: int, ms: np.ndarray, sc: dict) -> dict:
-    return {"name": name, "size": size, "ms_median": float(np.median(ms)), **sc}
+def _method_row(name: str, size: int, ms: np.ndarray) -> dict:
+    return {"name": name, "size": size, "ms_median": float(np.median(ms))}
 
 
 def run(
@@ -422,19 +429,24 @@ def run(
     d_rot = describe_lis(rot, cfg.ns)[0] + describe_baselines(rot)
 
     say("1-NN classification and the temporal filter")
+    classes = walk_classes(train, stream, rot, tilt)
+
+    def scored(truth: np.ndarray, pred: np.ndarray, t_s: np.ndarray, row: dict) -> dict:
+        row |= scores(truth, pred, classes)
+        row["filtered"] = scores(truth, temporal_filter_labels(pred, t_s, classes), classes)
+        return row
+
     methods = []
     for tr, te in zip(d_train, d_test, strict=True):
         pred, _ = nearest_labels(te, tr, train.places)
         ms = np.concatenate([tr.ms, te.ms])
-        row = _method_row(te.name, te.size, ms, scores(test.places, pred))
-        row["filtered"] = scores(test.places, temporal_filter_labels(pred, test.t_s))
-        methods.append(row)
+        methods.append(scored(test.places, pred, test.t_s, _method_row(te.name, te.size, ms)))
     stream_rows = []
     for tr, te in zip(lis_train, lis_stream, strict=True):
         pred, _ = nearest_labels(te, tr, train.places)
-        row = _method_row(te.name, te.size, te.ms, scores(stream.places, pred))
-        row["filtered"] = scores(stream.places, temporal_filter_labels(pred, stream.t_s))
-        stream_rows.append(row)
+        stream_rows.append(
+            scored(stream.places, pred, stream.t_s, _method_row(te.name, te.size, te.ms))
+        )
 
     say("rotation sweep")
     rotation = {"angles_deg": [10.0 * k for k in range(len(rot))], "place": str(rot.places[0])}
@@ -467,8 +479,7 @@ def run(
         pred, _ = nearest_labels(te, tr, train.places)
         err = _angle_deg(vertical, truth_up)
         found = np.isfinite(err)
-        row = _method_row(f"{lis_key}-{prior}", te.size, te.ms, scores(tilt.places, pred))
-        row["filtered"] = scores(tilt.places, temporal_filter_labels(pred, tilt.t_s))
+        row = scored(tilt.places, pred, tilt.t_s, _method_row(f"{lis_key}-{prior}", te.size, te.ms))
         row["vertical_vp_error_deg_median"] = float(np.median(err[found])) if found.any() else None
         row["vertical_vp_error_deg_p90"] = (
             float(np.percentile(err[found], 90)) if found.any() else None
@@ -477,9 +488,7 @@ def run(
         tilt_rows.append(row)
     for tr, te in zip(base_train, describe_baselines(tilt), strict=True):
         pred, _ = nearest_labels(te, tr, train.places)
-        row = _method_row(te.name, te.size, te.ms, scores(tilt.places, pred))
-        row["filtered"] = scores(tilt.places, temporal_filter_labels(pred, tilt.t_s))
-        tilt_rows.append(row)
+        tilt_rows.append(scored(tilt.places, pred, tilt.t_s, _method_row(te.name, te.size, te.ms)))
     tilt_tilt = np.degrees(
         np.arccos(np.clip(tilt.up_cam_truth @ np.array([0.0, 0.0, -1.0]), -1, 1))
     )
@@ -512,10 +521,10 @@ def run(
     ]
     return {
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
-        "classes": list(CLASSES),
+        "classes": list(classes),
         "shares": {
-            "train": shares(train.places),
-            "test": shares(test.places),
+            "train": shares(train.places, classes),
+            "test": shares(test.places, classes),
             "paper_train": PAPER_SHARES["train"],
             "paper_test": PAPER_SHARES["test"],
             "frames": {

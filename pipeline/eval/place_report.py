@@ -22,6 +22,10 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100.0 * x:5.1f}"
 
 
+def _share(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1f}"
+
+
 def _table(header: list[str], rows: list[list[str]]) -> str:
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
 
@@ -42,7 +46,7 @@ def format_tables(report: dict) -> str:
         f"Class shares, % of frames (train {sh['frames']['train']}, test {sh['frames']['test']})"
     ]
     rows = [
-        [k.replace("_", " ")] + [f"{sh[k][c]:.1f}" for c in classes]
+        [k.replace("_", " ")] + [_share(sh[k].get(c)) for c in classes]
         for k in ("train", "paper_train", "test", "paper_test")
     ]
     out.append(_table(["walk", *classes], rows))

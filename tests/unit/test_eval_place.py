@@ -24,6 +24,28 @@ def test_confusion_and_scores_by_hand():
     assert s["average_class_precision"] == pytest.approx((5 / 6 + 2 / 3 + 0.0) / 3)
 
 
+def test_a_walk_outdoors_is_scored_with_its_own_class():
+    """Buildings 1, 2 and 4 have a street: their survey walks it, and its frames are scored as
+    "outdoor" (before, ``eval place --building 1`` stopped with a KeyError)."""
+    from types import SimpleNamespace
+
+    walks = [
+        SimpleNamespace(places=np.array(["corridor", "outdoor", "room"])),
+        SimpleNamespace(places=np.array(["stairs"])),
+    ]
+    classes = place.walk_classes(*walks)
+    assert classes == (*place.CLASSES, "outdoor")
+    assert place.walk_classes(walks[1]) == place.CLASSES
+    truth = np.array(["outdoor", "outdoor", "room"])
+    s = place.scores(truth, np.array(["outdoor", "corridor", "room"]), classes)
+    assert np.array(s["confusion"]).shape == (6, 6) and s["class_precision"]["outdoor"] == 0.5
+    filtered = place.temporal_filter_labels(truth, np.arange(3) / 2.0, classes)
+    assert set(filtered) <= set(classes)
+    assert place.shares(truth, classes)["outdoor"] == pytest.approx(200 / 3)
+    with pytest.raises(KeyError):
+        place.scores(truth, truth)  # the five classes alone cannot score it
+
+
 def test_shares_sum_to_100():
     labels = np.array(["corridor"] * 7 + ["elevator"] * 1 + ["room"] * 2)
     sh = place.shares(labels)
