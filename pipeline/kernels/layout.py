@@ -11,6 +11,8 @@ walls of those two sides, so the score of a box is the sum of four quadrant scor
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -439,3 +441,103 @@ def _orientation_quadrant_scores(samples, labels, sa, sb, offsets_a, offsets_b, 
                     height = t * z
                     if (height < -h or height > c) == horizontal:
                         out[k, i, j] += 1.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _in_opening(openings, k, i, along, height, h):
+    """Whether the point ``along`` (m along the wall) at ``height`` (above the camera) of the
+    wall of offset index ``i`` at ceiling ``k`` is inside one of its openings
+    (``openings[k, i, m]`` = along-wall start, end, head height; padding: start > end)."""
+    for m in range(openings.shape[2]):
+        if openings[k, i, m, 0] <= along <= openings[k, i, m, 1]:
+            if -h <= height <= openings[k, i, m, 2]:
+                return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _opening_credit(
+    rays, kinds, weights, orient, sa, sb, offsets_a, offsets_b, open_a, open_b, ceilings, h, out
+):
+    """Add to ``out[k, i, j]`` the weight of each ray that the box (ceiling k, a-offset i,
+    b-offset j) does not explain on the wall it meets, where the ray crosses that wall inside
+    an opening (:func:`pipeline.layout._opening_tables`): what a doorway shows lies beyond the
+    wall, where the box says nothing (Lee, Hebert, Kanade 2009's occlusion reasoning: a line
+    seen through a wall's opening is not against the wall). ``orient`` False: ``kinds`` are
+    line classes (:func:`_quadrant_scores`' test); True: orientation labels
+    (:func:`_orientation_quadrant_scores`' test, horizontal surfaces against walls).
+    ``open_a`` (K, NA, M, 3), ``open_b`` (K, NB, M, 3); the other arguments as
+    :func:`_quadrant_scores`'."""
+    P = rays.shape[0]
+    K, NA = offsets_a.shape
+    NB = offsets_b.shape[1]
+    for p in range(P):
+        kind = kinds[p]
+        if orient:
+            if kind == _OM_NONE:
+                continue
+        elif kind != _VERTICAL and kind != _ALONG_A and kind != _ALONG_B:
+            continue
+        x = rays[p, 0] * sa
+        y = rays[p, 1] * sb
+        if x <= 0.0 or y <= 0.0:
+            continue
+        z = rays[p, 2]
+        w = weights[p]
+        for k in range(K):
+            c = ceilings[k]
+            for i in range(NA):
+                ta = offsets_a[k, i] / x
+                for j in range(NB):
+                    tb = offsets_b[k, j] / y
+                    t = ta if ta < tb else tb
+                    height = t * z
+                    if height < -h or height > c:
+                        continue  # on the floor or the ceiling: no opening
+                    if orient:
+                        if kind == _OM_UP:
+                            ok = False
+                        else:
+                            ok = True
+                    else:
+                        ok = kind != (_ALONG_A if ta < tb else _ALONG_B)
+                    if ok:
+                        continue
+                    if ta < tb:
+                        inside = _in_opening(open_a, k, i, t * rays[p, 1], height, h)
+                    else:
+                        inside = _in_opening(open_b, k, j, t * rays[p, 0], height, h)
+                    if inside:
+                        out[k, i, j] += w
+
+
+def opening_credit(
+    rays, kinds, weights, orient, sa, sb, offsets_a, offsets_b, open_a, open_b, ceilings, h, out
+):
+    """:func:`_opening_credit` with its inputs checked (shapes, dtypes, finite heights)."""
+    rays = np.ascontiguousarray(rays, np.float64)
+    kinds = np.ascontiguousarray(kinds, np.int8)
+    weights = np.ascontiguousarray(weights, np.float64)
+    if rays.ndim != 2 or rays.shape[1] != 3 or len(kinds) != len(rays) or len(weights) != len(rays):
+        raise ValueError(f"rays {rays.shape}, kinds {kinds.shape}, weights {weights.shape}")
+    K, NA = offsets_a.shape
+    NB = offsets_b.shape[1]
+    if open_a.shape[:2] != (K, NA) or open_b.shape[:2] != (K, NB) or open_a.shape[3] != 3:
+        raise ValueError(f"openings {open_a.shape}, {open_b.shape} for offsets ({K}, {NA}, {NB})")
+    if out.shape != (K, NA, NB) or len(ceilings) != K or not (h > 0 and math.isfinite(h)):
+        raise ValueError(f"out {out.shape}, ceilings {len(ceilings)}, h {h}")
+    _opening_credit(
+        rays,
+        kinds,
+        weights,
+        bool(orient),
+        float(sa),
+        float(sb),
+        np.ascontiguousarray(offsets_a, np.float64),
+        np.ascontiguousarray(offsets_b, np.float64),
+        np.ascontiguousarray(open_a, np.float64),
+        np.ascontiguousarray(open_b, np.float64),
+        np.ascontiguousarray(ceilings, np.float64),
+        float(h),
+        out,
+    )
