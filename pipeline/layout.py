@@ -105,7 +105,6 @@ from pipeline.kernels.layout import (
     _orientation_map,
     _orientation_quadrant_scores,
     _quadrant_scores,
-    opening_credit,
 )
 from pipeline.kernels.layout_shapes import (
     polygon_consistency,
@@ -224,7 +223,6 @@ class LayoutConfig:
     opening_min_m: float = tunable(0.6, ge=0)
     opening_max_m: float = tunable(2.5, gt=0)
     orientation_weight: float = tunable(0.5, ge=0)
-    open_doorways: bool = True
     orientation_sample_deg: float = tunable(3.0, gt=0, le=20)
     corner_walls: int = tunable(4, ge=0)
     rim_walls: int = tunable(2, ge=0)
@@ -1122,20 +1120,6 @@ def _best_box_at(
             )
             q[ia, ib] = out
     om = _orientation_tables(orient, dist, ceilings, h, len(B), config)
-    if config.open_doorways and corners and len(B):
-        tan_top = float(np.max(B[:, 2] / np.maximum(np.hypot(B[:, 0], B[:, 1]), 1e-9)))
-        opens = _opening_tables(cands, dist, ceilings, config, _rim_distance(B, h), tan_top)
-        if any(np.isfinite(t[..., 0]).any() for t in opens):
-            for sa, ia in ((1.0, 0), (-1.0, 1)):
-                for sb, ib in ((1.0, 2), (-1.0, 3)):
-                    args = (sa, sb, dist[:, ia], dist[:, ib], opens[ia], opens[ib], ceilings, h)
-                    opening_credit(B, cls, weights, False, *args, q[ia, ib])
-                    if om is not None:
-                        samples, labels = orient
-                        t = np.zeros_like(q[ia, ib])
-                        opening_credit(samples, labels, np.ones(len(labels)), True, *args, t)
-                        n = int(np.count_nonzero(labels))
-                        om[ia, ib] = om[ia, ib] + t * (config.orientation_weight * len(B) / n)
     if om is not None:
         for key in q:
             q[key] = q[key] + om[key]
@@ -1187,92 +1171,6 @@ def _best_box_at(
             om[0, 2][k, i0, j0] + om[0, 3][k, i0, j1] + om[1, 2][k, i1, j0] + om[1, 3][k, i1, j1]
         )
     return tuple(float(d) for d in box), score, float(ceilings[k])
-
-
-def _opening_tables(
-    cands, dist: np.ndarray, ceilings, config, rim: float, tan_top: float, m: int = 2
-) -> list[np.ndarray]:
-    """Per side, (K, N, m, 3): the openings of the wall at each distance ``dist[k, side, n]``
-    (ceiling ``ceilings[k]``): along-wall start, end (m) and head height above the camera; the
-    padding has start > end.
-
-    An opening is a lintel under which lines beyond the wall are seen (Lee, Hebert, Kanade
-    2009: a line seen beyond a wall is seen through an opening of it): an upper candidate of
-    the wall's direction and side that, put on the wall's plane, lies between the camera and
-    the ceiling, of a doorway's length (``opening_min_m`` to ``opening_max_m``, as
-    :func:`pipeline.layout_shapes.wall_openings`), over which a floor line beyond the wall is
-    seen (one of the wall's direction farther, whose extent seen from the camera overlaps the
-    lintel's, or one across the wall inside the lintel's extent that reaches beyond it). The
-    box score then leaves what the opening shows to the space beyond
-    (:func:`pipeline.kernels.layout.opening_credit`)."""
-    K, _, N = dist.shape
-    out = []
-    for side in range(4):
-        axis = 1 if side < 2 else 0
-        sign = 1.0 if side % 2 == 0 else -1.0
-        tab = np.full((K, N, m, 3), 0.0)
-        tab[..., 0], tab[..., 1] = np.inf, -np.inf
-        lintels = [x for x in cands if x.ceiling and x.axis == axis and x.offset * sign > 0]
-        if not lintels:
-            out.append(tab)
-            continue
-        d = dist[:, side]  # (K, N)
-        ok_d = np.isfinite(d)
-        tol = np.maximum(config.merge_m, config.merge_rel * np.where(ok_d, d, 0.0))
-        c = np.asarray(ceilings, np.float64)[:, None]
-        same = [x for x in cands if not x.ceiling and x.axis == axis and x.offset * sign > 0]
-        across = [x for x in cands if not x.ceiling and x.axis != axis]
-        found = []  # (weight, p, q, level, mask)
-        for x in sorted(lintels, key=lambda x: -x.weight):
-            level = np.where(ok_d, d, 0.0) / abs(x.offset)
-            p, q = x.lo * level, x.hi * level
-            mask = ok_d & (level > 0) & (level < c * (1 - config.merge_rel))
-            mask &= (q - p >= config.opening_min_m) & (q - p <= config.opening_max_m)
-            if not mask.any():
-                continue
-            beyond = np.zeros_like(mask)
-            for f in same:
-                far = abs(f.offset)
-                seen_lo, seen_hi = f.lo * d / far, f.hi * d / far
-                beyond |= (far > d + tol) & (np.minimum(seen_hi, q) > np.maximum(seen_lo, p))
-            for f in across:
-                reach = f.hi if sign > 0 else -f.lo
-                beyond |= (p <= f.offset) & (f.offset <= q) & (reach > d + tol)
-            mask &= beyond
-            # the floor is missing under it: a gap in the wall's floor lines (as
-            # wall_openings), or, on a wall with no floor line, a floor boundary out of view
-            # under the whole lintel (nearer than the rim)
-            on_wall = [(f, np.abs(abs(f.offset) - d) < tol) for f in same]
-            has_floor = np.zeros_like(mask)
-            covered = np.zeros(mask.shape)
-            for f, hit in on_wall:
-                has_floor |= hit
-                over = np.clip(np.minimum(f.hi, q) - np.maximum(f.lo, p), 0.0, None)
-                covered += np.where(hit, over, 0.0)
-            gap = covered <= 0.3 * (q - p)
-            far_end = np.maximum(np.abs(p), np.abs(q))
-            hidden = np.sqrt(np.where(ok_d, d, 0.0) ** 2 + far_end**2) < rim
-            mask &= np.where(has_floor, gap, hidden)
-            # the wall goes on above the doorway: its ceiling boundary seen over the lintel
-            # (another upper line at the wall's distance), or out of view above the mirror's
-            # field; else the "lintel" is the ceiling boundary of a farther wall
-            near = np.sqrt(np.where(ok_d, d, 0.0) ** 2 + far_end**2)
-            above = c > tan_top * near
-            for u in lintels:
-                if u is x:
-                    continue
-                hit = np.abs(abs(u.offset) * c - d) < tol
-                above |= hit & (np.minimum(u.hi * c, q) > np.maximum(u.lo * c, p))
-            mask &= above
-            if mask.any():
-                found.append((p, q, level, mask))
-        for k in range(K):
-            for n in range(N):
-                slots = [(p[k, n], q[k, n], lv[k, n]) for p, q, lv, mk in found if mk[k, n]]
-                for s, row in enumerate(slots[:m]):
-                    tab[k, n, s] = row
-        out.append(tab)
-    return out
 
 
 def _corner_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config):
