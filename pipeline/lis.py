@@ -41,8 +41,8 @@ Three histograms of ``4n * n`` bins count the edge pixels of the lines of each k
 (the paper's equation (5) divides by all edges; inside the band, a camera that sees more of the
 sphere than the band gives the same values as one that sees just the band).
 
-**Soft bins** (``binning = "soft"``, the default; *choice*: the paper's LIS bins hard, each
-edge pixel counted in the one bin it falls in, ``binning = "hard"``): each edge point's weight
+**Soft bins** (``binning = "soft"``, an option; the default ``"hard"`` is the paper's, each
+edge pixel counted in the one bin it falls in): each edge point's weight
 is shared linearly between the two sectors whose centres are nearest (circular) and the two
 rings whose centres are nearest, the spatial part of SIFT's trilinear interpolation (Lowe,
 IJCV 2004, section 6.1; :func:`pipeline.kernels.lis._soft_histogram`). A hard bin moves a whole
@@ -54,7 +54,10 @@ the band goes to the edge ring), so the normalisation over the band, the ring re
 two cameras (:func:`restrict_rings`) and the quadrant shifts are as with hard bins; a point
 outside the band counts nothing, as before. A model records its binning (``[place.lis]
 binning``); a model of the other binning is refused
-(:meth:`pipeline.place.PlaceModel.check_settings`).
+(:meth:`pipeline.place.PlaceModel.check_settings`). *Choice* of the default, measured in one
+run (docs/place.md "Soft bins"): soft bins give the simulator's raw 1-NN 94.5 -> 95.3 % and the
+rotation ratio 0.421 -> 0.403 of Gist's, but its temporal filter 95.7 -> 94.6 % (the target is
+95 %: what the wearer hears), so the paper's hard bins stay the default.
 
 Layout of ``values`` (``3 * 4n * n`` float64): ``[h_VVP, h_HVP, h_nal]``, each sector-major
 (``bin = sector * n + ring``, ring 0 the lowest elevation). Sectors run in increasing azimuth
@@ -111,7 +114,7 @@ FOV_RING_SLACK = 0.5
 #: measurement in docs/place.md)
 MIN_OVERLAP_DEG = 15.0
 #: how :func:`describe` bins an edge point (:attr:`LisConfig.binning`; module docstring)
-BINNINGS = ("soft", "hard")
+BINNINGS = ("hard", "soft")
 
 
 @dataclass(frozen=True)
@@ -135,15 +138,15 @@ class LisConfig:
         walk's distance 0.33 of the between-place distance against 0.57 for the paper's
         reference, when it was the only reference); 0: the paper's sector of most vertical edges.
     binning
-        ``"soft"`` (default): each edge point shared bilinearly between its two nearest sectors
-        and two nearest rings (SIFT's interpolation); ``"hard"``: the paper's, each point in the
-        bin it falls in (module docstring, :data:`BINNINGS`).
+        ``"hard"`` (default): the paper's, each point in the bin it falls in; ``"soft"``: each
+        edge point shared bilinearly between its two nearest sectors and two nearest rings
+        (SIFT's interpolation; module docstring, :data:`BINNINGS`).
     """
 
     n: int = 8
     elevation_deg: tuple[float, float] | None = HORIZON_BAND_DEG
     reference_deg: float = tunable(22.5, ge=0, lt=360)
-    binning: str = "soft"
+    binning: str = "hard"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n, int | np.integer) and 1 <= self.n <= 64):

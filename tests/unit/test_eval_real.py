@@ -300,11 +300,11 @@ def test_static_frames_are_the_render_with_their_own_noise():
     strict=True,
     reason="not reached (issue 17 items 2 and 5; all 17 panoramas, the lines' seed 1): with the "
     "1280x1024 frame analysed at the working pixel angle (reduced by 2; 1771 lines against "
-    "1690) the same label for 16 of 17 (soft LIS bins; 10 of 17 with hard bins), the layout "
-    "within 5 % in 5 of 14 rooms laid out "
-    "(ceiling estimated; median 5.2 %; given: 7 of 13, 3.8 %); one size against itself with "
+    "1690) the same label for 10 of 17 (16 of 17 with [place.lis] binning = 'soft'), the "
+    "layout within 5 % in 7 of 13 rooms laid out (ceiling estimated; median 2.9 %; given: 8 of "
+    "13, 2.9 %); one size against itself with "
     "another RANSAC seed is not within 5 % everywhere either (640x480: 8-9 of 14-16 rooms, the "
-    "same label 76-82 %; "
+    "same label 71-82 %; "
     "python -m tools.two_sizes_noise): the layout's and the 1-NN's sensitivity to the lines is "
     "left, not the size; the long lines hold (1.4 %, median)",
 )

@@ -254,12 +254,12 @@ def test_other_settings_are_refused_naming_the_setting(config, expected):
 
 
 def test_a_model_of_the_other_binning_is_refused_in_one_line(tmp_path):
-    """[place.lis] binning is recorded; a model made with hard bins is refused by a stage
-    with soft ones and back; a model saved before the setting existed (no ``binning`` in its
-    settings) was made with hard bins and reads back as such."""
-    hard = PlaceConfig(lis=LisConfig(n=2, binning="hard"))
-    soft = PlaceConfig(lis=LisConfig(n=2))
-    assert soft.lis.binning == "soft" and soft.model_settings()["place.lis"]["binning"] == "soft"
+    """[place.lis] binning is recorded; a model made with hard bins (the default) is refused
+    by a stage with soft ones and back; a model saved before the setting existed (no
+    ``binning`` in its settings) was made with hard bins and reads back as such."""
+    hard = PlaceConfig(lis=LisConfig(n=2))
+    soft = PlaceConfig(lis=LisConfig(n=2, binning="soft"))
+    assert hard.lis.binning == "hard" and hard.model_settings()["place.lis"]["binning"] == "hard"
     for made, here in ((hard, soft), (soft, hard)):
         m = model(settings=made.model_settings())
         want = f'binning = "{made.lis.binning}", but it is "{here.lis.binning}" here'
@@ -267,7 +267,7 @@ def test_a_model_of_the_other_binning_is_refused_in_one_line(tmp_path):
             m.check_settings(here)
         assert "\n" not in str(exc.value)
         m.check_settings(made)
-    old = soft.model_settings()
+    old = hard.model_settings()
     del old["place.lis"]["binning"]
     model(settings=old).save(tmp_path / "old.npz")
     back = PlaceModel.load(tmp_path / "old.npz")
@@ -275,7 +275,7 @@ def test_a_model_of_the_other_binning_is_refused_in_one_line(tmp_path):
     back.check_settings(hard)
     with pytest.raises(ModelError, match=r'\[place.lis\] binning = "hard", but it is "soft"'):
         PlaceRecognizer(back, BearingTable.from_calibration(calib()), soft)
-    with pytest.raises(ValueError, match="LIS binning: expected one of soft, hard"):
+    with pytest.raises(ValueError, match="LIS binning: expected one of hard, soft"):
         LisConfig(binning="trilinear")
 
 
