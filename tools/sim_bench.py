@@ -295,7 +295,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--real-ring", type=_ring_arg, metavar="CX,CY,R0,R1", help="ring, px")
     ap.add_argument("--save", metavar="DIR", help="--realism: write the frames as PNG here")
     a = ap.parse_args(argv)
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # before numba is first imported
+    if "numba" not in sys.modules:  # numba reads it when first imported, and at each compile:
+        # set later (a test calling main) it makes the next compile refuse the thread pool
+        # numba already launched ("Cannot set NUMBA_NUM_THREADS to a different value")
+        os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     try:
         w, h = (int(v) for v in a.size.lower().split("x"))
     except ValueError:
