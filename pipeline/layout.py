@@ -102,6 +102,7 @@ from pipeline.geometry import nominal_down
 from pipeline.kernels.layout import (
     _boundary_lines,
     _floor_before_lines,
+    _lowest_weights,
     _orientation_map,
     _orientation_quadrant_scores,
     _quadrant_scores,
@@ -941,26 +942,21 @@ def _lowest_on_wall(cands, h: float, orient, config: LayoutConfig) -> list[_Cand
             a1 = np.arctan2([cands[i].hi for i in mine], d)
             span = np.maximum(a1 - a0, 1e-9)
             tol = np.maximum(config.merge_m, config.merge_rel * d)
+            left = _lowest_weights(
+                np.ascontiguousarray(perp, np.float64),
+                np.ascontiguousarray(az, np.float64),
+                np.ascontiguousarray(lab, np.int64),
+                d.astype(np.float64),
+                tol.astype(np.float64),
+                a0,
+                a1,
+                w,
+                span,
+                wall_label,
+            )
             for u, i in enumerate(mine):
-                covered, lost = [], 0.0
-                for k in np.flatnonzero(d + tol < d[u] - tol[u]):
-                    z0, z1 = max(a0[u], a0[k]), min(a1[u], a1[k])
-                    if z1 <= z0:
-                        continue
-                    gap = (perp > d[k] + tol[k]) & (perp < d[u] - tol[u])
-                    seen = lab[gap & (az >= z0) & (az <= z1)]
-                    if np.count_nonzero(seen == wall_label) > np.count_nonzero(seen == 1):
-                        covered.append((z0, z1))
-                        lost += w[k] * (z1 - z0) / span[k]  # its pixels there
-                if not covered:
-                    continue
-                covered.sort()
-                share, reach = 0.0, a0[u]  # of this line's azimuths under a contradicting line
-                for z0, z1 in covered:
-                    if z1 > reach:
-                        share += z1 - max(z0, reach)
-                        reach = z1
-                weight[i] = int(round(w[u] - min(w[u] * share / span[u], lost)))
+                if not np.isnan(left[u]):  # a nearer line contradicts it
+                    weight[i] = int(round(left[u]))
     if not weight:
         return cands
     return [
@@ -1513,6 +1509,8 @@ def warm_up() -> None:
     labels = np.zeros(1, np.int8)
     _orientation_map(B, np.array([0, 1], np.int64), cls, B, cls, B, 0.05, 0.02, labels)
     _orientation_quadrant_scores(B, labels, 1.0, 1.0, ones, ones, np.ones(1), 1.7, out)
+    # the ceiling step's floor lines, the lowest of their walls (:func:`_lowest_on_wall`)
+    _lowest_weights(one, one, np.ones(1, np.int64), 2 * one, 0.1 * one, -one, one, one, 2 * one, 3)
 
 
 def polygon_iou(p: np.ndarray, q: np.ndarray, resolution_m: float = 0.02) -> float:

@@ -439,3 +439,57 @@ def _orientation_quadrant_scores(samples, labels, sa, sb, offsets_a, offsets_b, 
                     height = t * z
                     if (height < -h or height > c) == horizontal:
                         out[k, i, j] += 1.0
+
+
+@njit(cache=True, nogil=True)
+def _lowest_weights(perp, az, labels, d, tol, a0, a1, w, span, wall_label):
+    """(M,) float64 each of one side's M floor lines' weight less the pixels of the nearer lines
+    that contradict it (NaN: none does): :func:`pipeline.layout._lowest_on_wall`'s loops.
+
+    ``perp``, ``az`` (N,) the orientation map's floor points ahead of the side: distance along
+    the side's normal (m) and azimuth from it (rad); ``labels`` (N,) int64 their labels (1
+    floor, ``wall_label`` the side's wall); ``d``, ``tol``, ``a0``, ``a1``, ``w``, ``span`` (M,)
+    float64 the lines' distance, merge tolerance (m), azimuth extent (rad), weight and span.
+    Line ``k`` contradicts line ``u`` where it is nearer (beyond both tolerances), their
+    azimuths overlap and, between them, more of the map's points are wall than floor; ``u``
+    loses ``min(w[u] * covered share, sum of w[k] over the overlaps)``."""
+    m = d.shape[0]
+    out = np.full(m, np.nan)
+    z0s = np.empty(m)
+    z1s = np.empty(m)
+    for u in range(m):
+        nc = 0
+        lost = 0.0
+        hi = d[u] - tol[u]
+        for k in range(m):
+            lo = d[k] + tol[k]
+            if not lo < hi:
+                continue
+            z0 = max(a0[u], a0[k])
+            z1 = min(a1[u], a1[k])
+            if z1 <= z0:
+                continue
+            n_wall = 0
+            n_floor = 0
+            for p in range(perp.shape[0]):
+                if lo < perp[p] < hi and z0 <= az[p] <= z1:
+                    if labels[p] == wall_label:
+                        n_wall += 1
+                    elif labels[p] == 1:
+                        n_floor += 1
+            if n_wall > n_floor:
+                z0s[nc] = z0
+                z1s[nc] = z1
+                nc += 1
+                lost += w[k] * (z1 - z0) / span[k]  # its pixels there
+        if nc == 0:
+            continue
+        order = np.argsort(z0s[:nc])
+        share = 0.0
+        reach = a0[u]  # the union of the covered azimuths, swept in order
+        for j in order:
+            if z1s[j] > reach:
+                share += z1s[j] - max(z0s[j], reach)
+                reach = z1s[j]
+        out[u] = w[u] - min(w[u] * share / span[u], lost)
+    return out
