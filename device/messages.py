@@ -30,6 +30,9 @@ CATALOGUE: dict[str, dict[str, str]] = {
         # the helmet itself
         "ready": "helmet ready",
         "simulation": "simulation mode",
+        # a stage that cannot run on this helmet (said at start, after "ready")
+        "stage.place": "place recognition off",
+        "stage.layout": "room sizes off",
         "stopping": "navigation stopped",
         "sensor.lost": "{sensor} lost",
         "sensor.back": "{sensor} back",

@@ -29,7 +29,7 @@ from device.recorder import RecorderThread, ResultsRecorder
 from device.retention import Retention
 from device.speaker import Speaker
 from device.speech import Announcer, SpeechSink, build_speaker
-from device.stages import build_slots
+from device.stages import build_slots, stages_off
 from device.supervisor import SupervisedDevice
 from device.wearer_input import WearerControls, WearerInput
 from hal.errors import HalError, RecordingError
@@ -340,6 +340,8 @@ def run(
             slots = build_slots(config.pipeline, calibration, config.stage_settings())
         if not warmed:
             warm_up_slots(slots)
+        if speech is not None:  # "place recognition off" at start: silence is not a corridor
+            speech.announcer.stages_off(stages_off(slots))
         sensors = open_sensors(config, on_error)
         if config.record.path is not None or live is not None:
             description: dict[str, Any] = {

@@ -16,8 +16,9 @@ Priorities:
 - ``normal``: other place changes with their layout, the GPS lost, the recording's disk full.
   They wait for the current utterance; a newer place replaces a waiting one (merged: only the
   newest place is said, with its room's layout); a place is dropped when older than ``stale_s``.
-- ``info``: ready, simulation mode, a sensor back, answers to the wearer. Never interrupt; the
-  answers go before waiting normal ones (the wearer asked).
+- ``info``: ready, simulation mode, a stage that cannot run ("place recognition off": no place
+  model; :meth:`Announcer.stages_off`), a sensor back, answers to the wearer. Never interrupt;
+  the answers go before waiting normal ones (the wearer asked).
 
 A place change (a ``place`` event: the filter's change) is said once it is stable: the filter
 stayed on it ``dwell_s`` and its confidence at the change was at least ``min_confidence`` (the
@@ -67,7 +68,7 @@ import functools
 import logging
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -424,6 +425,7 @@ class Announcer:
         self._out: list[dict[str, Any]] = []
         self._next_id = 1
         self._started = False
+        self._stages_off: tuple[str, ...] = ()
         self.muted = False
         self.volume_level = self.config.volume
         self.verbosity_level = self.config.verbosity
@@ -505,6 +507,10 @@ class Announcer:
                 self._enqueue(messages.text("ready", self._lang), INFO, "status", now_ns)
                 if self.simulated:
                     self._enqueue(messages.text("simulation", self._lang), INFO, "status", now_ns)
+                for name in self._stages_off:
+                    self._enqueue(
+                        messages.text(f"stage.{name}", self._lang), INFO, "status", now_ns
+                    )
             self._sensors(sensors or {}, now_ns)
             self._check_board(now_ns)
             self._place(now_ns)
@@ -515,6 +521,13 @@ class Announcer:
                 self._out.extend(self.haptic.poll(now_ns))
             out, self._out = self._out, []
             return out
+
+    def stages_off(self, names: Sequence[str]) -> None:
+        """The stages (``"place"``, ``"layout"``) that cannot run on this helmet: said once at
+        start, after "helmet ready" (a wearer who hears no place must know it is not the
+        building's silence). Call it before the first :meth:`poll`."""
+        with self._lock:
+            self._stages_off = tuple(names)
 
     def shutdown(self, now_ns: int) -> list[dict[str, Any]]:
         """Say the daemon is stopping (urgent); the caller closes the speaker after."""

@@ -63,6 +63,21 @@ class _Shared:
             return work.input
 
 
+#: an empty slot's reason when the configuration leaves its stage out (the installer's choice)
+LEFT_OUT = "left out by [pipeline] stages"
+
+
+def stages_off(slots: list[StageSlot]) -> list[str]:
+    """The stages the wearer hears (``place``, ``layout``) whose slots are empty for a reason
+    the configuration did not choose (no place model, no calibration, a missing package): what
+    the announcer says at start. The layout fires on place changes, so with no place stage its
+    sizes go too, and only the place is named."""
+    empty = {s.name for s in slots if s.stage is None and s.reason != LEFT_OUT}
+    if "place" in empty:
+        return ["place"]
+    return ["layout"] if "layout" in empty else []
+
+
 def build_front_end(config: PipelineConfig, calibration: Any, settings: StageSettings):
     """The :class:`pipeline.frontend.FrontEnd` of ``calibration`` with the stages' ``settings``
     and the place model of ``config`` (or the simulator's default), and why there is no place
@@ -114,7 +129,7 @@ def build_slots(
     ):
         reason = _missing("pipeline.frontend") or _missing(module)
         if name not in config.stages:
-            reason = "left out by [pipeline] stages"
+            reason = LEFT_OUT
         elif reason is None and calibration is None:
             reason = "no calibration (give [pipeline] calibration or a camera that has one)"
         reasons[name] = reason

@@ -166,6 +166,51 @@ def test_earcons_and_a_missing_motor_under_a_running_daemon(tmp_path):
     assert len(earcon_wav("stairs")) in audio.played_bytes
 
 
+def test_a_helmet_without_its_place_model_says_so_at_start(tmp_path):
+    # the slots run() builds with no place model in the cache (stages.build_slots' reason)
+    audio = make_fake_audio(tmp_path / "card")
+    sink = Collect(Stairs())
+    config = load_config(
+        {
+            ("devices", "camera"): SIM.replace("frames=40", "frames=20"),
+            ("devices", "imu"): "",
+            ("devices", "gps"): "",
+            ("sinks", "stdout"): False,
+            ("daemon", "health_interval_s"): 60.0,
+        },
+        env=NOENV,
+    )
+    reason = "no place model at /cache/place.npz: make it with 'omnihelm train --sim'"
+    session = run(
+        config,
+        extra_sinks=[sink],
+        slots=[StageSlot("place", None, FRAME, reason), StageSlot("layout", None, FRAME, "")],
+        speaker=lambda: EspeakSpeaker(audio.espeak, "en", which=audio.which),
+    )
+    assert session.stats.exit_status == 0
+    said = [e["text"] for e in sink.events if e["type"] == "speech" and e["state"] == "finished"]
+    assert said[:3] == ["helmet ready", "simulation mode", "place recognition off"]
+
+
+def test_stages_off_names_what_the_configuration_did_not_choose():
+    from device.stages import LEFT_OUT, stages_off
+
+    def slots(place, layout):
+        return [
+            StageSlot("odometry", object()),
+            StageSlot("place", *place),
+            StageSlot("layout", *layout),
+        ]
+
+    assert stages_off(slots((None, FRAME, "no place model"), (object(),))) == ["place"]
+    assert stages_off(slots((None, FRAME, "no place model"), (None, FRAME, "no scipy"))) == [
+        "place"
+    ]
+    assert stages_off(slots((object(),), (None, FRAME, "no calibration"))) == ["layout"]
+    assert stages_off(slots((None, FRAME, LEFT_OUT), (None, FRAME, LEFT_OUT))) == []
+    assert stages_off(slots((object(),), (object(),))) == []
+
+
 def test_say_command_plays_or_says_why_not(tmp_path, monkeypatch, capsys):
     from device.earcons import earcon_wav
 

@@ -66,6 +66,19 @@ def test_ready_and_simulation_mode_at_start_are_info():
     assert speaker.said == ["helmet ready", "simulation mode"]
 
 
+def test_a_stage_that_cannot_run_is_said_at_start_after_ready():
+    speaker = FakeSpeaker()
+    ann = Announcer(speaker, simulated=True, clock=Clock())
+    ann.stages_off(["place"])
+    _run(ann, speaker, Clock(), 0, 1)
+    assert speaker.said == ["helmet ready", "simulation mode", "place recognition off"]
+    speaker = FakeSpeaker()
+    ann = Announcer(speaker, clock=Clock())
+    ann.stages_off(["layout"])
+    _run(ann, speaker, Clock(), 0, 1)
+    assert speaker.said == ["helmet ready", "room sizes off"]
+
+
 def test_a_place_is_said_after_its_dwell_and_only_above_the_floor():
     ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, min_confidence=0.6))
     _place(ann, 10 * S, "corridor", 0.9)
