@@ -1007,15 +1007,16 @@ def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> tuple[np.ndarr
     A known ceiling height is tried, and a lower level of the walls' upper lines when the lines
     say so (:func:`_upper_line_level`). Otherwise the ratio of a floor and a ceiling
     candidate on the same side is the ceiling of a wall seen at both its boundaries: the
-    heaviest ratios (4 % bins) between ``min_ceiling_m`` and ``max_ceiling_m`` above the floor
-    are tried. Without such a pair the ceiling is not observable and only floor candidates
-    place walls; the grid then only sets where the ceiling begins.
+    ratios between ``min_ceiling_m`` and ``max_ceiling_m`` above the floor that the most pair
+    weight agrees on are tried (:func:`_consensus_ratios`: within the boundary term's own
+    tolerance, one hypothesis per pair). Without such a pair the ceiling is not observable and
+    only floor candidates place walls; the grid then only sets where the ceiling begins.
     """
     known = config.ceiling_height_m
     lo, hi = config.min_ceiling_m - h, config.max_ceiling_m - h
     if known is not None:
         lo, hi = min(lo, known - h), max(hi, known - h)
-    ratios, weights = [], []
+    ratios, weights, tols = [], [], []
     for side in range(4):
         axis = 1 if side < 2 else 0
         sign = 1.0 if side % 2 == 0 else -1.0
@@ -1023,21 +1024,51 @@ def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> tuple[np.ndarr
         floors = sorted((x for x in mine if not x.ceiling), key=lambda x: -x.weight)
         ceilings = sorted((x for x in mine if x.ceiling), key=lambda x: -x.weight)
         for f in floors[: config.per_side]:
+            d = abs(f.offset)
             for g in ceilings[: config.per_side]:
                 r = f.offset / g.offset
                 if lo <= r <= hi:
                     ratios.append(r)
                     weights.append(min(f.weight, g.weight))
+                    # the boundary term's tolerance at the floor line's wall, relative
+                    tols.append(max(config.merge_m, config.merge_rel * d) / d)
     if known is not None:
         return _upper_line_level(ratios, weights, max(known - h, 0.05), config), True
     if not ratios:
         return np.array([c for c in CEILING_GRID if lo <= c <= hi] or [max(lo, 0.05)]), False
-    bins = np.round(np.log(ratios) / 0.04)
-    keys, inverse = np.unique(bins, return_inverse=True)
-    mass = np.bincount(inverse, weights=weights)
-    top = np.argsort(-mass)[: config.max_ceilings]
-    logr, w = np.log(ratios), np.asarray(weights, np.float64)
-    return np.array([np.exp(np.average(logr, weights=(inverse == t) * w)) for t in top]), True
+    return _consensus_ratios(ratios, weights, tols, config.max_ceilings), True
+
+
+def _consensus_ratios(ratios, weights, tols, n: int) -> np.ndarray:
+    """Up to ``n`` ceiling heights (above the camera) from the floor/upper pairs' ``ratios``
+    (their ``weights``; ``tols`` the relative tolerance of each pair's floor line): greedily,
+    the pair ratio at which the most weight of the pairs not yet taken puts its upper line on
+    its floor line's wall, each pair taken by the first height that explains it (a sequential
+    consensus, as sequential RANSAC's or a Hough vote's). The window a pair agrees in is the
+    boundary term's own (:func:`_boundary_support`): at height ``c`` the upper line of pair
+    ``i`` lies within the merge tolerance of its floor line's wall when, to first order,
+    ``|ln c - ln ratio_i| < tols[i]``; no constant is added.
+
+    Why not fixed bins of the ratio (4 % until 2026-12-24): one wall's floor line paired with
+    its several upper pieces (a ceiling boundary fragmented, a cornice's two edges) gives
+    ratios a few per cent apart, within the tolerance at which the boundary term counts them
+    all on the wall, but over two or three bins; each bin then ranks below the pairs of a floor
+    line with a farther wall's upper line, and the true height was not among the ``n`` tried.
+    On fused evidence (:mod:`pipeline.layout_fusion`), whose extra candidates add such pairs
+    and whose lines seen in one frame of the window weigh a share, it failed most
+    (``docs/layout.md``, "The fused ceiling: the hypotheses by consensus")."""
+    logr = np.log(np.asarray(ratios, np.float64))
+    w = np.asarray(weights, np.float64)
+    # agree[j, i]: pair i puts its upper line on its floor line's wall at pair j's ratio
+    agree = np.abs(logr[None, :] - logr[:, None]) < np.asarray(tols, np.float64)[None, :]
+    left = np.ones(len(logr), bool)
+    out = []
+    while left.any() and len(out) < n:
+        mass = np.where(left, agree[:, left] @ w[left], -1.0)
+        j = int(np.argmax(mass))  # ties: the first pair (deterministic)
+        out.append(float(np.exp(logr[j])))
+        left &= ~agree[j]
+    return np.array(out)
 
 
 def _upper_line_level(ratios, weights, c: float, config: LayoutConfig) -> np.ndarray:
