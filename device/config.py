@@ -403,6 +403,7 @@ MOVED = {
     ("lines", "min_pixels"): ("lines", "alignment_p"),
     ("lines", "min_sample_px"): ("lines", "min_sample_deg"),
     ("lines", "gap_px"): ("lines", "gap_deg"),
+    ("lines", "pair_window"): ("lines", "pair_window_deg"),
     ("odometry", "search_radius_px"): ("odometry", "search_radius_deg"),
 }
 #: (section, key) -> the option that sets it when it is not ``--key`` (named in errors)

@@ -1,10 +1,9 @@
-"""Scene lines in a calibrated image: Canny edges, edge chains, split-and-merge on the sphere.
+"""Scene lines in a calibrated image: Canny edges, boundaries, great-circle RANSAC on the sphere.
 
 A 3D line and the camera's viewpoint span a plane with unit normal ``n``; the line's image is the
 set of pixels whose bearing ``s`` satisfies ``n . s = 0`` (a great circle on the sphere, a conic
 in a catadioptric image, a straight line in a pinhole one). Following Bermudez et al. (the
-seed's line extraction; ``algorithms-detail.md`` section 4.1) for the edges and the circles'
-fit, and Bazin et al. (2007, the catadioptric split-and-merge on the sphere) for the hypotheses:
+seed's line extraction; ``algorithms-detail.md`` section 4.1):
 
 0. A camera whose pixel is finer than the working pixel angle the settings were chosen on
    (``working_pixel_deg``, :data:`SIM_PIXEL_DEG`) is analysed on its image reduced by an integer
@@ -16,26 +15,17 @@ fit, and Bazin et al. (2007, the catadioptric split-and-merge on the sphere) for
    Sobel, raised above the image's noise). Edges outside the table's area (no ray, outside
    the mirror ring shrunk by its margin: the rim and the camera's own reflection are circles,
    not lines) are dropped; the rig mask's pixels are in the area (step 4).
-2. Boundaries: 8-connected edge pixels; boundaries with fewer pixels than the smallest line are
-   dropped (an a-contrario count of support pixels, :meth:`LineConfig.min_pixels`). Each is
-   linked into chains that follow the edge (edge linking: a chain starts at an end of the
-   boundary and walks to an unvisited neighbour, the 4-connected first, until there is none).
-3. On each boundary, deterministic hypotheses (no random draws: the same edges give the same
-   lines): each chain is split recursively at the point farthest from the great circle
-   through its piece's two ends while that point is beyond the inlier distance ``inlier_px *
-   a(s)`` (``a`` the angular size of the pixel, the table's ``pixel_angle``: the pixel
-   threshold of Bermudez et al. turned into an angle per pixel; Douglas-Peucker on the
-   sphere; ends nearer than ``min_sample_deg`` span no circle and are split at the point
-   farthest from the first end), and neighbouring pieces whose joint total-least-squares
-   circle holds them within that distance are merged again (Pavlidis and Horowitz's
-   split-and-merge). The pieces of at least the smallest line, the longest first, are the
-   hypotheses: a piece's TLS circle takes its inliers on all of the boundary's points not yet
-   on a line (the pieces of one line cut by a junction join it), is refined by TLS on them,
-   and of its inliers the largest run along the circle without a gap of more than
-   ``gap_deg`` is the line (a great circle can pass through two unrelated pieces of a
-   boundary); its points leave the boundary. This replaced a two-point RANSAC per boundary
-   (``iterations`` 64, early stop at 99 %) whose draws alone changed a quarter of a frame's
-   lines from one seed to another (``docs/place.md``, "Lines without random draws").
+2. Boundaries: 8-connected edge pixels, traced depth-first so that consecutive points mostly
+   follow the edge; boundaries with fewer pixels than the smallest line are dropped (an
+   a-contrario count of support pixels, :meth:`LineConfig.min_pixels`).
+3. On each boundary, a two-point RANSAC of great circles on the lifted bearings: ``n = s1 x s2``
+   (samples at least ``min_sample_deg`` apart), inliers ``|n . s| < inlier_px * a(s)`` where
+   ``a`` is the angular size of the pixel (the table's ``pixel_angle``: the pixel threshold of
+   Bermudez et al. turned into an angle per pixel, isotropically). The best hypothesis is
+   refined by total least squares on its inliers; of those, the largest run along the circle
+   without a gap of more than ``gap_deg`` is the line (a great circle can pass through two
+   unrelated pieces of a boundary); its points leave the boundary and the fit repeats until
+   too few points are left or ``max_failures`` fits in a row find no line.
 4. The rig (the calibration's ``[mirror] rig_mask``, :attr:`BearingTable.rig`): a line with
    more than half of its points on the rig's pixels is the rig's (its rod's and visor's edges,
    at the same place in every frame) and is dropped whole (:func:`drop_rig_lines`); every other
@@ -73,7 +63,6 @@ import numpy as np
 from pipeline.geometry import nominal_down
 from pipeline.kernels.lines import (
     _assemble,
-    _chain_order,
     _extract_lines,
     _gather_rows,
     _lines_order,
@@ -141,10 +130,11 @@ class LineConfig:
       px at 640x480) would be 32 px at 1024x768 and lose the short wall edges the layout needs
       (measured: ``omnihelm eval layout`` room IoU 0.910 -> 0.871, cluttered room 0.807 ->
       0.692, ceiling estimated; ``docs/place.md``);
-    - ``min_sample_deg`` 2.9184 (8 px), ``gap_deg`` 1.4592 (4 px): the shortest chord a great
-      circle is drawn through (the former RANSAC samples' spread) and the largest gap within a
-      line, the seed's pixel values;
-    - ``max_lines`` does not depend on the image's size;
+    - ``min_sample_deg`` 2.9184 (8 px), ``gap_deg`` 1.4592 (4 px), ``pair_window_deg`` 5.8368
+      (16 px): the RANSAC samples' spread, the largest gap within a line, and how far along
+      the boundary the second sample is drawn, the seed's pixel values;
+    - the counts (``iterations`` 64, ``score_sample`` 128, ``max_failures`` 2, ``max_lines``) do
+      not depend on the image's size;
     - ``working_pixel_deg`` :data:`SIM_PIXEL_DEG` (0.3648 deg): the pixel angle every setting
       above was chosen on. A camera whose pixel is finer is analysed on its image reduced by
       the largest integer factor that keeps its pixel at most that and its frame at least
@@ -172,15 +162,21 @@ class LineConfig:
     alignment_p: float = tunable(0.3, gt=0, lt=1)
     #: a pixel is on a line within this distance, pixels (of that pixel's own angle)
     inlier_px: float = tunable(1.5, gt=0)
-    #: a great circle is drawn through two points at least this far apart, deg (2.9184 = 8 px
-    #: at 640x480): the split's chords
+    #: the two RANSAC samples are at least this far apart, deg (2.9184 = 8 px at 640x480)
     min_sample_deg: float = tunable(2.9184, ge=0)
     #: a line has no gap longer than this, deg (1.4592 = 4 px at 640x480)
     gap_deg: float = tunable(1.4592, gt=0)
+    iterations: int = tunable(64, ge=1)  #: RANSAC samples per fit at most (fewer once 99 % sure)
+    #: hypotheses are scored on at most this many points of a boundary
+    score_sample: int = tunable(128, ge=1)
+    #: the 2nd sample is within this angle of the 1st along the boundary, deg (16 px at 640x480)
+    pair_window_deg: float = tunable(5.8368, gt=0)
+    max_failures: int = tunable(2, ge=1)  #: failed fits in a row before a boundary is given up
     max_lines: int = tunable(4096, ge=1)  #: lines per frame at most
     #: the lines are found on the image reduced to about this pixel angle, deg (an integer
     #: factor, :func:`working_factor`; 0: the camera's own pixels)
     working_pixel_deg: float = tunable(SIM_PIXEL_DEG, ge=0)
+    seed: int = 1  #: RANSAC seed (the same image gives the same lines)
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -209,19 +205,21 @@ class LineConfig:
             inlier=float(self.inlier_px),
             min_sample=to_pixels(self.min_sample_deg, pixel_deg),
             gap=max(1.0, to_pixels(self.gap_deg, pixel_deg)),
+            pair_window=max(1, int(round(to_pixels(self.pair_window_deg, pixel_deg)))),
         )
 
 
 @dataclass(frozen=True)
 class LinePixels:
     """:class:`LineConfig`'s angles in one camera's pixels (:meth:`LineConfig.in_pixels`): the
-    smallest line (edge pixels), the inlier distance, the shortest chord and the largest gap
-    (px)."""
+    smallest line (edge pixels), the inlier distance, the samples' spread, the largest gap (px)
+    and the pair window (points)."""
 
     min_pixels: int
     inlier: float
     min_sample: float
     gap: float
+    pair_window: int
 
 
 #: a camera within this fraction of ``k`` times finer than the working pixel is reduced by
@@ -635,12 +633,6 @@ def extract_lines(
         return _empty(native)
     flat = flat[:n_pts]
     comp_off = comp_off[: n_b + 1]
-    # each boundary's pixels as chains along the edge (the split's order)
-    perm = np.empty(flat.size, np.int64)
-    chain_off = np.empty(flat.size + 1, np.int64)
-    n_chains = _chain_order(flat, comp_off, h, w, perm, chain_off)
-    flat = flat[perm]
-    chain_off = chain_off[: n_chains + 1]
     bear = np.empty((flat.size, 3))
     pix_ang = np.empty(flat.size)
     _gather_rows(flat, table.bearings.reshape(-1, 3), table.pixel_angle.reshape(-1), bear, pix_ang)
@@ -651,11 +643,15 @@ def extract_lines(
         bear,
         pix_ang,
         comp_off,
-        chain_off,
         px.inlier,
         px.min_sample,
         px.gap,
+        int(config.iterations),
+        int(config.score_sample),
+        px.pair_window,
         px.min_pixels,
+        int(config.max_failures),
+        int(config.seed),
         normals,
         line_of,
         t_along,

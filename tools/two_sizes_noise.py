@@ -1,11 +1,9 @@
 """The two-size figures of the real rooms beside their own noise (issue 17 item 5).
 
 ``python -m tools.two_sizes_noise [--data DIR] [--seeds 1 2 3] [--json]``: for each seed ``s``
-of the image's noise (the static camera's sensor noise, :data:`pipeline.eval.real.STATIC_NOISE`
-grey levels, drawn with seed ``s``; the lines have no random draws of their own),
-:func:`pipeline.eval.real.two_sizes` of the shared real rooms through helmet-640 against
-helmet-1280 (noise ``s`` at both), and through each of the two alone, noise ``s`` against
-``s + 1`` (one size, only the noise differs).
+of the lines' RANSAC (``[lines] seed``), :func:`pipeline.eval.real.two_sizes` of the shared
+real rooms through helmet-640 against helmet-1280 (seed ``s`` at both), and through each of
+the two alone, seed ``s`` against ``s + 1`` (one size, only the lines' random draws differ).
 Printed per comparison, over the seeds (mean, min, max): the rooms whose layouts (ceiling
 estimated / given) are within 5 % of each other of the rooms laid out, the median relative
 difference, and the share of rooms with the same leave-one-room-out place label. Where one
@@ -64,7 +62,7 @@ def spread(rows: list[dict]) -> dict:
 
 def run(data_dir: Path, seeds: list[int]) -> dict:
     """``{comparison: {"seeds": [...], "per_seed": [summary...], "spread": spread}}`` for the
-    two sizes and each size against itself with the next seed of the noise."""
+    two sizes and each size against itself with the next seed."""
     rooms = load_rooms(data_dir)
     a, b = SCALE_PAIR
     arms = {
@@ -89,9 +87,7 @@ def _fmt(stat, pct: bool = False) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m tools.two_sizes_noise", description=__doc__)
     p.add_argument("--data", type=Path, default=None, help="the shared data folder")
-    p.add_argument(
-        "--seeds", type=int, nargs="+", default=[1, 2, 3], help="seeds of the image noise"
-    )
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="RANSAC seeds")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     try:

@@ -954,38 +954,36 @@ def two_sizes(
     """:func:`scale_figures` of ``rooms`` alone (the two views ``names``, default those of
     :data:`SCALE_PAIR`; the LIS on the band they and :data:`SCALE_PAIR` all see; the layouts
     through the front end): for :data:`SCALE_PAIR`, what ``run`` reports, without the rest.
-    ``seeds``: each view's frames with the static camera's sensor noise
-    (:func:`static_frames`, :data:`STATIC_NOISE`) drawn with that seed (None: the noise-free
-    frames at both). The lines have no random draws of their own, so one view twice with two
-    seeds gives the figures' own noise: how far one size's layouts and labels move when only
-    the image's noise differs (``python -m tools.two_sizes_noise``); the pair's keys are then
-    ``"name noise s"``.
+    ``seeds``: the lines' RANSAC seed (``[lines] seed``) of each view (None: the configured one
+    at both). One view twice with two seeds gives the figures' own noise: how far one size's
+    layouts and labels move when only the lines' random draws differ (``python -m
+    tools.two_sizes_noise``); the pair's keys are then ``"name seed s"``.
 
     Raises
     ------
     ValueError
-        One view twice with one seed (or none).
+        One view twice with one seed.
     """
     views = calibrations(data_dir, tuple(dict.fromkeys(names + SCALE_PAIR)))
     by_name = {v.name: v for v in views}
     place = shared_place(views)
+    seeds = seeds or (place.lines.seed, place.lines.seed)
     keys = names
     if names[0] == names[1]:
-        if seeds is None or seeds[0] == seeds[1]:
+        if seeds[0] == seeds[1]:
             raise ValueError(f"two_sizes: {names[0]} twice needs two seeds, got {seeds}")
-        keys = tuple(f"{n} noise {s}" for n, s in zip(names, seeds, strict=True))
+        keys = tuple(f"{n} seed {s}" for n, s in zip(names, seeds, strict=True))
     panos = {r.name: r.image() for r in rooms}
     kept, labels = {}, {}
-    for k, (key, name) in enumerate(zip(keys, names, strict=True)):
+    for key, name, seed in zip(keys, names, seeds, strict=True):
         view = by_name[name]
-        table, describers = _describers(view, place, ("lis",))
+        arm = replace(place, lines=replace(place.lines, seed=int(seed)))
+        table, describers = _describers(view, arm, ("lis",))
         frames = [render(panos[r.name], table.bearings, view.rotation()) for r in rooms]
-        if seeds is not None:
-            frames = [static_frames(im, 1, STATIC_NOISE, int(seeds[k]))[0] for im in frames]
         lis_d = describers["lis"]
         descs = np.stack([lis_d.describe(im, view.down()) for im in frames])
         model = _place_model(descs, rooms, view, lis_d.describer)
-        _, kept[key] = _layouts(view, frames, rooms, model, place)
+        _, kept[key] = _layouts(view, frames, rooms, model, arm)
         labels[key] = room_labels(descs, rooms, view, lis_d.describer)
     return scale_figures(kept, labels, rooms, keys)
 

@@ -1,8 +1,8 @@
-"""numba kernels of the line extraction (:mod:`pipeline.lines`): edge chains, split-and-merge
-and total-least-squares great circles on bearings.
+"""numba kernels of the line extraction (:mod:`pipeline.lines`): great-circle RANSAC on bearings.
 
-Deterministic: the same edges give the same lines (no random draws), with and without the JIT
-(``NUMBA_DISABLE_JIT=1``).
+Randomness is a seeded state array (MINSTD, ``x <- 48271 x mod 2^31 - 1``): the same seed gives
+the same lines with and without the JIT (``NUMBA_DISABLE_JIT=1``), and products stay below 2^47
+so nothing overflows in int64.
 """
 
 from __future__ import annotations
@@ -12,18 +12,27 @@ import math
 import numpy as np
 from numba import njit
 
+_MINSTD_A = 48271
+_MINSTD_M = 2147483647
+#: log(1 - 0.99): RANSAC stops when a better line would have been sampled with 99 % probability
+_LOG_MISS = math.log(0.01)
+
+
+@njit(cache=True, nogil=True)
+def _rand_below(state, k):
+    """A pseudo-random integer in ``[0, k)``; advances ``state[0]`` (int64, in 1..2^31-2)."""
+    state[0] = (state[0] * _MINSTD_A) % _MINSTD_M
+    return state[0] % k
+
 
 @njit(cache=True, nogil=True)
 def _sym3_smallest(M, out):
     """Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 ``M`` (cyclic Jacobi;
-    numba's ``eigh`` would need scipy's LAPACK). ``M`` is overwritten. The sweeps stop once the
-    off-diagonal is at the rounding of the diagonal (1e-15 of its size: the vector is then
-    exact to that over the eigenvalues' gap), at most 12."""
+    numba's ``eigh`` would need scipy's LAPACK). ``M`` is overwritten."""
     V = np.eye(3)
-    size = abs(M[0, 0]) + abs(M[1, 1]) + abs(M[2, 2])
     for _ in range(12):
         off = abs(M[0, 1]) + abs(M[0, 2]) + abs(M[1, 2])
-        if off <= 1e-15 * size or off < 1e-300:
+        if off < 1e-300:
             break
         for p in range(2):
             for q in range(p + 1, 3):
@@ -149,153 +158,40 @@ def _largest_run(bear, pix_ang, inl, m, normal, gap_px, run, t_out):
 
 
 @njit(cache=True, nogil=True)
-def _scatter_prefix(bear, pre):
-    """``pre[i]``: the sums of ``s s^T`` (its 6 distinct entries: xx, xy, xz, yy, yz, zz) of
-    the points before ``i``; points ``lo..hi`` sum to ``pre[hi + 1] - pre[lo]``."""
-    for a in range(6):
-        pre[0, a] = 0.0
-    for i in range(bear.shape[0]):
-        x, y, z = bear[i, 0], bear[i, 1], bear[i, 2]
-        pre[i + 1, 0] = pre[i, 0] + x * x
-        pre[i + 1, 1] = pre[i, 1] + x * y
-        pre[i + 1, 2] = pre[i, 2] + x * z
-        pre[i + 1, 3] = pre[i, 3] + y * y
-        pre[i + 1, 4] = pre[i, 4] + y * z
-        pre[i + 1, 5] = pre[i, 5] + z * z
-
-
-@njit(cache=True, nogil=True)
-def _tls_fits(bear, eps, pre, lo, hi, M, nrm):
-    """The TLS normal of points ``lo..hi`` (inclusive; their scatter from the prefix sums
-    ``pre``, :func:`_scatter_prefix`) into ``nrm``; whether every one of them is within its
-    inlier distance ``eps`` of that circle. ``M`` (3, 3) is scratch."""
-    M[0, 0] = pre[hi + 1, 0] - pre[lo, 0]
-    M[0, 1] = M[1, 0] = pre[hi + 1, 1] - pre[lo, 1]
-    M[0, 2] = M[2, 0] = pre[hi + 1, 2] - pre[lo, 2]
-    M[1, 1] = pre[hi + 1, 3] - pre[lo, 3]
-    M[1, 2] = M[2, 1] = pre[hi + 1, 4] - pre[lo, 4]
-    M[2, 2] = pre[hi + 1, 5] - pre[lo, 5]
-    _sym3_smallest(M, nrm)
-    for i in range(lo, hi + 1):
-        if abs(nrm[0] * bear[i, 0] + nrm[1] * bear[i, 1] + nrm[2] * bear[i, 2]) >= eps[i]:
-            return False
-    return True
-
-
-@njit(cache=True, nogil=True)
-def _split_merge(bear, pix_ang, eps, pre, a0, a1, min_sample_px, lo_out, hi_out, stack, M, nrm):
-    """Split-and-merge of the boundary ``a0:a1`` in its trace order; returns the pieces' count.
-
-    Split (Douglas-Peucker on the sphere, as Bazin et al. 2007's catadioptric split-and-merge):
-    a range whose every point is within its inlier distance ``eps`` of the great circle through
-    its two ends is a piece; else it is split at the point farthest from that circle (ends
-    closer than ``min_sample_px`` pixel angles span no circle: split at the point farthest
-    from the first end). Merge (Pavlidis and Horowitz): neighbouring pieces whose joint TLS
-    circle holds all their points within ``eps`` become one, left to right. Piece ``k`` is
-    points ``lo_out[k]..hi_out[k]`` (inclusive; neighbours share their split point).
-    """
-    n_p = 0
-    top = 0
-    stack[0, 0] = a0
-    stack[0, 1] = a1 - 1
-    top = 1
-    while top > 0:
-        top -= 1
-        lo = stack[top, 0]
-        hi = stack[top, 1]
-        if hi - lo < 2:
-            lo_out[n_p] = lo
-            hi_out[n_p] = hi
-            n_p += 1
-            continue
-        si, sj = bear[lo], bear[hi]
-        n0 = si[1] * sj[2] - si[2] * sj[1]
-        n1 = si[2] * sj[0] - si[0] * sj[2]
-        n2 = si[0] * sj[1] - si[1] * sj[0]
-        ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-        worst = -1
-        far = -1.0
-        if ln >= min_sample_px * max(pix_ang[lo], pix_ang[hi]):
-            n0, n1, n2 = n0 / ln, n1 / ln, n2 / ln
-            inside = True
-            for q in range(lo + 1, hi):
-                d = abs(n0 * bear[q, 0] + n1 * bear[q, 1] + n2 * bear[q, 2])
-                if d >= eps[q]:
-                    inside = False
-                if d > far:
-                    far, worst = d, q
-            if inside:
-                lo_out[n_p] = lo
-                hi_out[n_p] = hi
-                n_p += 1
-                continue
-        else:
-            for q in range(lo + 1, hi):
-                d = 1.0 - (si[0] * bear[q, 0] + si[1] * bear[q, 1] + si[2] * bear[q, 2])
-                if d > far:
-                    far, worst = d, q
-        # the left part on top: pieces come out in trace order
-        stack[top, 0] = worst
-        stack[top, 1] = hi
-        stack[top + 1, 0] = lo
-        stack[top + 1, 1] = worst
-        top += 2
-    # merge, left to right
-    k = 0
-    for q in range(1, n_p):
-        if _tls_fits(bear, eps, pre, lo_out[k], hi_out[q], M, nrm):
-            hi_out[k] = hi_out[q]
-        else:
-            k += 1
-            lo_out[k] = lo_out[q]
-            hi_out[k] = hi_out[q]
-    return k + 1 if n_p > 0 else 0
-
-
-@njit(cache=True, nogil=True)
 def _extract_lines(
     bear,
     pix_ang,
     comp_off,
-    chain_off,
     inlier_px,
     min_sample_px,
     gap_px,
+    iterations,
+    score_sample,
+    pair_window,
     min_pixels,
+    max_failures,
+    seed,
     normals_out,
     line_of,
     t_along,
 ):
-    """Great circles of every boundary, hypothesised by split-and-merge; returns the number of
-    lines (-1: out full).
-
-    Each boundary's chains (:func:`_chain_order`) are cut into pieces by :func:`_split_merge`;
-    the pieces of at least ``min_pixels`` points (a straight run of the edge as long as the
-    smallest line) are the hypotheses, the longest first (ties in trace order). A hypothesis
-    is the TLS circle of its points not yet on a line; its
-    inliers are taken on all the boundary's points not yet on a line (the pieces of one line
-    on several chains, or beyond a junction, join it), the circle refined on them by TLS, the
-    inliers taken again, and their largest run without a gap of more than ``gap_px`` pixel
-    angles (:func:`_largest_run`) is the line, re-fitted by TLS, if it has at least
-    ``min_pixels`` points; they leave the boundary. No random draws: the same edges give the
-    same lines.
+    """Great-circle RANSAC on every boundary; returns the number of lines (-1: out full).
 
     Parameters
     ----------
     bear : (P, 3) float64
-        Unit bearings of the edge pixels, grouped by boundary, chain after chain.
+        Unit bearings of the edge pixels, grouped by boundary.
     pix_ang : (P,) float64
         Angular size of each pixel, rad.
     comp_off : (C + 1,) int64
         Boundary ``c`` holds points ``comp_off[c]:comp_off[c + 1]``.
-    chain_off : (K + 1,) int64
-        Chain ``k`` holds points ``chain_off[k]:chain_off[k + 1]``, in order along the edge
-        (each within one boundary).
     inlier_px, min_sample_px, gap_px : float
-        Inlier distance, the shortest chord a circle is drawn through, largest gap within a
-        line, all in pixels (turned into angles per point with ``pix_ang``).
-    min_pixels : int
-        Smallest line, points.
+        Inlier distance, minimum distance of the two sample points, largest gap within a line,
+        all in pixels (converted to angles per point with ``pix_ang``).
+    iterations, score_sample, pair_window, min_pixels, max_failures, seed : int
+        Most samples per fit; most points a hypothesis is scored on; the second sample point is
+        at most this many places from the first in the boundary's trace order; smallest line;
+        failed fits before a boundary is given up; RNG seed.
     normals_out : (L_max, 3) float64
         Receives the unit normals.
     line_of : (P,) int64
@@ -308,70 +204,80 @@ def _extract_lines(
     for i in range(P):
         eps[i] = inlier_px * pix_ang[i]
         line_of[i] = -1
+    state = np.empty(1, np.int64)
+    state[0] = 1 + (seed % (_MINSTD_M - 1))
     n_lines = 0
     max_comp = 0
     for c in range(comp_off.shape[0] - 1):
         max_comp = max(max_comp, comp_off[c + 1] - comp_off[c])
     act = np.empty(max_comp, np.int64)
     inl = np.empty(max_comp, np.int64)
+    best_inl = np.empty(max_comp, np.int64)
     run = np.empty(max_comp, np.int64)
+    sub = np.empty(max_comp, np.int64)
     t_run = np.empty(max_comp)
-    lo_p = np.empty(max_comp + 1, np.int64)
-    hi_p = np.empty(max_comp + 1, np.int64)
-    size_p = np.empty(max_comp + 1, np.int64)
-    stack = np.empty((max_comp + 2, 2), np.int64)
     nrm = np.empty(3)
-    M = np.empty((3, 3))
-    pre = np.empty((P + 1, 6))
-    _scatter_prefix(bear, pre)
-    ch = 0
     for c in range(comp_off.shape[0] - 1):
         a0, a1 = comp_off[c], comp_off[c + 1]
-        n_p = 0
-        while ch < chain_off.shape[0] - 1 and chain_off[ch + 1] <= a1:
-            n_p += _split_merge(
-                bear,
-                pix_ang,
-                eps,
-                pre,
-                chain_off[ch],
-                chain_off[ch + 1],
-                min_sample_px,
-                lo_p[n_p:],
-                hi_p[n_p:],
-                stack,
-                M,
-                nrm,
-            )
-            ch += 1
-        for k in range(n_p):
-            size_p[k] = hi_p[k] - lo_p[k] + 1
-        order = np.argsort(-size_p[:n_p], kind="mergesort")
-        n_act = a1 - a0
+        n_act = 0
         for i in range(a0, a1):
-            act[i - a0] = i
-        for r in range(n_p):
-            k = order[r]
-            if n_act < min_pixels or size_p[k] < min_pixels:
-                break
-            # the piece's points not yet on a line: its TLS circle is the hypothesis
-            m = 0
-            for i in range(lo_p[k], hi_p[k] + 1):
-                if line_of[i] < 0:
-                    inl[m] = i
-                    m += 1
-            if m < min_pixels:
+            act[n_act] = i
+            n_act += 1
+        failures = 0
+        while n_act >= min_pixels and failures < max_failures:
+            # hypotheses are scored on an evenly spread subset of at most score_sample points
+            # (the winner's inliers are then taken on all points); RANSAC stops early once
+            # ``iterations`` is more than enough for the best support so far (99 % confidence)
+            step = max(1, n_act // score_sample)
+            first = _rand_below(state, step)
+            n_sub = 0
+            for q in range(first, n_act, step):
+                sub[n_sub] = act[q]
+                n_sub += 1
+            best = 0
+            need = iterations
+            it = 0
+            while it < need:
+                it += 1
+                # the second point is drawn near the first in the boundary's trace order:
+                # pixels of one line are neighbours there far more often than a random pair
+                qi = _rand_below(state, n_act)
+                lo = max(0, qi - pair_window)
+                hi = min(n_act, qi + pair_window + 1)
+                i = act[qi]
+                j = act[lo + _rand_below(state, hi - lo)]
+                si, sj = bear[i], bear[j]
+                n0 = si[1] * sj[2] - si[2] * sj[1]
+                n1 = si[2] * sj[0] - si[0] * sj[2]
+                n2 = si[0] * sj[1] - si[1] * sj[0]
+                ln = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+                if ln < min_sample_px * max(pix_ang[i], pix_ang[j]):
+                    continue
+                n0, n1, n2 = n0 / ln, n1 / ln, n2 / ln
+                cnt = _count_inliers(bear, eps, sub, n_sub, n0, n1, n2, inl)
+                if cnt > best:
+                    best = cnt
+                    nrm[0], nrm[1], nrm[2] = n0, n1, n2
+                    frac = cnt / n_sub
+                    if frac >= 0.999:
+                        need = min(need, it)
+                    else:
+                        need = min(
+                            iterations, int(math.ceil(_LOG_MISS / math.log(1.0 - frac * frac)))
+                        )
+            best = _count_inliers(bear, eps, act, n_act, nrm[0], nrm[1], nrm[2], best_inl)
+            if best < min_pixels:
+                failures += 1
                 continue
-            _smallest_eigvec(bear, inl, m, nrm)
+            # refine on the inliers, take the inliers again, keep one unbroken run of them
+            _smallest_eigvec(bear, best_inl, best, nrm)
             m = _count_inliers(bear, eps, act, n_act, nrm[0], nrm[1], nrm[2], inl)
             if m < min_pixels:
-                continue
-            _smallest_eigvec(bear, inl, m, nrm)
-            m = _count_inliers(bear, eps, act, n_act, nrm[0], nrm[1], nrm[2], inl)
-            if m < min_pixels:
+                failures += 1
                 continue
             m = _largest_run(bear, pix_ang, inl, m, nrm, gap_px, run, t_run)
             if m < min_pixels:
+                failures += 1
                 continue
             _smallest_eigvec(bear, run, m, nrm)
             if n_lines >= normals_out.shape[0]:
@@ -383,12 +289,13 @@ def _extract_lines(
                 line_of[run[q]] = n_lines
                 t_along[run[q]] = t_run[q]
             n_lines += 1
-            kk = 0
+            # drop the line's points from the active set
+            k = 0
             for q in range(n_act):
                 if line_of[act[q]] < 0:
-                    act[kk] = act[q]
-                    kk += 1
-            n_act = kk
+                    act[k] = act[q]
+                    k += 1
+            n_act = k
     return n_lines
 
 
@@ -513,61 +420,3 @@ def _assemble(sel, flat, bear, t_along, width, pixels_out, bear_out, t_out):
         bear_out[i, 1] = bear[k, 1]
         bear_out[i, 2] = bear[k, 2]
         t_out[i] = t_along[k]
-
-
-#: the 8 neighbours, the 4-connected first (a walk that takes a diagonal step past a pixel
-#: 4-connected to both would leave that pixel out of the chain)
-_NB_DV = np.array([0, 1, 0, -1, 1, 1, -1, -1], np.int64)
-_NB_DU = np.array([1, 0, -1, 0, 1, -1, 1, -1], np.int64)
-
-
-@njit(cache=True, nogil=True)
-def _chain_order(flat, comp_off, H, W, order_out, chain_off_out):
-    """Each boundary's pixels as chains (edge linking): a chain starts at a pixel of the
-    boundary with one neighbour in it (an end; then at any pixel left: a closed outline) and
-    walks to a neighbour not yet visited (4-connected first) until there is none. Writes into
-    ``order_out`` the positions in ``flat`` of the boundaries' points, chain after chain (each
-    boundary's within its own ``comp_off`` span) and into ``chain_off_out`` the chains' offsets;
-    returns the number of chains."""
-    lab = np.full(H * W, -1, np.int32)
-    for i in range(flat.shape[0]):
-        lab[flat[i]] = i
-    seen = np.zeros(flat.shape[0], np.bool_)
-    n_ch = 0
-    chain_off_out[0] = 0
-    n = 0
-    for c in range(comp_off.shape[0] - 1):
-        a0, a1 = comp_off[c], comp_off[c + 1]
-        for pass_ in range(2):
-            for i0 in range(a0, a1):
-                if seen[i0]:
-                    continue
-                if pass_ == 0:  # ends first
-                    p = flat[i0]
-                    v, u = p // W, p % W
-                    deg = 0
-                    for k in range(8):
-                        vv, uu = v + _NB_DV[k], u + _NB_DU[k]
-                        if 0 <= vv < H and 0 <= uu < W and lab[vv * W + uu] >= 0:
-                            deg += 1
-                    if deg > 1:
-                        continue
-                i = i0
-                while i >= 0:
-                    seen[i] = True
-                    order_out[n] = i
-                    n += 1
-                    p = flat[i]
-                    v, u = p // W, p % W
-                    nxt = -1
-                    for k in range(8):
-                        vv, uu = v + _NB_DV[k], u + _NB_DU[k]
-                        if 0 <= vv < H and 0 <= uu < W:
-                            j = lab[vv * W + uu]
-                            if j >= 0 and not seen[j]:
-                                nxt = j
-                                break
-                    i = nxt
-                n_ch += 1
-                chain_off_out[n_ch] = n
-    return n_ch

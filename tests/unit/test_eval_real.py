@@ -298,12 +298,13 @@ def test_static_frames_are_the_render_with_their_own_noise():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="not reached (issue 17 items 2 and 5; all 17 panoramas): with the "
-    "1280x1024 frame analysed at the working pixel angle (reduced by 2; 1494 lines against "
-    "1419) the same label for 14 of 17, the "
-    "layout within 5 % in 8 of 13 rooms laid out (ceiling estimated; median 4.1 %; given: 9 "
-    "of 13, 1.6 %); one size against itself with "
-    "another draw of the image noise is not within 5 % everywhere either (docs/place.md; "
+    reason="not reached (issue 17 items 2 and 5; all 17 panoramas, the lines' seed 1): with the "
+    "1280x1024 frame analysed at the working pixel angle (reduced by 2; 1771 lines against "
+    "1690) the same label for 10 of 17 (16 of 17 with [place.lis] binning = 'soft'), the "
+    "layout within 5 % in 7 of 13 rooms laid out (ceiling estimated; median 2.9 %; given: 8 of "
+    "13, 2.9 %); one size against itself with "
+    "another RANSAC seed is not within 5 % everywhere either (640x480: 8-9 of 14-16 rooms, the "
+    "same label 71-82 %; "
     "python -m tools.two_sizes_noise): the layout's and the 1-NN's sensitivity to the lines is "
     "left, not the size; the long lines hold (1.4 %, median)",
 )
@@ -322,21 +323,17 @@ def test_a_real_room_through_two_calibrations_same_label_and_layout(rooms, share
     assert not off, off
 
 
-def test_one_view_against_itself_with_another_noise(rooms, shared_data):
-    """The two-size figures' own noise (``tools.two_sizes_noise``): one view twice, its frames
-    with two draws of the sensor noise, keyed by the seeds; one seed twice (or none) is
-    refused; one view twice with the same noise gives the same lines (no random draws)."""
+def test_one_view_against_itself_with_another_seed(rooms, shared_data):
+    """The two-size figures' own noise (``tools.two_sizes_noise``): one view twice, the lines'
+    RANSAC seeded differently, keyed by the seeds; one seed twice is refused."""
     few = rooms[:5]
     two = real.two_sizes(shared_data, few, ("helmet-640", "helmet-640"), (1, 2))
-    keys = ["helmet-640 noise 1", "helmet-640 noise 2"]
+    keys = ["helmet-640 seed 1", "helmet-640 seed 2"]
     assert two["pair"] == keys and sorted(two["place"]["labels"]) == keys
     assert [r["pano"] for r in two["layout"]["estimated"]["per_room"]] == [r.name for r in few]
     assert all(len(two["place"]["labels"][k]) == len(few) for k in keys)
-    # the noise moves some lines (a draw of 2 grey levels: about half the lines the same)
-    assert two["lines"]["matched"] < min(two["lines"]["lines"])
-    for seeds in ((3, 3), None):
-        with pytest.raises(ValueError, match="needs two seeds"):
-            real.two_sizes(shared_data, few, ("helmet-640", "helmet-640"), seeds)
+    with pytest.raises(ValueError, match="needs two seeds"):
+        real.two_sizes(shared_data, few, ("helmet-640", "helmet-640"), (3, 3))
 
 
 def test_missing_data_folder_is_exit_2(tmp_path, capsys):

@@ -112,20 +112,15 @@ def moving_walk():
     return fe.camera.table, frames
 
 
-def _room_frames(walk, lines_config: LineConfig, noise_seed: int | None = None) -> list:
-    """Each frame of ``walk``: its layout evidence, its lines, the odometry's pose, the truth;
-    with ``noise_seed``, each image with a draw of the static camera's sensor noise
-    (:func:`pipeline.eval.real.static_frames`: 2 grey levels) first."""
-    from pipeline.eval.real import STATIC_NOISE, static_frames
+def _room_frames(walk, lines_config: LineConfig) -> list:
+    """Each frame of ``walk``: its layout evidence, its lines, the odometry's pose, the truth."""
     from pipeline.layout import layout_evidence
     from pipeline.lines import extract_lines
     from pipeline.vanishing import classify_lines
 
     table, frames = walk
     out = []
-    for k, (image, pose, h, down, truth_in) in enumerate(frames):
-        if noise_seed is not None:
-            image = static_frames(image, 1, STATIC_NOISE, 1000 * noise_seed + k)[0]
+    for image, pose, h, down, truth_in in frames:
         lines = extract_lines(image, table, lines_config)
         vps, labels = classify_lines(lines)
         ev = layout_evidence(lines, labels, vps, h, down_cam=down, model="omni")
@@ -139,8 +134,7 @@ def moving_room(moving_walk):
     return _room_frames(moving_walk, LineConfig())
 
 
-#: the seeds of the image noise the fusion tests run over (the same frames each time, each with
-#: its own draw of 2 grey levels of sensor noise: the lines have no random draws of their own)
+#: the RANSAC seeds of the lines the fusion test runs over (the same 15 frames each time)
 SEEDS = range(1, 9)
 
 
@@ -150,9 +144,9 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     does not translate on these frames, so identity poses fuse as well: that the poses matter
     is :func:`test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not`'s.)
 
-    Over 8 draws of 2 grey levels of image noise (the lines have no random draws of their own;
-    the noise moves them, and so each frame's layout, as the RANSAC seeds did before, and one
-    draw's 15 frames can be a near tie). The 120 frames' mean IoU gains at least 0.05, no draw's
+    Over the lines of 8 RANSAC seeds: the lines, and so each frame's layout, change with the
+    seed, and one seed's 15 frames can be a near tie (a mean IoU gain of 0.046 at seed 2, a
+    4.1 x 6.0 m fused room at seed 5). The 120 frames' mean IoU gains at least 0.05, no seed's
     fused layouts are worse on average than its frames' own, the fused layouts are given on at
     least as many frames, and their sizes are nearer the truth: per side, the median of each
     layout's size error. (Not the median room against the truth: with the ceiling step's floor
@@ -167,7 +161,7 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     for seed in SEEDS:
         fusion = LayoutFusion()
         single[seed], fused[seed] = [], []
-        for ev, lines, pose, truth_in in _room_frames(moving_walk, LineConfig(), seed):
+        for ev, lines, pose, truth_in in _room_frames(moving_walk, LineConfig(seed=seed)):
             fusion.add(ev, pose)
             for key, out, evidence in (
                 ("single", single[seed], ev),
@@ -181,13 +175,12 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
                 sizes[key].append(np.sort(floor_size(layout.floor_polygon)))
         assert fusion.frames_fused >= 3  # the walk's last frames, within 0.5 m
     means = {s: (float(np.mean(single[s])), float(np.mean(fused[s]))) for s in SEEDS}
-    # draws 1-8: per frame 0.658, fused 0.893 (measured; the RANSAC lines before: under the
-    # same draws 0.557 / 0.835, over their seeds 1-8 without noise 0.634 / 0.862)
+    # seeds 1-8: per frame 0.613, fused 0.792 (measured; the seeds' own means 0.49-0.79 ->
+    # 0.67-0.90, their gains 0.046-0.35)
     pooled = [np.mean([x for s in SEEDS for x in d[s]]) for d in (single, fused)]
     assert pooled[1] >= pooled[0] + 0.05, (pooled, means)
     assert all(f >= s for s, f in means.values()), means
-    # measured with the RANSAC seeds: 93 single layouts of 120, median error 0.10 x 0.28 m;
-    # fused 120, 0.08 x 0.24 m
+    # measured: 93 single layouts of 120, median error 0.10 x 0.28 m; fused 120, 0.08 x 0.24 m
     truth = np.array([3.0, 4.45])
     assert len(sizes["fused"]) >= len(sizes["single"])
     error = {k: np.median(np.abs(np.array(v) - truth), axis=0) for k, v in sizes.items()}
@@ -224,12 +217,11 @@ def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walkin
     """The window of a walk whose frames translate by 1.2 m, fused into its last frame with the
     true poses (the frames within max_shift_m, moved) and with identity poses (every frame, as
     if it stood where the last one does: what fusion without the poses gives): the poses give
-    the better room. On the rendered frames: the lines have no random draws, so one run is
-    all their variation (measured: IoU 0.95 with the poses, 0.72 with identity; over the 8
-    RANSAC seeds the lines had before, 0.84 / 0.67, median room 3.00 x 4.47 m with the poses,
-    3.00 x 4.30 m with identity). Not under 8 draws of 2 grey levels of image noise: there the
-    poses' gain is not seen on main either (0.79 / 0.79; the split-and-merge 0.55 / 0.75, one
-    draw without a layout), a 2-frame window's layout being one frame's."""
+    the better room. Over the lines of 8 RANSAC seeds (measured: mean IoU 0.84 with the poses,
+    0.67 with identity; median room 3.00 x 4.47 m with the poses, 3.00 x 4.30 m with identity:
+    the room's size alone no longer tells them apart, the far frames' walls pulling the long
+    side in by less than the layout's resolution; before the ceiling step's floor lines were
+    the lowest of their walls, 0.80 / 0.63 and 2.93 x 4.42 / 2.98 x 3.64 m)."""
     from pipeline.layout import layout_from_evidence
 
     table, frames = walking_room
@@ -238,20 +230,21 @@ def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walkin
     config = LayoutConfig()
     iou = {"true": [], "identity": []}
     sizes = {"true": [], "identity": []}
-    room = _room_frames((table, frames), LineConfig())
-    _, lines, _, truth_in = room[-1]
-    for poses in iou:
-        fusion = LayoutFusion()
-        for ev, _, pose, _ in room:
-            fusion.add(ev, pose if poses == "true" else np.eye(4))
-        layout = layout_from_evidence(fusion.evidence(config), lines, config=config)
-        # with the poses only the frames within max_shift_m (0.5 m) join; without, all 5
-        assert fusion.frames_fused == (2 if poses == "true" else 5)
-        if layout.floor_polygon is None:
-            iou[poses].append(0.0)
-            continue
-        iou[poses].append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
-        sizes[poses].append(np.sort(floor_size(layout.floor_polygon)))
+    for seed in SEEDS:
+        room = _room_frames((table, frames), LineConfig(seed=seed))
+        _, lines, _, truth_in = room[-1]
+        for poses in iou:
+            fusion = LayoutFusion()
+            for ev, _, pose, _ in room:
+                fusion.add(ev, pose if poses == "true" else np.eye(4))
+            layout = layout_from_evidence(fusion.evidence(config), lines, config=config)
+            # with the poses only the frames within max_shift_m (0.5 m) join; without, all 5
+            assert fusion.frames_fused == (2 if poses == "true" else 5)
+            if layout.floor_polygon is None:
+                iou[poses].append(0.0)
+                continue
+            iou[poses].append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
+            sizes[poses].append(np.sort(floor_size(layout.floor_polygon)))
     means = {p: float(np.mean(v)) for p, v in iou.items()}
     assert means["true"] >= means["identity"] + 0.1, iou
     truth = np.array([3.0, 4.45])

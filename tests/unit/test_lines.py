@@ -250,88 +250,6 @@ def test_trace_boundaries_matches_connected_components():
     assert got == want and n == sum(len(s) for s in want)
 
 
-def _chains(edges):
-    """The boundaries (min 1 pixel) of ``edges`` and their chains: (flat, comp_off, chain_off)."""
-    from pipeline.kernels.lines import _chain_order, _trace_boundaries
-
-    order = np.empty(int(np.count_nonzero(edges)), np.int64)
-    off = np.empty(order.size + 2, np.int64)
-    n, nb = _trace_boundaries(edges, 1, order, off)
-    flat, off = order[:n], off[: nb + 1]
-    perm = np.empty(n, np.int64)
-    chain_off = np.empty(n + 1, np.int64)
-    n_ch = _chain_order(flat, off, edges.shape[0], edges.shape[1], perm, chain_off)
-    return flat, flat[perm], off, chain_off[: n_ch + 1]
-
-
-def test_chains_cover_each_boundary_once_in_steps_between_neighbours():
-    rng = np.random.default_rng(14)
-    edges = (rng.random((60, 80)) < 0.25).astype(np.uint8) * 255
-    flat, chained, off, chain_off = _chains(edges)
-    for b in range(off.size - 1):  # the same pixels per boundary, each once
-        assert sorted(chained[off[b] : off[b + 1]]) == sorted(flat[off[b] : off[b + 1]])
-        assert set(chain_off) >= {off[b], off[b + 1]}  # no chain crosses two boundaries
-    v, u = np.divmod(chained, 80)
-    for c in range(chain_off.size - 1):  # consecutive pixels of a chain are 8-neighbours
-        a, b = chain_off[c], chain_off[c + 1]
-        assert np.all(np.maximum(np.abs(np.diff(u[a:b])), np.abs(np.diff(v[a:b]))) == 1)
-
-
-def test_a_polyline_is_one_chain_from_its_end_and_split_at_its_corners():
-    """An L of two straight strokes (a staircase and a column) is one chain, from one of its
-    ends, the 4-connected corner pixel of each stair step included; split-and-merge gives its
-    two strokes as the two long pieces, cut at the corner."""
-    from pipeline.kernels.lines import _split_merge
-
-    edges = np.zeros((40, 60), np.uint8)
-    cv2.line(edges, (5, 30), (45, 20), 255, 1)  # a shallow stroke: 4-connected steps
-    cv2.line(edges, (45, 20), (45, 3), 255, 1)
-    flat, chained, off, chain_off = _chains(edges)
-    assert off.size == 2 and chain_off.size == 2  # one boundary, one chain
-    ends = {int(chained[0]), int(chained[-1])}
-    assert ends == {30 * 60 + 5, 3 * 60 + 45}
-    table = BearingTable.from_calibration(pinhole(60, 40, 50.0))
-    bear = table.bearings.reshape(-1, 3)[chained]
-    ang = table.pixel_angle.reshape(-1)[chained]
-    eps = 1.5 * ang
-    from pipeline.kernels.lines import _scatter_prefix
-
-    pre = np.empty((bear.shape[0] + 1, 6))
-    _scatter_prefix(bear, pre)
-    n = bear.shape[0]
-    lo, hi = np.empty(n, np.int64), np.empty(n, np.int64)
-    k = _split_merge(
-        bear, ang, eps, pre, 0, n, 8.0, lo, hi, np.empty((n + 2, 2), np.int64),
-        np.empty((3, 3)), np.empty(3),
-    )  # fmt: skip
-    sizes = hi[:k] - lo[:k] + 1
-    assert k == 2, (lo[:k], hi[:k])
-    corner = int(np.flatnonzero(chained == 20 * 60 + 45)[0])
-    assert sorted([lo[0], hi[0], lo[1], hi[1]]) == [0, corner, corner, n - 1]
-    assert sorted(sizes) == sorted([corner + 1, n - corner])
-    for a, b in zip(lo[:k], hi[:k], strict=True):  # every piece's points on its TLS circle
-        m = np.linalg.eigh(bear[a : b + 1].T @ bear[a : b + 1])[1][:, 0]
-        assert np.all(np.abs(bear[a : b + 1] @ m) < eps[a : b + 1])
-
-
-def test_lines_do_not_depend_on_a_draw_and_a_local_edge_change_stays_local():
-    """No random draws: the same image twice gives the same lines; a stroke added far from two
-    lines leaves those two lines as they were (a RANSAC per boundary would not: its draws are
-    positions in the point list)."""
-    calib = pinhole(320, 240, 200.0)
-    table = BearingTable.from_calibration(calib)
-    img = np.zeros((240, 320), np.uint8)
-    cv2.rectangle(img, (40, 40), (140, 200), 200, -1)
-    a, b = extract_lines(img, table), extract_lines(img.copy(), table)
-    assert np.array_equal(a.offsets, b.offsets) and np.array_equal(a.normals, b.normals)
-    more = img.copy()
-    cv2.line(more, (220, 30), (300, 210), 200, 3)
-    c = extract_lines(more, table)
-    assert len(c) > len(a)
-    for i in range(len(a)):
-        assert min(angle_deg(a.normals[i], m) for m in c.normals) < 1e-6
-
-
 def test_lines_order_matches_lexsort():
     from pipeline.kernels.lines import _lines_order
 
@@ -379,12 +297,12 @@ def test_angles_are_the_tuned_pixels_on_the_simulated_helmet():
     table = BearingTable.from_calibration(default_calibration("omni", (640, 480)))
     assert table.pixel_deg == pytest.approx(SIM_PIXEL_DEG, rel=1e-4)
     assert LineConfig().in_pixels(table.pixel_deg, table.n_valid) == LinePixels(
-        min_pixels=20, inlier=1.5, min_sample=8.0, gap=4.0
+        min_pixels=20, inlier=1.5, min_sample=8.0, gap=4.0, pair_window=16
     )
     fine = BearingTable.from_calibration(default_calibration("omni", (1280, 960)))
     assert fine.pixel_deg == pytest.approx(table.pixel_deg / 2, rel=0.01)
     px = LineConfig().in_pixels(fine.pixel_deg, fine.n_valid)
-    assert (px.min_pixels, px.min_sample) == (22, pytest.approx(16.0, rel=0.01))
+    assert (px.min_pixels, px.pair_window) == (22, 32)
     # the inlier distance is the edges' localisation noise: pixels at any size
     assert px.inlier == 1.5 and px.gap == pytest.approx(8.0, rel=0.01)
     assert to_pixels(0.7296, table.pixel_deg) == 2.0
@@ -393,9 +311,9 @@ def test_angles_are_the_tuned_pixels_on_the_simulated_helmet():
 
 
 def test_line_pixels_keep_their_lower_bounds():
-    config = LineConfig(alignment_p=0.001, gap_deg=0.01)
+    config = LineConfig(alignment_p=0.001, gap_deg=0.01, pair_window_deg=0.01)
     px = config.in_pixels(0.3648, 128961)
-    assert (px.min_pixels, px.gap) == (3, 1.0)
+    assert (px.min_pixels, px.gap, px.pair_window) == (3, 1.0, 1)
     assert LineConfig().min_pixels(1) == 3
 
 

@@ -573,12 +573,15 @@ def test_restricted_descriptors_are_distributions_on_the_rings_kept():
         restrict_rings(v, n, (2, 2))
 
 
-@pytest.fixture(scope="module")
-def cut_band():
-    """A model through the helmet's calibration of 8 frames of a walk (a room, a door,
-    corridors), the frames and their places, and a camera whose mirror ring shows the band
-    only up to -2 degrees (its top 22 degrees missing) with its place stage."""
+def test_a_model_classifies_a_camera_that_sees_part_of_its_band():
+    """A model through the helmet's calibration classifies the same walk's frames through a
+    camera whose mirror ring shows the band only up to -2 degrees (its top 22 degrees missing):
+    on the rings both see, every frame's own training frame is nearer than any other frame (the
+    largest such distance below the smallest to another frame), and the place stage labels it;
+    a camera that sees 10 degrees of the band is refused, saying why."""
     from pipeline.eval.place_cameras import Camera, cut_camera
+    from pipeline.lis import MIN_OVERLAP_DEG, field_of_view
+    from pipeline.lis import distances as lis_distances
     from sim.session import SimOptions, SimSession, default_calibration
 
     helmet = default_calibration("omni")
@@ -592,53 +595,25 @@ def cut_band():
     values = np.stack([train.describe(im).values for im in images])
     m = PlaceModel.from_describer(train, values, places, helmet)
     cut = cut_camera(Camera("helmet", helmet), "top", -2.0).calibration
-    rec = PlaceRecognizer(m, BearingTable.from_calibration(cut), config)
-    return helmet, m, images, places, rec, config
-
-
-def test_a_model_classifies_a_camera_that_sees_part_of_its_band(cut_band):
-    """A model through the helmet's calibration classifies the same walk's frames through a
-    camera whose mirror ring shows the band only up to -2 degrees (its top 22 degrees missing):
-    on the rings both see the place stage labels every frame right; a camera that sees 10
-    degrees of the band is refused, saying why."""
-    from pipeline.eval.place_cameras import Camera, cut_camera
-    from pipeline.lis import MIN_OVERLAP_DEG, field_of_view
-
-    helmet, m, images, places, rec, config = cut_band
-    assert field_of_view(rec.table)[1] == pytest.approx(-2.0, abs=0.1)
+    t_cut = BearingTable.from_calibration(cut)
+    assert field_of_view(t_cut)[1] == pytest.approx(-2.0, abs=0.1)
+    rec = PlaceRecognizer(m, t_cut, config)
     assert rec.rings == (0, 4)  # -20..0 deg: the top half of the band is not seen
     grid = rec.model.descriptors.reshape(len(images), 3, 32, 8)
     assert np.all(grid[..., 4:] == 0)
     np.testing.assert_allclose(grid.sum(axis=(1, 2, 3)), 100.0, rtol=1e-5)
-    assert [rec.update(im).label for im in images] == places
-    # 10 degrees in common: refused, naming both bands
-    small = cut_camera(Camera("helmet", helmet), "top", -20.0 + 11.0).calibration
-    assert MIN_OVERLAP_DEG > 10.0
-    with pytest.raises(ModelError, match=r"-20.0..20.0 deg .*the rings both see span -20.0..-10.0"):
-        PlaceRecognizer(m, BearingTable.from_calibration(small), config)
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="not reached since the lines' split-and-merge (branch detfit): frame 4 of 8 (a "
-    "corridor) through the cut camera (44 lines, the lower half of the band) finds one "
-    "horizontal vanishing point 40 deg off and not the other, so its rotation reference moves "
-    "by 13 deg: its own frame at 125.2 against 104.2 to another (frame 6 at 104.8). Fragile on "
-    "main too: it fails on 1 of 4 draws of 2 grey levels of image noise (the split-and-merge: "
-    "2 of 4); the labels hold",
-)
-def test_each_frame_through_a_cut_band_is_nearest_its_own_frame(cut_band):
-    """On the rings both see, every frame's own training frame is nearer than any other frame
-    (the largest such distance below the smallest to another frame)."""
-    from pipeline.lis import distances as lis_distances
-
-    _, _, images, _, rec, _ = cut_band
     D = np.stack(
         [lis_distances(rec.describer.describe(im), rec.model.descriptors) for im in images]
     )
     own = np.diag(D).copy()
     np.fill_diagonal(D, np.inf)
     assert own.max() < D.min()
+    assert [rec.update(im).label for im in images] == places
+    # 10 degrees in common: refused, naming both bands
+    small = cut_camera(Camera("helmet", helmet), "top", -20.0 + 11.0).calibration
+    assert MIN_OVERLAP_DEG > 10.0
+    with pytest.raises(ModelError, match=r"-20.0..20.0 deg .*the rings both see span -20.0..-10.0"):
+        PlaceRecognizer(m, BearingTable.from_calibration(small), config)
 
 
 def test_a_model_records_its_band_and_field_of_view(tmp_path):
