@@ -422,10 +422,6 @@ class LayoutEvidence:
     labels : (L,) int8 or None
         The frame's line classes (:func:`pipeline.vanishing.classify_lines`), for the
         orientation map of the lines the search is given (:func:`_orientation_evidence`).
-    mirror_axis : (3,) float64 or None
-        The camera's axis of symmetry of its field (a catadioptric camera's optical axis, the
-        mirror's), layout frame, pointing up: the floor's rim is taken about it
-        (:class:`_Rim`); None: about the vertical (a pinhole camera's field has no such axis).
     """
 
     axes: np.ndarray | None
@@ -435,7 +431,6 @@ class LayoutEvidence:
     camera_height: float = 1.0
     reason: str = ""
     labels: np.ndarray | None = None
-    mirror_axis: np.ndarray | None = None
 
 
 def layout_evidence(
@@ -467,10 +462,7 @@ def layout_evidence(
     cands = _candidates(lines, labels, axes, h, config)
     cands = _discount_contradicted(cands, lines, labels, axes, h, config)
     B, cls = _evidence(lines, labels, axes, config)
-    mirror = None
-    if model != "pinhole":  # the optical axis is the field's axis of symmetry
-        mirror = -(axes @ nominal_down(model))
-    return LayoutEvidence(axes, cands, B, cls, h, labels=labels, mirror_axis=mirror)
+    return LayoutEvidence(axes, cands, B, cls, h, labels=labels)
 
 
 def layout_from_evidence(
@@ -499,8 +491,7 @@ def layout_from_evidence(
     orient = None
     if evidence.labels is not None:
         orient = _orientation_evidence(lines, evidence.labels, axes, B, cls, config)
-    rim = _Rim.of(B, h, evidence.mirror_axis)
-    box, score, ceiling = _best_box(cands, B, cls, h, config, orient, rim)
+    box, score, ceiling = _best_box(cands, B, cls, h, config, orient)
     fraction = score / max(len(B), 1)
     closed = [math.isfinite(d) for d in box]
     if fraction < config.min_consistency:
@@ -512,9 +503,8 @@ def layout_from_evidence(
     observed = ceiling_observed(cands, ceiling, config)
     shape = refine_shape(box, extent, ceiling, observed, cands, B, cls, h, config)
     walls, openings, used = _walls(shape, cands, ceiling, _plan_rotation(axes), config)
-    confidence, evidence = _confidence(
-        shape, cands, ceiling, fraction, config, orient, h, math.inf if rim is None else rim
-    )
+    rim = _rim_distance(B, h)
+    confidence, evidence = _confidence(shape, cands, ceiling, fraction, config, orient, h, rim)
     # refused on the boundary measure alone: the orientation's discount says a layout may be
     # another room's (what the wearer hears), not that its walls are unmeasured
     coverage = evidence.get("coverage", 0.0)
@@ -524,10 +514,9 @@ def layout_from_evidence(
             f"(confidence below {config.min_confidence})"
         )
         if evidence.get("near", 0.0) >= 0.5:  # most of it where no floor boundary is in view
-            reach = "inf m" if rim is None else rim.describe()
             measured = (
                 f"walls too near: {100 * evidence['near']:.0f}% of the outline is nearer than "
-                f"the floor's lowest ray reaches ({reach}), out of view; {measured}"
+                f"the floor's lowest ray reaches ({rim:.1f} m), out of view; {measured}"
             )
         refused = none(measured, axes, fraction)
         return replace(refused, confidence=confidence, evidence=evidence)
@@ -582,7 +571,7 @@ def _confidence(
     the layout explains (:func:`_orientation_agreement`). ``near`` (with ``rim``, the floor's
     nearest seen distance, m, :func:`_rim_distance`): the share of the closed walls' length
     nearer than the rim, where their floor boundary is out of view (what "walls too near"
-    says when the layout is refused; a :class:`_Rim`: its distance across each wall).
+    says when the layout is refused).
 
     The confidence is the coverage, lowered by the orientation's shortfall below
     :data:`ORIENTATION_AGREEMENT` (what a right layout explains on the simulator): walls whose
@@ -592,13 +581,12 @@ def _confidence(
     """
     length = floor_cov = upper_cov = any_cov = both_cov = near = 0.0
     support = edge_support(shape, cands, ceiling, config)
-    for (axis, offset, lo, hi, closed), mine in zip(shape.edges(), support, strict=True):
+    for (_, offset, lo, hi, closed), mine in zip(shape.edges(), support, strict=True):
         if not closed or hi <= lo:
             continue
         length += hi - lo
-        r = rim.across(1 - axis, offset) if isinstance(rim, _Rim) else rim
-        if r is not None and abs(offset) < r:  # the part of the wall inside the rim
-            w = math.sqrt(r**2 - offset**2)
+        if rim is not None and abs(offset) < rim:  # the part of the wall inside the rim
+            w = math.sqrt(rim**2 - offset**2)
             near += max(0.0, min(hi, w) - max(lo, -w))
         fl = [(x.lo, x.hi) for x in mine if not x.ceiling]
         up = [(x.lo * ceiling, x.hi * ceiling) for x in mine if x.ceiling]
@@ -876,9 +864,7 @@ def _side_distances(cands, side: int, c: float, observed: bool, config) -> np.nd
     return out
 
 
-def _best_box(
-    cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutConfig, orient=None, rim=None
-):
+def _best_box(cands, B: np.ndarray, cls: np.ndarray, h: float, config: LayoutConfig, orient=None):
     """(box distances (+a, -a, +b, -b; inf: open), its score, its ceiling above the camera).
 
     With several heights to try (the estimated hypotheses, or a known ceiling and the lower level
@@ -900,15 +886,11 @@ def _best_box(
     ceilings, observed = _ceiling_hypotheses(step, h, config)
     if observed and len(ceilings) > 1:
         prior = None if known else _ceiling_prior(ceilings, h, config) * len(B)
-        box, _, c = _best_box_at(
-            step, B, cls, h, ceilings, True, config, False, prior, orient, rim=rim
-        )
+        box, _, c = _best_box_at(step, B, cls, h, ceilings, True, config, False, prior, orient)
         if not known:
             c = _refine_ceiling(cands, box, c, config)
         ceilings = np.array([c])
-    return _best_box_at(
-        cands, B, cls, h, ceilings, observed, config, orient=orient, corners=True, rim=rim
-    )
+    return _best_box_at(cands, B, cls, h, ceilings, observed, config, orient=orient, corners=True)
 
 
 def _lowest_on_wall(cands, h: float, orient, config: LayoutConfig) -> list[_Candidate]:
@@ -1025,16 +1007,15 @@ def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> tuple[np.ndarr
     A known ceiling height is tried, and a lower level of the walls' upper lines when the lines
     say so (:func:`_upper_line_level`). Otherwise the ratio of a floor and a ceiling
     candidate on the same side is the ceiling of a wall seen at both its boundaries: the
-    ratios between ``min_ceiling_m`` and ``max_ceiling_m`` above the floor that the most pair
-    weight agrees on are tried (:func:`_consensus_ratios`: within the boundary term's own
-    tolerance, one hypothesis per pair). Without such a pair the ceiling is not observable and
-    only floor candidates place walls; the grid then only sets where the ceiling begins.
+    heaviest ratios (4 % bins) between ``min_ceiling_m`` and ``max_ceiling_m`` above the floor
+    are tried. Without such a pair the ceiling is not observable and only floor candidates
+    place walls; the grid then only sets where the ceiling begins.
     """
     known = config.ceiling_height_m
     lo, hi = config.min_ceiling_m - h, config.max_ceiling_m - h
     if known is not None:
         lo, hi = min(lo, known - h), max(hi, known - h)
-    ratios, weights, tols = [], [], []
+    ratios, weights = [], []
     for side in range(4):
         axis = 1 if side < 2 else 0
         sign = 1.0 if side % 2 == 0 else -1.0
@@ -1042,51 +1023,21 @@ def _ceiling_hypotheses(cands, h: float, config: LayoutConfig) -> tuple[np.ndarr
         floors = sorted((x for x in mine if not x.ceiling), key=lambda x: -x.weight)
         ceilings = sorted((x for x in mine if x.ceiling), key=lambda x: -x.weight)
         for f in floors[: config.per_side]:
-            d = abs(f.offset)
             for g in ceilings[: config.per_side]:
                 r = f.offset / g.offset
                 if lo <= r <= hi:
                     ratios.append(r)
                     weights.append(min(f.weight, g.weight))
-                    # the boundary term's tolerance at the floor line's wall, relative
-                    tols.append(max(config.merge_m, config.merge_rel * d) / d)
     if known is not None:
         return _upper_line_level(ratios, weights, max(known - h, 0.05), config), True
     if not ratios:
         return np.array([c for c in CEILING_GRID if lo <= c <= hi] or [max(lo, 0.05)]), False
-    return _consensus_ratios(ratios, weights, tols, config.max_ceilings), True
-
-
-def _consensus_ratios(ratios, weights, tols, n: int) -> np.ndarray:
-    """Up to ``n`` ceiling heights (above the camera) from the floor/upper pairs' ``ratios``
-    (their ``weights``; ``tols`` the relative tolerance of each pair's floor line): greedily,
-    the pair ratio at which the most weight of the pairs not yet taken puts its upper line on
-    its floor line's wall, each pair taken by the first height that explains it (a sequential
-    consensus, as sequential RANSAC's or a Hough vote's). The window a pair agrees in is the
-    boundary term's own (:func:`_boundary_support`): at height ``c`` the upper line of pair
-    ``i`` lies within the merge tolerance of its floor line's wall when, to first order,
-    ``|ln c - ln ratio_i| < tols[i]``; no constant is added.
-
-    Why not fixed bins of the ratio (4 % until 2026-12-24): one wall's floor line paired with
-    its several upper pieces (a ceiling boundary fragmented, a cornice's two edges) gives
-    ratios a few per cent apart, within the tolerance at which the boundary term counts them
-    all on the wall, but over two or three bins; each bin then ranks below the pairs of a floor
-    line with a farther wall's upper line, and the true height was not among the ``n`` tried.
-    On fused evidence (:mod:`pipeline.layout_fusion`), whose extra candidates add such pairs
-    and whose lines seen in one frame of the window weigh a share, it failed most
-    (``docs/layout.md``, "The fused ceiling: the hypotheses by consensus")."""
-    logr = np.log(np.asarray(ratios, np.float64))
-    w = np.asarray(weights, np.float64)
-    # agree[j, i]: pair i puts its upper line on its floor line's wall at pair j's ratio
-    agree = np.abs(logr[None, :] - logr[:, None]) < np.asarray(tols, np.float64)[None, :]
-    left = np.ones(len(logr), bool)
-    out = []
-    while left.any() and len(out) < n:
-        mass = np.where(left, agree[:, left] @ w[left], -1.0)
-        j = int(np.argmax(mass))  # ties: the first pair (deterministic)
-        out.append(float(np.exp(logr[j])))
-        left &= ~agree[j]
-    return np.array(out)
+    bins = np.round(np.log(ratios) / 0.04)
+    keys, inverse = np.unique(bins, return_inverse=True)
+    mass = np.bincount(inverse, weights=weights)
+    top = np.argsort(-mass)[: config.max_ceilings]
+    logr, w = np.log(ratios), np.asarray(weights, np.float64)
+    return np.array([np.exp(np.average(logr, weights=(inverse == t) * w)) for t in top]), True
 
 
 def _upper_line_level(ratios, weights, c: float, config: LayoutConfig) -> np.ndarray:
@@ -1129,16 +1080,14 @@ def _best_box_at(
     prior: np.ndarray | None = None,
     orient=None,
     corners: bool = False,
-    rim: _Rim | None = None,
 ):
     """:func:`_best_box` over the given ceilings: the upper candidates count in the boundary term
     if ``observed``, and place walls if ``walls_from_ceiling`` (default: ``observed``);
     ``prior`` (K,) is added to every box of its ceiling; ``orient`` (the samples and labels of
     :func:`_orientation_evidence`, or None) adds the orientation term; ``corners`` adds the
     walls out of view that their corners place (:func:`_corner_walls`; not in the ceiling
-    step, which scores the floor lines' boxes); ``rim`` (:class:`_Rim`; None: that of ``B``
-    about the vertical) where the floor's boundary is out of view. The score returned leaves
-    the orientation term out (it is the consistency's numerator)."""
+    step, which scores the floor lines' boxes). The score returned leaves the orientation term
+    out (it is the consistency's numerator)."""
     if walls_from_ceiling is None:
         walls_from_ceiling = observed
     if walls_from_ceiling:
@@ -1149,12 +1098,10 @@ def _best_box_at(
         one = np.stack([_side_distances(cands, s, 1.0, False, config) for s in range(4)])
         dist = np.repeat(one[None], len(ceilings), axis=0)
     placed_by = {}
-    if rim is None:
-        rim = _Rim.of(B, h)
     if corners and config.corner_walls > 0:
-        dist, placed_by = _corner_walls(dist, B, cls, h, config, rim)
+        dist, placed_by = _corner_walls(dist, B, cls, h, config)
     if corners and config.rim_walls > 0:
-        dist = _rim_walls(dist, B, cls, h, config, placed_by, rim)
+        dist = _rim_walls(dist, B, cls, h, config, placed_by)
     # the distances are packed before their inf padding: one inf (an open side) is enough
     n_open = int((~np.isfinite(dist)).sum(axis=2).min())
     dist = np.ascontiguousarray(dist[:, :, : dist.shape[2] - max(n_open - 1, 0)])
@@ -1175,20 +1122,10 @@ def _best_box_at(
     # boundary support: a candidate line on a side's wall is explained as its boundary; with
     # the ceiling estimated, an upper line on a wall a floor line measures too, or where the
     # wall's floor boundary is out of view
-    pair = config.ceiling_height_m is None
+    rim = _rim_distance(B, h) if config.ceiling_height_m is None else None
     sup = np.stack(
         [
-            _boundary_support(
-                cands,
-                s,
-                dist[:, s],
-                ceilings,
-                observed,
-                config,
-                (math.inf if rim is None else rim.across(s // 2, 1 - 2 * (s % 2)))
-                if pair
-                else None,
-            )
+            _boundary_support(cands, s, dist[:, s], ceilings, observed, config, rim)
             for s in range(4)
         ],
         axis=1,
@@ -1232,43 +1169,39 @@ def _best_box_at(
     return tuple(float(d) for d in box), score, float(ceilings[k])
 
 
-def _corner_walls(
-    dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config, rim: _Rim | None = None
-):
+def _corner_walls(dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config):
     """``dist`` (K, 4, N) with, per ceiling and side, up to ``corner_walls`` more distances:
     walls whose floor boundary is out of view, placed by a corner; and which adjacent wall
     places each, ``{(k, side, slot): [(adjacent side, its distance), ...]}``.
 
-    A wall nearer than the floor's lowest ray reaches (the rim at the corner's azimuth,
-    :class:`_Rim`; ``rim`` None: that of the edge pixels ``B`` about the vertical) has no
-    wall-floor boundary in view, and its wall-ceiling boundary is above the mirror's field too
-    in a small room, so no candidate line places it and the box search would give the room
-    beyond the next line seen (a floor line through a door, a rug's edge). Its distance is still
-    fixed by a corner: a Manhattan box's corner azimuths fix its shape up to scale (Lee, Hebert,
-    Kanade 2009's corner reasoning; Zhang et al.'s PanoContext), and the vertical line standing
-    at the junction of two walls gives the corner's azimuth; with the adjacent wall's distance
-    ``d`` from its own boundary (floor or ceiling line, whichever is in view) the corner at
-    azimuth ``(u, v)`` (the wall's normal and the adjacent wall's normal coordinates of the
-    vertical line's bearing) places the wall at ``d |u| / |v|``. Tried only where that corner's
-    foot is nearer than the rim (else its boundary would be in view), beyond ``min_wall_m`` and
-    not within the merge tolerance of a distance already tried; the strongest (vertical-line
-    pixels at the corner's azimuth, 1-deg bins) first. Such a wall has no boundary term and no
-    coverage in the confidence (it is not measured by a boundary line), and :func:`_best_box_at`
-    keeps it only in a box with the adjacent wall that placed it.
+    A wall nearer than the floor's lowest ray reaches (the rim: ``h / tan`` of the lowest
+    elevation the edge pixels ``B`` show) has no wall-floor boundary in view, and its
+    wall-ceiling boundary is above the mirror's field too in a small room, so no candidate
+    line places it and the box search would give the room beyond the next line seen (a floor
+    line through a door, a rug's edge). Its distance is still fixed by a corner: a Manhattan
+    box's corner azimuths fix its shape up to scale (Lee, Hebert, Kanade 2009's corner
+    reasoning; Zhang et al.'s PanoContext), and the vertical line standing at the junction of
+    two walls gives the corner's azimuth; with the adjacent wall's distance ``d`` from its own
+    boundary (floor or ceiling line, whichever is in view) the corner at azimuth ``(u, v)``
+    (the wall's normal and the adjacent wall's normal coordinates of the vertical line's
+    bearing) places the wall at ``d |u| / |v|``. Tried only where that corner's foot is
+    nearer than the rim (else its boundary would be in view), beyond ``min_wall_m`` and not
+    within the merge tolerance of a distance already tried; the strongest (vertical-line
+    pixels at the corner's azimuth, 1-deg bins) first. Such a wall has no boundary term and
+    no coverage in the confidence (it is not measured by a boundary line), and
+    :func:`_best_box_at` keeps it only in a box with the adjacent wall that placed it.
     """
     V = B[cls == VERTICAL]
     if not len(V):
         return dist, {}
-    if rim is None:
-        rim = _Rim.of(B, h)
+    lowest = math.asin(min(max(-float(B[:, 2].min()), 1e-6), 1.0))
+    rim = h / math.tan(lowest)
     _, inverse = np.unique(
         np.round(np.arctan2(V[:, 1], V[:, 0]) / math.radians(1.0)), return_inverse=True
     )
     weight = np.bincount(inverse)
     uv = np.stack([np.bincount(inverse, V[:, i]) for i in (0, 1)], axis=1)  # mean direction
     uv = uv[np.argsort(-weight, kind="stable")]  # the strongest corners first
-    # the rim at each corner's azimuth (inf without floor in view)
-    reach = np.full(len(uv), np.inf) if rim is None else rim.distance(uv)
     K, _, N = dist.shape
     M = config.corner_walls
     out = np.full((K, 4, N + M), np.inf)
@@ -1292,7 +1225,7 @@ def _corner_walls(
                     continue
                 rank = np.flatnonzero(at)
                 x = d[None, :] * (own[rank] / np.abs(other[rank]))[:, None]  # (corners, walls)
-                ok = (x >= config.min_wall_m) & (np.hypot(x, d[None, :]) < reach[rank][:, None])
+                ok = (x >= config.min_wall_m) & (np.hypot(x, d[None, :]) < rim)
                 for i, j in zip(*np.nonzero(ok), strict=True):
                     proposals.append((int(rank[i]), int(j), float(x[i, j]), t, float(d[j])))
             for *_, x, t, d in sorted(proposals):  # the strongest corners and walls first
@@ -1321,87 +1254,16 @@ def _rim_distance(B: np.ndarray, h: float) -> float:
     return h / math.tan(math.asin(min(-float(B[:, 2].min()), 1.0)))
 
 
-@dataclass(frozen=True)
-class _Rim:
-    """The floor's nearest distance in view at each azimuth: where the mirror's lowest ray
-    meets the floor, ``h / tan`` of the field's lowest elevation there.
-
-    The field of a central catadioptric camera is symmetric about its mirror's axis (Geyer and
-    Daniilidis' unified model: the image ring's edge is a cone of rays about the axis), so its
-    lower edge is the cone of the largest angle from the axis that the edge pixels reach
-    (``cos_edge``, the cosine of that angle; the lines' view of the mirror's lowest ray). About
-    the vertical that edge is at one elevation on a level head; a head pitched by ``t`` sees
-    ``t`` deeper on one side and ``t`` shallower on the other (the helmet pitched 10 deg:
-    -51.6 and -31.6 deg), and one number for every azimuth, the lowest edge pixel's, put the
-    rim of the deep side (1.1 m at a 1.44 m camera height) all round, and moved with the frame
-    whose lines reach down there (to 2.0 m: ``docs/layout.md``, "A tilted head").
-    ``axis`` (3,) layout frame, up; without a mirror's axis (None) the vertical's.
-    """
-
-    h: float
-    axis: np.ndarray
-    cos_edge: float
-
-    @classmethod
-    def of(cls, B: np.ndarray, h: float, axis=None) -> _Rim | None:
-        """The rim of the edge pixels ``B`` (layout frame) at camera height ``h``; None without
-        pixels below the horizon (no floor in view: the rim is at infinity)."""
-        if not len(B) or float(B[:, 2].min()) >= 0:
-            return None
-        w = np.array([0.0, 0.0, 1.0]) if axis is None else np.asarray(axis, np.float64)
-        w = w / np.linalg.norm(w)
-        return cls(float(h), w, float(np.clip((B @ w).min(), -1.0, 1.0)))
-
-    def lowest(self, xy: np.ndarray) -> np.ndarray:
-        """(N,) the field's lowest elevation, rad (negative below the horizon), at the
-        horizontal directions ``xy`` (N, 2) (not necessarily unit): the lowest direction of
-        the azimuth's half plane on the cone ``d . axis = cos_edge``."""
-        xy = np.asarray(xy, np.float64).reshape(-1, 2)
-        u = xy / np.maximum(np.linalg.norm(xy, axis=1), 1e-12)[:, None]
-        p, q = u @ self.axis[:2], self.axis[2]
-        r = np.hypot(p, q)
-        return np.arctan2(q, p) - np.arccos(np.clip(self.cos_edge / np.maximum(r, 1e-12), -1, 1))
-
-    def distance(self, xy: np.ndarray) -> np.ndarray:
-        """(N,) the rim's distance, m, at the horizontal directions ``xy`` (N, 2); inf where
-        the field's lowest ray is not below the horizon."""
-        e = np.minimum(self.lowest(xy), 0.0)
-        with np.errstate(divide="ignore"):
-            return np.where(e < 0, self.h / np.tan(np.maximum(-e, 1e-12)), np.inf)
-
-    def across(self, normal_axis: int, offset: float) -> float:
-        """The rim's distance, m, along a wall's normal: axis ``normal_axis`` (0: a, 1: b),
-        the side of ``offset``'s sign (the wall's part inside the rim is taken as inside the
-        circle of that radius, the rim's distance where the wall is nearest)."""
-        xy = np.zeros((1, 2))
-        xy[0, normal_axis] = 1.0 if offset >= 0 else -1.0
-        return float(self.distance(xy)[0])
-
-    def describe(self) -> str:
-        """The rim's range over the azimuths, for the reason of a refused layout."""
-        a = np.linspace(0.0, 2 * math.pi, 72, endpoint=False)
-        d = self.distance(np.stack([np.cos(a), np.sin(a)], axis=1))
-        lo, hi = float(d.min()), float(d.max())
-        return f"{lo:.1f} m" if hi - lo < 0.05 else f"{lo:.1f}-{hi:.1f} m"
-
-
 def _rim_walls(
-    dist: np.ndarray,
-    B: np.ndarray,
-    cls: np.ndarray,
-    h: float,
-    config,
-    placed_by=None,
-    rim: _Rim | None = None,
+    dist: np.ndarray, B: np.ndarray, cls: np.ndarray, h: float, config, placed_by=None
 ) -> np.ndarray:
     """``dist`` (K, 4, N) with, per ceiling and side, up to ``rim_walls`` more distances: walls
     nearer than the rim whose corners show no vertical line, bounded by the vertical surfaces
     that hide the floor at the rim.
 
-    A vertical line whose lowest pixel is at the field's lowest elevation at its azimuth
-    (within ``rim_tol_deg``: its foot is cut by the mirror's field; :class:`_Rim`, ``rim``
-    None: that of the edge pixels about the vertical) stands nearer than the rim (``h / tan``
-    of that elevation) at its azimuth: there the floor is not seen, something vertical
+    A vertical line whose lowest pixel is at the lowest elevation the edge pixels show (within
+    ``rim_tol_deg``: its foot is cut by the mirror's field) stands nearer than the rim (``h /
+    tan`` of that elevation) at its azimuth: there the floor is not seen, something vertical
     is in front of it (Lee, Hebert, Kanade 2009's occlusion reasoning: a surface hides what is
     behind it). A room's wall at that azimuth is then at most at the rim: the distance at which
     the wall of a side meets the rim's ray there, ``rim |u|`` (``u`` the line's horizontal
@@ -1422,11 +1284,11 @@ def _rim_walls(
     ``docs/layout.md``, "A known ceiling, room by room").
     """
     V = B[cls == VERTICAL]
-    if rim is None:
-        rim = _Rim.of(B, h)
+    rim = _rim_distance(B, h)
     placed_by = {} if placed_by is None else placed_by
-    if not len(V) or rim is None:
+    if not len(V) or not math.isfinite(rim):
         return dist
+    lowest = math.atan(h / rim)
     el = np.arcsin(np.clip(V[:, 2], -1.0, 1.0))
     _, inverse = np.unique(
         np.round(np.arctan2(V[:, 1], V[:, 0]) / math.radians(1.0)), return_inverse=True
@@ -1434,14 +1296,11 @@ def _rim_walls(
     weight = np.bincount(inverse)
     reach = np.full(len(weight), np.inf)
     np.minimum.at(reach, inverse, el)
-    uv = np.stack([np.bincount(inverse, V[:, i]) for i in (0, 1)], axis=1)
-    uv /= np.maximum(np.linalg.norm(uv, axis=1), 1e-12)[:, None]
-    # the field's lowest ray and the rim at each line's azimuth
-    at_rim = reach <= rim.lowest(uv) + math.radians(config.rim_tol_deg)
-    far = rim.distance(uv)
-    at_rim &= np.isfinite(far)
+    at_rim = reach <= -lowest + math.radians(config.rim_tol_deg)
     if not at_rim.any():
         return dist
+    uv = np.stack([np.bincount(inverse, V[:, i]) for i in (0, 1)], axis=1)
+    uv /= np.maximum(np.linalg.norm(uv, axis=1), 1e-12)[:, None]
     order = [i for i in np.argsort(-weight, kind="stable") if at_rim[i]]
     K, _, N = dist.shape
     M = config.rim_walls
@@ -1453,7 +1312,7 @@ def _rim_walls(
             tried = [float(d) for d in out[k, side] if math.isfinite(d)]
             n_found = len(tried)
             for i in order:
-                x = far[i] * uv[i, n] * sign
+                x = rim * uv[i, n] * sign
                 if x < config.min_wall_m or len(tried) - n_found >= M:
                     continue
                 near = [

@@ -496,34 +496,6 @@ def test_the_ceiling_is_measured_from_the_upper_lines_on_the_walls():
     assert _refine_ceiling(cands[2:], box, 1.0, LayoutConfig()) == 1.0  # nothing on the walls
 
 
-def test_the_ceiling_hypotheses_are_the_heights_the_most_pair_weight_agrees_on():
-    from pipeline.layout import _Candidate, _ceiling_hypotheses
-
-    # the +a wall at 1.5 m: its floor line, and its ceiling boundary in three pieces (a
-    # fragmented line, a cornice) at 0.96, 0.92 and 0.89 m above the camera: all within the
-    # boundary term's tolerance (0.15 m at 1.5 m) of the wall at 0.92 m, but over three 4 %
-    # bins; the +b side's floor line at 2 m with two farther walls' upper lines, at 0.45 and
-    # 0.50 (10 % apart: beyond that tolerance, 7.5 % at 2 m), heavier each than one piece
-    h, config = 1.6, LayoutConfig(max_ceilings=1)
-    wall = [_Candidate(1, 1.5, -1.0, 1.0, 35, False, 0)]
-    wall += [
-        _Candidate(1, 1.5 / c, -1.0, 1.0, 35, True, i + 1) for i, c in enumerate((0.96, 0.92, 0.89))
-    ]
-    cross = [_Candidate(0, 2.0, -1.0, 1.0, 50, False, 4)]
-    cross += [_Candidate(0, 2.0 / c, -1.0, 1.0, 50, True, 5 + i) for i, c in enumerate((0.45, 0.5))]
-    (c,), observed = _ceiling_hypotheses(wall + cross, h, config)
-    # the wall's: 105 px agree on each of its three ratios (a tie: the first pair's), 50 on
-    # either other (4 % bins ranked 0.45 and 0.50 first, and the wall's height was not tried)
-    assert observed and c == pytest.approx(0.96)
-    # every pair is explained by one height: the wall's three pieces give one hypothesis
-    heights, _ = _ceiling_hypotheses(wall + cross, h, LayoutConfig())
-    assert sorted(np.round(heights, 2)) == [0.45, 0.5, 0.96]
-    # alone, each cross pair is its own height; out of [min, max]_ceiling_m none is tried
-    assert sorted(_ceiling_hypotheses(cross, h, LayoutConfig())[0]) == pytest.approx([0.45, 0.5])
-    low = LayoutConfig(min_ceiling_m=2.5)
-    assert _ceiling_hypotheses(wall, h, low)[0].tolist() == pytest.approx([0.96])
-
-
 def _candidates_reference(lines, labels, axes, h, config):
     """The per-line loop that ``_candidates`` vectorises."""
     sin_min = math.sin(math.radians(config.min_elevation_deg))

@@ -148,15 +148,11 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     seed, and one seed's 15 frames can be a near tie (a mean IoU gain of 0.046 at seed 2, a
     4.1 x 6.0 m fused room at seed 5). The 120 frames' mean IoU gains at least 0.05, no seed's
     fused layouts are worse on average than its frames' own, the fused layouts are given on at
-    least as many frames, and their sizes are nearer the truth: more of the 120 are within the
-    layout's resolution of the room's size on both sides. (Not the median room against the
-    truth: with the ceiling step's floor lines the lowest of their walls, 120 fused layouts of
-    2.8 / 5.4 % median error had the median room 2.94 x 4.21 m, where before 111 of 3.5 / 6.1 %
-    had 2.99 x 4.31 m, too-high and too-low ceilings cancelling: the median room hid the errors
-    it was meant to bound. Nor the median of each layout's size error per side: with the
-    ceiling hypotheses by consensus the frames' own layouts gain the most, 0.10 x 0.28 ->
-    0.086 x 0.219 m, the fused 0.08 x 0.24 -> 0.084 x 0.228 m, whose long side is held by a
-    wall at 1.85 m for 2.24 on some windows, not by the ceiling.)"""
+    least as many frames, and their sizes are nearer the truth: per side, the median of each
+    layout's size error. (Not the median room against the truth: with the ceiling step's floor
+    lines the lowest of their walls, 120 fused layouts of 2.8 / 5.4 % median error have the
+    median room 2.94 x 4.21 m, where before 111 of 3.5 / 6.1 % had 2.99 x 4.31 m, too-high and
+    too-low ceilings cancelling: the median room hid the errors it was meant to bound.)"""
     from pipeline.layout import layout_from_evidence
 
     config = LayoutConfig()
@@ -184,15 +180,11 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
     pooled = [np.mean([x for s in SEEDS for x in d[s]]) for d in (single, fused)]
     assert pooled[1] >= pooled[0] + 0.05, (pooled, means)
     assert all(f >= s for s, f in means.values()), means
-    # measured: 97 single layouts of 120, 45 of them within the resolution; fused 120, 50
-    # (before the ceiling hypotheses by consensus: 93, 37; 120, 45)
+    # measured: 93 single layouts of 120, median error 0.10 x 0.28 m; fused 120, 0.08 x 0.24 m
     truth = np.array([3.0, 4.45])
     assert len(sizes["fused"]) >= len(sizes["single"])
-    tol = np.maximum(config.merge_m, config.merge_rel * truth)
-    within = {
-        k: int(np.all(np.abs(np.array(v) - truth) <= tol, axis=1).sum()) for k, v in sizes.items()
-    }
-    assert within["fused"] > within["single"], within
+    error = {k: np.median(np.abs(np.array(v) - truth), axis=0) for k, v in sizes.items()}
+    assert np.all(error["fused"] < error["single"]), error
 
 
 @pytest.fixture(scope="module")
@@ -225,23 +217,14 @@ def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walkin
     """The window of a walk whose frames translate by 1.2 m, fused into its last frame with the
     true poses (the frames within max_shift_m, moved) and with identity poses (every frame, as
     if it stood where the last one does: what fusion without the poses gives): the poses give
-    the better room. Over the lines of 8 RANSAC seeds (measured: mean IoU 0.87 with the poses,
-    0.70 with identity; median room 3.00 x 4.47 m with the poses, 3.00 x 4.31 m with identity:
+    the better room. Over the lines of 8 RANSAC seeds (measured: mean IoU 0.84 with the poses,
+    0.67 with identity; median room 3.00 x 4.47 m with the poses, 3.00 x 4.30 m with identity:
     the room's size alone no longer tells them apart, the far frames' walls pulling the long
-    side in by less than the layout's resolution; before the ceiling hypotheses by consensus
-    0.84 / 0.67, and before the ceiling step's floor lines were the lowest of their walls,
-    0.80 / 0.63 and 2.93 x 4.42 / 2.98 x 3.64 m). The fused ceiling with the poses is the
-    room's within 8 % on 7 seeds of 8 (seed 6's two frames alone are 1.67-1.77 m above the
-    camera for 0.93 and the fused one 1.66; before the consensus 6 of 8, seed 1 at 1.07)."""
+    side in by less than the layout's resolution; before the ceiling step's floor lines were
+    the lowest of their walls, 0.80 / 0.63 and 2.93 x 4.42 / 2.98 x 3.64 m)."""
     from pipeline.layout import layout_from_evidence
-    from sim.session import SimOptions, get_session
 
     table, frames = walking_room
-    s = get_session(SimOptions(building=1, walk="route", frames=600, fps=10))
-    truth = s.view().truth(30)  # the window's last frame (the fixture's)
-    space = s.building.space_at(np.asarray(truth["position"]))
-    c_true = space.ceiling_z - space.floor_z - truth["camera_height"]  # 0.93 m
-    ceilings = []
     starts, ends = frames[0][1][:3, 3], frames[-1][1][:3, 3]
     assert np.linalg.norm(ends - starts) >= 1.0  # the walk's premise
     config = LayoutConfig()
@@ -262,11 +245,8 @@ def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walkin
                 continue
             iou[poses].append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
             sizes[poses].append(np.sort(floor_size(layout.floor_polygon)))
-            if poses == "true":
-                ceilings.append(layout.ceiling_m / c_true)
     means = {p: float(np.mean(v)) for p, v in iou.items()}
     assert means["true"] >= means["identity"] + 0.1, iou
-    assert sum(abs(r - 1.0) <= 0.08 for r in ceilings) >= 7, np.round(ceilings, 2)
     truth = np.array([3.0, 4.45])
     tol = np.maximum(config.merge_m, config.merge_rel * truth)
     median = {p: np.median(v, axis=0) for p, v in sizes.items()}

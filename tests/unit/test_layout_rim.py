@@ -13,7 +13,6 @@ from device.speech import SpeechConfig, layout_summary
 from pipeline.layout import (
     LayoutConfig,
     _confidence,
-    _Rim,
     _rim_distance,
     _rim_walls,
     polygon_iou,
@@ -98,65 +97,6 @@ def test_the_rim_bound_is_where_the_wall_meets_the_lowest_ray():
     assert got[0] == pytest.approx([1.6 * math.cos(az), 3.0])
     assert got[2] == pytest.approx([1.6 * math.sin(az), 2.5])
     assert got[1] == [2.0] and got[3] == [2.5]
-
-
-def _dir(az_deg: float, el_deg: float) -> np.ndarray:
-    az, el = math.radians(az_deg), math.radians(el_deg)
-    return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-
-
-def _tilted_field(tilt_deg: float, edge_deg: float = 131.8) -> tuple[np.ndarray, np.ndarray]:
-    """The mirror's axis pitched by ``tilt_deg`` towards +a (layout frame, up) and edge pixels
-    all round its field's lower edge (``edge_deg`` from the axis: -41.8 deg when level)."""
-    t = math.radians(tilt_deg)
-    axis = np.array([math.sin(t), 0.0, math.cos(t)])
-    e1 = np.array([math.cos(t), 0.0, -math.sin(t)])
-    e2 = np.cross(axis, e1)
-    a = np.radians(np.arange(0.0, 360.0, 5.0))
-    e = math.radians(edge_deg)
-    ring = math.cos(e) * axis + math.sin(e) * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
-    return axis, ring
-
-
-def test_the_rim_of_a_tilted_head_is_per_azimuth():
-    h = 1.44
-    axis, ring = _tilted_field(10.0)
-    rim = _Rim.of(ring, h, axis)
-    lowest = np.degrees(rim.lowest(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])))
-    # pitched 10 deg: the field reaches 10 deg deeper on one side, 10 deg less on the other;
-    # across the pitch a little deeper than level (the cone's edge: sin e cos t = cos 131.8)
-    assert lowest[0] == pytest.approx(-51.8, abs=0.01)
-    assert lowest[1] == pytest.approx(-31.8, abs=0.01)
-    across = math.asin(math.cos(math.radians(131.8)) / math.cos(math.radians(10.0)))
-    assert lowest[2] == pytest.approx(math.degrees(across), abs=0.01)
-    near, far = rim.distance(np.array([[1.0, 0.0], [-1.0, 0.0]]))
-    assert near == pytest.approx(h / math.tan(math.radians(51.8)), rel=1e-3)
-    assert far == pytest.approx(h / math.tan(math.radians(31.8)), rel=1e-3)
-    # one number all round (the lowest edge pixel's) is the deep side's
-    assert _rim_distance(ring, h) == pytest.approx(near, rel=1e-3)
-    # level: the same rim at every azimuth, the lowest edge pixel's
-    axis0, ring0 = _tilted_field(0.0)
-    d = _Rim.of(ring0, h, axis0).distance(np.array([[1.0, 0.0], [0.3, -0.7], [-1.0, 1.0]]))
-    assert d == pytest.approx([_rim_distance(ring0, h)] * 3)
-    assert _Rim.of(ring0[ring0[:, 2] > 0], h, axis0) is None  # no floor in view
-
-
-def test_a_tilted_head_bounds_a_wall_at_its_own_azimuth_rim():
-    # a vertical line whose foot the field cuts on the shallow side (-a, -31.8 deg): a wall
-    # nearer than that side's rim (2.3 m) hides the floor there. About the lowest edge pixel
-    # (-51.8 deg, on +a) its foot is 20 deg above the rim and bounds nothing
-    h = 1.44
-    axis, ring = _tilted_field(10.0)
-    foot = _dir(180.0, -31.8 + 0.5)
-    B = np.vstack([ring, foot, _dir(180.0, 0.0)])
-    cls = np.array([HORIZONTAL_1] * len(ring) + [VERTICAL, VERTICAL], np.int8)
-    dist = np.full((1, 4, 3), np.inf)
-    dist[0, :, 0] = (3.0, 4.0, 2.5, 2.5)
-    tilted = _rim_walls(dist, B, cls, h, LayoutConfig(), rim=_Rim.of(B, h, axis))
-    level = _rim_walls(dist, B, cls, h, LayoutConfig())
-    shallow = h / math.tan(math.radians(31.8))
-    assert sorted(d for d in tilted[0, 1] if math.isfinite(d)) == pytest.approx([shallow, 4.0])
-    assert [d for d in level[0, 1] if math.isfinite(d)] == [4.0]
 
 
 def test_a_rim_bound_frees_the_corner_wall_it_merges_with():
