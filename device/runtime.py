@@ -340,7 +340,7 @@ def run(
             slots = build_slots(config.pipeline, calibration, config.stage_settings())
         if not warmed:
             warm_up_slots(slots)
-        if speech is not None:  # "place recognition off" at start: silence is not a corridor
+        if speech is not None:  # "place recognition off" at start: not a quiet building
             speech.announcer.stages_off(stages_off(slots))
         sensors = open_sensors(config, on_error)
         if config.record.path is not None or live is not None:
