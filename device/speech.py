@@ -79,6 +79,7 @@ from device.board import DISK_FULL, BoardMonitor
 from device.earcons import EARCONS, earcon_volume, earcon_wav
 from device.haptic import PATTERNS, URGENT_PATTERN, HapticChannel
 from device.speaker import CUT, FAILED, FINISHED, Speaker
+from pipeline.geometry import floor_size
 from pipeline.tunables import check_ranges, tunable
 
 log = logging.getLogger(__name__)
@@ -303,23 +304,6 @@ def clock_hour(direction_cam, forward_cam, up_cam) -> int:
     angle = np.degrees(np.arctan2(d @ right, d @ f)) % 360.0  # clockwise seen from above
     hour = int(round(angle / 30.0)) % 12
     return 12 if hour == 0 else hour
-
-
-def floor_size(polygon) -> tuple[float, float]:
-    """The floor's extent along its walls, shorter first, m.
-
-    ``polygon`` (K, 2) m is a layout's floor (a box or an L: its edges along the room's two
-    wall directions, which the camera's x, the floor frame's x, is not: a room seen at 45
-    degrees has a bounding box in that frame up to 1.4 times its own). The directions are
-    those of its longest edge and the perpendicular.
-    """
-    xy = np.asarray(polygon, float)
-    edges = np.diff(np.vstack([xy, xy[:1]]), axis=0)
-    a = edges[int(np.argmax(np.linalg.norm(edges, axis=1)))]
-    a = a / np.linalg.norm(a)
-    b = np.array([-a[1], a[0]])
-    w, d = sorted((float(np.ptp(xy @ a)), float(np.ptp(xy @ b))))
-    return w, d
 
 
 def layout_summary(

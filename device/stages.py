@@ -28,7 +28,7 @@ import numpy as np
 from device.config import PipelineConfig
 from device.daemon import FRAME, StageSlot
 from device.work import FrameWork
-from pipeline.geometry import quat_from_matrix
+from pipeline.geometry import floor_size, quat_from_matrix
 
 if TYPE_CHECKING:
     from pipeline.settings import StageSettings
@@ -266,13 +266,20 @@ class LayoutStage:
             # are the same one (pipeline.layout_fusion.same_layout's tolerance)
             config = self._shared.fe.settings.layout
             doc["resolution_m"], doc["resolution_rel"] = config.merge_m, config.merge_rel
-            xy = np.asarray(polygon)
-            w, d = np.ptp(xy[:, 0]), np.ptp(xy[:, 1])
-            n = len(doc.get("openings", []))
-            summary = f"{w:.1f} x {d:.1f} m, {n} opening{'' if n == 1 else 's'}"
-        else:
-            summary = f"no layout: {doc.get('reason')}"
-        work.events.append({"type": "layout", "summary": summary, **doc})
+        work.events.append({"type": "layout", "summary": layout_line(doc), **doc})
 
 
-__all__ = ["build_front_end", "build_slots", "reset_slots"]
+def layout_line(doc: dict) -> str:
+    """A layout event's line for the console and the recording: the floor's size along its
+    walls, shorter first (:func:`pipeline.geometry.floor_size`, the size the voice says, not
+    the bounding box in the camera's floor frame, up to 1.4x a room seen at 45 degrees), and
+    its openings; or "no layout" and why. ``doc``: :meth:`pipeline.layout.Layout.to_dict`."""
+    polygon = doc.get("floor_polygon")
+    if not polygon:
+        return f"no layout: {doc.get('reason')}"
+    w, d = floor_size(polygon)
+    n = len(doc.get("openings", []))
+    return f"{w:.1f} x {d:.1f} m, {n} opening{'' if n == 1 else 's'}"
+
+
+__all__ = ["build_front_end", "build_slots", "layout_line", "reset_slots"]

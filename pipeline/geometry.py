@@ -1,4 +1,5 @@
-"""Rotations and rigid motions: small helpers shared by the odometry and its evaluation.
+"""Rotations and rigid motions (small helpers shared by the odometry and its evaluation), and a
+floor polygon's size along its walls (the layout's, as the console and the voice give it).
 
 Rotations are (3, 3) float64 matrices; rotation vectors are (3,) rad; quaternions are
 ``[w, x, y, z]`` unless a name says otherwise (the TUM format writes ``qx qy qz qw``).
@@ -147,6 +148,23 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def floor_size(polygon) -> tuple[float, float]:
+    """The floor's extent along its walls, shorter first, m.
+
+    ``polygon`` (K, 2) m is a layout's floor (a box or an L: its edges along the room's two
+    wall directions, which the camera's x, the floor frame's x, is not: a room seen at 45
+    degrees has a bounding box in that frame up to 1.4 times its own). The directions are
+    those of its longest edge and the perpendicular.
+    """
+    xy = np.asarray(polygon, float)
+    edges = np.diff(np.vstack([xy, xy[:1]]), axis=0)
+    a = edges[int(np.argmax(np.linalg.norm(edges, axis=1)))]
+    a = a / np.linalg.norm(a)
+    b = np.array([-a[1], a[0]])
+    w, d = sorted((float(np.ptp(xy @ a)), float(np.ptp(xy @ b))))
+    return w, d
 
 
 def make_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipeline.geometry import floor_size
 from pipeline.kernels.layout_fusion import merge_pieces
 from pipeline.layout import (
     Layout,
@@ -381,23 +382,17 @@ def warm_up() -> None:
 def same_layout(a: Layout | None, b: Layout | None, layout: LayoutConfig) -> bool:
     """Whether two layouts of one place are the same for the wearer within the layout's own
     resolution: both without a floor, or the same open sides, corners and each floor extent
-    (along the layout axes) within ``max(merge_m, merge_rel * extent)``."""
+    (along its walls, :func:`pipeline.geometry.floor_size`) within ``max(merge_m, merge_rel *
+    extent)``."""
     pa = None if a is None else a.floor_polygon
     pb = None if b is None else b.floor_polygon
     if pa is None or pb is None:
         return pa is None and pb is None
     if sorted(a.open_sides) != sorted(b.open_sides) or len(pa) != len(pb):
         return False
-    ea, eb = np.sort(_extents(pa)), np.sort(_extents(pb))
+    ea, eb = np.array(floor_size(pa)), np.array(floor_size(pb))
     tol = np.maximum(layout.merge_m, layout.merge_rel * np.maximum(ea, eb))
     return bool(np.all(np.abs(ea - eb) <= tol))
-
-
-def _extents(polygon: np.ndarray) -> np.ndarray:
-    """(2,) the extents of a Manhattan floor polygon along its own two directions, m."""
-    e = polygon[1] - polygon[0]
-    e = e / np.linalg.norm(e)
-    return np.ptp(polygon @ np.array([e, [-e[1], e[0]]]).T, axis=0)
 
 
 __all__ = [

@@ -7,7 +7,7 @@ lines, vanishing points and layout; for each layout: its ``confidence`` (the sha
 walls' length under seen boundary lines lowered by the orientation map's disagreement below
 0.915, :attr:`pipeline.layout.Layout.confidence`, what the
 voice gates on), its ``consistency`` (the box score, for comparison), the size the voice says
-(:func:`device.speech.floor_size`, rounded to metres) against the true room's, and its openings
+(:func:`pipeline.geometry.floor_size`, rounded to metres) against the true room's, and its openings
 against the true doorways (:func:`pipeline.eval.layout.opening_matches`). Printed as JSON: the
 confidence's spread, each score's correlation with the IoU, then per threshold on the confidence
 the layouts kept, their mean IoU, the share whose spoken size is within 1 m on both sides, and
@@ -25,7 +25,6 @@ import json
 
 import numpy as np
 
-from device.speech import floor_size
 from pipeline.eval import real
 from pipeline.eval.layout import (
     LayoutEvalConfig,
@@ -34,6 +33,7 @@ from pipeline.eval.layout import (
     opening_matches,
 )
 from pipeline.eval.real_data import default_data_dir
+from pipeline.geometry import floor_size
 from pipeline.layout import polygon_iou, recover_layout
 from pipeline.lines import BearingTable, extract_lines
 from pipeline.vanishing import classify_lines

@@ -80,6 +80,7 @@ import numpy as np
 from pipeline.baselines import gist, omnigist
 from pipeline.eval.layout import floor_frame_polygon
 from pipeline.eval.real_data import mei_calibration
+from pipeline.geometry import floor_size
 from pipeline.layout import LayoutConfig, polygon_iou
 from pipeline.lis import azimuth_bands
 from pipeline.lis import distances as lis_distances
@@ -564,7 +565,7 @@ def _layouts(
                 iou = _iou(layout, room.polygon, room, R_wc)
                 if room.visible is not None:
                     iou_visible = _iou(layout, room.visible, room, R_wc)
-                size = _round2(np.ptp(layout.floor_polygon, axis=0))
+                size = _round2(floor_size(layout.floor_polygon))  # along the walls
             rows.append(
                 {
                     "pano": room.name,

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.geometry import floor_size
 from pipeline.layout import Layout, recover_layout
 from pipeline.lines import BearingTable, LineSet, extract_lines
 from pipeline.place import PlaceConfig, PlaceModel, nearest
@@ -99,13 +100,11 @@ def arc_figures(pairs: Iterable[tuple[LineSet, LineSet]]) -> dict:
 
 
 def extent(layout: Layout | None) -> tuple[float, float] | None:
-    """``(width, length)`` of a layout's floor polygon along its axes (m; width the smaller), or
-    None without a layout."""
+    """``(width, length)`` of a layout's floor polygon along its walls (m; width the smaller,
+    :func:`pipeline.geometry.floor_size`: what the voice says), or None without a layout."""
     if layout is None or layout.floor_polygon is None:
         return None
-    p = np.asarray(layout.floor_polygon)
-    w, h = np.ptp(p[:, 0]), np.ptp(p[:, 1])
-    return float(min(w, h)), float(max(w, h))
+    return floor_size(layout.floor_polygon)
 
 
 def extent_rel(a: tuple[float, float] | None, b: tuple[float, float] | None) -> float | None:

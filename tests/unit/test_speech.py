@@ -606,7 +606,8 @@ def test_a_place_cut_by_its_own_stale_age_is_dropped():
 
 
 def test_a_room_seen_at_an_angle_is_said_with_its_own_size():
-    from device.speech import floor_size
+    from device.stages import layout_line
+    from pipeline.geometry import floor_size
 
     c, s = math.cos(math.radians(40)), math.sin(math.radians(40))
     R = np.array([[c, -s], [s, c]])
@@ -622,6 +623,12 @@ def test_a_room_seen_at_an_angle_is_said_with_its_own_size():
         min_confidence=0.6,
     )
     assert text == "about 4 by 6 metres"  # the camera-frame bounding box would be 7 by 7
+    # the console's and the recording's line gives the same size (it gave the bounding box)
+    line = layout_line({"floor_polygon": box.tolist(), "openings": [{}]})
+    assert line == "4.0 x 6.0 m, 1 opening"
+    assert layout_line({"floor_polygon": None, "reason": "no floor lines"}) == (
+        "no layout: no floor lines"
+    )
 
 
 def test_a_room_whose_walls_the_lines_hardly_measure_is_said_without_its_shape():
