@@ -15,12 +15,11 @@ definition each:
 - the IMU buffering and the one gravity estimate (:class:`GravityEstimator`: ``feed_imu`` /
   ``feed_camera``, as OpenVINS's ``feed_measurement_imu`` / ``feed_measurement_camera``);
 - the stages, driven per frame: odometry (every frame), place (every frame, with a model) and
-  layout (the gate and the counts are here): a layout on a frame whose announced place changed
-  (its lines fitted again with the layout's budget when ``[layout] line_iterations`` is set,
-  :func:`pipeline.layout.layout_lines`), and on the later frames of that place their evidence
-  gathered (the place stage's lines) and a refined layout of a window of them, moved into the
-  frame by the odometry's pose, when it differs from the one given by more than the layout's
-  resolution (:class:`pipeline.layout_fusion.RoomLayout`).
+  layout (the gate and the counts are here): a layout on a frame whose announced place changed,
+  and on the later frames of that place their evidence gathered (the place stage's lines) and a
+  refined layout of a window of them, moved into the frame by the odometry's pose, when it
+  differs from the one given by more than the layout's resolution
+  (:class:`pipeline.layout_fusion.RoomLayout`).
 
 Per frame::
 
@@ -50,7 +49,7 @@ import numpy as np
 
 from pipeline.features import calibration_mask
 from pipeline.geometry import nominal_down
-from pipeline.layout import Layout, layout_evidence, layout_lines
+from pipeline.layout import Layout, layout_evidence
 from pipeline.layout_fusion import RoomLayout
 from pipeline.lines import BearingTable
 from pipeline.odometry import Odometry, OdometryResult
@@ -490,30 +489,17 @@ class FrontEnd:
         t0 = self._clock()
         r = place.result
         config = self.settings.layout
-        lines, labels, vps = r.lines, r.labels, r.vps
-        if place.changed:  # the layout's own lines (its RANSAC budget), not on every frame
-            g = None if fi.gravity is None else fi.gravity.down
-            own = layout_lines(
-                fi.image,
-                self.camera.table,
-                self.settings.place.lines,
-                self.settings.place.vanishing,
-                g,
-                config,
-            )
-            if own is not None:
-                lines, labels, vps = own
         evidence = layout_evidence(
-            lines,
-            labels,
-            vps,
+            r.lines,
+            r.labels,
+            r.vps,
             self.settings.camera_height,
             down_cam=self.down(fi),
             model=self.camera.kind,
             config=config,
         )
         if place.changed:
-            layout = self.room.change(evidence, lines, pose, config, self._clock)
+            layout = self.room.change(evidence, r.lines, pose, config, self._clock)
             stats.durations_ms.append(1e3 * (self._clock() - t0))
             stats.runs += 1
             return layout

@@ -120,16 +120,9 @@ from pipeline.layout_shapes import (
     refine_shape,
     wall_openings,
 )
-from pipeline.lines import BearingTable, LineConfig, LineSet, extract_lines
+from pipeline.lines import LineSet
 from pipeline.tunables import check_ranges, tunable
-from pipeline.vanishing import (
-    HORIZONTAL_1,
-    HORIZONTAL_2,
-    VERTICAL,
-    VanishingConfig,
-    VanishingPoints,
-    classify_lines,
-)
+from pipeline.vanishing import HORIZONTAL_1, HORIZONTAL_2, VERTICAL, VanishingPoints
 
 #: the sides of a box, in the order of its distances
 SIDES = ("+a", "-a", "+b", "-b")
@@ -205,14 +198,6 @@ class LayoutConfig:
         Chosen on the real panoramas through helmet-640 and helmet-1280 (1 to 4 per side give
         the same layouts there; 1 deg finds no line at the rim), checked on the simulator
         (``docs/layout.md``).
-    line_iterations, line_early_stop
-        The layout's own lines (:func:`layout_lines`): on a frame whose place changed the front
-        end fits the frame's lines again with this RANSAC budget (``[lines] iterations`` for
-        the layout alone) instead of taking the place stage's; 0: the place stage's lines as
-        they are. ``line_early_stop`` False: every fit draws all ``line_iterations`` samples
-        (no 99 % stop). Default 0: measured at 64, 256 and 1024 draws, with and without the
-        stop, on the real panoramas (``docs/layout.md``, "The layout's own line budget"), no
-        budget held the static camera or the two sizes better beyond the figures' own noise.
     shapes
         The shapes beyond the box (Manhattan polygons;
         :class:`pipeline.layout_shapes.ShapeConfig`).
@@ -243,8 +228,6 @@ class LayoutConfig:
     corner_walls: int = tunable(4, ge=0)
     rim_walls: int = tunable(2, ge=0)
     rim_tol_deg: float = tunable(2.0, gt=0, le=10)
-    line_iterations: int = tunable(0, ge=0)
-    line_early_stop: bool = False
     shapes: ShapeConfig = ShapeConfig()
 
     def __post_init__(self) -> None:
@@ -371,30 +354,6 @@ def floor_frame(vps: VanishingPoints, down_cam) -> np.ndarray:
     a = h0 - (h0 @ up) * up
     a /= np.linalg.norm(a)
     return np.stack([a, np.cross(up, a), up])
-
-
-def layout_lines(
-    image: np.ndarray,
-    table: BearingTable,
-    lines: LineConfig,
-    vanishing: VanishingConfig,
-    gravity_cam=None,
-    config: LayoutConfig = LayoutConfig(),
-) -> tuple[LineSet, np.ndarray, VanishingPoints] | None:
-    """The layout's own lines of ``image``: its lines fitted with the layout's RANSAC budget
-    (``lines`` with ``config.line_iterations`` samples per fit, every one drawn unless
-    ``config.line_early_stop``), their vanishing points and classes
-    (:func:`pipeline.vanishing.classify_lines` with ``vanishing`` and ``gravity_cam``); None
-    when ``config.line_iterations`` is 0 (the place stage's lines serve). The layout runs
-    when the place changes, not on every frame, so it can draw more samples than the
-    per-frame place stage: with few draws the seed decides between near-equal lines of one
-    boundary (``docs/layout.md``, "The layout's own line budget")."""
-    if config.line_iterations == 0:
-        return None
-    refit = replace(lines, iterations=int(config.line_iterations))
-    ls = extract_lines(image, table, refit, early_stop=bool(config.line_early_stop))
-    vps, labels = classify_lines(ls, gravity_cam, vanishing)
-    return ls, labels, vps
 
 
 def recover_layout(
@@ -1584,7 +1543,6 @@ __all__ = [
     "floor_frame",
     "layout_evidence",
     "layout_from_evidence",
-    "layout_lines",
     "polygon_iou",
     "recover_layout",
     "warm_up",

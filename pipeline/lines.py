@@ -594,11 +594,7 @@ def detect_edges(image: np.ndarray, table: BearingTable, config: LineConfig) -> 
 
 
 def extract_lines(
-    image: np.ndarray,
-    table: BearingTable,
-    config: LineConfig = LineConfig(),
-    *,
-    early_stop: bool = True,
+    image: np.ndarray, table: BearingTable, config: LineConfig = LineConfig()
 ) -> LineSet:
     """The scene lines of one gray frame (see the module docstring for the method).
 
@@ -610,11 +606,6 @@ def extract_lines(
         The :class:`BearingTable` of its calibration.
     config
         Tunables.
-    early_stop
-        Each fit stops sampling once ``config.iterations`` is more than enough for its best
-        support so far at 99 % confidence (the place stage's per-frame lines); False: every
-        fit draws all ``config.iterations`` (the layout's own re-fit,
-        :func:`pipeline.layout.layout_lines`).
 
     Returns
     -------
@@ -661,7 +652,6 @@ def extract_lines(
         px.min_pixels,
         int(config.max_failures),
         int(config.seed),
-        bool(early_stop),
         normals,
         line_of,
         t_along,

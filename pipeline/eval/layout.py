@@ -35,10 +35,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.calibration.rig_mask import with_rig_mask
-from pipeline.layout import LayoutConfig, layout_lines, polygon_iou, recover_layout
-from pipeline.lines import BearingTable, LineConfig, extract_lines
+from pipeline.layout import LayoutConfig, polygon_iou, recover_layout
+from pipeline.lines import BearingTable, extract_lines
 from pipeline.tasks import Mapper, chunks, serial_map
-from pipeline.vanishing import VanishingConfig, classify_lines
+from pipeline.vanishing import classify_lines
 
 #: furniture pieces per m^2 of floor above which a room counts as cluttered
 CLUTTERED_PER_M2 = 1.0
@@ -258,12 +258,8 @@ GROUPS = ("room", "cluttered room", "L-shaped room", "corridor")
 def score_frame(case: dict, table: BearingTable, config: LayoutConfig | None = None) -> dict:
     """One frame's layout and its scores (``iou``, ``corner_m``, ``width_rel``, ``ms``)."""
     config = config or LayoutConfig()
-    own = layout_lines(case["image"], table, LineConfig(), VanishingConfig(), None, config)
-    if own is not None:  # the layout's own lines, as the front end fits them on a change
-        lines, labels, vps = own
-    else:
-        lines = extract_lines(case["image"], table)
-        vps, labels = classify_lines(lines)
+    lines = extract_lines(case["image"], table)
+    vps, labels = classify_lines(lines)
     layout = recover_layout(
         lines, labels, vps, case["camera_height"], model=table.model, config=config
     )

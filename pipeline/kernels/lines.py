@@ -171,7 +171,6 @@ def _extract_lines(
     min_pixels,
     max_failures,
     seed,
-    early_stop,
     normals_out,
     line_of,
     t_along,
@@ -193,9 +192,6 @@ def _extract_lines(
         Most samples per fit; most points a hypothesis is scored on; the second sample point is
         at most this many places from the first in the boundary's trace order; smallest line;
         failed fits before a boundary is given up; RNG seed.
-    early_stop : bool
-        Stop a fit's sampling once ``iterations`` is more than enough for its best support so far
-        (99 % confidence); False: every fit draws all ``iterations`` samples.
     normals_out : (L_max, 3) float64
         Receives the unit normals.
     line_of : (P,) int64
@@ -263,9 +259,7 @@ def _extract_lines(
                     best = cnt
                     nrm[0], nrm[1], nrm[2] = n0, n1, n2
                     frac = cnt / n_sub
-                    if not early_stop:
-                        pass
-                    elif frac >= 0.999:
+                    if frac >= 0.999:
                         need = min(need, it)
                     else:
                         need = min(

@@ -17,11 +17,10 @@ from pipeline.frontend import (
 )
 from pipeline.geometry import exp_so3, nominal_down
 from pipeline.layout import recover_layout
-from pipeline.lines import BearingTable, LineConfig
+from pipeline.lines import BearingTable
 from pipeline.lis import LisConfig
 from pipeline.place import PlaceConfig
 from pipeline.settings import StageSettings
-from pipeline.vanishing import VanishingConfig
 
 #: the IMU's x forward, y left, z up in a camera frame whose z points down
 R_CI = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -159,37 +158,6 @@ def test_layout_runs_only_when_the_announced_place_changes():
     r = out[k].place.result
     again = recover_layout(r.lines, r.labels, r.vps, 1.75, down_cam=[0, 0, 1], model="omni")
     assert again.to_dict()["reason"] == out[k].layout.to_dict()["reason"]
-
-
-def test_the_layout_fits_its_own_lines_with_its_budget_on_a_place_change():
-    """``[layout] line_iterations``: the layout on a place change is the one of the frame's
-    lines fitted again with the layout's RANSAC budget (every draw without the early stop),
-    not the place stage's lines; 0 keeps the place stage's."""
-    from pipeline.layout import LayoutConfig, layout_lines
-
-    c = omni(imu=False)
-    a, b = _boxes(1, 200), _boxes(2, 120)
-    model = _place_model(c, [a, b], ["room", "corridor"])
-    own = replace(LayoutConfig(), line_iterations=3, line_early_stop=False)
-    fe = FrontEnd(c, replace(SETTINGS, layout=own), model)
-    out = fe.step(a, 1_000_000_000, seq=0)
-    assert out.place.changed and out.layout is not None
-    r = out.place.result
-    lines, labels, vps = layout_lines(
-        a, fe.camera.table, SETTINGS.place.lines, SETTINGS.place.vanishing, None, own
-    )
-    assert len(lines) != len(r.lines) or not np.allclose(lines.normals, r.lines.normals)
-    want = recover_layout(lines, labels, vps, 1.75, down_cam=[0, 0, 1], model="omni", config=own)
-    place_lines = recover_layout(r.lines, r.labels, r.vps, 1.75, down_cam=[0, 0, 1], model="omni")
-    got = out.layout
-    assert got.reason == want.reason and got.consistency == pytest.approx(want.consistency)
-    assert np.allclose(got.floor_polygon, want.floor_polygon)
-    assert place_lines.floor_polygon is None  # the place stage's lines give none here
-    # 0: the place stage's lines as they are
-    fe = FrontEnd(c, replace(SETTINGS, layout=replace(own, line_iterations=0)), model)
-    got = fe.step(a, 1_000_000_000, seq=0).layout
-    assert got.reason == place_lines.reason and got.floor_polygon is None
-    assert layout_lines(a, fe.camera.table, LineConfig(), VanishingConfig(), None) is None
 
 
 def test_a_place_model_of_another_calibration_is_refused_unless_they_share_enough_band():
