@@ -1,0 +1,55 @@
+"""tools.sizes_said: the daemon's events through the product's announcer, the sizes it says
+scored against the truth (synthetic events here; the daemon run is the tool's own)."""
+
+from __future__ import annotations
+
+from tools.sizes_said import S, announce, score
+
+T0 = 7 * S  # the daemon's clock is the walk's plus an offset
+
+
+def _events(polygon, confidence=0.9, frames=60, fps=5.0):
+    """A walk of ``frames`` frames: a room from frame 0 (its place and layout events), poses."""
+    out = []
+    for k in range(frames):
+        t = T0 + int(k * S / fps)
+        out.append(
+            {"type": "pose", "seq": k, "t_ns": t, "position": [0.0, 0.0, 0.0],
+             "orientation": [1.0, 0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0]}
+        )  # fmt: skip
+    out.append({"type": "place", "t_ns": T0, "category": "room", "confidence": 0.9})
+    out.append(
+        {"type": "layout", "t_ns": T0, "floor_polygon": polygon, "openings": [],
+         "confidence": confidence, "consistency": 1.0, "up_cam": [0.0, 0.0, -1.0],
+         "refined": False}
+    )  # fmt: skip
+    return out
+
+
+BOX = [[0.0, 0.0], [3.0, 0.0], [3.0, 4.0], [0.0, 4.0]]
+
+
+def test_a_size_said_is_scored_against_the_room_the_camera_stands_in():
+    truth = {"place": ["room"] * 60, "size": [(3.1, 4.2)] * 60}
+    events = _events(BOX)
+    said = announce(events)
+    texts = [e["text"] for e in said]
+    assert "room, about 3 by 4 metres" in texts
+    out = score(said, truth, [e for e in events if e["type"] == "pose"])
+    assert out["sizes_said"] == 1 and out["sizes_right"] == 1
+    assert out["rooms"] == 1 and out["rooms_said"] == 1
+    # the same words in a bigger room are wrong, and so in a corridor
+    big = {"place": ["room"] * 60, "size": [(3.1, 6.8)] * 60}
+    assert score(said, big, [e for e in events if e["type"] == "pose"])["sizes_right"] == 0
+    hall = {"place": ["corridor"] * 60, "size": [(2.0, 4.0)] * 60}
+    out = score(said, hall, [e for e in events if e["type"] == "pose"])
+    assert out["sizes_right"] == 0 and out["rooms"] == 0
+
+
+def test_a_layout_below_the_voice_s_confidence_is_not_a_size_said():
+    events = _events(BOX, confidence=0.5)
+    said = announce(events)
+    assert [e["text"] for e in said if e["text"].startswith("room")] == ["room"]
+    truth = {"place": ["room"] * 60, "size": [(3.1, 4.2)] * 60}
+    out = score(said, truth, [e for e in events if e["type"] == "pose"])
+    assert out["sizes_said"] == 0 and out["rooms_said"] == 1

@@ -1,0 +1,202 @@
+"""The room sizes the wearer hears on simulated walks, against the true rooms:
+``python -m tools.sizes_said [--buildings 1 2 3] [--walks route reverse] [--frames N] [--fps F]
+[--json] [--events-dir DIR [--reuse]]``.
+
+Each building's route (and the same route walked backwards, ``reverse``) goes through the
+daemon as a user runs it (``omnihelm run`` on the simulated helmet,
+``sim:?building=B&walk=W&frames=N&fps=F&rate=0``: every frame, as fast as it goes, the default
+place model and every stage), its events to a file. Their ``pose``, ``place`` and ``layout``
+events then go to the product's announcer (:class:`device.speech.Announcer`, its defaults) on
+the frames' own clock, polled at 10 Hz, with :class:`device.speech_eval.SimSpeaker` (the
+utterance lengths of the configured rate), as ``omnihelm eval speech`` does with its own
+filter: the daemon's own speech events are paced on its wall clock, which at ``rate=0`` runs
+ahead of the walk. Each utterance that says a size ("about 3 by 4 metres") is scored against
+the space the camera stands in as it starts (the simulator's truth): right when that is a room
+and each spoken side is within 1 m of the true one rounded (:func:`pipeline.geometry.floor_size`,
+the voice's measure, and ``tools.layout_speech``'s criterion). Also counted: the true rooms of
+the walk (stays of at least 3 s) and those whose word was said during the stay. About 80 s a
+walk (1400 frames at 5 fps: the whole route, as ``omnihelm eval speech``'s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from device.speaker import expected_duration_s
+from device.speech import Announcer, SpeechConfig
+from device.speech_eval import SimSpeaker
+from pipeline.geometry import floor_size
+
+S = 1_000_000_000
+#: a true stay in a room counts when it lasts this long, s (``device.speech_eval``'s)
+STAY_S = 3.0
+SIZE = re.compile(r"about (\d+) by (\d+) metres")
+
+
+def daemon_events(
+    building: int, walk: str, frames: int, fps: float, out: Path, reuse: bool = False
+) -> list[dict]:
+    """Run the daemon on the building's walk (every frame) and read its events (``reuse``:
+    read ``out`` as an earlier run left it)."""
+    if not reuse:
+        uri = f"sim:?building={building}&walk={walk}&frames={frames}&fps={fps:g}&rate=0"
+        cmd = [sys.executable, "-m", "device", "run", "--camera", uri, "--imu", uri, "--gps", uri]
+        env = dict(os.environ, OMNIHELM_SPEECH_PLAYER="")
+        out.unlink(missing_ok=True)  # --events appends
+        subprocess.run([*cmd, "--events", str(out)], check=True, env=env, capture_output=True)
+    return [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
+
+
+def announce(events: list[dict], config: SpeechConfig | None = None) -> list[dict]:
+    """The utterances (the announcer's ``speech`` events as they start, ``t_ns`` on the frames'
+    clock) that the daemon's ``pose``, ``place`` and ``layout`` events make, fed at their
+    frames' times."""
+    frame = sorted(
+        (e for e in events if e.get("type") in ("pose", "place", "layout")),
+        key=lambda e: e["t_ns"],
+    )
+    if not frame:
+        return []
+    now = [int(frame[0]["t_ns"]) - S]
+    speaker = SimSpeaker(lambda: now[0], expected_duration_s)
+    announcer = Announcer(speaker, config or SpeechConfig(), clock=lambda: now[0])
+    out, k, step = [], 0, S // 10
+    for t in range(now[0], int(frame[-1]["t_ns"]) + 5 * S, step):
+        now[0] = t
+        while k < len(frame) and frame[k]["t_ns"] <= t:
+            announcer.observe(frame[k])
+            k += 1
+        speaker.tick(t)
+        polled = announcer.poll(t, {"camera": "ok"})
+        out += [e for e in polled if e.get("type") == "speech" and e.get("state") == "started"]
+    return out
+
+
+def truth_of(building: int, walk: str, frames: int, fps: float) -> dict:
+    """Per frame of the walk: the true place and the true space's floor size along its walls
+    (m, shorter first)."""
+    from sim.session import SimOptions, SimSession
+
+    s = SimSession(SimOptions(building=building, walk=walk, frames=frames, fps=fps))
+    view = s.view()
+    place, size = [], []
+    for k in range(s.walk.n_frames):
+        t = view.truth(k)
+        space = s.building.space_at(np.asarray(t["position"]))
+        place.append(str(t["place"]))
+        size.append(None if space is None else floor_size(space.polygon))
+    return {"place": place, "size": size}
+
+
+def score(said: list[dict], truth: dict, poses: list[dict]) -> dict:
+    """The sizes said against the truth; the true rooms and whether their word was said.
+    ``poses``: the daemon's ``pose`` events (their ``seq``, the walk's frame, and ``t_ns``, the
+    frame's time on the daemon's clock, which the utterances' are on)."""
+    seq = np.array([p["seq"] for p in poses])
+    t_ns = np.array([p["t_ns"] for p in poses])
+    order = np.argsort(t_ns)
+    seq, t_ns = seq[order], t_ns[order]
+
+    def frame_at(t: int) -> int:
+        return int(seq[max(int(np.searchsorted(t_ns, t, side="right")) - 1, 0)])
+
+    rows = []
+    for e in said:
+        m = SIZE.search(e.get("text", ""))
+        if m is None:
+            continue
+        k = frame_at(e["t_ns"])
+        true = truth["size"][k]
+        spoken = (int(m.group(1)), int(m.group(2)))
+        rounded = None if true is None else tuple(max(1, round(v)) for v in true)
+        right = bool(
+            truth["place"][k] == "room"
+            and rounded is not None
+            and all(abs(a - b) <= 1 for a, b in zip(spoken, rounded, strict=True))
+        )
+        rows.append(
+            {
+                "t_s": round((e["t_ns"] - t_ns[0]) / S, 1),
+                "text": e["text"],
+                "true_place": truth["place"][k],
+                "true_size_m": None if true is None else [round(v, 1) for v in true],
+                "right": right,
+            }
+        )
+    # the true rooms: stays of STAY_S or more, on the daemon's clock through the frames
+    clock = dict(zip(seq.tolist(), t_ns.tolist(), strict=True))
+    place = truth["place"]
+    rooms = heard = start = 0
+    for k in range(1, len(place) + 1):
+        if k == len(place) or place[k] != place[start]:
+            lo, hi = clock.get(start), clock.get(k - 1)
+            if place[start] == "room" and lo is not None and hi is not None:
+                if (hi - lo) / S >= STAY_S:
+                    rooms += 1
+                    heard += any(
+                        e.get("text", "").startswith("room") and lo <= e["t_ns"] <= hi + 2.5 * S
+                        for e in said
+                    )
+            start = k
+    return {
+        "sizes_said": len(rows),
+        "sizes_right": sum(r["right"] for r in rows),
+        "rooms": rooms,
+        "rooms_said": heard,
+        "sizes": rows,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--buildings", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument(
+        "--walks", nargs="+", default=["route", "reverse"], choices=["route", "reverse"]
+    )
+    ap.add_argument("--frames", type=int, default=1400)
+    ap.add_argument("--fps", type=float, default=5.0)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--events-dir", type=Path, help="keep the daemon's events there")
+    ap.add_argument("--reuse", action="store_true", help="score the events kept in --events-dir")
+    args = ap.parse_args(argv)
+    if args.reuse and args.events_dir is None:
+        ap.error("--reuse needs --events-dir")
+    report = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = args.events_dir or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        for b in args.buildings:
+            for walk in args.walks:
+                path = folder / f"b{b}-{walk}-f{args.frames}-fps{args.fps:g}.jsonl"
+                events = daemon_events(b, walk, args.frames, args.fps, path, args.reuse)
+                poses = [e for e in events if e.get("type") == "pose"]
+                truth = truth_of(b, walk, args.frames, args.fps)
+                report[f"building {b} {walk}"] = score(announce(events), truth, poses)
+    total = {k: sum(r[k] for r in report.values()) for k in ("sizes_said", "sizes_right")}
+    total |= {k: sum(r[k] for r in report.values()) for k in ("rooms", "rooms_said")}
+    if args.json:
+        print(json.dumps({"walks": report, "total": total}, indent=1))
+        return 0
+    for name, r in report.items():
+        print(f"{name}: rooms {r['rooms']}, said {r['rooms_said']}; sizes said "
+              f"{r['sizes_said']}, right {r['sizes_right']}")  # fmt: skip
+        for row in r["sizes"]:
+            mark = "right" if row["right"] else "WRONG"
+            print(f"  {row['t_s']:7.1f} s  {row['text']!r}: {row['true_place']} "
+                  f"{row['true_size_m']} {mark}")  # fmt: skip
+    print(f"all: rooms {total['rooms']}, said {total['rooms_said']}; sizes said "
+          f"{total['sizes_said']}, right {total['sizes_right']}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
