@@ -52,7 +52,10 @@ def daemon_events(
         cmd = [sys.executable, "-m", "device", "run", "--camera", uri, "--imu", uri, "--gps", uri]
         env = dict(os.environ, OMNIHELM_SPEECH_PLAYER="")
         out.unlink(missing_ok=True)  # --events appends
-        subprocess.run([*cmd, "--events", str(out)], check=True, env=env, capture_output=True)
+        run = subprocess.run([*cmd, "--events", str(out)], env=env, capture_output=True, text=True)
+        if run.returncode != 0:
+            tail = run.stderr.strip().splitlines()[-1:] or ["no output"]
+            raise SystemExit(f"omnihelm run on {uri} failed ({run.returncode}): {tail[0]}")
     return [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
 
 
