@@ -14,8 +14,9 @@ ahead of the walk. Each utterance that says a size ("about 3 by 4 metres") is sc
 the space the camera stands in as it starts (the simulator's truth): right when that is a room
 and each spoken side is within 1 m of the true one rounded (:func:`pipeline.geometry.floor_size`,
 the voice's measure, and ``tools.layout_speech``'s criterion). Also counted: the true rooms of
-the walk (stays of at least 3 s) and those whose word was said during the stay. About 80 s a
-walk (1400 frames at 5 fps: the whole route, as ``omnihelm eval speech``'s).
+the walk (stays of at least ``device.speech_eval.TRUE_CHANGE_S``, 3 s) and those whose word was
+said during the stay or 2.5 s after. About 80 s a walk (1400 frames at 5 fps: the whole route,
+as ``omnihelm eval speech``'s).
 """
 
 from __future__ import annotations
@@ -33,12 +34,11 @@ import numpy as np
 
 from device.speaker import expected_duration_s
 from device.speech import Announcer, SpeechConfig
-from device.speech_eval import SimSpeaker
+from device.speech_eval import TRUE_CHANGE_S as STAY_S
+from device.speech_eval import SimSpeaker, raw_segments
 from pipeline.geometry import floor_size
 
 S = 1_000_000_000
-#: a true stay in a room counts when it lasts this long, s (``device.speech_eval``'s)
-STAY_S = 3.0
 SIZE = re.compile(r"about (\d+) by (\d+) metres")
 
 
@@ -135,25 +135,20 @@ def score(said: list[dict], truth: dict, poses: list[dict]) -> dict:
                 "right": right,
             }
         )
-    # the true rooms: stays of STAY_S or more, on the daemon's clock through the frames
-    clock = dict(zip(seq.tolist(), t_ns.tolist(), strict=True))
-    place = truth["place"]
-    rooms = heard = start = 0
-    for k in range(1, len(place) + 1):
-        if k == len(place) or place[k] != place[start]:
-            lo, hi = clock.get(start), clock.get(k - 1)
-            if place[start] == "room" and lo is not None and hi is not None:
-                if (hi - lo) / S >= STAY_S:
-                    rooms += 1
-                    heard += any(
-                        e.get("text", "").startswith("room") and lo <= e["t_ns"] <= hi + 2.5 * S
-                        for e in said
-                    )
-            start = k
+    # the true rooms: stays of STAY_S or more, on the daemon's clock through its frames
+    rooms = [
+        (lo, hi)
+        for label, lo, hi in raw_segments(np.asarray(truth["place"])[seq], t_ns / S)
+        if label == "room" and hi - lo >= STAY_S
+    ]
+    heard = sum(
+        any(e["text"].startswith("room") and lo <= e["t_ns"] / S <= hi + 2.5 for e in said)
+        for lo, hi in rooms
+    )
     return {
         "sizes_said": len(rows),
         "sizes_right": sum(r["right"] for r in rows),
-        "rooms": rooms,
+        "rooms": len(rooms),
         "rooms_said": heard,
         "sizes": rows,
     }

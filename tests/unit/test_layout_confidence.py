@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from pipeline.geometry import floor_size
 from pipeline.layout import (
     ORIENTATION_AGREEMENT,
     LayoutConfig,
@@ -49,16 +50,6 @@ def _room_with_boundaries(x0, x1, y0, y1, h, c, walls, seed=0, clutter=20):
         segs.append((p, p + d))
         labels.append(int(rng.integers(1, 4)))
     return _line_set(segs, labels)
-
-
-def floor_size(polygon: np.ndarray) -> np.ndarray:
-    """(2,) the extents of a Manhattan floor polygon along its own two directions, m: the one
-    nearer the floor frame's x first (whichever edge the polygon starts with)."""
-    e = polygon[1] - polygon[0]
-    e = e / np.linalg.norm(e)
-    if abs(e[0]) < abs(e[1]):
-        e = np.array([e[1], -e[0]])
-    return np.ptp(polygon @ np.array([e, [-e[1], e[0]]]).T, axis=0)
 
 
 def test_confidence_is_the_share_of_the_walls_their_boundaries_measure():

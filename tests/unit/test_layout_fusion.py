@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from pipeline.geometry import floor_size
 from pipeline.layout import LayoutConfig, LayoutEvidence, _Candidate, polygon_iou
 from pipeline.layout_fusion import FusionConfig, LayoutFusion, RoomLayout, merge, move
 from pipeline.lines import LineConfig
-from tests.unit.test_layout_confidence import floor_size
 
 
 def _rot_z(deg: float) -> np.ndarray:
@@ -172,7 +172,7 @@ def test_a_moving_camera_fused_over_its_window_keeps_the_room_size(moving_walk):
                     out.append(0.0)
                     continue
                 out.append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
-                sizes[key].append(np.sort(floor_size(layout.floor_polygon)))
+                sizes[key].append(np.array(floor_size(layout.floor_polygon)))
         assert fusion.frames_fused >= 3  # the walk's last frames, within 0.5 m
     means = {s: (float(np.mean(single[s])), float(np.mean(fused[s]))) for s in SEEDS}
     # seeds 1-8: per frame 0.613, fused 0.792 (measured; the seeds' own means 0.49-0.79 ->
@@ -244,7 +244,7 @@ def test_a_walk_fused_with_its_poses_gives_the_room_identity_poses_do_not(walkin
                 iou[poses].append(0.0)
                 continue
             iou[poses].append(polygon_iou(layout.floor_polygon, truth_in(layout.axes)))
-            sizes[poses].append(np.sort(floor_size(layout.floor_polygon)))
+            sizes[poses].append(np.array(floor_size(layout.floor_polygon)))
     means = {p: float(np.mean(v)) for p, v in iou.items()}
     assert means["true"] >= means["identity"] + 0.1, iou
     truth = np.array([3.0, 4.45])
