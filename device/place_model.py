@@ -11,12 +11,23 @@ downward OCam crop, -87.7..-32.4) is refused, saying which elevations are missin
 configured with its own (``[pipeline] place_model``). The simulated helmet's (``omnihelm run`` with
 no arguments) is made by ``omnihelm train --sim``, which the set-up step (``make``'s venv target)
 runs: the daemon only loads it, and without it starts with the place slot empty and the reason
-naming that command (nothing is trained on the start path). It is trained on a DIFFERENT building
-than the built-in route walks (building :data:`TRAIN_BUILDING`, its survey route, every frame of
-:data:`TRAIN_FRAMES`), so the route's place events are a test of generalisation, not a replay of
-the training set. Deterministic: the same seeds give the same model, byte for byte.
+naming that command (nothing is trained on the start path). It is trained on OTHER buildings than
+the built-in route walks (buildings :data:`TRAIN_BUILDINGS`, the survey route of each,
+:data:`TRAIN_FRAMES` frames spread along it), so the route's place events are a test of
+generalisation, not a replay of the training set. Deterministic: the same seeds give the same
+model, byte for byte.
 
-It is cached as ``place-model-<key>.npz`` (a few hundred kB) in the cache folder
+Why four buildings of 480 frames (was building 2 alone, 240 frames): a 1-NN model generalises to
+an unseen building as far as its frames cover the ways a place can look. At 240 frames the route
+is sampled about every 1.1 s of walking, so a doorway, crossed in about a second, has 15 frames;
+on the held-out walks of buildings 1 and 3 (route and reverse, 5 fps, 4533 frames) the filtered
+place was right 90.3 % of the frames, doors found 39 %, rooms 67 %. Denser (480 frames, about 2
+a second) and more buildings (each its own furniture, textures and lighting) both add: 94.5 %
+(one building), 95.6 % (four), doors 83 %, rooms 81 % (docs/place.md, "The simulated helmet's
+default model"). The cost is the set-up's training (about 3 min here) and the 1-NN search,
+linear in the frames (0.25 -> 0.83 ms a frame here, the 1-NN's uint8 bound).
+
+It is cached as ``place-model-<key>.npz`` (5.9 MB at 640x480) in the cache folder
 (``$CACHE_DIRECTORY`` under systemd, else ``$XDG_CACHE_HOME/omnihelm`` or ``~/.cache/omnihelm``).
 The key (:func:`model_key`) is a digest of all it is made from: the calibration's fingerprint,
 the recipe (building, frames, descriptor), the place settings it is made with (``[lines]``,
@@ -49,8 +60,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-TRAIN_BUILDING = 2
-TRAIN_FRAMES = 240
+#: the buildings whose survey routes the default model is made of (none of the built-in walks')
+TRAIN_BUILDINGS = (2, 4, 5, 6)
+#: frames per building, spread along its route (about 2 a second of walking)
+TRAIN_FRAMES = 480
 DESCRIPTOR = "lis"
 
 
@@ -91,7 +104,7 @@ def model_key(calibration: Any, place: PlaceConfig) -> str:
     """16 hex digits naming the default model of ``calibration`` made with the place settings
     ``place`` (see the module docstring)."""
     h = hashlib.sha256()
-    recipe = (calibration.fingerprint(), TRAIN_BUILDING, TRAIN_FRAMES, DESCRIPTOR)
+    recipe = (calibration.fingerprint(), TRAIN_BUILDINGS, TRAIN_FRAMES, DESCRIPTOR)
     h.update(repr(recipe).encode())
     h.update(json.dumps(place.model_settings(), sort_keys=True).encode())
     for path in _source_files():
@@ -106,30 +119,32 @@ def default_model_path(calibration: Any, place: PlaceConfig, folder: Path | None
     return (folder or cache_dir()) / f"place-model-{model_key(calibration, place)}.npz"
 
 
-def train_sim_model(calibration: Any, camera: str, place: PlaceConfig, frames: int = TRAIN_FRAMES):
-    """A :class:`pipeline.place.PlaceModel` from the simulated route of :data:`TRAIN_BUILDING`,
-    made with the place settings ``place``."""
+def train_sim_model(
+    calibration: Any,
+    camera: str,
+    place: PlaceConfig,
+    frames: int = TRAIN_FRAMES,
+    buildings: tuple[int, ...] = TRAIN_BUILDINGS,
+):
+    """A :class:`pipeline.place.PlaceModel` from the simulated survey routes of ``buildings``
+    (``frames`` each), made with the place settings ``place``."""
     from pipeline.lines import BearingTable
     from pipeline.place import PlaceModel
     from sim.session import SimOptions, SimSession
 
-    session = SimSession(
-        SimOptions(
-            building=TRAIN_BUILDING,
-            walk="route",
-            frames=frames,
-            camera=camera,
-            size=calibration.size,
-        )
-    )
-    view = session.view()
     table = BearingTable.from_calibration(calibration)
     describer = place.describer(table)
     values, names = [], []
-    for k in range(frames):
-        image = view.render(k, lines=False).image
-        values.append(np.asarray(describer.describe(image).values, dtype=np.float32))
-        names.append(str(view.truth(k)["place"]))
+    for building in buildings:
+        view = SimSession(
+            SimOptions(
+                building=building, walk="route", frames=frames, camera=camera, size=calibration.size
+            )
+        ).view()
+        for k in range(frames):
+            image = view.render(k, lines=False).image
+            values.append(np.asarray(describer.describe(image).values, dtype=np.float32))
+            names.append(str(view.truth(k)["place"]))
     log.info("default place model: %s", dict(sorted(Counter(names).items())))
     return PlaceModel.from_describer(describer, np.stack(values), names, calibration)
 
@@ -193,8 +208,8 @@ def make_default_model(
     if path.is_file() and not force:
         return path, False
     log.info(
-        "training the simulated helmet's place model (building %d, %d frames) into %s",
-        TRAIN_BUILDING,
+        "training the simulated helmet's place model (buildings %s, %d frames each) into %s",
+        ", ".join(map(str, TRAIN_BUILDINGS)),
         TRAIN_FRAMES,
         path,
     )

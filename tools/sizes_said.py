@@ -15,8 +15,10 @@ the space the camera stands in as it starts (the simulator's truth): right when 
 and each spoken side is within 1 m of the true one rounded (:func:`pipeline.geometry.floor_size`,
 the voice's measure, and ``tools.layout_speech``'s criterion). Also counted: the true rooms of
 the walk (stays of at least ``device.speech_eval.TRUE_CHANGE_S``, 3 s) and those whose word was
-said during the stay or 2.5 s after. About 80 s a walk (1400 frames at 5 fps: the whole route,
-as ``omnihelm eval speech``'s).
+said during the stay or 2.5 s after; and every place word said ("corridor", "stairs", ...):
+right when the camera was in that place at some time from :data:`WORD_BEFORE_S` before the word
+starts (the place filter's lag and the announcer's dwell) to 0.5 s after. About 80 s a walk
+(1400 frames at 5 fps: the whole route, as ``omnihelm eval speech``'s).
 """
 
 from __future__ import annotations
@@ -40,6 +42,9 @@ from pipeline.geometry import floor_size
 
 S = 1_000_000_000
 SIZE = re.compile(r"about (\d+) by (\d+) metres")
+#: a place word may come this long after the camera was in the place (s): the word of a stay
+#: of 3 s is said during it or up to 2.5 s after (the rooms' count above)
+WORD_BEFORE_S = 2.5
 
 
 def daemon_events(
@@ -145,11 +150,21 @@ def score(said: list[dict], truth: dict, poses: list[dict]) -> dict:
         any(e["text"].startswith("room") and lo <= e["t_ns"] / S <= hi + 2.5 for e in said)
         for lo, hi in rooms
     )
+    words = [e for e in said if e.get("kind") == "place"]
+    places = np.asarray(truth["place"])
+    right = [
+        e["place"]
+        in places[frame_at(e["t_ns"] - WORD_BEFORE_S * S) : frame_at(e["t_ns"] + S // 2) + 1]
+        for e in words
+    ]
     return {
         "sizes_said": len(rows),
         "sizes_right": sum(r["right"] for r in rows),
         "rooms": len(rooms),
         "rooms_said": heard,
+        "words_said": len(words),
+        "words_right": int(sum(right)),
+        "words_wrong": [e["text"] for e, ok in zip(words, right, strict=True) if not ok],
         "sizes": rows,
     }
 
@@ -181,18 +196,21 @@ def main(argv=None) -> int:
                 report[f"building {b} {walk}"] = score(announce(events), truth, poses)
     total = {k: sum(r[k] for r in report.values()) for k in ("sizes_said", "sizes_right")}
     total |= {k: sum(r[k] for r in report.values()) for k in ("rooms", "rooms_said")}
+    total |= {k: sum(r[k] for r in report.values()) for k in ("words_said", "words_right")}
     if args.json:
         print(json.dumps({"walks": report, "total": total}, indent=1))
         return 0
     for name, r in report.items():
         print(f"{name}: rooms {r['rooms']}, said {r['rooms_said']}; sizes said "
-              f"{r['sizes_said']}, right {r['sizes_right']}")  # fmt: skip
+              f"{r['sizes_said']}, right {r['sizes_right']}; place words said "
+              f"{r['words_said']}, right {r['words_right']} {r['words_wrong'] or ''}")  # fmt: skip
         for row in r["sizes"]:
             mark = "right" if row["right"] else "WRONG"
             print(f"  {row['t_s']:7.1f} s  {row['text']!r}: {row['true_place']} "
                   f"{row['true_size_m']} {mark}")  # fmt: skip
     print(f"all: rooms {total['rooms']}, said {total['rooms_said']}; sizes said "
-          f"{total['sizes_said']}, right {total['sizes_right']}")  # fmt: skip
+          f"{total['sizes_said']}, right {total['sizes_right']}; place words said "
+          f"{total['words_said']}, right {total['words_right']}")  # fmt: skip
     return 0
 
 

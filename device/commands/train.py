@@ -15,7 +15,8 @@ The LIS is made with the configuration's ``[lines]``, ``[place.vanishing]`` and 
 settings (``--config``, else the system's; ``--n`` over ``[place.lis] n``), and the model records
 them: the daemon refuses it, naming the setting, if its own differ.
 ``--sim`` makes the simulated helmet's model, the one ``omnihelm run`` loads by default: trained
-on building 2 with the configuration's place settings, written to
+on the survey routes of buildings 2, 4, 5 and 6 (``device.place_model.TRAIN_BUILDINGS``, about
+3 min here) with the configuration's place settings, written to
 ``$XDG_CACHE_HOME/omnihelm/place-model-KEY.npz`` (``~/.cache/omnihelm`` by default,
 ``$CACHE_DIRECTORY`` under systemd), KEY a digest of the calibration, the recipe, the place
 settings and the sources of ``sim/``, ``hal/`` and ``pipeline/``; kept when it is there unless
@@ -56,7 +57,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
         description="Describe labelled images and save them as a 1-NN place model (.npz). --sim "
-        "makes the simulated helmet's model from its survey walk of building 2 and caches it where "
+        "makes the simulated helmet's model from its survey walks of buildings 2, 4, 5 and 6 and "
+        "caches it where "
         "omnihelm run loads it ($XDG_CACHE_HOME/omnihelm or ~/.cache/omnihelm, $CACHE_DIRECTORY "
         "under systemd), named by a digest of what it is made from; the set-up step runs it.",
     )

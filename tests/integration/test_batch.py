@@ -36,9 +36,8 @@ def env(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("fleet")
     model = folder / "place.npz"
-    train_sim_model(default_calibration("omni", (160, 120)), "omni", PlaceConfig(), frames=24).save(
-        model
-    )
+    calibration = default_calibration("omni", (160, 120))
+    train_sim_model(calibration, "omni", PlaceConfig(), frames=24, buildings=(2,)).save(model)
     values = {
         "OMNIHELM_CONFIG": str(folder / "none.toml"),
         "OMNIHELM_PIPELINE_PLACE_MODEL": str(model),

@@ -169,7 +169,7 @@ def tiny_model(tmp_path_factory):
 
     path = tmp_path_factory.mktemp("model") / "place.npz"
     calibration = default_calibration("omni", (160, 120))
-    train_sim_model(calibration, "omni", PlaceConfig(), frames=40).save(path)
+    train_sim_model(calibration, "omni", PlaceConfig(), frames=40, buildings=(2,)).save(path)
     return path
 
 

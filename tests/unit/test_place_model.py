@@ -98,6 +98,13 @@ def test_the_default_model_serves_the_mei_mirror_and_refuses_the_downward_lab_oc
 
     helmet = default_calibration("omni")
     model = train_sim_model(helmet, "omni", P, frames=3)  # the default model's recipe, 3 frames
+    # 3 frames of each training building, none of them the built-in walk's (a held-out building)
+    from device.config import SIM_DEFAULT
+    from device.place_model import TRAIN_BUILDINGS
+    from hal.uri import DeviceUri
+
+    assert len(model) == 3 * len(TRAIN_BUILDINGS) and len(set(TRAIN_BUILDINGS)) > 1
+    assert int(DeviceUri.parse(SIM_DEFAULT).options["building"]) not in TRAIN_BUILDINGS
     assert model.elevation_deg == HORIZON_BAND_DEG == P.lis.elevation_deg
     lo, hi = model.field_of_view
     assert lo < -40 and hi > 23  # the whole mirror is not what it bins

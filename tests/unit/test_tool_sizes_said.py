@@ -53,3 +53,18 @@ def test_a_layout_below_the_voice_s_confidence_is_not_a_size_said():
     truth = {"place": ["room"] * 60, "size": [(3.1, 4.2)] * 60}
     out = score(said, truth, [e for e in events if e["type"] == "pose"])
     assert out["sizes_said"] == 0 and out["rooms_said"] == 1
+
+
+def test_a_place_word_is_right_when_the_camera_was_there_just_before():
+    events = _events(BOX)
+    said = announce(events)  # "room, about 3 by 4 metres", 1.5 s after the room's first frame
+    poses = [e for e in events if e["type"] == "pose"]
+    size = [(3.1, 4.2)] * 60
+    out = score(said, {"place": ["room"] * 60, "size": size}, poses)
+    assert out["words_said"] == 1 and out["words_right"] == 1 and out["words_wrong"] == []
+    # the room left 1.1 s before the word (within WORD_BEFORE_S): still its word
+    left = {"place": ["room"] * 3 + ["corridor"] * 57, "size": size}
+    assert score(said, left, poses)["words_right"] == 1
+    # never in a room: a wrong word, named
+    out = score(said, {"place": ["corridor"] * 60, "size": size}, poses)
+    assert out["words_right"] == 0 and out["words_wrong"] == ["room, about 3 by 4 metres"]
