@@ -24,7 +24,8 @@ on the held-out walks of buildings 1 and 3 (route and reverse, 5 fps, 4533 frame
 place was right 90.3 % of the frames, doors found 39 %, rooms 67 %. Denser (480 frames, about 2
 a second) and more buildings (each its own furniture, textures and lighting) both add: 94.5 %
 (one building), 95.6 % (four), doors 83 %, rooms 81 % (docs/place.md, "The simulated helmet's
-default model"). The cost is the set-up's training (about 3 min here) and the 1-NN search,
+default model"). The cost is the set-up's training (about 1.5 min here, the buildings on the
+two cores' threads; 3 min on one) and the 1-NN search,
 linear in the frames (0.25 -> 0.83 ms a frame here, the 1-NN's uint8 bound).
 
 It is cached as ``place-model-<key>.npz`` (5.9 MB at 640x480) in the cache folder
@@ -50,6 +51,7 @@ import logging
 import os
 import time
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -125,28 +127,41 @@ def train_sim_model(
     place: PlaceConfig,
     frames: int = TRAIN_FRAMES,
     buildings: tuple[int, ...] = TRAIN_BUILDINGS,
+    workers: int | None = None,
 ):
     """A :class:`pipeline.place.PlaceModel` from the simulated survey routes of ``buildings``
-    (``frames`` each), made with the place settings ``place``."""
+    (``frames`` each), made with the place settings ``place``. The buildings are rendered and
+    described on ``workers`` threads (None: one per core this process may use, at most one per
+    building; the renderer's and the LIS's kernels release the GIL), their frames kept in the
+    buildings' order: the same model whatever the threads."""
     from pipeline.lines import BearingTable
     from pipeline.place import PlaceModel
-    from sim.session import SimOptions, SimSession
 
     table = BearingTable.from_calibration(calibration)
-    describer = place.describer(table)
-    values, names = [], []
-    for building in buildings:
-        view = SimSession(
-            SimOptions(
-                building=building, walk="route", frames=frames, camera=camera, size=calibration.size
-            )
-        ).view()
+
+    def survey(building: int) -> tuple[list[np.ndarray], list[str]]:
+        from sim.session import SimOptions, SimSession
+
+        describer = place.describer(table)  # per thread: a describer keeps its own timings
+        options = SimOptions(
+            building=building, walk="route", frames=frames, camera=camera, size=calibration.size
+        )
+        view = SimSession(options).view()
+        values, names = [], []
         for k in range(frames):
             image = view.render(k, lines=False).image
             values.append(np.asarray(describer.describe(image).values, dtype=np.float32))
             names.append(str(view.truth(k)["place"]))
+        return values, names
+
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    with ThreadPoolExecutor(max(1, min(workers, len(buildings)))) as pool:
+        parts = list(pool.map(survey, buildings))
+    values = [v for part, _ in parts for v in part]
+    names = [n for _, part in parts for n in part]
     log.info("default place model: %s", dict(sorted(Counter(names).items())))
-    return PlaceModel.from_describer(describer, np.stack(values), names, calibration)
+    return PlaceModel.from_describer(place.describer(table), np.stack(values), names, calibration)
 
 
 #: what makes the simulated helmet's model (the reason of an empty place slot names it)

@@ -16,7 +16,7 @@ settings (``--config``, else the system's; ``--n`` over ``[place.lis] n``), and 
 them: the daemon refuses it, naming the setting, if its own differ.
 ``--sim`` makes the simulated helmet's model, the one ``omnihelm run`` loads by default: trained
 on the survey routes of buildings 2, 4, 5 and 6 (``device.place_model.TRAIN_BUILDINGS``, about
-3 min here) with the configuration's place settings, written to
+1.5 min here) with the configuration's place settings, written to
 ``$XDG_CACHE_HOME/omnihelm/place-model-KEY.npz`` (``~/.cache/omnihelm`` by default,
 ``$CACHE_DIRECTORY`` under systemd), KEY a digest of the calibration, the recipe, the place
 settings and the sources of ``sim/``, ``hal/`` and ``pipeline/``; kept when it is there unless

@@ -141,3 +141,14 @@ def test_the_default_model_serves_the_mei_mirror_and_refuses_the_downward_lab_oc
     assert "set it to a band this camera sees" in capsys.readouterr().err
     (tmp_path / "own.toml").write_text('[place.lis]\nelevation_deg = ""\n')
     assert main([*describe, "--config", str(tmp_path / "own.toml")]) == 0
+
+
+def test_the_buildings_on_threads_make_the_same_model():
+    from device.place_model import train_sim_model
+
+    calib = default_calibration("omni", (96, 72))
+    one = train_sim_model(calib, "omni", P, frames=3, buildings=(2, 4, 5), workers=1)
+    two = train_sim_model(calib, "omni", P, frames=3, buildings=(2, 4, 5), workers=2)
+    assert one.descriptors.shape == (9, one.descriptors.shape[1])
+    assert np.array_equal(one.descriptors, two.descriptors)
+    assert np.array_equal(one.labels, two.labels) and one.classes == two.classes
