@@ -132,8 +132,12 @@ class SpeechConfig:
         75 % within 2.5 s, at 4.75 place words a minute; 1.5: 94 %, 85 %, 4.26; 2.0: 94 %,
         71 %, 4.04).
     urgent_dwell_s
-        The same for stairs and elevators, s (default 0.3: their word must come within 1 s of
-        the filter's change; 0.0 adds 3 false alarms on the six walks, 0.6 is 0.3 s later).
+        The same for stairs and elevators, s (default 0.7: their word must come within 1 s of
+        the filter's change, the announcer's 0.1 s poll included; a filter's false stay of a
+        stair or lift lasted 0.4-0.6 s on the daemon's walks at 10 fps, a true one 7 s or more:
+        0.3 said 3 false "elevator" in 4 walks, 0.7 none, every true one still said;
+        docs/speech.md, "The urgent dwell"; 0.0 adds 3 false alarms on the six walks of
+        ``omnihelm eval speech``).
     min_confidence
         The filter's posterior at the change below which it is never said (0..1, default 0.45,
         chosen on the walks: a true change out of a stairwell comes at 0.47; with 0.6 only 81 %
@@ -199,7 +203,7 @@ class SpeechConfig:
     output: str = "default"
     stall_s: float = tunable(2.0, gt=0)
     dwell_s: float = tunable(1.5, ge=0, le=60)
-    urgent_dwell_s: float = tunable(0.3, ge=0, le=60)
+    urgent_dwell_s: float = tunable(0.7, ge=0, le=60)
     min_confidence: float = tunable(0.45, ge=0, le=1)
     max_per_minute: int = tunable(4, gt=0)
     place_burst: int = tunable(3, gt=0)

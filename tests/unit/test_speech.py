@@ -189,6 +189,21 @@ def test_urgent_interrupts_a_normal_utterance():
     assert [(e["text"], e["state"]) for e in cut] == [("corridor", "cut")]
 
 
+def test_a_brief_stay_of_the_filter_on_a_lift_is_no_alarm_and_a_held_one_is_said_within_1s():
+    # the daemon's false stays on stairs or a lift lasted 0.4-0.6 s, true ones seconds
+    ann, speaker, clock = _start()
+    _place(ann, 1 * S, "corridor")
+    _run(ann, speaker, clock, 1.0, 3.0)
+    _place(ann, int(3.0 * S), "elevator")
+    _place(ann, int(3.6 * S), "corridor")  # left after 0.6 s
+    _run(ann, speaker, clock, 3.0, 6.0)
+    assert "elevator" not in speaker.said
+    _place(ann, int(6.0 * S), "stairs")  # held
+    events = _run(ann, speaker, clock, 6.0, 7.0)
+    (word,) = [e for e in events if e.get("place") == "stairs" and e["state"] == "started"]
+    assert word["priority"] == URGENT and word["t_ns"] - 6 * S <= S
+
+
 def test_normal_waits_for_the_current_utterance_and_info_never_interrupts():
     ann, speaker, clock = _start()
     ann.repeat()  # an answer (info): "helmet ready" again
