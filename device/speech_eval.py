@@ -26,7 +26,7 @@ import logging
 import shutil
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -129,6 +129,39 @@ def raw_segments(places: np.ndarray, t_s: np.ndarray) -> list[tuple]:
     return stable_segments(places, t_s, 0.0)
 
 
+def announce_frames(
+    frames: Iterable[tuple[int, list[dict[str, Any]]]],
+    start_ns: int,
+    end_ns: int,
+    *,
+    config: SpeechConfig | None = None,
+    duration: Callable[[str, int], float] | None = None,
+    poll_hz: float = 10.0,
+    sensors: Callable[[int], dict[str, str]] | None = None,
+) -> list[dict[str, Any]]:
+    """The product's announcer on a walk's own clock: every event it gives (``t_ns`` on that
+    clock), polled at ``poll_hz`` from ``start_ns`` to ``end_ns``, with a :class:`SimSpeaker`
+    (``duration``: None, :func:`device.speaker.expected_duration_s`). ``frames``: ``(t_ns,
+    events)`` in time order, each frame's ``pose`` / ``place`` / ``layout`` events observed
+    once the clock reaches it (drawn one frame ahead); ``sensors(t_ns)``: the supervisor's
+    states at a poll (None: the camera ok)."""
+    now = [start_ns]
+    speaker = SimSpeaker(lambda: now[0], duration or expected_duration_s)
+    announcer = Announcer(speaker, config or SpeechConfig(), clock=lambda: now[0])
+    frames = iter(frames)
+    pending = next(frames, None)
+    out: list[dict[str, Any]] = []
+    for t in range(start_ns, end_ns + 1, int(S / poll_hz)):
+        now[0] = t
+        while pending is not None and pending[0] <= t:
+            for e in pending[1]:
+                announcer.observe(e)
+            pending = next(frames, None)
+        speaker.tick(t)
+        out += announcer.poll(t, sensors(t) if sensors else {"camera": "ok"})
+    return out
+
+
 def simulate(
     truth: np.ndarray,
     t_s: np.ndarray,
@@ -157,43 +190,45 @@ def simulate(
     from pipeline.geometry import quat_from_matrix
     from pipeline.place import TemporalFilter
 
-    config = config or SpeechConfig()
-    now = [0]
-    speaker = SimSpeaker(lambda: now[0], duration or expected_duration_s)
-    announcer = Announcer(speaker, config, clock=lambda: now[0])
     extra = sorted(set(map(str, labels)) - set(CLASSES))  # building 1's street: "outdoor"
     filt = TemporalFilter([*CLASSES, *extra])
     t0 = float(t_s[0])
     frame_ns = ((t_s - t0) * S).astype(np.int64) + S  # the walk starts 1 s after "ready"
-    end_ns = int(frame_ns[-1]) + 5 * S
-    step = int(S / poll_hz)
-    events: list[dict[str, Any]] = []
     changes: list[tuple[float, str, float]] = []  # (t_s, label, confidence) of the filter
-    k = 0
-    for t in range(0, end_ns + 1, step):
-        now[0] = t
-        while k < len(frame_ns) and frame_ns[k] <= t:
-            tk = int(frame_ns[k])
-            announcer.observe(
-                {
-                    "type": "pose",
-                    "t_ns": tk,
-                    "position": positions[k].tolist(),
-                    "orientation": quat_from_matrix(R_wc[k]).tolist(),
-                    "up": [0.0, 0.0, 1.0],
-                }
-            )
+
+    def frames():
+        for k, tk in enumerate(map(int, frame_ns)):
+            pose = {
+                "type": "pose",
+                "t_ns": tk,
+                "position": positions[k].tolist(),
+                "orientation": quat_from_matrix(R_wc[k]).tolist(),
+                "up": [0.0, 0.0, 1.0],
+            }
             best, changed = filt.update(str(labels[k]), tk)
-            if changed:
-                confidence = float(np.max(filt.posterior))
-                changes.append((tk / S, best, confidence))
-                announcer.observe(
-                    {"type": "place", "t_ns": tk, "category": best, "confidence": confidence}
-                )
-            k += 1
-        speaker.tick(t)
+            if not changed:
+                yield tk, [pose]
+                continue
+            confidence = float(np.max(filt.posterior))
+            changes.append((tk / S, best, confidence))
+            yield (
+                tk,
+                [pose, {"type": "place", "t_ns": tk, "category": best, "confidence": confidence}],
+            )
+
+    def sensors(t: int) -> dict[str, str]:
         lost = loss_at_s is not None and loss_at_s <= (t - S) / S + t0 < loss_at_s + loss_s
-        events += announcer.poll(t, {"camera": "reopening" if lost else "ok"})
+        return {"camera": "reopening" if lost else "ok"}
+
+    events = announce_frames(
+        frames(),
+        0,
+        int(frame_ns[-1]) + 5 * S,
+        config=config,
+        duration=duration,
+        poll_hz=poll_hz,
+        sensors=sensors,
+    )
     for e in events:
         e["t_s"] = (e["t_ns"] - S) / S + t0  # back on the walk's clock
     changes = [((tc * S - S) / S + t0, lab, c) for tc, lab, c in changes]

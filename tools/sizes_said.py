@@ -34,10 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from device.speaker import expected_duration_s
-from device.speech import Announcer, SpeechConfig
+from device.speech import SpeechConfig
 from device.speech_eval import TRUE_CHANGE_S as STAY_S
-from device.speech_eval import SimSpeaker, raw_segments
+from device.speech_eval import announce_frames, raw_segments
 from pipeline.geometry import floor_size
 
 S = 1_000_000_000
@@ -67,26 +66,16 @@ def daemon_events(
 def announce(events: list[dict], config: SpeechConfig | None = None) -> list[dict]:
     """The utterances (the announcer's ``speech`` events as they start, ``t_ns`` on the frames'
     clock) that the daemon's ``pose``, ``place`` and ``layout`` events make, fed at their
-    frames' times."""
+    frames' times (:func:`device.speech_eval.announce_frames`)."""
     frame = sorted(
         (e for e in events if e.get("type") in ("pose", "place", "layout")),
         key=lambda e: e["t_ns"],
     )
     if not frame:
         return []
-    now = [int(frame[0]["t_ns"]) - S]
-    speaker = SimSpeaker(lambda: now[0], expected_duration_s)
-    announcer = Announcer(speaker, config or SpeechConfig(), clock=lambda: now[0])
-    out, k, step = [], 0, S // 10
-    for t in range(now[0], int(frame[-1]["t_ns"]) + 5 * S, step):
-        now[0] = t
-        while k < len(frame) and frame[k]["t_ns"] <= t:
-            announcer.observe(frame[k])
-            k += 1
-        speaker.tick(t)
-        polled = announcer.poll(t, {"camera": "ok"})
-        out += [e for e in polled if e.get("type") == "speech" and e.get("state") == "started"]
-    return out
+    start, end = int(frame[0]["t_ns"]) - S, int(frame[-1]["t_ns"]) + 5 * S
+    said = announce_frames(((int(e["t_ns"]), [e]) for e in frame), start, end, config=config)
+    return [e for e in said if e.get("type") == "speech" and e.get("state") == "started"]
 
 
 def truth_of(building: int, walk: str, frames: int, fps: float) -> dict:
