@@ -17,7 +17,9 @@ the voice's measure, and ``tools.layout_speech``'s criterion). Also counted: the
 the walk (stays of at least ``device.speech_eval.TRUE_CHANGE_S``, 3 s) and those whose word was
 said during the stay or 2.5 s after; and every place word said ("corridor", "stairs", ...):
 right when the camera was in that place at some time from :data:`WORD_BEFORE_S` before the word
-starts (the place filter's lag and the announcer's dwell) to 0.5 s after. About 80 s a walk
+starts (the place filter's lag and the announcer's dwell) to 0.5 s after. A walk whose daemon
+ran with a stage off (its last ``health`` event: no place model, say) is refused, naming the
+stage and why, rather than scored as a walk where nothing was said. About 80 s a walk
 (1400 frames at 5 fps: the whole route, as ``omnihelm eval speech``'s).
 """
 
@@ -61,6 +63,20 @@ def daemon_events(
             tail = run.stderr.strip().splitlines()[-1:] or ["no output"]
             raise SystemExit(f"omnihelm run on {uri} failed ({run.returncode}): {tail[0]}")
     return [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
+
+
+def check_stages(events: list[dict], what: str) -> None:
+    """Raise SystemExit naming the first stage that the daemon's last ``health`` event says was
+    not running (no place model: the cached default's key follows the sources of ``pipeline/``,
+    so an edit there during a run leaves the later walks without one, and they would score as a
+    walk where nothing is said)."""
+    health = [e for e in events if e.get("type") == "health"]
+    if not health:
+        raise SystemExit(f"{what}: no health event: not the daemon's events")
+    for name, stage in sorted(health[-1].get("stages", {}).items()):
+        if stage.get("state") != "running":
+            reason = stage.get("reason") or "no reason given"
+            raise SystemExit(f"{what}: the {name} stage was {stage.get('state')}: {reason}")
 
 
 def announce(events: list[dict], config: SpeechConfig | None = None) -> list[dict]:
@@ -180,6 +196,7 @@ def main(argv=None) -> int:
             for walk in args.walks:
                 path = folder / f"b{b}-{walk}-f{args.frames}-fps{args.fps:g}.jsonl"
                 events = daemon_events(b, walk, args.frames, args.fps, path, args.reuse)
+                check_stages(events, str(path))
                 poses = [e for e in events if e.get("type") == "pose"]
                 truth = truth_of(b, walk, args.frames, args.fps)
                 report[f"building {b} {walk}"] = score(announce(events), truth, poses)

@@ -3,7 +3,9 @@ scored against the truth (synthetic events here; the daemon run is the tool's ow
 
 from __future__ import annotations
 
-from tools.sizes_said import S, announce, score
+import pytest
+
+from tools.sizes_said import S, announce, check_stages, score
 
 T0 = 7 * S  # the daemon's clock is the walk's plus an offset
 
@@ -68,3 +70,14 @@ def test_a_place_word_is_right_when_the_camera_was_there_just_before():
     # never in a room: a wrong word, named
     out = score(said, {"place": ["corridor"] * 60, "size": size}, poses)
     assert out["words_right"] == 0 and out["words_wrong"] == ["room, about 3 by 4 metres"]
+
+
+def test_a_walk_whose_daemon_ran_without_a_stage_is_refused_naming_it():
+    running = {"place": {"state": "running"}, "layout": {"state": "running"}}
+    check_stages([{"type": "health", "stages": running}], "b1.jsonl")  # nothing raised
+    off = dict(running, place={"state": "missing", "reason": "no place model at m.npz"})
+    events = [{"type": "health", "stages": running}, {"type": "health", "stages": off}]
+    with pytest.raises(SystemExit, match=r"^b1.jsonl: the place stage was missing: no place model"):
+        check_stages(events, "b1.jsonl")
+    with pytest.raises(SystemExit, match="no health event"):
+        check_stages(_events(BOX), "b1.jsonl")
