@@ -14,8 +14,9 @@ the layouts kept, their mean IoU, the share whose spoken size is within 1 m on b
 the openings found and right, and the share with IoU >= 0.6 (issue 17's "right" layout).
 
 ``--real``: the same table over the real rooms instead (:mod:`pipeline.eval.real`, its layout
-part: the 17 ZInD panoramas through its four calibrations, the ceiling estimated, the layouts
-of the panoramas taken inside their room; no size or openings there, only the IoU; about 5 min).
+part: the real panoramas (ZInD's 17, LGT-Net's 2) through its four calibrations, the ceiling
+estimated, the layouts of the panoramas taken inside their room; no size or openings there, only
+the IoU; about 5 min).
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 The shared real panoramas (``../shared/data/panoramas/zind``: 17 equirectangular photographs of
 13 rooms of one home, Zillow's ZInD sample, with human floor polygons, camera and ceiling heights
-and room labels) are seen through a set of catadioptric calibrations: every pixel of the
+and room labels; ``panoramas/lgtnet``: a bathroom and a hotel room with LGT-Net's corners,
+:func:`load_lgtnet_rooms`) are seen through a set of catadioptric calibrations: every pixel of the
 catadioptric image is lifted to its bearing with the calibration, turned into the panorama's
 frame by the head's pose, and looked up in the panorama (:func:`equirect_lookup`, bilinear). The
 result is a real catadioptric frame of a room whose floor plan is known.
@@ -17,19 +18,20 @@ Figures, per calibration:
 - **Rotation ratio** of LIS, Gist and OmniGist (:mod:`pipeline.baselines`): every room's frame
   turned about the mirror's axis by 10, 20, ..., 350 degrees (the bearings turned, so the frames
   are exact renders, not image rotations); the median of each turned frame's distance to the
-  unturned one over the median distance between the unturned frames of different rooms (ZInD's
+  unturned one over the median distance between the unturned frames of different rooms (the
   annotated rooms). As ``omnihelm eval place``'s rotation target, with medians.
 - **Layout**: ``pipeline.layout.recover_layout`` run by the helmet's front end
   (:class:`pipeline.frontend.FrontEnd`: the place stage's lines and vanishing points, gravity
   from an accelerometer at rest where the calibration has IMU extrinsics, the camera height set
   to the room's), with the ceiling estimated and given (``[layout] ceiling_height_m``); the mean
-  2D IoU of the floor polygon against the human ``layout_raw`` polygon, "no layout" counted as 0
-  (the issue's figure), and beside it against ZInD's ``layout_visible`` (what the panorama sees
-  of the home, derived by ZInD from the annotation for the panoramas that have one: 12 of 17
-  here): ``layout_raw`` is the annotated *partial* room, so in an open plan (the living / dining
-  room, a 44 m2 complete room annotated as 9 m2 parts) it is not the space walls bound, which a
-  layout of one frame gives, and a panorama taken outside its room (a closet from the hall) has
-  the closet's, not the room around the camera.
+  2D IoU of the floor polygon against the human polygon (ZInD's ``layout_raw``, LGT-Net's
+  corners), "no layout" counted as 0 (the issue's figure), and beside it against the visible
+  layout (ZInD's ``layout_visible``: what the panorama sees of the home, derived by ZInD from the
+  annotation for the panoramas that have one, 12 of 17 here; LGT-Net's corners are the room the
+  panorama sees): ``layout_raw`` is the annotated *partial* room, so in an open plan (the
+  living / dining room, a 44 m2 complete room annotated as 9 m2 parts) it is not the space
+  walls bound, which a layout of one frame gives, and a panorama taken outside its room (a
+  closet from the hall) has the closet's, not the room around the camera.
   Each room's row also has the shares of its outline whose wall-floor and wall-ceiling
   boundaries the calibration sees at all (:func:`boundaries_in_view`: its band of elevations
   against the annotated walls' distances), what any layout of its lines is bounded by.
@@ -105,7 +107,7 @@ class RealRoom:
     Attributes
     ----------
     name
-        ``pano_N`` (ZInD's panorama id).
+        ``pano_N`` (ZInD's panorama id), or the LGT-Net file's stem.
     room
         The room it is in (ZInD's partial room: an annotated room; two panoramas of one room
         share it).
@@ -116,7 +118,7 @@ class RealRoom:
     polygon
         (K, 2) float64 floor polygon, m, panorama frame (x, y horizontal, z up; the camera at
         the origin): ZInD's ``layout_raw`` times the metres per unit, its x negated (see
-        :func:`load_rooms`).
+        :func:`load_zind_rooms`), or LGT-Net's corners (:func:`load_lgtnet_rooms`).
     camera_height_m, ceiling_height_m
         Heights above the floor, m.
     inside
@@ -149,6 +151,26 @@ class RealRoom:
 
 
 def load_rooms(data_dir: Path) -> list[RealRoom]:
+    """Every annotated panorama of ``data_dir/panoramas``: the ZInD tour's
+    (:func:`load_zind_rooms`), then LGT-Net's (:func:`load_lgtnet_rooms`), each folder read when
+    it is there.
+
+    Raises
+    ------
+    ValueError
+        Neither folder is there, or an annotation is malformed (one line naming it).
+    """
+    root = Path(data_dir) / "panoramas"
+    if not (root / "zind").is_dir() and not (root / "lgtnet").is_dir():
+        raise ValueError(
+            f"{root / 'zind' / 'zind_data.json'}: not found (the shared real panoramas; "
+            f"nor {root / 'lgtnet'})"
+        )
+    zind = load_zind_rooms(data_dir) if (root / "zind").is_dir() else []
+    return zind + (load_lgtnet_rooms(data_dir) if (root / "lgtnet").is_dir() else [])
+
+
+def load_zind_rooms(data_dir: Path) -> list[RealRoom]:
     """The ZInD panoramas of ``data_dir/panoramas/zind`` (``zind_data.json``; units: one unit is
     the camera height, ``scale_meters_per_coordinate`` of the floor times the panorama's
     ``floor_plan_transformation.scale`` metres).
@@ -198,6 +220,80 @@ def load_rooms(data_dir: Path) -> list[RealRoom]:
     except (AttributeError, KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a ZInD annotation ({exc})") from None
     return sorted(rooms, key=lambda r: int(r.name.split("_")[-1]))
+
+
+#: the camera height (m) an LGT-Net room is scaled to: the ``cameraHeight`` of LGT-Net's demo
+#: output (``demo_bathroom.json``: 1.6, its room 2.98 m high); the files are in their annotator's
+#: units (the hotel room's camera at "2.8", its ceiling at "4.88"), the layout's priors and ranges
+#: in metres
+LGTNET_CAMERA_HEIGHT_M = 1.6
+#: a corner's longitude from its ``xyz`` against its image column (``coords``), degrees
+LGTNET_CORNER_TOL_DEG = 1.0
+
+
+def load_lgtnet_rooms(data_dir: Path) -> list[RealRoom]:
+    """The panoramas of ``data_dir/panoramas/lgtnet``: each ``NAME.json`` (LGT-Net's and
+    PanoAnnotator's layout format) beside its equirectangular ``NAME.png`` or ``NAME.jpg``.
+
+    The format: ``layoutPoints.points[i].xyz`` the floor polygon's corners on the camera's
+    horizontal plane (x right, y up, z; ``lon = atan2(x, -z)``, checked against each corner's
+    image column ``coords[0]``, ``u = lon / 2 pi + 0.5``), ``cameraHeight`` and
+    ``layoutHeight`` (floor to ceiling) in the file's units, scaled here so that the camera stands
+    at :data:`LGTNET_CAMERA_HEIGHT_M`. So in the panorama convention of :func:`equirect_lookup`
+    the polygon is ``(x, -z)``. The annotation is the whole room the panorama sees: ``inside``,
+    and ``visible`` is the polygon. LGT-Net's files carry no room label: ``label`` (and ``room``)
+    is the file's stem, a room of its own kind.
+
+    Raises
+    ------
+    ValueError
+        A file that is not such an annotation, or a corner whose ``xyz`` is not where its image
+        column says (another convention), or no image beside it (one line naming it).
+    """
+    root = Path(data_dir) / "panoramas" / "lgtnet"
+    rooms = []
+    for path in sorted(root.glob("*.json")):
+        images = [path.with_suffix(s) for s in (".png", ".jpg", ".jpeg")]
+        image = next((p for p in images if p.is_file()), None)
+        if image is None:
+            raise ValueError(f"{path}: no panorama beside it (expected {path.stem}.png or .jpg)")
+        try:
+            doc = json.loads(path.read_text())
+            points = doc["layoutPoints"]["points"]
+            xyz = np.array([p["xyz"] for p in points], float)
+            u = np.array([p["coords"][0] for p in points], float)
+            cam = float(doc["cameraHeight"])
+            top = float(doc["layoutHeight"])
+            if xyz.ndim != 2 or xyz.shape[1] != 3 or len(xyz) < 3 or not 0 < cam < top:
+                raise ValueError(
+                    f"expected >= 3 corners with xyz and 0 < cameraHeight < layoutHeight, got "
+                    f"{xyz.shape} corners, heights {cam}, {top}"
+                )
+        except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: not an LGT-Net layout annotation ({exc})") from None
+        lon = np.degrees(np.arctan2(xyz[:, 0], -xyz[:, 2]))
+        off = (lon - (u - 0.5) * 360.0 + 180.0) % 360.0 - 180.0
+        if np.abs(off).max() > LGTNET_CORNER_TOL_DEG:
+            raise ValueError(
+                f"{path}: a corner's xyz is {np.abs(off).max():.1f} deg from its image column "
+                f"(expected lon = atan2(x, -z) within {LGTNET_CORNER_TOL_DEG} deg)"
+            )
+        scale = LGTNET_CAMERA_HEIGHT_M / cam
+        polygon = np.column_stack([xyz[:, 0], -xyz[:, 2]]) * scale
+        rooms.append(
+            RealRoom(
+                name=path.stem,
+                room=path.stem,
+                label=path.stem,
+                path=image,
+                polygon=polygon,
+                camera_height_m=LGTNET_CAMERA_HEIGHT_M,
+                ceiling_height_m=top * scale,
+                inside=True,
+                visible=polygon,
+            )
+        )
+    return rooms
 
 
 def equirect_lookup(panorama: np.ndarray, directions: np.ndarray) -> np.ndarray:
@@ -1151,7 +1247,7 @@ def format_tables(report: dict) -> str:
     sim = report.get("simulator") or {}
     srot, slay = sim.get("rotation") or {}, sim.get("layout") or {}
     lines = [
-        f"Real rooms: {len(report['rooms'])} panoramas (ZInD), turns "
+        f"Real rooms: {len(report['rooms'])} panoramas (ZInD, LGT-Net), turns "
         f"{report['turns_deg'][0]}..{report['turns_deg'][-1]} deg "
         f"({len(report['turns_deg'])}), {report['seconds']:.0f} s",
         "",
@@ -1181,9 +1277,9 @@ def format_tables(report: dict) -> str:
         lines.append("simulator: not run (--quick); omnihelm eval place gives its rotation sweep")
     lines += [
         "",
-        "Layout: mean 2D IoU against the human floor polygon (ZInD's layout_raw; no layout = 0; "
-        "median; share with a layout), and against ZInD's visible layout (the floor the panorama "
-        "sees, where ZInD gives one), estimated / given",
+        "Layout: mean 2D IoU against the human floor polygon (ZInD's layout_raw, LGT-Net's "
+        "corners; no layout = 0; median; share with a layout), and against the visible layout "
+        "(the floor the panorama sees, where the annotation gives one), estimated / given",
         f"{'calibration':<15}{'estimated':>22}{'ceiling given':>24}{'visible layout':>24}",
     ]
     for name, v in report["views"].items():
@@ -1408,7 +1504,9 @@ __all__ = [
     "equirect_lookup",
     "format_tables",
     "imu_at_rest",
+    "load_lgtnet_rooms",
     "load_rooms",
+    "load_zind_rooms",
     "render",
     "room_labels",
     "run",

@@ -73,11 +73,78 @@ def rooms(shared_data):
 
 
 def test_the_rooms_and_their_units(rooms):
-    assert len(rooms) == 17 and len({r.room for r in rooms}) == 13
-    assert {"bedroom", "closet", "bathroom"} <= {r.label for r in rooms}
+    zind = [r for r in rooms if r.name.startswith("pano_")]
+    assert len(zind) == 17 and len({r.room for r in zind}) == 13
+    assert {"bedroom", "closet", "bathroom"} <= {r.label for r in zind}
     for r in rooms:  # ZInD: one unit is the camera height, about 1.43 m here
         assert 1.2 < r.camera_height_m < 1.7 and r.ceiling_height_m > r.camera_height_m
         assert r.polygon.ndim == 2 and r.polygon.shape[1] == 2 and len(r.polygon) >= 4
+    # LGT-Net's pair, after ZInD's, scaled to a 1.6 m camera: a 6-corner bathroom of 5.3 x 2.9 m
+    # and an 8-corner hotel room (its file's camera at 2.8 of the annotator's units)
+    lgt = {r.name: r for r in rooms[17:]}
+    assert set(lgt) == {"demo_bathroom", "example_hotelroom"}
+    bath, hotel = lgt["demo_bathroom"], lgt["example_hotelroom"]
+    assert len(bath.polygon) == 6 and len(hotel.polygon) == 8
+    assert np.ptp(bath.polygon, axis=0) == pytest.approx([5.27, 2.85], abs=0.01)
+    assert bath.ceiling_height_m == pytest.approx(2.98, abs=0.01)
+    assert hotel.ceiling_height_m == pytest.approx(1.6 * 4.88 / 2.8, abs=0.01)
+    for r in lgt.values():
+        assert r.camera_height_m == 1.6 and r.inside and r.visible is r.polygon
+        assert _contains_origin(r.polygon) and r.image().shape == (512, 1024)
+
+
+def _lgtnet_file(folder, points, camera=1.6, top=2.9, image=True):
+    """An LGT-Net annotation of corners ``points`` ((x, z) on the horizon plane, their image
+    columns from ``lon = atan2(x, -z)``) in ``folder/panoramas/lgtnet/room.json``."""
+    root = folder / "panoramas" / "lgtnet"
+    root.mkdir(parents=True, exist_ok=True)
+    pts = [
+        {"coords": [math.atan2(x, -z) / (2 * math.pi) + 0.5, 0.5], "xyz": [x, 0.0, z]}
+        for x, z in points
+    ]
+    doc = {"cameraHeight": camera, "layoutHeight": top, "layoutPoints": {"points": pts}}
+    (root / "room.json").write_text(json.dumps(doc))
+    if image:
+        import cv2
+
+        cv2.imwrite(str(root / "room.png"), np.zeros((8, 16), np.uint8))
+    return root / "room.json"
+
+
+def test_an_lgtnet_folder_alone_is_read_in_metres_of_a_1_6_m_camera(tmp_path):
+    square = [(2.0, -1.0), (2.0, 3.0), (-2.0, 3.0), (-2.0, -1.0)]
+    _lgtnet_file(tmp_path, square, camera=3.2, top=5.0)
+    (room,) = real.load_rooms(tmp_path)  # no ZInD folder: LGT-Net's alone
+    assert room.name == room.label == "room" and room.camera_height_m == 1.6
+    assert room.ceiling_height_m == pytest.approx(2.5)
+    np.testing.assert_allclose(room.polygon, [[1, 0.5], [1, -1.5], [-1, -1.5], [-1, 0.5]])
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"image": False}, r"room\.json: no panorama beside it \(expected room\.png or \.jpg\)"),
+        (
+            {"camera": 3.0, "top": 2.9},
+            r"room\.json: not an LGT-Net layout annotation .*cameraHeight",
+        ),
+        ({"mirrored": True}, r"room\.json: a corner's xyz is [0-9.]+ deg from its image column"),
+        ({"garbled": True}, r"room\.json: not an LGT-Net layout annotation"),
+    ],
+)
+def test_a_bad_lgtnet_file_is_one_line_naming_it(tmp_path, change, message):
+    points = [(2.0, -1.0), (2.0, 3.0), (-2.0, 3.0), (-2.0, -1.0)]
+    kwargs = {k: v for k, v in change.items() if k not in ("mirrored", "garbled")}
+    path = _lgtnet_file(tmp_path, points, **kwargs)
+    doc = json.loads(path.read_text())
+    if change.get("mirrored"):  # the corners in another convention than their columns
+        for p in doc["layoutPoints"]["points"]:
+            p["xyz"][2] = -p["xyz"][2]
+    if change.get("garbled"):
+        doc["layoutPoints"] = 3
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=message):
+        real.load_rooms(tmp_path)
 
 
 def _area(p: np.ndarray) -> float:
@@ -97,7 +164,7 @@ def test_the_visible_layouts(rooms):
     """ZInD's visible layout, where it gives one: around the camera, in the units and frame of
     the partial room's polygon (equal to it in a room of one partial room), the open plan's
     (the living / dining room) several times larger than its annotated part."""
-    seen = {r.name: r for r in rooms if r.visible is not None}
+    seen = {r.name: r for r in rooms if r.visible is not None and r.name.startswith("pano_")}
     assert len(seen) == 12 and all(r.inside for r in seen.values() if r.name != "pano_3")
     for r in seen.values():
         assert _contains_origin(r.visible), r.name

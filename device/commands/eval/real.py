@@ -3,20 +3,20 @@
     omnihelm eval real [--json] [--plots DIR] [--quick] [--calibrations NAME ...]
                        [--no-simulator] [--data DIR]
 
-The 17 real ZInD panoramas (13 rooms) of ``../shared/data/panoramas`` rendered through the
-simulated helmet's calibration (640x480 and 1280x1024), the helmet with the head pitched by 10
-degrees, and the real ``outdoor_mei.yaml`` mirror; per calibration: the rotation ratio of LIS, Gist
-and OmniGist (a frame turned about the mirror's axis by 10..350 degrees, over the distance between
-rooms, medians), the layout's mean 2D IoU against the human floor polygon (no layout = 0) with the
-ceiling estimated and given, its confidence's calibration, a static camera's stability (ten noisy
-frames per room through one front end: width and length within 5 % of their median), and the place
-label agreement of the same room through two calibrations; the same rooms at 640x480 and
-1280x1024 (lines, layout, place label); the mirror ring on the real mirror images, cut and
-brightened, against the photographs; beside them the simulator's figures of the same measures (the
-eval that gives them is named). Each figure with its target, "not reached" where not. ``--quick``:
-3 rooms, the helmet at both sizes and the real mirror, 5 turns, the static camera through the
-helmet, the ring's quick form, no simulator figures. ``--plots DIR`` writes the rotation distances
-as PNG (needs matplotlib).
+The real panoramas of ``../shared/data/panoramas`` (17 of ZInD's, 13 rooms, and LGT-Net's 2: a
+bathroom and a hotel room) rendered through the simulated helmet's calibration (640x480 and
+1280x1024), the helmet with the head pitched by 10 degrees, and the real ``outdoor_mei.yaml``
+mirror; per calibration: the rotation ratio of LIS, Gist and OmniGist (a frame turned about the
+mirror's axis by 10..350 degrees, over the distance between rooms, medians), the layout's mean 2D
+IoU against the human floor polygon (no layout = 0) with the ceiling estimated and given, its
+confidence's calibration, a static camera's stability (ten noisy frames per room through one front
+end: width and length within 5 % of their median), and the place label agreement of the same room
+through two calibrations; the same rooms at 640x480 and 1280x1024 (lines, layout, place label); the
+mirror ring on the real mirror images, cut and brightened, against the photographs; beside them the
+simulator's figures of the same measures (the eval that gives them is named). Each figure with its
+target, "not reached" where not. ``--quick``: 3 rooms, the helmet at both sizes and the real
+mirror, 5 turns, the static camera through the helmet, the ring's quick form, no simulator figures.
+``--plots DIR`` writes the rotation distances as PNG (needs matplotlib).
 Computation: :mod:`pipeline.eval.real`.
 """
 
