@@ -853,16 +853,16 @@ def _holds(sizes: list) -> tuple[bool, float | None]:
 
 def _feed(fe, view: View, R_wc: np.ndarray, k: int, image: np.ndarray, since: int | None):
     """Frame ``k`` of a static camera (at :data:`STATIC_PERIOD_NS`) through the front end ``fe``
-    with the accelerometer at rest since ``since`` (ns; None: its whole span); returns the layout
-    the front end gives (None: none on this frame), the place stage's update and the frame's
-    time."""
+    with the accelerometer at rest since ``since`` (ns; None: its whole span), as the daemon
+    runs it (:meth:`pipeline.frontend.FrontEnd.step`: the odometry's pose goes to the layout,
+    which fuses the place's frames with it); returns the layout the front end gives (None: none
+    on this frame), the place stage's update and the frame's time."""
     t_ns = (k + 1) * STATIC_PERIOD_NS + 10_000_000_000
     imu = imu_at_rest(view.calibration, R_wc, t_ns)
     if since is not None:
         imu = [s for s in imu if s.t_host_ns > since]
-    fi = fe.prepare(image, t_ns, imu, seq=k)
-    update = fe.place(fi)
-    return fe.layout(fi, update), update, t_ns
+    out = fe.step(image, t_ns, imu, seq=k)
+    return out.layout, out.place, t_ns
 
 
 def static_stability(
