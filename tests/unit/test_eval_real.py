@@ -325,6 +325,10 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
     assert doc["views"]["mei-1230"]["stability"] is None
     st = doc["views"]["helmet-640"]["stability"]
     assert len(st["rooms"]) == 3 and all(len(r["per_frame_m"]) == 10 for r in st["rooms"])
+    # as the daemon runs it (the odometry's pose to the layout): the place's window is fused and
+    # a refined layout given on a frame whose place did not change (without the pose, one layout
+    # per room held trivially), so the target is judged on the sequence
+    assert any(r["sequence_refined"] > 0 for r in st["rooms"]) and st["judged_on"] == "sequence"
     assert all(len(r["sequence_m"]) == 10 and r["sequence_given"] >= 1 for r in st["rooms"])
     assert st["judged_on"] in ("per_frame", "sequence")
     t = st["target"]
