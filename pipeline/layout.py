@@ -338,6 +338,13 @@ class _Candidate:
     weight: int  # edge pixels
     ceiling: bool
     line: int
+    #: the stretches ((lo, hi), ...) of [lo, hi] a frame saw, when fused from several frames'
+    #: pieces with gaps between them (:func:`pipeline.layout_fusion.merge`); empty: all of it
+    seen: tuple = ()
+
+    def spans(self) -> tuple:
+        """The stretches of its extent seen: ``seen``, else ``((lo, hi),)``."""
+        return self.seen or ((self.lo, self.hi),)
 
 
 def floor_frame(vps: VanishingPoints, down_cam) -> np.ndarray:
@@ -564,7 +571,8 @@ def _confidence(
     Flint et al.'s hypothesis scoring; Zhang et al.'s PanoContext): a wall is known where its
     wall-floor or wall-ceiling boundary is seen. ``coverage``: the share of the closed walls'
     length under their boundary lines (floor or upper, on the wall within the merge tolerance;
-    the union of their extents). ``both``: the share covered by a floor and an upper line at
+    the union of their extents, a fused line's the stretches a frame saw, not the gaps between
+    them: :attr:`_Candidate.seen`). ``both``: the share covered by a floor and an upper line at
     once (two measurements of the wall's distance, independent with a known ceiling).
     ``orientation``: the share of the orientation map's labelled directions (``orient``,
     :func:`_orientation_evidence`; ``h`` the floor's depth below the camera, m) whose surface
@@ -588,8 +596,8 @@ def _confidence(
         if rim is not None and abs(offset) < rim:  # the part of the wall inside the rim
             w = math.sqrt(rim**2 - offset**2)
             near += max(0.0, min(hi, w) - max(lo, -w))
-        fl = [(x.lo, x.hi) for x in mine if not x.ceiling]
-        up = [(x.lo * ceiling, x.hi * ceiling) for x in mine if x.ceiling]
+        fl = [span for x in mine if not x.ceiling for span in x.spans()]
+        up = [(a * ceiling, b * ceiling) for x in mine if x.ceiling for a, b in x.spans()]
         f, u, a = _covered(fl, lo, hi), _covered(up, lo, hi), _covered(fl + up, lo, hi)
         floor_cov, upper_cov, any_cov = floor_cov + f, upper_cov + u, any_cov + a
         both_cov += f + u - a
@@ -747,7 +755,7 @@ def _discount_contradicted(
     )
     weight = {i: cands[i].weight - int(k) for i, k in zip(floor, n, strict=True)}
     return [  # new candidates, not dataclasses.replace (8x its cost), the same fields
-        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line) if i in weight else c
+        replace(c, weight=weight[i]) if i in weight else c
         for i, c in enumerate(cands)
         if weight.get(i, 1) > 0
     ]
@@ -960,7 +968,7 @@ def _lowest_on_wall(cands, h: float, orient, config: LayoutConfig) -> list[_Cand
     if not weight:
         return cands
     return [
-        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line) if i in weight else c
+        replace(c, weight=weight[i]) if i in weight else c
         for i, c in enumerate(cands)
         if weight.get(i, 1) > 0
     ]

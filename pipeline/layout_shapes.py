@@ -168,9 +168,11 @@ def refine_shape(box, extent, ceiling: float, observed: bool, cands, B, cls, h: 
     sc = config.shapes
     if not sc.polygons or not len(B):
         return shape
-    M = _metric([x for x in cands if observed or not x.ceiling], ceiling)
+    usable = [x for x in cands if observed or not x.ceiling]
+    M = _metric(usable, ceiling)
     if not len(M):
         return shape
+    seen = _metric_seen(usable, ceiling)  # what the coverage counts: the stretches seen
     scale = config.boundary_weight * len(B) / max(sum(x.weight for x in cands), 1)
     params = np.array([config.min_wall_m, config.merge_m, config.merge_rel, scale])
     az = np.arctan2(B[:, 1], B[:, 0])
@@ -192,7 +194,8 @@ def refine_shape(box, extent, ceiling: float, observed: bool, cands, B, cls, h: 
             break
         gains = np.empty(len(steps))
         step_gains(V, closed, steps, rays, k2, w2, now, reach, az2, M, h, ceiling, params, gains)
-        need = max(_coverage(shape, shape, M, h, ceiling, view, config)[0], config.min_confidence)
+        own = _coverage(shape, shape, seen, h, ceiling, view, config)[0]
+        need = max(own, config.min_confidence)
         taken = None
         for i in np.argsort(-gains, kind="stable")[: sc.checks]:
             corners = _added(shape, steps[i])
@@ -201,11 +204,11 @@ def refine_shape(box, extent, ceiling: float, observed: bool, cands, B, cls, h: 
             if not gains[i] > 0:
                 continue
             new = _stepped(shape, steps[i], config)
-            cov, seen = _coverage(new, shape, M, h, ceiling, view, config)
+            cov, length = _coverage(new, shape, seen, h, ceiling, view, config)
             # new walls in view over less than a leg (the least step tried) measure nothing
-            if not (seen >= sc.min_leg_m and cov >= need):
+            if not (length >= sc.min_leg_m and cov >= need):
                 continue
-            removed, _ = _coverage(shape, new, M, h, ceiling, view, config)
+            removed, _ = _coverage(shape, new, seen, h, ceiling, view, config)
             if _measured(cov, removed, need):
                 taken = new
                 total += float(gains[i])
@@ -323,6 +326,17 @@ def _metric(cands, ceiling: float) -> np.ndarray:
         s = _scale(x, ceiling)
         out[r] = (x.axis, x.offset * s, x.lo * s, x.hi * s, x.weight)
     return out
+
+
+def _metric_seen(cands, ceiling: float) -> np.ndarray:
+    """As :func:`_metric`, a row per stretch of each candidate's extent seen
+    (:meth:`pipeline.layout._Candidate.spans`: a fused line's pieces, not the gaps between
+    them), for the coverage."""
+    rows = []
+    for x in cands:
+        s = _scale(x, ceiling)
+        rows += [(x.axis, x.offset * s, a * s, b * s, x.weight) for a, b in x.spans()]
+    return np.array(rows, np.float64).reshape(-1, 5)
 
 
 def _top(values, weights, tol_of, k: int) -> list[float]:

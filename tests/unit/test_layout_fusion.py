@@ -82,6 +82,25 @@ def test_one_candidate_per_boundary_line_over_the_frames():
     assert len(merge(ups, LayoutConfig(), current=0, c_ref=1.0)) == 1
 
 
+def test_a_fused_line_covers_the_stretches_its_frames_saw_not_the_gap_between():
+    """One offset seen at two places along a wall in two frames (-3..-2 m and 1..2 m): one line,
+    its extent the hull (the box search's), but the coverage of its wall counts the 2 m seen,
+    not the 3 m between (pano_27's static window claimed 9.7 m of wall so and became an L at
+    confidence 0.81); overlapping pieces are one stretch."""
+    from pipeline.layout import _covered
+    from pipeline.layout_shapes import _metric_seen
+
+    def piece(lo, hi, line):
+        return _Candidate(0, 2.0, lo, hi, 40, False, line)
+
+    (apart,) = merge([[piece(-3.0, -2.0, 1)], [piece(1.0, 2.0, -1)]], LayoutConfig(), 0, 1.0)
+    assert (apart.lo, apart.hi) == (-3.0, 2.0) and apart.spans() == ((-3.0, -2.0), (1.0, 2.0))
+    assert _covered(list(apart.spans()), -4.0, 4.0) == pytest.approx(2.0)
+    np.testing.assert_array_equal(_metric_seen([apart], 1.0)[:, 2:4], [[-3, -2], [1, 2]])
+    (one,) = merge([[piece(-3.0, -0.5, 1)], [piece(-1.0, 2.0, -1)]], LayoutConfig(), 0, 1.0)
+    assert one.seen == () and one.spans() == ((-3.0, 2.0),)
+
+
 @pytest.fixture(scope="module")
 def moving_walk():
     """Frames 0-14 of building 1's route at 10 fps, in a 3.0 x 4.45 m room: the wearer stands
@@ -308,7 +327,7 @@ def _merge_reference(per_frame, layout, current, c_ref):
             groups.append(
                 {"axis": x.axis, "ceiling": x.ceiling, "frames": {k}, "w": float(x.weight),
                  "wo": x.weight * x.offset, "offset": x.offset, "lo": x.lo, "hi": x.hi,
-                 "line": x.line if k == current else -1}
+                 "line": x.line if k == current else -1, "spans": [(x.lo, x.hi)]}
             )  # fmt: skip
             continue
         best["frames"].add(k)
@@ -316,11 +335,22 @@ def _merge_reference(per_frame, layout, current, c_ref):
         best["wo"] += x.weight * x.offset
         best["offset"] = best["wo"] / best["w"]
         best["lo"], best["hi"] = min(best["lo"], x.lo), max(best["hi"], x.hi)
+        best["spans"].append((x.lo, x.hi))
         if k == current:
             best["line"] = x.line
+
+    def stretches(spans):  # the pieces' union, when it has gaps
+        out = []
+        for lo, hi in sorted(spans):
+            if out and lo <= out[-1][1]:
+                out[-1] = (out[-1][0], max(out[-1][1], hi))
+            else:
+                out.append((lo, hi))
+        return tuple(out) if len(out) > 1 else ()
+
     return [
         _Candidate(g["axis"], g["offset"], g["lo"], g["hi"], max(1, round(g["w"] / n)),
-                   g["ceiling"], g["line"])
+                   g["ceiling"], g["line"], stretches(g["spans"]))
         for g in groups
     ]  # fmt: skip
 
