@@ -339,7 +339,8 @@ class _Candidate:
     ceiling: bool
     line: int
     #: the stretches ((lo, hi), ...) of [lo, hi] a frame saw, when fused from several frames'
-    #: pieces with gaps between them (:func:`pipeline.layout_fusion.merge`); empty: all of it
+    #: pieces with gaps between them (:func:`pipeline.layout_fusion.merge`), and the gaps
+    #: where nothing stands in front of the wall (:func:`_hidden_stretches`); empty: all of it
     seen: tuple = ()
 
     def spans(self) -> tuple:
@@ -498,6 +499,7 @@ def layout_from_evidence(
     orient = None
     if evidence.labels is not None:
         orient = _orientation_evidence(lines, evidence.labels, axes, B, cls, config)
+    cands = _hidden_stretches(cands, orient, config)
     box, score, ceiling = _best_box(cands, B, cls, h, config, orient)
     fraction = score / max(len(B), 1)
     closed = [math.isfinite(d) for d in box]
@@ -542,6 +544,69 @@ def layout_from_evidence(
         evidence=evidence,
         timings={"total_ms": 1e3 * (clock() - t0)},
     )
+
+
+def _hidden_stretches(cands, orient, config: LayoutConfig) -> list:
+    """``cands`` with each gap of a fused line (between the stretches its frames saw,
+    :attr:`_Candidate.seen`) counted as seen unless the orientation map (``orient``,
+    :func:`_orientation_evidence`) shows another surface in front of the line's wall there:
+    then a wall stands across the gap, and the stretches are two walls in line (a room's wall
+    and the next room's, seen through a door), not one wall hidden in between.
+
+    Why: a fused line's extent is the hull of its pieces, and the box search takes it (a wall
+    hidden between two pieces, by furniture or a person, is the same wall: counting the seen
+    stretches alone dropped the simulator's fused confidences from 0.66 to 0.49 on the moving
+    walk). But the coverage (the confidence, a polygon step's new walls) counts what the hull
+    claims: on pano_27 through the helmet (every frame a 3.0 x 3.6 m box) a piece 3.6-7.4 m
+    along one side, beyond the next wall, joined one 1.5-2.4 m along the other, and the static
+    window became a 3.6 x 5.6 m L at confidence 0.81. Lee, Hebert and Kanade 2009's orientation
+    map says which: the directions along the gap at the camera's height (horizontal, so the
+    same for an upper line, whose offset is per unit of the ceiling's height, at any ceiling),
+    at the map's own spacing, each looked up at the map's nearest sample within that spacing;
+    a sample labelled with another orientation than the line's wall (the next wall of a corner
+    nearer than the gap) contradicts it, an unlabelled one says nothing."""
+    if orient is None or not any(x.seen for x in cands):
+        return cands
+    S, label = orient
+    if not len(S):
+        return cands
+    step = math.radians(config.orientation_sample_deg)
+    cos_near = math.cos(step)
+    out = []
+    for x in cands:
+        if not x.seen:
+            out.append(x)
+            continue
+        wall = 3 if x.axis == 0 else 2  # a line along a lies on a wall b = const
+        u = abs(x.offset)
+        spans = list(x.seen)
+        for (_, g0), (g1, _) in zip(x.seen[:-1], x.seen[1:], strict=True):
+            # samples along the gap at about the map's spacing in azimuth
+            n = max(2, math.ceil(abs(math.atan2(g1, u) - math.atan2(g0, u)) / step) + 1)
+            t = np.linspace(g0, g1, n)
+            a, b = (t, np.full(n, x.offset)) if x.axis == 0 else (np.full(n, x.offset), t)
+            Q = np.stack([a, b, np.zeros(n)], axis=1)
+            Q /= np.maximum(np.hypot(a, b), 1e-12)[:, None]
+            dots = Q @ S.T
+            j = dots.argmax(axis=1)
+            near = dots[np.arange(n), j] >= cos_near
+            if not np.any(near & (label[j] > 0) & (label[j] != wall)):
+                spans.append((g0, g1))
+        out.append(replace(x, seen=stretches(spans)))
+    return out
+
+
+def stretches(spans) -> tuple:
+    """The union of a line's pieces' extents ``spans`` [(lo, hi), ...] as its stretches, in
+    order (:attr:`_Candidate.seen`); ``()`` when it is one stretch (its extent, the hull of the
+    pieces, says it all)."""
+    merged: list[list[float]] = []
+    for lo, hi in sorted(spans):
+        if merged and lo <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    return () if len(merged) <= 1 else tuple((a, b) for a, b in merged)
 
 
 def _covered(spans, lo: float, hi: float) -> float:

@@ -64,6 +64,7 @@ from pipeline.layout import (
     LayoutEvidence,
     _Candidate,
     layout_from_evidence,
+    stretches,
 )
 from pipeline.tunables import check_ranges, tunable
 
@@ -240,29 +241,10 @@ def merge(
             max(1, round(float(out[g, 0]) / n)),
             pieces[first[g]][0].ceiling,
             int(lines[g]),
-            _stretches(spans[g]),
+            stretches(spans[g]),
         )
         for g in range(count)
     ]
-
-
-def _stretches(spans: list) -> tuple:
-    """The union of a line's pieces' extents ``spans`` [(lo, hi), ...] as its stretches, in
-    order; ``()`` when it is one stretch (its extent, the hull of the pieces, says it all).
-
-    Why not the hull alone: the hull claims the wall between two pieces seen, and the coverage
-    (the confidence, a polygon step's new walls) counts it as boundary seen. Two pieces at one
-    offset at two places along the wall (a real room's static camera, pano_27 through the
-    helmet: every frame a 3.0 x 3.6 m box) claimed 9.7 m of wall where no frame saw a boundary,
-    and the window became a 3.6 x 5.6 m L-shape at confidence 0.81. The box search still takes
-    the hull (a wall hidden between two pieces is the same wall)."""
-    out: list[list[float]] = []
-    for lo, hi in sorted(spans):
-        if out and lo <= out[-1][1]:
-            out[-1][1] = max(out[-1][1], hi)
-        else:
-            out.append([lo, hi])
-    return () if len(out) <= 1 else tuple((a, b) for a, b in out)
 
 
 class LayoutFusion:

@@ -101,6 +101,39 @@ def test_a_fused_line_covers_the_stretches_its_frames_saw_not_the_gap_between():
     assert one.seen == () and one.spans() == ((-3.0, 2.0),)
 
 
+def test_a_fused_line_is_one_wall_across_its_gap_unless_a_wall_stands_in_it():
+    """The gap of a fused line (pieces -3..-2 m and 1..2 m along a wall at b = 2 m) counts as
+    seen when the orientation map shows that wall's orientation there or nothing (a stretch
+    hidden behind furniture), and stays a gap when it shows another wall in front of it at some
+    direction along the gap (the next wall of a corner: pano_27's static window); without a map
+    the gap stays a gap."""
+    from pipeline.layout import _hidden_stretches
+
+    cfg = LayoutConfig()
+    (line,) = merge(
+        [
+            [_Candidate(0, 2.0, -3.0, -2.0, 40, False, 1)],
+            [_Candidate(0, 2.0, 1.0, 2.0, 40, False, -1)],
+        ],
+        cfg,
+        0,
+        1.0,
+    )
+    az = np.radians(np.arange(0.0, 360.0, cfg.orientation_sample_deg))
+    ring = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], axis=1)  # the horizon, a x b
+    toward = np.degrees(az)
+    for labels, seen in (
+        (np.full(len(az), 3, np.int8), ()),  # the wall b = const all along: one wall
+        (np.zeros(len(az), np.int8), ()),  # unlabelled: no say, the hull stands
+        (np.where(np.abs(toward - 90) < 4, 2, 3).astype(np.int8), ((-3.0, -2.0), (1.0, 2.0))),
+    ):
+        (out,) = _hidden_stretches([line], (ring, labels), cfg)
+        assert out.seen == seen and (out.lo, out.hi) == (-3.0, 2.0)
+    assert _hidden_stretches([line], None, cfg)[0].seen == line.seen
+    single = _Candidate(0, 2.0, -3.0, 2.0, 40, False, 1)  # one frame's line: nothing to fill
+    assert _hidden_stretches([single], (ring, np.full(len(az), 2, np.int8)), cfg) == [single]
+
+
 @pytest.fixture(scope="module")
 def moving_walk():
     """Frames 0-14 of building 1's route at 10 fps, in a 3.0 x 4.45 m room: the wearer stands
