@@ -567,33 +567,37 @@ def _hidden_stretches(cands, orient, config: LayoutConfig) -> list:
     nearer than the gap) contradicts it, an unlabelled one says nothing."""
     if orient is None or not any(x.seen for x in cands):
         return cands
-    S, label = orient
-    if not len(S):
-        return cands
     step = math.radians(config.orientation_sample_deg)
     cos_near = math.cos(step)
-    out = []
-    for x in cands:
-        if not x.seen:
-            out.append(x)
-            continue
-        wall = 3 if x.axis == 0 else 2  # a line along a lies on a wall b = const
+    S, label = orient
+    near_horizon = np.abs(S[:, 2]) <= math.sin(step)  # the only samples within step of a ray
+    S, label = S[near_horizon], label[near_horizon]
+    if not len(S):
+        return cands
+    # every gap's directions at once: (candidate, gap) per direction
+    gaps, rays = [], []
+    for i, x in enumerate(cands):
         u = abs(x.offset)
-        spans = list(x.seen)
         for (_, g0), (g1, _) in zip(x.seen[:-1], x.seen[1:], strict=True):
-            # samples along the gap at about the map's spacing in azimuth
+            # along the gap at about the map's spacing in azimuth
             n = max(2, math.ceil(abs(math.atan2(g1, u) - math.atan2(g0, u)) / step) + 1)
             t = np.linspace(g0, g1, n)
-            a, b = (t, np.full(n, x.offset)) if x.axis == 0 else (np.full(n, x.offset), t)
-            Q = np.stack([a, b, np.zeros(n)], axis=1)
-            Q /= np.maximum(np.hypot(a, b), 1e-12)[:, None]
-            dots = Q @ S.T
-            j = dots.argmax(axis=1)
-            near = dots[np.arange(n), j] >= cos_near
-            if not np.any(near & (label[j] > 0) & (label[j] != wall)):
-                spans.append((g0, g1))
-        out.append(replace(x, seen=stretches(spans)))
-    return out
+            off = np.full(n, x.offset)
+            rays.append(np.stack([t, off] if x.axis == 0 else [off, t], axis=1))
+            gaps.append((i, g0, g1, n))
+    xy = np.concatenate(rays)
+    dots = (xy / np.maximum(np.linalg.norm(xy, axis=1), 1e-12)[:, None]) @ S[:, :2].T
+    j = dots.argmax(axis=1)
+    seen_as = np.where(dots[np.arange(len(j)), j] >= cos_near, label[j], 0)
+    spans = {i: list(x.seen) for i, x in enumerate(cands) if x.seen}
+    start = 0
+    for i, g0, g1, n in gaps:
+        wall = 3 if cands[i].axis == 0 else 2  # a line along a lies on a wall b = const
+        shown = seen_as[start : start + n]
+        start += n
+        if not np.any((shown > 0) & (shown != wall)):
+            spans[i].append((g0, g1))
+    return [replace(x, seen=stretches(spans[i])) if x.seen else x for i, x in enumerate(cands)]
 
 
 def stretches(spans) -> tuple:
@@ -636,9 +640,10 @@ def _confidence(
     Flint et al.'s hypothesis scoring; Zhang et al.'s PanoContext): a wall is known where its
     wall-floor or wall-ceiling boundary is seen. ``coverage``: the share of the closed walls'
     length under their boundary lines (floor or upper, on the wall within the merge tolerance;
-    the union of their extents, a fused line's the stretches a frame saw, not the gaps between
-    them: :attr:`_Candidate.seen`). ``both``: the share covered by a floor and an upper line at
-    once (two measurements of the wall's distance, independent with a known ceiling).
+    the union of their extents; of a fused line, the stretches a frame saw and the gaps
+    between them that no other wall stands in front of: :attr:`_Candidate.seen`). ``both``:
+    the share covered by a floor and an upper line at once (two measurements of the wall's
+    distance, independent with a known ceiling).
     ``orientation``: the share of the orientation map's labelled directions (``orient``,
     :func:`_orientation_evidence`; ``h`` the floor's depth below the camera, m) whose surface
     the layout explains (:func:`_orientation_agreement`). ``near`` (with ``rim``, the floor's

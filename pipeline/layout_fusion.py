@@ -35,9 +35,12 @@ current frame by the odometry's pose, and the unchanged box search runs on the s
   the prior's median; within ``max_shift_m`` the difference is centimetres). The same boundary
   line seen in several frames is one candidate (matched within the merge tolerance, at most one
   piece per frame: distinct lines of one frame stay distinct), at its weighted mean offset, its
-  extent the union, its weight the mean per frame (a line seen in one frame of five counts a
-  fifth). So a line that fragments differently each frame keeps its weight, and the hypotheses
-  tried are those of the window's lines, not of one frame's draw.
+  extent the hull of its pieces, its weight the mean per frame (a line seen in one frame of
+  five counts a fifth). So a line that fragments differently each frame keeps its weight, and
+  the hypotheses tried are those of the window's lines, not of one frame's draw. The box search
+  takes the hull (a wall hidden between two pieces is the same wall); the coverage counts the
+  stretches the pieces saw and the gaps between them that no other wall stands in front of
+  (:attr:`pipeline.layout._Candidate.seen`, :func:`pipeline.layout._hidden_stretches`).
 
 The search (ceiling step, box, L-shape, confidence) is :func:`pipeline.layout.layout_from_evidence`
 unchanged; the fused layout is in the current frame (origin below the current camera). The
@@ -193,8 +196,9 @@ def merge(
     offset per unit of it): the heaviest piece
     first, each later one joining the candidate of its axis, side and kind within the merge
     tolerance that has no piece of its frame yet (else a new one). Offset: the weighted mean of
-    its pieces; extent: their union; weight: their sum over the number of frames (rounded,
-    at least 1); line: the current frame's piece's, else -1. The loop over the pieces is the
+    its pieces; extent: their hull, and ``seen`` the stretches they cover when there are gaps
+    between them; weight: their sum over the number of frames (rounded, at least 1); line: the
+    current frame's piece's, else -1. The loop over the pieces is the
     kernel :func:`pipeline.kernels.layout_fusion.merge_pieces`."""
     n = max(len(per_frame), 1)
     pieces = sorted(
