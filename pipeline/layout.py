@@ -338,6 +338,14 @@ class _Candidate:
     weight: int  # edge pixels
     ceiling: bool
     line: int
+    #: the stretches ((lo, hi), ...) of [lo, hi] a frame saw, when fused from several frames'
+    #: pieces with gaps between them (:func:`pipeline.layout_fusion.merge`), and the gaps
+    #: where nothing stands in front of the wall (:func:`_hidden_stretches`); empty: all of it
+    seen: tuple = ()
+
+    def spans(self) -> tuple:
+        """The stretches of its extent seen: ``seen``, else ``((lo, hi),)``."""
+        return self.seen or ((self.lo, self.hi),)
 
 
 def floor_frame(vps: VanishingPoints, down_cam) -> np.ndarray:
@@ -491,6 +499,7 @@ def layout_from_evidence(
     orient = None
     if evidence.labels is not None:
         orient = _orientation_evidence(lines, evidence.labels, axes, B, cls, config)
+    cands = _hidden_stretches(cands, orient, config)
     box, score, ceiling = _best_box(cands, B, cls, h, config, orient)
     fraction = score / max(len(B), 1)
     closed = [math.isfinite(d) for d in box]
@@ -537,6 +546,73 @@ def layout_from_evidence(
     )
 
 
+def _hidden_stretches(cands, orient, config: LayoutConfig) -> list:
+    """``cands`` with each gap of a fused line (between the stretches its frames saw,
+    :attr:`_Candidate.seen`) counted as seen unless the orientation map (``orient``,
+    :func:`_orientation_evidence`) shows another surface in front of the line's wall there:
+    then a wall stands across the gap, and the stretches are two walls in line (a room's wall
+    and the next room's, seen through a door), not one wall hidden in between.
+
+    Why: a fused line's extent is the hull of its pieces, and the box search takes it (a wall
+    hidden between two pieces, by furniture or a person, is the same wall: counting the seen
+    stretches alone dropped the simulator's fused confidences from 0.66 to 0.49 on the moving
+    walk). But the coverage (the confidence, a polygon step's new walls) counts what the hull
+    claims: on pano_27 through the helmet (every frame a 3.0 x 3.6 m box) a piece 3.6-7.4 m
+    along one side, beyond the next wall, joined one 1.5-2.4 m along the other, and the static
+    window became a 3.6 x 5.6 m L at confidence 0.81. Lee, Hebert and Kanade 2009's orientation
+    map says which: the directions along the gap at the camera's height (horizontal, so the
+    same for an upper line, whose offset is per unit of the ceiling's height, at any ceiling),
+    at the map's own spacing, each looked up at the map's nearest sample within that spacing;
+    a sample labelled with another orientation than the line's wall (the next wall of a corner
+    nearer than the gap) contradicts it, an unlabelled one says nothing."""
+    if orient is None or not any(x.seen for x in cands):
+        return cands
+    step = math.radians(config.orientation_sample_deg)
+    cos_near = math.cos(step)
+    S, label = orient
+    near_horizon = np.abs(S[:, 2]) <= math.sin(step)  # the only samples within step of a ray
+    S, label = S[near_horizon], label[near_horizon]
+    if not len(S):
+        return cands
+    # every gap's directions at once: (candidate, gap) per direction
+    gaps, rays = [], []
+    for i, x in enumerate(cands):
+        u = abs(x.offset)
+        for (_, g0), (g1, _) in zip(x.seen[:-1], x.seen[1:], strict=True):
+            # along the gap at about the map's spacing in azimuth
+            n = max(2, math.ceil(abs(math.atan2(g1, u) - math.atan2(g0, u)) / step) + 1)
+            t = np.linspace(g0, g1, n)
+            off = np.full(n, x.offset)
+            rays.append(np.stack([t, off] if x.axis == 0 else [off, t], axis=1))
+            gaps.append((i, g0, g1, n))
+    xy = np.concatenate(rays)
+    dots = (xy / np.maximum(np.linalg.norm(xy, axis=1), 1e-12)[:, None]) @ S[:, :2].T
+    j = dots.argmax(axis=1)
+    seen_as = np.where(dots[np.arange(len(j)), j] >= cos_near, label[j], 0)
+    spans = {i: list(x.seen) for i, x in enumerate(cands) if x.seen}
+    start = 0
+    for i, g0, g1, n in gaps:
+        wall = 3 if cands[i].axis == 0 else 2  # a line along a lies on a wall b = const
+        shown = seen_as[start : start + n]
+        start += n
+        if not np.any((shown > 0) & (shown != wall)):
+            spans[i].append((g0, g1))
+    return [replace(x, seen=stretches(spans[i])) if x.seen else x for i, x in enumerate(cands)]
+
+
+def stretches(spans) -> tuple:
+    """The union of a line's pieces' extents ``spans`` [(lo, hi), ...] as its stretches, in
+    order (:attr:`_Candidate.seen`); ``()`` when it is one stretch (its extent, the hull of the
+    pieces, says it all)."""
+    merged: list[list[float]] = []
+    for lo, hi in sorted(spans):
+        if merged and lo <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    return () if len(merged) <= 1 else tuple((a, b) for a, b in merged)
+
+
 def _covered(spans, lo: float, hi: float) -> float:
     """Length of [lo, hi] covered by the union of ``spans`` [(a, b), ...]."""
     total, reach = 0.0, lo
@@ -564,8 +640,10 @@ def _confidence(
     Flint et al.'s hypothesis scoring; Zhang et al.'s PanoContext): a wall is known where its
     wall-floor or wall-ceiling boundary is seen. ``coverage``: the share of the closed walls'
     length under their boundary lines (floor or upper, on the wall within the merge tolerance;
-    the union of their extents). ``both``: the share covered by a floor and an upper line at
-    once (two measurements of the wall's distance, independent with a known ceiling).
+    the union of their extents; of a fused line, the stretches a frame saw and the gaps
+    between them that no other wall stands in front of: :attr:`_Candidate.seen`). ``both``:
+    the share covered by a floor and an upper line at once (two measurements of the wall's
+    distance, independent with a known ceiling).
     ``orientation``: the share of the orientation map's labelled directions (``orient``,
     :func:`_orientation_evidence`; ``h`` the floor's depth below the camera, m) whose surface
     the layout explains (:func:`_orientation_agreement`). ``near`` (with ``rim``, the floor's
@@ -588,8 +666,8 @@ def _confidence(
         if rim is not None and abs(offset) < rim:  # the part of the wall inside the rim
             w = math.sqrt(rim**2 - offset**2)
             near += max(0.0, min(hi, w) - max(lo, -w))
-        fl = [(x.lo, x.hi) for x in mine if not x.ceiling]
-        up = [(x.lo * ceiling, x.hi * ceiling) for x in mine if x.ceiling]
+        fl = [span for x in mine if not x.ceiling for span in x.spans()]
+        up = [(a * ceiling, b * ceiling) for x in mine if x.ceiling for a, b in x.spans()]
         f, u, a = _covered(fl, lo, hi), _covered(up, lo, hi), _covered(fl + up, lo, hi)
         floor_cov, upper_cov, any_cov = floor_cov + f, upper_cov + u, any_cov + a
         both_cov += f + u - a
@@ -747,7 +825,7 @@ def _discount_contradicted(
     )
     weight = {i: cands[i].weight - int(k) for i, k in zip(floor, n, strict=True)}
     return [  # new candidates, not dataclasses.replace (8x its cost), the same fields
-        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line) if i in weight else c
+        replace(c, weight=weight[i]) if i in weight else c
         for i, c in enumerate(cands)
         if weight.get(i, 1) > 0
     ]
@@ -960,7 +1038,7 @@ def _lowest_on_wall(cands, h: float, orient, config: LayoutConfig) -> list[_Cand
     if not weight:
         return cands
     return [
-        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line) if i in weight else c
+        replace(c, weight=weight[i]) if i in weight else c
         for i, c in enumerate(cands)
         if weight.get(i, 1) > 0
     ]

@@ -35,9 +35,12 @@ current frame by the odometry's pose, and the unchanged box search runs on the s
   the prior's median; within ``max_shift_m`` the difference is centimetres). The same boundary
   line seen in several frames is one candidate (matched within the merge tolerance, at most one
   piece per frame: distinct lines of one frame stay distinct), at its weighted mean offset, its
-  extent the union, its weight the mean per frame (a line seen in one frame of five counts a
-  fifth). So a line that fragments differently each frame keeps its weight, and the hypotheses
-  tried are those of the window's lines, not of one frame's draw.
+  extent the hull of its pieces, its weight the mean per frame (a line seen in one frame of
+  five counts a fifth). So a line that fragments differently each frame keeps its weight, and
+  the hypotheses tried are those of the window's lines, not of one frame's draw. The box search
+  takes the hull (a wall hidden between two pieces is the same wall); the coverage counts the
+  stretches the pieces saw and the gaps between them that no other wall stands in front of
+  (:attr:`pipeline.layout._Candidate.seen`, :func:`pipeline.layout._hidden_stretches`).
 
 The search (ceiling step, box, L-shape, confidence) is :func:`pipeline.layout.layout_from_evidence`
 unchanged; the fused layout is in the current frame (origin below the current camera). The
@@ -64,6 +67,7 @@ from pipeline.layout import (
     LayoutEvidence,
     _Candidate,
     layout_from_evidence,
+    stretches,
 )
 from pipeline.tunables import check_ranges, tunable
 
@@ -159,6 +163,15 @@ def move(
                 x.weight,
                 x.ceiling,
                 x.line if same else -1,
+                tuple(
+                    sorted(
+                        (
+                            min(sign[along] * a, sign[along] * b) + q[to[along]] / scale,
+                            max(sign[along] * a, sign[along] * b) + q[to[along]] / scale,
+                        )
+                        for a, b in x.seen
+                    )
+                ),
             )
         )
     classes = ev.classes
@@ -183,8 +196,9 @@ def merge(
     offset per unit of it): the heaviest piece
     first, each later one joining the candidate of its axis, side and kind within the merge
     tolerance that has no piece of its frame yet (else a new one). Offset: the weighted mean of
-    its pieces; extent: their union; weight: their sum over the number of frames (rounded,
-    at least 1); line: the current frame's piece's, else -1. The loop over the pieces is the
+    its pieces; extent: their hull, and ``seen`` the stretches they cover when there are gaps
+    between them; weight: their sum over the number of frames (rounded, at least 1); line: the
+    current frame's piece's, else -1. The loop over the pieces is the
     kernel :func:`pipeline.kernels.layout_fusion.merge_pieces`."""
     n = max(len(per_frame), 1)
     pieces = sorted(
@@ -219,6 +233,9 @@ def merge(
     lines = np.full(count, -1, np.int64)
     for p in np.flatnonzero(frame == current):
         lines[group[p]] = pieces[p][0].line
+    spans: list[list] = [[] for _ in range(count)]
+    for (x, _), g in zip(pieces, group, strict=True):
+        spans[g] += x.spans()
     return [
         _Candidate(
             int(axis[first[g]]),
@@ -228,6 +245,7 @@ def merge(
             max(1, round(float(out[g, 0]) / n)),
             pieces[first[g]][0].ceiling,
             int(lines[g]),
+            stretches(spans[g]),
         )
         for g in range(count)
     ]
