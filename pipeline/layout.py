@@ -825,7 +825,9 @@ def _discount_contradicted(
     )
     weight = {i: cands[i].weight - int(k) for i, k in zip(floor, n, strict=True)}
     return [  # new candidates, not dataclasses.replace (8x its cost), the same fields
-        replace(c, weight=weight[i]) if i in weight else c
+        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line, c.seen)
+        if i in weight
+        else c
         for i, c in enumerate(cands)
         if weight.get(i, 1) > 0
     ]
@@ -1038,7 +1040,9 @@ def _lowest_on_wall(cands, h: float, orient, config: LayoutConfig) -> list[_Cand
     if not weight:
         return cands
     return [
-        replace(c, weight=weight[i]) if i in weight else c
+        _Candidate(c.axis, c.offset, c.lo, c.hi, weight[i], c.ceiling, c.line, c.seen)
+        if i in weight
+        else c
         for i, c in enumerate(cands)
         if weight.get(i, 1) > 0
     ]

@@ -330,8 +330,8 @@ def _metric(cands, ceiling: float) -> np.ndarray:
 
 def _metric_seen(cands, ceiling: float) -> np.ndarray:
     """As :func:`_metric`, a row per stretch of each candidate's extent seen
-    (:meth:`pipeline.layout._Candidate.spans`: a fused line's pieces, not the gaps between
-    them), for the coverage."""
+    (:meth:`pipeline.layout._Candidate.spans`: of a fused line, its pieces and the gaps no
+    other wall stands in front of), for the coverage."""
     rows = []
     for x in cands:
         s = _scale(x, ceiling)
