@@ -106,8 +106,10 @@ def test_a_fused_line_is_one_wall_across_its_gap_unless_a_wall_stands_in_it():
     seen when the orientation map shows that wall's orientation there or nothing (a stretch
     hidden behind furniture), and stays a gap when it shows another wall in front of it at some
     direction along the gap (the next wall of a corner: pano_27's static window); without a map
-    the gap stays a gap."""
-    from pipeline.layout import _hidden_stretches
+    the gap stays a gap. The confidence's coverage of a box's wall counts what is seen: the
+    whole wall with the gap hidden, the two pieces alone with a wall across it."""
+    from pipeline.layout import _confidence, _hidden_stretches
+    from pipeline.layout_shapes import Shape
 
     cfg = LayoutConfig()
     (line,) = merge(
@@ -122,13 +124,21 @@ def test_a_fused_line_is_one_wall_across_its_gap_unless_a_wall_stands_in_it():
     az = np.radians(np.arange(0.0, 360.0, cfg.orientation_sample_deg))
     ring = np.stack([np.cos(az), np.sin(az), np.zeros_like(az)], axis=1)  # the horizon, a x b
     toward = np.degrees(az)
-    for labels, seen in (
-        (np.full(len(az), 3, np.int8), ()),  # the wall b = const all along: one wall
-        (np.zeros(len(az), np.int8), ()),  # unlabelled: no say, the hull stands
-        (np.where(np.abs(toward - 90) < 4, 2, 3).astype(np.int8), ((-3.0, -2.0), (1.0, 2.0))),
+    # a box a in [-3, 2], b in [-1, 2]: the line is its +b wall, 5 of the outline's 16 m
+    box = Shape(np.array([[-3.0, -1.0], [2.0, -1.0], [2.0, 2.0], [-3.0, 2.0]]), np.ones(4, bool))
+    for labels, seen, covered in (
+        (np.full(len(az), 3, np.int8), (), 5.0),  # the wall b = const all along: one wall
+        (np.zeros(len(az), np.int8), (), 5.0),  # unlabelled: no say, the hull stands
+        (
+            np.where(np.abs(toward - 90) < 4, 2, 3).astype(np.int8),
+            ((-3.0, -2.0), (1.0, 2.0)),
+            2.0,
+        ),
     ):
         (out,) = _hidden_stretches([line], (ring, labels), cfg)
         assert out.seen == seen and (out.lo, out.hi) == (-3.0, 2.0)
+        _, parts = _confidence(box, [out], 1.0, 1.0, cfg)
+        assert parts["coverage"] == pytest.approx(covered / 16.0)
     assert _hidden_stretches([line], None, cfg)[0].seen == line.seen
     single = _Candidate(0, 2.0, -3.0, 2.0, 40, False, 1)  # one frame's line: nothing to fill
     assert _hidden_stretches([single], (ring, np.full(len(az), 2, np.int8)), cfg) == [single]
