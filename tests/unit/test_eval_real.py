@@ -330,7 +330,6 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
     # per room held trivially), so the target is judged on the sequence
     assert any(r["sequence_refined"] > 0 for r in st["rooms"]) and st["judged_on"] == "sequence"
     assert all(len(r["sequence_m"]) == 10 and r["sequence_given"] >= 1 for r in st["rooms"])
-    assert st["judged_on"] in ("per_frame", "sequence")
     t = st["target"]
     assert 0 <= t["holding"] <= t["rooms"] <= 3 and t["reached"] == (t["holding"] == t["rooms"] > 0)
     # the same rooms at two sizes: the lines match with no bias

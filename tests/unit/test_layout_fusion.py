@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pipeline.geometry import floor_size
-from pipeline.layout import LayoutConfig, LayoutEvidence, _Candidate, polygon_iou
+from pipeline.layout import LayoutConfig, LayoutEvidence, _Candidate, polygon_iou, stretches
 from pipeline.layout_fusion import FusionConfig, LayoutFusion, RoomLayout, merge, move
 from pipeline.lines import LineConfig
 
@@ -84,9 +84,10 @@ def test_one_candidate_per_boundary_line_over_the_frames():
 
 def test_a_fused_line_covers_the_stretches_its_frames_saw_not_the_gap_between():
     """One offset seen at two places along a wall in two frames (-3..-2 m and 1..2 m): one line,
-    its extent the hull (the box search's), but the coverage of its wall counts the 2 m seen,
-    not the 3 m between (pano_27's static window claimed 9.7 m of wall so and became an L at
-    confidence 0.81); overlapping pieces are one stretch."""
+    its extent the hull (the box search's), but its stretches are the 2 m seen, not the 3 m
+    between (pano_27's static window claimed 9.7 m of wall so and became an L at confidence
+    0.81; whether the gap counts is the orientation map's, the next test); overlapping pieces
+    are one stretch."""
     from pipeline.layout import _covered
     from pipeline.layout_shapes import _metric_seen
 
@@ -381,15 +382,6 @@ def _merge_reference(per_frame, layout, current, c_ref):
         best["spans"].append((x.lo, x.hi))
         if k == current:
             best["line"] = x.line
-
-    def stretches(spans):  # the pieces' union, when it has gaps
-        out = []
-        for lo, hi in sorted(spans):
-            if out and lo <= out[-1][1]:
-                out[-1] = (out[-1][0], max(out[-1][1], hi))
-            else:
-                out.append((lo, hi))
-        return tuple(out) if len(out) > 1 else ()
 
     return [
         _Candidate(g["axis"], g["offset"], g["lo"], g["hi"], max(1, round(g["w"] / n)),
