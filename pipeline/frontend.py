@@ -18,8 +18,8 @@ definition each:
   layout (the gate and the counts are here): a layout on a frame whose announced place changed,
   and on the later frames of that place their evidence gathered (the place stage's lines) and a
   refined layout of a window of them, moved into the frame by the odometry's pose, when it
-  differs from the one given by more than the layout's resolution
-  (:class:`pipeline.layout_fusion.RoomLayout`).
+  differs from the one given by more than the layout's resolution (and, from a window that
+  stood still, is at least as confident: :class:`pipeline.layout_fusion.RoomLayout`).
 
 Per frame::
 

@@ -266,6 +266,8 @@ class LayoutFusion:
         self._frames: collections.deque[_Frame] = collections.deque(maxlen=config.window)
         #: frames in the last :meth:`evidence` (the others could not be moved into the last)
         self.frames_fused = 0
+        #: the farthest of those frames' cameras from the last one's, m
+        self.baseline_m = 0.0
 
     def __len__(self) -> int:
         return len(self._frames)
@@ -287,6 +289,9 @@ class LayoutFusion:
         moved = [(f, move(f, current, self.config, layout)) for f in self._frames]
         moved = [(f, m) for f, m in moved if m is not None]
         self.frames_fused = max(len(moved), 1)
+        self.baseline_m = max(
+            (float(np.linalg.norm(f.t_wc - current.t_wc)) for f, _ in moved), default=0.0
+        )
         if len(moved) <= 1:
             return current.evidence
         c_ref = ceiling_reference(layout, current.evidence.camera_height)
@@ -315,7 +320,13 @@ class RoomLayout:
     (:func:`same_layout`: more than the layout's own resolution) and it rests on more frames
     than the one given, or the previous fused one agrees with it (two independent windows: a
     near tie of the box score that one window puts on the other side is not given, nor is the
-    wearer told of every flip). Else None.
+    wearer told of every flip); and, when the window's cameras stood within the layout's
+    resolution of the last one's (``merge_m``: a wearer standing still), it is at least as
+    confident as the one given. Such a window saw one view again, with other noise: the
+    confidence is the chance that a layout is right (issue 17), and a less confident one is
+    likelier wrong than the one held. A window that moved saw the room from other places, and
+    its frames outweigh the confidence (the simulator's walks: a change's confident layout
+    that its window mends). Else None.
 
     Attributes
     ----------
@@ -371,6 +382,8 @@ class RoomLayout:
         n = self.fusion.frames_fused
         pending, self._pending = self._pending, fused
         if same_layout(fused, self.given, layout):
+            return None
+        if self.fusion.baseline_m < layout.merge_m and fused.confidence < self.given.confidence:
             return None
         if n <= self.frames_given and not same_layout(fused, pending, layout):
             return None

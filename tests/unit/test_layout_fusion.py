@@ -336,6 +336,48 @@ def test_the_refined_layout_is_given_only_when_it_differs(moving_room):
     assert room.given is None and room.frame(ev, lines, pose, config, lambda: 0.0) is None
 
 
+def test_a_refined_layout_less_confident_than_the_one_given_is_not_given(moving_room):
+    """The same window of a camera that turns but does not move after a given layout held at
+    confidence 0 and at 1: at 0 the fused layouts that differ are given (the rule before the
+    confidence), at 1 none is (each is less likely right than the one held)."""
+    from dataclasses import replace
+
+    config = LayoutConfig()
+    given = {}
+    for held in (0.0, 1.0):
+        room = RoomLayout(FusionConfig(window=5))
+        ev, lines, pose, _ = moving_room[0]
+        room.given = replace(room.change(ev, lines, pose, config, lambda: 0.0), confidence=held)
+        outs = [room.frame(e, ln, p, config, lambda: 0.0) for e, ln, p, _ in moving_room[1:10]]
+        given[held] = [out for out in outs if out is not None]
+        assert room.runs == 3  # the windows were fused either way
+        assert room.fusion.baseline_m < config.merge_m  # it turned, it did not move
+    assert given[0.0] and all(g.confidence < 1.0 for g in given[0.0])
+    assert given[1.0] == []
+
+
+def test_a_moving_window_is_given_whatever_the_confidence_held(walking_room):
+    """The walk's frames (0.17-0.38 m apart) after a layout held at confidence 1: fused with
+    their poses, the window saw the room from other places, and its layouts that differ are
+    given; fused as if the camera stood still (identity poses), none is."""
+    from dataclasses import replace
+
+    config = LayoutConfig()
+    frames = _room_frames(walking_room, LineConfig())
+    given = {}
+    for poses in ("true", "still"):
+        room = RoomLayout(FusionConfig(window=2))
+        pose_of = (lambda p: p) if poses == "true" else (lambda p: np.eye(4))
+        ev, lines, pose, _ = frames[0]
+        first = room.change(ev, lines, pose_of(pose), config, lambda: 0.0)
+        room.given = replace(first, confidence=1.0)
+        outs = [room.frame(e, ln, pose_of(p), config, lambda: 0.0) for e, ln, p, _ in frames[1:]]
+        given[poses] = [out for out in outs if out is not None]
+        assert room.runs == 3  # the change and the windows at frames 2 and 4
+        assert (room.fusion.baseline_m >= config.merge_m) == (poses == "true")
+    assert given["true"] and given["still"] == []
+
+
 def test_the_fused_evidence_has_the_layout_kernels_array_layout(moving_room):
     """The fused pixels are thinned (every k-th) and must stay C-contiguous: a strided array is
     another numba signature, compiled on the wearer's first refinement instead of at warm-up."""
