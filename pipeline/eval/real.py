@@ -53,8 +53,9 @@ helmet's front end gives the place stage its IMU's gravity.
 
 - **Static camera** (:func:`static_stability`): ten frames of each room, each with its own
   sensor noise, through one front end as the daemon runs it (``reset`` between rooms): the
-  width and length of the layouts within 5 % of their median, "K of N rooms"; in sequence (the
-  layouts the front end gives, a fusion of frames shows there) and each frame alone.
+  width and length within 5 % of their median, "K of N rooms"; in sequence (the layout the
+  wearer holds on each frame, the last the front end gave: a fusion of frames shows there) and
+  each frame alone.
 - **The same scene at two sizes** (:func:`scale_figures`, the measures of
   :mod:`pipeline.eval.scale`): helmet-640 against helmet-1280, each matched line's angular
   length, the layouts' width and length, the leave-one-room-out place labels; within 5 %.
@@ -851,6 +852,13 @@ def _holds(sizes: list) -> tuple[bool, float | None]:
     return rel <= STABLE_REL, rel
 
 
+def _held_holds(held: list, first: int | None) -> tuple[bool, float | None]:
+    """:func:`_holds` of the sizes the wearer holds (``held``: one per frame, the last layout
+    given, None before one or for a "no layout"), each frame from ``first``, the frame of the
+    first layout given (None: none given), counted once (:func:`static_stability`)."""
+    return _holds([] if first is None else held[first:])
+
+
 def _feed(fe, view: View, R_wc: np.ndarray, k: int, image: np.ndarray, since: int | None):
     """Frame ``k`` of a static camera (at :data:`STATIC_PERIOD_NS`) through the front end ``fe``
     with the accelerometer at rest since ``since`` (ns; None: its whole span), as the daemon
@@ -882,8 +890,11 @@ def static_stability(
 
     - ``sequence``: the frames in order at 10 fps, the layouts the front end gives (on a place
       change, and any refinement it makes); the layout the wearer holds at each frame is the last
-      one given. A room holds when the layouts given agree (one layout holds trivially:
-      ``layouts_per_room`` says how many were given);
+      one given. A room holds when the layouts held agree, each frame from the first layout
+      given on counted once (the frames before it wait for the place stage): the median of the
+      layouts given alone would pass two given 9 % apart (each 4.5 % off their median), and a
+      layout given again would move it. One layout holds trivially: ``layouts_per_room`` says
+      how many were given;
     - ``per_frame``: each frame as the first after a start (``reset`` before it): the layout one
       frame gives, on every frame; a room holds when all ``n`` have a layout and agree.
 
@@ -907,10 +918,11 @@ def static_stability(
         frames = static_frames(base, n, noise, seed)
 
         fe.reset()
-        given, held, last, since, refined = [], [], None, None, 0
+        given, held, last, since, refined, first = [], [], None, None, 0, None
         for k, im in enumerate(frames):
             layout, update, since = _feed(fe, view, R_wc, k, im, since)
             if layout is not None:
+                first = k if first is None else first
                 last = extent(layout)
                 given.append(last)
                 refined += not update.changed
@@ -921,7 +933,7 @@ def static_stability(
             layout, _, _ = _feed(fe, view, R_wc, k, im, None)
             fresh.append(None if layout is None else extent(layout))
         ok, rel = _holds(fresh)
-        seq_ok, seq_rel = _holds(given)
+        seq_ok, seq_rel = _held_holds(held, first)
         rows.append(
             {
                 "pano": room.name,
@@ -1386,8 +1398,8 @@ def _stability_table(report: dict) -> list[str]:
             f"{t['holding']} of {t['rooms']}: {_reached(t['reached'])}"
         )
     out.append(
-        "(each frame alone: the layout one frame gives after a start; in sequence: the layouts "
-        "the front end gives on the ten frames in order, per room; simulator: no such eval)"
+        "(each frame alone: the layout one frame gives after a start; in sequence: the layout "
+        "the wearer holds on each of the ten frames in order, per room; simulator: no such eval)"
     )
     return out
 

@@ -72,6 +72,21 @@ def rooms(shared_data):
     return real.load_rooms(shared_data)
 
 
+def test_a_static_room_holds_on_the_size_held_on_each_frame():
+    """The static camera in sequence is judged on the size the wearer holds on each frame from
+    the first layout given: two layouts 9 % apart, the second held from frame 4, do not hold,
+    though each is 4.5 % off the median of the two given; the frames before the first layout do
+    not count, a "no layout" held after it does."""
+    a, b = (3.0, 4.0), (3.0, 4.36)
+    held = [None, a, a, a, b, b, b, b, b, b]
+    assert real._holds([a, b])[0]  # the layouts given alone pass
+    ok, rel = real._held_holds(held, 1)
+    assert not ok and rel == pytest.approx(1.0 - 4.0 / 4.36)  # a, off the median b
+    assert real._held_holds([None, a, a, a, a, a, a, a, a, a], 1) == (True, 0.0)
+    assert not real._held_holds([None, a, None, a, a, a, a, a, a, a], 1)[0]
+    assert real._held_holds([None] * 10, None) == (False, None)
+
+
 def test_the_rooms_and_their_units(rooms):
     zind = [r for r in rooms if r.name.startswith("pano_")]
     assert len(zind) == 17 and len({r.room for r in zind}) == 13
