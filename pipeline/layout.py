@@ -82,7 +82,11 @@ wall-ceiling boundary line. A wall placed by a line seen through a door, or by a
 has its boundary measured only over that line's short span. The coverage is lowered where the
 layout explains less of the orientation map (the surfaces the image's lines show) than a right
 layout does on the simulator: walls whose boundaries are all seen can still enclose a floor the
-image does not show (a room beyond the door the camera stands in).
+image does not show (a room beyond the door the camera stands in). With the ceiling estimated,
+an upper line measures its wall only when the height is measured on the layout itself: a
+stretch of one of its walls seen at both boundaries, the floor line under the upper one (the
+column pairing of Flint et al. and PanoContext). Otherwise the height rests on lines the layout
+does not keep as walls, and only the floor lines' share counts.
 
 Coordinates: metres on the floor plane, origin below the camera; ``x`` is the camera's x axis
 projected on the floor plane (along the vertical), ``y = up x x``: the camera frame's x and y
@@ -282,14 +286,17 @@ class Layout:
         probability: wrong boxes reach 1.0 too).
     confidence : float
         In [0, 1]: the share of the closed walls' length under their wall-floor or
-        wall-ceiling boundary lines, lowered where the layout explains less of the orientation
-        map than a right one (:func:`_confidence`). Also set on a layout refused for its
-        coverage.
+        wall-ceiling boundary lines (the wall-floor lines' alone when the ceiling is estimated
+        and measured on none of its walls), lowered where the layout explains less of the
+        orientation map than a right one (:func:`_confidence`). Also set on a layout refused
+        for its coverage.
     evidence : dict
         The confidence's parts: ``coverage`` (the share under boundary lines), ``floor``,
         ``upper`` (the shares under floor, upper lines), ``both`` (under both at once),
         ``walls`` (closed walls), ``consistency``, ``orientation`` (the share of the
-        orientation map the layout explains; absent without one).
+        orientation map the layout explains; absent without one), ``height_measured`` (1.0
+        when the upper lines' height is known or measured on a wall of the layout, else 0.0),
+        ``near`` (the share of the outline nearer than the floor's lowest ray).
     timings : dict of str to float
         ``total_ms``.
     """
@@ -651,6 +658,10 @@ def _confidence(
     nearer than the rim, where their floor boundary is out of view (what "walls too near"
     says when the layout is refused).
 
+    ``height_measured``: the ceiling known, or ``both`` above 0 (the estimated height measured
+    on a wall of the layout); when it is not, the confidence starts from ``floor``, not
+    ``coverage``: the upper lines' walls lie at a height nothing in the layout measures.
+
     The confidence is the coverage, lowered by the orientation's shortfall below
     :data:`ORIENTATION_AGREEMENT` (what a right layout explains on the simulator): walls whose
     boundaries are seen, around a floor the image's surfaces do not show, are another room's
@@ -683,7 +694,10 @@ def _confidence(
     }
     if rim is not None:
         parts["near"] = near / length
-    confidence = parts["coverage"]
+    # an upper line places its wall at its ratio times the height: unmeasured, not in metres
+    measured = config.ceiling_height_m is not None or both_cov > 0
+    parts["height_measured"] = float(measured)
+    confidence = parts["coverage"] if measured else parts["floor"]
     agreement = (
         None if orient is None or h is None else _orientation_agreement(shape, orient, h, ceiling)
     )

@@ -11,6 +11,7 @@ from pipeline.geometry import floor_size
 from pipeline.layout import (
     ORIENTATION_AGREEMENT,
     LayoutConfig,
+    _Candidate,
     _confidence,
     _orientation_agreement,
     _plan_rotation,
@@ -221,3 +222,30 @@ def test_the_confidence_is_the_coverage_lowered_by_the_orientation_shortfall():
     # without an orientation map it is the coverage
     alone, q = _confidence(shape, ev.candidates, c, 1.0, LayoutConfig())
     assert alone == pytest.approx(q["coverage"]) and "orientation" not in q
+
+
+def test_upper_lines_measure_their_walls_only_at_a_height_measured_on_one_of_them():
+    """An upper line places its wall at its ratio times the ceiling's height. Estimated, that
+    height is measured only where a stretch of a wall of the layout shows its floor boundary
+    under the upper one. Without one (building 3's start on the simulator: the height from a
+    floor line beyond the walls, the room read at half its size at confidence 0.72), the upper
+    lines' walls are not measured in metres and count for nothing; given, they are."""
+    box = _box(-2.0, 2.0, -1.5, 1.5)  # 14 m of outline
+    c = 1.0
+    uppers = [  # every wall under an upper line, offsets per unit of the height
+        _Candidate(0, -1.5, -2.0, 2.0, 50, True, 0),
+        _Candidate(0, 1.5, -2.0, 2.0, 50, True, 1),
+        _Candidate(1, -2.0, -1.5, 1.5, 50, True, 2),
+        _Candidate(1, 2.0, -1.5, 1.5, 50, True, 3),
+    ]
+    beyond = _Candidate(0, -1.5, 2.5, 3.5, 30, False, 4)  # on the -b line, past the corner
+    under = _Candidate(0, -1.5, 0.0, 1.0, 30, False, 5)  # under the -b wall's upper line
+    estimated, known = LayoutConfig(), LayoutConfig(ceiling_height_m=2.7)
+    got, p = _confidence(box, uppers + [beyond], c, 1.0, estimated)
+    assert p["coverage"] == pytest.approx(1.0) and p["floor"] == 0.0 and p["both"] == 0.0
+    assert p["height_measured"] == 0.0 and got == 0.0
+    got, p = _confidence(box, uppers + [beyond], c, 1.0, known)
+    assert p["height_measured"] == 1.0 and got == pytest.approx(1.0)
+    got, p = _confidence(box, uppers + [under], c, 1.0, estimated)
+    assert p["both"] == pytest.approx(1.0 / 14.0)
+    assert p["height_measured"] == 1.0 and got == pytest.approx(1.0)
