@@ -168,16 +168,19 @@ class SpeechConfig:
         "confident layout" (:data:`pipeline.eval.real.CONFIDENT`), set before these figures:
         at least 70 % of the outline measured, about all but one wall of a box. The layout
         stage gives no layout below ``[layout] min_confidence`` (0.3). Measured per threshold
-        (0.3 / 0.5 / 0.6 / 0.7 / 0.8 / 0.9): on the 99 room layouts of the three buildings'
-        routes (``python -m tools.layout_speech``: 640x480, ceiling estimated) 99 / 89 / 72 /
-        53 / 29 / 14 said, the size within 1 m on both sides 67 / 66 / 71 / 70 / 79 / 86 %
-        (the simulator's rooms are mostly right whatever the confidence: correlation with IoU
-        0.13); on the real rooms (``python -m tools.layout_speech --real``: the 17 ZInD
-        panoramas through the four calibrations of :mod:`pipeline.eval.real`, the 39 layouts of
-        those taken inside their room, ceiling estimated) 39 / 24 / 16 / 10 / 5 / 1 said, IoU
-        >= 0.6 in 36 / 54 / 69 / 80 / 80 / 100 %; the old cut (consistency >= 1.0) said 23
-        there, 57 % right. The openings found are right 10-15 % of the time whatever the
-        threshold (the layout's doorway test, ``docs/layout.md``).
+        (0.3 / 0.5 / 0.6 / 0.7 / 0.8 / 0.9; main after branch `height`, 2026-12-25): on the 99
+        room layouts of the three buildings' routes (``python -m tools.layout_speech``:
+        640x480, ceiling estimated) 96 / 79 / 60 / 38 / 25 / 10 said, IoU >= 0.6 in 75 / 79 /
+        78 / 84 / 92 / 100 %, the size within 1 m on both sides 69 / 70 / 72 / 79 / 88 / 100 %
+        (correlation of the confidence with IoU 0.42); on the real rooms (``python -m
+        tools.layout_speech --real``: the 19 panoramas through the four calibrations of
+        :mod:`pipeline.eval.real`, the 44 layouts of those taken inside their room, ceiling
+        estimated) 39 / 26 / 20 / 11 / 5 / 0 said, IoU >= 0.6 in 49 / 69 / 65 / 100 / 100 / -
+        % (correlation 0.43; before `height` 0.62, with 43 / 28 / 21 / 11 / 5 / 0 said: the
+        real Mei mirror's pano_25, IoU 0.93, went from 0.68 to 0, its height measured on no
+        wall of its layout, ``docs/layout.md``). The old cut (consistency >= 1.0) said 23 of
+        39 there (ZInD's 17), 57 % right. The openings found are right 10-15 % of the time
+        whatever the threshold (the layout's doorway test, ``docs/layout.md``).
     say_openings
         Say a room's openings by clock direction after its size (default false: the layout's
         doorways are right 13 % of the time on the simulator's rooms, ``docs/layout.md``, and a
