@@ -107,20 +107,33 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(doc)
         return 0
+    print(summary(layout))
+    if layout.floor_polygon is not None:
+        for x, y in layout.floor_polygon:
+            print(f"  corner {x:+7.2f} {y:+7.2f}")
+    return 0
+
+
+def summary(layout) -> str:
+    """The text line of ``omnihelm layout`` for a :class:`pipeline.layout.Layout`."""
     if layout.floor_polygon is None:
-        print(f"no layout: {layout.reason}")
-        return 0
+        return f"no layout: {layout.reason}"
     p = layout.floor_polygon
     size = p.max(0) - p.min(0)
     opened = f", open towards {' '.join(layout.open_sides)}" if layout.open_sides else ""
-    print(
+    # the confidence counts the upper lines' walls only at a height measured on a wall: what an
+    # installer can give instead is the building's ceiling height
+    unmeasured = layout.evidence.get("height_measured") == 0.0
+    why = (
+        "; the ceiling's height measured on none of its walls: --ceiling-height M"
+        if unmeasured
+        else ""
+    )
+    return (
         f"floor {size[0]:.2f} x {size[1]:.2f} m, {len(layout.walls)} walls, "
         f"{len(layout.openings)} openings{opened} ({100 * layout.consistency:.0f}% consistent, "
-        f"confidence {layout.confidence:.2f})"
+        f"confidence {layout.confidence:.2f}{why})"
     )
-    for x, y in p:
-        print(f"  corner {x:+7.2f} {y:+7.2f}")
-    return 0
 
 
 def draw_overlay(image: np.ndarray, layout, plan_px: int | None = None) -> np.ndarray:

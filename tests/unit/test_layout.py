@@ -313,6 +313,22 @@ def test_layout_command(sim_room, capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1
 
 
+def test_layout_command_says_when_the_ceiling_height_was_measured_on_no_wall():
+    from device.commands.layout import summary
+    from pipeline.layout import Layout
+
+    box = np.array([[-1.7, -0.9], [1.7, -0.9], [1.7, 0.9], [-1.7, 0.9]])
+    unmeasured = Layout(box, consistency=1.04, evidence={"height_measured": 0.0})
+    line = summary(unmeasured)
+    assert line.startswith("floor 3.40 x 1.80 m") and "confidence 0.00" in line
+    assert "measured on none of its walls: --ceiling-height M" in line
+    measured = Layout(box, consistency=1.0, confidence=0.9, evidence={"height_measured": 1.0})
+    assert "--ceiling-height" not in summary(measured) and "confidence 0.90" in summary(measured)
+    assert summary(Layout(None, reason="no two opposite walls seen")) == (
+        "no layout: no two opposite walls seen"
+    )
+
+
 @pytest.mark.parametrize("name", ["outdoor", "indoor"])
 def test_real_images_give_a_layout_or_a_reason(shared_data, tmp_path, name, capsys):
     d = shared_data / "catadioptric"
