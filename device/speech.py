@@ -175,8 +175,8 @@ class SpeechConfig:
         (correlation of the confidence with IoU 0.42); on the real rooms (``python -m
         tools.layout_speech --real``: the 19 panoramas through the four calibrations of
         :mod:`pipeline.eval.real`, the 44 layouts of those taken inside their room, ceiling
-        estimated) 39 / 26 / 20 / 11 / 5 / 0 said, IoU >= 0.6 in 49 / 69 / 65 / 100 / 100 / -
-        % (correlation 0.43; before `height` 0.62, with 43 / 28 / 21 / 11 / 5 / 0 said: the
+        estimated) 39 / 26 / 20 / 11 / 5 / 0 said, IoU >= 0.6 in 49 / 69 / 65 / 100 / 100 %
+        (correlation 0.43; before `height` 0.62, with 43 / 28 / 21 / 11 / 5 / 0 said: the
         real Mei mirror's pano_25, IoU 0.93, went from 0.68 to 0, its height measured on no
         wall of its layout, ``docs/layout.md``). The old cut (consistency >= 1.0) said 23 of
         39 there (ZInD's 17), 57 % right. The openings found are right 10-15 % of the time
