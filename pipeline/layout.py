@@ -658,9 +658,10 @@ def _confidence(
     nearer than the rim, where their floor boundary is out of view (what "walls too near"
     says when the layout is refused).
 
-    ``height_measured``: the ceiling known, or ``both`` above 0 (the estimated height measured
-    on a wall of the layout); when it is not, the confidence starts from ``floor``, not
-    ``coverage``: the upper lines' walls lie at a height nothing in the layout measures.
+    ``height_measured``: the ceiling known, or a floor and an upper line's stretches overlapping
+    on a closed wall (``both`` above 0: the estimated height measured on a wall of the layout);
+    when it is not, the confidence starts from ``floor``, not ``coverage``: the upper lines'
+    walls lie at a height nothing in the layout measures.
 
     The confidence is the coverage, lowered by the orientation's shortfall below
     :data:`ORIENTATION_AGREEMENT` (what a right layout explains on the simulator): walls whose
@@ -669,6 +670,7 @@ def _confidence(
     coverage.
     """
     length = floor_cov = upper_cov = any_cov = both_cov = near = 0.0
+    paired = config.ceiling_height_m is not None  # the upper lines' height measured
     support = edge_support(shape, cands, ceiling, config)
     for (_, offset, lo, hi, closed), mine in zip(shape.edges(), support, strict=True):
         if not closed or hi <= lo:
@@ -682,6 +684,8 @@ def _confidence(
         f, u, a = _covered(fl, lo, hi), _covered(up, lo, hi), _covered(fl + up, lo, hi)
         floor_cov, upper_cov, any_cov = floor_cov + f, upper_cov + u, any_cov + a
         both_cov += f + u - a
+        # tested on the spans themselves: f + u - a is 0 only up to rounding
+        paired = paired or any(min(b0, b1, hi) > max(a0, a1, lo) for a0, b0 in fl for a1, b1 in up)
     if length <= 0:
         return 0.0, {}
     parts = {
@@ -695,9 +699,8 @@ def _confidence(
     if rim is not None:
         parts["near"] = near / length
     # an upper line places its wall at its ratio times the height: unmeasured, not in metres
-    measured = config.ceiling_height_m is not None or both_cov > 0
-    parts["height_measured"] = float(measured)
-    confidence = parts["coverage"] if measured else parts["floor"]
+    parts["height_measured"] = float(paired)
+    confidence = parts["coverage"] if paired else parts["floor"]
     agreement = (
         None if orient is None or h is None else _orientation_agreement(shape, orient, h, ceiling)
     )
