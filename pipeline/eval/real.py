@@ -663,6 +663,8 @@ def _layouts(
                 if room.visible is not None:
                     iou_visible = _iou(layout, room.visible, room, R_wc)
                 size = _round2(floor_size(layout.floor_polygon))  # along the walls
+            # whether the upper lines' height was measured on a wall of the layout (1.0 / 0.0)
+            measured = None if layout is None else layout.evidence.get("height_measured")
             rows.append(
                 {
                     "pano": room.name,
@@ -672,6 +674,7 @@ def _layouts(
                     "reason": "no place change" if layout is None else layout.reason,
                     "consistency": None if layout is None else round(layout.consistency, 3),
                     "confidence": None if layout is None else round(layout.confidence, 3),
+                    "height_measured": measured,
                     "size_m": size,
                     "floor_in_view": _round(in_view[k][0]),
                     "ceiling_in_view": _round(in_view[k][1]),

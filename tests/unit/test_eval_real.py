@@ -326,6 +326,11 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
                 )
                 assert len(x["lines"]) == 4 and x["lines"][1] > 0  # a room has vertical lines
                 assert 0 <= x["vertical_error_deg"] < 5  # the real vertical, the head level
+                # a known ceiling is a measured height; estimated, a layout says which it is
+                if x["reason"] == "":
+                    assert x["height_measured"] == 1.0 or (
+                        mode == "estimated" and x["height_measured"] == 0.0
+                    )
     # the real mirror's camera hides the floor below -20 deg (the helmet's: below -41 deg): it
     # sees no room's wall-floor boundary more than the helmet does
     rows = [doc["views"][n]["layout"]["given"]["rooms"] for n in ("helmet-640", "mei-1230")]
