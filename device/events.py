@@ -103,6 +103,8 @@ class StdoutSink:
         if kind == "place":
             self._place = event["category"]
             was = f" (was {event['previous']})" if event.get("previous") else ""
+            if event.get("confirmed"):
+                was = " (confirmed)"
             return f"{t}  place: {event['category']}, confidence {event['confidence']:.2f}{was}"
         if kind == "layout":
             return f"{t}  layout: {event.get('summary') or event.get('reason') or 'computed'}"

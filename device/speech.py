@@ -21,8 +21,10 @@ Priorities:
   the answers go before waiting normal ones (the wearer asked).
 
 A place change (a ``place`` event: the filter's change) is said once it is stable: the filter
-stayed on it ``dwell_s`` and its confidence at the change was at least ``min_confidence`` (the
-one confidence floor: the place stage announces every change of the filter); the stay is
+stayed on it ``dwell_s`` and its confidence at the change, or at the change's confirmation (the
+place stage's second event of a change below half, ``"confirmed": true``, when the filter's
+posterior of the place reaches it), was at least ``min_confidence`` (the one confidence floor:
+the place stage announces every change of the filter); the stay is
 measured on the frames' clock (:meth:`Announcer._frames_now`), not the announcer's, so that a
 pipeline running seconds behind does not spend the dwell on its lag; paced to
 ``max_per_minute`` place utterances a minute (a token bucket of ``place_burst``; urgent ones not
@@ -139,9 +141,11 @@ class SpeechConfig:
         docs/speech.md, "The urgent dwell"; 0.0 adds 3 false alarms on the six walks of
         ``omnihelm eval speech``).
     min_confidence
-        The filter's posterior at the change below which it is never said (0..1, default 0.45,
+        The filter's posterior at the change below which it is not said (0..1, default 0.45,
         chosen on the walks: a true change out of a stairwell comes at 0.47; with 0.6 only 81 %
-        of the true changes are said, 71 % within 2.5 s).
+        of the true changes are said, 71 % within 2.5 s), until the change's confirmation
+        brings the posterior since (0.5, :data:`pipeline.frontend.CONFIRMED_POSTERIOR`; a
+        floor above that is passed by the changes' own posteriors only).
     max_per_minute
         Place utterances a minute on average, urgent ones not counted (default 4, the issue's
         target): a token bucket refilled at this rate and holding ``place_burst``.
@@ -467,7 +471,12 @@ class Announcer:
                 if event.get("up") is not None:
                     self._up_world = np.asarray(event["up"], float)
             elif kind == "place":
-                self._candidate = (str(event["category"]), t, float(event["confidence"]))
+                cand, category = self._candidate, str(event["category"])
+                if event.get("confirmed") and cand is not None and cand[0] == category:
+                    # the same stay, its posterior since: the dwell still counts from the change
+                    self._candidate = (category, cand[1], float(event["confidence"]))
+                else:
+                    self._candidate = (category, t, float(event["confidence"]))
             elif kind == "layout":
                 R = self._poses[-1][2] if self._poses else None
                 self._layout = (dict(event), R, t)

@@ -187,11 +187,13 @@ def simulate(
         (N, 3) and (N, 3, 3): the camera's true poses (world z up), m.
     """
     from pipeline.eval.place import CLASSES
+    from pipeline.frontend import Confirmation
     from pipeline.geometry import quat_from_matrix
     from pipeline.place import TemporalFilter
 
     extra = sorted(set(map(str, labels)) - set(CLASSES))  # building 1's street: "outdoor"
     filt = TemporalFilter([*CLASSES, *extra])
+    confirmation = Confirmation()  # the daemon's place stage's second event of a change
     t0 = float(t_s[0])
     frame_ns = ((t_s - t0) * S).astype(np.int64) + S  # the walk starts 1 s after "ready"
     changes: list[tuple[float, str, float]] = []  # (t_s, label, confidence) of the filter
@@ -206,15 +208,17 @@ def simulate(
                 "up": [0.0, 0.0, 1.0],
             }
             best, changed = filt.update(str(labels[k]), tk)
-            if not changed:
+            confidence = float(np.max(filt.posterior))
+            confirmed = confirmation.update(changed, confidence)
+            if not (changed or confirmed):
                 yield tk, [pose]
                 continue
-            confidence = float(np.max(filt.posterior))
-            changes.append((tk / S, best, confidence))
-            yield (
-                tk,
-                [pose, {"type": "place", "t_ns": tk, "category": best, "confidence": confidence}],
-            )
+            place = {"type": "place", "t_ns": tk, "category": best, "confidence": confidence}
+            if changed:
+                changes.append((tk / S, best, confidence))
+            else:
+                place["confirmed"] = True
+            yield tk, [pose, place]
 
     def sensors(t: int) -> dict[str, str]:
         lost = loss_at_s is not None and loss_at_s <= (t - S) / S + t0 < loss_at_s + loss_s

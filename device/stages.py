@@ -201,7 +201,9 @@ class PlaceStage:
     """:meth:`FrontEnd.place` per frame; a ``place`` event when the filtered place changes.
     ``confidence`` is the temporal filter's posterior of the new place (0..1); every change of
     the filter is an event (the one confidence floor is the announcer's, ``[speech]
-    min_confidence``)."""
+    min_confidence``). A change below :data:`pipeline.frontend.CONFIRMED_POSTERIOR` gets one
+    more event, ``"confirmed": true`` with the posterior then, on the frame the filter's
+    posterior of the place reaches it (:class:`pipeline.frontend.Confirmation`)."""
 
     name = "place"
 
@@ -215,20 +217,21 @@ class PlaceStage:
         update = self._shared.fe.place(self._shared.input(work))
         work.results["place"] = update.result
         work.results["place_update"] = update
-        if not update.changed:
+        if not (update.changed or update.confirmed):
             return
-        work.place_changed = True
+        work.place_changed = update.changed
         result = update.result
-        work.events.append(
-            {
-                "type": "place",
-                "category": update.category,
-                "confidence": round(update.confidence, 4),
-                "previous": update.previous,
-                "label": result.label,
-                "distance": round(float(result.distance), 4),
-            }
-        )
+        event = {
+            "type": "place",
+            "category": update.category,
+            "confidence": round(update.confidence, 4),
+            "previous": update.previous,
+            "label": result.label,
+            "distance": round(float(result.distance), 4),
+        }
+        if update.confirmed:
+            event["confirmed"] = True
+        work.events.append(event)
 
 
 class LayoutStage:

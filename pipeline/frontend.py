@@ -72,6 +72,33 @@ IMU_MISSING = "the calibration has no camera-IMU extrinsics ([imu]): the IMU is 
 STAGES = ("odometry", "place", "layout")
 
 
+#: a place change whose filter posterior is below this is confirmed when the posterior reaches
+#: it while the place holds (the place is then more likely than all the others together)
+CONFIRMED_POSTERIOR = 0.5
+
+
+class Confirmation:
+    """Whether the filter's place, below :data:`CONFIRMED_POSTERIOR` at its change, reached it
+    on this frame. The filter reports its place on every frame but its change once, at the
+    posterior of the change's frame, often a fraction past the crossing; a listener that gates
+    on the change's posterior (the announcer's ``[speech] min_confidence``) would never hear of
+    a place that the filter then holds for a minute. :meth:`update` is true at most once per
+    change."""
+
+    def __init__(self) -> None:
+        self.pending = False
+
+    def update(self, changed: bool, posterior: float) -> bool:
+        """One frame: whether the filter's place changed on it and its posterior (0..1)."""
+        if changed:
+            self.pending = posterior < CONFIRMED_POSTERIOR
+            return False
+        if self.pending and posterior >= CONFIRMED_POSTERIOR:
+            self.pending = False
+            return True
+        return False
+
+
 @dataclass(frozen=True)
 class Gravity:
     """Gravity in the camera frame at one frame.
@@ -241,13 +268,17 @@ class PlaceUpdate:
         than the last announced (layout runs then; whether it is said is the speech policy's,
         with its one confidence floor).
     previous
-        The place announced before this change (None: the first).
+        The place announced before the announced one's change (None: the first).
+    confirmed
+        The announced place, below :data:`CONFIRMED_POSTERIOR` at its change,
+        reached it on this frame (:class:`Confirmation`).
     """
 
     result: PlaceResult
     confidence: float
     changed: bool
     previous: str | None = None
+    confirmed: bool = False
 
     @property
     def category(self) -> str:
@@ -339,10 +370,10 @@ class FrontEnd:
         if place_model is not None:
             self.recognizer = self._recognizer(place_model)
         self.place_model = place_model
-        self.announced: str | None = None
         self.layout_stats = LayoutStats()
         #: the layout of the announced place over its frames (given, window)
         self.room = RoomLayout(self.settings.layout_fusion)
+        self.reset_place()
 
     # ---------------------------------------------------------------- construction
     def _recognizer(self, model: PlaceModel) -> PlaceRecognizer:
@@ -440,10 +471,10 @@ class FrontEnd:
         result = self.recognizer.update(fi.image, gravity_cam=g, t_ns=fi.t_ns)
         confidence = float(np.max(self.recognizer.filter.posterior))
         changed = result.changed and result.filtered_label != self.announced
-        previous = self.announced
         if changed:
-            self.announced = result.filtered_label
-        return PlaceUpdate(result, confidence, changed, previous)
+            self._before, self.announced = self.announced, result.filtered_label
+        confirmed = self._confirmation.update(changed, confidence)
+        return PlaceUpdate(result, confidence, changed, self._before, confirmed)
 
     def reset_place(self) -> None:
         """Forget the place stage's past (its filter, the announced place): the next frame is a
@@ -451,7 +482,9 @@ class FrontEnd:
         another room without rebuilding the camera's tables)."""
         if self.recognizer is not None:
             self.recognizer.filter.reset()
-        self.announced = None
+        self.announced: str | None = None
+        self._before: str | None = None
+        self._confirmation = Confirmation()
         self.room.reset()
 
     def _gravity_estimator(self) -> GravityEstimator | None:
@@ -523,12 +556,14 @@ class FrontEnd:
 
 
 __all__ = [
+    "CONFIRMED_POSTERIOR",
     "G0",
     "GRAVITY_WINDOW_S",
     "IMU_MISSING",
     "REST_TOLERANCE",
     "STAGES",
     "CameraTables",
+    "Confirmation",
     "FrameInput",
     "FrameOutput",
     "FrontEnd",

@@ -406,6 +406,10 @@ JSON_SCHEMAS: dict[str, dict] = {
             "distance": {"type": "number"},
             "previous": {"type": ["string", "null"]},
             "label": {"type": ["string", "null"]},
+            "confirmed": {
+                "type": "boolean",
+                "description": "the place's second event: its posterior reached 0.5 since",
+            },
         },
     },
     LOG: {

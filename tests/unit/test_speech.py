@@ -91,6 +91,30 @@ def test_a_place_is_said_after_its_dwell_and_only_above_the_floor():
     assert speaker.said == ["helmet ready", "corridor"]
 
 
+def test_a_change_below_the_floor_is_said_when_its_confirmation_reaches_it():
+    # the place stage's second event of a change (its posterior since reached 0.5): the stay is
+    # the change's, so the word comes at once when the dwell has passed, and only then
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, min_confidence=0.45))
+    _place(ann, 10 * S, "corridor", 0.36)
+    _run(ann, speaker, clock, 10, 20)
+    assert speaker.said == ["helmet ready"]
+    ann.observe(
+        {"type": "place", "t_ns": 20 * S, "category": "corridor", "confidence": 0.51,
+         "confirmed": True}
+    )  # fmt: skip
+    (started,) = ann.poll(20 * S)
+    assert started["text"] == "corridor"
+    speaker.end()
+    # a confirmation of another place than the one held is a change to it: its own dwell
+    ann.observe(
+        {"type": "place", "t_ns": 30 * S, "category": "room", "confidence": 0.6,
+         "confirmed": True}
+    )  # fmt: skip
+    assert [e for e in ann.poll(int(30.5 * S)) if e["state"] == "started"] == []
+    _run(ann, speaker, clock, 30.5, 32)
+    assert speaker.said == ["helmet ready", "corridor", "room"]
+
+
 def test_a_change_that_does_not_last_its_dwell_is_not_said():
     ann, speaker, clock = _start()
     _place(ann, 1 * S, "corridor")
