@@ -29,7 +29,9 @@ measured on the frames' clock (:meth:`Announcer._frames_now`), not the announcer
 pipeline running seconds behind does not spend the dwell on its lag; paced to
 ``max_per_minute`` place utterances a minute (a token bucket of ``place_burst``; urgent ones not
 counted); a return to the previously said place is not said again when the filter was in the
-place between for at most ``return_s``.
+place between for at most ``return_s``, unless it then holds ``return_s`` past its dwell while
+the last word the wearer heard was of another place (a doorway stepped through and back is
+brief; a room left for the corridor heard as "room" is not).
 
 A room's size (verbosity 2) is said with its word when the layout of the place change is
 confident (``layout_confidence``). When it is not, the fused layouts that follow (``layout``
@@ -155,7 +157,8 @@ class SpeechConfig:
         3 says 94 %, 85 % within 2.5 s; a 60 s window of 4 said 88 %, 69 %).
     return_s
         A return to the previously said place is not said when the filter stayed in the place
-        between for at most this long, s (default 4).
+        between for at most this long, s (default 4); when the place returned to then holds
+        this long past its dwell and the last word heard was of another place, it is said.
     stale_s
         A place utterance waiting longer than this is dropped, s (default 4).
     retry_s
@@ -431,6 +434,10 @@ class Announcer:
         self._said_ns = 0
         self._said_since = 0  # the filter's change to the said place, ns
         self._prev_said: str | None = None
+        #: the place of the last place word the wearer heard to its end
+        self._last_word: str | None = None
+        #: a return said nothing at ``since``: its word is due if the place holds ``return_s``
+        self._silent_return: int | None = None
         # the frames' clock (_frames_now): the newest frame time seen in pose and place events,
         # and the announcer's clock when it came
         self._frame_ns: int | None = None
@@ -695,6 +702,7 @@ class Announcer:
             return  # of an earlier place
         if u.kind == "place":
             self._heard.word = True
+            self._last_word = u.place
         if u.size is not None:
             self._heard.size, self._heard.said_size = u.size, True
 
@@ -773,7 +781,10 @@ class Announcer:
         if cand is None:
             return
         category, since, confidence = cand
-        if category == self._said or confidence < self.config.min_confidence:
+        if category == self._said:
+            self._held_return(category, since, now_ns)
+            return
+        if confidence < self.config.min_confidence:
             return
         urgent = category in URGENT_PLACES
         dwell = self.config.urgent_dwell_s if urgent else self.config.dwell_s
@@ -796,7 +807,9 @@ class Announcer:
         if returning and not urgent:
             # the wearer stepped out and back: no new word; a waiting one is now wrong
             self._queue = [u for u in self._queue if u.kind != "place"]
+            self._silent_return = since
             return
+        self._silent_return = None
         if not urgent and self.verbosity_level < 1:
             return
         kind = self._place_kind(category)
@@ -823,6 +836,27 @@ class Announcer:
             layout_since=layout,
             room=(category, since),
         )
+
+    def _held_return(self, category: str, since: int, now_ns: int) -> None:
+        """A silent return that the filter holds ``return_s`` past its dwell is no doorway
+        stepped through and back: when the last word the wearer heard was of another place,
+        its word is said then (paced, once)."""
+        if self._silent_return != since or self.verbosity_level < 1:
+            return
+        held = (self._frames_now(now_ns) - since) * 1e-9
+        if held < self.config.dwell_s + self.config.return_s:
+            return
+        if self._last_word in (None, category):
+            self._silent_return = None
+            return
+        self._refill(now_ns)
+        if self._tokens < 1.0:
+            return
+        self._tokens -= 1.0
+        self._silent_return = None
+        kind = self._place_kind(category)
+        word = self._place_word(category, kind)
+        self._enqueue(word, NORMAL, "place", now_ns, category, word=word, room=(category, since))
 
     def _refill(self, now_ns: int) -> None:
         """The place words' token bucket up to ``now_ns``."""

@@ -249,7 +249,8 @@ def test_normal_waits_for_the_current_utterance_and_info_never_interrupts():
 
 
 def test_waiting_places_are_merged_into_the_newest_and_stale_ones_dropped():
-    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, stale_s=4.0))
+    # return_s 0: the corridor at 3 s is a change, not a return to the one never heard
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, stale_s=4.0, return_s=0.0))
     ann.repeat()
     ann.poll(0)  # a long answer plays and is not ended for a while
     _place(ann, 0, "corridor")
@@ -297,6 +298,32 @@ def test_a_quick_return_to_the_previous_place_is_not_said_twice():
     _place(ann, 30 * S, "room")  # a later return is a change again
     _run(ann, speaker, clock, 30, 33)
     assert speaker.said[-1] == "room" and len(speaker.said) == 4
+
+
+def test_a_quick_return_that_then_holds_is_said_when_the_last_word_heard_was_another_place():
+    # corridor heard, then room heard; back in the corridor within return_s: silent at first
+    # (a doorway stepped through and back), said once the corridor holds return_s past its dwell
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, return_s=4.0))
+    _place(ann, 1 * S, "corridor")
+    _run(ann, speaker, clock, 1, 3)
+    _place(ann, 4 * S, "room")
+    _run(ann, speaker, clock, 4, 6)
+    _place(ann, 7 * S, "corridor")
+    _run(ann, speaker, clock, 7, 11.8)
+    assert speaker.said[1:] == ["corridor", "room"]
+    _run(ann, speaker, clock, 11.8, 12.5)  # 1 s of dwell and 4 s of return_s after 7 s
+    assert speaker.said[1:] == ["corridor", "room", "corridor"]
+    _run(ann, speaker, clock, 12.5, 30)
+    assert len(speaker.said) == 4  # once
+    # a return whose place between was not heard (its word never started) stays silent
+    ann, speaker, clock = _start(SpeechConfig(dwell_s=1.0, return_s=4.0))
+    _place(ann, 1 * S, "corridor")
+    _run(ann, speaker, clock, 1, 3)
+    _place(ann, 4 * S, "room")
+    _run(ann, speaker, clock, 4, 4.5)  # the filter leaves the room before its dwell
+    _place(ann, int(4.6 * S), "corridor")
+    _run(ann, speaker, clock, 4.6, 20)
+    assert speaker.said[1:] == ["corridor"]
 
 
 def test_a_failure_is_an_error_in_health_and_is_retried():
@@ -881,5 +908,8 @@ def test_a_return_to_the_room_does_not_say_its_size_again():
     _place(ann, 9 * S, "room")  # back within 6 s: not announced, the same room
     ann.observe(dict(LAYOUT, t_ns=9 * S, confidence=0.5, refined=False, **RESOLUTION))
     _refined(ann, 10, polygon=SMALL)
-    _run(ann, speaker, clock, 9, 20)
+    _run(ann, speaker, clock, 9, 16)
     assert speaker.said[1:] == ["room", "about 4 by 5 metres", "door"]
+    # held past its dwell and return_s, after "door" was heard: the word again, not the size
+    _run(ann, speaker, clock, 16, 25)
+    assert speaker.said[1:] == ["room", "about 4 by 5 metres", "door", "room"]
