@@ -812,11 +812,19 @@ class Announcer:
         self._silent_return = None
         if not urgent and self.verbosity_level < 1:
             return
+        # a room's layout is summed up as its utterance starts (the clock directions of then)
+        layout = since if category in LAYOUT_PLACES and self.verbosity_level >= 2 else None
+        self._say_place(category, since, now_ns, urgent, layout)
+
+    def _say_place(
+        self, category: str, since: int, now_ns: int, urgent: bool, layout: int | None
+    ) -> None:
+        """Queue the word of ``category`` (the filter on it since ``since``), its earcon, and
+        its room's layout summed up from ``layout`` (the ``since`` of its frames; None: the
+        word alone); a normal one takes a token of the bucket."""
         kind = self._place_kind(category)
         word = self._place_word(category, kind)
         text = word
-        # a room's layout is summed up as its utterance starts (the clock directions of then)
-        layout = since if category in LAYOUT_PLACES and self.verbosity_level >= 2 else None
         earcon = self.config.earcons and kind in EARCONS
         if earcon and not urgent and self.verbosity_level < 2:
             text = ""  # the tones alone (a hazard keeps its word)
@@ -840,7 +848,8 @@ class Announcer:
     def _held_return(self, category: str, since: int, now_ns: int) -> None:
         """A silent return that the filter holds ``return_s`` past its dwell is no doorway
         stepped through and back: when the last word the wearer heard was of another place,
-        its word is said then (paced, once)."""
+        its word is said then (paced, once; what was heard of the place before holds, so not
+        its size)."""
         if self._silent_return != since or self.verbosity_level < 1:
             return
         held = (self._frames_now(now_ns) - since) * 1e-9
@@ -852,11 +861,8 @@ class Announcer:
         self._refill(now_ns)
         if self._tokens < 1.0:
             return
-        self._tokens -= 1.0
         self._silent_return = None
-        kind = self._place_kind(category)
-        word = self._place_word(category, kind)
-        self._enqueue(word, NORMAL, "place", now_ns, category, word=word, room=(category, since))
+        self._say_place(category, since, now_ns, urgent=False, layout=None)
 
     def _refill(self, now_ns: int) -> None:
         """The place words' token bucket up to ``now_ns``."""

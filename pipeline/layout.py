@@ -659,7 +659,8 @@ def _confidence(
     says when the layout is refused).
 
     ``height_measured``: the ceiling known, or a floor and an upper line's stretches overlapping
-    on a closed wall (``both`` above 0: the estimated height measured on a wall of the layout);
+    on a closed wall (tested on the spans themselves: the estimated height measured on a wall
+    of the layout);
     when it is not, the confidence starts from ``floor``, not ``coverage``: the upper lines'
     walls lie at a height nothing in the layout measures.
 
