@@ -10,6 +10,12 @@ when its key is the one computed here for its signature (the CPU's magic tuple, 
 the function's bytecode and closure). :func:`cached_entries`
 counts the entries that pass both, by numba's own code.
 
+The stamp is of one file: a kernel compiled from a function or a constant of another file keeps
+their old code when only that file changes, and its entry still loads (numba's documented
+limit). So every cached kernel reads only the globals of its own file (a code other modules
+share is defined in the kernels' file and imported from there; ``tests/unit/test_kernel_cache.py``
+checks each kernel's bytecode), and an entry that loads is then the current source's.
+
 Not every kernel gets an entry: a kernel called only from other kernels is compiled into them,
 and which ones run depends on the configuration (the camera model, the matcher). So
 ``omnihelm warm-up`` records the kernels that have an entry after it ran (:func:`write_record`,
@@ -23,34 +29,41 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.util
 import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-#: the modules with the kernels the daemon and the simulator run
-KERNEL_MODULES = (
-    "hal.camera_kernels",
-    "pipeline.kernels.features",
-    "pipeline.kernels.matching",
-    "pipeline.kernels.relpose",
-    "pipeline.kernels.lines",
-    "pipeline.kernels.place",
-    "pipeline.kernels.layout",
-    "sim.kernels",
-    "sim.lines",
-)
+#: the packages whose numba kernels the daemon and the simulator run
+KERNEL_PACKAGES = ("hal", "pipeline", "sim")
 
 
-def kernels(modules: tuple[str, ...] = KERNEL_MODULES) -> dict[str, Any]:
+def kernel_modules(packages: tuple[str, ...] = KERNEL_PACKAGES) -> tuple[str, ...]:
+    """The modules of ``packages`` whose source asks numba to cache (``cache=True``), sorted;
+    found from the files, without importing them (a module added later is found too)."""
+    out = []
+    for package in packages:
+        spec = importlib.util.find_spec(package)
+        for root in spec.submodule_search_locations or ():
+            for path in Path(root).rglob("*.py"):
+                if "cache=True" in path.read_text(encoding="utf-8"):
+                    parts = path.relative_to(root).with_suffix("").parts
+                    if parts[-1] == "__init__":
+                        parts = parts[:-1]
+                    out.append(".".join((package, *parts)))
+    return tuple(sorted(out))
+
+
+def kernels(modules: tuple[str, ...] | None = None) -> dict[str, Any]:
     """``module.name`` -> dispatcher of every ``cache=True`` numba kernel defined in ``modules``
-    (imported; nothing compiled)."""
+    (imported; nothing compiled; default :func:`kernel_modules`)."""
     from numba.core.caching import FunctionCache
     from numba.core.registry import CPUDispatcher
 
     out = {}
-    for name in modules:
+    for name in kernel_modules() if modules is None else modules:
         module = importlib.import_module(name)
         for attr, value in sorted(vars(module).items()):
             if (
@@ -122,10 +135,11 @@ def cold_kernels(env: Mapping[str, str] | None = None) -> tuple[list[str] | None
 
 
 __all__ = [
-    "KERNEL_MODULES",
+    "KERNEL_PACKAGES",
     "cache_location",
     "cached_entries",
     "cold_kernels",
+    "kernel_modules",
     "kernels",
     "record_path",
     "write_record",

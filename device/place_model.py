@@ -89,15 +89,16 @@ def sim_camera_of(calibration: Any) -> str | None:
     return None
 
 
-def _source_files() -> list[Path]:
+def source_files(evaluations: bool = False) -> list[Path]:
     """The ``.py`` files the simulated helmet's model is made by (``sim/``, ``hal/``, ``pipeline/``
-    but not ``pipeline/eval/``), sorted; found without importing them."""
+    but not ``pipeline/eval/``; with ``evaluations`` that too), sorted; found without importing
+    them."""
     files: list[Path] = []
     for package in ("sim", "hal", "pipeline"):
         spec = importlib.util.find_spec(package)
         for root in spec.submodule_search_locations or ():
             for path in Path(root).rglob("*.py"):
-                if "eval" not in path.relative_to(root).parts:
+                if evaluations or "eval" not in path.relative_to(root).parts:
                     files.append(path)
     return sorted(files)
 
@@ -109,7 +110,7 @@ def model_key(calibration: Any, place: PlaceConfig) -> str:
     recipe = (calibration.fingerprint(), TRAIN_BUILDINGS, TRAIN_FRAMES, DESCRIPTOR)
     h.update(repr(recipe).encode())
     h.update(json.dumps(place.model_settings(), sort_keys=True).encode())
-    for path in _source_files():
+    for path in source_files():
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]

@@ -22,6 +22,8 @@ after the filter's change and the true one; the camera loss's latency.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import logging
 import shutil
 import subprocess
@@ -304,15 +306,32 @@ def score(
     }
 
 
+@functools.cache
+def _labels_digest() -> str:
+    """12 hex digits of the sources the cached labels are made by: the simulator's renders, the
+    LIS and the 1-NN of the pipeline and its evaluations (labels kept from other code are made
+    again, not read)."""
+    from device.place_model import source_files
+
+    h = hashlib.sha256()
+    for path in source_files(evaluations=True):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def _walk_labels(building: int, walk: str, frames: int | None, fps: float, size, cache_dir) -> dict:
     """Render (cached) the training and test walks of ``building``; the test stream's truth,
-    times, 1-NN labels and true poses (kept in ``cache_dir`` too: the policy's figures can be
-    remade without describing the frames again)."""
+    times, 1-NN labels and true poses (kept in ``cache_dir`` too, under the digest of their
+    sources: the policy's figures can be remade without describing the frames again)."""
     keys = ("truth", "t_s", "labels", "positions", "R_wc")
     store = None
     if cache_dir is not None:
         tag = "" if walk == "route" else f"-{walk}"
-        name = f"speech-walk-b{building}{tag}-f{frames}-fps{fps:g}-{size[0]}x{size[1]}.npz"
+        name = (
+            f"speech-walk-b{building}{tag}-f{frames}-fps{fps:g}-{size[0]}x{size[1]}"
+            f"-{_labels_digest()}.npz"
+        )
         store = Path(cache_dir) / name
         if store.is_file():
             with np.load(store) as z:

@@ -110,8 +110,6 @@ from pipeline.kernels.layout import (
     _orientation_map,
     _orientation_quadrant_scores,
     _quadrant_scores,
-)
-from pipeline.kernels.layout_shapes import (
     polygon_consistency,
     step_gains,
     stepped_polygon,

@@ -4,7 +4,7 @@
 camera sees in full), or one spanning several at a compromise distance. From the box, the floor
 polygon is refined by *steps* (:func:`refine_shape`): a step moves a part ``[t0, t1]`` of one
 wall to another offset ``d`` (numba kernel
-:func:`pipeline.kernels.layout_shapes.stepped_polygon`): a rectangle added beyond the wall or cut
+:func:`pipeline.kernels.layout.stepped_polygon`): a rectangle added beyond the wall or cut
 from the floor, at a corner of the polygon (an L: 2 corners more), inside the wall (a notch, a
 T's stem: 4 more) or the whole wall moved; repeated, on any wall, it gives any rectilinear
 polygon (a U, a T, steps at both ends of a side, several sides) up to
@@ -12,7 +12,7 @@ polygon (a U, a T, steps at both ends of a side, several sides) up to
 candidate lines on its side of the camera, the parts' ends at the wall's ends, where a candidate
 line of its direction ends or where a line across it lies (the step's own wall, when in view).
 Each step is scored as the boxes are, against the current polygon
-(:func:`pipeline.kernels.layout_shapes.step_gains`): each edge pixel's ray meets the polygon's
+(:func:`pipeline.kernels.layout.step_gains`): each edge pixel's ray meets the polygon's
 first wall and is consistent when its line's class can lie there, plus the boundary term (the
 candidate lines on the walls, as the box search weighs them); only the rays that reach the
 step's rectangle before they leave the polygon can change.
@@ -53,7 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.kernels.layout_shapes import (
+from pipeline.kernels.layout import (
     polygon_consistency,
     step_gains,
     stepped_polygon,
@@ -294,7 +294,7 @@ def _coverage(shape: Shape, old: Shape, M: np.ndarray, h: float, ceiling: float,
     the elevations ``view`` (min, max of the sines of the edge pixels' elevations) the camera
     sees. Covered: within the extent of a candidate on the wall (its offset within the merge
     tolerance). Sampled every 5 cm (the kernel
-    :func:`pipeline.kernels.layout_shapes.wall_coverage`).
+    :func:`pipeline.kernels.layout.wall_coverage`).
     """
     edges = _edge_table(shape)
     olds = _edge_table(old) if old is not shape else np.zeros((0, 5))

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.constants import KIND_NORMAL
 from sim.geometry import BIG, CELL, Clutter, Grid, Space
+from sim.kernels import KIND_NORMAL
 
 
 class _Builder:

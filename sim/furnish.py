@@ -9,7 +9,8 @@ import math
 import numpy as np
 
 from sim.builder import _Builder
-from sim.constants import (
+from sim.geometry import DOOR_H, Clutter
+from sim.kernels import (
     CL_CAR,
     CL_CARDBOARD,
     CL_DOOR,
@@ -18,7 +19,6 @@ from sim.constants import (
     CL_PLANT,
     CL_WOOD,
 )
-from sim.geometry import DOOR_H, Clutter
 
 
 def _door_leaf(

@@ -14,16 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.builder import _Builder
-from sim.constants import (
-    KIND_ELEV_DOOR,
-    KIND_SHAFT,
-    MAT_BRICK,
-    MAT_CONCRETE,
-    MAT_FRAME,
-    MAT_STEEL,
-    MAT_WINDOW,
-    STOREY_H,
-)
 from sim.furnish import _door_leaf, _furnish_corridor, _furnish_room, _street_clutter
 from sim.geometry import (
     BAND0_BOTTOM,
@@ -46,6 +36,16 @@ from sim.geometry import (
     Stairwell,
     _rect_poly,
     _snap,
+)
+from sim.kernels import (
+    KIND_ELEV_DOOR,
+    KIND_SHAFT,
+    MAT_BRICK,
+    MAT_CONCRETE,
+    MAT_FRAME,
+    MAT_STEEL,
+    MAT_WINDOW,
+    STOREY_H,
 )
 
 log = logging.getLogger(__name__)

@@ -32,8 +32,8 @@ their bounding cylinders after the march (``_hit_dynamic``). Edge pixels get ext
 rays (``_edge_mask``, ``_subpixel_rays``; :mod:`sim.render` averages them).
 
 Every integer code (hit types, cell kinds, materials, floor and wall types, the ``S_*`` /
-``G_*`` table columns) is defined once in :mod:`sim.constants` and imported here; the
-integer hashes mask their products explicitly, so the kernels give the same results compiled
+``G_*`` table columns) is defined once, here (the geometry and the material tables import it);
+the integer hashes mask their products explicitly, so the kernels give the same results compiled
 and under ``NUMBA_DISABLE_JIT=1`` (tests/unit/test_sim_kernels.py).
 
 Array conventions (all C-contiguous):
@@ -61,89 +61,137 @@ import math
 import numpy as np
 from numba import njit
 
-from sim.constants import (  # noqa: F401 - the S_*/G_* names stay importable from here
-    CEIL_TILES,
-    FLOOR_ASPHALT,
-    FLOOR_CARPET,
-    FLOOR_CONCRETE,
-    FLOOR_TILES,
-    FLOOR_WOOD,
-    G_BRICK_ALB,
-    G_CONCRETE_ALB,
-    G_GAIN,
-    G_GAMMA,
-    G_PIX,
-    G_SEED,
-    G_SKY,
-    G_STEEL_ALB,
-    G_SUN_I,
-    G_SUN_X,
-    G_SUN_Y,
-    G_SUN_Z,
-    HIT_CEIL,
-    HIT_FACE,
-    HIT_FLOOR,
-    HIT_OBJ,
-    HIT_SKY,
-    KIND_ELEV_DOOR,
-    KIND_NORMAL,
-    KIND_SHAFT,
-    MAT_BRICK,
-    MAT_CONCRETE,
-    MAT_FRAME,
-    MAT_STEEL,
-    MAT_WINDOW,
-    S_AMBIENT,
-    S_BOARD,
-    S_BX0,
-    S_BX1,
-    S_BY0,
-    S_BY1,
-    S_CARPET_TILE,
-    S_CEIL_ALB,
-    S_CEIL_H,
-    S_CEIL_TYPE,
-    S_DAYLIGHT,
-    S_FLOOR_ALB,
-    S_FLOOR_CONTRAST,
-    S_FLOOR_TYPE,
-    S_FRAME_ALB,
-    S_GRIME,
-    S_LAMP_I,
-    S_LAMP_NX,
-    S_LAMP_NY,
-    S_LAMP_SP,
-    S_LAMP_X0,
-    S_LAMP_Y0,
-    S_LAMP_Z,
-    S_LOCKER,
-    S_LOW,
-    S_OUTDOOR,
-    S_POSTER,
-    S_SEED,
-    S_SHELF,
-    S_SKIRT_ALB,
-    S_STOREY_Z,
-    S_TILE,
-    S_TRAY,
-    S_WALL_ALB,
-    S_WALL_NOISE,
-    S_WALL_TYPE,
-    S_WIN_X,
-    S_WIN_Y,
-    SHAPE_BOX,
-    STOREY_H,
-    TEX_CAR,
-    TEX_CARDBOARD,
-    TEX_CLOTH,
-    TEX_FOLIAGE,
-    TEX_METAL,
-    TEX_SKIN,
-    TEX_WOOD,
-    WALL_BRICK,
-    WALL_CONCRETE,
-    WALL_STEEL,
-)
+# Every integer code shared by the simulator's geometry, material tables and these kernels,
+# defined here, in the kernels' own file: numba freezes a module global into a compiled kernel
+# as a constant, and its cache tracks only the file the kernel is in (a code defined in another
+# file and changed there would stay its old value in the cached kernels). Plain ``int`` s (not
+# an ``IntEnum``): ``kind == KIND_SHAFT`` costs what ``kind == 1`` did.
+
+#: storey height (floor to floor), m
+STOREY_H = 3.0
+
+# ----------------------------------------------------------------------- cell kinds (Grid.kind)
+KIND_NORMAL = 0
+KIND_SHAFT = 1  # elevator shaft: floor and ceiling come from the cabin position
+KIND_ELEV_DOOR = 2  # sliding-door opening: open only at the storey where the cabin stands
+
+# ------------------------------------------- materials of solid cells (Grid.mat, wall faces)
+MAT_PAINT = 0  # the paint of the space the face looks into
+MAT_FRAME = 1  # a door frame
+MAT_BRICK = 2
+MAT_STEEL = 3
+MAT_CONCRETE = 4
+MAT_WINDOW = 5  # exterior wall with a row of windows (bright panes)
+
+# ---------------------------------------- clutter materials (rows of textures.clutter_materials)
+CL_WOOD = 0
+CL_CARDBOARD = 1
+CL_METAL = 2
+CL_PLANT = 3
+CL_FABRIC = 4
+CL_DOOR = 5
+CL_CAR = 6
+CL_SKIN = 7  # people: faces and hands
+CL_CLOTH = 8  # people: clothes (dark to mid, per person)
+#: number of clutter materials
+N_CLUTTER_MATERIALS = 9
+
+# ----------------------------------------- clutter shapes (column 0 of the renderer's objects)
+SHAPE_BOX = 0
+SHAPE_CYLINDER = 1
+
+# -------------------------------------- texture types of clutter (column 1 of a material row)
+TEX_WOOD = 0
+TEX_CARDBOARD = 1
+TEX_METAL = 2
+TEX_FOLIAGE = 3
+TEX_FABRIC = 4
+TEX_CAR = 5
+TEX_SKIN = 6
+TEX_CLOTH = 7
+
+# ---------------------------------------------------- floor coverings (S_FLOOR_TYPE of a space)
+FLOOR_TILES = 0
+FLOOR_WOOD = 1
+FLOOR_CARPET = 2
+FLOOR_CONCRETE = 3
+FLOOR_ASPHALT = 4
+FLOOR_PAVEMENT = 5
+
+# ------------------------------------------------------ wall finishes (S_WALL_TYPE of a space)
+WALL_PAINT = 0
+WALL_BRICK = 1
+WALL_STEEL = 2
+WALL_CONCRETE = 3
+
+# ---------------------------------------------------- ceiling types (S_CEIL_TYPE of a space)
+CEIL_PLASTER = 0
+CEIL_TILES = 1
+
+# --------------------------------------------------------------------- hit types of the marcher
+HIT_SKY = 0
+HIT_FLOOR = 1
+HIT_CEIL = 2
+HIT_FACE = 3
+HIT_OBJ = 4
+
+# ------------------------------------------------------------ columns of the space table (smat)
+S_WALL_ALB = 0
+S_WALL_NOISE = 1
+S_FLOOR_TYPE = 2
+S_FLOOR_ALB = 3
+S_FLOOR_CONTRAST = 4
+S_TILE = 5
+S_CEIL_ALB = 6
+S_CEIL_TYPE = 7
+S_LAMP_SP = 8
+S_LAMP_I = 9
+S_LAMP_X0 = 10
+S_LAMP_Y0 = 11
+S_LAMP_NX = 12
+S_LAMP_NY = 13
+S_LAMP_Z = 14
+S_POSTER = 15
+S_SEED = 16
+S_SKIRT_ALB = 17
+S_WALL_TYPE = 18
+S_FRAME_ALB = 19
+S_AMBIENT = 20
+S_OUTDOOR = 21
+S_BX0 = 22
+S_BY0 = 23
+S_BX1 = 24
+S_BY1 = 25
+S_STOREY_Z = 26
+S_WIN_X = 27  # unit xy direction towards the room's windows (0, 0: none)
+S_WIN_Y = 28
+S_DAYLIGHT = 29  # strength of the daylight coming through them
+S_CEIL_H = 30  # ceiling height above the storey's floor, m
+S_SHELF = 31  # share of wall panels carrying shelving (books, binders)
+S_BOARD = 32  # share of wall panels carrying a whiteboard
+S_TRAY = 33  # 1: a cable trunking runs along the walls under the ceiling
+S_CARPET_TILE = 34  # carpet tile size, m
+S_GRIME = 35  # strength of the low-frequency dirt and wear on floors
+S_LOW = 36  # share of wall panels with a low cabinet or chest of drawers in front
+S_LOCKER = 37  # share of wall panels with a row of steel lockers
+#: number of columns of the space table
+NP = 38
+
+# ------------------------------------------------------------ entries of the global table (gp)
+G_SUN_X = 0
+G_SUN_Y = 1
+G_SUN_Z = 2
+G_SUN_I = 3
+G_SKY = 4
+G_GAMMA = 5
+G_GAIN = 6
+G_STEEL_ALB = 7
+G_BRICK_ALB = 8
+G_CONCRETE_ALB = 9
+G_SEED = 10
+G_PIX = 11  # angular size of a pixel, rad (footprint of a ray, for texture filtering)
+#: length of the global table
+NG = 16
 
 #: fastmath flags of the render kernels (one named setting; the marcher never relies on NaN/inf
 #: arithmetic, it tests them explicitly)
@@ -996,7 +1044,7 @@ def _wall_albedo(sm, gp, u, z, plane, floor_z, mat_to, kind_to, seed, fp):
 
 
 DOOR_FRAME_TOP = 2.2
-#: storey height of the building (the one of sim.constants; this name is kept for importers)
+#: storey height of the building (``STOREY_H``; this name is kept for importers)
 STOREY = STOREY_H
 
 

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from sim.geometry import BIG, CELL, Building
+from sim.geometry import CELL, Building
+from sim.kernels import BIG, KIND_SHAFT
 
 CLASSES = ("vertical", "horizontal1", "horizontal2", "other")
 #: visibility tolerance on the range: relative part and absolute part, m
@@ -64,8 +65,9 @@ class LineTruth:
 
 
 @njit(cache=True, nogil=True)
-def _edge_slots(fa, ca, fb, cb, out):
-    """The four crease heights between two neighbouring cells (NaN where there is none)."""
+def _edge_slots(fa, ca, fb, cb, big, out):
+    """The four crease heights between two neighbouring cells (NaN where there is none; ``big``:
+    the grid's solid/open marker)."""
     nan = np.nan
     for k in range(4):
         out[k] = nan
@@ -73,24 +75,26 @@ def _edge_slots(fa, ca, fb, cb, out):
         lo = min(fa, fb)
         hi = max(fa, fb)
         c_low = ca if fa < fb else cb  # ceiling of the cell with the lower floor
-        if lo > -BIG * 0.5:
+        if lo > -big * 0.5:
             out[0] = lo
-        if hi < BIG * 0.5 and hi < c_low and hi > -BIG * 0.5:
+        if hi < big * 0.5 and hi < c_low and hi > -big * 0.5:
             out[1] = hi
     if ca != cb:
         hi = max(ca, cb)
         lo = min(ca, cb)
         f_high = fa if ca > cb else fb  # floor of the cell with the higher ceiling
-        if hi < BIG * 0.5:
+        if hi < big * 0.5:
             out[2] = hi
-        if lo > -BIG * 0.5 and lo > f_high and lo < BIG * 0.5:
+        if lo > -big * 0.5 and lo > f_high and lo < big * 0.5:
             out[3] = lo
 
 
 @njit(cache=True, nogil=True)
-def _grid_edges(floor, ceil, kind, band_z, gx0, gy0, cell, out):
+def _grid_edges(floor, ceil, kind, band_z, gx0, gy0, cell, big, shaft, out):
     """Write grid edges as rows ``[x0, y0, z0, x1, y1, z1, class]``; returns the count (or -1
-    if ``out`` is too small)."""
+    if ``out`` is too small). ``big``: the grid's solid/open marker, ``shaft``: the cell kind of
+    an elevator shaft (open from bottom to top); passed in, as numba's cache would keep a
+    global of another file at its old value."""
     nb, ny, nx = floor.shape
     n = 0
     slots = np.empty(4, np.float64)
@@ -117,11 +121,11 @@ def _grid_edges(floor, ceil, kind, band_z, gx0, gy0, cell, out):
                         cla = ceil[b, ra, ca_]
                         fb = floor[b, rb, cb_]
                         clb = ceil[b, rb, cb_]
-                        if kind[b, ra, ca_] == 1:
-                            fa, cla = -BIG, BIG
-                        if kind[b, rb, cb_] == 1:
-                            fb, clb = -BIG, BIG
-                        _edge_slots(fa, cla, fb, clb, slots)
+                        if kind[b, ra, ca_] == shaft:
+                            fa, cla = -big, big
+                        if kind[b, rb, cb_] == shaft:
+                            fb, clb = -big, big
+                        _edge_slots(fa, cla, fb, clb, big, slots)
                         for k in range(4):
                             if not (zlo <= slots[k] < zhi):
                                 slots[k] = np.nan
@@ -168,8 +172,8 @@ def _grid_edges(floor, ceil, kind, band_z, gx0, gy0, cell, out):
                     c = j - 1 + (q % 2)
                     f = floor[b, r, c]
                     cl = ceil[b, r, c]
-                    if kind[b, r, c] == 1:
-                        f, cl = -BIG, BIG
+                    if kind[b, r, c] == shaft:
+                        f, cl = -big, big
                     fs[q] = f
                     cs[q] = cl
                 if (fs[0] == fs[1] == fs[2] == fs[3]) and (cs[0] == cs[1] == cs[2] == cs[3]):
@@ -272,7 +276,16 @@ def building_edges(building: Building) -> Edges:
     while True:
         out = np.empty((cap, 7), dtype=np.float64)
         n = _grid_edges(
-            g.floor, g.ceil, g.kind, g.band_z, float(g.origin[0]), float(g.origin[1]), CELL, out
+            g.floor,
+            g.ceil,
+            g.kind,
+            g.band_z,
+            float(g.origin[0]),
+            float(g.origin[1]),
+            CELL,
+            BIG,
+            KIND_SHAFT,
+            out,
         )
         if n >= 0:
             break

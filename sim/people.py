@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.constants import CL_CLOTH, CL_SKIN, SHAPE_BOX, SHAPE_CYLINDER
 from sim.geometry import CELL, STOREY_H, Building
+from sim.kernels import CL_CLOTH, CL_SKIN, SHAPE_BOX, SHAPE_CYLINDER
 
 
 @dataclass(frozen=True)

@@ -52,8 +52,8 @@ from sim import kernels as kern
 from sim import lines as gt_lines
 from sim import textures
 from sim.accel import march_grid
-from sim.constants import SHAPE_BOX, SHAPE_CYLINDER
 from sim.geometry import CABIN_H, CELL, STOREY_H, Building
+from sim.kernels import SHAPE_BOX, SHAPE_CYLINDER
 from sim.lines import LineTruth
 from sim.people import People
 

@@ -22,7 +22,8 @@ import math
 import numpy as np
 
 from sim import kernels as kern
-from sim.constants import (
+from sim.geometry import Building
+from sim.kernels import (
     CL_CAR,
     CL_CARDBOARD,
     CL_CLOTH,
@@ -55,7 +56,6 @@ from sim.constants import (
     WALL_PAINT,
     WALL_STEEL,
 )
-from sim.geometry import Building
 
 
 def _lamp_grid(x0: float, y0: float, x1: float, y1: float, spacing: float) -> tuple:

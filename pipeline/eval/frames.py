@@ -6,11 +6,13 @@ direction in the camera frame as the helmet's front end estimates it
 (:class:`pipeline.frontend.GravityEstimator` on the simulated accelerometer, turned by the
 calibration's ``[imu]``: what the vertical-VP prior uses). Rendering is most of the
 cost of an evaluation (about 0.1 s a frame), so the frames are kept as PNG (lossless) under a
-cache folder keyed by everything that defines them; a second run reads them back.
+cache folder keyed by the walk's options and the simulator's sources; a second run reads them
+back.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -22,6 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+import sim
 from hal.types import ImuSample
 from pipeline.frontend import GravityEstimator
 from pipeline.tasks import Mapper, chunks, serial_map
@@ -30,8 +33,21 @@ from sim.walk import WalkConfig
 
 log = logging.getLogger(__name__)
 
-#: bump to invalidate every cached frame when the renderer changes
+#: bump to invalidate every cached frame when what is stored with them changes (this module, the
+#: front end's :class:`GravityEstimator`); the simulator's sources are in the key
+#: (:func:`simulator_digest`)
 CACHE_VERSION = 1
+
+
+@functools.cache
+def simulator_digest() -> str:
+    """16 hex digits of the simulator's sources (``sim/*.py``): the renderer, the building and
+    the walks the frames are made by."""
+    h = hashlib.sha1()
+    for path in sorted(Path(sim.__file__).parent.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def default_cache_dir() -> Path:
@@ -104,7 +120,12 @@ def _cache_key(options: SimOptions, walk_config: WalkConfig) -> str:
     opts = asdict(options)
     if options.fps is not None and options.walk in ("route", "reverse"):
         opts["frames"] = None  # frame k is at k / fps whatever the frame cap
-    doc = {"v": CACHE_VERSION, "options": opts, "walk": asdict(walk_config)}
+    doc = {
+        "v": CACHE_VERSION,
+        "sim": simulator_digest(),
+        "options": opts,
+        "walk": asdict(walk_config),
+    }
     return hashlib.sha1(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -55,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.eval.frames import CACHE_VERSION, default_cache_dir
+from pipeline.eval.frames import CACHE_VERSION, default_cache_dir, simulator_digest
 
 #: the cameras, in the tables' order
 CAMERAS = ("helmet-640", "helmet-1280", "mei-615", "helmet-tilt15")
@@ -213,6 +213,7 @@ def render_walk(
     if cfg.cache_dir is not None:
         key = {
             "v": CACHE_VERSION,
+            "sim": simulator_digest(),
             "building": cfg.building,
             "seed": seed,
             "visit": visit,

@@ -12,8 +12,9 @@ import pytest
 
 from device.cli import main
 from hal.calibration import MirrorRing, load_calibration, save_calibration
-from pipeline.kernels.layout import _boundary_lines, _quadrant_scores
-from pipeline.kernels.layout_shapes import (
+from pipeline.kernels.layout import (
+    _boundary_lines,
+    _quadrant_scores,
     _support,
     polygon_consistency,
     step_gains,

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from sim import kernels as kern
-from sim.constants import KIND_ELEV_DOOR, KIND_SHAFT, SHAPE_BOX, SHAPE_CYLINDER
 from sim.generate import generate_building
 from sim.geometry import CELL, EYE_HEIGHT
+from sim.kernels import KIND_ELEV_DOOR, KIND_SHAFT, SHAPE_BOX, SHAPE_CYLINDER
 from sim.people import PARTS
 from sim.render import Renderer
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.constants import SHAPE_BOX
 from sim.generate import generate_building
 from sim.geometry import CELL, EYE_HEIGHT
+from sim.kernels import SHAPE_BOX
 from sim.people import BOUND_R, CAMERA_CLEAR, PARTS, WALK_LANE, People, _parts
 from sim.render import Renderer, _clutter_array
 from sim.session import default_calibration
