@@ -1,12 +1,13 @@
 """Every cached numba kernel compiles only from its own file, so that numba's cache, which is
 stamped per source file, never loads a kernel built from another file's old code.
 
-numba documents the limit (its caching notes: the cache is not invalidated by changes in
-symbols defined in another file): a kernel that calls a function or reads a constant of another file keeps them as they were when it
-was compiled, and its cache entry still loads after that file changed (a ``git pull`` on the
-helmet, under the service's persistent ``NUMBA_CACHE_DIR``). The check reads each kernel's
-bytecode: every global it loads must be bound in the kernel's own file (defined there, or
-imported from outside the project: numpy, math), and a kernel it calls must be defined there.
+numba documents the limit (its caching notes: the cache is not invalidated by changes in symbols
+defined in another file): a kernel that calls a function or reads a constant of another file
+keeps them as they were when it was compiled, and its cache entry still loads after that file
+changed (a ``git pull`` on the helmet, under the service's persistent ``NUMBA_CACHE_DIR``). The
+check reads each kernel's bytecode: every global it loads must be bound in the kernel's own file
+(defined there, or imported from outside the project: numpy, math), and a kernel it calls must
+be defined there.
 """
 
 from __future__ import annotations
