@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -102,6 +103,22 @@ def test_render_walk_caches_frames(tmp_path):
     other = render_walk("rotation", SimOptions(**{**opts.__dict__, "visit": 1}), cache_dir=tmp_path)
     assert len(list(tmp_path.rglob("*.png"))) == 6
     assert not np.array_equal(other.images, first.images)
+
+
+def test_frames_cached_by_another_simulator_are_not_read_back(tmp_path, monkeypatch):
+    from pipeline.eval import frames
+
+    opts = SimOptions(building=1, walk="rotation", frames=2, size=(64, 48))
+    first = render_walk("rotation", opts, cache_dir=tmp_path)
+    # the cached frames overwritten: read back while the simulator's sources are the same
+    for path in tmp_path.rglob("*.png"):
+        cv2.imwrite(str(path), np.zeros((48, 64), np.uint8))
+    assert not render_walk("rotation", opts, cache_dir=tmp_path).images.any()
+    # another simulator (its sources changed since): rendered again, into another folder
+    monkeypatch.setattr(frames, "simulator_digest", lambda: "another")
+    again = render_walk("rotation", opts, cache_dir=tmp_path)
+    np.testing.assert_array_equal(again.images, first.images)
+    assert len({p.parent for p in tmp_path.rglob("*.png")}) == 2
 
 
 def test_config_checks():
