@@ -197,6 +197,7 @@ NG = 16
 #: arithmetic, it tests them explicitly)
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
+#: marker for "solid" (floor) / "open" (floor below the band): larger than any coordinate
 BIG = 1.0e6
 INF = np.inf
 
