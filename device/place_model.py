@@ -110,10 +110,16 @@ def model_key(calibration: Any, place: PlaceConfig) -> str:
     recipe = (calibration.fingerprint(), TRAIN_BUILDINGS, TRAIN_FRAMES, DESCRIPTOR)
     h.update(repr(recipe).encode())
     h.update(json.dumps(place.model_settings(), sort_keys=True).encode())
-    for path in source_files():
+    hash_sources(h)
+    return h.hexdigest()[:16]
+
+
+def hash_sources(h: Any, evaluations: bool = False) -> None:
+    """Feed the hash ``h`` (a :mod:`hashlib` object) each of :func:`source_files`'s
+    (``evaluations``) names and contents: what a cache made by these sources is keyed by."""
+    for path in source_files(evaluations):
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    return h.hexdigest()[:16]
 
 
 def default_model_path(calibration: Any, place: PlaceConfig, folder: Path | None = None) -> Path:

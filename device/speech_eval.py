@@ -311,12 +311,10 @@ def _labels_digest() -> str:
     """12 hex digits of the sources the cached labels are made by: the simulator's renders, the
     LIS and the 1-NN of the pipeline and its evaluations (labels kept from other code are made
     again, not read)."""
-    from device.place_model import source_files
+    from device.place_model import hash_sources
 
     h = hashlib.sha256()
-    for path in source_files(evaluations=True):
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
+    hash_sources(h, evaluations=True)
     return h.hexdigest()[:12]
 
 
