@@ -63,6 +63,9 @@ helmet's front end gives the place stage its IMU's gravity.
   brightened variants (centre error in % of the image width, target 2 %), the photographs
   refused, the worst mirror's score over the best photograph's (target 1.5).
 
+A camera noisier than the panoramas (``--noise SIGMA``, :attr:`RealEvalConfig.noise`) adds its
+Gaussian sensor noise to every frame rendered, each frame its own draw.
+
 Beside them, the simulator's figure of the same measure from an existing eval, with its command
 (:func:`simulator_figures`: the rotation sweep, the rooms' layout, one place model across
 cameras, the two sizes; ``--quick`` leaves them out).
@@ -515,6 +518,11 @@ class RealEvalConfig:
     ring, ring_quick
         Measure the mirror ring on the real mirror images (:mod:`pipeline.eval.ring`), its
         quick form.
+    noise
+        Gaussian sensor noise added to every frame rendered (the rooms, their turns; sigma, grey
+        levels; 0: the panoramas' own), each frame its own draw (:func:`sensor_noise`), and the
+        static camera's per-frame noise when above :data:`STATIC_NOISE`: a camera noisier than
+        the panoramas' (a small sensor indoors).
     """
 
     data_dir: Path
@@ -525,6 +533,11 @@ class RealEvalConfig:
     stability_views: tuple[str, ...] = VIEW_NAMES
     ring: bool = True
     ring_quick: bool = False
+    noise: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.noise) and self.noise >= 0):
+            raise ValueError(f"sensor noise: expected >= 0 grey levels, got {self.noise}")
 
     @classmethod
     def quick(cls, data_dir: Path) -> RealEvalConfig:
@@ -828,21 +841,28 @@ def shared_place(views: list[View]):
 STATIC_FRAMES = 10
 STATIC_NOISE = 2.0
 STATIC_SEED = 7
+#: the seed of the sensor noise of every other frame (:attr:`RealEvalConfig.noise`)
+NOISE_SEED = 11
 STATIC_PERIOD_NS = 100_000_000
 #: the stability target (issue 17 item 2): width and length within this of their median
 STABLE_REL = 0.05
 
 
+def sensor_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """(H, W) uint8: ``image`` plus Gaussian sensor noise of ``sigma`` grey levels (a draw of
+    ``rng``), rounded and clipped; ``image`` itself when ``sigma`` is 0."""
+    if sigma == 0:
+        return image
+    b = np.asarray(image, dtype=np.float64)
+    return np.clip(np.rint(b + rng.normal(0.0, sigma, b.shape)), 0, 255).astype(np.uint8)
+
+
 def static_frames(base: np.ndarray, n: int = STATIC_FRAMES, noise: float = STATIC_NOISE,
                   seed: int = STATIC_SEED) -> list[np.ndarray]:  # fmt: skip
     """``n`` (H, W) uint8 frames of a camera that does not move: ``base`` plus each frame's own
-    Gaussian sensor noise (``noise`` grey levels), rounded and clipped."""
+    Gaussian sensor noise (``noise`` grey levels, :func:`sensor_noise`)."""
     rng = np.random.default_rng(seed)
-    b = np.asarray(base, dtype=np.float64)
-    return [
-        np.clip(np.rint(b + rng.normal(0.0, noise, b.shape)), 0, 255).astype(np.uint8)
-        for _ in range(n)
-    ]
+    return [sensor_noise(base, noise, rng) for _ in range(n)]
 
 
 def _holds(sizes: list) -> tuple[bool, float | None]:
@@ -1115,7 +1135,12 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
     for view in views:
         say(f"{view.name}: rendering and describing {len(rooms)} rooms")
         table, describers = _describers(view, place)
-        frames = [render(panos[r.name], table.bearings, view.rotation()) for r in rooms]
+        # each calibration's own draws of the noise, the same whatever else the run has
+        rng = np.random.default_rng([NOISE_SEED, VIEW_NAMES.index(view.name)])
+        frames = [
+            sensor_noise(render(panos[r.name], table.bearings, view.rotation()), cfg.noise, rng)
+            for r in rooms
+        ]
         down = view.down()
         made[view.name] = describers
         descs = {
@@ -1125,6 +1150,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
         for i, r in enumerate(rooms):
             for turn in cfg.turns_deg:
                 im = render(panos[r.name], table.bearings, view.rotation(turn_deg=turn))
+                im = sensor_noise(im, cfg.noise, rng)
                 for n, d in describers.items():
                     turned[n].setdefault(i, []).append(d.describe(im, view.down(turn_deg=turn)))
         rotation = {
@@ -1142,7 +1168,8 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
         stability = None
         if view.name in cfg.stability_views:
             say(f"{view.name}: {STATIC_FRAMES} frames of a static camera per room")
-            stability = static_stability(view, rooms, panos, lis_model, place)
+            noise = max(STATIC_NOISE, cfg.noise)
+            stability = static_stability(view, rooms, panos, lis_model, place, noise=noise)
         values[view.name] = descs
         best = min(rotation["gist"]["ratio"], rotation["omnigist"]["ratio"])
         per_view[view.name] = {
@@ -1168,6 +1195,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
     report = {
         "rooms": [{"pano": r.name, "room": r.room, "label": r.label} for r in rooms],
         "turns_deg": list(cfg.turns_deg),
+        "noise_grey": cfg.noise,
         "views": per_view,
         "lis_band_deg": list(place.lis.elevation_deg) if place.lis.elevation_deg else None,
         "place_agreement": agreement,
@@ -1264,7 +1292,8 @@ def format_tables(report: dict) -> str:
     lines = [
         f"Real rooms: {len(report['rooms'])} panoramas (ZInD, LGT-Net), turns "
         f"{report['turns_deg'][0]}..{report['turns_deg'][-1]} deg "
-        f"({len(report['turns_deg'])}), {report['seconds']:.0f} s",
+        f"({len(report['turns_deg'])}), sensor noise {report['noise_grey']:g} grey levels, "
+        f"{report['seconds']:.0f} s",
         "",
         "Rotation ratio (median distance to itself turned / median between rooms; lower is "
         "better; target LIS <= 0.5 x the better baseline; lost: turned frames farther than the "

@@ -304,7 +304,7 @@ def test_quick_run_through_the_command(shared_data, capsys, tmp_path):
     doc = json.loads(capsys.readouterr().out)
     assert len(doc["rooms"]) == 3 and len({r["room"] for r in doc["rooms"]}) == 3
     assert set(doc["views"]) == {"helmet-640", "helmet-1280", "mei-1230"}
-    assert doc["simulator"] is None
+    assert doc["simulator"] is None and doc["noise_grey"] == 0
     for v in doc["views"].values():
         rot = v["rotation"]
         for name in ("lis", "gist", "omnigist"):
@@ -384,6 +384,29 @@ def test_static_frames_are_the_render_with_their_own_noise():
     assert not np.array_equal(frames[0], frames[1])
     again = real.static_frames(base, 4, noise=2.0, seed=3)
     assert all(np.array_equal(a, b) for a, b in zip(frames, again, strict=True))
+
+
+def test_sensor_noise_is_a_draw_of_sigma_rounded_and_clipped():
+    base = np.tile(np.array([0, 100, 255], np.uint8), (200, 100))
+    assert real.sensor_noise(base, 0.0, np.random.default_rng(1)) is base
+    noisy = real.sensor_noise(base, 4.0, np.random.default_rng(1)).astype(float)
+    mid = noisy[:, 1::3]
+    assert abs(mid.mean() - 100) < 0.2 and 3.8 < mid.std() < 4.2
+    assert noisy.min() == 0 and noisy.max() == 255 and np.all(noisy == np.rint(noisy))
+    assert noisy[:, 0::3].mean() > 1  # clipped above 0: its mean rises
+    again = real.sensor_noise(base, 4.0, np.random.default_rng(1))
+    assert np.array_equal(noisy, again)
+
+
+@pytest.mark.parametrize("sigma", [-1.0, float("nan"), float("inf")])
+def test_a_bad_sensor_noise_is_one_line(sigma, shared_data, capsys):
+    from device.cli import main
+
+    with pytest.raises(ValueError, match="sensor noise: expected >= 0 grey levels"):
+        real.RealEvalConfig(shared_data, noise=sigma)
+    assert main(["eval", "real", "--quick", "--noise", str(sigma), "--data", str(shared_data)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sensor noise: expected >= 0 grey levels" in err[0]
 
 
 @pytest.mark.xfail(

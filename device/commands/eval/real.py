@@ -1,7 +1,7 @@
 """``omnihelm eval real``: the shared real panoramas seen through helmet calibrations.
 
     omnihelm eval real [--json] [--plots DIR] [--quick] [--calibrations NAME ...]
-                       [--no-simulator] [--data DIR]
+                       [--no-simulator] [--noise SIGMA] [--data DIR]
 
 The real panoramas of ``../shared/data/panoramas`` (17 of ZInD's, 13 rooms, and LGT-Net's 2: a
 bathroom and a hotel room) rendered through the simulated helmet's calibration (640x480 and
@@ -16,7 +16,9 @@ mirror ring on the real mirror images, cut and brightened, against the photograp
 simulator's figures of the same measures (the eval that gives them is named). Each figure with its
 target, "not reached" where not. ``--quick``: 3 rooms, the helmet at both sizes and the real
 mirror, 5 turns, the static camera through the helmet, the ring's quick form, no simulator figures.
-``--plots DIR`` writes the rotation distances as PNG (needs matplotlib).
+``--plots DIR`` writes the rotation distances as PNG (needs matplotlib). ``--noise SIGMA``: a
+camera noisier than the panoramas, Gaussian sensor noise of SIGMA grey levels on every frame
+(each its own draw; the static camera's when above its own 2).
 Computation: :mod:`pipeline.eval.real`.
 """
 
@@ -50,6 +52,13 @@ def register(subparsers) -> None:
         help="leave out the simulator's figures (they run its evals: minutes)",
     )
     p.add_argument(
+        "--noise",
+        metavar="SIGMA",
+        type=float,
+        default=0.0,
+        help="sensor noise on every frame, Gaussian sigma in grey levels (default 0)",
+    )
+    p.add_argument(
         "--data",
         metavar="DIR",
         type=Path,
@@ -79,6 +88,8 @@ def run(args) -> int:
         cfg = replace(cfg, views=tuple(args.calibrations))
     if args.no_simulator:
         cfg = replace(cfg, simulator=False)
+    if args.noise:
+        cfg = replace(cfg, noise=args.noise)  # checked by the config
     report = real.run(cfg, progress=lambda msg: print(f"eval real: {msg}", file=sys.stderr))
     if args.plots is not None:
         report["plots"] = [str(p) for p in real.write_plots(report, args.plots)]
