@@ -64,7 +64,9 @@ helmet's front end gives the place stage its IMU's gravity.
   refused, the worst mirror's score over the best photograph's (target 1.5).
 
 A camera noisier than the panoramas (``--noise SIGMA``, :attr:`RealEvalConfig.noise`) adds its
-Gaussian sensor noise to every frame rendered, each frame its own draw.
+Gaussian sensor noise to every frame rendered, each frame its own draw; a head turning during the
+exposure (``--yaw-blur DEG``, :attr:`RealEvalConfig.yaw_blur_deg`) blurs each of them
+(:func:`yaw_blurred`); the static camera's frames stay sharp (it does not move).
 
 Beside them, the simulator's figure of the same measure from an existing eval, with its command
 (:func:`simulator_figures`: the rotation sweep, the rooms' layout, one place model across
@@ -476,6 +478,25 @@ def render(panorama: np.ndarray, bearings: np.ndarray, R_wc: np.ndarray) -> np.n
     return equirect_lookup(panorama, bearings @ np.asarray(R_wc, dtype=np.float64).T)
 
 
+def yaw_blurred(panorama: np.ndarray, blur_deg: float) -> np.ndarray:
+    """(H, W) uint8: the panorama seen by a head yawing by ``blur_deg`` about the vertical
+    during the exposure: its mean over that turn, a box along the longitude (the columns,
+    wrapping), sampled at most a column apart and interpolated between columns. Exact for a
+    yaw about the viewpoint whatever the head's pitch; taken on the panorama's encoded grey
+    levels (not linear light). ``panorama`` itself when ``blur_deg`` is 0."""
+    if blur_deg == 0:
+        return panorama
+    img = np.asarray(panorama, dtype=np.float64)
+    width = blur_deg / 360.0 * img.shape[1]  # columns
+    acc = np.zeros_like(img)
+    shifts = np.linspace(-width / 2, width / 2, math.ceil(width) + 1)
+    for s in shifts:
+        lo = math.floor(s)
+        f = s - lo
+        acc += (1 - f) * np.roll(img, lo, axis=1) + f * np.roll(img, lo + 1, axis=1)
+    return np.rint(acc / len(shifts)).astype(np.uint8)
+
+
 def imu_at_rest(calibration, R_wc: np.ndarray, t_ns: int) -> list:
     """The accelerometer samples of a head at rest before ``t_ns`` (``IMU_SPAN_S`` at
     ``IMU_RATE_HZ``): the specific force of gravity in the IMU frame, no gyro; [] without IMU
@@ -518,6 +539,10 @@ class RealEvalConfig:
     ring, ring_quick
         Measure the mirror ring on the real mirror images (:mod:`pipeline.eval.ring`), its
         quick form.
+    yaw_blur_deg
+        The head's yaw during each exposure, degrees: every frame rendered (the rooms, their
+        turns) blurred by it (:func:`yaw_blurred`); the static camera does not move, its
+        frames stay sharp.
     noise
         Gaussian sensor noise added to every frame rendered (the rooms, their turns; sigma, grey
         levels; 0: the panoramas' own), each frame its own draw (:func:`sensor_noise`), and the
@@ -533,11 +558,17 @@ class RealEvalConfig:
     stability_views: tuple[str, ...] = VIEW_NAMES
     ring: bool = True
     ring_quick: bool = False
+    yaw_blur_deg: float = 0.0
     noise: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.noise) and self.noise >= 0):
             raise ValueError(f"sensor noise: expected >= 0 grey levels, got {self.noise}")
+        if not (math.isfinite(self.yaw_blur_deg) and 0 <= self.yaw_blur_deg <= 90):
+            raise ValueError(
+                f"yaw blur: expected 0..90 degrees turned during the exposure, "
+                f"got {self.yaw_blur_deg}"
+            )
 
     @classmethod
     def quick(cls, data_dir: Path) -> RealEvalConfig:
@@ -1131,6 +1162,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
     views = calibrations(cfg.data_dir, tuple(cfg.views))
     place = shared_place(views)
     panos = {r.name: r.image() for r in rooms}
+    seen = {name: yaw_blurred(p, cfg.yaw_blur_deg) for name, p in panos.items()}
     per_view, values, kept, labels, made = {}, {}, {}, {}, {}
     for view in views:
         say(f"{view.name}: rendering and describing {len(rooms)} rooms")
@@ -1138,7 +1170,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
         # each calibration's own draws of the noise, the same whatever else the run has
         rng = np.random.default_rng([NOISE_SEED, VIEW_NAMES.index(view.name)])
         frames = [
-            sensor_noise(render(panos[r.name], table.bearings, view.rotation()), cfg.noise, rng)
+            sensor_noise(render(seen[r.name], table.bearings, view.rotation()), cfg.noise, rng)
             for r in rooms
         ]
         down = view.down()
@@ -1149,7 +1181,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
         turned = {n: {} for n in describers}
         for i, r in enumerate(rooms):
             for turn in cfg.turns_deg:
-                im = render(panos[r.name], table.bearings, view.rotation(turn_deg=turn))
+                im = render(seen[r.name], table.bearings, view.rotation(turn_deg=turn))
                 im = sensor_noise(im, cfg.noise, rng)
                 for n, d in describers.items():
                     turned[n].setdefault(i, []).append(d.describe(im, view.down(turn_deg=turn)))
@@ -1196,6 +1228,7 @@ def run(cfg: RealEvalConfig, progress: Callable[[str], None] | None = None) -> d
         "rooms": [{"pano": r.name, "room": r.room, "label": r.label} for r in rooms],
         "turns_deg": list(cfg.turns_deg),
         "noise_grey": cfg.noise,
+        "yaw_blur_deg": cfg.yaw_blur_deg,
         "views": per_view,
         "lis_band_deg": list(place.lis.elevation_deg) if place.lis.elevation_deg else None,
         "place_agreement": agreement,
@@ -1293,7 +1326,7 @@ def format_tables(report: dict) -> str:
         f"Real rooms: {len(report['rooms'])} panoramas (ZInD, LGT-Net), turns "
         f"{report['turns_deg'][0]}..{report['turns_deg'][-1]} deg "
         f"({len(report['turns_deg'])}), sensor noise {report['noise_grey']:g} grey levels, "
-        f"{report['seconds']:.0f} s",
+        f"yaw blur {report['yaw_blur_deg']:g} deg, {report['seconds']:.0f} s",
         "",
         "Rotation ratio (median distance to itself turned / median between rooms; lower is "
         "better; target LIS <= 0.5 x the better baseline; lost: turned frames farther than the "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -398,15 +399,58 @@ def test_sensor_noise_is_a_draw_of_sigma_rounded_and_clipped():
     assert np.array_equal(noisy, again)
 
 
-@pytest.mark.parametrize("sigma", [-1.0, float("nan"), float("inf")])
-def test_a_bad_sensor_noise_is_one_line(sigma, shared_data, capsys):
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--noise", -1.0, "sensor noise: expected >= 0 grey levels"),
+        ("--noise", float("nan"), "sensor noise: expected >= 0 grey levels"),
+        ("--noise", float("inf"), "sensor noise: expected >= 0 grey levels"),
+        ("--yaw-blur", -2.0, "yaw blur: expected 0..90 degrees"),
+        ("--yaw-blur", 120.0, "yaw blur: expected 0..90 degrees"),
+        ("--yaw-blur", float("nan"), "yaw blur: expected 0..90 degrees"),
+    ],
+)
+def test_a_bad_noise_or_blur_is_one_line(flag, value, message, shared_data, capsys):
     from device.cli import main
 
-    with pytest.raises(ValueError, match="sensor noise: expected >= 0 grey levels"):
-        real.RealEvalConfig(shared_data, noise=sigma)
-    assert main(["eval", "real", "--quick", "--noise", str(sigma), "--data", str(shared_data)]) == 2
+    field = {"--noise": "noise", "--yaw-blur": "yaw_blur_deg"}[flag]
+    with pytest.raises(ValueError, match=message):
+        real.RealEvalConfig(shared_data, **{field: value})
+    assert main(["eval", "real", "--quick", flag, str(value), "--data", str(shared_data)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "sensor noise: expected >= 0 grey levels" in err[0]
+    assert len(err) == 1 and message in err[0]
+
+
+def test_yaw_blur_is_a_box_along_the_longitude_that_wraps():
+    pano = np.zeros((4, 360), np.uint8)
+    pano[:, 0] = 180  # one bright column at the seam
+    assert real.yaw_blurred(pano, 0.0) is pano
+    out = real.yaw_blurred(pano, 9.0).astype(float)  # 9 columns of a 360-column panorama
+    lit = np.flatnonzero(out[0])
+    # 10 samples 1 column apart over -4.5..4.5, the ends between two columns
+    assert set(lit) == {*range(355, 360), *range(6)}  # wrapped round the seam
+    assert out[0, 0] == 18 and out[0, 5] == out[0, 355] == 9
+    assert out[0].sum() == 180  # its light spread, not lost
+    assert np.array_equal(out[0], np.roll(out[0, ::-1], 1))  # symmetric about the column
+
+
+def test_yaw_blur_is_the_mean_of_the_frames_over_the_turn(rooms):
+    """Rendering the blurred panorama is the mean of sharp frames across the yaw (the upright
+    helmet: a yaw is a turn about the mirror's axis)."""
+    from pipeline.lines import BearingTable
+
+    view = real.calibrations(Path("."), ("helmet-640",))[0]
+    table = BearingTable.from_calibration(view.calibration)
+    pano = rooms[5].image()
+    blur = 2.0
+    turns = np.linspace(-blur / 2, blur / 2, 21)
+    mean = np.mean([real.render(pano, table.bearings, view.rotation(turn_deg=t)) for t in turns], 0)
+    blurred = real.render(real.yaw_blurred(pano, blur), table.bearings, view.rotation())
+    sharp = real.render(pano, table.bearings, view.rotation())
+    ok = table.valid
+    err = np.abs(blurred.astype(float) - mean)[ok]
+    assert np.median(err) <= 0.5 and np.percentile(err, 99) <= 3
+    assert np.abs(sharp.astype(float) - mean)[ok].mean() > 3 * err.mean()  # the blur is seen
 
 
 @pytest.mark.xfail(

@@ -1,7 +1,7 @@
 """``omnihelm eval real``: the shared real panoramas seen through helmet calibrations.
 
     omnihelm eval real [--json] [--plots DIR] [--quick] [--calibrations NAME ...]
-                       [--no-simulator] [--noise SIGMA] [--data DIR]
+                       [--no-simulator] [--noise SIGMA] [--yaw-blur DEG] [--data DIR]
 
 The real panoramas of ``../shared/data/panoramas`` (17 of ZInD's, 13 rooms, and LGT-Net's 2: a
 bathroom and a hotel room) rendered through the simulated helmet's calibration (640x480 and
@@ -18,7 +18,8 @@ target, "not reached" where not. ``--quick``: 3 rooms, the helmet at both sizes 
 mirror, 5 turns, the static camera through the helmet, the ring's quick form, no simulator figures.
 ``--plots DIR`` writes the rotation distances as PNG (needs matplotlib). ``--noise SIGMA``: a
 camera noisier than the panoramas, Gaussian sensor noise of SIGMA grey levels on every frame
-(each its own draw; the static camera's when above its own 2).
+(each its own draw; the static camera's when above its own 2). ``--yaw-blur DEG``: the head
+yawing by DEG during each exposure, every frame but the static camera's blurred by it.
 Computation: :mod:`pipeline.eval.real`.
 """
 
@@ -59,6 +60,13 @@ def register(subparsers) -> None:
         help="sensor noise on every frame, Gaussian sigma in grey levels (default 0)",
     )
     p.add_argument(
+        "--yaw-blur",
+        metavar="DEG",
+        type=float,
+        default=0.0,
+        help="the head's turn during each exposure, degrees: a motion blur (default 0)",
+    )
+    p.add_argument(
         "--data",
         metavar="DIR",
         type=Path,
@@ -90,6 +98,8 @@ def run(args) -> int:
         cfg = replace(cfg, simulator=False)
     if args.noise:
         cfg = replace(cfg, noise=args.noise)  # checked by the config
+    if args.yaw_blur:
+        cfg = replace(cfg, yaw_blur_deg=args.yaw_blur)
     report = real.run(cfg, progress=lambda msg: print(f"eval real: {msg}", file=sys.stderr))
     if args.plots is not None:
         report["plots"] = [str(p) for p in real.write_plots(report, args.plots)]
