@@ -259,7 +259,7 @@ class LayoutStage:
         if layout is None:
             return
         work.results["layout"] = layout
-        doc = layout.to_dict() | {"refined": not update.changed}
+        doc = layout.to_dict() | {"refined": self._shared.fe.layout_refined}
         doc.pop("boundary_px", None)  # pixels for drawing, not for listeners
         if layout.axes is not None:  # voice: the spoken clock directions need the floor's up
             doc["up_cam"] = [round(float(v), 6) for v in layout.axes[2]]

@@ -19,7 +19,8 @@ definition each:
   and on the later frames of that place their evidence gathered (the place stage's lines) and a
   refined layout of a window of them, moved into the frame by the odometry's pose, when it
   differs from the one given by more than the layout's resolution (and, from a window that
-  stood still, is at least as confident: :class:`pipeline.layout_fusion.RoomLayout`).
+  stood still, is at least as confident: :class:`pipeline.layout_fusion.RoomLayout`); frames
+  the head turned too fast for (:meth:`FrontEnd.blur_deg`, the gyro's) are left out of both.
 
 Per frame::
 
@@ -40,6 +41,7 @@ first. Nothing here starts a thread.
 from __future__ import annotations
 
 import collections
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -290,13 +292,15 @@ class PlaceUpdate:
 class LayoutStats:
     """The layout step's counts: frames seen, runs (announced changes) and their times (ms),
     refinements (fused box searches of a place's window, :class:`RoomLayout`), refined layouts
-    given, and the times of the frames that only gathered their evidence (ms)."""
+    given, frames not laid out for their motion blur (:meth:`FrontEnd.blur_deg`), and the times
+    of the frames that only gathered their evidence (ms)."""
 
     frames: int = 0
     runs: int = 0
     durations_ms: list[float] = field(default_factory=list)
     refinements: int = 0
     refined: int = 0
+    blurred: int = 0
     refine_ms: list[float] = field(default_factory=list)
     gather_ms: list[float] = field(default_factory=list)
 
@@ -486,6 +490,9 @@ class FrontEnd:
         self._before: str | None = None
         self._confirmation = Confirmation()
         self.room.reset()
+        self._change_due = False  # a place change not laid out yet (its frames blurred)
+        #: whether the last layout given was a window's refinement (else a place change's)
+        self.layout_refined = False
 
     def _gravity_estimator(self) -> GravityEstimator | None:
         """A fresh estimator on the IMU's mount and clock offset (None without the IMU)."""
@@ -502,6 +509,22 @@ class FrontEnd:
         self.reset_place()
         self.layout_stats = LayoutStats()
 
+    def blur_deg(self, fi: FrameInput) -> float | None:
+        """How far the image may have moved during the frame's exposure, degrees: the gyro's
+        fastest angular speed within ``[layout_fusion] exposure_s`` of the frame's time (every
+        bearing turns at most that fast; either side, whichever end of the exposure the
+        camera stamps; the nearest row when none is that near) times the exposure; None
+        without gyro rows (no IMU: unknown)."""
+        g = fi.gyro
+        if g is None or len(g) == 0:
+            return None
+        exposure = self.settings.layout_fusion.exposure_s
+        dt = np.abs(g[:, 0] - fi.t_ns)
+        near = dt <= exposure * 1e9
+        rows = g[near] if near.any() else g[[int(np.argmin(dt))]]
+        speed = float(np.max(np.linalg.norm(rows[:, 1:4], axis=1)))  # rad/s
+        return math.degrees(speed) * exposure
+
     def layout(
         self, fi: FrameInput, place: PlaceUpdate | None, pose: np.ndarray | None = None
     ) -> Layout | None:
@@ -510,14 +533,22 @@ class FrontEnd:
         refined layout of its window when one is given (:class:`RoomLayout`); else None.
         ``pose``: the frame's (4, 4) ``T_world_cam`` (:attr:`OdometryResult.pose`), which
         moves the window's frames into it; None or not finite: unknown, the frame is not
-        gathered (a camera known not to move passes ``np.eye(4)``)."""
+        gathered (a camera known not to move passes ``np.eye(4)``). A frame blurred beyond
+        ``[layout_fusion] max_blur_deg`` (:meth:`blur_deg`) is neither laid out nor gathered: a
+        place change is laid out on the first sharp frame after it (its layout is the change's:
+        :attr:`layout_refined` False)."""
         stats = self.layout_stats
         stats.frames += 1
         if pose is not None and not np.all(np.isfinite(pose)):
             pose = None  # the odometry lost its track: this frame cannot be moved
-        if place is None or not (
-            place.changed or (self.room.given is not None and pose is not None)
-        ):
+        if place is None:
+            return None
+        self._change_due = self._change_due or place.changed
+        if not (self._change_due or (self.room.given is not None and pose is not None)):
+            return None
+        blur = self.blur_deg(fi)
+        if blur is not None and blur > self.settings.layout_fusion.max_blur_deg:
+            stats.blurred += 1  # its edges smeared: the boxes of such frames are wrong
             return None
         t0 = self._clock()
         r = place.result
@@ -531,7 +562,8 @@ class FrontEnd:
             model=self.camera.kind,
             config=config,
         )
-        if place.changed:
+        if self._change_due:
+            self._change_due, self.layout_refined = False, False
             layout = self.room.change(evidence, r.lines, pose, config, self._clock)
             stats.durations_ms.append(1e3 * (self._clock() - t0))
             stats.runs += 1
@@ -545,6 +577,8 @@ class FrontEnd:
         else:
             stats.gather_ms.append(ms)
         stats.refined += layout is not None
+        if layout is not None:
+            self.layout_refined = True
         return layout
 
     def step(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0) -> FrameOutput:

@@ -91,11 +91,24 @@ class FusionConfig:
         A past frame is fused only when its layout axes, turned by the odometry, lie within this
         of the current frame's (up to the Manhattan directions' swaps), degrees (10): else the
         two frames' vanishing points disagree about the walls.
+    max_blur_deg, exposure_s
+        A frame is laid out (a place change's, or one joining the window) only when the image
+        moved at most ``max_blur_deg`` during its exposure: the gyro's fastest angular speed
+        near the frame's time times ``exposure_s``, the camera's longest exposure
+        (:meth:`pipeline.frontend.FrontEnd.blur_deg`). A place change whose frame is blurred is
+        laid out on the first sharp frame of the place. 1.26 deg: a box blur of that length
+        has the spread of the Gaussian the line detector blurs with anyway (``[lines]
+        canny_sigma`` 1 px at the working pixel angle 0.365 deg, times sqrt 12). 0.033 s: the
+        frame period at 30 frames/s, the longest exposure auto-exposure reaches indoors; 0:
+        never blurred. Measured on the real rooms blurred by a yaw (``omnihelm eval real
+        --yaw-blur``, ``docs/layout.md``).
     """
 
     window: int = tunable(5, ge=1)
     max_shift_m: float = tunable(0.5, ge=0)
     max_turn_deg: float = tunable(10.0, gt=0, lt=45)
+    max_blur_deg: float = tunable(1.26, gt=0)
+    exposure_s: float = tunable(0.033, ge=0)
 
     def __post_init__(self) -> None:
         check_ranges(self)

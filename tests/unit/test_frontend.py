@@ -160,6 +160,50 @@ def test_layout_runs_only_when_the_announced_place_changes():
     assert again.to_dict()["reason"] == out[k].layout.to_dict()["reason"]
 
 
+def _turning(t0_ns: int, n: int, rate: float, rate_hz=200):
+    """``n`` IMU samples at rest but for a turn of ``rate`` rad/s about the IMU's z (a yaw)."""
+    f = (0.0, 0.0, G0)
+    dt = int(1e9 / rate_hz)
+    return [ImuSample((0.0, 0.0, rate), f, t0_ns + i * dt) for i in range(n)]
+
+
+def test_a_place_change_blurred_by_a_turning_head_is_laid_out_on_its_first_sharp_frame():
+    """The gyro's speed times the exposure is the blur: a change's frame turned at 2 rad/s
+    (3.8 deg in 33 ms) is not laid out, nor gathered, the first frame under 1.26 deg is, as
+    the change's; with no exposure nothing waits."""
+    from pipeline.layout_fusion import FusionConfig
+
+    c = omni()
+    a, b = _boxes(1, 200), _boxes(2, 120)
+    model = _place_model(c, [a, b], ["room", "corridor"])
+    images = [a] * 10 + [b] * 30
+    times = [1_000_000_000 + k * 100_000_000 for k in range(len(images))]
+    rates = [0.0] * 40
+    first = FrontEnd(c, SETTINGS, model)
+    changes = [
+        k
+        for k, t in enumerate(times)
+        if first.step(images[k], t, _turning(t - 95_000_000, 20, 0.0), k).place.changed
+    ]
+    assert changes[0] == 0 and len(changes) >= 2
+    k = changes[1]  # the corridor's change: the head turns on it and the two frames after
+    rates[k : k + 3] = [2.0, 2.0, 0.6]  # 0.6 rad/s: 1.13 deg, sharp enough
+    for exposure, wait in ((0.033, 2), (0.0, 0)):
+        settings = replace(SETTINGS, layout_fusion=FusionConfig(exposure_s=exposure))
+        fe = FrontEnd(c, settings, model)
+        out = []
+        for j, (img, t) in enumerate(zip(images, times, strict=True)):
+            o = fe.step(img, t, _turning(t - 95_000_000, 20, rates[j]), j)
+            out.append((o, fe.layout_refined))
+        assert out[k][0].place.changed
+        laid = [j for j, (o, _) in enumerate(out) if o.layout is not None]
+        assert k + wait in laid and not set(range(k, k + wait)) & set(laid)
+        assert out[k + wait][1] is False  # the change's layout, not a refinement
+        assert fe.blur_deg(out[k][0].input) == pytest.approx(np.degrees(2.0) * exposure)
+        assert fe.layout_stats.blurred == wait
+        assert fe.layout_stats.runs == len(changes)
+
+
 def test_a_place_model_of_another_calibration_is_refused_unless_they_share_enough_band():
     from pipeline.place import ModelError
 
