@@ -19,8 +19,9 @@ definition each:
   and on the later frames of that place their evidence gathered (the place stage's lines) and a
   refined layout of a window of them, moved into the frame by the odometry's pose, when it
   differs from the one given by more than the layout's resolution (and, from a window that
-  stood still, is at least as confident: :class:`pipeline.layout_fusion.RoomLayout`); frames
-  the head turned too fast for (:meth:`FrontEnd.blur_deg`, the gyro's) are left out of both.
+  stood still, is at least as confident: :class:`pipeline.layout_fusion.RoomLayout`); a change
+  on a frame the head turned too fast for (:meth:`FrontEnd.blur_deg`, the gyro's) is laid out
+  on the first sharp frame after it.
 
 Per frame::
 
@@ -292,8 +293,8 @@ class PlaceUpdate:
 class LayoutStats:
     """The layout step's counts: frames seen, runs (announced changes) and their times (ms),
     refinements (fused box searches of a place's window, :class:`RoomLayout`), refined layouts
-    given, frames not laid out for their motion blur (:meth:`FrontEnd.blur_deg`), and the times
-    of the frames that only gathered their evidence (ms)."""
+    given, frames a place change waited on for their motion blur (:meth:`FrontEnd.blur_deg`),
+    and the times of the frames that only gathered their evidence (ms)."""
 
     frames: int = 0
     runs: int = 0
@@ -533,10 +534,10 @@ class FrontEnd:
         refined layout of its window when one is given (:class:`RoomLayout`); else None.
         ``pose``: the frame's (4, 4) ``T_world_cam`` (:attr:`OdometryResult.pose`), which
         moves the window's frames into it; None or not finite: unknown, the frame is not
-        gathered (a camera known not to move passes ``np.eye(4)``). A frame blurred beyond
-        ``[layout_fusion] max_blur_deg`` (:meth:`blur_deg`) is neither laid out nor gathered: a
-        place change is laid out on the first sharp frame after it (its layout is the change's:
-        :attr:`layout_refined` False)."""
+        gathered (a camera known not to move passes ``np.eye(4)``). A place change on a frame
+        blurred beyond ``[layout_fusion] max_blur_deg`` (:meth:`blur_deg`) is laid out on the
+        first sharp frame after it (its layout is the change's: :attr:`layout_refined` False);
+        the window gathers every frame."""
         stats = self.layout_stats
         stats.frames += 1
         if pose is not None and not np.all(np.isfinite(pose)):
@@ -546,10 +547,11 @@ class FrontEnd:
         self._change_due = self._change_due or place.changed
         if not (self._change_due or (self.room.given is not None and pose is not None)):
             return None
-        blur = self.blur_deg(fi)
-        if blur is not None and blur > self.settings.layout_fusion.max_blur_deg:
-            stats.blurred += 1  # its edges smeared: the boxes of such frames are wrong
-            return None
+        if self._change_due:  # the wearer hears the change's one-frame layout: a sharp frame's
+            blur = self.blur_deg(fi)
+            if blur is not None and blur > self.settings.layout_fusion.max_blur_deg:
+                stats.blurred += 1  # its boundaries smeared: the box of it alone may be wrong
+                return None
         t0 = self._clock()
         r = place.result
         config = self.settings.layout

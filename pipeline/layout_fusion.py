@@ -92,16 +92,18 @@ class FusionConfig:
         of the current frame's (up to the Manhattan directions' swaps), degrees (10): else the
         two frames' vanishing points disagree about the walls.
     max_blur_deg, exposure_s
-        A frame is laid out (a place change's, or one joining the window) only when the image
-        moved at most ``max_blur_deg`` during its exposure: the gyro's fastest angular speed
-        near the frame's time times ``exposure_s``, the camera's longest exposure
-        (:meth:`pipeline.frontend.FrontEnd.blur_deg`). A place change whose frame is blurred is
-        laid out on the first sharp frame of the place. 1.26 deg: a box blur of that length
-        has the spread of the Gaussian the line detector blurs with anyway (``[lines]
-        canny_sigma`` 1 px at the working pixel angle 0.365 deg, times sqrt 12). 0.033 s: the
-        frame period at 30 frames/s, the longest exposure auto-exposure reaches indoors; 0:
-        never blurred. Measured on the real rooms blurred by a yaw (``omnihelm eval real
-        --yaw-blur``, ``docs/layout.md``).
+        A place change is laid out on a frame whose image moved at most ``max_blur_deg``
+        during its exposure: the gyro's fastest angular speed near the frame's time times
+        ``exposure_s``, the camera's longest exposure
+        (:meth:`pipeline.frontend.FrontEnd.blur_deg`); a change whose frame is blurred is laid
+        out on the first sharp frame of the place (its one-frame layout is what the wearer
+        hears with the word). The window's frames are fused whatever their blur (several
+        frames outweigh one smeared). 1.26 deg: a box blur of that length has the spread of
+        the Gaussian the line detector blurs with anyway (``[lines] canny_sigma`` 1 px at the
+        working pixel angle 0.365 deg, times sqrt 12). 0.033 s: the frame period at 30
+        frames/s, the longest exposure auto-exposure reaches indoors; 0: never blurred.
+        Measured on the real rooms blurred by a yaw (``omnihelm eval real --yaw-blur``) and on
+        the simulator's walks (``docs/layout.md``).
     """
 
     window: int = tunable(5, ge=1)

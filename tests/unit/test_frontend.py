@@ -169,8 +169,8 @@ def _turning(t0_ns: int, n: int, rate: float, rate_hz=200):
 
 def test_a_place_change_blurred_by_a_turning_head_is_laid_out_on_its_first_sharp_frame():
     """The gyro's speed times the exposure is the blur: a change's frame turned at 2 rad/s
-    (3.8 deg in 33 ms) is not laid out, nor gathered, the first frame under 1.26 deg is, as
-    the change's; with no exposure nothing waits."""
+    (3.8 deg in 33 ms) is not laid out, the first frame under 1.26 deg is, as the change's;
+    with no exposure nothing waits."""
     from pipeline.layout_fusion import FusionConfig
 
     c = omni()
