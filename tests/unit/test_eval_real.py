@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -434,12 +433,12 @@ def test_yaw_blur_is_a_box_along_the_longitude_that_wraps():
     assert np.array_equal(out[0], np.roll(out[0, ::-1], 1))  # symmetric about the column
 
 
-def test_yaw_blur_is_the_mean_of_the_frames_over_the_turn(rooms):
+def test_yaw_blur_is_the_mean_of_the_frames_over_the_turn(rooms, shared_data):
     """Rendering the blurred panorama is the mean of sharp frames across the yaw (the upright
     helmet: a yaw is a turn about the mirror's axis)."""
     from pipeline.lines import BearingTable
 
-    view = real.calibrations(Path("."), ("helmet-640",))[0]
+    view = real.calibrations(shared_data, ("helmet-640",))[0]
     table = BearingTable.from_calibration(view.calibration)
     pano = rooms[5].image()
     blur = 2.0

@@ -26,11 +26,15 @@ from pipeline.settings import StageSettings
 R_CI = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-def _still(t0_ns: int, n: int, up_imu=(0.0, 0.0, 1.0), extra=(0.0, 0.0, 0.0), rate_hz=200):
-    """``n`` IMU samples at rest (specific force g along ``up_imu``) plus ``extra`` m/s^2."""
+def _still(
+    t0_ns: int, n: int, up_imu=(0.0, 0.0, 1.0), extra=(0.0, 0.0, 0.0), rate_hz=200,
+    gyro=(0.01, 0.0, 0.0),
+):  # fmt: skip
+    """``n`` IMU samples at rest (specific force g along ``up_imu``) plus ``extra`` m/s^2, the
+    gyro reading ``gyro`` rad/s."""
     f = G0 * np.asarray(up_imu, float) / np.linalg.norm(up_imu) + np.asarray(extra, float)
     dt = int(1e9 / rate_hz)
-    return [ImuSample((0.01, 0.0, 0.0), tuple(f), t0_ns + i * dt) for i in range(n)]
+    return [ImuSample(tuple(gyro), tuple(f), t0_ns + i * dt) for i in range(n)]
 
 
 def omni(w=160, h=120, xi=0.9, imu=True) -> Calibration:
@@ -160,13 +164,6 @@ def test_layout_runs_only_when_the_announced_place_changes():
     assert again.to_dict()["reason"] == out[k].layout.to_dict()["reason"]
 
 
-def _turning(t0_ns: int, n: int, rate: float, rate_hz=200):
-    """``n`` IMU samples at rest but for a turn of ``rate`` rad/s about the IMU's z (a yaw)."""
-    f = (0.0, 0.0, G0)
-    dt = int(1e9 / rate_hz)
-    return [ImuSample((0.0, 0.0, rate), f, t0_ns + i * dt) for i in range(n)]
-
-
 def test_a_place_change_blurred_by_a_turning_head_is_laid_out_on_its_first_sharp_frame():
     """The gyro's speed times the exposure is the blur: a change's frame turned at 2 rad/s
     (3.8 deg in 33 ms) is not laid out, the first frame under 1.26 deg is, as the change's;
@@ -183,7 +180,7 @@ def test_a_place_change_blurred_by_a_turning_head_is_laid_out_on_its_first_sharp
     changes = [
         k
         for k, t in enumerate(times)
-        if first.step(images[k], t, _turning(t - 95_000_000, 20, 0.0), k).place.changed
+        if first.step(images[k], t, _still(t - 95_000_000, 20, gyro=(0, 0, 0)), k).place.changed
     ]
     assert changes[0] == 0 and len(changes) >= 2
     k = changes[1]  # the corridor's change: the head turns on it and the two frames after
@@ -193,7 +190,7 @@ def test_a_place_change_blurred_by_a_turning_head_is_laid_out_on_its_first_sharp
         fe = FrontEnd(c, settings, model)
         out = []
         for j, (img, t) in enumerate(zip(images, times, strict=True)):
-            o = fe.step(img, t, _turning(t - 95_000_000, 20, rates[j]), j)
+            o = fe.step(img, t, _still(t - 95_000_000, 20, gyro=(0, 0, rates[j])), j)
             out.append((o, fe.layout_refined))
         assert out[k][0].place.changed
         laid = [j for j, (o, _) in enumerate(out) if o.layout is not None]
