@@ -59,7 +59,7 @@ class _Shared:
         with self._lock:
             if work.input is None:
                 f = work.frame
-                work.input = self.fe.prepare(f.image, work.t_ns, work.imu, int(f.seq))
+                work.input = self.fe.prepare(f.image, work.t_ns, work.imu, int(f.seq), f.exposure_s)
             return work.input
 
 

@@ -28,12 +28,17 @@ class Frame:
         Device time of the frame, ns, or None: the middle of the exposure on DepthAI boards
         (``CameraExposureOffset.MIDDLE``), the driver's buffer timestamp on V4L2 (start or end of
         the frame, by driver), the recorded time for files and the simulator.
+    exposure_s
+        How long the frame was exposed, s, or None when the source does not say: DepthAI's
+        ``getExposureTime()``, the simulator's option, what a session recorded; V4L2 reports
+        none (UVC cameras do not stamp a frame's exposure).
     """
 
     image: np.ndarray
     seq: int
     t_host_ns: int
     t_device_ns: int | None = None
+    exposure_s: float | None = None
 
     @property
     def size(self) -> tuple[int, int]:

@@ -246,6 +246,8 @@ class FrameInput:
         since the previous frame, or None (no IMU extrinsics).
     gravity
         The frame's :class:`Gravity`, or None (no IMU, or the head was accelerating).
+    exposure_s
+        Its exposure, s, as the camera reported it (``hal.types.Frame.exposure_s``), or None.
     """
 
     image: np.ndarray
@@ -253,6 +255,7 @@ class FrameInput:
     seq: int = 0
     gyro: np.ndarray | None = None
     gravity: Gravity | None = None
+    exposure_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -436,10 +439,18 @@ class FrontEnd:
             raise ValueError(f"stage {stage!r}: expected one of {', '.join(STAGES)}")
 
     # ------------------------------------------------------------------- per frame
-    def prepare(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0) -> FrameInput:
+    def prepare(
+        self,
+        image: np.ndarray,
+        t_ns: int,
+        imu: Sequence = (),
+        seq: int = 0,
+        exposure_s: float | None = None,
+    ) -> FrameInput:
         """The frame's :class:`FrameInput`: its IMU samples (``hal.types.ImuSample``, those since
         the previous frame) buffered, its gravity and gyro rows, their stamps moved onto the
-        camera's time (less ``[imu] time_offset_s``). Call it in frame order."""
+        camera's time (less ``[imu] time_offset_s``); ``exposure_s`` the camera's report (None:
+        unknown). Call it in frame order."""
         gyro = None
         gravity = None
         if self.gravity is not None:
@@ -448,7 +459,11 @@ class FrontEnd:
             off = self.imu_time_offset_ns
             gyro = np.array([(s.t_host_ns - off, *s.gyro) for s in imu], dtype=np.float64)
             gyro = gyro.reshape(-1, 4)
-        return FrameInput(image, int(t_ns), int(seq), gyro, gravity)
+        if exposure_s is not None:
+            exposure_s = float(exposure_s)
+            if not (math.isfinite(exposure_s) and exposure_s >= 0):
+                raise ValueError(f"frame {seq}: exposure expected >= 0 s, got {exposure_s}")
+        return FrameInput(image, int(t_ns), int(seq), gyro, gravity, exposure_s)
 
     @property
     def world_down(self) -> np.ndarray | None:
@@ -512,14 +527,17 @@ class FrontEnd:
 
     def blur_deg(self, fi: FrameInput) -> float | None:
         """How far the image may have moved during the frame's exposure, degrees: the gyro's
-        fastest angular speed within ``[layout_fusion] exposure_s`` of the frame's time (every
-        bearing turns at most that fast; either side, whichever end of the exposure the
-        camera stamps; the nearest row when none is that near) times the exposure; None
-        without gyro rows (no IMU: unknown)."""
+        fastest angular speed within an exposure of the frame's time (every bearing turns at
+        most that fast; either side, whichever end of the exposure the camera stamps; the
+        nearest row when none is that near) times the exposure: the camera's own
+        (``fi.exposure_s``), else ``[layout_fusion] exposure_s``. None without gyro rows (no
+        IMU: unknown)."""
         g = fi.gyro
         if g is None or len(g) == 0:
             return None
-        exposure = self.settings.layout_fusion.exposure_s
+        exposure = fi.exposure_s
+        if exposure is None:
+            exposure = self.settings.layout_fusion.exposure_s
         dt = np.abs(g[:, 0] - fi.t_ns)
         near = dt <= exposure * 1e9
         rows = g[near] if near.any() else g[[int(np.argmin(dt))]]
@@ -583,9 +601,16 @@ class FrontEnd:
             self.layout_refined = True
         return layout
 
-    def step(self, image: np.ndarray, t_ns: int, imu: Sequence = (), seq: int = 0) -> FrameOutput:
+    def step(
+        self,
+        image: np.ndarray,
+        t_ns: int,
+        imu: Sequence = (),
+        seq: int = 0,
+        exposure_s: float | None = None,
+    ) -> FrameOutput:
         """:meth:`prepare`, then :meth:`odometry`, :meth:`place` and :meth:`layout` in order."""
-        fi = self.prepare(image, t_ns, imu, seq)
+        fi = self.prepare(image, t_ns, imu, seq, exposure_s)
         pose = self.odometry(fi)
         place = self.place(fi)
         return FrameOutput(fi, pose, place, self.layout(fi, place, pose.pose))

@@ -93,15 +93,16 @@ class FusionConfig:
         two frames' vanishing points disagree about the walls.
     max_blur_deg, exposure_s
         A place change is laid out on a frame whose image moved at most ``max_blur_deg``
-        during its exposure: the gyro's fastest angular speed near the frame's time times
-        ``exposure_s``, the camera's longest exposure
-        (:meth:`pipeline.frontend.FrontEnd.blur_deg`); a change whose frame is blurred is laid
-        out on the first sharp frame of the place (its one-frame layout is what the wearer
-        hears with the word). The window's frames are fused whatever their blur (several
-        frames outweigh one smeared). 1.26 deg: a box blur of that length has the spread of
-        the Gaussian the line detector blurs with anyway (``[lines] canny_sigma`` 1 px at the
-        working pixel angle 0.365 deg, times sqrt 12). 0.033 s: the frame period at 30
-        frames/s, the longest exposure auto-exposure reaches indoors; 0: never blurred.
+        during its exposure: the gyro's fastest angular speed near the frame's time times the
+        exposure the camera reports (``hal.types.Frame.exposure_s``), else ``exposure_s``,
+        assumed (:meth:`pipeline.frontend.FrontEnd.blur_deg`). A change whose frame is blurred
+        is laid out on the first sharp frame of the place (its one-frame layout is what the
+        wearer hears with the word). The window's frames are fused whatever their blur
+        (several frames outweigh one smeared). 1.26 deg: a box blur of that length has the
+        spread of the Gaussian the line detector blurs with anyway (``[lines] canny_sigma``
+        1 px at the working pixel angle 0.365 deg, times sqrt 12). 0.033 s: the frame period
+        at 30 frames/s, the longest exposure auto-exposure reaches indoors, for a camera that
+        does not report its own (V4L2); 0: such a camera's frames are never blurred.
         Measured on the real rooms blurred by a yaw (``omnihelm eval real --yaw-blur``) and on
         the simulator's walks (``docs/layout.md``).
     """

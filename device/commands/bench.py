@@ -259,7 +259,7 @@ def memory_figures(path: Path, frames: int) -> dict[str, Any]:
         with open_camera(f"file://{path}?rate=0") as camera:
             for frame in camera:
                 t_ns += 100_000_000  # time goes on across passes (the odometry needs it)
-                work = FrameWork(Frame(frame.image, k, t_ns))
+                work = FrameWork(Frame(frame.image, k, t_ns, exposure_s=frame.exposure_s))
                 for slot in slots:
                     if slot.trigger == "frame" or work.place_changed:
                         c0 = time.process_time()

@@ -35,7 +35,9 @@ Timestamps: ``t_device_ns`` is the *middle* of the exposure on the board's monot
 (``ImgFrame.getTimestampDevice(CameraExposureOffset.MIDDLE)``, microsecond resolution): the plain
 ``getTimestampDevice()`` is the end of the exposure, an exposure (up to 33 ms indoors) later
 than the middle that motion estimation wants. ``t_host_ns`` is ``time.monotonic_ns()`` when the
-host took the frame. ``seq`` is the board's sequence number relative to the first frame, so a gap
+host took the frame. ``exposure_s`` is the frame's own exposure (``getExposureTime()``, what
+auto-exposure chose for it), which the layout's motion-blur check multiplies the gyro by.
+``seq`` is the board's sequence number relative to the first frame, so a gap
 shows a frame the non-blocking queue (``maxSize=4``) dropped; drops are counted in ``dropped``.
 ``delivered_fps`` is the rate frames really arrive at, from the board's timestamps over the
 first second.
@@ -217,6 +219,7 @@ class DepthAICamera(DeliveredRate, Camera):
                 image = msg.getCvFrame()
             gray = to_gray(image, self.uri)
             t_device_ns = timedelta_ns(msg.getTimestampDevice(dai.CameraExposureOffset.MIDDLE))
+            exposure_s = timedelta_ns(msg.getExposureTime()) / 1e9  # auto-exposure's, per frame
             board_seq = int(msg.getSequenceNum())
         except sdk_errors(session.dai) as exc:
             raise DeviceIOError(f"{self.uri}: bad frame from {session.device_id}: {exc}") from exc
@@ -228,4 +231,4 @@ class DepthAICamera(DeliveredRate, Camera):
             self.dropped += board_seq - self._last_seq - 1
         self._last_seq = board_seq
         self._meter.add(t_device_ns, board_seq)  # the board's rate, host-queue drops included
-        return Frame(gray, board_seq - self._first_seq, t_host_ns, t_device_ns)
+        return Frame(gray, board_seq - self._first_seq, t_host_ns, t_device_ns, exposure_s)

@@ -11,6 +11,8 @@ Format (``FORMAT_VERSION`` "2", MCAP profile ``ros2``, zstd chunks), one channel
     /gps/fix                    sensor_msgs/msg/NavSatFix         GpsFix (status -1 without fix,
                                                                   NaN = unknown, covariance from
                                                                   HDOP x 4 m, APPROXIMATED)
+    /camera/exposure            JSON (omnihelm/Exposure)          Frame.exposure_s, if given, just
+                                                                  before its image (same log time)
     /gps/fix_detail             JSON (omnihelm/GpsFix)            every GpsFix field, exact
     /omnihelm/clock_exceptions  JSON (omnihelm/ClockException)    a sample whose device time its
                                                                   channel's clock cannot give back

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import logging
+import math
 import os
 from collections.abc import Iterator
 from dataclasses import replace
@@ -150,7 +151,7 @@ class SessionCamera(_SessionSource, Camera):
         recording: :meth:`SessionReader.calibration`), or None; read on first use.
     """
 
-    TOPICS = (sch.TOPIC_IMAGE, sch.TOPIC_CLOCK_EXCEPTIONS)
+    TOPICS = (sch.TOPIC_IMAGE, sch.TOPIC_EXPOSURE, sch.TOPIC_CLOCK_EXCEPTIONS)
     DEVICE = "camera"
 
     def __init__(
@@ -178,8 +179,17 @@ class SessionCamera(_SessionSource, Camera):
         return self._calibration
 
     def _convert(self, messages):
+        # the writer puts a frame's exposure right before its image, with the same log time
+        exposure: tuple[int, float] | None = None
         for msg, t_device in self._with_device_times(messages):
-            yield frame_from_message(msg, self.path, t_device)
+            if msg.topic == sch.TOPIC_EXPOSURE:
+                exposure = (msg.log_time, exposure_from_message(msg, self.path))
+                continue
+            frame = frame_from_message(msg, self.path, t_device)
+            if exposure is not None and exposure[0] == msg.log_time:
+                frame = replace(frame, exposure_s=exposure[1])
+            exposure = None
+            yield frame
 
 
 class SessionImu(_SessionSource, Imu):
@@ -258,6 +268,23 @@ def frame_from_message(
         t_host_ns=msg.log_time,
         t_device_ns=msg.device_time if t_device_ns is _CHANNEL else t_device_ns,
     )
+
+
+def exposure_from_message(msg: SessionMessage, path: Path | str = "?") -> float | None:
+    """The exposure (s) of a ``/camera/exposure`` message; None, logged, when it holds no
+    exposure (its frame then replays as from a camera that gave none)."""
+    value = msg.message.get("exposure_s") if isinstance(msg.message, dict) else None
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if number and math.isfinite(value) and value >= 0:
+        return float(value)
+    log.warning(
+        "session %s: exposure at %d ns: expected seconds >= 0, got %r; its frame replays "
+        "without one",
+        path,
+        msg.log_time,
+        value,
+    )
+    return None
 
 
 def imu_from_message(msg: SessionMessage, t_device_ns: Any = _CHANNEL) -> ImuSample:

@@ -190,6 +190,8 @@ TOPIC_IMU_TEMPERATURE = "/imu/temperature"
 TOPIC_FIX = "/gps/fix"
 TOPIC_NMEA = "/gps/nmea_sentence"
 TOPIC_FIX_DETAIL = "/gps/fix_detail"  # JSON: every GpsFix field, for exact replay
+#: JSON: a frame's exposure, written just before its image (same log time), when the camera gave one
+TOPIC_EXPOSURE = "/camera/exposure"
 #: JSON: a sample whose device time does not follow its channel's clock (format 2, rare)
 TOPIC_CLOCK_EXCEPTIONS = "/omnihelm/clock_exceptions"
 
@@ -280,6 +282,7 @@ JSON_ANY = "omnihelm/Json"
 PLACE = "omnihelm/Place"
 CLOCK_EXCEPTION = "omnihelm/ClockException"
 GPS_FIX_DETAIL = "omnihelm/GpsFix"
+EXPOSURE = "omnihelm/Exposure"
 
 #: PointsAnnotation.type values (foxglove.PointsAnnotationType)
 POINTS_LINE_LOOP = 2
@@ -392,6 +395,11 @@ JSON_SCHEMAS: dict[str, dict] = {
             "t_host_ns": {"type": "integer"},
             "t_device_ns": {"type": ["integer", "null"]},
         },
+    },
+    EXPOSURE: {
+        "type": "object",
+        "description": "the exposure of the next frame at this log time",
+        "properties": {"exposure_s": {"type": "number", "description": "s"}},
     },
     PLACE: {
         "type": "object",

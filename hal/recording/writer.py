@@ -69,6 +69,7 @@ RESERVED_TOPICS = frozenset(
         sch.TOPIC_NMEA,
         sch.TOPIC_FIX_DETAIL,
         sch.TOPIC_CLOCK_EXCEPTIONS,
+        sch.TOPIC_EXPOSURE,
     }
 )
 #: JSON schemas write_json takes (the GPS detail is the writer's own)
@@ -240,16 +241,20 @@ class SessionWriter:
 
     # ---------------------------------------------------------------- public writes
     def write_frame(self, frame: Frame) -> None:
-        """Write one frame as ``sensor_msgs/msg/CompressedImage`` (mono8 PNG, lossless).
+        """Write one frame as ``sensor_msgs/msg/CompressedImage`` (mono8 PNG, lossless), after
+        its exposure on ``/camera/exposure`` when the camera gave one.
 
         Raises
         ------
         ValueError
-            The image is not a 2-D ``uint8`` array.
+            The image is not a 2-D ``uint8`` array, or the exposure not seconds >= 0.
         RecordingError
             The file could not be written (disk full, card removed); the recording has ended.
         """
         image = frame.image
+        exposure = frame.exposure_s
+        if exposure is not None and not (math.isfinite(exposure) and exposure >= 0):
+            raise ValueError(f"frame {frame.seq}: expected an exposure >= 0 s, got {exposure}")
         if not isinstance(image, np.ndarray) or image.ndim != 2 or image.dtype != np.uint8:
             raise ValueError(
                 f"frame {frame.seq}: expected a 2-D uint8 image, got "
@@ -259,6 +264,15 @@ class SessionWriter:
         if not ok:
             raise ValueError(f"frame {frame.seq}: OpenCV could not encode it as PNG")
         stamp = self._sample_stamp("camera", frame.t_host_ns, frame.t_device_ns)
+        if exposure is not None:
+            self._add_json(
+                sch.TOPIC_EXPOSURE,
+                {"exposure_s": float(exposure)},
+                frame.t_host_ns,
+                stamp,
+                self._clock_metadata("camera"),
+                sch.EXPOSURE,
+            )
         data = sch.encode_compressed_image(
             *sch.split_stamp(stamp), sch.FRAME_CAMERA, "png", png.data
         )

@@ -46,7 +46,7 @@ def test_frames_with_mid_exposure_timestamps_then_a_lost_board(monkeypatch, scen
     """The link fails in the SDK's thread: the reader sees a closed queue (QueueException) and
     a stopped pipeline, never the XLink error; frames still buffered are lost, as with the SDK.
     Timestamps are the middle of the exposure: the board's end-of-exposure stamp minus half of
-    the 8 ms exposure."""
+    the 8 ms exposure, which each frame carries."""
     board = Board(MXID, scene=scene, frames_before_error=5, exposure_s=0.008)
     _install(monkeypatch, board)
     cam = open_camera(f"depthai://{MXID}?width=320&height=180&fps=50")
@@ -64,6 +64,7 @@ def test_frames_with_mid_exposure_timestamps_then_a_lost_board(monkeypatch, scen
         assert frame.image.dtype == np.uint8 and frame.image.flags.c_contiguous
         np.testing.assert_array_equal(frame.image, np.roll(expected0, i, axis=1))
         assert frame.t_device_ns == round((1234.5 + i / 50 - 0.004) * 1e6) * 1000
+        assert frame.exposure_s == 0.008  # the board's own, for the layout's blur check
     host = [f.t_host_ns for f in frames]
     assert host == sorted(host) and host[-1] <= time.monotonic_ns()
 

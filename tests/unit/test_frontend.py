@@ -167,7 +167,8 @@ def test_layout_runs_only_when_the_announced_place_changes():
 def test_a_place_change_blurred_by_a_turning_head_is_laid_out_on_its_first_sharp_frame():
     """The gyro's speed times the exposure is the blur: a change's frame turned at 2 rad/s
     (3.8 deg in 33 ms) is not laid out, the first frame under 1.26 deg is, as the change's;
-    with no exposure nothing waits."""
+    with no exposure nothing waits. The camera's own exposure, when it gives one, is the one
+    used (5 ms: 0.57 deg, sharp), else the one assumed."""
     from pipeline.layout_fusion import FusionConfig
 
     c = omni()
@@ -185,12 +186,20 @@ def test_a_place_change_blurred_by_a_turning_head_is_laid_out_on_its_first_sharp
     assert changes[0] == 0 and len(changes) >= 2
     k = changes[1]  # the corridor's change: the head turns on it and the two frames after
     rates[k : k + 3] = [2.0, 2.0, 0.6]  # 0.6 rad/s: 1.13 deg, sharp enough
-    for exposure, wait in ((0.033, 2), (0.0, 0)):
-        settings = replace(SETTINGS, layout_fusion=FusionConfig(exposure_s=exposure))
+    # (assumed, the camera's, frames waited)
+    for assumed, reported, wait in (
+        (0.033, None, 2),
+        (0.0, None, 0),
+        (0.033, 0.005, 0),
+        (0.0, 0.033, 2),
+    ):
+        settings = replace(SETTINGS, layout_fusion=FusionConfig(exposure_s=assumed))
+        exposure = assumed if reported is None else reported
         fe = FrontEnd(c, settings, model)
         out = []
         for j, (img, t) in enumerate(zip(images, times, strict=True)):
-            o = fe.step(img, t, _still(t - 95_000_000, 20, gyro=(0, 0, rates[j])), j)
+            imu = _still(t - 95_000_000, 20, gyro=(0, 0, rates[j]))
+            o = fe.step(img, t, imu, j, exposure_s=reported)
             out.append((o, fe.layout_refined))
         assert out[k][0].place.changed
         laid = [j for j, (o, _) in enumerate(out) if o.layout is not None]

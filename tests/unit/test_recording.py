@@ -11,6 +11,7 @@ import shutil
 import threading
 import time
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -43,7 +44,9 @@ def make_frames(n: int, seed: int = 0, size=(64, 48), t_device=True) -> list[Fra
         image = rng.integers(0, 256, (size[1], size[0]), dtype=np.uint8)
         image[0, :] = [0, 255][i % 2]  # extremes survive too
         t_host = T0 + i * 33_333_333
-        frames.append(Frame(image, i, t_host, t_host - 5_000_000 + i if t_device else None))
+        t_dev = t_host - 5_000_000 + i if t_device else None
+        exposure = None if i % 4 == 2 else 0.004 + i * 1.25e-4  # some cameras do not say
+        frames.append(Frame(image, i, t_host, t_dev, exposure))
     return frames
 
 
@@ -116,6 +119,7 @@ def assert_frames_equal(got: list[Frame], want: list[Frame]) -> None:
         assert g.image.dtype == np.uint8 and g.image.flags.c_contiguous
         assert np.array_equal(g.image, w.image)
         assert (g.seq, g.t_host_ns, g.t_device_ns) == (w.seq, w.t_host_ns, w.t_device_ns)
+        assert g.exposure_s == w.exposure_s
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +159,9 @@ def test_messages_come_in_log_time_order_across_chunks(tmp_path):
         times = [m.log_time for m in reader.messages()]
     temperatures = sum(s.temperature is not None for s in imu)
     clock_gaps = sum(s.t_device_ns is None for s in imu)  # on /omnihelm/clock_exceptions
-    assert times == sorted(times) and len(times) == 6 + 40 + temperatures + clock_gaps
+    exposures = sum(f.exposure_s is not None for f in frames)  # on /camera/exposure
+    assert times == sorted(times)
+    assert len(times) == 6 + 40 + temperatures + clock_gaps + exposures
 
 
 def test_standard_mcap_reader_decodes_ros2_messages(session):
@@ -234,6 +240,8 @@ def test_writer_refuses_bad_input(tmp_path):
     with SessionWriter(tmp_path / "s.mcap") as writer:
         with pytest.raises(ValueError, match="2-D uint8"):
             writer.write_frame(Frame(np.zeros((4, 4, 3), np.uint8), 0, T0))
+        with pytest.raises(ValueError, match=r"frame 3: expected an exposure >= 0 s, got nan"):
+            writer.write_frame(Frame(np.zeros((4, 4), np.uint8), 3, T0, None, float("nan")))
         with pytest.raises(ValueError, match="reserved"):
             writer.write_json(sch.TOPIC_IMU, T0, {})
         with pytest.raises(ValueError, match="not valid JSON"):
@@ -243,6 +251,24 @@ def test_writer_refuses_bad_input(tmp_path):
     with pytest.raises(RecordingError, match="cannot create") as info:
         SessionWriter(tmp_path / "missing" / "s.mcap")
     assert info.value.errno == errno.ENOENT and "missing" in str(info.value)
+
+
+def test_a_garbled_exposure_replays_its_frame_without_one(tmp_path, caplog):
+    frames = make_frames(3)
+    path = tmp_path / "s.mcap"
+    with SessionWriter(path) as writer:
+        writer.write_frame(frames[0])
+        clock = writer._clock_metadata("camera")
+        # what a damaged or foreign file may hold: no number where the exposure goes
+        bad = {"exposure_s": "fast"}
+        writer._add_json(sch.TOPIC_EXPOSURE, bad, frames[1].t_host_ns, 0, clock, sch.EXPOSURE)
+        writer.write_frame(replace(frames[1], exposure_s=None))
+        writer.write_frame(frames[2])
+    with caplog.at_level("WARNING"):
+        got = replay_all(SessionCamera(path, rate=0))
+    assert [f.exposure_s for f in got] == [frames[0].exposure_s, None, None]  # frame 2 has none
+    assert "expected seconds >= 0, got 'fast'; its frame replays without one" in caplog.text
+    assert [f.seq for f in got] == [0, 1, 2]
 
 
 # ------------------------------------------------------------------------ damage
@@ -367,10 +393,12 @@ def test_write_failure_ends_recording_with_a_readable_file(tmp_path, err):
     writer.close()  # does not raise again
     assert 0 < written < 200
     with SessionReader(path) as reader:
-        got = [m.sequence for m in reader.messages(errors="ignore")]
+        got = [m.sequence for m in reader.messages([sch.TOPIC_IMAGE], errors="ignore")]
         assert "without the MCAP summary" in str(reader.damage)  # cut cleanly at a chunk
     assert got == list(range(written))  # every frame that returned before the failure
-    assert writer.counts == {sch.TOPIC_IMAGE: len(got)}  # counted = in the file
+    assert writer.counts[sch.TOPIC_IMAGE] == len(got)  # counted = in the file
+    exposures = sum(f.exposure_s is not None for f in frames[: len(got)])
+    assert writer.counts[sch.TOPIC_EXPOSURE] in (exposures, exposures + 1)  # its frame's cut
 
 
 def test_messages_cut_off_with_the_failed_chunk_are_not_counted(tmp_path):
@@ -536,7 +564,7 @@ def test_record_stops_on_request_and_buffers_drop_the_oldest(tmp_path, session):
     assert asked
     assert 1 <= summary.read["camera"] < 12
     # what was read before the stop was written, none lost in the buffer
-    assert summary.messages == {sch.TOPIC_IMAGE: summary.read["camera"]}
+    assert summary.messages[sch.TOPIC_IMAGE] == summary.read["camera"]
     buffers = _Buffers({"imu": 3})
     for s in make_imu(5):
         buffers.put("imu", s)
@@ -632,6 +660,7 @@ def test_a_format_1_recording_still_replays_exactly():
     frames = make_frames(2, size=(16, 12)) + [
         Frame(f.image, f.seq + 2, f.t_host_ns + 10**8, None) for f in make_frames(1, size=(16, 12))
     ]
+    frames = [replace(f, exposure_s=None) for f in frames]  # format 1 recorded none
     with SessionReader(path) as reader:
         assert reader.format_version == "1"
         topics = Counter(m.topic for m in reader.messages(decode=False))
