@@ -199,11 +199,12 @@ class _WalkCamera(_WalkDevice):
         k = self._next
         if k >= self.session.walk.n_frames:
             raise EOFError("end of the simulated walk")
-        res = self.view.render(k, self.noise)
+        exposure = self.session.options.exposure
+        res = self.view.render(k, self.noise, exposure=exposure)
         self._results[k] = res
         self._next += 1
         t = int(self.session.walk.frame_t_ns[k])
-        return Frame(np.ascontiguousarray(res.image), k, t, t)
+        return Frame(np.ascontiguousarray(res.image), k, t, t, exposure)
 
     def result(self, seq: int):
         """The :class:`sim.render.RenderResult` of frame ``seq`` (once: it is let go)."""

@@ -29,7 +29,8 @@ Then, as in a camera, in this order:
    rounding to ``uint8``; ``sensor_noise=False`` leaves out the shot and read noise.
 
 People (:mod:`sim.people`) are traced with the furniture; ``render(time_s=)`` says where
-the walkers are.
+the walkers are. ``render(motion=)`` blurs the traced light along the camera's path over the
+exposure (:mod:`sim.motion_blur`), after the antialiasing and before what is not the scene.
 
 The range map holds the distance in metres along each pixel's bearing from the camera centre;
 ``inf`` where the ray leaves the building into the sky, ``nan`` where the pixel has no ray
@@ -55,6 +56,7 @@ from sim.accel import march_grid
 from sim.geometry import CABIN_H, CELL, STOREY_H, Building
 from sim.kernels import SHAPE_BOX, SHAPE_CYLINDER
 from sim.lines import LineTruth
+from sim.motion_blur import smear
 from sim.people import People
 
 log = logging.getLogger(__name__)
@@ -548,6 +550,23 @@ class Renderer:
         self._cast(sub, np.arange(m, dtype=np.int64), R, t, cab, objs, gp, dyn, sub_r, sub_i)
         img_flat[edge] = (img_flat[edge] + sub_i.reshape(n_s, -1).sum(axis=0)) / (n_s + 1)
 
+    def _light(
+        self, R: np.ndarray, t: np.ndarray, exposure: float = 1.0, time_s: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The scene seen from ``(R, t)``, antialiased (step 1): its linear exposure and its
+        range, (H * W,) float32 each (0 and NaN where no ray is traced)."""
+        w, h = self.size
+        cab = self.cabin_state(t)
+        gp = textures.global_params(self.building, self.visit, float(exposure))
+        gp[kern.G_PIX] = self._pix_ang
+        objs, dyn = self._frame_objects(t, 0.0 if time_s is None else float(time_s))
+        rng_flat = np.full(w * h, np.nan, dtype=np.float32)
+        img_flat = np.zeros(w * h, dtype=np.float32)
+        self._cast(self._bear, self._pix, R, t, cab, objs, gp, dyn, rng_flat, img_flat)
+        if self.look.aa_samples > 1:
+            self._antialias(rng_flat, img_flat, R, t, self.building, cab, objs, gp, dyn)
+        return img_flat, rng_flat
+
     def _cast(self, bear, pix, R, t, cab, objs, gp, dyn, out_range, out_img) -> None:
         """Trace and shade the rays ``bear`` (N, 3) (camera frame) from ``t`` into pixels
         ``pix`` (N,) int64 of ``out_range`` and ``out_img`` (float32, flat): the render kernel
@@ -627,6 +646,7 @@ class Renderer:
         lines: bool = True,
         sensor_noise: bool = True,
         time_s: float | None = None,
+        motion: tuple | None = None,
     ) -> RenderResult:
         """Render one frame.
 
@@ -653,6 +673,11 @@ class Renderer:
         time_s
             Time of the frame, s: where the walking people are (None: 0, every walker at the
             start of its stretch). Standing people are there at any time.
+        motion
+            ``((R_wc, t_wc) at the start, (R_wc, t_wc) at the end)`` of the exposure, the frame's
+            pose its middle: the scene's light is smeared along the path
+            (:func:`sim.motion_blur.smear`); None: an instant exposure. The range, the lines and
+            the rig's parts are the frame pose's.
 
         Returns
         -------
@@ -676,16 +701,27 @@ class Renderer:
         b = self.building
         w, h = self.size
         cab = self.cabin_state(t)
-        gp = textures.global_params(b, self.visit, float(exposure))
-        gp[kern.G_PIX] = self._pix_ang
         if time_s is not None and not math.isfinite(float(time_s)):
             raise ValueError(f"time_s must be finite, got {time_s}")
-        objs, dyn = self._frame_objects(t, 0.0 if time_s is None else float(time_s))
-        rng_flat = np.full(w * h, np.nan, dtype=np.float32)
-        img_flat = np.zeros(w * h, dtype=np.float32)
-        self._cast(self._bear, self._pix, R, t, cab, objs, gp, dyn, rng_flat, img_flat)
-        if self.look.aa_samples > 1:
-            self._antialias(rng_flat, img_flat, R, t, b, cab, objs, gp, dyn)
+        img_flat, rng_flat = self._light(R, t, exposure, time_s)
+        if motion is not None:
+            if self.model is None:
+                raise ValueError(
+                    "motion blur needs the camera model (a renderer of bearings has none)"
+                )
+            start, end = (
+                (np.asarray(m[0], np.float64), np.asarray(m[1], np.float64)) for m in motion
+            )
+            img_flat = smear(
+                img_flat.reshape(h, w),
+                self._pix,
+                self._bear,
+                rng_flat[self._pix],
+                (R, t),
+                start,
+                end,
+                self.model,
+            ).reshape(-1)
         img = img_flat.reshape(h, w)
         if self._disc_img is not None:
             img[self._disc] = self._disc_img[self._disc]

@@ -65,6 +65,8 @@ PINHOLE_HFOV = 60.0
 #: a 30 s head turn at 20 fps
 DEFAULT_FRAMES = {"route": 300, "reverse": 300, "rotation": 36, "pairs": 100, "head-turn": 600}
 #: IMU error models by name (see sim.imu.ImuNoise)
+#: the longest exposure a ``sim:`` camera takes, s (a frame period at 10 frames/s)
+MAX_EXPOSURE_S = 0.1
 IMU_MODELS = {
     "mpu6050": ImuNoise(),
     "mpu6050-calibrated": ImuNoise().without_bias(),
@@ -180,6 +182,9 @@ class SimOptions:
         Image (width, height).
     noise
         Gaussian image noise, gray levels (25 = the papers' setting).
+    exposure
+        The camera's exposure, s: each frame is blurred by the head's motion over it
+        (:mod:`sim.motion_blur`), the frame's time its middle; 0: an instant (no blur).
     visit
         Visit index: the same building with changed textures and lighting.
     imu
@@ -202,6 +207,7 @@ class SimOptions:
     camera: str = "omni"
     size: tuple[int, int] = DEFAULT_SIZE
     noise: float = 0.0
+    exposure: float = 0.0
     visit: int = 0
     imu: str = "mpu6050"
     imu_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -222,6 +228,10 @@ class SimOptions:
             raise ValueError(f"fps must be > 0, got {self.fps}")
         if not (0.0 <= self.noise <= 255.0):
             raise ValueError(f"noise must be a sigma in gray levels (0..255), got {self.noise}")
+        if not (0.0 <= self.exposure <= MAX_EXPOSURE_S):
+            raise ValueError(
+                f"exposure must be seconds within 0..{MAX_EXPOSURE_S:g}, got {self.exposure}"
+            )
         if self.visit < 0:
             raise ValueError(f"visit must be >= 0, got {self.visit}")
         rot = tuple(float(v) for v in self.imu_rotation)
@@ -291,12 +301,21 @@ class SimView:
         R, t = self.session.walk.camera_pose(self.session.walk.frame_t[k : k + 1], self.R_bc)
         return R[0], t[0]
 
-    def render(self, k: int, noise: float = 0.0, *, lines: bool = True):
+    def render(self, k: int, noise: float = 0.0, *, lines: bool = True, exposure: float = 0.0):
         """Render frame ``k``: a :class:`sim.render.RenderResult` (image, range, lines,
         floor_polygon); the noise of frame ``k`` is seeded by (seed, visit, k). ``lines=False``
-        skips the GT lines (more than half the time of a frame), for sources of images only."""
+        skips the GT lines (more than half the time of a frame), for sources of images only.
+        ``exposure`` (s): blurred by the camera's motion from half of it before the frame's
+        time to half after (0: sharp)."""
         R_wc, t_wc = self.camera_pose(k)
         rng = np.random.default_rng([self.session.options.walk_seed, self.visit, int(k)])
+        motion = None
+        if exposure > 0:
+            t = float(self.session.walk.frame_t[k])  # the trajectory clamps times to its ends
+            R_e, t_e = self.session.walk.camera_pose(
+                np.array([t - exposure / 2, t + exposure / 2]), self.R_bc
+            )
+            motion = ((R_e[0], t_e[0]), (R_e[1], t_e[1]))
         return self.renderer.render(
             R_wc,
             t_wc,
@@ -304,6 +323,7 @@ class SimView:
             rng=rng,
             lines=lines,
             time_s=float(self.session.walk.frame_t[k]),
+            motion=motion,
         )
 
     def truth(self, k: int) -> dict[str, Any]:
@@ -452,6 +472,7 @@ class SimSession:
             "camera": o.camera,
             "size": list(o.size),
             "noise": o.noise,
+            "exposure_s": o.exposure,
             "visit": o.visit,
             "duration_s": self.t_end,
             "R_bc": R_BC[o.camera].tolist(),
@@ -516,6 +537,7 @@ URI_OPTIONS: Mapping[str, Any] = {
     "camera": str,
     "size": parse_size,
     "noise": float,
+    "exposure": float,
     "visit": int,
     "imu": str,
     "rate": float,

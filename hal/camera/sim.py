@@ -3,17 +3,20 @@
 URI format (shared with the ``sim:`` IMU and GPS, so one URI opens all three on one walk)::
 
     sim:?building=SEED&walk=route|rotation|pairs&frames=N&fps=F&seed=S
-         &camera=omni|pinhole&size=WxH&noise=SIGMA&visit=K&imu=MODEL&rate=1.0
+         &camera=omni|pinhole&size=WxH&noise=SIGMA&exposure=S&visit=K&imu=MODEL&rate=1.0
 
 ``building`` (0) seeds the building; ``walk`` (route), ``frames`` (route 300, rotation 36,
 pairs 100), ``fps`` (none: the frames
 are spread over the route), ``seed`` (the building seed) and ``imu`` (mpu6050,
 mpu6050-calibrated or perfect) define the walk and its sensors; ``camera`` (omni),
-``size`` (640x480), ``noise`` (0, gray levels) and ``visit`` (0: textures and lighting) the camera;
+``size`` (640x480), ``noise`` (0, gray levels), ``exposure`` (0 s: sharp; else each frame
+blurred by the head's motion over it, :mod:`sim.motion_blur`) and ``visit`` (0: textures and
+lighting) the camera;
 ``rate`` the real-time factor (1; 0 = as fast as possible). Unknown options are errors.
 
 Frames are ``uint8`` grayscale; ``seq`` is the frame index; ``t_host_ns`` = the sessions' shared
-host origin plus the walk time (the simulated clock), ``t_device_ns`` = the walk time. ``read``
+host origin plus the walk time (the simulated clock), ``t_device_ns`` = the walk time (the middle
+of the exposure), ``exposure_s`` the ``exposure`` option. ``read``
 raises ``EOFError`` after the last frame (``Device.__iter__`` then stops).
 """
 
@@ -65,10 +68,11 @@ class SimCamera(SimSource, Camera):
         t = int(walk.frame_t_ns[k])
         if not self._pacer.wait(t, remaining(deadline(timeout))):
             return None
-        result = self._view.render(k, self._sim.options.noise, lines=False)
+        o = self._sim.options
+        result = self._view.render(k, o.noise, lines=False, exposure=o.exposure)
         image = np.ascontiguousarray(result.image)
         self._next += 1
-        return Frame(image, k, self._pacer.origin_ns + t, t)
+        return Frame(image, k, self._pacer.origin_ns + t, t, o.exposure)
 
     def truth(self, seq: int) -> dict:
         """Ground truth of frame ``seq`` (see :meth:`sim.session.SimView.truth`)."""

@@ -1,5 +1,5 @@
 """The renderer: range truth against the camera model, GT lines on image edges, the mirror ring,
-pinhole and omni, determinism, visits, noise."""
+pinhole and omni, determinism, visits, noise, motion blur."""
 
 from __future__ import annotations
 
@@ -245,6 +245,60 @@ def test_noise_exposure_and_blur(omni, corridor_pose):
     blurred = omni.render(R, t, blur=2.0, lines=False, sensor_noise=False).image.astype(np.float64)
     lap = lambda im: np.abs(cv2.Laplacian(im, cv2.CV_64F))[omni._traced].mean()  # noqa: E731
     assert lap(blurred) < 0.7 * lap(sharp)
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        (0.0, np.radians(5.0)),  # a head turn: 150 deg/s over 33 ms
+        (0.05, 0.0),  # a stride sideways: 1.5 m/s over 33 ms, the parallax of near walls
+    ],
+    ids=["turn", "walk"],
+)
+def test_motion_blur_is_the_light_integrated_along_the_path(scene_only, corridor_pose, path):
+    """The one-trace blur against its definition, in linear light: the mean of 32 frames
+    traced along the path. Where the motion changes the frame (the sharp frame is off that
+    mean by more than 2 % of the median light), the blurred one is off by less than a third
+    of what the sharp one is."""
+    from sim.motion_blur import smear
+
+    R, t, _ = corridor_pose
+    shift, turn = path
+
+    def pose(s):  # s in -0.5..0.5 over the exposure
+        return _yaw(R, s * turn), t + np.array([s * shift, 0.0, 0.0])
+
+    r = scene_only
+    h, w = r.size[1], r.size[0]
+    truth = np.mean([r._light(*pose(s))[0] for s in np.linspace(-0.5, 0.5, 32)], axis=0)
+    sharp, ranges = r._light(R, t)
+    blurred = smear(
+        sharp.reshape(h, w), r._pix, r._bear, ranges[r._pix], (R, t), pose(-0.5), pose(0.5), r.model
+    ).reshape(-1)
+    ring = r._pix
+    tol = 0.02 * float(np.median(truth[ring]))
+    moved = ring[np.abs(sharp - truth)[ring] > tol]
+    assert moved.size > 2000  # the motion is big enough to matter
+    off_sharp = np.median(np.abs(sharp - truth)[moved])
+    off_blur = np.median(np.abs(blurred - truth)[moved])
+    assert off_blur < off_sharp / 3, (off_blur, off_sharp)
+    untraced = np.setdiff1d(np.arange(h * w), ring)
+    np.testing.assert_array_equal(blurred[untraced], sharp[untraced])  # no light added
+
+
+def test_a_sim_camera_with_an_exposure_reports_it_and_blurs_only_a_moving_head():
+    from hal.camera import open_camera
+
+    uri = "sim:?building=1&walk=route&frames=30&fps=10&rate=0"
+    differ = []
+    with open_camera(uri) as sharp, open_camera(uri + "&exposure=0.033") as blurred:
+        for _ in range(30):
+            a, b = sharp.read(5.0), blurred.read(5.0)
+            assert a.exposure_s == 0.0 and b.exposure_s == 0.033  # what the camera reports
+            assert (a.seq, a.t_device_ns) == (b.seq, b.t_device_ns)
+            differ.append(np.abs(a.image.astype(int) - b.image).mean())
+    assert differ[0] == 0.0  # the walk starts at rest: under a pixel of motion, as sharp
+    assert max(differ) > 0.5  # walking and turning: blurred
 
 
 def test_from_bearings_without_a_model(building, omni, corridor_pose):

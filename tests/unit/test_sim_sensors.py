@@ -205,6 +205,8 @@ def test_sim_uri_rejects_unknown_and_bad_options():
         open_imu("sim:?size=big")
     with pytest.raises(ValueError, match="rate must be >= 0"):
         open_imu("sim:?rate=-1")
+    with pytest.raises(ValueError, match=r"exposure must be seconds within 0..0.1, got 0.5"):
+        open_imu("sim:?exposure=0.5")
 
 
 def test_sim_imu_and_gps_come_from_one_walk():
