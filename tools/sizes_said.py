@@ -1,27 +1,28 @@
 """The room sizes the wearer hears on simulated walks, against the true rooms:
 ``python -m tools.sizes_said [--buildings 1 2 3] [--walks route reverse] [--frames N] [--fps F]
-[--json] [--events-dir DIR [--reuse]]``.
+[--exposure S] [--config FILE] [--json] [--events-dir DIR [--reuse]]``.
 
-Each building's route (and the same route walked backwards, ``reverse``) goes through the
-daemon as a user runs it (``omnihelm run`` on the simulated helmet,
+Each building's route (and the same route walked backwards, ``reverse``) goes through the daemon
+as a user runs it (``omnihelm run`` on the simulated helmet,
 ``sim:?building=B&walk=W&frames=N&fps=F&rate=0``: every frame, as fast as it goes, the default
-place model and every stage), its events to a file. Their ``pose``, ``place`` and ``layout``
-events then go to the product's announcer (:class:`device.speech.Announcer`, its defaults) on
-the frames' own clock, polled at 10 Hz, with :class:`device.speech_eval.SimSpeaker` (the
-utterance lengths of the configured rate), as ``omnihelm eval speech`` does with its own
-filter: the daemon's own speech events are paced on its wall clock, which at ``rate=0`` runs
-ahead of the walk. Each utterance that says a size ("about 3 by 4 metres") is scored against
-the space the camera stands in as it starts (the simulator's truth): right when that is a room
-and each spoken side is within 1 m of the true one rounded (:func:`pipeline.geometry.floor_size`,
-the voice's measure, and ``tools.layout_speech``'s criterion). Also counted: the true rooms of
-the walk (stays of at least ``device.speech_eval.TRUE_CHANGE_S``, 3 s) and those whose word was
-said during the stay or 2.5 s after; and every place word said ("corridor", "stairs", ...):
-right when the camera was in that place at some time from :data:`WORD_BEFORE_S` before the word
-starts (the place filter's lag and the announcer's dwell) to 0.5 s after. A walk whose daemon
-ran with a stage off (its last ``health`` event: no place model, say) is refused, naming the
-stage and why, rather than scored as a walk where nothing was said. About 80 s a walk
-(1400 frames at 5 fps: the whole route, as ``omnihelm eval speech``'s).
-"""
+place model and every stage; ``--exposure S`` adds ``&exposure=S``, each frame blurred by the
+head's motion over S seconds; ``--config FILE`` is the daemon's), its events to a file. Their
+``pose``, ``place`` and ``layout`` events then go to the product's announcer
+(:class:`device.speech.Announcer`, its defaults) on the frames' own clock, polled at 10 Hz, with
+:class:`device.speech_eval.SimSpeaker` (the utterance lengths of the configured rate), as
+``omnihelm eval speech`` does with its own filter: the daemon's own speech events are paced on
+its wall clock, which at ``rate=0`` runs ahead of the walk. Each utterance that says a size
+("about 3 by 4 metres") is scored against the space the camera stands in as it starts (the
+simulator's truth): right when that is a room and each spoken side is within 1 m of the true one
+rounded (:func:`pipeline.geometry.floor_size`, the voice's measure, and
+``tools.layout_speech``'s criterion). Also counted: the true rooms of the walk (stays of at
+least ``device.speech_eval.TRUE_CHANGE_S``, 3 s) and those whose word was said during the stay
+or 2.5 s after; and every place word said ("corridor", "stairs", ...): right when the camera was
+in that place at some time from :data:`WORD_BEFORE_S` before the word starts (the place filter's
+lag and the announcer's dwell) to 0.5 s after. A walk whose daemon ran with a stage off (its
+last ``health`` event: no place model, say) is refused, naming the stage and why, rather than
+scored as a walk where nothing was said. About 80 s a walk (1400 frames at 5 fps: the whole
+route, as ``omnihelm eval speech``'s)."""
 
 from __future__ import annotations
 
@@ -49,13 +50,24 @@ WORD_BEFORE_S = 2.5
 
 
 def daemon_events(
-    building: int, walk: str, frames: int, fps: float, out: Path, reuse: bool = False
+    building: int,
+    walk: str,
+    frames: int,
+    fps: float,
+    out: Path,
+    reuse: bool = False,
+    exposure: float = 0.0,
+    config: Path | None = None,
 ) -> list[dict]:
-    """Run the daemon on the building's walk (every frame) and read its events (``reuse``:
-    read ``out`` as an earlier run left it)."""
+    """Run the daemon on the building's walk (every frame; the camera's ``exposure`` s, its
+    ``config`` file) and read its events (``reuse``: read ``out`` as an earlier run left it)."""
     if not reuse:
         uri = f"sim:?building={building}&walk={walk}&frames={frames}&fps={fps:g}&rate=0"
+        if exposure > 0:
+            uri += f"&exposure={exposure:g}"
         cmd = [sys.executable, "-m", "device", "run", "--camera", uri, "--imu", uri, "--gps", uri]
+        if config is not None:
+            cmd += ["--config", str(config)]
         env = dict(os.environ, OMNIHELM_SPEECH_PLAYER="")
         out.unlink(missing_ok=True)  # --events appends
         run = subprocess.run([*cmd, "--events", str(out)], env=env, capture_output=True, text=True)
@@ -182,6 +194,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--frames", type=int, default=1400)
     ap.add_argument("--fps", type=float, default=5.0)
+    ap.add_argument("--exposure", type=float, default=0.0, help="the camera's exposure, s")
+    ap.add_argument("--config", type=Path, help="the daemon's TOML configuration")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--events-dir", type=Path, help="keep the daemon's events there")
     ap.add_argument("--reuse", action="store_true", help="score the events kept in --events-dir")
@@ -194,8 +208,12 @@ def main(argv=None) -> int:
         folder.mkdir(parents=True, exist_ok=True)
         for b in args.buildings:
             for walk in args.walks:
-                path = folder / f"b{b}-{walk}-f{args.frames}-fps{args.fps:g}.jsonl"
-                events = daemon_events(b, walk, args.frames, args.fps, path, args.reuse)
+                name = f"b{b}-{walk}-f{args.frames}-fps{args.fps:g}"
+                name += f"-exp{args.exposure:g}" if args.exposure > 0 else ""
+                path = folder / f"{name}.jsonl"
+                events = daemon_events(
+                    b, walk, args.frames, args.fps, path, args.reuse, args.exposure, args.config
+                )
                 check_stages(events, str(path))
                 poses = [e for e in events if e.get("type") == "pose"]
                 truth = truth_of(b, walk, args.frames, args.fps)

@@ -3,7 +3,8 @@
 Usage::
 
     omnihelm sim --building SEED --walk route|rotation|pairs|head-turn --frames N
-                 --camera omni|pinhole [--size WxH] [--noise SIGMA] [--visit K] [--fps F]
+                 --camera omni|pinhole [--size WxH] [--noise SIGMA] [--exposure S]
+                 [--visit K] [--fps F]
                  [--seed S] [--imu MODEL] [--imu-rotation ROLL PITCH YAW] [--imu-time-offset S]
                  [--out DIR | --out SESSION.mcap [--no-range]]
                  [--preview OUT.png [--preview-frame K]] [--json]
@@ -51,6 +52,13 @@ def register(subparsers) -> None:
     p.add_argument("--camera", choices=("omni", "pinhole"), default="omni", help="camera (omni)")
     p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH", help="640x480")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="image noise (0)")
+    p.add_argument(
+        "--exposure",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="the camera's exposure, s: frames blurred by the head's motion over it (0: sharp)",
+    )
     p.add_argument("--visit", type=int, default=0, metavar="K", help="visit: textures, lighting")
     p.add_argument(
         "--fps", type=float, metavar="F", help="frame rate (default: frames spread over the route)"
@@ -131,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         camera=args.camera,
         size=tuple(args.size),
         noise=args.noise,
+        exposure=args.exposure,
         visit=args.visit,
         imu=args.imu,
         imu_rotation=tuple(args.imu_rotation),
@@ -184,6 +193,6 @@ def _write_preview(session, path: str, k: int):
 
     view = session.view()
     R_wc, t_wc = view.camera_pose(k)
-    result = view.render(k, session.options.noise)
+    result = view.render(k, session.options.noise, exposure=session.options.exposure)
     route = plan_route(session.building, session.options.walk_seed)
     return write_preview(path, view.renderer, R_wc, t_wc, route=route, result=result)

@@ -63,6 +63,10 @@ class LayoutEvalConfig:
     rig_mask
         A rig mask file (``omnihelm calib mask`` on a simulated walk of the eval's size) given
         to the simulator's calibration as its ``[mirror] rig_mask``, or None.
+    exposure
+        The camera's exposure, s: every frame blurred by the head's motion over it (the
+        ``sim:`` camera's ``exposure``, :mod:`sim.motion_blur`), and what the route's frames
+        report to the front end; 0: sharp.
     """
 
     buildings: tuple[int, ...] = (1, 2, 3)
@@ -72,6 +76,7 @@ class LayoutEvalConfig:
     route_fps: float = 2.0
     groups: tuple[str, ...] | None = None
     rig_mask: str | None = None
+    exposure: float = 0.0
 
 
 def floor_frame_polygon(polygon_world: np.ndarray, floor_z: float, R_wc, t_wc, axes) -> np.ndarray:
@@ -195,7 +200,8 @@ def frame_keys(config: LayoutEvalConfig) -> list[tuple[int, int]]:
 
 def frame_case(config: LayoutEvalConfig, building: int, k: int) -> dict:
     """Frame ``k`` of ``building``'s route (one of :func:`frame_keys`), rendered: a dict of
-    image, calibration, camera height, pose, space, group."""
+    image, calibration, camera height, pose, space, group, and ``turn_deg``, how far the camera
+    turned during the exposure (0 when sharp)."""
     from sim.session import SimOptions, get_session
 
     s = get_session(
@@ -205,10 +211,15 @@ def frame_case(config: LayoutEvalConfig, building: int, k: int) -> dict:
     truth = view.truth(k)
     space = s.building.space_at(np.asarray(truth["position"]))
     R_wc, t_wc = view.camera_pose(k)
+    e = config.exposure
+    t = float(s.walk.frame_t[k])
+    R_e, _ = s.walk.camera_pose(np.array([t - e / 2, t + e / 2]), view.R_bc)
+    cos = np.clip((np.trace(R_e[0].T @ R_e[1]) - 1.0) / 2.0, -1.0, 1.0)
     return {
         "building": building,
         "frame": k,
-        "image": view.render(k, lines=False).image,
+        "image": view.render(k, lines=False, exposure=e).image,
+        "turn_deg": float(np.degrees(np.arccos(cos))),
         "calibration": with_rig_mask(view.calibration, config.rig_mask),
         "camera_height": truth["camera_height"],
         "R_wc": R_wc,
@@ -272,6 +283,7 @@ def score_layout(case: dict, layout) -> dict:
         "group": case["group"],
         "building": case["building"],
         "frame": case["frame"],
+        "turn_deg": case.get("turn_deg"),
         "ms": layout.timings["total_ms"],
         "layout": layout.floor_polygon is not None,
         "reason": layout.reason,
@@ -448,7 +460,8 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
             if last is not None:
                 true_changes.append(t)
             last = truth["place"]
-        fi = fe.prepare(view.render(k, lines=False).image, truth["t_ns"], imu[k], k)
+        image = view.render(k, lines=False, exposure=config.exposure).image
+        fi = fe.prepare(image, truth["t_ns"], imu[k], k, exposure_s=config.exposure)
         update = fe.place(fi)
         seen.append((t, update.result.label, truth["place"]))
         if fe.layout(fi, update) is not None:  # no pose: the place changes' layouts only

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from types import SimpleNamespace
 
 import cv2
@@ -382,6 +383,24 @@ def test_corridor_width_is_measured_between_the_walls_along_the_corridor():
     assert width == pytest.approx(2.2) and abs(along @ [1.0, 0.0]) == pytest.approx(1.0)
     assert corridor_width(layout, along) == pytest.approx(2.0)
     assert corridor_width(SimpleNamespace(walls=walls[:2]), along) is None  # one wall: no width
+
+
+def test_the_layout_eval_blurs_its_frames_by_the_exposure_and_says_how_far_they_turned(capsys):
+    from pipeline.eval.layout import LayoutEvalConfig, frame_case, frame_keys
+
+    sharp = LayoutEvalConfig(buildings=(1,), frames=6, size=(320, 240))
+    blurred = replace(sharp, exposure=0.033)
+    keys = frame_keys(sharp)
+    assert keys == frame_keys(blurred)  # the same frames
+    cases = [(frame_case(sharp, *key), frame_case(blurred, *key)) for key in keys]
+    assert all(a["turn_deg"] == 0.0 for a, _ in cases)
+    turns = [b["turn_deg"] for _, b in cases]
+    assert max(turns) > 0.1  # the wearer's head moves somewhere on the route
+    differ = [np.abs(a["image"].astype(int) - b["image"]).mean() for a, b in cases]
+    assert max(differ) > 0.2
+    assert main(["eval", "layout", "--exposure", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "--exposure: expected seconds within 0..0.1" in err and err.strip().count("\n") == 0
 
 
 def test_a_known_ceiling_above_the_view_does_not_push_the_walls_out():

@@ -45,6 +45,13 @@ def register(subparsers) -> None:
         help="the rig's mask (omnihelm calib mask on a simulated walk of --size) as the "
         "calibration's [mirror] rig_mask (none)",
     )
+    p.add_argument(
+        "--exposure",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="the camera's exposure, s: frames blurred by the head's motion over it (0: sharp)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON (with every frame's row)")
     p.set_defaults(func=run)
 
@@ -52,10 +59,12 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.eval.layout import GROUPS, LayoutEvalConfig
     from pipeline.eval.layout import run as evaluate
-    from sim.session import parse_size
+    from sim.session import MAX_EXPOSURE_S, parse_size
 
     if args.frames < 1 or args.route_frames < 0:
         raise ValueError("--frames must be positive and --route-frames not negative")
+    if not 0.0 <= args.exposure <= MAX_EXPOSURE_S:
+        raise ValueError(f"--exposure: expected seconds within 0..{MAX_EXPOSURE_S:g}")
     unknown = sorted(set(args.groups or ()) - set(GROUPS))
     if unknown:
         raise ValueError(f"--groups: unknown {unknown}, expected some of {list(GROUPS)}")
@@ -66,12 +75,15 @@ def run(args: argparse.Namespace) -> int:
         route_frames=args.route_frames,
         groups=tuple(args.groups) if args.groups else None,
         rig_mask=rig_mask_option(args.rig_mask, parse_size(args.size)),
+        exposure=args.exposure,
     )
     out = evaluate(cfg, mapper=getattr(args, "mapper", None))
     if args.json:
         print_json(out)
         return 0
-    print(f"buildings {' '.join(map(str, cfg.buildings))}, {args.frames} frames each, {args.size}")
+    blur = f", exposure {cfg.exposure:g} s" if cfg.exposure > 0 else ""
+    seeds = " ".join(map(str, cfg.buildings))
+    print(f"buildings {seeds}, {args.frames} frames each, {args.size}{blur}")
     head = f"{'group':<15} {'frames':>6} {'layout':>7} {'IoU':>6} {'IoU|lay':>8} {'corner m':>9}"
     print(head + f" {'width<=10%':>10} {'ms':>6} {'doors true/found/matched':>25}")
 
