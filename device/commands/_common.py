@@ -99,3 +99,16 @@ def rig_mask_option(path: str | None, size: tuple[int, int]) -> str | None:
 
     read_rig_mask(path, size)
     return str(Path(path).resolve())
+
+
+def add_exposure_option(parser) -> None:
+    """``--exposure S``: the simulated camera's exposure, frames blurred by the head's motion
+    over it (``sim:``'s ``exposure``, within 0..``sim.session.MAX_EXPOSURE_S``: the command
+    checks it)."""
+    parser.add_argument(
+        "--exposure",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="the camera's exposure, s: frames blurred by the head's motion over it (0: sharp)",
+    )

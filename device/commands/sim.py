@@ -30,7 +30,7 @@ import argparse
 import sys
 import time
 
-from device.commands._common import check_image_out, print_json
+from device.commands._common import add_exposure_option, check_image_out, print_json
 
 
 def register(subparsers) -> None:
@@ -52,13 +52,7 @@ def register(subparsers) -> None:
     p.add_argument("--camera", choices=("omni", "pinhole"), default="omni", help="camera (omni)")
     p.add_argument("--size", type=_size, default=(640, 480), metavar="WxH", help="640x480")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA", help="image noise (0)")
-    p.add_argument(
-        "--exposure",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="the camera's exposure, s: frames blurred by the head's motion over it (0: sharp)",
-    )
+    add_exposure_option(p)
     p.add_argument("--visit", type=int, default=0, metavar="K", help="visit: textures, lighting")
     p.add_argument(
         "--fps", type=float, metavar="F", help="frame rate (default: frames spread over the route)"

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from device.commands._common import print_json, rig_mask_option
+from device.commands._common import add_exposure_option, print_json, rig_mask_option
 
 
 def register(subparsers) -> None:
@@ -45,13 +45,7 @@ def register(subparsers) -> None:
         help="the rig's mask (omnihelm calib mask on a simulated walk of --size) as the "
         "calibration's [mirror] rig_mask (none)",
     )
-    p.add_argument(
-        "--exposure",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="the camera's exposure, s: frames blurred by the head's motion over it (0: sharp)",
-    )
+    add_exposure_option(p)
     p.add_argument("--json", action="store_true", help="print JSON (with every frame's row)")
     p.set_defaults(func=run)
 
