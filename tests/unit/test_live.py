@@ -353,4 +353,5 @@ def test_wants_skips_what_no_client_watches_and_the_recorder_skips_it_unmade():
     with SessionWriter(None, listener=seen) as writer:
         ResultsRecorder(writer, wants=lambda topic: topic != sch.TOPIC_IMAGE)(FrameWork(frame))
         ResultsRecorder(writer)(FrameWork(frame))
-    assert [m[0] for m in seen.messages] == [sch.TOPIC_IMAGE]  # the second recorder's only
+    # the second recorder's only: the frame, after its exposure
+    assert [m[0] for m in seen.messages] == [sch.TOPIC_EXPOSURE, sch.TOPIC_IMAGE]

@@ -40,7 +40,7 @@ class ScriptedFrontEnd:
     def __init__(self, updates):
         self.updates = iter(updates)
 
-    def prepare(self, image, t_ns, imu, seq):
+    def prepare(self, image, t_ns, imu, seq, exposure_s):
         return None
 
     def place(self, fi):
