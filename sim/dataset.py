@@ -200,7 +200,7 @@ class _WalkCamera(_WalkDevice):
         if k >= self.session.walk.n_frames:
             raise EOFError("end of the simulated walk")
         exposure = self.session.options.exposure
-        res = self.view.render(k, self.noise, exposure=exposure)
+        res = self.view.render(k, self.noise, exposure_s=exposure)
         self._results[k] = res
         self._next += 1
         t = int(self.session.walk.frame_t_ns[k])

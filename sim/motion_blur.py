@@ -26,7 +26,6 @@ import numpy as np
 
 #: most samples along a pixel's path (a 32 px smear: 12 deg at 640 x 480, a fast head turn)
 MAX_SAMPLES = 32
-INTERP = cv2.INTER_LINEAR
 
 
 def smear(
@@ -92,8 +91,8 @@ def smear(
         s = (j + 0.5) / n
         mu[idx] = a[:, 0] + s * (b[:, 0] - a[:, 0])
         mv[idx] = a[:, 1] + s * (b[:, 1] - a[:, 1])
-        total += cv2.remap(lit, uu, vv, INTERP, borderMode=cv2.BORDER_CONSTANT)
-        count += cv2.remap(weight, uu, vv, INTERP, borderMode=cv2.BORDER_CONSTANT)
+        total += cv2.remap(lit, uu, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        count += cv2.remap(weight, uu, vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     out = image.copy()
     flat, tot, cnt = out.reshape(-1), total.reshape(-1), count.reshape(-1)
     keep = cnt[idx] > 1e-3  # a path wholly off the traced pixels keeps its own light

@@ -64,9 +64,9 @@ PINHOLE_HFOV = 60.0
 #: frames of a walk when none are asked for: a route, a full turn of 10-degree steps, 50 pairs,
 #: a 30 s head turn at 20 fps
 DEFAULT_FRAMES = {"route": 300, "reverse": 300, "rotation": 36, "pairs": 100, "head-turn": 600}
-#: IMU error models by name (see sim.imu.ImuNoise)
 #: the longest exposure a ``sim:`` camera takes, s (a frame period at 10 frames/s)
 MAX_EXPOSURE_S = 0.1
+#: IMU error models by name (see sim.imu.ImuNoise)
 IMU_MODELS = {
     "mpu6050": ImuNoise(),
     "mpu6050-calibrated": ImuNoise().without_bias(),
@@ -183,8 +183,9 @@ class SimOptions:
     noise
         Gaussian image noise, gray levels (25 = the papers' setting).
     exposure
-        The camera's exposure, s: each frame is blurred by the head's motion over it
-        (:mod:`sim.motion_blur`), the frame's time its middle; 0: an instant (no blur).
+        The camera's exposure time, s: each frame is blurred by the head's motion over it
+        (:mod:`sim.motion_blur`), the frame's time its middle; 0: an instant (no blur). Not the
+        renderer's ``exposure``, a gain on the light.
     visit
         Visit index: the same building with changed textures and lighting.
     imu
@@ -301,19 +302,19 @@ class SimView:
         R, t = self.session.walk.camera_pose(self.session.walk.frame_t[k : k + 1], self.R_bc)
         return R[0], t[0]
 
-    def render(self, k: int, noise: float = 0.0, *, lines: bool = True, exposure: float = 0.0):
+    def render(self, k: int, noise: float = 0.0, *, lines: bool = True, exposure_s: float = 0.0):
         """Render frame ``k``: a :class:`sim.render.RenderResult` (image, range, lines,
         floor_polygon); the noise of frame ``k`` is seeded by (seed, visit, k). ``lines=False``
         skips the GT lines (more than half the time of a frame), for sources of images only.
-        ``exposure`` (s): blurred by the camera's motion from half of it before the frame's
-        time to half after (0: sharp)."""
+        ``exposure_s``: blurred by the camera's motion from half of it before the frame's time
+        to half after (0: sharp)."""
         R_wc, t_wc = self.camera_pose(k)
         rng = np.random.default_rng([self.session.options.walk_seed, self.visit, int(k)])
         motion = None
-        if exposure > 0:
+        if exposure_s > 0:
             t = float(self.session.walk.frame_t[k])  # the trajectory clamps times to its ends
             R_e, t_e = self.session.walk.camera_pose(
-                np.array([t - exposure / 2, t + exposure / 2]), self.R_bc
+                np.array([t - exposure_s / 2, t + exposure_s / 2]), self.R_bc
             )
             motion = ((R_e[0], t_e[0]), (R_e[1], t_e[1]))
         return self.renderer.render(

@@ -187,6 +187,6 @@ def _write_preview(session, path: str, k: int):
 
     view = session.view()
     R_wc, t_wc = view.camera_pose(k)
-    result = view.render(k, session.options.noise, exposure=session.options.exposure)
+    result = view.render(k, session.options.noise, exposure_s=session.options.exposure)
     route = plan_route(session.building, session.options.walk_seed)
     return write_preview(path, view.renderer, R_wc, t_wc, route=route, result=result)

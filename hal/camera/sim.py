@@ -69,7 +69,7 @@ class SimCamera(SimSource, Camera):
         if not self._pacer.wait(t, remaining(deadline(timeout))):
             return None
         o = self._sim.options
-        result = self._view.render(k, o.noise, lines=False, exposure=o.exposure)
+        result = self._view.render(k, o.noise, lines=False, exposure_s=o.exposure)
         image = np.ascontiguousarray(result.image)
         self._next += 1
         return Frame(image, k, self._pacer.origin_ns + t, t, o.exposure)

@@ -218,7 +218,7 @@ def frame_case(config: LayoutEvalConfig, building: int, k: int) -> dict:
     return {
         "building": building,
         "frame": k,
-        "image": view.render(k, lines=False, exposure=e).image,
+        "image": view.render(k, lines=False, exposure_s=e).image,
         "turn_deg": float(np.degrees(np.arccos(cos))),
         "calibration": with_rig_mask(view.calibration, config.rig_mask),
         "camera_height": truth["camera_height"],
@@ -460,7 +460,7 @@ def route_triggers(config: LayoutEvalConfig) -> dict:
             if last is not None:
                 true_changes.append(t)
             last = truth["place"]
-        image = view.render(k, lines=False, exposure=config.exposure).image
+        image = view.render(k, lines=False, exposure_s=config.exposure).image
         fi = fe.prepare(image, truth["t_ns"], imu[k], k, exposure_s=config.exposure)
         update = fe.place(fi)
         seen.append((t, update.result.label, truth["place"]))
