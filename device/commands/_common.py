@@ -103,8 +103,8 @@ def rig_mask_option(path: str | None, size: tuple[int, int]) -> str | None:
 
 def add_exposure_option(parser) -> None:
     """``--exposure S``: the simulated camera's exposure, frames blurred by the head's motion
-    over it (``sim:``'s ``exposure``, within 0..``sim.session.MAX_EXPOSURE_S``: the command
-    checks it)."""
+    over it (``sim:``'s ``exposure``, within 0..``sim.session.MAX_EXPOSURE_S``: the options
+    the command makes check it)."""
     parser.add_argument(
         "--exposure",
         type=float,

@@ -78,6 +78,14 @@ class LayoutEvalConfig:
     rig_mask: str | None = None
     exposure: float = 0.0
 
+    def __post_init__(self) -> None:
+        from sim.session import MAX_EXPOSURE_S
+
+        if not 0.0 <= self.exposure <= MAX_EXPOSURE_S:
+            raise ValueError(
+                f"exposure: expected seconds within 0..{MAX_EXPOSURE_S:g}, got {self.exposure}"
+            )
+
 
 def floor_frame_polygon(polygon_world: np.ndarray, floor_z: float, R_wc, t_wc, axes) -> np.ndarray:
     """(K, 2): a world floor polygon in the layout's floor frame (see :mod:`pipeline.layout`)."""

@@ -400,7 +400,10 @@ def test_the_layout_eval_blurs_its_frames_by_the_exposure_and_says_how_far_they_
     assert max(differ) > 0.2
     assert main(["eval", "layout", "--exposure", "0.5"]) == 2
     err = capsys.readouterr().err
-    assert "--exposure: expected seconds within 0..0.1" in err and err.strip().count("\n") == 0
+    assert "exposure: expected seconds within 0..0.1, got 0.5" in err
+    assert err.strip().count("\n") == 0
+    with pytest.raises(ValueError, match="exposure: expected seconds"):
+        replace(sharp, exposure=-0.01)  # the config itself refuses it
 
 
 def test_a_known_ceiling_above_the_view_does_not_push_the_walls_out():

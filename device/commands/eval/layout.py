@@ -53,12 +53,10 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.eval.layout import GROUPS, LayoutEvalConfig
     from pipeline.eval.layout import run as evaluate
-    from sim.session import MAX_EXPOSURE_S, parse_size
+    from sim.session import parse_size
 
     if args.frames < 1 or args.route_frames < 0:
         raise ValueError("--frames must be positive and --route-frames not negative")
-    if not 0.0 <= args.exposure <= MAX_EXPOSURE_S:
-        raise ValueError(f"--exposure: expected seconds within 0..{MAX_EXPOSURE_S:g}")
     unknown = sorted(set(args.groups or ()) - set(GROUPS))
     if unknown:
         raise ValueError(f"--groups: unknown {unknown}, expected some of {list(GROUPS)}")
